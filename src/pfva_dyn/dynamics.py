@@ -1,0 +1,489 @@
+"""Partitioned VA/FA equations of motion (Chapter 8) on top of Pinocchio.
+
+Lossless form (design note §2, Eq. 8.81–8.83), inputs stacked as φ = [φ_v; φ_f]::
+
+    Γ = I* φ̈ + Gᵀ (c + g + τ_load) + Γ_F,     I* = Gᵀ M G + Π_M,    τ_load = −Jᵀ w
+
+Joint-space parts come from Pinocchio: RNEA for totals, CRBA for I*, the generalized
+gravity and the nonlinear effects for the partition. The split onto the inputs is O(n)
+because each joint couples only its own inputs.
+
+Efficiency placements (``efficiency=``):
+
+``"lossless"``
+    No transmission loss.
+``"dissertation"``
+    The seed's form (Eq. 8.45, 8.82): static loads (gravity and external load) are
+    multiplied by the backdriving efficiency of each input; inertial and velocity terms are
+    lossless.
+``"power_flow"``
+    The physical model: the torque an input transmits to the links, τ_tr = [Gᵀ(Mθ̈ + c + g
+    + τ_load)]_x, is divided by the forward efficiency when the input drives (τ_tr φ̇_x ≥ 0,
+    including standstill) and multiplied by the backdriving efficiency when it is driven
+    (τ_tr φ̇_x < 0). Prime-mover and gear-train inertia (Π_M φ̈) and friction are not
+    scaled. This model never creates energy.
+
+Forward dynamics reduces the 2n coupled equations exactly to one joint-space ABA call with
+the effective armature diag(A⁻¹), A = G Π_M⁻¹ Gᵀ (design note §2).
+
+Shapes: a single state is given as (m,) arrays and returns (m,); a trajectory as (T, m)
+and returns (T, m). Angles [rad], velocities [rad/s], accelerations [rad/s²], torques
+[N·m], wrenches [N, N·m] as (fx, fy, fz, mx, my, mz) in world-aligned axes at the frame
+origin, applied *on* the robot by its environment.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from .robot import PFVARobot
+
+__all__ = [
+    "EFFICIENCY_MODELS",
+    "InputTorques",
+    "as_trajectory",
+    "inverse_dynamics",
+    "partitioned_inverse_dynamics",
+    "reflected_inertia",
+    "kinetic_energy",
+    "potential_energy",
+    "friction_torque",
+    "load_torque",
+    "forward_dynamics",
+    "joint_torque_from_inputs",
+    "dense_inverse_dynamics",
+    "dense_forward_dynamics",
+]
+
+EFFICIENCY_MODELS = ("lossless", "dissertation", "power_flow")
+
+Wrenches = Mapping[str, np.ndarray] | None
+
+
+def as_trajectory(x: np.ndarray, width: int, name: str, labels: tuple[str, ...] | None = None
+                  ) -> tuple[np.ndarray, bool]:
+    """Validate a state array and view it as (T, width).
+
+    Raises ``ValueError`` naming ``name``, the shape and what was expected, or the first
+    non-finite sample and column.
+
+    Returns
+    -------
+    (array (T, width), single) where ``single`` is True if a (width,) vector was given.
+    """
+    a = np.asarray(x, dtype=float)
+    single = a.ndim == 1
+    if single:
+        a = a[None, :]
+    if a.ndim != 2 or a.shape[1] != width:
+        raise ValueError(f"{name} has shape {np.shape(x)}; expected ({width},) or (T, {width})")
+    if not np.isfinite(a).all():
+        t, c = np.argwhere(~np.isfinite(a))[0]
+        col = labels[c] if labels is not None and c < len(labels) else f"column {c}"
+        raise ValueError(f"{name} is not finite at sample {t}, {col}: {a[t, c]!r}")
+    return a, single
+
+
+def _same_T(*arrays: np.ndarray) -> int:
+    T = arrays[0].shape[0]
+    for a in arrays[1:]:
+        if a.shape[0] != T:
+            raise ValueError(f"state arrays have different numbers of samples: "
+                             f"{[b.shape[0] for b in arrays]}")
+    return T
+
+
+def _check_efficiency(efficiency: str) -> None:
+    if efficiency not in EFFICIENCY_MODELS:
+        raise ValueError(f"efficiency = {efficiency!r}; expected one of {EFFICIENCY_MODELS}")
+
+
+@dataclass
+class InputTorques:
+    """Input torques split term by term (Fig. 8.9), each (T, m) [N·m] (or (m,)).
+
+    Attributes
+    ----------
+    own : own-acceleration torque, I*_vv φ̈_v for the VA set and I*_ff φ̈_f for the FA set
+    coupling : dynamic coupling from the other input set, I*_vf φ̈_f and I*_fv φ̈_v
+    coriolis : Coriolis and centripetal, Gᵀ c
+    gravity : Gᵀ g
+    load : external load, Gᵀ τ_load
+    friction : Γ_F, input-side friction and effects
+    names : the m input names
+    n : number of joints (inputs ``[:n]`` are the VA/motor set, ``[n:]`` the FA set)
+    efficiency : the efficiency model used
+    """
+
+    own: np.ndarray
+    coupling: np.ndarray
+    coriolis: np.ndarray
+    gravity: np.ndarray
+    load: np.ndarray
+    friction: np.ndarray
+    names: tuple[str, ...]
+    n: int
+    efficiency: str = "lossless"
+    components: tuple[str, ...] = field(
+        default=("own", "coupling", "coriolis", "gravity", "load", "friction"), repr=False)
+
+    @property
+    def acceleration(self) -> np.ndarray:
+        """own + coupling: all acceleration torques."""
+        return self.own + self.coupling
+
+    @property
+    def total(self) -> np.ndarray:
+        """Sum of all components: the torque each prime mover delivers."""
+        return self.own + self.coupling + self.coriolis + self.gravity + self.load + self.friction
+
+    def input(self, name: str) -> dict[str, np.ndarray]:
+        """All components of one input (``"joint1.fa"``) as a dict of (T,) arrays."""
+        if name not in self.names:
+            raise KeyError(f"unknown input {name!r}; inputs are {list(self.names)}")
+        k = self.names.index(name)
+        d = {c: getattr(self, c)[..., k] for c in self.components}
+        d["total"] = self.total[..., k]
+        return d
+
+    def _single(self) -> InputTorques:
+        kw = {c: getattr(self, c)[0] for c in self.components}
+        return InputTorques(**kw, names=self.names, n=self.n, efficiency=self.efficiency)
+
+
+def _joint_kinematics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray,
+                      ddphi: np.ndarray | None = None):
+    tr = robot.transmission
+    th = phi @ tr.G.T + tr.offset
+    dth = dphi @ tr.G.T
+    ddth = ddphi @ tr.G.T if ddphi is not None else None
+    return th, dth, ddth
+
+
+def load_torque(robot: PFVARobot, theta: np.ndarray, wrenches: Wrenches) -> np.ndarray:
+    """Joint torque needed to support external wrenches, τ_load = −Σ Jᵀ w.
+
+    Parameters
+    ----------
+    theta : (T, n) joint angles [rad]
+    wrenches : mapping frame name → (6,) or (T, 6) wrench on the robot
+        (fx, fy, fz, mx, my, mz) [N, N·m], world-aligned axes at the frame origin.
+
+    Returns
+    -------
+    (T, n) [N·m]
+    """
+    T = theta.shape[0]
+    out = np.zeros((T, robot.n))
+    if not wrenches:
+        return out
+    model, data = robot.model, robot.data
+    for frame, w in wrenches.items():
+        fid = robot.frame_id(frame)
+        w = np.asarray(w, dtype=float)
+        if w.shape == (6,):
+            w = np.broadcast_to(w, (T, 6))
+        if w.shape != (T, 6):
+            raise ValueError(f"wrench at {frame!r} has shape {np.shape(w)}; expected (6,) or "
+                             f"({T}, 6)")
+        if not np.isfinite(w).all():
+            t = int(np.argwhere(~np.isfinite(w))[0, 0])
+            raise ValueError(f"wrench at {frame!r} is not finite at sample {t}")
+        rf = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        for k in range(T):
+            if not w[k].any():
+                continue
+            J = pin.computeFrameJacobian(model, data, theta[k], fid, rf)
+            out[k] -= J.T @ w[k]
+    return out
+
+
+def friction_torque(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, *,
+                    smooth: float | None = None) -> np.ndarray:
+    """Input-side friction Γ_F (T, m) [N·m]: the transmission's viscous and Coulomb terms
+    plus the robot's extra effects. ``smooth`` [rad/s] replaces sign(v) by tanh(v/smooth)."""
+    tr = robot.transmission
+    out = np.zeros_like(dphi)
+    if tr.has_friction:
+        if smooth:
+            s = np.tanh(dphi / smooth)
+            pos = np.clip(s, 0, None)
+            neg = np.clip(s, None, 0)
+        else:
+            pos = (dphi > 0).astype(float)
+            neg = -(dphi < 0).astype(float)
+        out += tr.viscous * dphi + tr.coulomb_pos * pos + tr.coulomb_neg * neg
+    if robot.effects:
+        from .effects import total_torque
+
+        out += total_torque(robot.effects, phi, dphi, robot.input_names, smooth=smooth)
+    return out
+
+
+def _reflect(tr, x: np.ndarray) -> np.ndarray:
+    """Gᵀ x for joint-space rows x (T, n) → (T, m)."""
+    return x @ tr.G
+
+
+def _power_flow_scale(tr, transmitted: np.ndarray, dphi: np.ndarray) -> np.ndarray:
+    drives = transmitted * dphi >= 0.0
+    return np.where(drives, 1.0 / tr.eta_forward, tr.eta_backdrive)
+
+
+def inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, ddphi: np.ndarray,
+                     wrenches: Wrenches = None, *, efficiency: str = "lossless",
+                     friction: bool = True) -> np.ndarray:
+    """Input torques Γ for given input motions: one RNEA pass per sample.
+
+    Parameters
+    ----------
+    robot : PFVARobot
+    phi, dphi, ddphi : (m,) or (T, m)
+        Input angles [rad], velocities [rad/s], accelerations [rad/s²].
+    wrenches : mapping frame → (6,) or (T, 6), optional
+        External wrenches on the robot (see module docstring).
+    efficiency : {"lossless", "dissertation", "power_flow"}
+        Where transmission losses go; see the module docstring.
+    friction : bool
+        Include Γ_F.
+
+    Returns
+    -------
+    Γ : (m,) or (T, m) [N·m], inputs ordered as ``robot.input_names``.
+    """
+    _check_efficiency(efficiency)
+    m, tr = robot.m, robot.transmission
+    lab = robot.input_names
+    phi, single = as_trajectory(phi, m, "phi", lab)
+    dphi, _ = as_trajectory(dphi, m, "dphi", lab)
+    ddphi, _ = as_trajectory(ddphi, m, "ddphi", lab)
+    T = _same_T(phi, dphi, ddphi)
+    th, dth, ddth = _joint_kinematics(robot, phi, dphi, ddphi)
+    model, data = robot.model, robot.data
+    tau = np.empty((T, robot.n))
+    rnea = pin.rnea
+    for k in range(T):
+        tau[k] = rnea(model, data, th[k], dth[k], ddth[k])
+    static = load_torque(robot, th, wrenches) if wrenches else None
+    if efficiency == "dissertation":
+        grav = np.empty_like(tau)
+        for k in range(T):
+            grav[k] = pin.computeGeneralizedGravity(model, data, th[k])
+        st = grav if static is None else grav + static
+        out = _reflect(tr, tau - grav) + _reflect(tr, st) * tr.eta_backdrive
+    else:
+        if static is not None:
+            tau += static
+        out = _reflect(tr, tau)
+        if efficiency == "power_flow":
+            out *= _power_flow_scale(tr, out, dphi)
+    out += ddphi @ tr.Pi
+    if friction:
+        out += friction_torque(robot, phi, dphi)
+    return out[0] if single else out
+
+
+def partitioned_inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray,
+                                 ddphi: np.ndarray, wrenches: Wrenches = None, *,
+                                 efficiency: str = "lossless", friction: bool = True
+                                 ) -> InputTorques:
+    """Input torques split into own acceleration, coupling acceleration, Coriolis and
+    centripetal, gravity, external load and friction (Eq. 8.79–8.83, Fig. 8.9).
+
+    Parameters are those of :func:`inverse_dynamics`. Per sample: one CRBA, one
+    nonlinear-effects and one generalized-gravity pass; the split is vectorized.
+
+    Returns
+    -------
+    InputTorques
+        Components (m,) or (T, m) that sum to :func:`inverse_dynamics`' result.
+    """
+    _check_efficiency(efficiency)
+    m, n, tr = robot.m, robot.n, robot.transmission
+    lab = robot.input_names
+    phi, single = as_trajectory(phi, m, "phi", lab)
+    dphi, _ = as_trajectory(dphi, m, "dphi", lab)
+    ddphi, _ = as_trajectory(ddphi, m, "ddphi", lab)
+    T = _same_T(phi, dphi, ddphi)
+    th, dth, _ = _joint_kinematics(robot, phi, dphi)
+    model, data = robot.model, robot.data
+    M = np.empty((T, n, n))
+    nle = np.empty((T, n))
+    grav = np.empty((T, n))
+    for k in range(T):
+        M[k] = pin.crba(model, data, th[k])
+        nle[k] = pin.nonLinearEffects(model, data, th[k], dth[k])
+        grav[k] = pin.computeGeneralizedGravity(model, data, th[k])
+    iu = np.triu_indices(n, 1)
+    M[:, iu[1], iu[0]] = M[:, iu[0], iu[1]]
+    # θ̈ contributed by the VA (primary) set and by the FA set.
+    ddth_v = ddphi[:, :n] * tr.g[:n]
+    ddth_f = ddphi[:, n:] @ tr.G_f.T
+    Mv = np.einsum("tij,tj->ti", M, ddth_v)
+    Mf = np.einsum("tij,tj->ti", M, ddth_f)
+    rv, rf = _reflect(tr, Mv), _reflect(tr, Mf)
+    own = np.concatenate([rv[:, :n], rf[:, n:]], axis=1)
+    coup = np.concatenate([rf[:, :n], rv[:, n:]], axis=1)
+    cor = _reflect(tr, nle - grav)
+    gra = _reflect(tr, grav)
+    load = _reflect(tr, load_torque(robot, th, wrenches)) if wrenches else np.zeros((T, m))
+    if efficiency == "dissertation":
+        gra *= tr.eta_backdrive
+        load *= tr.eta_backdrive
+    elif efficiency == "power_flow":
+        s = _power_flow_scale(tr, own + coup + cor + gra + load, dphi)
+        own, coup, cor, gra, load = own * s, coup * s, cor * s, gra * s, load * s
+    pd = np.diag(tr.Pi)
+    own += ddphi * pd
+    coup += ddphi @ (tr.Pi - np.diag(pd))
+    fr = friction_torque(robot, phi, dphi) if friction else np.zeros((T, m))
+    res = InputTorques(own, coup, cor, gra, load, fr, names=lab, n=n, efficiency=efficiency)
+    return res._single() if single else res
+
+
+def reflected_inertia(robot: PFVARobot, phi: np.ndarray) -> np.ndarray:
+    """Reflected input inertia I*(θ) = Gᵀ M(θ) G + Π_M (Eq. 8.53) [kg·m²].
+
+    ``phi`` (m,) or (T, m) → (m, m) or (T, m, m); symmetric positive definite.
+    """
+    m, n, tr = robot.m, robot.n, robot.transmission
+    phi, single = as_trajectory(phi, m, "phi", robot.input_names)
+    th = phi @ tr.G.T + tr.offset
+    T = th.shape[0]
+    out = np.empty((T, m, m))
+    model, data = robot.model, robot.data
+    G, Pi = tr.G, tr.Pi
+    for k in range(T):
+        Mk = pin.crba(model, data, th[k])
+        Mk = np.triu(Mk) + np.triu(Mk, 1).T
+        out[k] = G.T @ Mk @ G + Pi
+    del n
+    return out[0] if single else out
+
+
+def kinetic_energy(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray) -> np.ndarray:
+    """E_k = ½ φ̇ᵀ I* φ̇ [J] (Eq. 8.54): scalar or (T,)."""
+    m, tr = robot.m, robot.transmission
+    phi, single = as_trajectory(phi, m, "phi", robot.input_names)
+    dphi, _ = as_trajectory(dphi, m, "dphi", robot.input_names)
+    th, dth, _ = _joint_kinematics(robot, phi, dphi)
+    T = _same_T(phi, dphi)
+    ek = np.empty(T)
+    model, data = robot.model, robot.data
+    for k in range(T):
+        ek[k] = pin.computeKineticEnergy(model, data, th[k], dth[k])
+    ek += 0.5 * np.einsum("ti,ij,tj->t", dphi, tr.Pi, dphi)
+    return ek[0] if single else ek
+
+
+def potential_energy(robot: PFVARobot, phi: np.ndarray) -> np.ndarray:
+    """Gravitational potential energy of the links [J]: scalar or (T,)."""
+    phi, single = as_trajectory(phi, robot.m, "phi", robot.input_names)
+    th = robot.transmission.joint_positions(phi)
+    model, data = robot.model, robot.data
+    ep = np.array([pin.computePotentialEnergy(model, data, q) for q in th])
+    return ep[0] if single else ep
+
+
+def joint_torque_from_inputs(robot: PFVARobot, gamma: np.ndarray) -> np.ndarray:
+    """Joint torque the armature-equivalent drive applies, A⁻¹ K Γ' (..., m) → (..., n)."""
+    return gamma @ robot.transmission.W.T
+
+
+def forward_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, gamma: np.ndarray,
+                     wrenches: Wrenches = None, *, friction: bool = True,
+                     smooth: float | None = None, return_lambda: bool = False):
+    """Input accelerations φ̈ from input torques: the exact reduction to one ABA call.
+
+    With Γ' = Γ − Γ_F, K = G Π⁻¹ and A = G Π⁻¹ Gᵀ (diagonal)::
+
+        (M + A⁻¹) θ̈ = A⁻¹ K Γ' − h + Jᵀ w       (ABA with armature diag(A⁻¹))
+        λ = A⁻¹ (K Γ' − θ̈),    φ̈ = Π⁻¹ (Γ' − Gᵀ λ)
+
+    Parameters
+    ----------
+    robot : PFVARobot
+    phi, dphi : (m,) or (T, m)
+        Input angles [rad] and velocities [rad/s].
+    gamma : (m,) or (T, m)
+        Torques the prime movers deliver [N·m].
+    wrenches : mapping frame → (6,) or (T, 6), optional
+        External wrenches on the robot.
+    friction : bool
+        Subtract Γ_F (transmission friction and the robot's effects).
+    smooth : float, optional
+        Velocity scale [rad/s] for smoothed Coulomb terms (for integration).
+    return_lambda : bool
+        Also return the joint torque λ (n,) or (T, n) transmitted by the differentials.
+
+    Returns
+    -------
+    φ̈ : (m,) or (T, m) [rad/s²]  (and λ if asked)
+    """
+    m, tr = robot.m, robot.transmission
+    lab = robot.input_names
+    phi, single = as_trajectory(phi, m, "phi", lab)
+    dphi, _ = as_trajectory(dphi, m, "dphi", lab)
+    gamma, _ = as_trajectory(gamma, m, "gamma", lab)
+    T = _same_T(phi, dphi, gamma)
+    if friction:
+        gamma = gamma - friction_torque(robot, phi, dphi, smooth=smooth)
+    th, dth, _ = _joint_kinematics(robot, phi, dphi)
+    tj = gamma @ tr.W.T
+    drive = tj
+    if wrenches:
+        drive = tj - load_torque(robot, th, wrenches)
+    md, dd = robot.model_fd, robot.data_fd
+    ddth = np.empty((T, robot.n))
+    aba = pin.aba
+    for k in range(T):
+        ddth[k] = aba(md, dd, th[k], dth[k], drive[k])
+    lam = tj - ddth * tr.armature
+    ddphi = gamma @ tr.Pi_inv - lam @ tr.PiinvGT.T
+    if single:
+        return (ddphi[0], lam[0]) if return_lambda else ddphi[0]
+    return (ddphi, lam) if return_lambda else ddphi
+
+
+# ---------------------------------------------------------------------- dense references
+def dense_inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray,
+                           ddphi: np.ndarray, wrenches: Wrenches = None) -> np.ndarray:
+    """Independent dense reference: Γ = I* φ̈ + Gᵀ (c + g + τ_load) + Γ_F, assembling the
+    full 2n×2n I* with CRBA. Slow; for tests and benchmarks."""
+    m, tr = robot.m, robot.transmission
+    phi, single = as_trajectory(phi, m, "phi")
+    dphi, _ = as_trajectory(dphi, m, "dphi")
+    ddphi, _ = as_trajectory(ddphi, m, "ddphi")
+    Istar = reflected_inertia(robot, phi).reshape(-1, m, m)
+    th = phi @ tr.G.T + tr.offset
+    dth = dphi @ tr.G.T
+    out = np.empty_like(phi)
+    tl = load_torque(robot, th, wrenches)
+    for k in range(phi.shape[0]):
+        h = pin.nonLinearEffects(robot.model, robot.data, th[k], dth[k])
+        out[k] = Istar[k] @ ddphi[k] + tr.G.T @ (h + tl[k])
+    out += friction_torque(robot, phi, dphi)
+    return out[0] if single else out
+
+
+def dense_forward_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray,
+                           gamma: np.ndarray, wrenches: Wrenches = None) -> np.ndarray:
+    """Independent dense reference: solve I* φ̈ = Γ − Γ_F − Gᵀ(h + τ_load) (2n×2n)."""
+    m, tr = robot.m, robot.transmission
+    phi, single = as_trajectory(phi, m, "phi")
+    dphi, _ = as_trajectory(dphi, m, "dphi")
+    gamma, _ = as_trajectory(gamma, m, "gamma")
+    Istar = reflected_inertia(robot, phi).reshape(-1, m, m)
+    th = phi @ tr.G.T + tr.offset
+    dth = dphi @ tr.G.T
+    tl = load_torque(robot, th, wrenches)
+    rhs = gamma - friction_torque(robot, phi, dphi)
+    out = np.empty_like(phi)
+    for k in range(phi.shape[0]):
+        h = pin.nonLinearEffects(robot.model, robot.data, th[k], dth[k])
+        out[k] = np.linalg.solve(Istar[k], rhs[k] - tr.G.T @ (h + tl[k]))
+    return out[0] if single else out
