@@ -444,6 +444,9 @@ def forward_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, gamma:
         ddth[k] = aba(md, dd, th[k], dth[k], drive[k])
     lam = tj - ddth * tr.armature
     ddphi = gamma @ tr.Pi_inv - lam @ tr.PiinvGT.T
+    if tr.gear_joint.size:  # single-input joints: φ̈ = θ̈ / g exactly (massless motors too)
+        gj = tr.gear_joint
+        ddphi[:, gj] = ddth[:, gj] / tr.g[gj]
     if single:
         return (ddphi[0], lam[0]) if return_lambda else ddphi[0]
     return (ddphi, lam) if return_lambda else ddphi

@@ -375,17 +375,29 @@ class Transmission:
         G = np.zeros((n, m))
         G[self.input_joint, np.arange(m)] = g
         self.G = G
-        # Π_M must be SPD (design note §2, Eq. 8.46-8.48).
-        w = np.linalg.eigvalsh(Pi) if m else np.zeros(0)
-        if m and w.min() <= 0.0:
-            k = int(np.argmin(np.diag(Pi))) if np.diag(Pi).min() <= 0 else None
-            where = f" (input {self.input_names[k]!r} has zero inertia)" if k is not None else ""
-            raise TransmissionError(
-                f"Pi_M is not positive definite: smallest eigenvalue {w.min():.3g} kg*m^2"
-                f"{where}; expected every input to have a positive inertia "
-                "(prime mover plus gear train)")
+        # Π_M must be SPD (design note §2, Eq. 8.46-8.48) on every PFVA joint; a Gear's motor
+        # may be massless (a joint-side torque model of a conventional arm).
+        for col, i in enumerate(pf):
+            k = n + col
+            blk = Pi[np.ix_([i, k], [i, k])]
+            w = np.linalg.eigvalsh(blk)
+            if w.min() <= 0.0:
+                raise TransmissionError(
+                    f"joint {names[i]!r} (PFVA): Pi_M block {blk.tolist()} is not positive "
+                    f"definite (smallest eigenvalue {w.min():.3g} kg*m^2); expected positive "
+                    "prime-mover inertias on both inputs and a gear train with "
+                    "I_vf**2 < I_vv*I_ff")
+        gear = np.array([i for i in range(n) if i not in pf], dtype=int)
+        self.gear_joint = gear                      # joints (= input indices) of Gear joints
         self.Pi = Pi
-        self.Pi_inv = np.linalg.inv(Pi)
+        Pinv = np.zeros_like(Pi)
+        for col, i in enumerate(pf):
+            idx = np.ix_([i, n + col], [i, n + col])
+            Pinv[idx] = np.linalg.inv(Pi[idx])
+        for i in gear:
+            if Pi[i, i] > 0:
+                Pinv[i, i] = 1.0 / Pi[i, i]
+        self.Pi_inv = Pinv
         self.eta_forward = np.array([s.efficiency for s in ins], dtype=float)
         self.eta_backdrive = np.array([s.eta_backdrive for s in ins], dtype=float)
         self.viscous = np.array([s.viscous for s in ins], dtype=float)
@@ -394,17 +406,22 @@ class Transmission:
         self.has_friction = bool(np.any(self.viscous) or np.any(self.coulomb_pos)
                                  or np.any(self.coulomb_neg))
         # Exact reduction of the 2n system (design note §2): K = G Π⁻¹, A = G Π⁻¹ Gᵀ (diagonal).
-        K = G @ self.Pi_inv
-        A = K @ G.T
-        off = A - np.diag(np.diag(A))
-        if np.abs(off).max(initial=0.0) > 1e-9 * max(np.abs(A).max(initial=1.0), 1.0):
-            raise TransmissionError("G Pi^-1 G^T is not diagonal: inputs of different joints "
-                                    "are coupled in Pi_M, which this layer does not model")
+        # Per joint: A⁻¹ is the effective armature, W = A⁻¹ K maps input torques to the joint
+        # torque. For a Gear joint A⁻¹ = I/g² and W = 1/g, also when the motor is massless.
+        K = G @ Pinv
+        A = np.einsum("ij,ij->i", K, G)
+        arm = np.zeros(n)
+        W = np.zeros((n, m))
+        for col, i in enumerate(pf):
+            arm[i] = 1.0 / A[i]
+            W[i] = K[i] * arm[i]
+        for i in gear:
+            arm[i] = Pi[i, i] / g[i] ** 2
+            W[i, i] = 1.0 / g[i]
         self.K = K
-        self.A_diag = np.diag(A).copy()
-        self.armature = 1.0 / self.A_diag          # effective armature diag(A⁻¹) [kg·m²]
-        self.W = K / self.A_diag[:, None]          # A⁻¹ K: joint torque from input torques
-        self.PiinvGT = self.Pi_inv @ G.T           # Π⁻¹ Gᵀ
+        self.armature = arm                        # effective armature diag(A⁻¹) [kg·m²]
+        self.W = W                                 # A⁻¹ K: joint torque from input torques
+        self.PiinvGT = Pinv @ G.T                  # Π⁻¹ Gᵀ (zero rows for Gear inputs)
         # Minimum-norm inverse and null space (Eq. 8.27-8.28, 8.36).
         self.G_pinv = G.T / np.einsum("ij,ij->i", G, G)[None, :]
         N = np.zeros((m, p))
