@@ -34,6 +34,7 @@ origin, applied *on* the robot by its environment.
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -57,6 +58,10 @@ __all__ = [
     "joint_torque_from_inputs",
     "dense_inverse_dynamics",
     "dense_forward_dynamics",
+    "FastDynamics",
+    "fast_dynamics",
+    "forward_dynamics_single",
+    "Rollouts",
 ]
 
 EFFICIENCY_MODELS = ("lossless", "dissertation", "power_flow")
@@ -153,6 +158,226 @@ class InputTorques:
     def _single(self) -> InputTorques:
         kw = {c: getattr(self, c)[0] for c in self.components}
         return InputTorques(**kw, names=self.names, n=self.n, efficiency=self.efficiency)
+
+
+# ---------------------------------------------------------------------- per-robot constants
+# Below this many samples a plain loop of single Pinocchio calls beats the batch entry points.
+_BATCH_MIN = 4
+
+
+class FastDynamics:
+    """Per-robot constants and Pinocchio buffers for the hot paths, built once.
+
+    :class:`~pfva_dyn.robot.PFVARobot` is immutable, so everything derived from it can be
+    cached; :func:`fast_dynamics` returns the cached instance. The methods here skip input
+    validation: arguments must be finite float arrays of the documented shapes.
+
+    Attributes
+    ----------
+    G, W : (n, m) arrays
+        θ̇ = G φ̇; joint torque of the armature-equivalent drive, A⁻¹ K Γ'.
+    P_gamma, P_ddth : (m, m) and (m, n) arrays
+        Forward-dynamics recovery φ̈ = P_gamma Γ' + P_ddth θ̈. It folds
+        φ̈ = Π⁻¹(Γ' − Gᵀ λ), λ = W Γ' − diag(A⁻¹) θ̈ into two constant maps (design note §2);
+        rows of Gear inputs are φ̈ = θ̈ / g exactly.
+    offset : (n,) array or None
+        θ = G φ + offset; ``None`` when all offsets are zero.
+    has_friction : bool
+        Whether Γ_F (transmission friction or extra effects) is nonzero.
+    """
+
+    def __init__(self, robot: PFVARobot) -> None:
+        tr = robot.transmission
+        self.n, self.m = robot.n, robot.m
+        self.G = np.ascontiguousarray(tr.G)
+        self.W = np.ascontiguousarray(tr.W)
+        self.armature = tr.armature.copy()
+        self.offset = tr.offset.copy() if np.any(tr.offset) else None
+        self.has_friction = bool(tr.has_friction or robot.effects)
+        P_gamma = tr.Pi_inv - tr.PiinvGT @ tr.W
+        P_ddth = tr.PiinvGT * tr.armature[None, :]
+        for i in tr.gear_joint:
+            P_gamma[i] = 0.0
+            P_ddth[i] = 0.0
+            P_ddth[i, i] = 1.0 / tr.g[i]
+        self.P_gamma = np.ascontiguousarray(P_gamma)
+        self.P_ddth = np.ascontiguousarray(P_ddth)
+        # Stacked maps for the single-state paths: one product gives both the joint torque
+        # and the Γ' part of φ̈; another both θ and θ̇ from a state x = [φ; φ̇].
+        self._WP = np.vstack([self.W, self.P_gamma])
+        GG = np.zeros((2 * self.n, 2 * self.m))
+        GG[: self.n, : self.m] = self.G
+        GG[self.n:, self.m:] = self.G
+        self._GG = GG
+        self.model, self.model_fd = robot.model, robot.model_fd
+        self.data_fd = robot.model_fd.createData()
+        self._robot = weakref.ref(robot)
+        self._pools: dict[str, pin.ModelPool] = {}
+        self._pool_size = 0
+
+    # ------------------------------------------------------------ batch Pinocchio passes
+    def pool(self, which: str, num_threads: int = 1) -> pin.ModelPool:
+        """The :class:`pinocchio.ModelPool` of the link model (``"id"``) or of the model with
+        the effective armature (``"fd"``), with at least ``num_threads`` data."""
+        if num_threads > self._pool_size:
+            self._pools.clear()
+            self._pool_size = max(num_threads, 1)
+        p = self._pools.get(which)
+        if p is None:
+            model = self.model if which == "id" else self.model_fd
+            p = self._pools[which] = pin.ModelPool(model, self._pool_size)
+        return p
+
+    def rnea(self, q: np.ndarray, v: np.ndarray | None, a: np.ndarray | None,
+             num_threads: int = 1) -> np.ndarray:
+        """RNEA on T samples of rows (T, n) → (T, n); ``None`` stands for zeros."""
+        T = q.shape[0]
+        z = None
+        if v is None or a is None:
+            z = np.zeros_like(q)
+        v = z if v is None else v
+        a = z if a is None else a
+        if T < _BATCH_MIN:
+            data = self._data_id()
+            return np.array([pin.rnea(self.model, data, q[k], v[k], a[k]) for k in range(T)])
+        return pin.rneaInParallel(num_threads, self.pool("id", num_threads), q.T, v.T, a.T).T
+
+    def aba(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray,
+            num_threads: int = 1) -> np.ndarray:
+        """ABA with the effective armature on T samples of rows (T, n) → (T, n)."""
+        T = q.shape[0]
+        if T < _BATCH_MIN:
+            md, dd = self.model_fd, self.data_fd
+            return np.array([pin.aba(md, dd, q[k], v[k], tau[k]) for k in range(T)])
+        return pin.abaInParallel(num_threads, self.pool("fd", num_threads), q.T, v.T, tau.T).T
+
+    def _data_id(self) -> pin.Data:
+        r = self._robot()
+        return r.data if r is not None else self.model.createData()
+
+    # ------------------------------------------------------------ forward dynamics
+    def forward(self, phi: np.ndarray, dphi: np.ndarray, gamma: np.ndarray) -> np.ndarray:
+        """φ̈ (m,) of one state, lossless, no external wrench, friction included.
+
+        The minimal-overhead path of :func:`forward_dynamics`: no validation, one ABA call
+        and four small matrix-vector products (``np.dot``, which has less call overhead than
+        ``@`` on tiny arrays).
+        """
+        if self.has_friction:
+            r = self._robot()
+            gamma = gamma - friction_torque(r, phi[None, :], dphi[None, :])[0]
+        n, dot = self.n, np.dot
+        z = dot(self._WP, gamma)                   # [W Γ'; P_gamma Γ']
+        th = dot(self.G, phi)
+        if self.offset is not None:
+            th += self.offset
+        ddth = pin.aba(self.model_fd, self.data_fd, th, dot(self.G, dphi), z[:n])
+        out = dot(self.P_ddth, ddth)
+        out += z[n:]
+        return out
+
+    def forward_state(self, x: np.ndarray, gamma: np.ndarray) -> np.ndarray:
+        """φ̈ (m,) for a stacked state ``x = [φ; φ̇]`` (2m,), as :meth:`forward`.
+
+        One product fewer than :meth:`forward`: the form an ODE integrator holds anyway.
+        """
+        m, n, dot = self.m, self.n, np.dot
+        if self.has_friction:
+            gamma = gamma - friction_torque(self._robot(), x[None, :m], x[None, m:])[0]
+        z = dot(self._WP, gamma)
+        y = dot(self._GG, x)                       # [θ − offset; θ̇]
+        th = y[:n]
+        if self.offset is not None:
+            th = th + self.offset
+        ddth = pin.aba(self.model_fd, self.data_fd, th, y[n:], z[:n])
+        out = dot(self.P_ddth, ddth)
+        out += z[n:]
+        return out
+
+    def forward_batch(self, phi: np.ndarray, dphi: np.ndarray, gamma: np.ndarray,
+                      num_threads: int = 1) -> np.ndarray:
+        """φ̈ (B, m) of B states given as rows (B, m), one batched ABA (``abaInParallel``)."""
+        if self.has_friction:
+            gamma = gamma - friction_torque(self._robot(), phi, dphi)
+        GT = self.G.T
+        th = phi @ GT
+        if self.offset is not None:
+            th += self.offset
+        ddth = self.aba(th, dphi @ GT, gamma @ self.W.T, num_threads)
+        return gamma @ self.P_gamma.T + ddth @ self.P_ddth.T
+
+
+_FAST: weakref.WeakKeyDictionary[PFVARobot, FastDynamics] = weakref.WeakKeyDictionary()
+
+
+def fast_dynamics(robot: PFVARobot) -> FastDynamics:
+    """The cached :class:`FastDynamics` of ``robot`` (built on first use)."""
+    f = _FAST.get(robot)
+    if f is None:
+        f = _FAST[robot] = FastDynamics(robot)
+    return f
+
+
+def forward_dynamics_single(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray,
+                            gamma: np.ndarray) -> np.ndarray:
+    """Fast path of :func:`forward_dynamics` for one state (lossless, no wrench).
+
+    No validation: ``phi``, ``dphi``, ``gamma`` must be finite float (m,) arrays. For a tight
+    loop, hold ``fd = fast_dynamics(robot)`` and call ``fd.forward`` to skip the cache lookup.
+
+    Returns
+    -------
+    φ̈ : (m,) [rad/s²], equal to ``forward_dynamics(robot, phi, dphi, gamma)`` to round-off.
+    """
+    return fast_dynamics(robot).forward(phi, dphi, gamma)
+
+
+class Rollouts:
+    """B rollouts of one robot stepping together, with one batched ABA per step.
+
+    The state is held as rows, ``phi`` and ``dphi`` (B, m), i.e. (m, B) column-major for
+    Pinocchio's ``abaInParallel``. Integration is semi-implicit Euler on the inputs
+    (φ̇ ← φ̇ + φ̈ dt, φ ← φ + φ̇ dt), which keeps θ = G φ exact because the joint motion is
+    never integrated separately.
+
+    Parameters
+    ----------
+    robot : PFVARobot
+    phi, dphi : (B, m) arrays
+        Initial input angles [rad] and velocities [rad/s] (copied).
+    num_threads : int
+        Threads for ``abaInParallel`` (1 = serial batch).
+    """
+
+    def __init__(self, robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, *,
+                 num_threads: int = 1) -> None:
+        m = robot.m
+        phi, _ = as_trajectory(phi, m, "phi", robot.input_names)
+        dphi, _ = as_trajectory(dphi, m, "dphi", robot.input_names)
+        _same_T(phi, dphi)
+        self.robot = robot
+        self.fast = fast_dynamics(robot)
+        self.phi = np.array(phi, dtype=float, order="C")
+        self.dphi = np.array(dphi, dtype=float, order="C")
+        self.num_threads = int(num_threads)
+        self.t = 0.0
+
+    @property
+    def batch_size(self) -> int:
+        """Number of rollouts B."""
+        return self.phi.shape[0]
+
+    def accelerations(self, gamma: np.ndarray) -> np.ndarray:
+        """φ̈ (B, m) of the current states under input torques ``gamma`` (B, m) [N·m]."""
+        return self.fast.forward_batch(self.phi, self.dphi, gamma, self.num_threads)
+
+    def step(self, gamma: np.ndarray, dt: float) -> np.ndarray:
+        """Advance every rollout by ``dt`` [s]; returns the accelerations used (B, m)."""
+        ddphi = self.accelerations(gamma)
+        self.dphi += ddphi * dt
+        self.phi += self.dphi * dt
+        self.t += dt
+        return ddphi
 
 
 def _joint_kinematics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray,
@@ -262,17 +487,13 @@ def inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, ddphi:
     dphi, _ = as_trajectory(dphi, m, "dphi", lab)
     ddphi, _ = as_trajectory(ddphi, m, "ddphi", lab)
     T = _same_T(phi, dphi, ddphi)
+    del T
     th, dth, ddth = _joint_kinematics(robot, phi, dphi, ddphi)
-    model, data = robot.model, robot.data
-    tau = np.empty((T, robot.n))
-    rnea = pin.rnea
-    for k in range(T):
-        tau[k] = rnea(model, data, th[k], dth[k], ddth[k])
+    fast = fast_dynamics(robot)
+    tau = fast.rnea(th, dth, ddth)
     static = load_torque(robot, th, wrenches) if wrenches else None
     if efficiency == "dissertation":
-        grav = np.empty_like(tau)
-        for k in range(T):
-            grav[k] = pin.computeGeneralizedGravity(model, data, th[k])
+        grav = fast.rnea(th, None, None)
         st = grav if static is None else grav + static
         out = _reflect(tr, tau - grav) + _reflect(tr, st) * tr.eta_backdrive
     else:
@@ -294,8 +515,10 @@ def partitioned_inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.nda
     """Input torques split into own acceleration, coupling acceleration, Coriolis and
     centripetal, gravity, external load and friction (Eq. 8.79–8.83, Fig. 8.9).
 
-    Parameters are those of :func:`inverse_dynamics`. Per sample: one CRBA, one
-    nonlinear-effects and one generalized-gravity pass; the split is vectorized.
+    Parameters are those of :func:`inverse_dynamics`. Four batched RNEA passes over the
+    trajectory, all O(n) per sample: g = RNEA(θ, 0, 0), c + g = RNEA(θ, θ̇, 0) and
+    M θ̈_x + g = RNEA(θ, 0, θ̈_x) for the joint accelerations θ̈_v, θ̈_f that each input set
+    contributes; M is never formed. The split onto the inputs is vectorized.
 
     Returns
     -------
@@ -310,25 +533,18 @@ def partitioned_inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.nda
     ddphi, _ = as_trajectory(ddphi, m, "ddphi", lab)
     T = _same_T(phi, dphi, ddphi)
     th, dth, _ = _joint_kinematics(robot, phi, dphi)
-    model, data = robot.model, robot.data
-    M = np.empty((T, n, n))
-    nle = np.empty((T, n))
-    grav = np.empty((T, n))
-    for k in range(T):
-        M[k] = pin.crba(model, data, th[k])
-        nle[k] = pin.nonLinearEffects(model, data, th[k], dth[k])
-        grav[k] = pin.computeGeneralizedGravity(model, data, th[k])
-    iu = np.triu_indices(n, 1)
-    M[:, iu[1], iu[0]] = M[:, iu[0], iu[1]]
+    fast = fast_dynamics(robot)
     # θ̈ contributed by the VA (primary) set and by the FA set.
     ddth_v = ddphi[:, :n] * tr.g[:n]
     ddth_f = ddphi[:, n:] @ tr.G_f.T
-    Mv = np.einsum("tij,tj->ti", M, ddth_v)
-    Mf = np.einsum("tij,tj->ti", M, ddth_f)
+    grav = fast.rnea(th, None, None)
+    cor = fast.rnea(th, dth, None) - grav
+    Mv = fast.rnea(th, None, ddth_v) - grav
+    Mf = fast.rnea(th, None, ddth_f) - grav
     rv, rf = _reflect(tr, Mv), _reflect(tr, Mf)
     own = np.concatenate([rv[:, :n], rf[:, n:]], axis=1)
     coup = np.concatenate([rf[:, :n], rv[:, n:]], axis=1)
-    cor = _reflect(tr, nle - grav)
+    cor = _reflect(tr, cor)
     gra = _reflect(tr, grav)
     load = _reflect(tr, load_torque(robot, th, wrenches)) if wrenches else np.zeros((T, m))
     if efficiency == "dissertation":
@@ -354,14 +570,18 @@ def reflected_inertia(robot: PFVARobot, phi: np.ndarray) -> np.ndarray:
     phi, single = as_trajectory(phi, m, "phi", robot.input_names)
     th = phi @ tr.G.T + tr.offset
     T = th.shape[0]
-    out = np.empty((T, m, m))
+    M = np.empty((T, n, n))
     model, data = robot.model, robot.data
-    G, Pi = tr.G, tr.Pi
+    crba = pin.crba
     for k in range(T):
-        Mk = pin.crba(model, data, th[k])
-        Mk = np.triu(Mk) + np.triu(Mk, 1).T
-        out[k] = G.T @ Mk @ G + Pi
-    del n
+        M[k] = crba(model, data, th[k])        # upper triangle filled
+    # G has one nonzero per column (input x drives joint j_x with ratio g_x), so
+    # (Gᵀ M G)_xy = g_x g_y M_{j_x j_y}: a gather instead of two dense products.
+    j, g = tr.input_joint, tr.g
+    lo, hi = np.minimum.outer(j, j), np.maximum.outer(j, j)
+    out = M[:, lo, hi]
+    out *= np.multiply.outer(g, g)
+    out += tr.Pi
     return out[0] if single else out
 
 
@@ -432,24 +652,23 @@ def forward_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, gamma:
     T = _same_T(phi, dphi, gamma)
     if friction:
         gamma = gamma - friction_torque(robot, phi, dphi, smooth=smooth)
+    del T
     th, dth, _ = _joint_kinematics(robot, phi, dphi)
+    fast = fast_dynamics(robot)
     tj = gamma @ tr.W.T
     drive = tj
     if wrenches:
         drive = tj - load_torque(robot, th, wrenches)
-    md, dd = robot.model_fd, robot.data_fd
-    ddth = np.empty((T, robot.n))
-    aba = pin.aba
-    for k in range(T):
-        ddth[k] = aba(md, dd, th[k], dth[k], drive[k])
+    ddth = fast.aba(th, dth, drive)
+    # φ̈ = Π⁻¹(Γ' − Gᵀλ) with λ = tj − diag(A⁻¹) θ̈, folded into two constant maps;
+    # single-input (Gear) joints get φ̈ = θ̈ / g exactly (massless motors too).
+    ddphi = gamma @ fast.P_gamma.T + ddth @ fast.P_ddth.T
+    if not return_lambda:
+        return ddphi[0] if single else ddphi
     lam = tj - ddth * tr.armature
-    ddphi = gamma @ tr.Pi_inv - lam @ tr.PiinvGT.T
-    if tr.gear_joint.size:  # single-input joints: φ̈ = θ̈ / g exactly (massless motors too)
-        gj = tr.gear_joint
-        ddphi[:, gj] = ddth[:, gj] / tr.g[gj]
     if single:
-        return (ddphi[0], lam[0]) if return_lambda else ddphi[0]
-    return (ddphi, lam) if return_lambda else ddphi
+        return ddphi[0], lam[0]
+    return ddphi, lam
 
 
 # ---------------------------------------------------------------------- dense references

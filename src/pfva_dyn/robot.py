@@ -27,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from .spec import read_toml, read_urdf_transmissions
-from .transmission import Gear, InputSpec, PFVA, Transmission, TransmissionError
+from .transmission import PFVA, Gear, InputSpec, Transmission, TransmissionError
 
 __all__ = [
     "PFVARobot",

@@ -61,7 +61,7 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
-from .transmission import Gear, InputSpec, PFVA, Transmission, TransmissionError
+from .transmission import PFVA, Gear, InputSpec, Transmission, TransmissionError
 
 if sys.version_info >= (3, 11):
     import tomllib

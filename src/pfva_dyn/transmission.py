@@ -412,7 +412,7 @@ class Transmission:
         A = np.einsum("ij,ij->i", K, G)
         arm = np.zeros(n)
         W = np.zeros((n, m))
-        for col, i in enumerate(pf):
+        for i in pf:
             arm[i] = 1.0 / A[i]
             W[i] = K[i] * arm[i]
         for i in gear:
