@@ -94,4 +94,78 @@
       <material name="orange"/>
     </visual>
   </link>
+
+  <!-- Design case 3 of Table D.3 (pfva_dyn <transmission> form; see pfva_dyn/spec.py) -->
+  <transmission name="joint1_pfva">
+    <type>pfva_dyn/PFVA</type>
+    <joint name="joint1" role="output">
+      <offset>0.0</offset>
+    </joint>
+    <actuator name="joint1_va" role="va">
+      <mechanical_reduction>1.0</mechanical_reduction>
+      <param name="inertia">9.2436e-06</param>
+      <param name="efficiency">0.225</param>
+      <param name="backdrive_efficiency">0.225</param>
+      <param name="viscous">0.0</param>
+      <param name="coulomb">0.0</param>
+    </actuator>
+    <actuator name="joint1_fa" role="fa">
+      <mechanical_reduction>1.0</mechanical_reduction>
+      <param name="inertia">0.0641</param>
+      <param name="efficiency">0.997</param>
+      <param name="backdrive_efficiency">0.997</param>
+      <param name="viscous">0.0</param>
+      <param name="coulomb">0.0</param>
+    </actuator>
+    <param name="rsf">255.4</param>
+    <param name="gear_inertia">0.0146</param>
+  </transmission>
+  <transmission name="joint2_pfva">
+    <type>pfva_dyn/PFVA</type>
+    <joint name="joint2" role="output">
+      <offset>0.0</offset>
+    </joint>
+    <actuator name="joint2_va" role="va">
+      <mechanical_reduction>1.0</mechanical_reduction>
+      <param name="inertia">4.6496e-05</param>
+      <param name="efficiency">0.69</param>
+      <param name="backdrive_efficiency">0.69</param>
+      <param name="viscous">0.0</param>
+      <param name="coulomb">0.0</param>
+    </actuator>
+    <actuator name="joint2_fa" role="fa">
+      <mechanical_reduction>1.0</mechanical_reduction>
+      <param name="inertia">0.0282</param>
+      <param name="efficiency">0.988</param>
+      <param name="backdrive_efficiency">0.988</param>
+      <param name="viscous">0.0</param>
+      <param name="coulomb">0.0</param>
+    </actuator>
+    <param name="rsf">24.3</param>
+    <param name="gear_inertia">0.0146</param>
+  </transmission>
+  <transmission name="joint3_pfva">
+    <type>pfva_dyn/PFVA</type>
+    <joint name="joint3" role="output">
+      <offset>0.0</offset>
+    </joint>
+    <actuator name="joint3_va" role="va">
+      <mechanical_reduction>1.0</mechanical_reduction>
+      <param name="inertia">0.0006</param>
+      <param name="efficiency">0.995</param>
+      <param name="backdrive_efficiency">0.995</param>
+      <param name="viscous">0.0</param>
+      <param name="coulomb">0.0</param>
+    </actuator>
+    <actuator name="joint3_fa" role="fa">
+      <mechanical_reduction>1.0</mechanical_reduction>
+      <param name="inertia">0.0006</param>
+      <param name="efficiency">0.983</param>
+      <param name="backdrive_efficiency">0.983</param>
+      <param name="viscous">0.0</param>
+      <param name="coulomb">0.0</param>
+    </actuator>
+    <param name="rsf">1.0</param>
+    <param name="gear_inertia">0.0146</param>
+  </transmission>
 </robot>

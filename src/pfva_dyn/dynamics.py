@@ -89,7 +89,7 @@ def as_trajectory(x: np.ndarray, width: int, name: str, labels: tuple[str, ...] 
     if not np.isfinite(a).all():
         t, c = np.argwhere(~np.isfinite(a))[0]
         col = labels[c] if labels is not None and c < len(labels) else f"column {c}"
-        raise ValueError(f"{name} is not finite at sample {t}, {col}: {a[t, c]!r}")
+        raise ValueError(f"{name} is not finite at sample {t}, {col}: {float(a[t, c])}")
     return a, single
 
 
@@ -240,7 +240,21 @@ class FastDynamics:
         if T < _BATCH_MIN:
             data = self._data_id()
             return np.array([pin.rnea(self.model, data, q[k], v[k], a[k]) for k in range(T)])
-        return pin.rneaInParallel(num_threads, self.pool("id", num_threads), q.T, v.T, a.T).T
+        out = pin.rneaInParallel(num_threads, self.pool("id", num_threads), q.T, v.T, a.T)
+        return np.asarray(out).reshape(self.n, T).T   # n = 1 comes back as a (T,) vector
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """Generalized gravity g(θ) on T samples (T, n) → (T, n).
+
+        A loop of ``computeGeneralizedGravity``, which skips the velocity and acceleration
+        terms and beats a batched RNEA with zero velocity from n ≈ 10 on.
+        """
+        model, data = self.model, self._data_id()
+        out = np.empty_like(q)
+        gg = pin.computeGeneralizedGravity
+        for k in range(q.shape[0]):
+            out[k] = gg(model, data, q[k])
+        return out
 
     def aba(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray,
             num_threads: int = 1) -> np.ndarray:
@@ -249,7 +263,8 @@ class FastDynamics:
         if T < _BATCH_MIN:
             md, dd = self.model_fd, self.data_fd
             return np.array([pin.aba(md, dd, q[k], v[k], tau[k]) for k in range(T)])
-        return pin.abaInParallel(num_threads, self.pool("fd", num_threads), q.T, v.T, tau.T).T
+        out = pin.abaInParallel(num_threads, self.pool("fd", num_threads), q.T, v.T, tau.T)
+        return np.asarray(out).reshape(self.n, T).T   # n = 1 comes back as a (T,) vector
 
     def _data_id(self) -> pin.Data:
         r = self._robot()
@@ -450,8 +465,12 @@ def friction_torque(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, *,
 
 
 def _reflect(tr, x: np.ndarray) -> np.ndarray:
-    """Gᵀ x for joint-space rows x (T, n) → (T, m)."""
-    return x @ tr.G
+    """Gᵀ x for joint-space rows x (T, n) → (T, m).
+
+    G has one nonzero per column (input k drives joint ``input_joint[k]`` with ratio
+    ``g[k]``), so this is a gather and a scale, O(T m) instead of a dense O(T n m) product.
+    """
+    return x[:, tr.input_joint] * tr.g
 
 
 def _power_flow_scale(tr, transmitted: np.ndarray, dphi: np.ndarray) -> np.ndarray:
@@ -493,7 +512,7 @@ def inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, ddphi:
     tau = fast.rnea(th, dth, ddth)
     static = load_torque(robot, th, wrenches) if wrenches else None
     if efficiency == "dissertation":
-        grav = fast.rnea(th, None, None)
+        grav = fast.gravity(th)
         st = grav if static is None else grav + static
         out = _reflect(tr, tau - grav) + _reflect(tr, st) * tr.eta_backdrive
     else:
@@ -516,7 +535,7 @@ def partitioned_inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.nda
     centripetal, gravity, external load and friction (Eq. 8.79–8.83, Fig. 8.9).
 
     Parameters are those of :func:`inverse_dynamics`. Four batched RNEA passes over the
-    trajectory, all O(n) per sample: g = RNEA(θ, 0, 0), c + g = RNEA(θ, θ̇, 0) and
+    trajectory, all O(n) per sample: g(θ) (generalized gravity), c + g = RNEA(θ, θ̇, 0) and
     M θ̈_x + g = RNEA(θ, 0, θ̈_x) for the joint accelerations θ̈_v, θ̈_f that each input set
     contributes; M is never formed. The split onto the inputs is vectorized.
 
@@ -537,7 +556,7 @@ def partitioned_inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.nda
     # θ̈ contributed by the VA (primary) set and by the FA set.
     ddth_v = ddphi[:, :n] * tr.g[:n]
     ddth_f = ddphi[:, n:] @ tr.G_f.T
-    grav = fast.rnea(th, None, None)
+    grav = fast.gravity(th)
     cor = fast.rnea(th, dth, None) - grav
     Mv = fast.rnea(th, None, ddth_v) - grav
     Mf = fast.rnea(th, None, ddth_f) - grav

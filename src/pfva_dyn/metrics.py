@@ -145,7 +145,8 @@ def grsf(robot: PFVARobot, phi: np.ndarray, *, frame: str | None = None,
     """Generalized RSF (Eq. 8.88–8.96) of an all-PFVA robot at configurations φ.
 
     For each input set i ∈ {v, f} solve (G_iᵀ Jᵀ W_x J G_i) u = λ W_φ u; the generalized
-    velocity ratio κ_i lies in [√λ_min, √λ_max]. Eq. 8.96 is illegible, so the GRSF is
+    velocity ratio κ_i lies in [√λ_min, √λ_max] (for a redundant arm, n > k task rows, λ_min is
+    the smallest of the k nonzero eigenvalues). Eq. 8.96 is illegible, so the GRSF is
     reported at both extremes: κ_f,min/κ_v,min and κ_f,max/κ_v,max. With ρ = r·I (and no
     back-end ratios) both equal r exactly.
 
@@ -179,7 +180,8 @@ def grsf(robot: PFVARobot, phi: np.ndarray, *, frame: str | None = None,
             JG = J[t] @ Gi
             lam = eigh(JG.T @ Wx @ JG, Wp, eigvals_only=True)
             lam = np.clip(lam, 0.0, None)
-            out[t] = np.sqrt(lam[0]), np.sqrt(lam[-1])
+            # a redundant arm (n > k) has n - k zero eigenvalues: use the k nonzero ones
+            out[t] = np.sqrt(lam[-min(k, robot.n)]), np.sqrt(lam[-1])
         kap[name] = out
     with np.errstate(invalid="ignore", divide="ignore"):
         gmin = kap["f"][:, 0] / kap["v"][:, 0]

@@ -153,11 +153,13 @@ class FinishingResult:
 
     def load_step(self, t_step: float = 40.0) -> np.ndarray:
         """Change of the load torque at ``t_step`` on (VA, FA) of each joint, (2, 3) [N·m]:
-        the sample at ``t_step`` minus the one before."""
+        the sample at ``t_step`` minus the linear extrapolation of the two before (which
+        removes the slow drift of the load torque as the arm moves)."""
         k = int(np.searchsorted(self.t, t_step - 1e-9))
-        if k <= 0 or k >= len(self.t):
+        if k <= 1 or k >= len(self.t):
             raise ValueError(f"t_step = {t_step} is outside the task (0, {self.t[-1]}]")
-        d = self.torques.load[k] - self.torques.load[k - 1]
+        L = self.torques.load
+        d = L[k] - (2 * L[k - 1] - L[k - 2])
         n = self.robot.n
         return np.stack([d[:n], d[n:]])
 

@@ -1,0 +1,236 @@
+"""Partitioned inverse dynamics: dense cross-check, properties (hypothesis), limits."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pfva_dyn import dynamics as D
+from pfva_dyn import kinematics as K
+from pfva_dyn import metrics
+from pfva_dyn.chains import serial_chain_robot
+from pfva_dyn.robot import example_robot, random_pfva_transmission
+from pfva_dyn.transmission import Gear, InputSpec, PFVA, Transmission
+
+SETTINGS = settings(max_examples=25, deadline=None)
+
+
+def _random_robot(n: int, seed: int):
+    rng = np.random.default_rng(seed)
+    r = serial_chain_robot(n, seed=seed)
+    return r.with_transmission(random_pfva_transmission(r.joint_names, rng)), rng
+
+
+def _states(rng, T, m, scale=1.0):
+    return (rng.normal(size=(T, m)) * scale, rng.normal(size=(T, m)) * scale,
+            rng.normal(size=(T, m)) * scale)
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_inverse_dynamics_matches_dense_reference(name):
+    rng = np.random.default_rng(7)
+    r = example_robot(name)
+    for trial in range(3):
+        rob = r.with_transmission(random_pfva_transmission(r.joint_names, rng))
+        phi, dphi, ddphi = _states(rng, 30, rob.m)
+        w = {rob.tool_frame: rng.normal(size=(30, 6)) * 20}
+        ref = D.dense_inverse_dynamics(rob, phi, dphi, ddphi, w)
+        scale = np.abs(ref).max()
+        got = D.inverse_dynamics(rob, phi, dphi, ddphi, w)
+        part = D.partitioned_inverse_dynamics(rob, phi, dphi, ddphi, w)
+        assert np.abs(got - ref).max() <= 1e-9 * scale, trial
+        assert np.abs(part.total - ref).max() <= 1e-9 * scale, trial
+
+
+@SETTINGS
+@given(n=st.integers(1, 7), seed=st.integers(0, 10_000))
+def test_reflected_inertia_spd_and_energy(n, seed):
+    rob, rng = _random_robot(n, seed)
+    phi, dphi, _ = _states(rng, 4, rob.m)
+    I = D.reflected_inertia(rob, phi)
+    np.testing.assert_allclose(I, np.swapaxes(I, 1, 2), atol=1e-12 * np.abs(I).max())
+    assert np.all(np.linalg.eigvalsh(I) > 0)
+    ek = D.kinetic_energy(rob, phi, dphi)
+    np.testing.assert_allclose(ek, 0.5 * np.einsum("ti,tij,tj->t", dphi, I, dphi), rtol=1e-10)
+
+
+@SETTINGS
+@given(n=st.integers(1, 6), seed=st.integers(0, 10_000),
+       eff=st.sampled_from(D.EFFICIENCY_MODELS))
+def test_components_sum_to_total(n, seed, eff):
+    rob, rng = _random_robot(n, seed)
+    phi, dphi, ddphi = _states(rng, 5, rob.m)
+    w = {rob.joint_names[-1]: rng.normal(size=(5, 6))} if rob.model.existFrame(
+        rob.joint_names[-1]) else None
+    part = D.partitioned_inverse_dynamics(rob, phi, dphi, ddphi, w, efficiency=eff)
+    tot = D.inverse_dynamics(rob, phi, dphi, ddphi, w, efficiency=eff)
+    np.testing.assert_allclose(part.total, tot, rtol=1e-10, atol=1e-10 * np.abs(tot).max())
+    # own + coupling is I* phi_dd in the lossless model
+    if eff == "lossless":
+        I = D.reflected_inertia(rob, phi)
+        np.testing.assert_allclose(part.own + part.coupling, np.einsum("tij,tj->ti", I, ddphi),
+                                   rtol=1e-9, atol=1e-9 * np.abs(tot).max())
+
+
+@SETTINGS
+@given(n=st.integers(1, 6), seed=st.integers(0, 10_000))
+def test_lossless_power_balance(n, seed):
+    """phi_dot' Gamma = dE_k/dt + gravity power + load power (finite differences in time)."""
+    rob, rng = _random_robot(n, seed)
+    m = rob.m
+    a, w0, b = rng.normal(size=m), rng.uniform(0.5, 2.0, m), rng.uniform(0, 6, m)
+    t0, h = 0.3, 1e-5
+
+    def motion(t):
+        return a * np.sin(w0 * t + b), a * w0 * np.cos(w0 * t + b), -a * w0**2 * np.sin(w0 * t + b)
+
+    phi, dphi, ddphi = motion(t0)
+    frame = rob.model.frames[-1].name
+    wrench = rng.normal(size=6) * 5
+    gam = D.inverse_dynamics(rob, phi, dphi, ddphi, {frame: wrench}, friction=False)
+    ek = [D.kinetic_energy(rob, motion(t)[0], motion(t)[1]) for t in (t0 - h, t0 + h)]
+    dek = (ek[1] - ek[0]) / (2 * h)
+    ep = [D.potential_energy(rob, motion(t)[0]) for t in (t0 - h, t0 + h)]
+    dep = (ep[1] - ep[0]) / (2 * h)
+    th = rob.transmission.joint_positions(phi)
+    dth = rob.transmission.joint_velocities(dphi)
+    load_power = dth @ D.load_torque(rob, th[None], {frame: wrench})[0]
+    lhs = dphi @ gam
+    rhs = dek + dep + load_power
+    assert lhs == pytest.approx(rhs, rel=1e-6, abs=1e-6 * (abs(dek) + abs(dep) + 1))
+
+
+@SETTINGS
+@given(n=st.integers(1, 6), seed=st.integers(0, 10_000))
+def test_power_flow_efficiency_never_creates_energy(n, seed):
+    rob, rng = _random_robot(n, seed)
+    phi, dphi, ddphi = _states(rng, 20, rob.m)
+    tr = rob.transmission
+    lossless = D.inverse_dynamics(rob, phi, dphi, ddphi, friction=False)
+    lossy = D.inverse_dynamics(rob, phi, dphi, ddphi, friction=False, efficiency="power_flow")
+    motor = ddphi @ tr.Pi
+    # per input: power through the transmission with losses >= lossless power
+    assert np.all((lossy - motor) * dphi >= (lossless - motor) * dphi - 1e-9)
+
+
+def test_dissertation_efficiency_scales_static_loads_only():
+    rob, rng = _random_robot(3, 3)
+    phi, dphi, ddphi = _states(rng, 6, rob.m)
+    w = {rob.model.frames[-1].name: rng.normal(size=(6, 6))}
+    a = D.partitioned_inverse_dynamics(rob, phi, dphi, ddphi, w)
+    b = D.partitioned_inverse_dynamics(rob, phi, dphi, ddphi, w, efficiency="dissertation")
+    eb = rob.transmission.eta_backdrive
+    np.testing.assert_allclose(b.gravity, a.gravity * eb)
+    np.testing.assert_allclose(b.load, a.load * eb)
+    np.testing.assert_allclose(b.own, a.own)
+    np.testing.assert_allclose(b.coriolis, a.coriolis)
+
+
+@pytest.mark.parametrize("n", [1, 3, 6])
+def test_large_rsf_reproduces_direct_drive(n):
+    """rho -> inf with the VA still: the FA torque is the direct-drive joint torque."""
+    rob, rng = _random_robot(n, 11)
+    I_f = 0.01
+    big = Transmission(rob.joint_names, {j: PFVA(1e9, InputSpec(1e-4), InputSpec(I_f))
+                                         for j in rob.joint_names})
+    dd = Transmission(rob.joint_names, {j: Gear(1.0, InputSpec(I_f)) for j in rob.joint_names})
+    rp, rd = rob.with_transmission(big), rob.with_transmission(dd)
+    th, dth, ddth = (rng.normal(size=(8, n)) for _ in range(3))
+    z = np.zeros((8, n))
+    gp = D.inverse_dynamics(rp, np.hstack([z, th]) / [[1] * n + [big.g[-1]] * n],
+                            np.hstack([z, dth / big.g[n:]]), np.hstack([z, ddth / big.g[n:]]))
+    gd = D.inverse_dynamics(rd, th, dth, ddth)
+    np.testing.assert_allclose(gp[:, n:], gd, rtol=1e-7, atol=1e-7 * np.abs(gd).max())
+    # and the VA carries almost nothing of it
+    assert np.abs(gp[:, :n]).max() < 1e-6 * np.abs(gd).max() + 1e-4 * np.abs(ddth).max()
+
+
+@SETTINGS
+@given(n=st.integers(2, 6), seed=st.integers(0, 10_000), r=st.floats(1.0, 500.0))
+def test_grsf_of_uniform_rsf_is_r(n, seed, r):
+    rob, rng = _random_robot(n, seed)
+    tr = Transmission(rob.joint_names, {j: PFVA(r, InputSpec(1e-3), InputSpec(1e-2))
+                                        for j in rob.joint_names})
+    rob = rob.with_transmission(tr)
+    phi = rng.normal(size=(3, rob.m))
+    frame = rob.model.frames[-1].name
+    g = metrics.grsf(rob, phi, frame=frame, rows=(0, 1, 2))
+    ok = g["kappa_v"][:, 0] > 1e-6 * g["kappa_v"][:, 1]
+    np.testing.assert_allclose(g["grsf_max"], r, rtol=1e-8)
+    np.testing.assert_allclose(g["grsf_min"][ok], r, rtol=1e-6)
+
+
+@SETTINGS
+@given(n=st.integers(1, 6), seed=st.integers(0, 10_000), r=st.floats(1.0, 300.0))
+def test_pvke_partition(n, seed, r):
+    """eps_v + eps_f = 1 always; both in [0, 1] for uniform rho, pseudo-inverse input speeds
+    and gear-train coupling of the Appendix D form (I_g g_i g_j >= 0)."""
+    rob, rng = _random_robot(n, seed)
+    tr = Transmission(rob.joint_names, {j: PFVA(r, InputSpec(1e-4), InputSpec(1e-2),
+                                                gear_inertia=0.0146) for j in rob.joint_names})
+    rob = rob.with_transmission(tr)
+    th = rng.normal(size=(5, n))
+    dth = rng.normal(size=(5, n))
+    phi, dphi = K.inverse_position(rob, th), K.inverse_velocity(rob, dth)
+    ev, ef = metrics.pvke(rob, phi, dphi)
+    np.testing.assert_allclose(ev + ef, 1.0)
+    assert np.all((ev >= -1e-12) & (ev <= 1 + 1e-12))
+    # and for an arbitrary state the identity still holds
+    ev2, ef2 = metrics.pvke(rob, phi, rng.normal(size=phi.shape))
+    np.testing.assert_allclose(ev2 + ef2, 1.0)
+
+
+def test_pvke_can_leave_unit_interval_with_null_space_motion():
+    """Documented limitation of Eq. 8.86: with opposed inputs the cross term dominates and
+    eps_v leaves [0, 1] (the sum stays 1)."""
+    rob, _ = _random_robot(1, 0)
+    tr = Transmission(rob.joint_names, {rob.joint_names[0]: PFVA(
+        2.0, InputSpec(1e-2), InputSpec(1e-2), gear_train=(0.009, 0.009, 0.009))})
+    rob = rob.with_transmission(tr)
+    t = np.linspace(0.0, 5.0, 501)
+    dphi = np.stack([np.ones_like(t), -t], axis=1)
+    ev, ef = metrics.pvke(rob, np.zeros_like(dphi), dphi)
+    np.testing.assert_allclose(ev + ef, 1.0)
+    assert ev.min() < 0.0
+
+
+def test_gear_joints_mixed_with_pfva_match_dense():
+    r = example_robot("panda")
+    rng = np.random.default_rng(5)
+    specs = {j: (Gear(50.0 + i, InputSpec(inertia=2e-4, viscous=0.01, coulomb=0.02))
+                 if i % 2 else PFVA(24.27, InputSpec(1e-4, backend_ratio=0.4383),
+                                    InputSpec(5e-3), gear_inertia=0.0146))
+             for i, j in enumerate(r.joint_names)}
+    rob = r.with_transmission(Transmission(r.joint_names, specs))
+    phi, dphi, ddphi = _states(rng, 10, rob.m)
+    ref = D.dense_inverse_dynamics(rob, phi, dphi, ddphi)
+    np.testing.assert_allclose(D.inverse_dynamics(rob, phi, dphi, ddphi), ref,
+                               rtol=1e-9, atol=1e-9 * np.abs(ref).max())
+    assert rob.input_names[1] == "panda_joint2.motor"
+    assert rob.input_names[-1] == "panda_joint7.fa"
+
+
+def test_friction_is_dissipative_and_signed():
+    rob, rng = _random_robot(2, 1)
+    tr = rob.transmission.replace(rob.joint_names[0], va=InputSpec(1e-4, viscous=0.1,
+                                                                     coulomb=0.5,
+                                                                     coulomb_neg=0.3))
+    rob = rob.with_transmission(tr)
+    dphi = np.array([[1.0, 0, 0, 0], [-1.0, 0, 0, 0], [0.0, 0, 0, 0]])
+    f = D.friction_torque(rob, np.zeros_like(dphi), dphi)
+    np.testing.assert_allclose(f[:, 0], [0.6, -0.4, 0.0])
+    assert np.all(f * dphi >= 0)
+
+
+def test_single_state_shapes():
+    rob, rng = _random_robot(3, 2)
+    phi, dphi, ddphi = (rng.normal(size=rob.m) for _ in range(3))
+    g = D.inverse_dynamics(rob, phi, dphi, ddphi)
+    assert g.shape == (rob.m,)
+    p = D.partitioned_inverse_dynamics(rob, phi, dphi, ddphi)
+    assert p.own.shape == (rob.m,)
+    np.testing.assert_allclose(p.total, g, rtol=1e-10)
+    assert D.reflected_inertia(rob, phi).shape == (rob.m, rob.m)
+    assert set(p.input(rob.input_names[0])) >= {"own", "total", "gravity"}
