@@ -12,7 +12,7 @@ from pfva_dyn import kinematics as K
 from pfva_dyn import metrics
 from pfva_dyn.chains import serial_chain_robot
 from pfva_dyn.robot import example_robot, random_pfva_transmission
-from pfva_dyn.transmission import Gear, InputSpec, PFVA, Transmission
+from pfva_dyn.transmission import PFVA, Gear, InputSpec, Transmission
 
 SETTINGS = settings(max_examples=25, deadline=None)
 

@@ -18,7 +18,7 @@ from pfva_dyn.spec import (
     urdf_with_transmissions,
     write_toml,
 )
-from pfva_dyn.transmission import Gear, InputSpec, PFVA, Transmission, TransmissionError
+from pfva_dyn.transmission import PFVA, Gear, InputSpec, Transmission, TransmissionError
 
 J3 = ("joint1", "joint2", "joint3")
 
