@@ -234,3 +234,47 @@ def test_single_state_shapes():
     np.testing.assert_allclose(p.total, g, rtol=1e-10)
     assert D.reflected_inertia(rob, phi).shape == (rob.m, rob.m)
     assert set(p.input(rob.input_names[0])) >= {"own", "total", "gravity"}
+
+
+def test_example_6_4_fa_compensation_torque():
+    """Example 6.4: with I*_vf = 0.0511 kg m^2 (link plus gear-train coupling) and the VA
+    accelerating at 70.219 rad/s^2, the FA needs 3.591 N m to stay still; it appears as the
+    FA's coupling-acceleration component, and the FA's own component is zero."""
+    import pinocchio as pin
+
+    from pfva_dyn.robot import PFVARobot
+
+    urdf = """<robot name="one"><link name="base"/><link name="out"><inertial>
+      <origin xyz="0 0 0"/><mass value="1"/>
+      <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0.5"/></inertial></link>
+      <joint name="joint1" type="revolute"><parent link="base"/><child link="out"/>
+      <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint></robot>"""
+    model = pin.buildModelFromXML(urdf)
+    rsf = 24.27
+    gv, gf = 1 / (1 + rsf), rsf / (1 + rsf)
+    I_link = pin.crba(model, model.createData(), np.zeros(1))[0, 0]
+    ivf = 0.0511 - gv * gf * I_link
+    tr = Transmission(["joint1"], {"joint1": PFVA(rsf, InputSpec(1e-4), InputSpec(5e-3),
+                                                  gear_train=(0.03, ivf, 0.05))})
+    rob = PFVARobot(model, tr).with_gravity(None)
+    part = D.partitioned_inverse_dynamics(rob, np.zeros(2), np.zeros(2), np.array([70.219, 0]))
+    assert part.coupling[1] == pytest.approx(3.591, rel=2e-3)
+    assert part.own[1] == 0.0
+    assert part.total[1] == pytest.approx(part.coupling[1])
+
+
+def test_power_flow_modes_of_motion():
+    """All six modes of Table 4.1 on J1 of the 3R arm holding its gravity load: rising
+    (machine out) or lowering (machine in), with null-space motion reversing one input."""
+    from pfva_dyn import arm3r
+
+    rob = arm3r.robot(3)
+    phi = K.inverse_position(rob, np.deg2rad([[75.0, -20.0, -50.0]]))
+    gv = rob.transmission.g[0]
+    up, down = np.array([[0.01, 0.0, 0.0]]), np.array([[-0.01, 0.0, 0.0]])
+    cases = {"d": (up, 0.0), "a": (up, -10 * 0.01 / gv), "b": (up, 1e-3),
+             "c": (down, 0.0), "e": (down, -1e-3), "f": (down, 10 * 0.01 / gv)}
+    for mode, (dth, k) in cases.items():
+        dphi = K.inverse_velocity(rob, dth, np.array([[k, 0.0, 0.0]]))
+        got = metrics.power_flow_modes_of_motion(rob, phi, dphi, 0 * phi)
+        assert got[0, 0] == mode, (mode, got)

@@ -30,6 +30,7 @@ __all__ = [
     "POWER_FLOW_MODES",
     "power_flow_mode",
     "power_flow_modes",
+    "power_flow_modes_of_motion",
     "futile_power_ratio",
 ]
 
@@ -245,6 +246,34 @@ def power_flow_modes(robot: PFVARobot, dphi: np.ndarray, gamma_transmitted: np.n
     Pf = gam[:, tr.n:] * dphi2[:, tr.n:]
     Po = -tj[:, j] * dth[:, j]
     return power_flow_mode(Pv, Pf, Po, tol=tol)
+
+
+def power_flow_modes_of_motion(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray,
+                               ddphi: np.ndarray, wrenches=None, *, tol: float = 1e-9
+                               ) -> np.ndarray:
+    """Power-flow mode (Table 4.1) per PFVA joint and sample of a motion, lossless.
+
+    The joint torque the differentials deliver is λ = M θ̈ + c + g + τ_load (RNEA), each input
+    transmits its share Gᵀλ, and the machine port takes P_o = −λ θ̇.
+
+    Returns
+    -------
+    (T, p) array of mode letters ('' where a port is idle).
+    """
+    import pinocchio as pin
+
+    from .dynamics import load_torque
+
+    tr = robot.transmission
+    phi2, _ = as_trajectory(phi, robot.m, "phi", robot.input_names)
+    dphi2, _ = as_trajectory(dphi, robot.m, "dphi", robot.input_names)
+    ddphi2, _ = as_trajectory(ddphi, robot.m, "ddphi", robot.input_names)
+    th = tr.joint_positions(phi2)
+    dth, ddth = dphi2 @ tr.G.T, ddphi2 @ tr.G.T
+    lam = np.array([pin.rnea(robot.model, robot.data, q, v, a) for q, v, a in zip(th, dth, ddth)])
+    if wrenches:
+        lam = lam + load_torque(robot, th, wrenches)
+    return power_flow_modes(robot, dphi2, lam @ tr.G, lam, tol=tol)
 
 
 def futile_power_ratio(tau_v: np.ndarray, dphi_v: np.ndarray, dphi_f: np.ndarray,

@@ -200,7 +200,8 @@ class PFVA:
                                         "(I_vv, I_vf, I_ff)")
             ivv, ivf, iff = (_check_finite(owner, f"gear_train[{k}]", x) for k, x in enumerate(gt))
             if ivv < 0 or iff < 0 or ivv * iff - ivf**2 < -1e-15:
-                raise TransmissionError(f"{owner}: gear_train = {gt!r} is not positive "
+                gtf = tuple(float(x) for x in gt)
+                raise TransmissionError(f"{owner}: gear_train = {gtf!r} is not positive "
                                         "semidefinite; expected I_vv >= 0, I_ff >= 0, "
                                         "I_vv*I_ff >= I_vf**2")
 
