@@ -48,6 +48,8 @@ class CaseSummary:
     peak_accel_va: np.ndarray          # max |acceleration torque|
     peak_accel_fa: np.ndarray
     pvke_va_mean: float                # mean ε_v over the moving part [-]
+    grsf_start: tuple[float, float]    # GRSF (min, max extreme) at the start pose [-]
+    modes: dict[str, dict[str, float]]  # joint → {power-flow mode: fraction of the task}
     result: FinishingResult = field(repr=False)
 
     def as_dict(self) -> dict[str, Any]:
@@ -73,6 +75,15 @@ def design_cases_study(cases: tuple[int, ...] = (1, 2, 3), task: FinishingTask |
         acc = res.torques.acceleration
         moving = np.linalg.norm(res.dtheta, axis=1) > 1e-9
         ev, _ = metrics.pvke(rob, res.phi[moving], res.dphi[moving])
+        w = np.zeros((len(res.t), 6))
+        w[:, :2] = res.force
+        modes = metrics.power_flow_modes_of_motion(rob, res.phi, res.dphi, res.ddphi,
+                                                   {rob.tool_frame: w})
+        frac = {}
+        for j, name in enumerate(rob.joint_names):
+            letters, counts = np.unique(modes[:, j], return_counts=True)
+            frac[name] = {str(k) or "-": float(c) / len(modes) for k, c in zip(letters, counts)}
+        g = metrics.grsf(rob, res.phi[0], frame=rob.tool_frame, rows=(0, 1, 5))
         out.append(CaseSummary(
             case=case, rsf=rsf, g_v=gv, g_f=gf, coupling=metrics.coupling_factor(rsf),
             stdr=metrics.stdr(rsf, tr.eta_backdrive[:n], tr.eta_backdrive[n:]),
@@ -80,7 +91,8 @@ def design_cases_study(cases: tuple[int, ...] = (1, 2, 3), task: FinishingTask |
             step_va=step[0], step_fa=step[1],
             peak_va=np.abs(tot[:, :n]).max(0), peak_fa=np.abs(tot[:, n:]).max(0),
             peak_accel_va=np.abs(acc[:, :n]).max(0), peak_accel_fa=np.abs(acc[:, n:]).max(0),
-            pvke_va_mean=float(np.nanmean(ev)), result=res))
+            pvke_va_mean=float(np.nanmean(ev)),
+            grsf_start=(float(g["grsf_min"]), float(g["grsf_max"])), modes=frac, result=res))
     return out
 
 
@@ -109,6 +121,12 @@ def format_summary(cases: list[CaseSummary]) -> str:
         lines.append(_row("peak |acceleration| VA [N m]", c.peak_accel_va))
         lines.append(_row("peak |acceleration| FA [N m]", c.peak_accel_fa))
         lines.append(f"  {'PVKE of the VA set (mean)':<34}{c.pvke_va_mean:>11.4g}")
+        lines.append(f"  {'GRSF at the start (min, max)':<34}{c.grsf_start[0]:>11.4g}"
+                     f"{c.grsf_start[1]:>11.4g}")
+        modes = "; ".join(f"J{j + 1} " + ", ".join(f"({k}) {100 * v:.0f} %"
+                                                   for k, v in sorted(m.items()) if v >= 0.005)
+                          for j, m in enumerate(c.modes.values()))
+        lines.append(f"  {'power-flow modes (Table 4.1)':<34}{modes}")
     by = {c.case: c for c in cases}
     lines.append("Against the dissertation:")
     if 3 in by:
