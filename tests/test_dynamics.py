@@ -278,3 +278,10 @@ def test_power_flow_modes_of_motion():
         dphi = K.inverse_velocity(rob, dth, np.array([[k, 0.0, 0.0]]))
         got = metrics.power_flow_modes_of_motion(rob, phi, dphi, 0 * phi)
         assert got[0, 0] == mode, (mode, got)
+
+
+def test_reflected_inertia_matches_dense_assembly():
+    rob, rng = _random_robot(5, 21)
+    phi = rng.normal(size=(6, rob.m))
+    np.testing.assert_allclose(D.reflected_inertia(rob, phi),
+                               D._dense_reflected_inertia(rob, phi), rtol=1e-12, atol=1e-14)

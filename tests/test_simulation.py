@@ -152,13 +152,15 @@ def test_frame_obstacle_and_time_varying_wrench_and_gravity_switch():
 
 def test_divergence_names_time_state_and_cause():
     r = prototype_robot()
-    obs = JointObstacle("joint1", 0.0, 5e8)
-    sim = Simulation(r, TorqueCommand([0.0, 0.5]), environment=[obs])
+    from pfva_dyn.environment import JointLoad
+
+    spring = JointLoad("joint1", lambda t, th, dth: -5e8 * th[0])   # a stiff bilateral spring
+    sim = Simulation(r, TorqueCommand([0.0, 0.5]), environment=[spring])
     with pytest.raises(SimulationError) as ei:
         sim.run(2.0, integrator="euler", dt=5e-3, max_speed=1e3)
     err = ei.value
     msg = str(err)
-    assert "diverged at t =" in msg and "step too large" in msg and "obstacle" in msg
+    assert "diverged at t =" in msg and "step too large (dt = 0.005 s, euler)" in msg
     assert "θ =" in msg and "Nothing was written" in msg
     assert err.partial is not None and not err.partial.complete
     assert 0 < err.t < 2.0
@@ -236,3 +238,13 @@ def test_bad_arguments_have_clear_errors(chain3):
     with pytest.raises(ValueError, match="shape"):
         sim.run(0.1, phi0=np.zeros(2))
     assert math.isfinite(sim.run(0.01).energy[-1])
+
+
+def test_progress_bar_draws_when_enabled(capsys):
+    from pfva_dyn.simulation import _Progress
+
+    bar = _Progress(0.0, 2.0, True, delay=0.0)
+    bar(1.0)
+    bar.close()
+    err = capsys.readouterr().err
+    assert "simulating [" in err and " 50.0%" in err and err.endswith("\n")

@@ -161,6 +161,32 @@ class InputTorques:
 
 
 # ---------------------------------------------------------------------- per-robot constants
+class _RowSparse:
+    """A constant matrix with at most two nonzeros per row (G, W, Π_M, Π⁻¹ and the
+    forward-dynamics maps all have this structure), applied to rows: ``x @ A.T`` as two
+    gathers and a multiply-add, O(T·rows) instead of a dense O(T·rows·cols) product (which
+    also keeps multithreaded BLAS out of the hot paths). Falls back to dense otherwise."""
+
+    def __init__(self, A: np.ndarray) -> None:
+        A = np.asarray(A, dtype=float)
+        self.shape = A.shape
+        nz = [np.flatnonzero(row) for row in A]
+        self.dense = A if any(len(z) > 2 for z in nz) else None
+        r = np.arange(A.shape[0])
+        i1 = np.array([z[0] if len(z) else 0 for z in nz], dtype=int)
+        i2 = np.array([z[1] if len(z) > 1 else i1[k] for k, z in enumerate(nz)], dtype=int)
+        self.i1, self.v1 = i1, A[r, i1] * np.array([len(z) > 0 for z in nz])
+        self.i2, self.v2 = i2, np.where([len(z) > 1 for z in nz], A[r, i2], 0.0)
+
+    def rows(self, x: np.ndarray) -> np.ndarray:
+        """``x @ A.T`` for x (T, cols) → (T, rows)."""
+        if self.dense is not None:
+            return x @ self.dense.T
+        out = x[:, self.i1] * self.v1
+        out += x[:, self.i2] * self.v2
+        return out
+
+
 # Below this many samples a plain loop of single Pinocchio calls beats the batch entry points.
 _BATCH_MIN = 4
 
@@ -202,6 +228,11 @@ class FastDynamics:
             P_ddth[i, i] = 1.0 / tr.g[i]
         self.P_gamma = np.ascontiguousarray(P_gamma)
         self.P_ddth = np.ascontiguousarray(P_ddth)
+        # Row-sparse forms for trajectories and batches.
+        self.sG, self.sW = _RowSparse(tr.G), _RowSparse(tr.W)
+        self.sPi = _RowSparse(tr.Pi)
+        self.sPi_off = _RowSparse(tr.Pi - np.diag(np.diag(tr.Pi)))
+        self.sP_gamma, self.sP_ddth = _RowSparse(P_gamma), _RowSparse(P_ddth)
         # Stacked maps for the single-state paths: one product gives both the joint torque
         # and the Γ' part of φ̈; another both θ and θ̇ from a state x = [φ; φ̇].
         self._WP = np.vstack([self.W, self.P_gamma])
@@ -314,12 +345,13 @@ class FastDynamics:
         """φ̈ (B, m) of B states given as rows (B, m), one batched ABA (``abaInParallel``)."""
         if self.has_friction:
             gamma = gamma - friction_torque(self._robot(), phi, dphi)
-        GT = self.G.T
-        th = phi @ GT
+        th = self.sG.rows(phi)
         if self.offset is not None:
             th += self.offset
-        ddth = self.aba(th, dphi @ GT, gamma @ self.W.T, num_threads)
-        return gamma @ self.P_gamma.T + ddth @ self.P_ddth.T
+        ddth = self.aba(th, self.sG.rows(dphi), self.sW.rows(gamma), num_threads)
+        out = self.sP_gamma.rows(gamma)
+        out += self.sP_ddth.rows(ddth)
+        return out
 
 
 _FAST: weakref.WeakKeyDictionary[PFVARobot, FastDynamics] = weakref.WeakKeyDictionary()
@@ -397,10 +429,10 @@ class Rollouts:
 
 def _joint_kinematics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray,
                       ddphi: np.ndarray | None = None):
-    tr = robot.transmission
-    th = phi @ tr.G.T + tr.offset
-    dth = dphi @ tr.G.T
-    ddth = ddphi @ tr.G.T if ddphi is not None else None
+    tr, sG = robot.transmission, fast_dynamics(robot).sG
+    th = sG.rows(phi) + tr.offset
+    dth = sG.rows(dphi)
+    ddth = sG.rows(ddphi) if ddphi is not None else None
     return th, dth, ddth
 
 
@@ -521,7 +553,7 @@ def inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, ddphi:
         out = _reflect(tr, tau)
         if efficiency == "power_flow":
             out *= _power_flow_scale(tr, out, dphi)
-    out += ddphi @ tr.Pi
+    out += fast.sPi.rows(ddphi)
     if friction:
         out += friction_torque(robot, phi, dphi)
     return out[0] if single else out
@@ -555,7 +587,7 @@ def partitioned_inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.nda
     fast = fast_dynamics(robot)
     # θ̈ contributed by the VA (primary) set and by the FA set.
     ddth_v = ddphi[:, :n] * tr.g[:n]
-    ddth_f = ddphi[:, n:] @ tr.G_f.T
+    ddth_f = fast.sG.rows(ddphi) - ddth_v
     grav = fast.gravity(th)
     cor = fast.rnea(th, dth, None) - grav
     Mv = fast.rnea(th, None, ddth_v) - grav
@@ -574,7 +606,7 @@ def partitioned_inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.nda
         own, coup, cor, gra, load = own * s, coup * s, cor * s, gra * s, load * s
     pd = np.diag(tr.Pi)
     own += ddphi * pd
-    coup += ddphi @ (tr.Pi - np.diag(pd))
+    coup += fast.sPi_off.rows(ddphi)
     fr = friction_torque(robot, phi, dphi) if friction else np.zeros((T, m))
     res = InputTorques(own, coup, cor, gra, load, fr, names=lab, n=n, efficiency=efficiency)
     return res._single() if single else res
@@ -587,7 +619,7 @@ def reflected_inertia(robot: PFVARobot, phi: np.ndarray) -> np.ndarray:
     """
     m, n, tr = robot.m, robot.n, robot.transmission
     phi, single = as_trajectory(phi, m, "phi", robot.input_names)
-    th = phi @ tr.G.T + tr.offset
+    th = fast_dynamics(robot).sG.rows(phi) + tr.offset
     T = th.shape[0]
     M = np.empty((T, n, n))
     model, data = robot.model, robot.data
@@ -669,19 +701,23 @@ def forward_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, gamma:
     dphi, _ = as_trajectory(dphi, m, "dphi", lab)
     gamma, _ = as_trajectory(gamma, m, "gamma", lab)
     T = _same_T(phi, dphi, gamma)
+    fast = fast_dynamics(robot)
+    if single and not wrenches and not return_lambda and (
+            not fast.has_friction or (friction and smooth is None)):
+        return fast.forward(phi[0], dphi[0], gamma[0])
     if friction:
         gamma = gamma - friction_torque(robot, phi, dphi, smooth=smooth)
     del T
     th, dth, _ = _joint_kinematics(robot, phi, dphi)
-    fast = fast_dynamics(robot)
-    tj = gamma @ tr.W.T
+    tj = fast.sW.rows(gamma)
     drive = tj
     if wrenches:
         drive = tj - load_torque(robot, th, wrenches)
     ddth = fast.aba(th, dth, drive)
     # φ̈ = Π⁻¹(Γ' − Gᵀλ) with λ = tj − diag(A⁻¹) θ̈, folded into two constant maps;
     # single-input (Gear) joints get φ̈ = θ̈ / g exactly (massless motors too).
-    ddphi = gamma @ fast.P_gamma.T + ddth @ fast.P_ddth.T
+    ddphi = fast.sP_gamma.rows(gamma)
+    ddphi += fast.sP_ddth.rows(ddth)
     if not return_lambda:
         return ddphi[0] if single else ddphi
     lam = tj - ddth * tr.armature
@@ -691,6 +727,19 @@ def forward_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, gamma:
 
 
 # ---------------------------------------------------------------------- dense references
+def _dense_reflected_inertia(robot: PFVARobot, phi: np.ndarray) -> np.ndarray:
+    """I* = Gᵀ M G + Π_M with the full symmetric M and two dense products: the reference
+    shares no code with :func:`reflected_inertia`. (T, m) → (T, m, m)."""
+    tr = robot.transmission
+    th = phi @ tr.G.T + tr.offset
+    out = np.empty((phi.shape[0], robot.m, robot.m))
+    for k, q in enumerate(th):
+        M = pin.crba(robot.model, robot.data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        out[k] = tr.G.T @ M @ tr.G + tr.Pi
+    return out
+
+
 def dense_inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray,
                            ddphi: np.ndarray, wrenches: Wrenches = None) -> np.ndarray:
     """Independent dense reference: Γ = I* φ̈ + Gᵀ (c + g + τ_load) + Γ_F, assembling the
@@ -699,7 +748,7 @@ def dense_inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray,
     phi, single = as_trajectory(phi, m, "phi")
     dphi, _ = as_trajectory(dphi, m, "dphi")
     ddphi, _ = as_trajectory(ddphi, m, "ddphi")
-    Istar = reflected_inertia(robot, phi).reshape(-1, m, m)
+    Istar = _dense_reflected_inertia(robot, phi)
     th = phi @ tr.G.T + tr.offset
     dth = dphi @ tr.G.T
     out = np.empty_like(phi)
@@ -718,7 +767,7 @@ def dense_forward_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray,
     phi, single = as_trajectory(phi, m, "phi")
     dphi, _ = as_trajectory(dphi, m, "dphi")
     gamma, _ = as_trajectory(gamma, m, "gamma")
-    Istar = reflected_inertia(robot, phi).reshape(-1, m, m)
+    Istar = _dense_reflected_inertia(robot, phi)
     th = phi @ tr.G.T + tr.offset
     dth = dphi @ tr.G.T
     tl = load_torque(robot, th, wrenches)
