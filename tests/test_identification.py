@@ -1,0 +1,126 @@
+"""Hidden-effect tests: every candidate kind, on a PFVA 3R arm and a 6-joint PFVA arm (UR5).
+
+For each case the generator hides one effect; the baseline residual must fail the whiteness
+test, the hidden effect must be ranked first at the right joint and input, its parameters must
+come back within 10 %, the ladder must end within 1.2x the noise floor (the held-out RMS of the
+true model through the same pipeline) and add nothing else.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pfva_dyn import arm3r
+from pfva_dyn import effects as fx
+from pfva_dyn.diagnosis import compare, prepare
+from pfva_dyn.identification import (
+    Identifier,
+    InertialDelta,
+    Offset,
+    Payload,
+    RatioError,
+    load_model,
+)
+from pfva_dyn.robot import example_robot
+from pfva_dyn.synthetic import generate
+
+R3 = arm3r.robot(case=3)
+
+# (name, hidden effects, expected key, {param: true value}, generator options)
+CASES_3R = [
+    ("viscous", [fx.Viscous("joint2", "fa", 0.5)], "viscous@joint2.fa", {"b": 0.5}, {}),
+    ("coulomb", [fx.Coulomb("joint2", "fa", 0.8, 0.6)], "coulomb@joint2.fa",
+     {"fc_pos": 0.8, "fc_neg": 0.6}, {}),
+    ("coulomb_va", [fx.Coulomb("joint1", "va", 0.05, 0.04)], "coulomb@joint1.va",
+     {"fc_pos": 0.05, "fc_neg": 0.04}, {}),
+    ("offset", [Offset("joint2", "fa", 0.5)], "offset@joint2.fa", {"c": 0.5}, {}),
+    ("stribeck", [fx.Stribeck("joint2", "fa", fs_pos=1.5, fc_pos=0.6, vs_pos=0.15)],
+     "stribeck@joint2.fa", {"fs_pos": 1.5, "fc_pos": 0.6, "fs_neg": 1.5, "fc_neg": 0.6,
+                            "vs": 0.15}, {}),
+    ("position_ripple", [fx.PositionRipple("joint3", "fa", (1, 2), (0.4, 0.2), (0.1, -0.2))],
+     "position_ripple@joint3.fa", {"a_1": 0.4, "a_2": 0.2, "b_1": 0.1, "b_2": -0.2},
+     {"trajectory_options": {"joint_speed": 1.5}}),
+    ("coupled_viscous", [fx.CoupledViscous("joint2", b_k=0.5, g_kv=0.3, g_kf=1.0)],
+     "coupled_viscous@joint2", {"B_vv": 0.045, "B_vf": 0.15, "B_ff": 0.5}, {}),
+    ("payload", [Payload("tool", 0.5)], "payload@joint3.joint", {"mass": 0.5}, {}),
+    ("inertial", [InertialDelta("joint2", (1.0, 0.3, 0.05, 0, 0, 0, 0, 0, 0, 0.05))],
+     "inertial@joint2.joint", {"pi_0": 1.0, "pi_1": 0.3, "pi_2": 0.05, "pi_9": 0.05}, {}),
+    ("efficiency", [fx.Efficiency("joint2", "va", 0.8, 0.6)], "efficiency@joint2.va",
+     {"eta_forward": 0.8, "eta_backdrive": 0.6}, {}),
+    ("ratio", [RatioError("joint2", "fa", 1.03)], "ratio@joint2.fa", {"factor": 1.03},
+     {"output_encoder": True}),
+]
+
+UR5_CASES = [
+    ("viscous", [fx.Viscous("elbow_joint", "fa", 0.5)], "viscous@elbow_joint.fa", {"b": 0.5}),
+    ("coulomb", [fx.Coulomb("shoulder_lift_joint", "fa", 1.0, 0.7)],
+     "coulomb@shoulder_lift_joint.fa", {"fc_pos": 1.0, "fc_neg": 0.7}),
+    ("offset", [Offset("wrist_1_joint", "fa", 0.3)], "offset@wrist_1_joint.fa", {"c": 0.3}),
+    ("stribeck", [fx.Stribeck("elbow_joint", "fa", fs_pos=1.5, fc_pos=0.6, vs_pos=0.15)],
+     "stribeck@elbow_joint.fa", {"fs_pos": 1.5, "fc_pos": 0.6, "vs": 0.15}),
+    ("position_ripple", [fx.PositionRipple("shoulder_pan_joint", "fa", (1, 2), (0.3, 0.2),
+                                           (0.1, -0.2))],
+     "position_ripple@shoulder_pan_joint.fa", {"a_1": 0.3, "a_2": 0.2, "b_1": 0.1, "b_2": -0.2}),
+    ("coupled_viscous", [fx.CoupledViscous("elbow_joint", b_k=0.5, g_kv=0.3, g_kf=1.0)],
+     "coupled_viscous@elbow_joint", {"B_vv": 0.045, "B_vf": 0.15, "B_ff": 0.5}),
+]
+
+
+def _check(robot, hidden, key, truth_params, **gen):
+    meas, truth = generate(robot, hidden, duration=20.0, dt=2e-3, seed=1, **gen)
+    run = prepare(meas, robot)
+    floor = compare(run, truth.model.predict(run))["held_out"]["rms_total"]
+    ident = Identifier(robot).fit(run)
+    assert not ident.diagnostics_["white"], "baseline residual should fail the whiteness test"
+    assert ident.baseline_["held_out"]["rms_total"] > 1.05 * floor
+    top = ident.ranking_[0]
+    assert top["key"] == key, [d["key"] for d in ident.ranking_[:4]]
+    for name, v in truth_params.items():
+        got = top["params"][name]["value"]
+        assert abs(got - v) <= 0.1 * abs(v), (name, got, v)
+    rungs = ident.ladder()
+    added = [g["added"] for g in rungs[1:]]
+    assert added == [key], added
+    assert rungs[-1]["rms_total_heldout"] <= 1.2 * floor
+    return ident, run, truth
+
+
+@pytest.mark.parametrize("name,hidden,key,params,gen", CASES_3R, ids=[c[0] for c in CASES_3R])
+def test_hidden_effect_3r(name, hidden, key, params, gen):
+    _check(R3, hidden, key, params, **gen)
+
+
+@pytest.fixture(scope="module")
+def ur5():
+    return example_robot("ur5")
+
+
+@pytest.mark.parametrize("name,hidden,key,params", UR5_CASES, ids=[c[0] for c in UR5_CASES])
+def test_hidden_effect_ur5(ur5, name, hidden, key, params):
+    gen = {"trajectory_options": {"joint_speed": 2.5}} if name == "position_ripple" else {}
+    _check(ur5, hidden, key, params, **gen)
+
+
+def test_add_one_call_save_load_roundtrip(tmp_path):
+    """A user adds an effect by hand, re-identifies, saves and reloads the improved model."""
+    hidden = [fx.Coulomb("joint2", "fa", 0.8, 0.6), Offset("joint1", "fa", 0.4)]
+    meas, truth = generate(R3, hidden, duration=20.0, dt=2e-3, seed=3)
+    run = prepare(meas, R3)
+    ident = Identifier(R3).fit(run)
+    base = ident.rungs_[0]["rms_total_heldout"]
+    ident.add("coulomb", "joint2", "fa")
+    assert ident.rungs_[-1]["rms_total_heldout"] < 0.8 * base
+    ident.add("offset", "joint1", "fa")
+    fe = {f["key"]: f["params"] for f in ident.fitted_effects()}
+    assert abs(fe["offset@joint1.fa"]["c"]["value"] - 0.4) < 0.04
+    assert abs(fe["coulomb@joint2.fa"]["fc_pos"]["value"] - 0.8) < 0.08
+    path = ident.save(tmp_path / "fitted.toml")
+    text = path.read_text()
+    assert 'kind = "coulomb"' in text and 'kind = "offset"' in text
+    model = load_model(path, R3)
+    lin = ident.predict()
+    exported = run.on_grid(model.predict(run))
+    assert np.sqrt(np.mean((lin - exported) ** 2)) < 1e-6 * (1 + np.abs(lin).max())
+    with pytest.raises(KeyError, match="no candidate"):
+        ident.add("coulomb", "joint9", "fa")

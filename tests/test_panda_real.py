@@ -1,0 +1,57 @@
+"""Real data: the Franka Emika Panda excitation run of Gaz et al. (2019), read through a map.
+
+The data live outside the repository (``Path(repo)/../shared`` or env ``PFVA_SHARED``); the
+test skips with the reason when they are absent.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+from pfva_dyn import measurements as M
+from pfva_dyn.diagnosis import prepare
+from pfva_dyn.identification import Identifier
+from pfva_dyn.robot import example_robot
+from pfva_dyn.transmission import Gear, InputSpec
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = Path(os.environ.get("PFVA_SHARED", REPO.parent / "shared"))
+DATA = SHARED / "data" / "real" / "panda-gaz2019"
+
+
+@pytest.fixture(scope="module")
+def panda_ladder():
+    if not (DATA / "exciting_traj_torques.txt").is_file():
+        pytest.skip(f"Panda gaz2019 data not found at {DATA} (set PFVA_SHARED)")
+    joints = [f"panda_joint{i}" for i in range(1, 8)]
+    robot = example_robot("panda", transmissions={j: Gear(1.0, InputSpec(inertia=0.0))
+                                                  for j in joints})
+    meas = M.read_measurement(DATA, column_map=M.panda_gaz2019_map())
+    run = prepare(meas, robot, cutoff_hz=10.0, held_out=0.3)
+    ident = Identifier(robot, max_rungs=20).fit(run)
+    ident.ladder()
+    return ident
+
+
+def test_panda_baseline_and_ladder(panda_ladder):
+    ident = panda_ladder
+    assert ident.run_.channels[0] == "panda_joint1.tau"
+    assert ident.run_.meta["derivative_filter"]["method"] == "butterworth"
+    base = ident.baseline_["held_out"]["rms_total"]
+    assert 1.6 < base < 2.1  # README: about 1.8 N·m for the URDF-only model
+    rungs = ident.rungs_
+    assert rungs[-1]["rms_total_heldout"] <= 0.2
+    added = [g["added"] for g in rungs[1:]]
+    assert added[0] == "inertial@all"  # the link inertial base parameters matter most
+    assert sum(a.startswith(("coulomb@", "stribeck@", "viscous@", "offset@")) for a in added) >= 5
+    # held-out error falls monotonically along the ladder (each rung passed the threshold)
+    ho = [g["rms_total_heldout"] for g in rungs]
+    assert all(b < a for a, b in zip(ho, ho[1:]))
+
+
+def test_panda_words_name_channels(panda_ladder):
+    words = " ".join(panda_ladder.diagnostics_["words"])
+    assert "panda_joint2.tau" in words and "not white" in words
