@@ -124,3 +124,39 @@ def test_add_one_call_save_load_roundtrip(tmp_path):
     assert np.sqrt(np.mean((lin - exported) ** 2)) < 1e-6 * (1 + np.abs(lin).max())
     with pytest.raises(KeyError, match="no candidate"):
         ident.add("coulomb", "joint9", "fa")
+
+
+def test_consistent_link_parameters():
+    """Exported link parameters are physically consistent (positive definite pseudo-inertia)
+    and, where a consistent set predicts the same torques, reach it."""
+    from pfva_dyn import identification as I
+
+    rng = np.random.default_rng(0)
+    n = 3
+    ref = np.concatenate([[2.0, 0.2, 0.0, 0.0, 0.05, 0.0, 0.08, 0.0, 0.0, 0.1]] * n)
+    # gradient of the log-Cholesky objective against finite differences
+    A = rng.normal(size=(40, 10 * n))
+    H = A.T @ A / 40
+    pi = ref + rng.normal(size=10 * n) * 0.3
+    x = rng.normal(size=10 * n) * 0.3
+    f, g = I._log_cholesky_objective(x, pi, ref, H, 1e-2)
+    h = 1e-6
+    num = np.array([(I._log_cholesky_objective(x + h * e, pi, ref, H, 1e-2)[0]
+                     - I._log_cholesky_objective(x - h * e, pi, ref, H, 1e-2)[0]) / (2 * h)
+                    for e in np.eye(x.size)])
+    assert np.abs(num - g).max() <= 1e-6 * np.abs(g).max()
+    # a consistent fit is returned unchanged
+    same, info = I.consistent_link_parameters(ref, H, reference=ref)
+    assert not info["moved"] and np.array_equal(same, ref)
+    # H sees only 12 directions; move the fit along unseen ones until link 1 is inconsistent
+    A = rng.normal(size=(12, 10 * n))
+    H = A.T @ A / 12
+    null = np.linalg.svd(A)[2][12:].T
+    z = np.linalg.lstsq(null[:10], -np.array([3.0, 0, 0, 0, 0, 0, 0, 0, 0, 0]), rcond=None)[0]
+    bad = ref + null @ z                          # mass of link 1 now negative, same torques
+    assert bad[0] < 0
+    assert np.linalg.eigvalsh(I._pseudo_inertia(bad[:10])).min() < 0
+    out, info = I.consistent_link_parameters(bad, H, reference=ref, tie=1e-8)
+    assert info["consistent"]
+    assert np.all(np.linalg.eigvalsh(I._pseudo_inertia(out.reshape(n, 10))) > 0)
+    assert info["torque_change_rms"] < 1e-3 * np.sqrt(bad @ H @ bad)

@@ -55,3 +55,29 @@ def test_panda_baseline_and_ladder(panda_ladder):
 def test_panda_words_name_channels(panda_ladder):
     words = " ".join(panda_ladder.diagnostics_["words"])
     assert "panda_joint2.tau" in words and "not white" in words
+
+
+def test_panda_fitted_model_is_consistent_and_simulates_better(panda_ladder):
+    """The exported model (not only the linear fit) keeps the held-out RMS under 0.2 N·m,
+    has physically consistent links (a positive definite mass matrix along the run) and
+    tracks the measured motion better than the URDF model when simulated from the measured
+    torques (windowed free run)."""
+    import numpy as np
+    import pinocchio as pin
+
+    from pfva_dyn.diagnosis import compare, free_run
+
+    ident = panda_ladder
+    run = ident.run_
+    model = ident.model_
+    held = compare(run, run.on_grid(model.predict(run)))["held_out"]["rms_total"]
+    assert held <= 0.2
+    rob = model.robot
+    th = run.phi @ rob.transmission.G.T
+    for q in th[:: len(th) // 20]:
+        M = pin.crba(rob.model, rob.data, q)
+        assert np.linalg.eigvalsh(np.triu(M) + np.triu(M, 1).T).min() > 0
+    nominal = free_run(ident.robot, run, window=0.2, max_windows=8)
+    fitted = free_run(rob, run, window=0.2, max_windows=8)
+    assert len(fitted["diverged"]) <= len(nominal["diverged"])
+    assert fitted["rms_total"] < 0.8 * nominal["rms_total"]

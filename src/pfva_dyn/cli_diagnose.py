@@ -50,7 +50,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def load_robot(name: str, transmissions: str | None = None) -> Any:
-    """A robot from a URDF path or an example name, with optional spec (see module doc)."""
+    """A model from a URDF path or an example name, with an optional spec (see module doc).
+
+    Returns
+    -------
+    pfva_dyn.identification.ModelSpec
+        The robot plus, from a saved model, its efficiencies and link changes.
+    """
     from .identification import load_model
     from .robot import EXAMPLE_ROBOTS, example_robot, load_urdf
     from .transmission import Gear, InputSpec
@@ -58,10 +64,8 @@ def load_robot(name: str, transmissions: str | None = None) -> Any:
     direct = Gear(1.0, InputSpec(inertia=0.0))
     p = Path(name)
     if p.is_file():
-        try:
-            rob = load_urdf(p, None, default=direct, check_meshes=False)
-        except Exception:  # noqa: BLE001 - fall back to direct drive everywhere
-            rob = load_urdf(p, {}, default=direct, check_meshes=False)
+        # the URDF's own <transmission> elements; joints without one are direct drive
+        rob = load_urdf(p, None, default=direct, check_meshes=False)
     elif name in ("arm3r", "planar3r"):
         from . import arm3r
 
@@ -75,8 +79,10 @@ def load_robot(name: str, transmissions: str | None = None) -> Any:
         raise SystemExit(f"pfva diagnose: robot {name!r} is neither a file nor one of "
                          f"{sorted(EXAMPLE_ROBOTS) + ['arm3r']}")
     if transmissions:
-        rob = load_model(transmissions, rob).robot
-    return rob
+        return load_model(transmissions, rob)
+    from .identification import ModelSpec
+
+    return ModelSpec(rob)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -87,7 +93,8 @@ def run(args: argparse.Namespace) -> int:
     from .report import build_report, write_html, write_json
 
     t0 = time.perf_counter()
-    robot = load_robot(args.robot, args.transmissions)
+    model = load_robot(args.robot, args.transmissions)
+    robot = model.robot
     cmap: Any = args.map
     if cmap == "panda_gaz2019":
         cmap = M.panda_gaz2019_map(list(robot.joint_names))
@@ -95,13 +102,17 @@ def run(args: argparse.Namespace) -> int:
     t_read = time.perf_counter()
     prun = prepare(meas, robot, cutoff_hz=args.cutoff, held_out=args.held_out)
     kinds = tuple(k.strip() for k in args.kinds.split(",")) if args.kinds else KINDS
-    ident = Identifier(robot, kinds=kinds, min_improvement=args.min_improvement,
+    ident = Identifier(model, kinds=kinds, min_improvement=args.min_improvement,
                        max_rungs=max(args.ladder, 0)).fit(prun)
     t_fit = time.perf_counter()
     if args.ladder > 0:
         ident.ladder()
     t_lad = time.perf_counter()
-    fr = free_run(robot, prun, max_windows=10) if args.free_run else None
+    fr = None
+    if args.free_run:   # the nominal model and the final fitted one
+        fr = free_run(robot, prun, max_windows=10)
+        if ident.added_ or getattr(ident, "ratio_added_", None):
+            fr["fitted"] = free_run(ident.model_.robot, prun, max_windows=10)
     timing = {"read": t_read - t0, "prepare_fit_rank": t_fit - t_read,
               "ladder": t_lad - t_fit}
     rep = build_report(ident, free_run=fr, timing=timing)

@@ -74,6 +74,7 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 __all__ = [
+    "consistent_link_parameters",
     "KINDS",
     "Offset",
     "Payload",
@@ -213,6 +214,125 @@ def _apply_ratio(tr: Transmission, e: RatioError) -> Transmission:
         return tr.replace(e.joint, new)
     assert isinstance(s, Gear)
     return tr.replace(e.joint, reduction=s.reduction / e.factor)
+
+
+def _pseudo_inertia(p: np.ndarray) -> np.ndarray:
+    """4×4 pseudo-inertia of dynamic parameters p (..., 10) in Pinocchio's order
+    [m, mc_x, mc_y, mc_z, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz] (inertia at the frame origin).
+    A link is physically consistent iff it is positive definite (Wensing et al., 2017)."""
+    p = np.asarray(p, dtype=float)
+    I = np.stack([np.stack([p[..., 4], p[..., 5], p[..., 7]], -1),
+                  np.stack([p[..., 5], p[..., 6], p[..., 8]], -1),
+                  np.stack([p[..., 7], p[..., 8], p[..., 9]], -1)], -2)
+    tr = np.trace(I, axis1=-2, axis2=-1)
+    J = np.zeros(p.shape[:-1] + (4, 4))
+    J[..., :3, :3] = 0.5 * tr[..., None, None] * np.eye(3) - I
+    J[..., :3, 3] = p[..., 1:4]
+    J[..., 3, :3] = p[..., 1:4]
+    J[..., 3, 3] = p[..., 0]
+    return J
+
+
+_PSEUDO_BASIS = _pseudo_inertia(np.eye(10))          # (10, 4, 4): dJ/dp_k
+
+
+# dual basis of _PSEUDO_BASIS: p_k = <D_k, J> (Frobenius) for J = Σ p_k B_k
+_PSEUDO_DUAL = np.linalg.pinv(_PSEUDO_BASIS.reshape(10, 16).T).reshape(10, 4, 4)
+_TRIL = np.tril_indices(4)
+
+
+_TRIL_DIAG = np.flatnonzero(_TRIL[0] == _TRIL[1])   # positions of L's diagonal in x
+_D4 = np.arange(4)
+
+
+def _lc_unpack(x: np.ndarray) -> np.ndarray:
+    """(10 n,) log-Cholesky parameters → (n, 4, 4) lower-triangular L, positive diagonal."""
+    L = np.zeros((x.size // 10, 4, 4))
+    L[:, _TRIL[0], _TRIL[1]] = x.reshape(-1, 10)
+    L[:, _D4, _D4] = np.exp(L[:, _D4, _D4])
+    return L
+
+
+def _lc_params(L: np.ndarray) -> np.ndarray:
+    """(n, 4, 4) L → (10 n,) dynamic parameters of the pseudo-inertias L Lᵀ."""
+    J = L @ np.swapaxes(L, 1, 2)
+    return np.einsum("kab,iab->ik", _PSEUDO_DUAL, J).reshape(-1)
+
+
+def _log_cholesky_objective(x: np.ndarray, pi: np.ndarray, ref: np.ndarray, Hn: np.ndarray,
+                            tie: float) -> tuple[float, np.ndarray]:
+    """(π − pi)ᵀ Hn (π − pi) + tie ‖π − ref‖² and its gradient in the log-Cholesky x."""
+    n = x.size // 10
+    L = _lc_unpack(x)
+    p = _lc_params(L)
+    d, e = p - pi, p - ref
+    Hd = Hn @ d
+    val = float(d @ Hd) + tie * float(e @ e)
+    gp = (2.0 * Hd + 2.0 * tie * e).reshape(n, 10)
+    GJ = np.einsum("ik,kab->iab", gp, _PSEUDO_DUAL)
+    GL = (GJ + np.swapaxes(GJ, 1, 2)) @ L          # d<G, L Lᵀ>/dL
+    gx = GL[:, _TRIL[0], _TRIL[1]]
+    gx[:, _TRIL_DIAG] *= L[:, _D4, _D4]            # chain rule of the exponential diagonal
+    return val, gx.reshape(-1)
+
+
+def consistent_link_parameters(pi: np.ndarray, H: np.ndarray, *,
+                               reference: np.ndarray | None = None, tie: float = 0.1,
+                               ) -> tuple[np.ndarray, dict[str, Any]]:
+    """Nearest physically consistent link parameters, nearest in predicted torque.
+
+    Identified base parameters fix only some combinations of the full link parameters; the
+    rest is free, and the least-squares choice is often not physically consistent (negative
+    masses or inertias, an indefinite mass matrix that cannot be simulated). Each link's
+    pseudo-inertia is written J = L Lᵀ with L lower triangular and a positive (exponential)
+    diagonal (the log-Cholesky parametrization of Rucker and Wensing, 2022), which is
+    consistent by construction, and L is fitted to minimize (π − pi)ᵀ H (π − pi) — the mean
+    squared change of the predicted joint torques, zero along the directions the data cannot
+    see — plus ``tie`` times the squared distance to ``reference`` (the URDF's values), which
+    picks the unidentifiable part (in the spirit of Gaz et al., 2019).
+
+    Parameters
+    ----------
+    pi : (10 n,) fitted full link parameters (Pinocchio order per link)
+    H : (10 n, 10 n) Gram matrix of the joint torque regressor, YᵀY/T [(N·m)²]
+    reference : (10 n,) consistent parameters to start from and tie to (default ``pi``)
+    tie : weight of the tie to ``reference``, relative to the mean diagonal of H. Small
+        values fit the torques closest but leave links near degenerate (pseudo-inertia
+        eigenvalues at zero), which makes simulation stiff; on the Panda run 0.1 costs
+        0.13 N·m of torque change (held-out RMS 0.161 instead of 0.152 N·m) and gives a
+        free-run error half the URDF model's.
+
+    Returns
+    -------
+    (π, info) with info ``consistent`` (bool), ``moved`` (bool), ``torque_change_rms`` [N·m]
+    (sqrt of (π − pi)ᵀ H (π − pi)), ``min_eigenvalue`` per link (of the pseudo-inertia).
+    """
+    from scipy.optimize import minimize
+
+    pi = np.asarray(pi, dtype=float)
+    n = pi.size // 10
+    ref = pi if reference is None else np.asarray(reference, dtype=float)
+    lam0 = np.linalg.eigvalsh(_pseudo_inertia(pi.reshape(n, 10)))
+    if np.all(lam0 > 0):
+        return pi.copy(), {"consistent": True, "moved": False, "torque_change_rms": 0.0,
+                           "min_eigenvalue": lam0.min(axis=1).tolist()}
+    Jr = _pseudo_inertia(ref.reshape(n, 10))
+    if np.any(np.linalg.eigvalsh(Jr) <= 0):
+        raise ValueError("reference link parameters are not physically consistent")
+    hs = max(float(np.trace(H)) / H.shape[0], 1e-300)
+    args = (pi, ref, H / hs, tie)
+    L0 = np.linalg.cholesky(Jr)
+    x0 = L0[:, _TRIL[0], _TRIL[1]].copy()
+    x0[:, _TRIL_DIAG] = np.log(L0[:, _D4, _D4])
+    res = minimize(_log_cholesky_objective, x0.reshape(-1), args=args, jac=True,
+                   method="L-BFGS-B",
+                   options={"maxiter": 20000, "maxfun": 40000, "gtol": 1e-14, "ftol": 1e-16})
+    out = _lc_params(_lc_unpack(res.x))
+    lam = np.linalg.eigvalsh(_pseudo_inertia(out.reshape(n, 10)))
+    d = out - pi
+    return out, {"consistent": bool(np.all(lam > 0)), "moved": True,
+                 "torque_change_rms": float(np.sqrt(max(d @ H @ d, 0.0))),
+                 "min_eigenvalue": lam.min(axis=1).tolist(), "iterations": int(res.nit)}
 
 
 def apply_effects(robot: PFVARobot, effects: Iterable[Any]) -> ModelSpec:
@@ -489,6 +609,18 @@ class Candidate:
             full = np.zeros(self.extra["n_full"])
             full[self.extra["full_index"]] = th
             names = self.extra["link_joints"]
+            if "H" in self.extra:
+                pi0 = self.extra["pi0"]
+                pi, info = consistent_link_parameters(pi0 + full, self.extra["H"],
+                                                      reference=pi0)
+                self.extra["consistency"] = info
+                if info["moved"]:
+                    clipped.append(f"link parameters made physically consistent (torque change "
+                                   f"RMS {info['torque_change_rms']:.3g} N·m)")
+                if not info["consistent"]:
+                    clipped.append("no physically consistent link parameters found near the "
+                                   "fit; exported as fitted")
+                full = pi - pi0
             out = [InertialDelta(names[i], tuple(full[10 * i: 10 * i + 10]))
                    for i in range(len(names)) if np.any(full[10 * i: 10 * i + 10])]
         elif k == "ratio":
@@ -559,8 +691,11 @@ class Identifier:
 
     Parameters
     ----------
-    robot : PFVARobot
-        The model to improve (its transmission friction and effects are the baseline).
+    robot : PFVARobot or ModelSpec
+        The model to improve (its transmission friction and effects are the baseline). A
+        :class:`ModelSpec` (e.g. from :func:`load_model`, a model fitted and saved before)
+        keeps its efficiencies in the baseline and its link changes and efficiencies in
+        :attr:`model_`, so a saved model can be improved and saved again without losing them.
     kinds : sequence of str
         Candidate kinds to consider (default :data:`KINDS`).
     min_improvement : float
@@ -604,7 +739,7 @@ class Identifier:
         The current fitted model.
     """
 
-    def __init__(self, robot: PFVARobot, *, kinds: Sequence[str] = KINDS,
+    def __init__(self, robot: PFVARobot | ModelSpec, *, kinds: Sequence[str] = KINDS,
                  min_improvement: float = 0.01, max_rungs: int = 12, parsimony: float = 0.15,
                  cond_limit: float = 1e5, weighting: str = "none", ripple_harmonics: int = 4,
                  stribeck_delta: float = 2.0, payload_frames: Sequence[str] | None = None,
@@ -612,7 +747,8 @@ class Identifier:
         bad = [k for k in kinds if k not in KINDS]
         if bad:
             raise ValueError(f"unknown candidate kind(s) {bad}; kinds are {list(KINDS)}")
-        self.robot = robot
+        self.base_spec = robot if isinstance(robot, ModelSpec) else ModelSpec(robot)
+        self.robot = self.base_spec.robot
         self.kinds = tuple(kinds)
         self.min_improvement = float(min_improvement)
         self.max_rungs = int(max_rungs)
@@ -659,14 +795,22 @@ class Identifier:
         for k in range(T):
             tau[k] = pin.rnea(robot.model, robot.data, th[k], dth[k], ddth[k])
         self._tau_link = tau
-        from .dynamics import inverse_dynamics
-
-        base = inverse_dynamics(robot, run.phi, run.dphi, run.ddphi,
-                                efficiency=self.efficiency) * cm.torque_scale
+        base = self._base_inputs(robot) * cm.torque_scale
         self._base_full = base
         self._base_fit = run.on_grid(base)
         self.candidates_ = self._library(robot, th, dth, ddth)
         self._assemble()
+
+    def _base_inputs(self, robot: PFVARobot) -> np.ndarray:
+        """Baseline input torques (T, m) [N·m] of ``robot`` on the run, with the base model's
+        efficiencies when it has any, else with the ``efficiency`` mode."""
+        run = self.run_
+        if self.base_spec.efficiencies:
+            return ModelSpec(robot, self.base_spec.efficiencies).predict_inputs(
+                run.phi, run.dphi, run.ddphi)
+        from .dynamics import inverse_dynamics
+
+        return inverse_dynamics(robot, run.phi, run.dphi, run.ddphi, efficiency=self.efficiency)
 
     def _library(self, robot: PFVARobot, th: np.ndarray, dth: np.ndarray, ddth: np.ndarray
                  ) -> dict[str, Candidate]:
@@ -815,6 +959,11 @@ class Identifier:
                                                      rng.normal(size=n)))
         Rm = np.concatenate(R, axis=0)
         links = list(robot.joint_names)
+        # for exporting physically consistent link parameters (see consistent_link_parameters)
+        sub = Y[:: max(1, T // 4000)]
+        Yf = sub.reshape(-1, 10 * n)
+        H = Yf.T @ Yf / sub.shape[0]
+        pi0 = np.concatenate([model.inertias[j].toDynamicParameters() for j in range(1, n + 1)])
 
         def base_cols(cols: np.ndarray) -> np.ndarray:
             from scipy.linalg import qr
@@ -842,7 +991,7 @@ class Identifier:
         if "inertial" in self.kinds:
             allb = base_cols(np.arange(10 * n))
             extra = {"full_index": allb, "n_full": 10 * n, "link_joints": links,
-                     "base_count": int(allb.size)}
+                     "base_count": int(allb.size), "H": H, "pi0": pi0}
             add(Candidate("inertial", None, None, [f"beta_{i}" for i in allb], reflect(allb),
                           _EVIDENCE["inertial"], {f"inertial@{j}.joint" for j in links}
                           | {"payload@*"}, extra))
@@ -852,7 +1001,8 @@ class Identifier:
                     continue
                 add(Candidate("inertial", j, "joint", [f"pi_{c - 10 * i}" for c in b],
                               reflect(b), _EVIDENCE["inertial"], {f"payload@{j}.joint"},
-                              {"full_index": b, "n_full": 10 * n, "link_joints": links}))
+                              {"full_index": b, "n_full": 10 * n, "link_joints": links,
+                               "H": H, "pi0": pi0}))
         if "payload" in self.kinds:
             frames = self.payload_frames
             if frames is None:
@@ -1020,11 +1170,7 @@ class Identifier:
         tr = _apply_ratio(rob.transmission, RatioError(c.joint or "", c.input or "",
                                                        c.extra["factor"]))
         rob2 = rob.with_transmission(tr)
-        from .dynamics import inverse_dynamics
-
-        base = run.on_grid(inverse_dynamics(rob2, run.phi, run.dphi, run.ddphi,
-                                            efficiency=self.efficiency)
-                           * run.cmap.torque_scale)
+        base = run.on_grid(self._base_inputs(rob2) * run.cmap.torque_scale)
         r0 = run.tau_fit - base
         idx = self._idx(added)
         X = self._X[:, :, idx]
@@ -1284,7 +1430,10 @@ class Identifier:
             objs += self.candidates_[fe["key"]].to_effects(fe["theta"])
         base = self.cur_robot_
         ms = apply_effects(base, objs)
-        ms.ratios = tuple(self.ratios_)
+        bs = self.base_spec
+        ms.efficiencies = tuple(bs.efficiencies) + tuple(ms.efficiencies)
+        ms.links = tuple(bs.links) + tuple(ms.links)
+        ms.ratios = tuple(bs.ratios) + tuple(self.ratios_)
         return ms
 
     def predict(self, run: PreparedRun | None = None) -> np.ndarray:

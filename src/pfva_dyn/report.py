@@ -331,8 +331,17 @@ def write_html(ident: Any, path: str | Path, report: dict[str, Any] | None = Non
              + "".join(f"<li>{html.escape(w)}</li>" for w in rep["final"]["words"]) + "</ul>"]
     if "free_run" in rep and rep["free_run"]:
         fr = rep["free_run"]
-        parts.append(f"<h2>Free-run residual</h2><p>Windows of {fr['window_s']:.2f} s from "
-                     f"the measured state: joint-angle RMS {fr['rms_total']:.4g} rad.</p>")
+        line = (f"<h2>Free-run residual</h2><p>Simulated from the measured torques in windows "
+                f"of {fr['window_s']:.2f} s, each from the measured state: joint-angle RMS "
+                f"{fr['rms_total']:.4g} rad with the nominal model")
+        if fr.get("fitted"):
+            line += f", {fr['fitted']['rms_total']:.4g} rad with the fitted model"
+        for name, f in (("nominal", fr), ("fitted", fr.get("fitted") or {})):
+            if f.get("diverged"):
+                line += (f"; the {name} model ran away (error above {f['diverge_rad']:g} rad) "
+                         f"in {len(f['diverged'])} window(s), first at t = "
+                         f"{f['diverged'][0]['t']:.3g} s")
+        parts.append(line + ".</p>")
     parts.append("<h2>Figures</h2>")
     for name, data in figs.items():
         parts.append(f"<h3>{html.escape(name)}</h3>"
