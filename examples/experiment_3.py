@@ -40,7 +40,10 @@ def run(t_end: float = 10.0, dt: float = 1e-3, k: float = K_NULL) -> dict:
     sim = Simulation(robot, ctrl, limits=lim)
     res = sim.run(t_end, dphi0=ctrl.desired(0.0), integrator="euler", dt=dt)
     gross = RSF / VA_BELT
-    alone_va = gross * AMP        # VA alone (FA still): θ̇ = g_v b_v φ̇_v
+    # Each motor alone (the other still): θ̇ = g_v b_v φ̇_v, resp. θ̇ = g_f φ̇_f. The seed's
+    # "13.75 (= 55 x 0.25) rpm" for the VA applies the gross scaling ρ/b_v to the output speed,
+    # which drops the factor (1 + ρ)/ρ; the exact figure is 14.41 rpm.
+    alone_va = AMP / robot.transmission.g[0]
     alone_fa = AMP / robot.transmission.g[1]
     va_rpm = res.dphi[:, 0] / RPM
     fa_rpm = res.dphi[:, 1] / RPM
@@ -62,7 +65,7 @@ def run(t_end: float = 10.0, dt: float = 1e-3, k: float = K_NULL) -> dict:
 if __name__ == "__main__":
     r = run()
     print(f"gross FA/VA scaling rho/b_v = {r['gross_ratio']:.3f} (seed 55.367); alone: VA "
-          f"{r['va_alone_rpm']:.2f} rpm, FA {r['fa_alone_rpm']:.3f} rpm (seed 13.75, 0.25)")
+          f"{r['va_alone_rpm']:.2f} rpm, FA {r['fa_alone_rpm']:.3f} rpm (seed ~13.75, 0.25)")
     print(f"with k = {K_NULL:g}: VA {r['va_rpm_range'][0]:.2f}..{r['va_rpm_range'][1]:.2f} rpm, "
           f"FA {r['fa_rpm_range'][0]:.3f}..{r['fa_rpm_range'][1]:.3f} rpm")
     print(f"  min speed / single-input peak speed: VA {r['va_factor']:.1f}x, FA "

@@ -96,10 +96,14 @@ def test_example_6_4_compensation_and_collision():
 def test_experiment_3_null_space_speeds():
     """Seed: 0.25 rpm output at 0.1 Hz, ρ = 24.27, belt 0.4383 (gross 55.367), limits 200 rpm,
     k = 50: both motors run about 10× faster than either alone (13.75 and 0.25 rpm) and never
-    cross zero. Check: factor between 5 and 15 for both, no zero crossing, output tracked."""
+    cross zero. Check: factor between 5 and 15 for both, no zero crossing, output tracked.
+    The VA alone needs 0.25 rpm/(g_v b_v) = 14.41 rpm; the seed's 13.75 = 55 × 0.25 applies
+    the gross scaling ρ/b_v to the output speed and drops the factor (1 + ρ)/ρ."""
     r = _load("experiment_3").run(t_end=10.0, dt=2e-3)
     assert r["gross_ratio"] == pytest.approx(55.367, rel=2e-4)
-    assert r["va_alone_rpm"] == pytest.approx(13.75, rel=0.01)
+    assert r["va_alone_rpm"] == pytest.approx(0.25 * (1 + 24.27) / 0.4383, rel=1e-9)
+    assert r["va_alone_rpm"] == pytest.approx(13.75, rel=0.05)
+    assert r["fa_alone_rpm"] == pytest.approx(0.25 * (1 + 24.27) / 24.27, rel=1e-9)
     assert 5.0 < r["va_factor"] < 15.0 and 5.0 < r["fa_factor"] < 15.0
     assert not r["va_crosses_zero"] and not r["fa_crosses_zero"]
     assert max(abs(x) for x in r["va_rpm_range"]) < 200.0
