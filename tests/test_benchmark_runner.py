@@ -57,6 +57,28 @@ def test_quick_runner_writes_valid_json(tmp_path: Path) -> None:
             assert math.isfinite(st["drift_max_rad"])
 
 
+def test_quick_mode_as_ci_runs_it(tmp_path: Path) -> None:
+    """``benchmarks/run.py --quick`` exactly, as documented: every robot of the quick set,
+    MuJoCo included when installed (it is in the test extra)."""
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    res = subprocess.run([sys.executable, str(root / "benchmarks" / "run.py"), "--quick",
+                          "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stdout + res.stderr
+    out = json.loads((tmp_path / "results.json").read_text())
+    assert out["meta"]["quick"] is True
+    assert {"3r", "panda", "chain12", "chain48"} <= set(out["robots"])
+    for robot, name, v in _ratios(out):
+        assert math.isfinite(v["value"]) and v["value"] > 0, (robot, name, v)
+    try:
+        import mujoco  # noqa: F401
+    except ImportError:
+        return
+    assert out["mujoco"], "MuJoCo is installed but the quick run skipped it"
+
+
 def test_mujoco_model_matches_exact_model() -> None:
     mujoco = pytest.importorskip("mujoco")
     rd = benchmark.diagonal_coupling(benchmark.make_robot("3r"))
