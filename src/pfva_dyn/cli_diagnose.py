@@ -26,6 +26,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the ``diagnose`` options to a parser."""
     parser.add_argument("--robot", required=True,
                         help="URDF file, or example robot name (panda, ur5, arm3r)")
+    parser.add_argument("--gravity", type=float, nargs=3, default=None,
+                        metavar=("GX", "GY", "GZ"),
+                        help="gravity in the URDF's world frame [m/s^2] (default: the robot's; "
+                        "Pinocchio's is 0 0 -9.81, the arm3r arm's 0 -9.81 0)")
     parser.add_argument("--transmissions", default=None,
                         help="TOML transmission/effects spec (e.g. a model saved by --save)")
     parser.add_argument("--data", required=True, help="measurement file or folder")
@@ -49,7 +53,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--save", default=None, help="save the fitted model (TOML spec)")
 
 
-def load_robot(name: str, transmissions: str | None = None) -> Any:
+def load_robot(name: str, transmissions: str | None = None,
+               gravity: Any = None) -> Any:
     """A model from a URDF path or an example name, with an optional spec (see module doc).
 
     Returns
@@ -78,6 +83,8 @@ def load_robot(name: str, transmissions: str | None = None) -> Any:
     else:
         raise SystemExit(f"pfva diagnose: robot {name!r} is neither a file nor one of "
                          f"{sorted(EXAMPLE_ROBOTS) + ['arm3r']}")
+    if gravity is not None:
+        rob = rob.with_gravity(gravity)
     if transmissions:
         return load_model(transmissions, rob)
     from .identification import ModelSpec
@@ -93,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
     from .report import build_report, write_html, write_json
 
     t0 = time.perf_counter()
-    model = load_robot(args.robot, args.transmissions)
+    model = load_robot(args.robot, args.transmissions, getattr(args, "gravity", None))
     robot = model.robot
     cmap: Any = args.map
     if cmap == "panda_gaz2019":
