@@ -64,6 +64,12 @@ UR5_CASES = [
      "position_ripple@shoulder_pan_joint.fa", {"a_1": 0.3, "a_2": 0.2, "b_1": 0.1, "b_2": -0.2}),
     ("coupled_viscous", [fx.CoupledViscous("elbow_joint", b_k=0.5, g_kv=0.3, g_kf=1.0)],
      "coupled_viscous@elbow_joint", {"B_vv": 0.045, "B_vf": 0.15, "B_ff": 0.5}),
+    ("payload", [Payload("tool0", 0.8)], "payload@wrist_3_joint.joint", {"mass": 0.8}),
+    ("inertial", [InertialDelta("elbow_joint", (0.8, 0.2, 0.0, 0.0, 0, 0, 0, 0, 0, 0.05))],
+     "inertial@elbow_joint.joint", {"pi_0": 0.8}),
+    ("efficiency", [fx.Efficiency("shoulder_lift_joint", "va", 0.8, 0.6)],
+     "efficiency@shoulder_lift_joint.va", {"eta_forward": 0.8, "eta_backdrive": 0.6}),
+    ("ratio", [RatioError("elbow_joint", "fa", 1.03)], "ratio@elbow_joint.fa", {"factor": 1.03}),
 ]
 
 
@@ -99,6 +105,8 @@ def ur5():
 @pytest.mark.parametrize("name,hidden,key,params", UR5_CASES, ids=[c[0] for c in UR5_CASES])
 def test_hidden_effect_ur5(ur5, name, hidden, key, params):
     gen = {"trajectory_options": {"joint_speed": 2.5}} if name == "position_ripple" else {}
+    if name == "ratio":
+        gen = {"output_encoder": True}
     _check(ur5, hidden, key, params, **gen)
 
 

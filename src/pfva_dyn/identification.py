@@ -999,8 +999,10 @@ class Identifier:
                 b = base_cols(np.arange(10 * i, 10 * i + 10))
                 if b.size == 0:
                     continue
+                # a payload (one mass) is simpler than a link's inertial group, and base
+                # parameters regroup distal links into proximal ones: every payload is nested
                 add(Candidate("inertial", j, "joint", [f"pi_{c - 10 * i}" for c in b],
-                              reflect(b), _EVIDENCE["inertial"], {f"payload@{j}.joint"},
+                              reflect(b), _EVIDENCE["inertial"], {"payload@*"},
                               {"full_index": b, "n_full": 10 * n, "link_joints": links,
                                "H": H, "pi0": pi0}))
         if "payload" in self.kinds:
