@@ -205,12 +205,26 @@ POWER_FLOW_MODES = {
 
 
 def power_flow_mode(P_v: np.ndarray, P_f: np.ndarray, P_o: np.ndarray, *,
-                    tol: float = 1e-12) -> np.ndarray:
+                    tol: float = 1e-12, rtol: float = 0.0) -> np.ndarray:
     """Table 4.1 power-flow mode from the three port powers (power into the differential
-    positive): 'a'–'f', or '' where a port's power is within ``tol`` [W] of zero or all
-    three share a sign (impossible for a lossless drive)."""
-    sv, sf, so = (np.sign(np.where(np.abs(P) <= tol, 0.0, P)) for P in
-                  (np.asarray(P_v, float), np.asarray(P_f, float), np.asarray(P_o, float)))
+    positive).
+
+    Parameters
+    ----------
+    P_v, P_f, P_o : arrays of one shape
+        Power into the differential from the VA, the FA and the machine (output) [W].
+    tol, rtol : float
+        A port is idle where |P| ≤ max(tol, rtol·max(|P_v|, |P_f|, |P_o|)) [W].
+
+    Returns
+    -------
+    array of str, the shape of the inputs
+        'a'–'f', or '' where a port is idle or all three share a sign (impossible for a
+        lossless drive).
+    """
+    Ps = [np.asarray(P, float) for P in (P_v, P_f, P_o)]
+    thr = np.maximum(tol, rtol * np.maximum.reduce([np.abs(P) for P in Ps]))
+    sv, sf, so = (np.sign(np.where(np.abs(P) <= thr, 0.0, P)) for P in Ps)
     key = (sv + 1) * 9 + (sf + 1) * 3 + (so + 1)
     table = np.full(27, "", dtype="<U1")
     code = {(1, -1, -1): "a", (-1, 1, -1): "b", (-1, -1, 1): "c", (1, 1, -1): "d",

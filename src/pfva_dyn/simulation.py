@@ -55,6 +55,7 @@ import pinocchio as pin
 from . import dynamics as dyn
 from .control import Limits
 from .environment import EnvironmentLoad, JointObstacle, environment_load
+from .metrics import power_flow_mode
 from .robot import PFVARobot
 
 __all__ = [
@@ -134,34 +135,6 @@ class EventRecord:
     dphi: np.ndarray
 
 
-def power_flow_mode(p_v: np.ndarray, p_f: np.ndarray, p_o: np.ndarray,
-                    eps: float = 1e-9) -> np.ndarray:
-    """External power-flow mode of Table 4.1 from the powers into the differential.
-
-    Parameters
-    ----------
-    p_v, p_f, p_o : (T,) arrays
-        Power into the differential from the VA, the FA and the machine (output) [W].
-    eps : float
-        Relative threshold: a branch is "in" when its power exceeds ``eps·max|P|``.
-
-    Returns
-    -------
-    (T,) array of str
-        ``"a"`` VA in (division), ``"b"`` FA in, ``"c"`` machine in, ``"d"`` VA and FA in
-        (normal summation), ``"e"`` VA and machine in (FA backdriven, collision), ``"f"`` FA and
-        machine in (VA backdriven), ``"0"`` no power flow. In :class:`Result` the input powers
-        are those the prime movers deliver past their own rotor inertia and friction (the
-        gear train belongs to the differential), the machine's is −λ θ̇.
-    """
-    P = np.stack([p_v, p_f, p_o], axis=-1)
-    scale = np.abs(P).max(axis=-1, keepdims=True)
-    inn = P > eps * scale + 1e-300
-    code = inn[..., 0] * 1 + inn[..., 1] * 2 + inn[..., 2] * 4
-    table = np.array(["0", "a", "b", "d", "c", "e", "f", "?"])
-    return table[code]
-
-
 def contact_sensor(sim: Simulation, name: str) -> Callable[[float, np.ndarray, np.ndarray],
                                                                float]:
     """A sensor for :class:`~pfva_dyn.control.ForceControl`: the contact value ``name`` of the
@@ -207,7 +180,9 @@ class Result:
         Cumulative work of the prime movers ∫Γ·φ̇ dt and of the environment on the links
         ∫(−τ_env)·θ̇ dt [J] (trapezoidal rule).
     modes : dict PFVA joint → (T,) str
-        Power-flow mode (Table 4.1) per PFVA joint, see :func:`power_flow_mode`.
+        Power-flow mode (Table 4.1) per PFVA joint ('' where a port is idle), see
+        :func:`pfva_dyn.metrics.power_flow_mode`; input powers are those the prime movers
+        deliver past their own rotor inertia and friction, the machine's is −λ θ̇.
     events : list of EventRecord
     complete : bool
         False for the partial result of a failed run.
@@ -255,7 +230,7 @@ class Result:
             for col, j in enumerate(tr.pfva_joint):
                 p_o = -self.tau_joint[:, j] * self.dtheta[:, j]
                 self.modes[tr.joint_names[j]] = power_flow_mode(p_in[:, j], p_in[:, n + col],
-                                                                p_o)
+                                                                p_o, rtol=1e-9)
 
     # ---------------------------------------------------------------- views
     @property
