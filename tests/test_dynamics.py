@@ -285,3 +285,29 @@ def test_reflected_inertia_matches_dense_assembly():
     phi = rng.normal(size=(6, rob.m))
     np.testing.assert_allclose(D.reflected_inertia(rob, phi),
                                D._dense_reflected_inertia(rob, phi), rtol=1e-12, atol=1e-14)
+
+
+def test_efficiency_effects_in_inverse_dynamics_and_forward_refusal():
+    """An effects.Efficiency on an input scales what it transmits by 1/eta_forward where it
+    drives and eta_backdrive where it is driven, never creating energy; lossless forward
+    dynamics refuses a robot that carries one and names the way out."""
+    from pfva_dyn import effects as fx
+
+    rob, rng = _random_robot(3, 4)
+    name = rob.input_names[4]
+    j, inp = name.split(".")
+    lossy = rob.with_effects([fx.Efficiency(j, inp, 0.8, 0.6)])
+    phi, dphi, ddphi = _states(rng, 50, rob.m)
+    g0 = D.inverse_dynamics(rob, phi, dphi, ddphi, friction=False)
+    g1 = D.inverse_dynamics(lossy, phi, dphi, ddphi, friction=False)
+    motor = ddphi @ rob.transmission.Pi
+    tr0, tr1 = g0 - motor, g1 - motor
+    k = 4
+    drive = tr0[:, k] * dphi[:, k] >= 0
+    np.testing.assert_allclose(tr1[:, k], np.where(drive, tr0[:, k] / 0.8, tr0[:, k] * 0.6))
+    np.testing.assert_allclose(np.delete(g1, k, axis=1), np.delete(g0, k, axis=1))
+    assert np.all(tr1[:, k] * dphi[:, k] >= tr0[:, k] * dphi[:, k] - 1e-12)
+    part = D.partitioned_inverse_dynamics(lossy, phi, dphi, ddphi, friction=False)
+    np.testing.assert_allclose(part.total, g1, rtol=1e-10, atol=1e-10 * np.abs(g1).max())
+    with pytest.raises(ValueError, match=r"Efficiency effects on \['" + name):
+        D.forward_dynamics(lossy, phi[0], dphi[0], g1[0])

@@ -168,3 +168,30 @@ def test_consistent_link_parameters():
     assert info["consistent"]
     assert np.all(np.linalg.eigvalsh(I._pseudo_inertia(out.reshape(n, 10))) > 0)
     assert info["torque_change_rms"] < 1e-3 * np.sqrt(bad @ H @ bad)
+
+
+def test_saved_model_loads_through_the_general_spec_reader(tmp_path):
+    """A fitted model saved as a TOML spec (with offset, payload, efficiency entries) loads with
+    load_urdf like any transmission spec, and its inverse dynamics equal the fitted model's."""
+    from pfva_dyn import dynamics as D
+    from pfva_dyn.robot import load_urdf
+
+    hidden = [fx.Coulomb("joint2", "fa", 0.8, 0.6), Offset("joint1", "fa", 0.4),
+              Payload("tool", 0.5), fx.Efficiency("joint2", "va", 0.8, 0.6)]
+    meas, _ = generate(R3, hidden, duration=20.0, dt=2e-3, seed=3)
+    run = prepare(meas, R3)
+    ident = Identifier(R3).fit(run)
+    for kind, joint, inp in (("coulomb", "joint2", "fa"), ("offset", "joint1", "fa"),
+                             ("payload", "joint3", "joint"), ("efficiency", "joint2", "va")):
+        ident.add(kind, joint, inp)
+    path = ident.save(tmp_path / "fitted.toml")
+    rob = load_urdf(arm3r.urdf_path(), path, gravity=arm3r.GRAVITY, tool_frame="tool")
+    kinds = sorted(e.kind for e in rob.effects)
+    assert kinds == ["coulomb", "efficiency", "offset"]
+    ref = ident.model_.predict_inputs(run.phi, run.dphi, run.ddphi)
+    got = D.inverse_dynamics(rob, run.phi, run.dphi, run.ddphi)
+    np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())
+    # the payload went into the link model
+    m0 = sum(i.mass for i in R3.model.inertias)
+    assert sum(i.mass for i in rob.model.inertias) == pytest.approx(
+        m0 + ident.model_.links[0].mass)

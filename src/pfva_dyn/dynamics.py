@@ -220,6 +220,9 @@ class FastDynamics:
         self.armature = tr.armature.copy()
         self.offset = tr.offset.copy() if np.any(tr.offset) else None
         self.has_friction = bool(tr.has_friction or robot.effects)
+        from .effects import Efficiency
+
+        self.has_efficiency_effects = any(isinstance(e, Efficiency) for e in robot.effects)
         P_gamma = tr.Pi_inv - tr.PiinvGT @ tr.W
         P_ddth = tr.PiinvGT * tr.armature[None, :]
         for i in tr.gear_joint:
@@ -310,6 +313,8 @@ class FastDynamics:
         ``@`` on tiny arrays).
         """
         if self.has_friction:
+            if self.has_efficiency_effects:
+                _no_efficiency_effects(self._robot())
             r = self._robot()
             gamma = gamma - friction_torque(r, phi[None, :], dphi[None, :])[0]
         n, dot = self.n, np.dot
@@ -329,6 +334,8 @@ class FastDynamics:
         """
         m, n, dot = self.m, self.n, np.dot
         if self.has_friction:
+            if self.has_efficiency_effects:
+                _no_efficiency_effects(self._robot())
             gamma = gamma - friction_torque(self._robot(), x[None, :m], x[None, m:])[0]
         z = dot(self._WP, gamma)
         y = dot(self._GG, x)                       # [θ − offset; θ̇]
@@ -344,6 +351,8 @@ class FastDynamics:
                       num_threads: int = 1) -> np.ndarray:
         """φ̈ (B, m) of B states given as rows (B, m), one batched ABA (``abaInParallel``)."""
         if self.has_friction:
+            if self.has_efficiency_effects:
+                _no_efficiency_effects(self._robot())
             gamma = gamma - friction_torque(self._robot(), phi, dphi)
         th = self.sG.rows(phi)
         if self.offset is not None:
@@ -490,10 +499,43 @@ def friction_torque(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, *,
             neg = -(dphi < 0).astype(float)
         out += tr.viscous * dphi + tr.coulomb_pos * pos + tr.coulomb_neg * neg
     if robot.effects:
-        from .effects import total_torque
+        from .effects import Efficiency, total_torque
 
-        out += total_torque(robot.effects, phi, dphi, robot.input_names, smooth=smooth)
+        torque_effects = [e for e in robot.effects if not isinstance(e, Efficiency)]
+        if torque_effects:
+            out += total_torque(torque_effects, phi, dphi, robot.input_names, smooth=smooth)
     return out
+
+
+def _efficiency_effect_scale(robot: PFVARobot, transmitted: np.ndarray, dphi: np.ndarray
+                             ) -> np.ndarray | None:
+    """Per-sample factors (T, m) of the robot's :class:`~pfva_dyn.effects.Efficiency` effects
+    on the torque each input transmits: 1/η_forward where it drives (τφ̇ ≥ 0), η_backdrive
+    where it is driven; ``None`` when the robot has none. They are losses on top of the
+    ``efficiency=`` model."""
+    from .effects import Efficiency
+
+    effs = [e for e in robot.effects if isinstance(e, Efficiency)]
+    if not effs:
+        return None
+    s = np.ones_like(transmitted)
+    for e in effs:
+        k = robot.transmission.index(f"{e.joint}.{e.input}")
+        s[:, k] *= np.where(e.driving(transmitted[:, k], dphi[:, k]), 1.0 / e.eta_forward,
+                            e.eta_backdrive)
+    return s
+
+
+def _no_efficiency_effects(robot: PFVARobot) -> None:
+    from .effects import Efficiency
+
+    effs = [f"{e.joint}.{e.input}" for e in robot.effects if isinstance(e, Efficiency)]
+    if effs:
+        raise ValueError(
+            f"the robot carries power-flow Efficiency effects on {effs}; forward dynamics here "
+            "is lossless in the transmission (the efficiency depends on the power flow, which "
+            "depends on the solution): simulate with pfva_dyn.simulation.Simulation(robot, "
+            "efficiency='power_flow'), which solves the modes")
 
 
 def _reflect(tr, x: np.ndarray) -> np.ndarray:
@@ -553,6 +595,10 @@ def inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, ddphi:
         out = _reflect(tr, tau)
         if efficiency == "power_flow":
             out *= _power_flow_scale(tr, out, dphi)
+    if robot.effects:
+        sc = _efficiency_effect_scale(robot, out, dphi)
+        if sc is not None:
+            out *= sc
     out += fast.sPi.rows(ddphi)
     if friction:
         out += friction_torque(robot, phi, dphi)
@@ -604,6 +650,10 @@ def partitioned_inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.nda
     elif efficiency == "power_flow":
         s = _power_flow_scale(tr, own + coup + cor + gra + load, dphi)
         own, coup, cor, gra, load = own * s, coup * s, cor * s, gra * s, load * s
+    if robot.effects:
+        s = _efficiency_effect_scale(robot, own + coup + cor + gra + load, dphi)
+        if s is not None:
+            own, coup, cor, gra, load = own * s, coup * s, cor * s, gra * s, load * s
     pd = np.diag(tr.Pi)
     own += ddphi * pd
     coup += fast.sPi_off.rows(ddphi)
@@ -701,6 +751,8 @@ def forward_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, gamma:
     dphi, _ = as_trajectory(dphi, m, "dphi", lab)
     gamma, _ = as_trajectory(gamma, m, "gamma", lab)
     T = _same_T(phi, dphi, gamma)
+    if robot.effects:
+        _no_efficiency_effects(robot)
     fast = fast_dynamics(robot)
     if single and not wrenches and not return_lambda and (
             not fast.has_friction or (friction and smooth is None)):

@@ -54,7 +54,6 @@ independent samples than grid points).
 from __future__ import annotations
 
 import math
-import sys
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -65,13 +64,9 @@ import pinocchio as pin
 
 from . import effects as fx
 from .diagnosis import ChannelMap, PreparedRun, compare, residual_diagnostics, whiteness
-from .robot import PFVARobot
+from .effects import InertialDelta, Offset, Payload, RatioError
+from .robot import PFVARobot, apply_link_effects
 from .transmission import PFVA, Gear, Transmission
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 __all__ = [
     "consistent_link_parameters",
@@ -93,117 +88,8 @@ KINDS: tuple[str, ...] = ("viscous", "coulomb", "stribeck", "position_ripple", "
                           "offset", "payload", "inertial", "efficiency", "ratio")
 
 
-# --------------------------------------------------------------------------------------------
-# effects that the effects module does not have
-# --------------------------------------------------------------------------------------------
+_LINK_KINDS = fx.LINK_KINDS
 
-
-@dataclass(frozen=True)
-class Offset:
-    """Constant torque bias on one input (sensor offset), ``tau = c`` [N·m].
-
-    Acts like an effect of :mod:`pfva_dyn.effects` (``torque``/``regressor``/``to_dict``), so it
-    can sit in ``robot.effects``. Not dissipative.
-    """
-
-    joint: str
-    input: str
-    c: float = 0.0
-    kind: str = field(default="offset", init=False)
-    dissipative = False
-
-    @property
-    def param_names(self) -> tuple[str, ...]:
-        """``("c",)``."""
-        return ("c",)
-
-    def get_params(self) -> np.ndarray:
-        """``[c]``."""
-        return np.array([self.c])
-
-    def with_params(self, p: Any) -> Offset:
-        """New offset with ``c = p[0]``."""
-        return replace(self, c=float(np.asarray(p, float).ravel()[0]))
-
-    def torque(self, q: Any, dq: Any, names: Sequence[str], *, smooth: float | None = None
-               ) -> np.ndarray:
-        """(T, m) or (m,): ``c`` on the scoped input, 0 elsewhere."""
-        q = np.asarray(q, float)
-        out = np.zeros_like(q)
-        out[..., fx.column(names, self.joint, self.input)] = self.c
-        return out
-
-    def regressor(self, q: Any, dq: Any, names: Sequence[str], *, smooth: float | None = None
-                  ) -> np.ndarray:
-        """(T, m, 1) or (m, 1)."""
-        q = np.asarray(q, float)
-        out = np.zeros(q.shape + (1,))
-        out[..., fx.column(names, self.joint, self.input), 0] = 1.0
-        return out
-
-    def to_dict(self) -> dict[str, Any]:
-        """``{"kind": "offset", "joint", "input", "c"}``."""
-        return {"kind": "offset", "joint": self.joint, "input": self.input, "c": float(self.c)}
-
-
-@dataclass(frozen=True)
-class Payload:
-    """An unmodelled point mass at a frame's origin (changes the link model).
-
-    Parameters
-    ----------
-    frame : str
-        Frame of the model; the mass is added to its parent joint's link.
-    mass : float
-        [kg] (may be negative for a mass the model has too much of).
-    joint : str
-        Parent joint (filled by :func:`apply_effects` if empty).
-    """
-
-    frame: str
-    mass: float
-    joint: str = ""
-    input: str = "joint"
-    kind: str = field(default="payload", init=False)
-
-    def to_dict(self) -> dict[str, Any]:
-        """``{"kind": "payload", "frame", "mass", "joint"}``."""
-        return {"kind": "payload", "frame": self.frame, "mass": float(self.mass),
-                "joint": self.joint}
-
-
-@dataclass(frozen=True)
-class InertialDelta:
-    """Change of one link's dynamic parameters (Pinocchio order: m, m c (3), I at the joint
-    origin: Ixx, Ixy, Iyy, Ixz, Iyz, Izz) [kg, kg·m, kg·m²]."""
-
-    joint: str
-    delta: tuple[float, ...]
-    input: str = "joint"
-    kind: str = field(default="inertial", init=False)
-
-    def to_dict(self) -> dict[str, Any]:
-        """``{"kind": "inertial", "joint", "delta": [10 floats]}``."""
-        return {"kind": "inertial", "joint": self.joint, "delta": [float(x) for x in self.delta]}
-
-
-@dataclass(frozen=True)
-class RatioError:
-    """A transmission ratio differing from the model: the input's velocity ratio is
-    ``factor`` times the nominal one (back-end ratio of a PFVA input; 1/reduction of a Gear)."""
-
-    joint: str
-    input: str
-    factor: float
-    kind: str = field(default="ratio", init=False)
-
-    def to_dict(self) -> dict[str, Any]:
-        """``{"kind": "ratio", "joint", "input", "factor"}``."""
-        return {"kind": "ratio", "joint": self.joint, "input": self.input,
-                "factor": float(self.factor)}
-
-
-_LINK_KINDS = ("payload", "inertial")
 
 
 def _apply_ratio(tr: Transmission, e: RatioError) -> Transmission:
@@ -362,28 +248,7 @@ def apply_effects(robot: PFVARobot, effects: Iterable[Any]) -> ModelSpec:
             ratios.append(e)
         else:
             torque.append(e)
-    model = robot.model
-    if links:
-        model = pin.Model(robot.model)
-        new_links = []
-        for e in links:
-            if e.kind == "payload":
-                fid = model.getFrameId(e.frame)
-                if fid >= len(model.frames):
-                    raise KeyError(f"payload frame {e.frame!r} is not in the model")
-                fr = model.frames[fid]
-                jid = fr.parentJoint
-                p = fr.placement.translation
-                model.inertias[jid] = model.inertias[jid] + pin.Inertia(
-                    float(e.mass), np.array(p), np.zeros((3, 3)))
-                if not e.joint:
-                    e = replace(e, joint=model.names[jid])
-            else:
-                jid = model.getJointId(e.joint)
-                pi = model.inertias[jid].toDynamicParameters() + np.asarray(e.delta, float)
-                model.inertias[jid] = pin.Inertia.FromDynamicParameters(pi)
-            new_links.append(e)
-        links = new_links
+    model, links = apply_link_effects(robot.model, links)
     tr = robot.transmission
     for e in ratios:
         tr = _apply_ratio(tr, e)
@@ -476,27 +341,13 @@ def load_model(path: str | Path, robot: PFVARobot) -> ModelSpec:
     -------
     ModelSpec
     """
-    from .spec import transmission_from_dict
+    from .spec import read_toml
 
-    d = tomllib.loads(Path(path).read_text())
-    eff = d.pop("effects", []) or []
-    tr, _ = transmission_from_dict(d, list(robot.joint_names), source=str(path))
-    objs: list[Any] = []
-    for e in eff:
-        k = e.get("kind")
-        if k == "offset":
-            objs.append(Offset(e["joint"], e["input"], float(e["c"])))
-        elif k == "payload":
-            objs.append(Payload(e["frame"], float(e["mass"]), e.get("joint", "")))
-        elif k == "inertial":
-            objs.append(InertialDelta(e["joint"], tuple(float(x) for x in e["delta"])))
-        elif k == "ratio":
-            continue  # already in the transmission
-        else:
-            objs.append(fx.effect_from_dict(e))
+    tr, effects = read_toml(path, list(robot.joint_names))
     base = PFVARobot(robot.model, tr, name=robot.name, urdf_path=robot.urdf_path,
                      tool_frame=robot.tool_frame, package_dirs=robot.package_dirs)
-    return apply_effects(base, objs)
+    # ratio entries are a record: the saved transmission already carries them
+    return apply_effects(base, [e for e in effects if e.kind != "ratio"])
 
 
 # --------------------------------------------------------------------------------------------

@@ -217,6 +217,50 @@ class PFVARobot:
         return f"PFVARobot({self.name!r}, n={self.n}, {self.transmission!r})"
 
 
+def apply_link_effects(model: pin.Model, effects: Sequence[Any]) -> tuple[pin.Model, list[Any]]:
+    """A copy of the link model with payloads and inertial changes applied.
+
+    Parameters
+    ----------
+    model : pinocchio.Model
+    effects : sequence of :class:`~pfva_dyn.effects.Payload` / :class:`~pfva_dyn.effects.
+        InertialDelta` (other kinds raise)
+
+    Returns
+    -------
+    (model, effects) with each payload's ``joint`` filled in.
+    """
+    from dataclasses import replace
+
+    if not effects:
+        return model, []
+    model = pin.Model(model)
+    out = []
+    for e in effects:
+        if e.kind == "payload":
+            if not model.existFrame(e.frame):
+                raise KeyError(f"payload frame {e.frame!r} is not in the model; frames are "
+                               f"{[f.name for f in model.frames]}")
+            fr = model.frames[model.getFrameId(e.frame)]
+            jid = fr.parentJoint
+            model.inertias[jid] = model.inertias[jid] + pin.Inertia(
+                float(e.mass), np.array(fr.placement.translation), np.zeros((3, 3)))
+            if not e.joint:
+                e = replace(e, joint=model.names[jid])
+        elif e.kind == "inertial":
+            if not model.existJointName(e.joint):
+                raise KeyError(f"inertial effect names unknown joint {e.joint!r}; joints are "
+                               f"{list(model.names)[1:]}")
+            jid = model.getJointId(e.joint)
+            pi = model.inertias[jid].toDynamicParameters() + np.asarray(e.delta, float)
+            model.inertias[jid] = pin.Inertia.FromDynamicParameters(pi)
+        else:
+            raise ValueError(f"{e.kind!r} is not a link-model effect; expected payload or "
+                             "inertial")
+        out.append(e)
+    return model, out
+
+
 def default_pfva(rsf: float = 24.27) -> PFVA:
     """A generic PFVA with the prototype's RSF and plausible inertias and efficiencies."""
     return PFVA(rsf=rsf, va=InputSpec(inertia=1e-4, efficiency=0.9, backdrive_efficiency=0.69),
@@ -290,6 +334,12 @@ def load_urdf(urdf: str | Path, transmissions: str | Path | Transmission | Mappi
             tr0, effects = read_toml(transmissions)
             specs = dict(tr0.specs)
             offsets = dict(zip(tr0.joint_names, tr0.offset))
+            # a saved model: link changes go into the link model; ratio entries are only a
+            # record (the spec's transmission already carries them)
+            from .effects import LINK_KINDS
+
+            model, _ = apply_link_effects(model, [e for e in effects if e.kind in LINK_KINDS])
+            effects = [e for e in effects if e.kind not in LINK_KINDS + ("ratio",)]
         for k in list(specs):
             if k in locked_joints:
                 del specs[k]
@@ -363,4 +413,4 @@ def random_pfva_transmission(joint_names: Sequence[str], rng: np.random.Generato
     return Transmission(joint_names, specs)
 
 
-__all__ += ["random_pfva_transmission", "Gear"]
+__all__ += ["random_pfva_transmission", "Gear", "apply_link_effects"]

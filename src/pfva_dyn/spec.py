@@ -24,8 +24,8 @@ TOML (keyed by URDF joint names)::
     type = "gear"
     reduction = 100.0        # motor turns per joint turn; 1 = direct drive
 
-    [[effects]]              # optional extra input-side effects (pfva_dyn.effects)
-    kind = "viscous"
+    [[effects]]              # optional effects (pfva_dyn.effects): input-side kinds, and
+    kind = "viscous"         # offset, payload, inertial, ratio of a saved fitted model
     joint = "joint1"
     input = "fa"
     b = 0.002
@@ -203,9 +203,9 @@ def transmission_from_dict(d: dict[str, Any], joint_names: list[str] | tuple[str
     tr = Transmission(names, specs, offsets)
     effects: list[Any] = []
     if d.get("effects"):
-        from .effects import effect_from_dict
+        from .effects import model_effect_from_dict
 
-        effects = [effect_from_dict(e) for e in d["effects"]]
+        effects = [model_effect_from_dict(e) for e in d["effects"]]
     return tr, effects
 
 
