@@ -285,22 +285,13 @@ class ModelSpec:
 
     def predict_inputs(self, phi: np.ndarray, dphi: np.ndarray, ddphi: np.ndarray
                        ) -> np.ndarray:
-        """Input torques Γ (T, m) [N·m] for input motions (T, m)."""
-        from .dynamics import friction_torque
+        """Input torques Γ (T, m) [N·m] for input motions (T, m): lossless inverse dynamics
+        of the robot with the efficiencies as :class:`~pfva_dyn.effects.Efficiency` effects
+        on what each input transmits."""
+        from .dynamics import inverse_dynamics
 
-        rob = self.robot
-        tr = rob.transmission
-        th = phi @ tr.G.T + tr.offset
-        dth = dphi @ tr.G.T
-        ddth = ddphi @ tr.G.T
-        tau = np.empty((phi.shape[0], rob.n))
-        for k in range(phi.shape[0]):
-            tau[k] = pin.rnea(rob.model, rob.data, th[k], dth[k], ddth[k])
-        trq = tau @ tr.G
-        for e in self.efficiencies:
-            c = fx.column(rob.input_names, e.joint, e.input)
-            trq[:, c] = e.apply(trq[:, c], dphi[:, c])
-        return trq + ddphi @ tr.Pi + friction_torque(rob, phi, dphi)
+        rob = self.robot.with_effects(self.efficiencies) if self.efficiencies else self.robot
+        return inverse_dynamics(rob, phi, dphi, ddphi)
 
     def predict(self, run: PreparedRun) -> np.ndarray:
         """Channel torques (T, m) [N·m] for a prepared run (full grid, unfiltered)."""
