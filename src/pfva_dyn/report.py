@@ -208,20 +208,19 @@ def figures(ident: Any) -> dict[str, str]:
         ax[k].set_title(ch[k], fontsize=8)
     out["spatial_spectrum"] = _png(fig)
 
-    fig, ax = panel("Baseline residual against shaft angle (mod 2π)")
-    for k in range(m):
-        ax[k].plot(np.mod(run.phi[idx[::sub], k], 2 * np.pi), r0[::sub, k], ".", ms=1.5,
-                   color="C4")
-        ax[k].set_title(ch[k], fontsize=8)
-        ax[k].set_xlabel("φ mod 2π [rad]", fontsize=7)
-    out["residual_angle"] = _png(fig)
+    def scatter(title: str, x: np.ndarray, color: str, xlabel: str) -> str:
+        """One panel per channel: the baseline residual against x (T_grid, m)."""
+        fig, ax = panel(title)
+        for k in range(m):
+            ax[k].plot(x[::sub, k], r0[::sub, k], ".", ms=1.5, color=color)
+            ax[k].set_title(ch[k], fontsize=8)
+            ax[k].set_xlabel(xlabel, fontsize=7)
+        return _png(fig)
 
-    fig, ax = panel("Baseline residual against acceleration")
-    for k in range(m):
-        ax[k].plot(run.ddphi[idx[::sub], k], r0[::sub, k], ".", ms=1.5, color="C5")
-        ax[k].set_title(ch[k], fontsize=8)
-        ax[k].set_xlabel("ddφ [rad/s²]", fontsize=7)
-    out["residual_acceleration"] = _png(fig)
+    out["residual_angle"] = scatter("Baseline residual against shaft angle (mod 2π)",
+                                    np.mod(run.phi[idx], 2 * np.pi), "C4", "φ mod 2π [rad]")
+    out["residual_acceleration"] = scatter("Baseline residual against acceleration",
+                                           run.ddphi[idx], "C5", "ddφ [rad/s²]")
 
     fig, ax = panel("Residual autocorrelation with 95 % bounds (grey: baseline, blue: final)")
     ws = run.white_step
