@@ -13,7 +13,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from pfva_dyn.cli_diagnose import main
+from pfva_dyn.cli.diagnose import main
 
 
 def bench(shared: Path, ladder: int = 20) -> float:

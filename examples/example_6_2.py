@@ -13,9 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from pfva_dyn.control import PID, PerInput, TorqueCommand, trapezoid
-from pfva_dyn.prototype import I_FF, I_VF, I_VV, LIMITS_CH6, prototype_robot
-from pfva_dyn.simulation import Simulation
+from pfva_dyn.model.prototype import I_FF, I_VF, I_VV, LIMITS_CH6, prototype_robot
+from pfva_dyn.simulate import PID, PerInput, Simulation, TorqueCommand, trapezoid
 
 A_VA = LIMITS_CH6["acceleration"]["joint1.va"]   # 70.2 rad/s²
 V_VA = LIMITS_CH6["velocity"]["joint1.va"]       # 29.42 rad/s

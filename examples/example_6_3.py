@@ -11,10 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from pfva_dyn.control import PID, PerInput, TorqueCommand, trapezoid
-from pfva_dyn.environment import JointLoad
-from pfva_dyn.prototype import I_VV, LIMITS_CH6, RSF, prototype_robot
-from pfva_dyn.simulation import Simulation
+from pfva_dyn.model.prototype import I_VV, LIMITS_CH6, RSF, prototype_robot
+from pfva_dyn.simulate import PID, JointLoad, PerInput, Simulation, TorqueCommand, trapezoid
 
 A_VA = LIMITS_CH6["acceleration"]["joint1.va"]
 V_VA = LIMITS_CH6["velocity"]["joint1.va"]

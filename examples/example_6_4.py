@@ -14,11 +14,9 @@ import math
 
 import numpy as np
 
-from pfva_dyn.control import TorqueCommand, trapezoid
 from pfva_dyn.dynamics import reflected_inertia
-from pfva_dyn.environment import JointObstacle
-from pfva_dyn.prototype import I_VF, I_VV, LINK_LENGTH, prototype_robot
-from pfva_dyn.simulation import Event, Simulation
+from pfva_dyn.model.prototype import I_VF, I_VV, LINK_LENGTH, prototype_robot
+from pfva_dyn.simulate import Event, JointObstacle, Simulation, TorqueCommand, trapezoid
 
 A_VA = 70.219       # VA acceleration [rad/s²] (Example 6.4)
 V_VA = 29.42        # VA velocity limit [rad/s] (Table 6.3)

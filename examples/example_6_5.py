@@ -21,10 +21,19 @@ import math
 
 import numpy as np
 
-from pfva_dyn.control import PID, ForceControl, PerInput, Saturate, Switched, quintic
-from pfva_dyn.environment import JointObstacle
-from pfva_dyn.prototype import I_VV, LINK_LENGTH, example_6_5_friction, prototype_robot
-from pfva_dyn.simulation import Event, Simulation, contact_sensor
+from pfva_dyn.model.prototype import I_VV, LINK_LENGTH, example_6_5_friction, prototype_robot
+from pfva_dyn.simulate import (
+    PID,
+    Event,
+    ForceControl,
+    JointObstacle,
+    PerInput,
+    Saturate,
+    Simulation,
+    Switched,
+    contact_sensor,
+    quintic,
+)
 
 F_SAFE = 75.0          # contact-force threshold [N]
 F_HOLD = 15.0          # force-control set point [N]
@@ -71,7 +80,7 @@ def run(t_end: float = 3.0, output_dt: float = 2e-3) -> dict:
             th = float(phi @ tr.G[0])
             return np.array([0.0, g_f * grav(th)])
 
-    from pfva_dyn.control import Sum
+    from pfva_dyn.simulate import Sum
 
     phase3 = PerInput({"joint1.va": va_hold,
                        "joint1.fa": Sum(fa_force, GravityComp())})

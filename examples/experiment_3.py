@@ -6,7 +6,7 @@ would need 13.75 rpm (55 × 0.25) and the FA 0.26 rpm; with the null-space speed
 about 10× faster and never cross zero speed (Fig. 7.16).
 
 The null term of Eq. 7.11 is illegible; see
-:func:`pfva_dyn.prototype.experiment3_null_scale` for the reading (VA ≈ −113.9 rpm at k = 50).
+:func:`pfva_dyn.model.prototype.experiment3_null_scale` for the reading (VA ≈ −113.9 rpm at k = 50).
 Each motor runs a velocity PI loop (gains chosen here, not from the seed).
 
 Run: ``python examples/experiment_3.py``.
@@ -18,9 +18,8 @@ import math
 
 import numpy as np
 
-from pfva_dyn.control import Limits, NullSpaceVelocity
-from pfva_dyn.prototype import RPM, RSF, VA_BELT, experiment3_null_scale, prototype_robot
-from pfva_dyn.simulation import Simulation
+from pfva_dyn.model.prototype import RPM, RSF, VA_BELT, experiment3_null_scale, prototype_robot
+from pfva_dyn.simulate import Limits, NullSpaceVelocity, Simulation
 
 AMP = 0.25 * RPM       # output velocity amplitude [rad/s]
 FREQ = 0.1             # [Hz]

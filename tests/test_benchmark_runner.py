@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pfva_dyn import benchmark, dynamics
+from pfva_dyn import bench as benchmark
+from pfva_dyn import dynamics
 
 
 def _ratios(res: dict) -> list[tuple[str, str, dict]]:

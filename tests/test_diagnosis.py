@@ -5,21 +5,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pfva_dyn import arm3r
-from pfva_dyn import effects as fx
-from pfva_dyn.diagnosis import (
+from pfva_dyn.diagnose import (
     ChannelMap,
     compare,
     free_run,
+    generate,
     metrics,
     predict_baseline,
     prepare,
     residual_diagnostics,
     whiteness,
 )
-from pfva_dyn.robot import example_robot
-from pfva_dyn.synthetic import generate
-from pfva_dyn.transmission import Gear, InputSpec
+from pfva_dyn.model import Gear, InputSpec, arm3r, example_robot
+from pfva_dyn.model import effects as fx
 
 R3 = arm3r.robot(case=3)
 

@@ -8,11 +8,17 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pfva_dyn import dynamics as D
-from pfva_dyn import kinematics as K
-from pfva_dyn import metrics
-from pfva_dyn.chains import serial_chain_robot
-from pfva_dyn.robot import example_robot, random_pfva_transmission
-from pfva_dyn.transmission import PFVA, Gear, InputSpec, Transmission
+from pfva_dyn.dynamics import dense, metrics
+from pfva_dyn.dynamics import kinematics as K
+from pfva_dyn.model import (
+    PFVA,
+    Gear,
+    InputSpec,
+    Transmission,
+    example_robot,
+    random_pfva_transmission,
+)
+from pfva_dyn.model.chains import serial_chain_robot
 
 SETTINGS = settings(max_examples=25, deadline=None)
 
@@ -242,7 +248,7 @@ def test_example_6_4_fa_compensation_torque():
     FA's coupling-acceleration component, and the FA's own component is zero."""
     import pinocchio as pin
 
-    from pfva_dyn.robot import PFVARobot
+    from pfva_dyn.model import PFVARobot
 
     urdf = """<robot name="one"><link name="base"/><link name="out"><inertial>
       <origin xyz="0 0 0"/><mass value="1"/>
@@ -266,7 +272,7 @@ def test_example_6_4_fa_compensation_torque():
 def test_power_flow_modes_of_motion():
     """All six modes of Table 4.1 on J1 of the 3R arm holding its gravity load: rising
     (machine out) or lowering (machine in), with null-space motion reversing one input."""
-    from pfva_dyn import arm3r
+    from pfva_dyn.model import arm3r
 
     rob = arm3r.robot(3)
     phi = K.inverse_position(rob, np.deg2rad([[75.0, -20.0, -50.0]]))
@@ -284,14 +290,14 @@ def test_reflected_inertia_matches_dense_assembly():
     rob, rng = _random_robot(5, 21)
     phi = rng.normal(size=(6, rob.m))
     np.testing.assert_allclose(D.reflected_inertia(rob, phi),
-                               D._dense_reflected_inertia(rob, phi), rtol=1e-12, atol=1e-14)
+                               dense._dense_reflected_inertia(rob, phi), rtol=1e-12, atol=1e-14)
 
 
 def test_efficiency_effects_in_inverse_dynamics_and_forward_refusal():
     """An effects.Efficiency on an input scales what it transmits by 1/eta_forward where it
     drives and eta_backdrive where it is driven, never creating energy; lossless forward
     dynamics refuses a robot that carries one and names the way out."""
-    from pfva_dyn import effects as fx
+    from pfva_dyn.model import effects as fx
 
     rob, rng = _random_robot(3, 4)
     name = rob.input_names[4]

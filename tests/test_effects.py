@@ -1,4 +1,4 @@
-"""Tests for pfva_dyn.effects."""
+"""Tests for pfva_dyn.model.effects."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from pfva_dyn.effects import (
+from pfva_dyn.model.effects import (
     EFFECT_KINDS,
     PROTOTYPE_FA_FRICTION,
     ContinuousStribeck,

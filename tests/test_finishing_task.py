@@ -6,8 +6,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from pfva_dyn import arm3r
-from pfva_dyn.tasks import FinishingTask, run_finishing_task
+from pfva_dyn.model import arm3r
+from pfva_dyn.studies import FinishingTask, run_finishing_task
 
 PUBLISHED_CASE3_FA_STEP = (6.294, 1.008, 1.06)   # N m at t = 40 s, Sec. 8.6.3
 

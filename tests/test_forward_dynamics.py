@@ -10,9 +10,8 @@ import numpy as np
 import pytest
 
 from pfva_dyn import dynamics as dyn
-from pfva_dyn.chains import serial_chain_robot, serial_chain_urdf
-from pfva_dyn.robot import example_robot, random_pfva_transmission
-from pfva_dyn.transmission import Gear, InputSpec
+from pfva_dyn.model import Gear, InputSpec, example_robot, random_pfva_transmission
+from pfva_dyn.model.chains import serial_chain_robot, serial_chain_urdf
 
 RTOL = 1e-9
 

@@ -11,19 +11,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pfva_dyn import arm3r
-from pfva_dyn import effects as fx
-from pfva_dyn.diagnosis import compare, prepare
-from pfva_dyn.identification import (
-    Identifier,
-    InertialDelta,
-    Offset,
-    Payload,
-    RatioError,
-    load_model,
-)
-from pfva_dyn.robot import example_robot
-from pfva_dyn.synthetic import generate
+from pfva_dyn.diagnose import Identifier, compare, generate, load_model, prepare
+from pfva_dyn.model import arm3r, example_robot
+from pfva_dyn.model import effects as fx
+from pfva_dyn.model.effects import InertialDelta, Offset, Payload, RatioError
 
 R3 = arm3r.robot(case=3)
 
@@ -137,7 +128,7 @@ def test_add_one_call_save_load_roundtrip(tmp_path):
 def test_consistent_link_parameters():
     """Exported link parameters are physically consistent (positive definite pseudo-inertia)
     and, where a consistent set predicts the same torques, reach it."""
-    from pfva_dyn import identification as I
+    from pfva_dyn.diagnose import export as I
 
     rng = np.random.default_rng(0)
     n = 3
@@ -174,7 +165,7 @@ def test_saved_model_loads_through_the_general_spec_reader(tmp_path):
     """A fitted model saved as a TOML spec (with offset, payload, efficiency entries) loads with
     load_urdf like any transmission spec, and its inverse dynamics equal the fitted model's."""
     from pfva_dyn import dynamics as D
-    from pfva_dyn.robot import load_urdf
+    from pfva_dyn.model import load_urdf
 
     hidden = [fx.Coulomb("joint2", "fa", 0.8, 0.6), Offset("joint1", "fa", 0.4),
               Payload("tool", 0.5), fx.Efficiency("joint2", "va", 0.8, 0.6)]

@@ -7,10 +7,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pfva_dyn import arm3r
-from pfva_dyn import kinematics as K
-from pfva_dyn.robot import example_robot, random_pfva_transmission
-from pfva_dyn.transmission import PFVA, Gear, InputSpec, Transmission
+from pfva_dyn.dynamics import kinematics as K
+from pfva_dyn.model import (
+    PFVA,
+    Gear,
+    InputSpec,
+    Transmission,
+    arm3r,
+    example_robot,
+    random_pfva_transmission,
+)
 
 
 @settings(max_examples=30, deadline=None)
@@ -105,7 +111,7 @@ def test_null_space_speeds_keep_motors_away_from_zero():
     tr = Transmission(["joint1"], {"joint1": PFVA(24.27, InputSpec(1e-4, backend_ratio=0.4383),
                                                   InputSpec(5e-3))})
     rob = arm3r.robot(3)
-    from pfva_dyn.robot import PFVARobot
+    from pfva_dyn.model import PFVARobot
 
     one = PFVARobot(_one_dof_model(rob), tr)
     t = np.linspace(0, 20, 2001)

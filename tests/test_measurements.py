@@ -1,4 +1,4 @@
-"""Tests for pfva_dyn.measurements: format, validation, column maps, resampling, derivatives."""
+"""Tests for pfva_dyn.measure: format, validation, column maps, resampling, derivatives."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from pfva_dyn.measurements import (
+from pfva_dyn.measure import (
     PANDA_GAZ2019_MAP,
     ColumnMap,
     Measurement,

@@ -11,11 +11,9 @@ from pathlib import Path
 
 import pytest
 
-from pfva_dyn import measurements as M
-from pfva_dyn.diagnosis import prepare
-from pfva_dyn.identification import Identifier
-from pfva_dyn.robot import example_robot
-from pfva_dyn.transmission import Gear, InputSpec
+from pfva_dyn import measure as M
+from pfva_dyn.diagnose import Identifier, prepare
+from pfva_dyn.model import Gear, InputSpec, example_robot
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("PFVA_SHARED", REPO.parent / "shared"))
@@ -65,7 +63,7 @@ def test_panda_fitted_model_is_consistent_and_simulates_better(panda_ladder):
     import numpy as np
     import pinocchio as pin
 
-    from pfva_dyn.diagnosis import compare, free_run
+    from pfva_dyn.diagnose import compare, free_run
 
     ident = panda_ladder
     run = ident.run_

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import json
 
-from pfva_dyn import arm3r
-from pfva_dyn import effects as fx
-from pfva_dyn.cli_diagnose import main
-from pfva_dyn.measurements import write_measurement
-from pfva_dyn.synthetic import generate
+from pfva_dyn.cli.diagnose import main
+from pfva_dyn.diagnose import generate
+from pfva_dyn.measure import write_measurement
+from pfva_dyn.model import arm3r
+from pfva_dyn.model import effects as fx
 
 
 def test_cli_report_html_and_json(tmp_path):

@@ -1,6 +1,6 @@
 """The seed's scenarios (Examples 6.2–6.5, Experiment III), run through the examples/ scripts.
 
-Parameters that the seed leaves illegible are chosen in :mod:`pfva_dyn.prototype` and in each
+Parameters that the seed leaves illegible are chosen in :mod:`pfva_dyn.model.prototype` and in each
 example's docstring; each test says what is checked against which seed number.
 """
 
@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from pfva_dyn.dynamics import reflected_inertia
-from pfva_dyn.prototype import I_FF, I_VF, I_VV, RSF, prototype_robot
+from pfva_dyn.model.prototype import I_FF, I_VF, I_VV, RSF, prototype_robot
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 

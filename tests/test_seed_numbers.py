@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pfva_dyn import metrics
-from pfva_dyn.transmission import rsf_ratios
+from pfva_dyn.dynamics import metrics
+from pfva_dyn.model import rsf_ratios
 
 
 @pytest.mark.parametrize("rsf, mu", [(1.0, 0.25), (24.3, 0.038), (255.4, 0.0039)])

@@ -10,13 +10,22 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from pfva_dyn import dynamics as dyn
-from pfva_dyn.chains import serial_chain_robot
-from pfva_dyn.control import PID, Limits, TorqueCommand
-from pfva_dyn.effects import Coulomb, Efficiency, Viscous
-from pfva_dyn.environment import ExternalWrench, FrameObstacle, JointObstacle
-from pfva_dyn.measurements import read_measurement
-from pfva_dyn.prototype import prototype_robot
-from pfva_dyn.simulation import Event, Simulation, SimulationError, simulate
+from pfva_dyn.measure import read_measurement
+from pfva_dyn.model.chains import serial_chain_robot
+from pfva_dyn.model.effects import Coulomb, Efficiency, Viscous
+from pfva_dyn.model.prototype import prototype_robot
+from pfva_dyn.simulate import (
+    PID,
+    Event,
+    ExternalWrench,
+    FrameObstacle,
+    JointObstacle,
+    Limits,
+    Simulation,
+    SimulationError,
+    TorqueCommand,
+    simulate,
+)
 
 
 @pytest.fixture(scope="module")
@@ -152,7 +161,7 @@ def test_frame_obstacle_and_time_varying_wrench_and_gravity_switch():
 
 def test_divergence_names_time_state_and_cause():
     r = prototype_robot()
-    from pfva_dyn.environment import JointLoad
+    from pfva_dyn.simulate import JointLoad
 
     spring = JointLoad("joint1", lambda t, th, dth: -5e8 * th[0])   # a stiff bilateral spring
     sim = Simulation(r, TorqueCommand([0.0, 0.5]), environment=[spring])
@@ -215,7 +224,7 @@ def test_power_flow_modes_follow_table_4_1():
     res = simulate(r, TorqueCommand([0.5, 0.0]), 0.05, dt=1e-3)
     assert set(res.modes["joint1"][5:]) == {"a"}
     # both inputs drive a resisting load at constant speed (d)
-    from pfva_dyn.environment import JointLoad
+    from pfva_dyn.simulate import JointLoad
 
     g = r.transmission.g
     res = simulate(r, TorqueCommand([5.0 * g[0], 5.0 * g[1]]), 0.05, dt=1e-3,
@@ -241,7 +250,7 @@ def test_bad_arguments_have_clear_errors(chain3):
 
 
 def test_progress_bar_draws_when_enabled(capsys):
-    from pfva_dyn.simulation import _Progress
+    from pfva_dyn.simulate.simulation import _Progress
 
     bar = _Progress(0.0, 2.0, True, delay=0.0)
     bar(1.0)

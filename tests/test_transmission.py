@@ -7,10 +7,19 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pfva_dyn import arm3r
 from pfva_dyn import dynamics as D
-from pfva_dyn.robot import example_robot, example_robot_data_dir, load_urdf
-from pfva_dyn.spec import (
+from pfva_dyn.model import (
+    PFVA,
+    Gear,
+    InputSpec,
+    Transmission,
+    TransmissionError,
+    arm3r,
+    example_robot,
+    example_robot_data_dir,
+    load_urdf,
+)
+from pfva_dyn.model.spec import (
     read_toml,
     read_urdf_transmissions,
     transmission_from_dict,
@@ -18,7 +27,6 @@ from pfva_dyn.spec import (
     urdf_with_transmissions,
     write_toml,
 )
-from pfva_dyn.transmission import PFVA, Gear, InputSpec, Transmission, TransmissionError
 
 J3 = ("joint1", "joint2", "joint3")
 

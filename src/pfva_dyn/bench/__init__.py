@@ -1,0 +1,22 @@
+"""Benchmarks of the core against bare Pinocchio, a dense reference and MuJoCo (``pfva bench``).
+
+The runner (:mod:`~.runner`) may import every stage but the CLI; ``benchmarks/run.py`` and
+``pfva bench`` call it.
+"""
+
+from .runner import (
+    ROBOTS,
+    TARGETS,
+    add_arguments,
+    benchmark_robot,
+    diagonal_coupling,
+    main,
+    make_robot,
+    measure,
+    mujoco_comparison,
+    mujoco_mjcf,
+    run,
+)
+
+__all__ = ['ROBOTS', 'TARGETS', 'add_arguments', 'run', 'main', 'make_robot', 'measure',
+           'benchmark_robot', 'mujoco_mjcf', 'diagonal_coupling', 'mujoco_comparison']

@@ -1,0 +1,48 @@
+"""Command line: ``pfva demo``, ``pfva diagnose``, ``pfva bench``, ``pfva spec``.
+
+One module per command, each with ``add_arguments(parser)`` and ``run(args) -> int``.
+Nothing in pfva_dyn imports this stage.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from . import bench, demo, diagnose, spec
+
+__all__ = ["main"]
+
+# (name, module, help)
+COMMANDS = (
+    ("demo", demo, "the 3R design demo: Appendix D design cases on the finishing task"),
+    ("diagnose", diagnose, "compare the model with a measured run, rank the missing effects, "
+                           "run the ladder"),
+    ("bench", bench, "benchmarks of the core against bare Pinocchio, dense and MuJoCo"),
+    ("spec", spec, "read a robot's transmission spec and convert it"),
+)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="pfva", description="Dynamics of PFVA-driven robot arms")
+    sub = p.add_subparsers(dest="command", required=True)
+    for name, module, help_ in COMMANDS:
+        s = sub.add_parser(name, help=help_)
+        module.add_arguments(s)
+        s.set_defaults(func=module.run)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``pfva`` command."""
+    args = _parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (FileNotFoundError, ValueError, KeyError) as e:
+        print(f"pfva {args.command}: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

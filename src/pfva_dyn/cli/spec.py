@@ -1,0 +1,35 @@
+"""``pfva spec``: read a robot's transmission spec and convert it (TOML ⇄ URDF)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..model import load_urdf
+from ..model.spec import urdf_with_transmissions, write_toml
+
+__all__ = ["add_arguments", "run"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the ``spec`` options to a parser."""
+    parser.add_argument("--urdf", required=True)
+    parser.add_argument("--transmissions", default=None,
+                        help="TOML spec (default: the URDF's own)")
+    parser.add_argument("--to-toml", default=None)
+    parser.add_argument("--to-urdf", default=None)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Convert a transmission spec between TOML and URDF <transmission> form."""
+    rob = load_urdf(args.urdf, args.transmissions, check_meshes=False)
+    if args.to_toml:
+        write_toml(args.to_toml, rob.transmission, list(rob.effects))
+        print(f"wrote {args.to_toml}")
+    if args.to_urdf:
+        text = urdf_with_transmissions(Path(args.urdf).read_text(), rob.transmission)
+        Path(args.to_urdf).write_text(text)
+        print(f"wrote {args.to_urdf}")
+    if not (args.to_toml or args.to_urdf):
+        print(rob)
+    return 0

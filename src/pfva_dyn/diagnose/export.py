@@ -1,0 +1,127 @@
+"""Physically consistent link parameters: log-Cholesky pseudo-inertias nearest in torque.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+
+def _pseudo_inertia(p: np.ndarray) -> np.ndarray:
+    """4×4 pseudo-inertia of dynamic parameters p (..., 10) in Pinocchio's order
+    [m, mc_x, mc_y, mc_z, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz] (inertia at the frame origin).
+    A link is physically consistent iff it is positive definite (Wensing et al., 2017)."""
+    p = np.asarray(p, dtype=float)
+    I = np.stack([np.stack([p[..., 4], p[..., 5], p[..., 7]], -1),
+                  np.stack([p[..., 5], p[..., 6], p[..., 8]], -1),
+                  np.stack([p[..., 7], p[..., 8], p[..., 9]], -1)], -2)
+    tr = np.trace(I, axis1=-2, axis2=-1)
+    J = np.zeros(p.shape[:-1] + (4, 4))
+    J[..., :3, :3] = 0.5 * tr[..., None, None] * np.eye(3) - I
+    J[..., :3, 3] = p[..., 1:4]
+    J[..., 3, :3] = p[..., 1:4]
+    J[..., 3, 3] = p[..., 0]
+    return J
+
+
+_PSEUDO_BASIS = _pseudo_inertia(np.eye(10))          # (10, 4, 4): dJ/dp_k
+
+
+# dual basis of _PSEUDO_BASIS: p_k = <D_k, J> (Frobenius) for J = Σ p_k B_k
+_PSEUDO_DUAL = np.linalg.pinv(_PSEUDO_BASIS.reshape(10, 16).T).reshape(10, 4, 4)
+_TRIL = np.tril_indices(4)
+
+
+_TRIL_DIAG = np.flatnonzero(_TRIL[0] == _TRIL[1])   # positions of L's diagonal in x
+_D4 = np.arange(4)
+
+
+def _lc_unpack(x: np.ndarray) -> np.ndarray:
+    """(10 n,) log-Cholesky parameters → (n, 4, 4) lower-triangular L, positive diagonal."""
+    L = np.zeros((x.size // 10, 4, 4))
+    L[:, _TRIL[0], _TRIL[1]] = x.reshape(-1, 10)
+    L[:, _D4, _D4] = np.exp(L[:, _D4, _D4])
+    return L
+
+
+def _lc_params(L: np.ndarray) -> np.ndarray:
+    """(n, 4, 4) L → (10 n,) dynamic parameters of the pseudo-inertias L Lᵀ."""
+    J = L @ np.swapaxes(L, 1, 2)
+    return np.einsum("kab,iab->ik", _PSEUDO_DUAL, J).reshape(-1)
+
+
+def _log_cholesky_objective(x: np.ndarray, pi: np.ndarray, ref: np.ndarray, Hn: np.ndarray,
+                            tie: float) -> tuple[float, np.ndarray]:
+    """(π − pi)ᵀ Hn (π − pi) + tie ‖π − ref‖² and its gradient in the log-Cholesky x."""
+    n = x.size // 10
+    L = _lc_unpack(x)
+    p = _lc_params(L)
+    d, e = p - pi, p - ref
+    Hd = Hn @ d
+    val = float(d @ Hd) + tie * float(e @ e)
+    gp = (2.0 * Hd + 2.0 * tie * e).reshape(n, 10)
+    GJ = np.einsum("ik,kab->iab", gp, _PSEUDO_DUAL)
+    GL = (GJ + np.swapaxes(GJ, 1, 2)) @ L          # d<G, L Lᵀ>/dL
+    gx = GL[:, _TRIL[0], _TRIL[1]]
+    gx[:, _TRIL_DIAG] *= L[:, _D4, _D4]            # chain rule of the exponential diagonal
+    return val, gx.reshape(-1)
+
+
+def consistent_link_parameters(pi: np.ndarray, H: np.ndarray, *,
+                               reference: np.ndarray | None = None, tie: float = 0.1,
+                               ) -> tuple[np.ndarray, dict[str, Any]]:
+    """Nearest physically consistent link parameters, nearest in predicted torque.
+
+    Identified base parameters fix only some combinations of the full link parameters; the
+    rest is free, and the least-squares choice is often not physically consistent (negative
+    masses or inertias, an indefinite mass matrix that cannot be simulated). Each link's
+    pseudo-inertia is written J = L Lᵀ with L lower triangular and a positive (exponential)
+    diagonal (the log-Cholesky parametrization of Rucker and Wensing, 2022), which is
+    consistent by construction, and L is fitted to minimize (π − pi)ᵀ H (π − pi) — the mean
+    squared change of the predicted joint torques, zero along the directions the data cannot
+    see — plus ``tie`` times the squared distance to ``reference`` (the URDF's values), which
+    picks the unidentifiable part (in the spirit of Gaz et al., 2019).
+
+    Parameters
+    ----------
+    pi : (10 n,) fitted full link parameters (Pinocchio order per link)
+    H : (10 n, 10 n) Gram matrix of the joint torque regressor, YᵀY/T [(N·m)²]
+    reference : (10 n,) consistent parameters to start from and tie to (default ``pi``)
+    tie : weight of the tie to ``reference``, relative to the mean diagonal of H. Small
+        values fit the torques closest but leave links near degenerate (pseudo-inertia
+        eigenvalues at zero), which makes simulation stiff; on the Panda run 0.1 costs
+        0.13 N·m of torque change (held-out RMS 0.161 instead of 0.152 N·m) and gives a
+        free-run error half the URDF model's.
+
+    Returns
+    -------
+    (π, info) with info ``consistent`` (bool), ``moved`` (bool), ``torque_change_rms`` [N·m]
+    (sqrt of (π − pi)ᵀ H (π − pi)), ``min_eigenvalue`` per link (of the pseudo-inertia).
+    """
+    from scipy.optimize import minimize
+
+    pi = np.asarray(pi, dtype=float)
+    n = pi.size // 10
+    ref = pi if reference is None else np.asarray(reference, dtype=float)
+    lam0 = np.linalg.eigvalsh(_pseudo_inertia(pi.reshape(n, 10)))
+    if np.all(lam0 > 0):
+        return pi.copy(), {"consistent": True, "moved": False, "torque_change_rms": 0.0,
+                           "min_eigenvalue": lam0.min(axis=1).tolist()}
+    Jr = _pseudo_inertia(ref.reshape(n, 10))
+    if np.any(np.linalg.eigvalsh(Jr) <= 0):
+        raise ValueError("reference link parameters are not physically consistent")
+    hs = max(float(np.trace(H)) / H.shape[0], 1e-300)
+    args = (pi, ref, H / hs, tie)
+    L0 = np.linalg.cholesky(Jr)
+    x0 = L0[:, _TRIL[0], _TRIL[1]].copy()
+    x0[:, _TRIL_DIAG] = np.log(L0[:, _D4, _D4])
+    res = minimize(_log_cholesky_objective, x0.reshape(-1), args=args, jac=True,
+                   method="L-BFGS-B",
+                   options={"maxiter": 20000, "maxfun": 40000, "gtol": 1e-14, "ftol": 1e-16})
+    out = _lc_params(_lc_unpack(res.x))
+    lam = np.linalg.eigvalsh(_pseudo_inertia(out.reshape(n, 10)))
+    d = out - pi
+    return out, {"consistent": bool(np.all(lam > 0)), "moved": True,
+                 "torque_change_rms": float(np.sqrt(max(d @ H @ d, 0.0))),
+                 "min_eigenvalue": lam.min(axis=1).tolist(), "iterations": int(res.nit)}

@@ -1,0 +1,192 @@
+"""The candidate library: effect kinds, candidate groups and their evidence.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..model import PFVARobot
+from ..model import effects as fx
+from ..model.effects import InertialDelta, Offset, Payload, RatioError
+from .export import consistent_link_parameters
+from .states import ChannelMap
+
+#: Candidate kinds, in the order they are listed.
+KINDS: tuple[str, ...] = ("viscous", "coulomb", "stribeck", "position_ripple", "coupled_viscous",
+                          "offset", "payload", "inertial", "efficiency", "ratio")
+
+
+# --------------------------------------------------------------------------------------------
+# candidates
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class Candidate:
+    """One candidate effect: a group of regressor columns and how to turn parameters into an
+    effect object.
+
+    Attributes
+    ----------
+    kind : str
+        One of :data:`KINDS`.
+    joint : str or None
+        Joint the effect is scoped to (``None``: all links, for ``inertial``).
+    input : str or None
+        Role ``va``/``fa``/``motor``, ``"joint"`` (acts at joint level: payload, inertial of
+        a link) or ``None`` (both inputs: coupled_viscous; all joints: inertial).
+    param_names : list of str
+    X : (N, m, k) array
+        Columns on the fitting grid, filtered like the torques (channel units).
+    evidence : str
+        Which diagnostic shows this kind of effect.
+    contains : set of str
+        Keys of candidates nested in this one (parsimony).
+    extra : dict
+        Structural data (Stribeck velocity, harmonics, frame, base columns ...).
+    """
+
+    kind: str
+    joint: str | None
+    input: str | None
+    param_names: list[str]
+    X: np.ndarray | None
+    evidence: str
+    contains: set[str] = field(default_factory=set)
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def key(self) -> str:
+        """``kind@joint.input`` (unique in a library)."""
+        j = self.joint or "all"
+        return f"{self.kind}@{j}" + (f".{self.input}" if self.input else "")
+
+    @property
+    def structural(self) -> bool:
+        """True for candidates that change the model structure (ratio)."""
+        return self.kind == "ratio"
+
+    def public_input(self) -> str | None:
+        """Input as reported: ``va``, ``fa``, ``joint`` or ``None``."""
+        return "joint" if self.input == "motor" else self.input
+
+    def to_effects(self, theta: np.ndarray) -> list[Any]:
+        """Effect objects for fitted parameters (physically clipped where the classes demand
+        it; clipping is recorded in ``extra["clipped"]``)."""
+        k, j, r, th = self.kind, self.joint, self.input, np.asarray(theta, float)
+        clipped: list[str] = []
+
+        def nn(name: str, v: float) -> float:
+            if v < 0:
+                clipped.append(f"{name}={v:.4g}")
+                return 0.0
+            return float(v)
+
+        out: list[Any]
+        if k == "viscous":
+            out = [fx.Viscous(j, r, nn("b", th[0]))]
+        elif k == "offset":
+            out = [Offset(j, r, float(th[0]))]
+        elif k == "coulomb":
+            fp, fn = float(th[0]), float(th[1])
+            if fp >= 0 and fn >= 0:
+                out = [fx.Coulomb(j, r, fp, fn)]
+            else:
+                mean, c = 0.5 * (fp + fn), 0.5 * (fp - fn)
+                out = [fx.Coulomb(j, r, nn("fc", mean)), Offset(j, r, c)]
+        elif k == "stribeck":
+            fcp, fcn, fsp, fsn, bp, bn = (float(x) for x in th)
+            vs = float(self.extra["vs"])
+            out = [fx.Stribeck(j, r, fs_pos=nn("fs_pos", fsp), fc_pos=nn("fc_pos", fcp), vs_pos=vs,
+                               b=nn("b", bp), fs_neg=nn("fs_neg", fsn), fc_neg=nn("fc_neg", fcn),
+                               vs_neg=vs, delta=float(self.extra["delta"]), b_neg=nn("b_neg", bn))]
+        elif k == "position_ripple":
+            h = tuple(self.extra["harmonics"])
+            out = [fx.PositionRipple(j, r, h, tuple(th[: len(h)]), tuple(th[len(h):]))]
+        elif k == "coupled_viscous":
+            B = np.array([[th[0], th[1]], [th[1], th[2]]])
+            w, V = np.linalg.eigh(B)
+            if w.min() < 0:
+                clipped.append(f"eigenvalue={w.min():.4g}")
+                B = (V * np.clip(w, 0, None)) @ V.T
+            out = [fx.CoupledViscous.from_matrix(j, B)]
+        elif k == "efficiency":
+            ef = 1.0 / (1.0 + th[0]) if th[0] > -1 else 1.0
+            eb = 1.0 + th[1]
+            if not 0 < ef <= 1:
+                clipped.append(f"eta_forward={ef:.4g}")
+                ef = min(max(ef, 1e-3), 1.0)
+            if not 0 < eb <= 1:
+                clipped.append(f"eta_backdrive={eb:.4g}")
+                eb = min(max(eb, 1e-3), 1.0)
+            out = [fx.Efficiency(j, r, ef, eb)]
+        elif k == "payload":
+            out = [Payload(self.extra["frame"], float(th[0]), j or "")]
+        elif k == "inertial":
+            full = np.zeros(self.extra["n_full"])
+            full[self.extra["full_index"]] = th
+            names = self.extra["link_joints"]
+            if "H" in self.extra:
+                pi0 = self.extra["pi0"]
+                pi, info = consistent_link_parameters(pi0 + full, self.extra["H"],
+                                                      reference=pi0)
+                self.extra["consistency"] = info
+                if info["moved"]:
+                    clipped.append(f"link parameters made physically consistent (torque change "
+                                   f"RMS {info['torque_change_rms']:.3g} N·m)")
+                if not info["consistent"]:
+                    clipped.append("no physically consistent link parameters found near the "
+                                   "fit; exported as fitted")
+                full = pi - pi0
+            out = [InertialDelta(names[i], tuple(full[10 * i: 10 * i + 10]))
+                   for i in range(len(names)) if np.any(full[10 * i: 10 * i + 10])]
+        elif k == "ratio":
+            out = [RatioError(j, r, float(th[0]))]
+        else:  # pragma: no cover
+            raise ValueError(k)
+        if clipped:
+            self.extra["clipped"] = clipped
+        return out
+
+    def physical_params(self, theta: np.ndarray, sd: np.ndarray) -> dict[str, Any]:
+        """Parameters as reported: {name: {"value", "std"}} (efficiencies as η, Stribeck with
+        its velocity)."""
+        out: dict[str, Any] = {}
+        for n, v, s in zip(self.param_names, theta, sd):
+            out[n] = {"value": float(v), "std": None if not np.isfinite(s) else float(s)}
+        if self.kind == "efficiency":
+            a, b = float(theta[0]), float(theta[1])
+            out = {"eta_forward": {"value": 1.0 / (1.0 + a),
+                                   "std": _finite(sd[0] / (1.0 + a) ** 2)},
+                   "eta_backdrive": {"value": 1.0 + b, "std": _finite(sd[1])}}
+        if self.kind == "stribeck":
+            out["vs"] = {"value": float(self.extra["vs"]), "std": self.extra.get("vs_std")}
+        if self.kind == "ratio":
+            out["factor"] = {"value": float(theta[0]), "std": self.extra.get("std")}
+        return out
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
+
+
+_EVIDENCE = {
+    "viscous": "residual correlates with the input's velocity",
+    "coulomb": "residual correlates with sign(dφ), sign-dependent",
+    "stribeck": "residual concentrated at low velocity, sign-dependent",
+    "position_ripple": "spatial spectrum of the residual against shaft angle",
+    "coupled_viscous": "residual correlates with the other input's velocity",
+    "offset": "residual has a non-zero mean",
+    "payload": "residual correlates with gravity and acceleration of the links",
+    "inertial": "residual correlates with accelerations and configuration",
+    "efficiency": "residual proportional to transmitted torque, depends on power flow",
+    "ratio": "output-encoder angle differs from G φ (kinematic residual)",
+}
+
+
+def channel_map(robot: PFVARobot) -> ChannelMap:
+    """Shortcut for :meth:`pfva_dyn.diagnose.ChannelMap.from_robot`."""
+    return ChannelMap.from_robot(robot)

@@ -1,0 +1,149 @@
+"""A model with effects applied (ModelSpec), saved to and loaded from TOML.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..model import PFVA, Gear, PFVARobot, Transmission, apply_link_effects
+from ..model import effects as fx
+from ..model.effects import RatioError
+from .states import PreparedRun
+
+_LINK_KINDS = fx.LINK_KINDS
+
+
+
+def _apply_ratio(tr: Transmission, e: RatioError) -> Transmission:
+    s = tr.specs[e.joint]
+    if isinstance(s, PFVA):
+        ins = getattr(s, e.input)
+        new = replace(s, **{e.input: replace(ins, backend_ratio=ins.backend_ratio * e.factor)})
+        return tr.replace(e.joint, new)
+    assert isinstance(s, Gear)
+    return tr.replace(e.joint, reduction=s.reduction / e.factor)
+
+
+def apply_effects(robot: PFVARobot, effects: Iterable[Any]) -> ModelSpec:
+    """A model with effects added: torque effects into ``robot.effects``, efficiencies kept
+    aside, payloads and inertial changes applied to the link model, ratios to the
+    transmission.
+
+    Parameters
+    ----------
+    robot : PFVARobot
+    effects : iterable
+        :mod:`pfva_dyn.model.effects` objects, :class:`Offset`, :class:`Payload`,
+        :class:`InertialDelta`, :class:`RatioError`.
+
+    Returns
+    -------
+    ModelSpec
+    """
+    torque, eff, links, ratios = [], [], [], []
+    for e in effects:
+        k = e.kind
+        if k == "efficiency":
+            eff.append(e)
+        elif k in _LINK_KINDS:
+            links.append(e)
+        elif k == "ratio":
+            ratios.append(e)
+        else:
+            torque.append(e)
+    model, links = apply_link_effects(robot.model, links)
+    tr = robot.transmission
+    for e in ratios:
+        tr = _apply_ratio(tr, e)
+    rob = PFVARobot(model, tr, effects=tuple(robot.effects) + tuple(torque), name=robot.name,
+                    urdf_path=robot.urdf_path, tool_frame=robot.tool_frame,
+                    package_dirs=robot.package_dirs)
+    return ModelSpec(rob, tuple(eff), tuple(links), tuple(ratios))
+
+
+@dataclass
+class ModelSpec:
+    """A complete model: robot (links, transmission, torque effects) plus efficiencies.
+
+    Attributes
+    ----------
+    robot : PFVARobot
+    efficiencies : tuple of pfva_dyn.model.effects.Efficiency
+        Power-flow efficiencies applied to the transmitted torque of their inputs.
+    links : tuple of Payload / InertialDelta
+        Link-model changes already applied to ``robot.model`` (kept for saving).
+    ratios : tuple of RatioError
+        Ratio changes already applied to ``robot.transmission`` (kept for reporting).
+    """
+
+    robot: PFVARobot
+    efficiencies: tuple[Any, ...] = ()
+    links: tuple[Any, ...] = ()
+    ratios: tuple[Any, ...] = ()
+
+    @property
+    def effects(self) -> list[Any]:
+        """Everything beyond the transmission, in saving order."""
+        return list(self.robot.effects) + list(self.efficiencies) + list(self.links)
+
+    def predict_inputs(self, phi: np.ndarray, dphi: np.ndarray, ddphi: np.ndarray
+                       ) -> np.ndarray:
+        """Input torques Γ (T, m) [N·m] for input motions (T, m): lossless inverse dynamics
+        of the robot with the efficiencies as :class:`~pfva_dyn.model.effects.Efficiency` effects
+        on what each input transmits."""
+        from ..dynamics import inverse_dynamics
+
+        rob = self.robot.with_effects(self.efficiencies) if self.efficiencies else self.robot
+        return inverse_dynamics(rob, phi, dphi, ddphi)
+
+    def predict(self, run: PreparedRun) -> np.ndarray:
+        """Channel torques (T, m) [N·m] for a prepared run (full grid, unfiltered)."""
+        return self.predict_inputs(run.phi, run.dphi, run.ddphi) * run.cmap.torque_scale
+
+
+# --------------------------------------------------------------------------------------------
+# saving and loading
+# --------------------------------------------------------------------------------------------
+
+
+def save_model(path: str | Path, model: ModelSpec) -> Path:
+    """Write the model's transmission and effects to a TOML spec.
+
+    The file is :func:`~pfva_dyn.model.spec.write_toml` format: ``[joints.*]`` plus ``[[effects]]``;
+    efficiencies, offsets, payloads and inertial changes are ``[[effects]]`` entries of kinds
+    ``efficiency``, ``offset``, ``payload`` and ``inertial``. Read it back with
+    :func:`load_model` (``spec.read_toml`` knows only the kinds of :mod:`pfva_dyn.model.effects`).
+    """
+    from ..model.spec import write_toml
+
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    return write_toml(path, model.robot.transmission, model.effects)
+
+
+def load_model(path: str | Path, robot: PFVARobot) -> ModelSpec:
+    """Read a spec written by :func:`save_model` (or any transmission spec) for a robot.
+
+    Parameters
+    ----------
+    path : path
+        TOML spec.
+    robot : PFVARobot
+        The robot whose links the spec refers to (its transmission and effects are replaced
+        by the spec's; payloads and inertial changes are applied to its link model).
+
+    Returns
+    -------
+    ModelSpec
+    """
+    from ..model.spec import read_toml
+
+    tr, effects = read_toml(path, list(robot.joint_names))
+    base = PFVARobot(robot.model, tr, name=robot.name, urdf_path=robot.urdf_path,
+                     tool_frame=robot.tool_frame, package_dirs=robot.package_dirs)
+    # ratio entries are a record: the saved transmission already carries them
+    return apply_effects(base, [e for e in effects if e.kind != "ratio"])

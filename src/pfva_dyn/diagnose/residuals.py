@@ -1,0 +1,311 @@
+"""Residuals and where the model fails: compare, whiteness, correlations, words.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from ..model import PFVARobot
+from .states import ChannelMap, PreparedRun
+
+
+def predict_baseline(robot: PFVARobot, run: PreparedRun, *, efficiency: str = "lossless"
+                     ) -> np.ndarray:
+    """The robot model's torques for the run, in channel units on the full grid (T, m).
+
+    Uses :func:`pfva_dyn.dynamics.inverse_dynamics` (one RNEA pass per sample).
+    """
+    from ..dynamics import inverse_dynamics
+
+    g = inverse_dynamics(robot, run.phi, run.dphi, run.ddphi, efficiency=efficiency)
+    return g * run.cmap.torque_scale
+
+
+# --------------------------------------------------------------------------------------------
+# metrics
+# --------------------------------------------------------------------------------------------
+
+
+def metrics(y: np.ndarray, yhat: np.ndarray, channels: Sequence[str]) -> dict[str, Any]:
+    """RMS and fit % (MATLAB ``compare``: 100 (1 − ‖y − ŷ‖ / ‖y − ȳ‖)).
+
+    Parameters
+    ----------
+    y, yhat : (N, m) arrays
+        Measured and predicted channels [N·m].
+    channels : sequence of m names
+
+    Returns
+    -------
+    dict
+        ``rms`` {channel: N·m}, ``rms_total`` (over all channels and samples),
+        ``fit_percent`` {channel: %}, ``fit_percent_total``.
+    """
+    r = y - yhat
+    rms = np.sqrt(np.mean(r**2, axis=0))
+    dev = np.linalg.norm(y - y.mean(axis=0), axis=0)
+    fit = 100.0 * (1.0 - np.linalg.norm(r, axis=0) / np.where(dev > 0, dev, np.nan))
+    dev_all = np.linalg.norm(y - y.mean(axis=0))
+    return {
+        "rms": {c: float(v) for c, v in zip(channels, rms)},
+        "rms_total": float(np.sqrt(np.mean(r**2))),
+        "fit_percent": {c: (None if not np.isfinite(v) else float(v))
+                        for c, v in zip(channels, fit)},
+        "fit_percent_total": float(100.0 * (1.0 - np.linalg.norm(r) / dev_all)) if dev_all
+        else None,
+    }
+
+
+def compare(run: PreparedRun, pred: np.ndarray, *, window: float | None = None
+            ) -> dict[str, Any]:
+    """Inverse-dynamics residual metrics of a prediction on the fitting grid.
+
+    Parameters
+    ----------
+    run : PreparedRun
+    pred : (T, m) array
+        Predicted channel torques on the full grid (filtered here like the torques), or
+        (N, m) already on the fitting grid.
+    window : float, optional
+        RMS window [s]; default a tenth of the run.
+
+    Returns
+    -------
+    dict
+        ``all``, ``train``, ``held_out`` metric dicts (see :func:`metrics`), ``windows``
+        (``t0`` [s] and ``rms_total`` per window) and ``residual`` ((N, m) on the grid).
+    """
+    p = run.on_grid(pred) if pred.shape[0] == run.t.shape[0] else np.asarray(pred)
+    y = run.tau_fit
+    ch = run.channels
+    tt = run.t[run.fit_index]
+    w = (tt[-1] - tt[0]) / 10.0 if window is None else float(window)
+    edges = np.arange(tt[0], tt[-1] + 1e-12, w)
+    win = []
+    r = y - p
+    for a in edges:
+        sel = (tt >= a) & (tt < a + w)
+        if sel.sum() > 1:
+            win.append({"t0": float(a), "rms_total": float(np.sqrt(np.mean(r[sel] ** 2))),
+                        "rms": [float(v) for v in np.sqrt(np.mean(r[sel] ** 2, axis=0))]})
+    return {"all": metrics(y, p, ch), "train": metrics(y[run.train], p[run.train], ch),
+            "held_out": metrics(y[run.held], p[run.held], ch), "windows": win, "residual": r}
+
+
+# --------------------------------------------------------------------------------------------
+# correlation tools
+# --------------------------------------------------------------------------------------------
+
+
+def autocorrelation(r: np.ndarray, max_lag: int = 25) -> np.ndarray:
+    """Normalised autocorrelation ρ(0..max_lag) of a (N,) residual (ρ(0) = 1)."""
+    x = np.asarray(r, float) - np.mean(r)
+    d = float(x @ x)
+    if d == 0:
+        return np.zeros(max_lag + 1)
+    n = x.size
+    return np.array([float(x[: n - k] @ x[k:]) / d for k in range(max_lag + 1)])
+
+
+def cross_correlation(r: np.ndarray, u: np.ndarray, max_lag: int = 25) -> np.ndarray:
+    """Normalised cross-correlation of residual r with a signal u at lags −L..L, (2L+1,)."""
+    x = np.asarray(r, float) - np.mean(r)
+    y = np.asarray(u, float) - np.mean(u)
+    d = math.sqrt(float(x @ x) * float(y @ y))
+    if d == 0:
+        return np.zeros(2 * max_lag + 1)
+    n = x.size
+    out = []
+    for k in range(-max_lag, max_lag + 1):
+        out.append(float(x[max(0, k):n + min(0, k)] @ y[max(0, -k):n - max(0, k)]) / d)
+    return np.array(out)
+
+
+def whiteness(r: np.ndarray, max_lag: int = 25, confidence: float = 0.95) -> dict[str, Any]:
+    """Residual whiteness test (MATLAB ``resid`` convention).
+
+    The autocorrelation at lags 1..``max_lag`` is compared with ±z/√N (z = 1.96 at 95 %).
+    The residual is called white when the number of lags outside the bounds does not exceed
+    the 99th percentile of its binomial distribution under whiteness (4 of 25 at 95 %).
+
+    Returns
+    -------
+    dict
+        ``acf`` (lags 0..L), ``bound``, ``outside`` (count), ``white`` (bool), ``n``.
+    """
+    from scipy.stats import binom, norm
+
+    r = np.asarray(r, float)
+    acf = autocorrelation(r, max_lag)
+    z = float(norm.ppf(0.5 + confidence / 2.0))
+    bound = z / math.sqrt(max(r.size, 1))
+    out = int(np.sum(np.abs(acf[1:]) > bound))
+    allowed = int(binom.ppf(0.99, max_lag, 1.0 - confidence))
+    return {"acf": acf.tolist(), "bound": bound, "outside": out, "allowed": allowed,
+            "white": bool(out <= allowed), "n": int(r.size), "max_lag": int(max_lag)}
+
+
+# --------------------------------------------------------------------------------------------
+# where it fails
+# --------------------------------------------------------------------------------------------
+
+
+def _corr(a: np.ndarray, b: np.ndarray) -> float:
+    a = a - a.mean()
+    b = b - b.mean()
+    d = math.sqrt(float(a @ a) * float(b @ b))
+    return float(a @ b) / d if d > 0 else 0.0
+
+
+def _spatial_spectrum(r: np.ndarray, ang: np.ndarray, h_max: int = 8) -> dict[str, Any]:
+    """Amplitude of the residual at h cycles per revolution of a shaft, LS fit h = 1..h_max."""
+    span = float(np.ptp(ang)) / (2 * math.pi)
+    if span < 1.0:
+        return {"revolutions": span, "harmonics": [], "amplitude": [], "significant": []}
+    hs = np.arange(1, h_max + 1)
+    X = np.column_stack([np.ones_like(ang)] + [f(h * ang) for h in hs for f in (np.sin, np.cos)])
+    th, *_ = np.linalg.lstsq(X, r, rcond=None)
+    e = r - X @ th
+    s2 = float(e @ e) / max(1, r.size - X.shape[1])
+    try:
+        cov = s2 * np.linalg.inv(X.T @ X)
+    except np.linalg.LinAlgError:
+        cov = np.full((X.shape[1],) * 2, np.inf)
+    amp, sig = [], []
+    for i, _h in enumerate(hs):
+        a, b = th[1 + 2 * i], th[2 + 2 * i]
+        amp.append(float(math.hypot(a, b)))
+        sd = math.sqrt(max(cov[1 + 2 * i, 1 + 2 * i] + cov[2 + 2 * i, 2 + 2 * i], 0.0))
+        # strong (about 10 sigma) and a visible share of the residual
+        sig.append(bool(amp[-1] > 10 * sd and amp[-1] > 0.1 * float(np.std(r))))
+    return {"revolutions": span, "harmonics": hs.tolist(), "amplitude": amp,
+            "significant": sig}
+
+
+def _velocity_zone(r: np.ndarray, v: np.ndarray, bins: int = 10) -> dict[str, Any]:
+    """RMS of the residual in |v| decile bins; where the residual concentrates."""
+    a = np.abs(v)
+    edges = np.quantile(a, np.linspace(0, 1, bins + 1))
+    rms, centers = [], []
+    for i in range(bins):
+        sel = (a >= edges[i]) & (a <= edges[i + 1])
+        rms.append(float(np.sqrt(np.mean(r[sel] ** 2))) if sel.any() else 0.0)
+        centers.append(float(0.5 * (edges[i] + edges[i + 1])))
+    rms_a = np.array(rms)
+    ref = float(np.median(rms_a[bins // 2:])) if bins > 1 else float(rms_a[0])
+    k = 0
+    while k < bins and rms_a[k] > 1.5 * ref:
+        k += 1
+    low = float(edges[k]) if k > 0 else None
+    share = None
+    if low is not None:
+        sel = a < low
+        share = float(np.sum(r[sel] ** 2) / max(float(r @ r), 1e-300))
+    return {"edges": edges.tolist(), "centers": centers, "rms": rms, "low_velocity": low,
+            "low_share": share, "low_fraction": float(np.mean(a < low)) if low else None}
+
+
+def residual_diagnostics(run: PreparedRun, residual: np.ndarray, *, max_lag: int = 25
+                         ) -> dict[str, Any]:
+    """Per-channel diagnostics of a residual on the fitting grid.
+
+    Parameters
+    ----------
+    run : PreparedRun
+    residual : (N, m) array
+        Measured minus predicted channel torques on the fitting grid [N·m].
+    max_lag : int
+        Lags of the auto- and cross-correlations (in samples of the whiteness grid).
+
+    Returns
+    -------
+    dict
+        ``channels``: {name: {rms, mean, whiteness, velocity_zone, spatial_spectrum,
+        correlations (with every input's q, dq, ddq, sign(dq) at lag 0 and the peak over
+        lags), corr_sign, corr_velocity, corr_accel, corr_other_velocity}}; ``white``
+        (all channels), ``words`` (list of sentences).
+    """
+    idx = run.fit_index
+    phi, dphi, ddphi = run.phi[idx], run.dphi[idx], run.ddphi[idx]
+    cm = run.cmap
+    out: dict[str, Any] = {}
+    ws = run.white_step
+    scale_all = float(np.sqrt(np.mean(residual**2))) or 1.0
+    for k, ch in enumerate(cm.channels):
+        r = residual[:, k]
+        d: dict[str, Any] = {"rms": float(np.sqrt(np.mean(r**2))), "mean": float(np.mean(r))}
+        d["whiteness"] = whiteness(r[::ws], max_lag)
+        sig = {}
+        for i, name in enumerate(cm.inputs):
+            for lab, u in (("q", phi[:, i]), ("dq", dphi[:, i]), ("ddq", ddphi[:, i]),
+                           ("sign_dq", np.sign(dphi[:, i]))):
+                xc = cross_correlation(r[::ws], u[::ws], max_lag)
+                j = int(np.argmax(np.abs(xc)))
+                sig[f"{name}.{lab}"] = {"lag0": float(xc[max_lag]), "peak": float(xc[j]),
+                                        "peak_lag": int(j - max_lag)}
+        d["correlations"] = sig
+        d["corr_velocity"] = _corr(r, dphi[:, k])
+        d["corr_sign"] = _corr(r, np.sign(dphi[:, k]))
+        d["corr_accel"] = _corr(r, ddphi[:, k])
+        other = None
+        j = cm.joints[k]
+        if cm.roles[k] in ("va", "fa"):
+            o = cm.channel_of(j, "fa" if cm.roles[k] == "va" else "va")
+            other = _corr(r, dphi[:, o])
+        d["corr_other_velocity"] = other
+        d["velocity_zone"] = _velocity_zone(r, dphi[:, k])
+        d["spatial_spectrum"] = _spatial_spectrum(r, phi[:, k])
+        d["relevant"] = bool(d["rms"] > 0.2 * scale_all)
+        out[ch] = d
+    res = {"channels": out, "white": all(v["whiteness"]["white"] for v in out.values())}
+    res["words"] = describe(res, cm)
+    return res
+
+
+def describe(diag: dict[str, Any], cmap: ChannelMap) -> list[str]:
+    """Sentences stating where the model fails, one per channel with a non-white residual.
+
+    Example: ``"joint2.fa.tau: residual RMS 0.31 N·m, not white (9/25 lags outside the 95 %
+    bounds); concentrated below 1.5 rad/s (62 % of its variance in 18 % of the samples),
+    sign-dependent (corr. with sign(dφ) 0.81)"``.
+    """
+    words = []
+    for k, (ch, d) in enumerate(diag["channels"].items()):
+        w = d["whiteness"]
+        if w["white"] and not d["relevant"]:
+            continue
+        parts = [f"{ch}: residual RMS {d['rms']:.3g} N·m"]
+        parts.append("white" if w["white"] else
+                     f"not white ({w['outside']}/{w['max_lag']} lags outside the 95 % bounds)")
+        det = []
+        vz = d["velocity_zone"]
+        if vz["low_velocity"] is not None and (vz["low_share"] or 0) > 0.3:
+            det.append(f"concentrated below {vz['low_velocity']:.3g} rad/s "
+                       f"({100 * vz['low_share']:.0f} % of its variance in "
+                       f"{100 * vz['low_fraction']:.0f} % of the samples)")
+        if abs(d["corr_sign"]) > 0.3:
+            det.append(f"sign-dependent (corr. with sign(dφ) {d['corr_sign']:.2f})")
+        if abs(d["corr_velocity"]) > 0.3:
+            det.append(f"proportional to velocity (corr. {d['corr_velocity']:.2f})")
+        if d["corr_other_velocity"] is not None and abs(d["corr_other_velocity"]) > 0.3:
+            other = "FA" if cmap.roles[k] == "va" else "VA"
+            det.append(f"dragged by the {other} velocity (corr. {d['corr_other_velocity']:.2f})")
+        if abs(d["corr_accel"]) > 0.3:
+            det.append(f"correlated with acceleration (corr. {d['corr_accel']:.2f})")
+        sp = d["spatial_spectrum"]
+        hs = [h for h, s in zip(sp["harmonics"], sp["significant"]) if s]
+        if hs:
+            det.append("periodic in shaft angle at " + ", ".join(str(h) for h in hs)
+                       + " cycle(s)/rev")
+        if d["rms"] > 0 and abs(d["mean"]) > 0.5 * d["rms"]:
+            det.append(f"biased (mean {d['mean']:.3g} N·m)")
+        if not det:
+            det.append("no single state signal explains it (look at the candidate ranking)")
+        words.append("; ".join([", ".join(parts)] + det))
+    if not words:
+        words.append("The residual is white on every channel: nothing systematic is left.")
+    return words

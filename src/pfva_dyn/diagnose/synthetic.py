@@ -1,0 +1,138 @@
+"""Measurement files with hidden effects: the data generator behind the diagnosis tests.
+
+:func:`generate` drives a robot along an exciting trajectory (a Fourier series per input,
+scaled into joint and motor limits), computes the input torques of a *true* model (the robot
+plus hidden effects, :func:`pfva_dyn.diagnose.apply_effects`) by inverse dynamics, and
+records them as a measurement would be: encoder quantization and noise on the angles, sensor
+noise on the torques, jittered sample times. Velocities and accelerations are not recorded
+(the diagnosis estimates them), unless asked.
+
+Hidden effects are the objects the diagnosis identifies: :mod:`pfva_dyn.model.effects` effects
+(``Viscous``, ``Coulomb``, ``Stribeck``, ``PositionRipple``, ``CoupledViscous``,
+``Efficiency``) and :class:`~pfva_dyn.diagnose.Offset`,
+:class:`~pfva_dyn.diagnose.Payload`, :class:`~pfva_dyn.diagnose.InertialDelta`,
+:class:`~pfva_dyn.diagnose.RatioError`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..dynamics import Trajectory, exciting_trajectory
+from ..measure import Measurement
+from ..model import PFVA, PFVARobot
+from .modelspec import ModelSpec, apply_effects
+from .states import ChannelMap
+
+
+@dataclass
+class Truth:
+    """What :func:`generate` hid, for tests and demonstrations.
+
+    Attributes
+    ----------
+    model : ModelSpec
+        The true model (robot with the hidden effects).
+    hidden : list
+        The hidden effect objects.
+    trajectory : Trajectory
+    noise : dict
+        ``tau_std`` {channel: N·m}, ``encoder_resolution`` [rad], ``angle_noise`` [rad],
+        ``jitter`` (fraction of dt).
+    """
+
+    model: ModelSpec
+    hidden: list[Any]
+    trajectory: Trajectory
+    noise: dict[str, Any] = field(default_factory=dict)
+
+
+def generate(robot: PFVARobot, hidden: Iterable[Any] = (), *, duration: float = 20.0,
+             dt: float = 1e-3, seed: int = 0, torque_noise: float = 0.005,
+             torque_noise_abs: float = 1e-3, encoder_counts: int = 2**16,
+             angle_noise: float = 0.0, jitter: float = 0.2, output_encoder: bool = False,
+             record_velocity: bool = False, trajectory: Trajectory | None = None,
+             trajectory_options: Mapping[str, Any] | None = None) -> tuple[Measurement, Truth]:
+    """Make a measurement of ``robot`` with hidden extra effects.
+
+    Parameters
+    ----------
+    robot : PFVARobot
+        The nominal model (what the user has).
+    hidden : iterable of effects
+        The effects the true system has in addition (see the module docstring).
+    duration, dt : float
+        Run length and nominal sample step [s].
+    seed : int
+        Random seed (trajectory and noise).
+    torque_noise : float
+        Torque sensor noise as a fraction of each channel's standard deviation.
+    torque_noise_abs : float
+        Added absolute torque noise [N·m].
+    encoder_counts : int
+        Encoder counts per shaft revolution (angles are quantized to 2π/counts).
+    angle_noise : float
+        White angle noise before quantization [rad].
+    jitter : float
+        Sampling jitter: each sample time moves by up to ±jitter/2 · dt (uniform).
+    output_encoder : bool
+        Also record ``J.q`` of every PFVA joint (needed to see a ratio error).
+    record_velocity : bool
+        Also record exact ``dq`` columns.
+    trajectory : Trajectory, optional
+        Default :func:`exciting_trajectory` with ``trajectory_options``.
+
+    Returns
+    -------
+    (Measurement, Truth)
+        Columns ``J.va.q``, ``J.fa.q``, ``J.va.tau``, ``J.fa.tau`` (PFVA joints) and ``J.q``,
+        ``J.tau`` (Gear joints, joint side); ``meta`` records the generator settings (not the
+        hidden effects).
+    """
+    rng = np.random.default_rng(seed + 1)
+    hidden = list(hidden)
+    truth_model = apply_effects(robot, hidden)
+    traj = trajectory or exciting_trajectory(robot, seed=seed, duration=duration,
+                                             **dict(trajectory_options or {}))
+    T = int(round(duration / dt)) + 1
+    t = np.arange(T) * dt + rng.uniform(-0.5, 0.5, T) * jitter * dt
+    t[0] = 0.0
+    t = np.sort(t)
+    phi, dphi, ddphi = traj(t)
+    gamma = truth_model.predict_inputs(phi, dphi, ddphi)
+    cm = ChannelMap.from_robot(robot)
+    tau = gamma * cm.torque_scale
+    sd = np.std(tau, axis=0) * torque_noise + torque_noise_abs
+    tau = tau + rng.normal(size=tau.shape) * sd
+    res = 2 * math.pi / encoder_counts
+
+    def quant(x: np.ndarray) -> np.ndarray:
+        x = x + (rng.normal(size=x.shape) * angle_noise if angle_noise else 0.0)
+        return np.round(x / res) * res
+
+    cols: dict[str, np.ndarray] = {}
+    tr_true = truth_model.robot.transmission
+    q_true = phi / cm.angle_scale + cm.angle_offset  # column units (joint side for gears)
+    for k, pre in enumerate(cm.prefixes):
+        cols[f"{pre}.q"] = quant(q_true[:, k])
+        if record_velocity:
+            cols[f"{pre}.dq"] = dphi[:, k] / cm.angle_scale[k]
+        cols[f"{pre}.tau"] = tau[:, k]
+    if output_encoder:
+        th = tr_true.joint_positions(phi)
+        for i, j in enumerate(tr_true.joint_names):
+            if isinstance(tr_true.specs[j], PFVA):
+                cols[f"{j}.q"] = quant(th[:, i])
+    meta = {"generator": "pfva_dyn.diagnose.synthetic.generate", "robot": robot.name, "seed": seed,
+            "dt_nominal": dt, "jitter": jitter, "torque_noise_rel": torque_noise,
+            "torque_noise_abs": torque_noise_abs, "encoder_counts": encoder_counts,
+            "angle_noise": angle_noise}
+    m = Measurement(t, cols, meta)
+    noise = {"tau_std": dict(zip(cm.channels, sd.tolist())), "encoder_resolution": res,
+             "angle_noise": angle_noise, "jitter": jitter}
+    return m, Truth(truth_model, hidden, traj, noise)

@@ -1,0 +1,74 @@
+"""Exact forward dynamics of the coupled 2n-input system.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..model import PFVARobot
+from .base import Wrenches, _same_T, as_trajectory
+from .fast import _joint_kinematics, fast_dynamics
+from .loads import _no_efficiency_effects, friction_torque, load_torque
+
+
+def forward_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, gamma: np.ndarray,
+                     wrenches: Wrenches = None, *, friction: bool = True,
+                     smooth: float | None = None, return_lambda: bool = False):
+    """Input accelerations φ̈ from input torques: the exact reduction to one ABA call.
+
+    With Γ' = Γ − Γ_F, K = G Π⁻¹ and A = G Π⁻¹ Gᵀ (diagonal)::
+
+        (M + A⁻¹) θ̈ = A⁻¹ K Γ' − h + Jᵀ w       (ABA with armature diag(A⁻¹))
+        λ = A⁻¹ (K Γ' − θ̈),    φ̈ = Π⁻¹ (Γ' − Gᵀ λ)
+
+    Parameters
+    ----------
+    robot : PFVARobot
+    phi, dphi : (m,) or (T, m)
+        Input angles [rad] and velocities [rad/s].
+    gamma : (m,) or (T, m)
+        Torques the prime movers deliver [N·m].
+    wrenches : mapping frame → (6,) or (T, 6), optional
+        External wrenches on the robot.
+    friction : bool
+        Subtract Γ_F (transmission friction and the robot's effects).
+    smooth : float, optional
+        Velocity scale [rad/s] for smoothed Coulomb terms (for integration).
+    return_lambda : bool
+        Also return the joint torque λ (n,) or (T, n) transmitted by the differentials.
+
+    Returns
+    -------
+    φ̈ : (m,) or (T, m) [rad/s²]  (and λ if asked)
+    """
+    m, tr = robot.m, robot.transmission
+    lab = robot.input_names
+    phi, single = as_trajectory(phi, m, "phi", lab)
+    dphi, _ = as_trajectory(dphi, m, "dphi", lab)
+    gamma, _ = as_trajectory(gamma, m, "gamma", lab)
+    T = _same_T(phi, dphi, gamma)
+    if robot.effects:
+        _no_efficiency_effects(robot)
+    fast = fast_dynamics(robot)
+    if single and not wrenches and not return_lambda and (
+            not fast.has_friction or (friction and smooth is None)):
+        return fast.forward(phi[0], dphi[0], gamma[0])
+    if friction:
+        gamma = gamma - friction_torque(robot, phi, dphi, smooth=smooth)
+    del T
+    th, dth, _ = _joint_kinematics(robot, phi, dphi)
+    tj = fast.sW.rows(gamma)
+    drive = tj
+    if wrenches:
+        drive = tj - load_torque(robot, th, wrenches)
+    ddth = fast.aba(th, dth, drive)
+    # φ̈ = Π⁻¹(Γ' − Gᵀλ) with λ = tj − diag(A⁻¹) θ̈, folded into two constant maps;
+    # single-input (Gear) joints get φ̈ = θ̈ / g exactly (massless motors too).
+    ddphi = fast.sP_gamma.rows(gamma)
+    ddphi += fast.sP_ddth.rows(ddth)
+    if not return_lambda:
+        return ddphi[0] if single else ddphi
+    lam = tj - ddth * tr.armature
+    if single:
+        return ddphi[0], lam[0]
+    return ddphi, lam

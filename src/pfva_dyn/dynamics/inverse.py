@@ -1,0 +1,132 @@
+"""Partitioned inverse dynamics on RNEA, load and friction torques, efficiency placements.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..model import PFVARobot
+from .base import InputTorques, Wrenches, _check_efficiency, _same_T, as_trajectory
+from .fast import _joint_kinematics, fast_dynamics
+from .loads import (
+    _efficiency_effect_scale,
+    _power_flow_scale,
+    _reflect,
+    friction_torque,
+    load_torque,
+)
+
+
+def inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, ddphi: np.ndarray,
+                     wrenches: Wrenches = None, *, efficiency: str = "lossless",
+                     friction: bool = True) -> np.ndarray:
+    """Input torques Γ for given input motions: one RNEA pass per sample.
+
+    Parameters
+    ----------
+    robot : PFVARobot
+    phi, dphi, ddphi : (m,) or (T, m)
+        Input angles [rad], velocities [rad/s], accelerations [rad/s²].
+    wrenches : mapping frame → (6,) or (T, 6), optional
+        External wrenches on the robot (see module docstring).
+    efficiency : {"lossless", "dissertation", "power_flow"}
+        Where transmission losses go; see the module docstring.
+    friction : bool
+        Include Γ_F.
+
+    Returns
+    -------
+    Γ : (m,) or (T, m) [N·m], inputs ordered as ``robot.input_names``.
+    """
+    _check_efficiency(efficiency)
+    m, tr = robot.m, robot.transmission
+    lab = robot.input_names
+    phi, single = as_trajectory(phi, m, "phi", lab)
+    dphi, _ = as_trajectory(dphi, m, "dphi", lab)
+    ddphi, _ = as_trajectory(ddphi, m, "ddphi", lab)
+    T = _same_T(phi, dphi, ddphi)
+    del T
+    th, dth, ddth = _joint_kinematics(robot, phi, dphi, ddphi)
+    fast = fast_dynamics(robot)
+    tau = fast.rnea(th, dth, ddth)
+    static = load_torque(robot, th, wrenches) if wrenches else None
+    if efficiency == "dissertation":
+        grav = fast.gravity(th)
+        st = grav if static is None else grav + static
+        out = _reflect(tr, tau - grav) + _reflect(tr, st) * tr.eta_backdrive
+    else:
+        if static is not None:
+            tau += static
+        out = _reflect(tr, tau)
+        if efficiency == "power_flow":
+            out *= _power_flow_scale(tr, out, dphi)
+    if robot.effects:
+        sc = _efficiency_effect_scale(robot, out, dphi)
+        if sc is not None:
+            out *= sc
+    out += fast.sPi.rows(ddphi)
+    if friction:
+        out += friction_torque(robot, phi, dphi)
+    return out[0] if single else out
+
+
+def partitioned_inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray,
+                                 ddphi: np.ndarray, wrenches: Wrenches = None, *,
+                                 efficiency: str = "lossless", friction: bool = True
+                                 ) -> InputTorques:
+    """Input torques split into own acceleration, coupling acceleration, Coriolis and
+    centripetal, gravity, external load and friction (Eq. 8.79–8.83, Fig. 8.9).
+
+    Parameters are those of :func:`inverse_dynamics`. Four batched RNEA passes over the
+    trajectory, all O(n) per sample: g(θ) (generalized gravity), c + g = RNEA(θ, θ̇, 0) and
+    M θ̈_x + g = RNEA(θ, 0, θ̈_x) for the joint accelerations θ̈_v, θ̈_f that each input set
+    contributes; M is never formed. The split onto the inputs is vectorized.
+
+    Returns
+    -------
+    InputTorques
+        Components (m,) or (T, m) that sum to :func:`inverse_dynamics`' result.
+    """
+    _check_efficiency(efficiency)
+    m, n, tr = robot.m, robot.n, robot.transmission
+    lab = robot.input_names
+    phi, single = as_trajectory(phi, m, "phi", lab)
+    dphi, _ = as_trajectory(dphi, m, "dphi", lab)
+    ddphi, _ = as_trajectory(ddphi, m, "ddphi", lab)
+    T = _same_T(phi, dphi, ddphi)
+    th, dth, _ = _joint_kinematics(robot, phi, dphi)
+    fast = fast_dynamics(robot)
+    # θ̈ contributed by the VA (primary) set and by the FA set.
+    ddth_v = ddphi[:, :n] * tr.g[:n]
+    ddth_f = fast.sG.rows(ddphi) - ddth_v
+    grav = fast.gravity(th)
+    cor = fast.rnea(th, dth, None) - grav
+    Mv = fast.rnea(th, None, ddth_v) - grav
+    Mf = fast.rnea(th, None, ddth_f) - grav
+    rv, rf = _reflect(tr, Mv), _reflect(tr, Mf)
+    own = np.concatenate([rv[:, :n], rf[:, n:]], axis=1)
+    coup = np.concatenate([rf[:, :n], rv[:, n:]], axis=1)
+    cor = _reflect(tr, cor)
+    gra = _reflect(tr, grav)
+    load = _reflect(tr, load_torque(robot, th, wrenches)) if wrenches else np.zeros((T, m))
+    if efficiency == "dissertation":
+        gra *= tr.eta_backdrive
+        load *= tr.eta_backdrive
+    elif efficiency == "power_flow":
+        s = _power_flow_scale(tr, own + coup + cor + gra + load, dphi)
+        own, coup, cor, gra, load = own * s, coup * s, cor * s, gra * s, load * s
+    if robot.effects:
+        s = _efficiency_effect_scale(robot, own + coup + cor + gra + load, dphi)
+        if s is not None:
+            own, coup, cor, gra, load = own * s, coup * s, cor * s, gra * s, load * s
+    pd = np.diag(tr.Pi)
+    own += ddphi * pd
+    coup += fast.sPi_off.rows(ddphi)
+    fr = friction_torque(robot, phi, dphi) if friction else np.zeros((T, m))
+    res = InputTorques(own, coup, cor, gra, load, fr, names=lab, n=n, efficiency=efficiency)
+    return res._single() if single else res
+
+
+def joint_torque_from_inputs(robot: PFVARobot, gamma: np.ndarray) -> np.ndarray:
+    """Joint torque the armature-equivalent drive applies, A⁻¹ K Γ' (..., m) → (..., n)."""
+    return gamma @ robot.transmission.W.T

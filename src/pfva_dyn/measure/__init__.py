@@ -1,0 +1,36 @@
+"""The measure stage: the measurement file format (``shared/design/measurement-format.md``).
+
+:mod:`~.format` holds :class:`Measurement` and its validation, :mod:`~.columns` the column
+maps that bring a user's files onto the format, :mod:`~.io` reading and writing (CSV,
+whitespace tables, Parquet), :mod:`~.signals` resampling, zero-phase filters and derivative
+estimates. Nothing here imports another pfva_dyn stage.
+"""
+
+from .columns import (
+    PANDA_GAZ2019_MAP,
+    ColumnMap,
+    ColumnSpec,
+    FileSpec,
+    load_column_map,
+    panda_gaz2019_map,
+)
+from .format import (
+    DEGREES_MAX_ABS_Q,
+    Measurement,
+    MeasurementError,
+    MissingChannelError,
+    check_channels,
+    looks_like_degrees,
+    require,
+    required_channels,
+    uniform_dt,
+    validate,
+)
+from .io import read_measurement, write_measurement
+from .signals import estimate_derivatives, filter_columns, resample
+
+__all__ = ['ColumnMap', 'ColumnSpec', 'DEGREES_MAX_ABS_Q', 'FileSpec', 'Measurement',
+           'MeasurementError', 'MissingChannelError', 'PANDA_GAZ2019_MAP', 'check_channels',
+           'estimate_derivatives', 'filter_columns', 'load_column_map', 'looks_like_degrees',
+           'panda_gaz2019_map', 'read_measurement', 'require', 'required_channels', 'resample',
+           'uniform_dt', 'validate', 'write_measurement']

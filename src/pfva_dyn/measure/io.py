@@ -1,0 +1,480 @@
+"""Reading and writing measurement files: CSV, whitespace tables, Parquet, sidecar metadata
+(written atomically)."""
+
+from __future__ import annotations
+
+import copy
+import csv
+import json
+import os
+import tempfile
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .columns import ColumnMap, ColumnSpec, FileSpec, load_column_map
+from .format import (
+    Measurement,
+    MeasurementError,
+    MissingChannelError,
+    _handle_duplicates,
+    _validate,
+)
+
+#: Key of the run metadata in Parquet key-value metadata.
+PARQUET_META_KEY = "pfva_meta"
+
+_PARQUET_SUFFIXES = (".parquet", ".pq")
+
+
+# --------------------------------------------------------------------------------------------
+# Low-level readers
+# --------------------------------------------------------------------------------------------
+
+
+def _pyarrow() -> tuple[Any, Any]:
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ImportError(
+            "reading/writing Parquet needs pyarrow: pip install 'pfva-dyn[parquet]'"
+        ) from exc
+    return pa, pq
+
+
+def _is_parquet(path: Path) -> bool:
+    return path.suffix.lower() in _PARQUET_SUFFIXES
+
+
+def _sidecar_paths(path: Path) -> list[Path]:
+    return [path.with_name(path.name + ".meta.json"), path.with_suffix(".meta.json")]
+
+
+def _read_sidecar(path: Path) -> dict[str, Any]:
+    for p in _sidecar_paths(path):
+        if p.is_file():
+            try:
+                meta = json.loads(p.read_text(encoding="utf-8"))
+            except json.JSONDecodeError as exc:
+                raise MeasurementError(f"metadata sidecar {p}: invalid JSON ({exc})") from None
+            if not isinstance(meta, dict):
+                raise MeasurementError(f"metadata sidecar {p}: expected a JSON object")
+            return meta
+    return {}
+
+
+def _to_float_table(rows: list[list[str]], names: list[str], lines: np.ndarray,
+                    where: str) -> np.ndarray:
+    try:
+        return np.array(rows, dtype=float).reshape(len(rows), len(names))
+    except ValueError:
+        pass
+    for r, row in enumerate(rows):  # error path only: find the first bad cell
+        for c, cell in enumerate(row):
+            try:
+                float(cell)
+            except ValueError:
+                raise MeasurementError(
+                    f"{where}: column {names[c]!r} row {r} (file line {int(lines[r])}): "
+                    f"cannot read {cell!r} as a number"
+                ) from None
+    raise MeasurementError(f"{where}: cannot read the table as numbers")  # pragma: no cover
+
+
+def _read_text_table(
+    path: Path,
+    *,
+    header: bool,
+    delimiter: str | None,
+    skip_rows: int = 0,
+    comment: str | None = None,
+) -> tuple[list[str], np.ndarray, np.ndarray]:
+    """Read a delimited text table -> (names, data (T, k), file line numbers (T,))."""
+    with path.open("r", encoding="utf-8-sig", newline="") as fh:
+        text_lines = fh.read().splitlines()
+    if delimiter is None:
+        parsed = [ln.split() for ln in text_lines]
+    else:
+        parsed = list(csv.reader(text_lines, delimiter=delimiter, skipinitialspace=True))
+    keep = [
+        i for i in range(skip_rows, len(parsed))
+        if parsed[i] and any(c.strip() for c in parsed[i])
+        and not (comment and text_lines[i].lstrip().startswith(comment))
+    ]
+    if header:
+        if not keep:
+            raise MeasurementError(f"{path}: empty file (no header row)")
+        names = [c.strip() for c in parsed[keep[0]]]
+        keep = keep[1:]
+    else:
+        width = len(parsed[keep[0]]) if keep else 0
+        names = [str(i) for i in range(width)]
+    if not keep:
+        raise MeasurementError(f"{path}: no data rows")
+    if header and len(set(names)) != len(names):
+        dup = sorted({n for n in names if names.count(n) > 1})
+        raise MeasurementError(f"{path}: repeated column name(s) in the header: {dup}")
+    rows = [[c.strip() for c in parsed[i]] for i in keep]
+    lines = np.asarray(keep, dtype=np.int64) + 1
+    widths = np.fromiter((len(r) for r in rows), dtype=np.int64, count=len(rows))
+    bad = np.flatnonzero(widths != len(names))
+    if bad.size:
+        r = int(bad[0])
+        raise MeasurementError(
+            f"{path}: row {r} (file line {int(lines[r])}) has {int(widths[r])} fields, "
+            f"expected {len(names)}"
+        )
+    return names, _to_float_table(rows, names, lines, str(path)), lines
+
+
+def _read_parquet_table(path: Path) -> tuple[list[str], np.ndarray, dict[str, Any]]:
+    _, pq = _pyarrow()
+    table = pq.read_table(path)
+    names = list(table.column_names)
+    cols = []
+    for n in names:
+        try:
+            cols.append(np.asarray(table.column(n).to_numpy(), dtype=float))
+        except (TypeError, ValueError):
+            raise MeasurementError(f"{path}: column {n!r} is not numeric "
+                                   f"({table.schema.field(n).type})") from None
+    data = np.column_stack(cols) if cols else np.empty((table.num_rows, 0))
+    meta: dict[str, Any] = {}
+    md = table.schema.metadata or {}
+    raw = md.get(PARQUET_META_KEY.encode())
+    if raw is not None:
+        meta = json.loads(raw.decode("utf-8"))
+    return names, data, meta
+
+
+def _read_number_file(path: Path, spec: FileSpec, key: str) -> np.ndarray:
+    try:
+        a = np.loadtxt(path, dtype=float, delimiter=spec.delimiter, skiprows=spec.skip_rows,
+                       ndmin=2)
+    except (ValueError, OSError) as exc:
+        raise MeasurementError(f"file {key!r} ({path}): {exc}") from None
+    if spec.shape is not None:
+        try:
+            a = a.reshape(spec.shape)
+        except ValueError:
+            raise MeasurementError(
+                f"file {key!r} ({path}): cannot reshape {a.size} numbers to {list(spec.shape)}"
+            ) from None
+        if a.ndim == 1:
+            a = a[:, None]
+        if a.ndim != 2:
+            raise MeasurementError(f"file {key!r}: shape must give 2-D (samples, k) data")
+    return a
+
+
+# --------------------------------------------------------------------------------------------
+# read / write
+# --------------------------------------------------------------------------------------------
+
+
+def _lookup(spec: ColumnSpec, names: list[str], data: np.ndarray, header: bool,
+            target: str, where: str) -> np.ndarray:
+    src = spec.source
+    if isinstance(src, int):
+        if src >= data.shape[1]:
+            raise MeasurementError(
+                f"{where}: source index {src} for {target!r} is out of range "
+                f"({data.shape[1]} columns)"
+            )
+        return data[:, src]
+    if src is None:
+        raise MeasurementError(f"{where}: no source given for {target!r}")
+    if not header:
+        raise MeasurementError(
+            f"{where}: {target!r} names source column {src!r}, but the file has no header; "
+            "use a 0-based column index"
+        )
+    if src not in names:
+        shown = ", ".join(names[:12]) + (", ..." if len(names) > 12 else "")
+        raise MeasurementError(
+            f"{where}: source column {src!r} for {target!r} not found; columns: [{shown}]"
+        )
+    return data[:, names.index(src)]
+
+
+def _read_mapped(path: Path | None, cmap: ColumnMap) -> tuple[
+    np.ndarray, dict[str, np.ndarray], dict[str, Any], np.ndarray | None
+]:
+    """Apply a column map -> (t, columns, meta from file, line numbers or None)."""
+    main: tuple[list[str], np.ndarray] | None = None
+    lines = None
+    file_meta: dict[str, Any] = {}
+    if path is not None and not path.is_dir():
+        if _is_parquet(path):
+            names, data, file_meta = _read_parquet_table(path)
+            header = True
+        else:
+            names, data, lines = _read_text_table(
+                path, header=cmap.header, delimiter=cmap.delimiter, skip_rows=cmap.skip_rows,
+                comment=cmap.comment,
+            )
+            header = cmap.header
+            file_meta = _read_sidecar(path)
+        main = (names, data)
+    else:
+        header = cmap.header
+    if path is not None and path.is_dir():
+        base = path
+    elif cmap.base_dir is not None:
+        base = cmap.base_dir
+    else:
+        base = path.parent if path is not None else Path.cwd()
+
+    loaded: dict[str, np.ndarray] = {}
+    used_files: dict[str, str] = {}
+
+    def table_for(spec: ColumnSpec, target: str) -> tuple[list[str], np.ndarray, bool, str]:
+        if spec.file is None:
+            if main is None:
+                raise MeasurementError(
+                    f"column map: {target!r} has no 'file' and no single data file was given"
+                    f" ({path} is a directory)"
+                )
+            return main[0], main[1], header, str(path)
+        key = spec.file
+        if key not in loaded:
+            fs = cmap.files[key]
+            p = Path(fs.path)
+            p = p if p.is_absolute() else base / p
+            if not p.is_file():
+                raise MeasurementError(f"column map: file {key!r} not found: {p}")
+            loaded[key] = _read_number_file(p, fs, key)
+            used_files[key] = str(p)
+        a = loaded[key]
+        return [str(i) for i in range(a.shape[1])], a, False, f"file {key!r}"
+
+    def get(spec: ColumnSpec, target: str) -> np.ndarray:
+        names, data, hdr, where = table_for(spec, target)
+        return _lookup(spec, names, data, hdr, target, where) * spec.scale + spec.offset
+
+    raw: dict[str, np.ndarray] = {}
+    for target, spec in cmap.columns.items():
+        v = get(spec, target)
+        if target in cmap.degrees:
+            v = np.deg2rad(v)
+        raw[target] = v
+    if cmap.keep_unmapped and main is not None and header:
+        specs = [*cmap.columns.values(), cmap.time or ColumnSpec("t")]
+        used = {sp.source for sp in specs if sp.file is None} | {"t"}
+        for i, n in enumerate(main[0]):
+            if n not in used and n not in raw:
+                raw[n] = main[1][:, i]
+    lengths = {k: v.shape[0] for k, v in raw.items()}
+    n_main = main[1].shape[0] if main else 0
+    if cmap.time is not None:
+        t = get(cmap.time, "t")
+    elif cmap.dt is not None:
+        n = next(iter(lengths.values())) if lengths else n_main
+        t = cmap.start + np.arange(n) * cmap.dt
+    else:
+        t = get(ColumnSpec("t"), "t")
+    lengths = {"t": t.shape[0], **lengths}
+    if len(set(lengths.values())) > 1:
+        by_len: dict[int, list[str]] = {}
+        for k, n in lengths.items():
+            by_len.setdefault(n, []).append(k)
+        detail = "; ".join(f"{n} rows: {ks[:4]}{' ...' if len(ks) > 4 else ''}"
+                           for n, ks in by_len.items())
+        raise MeasurementError(f"column map: sources have different lengths ({detail})")
+    meta = dict(file_meta)
+    meta.update(copy.deepcopy(cmap.meta))
+    meta["column_map"] = cmap.to_dict()
+    if used_files:
+        meta["source_files"] = used_files
+    elif path is not None:
+        meta["source_files"] = {"main": str(path)}
+    return t, raw, meta, lines
+
+
+def read_measurement(
+    path: str | Path | None,
+    column_map: ColumnMap | Mapping[str, Any] | str | Path | None = None,
+    *,
+    max_gap: float | None = None,
+    degrees_ok: bool = False,
+    duplicates: str | None = None,
+    required: Iterable[str] = (),
+    check: bool = True,
+) -> Measurement:
+    """Read a run from CSV / Parquet (by suffix) or through a column map.
+
+    Parameters
+    ----------
+    path : path or None
+        A ``.csv`` (header row, comma separated, ``t`` column) or ``.parquet`` / ``.pq`` file in
+        the format; with a column map also any delimited text file, or a directory holding the
+        map's ``files`` (``None``: the map's ``base_dir``).
+    column_map : ColumnMap, dict or path to .toml/.json, optional
+        How to read a foreign log (see the module docstring).
+    max_gap : float, optional
+        Reject time steps longer than this [s] (naming rows and times).
+    degrees_ok : bool
+        Skip the looks-like-degrees check on ``.q`` columns.
+    duplicates : {"raise", "drop", "first"}, optional
+        Policy for repeated time stamps (default: the map's, else ``"raise"``); see the module
+        docstring. Dropped rows go to ``meta["duplicates"]``.
+    required : iterable of str
+        Channels that must be present.
+    check : bool
+        Run :func:`validate` (set False only to inspect a broken file).
+
+    Returns
+    -------
+    Measurement
+        ``meta`` from the sidecar ``<file>.meta.json`` / Parquet ``pfva_meta`` if present (plus,
+        for mapped logs, ``column_map``, ``source_files`` and the map's ``meta``).
+
+    Raises
+    ------
+    MeasurementError
+        For anything that cannot be trusted, naming column, row and value.
+    ImportError
+        For Parquet without pyarrow (the ``parquet`` extra).
+    """
+    p = None if path is None else Path(path)
+    lines: np.ndarray | None = None
+    if column_map is not None:
+        cmap = load_column_map(column_map)
+        if p is None and cmap.base_dir is None:
+            raise MeasurementError("read_measurement: give a path or a map with base_dir")
+        if p is not None and not p.exists():
+            raise FileNotFoundError(f"measurement not found: {p}")
+        t, cols, meta, lines = _read_mapped(p, cmap)
+        policy = duplicates or cmap.duplicates or "raise"
+    else:
+        if p is None:
+            raise MeasurementError("read_measurement: no path given")
+        if not p.is_file():
+            raise FileNotFoundError(f"measurement file not found: {p}")
+        if _is_parquet(p):
+            names, data, meta = _read_parquet_table(p)
+            if not meta:
+                meta = _read_sidecar(p)
+        elif p.suffix.lower() == ".csv":
+            names, data, lines = _read_text_table(p, header=True, delimiter=",")
+            meta = _read_sidecar(p)
+        else:
+            raise MeasurementError(
+                f"{p}: unsupported file type {p.suffix!r} (use .csv or .parquet, or give a "
+                "column_map for other layouts)"
+            )
+        if "t" not in names:
+            raise MissingChannelError(
+                f"{p}: no time column 't' (columns: {names[:12]}); pass a column_map to read "
+                "other layouts"
+            )
+        it = names.index("t")
+        t = data[:, it]
+        cols = {n: data[:, i] for i, n in enumerate(names) if i != it}
+        policy = duplicates or "raise"
+    rows = np.arange(t.shape[0])
+    t, cols, rows, lines, record = _handle_duplicates(t, cols, policy, rows, lines)
+    if record is not None:
+        meta = dict(meta)
+        meta["duplicates"] = record
+    m = Measurement(t, cols, meta)
+    if check:
+        _validate(m, required, max_gap=max_gap, degrees_ok=degrees_ok, rows=rows, lines=lines)
+    return m
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, Path):
+        return str(o)
+    if isinstance(o, (set, frozenset)):
+        return sorted(o)
+    raise TypeError(f"meta value of type {type(o).__name__} is not JSON-serialisable")
+
+
+def _meta_json(meta: Mapping[str, Any]) -> str:
+    try:
+        return json.dumps(meta, default=_json_default, indent=2)
+    except TypeError as exc:
+        raise MeasurementError(f"meta cannot be written as JSON: {exc}") from None
+
+
+def _atomic_target(path: Path) -> Path:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)   # mkstemp makes 0600; give the file ordinary permissions
+    return Path(tmp)
+
+
+def _write_text_atomic(text: str, tmp: Path) -> None:
+    with tmp.open("w", encoding="utf-8", newline="") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def write_measurement(m: Measurement, path: str | Path) -> Path:
+    """Write a run as CSV (+ JSON sidecar) or Parquet (+ key-value metadata), by suffix.
+
+    CSV floats use Python's shortest round-trip repr, so :func:`read_measurement` gives back
+    exactly the same numbers; the sidecar ``<file>.meta.json`` (e.g. ``run.csv.meta.json``) is
+    always written for CSV. Every file is written to a temporary file in the same folder and
+    moved into place with :func:`os.replace`, so nothing is left half-written.
+
+    Parameters
+    ----------
+    m : Measurement
+    path : path
+        ``.csv`` or ``.parquet`` / ``.pq``.
+
+    Returns
+    -------
+    Path
+        The data file written.
+    """
+    p = Path(path)
+    if not (_is_parquet(p) or p.suffix.lower() == ".csv"):
+        raise MeasurementError(f"{p}: unsupported file type {p.suffix!r} (use .csv or .parquet)")
+    meta_text = _meta_json(m.meta)
+    names = ["t", *m.names]
+    tmps: list[Path] = []
+    try:
+        if _is_parquet(p):
+            pa, pq = _pyarrow()
+            table = pa.table({n: m.channel(n) for n in names})
+            table = table.replace_schema_metadata({PARQUET_META_KEY: meta_text})
+            tmp = _atomic_target(p)
+            tmps.append(tmp)
+            pq.write_table(table, tmp)
+            os.replace(tmp, p)
+        else:
+            if any(("\n" in n or "\r" in n) for n in names):
+                raise MeasurementError("column names must not contain line breaks")
+            import io
+
+            buf = io.StringIO()
+            csv.writer(buf, lineterminator="\n").writerow(names)
+            data = m.to_table().tolist()
+            buf.write("".join(",".join(map(repr, row)) + "\n" for row in data))
+            tmp = _atomic_target(p)
+            tmps.append(tmp)
+            _write_text_atomic(buf.getvalue(), tmp)
+            side = _sidecar_paths(p)[0]
+            tmp_side = _atomic_target(side)
+            tmps.append(tmp_side)
+            _write_text_atomic(meta_text + "\n", tmp_side)
+            os.replace(tmp, p)
+            os.replace(tmp_side, side)
+    finally:
+        for tmp in tmps:
+            if tmp.exists():
+                tmp.unlink()
+    return p

@@ -1,0 +1,165 @@
+"""Model-level effects: offsets, payloads, inertial changes, ratio errors.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields, replace
+from dataclasses import field as dc_field
+from typing import Any
+
+import numpy as np
+
+from .base import column
+from .registry import EFFECT_KINDS, effect_from_dict
+
+# --------------------------------------------------------------------------------------------
+# model-level effects: a sensor offset, link-model changes, a ratio error (the kinds that
+# pfva_dyn.diagnose adds besides the input-side effects above)
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Offset:
+    """Constant torque bias on one input (sensor offset), ``tau = c`` [N·m].
+
+    Acts like an effect (``torque``/``regressor``/``to_dict``), so it
+    can sit in ``robot.effects``. Not dissipative.
+    """
+
+    joint: str
+    input: str
+    c: float = 0.0
+    kind: str = dc_field(default="offset", init=False)
+    dissipative = False
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        """``("c",)``."""
+        return ("c",)
+
+    def get_params(self) -> np.ndarray:
+        """``[c]``."""
+        return np.array([self.c])
+
+    def with_params(self, p: Any) -> Offset:
+        """New offset with ``c = p[0]``."""
+        return replace(self, c=float(np.asarray(p, float).ravel()[0]))
+
+    def torque(self, q: Any, dq: Any, names: Sequence[str], *, smooth: float | None = None
+               ) -> np.ndarray:
+        """(T, m) or (m,): ``c`` on the scoped input, 0 elsewhere."""
+        q = np.asarray(q, float)
+        out = np.zeros_like(q)
+        out[..., column(names, self.joint, self.input)] = self.c
+        return out
+
+    def regressor(self, q: Any, dq: Any, names: Sequence[str], *, smooth: float | None = None
+                  ) -> np.ndarray:
+        """(T, m, 1) or (m, 1)."""
+        q = np.asarray(q, float)
+        out = np.zeros(q.shape + (1,))
+        out[..., column(names, self.joint, self.input), 0] = 1.0
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"kind": "offset", "joint", "input", "c"}``."""
+        return {"kind": "offset", "joint": self.joint, "input": self.input, "c": float(self.c)}
+
+
+@dataclass(frozen=True)
+class Payload:
+    """An unmodelled point mass at a frame's origin (changes the link model).
+
+    Parameters
+    ----------
+    frame : str
+        Frame of the model; the mass is added to its parent joint's link.
+    mass : float
+        [kg] (may be negative for a mass the model has too much of).
+    joint : str
+        Parent joint (filled by :func:`apply_effects` if empty).
+    """
+
+    frame: str
+    mass: float
+    joint: str = ""
+    input: str = "joint"
+    kind: str = dc_field(default="payload", init=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"kind": "payload", "frame", "mass", "joint"}``."""
+        return {"kind": "payload", "frame": self.frame, "mass": float(self.mass),
+                "joint": self.joint}
+
+
+@dataclass(frozen=True)
+class InertialDelta:
+    """Change of one link's dynamic parameters (Pinocchio order: m, m c (3), I at the joint
+    origin: Ixx, Ixy, Iyy, Ixz, Iyz, Izz) [kg, kg·m, kg·m²]."""
+
+    joint: str
+    delta: tuple[float, ...]
+    input: str = "joint"
+    kind: str = dc_field(default="inertial", init=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"kind": "inertial", "joint", "delta": [10 floats]}``."""
+        return {"kind": "inertial", "joint": self.joint, "delta": [float(x) for x in self.delta]}
+
+
+@dataclass(frozen=True)
+class RatioError:
+    """A transmission ratio differing from the model: the input's velocity ratio is
+    ``factor`` times the nominal one (back-end ratio of a PFVA input; 1/reduction of a Gear)."""
+
+    joint: str
+    input: str
+    factor: float
+    kind: str = dc_field(default="ratio", init=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"kind": "ratio", "joint", "input", "factor"}``."""
+        return {"kind": "ratio", "joint": self.joint, "input": self.input,
+                "factor": float(self.factor)}
+
+
+
+
+LINK_KINDS = ("payload", "inertial")
+MODEL_EFFECT_KINDS: dict[str, type] = {"offset": Offset, "payload": Payload,
+                                       "inertial": InertialDelta, "ratio": RatioError}
+
+
+def model_effect_from_dict(d: Mapping[str, Any]) -> Any:
+    """Rebuild any effect of a saved model: the input-side kinds of :data:`EFFECT_KINDS`
+    (via :func:`effect_from_dict`) and the model-level kinds of :data:`MODEL_EFFECT_KINDS`
+    (``offset``, ``payload``, ``inertial``, ``ratio``).
+
+    Raises
+    ------
+    ValueError
+        Unknown kind or keys, naming the kind and the allowed keys.
+    """
+    kind = d.get("kind") if isinstance(d, Mapping) else None
+    if kind not in MODEL_EFFECT_KINDS:
+        if kind not in EFFECT_KINDS:
+            raise ValueError(f"unknown effect kind {kind!r}; known kinds: "
+                             f"{sorted(EFFECT_KINDS) + sorted(MODEL_EFFECT_KINDS)}")
+        return effect_from_dict(d)
+    cls = MODEL_EFFECT_KINDS[kind]
+    kw = {k: v for k, v in d.items() if k != "kind"}
+    allowed = {f.name for f in fields(cls) if f.init}
+    unknown = sorted(set(kw) - allowed)
+    if unknown:
+        raise ValueError(f"unknown keys {unknown} for effect kind {kind!r}; "
+                         f"allowed: {sorted(allowed)}")
+    if "delta" in kw:
+        kw["delta"] = tuple(float(x) for x in kw["delta"])
+        if len(kw["delta"]) != 10:
+            raise ValueError(f"inertial effect of {kw.get('joint')!r}: delta has "
+                             f"{len(kw['delta'])} values; expected 10 (Pinocchio order)")
+    try:
+        return cls(**kw)
+    except TypeError as exc:
+        raise ValueError(f"cannot build effect kind {kind!r} from {dict(d)!r}: {exc}") from None

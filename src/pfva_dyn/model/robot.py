@@ -1,0 +1,417 @@
+"""Robots: a Pinocchio model plus a transmission layer.
+
+:class:`PFVARobot` is the *model* in Pinocchio's model/data split: immutable after
+construction, holding the link model (``pin.Model``), the :class:`~pfva_dyn.model.
+Transmission`, any extra input-side effects and the constants derived from them (a model
+copy with the effective armature for forward dynamics). Buffers for computation live in
+the ``pin.Data`` objects that the dynamics functions create once per robot and reuse.
+
+Loading
+-------
+* :func:`load_urdf` — any URDF, with its ``<transmission>`` elements or a TOML spec;
+* :func:`example_robot` — robots of example-robot-data by name (``"ur5"``, ``"panda"``…);
+  version 6 ships URDFs only, located in the installed distribution's share folder.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.metadata
+import warnings
+import xml.etree.ElementTree as ET
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from .spec.toml import read_toml
+from .spec.urdf import read_urdf_transmissions
+from .transmission import PFVA, Gear, InputSpec, Transmission, TransmissionError
+
+__all__ = [
+    "PFVARobot",
+    "load_urdf",
+    "example_robot",
+    "example_robot_data_dir",
+    "EXAMPLE_ROBOTS",
+    "resource_path",
+    "default_pfva",
+]
+
+# name → (path under robots/, joints locked by default, tool frame)
+EXAMPLE_ROBOTS: dict[str, tuple[str, tuple[str, ...], str]] = {
+    "ur5": ("ur_description/urdf/ur5_robot.urdf", (), "tool0"),
+    "ur5_limited": ("ur_description/urdf/ur5_joint_limited_robot.urdf", (), "tool0"),
+    "panda": ("panda_description/urdf/panda.urdf",
+              ("panda_finger_joint1", "panda_finger_joint2"), "panda_link8"),
+}
+
+
+def resource_path(*parts: str) -> Path:
+    """A file shipped with pfva-dyn (``urdf/...``), from a source checkout or a wheel."""
+    pkg = Path(__file__).resolve().parents[1]     # pfva_dyn/ (a wheel ships urdf/ here)
+    for base in (pkg, pkg.parents[1]):            # then the source checkout's root
+        p = base.joinpath(*parts)
+        if p.exists():
+            return p
+    raise FileNotFoundError(f"pfva-dyn resource {'/'.join(parts)!r} not found next to "
+                            f"{pkg} or in the source tree")
+
+
+@functools.lru_cache(maxsize=1)
+def example_robot_data_dir() -> Path:
+    """The ``share/example-robot-data`` folder of the installed example-robot-data."""
+    try:
+        dist = importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError:
+        raise FileNotFoundError("example-robot-data is not installed (pip install "
+                                "example-robot-data)") from None
+    for f in dist.files or []:
+        s = str(f).replace("\\", "/")
+        i = s.find("share/example-robot-data/robots/")
+        if i >= 0:
+            root = Path(dist.locate_file(s[: i + len("share/example-robot-data")]))
+            if root.is_dir():
+                return root
+    raise FileNotFoundError("example-robot-data is installed but its share/example-robot-data "
+                            "folder was not found among its files")
+
+
+def _check_meshes(urdf: Path, text: str, package_dirs: Sequence[Path]) -> None:
+    root = ET.fromstring(text)
+    for link in root.findall("link"):
+        for mesh in link.iter("mesh"):
+            fn = mesh.get("filename", "")
+            if fn.startswith("package://"):
+                rel = fn[len("package://"):]
+                cands = [Path(d) / rel for d in package_dirs]
+                cands += [Path(d) / rel.split("/", 1)[1] for d in package_dirs if "/" in rel]
+            elif fn.startswith("file://"):
+                cands = [Path(fn[len("file://"):])]
+            else:
+                cands = [urdf.parent / fn]
+            if not any(c.is_file() for c in cands):
+                raise FileNotFoundError(f"{urdf}: mesh {fn!r} of link {link.get('name')!r} "
+                                        f"not found (looked in {[str(c) for c in cands]})")
+
+
+class PFVARobot:
+    """A robot whose joints are driven by PFVAs or gears.
+
+    Parameters
+    ----------
+    model : pinocchio.Model
+        The link model. Every joint must have one position and one velocity coordinate
+        (revolute or prismatic); lock others first (``pin.buildReducedModel``).
+    transmission : Transmission
+        One spec per joint, in model order.
+    effects : sequence of effects, optional
+        Extra input-side effects (:mod:`pfva_dyn.model.effects`), added to the friction term.
+    name : str
+        For reports.
+    urdf_path : Path, optional
+        Where the model came from (for visualisation and reports).
+    tool_frame : str, optional
+        Default frame for task-space quantities.
+
+    Attributes
+    ----------
+    n, m : int
+        Joints and inputs.
+    joint_names : tuple of str
+    model_fd : pinocchio.Model
+        A copy of ``model`` with ``armature = diag(A⁻¹)`` (design note §2) for forward
+        dynamics.
+    """
+
+    def __init__(self, model: pin.Model, transmission: Transmission, *,
+                 effects: Sequence[Any] = (), name: str | None = None,
+                 urdf_path: Path | str | None = None, tool_frame: str | None = None,
+                 package_dirs: Sequence[Path | str] = ()) -> None:
+        if model.nq != model.nv:
+            bad = [model.names[i] for i in range(1, model.njoints)
+                   if model.joints[i].nq != model.joints[i].nv]
+            raise TransmissionError(f"joints {bad} have nq != nv (continuous, free or spherical "
+                                    "joints); PFVA transmissions need 1-DOF revolute or prismatic "
+                                    "joints: lock or replace them")
+        names = tuple(model.names[i] for i in range(1, model.njoints))
+        if len(names) != model.nv:
+            raise TransmissionError(f"model has {model.nv} velocities but {len(names)} joints; "
+                                    "only 1-DOF joints are supported")
+        if tuple(transmission.joint_names) != names:
+            raise TransmissionError(f"transmission joints {list(transmission.joint_names)} do "
+                                    f"not match the model's joints {list(names)} (in order)")
+        if tool_frame is not None and not model.existFrame(tool_frame):
+            raise KeyError(f"tool_frame {tool_frame!r} is not a frame of the model")
+        self.model = model
+        self.transmission = transmission
+        self.effects = tuple(effects)
+        for e in self.effects:
+            if e.joint not in names:
+                raise TransmissionError(f"effect {e!r} names unknown joint {e.joint!r}; "
+                                        f"joints are {list(names)}")
+        self.name = name or model.name
+        self.urdf_path = Path(urdf_path) if urdf_path is not None else None
+        self.package_dirs = tuple(Path(p) for p in package_dirs)
+        self.tool_frame = tool_frame
+        self.joint_names = names
+        self.n = model.nv
+        self.m = transmission.m
+        md = pin.Model(model)
+        md.armature = np.asarray(model.armature) + transmission.armature
+        self.model_fd = md
+        self.data = model.createData()
+        self.data_fd = md.createData()
+
+    # ---------------------------------------------------------------- variants
+    def with_transmission(self, transmission: Transmission) -> PFVARobot:
+        """The same links with another transmission layer (effects are kept)."""
+        return PFVARobot(self.model, transmission, effects=self.effects, name=self.name,
+                         urdf_path=self.urdf_path, tool_frame=self.tool_frame,
+                         package_dirs=self.package_dirs)
+
+    def with_rsf(self, rsf: Any) -> PFVARobot:
+        """The same robot with other RSF values; see :meth:`Transmission.with_rsf`."""
+        return self.with_transmission(self.transmission.with_rsf(rsf))
+
+    def with_effects(self, effects: Sequence[Any], *, replace: bool = False) -> PFVARobot:
+        """The same robot with extra input-side effects added (or replacing the current)."""
+        eff = tuple(effects) if replace else self.effects + tuple(effects)
+        return PFVARobot(self.model, self.transmission, effects=eff, name=self.name,
+                         urdf_path=self.urdf_path, tool_frame=self.tool_frame,
+                         package_dirs=self.package_dirs)
+
+    def with_gravity(self, gravity: Sequence[float] | None) -> PFVARobot:
+        """A copy with another gravity vector [m/s²] (``None`` or zeros: gravity off)."""
+        md = pin.Model(self.model)
+        g = np.zeros(3) if gravity is None else np.asarray(gravity, dtype=float)
+        if g.shape != (3,) or not np.all(np.isfinite(g)):
+            raise ValueError(f"gravity = {gravity!r}; expected 3 finite numbers [m/s^2]")
+        md.gravity = pin.Motion(g, np.zeros(3))
+        return PFVARobot(md, self.transmission, effects=self.effects, name=self.name,
+                         urdf_path=self.urdf_path, tool_frame=self.tool_frame,
+                         package_dirs=self.package_dirs)
+
+    @property
+    def gravity(self) -> np.ndarray:
+        """Gravity vector of the link model [m/s²], (3,)."""
+        return np.array(self.model.gravity.linear)
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """Names of the m inputs, ``"<joint>.va"`` etc."""
+        return self.transmission.input_names
+
+    def frame_id(self, frame: str | None) -> int:
+        """Pinocchio frame id; clear error for an unknown name."""
+        name = frame if frame is not None else self.tool_frame
+        if name is None:
+            raise ValueError("no frame given and the robot has no default tool_frame")
+        if not self.model.existFrame(name):
+            names = [f.name for f in self.model.frames]
+            raise KeyError(f"frame {name!r} is not in the model; frames are {names}")
+        return self.model.getFrameId(name)
+
+    def __repr__(self) -> str:
+        return f"PFVARobot({self.name!r}, n={self.n}, {self.transmission!r})"
+
+
+def apply_link_effects(model: pin.Model, effects: Sequence[Any]) -> tuple[pin.Model, list[Any]]:
+    """A copy of the link model with payloads and inertial changes applied.
+
+    Parameters
+    ----------
+    model : pinocchio.Model
+    effects : sequence of :class:`~.effects.Payload` / :class:`~.effects.
+        InertialDelta` (other kinds raise)
+
+    Returns
+    -------
+    (model, effects) with each payload's ``joint`` filled in.
+    """
+    from dataclasses import replace
+
+    if not effects:
+        return model, []
+    model = pin.Model(model)
+    out = []
+    for e in effects:
+        if e.kind == "payload":
+            if not model.existFrame(e.frame):
+                raise KeyError(f"payload frame {e.frame!r} is not in the model; frames are "
+                               f"{[f.name for f in model.frames]}")
+            fr = model.frames[model.getFrameId(e.frame)]
+            jid = fr.parentJoint
+            model.inertias[jid] = model.inertias[jid] + pin.Inertia(
+                float(e.mass), np.array(fr.placement.translation), np.zeros((3, 3)))
+            if not e.joint:
+                e = replace(e, joint=model.names[jid])
+        elif e.kind == "inertial":
+            if not model.existJointName(e.joint):
+                raise KeyError(f"inertial effect names unknown joint {e.joint!r}; joints are "
+                               f"{list(model.names)[1:]}")
+            jid = model.getJointId(e.joint)
+            pi = model.inertias[jid].toDynamicParameters() + np.asarray(e.delta, float)
+            model.inertias[jid] = pin.Inertia.FromDynamicParameters(pi)
+        else:
+            raise ValueError(f"{e.kind!r} is not a link-model effect; expected payload or "
+                             "inertial")
+        out.append(e)
+    return model, out
+
+
+def default_pfva(rsf: float = 24.27) -> PFVA:
+    """A generic PFVA with the prototype's RSF and plausible inertias and efficiencies."""
+    return PFVA(rsf=rsf, va=InputSpec(inertia=1e-4, efficiency=0.9, backdrive_efficiency=0.69),
+                fa=InputSpec(inertia=5e-3, efficiency=0.98), gear_inertia=0.0146)
+
+
+def _build_model(urdf: Path, locked: Sequence[str]) -> pin.Model:
+    model = pin.buildModelFromUrdf(str(urdf))
+    if locked:
+        ids = []
+        for j in locked:
+            if not model.existJointName(j):
+                raise KeyError(f"{urdf}: joint {j!r} to lock is not in the model; joints are "
+                               f"{list(model.names)[1:]}")
+            ids.append(model.getJointId(j))
+        model = pin.buildReducedModel(model, ids, pin.neutral(model))
+    return model
+
+
+def load_urdf(urdf: str | Path, transmissions: str | Path | Transmission | Mapping[str, Any]
+              | None = None, *, locked_joints: Sequence[str] = (), default: Any = None,
+              package_dirs: Sequence[str | Path] = (), check_meshes: bool = True,
+              gravity: Sequence[float] | None = None, tool_frame: str | None = None,
+              name: str | None = None) -> PFVARobot:
+    """Load any URDF robot with a transmission layer.
+
+    Parameters
+    ----------
+    urdf : path
+        The URDF file.
+    transmissions : path to a TOML spec, Transmission, mapping joint → spec, or None
+        ``None`` reads the URDF's own ``<transmission>`` elements.
+    locked_joints : sequence of str
+        Joints held at their neutral position (e.g. gripper fingers).
+    default : PFVA or Gear, optional
+        Spec for joints that neither the URDF nor the spec covers; without it, such joints
+        raise.
+    package_dirs : sequence of paths
+        Where ``package://`` meshes are looked up.
+    check_meshes : bool
+        Raise ``FileNotFoundError`` naming a mesh file that cannot be found.
+    gravity : 3 floats, optional
+        Overrides Pinocchio's default (0, 0, −9.81) [m/s²].
+    tool_frame : str, optional
+        Default task frame.
+
+    Returns
+    -------
+    PFVARobot
+    """
+    urdf = Path(urdf)
+    if not urdf.is_file():
+        raise FileNotFoundError(f"URDF {str(urdf)!r} not found")
+    text = urdf.read_text()
+    if check_meshes:
+        _check_meshes(urdf, text, [Path(p) for p in package_dirs])
+    model = _build_model(urdf, locked_joints)
+    if gravity is not None:
+        model.gravity = pin.Motion(np.asarray(gravity, dtype=float), np.zeros(3))
+    joints = [model.names[i] for i in range(1, model.njoints)]
+    effects: list[Any] = []
+    offsets: dict[str, float] = {}
+    if isinstance(transmissions, Transmission):
+        tr = transmissions
+    else:
+        if transmissions is None:
+            specs, offsets = read_urdf_transmissions(urdf, text=text)
+        elif isinstance(transmissions, Mapping):
+            specs = dict(transmissions)
+        else:
+            tr0, effects = read_toml(transmissions)
+            specs = dict(tr0.specs)
+            offsets = dict(zip(tr0.joint_names, tr0.offset))
+            # a saved model: link changes go into the link model; ratio entries are only a
+            # record (the spec's transmission already carries them)
+            from .effects.model_level import LINK_KINDS
+
+            model, _ = apply_link_effects(model, [e for e in effects if e.kind in LINK_KINDS])
+            effects = [e for e in effects if e.kind not in LINK_KINDS + ("ratio",)]
+        for k in list(specs):
+            if k in locked_joints:
+                del specs[k]
+        unknown = [k for k in specs if k not in joints]
+        if unknown:
+            raise TransmissionError(f"transmission spec names joint(s) {unknown} that the URDF "
+                                    f"{urdf.name} does not have; its joints are {joints}")
+        missing = [j for j in joints if j not in specs]
+        if missing:
+            if default is None:
+                raise TransmissionError(f"{urdf.name}: no transmission for joint(s) {missing}; "
+                                        "give a spec for each, or default=PFVA(...)/Gear(...)")
+            for j in missing:
+                specs[j] = default
+        tr = Transmission(joints, specs, {k: v for k, v in offsets.items() if k in joints})
+    return PFVARobot(model, tr, effects=effects, name=name or urdf.stem, urdf_path=urdf,
+                     tool_frame=tool_frame, package_dirs=package_dirs)
+
+
+def example_robot(name: str, transmissions: Any = None, *, default: Any = None,
+                  locked_joints: Sequence[str] | None = None) -> PFVARobot:
+    """An example-robot-data robot by name, with a transmission layer.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`EXAMPLE_ROBOTS` (``"ur5"``, ``"ur5_limited"``, ``"panda"``), or a path
+        under ``robots/`` of the example-robot-data share folder.
+    transmissions : see :func:`load_urdf`
+        Default: every joint gets ``default`` (or :func:`default_pfva`).
+    locked_joints : sequence of str, optional
+        Default: the robot's grippers (the Panda's two finger joints).
+    """
+    root = example_robot_data_dir()
+    if name in EXAMPLE_ROBOTS:
+        rel, locked, tool = EXAMPLE_ROBOTS[name]
+    elif name.endswith(".urdf"):
+        rel, locked, tool = name, (), None
+    else:
+        raise KeyError(f"unknown example robot {name!r}; known: {sorted(EXAMPLE_ROBOTS)} or a "
+                       "path like 'ur_description/urdf/ur5_robot.urdf'")
+    urdf = root / "robots" / rel
+    if transmissions is None and default is None:
+        default = default_pfva()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return load_urdf(urdf, transmissions if transmissions is not None else {},
+                         default=default,
+                         locked_joints=locked if locked_joints is None else locked_joints,
+                         package_dirs=[root.parent, root / "robots"], tool_frame=tool,
+                         name=name)
+
+
+def random_pfva_transmission(joint_names: Sequence[str], rng: np.random.Generator, *,
+                             rsf_range: tuple[float, float] = (1.0, 300.0),
+                             negative: bool = True) -> Transmission:
+    """A random all-PFVA layer (RSF log-uniform, random SPD Π_M blocks) for tests and
+    benchmarks."""
+    specs = {}
+    for j in joint_names:
+        r = float(np.exp(rng.uniform(np.log(rsf_range[0] + 0.05), np.log(rsf_range[1]))))
+        if negative and rng.random() < 0.3:
+            r = -max(r, 1.2)
+        ivv, iff = rng.uniform(1e-5, 1e-2, 2)
+        ivf = rng.uniform(-0.9, 0.9) * np.sqrt(ivv * iff)
+        specs[j] = PFVA(rsf=r, va=InputSpec(inertia=float(rng.uniform(1e-5, 1e-3)),
+                                            backend_ratio=float(rng.choice([1.0, 0.4383])),
+                                            efficiency=0.9, backdrive_efficiency=0.7),
+                        fa=InputSpec(inertia=float(rng.uniform(1e-4, 5e-2)), efficiency=0.98),
+                        gear_train=(float(ivv), float(ivf), float(iff)))
+    return Transmission(joint_names, specs)
+
+
+__all__ += ["random_pfva_transmission", "Gear", "apply_link_effects"]

@@ -1,0 +1,303 @@
+"""Simulation results, their export, and the simulation error.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import dynamics as dyn
+from ..dynamics.metrics import power_flow_mode
+from ..model import PFVARobot
+from ..model.spec import transmission_to_dict
+from .environment import EnvironmentLoad
+from .events import EventRecord
+
+
+class SimulationError(RuntimeError):
+    """An integration failed. Attributes ``t`` [s], ``phi``, ``dphi`` (m,), ``cause`` and
+    ``partial`` (a :class:`Result` up to the failure, ``complete=False``; nothing was
+    written to disk)."""
+
+    def __init__(self, message: str, *, t: float, phi: np.ndarray, dphi: np.ndarray,
+                 cause: str, partial: Result | None = None) -> None:
+        super().__init__(message)
+        self.t, self.phi, self.dphi, self.cause, self.partial = t, phi, dphi, cause, partial
+
+
+# ------------------------------------------------------------------------------- results
+@dataclass
+class Result:
+    """A simulated run.
+
+    Attributes
+    ----------
+    t : (T,) [s]
+    phi, dphi, ddphi : (T, m)
+        Input angles [rad], velocities [rad/s], accelerations [rad/s²].
+    gamma : (T, m)
+        Torque each prime mover delivers (after limits) [N·m].
+    theta, dtheta : (T, n)
+        Joint angles G φ + offset [rad] and velocities [rad/s].
+    tau_joint : (T, n)
+        Joint torque λ the differentials deliver to the links [N·m] (includes the loads).
+    tau_env : (T, n)
+        Joint torque needed to support the environment's loads [N·m].
+    contact : dict name → (T,)
+        Contact forces [N] / torques [N·m] of the environment elements.
+    wrenches : dict frame → (T, 6)
+        External wrenches on the robot [N, N·m].
+    kinetic, potential : (T,)
+        E_k = ½ φ̇ᵀ I* φ̇ and the links' gravitational energy [J].
+    work_input, work_env : (T,)
+        Cumulative work of the prime movers ∫Γ·φ̇ dt and of the environment on the links
+        ∫(−τ_env)·θ̇ dt [J] (trapezoidal rule).
+    modes : dict PFVA joint → (T,) str
+        Power-flow mode (Table 4.1) per PFVA joint ('' where a port is idle), see
+        :func:`pfva_dyn.metrics.power_flow_mode`; input powers are those the prime movers
+        deliver past their own rotor inertia and friction, the machine's is −λ θ̇.
+    events : list of EventRecord
+    complete : bool
+        False for the partial result of a failed run.
+    meta : dict
+        Robot, integrator, step sizes, efficiency model, effects.
+    """
+
+    robot: PFVARobot
+    t: np.ndarray
+    phi: np.ndarray
+    dphi: np.ndarray
+    ddphi: np.ndarray
+    gamma: np.ndarray
+    tau_joint: np.ndarray
+    tau_env: np.ndarray
+    contact: dict[str, np.ndarray]
+    wrenches: dict[str, np.ndarray]
+    events: list[EventRecord] = field(default_factory=list)
+    complete: bool = True
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        tr = self.robot.transmission
+        self.theta = self.phi @ tr.G.T + tr.offset
+        self.dtheta = self.dphi @ tr.G.T
+        if len(self.t):
+            self.kinetic = dyn.kinetic_energy(self.robot, self.phi, self.dphi)
+            self.potential = dyn.potential_energy(self.robot, self.phi)
+        else:
+            self.kinetic = self.potential = np.zeros(0)
+        p_in = np.einsum("ti,ti->t", self.gamma, self.dphi)
+        p_env = -np.einsum("ti,ti->t", self.tau_env, self.dtheta)
+        self.work_input = _cumtrapz(p_in, self.t)
+        self.work_env = _cumtrapz(p_env, self.t)
+        self.modes = {}
+        n = tr.n
+        if len(self.t):
+            from ..model.transmission import input_specs
+
+            rotor = np.array([s.inertia for _, s in input_specs(tr)])
+            fr = dyn.friction_torque(_friction_robot(self.robot), self.phi, self.dphi,
+                                     smooth=self.meta.get("smooth"))
+            # power each prime mover delivers past its own rotor into the transmission
+            p_in = (self.gamma - fr - rotor * self.ddphi) * self.dphi
+            for col, j in enumerate(tr.pfva_joint):
+                p_o = -self.tau_joint[:, j] * self.dtheta[:, j]
+                self.modes[tr.joint_names[j]] = power_flow_mode(p_in[:, j], p_in[:, n + col],
+                                                                p_o, rtol=1e-9)
+
+    # ---------------------------------------------------------------- views
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Input names."""
+        return self.robot.input_names
+
+    @property
+    def energy(self) -> np.ndarray:
+        """E_k + E_p (T,) [J]."""
+        return self.kinetic + self.potential
+
+    @property
+    def dissipated(self) -> np.ndarray:
+        """Energy lost to friction and efficiency so far [J]: input and environment work less
+        the change of E_k + E_p (≥ 0 up to the integration error)."""
+        e = self.energy
+        return self.work_input + self.work_env - (e - e[0])
+
+    def input(self, name: str) -> dict[str, np.ndarray]:
+        """``{"q", "dq", "ddq", "tau"}`` of one input as (T,) arrays."""
+        k = self.robot.transmission.index(name)
+        return {"q": self.phi[:, k], "dq": self.dphi[:, k], "ddq": self.ddphi[:, k],
+                "tau": self.gamma[:, k]}
+
+    def joint(self, name: str) -> dict[str, np.ndarray]:
+        """``{"q", "dq", "tau"}`` of one joint (joint side) as (T,) arrays."""
+        if name not in self.robot.joint_names:
+            raise KeyError(f"unknown joint {name!r}; joints are {list(self.robot.joint_names)}")
+        j = self.robot.joint_names.index(name)
+        return {"q": self.theta[:, j], "dq": self.dtheta[:, j], "tau": self.tau_joint[:, j]}
+
+    def event(self, name: str) -> EventRecord | None:
+        """First event whose name starts with ``name``, or None."""
+        return next((e for e in self.events if e.name.startswith(name)), None)
+
+    def __repr__(self) -> str:
+        state = "complete" if self.complete else "PARTIAL"
+        tt = f"{self.t[0]:g}..{self.t[-1]:g} s" if len(self.t) else "empty"
+        return (f"Result({self.robot.name!r}, {len(self.t)} samples, {tt}, {state}, "
+                f"events={[e.name for e in self.events]})")
+
+    # ---------------------------------------------------------------- export
+    def to_measurement(self) -> Any:
+        """The run in the measurement format (:class:`pfva_dyn.measure.Measurement`).
+
+        Columns: ``J.va.q/dq/ddq/tau`` and ``J.fa.q/dq/ddq/tau`` per PFVA joint, the FA's
+        transmitted torque as ``J.fa.sensor``, the output encoder ``J.q``; ``J.q/dq/ddq/tau``
+        (joint side) per single-input joint; ``wrench.F.fx`` … per external wrench; and
+        simulation extras ``contact.<name>``, ``energy.kinetic``, ``energy.potential``.
+        """
+        from ..measure import Measurement
+
+        tr = self.robot.transmission
+        cols: dict[str, np.ndarray] = {}
+        n = tr.n
+        ddth = self.ddphi @ tr.G.T
+        for j, jn in enumerate(tr.joint_names):
+            if tr.is_pfva[j]:
+                col = int(np.flatnonzero(tr.pfva_joint == j)[0])
+                for role, k in (("va", j), ("fa", n + col)):
+                    cols[f"{jn}.{role}.q"] = self.phi[:, k]
+                    cols[f"{jn}.{role}.dq"] = self.dphi[:, k]
+                    cols[f"{jn}.{role}.ddq"] = self.ddphi[:, k]
+                    cols[f"{jn}.{role}.tau"] = self.gamma[:, k]
+                cols[f"{jn}.fa.sensor"] = tr.g[n + col] * self.tau_joint[:, j]
+                cols[f"{jn}.q"] = self.theta[:, j]
+            else:
+                cols[f"{jn}.q"] = self.theta[:, j]
+                cols[f"{jn}.dq"] = self.dtheta[:, j]
+                cols[f"{jn}.ddq"] = ddth[:, j]
+                cols[f"{jn}.tau"] = self.tau_joint[:, j]
+        for fr, w in self.wrenches.items():
+            for c, lab in enumerate(("fx", "fy", "fz", "mx", "my", "mz")):
+                cols[f"wrench.{fr}.{lab}"] = w[:, c]
+        for name, v in self.contact.items():
+            cols[f"contact.{name}"] = v
+        cols["energy.kinetic"] = self.kinetic
+        cols["energy.potential"] = self.potential
+        meta = dict(self.meta)
+        meta.update(simulated=True, complete=self.complete,
+                    events=[{"name": e.name, "t": e.t} for e in self.events])
+        try:
+            meta["transmission"] = transmission_to_dict(tr)
+        except Exception:  # noqa: BLE001 - a spec that cannot be serialised is not fatal
+            pass
+        return Measurement(self.t, cols, meta)
+
+    def save(self, path: str | Path, *, allow_partial: bool = False) -> Path:
+        """Write the run as CSV (+ ``.meta.json``) or Parquet, by suffix (atomic write).
+
+        A partial result (failed run) is refused unless ``allow_partial=True``, in which case
+        its metadata says ``"complete": false``.
+        """
+        from ..measure import write_measurement
+
+        if not self.complete and not allow_partial:
+            raise ValueError(f"{path}: refusing to save a partial result (the run failed at "
+                             f"t = {self.t[-1] if len(self.t) else 0:.6g} s); pass "
+                             "allow_partial=True to write it, marked complete=false")
+        return write_measurement(self.to_measurement(), path)
+
+    def plot(self, path: str | Path, inputs: Sequence[str] | None = None) -> Path:
+        """Plot input velocities, input torques, joint angles and contacts/energy to a PNG.
+
+        Uses matplotlib's Agg backend; the file is written atomically. Returns the path.
+        """
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        p = Path(path)
+        names = list(inputs) if inputs is not None else list(self.names)[:8]
+        fig, ax = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
+        for nm in names:
+            d = self.input(nm)
+            ax[0].plot(self.t, d["dq"], label=nm)
+            ax[1].plot(self.t, d["tau"], label=nm)
+        for j, jn in enumerate(self.robot.joint_names[:8]):
+            ax[2].plot(self.t, np.degrees(self.theta[:, j]), label=jn)
+        for nm, v in self.contact.items():
+            ax[3].plot(self.t, v, label=nm)
+        ax[3].plot(self.t, self.energy - self.energy[0], "k--", label="ΔE [J]")
+        for a, lab in zip(ax, ("input velocity [rad/s]", "input torque [N·m]",
+                               "joint angle [deg]", "contact / ΔE")):
+            a.set_ylabel(lab)
+            a.grid(True, alpha=0.3)
+            if a.get_legend_handles_labels()[0]:
+                a.legend(fontsize=7, loc="best")
+        for e in self.events:
+            for a in ax:
+                a.axvline(e.t, color="gray", ls=":", lw=0.8)
+        ax[-1].set_xlabel("time [s]")
+        fig.suptitle(f"{self.robot.name}: {self.meta.get('integrator', '')}"
+                     + ("" if self.complete else " (PARTIAL)"))
+        fig.tight_layout()
+        tmp = p.with_name(p.name + ".tmp.png")
+        try:
+            fig.savefig(tmp, dpi=90)
+            tmp.replace(p)
+        finally:
+            plt.close(fig)
+            if tmp.exists():
+                tmp.unlink()
+        return p
+
+
+def _friction_robot(robot: PFVARobot) -> PFVARobot:
+    from ..model.effects import Efficiency
+
+    if any(isinstance(e, Efficiency) for e in robot.effects):
+        return robot.with_effects([e for e in robot.effects if not isinstance(e, Efficiency)],
+                                  replace=True)
+    return robot
+
+
+def _cumtrapz(y: np.ndarray, t: np.ndarray) -> np.ndarray:
+    out = np.zeros_like(y)
+    if len(t) > 1:
+        out[1:] = np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(t))
+    return out
+
+
+class _Recorder:
+    def __init__(self) -> None:
+        self.t: list[float] = []
+        self.phi: list[np.ndarray] = []
+        self.dphi: list[np.ndarray] = []
+        self.ddphi: list[np.ndarray] = []
+        self.gamma: list[np.ndarray] = []
+        self.lam: list[np.ndarray] = []
+        self.tau_env: list[np.ndarray] = []
+        self.contact: list[dict[str, float]] = []
+        self.wrench: list[dict[str, np.ndarray]] = []
+        self.contact_keys: dict[str, None] = {}
+        self.wrench_keys: dict[str, None] = {}
+
+    def add(self, t: float, phi: np.ndarray, dphi: np.ndarray, ddphi: np.ndarray,
+            gamma: np.ndarray, lam: np.ndarray, env: EnvironmentLoad) -> None:
+        self.t.append(t)
+        self.phi.append(phi.copy())
+        self.dphi.append(dphi.copy())
+        self.ddphi.append(ddphi)
+        self.gamma.append(np.array(gamma, dtype=float))
+        self.lam.append(lam)
+        self.tau_env.append(env.tau)
+        self.contact.append(env.contact)
+        self.wrench.append(env.wrenches)
+        for k in env.contact:
+            self.contact_keys.setdefault(k)
+        for k in env.wrenches:
+            self.wrench_keys.setdefault(k)
