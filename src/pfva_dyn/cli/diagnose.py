@@ -100,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
         build_report,
         free_run,
         prepare,
+        summary_text,
         write_html,
         write_json,
     )
@@ -156,6 +157,7 @@ def run(args: argparse.Namespace) -> int:
     rep.setdefault("timing_s", {})["total"] = total
     if args.json:
         write_json(rep, args.json)
+    print(summary_text(rep))
     print(f"done in {total:.1f} s")
     return 0
 

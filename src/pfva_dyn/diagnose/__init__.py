@@ -9,7 +9,8 @@ Shaped like PySINDy's three stages:
 * selection, :mod:`~.identify` (:class:`Identifier`: ranking and the ladder), judged by
   :mod:`~.residuals` (compare, whiteness, where the model fails).
 
-:mod:`~.synthetic` generates runs with hidden effects; :mod:`~.report` writes HTML and JSON.
+:mod:`~.synthetic` generates runs with hidden effects; :mod:`~.report` tells the story in JSON
+(``summary``), HTML and the terminal.
 """
 
 from . import report, synthetic
@@ -18,7 +19,7 @@ from .free_run import free_run
 from .identify import Identifier
 from .library import KINDS, Candidate
 from .modelspec import ModelSpec, apply_effects, load_model, save_model
-from .report import build_report, figures, write_html, write_json
+from .report import build_report, figures, summarise, summary_text, write_html, write_json
 from .residuals import (
     autocorrelation,
     compare,
@@ -36,5 +37,6 @@ __all__ = ['ChannelMap', 'PreparedRun', 'prepare', 'predict_baseline', 'metrics'
            'autocorrelation', 'cross_correlation', 'whiteness', 'residual_diagnostics',
            'describe', 'free_run', 'consistent_link_parameters', 'KINDS', 'ModelSpec',
            'apply_effects', 'Candidate', 'Identifier', 'save_model', 'load_model', 'Truth',
-           'generate', 'build_report', 'write_json', 'write_html', 'figures', 'report',
+           'generate', 'build_report', 'write_json', 'write_html', 'figures', 'summarise',
+           'summary_text', 'report',
            'synthetic']

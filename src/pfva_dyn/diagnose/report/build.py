@@ -1,0 +1,160 @@
+"""The JSON report of a diagnosis, and atomic file writing.
+
+:func:`build_report` turns a fitted :class:`~pfva_dyn.diagnose.Identifier` (after
+:meth:`~pfva_dyn.diagnose.Identifier.ladder`) into a JSON-serialisable dict::
+
+    summary     the story first (see :mod:`.summary`): baseline, final, added in words and
+                numbers with units, verdict, headline
+    baseline    rms per channel, rms_total, fit_percent (held-out; train / all below)
+    filters     derivative_filter, torque_filter, resample, fit grid
+    split       the held-out split
+    units       torque unit of each channel (N·m; N for a prismatic joint's channel)
+    words       where the baseline model fails, in sentences
+    candidates  ranked best first on the baseline: kind, joint, input ∈ {va, fa, joint, null},
+                explained, params {name: {value, std}} (input side), rms_total_heldout_after,
+                collinear, evidence
+    ladder      rungs: added, rms_total, rms_total_heldout, white
+    fitted      effects of the final model with parameters
+    final       the final model: rms, rms_total, fit_percent (held-out), words
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .summary import summarise
+
+__all__ = ["build_report", "write_json", "write_text_atomic"]
+
+
+def clean(o: Any) -> Any:
+    """A JSON-ready copy: numpy scalars and arrays to Python, non-finite floats to None."""
+    if isinstance(o, dict):
+        return {str(k): clean(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [clean(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return clean(o.tolist())
+    if isinstance(o, (np.floating, float)):
+        f = float(o)
+        return f if math.isfinite(f) else None
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.bool_):
+        return bool(o)
+    return o
+
+
+def final_diagnostics(ident: Any) -> dict[str, Any]:
+    """:func:`~pfva_dyn.diagnose.residual_diagnostics` of the identifier's final residual."""
+    from ..residuals import residual_diagnostics
+
+    return residual_diagnostics(ident.run_, ident.residual())
+
+
+def build_report(ident: Any, *, free_run: dict[str, Any] | None = None,
+                 timing: dict[str, float] | None = None, max_candidates: int = 30,
+                 final_diag: dict[str, Any] | None = None) -> dict[str, Any]:
+    """JSON-serialisable report of an :class:`~pfva_dyn.diagnose.Identifier`.
+
+    Parameters
+    ----------
+    ident : Identifier
+        Fitted (and usually laddered).
+    free_run : dict, optional
+        :func:`pfva_dyn.diagnose.free_run` results to include.
+    timing : dict, optional
+        Wall times [s] to record.
+    max_candidates : int
+        Candidates listed (best first).
+    final_diag : dict, optional
+        Diagnostics of the final residual, if already computed.
+    """
+    run = ident.run_
+    b = ident.baseline_
+    fd = final_diag if final_diag is not None else final_diagnostics(ident)
+    cands = []
+    for d in ident.initial_ranking_[:max_candidates]:
+        cands.append({k: d[k] for k in ("key", "kind", "joint", "input", "explained", "params",
+                                         "rms_total_heldout_after", "rms_total_train_after",
+                                         "collinear", "collinear_with", "cond", "evidence")})
+    fitted = [{k: f[k] for k in ("key", "kind", "joint", "input", "params")}
+              for f in ident.fitted_effects()]
+    final = ident.score()
+    summary = summarise(ident, fd)
+    rep = {
+        "summary": summary,
+        "robot": ident.robot.name,
+        "channels": list(run.channels),
+        "units": summary["units"],
+        "inputs": list(run.cmap.inputs),
+        "samples": int(run.t.size),
+        "duration_s": float(run.t[-1] - run.t[0]),
+        "filters": {"derivative_filter": run.meta.get("derivative_filter"),
+                    "torque_filter": run.meta.get("torque_filter"),
+                    "resample": run.meta.get("resample"),
+                    "fit_grid": run.meta.get("fit_grid")},
+        "split": run.meta.get("split"),
+        "baseline": {"rms": b["held_out"]["rms"], "rms_total": b["held_out"]["rms_total"],
+                     "fit_percent": b["held_out"]["fit_percent"],
+                     "fit_percent_total": b["held_out"]["fit_percent_total"],
+                     "note": "held-out part; train and all below",
+                     "train": _strip(b["train"]), "all": _strip(b["all"]),
+                     "windows": b["windows"],
+                     "white": ident.diagnostics_["white"]},
+        "words": ident.diagnostics_["words"],
+        "candidates": cands,
+        "ladder": [{k: g[k] for k in ("added", "kind", "joint", "input", "rms_total",
+                                      "rms_total_heldout", "white", "explained")}
+                   for g in ident.rungs_],
+        "stop_reason": getattr(ident, "stop_reason_", None),
+        "fitted": fitted,
+        "final": {"rms": final["held_out"]["rms"], "rms_total": final["held_out"]["rms_total"],
+                  "fit_percent": final["held_out"]["fit_percent"],
+                  "fit_percent_total": final["held_out"]["fit_percent_total"],
+                  "rms_total_train": final["train"]["rms_total"],
+                  "white": fd["white"], "words": fd["words"]},
+    }
+    if free_run is not None:
+        rep["free_run"] = free_run
+    if timing:
+        rep["timing_s"] = timing
+    return clean(rep)
+
+
+def _strip(m: dict[str, Any]) -> dict[str, Any]:
+    return {k: m[k] for k in ("rms", "rms_total", "fit_percent", "fit_percent_total")}
+
+
+def write_text_atomic(path: str | Path, text: str) -> Path:
+    """Write text (UTF-8) through a unique temporary file in the target folder, then
+    :func:`os.replace` it into place: readers see the old file or the new one, never a part.
+    """
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)   # mkstemp makes 0600; ordinary permissions
+        os.replace(tmp, p)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return p
+
+
+def write_json(report: dict[str, Any], path: str | Path) -> Path:
+    """Write the report dict as JSON (indent 1, UTF-8), atomically."""
+    return write_text_atomic(path, json.dumps(clean(report), indent=1, ensure_ascii=False))
