@@ -1,27 +1,42 @@
-"""HTML/JSON report and the CLI on a generated run."""
+"""The report on a generated run through the CLI: JSON summary, printed summary block, HTML."""
 
 from __future__ import annotations
 
 import json
+import re
+
+import pytest
 
 from pfva_dyn.cli.diagnose import main
-from pfva_dyn.diagnose import generate
+from pfva_dyn.diagnose import generate, summary_text
+from pfva_dyn.diagnose.report.words import num
 from pfva_dyn.measure import write_measurement
 from pfva_dyn.model import arm3r
 from pfva_dyn.model import effects as fx
 
 
-def test_cli_report_html_and_json(tmp_path):
+@pytest.fixture(scope="module")
+def cli_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("cli")
     robot = arm3r.robot(case=3)
     meas, _ = generate(robot, [fx.Coulomb("joint2", "fa", 0.8, 0.6)], duration=12.0, dt=2e-3,
                        seed=4)
-    data = write_measurement(meas, tmp_path / "run.csv")
-    out = tmp_path / "rep"
-    rc = main(["--robot", "arm3r", "--data", str(data), "--held-out", "0.3", "--ladder", "4",
-               "--report", str(out), "--json", str(tmp_path / "r.json"),
-               "--save", str(tmp_path / "fitted.toml")])
+    data = write_measurement(meas, tmp / "run.csv")
+    out = tmp / "rep"
+    import contextlib
+    import io
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        rc = main(["--robot", "arm3r", "--data", str(data), "--held-out", "0.3", "--ladder", "4",
+                   "--report", str(out), "--json", str(tmp / "r.json"),
+                   "--save", str(tmp / "fitted.toml")])
     assert rc == 0
-    rep = json.loads((tmp_path / "r.json").read_text())
+    return tmp, out, buf.getvalue(), json.loads((tmp / "r.json").read_text(encoding="utf-8"))
+
+
+def test_cli_report_html_and_json(cli_run):
+    tmp, out, _, rep = cli_run
     assert set(rep["baseline"]) >= {"rms", "rms_total", "fit_percent"}
     assert "joint2.fa.tau" in rep["baseline"]["rms"]
     top = rep["candidates"][0]
@@ -31,11 +46,111 @@ def test_cli_report_html_and_json(tmp_path):
     assert rep["ladder"][0]["added"] is None and rep["ladder"][1]["added"] == "coulomb@joint2.fa"
     assert {"rms_total", "rms_total_heldout", "white"} <= set(rep["ladder"][1])
     assert rep["filters"]["derivative_filter"]["method"] == "butterworth"
-    html = (out / "report.html").read_text()
-    assert html.count("data:image/png;base64,") >= 8
-    for name in ("residual_time", "residual_velocity", "spatial_spectrum", "autocorrelation",
-                 "cross_correlation", "ladder"):
-        assert f"alt='{name}'" in html
-    assert "id='ranking'" in html and "coulomb" in html and "joint2.fa.tau" in html
-    assert "http" not in html.split("<body>")[1].split("data:image")[0]  # offline
-    assert 'kind = "coulomb"' in (tmp_path / "fitted.toml").read_text()
+    assert rep["units"] == dict.fromkeys(rep["channels"], "N·m")   # PFVA inputs: motor side
+    assert 'kind = "coulomb"' in (tmp / "fitted.toml").read_text()
+    # written atomically: no temporary files left next to the outputs
+    assert sorted(p.name for p in out.iterdir()) == ["report.html", "report.json"]
+    assert not list(tmp.glob(".*.tmp"))
+
+
+def test_summary_agrees_with_ladder_and_fit(cli_run):
+    _, _, _, rep = cli_run
+    s, lad = rep["summary"], rep["ladder"]
+    assert s["baseline"]["rms_total"] == lad[0]["rms_total_heldout"]
+    assert s["final"]["rms_total"] == lad[-1]["rms_total_heldout"]
+    assert s["final"]["rms_total"] == pytest.approx(rep["final"]["rms_total"], rel=1e-9)
+    assert s["baseline"]["fit_percent"] == pytest.approx(rep["baseline"]["fit_percent_total"])
+    assert [a["key"] for a in s["added"]] == [g["added"] for g in lad[1:]]
+    assert [a["rms_total_heldout"] for a in s["added"]] == [g["rms_total_heldout"]
+                                                           for g in lad[1:]]
+    # the Coulomb friction in words, with the fitted numbers and the unit
+    a = s["added"][0]
+    fitted = {f["key"]: f for f in rep["fitted"]}[a["key"]]["params"]
+    assert a["params"]["fc_pos"]["value"] == pytest.approx(fitted["fc_pos"]["value"])
+    assert a["params"]["fc_pos"]["unit"] == "N·m"
+    assert a["params"]["fc_pos"]["value"] == pytest.approx(0.8, rel=0.05)
+    assert a["params"]["fc_neg"]["value"] == pytest.approx(0.6, rel=0.05)
+    m = re.fullmatch(r"Coulomb friction on joint2 FA: \+([\d.]+) / −([\d.]+) N·m", a["words"])
+    assert m, a["words"]
+    assert float(m.group(1)) == pytest.approx(a["params"]["fc_pos"]["value"], abs=0.01)
+    assert float(m.group(2)) == pytest.approx(a["params"]["fc_neg"]["value"], abs=0.01)
+    # the verdict follows the final residual: what is not white is named, channel by channel
+    v = s["verdict"]
+    assert v["nothing_left"] is rep["final"]["white"]
+    not_white = [w.split(":")[0] for w in rep["final"]["words"] if "not white" in w]
+    assert v["channels_left"] == not_white
+    if not v["nothing_left"]:
+        assert v["words"].startswith(f"Something systematic is left on {len(not_white)} of 6")
+        units = {"joint1.va.tau": "joint1 VA", "joint2.fa.tau": "joint2 FA"}
+        for ch in not_white:
+            if ch in units:
+                assert units[ch] in v["words"]
+    assert s["headline"].startswith(f"{num(lad[0]['rms_total_heldout'])} → "
+                                    f"{num(lad[-1]['rms_total_heldout'])} N·m held-out RMS")
+    assert "by adding Coulomb friction on joint2 FA" in s["headline"]
+
+
+def test_cli_prints_the_summary_block(cli_run):
+    _, _, printed, rep = cli_run
+    block = summary_text(rep)
+    assert block in printed
+    assert printed.rstrip().splitlines()[-1].startswith("done in")
+    tail = printed[printed.index("summary: "):]
+    lad = rep["ladder"]
+    assert (f"{num(lad[0]['rms_total_heldout'])} → {num(lad[-1]['rms_total_heldout'])} N·m "
+            "held-out RMS") in tail
+    for a in rep["summary"]["added"]:
+        assert f"{num(a['rms_total_heldout'])} N·m  {a['words']}" in tail
+    assert f"verdict: {rep['summary']['verdict']['words']}" in tail
+    fit = rep["summary"]["final"]["fit_percent"]
+    assert f"{fit:.1f} %" in tail
+
+
+def test_html_story_first_audit_last(cli_run):
+    _, out, _, rep = cli_run
+    html = (out / "report.html").read_text(encoding="utf-8")
+    order = [html.index(k) for k in ('id="headline"', 'id="verdict"', 'id="fig-ladder"',
+                                     'id="added"', 'id="fig-channels"', 'id="where"',
+                                     'id="audit"')]
+    assert order == sorted(order)
+    head = html[html.index('id="headline"'):html.index('id="story"')]
+    s = rep["summary"]
+    assert f'id="baseline-rms">{num(s["baseline"]["rms_total"])}<' in head
+    assert f'id="final-rms">{num(s["final"]["rms_total"])}<' in head
+    assert "Coulomb friction on joint2 FA" in html[:html.index('id="where"')]
+    # the audit trail is collapsible, the candidate table complete, the filters readable
+    audit = html[html.index('id="audit"'):]
+    for sec in ("audit-channels", "audit-ladder", "audit-candidates", "audit-fitted",
+                "audit-filters", "audit-resampling", "audit-split", "audit-figures"):
+        assert f'<details id="{sec}">' in audit
+    assert audit.count("<code>coulomb@") >= 1
+    assert html.count("</tr>") > len(rep["candidates"])
+    assert "0.0009999" not in html and '"padlen"' not in html[:html.index('id="audit"')]
+    # self-contained: every resource is a data: URI
+    assert not re.search(r"""(src|href)\s*=\s*["'](?!data:|#)""", html)
+    assert "url(" not in html and "<link" not in html and "<script src" not in html
+    assert html.count("data:image/png;base64,") == sum(1 for f in rep["figures"] if f["panels"])
+
+
+def test_figures_have_data_units_and_sentences(cli_run):
+    _, out, _, rep = cli_run
+    figs = {f["id"]: f for f in rep["figures"]}
+    assert list(figs)[:2] == ["ladder", "channels"]
+    assert {"residual_time", "residual_velocity", "residual_angle", "spatial_spectrum",
+            "residual_acceleration", "autocorrelation", "cross_correlation"} <= set(figs)
+    for f in figs.values():
+        if f["panels"]:
+            assert f["data_panels"] == f["panels"], f   # no empty axes
+        else:
+            assert f["notes"], f                          # not drawn: said in a sentence
+    for fid in ("residual_time", "residual_velocity", "residual_angle",
+                "residual_acceleration", "autocorrelation", "spatial_spectrum"):
+        for xl, yl in figs[fid]["axis_labels"]:
+            assert re.search(r"\[.+\]", xl) and re.search(r"\[.+\]", yl), (fid, xl, yl)
+    assert figs["autocorrelation"]["axis_labels"][0][0] == "lag [s]"
+    # the 3R FA shafts turn less than once: no spectrum panel for them, a sentence instead
+    sp = figs["spatial_spectrum"]
+    assert "joint2.fa.tau" not in sp["channels"]
+    assert any("less than one revolution" in n and "joint2 FA" in n for n in sp["notes"])
+    html = (out / "report.html").read_text(encoding="utf-8")
+    assert "less than one revolution" in html

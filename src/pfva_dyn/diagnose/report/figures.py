@@ -98,11 +98,36 @@ def _has_data(ax: Any) -> bool:
     return bool(ax.images)
 
 
+def _scale_y(ax: Any) -> None:
+    """Very small or large linear values: the power of ten goes into the unit,
+    ``amplitude [10⁻⁵ N·m]``, and the ticks stay plain numbers."""
+    import re
+
+    from matplotlib.ticker import FuncFormatter
+
+    lab = ax.get_ylabel()
+    if ax.get_yscale() != "linear" or "[" not in lab:
+        return
+    top = max(abs(v) for v in ax.get_ylim())
+    if top == 0 or 1e-2 <= top < 1e4:
+        return
+    e = int(math.floor(math.log10(top)))
+    f = 10.0**e
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: num(v / f, 3, trim=True)))
+    ax.set_ylabel(re.sub(r"\[(.+)\]", lambda m: f"[10{str(e).translate(_SUP)} {m.group(1)}]",
+                         lab, count=1))
+
+
+_SUP = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
 def _finish(fig: Any, fid: str, title: str, caption: str, channels: Sequence[str] = (),
             notes: Sequence[str] = ()) -> Figure:
     import matplotlib.pyplot as plt
 
     axes = [a for a in fig.axes if a.get_label() != "<colorbar>"]
+    for a in axes:
+        _scale_y(a)
     panels = len(axes)
     data = sum(_has_data(a) for a in axes)
     labels = [[a.get_xlabel(), a.get_ylabel()] for a in axes]
@@ -176,6 +201,10 @@ def _style(ax: Any, title: str, xlabel: str, ylabel: str) -> None:
     ax.set_ylabel(ylabel, fontsize=8)
     ax.tick_params(labelsize=7)
     ax.grid(True, lw=0.3, alpha=0.5)
+    if ax.get_yscale() == "linear":   # plain numbers, no "1e-5" offset above the axis
+        from matplotlib.ticker import FuncFormatter
+
+        ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: num(v, 3, trim=True)))
 
 
 # --------------------------------------------------------------------------------------------
@@ -300,7 +329,8 @@ def _residual_figures(ident: Any, units: Sequence[ChannelUnits], d0: Mapping[str
                           ("patch", HELD_OUT, "held-out part")))
     out.append(_finish(fig, "residual_time", "Residual against time",
                        "Measured minus predicted torque per channel, baseline (grey) and final "
-                       "(blue); the held-out part (orange) is not used for fitting.", chs))
+                       "(blue; where nothing changed, the blue covers the grey); the held-out "
+                       "part (orange) is not used for fitting.", chs))
 
     # against velocity, with the low-velocity zone of the baseline
     fig, axs = _small(m)

@@ -46,7 +46,8 @@ def num(x: Any, sig: int = 3, *, sign: bool = False, trim: bool = False) -> str:
                 s = f"{x:.0f}"
         else:
             mant, ex = f"{x:.{sig - 1}e}".split("e")
-            mant = mant.rstrip("0").rstrip(".")
+            if trim:
+                mant = mant.rstrip("0").rstrip(".")
             s = f"{mant}×10{str(int(ex)).translate(_SUP)}"
     if sign and float(x) >= 0:
         s = "+" + s
@@ -98,7 +99,7 @@ def pct(x: Any, digits: int = 1) -> str:
 
 def seconds(x: Any) -> str:
     """A duration or time with 4 significant digits, ``14.65 s``."""
-    return f"{num(x, 4)} s"
+    return f"{num(x, 4, trim=True)} s"
 
 
 # --------------------------------------------------------------------------------------------
