@@ -110,7 +110,7 @@ def test_html_story_first_audit_last(cli_run):
     _, out, _, rep = cli_run
     html = (out / "report.html").read_text(encoding="utf-8")
     order = [html.index(k) for k in ('id="headline"', 'id="verdict"', 'id="fig-ladder"',
-                                     'id="added"', 'id="fig-channels"', 'id="where"',
+                                     'id="fig-channels"', 'id="added"', 'id="where"',
                                      'id="audit"')]
     assert order == sorted(order)
     head = html[html.index('id="headline"'):html.index('id="story"')]

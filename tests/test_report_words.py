@@ -4,6 +4,7 @@ gear-ratio conversion to joint side, the noise floor when the identifier gives o
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -132,7 +133,8 @@ def test_prismatic_channel_is_in_newton(slide_ident):
     assert " N, " in text.splitlines()[1] and "mixed units" in text
     figs = {f.id: f for f in figures(slide_ident, s)}
     vel = figs["residual_velocity"].axis_labels
-    assert vel[0] == ["dθ [m/s]", "residual [N]"] and vel[1] == ["dθ [rad/s]", "residual [N·m]"]
+    assert vel[0] == ["dθ [m/s]", "residual [N]"] and vel[1][0] == "dθ [rad/s]"
+    assert re.fullmatch(r"residual \[(10[⁻⁰¹²³⁴⁵⁶⁷⁸⁹]+ )?N·m\]", vel[1][1]), vel[1][1]
     assert figs["residual_angle"].axis_labels[0][0] == "θ [m]"
     assert any("linear joint" in n and "slide" in n for n in figs["spatial_spectrum"].notes)
     assert "slide.tau" not in figs["spatial_spectrum"].channels

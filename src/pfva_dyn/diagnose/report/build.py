@@ -60,7 +60,7 @@ def final_diagnostics(ident: Any) -> dict[str, Any]:
 
 
 def build_report(ident: Any, *, free_run: dict[str, Any] | None = None,
-                 timing: dict[str, float] | None = None, max_candidates: int = 30,
+                 timing: dict[str, float] | None = None, max_candidates: int | None = None,
                  final_diag: dict[str, Any] | None = None) -> dict[str, Any]:
     """JSON-serialisable report of an :class:`~pfva_dyn.diagnose.Identifier`.
 
@@ -72,8 +72,8 @@ def build_report(ident: Any, *, free_run: dict[str, Any] | None = None,
         :func:`pfva_dyn.diagnose.free_run` results to include.
     timing : dict, optional
         Wall times [s] to record.
-    max_candidates : int
-        Candidates listed (best first).
+    max_candidates : int, optional
+        Candidates listed (best first); default all of them.
     final_diag : dict, optional
         Diagnostics of the final residual, if already computed.
     """

@@ -191,7 +191,7 @@ def _log_y(ax: Any) -> None:
 
     ax.set_yscale("log")
     ax.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
-    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: num(v, 2)))
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: num(v, 2, trim=True)))
     ax.yaxis.set_minor_formatter(NullFormatter())
 
 
