@@ -128,6 +128,8 @@ def test_prismatic_channel_is_in_newton(slide_ident):
     assert a["params"]["fc_pos"]["unit"] == "N"
     assert a["words"].startswith("Coulomb friction on slide: +3.0") and a["words"].endswith(" N")
     assert "N·m" not in a["words"]
+    slide_words = [w for w in rep["words"] + rep["final"]["words"] if w.startswith("slide.tau")]
+    assert slide_words and all("N·m" not in w and " N," in w for w in slide_words)
     assert " N, " in s["headline"] and "N·m held-out RMS" in s["headline"]
     text = summary_text(rep)
     assert " N, " in text.splitlines()[1] and "mixed units" in text
@@ -180,3 +182,24 @@ def test_noise_floor_units_when_the_identifier_gives_them(slide_ident):
         for a in ("noise_floor_", "verdict_"):
             if a in vars(ident):
                 delattr(ident, a)
+
+
+def test_mixed_units_headline_and_rank_only_report(slide_ident, tmp_path):
+    from pfva_dyn.diagnose import write_html
+
+    rep = build_report(slide_ident)
+    html = write_html(slide_ident, tmp_path / "mixed.html", rep).read_text(encoding="utf-8")
+    h1 = re.sub(r"<[^>]+>", "", html[html.index('id="headline-errors"'):html.index("</h1>")])
+    by = rep["summary"]["baseline"]["by_unit"], rep["summary"]["final"]["by_unit"]
+    assert f"{num(by[0]['N'])} → {num(by[1]['N'])} N, " in h1
+    assert f"{num(by[0]['N·m'])} → {num(by[1]['N·m'])} N·m held-out RMS error" in h1
+    # rank only (no ladder): nothing added, final = baseline, the report still complete
+    ident = Identifier(slide_ident.robot).fit(slide_ident.run_)
+    rep = build_report(ident)
+    s = rep["summary"]
+    assert s["added"] == [] and "(nothing added)" in s["headline"]
+    assert s["final"]["rms_total"] == s["baseline"]["rms_total"]
+    assert "added: nothing" in summary_text(rep)
+    html = write_html(ident, tmp_path / "rank.html", rep).read_text(encoding="utf-8")
+    assert "Nothing added to the baseline model" in html
+    assert all(f["data_panels"] == f["panels"] for f in rep["figures"])

@@ -23,13 +23,16 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .summary import summarise
+from .words import ChannelUnits, channel_units
 
 __all__ = ["build_report", "write_json", "write_text_atomic"]
 
@@ -89,6 +92,7 @@ def build_report(ident: Any, *, free_run: dict[str, Any] | None = None,
               for f in ident.fitted_effects()]
     final = ident.score()
     summary = summarise(ident, fd)
+    units = channel_units(ident.robot, run.cmap)
     rep = {
         "summary": summary,
         "robot": ident.robot.name,
@@ -109,7 +113,7 @@ def build_report(ident: Any, *, free_run: dict[str, Any] | None = None,
                      "train": _strip(b["train"]), "all": _strip(b["all"]),
                      "windows": b["windows"],
                      "white": ident.diagnostics_["white"]},
-        "words": ident.diagnostics_["words"],
+        "words": channel_words(ident.diagnostics_["words"], units),
         "candidates": cands,
         "ladder": [{k: g[k] for k in ("added", "kind", "joint", "input", "rms_total",
                                       "rms_total_heldout", "white", "explained")}
@@ -120,13 +124,24 @@ def build_report(ident: Any, *, free_run: dict[str, Any] | None = None,
                   "fit_percent": final["held_out"]["fit_percent"],
                   "fit_percent_total": final["held_out"]["fit_percent_total"],
                   "rms_total_train": final["train"]["rms_total"],
-                  "white": fd["white"], "words": fd["words"]},
+                  "white": fd["white"], "words": channel_words(fd["words"], units)},
     }
     if free_run is not None:
         rep["free_run"] = free_run
     if timing:
         rep["timing_s"] = timing
     return clean(rep)
+
+
+def channel_words(words: Sequence[str], units: Sequence[ChannelUnits]) -> list[str]:
+    """Sentences of :func:`~pfva_dyn.diagnose.describe` in each channel's torque unit: a
+    prismatic joint's channel is in N (the sentences are written in N·m)."""
+    to_n = {u.channel for u in units if u.torque == "N"}
+    out = []
+    for w in words:
+        ch = w.split(":", 1)[0]
+        out.append(re.sub(r"(?<=\d) N·m\b", " N", w) if ch in to_n else w)
+    return out
 
 
 def _strip(m: dict[str, Any]) -> dict[str, Any]:

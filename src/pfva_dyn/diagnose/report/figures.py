@@ -219,7 +219,8 @@ def _ladder(ident: Any, summary: Mapping[str, Any]) -> Figure:
     ho = np.array([g["rms_total_heldout"] for g in rungs], float)
     tr = np.array([g["rms_total"] for g in rungs], float)
     unit = summary["baseline"]["unit"]
-    unit = "mixed units" if unit == "mixed" else unit
+    tag = "" if unit == "mixed" else f" {unit}"
+    unit = "all channels, mixed units" if unit == "mixed" else unit
     x = np.arange(len(rungs))
     fig = _new(max(5.6, min(7.2, 2.4 + 0.42 * len(rungs))), 3.6)
     ax = fig.subplots()
@@ -231,10 +232,10 @@ def _ladder(ident: Any, summary: Mapping[str, Any]) -> Figure:
     if nf:
         ax.axhline(nf["rms_total"], color="k", ls=":", lw=1.0, gid=_REF,
                    label="noise floor")
-    ax.annotate(f"{num(ho[0])} {unit}", (0, ho[0]), xytext=(10, 5),
+    ax.annotate(f"{num(ho[0])}{tag}", (0, ho[0]), xytext=(10, 5),
                 textcoords="offset points", fontsize=8, color="0.25", va="bottom")
     if len(rungs) > 1:
-        ax.annotate(f"{num(ho[-1])} {unit}", (x[-1], ho[-1]), xytext=(-10, 7),
+        ax.annotate(f"{num(ho[-1])}{tag}", (x[-1], ho[-1]), xytext=(-10, 7),
                     textcoords="offset points", fontsize=8, color=FINAL, ha="right",
                     va="bottom")
     lo = np.nanmin(np.concatenate([ho, tr]))
@@ -261,7 +262,7 @@ def _channels(ident: Any, summary: Mapping[str, Any], units: Sequence[ChannelUni
     groups = unit_groups(units)
     nf = (summary.get("noise_floor") or {}).get("channels")
     m = len(units)
-    fig = _new(min(11.5, max(4.6, 1.4 + 0.5 * m + 0.9 * (len(groups) - 1))), 3.6)
+    fig = _new(min(11.5, max(4.6, 1.4 + 0.5 * m + 1.2 * (len(groups) - 1))), 3.6)
     axs = fig.subplots(1, len(groups), squeeze=False,
                        width_ratios=[len(v) for v in groups.values()]).ravel()
     for ax, (unit, ks) in zip(axs, groups.items()):
@@ -277,8 +278,8 @@ def _channels(ident: Any, summary: Mapping[str, Any], units: Sequence[ChannelUni
         if vals.min() > 0 and vals.max() / vals.min() > 10:
             _log_y(ax)
         ax.set_xticks(x, [units[k].where for k in ks], rotation=35, ha="right", fontsize=7.5)
-        _style(ax, f"Held-out RMS per channel [{unit}]", "channel",
-               f"held-out RMS [{unit}]")
+        _style(ax, "Held-out RMS per channel" if len(groups) == 1 else f"channels in {unit}",
+               "channel", f"held-out RMS [{unit}]")
     axs[0].legend(fontsize=7.5, frameon=False)
     return _finish(fig, "channels", "Before and after, per channel",
                    "Held-out RMS residual of each channel with the baseline model (grey) and "

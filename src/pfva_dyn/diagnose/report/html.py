@@ -114,12 +114,11 @@ def render_html(ident: Any, report: Mapping[str, Any], figs: Sequence[Figure]) -
     unit = s["baseline"]["unit"]
     by_id = {f.id: f for f in figs}
     b, f = s["baseline"], s["final"]
-    if unit == "mixed":
-        base_num = " / ".join(num(v) for v in b["by_unit"].values())
-        final_num = " / ".join(num(v) for v in f["by_unit"].values())
-        unit_words = " / ".join(b["by_unit"])
+    if unit == "mixed":   # one pair per unit: N·m and N do not add up
+        groups = [{"unit": u_, "b": num(b["by_unit"][u_]), "f": num(f["by_unit"][u_])}
+                  for u_ in b["by_unit"]]
     else:
-        base_num, final_num, unit_words = num(b["rms_total"]), num(f["rms_total"]), unit
+        groups = [{"unit": unit, "b": num(b["rms_total"]), "f": num(f["rms_total"])}]
     tunit = "" if unit == "mixed" else f" {unit}"
     added = [dict(a, after=f"{num(a['rms_total_heldout'])}{tunit}") for a in s["added"]]
     nf = (s.get("noise_floor") or {}).get("channels")
@@ -183,8 +182,7 @@ def render_html(ident: Any, report: Mapping[str, Any], figs: Sequence[Figure]) -
     fr = report.get("free_run")
     ctx = {
         "s": s, "errors": error_words(s), "fit": fit_words(s), "split": split_words(s["run"]),
-        "duration": seconds(s["run"]["duration_s"]), "base_num": base_num,
-        "final_num": final_num, "unit_words": unit_words,
+        "duration": seconds(s["run"]["duration_s"]), "error_groups": groups,
         "colours": {"baseline": BASELINE, "final": FINAL, "held": HELD_OUT},
         "ladder": by_id.get("ladder"), "story_rest": story_rest, "where": where_figs,
         "words_baseline": report["words"], "words_final": report["final"]["words"],

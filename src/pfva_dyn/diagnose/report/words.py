@@ -337,6 +337,11 @@ def effect_words(kind: str, where: str, params: Mapping[str, Any], *,
     extra = extra or {}
     name = KIND_WORDS.get(kind, (kind, kind))[1]
     unit = next((d["unit"] for d in params.values() if d.get("unit")), "")
+    need = _EXPECTED.get(kind)
+    if need is not None and not need <= set(params):
+        return _generic_words(name, where if kind != "payload" else
+                              str(extra.get("frame") or where), params,
+                              "at" if kind == "payload" else "on")
     if kind == "coulomb":
         return f"{name} on {where}: {_vs(params, 'fc_pos', sign=True)} / " \
                f"{_neg(params, 'fc_neg')} {unit}"
@@ -367,8 +372,10 @@ def effect_words(kind: str, where: str, params: Mapping[str, Any], *,
         return (f"{name} on {where}: largest {num(amp, 2)} {unit} at {h} cycle(s)/rev "
                 f"({len(hs)} harmonics)")
     if kind == "coupled_viscous":
-        return (f"{name} on {where}: B_vv {_vs(params, 'B_vv')}, B_vf {_vs(params, 'B_vf')}, "
-                f"B_ff {_vs(params, 'B_ff')} {unit}")
+        return (f"{name} on {where}: " + ", ".join(f"{n} {_vs(params, n)}" for n in params)
+                + f" {unit}")
+    if kind == "payload" and len(params) > 1:
+        return _generic_words(name, str(extra.get("frame") or where), params, "at")
     if kind == "payload":
         frame = extra.get("frame")
         return f"{name} at {frame or where}: {_vs(params, 'mass')} kg"
@@ -381,6 +388,24 @@ def effect_words(kind: str, where: str, params: Mapping[str, Any], *,
         what = "of all links" if where == "all links" else f"of the {where} link"
         return f"{name} {what}: {len(params)} base parameters"
     return f"{name} on {where}"
+
+
+#: Parameters the specific sentence of a kind needs; other parameter sets are listed.
+_EXPECTED: dict[str, set[str]] = {
+    "coulomb": {"fc_pos", "fc_neg"}, "viscous": {"b"}, "offset": {"c"},
+    "stribeck": {"fc_pos", "fc_neg", "fs_pos", "fs_neg", "b", "b_neg", "vs"},
+    "efficiency": {"eta_forward", "eta_backdrive"}, "ratio": {"factor"}, "payload": {"mass"},
+}
+
+
+def _generic_words(name: str, where: str, params: Mapping[str, Any], prep: str = "on",
+                   limit: int = 6) -> str:
+    """``name on where: label value unit, …`` for any parameter set (long ones counted)."""
+    items = [f"{d.get('label', n)} {_vs(params, n)} {d.get('unit', '')}".rstrip()
+             for n, d in params.items()]
+    if len(items) > limit:
+        return f"{name} {prep} {where}: {len(items)} parameters"
+    return f"{name} {prep} {where}" + (": " + ", ".join(items) if items else "")
 
 
 def rung_label(kind: str | None, where: str) -> str:
