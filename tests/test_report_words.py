@@ -177,7 +177,9 @@ def test_noise_floor_units_when_the_identifier_gives_them(slide_ident):
         # the identifier's own verdict takes precedence
         ident.noise_floor_ = None
         ident.verdict_ = {"words": "nothing systematic is left (identifier)"}
-        assert summarise(ident)["verdict"]["words"] == "nothing systematic is left (identifier)"
+        v = summarise(ident)["verdict"]
+        assert v["words"] == "nothing systematic is left (identifier)" and v["nothing_left"]
+        assert v["source"] == "identifier" and v["report_words"].startswith("Something")
     finally:
         for a in ("noise_floor_", "verdict_"):
             if a in vars(ident):

@@ -95,12 +95,14 @@ def noise_floor(ident: Any, channels: Sequence[str]) -> dict[str, float] | None:
     return {c: float(v) for c, v in out.items() if v is not None}
 
 
-def _identifier_verdict(ident: Any) -> str | None:
+def _identifier_verdict(ident: Any) -> tuple[str, bool] | None:
+    """The identifier's own verdict (words, nothing left?) if it gives one."""
     v = getattr(ident, "verdict_", None)
     if isinstance(v, str) and v:
-        return v
+        return v, "nothing systematic is left" in v.lower()
     if isinstance(v, Mapping) and isinstance(v.get("words"), str):
-        return v["words"]
+        w = v["words"]
+        return w, bool(v.get("nothing_left", "nothing systematic is left" in w.lower()))
     return None
 
 
@@ -296,9 +298,12 @@ def _verdict(ident: Any, diag: Mapping[str, Any], final: Mapping[str, Any],
         if nf:
             big_txt += f" = {num(final['rms'][big] / nf[big], 2)}× its noise floor"
         words = f"{head}: " + "; ".join(phrases) + f". Largest: {big_txt}."
+    report_words = words
     own = _identifier_verdict(ident)
-    return {"nothing_left": nothing, "words": own or words, "source":
-            "identifier" if own else "report", "report_words": words, "white": white_all,
+    if own is not None:
+        words, nothing = own[0], own[1]
+    return {"nothing_left": nothing, "words": words, "source":
+            "identifier" if own else "report", "report_words": report_words, "white": white_all,
             "channels_left": left, "features": feats,
             "at_floor": (not above) if nf else None, "channels_above_floor": above}
 
