@@ -1,4 +1,4 @@
-"""Command line: ``pfva demo``, ``pfva diagnose``, ``pfva bench``, ``pfva spec``.
+"""Command line: ``pfva demo``, ``pfva diagnose``, ``pfva bench``, ``pfva spec``, ``pfva view``.
 
 One module per command, each with ``add_arguments(parser)`` and ``run(args) -> int``.
 Nothing in pfva_dyn imports this stage.
@@ -10,7 +10,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from . import bench, demo, diagnose, spec
+from . import bench, demo, diagnose, spec, view
 
 __all__ = ["main"]
 
@@ -21,6 +21,7 @@ COMMANDS = (
                            "run the ladder"),
     ("bench", bench, "benchmarks of the core against bare Pinocchio, dense and MuJoCo"),
     ("spec", spec, "read a robot's transmission spec and convert it"),
+    ("view", view, "watch a robot move and share its load in a browser (meshcat)"),
 )
 
 

@@ -1,5 +1,22 @@
-"""The view stage: figures (matplotlib, files) of every other stage's results."""
+"""The view stage: figures (matplotlib, files) and meshcat scenes of every other stage's results.
 
+* :func:`show` — a live meshcat viewer of a robot playing back a run (returns a
+  :class:`Viewer`); :func:`export_html` — the same scene as one standalone, offline HTML
+  file; :func:`screenshot` — a PNG of such a file through headless Chromium.
+* What can be played back (:func:`playback`): a simulated ``Result``, a ``Measurement``, a
+  finishing-task result, a design of a study (:mod:`~.study`), a ``(t, theta)`` trajectory.
+"""
+
+from .browser import find_chromium, screenshot
+from .overlays import COLORS, MODE_COLORS, OverlayStyle
+from .playback import Playback, playback
 from .plotting import plot_torque_distribution, write_plots
+from .scene import SceneRecorder
+from .server import PortInUseError, SceneServer
+from .study import design_robot, design_rsf
+from .viewer import Scene, Viewer, build_scene, export_html, recorded_scene, show
 
-__all__ = ['plot_torque_distribution', 'write_plots']
+__all__ = ['plot_torque_distribution', 'write_plots', 'show', 'export_html', 'screenshot',
+           'find_chromium', 'build_scene', 'recorded_scene', 'Scene', 'Viewer', 'Playback',
+           'playback', 'SceneRecorder', 'SceneServer', 'PortInUseError', 'OverlayStyle',
+           'COLORS', 'MODE_COLORS', 'design_robot', 'design_rsf']

@@ -14,8 +14,9 @@ import re
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
-__all__ = ["static_page", "external_urls", "write_atomic"]
+__all__ = ["static_page", "live_page", "external_urls", "write_atomic"]
 
 _TEMPLATE = """<!DOCTYPE html>
 <html>
@@ -50,10 +51,29 @@ for (var i = 0; i < pfvaCommands.length; i++) {{
 """
 
 
-def _viewer_js() -> str:
-    from meshcat.servers.zmqserver import VIEWER_ROOT
+def meshcat_server() -> Any:
+    """meshcat's server module (its viewer files and web handlers), imported without its
+    pyzmq-17 deprecation warning (it still installs a legacy ioloop on import)."""
+    import warnings
 
-    return Path(VIEWER_ROOT, "main.min.js").read_text(encoding="utf-8").replace(
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        import meshcat
+        import meshcat.servers.zmqserver as server
+    del meshcat
+    return server
+
+
+def import_meshcat() -> Any:
+    """``import meshcat`` (which imports its server module) without that warning."""
+    meshcat_server()
+    import meshcat
+
+    return meshcat
+
+
+def _viewer_js() -> str:
+    return Path(meshcat_server().VIEWER_ROOT, "main.min.js").read_text(encoding="utf-8").replace(
         "</script>", "<\\/script>")
 
 
@@ -81,19 +101,50 @@ def static_page(commands: Sequence[bytes], *, title: str = "pfva-dyn", overlay: 
                             viewer_js=_viewer_js(), commands=cmds, after="\n".join(after))
 
 
+_LIVE = """<!DOCTYPE html>
+<html>
+<head><meta charset="utf-8"><title>{title}</title>
+<style>
+body {{ margin: 0; }}
+#meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
+{style}
+</style>
+</head>
+<body>
+<div id="meshcat-pane"></div>
+{overlay}
+<script src="main.min.js"></script>
+<script>
+var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+viewer.connect();
+</script>
+</body>
+</html>
+"""
+
+
+def live_page(*, title: str = "pfva-dyn", overlay: str = "", style: str = "") -> str:
+    """The page a :class:`~pfva_dyn.view.server.SceneServer` serves: meshcat's viewer
+    (``main.min.js`` from the same server) connected to the server's websocket, with an
+    overlay (the legend)."""
+    return _LIVE.format(title=_escape(title), overlay=overlay, style=style)
+
+
 def _escape(s: str) -> str:
     return s.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
 
 
-# XML namespace identifiers (createElementNS) are names, never fetched.
-_NAMESPACES = ("http://www.w3.org/",)
+# XML namespace identifiers (createElementNS) are names, never fetched; the viewer's
+# websocket default (`ws://${location.host}`, unused in a static page) is the page's own host.
+_NAMESPACES = ("http://www.w3.org/", "ws://${location.host}", "wss://${location.host}")
 _URL = re.compile(r"""(?:https?|wss?|ftp)://[^\s"'`<>)\\]+|(?<![:\w])//[a-z0-9.-]+\.[a-z]{2,}/""",
                   re.IGNORECASE)
 
 
 def external_urls(html: str) -> list[str]:
-    """URLs in a page that a browser could fetch: every ``scheme://`` (http, https, ws,
-    wss, ftp) and protocol-relative ``//host/`` reference, except XML namespace names."""
+    """URLs in a page that point outside it: every ``scheme://`` (http, https, ws, wss,
+    ftp) and protocol-relative ``//host/`` reference, except XML namespace names and the
+    viewer's same-host websocket default."""
     out = []
     for m in _URL.finditer(html):
         u = m.group(0)
@@ -112,6 +163,9 @@ def write_atomic(path: str | Path, text: str) -> Path:
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(text)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)        # a shareable file, not mkstemp's 0600
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -94,7 +94,7 @@ def modes_from_powers(robot: Any, torque: np.ndarray, speed: np.ndarray) -> dict
     The machine port takes what the two inputs deliver, P_o = −(P_v + P_f) (a lossless
     differential, rotor inertia neglected): for measured runs without a joint torque.
     """
-    from ..metrics import power_flow_mode
+    from ..dynamics.metrics import power_flow_mode
 
     tr = robot.transmission
     P = np.asarray(torque, float) * np.asarray(speed, float)
@@ -170,7 +170,7 @@ def playback(source: Any, robot: Any | None = None) -> tuple[Any, Playback]:
     if robot is None and not (isinstance(source, tuple) and len(source) == 2):
         raise ValueError(f"{type(source).__name__} carries no robot; pass robot=")
     if hasattr(source, "torques") and hasattr(source, "tool"):       # finishing task
-        from ..metrics import power_flow_modes_of_motion
+        from ..dynamics.metrics import power_flow_modes_of_motion
 
         frame = robot.tool_frame or "tool"
         w = np.zeros((len(source.t), 6))

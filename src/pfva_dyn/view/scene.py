@@ -39,7 +39,7 @@ class SceneRecorder:
     ``meshcat.Visualizer(window=SceneRecorder())``: no server, no port, no browser. The
     tree has meshcat's server semantics (a node keeps its object, properties, transform and
     animation as msgpack blobs; ``delete`` removes a subtree), so it can be written as a
-    static page or handed to a meshcat server bridge.
+    static page or served to browsers (:class:`pfva_dyn.view.server.SceneServer`).
     """
 
     def __init__(self) -> None:
@@ -47,8 +47,10 @@ class SceneRecorder:
 
         self._new_tree = SceneTree
         self.tree = SceneTree()
-        self.web_url = None
+        self.web_url: str | None = None
         self.server_proc = None
+        self.listeners: list[Any] = []
+        """Callables given each new command's msgpack blob (a live server forwards them)."""
 
     def send(self, command: Any) -> None:
         """Record one meshcat command (``SetObject``, ``SetTransform``, ``SetProperty``,
@@ -79,6 +81,8 @@ class SceneRecorder:
         else:
             raise ValueError(f"meshcat command type {kind!r} cannot be recorded; expected "
                              "set_object, set_transform, set_property, set_animation or delete")
+        for listener in self.listeners:
+            listener(blob)
 
     def commands(self) -> list[bytes]:
         """All recorded commands as msgpack blobs, in replay order: per node object,
@@ -136,7 +140,7 @@ def _package_dirs(robot: Any) -> list[str]:
     if urdf is not None:
         dirs += [Path(urdf).parent, Path(urdf).parent.parent]
     try:
-        from ..robot import example_robot_data_dir
+        from ..model import example_robot_data_dir
 
         root = example_robot_data_dir()
         dirs += [root.parent, root / "robots"]

@@ -21,13 +21,20 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from .html import static_page, write_atomic
+from .html import import_meshcat, live_page, static_page, write_atomic
 from .overlays import COLORS, LEGEND_CSS, MODE_COLORS, OverlayStyle, legend_html
 from .playback import Playback, playback
-from .scene import (ROBOT_NODE, Camera, RobotGeometry, SceneRecorder, base_rotation,
-                    frame_camera, robot_geometry)
+from .scene import (
+    ROBOT_NODE,
+    Camera,
+    RobotGeometry,
+    SceneRecorder,
+    base_rotation,
+    frame_camera,
+    robot_geometry,
+)
 
-__all__ = ["Scene", "build_scene", "show", "export_html", "Viewer"]
+__all__ = ["Scene", "build_scene", "recorded_scene", "show", "export_html", "Viewer"]
 
 _OV = "pfva/overlays"
 
@@ -143,6 +150,7 @@ def build_scene(vis: Any, robot: Any, source: Any = None, *, speed: float = 1.0,
     shift : move the robot right by this fraction of the page width (room for the legend)
     play : start the animation when a browser connects / the page opens
     """
+    import_meshcat()
     import meshcat.geometry as mg
     from meshcat.animation import Animation
     from pinocchio.visualize import MeshcatVisualizer
@@ -346,7 +354,7 @@ def _rotation_y_to(v: np.ndarray) -> np.ndarray:
 
 def recorded_scene(robot: Any, source: Any = None, **kwargs: Any) -> tuple[SceneRecorder, Scene]:
     """Build the scene into a :class:`SceneRecorder` (no server, no browser)."""
-    import meshcat
+    meshcat = import_meshcat()
 
     rec = SceneRecorder()
     scene = build_scene(meshcat.Visualizer(window=rec), robot, source, **kwargs)
@@ -385,12 +393,14 @@ class Viewer:
     ----------
     vis : meshcat.Visualizer
     scene : Scene
+    server : SceneServer or None (None when drawing into a meshcat server of your own)
     url : str, the page to open in a browser
     """
 
-    def __init__(self, vis: Any, scene: Scene) -> None:
+    def __init__(self, vis: Any, scene: Scene, server: Any = None) -> None:
         self.vis = vis
         self.scene = scene
+        self.server = server
 
     @property
     def url(self) -> str:
@@ -406,6 +416,9 @@ class Viewer:
     def play(self, source: Any, **kwargs: Any) -> Viewer:
         """Replace the animation with another run of the same robot."""
         self.scene = build_scene(self.vis, self.scene.robot, source, **kwargs)
+        if self.server is not None:
+            self.server.page = live_page(title=self.scene.playback.label or "pfva-dyn",
+                                         overlay=self.scene.legend, style=LEGEND_CSS)
         return self
 
     def static_html(self) -> str:
@@ -413,27 +426,34 @@ class Viewer:
         return self.vis.static_html()
 
     def close(self) -> None:
-        """Stop the meshcat server this viewer started (if it started one)."""
-        proc = getattr(self.vis.window, "server_proc", None)
-        if proc is not None and proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        """Stop the server this viewer started (if it started one)."""
+        if self.server is not None:
+            self.server.close()
+            self.server = None
+
+    def __enter__(self) -> Viewer:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
 
     def __repr__(self) -> str:
         return f"Viewer({self.scene.robot.name!r}, url={self.url!r})"
 
 
-def show(robot: Any, source: Any = None, *, vis: Any = None, zmq_url: str | None = None,
-         open: bool = False, **kwargs: Any) -> Viewer:
+def show(robot: Any, source: Any = None, *, port: int | None = None, host: str = "127.0.0.1",
+         vis: Any = None, open: bool = False, **kwargs: Any) -> Viewer:
     """Show ``robot`` (playing back ``source``) in a live meshcat viewer.
 
     Parameters
     ----------
     robot : PFVARobot
     source : what to play back (see :func:`export_html`); None: the neutral pose
-    vis : an existing ``meshcat.Visualizer`` to draw into
-    zmq_url : connect to a running ``meshcat-server`` (default: start one, as meshcat does,
-        in a subprocess that ends with the Python process or :meth:`Viewer.close`)
+    port, host : where to serve the page (default: the first free port from 7000, localhost
+        only); served from a thread of this process, stopped by :meth:`Viewer.close` or at
+        exit
+    vis : draw into this ``meshcat.Visualizer`` instead (e.g. one connected to your own
+        ``meshcat-server``); no server is started
     open : open the page in the default browser
     **kwargs : passed to :func:`build_scene`
 
@@ -441,11 +461,19 @@ def show(robot: Any, source: Any = None, *, vis: Any = None, zmq_url: str | None
     -------
     Viewer (``.url`` is the page; ``.play(other)`` swaps the run)
     """
-    import meshcat
+    from .server import SceneServer
 
+    meshcat = import_meshcat()
+
+    server = None
     if vis is None:
-        vis = meshcat.Visualizer(zmq_url=zmq_url)
-    viewer = Viewer(vis, build_scene(vis, robot, source, **kwargs))
+        rec = SceneRecorder()
+        server = SceneServer(rec, host=host, port=port, thread=True)
+        vis = meshcat.Visualizer(window=rec)
+    viewer = Viewer(vis, build_scene(vis, robot, source, **kwargs), server)
+    if server is not None:
+        server.page = live_page(title=viewer.scene.playback.label or "pfva-dyn",
+                                overlay=viewer.scene.legend, style=LEGEND_CSS)
     if open:
         viewer.open()
     return viewer

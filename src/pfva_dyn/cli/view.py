@@ -1,0 +1,156 @@
+"""``pfva view``: watch a robot move and share its load, in a browser (meshcat).
+
+    pfva view --robot ROBOT [--transmissions SPEC]
+              [--run FILE | --task finishing | --study DIR --design K]
+              [--html OUT.html] [--port P] [--host H] [--open] [--speed S] [--start T]
+
+``--robot`` is a URDF file, an example-robot-data name (``panda``, ``ur5``…) or ``arm3r``
+(the default, except with ``--run``). Without ``--html`` the scene is served on
+localhost (the URL is printed) until Ctrl-C; with ``--html`` a standalone page is written
+and no server or browser is needed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from pathlib import Path
+from typing import Any
+
+__all__ = ["add_arguments", "run", "load_robot"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the ``view`` options to a parser."""
+    parser.add_argument("--robot", default=None,
+                        help="URDF file, example robot name (panda, ur5, ...) or arm3r "
+                             "(default arm3r; --run needs it)")
+    parser.add_argument("--transmissions", default=None,
+                        help="transmission spec (TOML); default: the URDF's own, PFVAs for "
+                             "example robots, design case 3 for arm3r")
+    src = parser.add_mutually_exclusive_group()
+    src.add_argument("--run", default=None, help="measured or simulated run (CSV/Parquet in "
+                                                 "the measurement format)")
+    src.add_argument("--task", default=None, choices=["finishing"],
+                     help="play a task (the Appendix D finishing task of the 3R arm)")
+    src.add_argument("--study", default=None, help="design-study folder (results.parquet)")
+    parser.add_argument("--design", type=int, default=None,
+                        help="design K of --study (its design/id column, else row K from 0)")
+    parser.add_argument("--html", default=None, help="write a standalone HTML page instead "
+                                                     "of serving")
+    parser.add_argument("--port", type=int, default=None,
+                        help="web port (default: the first free one from 7000)")
+    parser.add_argument("--host", default="127.0.0.1", help="interface to serve on")
+    parser.add_argument("--open", action="store_true", help="open the page in a browser")
+    parser.add_argument("--speed", type=float, default=1.0,
+                        help="animation time scale (1 = real time, 5 = five times faster)")
+    parser.add_argument("--start", type=float, default=None,
+                        help="--html: open paused at this animation time [s]")
+
+
+def load_robot(name: str | None, transmissions: str | None = None) -> Any:
+    """A robot from a URDF path, an example-robot-data name or ``arm3r``."""
+    from ..model import EXAMPLE_ROBOTS, arm3r, default_pfva, example_robot, load_urdf
+
+    if name is None or name in ("arm3r", "planar3r"):
+        if transmissions:
+            return load_urdf(arm3r.urdf_path(), transmissions, gravity=arm3r.GRAVITY,
+                             tool_frame="tool", name="planar3r")
+        return arm3r.robot(3)
+    p = Path(name)
+    if p.suffix.lower() == ".urdf" or p.exists():
+        if not p.is_file():
+            raise FileNotFoundError(f"--robot {name}: URDF not found")
+        return load_urdf(p, transmissions, default=default_pfva(), check_meshes=False)
+    if name in EXAMPLE_ROBOTS:
+        return example_robot(name, transmissions)
+    raise ValueError(f"--robot {name!r} is neither a URDF file nor one of "
+                     f"{sorted(EXAMPLE_ROBOTS) + ['arm3r']}")
+
+
+def _source(args: argparse.Namespace, robot: Any) -> tuple[Any, Any]:
+    from ..studies import run_finishing_task
+
+    if args.design is not None and args.study is None:
+        raise ValueError("--design K needs --study DIR")
+    if args.run:
+        from ..measure import read_measurement
+
+        return robot, read_measurement(args.run)
+    if args.task == "finishing":
+        return robot, run_finishing_task(robot)
+    if args.study:
+        from ..view.study import design_robot, design_task
+
+        if args.design is None:
+            raise ValueError("--study DIR needs --design K (a row of DIR/results.parquet)")
+        design = design_robot(args.study, args.design, robot)
+        design_task(args.study)        # the only task a design plays on: finishing
+        return design, run_finishing_task(design)
+    return robot, None
+
+
+def _serve(scene_kwargs: dict[str, Any], robot: Any, source: Any, args: argparse.Namespace
+           ) -> int:
+    from ..view.html import import_meshcat, live_page
+    from ..view.overlays import LEGEND_CSS
+    from ..view.scene import SceneRecorder
+    from ..view.server import PortInUseError, SceneServer
+    from ..view.viewer import build_scene
+
+    meshcat = import_meshcat()
+    rec = SceneRecorder()
+    try:
+        server = SceneServer(rec, host=args.host, port=args.port)
+    except PortInUseError as e:
+        print(f"pfva view: error: {e.strerror}", file=sys.stderr)
+        return 2
+    try:
+        scene = build_scene(meshcat.Visualizer(window=rec), robot, source, **scene_kwargs)
+        server.page = live_page(title=scene.playback.label or "pfva-dyn",
+                                overlay=scene.legend, style=LEGEND_CSS)
+        print(f"pfva view: meshcat viewer at {server.url} (Ctrl-C to stop)", flush=True)
+        if args.open:
+            import webbrowser
+
+            webbrowser.open(server.url, new=2)
+        server.serve_forever()
+    except KeyboardInterrupt:
+        print("pfva view: stopped", file=sys.stderr, flush=True)
+    finally:
+        server.close()
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    """Serve or export the scene; returns the exit code."""
+    def stop(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    # Ctrl-C and SIGTERM end the command cleanly, even when started with SIGINT ignored
+    # (a background job of a non-interactive shell)
+    old = signal.signal(signal.SIGTERM, stop)
+    old_int = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        if args.run and args.robot is None:
+            raise ValueError("--run FILE needs the robot that made it: --robot ROBOT")
+        robot = load_robot(args.robot, args.transmissions)
+        robot, source = _source(args, robot)
+        kwargs = {"speed": args.speed}
+        if args.html:
+            from ..view.viewer import export_html
+
+            out = export_html(robot, source, args.html, start=args.start, **kwargs)
+            print(f"wrote {out}")
+            return 0
+        if args.start is not None:
+            raise ValueError("--start applies to --html pages; in the live viewer use the "
+                             "Animations panel's time slider")
+        return _serve(kwargs, robot, source, args)
+    except KeyboardInterrupt:
+        print("pfva view: interrupted", file=sys.stderr, flush=True)
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, old)
+        signal.signal(signal.SIGINT, old_int)

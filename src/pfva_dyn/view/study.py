@@ -1,0 +1,139 @@
+"""One design of a design study's results table, rebuilt and played on its task.
+
+A study folder holds ``results.parquet`` (or ``results.csv``): one row per design, with a
+column ``rsf.<joint>`` per PFVA joint it varies (plus objectives), and optionally
+``summary.json``. :func:`design_robot` reads row K and rebuilds the design with
+``robot.with_rsf``; :func:`design_playback` runs it on the study's task (the finishing
+task unless ``summary.json`` names another this module knows).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["read_results", "design_rsf", "design_robot", "design_task", "TASKS"]
+
+TASKS = ("finishing",)
+"""Tasks a study design can be played on."""
+
+
+def read_results(folder: str | Path) -> dict[str, np.ndarray]:
+    """The results table of a study folder as columns (name → (N,) array)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise FileNotFoundError(f"study folder {str(folder)!r} not found")
+    pq_path, csv_path = folder / "results.parquet", folder / "results.csv"
+    if pq_path.is_file():
+        try:
+            import pyarrow.parquet as pq
+        except ImportError:
+            raise ImportError("reading results.parquet needs pyarrow: pip install "
+                              "'pfva-dyn[parquet]'") from None
+        table = pq.read_table(pq_path)
+        return {name: np.asarray(table.column(name).to_numpy(zero_copy_only=False))
+                for name in table.column_names}
+    if csv_path.is_file():
+        import csv
+
+        with csv_path.open(newline="") as f:
+            rows = list(csv.reader(f))
+        if not rows:
+            raise ValueError(f"{csv_path} is empty; expected a header row and one row per "
+                             "design")
+        head, body = rows[0], rows[1:]
+        cols: dict[str, np.ndarray] = {}
+        for i, name in enumerate(head):
+            vals = [r[i] if i < len(r) else "" for r in body]
+            try:
+                cols[name] = np.array([float(v) if v != "" else np.nan for v in vals])
+            except ValueError:
+                cols[name] = np.array(vals, dtype=object)
+        return cols
+    raise FileNotFoundError(f"study folder {folder} has neither results.parquet nor "
+                            "results.csv")
+
+
+def _row_index(cols: dict[str, np.ndarray], k: int, folder: Path) -> int:
+    n = len(next(iter(cols.values()))) if cols else 0
+    for key in ("design", "design_id", "id"):
+        if key in cols:
+            try:
+                ids = np.asarray(cols[key], dtype=float)
+            except (TypeError, ValueError):
+                continue
+            hit = np.flatnonzero(ids == k)
+            if len(hit):
+                return int(hit[0])
+    if not 0 <= k < n:
+        raise ValueError(f"--design {k}: the study in {folder} has {n} designs (rows 0.."
+                         f"{n - 1})")
+    return int(k)
+
+
+def design_rsf(folder: str | Path, k: int, robot: Any) -> dict[str, float]:
+    """The RSF values ``{joint: ρ}`` of design ``k`` (its ``design``/``id`` column value,
+    else its row number, from 0) for the PFVA joints of ``robot`` the table names."""
+    folder = Path(folder)
+    cols = read_results(folder)
+    i = _row_index(cols, int(k), folder)
+    tr = robot.transmission
+    pf = [tr.joint_names[j] for j in tr.pfva_joint]
+    out = {}
+    for name, col in cols.items():
+        if not name.startswith("rsf."):
+            continue
+        joint = name[4:]
+        if joint not in robot.joint_names:
+            raise ValueError(f"{folder}: column {name!r} names joint {joint!r}, which robot "
+                             f"{robot.name!r} does not have; its joints are "
+                             f"{list(robot.joint_names)} (give the study's --robot)")
+        if joint not in pf:
+            continue
+        v = float(col[i])
+        if not np.isfinite(v):
+            raise ValueError(f"{folder}: design {k} has {name} = {col[i]!r}; expected a "
+                             "finite RSF")
+        out[joint] = v
+    if not out:
+        raise ValueError(f"{folder}: the results table has no rsf.<joint> column for the "
+                         f"PFVA joints {pf} of {robot.name!r}; columns are {sorted(cols)}")
+    return out
+
+
+def design_robot(folder: str | Path, k: int, robot: Any) -> Any:
+    """``robot`` with the RSF values of design ``k`` (``studies.load_design`` when the
+    studies stage provides it)."""
+    try:
+        from ..studies import load_design  # type: ignore[attr-defined]
+    except ImportError:
+        load_design = None
+    if load_design is not None:
+        try:
+            return load_design(folder, k, robot)
+        except TypeError:
+            pass
+    return robot.with_rsf(design_rsf(folder, k, robot))
+
+
+def design_task(folder: str | Path) -> str:
+    """The task a study ran its designs on (``summary.json``'s ``task``; default
+    ``"finishing"``)."""
+    p = Path(folder) / "summary.json"
+    if not p.is_file():
+        return "finishing"
+    try:
+        summary = json.loads(p.read_text())
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{p}: not valid JSON ({e})") from None
+    task = summary.get("task", "finishing") if isinstance(summary, dict) else "finishing"
+    if isinstance(task, dict):
+        task = task.get("name", "finishing")
+    task = str(task)
+    if task not in TASKS:
+        raise ValueError(f"{p}: task {task!r} cannot be played back; known tasks: "
+                         f"{list(TASKS)}")
+    return task
