@@ -8,6 +8,7 @@
 """
 
 from .browser import find_chromium, screenshot
+from .html import external_urls
 from .overlays import COLORS, MODE_COLORS, OverlayStyle
 from .playback import Playback, playback
 from .plotting import plot_torque_distribution, write_plots
@@ -19,4 +20,4 @@ from .viewer import Scene, Viewer, build_scene, export_html, recorded_scene, sho
 __all__ = ['plot_torque_distribution', 'write_plots', 'show', 'export_html', 'screenshot',
            'find_chromium', 'build_scene', 'recorded_scene', 'Scene', 'Viewer', 'Playback',
            'playback', 'SceneRecorder', 'SceneServer', 'PortInUseError', 'OverlayStyle',
-           'COLORS', 'MODE_COLORS', 'design_robot', 'design_rsf']
+           'COLORS', 'MODE_COLORS', 'design_robot', 'design_rsf', 'external_urls']

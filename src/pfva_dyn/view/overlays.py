@@ -26,7 +26,7 @@ COLORS = {
     "va_torque": 0x1F4FD8,    # blue
     "fa_torque": 0xE0201B,    # red
     "va_speed": 0x22C7E8,     # cyan
-    "fa_speed": 0xFF9A1F,     # orange
+    "fa_speed": 0xFF9EB0,     # pink-red (a tint of the FA red)
     "force": 0xD81BD8,        # magenta
     "moment": 0x6A1BD8,       # violet
     "tool_path": 0x0A8A3A,    # green
