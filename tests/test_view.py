@@ -92,6 +92,38 @@ def test_visuals_from_urdf_and_primitives():
         robot_geometry(bare, primitive=False)
 
 
+def test_user_package_meshes(tmp_path):
+    """A user's URDF with package:// meshes: found through the robot's package_dirs."""
+    from pfva_dyn.model import Gear, load_urdf
+
+    mesh = tmp_path / "share" / "mybot" / "meshes" / "link.stl"
+    mesh.parent.mkdir(parents=True)
+    tris = [((0, 0, 0), (1, 0, 0), (0, 1, 0)), ((0, 0, 0), (0, 1, 0), (0, 0, 1)),
+            ((0, 0, 0), (0, 0, 1), (1, 0, 0)), ((1, 0, 0), (0, 0, 1), (0, 1, 0))]
+    mesh.write_text("solid t\n" + "".join(
+        "facet normal 0 0 0\nouter loop\n" + "".join(f"vertex {x} {y} {z}\n" for x, y, z in t)
+        + "endloop\nendfacet\n" for t in tris) + "endsolid t\n")
+    urdf = tmp_path / "mybot.urdf"
+    urdf.write_text("""<robot name="mybot">
+  <link name="base"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="10" velocity="2"/></joint>
+  <link name="l1"><inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01"
+    iyz="0" izz="0.01"/></inertial>
+    <visual><geometry><mesh filename="package://mybot/meshes/link.stl" scale="0.1 0.1 0.1"/>
+    </geometry></visual></link>
+</robot>""")
+    robot = load_urdf(urdf, {"j1": Gear(10.0)}, package_dirs=[tmp_path / "share"])
+    g = robot_geometry(robot)
+    assert g.source == "urdf" and g.visual.ngeoms == 1
+    assert Path(g.visual.geometryObjects[0].meshPath).resolve() == mesh.resolve()
+    rec, sc = recorded_scene(robot, (np.linspace(0, 1, 5), np.linspace(0, 1, 5)[:, None]))
+    clips = _clips(rec)
+    path = "/meshcat/pfva/robot/visuals/" + g.visual.geometryObjects[0].name
+    q = [k["value"] for k in clips[path][".quaternion"]]
+    assert np.allclose(q[-1], [0, 0, np.sin(0.5), np.cos(0.5)])   # turned 1 rad about z
+
+
 # ----------------------------------------------------------------------------- playback
 def test_playback_of_finishing_task(finishing):
     robot, pb = playback(finishing)
