@@ -23,29 +23,30 @@ __all__ = ["add_arguments", "run", "load_robot"]
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the ``view`` options to a parser."""
-    parser.add_argument("--robot", default=None,
+    parser.add_argument("--robot", default=None, metavar="ROBOT",
                         help="URDF file, example robot name (panda, ur5, ...) or arm3r "
                              "(default arm3r; --run needs it)")
-    parser.add_argument("--transmissions", default=None,
+    parser.add_argument("--transmissions", default=None, metavar="SPEC",
                         help="transmission spec (TOML); default: the URDF's own, PFVAs for "
                              "example robots, design case 3 for arm3r")
     src = parser.add_mutually_exclusive_group()
-    src.add_argument("--run", default=None, help="measured or simulated run (CSV/Parquet in "
-                                                 "the measurement format)")
+    src.add_argument("--run", default=None, metavar="FILE",
+                     help="measured or simulated run (CSV/Parquet in the measurement format)")
     src.add_argument("--task", default=None, choices=["finishing"],
                      help="play a task (the Appendix D finishing task of the 3R arm)")
-    src.add_argument("--study", default=None, help="design-study folder (results.parquet)")
-    parser.add_argument("--design", type=int, default=None,
+    src.add_argument("--study", default=None, metavar="DIR",
+                     help="design-study folder (results.parquet)")
+    parser.add_argument("--design", type=int, default=None, metavar="K",
                         help="design K of --study (its design/id column, else row K from 0)")
-    parser.add_argument("--html", default=None, help="write a standalone HTML page instead "
-                                                     "of serving")
-    parser.add_argument("--port", type=int, default=None,
+    parser.add_argument("--html", default=None, metavar="OUT.html",
+                        help="write a standalone HTML page instead of serving")
+    parser.add_argument("--port", type=int, default=None, metavar="P",
                         help="web port (default: the first free one from 7000)")
-    parser.add_argument("--host", default="127.0.0.1", help="interface to serve on")
+    parser.add_argument("--host", default="127.0.0.1", metavar="H", help="interface to serve on")
     parser.add_argument("--open", action="store_true", help="open the page in a browser")
-    parser.add_argument("--speed", type=float, default=1.0,
+    parser.add_argument("--speed", type=float, default=1.0, metavar="S",
                         help="animation time scale (1 = real time, 5 = five times faster)")
-    parser.add_argument("--start", type=float, default=None,
+    parser.add_argument("--start", type=float, default=None, metavar="T",
                         help="--html: open paused at this animation time [s]")
 
 

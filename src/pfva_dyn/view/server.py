@@ -150,8 +150,8 @@ class SceneServer:
         if port is not None:
             raise PortInUseError(errno.EADDRINUSE, f"port {port} on {self.host} is already in "
                                  "use (another meshcat or server?); choose another with --port "
-                                 "P, or leave --port out to take the first free one from "
-                                 f"{DEFAULT_PORT}") from last
+                                 "P (port= in Python), or leave it out to take the first free "
+                                 f"one from {DEFAULT_PORT}") from last
         raise PortInUseError(errno.EADDRINUSE, f"no free port on {self.host} in "
                              f"{DEFAULT_PORT}..{DEFAULT_PORT + 99}; give one with --port P")
 

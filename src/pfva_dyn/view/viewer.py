@@ -225,7 +225,7 @@ def build_scene(vis: Any, robot: Any, source: Any = None, *, speed: float = 1.0,
     ball_off = toward_w * style.gauge_offset * L
     gauge_off = right_w * style.gauge_offset * L + toward_w * style.gauge_offset * L
     basic = mg.MeshBasicMaterial
-    bars: list[tuple[str, int, str]] = []                  # (path, input column, kind)
+    bars: list[tuple[str, int, str, float]] = []          # (path, input column, kind, x)
     for i, j in enumerate(robot.joint_names):
         g = f"{_OV}/gauges/{j}"
         x = 0.0
@@ -241,7 +241,7 @@ def build_scene(vis: Any, robot: Any, source: Any = None, *, speed: float = 1.0,
             vis[f"{node}/bar"].set_object(mg.Box([w, 1.0, w]),
                                           basic(color=COLORS[name]))
             vis[f"{node}/bar"].set_transform(_mat(p=[0.0, 0.5, 0.0]))
-            bars.append((node, c, kind))
+            bars.append((node, c, kind, x + w / 2))
             x += w + gap
         vis[g].set_transform(_mat(Rg, joint_pos[0, i] + gauge_off))
     modes_nodes = {}
@@ -296,7 +296,7 @@ def build_scene(vis: Any, robot: Any, source: Any = None, *, speed: float = 1.0,
                 if j in modes_nodes:
                     node, letters = modes_nodes[j]
                     f[node].set_transform(_mat(p=joint_pos[a, i] + ball_off))
-            for node, c, kind in bars:
+            for node, c, kind, _ in bars:
                 sig = pb.torque if kind == "torque" else pb.speed
                 f[node].set_property("scale", "vector3",
                                      [1.0, _scale(sig[k, c], refs[kind][c]) * bl, 1.0])
@@ -328,10 +328,21 @@ def build_scene(vis: Any, robot: Any, source: Any = None, *, speed: float = 1.0,
         # a single pose: apply the frame as static transforms
         for path, M in zip(vis_paths, geom_M[0]):
             vis[path].set_transform(M.homogeneous)
-    for node, c, kind in bars:      # the static state is frame 0 too
+    # the static state is frame 0 too (what shows without an animation); scales go into the
+    # transforms, which meshcat applies after properties. With an animation the bars keep an
+    # unscaled transform: a negative scale would be decomposed into a half turn that the
+    # animation's scale track does not undo.
+    k0 = int(ks[0])
+    for node, c, kind, x in bars:
         sig = pb.torque if kind == "torque" else pb.speed
-        k0 = int(ks[0])
-        vis[node].set_property("scale", [1.0, _scale(sig[k0, c], refs[kind][c]) * bl, 1.0])
+        sy = _scale(sig[k0, c], refs[kind][c]) * bl if len(ks) == 1 else 1.0
+        vis[node].set_transform(_mat(p=[x, 0.0, 0.0]) @ np.diag([1.0, sy, 1.0, 1.0]))
+    for node, fr, sl, ref in arrows:
+        v = pb.wrenches[fr][k0, sl]
+        mag = float(np.linalg.norm(v))
+        S = np.diag([1.0, max(mag / ref, 1e-3) * style.arrow_length * L, 1.0, 1.0])
+        vis[node].set_transform(_mat(_rotation_y_to(v) if mag > 1e-12 else np.eye(3),
+                                     frame_pos[fr][0]) @ S)
     for j, (node, letters) in modes_nodes.items():
         vis[node].set_transform(_mat(p=joint_pos[0, robot.joint_names.index(j)] + ball_off))
         for letter in letters:
