@@ -3,7 +3,8 @@
 Two reports: the real Panda run through ``pfva diagnose`` (skipped when the data are absent)
 and a generated 3R run made as in the README walk-through. One Chromium launch each dumps the
 DOM, after a small probe script has written the bounding boxes of the headline and of the
-ladder image into it, and takes a screenshot of the first screen.
+ladder image into it, and takes a screenshot of the first screen. Without Chromium the tests
+skip, unless ``PFVA_REQUIRE_CHROMIUM`` is set (CI), where they fail.
 """
 
 from __future__ import annotations
@@ -15,7 +16,6 @@ import io
 import json
 import os
 import re
-import shutil
 import subprocess
 from pathlib import Path
 
@@ -23,10 +23,13 @@ import numpy as np
 import pytest
 
 from pfva_dyn.diagnose.report.words import num
+from pfva_dyn.view.browser import find_chromium
 
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+CHROMIUM = find_chromium()
+if CHROMIUM is None and os.environ.get("PFVA_REQUIRE_CHROMIUM"):   # CI: fail, never skip
+    raise RuntimeError("PFVA_REQUIRE_CHROMIUM is set but no chromium was found")
 pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="headless Chromium not installed "
-                                "(Debian: apt-get install chromium)")
+                                "(Debian: apt-get install chromium; or set PFVA_CHROMIUM)")
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("PFVA_SHARED", REPO.parent / "shared"))
