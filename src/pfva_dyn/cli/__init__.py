@@ -10,7 +10,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from . import bench, demo, diagnose, spec, view
+from . import bench, demo, diagnose, spec, study, view
 
 __all__ = ["main"]
 
@@ -22,6 +22,7 @@ COMMANDS = (
     ("bench", bench, "benchmarks of the core against bare Pinocchio, dense and MuJoCo"),
     ("spec", spec, "read a robot's transmission spec and convert it"),
     ("view", view, "watch a robot move and share its load in a browser (meshcat)"),
+    ("study", study, "RSF distribution studies: grids, Pareto fronts, NSGA-II, Dask"),
 )
 
 

@@ -244,10 +244,11 @@ class Catalog:
         """The input design-torque range of the inertia curve [N·m]."""
         return self.curves["prime_mover_inertia"].range
 
-    def check(self, rsf: np.ndarray, joint_torque: np.ndarray, *, joints: Sequence[str],
-              extrapolate: bool = False) -> None:
+    def check(self, rsf: np.ndarray, joint_torque: np.ndarray | None, *,
+              joints: Sequence[str], extrapolate: bool = False) -> None:
         """Raise :class:`CatalogError` naming the joint, the value and the range if a
-        design (``rsf`` (..., k)) or its input design torques leave the catalog."""
+        design (``rsf`` (..., k)) or its input design torques leave the catalog
+        (``joint_torque=None`` checks ρ only)."""
         if extrapolate:
             r = np.asarray(rsf, dtype=float)
             if np.any(r <= 0):
@@ -264,16 +265,18 @@ class Catalog:
                 f"joint {joints[j]!r}: rsf = {r[d, j]:g} is outside the catalog {self.name!r} "
                 f"range [{lo:g}, {hi:g}]; expected values inside it, or allow extrapolation "
                 "(--extrapolate, extrapolate=True)")
+        if joint_torque is None:
+            return
         tv, tf = input_design_torques(r, np.asarray(joint_torque, dtype=float))
         lo, hi = self.torque_range
         for role, t in (("VA", tv), ("FA", tf)):
             bad = (t < lo * (1 - 1e-12)) | (t > hi * (1 + 1e-12))
             if np.any(bad):
                 d, j = np.argwhere(bad)[0]
+                tj = np.broadcast_to(joint_torque, r.shape)[d, j]
                 raise CatalogError(
                     f"joint {joints[j]!r}: the {role} design torque {t[d, j]:.4g} N m (rsf = "
-                    f"{r[d, j]:g}, joint design torque {np.broadcast_to(joint_torque, r.shape)[d, j]:g}"
-                    f" N m) is outside the catalog {self.name!r} prime-mover range "
+                    f"{r[d, j]:g}, joint design torque {tj:g} N m) is outside the catalog {self.name!r} prime-mover range "
                     f"[{lo:g}, {hi:g}] N m; expected a torque inside it, or allow extrapolation "
                     "(--extrapolate, extrapolate=True), or give other --design-torque values")
 

@@ -111,7 +111,8 @@ def joint_task_data(robot: PFVARobot, t: np.ndarray, theta: np.ndarray, dtheta: 
         if a.shape != (T, n):
             raise ValueError(f"{nm} has shape {a.shape}; expected ({T}, {n})")
         if not np.isfinite(a).all():
-            raise ValueError(f"{nm} is not finite at sample {int(np.argwhere(~np.isfinite(a))[0, 0])}")
+            k = int(np.argwhere(~np.isfinite(a))[0, 0])
+            raise ValueError(f"{nm} is not finite at sample {k}")
     fast = fast_dynamics(robot)
     grav = fast.gravity(th)
     cor = fast.rnea(th, dth, None) - grav

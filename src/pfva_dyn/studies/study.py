@@ -1,0 +1,343 @@
+"""RSF distribution studies: a robot, a task and a design space, evaluated on objectives.
+
+>>> from pfva_dyn.model import arm3r
+>>> from pfva_dyn.studies import Study, DesignSpace
+>>> robot = arm3r.robot(3)
+>>> study = Study(robot, "finishing", DesignSpace.grid([1, 24.3, 255.4], robot.joint_names))
+>>> res = study.run("out/study")            # results.parquet, summary.json, chunks/
+>>> res.table.loc[res.best("fa_share"), "rsf.joint1"]   # 255.4
+
+:meth:`Study.run` validates everything first (joints, catalog ranges, design torques, the
+output folder, the scheduler), then computes the task's joint-space signals once, then
+evaluates the designs in chunks (:mod:`.runner`). :meth:`Study.evaluate` evaluates designs in
+this process and returns the table directly.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ..dynamics import EFFICIENCY_MODELS, InputTorques
+from ..model import PFVARobot
+from .catalog import Catalog, default_catalog
+from .objectives import (
+    OBJECTIVES,
+    DesignModel,
+    TaskData,
+    design_torques,
+    objective_info,
+    objective_names,
+)
+from .pareto import pareto_mask
+from .runner import (
+    ChunkContext,
+    StudyError,
+    check_output_folder,
+    open_executor,
+    run_chunks,
+    table,
+    write_atomic,
+)
+from .space import DesignSpace
+from .taskdata import (
+    TASK_KINDS,
+    file_task_data,
+    finishing_task_data,
+    fourier_task_data,
+    mass_matrices,
+)
+
+__all__ = ["Study", "StudyResult", "DEFAULT_PARETO", "load_result"]
+
+# The objectives the Pareto flag and the optimizer use by default: the backdriveability the
+# FA buys, what it costs in FA size, how much the two inputs fight, and the losses.
+DEFAULT_PARETO = ("fa_share", "peak_torque_fa", "coupling_max", "efficiency_mean")
+
+
+@dataclass
+class StudyResult:
+    """The outcome of a study.
+
+    Attributes
+    ----------
+    table : DataFrame, one row per design: ``design``, ``rsf.<joint>``, every objective,
+        ``pareto``
+    summary : dict (the content of ``summary.json``)
+    out : output folder or None
+    """
+
+    table: pd.DataFrame
+    summary: dict[str, Any]
+    out: Path | None = None
+
+    def best(self, objective: str) -> int:
+        """Row index of the best design under ``objective``."""
+        return int(self.summary["best"][objective]["row"])
+
+    @property
+    def pareto(self) -> pd.DataFrame:
+        """The Pareto-optimal rows."""
+        return self.table[self.table["pareto"]]
+
+
+def load_result(out: str | Path) -> StudyResult:
+    """Read a finished study folder (``results.parquet`` and ``summary.json``)."""
+    out = Path(out)
+    return StudyResult(pd.read_parquet(out / "results.parquet"),
+                       json.loads((out / "summary.json").read_text()), out)
+
+
+@dataclass
+class Study:
+    """A design study.
+
+    Parameters
+    ----------
+    robot : PFVARobot
+        The arm; its transmission gives the joints held fixed.
+    task : "finishing", "fourier", a measurement file path, or a :class:`TaskData`
+    space : DesignSpace
+    catalog : Catalog, "default", "keep" or a path
+        Catalog actuators on the varied joints (default: :func:`default_catalog`);
+        ``"keep"`` changes only ρ and keeps each joint's own actuators.
+    efficiency : {"dissertation", "power_flow", "lossless"}
+    samples : samples of a Fourier task (default 5000) or resampling of a file
+    duration, seed : of a Fourier task [s]
+    design_torque : (n,) joint design torques [N·m]; default the URDF effort limits
+    extrapolate : allow catalog queries outside its ranges
+    pareto : objectives of the ``pareto`` flag (and of the optimizer)
+    chunk_size : designs per chunk (default: about 16 chunks, 64 to 4096 designs each)
+    """
+
+    robot: PFVARobot
+    task: str | Path | TaskData
+    space: DesignSpace
+    catalog: Catalog | str | Path | None = "default"
+    efficiency: str = "dissertation"
+    samples: int | None = None
+    duration: float = 20.0
+    seed: int = 0
+    design_torque: Sequence[float] | None = None
+    extrapolate: bool = False
+    pareto: Sequence[str] = DEFAULT_PARETO
+    chunk_size: int | None = None
+    _task_data: TaskData | None = field(default=None, repr=False)
+    _model: DesignModel | None = field(default=None, repr=False)
+    _ctx: ChunkContext | None = field(default=None, repr=False)
+    _M: np.ndarray | None = field(default=None, repr=False)
+
+    # ---------------------------------------------------------------- validation
+    def __post_init__(self) -> None:
+        if self.efficiency not in EFFICIENCY_MODELS:
+            raise StudyError(f"efficiency = {self.efficiency!r}; expected one of "
+                             f"{EFFICIENCY_MODELS}")
+        if isinstance(self.catalog, (str, Path)) and str(self.catalog) not in ("default",
+                                                                               "keep"):
+            self.catalog = Catalog.from_file(self.catalog)
+        elif self.catalog == "default" or self.catalog is None:
+            self.catalog = default_catalog()
+        self.space.validate(self.robot.joint_names)
+        if isinstance(self.task, TaskData):
+            self._task_data = self.task
+        elif isinstance(self.task, Path) or str(self.task) not in TASK_KINDS:
+            p = Path(self.task)
+            if not p.is_file():
+                raise StudyError(f"task {str(self.task)!r} is neither one of {TASK_KINDS} nor "
+                                 "a trajectory file in the measurement format")
+        if self.samples is not None and int(self.samples) < 3:
+            raise StudyError(f"samples = {self.samples!r}; expected an integer >= 3")
+        if self.design_torque is not None:
+            d = np.asarray(self.design_torque, dtype=float).ravel()
+            if d.shape != (self.robot.n,) or not np.all(np.isfinite(d)) or np.any(d <= 0):
+                raise StudyError(f"design_torque = {d.tolist()}; expected {self.robot.n} "
+                                 f"positive numbers [N m], one per joint "
+                                 f"{list(self.robot.joint_names)}")
+        names = objective_names(self.robot.joint_names)
+        bad = [p for p in self.pareto if p not in names]
+        if bad or not self.pareto:
+            raise StudyError(f"pareto objectives {bad or list(self.pareto)} unknown or empty; "
+                             f"expected names from {list(OBJECTIVES)} or <objective>.<joint>")
+        if self.robot.effects:
+            raise StudyError(f"robot {self.robot.name!r} carries effects "
+                             f"{[type(e).__name__ for e in self.robot.effects]}; design studies "
+                             "model the transmission only (friction and efficiencies come from "
+                             "the spec or the catalog)")
+        self._check_catalog()
+
+    def _design_torque_guess(self) -> np.ndarray | None:
+        """τ_D if known before the task is computed (explicit, or finite URDF limits)."""
+        if self.design_torque is not None:
+            return np.asarray(self.design_torque, dtype=float)
+        if self._task_data is not None:
+            return self._task_data.design_torque
+        lim = np.asarray(self.robot.model.effortLimit, dtype=float)[: self.robot.n]
+        return lim if np.all(np.isfinite(lim) & (lim > 0)) else None
+
+    def _check_catalog(self) -> None:
+        """ρ and input design torques of every value inside the catalog (before any work)."""
+        if not isinstance(self.catalog, Catalog):
+            return
+        tD = self._design_torque_guess()
+        idx = [self.robot.joint_names.index(j) for j in self.space.joints]
+        vals = self.space.values if self.space.is_grid else self.space.bounds
+        for c, j in enumerate(self.space.joints):
+            for v in vals[c]:
+                self.catalog.check(np.array([[v]]),
+                                   None if tD is None else np.array([[tD[idx[c]]]]),
+                                   joints=[j], extrapolate=self.extrapolate)
+
+    # ---------------------------------------------------------------- pieces
+    def task_data(self) -> TaskData:
+        """The task's joint-space signals (computed once, with Pinocchio)."""
+        if self._task_data is None:
+            kind = str(self.task)
+            if kind == "finishing":
+                td = finishing_task_data(self.robot, design_torque=self.design_torque)
+            elif kind == "fourier":
+                td = fourier_task_data(self.robot, samples=self.samples or 5000,
+                                       duration=self.duration, seed=self.seed,
+                                       design_torque=self.design_torque)
+            else:
+                td = file_task_data(self.robot, self.task, samples=self.samples,
+                                    design_torque=self.design_torque)
+            self._task_data = td
+            self._check_catalog()
+        return self._task_data
+
+    def model(self) -> DesignModel:
+        """The :class:`DesignModel` mapping ρ vectors to drive parameters."""
+        if self._model is None:
+            cat = None if self.catalog == "keep" else self.catalog
+            self._model = DesignModel(self.robot.transmission, self.space.joints,
+                                      self.task_data().design_torque, cat, self.extrapolate)
+        return self._model
+
+    def columns(self) -> tuple[str, ...]:
+        return tuple(objective_names(self.robot.joint_names))
+
+    def definition(self) -> dict[str, Any]:
+        """What the study is, JSON-friendly (the resume fingerprint hashes it)."""
+        cat = self.catalog
+        return {
+            "robot": self.robot.name, "joints": list(self.robot.joint_names),
+            "transmission": repr(self.robot.transmission),
+            "pi": np.round(self.robot.transmission.Pi, 15).tolist(),
+            "task": str(self.task) if not isinstance(self.task, TaskData) else self.task.name,
+            "samples": self.samples, "duration": self.duration, "seed": self.seed,
+            "space": self.space.as_dict(), "efficiency": self.efficiency,
+            "catalog": cat if isinstance(cat, str) else cat.fingerprint(),
+            "design_torque": None if self.design_torque is None else list(self.design_torque),
+            "extrapolate": self.extrapolate, "chunk_size": self._chunk_size(),
+        }
+
+    def _chunk_size(self) -> int:
+        if self.chunk_size is not None:
+            if int(self.chunk_size) < 1:
+                raise StudyError(f"chunk_size = {self.chunk_size!r}; expected >= 1")
+            return int(self.chunk_size)
+        N = max(self.space.size, 1)
+        return int(min(max(-(-N // 16), 64), 4096))
+
+    # ---------------------------------------------------------------- evaluation
+    def evaluate(self, rsf: np.ndarray | None = None) -> pd.DataFrame:
+        """Objectives of designs ``rsf`` (D, k) (default: the whole grid), in this process."""
+        ctx = self._context()
+        if rsf is None:
+            rsf = self.space.designs()
+        rsf = np.atleast_2d(np.asarray(rsf, dtype=float))
+        return table(ctx, np.arange(len(rsf)), rsf)
+
+    def torques(self, rsf: Sequence[float]) -> InputTorques:
+        """Partitioned input torques (Fig. 8.9) of one design, from the task data."""
+        td = self.task_data()
+        P = self.model().params(np.asarray(rsf, dtype=float)[None, :])
+        if self._M is None:
+            self._M = mass_matrices(self.robot, td.theta)
+        return design_torques(td, P, self._M, efficiency=self.efficiency)
+
+    def _context(self) -> ChunkContext:
+        if self._ctx is None:
+            self._ctx = ChunkContext(self.task_data(), self.model(), self.space,
+                                     self.efficiency, self._chunk_size(), self.columns())
+        return self._ctx
+
+    def summarize(self, tab: pd.DataFrame, *, wall_s: float, chunks: int,
+                  extra: dict[str, Any] | None = None) -> dict[str, Any]:
+        """Add the ``pareto`` column to ``tab`` and build the summary dict."""
+        unit = self.task_data().response_unit
+        infos = [objective_info(c, unit) for c in self.columns()]
+        senses = [objective_info(p, unit)["sense"] for p in self.pareto]
+        tab["pareto"] = pareto_mask(tab[list(self.pareto)].to_numpy(), senses)
+        rsf_cols = [c for c in tab.columns if c.startswith("rsf.")]
+        best = {}
+        for inf in infos:
+            col = tab[inf["name"]].to_numpy(dtype=float)
+            if not np.isfinite(col).any():
+                continue
+            r = int(np.nanargmax(col) if inf["sense"] == "max" else np.nanargmin(col))
+            best[inf["name"]] = {"row": r, "value": float(col[r]),
+                                 "rsf": {c[4:]: float(tab[c].iloc[r]) for c in rsf_cols}}
+        cat = self.catalog
+        return {
+            "designs": int(len(tab)),
+            "objectives": [{k: i[k] for k in ("name", "unit", "sense")} for i in infos],
+            "pareto": [int(i) for i in np.flatnonzero(tab["pareto"].to_numpy())],
+            "pareto_objectives": list(self.pareto),
+            "best": best, "wall_s": float(wall_s), "chunks": int(chunks),
+            "robot": self.robot.name, "task": self.task_data().info | {"name":
+                                                                       self.task_data().name},
+            "space": self.space.as_dict(), "efficiency": self.efficiency,
+            "catalog": cat if isinstance(cat, str) else cat.name,
+            "design_torque": self.task_data().design_torque.tolist(),
+            **(extra or {}),
+        }
+
+    def run(self, out: str | Path | None = None, *, scheduler: str | None = None,
+            workers: int | None = None, resume: bool = False, progress: bool = True,
+            timeout: float = 10.0, stream=None) -> StudyResult:
+        """Evaluate the whole grid in chunks and write the results.
+
+        Parameters
+        ----------
+        out : output folder (``results.parquet``, ``summary.json``, ``manifest.json``,
+            ``chunks/``); ``None`` evaluates in this process and writes nothing
+        scheduler : None (local process pool), "serial", "local:N" or a Dask address
+        workers : processes of the local pool (default: the CPU count)
+        resume : continue the study already in ``out``
+        progress : show the progress bar (stderr)
+        timeout : seconds to wait for a Dask scheduler
+        """
+        t0 = time.perf_counter()
+        if not self.space.is_grid:
+            raise StudyError("a continuous design space is explored by the optimizer: use "
+                             "pfva_dyn.studies.optimize (pfva study rsf --range ...)")
+        if self.space.size == 0:
+            raise StudyError("the design space is empty")
+        if out is None:
+            tab = self.evaluate()
+            summ = self.summarize(tab, wall_s=time.perf_counter() - t0, chunks=1)
+            return StudyResult(tab, summ, None)
+        out = check_output_folder(out)
+        if not resume and (out / "manifest.json").exists():
+            raise StudyError(f"{str(out)!r} already holds a study (manifest.json); pass "
+                             "--resume to continue it, or choose an empty --out folder")
+        ex = open_executor(scheduler, workers=workers, timeout=timeout)
+        try:
+            ctx = self._context()
+            tab, stats = run_chunks(ctx, out, self.definition(), ex, resume=resume,
+                                    progress=progress, stream=stream)
+        finally:
+            ex.close()
+        summ = self.summarize(tab, wall_s=time.perf_counter() - t0, chunks=stats["chunks"],
+                              extra={"run": stats})
+        write_atomic(out / "results.parquet", lambda p: tab.to_parquet(p, index=False))
+        write_atomic(out / "summary.json", json.dumps(summ, indent=1))
+        return StudyResult(tab, summ, out)
