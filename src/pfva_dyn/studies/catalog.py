@@ -276,7 +276,8 @@ class Catalog:
                 tj = np.broadcast_to(joint_torque, r.shape)[d, j]
                 raise CatalogError(
                     f"joint {joints[j]!r}: the {role} design torque {t[d, j]:.4g} N m (rsf = "
-                    f"{r[d, j]:g}, joint design torque {tj:g} N m) is outside the catalog {self.name!r} prime-mover range "
+                    f"{r[d, j]:g}, joint design torque {tj:g} N m) is outside the catalog "
+                    f"{self.name!r} prime-mover range "
                     f"[{lo:g}, {hi:g}] N m; expected a torque inside it, or allow extrapolation "
                     "(--extrapolate, extrapolate=True), or give other --design-torque values")
 
