@@ -115,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
                   samples=args.samples, duration=args.duration, seed=args.seed,
                   design_torque=args.design_torque, extrapolate=args.extrapolate,
                   pareto=tuple(args.pareto or DEFAULT_PARETO), chunk_size=args.chunk_size)
-    opt = None
+
     if args.range is None:
         res = study.run(args.out, scheduler=args.scheduler, workers=args.workers,
                         resume=args.resume, progress=not args.no_progress,
@@ -128,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
             init = DesignSpace.grid(args.values, joints, robot_joints=robot.joint_names)
             study.space.validate(robot.joint_names)
             init = init.designs()
-        res = opt = optimize(study, pop_size=args.pop_size, generations=args.generations,
+        res = optimize(study, pop_size=args.pop_size, generations=args.generations,
                              seed=args.seed, initial=init)
         res.summary["wall_s"] = time.perf_counter() - t0
         write_atomic(out / "results.parquet", lambda p: res.table.to_parquet(p, index=False))
@@ -145,7 +145,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.no_figures:
         from ..view.study_plots import write_study_figures
 
-        for p in write_study_figures(study, res, out, optimizer=None if opt is None else None):
+        for p in write_study_figures(study, res, out):
             print(f"wrote {p}")
     print(f"wrote {out / 'results.parquet'} ({len(res.table)} rows, {len(rsf_cols)} rsf "
           f"columns) and {out / 'summary.json'}")

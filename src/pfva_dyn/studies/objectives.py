@@ -388,6 +388,16 @@ def _unique_rows(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return u, inv.ravel()
 
 
+def _combine(C: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """Σ_k C[:, k] S[k] for C (u, K), S (K, T): elementwise, so every row's value depends on
+    its own coefficients only (a BLAS product's rounding changes with the number of rows,
+    and a study's table must not depend on how it was chunked)."""
+    out = C[:, :1] * S[0]
+    for k in range(1, C.shape[1]):
+        out += C[:, k: k + 1] * S[k]
+    return out
+
+
 def _input_stats(S: np.ndarray, dth: np.ndarray, w: np.ndarray, C: np.ndarray,
                  block: int = 256) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Peak |Γ|, peak |Γ θ̇| and ∫|Γ θ̇| dt of U coefficient rows C (U, K) on basis S (K, T)."""
@@ -399,12 +409,13 @@ def _input_stats(S: np.ndarray, dth: np.ndarray, w: np.ndarray, C: np.ndarray,
     U = C.shape[0]
     pk, pp, ia = np.empty(U), np.empty(U), np.empty(U)
     for a in range(0, U, block):
-        G = C[a: a + block] @ S                            # (u, T) torques
+        G = _combine(C[a: a + block], S)                   # (u, T) torques
         pk[a: a + block] = np.maximum(G.max(1), -G.min(1))
         G *= dth
         pp[a: a + block] = np.maximum(G.max(1), -G.min(1))
         np.abs(G, out=G)
-        ia[a: a + block] = G @ w
+        G *= w
+        ia[a: a + block] = G.sum(1)
     return pk, pp, ia
 
 
@@ -510,8 +521,8 @@ def evaluate(task: TaskData, P: DesignParams, *, efficiency: str = "dissertation
         av = P.gv**2 / s
         beta = (P.gv**2 * P.Pvv + 2 * P.gv * P.gf * P.Pvf + P.gf**2 * P.Pff) / s**2
         gam = P.gv * (P.Pvv * P.gv + P.Pvf * P.gf) / s**2
-        num = np.hstack([av, gam]) @ np.vstack([q, d2])
-        den = beta @ d2
+        num = _combine(np.hstack([av, gam]), np.vstack([q, d2]))
+        den = _combine(beta, d2)
         den += q.sum(0)
         out["pvke_fa"] = 1.0 - (num / den).mean(1)
     else:

@@ -125,10 +125,13 @@ def plot_rsf_profiles(best: pd.DataFrame, joint_names: Sequence[str], path: str 
 
 
 def plot_main_effects(effects: pd.DataFrame, objectives: Sequence[str], path: str | Path, *,
-                      units: Mapping[str, str] | None = None, title: str = "") -> Path:
+                      units: Mapping[str, str] | None = None,
+                      senses: Mapping[str, str] | None = None, title: str = "") -> Path:
     """Bars per joint (base → tip): the change of each objective when that joint's RSF goes
-    from its lowest to its highest value, averaged over the other joints (main effects)."""
+    from its lowest to its highest value, averaged over the other joints (main effects);
+    green where the change improves the objective (``senses``), red where it worsens it."""
     units = units or {}
+    senses = senses or {}
     k = len(objectives)
     fig, axes = plt.subplots(1, k, figsize=(3.1 * k + 0.5, 3.3), squeeze=False)
     x = np.arange(len(effects))
@@ -136,9 +139,11 @@ def plot_main_effects(effects: pd.DataFrame, objectives: Sequence[str], path: st
     for c, o in enumerate(objectives):
         ax = axes[0, c]
         v = effects[o].to_numpy(dtype=float)
-        ax.bar(x, v, color=["tab:green" if a >= 0 else "tab:red" for a in v])
+        up = senses.get(o, "max") == "max"
+        ax.bar(x, v, color=["tab:green" if (a >= 0) == up else "tab:red" for a in v])
         ax.set_xticks(x, labels, fontsize=7)
-        ax.set_title(_label(o, units), fontsize=8)
+        ax.set_title(_label(o, units) + (f" ({senses[o]})" if o in senses else ""),
+                     fontsize=8)
         ax.axhline(0, color="k", lw=0.6)
         ax.tick_params(labelsize=7)
         ax.grid(alpha=0.3, axis="y")
@@ -165,11 +170,14 @@ def write_study_figures(study, result, out: str | Path, *, designs: int = 3,
                                       f"{summ['designs']} designs")]
     joints = [c[4:] for c in tab.columns if c.startswith("rsf.")]
     best = best_designs(tab, summ, par)
+    groups: dict[tuple[float, ...], list[str]] = {}
+    for _, r in best.iterrows():
+        groups.setdefault(tuple(float(r[f"rsf.{j}"]) for j in study.space.joints),
+                          []).append(r["objective"])
     chosen = {}
-    for _, r in best.head(designs).iterrows():
-        rsf = [r[f"rsf.{j}"] for j in study.space.joints]
-        label = f"best {r['objective']} ρ=" + "/".join(f"{v:g}" for v in rsf)
-        chosen[label] = (study.task_data().t, study.torques(rsf))
+    for rsf, objs in list(groups.items())[:designs]:
+        label = f"best {', '.join(objs)}: ρ = " + "/".join(f"{v:g}" for v in rsf)
+        chosen[label] = (study.task_data().t, study.torques(list(rsf)))
     if chosen:
         paths.append(plot_design_torques(chosen, study.robot.joint_names,
                                          out / "torques_best.png"))
@@ -177,5 +185,7 @@ def write_study_figures(study, result, out: str | Path, *, designs: int = 3,
         paths.append(plot_rsf_profiles(best, joints, out / "rsf_profiles.png"))
     if study.space.is_grid and all(len(v) > 1 for v in study.space.values):
         eff = effect_table(tab, study.space, par)
-        paths.append(plot_main_effects(eff, par, out / "main_effects.png", units=units))
+        senses = {o["name"]: o["sense"] for o in summ["objectives"]}
+        paths.append(plot_main_effects(eff, par, out / "main_effects.png", units=units,
+                                       senses=senses))
     return paths
