@@ -49,18 +49,25 @@ def effect_table(table: pd.DataFrame, space: DesignSpace, objectives: Sequence[s
     return pd.DataFrame(rows)
 
 
-def best_designs(table: pd.DataFrame, summary: dict, objectives: Sequence[str]
-                 ) -> pd.DataFrame:
-    """The best design (its ρ per joint and all objective values) per objective."""
+def best_designs(table: pd.DataFrame, summary: dict, objectives: Sequence[str], *,
+                 merge: bool = False) -> pd.DataFrame:
+    """The best design (its ρ per joint and the objective values) per objective; with
+    ``merge`` one row per distinct design, ``objective`` listing those it is best under."""
     rsf = [c for c in table.columns if c.startswith("rsf.")]
-    rows = []
+    rows: list[dict] = []
+    seen: dict[int, dict] = {}
     for o in objectives:
         b = summary["best"].get(o)
         if b is None:
             continue
+        if merge and b["row"] in seen:
+            seen[b["row"]]["objective"] += f", {o}"
+            continue
         r = table.iloc[b["row"]]
-        rows.append({"objective": o, **{c: float(r[c]) for c in rsf},
-                     **{p: float(r[p]) for p in objectives}})
+        d = {"objective": o, **{c: float(r[c]) for c in rsf},
+             **{p: float(r[p]) for p in objectives}}
+        seen[b["row"]] = d
+        rows.append(d)
     return pd.DataFrame(rows)
 
 

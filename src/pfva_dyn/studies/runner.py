@@ -53,12 +53,20 @@ def fingerprint(definition: dict[str, Any]) -> str:
                           ).hexdigest()
 
 
+def _umask() -> int:
+    m = os.umask(0o022)
+    os.umask(m)
+    return m
+
+
 def write_atomic(path: Path, data: bytes | str | Callable[[Path], None]) -> Path:
     """Write ``data`` (bytes, text, or a writer called with a temporary path) to ``path``
-    through a unique temporary file in the same folder and :func:`os.replace`."""
+    through a unique temporary file in the same folder and :func:`os.replace` (the file gets
+    the permissions of a plain ``open``, not ``mkstemp``'s 0600)."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
+    os.chmod(tmp, 0o666 & ~_umask())
     try:
         if callable(data):
             data(Path(tmp))

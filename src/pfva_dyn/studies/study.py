@@ -36,7 +36,7 @@ from .objectives import (
     objective_info,
     objective_names,
 )
-from .pareto import pareto_mask
+from .pareto import pareto_mask, to_minimization
 from .runner import (
     ChunkContext,
     StudyError,
@@ -278,11 +278,17 @@ class Study:
         tab["pareto"] = pareto_mask(tab[list(self.pareto)].to_numpy(), senses)
         rsf_cols = [c for c in tab.columns if c.startswith("rsf.")]
         best = {}
+        tie = to_minimization(tab[list(self.pareto)].to_numpy(dtype=float), senses)
         for inf in infos:
             col = tab[inf["name"]].to_numpy(dtype=float)
             if not np.isfinite(col).any():
                 continue
-            r = int(np.nanargmax(col) if inf["sense"] == "max" else np.nanargmin(col))
+            b = np.nanmax(col) if inf["sense"] == "max" else np.nanmin(col)
+            cand = np.flatnonzero(np.abs(col - b) <= 1e-12 * max(1.0, abs(b)))
+            # ties (e.g. a joint that does not affect this objective) go to the design that
+            # is best on the Pareto objectives, in their order
+            order = np.lexsort(tie[cand].T[::-1])
+            r = int(cand[order[0]])
             best[inf["name"]] = {"row": r, "value": float(col[r]),
                                  "rsf": {c[4:]: float(tab[c].iloc[r]) for c in rsf_cols}}
         cat = self.catalog
