@@ -50,9 +50,10 @@ def three_r() -> None:
     for rsf in ((255.4, 255.4, 255.4), (1, 1, 1), (255.4, 24.3, 1), (255.4, 1, 1), (1, 1, 255.4),
                 (255.4, 1, 255.4), (24.3, 24.3, 24.3)):
         r = row(tab, robot.joint_names, rsf)
+        J = robot.joint_names
         print(rsf, {k: round(float(r[k]), 4) for k in SHOW},
-              "fa_share per joint", [round(float(r[f"fa_share.{j}"]), 3) for j in robot.joint_names],
-              "FA peak per joint", [round(float(r[f"peak_torque_fa.{j}"]), 2) for j in robot.joint_names])
+              "fa_share per joint", [round(float(r[f"fa_share.{j}"]), 3) for j in J],
+              "FA peak per joint", [round(float(r[f"peak_torque_fa.{j}"]), 2) for j in J])
     eff = effect_table(tab, study.space, SHOW)
     print("main effects 1 -> 255.4:")
     print(eff.round(4).to_string(index=False))

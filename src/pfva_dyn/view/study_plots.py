@@ -22,7 +22,7 @@ __all__ = ["plot_pareto_matrix", "plot_design_torques", "plot_rsf_profiles",
            "plot_main_effects", "write_study_figures"]
 
 
-def _save(fig, path: str | Path, dpi: int = 80) -> Path:
+def _save(fig, path: str | Path, dpi: int = 72) -> Path:
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".png", dir=path.parent)
     os.close(fd)
