@@ -376,7 +376,10 @@ class Catalog:
                 for k, r in enumerate(rd, start=2):
                     rows.append({"line": k, **r})
         elif suffix == ".toml":
-            import tomllib
+            try:
+                import tomllib
+            except ImportError:  # Python < 3.11
+                import tomli as tomllib
 
             try:
                 doc = tomllib.loads(path.read_text())

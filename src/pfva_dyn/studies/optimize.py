@@ -48,9 +48,13 @@ def optimize(study: Study, *, pop_size: int = 40, generations: int = 60, seed: i
     -------
     OptimizationResult
     """
-    from pymoo.algorithms.moo.nsga2 import NSGA2
-    from pymoo.core.problem import Problem
-    from pymoo.optimize import minimize
+    try:
+        from pymoo.algorithms.moo.nsga2 import NSGA2
+        from pymoo.core.problem import Problem
+        from pymoo.optimize import minimize
+    except ImportError as e:  # pragma: no cover
+        raise ImportError(f"continuous RSF ranges need pymoo ({e}); pip install "
+                          "'pfva-dyn[studies]' (or pymoo)") from None
 
     space: DesignSpace = study.space
     if space.is_grid:
