@@ -15,6 +15,7 @@ this process and returns the table directly.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import time
 from collections.abc import Sequence
@@ -226,11 +227,27 @@ class Study:
     def definition(self) -> dict[str, Any]:
         """What the study is, JSON-friendly (the resume fingerprint hashes it)."""
         cat = self.catalog
+        tr = self.robot.transmission
+        if isinstance(self.task, TaskData):
+            task = {"data": hashlib.sha256(b"".join(
+                np.ascontiguousarray(a).tobytes() for a in (
+                    self.task.t, self.task.theta, self.task.dtheta, self.task.ddtheta,
+                    self.task.tau_load, self.task.response, self.task.design_torque))
+            ).hexdigest()}
+        elif str(self.task) in TASK_KINDS:
+            task = str(self.task)
+        else:
+            p = Path(self.task)
+            task = {"file": str(p.resolve()),
+                    "sha256": hashlib.sha256(p.read_bytes()).hexdigest()}
         return {
             "robot": self.robot.name, "joints": list(self.robot.joint_names),
-            "transmission": repr(self.robot.transmission),
-            "pi": np.round(self.robot.transmission.Pi, 15).tolist(),
-            "task": str(self.task) if not isinstance(self.task, TaskData) else self.task.name,
+            "gravity": self.robot.gravity.tolist(),
+            "masses": [float(i.mass) for i in self.robot.model.inertias],
+            "transmission": {a: np.asarray(getattr(tr, a), float).tolist() for a in (
+                "G", "Pi", "eta_forward", "eta_backdrive", "viscous", "coulomb_pos",
+                "coulomb_neg", "offset")},
+            "task": task,
             "samples": self.samples, "duration": self.duration, "seed": self.seed,
             "space": self.space.as_dict(), "efficiency": self.efficiency,
             "catalog": cat if isinstance(cat, str) else cat.fingerprint(),
