@@ -54,6 +54,24 @@ def test_local_pool_equals_in_process(study, reference, tmp_path):
                                                                                      reference))]
 
 
+def test_load_design_rebuilds_the_catalog_design(study, tmp_path):
+    from pfva_dyn.model import load_urdf
+    from pfva_dyn.studies import load_design
+
+    out = tmp_path / "ld"
+    res = study.run(out, scheduler="serial", progress=False)
+    tab = res.table
+    k = int(tab[(tab["rsf.joint1"] == 255.4) & (tab["rsf.joint2"] == 24.3)
+                & (tab["rsf.joint3"] == 1.0)]["design"].iloc[0])
+    rob = load_design(out, k, study.robot)
+    ref = load_urdf(arm3r.urdf_path(), str(arm3r.urdf_path().parent / "planar3r_case3.toml"),
+                    gravity=arm3r.GRAVITY, tool_frame="tool").transmission
+    for a in ("G", "Pi", "eta_forward", "eta_backdrive"):
+        assert np.array_equal(getattr(rob.transmission, a), getattr(ref, a)), a
+    with pytest.raises(ValueError, match="design 999 is not in"):
+        load_design(out, 999, study.robot)
+
+
 def reference_pareto(study, tab):
     t = tab.copy()
     study.summarize(t, wall_s=0, chunks=1)

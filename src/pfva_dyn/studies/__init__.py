@@ -16,7 +16,7 @@ from .optimize import OptimizationResult, optimize
 from .pareto import dominates_or_matches, pareto_mask
 from .runner import StudyError
 from .space import DesignSpace, DesignSpaceError
-from .study import DEFAULT_PARETO, Study, StudyResult, load_result
+from .study import DEFAULT_PARETO, Study, StudyResult, load_design, load_result
 from .taskdata import file_task_data, finishing_task_data, fourier_task_data, joint_task_data
 from .tasks import FinishingResult, FinishingTask, run_finishing_task
 
@@ -26,6 +26,6 @@ __all__ = ['CaseSummary', 'design_cases_study', 'format_summary', 'PUBLISHED', '
            'PER_JOINT', 'DesignModel', 'TaskData', 'design_torques', 'evaluate', 'optimize',
            'OptimizationResult', 'pareto_mask', 'dominates_or_matches', 'StudyError',
            'DesignSpace', 'DesignSpaceError', 'Study', 'StudyResult', 'DEFAULT_PARETO',
-           'load_result', 'finishing_task_data', 'fourier_task_data', 'file_task_data',
-           'joint_task_data', 'analysis', 'catalog', 'objectives', 'pareto', 'runner',
-           'taskdata']
+           'load_result', 'load_design', 'finishing_task_data', 'fourier_task_data',
+           'file_task_data', 'joint_task_data', 'analysis', 'catalog', 'objectives', 'pareto',
+           'runner', 'taskdata']

@@ -324,8 +324,22 @@ class Catalog:
         return rows
 
     def fingerprint(self) -> list[list[object]]:
-        """A JSON-friendly exact description (for study manifests)."""
+        """A JSON-friendly exact description (study manifests and summaries); the inverse
+        is :meth:`from_fingerprint`."""
         return [[r["quantity"], r["x"], r["value"]] for r in self.points()]
+
+    @classmethod
+    def from_fingerprint(cls, rows: Sequence[Sequence[object]], name: str = "catalog"
+                         ) -> Catalog:
+        """The catalog of :meth:`fingerprint` rows ``[quantity, x, value]``."""
+        pts: dict[str, list[tuple[float, float, str]]] = {}
+        gear = arm3r.GEAR_TRAIN_INERTIA
+        for q, x, v in rows:
+            if q == "gear_inertia":
+                gear = float(v)  # type: ignore[arg-type]
+            else:
+                pts.setdefault(str(q), []).append((float(x), float(v), ""))  # type: ignore
+        return _from_points(pts, name=name, gear_inertia=gear)
 
     def save(self, path: str | Path) -> Path:
         """Write the catalog as CSV (``.csv``) or TOML (``.toml``), atomically."""

@@ -56,7 +56,7 @@ from .taskdata import (
     mass_matrices,
 )
 
-__all__ = ["Study", "StudyResult", "DEFAULT_PARETO", "load_result"]
+__all__ = ["Study", "StudyResult", "DEFAULT_PARETO", "load_result", "load_design"]
 
 # The objectives the Pareto flag and the optimizer use by default: the backdriveability the
 # FA buys, what it costs in FA size, how much the two inputs fight, and the losses.
@@ -94,6 +94,39 @@ def load_result(out: str | Path) -> StudyResult:
     out = Path(out)
     return StudyResult(pd.read_parquet(out / "results.parquet"),
                        json.loads((out / "summary.json").read_text()), out)
+
+
+def load_design(out: str | Path, k: int, robot: PFVARobot) -> PFVARobot:
+    """``robot`` with the exact drive of design ``k`` of a study folder (its ``design``
+    value, else its row): the varied joints get their ρ and, for a catalog study, the
+    catalog's actuators for the study's design torques; the other joints keep ``robot``'s
+    spec (give the study's robot). A results table without a ``pfva study`` summary (no
+    design space recorded) changes only ρ (:meth:`PFVARobot.with_rsf`)."""
+    out = Path(out)
+    tab = pd.read_parquet(out / "results.parquet")
+    sp = out / "summary.json"
+    s = json.loads(sp.read_text()) if sp.is_file() else {}
+    ids = tab["design"].to_numpy() if "design" in tab else np.arange(len(tab))
+    hit = np.flatnonzero(ids == k)
+    if not len(hit):
+        raise ValueError(f"design {k} is not in {str(out)!r} (designs "
+                         f"{int(ids.min())}..{int(ids.max())})")
+    row = tab.iloc[int(hit[0])]
+    if not isinstance(s, dict) or "space" not in s or "design_torque" not in s:
+        pf = [robot.joint_names[j] for j in robot.transmission.pfva_joint]
+        return robot.with_rsf({c[4:]: float(row[c]) for c in tab.columns
+                               if c.startswith("rsf.") and c[4:] in pf})
+    joints = list(s["space"]["joints"])
+    unknown = [j for j in joints if j not in robot.joint_names]
+    if unknown:
+        raise ValueError(f"{str(out)!r} varies joint(s) {unknown} that robot {robot.name!r} "
+                         f"does not have; give the study's robot")
+    pts = s.get("catalog_points", "keep")
+    cat = None if pts == "keep" else Catalog.from_fingerprint(pts, name=str(s.get("catalog")))
+    model = DesignModel(robot.transmission, joints, np.asarray(s["design_torque"], float), cat,
+                        bool(s.get("extrapolate", False)))
+    rsf = np.array([float(row[f"rsf.{j}"]) for j in joints])
+    return robot.with_transmission(model.transmission(rsf))
 
 
 @dataclass
@@ -319,6 +352,8 @@ class Study:
                                                                        self.task_data().name},
             "space": self.space.as_dict(), "efficiency": self.efficiency,
             "catalog": cat if isinstance(cat, str) else cat.name,
+            "catalog_points": cat if isinstance(cat, str) else cat.fingerprint(),
+            "extrapolate": self.extrapolate,
             "design_torque": self.task_data().design_torque.tolist(),
             **(extra or {}),
         }
