@@ -7,6 +7,8 @@ import io
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from pfva_dyn.cli import main
 from pfva_dyn.measure import Measurement, write_measurement
@@ -18,6 +20,7 @@ from pfva_dyn.studies import (
     file_task_data,
     finishing_task_data,
     joint_task_data,
+    pareto_mask,
 )
 from pfva_dyn.studies.runner import Progress
 
@@ -98,3 +101,27 @@ def test_progress_bar_lines():
     quiet = io.StringIO()
     Progress(3, stream=quiet, enabled=False).update()
     assert quiet.getvalue() == ""
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(1, 60), st.integers(1, 4), st.integers(0, 2**31 - 1))
+def test_pareto_mask_property(D, k, seed):
+    """Front rows are dominated by no row; every other row is dominated by a front row."""
+    rng = np.random.default_rng(seed)
+    v = rng.integers(0, 5, size=(D, k)).astype(float)      # ties and duplicates on purpose
+    senses = [("min", "max")[i % 2] for i in range(k)]
+    mask = pareto_mask(v, senses)
+    F = v * np.where(np.array(senses) == "max", -1.0, 1.0)
+    dom = np.all(F[None] <= F[:, None], axis=2) & np.any(F[None] < F[:, None], axis=2)
+    # dom[i, j]: row j dominates row i
+    assert mask.any()
+    assert not dom[mask].any()
+    assert all(dom[i, mask].any() for i in np.flatnonzero(~mask))
+
+
+def test_scheduler_spec_errors():
+    from pfva_dyn.studies.runner import StudyError, open_executor
+
+    for bad in ("local:0", "local:x", "myhost:8786"):
+        with pytest.raises(StudyError, match="expected local:N"):
+            open_executor(bad)
