@@ -95,6 +95,13 @@ def test_cli_extrapolation_is_opt_in(tmp_path, capsys, no_work):
     assert "--extrapolate" in err
 
 
+def test_cli_finishing_task_needs_the_3r_arm(tmp_path, capsys, no_work):
+    rc, _, err = _cli(capsys, "--robot", "panda", "--task", "finishing", "--values", "1",
+                      "--out", str(tmp_path / "o"))
+    assert rc == 2 and "the finishing task is the planar 3R arm's" in err
+    assert not (tmp_path / "o").exists()
+
+
 def test_cli_unwritable_output(tmp_path, capsys, no_work):
     f = tmp_path / "file"
     f.write_text("x")
@@ -108,6 +115,7 @@ def test_cli_unreachable_scheduler(tmp_path, capsys, no_work):
                       "--out", str(tmp_path / "o"), "--scheduler", "tcp://127.0.0.1:9",
                       "--timeout", "1")
     assert rc == 2 and "cannot reach the Dask scheduler at 'tcp://127.0.0.1:9' within 1 s" in err
+    assert not (tmp_path / "o").exists()
     rc, _, err = _cli(capsys, "--robot", "arm3r", "--task", "finishing", "--values", "1",
                       "--out", str(tmp_path / "o"), "--scheduler", "host:1")
     assert rc == 2 and "expected local:N or a Dask scheduler address" in err

@@ -50,6 +50,7 @@ from .runner import (
 from .space import DesignSpace
 from .taskdata import (
     TASK_KINDS,
+    check_finishing_robot,
     file_task_data,
     finishing_task_data,
     fourier_task_data,
@@ -181,6 +182,8 @@ class Study:
         self.space.validate(self.robot.joint_names)
         if isinstance(self.task, TaskData):
             self._task_data = self.task
+        elif str(self.task) == "finishing":
+            check_finishing_robot(self.robot)
         elif isinstance(self.task, Path) or str(self.task) not in TASK_KINDS:
             p = Path(self.task)
             if not p.is_file():
@@ -383,11 +386,20 @@ class Study:
             tab = self.evaluate()
             summ = self.summarize(tab, wall_s=time.perf_counter() - t0, chunks=1)
             return StudyResult(tab, summ, None)
+        created = not Path(out).exists()
         out = check_output_folder(out)
         if not resume and (out / "manifest.json").exists():
             raise StudyError(f"{str(out)!r} already holds a study (manifest.json); pass "
                              "--resume to continue it, or choose an empty --out folder")
-        ex = open_executor(scheduler, workers=workers, timeout=timeout)
+        try:
+            ex = open_executor(scheduler, workers=workers, timeout=timeout)
+        except BaseException:
+            if created:                      # leave no trace of a study that never started
+                try:
+                    out.rmdir()
+                except OSError:
+                    pass
+            raise
         try:
             ctx = self._context()
             tab, stats = run_chunks(ctx, out, self.definition(), ex, resume=resume,

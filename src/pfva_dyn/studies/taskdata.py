@@ -32,8 +32,9 @@ from ..model import PFVARobot
 from .objectives import TaskData
 from .tasks import FinishingTask, run_finishing_task
 
-__all__ = ["finishing_task_data", "fourier_task_data", "file_task_data", "joint_task_data",
-           "mass_matrices", "default_design_torque", "TASK_KINDS"]
+__all__ = ["check_finishing_robot", "finishing_task_data", "fourier_task_data",
+           "file_task_data", "joint_task_data", "mass_matrices", "default_design_torque",
+           "TASK_KINDS"]
 
 TASK_KINDS = ("finishing", "fourier")
 
@@ -140,14 +141,20 @@ def joint_task_data(robot: PFVARobot, t: np.ndarray, theta: np.ndarray, dtheta: 
                                            samples=T, duration=float(t[-1] - t[0])))
 
 
-def finishing_task_data(robot: PFVARobot, task: FinishingTask | None = None, *,
-                        disturbance_time: float = 40.0,
-                        design_torque: Sequence[float] | None = None) -> TaskData:
-    """The finishing task of Appendix D (planar 3R arm with a ``tool`` frame)."""
+def check_finishing_robot(robot: PFVARobot) -> None:
+    """Raise ``ValueError`` unless ``robot`` can run the finishing task (3 joints, a
+    ``tool`` frame)."""
     if robot.n != 3 or "tool" not in [f.name for f in robot.model.frames]:
         raise ValueError(f"the finishing task is the planar 3R arm's (3 joints and a 'tool' "
                          f"frame); robot {robot.name!r} has {robot.n} joints: use --task fourier "
                          "or a trajectory file")
+
+
+def finishing_task_data(robot: PFVARobot, task: FinishingTask | None = None, *,
+                        disturbance_time: float = 40.0,
+                        design_torque: Sequence[float] | None = None) -> TaskData:
+    """The finishing task of Appendix D (planar 3R arm with a ``tool`` frame)."""
+    check_finishing_robot(robot)
     task = task or FinishingTask()
     res = run_finishing_task(robot, task)
     w = np.zeros((len(res.t), 6))
