@@ -102,6 +102,26 @@ def test_cli_finishing_task_needs_the_3r_arm(tmp_path, capsys, no_work):
     assert not (tmp_path / "o").exists()
 
 
+def test_cli_options_that_would_be_ignored(tmp_path, capsys, no_work):
+    base = ["--robot", "arm3r", "--task", "finishing", "--out", str(tmp_path / "o")]
+    for extra, msg in ((["--values", "1", "--duration", "5"], "--duration sets the length"),
+                       (["--values", "1", "--workers", "2", "--scheduler", "local:1"],
+                        "--workers sizes the local process pool"),
+                       (["--range", "1", "10", "--resume"], "--resume applies to grid studies")):
+        rc, _, err = _cli(capsys, *base, *extra)
+        assert rc == 2 and msg in err, err
+
+
+def test_finishing_task_samples():
+    robot = arm3r.robot(3)
+    s = Study(robot, "finishing", DesignSpace.grid([255.4], robot.joint_names), samples=1002)
+    td = s.task_data()
+    assert len(td.t) == 1002
+    # the 40 s step of case 1 J1 on the coarser grid is still the published one within 2 %
+    row = s.evaluate().iloc[0]
+    assert row["fa_response.joint1"] == pytest.approx(6.294, rel=0.02)
+
+
 def test_cli_unwritable_output(tmp_path, capsys, no_work):
     f = tmp_path / "file"
     f.write_text("x")

@@ -37,7 +37,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "trajectory for any robot) or a measurement-format file")
     p.add_argument("--samples", type=int, default=None,
                    help="samples of the task (fourier: default 5000)")
-    p.add_argument("--duration", type=float, default=20.0, help="fourier task duration [s]")
+    p.add_argument("--duration", type=float, default=None,
+                   help="fourier task duration [s] (default 20)")
     p.add_argument("--seed", type=int, default=0, help="fourier task / optimizer seed")
     p.add_argument("--values", type=float, nargs="+", default=None, metavar="V",
                    help="RSF values of the grid, for every varied joint")
@@ -105,14 +106,27 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     if args.values is None and args.range is None:
         raise ValueError("give --values V [V ...] (a grid) or --range LO HI (continuous)")
+    if args.duration is not None and args.task != "fourier":
+        raise ValueError(f"--duration sets the length of a fourier task; --task {args.task!r} "
+                         "has its own")
+    if args.workers is not None and args.scheduler is not None:
+        raise ValueError("--workers sizes the local process pool; with --scheduler the "
+                         "cluster's workers run the chunks (local:N sets their number)")
+    if args.range is not None:
+        for opt, given in (("--resume", args.resume), ("--scheduler", args.scheduler),
+                           ("--chunk-size", args.chunk_size), ("--workers", args.workers)):
+            if given:
+                raise ValueError(f"{opt} applies to grid studies (--values alone); the "
+                                 "optimizer (--range) runs in this process")
     robot = load_study_robot(args.robot, args.transmissions, args.tool_frame)
     joints = args.joints or list(robot.joint_names)
     if args.range is not None:
         space = DesignSpace.ranges([tuple(args.range)], joints, robot_joints=robot.joint_names)
     else:
         space = DesignSpace.grid(args.values, joints, robot_joints=robot.joint_names)
+    duration = 20.0 if args.duration is None else args.duration
     study = Study(robot, args.task, space, catalog=args.catalog, efficiency=args.efficiency,
-                  samples=args.samples, duration=args.duration, seed=args.seed,
+                  samples=args.samples, duration=duration, seed=args.seed,
                   design_torque=args.design_torque, extrapolate=args.extrapolate,
                   pareto=tuple(args.pareto or DEFAULT_PARETO), chunk_size=args.chunk_size)
 

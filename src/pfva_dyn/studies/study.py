@@ -56,6 +56,7 @@ from .taskdata import (
     fourier_task_data,
     mass_matrices,
 )
+from .tasks import FinishingTask
 
 __all__ = ["Study", "StudyResult", "DEFAULT_PARETO", "load_result", "load_design"]
 
@@ -144,7 +145,8 @@ class Study:
         Catalog actuators on the varied joints (default: :func:`default_catalog`);
         ``"keep"`` changes only ρ and keeps each joint's own actuators.
     efficiency : {"dissertation", "power_flow", "lossless"}
-    samples : samples of a Fourier task (default 5000) or resampling of a file
+    samples : samples of the task: a Fourier task (default 5000), the finishing task (default
+        5011, dt = 0.01 s) or a file (resampled; default its own)
     duration, seed : of a Fourier task [s]
     design_torque : (n,) joint design torques [N·m]; default the URDF effort limits
     extrapolate : allow catalog queries outside its ranges
@@ -237,7 +239,11 @@ class Study:
         if self._task_data is None:
             kind = str(self.task)
             if kind == "finishing":
-                td = finishing_task_data(self.robot, design_torque=self.design_torque)
+                task = None
+                if self.samples is not None:        # the same task on another time grid
+                    base = FinishingTask()
+                    task = FinishingTask(dt=base.duration / (int(self.samples) - 1))
+                td = finishing_task_data(self.robot, task, design_torque=self.design_torque)
             elif kind == "fourier":
                 td = fourier_task_data(self.robot, samples=self.samples or 5000,
                                        duration=self.duration, seed=self.seed,
