@@ -1,5 +1,5 @@
-"""Every Python code block of the README runs as written (in a fresh interpreter, in a
-temporary folder) and prints what the README says it prints."""
+"""Every Python code block of the README and of the docs pages runs as written (in a fresh
+interpreter, in a temporary folder) and prints what the page says it prints."""
 
 from __future__ import annotations
 
@@ -10,8 +10,11 @@ from pathlib import Path
 
 import pytest
 
-README = Path(__file__).resolve().parents[1] / "README.md"
-BLOCKS = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+# the README and the docs pages it links
+BLOCKS = [b for page in [README, *sorted((ROOT / "docs").glob("*.md"))]
+          for b in re.findall(r"```python\n(.*?)```", page.read_text(), flags=re.S)]
 
 
 def test_readme_has_python_blocks():
