@@ -25,8 +25,18 @@ COMMANDS = (
 )
 
 
+def _version() -> str:
+    import importlib.metadata
+
+    try:
+        return importlib.metadata.version("pfva-dyn")
+    except importlib.metadata.PackageNotFoundError:   # a source tree that is not installed
+        return "unknown (not installed)"
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="pfva", description="Dynamics of PFVA-driven robot arms")
+    p.add_argument("--version", action="version", version=f"pfva-dyn {_version()}")
     sub = p.add_subparsers(dest="command", required=True)
     for name, module, help_ in COMMANDS:
         s = sub.add_parser(name, help=help_)
@@ -40,9 +50,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (FileNotFoundError, ValueError, KeyError) as e:
+    except (FileNotFoundError, ValueError, KeyError, PermissionError, NotADirectoryError,
+            IsADirectoryError) as e:
         print(f"pfva {args.command}: error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"pfva {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

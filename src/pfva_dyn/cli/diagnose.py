@@ -3,23 +3,37 @@
 Usage::
 
     pfva diagnose --robot URDF [--transmissions SPEC] --data FILE [--map MAP]
-                  [--held-out FRACTION] [--ladder N] [--report DIR] [--json FILE]
+                  [--validate FILE] [--window T0:T1] [--max-gap S] [--duplicates POLICY]
+                  [--degrees-ok] [--lock J[=VALUE]] ...
+                  [--held-out FRACTION] [--ladder N] [--report DIR] [--json FILE] [--save FILE]
 
-``--robot`` is a URDF file or an example robot name (``panda``, ``ur5``, ``arm3r``); a robot
-without transmission elements gets direct-drive joints with massless motors (joint-side torque,
-as for the Panda). ``--map`` is a column-map file or ``panda_gaz2019``. Also runs as
-``python -m pfva_dyn.cli.diagnose ...``.
+``--robot`` is a URDF file or an example robot name (``panda``, ``ur5``, ``arm3r``). A URDF is
+read as it comes: its ``SimpleTransmission`` elements are gears, transmission types that are
+not modelled (differential, vendor reducers) are named in one warning and their joints are
+modelled at the joint side, joints without a transmission are direct drive (joint-side
+torque). The data decides the rest, stated in one line each: joints with no data are locked
+(at neutral, at ``--lock J=VALUE``, or at the run's median angle when their angle is logged),
+joints with angles but no torque are kinematic (their measured motion drives the model, they
+have no residual channel). ``--map`` is a column-map file or ``panda_gaz2019``.
+
+Every output is checked for writability before any work and written atomically; one failing
+output does not prevent the others (the JSON records what failed and why). Ctrl-C exits with
+one line and code 130. Also runs as ``python -m pfva_dyn.cli.diagnose ...``.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
-__all__ = ["add_arguments", "run", "main", "load_robot"]
+__all__ = ["add_arguments", "run", "main", "load_robot", "classify_joints"]
+
+_DUPLICATES = {"error": "raise", "drop": "drop", "first": "first"}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -34,9 +48,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="TOML transmission/effects spec (e.g. a model saved by --save)")
     parser.add_argument("--data", required=True, help="measurement file or folder")
     parser.add_argument("--map", default=None,
-                        help="column map (.toml/.json) or 'panda_gaz2019'")
-    parser.add_argument("--held-out", type=float, default=0.3,
-                        help="fraction held out at the end of the run (default 0.3)")
+                        help="column map (.toml/.json) or 'panda_gaz2019' (also used for "
+                        "--validate)")
+    parser.add_argument("--validate", default=None, metavar="FILE",
+                        help="a separate validation run: fit on the whole --data, hold this "
+                        "run out whole (filtered on its own)")
+    parser.add_argument("--window", default=None, metavar="T0:T1",
+                        help="use only the samples of --data with T0 <= t < T1 [s] (either "
+                        "end may be empty: '5:' or ':60')")
+    parser.add_argument("--max-gap", type=float, default=None, metavar="SECONDS",
+                        help="longest accepted time step [s] (default: 10 x the median step; "
+                        "'inf' accepts any)")
+    parser.add_argument("--duplicates", choices=sorted(_DUPLICATES), default=None,
+                        help="repeated time stamps: error (default), drop exact repeats, or "
+                        "keep the first row")
+    parser.add_argument("--degrees-ok", action="store_true",
+                        help="skip the looks-like-degrees checks on angle columns")
+    parser.add_argument("--lock", action="append", default=[], metavar="J[=VALUE]",
+                        help="lock joint J at VALUE [rad or m] (without a value: at the run's "
+                        "median angle if logged, else neutral); repeatable")
+    parser.add_argument("--held-out", type=float, default=None,
+                        help="fraction held out at the end of the run, in (0, 1) (default 0.3; "
+                        "not with --validate)")
     parser.add_argument("--ladder", type=int, default=12,
                         help="maximum rungs of the ladder (0: rank only; default 12)")
     parser.add_argument("--cutoff", type=float, default=10.0,
@@ -53,9 +86,199 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--save", default=None, help="save the fitted model (TOML spec)")
 
 
+class _Usage(ValueError):
+    """A bad command-line argument (exit code 2, one line)."""
+
+
+class _Progress:
+    """Stage lines on stderr, once the run has taken longer than ``after`` seconds."""
+
+    def __init__(self, after: float = 2.0) -> None:
+        self.t0 = time.perf_counter()
+        self.after = after
+
+    def __call__(self, msg: str) -> None:
+        el = time.perf_counter() - self.t0
+        if el >= self.after:
+            print(f"pfva diagnose: [{el:6.1f} s] {msg}", file=sys.stderr, flush=True)
+
+
+# --------------------------------------------------------------------------------------------
+# arguments
+# --------------------------------------------------------------------------------------------
+
+
+def _check_args(args: argparse.Namespace) -> dict[str, Any]:
+    """Every argument checked before any work; returns parsed values."""
+    from ..measure import check_writable
+
+    out: dict[str, Any] = {}
+    if args.held_out is not None:
+        if args.validate:
+            raise _Usage(f"--held-out {args.held_out:g} and --validate exclude each other: "
+                         "with --validate the whole --data is fitted and the validation run "
+                         "is held out")
+        if not (math.isfinite(args.held_out) and 0.0 < args.held_out < 1.0):
+            raise _Usage(f"--held-out {args.held_out:g}: expected a fraction in (0, 1) of the "
+                         "run held out at its end, e.g. 0.3 (to validate on a separate run, "
+                         "use --validate FILE)")
+    out["held_out"] = None if args.validate else (args.held_out if args.held_out is not None
+                                                  else 0.3)
+    if args.ladder < 0:
+        raise _Usage(f"--ladder {args.ladder}: expected a number of rungs >= 0 (0: rank the "
+                     "candidates only)")
+    if not (math.isfinite(args.cutoff) and args.cutoff > 0):
+        raise _Usage(f"--cutoff {args.cutoff:g}: expected a frequency > 0 [Hz]")
+    if not (math.isfinite(args.min_improvement) and 0.0 <= args.min_improvement < 1.0):
+        raise _Usage(f"--min-improvement {args.min_improvement:g}: expected a fraction in "
+                     "[0, 1)")
+    if args.max_gap is not None and not args.max_gap > 0:
+        raise _Usage(f"--max-gap {args.max_gap:g}: expected a time step > 0 [s] ('inf' "
+                     "accepts any)")
+    out["window"] = None
+    if args.window is not None:
+        w = args.window
+        if w.count(":") != 1:
+            raise _Usage(f"--window {w!r}: expected T0:T1 in seconds, e.g. 5:60, 5: or :60")
+        a, b = (x.strip() for x in w.split(":"))
+        try:
+            t0 = float(a) if a else None
+            t1 = float(b) if b else None
+        except ValueError:
+            raise _Usage(f"--window {w!r}: expected numbers T0:T1 in seconds") from None
+        if t0 is not None and t1 is not None and not t0 < t1:
+            raise _Usage(f"--window {w!r}: T0 = {t0:g} must be less than T1 = {t1:g}")
+        out["window"] = (t0, t1)
+    locks: dict[str, float | None] = {}
+    for spec in args.lock:
+        name, eq, val = spec.partition("=")
+        name = name.strip()
+        if not name:
+            raise _Usage(f"--lock {spec!r}: expected J or J=VALUE")
+        v = None
+        if eq:
+            try:
+                v = float(val)
+            except ValueError:
+                raise _Usage(f"--lock {spec!r}: VALUE {val!r} is not a number [rad or m]"
+                             ) from None
+            if not math.isfinite(v):
+                raise _Usage(f"--lock {spec!r}: VALUE must be finite")
+        locks[name] = v
+    out["lock"] = locks
+    for opt, path in (("--data", args.data), ("--validate", args.validate)):
+        if path is not None and not Path(path).exists():
+            raise FileNotFoundError(f"{opt} {path!r}: no such file or folder")
+    if args.transmissions and not Path(args.transmissions).is_file():
+        raise FileNotFoundError(f"--transmissions {args.transmissions!r}: no such file")
+    if args.kinds:
+        from ..diagnose import KINDS
+
+        bad = [k.strip() for k in args.kinds.split(",") if k.strip() not in KINDS]
+        if bad:
+            raise _Usage(f"--kinds: unknown kind(s) {bad}; kinds are {list(KINDS)}")
+    for opt, path in (("--json", args.json), ("--save", args.save)):
+        if path:
+            check_writable(path, what=opt)
+    if args.report:
+        check_writable(args.report, what="--report", directory=True)
+        for name in ("report.html", "report.json"):
+            if (Path(args.report) / name).exists():
+                check_writable(Path(args.report) / name, what="--report")
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# robot and joints
+# --------------------------------------------------------------------------------------------
+
+
+def _has_torque(meas: Any, j: str) -> bool:
+    return meas.has(f"{j}.tau") or (meas.has(f"{j}.va.tau") and meas.has(f"{j}.fa.tau"))
+
+
+def _angle(meas: Any, j: str) -> Any:
+    if meas.has(f"{j}.q"):
+        return meas.channel(f"{j}.q")
+    return None
+
+
+def _has_angle(meas: Any, j: str) -> bool:
+    return meas.has(f"{j}.q") or (meas.has(f"{j}.va.q") and meas.has(f"{j}.fa.q"))
+
+
+def classify_joints(joints: list[tuple[str, str, int, int]], meas: Any,
+                    locks: dict[str, float | None]) -> dict[str, Any]:
+    """Which joints are actuated, kinematic or locked, from the run's columns.
+
+    Parameters
+    ----------
+    joints : list of (name, kind, nq, nv)
+        :func:`pfva_dyn.model.urdf_joints`.
+    meas : Measurement
+    locks : dict joint → value or None
+        ``--lock`` requests.
+
+    Returns
+    -------
+    dict
+        ``locked`` {joint: value or None (neutral)}, ``lock_reason`` {joint: str},
+        ``kinematic`` [joint], ``actuated`` [joint].
+    """
+    import numpy as np
+
+    names = [j[0] for j in joints]
+    bad = [j for j in locks if j not in names]
+    if bad:
+        raise KeyError(f"--lock names joint(s) {bad} that the robot does not have; its joints "
+                       f"are {names}")
+    locked: dict[str, float | None] = {}
+    reason: dict[str, str] = {}
+    kin, act = [], []
+    for name, kind, nq, nv in joints:
+        q = _angle(meas, name)
+        one_dof = nq == 1 and nv == 1
+        if name in locks or not one_dof or not _has_angle(meas, name):
+            v = locks.get(name)
+            if v is not None:
+                locked[name], reason[name] = v, "given"
+            elif q is not None:
+                locked[name], reason[name] = float(np.median(q)), "median of the run"
+            else:
+                locked[name], reason[name] = None, "neutral"
+            if not one_dof and name not in locks:
+                reason[name] += f"; {kind} joints are not modelled"
+            continue
+        (act if _has_torque(meas, name) else kin).append(name)
+    return {"locked": locked, "lock_reason": reason, "kinematic": kin, "actuated": act}
+
+
+def _lock_line(cls: dict[str, Any]) -> str:
+    groups: dict[str, list[str]] = {}
+    for j, v in cls["locked"].items():
+        r = cls["lock_reason"][j]
+        label = j if v is None else f"{j}={v:.4g}"
+        groups.setdefault(r, []).append(label)
+    parts = []
+    for r, js in groups.items():
+        shown = ", ".join(js[:6]) + (f" and {len(js) - 6} more" if len(js) > 6 else "")
+        parts.append(f"{shown} ({r})")
+    return f"locked {len(cls['locked'])} joint(s) without data or on request: " + "; ".join(parts)
+
+
 def load_robot(name: str, transmissions: str | None = None,
-               gravity: Any = None) -> Any:
+               gravity: Any = None, *, locked: dict[str, float | None] | None = None) -> Any:
     """A model from a URDF path or an example name, with an optional spec (see module doc).
+
+    Parameters
+    ----------
+    name : str
+        URDF path or example robot name.
+    transmissions : str, optional
+        TOML spec (e.g. a saved model).
+    gravity : 3 floats, optional
+    locked : dict joint → value (None: neutral), optional
+        Joints to lock (URDF files only).
 
     Returns
     -------
@@ -69,7 +292,8 @@ def load_robot(name: str, transmissions: str | None = None,
     p = Path(name)
     if p.is_file():
         # the URDF's own <transmission> elements; joints without one are direct drive
-        rob = load_urdf(p, None, default=direct, check_meshes=False)
+        rob = load_urdf(p, None, default=direct, check_meshes="warn",
+                        locked_joints=locked or {})
     elif name in ("arm3r", "planar3r"):
         from ..model import arm3r
 
@@ -80,8 +304,8 @@ def load_robot(name: str, transmissions: str | None = None,
         probe = example_robot(name, default=direct)
         rob = example_robot(name, transmissions=dict.fromkeys(probe.joint_names, direct))
     else:
-        raise SystemExit(f"pfva diagnose: robot {name!r} is neither a file nor one of "
-                         f"{sorted(EXAMPLE_ROBOTS) + ['arm3r']}")
+        raise FileNotFoundError(f"--robot {name!r} is neither a file nor one of "
+                                f"{sorted(EXAMPLE_ROBOTS) + ['arm3r']}")
     if gravity is not None:
         rob = rob.with_gravity(gravity)
     if transmissions:
@@ -91,45 +315,196 @@ def load_robot(name: str, transmissions: str | None = None,
     return ModelSpec(rob)
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run the diagnosis; returns the exit code."""
-    from .. import measure as M
-    from ..diagnose import (
-        KINDS,
-        Identifier,
-        build_report,
-        free_run,
-        prepare,
-        write_html,
-        write_json,
-    )
+# --------------------------------------------------------------------------------------------
+# reading
+# --------------------------------------------------------------------------------------------
 
+
+def _read(path: str, cmap: Any, args: argparse.Namespace, window: Any, what: str) -> Any:
+    from .. import measure as M
+
+    policy = _DUPLICATES[args.duplicates] if args.duplicates else None
+    try:
+        m = M.read_measurement(path, column_map=cmap, degrees_ok=args.degrees_ok,
+                               duplicates=policy)
+        if window is not None:
+            n0, span = len(m), f"{m.t[0]:.6g}..{m.t[-1]:.6g} s"
+            m = m.time_slice(*window)
+            if len(m) < 3:
+                raise M.MeasurementError(f"--window {args.window}: {len(m)} of {n0} samples "
+                                         f"left (the run spans {span}); choose T0:T1 inside "
+                                         "the run")
+        gap = args.max_gap if args.max_gap is not None else 10.0 * m.dt
+        if math.isfinite(gap):
+            M.validate(m, max_gap=gap, degrees_ok=True)
+    except M.MeasurementError as e:
+        msg = str(e).replace("duplicates='drop' or 'first'", "--duplicates drop or first")
+        msg = msg.replace("pass degrees_ok=True", "pass --degrees-ok")
+        if "max_gap" in msg:
+            msg += "; pass --max-gap SECONDS (or 'inf'), or --window T0:T1 to cut the run"
+        raise M.MeasurementError(f"{what} {path}: {msg}") from None
+    return m, gap
+
+
+# --------------------------------------------------------------------------------------------
+# outputs
+# --------------------------------------------------------------------------------------------
+
+
+def _write(outputs: dict[str, Any], key: str, path: Path, writer: Any) -> None:
+    """Write one output atomically; record success or the reason it failed."""
+    from ..measure import atomic_write
+
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write(path, writer)
+        outputs[key] = {"path": str(path), "written": True}
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        outputs[key] = {"path": str(path), "written": False, "error": str(e)}
+        print(f"pfva diagnose: error: {key} {path} not written: {e}", file=sys.stderr)
+
+
+def _by_unit(rms: dict[str, float], units: dict[str, str]) -> dict[str, float]:
+    groups: dict[str, list[float]] = {}
+    for ch, v in rms.items():
+        groups.setdefault(units.get(ch, "N·m"), []).append(v)
+    return {u: math.sqrt(sum(x * x for x in vs) / len(vs)) for u, vs in groups.items()}
+
+
+def _fmt_units(d: dict[str, float]) -> str:
+    return ", ".join(f"{v:.4g} {u}" for u, v in d.items())
+
+
+# --------------------------------------------------------------------------------------------
+# run
+# --------------------------------------------------------------------------------------------
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the diagnosis; returns the exit code (130 on Ctrl-C)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.default_int_handler)   # even if inherited ignored
+    try:
+        return _run(args)
+    except KeyboardInterrupt:
+        print("pfva diagnose: interrupted; no partial output files were left", file=sys.stderr)
+        return 130
+    except _Usage as e:
+        print(f"pfva diagnose: error: {e}", file=sys.stderr)
+        return 2
+
+
+def _run(args: argparse.Namespace) -> int:
+    from .. import measure as M
+    from ..diagnose import KINDS, Identifier, build_report, free_run, prepare
+    from ..model import urdf_joints
+
+    prog = _Progress()
     t0 = time.perf_counter()
-    model = load_robot(args.robot, args.transmissions, getattr(args, "gravity", None))
-    robot = model.robot
+    parsed = _check_args(args)
+    if getattr(args, "free_run", False) and args.validate:
+        raise _Usage("--free-run and --validate: the free run needs one continuous run; "
+                     "leave one out")
+    is_urdf = Path(args.robot).is_file()
+    joints = urdf_joints(args.robot) if is_urdf else None
     cmap: Any = args.map
     if cmap == "panda_gaz2019":
-        cmap = M.panda_gaz2019_map(list(robot.joint_names))
-    meas = M.read_measurement(args.data, column_map=cmap)
+        names = ([j[0] for j in joints if j[2] == 1] if joints else
+                 [f"panda_joint{i}" for i in range(1, 8)])
+        cmap = M.panda_gaz2019_map(names[:7])
+    prog("reading the run")
+    meas, gap = _read(args.data, cmap, args, parsed["window"], "--data")
+    val = None
+    if args.validate:
+        val, _ = _read(args.validate, cmap, args, None, "--validate")
     t_read = time.perf_counter()
-    prun = prepare(meas, robot, cutoff_hz=args.cutoff, held_out=args.held_out)
+
+    setup: dict[str, Any] = {"warnings": []}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        if joints is not None:
+            cls = classify_joints(joints, meas, parsed["lock"])
+            if not cls["actuated"]:
+                have = [n for n in meas.names if n.endswith(".tau")][:8]
+                raise M.MissingChannelError(
+                    f"--data {args.data}: no joint of {Path(args.robot).name} has both an "
+                    f"angle and a torque column (J.q and J.tau, or J.va.*/J.fa.*); torque "
+                    f"columns present: {have}; check the column map (--map)")
+            model = load_robot(args.robot, args.transmissions, args.gravity,
+                               locked=cls["locked"])
+        else:
+            if parsed["lock"]:
+                raise _Usage("--lock needs a URDF file as --robot (example robots are "
+                             "loaded with their default locks)")
+            model = load_robot(args.robot, args.transmissions, args.gravity)
+            cls = {"locked": {}, "lock_reason": {}, "actuated": [],
+                   "kinematic": [j for j in model.robot.joint_names
+                                 if _has_angle(meas, j) and not _has_torque(meas, j)]}
+    for w in caught:
+        line = " ".join(str(w.message).split())
+        setup["warnings"].append(line)
+        print(f"pfva diagnose: warning: {line}", file=sys.stderr)
+    robot = model.robot
+    kin = [j for j in cls["kinematic"] if j in robot.joint_names]
+    if cls["locked"]:
+        print(_lock_line(cls))
+    if kin:
+        print(f"kinematic joints (angles logged, no torque: their motion drives the model, no "
+              f"residual channel): {', '.join(kin)}")
+    if kin and args.free_run:
+        raise _Usage(f"--free-run needs the torque of every joint; {kin} have none")
+    setup.update(locked=cls["locked"], lock_reason=cls["lock_reason"], kinematic=kin,
+                 max_gap_s=gap if math.isfinite(gap) else None, window=parsed["window"],
+                 validate=args.validate)
+
+    prog("preparing (derivatives, filters)")
+    prun = prepare(meas, robot, cutoff_hz=args.cutoff, held_out=parsed["held_out"],
+                   kinematic=kin, validation=val, degrees_ok=args.degrees_ok, max_gap=gap)
     kinds = tuple(k.strip() for k in args.kinds.split(",")) if args.kinds else KINDS
+    prog(f"fitting and ranking the candidates ({len(prun.channels)} channels)")
     ident = Identifier(model, kinds=kinds, min_improvement=args.min_improvement,
                        max_rungs=max(args.ladder, 0)).fit(prun)
     t_fit = time.perf_counter()
     if args.ladder > 0:
-        ident.ladder()
+        for i in range(args.ladder):
+            n = len(ident.rungs_)
+            ident.ladder(1)
+            if len(ident.rungs_) == n:
+                break
+            prog(f"ladder rung {i + 1}: added {ident.rungs_[-1]['added']}")
+        else:
+            ident.stop_reason_ = f"reached {args.ladder} rungs"
     t_lad = time.perf_counter()
     fr = None
     if args.free_run:   # the nominal model and the final fitted one
+        prog("free run")
         fr = free_run(robot, prun, max_windows=10)
         if ident.added_ or getattr(ident, "ratio_added_", None):
             fr["fitted"] = free_run(ident.model_.robot, prun, max_windows=10)
     timing = {"read": t_read - t0, "prepare_fit_rank": t_fit - t_read,
               "ladder": t_lad - t_fit}
     rep = build_report(ident, free_run=fr, timing=timing)
+    units = dict(zip(prun.channels, prun.cmap.units))
+    rep["channel_units"] = units
+    rep["setup"] = setup
     b = rep["baseline"]
-    print(f"baseline held-out RMS {b['rms_total']:.4g} N·m (fit {b['fit_percent_total']:.1f} %)")
+    hints = []
+    bu = _by_unit(b["rms"], units)
+    rep["baseline"]["rms_by_unit"] = bu
+    fit_total = b["fit_percent_total"]
+    print(f"baseline held-out RMS {_fmt_units(bu)} (fit {fit_total:.1f} %)"
+          if fit_total is not None else f"baseline held-out RMS {_fmt_units(bu)}")
+    if fit_total is not None and fit_total < -100:
+        h = (f"the baseline fit is {fit_total:.0f} %: the model is far from the data; check "
+             "units (degrees vs rad: --degrees-ok is off only when the angles are rad; torque "
+             "scale factors in the column map) and the column map (a column mapped to the "
+             "wrong joint, a sign)")
+        hints.append(h)
+        print("hint: " + h)
+    rep["hints"] = hints
     for w in rep["words"]:
         print("  " + w)
     print("candidates (best first):")
@@ -143,21 +518,49 @@ def run(args: argparse.Namespace) -> int:
             print(f"  {i:2d} {str(g['added'] or 'baseline'):34s} train {g['rms_total']:.4g}  "
                   f"held-out {g['rms_total_heldout']:.4g}  white {g['white']}")
         print(f"  stopped: {rep['stop_reason']}")
+
+    outputs: dict[str, Any] = {}
+    rep["outputs"] = outputs
+    failed = False
     if args.save:
-        ident.save(args.save)
-        print(f"model saved to {args.save}")
-    if args.report:
-        d = Path(args.report)
-        d.mkdir(parents=True, exist_ok=True)
-        write_html(ident, d / "report.html", rep)
-        write_json(rep, d / "report.json")
-        print(f"report: {d / 'report.html'}")
+        from ..diagnose import save_model
+
+        try:
+            spec = ident.model_          # may refuse (e.g. inconsistent reference links)
+        except (ValueError, KeyError) as e:
+            outputs["save"] = {"path": args.save, "written": False, "error": str(e)}
+            print(f"pfva diagnose: error: --save {args.save} not written: {e}", file=sys.stderr)
+        else:
+            _write(outputs, "save", Path(args.save), lambda tmp: save_model(tmp, spec))
+        if outputs["save"]["written"]:
+            print(f"model saved to {args.save}")
+    _write_reports(ident, rep, args, outputs)
+    failed = any(not o["written"] for o in outputs.values())
     total = time.perf_counter() - t0
     rep.setdefault("timing_s", {})["total"] = total
     if args.json:
-        write_json(rep, args.json)
+        from ..diagnose import write_json
+
+        outputs["json"] = {"path": args.json, "written": True}   # as recorded in the file
+        _write(outputs, "json", Path(args.json), lambda tmp: write_json(rep, tmp))
+        failed = failed or not outputs["json"]["written"]
     print(f"done in {total:.1f} s")
-    return 0
+    return 1 if failed else 0
+
+
+def _write_reports(ident: Any, rep: dict[str, Any], args: argparse.Namespace,
+                   outputs: dict[str, Any]) -> None:
+    from ..diagnose import write_html, write_json
+
+    if not args.report:
+        return
+    d = Path(args.report)
+    _write(outputs, "report_html", d / "report.html",
+           lambda tmp: write_html(ident, tmp, rep))
+    outputs["report_json"] = {"path": str(d / "report.json"), "written": True}
+    _write(outputs, "report_json", d / "report.json", lambda tmp: write_json(rep, tmp))
+    if outputs["report_html"]["written"]:
+        print(f"report: {d / 'report.html'}")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ..measure import atomic_write, check_writable
 from ..model import load_urdf
 from ..model.spec import urdf_with_transmissions, write_toml
 
@@ -22,13 +23,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Convert a transmission spec between TOML and URDF <transmission> form."""
+    for opt, path in (("--to-toml", args.to_toml), ("--to-urdf", args.to_urdf)):
+        if path:
+            check_writable(path, what=opt)   # before any work
     rob = load_urdf(args.urdf, args.transmissions, check_meshes=False)
-    if args.to_toml:
-        write_toml(args.to_toml, rob.transmission, list(rob.effects))
+    if args.to_toml:   # atomic, through a unique temporary name (concurrent writers)
+        atomic_write(args.to_toml, lambda tmp: write_toml(tmp, rob.transmission,
+                                                          list(rob.effects)))
         print(f"wrote {args.to_toml}")
     if args.to_urdf:
         text = urdf_with_transmissions(Path(args.urdf).read_text(), rob.transmission)
-        Path(args.to_urdf).write_text(text)
+        atomic_write(args.to_urdf, text)
         print(f"wrote {args.to_urdf}")
     if not (args.to_toml or args.to_urdf):
         print(rob)

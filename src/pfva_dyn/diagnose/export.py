@@ -70,7 +70,7 @@ def _log_cholesky_objective(x: np.ndarray, pi: np.ndarray, ref: np.ndarray, Hn: 
 
 def consistent_link_parameters(pi: np.ndarray, H: np.ndarray, *,
                                reference: np.ndarray | None = None, tie: float = 0.1,
-                               ) -> tuple[np.ndarray, dict[str, Any]]:
+                               names: Any = None) -> tuple[np.ndarray, dict[str, Any]]:
     """Nearest physically consistent link parameters, nearest in predicted torque.
 
     Identified base parameters fix only some combinations of the full link parameters; the
@@ -88,6 +88,7 @@ def consistent_link_parameters(pi: np.ndarray, H: np.ndarray, *,
     pi : (10 n,) fitted full link parameters (Pinocchio order per link)
     H : (10 n, 10 n) Gram matrix of the joint torque regressor, YᵀY/T [(N·m)²]
     reference : (10 n,) consistent parameters to start from and tie to (default ``pi``)
+    names : n joint names of the links, for error messages (optional)
     tie : weight of the tie to ``reference``, relative to the mean diagonal of H. Small
         values fit the torques closest but leave links near degenerate (pseudo-inertia
         eigenvalues at zero), which makes simulation stiff; on the Panda run 0.1 costs
@@ -109,8 +110,13 @@ def consistent_link_parameters(pi: np.ndarray, H: np.ndarray, *,
         return pi.copy(), {"consistent": True, "moved": False, "torque_change_rms": 0.0,
                            "min_eigenvalue": lam0.min(axis=1).tolist()}
     Jr = _pseudo_inertia(ref.reshape(n, 10))
-    if np.any(np.linalg.eigvalsh(Jr) <= 0):
-        raise ValueError("reference link parameters are not physically consistent")
+    lam_r = np.linalg.eigvalsh(Jr).min(axis=1)
+    if np.any(lam_r <= 0):
+        bad = [f"{names[i] if names is not None else '#' + str(i)} (smallest pseudo-inertia "
+               f"eigenvalue {lam_r[i]:.3g})" for i in np.flatnonzero(lam_r <= 0)]
+        raise ValueError("reference link parameters are not physically consistent: link(s) of "
+                         "joint " + ", ".join(bad) + " (a point mass or zero inertia in the "
+                         "URDF); fix the URDF's <inertial> or leave 'inertial' out of --kinds")
     hs = max(float(np.trace(H)) / H.shape[0], 1e-300)
     args = (pi, ref, H / hs, tie)
     L0 = np.linalg.cholesky(Jr)

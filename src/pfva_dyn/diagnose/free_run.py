@@ -57,6 +57,10 @@ def free_run(robot: PFVARobot, run: PreparedRun, *, window: float = 0.2, substep
     starts = np.arange(0, run.t.size - nw - 1, nw)
     if max_windows is not None and starts.size > max_windows:
         starts = starts[np.linspace(0, starts.size - 1, max_windows).astype(int)]
+    if run.cmap.kinematic:
+        raise ValueError(f"free_run simulates with the measured torque of every joint; the "
+                         f"kinematic joints {list(run.cmap.kinematic)} have none (leave out "
+                         "--free-run, or log their torques)")
     gamma = run.tau / run.cmap.torque_scale
     rms, fin, t0, diverged = [], [], [], []
     for s in starts:

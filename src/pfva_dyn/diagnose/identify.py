@@ -201,7 +201,7 @@ class Identifier:
         for k in range(T):
             tau[k] = pin.rnea(robot.model, robot.data, th[k], dth[k], ddth[k])
         self._tau_link = tau
-        base = self._base_inputs(robot) * cm.torque_scale
+        base = cm.to_channels(self._base_inputs(robot))
         self._base_full = base
         self._base_fit = run.on_grid(base)
         self.candidates_ = self._library(robot, th, dth, ddth)
@@ -221,8 +221,8 @@ class Identifier:
     def _library(self, robot: PFVARobot, th: np.ndarray, dth: np.ndarray, ddth: np.ndarray
                  ) -> dict[str, Candidate]:
         run, cm, tr = self.run_, self.run_.cmap, robot.transmission
-        T, m, N = run.t.size, tr.m, run.fit_index.size
-        phi, dphi = run.phi, run.dphi
+        T, m, N = run.t.size, len(cm.channels), run.fit_index.size
+        phi, dphi = run.cphi, run.cdphi  # inputs of the channels
         cands: dict[str, Candidate] = {}
         kinds = self.kinds
 
@@ -235,7 +235,7 @@ class Identifier:
         def add(c: Candidate) -> None:
             cands[c.key] = c
 
-        trq = self._tau_link @ tr.G * cm.torque_scale  # transmitted (lossless), channel units
+        trq = cm.to_channels(self._tau_link @ tr.G)  # transmitted (lossless), channel units
         for k in range(m):
             j, role = cm.joints[k], cm.roles[k]
             v, q = dphi[:, k], phi[:, k]
@@ -299,7 +299,7 @@ class Identifier:
 
         run = self.run_
         k = c.extra["channel"]
-        v = run.dphi[:, k]
+        v = run.cdphi[:, k]
         a = np.abs(v)
         s = np.sign(v)
         p_, n_ = np.maximum(s, 0), np.minimum(s, 0)
@@ -386,7 +386,7 @@ class Identifier:
             r = int(np.sum(d > 1e-6 * d[0]))
             return np.sort(cols2[P[:r]])
 
-        G = tr.G
+        G = tr.G[:, cm.index]   # the inputs that have a channel
         sc = cm.torque_scale
 
         def reflect(cols: np.ndarray) -> np.ndarray:
@@ -436,9 +436,10 @@ class Identifier:
         run, tr = self.run_, robot.transmission
         for i, j in enumerate(tr.joint_names):
             thm = run.theta_meas[:, i]
-            if not isinstance(tr.specs[j], PFVA) or not np.all(np.isfinite(thm)):
+            if (not isinstance(tr.specs[j], PFVA) or not np.all(np.isfinite(thm))
+                    or j in run.cmap.kinematic):
                 continue
-            kv, kf = run.cmap.channel_of(j, "va"), run.cmap.channel_of(j, "fa")
+            kv, kf = run.cmap.input_of(j, "va"), run.cmap.input_of(j, "fa")
             A = np.column_stack([run.phi[:, kv], run.phi[:, kf], np.ones_like(thm)])
             th_, *_ = np.linalg.lstsq(A, thm, rcond=None)
             e = thm - A @ th_
@@ -449,9 +450,10 @@ class Identifier:
                 f = float(th_[col] / g0)
                 sd = math.sqrt(cov[col, col]) / abs(g0)
                 if abs(f - 1) > max(10 * sd, 1e-3):
-                    role = run.cmap.roles[kk]
+                    role = "va" if kk == kv else "fa"
                     add(Candidate("ratio", j, role, ["factor"], None, _EVIDENCE["ratio"],
-                                  extra={"factor": f, "std": sd, "channel": kk,
+                                  extra={"factor": f, "std": sd,
+                                         "channel": run.cmap.channel_of(j, role),
                                          "kinematic_rms_before": float(np.sqrt(np.mean(
                                              (thm - run.phi @ tr.G[i] - tr.offset[i]) ** 2))),
                                          "kinematic_rms_after": float(np.sqrt(np.mean(e**2)))}))
@@ -578,7 +580,7 @@ class Identifier:
         tr = _apply_ratio(rob.transmission, RatioError(c.joint or "", c.input or "",
                                                        c.extra["factor"]))
         rob2 = rob.with_transmission(tr)
-        base = run.on_grid(self._base_inputs(rob2) * run.cmap.torque_scale)
+        base = run.on_grid(run.cmap.to_channels(self._base_inputs(rob2)))
         r0 = run.tau_fit - base
         idx = self._idx(added)
         X = self._X[:, :, idx]

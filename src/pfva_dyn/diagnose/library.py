@@ -58,11 +58,18 @@ class Candidate:
     contains: set[str] = field(default_factory=set)
     extra: dict[str, Any] = field(default_factory=dict)
 
+    def __post_init__(self) -> None:
+        # one naming of inputs in every output: keys use the public input (``joint`` for a
+        # single-input joint, never ``motor``), also in the nested keys given by the library
+        self.contains = {k[: -len(".motor")] + ".joint" if k.endswith(".motor") else k
+                         for k in self.contains}
+
     @property
     def key(self) -> str:
-        """``kind@joint.input`` (unique in a library)."""
+        """``kind@joint.input`` with the public input (unique in a library)."""
         j = self.joint or "all"
-        return f"{self.kind}@{j}" + (f".{self.input}" if self.input else "")
+        inp = self.public_input()
+        return f"{self.kind}@{j}" + (f".{inp}" if inp else "")
 
     @property
     def structural(self) -> bool:
@@ -132,7 +139,7 @@ class Candidate:
             if "H" in self.extra:
                 pi0 = self.extra["pi0"]
                 pi, info = consistent_link_parameters(pi0 + full, self.extra["H"],
-                                                      reference=pi0)
+                                                      reference=pi0, names=names)
                 self.extra["consistency"] = info
                 if info["moved"]:
                     clipped.append(f"link parameters made physically consistent (torque change "

@@ -102,8 +102,8 @@ class ModelSpec:
         return inverse_dynamics(rob, phi, dphi, ddphi)
 
     def predict(self, run: PreparedRun) -> np.ndarray:
-        """Channel torques (T, m) [N·m] for a prepared run (full grid, unfiltered)."""
-        return self.predict_inputs(run.phi, run.dphi, run.ddphi) * run.cmap.torque_scale
+        """Channel torques (T, m_c) [N·m] for a prepared run (full grid, unfiltered)."""
+        return run.cmap.to_channels(self.predict_inputs(run.phi, run.dphi, run.ddphi))
 
 
 # --------------------------------------------------------------------------------------------

@@ -188,7 +188,7 @@ def figures(ident: Any) -> dict[str, str]:
 
     fig, ax = panel("Baseline residual against the input's velocity (low-velocity zone)")
     for k in range(m):
-        ax[k].plot(run.dphi[idx[::sub], k], r0[::sub, k], ".", ms=1.5, color="C1")
+        ax[k].plot(run.cdphi[idx[::sub], k], r0[::sub, k], ".", ms=1.5, color="C1")
         vz = ident.diagnostics_["channels"][ch[k]]["velocity_zone"]
         if vz["low_velocity"]:
             for s in (-1, 1):
@@ -218,9 +218,9 @@ def figures(ident: Any) -> dict[str, str]:
         return _png(fig)
 
     out["residual_angle"] = scatter("Baseline residual against shaft angle (mod 2π)",
-                                    np.mod(run.phi[idx], 2 * np.pi), "C4", "φ mod 2π [rad]")
+                                    np.mod(run.cphi[idx], 2 * np.pi), "C4", "φ mod 2π [rad]")
     out["residual_acceleration"] = scatter("Baseline residual against acceleration",
-                                           run.ddphi[idx], "C5", "ddφ [rad/s²]")
+                                           run.cddphi[idx], "C5", "ddφ [rad/s²]")
 
     fig, ax = panel("Residual autocorrelation with 95 % bounds (grey: baseline, blue: final)")
     ws = run.white_step

@@ -22,7 +22,7 @@ def predict_baseline(robot: PFVARobot, run: PreparedRun, *, efficiency: str = "l
     from ..dynamics import inverse_dynamics
 
     g = inverse_dynamics(robot, run.phi, run.dphi, run.ddphi, efficiency=efficiency)
-    return g * run.cmap.torque_scale
+    return run.cmap.to_channels(g)
 
 
 # --------------------------------------------------------------------------------------------
@@ -232,6 +232,7 @@ def residual_diagnostics(run: PreparedRun, residual: np.ndarray, *, max_lag: int
     idx = run.fit_index
     phi, dphi, ddphi = run.phi[idx], run.dphi[idx], run.ddphi[idx]
     cm = run.cmap
+    cphi, cdphi, cddphi = (x[:, cm.index] for x in (phi, dphi, ddphi))  # channel inputs
     out: dict[str, Any] = {}
     ws = run.white_step
     scale_all = float(np.sqrt(np.mean(residual**2))) or 1.0
@@ -240,7 +241,7 @@ def residual_diagnostics(run: PreparedRun, residual: np.ndarray, *, max_lag: int
         d: dict[str, Any] = {"rms": float(np.sqrt(np.mean(r**2))), "mean": float(np.mean(r))}
         d["whiteness"] = whiteness(r[::ws], max_lag)
         sig = {}
-        for i, name in enumerate(cm.inputs):
+        for i, name in enumerate(cm.all_inputs):
             for lab, u in (("q", phi[:, i]), ("dq", dphi[:, i]), ("ddq", ddphi[:, i]),
                            ("sign_dq", np.sign(dphi[:, i]))):
                 xc = cross_correlation(r[::ws], u[::ws], max_lag)
@@ -248,17 +249,17 @@ def residual_diagnostics(run: PreparedRun, residual: np.ndarray, *, max_lag: int
                 sig[f"{name}.{lab}"] = {"lag0": float(xc[max_lag]), "peak": float(xc[j]),
                                         "peak_lag": int(j - max_lag)}
         d["correlations"] = sig
-        d["corr_velocity"] = _corr(r, dphi[:, k])
-        d["corr_sign"] = _corr(r, np.sign(dphi[:, k]))
-        d["corr_accel"] = _corr(r, ddphi[:, k])
+        d["corr_velocity"] = _corr(r, cdphi[:, k])
+        d["corr_sign"] = _corr(r, np.sign(cdphi[:, k]))
+        d["corr_accel"] = _corr(r, cddphi[:, k])
         other = None
         j = cm.joints[k]
         if cm.roles[k] in ("va", "fa"):
             o = cm.channel_of(j, "fa" if cm.roles[k] == "va" else "va")
-            other = _corr(r, dphi[:, o])
+            other = _corr(r, cdphi[:, o])
         d["corr_other_velocity"] = other
-        d["velocity_zone"] = _velocity_zone(r, dphi[:, k])
-        d["spatial_spectrum"] = _spatial_spectrum(r, phi[:, k])
+        d["velocity_zone"] = _velocity_zone(r, cdphi[:, k])
+        d["spatial_spectrum"] = _spatial_spectrum(r, cphi[:, k])
         d["relevant"] = bool(d["rms"] > 0.2 * scale_all)
         out[ch] = d
     res = {"channels": out, "white": all(v["whiteness"]["white"] for v in out.values())}
@@ -278,7 +279,8 @@ def describe(diag: dict[str, Any], cmap: ChannelMap) -> list[str]:
         w = d["whiteness"]
         if w["white"] and not d["relevant"]:
             continue
-        parts = [f"{ch}: residual RMS {d['rms']:.3g} N·m"]
+        unit = cmap.units[k] if k < len(cmap.units) else "N·m"
+        parts = [f"{ch}: residual RMS {d['rms']:.3g} {unit}"]
         parts.append("white" if w["white"] else
                      f"not white ({w['outside']}/{w['max_lag']} lags outside the 95 % bounds)")
         det = []

@@ -47,26 +47,39 @@ from ..model import PFVA, PFVARobot
 class ChannelMap:
     """Map between robot inputs and measurement columns.
 
+    A *kinematic* joint (angles logged, no torque) keeps its inputs — its measured motion
+    drives the model — but has no torque channel. Per-channel attributes (length m_c, the
+    residual channels) and per-input attributes (length m, every robot input) are separate;
+    without kinematic joints they coincide (``index = arange(m)``).
+
     Attributes
     ----------
-    inputs : tuple of str, length m
-        ``robot.input_names`` (``"J.va"``, ``"J.fa"``, ``"J.motor"``).
-    prefixes : tuple of str, length m
-        Column prefix of each input: ``"J.va"``, ``"J.fa"``, or ``"J"`` for a Gear joint.
-    channels : tuple of str, length m
+    inputs : tuple of str, length m_c
+        Robot input of each channel (``"J.va"``, ``"J.fa"``, ``"J.motor"``).
+    prefixes : tuple of str, length m_c
+        Column prefix of each channel: ``"J.va"``, ``"J.fa"``, or ``"J"`` for a Gear joint.
+    channels : tuple of str, length m_c
         Torque columns (``"J.va.tau"``, ``"J.tau"``): the residual channel names.
-    joints : tuple of str, length m
-        Joint name of each input.
-    roles : tuple of str, length m
+    joints : tuple of str, length m_c
+        Joint name of each channel.
+    roles : tuple of str, length m_c
         ``"va"``, ``"fa"`` or ``"motor"``.
     angle_scale : (m,) array
         φ = (q_column − angle_offset) · angle_scale  (1 for PFVA inputs, 1/g = N for a Gear).
     angle_offset : (m,) array
         Joint offset subtracted from a Gear joint's column [rad].
-    torque_scale : (m,) array
+    torque_scale : (m_c,) array
         Channel torque = Γ · torque_scale (1 for PFVA inputs, 1/g for a Gear: joint side).
     output_encoders : tuple of str
         ``"J.q"`` columns of PFVA joints (optional output encoders), one per joint (n).
+    index : (m_c,) int array
+        Robot input of each channel.
+    all_inputs, all_prefixes : tuple of str, length m
+        Every robot input and its column prefix (angles are read for all of them).
+    kinematic : tuple of str
+        Joints without a torque channel.
+    units : tuple of str, length m_c
+        ``"N·m"``, or ``"N"`` for the joint-side force of a prismatic single-input joint.
     """
 
     inputs: tuple[str, ...]
@@ -78,42 +91,91 @@ class ChannelMap:
     angle_offset: np.ndarray
     torque_scale: np.ndarray
     output_encoders: tuple[str, ...]
+    index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    all_inputs: tuple[str, ...] = ()
+    all_prefixes: tuple[str, ...] = ()
+    kinematic: tuple[str, ...] = ()
+    units: tuple[str, ...] = ()
 
     @classmethod
-    def from_robot(cls, robot: PFVARobot) -> ChannelMap:
-        """Build the map for a robot (its transmission decides the column naming)."""
+    def from_robot(cls, robot: PFVARobot, kinematic: Any = ()) -> ChannelMap:
+        """Build the map for a robot (its transmission decides the column naming).
+
+        Parameters
+        ----------
+        robot : PFVARobot
+        kinematic : iterable of str
+            Joints whose angles are measured but not their torques.
+        """
         tr = robot.transmission
-        pre, ch, js, roles = [], [], [], []
+        kin = tuple(dict.fromkeys(kinematic))
+        bad = [j for j in kin if j not in tr.joint_names]
+        if bad:
+            raise KeyError(f"kinematic joint(s) {bad} are not joints of the robot; joints are "
+                           f"{list(tr.joint_names)}")
+        pre, ch, js, roles, units = [], [], [], [], []
         asc = np.ones(tr.m)
         aoff = np.zeros(tr.m)
         tsc = np.ones(tr.m)
+        model = robot.model
         for k, name in enumerate(tr.input_names):
             j, role = name.rsplit(".", 1)
             js.append(j)
             roles.append(role)
+            unit = "N·m"
             if role == "motor":
                 ji = tr.input_joint[k]
                 pre.append(j)
                 asc[k] = 1.0 / tr.g[k]
                 aoff[k] = tr.offset[ji]
                 tsc[k] = 1.0 / tr.g[k]
+                sn = model.joints[model.getJointId(j)].shortname()
+                if sn.startswith("JointModelP") or "Prismatic" in sn:
+                    unit = "N"
             else:
                 pre.append(name)
+            units.append(unit)
             ch.append(pre[-1] + ".tau")
         enc = tuple(f"{j}.q" for j in tr.joint_names)
-        return cls(tuple(tr.input_names), tuple(pre), tuple(ch), tuple(js), tuple(roles),
-                   asc, aoff, tsc, enc)
+        idx = np.array([k for k in range(tr.m) if js[k] not in kin], dtype=int)
+
+        def sel(x: list[str]) -> tuple[str, ...]:
+            return tuple(x[k] for k in idx)
+
+        return cls(sel(list(tr.input_names)), sel(pre), sel(ch), sel(js), sel(roles),
+                   asc, aoff, tsc[idx], enc, idx, tuple(tr.input_names), tuple(pre), kin,
+                   sel(units))
+
+    def __post_init__(self) -> None:   # maps built field by field: no kinematic joints
+        if not self.all_inputs:
+            m = len(self.inputs)
+            object.__setattr__(self, "index", np.arange(m))
+            object.__setattr__(self, "all_inputs", tuple(self.inputs))
+            object.__setattr__(self, "all_prefixes", tuple(self.prefixes))
+        if not self.units:
+            object.__setattr__(self, "units", ("N·m",) * len(self.channels))
 
     def columns(self, suffix: str) -> list[str]:
-        """Measurement column names ``prefix + "." + suffix`` for every input."""
-        return [f"{p}.{suffix}" for p in self.prefixes]
+        """Measurement column names ``prefix + "." + suffix`` for every robot input."""
+        return [f"{p}.{suffix}" for p in self.all_prefixes]
+
+    def to_channels(self, x: np.ndarray) -> np.ndarray:
+        """Input torques (..., m) [N·m] → channel torques (..., m_c) in channel units."""
+        return np.asarray(x)[..., self.index] * self.torque_scale
 
     def channel_of(self, joint: str, role: str) -> int:
-        """Index of the input (and residual channel) of ``joint`` with role ``role``."""
+        """Index of the channel of ``joint`` with role ``role``."""
         key = f"{joint}.{role}"
         if key not in self.inputs:
-            raise KeyError(f"no input {key!r}; inputs are {list(self.inputs)}")
+            raise KeyError(f"no channel for input {key!r}; channels are of {list(self.inputs)}")
         return self.inputs.index(key)
+
+    def input_of(self, joint: str, role: str) -> int:
+        """Index of the robot input of ``joint`` with role ``role`` (channels or not)."""
+        key = f"{joint}.{role}"
+        if key not in self.all_inputs:
+            raise KeyError(f"no input {key!r}; inputs are {list(self.all_inputs)}")
+        return self.all_inputs.index(key)
 
     def public_input(self, role: str | None) -> str | None:
         """Role as reported: ``va``/``fa`` for PFVA inputs, ``joint`` for a Gear joint."""
@@ -129,9 +191,10 @@ class PreparedRun:
     t : (T,) array
         Uniform time [s].
     phi, dphi, ddphi : (T, m) arrays
-        Input angles [rad], velocities [rad/s], accelerations [rad/s²].
-    tau : (T, m) array
-        Measured torques in channel units [N·m] (filtered if ``sos`` is set).
+        Input angles [rad], velocities [rad/s], accelerations [rad/s²] of every robot input
+        (kinematic joints included: their measured motion drives the model).
+    tau : (T, m_c) array
+        Measured torques in channel units [N·m, N] (filtered if ``sos`` is set).
     theta_meas : (T, n) array
         Output-encoder angles of PFVA joints [rad]; NaN columns where absent.
     cmap : ChannelMap
@@ -148,6 +211,9 @@ class PreparedRun:
         Contiguous split of the fitting grid by time (held-out at the end).
     white_step : int
         Further decimation of the fitting grid used by the whiteness test.
+    segments : tuple of (start, stop, padlen)
+        Independently filtered sample ranges (an identification run and a separate
+        validation run); empty = one segment with ``padlen``.
     """
 
     t: np.ndarray
@@ -164,7 +230,23 @@ class PreparedRun:
     train: np.ndarray
     held: np.ndarray
     white_step: int = 1
+    segments: tuple[tuple[int, int, int], ...] = ()
     _cache: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    @property
+    def cphi(self) -> np.ndarray:
+        """Input angles of the channels, (T, m_c) [rad]."""
+        return self.phi[:, self.cmap.index]
+
+    @property
+    def cdphi(self) -> np.ndarray:
+        """Input velocities of the channels, (T, m_c) [rad/s]."""
+        return self.dphi[:, self.cmap.index]
+
+    @property
+    def cddphi(self) -> np.ndarray:
+        """Input accelerations of the channels, (T, m_c) [rad/s²]."""
+        return self.ddphi[:, self.cmap.index]
 
     @property
     def channels(self) -> tuple[str, ...]:
@@ -182,7 +264,11 @@ class PreparedRun:
             return np.asarray(x, dtype=float)
         from scipy.signal import sosfiltfilt
 
-        return sosfiltfilt(self.sos, x, axis=0, padtype="odd", padlen=self.padlen)
+        if not self.segments:
+            return sosfiltfilt(self.sos, x, axis=0, padtype="odd", padlen=self.padlen)
+        x = np.asarray(x, dtype=float)
+        return np.concatenate([sosfiltfilt(self.sos, x[a:b], axis=0, padtype="odd", padlen=p)
+                               for a, b, p in self.segments], axis=0)
 
     def on_grid(self, x: np.ndarray) -> np.ndarray:
         """Filter like the torques and sample on the fitting grid: (T, ...) → (N, ...)."""
@@ -194,43 +280,41 @@ class PreparedRun:
         return self.tau[self.fit_index]
 
 
-def prepare(measurement: _meas.Measurement, robot: PFVARobot, *, cutoff_hz: float = 10.0,
-            method: str = "butterworth", filter_torque: bool = True,
-            fit_dt: float | None = None, held_out: float = 0.3, edge: float | None = None,
-            overwrite_derivatives: bool = False) -> PreparedRun:
-    """Bring a measurement into input form on a uniform grid.
-
-    Parameters
-    ----------
-    measurement : Measurement
-        Columns in the project format (``J.va.q`` ..., ``J.tau``).
-    robot : PFVARobot
-        Decides the channel naming (:class:`ChannelMap`).
-    cutoff_hz : float
-        Low-pass cutoff for derivative estimation and torque filtering [Hz].
-    method : {"butterworth", "savgol"}
-        Derivative estimator (:func:`pfva_dyn.measure.estimate_derivatives`).
-    filter_torque : bool
-        Low-pass the torques with the same filter (predictions are then filtered too).
-    fit_dt : float, optional
-        Step of the fitting grid [s]; default ``max(dt, 1 / (10 cutoff))``.
-    held_out : float in (0, 1)
-        Fraction of the run (by time, at the end) held out.
-    edge : float, optional
-        Time trimmed at both ends against filter transients [s]; default ``1 / cutoff``.
-    overwrite_derivatives : bool
-        Re-estimate ``dq``/``ddq`` even where the run has them.
-
-    Returns
-    -------
-    PreparedRun
-    """
-    cm = ChannelMap.from_robot(robot)
-    m = measurement
+def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *, cutoff_hz: float,
+                 method: str, filter_torque: bool, fit_dt: float | None, edge: float | None,
+                 overwrite_derivatives: bool, degrees_ok: bool = False,
+                 max_gap: float | None = None, dt: float | None = None) -> dict[str, Any]:
+    """One run on its own uniform grid, filtered on its own."""
     need_q = cm.columns("q")
+    tr = robot.transmission
+    if not degrees_ok:   # motor-side degrees: compare G φ with the output encoder J.q
+        for i, j in enumerate(tr.joint_names):
+            cols = [f"{j}.va.q", f"{j}.fa.q"]
+            if not (isinstance(tr.specs[j], PFVA) and m.has(f"{j}.q")
+                    and all(m.has(c) for c in cols)):
+                continue
+            ks = [cm.input_of(j, "va"), cm.input_of(j, "fa")]
+            why = _meas.motor_side_degrees(
+                m.channel(f"{j}.q"), {c: (m.channel(c), tr.G[i, k]) for c, k in zip(cols, ks)})
+            if why:
+                raise _meas.MeasurementError(
+                    f"{why}; convert them (column map 'degrees') or pass --degrees-ok "
+                    "(degrees_ok=True)")
+    missing_tau = [c for c in cm.channels if not m.has(c)]
+    if missing_tau:
+        have_q = sorted({cm.joints[k] for k, c in enumerate(cm.channels)
+                         if c in missing_tau and m.has(cm.prefixes[k] + ".q")})
+        hint = (f"; joints {have_q} have angles but no torque: pass kinematic={have_q} (the "
+                "CLI does this itself)") if have_q else ""
+        try:
+            m.require(need_q + list(cm.channels))
+        except _meas.MissingChannelError as e:   # name every missing channel, then the hint
+            raise _meas.MissingChannelError(str(e) + hint) from None
     m.require(need_q + list(cm.channels))
-    if not m.is_uniform(rtol=1e-6):
-        m = _meas.resample(m, method="linear")
+    if dt is not None and abs(m.dt - dt) > 1e-6 * dt:
+        m = _meas.resample(m, dt=dt, method="linear", max_gap=max_gap)
+    elif not m.is_uniform(rtol=1e-6):
+        m = _meas.resample(m, method="linear", max_gap=max_gap)
     todo = [c for c in need_q if overwrite_derivatives
             or not (m.has(c[:-2] + ".dq") and m.has(c[:-2] + ".ddq"))]
     if todo:
@@ -257,7 +341,6 @@ def prepare(measurement: _meas.Measurement, robot: PFVARobot, *, cutoff_hz: floa
                                  "cutoff_hz": float(cutoff_hz), "parallel": True,
                                  "note": "predicted torque columns are filtered identically"}
     theta = np.full((len(m), robot.n), np.nan)
-    tr = robot.transmission
     for i, j in enumerate(tr.joint_names):
         if isinstance(tr.specs[j], PFVA) and m.has(f"{j}.q"):
             theta[:, i] = m.channel(f"{j}.q")
@@ -266,16 +349,102 @@ def prepare(measurement: _meas.Measurement, robot: PFVARobot, *, cutoff_hz: floa
     e = (1.0 / cutoff_hz) if edge is None else float(edge)
     ne = int(round(e / dt))
     idx = np.arange(ne, len(m) - ne, step)
-    tt = m.t[idx]
-    t_split = tt[0] + (1.0 - held_out) * (tt[-1] - tt[0])
-    held = tt >= t_split
+    if idx.size < 2:
+        raise _meas.MeasurementError(
+            f"the run has {len(m)} samples ({m.duration:.4g} s): nothing is left on the fitting "
+            f"grid after trimming {ne * dt:.4g} s of filter edges at both ends")
     wstep = max(1, int(round(1.0 / (2.0 * cutoff_hz) / (step * dt))))
     meta["derivative_filter"] = m.meta.get("derivative_filter",
                                            {"method": "none (velocities and accelerations "
                                                       "given in the run)"})
     meta["fit_grid"] = {"fit_dt": step * dt, "edge_s": ne * dt, "samples": int(idx.size),
                         "whiteness_dt": wstep * step * dt}
-    meta["split"] = {"held_out": float(held_out), "t_split": float(t_split),
+    return {"t": m.t.copy(), "phi": phi, "dphi": dphi, "ddphi": ddphi, "tau": tau,
+            "theta": theta, "meta": meta, "sos": sos, "padlen": padlen, "idx": idx,
+            "wstep": wstep, "dt": dt}
+
+
+def prepare(measurement: _meas.Measurement, robot: PFVARobot, *, cutoff_hz: float = 10.0,
+            method: str = "butterworth", filter_torque: bool = True,
+            fit_dt: float | None = None, held_out: float | None = 0.3,
+            edge: float | None = None, overwrite_derivatives: bool = False,
+            kinematic: Any = (), validation: _meas.Measurement | None = None,
+            degrees_ok: bool = False, max_gap: float | None = None) -> PreparedRun:
+    """Bring a measurement into input form on a uniform grid.
+
+    Parameters
+    ----------
+    measurement : Measurement
+        Columns in the project format (``J.va.q`` ..., ``J.tau``).
+    robot : PFVARobot
+        Decides the channel naming (:class:`ChannelMap`).
+    cutoff_hz : float
+        Low-pass cutoff for derivative estimation and torque filtering [Hz].
+    method : {"butterworth", "savgol"}
+        Derivative estimator (:func:`pfva_dyn.measure.estimate_derivatives`).
+    filter_torque : bool
+        Low-pass the torques with the same filter (predictions are then filtered too).
+    fit_dt : float, optional
+        Step of the fitting grid [s]; default ``max(dt, 1 / (10 cutoff))``.
+    held_out : float in (0, 1)
+        Fraction of the run (by time, at the end) held out. Not used with ``validation``.
+    edge : float, optional
+        Time trimmed at both ends against filter transients [s]; default ``1 / cutoff``.
+    overwrite_derivatives : bool
+        Re-estimate ``dq``/``ddq`` even where the run has them.
+    kinematic : iterable of str
+        Joints with measured angles but no torque: their motion drives the model, they have
+        no residual channel (``meta["kinematic_joints"]``).
+    validation : Measurement, optional
+        A separate validation run: the whole ``measurement`` is fitted, and ``validation`` is
+        held out whole. Each run gets its own derivative estimate, filter and edge trimming
+        (no jump across the two); the validation run follows the identification run in
+        ``t`` (shifted by ``meta["split"]["validation_time_shift"]``) and is resampled to its
+        step if they differ.
+    degrees_ok : bool
+        Skip the motor-side degrees check (PFVA joints whose output encoder ``J.q`` is
+        logged: ``J.q`` must follow G φ, not π/180 · G φ).
+    max_gap : float, optional
+        Longest time step interpolated across when resampling [s] (default
+        :func:`pfva_dyn.measure.resample`'s, 10 steps; ``math.inf``: any).
+
+    Returns
+    -------
+    PreparedRun
+    """
+    if validation is None:
+        if held_out is None or not 0.0 < float(held_out) < 1.0:
+            raise ValueError(f"held_out = {held_out!r}; expected a fraction in (0, 1) of the run "
+                             "held out at its end (or a separate validation run)")
+    cm = ChannelMap.from_robot(robot, kinematic)
+    kw = {"cutoff_hz": cutoff_hz, "method": method, "filter_torque": filter_torque,
+          "fit_dt": fit_dt, "edge": edge, "overwrite_derivatives": overwrite_derivatives,
+          "degrees_ok": degrees_ok, "max_gap": max_gap}
+    a = _prepare_one(measurement, robot, cm, **kw)
+    meta = a["meta"]
+    meta["kinematic_joints"] = list(cm.kinematic)
+    if validation is None:
+        idx = a["idx"]
+        tt = a["t"][idx]
+        t_split = tt[0] + (1.0 - float(held_out)) * (tt[-1] - tt[0])
+        held = tt >= t_split
+        meta["split"] = {"held_out": float(held_out), "t_split": float(t_split),
+                         "train_samples": int((~held).sum()), "held_samples": int(held.sum())}
+        return PreparedRun(a["t"], a["phi"], a["dphi"], a["ddphi"], a["tau"], a["theta"], cm,
+                           meta, a["sos"], a["padlen"], idx, ~held, held, a["wstep"])
+    b = _prepare_one(validation, robot, cm, **kw, dt=a["dt"])
+    T = a["t"].size
+    shift = float(a["t"][-1] + a["dt"] - b["t"][0])
+    idx = np.concatenate([a["idx"], b["idx"] + T])
+    held = np.concatenate([np.zeros(a["idx"].size, bool), np.ones(b["idx"].size, bool)])
+    meta["split"] = {"held_out": None, "validation": True, "t_split": float(a["t"][-1]),
+                     "validation_time_shift": shift,
+                     "validation_source": validation.meta.get("source_files"),
+                     "validation_fit_grid": b["meta"]["fit_grid"],
                      "train_samples": int((~held).sum()), "held_samples": int(held.sum())}
-    return PreparedRun(m.t.copy(), phi, dphi, ddphi, tau, theta, cm, meta, sos, padlen, idx,
-                       ~held, held, wstep)
+    cat = {k: np.concatenate([a[k], b[k]], axis=0) for k in ("phi", "dphi", "ddphi", "tau",
+                                                             "theta")}
+    segs = ((0, T, a["padlen"]), (T, T + b["t"].size, b["padlen"]))
+    return PreparedRun(np.concatenate([a["t"], b["t"] + shift]), cat["phi"], cat["dphi"],
+                       cat["ddphi"], cat["tau"], cat["theta"], cm, meta, a["sos"], a["padlen"],
+                       idx, ~held, held, a["wstep"], segs)

@@ -6,6 +6,7 @@ whitespace tables, Parquet), :mod:`~.signals` resampling, zero-phase filters and
 estimates. Nothing here imports another pfva_dyn stage.
 """
 
+from .atomic import atomic_write, check_writable, temp_path
 from .columns import (
     PANDA_GAZ2019_MAP,
     ColumnMap,
@@ -21,6 +22,7 @@ from .format import (
     MissingChannelError,
     check_channels,
     looks_like_degrees,
+    motor_side_degrees,
     require,
     required_channels,
     uniform_dt,
@@ -29,7 +31,8 @@ from .format import (
 from .io import read_measurement, write_measurement
 from .signals import estimate_derivatives, filter_columns, resample
 
-__all__ = ['ColumnMap', 'ColumnSpec', 'DEGREES_MAX_ABS_Q', 'FileSpec', 'Measurement',
+__all__ = ['atomic_write', 'check_writable', 'temp_path', 'motor_side_degrees',
+           'ColumnMap', 'ColumnSpec', 'DEGREES_MAX_ABS_Q', 'FileSpec', 'Measurement',
            'MeasurementError', 'MissingChannelError', 'PANDA_GAZ2019_MAP', 'check_channels',
            'estimate_derivatives', 'filter_columns', 'load_column_map', 'looks_like_degrees',
            'panda_gaz2019_map', 'read_measurement', 'require', 'required_channels', 'resample',

@@ -188,6 +188,54 @@ class Measurement:
             )
         return cls(a[:, 0], {n: a[:, i + 1] for i, n in enumerate(names)}, dict(meta or {}))
 
+    @classmethod
+    def from_pandas(cls, df: Any, *, time: str = "t",
+                    meta: Mapping[str, Any] | None = None) -> Measurement:
+        """Build a run from a pandas DataFrame (one column per channel).
+
+        Parameters
+        ----------
+        df : pandas.DataFrame
+            Channels as columns; the time [s] in column ``time``, or the index when the index
+            is named ``time``. ``df.attrs["pfva_meta"]`` (as written by :meth:`to_pandas`) is
+            taken as the meta unless ``meta`` is given.
+        time : str
+            Name of the time column (or index).
+        meta : mapping, optional
+            Run metadata.
+
+        Returns
+        -------
+        Measurement
+            Not validated; use :func:`read_measurement` (which accepts a DataFrame) for the
+            checks.
+        """
+        if df.index.name == time and time not in df.columns:
+            df = df.reset_index()
+        if time not in df.columns:
+            raise MissingChannelError(f"DataFrame has no time column {time!r}; columns are "
+                                      f"{[str(c) for c in df.columns][:12]}")
+        cols = {}
+        for c in df.columns:
+            if c == time:
+                continue
+            try:
+                cols[str(c)] = np.asarray(df[c].to_numpy(), dtype=float)
+            except (TypeError, ValueError):
+                raise MeasurementError(f"DataFrame column {c!r} is not numeric "
+                                       f"({df[c].dtype})") from None
+        m = dict(df.attrs.get("pfva_meta", {})) if meta is None else dict(meta)
+        return cls(np.asarray(df[time].to_numpy(), dtype=float), cols, m)
+
+    def to_pandas(self) -> Any:
+        """A pandas DataFrame: column ``t`` [s], then the channels; meta in
+        ``attrs["pfva_meta"]`` (round-trips through :meth:`from_pandas`)."""
+        import pandas as pd
+
+        df = pd.DataFrame(self.to_dict())
+        df.attrs["pfva_meta"] = copy.deepcopy(self.meta)
+        return df
+
     # access ---------------------------------------------------------------------------------
     @property
     def names(self) -> list[str]:
@@ -529,6 +577,47 @@ def looks_like_degrees(name: str, values: np.ndarray) -> str | None:
     """
     hit = _degrees_check(name, values)
     return None if hit is None else hit[1].format(row=hit[0])
+
+
+def motor_side_degrees(theta: np.ndarray, motors: Mapping[str, tuple[np.ndarray, float]]
+                       ) -> str | None:
+    """Does the output-encoder angle ``J.q`` say that the motor-side angles are in degrees?
+
+    Fits θ ≈ a · Σ g_k φ_k + c (least squares) over the run. With both in rad, a ≈ 1; motor
+    angles logged in degrees give a ≈ π/180, a joint angle in degrees a ≈ 180/π. The
+    joint-side rule of :func:`looks_like_degrees` misses these because motor shafts may turn
+    many times.
+
+    Parameters
+    ----------
+    theta : (T,) array
+        Output-encoder angle [rad].
+    motors : mapping column name → ((T,) angles, gain g_k)
+        The motor-side columns of that joint and their ratios (θ = Σ g_k φ_k + offset).
+
+    Returns
+    -------
+    str or None
+        The reason (naming the columns and the fitted factor), or ``None``.
+    """
+    th = np.asarray(theta, float)
+    gphi = np.zeros_like(th)
+    for v, g in motors.values():
+        gphi = gphi + float(g) * np.asarray(v, float)
+    ok = np.isfinite(th) & np.isfinite(gphi)
+    if ok.sum() < 3 or np.ptp(gphi[ok]) == 0 or np.ptp(th[ok]) == 0:
+        return None
+    A = np.column_stack([gphi[ok], np.ones(int(ok.sum()))])
+    (a, _), *_ = np.linalg.lstsq(A, th[ok], rcond=None)
+    d2r = math.pi / 180.0
+    names = ", ".join(repr(n) for n in motors)
+    if abs(a / d2r - 1.0) < 0.1:
+        return (f"columns {names} look like degrees: the output encoder follows "
+                f"{a:.5g} × G·φ (π/180 = {d2r:.5g}), not 1 × G·φ")
+    if abs(a * d2r - 1.0) < 0.1:
+        return (f"the output encoder looks like degrees: it follows {a:.5g} × G·φ of "
+                f"{names} (180/π = {1 / d2r:.5g}), not 1 × G·φ")
+    return None
 
 
 def _f(x: Any) -> str:

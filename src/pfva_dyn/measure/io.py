@@ -7,13 +7,13 @@ import copy
 import csv
 import json
 import os
-import tempfile
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .atomic import temp_path
 from .columns import ColumnMap, ColumnSpec, FileSpec, load_column_map
 from .format import (
     Measurement,
@@ -66,8 +66,36 @@ def _read_sidecar(path: Path) -> dict[str, Any]:
     return {}
 
 
+_OTHER_DELIMITERS = (";", "\t", "|", ",")
+
+
+def _delimiter_hint(cell: str, delimiter: str | None) -> str:
+    """A hint when a cell holds another field separator (or a decimal comma)."""
+    seps = [d for d in _OTHER_DELIMITERS if d != delimiter and d in cell]
+    if not seps:
+        return ""
+    d = max(seps, key=cell.count)
+    name = {"\t": "tab", ";": "';'", "|": "'|'", ",": "','"}[d]
+    if d == "," and delimiter in (";", "\t"):
+        return (f" (a decimal comma? the file is {delimiter!r}-separated; write numbers with "
+                "a decimal point)")
+    return (f" (the file looks {name}-separated: give delimiter = {d!r} in a column map "
+            "(--map), or write it comma-separated)")
+
+
+def _sniff_delimiter(first: str, others: list[str]) -> str | None:
+    """The separator of a text table whose first line has no comma, if unambiguous."""
+    if "," in first:
+        return None
+    for d in (";", "\t", "|"):
+        n = first.count(d)
+        if n and all(ln.count(d) == n for ln in others if ln.strip()):
+            return d
+    return None
+
+
 def _to_float_table(rows: list[list[str]], names: list[str], lines: np.ndarray,
-                    where: str) -> np.ndarray:
+                    where: str, delimiter: str | None = ",") -> np.ndarray:
     try:
         return np.array(rows, dtype=float).reshape(len(rows), len(names))
     except ValueError:
@@ -79,7 +107,7 @@ def _to_float_table(rows: list[list[str]], names: list[str], lines: np.ndarray,
             except ValueError:
                 raise MeasurementError(
                     f"{where}: column {names[c]!r} row {r} (file line {int(lines[r])}): "
-                    f"cannot read {cell!r} as a number"
+                    f"cannot read {cell!r} as a number{_delimiter_hint(cell, delimiter)}"
                 ) from None
     raise MeasurementError(f"{where}: cannot read the table as numbers")  # pragma: no cover
 
@@ -91,10 +119,24 @@ def _read_text_table(
     delimiter: str | None,
     skip_rows: int = 0,
     comment: str | None = None,
+    sniff: bool = False,
+    info: dict[str, Any] | None = None,
 ) -> tuple[list[str], np.ndarray, np.ndarray]:
-    """Read a delimited text table -> (names, data (T, k), file line numbers (T,))."""
+    """Read a delimited text table -> (names, data (T, k), file line numbers (T,)).
+
+    With ``sniff`` a file whose first line has no comma but a consistent ``;``, tab or ``|``
+    is read with that separator (recorded in ``info["delimiter_detected"]``).
+    """
     with path.open("r", encoding="utf-8-sig", newline="") as fh:
         text_lines = fh.read().splitlines()
+    if sniff and delimiter == ",":
+        body = [ln for ln in text_lines[skip_rows:] if ln.strip()
+                and not (comment and ln.lstrip().startswith(comment))]
+        found = _sniff_delimiter(body[0], body[1:200]) if body else None
+        if found is not None:
+            delimiter = found
+            if info is not None:
+                info["delimiter_detected"] = found
     if delimiter is None:
         parsed = [ln.split() for ln in text_lines]
     else:
@@ -127,7 +169,7 @@ def _read_text_table(
             f"{path}: row {r} (file line {int(lines[r])}) has {int(widths[r])} fields, "
             f"expected {len(names)}"
         )
-    return names, _to_float_table(rows, names, lines, str(path)), lines
+    return names, _to_float_table(rows, names, lines, str(path), delimiter), lines
 
 
 def _read_parquet_table(path: Path) -> tuple[list[str], np.ndarray, dict[str, Any]]:
@@ -200,14 +242,18 @@ def _lookup(spec: ColumnSpec, names: list[str], data: np.ndarray, header: bool,
     return data[:, names.index(src)]
 
 
-def _read_mapped(path: Path | None, cmap: ColumnMap) -> tuple[
+def _read_mapped(path: Path | None, cmap: ColumnMap,
+                 table: tuple[list[str], np.ndarray] | None = None) -> tuple[
     np.ndarray, dict[str, np.ndarray], dict[str, Any], np.ndarray | None
 ]:
     """Apply a column map -> (t, columns, meta from file, line numbers or None)."""
     main: tuple[list[str], np.ndarray] | None = None
     lines = None
     file_meta: dict[str, Any] = {}
-    if path is not None and not path.is_dir():
+    if table is not None:
+        main = table
+        header = True
+    elif path is not None and not path.is_dir():
         if _is_parquet(path):
             names, data, file_meta = _read_parquet_table(path)
             header = True
@@ -221,7 +267,9 @@ def _read_mapped(path: Path | None, cmap: ColumnMap) -> tuple[
         main = (names, data)
     else:
         header = cmap.header
-    if path is not None and path.is_dir():
+    if table is not None:
+        base = cmap.base_dir if cmap.base_dir is not None else Path.cwd()
+    elif path is not None and path.is_dir():
         base = path
     elif cmap.base_dir is not None:
         base = cmap.base_dir
@@ -294,8 +342,31 @@ def _read_mapped(path: Path | None, cmap: ColumnMap) -> tuple[
     return t, raw, meta, lines
 
 
+def _frame_table(df: Any) -> tuple[list[str], np.ndarray]:
+    """(names, float data) of a pandas DataFrame; a named index becomes a column."""
+    if df.index.name is not None and df.index.name not in df.columns:
+        df = df.reset_index()
+    names = [str(c) for c in df.columns]
+    if len(set(names)) != len(names):
+        dup = sorted({n for n in names if names.count(n) > 1})
+        raise MeasurementError(f"DataFrame: repeated column name(s) {dup}")
+    cols = []
+    for c, n in zip(df.columns, names):
+        try:
+            cols.append(np.asarray(df[c].to_numpy(), dtype=float))
+        except (TypeError, ValueError):
+            raise MeasurementError(f"DataFrame: column {n!r} is not numeric "
+                                   f"({df[c].dtype})") from None
+    data = np.column_stack(cols) if cols else np.empty((len(df), 0))
+    return names, data
+
+
+def _is_frame(x: Any) -> bool:
+    return type(x).__name__ == "DataFrame" and hasattr(x, "columns") and hasattr(x, "iloc")
+
+
 def read_measurement(
-    path: str | Path | None,
+    path: str | Path | Any | None,
     column_map: ColumnMap | Mapping[str, Any] | str | Path | None = None,
     *,
     max_gap: float | None = None,
@@ -308,10 +379,13 @@ def read_measurement(
 
     Parameters
     ----------
-    path : path or None
-        A ``.csv`` (header row, comma separated, ``t`` column) or ``.parquet`` / ``.pq`` file in
-        the format; with a column map also any delimited text file, or a directory holding the
-        map's ``files`` (``None``: the map's ``base_dir``).
+    path : path, pandas DataFrame, or None
+        A ``.csv`` (header row, ``t`` column; comma separated, or ``;`` / tab / ``|`` when
+        the header has no comma: recorded in ``meta["delimiter"]``) or ``.parquet`` / ``.pq``
+        file in the format; with a column map also any delimited text file, or a directory
+        holding the map's ``files`` (``None``: the map's ``base_dir``). A DataFrame (one
+        column per channel, ``t`` a column or the index name) is read like a CSV with a
+        header, through the map if one is given.
     column_map : ColumnMap, dict or path to .toml/.json, optional
         How to read a foreign log (see the module docstring).
     max_gap : float, optional
@@ -339,8 +413,24 @@ def read_measurement(
     ImportError
         For Parquet without pyarrow (the ``parquet`` extra).
     """
-    p = None if path is None else Path(path)
     lines: np.ndarray | None = None
+    if _is_frame(path):
+        names, data = _frame_table(path)
+        if column_map is not None:
+            cmap = load_column_map(column_map)
+            t, cols, meta, _ = _read_mapped(None, cmap, table=(names, data))
+            policy = duplicates or cmap.duplicates or "raise"
+        else:
+            if "t" not in names:
+                raise MissingChannelError(f"DataFrame: no time column 't' (columns: "
+                                          f"{names[:12]}); name it 't' or give a column_map")
+            it = names.index("t")
+            t = data[:, it]
+            cols = {n: data[:, i] for i, n in enumerate(names) if i != it}
+            meta = dict(getattr(path, "attrs", {}).get("pfva_meta", {}))
+            policy = duplicates or "raise"
+        return _finish(t, cols, meta, policy, None, required, max_gap, degrees_ok, check)
+    p = None if path is None else Path(path)
     if column_map is not None:
         cmap = load_column_map(column_map)
         if p is None and cmap.base_dir is None:
@@ -359,8 +449,12 @@ def read_measurement(
             if not meta:
                 meta = _read_sidecar(p)
         elif p.suffix.lower() == ".csv":
-            names, data, lines = _read_text_table(p, header=True, delimiter=",")
+            info: dict[str, Any] = {}
+            names, data, lines = _read_text_table(p, header=True, delimiter=",", sniff=True,
+                                                  info=info)
             meta = _read_sidecar(p)
+            if "delimiter_detected" in info:
+                meta = {**meta, "delimiter": info["delimiter_detected"]}
         else:
             raise MeasurementError(
                 f"{p}: unsupported file type {p.suffix!r} (use .csv or .parquet, or give a "
@@ -375,6 +469,12 @@ def read_measurement(
         t = data[:, it]
         cols = {n: data[:, i] for i, n in enumerate(names) if i != it}
         policy = duplicates or "raise"
+    return _finish(t, cols, meta, policy, lines, required, max_gap, degrees_ok, check)
+
+
+def _finish(t: np.ndarray, cols: dict[str, np.ndarray], meta: dict[str, Any], policy: str,
+            lines: np.ndarray | None, required: Iterable[str], max_gap: float | None,
+            degrees_ok: bool, check: bool) -> Measurement:
     rows = np.arange(t.shape[0])
     t, cols, rows, lines, record = _handle_duplicates(t, cols, policy, rows, lines)
     if record is not None:
@@ -406,12 +506,7 @@ def _meta_json(meta: Mapping[str, Any]) -> str:
 
 
 def _atomic_target(path: Path) -> Path:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)   # mkstemp makes 0600; give the file ordinary permissions
-    return Path(tmp)
+    return temp_path(path)
 
 
 def _write_text_atomic(text: str, tmp: Path) -> None:

@@ -20,10 +20,12 @@ from .robot import (
     load_urdf,
     random_pfva_transmission,
     resource_path,
+    urdf_joints,
 )
 from .transmission import PFVA, Gear, InputSpec, Transmission, TransmissionError, rsf_ratios
 
 __all__ = ['InputSpec', 'PFVA', 'Gear', 'Transmission', 'TransmissionError', 'rsf_ratios',
            'PFVARobot', 'load_urdf', 'example_robot', 'example_robot_data_dir', 'EXAMPLE_ROBOTS',
-           'resource_path', 'default_pfva', 'random_pfva_transmission', 'apply_link_effects',
+           'resource_path', 'urdf_joints', 'default_pfva', 'random_pfva_transmission',
+           'apply_link_effects',
            'arm3r', 'chains', 'effects', 'prototype', 'spec']

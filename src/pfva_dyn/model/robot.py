@@ -27,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from .spec.toml import read_toml
-from .spec.urdf import read_urdf_transmissions
+from .spec.urdf import describe_unmodelled, read_urdf_transmissions
 from .transmission import PFVA, Gear, InputSpec, Transmission, TransmissionError
 
 __all__ = [
@@ -38,6 +38,7 @@ __all__ = [
     "EXAMPLE_ROBOTS",
     "resource_path",
     "default_pfva",
+    "urdf_joints",
 ]
 
 # name → (path under robots/, joints locked by default, tool frame)
@@ -79,8 +80,10 @@ def example_robot_data_dir() -> Path:
                             "folder was not found among its files")
 
 
-def _check_meshes(urdf: Path, text: str, package_dirs: Sequence[Path]) -> None:
+def _missing_meshes(urdf: Path, text: str, package_dirs: Sequence[Path]) -> list[str]:
+    """``"<file> (link <name>)"`` for every mesh file that cannot be found."""
     root = ET.fromstring(text)
+    out = []
     for link in root.findall("link"):
         for mesh in link.iter("mesh"):
             fn = mesh.get("filename", "")
@@ -93,8 +96,25 @@ def _check_meshes(urdf: Path, text: str, package_dirs: Sequence[Path]) -> None:
             else:
                 cands = [urdf.parent / fn]
             if not any(c.is_file() for c in cands):
-                raise FileNotFoundError(f"{urdf}: mesh {fn!r} of link {link.get('name')!r} "
-                                        f"not found (looked in {[str(c) for c in cands]})")
+                out.append((fn, link.get("name"), cands))
+    return out
+
+
+def _check_meshes(urdf: Path, text: str, package_dirs: Sequence[Path], mode: Any = True
+                  ) -> None:
+    """Raise (``mode`` True/"raise") or warn in one line ("warn") for missing meshes."""
+    missing = _missing_meshes(urdf, text, package_dirs)
+    if not missing:
+        return
+    fn, link, cands = missing[0]
+    if mode == "warn":
+        more = f" and {len(missing) - 1} more" if len(missing) > 1 else ""
+        warnings.warn(f"{urdf.name}: mesh {fn!r} of link {link!r}{more} not found (meshes do "
+                      "not matter for dynamics; give package_dirs to draw the robot)",
+                      stacklevel=3)
+        return
+    raise FileNotFoundError(f"{urdf}: mesh {fn!r} of link {link!r} "
+                            f"not found (looked in {[str(c) for c in cands]})")
 
 
 class PFVARobot:
@@ -268,22 +288,74 @@ def default_pfva(rsf: float = 24.27) -> PFVA:
                 fa=InputSpec(inertia=5e-3, efficiency=0.98), gear_inertia=0.0146)
 
 
-def _build_model(urdf: Path, locked: Sequence[str]) -> pin.Model:
+def _lock_configuration(model: pin.Model, locked: Mapping[str, float | None], where: str
+                        ) -> tuple[list[int], np.ndarray]:
+    """Joint ids to lock and the reference configuration (neutral, or the given values)."""
+    q = pin.neutral(model)
+    ids = []
+    for j, v in locked.items():
+        if not model.existJointName(j):
+            raise KeyError(f"{where}: joint {j!r} to lock is not in the model; joints are "
+                           f"{list(model.names)[1:]}")
+        jid = model.getJointId(j)
+        ids.append(jid)
+        if v is None:
+            continue
+        jm = model.joints[jid]
+        v = float(v)
+        if not np.isfinite(v):
+            raise ValueError(f"{where}: lock value of joint {j!r} = {v!r}; expected a finite "
+                             "number [rad or m]")
+        if jm.nq == 1:
+            q[jm.idx_q] = v
+        elif jm.nq == 2 and jm.nv == 1:      # continuous (cos θ, sin θ)
+            q[jm.idx_q: jm.idx_q + 2] = (np.cos(v), np.sin(v))
+        else:
+            raise ValueError(f"{where}: joint {j!r} has {jm.nq} position coordinates; it can "
+                             "only be locked at its neutral position (give no value)")
+    return ids, q
+
+
+def _build_model(urdf: Path, locked: Mapping[str, float | None]) -> pin.Model:
     model = pin.buildModelFromUrdf(str(urdf))
     if locked:
-        ids = []
-        for j in locked:
-            if not model.existJointName(j):
-                raise KeyError(f"{urdf}: joint {j!r} to lock is not in the model; joints are "
-                               f"{list(model.names)[1:]}")
-            ids.append(model.getJointId(j))
-        model = pin.buildReducedModel(model, ids, pin.neutral(model))
+        ids, q = _lock_configuration(model, locked, str(urdf))
+        model = pin.buildReducedModel(model, ids, q)
     return model
 
 
+def urdf_joints(urdf: str | Path) -> list[tuple[str, str, int, int]]:
+    """The movable joints of a URDF: ``(name, kind, nq, nv)``, kind ``"revolute"``,
+    ``"prismatic"``, ``"continuous"`` or Pinocchio's short name for others."""
+    model = pin.buildModelFromUrdf(str(urdf))
+    out = []
+    for i in range(1, model.njoints):
+        jm = model.joints[i]
+        sn = jm.shortname()
+        if jm.nq == 2 and jm.nv == 1:
+            kind = "continuous"
+        elif jm.nq == 1 and (sn.startswith("JointModelP") or "Prismatic" in sn):
+            kind = "prismatic"
+        elif jm.nq == 1:
+            kind = "revolute"
+        else:
+            kind = sn
+        out.append((model.names[i], kind, jm.nq, jm.nv))
+    return out
+
+
+def _as_lock_map(locked: Sequence[str] | Mapping[str, float | None]) -> dict[str, float | None]:
+    if isinstance(locked, Mapping):
+        return dict(locked)
+    if isinstance(locked, str):
+        return {locked: None}
+    return dict.fromkeys(locked)
+
+
 def load_urdf(urdf: str | Path, transmissions: str | Path | Transmission | Mapping[str, Any]
-              | None = None, *, locked_joints: Sequence[str] = (), default: Any = None,
-              package_dirs: Sequence[str | Path] = (), check_meshes: bool = True,
+              | None = None, *, locked_joints: Sequence[str] | Mapping[str, float | None] = (),
+              default: Any = None, package_dirs: Sequence[str | Path] = (),
+              check_meshes: bool | str = True,
               gravity: Sequence[float] | None = None, tool_frame: str | None = None,
               name: str | None = None) -> PFVARobot:
     """Load any URDF robot with a transmission layer.
@@ -294,15 +366,19 @@ def load_urdf(urdf: str | Path, transmissions: str | Path | Transmission | Mappi
         The URDF file.
     transmissions : path to a TOML spec, Transmission, mapping joint → spec, or None
         ``None`` reads the URDF's own ``<transmission>`` elements.
-    locked_joints : sequence of str
-        Joints held at their neutral position (e.g. gripper fingers).
+    locked_joints : sequence of str, or mapping joint → value (or None)
+        Joints held fixed (e.g. gripper fingers, wheels): at their neutral position, or at
+        the given angle [rad] / position [m] (a continuous joint at that angle).
     default : PFVA or Gear, optional
         Spec for joints that neither the URDF nor the spec covers; without it, such joints
-        raise.
+        raise. Joints driven by a URDF transmission type that is not modelled
+        (``DifferentialTransmission``, vendor reducers ...) are named in one warning and
+        get ``default``, or a joint-side direct drive (measured torque = joint torque).
     package_dirs : sequence of paths
         Where ``package://`` meshes are looked up.
-    check_meshes : bool
-        Raise ``FileNotFoundError`` naming a mesh file that cannot be found.
+    check_meshes : bool or "warn"
+        Raise ``FileNotFoundError`` naming a mesh file that cannot be found (True), warn in
+        one line ("warn": meshes do not matter for dynamics) or skip the check (False).
     gravity : 3 floats, optional
         Overrides Pinocchio's default (0, 0, −9.81) [m/s²].
     tool_frame : str, optional
@@ -317,8 +393,9 @@ def load_urdf(urdf: str | Path, transmissions: str | Path | Transmission | Mappi
         raise FileNotFoundError(f"URDF {str(urdf)!r} not found")
     text = urdf.read_text()
     if check_meshes:
-        _check_meshes(urdf, text, [Path(p) for p in package_dirs])
-    model = _build_model(urdf, locked_joints)
+        _check_meshes(urdf, text, [Path(p) for p in package_dirs], check_meshes)
+    locked_map = _as_lock_map(locked_joints)
+    model = _build_model(urdf, locked_map)
     if gravity is not None:
         model.gravity = pin.Motion(np.asarray(gravity, dtype=float), np.zeros(3))
     joints = [model.names[i] for i in range(1, model.njoints)]
@@ -327,8 +404,18 @@ def load_urdf(urdf: str | Path, transmissions: str | Path | Transmission | Mappi
     if isinstance(transmissions, Transmission):
         tr = transmissions
     else:
+        unmodelled: dict[str, list[str]] = {}
         if transmissions is None:
-            specs, offsets = read_urdf_transmissions(urdf, text=text)
+            specs, offsets = read_urdf_transmissions(urdf, text=text, unmodelled=unmodelled)
+            specs = {k: v for k, v in specs.items() if k not in locked_map}
+            unmodelled = {t: [j for j in js if j in joints] for t, js in unmodelled.items()}
+            unmodelled = {t: js for t, js in unmodelled.items() if js}
+            if unmodelled:
+                warnings.warn(describe_unmodelled(unmodelled, urdf.name), stacklevel=2)
+                side = default if default is not None else Gear(1.0, InputSpec(inertia=0.0))
+                for js in unmodelled.values():
+                    for j in js:
+                        specs.setdefault(j, side)
         elif isinstance(transmissions, Mapping):
             specs = dict(transmissions)
         else:
@@ -342,7 +429,7 @@ def load_urdf(urdf: str | Path, transmissions: str | Path | Transmission | Mappi
             model, _ = apply_link_effects(model, [e for e in effects if e.kind in LINK_KINDS])
             effects = [e for e in effects if e.kind not in LINK_KINDS + ("ratio",)]
         for k in list(specs):
-            if k in locked_joints:
+            if k in locked_map:
                 del specs[k]
         unknown = [k for k in specs if k not in joints]
         if unknown:

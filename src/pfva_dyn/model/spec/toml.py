@@ -68,9 +68,19 @@ def write_toml(path: str | Path, tr: Transmission, effects: list[Any] | None = N
     """Write a transmission layer (and effects) to a TOML file; returns the path."""
     path = Path(path)
     text = dumps_toml(transmission_to_dict(tr, effects))
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
+    import os
+    import tempfile
+
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".tmp.toml",
+                               dir=path.parent if str(path.parent) else ".")
+    try:   # a unique temporary name in the target folder: concurrent writers never collide
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
     return path
 
 

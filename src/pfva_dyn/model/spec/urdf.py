@@ -56,9 +56,27 @@ def _actuator_input(el: ET.Element, where: str, *, backend: bool) -> InputSpec:
     return InputSpec(**kw)
 
 
-def read_urdf_transmissions(urdf: str | Path, *, text: str | None = None
+#: ROS ``transmission_interface`` types that are single-joint gears (read as :class:`Gear`).
+SIMPLE_TYPES = ("SimpleTransmission",)
+
+
+def _is_ours(typ: str) -> bool:
+    return typ.startswith("pfva_dyn/") or typ in ("PFVA", "Gear")
+
+
+def read_urdf_transmissions(urdf: str | Path, *, text: str | None = None,
+                            unmodelled: dict[str, list[str]] | None = None
                             ) -> tuple[dict[str, Any], dict[str, float]]:
-    """Parse the ``<transmission>`` elements of a URDF.
+    """Parse the ``<transmission>`` elements of a URDF, as ROS URDFs come.
+
+    * ``pfva_dyn/PFVA`` and ``pfva_dyn/Gear`` are read strictly (errors name the element);
+    * ``transmission_interface/SimpleTransmission`` (one joint) is a :class:`Gear` of the
+      joint's (or the actuator's) ``mechanicalReduction``; vendor elements inside it
+      (``hardwareInterface``, ``role``, saturation limits ...) are ignored;
+    * every other type (``DifferentialTransmission``, ``FourBarLinkageTransmission``, vendor
+      reducers such as ``tiago_transmissions/Hey5Reducer``), and a ROS transmission that does
+      not name exactly one joint, is *not modelled*: its joints get no spec here (the caller
+      models them at the joint side) and are reported in ``unmodelled``.
 
     Parameters
     ----------
@@ -66,6 +84,8 @@ def read_urdf_transmissions(urdf: str | Path, *, text: str | None = None
         The URDF file (used for reading and in error messages).
     text : str, optional
         URDF text to parse instead of reading ``urdf``.
+    unmodelled : dict, optional
+        Filled with ``{type: [joint, ...]}`` for the transmissions not modelled.
 
     Returns
     -------
@@ -84,24 +104,45 @@ def read_urdf_transmissions(urdf: str | Path, *, text: str | None = None
         raise TransmissionError(f"{where0}: not valid XML: {e}") from None
     specs: dict[str, Any] = {}
     offsets: dict[str, float] = {}
+    skipped = unmodelled if unmodelled is not None else {}
+
+    def skip(typ: str, joints: list[ET.Element]) -> None:
+        names = [j.get("name") or "?" for j in joints]
+        skipped.setdefault(typ or "(no type)", []).extend(n for n in names if n not in specs)
+
     for t in root.findall("transmission"):
         tname = t.get("name", "?")
         where = f"{where0}: transmission {tname!r}"
         typ = (t.findtext("type") or t.findtext("plugin") or "").strip()
         joints = t.findall("joint")
+        ours = _is_ours(typ)
+        simple = typ.rsplit("/", 1)[-1] in SIMPLE_TYPES
+        if not ours and not simple:
+            skip(typ, joints)
+            continue
         if len(joints) != 1:
-            raise TransmissionError(f"{where}: expected exactly one <joint>, found {len(joints)}")
+            if ours:
+                raise TransmissionError(f"{where}: expected exactly one <joint>, found "
+                                        f"{len(joints)}")
+            skip(f"{typ} with {len(joints)} joints", joints)
+            continue
         jel = joints[0]
         jname = jel.get("name")
         if not jname:
-            raise TransmissionError(f"{where}: <joint> without a name")
+            if ours:
+                raise TransmissionError(f"{where}: <joint> without a name")
+            skip(typ, joints)
+            continue
         if jname in specs:
-            raise TransmissionError(f"{where}: joint {jname!r} has a second transmission")
-        off = jel.find("offset")
-        if off is not None:
-            offsets[jname] = _float(off.text, f"{where} <offset>")
-        acts = {a.get("role", ""): a for a in t.findall("actuator")}
+            if ours:
+                raise TransmissionError(f"{where}: joint {jname!r} has a second transmission")
+            continue   # a ROS file's second transmission for a joint: the first one counts
+        acts = {a.get("role", "") or a.findtext("role", "") or "": a
+                for a in t.findall("actuator")}
         if typ.endswith("PFVA") or typ.endswith("PFVATransmission"):
+            off = jel.find("offset")
+            if off is not None:
+                offsets[jname] = _float(off.text, f"{where} <offset>")
             for role in ("va", "fa"):
                 if role not in acts:
                     raise TransmissionError(f"{where}: PFVA needs an <actuator role=\"{role}\">; "
@@ -122,20 +163,50 @@ def read_urdf_transmissions(urdf: str | Path, *, text: str | None = None
                 gear_train=tuple(_float(x, f"{where} gear_train") for x in str(gt).split())
                 if gt is not None else None,
                 allow_low_rsf=bool(ps.get("allow_low_rsf", 0.0)))
-        elif typ.endswith("Gear") or typ.endswith("SimpleTransmission"):
+        elif typ.endswith("Gear") or simple:
             act = acts.get("motor") or (next(iter(acts.values())) if len(acts) == 1 else None)
             if act is None:
-                raise TransmissionError(f"{where}: a Gear needs one <actuator> (role \"motor\")")
-            red = _reduction(jel, where) or _reduction(act, where) or 1.0
-            ps = _params(t, where)
-            motor = _actuator_input(act, f"{where} actuator", backend=False)
-            specs[jname] = Gear(reduction=red, motor=motor,
-                                gear_inertia=float(ps.get("gear_inertia", 0.0)))
+                if ours:
+                    raise TransmissionError(f"{where}: a Gear needs one <actuator> (role "
+                                            "\"motor\")")
+                skip(f"{typ} with {len(acts)} actuators", joints)
+                continue
+            try:
+                red = _reduction(jel, where) or _reduction(act, where) or 1.0
+                off = jel.find("offset")
+                if off is not None:
+                    offsets[jname] = _float(off.text, f"{where} <offset>")
+                ps = _params(t, where) if ours else {}
+                motor = (_actuator_input(act, f"{where} actuator", backend=False) if ours
+                         else InputSpec())
+                specs[jname] = Gear(reduction=red, motor=motor,
+                                    gear_inertia=float(ps.get("gear_inertia", 0.0)))
+            except TransmissionError:
+                if ours:
+                    raise
+                offsets.pop(jname, None)
+                skip(f"{typ} (unreadable)", joints)
         else:
             raise TransmissionError(f"{where}: type {typ!r} is not supported; expected "
                                     "pfva_dyn/PFVA, pfva_dyn/Gear or "
                                     "transmission_interface/SimpleTransmission")
+    for typ in list(skipped):
+        skipped[typ] = [j for j in dict.fromkeys(skipped[typ]) if j not in specs]
+        if not skipped[typ]:
+            del skipped[typ]
     return specs, offsets
+
+
+def describe_unmodelled(unmodelled: dict[str, list[str]], where: str = "") -> str:
+    """One line naming the transmission types not modelled and the joints they drive."""
+    parts = []
+    for typ, js in unmodelled.items():
+        shown = ", ".join(js[:4]) + (f" and {len(js) - 4} more" if len(js) > 4 else "")
+        parts.append(f"{typ} ({shown})")
+    pre = f"{where}: " if where else ""
+    return (pre + "transmission type(s) not modelled: " + "; ".join(parts)
+            + "; their joints are modelled at the joint side (measured torque = joint torque) "
+            "unless a spec (--transmissions) overrides them")
 
 
 def _fmt(x: float) -> str:
