@@ -211,9 +211,10 @@ class PreparedRun:
         Contiguous split of the fitting grid by time (held-out at the end).
     white_step : int
         Further decimation of the fitting grid used by the whiteness test.
-    segments : tuple of (start, stop, padlen)
-        Independently filtered sample ranges (an identification run and a separate
-        validation run); empty = one segment with ``padlen``.
+    segments : tuple of (start, stop, padlen, sos)
+        Independently filtered sample ranges, each with its own filter (an identification
+        run and a separate validation run, each on its own uniform grid); empty = one
+        segment with ``sos`` and ``padlen``.
     """
 
     t: np.ndarray
@@ -230,7 +231,7 @@ class PreparedRun:
     train: np.ndarray
     held: np.ndarray
     white_step: int = 1
-    segments: tuple[tuple[int, int, int], ...] = ()
+    segments: tuple[tuple[int, int, int, Any], ...] = ()
     _cache: dict[str, Any] = field(default_factory=dict, repr=False)
 
     @property
@@ -267,8 +268,8 @@ class PreparedRun:
         if not self.segments:
             return sosfiltfilt(self.sos, x, axis=0, padtype="odd", padlen=self.padlen)
         x = np.asarray(x, dtype=float)
-        return np.concatenate([sosfiltfilt(self.sos, x[a:b], axis=0, padtype="odd", padlen=p)
-                               for a, b, p in self.segments], axis=0)
+        return np.concatenate([sosfiltfilt(f, x[a:b], axis=0, padtype="odd", padlen=p)
+                               for a, b, p, f in self.segments], axis=0)
 
     def on_grid(self, x: np.ndarray) -> np.ndarray:
         """Filter like the torques and sample on the fitting grid: (T, ...) → (N, ...)."""
@@ -283,7 +284,7 @@ class PreparedRun:
 def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *, cutoff_hz: float,
                  method: str, filter_torque: bool, fit_dt: float | None, edge: float | None,
                  overwrite_derivatives: bool, degrees_ok: bool = False,
-                 max_gap: float | None = None, dt: float | None = None) -> dict[str, Any]:
+                 max_gap: float | None = None) -> dict[str, Any]:
     """One run on its own uniform grid, filtered on its own."""
     need_q = cm.columns("q")
     tr = robot.transmission
@@ -311,9 +312,7 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *, cuto
         except _meas.MissingChannelError as e:   # name every missing channel, then the hint
             raise _meas.MissingChannelError(str(e) + hint) from None
     m.require(need_q + list(cm.channels))
-    if dt is not None and abs(m.dt - dt) > 1e-6 * dt:
-        m = _meas.resample(m, dt=dt, method="linear", max_gap=max_gap)
-    elif not m.is_uniform(rtol=1e-6):
+    if not m.is_uniform(rtol=1e-6):
         m = _meas.resample(m, method="linear", max_gap=max_gap)
     todo = [c for c in need_q if overwrite_derivatives
             or not (m.has(c[:-2] + ".dq") and m.has(c[:-2] + ".ddq"))]
@@ -399,8 +398,8 @@ def prepare(measurement: _meas.Measurement, robot: PFVARobot, *, cutoff_hz: floa
         A separate validation run: the whole ``measurement`` is fitted, and ``validation`` is
         held out whole. Each run gets its own derivative estimate, filter and edge trimming
         (no jump across the two); the validation run follows the identification run in
-        ``t`` (shifted by ``meta["split"]["validation_time_shift"]``) and is resampled to its
-        step if they differ.
+        ``t`` (shifted by ``meta["split"]["validation_time_shift"]``), each on its own uniform
+        grid.
     degrees_ok : bool
         Skip the motor-side degrees check (PFVA joints whose output encoder ``J.q`` is
         logged: ``J.q`` must follow G φ, not π/180 · G φ).
@@ -432,7 +431,7 @@ def prepare(measurement: _meas.Measurement, robot: PFVARobot, *, cutoff_hz: floa
                          "train_samples": int((~held).sum()), "held_samples": int(held.sum())}
         return PreparedRun(a["t"], a["phi"], a["dphi"], a["ddphi"], a["tau"], a["theta"], cm,
                            meta, a["sos"], a["padlen"], idx, ~held, held, a["wstep"])
-    b = _prepare_one(validation, robot, cm, **kw, dt=a["dt"])
+    b = _prepare_one(validation, robot, cm, **kw)
     T = a["t"].size
     shift = float(a["t"][-1] + a["dt"] - b["t"][0])
     idx = np.concatenate([a["idx"], b["idx"] + T])
@@ -444,7 +443,7 @@ def prepare(measurement: _meas.Measurement, robot: PFVARobot, *, cutoff_hz: floa
                      "train_samples": int((~held).sum()), "held_samples": int(held.sum())}
     cat = {k: np.concatenate([a[k], b[k]], axis=0) for k in ("phi", "dphi", "ddphi", "tau",
                                                              "theta")}
-    segs = ((0, T, a["padlen"]), (T, T + b["t"].size, b["padlen"]))
+    segs = ((0, T, a["padlen"], a["sos"]), (T, T + b["t"].size, b["padlen"], b["sos"]))
     return PreparedRun(np.concatenate([a["t"], b["t"] + shift]), cat["phi"], cat["dphi"],
                        cat["ddphi"], cat["tau"], cat["theta"], cm, meta, a["sos"], a["padlen"],
                        idx, ~held, held, a["wstep"], segs)
