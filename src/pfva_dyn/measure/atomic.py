@@ -112,8 +112,8 @@ def check_writable(path: str | Path, *, what: str = "output", directory: bool = 
             tmp = temp_path(folder / (p.name if not directory else "probe"))
             tmp.unlink()
         except OSError as e:
-            raise PermissionError(f"{what} {str(p)!r}: cannot create a file in "
-                                  f"{str(folder)!r} ({e.strerror})") from None
+            raise PermissionError(f"{what} {str(p)!r}: folder {str(folder)!r} is not writable "
+                                  f"({e.strerror})") from None
     if not directory and p.exists() and not os.access(p, os.W_OK):
         # os.replace needs only the folder, but a read-only file signals intent
         raise PermissionError(f"{what} {str(p)!r} exists and is read-only")
