@@ -201,7 +201,12 @@ def test_urdf_errors(tmp_path):
     f = tmp_path / "mesh.urdf"
     f.write_text(text)
     with pytest.raises(FileNotFoundError, match=r"mesh 'meshes/tool.stl' of link 'tool'"):
-        load_urdf(f, arm3r.transmission(3))
+        load_urdf(f, arm3r.transmission(3), check_meshes=True)
+    with pytest.warns(UserWarning, match=r"mesh 'meshes/tool.stl' of link 'tool' not found "
+                      r"\(meshes do not matter for dynamics"):
+        rob = load_urdf(f, arm3r.transmission(3))      # default: one warning line
+    with pytest.raises(FileNotFoundError, match=r"mesh 'meshes/tool.stl'"):
+        rob.check_meshes()                             # where geometry is drawn
     with pytest.raises(TransmissionError, match=r"joint\(s\) \['elbow'\] that the URDF"):
         load_urdf(arm3r.urdf_path(), {**arm3r.design_case(3), "elbow": Gear()})
 

@@ -155,7 +155,8 @@ class PFVARobot:
                    if model.joints[i].nq != model.joints[i].nv]
             raise TransmissionError(f"joints {bad} have nq != nv (continuous, free or spherical "
                                     "joints); PFVA transmissions need 1-DOF revolute or prismatic "
-                                    "joints: lock or replace them")
+                                    "joints: lock them (load_urdf(..., locked_joints={J: value})"
+                                    ", pfva diagnose --lock J=VALUE) or replace them")
         names = tuple(model.names[i] for i in range(1, model.njoints))
         if len(names) != model.nv:
             raise TransmissionError(f"model has {model.nv} velocities but {len(names)} joints; "
@@ -213,6 +214,13 @@ class PFVARobot:
         return PFVARobot(md, self.transmission, effects=self.effects, name=self.name,
                          urdf_path=self.urdf_path, tool_frame=self.tool_frame,
                          package_dirs=self.package_dirs)
+
+    def check_meshes(self) -> None:
+        """Raise ``FileNotFoundError`` naming a mesh of the URDF that cannot be found (call it
+        before drawing the robot; dynamics do not need meshes)."""
+        if self.urdf_path is not None and self.urdf_path.is_file():
+            _check_meshes(self.urdf_path, self.urdf_path.read_text(), list(self.package_dirs),
+                          True)
 
     @property
     def gravity(self) -> np.ndarray:
@@ -355,7 +363,7 @@ def _as_lock_map(locked: Sequence[str] | Mapping[str, float | None]) -> dict[str
 def load_urdf(urdf: str | Path, transmissions: str | Path | Transmission | Mapping[str, Any]
               | None = None, *, locked_joints: Sequence[str] | Mapping[str, float | None] = (),
               default: Any = None, package_dirs: Sequence[str | Path] = (),
-              check_meshes: bool | str = True,
+              check_meshes: bool | str = "warn",
               gravity: Sequence[float] | None = None, tool_frame: str | None = None,
               name: str | None = None) -> PFVARobot:
     """Load any URDF robot with a transmission layer.
@@ -377,8 +385,9 @@ def load_urdf(urdf: str | Path, transmissions: str | Path | Transmission | Mappi
     package_dirs : sequence of paths
         Where ``package://`` meshes are looked up.
     check_meshes : bool or "warn"
-        Raise ``FileNotFoundError`` naming a mesh file that cannot be found (True), warn in
-        one line ("warn": meshes do not matter for dynamics) or skip the check (False).
+        Missing mesh files: warn in one line ("warn", the default: meshes do not matter for
+        dynamics), raise ``FileNotFoundError`` naming the first (True; what drawing the
+        robot needs, see :meth:`PFVARobot.check_meshes`) or skip the check (False).
     gravity : 3 floats, optional
         Overrides Pinocchio's default (0, 0, −9.81) [m/s²].
     tool_frame : str, optional
