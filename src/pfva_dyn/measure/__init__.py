@@ -22,7 +22,6 @@ from .format import (
     MissingChannelError,
     check_channels,
     looks_like_degrees,
-    motor_side_degrees,
     require,
     required_channels,
     uniform_dt,
@@ -30,6 +29,7 @@ from .format import (
 )
 from .io import read_measurement, write_measurement
 from .signals import estimate_derivatives, filter_columns, resample
+from .units import motor_side_degrees
 
 __all__ = ['atomic_write', 'check_writable', 'temp_path', 'motor_side_degrees',
            'ColumnMap', 'ColumnSpec', 'DEGREES_MAX_ABS_Q', 'FileSpec', 'Measurement',
