@@ -6,6 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
+from ..measure import atomic_write
 from ..studies import design_cases_study, format_summary
 from ..view import write_plots
 
@@ -29,6 +30,6 @@ def run(args: argparse.Namespace) -> int:
         for p in write_plots(cases, out):
             print(f"wrote {p}")
     js = out / "summary.json"
-    js.write_text(json.dumps([c.as_dict() for c in cases], indent=2))
+    atomic_write(js, json.dumps([c.as_dict() for c in cases], indent=2))
     print(f"wrote {js}")
     return 0
