@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 import warnings
 
 import numpy as np
@@ -174,6 +175,14 @@ def test_tiago_end_to_end(tiago_run, tmp_path, capsys):
     assert rep["setup"]["kinematic"] == WRIST
     assert rep["channels"] == [f"{j}.tau" for j in MOVING if j not in WRIST]
     assert rep["channel_units"]["torso_lift_joint.tau"] == "N"
+    # forces and torques are not added into one RMS
+    rms = rep["baseline"]["rms"]
+    assert rep["baseline"]["rms_by_unit"]["N"] == pytest.approx(rms["torso_lift_joint.tau"])
+    nm = [v for k, v in rms.items() if k != "torso_lift_joint.tau"]
+    assert rep["baseline"]["rms_by_unit"]["N·m"] == pytest.approx(np.sqrt(np.mean(
+        np.square(nm))))
+    assert re.search(r"baseline held-out RMS [\d.]+ N, [\d.]+ N·m", cap.out)
+    assert re.search(r"final held-out RMS [\d.]+ N, [\d.]+ N·m", cap.out)
     # the hidden friction is found first, with its value
     first = rep["ladder"][1]
     assert first["added"] == "coulomb@arm_2_joint.joint"

@@ -518,6 +518,9 @@ def _run(args: argparse.Namespace) -> int:
             print(f"  {i:2d} {str(g['added'] or 'baseline'):34s} train {g['rms_total']:.4g}  "
                   f"held-out {g['rms_total_heldout']:.4g}  white {g['white']}")
         print(f"  stopped: {rep['stop_reason']}")
+        fu = _by_unit(rep["final"]["rms"], units)
+        rep["final"]["rms_by_unit"] = fu
+        print(f"final held-out RMS {_fmt_units(fu)}")
 
     outputs: dict[str, Any] = {}
     rep["outputs"] = outputs
