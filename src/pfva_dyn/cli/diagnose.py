@@ -469,14 +469,19 @@ def _run(args: argparse.Namespace) -> int:
                        max_rungs=max(args.ladder, 0)).fit(prun)
     t_fit = time.perf_counter()
     if args.ladder > 0:
-        for i in range(args.ladder):
-            n = len(ident.rungs_)
-            ident.ladder(1)
-            if len(ident.rungs_) == n:
-                break
-            prog(f"ladder rung {i + 1}: added {ident.rungs_[-1]['added']}")
-        else:
-            ident.stop_reason_ = f"reached {args.ladder} rungs"
+        rank = ident.rank
+
+        def ranked(*a: Any, **k: Any) -> Any:   # the ladder re-ranks once per rung
+            last = ident.rungs_[-1]["added"]
+            prog(f"ladder: {len(ident.rungs_) - 1} rung(s)"
+                 + (f", last added {last}" if last else "") + "; ranking the candidates")
+            return rank(*a, **k)
+
+        ident.rank = ranked   # type: ignore[method-assign]
+        try:
+            ident.ladder()
+        finally:
+            del ident.rank
     t_lad = time.perf_counter()
     fr = None
     if args.free_run:   # the nominal model and the final fitted one
