@@ -125,6 +125,27 @@ def test_locking_at_a_value_equals_the_full_model():
     assert "elbow_joint" not in rob.joint_names
 
 
+def test_continuous_joint_is_an_unbounded_revolute(tmp_path):
+    """A continuous joint (Pinocchio: cos/sin coordinates) is modelled with one angle; the
+    dynamics are the same."""
+    ur = example_robot("ur5", default=DIRECT)
+    text = ur.urdf_path.read_text()
+    text = text.replace('name="elbow_joint" type="revolute"', 'name="elbow_joint" '
+                        'type="continuous"')
+    f = tmp_path / "ur5c.urdf"
+    f.write_text(text)
+    orig = pin.buildModelFromUrdf(str(f))
+    assert orig.nq == orig.nv + 1
+    rob = load_urdf(f, check_meshes=False, default=DIRECT)
+    assert rob.n == 6 and not np.isfinite(rob.model.upperPositionLimit[2])
+    assert ("elbow_joint", "continuous", 1, 1) in urdf_joints(f)
+    rng = np.random.default_rng(1)
+    q, v, a = (rng.normal(size=6) * 2 for _ in range(3))
+    qo = np.concatenate([q[:2], [np.cos(q[2]), np.sin(q[2])], q[3:]])
+    np.testing.assert_allclose(pin.rnea(rob.model, rob.model.createData(), q, v, a),
+                               pin.rnea(orig, orig.createData(), qo, v, a), atol=1e-10)
+
+
 @pytest.mark.filterwarnings("ignore:tiago.urdf")
 def test_continuous_joint_locked_at_an_angle():
     rob = load_urdf(TIAGO, locked_joints={j[0]: (0.3 if j[1] == "continuous" else None)
@@ -169,7 +190,10 @@ def test_tiago_end_to_end(tiago_run, tmp_path, capsys):
     rep = json.loads(out.read_text())
     # what was done with the robot, one line each
     assert "kinematic joints" in cap.out and "arm_6_joint, arm_7_joint" in cap.out
-    assert "locked 40 joint(s)" in cap.out and "wheel_left_joint" in cap.out
+    assert "locked 40 joint(s)" in cap.out and "hand_index_abd_joint" in cap.out
+    locked = rep["setup"]["locked"]
+    assert len(locked) == 40 and {"wheel_left_joint", "head_2_joint"} <= set(locked)
+    assert not set(MOVING) & set(locked)
     warn = [ln for ln in cap.err.splitlines() if "not modelled" in ln]
     assert len(warn) == 1 and "DifferentialTransmission (arm_6_joint, arm_7_joint)" in warn[0]
     assert rep["setup"]["kinematic"] == WRIST

@@ -248,6 +248,8 @@ def classify_joints(joints: list[tuple[str, str, int, int]], meas: Any,
                 locked[name], reason[name] = None, "neutral"
             if not one_dof and name not in locks:
                 reason[name] += f"; {kind} joints are not modelled"
+            elif _has_torque(meas, name) and name not in locks:
+                reason[name] += "; its torque is logged but no angle: check the column map"
             continue
         (act if _has_torque(meas, name) else kin).append(name)
     return {"locked": locked, "lock_reason": reason, "kinematic": kin, "actuated": act}
@@ -261,9 +263,11 @@ def _lock_line(cls: dict[str, Any]) -> str:
         groups.setdefault(r, []).append(label)
     parts = []
     for r, js in groups.items():
-        shown = ", ".join(js[:6]) + (f" and {len(js) - 6} more" if len(js) > 6 else "")
+        shown = ", ".join(js[:12]) + (f" and {len(js) - 12} more" if len(js) > 12 else "")
         parts.append(f"{shown} ({r})")
-    return f"locked {len(cls['locked'])} joint(s) without data or on request: " + "; ".join(parts)
+    more = " (all in the JSON report under setup.locked)" if len(cls["locked"]) > 12 else ""
+    return (f"locked {len(cls['locked'])} joint(s) without data or on request{more}: "
+            + "; ".join(parts))
 
 
 def load_robot(name: str, transmissions: str | None = None,

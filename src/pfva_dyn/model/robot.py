@@ -153,7 +153,7 @@ class PFVARobot:
         if model.nq != model.nv:
             bad = [model.names[i] for i in range(1, model.njoints)
                    if model.joints[i].nq != model.joints[i].nv]
-            raise TransmissionError(f"joints {bad} have nq != nv (continuous, free or spherical "
+            raise TransmissionError(f"joints {bad} have nq != nv (free, planar or spherical "
                                     "joints); PFVA transmissions need 1-DOF revolute or prismatic "
                                     "joints: lock them (load_urdf(..., locked_joints={J: value})"
                                     ", pfva diagnose --lock J=VALUE) or replace them")
@@ -324,8 +324,40 @@ def _lock_configuration(model: pin.Model, locked: Mapping[str, float | None], wh
     return ids, q
 
 
+_UNBOUNDED = 1e12   # stands for ±inf in the URDF text (urdfdom does not read "inf")
+
+
+def _urdf_model(urdf: Path, text: str | None = None) -> tuple[pin.Model, dict[str, str]]:
+    """The link model of a URDF with continuous joints as unbounded revolute joints (one
+    angle coordinate instead of Pinocchio's (cos, sin) pair: the same dynamics), and the
+    URDF type of every joint."""
+    text = urdf.read_text() if text is None else text
+    root = ET.fromstring(text)
+    types = {j.get("name", ""): j.get("type", "") for j in root.iter("joint")
+             if j.get("type") is not None}
+    cont = [j for j in root.iter("joint") if j.get("type") == "continuous"]
+    if not cont:
+        return pin.buildModelFromUrdf(str(urdf)), types
+    for j in cont:
+        j.set("type", "revolute")
+        lim = j.find("limit")
+        if lim is None:
+            lim = ET.SubElement(j, "limit", {"effort": "0", "velocity": "0"})
+        lim.set("lower", repr(-_UNBOUNDED))
+        lim.set("upper", repr(_UNBOUNDED))
+    model = pin.buildModelFromXML(ET.tostring(root, encoding="unicode"))
+    lo, hi = np.array(model.lowerPositionLimit), np.array(model.upperPositionLimit)
+    for j in cont:
+        name = j.get("name", "")
+        if model.existJointName(name):
+            i = model.joints[model.getJointId(name)].idx_q
+            lo[i], hi[i] = -np.inf, np.inf
+    model.lowerPositionLimit, model.upperPositionLimit = lo, hi
+    return model, types
+
+
 def _build_model(urdf: Path, locked: Mapping[str, float | None]) -> pin.Model:
-    model = pin.buildModelFromUrdf(str(urdf))
+    model, _ = _urdf_model(urdf)
     if locked:
         ids, q = _lock_configuration(model, locked, str(urdf))
         model = pin.buildReducedModel(model, ids, q)
@@ -333,23 +365,12 @@ def _build_model(urdf: Path, locked: Mapping[str, float | None]) -> pin.Model:
 
 
 def urdf_joints(urdf: str | Path) -> list[tuple[str, str, int, int]]:
-    """The movable joints of a URDF: ``(name, kind, nq, nv)``, kind ``"revolute"``,
-    ``"prismatic"``, ``"continuous"`` or Pinocchio's short name for others."""
-    model = pin.buildModelFromUrdf(str(urdf))
-    out = []
-    for i in range(1, model.njoints):
-        jm = model.joints[i]
-        sn = jm.shortname()
-        if jm.nq == 2 and jm.nv == 1:
-            kind = "continuous"
-        elif jm.nq == 1 and (sn.startswith("JointModelP") or "Prismatic" in sn):
-            kind = "prismatic"
-        elif jm.nq == 1:
-            kind = "revolute"
-        else:
-            kind = sn
-        out.append((model.names[i], kind, jm.nq, jm.nv))
-    return out
+    """The movable joints of a URDF as :func:`load_urdf` models them: ``(name, kind, nq,
+    nv)``, kind the URDF type (``"revolute"``, ``"prismatic"``, ``"continuous"`` — modelled
+    as an unbounded revolute joint, nq = nv = 1 — ``"floating"``, ``"planar"``)."""
+    model, types = _urdf_model(Path(urdf))
+    return [(model.names[i], types.get(model.names[i], model.joints[i].shortname()),
+             model.joints[i].nq, model.joints[i].nv) for i in range(1, model.njoints)]
 
 
 def _as_lock_map(locked: Sequence[str] | Mapping[str, float | None]) -> dict[str, float | None]:
