@@ -204,3 +204,12 @@ def test_pandas_interop(meas, tmp_path):
     m3 = read_measurement(raw, column_map=cm)
     np.testing.assert_allclose(m3.channel("joint1.va.tau"), meas.channel("joint1.va.tau"))
     np.testing.assert_allclose(m3.t, meas.t)
+
+
+def test_columns_of_unknown_joints_are_named(meas, tmp_path, capsys):
+    m = meas.with_columns({"jiont2.fa.q": meas.channel("joint2.fa.q")})
+    f = write_measurement(m, tmp_path / "typo.csv")
+    rc, _, err = _diag(capsys, "--data", f, "--ladder", "0", "--kinds", "viscous")
+    assert rc == 0
+    assert "warning: columns of joints that arm3r does not have are ignored: ['jiont2.fa.q']" \
+        in err

@@ -74,3 +74,19 @@ def test_validate_excludes_held_out(runs, capsys):
                "--held-out", "0.3"])
     assert rc == 2
     assert "--held-out 0.3 and --validate exclude each other" in capsys.readouterr().err
+
+
+def test_kinematic_pfva_joint(runs):
+    """A PFVA joint logged with its motor angles but no torques: its two inputs drive the
+    model, the other joints are identified as usual."""
+    from pfva_dyn.diagnose import Identifier
+
+    rob, ident, _ = runs
+    m = read_measurement(ident)
+    m = m.select([c for c in m.names if c not in ("joint3.va.tau", "joint3.fa.tau")])
+    run = prepare(m, rob, kinematic=["joint3"])
+    assert run.channels == ("joint1.va.tau", "joint2.va.tau", "joint1.fa.tau", "joint2.fa.tau")
+    assert run.phi.shape[1] == 6 and run.cphi.shape[1] == 4
+    idf = Identifier(rob, kinds=("viscous", "coulomb", "coupled_viscous", "inertial")).fit(run)
+    idf.ladder(2)
+    assert {g["added"] for g in idf.rungs_[1:3]} == {"coulomb@joint2.fa", "viscous@joint1.va"}

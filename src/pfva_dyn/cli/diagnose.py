@@ -203,6 +203,16 @@ def _angle(meas: Any, j: str) -> Any:
     return None
 
 
+def _joint_of(column: str) -> str | None:
+    """The joint a ``J.q`` / ``J.va.tau`` ... column belongs to (None for other columns)."""
+    parts = column.split(".")
+    if len(parts) < 2 or parts[-1] not in ("q", "dq", "ddq", "tau"):
+        return None
+    if len(parts) >= 3 and parts[-2] in ("va", "fa"):
+        return ".".join(parts[:-2])
+    return ".".join(parts[:-1])
+
+
 def _has_angle(meas: Any, j: str) -> bool:
     return meas.has(f"{j}.q") or (meas.has(f"{j}.va.q") and meas.has(f"{j}.fa.q"))
 
@@ -447,8 +457,14 @@ def _run(args: argparse.Namespace) -> int:
             cls = {"locked": {}, "lock_reason": {}, "actuated": [],
                    "kinematic": [j for j in model.robot.joint_names
                                  if _has_angle(meas, j) and not _has_torque(meas, j)]}
-    for w in caught:
-        line = " ".join(str(w.message).split())
+    known = set(j[0] for j in joints) if joints is not None else set(model.robot.joint_names)
+    strays = [c for c in meas.names if _joint_of(c) is not None and _joint_of(c) not in known]
+    lines = [" ".join(str(w.message).split()) for w in caught]
+    if strays:
+        lines.append(f"columns of joints that {Path(args.robot).name} does not have are "
+                     f"ignored: {strays[:8]}{' ...' if len(strays) > 8 else ''} (check the "
+                     "joint names in the column map)")
+    for line in lines:
         setup["warnings"].append(line)
         print(f"pfva diagnose: warning: {line}", file=sys.stderr)
     robot = model.robot

@@ -278,6 +278,8 @@ class Identifier:
         if "coupled_viscous" in kinds:
             for i in tr.pfva_joint:
                 j = tr.joint_names[i]
+                if j in cm.kinematic:   # no channel
+                    continue
                 kv, kf = cm.channel_of(j, "va"), cm.channel_of(j, "fa")
                 X = np.zeros((N, m, 3))
                 vv = run.on_grid(dphi[:, kv])
