@@ -13,7 +13,16 @@ Residuals are named as the measurement columns: ``J.va.tau`` / ``J.fa.tau`` for 
 of a PFVA joint, ``J.tau`` for a single-input (Gear) joint, whose measurement is joint side
 (design note *measurement-format*). :class:`ChannelMap` is the one place where robot inputs
 (``robot.input_names``: ``J.va``, ``J.fa``, ``J.motor``) are mapped to measurement columns and
-units: for a Gear of ratio g = 1/N, φ = (θ − offset)/g and the joint-side torque is Γ/g.
+units: for a Gear of ratio g = 1/N, φ = (θ − offset)/g and the joint-side torque is Γ/g
+(a force in N on a prismatic joint). *Kinematic* joints (``prepare(kinematic=...)``: angles
+logged, no torque) keep their inputs in φ — their measured motion drives the model — but have
+no channel: channel arrays are (·, m_c), input arrays (·, m), ``ChannelMap.index`` links them.
+
+Validation
+----------
+``prepare(..., validation=other_run)`` fits on the whole run and holds out the other run
+whole; each run gets its own grid, derivative estimate, filter and edge trimming
+(``PreparedRun.segments``), so nothing jumps from one into the other.
 
 Filtering
 ---------
