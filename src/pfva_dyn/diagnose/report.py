@@ -29,6 +29,8 @@ from typing import Any
 
 import numpy as np
 
+from ..measure import atomic_write
+
 __all__ = ["build_report", "write_json", "write_html", "figures"]
 
 
@@ -126,7 +128,7 @@ def write_json(report: dict[str, Any], path: str | Path) -> Path:
     """Write the report dict as JSON (indent 1)."""
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    p.write_text(json.dumps(_clean(report), indent=1))
+    atomic_write(p, json.dumps(_clean(report), indent=1))
     return p
 
 
@@ -348,5 +350,5 @@ def write_html(ident: Any, path: str | Path, report: dict[str, Any] | None = Non
     parts.append("</body></html>")
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    p.write_text("\n".join(parts), encoding="utf-8")
+    atomic_write(p, "\n".join(parts))
     return p
