@@ -6,6 +6,7 @@ whitespace tables, Parquet), :mod:`~.signals` resampling, zero-phase filters and
 estimates. Nothing here imports another pfva_dyn stage.
 """
 
+from .atomic import atomic_write, check_writable, temp_path
 from .columns import (
     PANDA_GAZ2019_MAP,
     ColumnMap,
@@ -28,8 +29,10 @@ from .format import (
 )
 from .io import read_measurement, write_measurement
 from .signals import estimate_derivatives, filter_columns, resample
+from .units import motor_side_degrees
 
-__all__ = ['ColumnMap', 'ColumnSpec', 'DEGREES_MAX_ABS_Q', 'FileSpec', 'Measurement',
+__all__ = ['atomic_write', 'check_writable', 'temp_path', 'motor_side_degrees',
+           'ColumnMap', 'ColumnSpec', 'DEGREES_MAX_ABS_Q', 'FileSpec', 'Measurement',
            'MeasurementError', 'MissingChannelError', 'PANDA_GAZ2019_MAP', 'check_channels',
            'estimate_derivatives', 'filter_columns', 'load_column_map', 'looks_like_degrees',
            'panda_gaz2019_map', 'read_measurement', 'require', 'required_channels', 'resample',

@@ -188,6 +188,54 @@ class Measurement:
             )
         return cls(a[:, 0], {n: a[:, i + 1] for i, n in enumerate(names)}, dict(meta or {}))
 
+    @classmethod
+    def from_pandas(cls, df: Any, *, time: str = "t",
+                    meta: Mapping[str, Any] | None = None) -> Measurement:
+        """Build a run from a pandas DataFrame (one column per channel).
+
+        Parameters
+        ----------
+        df : pandas.DataFrame
+            Channels as columns; the time [s] in column ``time``, or the index when the index
+            is named ``time``. ``df.attrs["pfva_meta"]`` (as written by :meth:`to_pandas`) is
+            taken as the meta unless ``meta`` is given.
+        time : str
+            Name of the time column (or index).
+        meta : mapping, optional
+            Run metadata.
+
+        Returns
+        -------
+        Measurement
+            Not validated; use :func:`read_measurement` (which accepts a DataFrame) for the
+            checks.
+        """
+        if df.index.name == time and time not in df.columns:
+            df = df.reset_index()
+        if time not in df.columns:
+            raise MissingChannelError(f"DataFrame has no time column {time!r}; columns are "
+                                      f"{[str(c) for c in df.columns][:12]}")
+        cols = {}
+        for c in df.columns:
+            if c == time:
+                continue
+            try:
+                cols[str(c)] = np.asarray(df[c].to_numpy(), dtype=float)
+            except (TypeError, ValueError):
+                raise MeasurementError(f"DataFrame column {c!r} is not numeric "
+                                       f"({df[c].dtype})") from None
+        m = dict(df.attrs.get("pfva_meta", {})) if meta is None else dict(meta)
+        return cls(np.asarray(df[time].to_numpy(), dtype=float), cols, m)
+
+    def to_pandas(self) -> Any:
+        """A pandas DataFrame: column ``t`` [s], then the channels; meta in
+        ``attrs["pfva_meta"]`` (round-trips through :meth:`from_pandas`)."""
+        import pandas as pd
+
+        df = pd.DataFrame(self.to_dict())
+        df.attrs["pfva_meta"] = copy.deepcopy(self.meta)
+        return df
+
     # access ---------------------------------------------------------------------------------
     @property
     def names(self) -> list[str]:

@@ -295,7 +295,7 @@ def _state(run: Any, u: ChannelUnits, k: int, which: str) -> np.ndarray:
     """The channel's own angle / velocity / acceleration on the fitting grid, in the
     channel's units (input side for PFVA inputs, joint side for a geared joint)."""
     idx = run.fit_index
-    src = {"q": run.phi, "dq": run.dphi, "ddq": run.ddphi}[which]
+    src = {"q": run.cphi, "dq": run.cdphi, "ddq": run.cddphi}[which]
     x = src[idx, k] / u.angle_scale
     if which == "q" and u.joint_side:
         x = x + float(run.cmap.angle_offset[k])
