@@ -124,7 +124,7 @@ def test_prismatic_channel_is_in_newton(slide_ident):
     # per-unit totals are the channel RMS (one channel per unit here)
     assert s["final"]["by_unit"]["N"] == pytest.approx(s["final"]["rms"]["slide.tau"])
     a = s["added"][0]
-    assert a["key"] == "coulomb@slide.motor"
+    assert a["key"] == "coulomb@slide.joint"
     assert a["params"]["fc_pos"]["unit"] == "N"
     assert a["words"].startswith("Coulomb friction on slide: +3.0") and a["words"].endswith(" N")
     assert "N·m" not in a["words"]
