@@ -14,9 +14,10 @@ import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "pfva_dyn"
 
-# stage → rank; a stage may import only stages of lower rank (and itself).
-RANK = {"model": 0, "measure": 0, "dynamics": 1, "simulate": 2, "diagnose": 3, "studies": 3,
-        "view": 4, "bench": 5, "cli": 6}
+# stage → rank; a stage may import only stages of lower rank (and itself). ``_atomic`` (atomic
+# file writing) is the one private module below the stages: every stage may use it.
+RANK = {"_atomic": -1, "model": 0, "measure": 0, "dynamics": 1, "simulate": 2, "diagnose": 3,
+        "studies": 3, "view": 4, "bench": 5, "cli": 6}
 
 
 def _module_name(path: Path) -> str:
@@ -85,9 +86,11 @@ def _stage(mod: str) -> str | None:
 
 def test_tree_has_the_stages():
     for stage in RANK:
+        if stage.startswith("_"):
+            continue
         assert (SRC / stage / "__init__.py").is_file(), f"missing stage package {stage}/"
     flat = sorted(p.name for p in SRC.glob("*.py"))
-    assert flat == ["__init__.py", "__main__.py"], f"modules outside the stages: {flat}"
+    assert flat == ["__init__.py", "__main__.py", "_atomic.py"], f"modules outside stages: {flat}"
 
 
 def test_imports_follow_the_stage_order():

@@ -20,6 +20,8 @@ import sys
 import time
 from pathlib import Path
 
+from .._atomic import atomic_write
+
 __all__ = ["add_arguments", "run", "load_study_robot"]
 
 
@@ -101,7 +103,7 @@ def load_study_robot(name: str, transmissions: str | None = None,
 def run(args: argparse.Namespace) -> int:
     """Run ``pfva study rsf``; returns the exit code."""
     from ..studies import DEFAULT_PARETO, DesignSpace, Study, optimize
-    from ..studies.runner import check_output_folder, write_atomic
+    from ..studies.runner import check_output_folder
 
     t0 = time.perf_counter()
     if args.values is None and args.range is None:
@@ -145,8 +147,8 @@ def run(args: argparse.Namespace) -> int:
         res = optimize(study, pop_size=args.pop_size, generations=args.generations,
                              seed=args.seed, initial=init)
         res.summary["wall_s"] = time.perf_counter() - t0
-        write_atomic(out / "results.parquet", lambda p: res.table.to_parquet(p, index=False))
-        write_atomic(out / "summary.json", json.dumps(res.summary, indent=1))
+        atomic_write(out / "results.parquet", lambda p: res.table.to_parquet(p, index=False))
+        atomic_write(out / "summary.json", json.dumps(res.summary, indent=1))
     s = res.summary
     print(f"{s['designs']} designs of {robot.name} on {s['task']['name']} "
           f"({s['task']['samples']} samples), {len(s['pareto'])} on the Pareto front of "

@@ -6,7 +6,7 @@ whitespace tables, Parquet), :mod:`~.signals` resampling, zero-phase filters and
 estimates. Nothing here imports another pfva_dyn stage.
 """
 
-from .atomic import atomic_write, check_writable, temp_path
+from .._atomic import atomic_write, check_writable, temp_path
 from .columns import (
     PANDA_GAZ2019_MAP,
     ColumnMap,

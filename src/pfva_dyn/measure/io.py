@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from .atomic import temp_path
+from .._atomic import temp_path
 from .columns import ColumnMap, ColumnSpec, FileSpec, load_column_map
 from .format import (
     Measurement,

@@ -55,14 +55,13 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from .._atomic import atomic_write
 from ..model import PFVA, InputSpec, arm3r, rsf_ratios
 
 __all__ = [
@@ -365,11 +364,7 @@ class Catalog:
         else:
             raise CatalogError(f"catalog file {str(path)!r}: suffix {path.suffix!r}; expected "
                                "'.csv' or '.toml'")
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent or ".")
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-        return path
+        return atomic_write(path, text)
 
     @classmethod
     def from_file(cls, path: str | Path) -> Catalog:

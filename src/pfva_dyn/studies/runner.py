@@ -25,7 +25,7 @@ import os
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -33,11 +33,12 @@ from typing import Any, TextIO
 import numpy as np
 import pandas as pd
 
+from .._atomic import atomic_write
 from .objectives import DesignModel, TaskData, evaluate
 from .space import DesignSpace
 
 __all__ = ["StudyError", "ChunkContext", "evaluate_chunk", "Executor", "open_executor",
-           "run_chunks", "Progress", "fingerprint", "check_output_folder", "write_atomic"]
+           "run_chunks", "Progress", "fingerprint", "check_output_folder"]
 
 MANIFEST = "manifest.json"
 CHUNKS = "chunks"
@@ -57,29 +58,6 @@ def _umask() -> int:
     m = os.umask(0o022)
     os.umask(m)
     return m
-
-
-def write_atomic(path: Path, data: bytes | str | Callable[[Path], None]) -> Path:
-    """Write ``data`` (bytes, text, or a writer called with a temporary path) to ``path``
-    through a unique temporary file in the same folder and :func:`os.replace` (the file gets
-    the permissions of a plain ``open``, not ``mkstemp``'s 0600)."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    os.chmod(tmp, 0o666 & ~_umask())
-    try:
-        if callable(data):
-            data(Path(tmp))
-        else:
-            mode = "wb" if isinstance(data, bytes) else "w"
-            with open(tmp, mode) as f:
-                f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
 
 
 def check_output_folder(out: str | Path) -> Path:
@@ -343,16 +321,16 @@ def run_chunks(ctx: ChunkContext, out: Path, definition: dict[str, Any], executo
                                                ctx.bounds(k)[1] - ctx.bounds(k)[0])]
     manifest = {"version": 1, "fingerprint": fp, "definition": definition, "chunks": n,
                 "chunk_size": ctx.chunk_size, "designs": ctx.space.size, "done": done}
-    write_atomic(man_path, json.dumps(manifest, indent=1, default=str))
+    atomic_write(man_path, json.dumps(manifest, indent=1, default=str))
     todo = [k for k in range(n) if k not in set(done)]
     bar = Progress(n, len(done), stream=stream, enabled=progress)
     t0 = time.perf_counter()
     computed = []
     for k, df in executor.map(ctx, todo):
-        write_atomic(_chunk_path(out, k), lambda p, df=df: df.to_parquet(p, index=False))
+        atomic_write(_chunk_path(out, k), lambda p, df=df: df.to_parquet(p, index=False))
         computed.append(k)
         manifest["done"] = sorted(set(manifest["done"]) | {k})
-        write_atomic(man_path, json.dumps(manifest, indent=1, default=str))
+        atomic_write(man_path, json.dumps(manifest, indent=1, default=str))
         bar.update()
     compute_s = time.perf_counter() - t0
     frames = [pd.read_parquet(_chunk_path(out, k)) for k in range(n)]

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from .._atomic import atomic_write
 from ..dynamics import EFFICIENCY_MODELS, InputTorques
 from ..model import PFVARobot
 from .catalog import Catalog, default_catalog
@@ -45,7 +46,6 @@ from .runner import (
     open_executor,
     run_chunks,
     table,
-    write_atomic,
 )
 from .space import DesignSpace
 from .taskdata import (
@@ -414,6 +414,6 @@ class Study:
             ex.close()
         summ = self.summarize(tab, wall_s=time.perf_counter() - t0, chunks=stats["chunks"],
                               extra={"run": stats})
-        write_atomic(out / "results.parquet", lambda p: tab.to_parquet(p, index=False))
-        write_atomic(out / "summary.json", json.dumps(summ, indent=1))
+        atomic_write(out / "results.parquet", lambda p: tab.to_parquet(p, index=False))
+        atomic_write(out / "summary.json", json.dumps(summ, indent=1))
         return StudyResult(tab, summ, out)

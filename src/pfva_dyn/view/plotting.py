@@ -11,6 +11,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from .._atomic import atomic_write  # noqa: E402
+
 if TYPE_CHECKING:
     from ..studies import CaseSummary, FinishingResult
 
@@ -50,11 +52,10 @@ def plot_torque_distribution(res: FinishingResult, path: str | Path, title: str 
     axes[0, 0].legend(fontsize=7)
     fig.suptitle(title or res.robot.name)
     fig.tight_layout()
-    tmp = path.with_name(path.stem + ".tmp.png")
-    fig.savefig(tmp, dpi=90)
-    plt.close(fig)
-    tmp.replace(path)
-    return path
+    try:
+        return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=90, format="png"))
+    finally:
+        plt.close(fig)
 
 
 def write_plots(cases: list[CaseSummary], out: str | Path) -> list[Path]:

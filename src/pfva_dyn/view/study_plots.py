@@ -4,8 +4,6 @@ Every function writes one PNG atomically and returns its path."""
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -16,6 +14,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from .._atomic import atomic_write
 from ..dynamics import InputTorques  # noqa: E402
 
 __all__ = ["plot_pareto_matrix", "plot_design_torques", "plot_rsf_profiles",
@@ -23,16 +22,10 @@ __all__ = ["plot_pareto_matrix", "plot_design_torques", "plot_rsf_profiles",
 
 
 def _save(fig, path: str | Path, dpi: int = 72) -> Path:
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".png", dir=path.parent)
-    os.close(fd)
-    m = os.umask(0o022)
-    os.umask(m)
-    os.chmod(tmp, 0o666 & ~m)
-    fig.savefig(tmp, dpi=dpi)
-    plt.close(fig)
-    os.replace(tmp, path)
-    return path
+    try:
+        return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=dpi, format="png"))
+    finally:
+        plt.close(fig)
 
 
 def _label(name: str, units: Mapping[str, str]) -> str:

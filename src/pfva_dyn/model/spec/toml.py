@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from ..._atomic import atomic_write
 from ..transmission import Transmission, TransmissionError
 from .dicts import transmission_from_dict, transmission_to_dict
 
@@ -68,20 +69,8 @@ def write_toml(path: str | Path, tr: Transmission, effects: list[Any] | None = N
     """Write a transmission layer (and effects) to a TOML file; returns the path."""
     path = Path(path)
     text = dumps_toml(transmission_to_dict(tr, effects))
-    import os
-    import tempfile
-
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".tmp.toml",
-                               dir=path.parent if str(path.parent) else ".")
-    try:   # a unique temporary name in the target folder: concurrent writers never collide
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
+    # a unique temporary name in the target folder: concurrent writers never collide
+    return atomic_write(path, text)
 
 
 def read_toml(path: str | Path, joint_names: list[str] | tuple[str, ...] | None = None

@@ -3,7 +3,8 @@
 Readers never see a half-written file: a process killed while writing leaves the previous
 file intact (and at most a hidden ``.<name>.<random>.tmp<suffix>`` next to it), and
 concurrent writers of the same path never share a temporary name (the last one wins, whole).
-Shared by every stage that writes files (measurements, reports, specs, the CLI).
+Shared by every stage that writes files (specs, measurements, studies, reports, scenes, the
+CLI): the one private module below the stages (it imports nothing from pfva_dyn).
 """
 
 from __future__ import annotations
