@@ -70,8 +70,13 @@ from ..model import PFVA, PFVARobot
 from ..model.effects import RatioError
 from .library import _EVIDENCE, KINDS, Candidate
 from .modelspec import ModelSpec, _apply_ratio, apply_effects, save_model
+from .noise import bias, noise_floor, verdict
 from .residuals import compare, residual_diagnostics, whiteness
+from .selection import significance
 from .states import PreparedRun
+
+#: Channel weightings of :class:`Identifier`.
+WEIGHTINGS: tuple[str, ...] = ("noise", "none", "fit")
 
 # --------------------------------------------------------------------------------------------
 # the identifier
@@ -90,6 +95,8 @@ class _Fit:
     cond: float
     collinear: bool
     dropped: int
+    chi2_train: np.ndarray | None = None
+    chi2_held: np.ndarray | None = None
 
 
 class Identifier:
@@ -146,13 +153,18 @@ class Identifier:
     """
 
     def __init__(self, robot: PFVARobot | ModelSpec, *, kinds: Sequence[str] = KINDS,
-                 min_improvement: float = 0.01, max_rungs: int = 12, parsimony: float = 0.15,
-                 cond_limit: float = 1e5, weighting: str = "none", ripple_harmonics: int = 4,
+                 min_improvement: float = 0.0, max_rungs: int = 12, parsimony: float = 0.15,
+                 cond_limit: float = 1e5, weighting: str = "noise", ripple_harmonics: int = 4,
                  stribeck_delta: float = 2.0, payload_frames: Sequence[str] | None = None,
-                 stop_when_white: bool = True, efficiency: str = "lossless") -> None:
+                 stop_when_white: bool = True, efficiency: str = "lossless",
+                 alpha: float = 1e-3, floor_tolerance: float = 1.2) -> None:
         bad = [k for k in kinds if k not in KINDS]
         if bad:
             raise ValueError(f"unknown candidate kind(s) {bad}; kinds are {list(KINDS)}")
+        if weighting not in WEIGHTINGS:
+            raise ValueError(f"weighting must be one of {list(WEIGHTINGS)}, got {weighting!r}")
+        self.alpha = float(alpha)
+        self.floor_tolerance = float(floor_tolerance)
         self.base_spec = robot if isinstance(robot, ModelSpec) else ModelSpec(robot)
         self.robot = self.base_spec.robot
         self.kinds = tuple(kinds)
@@ -174,18 +186,44 @@ class Identifier:
         self.base_robot_ = self.robot
         self.ratios_: list[RatioError] = []
         y = run.tau_fit
-        sd = np.std(y[run.train], axis=0)
-        w = 1.0 / np.where(sd > 0, sd, 1.0) if self.weighting == "fit" else np.ones(y.shape[1])
+        self.noise_floor_ = noise_floor(run, self.robot)
+        fl = self.noise_floor_["values"]
+        self._fl = fl
+        if self.weighting == "noise":
+            w = 1.0 / fl
+        elif self.weighting == "fit":
+            sd = np.std(y[run.train], axis=0)
+            w = 1.0 / np.where(sd > 0, sd, 1.0)
+        else:
+            w = np.ones(y.shape[1])
         self.w_ = w
         self._build(self.robot)
         self.baseline_ = compare(run, self._base_fit)
-        self.diagnostics_ = residual_diagnostics(run, self.baseline_["residual"])
         self.added_: list[str] = []
         self.fit_ = self._solve([])
         self.rungs_ = [self._rung(None, None)]
+        self.diagnostics_ = residual_diagnostics(run, self.baseline_["residual"],
+                                                 floor=self._fl)
+        self.diagnostics_["verdict"] = self.rungs_[0]["verdict"]
+        self.diagnostics_["words"] = [self._verdict_words(self.rungs_[0], "baseline")] \
+            + self.diagnostics_["words"]
         self.ranking_ = self.rank()
         self.initial_ranking_ = list(self.ranking_)
         return self
+
+    def _verdict_words(self, rung: dict[str, Any], what: str) -> str:
+        """One sentence: held-out RMS against the noise floor, and the verdict."""
+        nf = self.noise_floor_
+        return (f"{what}: held-out RMS {rung['rms_total_heldout']:.3g} N·m against a noise "
+                f"floor of {nf['total']:.3g} N·m ({rung['rms_total_heldout'] / nf['total']:.2f}x; "
+                f"whitened RMS {rung['rms_whitened_heldout']:.3g}); "
+                f"{rung['verdict']['text']}")
+
+    @property
+    def verdict_(self) -> str:
+        """``"nothing systematic is left"`` when the current residual is at the noise floor,
+        white and unbiased on every channel; otherwise what is left."""
+        return self.rungs_[-1]["verdict"]["text"]
 
     def _build(self, robot: PFVARobot) -> None:
         """Baseline prediction and all candidate columns for a robot model."""
@@ -206,6 +244,11 @@ class Identifier:
         self._base_fit = run.on_grid(base)
         self.candidates_ = self._library(robot, th, dth, ddth)
         self._assemble()
+        pays = [c for c in self.candidates_.values() if c.kind == "payload"]
+        if pays:
+            for c in pays:
+                self._refine_payload(c, getattr(self, "added_", []))
+            self._assemble()
 
     def _base_inputs(self, robot: PFVARobot) -> np.ndarray:
         """Baseline input torques (T, m) [N·m] of ``robot`` on the run, with the base model's
@@ -287,6 +330,16 @@ class Identifier:
                 add(Candidate("coupled_viscous", j, None, ["B_vv", "B_vf", "B_ff"], X,
                               _EVIDENCE["coupled_viscous"], {f"viscous@{j}.va",
                                                              f"viscous@{j}.fa"}))
+                # the full (asymmetric) coupling: B_vf and B_fv separately
+                X4 = np.zeros((N, m, 4))
+                X4[:, kv, 0], X4[:, kv, 1] = vv, vf
+                X4[:, kf, 2], X4[:, kf, 3] = vv, vf
+                c4 = Candidate("coupled_viscous", j, None, ["B_vv", "B_vf", "B_fv", "B_ff"],
+                               X4, _EVIDENCE["coupled_viscous"],
+                               {f"viscous@{j}.va", f"viscous@{j}.fa",
+                                f"coupled_viscous@{j}"}, {"asymmetric": True})
+                c4.variant = "full"
+                add(c4)
         if "inertial" in kinds or "payload" in kinds:
             self._link_candidates(robot, th, dth, ddth, add)
         if "ratio" in kinds:
@@ -421,15 +474,57 @@ class Identifier:
                 fid = model.getFrameId(fname)
                 fr = model.frames[fid]
                 jid = fr.parentJoint
-                unit = pin.Inertia(1.0, np.array(fr.placement.translation),
-                                   np.zeros((3, 3))).toDynamicParameters()
                 li = jid - 1
-                col = np.einsum("tnc,c->tn", Y[:, :, 10 * li: 10 * li + 10], unit)
-                Z = (col @ G) * sc
-                X = run.on_grid(Z)[:, :, None]
                 jn = model.names[jid]
-                add(Candidate("payload", jn, "joint", ["mass"], X, _EVIDENCE["payload"],
-                              extra={"frame": fname}))
+                c = Candidate("payload", jn, "joint", ["mass", "mx", "my", "mz"], None,
+                              _EVIDENCE["payload"],
+                              extra={"frame": fname, "com": np.zeros(3),
+                                     "t": np.array(fr.placement.translation),
+                                     "R": np.array(fr.placement.rotation),
+                                     "Y": Y[:, :, 10 * li: 10 * li + 10], "G": G, "sc": sc})
+                self._payload_columns(c)
+                add(c)
+
+    def _payload_columns(self, c: Candidate) -> None:
+        """Columns of a payload (mass m, first moment h = m c at the frame), linearised at the
+        current centre-of-mass estimate c₀: π(m, c) ≈ m (u(p₀) − J R c₀) + J R h with u the
+        point-mass parameters at p = t + R c, J = ∂u/∂p (exact at c = c₀)."""
+        ex = c.extra
+        t, R, c0 = ex["t"], ex["R"], np.asarray(ex["com"], float)
+
+        def unit(p: np.ndarray) -> np.ndarray:
+            return pin.Inertia(1.0, p, np.zeros((3, 3))).toDynamicParameters()
+
+        p0 = t + R @ c0
+        J = np.column_stack([(unit(p0 + 1e-4 * e) - unit(p0 - 1e-4 * e)) / 2e-4
+                             for e in np.eye(3)]) @ R
+        P = np.column_stack([unit(p0) - J @ c0, J])  # (10, 4)
+        Z = np.einsum("tnc,ck,nm->tmk", ex["Y"], P, ex["G"]) * ex["sc"][None, :, None]
+        T_, m_, k_ = Z.shape
+        c.X = self.run_.on_grid(Z.reshape(T_, m_ * k_)).reshape(-1, m_, k_)
+
+    def _refine_payload(self, c: Candidate, added: Sequence[str], iters: int = 4) -> None:
+        """Gauss-Newton on the centre of mass: refit (with ``added``) and re-linearise."""
+        run = self.run_
+        W = self.w_
+        idx = self._idx([k for k in added if k in self._slices])
+        Xa = self._X[:, :, idx]
+        for _ in range(iters):
+            assert c.X is not None
+            X = np.concatenate([Xa, c.X], axis=2)
+            A = (X[run.train] * W[None, :, None]).reshape(-1, X.shape[2])
+            b = (self._r0[run.train] * W).ravel()
+            th = np.linalg.lstsq(A, b, rcond=None)[0][-4:]
+            if abs(th[0]) < 1e-9:
+                return
+            new = th[1:] / th[0]
+            if np.linalg.norm(new) > 2.0:  # not a payload at this frame
+                return
+            step = np.linalg.norm(new - c.extra["com"])
+            c.extra["com"] = new
+            self._payload_columns(c)
+            if step < 1e-6:
+                return
 
     def _ratio_candidates(self, robot: PFVARobot, add: Any) -> None:
         """Kinematic fit θ = Σ g_k φ_k + c where an output encoder exists."""
@@ -517,7 +612,7 @@ class Identifier:
             rh = self._r0[self.run_.held]
             return _Fit([], np.zeros(0), np.zeros(0), self._ct, self._ch,
                         float(np.sqrt(np.mean(rt**2))), float(np.sqrt(np.mean(rh**2))), 1.0,
-                        False, 0)
+                        False, 0, self._chi2(rt), self._chi2(rh))
         A = self._At[np.ix_(idx, idx)]
         b = self._bt[idx]
         d = np.sqrt(np.diag(A))
@@ -532,13 +627,15 @@ class Identifier:
         sse_t = self._ct - 2 * theta @ b + theta @ A @ theta
         Ah, bh = self._Ah[np.ix_(idx, idx)], self._bh[idx]
         sse_h = self._ch - 2 * theta @ bh + theta @ Ah @ theta
-        if not full:
-            return _Fit(list(keys), theta, np.full(idx.size, np.nan), float(sse_t), float(sse_h),
-                        math.nan, math.nan, cond, bool((~keep).any()), int((~keep).sum()))
         run = self.run_
         X = self._X[:, :, idx]
         r = self._r0 - X @ theta
         rt, rh = r[run.train], r[run.held]
+        c2t, c2h = self._chi2(rt), self._chi2(rh)
+        if not full:
+            return _Fit(list(keys), theta, np.full(idx.size, np.nan), float(sse_t), float(sse_h),
+                        math.nan, math.nan, cond, bool((~keep).any()), int((~keep).sum()),
+                        c2t, c2h)
         dof = max(1, rt.size - int(keep.sum()))
         rw = (rt * self.w_[None, :]).ravel()
         s2 = float(sse_t) / dof * self._inflation(rw[:: run.cmap.inputs.__len__()])
@@ -549,7 +646,11 @@ class Identifier:
             sd[bad] = np.nan
         return _Fit(list(keys), theta, sd, float(sse_t), float(sse_h),
                     float(np.sqrt(np.mean(rt**2))), float(np.sqrt(np.mean(rh**2))), cond,
-                    bool((~keep).any()), int((~keep).sum()))
+                    bool((~keep).any()), int((~keep).sum()), c2t, c2h)
+
+    def _chi2(self, r: np.ndarray) -> np.ndarray:
+        """Noise-weighted sum of squares per channel in effective samples, (m,)."""
+        return np.sum((r / self._fl) ** 2, axis=0) / self.run_.white_step
 
     def _collinear_with(self, key: str, others: Sequence[str]) -> list[str]:
         """Added groups whose columns explain ≥ 99 % of the candidate's columns (train)."""
@@ -593,7 +694,8 @@ class Identifier:
         sse_h = float(np.sum((r[run.held] * W) ** 2))
         return _Fit(list(added), theta, np.full(idx.size, np.nan), sse_t, sse_h,
                     float(np.sqrt(np.mean(r[run.train] ** 2))),
-                    float(np.sqrt(np.mean(r[run.held] ** 2))), 1.0, False, 0)
+                    float(np.sqrt(np.mean(r[run.held] ** 2))), 1.0, False, 0,
+                    self._chi2(r[run.train]), self._chi2(r[run.held]))
 
     def rank(self, added: Sequence[str] | None = None) -> list[dict[str, Any]]:
         """Rank the candidates not yet added by held-out variance removed.
@@ -608,6 +710,7 @@ class Identifier:
         """
         added = list(self.added_ if added is None else added)
         cur = self._solve(added, full=False)
+        self._fits: dict[str, _Fit] = {"": cur}
         out = []
         for key, c in self.candidates_.items():
             if key in added:
@@ -624,8 +727,15 @@ class Identifier:
             expl = 1.0 - f.sse_held_w / cur.sse_held_w if cur.sse_held_w > 0 else 0.0
             colw = self._collinear_with(key, added) if (f.collinear and not c.structural) \
                 else []
+            self._fits[key] = f
+            k_new = 1 if c.structural else len(theta)
+            sig = self._significance(cur, f, k_new)
+            if c.kind == "stribeck" and not c.structural:
+                sd = self._stribeck_sd(key, f, sd)
             out.append({"key": key, "kind": c.kind, "joint": c.joint,
                         "input": c.public_input(), "explained": float(expl),
+                        "significant": sig["significant"],
+                        "significance": self._sig_record(sig),
                         "sse_heldout_w": f.sse_held_w,
                         "rms_total_heldout_after": f.rms_held,
                         "rms_total_train_after": f.rms_train,
@@ -635,8 +745,62 @@ class Identifier:
         out.sort(key=lambda d: -d["explained"])
         return self._parsimony(out)
 
+    def _stribeck_sd(self, key: str, f: _Fit, sd_lin: np.ndarray) -> np.ndarray:
+        """Stds of a Stribeck candidate's parameters with its velocity free (the Gauss-Newton
+        covariance of the linear parameters and log vs together: the profile curvature), so
+        that the trade-off of fs, fc and b with vs shows in every std; sets ``vs_std``."""
+        c = self.candidates_[key]
+        run = self.run_
+        k = c.extra["channel"]
+        v = run.dphi[:, k]
+        a, s = np.abs(v), np.sign(v)
+        vs, dl = float(c.extra["vs"]), float(c.extra["delta"])
+        z = (a / vs) ** dl
+        de = np.exp(-z) * dl * z  # d e / d ln vs
+        D = run.on_grid(np.column_stack([np.maximum(s, 0) * de, np.minimum(s, 0) * de])
+                        * run.cmap.torque_scale[k])
+        th = f.theta[-6:]
+        g = (th[2] - th[0]) * D[:, 0] + (th[3] - th[1]) * D[:, 1]
+        idx = self._idx(f.keys)
+        X = self._X[:, :, idx]
+        N, m, p = X.shape
+        J = np.zeros((N, m, p + 1))
+        J[:, :, :p] = X
+        J[:, k, p] = g
+        W = self.w_
+        Jw = (J[run.train] * W[None, :, None]).reshape(-1, p + 1)
+        rw = ((self._r0 - X @ f.theta)[run.train] * W).ravel()
+        dof = max(1, rw.size - p - 1)
+        s2 = float(rw @ rw) / dof * self._inflation(rw[::m])
+        A = Jw.T @ Jw
+        dd = np.sqrt(np.where(np.diag(A) > 0, np.diag(A), 1.0))
+        C = np.linalg.pinv(A / np.outer(dd, dd), rcond=1.0 / self.cond_limit**2)
+        sd = np.sqrt(np.clip(np.diag(C) * s2, 0, None)) / dd
+        c.extra["vs_std"] = float(vs * sd[-1])
+        c.extra["std_method"] = "Gauss-Newton covariance with log vs free (profile curvature)"
+        out = sd[p - 6: p]
+        return np.where(np.isfinite(sd_lin), out, np.nan)
+
+    def _significance(self, f0: _Fit, f1: _Fit, k: int) -> dict[str, Any]:
+        run = self.run_
+        n_train = float(run.train.sum()) * len(run.channels) / run.white_step
+        assert f0.chi2_train is not None and f0.chi2_held is not None
+        assert f1.chi2_train is not None and f1.chi2_held is not None
+        return significance(f0.chi2_train, f0.chi2_held, f1.chi2_train, f1.chi2_held, k,
+                            n_train, len(f1.theta), alpha=self.alpha)
+
+    def _sig_record(self, sig: dict[str, Any]) -> dict[str, Any]:
+        ch = self.run_.channels
+        return {"significant": sig["significant"],
+                "delta_chi2_heldout": dict(zip(ch, np.round(sig["held_gain"], 3).tolist())),
+                "delta_chi2_heldout_total": sig["held_gain_total"],
+                "best_channel": ch[sig["best_channel"]], "threshold": sig["threshold"],
+                "f_train": sig["f"], "p_value_train": sig["p_value"], "alpha": sig["alpha"]}
+
     def _parsimony(self, ranked: list[dict[str, Any]]) -> list[dict[str, Any]]:
-        """Move a nested simpler candidate ahead of a richer one that barely beats it."""
+        """Move a nested simpler candidate ahead of a richer one unless the richer one is
+        significantly better than it (noise-weighted held-out Δχ² and training F-test, see
+        :mod:`~.selection`)."""
         for _ in range(len(ranked)):
             moved = False
             pos = {d["key"]: i for i, d in enumerate(ranked)}
@@ -646,8 +810,8 @@ class Identifier:
                 best = None
                 for jpos in nested:
                     simple = ranked[jpos]
-                    if (rich["sse_heldout_w"] > simple["sse_heldout_w"] * (1 - self.parsimony)
-                            and simple["explained"] >= 0.5 * rich["explained"]):
+                    if (simple["explained"] >= 0.5 * rich["explained"]
+                            and not self._richer_significant(rich["key"], simple["key"])):
                         if best is None or ranked[jpos]["explained"] > ranked[best]["explained"]:
                             best = jpos
                 if best is not None:
@@ -657,6 +821,14 @@ class Identifier:
             if not moved:
                 break
         return ranked
+
+    def _richer_significant(self, rich: str, simple: str) -> bool:
+        """Is the richer of two nested candidates significantly better than the simpler?"""
+        f1, f0 = self._fits.get(rich), self._fits.get(simple)
+        if f1 is None or f0 is None:
+            return True
+        k = max(len(f1.theta) - len(f0.theta), 1)
+        return bool(self._significance(f0, f1, k)["significant"])
 
     def _nested_keys(self, c: Candidate) -> list[str]:
         out = []
@@ -710,11 +882,28 @@ class Identifier:
         X = self._X[:, :, self._idx(f.keys)]
         r = self._r0 - X @ f.theta
         wt = whiteness_all(run, r)
+        ch = run.channels
+        fl = self._fl
+        n_eff = r.shape[0] / run.white_step
+        bi = bias(r, fl, n_eff)
+        rms = np.sqrt(np.mean(r**2, axis=0))
+        rms_h = np.sqrt(np.mean(r[run.held] ** 2, axis=0))
+        from scipy.stats import chi2
+
+        tol = max(self.floor_tolerance,
+                  math.sqrt(chi2.ppf(1.0 - self.alpha, n_eff) / n_eff))
+        v = verdict(rms, fl, wt["channels"], bi["biased"], ch, tolerance=tol)
         return {"added": added, "kind": ranked["kind"] if ranked else None,
                 "joint": ranked["joint"] if ranked else None,
                 "input": ranked["input"] if ranked else None,
                 "rms_total": f.rms_train, "rms_total_heldout": f.rms_held,
+                "rms_heldout": dict(zip(ch, rms_h.tolist())),
+                "rms_whitened": float(np.sqrt(np.mean((r / fl) ** 2))),
+                "rms_whitened_heldout": float(np.sqrt(np.mean((r[run.held] / fl) ** 2))),
+                "floor_ratio": v["ratio"], "bias": dict(zip(ch, bi["mean"].tolist())),
+                "bias_z": dict(zip(ch, bi["z"].tolist())),
                 "white": wt["white"], "white_channels": wt["channels"],
+                "verdict": v, "significance": ranked.get("significance") if ranked else None,
                 "explained": ranked["explained"] if ranked else None}
 
     def _add_key(self, key: str) -> None:
@@ -734,6 +923,9 @@ class Identifier:
                 k = c.extra["channel"]
                 r = self._r0 - self._X[:, :, self._idx(f.keys)] @ f.theta
                 self._stribeck_columns(c, r[:, k])
+                self._assemble()
+            if c.kind == "payload":
+                self._refine_payload(c, self.added_)
                 self._assemble()
             self.added_.append(key)
         self.fit_ = self._solve(self.added_)
@@ -786,15 +978,24 @@ class Identifier:
         n = self.max_rungs if max_rungs is None else int(max_rungs)
         self.stop_reason_ = f"reached {n} rungs"
         for _ in range(n):
-            if self.stop_when_white and self.rungs_[-1]["white"]:
-                self.stop_reason_ = "residual white on every channel"
+            if self.stop_when_white and self.rungs_[-1]["verdict"]["done"]:
+                self.stop_reason_ = ("nothing systematic is left: at the noise floor, white and "
+                                     "unbiased on every channel")
                 break
             ranked = self.rank()
             self.ranking_ = ranked
             if not ranked:
                 self.stop_reason_ = "no candidates left"
                 break
-            best = ranked[0]
+            best = next((d for d in ranked if d["significant"]), None)
+            if best is None:
+                top = ranked[0]["significance"]
+                self.stop_reason_ = (
+                    f"no candidate is significant (best {ranked[0]['key']}: held-out Δχ² "
+                    f"{top['delta_chi2_heldout'][top['best_channel']]:.3g} on "
+                    f"{top['best_channel']} vs {top['threshold']:.3g}, training F-test p = "
+                    f"{top['p_value_train']:.2g}, α = {self.alpha:g})")
+                break
             cur = self._solve(self.added_, full=False).sse_held_w
             gain = 1.0 - math.sqrt(max(best["sse_heldout_w"], 0.0) / cur) if cur > 0 else 0.0
             if gain < self.min_improvement:

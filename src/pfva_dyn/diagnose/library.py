@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -47,6 +48,9 @@ class Candidate:
         Keys of candidates nested in this one (parsimony).
     extra : dict
         Structural data (Stribeck velocity, harmonics, frame, base columns ...).
+    variant : str
+        Distinguishes candidates of one kind at one place (``"full"``: the asymmetric
+        coupled_viscous, B_vf and B_fv separately); the key then reads ``kind[variant]@joint``.
     """
 
     kind: str
@@ -57,12 +61,14 @@ class Candidate:
     evidence: str
     contains: set[str] = field(default_factory=set)
     extra: dict[str, Any] = field(default_factory=dict)
+    variant: str = ""
 
     @property
     def key(self) -> str:
         """``kind@joint.input`` (unique in a library)."""
         j = self.joint or "all"
-        return f"{self.kind}@{j}" + (f".{self.input}" if self.input else "")
+        v = f"[{self.variant}]" if self.variant else ""
+        return f"{self.kind}{v}@{j}" + (f".{self.input}" if self.input else "")
 
     @property
     def structural(self) -> bool:
@@ -106,6 +112,14 @@ class Candidate:
         elif k == "position_ripple":
             h = tuple(self.extra["harmonics"])
             out = [fx.PositionRipple(j, r, h, tuple(th[: len(h)]), tuple(th[len(h):]))]
+        elif k == "coupled_viscous" and len(th) == 4:
+            B = np.array([[th[0], th[1]], [th[2], th[3]]])
+            S = 0.5 * (B + B.T)
+            w, V = np.linalg.eigh(S)
+            if w.min() < 0:
+                clipped.append(f"eigenvalue of the symmetric part={w.min():.4g}")
+                B = B - S + (V * np.clip(w, 0, None)) @ V.T
+            out = [fx.CoupledViscous.from_matrix(j, B, symmetric=False)]
         elif k == "coupled_viscous":
             B = np.array([[th[0], th[1]], [th[1], th[2]]])
             w, V = np.linalg.eigh(B)
@@ -124,7 +138,9 @@ class Candidate:
                 eb = min(max(eb, 1e-3), 1.0)
             out = [fx.Efficiency(j, r, ef, eb)]
         elif k == "payload":
-            out = [Payload(self.extra["frame"], float(th[0]), j or "")]
+            m_ = float(th[0])
+            com = tuple(float(x) for x in (th[1:4] / m_ if m_ != 0 else np.zeros(3)))
+            out = [Payload(self.extra["frame"], m_, j or "", com=com)]
         elif k == "inertial":
             full = np.zeros(self.extra["n_full"])
             full[self.extra["full_index"]] = th
@@ -164,6 +180,13 @@ class Candidate:
                    "eta_backdrive": {"value": 1.0 + b, "std": _finite(sd[1])}}
         if self.kind == "stribeck":
             out["vs"] = {"value": float(self.extra["vs"]), "std": self.extra.get("vs_std")}
+        if self.kind == "payload":
+            m_ = float(theta[0])
+            for i, ax in enumerate("xyz"):
+                c = float(theta[1 + i] / m_) if m_ != 0 else 0.0
+                s_ = (math.hypot(float(sd[1 + i]), c * float(sd[0])) / abs(m_)
+                      if m_ != 0 and np.isfinite(sd[1 + i]) and np.isfinite(sd[0]) else None)
+                out[f"com_{ax}"] = {"value": c, "std": s_}
         if self.kind == "ratio":
             out["factor"] = {"value": float(theta[0]), "std": self.extra.get("std")}
         return out

@@ -209,7 +209,8 @@ def _velocity_zone(r: np.ndarray, v: np.ndarray, bins: int = 10) -> dict[str, An
             "low_share": share, "low_fraction": float(np.mean(a < low)) if low else None}
 
 
-def residual_diagnostics(run: PreparedRun, residual: np.ndarray, *, max_lag: int = 25
+def residual_diagnostics(run: PreparedRun, residual: np.ndarray, *, max_lag: int = 25,
+                         floor: np.ndarray | None = None, tolerance: float = 1.2
                          ) -> dict[str, Any]:
     """Per-channel diagnostics of a residual on the fitting grid.
 
@@ -220,6 +221,13 @@ def residual_diagnostics(run: PreparedRun, residual: np.ndarray, *, max_lag: int
         Measured minus predicted channel torques on the fitting grid [N·m].
     max_lag : int
         Lags of the auto- and cross-correlations (in samples of the whiteness grid).
+    floor : (m,) array, optional
+        Noise floor per channel [N·m] (:func:`pfva_dyn.diagnose.noise.noise_floor`): adds
+        ``noise_floor``, ``floor_ratio`` (RMS / floor) and ``bias_z`` (mean over its standard
+        error) per channel; the words then judge against the floor, and a bias is a mean
+        beyond 4 standard errors (not a share of the RMS).
+    tolerance : float
+        RMS / floor ratio still counted as "at the floor".
 
     Returns
     -------
@@ -260,6 +268,12 @@ def residual_diagnostics(run: PreparedRun, residual: np.ndarray, *, max_lag: int
         d["velocity_zone"] = _velocity_zone(r, dphi[:, k])
         d["spatial_spectrum"] = _spatial_spectrum(r, phi[:, k])
         d["relevant"] = bool(d["rms"] > 0.2 * scale_all)
+        if floor is not None:
+            n_eff = max(r.size / ws, 1.0)
+            d["noise_floor"] = float(floor[k])
+            d["floor_ratio"] = float(d["rms"] / floor[k])
+            d["bias_z"] = float(d["mean"] / (floor[k] / math.sqrt(n_eff)))
+            d["relevant"] = bool(d["floor_ratio"] > tolerance or abs(d["bias_z"]) > 4.0)
         out[ch] = d
     res = {"channels": out, "white": all(v["whiteness"]["white"] for v in out.values())}
     res["words"] = describe(res, cm)
@@ -279,6 +293,9 @@ def describe(diag: dict[str, Any], cmap: ChannelMap) -> list[str]:
         if w["white"] and not d["relevant"]:
             continue
         parts = [f"{ch}: residual RMS {d['rms']:.3g} N·m"]
+        if "floor_ratio" in d:
+            parts[0] += (f" ({d['floor_ratio']:.2g}x its noise floor "
+                         f"{d['noise_floor']:.2g} N·m)")
         parts.append("white" if w["white"] else
                      f"not white ({w['outside']}/{w['max_lag']} lags outside the 95 % bounds)")
         det = []
@@ -301,11 +318,15 @@ def describe(diag: dict[str, Any], cmap: ChannelMap) -> list[str]:
         if hs:
             det.append("periodic in shaft angle at " + ", ".join(str(h) for h in hs)
                        + " cycle(s)/rev")
-        if d["rms"] > 0 and abs(d["mean"]) > 0.5 * d["rms"]:
+        if "bias_z" in d:
+            if abs(d["bias_z"]) > 4.0:
+                det.append(f"biased (mean {d['mean']:.3g} N·m, {abs(d['bias_z']):.0f} standard "
+                           "errors)")
+        elif d["rms"] > 0 and abs(d["mean"]) > 0.5 * d["rms"]:
             det.append(f"biased (mean {d['mean']:.3g} N·m)")
         if not det:
             det.append("no single state signal explains it (look at the candidate ranking)")
         words.append("; ".join([", ".join(parts)] + det))
     if not words:
-        words.append("The residual is white on every channel: nothing systematic is left.")
+        words.append("The residual is white on every channel.")
     return words

@@ -194,10 +194,11 @@ class PreparedRun:
         return self.tau[self.fit_index]
 
 
-def prepare(measurement: _meas.Measurement, robot: PFVARobot, *, cutoff_hz: float = 10.0,
-            method: str = "butterworth", filter_torque: bool = True,
-            fit_dt: float | None = None, held_out: float = 0.3, edge: float | None = None,
-            overwrite_derivatives: bool = False) -> PreparedRun:
+def prepare(measurement: _meas.Measurement, robot: PFVARobot, *,
+            cutoff_hz: float | None = None, method: str = "butterworth",
+            filter_torque: bool = True, fit_dt: float | None = None, held_out: float = 0.3,
+            edge: float | None = None, overwrite_derivatives: bool = False, fuse: bool = True,
+            smoother_options: dict[str, Any] | None = None) -> PreparedRun:
     """Bring a measurement into input form on a uniform grid.
 
     Parameters
@@ -206,10 +207,13 @@ def prepare(measurement: _meas.Measurement, robot: PFVARobot, *, cutoff_hz: floa
         Columns in the project format (``J.va.q`` ..., ``J.tau``).
     robot : PFVARobot
         Decides the channel naming (:class:`ChannelMap`).
-    cutoff_hz : float
-        Low-pass cutoff for derivative estimation and torque filtering [Hz].
-    method : {"butterworth", "savgol"}
-        Derivative estimator (:func:`pfva_dyn.measure.estimate_derivatives`).
+    cutoff_hz : float, optional
+        Low-pass cutoff for derivative estimation and torque filtering [Hz]; default from the
+        data (:func:`pfva_dyn.diagnose.estimation.default_cutoff`: a multiple of the
+        excitation bandwidth in the measured angle spectrum).
+    method : str
+        Smoother (:func:`pfva_dyn.diagnose.estimation.smooth_derivatives`): ``"butterworth"``,
+        ``"savgol"`` or ``"derivative:<kind>"``.
     filter_torque : bool
         Low-pass the torques with the same filter (predictions are then filtered too).
     fit_dt : float, optional
@@ -217,9 +221,19 @@ def prepare(measurement: _meas.Measurement, robot: PFVARobot, *, cutoff_hz: floa
     held_out : float in (0, 1)
         Fraction of the run (by time, at the end) held out.
     edge : float, optional
-        Time trimmed at both ends against filter transients [s]; default ``1 / cutoff``.
+        Time trimmed at both ends against filter transients [s]; default the filter's
+        settling length (:func:`pfva_dyn.diagnose.estimation.settling_length`).
     overwrite_derivatives : bool
         Re-estimate ``dq``/``ddq`` even where the run has them.
+    fuse : bool
+        Fuse PFVA output encoders ``J.q`` with the input encoders
+        (:func:`pfva_dyn.diagnose.estimation.fuse_output_encoders`).
+    smoother_options : dict, optional
+        Options of the smoother.
+
+    The state estimation (encoder resolutions, fusion, cutoff and how it was chosen, smoother,
+    settling length, noise gains) is recorded in ``meta["state_estimation"]``; the raw torque
+    noise per channel in ``meta["noise"]``.
 
     Returns
     -------
@@ -231,51 +245,73 @@ def prepare(measurement: _meas.Measurement, robot: PFVARobot, *, cutoff_hz: floa
     m.require(need_q + list(cm.channels))
     if not m.is_uniform(rtol=1e-6):
         m = _meas.resample(m, method="linear")
-    todo = [c for c in need_q if overwrite_derivatives
-            or not (m.has(c[:-2] + ".dq") and m.has(c[:-2] + ".ddq"))]
-    if todo:
-        m = _meas.estimate_derivatives(m, todo, method=method, cutoff_hz=cutoff_hz,
-                                       overwrite=overwrite_derivatives)
+    theta = _output_encoders(m, robot)
+    raw_noise = _raw_torque_noise(measurement, list(cm.channels))
+    from .estimation import estimate_states
+
+    given = all(m.has(c[:-2] + ".dq") and m.has(c[:-2] + ".ddq") for c in need_q)
+    est = estimate_states(m.stack(need_q), theta, robot, m.dt, angle_scale=cm.angle_scale,
+                          angle_offset=cm.angle_offset, cutoff_hz=cutoff_hz, method=method,
+                          options=smoother_options, fuse=fuse, filter_torque=filter_torque)
+    cutoff_hz = est.cutoff_hz
     dt = m.dt
-    q = m.stack(need_q)
-    dq = m.stack(cm.columns("dq"))
-    ddq = m.stack(cm.columns("ddq"))
-    phi = (q - cm.angle_offset) * cm.angle_scale
-    dphi = dq * cm.angle_scale
-    ddphi = ddq * cm.angle_scale
+    phi, dphi, ddphi = est.phi, est.dphi, est.ddphi
+    if given and not overwrite_derivatives:
+        dphi = m.stack(cm.columns("dq")) * cm.angle_scale
+        ddphi = m.stack(cm.columns("ddq")) * cm.angle_scale
+        est.record["smoother"] = {"method": "none (velocities and accelerations given in the "
+                                            "run)"}
     tau = m.stack(list(cm.channels))
     sos = None
     padlen = 0
     meta = dict(m.meta)
+    meta["state_estimation"] = est.record
+    meta["noise"] = {"tau_raw_std": dict(zip(cm.channels, raw_noise.tolist())),
+                     "method": "MAD of second differences of the raw torque samples / sqrt(6)",
+                     "angle_cov": est.angle_cov.tolist(), "gains": est.gains.tolist()}
+    meta["derivative_filter"] = est.record["smoother"]
     if filter_torque:
-        from scipy.signal import butter, sosfiltfilt
+        from scipy.signal import sosfiltfilt
 
-        sos = butter(4, cutoff_hz, btype="low", fs=1.0 / dt, output="sos")
-        padlen = min(len(m) - 1, max(27, int(math.ceil(3.0 / (cutoff_hz * dt)))))
+        from .estimation import padlen_for
+
+        sos = est.sos
+        padlen = padlen_for(cutoff_hz, dt, len(m))
         tau = sosfiltfilt(sos, tau, axis=0, padtype="odd", padlen=padlen)
         meta["torque_filter"] = {"method": "butterworth", "order": 4, "zero_phase": True,
                                  "cutoff_hz": float(cutoff_hz), "parallel": True,
                                  "note": "predicted torque columns are filtered identically"}
-    theta = np.full((len(m), robot.n), np.nan)
-    tr = robot.transmission
-    for i, j in enumerate(tr.joint_names):
-        if isinstance(tr.specs[j], PFVA) and m.has(f"{j}.q"):
-            theta[:, i] = m.channel(f"{j}.q")
     fdt = max(dt, 1.0 / (10.0 * cutoff_hz)) if fit_dt is None else max(float(fit_dt), dt)
     step = max(1, int(round(fdt / dt)))
-    e = (1.0 / cutoff_hz) if edge is None else float(edge)
+    e = est.settling_s if edge is None else float(edge)
     ne = int(round(e / dt))
     idx = np.arange(ne, len(m) - ne, step)
     tt = m.t[idx]
     t_split = tt[0] + (1.0 - held_out) * (tt[-1] - tt[0])
     held = tt >= t_split
     wstep = max(1, int(round(1.0 / (2.0 * cutoff_hz) / (step * dt))))
-    meta["derivative_filter"] = m.meta.get("derivative_filter",
-                                           {"method": "none (velocities and accelerations "
-                                                      "given in the run)"})
     meta["fit_grid"] = {"fit_dt": step * dt, "edge_s": ne * dt, "samples": int(idx.size),
-                        "whiteness_dt": wstep * step * dt}
+                        "whiteness_dt": wstep * step * dt,
+                        "edge_rule": "given" if edge is not None else
+                        "settling length of the filter's impulse response (1e-3 of its peak)"}
     meta["split"] = {"held_out": float(held_out), "t_split": float(t_split),
                      "train_samples": int((~held).sum()), "held_samples": int(held.sum())}
     return PreparedRun(m.t.copy(), phi, dphi, ddphi, tau, theta, cm, meta, sos, padlen, idx,
                        ~held, held, wstep)
+
+
+def _output_encoders(m: _meas.Measurement, robot: PFVARobot) -> np.ndarray:
+    """(T, n) output-encoder angles of PFVA joints, NaN where absent."""
+    theta = np.full((len(m), robot.n), np.nan)
+    tr = robot.transmission
+    for i, j in enumerate(tr.joint_names):
+        if isinstance(tr.specs[j], PFVA) and m.has(f"{j}.q"):
+            theta[:, i] = m.channel(f"{j}.q")
+    return theta
+
+
+def _raw_torque_noise(m: _meas.Measurement, channels: list[str]) -> np.ndarray:
+    """White torque-sensor noise per channel from the raw samples (before resampling)."""
+    from .estimation import raw_noise_std
+
+    return raw_noise_std(m.stack(channels))

@@ -56,6 +56,7 @@ def generate(robot: PFVARobot, hidden: Iterable[Any] = (), *, duration: float = 
              dt: float = 1e-3, seed: int = 0, torque_noise: float = 0.005,
              torque_noise_abs: float = 1e-3, encoder_counts: int = 2**16,
              angle_noise: float = 0.0, jitter: float = 0.2, output_encoder: bool = False,
+             output_encoder_counts: int | None = None,
              record_velocity: bool = False, trajectory: Trajectory | None = None,
              trajectory_options: Mapping[str, Any] | None = None) -> tuple[Measurement, Truth]:
     """Make a measurement of ``robot`` with hidden extra effects.
@@ -81,7 +82,10 @@ def generate(robot: PFVARobot, hidden: Iterable[Any] = (), *, duration: float = 
     jitter : float
         Sampling jitter: each sample time moves by up to ±jitter/2 · dt (uniform).
     output_encoder : bool
-        Also record ``J.q`` of every PFVA joint (needed to see a ratio error).
+        Also record ``J.q`` of every PFVA joint (needed to see a ratio error; fused with the
+        input encoders by the state estimation).
+    output_encoder_counts : int, optional
+        Counts per revolution of the output encoders (default ``encoder_counts``).
     record_velocity : bool
         Also record exact ``dq`` columns.
     trajectory : Trajectory, optional
@@ -111,9 +115,11 @@ def generate(robot: PFVARobot, hidden: Iterable[Any] = (), *, duration: float = 
     tau = tau + rng.normal(size=tau.shape) * sd
     res = 2 * math.pi / encoder_counts
 
-    def quant(x: np.ndarray) -> np.ndarray:
+    def quant(x: np.ndarray, res: float = res) -> np.ndarray:
         x = x + (rng.normal(size=x.shape) * angle_noise if angle_noise else 0.0)
         return np.round(x / res) * res
+
+    res_out = 2 * math.pi / (output_encoder_counts or encoder_counts)
 
     cols: dict[str, np.ndarray] = {}
     tr_true = truth_model.robot.transmission
@@ -127,12 +133,13 @@ def generate(robot: PFVARobot, hidden: Iterable[Any] = (), *, duration: float = 
         th = tr_true.joint_positions(phi)
         for i, j in enumerate(tr_true.joint_names):
             if isinstance(tr_true.specs[j], PFVA):
-                cols[f"{j}.q"] = quant(th[:, i])
+                cols[f"{j}.q"] = quant(th[:, i], res_out)
     meta = {"generator": "pfva_dyn.diagnose.synthetic.generate", "robot": robot.name, "seed": seed,
             "dt_nominal": dt, "jitter": jitter, "torque_noise_rel": torque_noise,
             "torque_noise_abs": torque_noise_abs, "encoder_counts": encoder_counts,
-            "angle_noise": angle_noise}
+            "angle_noise": angle_noise, "output_encoder_counts": output_encoder_counts}
     m = Measurement(t, cols, meta)
     noise = {"tau_std": dict(zip(cm.channels, sd.tolist())), "encoder_resolution": res,
+             "output_encoder_resolution": res_out if output_encoder else None,
              "angle_noise": angle_noise, "jitter": jitter}
     return m, Truth(truth_model, hidden, traj, noise)

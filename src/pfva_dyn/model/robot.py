@@ -244,8 +244,10 @@ def apply_link_effects(model: pin.Model, effects: Sequence[Any]) -> tuple[pin.Mo
                                f"{[f.name for f in model.frames]}")
             fr = model.frames[model.getFrameId(e.frame)]
             jid = fr.parentJoint
+            com = np.array(fr.placement.translation) + np.array(fr.placement.rotation) @ \
+                np.asarray(getattr(e, "com", (0.0, 0.0, 0.0)), float)
             model.inertias[jid] = model.inertias[jid] + pin.Inertia(
-                float(e.mass), np.array(fr.placement.translation), np.zeros((3, 3)))
+                float(e.mass), com, np.zeros((3, 3)))
             if not e.joint:
                 e = replace(e, joint=model.names[jid])
         elif e.kind == "inertial":

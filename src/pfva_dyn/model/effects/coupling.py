@@ -51,6 +51,7 @@ class CoupledViscous(Effect):
     g_kv: float = 0.0
     g_kf: float = 0.0
     matrix: tuple[tuple[float, float], tuple[float, float]] | None = None
+    symmetric: bool = True
 
     def __post_init__(self) -> None:
         o = "CoupledViscous"
@@ -74,6 +75,15 @@ class CoupledViscous(Effect):
         if B.shape != (2, 2) or not np.all(np.isfinite(B)):
             raise ValueError(f"{o}.matrix must be a finite 2x2 matrix, got {self.matrix!r}")
         scale = max(1.0, float(np.max(np.abs(B))))
+        if not self.symmetric:
+            S = 0.5 * (B + B.T)
+            if np.linalg.eigvalsh(S)[0] < -1e-12 * scale:
+                raise ValueError(
+                    f"{o}.matrix must be dissipative (symmetric part positive semidefinite), "
+                    f"got eigenvalues {np.linalg.eigvalsh(S).tolist()} of its symmetric part")
+            _set(self, "matrix", ((float(B[0, 0]), float(B[0, 1])),
+                                  (float(B[1, 0]), float(B[1, 1]))))
+            return
         if abs(B[0, 1] - B[1, 0]) > 1e-12 * scale:
             raise ValueError(
                 f"{o}.matrix must be symmetric, got B_vf={float(B[0, 1])!r} != "
@@ -89,8 +99,12 @@ class CoupledViscous(Effect):
         _set(self, "matrix", ((float(B[0, 0]), float(B[0, 1])), (float(B[1, 0]), float(B[1, 1]))))
 
     @classmethod
-    def from_matrix(cls, joint: str, B: Any) -> CoupledViscous:
-        """General symmetric PSD damping matrix on the joint's (VA, FA) inputs.
+    def from_matrix(cls, joint: str, B: Any, *, symmetric: bool = True) -> CoupledViscous:
+        """General PSD damping matrix on the joint's (VA, FA) inputs.
+
+        With ``symmetric=False`` the matrix may be asymmetric (a one-sided drag:
+        Γ_v = B_vv dφ_v + B_vf dφ_f, Γ_f = B_fv dφ_v + B_ff dφ_f, B_vf ≠ B_fv), dissipative
+        when its symmetric part is positive semidefinite.
 
         Parameters
         ----------
@@ -116,7 +130,8 @@ class CoupledViscous(Effect):
             ) from None
         if arr.shape != (2, 2):
             raise ValueError(f"CoupledViscous.matrix must have shape (2, 2), got {arr.shape}")
-        return cls(joint=joint, matrix=(tuple(arr[0].tolist()), tuple(arr[1].tolist())))  # type: ignore[arg-type]
+        return cls(joint=joint, matrix=(tuple(arr[0].tolist()), tuple(arr[1].tolist())),  # type: ignore[arg-type]
+                   symmetric=bool(symmetric))
 
     @property
     def damping_matrix(self) -> np.ndarray:
@@ -133,13 +148,17 @@ class CoupledViscous(Effect):
     @property
     def param_names(self) -> tuple[str, ...]:
         """``("b_k",)`` (rank-one form) or ``("B_vv", "B_vf", "B_ff")`` (matrix form)."""
-        return ("b_k",) if self.matrix is None else ("B_vv", "B_vf", "B_ff")
+        if self.matrix is None:
+            return ("b_k",)
+        return ("B_vv", "B_vf", "B_ff") if self.symmetric else ("B_vv", "B_vf", "B_fv", "B_ff")
 
     def get_params(self) -> np.ndarray:
         """``[b_k]`` or ``[B_vv, B_vf, B_ff]`` [N·m·s/rad]."""
         if self.matrix is None:
             return np.array([self.b_k])
         B = self.matrix
+        if not self.symmetric:
+            return np.array([B[0][0], B[0][1], B[1][0], B[1][1]], dtype=float)
         return np.array([B[0][0], B[0][1], B[1][1]], dtype=float)
 
     def with_params(self, p: Any) -> CoupledViscous:
@@ -147,16 +166,23 @@ class CoupledViscous(Effect):
         p = self._check_param_vector(p)
         if self.matrix is None:
             return replace(self, b_k=float(p[0]))
+        if not self.symmetric:
+            return type(self).from_matrix(self.joint, [[p[0], p[1]], [p[2], p[3]]],
+                                          symmetric=False)
         return type(self).from_matrix(self.joint, [[p[0], p[1]], [p[1], p[2]]])
 
     def _local_torque(self, q: np.ndarray, v: np.ndarray, smooth: float | None) -> np.ndarray:
-        return v @ self.damping_matrix  # B symmetric
+        return v @ self.damping_matrix.T  # Γ = B dφ
 
     def _local_regressor(self, q: np.ndarray, v: np.ndarray, smooth: float | None) -> np.ndarray:
         if self.matrix is None:
             w = self.g_kv * v[:, 0] + self.g_kf * v[:, 1]
             return np.stack([self.g_kv * w, self.g_kf * w], axis=-1)[..., None]
         zero = np.zeros_like(v[:, 0])
+        if not self.symmetric:
+            row_v = np.stack([v[:, 0], v[:, 1], zero, zero], axis=-1)
+            row_f = np.stack([zero, zero, v[:, 0], v[:, 1]], axis=-1)
+            return np.stack([row_v, row_f], axis=1)
         row_v = np.stack([v[:, 0], v[:, 1], zero], axis=-1)
         row_f = np.stack([zero, v[:, 0], v[:, 1]], axis=-1)
         return np.stack([row_v, row_f], axis=1)
@@ -171,4 +197,6 @@ class CoupledViscous(Effect):
             d.update(b_k=self.b_k, g_kv=self.g_kv, g_kf=self.g_kf)
         else:
             d["matrix"] = [list(r) for r in self.matrix]
+            if not self.symmetric:
+                d["symmetric"] = False
         return d

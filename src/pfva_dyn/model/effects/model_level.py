@@ -69,7 +69,7 @@ class Offset:
 
 @dataclass(frozen=True)
 class Payload:
-    """An unmodelled point mass at a frame's origin (changes the link model).
+    """An unmodelled point mass at a frame, optionally off its origin (changes the link model).
 
     Parameters
     ----------
@@ -79,6 +79,8 @@ class Payload:
         [kg] (may be negative for a mass the model has too much of).
     joint : str
         Parent joint (filled by :func:`apply_effects` if empty).
+    com : (3,) tuple of float
+        Centre of mass in the frame's coordinates [m] (default its origin).
     """
 
     frame: str
@@ -86,11 +88,18 @@ class Payload:
     joint: str = ""
     input: str = "joint"
     kind: str = dc_field(default="payload", init=False)
+    com: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        c = tuple(float(x) for x in self.com)
+        if len(c) != 3 or not all(np.isfinite(c)):
+            raise ValueError(f"Payload.com must be 3 finite numbers [m], got {self.com!r}")
+        object.__setattr__(self, "com", c)
 
     def to_dict(self) -> dict[str, Any]:
-        """``{"kind": "payload", "frame", "mass", "joint"}``."""
+        """``{"kind": "payload", "frame", "mass", "joint", "com"}``."""
         return {"kind": "payload", "frame": self.frame, "mass": float(self.mass),
-                "joint": self.joint}
+                "joint": self.joint, "com": [float(x) for x in self.com]}
 
 
 @dataclass(frozen=True)

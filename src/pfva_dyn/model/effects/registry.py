@@ -74,7 +74,8 @@ def effect_from_dict(d: Mapping[str, Any]) -> Effect:
         if isinstance(kw.get(key), list):
             kw[key] = tuple(kw[key])
     if cls is CoupledViscous and kw.get("matrix") is not None:
-        return CoupledViscous.from_matrix(kw["joint"], kw["matrix"])
+        return CoupledViscous.from_matrix(kw["joint"], kw["matrix"],
+                                          symmetric=bool(kw.get("symmetric", True)))
     try:
         return cls(**kw)
     except TypeError as exc:

@@ -1,0 +1,502 @@
+"""State estimation from every sensor: encoder fusion, smoothing differentiators, a data-driven
+cutoff and the filter's settling length.
+
+The differentiation stage of the diagnosis (PySINDy's *differentiation* step):
+
+* :func:`encoder_resolution` finds an angle column's quantization step (or its white noise).
+* :func:`fuse_output_encoders` combines a PFVA joint's output encoder ``J.q`` with the input
+  encoders: the weighted least-squares estimate of (φ_v, φ_f) given θ = g_v φ_v + g_f φ_f + c
+  and each encoder's resolution (``σ = step / √12``). A joint whose encoders disagree by more
+  than their resolutions allow (a ratio error, a slipping belt) is not fused, and says so.
+* :func:`excitation_bandwidth` and :func:`default_cutoff` pick the low-pass cutoff from the
+  measured spectrum: the highest frequency where the angles' spectrum stands clearly above its
+  high-frequency (sensor) level, times ``cutoff_factor``.
+* :func:`settling_length` is the time after which the zero-phase filter's impulse response has
+  decayed (the edges trimmed from the fitting grid).
+* :func:`smooth_derivatives` estimates (φ, dφ, ddφ) with a choice of smoother: the zero-phase
+  Butterworth (default; the same filter is applied to the torques and to every prediction),
+  ``savgol``, or any kind of the ``derivative`` package (``"derivative:kalman"``,
+  ``"derivative:spline"``, ...; PySINDy's differentiators).
+* :func:`noise_gains` propagates white angle noise through the chosen smoother (and the torque
+  filter) to the fitting grid: the factors the noise floor (:mod:`~.noise`) needs.
+
+Everything is recorded in ``PreparedRun.meta["state_estimation"]``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..model import PFVA, PFVARobot
+
+__all__ = ["StateEstimate", "encoder_resolution", "fuse_output_encoders",
+           "excitation_bandwidth", "default_cutoff", "settling_length", "smooth_derivatives",
+           "noise_gains", "raw_noise_std", "estimate_states", "SMOOTHERS"]
+
+#: Smoothers of :func:`smooth_derivatives` (plus ``"derivative:<kind>"`` for every kind of the
+#: ``derivative`` package).
+SMOOTHERS: tuple[str, ...] = ("butterworth", "savgol")
+
+
+@dataclass
+class StateEstimate:
+    """Input angles and their derivatives estimated from every sensor.
+
+    Attributes
+    ----------
+    phi, dphi, ddphi : (T, m) arrays
+        Input angles [rad], velocities [rad/s], accelerations [rad/s²] (input units).
+    angle_cov : (m, m) array
+        Covariance of the angle errors after fusion [rad²] (block diagonal per joint).
+    gains : (3,) array
+        Noise gains of the smoother on the fitting grid: a white angle error of unit variance
+        per sample gives errors of std ``gains[d]`` in the d-th derivative [1, 1/s, 1/s²].
+    cutoff_hz : float
+    settling_s : float
+        Settling length of the zero-phase filter [s].
+    sos : array or None
+        Butterworth sections of the smoother (and of the torque filter).
+    record : dict
+        What was done (resolutions, fusion per joint, cutoff and how it was chosen).
+    """
+
+    phi: np.ndarray
+    dphi: np.ndarray
+    ddphi: np.ndarray
+    angle_cov: np.ndarray
+    gains: np.ndarray
+    cutoff_hz: float
+    settling_s: float
+    sos: np.ndarray | None
+    record: dict[str, Any] = field(default_factory=dict)
+
+
+# --------------------------------------------------------------------------------------------
+# sensors
+# --------------------------------------------------------------------------------------------
+
+
+def encoder_resolution(x: np.ndarray) -> dict[str, Any]:
+    """Quantization step of an angle column, or its white-noise level when not quantized.
+
+    Parameters
+    ----------
+    x : (T,) array
+        Angle samples [rad].
+
+    Returns
+    -------
+    dict
+        ``step`` [rad] (``None`` when the column is not quantized), ``std`` [rad] (``step/√12``
+        or the robust white-noise estimate of :func:`raw_noise_std`), ``quantized`` (bool).
+    """
+    x = np.asarray(x, float)
+    d = np.abs(np.diff(x))
+    d = d[d > 0]
+    noise = float(raw_noise_std(x[:, None])[0])
+    if d.size < 10:
+        return {"step": None, "std": noise, "quantized": False}
+    q = float(np.quantile(d, 0.01))
+    if q <= 0:
+        return {"step": None, "std": noise, "quantized": False}
+    k = d / q
+    # quantized: the steps are integer multiples of the smallest one
+    on_grid = float(np.mean(np.abs(k - np.round(k)) < 0.02))
+    small = d[d < 1.5 * q]
+    if on_grid > 0.95 and small.size:
+        step = float(np.mean(small))
+        return {"step": step, "std": step / math.sqrt(12.0), "quantized": True}
+    return {"step": None, "std": noise, "quantized": False}
+
+
+def raw_noise_std(y: np.ndarray) -> np.ndarray:
+    """Robust white-noise std per column from second differences (MAD / √6).
+
+    Smooth signals contribute ``y'' dt²`` (negligible at sensor rates); isolated jumps (Coulomb
+    friction reversals) do not move the median.
+
+    Parameters
+    ----------
+    y : (T, k) array
+
+    Returns
+    -------
+    (k,) array
+    """
+    y = np.asarray(y, float)
+    if y.shape[0] < 5:
+        return np.zeros(y.shape[1])
+    d2 = y[2:] - 2 * y[1:-1] + y[:-2]
+    med = np.median(d2, axis=0)
+    return 1.4826 * np.median(np.abs(d2 - med), axis=0) / math.sqrt(6.0)
+
+
+def fuse_output_encoders(phi: np.ndarray, theta_meas: np.ndarray, robot: PFVARobot,
+                         sigma_in: np.ndarray, sigma_out: np.ndarray, *,
+                         consistency: float = 4.0) -> tuple[np.ndarray, np.ndarray,
+                                                            dict[str, Any]]:
+    """Fuse PFVA output encoders with the input encoders (weighted least squares).
+
+    For a PFVA joint with input measurements m = (φ_v, φ_f) of covariance Σ = diag(σ_v², σ_f²)
+    and an output measurement θ of variance σ_θ², the estimate is
+    φ̂ = m + Σ gᵀ (g Σ gᵀ + σ_θ²)⁻¹ (θ − g m − c) with error covariance
+    P = Σ − Σ gᵀ (g Σ gᵀ + σ_θ²)⁻¹ g Σ; c is the mean encoder offset.
+
+    Parameters
+    ----------
+    phi : (T, m) array
+        Input angles from the input encoders [rad].
+    theta_meas : (T, n) array
+        Output-encoder angles [rad]; NaN columns where absent (and for Gear joints).
+    robot : PFVARobot
+    sigma_in : (m,) array
+        Input-encoder error std [rad].
+    sigma_out : (n,) array
+        Output-encoder error std [rad] (ignored where ``theta_meas`` is NaN).
+    consistency : float
+        A joint is fused only if the RMS of θ − g m − c is at most this many times the std
+        the resolutions predict (otherwise the encoders disagree: see the ``ratio``
+        candidate).
+
+    Returns
+    -------
+    phi_fused : (T, m) array
+    cov : (m, m) array
+        Angle error covariance after fusion [rad²].
+    record : dict
+        Per joint: ``fused`` (bool), ``reason``, ``kinematic_rms``, ``expected_rms`` [rad],
+        ``theta_std_before`` / ``theta_std_after`` [rad].
+    """
+    tr = robot.transmission
+    out = np.array(phi, float, copy=True)
+    cov = np.diag(np.asarray(sigma_in, float) ** 2)
+    rec: dict[str, Any] = {}
+    for i, j in enumerate(tr.joint_names):
+        if not isinstance(tr.specs[j], PFVA):
+            continue
+        th = theta_meas[:, i]
+        if not np.all(np.isfinite(th)):
+            rec[j] = {"fused": False, "reason": "no output encoder"}
+            continue
+        ks = np.flatnonzero(tr.input_joint == i)
+        g = tr.G[i, ks]
+        S = cov[np.ix_(ks, ks)]
+        pred = phi[:, ks] @ g
+        e = th - pred
+        c = float(np.mean(e))
+        e = e - c
+        s_out = float(sigma_out[i])
+        var_e = float(g @ S @ g) + s_out**2
+        rms = float(np.sqrt(np.mean(e**2)))
+        ok = rms <= consistency * math.sqrt(var_e) + 1e-15
+        r = {"kinematic_rms": rms, "expected_rms": math.sqrt(var_e),
+             "theta_std_before": math.sqrt(float(g @ S @ g)), "encoder_offset": c}
+        if not ok:
+            r.update(fused=False, reason=f"encoders disagree: RMS of θ − G φ {rms:.3g} rad "
+                     f"> {consistency:g} x {math.sqrt(var_e):.3g} rad from their resolutions "
+                     "(see the ratio candidate)", theta_std_after=r["theta_std_before"])
+            rec[j] = r
+            continue
+        K = S @ g / var_e
+        out[:, ks] = phi[:, ks] + np.outer(e, K)
+        P = S - np.outer(K, g @ S)
+        cov[np.ix_(ks, ks)] = P
+        r.update(fused=True, reason="weighted least squares with the input encoders",
+                 theta_std_after=math.sqrt(max(float(g @ P @ g), 0.0)))
+        rec[j] = r
+    return out, cov, rec
+
+
+# --------------------------------------------------------------------------------------------
+# spectrum, cutoff, settling
+# --------------------------------------------------------------------------------------------
+
+
+def excitation_bandwidth(x: np.ndarray, dt: float, *, snr: float = 1e3) -> float:
+    """Highest frequency where the spectrum of any column stands ``snr`` above its sensor level.
+
+    Parameters
+    ----------
+    x : (T, k) array
+        Angles [rad] on a uniform grid.
+    dt : float
+        Step [s].
+    snr : float
+        Power ratio over the high-frequency level (the median power above a quarter of the
+        sample rate) that counts as excitation.
+
+    Returns
+    -------
+    float
+        [Hz]; 0 when nothing stands out.
+    """
+    x = np.asarray(x, float)
+    T = x.shape[0]
+    n = max(T, 16)
+    win = np.hanning(T)[:, None]
+    xd = x - np.linspace(x[0], x[-1], T)  # remove the trend that makes a step at the ends
+    X = np.abs(np.fft.rfft((xd - xd.mean(axis=0)) * win, n=n, axis=0)) ** 2
+    f = np.fft.rfftfreq(n, dt)
+    hi = f > 0.25 / dt
+    best = 0.0
+    for k in range(x.shape[1]):
+        p = X[:, k]
+        if not np.any(hi) or p.max() <= 0:
+            continue
+        level = float(np.median(p[hi]))
+        peak = float(p[1:].max())
+        thr = max(level * snr, peak * 1e-8)
+        above = np.flatnonzero(p[1:] > thr) + 1
+        if above.size:
+            best = max(best, float(f[above[-1]]))
+    return best
+
+
+def default_cutoff(x: np.ndarray, dt: float, *, cutoff_factor: float = 4.0,
+                   minimum: float = 0.5) -> tuple[float, dict[str, Any]]:
+    """The default low-pass cutoff: ``cutoff_factor`` times the excitation bandwidth.
+
+    Returns
+    -------
+    (cutoff_hz, record)
+        The record says ``excitation_bandwidth_hz`` and how the cutoff was chosen.
+    """
+    fs = 1.0 / dt
+    fb = excitation_bandwidth(x, dt)
+    fc = cutoff_factor * fb if fb > 0 else 10.0
+    fc = float(min(max(fc, minimum), 0.4 * fs))
+    return fc, {"chosen": "from the data", "excitation_bandwidth_hz": fb,
+                "cutoff_factor": cutoff_factor,
+                "rule": f"{cutoff_factor:g} x the highest frequency where the angle spectrum "
+                        "stands 1e3 above its high-frequency level"}
+
+
+def butter_sos(cutoff_hz: float, dt: float, order: int = 4) -> np.ndarray:
+    """Butterworth low pass (second-order sections) at ``cutoff_hz`` for step ``dt``."""
+    from scipy.signal import butter
+
+    fs = 1.0 / dt
+    if not 0 < cutoff_hz < fs / 2:
+        raise ValueError(f"cutoff_hz must be in (0, {fs / 2:.6g}) Hz (Nyquist at dt = {dt:.6g} "
+                         f"s), got {cutoff_hz!r}")
+    return butter(int(order), cutoff_hz, btype="low", fs=fs, output="sos")
+
+
+def padlen_for(cutoff_hz: float, dt: float, T: int) -> int:
+    """Odd padding of the zero-phase filter: about three cutoff periods."""
+    return min(T - 1, max(27, int(math.ceil(3.0 / (cutoff_hz * dt)))))
+
+
+def settling_length(sos: np.ndarray, dt: float, *, tol: float = 1e-3) -> float:
+    """Time after which the filter's impulse response stays below ``tol`` of its peak [s].
+
+    A zero-phase (forward-backward) filter's edge transient lasts this long at each end.
+    """
+    from scipy.signal import sosfilt
+
+    n = 64
+    while True:
+        x = np.zeros(n)
+        x[0] = 1.0
+        h = np.abs(sosfilt(sos, x))
+        big = np.flatnonzero(h > tol * h.max())
+        if big[-1] < n - n // 4 or n > 2**22:
+            return float((big[-1] + 1) * dt)
+        n *= 4
+
+
+# --------------------------------------------------------------------------------------------
+# smoothing differentiators
+# --------------------------------------------------------------------------------------------
+
+
+def smooth_derivatives(phi: np.ndarray, dt: float, *, method: str = "butterworth",
+                       cutoff_hz: float, options: dict[str, Any] | None = None
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+    """Smoothed angles, velocities and accelerations of (T, m) angles.
+
+    Parameters
+    ----------
+    phi : (T, m) array
+    dt : float
+    method : str
+        ``"butterworth"`` (zero-phase, order 4 per pass, then central differences),
+        ``"savgol"`` (window one cutoff period, polyorder 3), or ``"derivative:<kind>"``
+        with ``kind`` one of the ``derivative`` package's methods (``kalman``, ``spline``,
+        ``spectral``, ``trend_filtered``, ``savitzky_golay``, ``finite_difference``,
+        ``kernel``); ``options`` go to that method (the second derivative differentiates the
+        first).
+    cutoff_hz : float
+    options : dict, optional
+
+    Returns
+    -------
+    (phi_s, dphi, ddphi, record)
+    """
+    opt = dict(options or {})
+    T = phi.shape[0]
+    if method == "butterworth":
+        from scipy.signal import sosfiltfilt
+
+        sos = butter_sos(cutoff_hz, dt, int(opt.get("order", 4)))
+        pl = padlen_for(cutoff_hz, dt, T)
+        qf = sosfiltfilt(sos, phi, axis=0, padtype="odd", padlen=pl)
+        dq = np.gradient(qf, dt, axis=0, edge_order=2)
+        ddq = np.gradient(dq, dt, axis=0, edge_order=2)
+        rec = {"method": "butterworth", "cutoff_hz": float(cutoff_hz),
+               "order": int(opt.get("order", 4)), "zero_phase": True, "padtype": "odd",
+               "padlen": pl, "differentiation": "central differences (np.gradient)",
+               "implementation": "scipy.signal.butter(output='sos') + sosfiltfilt on q"}
+        return qf, dq, ddq, rec
+    if method == "savgol":
+        from scipy.signal import savgol_filter
+
+        po = int(opt.get("polyorder", 3))
+        w = int(opt.get("window", round(1.0 / (dt * cutoff_hz))))
+        w = max(w + (w % 2 == 0), po + 2 + (po % 2 == 1))
+        kw = {"window_length": w, "polyorder": po, "delta": dt, "axis": 0, "mode": "interp"}
+        rec = {"method": "savgol", "window": w, "polyorder": po, "cutoff_hz": float(cutoff_hz),
+               "implementation": "scipy.signal.savgol_filter(deriv=0, 1, 2)"}
+        return (savgol_filter(phi, deriv=0, **kw), savgol_filter(phi, deriv=1, **kw),
+                savgol_filter(phi, deriv=2, **kw), rec)
+    if method.startswith("derivative:"):
+        import derivative
+
+        kind = method.split(":", 1)[1]
+        if kind not in derivative.methods:
+            raise ValueError(f"smoother {method!r}: the derivative package has no kind "
+                             f"{kind!r}; kinds are {sorted(derivative.methods)}")
+        if kind == "savitzky_golay" and not opt:
+            opt = {"left": 0.5 / cutoff_hz, "right": 0.5 / cutoff_hz, "order": 3}
+        elif kind == "kalman" and not opt:
+            opt = {"alpha": (2 * math.pi * cutoff_hz) ** -4 * 1e-2}
+        t = np.arange(T) * dt
+        qf = derivative.smooth_x(phi, t, kind=kind, axis=0, **opt)
+        dq = derivative.dxdt(phi, t, kind=kind, axis=0, **opt)
+        ddq = derivative.dxdt(dq, t, kind=kind, axis=0, **opt)
+        rec = {"method": method, "options": {k: (v if isinstance(v, (int, float, str))
+                                                 else repr(v)) for k, v in opt.items()},
+               "cutoff_hz": float(cutoff_hz),
+               "implementation": f"derivative.dxdt(kind={kind!r}) twice"}
+        return np.asarray(qf), np.asarray(dq), np.asarray(ddq), rec
+    raise ValueError(f"smoother must be one of {list(SMOOTHERS)} or 'derivative:<kind>', "
+                     f"got {method!r}")
+
+
+def noise_gains(dt: float, *, method: str, cutoff_hz: float, torque_sos: np.ndarray | None,
+                torque_padlen: int, options: dict[str, Any] | None = None,
+                length: int = 4001) -> np.ndarray:
+    """Std of the (φ, dφ, ddφ) errors, filtered like the torques, for white angle noise of
+    unit std per sample: (3,) [1, 1/s, 1/s²].
+
+    ``gains[0]`` is also the torque filter's own gain for white torque-sensor noise (the
+    angles are not smoothed; only the torque filter acts on them).
+
+    Exact for the linear smoothers (the impulse response's norm), empirical (a white-noise
+    realisation) for the others.
+    """
+    rng = np.random.default_rng(0)
+    linear = method in ("butterworth", "savgol")
+    L = int(length)
+    if linear:
+        x = np.zeros((L, 1))
+        x[L // 2] = 1.0
+    else:
+        x = rng.normal(size=(L, 1))
+    _, b, c, _ = smooth_derivatives(x, dt, method=method, cutoff_hz=cutoff_hz, options=options)
+    out = []
+    for y in (x, b, c):  # angles are not smoothed: only the torque filter acts on them
+        if torque_sos is not None:
+            from scipy.signal import sosfiltfilt
+
+            y = sosfiltfilt(torque_sos, y, axis=0, padtype="odd",
+                            padlen=min(torque_padlen, L - 1))
+        if linear:
+            out.append(float(np.sqrt(np.sum(y**2))))
+        else:
+            s = slice(L // 8, L - L // 8)
+            out.append(float(np.std(y[s])))
+    return np.array(out)
+
+
+# --------------------------------------------------------------------------------------------
+# everything
+# --------------------------------------------------------------------------------------------
+
+
+def estimate_states(q_cols: np.ndarray, theta_meas: np.ndarray, robot: PFVARobot, dt: float, *,
+                    angle_scale: np.ndarray, angle_offset: np.ndarray,
+                    cutoff_hz: float | None = None, method: str = "butterworth",
+                    options: dict[str, Any] | None = None, fuse: bool = True,
+                    filter_torque: bool = True) -> StateEstimate:
+    """Input angles and derivatives from the input encoders and, where present, the output
+    encoders.
+
+    Parameters
+    ----------
+    q_cols : (T, m) array
+        Input angle columns as measured (``J.va.q``, ``J.fa.q``; joint side ``J.q`` for a
+        Gear joint) [rad].
+    theta_meas : (T, n) array
+        Output-encoder angles of PFVA joints [rad], NaN where absent.
+    robot : PFVARobot
+    dt : float
+        Uniform step [s].
+    angle_scale, angle_offset : (m,) arrays
+        φ = (q_col − offset) · scale (see :class:`~.states.ChannelMap`).
+    cutoff_hz : float, optional
+        Default: :func:`default_cutoff` of the angles.
+    method : str
+        Smoother (:func:`smooth_derivatives`).
+    options : dict, optional
+        Smoother options.
+    fuse : bool
+        Fuse output encoders (:func:`fuse_output_encoders`).
+    filter_torque : bool
+        Whether the torques get the Butterworth filter (for the noise gains).
+
+    Returns
+    -------
+    StateEstimate
+    """
+    T, m = q_cols.shape
+    phi = (q_cols - angle_offset) * angle_scale
+    res_in = [encoder_resolution(q_cols[:, k]) for k in range(m)]
+    sig_in = np.array([r["std"] for r in res_in]) * np.abs(angle_scale)
+    n = theta_meas.shape[1]
+    res_out: list[dict[str, Any] | None] = [
+        encoder_resolution(theta_meas[:, i]) if np.all(np.isfinite(theta_meas[:, i])) else None
+        for i in range(n)]
+    sig_out = np.array([r["std"] if r else np.nan for r in res_out])
+    rec: dict[str, Any] = {
+        "input_encoders": {name: r for name, r in
+                           zip(robot.transmission.input_names, res_in)},
+        "output_encoders": {j: r for j, r in zip(robot.transmission.joint_names, res_out)
+                            if r is not None}}
+    if fuse and np.any(np.isfinite(sig_out)):
+        phi, cov, frec = fuse_output_encoders(phi, theta_meas, robot, sig_in, sig_out)
+        rec["fusion"] = frec
+    else:
+        cov = np.diag(sig_in**2)
+        rec["fusion"] = {"note": "no output encoders" if fuse else "fusion switched off"}
+    if cutoff_hz is None:
+        cutoff_hz, crec = default_cutoff(phi, dt)
+    else:
+        crec = {"chosen": "given"}
+    cutoff_hz = float(cutoff_hz)
+    sos = butter_sos(cutoff_hz, dt)
+    settle = settling_length(sos, dt)
+    _, dph, ddph, srec = smooth_derivatives(phi, dt, method=method, cutoff_hz=cutoff_hz,
+                                            options=options)
+    gains = noise_gains(dt, method=method, cutoff_hz=cutoff_hz,
+                        torque_sos=sos if filter_torque else None,
+                        torque_padlen=padlen_for(cutoff_hz, dt, T), options=options)
+    rec.update(cutoff=dict(crec, cutoff_hz=cutoff_hz), smoother=srec,
+               settling_s=settle, noise_gains={"angle": gains[0], "velocity": gains[1],
+                                               "acceleration": gains[2]})
+    # angles stay unsmoothed (fused where possible): the torque filter smooths predictions
+    return StateEstimate(phi, dph, ddph, cov, gains, cutoff_hz, settle, sos, rec)

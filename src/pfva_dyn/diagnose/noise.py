@@ -1,0 +1,159 @@
+"""The noise floor per channel: what a perfect model would still leave on the fitting grid.
+
+Two parts add in variance, per channel c (channel units, N·m):
+
+* **sensor**: the torque sensor's white noise, estimated from the raw samples (before
+  resampling) by the MAD of second differences (robust to friction jumps, see
+  :func:`~.estimation.raw_noise_std`), times the gain of the torque filter
+  (``‖h‖₂`` of the zero-phase impulse response: the in-band share of white noise);
+* **states**: the encoders' errors (resolution / √12, after fusing output encoders) through
+  the smoother's second derivative (and the torque filter) and the input-space inertia
+  ``M_in(φ) = ∂Γ/∂ddφ`` of the model, averaged over the run:
+  ``σ²_state,c = mean_t (M_in P_dd M_inᵀ)_cc`` with ``P_dd = g_dd² P_angle``.
+
+The floor is a model-free statement of what "nothing left to explain" looks like: a final
+residual whose RMS is at the floor on every channel and that is white and unbiased leaves
+nothing systematic (:func:`verdict`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from ..model import PFVARobot
+from .states import PreparedRun
+
+__all__ = ["noise_floor", "bias", "verdict"]
+
+
+def _input_inertia(robot: PFVARobot, phi: np.ndarray) -> np.ndarray:
+    """∂Γ/∂ddφ at zero velocity for a few configurations: (P, m, m)."""
+    from ..dynamics import inverse_dynamics
+
+    P, m = phi.shape
+    E = np.eye(m)
+    ph = np.repeat(phi, m + 1, axis=0)
+    dd = np.tile(np.vstack([np.zeros((1, m)), E]), (P, 1))
+    g = inverse_dynamics(robot, ph, np.zeros_like(ph), dd).reshape(P, m + 1, m)
+    return np.transpose(g[:, 1:, :] - g[:, :1, :], (0, 2, 1))  # [p, channel, input]
+
+
+def noise_floor(run: PreparedRun, robot: PFVARobot, *, points: int = 24) -> dict[str, Any]:
+    """Noise floor of every channel of a prepared run.
+
+    Parameters
+    ----------
+    run : PreparedRun
+        From :func:`pfva_dyn.diagnose.prepare` (its ``meta["noise"]``).
+    robot : PFVARobot
+        The model (its input-space inertia carries the state errors into torque).
+    points : int
+        Configurations along the run for the inertia average.
+
+    Returns
+    -------
+    dict
+        ``channels`` {channel: N·m} (total floor), ``sensor`` and ``states`` {channel: N·m}
+        (the two parts), ``total`` [N·m] (RMS over channels, like ``rms_total``),
+        ``values`` (m,) array, ``method`` (words).
+    """
+    nz = run.meta.get("noise")
+    ch = run.channels
+    m = len(ch)
+    if not nz:
+        raise ValueError("noise_floor: the run has no meta['noise'] record; prepare it with "
+                         "pfva_dyn.diagnose.prepare")
+    raw = np.array([nz["tau_raw_std"][c] for c in ch])
+    gains = np.asarray(nz["gains"], float)
+    sensor = raw * gains[0] if run.sos is not None else raw
+    P = np.asarray(nz["angle_cov"], float)
+    idx = run.fit_index[np.linspace(0, run.fit_index.size - 1, points).astype(int)]
+    Min = _input_inertia(robot, run.phi[idx]) * run.cmap.torque_scale[None, :, None]
+    Pdd = gains[2] ** 2 * P
+    Pd = gains[1] ** 2 * P
+    var_state = np.einsum("pci,ij,pcj->pc", Min, Pdd, Min).mean(axis=0)
+    # viscous-like terms of the model (damping of the transmission) on velocity errors
+    from ..dynamics import inverse_dynamics
+
+    v = run.dphi[idx]
+    a = run.ddphi[idx]
+    ph = run.phi[idx]
+    h = 1e-4 * max(1.0, float(np.abs(v).max()))
+    base = inverse_dynamics(robot, ph, v, a)
+    var_v = np.zeros(m)
+    for k in range(m):
+        dv = v.copy()
+        dv[:, k] += h
+        col = (inverse_dynamics(robot, ph, dv, a) - base) / h * run.cmap.torque_scale
+        var_v += np.mean(col**2, axis=0) * Pd[k, k]
+    state = np.sqrt(var_state + var_v)
+    tot = np.sqrt(sensor**2 + state**2)
+    tot = np.where(tot > 0, tot, np.finfo(float).tiny)
+    return {"channels": dict(zip(ch, tot.tolist())), "sensor": dict(zip(ch, sensor.tolist())),
+            "states": dict(zip(ch, state.tolist())),
+            "total": float(np.sqrt(np.mean(tot**2))), "values": tot,
+            "method": "sensor: MAD of second differences of the raw torques x the torque "
+                      "filter's gain; states: encoder resolution (after fusion) through the "
+                      "smoother's derivatives and the model's input inertia and damping"}
+
+
+def bias(r: np.ndarray, floor: np.ndarray, n_eff: float, *, z: float = 4.0
+         ) -> dict[str, Any]:
+    """Mean offset per channel against its standard error ``floor / √n_eff``.
+
+    Parameters
+    ----------
+    r : (N, m) array
+        Residual [N·m].
+    floor : (m,) array
+        Noise floor per channel [N·m].
+    n_eff : float
+        Independent samples in ``r`` (the filter band: 2 cutoff x duration).
+    z : float
+        A mean beyond ``z`` standard errors is a bias.
+
+    Returns
+    -------
+    dict
+        ``mean`` (m,), ``z`` (m,) (mean / standard error), ``biased`` (m,) bool.
+    """
+    mu = r.mean(axis=0)
+    se = floor / math.sqrt(max(n_eff, 1.0))
+    zz = mu / se
+    return {"mean": mu, "z": zz, "biased": np.abs(zz) > z}
+
+
+def verdict(rms: np.ndarray, floor: np.ndarray, white: dict[str, bool], biased: np.ndarray,
+            channels: tuple[str, ...], *, tolerance: float = 1.2) -> dict[str, Any]:
+    """Is anything systematic left? At the floor (RMS ≤ ``tolerance`` x floor), white and
+    unbiased on every channel.
+
+    Returns
+    -------
+    dict
+        ``done`` (bool), ``text`` (``"nothing systematic is left"`` or what is left),
+        ``ratio`` {channel: RMS / floor}, ``above_floor``, ``not_white``, ``biased`` (lists
+        of channels).
+    """
+    ratio = rms / floor
+    above = [c for c, q in zip(channels, ratio) if q > tolerance]
+    nw = [c for c in channels if not white.get(c, True)]
+    bi = [c for c, b in zip(channels, biased) if b]
+    done = not (above or nw or bi)
+    if done:
+        text = "nothing systematic is left"
+    else:
+        parts = []
+        if above:
+            parts.append("above the noise floor on " + ", ".join(
+                f"{c} ({ratio[channels.index(c)]:.2g}x)" for c in above))
+        if nw:
+            parts.append("not white on " + ", ".join(nw))
+        if bi:
+            parts.append("biased on " + ", ".join(bi))
+        text = "something systematic is left: " + "; ".join(parts)
+    return {"done": done, "text": text, "ratio": dict(zip(channels, ratio.tolist())),
+            "above_floor": above, "not_white": nw, "biased": bi, "tolerance": tolerance}

@@ -1,0 +1,76 @@
+"""Selection by evidence: significance of a candidate on noise-weighted residuals.
+
+The residual of channel c is whitened by its noise floor (:mod:`~.noise`): e_c = r_c / floor_c.
+On the fitting grid a filtered residual carries one independent sample per ``white_step``
+grid points (the Nyquist rate of the filter band), so χ²_c = Σ e_c² / white_step is, for a
+model that leaves only noise, about the number of independent samples.
+
+A candidate (or the richer of two nested candidates) is **significant** when both
+
+* **held-out**: on at least one channel its held-out improvement Δχ²_c (fitted on the
+  training part, evaluated on the held-out part) exceeds the (1 − α) quantile of χ² with k
+  degrees of freedom (k: the parameters it adds), and the total held-out χ² improves; and
+* **training guard (F-test)**: the training improvement is significant against the
+  training residual, F = (Δχ²_train / k) / (χ²_train / (n_train − p)) with p-value < α.
+
+α defaults to 1e-3. The rule replaces a flat fraction of the summed RMS: an effect of 6σ on a
+quiet channel counts like a large one on a loud channel.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+__all__ = ["significance", "GUARD", "RULE"]
+
+#: The overfitting guard used on the training part (reported in the JSON).
+GUARD = "F-test on the training part (noise-weighted, effective samples)"
+#: The stopping rule (reported in the JSON).
+RULE = ("held-out improvement per channel relative to its noise floor: Δχ² above the "
+        "chi-square (1 − α) quantile for the added parameters, with the training F-test as "
+        "overfitting guard")
+
+
+def significance(chi2_train_0: np.ndarray, chi2_held_0: np.ndarray,
+                 chi2_train_1: np.ndarray, chi2_held_1: np.ndarray, k: int, n_train: float,
+                 p_total: int, *, alpha: float = 1e-3) -> dict[str, Any]:
+    """Significance of going from fit 0 to fit 1 (k more parameters).
+
+    Parameters
+    ----------
+    chi2_train_0, chi2_held_0, chi2_train_1, chi2_held_1 : (m,) arrays
+        Noise-weighted sums of squares per channel (χ² units: effective samples).
+    k : int
+        Parameters added (≥ 1).
+    n_train : float
+        Effective training samples over all channels.
+    p_total : int
+        Parameters of fit 1.
+    alpha : float
+        Significance level.
+
+    Returns
+    -------
+    dict
+        ``significant`` (bool), ``held_gain`` (m,) Δχ² per channel, ``held_gain_total``,
+        ``threshold`` (χ² quantile), ``best_channel`` (index), ``f``, ``p_value``,
+        ``train_gain_total``.
+    """
+    from scipy.stats import chi2, f as fdist
+
+    k = max(int(k), 1)
+    gain_h = np.asarray(chi2_held_0) - np.asarray(chi2_held_1)
+    gain_t = float(np.sum(chi2_train_0) - np.sum(chi2_train_1))
+    thr = float(chi2.ppf(1.0 - alpha, k))
+    dof = max(n_train - p_total, 1.0)
+    s1 = float(np.sum(chi2_train_1))
+    F = (gain_t / k) / (s1 / dof) if s1 > 0 else math.inf
+    p = float(fdist.sf(F, k, dof)) if math.isfinite(F) else 0.0
+    best = int(np.argmax(gain_h)) if gain_h.size else 0
+    sig = bool(gain_h.size and gain_h[best] > thr and float(gain_h.sum()) > 0 and p < alpha)
+    return {"significant": sig, "held_gain": gain_h, "held_gain_total": float(gain_h.sum()),
+            "threshold": thr, "best_channel": best, "f": float(F), "p_value": p,
+            "train_gain_total": gain_t, "alpha": alpha}
