@@ -55,7 +55,9 @@ def test_whiteness_white_noise_and_sine():
 def stribeck_run():
     hidden = [fx.Stribeck("joint2", "fa", fs_pos=1.5, fc_pos=0.6, vs_pos=0.15)]
     meas, truth = generate(R3, hidden, duration=20.0, dt=2e-3, seed=2)
-    return prepare(meas, R3), truth
+    # the default cutoff now comes from the data (issue 13); these tests are about a given
+    # 10 Hz filter, as before
+    return prepare(meas, R3, cutoff_hz=10.0), truth
 
 
 def test_prepare_records_filter_and_split(stribeck_run):

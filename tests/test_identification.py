@@ -69,7 +69,8 @@ def _check(robot, hidden, key, truth_params, **gen):
     run = prepare(meas, robot)
     floor = compare(run, truth.model.predict(run))["held_out"]["rms_total"]
     ident = Identifier(robot).fit(run)
-    assert not ident.diagnostics_["white"], "baseline residual should fail the whiteness test"
+    # issue 13: an offset leaves a white but biased residual; the verdict sees both
+    assert not ident.diagnostics_["verdict"]["done"], ident.diagnostics_["verdict"]["text"]
     assert ident.baseline_["held_out"]["rms_total"] > 1.05 * floor
     top = ident.ranking_[0]
     assert top["key"] == key, [d["key"] for d in ident.ranking_[:4]]

@@ -39,10 +39,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="fraction held out at the end of the run (default 0.3)")
     parser.add_argument("--ladder", type=int, default=12,
                         help="maximum rungs of the ladder (0: rank only; default 12)")
-    parser.add_argument("--cutoff", type=float, default=10.0,
-                        help="low-pass cutoff for derivatives and torques [Hz] (default 10)")
-    parser.add_argument("--min-improvement", type=float, default=0.01,
-                        help="ladder stops below this held-out RMS improvement (default 0.01)")
+    parser.add_argument("--cutoff", type=float, default=None,
+                        help="low-pass cutoff for derivatives and torques [Hz] (default: from "
+                        "the excitation bandwidth of the measured angles)")
+    parser.add_argument("--min-improvement", type=float, default=0.0,
+                        help="also require this held-out RMS improvement per rung (default 0: "
+                        "the ladder stops on statistical significance)")
+    parser.add_argument("--weighting", choices=("noise", "none"), default="noise",
+                        help="channel weights: 1/noise floor (default) or none")
     parser.add_argument("--kinds", default=None,
                         help="comma-separated candidate kinds (default: all)")
     parser.add_argument("--free-run", action="store_true",
@@ -115,7 +119,8 @@ def run(args: argparse.Namespace) -> int:
     prun = prepare(meas, robot, cutoff_hz=args.cutoff, held_out=args.held_out)
     kinds = tuple(k.strip() for k in args.kinds.split(",")) if args.kinds else KINDS
     ident = Identifier(model, kinds=kinds, min_improvement=args.min_improvement,
-                       max_rungs=max(args.ladder, 0)).fit(prun)
+                       max_rungs=max(args.ladder, 0),
+                       weighting=getattr(args, "weighting", "noise")).fit(prun)
     t_fit = time.perf_counter()
     if args.ladder > 0:
         ident.ladder()

@@ -495,6 +495,9 @@ def estimate_states(q_cols: np.ndarray, theta_meas: np.ndarray, robot: PFVARobot
     gains = noise_gains(dt, method=method, cutoff_hz=cutoff_hz,
                         torque_sos=sos if filter_torque else None,
                         torque_padlen=padlen_for(cutoff_hz, dt, T), options=options)
+    raw_g = noise_gains(dt, method=method, cutoff_hz=cutoff_hz, torque_sos=None,
+                        torque_padlen=0, options=options)
+    rec["velocity_std"] = (np.sqrt(np.diag(cov)) * raw_g[1]).tolist()
     rec.update(cutoff=dict(crec, cutoff_hz=cutoff_hz), smoother=srec,
                settling_s=settle, noise_gains={"angle": gains[0], "velocity": gains[1],
                                                "acceleration": gains[2]})

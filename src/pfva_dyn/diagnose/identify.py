@@ -279,11 +279,11 @@ class Identifier:
             cands[c.key] = c
 
         trq = self._tau_link @ tr.G * cm.torque_scale  # transmitted (lossless), channel units
+        sv = self._velocity_std()
         for k in range(m):
             j, role = cm.joints[k], cm.roles[k]
             v, q = dphi[:, k], phi[:, k]
-            s = np.sign(v)
-            p_, n_ = np.maximum(s, 0), np.minimum(s, 0)
+            p_, n_ = self._sign_parts(v, sv[k])
             if "viscous" in kinds:
                 add(Candidate("viscous", j, role, ["b"], single(k, v[:, None]),
                               _EVIDENCE["viscous"]))
@@ -312,7 +312,8 @@ class Identifier:
                               _EVIDENCE["position_ripple"], extra={"harmonics": hs}))
             if "efficiency" in kinds:
                 t_ = trq[:, k]
-                D = (t_ * v >= 0).astype(float)
+                D = self._sign_parts(np.sign(t_) * v, sv[k])[0] if sv[k] > 0 \
+                    else (t_ * v >= 0).astype(float)
                 cols = np.column_stack([t_ * D, t_ * (1 - D)]) / cm.torque_scale[k]
                 add(Candidate("efficiency", j, role, ["inv_eta_forward_minus_1",
                                                       "eta_backdrive_minus_1"],
@@ -346,6 +347,26 @@ class Identifier:
             self._ratio_candidates(robot, add)
         return cands
 
+    def _velocity_std(self) -> np.ndarray:
+        """Velocity estimation error std per input [rad/s] (0 when unknown)."""
+        se = self.run_.meta.get("state_estimation") or {}
+        sv = se.get("velocity_std")
+        m = len(self.run_.channels)
+        return np.asarray(sv, float) if sv is not None and len(sv) == m else np.zeros(m)
+
+    @staticmethod
+    def _sign_parts(v: np.ndarray, sv: float) -> tuple[np.ndarray, np.ndarray]:
+        """(max(sgn v, 0), min(sgn v, 0)) given the estimate v of a velocity with error std
+        ``sv``: their conditional expectations Φ(v/σ) and Φ(v/σ) − 1, so that a switch at a
+        velocity reversal is not placed by the noise of the estimate."""
+        if sv <= 0:
+            s = np.sign(v)
+            return np.maximum(s, 0), np.minimum(s, 0)
+        from scipy.special import ndtr
+
+        p = ndtr(v / sv)
+        return p, p - 1.0
+
     def _stribeck_columns(self, c: Candidate, r_fit: np.ndarray) -> None:
         """Select the Stribeck velocity by variable projection on the channel's residual."""
         from scipy.optimize import minimize_scalar
@@ -354,8 +375,7 @@ class Identifier:
         k = c.extra["channel"]
         v = run.dphi[:, k]
         a = np.abs(v)
-        s = np.sign(v)
-        p_, n_ = np.maximum(s, 0), np.minimum(s, 0)
+        p_, n_ = self._sign_parts(v, self._velocity_std()[k])
         sc = run.cmap.torque_scale[k]
         fixed = run.on_grid(np.column_stack([p_, n_, np.maximum(v, 0), np.minimum(v, 0)]) * sc)
         tr_ = run.train

@@ -69,9 +69,11 @@ def build_report(ident: Any, *, free_run: dict[str, Any] | None = None,
     b = ident.baseline_
     cands = []
     for d in ident.initial_ranking_[:max_candidates]:
-        cands.append({k: d[k] for k in ("key", "kind", "joint", "input", "explained", "params",
-                                         "rms_total_heldout_after", "rms_total_train_after",
-                                         "collinear", "collinear_with", "cond", "evidence")})
+        cands.append({k: d.get(k) for k in ("key", "kind", "joint", "input", "explained",
+                                             "params", "rms_total_heldout_after",
+                                             "rms_total_train_after", "collinear",
+                                             "collinear_with", "cond", "evidence",
+                                             "significant", "significance")})
     fitted = [{k: f[k] for k in ("key", "kind", "joint", "input", "params")}
               for f in ident.fitted_effects()]
     final = ident.score()
@@ -100,6 +102,7 @@ def build_report(ident: Any, *, free_run: dict[str, Any] | None = None,
                    for g in ident.rungs_],
         "stop_reason": getattr(ident, "stop_reason_", None),
         "fitted": fitted,
+        **_noise_section(ident),
         "final": {"rms": final["held_out"]["rms"], "rms_total": final["held_out"]["rms_total"],
                   "fit_percent": final["held_out"]["fit_percent"],
                   "rms_total_train": final["train"]["rms_total"],
@@ -112,6 +115,30 @@ def build_report(ident: Any, *, free_run: dict[str, Any] | None = None,
     return _clean(rep)
 
 
+def _noise_section(ident: Any) -> dict[str, Any]:
+    """Noise floor, whitened RMS, verdict, selection rule and state estimation (issue 13)."""
+    nf = getattr(ident, "noise_floor_", None)
+    if nf is None:
+        return {}
+    from .selection import GUARD, RULE
+
+    last, first = ident.rungs_[-1], ident.rungs_[0]
+    keys = ("rms_heldout", "rms_whitened", "rms_whitened_heldout", "floor_ratio", "bias",
+            "bias_z", "white_channels", "verdict", "significance")
+    return {
+        "noise_floor": {"channels": nf["channels"], "total": nf["total"],
+                        "sensor": nf["sensor"], "states": nf["states"], "method": nf["method"],
+                        "unit": "N·m"},
+        "weighting": ident.weighting,
+        "selection": {"rule": RULE, "overfitting_guard": GUARD, "alpha": ident.alpha,
+                      "floor_tolerance": ident.floor_tolerance},
+        "verdict": last["verdict"]["text"], "nothing_left": bool(last["verdict"]["done"]),
+        "baseline_verdict": first["verdict"]["text"],
+        "rungs_noise": [{k: g.get(k) for k in keys} for g in ident.rungs_],
+        "state_estimation": ident.run_.meta.get("state_estimation"),
+    }
+
+
 def _strip(m: dict[str, Any]) -> dict[str, Any]:
     return {k: m[k] for k in ("rms", "rms_total", "fit_percent", "fit_percent_total")}
 
@@ -119,7 +146,11 @@ def _strip(m: dict[str, Any]) -> dict[str, Any]:
 def _final_words(ident: Any) -> list[str]:
     from .residuals import residual_diagnostics
 
-    return residual_diagnostics(ident.run_, ident.residual())["words"]
+    words = residual_diagnostics(ident.run_, ident.residual(),
+                                 floor=getattr(ident, "_fl", None))["words"]
+    if hasattr(ident, "noise_floor_"):
+        words = [ident._verdict_words(ident.rungs_[-1], "final")] + words
+    return words
 
 
 def write_json(report: dict[str, Any], path: str | Path) -> Path:

@@ -59,7 +59,8 @@ def significance(chi2_train_0: np.ndarray, chi2_held_0: np.ndarray,
         ``threshold`` (χ² quantile), ``best_channel`` (index), ``f``, ``p_value``,
         ``train_gain_total``.
     """
-    from scipy.stats import chi2, f as fdist
+    from scipy.stats import chi2
+    from scipy.stats import f as fdist
 
     k = max(int(k), 1)
     gain_h = np.asarray(chi2_held_0) - np.asarray(chi2_held_1)

@@ -29,7 +29,6 @@ can never be white at the raw rate.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any
 

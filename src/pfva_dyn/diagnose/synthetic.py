@@ -76,7 +76,8 @@ def generate(robot: PFVARobot, hidden: Iterable[Any] = (), *, duration: float = 
     torque_noise_abs : float
         Added absolute torque noise [N·m].
     encoder_counts : int
-        Encoder counts per shaft revolution (angles are quantized to 2π/counts).
+        Encoder counts per motor-shaft revolution (angles are quantized to 2π/counts; a Gear
+        joint's joint-side column carries its motor encoder's resolution 2π/(counts N)).
     angle_noise : float
         White angle noise before quantization [rad].
     jitter : float
@@ -125,7 +126,10 @@ def generate(robot: PFVARobot, hidden: Iterable[Any] = (), *, duration: float = 
     tr_true = truth_model.robot.transmission
     q_true = phi / cm.angle_scale + cm.angle_offset  # column units (joint side for gears)
     for k, pre in enumerate(cm.prefixes):
-        cols[f"{pre}.q"] = quant(q_true[:, k])
+        # encoders sit on the motor shafts: a Gear joint's joint-side column is the quantized
+        # motor angle divided by the reduction
+        cols[f"{pre}.q"] = quant(phi[:, k]) / cm.angle_scale[k] + cm.angle_offset[k] \
+            if cm.roles[k] == "motor" else quant(q_true[:, k])
         if record_velocity:
             cols[f"{pre}.dq"] = dphi[:, k] / cm.angle_scale[k]
         cols[f"{pre}.tau"] = tau[:, k]

@@ -1,0 +1,221 @@
+"""Diagnosis that knows when it is done (issue 13): noise floor, noise-weighted significance,
+states from every sensor, richer candidates.
+
+Every run is generated here at realistic resolution (8192-count motor encoders, 2^17-count
+output encoders, torque noise 0.5 % of each channel plus 1 mN·m) and diagnosed with DEFAULTS
+ONLY: no cutoff, weight or threshold is tuned per case. The noise floor in the assertions is
+the one the tool estimates (``Identifier.noise_floor_``), not the truth.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from pfva_dyn.diagnose import Identifier, build_report, generate, prepare
+from pfva_dyn.model import Gear, InputSpec, arm3r, example_robot
+from pfva_dyn.model import effects as fx
+from pfva_dyn.model.effects import Offset, Payload
+from pfva_dyn.model.robot import default_pfva
+
+REAL = {"duration": 20.0, "dt": 2e-3, "seed": 1, "encoder_counts": 8192,
+        "output_encoder": True, "output_encoder_counts": 2**17}
+R3 = arm3r.robot(case=3)
+
+
+def _diagnose(robot, hidden, **gen):
+    opts = dict(REAL, **gen)
+    meas, truth = generate(robot, hidden, **opts)
+    run = prepare(meas, robot)
+    ident = Identifier(robot).fit(run)
+    ident.ladder()
+    return ident, truth
+
+
+def _ratio(ident):
+    return ident.rungs_[-1]["rms_total_heldout"] / ident.noise_floor_["total"]
+
+
+@pytest.fixture(scope="module")
+def ur5():
+    return example_robot("ur5")
+
+
+@pytest.fixture(scope="module")
+def clean(ur5):
+    return {"3r": _diagnose(R3, []), "ur5": _diagnose(ur5, [])}
+
+
+@pytest.mark.parametrize("arm", ["3r", "ur5"])
+def test_clean_run_is_at_the_floor_and_says_so(clean, arm):
+    ident, truth = clean[arm]
+    base = ident.baseline_["held_out"]["rms_total"]
+    floor = ident.noise_floor_["total"]
+    assert floor / 1.2 <= base <= 1.2 * floor
+    assert ident.rungs_[0]["white"] and ident.rungs_[0]["verdict"]["done"]
+    assert "nothing systematic is left" in ident.diagnostics_["words"][0]
+    assert [g["added"] for g in ident.rungs_[1:]] == []
+    assert ident.verdict_ == "nothing systematic is left"
+    # the sensor part of the floor matches the generator's torque noise
+    raw = ident.run_.meta["noise"]["tau_raw_std"]
+    for ch, sd in truth.noise["tau_std"].items():
+        assert raw[ch] == pytest.approx(sd, rel=0.1)
+    # output encoders were fused and the cutoff came from the excitation band (0.5 Hz)
+    se = ident.run_.meta["state_estimation"]
+    assert all(v["fused"] for v in se["fusion"].values())
+    assert se["cutoff"]["chosen"] == "from the data"
+    assert 0.4 <= se["cutoff"]["excitation_bandwidth_hz"] <= 0.7
+    assert ident.run_.meta["fit_grid"]["edge_s"] == pytest.approx(se["settling_s"], abs=0.01)
+    rep = json.loads(json.dumps(build_report(ident)))
+    assert rep["nothing_left"] and rep["verdict"] == "nothing systematic is left"
+    assert rep["noise_floor"]["total"] == pytest.approx(floor)
+    assert set(rep["noise_floor"]["channels"]) == set(ident.run_.channels)
+    assert "F-test" in rep["selection"]["overfitting_guard"]
+    assert rep["rungs_noise"][0]["rms_whitened"] < 1.2
+
+
+def test_fusion_beats_motor_encoders_alone():
+    """Without the output encoders the FA channels of the 3R are well above the sensor noise
+    (θ from coarse motor encoders); fused, the residual is at the floor."""
+    meas, _ = generate(R3, [], **REAL)
+    fused = Identifier(R3).fit(prepare(meas, R3))
+    alone = Identifier(R3).fit(prepare(meas, R3, fuse=False))
+    k = R3.input_names.index("joint1.fa")
+    rf = fused.baseline_["held_out"]["rms"]["joint1.fa.tau"]
+    ra = alone.baseline_["held_out"]["rms"]["joint1.fa.tau"]
+    assert rf < 0.75 * ra
+    assert rf <= 1.2 * fused.noise_floor_["values"][k]
+
+
+@pytest.mark.parametrize("arm", ["3r", "ur5"])
+def test_small_offset_next_to_large_friction(ur5, arm):
+    robot = R3 if arm == "3r" else ur5
+    j0, j1 = robot.joint_names[0], robot.joint_names[1]
+    _, t0 = generate(robot, [], **REAL)
+    c = 6.0 * t0.noise["tau_std"][f"{j0}.va.tau"]   # 6 sigma of its channel's sensor noise
+    ident, _ = _diagnose(robot, [fx.Coulomb(j1, "fa", 1.0, 0.8), Offset(j0, "va", c)])
+    added = [g["added"] for g in ident.rungs_[1:]]
+    assert added == [f"coulomb@{j1}.fa", f"offset@{j0}.va"]
+    fe = {f["key"]: f["params"] for f in ident.fitted_effects()}
+    assert fe[f"offset@{j0}.va"]["c"]["value"] == pytest.approx(c, rel=0.1)
+    assert fe[f"coulomb@{j1}.fa"]["fc_pos"]["value"] == pytest.approx(1.0, rel=0.1)
+    assert fe[f"coulomb@{j1}.fa"]["fc_neg"]["value"] == pytest.approx(0.8, rel=0.1)
+    assert ident.rungs_[1]["significance"]["significant"]
+
+
+def test_payload_with_com_offset_is_named_at_its_frame(ur5):
+    com = np.array([0.0, 0.05, 0.03])
+    ident, _ = _diagnose(ur5, [Payload("tool0", 1.2, com=tuple(com))])
+    assert [g["added"] for g in ident.rungs_[1:]] == ["payload@wrist_3_joint.joint"]
+    p = ident.fitted_effects()[0]["params"]
+    assert p["mass"]["value"] == pytest.approx(1.2, rel=0.05)
+    got = np.array([p[f"com_{a}"]["value"] for a in "xyz"])
+    assert np.linalg.norm(got - com) <= 0.05 * np.linalg.norm(com)
+    eff = ident.model_.links[0]
+    assert eff.frame == "tool0" and eff.com == pytest.approx(tuple(got))
+    assert _ratio(ident) <= 1.2
+
+
+def test_one_sided_coupled_drag_has_the_right_direction():
+    B = [[0.05, 0.0], [0.3, 0.5]]            # the FA is dragged by the VA velocity
+    ident, _ = _diagnose(R3, [fx.CoupledViscous.from_matrix("joint2", B, symmetric=False)])
+    added = [g["added"] for g in ident.rungs_[1:]]
+    assert added == ["coupled_viscous[full]@joint2"]
+    p = ident.fitted_effects()[0]["params"]
+    assert p["B_fv"]["value"] == pytest.approx(0.3, rel=0.1)
+    assert abs(p["B_vf"]["value"]) < 0.1 * 0.3
+    assert p["B_ff"]["value"] == pytest.approx(0.5, rel=0.1)
+    assert _ratio(ident) <= 1.2
+
+
+CASES = [
+    ("viscous", [fx.Viscous("joint2", "fa", 0.5)], "viscous@joint2.fa", {}),
+    ("coulomb", [fx.Coulomb("joint2", "fa", 0.8, 0.6)], "coulomb@joint2.fa", {}),
+    ("coulomb_va", [fx.Coulomb("joint1", "va", 0.05, 0.04)], "coulomb@joint1.va", {}),
+    ("offset", [Offset("joint2", "fa", 0.5)], "offset@joint2.fa", {}),
+    pytest.param("stribeck", [fx.Stribeck("joint2", "fa", fs_pos=1.5, fc_pos=0.6, vs_pos=0.15)],
+                 "stribeck@joint2.fa", {}, id="stribeck",
+                 marks=pytest.mark.xfail(strict=True, reason="ends at 1.24x the floor: the "
+                                         "pipeline itself leaves a residual at velocity "
+                                         "reversals (see the report)")),
+    ("position_ripple", [fx.PositionRipple("joint3", "fa", (1, 2), (0.4, 0.2), (0.1, -0.2))],
+     "position_ripple@joint3.fa", {"trajectory_options": {"joint_speed": 1.5}}),
+    ("coupled_viscous", [fx.CoupledViscous("joint2", b_k=0.5, g_kv=0.3, g_kf=1.0)],
+     "coupled_viscous@joint2", {}),
+    ("payload", [Payload("tool", 0.5)], "payload@joint3.joint", {}),
+    ("inertial", [fx.InertialDelta("joint2", (1.0, 0.3, 0.05, 0, 0, 0, 0, 0, 0, 0.05))],
+     "inertial@joint2.joint", {}),
+    ("efficiency", [fx.Efficiency("joint2", "va", 0.8, 0.6)], "efficiency@joint2.va", {}),
+    pytest.param("ratio", [fx.RatioError("joint2", "fa", 1.03)], "ratio@joint2.fa", {},
+                 id="ratio",
+                 marks=pytest.mark.xfail(strict=True, reason="ends at 1.35x the floor: the "
+                                         "joint's encoders are not re-fused after the ratio "
+                                         "is corrected")),
+]
+
+
+@pytest.mark.parametrize("name,hidden,key,gen", CASES,
+                         ids=[c[0] if isinstance(c, tuple) else None for c in CASES])
+def test_every_kind_alone_ends_at_the_floor(name, hidden, key, gen):
+    ident, _ = _diagnose(R3, hidden, **gen)
+    assert [g["added"] for g in ident.rungs_[1:]] == [key], ident.stop_reason_
+    assert _ratio(ident) <= 1.2
+
+
+def test_stribeck_stds_cover_the_truth():
+    """With vs free in the covariance the stds are not optimistic where fs, fc, b and vs
+    trade off: every parameter within 3 reported stds of the truth."""
+    ident, _ = _diagnose(R3, [fx.Stribeck("joint2", "fa", fs_pos=1.5, fc_pos=0.6, vs_pos=0.15,
+                                          b=0.2)])
+    f = next(d for d in ident.fitted_effects() if d["kind"] == "stribeck")
+    truth = {"fs_pos": 1.5, "fc_pos": 0.6, "fs_neg": 1.5, "fc_neg": 0.6, "b": 0.2, "vs": 0.15}
+    for k, v in truth.items():
+        p = f["params"][k]
+        assert p["std"] is not None and p["std"] > 0
+        assert abs(p["value"] - v) <= 3 * p["std"] + 1e-3 * abs(v), (k, p, v)
+
+
+@pytest.fixture(scope="module")
+def mixed():
+    """A 7-joint arm, PFVAs on joints 1, 2, 4, 6 and geared motors (N = 100) on 3, 5, 7."""
+    joints = [f"panda_joint{i}" for i in range(1, 8)]
+    tr = {j: (default_pfva() if i in (1, 2, 4, 6) else Gear(100.0, InputSpec(inertia=1e-4)))
+          for i, j in enumerate(joints, 1)}
+    return example_robot("panda", transmissions=tr)
+
+
+def test_mixed_arm_stribeck_on_a_va_is_named_stribeck(mixed):
+    ident, _ = _diagnose(mixed, [fx.Stribeck("panda_joint2", "va", fs_pos=0.3, fc_pos=0.12,
+                                             vs_pos=2.0)])
+    assert [g["added"] for g in ident.rungs_[1:]] == ["stribeck@panda_joint2.va"]
+    p = ident.fitted_effects()[0]["params"]
+    assert p["fs_pos"]["value"] == pytest.approx(0.3, rel=0.1)
+    assert p["fc_pos"]["value"] == pytest.approx(0.12, rel=0.1)
+
+
+@pytest.mark.xfail(strict=True, reason="found with exact parameters, but the true model itself "
+                   "leaves 8.9x the floor on that channel through the pipeline, independent of "
+                   "encoder resolution (see the report)")
+def test_mixed_arm_power_flow_efficiency_on_an_fa_ends_at_the_floor(mixed):
+    ident, _ = _diagnose(mixed, [fx.Efficiency("panda_joint4", "fa", 0.8, 0.7)])
+    assert ident.rungs_[1]["added"] == "efficiency@panda_joint4.fa"
+    p = ident.fitted_effects()[0]["params"]
+    assert p["eta_forward"]["value"] == pytest.approx(0.8, rel=0.02)
+    assert _ratio(ident) <= 1.2
+
+
+def test_cli_weighting_option():
+    import argparse
+
+    from pfva_dyn.cli.diagnose import add_arguments
+
+    p = argparse.ArgumentParser()
+    add_arguments(p)
+    a = p.parse_args(["--robot", "arm3r", "--data", "x"])
+    assert a.weighting == "noise" and a.cutoff is None and a.min_improvement == 0.0
+    assert p.parse_args(["--robot", "arm3r", "--data", "x", "--weighting", "none"]).weighting \
+        == "none"
+    with pytest.raises(ValueError, match="weighting"):
+        Identifier(R3, weighting="fit-all")
