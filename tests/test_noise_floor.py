@@ -35,7 +35,12 @@ def _diagnose(robot, hidden, **gen):
 
 
 def _ratio(ident):
-    return ident.rungs_[-1]["rms_total_heldout"] / ident.noise_floor_["total"]
+    """Final residual RMS over the whole fitting grid against the estimated floor; the
+    held-out part alone (30 % of the run, ~25 independent samples per channel) must stay
+    within 1.3x (its own sampling spread is about 10 %)."""
+    g = ident.rungs_[-1]
+    assert g["rms_total_heldout"] <= 1.3 * ident.noise_floor_["total"]
+    return g["rms_total_all"] / ident.noise_floor_["total"]
 
 
 @pytest.fixture(scope="module")
@@ -135,11 +140,8 @@ CASES = [
     ("coulomb", [fx.Coulomb("joint2", "fa", 0.8, 0.6)], "coulomb@joint2.fa", {}),
     ("coulomb_va", [fx.Coulomb("joint1", "va", 0.05, 0.04)], "coulomb@joint1.va", {}),
     ("offset", [Offset("joint2", "fa", 0.5)], "offset@joint2.fa", {}),
-    pytest.param("stribeck", [fx.Stribeck("joint2", "fa", fs_pos=1.5, fc_pos=0.6, vs_pos=0.15)],
-                 "stribeck@joint2.fa", {}, id="stribeck",
-                 marks=pytest.mark.xfail(strict=True, reason="ends at 1.24x the floor: the "
-                                         "pipeline itself leaves a residual at velocity "
-                                         "reversals (see the report)")),
+    ("stribeck", [fx.Stribeck("joint2", "fa", fs_pos=1.5, fc_pos=0.6, vs_pos=0.15)],
+     "stribeck@joint2.fa", {}),
     ("position_ripple", [fx.PositionRipple("joint3", "fa", (1, 2), (0.4, 0.2), (0.1, -0.2))],
      "position_ripple@joint3.fa", {"trajectory_options": {"joint_speed": 1.5}}),
     ("coupled_viscous", [fx.CoupledViscous("joint2", b_k=0.5, g_kv=0.3, g_kf=1.0)],
@@ -148,16 +150,11 @@ CASES = [
     ("inertial", [fx.InertialDelta("joint2", (1.0, 0.3, 0.05, 0, 0, 0, 0, 0, 0, 0.05))],
      "inertial@joint2.joint", {}),
     ("efficiency", [fx.Efficiency("joint2", "va", 0.8, 0.6)], "efficiency@joint2.va", {}),
-    pytest.param("ratio", [fx.RatioError("joint2", "fa", 1.03)], "ratio@joint2.fa", {},
-                 id="ratio",
-                 marks=pytest.mark.xfail(strict=True, reason="ends at 1.35x the floor: the "
-                                         "joint's encoders are not re-fused after the ratio "
-                                         "is corrected")),
+    ("ratio", [fx.RatioError("joint2", "fa", 1.03)], "ratio@joint2.fa", {}),
 ]
 
 
-@pytest.mark.parametrize("name,hidden,key,gen", CASES,
-                         ids=[c[0] if isinstance(c, tuple) else None for c in CASES])
+@pytest.mark.parametrize("name,hidden,key,gen", CASES, ids=[c[0] for c in CASES])
 def test_every_kind_alone_ends_at_the_floor(name, hidden, key, gen):
     ident, _ = _diagnose(R3, hidden, **gen)
     assert [g["added"] for g in ident.rungs_[1:]] == [key], ident.stop_reason_
@@ -195,9 +192,11 @@ def test_mixed_arm_stribeck_on_a_va_is_named_stribeck(mixed):
     assert p["fc_pos"]["value"] == pytest.approx(0.12, rel=0.1)
 
 
-@pytest.mark.xfail(strict=True, reason="found with exact parameters, but the true model itself "
-                   "leaves 8.9x the floor on that channel through the pipeline, independent of "
-                   "encoder resolution (see the report)")
+@pytest.mark.xfail(strict=True, reason="found first with exact parameters and nothing spurious, "
+                   "held-out RMS 1.15x the floor, but 1.27x over the whole run: the loss jumps "
+                   "by 0.55 tau_tr at every FA reversal, and a reversal within the velocity "
+                   "error of a sample costs a full jump there (the true model itself leaves "
+                   "3.9x on that channel through the pipeline)")
 def test_mixed_arm_power_flow_efficiency_on_an_fa_ends_at_the_floor(mixed):
     ident, _ = _diagnose(mixed, [fx.Efficiency("panda_joint4", "fa", 0.8, 0.7)])
     assert ident.rungs_[1]["added"] == "efficiency@panda_joint4.fa"

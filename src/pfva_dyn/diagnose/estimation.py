@@ -432,7 +432,8 @@ def estimate_states(q_cols: np.ndarray, theta_meas: np.ndarray, robot: PFVARobot
                     angle_scale: np.ndarray, angle_offset: np.ndarray,
                     cutoff_hz: float | None = None, method: str = "butterworth",
                     options: dict[str, Any] | None = None, fuse: bool = True,
-                    filter_torque: bool = True) -> StateEstimate:
+                    filter_torque: bool = True, q_raw: np.ndarray | None = None,
+                    theta_raw: np.ndarray | None = None) -> StateEstimate:
     """Input angles and derivatives from the input encoders and, where present, the output
     encoders.
 
@@ -458,6 +459,9 @@ def estimate_states(q_cols: np.ndarray, theta_meas: np.ndarray, robot: PFVARobot
         Fuse output encoders (:func:`fuse_output_encoders`).
     filter_torque : bool
         Whether the torques get the Butterworth filter (for the noise gains).
+    q_raw, theta_raw : arrays, optional
+        The same columns as measured, before resampling: resolutions are read there
+        (interpolation hides the quantization step).
 
     Returns
     -------
@@ -465,11 +469,13 @@ def estimate_states(q_cols: np.ndarray, theta_meas: np.ndarray, robot: PFVARobot
     """
     T, m = q_cols.shape
     phi = (q_cols - angle_offset) * angle_scale
-    res_in = [encoder_resolution(q_cols[:, k]) for k in range(m)]
+    qr = q_cols if q_raw is None else q_raw
+    thr = theta_meas if theta_raw is None else theta_raw
+    res_in = [encoder_resolution(qr[:, k]) for k in range(m)]
     sig_in = np.array([r["std"] for r in res_in]) * np.abs(angle_scale)
     n = theta_meas.shape[1]
     res_out: list[dict[str, Any] | None] = [
-        encoder_resolution(theta_meas[:, i]) if np.all(np.isfinite(theta_meas[:, i])) else None
+        encoder_resolution(thr[:, i]) if np.all(np.isfinite(thr[:, i])) else None
         for i in range(n)]
     sig_out = np.array([r["std"] if r else np.nan for r in res_out])
     rec: dict[str, Any] = {
@@ -503,3 +509,50 @@ def estimate_states(q_cols: np.ndarray, theta_meas: np.ndarray, robot: PFVARobot
                                                "acceleration": gains[2]})
     # angles stay unsmoothed (fused where possible): the torque filter smooths predictions
     return StateEstimate(phi, dph, ddph, cov, gains, cutoff_hz, settle, sos, rec)
+
+
+# --------------------------------------------------------------------------------------------
+# parallel resampling
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class Sampling:
+    """How an irregularly sampled run was brought onto its uniform grid (linear
+    interpolation), so that predictions can be resampled the same way ("parallel
+    resampling"): a torque that jumps between two raw samples is blended by the
+    interpolation, and a prediction evaluated at the raw sample times and interpolated
+    identically is blended alike.
+
+    Attributes
+    ----------
+    t_raw : (T_raw,) array
+        The measured sample times [s].
+    index : (T,) int array
+        Left raw neighbour of every grid point.
+    weight : (T,) array
+        Interpolation weight of the right neighbour.
+    """
+
+    t_raw: np.ndarray
+    index: np.ndarray
+    weight: np.ndarray
+
+    @classmethod
+    def linear(cls, t_raw: np.ndarray, grid: np.ndarray) -> Sampling:
+        """The weights of ``np.interp(grid, t_raw, ·)``."""
+        t_raw = np.asarray(t_raw, float)
+        i = np.clip(np.searchsorted(t_raw, grid, side="right") - 1, 0, t_raw.size - 2)
+        w = np.clip((grid - t_raw[i]) / (t_raw[i + 1] - t_raw[i]), 0.0, 1.0)
+        return cls(t_raw, i, w)
+
+    def to_grid(self, x: np.ndarray) -> np.ndarray:
+        """Values at the raw times (T_raw, ...) → the uniform grid (T, ...), like the data."""
+        w = self.weight.reshape((-1,) + (1,) * (x.ndim - 1))
+        return (1.0 - w) * x[self.index] + w * x[self.index + 1]
+
+    def at_raw(self, t: np.ndarray, *arrays: np.ndarray) -> list[np.ndarray]:
+        """Smooth grid signals (T, k) evaluated at the raw times (cubic spline)."""
+        from scipy.interpolate import CubicSpline
+
+        return [CubicSpline(t, a, axis=0)(self.t_raw) for a in arrays]

@@ -231,17 +231,18 @@ class Identifier:
         self.cur_robot_ = robot
         tr = robot.transmission
         cm = run.cmap
-        th = run.phi @ tr.G.T + tr.offset
-        dth = run.dphi @ tr.G.T
-        ddth = run.ddphi @ tr.G.T
-        T = run.t.size
+        phi, dphi, ddphi = self._states()
+        th = phi @ tr.G.T + tr.offset
+        dth = dphi @ tr.G.T
+        ddth = ddphi @ tr.G.T
+        T = phi.shape[0]
         tau = np.empty((T, robot.n))
         for k in range(T):
             tau[k] = pin.rnea(robot.model, robot.data, th[k], dth[k], ddth[k])
         self._tau_link = tau
         base = self._base_inputs(robot) * cm.torque_scale
         self._base_full = base
-        self._base_fit = run.on_grid(base)
+        self._base_fit = self._grid(base)
         self.candidates_ = self._library(robot, th, dth, ddth)
         self._assemble()
         pays = [c for c in self.candidates_.values() if c.kind == "payload"]
@@ -256,23 +257,23 @@ class Identifier:
         run = self.run_
         if self.base_spec.efficiencies:
             return ModelSpec(robot, self.base_spec.efficiencies).predict_inputs(
-                run.phi, run.dphi, run.ddphi)
+                *self._states())
         from ..dynamics import inverse_dynamics
 
-        return inverse_dynamics(robot, run.phi, run.dphi, run.ddphi, efficiency=self.efficiency)
+        return inverse_dynamics(robot, *self._states(), efficiency=self.efficiency)
 
     def _library(self, robot: PFVARobot, th: np.ndarray, dth: np.ndarray, ddth: np.ndarray
                  ) -> dict[str, Candidate]:
         run, cm, tr = self.run_, self.run_.cmap, robot.transmission
-        T, m, N = run.t.size, tr.m, run.fit_index.size
-        phi, dphi = run.phi, run.dphi
+        phi, dphi, _ = self._states()
+        T, m, N = phi.shape[0], tr.m, run.fit_index.size
         cands: dict[str, Candidate] = {}
         kinds = self.kinds
 
         def single(k: int, cols: np.ndarray) -> np.ndarray:
             """(T, c) columns on input k → (N, m, c) filtered on the grid."""
             X = np.zeros((N, m, cols.shape[1]))
-            X[:, k, :] = run.on_grid(cols * cm.torque_scale[k])
+            X[:, k, :] = self._grid(cols * cm.torque_scale[k])
             return X
 
         def add(c: Candidate) -> None:
@@ -324,8 +325,8 @@ class Identifier:
                 j = tr.joint_names[i]
                 kv, kf = cm.channel_of(j, "va"), cm.channel_of(j, "fa")
                 X = np.zeros((N, m, 3))
-                vv = run.on_grid(dphi[:, kv])
-                vf = run.on_grid(dphi[:, kf])
+                vv = self._grid(dphi[:, kv])
+                vf = self._grid(dphi[:, kf])
                 X[:, kv, 0], X[:, kv, 1] = vv, vf
                 X[:, kf, 1], X[:, kf, 2] = vv, vf
                 add(Candidate("coupled_viscous", j, None, ["B_vv", "B_vf", "B_ff"], X,
@@ -346,6 +347,25 @@ class Identifier:
         if "ratio" in kinds:
             self._ratio_candidates(robot, add)
         return cands
+
+    def _states(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(φ, dφ, ddφ) at the measured sample times: the grid states, or for an irregular
+        run the states at its raw times (see :class:`~.estimation.Sampling`)."""
+        run = self.run_
+        if run.sampling is None:
+            return run.phi, run.dphi, run.ddphi
+        key = "raw_states"
+        if key not in run._cache:
+            run._cache[key] = tuple(run.sampling.at_raw(run.t, run.phi, run.dphi, run.ddphi))
+        return run._cache[key]
+
+    def _grid(self, x: np.ndarray) -> np.ndarray:
+        """Columns at the sample times → resampled like the data, filtered like the torques,
+        on the fitting grid."""
+        run = self.run_
+        if run.sampling is not None:
+            x = run.sampling.to_grid(x)
+        return run.on_grid(x)
 
     def _velocity_std(self) -> np.ndarray:
         """Velocity estimation error std per input [rad/s] (0 when unknown)."""
@@ -373,18 +393,18 @@ class Identifier:
 
         run = self.run_
         k = c.extra["channel"]
-        v = run.dphi[:, k]
+        v = self._states()[1][:, k]
         a = np.abs(v)
         p_, n_ = self._sign_parts(v, self._velocity_std()[k])
         sc = run.cmap.torque_scale[k]
-        fixed = run.on_grid(np.column_stack([p_, n_, np.maximum(v, 0), np.minimum(v, 0)]) * sc)
+        fixed = self._grid(np.column_stack([p_, n_, np.maximum(v, 0), np.minimum(v, 0)]) * sc)
         tr_ = run.train
         delta = c.extra["delta"]
         vmax = float(np.quantile(a, 0.99)) or 1.0
 
         def cols(lv: float) -> np.ndarray:
             e = np.exp(-((a / math.exp(lv)) ** delta))
-            return run.on_grid(np.column_stack([p_ * e, n_ * e]) * sc)
+            return self._grid(np.column_stack([p_ * e, n_ * e]) * sc)
 
         def sse(lv: float) -> float:
             X = np.column_stack([fixed, cols(lv)])[tr_]
@@ -465,7 +485,7 @@ class Identifier:
         def reflect(cols: np.ndarray) -> np.ndarray:
             Z = np.einsum("tnc,nm->tmc", Y[:, :, cols], G) * sc[None, :, None]
             T_, m_, c_ = Z.shape
-            return run.on_grid(Z.reshape(T_, m_ * c_)).reshape(-1, m_, c_)
+            return self._grid(Z.reshape(T_, m_ * c_)).reshape(-1, m_, c_)
 
         if "inertial" in self.kinds:
             allb = base_cols(np.arange(10 * n))
@@ -521,7 +541,7 @@ class Identifier:
         P = np.column_stack([unit(p0) - J @ c0, J])  # (10, 4)
         Z = np.einsum("tnc,ck,nm->tmk", ex["Y"], P, ex["G"]) * ex["sc"][None, :, None]
         T_, m_, k_ = Z.shape
-        c.X = self.run_.on_grid(Z.reshape(T_, m_ * k_)).reshape(-1, m_, k_)
+        c.X = self._grid(Z.reshape(T_, m_ * k_)).reshape(-1, m_, k_)
 
     def _refine_payload(self, c: Candidate, added: Sequence[str], iters: int = 4) -> None:
         """Gauss-Newton on the centre of mass: refit (with ``added``) and re-linearise."""
@@ -699,7 +719,7 @@ class Identifier:
         tr = _apply_ratio(rob.transmission, RatioError(c.joint or "", c.input or "",
                                                        c.extra["factor"]))
         rob2 = rob.with_transmission(tr)
-        base = run.on_grid(self._base_inputs(rob2) * run.cmap.torque_scale)
+        base = self._grid(self._base_inputs(rob2) * run.cmap.torque_scale)
         r0 = run.tau_fit - base
         idx = self._idx(added)
         X = self._X[:, :, idx]
@@ -772,12 +792,12 @@ class Identifier:
         c = self.candidates_[key]
         run = self.run_
         k = c.extra["channel"]
-        v = run.dphi[:, k]
+        v = self._states()[1][:, k]
         a, s = np.abs(v), np.sign(v)
         vs, dl = float(c.extra["vs"]), float(c.extra["delta"])
         z = (a / vs) ** dl
         de = np.exp(-z) * dl * z  # d e / d ln vs
-        D = run.on_grid(np.column_stack([np.maximum(s, 0) * de, np.minimum(s, 0) * de])
+        D = self._grid(np.column_stack([np.maximum(s, 0) * de, np.minimum(s, 0) * de])
                         * run.cmap.torque_scale[k])
         th = f.theta[-6:]
         g = (th[2] - th[0]) * D[:, 0] + (th[3] - th[1]) * D[:, 1]
@@ -917,6 +937,7 @@ class Identifier:
                 "joint": ranked["joint"] if ranked else None,
                 "input": ranked["input"] if ranked else None,
                 "rms_total": f.rms_train, "rms_total_heldout": f.rms_held,
+                "rms_total_all": float(np.sqrt(np.mean(r**2))),
                 "rms_heldout": dict(zip(ch, rms_h.tolist())),
                 "rms_whitened": float(np.sqrt(np.mean((r / fl) ** 2))),
                 "rms_whitened_heldout": float(np.sqrt(np.mean((r[run.held] / fl) ** 2))),

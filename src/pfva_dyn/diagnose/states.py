@@ -164,6 +164,7 @@ class PreparedRun:
     held: np.ndarray
     white_step: int = 1
     _cache: dict[str, Any] = field(default_factory=dict, repr=False)
+    sampling: Any = None  # estimation.Sampling of an irregular run (parallel resampling)
 
     @property
     def channels(self) -> tuple[str, ...]:
@@ -242,8 +243,12 @@ def prepare(measurement: _meas.Measurement, robot: PFVARobot, *,
     m = measurement
     need_q = cm.columns("q")
     m.require(need_q + list(cm.channels))
+    sampling = None
     if not m.is_uniform(rtol=1e-6):
+        from .estimation import Sampling
+
         m = _meas.resample(m, method="linear")
+        sampling = Sampling.linear(measurement.t, m.t)
     theta = _output_encoders(m, robot)
     raw_noise = _raw_torque_noise(measurement, list(cm.channels))
     from .estimation import estimate_states
@@ -251,7 +256,9 @@ def prepare(measurement: _meas.Measurement, robot: PFVARobot, *,
     given = all(m.has(c[:-2] + ".dq") and m.has(c[:-2] + ".ddq") for c in need_q)
     est = estimate_states(m.stack(need_q), theta, robot, m.dt, angle_scale=cm.angle_scale,
                           angle_offset=cm.angle_offset, cutoff_hz=cutoff_hz, method=method,
-                          options=smoother_options, fuse=fuse, filter_torque=filter_torque)
+                          options=smoother_options, fuse=fuse, filter_torque=filter_torque,
+                          q_raw=measurement.stack(need_q),
+                          theta_raw=_output_encoders(measurement, robot))
     cutoff_hz = est.cutoff_hz
     dt = m.dt
     phi, dphi, ddphi = est.phi, est.dphi, est.ddphi
@@ -296,7 +303,7 @@ def prepare(measurement: _meas.Measurement, robot: PFVARobot, *,
     meta["split"] = {"held_out": float(held_out), "t_split": float(t_split),
                      "train_samples": int((~held).sum()), "held_samples": int(held.sum())}
     return PreparedRun(m.t.copy(), phi, dphi, ddphi, tau, theta, cm, meta, sos, padlen, idx,
-                       ~held, held, wstep)
+                       ~held, held, wstep, sampling=sampling)
 
 
 def _output_encoders(m: _meas.Measurement, robot: PFVARobot) -> np.ndarray:
