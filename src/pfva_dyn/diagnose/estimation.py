@@ -556,3 +556,22 @@ class Sampling:
         from scipy.interpolate import CubicSpline
 
         return [CubicSpline(t, a, axis=0)(self.t_raw) for a in arrays]
+
+
+def sample_states(run: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(φ, dφ, ddφ) of a prepared run at its measured sample times: the grid states, or for an
+    irregular run (``run.sampling``) the states at its raw times (cached on the run)."""
+    if getattr(run, "sampling", None) is None:
+        return run.phi, run.dphi, run.ddphi
+    key = "raw_states"
+    if key not in run._cache:
+        run._cache[key] = tuple(run.sampling.at_raw(run.t, run.phi, run.dphi, run.ddphi))
+    return run._cache[key]
+
+
+def to_run_grid(run: Any, x: np.ndarray) -> np.ndarray:
+    """Values at the sample times of :func:`sample_states` → the run's uniform grid (T, ...),
+    interpolated like the data (identity for a uniform run)."""
+    if getattr(run, "sampling", None) is None:
+        return np.asarray(x)
+    return run.sampling.to_grid(np.asarray(x))

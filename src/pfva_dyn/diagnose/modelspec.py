@@ -102,8 +102,14 @@ class ModelSpec:
         return inverse_dynamics(rob, phi, dphi, ddphi)
 
     def predict(self, run: PreparedRun) -> np.ndarray:
-        """Channel torques (T, m) [N·m] for a prepared run (full grid, unfiltered)."""
-        return self.predict_inputs(run.phi, run.dphi, run.ddphi) * run.cmap.torque_scale
+        """Channel torques (T, m) [N·m] for a prepared run (full grid, unfiltered).
+
+        An irregularly sampled run is predicted at its raw sample times and interpolated
+        onto the grid like the data (:class:`~.estimation.Sampling`)."""
+        from .estimation import sample_states, to_run_grid
+
+        return to_run_grid(run, self.predict_inputs(*sample_states(run))) \
+            * run.cmap.torque_scale
 
 
 # --------------------------------------------------------------------------------------------

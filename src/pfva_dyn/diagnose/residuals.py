@@ -17,12 +17,14 @@ def predict_baseline(robot: PFVARobot, run: PreparedRun, *, efficiency: str = "l
                      ) -> np.ndarray:
     """The robot model's torques for the run, in channel units on the full grid (T, m).
 
-    Uses :func:`pfva_dyn.dynamics.inverse_dynamics` (one RNEA pass per sample).
+    Uses :func:`pfva_dyn.dynamics.inverse_dynamics` (one RNEA pass per sample); an irregular
+    run is predicted at its raw sample times and interpolated like the data.
     """
     from ..dynamics import inverse_dynamics
+    from .estimation import sample_states, to_run_grid
 
-    g = inverse_dynamics(robot, run.phi, run.dphi, run.ddphi, efficiency=efficiency)
-    return g * run.cmap.torque_scale
+    g = inverse_dynamics(robot, *sample_states(run), efficiency=efficiency)
+    return to_run_grid(run, g) * run.cmap.torque_scale
 
 
 # --------------------------------------------------------------------------------------------

@@ -1,0 +1,374 @@
+"""Building the candidate library of an :class:`~.identify.Identifier` on a prepared run.
+
+The columns of every candidate kind (see :mod:`~.identify`), evaluated at the measured sample
+times (:meth:`CandidateBuilder._states`), resampled like the data and filtered like the
+torques (:meth:`CandidateBuilder._grid`); the nonlinear parts: the Stribeck velocity (variable
+projection), the payload's centre of mass (Gauss-Newton), the ratio (kinematic fit), and the
+Stribeck stds with the velocity free.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from ..model import PFVA, PFVARobot
+from .library import _EVIDENCE, Candidate
+
+
+class CandidateBuilder:
+    """Mixin of :class:`~.identify.Identifier`: the candidate library and its columns."""
+
+    run_: Any
+    kinds: tuple[str, ...]
+    candidates_: dict[str, Candidate]
+
+    def _library(self, robot: PFVARobot, th: np.ndarray, dth: np.ndarray, ddth: np.ndarray
+                 ) -> dict[str, Candidate]:
+        run, cm, tr = self.run_, self.run_.cmap, robot.transmission
+        phi, dphi, _ = self._states()
+        T, m, N = phi.shape[0], tr.m, run.fit_index.size
+        cands: dict[str, Candidate] = {}
+        kinds = self.kinds
+
+        def single(k: int, cols: np.ndarray) -> np.ndarray:
+            """(T, c) columns on input k → (N, m, c) filtered on the grid."""
+            X = np.zeros((N, m, cols.shape[1]))
+            X[:, k, :] = self._grid(cols * cm.torque_scale[k])
+            return X
+
+        def add(c: Candidate) -> None:
+            cands[c.key] = c
+
+        trq = self._tau_link @ tr.G * cm.torque_scale  # transmitted (lossless), channel units
+        sv = self._velocity_std()
+        for k in range(m):
+            j, role = cm.joints[k], cm.roles[k]
+            v, q = dphi[:, k], phi[:, k]
+            p_, n_ = self._sign_parts(v, sv[k])
+            if "viscous" in kinds:
+                add(Candidate("viscous", j, role, ["b"], single(k, v[:, None]),
+                              _EVIDENCE["viscous"]))
+            if "coulomb" in kinds:
+                add(Candidate("coulomb", j, role, ["fc_pos", "fc_neg"],
+                              single(k, np.column_stack([p_, n_])), _EVIDENCE["coulomb"],
+                              {f"offset@{j}.{role}"}))
+            if "offset" in kinds:
+                add(Candidate("offset", j, role, ["c"], single(k, np.ones((T, 1))),
+                              _EVIDENCE["offset"]))
+            if "stribeck" in kinds:
+                c = Candidate("stribeck", j, role,
+                              ["fc_pos", "fc_neg", "fs_pos", "fs_neg", "b", "b_neg"], None,
+                              _EVIDENCE["stribeck"],
+                              {f"viscous@{j}.{role}", f"coulomb@{j}.{role}",
+                               f"offset@{j}.{role}"},
+                              {"channel": k, "delta": self.stribeck_delta})
+                self._stribeck_columns(c, run.tau_fit[:, k] - self._base_fit[:, k])
+                add(c)
+            if "position_ripple" in kinds and np.ptp(q) > math.pi:
+                hs = list(range(1, self.ripple_harmonics + 1))
+                ang = q[:, None] * np.array(hs, float)
+                add(Candidate("position_ripple", j, role, [f"a_{h}" for h in hs]
+                              + [f"b_{h}" for h in hs],
+                              single(k, np.column_stack([np.sin(ang), np.cos(ang)])),
+                              _EVIDENCE["position_ripple"], extra={"harmonics": hs}))
+            if "efficiency" in kinds:
+                t_ = trq[:, k]
+                D = self._sign_parts(np.sign(t_) * v, sv[k])[0] if sv[k] > 0 \
+                    else (t_ * v >= 0).astype(float)
+                cols = np.column_stack([t_ * D, t_ * (1 - D)]) / cm.torque_scale[k]
+                add(Candidate("efficiency", j, role, ["inv_eta_forward_minus_1",
+                                                      "eta_backdrive_minus_1"],
+                              single(k, cols), _EVIDENCE["efficiency"],
+                              {f"ratio@{j}.{role}"}))
+        if "coupled_viscous" in kinds:
+            for i in tr.pfva_joint:
+                j = tr.joint_names[i]
+                kv, kf = cm.channel_of(j, "va"), cm.channel_of(j, "fa")
+                X = np.zeros((N, m, 3))
+                vv = self._grid(dphi[:, kv])
+                vf = self._grid(dphi[:, kf])
+                X[:, kv, 0], X[:, kv, 1] = vv, vf
+                X[:, kf, 1], X[:, kf, 2] = vv, vf
+                add(Candidate("coupled_viscous", j, None, ["B_vv", "B_vf", "B_ff"], X,
+                              _EVIDENCE["coupled_viscous"], {f"viscous@{j}.va",
+                                                             f"viscous@{j}.fa"}))
+                # the full (asymmetric) coupling: B_vf and B_fv separately
+                X4 = np.zeros((N, m, 4))
+                X4[:, kv, 0], X4[:, kv, 1] = vv, vf
+                X4[:, kf, 2], X4[:, kf, 3] = vv, vf
+                c4 = Candidate("coupled_viscous", j, None, ["B_vv", "B_vf", "B_fv", "B_ff"],
+                               X4, _EVIDENCE["coupled_viscous"],
+                               {f"viscous@{j}.va", f"viscous@{j}.fa",
+                                f"coupled_viscous@{j}"}, {"asymmetric": True})
+                c4.variant = "full"
+                add(c4)
+        if "inertial" in kinds or "payload" in kinds:
+            self._link_candidates(robot, th, dth, ddth, add)
+        if "ratio" in kinds:
+            self._ratio_candidates(robot, add)
+        return cands
+
+    def _velocity_std(self) -> np.ndarray:
+        """Velocity estimation error std per input [rad/s] (0 when unknown)."""
+        se = self.run_.meta.get("state_estimation") or {}
+        sv = se.get("velocity_std")
+        m = len(self.run_.channels)
+        return np.asarray(sv, float) if sv is not None and len(sv) == m else np.zeros(m)
+
+    @staticmethod
+    def _sign_parts(v: np.ndarray, sv: float) -> tuple[np.ndarray, np.ndarray]:
+        """(max(sgn v, 0), min(sgn v, 0)) given the estimate v of a velocity with error std
+        ``sv``: their conditional expectations Φ(v/σ) and Φ(v/σ) − 1, so that a switch at a
+        velocity reversal is not placed by the noise of the estimate."""
+        if sv <= 0:
+            s = np.sign(v)
+            return np.maximum(s, 0), np.minimum(s, 0)
+        from scipy.special import ndtr
+
+        p = ndtr(v / sv)
+        return p, p - 1.0
+
+    def _stribeck_columns(self, c: Candidate, r_fit: np.ndarray) -> None:
+        """Select the Stribeck velocity by variable projection on the channel's residual."""
+        from scipy.optimize import minimize_scalar
+
+        run = self.run_
+        k = c.extra["channel"]
+        v = self._states()[1][:, k]
+        a = np.abs(v)
+        p_, n_ = self._sign_parts(v, self._velocity_std()[k])
+        sc = run.cmap.torque_scale[k]
+        fixed = self._grid(np.column_stack([p_, n_, np.maximum(v, 0), np.minimum(v, 0)]) * sc)
+        tr_ = run.train
+        delta = c.extra["delta"]
+        vmax = float(np.quantile(a, 0.99)) or 1.0
+
+        def cols(lv: float) -> np.ndarray:
+            e = np.exp(-((a / math.exp(lv)) ** delta))
+            return self._grid(np.column_stack([p_ * e, n_ * e]) * sc)
+
+        def sse(lv: float) -> float:
+            X = np.column_stack([fixed, cols(lv)])[tr_]
+            th, *_ = np.linalg.lstsq(X, r_fit[tr_], rcond=None)
+            e = r_fit[tr_] - X @ th
+            return float(e @ e)
+
+        grid = np.linspace(math.log(vmax * 0.02), math.log(vmax * 0.5), 14)
+        vals = [sse(g) for g in grid]
+        i = int(np.argmin(vals))
+        lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
+        res = minimize_scalar(sse, bounds=(lo, hi), method="bounded",
+                              options={"xatol": 1e-3})
+        lv = float(res.x)
+        E = cols(lv)
+        # columns in the Stribeck class order: p(1-e), n(1-e), p e, n e, v+, v-
+        X = np.column_stack([fixed[:, 0] - E[:, 0], fixed[:, 1] - E[:, 1], E[:, 0], E[:, 1],
+                             fixed[:, 2], fixed[:, 3]])
+        N, m = run.fit_index.size, run.cmap.inputs.__len__()
+        full = np.zeros((N, m, 6))
+        full[:, k, :] = X
+        c.X = full
+        c.extra["vs"] = math.exp(lv)
+        # curvature-based std of vs (profile SSE): var(lv) ≈ 2 σ² / SSE''
+        h = 0.02
+        f0, fp, fm = sse(lv), sse(lv + h), sse(lv - h)
+        curv = (fp + fm - 2 * f0) / h**2
+        dof = max(1, int(tr_.sum()) - 6)
+        s2 = f0 / dof * self._inflation(r_fit[tr_])
+        c.extra["vs_std"] = (float(math.exp(lv) * math.sqrt(2 * s2 / curv)) if curv > 0
+                             else None)
+
+    def _link_candidates(self, robot: PFVARobot, th: np.ndarray, dth: np.ndarray,
+                         ddth: np.ndarray, add: Any) -> None:
+        _run, cm, tr = self.run_, self.run_.cmap, robot.transmission
+        model, data = robot.model, robot.data
+        n = robot.n
+        T = th.shape[0]
+        Y = np.empty((T, n, 10 * n))
+        for k in range(T):
+            Y[k] = pin.computeJointTorqueRegressor(model, data, th[k], dth[k], ddth[k])
+        # structural base parameters from random states
+        rng = np.random.default_rng(12345)
+        lo = np.where(np.isfinite(model.lowerPositionLimit), model.lowerPositionLimit, -np.pi)
+        hi = np.where(np.isfinite(model.upperPositionLimit), model.upperPositionLimit, np.pi)
+        lo, hi = np.maximum(lo, -np.pi), np.minimum(hi, np.pi)
+        R = []
+        for _ in range(max(200, 30 * n)):
+            q = rng.uniform(lo, hi)
+            R.append(pin.computeJointTorqueRegressor(model, data, q, rng.normal(size=n),
+                                                     rng.normal(size=n)))
+        Rm = np.concatenate(R, axis=0)
+        links = list(robot.joint_names)
+        # for exporting physically consistent link parameters (see consistent_link_parameters)
+        sub = Y[:: max(1, T // 4000)]
+        Yf = sub.reshape(-1, 10 * n)
+        H = Yf.T @ Yf / sub.shape[0]
+        pi0 = np.concatenate([model.inertias[j].toDynamicParameters() for j in range(1, n + 1)])
+
+        def base_cols(cols: np.ndarray) -> np.ndarray:
+            from scipy.linalg import qr
+
+            A = Rm[:, cols]
+            nrm = np.linalg.norm(A, axis=0)
+            ok = nrm > 1e-10 * max(1.0, float(nrm.max()))
+            cols2 = cols[ok]
+            A = A[:, ok] / nrm[ok]
+            if A.shape[1] == 0:
+                return cols2
+            _, Rr, P = qr(A, mode="economic", pivoting=True)
+            d = np.abs(np.diag(Rr))
+            r = int(np.sum(d > 1e-6 * d[0]))
+            return np.sort(cols2[P[:r]])
+
+        G = tr.G
+        sc = cm.torque_scale
+
+        def reflect(cols: np.ndarray) -> np.ndarray:
+            Z = np.einsum("tnc,nm->tmc", Y[:, :, cols], G) * sc[None, :, None]
+            T_, m_, c_ = Z.shape
+            return self._grid(Z.reshape(T_, m_ * c_)).reshape(-1, m_, c_)
+
+        if "inertial" in self.kinds:
+            allb = base_cols(np.arange(10 * n))
+            extra = {"full_index": allb, "n_full": 10 * n, "link_joints": links,
+                     "base_count": int(allb.size), "H": H, "pi0": pi0}
+            add(Candidate("inertial", None, None, [f"beta_{i}" for i in allb], reflect(allb),
+                          _EVIDENCE["inertial"], {f"inertial@{j}.joint" for j in links}
+                          | {"payload@*"}, extra))
+            for i, j in enumerate(links):
+                b = base_cols(np.arange(10 * i, 10 * i + 10))
+                if b.size == 0:
+                    continue
+                # a payload (one mass) is simpler than a link's inertial group, and base
+                # parameters regroup distal links into proximal ones: every payload is nested
+                add(Candidate("inertial", j, "joint", [f"pi_{c - 10 * i}" for c in b],
+                              reflect(b), _EVIDENCE["inertial"], {"payload@*"},
+                              {"full_index": b, "n_full": 10 * n, "link_joints": links,
+                               "H": H, "pi0": pi0}))
+        if "payload" in self.kinds:
+            frames = self.payload_frames
+            if frames is None:
+                frames = [robot.tool_frame] if robot.tool_frame else [
+                    next(f.name for f in reversed(list(model.frames))
+                         if f.parentJoint == model.njoints - 1)]
+            for fname in frames:
+                fid = model.getFrameId(fname)
+                fr = model.frames[fid]
+                jid = fr.parentJoint
+                li = jid - 1
+                jn = model.names[jid]
+                c = Candidate("payload", jn, "joint", ["mass", "mx", "my", "mz"], None,
+                              _EVIDENCE["payload"],
+                              extra={"frame": fname, "com": np.zeros(3),
+                                     "t": np.array(fr.placement.translation),
+                                     "R": np.array(fr.placement.rotation),
+                                     "Y": Y[:, :, 10 * li: 10 * li + 10], "G": G, "sc": sc})
+                self._payload_columns(c)
+                add(c)
+
+    def _payload_columns(self, c: Candidate) -> None:
+        """Columns of a payload (mass m, first moment h = m c at the frame), linearised at the
+        current centre-of-mass estimate c₀: π(m, c) ≈ m (u(p₀) − J R c₀) + J R h with u the
+        point-mass parameters at p = t + R c, J = ∂u/∂p (exact at c = c₀)."""
+        ex = c.extra
+        t, R, c0 = ex["t"], ex["R"], np.asarray(ex["com"], float)
+
+        def unit(p: np.ndarray) -> np.ndarray:
+            return pin.Inertia(1.0, p, np.zeros((3, 3))).toDynamicParameters()
+
+        p0 = t + R @ c0
+        J = np.column_stack([(unit(p0 + 1e-4 * e) - unit(p0 - 1e-4 * e)) / 2e-4
+                             for e in np.eye(3)]) @ R
+        P = np.column_stack([unit(p0) - J @ c0, J])  # (10, 4)
+        Z = np.einsum("tnc,ck,nm->tmk", ex["Y"], P, ex["G"]) * ex["sc"][None, :, None]
+        T_, m_, k_ = Z.shape
+        c.X = self._grid(Z.reshape(T_, m_ * k_)).reshape(-1, m_, k_)
+
+    def _refine_payload(self, c: Candidate, added: Sequence[str], iters: int = 4) -> None:
+        """Gauss-Newton on the centre of mass: refit (with ``added``) and re-linearise."""
+        run = self.run_
+        W = self.w_
+        idx = self._idx([k for k in added if k in self._slices])
+        Xa = self._X[:, :, idx]
+        for _ in range(iters):
+            assert c.X is not None
+            X = np.concatenate([Xa, c.X], axis=2)
+            A = (X[run.train] * W[None, :, None]).reshape(-1, X.shape[2])
+            b = (self._r0[run.train] * W).ravel()
+            th = np.linalg.lstsq(A, b, rcond=None)[0][-4:]
+            if abs(th[0]) < 1e-9:
+                return
+            new = th[1:] / th[0]
+            if np.linalg.norm(new) > 2.0:  # not a payload at this frame
+                return
+            step = np.linalg.norm(new - c.extra["com"])
+            c.extra["com"] = new
+            self._payload_columns(c)
+            if step < 1e-6:
+                return
+
+    def _ratio_candidates(self, robot: PFVARobot, add: Any) -> None:
+        """Kinematic fit θ = Σ g_k φ_k + c where an output encoder exists."""
+        run, tr = self.run_, robot.transmission
+        for i, j in enumerate(tr.joint_names):
+            thm = run.theta_meas[:, i]
+            if not isinstance(tr.specs[j], PFVA) or not np.all(np.isfinite(thm)):
+                continue
+            kv, kf = run.cmap.channel_of(j, "va"), run.cmap.channel_of(j, "fa")
+            A = np.column_stack([run.phi[:, kv], run.phi[:, kf], np.ones_like(thm)])
+            th_, *_ = np.linalg.lstsq(A, thm, rcond=None)
+            e = thm - A @ th_
+            s2 = float(e @ e) / max(1, thm.size - 3)
+            cov = s2 * np.linalg.inv(A.T @ A)
+            for kk, col in ((kv, 0), (kf, 1)):
+                g0 = tr.g[kk]
+                f = float(th_[col] / g0)
+                sd = math.sqrt(cov[col, col]) / abs(g0)
+                if abs(f - 1) > max(10 * sd, 1e-3):
+                    role = run.cmap.roles[kk]
+                    add(Candidate("ratio", j, role, ["factor"], None, _EVIDENCE["ratio"],
+                                  extra={"factor": f, "std": sd, "channel": kk,
+                                         "kinematic_rms_before": float(np.sqrt(np.mean(
+                                             (thm - run.phi @ tr.G[i] - tr.offset[i]) ** 2))),
+                                         "kinematic_rms_after": float(np.sqrt(np.mean(e**2)))}))
+
+    def _stribeck_sd(self, key: str, f: Any, sd_lin: np.ndarray) -> np.ndarray:
+        """Stds of a Stribeck candidate's parameters with its velocity free (the Gauss-Newton
+        covariance of the linear parameters and log vs together: the profile curvature), so
+        that the trade-off of fs, fc and b with vs shows in every std; sets ``vs_std``."""
+        c = self.candidates_[key]
+        run = self.run_
+        k = c.extra["channel"]
+        v = self._states()[1][:, k]
+        a, s = np.abs(v), np.sign(v)
+        vs, dl = float(c.extra["vs"]), float(c.extra["delta"])
+        z = (a / vs) ** dl
+        de = np.exp(-z) * dl * z  # d e / d ln vs
+        D = self._grid(np.column_stack([np.maximum(s, 0) * de, np.minimum(s, 0) * de])
+                        * run.cmap.torque_scale[k])
+        th = f.theta[-6:]
+        g = (th[2] - th[0]) * D[:, 0] + (th[3] - th[1]) * D[:, 1]
+        idx = self._idx(f.keys)
+        X = self._X[:, :, idx]
+        N, m, p = X.shape
+        J = np.zeros((N, m, p + 1))
+        J[:, :, :p] = X
+        J[:, k, p] = g
+        W = self.w_
+        Jw = (J[run.train] * W[None, :, None]).reshape(-1, p + 1)
+        rw = ((self._r0 - X @ f.theta)[run.train] * W).ravel()
+        dof = max(1, rw.size - p - 1)
+        s2 = float(rw @ rw) / dof * self._inflation(rw[::m])
+        A = Jw.T @ Jw
+        dd = np.sqrt(np.where(np.diag(A) > 0, np.diag(A), 1.0))
+        C = np.linalg.pinv(A / np.outer(dd, dd), rcond=1.0 / self.cond_limit**2)
+        sd = np.sqrt(np.clip(np.diag(C) * s2, 0, None)) / dd
+        c.extra["vs_std"] = float(vs * sd[-1])
+        c.extra["std_method"] = "Gauss-Newton covariance with log vs free (profile curvature)"
+        out = sd[p - 6: p]
+        return np.where(np.isfinite(sd_lin), out, np.nan)
