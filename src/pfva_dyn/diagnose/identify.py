@@ -484,7 +484,7 @@ class Identifier(CandidateBuilder):
             out.append({"key": key, "kind": c.kind, "joint": c.joint,
                         "input": c.public_input(), "explained": float(expl),
                         "significant": sig["significant"],
-                        "physical": c.structural or self._physical(key, theta),
+                        "physical": c.structural or self._physical(key, theta, sd),
                         "significance": self._sig_record(sig),
                         "sse_heldout_w": f.sse_held_w,
                         "rms_total_heldout_after": f.rms_held,
@@ -537,18 +537,23 @@ class Identifier(CandidateBuilder):
                 break
         return ranked
 
-    def _physical(self, key: str, theta: np.ndarray) -> bool:
-        """Would the fitted parameters export without clipping (friction ≥ 0, 0 < η ≤ 1,
-        dissipative coupling)? Link-level kinds are made consistent on export: True."""
+    def _physical(self, key: str, theta: np.ndarray, sd: np.ndarray) -> bool:
+        """Are the fitted parameters physical (friction ≥ 0, 0 < η ≤ 1, a dissipative
+        coupling) up to the smaller of 3 stds and 5 % of the group's largest parameter? Link-level kinds are made consistent on export: True."""
         c = self.candidates_[key]
-        if c.kind in ("inertial", "payload", "ratio", "offset", "position_ripple"):
-            return True
-        old = c.extra.pop("clipped", None)
-        c.to_effects(theta)
-        bad = bool(c.extra.pop("clipped", None))
-        if old is not None:
-            c.extra["clipped"] = old
-        return not bad
+        th = np.asarray(theta, float)
+        # a negative value counts when it is beyond 3 stds or 5 % of the group's scale
+        scale = float(np.abs(th).max()) if th.size else 0.0
+        tol = np.minimum(3.0 * np.where(np.isfinite(sd), sd, 0.0), 0.05 * scale) + 1e-12
+        if c.kind in ("viscous", "coulomb", "stribeck"):
+            return bool(np.all(th > -tol))
+        if c.kind == "efficiency":  # 1/η_f − 1 ≥ 0, η_b − 1 ≤ 0
+            return bool(th[0] > -tol[0] and th[1] < tol[1])
+        if c.kind == "coupled_viscous":
+            B = np.array([[th[0], th[1]], [th[2], th[3]]]) if th.size == 4 else \
+                np.array([[th[0], th[1]], [th[1], th[2]]])
+            return bool(np.linalg.eigvalsh(0.5 * (B + B.T)).min() > -float(tol.max()))
+        return True
 
     def _richer_significant(self, rich: str, simple: str) -> bool:
         """Is the richer of two nested candidates significantly better than the simpler?"""
