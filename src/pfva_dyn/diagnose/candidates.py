@@ -372,3 +372,39 @@ class CandidateBuilder:
         c.extra["std_method"] = "Gauss-Newton covariance with log vs free (profile curvature)"
         out = sd[p - 6: p]
         return np.where(np.isfinite(sd_lin), out, np.nan)
+
+    def _evidence(self, c: Candidate) -> str:
+        """Evidence sentence: the generic signature plus the diagnostic value that shows it."""
+        ev = _EVIDENCE[c.kind]
+        d = self.diagnostics_["channels"]
+        cm = self.run_.cmap
+        try:
+            if c.input in ("va", "fa", "motor") and c.joint:
+                ch = cm.channels[cm.channel_of(c.joint, c.input)]
+                dd = d[ch]
+                if c.kind == "viscous":
+                    ev += f" (corr. {dd['corr_velocity']:.2f} on {ch})"
+                elif c.kind in ("coulomb", "stribeck"):
+                    ev += f" (corr. with sign(dφ) {dd['corr_sign']:.2f} on {ch}"
+                    vz = dd["velocity_zone"]
+                    if vz["low_velocity"] is not None and c.kind == "stribeck":
+                        ev += f"; concentrated below {vz['low_velocity']:.3g} rad/s"
+                    ev += ")"
+                elif c.kind == "offset":
+                    ev += f" (mean {dd['mean']:.3g} N·m on {ch})"
+                elif c.kind == "position_ripple":
+                    sp = dd["spatial_spectrum"]
+                    if sp["amplitude"]:
+                        h = int(np.argmax(sp["amplitude"])) + 1
+                        ev += f" (peak at {h} cycle(s)/rev, {max(sp['amplitude']):.3g} N·m)"
+                elif c.kind == "ratio":
+                    ev += (f" (kinematic RMS {c.extra['kinematic_rms_before']:.3g} rad → "
+                           f"{c.extra['kinematic_rms_after']:.3g} rad)")
+            elif c.kind == "coupled_viscous" and c.joint:
+                ch = cm.channels[cm.channel_of(c.joint, "fa")]
+                ov = d[ch]["corr_other_velocity"]
+                if ov is not None:
+                    ev += f" (corr. of {ch} with the VA velocity {ov:.2f})"
+        except (KeyError, ValueError):
+            pass
+        return ev

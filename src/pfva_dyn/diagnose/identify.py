@@ -82,7 +82,7 @@ import pinocchio as pin
 from ..model import PFVARobot
 from ..model.effects import RatioError
 from .candidates import CandidateBuilder
-from .library import _EVIDENCE, KINDS, Candidate
+from .library import KINDS, Candidate
 from .modelspec import ModelSpec, _apply_ratio, apply_effects, save_model
 from .noise import bias, noise_floor, verdict
 from .residuals import compare, residual_diagnostics, whiteness
@@ -539,7 +539,9 @@ class Identifier(CandidateBuilder):
 
     def _physical(self, key: str, theta: np.ndarray, sd: np.ndarray) -> bool:
         """Are the fitted parameters physical (friction ≥ 0, 0 < η ≤ 1, a dissipative
-        coupling) up to the smaller of 3 stds and 5 % of the group's largest parameter? Link-level kinds are made consistent on export: True."""
+        coupling) up to the smaller of 3 stds and 5 % of the group's largest parameter?
+
+        Link-level kinds are made consistent on export: True."""
         c = self.candidates_[key]
         th = np.asarray(theta, float)
         # a negative value counts when it is beyond 3 stds or 5 % of the group's scale
@@ -571,42 +573,6 @@ class Identifier(CandidateBuilder):
             else:
                 out.append(k)
         return out
-
-    def _evidence(self, c: Candidate) -> str:
-        """Evidence sentence: the generic signature plus the diagnostic value that shows it."""
-        ev = _EVIDENCE[c.kind]
-        d = self.diagnostics_["channels"]
-        cm = self.run_.cmap
-        try:
-            if c.input in ("va", "fa", "motor") and c.joint:
-                ch = cm.channels[cm.channel_of(c.joint, c.input)]
-                dd = d[ch]
-                if c.kind == "viscous":
-                    ev += f" (corr. {dd['corr_velocity']:.2f} on {ch})"
-                elif c.kind in ("coulomb", "stribeck"):
-                    ev += f" (corr. with sign(dφ) {dd['corr_sign']:.2f} on {ch}"
-                    vz = dd["velocity_zone"]
-                    if vz["low_velocity"] is not None and c.kind == "stribeck":
-                        ev += f"; concentrated below {vz['low_velocity']:.3g} rad/s"
-                    ev += ")"
-                elif c.kind == "offset":
-                    ev += f" (mean {dd['mean']:.3g} N·m on {ch})"
-                elif c.kind == "position_ripple":
-                    sp = dd["spatial_spectrum"]
-                    if sp["amplitude"]:
-                        h = int(np.argmax(sp["amplitude"])) + 1
-                        ev += f" (peak at {h} cycle(s)/rev, {max(sp['amplitude']):.3g} N·m)"
-                elif c.kind == "ratio":
-                    ev += (f" (kinematic RMS {c.extra['kinematic_rms_before']:.3g} rad → "
-                           f"{c.extra['kinematic_rms_after']:.3g} rad)")
-            elif c.kind == "coupled_viscous" and c.joint:
-                ch = cm.channels[cm.channel_of(c.joint, "fa")]
-                ov = d[ch]["corr_other_velocity"]
-                if ov is not None:
-                    ev += f" (corr. of {ch} with the VA velocity {ov:.2f})"
-        except (KeyError, ValueError):
-            pass
-        return ev
 
     # ------------------------------------------------------------------ adding and ladder
     def _rung(self, added: str | None, ranked: dict[str, Any] | None) -> dict[str, Any]:
