@@ -218,3 +218,31 @@ def test_cli_weighting_option():
         == "none"
     with pytest.raises(ValueError, match="weighting"):
         Identifier(R3, weighting="fit-all")
+
+
+def test_estimation_building_blocks():
+    """Encoder step and torque noise read from raw samples; the resampling weights reproduce
+    np.interp; the excitation band of a 0.5 Hz Fourier series is found."""
+    from pfva_dyn.diagnose.estimation import (
+        Sampling,
+        encoder_resolution,
+        excitation_bandwidth,
+        raw_noise_std,
+    )
+
+    rng = np.random.default_rng(0)
+    t = np.arange(10000) * 2e-3
+    x = 2.0 * np.sin(2 * np.pi * 0.3 * t) + 0.5 * np.sin(2 * np.pi * 0.5 * t)
+    step = 2 * np.pi / 8192
+    r = encoder_resolution(np.round(x / step) * step)
+    assert r["quantized"] and r["step"] == pytest.approx(step, rel=1e-6)
+    y = np.column_stack([x + 0.01 * rng.normal(size=t.size), np.sign(np.sin(t))
+                         + 0.002 * rng.normal(size=t.size)])
+    assert raw_noise_std(y) == pytest.approx([0.01, 0.002], rel=0.05)
+    assert 0.45 <= excitation_bandwidth(x[:, None], 2e-3) <= 0.6
+    traw = np.sort(t + rng.uniform(-0.1, 0.1, t.size) * 2e-3)
+    traw[0] = 0.0
+    S = Sampling.linear(traw, t[:-1])
+    v = rng.normal(size=(t.size, 2))
+    ref = np.column_stack([np.interp(t[:-1], traw, v[:, k]) for k in range(2)])
+    np.testing.assert_allclose(S.to_grid(v), ref, rtol=0, atol=1e-12)

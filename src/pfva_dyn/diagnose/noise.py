@@ -146,14 +146,19 @@ def verdict(rms: np.ndarray, floor: np.ndarray, white: dict[str, bool], biased: 
     if done:
         text = "nothing systematic is left"
     else:
+        def listing(names: list[str], fmt: Any = str) -> str:
+            shown = ", ".join(fmt(c) for c in names[:4])
+            return shown + (f" and {len(names) - 4} more" if len(names) > 4 else "")
+
         parts = []
         if above:
-            parts.append("above the noise floor on " + ", ".join(
-                f"{c} ({ratio[channels.index(c)]:.2g}x)" for c in above))
+            worst = sorted(above, key=lambda c: -ratio[channels.index(c)])
+            parts.append("above the noise floor on " + listing(
+                worst, lambda c: f"{c} ({ratio[channels.index(c)]:.2g}x)"))
         if nw:
-            parts.append("not white on " + ", ".join(nw))
+            parts.append("not white on " + listing(nw))
         if bi:
-            parts.append("biased on " + ", ".join(bi))
+            parts.append("biased on " + listing(bi))
         text = "something systematic is left: " + "; ".join(parts)
     return {"done": done, "text": text, "ratio": dict(zip(channels, ratio.tolist())),
             "above_floor": above, "not_white": nw, "biased": bi, "tolerance": tolerance}
