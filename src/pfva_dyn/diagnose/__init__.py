@@ -3,21 +3,25 @@
 Shaped like PySINDy's three stages:
 
 * state estimation, :mod:`~.states` (:func:`prepare`: derivatives, filters, the held-out
-  split) and :mod:`~.free_run`;
+  split), :mod:`~.estimation` (encoder fusion, smoothers, data-driven cutoff, settling
+  length, parallel resampling), :mod:`~.noise` (the noise floor per channel, bias, verdict)
+  and :mod:`~.free_run`;
 * the candidate library, :mod:`~.library` (effect kinds and their evidence), with the model
   they change in :mod:`~.modelspec` and the consistent export in :mod:`~.export`;
-* selection, :mod:`~.identify` (:class:`Identifier`: ranking and the ladder), judged by
-  :mod:`~.residuals` (compare, whiteness, where the model fails).
+* selection, :mod:`~.identify` (:class:`Identifier`: ranking and the ladder) with its
+  candidate builder :mod:`~.candidates`, by significance on noise-weighted residuals
+  (:mod:`~.selection`), judged by :mod:`~.residuals` (compare, whiteness, where it fails).
 
 :mod:`~.synthetic` generates runs with hidden effects; :mod:`~.report` writes HTML and JSON.
 """
 
-from . import report, synthetic
+from . import estimation, noise, report, selection, synthetic
 from .export import consistent_link_parameters
 from .free_run import free_run
 from .identify import Identifier
 from .library import KINDS, Candidate
 from .modelspec import ModelSpec, apply_effects, load_model, save_model
+from .noise import noise_floor
 from .report import build_report, figures, write_html, write_json
 from .residuals import (
     autocorrelation,
@@ -37,4 +41,4 @@ __all__ = ['ChannelMap', 'PreparedRun', 'prepare', 'predict_baseline', 'metrics'
            'describe', 'free_run', 'consistent_link_parameters', 'KINDS', 'ModelSpec',
            'apply_effects', 'Candidate', 'Identifier', 'save_model', 'load_model', 'Truth',
            'generate', 'build_report', 'write_json', 'write_html', 'figures', 'report',
-           'synthetic']
+           'synthetic', 'estimation', 'noise', 'selection', 'noise_floor']
