@@ -72,10 +72,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "not with --validate)")
     parser.add_argument("--ladder", type=int, default=12,
                         help="maximum rungs of the ladder (0: rank only; default 12)")
-    parser.add_argument("--cutoff", type=float, default=10.0,
-                        help="low-pass cutoff for derivatives and torques [Hz] (default 10)")
-    parser.add_argument("--min-improvement", type=float, default=0.01,
-                        help="ladder stops below this held-out RMS improvement (default 0.01)")
+    parser.add_argument("--cutoff", type=float, default=None,
+                        help="low-pass cutoff for derivatives and torques [Hz] (default: from "
+                        "the excitation bandwidth of the measured angles)")
+    parser.add_argument("--min-improvement", type=float, default=0.0,
+                        help="also require this held-out RMS improvement per rung (default 0: "
+                        "the ladder stops on statistical significance)")
+    parser.add_argument("--weighting", choices=("noise", "none"), default="noise",
+                        help="channel weights: 1/noise floor (default) or none")
     parser.add_argument("--kinds", default=None,
                         help="comma-separated candidate kinds (default: all)")
     parser.add_argument("--free-run", action="store_true",
@@ -127,7 +131,7 @@ def _check_args(args: argparse.Namespace) -> dict[str, Any]:
     if args.ladder < 0:
         raise _Usage(f"--ladder {args.ladder}: expected a number of rungs >= 0 (0: rank the "
                      "candidates only)")
-    if not (math.isfinite(args.cutoff) and args.cutoff > 0):
+    if args.cutoff is not None and not (math.isfinite(args.cutoff) and args.cutoff > 0):
         raise _Usage(f"--cutoff {args.cutoff:g}: expected a frequency > 0 [Hz]")
     if not (math.isfinite(args.min_improvement) and 0.0 <= args.min_improvement < 1.0):
         raise _Usage(f"--min-improvement {args.min_improvement:g}: expected a fraction in "
@@ -486,7 +490,8 @@ def _run(args: argparse.Namespace) -> int:
     kinds = tuple(k.strip() for k in args.kinds.split(",")) if args.kinds else KINDS
     prog(f"fitting and ranking the candidates ({len(prun.channels)} channels)")
     ident = Identifier(model, kinds=kinds, min_improvement=args.min_improvement,
-                       max_rungs=max(args.ladder, 0)).fit(prun)
+                       max_rungs=max(args.ladder, 0),
+                       weighting=args.weighting).fit(prun)
     t_fit = time.perf_counter()
     if args.ladder > 0:
         rank = ident.rank

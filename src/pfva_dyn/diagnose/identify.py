@@ -8,8 +8,8 @@ Estimator style (scikit-learn / PySINDy): an :class:`Identifier` is a plain obje
 documented parameters; :meth:`Identifier.fit` takes a prepared run
 (:func:`pfva_dyn.diagnose.prepare`) and computes the baseline, the candidate library and its
 ranking; :meth:`Identifier.ladder` adds the best candidate, refits everything added so far,
-re-ranks, and stops when the residual is white or nothing improves the held-out error by more
-than ``min_improvement``; :meth:`Identifier.add` adds an effect by hand. The fitted model
+re-ranks, and stops when nothing systematic is left or no candidate is significant (see
+*Scoring*); :meth:`Identifier.add` adds an effect by hand. The fitted model
 (:attr:`Identifier.model_`) predicts, and saves to / loads from the transmission/effects TOML spec
 (:func:`save_model`, :func:`load_model`).
 
@@ -27,8 +27,9 @@ coulomb        [max(sgn dφ, 0), min(sgn dφ, 0)] (asymmetric)         fc_pos, f
 stribeck       Stribeck columns of :class:`~.effects.Stribeck` fc±, fs±, b± + vs (nonlin.)
 position_ripple sin(hφ), cos(hφ), h = 1..H cycles/rev                a_h, b_h [N·m]
 coupled_viscous [[dφ_v, dφ_f, 0], [0, dφ_v, dφ_f]] on (VA, FA)        B_vv, B_vf, B_ff
+ ...[full]     [[dφ_v, dφ_f, 0, 0], [0, 0, dφ_v, dφ_f]] (asymmetric)   B_vv, B_vf, B_fv, B_ff
 offset         1                                                     c [N·m]
-payload        Gᵀ Y(q, dq, ddq) π(point mass at a frame)             mass [kg]
+payload        Gᵀ Y(q, dq, ddq) π(mass and COM offset at a frame)    mass, m·c (3) [kg, kg·m]
 inertial       Gᵀ Y_b: Pinocchio's joint torque regressor,           base parameters of one
                identifiable (base) columns by pivoted QR              link, or of all links
 efficiency     [τ_tr D, τ_tr (1 − D)], D = (τ_tr dφ ≥ 0)              1/η_f − 1, η_b − 1
@@ -42,17 +43,29 @@ on the fitting grid (see :mod:`pfva_dyn.diagnose`).
 
 Scoring
 -------
-Channels are weighted by 1/std of their measured torque (``weighting="fit"``, the same
-normalisation as fit %). A candidate's score is the fraction of the *held-out* weighted residual
-variance it removes when fitted (on the training part) together with everything added so far.
-A candidate nested in a richer one (offset ⊂ coulomb ⊂ stribeck, viscous ⊂ stribeck, viscous ⊂
-coupled_viscous, payload ⊂ inertial) is ranked first unless the richer one removes
-``parsimony`` more of the remaining held-out variance. Collinearity is detected on the scaled
-normal matrix (condition number above ``cond_limit``): the solve is then truncated (minimum
-norm in the unidentifiable direction), the candidate is flagged ``collinear`` and the groups it
-is collinear with are named. Parameter standard deviations come from the least-squares
-covariance, inflated by the residual's autocorrelation (a filtered residual carries fewer
-independent samples than grid points).
+Channels are weighted by 1/noise floor (``weighting="noise"``, default; :mod:`~.noise`): the
+residuals are whitened, so a VA channel and an FA channel count alike ("none" and "fit",
+1/std of the measured torque, remain). A candidate's ``explained`` is the fraction of the
+*held-out* weighted residual variance it removes when fitted (on the training part) together
+with everything added so far. Whether it is real is decided by :mod:`~.selection`: its
+held-out Δχ² per channel (in units of that channel's floor) must exceed the χ² quantile of
+the parameters it adds, with an F-test on the training part as overfitting guard (level
+``alpha``). A candidate nested in a richer one (offset ⊂ coulomb ⊂ stribeck, viscous ⊂
+stribeck, viscous ⊂ coupled_viscous ⊂ coupled_viscous[full], payload ⊂ inertial) is ranked
+first unless the richer one is significantly better than it by the same test. The ladder adds
+the best significant candidate and stops when none is, or when the residual is at the noise
+floor, white and unbiased on every channel ("nothing systematic is left",
+:func:`~.noise.verdict`). Collinearity is detected on the scaled normal matrix (condition
+number above ``cond_limit``): the solve is then truncated (minimum norm in the unidentifiable
+direction), the candidate is flagged ``collinear`` and the groups it is collinear with are
+named. Parameter standard deviations come from the least-squares covariance, inflated by the
+residual's autocorrelation; a Stribeck candidate's include its velocity (Gauss-Newton
+covariance with log vs free), so that fs, fc, b and vs trading off shows.
+
+Switching columns (Coulomb, Stribeck, efficiency) use the conditional expectation of the
+switch given the estimated velocity and its error std (Φ(v/σ_v)); an irregularly sampled run
+has every column evaluated at its raw sample times and interpolated like the data
+(:class:`~.estimation.Sampling`).
 """
 
 from __future__ import annotations
@@ -66,12 +79,18 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ..model import PFVA, PFVARobot
+from ..model import PFVARobot
 from ..model.effects import RatioError
-from .library import _EVIDENCE, KINDS, Candidate
+from .candidates import CandidateBuilder
+from .library import KINDS, Candidate
 from .modelspec import ModelSpec, _apply_ratio, apply_effects, save_model
+from .noise import bias, noise_floor, rows_floor, verdict
 from .residuals import compare, residual_diagnostics, whiteness
+from .selection import significance
 from .states import PreparedRun
+
+#: Channel weightings of :class:`Identifier`.
+WEIGHTINGS: tuple[str, ...] = ("noise", "none", "fit")
 
 # --------------------------------------------------------------------------------------------
 # the identifier
@@ -90,9 +109,11 @@ class _Fit:
     cond: float
     collinear: bool
     dropped: int
+    chi2_train: np.ndarray | None = None
+    chi2_held: np.ndarray | None = None
 
 
-class Identifier:
+class Identifier(CandidateBuilder):
     """Rank candidate effects and climb the ladder.
 
     Parameters
@@ -105,17 +126,16 @@ class Identifier:
     kinds : sequence of str
         Candidate kinds to consider (default :data:`KINDS`).
     min_improvement : float
-        The ladder stops when the best candidate reduces the held-out (weighted) RMS by less
-        than this fraction.
+        Optionally also stop when the best candidate reduces the held-out (weighted) RMS by
+        less than this fraction (default 0: significance alone decides).
     max_rungs : int
         At most this many effects are added by :meth:`ladder`.
     parsimony : float
-        A richer candidate ranks above a nested simpler one only if it removes this fraction
-        more of the remaining held-out variance.
+        Kept for compatibility; nested candidates are now chosen by significance.
     cond_limit : float
         Condition number of the column-scaled regressor above which columns are collinear.
-    weighting : {"fit", "none"}
-        Channel weights 1/std(measured torque) or none.
+    weighting : {"noise", "none", "fit"}
+        Channel weights 1/noise floor (default), none, or 1/std(measured torque).
     ripple_harmonics : int
         Harmonics 1..H of the position-ripple candidates.
     stribeck_delta : float
@@ -123,9 +143,15 @@ class Identifier:
     payload_frames : sequence of str, optional
         Frames for payload candidates; default the tool frame (or the last body).
     stop_when_white : bool
-        Stop the ladder when the residual passes the whiteness test on every channel.
+        Stop the ladder when nothing systematic is left (at the noise floor, white and
+        unbiased on every channel).
     efficiency : {"lossless", "power_flow", "dissertation"}
         Efficiency mode of the baseline (:func:`pfva_dyn.dynamics.inverse_dynamics`).
+    alpha : float
+        Significance level of the ladder and of nested choices (:mod:`~.selection`).
+    floor_tolerance : float
+        RMS / floor ratio still "at the floor" (raised per channel to the χ² 1 − alpha bound
+        of its effective samples).
 
     Attributes (after :meth:`fit`)
     ------------------------------
@@ -143,16 +169,27 @@ class Identifier:
         Ladder rungs (the first is the baseline).
     model_ : ModelSpec
         The current fitted model.
+    noise_floor_ : dict
+        :func:`~.noise.noise_floor` of the run: ``channels``, ``sensor``, ``states``
+        {channel: N·m} and ``total`` [N·m].
+    verdict_ : str
+        ``"nothing systematic is left"`` or what is left (each rung has ``verdict``,
+        ``rms_whitened``, ``floor_ratio``, ``bias``, ``bias_z``, ``significance``).
     """
 
     def __init__(self, robot: PFVARobot | ModelSpec, *, kinds: Sequence[str] = KINDS,
-                 min_improvement: float = 0.01, max_rungs: int = 12, parsimony: float = 0.15,
-                 cond_limit: float = 1e5, weighting: str = "none", ripple_harmonics: int = 4,
+                 min_improvement: float = 0.0, max_rungs: int = 12, parsimony: float = 0.15,
+                 cond_limit: float = 1e5, weighting: str = "noise", ripple_harmonics: int = 4,
                  stribeck_delta: float = 2.0, payload_frames: Sequence[str] | None = None,
-                 stop_when_white: bool = True, efficiency: str = "lossless") -> None:
+                 stop_when_white: bool = True, efficiency: str = "lossless",
+                 alpha: float = 1e-3, floor_tolerance: float = 1.2) -> None:
         bad = [k for k in kinds if k not in KINDS]
         if bad:
             raise ValueError(f"unknown candidate kind(s) {bad}; kinds are {list(KINDS)}")
+        if weighting not in WEIGHTINGS:
+            raise ValueError(f"weighting must be one of {list(WEIGHTINGS)}, got {weighting!r}")
+        self.alpha = float(alpha)
+        self.floor_tolerance = float(floor_tolerance)
         self.base_spec = robot if isinstance(robot, ModelSpec) else ModelSpec(robot)
         self.robot = self.base_spec.robot
         self.kinds = tuple(kinds)
@@ -174,18 +211,48 @@ class Identifier:
         self.base_robot_ = self.robot
         self.ratios_: list[RatioError] = []
         y = run.tau_fit
-        sd = np.std(y[run.train], axis=0)
-        w = 1.0 / np.where(sd > 0, sd, 1.0) if self.weighting == "fit" else np.ones(y.shape[1])
+        self.noise_floor_ = noise_floor(run, self.robot)
+        fl = self.noise_floor_["values"]
+        self._fl = fl
+        self._fl_rows = rows_floor(self.noise_floor_, run)  # (N, m_c): per segment
+        self._fl_held = self._fl_rows[run.held][0] if run.held.any() else fl
+        if self.weighting == "noise":
+            w = 1.0 / fl
+        elif self.weighting == "fit":
+            sd = np.std(y[run.train], axis=0)
+            w = 1.0 / np.where(sd > 0, sd, 1.0)
+        else:
+            w = np.ones(y.shape[1])
         self.w_ = w
         self._build(self.robot)
         self.baseline_ = compare(run, self._base_fit)
-        self.diagnostics_ = residual_diagnostics(run, self.baseline_["residual"])
         self.added_: list[str] = []
         self.fit_ = self._solve([])
         self.rungs_ = [self._rung(None, None)]
+        self.diagnostics_ = residual_diagnostics(run, self.baseline_["residual"],
+                                                 floor=self._fl)
+        self.diagnostics_["verdict"] = self.rungs_[0]["verdict"]
+        self.diagnostics_["words"] = [self._verdict_words(self.rungs_[0], "baseline")] \
+            + self.diagnostics_["words"]
         self.ranking_ = self.rank()
         self.initial_ranking_ = list(self.ranking_)
         return self
+
+    def _verdict_words(self, rung: dict[str, Any], what: str) -> str:
+        """One sentence: held-out RMS against the noise floor, and the verdict."""
+        nf = self.noise_floor_.get("held_out", self.noise_floor_)  # held-out RMS vs its floor
+        us = set(self.run_.cmap.units)
+        u = us.pop() if len(us) == 1 else "(mixed units)"
+        return (f"{what}: held-out RMS {rung['rms_total_heldout']:.3g} {u} against a noise "
+                f"floor of {nf['total']:.3g} {u} ({rung['rms_total_heldout'] / nf['total']:.2f}x; "
+                f"whitened RMS {rung['rms_whitened_heldout']:.3g}); "
+                f"{rung['verdict']['text']}")
+
+    @property
+    def verdict_(self) -> str:
+        """``"nothing systematic is left"`` when the current residual is at the noise floor,
+        white and unbiased on every channel; otherwise what is left."""
+        return self.rungs_[-1]["verdict"]["text"]
 
     def _build(self, robot: PFVARobot) -> None:
         """Baseline prediction and all candidate columns for a robot model."""
@@ -193,272 +260,49 @@ class Identifier:
         self.cur_robot_ = robot
         tr = robot.transmission
         cm = run.cmap
-        th = run.phi @ tr.G.T + tr.offset
-        dth = run.dphi @ tr.G.T
-        ddth = run.ddphi @ tr.G.T
-        T = run.t.size
+        phi, dphi, ddphi = self._states()
+        th = phi @ tr.G.T + tr.offset
+        dth = dphi @ tr.G.T
+        ddth = ddphi @ tr.G.T
+        T = phi.shape[0]
         tau = np.empty((T, robot.n))
         for k in range(T):
             tau[k] = pin.rnea(robot.model, robot.data, th[k], dth[k], ddth[k])
         self._tau_link = tau
         base = cm.to_channels(self._base_inputs(robot))
         self._base_full = base
-        self._base_fit = run.on_grid(base)
+        self._base_fit = self._grid(base)
         self.candidates_ = self._library(robot, th, dth, ddth)
         self._assemble()
+        pays = [c for c in self.candidates_.values() if c.kind == "payload"]
+        if pays:
+            for c in pays:
+                self._refine_payload(c, getattr(self, "added_", []))
+            self._assemble()
 
     def _base_inputs(self, robot: PFVARobot) -> np.ndarray:
         """Baseline input torques (T, m) [N·m] of ``robot`` on the run, with the base model's
         efficiencies when it has any, else with the ``efficiency`` mode."""
-        run = self.run_
         if self.base_spec.efficiencies:
             return ModelSpec(robot, self.base_spec.efficiencies).predict_inputs(
-                run.phi, run.dphi, run.ddphi)
+                *self._states())
         from ..dynamics import inverse_dynamics
 
-        return inverse_dynamics(robot, run.phi, run.dphi, run.ddphi, efficiency=self.efficiency)
+        return inverse_dynamics(robot, *self._states(), efficiency=self.efficiency)
 
-    def _library(self, robot: PFVARobot, th: np.ndarray, dth: np.ndarray, ddth: np.ndarray
-                 ) -> dict[str, Candidate]:
-        run, cm, tr = self.run_, self.run_.cmap, robot.transmission
-        T, m, N = run.t.size, len(cm.channels), run.fit_index.size
-        phi, dphi = run.cphi, run.cdphi  # inputs of the channels
-        cands: dict[str, Candidate] = {}
-        kinds = self.kinds
+    def _states(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(φ, dφ, ddφ) at the measured sample times: the grid states, or for an irregular
+        run the states at its raw times (see :class:`~.estimation.Sampling`)."""
+        from .estimation import sample_states
 
-        def single(k: int, cols: np.ndarray) -> np.ndarray:
-            """(T, c) columns on input k → (N, m, c) filtered on the grid."""
-            X = np.zeros((N, m, cols.shape[1]))
-            X[:, k, :] = run.on_grid(cols * cm.torque_scale[k])
-            return X
+        return sample_states(self.run_)
 
-        def add(c: Candidate) -> None:
-            cands[c.key] = c
+    def _grid(self, x: np.ndarray) -> np.ndarray:
+        """Columns at the sample times → resampled like the data, filtered like the torques,
+        on the fitting grid."""
+        from .estimation import to_run_grid
 
-        trq = cm.to_channels(self._tau_link @ tr.G)  # transmitted (lossless), channel units
-        for k in range(m):
-            j, role = cm.joints[k], cm.roles[k]
-            v, q = dphi[:, k], phi[:, k]
-            s = np.sign(v)
-            p_, n_ = np.maximum(s, 0), np.minimum(s, 0)
-            if "viscous" in kinds:
-                add(Candidate("viscous", j, role, ["b"], single(k, v[:, None]),
-                              _EVIDENCE["viscous"]))
-            if "coulomb" in kinds:
-                add(Candidate("coulomb", j, role, ["fc_pos", "fc_neg"],
-                              single(k, np.column_stack([p_, n_])), _EVIDENCE["coulomb"],
-                              {f"offset@{j}.{role}"}))
-            if "offset" in kinds:
-                add(Candidate("offset", j, role, ["c"], single(k, np.ones((T, 1))),
-                              _EVIDENCE["offset"]))
-            if "stribeck" in kinds:
-                c = Candidate("stribeck", j, role,
-                              ["fc_pos", "fc_neg", "fs_pos", "fs_neg", "b", "b_neg"], None,
-                              _EVIDENCE["stribeck"],
-                              {f"viscous@{j}.{role}", f"coulomb@{j}.{role}",
-                               f"offset@{j}.{role}"},
-                              {"channel": k, "delta": self.stribeck_delta})
-                self._stribeck_columns(c, run.tau_fit[:, k] - self._base_fit[:, k])
-                add(c)
-            if "position_ripple" in kinds and np.ptp(q) > math.pi:
-                hs = list(range(1, self.ripple_harmonics + 1))
-                ang = q[:, None] * np.array(hs, float)
-                add(Candidate("position_ripple", j, role, [f"a_{h}" for h in hs]
-                              + [f"b_{h}" for h in hs],
-                              single(k, np.column_stack([np.sin(ang), np.cos(ang)])),
-                              _EVIDENCE["position_ripple"], extra={"harmonics": hs}))
-            if "efficiency" in kinds:
-                t_ = trq[:, k]
-                D = (t_ * v >= 0).astype(float)
-                cols = np.column_stack([t_ * D, t_ * (1 - D)]) / cm.torque_scale[k]
-                add(Candidate("efficiency", j, role, ["inv_eta_forward_minus_1",
-                                                      "eta_backdrive_minus_1"],
-                              single(k, cols), _EVIDENCE["efficiency"],
-                              {f"ratio@{j}.{role}"}))
-        if "coupled_viscous" in kinds:
-            for i in tr.pfva_joint:
-                j = tr.joint_names[i]
-                if j in cm.kinematic:   # no channel
-                    continue
-                kv, kf = cm.channel_of(j, "va"), cm.channel_of(j, "fa")
-                X = np.zeros((N, m, 3))
-                vv = run.on_grid(dphi[:, kv])
-                vf = run.on_grid(dphi[:, kf])
-                X[:, kv, 0], X[:, kv, 1] = vv, vf
-                X[:, kf, 1], X[:, kf, 2] = vv, vf
-                add(Candidate("coupled_viscous", j, None, ["B_vv", "B_vf", "B_ff"], X,
-                              _EVIDENCE["coupled_viscous"], {f"viscous@{j}.va",
-                                                             f"viscous@{j}.fa"}))
-        if "inertial" in kinds or "payload" in kinds:
-            self._link_candidates(robot, th, dth, ddth, add)
-        if "ratio" in kinds:
-            self._ratio_candidates(robot, add)
-        return cands
-
-    def _stribeck_columns(self, c: Candidate, r_fit: np.ndarray) -> None:
-        """Select the Stribeck velocity by variable projection on the channel's residual."""
-        from scipy.optimize import minimize_scalar
-
-        run = self.run_
-        k = c.extra["channel"]
-        v = run.cdphi[:, k]
-        a = np.abs(v)
-        s = np.sign(v)
-        p_, n_ = np.maximum(s, 0), np.minimum(s, 0)
-        sc = run.cmap.torque_scale[k]
-        fixed = run.on_grid(np.column_stack([p_, n_, np.maximum(v, 0), np.minimum(v, 0)]) * sc)
-        tr_ = run.train
-        delta = c.extra["delta"]
-        vmax = float(np.quantile(a, 0.99)) or 1.0
-
-        def cols(lv: float) -> np.ndarray:
-            e = np.exp(-((a / math.exp(lv)) ** delta))
-            return run.on_grid(np.column_stack([p_ * e, n_ * e]) * sc)
-
-        def sse(lv: float) -> float:
-            X = np.column_stack([fixed, cols(lv)])[tr_]
-            th, *_ = np.linalg.lstsq(X, r_fit[tr_], rcond=None)
-            e = r_fit[tr_] - X @ th
-            return float(e @ e)
-
-        grid = np.linspace(math.log(vmax * 0.02), math.log(vmax * 0.5), 14)
-        vals = [sse(g) for g in grid]
-        i = int(np.argmin(vals))
-        lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
-        res = minimize_scalar(sse, bounds=(lo, hi), method="bounded",
-                              options={"xatol": 1e-3})
-        lv = float(res.x)
-        E = cols(lv)
-        # columns in the Stribeck class order: p(1-e), n(1-e), p e, n e, v+, v-
-        X = np.column_stack([fixed[:, 0] - E[:, 0], fixed[:, 1] - E[:, 1], E[:, 0], E[:, 1],
-                             fixed[:, 2], fixed[:, 3]])
-        N, m = run.fit_index.size, run.cmap.inputs.__len__()
-        full = np.zeros((N, m, 6))
-        full[:, k, :] = X
-        c.X = full
-        c.extra["vs"] = math.exp(lv)
-        # curvature-based std of vs (profile SSE): var(lv) ≈ 2 σ² / SSE''
-        h = 0.02
-        f0, fp, fm = sse(lv), sse(lv + h), sse(lv - h)
-        curv = (fp + fm - 2 * f0) / h**2
-        dof = max(1, int(tr_.sum()) - 6)
-        s2 = f0 / dof * self._inflation(r_fit[tr_])
-        c.extra["vs_std"] = (float(math.exp(lv) * math.sqrt(2 * s2 / curv)) if curv > 0
-                             else None)
-
-    def _link_candidates(self, robot: PFVARobot, th: np.ndarray, dth: np.ndarray,
-                         ddth: np.ndarray, add: Any) -> None:
-        run, cm, tr = self.run_, self.run_.cmap, robot.transmission
-        model, data = robot.model, robot.data
-        n = robot.n
-        T = th.shape[0]
-        Y = np.empty((T, n, 10 * n))
-        for k in range(T):
-            Y[k] = pin.computeJointTorqueRegressor(model, data, th[k], dth[k], ddth[k])
-        # structural base parameters from random states
-        rng = np.random.default_rng(12345)
-        lo = np.where(np.isfinite(model.lowerPositionLimit), model.lowerPositionLimit, -np.pi)
-        hi = np.where(np.isfinite(model.upperPositionLimit), model.upperPositionLimit, np.pi)
-        lo, hi = np.maximum(lo, -np.pi), np.minimum(hi, np.pi)
-        R = []
-        for _ in range(max(200, 30 * n)):
-            q = rng.uniform(lo, hi)
-            R.append(pin.computeJointTorqueRegressor(model, data, q, rng.normal(size=n),
-                                                     rng.normal(size=n)))
-        Rm = np.concatenate(R, axis=0)
-        links = list(robot.joint_names)
-        # for exporting physically consistent link parameters (see consistent_link_parameters)
-        sub = Y[:: max(1, T // 4000)]
-        Yf = sub.reshape(-1, 10 * n)
-        H = Yf.T @ Yf / sub.shape[0]
-        pi0 = np.concatenate([model.inertias[j].toDynamicParameters() for j in range(1, n + 1)])
-
-        def base_cols(cols: np.ndarray) -> np.ndarray:
-            from scipy.linalg import qr
-
-            A = Rm[:, cols]
-            nrm = np.linalg.norm(A, axis=0)
-            ok = nrm > 1e-10 * max(1.0, float(nrm.max()))
-            cols2 = cols[ok]
-            A = A[:, ok] / nrm[ok]
-            if A.shape[1] == 0:
-                return cols2
-            _, Rr, P = qr(A, mode="economic", pivoting=True)
-            d = np.abs(np.diag(Rr))
-            r = int(np.sum(d > 1e-6 * d[0]))
-            return np.sort(cols2[P[:r]])
-
-        G = tr.G[:, cm.index]   # the inputs that have a channel
-        sc = cm.torque_scale
-
-        def reflect(cols: np.ndarray) -> np.ndarray:
-            Z = np.einsum("tnc,nm->tmc", Y[:, :, cols], G) * sc[None, :, None]
-            T_, m_, c_ = Z.shape
-            return run.on_grid(Z.reshape(T_, m_ * c_)).reshape(-1, m_, c_)
-
-        if "inertial" in self.kinds:
-            allb = base_cols(np.arange(10 * n))
-            extra = {"full_index": allb, "n_full": 10 * n, "link_joints": links,
-                     "base_count": int(allb.size), "H": H, "pi0": pi0}
-            add(Candidate("inertial", None, None, [f"beta_{i}" for i in allb], reflect(allb),
-                          _EVIDENCE["inertial"], {f"inertial@{j}.joint" for j in links}
-                          | {"payload@*"}, extra))
-            for i, j in enumerate(links):
-                b = base_cols(np.arange(10 * i, 10 * i + 10))
-                if b.size == 0:
-                    continue
-                # a payload (one mass) is simpler than a link's inertial group, and base
-                # parameters regroup distal links into proximal ones: every payload is nested
-                add(Candidate("inertial", j, "joint", [f"pi_{c - 10 * i}" for c in b],
-                              reflect(b), _EVIDENCE["inertial"], {"payload@*"},
-                              {"full_index": b, "n_full": 10 * n, "link_joints": links,
-                               "H": H, "pi0": pi0}))
-        if "payload" in self.kinds:
-            frames = self.payload_frames
-            if frames is None:
-                frames = [robot.tool_frame] if robot.tool_frame else [
-                    next(f.name for f in reversed(list(model.frames))
-                         if f.parentJoint == model.njoints - 1)]
-            for fname in frames:
-                fid = model.getFrameId(fname)
-                fr = model.frames[fid]
-                jid = fr.parentJoint
-                unit = pin.Inertia(1.0, np.array(fr.placement.translation),
-                                   np.zeros((3, 3))).toDynamicParameters()
-                li = jid - 1
-                col = np.einsum("tnc,c->tn", Y[:, :, 10 * li: 10 * li + 10], unit)
-                Z = (col @ G) * sc
-                X = run.on_grid(Z)[:, :, None]
-                jn = model.names[jid]
-                add(Candidate("payload", jn, "joint", ["mass"], X, _EVIDENCE["payload"],
-                              extra={"frame": fname}))
-
-    def _ratio_candidates(self, robot: PFVARobot, add: Any) -> None:
-        """Kinematic fit θ = Σ g_k φ_k + c where an output encoder exists."""
-        run, tr = self.run_, robot.transmission
-        for i, j in enumerate(tr.joint_names):
-            thm = run.theta_meas[:, i]
-            if (not isinstance(tr.specs[j], PFVA) or not np.all(np.isfinite(thm))
-                    or j in run.cmap.kinematic):
-                continue
-            kv, kf = run.cmap.input_of(j, "va"), run.cmap.input_of(j, "fa")
-            A = np.column_stack([run.phi[:, kv], run.phi[:, kf], np.ones_like(thm)])
-            th_, *_ = np.linalg.lstsq(A, thm, rcond=None)
-            e = thm - A @ th_
-            s2 = float(e @ e) / max(1, thm.size - 3)
-            cov = s2 * np.linalg.inv(A.T @ A)
-            for kk, col in ((kv, 0), (kf, 1)):
-                g0 = tr.g[kk]
-                f = float(th_[col] / g0)
-                sd = math.sqrt(cov[col, col]) / abs(g0)
-                if abs(f - 1) > max(10 * sd, 1e-3):
-                    role = "va" if kk == kv else "fa"
-                    add(Candidate("ratio", j, role, ["factor"], None, _EVIDENCE["ratio"],
-                                  extra={"factor": f, "std": sd,
-                                         "channel": run.cmap.channel_of(j, role),
-                                         "kinematic_rms_before": float(np.sqrt(np.mean(
-                                             (thm - run.phi @ tr.G[i] - tr.offset[i]) ** 2))),
-                                         "kinematic_rms_after": float(np.sqrt(np.mean(e**2)))}))
+        return self.run_.on_grid(to_run_grid(self.run_, x))
 
     # ------------------------------------------------------------------ linear algebra
     def _assemble(self) -> None:
@@ -521,7 +365,7 @@ class Identifier:
             rh = self._r0[self.run_.held]
             return _Fit([], np.zeros(0), np.zeros(0), self._ct, self._ch,
                         float(np.sqrt(np.mean(rt**2))), float(np.sqrt(np.mean(rh**2))), 1.0,
-                        False, 0)
+                        False, 0, self._chi2(rt), self._chi2(rh, self._fl_held))
         A = self._At[np.ix_(idx, idx)]
         b = self._bt[idx]
         d = np.sqrt(np.diag(A))
@@ -536,13 +380,15 @@ class Identifier:
         sse_t = self._ct - 2 * theta @ b + theta @ A @ theta
         Ah, bh = self._Ah[np.ix_(idx, idx)], self._bh[idx]
         sse_h = self._ch - 2 * theta @ bh + theta @ Ah @ theta
-        if not full:
-            return _Fit(list(keys), theta, np.full(idx.size, np.nan), float(sse_t), float(sse_h),
-                        math.nan, math.nan, cond, bool((~keep).any()), int((~keep).sum()))
         run = self.run_
         X = self._X[:, :, idx]
         r = self._r0 - X @ theta
         rt, rh = r[run.train], r[run.held]
+        c2t, c2h = self._chi2(rt), self._chi2(rh, self._fl_held)
+        if not full:
+            return _Fit(list(keys), theta, np.full(idx.size, np.nan), float(sse_t), float(sse_h),
+                        math.nan, math.nan, cond, bool((~keep).any()), int((~keep).sum()),
+                        c2t, c2h)
         dof = max(1, rt.size - int(keep.sum()))
         rw = (rt * self.w_[None, :]).ravel()
         s2 = float(sse_t) / dof * self._inflation(rw[:: run.cmap.inputs.__len__()])
@@ -553,7 +399,13 @@ class Identifier:
             sd[bad] = np.nan
         return _Fit(list(keys), theta, sd, float(sse_t), float(sse_h),
                     float(np.sqrt(np.mean(rt**2))), float(np.sqrt(np.mean(rh**2))), cond,
-                    bool((~keep).any()), int((~keep).sum()))
+                    bool((~keep).any()), int((~keep).sum()), c2t, c2h)
+
+    def _chi2(self, r: np.ndarray, floor: np.ndarray | None = None) -> np.ndarray:
+        """Noise-weighted sum of squares per channel in effective samples, (m,); ``floor``
+        default the training part's (a separate validation run has its own)."""
+        fl = self._fl if floor is None else floor
+        return np.sum((r / fl) ** 2, axis=0) / self.run_.white_step
 
     def _collinear_with(self, key: str, others: Sequence[str]) -> list[str]:
         """Added groups whose columns explain ≥ 99 % of the candidate's columns (train)."""
@@ -582,7 +434,7 @@ class Identifier:
         tr = _apply_ratio(rob.transmission, RatioError(c.joint or "", c.input or "",
                                                        c.extra["factor"]))
         rob2 = rob.with_transmission(tr)
-        base = run.on_grid(run.cmap.to_channels(self._base_inputs(rob2)))
+        base = self._grid(run.cmap.to_channels(self._base_inputs(rob2)))
         r0 = run.tau_fit - base
         idx = self._idx(added)
         X = self._X[:, :, idx]
@@ -597,7 +449,8 @@ class Identifier:
         sse_h = float(np.sum((r[run.held] * W) ** 2))
         return _Fit(list(added), theta, np.full(idx.size, np.nan), sse_t, sse_h,
                     float(np.sqrt(np.mean(r[run.train] ** 2))),
-                    float(np.sqrt(np.mean(r[run.held] ** 2))), 1.0, False, 0)
+                    float(np.sqrt(np.mean(r[run.held] ** 2))), 1.0, False, 0,
+                    self._chi2(r[run.train]), self._chi2(r[run.held], self._fl_held))
 
     def rank(self, added: Sequence[str] | None = None) -> list[dict[str, Any]]:
         """Rank the candidates not yet added by held-out variance removed.
@@ -612,6 +465,7 @@ class Identifier:
         """
         added = list(self.added_ if added is None else added)
         cur = self._solve(added, full=False)
+        self._fits: dict[str, _Fit] = {"": cur}
         out = []
         for key, c in self.candidates_.items():
             if key in added:
@@ -628,8 +482,16 @@ class Identifier:
             expl = 1.0 - f.sse_held_w / cur.sse_held_w if cur.sse_held_w > 0 else 0.0
             colw = self._collinear_with(key, added) if (f.collinear and not c.structural) \
                 else []
+            self._fits[key] = f
+            k_new = 1 if c.structural else len(theta)
+            sig = self._significance(cur, f, k_new)
+            if c.kind == "stribeck" and not c.structural:
+                sd = self._stribeck_sd(key, f, sd)
             out.append({"key": key, "kind": c.kind, "joint": c.joint,
                         "input": c.public_input(), "explained": float(expl),
+                        "significant": sig["significant"],
+                        "physical": c.structural or self._physical(key, theta, sd),
+                        "significance": self._sig_record(sig),
                         "sse_heldout_w": f.sse_held_w,
                         "rms_total_heldout_after": f.rms_held,
                         "rms_total_train_after": f.rms_train,
@@ -639,8 +501,26 @@ class Identifier:
         out.sort(key=lambda d: -d["explained"])
         return self._parsimony(out)
 
+    def _significance(self, f0: _Fit, f1: _Fit, k: int) -> dict[str, Any]:
+        run = self.run_
+        n_train = float(run.train.sum()) * len(run.channels) / run.white_step
+        assert f0.chi2_train is not None and f0.chi2_held is not None
+        assert f1.chi2_train is not None and f1.chi2_held is not None
+        return significance(f0.chi2_train, f0.chi2_held, f1.chi2_train, f1.chi2_held, k,
+                            n_train, len(f1.theta), alpha=self.alpha)
+
+    def _sig_record(self, sig: dict[str, Any]) -> dict[str, Any]:
+        ch = self.run_.channels
+        return {"significant": sig["significant"],
+                "delta_chi2_heldout": dict(zip(ch, np.round(sig["held_gain"], 3).tolist())),
+                "delta_chi2_heldout_total": sig["held_gain_total"],
+                "best_channel": ch[sig["best_channel"]], "threshold": sig["threshold"],
+                "f_train": sig["f"], "p_value_train": sig["p_value"], "alpha": sig["alpha"]}
+
     def _parsimony(self, ranked: list[dict[str, Any]]) -> list[dict[str, Any]]:
-        """Move a nested simpler candidate ahead of a richer one that barely beats it."""
+        """Move a nested simpler candidate ahead of a richer one unless the richer one is
+        significantly better than it (noise-weighted held-out Δχ² and training F-test, see
+        :mod:`~.selection`)."""
         for _ in range(len(ranked)):
             moved = False
             pos = {d["key"]: i for i, d in enumerate(ranked)}
@@ -650,8 +530,9 @@ class Identifier:
                 best = None
                 for jpos in nested:
                     simple = ranked[jpos]
-                    if (rich["sse_heldout_w"] > simple["sse_heldout_w"] * (1 - self.parsimony)
-                            and simple["explained"] >= 0.5 * rich["explained"]):
+                    if (simple["explained"] >= 0.5 * rich["explained"]
+                            and (not rich["physical"]
+                                 or not self._richer_significant(rich["key"], simple["key"]))):
                         if best is None or ranked[jpos]["explained"] > ranked[best]["explained"]:
                             best = jpos
                 if best is not None:
@@ -662,6 +543,34 @@ class Identifier:
                 break
         return ranked
 
+    def _physical(self, key: str, theta: np.ndarray, sd: np.ndarray) -> bool:
+        """Are the fitted parameters physical (friction ≥ 0, 0 < η ≤ 1, a dissipative
+        coupling) up to the smaller of 3 stds and 5 % of the group's largest parameter?
+
+        Link-level kinds are made consistent on export: True."""
+        c = self.candidates_[key]
+        th = np.asarray(theta, float)
+        # a negative value counts when it is beyond 3 stds or 5 % of the group's scale
+        scale = float(np.abs(th).max()) if th.size else 0.0
+        tol = np.minimum(3.0 * np.where(np.isfinite(sd), sd, 0.0), 0.05 * scale) + 1e-12
+        if c.kind in ("viscous", "coulomb", "stribeck"):
+            return bool(np.all(th > -tol))
+        if c.kind == "efficiency":  # 1/η_f − 1 ≥ 0, η_b − 1 ≤ 0
+            return bool(th[0] > -tol[0] and th[1] < tol[1])
+        if c.kind == "coupled_viscous":
+            B = np.array([[th[0], th[1]], [th[2], th[3]]]) if th.size == 4 else \
+                np.array([[th[0], th[1]], [th[1], th[2]]])
+            return bool(np.linalg.eigvalsh(0.5 * (B + B.T)).min() > -float(tol.max()))
+        return True
+
+    def _richer_significant(self, rich: str, simple: str) -> bool:
+        """Is the richer of two nested candidates significantly better than the simpler?"""
+        f1, f0 = self._fits.get(rich), self._fits.get(simple)
+        if f1 is None or f0 is None:
+            return True
+        k = max(len(f1.theta) - len(f0.theta), 1)
+        return bool(self._significance(f0, f1, k)["significant"])
+
     def _nested_keys(self, c: Candidate) -> list[str]:
         out = []
         for k in c.contains:
@@ -671,42 +580,6 @@ class Identifier:
                 out.append(k)
         return out
 
-    def _evidence(self, c: Candidate) -> str:
-        """Evidence sentence: the generic signature plus the diagnostic value that shows it."""
-        ev = _EVIDENCE[c.kind]
-        d = self.diagnostics_["channels"]
-        cm = self.run_.cmap
-        try:
-            if c.input in ("va", "fa", "motor") and c.joint:
-                ch = cm.channels[cm.channel_of(c.joint, c.input)]
-                dd = d[ch]
-                if c.kind == "viscous":
-                    ev += f" (corr. {dd['corr_velocity']:.2f} on {ch})"
-                elif c.kind in ("coulomb", "stribeck"):
-                    ev += f" (corr. with sign(dφ) {dd['corr_sign']:.2f} on {ch}"
-                    vz = dd["velocity_zone"]
-                    if vz["low_velocity"] is not None and c.kind == "stribeck":
-                        ev += f"; concentrated below {vz['low_velocity']:.3g} rad/s"
-                    ev += ")"
-                elif c.kind == "offset":
-                    ev += f" (mean {dd['mean']:.3g} N·m on {ch})"
-                elif c.kind == "position_ripple":
-                    sp = dd["spatial_spectrum"]
-                    if sp["amplitude"]:
-                        h = int(np.argmax(sp["amplitude"])) + 1
-                        ev += f" (peak at {h} cycle(s)/rev, {max(sp['amplitude']):.3g} N·m)"
-                elif c.kind == "ratio":
-                    ev += (f" (kinematic RMS {c.extra['kinematic_rms_before']:.3g} rad → "
-                           f"{c.extra['kinematic_rms_after']:.3g} rad)")
-            elif c.kind == "coupled_viscous" and c.joint:
-                ch = cm.channels[cm.channel_of(c.joint, "fa")]
-                ov = d[ch]["corr_other_velocity"]
-                if ov is not None:
-                    ev += f" (corr. of {ch} with the VA velocity {ov:.2f})"
-        except (KeyError, ValueError):
-            pass
-        return ev
-
     # ------------------------------------------------------------------ adding and ladder
     def _rung(self, added: str | None, ranked: dict[str, Any] | None) -> dict[str, Any]:
         f = self.fit_
@@ -714,11 +587,31 @@ class Identifier:
         X = self._X[:, :, self._idx(f.keys)]
         r = self._r0 - X @ f.theta
         wt = whiteness_all(run, r)
+        ch = run.channels
+        flr = self._fl_rows
+        fl = np.sqrt(np.mean(flr**2, axis=0))   # pooled over the segments (one run: the floor)
+        n_eff = r.shape[0] / run.white_step
+        bi = bias(r, fl, n_eff)
+        rms = np.sqrt(np.mean(r**2, axis=0))
+        rms_h = np.sqrt(np.mean(r[run.held] ** 2, axis=0))
+        from scipy.stats import chi2
+
+        tol = max(self.floor_tolerance,
+                  math.sqrt(chi2.ppf(1.0 - self.alpha, n_eff) / n_eff))
+        v = verdict(rms, fl, wt["channels"], bi["biased"], ch, tolerance=tol)
         return {"added": added, "kind": ranked["kind"] if ranked else None,
                 "joint": ranked["joint"] if ranked else None,
                 "input": ranked["input"] if ranked else None,
                 "rms_total": f.rms_train, "rms_total_heldout": f.rms_held,
+                "rms_total_all": float(np.sqrt(np.mean(r**2))),
+                "rms_heldout": dict(zip(ch, rms_h.tolist())),
+                "rms_whitened": float(np.sqrt(np.mean((r / flr) ** 2))),
+                "rms_whitened_heldout": float(np.sqrt(np.mean((r[run.held]
+                                                               / flr[run.held]) ** 2))),
+                "floor_ratio": v["ratio"], "bias": dict(zip(ch, bi["mean"].tolist())),
+                "bias_z": dict(zip(ch, bi["z"].tolist())),
                 "white": wt["white"], "white_channels": wt["channels"],
+                "verdict": v, "significance": ranked.get("significance") if ranked else None,
                 "explained": ranked["explained"] if ranked else None}
 
     def _add_key(self, key: str) -> None:
@@ -738,6 +631,9 @@ class Identifier:
                 k = c.extra["channel"]
                 r = self._r0 - self._X[:, :, self._idx(f.keys)] @ f.theta
                 self._stribeck_columns(c, r[:, k])
+                self._assemble()
+            if c.kind == "payload":
+                self._refine_payload(c, self.added_)
                 self._assemble()
             self.added_.append(key)
         self.fit_ = self._solve(self.added_)
@@ -790,15 +686,25 @@ class Identifier:
         n = self.max_rungs if max_rungs is None else int(max_rungs)
         self.stop_reason_ = f"reached {n} rungs"
         for _ in range(n):
-            if self.stop_when_white and self.rungs_[-1]["white"]:
-                self.stop_reason_ = "residual white on every channel"
+            if self.stop_when_white and self.rungs_[-1]["verdict"]["done"]:
+                self.stop_reason_ = ("nothing systematic is left: at the noise floor, white and "
+                                     "unbiased on every channel")
                 break
             ranked = self.rank()
             self.ranking_ = ranked
             if not ranked:
                 self.stop_reason_ = "no candidates left"
                 break
-            best = ranked[0]
+            best = next((d for d in ranked if d["significant"] and d["physical"]), None)
+            if best is None:
+                top = ranked[0]["significance"]
+                self.stop_reason_ = (
+                    f"no candidate is significant and physical (best {ranked[0]['key']}: "
+                    f"held-out Δχ² "
+                    f"{top['delta_chi2_heldout'][top['best_channel']]:.3g} on "
+                    f"{top['best_channel']} vs {top['threshold']:.3g}, training F-test p = "
+                    f"{top['p_value_train']:.2g}, α = {self.alpha:g})")
+                break
             cur = self._solve(self.added_, full=False).sse_held_w
             gain = 1.0 - math.sqrt(max(best["sse_heldout_w"], 0.0) / cur) if cur > 0 else 0.0
             if gain < self.min_improvement:

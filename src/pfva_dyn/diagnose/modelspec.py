@@ -102,8 +102,13 @@ class ModelSpec:
         return inverse_dynamics(rob, phi, dphi, ddphi)
 
     def predict(self, run: PreparedRun) -> np.ndarray:
-        """Channel torques (T, m_c) [N·m] for a prepared run (full grid, unfiltered)."""
-        return run.cmap.to_channels(self.predict_inputs(run.phi, run.dphi, run.ddphi))
+        """Channel torques (T, m_c) [N·m] for a prepared run (full grid, unfiltered).
+
+        An irregularly sampled run is predicted at its raw sample times and interpolated
+        onto the grid like the data (:class:`~.estimation.Sampling`)."""
+        from .estimation import sample_states, to_run_grid
+
+        return run.cmap.to_channels(to_run_grid(run, self.predict_inputs(*sample_states(run))))
 
 
 # --------------------------------------------------------------------------------------------

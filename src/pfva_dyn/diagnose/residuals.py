@@ -17,12 +17,14 @@ def predict_baseline(robot: PFVARobot, run: PreparedRun, *, efficiency: str = "l
                      ) -> np.ndarray:
     """The robot model's torques for the run, in channel units on the full grid (T, m).
 
-    Uses :func:`pfva_dyn.dynamics.inverse_dynamics` (one RNEA pass per sample).
+    Uses :func:`pfva_dyn.dynamics.inverse_dynamics` (one RNEA pass per sample); an irregular
+    run is predicted at its raw sample times and interpolated like the data.
     """
     from ..dynamics import inverse_dynamics
+    from .estimation import sample_states, to_run_grid
 
-    g = inverse_dynamics(robot, run.phi, run.dphi, run.ddphi, efficiency=efficiency)
-    return run.cmap.to_channels(g)
+    g = inverse_dynamics(robot, *sample_states(run), efficiency=efficiency)
+    return run.cmap.to_channels(to_run_grid(run, g))
 
 
 # --------------------------------------------------------------------------------------------
@@ -209,7 +211,8 @@ def _velocity_zone(r: np.ndarray, v: np.ndarray, bins: int = 10) -> dict[str, An
             "low_share": share, "low_fraction": float(np.mean(a < low)) if low else None}
 
 
-def residual_diagnostics(run: PreparedRun, residual: np.ndarray, *, max_lag: int = 25
+def residual_diagnostics(run: PreparedRun, residual: np.ndarray, *, max_lag: int = 25,
+                         floor: np.ndarray | None = None, tolerance: float = 1.2
                          ) -> dict[str, Any]:
     """Per-channel diagnostics of a residual on the fitting grid.
 
@@ -220,6 +223,13 @@ def residual_diagnostics(run: PreparedRun, residual: np.ndarray, *, max_lag: int
         Measured minus predicted channel torques on the fitting grid [N·m].
     max_lag : int
         Lags of the auto- and cross-correlations (in samples of the whiteness grid).
+    floor : (m,) array, optional
+        Noise floor per channel [N·m] (:func:`pfva_dyn.diagnose.noise.noise_floor`): adds
+        ``noise_floor``, ``floor_ratio`` (RMS / floor) and ``bias_z`` (mean over its standard
+        error) per channel; the words then judge against the floor, and a bias is a mean
+        beyond 4 standard errors (not a share of the RMS).
+    tolerance : float
+        RMS / floor ratio still counted as "at the floor".
 
     Returns
     -------
@@ -261,6 +271,12 @@ def residual_diagnostics(run: PreparedRun, residual: np.ndarray, *, max_lag: int
         d["velocity_zone"] = _velocity_zone(r, cdphi[:, k])
         d["spatial_spectrum"] = _spatial_spectrum(r, cphi[:, k])
         d["relevant"] = bool(d["rms"] > 0.2 * scale_all)
+        if floor is not None:
+            n_eff = max(r.size / ws, 1.0)
+            d["noise_floor"] = float(floor[k])
+            d["floor_ratio"] = float(d["rms"] / floor[k])
+            d["bias_z"] = float(d["mean"] / (floor[k] / math.sqrt(n_eff)))
+            d["relevant"] = bool(d["floor_ratio"] > tolerance or abs(d["bias_z"]) > 4.0)
         out[ch] = d
     res = {"channels": out, "white": all(v["whiteness"]["white"] for v in out.values())}
     res["words"] = describe(res, cm)
@@ -281,6 +297,9 @@ def describe(diag: dict[str, Any], cmap: ChannelMap) -> list[str]:
             continue
         unit = cmap.units[k] if k < len(cmap.units) else "N·m"
         parts = [f"{ch}: residual RMS {d['rms']:.3g} {unit}"]
+        if "floor_ratio" in d:
+            parts[0] += (f" ({d['floor_ratio']:.2g}x its noise floor "
+                         f"{d['noise_floor']:.2g} {unit})")
         parts.append("white" if w["white"] else
                      f"not white ({w['outside']}/{w['max_lag']} lags outside the 95 % bounds)")
         det = []
@@ -303,11 +322,15 @@ def describe(diag: dict[str, Any], cmap: ChannelMap) -> list[str]:
         if hs:
             det.append("periodic in shaft angle at " + ", ".join(str(h) for h in hs)
                        + " cycle(s)/rev")
-        if d["rms"] > 0 and abs(d["mean"]) > 0.5 * d["rms"]:
+        if "bias_z" in d:
+            if abs(d["bias_z"]) > 4.0:
+                det.append(f"biased (mean {d['mean']:.3g} N·m, {abs(d['bias_z']):.0f} standard "
+                           "errors)")
+        elif d["rms"] > 0 and abs(d["mean"]) > 0.5 * d["rms"]:
             det.append(f"biased (mean {d['mean']:.3g} N·m)")
         if not det:
             det.append("no single state signal explains it (look at the candidate ranking)")
         words.append("; ".join([", ".join(parts)] + det))
     if not words:
-        words.append("The residual is white on every channel: nothing systematic is left.")
+        words.append("The residual is white on every channel.")
     return words

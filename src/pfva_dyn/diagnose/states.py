@@ -26,8 +26,12 @@ whole; each run gets its own grid, derivative estimate, filter and edge trimming
 
 Filtering
 ---------
-Velocities and accelerations missing from the run are estimated by
-:func:`pfva_dyn.measure.estimate_derivatives` (recorded in ``meta["derivative_filter"]``).
+States come from every sensor (:mod:`~.estimation`): PFVA output encoders ``J.q`` are fused
+with the input encoders, the cutoff is chosen from the measured spectrum unless given, and
+velocities and accelerations missing from the run are estimated by the chosen smoother
+(recorded in ``meta["state_estimation"]`` and ``meta["derivative_filter"]``); the edges
+trimmed are the filter's settling length. Each segment (a validation run) is estimated on
+its own.
 With ``filter_torque=True`` the measured torques get the same zero-phase low pass, and every
 predicted torque column is filtered identically before comparison ("parallel filtering"), so
 that discontinuous terms (Coulomb friction) are compared like for like. Fitting and diagnostics
@@ -38,7 +42,6 @@ can never be white at the raw rate.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -224,6 +227,9 @@ class PreparedRun:
         Independently filtered sample ranges, each with its own filter (an identification
         run and a separate validation run, each on its own uniform grid); empty = one
         segment with ``sos`` and ``padlen``.
+    sampling : Sampling or SegmentedSampling or None
+        How an irregular run was resampled (:mod:`~.estimation`): predictions are evaluated
+        at the raw sample times and resampled alike. ``None`` for a uniform run.
     """
 
     t: np.ndarray
@@ -242,6 +248,7 @@ class PreparedRun:
     white_step: int = 1
     segments: tuple[tuple[int, int, int, Any], ...] = ()
     _cache: dict[str, Any] = field(default_factory=dict, repr=False)
+    sampling: Any = None  # estimation.Sampling of an irregular run (parallel resampling)
 
     @property
     def cphi(self) -> np.ndarray:
@@ -290,11 +297,12 @@ class PreparedRun:
         return self.tau[self.fit_index]
 
 
-def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *, cutoff_hz: float,
-                 method: str, filter_torque: bool, fit_dt: float | None, edge: float | None,
-                 overwrite_derivatives: bool, degrees_ok: bool = False,
-                 max_gap: float | None = None) -> dict[str, Any]:
-    """One run on its own uniform grid, filtered on its own."""
+def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
+                 cutoff_hz: float | None, method: str, filter_torque: bool,
+                 fit_dt: float | None, edge: float | None, overwrite_derivatives: bool,
+                 degrees_ok: bool = False, max_gap: float | None = None, fuse: bool = True,
+                 smoother_options: dict[str, Any] | None = None) -> dict[str, Any]:
+    """One run on its own uniform grid, its states estimated and filtered on its own."""
     need_q = cm.columns("q")
     tr = robot.transmission
     if not degrees_ok:   # motor-side degrees: compare G φ with the output encoder J.q
@@ -321,40 +329,51 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *, cuto
         except _meas.MissingChannelError as e:   # name every missing channel, then the hint
             raise _meas.MissingChannelError(str(e) + hint) from None
     m.require(need_q + list(cm.channels))
+    raw = m
+    sampling = None
     if not m.is_uniform(rtol=1e-6):
+        from .estimation import Sampling
+
         m = _meas.resample(m, method="linear", max_gap=max_gap)
-    todo = [c for c in need_q if overwrite_derivatives
-            or not (m.has(c[:-2] + ".dq") and m.has(c[:-2] + ".ddq"))]
-    if todo:
-        m = _meas.estimate_derivatives(m, todo, method=method, cutoff_hz=cutoff_hz,
-                                       overwrite=overwrite_derivatives)
+        sampling = Sampling.linear(raw.t, m.t)
+    from .estimation import estimate_states, padlen_for, raw_noise_std
+
+    theta = _output_encoders(m, robot)
+    raw_noise = raw_noise_std(raw.stack(list(cm.channels)))
+    given = all(m.has(c[:-2] + ".dq") and m.has(c[:-2] + ".ddq") for c in need_q)
+    est = estimate_states(m.stack(need_q), theta, robot, m.dt, angle_scale=cm.angle_scale,
+                          angle_offset=cm.angle_offset, cutoff_hz=cutoff_hz, method=method,
+                          options=smoother_options, fuse=fuse, filter_torque=filter_torque,
+                          q_raw=raw.stack(need_q), theta_raw=_output_encoders(raw, robot))
+    cutoff_hz = est.cutoff_hz
     dt = m.dt
-    q = m.stack(need_q)
-    dq = m.stack(cm.columns("dq"))
-    ddq = m.stack(cm.columns("ddq"))
-    phi = (q - cm.angle_offset) * cm.angle_scale
-    dphi = dq * cm.angle_scale
-    ddphi = ddq * cm.angle_scale
+    phi, dphi, ddphi = est.phi, est.dphi, est.ddphi
+    if given and not overwrite_derivatives:
+        dphi = m.stack(cm.columns("dq")) * cm.angle_scale
+        ddphi = m.stack(cm.columns("ddq")) * cm.angle_scale
+        est.record["smoother"] = {"method": "none (velocities and accelerations given in the "
+                                            "run)"}
     tau = m.stack(list(cm.channels))
     sos = None
     padlen = 0
     meta = dict(m.meta)
+    meta["state_estimation"] = est.record
+    meta["noise"] = {"tau_raw_std": dict(zip(cm.channels, raw_noise.tolist())),
+                     "method": "MAD of second differences of the raw torque samples / sqrt(6)",
+                     "angle_cov": est.angle_cov.tolist(), "gains": est.gains.tolist()}
+    meta["derivative_filter"] = est.record["smoother"]
     if filter_torque:
-        from scipy.signal import butter, sosfiltfilt
+        from scipy.signal import sosfiltfilt
 
-        sos = butter(4, cutoff_hz, btype="low", fs=1.0 / dt, output="sos")
-        padlen = min(len(m) - 1, max(27, int(math.ceil(3.0 / (cutoff_hz * dt)))))
+        sos = est.sos
+        padlen = padlen_for(cutoff_hz, dt, len(m))
         tau = sosfiltfilt(sos, tau, axis=0, padtype="odd", padlen=padlen)
         meta["torque_filter"] = {"method": "butterworth", "order": 4, "zero_phase": True,
                                  "cutoff_hz": float(cutoff_hz), "parallel": True,
                                  "note": "predicted torque columns are filtered identically"}
-    theta = np.full((len(m), robot.n), np.nan)
-    for i, j in enumerate(tr.joint_names):
-        if isinstance(tr.specs[j], PFVA) and m.has(f"{j}.q"):
-            theta[:, i] = m.channel(f"{j}.q")
     fdt = max(dt, 1.0 / (10.0 * cutoff_hz)) if fit_dt is None else max(float(fit_dt), dt)
     step = max(1, int(round(fdt / dt)))
-    e = (1.0 / cutoff_hz) if edge is None else float(edge)
+    e = est.settling_s if edge is None else float(edge)
     ne = int(round(e / dt))
     idx = np.arange(ne, len(m) - ne, step)
     if idx.size < 2:
@@ -362,22 +381,34 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *, cuto
             f"the run has {len(m)} samples ({m.duration:.4g} s): nothing is left on the fitting "
             f"grid after trimming {ne * dt:.4g} s of filter edges at both ends")
     wstep = max(1, int(round(1.0 / (2.0 * cutoff_hz) / (step * dt))))
-    meta["derivative_filter"] = m.meta.get("derivative_filter",
-                                           {"method": "none (velocities and accelerations "
-                                                      "given in the run)"})
     meta["fit_grid"] = {"fit_dt": step * dt, "edge_s": ne * dt, "samples": int(idx.size),
-                        "whiteness_dt": wstep * step * dt}
+                        "whiteness_dt": wstep * step * dt,
+                        "edge_rule": "given" if edge is not None else
+                        "settling length of the filter's impulse response (1e-3 of its peak)"}
     return {"t": m.t.copy(), "phi": phi, "dphi": dphi, "ddphi": ddphi, "tau": tau,
             "theta": theta, "meta": meta, "sos": sos, "padlen": padlen, "idx": idx,
-            "wstep": wstep, "dt": dt}
+            "wstep": wstep, "dt": dt, "cutoff_hz": cutoff_hz, "sampling": sampling,
+            "t_raw": raw.t.copy()}
 
 
-def prepare(measurement: _meas.Measurement, robot: PFVARobot, *, cutoff_hz: float = 10.0,
-            method: str = "butterworth", filter_torque: bool = True,
-            fit_dt: float | None = None, held_out: float | None = 0.3,
-            edge: float | None = None, overwrite_derivatives: bool = False,
-            kinematic: Any = (), validation: _meas.Measurement | None = None,
-            degrees_ok: bool = False, max_gap: float | None = None) -> PreparedRun:
+def _output_encoders(m: _meas.Measurement, robot: PFVARobot) -> np.ndarray:
+    """(T, n) output-encoder angles of PFVA joints, NaN where absent."""
+    theta = np.full((len(m), robot.n), np.nan)
+    tr = robot.transmission
+    for i, j in enumerate(tr.joint_names):
+        if isinstance(tr.specs[j], PFVA) and m.has(f"{j}.q"):
+            theta[:, i] = m.channel(f"{j}.q")
+    return theta
+
+
+def prepare(measurement: _meas.Measurement, robot: PFVARobot, *,
+            cutoff_hz: float | None = None, method: str = "butterworth",
+            filter_torque: bool = True, fit_dt: float | None = None,
+            held_out: float | None = 0.3, edge: float | None = None,
+            overwrite_derivatives: bool = False, kinematic: Any = (),
+            validation: _meas.Measurement | None = None, degrees_ok: bool = False,
+            max_gap: float | None = None, fuse: bool = True,
+            smoother_options: dict[str, Any] | None = None) -> PreparedRun:
     """Bring a measurement into input form on a uniform grid.
 
     Parameters
@@ -386,10 +417,14 @@ def prepare(measurement: _meas.Measurement, robot: PFVARobot, *, cutoff_hz: floa
         Columns in the project format (``J.va.q`` ..., ``J.tau``).
     robot : PFVARobot
         Decides the channel naming (:class:`ChannelMap`).
-    cutoff_hz : float
-        Low-pass cutoff for derivative estimation and torque filtering [Hz].
-    method : {"butterworth", "savgol"}
-        Derivative estimator (:func:`pfva_dyn.measure.estimate_derivatives`).
+    cutoff_hz : float, optional
+        Low-pass cutoff for derivative estimation and torque filtering [Hz]; default from the
+        data (:func:`pfva_dyn.diagnose.estimation.default_cutoff`: a multiple of the
+        excitation bandwidth in the measured angle spectrum; a validation run chooses its
+        own, as when prepared alone).
+    method : str
+        Smoother (:func:`pfva_dyn.diagnose.estimation.smooth_derivatives`): ``"butterworth"``,
+        ``"savgol"`` or ``"derivative:<kind>"``.
     filter_torque : bool
         Low-pass the torques with the same filter (predictions are then filtered too).
     fit_dt : float, optional
@@ -397,7 +432,8 @@ def prepare(measurement: _meas.Measurement, robot: PFVARobot, *, cutoff_hz: floa
     held_out : float in (0, 1)
         Fraction of the run (by time, at the end) held out. Not used with ``validation``.
     edge : float, optional
-        Time trimmed at both ends against filter transients [s]; default ``1 / cutoff``.
+        Time trimmed at both ends against filter transients [s]; default the filter's
+        settling length (:func:`pfva_dyn.diagnose.estimation.settling_length`).
     overwrite_derivatives : bool
         Re-estimate ``dq``/``ddq`` even where the run has them.
     kinematic : iterable of str
@@ -415,6 +451,16 @@ def prepare(measurement: _meas.Measurement, robot: PFVARobot, *, cutoff_hz: floa
     max_gap : float, optional
         Longest time step interpolated across when resampling [s] (default
         :func:`pfva_dyn.measure.resample`'s, 10 steps; ``math.inf``: any).
+    fuse : bool
+        Fuse PFVA output encoders ``J.q`` with the input encoders
+        (:func:`pfva_dyn.diagnose.estimation.fuse_output_encoders`).
+    smoother_options : dict, optional
+        Options of the smoother.
+
+    The state estimation (encoder resolutions, fusion, cutoff and how it was chosen, smoother,
+    settling length, noise gains) is recorded in ``meta["state_estimation"]``; the raw torque
+    noise per channel in ``meta["noise"]`` (of the identification run; a validation run's own
+    records are in ``meta["split"]``).
 
     Returns
     -------
@@ -427,7 +473,8 @@ def prepare(measurement: _meas.Measurement, robot: PFVARobot, *, cutoff_hz: floa
     cm = ChannelMap.from_robot(robot, kinematic)
     kw = {"cutoff_hz": cutoff_hz, "method": method, "filter_torque": filter_torque,
           "fit_dt": fit_dt, "edge": edge, "overwrite_derivatives": overwrite_derivatives,
-          "degrees_ok": degrees_ok, "max_gap": max_gap}
+          "degrees_ok": degrees_ok, "max_gap": max_gap, "fuse": fuse,
+          "smoother_options": smoother_options}
     a = _prepare_one(measurement, robot, cm, **kw)
     meta = a["meta"]
     meta["kinematic_joints"] = list(cm.kinematic)
@@ -439,7 +486,10 @@ def prepare(measurement: _meas.Measurement, robot: PFVARobot, *, cutoff_hz: floa
         meta["split"] = {"held_out": float(held_out), "t_split": float(t_split),
                          "train_samples": int((~held).sum()), "held_samples": int(held.sum())}
         return PreparedRun(a["t"], a["phi"], a["dphi"], a["ddphi"], a["tau"], a["theta"], cm,
-                           meta, a["sos"], a["padlen"], idx, ~held, held, a["wstep"])
+                           meta, a["sos"], a["padlen"], idx, ~held, held, a["wstep"],
+                           sampling=a["sampling"])
+    # the validation run: its own grid, states, filter and edges (and its own default
+    # cutoff, as when it is prepared alone)
     b = _prepare_one(validation, robot, cm, **kw)
     T = a["t"].size
     shift = float(a["t"][-1] + a["dt"] - b["t"][0])
@@ -449,10 +499,18 @@ def prepare(measurement: _meas.Measurement, robot: PFVARobot, *, cutoff_hz: floa
                      "validation_time_shift": shift,
                      "validation_source": validation.meta.get("source_files"),
                      "validation_fit_grid": b["meta"]["fit_grid"],
+                     "validation_state_estimation": b["meta"]["state_estimation"],
+                     "validation_noise": b["meta"]["noise"],
                      "train_samples": int((~held).sum()), "held_samples": int(held.sum())}
     cat = {k: np.concatenate([a[k], b[k]], axis=0) for k in ("phi", "dphi", "ddphi", "tau",
                                                              "theta")}
     segs = ((0, T, a["padlen"], a["sos"]), (T, T + b["t"].size, b["padlen"], b["sos"]))
+    sampling = None
+    if a["sampling"] is not None or b["sampling"] is not None:
+        from .estimation import SegmentedSampling
+
+        sampling = SegmentedSampling.of([(a["sampling"], a["t"], a["t_raw"]),
+                                         (b["sampling"], b["t"] + shift, b["t_raw"] + shift)])
     return PreparedRun(np.concatenate([a["t"], b["t"] + shift]), cat["phi"], cat["dphi"],
                        cat["ddphi"], cat["tau"], cat["theta"], cm, meta, a["sos"], a["padlen"],
-                       idx, ~held, held, a["wstep"], segs)
+                       idx, ~held, held, a["wstep"], segs, sampling=sampling)

@@ -16,6 +16,10 @@
     ladder      rungs: added, rms_total, rms_total_heldout, white
     fitted      effects of the final model with parameters
     final       the final model: rms, rms_total, fit_percent (held-out), words
+    noise_floor per channel (channel units) and total, with its sensor and state parts; with
+                weighting, selection (rule, overfitting guard), verdict, nothing_left,
+                baseline_verdict, rungs_noise and state_estimation (issue 13), when the
+                identifier estimates a floor
 """
 
 from __future__ import annotations
@@ -55,10 +59,14 @@ def clean(o: Any) -> Any:
 
 
 def final_diagnostics(ident: Any) -> dict[str, Any]:
-    """:func:`~pfva_dyn.diagnose.residual_diagnostics` of the identifier's final residual."""
+    """:func:`~pfva_dyn.diagnose.residual_diagnostics` of the identifier's final residual
+    (against its noise floor when it has one), led by the identifier's verdict sentence."""
     from ..residuals import residual_diagnostics
 
-    return residual_diagnostics(ident.run_, ident.residual())
+    d = residual_diagnostics(ident.run_, ident.residual(), floor=getattr(ident, "_fl", None))
+    if hasattr(ident, "noise_floor_") and hasattr(ident, "_verdict_words"):
+        d["words"] = [ident._verdict_words(ident.rungs_[-1], "final")] + d["words"]
+    return d
 
 
 def build_report(ident: Any, *, free_run: dict[str, Any] | None = None,
@@ -84,9 +92,11 @@ def build_report(ident: Any, *, free_run: dict[str, Any] | None = None,
     fd = final_diag if final_diag is not None else final_diagnostics(ident)
     cands = []
     for d in ident.initial_ranking_[:max_candidates]:
-        cands.append({k: d[k] for k in ("key", "kind", "joint", "input", "explained", "params",
-                                         "rms_total_heldout_after", "rms_total_train_after",
-                                         "collinear", "collinear_with", "cond", "evidence")})
+        cands.append({k: d.get(k) for k in ("key", "kind", "joint", "input", "explained",
+                                             "params", "rms_total_heldout_after",
+                                             "rms_total_train_after", "collinear",
+                                             "collinear_with", "cond", "evidence",
+                                             "significant", "significance")})
     fitted = [{k: f[k] for k in ("key", "kind", "joint", "input", "params")}
               for f in ident.fitted_effects()]
     final = ident.score()
@@ -119,6 +129,7 @@ def build_report(ident: Any, *, free_run: dict[str, Any] | None = None,
                    for g in ident.rungs_],
         "stop_reason": getattr(ident, "stop_reason_", None),
         "fitted": fitted,
+        **noise_section(ident),
         "final": {"rms": final["held_out"]["rms"], "rms_total": final["held_out"]["rms_total"],
                   "fit_percent": final["held_out"]["fit_percent"],
                   "fit_percent_total": final["held_out"]["fit_percent_total"],
@@ -130,6 +141,35 @@ def build_report(ident: Any, *, free_run: dict[str, Any] | None = None,
     if timing:
         rep["timing_s"] = timing
     return clean(rep)
+
+
+def noise_section(ident: Any) -> dict[str, Any]:
+    """Noise floor, whitened RMS, verdict, selection rule and state estimation (issue 13);
+    empty for an identifier without a noise floor."""
+    nf = getattr(ident, "noise_floor_", None)
+    if nf is None or not hasattr(ident, "rungs_"):
+        return {}
+    from ..selection import GUARD, RULE
+
+    last, first = ident.rungs_[-1], ident.rungs_[0]
+    keys = ("rms_heldout", "rms_whitened", "rms_whitened_heldout", "floor_ratio", "bias",
+            "bias_z", "white_channels", "verdict", "significance")
+    units = dict(zip(ident.run_.channels, ident.run_.cmap.units))
+    return {
+        "noise_floor": {"channels": nf["channels"], "total": nf["total"],
+                        "sensor": nf["sensor"], "states": nf["states"], "method": nf["method"],
+                        "unit": units if len(set(units.values())) > 1 else "N·m",
+                        **({"held_out": {k: nf["held_out"][k] for k in
+                                         ("channels", "total", "sensor", "states")},
+                            "note": nf.get("note")} if "held_out" in nf else {})},
+        "weighting": ident.weighting,
+        "selection": {"rule": RULE, "overfitting_guard": GUARD, "alpha": ident.alpha,
+                      "floor_tolerance": ident.floor_tolerance},
+        "verdict": last["verdict"]["text"], "nothing_left": bool(last["verdict"]["done"]),
+        "baseline_verdict": first["verdict"]["text"],
+        "rungs_noise": [{k: g.get(k) for k in keys} for g in ident.rungs_],
+        "state_estimation": ident.run_.meta.get("state_estimation"),
+    }
 
 
 def channel_words(words: Sequence[str], units: Sequence[ChannelUnits]) -> list[str]:

@@ -15,7 +15,8 @@ mapping channel → RMS in channel units, a mapping holding such a mapping under
 or a sequence in channel order), the errors are also given in noise-floor units (RMS over the
 channels of residual / floor) and the verdict tests the final residual against 1.2 × the floor.
 Without one, the verdict rests on whiteness and bias alone. An identifier's own verdict
-(``verdict_``: a string, or a dict with ``words``) takes precedence.
+(``verdict_``: a string, or a dict with ``words``) takes precedence: it decides whether
+anything is left, and its words are used where the report's own test disagrees.
 """
 
 from __future__ import annotations
@@ -57,8 +58,8 @@ def noise_floor(ident: Any, channels: Sequence[str]) -> dict[str, float] | None:
 
     Looks at ``ident.noise_floor_`` and then at ``ident.diagnostics_["noise_floor"]``; accepts
     {channel: value}, {"channels": {channel: value}, ...} (also under ``per_channel`` or
-    ``rms``), or a sequence of values in channel order. Entries may be numbers or dicts with
-    ``rms``/``value``.
+    ``rms``; a ``held_out`` floor, of a separate validation run, first), or a sequence of
+    values in channel order. Entries may be numbers or dicts with ``rms``/``value``.
     """
     nf = getattr(ident, "noise_floor_", None)
     if nf is None:
@@ -77,6 +78,8 @@ def noise_floor(ident: Any, channels: Sequence[str]) -> dict[str, float] | None:
 
     out: dict[str, float | None]
     if isinstance(nf, Mapping):
+        if isinstance(nf.get("held_out"), Mapping):   # a separate validation run's own floor
+            nf = nf["held_out"]
         for key in ("channels", "per_channel", "rms"):
             if isinstance(nf.get(key), Mapping):
                 nf = nf[key]
@@ -301,7 +304,12 @@ def _verdict(ident: Any, diag: Mapping[str, Any], final: Mapping[str, Any],
     report_words = words
     own = _identifier_verdict(ident)
     if own is not None:
-        words, nothing = own[0], own[1]
+        # the identifier decides (its floor test is calibrated to the effective samples, its
+        # bias test to the standard error); where the report agrees, its words say where and
+        # what, else the identifier's own words stand
+        if own[1] != nothing:
+            words = own[0]
+        nothing = own[1]
     return {"nothing_left": nothing, "words": words, "source":
             "identifier" if own else "report", "report_words": report_words, "white": white_all,
             "channels_left": left, "features": feats,
