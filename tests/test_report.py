@@ -75,12 +75,21 @@ def test_summary_agrees_with_ladder_and_fit(cli_run):
     assert float(m.group(1)) == pytest.approx(a["params"]["fc_pos"]["value"], abs=0.01)
     assert float(m.group(2)) == pytest.approx(a["params"]["fc_neg"]["value"], abs=0.01)
     # the verdict follows the final residual: what is not white is named, channel by channel
+    # (issue 13: the identifier decides, against its noise floor too: white, unbiased and at
+    # the floor; the channel sentences follow its verdict sentence)
     v = s["verdict"]
-    assert v["nothing_left"] is rep["final"]["white"]
-    not_white = [w.split(":")[0] for w in rep["final"]["words"] if "not white" in w]
-    assert v["channels_left"] == not_white
-    if not v["nothing_left"]:
-        assert v["words"].startswith(f"Something systematic is left on {len(not_white)} of 6")
+    assert v["source"] == "identifier"
+    assert v["nothing_left"] is rep["nothing_left"]
+    if rep["final"]["white"] is False:
+        assert v["nothing_left"] is False
+    not_white = [w.split(":")[0] for w in rep["final"]["words"] if "not white" in w
+                 and w.split(":")[0] in rep["channels"]]
+    assert set(not_white) <= set(v["channels_left"])
+    for ch in set(v["channels_left"]) - set(not_white):   # left, though white
+        assert ch in v["channels_above_floor"] or ch in v["features"].get("bias", [])
+    if not v["nothing_left"] and v["words"] == v["report_words"]:
+        n = len(v["channels_left"])
+        assert v["words"].startswith(f"Something systematic is left on {n} of 6")
         units = {"joint1.va.tau": "joint1 VA", "joint2.fa.tau": "joint2 FA"}
         for ch in not_white:
             if ch in units:

@@ -144,10 +144,27 @@ def test_prismatic_channel_is_in_newton(slide_ident):
         assert f.png is None or f.data_panels == f.panels > 0
 
 
+class _WithoutFloor:
+    """The identifier as the report first knew it: no noise floor, no verdict of its own
+    (attributes set on the wrapper shadow the identifier's)."""
+
+    def __init__(self, ident):
+        object.__setattr__(self, "_ident", ident)
+
+    def __getattr__(self, name):
+        if name in ("noise_floor_", "verdict_"):
+            raise AttributeError(name)
+        return getattr(self._ident, name)
+
+
 def test_noise_floor_units_when_the_identifier_gives_them(slide_ident):
-    ident = slide_ident
-    ch = ident.run_.channels
-    assert noise_floor(ident, ch) is None           # today's identifier: none
+    ch = slide_ident.run_.channels
+    # issue 13: the identifier estimates one per channel, in the channels' units
+    nf = noise_floor(slide_ident, ch)
+    assert nf == pytest.approx(slide_ident.noise_floor_["channels"]) and list(nf) == list(ch)
+    assert summarise(slide_ident)["noise_floor"]["channels"] == pytest.approx(nf)
+    ident = _WithoutFloor(slide_ident)
+    assert noise_floor(ident, ch) is None           # without one
     s0 = summarise(ident)
     assert s0["noise_floor"] is None and s0["baseline"]["noise_units"] is None
     fin = s0["final"]["rms"]
@@ -176,10 +193,19 @@ def test_noise_floor_units_when_the_identifier_gives_them(slide_ident):
         assert noise_floor(ident, ch) is None
         # the identifier's own verdict takes precedence
         ident.noise_floor_ = None
-        ident.verdict_ = {"words": "nothing systematic is left (identifier)"}
+        plain = summarise(ident)["verdict"]        # the report's own
+        assert plain["source"] == "report"
+        opposite = not plain["nothing_left"]
+        ident.verdict_ = {"words": "the identifier's verdict", "nothing_left": opposite}
         v = summarise(ident)["verdict"]
-        assert v["words"] == "nothing systematic is left (identifier)" and v["nothing_left"]
-        assert v["source"] == "identifier" and v["report_words"].startswith("Something")
+        assert v["words"] == "the identifier's verdict" and v["nothing_left"] is opposite
+        assert v["source"] == "identifier" and v["report_words"] == plain["words"]
+        # where they agree, the identifier decides and the report's words (where, what) stand
+        ident.verdict_ = {"words": "agreeing", "nothing_left": plain["nothing_left"]}
+        v = summarise(ident)["verdict"]
+        assert v["words"] == plain["words"] and v["source"] == "identifier"
+        ident.verdict_ = "nothing systematic is left"   # the string form, as Identifier gives
+        assert summarise(ident)["verdict"]["nothing_left"] is True
     finally:
         for a in ("noise_floor_", "verdict_"):
             if a in vars(ident):
