@@ -293,10 +293,10 @@ def test_reflected_inertia_matches_dense_assembly():
                                dense._dense_reflected_inertia(rob, phi), rtol=1e-12, atol=1e-14)
 
 
-def test_efficiency_effects_in_inverse_dynamics_and_forward_refusal():
+def test_efficiency_effects_in_inverse_and_forward_dynamics():
     """An effects.Efficiency on an input scales what it transmits by 1/eta_forward where it
-    drives and eta_backdrive where it is driven, never creating energy; lossless forward
-    dynamics refuses a robot that carries one and names the way out."""
+    drives and eta_backdrive where it is driven, never creating energy; forward dynamics
+    applies it too (the modes solved exactly) and inverts inverse dynamics."""
     from pfva_dyn.model import effects as fx
 
     rob, rng = _random_robot(3, 4)
@@ -315,5 +315,5 @@ def test_efficiency_effects_in_inverse_dynamics_and_forward_refusal():
     assert np.all(tr1[:, k] * dphi[:, k] >= tr0[:, k] * dphi[:, k] - 1e-12)
     part = D.partitioned_inverse_dynamics(lossy, phi, dphi, ddphi, friction=False)
     np.testing.assert_allclose(part.total, g1, rtol=1e-10, atol=1e-10 * np.abs(g1).max())
-    with pytest.raises(ValueError, match=r"Efficiency effects on \['" + name):
-        D.forward_dynamics(lossy, phi[0], dphi[0], g1[0])
+    back = D.forward_dynamics(lossy, phi, dphi, g1, friction=False)
+    np.testing.assert_allclose(back, ddphi, rtol=1e-9, atol=1e-9 * np.abs(ddphi).max())

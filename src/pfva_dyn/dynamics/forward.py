@@ -6,15 +6,18 @@ from __future__ import annotations
 import numpy as np
 
 from ..model import PFVARobot
-from .base import Wrenches, _same_T, as_trajectory
+from .base import Wrenches, _check_efficiency, _same_T, as_trajectory
 from .fast import _joint_kinematics, fast_dynamics
-from .loads import _no_efficiency_effects, friction_torque, load_torque
+from .loads import friction_torque, load_torque
+from .modes import mode_solver
 
 
 def forward_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, gamma: np.ndarray,
-                     wrenches: Wrenches = None, *, friction: bool = True,
-                     smooth: float | None = None, return_lambda: bool = False):
-    """Input accelerations φ̈ from input torques: the exact reduction to one ABA call.
+                     wrenches: Wrenches = None, *, efficiency: str = "lossless",
+                     friction: bool = True, smooth: float | None = None,
+                     return_lambda: bool = False, ambiguous: str = "max_dissipation"):
+    """Input accelerations φ̈ from input torques: the exact reduction to one ABA call, the
+    inverse of :func:`~pfva_dyn.dynamics.inverse_dynamics` for every efficiency placement.
 
     With Γ' = Γ − Γ_F, K = G Π⁻¹ and A = G Π⁻¹ Gᵀ (diagonal)::
 
@@ -32,10 +35,22 @@ def forward_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, gamma:
         External wrenches on the robot.
     friction : bool
         Subtract Γ_F (transmission friction and the robot's effects).
+    efficiency : {"lossless", "dissertation", "power_flow"}
+        The placement of the transmission losses, as in ``inverse_dynamics``; the robot's
+        :class:`~pfva_dyn.model.effects.Efficiency` effects act on top. With losses the
+        torque an input transmits depends on the solution; the driving/driven mode of each
+        input is solved exactly (:mod:`pfva_dyn.dynamics.modes`): one ABA per mode guess,
+        usually one or two.
+    friction : bool
+        Subtract Γ_F (transmission friction and the robot's effects).
     smooth : float, optional
         Velocity scale [rad/s] for smoothed Coulomb terms (for integration).
     return_lambda : bool
         Also return the joint torque λ (n,) or (T, n) transmitted by the differentials.
+    ambiguous : {"max_dissipation", "raise"}
+        With losses, when several mode assignments are consistent (possible only for a robot
+        whose :attr:`~pfva_dyn.dynamics.modes.ModeSolver.well_posed` is False): take the
+        most dissipative one, or raise ``ValueError``. No consistent assignment raises.
 
     Returns
     -------
@@ -47,9 +62,13 @@ def forward_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, gamma:
     dphi, _ = as_trajectory(dphi, m, "dphi", lab)
     gamma, _ = as_trajectory(gamma, m, "gamma", lab)
     T = _same_T(phi, dphi, gamma)
-    if robot.effects:
-        _no_efficiency_effects(robot)
+    _check_efficiency(efficiency)
+    if ambiguous not in ("max_dissipation", "raise"):
+        raise ValueError(f"ambiguous = {ambiguous!r}; expected 'max_dissipation' or 'raise'")
     fast = fast_dynamics(robot)
+    if efficiency != "lossless" or fast.has_efficiency_effects:
+        return _lossy(robot, phi, dphi, gamma, wrenches, efficiency, friction, smooth,
+                      return_lambda, ambiguous, single)
     if single and not wrenches and not return_lambda and (
             not fast.has_friction or (friction and smooth is None)):
         return fast.forward(phi[0], dphi[0], gamma[0])
@@ -72,3 +91,24 @@ def forward_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, gamma:
     if single:
         return ddphi[0], lam[0]
     return ddphi, lam
+
+
+def _lossy(robot, phi, dphi, gamma, wrenches, efficiency, friction, smooth, return_lambda,
+           ambiguous, single):
+    tr = robot.transmission
+    solver = mode_solver(robot, efficiency)
+    if friction:
+        gamma = gamma - friction_torque(robot, phi, dphi, smooth=smooth)
+    T = phi.shape[0]
+    text = np.zeros((T, tr.n))
+    if wrenches:
+        text = load_torque(robot, phi @ tr.G.T + tr.offset, wrenches)
+    dd = np.empty_like(phi)
+    lam = np.empty((T, tr.n))
+    q = None
+    for k in range(T):
+        dd[k], lam[k], q = solver.solve(phi[k], dphi[k], gamma[k], text[k], modes=q,
+                                        ambiguous=ambiguous)
+    if single:
+        return (dd[0], lam[0]) if return_lambda else dd[0]
+    return (dd, lam) if return_lambda else dd

@@ -279,6 +279,61 @@ class PID:
         out[self._idx] = u
         return out
 
+    def linear_form(self, ts: np.ndarray) -> dict[str, np.ndarray] | None:
+        """The loop as an affine map of the state, for all control instants at once.
+
+        γ_c = b_c − K x + k_i ∘ z_c and z_{c+1} = z_c + Δt (r_c − S x), with x = [φ; φ̇]
+        (2m,), z the integral (m,). The simulation uses this to run the loop vectorized:
+        the references are evaluated once for all ``ts`` (they must accept an array of
+        times and return arrays; otherwise ``None`` is returned and the loop is called
+        sample by sample). Requires :meth:`bind`.
+
+        Returns
+        -------
+        dict with ``b`` (C, m), ``K`` (m, 2m), ``ki`` (m,), ``r`` (C, m), ``S`` (m, 2m), or
+        None.
+        """
+        if self._idx is None:
+            return None
+        ts = np.asarray(ts, dtype=float)
+        C, m, idx = ts.size, self._m, self._idx
+        try:
+            with np.errstate(all="ignore"):
+                refs = [np.broadcast_to(np.asarray(f(ts), dtype=float), (3, C))
+                        for f in self.refs]
+            ff = (np.broadcast_to(np.asarray(self.ff(ts, np.array([r[2] for r in refs]).T),
+                                             dtype=float), (C, len(idx)))
+                  if callable(self.ff) else self.ff * np.array([r[2] for r in refs]).T)
+        except Exception:  # noqa: BLE001 - a scalar-only reference: no vectorized form
+            return None
+        p = np.array([r[0] for r in refs]).T
+        v = np.array([r[1] for r in refs]).T
+        for c in sorted({0, C // 2, C - 1}):        # the array call must agree with scalars
+            pc, vc, _ = self._reference(float(ts[c]))
+            if not (np.allclose(pc, p[c], rtol=1e-12, atol=1e-12)
+                    and np.allclose(vc, v[c], rtol=1e-12, atol=1e-12)):
+                return None
+        if not (np.isfinite(p).all() and np.isfinite(v).all() and np.isfinite(ff).all()):
+            return None
+        b = np.zeros((C, m))
+        K = np.zeros((m, 2 * m))
+        S = np.zeros((m, 2 * m))
+        r = np.zeros((C, m))
+        ki = np.zeros(m)
+        ki[idx] = self.ki
+        if self.mode == "position":
+            b[:, idx] = ff + self.kp * p + self.kd * v
+            K[idx, idx] = self.kp
+            K[idx, m + idx] = self.kd
+            S[idx, idx] = 1.0
+            r[:, idx] = p
+        else:
+            b[:, idx] = ff + self.kp * v
+            K[idx, m + idx] = self.kp
+            S[idx, m + idx] = 1.0
+            r[:, idx] = v
+        return {"b": b, "K": K, "ki": ki, "r": r, "S": S}
+
     def update(self, t: float, phi: np.ndarray, dphi: np.ndarray, dt: float) -> None:
         """Advance the integral by ``dt`` [s] (rectangle rule)."""
         if np.any(self.ki):

@@ -13,8 +13,12 @@ Integrators
 ``"rk4"``
     Classical Runge–Kutta, fixed step, four evaluations per step.
 ``"adaptive"``
-    :func:`scipy.integrate.solve_ivp` (``method="LSODA"`` by default, ``"Radau"`` for very
-    stiff friction), advanced in chunks of ``output_dt``; event detection by solve_ivp.
+    :func:`scipy.integrate.solve_ivp` (``method="LSODA"`` by default, ``"Radau"`` or
+    ``"BDF"`` for very stiff friction), advanced in chunks of ``output_dt``; event detection
+    by solve_ivp.
+
+Every integrator checks the energy balance (:mod:`~.watchdog`, ``energy_check=``); the loops
+themselves are in :mod:`~.integrators`.
 
 The controller is sampled with a zero-order hold every ``control_dt`` (fixed-step default: every
 step). With ``integrator="adaptive"`` and ``control_dt=None`` it is evaluated continuously, and
@@ -28,9 +32,12 @@ Efficiency models
     The torque an input transmits, τ_tr = [Gᵀλ]_x, costs τ_tr/η_f at the prime mover when the
     input drives (τ_tr φ̇_x ≥ 0) and τ_tr·η_b when it is driven. Efficiencies come from the
     transmission's :class:`~pfva_dyn.model.InputSpec` and are overridden by
-    :class:`~pfva_dyn.model.effects.Efficiency` effects of the robot. The forward problem is solved
-    per joint by fixed-point iteration on the modes; where the modes do not settle, the joint
-    is taken lossless for that evaluation. This model never creates energy.
+    :class:`~pfva_dyn.model.effects.Efficiency` effects of the robot. The mode of every input is
+    solved exactly at every evaluation (:mod:`pfva_dyn.dynamics.modes`). The switch between
+    driving and driven is a discontinuity where an input's speed reverses: the adaptive
+    integrator locates these reversals as events and holds the modes in between;
+    ``transition=v`` [rad/s] instead gives the switch a width (tanh(φ̇/v)) in every
+    integrator. This model never creates energy.
 
 Results
 -------
@@ -48,14 +55,15 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
-import pinocchio as pin
 
 from .. import dynamics as dyn
 from ..model import PFVARobot
 from .control import Limits
 from .environment import EnvironmentLoad, JointObstacle, environment_load
 from .events import Event, EventRecord
-from .results import Result, SimulationError, _Recorder
+from .integrators import FixedRun, run_adaptive, run_fixed
+from .results import Result, SimulationError
+from .watchdog import EnergyWatch
 
 INTEGRATORS = ("euler", "rk4", "adaptive")
 _EFFICIENCY = ("lossless", "power_flow")
@@ -110,10 +118,6 @@ class _Progress:
             sys.stderr.flush()
 
 
-class _Stall(Exception):
-    pass
-
-
 # ------------------------------------------------------------------------------ simulation
 class Simulation:
     """A robot, a controller, an environment and limits, ready to :meth:`run`.
@@ -135,12 +139,15 @@ class Simulation:
     smooth : float, optional
         Velocity scale [rad/s] replacing sgn(v) by tanh(v/smooth) in Coulomb-type friction.
     events : sequence of Event
+    transition : float, optional
+        ``efficiency="power_flow"``: width [rad/s] of the driving/driven switch in input speed
+        (default: a sharp switch, located as an event by the adaptive integrator).
     """
 
     def __init__(self, robot: PFVARobot, controller: Any = None, *,
                  environment: Sequence[Any] = (), limits: Limits | None = None,
                  efficiency: str = "lossless", smooth: float | None = None,
-                 events: Sequence[Event] = ()) -> None:
+                 events: Sequence[Event] = (), transition: float | None = None) -> None:
         if efficiency not in _EFFICIENCY:
             raise ValueError(f"efficiency = {efficiency!r}; expected one of {_EFFICIENCY}")
         if smooth is not None and not (math.isfinite(smooth) and smooth > 0):
@@ -170,11 +177,14 @@ class Simulation:
         self.smooth = smooth
         self.events = list(events)
         self._zero = np.zeros(robot.m)
-        # constants for the power-flow forward dynamics
-        self._md = pin.Model(robot.model)
-        self._dd = self._md.createData()
-        self._arm0 = np.asarray(robot.model.armature, dtype=float).copy()
-        self._s = np.ones(robot.m)
+        self._zero_n = np.zeros(robot.n)
+        self.transition = transition
+        self._solver = None
+        if efficiency == "power_flow" or any(isinstance(e, Efficiency) for e in robot.effects):
+            self._solver = dyn.modes.ModeSolver(robot, "power_flow" if efficiency ==
+                                                "power_flow" else "lossless", transition,
+                                                override=True)
+        self._q: np.ndarray | None = None
         self.n_evals = 0
 
     def set_controller(self, controller: Any) -> None:
@@ -218,68 +228,49 @@ class Simulation:
             env = environment_load(self.environment, t, self.robot, th, dth)
         else:
             env = EnvironmentLoad(np.zeros(tr.n), {}, {})
-        if self.efficiency == "lossless":
-            g_eff = gamma - env.tau @ tr.G if self.environment else gamma
-            ddphi, lam = dyn.forward_dynamics(self._fric_robot, phi, dphi, g_eff,
-                                              smooth=self.smooth, return_lambda=True)
-            lam = lam + env.tau
-        else:
-            ddphi, lam = self._forward_power_flow(phi, dphi, th, dth, gamma, env.tau)
+        ddphi, lam, _ = self._forward(phi, dphi, gamma, env.tau)
         return ddphi, gamma, lam, env
 
-    def _solve_modes(self, gp: np.ndarray, th: np.ndarray, dth: np.ndarray, tau_env: np.ndarray,
-                     s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        tr = self.robot.transmission
-        Pi = tr.Pi
-        K = tr.K
-        arm = np.empty(tr.n)
-        drive = np.empty(tr.n)
-        pf, gj = tr.pfva_joint, tr.gear_joint
-        if pf.size:
-            As = np.einsum("ij,j,ij->i", K[pf], s, tr.G[pf])
-            if (As <= 0).any():
-                raise FloatingPointError("power-flow reduction lost positivity")
-            arm[pf] = 1.0 / As
-            drive[pf] = (K[pf] @ gp) / As
-        for j in gj:
-            g, sj = tr.g[j], s[j]
-            arm[j] = Pi[j, j] / (sj * g * g)
-            drive[j] = gp[j] / (sj * g)
-        self._md.armature = self._arm0 + arm
-        ddth = pin.aba(self._md, self._dd, th, dth, drive - tau_env)
-        lam = drive - arm * ddth                       # joint torque incl. the loads
-        return ddth, lam
+    def _forward(self, phi: np.ndarray, dphi: np.ndarray, gamma: np.ndarray,
+                 tau_env: np.ndarray, speed_sign: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """φ̈, λ (joint torque incl. the loads) and the loss torque of the efficiencies
+        (m,) (``None`` when lossless)."""
+        if self._solver is None:
+            g_eff = gamma - tau_env @ self.robot.transmission.G if tau_env.any() else gamma
+            ddphi, lam = dyn.forward_dynamics(self._fric_robot, phi, dphi, g_eff,
+                                              smooth=self.smooth, return_lambda=True)
+            return ddphi, lam + tau_env, None
+        gp = gamma - dyn.friction_torque(self._fric_robot, phi[None, :], dphi[None, :],
+                                         smooth=self.smooth)[0]
+        ddphi, lam, q = self._solver.solve(phi, dphi, gp, tau_env, modes=self._q,
+                                           speed_sign=speed_sign)
+        self._q = q
+        return ddphi, lam, self._solver.loss_torque(lam, dphi, q, speed_sign)
 
-    def _forward_power_flow(self, phi: np.ndarray, dphi: np.ndarray, th: np.ndarray,
-                            dth: np.ndarray, gamma: np.ndarray, tau_env: np.ndarray
-                            ) -> tuple[np.ndarray, np.ndarray]:
+    def _general(self) -> bool:
+        """Whether evaluations need the environment or the mode solver (no fast kernel)."""
+        return bool(self.environment) or self._solver is not None
+
+    def _accel(self, t: float, phi: np.ndarray, dphi: np.ndarray, gamma: np.ndarray, *,
+               speed_sign: np.ndarray | None = None, friction: bool = False
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """φ̈, the environment's joint torque τ_env (n,) and the loss torque (m,) of the
+        efficiencies (plus friction Γ_F if ``friction``; ``None`` if zero), for the
+        integrators."""
+        self.n_evals += 1
         tr = self.robot.transmission
-        gp = gamma - dyn.friction_torque(self._fric_robot, phi, dphi, smooth=self.smooth)
-        s = self._s.copy()
-        tried = set()
-        for _ in range(5):
-            ddth, lam = self._solve_modes(gp, th, dth, tau_env, s)
-            ttr = tr.g * lam[tr.input_joint]
-            s_new = np.where(ttr * dphi >= 0.0, 1.0 / self.eta_f, self.eta_b)
-            if np.array_equal(s_new, s):
-                break
-            key = s_new.tobytes()
-            if key in tried:          # cycling: take the inconsistent joints lossless
-                bad = np.unique(tr.input_joint[s_new != s])
-                s = np.where(np.isin(tr.input_joint, bad), 1.0, s_new)
-                ddth, lam = self._solve_modes(gp, th, dth, tau_env, s)
-                break
-            tried.add(s.tobytes())
-            s = s_new
+        if self.environment:
+            tau_env = environment_load(self.environment, t, self.robot, tr.G @ phi + tr.offset,
+                                       tr.G @ dphi).tau
         else:
-            bad = np.unique(tr.input_joint[s_new != s])
-            s = np.where(np.isin(tr.input_joint, bad), 1.0, s)
-            ddth, lam = self._solve_modes(gp, th, dth, tau_env, s)
-        self._s = s
-        ddphi = tr.Pi_inv @ (gp - s * (tr.G.T @ lam))
-        if tr.gear_joint.size:
-            ddphi[tr.gear_joint] = ddth[tr.gear_joint] / tr.g[tr.gear_joint]
-        return ddphi, lam
+            tau_env = self._zero_n
+        a, _, loss = self._forward(phi, dphi, gamma, tau_env, speed_sign)
+        if friction and self._has_friction():
+            fr = dyn.friction_torque(self._fric_robot, phi[None, :], dphi[None, :],
+                                     smooth=self.smooth)[0]
+            loss = fr if loss is None else loss + fr
+        return a, tau_env, loss
 
     # ------------------------------------------------------------------ running
     def initial_state(self, phi0: Any = None, dphi0: Any = None, theta0: Any = None,
@@ -310,7 +301,8 @@ class Simulation:
             control_dt: float | None = None, output_dt: float | None = None,
             method: str = "LSODA", rtol: float = 1e-8, atol: float = 1e-10,
             max_step: float = np.inf, max_speed: float = 1e5, max_evals: int = 200_000,
-            progress: bool | None = None, t0: float = 0.0) -> Result:
+            progress: bool | None = None, t0: float = 0.0, energy_check: str = "raise",
+            energy_tol: float = 0.05) -> Result:
         """Integrate from ``t0`` to ``t_end``.
 
         Parameters
@@ -330,73 +322,134 @@ class Simulation:
         output_dt : float, optional
             Recording period [s] (fixed-step: a multiple of ``dt``, default ``dt``; adaptive:
             default ``(t_end − t0)/1000``).
-        method, rtol, atol, max_step : solve_ivp settings ("adaptive").
+        method, rtol, atol, max_step : solve_ivp settings ("adaptive"); any solve_ivp method
+            ("LSODA", "RK45", "DOP853", "Radau", "BDF").
         max_speed : float
             Divergence guard: |φ̇| above this [rad/s] stops the run with an error.
         max_evals : int
             Stall guard ("adaptive"): dynamics evaluations allowed per output interval.
         progress : bool, optional
             Progress bar on stderr; default: on when stderr is a terminal (shown after 2 s).
+        energy_check : {"raise", "warn", "off"}
+            The energy watchdog (:mod:`~pfva_dyn.simulate.watchdog`): energy created beyond
+            ``energy_tol`` of the run's energy scale raises :class:`SimulationError` (or
+            warns, or is not checked).
+        energy_tol : float
+            Tolerance of the watchdog, a fraction of the energy scale.
 
         Returns
         -------
         Result
+            ``meta["energy_error"]`` is the largest imbalance of the energy balance relative
+            to the energy scale (positive: created).
 
         Raises
         ------
         SimulationError
-            Divergence, a stalled adaptive integration, or a non-finite command; the message
-            names the time, the state and the likely cause, ``.partial`` holds the samples up
-            to the failure. Nothing is written to disk.
+            Divergence, energy created, a stalled adaptive integration, or a non-finite
+            command; the message names the time, the state and the likely cause,
+            ``.partial`` holds the samples up to the failure. Nothing is written to disk.
         """
         if integrator not in INTEGRATORS:
             raise ValueError(f"integrator = {integrator!r}; expected one of {INTEGRATORS}")
         if not (math.isfinite(t_end) and t_end > t0):
             raise ValueError(f"t_end = {t_end!r}; expected a finite time > t0 = {t0!r} s")
         phi, dphi = self.initial_state(phi0, dphi0, theta0, dtheta0)
+        watch = EnergyWatch(self, energy_check, energy_tol, integrator)
         if self.controller is not None and hasattr(self.controller, "reset"):
             self.controller.reset()
-        self._s = np.ones(self.robot.m)
-        self._rec = _Recorder()
+        self._q = None
         self._events: list[EventRecord] = []
+        self._fixed: FixedRun | None = None
+        self._rec_adaptive: list[tuple] = []
+        self._terminated = False
         self._meta = {"robot": self.robot.name, "integrator": integrator,
                       "efficiency": self.efficiency, "smooth": self.smooth,
+                      "transition": self.transition,
                       "urdf": str(self.robot.urdf_path) if self.robot.urdf_path else None,
                       "effects": [e.to_dict() for e in self.robot.effects
                                   if hasattr(e, "to_dict")],
-                      "gravity": self.robot.gravity.tolist()}
+                      "gravity": self.robot.gravity.tolist(), "energy_check": energy_check,
+                      "energy_tol": energy_tol}
         bar = _Progress(t0, t_end, progress)
+        watch.start(phi, dphi)
         try:
             if integrator == "adaptive":
                 self._meta.update(method=method, rtol=rtol, atol=atol)
-                self._run_adaptive(t0, t_end, phi, dphi, method, rtol, atol, max_step,
-                                   control_dt, output_dt, max_speed, max_evals, bar)
+                run_adaptive(self, t0, t_end, phi, dphi, method, rtol, atol, max_step,
+                             control_dt, output_dt, max_speed, max_evals, watch, bar)
             else:
                 if not (math.isfinite(dt) and dt > 0):
                     raise ValueError(f"dt = {dt!r}; expected a positive step [s]")
                 self._meta.update(dt=dt)
-                self._run_fixed(integrator, t0, t_end, phi, dphi, dt, control_dt, output_dt,
-                                max_speed, bar)
+                self._fixed = FixedRun(self, integrator, t0, t_end, dt, control_dt, output_dt)
+                run_fixed(self, self._fixed, phi, dphi, max_speed, watch, bar)
         except SimulationError as err:
+            self._meta["energy_error"] = watch.worst
             err.partial = self._result(complete=False)
             raise
         finally:
             bar.close()
+        self._meta["energy_error"] = watch.worst
         return self._result(complete=True)
 
     def _result(self, complete: bool) -> Result:
-        r = self._rec
         m, n = self.robot.m, self.robot.n
-        T = len(r.t)
-        def arr(xs: list, w: int) -> np.ndarray:
-            return np.array(xs).reshape(T, w)
-
-        contact = {k: np.array([c.get(k, 0.0) for c in r.contact]) for k in r.contact_keys}
-        wr = {k: np.array([w.get(k, np.zeros(6)) for w in r.wrench]).reshape(T, 6)
-              for k in r.wrench_keys}
-        return Result(self.robot, np.array(r.t), arr(r.phi, m), arr(r.dphi, m),
-                      arr(r.ddphi, m), arr(r.gamma, m), arr(r.lam, n), arr(r.tau_env, n),
-                      contact, wr, list(self._events), complete, dict(self._meta))
+        if self._fixed is not None:
+            fr = self._fixed
+            if fr.last < 0:
+                idx = np.zeros(0, dtype=int)
+            else:
+                idx = fr.rows()
+            t = fr.t0 + idx * fr.h
+            phi, dphi, gam = fr.X[idx, :m].copy(), fr.X[idx, m:].copy(), fr.Gam[idx].copy()
+        else:
+            rec = self._rec_adaptive
+            t = np.array([r[0] for r in rec])
+            phi = np.array([r[1] for r in rec]).reshape(-1, m)
+            dphi = np.array([r[2] for r in rec]).reshape(-1, m)
+            gam = np.array([r[3] for r in rec]).reshape(-1, m)
+            if self.limits is not None:
+                gam = np.array([self.limits.apply(g, v) for g, v in zip(gam, dphi)]
+                               ).reshape(-1, m)
+        T = t.size
+        ok = np.isfinite(phi).all(axis=1) & np.isfinite(dphi).all(axis=1)
+        ddphi = np.full((T, m), np.nan)
+        lam = np.full((T, n), np.nan)
+        tau_env = np.zeros((T, n))
+        contact: dict[str, list] = {}
+        wrench: dict[str, list] = {}
+        if T and not self._general():
+            k = np.flatnonzero(ok)
+            if k.size:
+                with np.errstate(all="ignore"):
+                    ddphi[k], lam[k] = dyn.forward_dynamics(self._fric_robot, phi[k], dphi[k],
+                                                            gam[k], smooth=self.smooth,
+                                                            return_lambda=True)
+        elif T:
+            self._q = None
+            envs = []
+            for i in range(T):
+                if not ok[i]:
+                    envs.append(None)
+                    continue
+                with np.errstate(all="ignore"):
+                    try:
+                        dd, _, lm, env = self.evaluate(float(t[i]), phi[i], dphi[i], gam[i])
+                    except (ValueError, FloatingPointError):
+                        envs.append(None)
+                        continue
+                ddphi[i], lam[i], tau_env[i] = dd, lm, env.tau
+                envs.append(env)
+            keys_c = {k: None for e in envs if e is not None for k in e.contact}
+            keys_w = {k: None for e in envs if e is not None for k in e.wrenches}
+            contact = {k: np.array([e.contact.get(k, 0.0) if e is not None else np.nan
+                                    for e in envs]) for k in keys_c}
+            wrench = {k: np.array([e.wrenches.get(k, np.zeros(6)) if e is not None else
+                                   np.full(6, np.nan) for e in envs]).reshape(T, 6)
+                      for k in keys_w}
+        return Result(self.robot, t, phi, dphi, ddphi, gam, lam, tau_env, contact, wrench,
+                      list(self._events), complete, dict(self._meta))
 
     def _fail(self, t: float, phi: np.ndarray, dphi: np.ndarray, what: str, cause: str
               ) -> SimulationError:
@@ -434,163 +487,11 @@ class Simulation:
         except ValueError as exc:
             raise self._fail(t, phi, dphi, "stopped", f"bad command: {exc}") from None
 
-    def _record(self, t: float, phi: np.ndarray, dphi: np.ndarray, info: tuple) -> None:
-        ddphi, gamma, lam, env = info
-        self._rec.add(t, phi, dphi, ddphi, gamma, lam, env)
-
     def _update_controller(self, t: float, phi: np.ndarray, dphi: np.ndarray, dt: float
                            ) -> None:
         c = self.controller
         if c is not None and hasattr(c, "update"):
             c.update(t, phi, dphi, dt)
-
-    def _run_fixed(self, kind: str, t0: float, t_end: float, phi: np.ndarray,
-                   dphi: np.ndarray, dt: float, control_dt: float | None,
-                   output_dt: float | None, max_speed: float, bar: _Progress) -> None:
-        nsteps = int(math.ceil((t_end - t0) / dt - 1e-9))
-        ctrl_every = _multiple("control_dt", control_dt, dt)
-        out_every = _multiple("output_dt", output_dt, dt)
-        ev_fns = self.events
-        ev_prev = [e.fn(t0, phi, dphi) for e in ev_fns]
-        ev = self.evaluate
-        h = dt
-        gcmd = self._zero
-        step_txt = f"dt = {dt:g} s, {kind}"
-        for i in range(nsteps + 1):
-            t = t0 + i * h
-            if i % ctrl_every == 0:
-                gcmd = self._safe_command(t, phi, dphi)
-                self._update_controller(t, phi, dphi, ctrl_every * h)
-            info = ev(t, phi, dphi, gcmd)
-            if i % out_every == 0 or i == nsteps:
-                self._record(t, phi, dphi, info)
-            if i == nsteps:
-                break
-            a1 = info[0]
-            if kind == "euler":
-                dphi = dphi + h * a1
-                phi = phi + h * dphi
-            else:
-                v1 = dphi
-                v2 = dphi + 0.5 * h * a1
-                a2 = ev(t + 0.5 * h, phi + 0.5 * h * v1, v2, gcmd)[0]
-                v3 = dphi + 0.5 * h * a2
-                a3 = ev(t + 0.5 * h, phi + 0.5 * h * v2, v3, gcmd)[0]
-                v4 = dphi + h * a3
-                a4 = ev(t + h, phi + h * v3, v4, gcmd)[0]
-                phi = phi + (h / 6.0) * (v1 + 2 * v2 + 2 * v3 + v4)
-                dphi = dphi + (h / 6.0) * (a1 + 2 * a2 + 2 * a3 + a4)
-            self._check(t + h, phi, dphi, max_speed, step_txt)
-            if ev_fns:
-                stop = False
-                for k, e in enumerate(ev_fns):
-                    g1 = e.fn(t + h, phi, dphi)
-                    g0 = ev_prev[k]
-                    ev_prev[k] = g1
-                    if _crossed(g0, g1, e.direction):
-                        frac = g0 / (g0 - g1) if g0 != g1 else 1.0
-                        self._events.append(EventRecord(e.name, t + frac * h, phi.copy(),
-                                                        dphi.copy()))
-                        stop = stop or e.terminal
-                if stop:
-                    t = t + h
-                    gcmd = self._safe_command(t, phi, dphi)
-                    self._record(t, phi, dphi, ev(t, phi, dphi, gcmd))
-                    return
-            bar(t + h)
-
-    def _run_adaptive(self, t0: float, t_end: float, phi: np.ndarray, dphi: np.ndarray,
-                      method: str, rtol: float, atol: float, max_step: float,
-                      control_dt: float | None, output_dt: float | None, max_speed: float,
-                      max_evals: int, bar: _Progress) -> None:
-        from scipy.integrate import solve_ivp
-
-        m = self.robot.m
-        span = t_end - t0
-        chunk = control_dt if control_dt is not None else (output_dt or span / 1000.0)
-        if not (chunk > 0 and math.isfinite(chunk)):
-            raise ValueError(f"control_dt/output_dt = {chunk!r}; expected a positive time [s]")
-        nchunks = int(math.ceil(span / chunk - 1e-9))
-        rec_every = _multiple("output_dt", output_dt, chunk) if control_dt is not None and \
-            output_dt is not None else 1
-        y = np.concatenate([phi, dphi])
-        held = control_dt is not None
-        counter = [0]
-
-        def rhs(t: float, yy: np.ndarray) -> np.ndarray:
-            counter[0] += 1
-            if counter[0] > max_evals:
-                raise _Stall
-            p, v = yy[:m], yy[m:]
-            g = gcmd if held else self._safe_command(t, p, v)
-            a = self.evaluate(t, p, v, g)[0]
-            return np.concatenate([v, a])
-
-        evs = []
-        for e in self.events:
-            def f(t: float, yy: np.ndarray, e: Event = e) -> float:
-                return e.fn(t, yy[:m], yy[m:])
-            f.terminal = e.terminal  # type: ignore[attr-defined]
-            f.direction = e.direction  # type: ignore[attr-defined]
-            evs.append(f)
-        first = None
-        t = t0
-        for i in range(nchunks + 1):
-            p, v = y[:m], y[m:]
-            gcmd = self._safe_command(t, p, v)
-            self._update_controller(t, p, v, chunk)
-            if i % rec_every == 0 or i == nchunks:
-                self._record(t, p, v, self.evaluate(t, p, v, gcmd))
-            if i == nchunks:
-                break
-            t1 = min(t0 + (i + 1) * chunk, t_end)
-            counter[0] = 0
-            try:
-                sol = solve_ivp(rhs, (t, t1), y, method=method, rtol=rtol, atol=atol,
-                                max_step=max_step, events=evs or None, first_step=first)
-            except _Stall:
-                raise self._fail(t, p, v, "stalled",
-                                 f"more than max_evals = {max_evals} dynamics evaluations "
-                                 f"between t = {t:.6g} and {t1:.6g} s: stiff friction "
-                                 "(Coulomb/Stribeck near zero speed) or a very stiff contact; "
-                                 "set smooth=, use method='Radau', or raise max_evals") from None
-            if sol.status == -1:
-                raise self._fail(t, p, v, "stalled",
-                                 f"solve_ivp failed ({sol.message}): stiff friction or a very "
-                                 "stiff contact; set smooth= or use method='Radau'")
-            y = sol.y[:, -1]
-            if len(sol.t) > 1:
-                first = min(max(float(sol.t[-1] - sol.t[-2]), 1e-12), chunk)
-            self._check(float(sol.t[-1]), y[:m], y[m:], max_speed,
-                        f"adaptive {method}, rtol = {rtol:g}")
-            for e, te, ye in zip(self.events, sol.t_events or [], sol.y_events or []):
-                for tk, yk in zip(te, ye):
-                    self._events.append(EventRecord(e.name, float(tk), yk[:m].copy(),
-                                                    yk[m:].copy()))
-            if sol.status == 1:   # terminal event
-                t = float(sol.t[-1])
-                p, v = y[:m], y[m:]
-                self._record(t, p, v, self.evaluate(t, p, v, self._safe_command(t, p, v)))
-                return
-            t = t1
-            bar(t)
-
-
-def _multiple(name: str, value: float | None, dt: float) -> int:
-    if value is None:
-        return 1
-    k = value / dt
-    r = int(round(k))
-    if r < 1 or abs(k - r) > 1e-6 * max(1.0, k):
-        raise ValueError(f"{name} = {value!r} s must be a positive multiple of the step "
-                         f"{dt!r} s")
-    return r
-
-
-def _crossed(g0: float, g1: float, direction: int) -> bool:
-    if direction >= 0 and g0 < 0.0 <= g1:
-        return True
-    return direction <= 0 and g0 > 0.0 >= g1
 
 
 def simulate(robot: PFVARobot, controller: Any = None, t_end: float = 1.0, **kwargs: Any

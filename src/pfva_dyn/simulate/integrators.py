@@ -1,0 +1,422 @@
+"""The integrators of :class:`~pfva_dyn.simulate.Simulation`: fixed-step (euler, rk4) and
+adaptive (solve_ivp), each with the energy watchdog (:mod:`~.watchdog`).
+
+Fixed step. The state x = [φ; φ̇] (2m,) and the applied torques are written into
+preallocated buffers at every step; the recorded quantities (accelerations, joint torques,
+contacts) are computed vectorized from them after the run, and the divergence and energy
+checks run on blocks of steps. Without environment, friction or efficiencies (the common
+case of a control loop) each step is one ABA call and three small products: the joint
+state [θ; θ̇] = GG x, the drive torque and the Γ part of φ̈ (W Γ, P_Γ Γ, once per control
+sample) and φ̈ = P_θ θ̈ + P_Γ Γ. A :class:`~pfva_dyn.simulate.PID` runs as its affine form
+(:meth:`~pfva_dyn.simulate.PID.linear_form`): references for all control instants at once.
+
+Adaptive. ``solve_ivp`` on [φ, φ̇, W_input, W_env, D] (the energy terms are integrated
+with the state, to the integrator's accuracy). With ``efficiency="power_flow"`` and a sharp
+transition the sign of each lossy input's speed is a discrete state: it is held between
+located zero crossings of φ̇_k (terminal events), so that the right-hand side is smooth on
+every segment; the joint-torque signs are solved exactly at every evaluation (the vector
+field is continuous across λ_j = 0).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from .. import dynamics as dyn
+from .control import PID
+from .events import EventRecord
+from .watchdog import EnergyWatch
+
+_BLOCK = 128          # steps between divergence / energy checks
+
+
+class _Stall(Exception):
+    pass
+
+
+def multiple(name: str, value: float | None, dt: float) -> int:
+    if value is None:
+        return 1
+    k = value / dt
+    r = int(round(k))
+    if r < 1 or abs(k - r) > 1e-6 * max(1.0, k):
+        raise ValueError(f"{name} = {value!r} s must be a positive multiple of the step "
+                         f"{dt!r} s")
+    return r
+
+
+def crossed(g0: float, g1: float, direction: int) -> bool:
+    if direction >= 0 and g0 < 0.0 <= g1:
+        return True
+    return direction <= 0 and g0 > 0.0 >= g1
+
+
+# ------------------------------------------------------------------------------ fixed step
+class FixedRun:
+    """Buffers and bookkeeping of one fixed-step run."""
+
+    def __init__(self, sim: Any, kind: str, t0: float, t_end: float, dt: float,
+                 control_dt: float | None, output_dt: float | None) -> None:
+        self.sim, self.kind, self.t0, self.h = sim, kind, t0, dt
+        self.nsteps = int(math.ceil((t_end - t0) / dt - 1e-9))
+        self.ctrl_every = multiple("control_dt", control_dt, dt)
+        self.out_every = multiple("output_dt", output_dt, dt)
+        m = sim.robot.m
+        N = self.nsteps + 1
+        self.X = np.empty((N, 2 * m))
+        self.Gam = np.empty((N, m))
+        self.general = sim._general()
+        if self.general:
+            self.Penv = np.zeros(N)       # −τ_env·θ̇
+            self.Peff = np.zeros(N)       # efficiency loss power
+        self.last = -1                    # last filled row
+
+    def rows(self) -> np.ndarray:
+        """Indices of the recorded rows."""
+        idx = np.arange(0, self.last + 1, self.out_every)
+        if idx.size == 0 or idx[-1] != self.last:
+            idx = np.append(idx, self.last)
+        return idx
+
+
+def run_fixed(sim: Any, run: FixedRun, phi: np.ndarray, dphi: np.ndarray, max_speed: float,
+              watch: EnergyWatch, bar: Any) -> None:
+    """Integrate with semi-implicit Euler or RK4 into ``run``'s buffers."""
+    robot = sim.robot
+    m, n = robot.m, robot.n
+    fast = dyn.fast_dynamics(sim._fric_robot)
+    h, kind, t0 = run.h, run.kind, run.t0
+    X, Gam = run.X, run.Gam
+    x = np.concatenate([phi, dphi])
+    general = run.general
+    limits = sim.limits if (sim.limits is not None and sim.limits.active) else None
+    fric = fast.has_friction
+    # ---- the controller: affine (vectorized PID), generic, or none
+    ctrl = sim.controller
+    lin = None
+    C = run.nsteps // run.ctrl_every + 1
+    if isinstance(ctrl, PID):
+        lin = ctrl.linear_form(t0 + np.arange(C) * run.ctrl_every * h)
+    if lin is not None:
+        Lb, LK, Lki, Lr, LS = lin["b"], lin["K"], lin["ki"], lin["r"], lin["S"]
+        has_i = bool(np.any(Lki))
+        zint = np.zeros(m)
+        zint[ctrl._idx] = ctrl.integral
+        hc = run.ctrl_every * h
+    # ---- constants of the lossless kernel
+    GG, WP, Pdd = fast._GG, fast._WP, fast.P_ddth
+    off = fast.offset
+    md, dd = fast.model_fd, fast.data_fd
+    aba, dot = pin.aba, np.dot
+    ev_fns = sim.events
+    ev_prev = [e.fn(t0, x[:m], x[m:]) for e in ev_fns]
+    gcmd = sim._zero
+    z = dot(WP, gcmd)
+    gam = gcmd
+    block0 = 0
+    w_in = w_env = diss = 0.0
+    ctrl_every = run.ctrl_every
+    nsteps = run.nsteps
+    step_txt = f"dt = {h:g} s, {kind}"
+    watch.step = step_txt
+    half = 0.5 * h
+    sixth = h / 6.0
+
+    Gj = robot.transmission.G
+
+    def acc(t: float, xx: np.ndarray, gm: np.ndarray, zz: np.ndarray) -> np.ndarray:
+        if fric:
+            gp = gm - dyn.friction_torque(sim._fric_robot, xx[None, :m], xx[None, m:],
+                                          smooth=sim.smooth)[0]
+            zz = dot(WP, gp)
+        y = dot(GG, xx)
+        th = y[:n] if off is None else y[:n] + off
+        a = dot(Pdd, aba(md, dd, th, y[n:], zz[:n]))
+        a += zz[n:]
+        return a
+
+    def acc_g(t: float, xx: np.ndarray, gm: np.ndarray) -> tuple[np.ndarray, float, float]:
+        """φ̈ and the environment and loss powers at the state's own velocity."""
+        a, te, loss = sim._accel(t, xx[:m], xx[m:], gm)
+        v = xx[m:]
+        return a, -float(dot(te, dot(Gj, v))), 0.0 if loss is None else float(dot(loss, v))
+
+    with np.errstate(all="ignore"):
+        for i in range(nsteps + 1):
+            t = t0 + i * h
+            if i % ctrl_every == 0:
+                c = i // ctrl_every
+                if lin is not None:
+                    gcmd = Lb[c] - dot(LK, x)
+                    if has_i:
+                        gcmd += Lki * zint
+                        zint += hc * (Lr[c] - dot(LS, x))
+                else:
+                    gcmd = sim._safe_command(t, x[:m], x[m:])
+                    sim._update_controller(t, x[:m], x[m:], ctrl_every * h)
+                if limits is None:
+                    gam = gcmd
+                    z = dot(WP, gam)
+            if limits is not None:
+                gam = limits.apply(gcmd, x[m:])
+                z = dot(WP, gam)
+            X[i] = x
+            Gam[i] = gam
+            run.last = i
+            if i == nsteps:
+                break
+            if general:
+                if not (np.isfinite(x).all() and np.abs(x[m:]).max() <= max_speed):
+                    w_in, w_env, diss = _check_block(sim, run, block0, i, w_in, w_env, diss,
+                                                     max_speed, watch, step_txt)
+                if kind == "euler":
+                    a1, te, loss = sim._accel(t, x[:m], x[m:], gam)
+                    v = x[m:] + h * a1
+                    run.Penv[i] = -float(dot(te, dot(Gj, v)))
+                    run.Peff[i] = 0.0 if loss is None else float(dot(loss, v))
+                    x[:m] += h * v
+                    x[m:] = v
+                else:
+                    v1 = x[m:].copy()
+                    a1, p1, d1 = acc_g(t, x, gam)
+                    x2 = np.concatenate([x[:m] + half * v1, v1 + half * a1])
+                    a2, p2, d2 = acc_g(t + half, x2, gam)
+                    x3 = np.concatenate([x[:m] + half * x2[m:], v1 + half * a2])
+                    a3, p3, d3 = acc_g(t + half, x3, gam)
+                    x4 = np.concatenate([x[:m] + h * x3[m:], v1 + h * a3])
+                    a4, p4, d4 = acc_g(t + h, x4, gam)
+                    run.Penv[i] = (p1 + 2.0 * (p2 + p3) + p4) / 6.0
+                    run.Peff[i] = (d1 + 2.0 * (d2 + d3) + d4) / 6.0
+                    x = np.concatenate([x[:m] + sixth * (v1 + 2.0 * (x2[m:] + x3[m:])
+                                                         + x4[m:]),
+                                        v1 + sixth * (a1 + 2.0 * (a2 + a3) + a4)])
+            elif kind == "euler":
+                a1 = acc(t, x, gam, z)
+                v = x[m:] + h * a1
+                x[:m] += h * v
+                x[m:] = v
+            else:
+                a1 = acc(t, x, gam, z)
+                v1 = x[m:]
+                x2 = np.concatenate([x[:m] + half * v1, v1 + half * a1])
+                a2 = acc(t + half, x2, gam, z)
+                x3 = np.concatenate([x[:m] + half * x2[m:], v1 + half * a2])
+                a3 = acc(t + half, x3, gam, z)
+                x4 = np.concatenate([x[:m] + h * x3[m:], v1 + h * a3])
+                a4 = acc(t + h, x4, gam, z)
+                x = np.concatenate([x[:m] + sixth * (v1 + 2.0 * (x2[m:] + x3[m:]) + x4[m:]),
+                                    v1 + sixth * (a1 + 2.0 * (a2 + a3) + a4)])
+            stop = False
+            if ev_fns:
+                for k, e in enumerate(ev_fns):
+                    g1 = e.fn(t + h, x[:m], x[m:])
+                    g0 = ev_prev[k]
+                    ev_prev[k] = g1
+                    if crossed(g0, g1, e.direction):
+                        frac = g0 / (g0 - g1) if g0 != g1 else 1.0
+                        sim._events.append(EventRecord(e.name, t + frac * h, x[:m].copy(),
+                                                       x[m:].copy()))
+                        stop = stop or e.terminal
+            if stop or (i + 1) % _BLOCK == 0:
+                X[i + 1] = x
+                Gam[i + 1] = gam
+                w_in, w_env, diss = _check_block(sim, run, block0, i + 1, w_in, w_env, diss,
+                                                 max_speed, watch, step_txt)
+                block0 = i + 1
+                bar(t + h)
+            if stop:
+                t = t + h
+                X[i + 1] = x
+                gcmd = sim._safe_command(t, x[:m], x[m:])
+                Gam[i + 1] = limits.apply(gcmd, x[m:]) if limits is not None else gcmd
+                run.last = i + 1
+                break
+    if lin is not None:
+        ctrl.integral[:] = zint[ctrl._idx]
+    _check_block(sim, run, block0, run.last, w_in, w_env, diss, max_speed, watch, step_txt)
+    sim._watch_totals = (w_in, w_env, diss)
+
+
+def _check_block(sim: Any, run: FixedRun, i0: int, i1: int, w_in: float, w_env: float,
+                 diss: float, max_speed: float, watch: EnergyWatch, step_txt: str
+                 ) -> tuple[float, float, float]:
+    """Divergence and energy over rows i0..i1 (inclusive); returns the running totals."""
+    m = sim.robot.m
+    X = run.X[i0:i1 + 1]
+    bad = ~np.isfinite(X).all(axis=1) | (np.abs(X[:, m:]).max(axis=1) > max_speed)
+    last_ok = i1
+    if bad.any():
+        last_ok = i0 + int(np.argmax(bad)) - 1
+    if last_ok > i0:
+        seg = slice(i0, last_ok + 1)
+        Xs, Gs = run.X[seg], run.Gam[seg]
+        dphi = Xs[:, m:]
+        w_in += float(np.einsum("ti,ti->", Gs[:-1], np.diff(Xs[:, :m], axis=0)))
+        h = run.h
+        fr = sim._fric_robot
+        if not run.general and dyn.fast_dynamics(fr).has_friction:
+            F = dyn.friction_torque(fr, Xs[:, :m], dphi, smooth=sim.smooth)
+            if run.kind == "euler":   # the semi-implicit step's own work: Γ_F,i · Δφ
+                diss += float(np.einsum("ti,ti->", F[:-1], np.diff(Xs[:, :m], axis=0)))
+            else:
+                pf = np.einsum("ti,ti->t", F, dphi)
+                diss += float(0.5 * h * (pf[1:] + pf[:-1]).sum())
+        if run.general:
+            w_env += float(h * run.Penv[i0:last_ok].sum())
+            diss += float(h * run.Peff[i0:last_ok].sum())
+        t = run.t0 + last_ok * run.h
+        run.last_checked = last_ok
+        watch.check(t, Xs[-1, :m], Xs[-1, m:], w_in, w_env, diss)
+    if bad.any():
+        k = i0 + int(np.argmax(bad))
+        run.last = max(k - 1, 0)
+        sim._check(run.t0 + k * run.h, run.X[k, :m], run.X[k, m:], max_speed, step_txt)
+    return w_in, w_env, diss
+
+
+# ------------------------------------------------------------------------------ adaptive
+def run_adaptive(sim: Any, t0: float, t_end: float, phi: np.ndarray, dphi: np.ndarray,
+                 method: str, rtol: float, atol: float, max_step: float,
+                 control_dt: float | None, output_dt: float | None, max_speed: float,
+                 max_evals: int, watch: EnergyWatch, bar: Any) -> None:
+    from scipy.integrate import solve_ivp
+
+    m = sim.robot.m
+    Gj = sim.robot.transmission.G
+    span = t_end - t0
+    chunk = control_dt if control_dt is not None else (output_dt or span / 1000.0)
+    if not (chunk > 0 and math.isfinite(chunk)):
+        raise ValueError(f"control_dt/output_dt = {chunk!r}; expected a positive time [s]")
+    nchunks = int(math.ceil(span / chunk - 1e-9))
+    rec_every = multiple("output_dt", output_dt, chunk) if control_dt is not None and \
+        output_dt is not None else 1
+    y = np.concatenate([phi, dphi, np.zeros(3)])
+    held = control_dt is not None
+    counter = [0]
+    state: dict[str, Any] = {"g": sim._zero}
+    pf = sim.efficiency == "power_flow" and sim._solver is not None and \
+        sim.transition is None
+    lossy = np.flatnonzero(sim._solver.lossy) if pf else np.zeros(0, dtype=int)
+    sgn = np.ones(m)
+
+    def rhs(t: float, yy: np.ndarray) -> np.ndarray:
+        counter[0] += 1
+        if counter[0] > max_evals:
+            raise _Stall
+        p, v = yy[:m], yy[m:2 * m]
+        g = state["g"] if held else sim._safe_command(t, p, v)
+        gam = sim.limits.apply(g, v) if sim.limits is not None else g
+        a, te, loss = sim._accel(t, p, v, gam, speed_sign=sgn if pf else None,
+                                 friction=True)
+        out = np.empty(2 * m + 3)
+        out[:m] = v
+        out[m:2 * m] = a
+        out[2 * m] = float(np.dot(gam, v))
+        out[2 * m + 1] = -float(np.dot(te, Gj @ v))
+        out[2 * m + 2] = 0.0 if loss is None else float(np.dot(loss, v))
+        return out
+
+    evs = []
+    for e in sim.events:
+        def f(t: float, yy: np.ndarray, e: Any = e) -> float:
+            return e.fn(t, yy[:m], yy[m:2 * m])
+        f.terminal = e.terminal  # type: ignore[attr-defined]
+        f.direction = e.direction  # type: ignore[attr-defined]
+        evs.append(f)
+    n_user = len(evs)
+    for k in lossy:
+        def fk(t: float, yy: np.ndarray, k: int = int(k)) -> float:
+            return sgn[k] * yy[m + k]
+        fk.terminal = True  # type: ignore[attr-defined]
+        fk.direction = -1  # type: ignore[attr-defined]
+        evs.append(fk)
+
+    def set_signs(t: float, yy: np.ndarray, fired: list[int] | None = None) -> None:
+        if fired is not None:            # located reversals: the speeds change sign
+            for k in fired:
+                sgn[k] = -sgn[k]
+            return
+        # at the start: the sign each lossy input's speed has just after t (its own, or at
+        # standstill its acceleration's)
+        p, v = yy[:m], yy[m:2 * m]
+        g = state["g"] if held else sim._safe_command(t, p, v)
+        gam = sim.limits.apply(g, v) if sim.limits is not None else g
+        a = sim._accel(t, p, v, gam)[0]
+        for k in lossy:
+            s = np.sign(v[k]) if abs(v[k]) > 1e-12 * (1.0 + abs(a[k])) else np.sign(a[k])
+            sgn[k] = s if s != 0 else 1.0
+
+    first = None
+    t = t0
+    watch.step = f"adaptive {method}, rtol = {rtol:g}"
+    switches_at_t: list[float] = []
+    for i in range(nchunks + 1):
+        p, v = y[:m], y[m:2 * m]
+        state["g"] = sim._safe_command(t, p, v)
+        sim._update_controller(t, p, v, chunk)
+        if i % rec_every == 0 or i == nchunks:
+            sim._rec_adaptive.append((t, p.copy(), v.copy(), state["g"].copy()))
+        watch.check(t, p, v, y[2 * m], y[2 * m + 1], y[2 * m + 2])
+        if i == nchunks:
+            break
+        t1 = min(t0 + (i + 1) * chunk, t_end)
+        counter[0] = 0
+        if pf and i == 0:
+            set_signs(t, y)
+        while True:
+            span_left = t1 - t
+            if span_left <= 0:
+                break
+            fs = None if first is None else min(first, span_left)
+            try:
+                sol = solve_ivp(rhs, (t, t1), y, method=method, rtol=rtol, atol=atol,
+                                max_step=max_step, events=evs or None, first_step=fs)
+            except _Stall:
+                raise sim._fail(t, y[:m], y[m:2 * m], "stalled",
+                                f"more than max_evals = {max_evals} dynamics evaluations "
+                                f"between t = {t:.6g} and {t1:.6g} s: stiff friction "
+                                "(Coulomb/Stribeck near zero speed) or a very stiff contact; "
+                                "set smooth=, use method='Radau', or raise max_evals") from None
+            if sol.status == -1:
+                raise sim._fail(t, y[:m], y[m:2 * m], "stalled",
+                                f"solve_ivp failed ({sol.message}): stiff friction or a very "
+                                "stiff contact; set smooth= or use method='Radau'")
+            y = sol.y[:, -1].copy()
+            if len(sol.t) > 1:
+                first = max(float(sol.t[-1] - sol.t[-2]), 1e-12)
+            t_new = float(sol.t[-1])
+            sim._check(t_new, y[:m], y[m:2 * m], max_speed, watch.step)
+            for e, te, ye in zip(sim.events, (sol.t_events or [])[:n_user],
+                                 (sol.y_events or [])[:n_user]):
+                for tk, yk in zip(te, ye):
+                    sim._events.append(EventRecord(e.name, float(tk), yk[:m].copy(),
+                                                   yk[m:2 * m].copy()))
+            if sol.status != 1:
+                t = t1
+                break
+            user_stop = any(len(te) and e.terminal for e, te in
+                            zip(sim.events, (sol.t_events or [])[:n_user]))
+            if user_stop:
+                t = t_new
+                p, v = y[:m], y[m:2 * m]
+                sim._rec_adaptive.append((t, p.copy(), v.copy(),
+                                          sim._safe_command(t, p, v).copy()))
+                sim._terminated = True
+                return
+            # a speed reversal of a lossy input: switch its mode, go on
+            switches_at_t = [s for s in switches_at_t if t_new - s < 1e-12 * (1 + abs(t_new))]
+            switches_at_t.append(t_new)
+            if len(switches_at_t) > 4 * m + 8:
+                raise sim._fail(t_new, y[:m], y[m:2 * m], "stalled",
+                                "a lossy input's speed keeps reversing at the same instant "
+                                "(it sticks at standstill: the power-flow efficiency locks "
+                                "it); give the switch a width with Simulation(transition=...)")
+            t = t_new
+            fired = [int(k) for k, te in zip(lossy, (sol.t_events or [])[n_user:]) if len(te)]
+            set_signs(t, y, fired)
+            first = None
+        bar(t)
