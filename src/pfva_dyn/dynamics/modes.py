@@ -120,6 +120,14 @@ class ModeSolver:
                 for f2 in (fwd[self.k2], bwd[self.k2]):
                     ok &= bool(np.all(self.w1 * g1 * f1 + self.w2 * g2 * f2 > 0))
         self.well_posed = ok
+        # all joints PFVA, no static offsets: the vectorized fast path of `solve`
+        self._allpf = self.ob is None and self.pf.size == self.n and \
+            np.array_equal(self.pf, np.arange(self.n)) and ok
+        if self._allpf:
+            n = self.n
+            self._g1, self._g2 = self.g[:n].copy(), self.g[n:].copy()
+            self._f1, self._f2 = fwd[:n].copy(), fwd[n:].copy()
+            self._b1, self._b2 = bwd[:n].copy(), bwd[n:].copy()
 
     # ------------------------------------------------------------------ pieces
     def _factors(self, q: np.ndarray, dphi: np.ndarray) -> np.ndarray:
@@ -227,11 +235,47 @@ class ModeSolver:
         -------
         ddphi (m,) [rad/s²], lam (n,) [N·m], modes (m,) ±1.
         """
+        if self._allpf and (self.transition is None or speed_sign is not None):
+            out = self._solve_fast(phi, dphi, gamma_p, tau_ext, modes, speed_sign)
+            if out is not None:
+                return out
         self._sgn = speed_sign
         try:
             return self._solve_state(phi, dphi, gamma_p, tau_ext, modes, ambiguous)
         finally:
             self._sgn = None
+
+    def _solve_fast(self, phi, dphi, gp, tau_ext, modes, speed_sign):
+        """All-PFVA robots, sharp switch: the same solve on slices (no gathers)."""
+        n = self.n
+        G = self.G
+        th = G @ phi + self.offset
+        dth = G @ dphi
+        sv = dphi if speed_sign is None else speed_sign
+        s1, s2 = self._g1 * sv[:n], self._g2 * sv[n:]
+        gp1, gp2 = gp[:n], gp[n:]
+        r = self.w1 * gp1 + self.w2 * gp2
+        q = np.ones(n) if modes is None else modes[:n].copy()
+        text = 0.0 if tau_ext is None else tau_ext
+        model, data, arm0 = self.model, self.data, self.arm0
+        for _ in range(2 * n + 4):
+            c1 = self._g1 * np.where(q * s1 >= 0.0, self._f1, self._b1)
+            c2 = self._g2 * np.where(q * s2 >= 0.0, self._f2, self._b2)
+            a = self.w1 * c1 + self.w2 * c2
+            arm = 1.0 / a
+            drive = r * arm
+            model.armature = arm0 + arm
+            ddth = pin.aba(model, data, th, dth, drive - text)
+            lam = drive - arm * ddth
+            bad = (lam * q < 0.0) & (np.abs(lam) > 1e-12 * (1.0 + np.abs(lam).max()))
+            if not bad.any():
+                u1, u2 = gp1 - c1 * lam, gp2 - c2 * lam
+                out = np.empty(self.m)
+                out[:n] = self.i11 * u1 + self.i12 * u2
+                out[n:] = self.i12 * u1 + self.i22 * u2
+                return out, lam, np.concatenate([q, q])
+            q = np.where(bad, -q, q)
+        return None                      # did not settle: the general solver
 
     def loss_torque(self, lam: np.ndarray, dphi: np.ndarray, modes: np.ndarray,
                     speed_sign: np.ndarray | None = None) -> np.ndarray:

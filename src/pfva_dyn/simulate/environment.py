@@ -122,6 +122,21 @@ class JointObstacle:
             return 0.0
         return max(0.0, self.stiffness * pen + self.damping * self.side * dtheta[self._j])
 
+    def stored_energy(self, robot: Any, theta: np.ndarray) -> float:
+        """Energy in the compressed spring, ½ K (θ − θ_ob)² in contact [J] (the energy
+        watchdog counts the stop as a spring, not as a source of work)."""
+        pen = self.side * (theta[self._j] - self.position)
+        return 0.5 * self.stiffness * pen * pen if pen > 0.0 else 0.0
+
+    def damper_torque(self, robot: Any, theta: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
+        """The part (n,) of this stop's τ_load that is not its spring's (the damper, and the
+        clipping that keeps it from pulling): its work is what the stop dissipates."""
+        out = np.zeros(len(theta))
+        pen = self.side * (theta[self._j] - self.position)
+        if pen > 0.0:
+            out[self._j] = self.side * (self.torque(theta, dtheta) - self.stiffness * pen)
+        return out
+
     def apply(self, t: float, robot: Any, theta: np.ndarray, dtheta: np.ndarray,
               out: EnvironmentLoad) -> None:
         """Add this obstacle's load to ``out``."""
@@ -188,6 +203,22 @@ class FrameObstacle:
         """Signed distance of the frame origin to the plane [m]: > 0 free."""
         p, _ = self._kin(robot, theta, np.zeros_like(theta))
         return float((p - self.point) @ self.normal)
+
+    def stored_energy(self, robot: Any, theta: np.ndarray) -> float:
+        """Energy in the compressed plane, ½ K δ² in contact [J]."""
+        pen = -self.gap(robot, theta)
+        return 0.5 * self.stiffness * pen * pen if pen > 0.0 else 0.0
+
+    def damper_torque(self, robot: Any, theta: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
+        """The part (n,) of this plane's τ_load that is not its spring's (see
+        :meth:`JointObstacle.damper_torque`)."""
+        p, J = self._kin(robot, theta, dtheta)
+        pen = float((self.point - p) @ self.normal)
+        if pen <= 0.0:
+            return np.zeros(len(theta))
+        vn = float((J[:3] @ dtheta) @ self.normal)
+        f = max(0.0, self.stiffness * pen - self.damping * vn)
+        return -(J[:3].T @ self.normal) * (f - self.stiffness * pen)
 
     def apply(self, t: float, robot: Any, theta: np.ndarray, dtheta: np.ndarray,
               out: EnvironmentLoad) -> None:

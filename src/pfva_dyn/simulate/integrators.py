@@ -31,7 +31,8 @@ from .control import PID
 from .events import EventRecord
 from .watchdog import EnergyWatch
 
-_BLOCK = 128          # steps between divergence / energy checks
+_BLOCK = 128          # at most this many steps between divergence / energy checks
+_BLOCK_TIME = 0.05    # and at most this simulated time [s]
 
 
 class _Stall(Exception):
@@ -125,6 +126,7 @@ def run_fixed(sim: Any, run: FixedRun, phi: np.ndarray, dphi: np.ndarray, max_sp
     watch.step = step_txt
     half = 0.5 * h
     sixth = h / 6.0
+    block = int(min(_BLOCK, max(1, round(_BLOCK_TIME / h))))
 
     Gj = robot.transmission.G
 
@@ -141,7 +143,7 @@ def run_fixed(sim: Any, run: FixedRun, phi: np.ndarray, dphi: np.ndarray, max_sp
 
     def acc_g(t: float, xx: np.ndarray, gm: np.ndarray) -> tuple[np.ndarray, float, float]:
         """φ̈ and the environment and loss powers at the state's own velocity."""
-        a, te, loss = sim._accel(t, xx[:m], xx[m:], gm)
+        a, te, loss = sim._accel(t, xx[:m], xx[m:], gm, friction=True)
         v = xx[m:]
         return a, -float(dot(te, dot(Gj, v))), 0.0 if loss is None else float(dot(loss, v))
 
@@ -174,7 +176,7 @@ def run_fixed(sim: Any, run: FixedRun, phi: np.ndarray, dphi: np.ndarray, max_sp
                     w_in, w_env, diss = _check_block(sim, run, block0, i, w_in, w_env, diss,
                                                      max_speed, watch, step_txt)
                 if kind == "euler":
-                    a1, te, loss = sim._accel(t, x[:m], x[m:], gam)
+                    a1, te, loss = sim._accel(t, x[:m], x[m:], gam, friction=True)
                     v = x[m:] + h * a1
                     run.Penv[i] = -float(dot(te, dot(Gj, v)))
                     run.Peff[i] = 0.0 if loss is None else float(dot(loss, v))
@@ -221,7 +223,7 @@ def run_fixed(sim: Any, run: FixedRun, phi: np.ndarray, dphi: np.ndarray, max_sp
                         sim._events.append(EventRecord(e.name, t + frac * h, x[:m].copy(),
                                                        x[m:].copy()))
                         stop = stop or e.terminal
-            if stop or (i + 1) % _BLOCK == 0:
+            if stop or (i + 1) % block == 0:
                 X[i + 1] = x
                 Gam[i + 1] = gam
                 w_in, w_env, diss = _check_block(sim, run, block0, i + 1, w_in, w_env, diss,

@@ -170,6 +170,8 @@ class Simulation:
         self.environment = list(environment)
         for e in self.environment:
             e.bind(robot)
+        self._env_springs = [e for e in self.environment if hasattr(e, "stored_energy")]
+        self._env_sources = [e for e in self.environment if not hasattr(e, "stored_energy")]
         self.limits = limits
         if limits is not None:
             limits.bind(robot, np.diag(dyn.reflected_inertia(robot, np.zeros(robot.m))))
@@ -255,22 +257,39 @@ class Simulation:
     def _accel(self, t: float, phi: np.ndarray, dphi: np.ndarray, gamma: np.ndarray, *,
                speed_sign: np.ndarray | None = None, friction: bool = False
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-        """φ̈, the environment's joint torque τ_env (n,) and the loss torque (m,) of the
+        """φ̈, the joint torque τ_env (n,) of the environment's sources of work (elements
+        without ``stored_energy``: wrenches, loads; and the obstacles' dampers) and the loss
+        torque (m,) of the
         efficiencies (plus friction Γ_F if ``friction``; ``None`` if zero), for the
-        integrators."""
+        integrators and the energy watchdog."""
         self.n_evals += 1
         tr = self.robot.transmission
         if self.environment:
-            tau_env = environment_load(self.environment, t, self.robot, tr.G @ phi + tr.offset,
-                                       tr.G @ dphi).tau
+            th, dth = tr.G @ phi + tr.offset, tr.G @ dphi
+            tau_src = environment_load(self._env_sources, t, self.robot, th, dth).tau \
+                if self._env_sources else self._zero_n
+            tau_env = tau_src
+            if self._env_springs:
+                tau_env = tau_src + environment_load(self._env_springs, t, self.robot, th,
+                                                     dth).tau
+                for e in self._env_springs:       # dampers: their work is dissipation
+                    tau_src = tau_src + e.damper_torque(self.robot, th, dth)
         else:
-            tau_env = self._zero_n
+            tau_env = tau_src = self._zero_n
         a, _, loss = self._forward(phi, dphi, gamma, tau_env, speed_sign)
         if friction and self._has_friction():
             fr = dyn.friction_torque(self._fric_robot, phi[None, :], dphi[None, :],
                                      smooth=self.smooth)[0]
             loss = fr if loss is None else loss + fr
-        return a, tau_env, loss
+        return a, tau_src, loss
+
+    def _stored_energy(self, phi: np.ndarray) -> float:
+        """Energy stored in the environment's springs (obstacles) [J]."""
+        if not self._env_springs:
+            return 0.0
+        tr = self.robot.transmission
+        th = tr.G @ phi + tr.offset
+        return float(sum(e.stored_energy(self.robot, th) for e in self._env_springs))
 
     # ------------------------------------------------------------------ running
     def initial_state(self, phi0: Any = None, dphi0: Any = None, theta0: Any = None,
@@ -341,7 +360,9 @@ class Simulation:
         -------
         Result
             ``meta["energy_error"]`` is the largest imbalance of the energy balance relative
-            to the energy scale (positive: created).
+            to the energy scale (positive: created); ``meta["energy_balance"]`` the
+            watchdog's last totals (``work_input``, ``work_env``, ``dissipated``,
+            ``created`` [J]).
 
         Raises
         ------
@@ -386,11 +407,13 @@ class Simulation:
                 run_fixed(self, self._fixed, phi, dphi, max_speed, watch, bar)
         except SimulationError as err:
             self._meta["energy_error"] = watch.worst
+            self._meta["energy_balance"] = watch.last
             err.partial = self._result(complete=False)
             raise
         finally:
             bar.close()
         self._meta["energy_error"] = watch.worst
+        self._meta["energy_balance"] = watch.last
         return self._result(complete=True)
 
     def _result(self, complete: bool) -> Result:

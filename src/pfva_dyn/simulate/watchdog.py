@@ -1,10 +1,13 @@
 """The energy watchdog: every integrator checks the energy balance of the run.
 
 The balance ``E_k + E_p − W_input − W_env + D`` is constant for the exact solution: E_k, E_p
-the kinetic and potential energy, W_input = ∫Γ·φ̇ dt the work of the prime movers, W_env =
-∫(−τ_env)·θ̇ dt the work of the environment on the links (springs of obstacles included), and
+the kinetic and potential energy (E_p includes the energy stored in the environment's springs,
+the compliant obstacles, which can only return what they stored), W_input = ∫Γ·φ̇ dt the work
+of the prime movers, W_env = ∫(−τ_env)·θ̇ dt the work of the environment's sources (external
+wrenches, joint loads) on the links, and
 D = ∫(Γ_F·φ̇ + P_η) dt the energy friction and the transmission efficiencies take, computed
-from their own torques (not as the residual of the others). An integrator that *creates*
+from their own torques (not as the residual of the others). The obstacles' damping is not
+counted in D, so it can only make the balance err on the safe side. An integrator that *creates*
 energy (a step too large for the stiffest element, typically a contact) breaks the balance.
 
 By default (``energy_check="raise"``) a creation larger than ``energy_tol`` times the energy
@@ -25,7 +28,6 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from .. import dynamics as dyn
 from .environment import JointObstacle, environment_load
 
 ENERGY_CHECKS = ("raise", "warn", "off")
@@ -42,13 +44,20 @@ class EnergyWatch:
                              "energy scale")
         self.sim, self.mode, self.tol, self.step = sim, mode, tol, step
         self.on = mode != "off"
+        self._data = sim.robot.model.createData()
         self.worst = 0.0
         self.warned = False
+        self.last: dict[str, float] = {}
 
     def energies(self, phi: np.ndarray, dphi: np.ndarray) -> tuple[float, float]:
+        """E_k and E_p + the energy in the environment's springs [J]."""
         r = self.sim.robot
-        return (float(dyn.kinetic_energy(r, phi[None, :], dphi[None, :])[0]),
-                float(dyn.potential_energy(r, phi[None, :])[0]))
+        tr = r.transmission
+        th = tr.G @ phi + tr.offset
+        ek = pin.computeKineticEnergy(r.model, self._data, th, tr.G @ dphi) + \
+            0.5 * float(dphi @ tr.Pi @ dphi)
+        ep = pin.computePotentialEnergy(r.model, self._data, th)
+        return float(ek), float(ep) + self.sim._stored_energy(phi)
 
     def start(self, phi: np.ndarray, dphi: np.ndarray) -> None:
         self.ek0, self.ep0 = self.energies(phi, dphi)
@@ -63,6 +72,9 @@ class EnergyWatch:
         created = (ek - self.ek0) + (ep - self.ep0) - w_in - w_env + diss
         self.scale = max(self.scale, abs(ek), abs(ep - self.ep0), abs(w_in), abs(w_env),
                          abs(diss))
+        self.last = {"t": float(t), "work_input": float(w_in), "work_env": float(w_env),
+                     "dissipated": float(diss), "created": float(created),
+                     "scale": float(self.scale)}
         rel = created / self.scale if self.scale > 0 else 0.0
         if abs(rel) > abs(self.worst):
             self.worst = rel

@@ -1,0 +1,81 @@
+"""Power-flow efficiency in every integrator (issue 10, point 3).
+
+The driving/driven switch of an input is a discontinuity where its speed reverses: the
+adaptive integrator locates the reversals as events and holds the modes between them; the
+joint-torque signs are solved exactly at every evaluation (dynamics.modes).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pfva_dyn.model import example_robot, random_pfva_transmission
+from pfva_dyn.model.chains import serial_chain_robot
+from pfva_dyn.simulate import Simulation
+
+
+def _ur5():
+    r = example_robot("ur5")
+    return r.with_transmission(random_pfva_transmission(r.joint_names, np.random.default_rng(0)))
+
+
+def _never_decreases(d: np.ndarray, scale: float) -> bool:
+    return bool(np.diff(d).min() >= -1e-9 * scale)
+
+
+def test_ur5_power_flow_adaptive_5s_agrees_with_rk4():
+    """A PFVA UR5 falling under gravity with zero input torque (it used to stall at 0.67 s
+    with a VA at −2.3e-3 rad/s)."""
+    sim = Simulation(_ur5(), efficiency="power_flow")
+    res = sim.run(5.0, integrator="adaptive", output_dt=0.01)
+    assert res.complete and res.t[-1] == pytest.approx(5.0)
+    scale = np.abs(res.energy).max()
+    assert res.dissipated[-1] > 1.0 and _never_decreases(res.dissipated, scale)
+    assert abs(res.meta["energy_error"]) < 1e-5
+    ref = sim.run(5.0, integrator="rk4", dt=1e-4, output_dt=0.01)
+    assert _never_decreases(ref.dissipated, scale)
+    assert np.abs(res.theta[-1] - ref.theta[-1]).max() < 1e-4
+    # inputs reversed many times on the way: the events were needed
+    assert (np.diff(np.sign(res.dphi), axis=0) != 0).sum() > 20
+
+
+def test_chain7_power_flow_adaptive_5s():
+    """The 7-joint chain (it used to stall at 1.62 s). Its motion is chaotic: two RK4 runs at
+    dt = 2e-4 and 4e-4 separate tenfold every 0.5 s after t ≈ 2 s (1e-6 rad at 1.5 s,
+    19 rad at 5 s), so integrators are compared up to 1.5 s, and the 5 s run is checked
+    for completion and energy."""
+    sim = Simulation(serial_chain_robot(7), efficiency="power_flow")
+    res = sim.run(5.0, integrator="adaptive", output_dt=0.01)
+    assert res.complete and res.t[-1] == pytest.approx(5.0)
+    scale = np.abs(res.energy).max()
+    assert res.dissipated[-1] > 1.0 and _never_decreases(res.dissipated, scale)
+    assert abs(res.meta["energy_error"]) < 1e-5
+    short = sim.run(1.5, integrator="adaptive", output_dt=0.01)
+    ref = sim.run(1.5, integrator="rk4", dt=1e-4, output_dt=0.01)
+    assert np.abs(short.theta[-1] - ref.theta[-1]).max() < 1e-4
+    np.testing.assert_allclose(short.theta, res.theta[: short.t.size], atol=1e-6)
+
+
+@pytest.mark.parametrize("transition", [None, 0.05])
+def test_power_flow_fixed_step_and_transition_width(transition):
+    """Euler and RK4 with the sharp switch or a transition width never create energy; with
+    a width the adaptive run needs no events and agrees with RK4 too."""
+    r = serial_chain_robot(3, seed=1)
+    sim = Simulation(r, efficiency="power_flow", transition=transition)
+    ref = sim.run(1.0, integrator="rk4", dt=2e-4, output_dt=0.01)
+    scale = np.abs(ref.energy).max()
+    assert _never_decreases(ref.dissipated, scale) and ref.dissipated[-1] > 0.01
+    eu = sim.run(1.0, integrator="euler", dt=2e-4, output_dt=0.01)
+    assert abs(eu.meta["energy_error"]) < 0.05
+    ad = sim.run(1.0, integrator="adaptive", output_dt=0.01)
+    assert np.abs(ad.theta[-1] - ref.theta[-1]).max() < 1e-5
+    if transition is not None:
+        sharp = Simulation(r, efficiency="power_flow").run(1.0, integrator="adaptive",
+                                                           output_dt=0.01)
+        assert np.abs(sharp.theta[-1] - ad.theta[-1]).max() > 1e-6   # the width matters
+
+
+def test_transition_validation():
+    with pytest.raises(ValueError, match="transition"):
+        Simulation(serial_chain_robot(2), efficiency="power_flow", transition=-1.0)
