@@ -27,12 +27,12 @@ import numpy as np
 import pinocchio as pin
 
 from .. import dynamics as dyn
-from .control import PID
+from .control import PID, TorqueCommand
 from .events import EventRecord
 from .watchdog import EnergyWatch
 
 _BLOCK = 128          # at most this many steps between divergence / energy checks
-_BLOCK_TIME = 0.05    # and at most this simulated time [s]
+_BLOCK_TIME = 0.1     # and at most this simulated time [s]
 
 
 class _Stall(Exception):
@@ -71,6 +71,11 @@ class FixedRun:
         self.X = np.empty((N, 2 * m))
         self.Gam = np.empty((N, m))
         self.general = sim._general()
+        fast = dyn.fast_dynamics(sim._fric_robot)
+        # the fused lossless kernel: no environment, efficiency, friction or limits
+        self.kernel = not self.general and not fast.has_friction and (
+            sim.limits is None or not sim.limits.active)
+        self.Thdd = np.empty((N, sim.robot.n)) if self.kernel else None
         if self.general:
             self.Penv = np.zeros(N)       # −τ_env·θ̇
             self.Peff = np.zeros(N)       # efficiency loss power
@@ -87,6 +92,8 @@ class FixedRun:
 def run_fixed(sim: Any, run: FixedRun, phi: np.ndarray, dphi: np.ndarray, max_speed: float,
               watch: EnergyWatch, bar: Any) -> None:
     """Integrate with semi-implicit Euler or RK4 into ``run``'s buffers."""
+    if run.kernel:
+        return _run_kernel(sim, run, phi, dphi, max_speed, watch, bar)
     robot = sim.robot
     m, n = robot.m, robot.n
     fast = dyn.fast_dynamics(sim._fric_robot)
@@ -241,6 +248,254 @@ def run_fixed(sim: Any, run: FixedRun, phi: np.ndarray, dphi: np.ndarray, max_sp
         ctrl.integral[:] = zint[ctrl._idx]
     _check_block(sim, run, block0, run.last, w_in, w_env, diss, max_speed, watch, step_txt)
     sim._watch_totals = (w_in, w_env, diss)
+
+
+def _controller_form(sim: Any, run: FixedRun) -> dict[str, Any] | None:
+    ctrl = sim.controller
+    if isinstance(ctrl, PID):
+        C = run.nsteps // run.ctrl_every + 1
+        return ctrl.linear_form(run.t0 + np.arange(C) * run.ctrl_every * run.h)
+    return None
+
+
+def _run_kernel(sim: Any, run: FixedRun, phi: np.ndarray, dphi: np.ndarray, max_speed: float,
+                watch: EnergyWatch, bar: Any) -> None:
+    """The fused lossless loop.
+
+    Euler: with S = [[I, hI], [0, I]] and the affine controller γ = b_c − K x + w (w = k_i ∘
+    integral, :meth:`PID.linear_form`; K = 0 for other controllers), one product of the
+    augmented state [x; w] gives the next [S x; w], the joint state, the drive torque W γ
+    and γ itself; then x' += [h²; h] ⊗ P_θ θ̈ (one more product).
+    RK4: the stages are taken in joint space (θ_s = θ + c h θ̇_{s−1}, θ̇_s = θ̇ + c h θ̈_{s−1},
+    which is RK4 on the inputs mapped by G, since G φ̈ = θ̈ exactly), and the input update is
+    x' = S x + [h²/6 P_θ (θ̈₁+θ̈₂+θ̈₃); h/6 P_θ (θ̈₁+2θ̈₂+2θ̈₃+θ̈₄)] + [h²/2; h] ⊗ P_Γ γ.
+    """
+    robot = sim.robot
+    m, n = robot.m, robot.n
+    fast = dyn.fast_dynamics(sim._fric_robot)
+    h, kind, t0, nsteps, ce = run.h, run.kind, run.t0, run.nsteps, run.ctrl_every
+    X, Thdd = run.X, run.Thdd
+    C = nsteps // ce + 1
+    Gc = np.empty((C + 1, m))           # the last row: a command at a terminal event
+    run.Gc = Gc
+    md, dd = fast.model_fd, fast.data_fd
+    aba, dot = pin.aba, np.dot
+    off = fast.offset
+    W, Pg, Pdd, G = fast.W, fast.P_gamma, fast.P_ddth, fast.G
+    lin = _controller_form(sim, run)
+    euler = kind == "euler"
+    has_w = lin is not None and bool(np.any(lin["ki"]))
+    mw = m if has_w else 0
+    x = np.concatenate([phi, dphi, np.zeros(mw)])
+    if has_w:
+        x[2 * m:] = lin["ki"] * (sim.controller.integral @ _selector(sim.controller._idx, m))
+    Z = np.zeros
+    S = np.eye(2 * m)
+    S[:m, m:] = h * np.eye(m)
+    K = lin["K"] if lin is not None else Z((m, 2 * m))
+    kihcS = (ce * h * lin["ki"])[:, None] * lin["S"] if has_w else Z((0, 2 * m))
+    if euler:
+        hh = np.concatenate([np.full(m, h * h), np.full(m, h)])
+        PQ = hh[:, None] * np.vstack([Pg, Pg])                       # (2m, m)
+        Q = np.vstack([hh[:, None] * np.vstack([Pdd, Pdd]), Z((mw, n))])
+        GG = np.vstack([np.hstack([G, Z((n, m))]), np.hstack([Z((n, m)), G])])
+
+        def rows(KK: np.ndarray, integ: bool) -> np.ndarray:
+            Iw = np.eye(m)[:, :mw] if has_w else Z((m, 0))
+            r0 = np.hstack([S - PQ @ KK, PQ @ Iw])
+            r1 = np.hstack([-kihcS if integ else Z((mw, 2 * m)), np.eye(mw)])
+            r2 = np.hstack([GG, Z((2 * n, mw))])
+            r4 = np.hstack([-W @ KK, W @ Iw])
+            r5 = np.hstack([-KK, Iw])
+            return np.ascontiguousarray(np.vstack([r0, r1, r2, r4, r5]))
+
+        R0 = 2 * m + mw
+        BIGa = rows(K, True)
+        BIG0 = rows(Z((m, 2 * m)), False)
+        OFFMAP = np.ascontiguousarray(np.vstack([PQ, Z((mw, m)), Z((2 * n, m)), W, np.eye(m)]))
+        i_th, i_dth, i_tau, i_g = R0, R0 + n, R0 + 2 * n, R0 + 3 * n
+        R = i_g + m
+        Y = [np.empty(R), np.empty(R)]
+        thv = [b[i_th:i_dth] for b in Y]
+        dthv = [b[i_dth:i_tau] for b in Y]
+        tauv = [b[i_tau:i_g] for b in Y]
+        gv = [b[i_g:] for b in Y]
+        xv = [b[:R0] for b in Y]
+        kb = 0
+        off0 = np.zeros(R)
+        if off is not None:
+            off0[i_th:i_dth] = off
+    else:
+        BIGr = np.ascontiguousarray(np.vstack([S, fast._GG]))
+        WPQr = np.ascontiguousarray(np.vstack([W, 0.5 * h * h * Pg, h * Pg]))
+        Q1 = np.ascontiguousarray(np.vstack([(h * h / 6.0) * Pdd, Z((m, n))]))
+        Q2 = np.ascontiguousarray(np.vstack([Z((m, n)), (h / 6.0) * Pdd]))
+        if lin is not None:
+            Kc = np.ascontiguousarray(K)
+            KiS = np.ascontiguousarray(kihcS)
+    ev_fns = sim.events
+    ev_prev = [e.fn(t0, x[:m], x[m:2 * m]) for e in ev_fns]
+    block = int(min(_BLOCK, max(1, round(_BLOCK_TIME / h))))
+    w_in = 0.0
+    block0 = 0
+    half = 0.5 * h
+    step_txt = f"dt = {h:g} s, {kind}"
+    watch.step = step_txt
+    off_vec = tz = cz = OFF = None
+    if lin is not None:
+        Lb = lin["b"]
+        RW = (ce * h * lin["ki"]) * lin["r"] if has_w else None
+        if euler:       # one product per sample: [OFFMAP, E_w, off0] · [b_c; r_c; 1]
+            Ew = np.zeros((R, mw))
+            Ew[2 * m:R0] = np.eye(mw)
+            OFFMAP2 = np.ascontiguousarray(np.hstack([OFFMAP, Ew, off0[:, None]]))
+            LbRW = np.hstack([Lb, RW if has_w else np.zeros((Lb.shape[0], 0)),
+                              np.ones((Lb.shape[0], 1))])
+    # a constant command (no controller, or a constant TorqueCommand): set up once
+    const = None
+    ctrl = sim.controller
+    if ctrl is None:
+        const = sim._zero
+    elif isinstance(ctrl, TorqueCommand) and ctrl._const is not None:
+        const = np.asarray(ctrl._const, dtype=float)
+    if const is not None:
+        Gc[:] = const
+        gcmd = const
+        if euler:
+            off_vec = dot(OFFMAP, const) + off0
+        else:
+            gz = dot(WPQr, const)
+            tz, cz = gz[:n], gz[n:]
+    with np.errstate(all="ignore"):
+        for i in range(nsteps + 1):
+            X[i] = x[:2 * m]
+            ctrl_step = i % ce == 0
+            if ctrl_step:
+                c = i // ce
+                if lin is not None:
+                    # (per sample: a matrix product over many samples would start BLAS
+                    # threads that then spin against this loop on a small machine)
+                    if euler:
+                        OFF = dot(OFFMAP2, LbRW[c])
+                    else:
+                        gcmd = Lb[c] - dot(Kc, x[:2 * m])
+                        if has_w:
+                            gcmd += x[2 * m:]
+                            x[2 * m:] += RW[c] - dot(KiS, x[:2 * m])
+                elif const is not None:
+                    pass
+                else:
+                    gcmd = sim._safe_command(t0 + i * h, x[:m], x[m:2 * m])
+                    sim._update_controller(t0 + i * h, x[:m], x[m:2 * m], ce * h)
+                    Gc[c] = gcmd
+                    if euler:
+                        off_vec = dot(OFFMAP, gcmd)
+                        if off is not None:
+                            off_vec += off0
+                if not euler and const is None:
+                    Gc[c] = gcmd
+                    gz = dot(WPQr, gcmd)
+                    tz, cz = gz[:n], gz[n:]
+            if i == nsteps:
+                if euler and lin is not None and ctrl_step:
+                    y = dot(BIGa, x)
+                    y += OFF
+                    Gc[c] = y[i_g:]
+                    x = y[:R0]                     # the integral's last update
+                run.last = i
+                break
+            if euler:
+                kb ^= 1                      # ping-pong buffers: no allocation, no slicing
+                yb = Y[kb]
+                if ctrl_step and lin is not None:
+                    dot(BIGa, x, out=yb)
+                    yb += OFF
+                    Gc[c] = gv[kb]
+                    if ce > 1:
+                        off_vec = dot(OFFMAP, gv[kb])
+                        if off is not None:
+                            off_vec += off0
+                else:
+                    dot(BIG0, x, out=yb)
+                    yb += off_vec
+                ddth = aba(md, dd, thv[kb], dthv[kb], tauv[kb])
+                Thdd[i] = ddth
+                x = xv[kb]
+                x += dot(Q, ddth)
+            else:
+                y = dot(BIGr, x[:2 * m])
+                th = y[2 * m:2 * m + n] if off is None else y[2 * m:2 * m + n] + off
+                dth = y[2 * m + n:]
+                d1 = aba(md, dd, th, dth, tz)
+                Thdd[i] = d1
+                v2 = dth + half * d1
+                d2 = aba(md, dd, th + half * dth, v2, tz)
+                v3 = dth + half * d2
+                d3 = aba(md, dd, th + half * v2, v3, tz)
+                d4 = aba(md, dd, th + h * v3, dth + h * d3, tz)
+                s1 = d1 + d2 + d3
+                s2 = s1 + d2 + d3 + d4
+                xn = y[:2 * m]
+                xn += dot(Q1, s1)
+                xn += dot(Q2, s2)
+                xn += cz
+                if has_w:
+                    x = np.concatenate([xn, x[2 * m:]])
+                else:
+                    x = xn
+            stop = False
+            if ev_fns:
+                t = t0 + i * h
+                for k, e in enumerate(ev_fns):
+                    g1 = e.fn(t + h, x[:m], x[m:2 * m])
+                    g0 = ev_prev[k]
+                    ev_prev[k] = g1
+                    if crossed(g0, g1, e.direction):
+                        frac = g0 / (g0 - g1) if g0 != g1 else 1.0
+                        sim._events.append(EventRecord(e.name, t + frac * h, x[:m].copy(),
+                                                       x[m:2 * m].copy()))
+                        stop = stop or e.terminal
+            if stop or (i + 1) % block == 0:
+                X[i + 1] = x[:2 * m]
+                run.last = i + 1
+                w_in = _kernel_block(sim, run, block0, i + 1, w_in, max_speed, watch, step_txt)
+                block0 = i + 1
+                bar(t0 + (i + 1) * h)
+            if stop:
+                t = t0 + (i + 1) * h
+                Gc[C] = sim._safe_command(t, x[:m], x[m:2 * m])
+                run.stop_row = (i + 1, C)
+                run.last = i + 1
+                break
+    if has_w:
+        ki = lin["ki"][sim.controller._idx]
+        sim.controller.integral[:] = np.where(ki != 0, x[2 * m:][sim.controller._idx] /
+                                              np.where(ki != 0, ki, 1.0),
+                                              sim.controller.integral)
+    w_in = _kernel_block(sim, run, block0, run.last, w_in, max_speed, watch, step_txt)
+    sim._watch_totals = (w_in, 0.0, 0.0)
+
+
+def _selector(idx: np.ndarray, m: int) -> np.ndarray:
+    """(k, m) 0/1 matrix placing k controlled values at their input indices."""
+    S = np.zeros((len(idx), m))
+    S[np.arange(len(idx)), idx] = 1.0
+    return S
+
+
+def _kernel_gam(run: FixedRun, i0: int, i1: int) -> None:
+    """Fill the applied torques of rows i0..i1 from the control samples (ZOH)."""
+    rows = np.arange(i0, i1 + 1)
+    run.Gam[i0:i1 + 1] = run.Gc[rows // run.ctrl_every]
+    sr = getattr(run, "stop_row", None)
+    if sr is not None and i0 <= sr[0] <= i1:
+        run.Gam[sr[0]] = run.Gc[sr[1]]
+
+
+def _kernel_block(sim: Any, run: FixedRun, i0: int, i1: int, w_in: float, max_speed: float,
+                  watch: EnergyWatch, step_txt: str) -> float:
+    _kernel_gam(run, i0, i1)
+    return _check_block(sim, run, i0, i1, w_in, 0.0, 0.0, max_speed, watch, step_txt)[0]
 
 
 def _check_block(sim: Any, run: FixedRun, i0: int, i1: int, w_in: float, w_env: float,

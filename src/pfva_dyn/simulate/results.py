@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -14,7 +15,6 @@ from .. import dynamics as dyn
 from ..dynamics.metrics import power_flow_mode
 from ..model import PFVARobot
 from ..model.spec import transmission_to_dict
-from .environment import EnvironmentLoad
 from .events import EventRecord
 
 
@@ -81,20 +81,40 @@ class Result:
     complete: bool = True
     meta: dict[str, Any] = field(default_factory=dict)
 
-    def __post_init__(self) -> None:
+    # Derived quantities are computed on first use (a run pays only for what it reads).
+    @cached_property
+    def theta(self) -> np.ndarray:
         tr = self.robot.transmission
-        self.theta = self.phi @ tr.G.T + tr.offset
-        self.dtheta = self.dphi @ tr.G.T
-        if len(self.t):
-            self.kinetic = dyn.kinetic_energy(self.robot, self.phi, self.dphi)
-            self.potential = dyn.potential_energy(self.robot, self.phi)
-        else:
-            self.kinetic = self.potential = np.zeros(0)
-        p_in = np.einsum("ti,ti->t", self.gamma, self.dphi)
-        p_env = -np.einsum("ti,ti->t", self.tau_env, self.dtheta)
-        self.work_input = _cumtrapz(p_in, self.t)
-        self.work_env = _cumtrapz(p_env, self.t)
-        self.modes = {}
+        return self.phi @ tr.G.T + tr.offset
+
+    @cached_property
+    def dtheta(self) -> np.ndarray:
+        return self.dphi @ self.robot.transmission.G.T
+
+    @cached_property
+    def kinetic(self) -> np.ndarray:
+        if not len(self.t):
+            return np.zeros(0)
+        return dyn.kinetic_energy(self.robot, self.phi, self.dphi)
+
+    @cached_property
+    def potential(self) -> np.ndarray:
+        if not len(self.t):
+            return np.zeros(0)
+        return dyn.potential_energy(self.robot, self.phi)
+
+    @cached_property
+    def work_input(self) -> np.ndarray:
+        return _cumtrapz(np.einsum("ti,ti->t", self.gamma, self.dphi), self.t)
+
+    @cached_property
+    def work_env(self) -> np.ndarray:
+        return _cumtrapz(-np.einsum("ti,ti->t", self.tau_env, self.dtheta), self.t)
+
+    @cached_property
+    def modes(self) -> dict[str, np.ndarray]:
+        tr = self.robot.transmission
+        out: dict[str, np.ndarray] = {}
         n = tr.n
         if len(self.t):
             from ..model.transmission import input_specs
@@ -106,8 +126,9 @@ class Result:
             p_in = (self.gamma - fr - rotor * self.ddphi) * self.dphi
             for col, j in enumerate(tr.pfva_joint):
                 p_o = -self.tau_joint[:, j] * self.dtheta[:, j]
-                self.modes[tr.joint_names[j]] = power_flow_mode(p_in[:, j], p_in[:, n + col],
-                                                                p_o, rtol=1e-9)
+                out[tr.joint_names[j]] = power_flow_mode(p_in[:, j], p_in[:, n + col], p_o,
+                                                         rtol=1e-9)
+        return out
 
     # ---------------------------------------------------------------- views
     @property
@@ -270,34 +291,3 @@ def _cumtrapz(y: np.ndarray, t: np.ndarray) -> np.ndarray:
     if len(t) > 1:
         out[1:] = np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(t))
     return out
-
-
-class _Recorder:
-    def __init__(self) -> None:
-        self.t: list[float] = []
-        self.phi: list[np.ndarray] = []
-        self.dphi: list[np.ndarray] = []
-        self.ddphi: list[np.ndarray] = []
-        self.gamma: list[np.ndarray] = []
-        self.lam: list[np.ndarray] = []
-        self.tau_env: list[np.ndarray] = []
-        self.contact: list[dict[str, float]] = []
-        self.wrench: list[dict[str, np.ndarray]] = []
-        self.contact_keys: dict[str, None] = {}
-        self.wrench_keys: dict[str, None] = {}
-
-    def add(self, t: float, phi: np.ndarray, dphi: np.ndarray, ddphi: np.ndarray,
-            gamma: np.ndarray, lam: np.ndarray, env: EnvironmentLoad) -> None:
-        self.t.append(t)
-        self.phi.append(phi.copy())
-        self.dphi.append(dphi.copy())
-        self.ddphi.append(ddphi)
-        self.gamma.append(np.array(gamma, dtype=float))
-        self.lam.append(lam)
-        self.tau_env.append(env.tau)
-        self.contact.append(env.contact)
-        self.wrench.append(env.wrenches)
-        for k in env.contact:
-            self.contact_keys.setdefault(k)
-        for k in env.wrenches:
-            self.wrench_keys.setdefault(k)

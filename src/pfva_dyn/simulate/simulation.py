@@ -442,7 +442,21 @@ class Simulation:
         tau_env = np.zeros((T, n))
         contact: dict[str, list] = {}
         wrench: dict[str, list] = {}
-        if T and not self._general():
+        if T and self._fixed is not None and self._fixed.kernel:
+            # the loop kept θ̈ of every step: φ̈ = P_θ θ̈ + P_Γ Γ, λ = W Γ − diag(A⁻¹) θ̈
+            fast = dyn.fast_dynamics(self._fric_robot)
+            fr = self._fixed
+            have = ok & (idx < fr.last)
+            k = np.flatnonzero(have)
+            thdd = fr.Thdd[idx[k]]
+            ddphi[k] = fast.sP_ddth.rows(thdd) + fast.sP_gamma.rows(gam[k])
+            lam[k] = fast.sW.rows(gam[k]) - thdd * fast.armature
+            k = np.flatnonzero(ok & ~have)
+            if k.size:
+                with np.errstate(all="ignore"):
+                    ddphi[k], lam[k] = dyn.forward_dynamics(self._fric_robot, phi[k], dphi[k],
+                                                            gam[k], return_lambda=True)
+        elif T and not self._general():
             k = np.flatnonzero(ok)
             if k.size:
                 with np.errstate(all="ignore"):
