@@ -53,6 +53,10 @@ def test_quick_runner_writes_valid_json(tmp_path: Path) -> None:
             assert v["kind"] in ("max", "min") and isinstance(v["met"], bool)
     if mj != "none":
         m = res["mujoco"][mj]
+        # Simulation.run (euler, rk4; with and without PID) against mj_step, in one run
+        assert set(benchmark.SIM_TARGETS) <= set(m["ratios"])
+        assert all(m["times_us"][f"sim.{k}"] > 0 for k in ("euler", "euler_pid", "rk4",
+                                                           "rk4_pid"))
         for st in m["settings"].values():
             assert math.isfinite(st["acc_rel_err_median"]) and st["ours_drift_rad"] == 0.0
             assert math.isfinite(st["drift_max_rad"])

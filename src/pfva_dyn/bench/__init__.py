@@ -6,6 +6,7 @@ The runner (:mod:`~.runner`) may import every stage but the CLI; ``benchmarks/ru
 
 from .runner import (
     ROBOTS,
+    SIM_TARGETS,
     TARGETS,
     add_arguments,
     benchmark_robot,
@@ -18,5 +19,5 @@ from .runner import (
     run,
 )
 
-__all__ = ['ROBOTS', 'TARGETS', 'add_arguments', 'run', 'main', 'make_robot', 'measure',
+__all__ = ['ROBOTS', 'TARGETS', 'SIM_TARGETS', 'add_arguments', 'run', 'main', 'make_robot', 'measure',
            'benchmark_robot', 'mujoco_mjcf', 'diagonal_coupling', 'mujoco_comparison']

@@ -65,6 +65,7 @@ __all__ = [
     "mujoco_mjcf",
     "diagonal_coupling",
     "mujoco_comparison",
+    "SIM_TARGETS",
 ]
 
 ROBOTS = ("3r", "ur5", "panda", "chain12", "chain24", "chain48")
@@ -417,7 +418,7 @@ def _our_step(fast: D.FastDynamics, phi: np.ndarray, dphi: np.ndarray, gamma: np
 
 def mujoco_comparison(robot: PFVARobot, *, seconds: float = 10.0, timestep: float = 1e-3,
                       samples: int = 20, repeats: int = 7, min_time: float = 0.02,
-                      seed: int = 0) -> dict[str, Any]:
+                      seed: int = 0, sim_seconds: float = 2.0) -> dict[str, Any]:
     """MuJoCo against our exact model on the same PFVA robot (I_vf = 0 in both).
 
     Returns
@@ -426,7 +427,8 @@ def mujoco_comparison(robot: PFVARobot, *, seconds: float = 10.0, timestep: floa
     input accelerations at random consistent states, MuJoCo defaults and a stiff equality
     setting) and the constraint drift max |θ − Gφ| over a passive ``seconds`` rollout from
     rest (gravity on, zero input torques); our drift is zero by construction (θ is not a
-    state, θ = Gφ).
+    state, θ = Gφ). Also ``Simulation.run`` (euler, rk4; without and with a PID) per step
+    over ``sim_seconds``, timed interleaved with ``mj_step`` (:data:`SIM_TARGETS`).
     """
     import mujoco
 
@@ -476,21 +478,63 @@ def mujoco_comparison(robot: PFVARobot, *, seconds: float = 10.0, timestep: floa
             "ours_drift_rad": ours_drift,
             "final_input_angle_diff_rad": float(np.abs(phi_mj - ph).max()),
         }
-    # step timing: MuJoCo defaults vs our semi-implicit Euler step
+    # step timing: MuJoCo defaults vs our semi-implicit Euler step and vs Simulation.run
     mm = mujoco.MjModel.from_xml_string(mujoco_mjcf(rd, timestep=timestep))
     md = mujoco.MjData(mm)
     p0 = s["phi"][0]
     md.qpos[:] = np.concatenate([p0 @ tr.G.T, p0])
     ph, dph, gam = p0.copy(), np.zeros(m), np.zeros(m)
+    runs = _simulation_ops(rd, p0, timestep, sim_seconds)
     times = measure({"mujoco.step": (lambda: mujoco.mj_step(mm, md), 1),
-                     "ours.step": (lambda: _our_step(fast, ph, dph, gam, timestep), 1)},
-                    repeats=repeats, min_time=min_time)
-    value = _ratio(times, "ours.step", "mujoco.step")
+                     "ours.step": (lambda: _our_step(fast, ph, dph, gam, timestep), 1),
+                     **runs}, repeats=repeats, min_time=min_time)
     out["times_us"] = {k: float(statistics.median(v)) * 1e6 for k, v in times.items()}
-    out["ratios"] = {"step/mujoco_step": {"value": value, "target": 1.0, "kind": "max",
-                                          "met": value <= 1.0, "num": "ours.step",
-                                          "den": "mujoco.step"}}
+    out["times_us_min"] = {k: float(min(v)) * 1e6 for k, v in times.items()}
+    out["sim_seconds"] = sim_seconds
+    out["ratios"] = {}
+    for name, (num, den, bound) in SIM_TARGETS.items():
+        value = _ratio(times, num, den)
+        out["ratios"][name] = {"value": value, "target": bound, "kind": "max",
+                               "met": value <= bound, "num": num, "den": den}
+    out["ratios_of_minima"] = {name: min(times[num]) / min(times[den])
+                               for name, (num, den, _) in SIM_TARGETS.items()}
     return out
+
+
+# name → (numerator, denominator, bound): Simulation.run per step against MuJoCo's mj_step
+SIM_TARGETS = {
+    "step/mujoco_step": ("ours.step", "mujoco.step", 1.0),
+    "sim_euler/mujoco_step": ("sim.euler", "mujoco.step", 1.0),
+    "sim_euler_pid/mujoco_step": ("sim.euler_pid", "mujoco.step", 1.0),
+    "sim_rk4/sim_euler": ("sim.rk4", "sim.euler", 4.5),
+    "sim_rk4_pid/sim_euler_pid": ("sim.rk4_pid", "sim.euler_pid", 4.5),
+}
+
+
+def _simulation_ops(robot: PFVARobot, phi0: np.ndarray, dt: float, seconds: float
+                    ) -> dict[str, tuple[Callable[[], Any], int]]:
+    """``Simulation.run`` of ``seconds`` at step ``dt`` from rest at ``phi0`` (gravity on),
+    euler and rk4, without controller and with a PID on every VA (position, with integral,
+    a 20 rad/s loop on the inertia each VA sees) tracking a sinusoid about the start; per
+    step (the whole run, Result included)."""
+    from ..simulate import PID, Simulation
+
+    tr = robot.transmission
+    names = [f"{j}.va" for j in robot.joint_names]
+    refs = [(lambda t, k=k: (phi0[k] + 0.05 * np.sin(2 * t), 0.1 * np.cos(2 * t),
+                             -0.2 * np.sin(2 * t))) for k in range(tr.n)]
+    # gains from the inertia each VA sees: a 20 rad/s loop, damping ratio 0.7
+    inertia = np.diag(D.reflected_inertia(robot, phi0))[: tr.n]
+    wc = 20.0
+    pid = PID(names, refs, kp=inertia * wc**2, ki=inertia * wc**3 / 10, kd=1.4 * inertia * wc)
+    free, ctrl = Simulation(robot), Simulation(robot, pid)
+    steps = int(round(seconds / dt))
+
+    def op(sim: Any, integrator: str) -> tuple[Callable[[], Any], int]:
+        return (lambda: sim.run(seconds, phi0=phi0, integrator=integrator, dt=dt), steps)
+
+    return {"sim.euler": op(free, "euler"), "sim.euler_pid": op(ctrl, "euler"),
+            "sim.rk4": op(free, "rk4"), "sim.rk4_pid": op(ctrl, "rk4")}
 
 
 # ---------------------------------------------------------------------- plot and report
@@ -652,8 +696,10 @@ def run(args: argparse.Namespace) -> int:
             print("[bench] mujoco not installed (pip install pfva-dyn[bench]); skipped")
         else:
             res["mujoco"][mj] = mujoco_comparison(
-                make_robot(mj, seed=args.seed), seconds=args.mujoco_seconds,
-                repeats=repeats, min_time=min_time, seed=args.seed)
+                make_robot(mj, seed=args.seed),
+                seconds=args.mujoco_seconds if not quick else min(args.mujoco_seconds, 2.0),
+                repeats=repeats, min_time=min_time, seed=args.seed,
+                sim_seconds=0.3 if quick else 2.0)
             print(f"[bench] mujoco ({mj}) done at {time.perf_counter() - t_start:.1f} s",
                   flush=True)
     res["scaling"] = scaling(res["robots"])

@@ -27,12 +27,14 @@ import numpy as np
 import pinocchio as pin
 
 from .. import dynamics as dyn
+from ..dynamics.fast import _RowSparse
 from .control import PID, TorqueCommand
 from .events import EventRecord
 from .watchdog import EnergyWatch
 
-_BLOCK = 128          # at most this many steps between divergence / energy checks
-_BLOCK_TIME = 0.1     # and at most this simulated time [s]
+_BLOCK = 256          # at most this many steps between divergence / energy checks
+_BLOCK_TIME = 0.2     # and at most this simulated time [s]
+_CHUNK = 2048         # control samples whose affine offsets are computed together
 
 
 class _Stall(Exception):
@@ -301,20 +303,24 @@ def _run_kernel(sim: Any, run: FixedRun, phi: np.ndarray, dphi: np.ndarray, max_
         GG = np.vstack([np.hstack([G, Z((n, m))]), np.hstack([Z((n, m)), G])])
 
         def rows(KK: np.ndarray, integ: bool) -> np.ndarray:
-            Iw = np.eye(m)[:, :mw] if has_w else Z((m, 0))
+            # held steps (integ False): γ is held whole, w enters only at control samples
+            Iw = np.eye(m)[:, :mw] if has_w and integ else Z((m, mw))
             r0 = np.hstack([S - PQ @ KK, PQ @ Iw])
             r1 = np.hstack([-kihcS if integ else Z((mw, 2 * m)), np.eye(mw)])
             r2 = np.hstack([GG, Z((2 * n, mw))])
             r4 = np.hstack([-W @ KK, W @ Iw])
             r5 = np.hstack([-KK, Iw])
-            return np.ascontiguousarray(np.vstack([r0, r1, r2, r4, r5]))
+            return np.ascontiguousarray(np.vstack([r0, r1, r2, r4] + ([r5] if keep_g else [])))
 
         R0 = 2 * m + mw
+        # γ itself is needed in the loop only to hold it between control samples
+        keep_g = lin is not None and ce > 1
         BIGa = rows(K, True)
         BIG0 = rows(Z((m, 2 * m)), False)
-        OFFMAP = np.ascontiguousarray(np.vstack([PQ, Z((mw, m)), Z((2 * n, m)), W, np.eye(m)]))
+        OFFMAP = np.ascontiguousarray(np.vstack([PQ, Z((mw, m)), Z((2 * n, m)), W]
+                                                + ([np.eye(m)] if keep_g else [])))
         i_th, i_dth, i_tau, i_g = R0, R0 + n, R0 + 2 * n, R0 + 3 * n
-        R = i_g + m
+        R = i_g + (m if keep_g else 0)
         Y = [np.empty(R), np.empty(R)]
         thv = [b[i_th:i_dth] for b in Y]
         dthv = [b[i_dth:i_tau] for b in Y]
@@ -342,6 +348,12 @@ def _run_kernel(sim: Any, run: FixedRun, phi: np.ndarray, dphi: np.ndarray, max_
     step_txt = f"dt = {h:g} s, {kind}"
     watch.step = step_txt
     off_vec = tz = cz = OFF = None
+    # the state rows, with the loop's integral state w when there is one
+    Xs = X
+    if mw:
+        Xs = np.empty((nsteps + 1, 2 * m + mw))
+        run.X = X = Xs[:, :2 * m]
+        run._Xa_w = Xs[:, 2 * m:]
     if lin is not None:
         Lb = lin["b"]
         RW = (ce * h * lin["ki"]) * lin["r"] if has_w else None
@@ -351,6 +363,10 @@ def _run_kernel(sim: Any, run: FixedRun, phi: np.ndarray, dphi: np.ndarray, max_
             OFFMAP2 = np.ascontiguousarray(np.hstack([OFFMAP, Ew, off0[:, None]]))
             LbRW = np.hstack([Lb, RW if has_w else np.zeros((Lb.shape[0], 0)),
                               np.ones((Lb.shape[0], 1))])
+            sOFF = _RowSparse(OFFMAP2)     # ≤ 2 nonzeros per row: gathers, no BLAS
+            c0 = -_CHUNK
+            # γ is not stored per step: it is b_c − K x + w of the stored state
+            run.lin_gam = (Lb, _RowSparse(K), mw)
     # a constant command (no controller, or a constant TorqueCommand): set up once
     const = None
     ctrl = sim.controller
@@ -366,9 +382,61 @@ def _run_kernel(sim: Any, run: FixedRun, phi: np.ndarray, dphi: np.ndarray, max_
         else:
             gz = dot(WPQr, const)
             tz, cz = gz[:n], gz[n:]
+    # the common case, euler with a constant command or an affine loop sampled every step:
+    # a loop without branches but the event and block checks
+    i_start = 0
+    if euler and (const is not None or (lin is not None and ce == 1)) and nsteps > 0:
+        cend = -1
+        with np.errstate(all="ignore"):
+            for i in range(nsteps):
+                Xs[i] = x
+                kb ^= 1
+                yb = Y[kb]
+                if const is None:
+                    if i > cend:
+                        c0 = i
+                        OFFc = sOFF.rows(LbRW[i:i + _CHUNK])
+                        cend = i + OFFc.shape[0] - 1
+                    dot(BIGa, x, out=yb)
+                    yb += OFFc[i - c0]
+                else:
+                    dot(BIG0, x, out=yb)
+                    yb += off_vec
+                ddth = aba(md, dd, thv[kb], dthv[kb], tauv[kb])
+                Thdd[i] = ddth
+                x = xv[kb]
+                x += dot(Q, ddth)
+                stop = False
+                if ev_fns:
+                    t = t0 + i * h
+                    for k, e in enumerate(ev_fns):
+                        g1 = e.fn(t + h, x[:m], x[m:2 * m])
+                        g0 = ev_prev[k]
+                        ev_prev[k] = g1
+                        if crossed(g0, g1, e.direction):
+                            frac = g0 / (g0 - g1) if g0 != g1 else 1.0
+                            sim._events.append(EventRecord(e.name, t + frac * h,
+                                                           x[:m].copy(), x[m:2 * m].copy()))
+                            stop = stop or e.terminal
+                if stop or (i + 1) % block == 0:
+                    Xs[i + 1] = x
+                    run.last = i + 1
+                    w_in = _kernel_block(sim, run, block0, i + 1, w_in, max_speed, watch,
+                                         step_txt)
+                    block0 = i + 1
+                    bar(t0 + (i + 1) * h)
+                if stop:
+                    Gc[C] = sim._safe_command(t0 + (i + 1) * h, x[:m], x[m:2 * m])
+                    run.stop_row = (i + 1, C)
+                    run.last = i + 1
+                    break
+            else:
+                i_start = nsteps          # the last row, in the loop below
+        if i_start == 0:                  # stopped at an event
+            nsteps = -1
     with np.errstate(all="ignore"):
-        for i in range(nsteps + 1):
-            X[i] = x[:2 * m]
+        for i in range(i_start, nsteps + 1):
+            Xs[i] = x
             ctrl_step = i % ce == 0
             if ctrl_step:
                 c = i // ce
@@ -376,7 +444,10 @@ def _run_kernel(sim: Any, run: FixedRun, phi: np.ndarray, dphi: np.ndarray, max_
                     # (per sample: a matrix product over many samples would start BLAS
                     # threads that then spin against this loop on a small machine)
                     if euler:
-                        OFF = dot(OFFMAP2, LbRW[c])
+                        if c >= c0 + _CHUNK:          # offsets for the next samples at once
+                            c0 = c
+                            OFFc = sOFF.rows(LbRW[c:c + _CHUNK])
+                        OFF = OFFc[c - c0]
                     else:
                         gcmd = Lb[c] - dot(Kc, x[:2 * m])
                         if has_w:
@@ -400,7 +471,6 @@ def _run_kernel(sim: Any, run: FixedRun, phi: np.ndarray, dphi: np.ndarray, max_
                 if euler and lin is not None and ctrl_step:
                     y = dot(BIGa, x)
                     y += OFF
-                    Gc[c] = y[i_g:]
                     x = y[:R0]                     # the integral's last update
                 run.last = i
                 break
@@ -410,7 +480,6 @@ def _run_kernel(sim: Any, run: FixedRun, phi: np.ndarray, dphi: np.ndarray, max_
                 if ctrl_step and lin is not None:
                     dot(BIGa, x, out=yb)
                     yb += OFF
-                    Gc[c] = gv[kb]
                     if ce > 1:
                         off_vec = dot(OFFMAP, gv[kb])
                         if off is not None:
@@ -456,7 +525,7 @@ def _run_kernel(sim: Any, run: FixedRun, phi: np.ndarray, dphi: np.ndarray, max_
                                                        x[m:2 * m].copy()))
                         stop = stop or e.terminal
             if stop or (i + 1) % block == 0:
-                X[i + 1] = x[:2 * m]
+                Xs[i + 1] = x
                 run.last = i + 1
                 w_in = _kernel_block(sim, run, block0, i + 1, w_in, max_speed, watch, step_txt)
                 block0 = i + 1
@@ -486,7 +555,23 @@ def _selector(idx: np.ndarray, m: int) -> np.ndarray:
 def _kernel_gam(run: FixedRun, i0: int, i1: int) -> None:
     """Fill the applied torques of rows i0..i1 from the control samples (ZOH)."""
     rows = np.arange(i0, i1 + 1)
-    run.Gam[i0:i1 + 1] = run.Gc[rows // run.ctrl_every]
+    lg = getattr(run, "lin_gam", None)
+    if lg is not None:                       # affine loop: γ = b_c − K x_c + w_c
+        Lb, sK, mw = lg
+        ce = run.ctrl_every
+        if ce == 1:
+            sl = slice(i0, i1 + 1)
+            g = Lb[sl] - sK.rows(run.X[sl])
+            if mw:
+                g += run._Xa_w[sl]
+        else:
+            c = rows // ce
+            g = Lb[c] - sK.rows(run.X[c * ce])
+            if mw:
+                g += run._Xa_w[c * ce]
+        run.Gam[i0:i1 + 1] = g
+    else:
+        run.Gam[i0:i1 + 1] = run.Gc[rows // run.ctrl_every]
     sr = getattr(run, "stop_row", None)
     if sr is not None and i0 <= sr[0] <= i1:
         run.Gam[sr[0]] = run.Gc[sr[1]]
