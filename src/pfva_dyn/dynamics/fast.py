@@ -96,11 +96,16 @@ class FastDynamics:
         GG[: self.n, : self.m] = self.G
         GG[self.n:, self.m:] = self.G
         self._GG = GG
+        self._z = np.empty(self.n + self.m)
+        self._zn, self._zm = self._z[: self.n], self._z[self.n:]
+        self._th, self._dth = np.empty(self.n), np.empty(self.n)
         self.model, self.model_fd = robot.model, robot.model_fd
         self.data_fd = robot.model_fd.createData()
         self._robot = weakref.ref(robot)
         self._pools: dict[str, pin.ModelPool] = {}
         self._pool_size = 0
+        if not self.has_friction:
+            self.forward = self._compiled_forward()     # type: ignore[method-assign]
 
     # ------------------------------------------------------------ batch Pinocchio passes
     def pool(self, which: str, num_threads: int = 1) -> pin.ModelPool:
@@ -111,23 +116,31 @@ class FastDynamics:
             self._pool_size = max(num_threads, 1)
         p = self._pools.get(which)
         if p is None:
-            model = self.model if which == "id" else self.model_fd
+            if which == "id":
+                model = self.model
+            elif which == "id0":                 # the link model without gravity
+                model = pin.Model(self.model)
+                model.gravity = pin.Motion.Zero()
+            else:
+                model = self.model_fd
             p = self._pools[which] = pin.ModelPool(model, self._pool_size)
         return p
 
     def rnea(self, q: np.ndarray, v: np.ndarray | None, a: np.ndarray | None,
-             num_threads: int = 1) -> np.ndarray:
-        """RNEA on T samples of rows (T, n) → (T, n); ``None`` stands for zeros."""
+             num_threads: int = 1, *, gravity: bool = True) -> np.ndarray:
+        """RNEA on T samples of rows (T, n) → (T, n); ``None`` stands for zeros.
+        ``gravity=False``: without gravity (M a + c), batched only (T ≥ 4)."""
         T = q.shape[0]
         z = None
         if v is None or a is None:
             z = np.zeros_like(q)
         v = z if v is None else v
         a = z if a is None else a
-        if T < _BATCH_MIN:
+        if T < _BATCH_MIN and gravity:
             data = self._data_id()
             return np.array([pin.rnea(self.model, data, q[k], v[k], a[k]) for k in range(T)])
-        out = pin.rneaInParallel(num_threads, self.pool("id", num_threads), q.T, v.T, a.T)
+        out = pin.rneaInParallel(num_threads, self.pool("id" if gravity else "id0",
+                                                        num_threads), q.T, v.T, a.T)
         return np.asarray(out).reshape(self.n, T).T   # n = 1 comes back as a (T,) vector
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
@@ -142,6 +155,21 @@ class FastDynamics:
         for k in range(q.shape[0]):
             out[k] = gg(model, data, q[k])
         return out
+
+    def gravity_and_mass(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """g(θ) (T, n) and the joint-space mass matrices M(θ) (T, n, n), in one loop of
+        ``computeGeneralizedGravity`` and ``crba`` (upper triangle mirrored)."""
+        model, data = self.model, self._data_id()
+        T, n = q.shape
+        g = np.empty((T, n))
+        M = np.empty((T, n, n))
+        gg, crba = pin.computeGeneralizedGravity, pin.crba
+        for k in range(T):
+            g[k] = gg(model, data, q[k])
+            M[k] = crba(model, data, q[k])
+        iu = np.tril_indices(n, -1)
+        M[:, iu[0], iu[1]] = M[:, iu[1], iu[0]]
+        return g, M
 
     def aba(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray,
             num_threads: int = 1) -> np.ndarray:
@@ -170,15 +198,37 @@ class FastDynamics:
                 _no_efficiency_effects(self._robot())
             r = self._robot()
             gamma = gamma - friction_torque(r, phi[None, :], dphi[None, :])[0]
-        n, dot = self.n, np.dot
-        z = dot(self._WP, gamma)                   # [W Γ'; P_gamma Γ']
-        th = dot(self.G, phi)
+        dot = np.dot
+        # products into preallocated buffers with fixed views (no allocation, no slicing)
+        dot(self._WP, gamma, out=self._z)            # [W Γ'; P_gamma Γ']
+        dot(self.G, phi, out=self._th)
         if self.offset is not None:
-            th += self.offset
-        ddth = pin.aba(self.model_fd, self.data_fd, th, dot(self.G, dphi), z[:n])
-        out = dot(self.P_ddth, ddth)
-        out += z[n:]
+            self._th += self.offset
+        dot(self.G, dphi, out=self._dth)
+        out = dot(self.P_ddth, pin.aba(self.model_fd, self.data_fd, self._th, self._dth,
+                                       self._zn))
+        out += self._zm
         return out
+
+    def _compiled_forward(self):
+        """:meth:`forward` without friction as a closure over its constants and buffers
+        (local names instead of attribute lookups: a third of the overhead at n = 7)."""
+        WP, G, Pdd, z, zn, zm = self._WP, self.G, self.P_ddth, self._z, self._zn, self._zm
+        th, dthb, off, md, dd = self._th, self._dth, self.offset, self.model_fd, self.data_fd
+        aba, dot = pin.aba, np.dot
+
+        def forward(phi: np.ndarray, dphi: np.ndarray, gamma: np.ndarray) -> np.ndarray:
+            dot(WP, gamma, out=z)
+            dot(G, phi, out=th)
+            if off is not None:
+                np.add(th, off, out=th)
+            dot(G, dphi, out=dthb)
+            out = dot(Pdd, aba(md, dd, th, dthb, zn))
+            out += zm
+            return out
+
+        forward.__doc__ = FastDynamics.forward.__doc__
+        return forward
 
     def forward_state(self, x: np.ndarray, gamma: np.ndarray) -> np.ndarray:
         """φ̈ (m,) for a stacked state ``x = [φ; φ̇]`` (2m,), as :meth:`forward`.

@@ -16,6 +16,10 @@ from .loads import (
     load_torque,
 )
 
+# Up to this many joints the partition takes M θ̈_v, M θ̈_f from one CRBA per sample (its
+# O(n²) cost is at or below two RNEA passes there; benchmarks/README.md has the figures).
+_CRBA_MAX_N = 16
+
 
 def inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, ddphi: np.ndarray,
                      wrenches: Wrenches = None, *, efficiency: str = "lossless",
@@ -77,10 +81,11 @@ def partitioned_inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.nda
     """Input torques split into own acceleration, coupling acceleration, Coriolis and
     centripetal, gravity, external load and friction (Eq. 8.79–8.83, Fig. 8.9).
 
-    Parameters are those of :func:`inverse_dynamics`. Four batched RNEA passes over the
-    trajectory, all O(n) per sample: g(θ) (generalized gravity), c + g = RNEA(θ, θ̇, 0) and
-    M θ̈_x + g = RNEA(θ, 0, θ̈_x) for the joint accelerations θ̈_v, θ̈_f that each input set
-    contributes; M is never formed. The split onto the inputs is vectorized.
+    Parameters are those of :func:`inverse_dynamics`. Per sample: g(θ) (generalized
+    gravity), c + g = RNEA(θ, θ̇, 0) (batched), and the acceleration terms M θ̈_v, M θ̈_f of
+    the joint accelerations each input set contributes: up to 16 joints from one CRBA and
+    batched products, above as M θ̈_x = RNEA(θ, 0, θ̈_x) without gravity (two more O(n)
+    passes, M never formed). The split onto the inputs is vectorized.
 
     Returns
     -------
@@ -99,10 +104,16 @@ def partitioned_inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.nda
     # θ̈ contributed by the VA (primary) set and by the FA set.
     ddth_v = ddphi[:, :n] * tr.g[:n]
     ddth_f = fast.sG.rows(ddphi) - ddth_v
-    grav = fast.gravity(th)
+    if n <= _CRBA_MAX_N:
+        # small arms: one CRBA per sample and batched products beat two more RNEA passes
+        grav, M = fast.gravity_and_mass(th)
+        Mv = np.einsum("tij,tj->ti", M, ddth_v)
+        Mf = np.einsum("tij,tj->ti", M, ddth_f)
+    else:
+        grav = fast.gravity(th)
+        Mv = fast.rnea(th, None, ddth_v, gravity=False)
+        Mf = fast.rnea(th, None, ddth_f, gravity=False)
     cor = fast.rnea(th, dth, None) - grav
-    Mv = fast.rnea(th, None, ddth_v) - grav
-    Mf = fast.rnea(th, None, ddth_f) - grav
     rv, rf = _reflect(tr, Mv), _reflect(tr, Mf)
     own = np.concatenate([rv[:, :n], rf[:, n:]], axis=1)
     coup = np.concatenate([rf[:, :n], rv[:, n:]], axis=1)
