@@ -19,5 +19,5 @@ from .runner import (
     run,
 )
 
-__all__ = ['ROBOTS', 'TARGETS', 'SIM_TARGETS', 'add_arguments', 'run', 'main', 'make_robot', 'measure',
-           'benchmark_robot', 'mujoco_mjcf', 'diagonal_coupling', 'mujoco_comparison']
+__all__ = ['ROBOTS', 'TARGETS', 'SIM_TARGETS', 'add_arguments', 'run', 'main', 'make_robot',
+           'measure', 'benchmark_robot', 'mujoco_mjcf', 'diagonal_coupling', 'mujoco_comparison']
