@@ -104,6 +104,7 @@ class FastDynamics:
         self._robot = weakref.ref(robot)
         self._pools: dict[str, pin.ModelPool] = {}
         self._pool_size = 0
+        self._crba_sym: bool | None = None
         if not self.has_friction:
             self.forward = self._compiled_forward()     # type: ignore[method-assign]
 
@@ -167,9 +168,16 @@ class FastDynamics:
         for k in range(T):
             g[k] = gg(model, data, q[k])
             M[k] = crba(model, data, q[k])
-        iu = np.tril_indices(n, -1)
-        M[:, iu[0], iu[1]] = M[:, iu[1], iu[0]]
+        if T and not self._crba_symmetric(M[0]):        # Pinocchio 3 fills the upper part
+            iu = np.tril_indices(n, -1)
+            M[:, iu[0], iu[1]] = M[:, iu[1], iu[0]]
         return g, M
+
+    def _crba_symmetric(self, M0: np.ndarray) -> bool:
+        if self._crba_sym is None:
+            self._crba_sym = bool(np.array_equal(M0, M0.T) and
+                                  (M0.shape[0] < 2 or np.any(np.tril(M0, -1))))
+        return self._crba_sym
 
     def aba(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray,
             num_threads: int = 1) -> np.ndarray:

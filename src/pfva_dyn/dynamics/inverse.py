@@ -18,7 +18,7 @@ from .loads import (
 
 # Up to this many joints the partition takes M θ̈_v, M θ̈_f from one CRBA per sample (its
 # O(n²) cost is at or below two RNEA passes there; benchmarks/README.md has the figures).
-_CRBA_MAX_N = 16
+_CRBA_MIN_N, _CRBA_MAX_N = 5, 16        # below 5 the batched RNEA's low call overhead wins
 
 
 def inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, ddphi: np.ndarray,
@@ -83,7 +83,7 @@ def partitioned_inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.nda
 
     Parameters are those of :func:`inverse_dynamics`. Per sample: g(θ) (generalized
     gravity), c + g = RNEA(θ, θ̇, 0) (batched), and the acceleration terms M θ̈_v, M θ̈_f of
-    the joint accelerations each input set contributes: up to 16 joints from one CRBA and
+    the joint accelerations each input set contributes: from 5 to 16 joints from one CRBA and
     batched products, above as M θ̈_x = RNEA(θ, 0, θ̈_x) without gravity (two more O(n)
     passes, M never formed). The split onto the inputs is vectorized.
 
@@ -104,7 +104,7 @@ def partitioned_inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.nda
     # θ̈ contributed by the VA (primary) set and by the FA set.
     ddth_v = ddphi[:, :n] * tr.g[:n]
     ddth_f = fast.sG.rows(ddphi) - ddth_v
-    if n <= _CRBA_MAX_N:
+    if _CRBA_MIN_N <= n <= _CRBA_MAX_N:
         # small arms: one CRBA per sample and batched products beat two more RNEA passes
         grav, M = fast.gravity_and_mass(th)
         Mv = np.einsum("tij,tj->ti", M, ddth_v)
