@@ -182,10 +182,12 @@ class Simulation:
         self._zero_n = np.zeros(robot.n)
         self.transition = transition
         self._solver = None
-        if efficiency == "power_flow" or any(isinstance(e, Efficiency) for e in robot.effects):
-            self._solver = dyn.modes.ModeSolver(robot, "power_flow" if efficiency ==
-                                                "power_flow" else "lossless", transition,
+        if efficiency == "power_flow":   # (lossless runs ignore Efficiency effects)
+            self._solver = dyn.modes.ModeSolver(robot, "power_flow", transition,
                                                 override=True)
+        elif transition is not None:
+            raise ValueError(f"transition = {transition!r} applies to efficiency="
+                             "'power_flow' only")
         self._q: np.ndarray | None = None
         self.n_evals = 0
 
