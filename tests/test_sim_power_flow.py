@@ -79,3 +79,30 @@ def test_power_flow_fixed_step_and_transition_width(transition):
 def test_transition_validation():
     with pytest.raises(ValueError, match="transition"):
         Simulation(serial_chain_robot(2), efficiency="power_flow", transition=-1.0)
+
+
+def test_stuck_inputs_hold_then_slip():
+    """Held at rest by the lossless torque shares, both inputs stick (each passes a torque
+    between its backdriven and its driving one: the power-flow self-locking band) and the
+    link does not move; as the FA command ramps up past 1/η_f of its share, the FA slips
+    forward at t = (1/0.98 − 1)/0.2 s. RK4 at a small step chatters about standstill and
+    agrees."""
+    from pfva_dyn import dynamics as dyn
+    from pfva_dyn.model.prototype import prototype_robot
+    from pfva_dyn.simulate import TorqueCommand
+
+    r = prototype_robot(gravity=True)
+    phi0, _ = Simulation(r).initial_state(theta0=[0.5])
+    hold = dyn.inverse_dynamics(r, phi0, np.zeros(2), np.zeros(2), friction=False)
+    still = Simulation(r, TorqueCommand(hold), efficiency="power_flow").run(
+        0.2, integrator="adaptive", phi0=phi0, output_dt=0.01)
+    assert np.abs(still.dphi).max() == 0.0 and still.theta[-1, 0] == pytest.approx(0.5)
+    cmd = TorqueCommand(lambda t: np.array([hold[0], hold[1] * (1.0 + 0.2 * t)]))
+    sim = Simulation(r, cmd, efficiency="power_flow")
+    a = sim.run(1.0, integrator="adaptive", phi0=phi0, output_dt=0.01)
+    t_slip = a.t[np.argmax(np.abs(a.dphi[:, 1]) > 0)]
+    assert t_slip == pytest.approx((1 / 0.98 - 1) / 0.2, abs=0.011)
+    assert a.dphi[-1, 1] * hold[1] > 0                       # forward, in the driving sense
+    assert _never_decreases(a.dissipated, np.abs(a.energy).max())
+    b = sim.run(1.0, integrator="rk4", dt=1e-4, phi0=phi0, output_dt=0.01)
+    assert np.abs(a.theta - b.theta).max() < 1e-4

@@ -106,6 +106,8 @@ class ModeSolver:
             self.w1 = self.i11 * g1 + self.i12 * g2
             self.w2 = self.i12 * g1 + self.i22 * g2
         self.pg = P[self.gj, self.gj] if self.gj.size else np.zeros(0)
+        self._P = P
+        self.held_torque = np.zeros(m)
         self.model = pin.Model(robot.model)
         self.data = self.model.createData()
         self.arm0 = np.asarray(robot.model.armature, dtype=float).copy()
@@ -156,6 +158,20 @@ class ModeSolver:
             a[k] = 1.0
             b[k] = self.pg / (self.g[k] * c[k])
             r[k] = o[k] + gp[k] / c[k]
+        L = self._locked
+        if L is not None:
+            # a PFVA joint with one input held at standstill is geared by the other one
+            for col, j in enumerate(self.pf):
+                k1, k2 = self.k1[col], self.k2[col]
+                if L[k1] and L[k2]:          # both held: the joint is locked, θ̈_j = 0
+                    a[j], b[j], r[j] = 0.0, 1.0, 0.0
+                    continue
+                if not (L[k1] or L[k2]):
+                    continue
+                kf = k2 if L[k1] else k1
+                a[j] = 1.0
+                b[j] = self._P[kf, kf] / (self.g[kf] * c[kf])
+                r[j] = o[kf] + gp[kf] / c[kf]
         return a, b, r, c
 
     def _accelerations(self, lam: np.ndarray, ddth: np.ndarray, gp: np.ndarray,
@@ -169,6 +185,21 @@ class ModeSolver:
             out[k2] = self.i12 * u1 + self.i22 * u2
         if self.gj.size:
             out[self.gj] = ddth[self.gj] / self.g[self.gj]
+        L = self._locked
+        if L is not None:
+            for col, j in enumerate(self.pf):
+                k1, k2 = self.k1[col], self.k2[col]
+                if L[k1] and L[k2]:
+                    out[k1] = out[k2] = 0.0
+                    self.held_torque[k1], self.held_torque[k2] = gp[k1], gp[k2]
+                    continue
+                if not (L[k1] or L[k2]):
+                    continue
+                kl, kf = (k1, k2) if L[k1] else (k2, k1)
+                out[kf] = ddth[j] / self.g[kf]
+                out[kl] = 0.0
+                # the torque the held input passes to the differential
+                self.held_torque[kl] = gp[kl] - self._P[kl, kf] * out[kf]
         return out
 
     def _solve_aba(self, a, b, r, th, dth, tau_ext):
@@ -209,10 +240,12 @@ class ModeSolver:
 
     # ------------------------------------------------------------------ public
     _sgn: np.ndarray | None = None
+    _locked: np.ndarray | None = None
 
     def solve(self, phi: np.ndarray, dphi: np.ndarray, gamma_p: np.ndarray,
               tau_ext: np.ndarray | None = None, *, modes: np.ndarray | None = None,
-              ambiguous: str = "max_dissipation", speed_sign: np.ndarray | None = None):
+              ambiguous: str = "max_dissipation", speed_sign: np.ndarray | None = None,
+              locked: np.ndarray | None = None):
         """φ̈ (m,), λ (n,) and the consistent modes q (m,) of one state.
 
         Parameters
@@ -230,11 +263,24 @@ class ModeSolver:
         speed_sign : (m,) of ±1, optional
             Use these signs of φ̇ in the mode condition instead of φ̇'s own (an integrator
             holding the modes between located speed reversals).
+        locked : (m,) bool, optional
+            Inputs held at standstill (stuck: φ̈ = 0; both inputs of a joint held lock
+            it); the torque each passes to its differential is left in
+            :attr:`held_torque`.
 
         Returns
         -------
         ddphi (m,) [rad/s²], lam (n,) [N·m], modes (m,) ±1.
         """
+        if locked is not None and locked.any():
+            if not self.well_posed:
+                raise ValueError("held inputs need a well-posed power-flow robot")
+            self._locked, self._sgn = locked, speed_sign
+            self.held_torque = np.zeros(self.m)
+            try:
+                return self._solve_state(phi, dphi, gamma_p, tau_ext, modes, ambiguous)
+            finally:
+                self._locked = self._sgn = None
         if self._allpf and (self.transition is None or speed_sign is not None):
             out = self._solve_fast(phi, dphi, gamma_p, tau_ext, modes, speed_sign)
             if out is not None:
@@ -276,6 +322,13 @@ class ModeSolver:
                 return out, lam, np.concatenate([q, q])
             q = np.where(bad, -q, q)
         return None                      # did not settle: the general solver
+
+    def held_band(self, lam: np.ndarray, k: int) -> tuple[float, float]:
+        """The torques [N·m] a held input k can pass at joint torque λ: between the
+        backdriven and the driving one, (lo, hi) with lo ≤ hi."""
+        t = self.g[k] * lam[self.jk[k]]
+        a, b = t * self.bwd[k], t * self.fwd[k]
+        return (a, b) if a <= b else (b, a)
 
     def loss_torque(self, lam: np.ndarray, dphi: np.ndarray, modes: np.ndarray,
                     speed_sign: np.ndarray | None = None) -> np.ndarray:

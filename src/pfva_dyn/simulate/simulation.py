@@ -35,7 +35,8 @@ Efficiency models
     :class:`~pfva_dyn.model.effects.Efficiency` effects of the robot. The mode of every input is
     solved exactly at every evaluation (:mod:`pfva_dyn.dynamics.modes`). The switch between
     driving and driven is a discontinuity where an input's speed reverses: the adaptive
-    integrator locates these reversals as events and holds the modes in between;
+    integrator locates these reversals as events and holds the modes in between, and holds
+    inputs that stick at standstill (:mod:`~.integrators`);
     ``transition=v`` [rad/s] instead gives the switch a width (tanh(φ̇/v)) in every
     integrator. This model never creates energy.
 
@@ -236,7 +237,8 @@ class Simulation:
         return ddphi, gamma, lam, env
 
     def _forward(self, phi: np.ndarray, dphi: np.ndarray, gamma: np.ndarray,
-                 tau_env: np.ndarray, speed_sign: np.ndarray | None = None
+                 tau_env: np.ndarray, speed_sign: np.ndarray | None = None,
+                 locked: np.ndarray | None = None
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """φ̈, λ (joint torque incl. the loads) and the loss torque of the efficiencies
         (m,) (``None`` when lossless)."""
@@ -248,8 +250,9 @@ class Simulation:
         gp = gamma - dyn.friction_torque(self._fric_robot, phi[None, :], dphi[None, :],
                                          smooth=self.smooth)[0]
         ddphi, lam, q = self._solver.solve(phi, dphi, gp, tau_env, modes=self._q,
-                                           speed_sign=speed_sign)
+                                           speed_sign=speed_sign, locked=locked)
         self._q = q
+        self._lam = lam
         return ddphi, lam, self._solver.loss_torque(lam, dphi, q, speed_sign)
 
     def _general(self) -> bool:
@@ -257,7 +260,8 @@ class Simulation:
         return bool(self.environment) or self._solver is not None
 
     def _accel(self, t: float, phi: np.ndarray, dphi: np.ndarray, gamma: np.ndarray, *,
-               speed_sign: np.ndarray | None = None, friction: bool = False
+               speed_sign: np.ndarray | None = None, friction: bool = False,
+               locked: np.ndarray | None = None
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """φ̈, the joint torque τ_env (n,) of the environment's sources of work (elements
         without ``stored_energy``: wrenches, loads; and the obstacles' dampers) and the loss
@@ -278,7 +282,7 @@ class Simulation:
                     tau_src = tau_src + e.damper_torque(self.robot, th, dth)
         else:
             tau_env = tau_src = self._zero_n
-        a, _, loss = self._forward(phi, dphi, gamma, tau_env, speed_sign)
+        a, _, loss = self._forward(phi, dphi, gamma, tau_env, speed_sign, locked)
         if friction and self._has_friction():
             fr = dyn.friction_torque(self._fric_robot, phi[None, :], dphi[None, :],
                                      smooth=self.smooth)[0]

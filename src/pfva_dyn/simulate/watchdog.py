@@ -11,7 +11,8 @@ counted in D, so it can only make the balance err on the safe side. An integrato
 energy (a step too large for the stiffest element, typically a contact) breaks the balance.
 
 By default (``energy_check="raise"``) a creation larger than ``energy_tol`` times the energy
-scale of the run (the largest of E_k, |ΔE_p|, |W_input|, |W_env|, D so far) raises
+scale of the run (the largest of E_k, |ΔE_p|, |W_input|, |W_env|, D so far, and at least
+1e-4 of the initial |E_k| + |E_p|) raises
 :class:`~pfva_dyn.simulate.SimulationError` naming the time, the energy created, the likely
 cause and a stable step estimated from the stiffest element; ``"warn"`` issues a
 ``RuntimeWarning`` once, ``"off"`` skips the check. Energy the integrator loses (numerical
@@ -61,7 +62,9 @@ class EnergyWatch:
 
     def start(self, phi: np.ndarray, dphi: np.ndarray) -> None:
         self.ek0, self.ep0 = self.energies(phi, dphi)
-        self.scale = abs(self.ek0)
+        # a floor for runs that barely move (a load held at rest): 1e-4 of the initial
+        # energies, so that round-off and mode chatter at the µJ level are not "created"
+        self.scale = max(abs(self.ek0), 1e-4 * (abs(self.ek0) + abs(self.ep0)), 1e-9)
 
     def check(self, t: float, phi: np.ndarray, dphi: np.ndarray, w_in: float, w_env: float,
               diss: float) -> None:
