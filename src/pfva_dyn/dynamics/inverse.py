@@ -113,10 +113,16 @@ def partitioned_inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.nda
         grav = fast.gravity(th)
         Mv = fast.rnea(th, None, ddth_v, gravity=False)
         Mf = fast.rnea(th, None, ddth_f, gravity=False)
-    cor = fast.rnea(th, dth, None) - grav
-    rv, rf = _reflect(tr, Mv), _reflect(tr, Mf)
-    own = np.concatenate([rv[:, :n], rf[:, n:]], axis=1)
-    coup = np.concatenate([rf[:, :n], rv[:, n:]], axis=1)
+    cor = fast.rnea(th, dth, None, gravity=False) if T >= 4 else \
+        fast.rnea(th, dth, None) - grav
+    # own / coupling: the VA set sees M θ̈_v as its own term, the FA set M θ̈_f
+    g, fj = tr.g, tr.input_joint[n:]
+    own = np.empty((T, m))
+    coup = np.empty((T, m))
+    np.multiply(Mv, g[:n], out=own[:, :n])
+    np.multiply(Mf[:, fj], g[n:], out=own[:, n:])
+    np.multiply(Mf, g[:n], out=coup[:, :n])
+    np.multiply(Mv[:, fj], g[n:], out=coup[:, n:])
     cor = _reflect(tr, cor)
     gra = _reflect(tr, grav)
     load = _reflect(tr, load_torque(robot, th, wrenches)) if wrenches else np.zeros((T, m))
