@@ -18,7 +18,7 @@ Integrators
     by solve_ivp.
 
 Every integrator checks the energy balance (:mod:`~.watchdog`, ``energy_check=``); the loops
-themselves are in :mod:`~.integrators`.
+themselves are in :mod:`~.integrators` and :mod:`~.adaptive`.
 
 The controller is sampled with a zero-order hold every ``control_dt`` (fixed-step default: every
 step). With ``integrator="adaptive"`` and ``control_dt=None`` it is evaluated continuously, and
@@ -59,10 +59,11 @@ import numpy as np
 
 from .. import dynamics as dyn
 from ..model import PFVARobot
+from .adaptive import run_adaptive
 from .control import Limits
 from .environment import EnvironmentLoad, JointObstacle, environment_load
 from .events import Event, EventRecord
-from .integrators import FixedRun, run_adaptive, run_fixed
+from .integrators import FixedRun, run_fixed
 from .results import Result, SimulationError
 from .watchdog import EnergyWatch
 
