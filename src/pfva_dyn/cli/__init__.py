@@ -1,4 +1,4 @@
-"""Command line: ``pfva demo``, ``pfva diagnose``, ``pfva bench``, ``pfva spec``.
+"""Command line: ``pfva demo``, ``pfva diagnose``, ``pfva bench``, ``pfva spec``, ``pfva view``.
 
 One module per command, each with ``add_arguments(parser)`` and ``run(args) -> int``.
 Nothing in pfva_dyn imports this stage.
@@ -10,7 +10,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from . import bench, demo, diagnose, spec
+from . import bench, demo, diagnose, spec, study, view
 
 __all__ = ["main"]
 
@@ -21,11 +21,23 @@ COMMANDS = (
                            "run the ladder"),
     ("bench", bench, "benchmarks of the core against bare Pinocchio, dense and MuJoCo"),
     ("spec", spec, "read a robot's transmission spec and convert it"),
+    ("view", view, "watch a robot move and share its load in a browser (meshcat)"),
+    ("study", study, "RSF distribution studies: grids, Pareto fronts, NSGA-II, Dask"),
 )
+
+
+def _version() -> str:
+    import importlib.metadata
+
+    try:
+        return importlib.metadata.version("pfva-dyn")
+    except importlib.metadata.PackageNotFoundError:   # a source tree that is not installed
+        return "unknown (not installed)"
 
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="pfva", description="Dynamics of PFVA-driven robot arms")
+    p.add_argument("--version", action="version", version=f"pfva-dyn {_version()}")
     sub = p.add_subparsers(dest="command", required=True)
     for name, module, help_ in COMMANDS:
         s = sub.add_parser(name, help=help_)
@@ -39,9 +51,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (FileNotFoundError, ValueError, KeyError) as e:
+    except (FileNotFoundError, ValueError, KeyError, PermissionError, NotADirectoryError,
+            IsADirectoryError) as e:
         print(f"pfva {args.command}: error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"pfva {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -27,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from .spec.toml import read_toml
-from .spec.urdf import read_urdf_transmissions
+from .spec.urdf import describe_unmodelled, read_urdf_transmissions
 from .transmission import PFVA, Gear, InputSpec, Transmission, TransmissionError
 
 __all__ = [
@@ -38,6 +38,7 @@ __all__ = [
     "EXAMPLE_ROBOTS",
     "resource_path",
     "default_pfva",
+    "urdf_joints",
 ]
 
 # name → (path under robots/, joints locked by default, tool frame)
@@ -79,8 +80,10 @@ def example_robot_data_dir() -> Path:
                             "folder was not found among its files")
 
 
-def _check_meshes(urdf: Path, text: str, package_dirs: Sequence[Path]) -> None:
+def _missing_meshes(urdf: Path, text: str, package_dirs: Sequence[Path]) -> list[str]:
+    """``"<file> (link <name>)"`` for every mesh file that cannot be found."""
     root = ET.fromstring(text)
+    out = []
     for link in root.findall("link"):
         for mesh in link.iter("mesh"):
             fn = mesh.get("filename", "")
@@ -93,8 +96,25 @@ def _check_meshes(urdf: Path, text: str, package_dirs: Sequence[Path]) -> None:
             else:
                 cands = [urdf.parent / fn]
             if not any(c.is_file() for c in cands):
-                raise FileNotFoundError(f"{urdf}: mesh {fn!r} of link {link.get('name')!r} "
-                                        f"not found (looked in {[str(c) for c in cands]})")
+                out.append((fn, link.get("name"), cands))
+    return out
+
+
+def _check_meshes(urdf: Path, text: str, package_dirs: Sequence[Path], mode: Any = True
+                  ) -> None:
+    """Raise (``mode`` True/"raise") or warn in one line ("warn") for missing meshes."""
+    missing = _missing_meshes(urdf, text, package_dirs)
+    if not missing:
+        return
+    fn, link, cands = missing[0]
+    if mode == "warn":
+        more = f" and {len(missing) - 1} more" if len(missing) > 1 else ""
+        warnings.warn(f"{urdf.name}: mesh {fn!r} of link {link!r}{more} not found (meshes do "
+                      "not matter for dynamics; give package_dirs to draw the robot)",
+                      stacklevel=3)
+        return
+    raise FileNotFoundError(f"{urdf}: mesh {fn!r} of link {link!r} "
+                            f"not found (looked in {[str(c) for c in cands]})")
 
 
 class PFVARobot:
@@ -133,9 +153,10 @@ class PFVARobot:
         if model.nq != model.nv:
             bad = [model.names[i] for i in range(1, model.njoints)
                    if model.joints[i].nq != model.joints[i].nv]
-            raise TransmissionError(f"joints {bad} have nq != nv (continuous, free or spherical "
+            raise TransmissionError(f"joints {bad} have nq != nv (free, planar or spherical "
                                     "joints); PFVA transmissions need 1-DOF revolute or prismatic "
-                                    "joints: lock or replace them")
+                                    "joints: lock them (load_urdf(..., locked_joints={J: value})"
+                                    ", pfva diagnose --lock J=VALUE) or replace them")
         names = tuple(model.names[i] for i in range(1, model.njoints))
         if len(names) != model.nv:
             raise TransmissionError(f"model has {model.nv} velocities but {len(names)} joints; "
@@ -193,6 +214,13 @@ class PFVARobot:
         return PFVARobot(md, self.transmission, effects=self.effects, name=self.name,
                          urdf_path=self.urdf_path, tool_frame=self.tool_frame,
                          package_dirs=self.package_dirs)
+
+    def check_meshes(self) -> None:
+        """Raise ``FileNotFoundError`` naming a mesh of the URDF that cannot be found (call it
+        before drawing the robot; dynamics do not need meshes)."""
+        if self.urdf_path is not None and self.urdf_path.is_file():
+            _check_meshes(self.urdf_path, self.urdf_path.read_text(), list(self.package_dirs),
+                          True)
 
     @property
     def gravity(self) -> np.ndarray:
@@ -268,22 +296,95 @@ def default_pfva(rsf: float = 24.27) -> PFVA:
                 fa=InputSpec(inertia=5e-3, efficiency=0.98), gear_inertia=0.0146)
 
 
-def _build_model(urdf: Path, locked: Sequence[str]) -> pin.Model:
-    model = pin.buildModelFromUrdf(str(urdf))
+def _lock_configuration(model: pin.Model, locked: Mapping[str, float | None], where: str
+                        ) -> tuple[list[int], np.ndarray]:
+    """Joint ids to lock and the reference configuration (neutral, or the given values)."""
+    q = pin.neutral(model)
+    ids = []
+    for j, v in locked.items():
+        if not model.existJointName(j):
+            raise KeyError(f"{where}: joint {j!r} to lock is not in the model; joints are "
+                           f"{list(model.names)[1:]}")
+        jid = model.getJointId(j)
+        ids.append(jid)
+        if v is None:
+            continue
+        jm = model.joints[jid]
+        v = float(v)
+        if not np.isfinite(v):
+            raise ValueError(f"{where}: lock value of joint {j!r} = {v!r}; expected a finite "
+                             "number [rad or m]")
+        if jm.nq == 1:
+            q[jm.idx_q] = v
+        elif jm.nq == 2 and jm.nv == 1:      # continuous (cos θ, sin θ)
+            q[jm.idx_q: jm.idx_q + 2] = (np.cos(v), np.sin(v))
+        else:
+            raise ValueError(f"{where}: joint {j!r} has {jm.nq} position coordinates; it can "
+                             "only be locked at its neutral position (give no value)")
+    return ids, q
+
+
+_UNBOUNDED = 1e12   # stands for ±inf in the URDF text (urdfdom does not read "inf")
+
+
+def _urdf_model(urdf: Path, text: str | None = None) -> tuple[pin.Model, dict[str, str]]:
+    """The link model of a URDF with continuous joints as unbounded revolute joints (one
+    angle coordinate instead of Pinocchio's (cos, sin) pair: the same dynamics), and the
+    URDF type of every joint."""
+    text = urdf.read_text() if text is None else text
+    root = ET.fromstring(text)
+    types = {j.get("name", ""): j.get("type", "") for j in root.iter("joint")
+             if j.get("type") is not None}
+    cont = [j for j in root.iter("joint") if j.get("type") == "continuous"]
+    if not cont:
+        return pin.buildModelFromUrdf(str(urdf)), types
+    for j in cont:
+        j.set("type", "revolute")
+        lim = j.find("limit")
+        if lim is None:
+            lim = ET.SubElement(j, "limit", {"effort": "0", "velocity": "0"})
+        lim.set("lower", repr(-_UNBOUNDED))
+        lim.set("upper", repr(_UNBOUNDED))
+    model = pin.buildModelFromXML(ET.tostring(root, encoding="unicode"))
+    lo, hi = np.array(model.lowerPositionLimit), np.array(model.upperPositionLimit)
+    for j in cont:
+        name = j.get("name", "")
+        if model.existJointName(name):
+            i = model.joints[model.getJointId(name)].idx_q
+            lo[i], hi[i] = -np.inf, np.inf
+    model.lowerPositionLimit, model.upperPositionLimit = lo, hi
+    return model, types
+
+
+def _build_model(urdf: Path, locked: Mapping[str, float | None]) -> pin.Model:
+    model, _ = _urdf_model(urdf)
     if locked:
-        ids = []
-        for j in locked:
-            if not model.existJointName(j):
-                raise KeyError(f"{urdf}: joint {j!r} to lock is not in the model; joints are "
-                               f"{list(model.names)[1:]}")
-            ids.append(model.getJointId(j))
-        model = pin.buildReducedModel(model, ids, pin.neutral(model))
+        ids, q = _lock_configuration(model, locked, str(urdf))
+        model = pin.buildReducedModel(model, ids, q)
     return model
 
 
+def urdf_joints(urdf: str | Path) -> list[tuple[str, str, int, int]]:
+    """The movable joints of a URDF as :func:`load_urdf` models them: ``(name, kind, nq,
+    nv)``, kind the URDF type (``"revolute"``, ``"prismatic"``, ``"continuous"`` — modelled
+    as an unbounded revolute joint, nq = nv = 1 — ``"floating"``, ``"planar"``)."""
+    model, types = _urdf_model(Path(urdf))
+    return [(model.names[i], types.get(model.names[i], model.joints[i].shortname()),
+             model.joints[i].nq, model.joints[i].nv) for i in range(1, model.njoints)]
+
+
+def _as_lock_map(locked: Sequence[str] | Mapping[str, float | None]) -> dict[str, float | None]:
+    if isinstance(locked, Mapping):
+        return dict(locked)
+    if isinstance(locked, str):
+        return {locked: None}
+    return dict.fromkeys(locked)
+
+
 def load_urdf(urdf: str | Path, transmissions: str | Path | Transmission | Mapping[str, Any]
-              | None = None, *, locked_joints: Sequence[str] = (), default: Any = None,
-              package_dirs: Sequence[str | Path] = (), check_meshes: bool = True,
+              | None = None, *, locked_joints: Sequence[str] | Mapping[str, float | None] = (),
+              default: Any = None, package_dirs: Sequence[str | Path] = (),
+              check_meshes: bool | str = "warn",
               gravity: Sequence[float] | None = None, tool_frame: str | None = None,
               name: str | None = None) -> PFVARobot:
     """Load any URDF robot with a transmission layer.
@@ -294,15 +395,20 @@ def load_urdf(urdf: str | Path, transmissions: str | Path | Transmission | Mappi
         The URDF file.
     transmissions : path to a TOML spec, Transmission, mapping joint → spec, or None
         ``None`` reads the URDF's own ``<transmission>`` elements.
-    locked_joints : sequence of str
-        Joints held at their neutral position (e.g. gripper fingers).
+    locked_joints : sequence of str, or mapping joint → value (or None)
+        Joints held fixed (e.g. gripper fingers, wheels): at their neutral position, or at
+        the given angle [rad] / position [m] (a continuous joint at that angle).
     default : PFVA or Gear, optional
         Spec for joints that neither the URDF nor the spec covers; without it, such joints
-        raise.
+        raise. Joints driven by a URDF transmission type that is not modelled
+        (``DifferentialTransmission``, vendor reducers ...) are named in one warning and
+        get ``default``, or a joint-side direct drive (measured torque = joint torque).
     package_dirs : sequence of paths
         Where ``package://`` meshes are looked up.
-    check_meshes : bool
-        Raise ``FileNotFoundError`` naming a mesh file that cannot be found.
+    check_meshes : bool or "warn"
+        Missing mesh files: warn in one line ("warn", the default: meshes do not matter for
+        dynamics), raise ``FileNotFoundError`` naming the first (True; what drawing the
+        robot needs, see :meth:`PFVARobot.check_meshes`) or skip the check (False).
     gravity : 3 floats, optional
         Overrides Pinocchio's default (0, 0, −9.81) [m/s²].
     tool_frame : str, optional
@@ -317,8 +423,9 @@ def load_urdf(urdf: str | Path, transmissions: str | Path | Transmission | Mappi
         raise FileNotFoundError(f"URDF {str(urdf)!r} not found")
     text = urdf.read_text()
     if check_meshes:
-        _check_meshes(urdf, text, [Path(p) for p in package_dirs])
-    model = _build_model(urdf, locked_joints)
+        _check_meshes(urdf, text, [Path(p) for p in package_dirs], check_meshes)
+    locked_map = _as_lock_map(locked_joints)
+    model = _build_model(urdf, locked_map)
     if gravity is not None:
         model.gravity = pin.Motion(np.asarray(gravity, dtype=float), np.zeros(3))
     joints = [model.names[i] for i in range(1, model.njoints)]
@@ -327,8 +434,18 @@ def load_urdf(urdf: str | Path, transmissions: str | Path | Transmission | Mappi
     if isinstance(transmissions, Transmission):
         tr = transmissions
     else:
+        unmodelled: dict[str, list[str]] = {}
         if transmissions is None:
-            specs, offsets = read_urdf_transmissions(urdf, text=text)
+            specs, offsets = read_urdf_transmissions(urdf, text=text, unmodelled=unmodelled)
+            specs = {k: v for k, v in specs.items() if k not in locked_map}
+            unmodelled = {t: [j for j in js if j in joints] for t, js in unmodelled.items()}
+            unmodelled = {t: js for t, js in unmodelled.items() if js}
+            if unmodelled:
+                warnings.warn(describe_unmodelled(unmodelled, urdf.name), stacklevel=2)
+                side = default if default is not None else Gear(1.0, InputSpec(inertia=0.0))
+                for js in unmodelled.values():
+                    for j in js:
+                        specs.setdefault(j, side)
         elif isinstance(transmissions, Mapping):
             specs = dict(transmissions)
         else:
@@ -342,7 +459,7 @@ def load_urdf(urdf: str | Path, transmissions: str | Path | Transmission | Mappi
             model, _ = apply_link_effects(model, [e for e in effects if e.kind in LINK_KINDS])
             effects = [e for e in effects if e.kind not in LINK_KINDS + ("ratio",)]
         for k in list(specs):
-            if k in locked_joints:
+            if k in locked_map:
                 del specs[k]
         unknown = [k for k in specs if k not in joints]
         if unknown:

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from ..._atomic import atomic_write
 from ..transmission import Transmission, TransmissionError
 from .dicts import transmission_from_dict, transmission_to_dict
 
@@ -68,10 +69,8 @@ def write_toml(path: str | Path, tr: Transmission, effects: list[Any] | None = N
     """Write a transmission layer (and effects) to a TOML file; returns the path."""
     path = Path(path)
     text = dumps_toml(transmission_to_dict(tr, effects))
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
-    return path
+    # a unique temporary name in the target folder: concurrent writers never collide
+    return atomic_write(path, text)
 
 
 def read_toml(path: str | Path, joint_names: list[str] | tuple[str, ...] | None = None
