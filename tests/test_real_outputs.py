@@ -67,9 +67,9 @@ def data_dir():
     d.rmdir()
 
 
-def _cli(*argv, **kw):
+def _cli(*argv, env=None, **kw):
     return subprocess.Popen([sys.executable, "-u", "-m", "pfva_dyn", *map(str, argv)],
-                            env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            env=env or ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, **kw)
 
 
@@ -249,9 +249,10 @@ def test_concurrent_writers_threads(tmp_path):
 def test_sigint_one_line_130_no_partial_files(data_dir, tmp_path):
     out = tmp_path / "out"
     p = _cli("diagnose", "--robot", "arm3r", "--data", data_dir / "long.csv", "--report", out,
-             "--json", out / "x.json", "--save", out / "m.toml")
-    for line in p.stderr:          # the first progress line: well into the work
-        if "pfva diagnose: [" in line:
+             "--json", out / "x.json", "--save", out / "m.toml",
+             env={**ENV, "PFVA_PROGRESS_AFTER": "0"})
+    for line in p.stderr:          # interrupted while fitting: well into the work
+        if "pfva diagnose: [" in line and "fitting and ranking" in line:
             break
     p.send_signal(signal.SIGINT)
     so, se = p.communicate(timeout=120)

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 import warnings
@@ -91,10 +92,18 @@ class _Usage(ValueError):
 
 
 class _Progress:
-    """Stage lines on stderr, once the run has taken longer than ``after`` seconds."""
+    """Stage lines on stderr, once the run has taken longer than ``after`` seconds
+    (default 2 s; the environment variable ``PFVA_PROGRESS_AFTER`` sets it, 0 for every
+    stage)."""
 
-    def __init__(self, after: float = 2.0) -> None:
+    def __init__(self, after: float | None = None) -> None:
         self.t0 = time.perf_counter()
+        if after is None:
+            env = os.environ.get("PFVA_PROGRESS_AFTER", "2")
+            try:
+                after = float(env)
+            except ValueError:
+                raise _Usage(f"PFVA_PROGRESS_AFTER={env!r}: expected a number of seconds") from None
         self.after = after
 
     def __call__(self, msg: str) -> None:
