@@ -166,3 +166,17 @@ def test_optimizer_front_dominates_or_matches_the_grid_front():
     assert new.sum() >= 10
     assert res.summary["optimizer"]["evaluated"] == 30 * 25
     assert res.table["pareto"].all()
+
+
+def test_missing_optimizer_is_one_line(tmp_path, monkeypatch, capsys):
+    """Without pymoo, continuous ranges are refused in one line naming the install."""
+    import sys
+
+    monkeypatch.setitem(sys.modules, "pymoo", None)   # import pymoo → ImportError
+    from pfva_dyn.cli import main
+
+    rc = main(["study", "rsf", "--robot", "arm3r", "--task", "finishing", "--range", "1",
+               "255.4", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1
+    assert "pymoo" in err[0] and "pip install" in err[0]

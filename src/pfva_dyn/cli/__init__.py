@@ -55,6 +55,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             IsADirectoryError) as e:
         print(f"pfva {args.command}: error: {e}", file=sys.stderr)
         return 2
+    except ImportError as e:
+        if "pip install" not in str(e):      # only a missing optional dependency we name
+            raise
+        print(f"pfva {args.command}: error: {e}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"pfva {args.command}: interrupted", file=sys.stderr)
         return 130
