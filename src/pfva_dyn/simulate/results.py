@@ -232,29 +232,39 @@ class Result:
         return write_measurement(self.to_measurement(), path)
 
     def plot(self, path: str | Path, inputs: Sequence[str] | None = None) -> Path:
-        """Plot input velocities, input torques, joint angles and contacts/energy to a PNG.
+        """Plot input velocities, input torques, joint angles, contacts and the energy change
+        to a PNG, one quantity (one unit) per panel.
 
-        Uses matplotlib's Agg backend; the file is written atomically. Returns the path.
+        Contact values are in their element's unit (joint obstacles and joint loads: the
+        joint's torque or force; ``<name>.force`` and frame obstacles: N); the legend names
+        them. Uses matplotlib's Agg backend; the file is written atomically. Returns the path.
         """
         import matplotlib
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
+        from .._atomic import atomic_write
+
         p = Path(path)
         names = list(inputs) if inputs is not None else list(self.names)[:8]
-        fig, ax = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
+        rows = 5 if self.contact else 4
+        fig, ax = plt.subplots(rows, 1, figsize=(9, 2.4 * rows + 0.6), sharex=True,
+                               layout="constrained")
         for nm in names:
             d = self.input(nm)
             ax[0].plot(self.t, d["dq"], label=nm)
             ax[1].plot(self.t, d["tau"], label=nm)
         for j, jn in enumerate(self.robot.joint_names[:8]):
             ax[2].plot(self.t, np.degrees(self.theta[:, j]), label=jn)
-        for nm, v in self.contact.items():
-            ax[3].plot(self.t, v, label=nm)
-        ax[3].plot(self.t, self.energy - self.energy[0], "k--", label="ΔE [J]")
-        for a, lab in zip(ax, ("input velocity [rad/s]", "input torque [N·m]",
-                               "joint angle [deg]", "contact / ΔE")):
+        labels = ["input velocity [rad/s]", "input torque [N·m]", "joint angle [deg]"]
+        if self.contact:
+            for nm, v in self.contact.items():
+                ax[3].plot(self.t, v, label=nm)
+            labels.append("contact [N·m or N]")
+        ax[-1].plot(self.t, self.energy - self.energy[0], "k-", label="ΔE")
+        labels.append("energy change ΔE [J]")
+        for a, lab in zip(ax, labels):
             a.set_ylabel(lab)
             a.grid(True, alpha=0.3)
             if a.get_legend_handles_labels()[0]:
@@ -265,16 +275,10 @@ class Result:
         ax[-1].set_xlabel("time [s]")
         fig.suptitle(f"{self.robot.name}: {self.meta.get('integrator', '')}"
                      + ("" if self.complete else " (PARTIAL)"))
-        fig.tight_layout()
-        tmp = p.with_name(p.name + ".tmp.png")
         try:
-            fig.savefig(tmp, dpi=90)
-            tmp.replace(p)
+            return atomic_write(p, lambda tmp: fig.savefig(tmp, dpi=90, format="png"))
         finally:
             plt.close(fig)
-            if tmp.exists():
-                tmp.unlink()
-        return p
 
 
 def _friction_robot(robot: PFVARobot) -> PFVARobot:
