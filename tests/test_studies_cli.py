@@ -172,7 +172,9 @@ def test_missing_optimizer_is_one_line(tmp_path, monkeypatch, capsys):
     """Without pymoo, continuous ranges are refused in one line naming the install."""
     import sys
 
-    monkeypatch.setitem(sys.modules, "pymoo", None)   # import pymoo → ImportError
+    for name in [m for m in sys.modules if m == "pymoo" or m.startswith("pymoo.")]:
+        monkeypatch.delitem(sys.modules, name)          # forget what earlier tests imported
+    monkeypatch.setitem(sys.modules, "pymoo", None)     # import pymoo... → ImportError
     from pfva_dyn.cli import main
 
     rc = main(["study", "rsf", "--robot", "arm3r", "--task", "finishing", "--range", "1",
