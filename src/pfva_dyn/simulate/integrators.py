@@ -47,6 +47,24 @@ def crossed(g0: float, g1: float, direction: int) -> bool:
     return direction <= 0 and g0 > 0.0 >= g1
 
 
+def step_events(sim: Any, ev_fns: list, ev_prev: list, t: float, h: float, x: np.ndarray,
+                m: int) -> bool:
+    """Evaluate the events at the end of the step [t, t + h] (state ``x``, first ``2m``
+    entries ``[φ, φ̇]``), record those whose function crossed zero (time by linear
+    interpolation) and return whether a terminal one did."""
+    stop = False
+    for k, e in enumerate(ev_fns):
+        g1 = e.fn(t + h, x[:m], x[m:2 * m])
+        g0 = ev_prev[k]
+        ev_prev[k] = g1
+        if crossed(g0, g1, e.direction):
+            frac = g0 / (g0 - g1) if g0 != g1 else 1.0
+            sim._events.append(EventRecord(e.name, t + frac * h, x[:m].copy(),
+                                           x[m:2 * m].copy()))
+            stop = stop or e.terminal
+    return stop
+
+
 # ------------------------------------------------------------------------------ fixed step
 class FixedRun:
     """Buffers and bookkeeping of one fixed-step run."""
@@ -210,17 +228,7 @@ def run_fixed(sim: Any, run: FixedRun, phi: np.ndarray, dphi: np.ndarray, max_sp
                 a4 = acc(t + h, x4, gam, z)
                 x = np.concatenate([x[:m] + sixth * (v1 + 2.0 * (x2[m:] + x3[m:]) + x4[m:]),
                                     v1 + sixth * (a1 + 2.0 * (a2 + a3) + a4)])
-            stop = False
-            if ev_fns:
-                for k, e in enumerate(ev_fns):
-                    g1 = e.fn(t + h, x[:m], x[m:])
-                    g0 = ev_prev[k]
-                    ev_prev[k] = g1
-                    if crossed(g0, g1, e.direction):
-                        frac = g0 / (g0 - g1) if g0 != g1 else 1.0
-                        sim._events.append(EventRecord(e.name, t + frac * h, x[:m].copy(),
-                                                       x[m:].copy()))
-                        stop = stop or e.terminal
+            stop = bool(ev_fns) and step_events(sim, ev_fns, ev_prev, t, h, x, m)
             if stop or (i + 1) % block == 0:
                 X[i + 1] = x
                 Gam[i + 1] = gam
@@ -395,18 +403,7 @@ def _run_kernel(sim: Any, run: FixedRun, phi: np.ndarray, dphi: np.ndarray, max_
                 Thdd[i] = ddth
                 x = xv[kb]
                 x += dot(Q, ddth)
-                stop = False
-                if ev_fns:
-                    t = t0 + i * h
-                    for k, e in enumerate(ev_fns):
-                        g1 = e.fn(t + h, x[:m], x[m:2 * m])
-                        g0 = ev_prev[k]
-                        ev_prev[k] = g1
-                        if crossed(g0, g1, e.direction):
-                            frac = g0 / (g0 - g1) if g0 != g1 else 1.0
-                            sim._events.append(EventRecord(e.name, t + frac * h,
-                                                           x[:m].copy(), x[m:2 * m].copy()))
-                            stop = stop or e.terminal
+                stop = bool(ev_fns) and step_events(sim, ev_fns, ev_prev, t0 + i * h, h, x, m)
                 if stop or (i + 1) % block == 0:
                     Xs[i + 1] = x
                     run.last = i + 1
@@ -501,18 +498,7 @@ def _run_kernel(sim: Any, run: FixedRun, phi: np.ndarray, dphi: np.ndarray, max_
                     x = np.concatenate([xn, x[2 * m:]])
                 else:
                     x = xn
-            stop = False
-            if ev_fns:
-                t = t0 + i * h
-                for k, e in enumerate(ev_fns):
-                    g1 = e.fn(t + h, x[:m], x[m:2 * m])
-                    g0 = ev_prev[k]
-                    ev_prev[k] = g1
-                    if crossed(g0, g1, e.direction):
-                        frac = g0 / (g0 - g1) if g0 != g1 else 1.0
-                        sim._events.append(EventRecord(e.name, t + frac * h, x[:m].copy(),
-                                                       x[m:2 * m].copy()))
-                        stop = stop or e.terminal
+            stop = bool(ev_fns) and step_events(sim, ev_fns, ev_prev, t0 + i * h, h, x, m)
             if stop or (i + 1) % block == 0:
                 Xs[i + 1] = x
                 run.last = i + 1
