@@ -18,7 +18,8 @@ from .._atomic import atomic_write
 
 __all__ = ["static_page", "live_page", "external_urls", "write_atomic"]
 
-_TEMPLATE = """<!DOCTYPE html>
+# the page head and the viewer pane, shared by the static and the live page
+_HEAD = """<!DOCTYPE html>
 <html>
 <head><meta charset="utf-8"><title>{title}</title>
 <style>
@@ -30,7 +31,9 @@ body {{ margin: 0; }}
 <body>
 <div id="meshcat-pane"></div>
 {overlay}
-<script>
+"""
+
+_TEMPLATE = _HEAD + """<script>
 {viewer_js}
 </script>
 <script>
@@ -101,19 +104,7 @@ def static_page(commands: Sequence[bytes], *, title: str = "pfva-dyn", overlay: 
                             viewer_js=_viewer_js(), commands=cmds, after="\n".join(after))
 
 
-_LIVE = """<!DOCTYPE html>
-<html>
-<head><meta charset="utf-8"><title>{title}</title>
-<style>
-body {{ margin: 0; }}
-#meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
-{style}
-</style>
-</head>
-<body>
-<div id="meshcat-pane"></div>
-{overlay}
-<script src="main.min.js"></script>
+_LIVE = _HEAD + """<script src="main.min.js"></script>
 <script>
 var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
 viewer.connect();
