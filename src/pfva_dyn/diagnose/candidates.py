@@ -117,6 +117,17 @@ class CandidateBuilder:
             self._ratio_candidates(robot, add)
         return cands
 
+    def _grid_chunks(self, fn: Any, T: int) -> np.ndarray:
+        """``self._grid(fn(0, T))`` in time chunks (:func:`~.chunks.grid_columns`) for a
+        uniform run; an irregular run's columns are resampled whole."""
+        if getattr(self.run_, "sampling", None) is not None:
+            x = fn(0, T)
+            return self._grid(x.reshape(T, -1)).reshape((-1,) + x.shape[1:])
+        from .chunks import grid_columns
+
+        return grid_columns(self.run_, fn, chunk=getattr(self, "chunk", None),
+                            progress=getattr(self, "chunk_progress", None))
+
     def _velocity_std(self) -> np.ndarray:
         """Velocity estimation error std per channel's input [rad/s] (0 when unknown)."""
         se = self.run_.meta.get("state_estimation") or {}
@@ -211,9 +222,6 @@ class CandidateBuilder:
         model, data = robot.model, robot.data
         n = robot.n
         T = th.shape[0]
-        Y = np.empty((T, n, 10 * n))
-        for k in range(T):
-            Y[k] = pin.computeJointTorqueRegressor(model, data, th[k], dth[k], ddth[k])
         # structural base parameters from random states
         rng = np.random.default_rng(12345)
         lo = np.where(np.isfinite(model.lowerPositionLimit), model.lowerPositionLimit, -np.pi)
@@ -226,8 +234,24 @@ class CandidateBuilder:
                                                      rng.normal(size=n)))
         Rm = np.concatenate(R, axis=0)
         links = list(robot.joint_names)
+        nz = np.flatnonzero(np.linalg.norm(Rm, axis=0) > 0)  # structurally non-zero columns
+
+        def regressor(a: int, b: int) -> np.ndarray:
+            Yc = np.zeros((b - a, n, nz.size))
+            for k in range(a, b):
+                Yc[k - a] = pin.computeJointTorqueRegressor(model, data, th[k], dth[k],
+                                                            ddth[k])[:, nz]
+            return Yc
+
+        # the joint torque regressor filtered and on the fitting grid, computed in time chunks
+        # (filtering commutes with the constant maps Gᵀ and the payload parametrisation)
+        Y = np.zeros((_run.fit_index.size, n, 10 * n))
+        Y[:, :, nz] = self._grid_chunks(regressor, T)
         # for exporting physically consistent link parameters (see consistent_link_parameters)
-        sub = Y[:: max(1, T // 4000)]
+        step = max(1, T // 4000)
+        sub = np.zeros((len(range(0, T, step)), n, 10 * n))
+        for i, k in enumerate(range(0, T, step)):
+            sub[i] = pin.computeJointTorqueRegressor(model, data, th[k], dth[k], ddth[k])
         Yf = sub.reshape(-1, 10 * n)
         H = Yf.T @ Yf / sub.shape[0]
         pi0 = np.concatenate([model.inertias[j].toDynamicParameters() for j in range(1, n + 1)])
@@ -251,9 +275,7 @@ class CandidateBuilder:
         sc = cm.torque_scale
 
         def reflect(cols: np.ndarray) -> np.ndarray:
-            Z = np.einsum("tnc,nm->tmc", Y[:, :, cols], G) * sc[None, :, None]
-            T_, m_, c_ = Z.shape
-            return self._grid(Z.reshape(T_, m_ * c_)).reshape(-1, m_, c_)
+            return np.einsum("tnc,nm->tmc", Y[:, :, cols], G) * sc[None, :, None]
 
         if "inertial" in self.kinds:
             allb = base_cols(np.arange(10 * n))
@@ -307,9 +329,8 @@ class CandidateBuilder:
         J = np.column_stack([(unit(p0 + 1e-4 * e) - unit(p0 - 1e-4 * e)) / 2e-4
                              for e in np.eye(3)]) @ R
         P = np.column_stack([unit(p0) - J @ c0, J])  # (10, 4)
-        Z = np.einsum("tnc,ck,nm->tmk", ex["Y"], P, ex["G"]) * ex["sc"][None, :, None]
-        T_, m_, k_ = Z.shape
-        c.X = self._grid(Z.reshape(T_, m_ * k_)).reshape(-1, m_, k_)
+        # ex["Y"]: the link's regressor columns already filtered and on the fitting grid
+        c.X = np.einsum("tnc,ck,nm->tmk", ex["Y"], P, ex["G"]) * ex["sc"][None, :, None]
 
     def _refine_payload(self, c: Candidate, added: Sequence[str], iters: int = 4) -> None:
         """Gauss-Newton on the centre of mass: refit (with ``added``) and re-linearise."""
