@@ -143,9 +143,10 @@ class CandidateBuilder:
         run, so that its held-out figures are those of the saved model."""
         out = np.full(T, float(sv))
         run = self.run_
-        if len(run.segments) > 1:
+        iv = (run.meta.get("split") or {}).get("validation_segment")
+        if iv is not None and len(run.segments) > iv:
             smp = run.sampling
-            start = run.segments[1][0] if smp is None else smp.parts[1][1].start
+            start = run.segments[iv][0] if smp is None else smp.parts[iv][1].start
             out[start:] = 0.0
         return out
 
@@ -186,13 +187,27 @@ class CandidateBuilder:
             return self._grid(np.column_stack([p_ * e, n_ * e]) * sc)
 
         def sse(lv: float) -> float:
-            X = np.column_stack([fixed, cols(lv)])[tr_]
+            return sse_cols(cols(lv))
+
+        grid = np.linspace(math.log(vmax * 0.02), math.log(vmax * 0.5), 14)
+        # the grid's columns filtered in one call (the same numbers, fewer passes)
+        vg = np.exp(grid)[None, :]
+
+        def grid_cols(i: int, j: int) -> np.ndarray:
+            eg = np.exp(-((a[i:j, None] / vg) ** delta))
+            return np.concatenate([p_[i:j, None] * eg, n_[i:j, None] * eg], axis=1) * sc
+
+        Eg = self._grid_chunks(grid_cols, a.size)
+        G = grid.size
+
+        def sse_cols(E2: np.ndarray) -> float:
+            X = np.column_stack([fixed, E2])[tr_]
             th, *_ = np.linalg.lstsq(X, r_fit[tr_], rcond=None)
             e = r_fit[tr_] - X @ th
             return float(e @ e)
 
-        grid = np.linspace(math.log(vmax * 0.02), math.log(vmax * 0.5), 14)
-        vals = [sse(g) for g in grid]
+        vals = [sse_cols(Eg[:, [i, G + i]]) for i in range(G)]
+        del Eg
         i = int(np.argmin(vals))
         lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
         res = minimize_scalar(sse, bounds=(lo, hi), method="bounded",
@@ -234,19 +249,20 @@ class CandidateBuilder:
                                                      rng.normal(size=n)))
         Rm = np.concatenate(R, axis=0)
         links = list(robot.joint_names)
-        nz = np.flatnonzero(np.linalg.norm(Rm, axis=0) > 0)  # structurally non-zero columns
+        # structurally non-zero entries (joint row, parameter) of the regressor
+        nzr, nzc = np.nonzero(np.abs(Rm.reshape(-1, n, 10 * n)).max(axis=0) > 0)
 
         def regressor(a: int, b: int) -> np.ndarray:
-            Yc = np.zeros((b - a, n, nz.size))
+            Yc = np.empty((b - a, nzr.size))
             for k in range(a, b):
                 Yc[k - a] = pin.computeJointTorqueRegressor(model, data, th[k], dth[k],
-                                                            ddth[k])[:, nz]
+                                                            ddth[k])[nzr, nzc]
             return Yc
 
         # the joint torque regressor filtered and on the fitting grid, computed in time chunks
         # (filtering commutes with the constant maps Gᵀ and the payload parametrisation)
         Y = np.zeros((_run.fit_index.size, n, 10 * n))
-        Y[:, :, nz] = self._grid_chunks(regressor, T)
+        Y[:, nzr, nzc] = self._grid_chunks(regressor, T)
         # for exporting physically consistent link parameters (see consistent_link_parameters)
         step = max(1, T // 4000)
         sub = np.zeros((len(range(0, T, step)), n, 10 * n))

@@ -23,18 +23,18 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["DEFAULT_CHUNK", "overlap_samples", "segments_of", "grid_columns"]
+__all__ = ["DEFAULT_CHUNK_BYTES", "overlap_samples", "segments_of", "grid_columns", "filtfilt"]
 
-#: Default chunk core length [samples] (the full-rate temporaries are this long plus twice the
-#: overlap).
-DEFAULT_CHUNK = 1 << 15
+#: Default memory of one chunk's full-rate columns [bytes]: the chunk core length is
+#: ``max(4 x overlap, DEFAULT_CHUNK_BYTES / (8 columns) - 2 x overlap)`` samples.
+DEFAULT_CHUNK_BYTES = 128 * 2**20
 
 
-def overlap_samples(sos: np.ndarray | None, tol: float = 1e-15) -> int:
+def overlap_samples(sos: np.ndarray | None, tol: float = 1e-14) -> int:
     """Samples after which the impulse response of ``sos`` stays below ``tol`` of its peak.
 
-    From the slowest pole (radius r): n = ln(tol) / ln(r), doubled for the polynomial factor of
-    repeated and clustered poles; 0 without a filter.
+    From the slowest pole (radius r): n = 1.25 ln(tol) / ln(r) (the margin covers the
+    polynomial factor of clustered poles); 0 without a filter.
     """
     if sos is None:
         return 0
@@ -46,7 +46,7 @@ def overlap_samples(sos: np.ndarray | None, tol: float = 1e-15) -> int:
         return 1
     if r >= 1.0:
         raise ValueError(f"the torque filter is not stable (pole radius {r:.6g})")
-    return int(math.ceil(2.0 * math.log(tol) / math.log(r))) + 8
+    return int(math.ceil(1.25 * math.log(tol) / math.log(r))) + 8
 
 
 def segments_of(run: Any) -> list[tuple[int, int, int, Any]]:
@@ -56,12 +56,22 @@ def segments_of(run: Any) -> list[tuple[int, int, int, Any]]:
     return [(0, int(run.t.size), int(run.padlen), run.sos)]
 
 
-def _filt(sos: Any, x: np.ndarray, padlen: int) -> np.ndarray:
+def filtfilt(sos: Any, x: np.ndarray, padlen: int) -> np.ndarray:
+    """``sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=padlen)`` (identity without a
+    filter), run along contiguous memory: the same numbers, several times faster on (T, k)
+    arrays than filtering along a strided axis."""
     if sos is None:
-        return x
+        return np.asarray(x, dtype=float)
     from scipy.signal import sosfiltfilt
 
-    return sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=padlen)
+    x = np.asarray(x, dtype=float)
+    if x.ndim == 1:
+        return sosfiltfilt(sos, x, padtype="odd", padlen=padlen)
+    xt = np.ascontiguousarray(np.moveaxis(x, 0, -1))
+    return np.moveaxis(sosfiltfilt(sos, xt, axis=-1, padtype="odd", padlen=padlen), -1, 0)
+
+
+_filt = filtfilt
 
 
 def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
@@ -76,8 +86,8 @@ def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
     fn : callable (a, b) -> (b - a, ...) array
         Columns at the samples ``a .. b - 1`` of the run's grid.
     chunk : int, optional
-        Chunk core length [samples] (default :data:`DEFAULT_CHUNK`; ``0``: one chunk per
-        segment, the in-memory computation).
+        Chunk core length [samples] (default: from :data:`DEFAULT_CHUNK_BYTES` and the number
+        of columns; ``0``: one chunk per segment, the in-memory computation).
     progress : callable (done, total), optional
         Called after every chunk with the samples done and the total.
 
@@ -89,7 +99,6 @@ def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
     if getattr(run, "sampling", None) is not None:
         raise ValueError("grid_columns needs a uniform run; an irregular run is resampled "
                          "with its columns (CandidateBuilder._grid)")
-    chunk = DEFAULT_CHUNK if chunk is None else int(chunk)
     fi = np.asarray(run.fit_index)
     out: np.ndarray | None = None
     T = int(run.t.size)
@@ -100,10 +109,15 @@ def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
             continue
         L = overlap_samples(sos)
         n = s1 - s0
-        if chunk <= 0 or n <= chunk + 2 * L:
+        if chunk is None:
+            width = int(np.prod(np.shape(fn(s0, s0 + 1))[1:]))
+            core = max(4 * L, DEFAULT_CHUNK_BYTES // (8 * max(width, 1)) - 2 * L, 1024)
+        else:
+            core = int(chunk)
+        if core <= 0 or n <= core + 2 * L:
             cores = [(s0, s1)]
         else:
-            k = int(math.ceil(n / chunk))
+            k = int(math.ceil(n / core))
             edges = np.linspace(s0, s1, k + 1).round().astype(int)
             cores = list(zip(edges[:-1].tolist(), edges[1:].tolist()))
         for c0, c1 in cores:

@@ -324,15 +324,27 @@ class Identifier(CandidateBuilder):
         self._X = Xall
         r0 = run.tau_fit - self._base_fit
         self._r0 = r0
-        Xw = Xall * W
+        del W
         rw = r0 * self.w_[None, :]
         t, h = run.train, run.held
-        Xt = Xw[t].reshape(-1, Xall.shape[2])
-        Xh = Xw[h].reshape(-1, Xall.shape[2])
-        self._At, self._bt, self._ct = Xt.T @ Xt, Xt.T @ rw[t].ravel(), float(
-            np.sum(rw[t] ** 2))
-        self._Ah, self._bh, self._ch = Xh.T @ Xh, Xh.T @ rw[h].ravel(), float(
-            np.sum(rw[h] ** 2))
+        p = Xall.shape[2]
+        self._At, self._bt = np.zeros((p, p)), np.zeros(p)
+        self._Ah, self._bh = np.zeros((p, p)), np.zeros(p)
+        # weighted Grams channel by channel, on the columns that touch the channel (most
+        # candidates act on one channel): no (N, m, p) temporaries
+        for k in range(Xall.shape[1]):
+            Xk = Xall[:, k, :]
+            nz = np.flatnonzero(np.any(Xk != 0, axis=0))
+            if nz.size == 0:
+                continue
+            Xs = Xk[:, nz] * self.w_[k]
+            ix = np.ix_(nz, nz)
+            for part, A, b in ((t, self._At, self._bt), (h, self._Ah, self._bh)):
+                Xp = Xs[part]
+                A[ix] += Xp.T @ Xp
+                b[nz] += Xp.T @ rw[part, k]
+        self._ct = float(np.sum(rw[t] ** 2))
+        self._ch = float(np.sum(rw[h] ** 2))
 
     @staticmethod
     def _inflation(r: np.ndarray, lags: int = 50) -> float:

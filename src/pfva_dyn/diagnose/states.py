@@ -24,6 +24,15 @@ Validation
 whole; each run gets its own grid, derivative estimate, filter and edge trimming
 (``PreparedRun.segments``), so nothing jumps from one into the other.
 
+Several runs
+------------
+``prepare([run_a, run_b, ...], robot, validation=[run_v, ...])`` fits one model to several runs
+of the same robot: every run is prepared on its own segment as a validation run is (one
+cutoff for the fitted runs: the first run's, unless given), so no filter, derivative or
+resampling crosses a join; without ``validation`` the last ``held_out`` of every run is held
+out. Long runs are cheap to fit: the candidate columns are built in time chunks on the fitting
+grid (:mod:`~.chunks`).
+
 Filtering
 ---------
 States come from every sensor (:mod:`~.estimation`): PFVA output encoders ``J.q`` are fused
@@ -42,6 +51,7 @@ can never be white at the raw rate.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -277,15 +287,13 @@ class PreparedRun:
 
     def lowpass(self, x: np.ndarray) -> np.ndarray:
         """Apply the run's torque filter along axis 0 (identity without a filter)."""
-        if self.sos is None:
-            return np.asarray(x, dtype=float)
-        from scipy.signal import sosfiltfilt
+        from .chunks import filtfilt
 
         if not self.segments:
-            return sosfiltfilt(self.sos, x, axis=0, padtype="odd", padlen=self.padlen)
+            return filtfilt(self.sos, x, self.padlen)
         x = np.asarray(x, dtype=float)
-        return np.concatenate([sosfiltfilt(f, x[a:b], axis=0, padtype="odd", padlen=p)
-                               for a, b, p, f in self.segments], axis=0)
+        return np.concatenate([filtfilt(f, x[a:b], p) for a, b, p, f in self.segments],
+                              axis=0)
 
     def on_grid(self, x: np.ndarray) -> np.ndarray:
         """Filter like the torques and sample on the fitting grid: (T, ...) → (N, ...)."""
@@ -401,20 +409,25 @@ def _output_encoders(m: _meas.Measurement, robot: PFVARobot) -> np.ndarray:
     return theta
 
 
-def prepare(measurement: _meas.Measurement, robot: PFVARobot, *,
+def prepare(measurement: _meas.Measurement | Sequence[_meas.Measurement], robot: PFVARobot, *,
             cutoff_hz: float | None = None, method: str = "butterworth",
             filter_torque: bool = True, fit_dt: float | None = None,
             held_out: float | None = 0.3, edge: float | None = None,
             overwrite_derivatives: bool = False, kinematic: Any = (),
-            validation: _meas.Measurement | None = None, degrees_ok: bool = False,
+            validation: _meas.Measurement | Sequence[_meas.Measurement] | None = None,
+            degrees_ok: bool = False,
             max_gap: float | None = None, fuse: bool = True,
             smoother_options: dict[str, Any] | None = None) -> PreparedRun:
     """Bring a measurement into input form on a uniform grid.
 
     Parameters
     ----------
-    measurement : Measurement
-        Columns in the project format (``J.va.q`` ..., ``J.tau``).
+    measurement : Measurement or sequence of Measurement
+        Columns in the project format (``J.va.q`` ..., ``J.tau``). Several runs of the same
+        robot are fitted together: each is prepared on its own (grid, states, filter, edges:
+        ``PreparedRun.segments``, nothing is filtered across a join) with one cutoff, the
+        first run's unless ``cutoff_hz`` is given; they follow each other in ``t``
+        (``meta["split"]["runs"]`` records each run's time shift and segment).
     robot : PFVARobot
         Decides the channel naming (:class:`ChannelMap`).
     cutoff_hz : float, optional
@@ -430,7 +443,8 @@ def prepare(measurement: _meas.Measurement, robot: PFVARobot, *,
     fit_dt : float, optional
         Step of the fitting grid [s]; default ``max(dt, 1 / (10 cutoff))``.
     held_out : float in (0, 1)
-        Fraction of the run (by time, at the end) held out. Not used with ``validation``.
+        Fraction of the run (by time, at the end) held out; of every run, with several.
+        Not used with ``validation``.
     edge : float, optional
         Time trimmed at both ends against filter transients [s]; default the filter's
         settling length (:func:`pfva_dyn.diagnose.estimation.settling_length`).
@@ -439,9 +453,9 @@ def prepare(measurement: _meas.Measurement, robot: PFVARobot, *,
     kinematic : iterable of str
         Joints with measured angles but no torque: their motion drives the model, they have
         no residual channel (``meta["kinematic_joints"]``).
-    validation : Measurement, optional
-        A separate validation run: the whole ``measurement`` is fitted, and ``validation`` is
-        held out whole. Each run gets its own derivative estimate, filter and edge trimming
+    validation : Measurement or sequence of Measurement, optional
+        Separate validation run(s): the whole ``measurement`` is fitted, and ``validation`` is
+        held out whole (several: one after the other, each prepared on its own). Each run gets its own derivative estimate, filter and edge trimming
         (no jump across the two); the validation run follows the identification run in
         ``t`` (shifted by ``meta["split"]["validation_time_shift"]``), each on its own uniform
         grid.
@@ -466,7 +480,17 @@ def prepare(measurement: _meas.Measurement, robot: PFVARobot, *,
     -------
     PreparedRun
     """
-    if validation is None:
+    runs = [measurement] if isinstance(measurement, _meas.Measurement) else list(measurement)
+    vals = ([] if validation is None else [validation]
+            if isinstance(validation, _meas.Measurement) else list(validation))
+    if not runs:
+        raise ValueError("prepare: no measurement given (expected one Measurement or a "
+                         "sequence of runs of the same robot)")
+    for what, xs in (("measurement", runs), ("validation", vals)):
+        bad = [type(x).__name__ for x in xs if not isinstance(x, _meas.Measurement)]
+        if bad:
+            raise TypeError(f"prepare: {what} must be Measurement objects, got {bad}")
+    if not vals:
         if held_out is None or not 0.0 < float(held_out) < 1.0:
             raise ValueError(f"held_out = {held_out!r}; expected a fraction in (0, 1) of the run "
                              "held out at its end (or a separate validation run)")
@@ -475,10 +499,13 @@ def prepare(measurement: _meas.Measurement, robot: PFVARobot, *,
           "fit_dt": fit_dt, "edge": edge, "overwrite_derivatives": overwrite_derivatives,
           "degrees_ok": degrees_ok, "max_gap": max_gap, "fuse": fuse,
           "smoother_options": smoother_options}
-    a = _prepare_one(measurement, robot, cm, **kw)
+    a = _prepare_one(runs[0], robot, cm, **kw)
+    if len(runs) > 1 and cutoff_hz is None:   # the runs fitted together share one cutoff
+        kw["cutoff_hz"] = a["cutoff_hz"]
+    parts = [a] + [_prepare_one(x, robot, cm, **kw) for x in runs[1:]]
     meta = a["meta"]
     meta["kinematic_joints"] = list(cm.kinematic)
-    if validation is None:
+    if len(parts) == 1 and not vals:
         idx = a["idx"]
         tt = a["t"][idx]
         t_split = tt[0] + (1.0 - float(held_out)) * (tt[-1] - tt[0])
@@ -488,29 +515,67 @@ def prepare(measurement: _meas.Measurement, robot: PFVARobot, *,
         return PreparedRun(a["t"], a["phi"], a["dphi"], a["ddphi"], a["tau"], a["theta"], cm,
                            meta, a["sos"], a["padlen"], idx, ~held, held, a["wstep"],
                            sampling=a["sampling"])
-    # the validation run: its own grid, states, filter and edges (and its own default
-    # cutoff, as when it is prepared alone)
-    b = _prepare_one(validation, robot, cm, **kw)
-    T = a["t"].size
-    shift = float(a["t"][-1] + a["dt"] - b["t"][0])
-    idx = np.concatenate([a["idx"], b["idx"] + T])
-    held = np.concatenate([np.zeros(a["idx"].size, bool), np.ones(b["idx"].size, bool)])
-    meta["split"] = {"held_out": None, "validation": True, "t_split": float(a["t"][-1]),
-                     "validation_time_shift": shift,
-                     "validation_source": validation.meta.get("source_files"),
-                     "validation_fit_grid": b["meta"]["fit_grid"],
-                     "validation_state_estimation": b["meta"]["state_estimation"],
-                     "validation_noise": b["meta"]["noise"],
-                     "train_samples": int((~held).sum()), "held_samples": int(held.sum())}
-    cat = {k: np.concatenate([a[k], b[k]], axis=0) for k in ("phi", "dphi", "ddphi", "tau",
-                                                             "theta")}
-    segs = ((0, T, a["padlen"], a["sos"]), (T, T + b["t"].size, b["padlen"], b["sos"]))
+    # validation runs: their own grid, states, filter and edges (and their own default
+    # cutoff, as when prepared alone)
+    vkw = dict(kw, cutoff_hz=cutoff_hz)
+    vparts = [_prepare_one(x, robot, cm, **vkw) for x in vals]
+    return _join(parts, vparts, runs, vals, cm, meta, held_out)
+
+
+def _join(parts: list[dict[str, Any]], vparts: list[dict[str, Any]], runs: list[Any],
+          vals: list[Any], cm: ChannelMap, meta: dict[str, Any],
+          held_out: float | None) -> PreparedRun:
+    """Several separately prepared runs one after the other: each its own segment (filter,
+    grid, edges); held out the validation runs whole, or without them the last ``held_out``
+    of every training run."""
+    allp = parts + vparts
+    shifts, idx, held, segs, tcat = [], [], [], [], []
+    T = 0
+    t_end = None
+    for i, p in enumerate(allp):
+        sh = 0.0 if t_end is None else float(t_end - p["t"][0])
+        t_end = p["t"][-1] + sh + p["dt"]
+        shifts.append(sh)
+        tcat.append(p["t"] + sh)
+        idx.append(p["idx"] + T)
+        if i >= len(parts):
+            h = np.ones(p["idx"].size, bool)
+        elif vparts:
+            h = np.zeros(p["idx"].size, bool)
+        else:
+            tt = p["t"][p["idx"]]
+            h = tt >= tt[0] + (1.0 - float(held_out)) * (tt[-1] - tt[0])  # type: ignore[arg-type]
+        held.append(h)
+        segs.append((T, T + p["t"].size, p["padlen"], p["sos"]))
+        T += p["t"].size
+    hh = np.concatenate(held)
+    run_rec = [{"source": (x.meta or {}).get("source_files"), "role": role,
+                "time_shift_s": sh, "samples": int(p["t"].size),
+                "segment": [int(s[0]), int(s[1])], "fit_grid": p["meta"]["fit_grid"],
+                "cutoff_hz": float(p["cutoff_hz"])}
+               for x, p, sh, s, role in zip(runs + vals, allp, shifts, segs,
+                                             ["fit"] * len(parts) + ["validation"] * len(vparts))]
+    meta["split"] = {"held_out": None if vparts else float(held_out),  # type: ignore[arg-type]
+                     "t_split": float(tcat[len(parts) - 1][-1]) if vparts else None,
+                     "runs": run_rec, "train_samples": int((~hh).sum()),
+                     "held_samples": int(hh.sum())}
+    if vparts:
+        b = vparts[0]
+        meta["split"].update({"validation": True, "validation_time_shift": shifts[len(parts)],
+                              "validation_segment": len(parts),
+                              "validation_source": vals[0].meta.get("source_files"),
+                              "validation_fit_grid": b["meta"]["fit_grid"],
+                              "validation_state_estimation": b["meta"]["state_estimation"],
+                              "validation_noise": b["meta"]["noise"]})
+    cat = {k: np.concatenate([p[k] for p in allp], axis=0)
+           for k in ("phi", "dphi", "ddphi", "tau", "theta")}
     sampling = None
-    if a["sampling"] is not None or b["sampling"] is not None:
+    if any(p["sampling"] is not None for p in allp):
         from .estimation import SegmentedSampling
 
-        sampling = SegmentedSampling.of([(a["sampling"], a["t"], a["t_raw"]),
-                                         (b["sampling"], b["t"] + shift, b["t_raw"] + shift)])
-    return PreparedRun(np.concatenate([a["t"], b["t"] + shift]), cat["phi"], cat["dphi"],
-                       cat["ddphi"], cat["tau"], cat["theta"], cm, meta, a["sos"], a["padlen"],
-                       idx, ~held, held, a["wstep"], segs, sampling=sampling)
+        sampling = SegmentedSampling.of([(p["sampling"], p["t"] + sh, p["t_raw"] + sh)
+                                         for p, sh in zip(allp, shifts)])
+    a = parts[0]
+    return PreparedRun(np.concatenate(tcat), cat["phi"], cat["dphi"], cat["ddphi"], cat["tau"],
+                       cat["theta"], cm, meta, a["sos"], a["padlen"], np.concatenate(idx),
+                       ~hh, hh, a["wstep"], tuple(segs), sampling=sampling)
