@@ -2,8 +2,9 @@
 
 Usage::
 
-    pfva diagnose --robot URDF [--transmissions SPEC] --data FILE [--map MAP]
-                  [--validate FILE] [--window T0:T1] [--max-gap S] [--duplicates POLICY]
+    pfva diagnose --robot URDF [--transmissions SPEC] --data FILE [FILE ...] [--map MAP]
+                  [--validate FILE [FILE ...]] [--window T0:T1] [--max-gap S]
+                  [--duplicates POLICY] [--scheduler ADDRESS]
                   [--degrees-ok] [--lock J[=VALUE]] ...
                   [--held-out FRACTION] [--ladder N] [--report DIR] [--json FILE] [--save FILE]
 
@@ -15,6 +16,12 @@ torque). The data decides the rest, stated in one line each: joints with no data
 (at neutral, at ``--lock J=VALUE``, or at the run's median angle when their angle is logged),
 joints with angles but no torque are kinematic (their measured motion drives the model, they
 have no residual channel). ``--map`` is a column-map file or ``panda_gaz2019``.
+
+Several ``--data`` runs (or a folder of runs: a folder given without ``--map``, every
+``.csv``/``.parquet``/``.pq`` file in it one run; with ``--map`` a folder is one measurement)
+are fitted together, each filtered on its own (:func:`pfva_dyn.diagnose.prepare`);
+``--validate`` holds out one or several runs whole. ``--scheduler`` (``local:N`` or a Dask
+address) reads and prepares every run on Dask workers (:mod:`pfva_dyn.diagnose.runs`).
 
 Every output is checked for writability before any work and written atomically; one failing
 output does not prevent the others (the JSON records what failed and why). Ctrl-C exits with
@@ -47,13 +54,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "Pinocchio's is 0 0 -9.81, the arm3r arm's 0 -9.81 0)")
     parser.add_argument("--transmissions", default=None,
                         help="TOML transmission/effects spec (e.g. a model saved by --save)")
-    parser.add_argument("--data", required=True, help="measurement file or folder")
+    parser.add_argument("--data", required=True, nargs="+", metavar="FILE",
+                        help="measurement file(s), or a folder: with --map one measurement, "
+                        "without it a folder of runs (each .csv/.parquet file one run); "
+                        "several runs are fitted together, each filtered on its own")
     parser.add_argument("--map", default=None,
                         help="column map (.toml/.json) or 'panda_gaz2019' (also used for "
                         "--validate)")
-    parser.add_argument("--validate", default=None, metavar="FILE",
-                        help="a separate validation run: fit on the whole --data, hold this "
-                        "run out whole (filtered on its own)")
+    parser.add_argument("--validate", default=None, nargs="+", metavar="FILE",
+                        help="separate validation run(s) (files or a folder of runs, as "
+                        "--data): fit on the whole --data, hold these runs out whole (each "
+                        "filtered on its own)")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="read and prepare the runs on Dask workers: local:N (a local "
+                        "cluster of N processes) or a scheduler address tcp://host:8786")
     parser.add_argument("--window", default=None, metavar="T0:T1",
                         help="use only the samples of --data with T0 <= t < T1 [s] (either "
                         "end may be empty: '5:' or ':60')")
@@ -179,9 +193,22 @@ def _check_args(args: argparse.Namespace) -> dict[str, Any]:
                 raise _Usage(f"--lock {spec!r}: VALUE must be finite")
         locks[name] = v
     out["lock"] = locks
-    for opt, path in (("--data", args.data), ("--validate", args.validate)):
-        if path is not None and not Path(path).exists():
-            raise FileNotFoundError(f"{opt} {path!r}: no such file or folder")
+    for opt, paths in (("--data", args.data), ("--validate", args.validate)):
+        for path in ([paths] if isinstance(paths, str) else paths or []):
+            if not Path(path).exists():
+                raise FileNotFoundError(f"{opt} {path!r}: no such file or folder")
+    from ..diagnose.runs import run_files
+
+    cm_given = args.map is not None
+    out["data"] = run_files([args.data] if isinstance(args.data, str) else args.data,
+                            column_map=True if cm_given else None)
+    out["validate"] = (run_files([args.validate] if isinstance(args.validate, str)
+                                 else args.validate, column_map=True if cm_given else None)
+                       if args.validate else [])
+    if args.scheduler is not None and "://" not in args.scheduler \
+            and not args.scheduler.startswith("local:"):
+        raise _Usage(f"--scheduler {args.scheduler!r}: expected local:N or a Dask scheduler "
+                     "address like tcp://host:8786")
     if args.transmissions and not Path(args.transmissions).is_file():
         raise FileNotFoundError(f"--transmissions {args.transmissions!r}: no such file")
     if args.kinds:
@@ -348,20 +375,28 @@ def load_robot(name: str, transmissions: str | None = None,
 
 
 def _read(path: str, cmap: Any, args: argparse.Namespace, window: Any, what: str) -> Any:
+    return _read_run(str(path), cmap, args.duplicates, args.degrees_ok, window, args.window,
+                     args.max_gap, what, with_gap=True)
+
+
+def _read_run(path: str, cmap: Any, duplicates: str | None, degrees_ok: bool, window: Any,
+              window_arg: str | None, max_gap: float | None, what: str,
+              with_gap: bool = False) -> Any:
+    """Read and check one run (a module-level function: Dask workers call it)."""
     from .. import measure as M
 
-    policy = _DUPLICATES[args.duplicates] if args.duplicates else None
+    policy = _DUPLICATES[duplicates] if duplicates else None
     try:
-        m = M.read_measurement(path, column_map=cmap, degrees_ok=args.degrees_ok,
+        m = M.read_measurement(path, column_map=cmap, degrees_ok=degrees_ok,
                                duplicates=policy)
         if window is not None:
             n0, span = len(m), f"{m.t[0]:.6g}..{m.t[-1]:.6g} s"
             m = m.time_slice(*window)
             if len(m) < 3:
-                raise M.MeasurementError(f"--window {args.window}: {len(m)} of {n0} samples "
+                raise M.MeasurementError(f"--window {window_arg}: {len(m)} of {n0} samples "
                                          f"left (the run spans {span}); choose T0:T1 inside "
                                          "the run")
-        gap = args.max_gap if args.max_gap is not None else 10.0 * m.dt
+        gap = max_gap if max_gap is not None else 10.0 * m.dt
         if math.isfinite(gap):
             M.validate(m, max_gap=gap, degrees_ok=True)
     except M.MeasurementError as e:
@@ -370,7 +405,7 @@ def _read(path: str, cmap: Any, args: argparse.Namespace, window: Any, what: str
         if "max_gap" in msg:
             msg += "; pass --max-gap SECONDS (or 'inf'), or --window T0:T1 to cut the run"
         raise M.MeasurementError(f"{what} {path}: {msg}") from None
-    return m, gap
+    return (m, gap) if with_gap else m
 
 
 # --------------------------------------------------------------------------------------------
@@ -432,9 +467,9 @@ def _run(args: argparse.Namespace) -> int:
     prog = _Progress()
     t0 = time.perf_counter()
     parsed = _check_args(args)
-    if getattr(args, "free_run", False) and args.validate:
-        raise _Usage("--free-run and --validate: the free run needs one continuous run; "
-                     "leave one out")
+    if getattr(args, "free_run", False) and (args.validate or len(parsed["data"]) > 1):
+        raise _Usage("--free-run with --validate or several --data runs: the free run needs "
+                     "one continuous run; leave one out")
     is_urdf = Path(args.robot).is_file()
     joints = urdf_joints(args.robot) if is_urdf else None
     cmap: Any = args.map
@@ -442,11 +477,32 @@ def _run(args: argparse.Namespace) -> int:
         names = ([j[0] for j in joints if j[2] == 1] if joints else
                  [f"panda_joint{i}" for i in range(1, 8)])
         cmap = M.panda_gaz2019_map(names[:7])
-    prog("reading the run")
-    meas, gap = _read(args.data, cmap, args, parsed["window"], "--data")
-    val = None
-    if args.validate:
-        val, _ = _read(args.validate, cmap, args, None, "--validate")
+    from functools import partial
+
+    files, vfiles = parsed["data"], parsed["validate"]
+    client = None
+    if args.scheduler is not None:
+        from ..diagnose.runs import dask_client
+
+        try:
+            client = dask_client(args.scheduler)
+        except ImportError as e:
+            raise _Usage(str(e)) from None
+        except ValueError as e:
+            raise _Usage(str(e)) from None
+    nrun = len(files) + len(vfiles)
+    prog(f"reading the run{'s' if nrun > 1 else ''}" + (f" ({nrun} runs)" if nrun > 1 else ""))
+    meas, gap = _read(files[0], cmap, args, parsed["window"], "--data")
+
+    def reader(path: Path, window: Any, what: str) -> Any:
+        return partial(_read_run, str(path), cmap, args.duplicates, args.degrees_ok, window,
+                       args.window, args.max_gap, what)
+
+    others = [reader(f, parsed["window"], "--data") for f in files[1:]]
+    vals = [reader(f, None, "--validate") for f in vfiles]
+    if client is None:   # read here (errors before any work), one after the other
+        others = [r() for r in others]
+        vals = [r() for r in vals]
     t_read = time.perf_counter()
 
     setup: dict[str, Any] = {"warnings": []}
@@ -457,7 +513,7 @@ def _run(args: argparse.Namespace) -> int:
             if not cls["actuated"]:
                 have = [n for n in meas.names if n.endswith(".tau")][:8]
                 raise M.MissingChannelError(
-                    f"--data {args.data}: no joint of {Path(args.robot).name} has both an "
+                    f"--data {files[0]}: no joint of {Path(args.robot).name} has both an "
                     f"angle and a torque column (J.q and J.tau, or J.va.*/J.fa.*); torque "
                     f"columns present: {have}; check the column map (--map)")
             model = load_robot(args.robot, args.transmissions, args.gravity,
@@ -491,16 +547,30 @@ def _run(args: argparse.Namespace) -> int:
         raise _Usage(f"--free-run needs the torque of every joint; {kin} have none")
     setup.update(locked=cls["locked"], lock_reason=cls["lock_reason"], kinematic=kin,
                  max_gap_s=gap if math.isfinite(gap) else None, window=parsed["window"],
-                 validate=args.validate)
+                 validate=[str(f) for f in vfiles] or None,
+                 data=[str(f) for f in files], scheduler=args.scheduler)
 
-    prog("preparing (derivatives, filters)")
-    prun = prepare(meas, robot, cutoff_hz=args.cutoff, held_out=parsed["held_out"],
-                   kinematic=kin, validation=val, degrees_ok=args.degrees_ok, max_gap=gap)
+    prog("preparing (derivatives, filters)" + (f" of {nrun} runs" if nrun > 1 else "")
+         + (f" on {args.scheduler}" if client is not None else ""))
+    from ..diagnose.runs import prepare_runs
+
+    try:
+        prun = prepare_runs([meas] + others, robot, validation=vals, client=client,
+                            cutoff_hz=args.cutoff, held_out=parsed["held_out"], kinematic=kin,
+                            degrees_ok=args.degrees_ok, max_gap=gap)
+    finally:
+        if client is not None:
+            cluster = getattr(client, "cluster", None)
+            client.close()
+            if cluster is not None and args.scheduler.startswith("local:"):
+                cluster.close()
     kinds = tuple(k.strip() for k in args.kinds.split(",")) if args.kinds else KINDS
     prog(f"fitting and ranking the candidates ({len(prun.channels)} channels)")
     ident = Identifier(model, kinds=kinds, min_improvement=args.min_improvement,
-                       max_rungs=max(args.ladder, 0),
-                       weighting=args.weighting).fit(prun)
+                       max_rungs=max(args.ladder, 0), weighting=args.weighting)
+    ident.chunk_progress = (   # type: ignore[attr-defined]
+        lambda done, total: prog(f"regressor columns: {done} of {total} samples done"))
+    ident.fit(prun)
     t_fit = time.perf_counter()
     if args.ladder > 0:
         rank = ident.rank

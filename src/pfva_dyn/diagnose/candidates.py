@@ -117,16 +117,18 @@ class CandidateBuilder:
             self._ratio_candidates(robot, add)
         return cands
 
-    def _grid_chunks(self, fn: Any, T: int) -> np.ndarray:
-        """``self._grid(fn(0, T))`` in time chunks (:func:`~.chunks.grid_columns`) for a
-        uniform run; an irregular run's columns are resampled whole."""
+    def _grid_chunks(self, fn: Any, T: int, select: np.ndarray | None = None,
+                     progress: bool = True) -> np.ndarray:
+        """``self._grid(fn(0, T), select)`` in time chunks (:func:`~.chunks.grid_columns`)
+        for a uniform run; an irregular run's columns are resampled whole."""
         if getattr(self.run_, "sampling", None) is not None:
             x = fn(0, T)
-            return self._grid(x.reshape(T, -1)).reshape((-1,) + x.shape[1:])
+            return self._grid(x.reshape(T, -1), select).reshape((-1,) + x.shape[1:])
         from .chunks import grid_columns
 
-        return grid_columns(self.run_, fn, chunk=getattr(self, "chunk", None),
-                            progress=getattr(self, "chunk_progress", None))
+        return grid_columns(self.run_, fn, chunk=getattr(self, "chunk", None), select=select,
+                            progress=getattr(self, "chunk_progress", None) if progress
+                            else None)
 
     def _velocity_std(self) -> np.ndarray:
         """Velocity estimation error std per channel's input [rad/s] (0 when unknown)."""
@@ -182,12 +184,12 @@ class CandidateBuilder:
         delta = c.extra["delta"]
         vmax = float(np.quantile(a, 0.99)) or 1.0
 
-        def cols(lv: float) -> np.ndarray:
+        def cols(lv: float, select: np.ndarray | None = None) -> np.ndarray:
             e = np.exp(-((a / math.exp(lv)) ** delta))
-            return self._grid(np.column_stack([p_ * e, n_ * e]) * sc)
+            return self._grid(np.column_stack([p_ * e, n_ * e]) * sc, select)
 
-        def sse(lv: float) -> float:
-            return sse_cols(cols(lv))
+        def sse(lv: float) -> float:   # the search needs the training samples only
+            return sse_cols(cols(lv, tr_))
 
         grid = np.linspace(math.log(vmax * 0.02), math.log(vmax * 0.5), 14)
         # the grid's columns filtered in one call (the same numbers, fewer passes)
@@ -197,13 +199,14 @@ class CandidateBuilder:
             eg = np.exp(-((a[i:j, None] / vg) ** delta))
             return np.concatenate([p_[i:j, None] * eg, n_[i:j, None] * eg], axis=1) * sc
 
-        Eg = self._grid_chunks(grid_cols, a.size)
+        Eg = self._grid_chunks(grid_cols, a.size, tr_, progress=False)
         G = grid.size
+        fixed_t, r_t = fixed[tr_], r_fit[tr_]
 
-        def sse_cols(E2: np.ndarray) -> float:
-            X = np.column_stack([fixed, E2])[tr_]
-            th, *_ = np.linalg.lstsq(X, r_fit[tr_], rcond=None)
-            e = r_fit[tr_] - X @ th
+        def sse_cols(E2: np.ndarray) -> float:   # E2: the training samples
+            X = np.column_stack([fixed_t, E2])
+            th, *_ = np.linalg.lstsq(X, r_t, rcond=None)
+            e = r_t - X @ th
             return float(e @ e)
 
         vals = [sse_cols(Eg[:, [i, G + i]]) for i in range(G)]
@@ -405,13 +408,18 @@ class CandidateBuilder:
         c = self.candidates_[key]
         run = self.run_
         k = c.extra["channel"]
-        v = self._states()[1][:, run.cmap.index[k]]
-        a, s = np.abs(v), np.sign(v)
         vs, dl = float(c.extra["vs"]), float(c.extra["delta"])
-        z = (a / vs) ** dl
-        de = np.exp(-z) * dl * z  # d e / d ln vs
-        D = self._grid(np.column_stack([np.maximum(s, 0) * de, np.minimum(s, 0) * de])
-                        * run.cmap.torque_scale[k])
+        cached = c.extra.get("D_grid")   # the derivative columns at this vs (rank after rank)
+        if cached is not None and cached[0] == (vs, dl):
+            D = cached[1]
+        else:
+            v = self._states()[1][:, run.cmap.index[k]]
+            a, s = np.abs(v), np.sign(v)
+            z = (a / vs) ** dl
+            de = np.exp(-z) * dl * z  # d e / d ln vs
+            D = self._grid(np.column_stack([np.maximum(s, 0) * de, np.minimum(s, 0) * de])
+                           * run.cmap.torque_scale[k])
+            c.extra["D_grid"] = ((vs, dl), D)
         th = f.theta[-6:]
         g = (th[2] - th[0]) * D[:, 0] + (th[3] - th[1]) * D[:, 1]
         idx = self._idx(f.keys)

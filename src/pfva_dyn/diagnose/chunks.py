@@ -23,11 +23,11 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["DEFAULT_CHUNK_BYTES", "overlap_samples", "segments_of", "grid_columns", "filtfilt"]
+__all__ = ["DEFAULT_CHUNK", "windows", "lowpass", "overlap_samples", "segments_of", "grid_columns", "filtfilt"]
 
-#: Default memory of one chunk's full-rate columns [bytes]: the chunk core length is
-#: ``max(4 x overlap, DEFAULT_CHUNK_BYTES / (8 columns) - 2 x overlap)`` samples.
-DEFAULT_CHUNK_BYTES = 128 * 2**20
+#: Default chunk core length [samples]: windows of this plus twice the overlap stay in the
+#: processor cache, where the filter runs several times faster than over a long array.
+DEFAULT_CHUNK = 1 << 16
 
 
 def overlap_samples(sos: np.ndarray | None, tol: float = 1e-14) -> int:
@@ -57,26 +57,56 @@ def segments_of(run: Any) -> list[tuple[int, int, int, Any]]:
 
 
 def filtfilt(sos: Any, x: np.ndarray, padlen: int) -> np.ndarray:
-    """``sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=padlen)`` (identity without a
-    filter), run along contiguous memory: the same numbers, several times faster on (T, k)
-    arrays than filtering along a strided axis."""
+    """``sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=padlen)``; identity without a
+    filter."""
+    x = np.asarray(x, dtype=float)
     if sos is None:
-        return np.asarray(x, dtype=float)
+        return x
     from scipy.signal import sosfiltfilt
 
+    return sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=padlen)
+
+
+def windows(s0: int, s1: int, overlap: int, chunk: int | None = None
+            ) -> list[tuple[int, int, int, int]]:
+    """Chunks of the segment ``s0 .. s1 - 1``: (core start, core stop, window start, window
+    stop); the cores tile the segment, each window adds ``overlap`` samples on both sides
+    (clipped to the segment). ``chunk`` 0: one chunk (the whole segment)."""
+    core = max(DEFAULT_CHUNK, 4 * overlap) if chunk is None else int(chunk)
+    n = s1 - s0
+    if core <= 0 or n <= core + 2 * overlap:
+        return [(s0, s1, s0, s1)]
+    k = int(math.ceil(n / core))
+    e = np.linspace(s0, s1, k + 1).round().astype(int).tolist()
+    return [(a, b, max(s0, a - overlap), min(s1, b + overlap)) for a, b in zip(e[:-1], e[1:])]
+
+
+def lowpass(run: Any, x: np.ndarray, *, chunk: int | None = None,
+            rows: np.ndarray | None = None) -> np.ndarray:
+    """The run's zero-phase low pass of ``x`` (T, ...) segment by segment, in chunks; with
+    ``rows`` (sorted sample indices) only those rows are returned."""
     x = np.asarray(x, dtype=float)
-    if x.ndim == 1:
-        return sosfiltfilt(sos, x, padtype="odd", padlen=padlen)
-    xt = np.ascontiguousarray(np.moveaxis(x, 0, -1))
-    return np.moveaxis(sosfiltfilt(sos, xt, axis=-1, padtype="odd", padlen=padlen), -1, 0)
-
-
-_filt = filtfilt
+    out = np.empty((x.shape[0] if rows is None else rows.size,) + x.shape[1:])
+    for s0, s1, pad, sos in segments_of(run):
+        L = overlap_samples(sos)
+        for c0, c1, w0, w1 in windows(s0, s1, L, chunk):
+            if rows is None:
+                a, b = c0, c1
+                src = np.arange(c0, c1)
+            else:
+                a, b = np.searchsorted(rows, [c0, c1])
+                src = rows[a:b]
+            if b <= a:
+                continue
+            y = filtfilt(sos, x[w0:w1], min(pad, w1 - w0 - 1))
+            out[a:b] = y[src - w0]
+    return out
 
 
 def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
                  chunk: int | None = None,
-                 progress: Callable[[int, int], None] | None = None) -> np.ndarray:
+                 progress: Callable[[int, int], None] | None = None,
+                 select: np.ndarray | None = None) -> np.ndarray:
     """``run.on_grid(fn(0, T))`` without evaluating ``fn`` on the whole run at once.
 
     Parameters
@@ -86,20 +116,25 @@ def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
     fn : callable (a, b) -> (b - a, ...) array
         Columns at the samples ``a .. b - 1`` of the run's grid.
     chunk : int, optional
-        Chunk core length [samples] (default: from :data:`DEFAULT_CHUNK_BYTES` and the number
-        of columns; ``0``: one chunk per segment, the in-memory computation).
+        Chunk core length [samples] (default :data:`DEFAULT_CHUNK`, at least four times the
+        overlap; ``0``: one chunk per segment, the in-memory computation).
     progress : callable (done, total), optional
         Called after every chunk with the samples done and the total.
+    select : (N,) bool array or indices, optional
+        Only these samples of the fitting grid (chunks without any are skipped).
 
     Returns
     -------
     (N, ...) array
-        The columns filtered like the torques, on the fitting grid ``run.fit_index``.
+        The columns filtered like the torques, on the fitting grid ``run.fit_index`` (its
+        ``select`` samples).
     """
     if getattr(run, "sampling", None) is not None:
         raise ValueError("grid_columns needs a uniform run; an irregular run is resampled "
                          "with its columns (CandidateBuilder._grid)")
     fi = np.asarray(run.fit_index)
+    if select is not None:
+        fi = fi[select]
     out: np.ndarray | None = None
     T = int(run.t.size)
     done = 0
@@ -108,27 +143,16 @@ def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
         if sel.size == 0:
             continue
         L = overlap_samples(sos)
-        n = s1 - s0
-        if chunk is None:
-            width = int(np.prod(np.shape(fn(s0, s0 + 1))[1:]))
-            core = max(4 * L, DEFAULT_CHUNK_BYTES // (8 * max(width, 1)) - 2 * L, 1024)
-        else:
-            core = int(chunk)
-        if core <= 0 or n <= core + 2 * L:
-            cores = [(s0, s1)]
-        else:
-            k = int(math.ceil(n / core))
-            edges = np.linspace(s0, s1, k + 1).round().astype(int)
-            cores = list(zip(edges[:-1].tolist(), edges[1:].tolist()))
-        for c0, c1 in cores:
-            w0, w1 = max(s0, c0 - L), min(s1, c1 + L)
+        for c0, c1, w0, w1 in windows(s0, s1, L, chunk):
+            pick = sel[(fi[sel] >= c0) & (fi[sel] < c1)]
+            if pick.size == 0:
+                continue
             x = np.asarray(fn(w0, w1), dtype=float)
             if x.shape[0] != w1 - w0:
                 raise ValueError(f"column function returned {x.shape[0]} rows for samples "
                                  f"{w0}..{w1 - 1} ({w1 - w0} expected)")
             p = min(pad, x.shape[0] - 1)
-            y = _filt(sos, x, p)
-            pick = sel[(fi[sel] >= c0) & (fi[sel] < c1)]
+            y = filtfilt(sos, x, p)
             if out is None:
                 out = np.zeros((fi.size,) + x.shape[1:])
             out[pick] = y[fi[pick] - w0]

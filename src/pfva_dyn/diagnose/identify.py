@@ -85,7 +85,7 @@ from .candidates import CandidateBuilder
 from .library import KINDS, Candidate
 from .modelspec import ModelSpec, _apply_ratio, apply_effects, save_model
 from .noise import bias, noise_floor, rows_floor, verdict
-from .residuals import compare, residual_diagnostics, whiteness
+from .residuals import compare, residual_diagnostics, whiteness_all
 from .selection import significance
 from .states import PreparedRun
 
@@ -152,6 +152,10 @@ class Identifier(CandidateBuilder):
     floor_tolerance : float
         RMS / floor ratio still "at the floor" (raised per channel to the χ² 1 − alpha bound
         of its effective samples).
+    chunk : int, optional
+        Time-chunk length [samples] of the full-rate regressor columns (:mod:`~.chunks`;
+        default from a memory budget, 0: the whole run at once). The result does not depend
+        on it (to rounding). ``chunk_progress(done, total)``, if set, is called per chunk.
 
     Attributes (after :meth:`fit`)
     ------------------------------
@@ -182,7 +186,8 @@ class Identifier(CandidateBuilder):
                  cond_limit: float = 1e5, weighting: str = "noise", ripple_harmonics: int = 4,
                  stribeck_delta: float = 2.0, payload_frames: Sequence[str] | None = None,
                  stop_when_white: bool = True, efficiency: str = "lossless",
-                 alpha: float = 1e-3, floor_tolerance: float = 1.2) -> None:
+                 alpha: float = 1e-3, floor_tolerance: float = 1.2,
+                 chunk: int | None = None) -> None:
         bad = [k for k in kinds if k not in KINDS]
         if bad:
             raise ValueError(f"unknown candidate kind(s) {bad}; kinds are {list(KINDS)}")
@@ -203,6 +208,7 @@ class Identifier(CandidateBuilder):
         self.payload_frames = payload_frames
         self.stop_when_white = bool(stop_when_white)
         self.efficiency = efficiency
+        self.chunk = chunk
 
     # ------------------------------------------------------------------ building
     def fit(self, run: PreparedRun) -> Identifier:
@@ -297,12 +303,12 @@ class Identifier(CandidateBuilder):
 
         return sample_states(self.run_)
 
-    def _grid(self, x: np.ndarray) -> np.ndarray:
+    def _grid(self, x: np.ndarray, select: np.ndarray | None = None) -> np.ndarray:
         """Columns at the sample times → resampled like the data, filtered like the torques,
-        on the fitting grid."""
+        on the fitting grid (``select``: only those of its samples)."""
         from .estimation import to_run_grid
 
-        return self.run_.on_grid(to_run_grid(self.run_, x))
+        return self.run_.on_grid(to_run_grid(self.run_, x), chunk=self.chunk, select=select)
 
     # ------------------------------------------------------------------ linear algebra
     def _assemble(self) -> None:
@@ -789,9 +795,3 @@ class Identifier(CandidateBuilder):
         """Save :attr:`model_` (transmission + effects TOML); see :func:`save_model`."""
         return save_model(path, self.model_)
 
-
-def whiteness_all(run: PreparedRun, r: np.ndarray, max_lag: int = 25) -> dict[str, Any]:
-    """Whiteness of every channel of a (N, m) residual on the whiteness grid."""
-    ws = run.white_step
-    ch = {c: whiteness(r[::ws, k], max_lag)["white"] for k, c in enumerate(run.channels)}
-    return {"white": all(ch.values()), "channels": ch}

@@ -334,3 +334,10 @@ def describe(diag: dict[str, Any], cmap: ChannelMap) -> list[str]:
     if not words:
         words.append("The residual is white on every channel.")
     return words
+
+
+def whiteness_all(run: PreparedRun, r: np.ndarray, max_lag: int = 25) -> dict[str, Any]:
+    """Whiteness of every channel of a (N, m) residual on the whiteness grid."""
+    ws = run.white_step
+    ch = {c: whiteness(r[::ws, k], max_lag)["white"] for k, c in enumerate(run.channels)}
+    return {"white": all(ch.values()), "channels": ch}

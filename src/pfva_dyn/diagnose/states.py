@@ -285,19 +285,21 @@ class PreparedRun:
         """Grid step [s]."""
         return float(self.t[1] - self.t[0])
 
-    def lowpass(self, x: np.ndarray) -> np.ndarray:
-        """Apply the run's torque filter along axis 0 (identity without a filter)."""
-        from .chunks import filtfilt
+    def lowpass(self, x: np.ndarray, chunk: int | None = None) -> np.ndarray:
+        """Apply the run's torque filter along axis 0 (identity without a filter), segment by
+        segment, in time chunks (:func:`~.chunks.lowpass`; ``chunk=0``: each segment whole)."""
+        from .chunks import lowpass
 
-        if not self.segments:
-            return filtfilt(self.sos, x, self.padlen)
-        x = np.asarray(x, dtype=float)
-        return np.concatenate([filtfilt(f, x[a:b], p) for a, b, p, f in self.segments],
-                              axis=0)
+        return lowpass(self, x, chunk=chunk)
 
-    def on_grid(self, x: np.ndarray) -> np.ndarray:
-        """Filter like the torques and sample on the fitting grid: (T, ...) → (N, ...)."""
-        return self.lowpass(x)[self.fit_index]
+    def on_grid(self, x: np.ndarray, chunk: int | None = None,
+                select: np.ndarray | None = None) -> np.ndarray:
+        """Filter like the torques and sample on the fitting grid: (T, ...) → (N, ...)
+        (``select``: only those fitting-grid samples, a boolean mask or indices)."""
+        from .chunks import lowpass
+
+        fi = np.asarray(self.fit_index)
+        return lowpass(self, x, chunk=chunk, rows=fi if select is None else fi[select])
 
     @property
     def tau_fit(self) -> np.ndarray:
@@ -371,11 +373,11 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
                      "angle_cov": est.angle_cov.tolist(), "gains": est.gains.tolist()}
     meta["derivative_filter"] = est.record["smoother"]
     if filter_torque:
-        from scipy.signal import sosfiltfilt
+        from .chunks import filtfilt
 
         sos = est.sos
         padlen = padlen_for(cutoff_hz, dt, len(m))
-        tau = sosfiltfilt(sos, tau, axis=0, padtype="odd", padlen=padlen)
+        tau = filtfilt(sos, tau, padlen)   # the filter of the predicted columns
         meta["torque_filter"] = {"method": "butterworth", "order": 4, "zero_phase": True,
                                  "cutoff_hz": float(cutoff_hz), "parallel": True,
                                  "note": "predicted torque columns are filtered identically"}
@@ -417,7 +419,7 @@ def prepare(measurement: _meas.Measurement | Sequence[_meas.Measurement], robot:
             validation: _meas.Measurement | Sequence[_meas.Measurement] | None = None,
             degrees_ok: bool = False,
             max_gap: float | None = None, fuse: bool = True,
-            smoother_options: dict[str, Any] | None = None) -> PreparedRun:
+            smoother_options: dict[str, Any] | None = None, _map: Any = None) -> PreparedRun:
     """Bring a measurement into input form on a uniform grid.
 
     Parameters
@@ -470,6 +472,9 @@ def prepare(measurement: _meas.Measurement | Sequence[_meas.Measurement], robot:
         (:func:`pfva_dyn.diagnose.estimation.fuse_output_encoders`).
     smoother_options : dict, optional
         Options of the smoother.
+    _map : callable (fn, items) -> list, optional
+        How the runs are prepared (default one after the other); :func:`~.runs.prepare_runs`
+        passes a Dask map. A run may then be a zero-argument callable that reads it.
 
     The state estimation (encoder resolutions, fusion, cutoff and how it was chosen, smoother,
     settling length, noise gains) is recorded in ``meta["state_estimation"]``; the raw torque
@@ -487,7 +492,8 @@ def prepare(measurement: _meas.Measurement | Sequence[_meas.Measurement], robot:
         raise ValueError("prepare: no measurement given (expected one Measurement or a "
                          "sequence of runs of the same robot)")
     for what, xs in (("measurement", runs), ("validation", vals)):
-        bad = [type(x).__name__ for x in xs if not isinstance(x, _meas.Measurement)]
+        bad = [type(x).__name__ for x in xs
+               if not (isinstance(x, _meas.Measurement) or callable(x))]
         if bad:
             raise TypeError(f"prepare: {what} must be Measurement objects, got {bad}")
     if not vals:
@@ -499,10 +505,16 @@ def prepare(measurement: _meas.Measurement | Sequence[_meas.Measurement], robot:
           "fit_dt": fit_dt, "edge": edge, "overwrite_derivatives": overwrite_derivatives,
           "degrees_ok": degrees_ok, "max_gap": max_gap, "fuse": fuse,
           "smoother_options": smoother_options}
-    a = _prepare_one(runs[0], robot, cm, **kw)
+    mapper = _serial_map if _map is None else _map
+    a = mapper(_prepare_source, [(runs[0], robot, cm, kw)])[0]
     if len(runs) > 1 and cutoff_hz is None:   # the runs fitted together share one cutoff
         kw["cutoff_hz"] = a["cutoff_hz"]
-    parts = [a] + [_prepare_one(x, robot, cm, **kw) for x in runs[1:]]
+    vkw = dict(kw, cutoff_hz=cutoff_hz)
+    rest = mapper(_prepare_source, [(x, robot, cm, kw) for x in runs[1:]]
+                  + [(x, robot, cm, vkw) for x in vals])
+    parts, vparts = [a] + rest[:len(runs) - 1], rest[len(runs) - 1:]
+    runs = [p.pop("source") for p in parts]
+    vals = [p.pop("source") for p in vparts]
     meta = a["meta"]
     meta["kinematic_joints"] = list(cm.kinematic)
     if len(parts) == 1 and not vals:
@@ -517,9 +529,21 @@ def prepare(measurement: _meas.Measurement | Sequence[_meas.Measurement], robot:
                            sampling=a["sampling"])
     # validation runs: their own grid, states, filter and edges (and their own default
     # cutoff, as when prepared alone)
-    vkw = dict(kw, cutoff_hz=cutoff_hz)
-    vparts = [_prepare_one(x, robot, cm, **vkw) for x in vals]
     return _join(parts, vparts, runs, vals, cm, meta, held_out)
+
+
+def _serial_map(fn: Any, items: list[Any]) -> list[Any]:
+    return [fn(x) for x in items]
+
+
+def _prepare_source(item: tuple[Any, PFVARobot, ChannelMap, dict[str, Any]]) -> dict[str, Any]:
+    """One run prepared on its own: a Measurement, or a zero-argument callable that reads one
+    (so that a worker reads its run itself); the result keeps the run's meta as ``source``."""
+    src, robot, cm, kw = item
+    m = src() if callable(src) and not isinstance(src, _meas.Measurement) else src
+    out = _prepare_one(m, robot, cm, **kw)
+    out["source"] = _meas.Measurement(m.t[:2], {}, dict(m.meta))   # meta only, small
+    return out
 
 
 def _join(parts: list[dict[str, Any]], vparts: list[dict[str, Any]], runs: list[Any],

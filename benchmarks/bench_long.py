@@ -1,0 +1,93 @@
+"""Time and peak memory of ``pfva diagnose`` on a long generated run (issue 14).
+
+The run: the Panda of example-robot-data (fingers locked) with every joint a PFVA (the
+benchmarks' random PFVA layer, seed 0: 14 torque channels), driven along the exciting
+trajectory of :func:`pfva_dyn.diagnose.synthetic.generate` for ``--minutes`` at 1 kHz, with
+the generator's sensor model (16-bit motor encoders, torque noise 0.5 % of each channel's
+std + 1 mN·m, uniform sampling) and one hidden effect (viscous friction 0.05 N·m·s/rad on the
+FA of joint 4) for the ladder to find. The run is written as Parquet (and, with ``--csv``,
+CSV) in ``--work`` (kept, so a second run skips the generation), then diagnosed by the
+command line in a child process::
+
+    python -m pfva_dyn.cli.diagnose --robot panda --transmissions panda_pfva.toml --data run.parquet \\
+        --ladder 12 --json DIR/run.json [--report DIR]
+
+Printed: wall time of the command, peak resident memory of the child
+(``resource.getrusage(RUSAGE_CHILDREN).ru_maxrss``), the fitting grid, the ladder. Not a
+test: the targets (issue 14) are under 60 s and under 3 GB on the 2-core development machine
+for a 10-minute run.
+
+Usage: ``python benchmarks/bench_long.py [--minutes 10] [--work DIR] [--csv]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def make_run(work: Path, minutes: float, csv: bool = False) -> tuple[Path, Path]:
+    """Generate (once) the run and the PFVA spec; returns (data file, spec file)."""
+    from pfva_dyn.bench.runner import make_robot
+    from pfva_dyn.diagnose import ModelSpec, save_model, synthetic
+    from pfva_dyn.measure import write_measurement
+    from pfva_dyn.model.effects import Viscous
+
+    work.mkdir(parents=True, exist_ok=True)
+    tag = f"panda_pfva_{minutes:g}min"
+    data = work / (tag + (".csv" if csv else ".parquet"))
+    spec = work / "panda_pfva.toml"
+    robot = make_robot("panda", seed=0)
+    if not spec.exists():
+        save_model(spec, ModelSpec(robot))
+    if not data.exists():
+        j = robot.joint_names[3]
+        m, _ = synthetic.generate(robot, [Viscous(j, "fa", 0.05)], duration=60.0 * minutes,
+                                  dt=1e-3, seed=1, jitter=0.0)
+        write_measurement(m, data)
+    return data, spec
+
+
+def bench(data: Path, spec: Path, ladder: int = 12, html: bool = False) -> dict:
+    """Run the command in a child process; wall time [s], peak RSS [GB], the JSON report."""
+    with tempfile.TemporaryDirectory() as tmp:
+        js = Path(tmp) / "run.json"
+        cmd = [sys.executable, "-m", "pfva_dyn.cli.diagnose", "--robot", "panda",
+               "--transmissions", str(spec), "--data", str(data), "--ladder", str(ladder),
+               "--json", str(js)] + (["--report", tmp] if html else [])
+        env = dict(os.environ, PFVA_PROGRESS_AFTER="0")
+        t0 = time.perf_counter()
+        p = subprocess.run(cmd, env=env, capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        if p.returncode != 0:
+            raise SystemExit(f"pfva diagnose failed ({p.returncode}):\n{p.stderr[-3000:]}")
+        rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 2**20   # kB → GB
+        rep = json.loads(js.read_text())
+    return {"wall_s": wall, "peak_rss_gb": rss, "report": rep, "stderr": p.stderr}
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--minutes", type=float, default=10.0)
+    ap.add_argument("--work", default=str(Path(tempfile.gettempdir()) / "pfva_bench_long"))
+    ap.add_argument("--csv", action="store_true", help="read the run from CSV, not Parquet")
+    ap.add_argument("--ladder", type=int, default=12)
+    ap.add_argument("--html", action="store_true", help="also write the HTML report")
+    a = ap.parse_args()
+    data, spec = make_run(Path(a.work), a.minutes, a.csv)
+    r = bench(data, spec, a.ladder, a.html)
+    rep = r["report"]
+    fg = rep["run"]["fit_grid"] if "fit_grid" in rep.get("run", {}) else None
+    print(r["stderr"][-4000:])
+    print(f"pfva diagnose, Panda all-PFVA, {a.minutes:g} min at 1 kHz "
+          f"({data.suffix[1:]}): {r['wall_s']:.1f} s wall, {r['peak_rss_gb']:.2f} GB peak RSS")
+    print("fitting grid:", json.dumps(fg))
+    print("ladder:", [g["added"] for g in rep["ladder"]])
+    print("timing:", json.dumps(rep.get("timing_s")))

@@ -1,0 +1,126 @@
+"""Many runs of one robot: read and prepare them on Dask workers, fit one model.
+
+:func:`prepare_runs` is :func:`~.states.prepare` for several runs whose per-run work (reading
+the file, resampling, state estimation, filtering, edge trimming) runs where a Dask client
+sends it; the results are joined on the caller's side exactly as :func:`~.states.prepare`
+joins them (each run its own segment, nothing filtered across a join), so the diagnosis is
+the same as a local one, number for number. :func:`read_runs` expands ``--data`` arguments (files, or
+a folder of runs) into one path per run.
+
+A folder is a *folder of runs* when it is given without a column map: every ``.csv``,
+``.parquet`` and ``.pq`` file directly in it is one run, in name order. With a column map a
+folder is one measurement (the map's ``files``), as for :func:`pfva_dyn.measure.read_measurement`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from .states import PreparedRun, prepare
+
+__all__ = ["prepare_runs", "run_files", "dask_client", "RUN_SUFFIXES"]
+
+#: File suffixes of the runs in a folder of runs.
+RUN_SUFFIXES = (".csv", ".parquet", ".pq")
+
+
+def run_files(paths: Sequence[str | Path], *, column_map: Any = None) -> list[Path]:
+    """One path per run from ``--data``-style arguments.
+
+    A file is one run; a folder without a column map is a folder of runs (its ``.csv``,
+    ``.parquet`` and ``.pq`` files in name order); a folder with a column map is one run.
+
+    Raises
+    ------
+    FileNotFoundError
+        For a path that does not exist, or a folder of runs with no run file.
+    """
+    out: list[Path] = []
+    for p in map(Path, paths):
+        if not p.exists():
+            raise FileNotFoundError(f"{p}: no such file or folder")
+        if p.is_dir() and column_map is None:
+            files = sorted(f for f in p.iterdir()
+                           if f.is_file() and f.suffix.lower() in RUN_SUFFIXES)
+            if not files:
+                raise FileNotFoundError(
+                    f"{p}: a folder given without a column map is a folder of runs, but it "
+                    f"holds no {'/'.join(RUN_SUFFIXES)} file; give the run files, or --map "
+                    "for a folder that is one measurement")
+            out += files
+        else:
+            out.append(p)
+    return out
+
+
+def dask_client(scheduler: str, *, timeout: float = 10.0) -> Any:
+    """A :class:`dask.distributed.Client` for ``scheduler``: ``local:N`` (a LocalCluster of N
+    worker processes) or a scheduler address ``tcp://host:8786``.
+
+    Raises
+    ------
+    ImportError
+        One line naming ``pip install 'dask[distributed]'`` when dask is missing.
+    ValueError
+        For a malformed scheduler or one that cannot be reached.
+    """
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError as e:
+        raise ImportError(f"--scheduler {scheduler!r} needs dask.distributed ({e}); "
+                          "pip install 'dask[distributed]'") from None
+    if scheduler.startswith("local:"):
+        try:
+            nw = int(scheduler.split(":", 1)[1])
+            if nw < 1:
+                raise ValueError
+        except ValueError:
+            raise ValueError(f"--scheduler {scheduler!r}; expected local:N with N a positive "
+                             "integer, or a scheduler address like tcp://host:8786") from None
+        return Client(LocalCluster(n_workers=nw, threads_per_worker=1, dashboard_address=None))
+    if "://" not in scheduler:
+        raise ValueError(f"--scheduler {scheduler!r}; expected local:N or a Dask scheduler "
+                         "address like tcp://host:8786")
+    try:
+        return Client(scheduler, timeout=timeout)
+    except OSError:
+        raise ValueError(f"cannot reach the Dask scheduler at {scheduler!r} within "
+                         f"{timeout:g} s; start one with `dask scheduler` (and workers), or "
+                         "use --scheduler local:N") from None
+
+
+def _dask_map(client: Any) -> Callable[[Any, list[Any]], list[Any]]:
+    def mapper(fn: Any, items: list[Any]) -> list[Any]:
+        if not items:
+            return []
+        futs = [client.submit(fn, it, pure=False) for it in items]
+        return client.gather(futs)
+
+    return mapper
+
+
+def prepare_runs(runs: Sequence[Any], robot: Any, *, validation: Sequence[Any] = (),
+                 client: Any = None, **kw: Any) -> PreparedRun:
+    """:func:`~.states.prepare` of several runs, each prepared where ``client`` sends it.
+
+    Parameters
+    ----------
+    runs, validation : sequences of Measurement or zero-argument callables
+        The runs fitted together and the runs held out whole. A callable (e.g.
+        ``functools.partial(read_measurement, path, column_map=...)``) is called on the
+        worker, so the file is read there.
+    robot : PFVARobot
+    client : dask.distributed.Client, optional
+        Without one, the runs are prepared one after the other here.
+    **kw
+        Options of :func:`~.states.prepare` (``cutoff_hz``, ``held_out``, ``kinematic``, ...).
+
+    Returns
+    -------
+    PreparedRun
+        The same as :func:`~.states.prepare` on the same runs.
+    """
+    mapper = None if client is None else _dask_map(client)
+    return prepare(list(runs), robot, validation=list(validation) or None, _map=mapper, **kw)
