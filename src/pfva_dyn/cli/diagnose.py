@@ -461,7 +461,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     from .. import measure as M
-    from ..diagnose import KINDS, Identifier, build_report, free_run, prepare, summary_text
+    from ..diagnose import KINDS, Identifier, build_report, free_run, summary_text
     from ..model import urdf_joints
 
     prog = _Progress()

@@ -23,7 +23,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["DEFAULT_CHUNK", "windows", "lowpass", "overlap_samples", "segments_of", "grid_columns", "filtfilt"]
+__all__ = ["DEFAULT_CHUNK", "windows", "lowpass", "overlap_samples", "segments_of",
+           "grid_columns", "filtfilt"]
 
 #: Default chunk core length [samples]: windows of this plus twice the overlap stay in the
 #: processor cache, where the filter runs several times faster than over a long array.

@@ -72,7 +72,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -82,6 +81,7 @@ import pinocchio as pin
 from ..model import PFVARobot
 from ..model.effects import RatioError
 from .candidates import CandidateBuilder
+from .gram import GramSolver, _Fit
 from .library import KINDS, Candidate
 from .modelspec import ModelSpec, _apply_ratio, apply_effects, save_model
 from .noise import bias, noise_floor, rows_floor, verdict
@@ -97,23 +97,7 @@ WEIGHTINGS: tuple[str, ...] = ("noise", "none", "fit")
 # --------------------------------------------------------------------------------------------
 
 
-@dataclass
-class _Fit:
-    keys: list[str]
-    theta: np.ndarray
-    sd: np.ndarray
-    sse_train_w: float
-    sse_held_w: float
-    rms_train: float
-    rms_held: float
-    cond: float
-    collinear: bool
-    dropped: int
-    chi2_train: np.ndarray | None = None
-    chi2_held: np.ndarray | None = None
-
-
-class Identifier(CandidateBuilder):
+class Identifier(GramSolver, CandidateBuilder):
     """Rank candidate effects and climb the ladder.
 
     Parameters
@@ -309,139 +293,6 @@ class Identifier(CandidateBuilder):
         from .estimation import to_run_grid
 
         return self.run_.on_grid(to_run_grid(self.run_, x), chunk=self.chunk, select=select)
-
-    # ------------------------------------------------------------------ linear algebra
-    def _assemble(self) -> None:
-        """Stack the columns of all linear candidates; weighted Grams for train/held."""
-        run = self.run_
-        keys = [k for k, c in self.candidates_.items() if c.X is not None]
-        self._slices: dict[str, slice] = {}
-        mats = []
-        off = 0
-        for k in keys:
-            X = self.candidates_[k].X
-            assert X is not None
-            self._slices[k] = slice(off, off + X.shape[2])
-            off += X.shape[2]
-            mats.append(X)
-        N, m = run.fit_index.size, run.cmap.inputs.__len__()
-        Xall = np.concatenate(mats, axis=2) if mats else np.zeros((N, m, 0))
-        W = self.w_[None, :, None]
-        self._X = Xall
-        r0 = run.tau_fit - self._base_fit
-        self._r0 = r0
-        del W
-        rw = r0 * self.w_[None, :]
-        t, h = run.train, run.held
-        p = Xall.shape[2]
-        self._At, self._bt = np.zeros((p, p)), np.zeros(p)
-        self._Ah, self._bh = np.zeros((p, p)), np.zeros(p)
-        # weighted Grams channel by channel, on the columns that touch the channel (most
-        # candidates act on one channel): no (N, m, p) temporaries
-        for k in range(Xall.shape[1]):
-            Xk = Xall[:, k, :]
-            nz = np.flatnonzero(np.any(Xk != 0, axis=0))
-            if nz.size == 0:
-                continue
-            Xs = Xk[:, nz] * self.w_[k]
-            ix = np.ix_(nz, nz)
-            for part, A, b in ((t, self._At, self._bt), (h, self._Ah, self._bh)):
-                Xp = Xs[part]
-                A[ix] += Xp.T @ Xp
-                b[nz] += Xp.T @ rw[part, k]
-        self._ct = float(np.sum(rw[t] ** 2))
-        self._ch = float(np.sum(rw[h] ** 2))
-
-    @staticmethod
-    def _inflation(r: np.ndarray, lags: int = 50) -> float:
-        """Variance inflation 1 + 2 Σ ρ_l of an autocorrelated residual (≥ 1)."""
-        if r.size < 4:
-            return 1.0
-        x = r - r.mean()
-        d = float(x @ x)
-        if d == 0:
-            return 1.0
-        s = 0.0
-        for k in range(1, min(lags, x.size - 1)):
-            rho = float(x[:-k] @ x[k:]) / d
-            if rho <= 0.05:
-                break
-            s += rho
-        return 1.0 + 2.0 * s
-
-    def _idx(self, keys: Sequence[str]) -> np.ndarray:
-        if not keys:
-            return np.zeros(0, dtype=int)
-        return np.concatenate([np.arange(self._slices[k].start, self._slices[k].stop)
-                               for k in keys])
-
-    def _solve(self, keys: Sequence[str], *, full: bool = True) -> _Fit:
-        """Weighted LS on the train part for the columns of ``keys`` (truncated if collinear)."""
-        idx = self._idx(keys)
-        if idx.size == 0:
-            rt = self._r0[self.run_.train]
-            rh = self._r0[self.run_.held]
-            return _Fit([], np.zeros(0), np.zeros(0), self._ct, self._ch,
-                        float(np.sqrt(np.mean(rt**2))), float(np.sqrt(np.mean(rh**2))), 1.0,
-                        False, 0, self._chi2(rt), self._chi2(rh, self._fl_held))
-        A = self._At[np.ix_(idx, idx)]
-        b = self._bt[idx]
-        d = np.sqrt(np.diag(A))
-        d = np.where(d > 0, d, 1.0)
-        C = A / np.outer(d, d)
-        wv, V = np.linalg.eigh(C)
-        wmax = float(wv.max())
-        keep = wv > wmax / self.cond_limit**2
-        cond = math.sqrt(wmax / max(float(wv.min()), 1e-300))
-        Cinv = (V[:, keep] / wv[keep]) @ V[:, keep].T
-        theta = (Cinv @ (b / d)) / d
-        sse_t = self._ct - 2 * theta @ b + theta @ A @ theta
-        Ah, bh = self._Ah[np.ix_(idx, idx)], self._bh[idx]
-        sse_h = self._ch - 2 * theta @ bh + theta @ Ah @ theta
-        run = self.run_
-        X = self._X[:, :, idx]
-        r = self._r0 - X @ theta
-        rt, rh = r[run.train], r[run.held]
-        c2t, c2h = self._chi2(rt), self._chi2(rh, self._fl_held)
-        if not full:
-            return _Fit(list(keys), theta, np.full(idx.size, np.nan), float(sse_t), float(sse_h),
-                        math.nan, math.nan, cond, bool((~keep).any()), int((~keep).sum()),
-                        c2t, c2h)
-        dof = max(1, rt.size - int(keep.sum()))
-        rw = (rt * self.w_[None, :]).ravel()
-        s2 = float(sse_t) / dof * self._inflation(rw[:: run.cmap.inputs.__len__()])
-        cov = s2 * (Cinv / np.outer(d, d))
-        sd = np.sqrt(np.clip(np.diag(cov), 0, None))
-        if (~keep).any():  # directions not identifiable: no std for the columns involved
-            bad = np.abs(V[:, ~keep]).max(axis=1) > 0.1
-            sd[bad] = np.nan
-        return _Fit(list(keys), theta, sd, float(sse_t), float(sse_h),
-                    float(np.sqrt(np.mean(rt**2))), float(np.sqrt(np.mean(rh**2))), cond,
-                    bool((~keep).any()), int((~keep).sum()), c2t, c2h)
-
-    def _chi2(self, r: np.ndarray, floor: np.ndarray | None = None) -> np.ndarray:
-        """Noise-weighted sum of squares per channel in effective samples, (m,); ``floor``
-        default the training part's (a separate validation run has its own)."""
-        fl = self._fl if floor is None else floor
-        return np.sum((r / fl) ** 2, axis=0) / self.run_.white_step
-
-    def _collinear_with(self, key: str, others: Sequence[str]) -> list[str]:
-        """Added groups whose columns explain ≥ 99 % of the candidate's columns (train)."""
-        out = []
-        ic = self._idx([key])
-        for o in others:
-            io = self._idx([o])
-            A = self._At[np.ix_(io, io)]
-            B = self._At[np.ix_(io, ic)]
-            cc = np.diag(self._At[np.ix_(ic, ic)])
-            try:
-                sol = np.linalg.lstsq(A, B, rcond=1e-12)[0]
-            except np.linalg.LinAlgError:
-                continue
-            expl = np.einsum("ij,ij->j", B, sol) / np.where(cc > 0, cc, 1)
-            if np.any(expl > 0.99):
-                out.append(o)
-        return out
 
     # ------------------------------------------------------------------ ranking
     def _score_ratio(self, c: Candidate, added: Sequence[str]) -> _Fit:

@@ -4,8 +4,8 @@
 the file, resampling, state estimation, filtering, edge trimming) runs where a Dask client
 sends it; the results are joined on the caller's side exactly as :func:`~.states.prepare`
 joins them (each run its own segment, nothing filtered across a join), so the diagnosis is
-the same as a local one, number for number. :func:`read_runs` expands ``--data`` arguments (files, or
-a folder of runs) into one path per run.
+the same as a local one, number for number. :func:`run_files` expands ``--data`` arguments
+(files, or a folder of runs) into one path per run.
 
 A folder is a *folder of runs* when it is given without a column map: every ``.csv``,
 ``.parquet`` and ``.pq`` file directly in it is one run, in name order. With a column map a

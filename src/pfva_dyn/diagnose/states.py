@@ -457,10 +457,10 @@ def prepare(measurement: _meas.Measurement | Sequence[_meas.Measurement], robot:
         no residual channel (``meta["kinematic_joints"]``).
     validation : Measurement or sequence of Measurement, optional
         Separate validation run(s): the whole ``measurement`` is fitted, and ``validation`` is
-        held out whole (several: one after the other, each prepared on its own). Each run gets its own derivative estimate, filter and edge trimming
-        (no jump across the two); the validation run follows the identification run in
-        ``t`` (shifted by ``meta["split"]["validation_time_shift"]``), each on its own uniform
-        grid.
+        held out whole (several: one after the other, each prepared on its own). Each run
+        gets its own derivative estimate, filter and edge trimming (no jump across the two);
+        the validation run follows the identification run in ``t`` (shifted by
+        ``meta["split"]["validation_time_shift"]``), each on its own uniform grid.
     degrees_ok : bool
         Skip the motor-side degrees check (PFVA joints whose output encoder ``J.q`` is
         logged: ``J.q`` must follow G φ, not π/180 · G φ).

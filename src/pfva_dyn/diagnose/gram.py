@@ -1,0 +1,199 @@
+"""The weighted least-squares core of :class:`~.identify.Identifier`: Grams and solves.
+
+The candidate columns on the fitting grid are stacked once (``_X``, (N, m, p)); the normal
+equations are accumulated channel by channel on the columns that touch each channel (most
+candidates act on one channel): per channel XᵀX, Xᵀr₀ and r₀ᵀr₀ for the training and the
+held-out part, unweighted, and their weighted sums. Every fit (:meth:`GramSolver._solve`) then
+costs O(p²) per channel, whatever the run length: its per-channel χ² and RMS come from the
+Grams; only the autocorrelation inflation of the standard errors reads the first channel's
+training residual.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+
+@dataclass
+class _Fit:
+    keys: list[str]
+    theta: np.ndarray
+    sd: np.ndarray
+    sse_train_w: float
+    sse_held_w: float
+    rms_train: float
+    rms_held: float
+    cond: float
+    collinear: bool
+    dropped: int
+    chi2_train: np.ndarray | None = None
+    chi2_held: np.ndarray | None = None
+
+
+class GramSolver:
+    """Mixin of :class:`~.identify.Identifier`: the stacked columns, Grams and solves."""
+
+    run_: Any
+    candidates_: dict[str, Any]
+    w_: np.ndarray
+    cond_limit: float
+    _fl: np.ndarray
+    _fl_held: np.ndarray
+    _base_fit: np.ndarray
+
+    # ------------------------------------------------------------------ linear algebra
+    def _assemble(self) -> None:
+        """Stack the columns of all linear candidates; weighted Grams for train/held."""
+        run = self.run_
+        keys = [k for k, c in self.candidates_.items() if c.X is not None]
+        self._slices: dict[str, slice] = {}
+        mats = []
+        off = 0
+        for k in keys:
+            X = self.candidates_[k].X
+            assert X is not None
+            self._slices[k] = slice(off, off + X.shape[2])
+            off += X.shape[2]
+            mats.append(X)
+        N, m = run.fit_index.size, run.cmap.inputs.__len__()
+        Xall = np.concatenate(mats, axis=2) if mats else np.zeros((N, m, 0))
+        for k in keys:   # the candidates' columns become views of the stack (one copy)
+            self.candidates_[k].X = Xall[:, :, self._slices[k]]
+        self._X = Xall
+        r0 = run.tau_fit - self._base_fit
+        self._r0 = r0
+        t, h = run.train, run.held
+        p = Xall.shape[2]
+        self._At, self._bt = np.zeros((p, p)), np.zeros(p)
+        self._Ah, self._bh = np.zeros((p, p)), np.zeros(p)
+        # Grams channel by channel on the columns that touch the channel (most candidates act
+        # on one): per channel (nz, XᵀX, Xᵀr0, r0ᵀr0) for train and held-out, unweighted;
+        # the weighted totals are their sums. No (N, m, p) temporaries.
+        self._pc: list[tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]]] = []
+        for k in range(Xall.shape[1]):
+            Xk = Xall[:, k, :]
+            nz = np.flatnonzero(np.any(Xk != 0, axis=0))
+            Xs = Xk[:, nz]
+            ix = np.ix_(nz, nz)
+            w2 = self.w_[k] ** 2
+            parts = []
+            for part, A, b in ((t, self._At, self._bt), (h, self._Ah, self._bh)):
+                Xp, rp = Xs[part], r0[part, k]
+                G, g = Xp.T @ Xp, Xp.T @ rp
+                A[ix] += w2 * G
+                b[nz] += w2 * g
+                parts.append((G, g, float(rp @ rp)))
+            self._pc.append((nz, parts[0], parts[1]))
+        self._ct = float(np.sum((r0[t] * self.w_[None, :]) ** 2))
+        self._ch = float(np.sum((r0[h] * self.w_[None, :]) ** 2))
+
+    def _sse_channels(self, idx: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Unweighted residual sums of squares per channel (train, held-out) of the fit
+        ``theta`` on the columns ``idx``, from the per-channel Grams."""
+        th = np.zeros(self._X.shape[2])
+        th[idx] = theta
+        out = np.zeros((2, len(self._pc)))
+        for k, (nz, *parts) in enumerate(self._pc):
+            tk = th[nz]
+            for i, (G, g, c) in enumerate(parts):
+                out[i, k] = max(c - 2.0 * tk @ g + tk @ G @ tk, 0.0)
+        return out[0], out[1]
+
+    @staticmethod
+    def _inflation(r: np.ndarray, lags: int = 50) -> float:
+        """Variance inflation 1 + 2 Σ ρ_l of an autocorrelated residual (≥ 1)."""
+        if r.size < 4:
+            return 1.0
+        x = r - r.mean()
+        d = float(x @ x)
+        if d == 0:
+            return 1.0
+        s = 0.0
+        for k in range(1, min(lags, x.size - 1)):
+            rho = float(x[:-k] @ x[k:]) / d
+            if rho <= 0.05:
+                break
+            s += rho
+        return 1.0 + 2.0 * s
+
+    def _idx(self, keys: Sequence[str]) -> np.ndarray:
+        if not keys:
+            return np.zeros(0, dtype=int)
+        return np.concatenate([np.arange(self._slices[k].start, self._slices[k].stop)
+                               for k in keys])
+
+    def _solve(self, keys: Sequence[str], *, full: bool = True) -> _Fit:
+        """Weighted LS on the train part for the columns of ``keys`` (truncated if collinear)."""
+        idx = self._idx(keys)
+        if idx.size == 0:
+            rt = self._r0[self.run_.train]
+            rh = self._r0[self.run_.held]
+            return _Fit([], np.zeros(0), np.zeros(0), self._ct, self._ch,
+                        float(np.sqrt(np.mean(rt**2))), float(np.sqrt(np.mean(rh**2))), 1.0,
+                        False, 0, self._chi2(rt), self._chi2(rh, self._fl_held))
+        A = self._At[np.ix_(idx, idx)]
+        b = self._bt[idx]
+        d = np.sqrt(np.diag(A))
+        d = np.where(d > 0, d, 1.0)
+        C = A / np.outer(d, d)
+        wv, V = np.linalg.eigh(C)
+        wmax = float(wv.max())
+        keep = wv > wmax / self.cond_limit**2
+        cond = math.sqrt(wmax / max(float(wv.min()), 1e-300))
+        Cinv = (V[:, keep] / wv[keep]) @ V[:, keep].T
+        theta = (Cinv @ (b / d)) / d
+        sse_t = self._ct - 2 * theta @ b + theta @ A @ theta
+        Ah, bh = self._Ah[np.ix_(idx, idx)], self._bh[idx]
+        sse_h = self._ch - 2 * theta @ bh + theta @ Ah @ theta
+        run = self.run_
+        st, sh = self._sse_channels(idx, theta)
+        ws = run.white_step
+        c2t, c2h = st / self._fl**2 / ws, sh / self._fl_held**2 / ws
+        m = len(st)
+        nt, nh = int(run.train.sum()), int(run.held.sum())
+        if not full:
+            return _Fit(list(keys), theta, np.full(idx.size, np.nan), float(sse_t), float(sse_h),
+                        math.nan, math.nan, cond, bool((~keep).any()), int((~keep).sum()),
+                        c2t, c2h)
+        dof = max(1, nt * m - int(keep.sum()))
+        # the autocorrelation of the first channel's weighted training residual
+        r_1 = (self._r0[run.train, 0] - self._X[run.train, 0][:, idx] @ theta) * self.w_[0]
+        s2 = float(sse_t) / dof * self._inflation(r_1)
+        cov = s2 * (Cinv / np.outer(d, d))
+        sd = np.sqrt(np.clip(np.diag(cov), 0, None))
+        if (~keep).any():  # directions not identifiable: no std for the columns involved
+            bad = np.abs(V[:, ~keep]).max(axis=1) > 0.1
+            sd[bad] = np.nan
+        return _Fit(list(keys), theta, sd, float(sse_t), float(sse_h),
+                    math.sqrt(st.sum() / max(nt * m, 1)), math.sqrt(sh.sum() / max(nh * m, 1)),
+                    cond, bool((~keep).any()), int((~keep).sum()), c2t, c2h)
+
+    def _chi2(self, r: np.ndarray, floor: np.ndarray | None = None) -> np.ndarray:
+        """Noise-weighted sum of squares per channel in effective samples, (m,); ``floor``
+        default the training part's (a separate validation run has its own)."""
+        fl = self._fl if floor is None else floor
+        return np.sum((r / fl) ** 2, axis=0) / self.run_.white_step
+
+    def _collinear_with(self, key: str, others: Sequence[str]) -> list[str]:
+        """Added groups whose columns explain ≥ 99 % of the candidate's columns (train)."""
+        out = []
+        ic = self._idx([key])
+        for o in others:
+            io = self._idx([o])
+            A = self._At[np.ix_(io, io)]
+            B = self._At[np.ix_(io, ic)]
+            cc = np.diag(self._At[np.ix_(ic, ic)])
+            try:
+                sol = np.linalg.lstsq(A, B, rcond=1e-12)[0]
+            except np.linalg.LinAlgError:
+                continue
+            expl = np.einsum("ij,ij->j", B, sol) / np.where(cc > 0, cc, 1)
+            if np.any(expl > 0.99):
+                out.append(o)
+        return out
+
