@@ -1,0 +1,160 @@
+"""Issue 14: long runs in time chunks, several runs fitted together, and on Dask workers.
+
+* The chunked computation (regressor columns and filters in time chunks, :mod:`~.chunks`)
+  gives the ranking and the ladder of the in-memory one (one chunk per run) to rounding.
+* Five runs given together give the model fitted to the runs' fitting-grid samples stacked
+  (each run filtered alone, its edges trimmed), and nothing is filtered across a join.
+* The same five-run diagnosis with the runs read and prepared on a Dask LocalCluster equals
+  the local one.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+
+import numpy as np
+import pytest
+
+from pfva_dyn.diagnose import Identifier, generate, prepare
+from pfva_dyn.diagnose.chunks import grid_columns, overlap_samples, windows
+from pfva_dyn.diagnose.runs import prepare_runs, run_files
+from pfva_dyn.measure import Measurement, read_measurement, write_measurement
+from pfva_dyn.model import arm3r
+from pfva_dyn.model.effects import Coulomb, Viscous
+
+HIDDEN = [Viscous("joint2", "fa", 0.05), Coulomb("joint1", "va", 0.3, 0.3)]
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return arm3r.robot(case=3)
+
+
+@pytest.fixture(scope="module")
+def five(robot):
+    return [generate(robot, HIDDEN, duration=8.0, dt=2e-3, seed=40 + s)[0] for s in range(5)]
+
+
+def _summary(idf: Identifier) -> dict:
+    return {"ranking": [d["key"] for d in idf.initial_ranking_],
+            "explained": np.array([d["explained"] for d in idf.initial_ranking_]),
+            "ladder": [g["added"] for g in idf.rungs_],
+            "rms": np.array([g["rms_total_heldout"] for g in idf.rungs_]),
+            "theta": idf.fit_.theta, "sd": idf.fit_.sd}
+
+
+@pytest.mark.parametrize("jitter", [0.0, 0.2])
+def test_chunked_equals_in_memory(robot, jitter):
+    m, _ = generate(robot, HIDDEN, duration=40.0, dt=2e-3, seed=7, jitter=jitter)
+    run = prepare(m, robot)
+    L = overlap_samples(run.sos)
+    chunk = 2000
+    assert len(windows(0, run.t.size, L, chunk)) >= 4   # really in several chunks
+    calls = []
+    chunked = Identifier(robot, chunk=chunk)
+    chunked.chunk_progress = lambda done, total: calls.append(done)
+    chunked.fit(run)
+    chunked.ladder(4)
+    whole = Identifier(robot, chunk=0).fit(run)
+    whole.ladder(4)
+    a, b = _summary(chunked), _summary(whole)
+    assert a["ranking"] == b["ranking"]
+    np.testing.assert_allclose(a["explained"], b["explained"], rtol=1e-9, atol=1e-12)
+    assert a["ladder"] == b["ladder"] and len(a["ladder"]) >= 3   # it found the effects
+    assert {"viscous@joint2.fa", "coulomb@joint1.va"} <= set(a["ladder"])
+    np.testing.assert_allclose(a["rms"], b["rms"], rtol=1e-9)
+    np.testing.assert_allclose(a["theta"], b["theta"], rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(a["sd"], b["sd"], rtol=1e-6)
+    np.testing.assert_allclose(chunked._X, whole._X, rtol=0, atol=1e-11 * np.abs(whole._X).max())
+    if jitter == 0.0:   # a uniform run's regressor is built chunk by chunk
+        assert len(calls) >= 4 * 2
+
+
+def test_grid_columns_equal_whole_filter(robot):
+    """The chunk primitive against one filter over the whole run, at the fitting grid."""
+    m, _ = generate(robot, HIDDEN, duration=8.0, dt=2e-3, seed=3, jitter=0.0)
+    run = prepare(m, robot, cutoff_hz=3.0)
+    x = np.column_stack([np.sign(run.dphi[:, 0]), run.dphi[:, 1] ** 2, run.phi[:, 2]])
+    whole = run.on_grid(x, chunk=0)
+    for chunk in (300, 1000):
+        got = grid_columns(run, lambda a, b: x[a:b], chunk=chunk)
+        np.testing.assert_allclose(got, whole, rtol=0, atol=1e-12 * np.abs(whole).max())
+
+
+def test_five_runs_equal_stacked_runs_and_never_filter_across_a_join(robot, five):
+    kw = {"cutoff_hz": 4.0, "held_out": 0.3}
+    multi = prepare(five, robot, **kw)
+    alone = [prepare(m, robot, **kw) for m in five]
+    assert len(multi.segments) == 5
+    # each run filtered on its own: its fitting-grid samples (edges trimmed) are those of the
+    # run prepared alone
+    np.testing.assert_allclose(multi.tau_fit, np.concatenate([r.tau_fit for r in alone]),
+                               rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(multi.held, np.concatenate([r.held for r in alone]))
+    kinds = ("viscous", "offset")
+    fm = Identifier(robot, kinds=kinds, weighting="none").fit(multi)
+    fs = [Identifier(robot, kinds=kinds, weighting="none").fit(r) for r in alone]
+    for key in ("viscous@joint2.fa", "offset@joint3.fa"):
+        np.testing.assert_allclose(fm.candidates_[key].X,
+                                   np.concatenate([f.candidates_[key].X for f in fs]),
+                                   rtol=0, atol=1e-12)
+    # the same model: least squares on the runs' samples stacked
+    fm.add("viscous", "joint2", "fa")
+    fm.add("offset", "joint1", "va")
+    keys = fm.added_
+    X = np.concatenate([np.concatenate([f.candidates_[k].X for k in keys], axis=2)[r.train]
+                        for f, r in zip(fs, alone)])
+    y = np.concatenate([(r.tau_fit - f._base_fit)[r.train] for f, r in zip(fs, alone)])
+    ref = np.linalg.lstsq(X.reshape(-1, X.shape[2]), y.ravel(), rcond=None)[0]
+    np.testing.assert_allclose(fm.fit_.theta, ref, rtol=1e-9)
+    assert fm.fit_.theta[0] == pytest.approx(0.05, rel=0.1)   # the hidden viscous friction
+    # nothing crosses a join: changing run 3 leaves every other run's samples unchanged
+    other = generate(robot, [], duration=8.0, dt=2e-3, seed=99)[0]
+    multi2 = prepare(five[:2] + [other] + five[3:], robot, **kw)
+    seg = np.concatenate([np.full(r.fit_index.size, i) for i, r in enumerate(alone)])
+    keep = seg != 2
+    np.testing.assert_array_equal(multi2.tau_fit[keep], multi.tau_fit[keep])
+    np.testing.assert_array_equal(multi2.dphi[multi.segments[0][0]:multi.segments[1][1]],
+                                  multi.dphi[multi.segments[0][0]:multi.segments[1][1]])
+    # control: one run made of the five appended is filtered across the joins (the test
+    # above could fail)
+    t, cols, t0 = [], {n: [] for n in five[0].names}, 0.0
+    for m in five:
+        t.append(m.t - m.t[0] + t0)
+        t0 = t[-1][-1] + 2e-3
+        for n in m.names:
+            cols[n].append(m.channel(n))
+    cat = prepare(Measurement(np.concatenate(t), {n: np.concatenate(v) for n, v in
+                                                  cols.items()}), robot, **kw)
+    j = multi.segments[1][0]
+    near = (cat.fit_index > j - 200) & (cat.fit_index < j + 200)
+    ta = cat.tau[cat.fit_index[near]]
+    tb = multi.tau[np.clip(cat.fit_index[near], 0, multi.t.size - 1)]
+    assert np.abs(ta - tb).max() > 1e-3
+
+
+def test_dask_local_cluster_equals_local(robot, five, tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    paths = []
+    for i, m in enumerate(five):
+        paths.append(write_measurement(m, tmp_path / f"run{i}.csv"))
+    files = run_files([tmp_path])   # a folder of runs: its CSV files in name order
+    assert files == paths
+    readers = [partial(read_measurement, str(p)) for p in files]
+    kw = {"held_out": None}
+    local = prepare_runs(readers[:4], robot, validation=readers[4:], **kw)
+    with distributed.LocalCluster(n_workers=2, processes=False, threads_per_worker=1,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        remote = prepare_runs(readers[:4], robot, validation=readers[4:], client=client, **kw)
+    for name in ("t", "phi", "dphi", "ddphi", "tau", "fit_index", "held"):
+        np.testing.assert_array_equal(getattr(remote, name), getattr(local, name))
+    assert remote.meta["split"]["runs"] == local.meta["split"]["runs"]
+    a = Identifier(robot).fit(local)
+    a.ladder(3)
+    b = Identifier(robot).fit(remote)
+    b.ladder(3)
+    sa, sb = _summary(a), _summary(b)
+    assert sa["ranking"] == sb["ranking"] and sa["ladder"] == sb["ladder"]
+    np.testing.assert_array_equal(sa["rms"], sb["rms"])
+    np.testing.assert_array_equal(sa["theta"], sb["theta"])
