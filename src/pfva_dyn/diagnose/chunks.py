@@ -59,13 +59,24 @@ def segments_of(run: Any) -> list[tuple[int, int, int, Any]]:
 
 def filtfilt(sos: Any, x: np.ndarray, padlen: int) -> np.ndarray:
     """``sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=padlen)``; identity without a
-    filter."""
+    filter. Many columns are filtered in two threads, half the columns each (the filter
+    releases the GIL; the columns are independent, so the numbers are the same)."""
     x = np.asarray(x, dtype=float)
     if sos is None:
         return x
     from scipy.signal import sosfiltfilt
 
-    return sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=padlen)
+    flat = x.reshape(x.shape[0], -1)
+    k = flat.shape[1]
+    if k < 4 or flat.size < 1 << 20:
+        return sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=padlen)
+    from concurrent.futures import ThreadPoolExecutor
+
+    h = k // 2
+    with ThreadPoolExecutor(2) as ex:
+        a, b = ex.map(lambda c: sosfiltfilt(sos, c, axis=0, padtype="odd", padlen=padlen),
+                      (flat[:, :h], flat[:, h:]))
+    return np.concatenate([a, b], axis=1).reshape(x.shape)
 
 
 def windows(s0: int, s1: int, overlap: int, chunk: int | None = None

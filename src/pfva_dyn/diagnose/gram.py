@@ -51,19 +51,27 @@ class GramSolver:
         """Stack the columns of all linear candidates; weighted Grams for train/held."""
         run = self.run_
         keys = [k for k, c in self.candidates_.items() if c.X is not None]
-        self._slices: dict[str, slice] = {}
-        mats = []
+        N, m = run.fit_index.size, run.cmap.inputs.__len__()
+        slices: dict[str, slice] = {}
         off = 0
         for k in keys:
             X = self.candidates_[k].X
             assert X is not None
-            self._slices[k] = slice(off, off + X.shape[2])
+            slices[k] = slice(off, off + X.shape[2])
             off += X.shape[2]
-            mats.append(X)
-        N, m = run.fit_index.size, run.cmap.inputs.__len__()
-        Xall = np.concatenate(mats, axis=2) if mats else np.zeros((N, m, 0))
-        for k in keys:   # the candidates' columns become views of the stack (one copy)
-            self.candidates_[k].X = Xall[:, :, self._slices[k]]
+        old = getattr(self, "_X", None)
+        if old is not None and old.shape == (N, m, off) and slices == self._slices:
+            Xall = old   # the same layout: only changed candidates are written in place
+        else:
+            self._X = None
+            Xall = np.empty((N, m, off))
+        # candidate by candidate into the stack, each then a view of it: one copy in memory
+        for k in keys:
+            c = self.candidates_[k]
+            if not (c.X.base is Xall or c.X is Xall):
+                Xall[:, :, slices[k]] = c.X
+                c.X = Xall[:, :, slices[k]]
+        self._slices = slices
         self._X = Xall
         r0 = run.tau_fit - self._base_fit
         self._r0 = r0

@@ -192,6 +192,26 @@ def _read_parquet_table(path: Path) -> tuple[list[str], np.ndarray, dict[str, An
     return names, data, meta
 
 
+def _read_parquet_columns(path: Path) -> tuple[list[str], dict[str, np.ndarray],
+                                                dict[str, Any]]:
+    """(names, {name: (T,) float array}, meta) of a Parquet file, one column at a time (float
+    columns without nulls are views of the Arrow buffers)."""
+    _, pq = _pyarrow()
+    table = pq.read_table(path)
+    names = list(table.column_names)
+    cols: dict[str, np.ndarray] = {}
+    for n in names:
+        try:
+            cols[n] = np.asarray(table.column(n).to_numpy(), dtype=float)
+        except (TypeError, ValueError):
+            raise MeasurementError(f"{path}: column {n!r} is not numeric "
+                                   f"({table.schema.field(n).type})") from None
+    md = table.schema.metadata or {}
+    raw = md.get(PARQUET_META_KEY.encode())
+    meta: dict[str, Any] = json.loads(raw.decode("utf-8")) if raw is not None else {}
+    return names, cols, meta
+
+
 def _read_number_file(path: Path, spec: FileSpec, key: str) -> np.ndarray:
     try:
         a = np.loadtxt(path, dtype=float, delimiter=spec.delimiter, skiprows=spec.skip_rows,
@@ -444,10 +464,17 @@ def read_measurement(
             raise MeasurementError("read_measurement: no path given")
         if not p.is_file():
             raise FileNotFoundError(f"measurement file not found: {p}")
-        if _is_parquet(p):
-            names, data, meta = _read_parquet_table(p)
+        if _is_parquet(p):   # column by column: no (T, columns) copy of a long run
+            names, pcols, meta = _read_parquet_columns(p)
             if not meta:
                 meta = _read_sidecar(p)
+            if "t" not in pcols:
+                raise MissingChannelError(
+                    f"{p}: no time column 't' (columns: {names[:12]}); pass a column_map to "
+                    "read other layouts")
+            t = pcols.pop("t")
+            return _finish(t, pcols, meta, duplicates or "raise", None, required, max_gap,
+                           degrees_ok, check)
         elif p.suffix.lower() == ".csv":
             info: dict[str, Any] = {}
             names, data, lines = _read_text_table(p, header=True, delimiter=",", sniff=True,
