@@ -158,3 +158,48 @@ def test_dask_local_cluster_equals_local(robot, five, tmp_path):
     assert sa["ranking"] == sb["ranking"] and sa["ladder"] == sb["ladder"]
     np.testing.assert_array_equal(sa["rms"], sb["rms"])
     np.testing.assert_array_equal(sa["theta"], sb["theta"])
+
+
+def test_cli_several_runs_a_folder_of_runs_and_validate(robot, five, tmp_path, capsys):
+    import json
+
+    from pfva_dyn.cli.diagnose import main
+
+    fit = tmp_path / "fit"
+    fit.mkdir()
+    files = [str(write_measurement(m, fit / f"run{i}.csv")) for i, m in enumerate(five[:4])]
+    val = str(write_measurement(five[4], tmp_path / "val.csv"))
+    outs = []
+    for data in (files, [str(fit)]):   # the files, or the folder holding them
+        js = tmp_path / f"r{len(outs)}.json"
+        rc = main(["--robot", "arm3r", "--data", *data, "--validate", val, "--ladder", "3",
+                   "--kinds", "viscous,coulomb,offset", "--json", str(js)])
+        assert rc == 0
+        outs.append(json.loads(js.read_text()))
+    a, b = outs
+    assert [g["added"] for g in a["ladder"]] == [g["added"] for g in b["ladder"]]
+    assert "viscous@joint2.fa" in [g["added"] for g in a["ladder"]]
+    assert a["final"]["rms"] == b["final"]["rms"]
+    runs = a["run"]["split"]["runs"] if "run" in a and "split" in a["run"] else a["split"]["runs"]
+    assert [r["role"] for r in runs] == ["fit"] * 4 + ["validation"]
+    assert a["setup"]["data"] == files and a["setup"]["validate"] == [val]
+
+
+def test_cli_scheduler_errors(robot, five, tmp_path, capsys, monkeypatch):
+    import sys
+
+    from pfva_dyn.cli.diagnose import main
+
+    f = str(write_measurement(five[0], tmp_path / "a.csv"))
+    rc = main(["--robot", "arm3r", "--data", f, "--scheduler", "host:1"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "expected local:N or a Dask scheduler address" in err
+    monkeypatch.setitem(sys.modules, "dask.distributed", None)   # dask not installed
+    rc = main(["--robot", "arm3r", "--data", f, "--scheduler", "local:1"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "pip install 'dask[distributed]'" in err[0]
+    with pytest.raises(FileNotFoundError, match="no such file or folder"):
+        main(["--robot", "arm3r", "--data", str(tmp_path / "missing"), "--ladder", "0"])
+    (tmp_path / "none").mkdir()
+    with pytest.raises(FileNotFoundError, match="folder of runs"):
+        main(["--robot", "arm3r", "--data", str(tmp_path / "none"), "--ladder", "0"])

@@ -59,8 +59,8 @@ def segments_of(run: Any) -> list[tuple[int, int, int, Any]]:
 
 def filtfilt(sos: Any, x: np.ndarray, padlen: int) -> np.ndarray:
     """``sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=padlen)``; identity without a
-    filter. Many columns are filtered in two threads, half the columns each (the filter
-    releases the GIL; the columns are independent, so the numbers are the same)."""
+    filter. Wide arrays are filtered in blocks of columns (bounded temporaries), two threads
+    at a time (the filter releases the GIL; columns are independent: the same numbers)."""
     x = np.asarray(x, dtype=float)
     if sos is None:
         return x
@@ -72,11 +72,16 @@ def filtfilt(sos: Any, x: np.ndarray, padlen: int) -> np.ndarray:
         return sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=padlen)
     from concurrent.futures import ThreadPoolExecutor
 
-    h = k // 2
+    width = max(1, min((k + 1) // 2, (1 << 21) // flat.shape[0]))   # ≤ 16 MB per block
+    out = np.empty_like(flat)
+
+    def one(a: int) -> None:
+        out[:, a: a + width] = sosfiltfilt(sos, flat[:, a: a + width], axis=0,
+                                           padtype="odd", padlen=padlen)
+
     with ThreadPoolExecutor(2) as ex:
-        a, b = ex.map(lambda c: sosfiltfilt(sos, c, axis=0, padtype="odd", padlen=padlen),
-                      (flat[:, :h], flat[:, h:]))
-    return np.concatenate([a, b], axis=1).reshape(x.shape)
+        list(ex.map(one, range(0, k, width)))
+    return out.reshape(x.shape)
 
 
 def windows(s0: int, s1: int, overlap: int, chunk: int | None = None
