@@ -5,9 +5,9 @@ benchmarks' random PFVA layer, seed 0: 14 torque channels), driven along the exc
 trajectory of :func:`pfva_dyn.diagnose.synthetic.generate` for ``--minutes`` at 1 kHz, with
 the generator's sensor model (16-bit motor encoders, torque noise 0.5 % of each
 channel's std + 1 mN·m, uniform sampling) and one hidden effect (viscous friction
-0.05 N·m·s/rad on the FA of joint 4) for the ladder to find. The run is written as Parquet (and, with ``--csv``,
-CSV) in ``--work`` (kept, so a second run skips the generation), then diagnosed by the
-command line in a child process::
+0.05 N·m·s/rad on the FA of joint 4) for the ladder to find. The run is written as Parquet
+(and, with ``--csv``, CSV) in ``--work`` (kept, so a second run skips the generation), then
+diagnosed by the command line in a child process::
 
     python -m pfva_dyn.cli.diagnose --robot panda --transmissions panda_pfva.toml \\
         --data run.parquet --ladder 12 --json DIR/run.json [--report DIR]

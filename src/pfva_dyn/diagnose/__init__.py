@@ -12,11 +12,14 @@ Shaped like PySINDy's three stages:
   candidate builder :mod:`~.candidates`, by significance on noise-weighted residuals
   (:mod:`~.selection`), judged by :mod:`~.residuals` (compare, whiteness, where it fails).
 
-:mod:`~.synthetic` generates runs with hidden effects; :mod:`~.report` tells the story in JSON
+Long runs are built in time chunks (:mod:`~.chunks`) and fitted from per-channel normal
+equations (:mod:`~.gram`); several runs are fitted together, prepared one by one or on Dask
+workers (:mod:`~.runs`, :func:`prepare_runs`). :mod:`~.synthetic` generates runs with hidden
+effects; :mod:`~.report` tells the story in JSON
 (``summary``), HTML and the terminal.
 """
 
-from . import estimation, noise, report, selection, synthetic
+from . import chunks, estimation, gram, noise, report, runs, selection, synthetic
 from .export import consistent_link_parameters
 from .free_run import free_run
 from .identify import Identifier
@@ -34,6 +37,7 @@ from .residuals import (
     residual_diagnostics,
     whiteness,
 )
+from .runs import prepare_runs, run_files
 from .states import ChannelMap, PreparedRun, prepare
 from .synthetic import Truth, generate
 
@@ -43,4 +47,4 @@ __all__ = ['ChannelMap', 'PreparedRun', 'prepare', 'predict_baseline', 'metrics'
            'apply_effects', 'Candidate', 'Identifier', 'save_model', 'load_model', 'Truth',
            'generate', 'build_report', 'write_json', 'write_html', 'figures', 'summarise',
            'summary_text', 'report', 'synthetic', 'estimation', 'noise', 'selection',
-           'noise_floor']
+           'noise_floor', 'prepare_runs', 'run_files', 'chunks', 'gram', 'runs']
