@@ -66,8 +66,7 @@ def test_chunked_equals_in_memory(robot, jitter):
     np.testing.assert_allclose(a["theta"], b["theta"], rtol=1e-8, atol=1e-12)
     np.testing.assert_allclose(a["sd"], b["sd"], rtol=1e-6)
     np.testing.assert_allclose(chunked._X, whole._X, rtol=0, atol=1e-11 * np.abs(whole._X).max())
-    if jitter == 0.0:   # a uniform run's regressor is built chunk by chunk
-        assert len(calls) >= 4 * 2
+    assert len(calls) >= 4 * 2   # the regressor and the Stribeck grid, chunk by chunk
 
 
 def test_grid_columns_equal_whole_filter(robot):

@@ -119,11 +119,8 @@ class CandidateBuilder:
 
     def _grid_chunks(self, fn: Any, T: int, select: np.ndarray | None = None,
                      progress: bool = True) -> np.ndarray:
-        """``self._grid(fn(0, T), select)`` in time chunks (:func:`~.chunks.grid_columns`)
-        for a uniform run; an irregular run's columns are resampled whole."""
-        if getattr(self.run_, "sampling", None) is not None:
-            x = fn(0, T)
-            return self._grid(x.reshape(T, -1), select).reshape((-1,) + x.shape[1:])
+        """``self._grid(fn(0, T), select)`` in time chunks (:func:`~.chunks.grid_columns`;
+        ``fn(a, b)``: the columns at the samples a .. b - 1 of :meth:`_states`)."""
         from .chunks import grid_columns
 
         return grid_columns(self.run_, fn, chunk=getattr(self, "chunk", None), select=select,

@@ -129,9 +129,10 @@ def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
     Parameters
     ----------
     run : PreparedRun
-        A run on a uniform grid (``run.sampling is None``).
     fn : callable (a, b) -> (b - a, ...) array
-        Columns at the samples ``a .. b - 1`` of the run's grid.
+        Columns at the samples ``a .. b - 1`` of the run's grid; of an irregular run
+        (``run.sampling``), at its raw samples ``a .. b - 1``, interpolated to the grid like
+        the data (:meth:`~.estimation.Sampling.to_grid`).
     chunk : int, optional
         Chunk core length [samples] (default :data:`DEFAULT_CHUNK`, at least four times the
         overlap; ``0``: one chunk per segment, the in-memory computation).
@@ -146,9 +147,7 @@ def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
         The columns filtered like the torques, on the fitting grid ``run.fit_index`` (its
         ``select`` samples).
     """
-    if getattr(run, "sampling", None) is not None:
-        raise ValueError("grid_columns needs a uniform run; an irregular run is resampled "
-                         "with its columns (CandidateBuilder._grid)")
+    smp = getattr(run, "sampling", None)
     fi = np.asarray(run.fit_index)
     if select is not None:
         fi = fi[select]
@@ -164,10 +163,17 @@ def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
             pick = sel[(fi[sel] >= c0) & (fi[sel] < c1)]
             if pick.size == 0:
                 continue
-            x = np.asarray(fn(w0, w1), dtype=float)
-            if x.shape[0] != w1 - w0:
-                raise ValueError(f"column function returned {x.shape[0]} rows for samples "
-                                 f"{w0}..{w1 - 1} ({w1 - w0} expected)")
+            if smp is None:
+                x = np.asarray(fn(w0, w1), dtype=float)
+                if x.shape[0] != w1 - w0:
+                    raise ValueError(f"column function returned {x.shape[0]} rows for "
+                                     f"samples {w0}..{w1 - 1} ({w1 - w0} expected)")
+            else:   # columns at the raw times that the window's grid points interpolate
+                i, wt = _raw_neighbours(smp, w0, w1)
+                r0, r1 = int(i.min()), min(int(i.max()) + 2, int(smp.t_raw.size))
+                xr = np.asarray(fn(r0, r1), dtype=float)
+                wt = wt.reshape((-1,) + (1,) * (xr.ndim - 1))
+                x = (1.0 - wt) * xr[i - r0] + wt * xr[np.minimum(i + 1, r1 - 1) - r0]
             p = min(pad, x.shape[0] - 1)
             y = filtfilt(sos, x, p)
             if out is None:
@@ -179,3 +185,19 @@ def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
     if out is None:
         raise ValueError("the run has no fitting-grid samples")
     return out
+
+
+def _raw_neighbours(smp: Any, w0: int, w1: int) -> tuple[np.ndarray, np.ndarray]:
+    """Left raw neighbour (index into the raw samples) and right weight of the grid points
+    ``w0 .. w1 - 1`` of an irregular run (:class:`~.estimation.Sampling`, or one segment of
+    a :class:`~.estimation.SegmentedSampling`); identity for a uniform segment."""
+    parts = getattr(smp, "parts", None)
+    if parts is None:
+        return smp.index[w0:w1], smp.weight[w0:w1]
+    for g, r, sub in parts:
+        if g.start <= w0 < g.stop:
+            if sub is None:
+                return r.start + np.arange(w0 - g.start, w1 - g.start), np.zeros(w1 - w0)
+            return (r.start + sub.index[w0 - g.start: w1 - g.start],
+                    sub.weight[w0 - g.start: w1 - g.start])
+    raise ValueError(f"grid samples {w0}..{w1 - 1} are in no segment of the run's sampling")
