@@ -12,7 +12,7 @@ diagnosed by the command line in a child process::
     python -m pfva_dyn.cli.diagnose --robot panda --transmissions panda_pfva.toml \\
         --data run.parquet --ladder 12 --json DIR/run.json [--report DIR]
 
-Printed: wall time of the command, peak resident memory of the child
+Printed: wall and CPU time of the command, peak resident memory of the child
 (``resource.getrusage(RUSAGE_CHILDREN).ru_maxrss``), the fitting grid, the ladder. Not a
 test: the targets (issue 14) are under 60 s and under 3 GB on the 2-core development machine
 for a 10-minute run.
@@ -68,9 +68,11 @@ def bench(data: Path, spec: Path, ladder: int = 12, html: bool = False) -> dict:
         wall = time.perf_counter() - t0
         if p.returncode != 0:
             raise SystemExit(f"pfva diagnose failed ({p.returncode}):\n{p.stderr[-3000:]}")
-        rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 2**20   # kB → GB
+        ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+        rss = ru.ru_maxrss / 2**20   # kB → GB
         rep = json.loads(js.read_text())
-    return {"wall_s": wall, "peak_rss_gb": rss, "report": rep, "stderr": p.stderr}
+    return {"wall_s": wall, "peak_rss_gb": rss, "cpu_s": ru.ru_utime + ru.ru_stime,
+            "report": rep, "stderr": p.stderr, "load": os.getloadavg()}
 
 
 if __name__ == "__main__":
@@ -84,10 +86,12 @@ if __name__ == "__main__":
     data, spec = make_run(Path(a.work), a.minutes, a.csv)
     r = bench(data, spec, a.ladder, a.html)
     rep = r["report"]
-    fg = rep["run"]["fit_grid"] if "fit_grid" in rep.get("run", {}) else None
     print(r["stderr"][-4000:])
     print(f"pfva diagnose, Panda all-PFVA, {a.minutes:g} min at 1 kHz "
-          f"({data.suffix[1:]}): {r['wall_s']:.1f} s wall, {r['peak_rss_gb']:.2f} GB peak RSS")
-    print("fitting grid:", json.dumps(fg))
+          f"({data.suffix[1:]}): {r['wall_s']:.1f} s wall, {r['cpu_s']:.1f} s CPU (user + "
+          f"system), {r['peak_rss_gb']:.2f} GB peak RSS; load average after "
+          f"{r['load'][0]:.1f} on {os.cpu_count()} cores")
+    print("fitting grid:", json.dumps(rep["filters"]["fit_grid"]),
+          f"cutoff {rep['filters']['torque_filter']['cutoff_hz']:.3g} Hz")
     print("ladder:", [g["added"] for g in rep["ladder"]])
     print("timing:", json.dumps(rep.get("timing_s")))

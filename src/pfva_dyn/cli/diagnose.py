@@ -83,8 +83,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="lock joint J at VALUE [rad or m] (without a value: at the run's "
                         "median angle if logged, else neutral); repeatable")
     parser.add_argument("--held-out", type=float, default=None,
-                        help="fraction held out at the end of the run, in (0, 1) (default 0.3; "
-                        "not with --validate)")
+                        help="fraction held out at the end of the run (of every run, with "
+                        "several), in (0, 1) (default 0.3; not with --validate)")
     parser.add_argument("--ladder", type=int, default=12,
                         help="maximum rungs of the ladder (0: rank only; default 12)")
     parser.add_argument("--cutoff", type=float, default=None,
