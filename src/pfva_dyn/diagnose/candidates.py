@@ -185,8 +185,13 @@ class CandidateBuilder:
             e = np.exp(-((a / math.exp(lv)) ** delta))
             return self._grid(np.column_stack([p_ * e, n_ * e]) * sc, select)
 
+        memo: dict[float, float] = {}
+
         def sse(lv: float) -> float:   # the search needs the training samples only
-            return sse_cols(cols(lv, tr_))
+            lv = float(lv)
+            if lv not in memo:
+                memo[lv] = sse_cols(cols(lv, tr_))
+            return memo[lv]
 
         grid = np.linspace(math.log(vmax * 0.02), math.log(vmax * 0.5), 14)
         # the grid's columns filtered in one call (the same numbers, fewer passes)

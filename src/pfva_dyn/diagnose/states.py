@@ -31,8 +31,8 @@ of the same robot: every run is prepared on its own segment as a validation run 
 cutoff for the fitted runs: the first run's, unless given), so no filter, derivative or
 resampling crosses a join; without ``validation`` the last ``held_out`` of every run is held
 out. The noise record (``meta["noise"]``, hence the noise floor) of the fitted runs is the
-first run's: the runs are of one robot and its sensors. Long runs are cheap to fit: the candidate columns are built in time chunks on the fitting
-grid (:mod:`~.chunks`).
+first run's: the runs are of one robot and its sensors. Long runs are cheap to fit: the
+candidate columns are built in time chunks on the fitting grid (:mod:`~.chunks`).
 
 Filtering
 ---------

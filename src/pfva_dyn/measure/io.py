@@ -192,6 +192,39 @@ def _read_parquet_table(path: Path) -> tuple[list[str], np.ndarray, dict[str, An
     return names, data, meta
 
 
+def _read_csv_columns(path: Path) -> dict[str, np.ndarray] | None:
+    """{name: (T,) float array} of a plain CSV (comma separated, a header row, every field a
+    number, no BOM), read column by column by pyarrow's multithreaded parser; ``None`` for
+    anything else (read line by line then, with messages that name file lines)."""
+    try:
+        import pyarrow as pa
+        import pyarrow.csv as pc
+    except ImportError:   # pragma: no cover - pyarrow is a dependency
+        return None
+    with path.open("rb") as fh:
+        first = fh.readline()
+    if b"," not in first or first.startswith(b"\xef\xbb\xbf") or b'"' in first:
+        return None
+    try:
+        table = pc.read_csv(path, parse_options=pc.ParseOptions(delimiter=","),
+                            convert_options=pc.ConvertOptions(
+                                null_values=[], strings_can_be_null=False,
+                                quoted_strings_can_be_null=False))
+    except (pa.ArrowInvalid, pa.ArrowTypeError, OSError, ValueError):
+        return None
+    names = [n.strip() for n in table.column_names]
+    if len(set(names)) != len(names) or any(not n for n in names):
+        return None
+    cols: dict[str, np.ndarray] = {}
+    for raw, name in zip(table.column_names, names):
+        col = table.column(raw)
+        if col.null_count or not (pa.types.is_floating(col.type)
+                                  or pa.types.is_integer(col.type)):
+            return None
+        cols[name] = np.asarray(col.to_numpy(), dtype=float)
+    return cols
+
+
 def _read_parquet_columns(path: Path) -> tuple[list[str], dict[str, np.ndarray],
                                                 dict[str, Any]]:
     """(names, {name: (T,) float array}, meta) of a Parquet file, one column at a time (float
@@ -476,6 +509,15 @@ def read_measurement(
             return _finish(t, pcols, meta, duplicates or "raise", None, required, max_gap,
                            degrees_ok, check)
         elif p.suffix.lower() == ".csv":
+            fast = _read_csv_columns(p)
+            if fast is not None and "t" in fast:   # a plain numeric CSV: read by pyarrow
+                t = fast.pop("t")
+                try:
+                    return _finish(t, fast, _read_sidecar(p), duplicates or "raise", None,
+                                   required, max_gap, degrees_ok, check)
+                except MeasurementError:
+                    pass   # read it again line by line: the message names the file lines
+                del t, fast
             info: dict[str, Any] = {}
             names, data, lines = _read_text_table(p, header=True, delimiter=",", sniff=True,
                                                   info=info)
