@@ -257,11 +257,17 @@ class CandidateBuilder:
         # structurally non-zero entries (joint row, parameter) of the regressor
         nzr, nzc = np.nonzero(np.abs(Rm.reshape(-1, n, 10 * n)).max(axis=0) > 0)
 
+        flat = nzr * (10 * n) + nzc
+
         def regressor(a: int, b: int) -> np.ndarray:
             Yc = np.empty((b - a, nzr.size))
-            for k in range(a, b):
-                Yc[k - a] = pin.computeJointTorqueRegressor(model, data, th[k], dth[k],
-                                                            ddth[k])[nzr, nzc]
+            blk = np.empty((min(b - a, 4096), n, 10 * n))
+            reg = pin.computeJointTorqueRegressor
+            for s0 in range(a, b, blk.shape[0]):   # whole matrices, then one gather
+                s1 = min(b, s0 + blk.shape[0])
+                for k in range(s0, s1):
+                    blk[k - s0] = reg(model, data, th[k], dth[k], ddth[k])
+                Yc[s0 - a: s1 - a] = blk[: s1 - s0].reshape(s1 - s0, -1)[:, flat]
             return Yc
 
         # the joint torque regressor filtered and on the fitting grid, computed in time chunks
