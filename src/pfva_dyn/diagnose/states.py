@@ -507,12 +507,15 @@ def prepare(measurement: _meas.Measurement | Sequence[_meas.Measurement], robot:
           "degrees_ok": degrees_ok, "max_gap": max_gap, "fuse": fuse,
           "smoother_options": smoother_options}
     mapper = _serial_map if _map is None else _map
-    a = mapper(_prepare_source, [(runs[0], robot, cm, kw)])[0]
+    many = len(runs) + len(vals) > 1
+    lab = [f"run {i + 1} of {len(runs)}" if many else "" for i in range(len(runs))] \
+        + [f"validation run {i + 1} of {len(vals)}" for i in range(len(vals))]
+    a = mapper(_prepare_source, [(runs[0], robot, cm, kw, lab[0])])[0]
     if len(runs) > 1 and cutoff_hz is None:   # the runs fitted together share one cutoff
         kw["cutoff_hz"] = a["cutoff_hz"]
     vkw = dict(kw, cutoff_hz=cutoff_hz)
-    rest = mapper(_prepare_source, [(x, robot, cm, kw) for x in runs[1:]]
-                  + [(x, robot, cm, vkw) for x in vals])
+    rest = mapper(_prepare_source, [(x, robot, cm, kw, lb) for x, lb in zip(runs[1:], lab[1:])]
+                  + [(x, robot, cm, vkw, lb) for x, lb in zip(vals, lab[len(runs):])])
     parts, vparts = [a] + rest[:len(runs) - 1], rest[len(runs) - 1:]
     runs = [p.pop("source") for p in parts]
     vals = [p.pop("source") for p in vparts]
@@ -537,12 +540,22 @@ def _serial_map(fn: Any, items: list[Any]) -> list[Any]:
     return [fn(x) for x in items]
 
 
-def _prepare_source(item: tuple[Any, PFVARobot, ChannelMap, dict[str, Any]]) -> dict[str, Any]:
+def _prepare_source(item: tuple[Any, PFVARobot, ChannelMap, dict[str, Any], str]
+                    ) -> dict[str, Any]:
     """One run prepared on its own: a Measurement, or a zero-argument callable that reads one
-    (so that a worker reads its run itself); the result keeps the run's meta as ``source``."""
-    src, robot, cm, kw = item
+    (so that a worker reads its run itself); the result keeps the run's meta as ``source``.
+    A run of several that cannot be used is named in the error (its file, if known)."""
+    src, robot, cm, kw, label = item
     m = src() if callable(src) and not isinstance(src, _meas.Measurement) else src
-    out = _prepare_one(m, robot, cm, **kw)
+    try:
+        out = _prepare_one(m, robot, cm, **kw)
+    except _meas.MeasurementError as e:
+        if not label:
+            raise
+        files = (m.meta or {}).get("source_files") or getattr(src, "args", None)
+        where = f" ({files[0] if isinstance(files, (list, tuple)) and files else files})" \
+            if files else ""
+        raise type(e)(f"{label}{where}: {e}") from None
     out["source"] = _meas.Measurement(m.t[:2], {}, dict(m.meta))   # meta only, small
     return out
 
