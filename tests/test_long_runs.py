@@ -224,3 +224,17 @@ def test_ranking_and_ladder_as_before_chunking(robot):
     np.testing.assert_allclose([g["rms_total_heldout"] for g in idf.rungs_],
                                [0.1169952219498118, 0.009869639979189533, 0.0047588545369834185],
                                rtol=1e-9)
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".parquet"])
+def test_read_only_the_needed_columns(five, tmp_path, suffix):
+    m = five[0]
+    extra = Measurement(m.t, {**{n: m.channel(n) for n in m.names},
+                              "cabinet.temperature": np.full(m.t.size, 31.5)}, m.meta)
+    p = write_measurement(extra, tmp_path / f"r{suffix}")
+    full = read_measurement(p)
+    got = read_measurement(p, columns=lambda c: not c.startswith("cabinet."))
+    assert "cabinet.temperature" in full.names and got.names == m.names
+    for n in m.names:   # the same numbers as the file's (CSV: shortest repr, exact)
+        np.testing.assert_array_equal(got.channel(n), m.channel(n))
+    np.testing.assert_array_equal(got.t, m.t)

@@ -253,6 +253,11 @@ def _joint_of(column: str) -> str | None:
     return ".".join(parts[:-1])
 
 
+def _is_joint_column(column: str) -> bool:
+    """A joint's column (``J.q``, ``J.va.tau`` ...): the only ones the diagnosis reads."""
+    return _joint_of(column) is not None
+
+
 def _has_angle(meas: Any, j: str) -> bool:
     return meas.has(f"{j}.q") or (meas.has(f"{j}.va.q") and meas.has(f"{j}.fa.q"))
 
@@ -388,7 +393,7 @@ def _read_run(path: str, cmap: Any, duplicates: str | None, degrees_ok: bool, wi
     policy = _DUPLICATES[duplicates] if duplicates else None
     try:
         m = M.read_measurement(path, column_map=cmap, degrees_ok=degrees_ok,
-                               duplicates=policy)
+                               duplicates=policy, columns=_is_joint_column)
         if window is not None:
             n0, span = len(m), f"{m.t[0]:.6g}..{m.t[-1]:.6g} s"
             m = m.time_slice(*window)

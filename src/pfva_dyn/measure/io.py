@@ -7,7 +7,7 @@ import copy
 import csv
 import json
 import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -192,7 +192,8 @@ def _read_parquet_table(path: Path) -> tuple[list[str], np.ndarray, dict[str, An
     return names, data, meta
 
 
-def _read_csv_columns(path: Path) -> dict[str, np.ndarray] | None:
+def _read_csv_columns(path: Path, keep: Callable[[str], bool] | None = None
+                      ) -> dict[str, np.ndarray] | None:
     """{name: (T,) float array} of a plain CSV (comma separated, a header row, every field a
     number, no BOM), read column by column by pyarrow's multithreaded parser; ``None`` for
     anything else (read line by line then, with messages that name file lines)."""
@@ -205,11 +206,13 @@ def _read_csv_columns(path: Path) -> dict[str, np.ndarray] | None:
         first = fh.readline()
     if b"," not in first or first.startswith(b"\xef\xbb\xbf") or b'"' in first:
         return None
+    header = first.decode("utf-8", "replace").rstrip("\r\n").split(",")
+    use = None if keep is None else [h for h in header if h.strip() == "t" or keep(h.strip())]
     try:
         table = pc.read_csv(path, parse_options=pc.ParseOptions(delimiter=","),
                             convert_options=pc.ConvertOptions(
                                 null_values=[], strings_can_be_null=False,
-                                quoted_strings_can_be_null=False))
+                                quoted_strings_can_be_null=False, include_columns=use))
     except (pa.ArrowInvalid, pa.ArrowTypeError, OSError, ValueError):
         return None
     names = [n.strip() for n in table.column_names]
@@ -225,12 +228,16 @@ def _read_csv_columns(path: Path) -> dict[str, np.ndarray] | None:
     return cols
 
 
-def _read_parquet_columns(path: Path) -> tuple[list[str], dict[str, np.ndarray],
-                                                dict[str, Any]]:
+def _read_parquet_columns(path: Path, keep: Callable[[str], bool] | None = None
+                          ) -> tuple[list[str], dict[str, np.ndarray], dict[str, Any]]:
     """(names, {name: (T,) float array}, meta) of a Parquet file, one column at a time (float
-    columns without nulls are views of the Arrow buffers)."""
+    columns without nulls are views of the Arrow buffers); only ``t`` and the columns ``keep``
+    accepts are loaded."""
     _, pq = _pyarrow()
-    table = pq.read_table(path)
+    sel = None
+    if keep is not None:
+        sel = [n for n in pq.read_schema(path).names if n == "t" or keep(n)]
+    table = pq.read_table(path, columns=sel)
     names = list(table.column_names)
     cols: dict[str, np.ndarray] = {}
     for n in names:
@@ -427,6 +434,7 @@ def read_measurement(
     duplicates: str | None = None,
     required: Iterable[str] = (),
     check: bool = True,
+    columns: Callable[[str], bool] | None = None,
 ) -> Measurement:
     """Read a run from CSV / Parquet (by suffix) or through a column map.
 
@@ -452,6 +460,10 @@ def read_measurement(
         Channels that must be present.
     check : bool
         Run :func:`validate` (set False only to inspect a broken file).
+    columns : callable name -> bool, optional
+        Keep only the columns it accepts (and ``t``). A Parquet file and a plain numeric CSV
+        never load the others (a long log with many unused columns costs only the ones used);
+        other sources drop them after reading.
 
     Returns
     -------
@@ -482,7 +494,8 @@ def read_measurement(
             cols = {n: data[:, i] for i, n in enumerate(names) if i != it}
             meta = dict(getattr(path, "attrs", {}).get("pfva_meta", {}))
             policy = duplicates or "raise"
-        return _finish(t, cols, meta, policy, None, required, max_gap, degrees_ok, check)
+        return _finish(t, cols, meta, policy, None, required, max_gap, degrees_ok, check,
+                       columns)
     p = None if path is None else Path(path)
     if column_map is not None:
         cmap = load_column_map(column_map)
@@ -498,7 +511,7 @@ def read_measurement(
         if not p.is_file():
             raise FileNotFoundError(f"measurement file not found: {p}")
         if _is_parquet(p):   # column by column: no (T, columns) copy of a long run
-            names, pcols, meta = _read_parquet_columns(p)
+            names, pcols, meta = _read_parquet_columns(p, columns)
             if not meta:
                 meta = _read_sidecar(p)
             if "t" not in pcols:
@@ -507,14 +520,14 @@ def read_measurement(
                     "read other layouts")
             t = pcols.pop("t")
             return _finish(t, pcols, meta, duplicates or "raise", None, required, max_gap,
-                           degrees_ok, check)
+                           degrees_ok, check, columns)
         elif p.suffix.lower() == ".csv":
-            fast = _read_csv_columns(p)
+            fast = _read_csv_columns(p, columns)
             if fast is not None and "t" in fast:   # a plain numeric CSV: read by pyarrow
                 t = fast.pop("t")
                 try:
                     return _finish(t, fast, _read_sidecar(p), duplicates or "raise", None,
-                                   required, max_gap, degrees_ok, check)
+                                   required, max_gap, degrees_ok, check, columns)
                 except MeasurementError:
                     pass   # read it again line by line: the message names the file lines
                 del t, fast
@@ -538,12 +551,15 @@ def read_measurement(
         t = data[:, it]
         cols = {n: data[:, i] for i, n in enumerate(names) if i != it}
         policy = duplicates or "raise"
-    return _finish(t, cols, meta, policy, lines, required, max_gap, degrees_ok, check)
+    return _finish(t, cols, meta, policy, lines, required, max_gap, degrees_ok, check, columns)
 
 
 def _finish(t: np.ndarray, cols: dict[str, np.ndarray], meta: dict[str, Any], policy: str,
             lines: np.ndarray | None, required: Iterable[str], max_gap: float | None,
-            degrees_ok: bool, check: bool) -> Measurement:
+            degrees_ok: bool, check: bool,
+            columns: Callable[[str], bool] | None = None) -> Measurement:
+    if columns is not None:
+        cols = {n: v for n, v in cols.items() if columns(n)}
     rows = np.arange(t.shape[0])
     t, cols, rows, lines, record = _handle_duplicates(t, cols, policy, rows, lines)
     if record is not None:
