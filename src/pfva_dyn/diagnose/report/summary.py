@@ -330,7 +330,8 @@ def _run_words(ident: Any) -> dict[str, Any]:
             "duration_s": t1 - t0, "dt_s": float(run.dt), "channels": list(run.channels),
             "held_out": {"fraction": sp.get("held_out"), "t_split_s": sp.get("t_split"),
                          "t_end_s": t1, "samples": sp.get("held_samples"),
-                         "train_samples": sp.get("train_samples")}}
+                         "train_samples": sp.get("train_samples"),
+                         "runs": [r.get("role") for r in sp.get("runs") or []]}}
 
 
 # --------------------------------------------------------------------------------------------
@@ -429,6 +430,14 @@ def headline(s: Mapping[str, Any]) -> str:
 def split_words(run: Mapping[str, Any]) -> str:
     """``held out: the last 30 % (t ≥ 14.65 s of 20.8 s, 624 grid samples)``."""
     h = run["held_out"]
+    roles = h.get("runs") or []
+    if roles:   # several runs (issue 14): each prepared on its own
+        nf, nv = roles.count("fit"), roles.count("validation")
+        what = ((f"the {nv} validation runs" if nv > 1 else "the validation run") + " whole"
+                if nv else
+                f"the last {100 * h['fraction']:.0f} % of each of the {nf} runs")
+        return (f"held out: {what} ({h['samples']} grid samples; fitted on {h['train_samples']}"
+                f" of {nf} run{'s' if nf > 1 else ''})")
     if h.get("fraction") is None:
         return "no held-out part"
     return (f"held out: the last {100 * h['fraction']:.0f} % of the run (t ≥ "
