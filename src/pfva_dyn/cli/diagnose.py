@@ -569,6 +569,7 @@ def _run(args: argparse.Namespace) -> int:
             client.close()
             if cluster is not None and args.scheduler.startswith("local:"):
                 cluster.close()
+    del meas, others, vals   # the prepared run holds what is needed: free the raw runs
     kinds = tuple(k.strip() for k in args.kinds.split(",")) if args.kinds else KINDS
     prog(f"fitting and ranking the candidates ({len(prun.channels)} channels)")
     ident = Identifier(model, kinds=kinds, min_improvement=args.min_improvement,

@@ -260,9 +260,10 @@ class Identifier(GramSolver, CandidateBuilder):
             tau[k] = pin.rnea(robot.model, robot.data, th[k], dth[k], ddth[k])
         self._tau_link = tau
         base = cm.to_channels(self._base_inputs(robot))
-        self._base_full = base
         self._base_fit = self._grid(base)
+        del base
         self.candidates_ = self._library(robot, th, dth, ddth)
+        del self._tau_link, tau   # full-rate temporaries: only the fitting grid is kept
         self._assemble()
         pays = [c for c in self.candidates_.values() if c.kind == "payload"]
         if pays:
