@@ -92,10 +92,8 @@ def test_visuals_from_urdf_and_primitives():
         robot_geometry(bare, primitive=False)
 
 
-def test_user_package_meshes(tmp_path):
-    """A user's URDF with package:// meshes: found through the robot's package_dirs."""
-    from pfva_dyn.model import Gear, load_urdf
-
+def _mybot(tmp_path: Path) -> tuple[Path, Path]:
+    """A one-joint URDF whose link is drawn by a package:// mesh under tmp_path/share."""
     mesh = tmp_path / "share" / "mybot" / "meshes" / "link.stl"
     mesh.parent.mkdir(parents=True)
     tris = [((0, 0, 0), (1, 0, 0), (0, 1, 0)), ((0, 0, 0), (0, 1, 0), (0, 0, 1)),
@@ -113,6 +111,14 @@ def test_user_package_meshes(tmp_path):
     <visual><geometry><mesh filename="package://mybot/meshes/link.stl" scale="0.1 0.1 0.1"/>
     </geometry></visual></link>
 </robot>""")
+    return urdf, mesh
+
+
+def test_user_package_meshes(tmp_path):
+    """A user's URDF with package:// meshes: found through the robot's package_dirs."""
+    from pfva_dyn.model import Gear, load_urdf
+
+    urdf, mesh = _mybot(tmp_path)
     robot = load_urdf(urdf, {"j1": Gear(10.0)}, package_dirs=[tmp_path / "share"])
     g = robot_geometry(robot)
     assert g.source == "urdf" and g.visual.ngeoms == 1
@@ -292,6 +298,35 @@ def test_cli_html_needs_no_browser(tmp_path):
     assert external_urls(page) == [] and "finishing task" in page
     r = _cli("--study", str(tmp_path / "study"), "--html", str(out), env=env)
     assert r.returncode == 2 and "--design K" in r.stderr
+
+
+def test_cli_meshes_package_dir_and_primitive(tmp_path):
+    """A URDF whose mesh package is elsewhere: one error naming the mesh, its link and both
+    ways out; --package-dir finds it; --primitive draws cylinders (a one-joint model too)."""
+    urdf, mesh = _mybot(tmp_path)
+    out = tmp_path / "bot.html"
+    r = _cli("--robot", str(urdf), "--html", str(out))
+    assert r.returncode == 2 and not out.exists()
+    assert r.stderr.count("\n") == 1, r.stderr
+    for word in ("package://mybot/meshes/link.stl", "'l1'", "--package-dir", "--primitive"):
+        assert word in r.stderr
+    r = _cli("--robot", str(urdf), "--html", str(out), "--package-dir", str(tmp_path / "share"))
+    assert r.returncode == 0, r.stderr
+    assert _paths(out) >= {"/meshcat/pfva/robot/visuals/l1_0"}       # the mesh itself
+    r = _cli("--robot", str(urdf), "--html", str(out), "--primitive")
+    assert r.returncode == 0, r.stderr
+    visuals = {p for p in _paths(out) if p.startswith("/meshcat/pfva/robot/visuals/")}
+    assert visuals == {"/meshcat/pfva/robot/visuals/j1_joint"}        # a cylinder (no rod)
+
+
+def _paths(page: Path) -> set[str]:
+    """The scene paths an offline page's meshcat commands set objects at."""
+    import base64
+    import re
+
+    blobs = re.findall(r'^"([A-Za-z0-9+/=]{16,})",?$', page.read_text(), re.M)
+    cmds = [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
+    return {c["path"] for c in cmds if c.get("type") == "set_object"}
 
 
 def test_cli_taken_port_is_one_clear_line():

@@ -3,11 +3,15 @@
     pfva view --robot ROBOT [--transmissions SPEC]
               [--run FILE | --task finishing | --study DIR --design K]
               [--html OUT.html] [--port P] [--host H] [--open] [--speed S] [--start T]
+              [--package-dir DIR ...] [--primitive]
 
 ``--robot`` is a URDF file, an example-robot-data name (``panda``, ``ur5``…) or ``arm3r``
 (the default, except with ``--run``). Without ``--html`` the scene is served on
 localhost (the URL is printed) until Ctrl-C; with ``--html`` a standalone page is written
-and no server or browser is needed.
+and no server or browser is needed. A URDF's meshes are looked up next to it, in
+example-robot-data and in every ``--package-dir`` (``package://NAME/...`` resolves to
+``DIR/NAME/...``); a missing one is an error naming the mesh and its link, unless
+``--primitive`` draws the links as cylinders instead.
 """
 
 from __future__ import annotations
@@ -48,10 +52,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="animation time scale (1 = real time, 5 = five times faster)")
     parser.add_argument("--start", type=float, default=None, metavar="T",
                         help="--html: open paused at this animation time [s]")
+    parser.add_argument("--package-dir", action="append", default=[], metavar="DIR",
+                        help="folder holding the URDF's mesh packages (package://NAME/... "
+                             "is DIR/NAME/...); repeatable")
+    parser.add_argument("--primitive", action="store_true",
+                        help="draw links as cylinders instead of the URDF's meshes")
 
 
-def load_robot(name: str | None, transmissions: str | None = None) -> Any:
-    """A robot from a URDF path, an example-robot-data name or ``arm3r``."""
+def load_robot(name: str | None, transmissions: str | None = None, *,
+               package_dirs: Any = ()) -> Any:
+    """A robot from a URDF path, an example-robot-data name or ``arm3r``.
+
+    ``package_dirs`` are where a URDF's ``package://`` meshes are looked up (the meshes are
+    checked when the robot is drawn, see :func:`run`)."""
     from ..model import EXAMPLE_ROBOTS, arm3r, default_pfva, example_robot, load_urdf
 
     if name is None or name in ("arm3r", "planar3r"):
@@ -63,11 +76,22 @@ def load_robot(name: str | None, transmissions: str | None = None) -> Any:
     if p.suffix.lower() == ".urdf" or p.exists():
         if not p.is_file():
             raise FileNotFoundError(f"--robot {name}: URDF not found")
-        return load_urdf(p, transmissions, default=default_pfva(), check_meshes=False)
+        return load_urdf(p, transmissions, default=default_pfva(), check_meshes=False,
+                         package_dirs=package_dirs)
     if name in EXAMPLE_ROBOTS:
         return example_robot(name, transmissions)
     raise ValueError(f"--robot {name!r} is neither a URDF file nor one of "
                      f"{sorted(EXAMPLE_ROBOTS) + ['arm3r']}")
+
+
+def _check_meshes(robot: Any) -> None:
+    """Every mesh the URDF draws must be found; else one error naming the mesh, its link and
+    the two ways out."""
+    try:
+        robot.check_meshes()
+    except FileNotFoundError as e:
+        raise FileNotFoundError(f"{e}; give the folder holding its package with --package-dir "
+                                "DIR, or draw cylinders with --primitive") from None
 
 
 def _source(args: argparse.Namespace, robot: Any) -> tuple[Any, Any]:
@@ -136,9 +160,16 @@ def run(args: argparse.Namespace) -> int:
     try:
         if args.run and args.robot is None:
             raise ValueError("--run FILE needs the robot that made it: --robot ROBOT")
-        robot = load_robot(args.robot, args.transmissions)
+        for d in args.package_dir:
+            if not Path(d).is_dir():
+                raise FileNotFoundError(f"--package-dir {d}: not a folder")
+        robot = load_robot(args.robot, args.transmissions, package_dirs=args.package_dir)
+        if not args.primitive:
+            _check_meshes(robot)
         robot, source = _source(args, robot)
-        kwargs = {"speed": args.speed}
+        kwargs: dict[str, Any] = {"speed": args.speed}
+        if args.primitive:
+            kwargs["primitive"] = True
         if args.html:
             from ..view.viewer import export_html
 

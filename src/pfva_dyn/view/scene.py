@@ -232,7 +232,9 @@ def _joint_axis_local(model: pin.Model, j: int) -> np.ndarray:
     data = model.createData()
     q = pin.neutral(model)
     pin.computeJointJacobians(model, data, q)
-    J = pin.getJointJacobian(model, data, j, pin.ReferenceFrame.LOCAL)
+    # (6, nv); a one-joint model's comes back from Eigen as a flat (6,) array
+    J = np.asarray(pin.getJointJacobian(model, data, j, pin.ReferenceFrame.LOCAL)).reshape(
+        6, model.nv)
     col = J[:, model.joints[j].idx_v]
     a = col[3:] if np.linalg.norm(col[3:]) > 1e-12 else col[:3]
     n = np.linalg.norm(a)
