@@ -317,3 +317,63 @@ def test_efficiency_effects_in_inverse_and_forward_dynamics():
     np.testing.assert_allclose(part.total, g1, rtol=1e-10, atol=1e-10 * np.abs(g1).max())
     back = D.forward_dynamics(lossy, phi, dphi, g1, friction=False)
     np.testing.assert_allclose(back, ddphi, rtol=1e-9, atol=1e-9 * np.abs(ddphi).max())
+
+
+def _mixed_robot(n: int, seed: int):
+    """A chain whose every third joint is a plain gear drive, with joint offsets: FA inputs
+    drive non-contiguous joints."""
+    from pfva_dyn.model import PFVA, Gear, InputSpec, Transmission
+
+    r = serial_chain_robot(n, seed=seed)
+    rng = np.random.default_rng(seed)
+    specs = {}
+    for i, j in enumerate(r.joint_names):
+        if i % 3 == 1:
+            specs[j] = Gear(reduction=float(rng.uniform(20, 100)),
+                            motor=InputSpec(inertia=float(rng.uniform(1e-5, 1e-4))))
+        else:
+            specs[j] = PFVA(rsf=float(rng.uniform(2, 50)),
+                            va=InputSpec(inertia=float(rng.uniform(1e-5, 1e-4))),
+                            fa=InputSpec(inertia=float(rng.uniform(1e-5, 1e-4))))
+    offsets = dict(zip(r.joint_names, rng.uniform(-1, 1, n)))
+    return r.with_transmission(Transmission(r.joint_names, specs, offsets))
+
+
+@pytest.mark.parametrize("route", ["crba", "rnea"])
+@pytest.mark.parametrize("n,T,mixed", [(1, 6, False), (3, 9, False), (3, 2, False),
+                                       (6, 7, False), (7, 5, True), (12, 2000, False),
+                                       (17, 6, True), (20, 5, False)])
+def test_partition_components_match_dense_terms(n, T, mixed, route, monkeypatch):
+    """Each component against its own dense definition (full CRBA, I* blocks, nonlinear
+    effects less gravity), on every route of FastDynamics.partition_terms (CRBA of the
+    gravity-extended model in LOCAL and WORLD convention and in several blocks, batched
+    RNEA passes, T < 4 single calls), all-PFVA and mixed with gear joints and offsets."""
+    import pinocchio as pin
+
+    from pfva_dyn.dynamics import fast as F
+
+    if route == "rnea":
+        monkeypatch.setattr(F, "_CRBA_MAX_N", 0)
+    rob = _mixed_robot(n, n) if mixed else _random_robot(n, n)[0]
+    if route == "crba" and T >= 4:
+        assert D.fast_dynamics(rob)._gravity_ext() is not None
+    rng = np.random.default_rng(n + T)
+    phi, dphi, ddphi = _states(rng, T, rob.m)
+    tr = rob.transmission
+    part = D.partitioned_inverse_dynamics(rob, phi, dphi, ddphi, friction=False)
+    va = np.arange(rob.m) < n
+    ddv, ddf = np.where(va, ddphi, 0.0), np.where(va, 0.0, ddphi)
+    th, dth = phi @ tr.G.T + tr.offset, dphi @ tr.G.T
+    for k in range(0, T, max(1, T // 10)):
+        M = pin.crba(rob.model, rob.data, th[k])
+        M = np.triu(M) + np.triu(M, 1).T
+        Istar = tr.G.T @ M @ tr.G + tr.Pi
+        own = np.where(va, Istar @ ddv[k], Istar @ ddf[k])
+        coup = np.where(va, Istar @ ddf[k], Istar @ ddv[k])
+        g = pin.computeGeneralizedGravity(rob.model, rob.data, th[k])
+        c = pin.nonLinearEffects(rob.model, rob.data, th[k], dth[k]) - g
+        scale = np.abs(Istar @ ddphi[k]).max() + np.abs(tr.G.T @ (c + g)).max()
+        for got, ref in ((part.own[k], own), (part.coupling[k], coup),
+                         (part.coriolis[k], tr.G.T @ c), (part.gravity[k], tr.G.T @ g)):
+            assert np.abs(got - ref).max() <= 1e-12 * scale, k
+    assert not part.load.any() and not part.friction.any()

@@ -4,6 +4,7 @@ dynamics."""
 from __future__ import annotations
 
 import weakref
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -42,6 +43,11 @@ class _RowSparse:
 
 # Below this many samples a plain loop of single Pinocchio calls beats the batch entry points.
 _BATCH_MIN = 4
+# Partitioned inverse dynamics (FastDynamics.partition_terms): up to _CRBA_MAX_N joints
+# M θ̈_v, M θ̈_f and g come from one CRBA per sample of the gravity-extended model and one
+# batched product (below three batched RNEA-type passes there, measured in benchmarks/).
+_CRBA_MAX_N = 64
+_CRBA_WORLD_MIN_N = 12      # CRBA in the WORLD convention from here (LOCAL is faster below)
 
 
 class FastDynamics:
@@ -104,7 +110,15 @@ class FastDynamics:
         self._robot = weakref.ref(robot)
         self._pools: dict[str, pin.ModelPool] = {}
         self._pool_size = 0
-        self._crba_sym: bool | None = None
+        self._m0: tuple[pin.Model, pin.Data] | None = None
+        self._ext: Any = None
+        self._cbuf: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._pmaps: tuple | None = None
+        self._ij, self._g = tr.input_joint.copy(), tr.g.copy()
+        self._gv, self._gf, self._fj = tr.g[: self.n].copy(), tr.g[self.n:].copy(), \
+            tr.input_joint[self.n:].copy()
+        self._fa_all = bool(np.array_equal(self._fj, np.arange(self.n)))
+        self._pi_diag = np.diag(tr.Pi).copy()
         if not self.has_friction:
             self.forward = self._compiled_forward()     # type: ignore[method-assign]
 
@@ -157,27 +171,167 @@ class FastDynamics:
             out[k] = gg(model, data, q[k])
         return out
 
-    def gravity_and_mass(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """g(θ) (T, n) and the joint-space mass matrices M(θ) (T, n, n), in one loop of
-        ``computeGeneralizedGravity`` and ``crba`` (upper triangle mirrored)."""
-        model, data = self.model, self._data_id()
-        T, n = q.shape
-        g = np.empty((T, n))
-        M = np.empty((T, n, n))
-        gg, crba = pin.computeGeneralizedGravity, pin.crba
-        for k in range(T):
-            g[k] = gg(model, data, q[k])
-            M[k] = crba(model, data, q[k])
-        if T and not self._crba_symmetric(M[0]):        # Pinocchio 3 fills the upper part
-            iu = np.tril_indices(n, -1)
-            M[:, iu[0], iu[1]] = M[:, iu[1], iu[0]]
-        return g, M
+    def partition_terms(self, th: np.ndarray, dth: np.ndarray, ddth_v: np.ndarray,
+                        ddth_f: np.ndarray) -> np.ndarray:
+        """The four joint-space vectors of the partitioned inverse dynamics on T samples,
+        side by side: ``[M θ̈_v, M θ̈_f, g, c]`` (T, 4n).
 
-    def _crba_symmetric(self, M0: np.ndarray) -> bool:
-        if self._crba_sym is None:
-            self._crba_sym = bool(np.array_equal(M0, M0.T) and
-                                  (M0.shape[0] < 2 or np.any(np.tril(M0, -1))))
-        return self._crba_sym
+        A black-box RNEA gives one vector per pass, so the four vectors would take four
+        passes. Up to ``_CRBA_MAX_N`` joints three of them come from one CRBA per sample
+        instead: CRBA on the link model below a virtual 3-DOF translation joint (massless,
+        at the root) gives M(θ) and, in its off-diagonal block, the joint torques of a base
+        acceleration; gravity *is* the base acceleration −g_vec (which is how RNEA applies
+        it), so g(θ) = M_ext[θ, base] (−g_vec) exactly, and M θ̈_v, M θ̈_f, g are one
+        batched product. c = RNEA(θ, θ̇, 0) on the gravity-free model (batched). Above
+        ``_CRBA_MAX_N`` (CRBA is O(n²)): M θ̈_x = RNEA(θ, 0, θ̈_x) without gravity (two more
+        batched passes) and ``computeGeneralizedGravity``. No subtractions either way.
+        """
+        T, n = th.shape
+        if T < _BATCH_MIN:
+            md, dd = self._model0()
+            data = self._data_id()
+            z = np.zeros(n)
+            rn, gg = pin.rnea, pin.computeGeneralizedGravity
+            return np.array([np.concatenate([rn(md, dd, q, z, av), rn(md, dd, q, z, af),
+                                             gg(self.model, data, q), rn(md, dd, q, v, z)])
+                             for q, v, av, af in zip(th, dth, ddth_v, ddth_f)])
+        p0 = self.pool("id0")
+        rip = pin.rneaInParallel
+        Z = np.zeros((n, T), order="F")
+        thT = th.T
+        out = np.empty((T, 4, n))
+        out[:, 3] = rip(1, p0, thT, dth.T, Z).reshape(n, T).T
+        ext = self._gravity_ext() if n <= _CRBA_MAX_N else None
+        if ext is not None:
+            mx, dx, ag, conv = ext
+            crba = pin.crba
+            Qx, Mx, Y = self._crba_buffers(ag)
+            for a in range(0, T, Qx.shape[0]):      # blocks: bounded memory, warm buffers
+                b = min(T, a + Qx.shape[0])
+                nb = b - a
+                Qx[:nb, 3:] = th[a:b]
+                for k in range(nb):
+                    Mx[k] = crba(mx, dx, Qx[k], conv)
+                # rows [θ̈_v; θ̈_f; base acceleration] times M_ext (symmetric): the rows of
+                # M θ̈_v, M θ̈_f, g, straight into the output
+                Y[:nb, 0, 3:] = ddth_v[a:b]
+                Y[:nb, 1, 3:] = ddth_f[a:b]
+                np.matmul(Y[:nb], Mx[:nb, :, 3:], out=out[a:b, :3])
+            return out.reshape(T, 4 * n)
+        out[:, 0] = rip(1, p0, thT, Z, ddth_v.T).reshape(n, T).T
+        out[:, 1] = rip(1, p0, thT, Z, ddth_f.T).reshape(n, T).T
+        model, data, gg = self.model, self._data_id(), pin.computeGeneralizedGravity
+        g = out[:, 2]
+        for k in range(T):
+            g[k] = gg(model, data, th[k])
+        return out.reshape(T, 4 * n)
+
+    def _crba_buffers(self, ag: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Reused block buffers of :meth:`partition_terms`: configurations of the extended
+        model (B, n+3), its mass matrices (B, n+3, n+3) and the right-hand rows
+        (B, 3, n+3), with B·(n+3)² ≤ 2¹⁸ (2 MB) and B ≥ 16."""
+        if self._cbuf is None:
+            nx = self.n + 3
+            B = max(16, (1 << 18) // (nx * nx))
+            Y = np.zeros((B, 3, nx))
+            Y[:, 2, :3] = ag
+            self._cbuf = (np.zeros((B, nx)), np.empty((B, nx, nx)), Y)
+        return self._cbuf
+
+    def _gravity_ext(self) -> tuple[pin.Model, pin.Data, np.ndarray, Any] | None:
+        """The link model below a massless 3-DOF translation joint, a data of it, the base
+        acceleration −g_vec that stands for gravity, and the CRBA convention; ``None`` if
+        the model cannot be extended or the extension does not reproduce M and g (checked
+        once at a random configuration)."""
+        if self._ext is None:
+            self._ext = False
+            try:
+                A = pin.Model()
+                jid = A.addJoint(0, pin.JointModelTranslation(), pin.SE3.Identity(),
+                                 "pfva_gravity_base")
+                fid = A.addFrame(pin.Frame("pfva_gravity_base", jid, pin.SE3.Identity(),
+                                           pin.FrameType.OP_FRAME))
+                mx = pin.appendModel(A, self.model, fid, pin.SE3.Identity())
+                n = self.n
+                if mx.nv != n + 3 or mx.nq != n + 3 or self.model.nq != n:
+                    return None
+                conv = pin.Convention.WORLD if n >= _CRBA_WORLD_MIN_N else \
+                    pin.Convention.LOCAL
+                dx = mx.createData()
+                ag = -np.array(self.model.gravity.linear, dtype=float)
+                q = np.random.default_rng(0).uniform(-np.pi, np.pi, n)
+                Mx = pin.crba(mx, dx, np.concatenate([np.zeros(3), q]), conv).copy()
+                d0 = self.model.createData()
+                M = pin.crba(self.model, d0, q).copy()
+                g = pin.computeGeneralizedGravity(self.model, d0, q).copy()
+                tol = 1e-10 * (1.0 + np.abs(M).max() + np.abs(g).max())
+                if (np.abs(Mx[3:, 3:] - M).max() <= tol and
+                        np.abs(Mx[3:, :3] @ ag - g).max() <= tol and
+                        np.array_equal(Mx, Mx.T)):
+                    self._ext = (mx, dx, ag, conv)
+            except (RuntimeError, ValueError, TypeError, AttributeError):
+                self._ext = False
+        return self._ext or None
+
+    def split_kinematics(self, phi: np.ndarray, dphi: np.ndarray, ddphi: np.ndarray
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """θ, θ̇, θ̈_v, θ̈_f (T, n each) of T input samples (T, m): the joint motion and the
+        joint accelerations the primary (VA/motor) set and the FA set contribute,
+        θ̈ = θ̈_v + θ̈_f."""
+        n, gv, gf = self.n, self._gv, self._gf
+        ddth_v = ddphi[:, :n] * gv
+        if self._fa_all:                       # every joint has an FA, in joint order
+            ddth_f = ddphi[:, n:] * gf
+            th = phi[:, :n] * gv
+            th += phi[:, n:] * gf
+            dth = dphi[:, :n] * gv
+            dth += dphi[:, n:] * gf
+        else:
+            fj = self._fj
+            ddth_f = np.zeros_like(ddth_v)
+            ddth_f[:, fj] = ddphi[:, n:] * gf
+            th = phi[:, :n] * gv
+            th[:, fj] += phi[:, n:] * gf
+            dth = dphi[:, :n] * gv
+            dth[:, fj] += dphi[:, n:] * gf
+        if self.offset is not None:
+            th += self.offset
+        return th, dth, ddth_v, ddth_f
+
+    def partition_maps(self) -> tuple[np.ndarray, np.ndarray, np.ndarray | None,
+                                      np.ndarray | None]:
+        """Index and scale maps of the partition split (cached).
+
+        ``partition_terms(...)[:, idx] * scale`` is [own | coupling | Coriolis | gravity]
+        (T, 4m) without Π_M: input k of joint j with ratio g_k takes row j of M θ̈_v (own
+        for the primary set, coupling for the FA set) or of M θ̈_f, c, g, times g_k.
+        ``ddphi[:, pidx] * pscale`` is Π_M φ̈ split into own (diagonal) and coupling (the
+        gear-train cross term) (T, 2m); ``pidx`` is ``None`` if Π_M has more than one
+        off-diagonal entry in a row.
+        """
+        if self._pmaps is None:
+            n, m = self.n, self.m
+            ij, g = self._ij, self._g
+            va = np.arange(m) < n
+            idx = np.concatenate([np.where(va, 0, n) + ij, np.where(va, n, 0) + ij,
+                                  3 * n + ij, 2 * n + ij])
+            scale = np.tile(g, 4)
+            off = self.sPi_off
+            if off.dense is None and not np.any(off.v2):
+                pidx = np.concatenate([np.arange(m), off.i1])
+                pscale = np.concatenate([self._pi_diag, off.v1])
+            else:
+                pidx = pscale = None
+            self._pmaps = (idx, scale, pidx, pscale)
+        return self._pmaps
+
+    def _model0(self) -> tuple[pin.Model, pin.Data]:
+        """The link model without gravity and a data of it (single-sample passes)."""
+        if self._m0 is None:
+            m0 = pin.Model(self.model)
+            m0.gravity = pin.Motion.Zero()
+            self._m0 = (m0, m0.createData())
+        return self._m0
 
     def aba(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray,
             num_threads: int = 1) -> np.ndarray:

@@ -16,10 +16,6 @@ from .loads import (
     load_torque,
 )
 
-# Up to this many joints the partition takes M θ̈_v, M θ̈_f from one CRBA per sample (its
-# O(n²) cost is at or below two RNEA passes there; benchmarks/README.md has the figures).
-_CRBA_MIN_N, _CRBA_MAX_N = 5, 16        # below 5 the batched RNEA's low call overhead wins
-
 
 def inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, ddphi: np.ndarray,
                      wrenches: Wrenches = None, *, efficiency: str = "lossless",
@@ -81,11 +77,13 @@ def partitioned_inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.nda
     """Input torques split into own acceleration, coupling acceleration, Coriolis and
     centripetal, gravity, external load and friction (Eq. 8.79–8.83, Fig. 8.9).
 
-    Parameters are those of :func:`inverse_dynamics`. Per sample: g(θ) (generalized
-    gravity), c + g = RNEA(θ, θ̇, 0) (batched), and the acceleration terms M θ̈_v, M θ̈_f of
-    the joint accelerations each input set contributes: from 5 to 16 joints from one CRBA and
-    batched products, above as M θ̈_x = RNEA(θ, 0, θ̈_x) without gravity (two more O(n)
-    passes, M never formed). The split onto the inputs is vectorized.
+    Parameters are those of :func:`inverse_dynamics`. Per sample four joint-space vectors,
+    M θ̈_v and M θ̈_f (θ̈_v, θ̈_f: the joint accelerations each input set contributes), g
+    and c (:meth:`~pfva_dyn.dynamics.FastDynamics.partition_terms`: one CRBA of the model
+    below a virtual translation joint, whose base-coupling block is the gravity torque, and
+    one batched RNEA for c; batched RNEA passes above 64 joints). The split onto the inputs
+    is one gather and one scale of all four (each input sees its joint's row times its
+    ratio).
 
     Returns
     -------
@@ -93,54 +91,43 @@ def partitioned_inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.nda
         Components (m,) or (T, m) that sum to :func:`inverse_dynamics`' result.
     """
     _check_efficiency(efficiency)
-    m, n, tr = robot.m, robot.n, robot.transmission
+    m, tr = robot.m, robot.transmission
     lab = robot.input_names
     phi, single = as_trajectory(phi, m, "phi", lab)
     dphi, _ = as_trajectory(dphi, m, "dphi", lab)
     ddphi, _ = as_trajectory(ddphi, m, "ddphi", lab)
     T = _same_T(phi, dphi, ddphi)
-    th, dth, _ = _joint_kinematics(robot, phi, dphi)
     fast = fast_dynamics(robot)
-    # θ̈ contributed by the VA (primary) set and by the FA set.
-    ddth_v = ddphi[:, :n] * tr.g[:n]
-    ddth_f = fast.sG.rows(ddphi) - ddth_v
-    if _CRBA_MIN_N <= n <= _CRBA_MAX_N:
-        # small arms: one CRBA per sample and batched products beat two more RNEA passes
-        grav, M = fast.gravity_and_mass(th)
-        Mv = np.einsum("tij,tj->ti", M, ddth_v)
-        Mf = np.einsum("tij,tj->ti", M, ddth_f)
-    else:
-        grav = fast.gravity(th)
-        Mv = fast.rnea(th, None, ddth_v, gravity=False)
-        Mf = fast.rnea(th, None, ddth_f, gravity=False)
-    cor = fast.rnea(th, dth, None, gravity=False) if T >= 4 else \
-        fast.rnea(th, dth, None) - grav
-    # own / coupling: the VA set sees M θ̈_v as its own term, the FA set M θ̈_f
-    g, fj = tr.g, tr.input_joint[n:]
-    own = np.empty((T, m))
-    coup = np.empty((T, m))
-    np.multiply(Mv, g[:n], out=own[:, :n])
-    np.multiply(Mf[:, fj], g[n:], out=own[:, n:])
-    np.multiply(Mf, g[:n], out=coup[:, :n])
-    np.multiply(Mv[:, fj], g[n:], out=coup[:, n:])
-    cor = _reflect(tr, cor)
-    gra = _reflect(tr, grav)
+    th, dth, ddth_v, ddth_f = fast.split_kinematics(phi, dphi, ddphi)
+    idx, scale, pidx, pscale = fast.partition_maps()
+    # [own | coupling | coriolis | gravity] joint parts, (T, 4m): one gather, one scale
+    R = np.take(fast.partition_terms(th, dth, ddth_v, ddth_f), idx, axis=1)
+    R *= scale
+    own, coup, cor, gra = R[:, :m], R[:, m:2 * m], R[:, 2 * m:3 * m], R[:, 3 * m:]
     load = _reflect(tr, load_torque(robot, th, wrenches)) if wrenches else np.zeros((T, m))
     if efficiency == "dissertation":
         gra *= tr.eta_backdrive
         load *= tr.eta_backdrive
     elif efficiency == "power_flow":
         s = _power_flow_scale(tr, own + coup + cor + gra + load, dphi)
-        own, coup, cor, gra, load = own * s, coup * s, cor * s, gra * s, load * s
+        R.reshape(T, 4, m)[...] *= s[:, None, :]
+        load *= s
     if robot.effects:
         s = _efficiency_effect_scale(robot, own + coup + cor + gra + load, dphi)
         if s is not None:
-            own, coup, cor, gra, load = own * s, coup * s, cor * s, gra * s, load * s
-    pd = np.diag(tr.Pi)
-    own += ddphi * pd
-    coup += fast.sPi_off.rows(ddphi)
+            R.reshape(T, 4, m)[...] *= s[:, None, :]
+            load *= s
+    # Π_M φ̈: the diagonal is the own term, the gear-train cross term I_vf the coupling
+    if pidx is not None:
+        pi = ddphi[:, pidx]
+        pi *= pscale
+        R[:, :2 * m] += pi
+    else:
+        own += ddphi * np.diag(tr.Pi)
+        coup += fast.sPi_off.rows(ddphi)
     fr = friction_torque(robot, phi, dphi) if friction else np.zeros((T, m))
-    res = InputTorques(own, coup, cor, gra, load, fr, names=lab, n=n, efficiency=efficiency)
+    res = InputTorques(own, coup, cor, gra, load, fr, names=lab, n=robot.n,
+                       efficiency=efficiency)
     return res._single() if single else res
 
 
