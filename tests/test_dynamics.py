@@ -377,3 +377,34 @@ def test_partition_components_match_dense_terms(n, T, mixed, route, monkeypatch)
                          (part.coriolis[k], tr.G.T @ c), (part.gravity[k], tr.G.T @ g)):
             assert np.abs(got - ref).max() <= 1e-12 * scale, k
     assert not part.load.any() and not part.friction.any()
+
+
+@pytest.mark.parametrize("kind", ["pfva", "mixed_offsets", "friction"])
+def test_fast_single_forward_matches_dense(kind):
+    """fast_dynamics(r).forward (the closure without and with joint offsets, the method
+    with friction) against the dense 2n×2n solve; results are fresh arrays."""
+    if kind == "mixed_offsets":
+        rob = _mixed_robot(7, 3)
+    else:
+        rob, _ = _random_robot(7, 3)
+    if kind == "friction":
+        from pfva_dyn.model import PFVA, InputSpec, Transmission
+
+        tr = rob.transmission
+        specs = {j: PFVA(rsf=float(3 + k), va=InputSpec(inertia=2e-5, viscous=0.01,
+                                                          coulomb=0.02, coulomb_neg=0.03),
+                         fa=InputSpec(inertia=1e-5, viscous=0.005, coulomb=0.01))
+                 for k, j in enumerate(tr.joint_names)}
+        rob = rob.with_transmission(Transmission(tr.joint_names, specs))
+        assert D.fast_dynamics(rob).has_friction
+    fast = D.fast_dynamics(rob)
+    rng = np.random.default_rng(11)
+    outs = []
+    for _ in range(3):
+        phi, dphi, gam = (rng.normal(size=rob.m) for _ in range(3))
+        ref = dense.dense_forward_dynamics(rob, phi, dphi, gam)
+        got = fast.forward(phi, dphi, gam)
+        assert np.abs(got - ref).max() <= 1e-10 * np.abs(ref).max()
+        outs.append((got, ref))
+    for got, ref in outs:                       # not overwritten by later calls
+        assert np.abs(got - ref).max() <= 1e-10 * np.abs(ref).max()

@@ -352,42 +352,54 @@ class FastDynamics:
         """φ̈ (m,) of one state, lossless, no external wrench, friction included.
 
         The minimal-overhead path of :func:`forward_dynamics`: no validation, one ABA call
-        and four small matrix-vector products (``np.dot``, which has less call overhead than
-        ``@`` on tiny arrays).
+        and four small matrix-vector products (``ndarray.dot``, which has less call overhead
+        than ``np.dot`` or ``@`` on tiny arrays); without friction a closure over fixed
+        buffers (:meth:`_compiled_forward`). The result is a new array.
         """
         if self.has_friction:
             if self.has_efficiency_effects:
                 _no_efficiency_effects(self._robot())
             r = self._robot()
             gamma = gamma - friction_torque(r, phi[None, :], dphi[None, :])[0]
-        dot = np.dot
         # products into preallocated buffers with fixed views (no allocation, no slicing)
-        dot(self._WP, gamma, out=self._z)            # [W Γ'; P_gamma Γ']
-        dot(self.G, phi, out=self._th)
+        self._WP.dot(gamma, self._z)                 # [W Γ'; P_gamma Γ']
+        self.G.dot(phi, self._th)
         if self.offset is not None:
             self._th += self.offset
-        dot(self.G, dphi, out=self._dth)
-        out = dot(self.P_ddth, pin.aba(self.model_fd, self.data_fd, self._th, self._dth,
-                                       self._zn))
+        self.G.dot(dphi, self._dth)
+        out = self.P_ddth.dot(pin.aba(self.model_fd, self.data_fd, self._th, self._dth,
+                                      self._zn))
         out += self._zm
         return out
 
     def _compiled_forward(self):
-        """:meth:`forward` without friction as a closure over its constants and buffers
-        (local names instead of attribute lookups: a third of the overhead at n = 7)."""
-        WP, G, Pdd, z, zn, zm = self._WP, self.G, self.P_ddth, self._z, self._zn, self._zm
+        """:meth:`forward` without friction as a closure over its constants and buffers:
+        local names instead of attribute lookups, and the bound ``ndarray.dot`` methods of
+        the constant maps (≈ 0.15 µs less per product than ``np.dot``, which dispatches
+        through ``__array_function__``): three products into fixed buffers, the ABA call,
+        one product and one in-place add."""
+        z, zn, zm = self._z, self._zn, self._zm
         th, dthb, off, md, dd = self._th, self._dth, self.offset, self.model_fd, self.data_fd
-        aba, dot = pin.aba, np.dot
+        WPdot, Gdot, Pdot = self._WP.dot, self.G.dot, self.P_ddth.dot
+        aba, add = pin.aba, np.add
 
-        def forward(phi: np.ndarray, dphi: np.ndarray, gamma: np.ndarray) -> np.ndarray:
-            dot(WP, gamma, out=z)
-            dot(G, phi, out=th)
-            if off is not None:
-                np.add(th, off, out=th)
-            dot(G, dphi, out=dthb)
-            out = dot(Pdd, aba(md, dd, th, dthb, zn))
-            out += zm
-            return out
+        if off is None:
+            def forward(phi: np.ndarray, dphi: np.ndarray, gamma: np.ndarray) -> np.ndarray:
+                WPdot(gamma, z)
+                Gdot(phi, th)
+                Gdot(dphi, dthb)
+                out = Pdot(aba(md, dd, th, dthb, zn))
+                out += zm
+                return out
+        else:
+            def forward(phi: np.ndarray, dphi: np.ndarray, gamma: np.ndarray) -> np.ndarray:
+                WPdot(gamma, z)
+                Gdot(phi, th)
+                add(th, off, th)
+                Gdot(dphi, dthb)
+                out = Pdot(aba(md, dd, th, dthb, zn))
+                out += zm
+                return out
 
         forward.__doc__ = FastDynamics.forward.__doc__
         return forward
