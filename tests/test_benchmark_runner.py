@@ -46,11 +46,15 @@ def test_quick_runner_writes_valid_json(tmp_path: Path) -> None:
     assert ratios
     for robot, name, v in ratios:
         assert math.isfinite(v["value"]) and v["value"] > 0, (robot, name, v)
-        assert set(v) == {"value", "target", "kind", "met", "num", "den"}
+        base = {"value", "target", "kind", "met", "num", "den"}
         if v["target"] is None:
-            assert v["met"] is None
+            assert v["met"] is None and set(v) == base
         else:
             assert v["kind"] in ("max", "min") and isinstance(v["met"], bool)
+            # a target is checked on back-to-back pairs of its two ops
+            assert set(v) == base | {"value_interleaved", "q25", "q75", "pairs"}
+            assert v["q25"] <= v["value"] <= v["q75"] and v["pairs"] == 3
+            assert math.isfinite(v["value_interleaved"]) and v["value_interleaved"] > 0
     if mj != "none":
         m = res["mujoco"][mj]
         # Simulation.run (euler, rk4; with and without PID) against mj_step, in one run

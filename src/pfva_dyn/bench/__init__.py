@@ -16,8 +16,10 @@ from .runner import (
     measure,
     mujoco_comparison,
     mujoco_mjcf,
+    paired_ratio,
     run,
 )
 
 __all__ = ['ROBOTS', 'TARGETS', 'SIM_TARGETS', 'add_arguments', 'run', 'main', 'make_robot',
-           'measure', 'benchmark_robot', 'mujoco_mjcf', 'diagonal_coupling', 'mujoco_comparison']
+           'measure', 'paired_ratio', 'benchmark_robot', 'mujoco_mjcf', 'diagonal_coupling',
+           'mujoco_comparison']

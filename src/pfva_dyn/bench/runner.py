@@ -4,7 +4,8 @@ Every figure is a *ratio* measured in the same run, on the same robot and the sa
 against a reference: the machines this runs on are shared and noisy, absolute times are
 reported for context only. Measurements are interleaved (all operations of one robot take
 turns, in alternating order, for several repeats) and a ratio is the median of the
-per-repeat ratios.
+per-repeat ratios; a ratio with a target is measured again on back-to-back pairs of its two
+operations (:func:`paired_ratio`), the figure the target is checked on.
 
 References
 ----------
@@ -44,6 +45,7 @@ import numpy as np
 import pinocchio as pin
 
 from .. import dynamics as D
+from .._atomic import atomic_write
 from ..model import (
     PFVA,
     InputSpec,
@@ -61,6 +63,7 @@ __all__ = [
     "main",
     "make_robot",
     "measure",
+    "paired_ratio",
     "benchmark_robot",
     "mujoco_mjcf",
     "diagonal_coupling",
@@ -155,16 +158,7 @@ def measure(ops: dict[str, tuple[Callable[[], Any], int]], *, repeats: int = 7,
     -------
     dict name → list of per-unit times [s], one per repeat.
     """
-    numbers = {}
-    for k, (fn, _) in ops.items():
-        fn()                                   # warm-up (caches, lazy constants)
-        num = 1
-        while True:
-            t = _time(fn, num) * num
-            if t >= min_time or num >= 1 << 20:
-                break
-            num = min(1 << 20, max(2 * num, int(num * 1.2 * min_time / max(t, 1e-9))))
-        numbers[k] = num
+    numbers = {k: _calls_for(fn, min_time) for k, (fn, _) in ops.items()}
     out: dict[str, list[float]] = {k: [] for k in ops}
     order = list(ops)
     for r in range(repeats):
@@ -174,19 +168,65 @@ def measure(ops: dict[str, tuple[Callable[[], Any], int]], *, repeats: int = 7,
     return out
 
 
+def _calls_for(fn: Callable[[], Any], min_time: float) -> int:
+    """Warm ``fn`` up and return how many calls last at least ``min_time`` [s]."""
+    fn()                                       # warm-up (caches, lazy constants)
+    num = 1
+    while True:
+        t = _time(fn, num) * num
+        if t >= min_time or num >= 1 << 20:
+            return num
+        num = min(1 << 20, max(2 * num, int(num * 1.2 * min_time / max(t, 1e-9))))
+
+
+def paired_ratio(num: tuple[Callable[[], Any], int], den: tuple[Callable[[], Any], int], *,
+                 pairs: int = 15, min_time: float = 0.025) -> dict[str, float]:
+    """Ratio of two operations timed back to back, ``pairs`` times.
+
+    Each pair times the numerator and the denominator (``(callable, units)`` as in
+    :func:`measure`) right after each other, in alternating order, each looped for at least
+    ``min_time``; the ratio of a pair therefore sees (nearly) the same machine load on both
+    sides, and the median over pairs discards pairs where the load changed in between.
+    This is the figure the targets are checked on.
+
+    Returns
+    -------
+    dict with ``value`` (median of the per-pair ratios), ``q25``, ``q75`` and ``pairs``.
+    """
+    (fn, un), (fd, ud) = num, den
+    nn, nd = _calls_for(fn, min_time), _calls_for(fd, min_time)
+    rs = []
+    for i in range(pairs):
+        if i % 2 == 0:
+            a = _time(fn, nn)
+            b = _time(fd, nd)
+        else:
+            b = _time(fd, nd)
+            a = _time(fn, nn)
+        rs.append((a / un) / (b / ud))
+    q25, q50, q75 = np.percentile(rs, [25, 50, 75])
+    return {"value": float(q50), "q25": float(q25), "q75": float(q75), "pairs": pairs}
+
+
 def _ratio(times: dict[str, list[float]], num: str, den: str) -> float:
     return float(statistics.median(a / b for a, b in zip(times[num], times[den])))
 
 
 # ---------------------------------------------------------------------- one robot
 def benchmark_robot(robot: PFVARobot, *, T: int = 200, batch: int = 64, repeats: int = 7,
-                    min_time: float = 0.02, seed: int = 0) -> dict[str, Any]:
+                    min_time: float = 0.02, seed: int = 0, pairs: int = 15) -> dict[str, Any]:
     """Time our operations and the floor and dense references on one robot.
+
+    All operations are timed interleaved (:func:`measure`); a ratio with a target is then
+    measured again by :func:`paired_ratio` (``pairs`` back-to-back pairs), and that is its
+    ``value``; ``value_interleaved`` is the median of the per-repeat ratios of the
+    interleaved run.
 
     Returns
     -------
     dict with ``n``, ``m``, ``times_us`` (median per-unit time of each op [µs]) and
-    ``ratios`` (name → {value, target, kind, met, num, den}).
+    ``ratios`` (name → {value, target, kind, met, num, den[, value_interleaved, q25, q75,
+    pairs]}).
     """
     rng = np.random.default_rng(seed)
     tr, n, m = robot.transmission, robot.n, robot.m
@@ -270,9 +310,15 @@ def benchmark_robot(robot: PFVARobot, *, T: int = 200, batch: int = 64, repeats:
             bound = DENSE_AT_48 if n >= 48 else (5.0 if n >= 7 else None)
             kind = "min" if bound is not None else None
         value = _ratio(times, num, den)
+        extra: dict[str, Any] = {}
+        if bound is not None and pairs > 0:
+            pr = paired_ratio(ops[num], ops[den], pairs=pairs, min_time=min_time / 2)
+            extra = {"value_interleaved": value, "q25": pr["q25"], "q75": pr["q75"],
+                     "pairs": pairs}
+            value = pr["value"]
         met = None if bound is None else (value <= bound if kind == "max" else value >= bound)
         ratios[name] = {"value": value, "target": bound, "kind": kind, "met": met,
-                        "num": num, "den": den}
+                        "num": num, "den": den, **extra}
     return {"name": robot.name, "n": n, "m": m, "T": T, "batch": B,
             "times_us": {k: float(statistics.median(v)) * 1e6 for k, v in times.items()},
             "ratios": ratios}
@@ -418,7 +464,8 @@ def _our_step(fast: D.FastDynamics, phi: np.ndarray, dphi: np.ndarray, gamma: np
 
 def mujoco_comparison(robot: PFVARobot, *, seconds: float = 10.0, timestep: float = 1e-3,
                       samples: int = 20, repeats: int = 7, min_time: float = 0.02,
-                      seed: int = 0, sim_seconds: float = 2.0) -> dict[str, Any]:
+                      seed: int = 0, sim_seconds: float = 2.0, pairs: int = 15
+                      ) -> dict[str, Any]:
     """MuJoCo against our exact model on the same PFVA robot (I_vf = 0 in both).
 
     Returns
@@ -485,17 +532,23 @@ def mujoco_comparison(robot: PFVARobot, *, seconds: float = 10.0, timestep: floa
     md.qpos[:] = np.concatenate([p0 @ tr.G.T, p0])
     ph, dph, gam = p0.copy(), np.zeros(m), np.zeros(m)
     runs = _simulation_ops(rd, p0, timestep, sim_seconds)
-    times = measure({"mujoco.step": (lambda: mujoco.mj_step(mm, md), 1),
-                     "ours.step": (lambda: _our_step(fast, ph, dph, gam, timestep), 1),
-                     **runs}, repeats=repeats, min_time=min_time)
+    step_ops = {"mujoco.step": (lambda: mujoco.mj_step(mm, md), 1),
+                "ours.step": (lambda: _our_step(fast, ph, dph, gam, timestep), 1), **runs}
+    times = measure(step_ops, repeats=repeats, min_time=min_time)
     out["times_us"] = {k: float(statistics.median(v)) * 1e6 for k, v in times.items()}
     out["times_us_min"] = {k: float(min(v)) * 1e6 for k, v in times.items()}
     out["sim_seconds"] = sim_seconds
     out["ratios"] = {}
     for name, (num, den, bound) in SIM_TARGETS.items():
         value = _ratio(times, num, den)
+        extra: dict[str, Any] = {}
+        if pairs > 0:
+            pr = paired_ratio(step_ops[num], step_ops[den], pairs=pairs, min_time=min_time / 2)
+            extra = {"value_interleaved": value, "q25": pr["q25"], "q75": pr["q75"],
+                     "pairs": pairs}
+            value = pr["value"]
         out["ratios"][name] = {"value": value, "target": bound, "kind": "max",
-                               "met": value <= bound, "num": num, "den": den}
+                               "met": value <= bound, "num": num, "den": den, **extra}
     out["ratios_of_minima"] = {name: min(times[num]) / min(times[den])
                                for name, (num, den, _) in SIM_TARGETS.items()}
     return out
@@ -585,7 +638,7 @@ def plot_scaling(results: dict[str, dict[str, Any]], path: Path) -> None:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
     plt.close(fig)
 
 
@@ -648,6 +701,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                                                 "quick 16)")
     parser.add_argument("--repeats", type=int, default=None, help="interleaved rounds (9; "
                                                                   "quick 3)")
+    parser.add_argument("--pairs", type=int, default=None,
+                        help="back-to-back pairs per ratio with a target (15; quick 3; 0: "
+                             "only the interleaved figure)")
     parser.add_argument("--min-time", type=float, default=None,
                         help="minimum duration of one timing [s] (0.05; quick 0.005)")
     parser.add_argument("--mujoco-robot", default="panda",
@@ -671,20 +727,25 @@ def run(args: argparse.Namespace) -> int:
     batch = args.batch or (16 if quick else 64)
     repeats = args.repeats or (3 if quick else 9)
     min_time = args.min_time or (0.005 if quick else 0.05)
+    pairs = args.pairs if args.pairs is not None else (3 if quick else 15)
+    if pairs < 0:
+        raise SystemExit(f"--pairs = {pairs}; expected 0 or more")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     res: dict[str, Any] = {
         "meta": {"date": datetime.datetime.now(datetime.timezone.utc).isoformat(
             timespec="seconds"), "quick": quick, "T": T, "batch": batch, "repeats": repeats,
-            "min_time_s": min_time, "seed": args.seed, "machine": _machine(),
-            "method": "interleaved repeats; ratio = median of per-repeat ratios; "
-                      "times per trajectory sample, per call or per rollout"},
+            "min_time_s": min_time, "pairs": pairs, "seed": args.seed, "machine": _machine(),
+            "method": "interleaved repeats (times_us: medians); a ratio with a target = "
+                      "median over back-to-back pairs of its two ops (value_interleaved: "
+                      "median of per-repeat ratios of the interleaved run); times per "
+                      "trajectory sample, per call or per rollout"},
         "robots": {}, "mujoco": {}}
     for name in robots:
         robot = make_robot(name, seed=args.seed)
         r = benchmark_robot(robot, T=T, batch=batch, repeats=repeats, min_time=min_time,
-                            seed=args.seed)
+                            seed=args.seed, pairs=pairs)
         res["robots"][name] = r
         print(f"[bench] {name} (n={r['n']}) done at {time.perf_counter() - t_start:.1f} s",
               flush=True)
@@ -699,12 +760,12 @@ def run(args: argparse.Namespace) -> int:
                 make_robot(mj, seed=args.seed),
                 seconds=args.mujoco_seconds if not quick else min(args.mujoco_seconds, 2.0),
                 repeats=repeats, min_time=min_time, seed=args.seed,
-                sim_seconds=0.3 if quick else 2.0)
+                sim_seconds=0.3 if quick else 2.0, pairs=pairs)
             print(f"[bench] mujoco ({mj}) done at {time.perf_counter() - t_start:.1f} s",
                   flush=True)
     res["scaling"] = scaling(res["robots"])
     res["meta"]["wall_s"] = time.perf_counter() - t_start
-    (out / "results.json").write_text(json.dumps(res, indent=1))
+    atomic_write(out / "results.json", json.dumps(res, indent=1))
     if not args.no_plot:
         plot_scaling(res["robots"], out / "scaling.png")
     _print_summary(res)
