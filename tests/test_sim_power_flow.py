@@ -41,10 +41,23 @@ def test_ur5_power_flow_adaptive_5s_agrees_with_rk4():
 
 
 def test_chain7_power_flow_adaptive_5s():
-    """The 7-joint chain (it used to stall at 1.62 s). Its motion is chaotic: two RK4 runs at
-    dt = 2e-4 and 4e-4 separate tenfold every 0.5 s after t ≈ 2 s (1e-6 rad at 1.5 s,
-    19 rad at 5 s), so integrators are compared up to 1.5 s, and the 5 s run is checked
-    for completion and energy."""
+    """The 7-joint chain (it used to stall at 1.62 s): the 5 s run completes and never
+    creates energy; integrators are compared up to 1.5 s, because the motion is chaotic.
+
+    Evidence (this chain, zero input torque, gravity on, from rest): two adaptive runs at
+    rtol 1e-12 whose initial input angles differ by 1e-8 rad separate as
+    1.2e-8 (0.5 s), 7e-8 (1 s), 9.5e-7 (2 s), 5.7e-5 (3 s), 6.4e-2 (4 s), 2.9 rad (5 s):
+    largest Lyapunov exponent ≈ 4.3 /s (log-linear fit over 1.1–3.8 s, ×74 per second).
+    The same chain lossless (no switch at all) gives ≈ 4.8 /s: the chaos is the 7-link
+    pendulum's, not an artefact of the driving/driven switch. Accordingly adaptive runs at
+    rtol 1e-10 and 1e-12 agree to 5e-9 rad at 1.5 s but only to 3.7e-4 at 5 s (1e-8 vs
+    1e-12: 0.96 rad), and a 1e-4 rad agreement at 5 s would need errors below ≈ 1e-11 rad
+    from the start on both sides. Fixed-step RK4 is, on top of that, only first-order
+    across the mode switches (it steps over them): its error against rtol 1e-12 is 6.9e-7
+    rad at 0.25 s for dt = 1e-4 and 3.5e-7 for 5e-5, 2.2e-6 / 9.0e-7 at 1.5 s, then it is
+    amplified like any other (25 rad between the two steps at 5 s). The chaos part is
+    asserted below on a 4 s pair.
+    """
     sim = Simulation(serial_chain_robot(7), efficiency="power_flow")
     res = sim.run(5.0, integrator="adaptive", output_dt=0.01)
     assert res.complete and res.t[-1] == pytest.approx(5.0)
@@ -55,6 +68,17 @@ def test_chain7_power_flow_adaptive_5s():
     ref = sim.run(1.5, integrator="rk4", dt=1e-4, output_dt=0.01)
     assert np.abs(short.theta[-1] - ref.theta[-1]).max() < 1e-4
     np.testing.assert_allclose(short.theta, res.theta[: short.t.size], atol=1e-6)
+    # chaos: 1e-8 rad apart at the start, tight tolerance; separation ×1e4 within 3 s
+    phi0, _ = sim.initial_state()
+    kw = dict(integrator="adaptive", output_dt=0.01, rtol=1e-12, atol=1e-14)
+    a = sim.run(4.0, phi0=phi0, **kw)
+    b = sim.run(4.0, phi0=phi0 + 1e-8 * np.random.default_rng(1).normal(size=phi0.size),
+                **kw)
+    sep = np.abs(a.theta - b.theta).max(axis=1)
+    assert sep[a.t <= 1.0].max() < 1e-6 and sep[-1] > 1e-2
+    fit = (sep > 1e-7) & (sep < 1e-2)
+    lyap = np.polyfit(a.t[fit], np.log(sep[fit]), 1)[0]
+    assert 3.0 < lyap < 7.0, lyap
 
 
 @pytest.mark.parametrize("transition", [None, 0.05])
