@@ -1,7 +1,8 @@
 """Power-flow efficiency in every integrator (issue 10, point 3).
 
 The driving/driven switch of an input is a discontinuity where its speed reverses: the
-adaptive integrator locates the reversals as events and holds the modes between them; the
+adaptive integrator locates the reversals as events and holds the modes between them, RK4
+locates them inside its steps and splits the step there (simulate.switching); the
 joint-torque signs are solved exactly at every evaluation (dynamics.modes).
 """
 
@@ -52,11 +53,12 @@ def test_chain7_power_flow_adaptive_5s():
     pendulum's, not an artefact of the driving/driven switch. Accordingly adaptive runs at
     rtol 1e-10 and 1e-12 agree to 5e-9 rad at 1.5 s but only to 3.7e-4 at 5 s (1e-8 vs
     1e-12: 0.96 rad), and a 1e-4 rad agreement at 5 s would need errors below ≈ 1e-11 rad
-    from the start on both sides. Fixed-step RK4 is, on top of that, only first-order
-    across the mode switches (it steps over them): its error against rtol 1e-12 is 6.9e-7
-    rad at 0.25 s for dt = 1e-4 and 3.5e-7 for 5e-5, 2.2e-6 / 9.0e-7 at 1.5 s, then it is
-    amplified like any other (25 rad between the two steps at 5 s). The chaos part is
-    asserted below on a 4 s pair.
+    from the start on both sides. RK4 locates the switches inside its steps and is
+    4th-order across them: against rtol 1e-12 it is off by 3e-11 rad at 0.25 s and 3.3e-10
+    at 1.5 s for dt = 1e-4, then by 2.4e-7 (2 s), 1.5e-5 (3 s), 3.9e-4 (3.5 s), 0.74 rad
+    (5 s), and RK4 at 1e-4 and 5e-5 end 1.6 rad apart: the growth of any error, not the
+    integrator. (Stepping over the switches, RK4 was first-order: 6.9e-7 rad off at 0.25 s,
+    2.2e-6 at 1.5 s.) The chaos part is asserted below on a 4 s pair, RK4 at 2 s.
     """
     sim = Simulation(serial_chain_robot(7), efficiency="power_flow")
     res = sim.run(5.0, integrator="adaptive", output_dt=0.01)
@@ -65,13 +67,16 @@ def test_chain7_power_flow_adaptive_5s():
     assert res.dissipated[-1] > 1.0 and _never_decreases(res.dissipated, scale)
     assert abs(res.meta["energy_error"]) < 1e-5
     short = sim.run(1.5, integrator="adaptive", output_dt=0.01)
-    ref = sim.run(1.5, integrator="rk4", dt=1e-4, output_dt=0.01)
-    assert np.abs(short.theta[-1] - ref.theta[-1]).max() < 1e-4
     np.testing.assert_allclose(short.theta, res.theta[: short.t.size], atol=1e-6)
     # chaos: 1e-8 rad apart at the start, tight tolerance; separation ×1e4 within 3 s
     phi0, _ = sim.initial_state()
     kw = dict(integrator="adaptive", output_dt=0.01, rtol=1e-12, atol=1e-14)
     a = sim.run(4.0, phi0=phi0, **kw)
+    ref = sim.run(2.0, integrator="rk4", dt=1e-4, output_dt=0.01)
+    assert _never_decreases(ref.dissipated, scale)
+    err = np.abs(ref.theta - a.theta[: ref.t.size]).max(axis=1)
+    assert err[ref.t <= 1.5].max() < 1e-8 and err[-1] < 1e-5
+    assert np.abs(short.theta[-1] - ref.theta[150]).max() < 1e-6
     b = sim.run(4.0, phi0=phi0 + 1e-8 * np.random.default_rng(1).normal(size=phi0.size),
                 **kw)
     sep = np.abs(a.theta - b.theta).max(axis=1)
@@ -109,8 +114,12 @@ def test_stuck_inputs_hold_then_slip():
     """Held at rest by the lossless torque shares, both inputs stick (each passes a torque
     between its backdriven and its driving one: the power-flow self-locking band) and the
     link does not move; as the FA command ramps up past 1/η_f of its share, the FA slips
-    forward at t = (1/0.98 − 1)/0.2 s. RK4 at a small step chatters about standstill and
-    agrees."""
+    forward at t = (1/0.98 − 1)/0.2 s. RK4 holds and slips like the adaptive run (the
+    switches are located inside its steps): against the continuous command it differs by
+    the command's zero-order hold over each step, first order in dt (1.1e-4 rad at
+    dt = 1e-4, 5.5e-5 at 5e-5); with the same hold (adaptive ``control_dt`` = dt, tight
+    tolerance) the two agree to 1e-8. Without the located restart the held adaptive run
+    never slipped (the band margin jumps below zero at a control instant)."""
     from pfva_dyn import dynamics as dyn
     from pfva_dyn.model.prototype import prototype_robot
     from pfva_dyn.simulate import TorqueCommand
@@ -129,4 +138,10 @@ def test_stuck_inputs_hold_then_slip():
     assert a.dphi[-1, 1] * hold[1] > 0                       # forward, in the driving sense
     assert _never_decreases(a.dissipated, np.abs(a.energy).max())
     b = sim.run(1.0, integrator="rk4", dt=1e-4, phi0=phi0, output_dt=0.01)
-    assert np.abs(a.theta - b.theta).max() < 1e-4
+    assert np.abs(a.theta - b.theta).max() < 2e-4
+    assert np.abs(b.dphi[:, 1]).max() > 0.1 and _never_decreases(b.dissipated, 1.0)
+    c = sim.run(1.0, integrator="rk4", dt=1e-3, phi0=phi0, output_dt=0.01)
+    d = sim.run(1.0, integrator="adaptive", control_dt=1e-3, rtol=1e-11, atol=1e-13,
+                phi0=phi0, output_dt=0.01)
+    assert d.t[np.argmax(np.abs(d.dphi[:, 1]) > 0)] == pytest.approx(t_slip, abs=0.011)
+    assert np.abs(c.theta - d.theta).max() < 1e-6

@@ -2,14 +2,15 @@
 
 ``solve_ivp`` on [φ, φ̇, W_input, W_env, D] (the energy terms are integrated
 with the state, to the integrator's accuracy). With ``efficiency="power_flow"`` and a sharp
-transition the sign of each lossy input's speed is a discrete state: it is held between
-located zero crossings of φ̇_k (terminal events), so that the right-hand side is smooth on
-every segment; the joint-torque signs are solved exactly at every evaluation (the vector
-field is continuous across λ_j = 0). At a reversal (or at rest at the start) an input
-*sticks* if the torque it would have to pass at standstill lies between its backdriven and
-its driving torque (the self-locking band of the efficiencies, like static friction): it is
-then held (φ̈ = 0; both inputs held lock the joint) until that torque leaves the band,
-located as an event, and it slips in the direction the band was left.
+transition the sign of each lossy input's speed is a discrete state
+(:class:`~.switching.PowerFlowModes`): it is held between located zero crossings of φ̇_k
+(terminal events), so that the right-hand side is smooth on every segment; the joint-torque
+signs are solved exactly at every evaluation (the vector field is continuous across
+λ_j = 0). At a reversal (or at rest at the start) an input *sticks* if the torque it would
+have to pass at standstill lies between its backdriven and its driving torque (the
+self-locking band of the efficiencies, like static friction): it is then held (φ̈ = 0; both
+inputs held lock the joint) until that torque leaves the band, located as an event, and it
+slips in the direction the band was left.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import numpy as np
 
 from .events import EventRecord
 from .integrators import multiple
+from .switching import PowerFlowModes
 from .watchdog import EnergyWatch
 
 
@@ -49,16 +51,22 @@ def run_adaptive(sim: Any, t0: float, t_end: float, phi: np.ndarray, dphi: np.nd
     state: dict[str, Any] = {"g": sim._zero}
     pf = sim.efficiency == "power_flow" and sim._solver is not None and \
         sim.transition is None
-    lossy = np.flatnonzero(sim._solver.lossy) if pf else np.zeros(0, dtype=int)
-    sgn = np.ones(m)
+
+    def torque(t: float, p: np.ndarray, v: np.ndarray) -> np.ndarray:
+        g = state["g"] if held_cmd else sim._safe_command(t, p, v)
+        return sim.limits.apply(g, v) if sim.limits is not None else g
+
+    modes = PowerFlowModes(sim, torque) if pf else None
+    lossy = modes.lossy if modes is not None else np.zeros(0, dtype=int)
+    sgn = modes.sgn if modes is not None else np.ones(m)
+    held = modes.held if modes is not None else np.zeros(m, dtype=bool)
 
     def rhs(t: float, yy: np.ndarray) -> np.ndarray:
         counter[0] += 1
         if counter[0] > max_evals:
             raise _Stall
         p, v = yy[:m], yy[m:2 * m]
-        g = state["g"] if held_cmd else sim._safe_command(t, p, v)
-        gam = sim.limits.apply(g, v) if sim.limits is not None else g
+        gam = torque(t, p, v)
         a, te, loss = sim._accel(t, p, v, gam, speed_sign=sgn if pf else None,
                                  friction=True, locked=held if pf and held.any() else None)
         out = np.empty(2 * m + 3)
@@ -77,71 +85,12 @@ def run_adaptive(sim: Any, t0: float, t_end: float, phi: np.ndarray, dphi: np.nd
         f.direction = e.direction  # type: ignore[attr-defined]
         evs.append(f)
     n_user = len(evs)
-    held = np.zeros(m, dtype=bool)       # inputs stuck at standstill (discrete state)
-    solver = sim._solver
-
-    def band_margin(t: float, yy: np.ndarray, k: int) -> float:
-        """How far the torque a held input passes is inside what it can pass [N·m]."""
-        p, v = yy[:m], yy[m:2 * m]
-        g = state["g"] if held_cmd else sim._safe_command(t, p, v)
-        gam = sim.limits.apply(g, v) if sim.limits is not None else g
-        sim._accel(t, p, v, gam, speed_sign=sgn, locked=held)
-        lo, hi = solver.held_band(sim._lam, k)
-        T = solver.held_torque[k]
-        return min(T - lo, hi - T) if hi > lo else -abs(T - lo)
-
     for k in lossy:
         def fk(t: float, yy: np.ndarray, k: int = int(k)) -> float:
-            if held[k]:
-                return band_margin(t, yy, k)
-            return sgn[k] * yy[m + k]
+            return modes.event(t, yy, k)  # type: ignore[union-attr]
         fk.terminal = True  # type: ignore[attr-defined]
         fk.direction = -1  # type: ignore[attr-defined]
         evs.append(fk)
-
-    def try_hold(t: float, yy: np.ndarray, k: int) -> bool:
-        """At a speed reversal of input k: does it stick (the torque it would have to pass
-        at standstill lies between its backdriven and its driving torque)?"""
-        if held[k]:
-            return False
-        held[k] = True
-        yy[m + k] = 0.0
-        try:
-            margin = band_margin(t, yy, k)
-        except ValueError:
-            margin = -1.0
-        if margin > 0:
-            return True
-        held[k] = False
-        return False
-
-    def set_signs(t: float, yy: np.ndarray, fired: list[int] | None = None) -> None:
-        if fired is not None:
-            for k in fired:
-                if held[k]:
-                    # a held input slips: in the driving direction if it had to pass more
-                    # than it can while driving, backwards if less than it passes driven
-                    band_margin(t, yy, k)
-                    tr_k = solver.g[k] * sim._lam[solver.jk[k]]
-                    t_dir = float(np.sign(tr_k)) or 1.0
-                    big = abs(solver.held_torque[k]) >= abs(tr_k) * 0.5 * (
-                        solver.fwd[k] + solver.bwd[k])
-                    held[k] = False
-                    sgn[k] = t_dir if big else -t_dir
-                elif not try_hold(t, yy, k):  # a located reversal: the speed changes sign
-                    sgn[k] = -sgn[k]
-            return
-        # at the start: the sign each lossy input's speed has just after t (its own, or at
-        # standstill its acceleration's)
-        p, v = yy[:m], yy[m:2 * m]
-        g = state["g"] if held_cmd else sim._safe_command(t, p, v)
-        gam = sim.limits.apply(g, v) if sim.limits is not None else g
-        a = sim._accel(t, p, v, gam)[0]
-        for k in lossy:
-            if abs(v[k]) <= 1e-12 * (1.0 + abs(a[k])) and try_hold(t, yy, k):
-                continue                         # at standstill and stuck
-            s = np.sign(v[k]) if abs(v[k]) > 1e-12 * (1.0 + abs(a[k])) else np.sign(a[k])
-            sgn[k] = s if s != 0 else 1.0
 
     first = None
     t = t0
@@ -158,12 +107,27 @@ def run_adaptive(sim: Any, t0: float, t_end: float, phi: np.ndarray, dphi: np.nd
             break
         t1 = min(t0 + (i + 1) * chunk, t_end)
         counter[0] = 0
-        if pf and i == 0:
-            set_signs(t, y)
+        if modes is not None and i == 0:
+            modes.set_signs(t, y)
         while True:
             span_left = t1 - t
             if span_left <= 0:
                 break
+            if modes is not None:
+                # an event function already negative at a (re)start (a held command that
+                # jumped at a control instant, or two switches at one instant): solve_ivp
+                # sees no sign change there, so switch those modes now
+                late = modes.late(t, y)
+                if late:
+                    switches_at_t.append(t)
+                    if len(switches_at_t) > 4 * m + 8:
+                        raise sim._fail(t, y[:m], y[m:2 * m], "stalled",
+                                        "a lossy input's speed keeps reversing at the same "
+                                        "instant (it sticks at standstill: the power-flow "
+                                        "efficiency locks it); give the switch a width with "
+                                        "Simulation(transition=...)")
+                    modes.set_signs(t, y, late)
+                    continue
             fs = None if first is None else min(first, span_left)
             try:
                 sol = solve_ivp(rhs, (t, t1), y, method=method, rtol=rtol, atol=atol,
@@ -210,6 +174,6 @@ def run_adaptive(sim: Any, t0: float, t_end: float, phi: np.ndarray, dphi: np.nd
                                 "it); give the switch a width with Simulation(transition=...)")
             t = t_new
             fired = [int(k) for k, te in zip(lossy, (sol.t_events or [])[n_user:]) if len(te)]
-            set_signs(t, y, fired)
+            modes.set_signs(t, y, fired)  # type: ignore[union-attr]
             first = None
         bar(t)

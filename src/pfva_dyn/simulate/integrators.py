@@ -23,6 +23,7 @@ from .. import dynamics as dyn
 from ..dynamics.fast import _RowSparse
 from .control import PID, TorqueCommand
 from .events import EventRecord
+from .switching import PowerFlowModes
 from .watchdog import EnergyWatch
 
 _BLOCK = 256          # at most this many steps between divergence / energy checks
@@ -159,9 +160,94 @@ def run_fixed(sim: Any, run: FixedRun, phi: np.ndarray, dphi: np.ndarray, max_sp
 
     def acc_g(t: float, xx: np.ndarray, gm: np.ndarray) -> tuple[np.ndarray, float, float]:
         """φ̈ and the environment and loss powers at the state's own velocity."""
-        a, te, loss = sim._accel(t, xx[:m], xx[m:], gm, friction=True)
+        if modes is not None:
+            a, te, loss = modes.accel(t, xx[:m], xx[m:], gm)
+        else:
+            a, te, loss = sim._accel(t, xx[:m], xx[m:], gm, friction=True)
         v = xx[m:]
         return a, -float(dot(te, dot(Gj, v))), 0.0 if loss is None else float(dot(loss, v))
+
+    def rk4(t: float, x: np.ndarray, hh: np.ndarray | float, gm: np.ndarray
+            ) -> tuple[np.ndarray, float, float]:
+        """One RK4 step of length ``hh`` (the modes held): new state, mean powers."""
+        hf, sx = 0.5 * hh, hh / 6.0
+        v1 = x[m:].copy()
+        a1, p1, d1 = acc_g(t, x, gm)
+        x2 = np.concatenate([x[:m] + hf * v1, v1 + hf * a1])
+        a2, p2, d2 = acc_g(t + hf, x2, gm)
+        x3 = np.concatenate([x[:m] + hf * x2[m:], v1 + hf * a2])
+        a3, p3, d3 = acc_g(t + hf, x3, gm)
+        x4 = np.concatenate([x[:m] + hh * x3[m:], v1 + hh * a3])
+        a4, p4, d4 = acc_g(t + hh, x4, gm)
+        xn = np.concatenate([x[:m] + sx * (v1 + 2.0 * (x2[m:] + x3[m:]) + x4[m:]),
+                             v1 + sx * (a1 + 2.0 * (a2 + a3) + a4)])
+        return xn, (p1 + 2.0 * (p2 + p3) + p4) / 6.0, (d1 + 2.0 * (d2 + d3) + d4) / 6.0
+
+    # Power-flow efficiency with a sharp switch: RK4 steps in held modes, split at located
+    # switches (switching.PowerFlowModes), so that no step integrates across a discontinuity.
+    modes = None
+    if general and kind == "rk4" and sim.efficiency == "power_flow" and \
+            sim._solver is not None and sim.transition is None and np.any(sim._solver.lossy):
+        cur = {"gam": gam}
+        modes = PowerFlowModes(sim, lambda t, p, v: cur["gam"])
+
+    def events(t: float, xx: np.ndarray) -> np.ndarray:
+        return np.array([modes.event(t, xx, k) for k in modes.lossy])  # type: ignore[union-attr]
+
+    def hybrid_step(t: float, x: np.ndarray, gm: np.ndarray) -> tuple[np.ndarray, float, float]:
+        """RK4 over [t, t + h] with the power-flow modes held, split at each switch: the
+        earliest crossing of an event function is located by the Illinois method on the
+        RK4 sub-step from the last switch (to 1e-13 h), the modes switch there."""
+        lossy = modes.lossy  # type: ignore[union-attr]
+        tt, xx, left = t, x, h
+        pe = pd = 0.0
+        for _ in range(4 * m + 8):
+            late = modes.late(tt, xx)  # type: ignore[union-attr]
+            if late:                               # past a switch already: it is now
+                modes.set_signs(tt, xx, late)  # type: ignore[union-attr]
+                continue
+            xn, p_e, p_d = rk4(tt, xx, left, gm)
+            e1 = events(tt + left, xn)
+            cross = np.flatnonzero(e1 < 0.0)
+            if cross.size == 0:
+                return xn, pe + p_e * left / h, pd + p_d * left / h
+            e0 = events(tt, xx)
+            best = None
+            for j in cross:
+                a, b, fa, fb = 0.0, left, float(e0[j]), float(e1[j])
+                side = 0
+                for _ in range(60):
+                    c = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
+                    if not a < c < b:
+                        c = 0.5 * (a + b)
+                    fc = modes.event(tt + c, rk4(tt, xx, c, gm)[0],  # type: ignore
+                                     int(lossy[j]))
+                    if fc < 0.0:
+                        b, fb = c, fc
+                        if side == -1:
+                            fa *= 0.5
+                        side = -1
+                    else:
+                        a, fa = c, fc
+                        if side == 1:
+                            fb *= 0.5
+                        side = 1
+                    if b - a <= 1e-13 * h:
+                        break
+                if best is None or b < best[0]:
+                    best = (b, int(j))
+            tau, j = best  # type: ignore[misc]
+            xs, p_e, p_d = rk4(tt, xx, tau, gm)
+            pe += p_e * tau / h
+            pd += p_d * tau / h
+            tt, left, xx = tt + tau, left - tau, xs
+            modes.set_signs(tt, xx, [int(lossy[j])])  # type: ignore[union-attr]
+            if left <= 1e-13 * h:
+                return xx, pe, pd
+        raise sim._fail(tt, xx[:m], xx[m:], "stalled",
+                        "a lossy input's speed keeps reversing within one step (it sticks at "
+                        "standstill: the power-flow efficiency locks it); give the switch a "
+                        "width with Simulation(transition=...)")
 
     with np.errstate(all="ignore"):
         for i in range(nsteps + 1):
@@ -198,20 +284,13 @@ def run_fixed(sim: Any, run: FixedRun, phi: np.ndarray, dphi: np.ndarray, max_sp
                     run.Peff[i] = 0.0 if loss is None else float(dot(loss, v))
                     x[:m] += h * v
                     x[m:] = v
+                elif modes is not None:
+                    cur["gam"] = gam
+                    if i == 0:
+                        modes.set_signs(t, x)
+                    x, run.Penv[i], run.Peff[i] = hybrid_step(t, x, gam)
                 else:
-                    v1 = x[m:].copy()
-                    a1, p1, d1 = acc_g(t, x, gam)
-                    x2 = np.concatenate([x[:m] + half * v1, v1 + half * a1])
-                    a2, p2, d2 = acc_g(t + half, x2, gam)
-                    x3 = np.concatenate([x[:m] + half * x2[m:], v1 + half * a2])
-                    a3, p3, d3 = acc_g(t + half, x3, gam)
-                    x4 = np.concatenate([x[:m] + h * x3[m:], v1 + h * a3])
-                    a4, p4, d4 = acc_g(t + h, x4, gam)
-                    run.Penv[i] = (p1 + 2.0 * (p2 + p3) + p4) / 6.0
-                    run.Peff[i] = (d1 + 2.0 * (d2 + d3) + d4) / 6.0
-                    x = np.concatenate([x[:m] + sixth * (v1 + 2.0 * (x2[m:] + x3[m:])
-                                                         + x4[m:]),
-                                        v1 + sixth * (a1 + 2.0 * (a2 + a3) + a4)])
+                    x, run.Penv[i], run.Peff[i] = rk4(t, x, h, gam)
             elif kind == "euler":
                 a1 = acc(t, x, gam, z)
                 v = x[m:] + h * a1
