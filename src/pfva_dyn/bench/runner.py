@@ -12,7 +12,9 @@ References
 floor
     Bare Pinocchio on the same link model and joint states: ``rnea``, ``crba`` and ``aba``
     (the latter on the model with the effective armature diag(A⁻¹)) as plain Python loops,
-    and ``rneaInParallel``/``abaInParallel`` (one thread) where they apply.
+    and ``rneaInParallel``/``abaInParallel`` (one thread) where they apply, all in
+    Pinocchio's default (LOCAL) convention; the single ``aba`` also in the WORLD convention
+    (``floor.aba_single_world``), which our single-state path uses from 5 joints on.
 dense
     :func:`~pfva_dyn.dynamics.dense_inverse_dynamics` and
     :func:`~pfva_dyn.dynamics.dense_forward_dynamics`, which assemble the 2n×2n I* and
@@ -82,6 +84,7 @@ TARGETS: dict[str, tuple[str, str, float | None, str | None]] = {
     "id_partitioned/rnea_parallel": ("ours.id_partitioned", "floor.rnea_parallel", None, None),
     "istar/crba_loop": ("ours.istar", "floor.crba_loop", None, None),
     "fd_fast/aba_single": ("ours.fd_fast", "floor.aba_single", 2.0, "max"),
+    "fd_fast/aba_single_world": ("ours.fd_fast", "floor.aba_single_world", None, None),
     "fd_state/aba_single": ("ours.fd_state", "floor.aba_single", None, None),
     "fd_public/aba_single": ("ours.fd_public", "floor.aba_single", None, None),
     "fd_traj/aba_loop": ("ours.fd_traj", "floor.aba_loop", None, None),
@@ -292,6 +295,9 @@ def benchmark_robot(robot: PFVARobot, *, T: int = 200, batch: int = 64, repeats:
         # one state
         "floor.rnea_single": (lambda: pin.rnea(model, data, q0, v0, a0), 1),
         "floor.aba_single": (lambda: pin.aba(model_fd, data_fd, q0, v0, t0), 1),
+        # the WORLD-convention ABA our single-state path calls from 5 joints on
+        "floor.aba_single_world": (lambda: pin.aba(model_fd, data_fd, q0, v0, t0,
+                                                   pin.Convention.WORLD), 1),
         "ours.id_single": (lambda: D.inverse_dynamics(robot, p0, d0, dd0), 1),
         "ours.fd_public": (lambda: D.forward_dynamics(robot, p0, d0, g0), 1),
         "ours.fd_fast": (lambda: fast.forward(p0, d0, g0), 1),

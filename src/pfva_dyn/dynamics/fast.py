@@ -48,6 +48,7 @@ _BATCH_MIN = 4
 # batched product (below three batched RNEA-type passes there, measured in benchmarks/).
 _CRBA_MAX_N = 64
 _CRBA_WORLD_MIN_N = 12      # CRBA in the WORLD convention from here (LOCAL is faster below)
+_ABA_WORLD_MIN_N = 5        # single-state ABA in the WORLD convention from here
 
 
 class FastDynamics:
@@ -106,6 +107,10 @@ class FastDynamics:
         self._zn, self._zm = self._z[: self.n], self._z[self.n:]
         self._th, self._dth = np.empty(self.n), np.empty(self.n)
         self.model, self.model_fd = robot.model, robot.model_fd
+        # single-state ABA calls: Pinocchio's WORLD-convention ABA is 6-13 % faster than the
+        # default (LOCAL) from 5 joints on (the same result to round-off; benchmarks/)
+        self.aba_convention = pin.Convention.WORLD if self.n >= _ABA_WORLD_MIN_N else \
+            pin.Convention.LOCAL
         self.data_fd = robot.model_fd.createData()
         self._robot = weakref.ref(robot)
         self._pools: dict[str, pin.ModelPool] = {}
@@ -339,7 +344,8 @@ class FastDynamics:
         T = q.shape[0]
         if T < _BATCH_MIN:
             md, dd = self.model_fd, self.data_fd
-            return np.array([pin.aba(md, dd, q[k], v[k], tau[k]) for k in range(T)])
+            cv = self.aba_convention
+            return np.array([pin.aba(md, dd, q[k], v[k], tau[k], cv) for k in range(T)])
         out = pin.abaInParallel(num_threads, self.pool("fd", num_threads), q.T, v.T, tau.T)
         return np.asarray(out).reshape(self.n, T).T   # n = 1 comes back as a (T,) vector
 
@@ -368,7 +374,7 @@ class FastDynamics:
             self._th += self.offset
         self.G.dot(dphi, self._dth)
         out = self.P_ddth.dot(pin.aba(self.model_fd, self.data_fd, self._th, self._dth,
-                                      self._zn))
+                                      self._zn, self.aba_convention))
         out += self._zm
         return out
 
@@ -376,19 +382,23 @@ class FastDynamics:
         """:meth:`forward` without friction as a closure over its constants and buffers:
         local names instead of attribute lookups, and the bound ``ndarray.dot`` methods of
         the constant maps (≈ 0.15 µs less per product than ``np.dot``, which dispatches
-        through ``__array_function__``): three products into fixed buffers, the ABA call,
-        one product and one in-place add."""
+        through ``__array_function__``): three products into fixed buffers, the ABA call
+        (in :attr:`aba_convention`), one product and one in-place add."""
         z, zn, zm = self._z, self._zn, self._zm
         th, dthb, off, md, dd = self._th, self._dth, self.offset, self.model_fd, self.data_fd
+        cv = self.aba_convention
         WPdot, Gdot, Pdot = self._WP.dot, self.G.dot, self.P_ddth.dot
         aba, add = pin.aba, np.add
+
+        world = cv != pin.Convention.LOCAL         # LOCAL is the default: no argument
 
         if off is None:
             def forward(phi: np.ndarray, dphi: np.ndarray, gamma: np.ndarray) -> np.ndarray:
                 WPdot(gamma, z)
                 Gdot(phi, th)
                 Gdot(dphi, dthb)
-                out = Pdot(aba(md, dd, th, dthb, zn))
+                out = Pdot(aba(md, dd, th, dthb, zn, cv) if world else
+                           aba(md, dd, th, dthb, zn))
                 out += zm
                 return out
         else:
@@ -397,7 +407,8 @@ class FastDynamics:
                 Gdot(phi, th)
                 add(th, off, th)
                 Gdot(dphi, dthb)
-                out = Pdot(aba(md, dd, th, dthb, zn))
+                out = Pdot(aba(md, dd, th, dthb, zn, cv) if world else
+                           aba(md, dd, th, dthb, zn))
                 out += zm
                 return out
 
@@ -419,7 +430,7 @@ class FastDynamics:
         th = y[:n]
         if self.offset is not None:
             th = th + self.offset
-        ddth = pin.aba(self.model_fd, self.data_fd, th, y[n:], z[:n])
+        ddth = pin.aba(self.model_fd, self.data_fd, th, y[n:], z[:n], self.aba_convention)
         out = dot(self.P_ddth, ddth)
         out += z[n:]
         return out

@@ -128,7 +128,7 @@ def run_fixed(sim: Any, run: FixedRun, phi: np.ndarray, dphi: np.ndarray, max_sp
     # ---- constants of the lossless kernel
     GG, WP, Pdd = fast._GG, fast._WP, fast.P_ddth
     off = fast.offset
-    md, dd = fast.model_fd, fast.data_fd
+    md, dd, cv = fast.model_fd, fast.data_fd, fast.aba_convention
     aba, dot = pin.aba, np.dot
     ev_fns = sim.events
     ev_prev = [e.fn(t0, x[:m], x[m:]) for e in ev_fns]
@@ -154,7 +154,7 @@ def run_fixed(sim: Any, run: FixedRun, phi: np.ndarray, dphi: np.ndarray, max_sp
             zz = dot(WP, gp)
         y = dot(GG, xx)
         th = y[:n] if off is None else y[:n] + off
-        a = dot(Pdd, aba(md, dd, th, y[n:], zz[:n]))
+        a = dot(Pdd, aba(md, dd, th, y[n:], zz[:n], cv))
         a += zz[n:]
         return a
 
@@ -356,7 +356,7 @@ def _run_kernel(sim: Any, run: FixedRun, phi: np.ndarray, dphi: np.ndarray, max_
     C = nsteps // ce + 1
     Gc = np.empty((C + 1, m))           # the last row: a command at a terminal event
     run.Gc = Gc
-    md, dd = fast.model_fd, fast.data_fd
+    md, dd, cv = fast.model_fd, fast.data_fd, fast.aba_convention
     aba, dot = pin.aba, np.dot
     off = fast.offset
     W, Pg, Pdd, G = fast.W, fast.P_gamma, fast.P_ddth, fast.G
@@ -478,7 +478,7 @@ def _run_kernel(sim: Any, run: FixedRun, phi: np.ndarray, dphi: np.ndarray, max_
                 else:
                     dot(BIG0, x, out=yb)
                     yb += off_vec
-                ddth = aba(md, dd, thv[kb], dthv[kb], tauv[kb])
+                ddth = aba(md, dd, thv[kb], dthv[kb], tauv[kb], cv)
                 Thdd[i] = ddth
                 x = xv[kb]
                 x += dot(Q, ddth)
@@ -552,7 +552,7 @@ def _run_kernel(sim: Any, run: FixedRun, phi: np.ndarray, dphi: np.ndarray, max_
                 else:
                     dot(BIG0, x, out=yb)
                     yb += off_vec
-                ddth = aba(md, dd, thv[kb], dthv[kb], tauv[kb])
+                ddth = aba(md, dd, thv[kb], dthv[kb], tauv[kb], cv)
                 Thdd[i] = ddth
                 x = xv[kb]
                 x += dot(Q, ddth)
@@ -560,13 +560,13 @@ def _run_kernel(sim: Any, run: FixedRun, phi: np.ndarray, dphi: np.ndarray, max_
                 y = dot(BIGr, x[:2 * m])
                 th = y[2 * m:2 * m + n] if off is None else y[2 * m:2 * m + n] + off
                 dth = y[2 * m + n:]
-                d1 = aba(md, dd, th, dth, tz)
+                d1 = aba(md, dd, th, dth, tz, cv)
                 Thdd[i] = d1
                 v2 = dth + half * d1
-                d2 = aba(md, dd, th + half * dth, v2, tz)
+                d2 = aba(md, dd, th + half * dth, v2, tz, cv)
                 v3 = dth + half * d2
-                d3 = aba(md, dd, th + half * v2, v3, tz)
-                d4 = aba(md, dd, th + h * v3, dth + h * d3, tz)
+                d3 = aba(md, dd, th + half * v2, v3, tz, cv)
+                d4 = aba(md, dd, th + h * v3, dth + h * d3, tz, cv)
                 s1 = d1 + d2 + d3
                 s2 = s1 + d2 + d3 + d4
                 xn = y[:2 * m]
