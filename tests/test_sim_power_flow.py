@@ -36,7 +36,9 @@ def test_ur5_power_flow_adaptive_5s_agrees_with_rk4():
     assert abs(res.meta["energy_error"]) < 1e-5
     ref = sim.run(5.0, integrator="rk4", dt=1e-4, output_dt=0.01)
     assert _never_decreases(ref.dissipated, scale)
-    assert np.abs(res.theta[-1] - ref.theta[-1]).max() < 1e-4
+    # RK4 splits its steps at the switches: 1.9e-6 rad from this run (rtol 1e-8) and 9e-9
+    # from one at rtol 1e-11; stepping over them it was 4e-5 off
+    assert np.abs(res.theta[-1] - ref.theta[-1]).max() < 1e-5
     # inputs reversed many times on the way: the events were needed
     assert (np.diff(np.sign(res.dphi), axis=0) != 0).sum() > 20
 
