@@ -55,12 +55,14 @@ def test_chain7_power_flow_adaptive_5s():
     pendulum's, not an artefact of the driving/driven switch. Accordingly adaptive runs at
     rtol 1e-10 and 1e-12 agree to 5e-9 rad at 1.5 s but only to 3.7e-4 at 5 s (1e-8 vs
     1e-12: 0.96 rad), and a 1e-4 rad agreement at 5 s would need errors below ≈ 1e-11 rad
-    from the start on both sides. RK4 locates the switches inside its steps and is
-    4th-order across them: against rtol 1e-12 it is off by 3e-11 rad at 0.25 s and 3.3e-10
-    at 1.5 s for dt = 1e-4, then by 2.4e-7 (2 s), 1.5e-5 (3 s), 3.9e-4 (3.5 s), 0.74 rad
-    (5 s), and RK4 at 1e-4 and 5e-5 end 1.6 rad apart: the growth of any error, not the
-    integrator. (Stepping over the switches, RK4 was first-order: 6.9e-7 rad off at 0.25 s,
-    2.2e-6 at 1.5 s.) The chaos part is asserted below on a 4 s pair, RK4 at 2 s.
+    from the start on both sides. RK4 locates the switches inside its steps and splits the
+    steps there: against rtol 1e-12 it is off by 3e-11 rad at 0.25 s, 8.6e-10 at 1 s (1.2e-10
+    at dt = 5e-5: about third order; the joint-torque signs still change inside steps, where
+    the vector field is continuous but not smooth) and 3.3e-10 at 1.5 s for dt = 1e-4, then
+    by 2.4e-7 (2 s), 1.5e-5 (3 s), 3.9e-4 (3.5 s), 0.74 rad (5 s), and RK4 at 1e-4 and 5e-5
+    end 1.6 rad apart: the growth of any error, not the integrator. (Stepping over the
+    switches, RK4 was first-order: 6.9e-7 rad off at 0.25 s, 2.2e-6 at 1.5 s.) The chaos
+    part is asserted below on a 4 s pair, RK4 at 2 s.
     """
     sim = Simulation(serial_chain_robot(7), efficiency="power_flow")
     res = sim.run(5.0, integrator="adaptive", output_dt=0.01)
