@@ -139,6 +139,8 @@ CASES = [
     ("viscous", [fx.Viscous("joint2", "fa", 0.5)], "viscous@joint2.fa", {}),
     ("coulomb", [fx.Coulomb("joint2", "fa", 0.8, 0.6)], "coulomb@joint2.fa", {}),
     ("coulomb_va", [fx.Coulomb("joint1", "va", 0.05, 0.04)], "coulomb@joint1.va", {}),
+    # a jump of 5.5 N·m at every reversal: the switch is placed by the measured torque
+    ("coulomb_large", [fx.Coulomb("joint2", "fa", 3.0, 2.5)], "coulomb@joint2.fa", {}),
     ("offset", [Offset("joint2", "fa", 0.5)], "offset@joint2.fa", {}),
     ("stribeck", [fx.Stribeck("joint2", "fa", fs_pos=1.5, fc_pos=0.6, vs_pos=0.15)],
      "stribeck@joint2.fa", {}),
@@ -192,17 +194,19 @@ def test_mixed_arm_stribeck_on_a_va_is_named_stribeck(mixed):
     assert p["fc_pos"]["value"] == pytest.approx(0.12, rel=0.1)
 
 
-@pytest.mark.xfail(strict=True, reason="found first with exact parameters and nothing spurious, "
-                   "held-out RMS 1.15x the floor, but 1.27x over the whole run: the loss jumps "
-                   "by 0.55 tau_tr at every FA reversal, and a reversal within the velocity "
-                   "error of a sample costs a full jump there (the true model itself leaves "
-                   "3.9x on that channel through the pipeline)")
 def test_mixed_arm_power_flow_efficiency_on_an_fa_ends_at_the_floor(mixed):
     ident, _ = _diagnose(mixed, [fx.Efficiency("panda_joint4", "fa", 0.8, 0.7)])
     assert ident.rungs_[1]["added"] == "efficiency@panda_joint4.fa"
     p = ident.fitted_effects()[0]["params"]
     assert p["eta_forward"]["value"] == pytest.approx(0.8, rel=0.02)
+    assert p["eta_backdrive"]["value"] == pytest.approx(0.7, rel=0.02)
+    assert [g["added"] for g in ident.rungs_[1:]] == ["efficiency@panda_joint4.fa"]
+    # the loss jumps by 0.55 τ_tr (τ_tr ≈ 19 N·m here) at every FA reversal: the switch is
+    # placed by the measured torque where the velocity estimate leaves it ambiguous
+    g = ident.rungs_[-1]
+    assert g["rms_total_heldout"] <= 1.2 * ident.noise_floor_["total"]
     assert _ratio(ident) <= 1.2
+    assert g["floor_ratio"]["panda_joint4.fa.tau"] <= 1.2
 
 
 def test_cli_weighting_option():

@@ -5,6 +5,13 @@ times (:meth:`CandidateBuilder._states`), resampled like the data and filtered l
 torques (:meth:`CandidateBuilder._grid`); the nonlinear parts: the Stribeck velocity (variable
 projection), the payload's centre of mass (Gauss-Newton), the ratio (kinematic fit), and the
 Stribeck stds with the velocity free.
+
+Switching columns (Coulomb, Stribeck, efficiency) switch at a velocity reversal. The switch is
+the conditional expectation Φ(v/σ_v) given the estimated velocity, updated by the measured
+torque where the velocity leaves it ambiguous (:meth:`CandidateBuilder._switch_posterior`): a
+load of tens of N·m on an input makes a power-flow loss jump by a large fraction of it at a
+reversal, and one sample on the wrong side of it, a velocity error of a few σ_v, would cost
+tens of noise stds of the filtered residual.
 """
 
 from __future__ import annotations
@@ -56,8 +63,12 @@ class CandidateBuilder:
                 add(Candidate("viscous", j, role, ["b"], single(k, v[:, None]),
                               _EVIDENCE["viscous"]))
             if "coulomb" in kinds:
+                # columns [D, D − 1], D the switch at the velocity reversal
+                D = self._switch_posterior(k, p_, np.column_stack([np.zeros(T), -np.ones(T)]),
+                                           np.ones((T, 2)),
+                                           run.tau_fit[:, k] - self._base_fit[:, k])
                 add(Candidate("coulomb", j, role, ["fc_pos", "fc_neg"],
-                              single(k, np.column_stack([p_, n_])), _EVIDENCE["coulomb"],
+                              single(k, np.column_stack([D, D - 1.0])), _EVIDENCE["coulomb"],
                               {f"offset@{j}.{role}"}))
             if "offset" in kinds:
                 add(Candidate("offset", j, role, ["c"], single(k, np.ones((T, 1))),
@@ -79,10 +90,14 @@ class CandidateBuilder:
                               single(k, np.column_stack([np.sin(ang), np.cos(ang)])),
                               _EVIDENCE["position_ripple"], extra={"harmonics": hs}))
             if "efficiency" in kinds:
-                t_ = trq[:, k]
+                t_ = trq[:, k] / cm.torque_scale[k]
                 D = np.where(svk > 0, self._sign_parts(np.sign(t_) * v, svk)[0],
                              (t_ * v >= 0).astype(float))
-                cols = np.column_stack([t_ * D, t_ * (1 - D)]) / cm.torque_scale[k]
+                # columns C0 + C1 D: [τ D, τ (1 − D)]
+                C1 = np.column_stack([t_, -t_])
+                D = self._switch_posterior(k, D, np.column_stack([np.zeros(T), t_]), C1,
+                                           run.tau_fit[:, k] - self._base_fit[:, k])
+                cols = np.column_stack([t_ * D, t_ * (1 - D)])
                 add(Candidate("efficiency", j, role, ["inv_eta_forward_minus_1",
                                                       "eta_backdrive_minus_1"],
                               single(k, cols), _EVIDENCE["efficiency"],
@@ -155,6 +170,52 @@ class CandidateBuilder:
         p = ndtr(v / np.where(pos, sv, 1.0))
         return np.where(pos, p, hp), np.where(pos, p - 1.0, hn)
 
+    def _switch_posterior(self, k: int, D: np.ndarray, C0: np.ndarray, C1: np.ndarray,
+                          r_fit: np.ndarray, iters: int = 3) -> np.ndarray:
+        """The switch D (T,) of a switching candidate on channel k given the estimated
+        velocity *and* the measured torque.
+
+        The columns are ``C0 + C1 D`` (T, c) in input units. Where the velocity estimate leaves
+        a switch ambiguous (0 < D < 1: samples within a few σ_v of a reversal), the prior
+        D ~ Bernoulli(Φ) is updated by the channel's filtered residual ``r_fit`` (fitting grid,
+        channel units): a linear-Gaussian (Kalman) update of the switch mass of each group of
+        ambiguous samples, with the jump ``C1 θ`` of the current fit of the candidate alone and
+        the channel's noise floor as measurement noise; θ is refitted with the updated switch
+        (``iters`` times). A jump much larger than the torque noise (a high load at an input
+        reversal) thus switches where the torque says it did, a small one stays at its prior.
+        Returns the prior unchanged where nothing is ambiguous."""
+        run = self.run_
+        fl = getattr(self, "_fl", None)
+        var = D * (1.0 - D)
+        amb = np.flatnonzero(var > 1e-6)
+        if fl is None or amb.size == 0 or not run.train.any():
+            return D
+        groups = np.split(amb, np.flatnonzero(np.diff(amb) > 1) + 1)
+        sc = float(run.cmap.torque_scale[k])
+        R = float(fl[k]) ** 2 * max(1, int(run.white_step))  # noise per fitting sample
+        V = np.array([var[g].sum() for g in groups])
+        tr_ = run.train
+        Dp, Dc = D, D.copy()
+        E = np.zeros((D.size, len(groups)))
+        for _ in range(iters):
+            X = self._grid((C0 + C1 * Dc[:, None]) * sc)
+            th, *_ = np.linalg.lstsq(X[tr_], r_fit[tr_], rcond=None)
+            J = C1 @ th                                  # jump of the prediction per unit D
+            if not np.any(J[amb]):
+                return Dp
+            E[:] = 0.0
+            for e, g in enumerate(groups):
+                E[g, e] = var[g] / V[e] * J[g]
+            Q = self._grid(E * sc)                        # (N, groups)
+            e0 = r_fit - self._grid((C0 + C1 * Dp[:, None]) * sc) @ th
+            A = Q.T @ Q / R + np.diag(1.0 / V)
+            u = np.linalg.solve(A, Q.T @ e0 / R)          # posterior switch mass per group
+            Dc = Dp.copy()
+            for e, g in enumerate(groups):
+                Dc[g] = Dp[g] + var[g] / V[e] * u[e]
+            np.clip(Dc, 0.0, 1.0, out=Dc)
+        return Dc
+
     def _stribeck_columns(self, c: Candidate, r_fit: np.ndarray) -> None:
         """Select the Stribeck velocity by variable projection on the channel's residual."""
         from scipy.optimize import minimize_scalar
@@ -187,10 +248,14 @@ class CandidateBuilder:
         res = minimize_scalar(sse, bounds=(lo, hi), method="bounded",
                               options={"xatol": 1e-3})
         lv = float(res.x)
-        E = cols(lv)
-        # columns in the Stribeck class order: p(1-e), n(1-e), p e, n e, v+, v-
-        X = np.column_stack([fixed[:, 0] - E[:, 0], fixed[:, 1] - E[:, 1], E[:, 0], E[:, 1],
-                             fixed[:, 2], fixed[:, 3]])
+        # columns in the Stribeck class order: p(1-e), n(1-e), p e, n e, v+, v-, with
+        # p = D, n = D - 1 and the switch D placed by the torque where it is ambiguous
+        e = np.exp(-((a / math.exp(lv)) ** delta))
+        z = np.zeros_like(e)
+        C0 = np.column_stack([z, e - 1.0, z, -e, np.maximum(v, 0), np.minimum(v, 0)])
+        C1 = np.column_stack([1.0 - e, 1.0 - e, e, e, z, z])
+        D = self._switch_posterior(k, p_, C0, C1, r_fit)
+        X = self._grid((C0 + C1 * D[:, None]) * sc)
         N, m = run.fit_index.size, run.cmap.inputs.__len__()
         full = np.zeros((N, m, 6))
         full[:, k, :] = X
