@@ -9,8 +9,9 @@ The differentiation stage of the diagnosis (PySINDy's *differentiation* step):
   and each encoder's resolution (``σ = step / √12``). A joint whose encoders disagree by more
   than their resolutions allow (a ratio error, a slipping belt) is not fused, and says so.
 * :func:`excitation_bandwidth` and :func:`default_cutoff` pick the low-pass cutoff from the
-  measured spectrum: the highest frequency where the angles' spectrum stands clearly above its
-  high-frequency (sensor) level, times ``cutoff_factor``.
+  measured spectrum: the frequency below which 99 % of the angles' acceleration energy lies
+  (the sensor level removed), times ``cutoff_factor``; it depends on the excitation, not on
+  the run length or the sensor noise.
 * :func:`settling_length` is the time after which the zero-phase filter's impulse response has
   decayed (the edges trimmed from the fitting grid).
 * :func:`smooth_derivatives` estimates (φ, dφ, ddφ) with a choice of smoother: the zero-phase
@@ -216,8 +217,23 @@ def fuse_output_encoders(phi: np.ndarray, theta_meas: np.ndarray, robot: PFVARob
 # --------------------------------------------------------------------------------------------
 
 
-def excitation_bandwidth(x: np.ndarray, dt: float, *, snr: float = 1e3) -> float:
-    """Highest frequency where the spectrum of any column stands ``snr`` above its sensor level.
+def excitation_bandwidth(x: np.ndarray, dt: float, *, noise_std: Any = None,
+                         energy: float = 0.99, snr: float = 10.0,
+                         contrast: float = 100.0) -> float:
+    """Top of the excitation band: the frequency below which ``energy`` of the angles'
+    acceleration energy lies, the largest over the columns.
+
+    Per column, the periodogram (end-to-end trend removed, Hann window) is weighted by
+    (2πf)⁴ (acceleration energy, what the derivative estimate must pass). Only the band
+    whose power stands out of the sensor noise counts: it ends at the highest frequency
+    above which the spectrum still holds ``snr`` times the *total* noise power (the angle
+    error variance ``noise_std²``, or the white level of the spectrum above a quarter of the
+    sample rate, whichever is larger), so that the noise, white or not (the quantization of
+    a slow motion puts its power into harmonics of the count rate), never makes a band of
+    its own. The quantile is taken less one frequency bin (the Hann window spreads a line
+    over ±2 bins). An energy quantile does not depend on the run length (a threshold on the
+    periodogram does: line power grows with the length, and the leakage of a run that does
+    not end where it began reaches far up), nor on the sensor noise below the signal.
 
     Parameters
     ----------
@@ -225,9 +241,13 @@ def excitation_bandwidth(x: np.ndarray, dt: float, *, snr: float = 1e3) -> float
         Angles [rad] on a uniform grid.
     dt : float
         Step [s].
+    noise_std : float or (k,) array, optional
+        Angle error std per column [rad] (encoder resolution / √12 after fusion).
+    energy : float
+        Fraction of the acceleration energy below the band's top.
     snr : float
-        Power ratio over the high-frequency level (the median power above a quarter of the
-        sample rate) that counts as excitation.
+        Power above the band's top, in units of the total noise power, that still counts
+        as signal.
 
     Returns
     -------
@@ -235,30 +255,63 @@ def excitation_bandwidth(x: np.ndarray, dt: float, *, snr: float = 1e3) -> float
         [Hz]; 0 when nothing stands out.
     """
     x = np.asarray(x, float)
-    T = x.shape[0]
-    n = max(T, 16)
-    win = np.hanning(T)[:, None]
+    if x.ndim == 1:
+        x = x[:, None]
+    T, K = x.shape
+    if T < 16:
+        return 0.0
+    sd = np.zeros(K) if noise_std is None else np.broadcast_to(
+        np.asarray(noise_std, float), (K,))
+    w = np.hanning(T)
     xd = x - np.linspace(x[0], x[-1], T)  # remove the trend that makes a step at the ends
-    X = np.abs(np.fft.rfft((xd - xd.mean(axis=0)) * win, n=n, axis=0)) ** 2
-    f = np.fft.rfftfreq(n, dt)
+    X = np.abs(np.fft.rfft((xd - xd.mean(axis=0)) * w[:, None], axis=0)) ** 2
+    f = np.fft.rfftfreq(T, dt)
+    df = float(f[1])
     hi = f > 0.25 / dt
+    w4 = (2 * math.pi * f) ** 4
+    nb = f.size - 1
+    tiny = 1e-300
+    width = 51
+    from scipy.ndimage import percentile_filter
+
     best = 0.0
-    for k in range(x.shape[1]):
-        p = X[:, k]
+    for k in range(K):
+        p = X[:, k].copy()
+        p[0] = 0.0
         if not np.any(hi) or p.max() <= 0:
             continue
-        level = float(np.median(p[hi]))
-        peak = float(p[1:].max())
-        thr = max(level * snr, peak * 1e-8)
-        above = np.flatnonzero(p[1:] > thr) + 1
-        if above.size:
-            best = max(best, float(f[above[-1]]))
+        level = float(np.median(p[hi]))            # white level per bin
+        # total noise power in the one-sided periodogram: σ² Σw² per bin over nb bins
+        noise = max(level, float(sd[k]) ** 2 * float(w @ w)) * nb
+        tail = np.cumsum(p[::-1])[::-1]             # power at and above each frequency
+        band = np.flatnonzero(tail >= snr * noise)
+        if band.size == 0:
+            continue
+        top = int(band[-1])
+        # the local background (leakage, coloured noise): a low running quantile in log power
+        m = min(p.size, top + 1 + width)
+        bg = np.full(m, np.inf)                      # bin 0 (the mean) is no signal
+        bg[1:] = np.exp(percentile_filter(np.log(p[1:m] + tiny), 20, size=width,
+                                          mode="nearest"))
+        bg = bg[: top + 1]
+        a = np.where(p[: top + 1] > contrast * bg, p[: top + 1] - bg, 0.0) * w4[: top + 1]
+        if top < 1:
+            continue
+        c = np.cumsum(a)
+        if c[-1] <= 0:
+            continue
+        i = int(np.searchsorted(c, energy * c[-1]))
+        fq = float(f[min(i, top)])
+        best = max(best, fq - df, float(f[int(np.argmax(a))]))
     return best
 
 
 def default_cutoff(x: np.ndarray, dt: float, *, cutoff_factor: float = 4.0,
-                   minimum: float = 0.5) -> tuple[float, dict[str, Any]]:
-    """The default low-pass cutoff: ``cutoff_factor`` times the excitation bandwidth.
+                   minimum: float = 0.5, noise_std: Any = None
+                   ) -> tuple[float, dict[str, Any]]:
+    """The default low-pass cutoff: ``cutoff_factor`` times the excitation bandwidth
+    (:func:`excitation_bandwidth`), at least ``minimum`` and at most 0.4 of the sample rate;
+    10 Hz when nothing stands out of the sensor level.
 
     Returns
     -------
@@ -266,13 +319,13 @@ def default_cutoff(x: np.ndarray, dt: float, *, cutoff_factor: float = 4.0,
         The record says ``excitation_bandwidth_hz`` and how the cutoff was chosen.
     """
     fs = 1.0 / dt
-    fb = excitation_bandwidth(x, dt)
+    fb = excitation_bandwidth(x, dt, noise_std=noise_std)
     fc = cutoff_factor * fb if fb > 0 else 10.0
     fc = float(min(max(fc, minimum), 0.4 * fs))
     return fc, {"chosen": "from the data", "excitation_bandwidth_hz": fb,
                 "cutoff_factor": cutoff_factor,
-                "rule": f"{cutoff_factor:g} x the highest frequency where the angle spectrum "
-                        "stands 1e3 above its high-frequency level"}
+                "rule": f"{cutoff_factor:g} x the frequency below which 99 % of the angles' "
+                        "acceleration energy lies, in the band that stands out of the angle noise"}
 
 
 def butter_sos(cutoff_hz: float, dt: float, order: int = 4) -> np.ndarray:
@@ -492,7 +545,7 @@ def estimate_states(q_cols: np.ndarray, theta_meas: np.ndarray, robot: PFVARobot
         cov = np.diag(sig_in**2)
         rec["fusion"] = {"note": "no output encoders" if fuse else "fusion switched off"}
     if cutoff_hz is None:
-        cutoff_hz, crec = default_cutoff(phi, dt)
+        cutoff_hz, crec = default_cutoff(phi, dt, noise_std=np.sqrt(np.diag(cov)))
     else:
         crec = {"chosen": "given"}
     cutoff_hz = float(cutoff_hz)
