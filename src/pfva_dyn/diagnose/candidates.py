@@ -208,8 +208,14 @@ class CandidateBuilder:
                 E[g, e] = var[g] / V[e] * J[g]
             Q = self._grid(E * sc)                        # (N, groups)
             e0 = r_fit - self._grid((C0 + C1 * Dp[:, None]) * sc) @ th
-            A = Q.T @ Q / R + np.diag(1.0 / V)
-            u = np.linalg.solve(A, Q.T @ e0 / R)          # posterior switch mass per group
+            # only where the torque tells more about the switch than the velocity does
+            # (information ratio |q|² V / R ≥ 1); elsewhere the update would fit the noise
+            use = np.einsum("ij,ij->j", Q, Q) * V / R >= 1.0
+            u = np.zeros(len(groups))
+            if use.any():
+                Qu = Q[:, use]
+                A = Qu.T @ Qu / R + np.diag(1.0 / V[use])
+                u[use] = np.linalg.solve(A, Qu.T @ e0 / R)   # posterior switch mass per group
             Dc = Dp.copy()
             for e, g in enumerate(groups):
                 Dc[g] = Dp[g] + var[g] / V[e] * u[e]

@@ -109,8 +109,9 @@ def autocorrelation(r: np.ndarray, max_lag: int = 25) -> np.ndarray:
     d = float(x @ x)
     if d == 0:
         return np.zeros(max_lag + 1)
-    n = x.size
-    return np.array([float(x[: n - k] @ x[k:]) / d for k in range(max_lag + 1)])
+    n = x.size   # lags beyond the residual's length: 0
+    return np.array([float(x[: n - k] @ x[k:]) / d if k < n else 0.0
+                     for k in range(max_lag + 1)])
 
 
 def cross_correlation(r: np.ndarray, u: np.ndarray, max_lag: int = 25) -> np.ndarray:
@@ -122,8 +123,9 @@ def cross_correlation(r: np.ndarray, u: np.ndarray, max_lag: int = 25) -> np.nda
         return np.zeros(2 * max_lag + 1)
     n = x.size
     out = []
-    for k in range(-max_lag, max_lag + 1):
-        out.append(float(x[max(0, k):n + min(0, k)] @ y[max(0, -k):n - max(0, k)]) / d)
+    for k in range(-max_lag, max_lag + 1):   # lags beyond the length: 0
+        out.append(float(x[max(0, k):n + min(0, k)] @ y[max(0, -k):n - max(0, k)]) / d
+                   if abs(k) < n else 0.0)
     return np.array(out)
 
 
@@ -142,6 +144,7 @@ def whiteness(r: np.ndarray, max_lag: int = 25, confidence: float = 0.95) -> dic
     from scipy.stats import binom, norm
 
     r = np.asarray(r, float)
+    max_lag = max(1, min(int(max_lag), r.size - 2))   # a short residual has fewer lags
     acf = autocorrelation(r, max_lag)
     z = float(norm.ppf(0.5 + confidence / 2.0))
     bound = z / math.sqrt(max(r.size, 1))
