@@ -123,6 +123,32 @@ def test_payload_with_com_offset_is_named_at_its_frame(ur5):
     assert _ratio(ident) <= 1.2
 
 
+def test_full_rigid_body_payload_is_chosen_over_the_point_mass_by_significance(ur5):
+    """A payload with its own inertia (1.2 kg, 5 cm off tool0, 0.02 / 0.03 / 0.01 kg·m² about
+    its centre of mass): the 10-parameter rigid body at the frame, nested over the point
+    mass, is chosen (the point mass alone, above, is not), with its mass, centre of mass and
+    inertia, and exported as the link change it is."""
+    import pinocchio as pin
+
+    com, Ic = np.array([0.0, 0.05, 0.03]), np.diag([0.02, 0.03, 0.01])
+    fr = ur5.model.frames[ur5.model.getFrameId("tool0")]
+    d = fr.placement.act(pin.Inertia(1.2, com, Ic)).toDynamicParameters()
+    ident, _ = _diagnose(ur5, [fx.InertialDelta("wrist_3_joint", tuple(d))])
+    assert [g["added"] for g in ident.rungs_[1:]] == ["payload[full]@wrist_3_joint.joint"]
+    p = ident.fitted_effects()[0]["params"]
+    assert p["mass"]["value"] == pytest.approx(1.2, rel=0.05)
+    got = np.array([p[f"com_{a}"]["value"] for a in "xyz"])
+    assert np.linalg.norm(got - com) <= 0.05 * np.linalg.norm(com)
+    for a, v in zip("xyz", np.diag(Ic)):
+        assert p[f"Ic{a}{a}"]["value"] == pytest.approx(v, rel=0.1)
+    eff = ident.model_.links[0]
+    assert eff.kind == "inertial" and eff.joint == "wrist_3_joint"
+    np.testing.assert_allclose(eff.delta, d, atol=2e-3 * np.abs(d).max())
+    words = build_report(ident)["summary"]["added"][0]["words"]
+    assert words.startswith("payload at tool0: 1.2") and "inertia about it" in words
+    assert _ratio(ident) <= 1.2
+
+
 def test_one_sided_coupled_drag_has_the_right_direction():
     B = [[0.05, 0.0], [0.3, 0.5]]            # the FA is dragged by the VA velocity
     ident, _ = _diagnose(R3, [fx.CoupledViscous.from_matrix("joint2", B, symmetric=False)])

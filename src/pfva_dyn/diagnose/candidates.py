@@ -6,6 +6,12 @@ torques (:meth:`CandidateBuilder._grid`); the nonlinear parts: the Stribeck velo
 projection), the payload's centre of mass (Gauss-Newton), the ratio (kinematic fit), and the
 Stribeck stds with the velocity free.
 
+A payload at a frame comes twice: a point mass off the frame's origin (mass and first moment,
+4 parameters, ``payload@J.joint``) and, nested over it, the full rigid body
+(``payload[full]@J.joint``: mass, first moment and the inertia at the frame, the combinations
+of the 10 the motion can identify), chosen by significance like every nested pair; the full
+one is exported as the change of its link's dynamic parameters (an ``InertialDelta``).
+
 Switching columns (Coulomb, Stribeck, efficiency) switch at a velocity reversal. The switch is
 the conditional expectation Φ(v/σ_v) given the estimated velocity, updated by the measured
 torque where the velocity leaves it ambiguous (:meth:`CandidateBuilder._switch_posterior`): a
@@ -25,6 +31,42 @@ import pinocchio as pin
 
 from ..model import PFVA, PFVARobot
 from .library import _EVIDENCE, Candidate
+
+#: Parameters of a full rigid-body payload at a frame (Pinocchio's dynamic-parameter order:
+#: mass, first moment m c, inertia at the frame origin in its axes).
+_PAYLOAD10 = ("mass", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
+
+
+def _frame_inertia_map(placement: Any) -> np.ndarray:
+    """(10, 10) linear map of dynamic parameters at a frame (its axes, its origin) to those
+    at its parent joint, ``placement`` the frame in the joint (``jMf.act`` on inertias, which
+    is linear in the parameters: solved exactly on random inertias)."""
+    rng = np.random.default_rng(7)
+    basis = []
+    for _ in range(14):
+        L = rng.normal(size=(3, 3))
+        basis.append(pin.Inertia(float(rng.uniform(0.5, 2.0)), rng.normal(size=3),
+                                 L @ L.T + np.eye(3)))
+    Pi = np.array([b.toDynamicParameters() for b in basis]).T
+    F = np.array([placement.act(b).toDynamicParameters() for b in basis]).T
+    return F @ np.linalg.pinv(Pi)
+
+
+def _identifiable(A: np.ndarray, tol: float = 1e-6) -> list[int]:
+    """Columns of A, in order, that each add a direction the earlier ones do not span."""
+    nrm = np.linalg.norm(A, axis=0)
+    scale = float(nrm.max()) if nrm.size else 0.0
+    keep: list[int] = []
+    Q = np.zeros((A.shape[0], 0))
+    for i in range(A.shape[1]):
+        if nrm[i] <= tol * max(scale, 1e-300):
+            continue
+        a = A[:, i] / nrm[i]
+        r = a - Q @ (Q.T @ a)
+        if np.linalg.norm(r) > tol ** 0.5:
+            keep.append(i)
+            Q = np.column_stack([Q, r / np.linalg.norm(r)])
+    return keep
 
 
 class CandidateBuilder:
@@ -326,13 +368,22 @@ class CandidateBuilder:
             T_, m_, c_ = Z.shape
             return self._grid(Z.reshape(T_, m_ * c_)).reshape(-1, m_, c_)
 
+        frames: list[str] = []
+        if "payload" in self.kinds:
+            frames = list(self.payload_frames) if self.payload_frames is not None else (
+                [robot.tool_frame] if robot.tool_frame else [
+                    next(f.name for f in reversed(list(model.frames))
+                         if f.parentJoint == model.njoints - 1)])
+        # a full rigid-body payload is nested in an inertial group like the point mass
+        full_keys = {f"payload[full]@{model.names[model.frames[model.getFrameId(f)].parentJoint]}"
+                     ".joint" for f in frames}
         if "inertial" in self.kinds:
             allb = base_cols(np.arange(10 * n))
             extra = {"full_index": allb, "n_full": 10 * n, "link_joints": links,
                      "base_count": int(allb.size), "H": H, "pi0": pi0}
             add(Candidate("inertial", None, None, [f"beta_{i}" for i in allb], reflect(allb),
                           _EVIDENCE["inertial"], {f"inertial@{j}.joint" for j in links}
-                          | {"payload@*"}, extra))
+                          | {"payload@*"} | full_keys, extra))
             for i, j in enumerate(links):
                 b = base_cols(np.arange(10 * i, 10 * i + 10))
                 if b.size == 0:
@@ -340,15 +391,10 @@ class CandidateBuilder:
                 # a payload (one mass) is simpler than a link's inertial group, and base
                 # parameters regroup distal links into proximal ones: every payload is nested
                 add(Candidate("inertial", j, "joint", [f"pi_{c - 10 * i}" for c in b],
-                              reflect(b), _EVIDENCE["inertial"], {"payload@*"},
+                              reflect(b), _EVIDENCE["inertial"], {"payload@*"} | full_keys,
                               {"full_index": b, "n_full": 10 * n, "link_joints": links,
                                "H": H, "pi0": pi0}))
         if "payload" in self.kinds:
-            frames = self.payload_frames
-            if frames is None:
-                frames = [robot.tool_frame] if robot.tool_frame else [
-                    next(f.name for f in reversed(list(model.frames))
-                         if f.parentJoint == model.njoints - 1)]
             for fname in frames:
                 fid = model.getFrameId(fname)
                 fr = model.frames[fid]
@@ -363,12 +409,30 @@ class CandidateBuilder:
                                      "Y": Y[:, :, 10 * li: 10 * li + 10], "G": G, "sc": sc})
                 self._payload_columns(c)
                 add(c)
+                # the full rigid body at the frame: mass, first moment and inertia at the
+                # frame's origin in its axes (linear), over the point mass by significance;
+                # only the combinations the motion can identify (structural regressor)
+                P = _frame_inertia_map(fr.placement)
+                A = Rm[:, 10 * li: 10 * li + 10] @ P
+                sel = _identifiable(A)
+                if sel[:4] == [0, 1, 2, 3] and len(sel) > 4:
+                    Z = np.einsum("tnc,ck,nm->tmk", Y[:, :, 10 * li: 10 * li + 10],
+                                  P[:, sel], G) * sc[None, :, None]
+                    T_, m_, k_ = Z.shape
+                    cf = Candidate("payload", jn, "joint", [_PAYLOAD10[i] for i in sel],
+                                   self._grid(Z.reshape(T_, m_ * k_)).reshape(-1, m_, k_),
+                                   _EVIDENCE["payload"], {c.key},
+                                   {"frame": fname, "full": True, "P": P, "sel": sel})
+                    cf.variant = "full"
+                    add(cf)
 
     def _payload_columns(self, c: Candidate) -> None:
         """Columns of a payload (mass m, first moment h = m c at the frame), linearised at the
         current centre-of-mass estimate c₀: π(m, c) ≈ m (u(p₀) − J R c₀) + J R h with u the
         point-mass parameters at p = t + R c, J = ∂u/∂p (exact at c = c₀)."""
         ex = c.extra
+        if ex.get("full"):   # linear: nothing to linearise
+            return
         t, R, c0 = ex["t"], ex["R"], np.asarray(ex["com"], float)
 
         def unit(p: np.ndarray) -> np.ndarray:
@@ -384,6 +448,8 @@ class CandidateBuilder:
 
     def _refine_payload(self, c: Candidate, added: Sequence[str], iters: int = 4) -> None:
         """Gauss-Newton on the centre of mass: refit (with ``added``) and re-linearise."""
+        if c.extra.get("full"):
+            return
         run = self.run_
         W = self.w_
         idx = self._idx([k for k in added if k in self._slices])

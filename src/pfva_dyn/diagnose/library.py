@@ -144,6 +144,10 @@ class Candidate:
                 clipped.append(f"eta_backdrive={eb:.4g}")
                 eb = min(max(eb, 1e-3), 1.0)
             out = [fx.Efficiency(j, r, ef, eb)]
+        elif k == "payload" and self.extra.get("full"):
+            full = np.zeros(10)
+            full[self.extra["sel"]] = th
+            out = [InertialDelta(j or "", tuple(float(x) for x in self.extra["P"] @ full))]
         elif k == "payload":
             m_ = float(th[0])
             com = tuple(float(x) for x in (th[1:4] / m_ if m_ != 0 else np.zeros(3)))
@@ -194,6 +198,15 @@ class Candidate:
                 s_ = (math.hypot(float(sd[1 + i]), c * float(sd[0])) / abs(m_)
                       if m_ != 0 and np.isfinite(sd[1 + i]) and np.isfinite(sd[0]) else None)
                 out[f"com_{ax}"] = {"value": c, "std": s_}
+            if self.extra.get("full") and len(theta) == 10 and m_ != 0:
+                # inertia about the centre of mass, in the frame's axes
+                Ixx, Ixy, Iyy, Ixz, Iyz, Izz = (float(x) for x in theta[4:])
+                c = np.asarray(theta[1:4], float) / m_
+                Ic = np.array([[Ixx, Ixy, Ixz], [Ixy, Iyy, Iyz], [Ixz, Iyz, Izz]]) \
+                    - m_ * (float(c @ c) * np.eye(3) - np.outer(c, c))
+                for nm, (a, b) in zip(("Icxx", "Icxy", "Icyy", "Icxz", "Icyz", "Iczz"),
+                                      ((0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2))):
+                    out[nm] = {"value": float(Ic[a, b]), "std": None}
         if self.kind == "ratio":
             out["factor"] = {"value": float(theta[0]), "std": self.extra.get("std")}
         return out

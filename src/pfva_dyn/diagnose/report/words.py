@@ -374,6 +374,13 @@ def effect_words(kind: str, where: str, params: Mapping[str, Any], *,
     if kind == "coupled_viscous":
         return (f"{name} on {where}: " + ", ".join(f"{n} {_vs(params, n)}" for n in params)
                 + f" {unit}")
+    if kind == "payload" and {"mass", "com_x", "com_y", "com_z"} <= set(params):
+        txt = (f"{name} at {extra.get('frame') or where}: {_vs(params, 'mass')} kg, centre of "
+               f"mass ({', '.join(_vs(params, f'com_{a}') for a in 'xyz')}) m")
+        if {"Icxx", "Icyy", "Iczz"} <= set(params):   # the full rigid body
+            txt += (", inertia about it " + " / ".join(_vs(params, f"Ic{a}{a}") for a in "xyz")
+                    + " kg·m² (xx / yy / zz)")
+        return txt
     if kind == "payload" and len(params) > 1:
         return _generic_words(name, str(extra.get("frame") or where), params, "at")
     if kind == "payload":
