@@ -123,6 +123,32 @@ def test_payload_with_com_offset_is_named_at_its_frame(ur5):
     assert _ratio(ident) <= 1.2
 
 
+def test_full_rigid_body_payload_is_chosen_over_the_point_mass_by_significance(ur5):
+    """A payload with its own inertia (1.2 kg, 5 cm off tool0, 0.02 / 0.03 / 0.01 kg·m² about
+    its centre of mass): the 10-parameter rigid body at the frame, nested over the point
+    mass, is chosen (the point mass alone, above, is not), with its mass, centre of mass and
+    inertia, and exported as the link change it is."""
+    import pinocchio as pin
+
+    com, Ic = np.array([0.0, 0.05, 0.03]), np.diag([0.02, 0.03, 0.01])
+    fr = ur5.model.frames[ur5.model.getFrameId("tool0")]
+    d = fr.placement.act(pin.Inertia(1.2, com, Ic)).toDynamicParameters()
+    ident, _ = _diagnose(ur5, [fx.InertialDelta("wrist_3_joint", tuple(d))])
+    assert [g["added"] for g in ident.rungs_[1:]] == ["payload[full]@wrist_3_joint.joint"]
+    p = ident.fitted_effects()[0]["params"]
+    assert p["mass"]["value"] == pytest.approx(1.2, rel=0.05)
+    got = np.array([p[f"com_{a}"]["value"] for a in "xyz"])
+    assert np.linalg.norm(got - com) <= 0.05 * np.linalg.norm(com)
+    for a, v in zip("xyz", np.diag(Ic)):
+        assert p[f"Ic{a}{a}"]["value"] == pytest.approx(v, rel=0.1)
+    eff = ident.model_.links[0]
+    assert eff.kind == "inertial" and eff.joint == "wrist_3_joint"
+    np.testing.assert_allclose(eff.delta, d, atol=2e-3 * np.abs(d).max())
+    words = build_report(ident)["summary"]["added"][0]["words"]
+    assert words.startswith("payload at tool0: 1.2") and "inertia about it" in words
+    assert _ratio(ident) <= 1.2
+
+
 def test_one_sided_coupled_drag_has_the_right_direction():
     B = [[0.05, 0.0], [0.3, 0.5]]            # the FA is dragged by the VA velocity
     ident, _ = _diagnose(R3, [fx.CoupledViscous.from_matrix("joint2", B, symmetric=False)])
@@ -139,6 +165,8 @@ CASES = [
     ("viscous", [fx.Viscous("joint2", "fa", 0.5)], "viscous@joint2.fa", {}),
     ("coulomb", [fx.Coulomb("joint2", "fa", 0.8, 0.6)], "coulomb@joint2.fa", {}),
     ("coulomb_va", [fx.Coulomb("joint1", "va", 0.05, 0.04)], "coulomb@joint1.va", {}),
+    # a jump of 5.5 N·m at every reversal: the switch is placed by the measured torque
+    ("coulomb_large", [fx.Coulomb("joint2", "fa", 3.0, 2.5)], "coulomb@joint2.fa", {}),
     ("offset", [Offset("joint2", "fa", 0.5)], "offset@joint2.fa", {}),
     ("stribeck", [fx.Stribeck("joint2", "fa", fs_pos=1.5, fc_pos=0.6, vs_pos=0.15)],
      "stribeck@joint2.fa", {}),
@@ -192,17 +220,19 @@ def test_mixed_arm_stribeck_on_a_va_is_named_stribeck(mixed):
     assert p["fc_pos"]["value"] == pytest.approx(0.12, rel=0.1)
 
 
-@pytest.mark.xfail(strict=True, reason="found first with exact parameters and nothing spurious, "
-                   "held-out RMS 1.15x the floor, but 1.27x over the whole run: the loss jumps "
-                   "by 0.55 tau_tr at every FA reversal, and a reversal within the velocity "
-                   "error of a sample costs a full jump there (the true model itself leaves "
-                   "3.9x on that channel through the pipeline)")
 def test_mixed_arm_power_flow_efficiency_on_an_fa_ends_at_the_floor(mixed):
     ident, _ = _diagnose(mixed, [fx.Efficiency("panda_joint4", "fa", 0.8, 0.7)])
     assert ident.rungs_[1]["added"] == "efficiency@panda_joint4.fa"
     p = ident.fitted_effects()[0]["params"]
     assert p["eta_forward"]["value"] == pytest.approx(0.8, rel=0.02)
+    assert p["eta_backdrive"]["value"] == pytest.approx(0.7, rel=0.02)
+    assert [g["added"] for g in ident.rungs_[1:]] == ["efficiency@panda_joint4.fa"]
+    # the loss jumps by 0.55 τ_tr (τ_tr ≈ 19 N·m here) at every FA reversal: the switch is
+    # placed by the measured torque where the velocity estimate leaves it ambiguous
+    g = ident.rungs_[-1]
+    assert g["rms_total_heldout"] <= 1.2 * ident.noise_floor_["total"]
     assert _ratio(ident) <= 1.2
+    assert g["floor_ratio"]["panda_joint4.fa.tau"] <= 1.2
 
 
 def test_cli_weighting_option():

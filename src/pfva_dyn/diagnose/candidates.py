@@ -5,6 +5,19 @@ times (:meth:`CandidateBuilder._states`), resampled like the data and filtered l
 torques (:meth:`CandidateBuilder._grid`); the nonlinear parts: the Stribeck velocity (variable
 projection), the payload's centre of mass (Gauss-Newton), the ratio (kinematic fit), and the
 Stribeck stds with the velocity free.
+
+A payload at a frame comes twice: a point mass off the frame's origin (mass and first moment,
+4 parameters, ``payload@J.joint``) and, nested over it, the full rigid body
+(``payload[full]@J.joint``: mass, first moment and the inertia at the frame, the combinations
+of the 10 the motion can identify), chosen by significance like every nested pair; the full
+one is exported as the change of its link's dynamic parameters (an ``InertialDelta``).
+
+Switching columns (Coulomb, Stribeck, efficiency) switch at a velocity reversal. The switch is
+the conditional expectation Φ(v/σ_v) given the estimated velocity, updated by the measured
+torque where the velocity leaves it ambiguous (:meth:`CandidateBuilder._switch_posterior`): a
+load of tens of N·m on an input makes a power-flow loss jump by a large fraction of it at a
+reversal, and one sample on the wrong side of it, a velocity error of a few σ_v, would cost
+tens of noise stds of the filtered residual.
 """
 
 from __future__ import annotations
@@ -18,6 +31,42 @@ import pinocchio as pin
 
 from ..model import PFVA, PFVARobot
 from .library import _EVIDENCE, Candidate
+
+#: Parameters of a full rigid-body payload at a frame (Pinocchio's dynamic-parameter order:
+#: mass, first moment m c, inertia at the frame origin in its axes).
+_PAYLOAD10 = ("mass", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
+
+
+def _frame_inertia_map(placement: Any) -> np.ndarray:
+    """(10, 10) linear map of dynamic parameters at a frame (its axes, its origin) to those
+    at its parent joint, ``placement`` the frame in the joint (``jMf.act`` on inertias, which
+    is linear in the parameters: solved exactly on random inertias)."""
+    rng = np.random.default_rng(7)
+    basis = []
+    for _ in range(14):
+        L = rng.normal(size=(3, 3))
+        basis.append(pin.Inertia(float(rng.uniform(0.5, 2.0)), rng.normal(size=3),
+                                 L @ L.T + np.eye(3)))
+    Pi = np.array([b.toDynamicParameters() for b in basis]).T
+    F = np.array([placement.act(b).toDynamicParameters() for b in basis]).T
+    return F @ np.linalg.pinv(Pi)
+
+
+def _identifiable(A: np.ndarray, tol: float = 1e-6) -> list[int]:
+    """Columns of A, in order, that each add a direction the earlier ones do not span."""
+    nrm = np.linalg.norm(A, axis=0)
+    scale = float(nrm.max()) if nrm.size else 0.0
+    keep: list[int] = []
+    Q = np.zeros((A.shape[0], 0))
+    for i in range(A.shape[1]):
+        if nrm[i] <= tol * max(scale, 1e-300):
+            continue
+        a = A[:, i] / nrm[i]
+        r = a - Q @ (Q.T @ a)
+        if np.linalg.norm(r) > tol ** 0.5:
+            keep.append(i)
+            Q = np.column_stack([Q, r / np.linalg.norm(r)])
+    return keep
 
 
 class CandidateBuilder:
@@ -56,8 +105,12 @@ class CandidateBuilder:
                 add(Candidate("viscous", j, role, ["b"], single(k, v[:, None]),
                               _EVIDENCE["viscous"]))
             if "coulomb" in kinds:
+                # columns [D, D − 1], D the switch at the velocity reversal
+                D = self._switch_posterior(k, p_, np.column_stack([np.zeros(T), -np.ones(T)]),
+                                           np.ones((T, 2)),
+                                           run.tau_fit[:, k] - self._base_fit[:, k])
                 add(Candidate("coulomb", j, role, ["fc_pos", "fc_neg"],
-                              single(k, np.column_stack([p_, n_])), _EVIDENCE["coulomb"],
+                              single(k, np.column_stack([D, D - 1.0])), _EVIDENCE["coulomb"],
                               {f"offset@{j}.{role}"}))
             if "offset" in kinds:
                 add(Candidate("offset", j, role, ["c"], single(k, np.ones((T, 1))),
@@ -79,10 +132,14 @@ class CandidateBuilder:
                               single(k, np.column_stack([np.sin(ang), np.cos(ang)])),
                               _EVIDENCE["position_ripple"], extra={"harmonics": hs}))
             if "efficiency" in kinds:
-                t_ = trq[:, k]
+                t_ = trq[:, k] / cm.torque_scale[k]
                 D = np.where(svk > 0, self._sign_parts(np.sign(t_) * v, svk)[0],
                              (t_ * v >= 0).astype(float))
-                cols = np.column_stack([t_ * D, t_ * (1 - D)]) / cm.torque_scale[k]
+                # columns C0 + C1 D: [τ D, τ (1 − D)]
+                C1 = np.column_stack([t_, -t_])
+                D = self._switch_posterior(k, D, np.column_stack([np.zeros(T), t_]), C1,
+                                           run.tau_fit[:, k] - self._base_fit[:, k])
+                cols = np.column_stack([t_ * D, t_ * (1 - D)])
                 add(Candidate("efficiency", j, role, ["inv_eta_forward_minus_1",
                                                       "eta_backdrive_minus_1"],
                               single(k, cols), _EVIDENCE["efficiency"],
@@ -155,6 +212,58 @@ class CandidateBuilder:
         p = ndtr(v / np.where(pos, sv, 1.0))
         return np.where(pos, p, hp), np.where(pos, p - 1.0, hn)
 
+    def _switch_posterior(self, k: int, D: np.ndarray, C0: np.ndarray, C1: np.ndarray,
+                          r_fit: np.ndarray, iters: int = 3) -> np.ndarray:
+        """The switch D (T,) of a switching candidate on channel k given the estimated
+        velocity *and* the measured torque.
+
+        The columns are ``C0 + C1 D`` (T, c) in input units. Where the velocity estimate leaves
+        a switch ambiguous (0 < D < 1: samples within a few σ_v of a reversal), the prior
+        D ~ Bernoulli(Φ) is updated by the channel's filtered residual ``r_fit`` (fitting grid,
+        channel units): a linear-Gaussian (Kalman) update of the switch mass of each group of
+        ambiguous samples, with the jump ``C1 θ`` of the current fit of the candidate alone and
+        the channel's noise floor as measurement noise; θ is refitted with the updated switch
+        (``iters`` times). A jump much larger than the torque noise (a high load at an input
+        reversal) thus switches where the torque says it did, a small one stays at its prior.
+        Returns the prior unchanged where nothing is ambiguous."""
+        run = self.run_
+        fl = getattr(self, "_fl", None)
+        var = D * (1.0 - D)
+        amb = np.flatnonzero(var > 1e-6)
+        if fl is None or amb.size == 0 or not run.train.any():
+            return D
+        groups = np.split(amb, np.flatnonzero(np.diff(amb) > 1) + 1)
+        sc = float(run.cmap.torque_scale[k])
+        R = float(fl[k]) ** 2 * max(1, int(run.white_step))  # noise per fitting sample
+        V = np.array([var[g].sum() for g in groups])
+        tr_ = run.train
+        Dp, Dc = D, D.copy()
+        E = np.zeros((D.size, len(groups)))
+        for _ in range(iters):
+            X = self._grid((C0 + C1 * Dc[:, None]) * sc)
+            th, *_ = np.linalg.lstsq(X[tr_], r_fit[tr_], rcond=None)
+            J = C1 @ th                                  # jump of the prediction per unit D
+            if not np.any(J[amb]):
+                return Dp
+            E[:] = 0.0
+            for e, g in enumerate(groups):
+                E[g, e] = var[g] / V[e] * J[g]
+            Q = self._grid(E * sc)                        # (N, groups)
+            e0 = r_fit - self._grid((C0 + C1 * Dp[:, None]) * sc) @ th
+            # only where the torque tells more about the switch than the velocity does
+            # (information ratio |q|² V / R ≥ 1); elsewhere the update would fit the noise
+            use = np.einsum("ij,ij->j", Q, Q) * V / R >= 1.0
+            u = np.zeros(len(groups))
+            if use.any():
+                Qu = Q[:, use]
+                A = Qu.T @ Qu / R + np.diag(1.0 / V[use])
+                u[use] = np.linalg.solve(A, Qu.T @ e0 / R)   # posterior switch mass per group
+            Dc = Dp.copy()
+            for e, g in enumerate(groups):
+                Dc[g] = Dp[g] + var[g] / V[e] * u[e]
+            np.clip(Dc, 0.0, 1.0, out=Dc)
+        return Dc
+
     def _stribeck_columns(self, c: Candidate, r_fit: np.ndarray) -> None:
         """Select the Stribeck velocity by variable projection on the channel's residual."""
         from scipy.optimize import minimize_scalar
@@ -187,10 +296,14 @@ class CandidateBuilder:
         res = minimize_scalar(sse, bounds=(lo, hi), method="bounded",
                               options={"xatol": 1e-3})
         lv = float(res.x)
-        E = cols(lv)
-        # columns in the Stribeck class order: p(1-e), n(1-e), p e, n e, v+, v-
-        X = np.column_stack([fixed[:, 0] - E[:, 0], fixed[:, 1] - E[:, 1], E[:, 0], E[:, 1],
-                             fixed[:, 2], fixed[:, 3]])
+        # columns in the Stribeck class order: p(1-e), n(1-e), p e, n e, v+, v-, with
+        # p = D, n = D - 1 and the switch D placed by the torque where it is ambiguous
+        e = np.exp(-((a / math.exp(lv)) ** delta))
+        z = np.zeros_like(e)
+        C0 = np.column_stack([z, e - 1.0, z, -e, np.maximum(v, 0), np.minimum(v, 0)])
+        C1 = np.column_stack([1.0 - e, 1.0 - e, e, e, z, z])
+        D = self._switch_posterior(k, p_, C0, C1, r_fit)
+        X = self._grid((C0 + C1 * D[:, None]) * sc)
         N, m = run.fit_index.size, run.cmap.inputs.__len__()
         full = np.zeros((N, m, 6))
         full[:, k, :] = X
@@ -255,13 +368,22 @@ class CandidateBuilder:
             T_, m_, c_ = Z.shape
             return self._grid(Z.reshape(T_, m_ * c_)).reshape(-1, m_, c_)
 
+        frames: list[str] = []
+        if "payload" in self.kinds:
+            frames = list(self.payload_frames) if self.payload_frames is not None else (
+                [robot.tool_frame] if robot.tool_frame else [
+                    next(f.name for f in reversed(list(model.frames))
+                         if f.parentJoint == model.njoints - 1)])
+        # a full rigid-body payload is nested in an inertial group like the point mass
+        full_keys = {f"payload[full]@{model.names[model.frames[model.getFrameId(f)].parentJoint]}"
+                     ".joint" for f in frames}
         if "inertial" in self.kinds:
             allb = base_cols(np.arange(10 * n))
             extra = {"full_index": allb, "n_full": 10 * n, "link_joints": links,
                      "base_count": int(allb.size), "H": H, "pi0": pi0}
             add(Candidate("inertial", None, None, [f"beta_{i}" for i in allb], reflect(allb),
                           _EVIDENCE["inertial"], {f"inertial@{j}.joint" for j in links}
-                          | {"payload@*"}, extra))
+                          | {"payload@*"} | full_keys, extra))
             for i, j in enumerate(links):
                 b = base_cols(np.arange(10 * i, 10 * i + 10))
                 if b.size == 0:
@@ -269,15 +391,10 @@ class CandidateBuilder:
                 # a payload (one mass) is simpler than a link's inertial group, and base
                 # parameters regroup distal links into proximal ones: every payload is nested
                 add(Candidate("inertial", j, "joint", [f"pi_{c - 10 * i}" for c in b],
-                              reflect(b), _EVIDENCE["inertial"], {"payload@*"},
+                              reflect(b), _EVIDENCE["inertial"], {"payload@*"} | full_keys,
                               {"full_index": b, "n_full": 10 * n, "link_joints": links,
                                "H": H, "pi0": pi0}))
         if "payload" in self.kinds:
-            frames = self.payload_frames
-            if frames is None:
-                frames = [robot.tool_frame] if robot.tool_frame else [
-                    next(f.name for f in reversed(list(model.frames))
-                         if f.parentJoint == model.njoints - 1)]
             for fname in frames:
                 fid = model.getFrameId(fname)
                 fr = model.frames[fid]
@@ -292,12 +409,30 @@ class CandidateBuilder:
                                      "Y": Y[:, :, 10 * li: 10 * li + 10], "G": G, "sc": sc})
                 self._payload_columns(c)
                 add(c)
+                # the full rigid body at the frame: mass, first moment and inertia at the
+                # frame's origin in its axes (linear), over the point mass by significance;
+                # only the combinations the motion can identify (structural regressor)
+                P = _frame_inertia_map(fr.placement)
+                A = Rm[:, 10 * li: 10 * li + 10] @ P
+                sel = _identifiable(A)
+                if sel[:4] == [0, 1, 2, 3] and len(sel) > 4:
+                    Z = np.einsum("tnc,ck,nm->tmk", Y[:, :, 10 * li: 10 * li + 10],
+                                  P[:, sel], G) * sc[None, :, None]
+                    T_, m_, k_ = Z.shape
+                    cf = Candidate("payload", jn, "joint", [_PAYLOAD10[i] for i in sel],
+                                   self._grid(Z.reshape(T_, m_ * k_)).reshape(-1, m_, k_),
+                                   _EVIDENCE["payload"], {c.key},
+                                   {"frame": fname, "full": True, "P": P, "sel": sel})
+                    cf.variant = "full"
+                    add(cf)
 
     def _payload_columns(self, c: Candidate) -> None:
         """Columns of a payload (mass m, first moment h = m c at the frame), linearised at the
         current centre-of-mass estimate c₀: π(m, c) ≈ m (u(p₀) − J R c₀) + J R h with u the
         point-mass parameters at p = t + R c, J = ∂u/∂p (exact at c = c₀)."""
         ex = c.extra
+        if ex.get("full"):   # linear: nothing to linearise
+            return
         t, R, c0 = ex["t"], ex["R"], np.asarray(ex["com"], float)
 
         def unit(p: np.ndarray) -> np.ndarray:
@@ -313,6 +448,8 @@ class CandidateBuilder:
 
     def _refine_payload(self, c: Candidate, added: Sequence[str], iters: int = 4) -> None:
         """Gauss-Newton on the centre of mass: refit (with ``added``) and re-linearise."""
+        if c.extra.get("full"):
+            return
         run = self.run_
         W = self.w_
         idx = self._idx([k for k in added if k in self._slices])
