@@ -266,6 +266,14 @@ def test_estimation_building_blocks():
     step = 2 * np.pi / 8192
     r = encoder_resolution(np.round(x / step) * step)
     assert r["quantized"] and r["step"] == pytest.approx(step, rel=1e-6)
+    # a fast shaft (a high-reduction VA at 100 rad/s) never moves by fewer than ~10 counts a
+    # sample: still one count of 2 pi / 65536, not the smallest step seen
+    fast = 300.0 * np.sin(2 * np.pi * 0.05 * t + 0.3) + 5.0 * np.sin(2 * np.pi * 0.4 * t)
+    step16 = 2 * np.pi / 2**16
+    r = encoder_resolution(np.round(fast / step16) * step16)
+    assert np.quantile(np.abs(np.diff(np.round(fast / step16))), 0.01) >= 5
+    assert r["quantized"] and r["step"] == pytest.approx(step16, rel=1e-9)
+    assert not encoder_resolution(fast + 1e-5 * rng.normal(size=t.size))["quantized"]
     y = np.column_stack([x + 0.01 * rng.normal(size=t.size), np.sign(np.sin(t))
                          + 0.002 * rng.normal(size=t.size)])
     assert raw_noise_std(y) == pytest.approx([0.01, 0.002], rel=0.05)

@@ -104,13 +104,16 @@ def encoder_resolution(x: np.ndarray) -> dict[str, Any]:
     q = float(np.quantile(d, 0.01))
     if q <= 0:
         return {"step": None, "std": noise, "quantized": False}
-    k = d / q
-    # quantized: the steps are integer multiples of the smallest one
-    on_grid = float(np.mean(np.abs(k - np.round(k)) < 0.02))
-    small = d[d < 1.5 * q]
-    if on_grid > 0.95 and small.size:
-        step = float(np.mean(small))
-        return {"step": step, "std": step / math.sqrt(12.0), "quantized": True}
+    # quantized: every step is an integer multiple of one count. The smallest steps are one
+    # count only when the shaft is ever slow; a fast shaft (a high-reduction VA) moves many
+    # counts per sample, so try the divisors q/k of the small-step level as well.
+    for k in range(1, 65):
+        s = q / k
+        r = d / s
+        if float(np.mean(np.abs(r - np.round(r)) < 0.02)) > 0.95:
+            n = np.round(r)
+            step = float(np.sum(d) / np.sum(n))    # least squares over all steps
+            return {"step": step, "std": step / math.sqrt(12.0), "quantized": True}
     return {"step": None, "std": noise, "quantized": False}
 
 
