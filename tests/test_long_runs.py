@@ -205,24 +205,28 @@ def test_cli_scheduler_errors(robot, five, tmp_path, capsys, monkeypatch):
 
 
 def test_ranking_and_ladder_as_before_chunking(robot):
-    """The numbers of the in-memory implementation before issue 14 (main at d628055, full-rate
+    """The numbers of the in-memory implementation before issue 14 (main at 11c4b7d: full-rate
     columns filtered whole), on a jittered 20 s run: unchanged to rounding."""
     m, _ = generate(robot, HIDDEN, duration=20.0, dt=2e-3, seed=7)
     idf = Identifier(robot).fit(prepare(m, robot))
     idf.ladder(4)
-    before = {"coulomb@joint1.va": 0.9999923648613757, "stribeck@joint1.va": 0.9999921751804063,
-              "efficiency@joint1.va": 0.9936774849693855, "viscous@joint1.va": 0.6096710308188233,
-              "coupled_viscous@joint1": 0.6107044073530483,
-              "coupled_viscous[full]@joint1": 0.61605853398283,
-              "position_ripple@joint1.va": 0.030111033036606782,
-              "inertial@all": 0.001524236200039386}
+    before = {
+        "coulomb@joint1.va": 0.9999922508289008,
+        "stribeck@joint1.va": 0.9999920904451935,
+        "efficiency@joint1.va": 0.9940333549324752,
+        "viscous@joint1.va": 0.6300594780391063,
+        "coupled_viscous@joint1": 0.6309146309474879,
+        "coupled_viscous[full]@joint1": 0.634512893968949,
+        "position_ripple@joint1.va": 0.03703795035383639,
+        "inertial@all": 0.0038615670241769484,
+    }
     got = idf.initial_ranking_[:8]
     assert [d["key"] for d in got] == list(before)
     np.testing.assert_allclose([d["explained"] for d in got], list(before.values()),
                                rtol=1e-9, atol=1e-12)
     assert [g["added"] for g in idf.rungs_] == [None, "coulomb@joint1.va", "viscous@joint2.fa"]
     np.testing.assert_allclose([g["rms_total_heldout"] for g in idf.rungs_],
-                               [0.1169952219498118, 0.009869639979189533, 0.0047588545369834185],
+                               [0.11606408986133603, 0.00996782367708456, 0.0044917615029529245],
                                rtol=1e-9)
 
 

@@ -465,11 +465,10 @@ class CandidateBuilder:
                 A = Rm[:, 10 * li: 10 * li + 10] @ P
                 sel = _identifiable(A)
                 if sel[:4] == [0, 1, 2, 3] and len(sel) > 4:
+                    # Y is already filtered and on the fitting grid (linear maps commute)
                     Z = np.einsum("tnc,ck,nm->tmk", Y[:, :, 10 * li: 10 * li + 10],
                                   P[:, sel], G) * sc[None, :, None]
-                    T_, m_, k_ = Z.shape
-                    cf = Candidate("payload", jn, "joint", [_PAYLOAD10[i] for i in sel],
-                                   self._grid(Z.reshape(T_, m_ * k_)).reshape(-1, m_, k_),
+                    cf = Candidate("payload", jn, "joint", [_PAYLOAD10[i] for i in sel], Z,
                                    _EVIDENCE["payload"], {c.key},
                                    {"frame": fname, "full": True, "P": P, "sel": sel})
                     cf.variant = "full"
