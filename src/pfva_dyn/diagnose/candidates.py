@@ -249,18 +249,25 @@ class CandidateBuilder:
         V = np.array([var[g].sum() for g in groups])
         tr_ = run.train
         Dp, Dc = D, D.copy()
-        E = np.zeros((D.size, len(groups)))
+        from .chunks import sparse_on_grid
+
+        # the prior's columns filtered once; a change of the switch (and the posterior's
+        # group columns) is zero but at the ambiguous samples: filtered as impulses
+        # (linearity: the same numbers as filtering the whole columns, to ~1e-13)
+        base = self._grid((C0 + C1 * Dp[:, None]) * sc)
+        gid = np.concatenate([np.full(g.size, e) for e, g in enumerate(groups)])
+        C1a = C1[amb]
         for _ in range(iters):
-            X = self._grid((C0 + C1 * Dc[:, None]) * sc)
+            dD = Dc[amb] - Dp[amb]
+            X = base + sparse_on_grid(run, amb, C1a * (dD * sc)[:, None]) if np.any(dD) \
+                else base
             th, *_ = np.linalg.lstsq(X[tr_], r_fit[tr_], rcond=None)
-            J = C1 @ th                                  # jump of the prediction per unit D
-            if not np.any(J[amb]):
+            Ja = C1a @ th                                # jump of the prediction per unit D
+            if not np.any(Ja):
                 return Dp
-            E[:] = 0.0
-            for e, g in enumerate(groups):
-                E[g, e] = var[g] / V[e] * J[g]
-            Q = self._grid(E * sc)                        # (N, groups)
-            e0 = r_fit - self._grid((C0 + C1 * Dp[:, None]) * sc) @ th
+            Q = sparse_on_grid(run, amb, var[amb] / V[gid] * Ja * sc, gid,
+                               len(groups))              # (N, groups)
+            e0 = r_fit - base @ th
             # only where the torque tells more about the switch than the velocity does
             # (information ratio |q|² V / R ≥ 1); elsewhere the update would fit the noise
             use = np.einsum("ij,ij->j", Q, Q) * V / R >= 1.0

@@ -201,3 +201,138 @@ def _raw_neighbours(smp: Any, w0: int, w1: int) -> tuple[np.ndarray, np.ndarray]
             return (r.start + sub.index[w0 - g.start: w1 - g.start],
                     sub.weight[w0 - g.start: w1 - g.start])
     raise ValueError(f"grid samples {w0}..{w1 - 1} are in no segment of the run's sampling")
+
+
+def _grid_interp(run: Any) -> tuple[np.ndarray, np.ndarray] | None:
+    """(left raw neighbour, right weight) of every grid point of an irregular run, over all
+    its segments; None for a uniform run (cached on the run)."""
+    smp = getattr(run, "sampling", None)
+    if smp is None:
+        return None
+    key = "grid_interp"
+    if key not in run._cache:
+        parts = getattr(smp, "parts", None)
+        if parts is None:
+            run._cache[key] = (np.asarray(smp.index), np.asarray(smp.weight, float))
+        else:
+            idx, w = [], []
+            for g, r, sub in parts:
+                n = g.stop - g.start
+                if sub is None:
+                    idx.append(r.start + np.arange(n))
+                    w.append(np.zeros(n))
+                else:
+                    idx.append(r.start + np.asarray(sub.index))
+                    w.append(np.asarray(sub.weight, float))
+            run._cache[key] = (np.concatenate(idx), np.concatenate(w))
+    return run._cache[key]
+
+
+def _kernel(run: Any, sos: Any, L: int) -> np.ndarray:
+    """The zero-phase filter's response to a unit impulse far from any edge, offsets -L..L."""
+    key = ("kernel", np.asarray(sos).tobytes(), L)
+    if key not in run._cache:
+        e = np.zeros(4 * L + 1)
+        e[2 * L] = 1.0
+        run._cache[key] = filtfilt(sos, e, 0)[L: 3 * L + 1]
+    return run._cache[key]
+
+
+def sparse_on_grid(run: Any, samples: np.ndarray, values: np.ndarray,
+                   col: np.ndarray | None = None, ncols: int | None = None) -> np.ndarray:
+    """``run.on_grid(to_run_grid(run, x))`` of a signal ``x`` that is zero except at a few
+    samples, without forming it: each sample adds the filter's impulse response (the same
+    numbers to the 1e-14 of :func:`overlap_samples`; near a segment's edges the edge is
+    filtered exactly, in a window).
+
+    Parameters
+    ----------
+    samples : (s,) int array
+        Sample indices (of the state times: the raw times of an irregular run).
+    values : (s,) or (s, c) array
+        The signal at those samples.
+    col : (s,) int array, optional
+        With 1-D ``values``: the output column of each sample (``ncols`` columns).
+
+    Returns
+    -------
+    (N, c) or (N, ncols) array on the fitting grid.
+    """
+    samples = np.asarray(samples, dtype=int)
+    vals = np.asarray(values, dtype=float)
+    if col is not None:
+        col = np.asarray(col, dtype=int)
+        nc = int(ncols if ncols is not None else col.max() + 1)
+        vals = vals.reshape(-1)
+    else:
+        vals = vals.reshape(samples.size, -1)
+        nc = vals.shape[1]
+    gi = _grid_interp(run)
+    if gi is not None:   # raw samples → the grid points that interpolate them
+        idx, w = gi
+        Js, ris, ws = [], [], []
+        for shift, wt in ((0, 1.0 - w), (1, w)):   # idx_j == s (left) or idx_j + 1 == s
+            lo = np.searchsorted(idx, samples - shift, side="left")
+            hi = np.searchsorted(idx, samples - shift, side="right")
+            for i in np.flatnonzero(hi > lo):
+                jj = np.arange(lo[i], hi[i])
+                Js.append(jj)
+                ris.append(np.full(jj.size, i))
+                ws.append(wt[jj])
+        J = np.concatenate(Js) if Js else np.zeros(0, int)
+        ri = np.concatenate(ris) if ris else np.zeros(0, int)
+        wts = np.concatenate(ws) if ws else np.zeros(0)
+        gv = wts * vals[ri] if col is not None else wts[:, None] * vals[ri]
+        gc = col[ri] if col is not None else None
+    else:
+        J, gv, gc = samples, vals, col
+    fi = np.asarray(run.fit_index)
+    out = np.zeros((fi.size, nc))
+    for s0, s1, pad, sos in segments_of(run):
+        inseg = (J >= s0) & (J < s1)
+        if not inseg.any():
+            continue
+        sel = np.flatnonzero((fi >= s0) & (fi < s1))
+        F = fi[sel]
+        if sos is None:   # no filter: the samples themselves
+            for i in np.flatnonzero(inseg):
+                r = np.searchsorted(F, J[i])
+                if r < F.size and F[r] == J[i]:
+                    if gc is None:
+                        out[sel[r]] += gv[i]
+                    else:
+                        out[sel[r], gc[i]] += gv[i]
+            continue
+        L = overlap_samples(sos)
+        K = _kernel(run, sos, L)
+        M = L + pad + 1
+        near = inseg & ((J - s0 < M) | (s1 - 1 - J < M))
+        for i in np.flatnonzero(inseg & ~near):   # the impulse response, far from the edges
+            a, b = np.searchsorted(F, [J[i] - L, J[i] + L + 1])
+            if b <= a:
+                continue
+            h = K[F[a:b] - J[i] + L]
+            if gc is None:
+                out[sel[a:b]] += h[:, None] * gv[i][None, :]
+            else:
+                out[sel[a:b], gc[i]] += h * gv[i]
+        for side in ("start", "end"):   # near an edge: filter that end of the segment
+            pick = np.flatnonzero(near & ((J - s0 < M) if side == "start" else
+                                          (s1 - 1 - J < M) & ~(J - s0 < M)))
+            if pick.size == 0:
+                continue
+            if side == "start":
+                w0, w1 = s0, min(s1, int(J[pick].max()) + L + 1)
+            else:
+                w0, w1 = max(s0, int(J[pick].min()) - L), s1
+            cols_used = np.unique(gc[pick]) if gc is not None else np.arange(nc)
+            xw = np.zeros((w1 - w0, cols_used.size))
+            for i in pick:
+                if gc is None:
+                    xw[J[i] - w0] += gv[i]
+                else:
+                    xw[J[i] - w0, np.searchsorted(cols_used, gc[i])] += gv[i]
+            yw = filtfilt(sos, xw, min(pad, w1 - w0 - 1))
+            a, b = np.searchsorted(F, [w0, w1])
+            out[np.ix_(sel[a:b], cols_used)] += yw[F[a:b] - w0]
+    return out
