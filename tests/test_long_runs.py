@@ -242,3 +242,32 @@ def test_read_only_the_needed_columns(five, tmp_path, suffix):
     for n in m.names:   # the same numbers as the file's (CSV: shortest repr, exact)
         np.testing.assert_array_equal(got.channel(n), m.channel(n))
     np.testing.assert_array_equal(got.t, m.t)
+
+
+@pytest.mark.parametrize("jitter", [0.0, 0.2])
+def test_sparse_signal_filtered_as_impulses_equals_the_whole_filter(robot, jitter):
+    """The switch updates are zero but near reversals: filtered as impulse responses (and the
+    segment ends in windows) they equal the whole filter, on both segments of a validated
+    run, at its edges and at the join."""
+    from pfva_dyn.diagnose.chunks import sparse_on_grid
+    from pfva_dyn.diagnose.estimation import sample_states, to_run_grid
+
+    ms = [generate(robot, [], duration=12.0, dt=2e-3, seed=s, jitter=jitter)[0] for s in (1, 2)]
+    run = prepare(ms[0], robot, validation=ms[1])
+    T = sample_states(run)[0].shape[0]
+    rng = np.random.default_rng(0)
+    S = np.unique(np.concatenate([rng.choice(T, 40, replace=False),
+                                  [0, 1, 5, T - 3, T - 1, ms[0].t.size - 1, ms[0].t.size]]))
+    vals = rng.normal(size=(S.size, 3))
+    x = np.zeros((T, 3))
+    x[S] = vals
+    ref = run.on_grid(to_run_grid(run, x), chunk=0)
+    np.testing.assert_allclose(sparse_on_grid(run, S, vals), ref, rtol=0,
+                               atol=1e-12 * np.abs(ref).max())
+    col = rng.integers(0, 5, S.size)
+    v1 = rng.normal(size=S.size)
+    x2 = np.zeros((T, 5))
+    np.add.at(x2, (S, col), v1)
+    ref2 = run.on_grid(to_run_grid(run, x2), chunk=0)
+    np.testing.assert_allclose(sparse_on_grid(run, S, v1, col, 5), ref2, rtol=0,
+                               atol=1e-12 * np.abs(ref2).max())

@@ -13,6 +13,10 @@ IIR filter). A segment's first and last chunks get the same odd padding as the w
 so every sample of the fitting grid equals the whole-segment result to rounding (the tests
 check 1e-12 relative); one chunk per segment *is* the in-memory computation. Segments
 (separately filtered runs, :attr:`PreparedRun.segments`) are never filtered across.
+
+A signal that is zero but at a few samples (the switch updates of the switching columns) is
+filtered without forming it: :func:`sparse_on_grid` adds the filter's impulse response of
+every sample (and filters a segment's ends exactly, in a window).
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ from typing import Any
 import numpy as np
 
 __all__ = ["DEFAULT_CHUNK", "windows", "lowpass", "overlap_samples", "segments_of",
-           "grid_columns", "filtfilt"]
+           "grid_columns", "filtfilt", "sparse_on_grid"]
 
 #: Default chunk core length [samples]: windows of this plus twice the overlap stay in the
 #: processor cache, where the filter runs several times faster than over a long array.
