@@ -174,6 +174,16 @@ class CandidateBuilder:
             self._ratio_candidates(robot, add)
         return cands
 
+    def _grid_chunks(self, fn: Any, T: int, select: np.ndarray | None = None,
+                     progress: bool = True) -> np.ndarray:
+        """``self._grid(fn(0, T), select)`` in time chunks (:func:`~.chunks.grid_columns`;
+        ``fn(a, b)``: the columns at the samples a .. b - 1 of :meth:`_states`)."""
+        from .chunks import grid_columns
+
+        return grid_columns(self.run_, fn, chunk=getattr(self, "chunk", None), select=select,
+                            progress=getattr(self, "chunk_progress", None) if progress
+                            else None)
+
     def _velocity_std(self) -> np.ndarray:
         """Velocity estimation error std per channel's input [rad/s] (0 when unknown)."""
         se = self.run_.meta.get("state_estimation") or {}
@@ -189,9 +199,10 @@ class CandidateBuilder:
         run, so that its held-out figures are those of the saved model."""
         out = np.full(T, float(sv))
         run = self.run_
-        if len(run.segments) > 1:
+        iv = (run.meta.get("split") or {}).get("validation_segment")
+        if iv is not None and len(run.segments) > iv:
             smp = run.sampling
-            start = run.segments[1][0] if smp is None else smp.parts[1][1].start
+            start = run.segments[iv][0] if smp is None else smp.parts[iv][1].start
             out[start:] = 0.0
         return out
 
@@ -238,18 +249,25 @@ class CandidateBuilder:
         V = np.array([var[g].sum() for g in groups])
         tr_ = run.train
         Dp, Dc = D, D.copy()
-        E = np.zeros((D.size, len(groups)))
+        from .chunks import sparse_on_grid
+
+        # the prior's columns filtered once; a change of the switch (and the posterior's
+        # group columns) is zero but at the ambiguous samples: filtered as impulses
+        # (linearity: the same numbers as filtering the whole columns, to ~1e-13)
+        base = self._grid((C0 + C1 * Dp[:, None]) * sc)
+        gid = np.concatenate([np.full(g.size, e) for e, g in enumerate(groups)])
+        C1a = C1[amb]
         for _ in range(iters):
-            X = self._grid((C0 + C1 * Dc[:, None]) * sc)
+            dD = Dc[amb] - Dp[amb]
+            X = base + sparse_on_grid(run, amb, C1a * (dD * sc)[:, None]) if np.any(dD) \
+                else base
             th, *_ = np.linalg.lstsq(X[tr_], r_fit[tr_], rcond=None)
-            J = C1 @ th                                  # jump of the prediction per unit D
-            if not np.any(J[amb]):
+            Ja = C1a @ th                                # jump of the prediction per unit D
+            if not np.any(Ja):
                 return Dp
-            E[:] = 0.0
-            for e, g in enumerate(groups):
-                E[g, e] = var[g] / V[e] * J[g]
-            Q = self._grid(E * sc)                        # (N, groups)
-            e0 = r_fit - self._grid((C0 + C1 * Dp[:, None]) * sc) @ th
+            Q = sparse_on_grid(run, amb, var[amb] / V[gid] * Ja * sc, gid,
+                               len(groups))              # (N, groups)
+            e0 = r_fit - base @ th
             # only where the torque tells more about the switch than the velocity does
             # (information ratio |q|² V / R ≥ 1); elsewhere the update would fit the noise
             use = np.einsum("ij,ij->j", Q, Q) * V / R >= 1.0
@@ -279,18 +297,38 @@ class CandidateBuilder:
         delta = c.extra["delta"]
         vmax = float(np.quantile(a, 0.99)) or 1.0
 
-        def cols(lv: float) -> np.ndarray:
+        def cols(lv: float, select: np.ndarray | None = None) -> np.ndarray:
             e = np.exp(-((a / math.exp(lv)) ** delta))
-            return self._grid(np.column_stack([p_ * e, n_ * e]) * sc)
+            return self._grid(np.column_stack([p_ * e, n_ * e]) * sc, select)
 
-        def sse(lv: float) -> float:
-            X = np.column_stack([fixed, cols(lv)])[tr_]
-            th, *_ = np.linalg.lstsq(X, r_fit[tr_], rcond=None)
-            e = r_fit[tr_] - X @ th
-            return float(e @ e)
+        memo: dict[float, float] = {}
+
+        def sse(lv: float) -> float:   # the search needs the training samples only
+            lv = float(lv)
+            if lv not in memo:
+                memo[lv] = sse_cols(cols(lv, tr_))
+            return memo[lv]
 
         grid = np.linspace(math.log(vmax * 0.02), math.log(vmax * 0.5), 14)
-        vals = [sse(g) for g in grid]
+        # the grid's columns filtered in one call (the same numbers, fewer passes)
+        vg = np.exp(grid)[None, :]
+
+        def grid_cols(i: int, j: int) -> np.ndarray:
+            eg = np.exp(-((a[i:j, None] / vg) ** delta))
+            return np.concatenate([p_[i:j, None] * eg, n_[i:j, None] * eg], axis=1) * sc
+
+        Eg = self._grid_chunks(grid_cols, a.size, tr_, progress=False)
+        G = grid.size
+        fixed_t, r_t = fixed[tr_], r_fit[tr_]
+
+        def sse_cols(E2: np.ndarray) -> float:   # E2: the training samples
+            X = np.column_stack([fixed_t, E2])
+            th, *_ = np.linalg.lstsq(X, r_t, rcond=None)
+            e = r_t - X @ th
+            return float(e @ e)
+
+        vals = [sse_cols(Eg[:, [i, G + i]]) for i in range(G)]
+        del Eg
         i = int(np.argmin(vals))
         lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
         res = minimize_scalar(sse, bounds=(lo, hi), method="bounded",
@@ -324,9 +362,6 @@ class CandidateBuilder:
         model, data = robot.model, robot.data
         n = robot.n
         T = th.shape[0]
-        Y = np.empty((T, n, 10 * n))
-        for k in range(T):
-            Y[k] = pin.computeJointTorqueRegressor(model, data, th[k], dth[k], ddth[k])
         # structural base parameters from random states
         rng = np.random.default_rng(12345)
         lo = np.where(np.isfinite(model.lowerPositionLimit), model.lowerPositionLimit, -np.pi)
@@ -339,8 +374,31 @@ class CandidateBuilder:
                                                      rng.normal(size=n)))
         Rm = np.concatenate(R, axis=0)
         links = list(robot.joint_names)
+        # structurally non-zero entries (joint row, parameter) of the regressor
+        nzr, nzc = np.nonzero(np.abs(Rm.reshape(-1, n, 10 * n)).max(axis=0) > 0)
+
+        flat = nzr * (10 * n) + nzc
+
+        def regressor(a: int, b: int) -> np.ndarray:
+            Yc = np.empty((b - a, nzr.size))
+            blk = np.empty((min(b - a, 4096), n, 10 * n))
+            reg = pin.computeJointTorqueRegressor
+            for s0 in range(a, b, blk.shape[0]):   # whole matrices, then one gather
+                s1 = min(b, s0 + blk.shape[0])
+                for k in range(s0, s1):
+                    blk[k - s0] = reg(model, data, th[k], dth[k], ddth[k])
+                Yc[s0 - a: s1 - a] = blk[: s1 - s0].reshape(s1 - s0, -1)[:, flat]
+            return Yc
+
+        # the joint torque regressor filtered and on the fitting grid, computed in time chunks
+        # (filtering commutes with the constant maps Gᵀ and the payload parametrisation)
+        Y = np.zeros((_run.fit_index.size, n, 10 * n))
+        Y[:, nzr, nzc] = self._grid_chunks(regressor, T)
         # for exporting physically consistent link parameters (see consistent_link_parameters)
-        sub = Y[:: max(1, T // 4000)]
+        step = max(1, T // 4000)
+        sub = np.zeros((len(range(0, T, step)), n, 10 * n))
+        for i, k in enumerate(range(0, T, step)):
+            sub[i] = pin.computeJointTorqueRegressor(model, data, th[k], dth[k], ddth[k])
         Yf = sub.reshape(-1, 10 * n)
         H = Yf.T @ Yf / sub.shape[0]
         pi0 = np.concatenate([model.inertias[j].toDynamicParameters() for j in range(1, n + 1)])
@@ -364,9 +422,7 @@ class CandidateBuilder:
         sc = cm.torque_scale
 
         def reflect(cols: np.ndarray) -> np.ndarray:
-            Z = np.einsum("tnc,nm->tmc", Y[:, :, cols], G) * sc[None, :, None]
-            T_, m_, c_ = Z.shape
-            return self._grid(Z.reshape(T_, m_ * c_)).reshape(-1, m_, c_)
+            return np.einsum("tnc,nm->tmc", Y[:, :, cols], G) * sc[None, :, None]
 
         frames: list[str] = []
         if "payload" in self.kinds:
@@ -416,11 +472,10 @@ class CandidateBuilder:
                 A = Rm[:, 10 * li: 10 * li + 10] @ P
                 sel = _identifiable(A)
                 if sel[:4] == [0, 1, 2, 3] and len(sel) > 4:
+                    # Y is already filtered and on the fitting grid (linear maps commute)
                     Z = np.einsum("tnc,ck,nm->tmk", Y[:, :, 10 * li: 10 * li + 10],
                                   P[:, sel], G) * sc[None, :, None]
-                    T_, m_, k_ = Z.shape
-                    cf = Candidate("payload", jn, "joint", [_PAYLOAD10[i] for i in sel],
-                                   self._grid(Z.reshape(T_, m_ * k_)).reshape(-1, m_, k_),
+                    cf = Candidate("payload", jn, "joint", [_PAYLOAD10[i] for i in sel], Z,
                                    _EVIDENCE["payload"], {c.key},
                                    {"frame": fname, "full": True, "P": P, "sel": sel})
                     cf.variant = "full"
@@ -442,9 +497,8 @@ class CandidateBuilder:
         J = np.column_stack([(unit(p0 + 1e-4 * e) - unit(p0 - 1e-4 * e)) / 2e-4
                              for e in np.eye(3)]) @ R
         P = np.column_stack([unit(p0) - J @ c0, J])  # (10, 4)
-        Z = np.einsum("tnc,ck,nm->tmk", ex["Y"], P, ex["G"]) * ex["sc"][None, :, None]
-        T_, m_, k_ = Z.shape
-        c.X = self._grid(Z.reshape(T_, m_ * k_)).reshape(-1, m_, k_)
+        # ex["Y"]: the link's regressor columns already filtered and on the fitting grid
+        c.X = np.einsum("tnc,ck,nm->tmk", ex["Y"], P, ex["G"]) * ex["sc"][None, :, None]
 
     def _refine_payload(self, c: Candidate, added: Sequence[str], iters: int = 4) -> None:
         """Gauss-Newton on the centre of mass: refit (with ``added``) and re-linearise."""
@@ -505,13 +559,18 @@ class CandidateBuilder:
         c = self.candidates_[key]
         run = self.run_
         k = c.extra["channel"]
-        v = self._states()[1][:, run.cmap.index[k]]
-        a, s = np.abs(v), np.sign(v)
         vs, dl = float(c.extra["vs"]), float(c.extra["delta"])
-        z = (a / vs) ** dl
-        de = np.exp(-z) * dl * z  # d e / d ln vs
-        D = self._grid(np.column_stack([np.maximum(s, 0) * de, np.minimum(s, 0) * de])
-                        * run.cmap.torque_scale[k])
+        cached = c.extra.get("D_grid")   # the derivative columns at this vs (rank after rank)
+        if cached is not None and cached[0] == (vs, dl):
+            D = cached[1]
+        else:
+            v = self._states()[1][:, run.cmap.index[k]]
+            a, s = np.abs(v), np.sign(v)
+            z = (a / vs) ** dl
+            de = np.exp(-z) * dl * z  # d e / d ln vs
+            D = self._grid(np.column_stack([np.maximum(s, 0) * de, np.minimum(s, 0) * de])
+                           * run.cmap.torque_scale[k])
+            c.extra["D_grid"] = ((vs, dl), D)
         th = f.theta[-6:]
         g = (th[2] - th[0]) * D[:, 0] + (th[3] - th[1]) * D[:, 1]
         idx = self._idx(f.keys)

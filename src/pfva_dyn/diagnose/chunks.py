@@ -1,0 +1,342 @@
+"""Columns of a long run in time chunks: filtered like the torques, sampled on the fitting grid.
+
+A prepared run keeps its states at the full sample rate ((T, m) arrays: small), but the
+regressor columns of the candidate library are (T, m, p): at 1 kHz for ten minutes and a few
+hundred columns they do not fit in memory. :func:`grid_columns` evaluates a column function
+chunk by chunk over time, low-passes each chunk with the run's zero-phase filter and keeps only
+the samples of the fitting grid, so that memory at the full rate is bounded by the chunk
+length, not the run length.
+
+Exactness. The chunks overlap by :func:`overlap_samples` on each side: the length after which
+the filter's impulse response has decayed below 1e-15 of its peak (many settling lengths of the
+IIR filter). A segment's first and last chunks get the same odd padding as the whole segment,
+so every sample of the fitting grid equals the whole-segment result to rounding (the tests
+check 1e-12 relative); one chunk per segment *is* the in-memory computation. Segments
+(separately filtered runs, :attr:`PreparedRun.segments`) are never filtered across.
+
+A signal that is zero but at a few samples (the switch updates of the switching columns) is
+filtered without forming it: :func:`sparse_on_grid` adds the filter's impulse response of
+every sample (and filters a segment's ends exactly, in a window).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+__all__ = ["DEFAULT_CHUNK", "windows", "lowpass", "overlap_samples", "segments_of",
+           "grid_columns", "filtfilt", "sparse_on_grid"]
+
+#: Default chunk core length [samples]: windows of this plus twice the overlap stay in the
+#: processor cache, where the filter runs several times faster than over a long array.
+DEFAULT_CHUNK = 1 << 16
+
+
+def overlap_samples(sos: np.ndarray | None, tol: float = 1e-14) -> int:
+    """Samples after which the impulse response of ``sos`` stays below ``tol`` of its peak.
+
+    From the slowest pole (radius r): n = 1.25 ln(tol) / ln(r) (the margin covers the
+    polynomial factor of clustered poles); 0 without a filter.
+    """
+    if sos is None:
+        return 0
+    from scipy.signal import sos2zpk
+
+    _, p, _ = sos2zpk(np.asarray(sos, float))
+    r = float(np.max(np.abs(p))) if p.size else 0.0
+    if r <= 0.0:
+        return 1
+    if r >= 1.0:
+        raise ValueError(f"the torque filter is not stable (pole radius {r:.6g})")
+    return int(math.ceil(1.25 * math.log(tol) / math.log(r))) + 8
+
+
+def segments_of(run: Any) -> list[tuple[int, int, int, Any]]:
+    """(start, stop, padlen, sos) of every separately filtered sample range of a run."""
+    if run.segments:
+        return [tuple(s) for s in run.segments]  # type: ignore[misc]
+    return [(0, int(run.t.size), int(run.padlen), run.sos)]
+
+
+def filtfilt(sos: Any, x: np.ndarray, padlen: int) -> np.ndarray:
+    """``sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=padlen)``; identity without a
+    filter. Wide arrays are filtered in blocks of columns (bounded temporaries), two threads
+    at a time (the filter releases the GIL; columns are independent: the same numbers)."""
+    x = np.asarray(x, dtype=float)
+    if sos is None:
+        return x
+    from scipy.signal import sosfiltfilt
+
+    flat = x.reshape(x.shape[0], -1)
+    k = flat.shape[1]
+    if k < 4 or flat.size < 1 << 20:
+        return sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=padlen)
+    from concurrent.futures import ThreadPoolExecutor
+
+    width = max(1, min((k + 1) // 2, (1 << 21) // flat.shape[0]))   # ≤ 16 MB per block
+    out = np.empty_like(flat)
+
+    def one(a: int) -> None:
+        out[:, a: a + width] = sosfiltfilt(sos, flat[:, a: a + width], axis=0,
+                                           padtype="odd", padlen=padlen)
+
+    with ThreadPoolExecutor(2) as ex:
+        list(ex.map(one, range(0, k, width)))
+    return out.reshape(x.shape)
+
+
+def windows(s0: int, s1: int, overlap: int, chunk: int | None = None
+            ) -> list[tuple[int, int, int, int]]:
+    """Chunks of the segment ``s0 .. s1 - 1``: (core start, core stop, window start, window
+    stop); the cores tile the segment, each window adds ``overlap`` samples on both sides
+    (clipped to the segment). ``chunk`` 0: one chunk (the whole segment)."""
+    core = max(DEFAULT_CHUNK, 4 * overlap) if chunk is None else int(chunk)
+    n = s1 - s0
+    if core <= 0 or n <= core + 2 * overlap:
+        return [(s0, s1, s0, s1)]
+    k = int(math.ceil(n / core))
+    e = np.linspace(s0, s1, k + 1).round().astype(int).tolist()
+    return [(a, b, max(s0, a - overlap), min(s1, b + overlap)) for a, b in zip(e[:-1], e[1:])]
+
+
+def lowpass(run: Any, x: np.ndarray, *, chunk: int | None = None,
+            rows: np.ndarray | None = None) -> np.ndarray:
+    """The run's zero-phase low pass of ``x`` (T, ...) segment by segment, in chunks; with
+    ``rows`` (sorted sample indices) only those rows are returned."""
+    x = np.asarray(x, dtype=float)
+    out = np.empty((x.shape[0] if rows is None else rows.size,) + x.shape[1:])
+    for s0, s1, pad, sos in segments_of(run):
+        L = overlap_samples(sos)
+        for c0, c1, w0, w1 in windows(s0, s1, L, chunk):
+            if rows is None:
+                a, b = c0, c1
+                src = np.arange(c0, c1)
+            else:
+                a, b = np.searchsorted(rows, [c0, c1])
+                src = rows[a:b]
+            if b <= a:
+                continue
+            y = filtfilt(sos, x[w0:w1], min(pad, w1 - w0 - 1))
+            out[a:b] = y[src - w0]
+    return out
+
+
+def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
+                 chunk: int | None = None,
+                 progress: Callable[[int, int], None] | None = None,
+                 select: np.ndarray | None = None) -> np.ndarray:
+    """``run.on_grid(fn(0, T))`` without evaluating ``fn`` on the whole run at once.
+
+    Parameters
+    ----------
+    run : PreparedRun
+    fn : callable (a, b) -> (b - a, ...) array
+        Columns at the samples ``a .. b - 1`` of the run's grid; of an irregular run
+        (``run.sampling``), at its raw samples ``a .. b - 1``, interpolated to the grid like
+        the data (:meth:`~.estimation.Sampling.to_grid`).
+    chunk : int, optional
+        Chunk core length [samples] (default :data:`DEFAULT_CHUNK`, at least four times the
+        overlap; ``0``: one chunk per segment, the in-memory computation).
+    progress : callable (done, total), optional
+        Called after every chunk with the samples done and the total.
+    select : (N,) bool array or indices, optional
+        Only these samples of the fitting grid (chunks without any are skipped).
+
+    Returns
+    -------
+    (N, ...) array
+        The columns filtered like the torques, on the fitting grid ``run.fit_index`` (its
+        ``select`` samples).
+    """
+    smp = getattr(run, "sampling", None)
+    fi = np.asarray(run.fit_index)
+    if select is not None:
+        fi = fi[select]
+    out: np.ndarray | None = None
+    T = int(run.t.size)
+    done = 0
+    for s0, s1, pad, sos in segments_of(run):
+        sel = np.flatnonzero((fi >= s0) & (fi < s1))
+        if sel.size == 0:
+            continue
+        L = overlap_samples(sos)
+        for c0, c1, w0, w1 in windows(s0, s1, L, chunk):
+            pick = sel[(fi[sel] >= c0) & (fi[sel] < c1)]
+            if pick.size == 0:
+                continue
+            if smp is None:
+                x = np.asarray(fn(w0, w1), dtype=float)
+                if x.shape[0] != w1 - w0:
+                    raise ValueError(f"column function returned {x.shape[0]} rows for "
+                                     f"samples {w0}..{w1 - 1} ({w1 - w0} expected)")
+            else:   # columns at the raw times that the window's grid points interpolate
+                i, wt = _raw_neighbours(smp, w0, w1)
+                r0, r1 = int(i.min()), min(int(i.max()) + 2, int(smp.t_raw.size))
+                xr = np.asarray(fn(r0, r1), dtype=float)
+                wt = wt.reshape((-1,) + (1,) * (xr.ndim - 1))
+                x = (1.0 - wt) * xr[i - r0] + wt * xr[np.minimum(i + 1, r1 - 1) - r0]
+            p = min(pad, x.shape[0] - 1)
+            y = filtfilt(sos, x, p)
+            if out is None:
+                out = np.zeros((fi.size,) + x.shape[1:])
+            out[pick] = y[fi[pick] - w0]
+            done += c1 - c0
+            if progress is not None:
+                progress(done, T)
+    if out is None:
+        raise ValueError("the run has no fitting-grid samples")
+    return out
+
+
+def _raw_neighbours(smp: Any, w0: int, w1: int) -> tuple[np.ndarray, np.ndarray]:
+    """Left raw neighbour (index into the raw samples) and right weight of the grid points
+    ``w0 .. w1 - 1`` of an irregular run (:class:`~.estimation.Sampling`, or one segment of
+    a :class:`~.estimation.SegmentedSampling`); identity for a uniform segment."""
+    parts = getattr(smp, "parts", None)
+    if parts is None:
+        return smp.index[w0:w1], smp.weight[w0:w1]
+    for g, r, sub in parts:
+        if g.start <= w0 < g.stop:
+            if sub is None:
+                return r.start + np.arange(w0 - g.start, w1 - g.start), np.zeros(w1 - w0)
+            return (r.start + sub.index[w0 - g.start: w1 - g.start],
+                    sub.weight[w0 - g.start: w1 - g.start])
+    raise ValueError(f"grid samples {w0}..{w1 - 1} are in no segment of the run's sampling")
+
+
+def _grid_interp(run: Any) -> tuple[np.ndarray, np.ndarray] | None:
+    """(left raw neighbour, right weight) of every grid point of an irregular run, over all
+    its segments; None for a uniform run (cached on the run)."""
+    smp = getattr(run, "sampling", None)
+    if smp is None:
+        return None
+    key = "grid_interp"
+    if key not in run._cache:
+        parts = getattr(smp, "parts", None)
+        if parts is None:
+            run._cache[key] = (np.asarray(smp.index), np.asarray(smp.weight, float))
+        else:
+            idx, w = [], []
+            for g, r, sub in parts:
+                n = g.stop - g.start
+                if sub is None:
+                    idx.append(r.start + np.arange(n))
+                    w.append(np.zeros(n))
+                else:
+                    idx.append(r.start + np.asarray(sub.index))
+                    w.append(np.asarray(sub.weight, float))
+            run._cache[key] = (np.concatenate(idx), np.concatenate(w))
+    return run._cache[key]
+
+
+def _kernel(run: Any, sos: Any, L: int) -> np.ndarray:
+    """The zero-phase filter's response to a unit impulse far from any edge, offsets -L..L."""
+    key = ("kernel", np.asarray(sos).tobytes(), L)
+    if key not in run._cache:
+        e = np.zeros(4 * L + 1)
+        e[2 * L] = 1.0
+        run._cache[key] = filtfilt(sos, e, 0)[L: 3 * L + 1]
+    return run._cache[key]
+
+
+def sparse_on_grid(run: Any, samples: np.ndarray, values: np.ndarray,
+                   col: np.ndarray | None = None, ncols: int | None = None) -> np.ndarray:
+    """``run.on_grid(to_run_grid(run, x))`` of a signal ``x`` that is zero except at a few
+    samples, without forming it: each sample adds the filter's impulse response (the same
+    numbers to the 1e-14 of :func:`overlap_samples`; near a segment's edges the edge is
+    filtered exactly, in a window).
+
+    Parameters
+    ----------
+    samples : (s,) int array
+        Sample indices (of the state times: the raw times of an irregular run).
+    values : (s,) or (s, c) array
+        The signal at those samples.
+    col : (s,) int array, optional
+        With 1-D ``values``: the output column of each sample (``ncols`` columns).
+
+    Returns
+    -------
+    (N, c) or (N, ncols) array on the fitting grid.
+    """
+    samples = np.asarray(samples, dtype=int)
+    vals = np.asarray(values, dtype=float)
+    if col is not None:
+        col = np.asarray(col, dtype=int)
+        nc = int(ncols if ncols is not None else col.max() + 1)
+        vals = vals.reshape(-1)
+    else:
+        vals = vals.reshape(samples.size, -1)
+        nc = vals.shape[1]
+    gi = _grid_interp(run)
+    if gi is not None:   # raw samples → the grid points that interpolate them
+        idx, w = gi
+        Js, ris, ws = [], [], []
+        for shift, wt in ((0, 1.0 - w), (1, w)):   # idx_j == s (left) or idx_j + 1 == s
+            lo = np.searchsorted(idx, samples - shift, side="left")
+            hi = np.searchsorted(idx, samples - shift, side="right")
+            for i in np.flatnonzero(hi > lo):
+                jj = np.arange(lo[i], hi[i])
+                Js.append(jj)
+                ris.append(np.full(jj.size, i))
+                ws.append(wt[jj])
+        J = np.concatenate(Js) if Js else np.zeros(0, int)
+        ri = np.concatenate(ris) if ris else np.zeros(0, int)
+        wts = np.concatenate(ws) if ws else np.zeros(0)
+        gv = wts * vals[ri] if col is not None else wts[:, None] * vals[ri]
+        gc = col[ri] if col is not None else None
+    else:
+        J, gv, gc = samples, vals, col
+    fi = np.asarray(run.fit_index)
+    out = np.zeros((fi.size, nc))
+    for s0, s1, pad, sos in segments_of(run):
+        inseg = (J >= s0) & (J < s1)
+        if not inseg.any():
+            continue
+        sel = np.flatnonzero((fi >= s0) & (fi < s1))
+        F = fi[sel]
+        if sos is None:   # no filter: the samples themselves
+            for i in np.flatnonzero(inseg):
+                r = np.searchsorted(F, J[i])
+                if r < F.size and F[r] == J[i]:
+                    if gc is None:
+                        out[sel[r]] += gv[i]
+                    else:
+                        out[sel[r], gc[i]] += gv[i]
+            continue
+        L = overlap_samples(sos)
+        K = _kernel(run, sos, L)
+        M = L + pad + 1
+        near = inseg & ((J - s0 < M) | (s1 - 1 - J < M))
+        for i in np.flatnonzero(inseg & ~near):   # the impulse response, far from the edges
+            a, b = np.searchsorted(F, [J[i] - L, J[i] + L + 1])
+            if b <= a:
+                continue
+            h = K[F[a:b] - J[i] + L]
+            if gc is None:
+                out[sel[a:b]] += h[:, None] * gv[i][None, :]
+            else:
+                out[sel[a:b], gc[i]] += h * gv[i]
+        for side in ("start", "end"):   # near an edge: filter that end of the segment
+            pick = np.flatnonzero(near & ((J - s0 < M) if side == "start" else
+                                          (s1 - 1 - J < M) & ~(J - s0 < M)))
+            if pick.size == 0:
+                continue
+            if side == "start":
+                w0, w1 = s0, min(s1, int(J[pick].max()) + L + 1)
+            else:
+                w0, w1 = max(s0, int(J[pick].min()) - L), s1
+            cols_used = np.unique(gc[pick]) if gc is not None else np.arange(nc)
+            xw = np.zeros((w1 - w0, cols_used.size))
+            for i in pick:
+                if gc is None:
+                    xw[J[i] - w0] += gv[i]
+                else:
+                    xw[J[i] - w0, np.searchsorted(cols_used, gc[i])] += gv[i]
+            yw = filtfilt(sos, xw, min(pad, w1 - w0 - 1))
+            a, b = np.searchsorted(F, [w0, w1])
+            out[np.ix_(sel[a:b], cols_used)] += yw[F[a:b] - w0]
+    return out
