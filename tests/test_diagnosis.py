@@ -48,7 +48,7 @@ def test_whiteness_white_noise_and_sine():
     assert whiteness(rng.normal(size=2000))["white"]
     w = whiteness(np.sin(np.arange(2000) * 0.05))
     assert not w["white"] and w["outside"] == 25
-    assert w["bound"] == pytest.approx(1.96 / np.sqrt(2000), rel=1e-3)
+    assert w["bound"] == pytest.approx([1.96 / np.sqrt(2000)] * 25, rel=1e-3)
 
 
 @pytest.fixture(scope="module")

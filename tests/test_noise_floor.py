@@ -284,3 +284,54 @@ def test_estimation_building_blocks():
     v = rng.normal(size=(t.size, 2))
     ref = np.column_stack([np.interp(t[:-1], traw, v[:, k]) for k in range(2)])
     np.testing.assert_allclose(S.to_grid(v), ref, rtol=0, atol=1e-12)
+
+
+def test_whiteness_is_judged_against_the_noise_own_autocorrelation():
+    """White noise through the zero-phase torque filter, sampled at the whiteness grid's
+    Nyquist step, is not white: lag 1 is about +0.1. The null autocorrelation from the filter's
+    impulse response matches a Monte Carlo of the filtered noise, Bartlett's bounds match its
+    spread, and the test against that null holds its 1 % false-alarm rate while a 0.3 Hz
+    sine at the noise's own level is always caught."""
+    from scipy.signal import sosfiltfilt
+
+    from pfva_dyn.diagnose.estimation import butter_sos, noise_autocorrelations
+    from pfva_dyn.diagnose.residuals import autocorrelation, whiteness
+
+    dt, fc = 2e-3, 2.0
+    sos = butter_sos(fc, dt)
+    lag = int(round(1 / (2 * fc) / dt))
+    null = noise_autocorrelations(dt, method="butterworth", cutoff_hz=fc, torque_sos=sos,
+                                  lag=lag, max_lag=25)
+    assert null[:, 0] == pytest.approx([1, 1, 1])
+    assert null[0, 1] == pytest.approx(0.099, abs=0.005)
+    rng = np.random.default_rng(1)
+    acfs, alarms, caught = [], 0, 0
+    R = 150
+    for _ in range(R):
+        y = sosfiltfilt(sos, rng.normal(size=60000))[1500:-1500:lag]   # edges trimmed
+        acfs.append(autocorrelation(y, 25))
+        w = whiteness(y, null=null[0])
+        alarms += not w["white"]
+        t = np.arange(y.size) * lag * dt
+        caught += not whiteness(y + np.std(y) * np.sin(2 * np.pi * 0.3 * t),
+                                null=null[0])["white"]
+    acfs = np.array(acfs)
+    np.testing.assert_allclose(acfs.mean(axis=0)[1:6], null[0, 1:6], atol=0.02)
+    np.testing.assert_allclose(acfs.std(axis=0)[1:6], np.array(w["bound"][:5]) / 1.96,
+                               rtol=0.2)
+    assert alarms / R <= 0.03 and caught == R
+    # against a white null the same noise is called coloured more often
+    assert whiteness(y)["null"][1] == 0.0
+    # m channels as one family: the allowed count grows with m
+    assert whiteness(y, family=12)["allowed"] > whiteness(y)["allowed"]
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_long_clean_run_says_nothing_is_left(seed):
+    """A 60 s clean run (three times the other cases: a sharper whiteness test) still says
+    "nothing systematic is left" (these seeds were called not white against a white null)."""
+    meas, _ = generate(R3, [], **dict(REAL, duration=60.0, seed=seed))
+    ident = Identifier(R3).fit(prepare(meas, R3))
+    assert ident.rungs_[0]["white"] and ident.verdict_ == "nothing systematic is left"
+    ident.ladder()
+    assert [g["added"] for g in ident.rungs_[1:]] == []

@@ -479,6 +479,57 @@ def noise_gains(dt: float, *, method: str, cutoff_hz: float, torque_sos: np.ndar
     return np.array(out)
 
 
+def noise_autocorrelations(dt: float, *, method: str, cutoff_hz: float,
+                           torque_sos: np.ndarray | None, lag: int, max_lag: int,
+                           options: dict[str, Any] | None = None) -> np.ndarray:
+    """Autocorrelation of white noise through each path to the residual, at lags ``k·lag``
+    samples (k = 0..``max_lag``): (3, max_lag + 1).
+
+    Rows: torque-sensor noise through the torque filter (and angle noise, which only that
+    filter acts on), angle noise through the smoother's first derivative and the torque
+    filter, and through its second derivative and the torque filter. A residual that is pure
+    noise has the autocorrelation of their mixture (:func:`pfva_dyn.diagnose.noise.noise_floor`
+    weighs the rows by each path's share of the floor), which is what the whiteness test
+    compares with: a zero-phase low pass sampled at the Nyquist rate of its band is not white
+    (lag 1 is about +0.1 for a 4th-order Butterworth), and the second-derivative noise peaks
+    near the cutoff.
+
+    Exact for the linear smoothers (autocorrelation of the impulse response), empirical (a
+    white-noise realisation) for the others.
+    """
+    lag = max(1, int(lag))
+    L = int(max(4001, 2 * lag * max_lag + 1))
+    if torque_sos is not None:
+        L = max(L, 2 * int(6.0 * settling_length(torque_sos, dt) / dt) + 1)
+    if L % 2 == 0:
+        L += 1
+    linear = method in ("butterworth", "savgol")
+    if linear:
+        x = np.zeros((L, 1))
+        x[L // 2] = 1.0
+    else:
+        x = np.random.default_rng(0).normal(size=(4 * L, 1))
+    _, b, c, _ = smooth_derivatives(x, dt, method=method, cutoff_hz=cutoff_hz, options=options)
+    out = np.zeros((3, max_lag + 1))
+    for row, y in enumerate((x, b, c)):
+        y = y[:, 0]
+        if torque_sos is not None:
+            from scipy.signal import sosfiltfilt
+
+            y = sosfiltfilt(torque_sos, y, padtype="odd", padlen=min(3 * (2 * len(
+                torque_sos) + 1), y.size - 1))
+        if not linear:
+            y = y[y.size // 8: y.size - y.size // 8] - np.mean(y)
+        d = float(y @ y)
+        if d == 0:
+            out[row, 0] = 1.0
+            continue
+        for k in range(max_lag + 1):
+            s = k * lag
+            out[row, k] = float(y[: y.size - s] @ y[s:]) / d if s < y.size else 0.0
+    return out
+
+
 # --------------------------------------------------------------------------------------------
 # everything
 # --------------------------------------------------------------------------------------------

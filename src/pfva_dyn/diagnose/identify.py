@@ -230,7 +230,8 @@ class Identifier(CandidateBuilder):
         self.fit_ = self._solve([])
         self.rungs_ = [self._rung(None, None)]
         self.diagnostics_ = residual_diagnostics(run, self.baseline_["residual"],
-                                                 floor=self._fl)
+                                                 floor=self._fl,
+                                                 null_acf=self.noise_floor_.get("acf"))
         self.diagnostics_["verdict"] = self.rungs_[0]["verdict"]
         self.diagnostics_["words"] = [self._verdict_words(self.rungs_[0], "baseline")] \
             + self.diagnostics_["words"]
@@ -586,7 +587,7 @@ class Identifier(CandidateBuilder):
         run = self.run_
         X = self._X[:, :, self._idx(f.keys)]
         r = self._r0 - X @ f.theta
-        wt = whiteness_all(run, r)
+        wt = whiteness_all(run, r, null=self.noise_floor_.get("acf"))
         ch = run.channels
         flr = self._fl_rows
         fl = np.sqrt(np.mean(flr**2, axis=0))   # pooled over the segments (one run: the floor)
@@ -778,8 +779,13 @@ class Identifier(CandidateBuilder):
         return save_model(path, self.model_)
 
 
-def whiteness_all(run: PreparedRun, r: np.ndarray, max_lag: int = 25) -> dict[str, Any]:
-    """Whiteness of every channel of a (N, m) residual on the whiteness grid."""
+def whiteness_all(run: PreparedRun, r: np.ndarray, max_lag: int = 25, *,
+                  null: np.ndarray | None = None) -> dict[str, Any]:
+    """Whiteness of every channel of a (N, m) residual on the whiteness grid, against the
+    noise floor's own autocorrelation ``null`` (m, ≥ max_lag + 1) when given, the m channels
+    tested as one family (:func:`~.residuals.whiteness`)."""
     ws = run.white_step
-    ch = {c: whiteness(r[::ws, k], max_lag)["white"] for k, c in enumerate(run.channels)}
+    m = len(run.channels)
+    ch = {c: whiteness(r[::ws, k], max_lag, null=None if null is None else null[k],
+                       family=m)["white"] for k, c in enumerate(run.channels)}
     return {"white": all(ch.values()), "channels": ch}

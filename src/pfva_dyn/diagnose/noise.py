@@ -13,7 +13,12 @@ Two parts add in variance, per channel c (channel units, N·m):
 
 The floor is a model-free statement of what "nothing left to explain" looks like: a final
 residual whose RMS is at the floor on every channel and that is white and unbiased leaves
-nothing systematic (:func:`verdict`).
+nothing systematic (:func:`verdict`). "White" means: no more correlated than the floor's own
+noise. The torque filter and the smoother colour it (lag 1 of the whiteness grid is about
++0.1 for the sensor part, and strongly negative for the second-derivative part, which peaks
+near the cutoff), so the floor also carries ``acf``, the autocorrelation that noise has on the
+whiteness grid (each path's impulse-response autocorrelation weighted by its share), and the
+whiteness test compares with it (:func:`~.residuals.whiteness`).
 """
 
 from __future__ import annotations
@@ -123,12 +128,53 @@ def _floor(run: PreparedRun, robot: PFVARobot, nz: dict[str, Any], rows: np.ndar
     state = np.sqrt(var_state + var_v)
     tot = np.sqrt(sensor**2 + state**2)
     tot = np.where(tot > 0, tot, np.finfo(float).tiny)
+    acf = _null_acf(run, rows, np.column_stack([sensor**2, var_v, var_state]))
     return {"channels": dict(zip(ch, tot.tolist())), "sensor": dict(zip(ch, sensor.tolist())),
             "states": dict(zip(ch, state.tolist())),
             "total": float(np.sqrt(np.mean(tot**2))), "values": tot,
+            "acf": acf, "acf_lags_s": _whiteness_dt(run, rows),
             "method": "sensor: MAD of second differences of the raw torques x the torque "
                       "filter's gain; states: encoder resolution (after fusion) through the "
                       "smoother's derivatives and the model's input inertia and damping"}
+
+
+def _lag_samples(run: PreparedRun, rows: np.ndarray) -> int:
+    """Samples of the run's grid between two samples of the whiteness grid."""
+    step = int(np.median(np.diff(rows))) if rows.size > 1 else 1
+    return max(1, step) * max(1, int(run.white_step))
+
+
+def _whiteness_dt(run: PreparedRun, rows: np.ndarray) -> float:
+    return float(_lag_samples(run, rows) * run.dt) if run.t.size > 1 else 0.0
+
+
+def _null_acf(run: PreparedRun, rows: np.ndarray, shares: np.ndarray, max_lag: int = 25
+              ) -> np.ndarray:
+    """Autocorrelation on the whiteness grid of a residual that is the floor's noise alone,
+    (m_c, max_lag + 1): each path's (:func:`~.estimation.noise_autocorrelations`) weighted by
+    its variance share ``shares`` (m_c, 3): sensor, velocity and acceleration noise."""
+    from .estimation import noise_autocorrelations
+
+    m = shares.shape[0]
+    sm = (run.meta.get("state_estimation") or {}).get("smoother") or {}
+    cutoff = sm.get("cutoff_hz")
+    if cutoff is None or run.t.size < 2:
+        out = np.zeros((m, max_lag + 1))
+        out[:, 0] = 1.0
+        return out
+    method = sm.get("method", "butterworth")
+    if method == "butterworth":
+        opts: dict[str, Any] | None = {"order": int(sm.get("order", 4))}
+    elif method == "savgol":
+        opts = {"window": int(sm["window"]), "polyorder": int(sm["polyorder"])}
+    else:
+        opts = sm.get("options")
+    paths = noise_autocorrelations(run.dt, method=method, cutoff_hz=float(cutoff),
+                                   torque_sos=run.sos, lag=_lag_samples(run, rows),
+                                   max_lag=max_lag, options=opts)
+    tot = shares.sum(axis=1, keepdims=True)
+    w = np.where(tot > 0, shares / np.where(tot > 0, tot, 1.0), [1.0, 0.0, 0.0])
+    return w @ paths
 
 
 def bias(r: np.ndarray, floor: np.ndarray, n_eff: float, *, z: float = 4.0

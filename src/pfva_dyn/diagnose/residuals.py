@@ -129,17 +129,36 @@ def cross_correlation(r: np.ndarray, u: np.ndarray, max_lag: int = 25) -> np.nda
     return np.array(out)
 
 
-def whiteness(r: np.ndarray, max_lag: int = 25, confidence: float = 0.95) -> dict[str, Any]:
-    """Residual whiteness test (MATLAB ``resid`` convention).
+def whiteness(r: np.ndarray, max_lag: int = 25, confidence: float = 0.95, *,
+              null: np.ndarray | None = None, family: int = 1) -> dict[str, Any]:
+    """Residual whiteness test (MATLAB ``resid`` convention), against the noise's own
+    autocorrelation when it is known.
 
-    The autocorrelation at lags 1..``max_lag`` is compared with ±z/√N (z = 1.96 at 95 %).
-    The residual is called white when the number of lags outside the bounds does not exceed
-    the 99th percentile of its binomial distribution under whiteness (4 of 25 at 95 %).
+    The autocorrelation at lags 1..``max_lag`` is compared with ``null`` (the autocorrelation
+    the noise alone would have, e.g. :func:`pfva_dyn.diagnose.noise.noise_floor`'s ``acf``;
+    default 0, white noise) ± z σ_k, with σ_k from Bartlett's formula for that null
+    (1/√N for white noise; z = 1.96 at 95 %). The residual is called white when the number
+    of lags outside the bounds does not exceed the 1 − 0.01/``family`` quantile of its
+    binomial distribution under the null (4 of 25 at 95 % for one channel): ``family``
+    channels tested together are all called white by pure noise 99 % of the time.
+
+    Parameters
+    ----------
+    r : (N,) array
+        Residual on the whiteness grid.
+    max_lag : int
+    confidence : float
+        Per-lag confidence of the bounds.
+    null : (≥ max_lag + 1,) array, optional
+        Autocorrelation of the noise at lags 0, 1, ... (lag 0 is 1).
+    family : int
+        Channels tested together (Bonferroni on the count of lags outside).
 
     Returns
     -------
     dict
-        ``acf`` (lags 0..L), ``bound``, ``outside`` (count), ``white`` (bool), ``n``.
+        ``acf`` (lags 0..L), ``null`` (lags 0..L), ``bound`` (lags 1..L, half-widths),
+        ``outside`` (count), ``allowed``, ``white`` (bool), ``n``, ``max_lag``.
     """
     from scipy.stats import binom, norm
 
@@ -147,11 +166,23 @@ def whiteness(r: np.ndarray, max_lag: int = 25, confidence: float = 0.95) -> dic
     max_lag = max(1, min(int(max_lag), r.size - 2))   # a short residual has fewer lags
     acf = autocorrelation(r, max_lag)
     z = float(norm.ppf(0.5 + confidence / 2.0))
-    bound = z / math.sqrt(max(r.size, 1))
-    out = int(np.sum(np.abs(acf[1:]) > bound))
-    allowed = int(binom.ppf(0.99, max_lag, 1.0 - confidence))
-    return {"acf": acf.tolist(), "bound": bound, "outside": out, "allowed": allowed,
-            "white": bool(out <= allowed), "n": int(r.size), "max_lag": int(max_lag)}
+    n = max(r.size, 1)
+    rho = np.zeros(3 * max_lag + 2)
+    if null is not None:
+        nl = np.asarray(null, float)[: rho.size]
+        rho[: nl.size] = nl
+    rho[0] = 1.0
+    j = np.arange(1, 2 * max_lag + 1)
+    sd = np.empty(max_lag)
+    for k in range(1, max_lag + 1):   # Bartlett: var r_k = Σ_j (ρ_{j+k} + ρ_{j−k} − 2ρ_jρ_k)² / N
+        sd[k - 1] = math.sqrt(float(np.sum((rho[j + k] + rho[np.abs(j - k)]
+                                             - 2.0 * rho[j] * rho[k]) ** 2)) / n)
+    bound = z * sd
+    out = int(np.sum(np.abs(acf[1:] - rho[1: max_lag + 1]) > bound))
+    allowed = int(binom.ppf(1.0 - 0.01 / max(1, int(family)), max_lag, 1.0 - confidence))
+    return {"acf": acf.tolist(), "null": rho[: max_lag + 1].tolist(), "bound": bound.tolist(),
+            "outside": out, "allowed": allowed, "white": bool(out <= allowed), "n": int(r.size),
+            "max_lag": int(max_lag)}
 
 
 # --------------------------------------------------------------------------------------------
@@ -215,8 +246,8 @@ def _velocity_zone(r: np.ndarray, v: np.ndarray, bins: int = 10) -> dict[str, An
 
 
 def residual_diagnostics(run: PreparedRun, residual: np.ndarray, *, max_lag: int = 25,
-                         floor: np.ndarray | None = None, tolerance: float = 1.2
-                         ) -> dict[str, Any]:
+                         floor: np.ndarray | None = None, tolerance: float = 1.2,
+                         null_acf: np.ndarray | None = None) -> dict[str, Any]:
     """Per-channel diagnostics of a residual on the fitting grid.
 
     Parameters
@@ -252,7 +283,8 @@ def residual_diagnostics(run: PreparedRun, residual: np.ndarray, *, max_lag: int
     for k, ch in enumerate(cm.channels):
         r = residual[:, k]
         d: dict[str, Any] = {"rms": float(np.sqrt(np.mean(r**2))), "mean": float(np.mean(r))}
-        d["whiteness"] = whiteness(r[::ws], max_lag)
+        d["whiteness"] = whiteness(r[::ws], max_lag, null=None if null_acf is None
+                                   else null_acf[k], family=len(cm.channels))
         sig = {}
         for i, name in enumerate(cm.all_inputs):
             for lab, u in (("q", phi[:, i]), ("dq", dphi[:, i]), ("ddq", ddphi[:, i]),

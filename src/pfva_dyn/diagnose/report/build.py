@@ -63,7 +63,8 @@ def final_diagnostics(ident: Any) -> dict[str, Any]:
     (against its noise floor when it has one), led by the identifier's verdict sentence."""
     from ..residuals import residual_diagnostics
 
-    d = residual_diagnostics(ident.run_, ident.residual(), floor=getattr(ident, "_fl", None))
+    d = residual_diagnostics(ident.run_, ident.residual(), floor=getattr(ident, "_fl", None),
+                             null_acf=getattr(ident, "noise_floor_", {}).get("acf"))
     if hasattr(ident, "noise_floor_") and hasattr(ident, "_verdict_words"):
         d["words"] = [ident._verdict_words(ident.rungs_[-1], "final")] + d["words"]
     return d

@@ -366,7 +366,8 @@ def summarise(ident: Any, final_diagnostics: Mapping[str, Any] | None = None
     run = ident.run_
     units = channel_units(ident.robot, run.cmap)
     diag = final_diagnostics if final_diagnostics is not None else residual_diagnostics(
-        run, ident.residual())
+        run, ident.residual(), floor=getattr(ident, "_fl", None),
+        null_acf=getattr(ident, "noise_floor_", {}).get("acf"))
     nf = noise_floor(ident, run.channels)
     rungs = ident.rungs_
     base = _error_block(rungs[0]["rms_total_heldout"], ident.baseline_["held_out"], units, nf)
