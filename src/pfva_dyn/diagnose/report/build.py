@@ -62,9 +62,10 @@ def final_diagnostics(ident: Any) -> dict[str, Any]:
     """:func:`~pfva_dyn.diagnose.residual_diagnostics` of the identifier's final residual
     (against its noise floor when it has one), led by the identifier's verdict sentence."""
     from ..residuals import residual_diagnostics
+    from .summary import _null_acf
 
     d = residual_diagnostics(ident.run_, ident.residual(), floor=getattr(ident, "_fl", None),
-                             null_acf=getattr(ident, "noise_floor_", {}).get("acf"))
+                             null_acf=_null_acf(ident))
     if hasattr(ident, "noise_floor_") and hasattr(ident, "_verdict_words"):
         d["words"] = [ident._verdict_words(ident.rungs_[-1], "final")] + d["words"]
     return d

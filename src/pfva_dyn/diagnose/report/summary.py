@@ -338,6 +338,12 @@ def _run_words(ident: Any) -> dict[str, Any]:
 # --------------------------------------------------------------------------------------------
 
 
+def _null_acf(ident: Any) -> Any:
+    """The noise floor's own autocorrelation (the whiteness test's null), if it has one."""
+    nf = getattr(ident, "noise_floor_", None)
+    return nf.get("acf") if isinstance(nf, dict) else None
+
+
 def summarise(ident: Any, final_diagnostics: Mapping[str, Any] | None = None
               ) -> dict[str, Any]:
     """The ``summary`` object: baseline, final, added (words and numbers), verdict.
@@ -366,8 +372,7 @@ def summarise(ident: Any, final_diagnostics: Mapping[str, Any] | None = None
     run = ident.run_
     units = channel_units(ident.robot, run.cmap)
     diag = final_diagnostics if final_diagnostics is not None else residual_diagnostics(
-        run, ident.residual(), floor=getattr(ident, "_fl", None),
-        null_acf=getattr(ident, "noise_floor_", {}).get("acf"))
+        run, ident.residual(), null_acf=_null_acf(ident))
     nf = noise_floor(ident, run.channels)
     rungs = ident.rungs_
     base = _error_block(rungs[0]["rms_total_heldout"], ident.baseline_["held_out"], units, nf)
