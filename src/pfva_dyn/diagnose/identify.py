@@ -220,7 +220,8 @@ class Identifier(GramSolver, CandidateBuilder):
         self.fit_ = self._solve([])
         self.rungs_ = [self._rung(None, None)]
         self.diagnostics_ = residual_diagnostics(run, self.baseline_["residual"],
-                                                 floor=self._fl)
+                                                 floor=self._fl,
+                                                 null_acf=self.noise_floor_.get("acf"))
         self.diagnostics_["verdict"] = self.rungs_[0]["verdict"]
         self.diagnostics_["words"] = [self._verdict_words(self.rungs_[0], "baseline")] \
             + self.diagnostics_["words"]
@@ -456,7 +457,7 @@ class Identifier(GramSolver, CandidateBuilder):
         run = self.run_
         X = self._X[:, :, self._idx(f.keys)]
         r = self._r0 - X @ f.theta
-        wt = whiteness_all(run, r)
+        wt = whiteness_all(run, r, null=self.noise_floor_.get("acf"))
         ch = run.channels
         flr = self._fl_rows
         fl = np.sqrt(np.mean(flr**2, axis=0))   # pooled over the segments (one run: the floor)
