@@ -185,7 +185,8 @@ def test_noise_floor_units_when_the_identifier_gives_them(slide_ident):
         assert s["final"]["noise_units"] == pytest.approx(10.0)
         assert s["verdict"]["nothing_left"] is False
         assert s["verdict"]["channels_above_floor"] == list(ch)
-        assert "above 1.2× the noise floor" in s["verdict"]["words"]
+        tol = max(1.2, ident.rungs_[-1]["verdict"]["tolerance"])   # the identifier's, if wider
+        assert f"above {tol:.2g}× the noise floor" in s["verdict"]["words"]
         # nested form, and a malformed one that is ignored
         ident.noise_floor_ = {"channels": {c: {"rms": fin[c]} for c in ch}, "total": 1.0}
         assert noise_floor(ident, ch) == pytest.approx(fin)

@@ -253,11 +253,18 @@ def _verdict(ident: Any, diag: Mapping[str, Any], final: Mapping[str, Any],
     feats: dict[str, list[str]] = {}
     plain: list[str] = []
     above: list[str] = []
+    # "at the floor": 1.2x, or the identifier's own tolerance when it is wider (the sampling
+    # spread of the floor at the run's few effective samples, see Identifier)
+    at = AT_FLOOR
+    try:
+        at = max(at, float(ident.rungs_[-1]["verdict"]["tolerance"]))
+    except (AttributeError, IndexError, KeyError, TypeError, ValueError):
+        pass
     for u in units:
         d = chans[u.channel]
         fs = _features(d)
         white = bool(d["whiteness"]["white"])
-        over = bool(nf) and final["rms"][u.channel] > AT_FLOOR * nf[u.channel]
+        over = bool(nf) and final["rms"][u.channel] > at * nf[u.channel]
         if over:
             above.append(u.channel)
         if white and "bias" not in fs and not over:
@@ -272,7 +279,7 @@ def _verdict(ident: Any, diag: Mapping[str, Any], final: Mapping[str, Any],
     if nothing:
         why = "the residual is white on every channel"
         if nf:
-            why = f"the residual is white and within {AT_FLOOR:g}× the noise floor on every " \
+            why = f"the residual is white and within {at:.2g}× the noise floor on every " \
                   "channel"
         words = f"Nothing systematic is left: {why}."
     else:
@@ -285,7 +292,7 @@ def _verdict(ident: Any, diag: Mapping[str, Any], final: Mapping[str, Any],
             why.append("biased" if n_bias == len(left) else f"{n_bias} biased")
         if nf and above:
             why.append(f"{'all' if len(above) == len(left) else len(above)} above "
-                       f"{AT_FLOOR:g}× the noise floor")
+                       f"{at:.2g}× the noise floor")
         head = f"Something systematic is left on {len(left)} of {len(units)} channels"
         if why:
             head += f" ({', '.join(why)})"
@@ -309,6 +316,11 @@ def _verdict(ident: Any, diag: Mapping[str, Any], final: Mapping[str, Any],
         # what, else the identifier's own words stand
         if own[1] != nothing:
             words = own[0]
+            if own[1] and own[0].strip().lower() == "nothing systematic is left":
+                # Identifier.verdict_'s bare words: judged on the fitted residual over the
+                # whole fitting grid (the report's figures are the exported model's)
+                words = ("Nothing systematic is left: the fitted residual is white, unbiased "
+                         f"and within {at:.2g}× the noise floor on every channel.")
         nothing = own[1]
     return {"nothing_left": nothing, "words": words, "source":
             "identifier" if own else "report", "report_words": report_words, "white": white_all,
