@@ -394,6 +394,8 @@ def _read_run(path: str, cmap: Any, duplicates: str | None, degrees_ok: bool, wi
     try:
         m = M.read_measurement(path, column_map=cmap, degrees_ok=degrees_ok,
                                duplicates=policy, columns=_is_joint_column)
+        if not m.meta.get("source_files"):   # the reports name each run's file
+            m.meta["source_files"] = {"main": str(path)}
         if window is not None:
             n0, span = len(m), f"{m.t[0]:.6g}..{m.t[-1]:.6g} s"
             m = m.time_slice(*window)
