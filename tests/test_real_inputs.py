@@ -213,3 +213,25 @@ def test_columns_of_unknown_joints_are_named(meas, tmp_path, capsys):
     assert rc == 0
     assert "warning: columns of joints that arm3r does not have are ignored: ['jiont2.fa.q']" \
         in err
+
+
+def test_pfva_log_on_a_direct_drive_model_says_transmissions_pfva(tmp_path, capsys):
+    """An example robot in `pfva diagnose` is direct drive unless told otherwise: a log with
+    VA/FA columns is one error naming the joints and `--transmissions pfva`, which then
+    models every joint as the default PFVA (the model example_robot() gives)."""
+    from pfva_dyn.model import example_robot
+
+    ur5 = example_robot("ur5")                  # the default PFVA on every joint
+    m, _ = generate(ur5, [], duration=6.0, dt=2e-3, seed=0)
+    f = write_measurement(m, tmp_path / "ur5.parquet")
+    rc = main(["diagnose", "--robot", "ur5", "--data", str(f), "--ladder", "0"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1
+    assert "--transmissions pfva" in err and "shoulder_pan_joint" in err
+    out = tmp_path / "ur5.json"
+    rc = main(["diagnose", "--robot", "ur5", "--data", str(f), "--transmissions", "pfva",
+               "--ladder", "0", "--json", str(out)])
+    assert rc == 0, capsys.readouterr().err
+    rep = json.loads(out.read_text())
+    assert len(rep["channels"]) == 2 * ur5.n
+    assert rep["verdict"] == "nothing systematic is left"

@@ -53,7 +53,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="gravity in the URDF's world frame [m/s^2] (default: the robot's; "
                         "Pinocchio's is 0 0 -9.81, the arm3r arm's 0 -9.81 0)")
     parser.add_argument("--transmissions", default=None,
-                        help="TOML transmission/effects spec (e.g. a model saved by --save)")
+                        help="TOML transmission/effects spec (e.g. a model saved by --save), "
+                        "or 'pfva': the default PFVA on every joint (default: the URDF's own "
+                        "transmissions, other joints direct drive)")
     parser.add_argument("--data", required=True, nargs="+", metavar="FILE",
                         help="measurement file(s), or a folder: with --map one measurement, "
                         "without it a folder of runs (each .csv/.parquet file one run); "
@@ -209,7 +211,8 @@ def _check_args(args: argparse.Namespace) -> dict[str, Any]:
             and not args.scheduler.startswith("local:"):
         raise _Usage(f"--scheduler {args.scheduler!r}: expected local:N or a Dask scheduler "
                      "address like tcp://host:8786")
-    if args.transmissions and not Path(args.transmissions).is_file():
+    if args.transmissions and args.transmissions != "pfva" \
+            and not Path(args.transmissions).is_file():
         raise FileNotFoundError(f"--transmissions {args.transmissions!r}: no such file")
     if args.kinds:
         from ..diagnose import KINDS
@@ -334,7 +337,8 @@ def load_robot(name: str, transmissions: str | None = None,
     name : str
         URDF path or example robot name.
     transmissions : str, optional
-        TOML spec (e.g. a saved model).
+        TOML spec (e.g. a saved model), or ``"pfva"``: the default PFVA
+        (:func:`pfva_dyn.model.default_pfva`) on every joint.
     gravity : 3 floats, optional
     locked : dict joint → value (None: neutral), optional
         Joints to lock (URDF files only).
@@ -345,14 +349,18 @@ def load_robot(name: str, transmissions: str | None = None,
         The robot plus, from a saved model, its efficiencies and link changes.
     """
     from ..diagnose import load_model
-    from ..model import EXAMPLE_ROBOTS, Gear, InputSpec, example_robot, load_urdf
+    from ..model import EXAMPLE_ROBOTS, Gear, InputSpec, default_pfva, example_robot, load_urdf
 
     direct = Gear(1.0, InputSpec(inertia=0.0))
+    every = default_pfva() if transmissions == "pfva" else None
     p = Path(name)
     if p.is_file():
         # the URDF's own <transmission> elements; joints without one are direct drive
         rob = load_urdf(p, None, default=direct, check_meshes="warn",
                         locked_joints=locked or {})
+        if every is not None:
+            rob = load_urdf(p, dict.fromkeys(rob.joint_names, every), check_meshes=False,
+                            locked_joints=locked or {})
     elif name in ("arm3r", "planar3r"):
         from ..model import arm3r
 
@@ -361,13 +369,14 @@ def load_robot(name: str, transmissions: str | None = None,
         import pinocchio  # noqa: F401
 
         probe = example_robot(name, default=direct)
-        rob = example_robot(name, transmissions=dict.fromkeys(probe.joint_names, direct))
+        rob = example_robot(name, transmissions=dict.fromkeys(probe.joint_names,
+                                                              every or direct))
     else:
         raise FileNotFoundError(f"--robot {name!r} is neither a file nor one of "
                                 f"{sorted(EXAMPLE_ROBOTS) + ['arm3r']}")
     if gravity is not None:
         rob = rob.with_gravity(gravity)
-    if transmissions:
+    if transmissions and every is None:
         return load_model(transmissions, rob)
     from ..diagnose import ModelSpec
 
@@ -544,6 +553,15 @@ def _run(args: argparse.Namespace) -> int:
         setup["warnings"].append(line)
         print(f"pfva diagnose: warning: {line}", file=sys.stderr)
     robot = model.robot
+    direct_pfva = [j for j in robot.joint_names if f"{j}.va" not in robot.input_names
+                   and any(f"{j}.{r}.{k}" in meas.names for r in ("va", "fa")
+                           for k in ("q", "tau"))]
+    if direct_pfva:
+        raise M.MissingChannelError(
+            f"--data {files[0]}: the run has VA/FA columns (J.va.*, J.fa.*) of "
+            f"{', '.join(direct_pfva[:4])}{' ...' if len(direct_pfva) > 4 else ''}, which the "
+            "model drives with one input; give --transmissions pfva (the default PFVA on every "
+            "joint) or a TOML spec with their PFVA values")
     kin = [j for j in cls["kinematic"] if j in robot.joint_names]
     if cls["locked"]:
         print(_lock_line(cls))
