@@ -585,10 +585,9 @@ def _run(args: argparse.Namespace) -> int:
                             degrees_ok=args.degrees_ok, max_gap=gap)
     finally:
         if client is not None:
-            cluster = getattr(client, "cluster", None)
-            client.close()
-            if cluster is not None and args.scheduler.startswith("local:"):
-                cluster.close()
+            from ..diagnose.runs import close_client
+
+            close_client(client)
     del meas, others, vals   # the prepared run holds what is needed: free the raw runs
     kinds = tuple(k.strip() for k in args.kinds.split(",")) if args.kinds else KINDS
     prog(f"fitting and ranking the candidates ({len(prun.channels)} channels)")

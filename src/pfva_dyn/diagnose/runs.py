@@ -20,7 +20,7 @@ from typing import Any
 
 from .states import PreparedRun, prepare
 
-__all__ = ["prepare_runs", "run_files", "dask_client", "RUN_SUFFIXES"]
+__all__ = ["prepare_runs", "run_files", "dask_client", "close_client", "RUN_SUFFIXES"]
 
 #: File suffixes of the runs in a folder of runs.
 RUN_SUFFIXES = (".csv", ".parquet", ".pq")
@@ -57,7 +57,8 @@ def run_files(paths: Sequence[str | Path], *, column_map: Any = None) -> list[Pa
 
 def dask_client(scheduler: str, *, timeout: float = 10.0) -> Any:
     """A :class:`dask.distributed.Client` for ``scheduler``: ``local:N`` (a LocalCluster of N
-    worker processes) or a scheduler address ``tcp://host:8786``.
+    worker processes, closed with the client by :func:`close_client`) or a scheduler address
+    ``tcp://host:8786``.
 
     Raises
     ------
@@ -66,29 +67,19 @@ def dask_client(scheduler: str, *, timeout: float = 10.0) -> Any:
     ValueError
         For a malformed scheduler or one that cannot be reached.
     """
-    try:
-        from dask.distributed import Client, LocalCluster
-    except ImportError as e:
-        raise ImportError(f"--scheduler {scheduler!r} needs dask.distributed ({e}); "
-                          "pip install 'dask[distributed]'") from None
-    if scheduler.startswith("local:"):
-        try:
-            nw = int(scheduler.split(":", 1)[1])
-            if nw < 1:
-                raise ValueError
-        except ValueError:
-            raise ValueError(f"--scheduler {scheduler!r}; expected local:N with N a positive "
-                             "integer, or a scheduler address like tcp://host:8786") from None
-        return Client(LocalCluster(n_workers=nw, threads_per_worker=1, dashboard_address=None))
-    if "://" not in scheduler:
-        raise ValueError(f"--scheduler {scheduler!r}; expected local:N or a Dask scheduler "
-                         "address like tcp://host:8786")
-    try:
-        return Client(scheduler, timeout=timeout)
-    except OSError:
-        raise ValueError(f"cannot reach the Dask scheduler at {scheduler!r} within "
-                         f"{timeout:g} s; start one with `dask scheduler` (and workers), or "
-                         "use --scheduler local:N") from None
+    from .._dask import connect
+
+    client, cluster = connect(scheduler, timeout=timeout)
+    client._pfva_cluster = cluster   # started here: closed with the client
+    return client
+
+
+def close_client(client: Any) -> None:
+    """Close a :func:`dask_client` client, and the LocalCluster it started."""
+    cluster = getattr(client, "_pfva_cluster", None)
+    client.close()
+    if cluster is not None:
+        cluster.close()
 
 
 def _dask_map(client: Any) -> Callable[[Any, list[Any]], list[Any]]:

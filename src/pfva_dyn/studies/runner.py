@@ -206,32 +206,13 @@ def open_executor(scheduler: str | None = None, *, workers: int | None = None,
         if w < 1:
             raise StudyError(f"workers = {workers!r}; expected a positive integer")
         return Executor("serial" if scheduler == "serial" else "pool", w)
-    try:
-        from dask.distributed import Client, LocalCluster
-    except ImportError as e:  # pragma: no cover
-        raise StudyError(f"--scheduler {scheduler!r} needs dask.distributed ({e}); "
-                         "pip install 'dask[distributed]'") from None
-    if scheduler.startswith("local:"):
-        try:
-            nw = int(scheduler.split(":", 1)[1])
-            if nw < 1:
-                raise ValueError
-        except ValueError:
-            raise StudyError(f"--scheduler {scheduler!r}; expected local:N with N a positive "
-                             "integer, or a scheduler address like tcp://host:8786") from None
-        cluster = LocalCluster(n_workers=nw, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
-        return Executor("dask", nw, Client(cluster), cluster, address=scheduler)
-    if "://" not in scheduler:
-        raise StudyError(f"--scheduler {scheduler!r}; expected local:N or a Dask scheduler "
-                         "address like tcp://host:8786")
-    try:
-        client = Client(scheduler, timeout=timeout)
-    except (OSError, TimeoutError) as e:
-        raise StudyError(f"cannot reach the Dask scheduler at {scheduler!r} within "
-                         f"{timeout:g} s ({type(e).__name__}: {e}); start one with "
-                         "`dask scheduler` (and workers), or use --scheduler local:N, or "
-                         "omit --scheduler for a local process pool") from None
+    from .._dask import connect
+
+    client, cluster = connect(scheduler, timeout=timeout, error=StudyError, missing=StudyError,
+                              hint=", or omit --scheduler for a local process pool")
+    if cluster is not None:   # local:N, parsed by connect
+        return Executor("dask", int(scheduler.split(":", 1)[1]), client, cluster,
+                        address=scheduler)
     nw = len(client.scheduler_info().get("workers", {}))
     return Executor("dask", nw, client, address=scheduler)
 
