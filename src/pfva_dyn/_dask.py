@@ -8,7 +8,25 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["connect"]
+__all__ = ["check_scheduler", "connect"]
+
+
+def check_scheduler(scheduler: str, error: type[Exception] = ValueError) -> int | None:
+    """Check a ``--scheduler`` value without connecting: the N of ``local:N``, or None for a
+    scheduler address (``tcp://host:8786``); ``error`` names the value and what was expected."""
+    if scheduler.startswith("local:"):
+        try:
+            nw = int(scheduler.split(":", 1)[1])
+        except ValueError:
+            nw = 0
+        if nw < 1:
+            raise error(f"--scheduler {scheduler!r}; expected local:N with N a positive "
+                        "integer, or a scheduler address like tcp://host:8786")
+        return nw
+    if "://" not in scheduler:
+        raise error(f"--scheduler {scheduler!r}; expected local:N or a Dask scheduler "
+                    "address like tcp://host:8786")
+    return None
 
 
 def connect(scheduler: str, *, timeout: float = 10.0, error: type[Exception] = ValueError,
@@ -41,20 +59,11 @@ def connect(scheduler: str, *, timeout: float = 10.0, error: type[Exception] = V
     except ImportError as e:
         raise missing(f"--scheduler {scheduler!r} needs dask.distributed ({e}); "
                       "pip install 'dask[distributed]'") from None
-    if scheduler.startswith("local:"):
-        try:
-            nw = int(scheduler.split(":", 1)[1])
-            if nw < 1:
-                raise ValueError
-        except ValueError:
-            raise error(f"--scheduler {scheduler!r}; expected local:N with N a positive "
-                        "integer, or a scheduler address like tcp://host:8786") from None
+    nw = check_scheduler(scheduler, error)
+    if nw is not None:
         cluster = LocalCluster(n_workers=nw, threads_per_worker=1, processes=True,
                                dashboard_address=None)
         return Client(cluster), cluster
-    if "://" not in scheduler:
-        raise error(f"--scheduler {scheduler!r}; expected local:N or a Dask scheduler "
-                    "address like tcp://host:8786")
     try:
         return Client(scheduler, timeout=timeout), None
     except (OSError, TimeoutError) as e:

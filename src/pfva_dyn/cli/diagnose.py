@@ -207,10 +207,10 @@ def _check_args(args: argparse.Namespace) -> dict[str, Any]:
     out["validate"] = (run_files([args.validate] if isinstance(args.validate, str)
                                  else args.validate, column_map=True if cm_given else None)
                        if args.validate else [])
-    if args.scheduler is not None and "://" not in args.scheduler \
-            and not args.scheduler.startswith("local:"):
-        raise _Usage(f"--scheduler {args.scheduler!r}: expected local:N or a Dask scheduler "
-                     "address like tcp://host:8786")
+    if args.scheduler is not None:   # checked before any work; connected later
+        from .._dask import check_scheduler
+
+        check_scheduler(args.scheduler, _Usage)
     if args.transmissions and args.transmissions != "pfva" \
             and not Path(args.transmissions).is_file():
         raise FileNotFoundError(f"--transmissions {args.transmissions!r}: no such file")

@@ -54,7 +54,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -557,11 +556,7 @@ def _prepare_source(item: tuple[Any, PFVARobot, ChannelMap, dict[str, Any], str]
         where = f" ({files[0] if isinstance(files, (list, tuple)) and files else files})" \
             if files else ""
         raise type(e)(f"{label}{where}: {e}") from None
-    meta = dict(m.meta)
-    args = getattr(src, "args", None)   # a reader of a file: name the file in the records
-    if not meta.get("source_files") and args and isinstance(args[0], (str, Path)):
-        meta["source_files"] = {"main": str(args[0])}
-    out["source"] = _meas.Measurement(m.t[:2], {}, meta)   # meta only, small
+    out["source"] = _meas.Measurement(m.t[:2], {}, dict(m.meta))   # meta only, small
     return out
 
 

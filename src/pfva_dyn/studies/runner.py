@@ -210,9 +210,8 @@ def open_executor(scheduler: str | None = None, *, workers: int | None = None,
 
     client, cluster = connect(scheduler, timeout=timeout, error=StudyError, missing=StudyError,
                               hint=", or omit --scheduler for a local process pool")
-    if cluster is not None:   # local:N, parsed by connect
-        return Executor("dask", int(scheduler.split(":", 1)[1]), client, cluster,
-                        address=scheduler)
+    if cluster is not None:   # local:N
+        return Executor("dask", len(cluster.workers), client, cluster, address=scheduler)
     nw = len(client.scheduler_info().get("workers", {}))
     return Executor("dask", nw, client, address=scheduler)
 
