@@ -443,6 +443,34 @@ def smooth_derivatives(phi: np.ndarray, dt: float, *, method: str = "butterworth
                      f"got {method!r}")
 
 
+def _noise_paths(dt: float, *, method: str, cutoff_hz: float, torque_sos: np.ndarray | None,
+                 torque_padlen: int, options: dict[str, Any] | None, length: int
+                 ) -> tuple[list[np.ndarray], bool]:
+    """White angle noise of unit std through each path to the residual: the angle itself, the
+    smoother's first and second derivatives, each then through the torque filter (the angles
+    are not smoothed: only the torque filter acts on them). For a linear smoother the input
+    is a unit impulse at the middle of ``length`` samples (the responses are the impulse
+    responses), else one white-noise realisation. Returns the three (length,) responses and
+    whether they are impulse responses."""
+    linear = method in ("butterworth", "savgol")
+    L = int(length)
+    if linear:
+        x = np.zeros((L, 1))
+        x[L // 2] = 1.0
+    else:
+        x = np.random.default_rng(0).normal(size=(L, 1))
+    _, b, c, _ = smooth_derivatives(x, dt, method=method, cutoff_hz=cutoff_hz, options=options)
+    out = []
+    for y in (x, b, c):
+        if torque_sos is not None:
+            from scipy.signal import sosfiltfilt
+
+            y = sosfiltfilt(torque_sos, y, axis=0, padtype="odd",
+                            padlen=min(torque_padlen, L - 1))
+        out.append(np.asarray(y)[:, 0])
+    return out, linear
+
+
 def noise_gains(dt: float, *, method: str, cutoff_hz: float, torque_sos: np.ndarray | None,
                 torque_padlen: int, options: dict[str, Any] | None = None,
                 length: int = 4001) -> np.ndarray:
@@ -455,28 +483,13 @@ def noise_gains(dt: float, *, method: str, cutoff_hz: float, torque_sos: np.ndar
     Exact for the linear smoothers (the impulse response's norm), empirical (a white-noise
     realisation) for the others.
     """
-    rng = np.random.default_rng(0)
-    linear = method in ("butterworth", "savgol")
-    L = int(length)
+    ys, linear = _noise_paths(dt, method=method, cutoff_hz=cutoff_hz, torque_sos=torque_sos,
+                              torque_padlen=torque_padlen, options=options, length=length)
     if linear:
-        x = np.zeros((L, 1))
-        x[L // 2] = 1.0
-    else:
-        x = rng.normal(size=(L, 1))
-    _, b, c, _ = smooth_derivatives(x, dt, method=method, cutoff_hz=cutoff_hz, options=options)
-    out = []
-    for y in (x, b, c):  # angles are not smoothed: only the torque filter acts on them
-        if torque_sos is not None:
-            from scipy.signal import sosfiltfilt
-
-            y = sosfiltfilt(torque_sos, y, axis=0, padtype="odd",
-                            padlen=min(torque_padlen, L - 1))
-        if linear:
-            out.append(float(np.sqrt(np.sum(y**2))))
-        else:
-            s = slice(L // 8, L - L // 8)
-            out.append(float(np.std(y[s])))
-    return np.array(out)
+        return np.array([float(np.sqrt(np.sum(y**2))) for y in ys])
+    L = int(length)
+    s = slice(L // 8, L - L // 8)
+    return np.array([float(np.std(y[s])) for y in ys])
 
 
 def noise_autocorrelations(dt: float, *, method: str, cutoff_hz: float,
@@ -501,23 +514,14 @@ def noise_autocorrelations(dt: float, *, method: str, cutoff_hz: float,
     L = int(max(4001, 2 * lag * max_lag + 1))
     if torque_sos is not None:
         L = max(L, 2 * int(6.0 * settling_length(torque_sos, dt) / dt) + 1)
-    if L % 2 == 0:
-        L += 1
+    L += 1 - L % 2
     linear = method in ("butterworth", "savgol")
-    if linear:
-        x = np.zeros((L, 1))
-        x[L // 2] = 1.0
-    else:
-        x = np.random.default_rng(0).normal(size=(4 * L, 1))
-    _, b, c, _ = smooth_derivatives(x, dt, method=method, cutoff_hz=cutoff_hz, options=options)
+    n = L if linear else 4 * L
+    pad = 3 * (2 * len(torque_sos) + 1) if torque_sos is not None else 0
+    ys, _ = _noise_paths(dt, method=method, cutoff_hz=cutoff_hz, torque_sos=torque_sos,
+                         torque_padlen=pad, options=options, length=n)
     out = np.zeros((3, max_lag + 1))
-    for row, y in enumerate((x, b, c)):
-        y = y[:, 0]
-        if torque_sos is not None:
-            from scipy.signal import sosfiltfilt
-
-            y = sosfiltfilt(torque_sos, y, padtype="odd", padlen=min(3 * (2 * len(
-                torque_sos) + 1), y.size - 1))
+    for row, y in enumerate(ys):
         if not linear:
             y = y[y.size // 8: y.size - y.size // 8] - np.mean(y)
         d = float(y @ y)
@@ -525,8 +529,8 @@ def noise_autocorrelations(dt: float, *, method: str, cutoff_hz: float,
             out[row, 0] = 1.0
             continue
         for k in range(max_lag + 1):
-            s = k * lag
-            out[row, k] = float(y[: y.size - s] @ y[s:]) / d if s < y.size else 0.0
+            sh = k * lag
+            out[row, k] = float(y[: y.size - sh] @ y[sh:]) / d if sh < y.size else 0.0
     return out
 
 
