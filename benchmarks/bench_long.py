@@ -45,8 +45,16 @@ def make_run(work: Path, minutes: float, csv: bool = False) -> tuple[Path, Path]
     data = work / (tag + (".csv" if csv else ".parquet"))
     spec = work / "panda_pfva.toml"
     robot = make_robot("panda", seed=0)
-    if not spec.exists():
-        save_model(spec, ModelSpec(robot))
+    # the kept run is reused only with the model it was generated for: a changed PFVA layer
+    # (make_robot) would otherwise be diagnosed against a stale run
+    fresh = work / "panda_pfva.new.toml"
+    save_model(fresh, ModelSpec(robot))
+    if not spec.exists() or spec.read_text() != fresh.read_text():
+        fresh.replace(spec)
+        for old in work.glob("panda_pfva_*min.*"):
+            old.unlink()
+    else:
+        fresh.unlink()
     if not data.exists():
         j = robot.joint_names[3]
         m, _ = synthetic.generate(robot, [Viscous(j, "fa", 0.05)], duration=60.0 * minutes,
