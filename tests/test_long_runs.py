@@ -65,7 +65,9 @@ def test_chunked_equals_in_memory(robot, jitter):
     np.testing.assert_allclose(a["rms"], b["rms"], rtol=1e-9)
     np.testing.assert_allclose(a["theta"], b["theta"], rtol=1e-8, atol=1e-12)
     np.testing.assert_allclose(a["sd"], b["sd"], rtol=1e-6)
-    np.testing.assert_allclose(chunked._X, whole._X, rtol=0, atol=1e-11 * np.abs(whole._X).max())
+    keys = list(whole._slices)
+    Xc, Xw = chunked._dense(keys), whole._dense(keys)
+    np.testing.assert_allclose(Xc, Xw, rtol=0, atol=1e-11 * np.abs(Xw).max())
     assert len(calls) >= 4 * 2   # the regressor and the Stribeck grid, chunk by chunk
 
 

@@ -85,11 +85,9 @@ class CandidateBuilder:
         cands: dict[str, Candidate] = {}
         kinds = self.kinds
 
-        def single(k: int, cols: np.ndarray) -> np.ndarray:
-            """(T, c) columns on channel k → (N, m_c, c) filtered on the grid."""
-            X = np.zeros((N, m, cols.shape[1]))
-            X[:, k, :] = self._grid(cols * cm.torque_scale[k])
-            return X
+        def single(k: int, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+            """(T, c) columns on channel k → filtered on the grid, on channel k only."""
+            return (self._grid(cols * cm.torque_scale[k])[:, None, :], np.array([k]), m)
 
         def add(c: Candidate) -> None:
             cands[c.key] = c
@@ -342,10 +340,7 @@ class CandidateBuilder:
         C1 = np.column_stack([1.0 - e, 1.0 - e, e, e, z, z])
         D = self._switch_posterior(k, p_, C0, C1, r_fit)
         X = self._grid((C0 + C1 * D[:, None]) * sc)
-        N, m = run.fit_index.size, run.cmap.inputs.__len__()
-        full = np.zeros((N, m, 6))
-        full[:, k, :] = X
-        c.X = full
+        c.set_columns(X[:, None, :], [k], len(run.cmap.inputs))
         c.extra["vs"] = math.exp(lv)
         # curvature-based std of vs (profile SSE): var(lv) ≈ 2 σ² / SSE''
         h = 0.02
@@ -506,8 +501,7 @@ class CandidateBuilder:
             return
         run = self.run_
         W = self.w_
-        idx = self._idx([k for k in added if k in self._slices])
-        Xa = self._X[:, :, idx]
+        Xa = self._dense([k for k in added if k in self._slices])
         for _ in range(iters):
             assert c.X is not None
             X = np.concatenate([Xa, c.X], axis=2)
@@ -573,8 +567,7 @@ class CandidateBuilder:
             c.extra["D_grid"] = ((vs, dl), D)
         th = f.theta[-6:]
         g = (th[2] - th[0]) * D[:, 0] + (th[3] - th[1]) * D[:, 1]
-        idx = self._idx(f.keys)
-        X = self._X[:, :, idx]
+        X = self._dense(f.keys)
         N, m, p = X.shape
         J = np.zeros((N, m, p + 1))
         J[:, :, :p] = X

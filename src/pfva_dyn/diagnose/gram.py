@@ -1,12 +1,13 @@
 """The weighted least-squares core of :class:`~.identify.Identifier`: Grams and solves.
 
-The candidate columns on the fitting grid are stacked once (``_X``, (N, m, p)); the normal
-equations are accumulated channel by channel on the columns that touch each channel (most
-candidates act on one channel): per channel XᵀX, Xᵀr₀ and r₀ᵀr₀ for the training and the
-held-out part, unweighted, and their weighted sums. Every fit (:meth:`GramSolver._solve`) then
-costs O(p²) per channel, whatever the run length: its per-channel χ² and RMS come from the
-Grams; only the autocorrelation inflation of the standard errors reads the first channel's
-training residual.
+The candidate columns on the fitting grid are kept by candidate, on the channels each touches
+(:attr:`~.library.Candidate.Xc`: most candidates act on one channel, so they take N × (their
+parameters per channel), not N × m × p); the normal equations are accumulated channel by
+channel on the columns that touch each channel: per channel XᵀX, Xᵀr₀ and r₀ᵀr₀ for the
+training and the held-out part, unweighted, and their weighted sums. Every fit
+(:meth:`GramSolver._solve`) then costs O(p²) per channel, whatever the run length: its
+per-channel χ² and RMS come from the Grams; only the autocorrelation inflation of the standard
+errors reads the first channel's training residual.
 """
 
 from __future__ import annotations
@@ -48,45 +49,37 @@ class GramSolver:
 
     # ------------------------------------------------------------------ linear algebra
     def _assemble(self) -> None:
-        """Stack the columns of all linear candidates; weighted Grams for train/held."""
+        """Lay out the columns of all linear candidates (global column indices) and
+        accumulate the Grams, channel by channel on the columns that touch each channel."""
         run = self.run_
-        keys = [k for k, c in self.candidates_.items() if c.X is not None]
-        N, m = run.fit_index.size, run.cmap.inputs.__len__()
+        keys = [k for k, c in self.candidates_.items() if c.width]
+        m = len(run.cmap.inputs)
         slices: dict[str, slice] = {}
         off = 0
-        for k in keys:
-            X = self.candidates_[k].X
-            assert X is not None
-            slices[k] = slice(off, off + X.shape[2])
-            off += X.shape[2]
-        old = getattr(self, "_X", None)
-        if old is not None and old.shape == (N, m, off) and slices == self._slices:
-            Xall = old   # the same layout: only changed candidates are written in place
-        else:
-            self._X = None
-            Xall = np.empty((N, m, off))
-        # candidate by candidate into the stack, each then a view of it: one copy in memory
+        touching: list[list[str]] = [[] for _ in range(m)]   # candidates on each channel
         for k in keys:
             c = self.candidates_[k]
-            if not (c.X.base is Xall or c.X is Xall):
-                Xall[:, :, slices[k]] = c.X
-                c.X = Xall[:, :, slices[k]]
+            slices[k] = slice(off, off + c.width)
+            off += c.width
+            for ch in c.channels:
+                touching[ch].append(k)
         self._slices = slices
-        self._X = Xall
+        self._p = off
+        self._touching = touching
         r0 = run.tau_fit - self._base_fit
         self._r0 = r0
         t, h = run.train, run.held
-        p = Xall.shape[2]
+        p = off
         self._At, self._bt = np.zeros((p, p)), np.zeros(p)
         self._Ah, self._bh = np.zeros((p, p)), np.zeros(p)
         # Grams channel by channel on the columns that touch the channel (most candidates act
         # on one): per channel (nz, XᵀX, Xᵀr0, r0ᵀr0) for train and held-out, unweighted;
-        # the weighted totals are their sums. No (N, m, p) temporaries.
+        # the weighted totals are their sums. Only one channel's columns at a time.
         self._pc: list[tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]]] = []
-        for k in range(Xall.shape[1]):
-            Xk = Xall[:, k, :]
-            nz = np.flatnonzero(np.any(Xk != 0, axis=0))
-            Xs = Xk[:, nz]
+        for k in range(m):
+            Xs, gidx = self._channel_columns(k)
+            nzl = np.flatnonzero(np.any(Xs != 0, axis=0))
+            Xs, nz = Xs[:, nzl], gidx[nzl]
             ix = np.ix_(nz, nz)
             w2 = self.w_[k] ** 2
             parts = []
@@ -100,10 +93,68 @@ class GramSolver:
         self._ct = float(np.sum((r0[t] * self.w_[None, :]) ** 2))
         self._ch = float(np.sum((r0[h] * self.w_[None, :]) ** 2))
 
+    def _channel_columns(self, k: int, keys: Sequence[str] | None = None,
+                         rows: Any = None) -> tuple[np.ndarray, np.ndarray]:
+        """(columns on channel k of the candidates ``keys`` (default all) that touch it,
+        (rows, q); their global column indices (q,)), in layout order."""
+        want = None if keys is None else set(keys)
+        blocks, idx = [], []
+        for key in self._touching[k]:
+            if want is not None and key not in want:
+                continue
+            c = self.candidates_[key]
+            j = int(np.searchsorted(c.channels, k))
+            blk = c.Xc[:, j, :]
+            blocks.append(blk if rows is None else blk[rows])
+            sl = self._slices[key]
+            idx.append(np.arange(sl.start, sl.stop))
+        if not blocks:
+            n = self.run_.fit_index.size if rows is None else \
+                int(np.arange(self.run_.fit_index.size)[rows].size)
+            return np.zeros((n, 0)), np.zeros(0, dtype=int)
+        if len(blocks) == 1:
+            return blocks[0], idx[0]
+        return np.concatenate(blocks, axis=1), np.concatenate(idx)
+
+    def _columns_times(self, keys: Sequence[str], theta: np.ndarray,
+                       channels: Sequence[int] | None = None) -> np.ndarray:
+        """The linear prediction ``X[:, :, idx(keys)] @ theta`` (N, m) [channel units],
+        candidate by candidate on the channels each touches (``channels``: only those are
+        computed, the others are zero)."""
+        N = self.run_.fit_index.size
+        m = len(self.run_.cmap.inputs)
+        out = np.zeros((N, m))
+        off = 0
+        want = None if channels is None else set(int(c) for c in channels)
+        for key in keys:
+            c = self.candidates_[key]
+            th = np.asarray(theta[off: off + c.width], dtype=float)
+            off += c.width
+            if want is None:
+                out[:, c.channels] += c.Xc @ th
+            else:
+                for j, ch in enumerate(c.channels):
+                    if int(ch) in want:
+                        out[:, ch] += c.Xc[:, j, :] @ th
+        return out
+
+    def _dense(self, keys: Sequence[str]) -> np.ndarray:
+        """The dense columns ``X[:, :, idx(keys)]`` (N, m, p_keys) of a few candidates (the
+        nonlinear refinements and the ratio score solve them as one least-squares problem)."""
+        N = self.run_.fit_index.size
+        m = len(self.run_.cmap.inputs)
+        out = np.zeros((N, m, sum(self.candidates_[k].width for k in keys)))
+        off = 0
+        for key in keys:
+            c = self.candidates_[key]
+            out[:, c.channels, off: off + c.width] = c.Xc
+            off += c.width
+        return out
+
     def _sse_channels(self, idx: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, ...]:
         """Unweighted residual sums of squares per channel (train, held-out) of the fit
         ``theta`` on the columns ``idx``, from the per-channel Grams."""
-        th = np.zeros(self._X.shape[2])
+        th = np.zeros(self._p)
         th[idx] = theta
         out = np.zeros((2, len(self._pc)))
         for k, (nz, *parts) in enumerate(self._pc):
@@ -170,7 +221,8 @@ class GramSolver:
                         c2t, c2h)
         dof = max(1, nt * m - int(keep.sum()))
         # the autocorrelation of the first channel's weighted training residual
-        r_1 = (self._r0[run.train, 0] - self._X[run.train, 0][:, idx] @ theta) * self.w_[0]
+        r_1 = (self._r0[run.train, 0]
+               - self._columns_times(keys, theta, channels=(0,))[run.train, 0]) * self.w_[0]
         s2 = float(sse_t) / dof * self._inflation(r_1)
         cov = s2 * (Cinv / np.outer(d, d))
         sd = np.sqrt(np.clip(np.diag(cov), 0, None))

@@ -308,7 +308,7 @@ class Identifier(GramSolver, CandidateBuilder):
         base = self._grid(run.cmap.to_channels(self._base_inputs(rob2)))
         r0 = run.tau_fit - base
         idx = self._idx(added)
-        X = self._X[:, :, idx]
+        X = self._dense(added)
         W = self.w_
         theta = np.zeros(0)
         if idx.size:
@@ -455,8 +455,7 @@ class Identifier(GramSolver, CandidateBuilder):
     def _rung(self, added: str | None, ranked: dict[str, Any] | None) -> dict[str, Any]:
         f = self.fit_
         run = self.run_
-        X = self._X[:, :, self._idx(f.keys)]
-        r = self._r0 - X @ f.theta
+        r = self._r0 - self._columns_times(f.keys, f.theta)
         wt = whiteness_all(run, r, null=self.noise_floor_.get("acf"))
         ch = run.channels
         flr = self._fl_rows
@@ -500,7 +499,7 @@ class Identifier(GramSolver, CandidateBuilder):
             if c.kind == "stribeck":  # re-select vs on the residual without this candidate
                 f = self._solve(self.added_)
                 k = c.extra["channel"]
-                r = self._r0 - self._X[:, :, self._idx(f.keys)] @ f.theta
+                r = self._r0 - self._columns_times(f.keys, f.theta)
                 self._stribeck_columns(c, r[:, k])
                 self._assemble()
             if c.kind == "payload":
@@ -632,7 +631,7 @@ class Identifier(GramSolver, CandidateBuilder):
         """
         if run is None or run is self.run_:
             f = self.fit_
-            return self._base_fit + self._X[:, :, self._idx(f.keys)] @ f.theta
+            return self._base_fit + self._columns_times(f.keys, f.theta)
         return self.model_.predict(run)
 
     def score(self, run: PreparedRun | None = None) -> dict[str, Any]:

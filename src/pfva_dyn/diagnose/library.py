@@ -41,7 +41,11 @@ class Candidate:
         a link) or ``None`` (both inputs: coupled_viscous; all joints: inertial).
     param_names : list of str
     X : (N, m, k) array
-        Columns on the fitting grid, filtered like the torques (channel units).
+        Columns on the fitting grid, filtered like the torques (channel units); given dense
+        or as ``(Xc, channels, m)`` (see :meth:`set_columns`). Stored by
+        the channels it touches only (:attr:`channels`, :attr:`Xc`): most candidates act on
+        one channel of m, so the library's memory is N × (its parameters on each channel),
+        not N × m × p; reading ``X`` builds the dense array.
     evidence : str
         Which diagnostic shows this kind of effect.
     contains : set of str
@@ -62,6 +66,53 @@ class Candidate:
     contains: set[str] = field(default_factory=set)
     extra: dict[str, Any] = field(default_factory=dict)
     variant: str = ""
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if name == "X":   # stored by the channels it touches (see the class docstring)
+            if value is None:
+                object.__setattr__(self, "Xc", None)
+                object.__setattr__(self, "channels", np.zeros(0, dtype=int))
+                object.__setattr__(self, "m", 0)
+                return
+            if isinstance(value, tuple):   # the compact form (Xc, channels, m)
+                self.set_columns(*value)
+                return
+            X = np.asarray(value, dtype=float)
+            if X.ndim != 3:
+                raise ValueError(f"candidate columns must be (N, m, k), got shape {X.shape}")
+            ch = np.flatnonzero(np.any(X != 0, axis=(0, 2)))
+            self.set_columns(X[:, ch, :], ch, X.shape[1])
+            return
+        object.__setattr__(self, name, value)
+
+    def __getattr__(self, name: str) -> Any:   # only for attributes not set: the dense X
+        if name == "X":
+            Xc = self.__dict__.get("Xc")
+            if Xc is None:
+                return None
+            out = np.zeros((Xc.shape[0], self.m, Xc.shape[2]))
+            out[:, self.channels, :] = Xc
+            return out
+        raise AttributeError(name)
+
+    def set_columns(self, Xc: np.ndarray, channels: Any, m: int) -> None:
+        """Set the columns by the channels they touch: ``Xc`` (N, len(channels), k) on the
+        channels ``channels`` of m (the other channels are zero)."""
+        ch = np.asarray(channels, dtype=int).reshape(-1)
+        Xc = np.ascontiguousarray(Xc, dtype=float)
+        if Xc.ndim != 3 or Xc.shape[1] != ch.size:
+            raise ValueError(f"columns of shape {Xc.shape} for {ch.size} channel(s)")
+        if ch.size and (ch.min() < 0 or ch.max() >= m or np.any(np.diff(ch) <= 0)):
+            raise ValueError(f"channels {ch.tolist()} must be increasing, in 0..{m - 1}")
+        object.__setattr__(self, "Xc", Xc)
+        object.__setattr__(self, "channels", ch)
+        object.__setattr__(self, "m", int(m))
+
+    @property
+    def width(self) -> int:
+        """Number of columns k (0 without columns)."""
+        Xc = self.__dict__.get("Xc")
+        return 0 if Xc is None else int(Xc.shape[2])
 
     def __post_init__(self) -> None:
         # one naming of inputs in every output: keys use the public input (``joint`` for a
