@@ -76,11 +76,13 @@ class CandidateBuilder:
     kinds: tuple[str, ...]
     candidates_: dict[str, Candidate]
 
-    def _library(self, robot: PFVARobot, th: np.ndarray, dth: np.ndarray, ddth: np.ndarray
-                 ) -> dict[str, Candidate]:
+    def _library(self, robot: PFVARobot, joint_states: Any) -> dict[str, Candidate]:
+        """The candidates of :attr:`kinds` on the run; ``joint_states(rows)``: (θ, dθ, ddθ)
+        at the sample rows (slice or indices) of :meth:`_states`."""
         run, cm, tr = self.run_, self.run_.cmap, robot.transmission
         phi, dphi, _ = self._states()
-        phi, dphi = phi[:, cm.index], dphi[:, cm.index]  # inputs of the channels
+        if not np.array_equal(cm.index, np.arange(phi.shape[1])):   # a copy only if needed
+            phi, dphi = phi[:, cm.index], dphi[:, cm.index]  # inputs of the channels
         T, m, N = phi.shape[0], len(cm.channels), run.fit_index.size
         cands: dict[str, Candidate] = {}
         kinds = self.kinds
@@ -92,7 +94,7 @@ class CandidateBuilder:
         def add(c: Candidate) -> None:
             cands[c.key] = c
 
-        trq = cm.to_channels(self._tau_link @ tr.G)  # transmitted (lossless), channel units
+        trq = getattr(self, "_trq", None)   # transmitted (lossless), channel units
         sv = self._velocity_std()
         for k in range(m):
             j, role = cm.joints[k], cm.roles[k]
@@ -167,18 +169,19 @@ class CandidateBuilder:
                 c4.variant = "full"
                 add(c4)
         if "inertial" in kinds or "payload" in kinds:
-            self._link_candidates(robot, th, dth, ddth, add)
+            self._link_candidates(robot, joint_states, T, add)
         if "ratio" in kinds:
             self._ratio_candidates(robot, add)
         return cands
 
     def _grid_chunks(self, fn: Any, T: int, select: np.ndarray | None = None,
-                     progress: bool = True) -> np.ndarray:
+                     progress: bool = True, width: int = 1) -> np.ndarray:
         """``self._grid(fn(0, T), select)`` in time chunks (:func:`~.chunks.grid_columns`;
         ``fn(a, b)``: the columns at the samples a .. b - 1 of :meth:`_states`)."""
         from .chunks import grid_columns
 
         return grid_columns(self.run_, fn, chunk=getattr(self, "chunk", None), select=select,
+                            width=width,
                             progress=getattr(self, "chunk_progress", None) if progress
                             else None)
 
@@ -351,12 +354,10 @@ class CandidateBuilder:
         c.extra["vs_std"] = (float(math.exp(lv) * math.sqrt(2 * s2 / curv)) if curv > 0
                              else None)
 
-    def _link_candidates(self, robot: PFVARobot, th: np.ndarray, dth: np.ndarray,
-                         ddth: np.ndarray, add: Any) -> None:
+    def _link_candidates(self, robot: PFVARobot, joint_states: Any, T: int, add: Any) -> None:
         _run, cm, tr = self.run_, self.run_.cmap, robot.transmission
         model, data = robot.model, robot.data
         n = robot.n
-        T = th.shape[0]
         # structural base parameters from random states
         rng = np.random.default_rng(12345)
         lo = np.where(np.isfinite(model.lowerPositionLimit), model.lowerPositionLimit, -np.pi)
@@ -380,20 +381,23 @@ class CandidateBuilder:
             reg = pin.computeJointTorqueRegressor
             for s0 in range(a, b, blk.shape[0]):   # whole matrices, then one gather
                 s1 = min(b, s0 + blk.shape[0])
-                for k in range(s0, s1):
-                    blk[k - s0] = reg(model, data, th[k], dth[k], ddth[k])
+                th, dth, ddth = joint_states(slice(s0, s1))
+                for k in range(s1 - s0):
+                    blk[k] = reg(model, data, th[k], dth[k], ddth[k])
                 Yc[s0 - a: s1 - a] = blk[: s1 - s0].reshape(s1 - s0, -1)[:, flat]
             return Yc
 
         # the joint torque regressor filtered and on the fitting grid, computed in time chunks
         # (filtering commutes with the constant maps Gᵀ and the payload parametrisation)
         Y = np.zeros((_run.fit_index.size, n, 10 * n))
-        Y[:, nzr, nzc] = self._grid_chunks(regressor, T)
+        Y[:, nzr, nzc] = self._grid_chunks(regressor, T, width=nzr.size)
         # for exporting physically consistent link parameters (see consistent_link_parameters)
         step = max(1, T // 4000)
-        sub = np.zeros((len(range(0, T, step)), n, 10 * n))
-        for i, k in enumerate(range(0, T, step)):
-            sub[i] = pin.computeJointTorqueRegressor(model, data, th[k], dth[k], ddth[k])
+        rows = np.arange(0, T, step)
+        sub = np.zeros((rows.size, n, 10 * n))
+        th, dth, ddth = joint_states(rows)
+        for i in range(rows.size):
+            sub[i] = pin.computeJointTorqueRegressor(model, data, th[i], dth[i], ddth[i])
         Yf = sub.reshape(-1, 10 * n)
         H = Yf.T @ Yf / sub.shape[0]
         pi0 = np.concatenate([model.inertias[j].toDynamicParameters() for j in range(1, n + 1)])

@@ -246,25 +246,39 @@ class Identifier(GramSolver, CandidateBuilder):
         return self.rungs_[-1]["verdict"]["text"]
 
     def _build(self, robot: PFVARobot) -> None:
-        """Baseline prediction and all candidate columns for a robot model."""
+        """Baseline prediction and all candidate columns for a robot model.
+
+        Nothing of run length is formed at the full rate but the transmitted torques of the
+        efficiency candidates (T, m_c): the joint states, the baseline torques and every
+        column are computed in time chunks and kept on the fitting grid only."""
         run = self.run_
         self.cur_robot_ = robot
         tr = robot.transmission
         cm = run.cmap
         phi, dphi, ddphi = self._states()
-        th = phi @ tr.G.T + tr.offset
-        dth = dphi @ tr.G.T
-        ddth = ddphi @ tr.G.T
         T = phi.shape[0]
-        tau = np.empty((T, robot.n))
-        for k in range(T):
-            tau[k] = pin.rnea(robot.model, robot.data, th[k], dth[k], ddth[k])
-        self._tau_link = tau
-        base = cm.to_channels(self._base_inputs(robot))
-        self._base_fit = self._grid(base)
-        del base
-        self.candidates_ = self._library(robot, th, dth, ddth)
-        del self._tau_link, tau   # full-rate temporaries: only the fitting grid is kept
+        Gt = tr.G.T
+
+        def joint_states(rows: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            """(θ, dθ, ddθ) at the sample rows (a slice or indices) of :meth:`_states`."""
+            return phi[rows] @ Gt + tr.offset, dphi[rows] @ Gt, ddphi[rows] @ Gt
+
+        self._trq = None
+        if "efficiency" in self.kinds:   # transmitted (lossless) torques, channel units
+            self._trq = np.empty((T, len(cm.channels)))
+            model, data = robot.model, robot.data
+            for a in range(0, T, 1 << 16):
+                b = min(T, a + (1 << 16))
+                th, dth, ddth = joint_states(slice(a, b))
+                tau = np.empty((b - a, robot.n))
+                for k in range(b - a):
+                    tau[k] = pin.rnea(model, data, th[k], dth[k], ddth[k])
+                self._trq[a:b] = cm.to_channels(tau @ tr.G)
+        self._base_fit = self._grid_chunks(
+            lambda a, b: cm.to_channels(self._base_inputs(robot, slice(a, b))), T,
+            progress=False)
+        self.candidates_ = self._library(robot, joint_states)
+        self._trq = None   # full-rate temporary: only the fitting grid is kept
         self._assemble()
         pays = [c for c in self.candidates_.values() if c.kind == "payload"]
         if pays:
@@ -272,15 +286,17 @@ class Identifier(GramSolver, CandidateBuilder):
                 self._refine_payload(c, getattr(self, "added_", []))
             self._assemble()
 
-    def _base_inputs(self, robot: PFVARobot) -> np.ndarray:
-        """Baseline input torques (T, m) [N·m] of ``robot`` on the run, with the base model's
-        efficiencies when it has any, else with the ``efficiency`` mode."""
+    def _base_inputs(self, robot: PFVARobot, rows: Any = slice(None)) -> np.ndarray:
+        """Baseline input torques (rows, m) [N·m] of ``robot`` at the sample ``rows`` of
+        :meth:`_states`, with the base model's efficiencies when it has any, else with the
+        ``efficiency`` mode (pointwise in time: a chunk is computed alone)."""
+        phi, dphi, ddphi = self._states()
+        st = (phi[rows], dphi[rows], ddphi[rows])
         if self.base_spec.efficiencies:
-            return ModelSpec(robot, self.base_spec.efficiencies).predict_inputs(
-                *self._states())
+            return ModelSpec(robot, self.base_spec.efficiencies).predict_inputs(*st)
         from ..dynamics import inverse_dynamics
 
-        return inverse_dynamics(robot, *self._states(), efficiency=self.efficiency)
+        return inverse_dynamics(robot, *st, efficiency=self.efficiency)
 
     def _states(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(φ, dφ, ddφ) at the measured sample times: the grid states, or for an irregular
@@ -305,7 +321,9 @@ class Identifier(GramSolver, CandidateBuilder):
         tr = _apply_ratio(rob.transmission, RatioError(c.joint or "", c.input or "",
                                                        c.extra["factor"]))
         rob2 = rob.with_transmission(tr)
-        base = self._grid(run.cmap.to_channels(self._base_inputs(rob2)))
+        base = self._grid_chunks(
+            lambda a, b: run.cmap.to_channels(self._base_inputs(rob2, slice(a, b))),
+            run.t.size if run.sampling is None else run.sampling.t_raw.size, progress=False)
         r0 = run.tau_fit - base
         idx = self._idx(added)
         X = self._dense(added)
