@@ -34,6 +34,11 @@ __all__ = ["DEFAULT_CHUNK", "windows", "lowpass", "overlap_samples", "segments_o
 #: processor cache, where the filter runs several times faster than over a long array.
 DEFAULT_CHUNK = 1 << 16
 
+#: Values (samples × columns) of one window of a wide column function at most (by default):
+#: 2²³ doubles, 64 MB, so that a few hundred regressor columns do not take a chunk's memory
+#: beyond the narrow columns'.
+WINDOW_VALUES = 1 << 23
+
 
 def overlap_samples(sos: np.ndarray | None, tol: float = 1e-14) -> int:
     """Samples after which the impulse response of ``sos`` stays below ``tol`` of its peak.
@@ -88,12 +93,15 @@ def filtfilt(sos: Any, x: np.ndarray, padlen: int) -> np.ndarray:
     return out.reshape(x.shape)
 
 
-def windows(s0: int, s1: int, overlap: int, chunk: int | None = None
+def windows(s0: int, s1: int, overlap: int, chunk: int | None = None, width: int = 1
             ) -> list[tuple[int, int, int, int]]:
     """Chunks of the segment ``s0 .. s1 - 1``: (core start, core stop, window start, window
     stop); the cores tile the segment, each window adds ``overlap`` samples on both sides
-    (clipped to the segment). ``chunk`` 0: one chunk (the whole segment)."""
-    core = max(DEFAULT_CHUNK, 4 * overlap) if chunk is None else int(chunk)
+    (clipped to the segment). ``chunk`` 0: one chunk (the whole segment); ``None``: the
+    default core, shortened for ``width`` columns so that a window holds at most
+    :data:`WINDOW_VALUES` values (but at least four overlaps long)."""
+    core = (max(min(DEFAULT_CHUNK, WINDOW_VALUES // max(int(width), 1) - 2 * overlap),
+                4 * overlap) if chunk is None else int(chunk))
     n = s1 - s0
     if core <= 0 or n <= core + 2 * overlap:
         return [(s0, s1, s0, s1)]
@@ -125,7 +133,7 @@ def lowpass(run: Any, x: np.ndarray, *, chunk: int | None = None,
 
 
 def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
-                 chunk: int | None = None,
+                 chunk: int | None = None, width: int = 1,
                  progress: Callable[[int, int], None] | None = None,
                  select: np.ndarray | None = None) -> np.ndarray:
     """``run.on_grid(fn(0, T))`` without evaluating ``fn`` on the whole run at once.
@@ -142,6 +150,9 @@ def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
         overlap; ``0``: one chunk per segment, the in-memory computation).
     progress : callable (done, total), optional
         Called after every chunk with the samples done and the total.
+    width : int
+        Number of columns ``fn`` returns (a hint: the default chunk of a wide function is
+        shorter, see :func:`windows`).
     select : (N,) bool array or indices, optional
         Only these samples of the fitting grid (chunks without any are skipped).
 
@@ -163,7 +174,7 @@ def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
         if sel.size == 0:
             continue
         L = overlap_samples(sos)
-        for c0, c1, w0, w1 in windows(s0, s1, L, chunk):
+        for c0, c1, w0, w1 in windows(s0, s1, L, chunk, width):
             pick = sel[(fi[sel] >= c0) & (fi[sel] < c1)]
             if pick.size == 0:
                 continue
