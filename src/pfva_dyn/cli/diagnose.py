@@ -388,21 +388,29 @@ def load_robot(name: str, transmissions: str | None = None,
 # --------------------------------------------------------------------------------------------
 
 
-def _read(path: str, cmap: Any, args: argparse.Namespace, window: Any, what: str) -> Any:
+def _read(path: str, cmap: Any, args: argparse.Namespace, window: Any, what: str,
+          prog: Any = None) -> Any:
+    last = [time.perf_counter()]
+
+    def rows(done: int, total: int | None) -> None:   # a stage line every 5 s of reading
+        if prog is not None and time.perf_counter() - last[0] >= 5.0:
+            last[0] = time.perf_counter()
+            prog(f"reading {path}: {done} " + (f"of {total} rows" if total else "rows"))
+
     return _read_run(str(path), cmap, args.duplicates, args.degrees_ok, window, args.window,
-                     args.max_gap, what, with_gap=True)
+                     args.max_gap, what, with_gap=True, progress=rows)
 
 
 def _read_run(path: str, cmap: Any, duplicates: str | None, degrees_ok: bool, window: Any,
               window_arg: str | None, max_gap: float | None, what: str,
-              with_gap: bool = False) -> Any:
+              with_gap: bool = False, progress: Any = None) -> Any:
     """Read and check one run (a module-level function: Dask workers call it)."""
     from .. import measure as M
 
     policy = _DUPLICATES[duplicates] if duplicates else None
     try:
         m = M.read_measurement(path, column_map=cmap, degrees_ok=degrees_ok,
-                               duplicates=policy, columns=_is_joint_column)
+                               duplicates=policy, columns=_is_joint_column, progress=progress)
         if not m.meta.get("source_files"):   # the reports name each run's file
             m.meta["source_files"] = {"main": str(path)}
         if window is not None:
@@ -508,7 +516,7 @@ def _run(args: argparse.Namespace) -> int:
             raise _Usage(str(e)) from None
     nrun = len(files) + len(vfiles)
     prog(f"reading the run{'s' if nrun > 1 else ''}" + (f" ({nrun} runs)" if nrun > 1 else ""))
-    meas, gap = _read(files[0], cmap, args, parsed["window"], "--data")
+    meas, gap = _read(files[0], cmap, args, parsed["window"], "--data", prog)
 
     def reader(path: Path, window: Any, what: str) -> Any:
         return partial(_read_run, str(path), cmap, args.duplicates, args.degrees_ok, window,

@@ -192,11 +192,27 @@ def _read_parquet_table(path: Path) -> tuple[list[str], np.ndarray, dict[str, An
     return names, data, meta
 
 
-def _read_csv_columns(path: Path, keep: Callable[[str], bool] | None = None
-                      ) -> dict[str, np.ndarray] | None:
-    """{name: (T,) float array} of a plain CSV (comma separated, a header row, every field a
-    number, no BOM), read column by column by pyarrow's multithreaded parser; ``None`` for
-    anything else (read line by line then, with messages that name file lines)."""
+#: Rows per batch when a Parquet file is read (the peak is the final arrays plus one batch).
+_PARQUET_BATCH_ROWS = 16384
+#: Bytes of text per block when a plain CSV is streamed by pyarrow.
+_CSV_BLOCK_BYTES = 1 << 20
+
+#: ``progress(rows_done, rows_total)``: rows read so far (never decreasing); ``rows_total`` is
+#: ``None`` when unknown up front (a CSV).
+Progress = Callable[[int, int | None], None]
+
+
+def _read_csv_columns(path: Path, keep: Callable[[str], bool] | None = None,
+                      progress: Progress | None = None) -> dict[str, np.ndarray] | None:
+    """{name: (T,) float array} of a plain CSV (comma separated, a header row, every needed
+    field a number, no BOM), streamed block by block by pyarrow (``_CSV_BLOCK_BYTES``); only
+    ``t`` and the columns ``keep`` accepts are converted. ``None`` for anything else (read line
+    by line then, with messages that name file lines).
+
+    The row count is not in the file: each needed column is written into one array as long as
+    the file has line breaks (an upper bound, found by a quick byte count), which is shortened
+    in place at the end; the peak is the final arrays plus one block.
+    """
     try:
         import pyarrow as pa
         import pyarrow.csv as pc
@@ -207,46 +223,100 @@ def _read_csv_columns(path: Path, keep: Callable[[str], bool] | None = None
     if b"," not in first or first.startswith(b"\xef\xbb\xbf") or b'"' in first:
         return None
     header = first.decode("utf-8", "replace").rstrip("\r\n").split(",")
-    use = None if keep is None else [h for h in header if h.strip() == "t" or keep(h.strip())]
-    try:
-        table = pc.read_csv(path, parse_options=pc.ParseOptions(delimiter=","),
-                            convert_options=pc.ConvertOptions(
-                                null_values=[], strings_can_be_null=False,
-                                quoted_strings_can_be_null=False, include_columns=use))
-    except (pa.ArrowInvalid, pa.ArrowTypeError, OSError, ValueError):
-        return None
-    names = [n.strip() for n in table.column_names]
+    use = header if keep is None else [h for h in header if h.strip() == "t" or keep(h.strip())]
+    names = [n.strip() for n in use]
     if len(set(names)) != len(names) or any(not n for n in names):
         return None
+    # The row count is at most the number of line breaks: arrays of that length cost memory
+    # only where written (untouched pages are not resident); grown if "\r"-only lines beat it.
+    cap = _count_newlines(path) + 1
+    out = [np.empty(cap) for _ in use]
+    rows = 0
+    try:
+        reader = pc.open_csv(
+            path,
+            read_options=pc.ReadOptions(block_size=_CSV_BLOCK_BYTES),
+            parse_options=pc.ParseOptions(delimiter=","),
+            convert_options=pc.ConvertOptions(
+                column_types={h: pa.float64() for h in use}, include_columns=use,
+                null_values=[], strings_can_be_null=False, quoted_strings_can_be_null=False))
+        with reader:
+            for batch in reader:
+                if batch.schema.names != use:
+                    return None
+                k = batch.num_rows
+                if rows + k > cap:
+                    cap = max(2 * cap, rows + k)
+                    out = [_grown(a, rows, cap) for a in out]
+                for i in range(batch.num_columns):
+                    col = batch.column(i)
+                    if col.null_count or not pa.types.is_float64(col.type):
+                        return None
+                    out[i][rows:rows + k] = col.to_numpy()
+                rows += k
+                if progress is not None:
+                    progress(rows, None)
+    except (pa.ArrowException, OSError, ValueError):
+        return None
     cols: dict[str, np.ndarray] = {}
-    for raw, name in zip(table.column_names, names):
-        col = table.column(raw)
-        if col.null_count or not (pa.types.is_floating(col.type)
-                                  or pa.types.is_integer(col.type)):
-            return None
-        cols[name] = np.asarray(col.to_numpy(), dtype=float)
+    for name, a in zip(names, out):
+        a.resize(rows, refcheck=False)   # in place (realloc): the tail was never written
+        cols[name] = a
     return cols
 
 
-def _read_parquet_columns(path: Path, keep: Callable[[str], bool] | None = None
+def _count_newlines(path: Path) -> int:
+    n = 0
+    with path.open("rb") as fh:
+        while chunk := fh.read(1 << 22):
+            n += chunk.count(b"\n")
+    return n
+
+
+def _grown(a: np.ndarray, rows: int, cap: int) -> np.ndarray:
+    b = np.empty(cap)
+    b[:rows] = a[:rows]
+    return b
+
+
+def _read_parquet_columns(path: Path, keep: Callable[[str], bool] | None = None,
+                          progress: Progress | None = None
                           ) -> tuple[list[str], dict[str, np.ndarray], dict[str, Any]]:
-    """(names, {name: (T,) float array}, meta) of a Parquet file, one column at a time (float
-    columns without nulls are views of the Arrow buffers); only ``t`` and the columns ``keep``
-    accepts are loaded."""
+    """(names, {name: (T,) float array}, meta) of a Parquet file; only ``t`` and the columns
+    ``keep`` accepts are read, one column at a time and batch by batch (``_PARQUET_BATCH_ROWS``
+    rows), into float arrays allocated once from the row count in the file metadata: the peak
+    is the final arrays plus one batch and one column's pages (all columns at once would hold
+    a dictionary page and a data page of each, ~2 MB per column). Nulls become NaN (which
+    :func:`validate` reports); ``progress`` gets the rows read, counted over all columns."""
     _, pq = _pyarrow()
-    sel = None
-    if keep is not None:
-        sel = [n for n in pq.read_schema(path).names if n == "t" or keep(n)]
-    table = pq.read_table(path, columns=sel)
-    names = list(table.column_names)
-    cols: dict[str, np.ndarray] = {}
-    for n in names:
-        try:
-            cols[n] = np.asarray(table.column(n).to_numpy(), dtype=float)
-        except (TypeError, ValueError):
-            raise MeasurementError(f"{path}: column {n!r} is not numeric "
-                                   f"({table.schema.field(n).type})") from None
-    md = table.schema.metadata or {}
+    pf = pq.ParquetFile(path, pre_buffer=False, buffer_size=1 << 16)
+    schema = pf.schema_arrow
+    names = [n for n in schema.names if keep is None or n == "t" or keep(n)]
+    total = int(pf.metadata.num_rows)
+    cols = {n: np.empty(total) for n in names}
+    cells, done = len(names) * total, 0
+    for n, a in cols.items():   # one column at a time: Arrow holds one column's pages
+        r = 0
+        for batch in pf.iter_batches(batch_size=_PARQUET_BATCH_ROWS, columns=[n],
+                                     use_threads=False):
+            k = batch.num_rows
+            if r + k > total:
+                raise MeasurementError(f"{path}: the file metadata gives {total} rows, but "
+                                       f"column {n!r} holds more")
+            try:
+                v = np.asarray(batch.column(0).to_numpy(zero_copy_only=False), dtype=float)
+            except (TypeError, ValueError):
+                raise MeasurementError(f"{path}: column {n!r} is not numeric "
+                                       f"({schema.field(n).type})") from None
+            a[r:r + k] = v
+            r += k
+            done += k
+            if progress is not None:
+                progress(total * done // cells, total)
+        if r != total:
+            raise MeasurementError(f"{path}: the file metadata gives {total} rows, but "
+                                   f"column {n!r} holds {r}")
+    md = schema.metadata or {}
     raw = md.get(PARQUET_META_KEY.encode())
     meta: dict[str, Any] = json.loads(raw.decode("utf-8")) if raw is not None else {}
     return names, cols, meta
@@ -435,6 +505,7 @@ def read_measurement(
     required: Iterable[str] = (),
     check: bool = True,
     columns: Callable[[str], bool] | None = None,
+    progress: Progress | None = None,
 ) -> Measurement:
     """Read a run from CSV / Parquet (by suffix) or through a column map.
 
@@ -464,6 +535,21 @@ def read_measurement(
         Keep only the columns it accepts (and ``t``). A Parquet file and a plain numeric CSV
         never load the others (a long log with many unused columns costs only the ones used);
         other sources drop them after reading.
+    progress : callable (rows_done, rows_total) -> None, optional
+        Called after each batch of a Parquet file or a plain numeric CSV, with the rows read so
+        far (never decreasing, ending at the file's row count; for Parquet, read column by
+        column, the rows of all needed columns read / their number) and ``rows_total``: the
+        file's row count, ``None`` for a CSV (its length is known only at the end). Called
+        once with ``(T, T)`` when another source (line by line, column map, DataFrame) has
+        been read.
+
+    Notes
+    -----
+    A Parquet file is read column by column, ``_PARQUET_BATCH_ROWS`` rows at a time, into
+    arrays allocated once from its metadata; a plain numeric CSV ``_CSV_BLOCK_BYTES`` of text
+    at a time. The arrays read become the run's columns without a further copy, so the peak
+    memory is about the needed columns plus one batch (and a few one-column temporaries of
+    the checks).
 
     Returns
     -------
@@ -494,6 +580,7 @@ def read_measurement(
             cols = {n: data[:, i] for i, n in enumerate(names) if i != it}
             meta = dict(getattr(path, "attrs", {}).get("pfva_meta", {}))
             policy = duplicates or "raise"
+        _done(progress, t)
         return _finish(t, cols, meta, policy, None, required, max_gap, degrees_ok, check,
                        columns)
     p = None if path is None else Path(path)
@@ -511,7 +598,7 @@ def read_measurement(
         if not p.is_file():
             raise FileNotFoundError(f"measurement file not found: {p}")
         if _is_parquet(p):   # column by column: no (T, columns) copy of a long run
-            names, pcols, meta = _read_parquet_columns(p, columns)
+            names, pcols, meta = _read_parquet_columns(p, columns, progress)
             if not meta:
                 meta = _read_sidecar(p)
             if "t" not in pcols:
@@ -520,14 +607,14 @@ def read_measurement(
                     "read other layouts")
             t = pcols.pop("t")
             return _finish(t, pcols, meta, duplicates or "raise", None, required, max_gap,
-                           degrees_ok, check, columns)
+                           degrees_ok, check, columns, owned=True)
         elif p.suffix.lower() == ".csv":
-            fast = _read_csv_columns(p, columns)
+            fast = _read_csv_columns(p, columns, progress)
             if fast is not None and "t" in fast:   # a plain numeric CSV: read by pyarrow
                 t = fast.pop("t")
                 try:
                     return _finish(t, fast, _read_sidecar(p), duplicates or "raise", None,
-                                   required, max_gap, degrees_ok, check, columns)
+                                   required, max_gap, degrees_ok, check, columns, owned=True)
                 except MeasurementError:
                     pass   # read it again line by line: the message names the file lines
                 del t, fast
@@ -551,13 +638,35 @@ def read_measurement(
         t = data[:, it]
         cols = {n: data[:, i] for i, n in enumerate(names) if i != it}
         policy = duplicates or "raise"
+    _done(progress, t)
     return _finish(t, cols, meta, policy, lines, required, max_gap, degrees_ok, check, columns)
+
+
+def _done(progress: Progress | None, t: np.ndarray) -> None:
+    if progress is not None:
+        progress(int(t.shape[0]), int(t.shape[0]))
+
+
+def _owned_measurement(t: np.ndarray, cols: dict[str, np.ndarray],
+                       meta: dict[str, Any]) -> Measurement:
+    """A Measurement holding ``cols`` themselves (fresh float64 1-D arrays nobody else holds,
+    as the chunked readers make): the constructor's checks, without its copy of every
+    column (which would double the peak memory of a long run)."""
+    m = Measurement(t, {}, meta)
+    for name, v in cols.items():
+        if not (isinstance(v, np.ndarray) and v.dtype == np.float64 and v.ndim == 1
+                and v.flags.c_contiguous and v.flags.owndata):
+            return Measurement(t, cols, meta)   # not ours to keep: copy as usual
+        if not isinstance(name, str) or not name or name == "t" or v.shape != m.t.shape:
+            return Measurement(t, cols, meta)   # the constructor names the problem
+    m.columns = dict(cols)
+    return m
 
 
 def _finish(t: np.ndarray, cols: dict[str, np.ndarray], meta: dict[str, Any], policy: str,
             lines: np.ndarray | None, required: Iterable[str], max_gap: float | None,
             degrees_ok: bool, check: bool,
-            columns: Callable[[str], bool] | None = None) -> Measurement:
+            columns: Callable[[str], bool] | None = None, owned: bool = False) -> Measurement:
     if columns is not None:
         cols = {n: v for n, v in cols.items() if columns(n)}
     rows = np.arange(t.shape[0])
@@ -565,7 +674,7 @@ def _finish(t: np.ndarray, cols: dict[str, np.ndarray], meta: dict[str, Any], po
     if record is not None:
         meta = dict(meta)
         meta["duplicates"] = record
-    m = Measurement(t, cols, meta)
+    m = _owned_measurement(t, cols, meta) if owned else Measurement(t, cols, meta)
     if check:
         _validate(m, required, max_gap=max_gap, degrees_ok=degrees_ok, rows=rows, lines=lines)
     return m
