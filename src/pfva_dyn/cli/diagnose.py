@@ -603,6 +603,7 @@ def _run(args: argparse.Namespace) -> int:
                        max_rungs=max(args.ladder, 0), weighting=args.weighting)
     ident.chunk_progress = (   # type: ignore[attr-defined]
         lambda done, total: prog(f"regressor columns: {done} of {total} samples done"))
+    ident.stage_progress = prog   # type: ignore[attr-defined]
     ident.fit(prun)
     t_fit = time.perf_counter()
     if args.ladder > 0:
@@ -651,7 +652,8 @@ def _run(args: argparse.Namespace) -> int:
         print("  " + w)
     print("candidates (best first):")
     for c in rep["candidates"][:8]:
-        print(f"  {c['kind']:16s} {str(c['joint']):16s} {str(c['input']):6s} "
+        kind = c["key"].split("@")[0]   # with its variant: coupled_viscous[full]
+        print(f"  {kind:22s} {str(c['joint'] or 'all'):16s} {str(c['input'] or '-'):6s} "
               f"explained {c['explained']:.3f}  held-out RMS after "
               f"{c['rms_total_heldout_after']:.4g}")
     if args.ladder > 0:

@@ -96,8 +96,11 @@ class CandidateBuilder:
 
         trq = getattr(self, "_trq", None)   # transmitted (lossless), channel units
         sv = self._velocity_std()
+        stage = getattr(self, "stage_progress", None)
         for k in range(m):
             j, role = cm.joints[k], cm.roles[k]
+            if stage is not None:
+                stage(f"candidate columns: channel {k + 1} of {m} ({cm.channels[k]})")
             v, q = dphi[:, k], phi[:, k]
             svk = self._switch_std(sv[k], T)
             p_, n_ = self._sign_parts(v, svk)
@@ -169,6 +172,8 @@ class CandidateBuilder:
                 c4.variant = "full"
                 add(c4)
         if "inertial" in kinds or "payload" in kinds:
+            if stage is not None:
+                stage("candidate columns: the joint torque regressor (inertial, payload)")
             self._link_candidates(robot, joint_states, T, add)
         if "ratio" in kinds:
             self._ratio_candidates(robot, add)

@@ -139,7 +139,8 @@ class Identifier(GramSolver, CandidateBuilder):
     chunk : int, optional
         Time-chunk length [samples] of the full-rate regressor columns (:mod:`~.chunks`;
         default from a memory budget, 0: the whole run at once). The result does not depend
-        on it (to rounding). ``chunk_progress(done, total)``, if set, is called per chunk.
+        on it (to rounding). ``chunk_progress(done, total)``, if set, is called per chunk;
+        ``stage_progress(text)``, if set, as each channel's candidate columns are started.
 
     Attributes (after :meth:`fit`)
     ------------------------------

@@ -331,10 +331,28 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
                     "(degrees_ok=True)")
     missing_tau = [c for c in cm.channels if not m.has(c)]
     if missing_tau:
-        have_q = sorted({cm.joints[k] for k, c in enumerate(cm.channels)
-                         if c in missing_tau and m.has(cm.prefixes[k] + ".q")})
-        hint = (f"; joints {have_q} have angles but no torque: pass kinematic={have_q} (the "
-                "CLI does this itself)") if have_q else ""
+        # a joint is kinematic when none of its inputs logs a torque; one of two missing is
+        # a broken PFVA log, not a kinematic joint
+        by_joint: dict[str, list[str]] = {}
+        for k, c in enumerate(cm.channels):
+            by_joint.setdefault(cm.joints[k], []).append(c)
+        have_q = sorted(j for j, chs in by_joint.items()
+                        if all(c in missing_tau for c in chs)
+                        and all(m.has(cm.prefixes[k] + ".q") for k in range(len(cm.channels))
+                                if cm.joints[k] == j))
+        partial = sorted(j for j, chs in by_joint.items()
+                         if any(c in missing_tau for c in chs)
+                         and not all(c in missing_tau for c in chs))
+        hint = ""
+        if have_q:
+            hint += (f"; joints {have_q} have angles but no torque: pass kinematic={have_q} "
+                     "(pfva diagnose does so from the first run's columns: every run of a "
+                     "diagnosis must log the same columns)")
+        if partial:
+            got = [c for c in cm.channels if c not in missing_tau
+                   and cm.joints[cm.channels.index(c)] in partial]
+            hint += (f"; joints {partial} log the torque of one input ({got}) but not of the "
+                     "other: a PFVA joint needs both input torques")
         try:
             m.require(need_q + list(cm.channels))
         except _meas.MissingChannelError as e:   # name every missing channel, then the hint
@@ -553,6 +571,8 @@ def _prepare_source(item: tuple[Any, PFVARobot, ChannelMap, dict[str, Any], str]
         if not label:
             raise
         files = (m.meta or {}).get("source_files") or getattr(src, "args", None)
+        if isinstance(files, dict):   # a mapped log's {role: path}
+            files = list(files.values())
         where = f" ({files[0] if isinstance(files, (list, tuple)) and files else files})" \
             if files else ""
         raise type(e)(f"{label}{where}: {e}") from None
