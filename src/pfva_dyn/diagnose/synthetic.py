@@ -9,9 +9,9 @@ noise on the torques, jittered sample times. Velocities and accelerations are no
 
 Hidden effects are the objects the diagnosis identifies: :mod:`pfva_dyn.model.effects` effects
 (``Viscous``, ``Coulomb``, ``Stribeck``, ``PositionRipple``, ``CoupledViscous``,
-``Efficiency``) and :class:`~pfva_dyn.diagnose.Offset`,
-:class:`~pfva_dyn.diagnose.Payload`, :class:`~pfva_dyn.diagnose.InertialDelta`,
-:class:`~pfva_dyn.diagnose.RatioError`.
+``Efficiency``) and the model-level ones of the same module:
+:class:`~pfva_dyn.model.effects.Offset`, :class:`~pfva_dyn.model.effects.Payload`,
+:class:`~pfva_dyn.model.effects.InertialDelta`, :class:`~pfva_dyn.model.effects.RatioError`.
 """
 
 from __future__ import annotations
