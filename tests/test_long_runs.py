@@ -71,6 +71,31 @@ def test_chunked_equals_in_memory(robot, jitter):
     assert len(calls) >= 4 * 2   # the regressor and the Stribeck grid, chunk by chunk
 
 
+def test_columns_kept_by_channel_equal_the_dense_stack(robot):
+    """Each candidate keeps its columns on the channels it acts on only: the dense columns are
+    zero elsewhere, every prediction and Gram equals the dense computation, and the library
+    takes a fraction of the N × m × p stack."""
+    m, _ = generate(robot, HIDDEN, duration=8.0, dt=2e-3, seed=2, jitter=0.0)
+    idf = Identifier(robot).fit(prepare(m, robot, cutoff_hz=3.0))
+    keys = list(idf._slices)
+    X = idf._dense(keys)                                   # (N, m, p)
+    rng = np.random.default_rng(0)
+    theta = rng.normal(size=X.shape[2])
+    np.testing.assert_allclose(idf._columns_times(keys, theta), X @ theta,
+                               rtol=0, atol=1e-12 * np.abs(X @ theta).max())
+    for key in keys:
+        c = idf.candidates_[key]
+        other = np.setdiff1d(np.arange(X.shape[1]), c.channels)
+        assert not np.any(X[:, other, idf._slices[key]])    # nothing dropped
+        assert np.all(np.any(c.Xc != 0, axis=(0, 2)))       # only channels it touches
+    run = idf.run_
+    W = idf.w_
+    Xt = (X[run.train] * W[None, :, None]).reshape(-1, X.shape[2])
+    np.testing.assert_allclose(idf._At, Xt.T @ Xt, rtol=1e-10, atol=1e-12 * np.abs(idf._At).max())
+    stored = sum(idf.candidates_[k].Xc.size for k in keys)
+    assert stored < 0.5 * X.size   # 6 channels: most candidates on one of them
+
+
 def test_grid_columns_equal_whole_filter(robot):
     """The chunk primitive against one filter over the whole run, at the fitting grid."""
     m, _ = generate(robot, HIDDEN, duration=8.0, dt=2e-3, seed=3, jitter=0.0)

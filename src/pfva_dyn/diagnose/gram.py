@@ -93,25 +93,17 @@ class GramSolver:
         self._ct = float(np.sum((r0[t] * self.w_[None, :]) ** 2))
         self._ch = float(np.sum((r0[h] * self.w_[None, :]) ** 2))
 
-    def _channel_columns(self, k: int, keys: Sequence[str] | None = None,
-                         rows: Any = None) -> tuple[np.ndarray, np.ndarray]:
-        """(columns on channel k of the candidates ``keys`` (default all) that touch it,
-        (rows, q); their global column indices (q,)), in layout order."""
-        want = None if keys is None else set(keys)
+    def _channel_columns(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """(the columns on channel k of every candidate that touches it, (N, q); their global
+        column indices (q,)), in layout order."""
         blocks, idx = [], []
         for key in self._touching[k]:
-            if want is not None and key not in want:
-                continue
             c = self.candidates_[key]
-            j = int(np.searchsorted(c.channels, k))
-            blk = c.Xc[:, j, :]
-            blocks.append(blk if rows is None else blk[rows])
+            blocks.append(c.Xc[:, int(np.searchsorted(c.channels, k)), :])
             sl = self._slices[key]
             idx.append(np.arange(sl.start, sl.stop))
         if not blocks:
-            n = self.run_.fit_index.size if rows is None else \
-                int(np.arange(self.run_.fit_index.size)[rows].size)
-            return np.zeros((n, 0)), np.zeros(0, dtype=int)
+            return np.zeros((self.run_.fit_index.size, 0)), np.zeros(0, dtype=int)
         if len(blocks) == 1:
             return blocks[0], idx[0]
         return np.concatenate(blocks, axis=1), np.concatenate(idx)
