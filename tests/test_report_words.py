@@ -232,3 +232,16 @@ def test_mixed_units_headline_and_rank_only_report(slide_ident, tmp_path):
     html = write_html(ident, tmp_path / "rank.html", rep).read_text(encoding="utf-8")
     assert "Nothing added to the baseline model" in html
     assert all(f["data_panels"] == f["panels"] for f in rep["figures"])
+
+
+def test_run_words_count_the_measured_samples_of_an_irregular_run():
+    """An irregular run is resampled to a uniform grid; the summary counts the samples the
+    file holds, not the grid's."""
+    from pfva_dyn.diagnose.report.summary import _run_words
+    from pfva_dyn.model import arm3r
+
+    r = arm3r.robot()
+    m, _ = generate(r, duration=5.0, dt=2e-3, seed=0, jitter=0.5)
+    run = prepare(m, r)
+    assert run.sampling is not None and run.t.size != m.t.size
+    assert _run_words(Identifier(r, kinds=("viscous",)).fit(run))["samples"] == m.t.size
