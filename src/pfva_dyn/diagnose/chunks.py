@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 __all__ = ["DEFAULT_CHUNK", "windows", "lowpass", "overlap_samples", "segments_of",
-           "grid_columns", "filtfilt", "sparse_on_grid"]
+           "grid_columns", "filtfilt", "sparse_on_grid", "blend"]
 
 #: Default chunk core length [samples]: windows of this plus twice the overlap stay in the
 #: processor cache, where the filter runs several times faster than over a long array.
@@ -187,8 +187,7 @@ def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
                 i, wt = _raw_neighbours(smp, w0, w1)
                 r0, r1 = int(i.min()), min(int(i.max()) + 2, int(smp.t_raw.size))
                 xr = np.asarray(fn(r0, r1), dtype=float)
-                wt = wt.reshape((-1,) + (1,) * (xr.ndim - 1))
-                x = (1.0 - wt) * xr[i - r0] + wt * xr[np.minimum(i + 1, r1 - 1) - r0]
+                x = blend(xr, i - r0, wt, np.minimum(i + 1, r1 - 1) - r0)
             p = min(pad, x.shape[0] - 1)
             y = filtfilt(sos, x, p)
             if out is None:
@@ -199,6 +198,21 @@ def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
                 progress(done, T)
     if out is None:
         raise ValueError("the run has no fitting-grid samples")
+    return out
+
+
+def blend(x: np.ndarray, index: np.ndarray, weight: np.ndarray,
+          right: np.ndarray | None = None) -> np.ndarray:
+    """``(1 - w) x[i] + w x[j]`` along axis 0: linear interpolation between the rows
+    ``index`` and ``right`` (default ``index + 1``) of ``x`` with the weights ``weight`` of the
+    right rows; two temporaries, and the same arithmetic (so the same numbers) as the
+    expression."""
+    w = np.asarray(weight, float).reshape((-1,) + (1,) * (x.ndim - 1))
+    out = np.take(x, index, axis=0)
+    out *= 1.0 - w
+    rgt = np.take(x, index + 1 if right is None else right, axis=0)
+    rgt *= w
+    out += rgt
     return out
 
 

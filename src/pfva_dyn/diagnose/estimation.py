@@ -661,8 +661,9 @@ class Sampling:
 
     def to_grid(self, x: np.ndarray) -> np.ndarray:
         """Values at the raw times (T_raw, ...) → the uniform grid (T, ...), like the data."""
-        w = self.weight.reshape((-1,) + (1,) * (x.ndim - 1))
-        return (1.0 - w) * x[self.index] + w * x[self.index + 1]
+        from .chunks import blend
+
+        return blend(np.asarray(x), self.index, self.weight)
 
     def at_raw(self, t: np.ndarray, *arrays: np.ndarray) -> list[np.ndarray]:
         """Smooth grid signals (T, k) evaluated at the raw times (cubic spline)."""
