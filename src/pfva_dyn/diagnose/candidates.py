@@ -32,6 +32,10 @@ import pinocchio as pin
 from ..model import PFVA, PFVARobot
 from .library import _EVIDENCE, Candidate
 
+#: Channels whose candidate columns are built at once (threads: the zero-phase filter and the
+#: least squares release the GIL; each channel's full-rate temporaries are held meanwhile).
+CHANNEL_THREADS = 2
+
 #: Parameters of a full rigid-body payload at a frame (Pinocchio's dynamic-parameter order:
 #: mass, first moment m c, inertia at the frame origin in its axes).
 _PAYLOAD10 = ("mass", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
@@ -97,7 +101,11 @@ class CandidateBuilder:
         trq = getattr(self, "_trq", None)   # transmitted (lossless), channel units
         sv = self._velocity_std()
         stage = getattr(self, "stage_progress", None)
-        for k in range(m):
+
+        def channel(k: int) -> list[Candidate]:
+            """The candidates of channel k (independent of the other channels)."""
+            out: list[Candidate] = []
+            add = out.append
             j, role = cm.joints[k], cm.roles[k]
             if stage is not None:
                 stage(f"candidate columns: channel {k + 1} of {m} ({cm.channels[k]})")
@@ -147,6 +155,16 @@ class CandidateBuilder:
                                                       "eta_backdrive_minus_1"],
                               single(k, cols), _EVIDENCE["efficiency"],
                               {f"ratio@{j}.{role}"}))
+            return out
+
+        # the channels' candidates are independent: built two at a time (the filter and the
+        # least squares release the GIL), added in channel order, so the same library
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(max(1, min(CHANNEL_THREADS, m))) as ex:
+            for group in ex.map(channel, range(m)):
+                for c in group:
+                    cands[c.key] = c
         if "coupled_viscous" in kinds:
             for i in tr.pfva_joint:
                 j = tr.joint_names[i]
