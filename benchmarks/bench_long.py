@@ -9,7 +9,7 @@ channel's std + 1 mN·m, uniform sampling) and one hidden effect (viscous fricti
 (and, with ``--csv``, CSV) in ``--work`` (kept, so a second run skips the generation), then
 diagnosed by the command line in a child process::
 
-    python -m pfva_dyn.cli.diagnose --robot panda --transmissions panda_pfva.toml \\
+    python -m pfva_dyn diagnose --robot panda --transmissions panda_pfva.toml \\
         --data run.parquet --ladder 12 --json DIR/run.json [--report DIR]
 
 Printed: wall and CPU time of the command, peak resident memory of the child
@@ -67,7 +67,7 @@ def bench(data: Path, spec: Path, ladder: int = 12, html: bool = False) -> dict:
     """Run the command in a child process; wall time [s], peak RSS [GB], the JSON report."""
     with tempfile.TemporaryDirectory() as tmp:
         js = Path(tmp) / "run.json"
-        cmd = [sys.executable, "-m", "pfva_dyn.cli.diagnose", "--robot", "panda",
+        cmd = [sys.executable, "-m", "pfva_dyn", "diagnose", "--robot", "panda",
                "--transmissions", str(spec), "--data", str(data), "--ladder", str(ladder),
                "--json", str(js)] + (["--report", tmp] if html else [])
         env = dict(os.environ, PFVA_PROGRESS_AFTER="0")
