@@ -134,9 +134,13 @@ def raw_noise_std(y: np.ndarray) -> np.ndarray:
     y = np.asarray(y, float)
     if y.shape[0] < 5:
         return np.zeros(y.shape[1])
-    d2 = y[2:] - 2 * y[1:-1] + y[:-2]
-    med = np.median(d2, axis=0)
-    return 1.4826 * np.median(np.abs(d2 - med), axis=0) / math.sqrt(6.0)
+    out = np.empty(y.shape[1])
+    for k in range(y.shape[1]):   # column by column: temporaries of one column, same numbers
+        c = y[:, k]
+        d2 = c[2:] - 2 * c[1:-1] + c[:-2]
+        med = np.median(d2)
+        out[k] = 1.4826 * np.median(np.abs(d2 - med)) / math.sqrt(6.0)
+    return out
 
 
 def fuse_output_encoders(phi: np.ndarray, theta_meas: np.ndarray, robot: PFVARobot,
@@ -266,8 +270,13 @@ def excitation_bandwidth(x: np.ndarray, dt: float, *, noise_std: Any = None,
     sd = np.zeros(K) if noise_std is None else np.broadcast_to(
         np.asarray(noise_std, float), (K,))
     w = np.hanning(T)
-    xd = x - np.linspace(x[0], x[-1], T)  # remove the trend that makes a step at the ends
-    X = np.abs(np.fft.rfft((xd - xd.mean(axis=0)) * w[:, None], axis=0)) ** 2
+
+    def power(k: int) -> np.ndarray:
+        """Periodogram of column k (one column's temporaries at a time)."""
+        xd = x[:, k] - np.linspace(x[0, k], x[-1, k], T)  # remove the trend: no step at the ends
+        mean = np.cumsum(xd)[-1] / T   # summed in order, as the mean over all columns was
+        return np.abs(np.fft.rfft((xd - mean) * w)) ** 2
+
     f = np.fft.rfftfreq(T, dt)
     df = float(f[1])
     hi = f > 0.25 / dt
@@ -279,7 +288,7 @@ def excitation_bandwidth(x: np.ndarray, dt: float, *, noise_std: Any = None,
 
     best = 0.0
     for k in range(K):
-        p = X[:, k].copy()
+        p = power(k)
         p[0] = 0.0
         if not np.any(hi) or p.max() <= 0:
             continue
@@ -400,9 +409,12 @@ def smooth_derivatives(phi: np.ndarray, dt: float, *, method: str = "butterworth
 
         sos = butter_sos(cutoff_hz, dt, int(opt.get("order", 4)))
         pl = padlen_for(cutoff_hz, dt, T)
-        qf = sosfiltfilt(sos, phi, axis=0, padtype="odd", padlen=pl)
-        dq = np.gradient(qf, dt, axis=0, edge_order=2)
-        ddq = np.gradient(dq, dt, axis=0, edge_order=2)
+        # column by column (one column's temporaries at a time; the same numbers)
+        qf, dq, ddq = (np.empty(np.shape(phi)) for _ in range(3))
+        for k in range(np.shape(phi)[1]):
+            qf[:, k] = sosfiltfilt(sos, phi[:, k], padtype="odd", padlen=pl)
+            dq[:, k] = np.gradient(qf[:, k], dt, edge_order=2)
+            ddq[:, k] = np.gradient(dq[:, k], dt, edge_order=2)
         rec = {"method": "butterworth", "cutoff_hz": float(cutoff_hz),
                "order": int(opt.get("order", 4)), "zero_phase": True, "padtype": "odd",
                "padlen": pl, "differentiation": "central differences (np.gradient)",
