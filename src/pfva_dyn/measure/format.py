@@ -57,7 +57,7 @@ import copy
 import fnmatch
 import math
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import InitVar, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -100,14 +100,21 @@ class Measurement:
     meta : dict
         JSON-serialisable run metadata: robot file, transmission spec, noise levels and, when
         velocities/accelerations were estimated, ``meta["derivative_filter"]``.
+    copy_arrays : bool
+        Store copies of ``t`` and the columns (default). ``False`` keeps arrays that already
+        are float64 as they are, for a caller that hands over arrays nobody else holds (a
+        reader of a long run: a copy would double its peak memory).
     """
 
     t: np.ndarray
     columns: dict[str, np.ndarray] = field(default_factory=dict)
     meta: dict[str, Any] = field(default_factory=dict)
+    copy_arrays: InitVar[bool] = True
 
-    def __post_init__(self) -> None:
-        t = np.array(self.t, dtype=float)
+    def __post_init__(self, copy_arrays: bool = True) -> None:
+        as_float = (lambda x: np.array(x, dtype=float)) if copy_arrays else \
+            (lambda x: np.asarray(x, dtype=float))
+        t = as_float(self.t)
         if t.ndim != 1:
             raise MeasurementError(f"time 't' must be 1-D, got shape {t.shape}")
         cols: dict[str, np.ndarray] = {}
@@ -116,7 +123,7 @@ class Measurement:
                 raise MeasurementError(f"column names must be non-empty strings, got {name!r}")
             if name == "t":
                 raise MeasurementError("'t' is the time vector, not a column")
-            v = np.array(values, dtype=float)
+            v = as_float(values)
             if v.shape != t.shape:
                 raise MeasurementError(
                     f"column {name!r} has shape {v.shape}, time 't' has shape {t.shape}"

@@ -647,22 +647,6 @@ def _done(progress: Progress | None, t: np.ndarray) -> None:
         progress(int(t.shape[0]), int(t.shape[0]))
 
 
-def _owned_measurement(t: np.ndarray, cols: dict[str, np.ndarray],
-                       meta: dict[str, Any]) -> Measurement:
-    """A Measurement holding ``cols`` themselves (fresh float64 1-D arrays nobody else holds,
-    as the chunked readers make): the constructor's checks, without its copy of every
-    column (which would double the peak memory of a long run)."""
-    m = Measurement(t, {}, meta)
-    for name, v in cols.items():
-        if not (isinstance(v, np.ndarray) and v.dtype == np.float64 and v.ndim == 1
-                and v.flags.c_contiguous and v.flags.owndata):
-            return Measurement(t, cols, meta)   # not ours to keep: copy as usual
-        if not isinstance(name, str) or not name or name == "t" or v.shape != m.t.shape:
-            return Measurement(t, cols, meta)   # the constructor names the problem
-    m.columns = dict(cols)
-    return m
-
-
 def _finish(t: np.ndarray, cols: dict[str, np.ndarray], meta: dict[str, Any], policy: str,
             lines: np.ndarray | None, required: Iterable[str], max_gap: float | None,
             degrees_ok: bool, check: bool,
@@ -674,7 +658,7 @@ def _finish(t: np.ndarray, cols: dict[str, np.ndarray], meta: dict[str, Any], po
     if record is not None:
         meta = dict(meta)
         meta["duplicates"] = record
-    m = _owned_measurement(t, cols, meta) if owned else Measurement(t, cols, meta)
+    m = Measurement(t, cols, meta, copy_arrays=not owned)   # a chunked reader's own arrays: kept
     if check:
         _validate(m, required, max_gap=max_gap, degrees_ok=degrees_ok, rows=rows, lines=lines)
     return m
