@@ -195,18 +195,16 @@ def _check_args(args: argparse.Namespace) -> dict[str, Any]:
                 raise _Usage(f"--lock {spec!r}: VALUE must be finite")
         locks[name] = v
     out["lock"] = locks
-    for opt, paths in (("--data", args.data), ("--validate", args.validate)):
-        for path in ([paths] if isinstance(paths, str) else paths or []):
-            if not Path(path).exists():
-                raise FileNotFoundError(f"{opt} {path!r}: no such file or folder")
     from ..diagnose.runs import run_files
 
-    cm_given = args.map is not None
-    out["data"] = run_files([args.data] if isinstance(args.data, str) else args.data,
-                            column_map=True if cm_given else None)
-    out["validate"] = (run_files([args.validate] if isinstance(args.validate, str)
-                                 else args.validate, column_map=True if cm_given else None)
-                       if args.validate else [])
+    for opt, key in (("--data", "data"), ("--validate", "validate")):
+        v = getattr(args, key)
+        paths = [v] if isinstance(v, str) else list(v or [])   # one path, as run(args) may get
+        for path in paths:
+            if not Path(path).exists():
+                raise FileNotFoundError(f"{opt} {path!r}: no such file or folder")
+        out[key] = run_files(paths, column_map=True if args.map is not None else None) \
+            if paths else []
     if args.scheduler is not None:   # checked before any work; connected later
         from .._dask import check_scheduler
 
@@ -510,9 +508,7 @@ def _run(args: argparse.Namespace) -> int:
 
         try:
             client = dask_client(args.scheduler)
-        except ImportError as e:
-            raise _Usage(str(e)) from None
-        except ValueError as e:
+        except (ImportError, ValueError) as e:   # dask missing, or no such scheduler
             raise _Usage(str(e)) from None
     nrun = len(files) + len(vfiles)
     prog(f"reading the run{'s' if nrun > 1 else ''}" + (f" ({nrun} runs)" if nrun > 1 else ""))

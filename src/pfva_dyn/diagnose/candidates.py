@@ -112,14 +112,14 @@ class CandidateBuilder:
             v, q = dphi[:, k], phi[:, k]
             svk = self._switch_std(sv[k], T)
             p_, n_ = self._sign_parts(v, svk)
+            r_k = run.tau_fit[:, k] - self._base_fit[:, k]   # the channel's baseline residual
             if "viscous" in kinds:
                 add(Candidate("viscous", j, role, ["b"], single(k, v[:, None]),
                               _EVIDENCE["viscous"]))
             if "coulomb" in kinds:
                 # columns [D, D − 1], D the switch at the velocity reversal
                 D = self._switch_posterior(k, p_, np.column_stack([np.zeros(T), -np.ones(T)]),
-                                           np.ones((T, 2)),
-                                           run.tau_fit[:, k] - self._base_fit[:, k])
+                                           np.ones((T, 2)), r_k)
                 add(Candidate("coulomb", j, role, ["fc_pos", "fc_neg"],
                               single(k, np.column_stack([D, D - 1.0])), _EVIDENCE["coulomb"],
                               {f"offset@{j}.{role}"}))
@@ -133,7 +133,7 @@ class CandidateBuilder:
                               {f"viscous@{j}.{role}", f"coulomb@{j}.{role}",
                                f"offset@{j}.{role}"},
                               {"channel": k, "delta": self.stribeck_delta})
-                self._stribeck_columns(c, run.tau_fit[:, k] - self._base_fit[:, k])
+                self._stribeck_columns(c, r_k)
                 add(c)
             if "position_ripple" in kinds and np.ptp(q) > math.pi:
                 hs = list(range(1, self.ripple_harmonics + 1))
@@ -148,8 +148,7 @@ class CandidateBuilder:
                              (t_ * v >= 0).astype(float))
                 # columns C0 + C1 D: [τ D, τ (1 − D)]
                 C1 = np.column_stack([t_, -t_])
-                D = self._switch_posterior(k, D, np.column_stack([np.zeros(T), t_]), C1,
-                                           run.tau_fit[:, k] - self._base_fit[:, k])
+                D = self._switch_posterior(k, D, np.column_stack([np.zeros(T), t_]), C1, r_k)
                 cols = np.column_stack([t_ * D, t_ * (1 - D)])
                 add(Candidate("efficiency", j, role, ["inv_eta_forward_minus_1",
                                                       "eta_backdrive_minus_1"],

@@ -163,6 +163,7 @@ def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
         ``select`` samples).
     """
     smp = getattr(run, "sampling", None)
+    gi = _grid_interp(run)   # an irregular run: every grid point's raw neighbours
     fi = np.asarray(run.fit_index)
     if select is not None:
         fi = fi[select]
@@ -178,13 +179,13 @@ def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
             pick = sel[(fi[sel] >= c0) & (fi[sel] < c1)]
             if pick.size == 0:
                 continue
-            if smp is None:
+            if gi is None:
                 x = np.asarray(fn(w0, w1), dtype=float)
                 if x.shape[0] != w1 - w0:
                     raise ValueError(f"column function returned {x.shape[0]} rows for "
                                      f"samples {w0}..{w1 - 1} ({w1 - w0} expected)")
             else:   # columns at the raw times that the window's grid points interpolate
-                i, wt = _raw_neighbours(smp, w0, w1)
+                i, wt = gi[0][w0:w1], gi[1][w0:w1]
                 r0, r1 = int(i.min()), min(int(i.max()) + 2, int(smp.t_raw.size))
                 xr = np.asarray(fn(r0, r1), dtype=float)
                 x = blend(xr, i - r0, wt, np.minimum(i + 1, r1 - 1) - r0)
@@ -214,22 +215,6 @@ def blend(x: np.ndarray, index: np.ndarray, weight: np.ndarray,
     rgt *= w
     out += rgt
     return out
-
-
-def _raw_neighbours(smp: Any, w0: int, w1: int) -> tuple[np.ndarray, np.ndarray]:
-    """Left raw neighbour (index into the raw samples) and right weight of the grid points
-    ``w0 .. w1 - 1`` of an irregular run (:class:`~.estimation.Sampling`, or one segment of
-    a :class:`~.estimation.SegmentedSampling`); identity for a uniform segment."""
-    parts = getattr(smp, "parts", None)
-    if parts is None:
-        return smp.index[w0:w1], smp.weight[w0:w1]
-    for g, r, sub in parts:
-        if g.start <= w0 < g.stop:
-            if sub is None:
-                return r.start + np.arange(w0 - g.start, w1 - g.start), np.zeros(w1 - w0)
-            return (r.start + sub.index[w0 - g.start: w1 - g.start],
-                    sub.weight[w0 - g.start: w1 - g.start])
-    raise ValueError(f"grid samples {w0}..{w1 - 1} are in no segment of the run's sampling")
 
 
 def _grid_interp(run: Any) -> tuple[np.ndarray, np.ndarray] | None:

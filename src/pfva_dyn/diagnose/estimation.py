@@ -287,10 +287,12 @@ def excitation_bandwidth(x: np.ndarray, dt: float, *, noise_std: Any = None,
     from scipy.ndimage import percentile_filter
 
     best = 0.0
+    if not np.any(hi):   # no high band to take the sensor level from
+        return best
     for k in range(K):
         p = power(k)
         p[0] = 0.0
-        if not np.any(hi) or p.max() <= 0:
+        if p.max() <= 0:
             continue
         level = float(np.median(p[hi]))            # white level per bin
         # total noise power in the one-sided periodogram: σ² Σw² per bin over nb bins
@@ -300,6 +302,8 @@ def excitation_bandwidth(x: np.ndarray, dt: float, *, noise_std: Any = None,
         if band.size == 0:
             continue
         top = int(band[-1])
+        if top < 1:
+            continue
         # the local background (leakage, coloured noise): a low running quantile in log power
         m = min(p.size, top + 1 + width)
         bg = np.full(m, np.inf)                      # bin 0 (the mean) is no signal
@@ -307,8 +311,6 @@ def excitation_bandwidth(x: np.ndarray, dt: float, *, noise_std: Any = None,
                                           mode="nearest"))
         bg = bg[: top + 1]
         a = np.where(p[: top + 1] > contrast * bg, p[: top + 1] - bg, 0.0) * w4[: top + 1]
-        if top < 1:
-            continue
         c = np.cumsum(a)
         if c[-1] <= 0:
             continue

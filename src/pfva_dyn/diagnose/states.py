@@ -333,24 +333,21 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
     if missing_tau:
         # a joint is kinematic when none of its inputs logs a torque; one of two missing is
         # a broken PFVA log, not a kinematic joint
-        by_joint: dict[str, list[str]] = {}
-        for k, c in enumerate(cm.channels):
-            by_joint.setdefault(cm.joints[k], []).append(c)
-        have_q = sorted(j for j, chs in by_joint.items()
-                        if all(c in missing_tau for c in chs)
-                        and all(m.has(cm.prefixes[k] + ".q") for k in range(len(cm.channels))
-                                if cm.joints[k] == j))
-        partial = sorted(j for j, chs in by_joint.items()
-                         if any(c in missing_tau for c in chs)
-                         and not all(c in missing_tau for c in chs))
+        by_joint: dict[str, list[int]] = {}   # the channels of each joint
+        for k, j in enumerate(cm.joints):
+            by_joint.setdefault(j, []).append(k)
+        lost = {j: [cm.channels[k] in missing_tau for k in ks] for j, ks in by_joint.items()}
+        have_q = sorted(j for j, ks in by_joint.items() if all(lost[j])
+                        and all(m.has(cm.prefixes[k] + ".q") for k in ks))
+        partial = sorted(j for j in by_joint if any(lost[j]) and not all(lost[j]))
         hint = ""
         if have_q:
             hint += (f"; joints {have_q} have angles but no torque: pass kinematic={have_q} "
                      "(pfva diagnose does so from the first run's columns: every run of a "
                      "diagnosis must log the same columns)")
         if partial:
-            got = [c for c in cm.channels if c not in missing_tau
-                   and cm.joints[cm.channels.index(c)] in partial]
+            got = [c for j, c in zip(cm.joints, cm.channels) if j in partial
+                   and c not in missing_tau]
             hint += (f"; joints {partial} log the torque of one input ({got}) but not of the "
                      "other: a PFVA joint needs both input torques")
         try:
