@@ -598,15 +598,22 @@ class CandidateBuilder:
         J = np.zeros((N, m, p + 1))
         J[:, :, :p] = X
         J[:, k, p] = g
+        # the sandwich covariance over the channels J touches, each channel with its own
+        # residual variance and autocorrelation inflation (as :meth:`GramSolver._meat`)
         W = self.w_
-        Jw = (J[run.train] * W[None, :, None]).reshape(-1, p + 1)
-        rw = ((self._r0 - X @ f.theta)[run.train] * W).ravel()
-        dof = max(1, rw.size - p - 1)
-        s2 = float(rw @ rw) / dof * self._inflation(rw[::m])
-        A = Jw.T @ Jw
+        Jt = J[run.train]
+        R = (self._r0 - X @ f.theta)[run.train]
+        var = np.sum(R**2, axis=0) * m / max(1, R.size - p - 1)
+        A = np.zeros((p + 1, p + 1))
+        B = np.zeros((p + 1, p + 1))
+        for ch in np.flatnonzero(np.any(Jt != 0, axis=(0, 2))):
+            Gk = Jt[:, ch, :].T @ Jt[:, ch, :]
+            A += W[ch] ** 2 * Gk
+            B += W[ch] ** 4 * var[ch] * self._inflation(R[:, ch]) * Gk
         dd = np.sqrt(np.where(np.diag(A) > 0, np.diag(A), 1.0))
         C = np.linalg.pinv(A / np.outer(dd, dd), rcond=1.0 / self.cond_limit**2)
-        sd = np.sqrt(np.clip(np.diag(C) * s2, 0, None)) / dd
+        Ainv = C / np.outer(dd, dd)
+        sd = np.sqrt(np.clip(np.diag(Ainv @ B @ Ainv), 0, None))
         c.extra["vs_std"] = float(vs * sd[-1])
         c.extra["std_method"] = "Gauss-Newton covariance with log vs free (profile curvature)"
         out = sd[p - 6: p]

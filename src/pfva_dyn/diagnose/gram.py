@@ -6,8 +6,9 @@ parameters per channel), not N × m × p); the normal equations are accumulated 
 channel on the columns that touch each channel: per channel XᵀX, Xᵀr₀ and r₀ᵀr₀ for the
 training and the held-out part, unweighted, and their weighted sums. Every fit
 (:meth:`GramSolver._solve`) then costs O(p²) per channel, whatever the run length: its
-per-channel χ² and RMS come from the Grams; only the autocorrelation inflation of the standard
-errors reads the first channel's training residual.
+per-channel χ² and RMS come from the Grams; the standard errors are the sandwich of the
+per-channel Grams, each channel with its own residual variance and the autocorrelation
+inflation of its own training residual (read on the channels the fit touches).
 """
 
 from __future__ import annotations
@@ -172,6 +173,30 @@ class GramSolver:
             s += rho
         return 1.0 + 2.0 * s
 
+    def _meat(self, keys: Sequence[str], idx: np.ndarray, theta: np.ndarray,
+              var: np.ndarray) -> np.ndarray:
+        """The middle of the sandwich covariance ``A⁻¹ B A⁻¹`` of the weighted fit ``theta``
+        on the columns ``idx`` of ``keys``: B = Σ_k w_k⁴ σ_k² ν_k X_kᵀX_k over the channels the
+        columns touch (the others add nothing), σ_k² = ``var[k]`` the channel's residual
+        variance [channel units²] and ν_k the variance inflation of the autocorrelation of
+        its own training residual; with one whitened variance and no autocorrelation on every
+        channel this is σ² A, the homoscedastic covariance."""
+        run = self.run_
+        pos = np.full(self._p, -1)
+        pos[idx] = np.arange(idx.size)
+        touched = sorted({int(ch) for k in keys for ch in self.candidates_[k].channels})
+        r = self._columns_times(keys, theta, channels=touched)
+        B = np.zeros((idx.size, idx.size))
+        for k in touched:
+            nz, (G, _g, _c), _held = self._pc[k]
+            sel = np.flatnonzero(pos[nz] >= 0)
+            if sel.size == 0:
+                continue
+            nu = self._inflation(self._r0[run.train, k] - r[run.train, k])
+            ib = pos[nz[sel]]
+            B[np.ix_(ib, ib)] += self.w_[k] ** 4 * var[k] * nu * G[np.ix_(sel, sel)]
+        return B
+
     def _idx(self, keys: Sequence[str]) -> np.ndarray:
         if not keys:
             return np.zeros(0, dtype=int)
@@ -212,11 +237,8 @@ class GramSolver:
                         math.nan, math.nan, cond, bool((~keep).any()), int((~keep).sum()),
                         c2t, c2h)
         dof = max(1, nt * m - int(keep.sum()))
-        # the autocorrelation of the first channel's weighted training residual
-        r_1 = (self._r0[run.train, 0]
-               - self._columns_times(keys, theta, channels=(0,))[run.train, 0]) * self.w_[0]
-        s2 = float(sse_t) / dof * self._inflation(r_1)
-        cov = s2 * (Cinv / np.outer(d, d))
+        Ainv = Cinv / np.outer(d, d)
+        cov = Ainv @ self._meat(keys, idx, theta, st * (nt * m / dof / max(nt, 1))) @ Ainv
         sd = np.sqrt(np.clip(np.diag(cov), 0, None))
         if (~keep).any():  # directions not identifiable: no std for the columns involved
             bad = np.abs(V[:, ~keep]).max(axis=1) > 0.1
