@@ -335,3 +335,44 @@ def test_long_clean_run_says_nothing_is_left(seed):
     assert ident.rungs_[0]["white"] and ident.verdict_ == "nothing systematic is left"
     ident.ladder()
     assert [g["added"] for g in ident.rungs_[1:]] == []
+
+
+def test_encoder_error_includes_jitter_beyond_one_count():
+    """A quantized encoder that jitters by several counts is as noisy as its jitter (fourth
+    differences), one that does not keeps step/√12, on a slow and on a fast shaft; a smooth
+    unquantized motor-shaft angle is not read as noise."""
+    from pfva_dyn.diagnose.estimation import encoder_resolution
+
+    rng = np.random.default_rng(2)
+    t = np.arange(200_000) * 1e-3
+    step = 2 * np.pi / 2**16
+    # irregular sample times (±20 % of dt): divided differences, or the shaft's velocity
+    # times the timing jitter would read as noise
+    tj = t + rng.uniform(-0.2, 0.2, t.size) * 1e-3
+    for tt, times in ((t, None), (tj, tj)):
+        for x in (0.5 * np.sin(2 * np.pi * 0.3 * tt), 100.0 * np.sin(2 * np.pi * 3.0 * tt)):
+            for jitter in (0.0, 1.5e-5, 1e-4):   # 0, 0.16 and 1 count of white jitter
+                q = np.round((x + jitter * rng.normal(size=t.size)) / step) * step
+                r = encoder_resolution(q, times)
+                assert r["quantized"] and r["step"] == pytest.approx(step, rel=1e-6)
+                if jitter < 5e-5:   # within a count: the quantization error
+                    assert r["std"] == pytest.approx(step / np.sqrt(12)), (jitter, r)
+                else:
+                    assert r["std"] == pytest.approx(float(np.std(q - x)), rel=0.06), r
+    # a fast smooth shaft logged as floats with 1e-6 rad of noise: its acceleration (3.6e4
+    # rad/s², 0.036 rad per sample², which second differences would read as 1.5e-2 rad of
+    # noise) is not noise; fourth differences read at most 1.6x the noise (1.5e-6 rad of
+    # motion at the peak), and 1.0x on a 1 Hz shaft
+    x = 100.0 * np.sin(2 * np.pi * 3.0 * t)
+    r = encoder_resolution(x + 1e-6 * rng.normal(size=t.size))
+    assert not r["quantized"] and 1e-6 <= r["std"] <= 1.7e-6
+    r = encoder_resolution(100.0 * np.sin(2 * np.pi * t) + 1e-6 * rng.normal(size=t.size))
+    assert r["std"] == pytest.approx(1e-6, rel=0.05)
+
+
+def test_jittering_encoders_keep_the_floor_and_its_colour():
+    """Motor encoders jittering by ~4 counts (white angle noise before quantization): the
+    floor carries their acceleration noise, so a clean run ends at the floor, white."""
+    ident, _ = _diagnose(R3, [], angle_noise=3e-3)
+    assert ident.rungs_[-1]["verdict"]["done"], ident.verdict_
+    assert _ratio(ident) <= 1.2

@@ -3,7 +3,7 @@ cutoff and the filter's settling length.
 
 The differentiation stage of the diagnosis (PySINDy's *differentiation* step):
 
-* :func:`encoder_resolution` finds an angle column's quantization step (or its white noise).
+* :func:`encoder_resolution` finds an angle column's quantization step and its white error.
 * :func:`fuse_output_encoders` combines a PFVA joint's output encoder ``J.q`` with the input
   encoders: the weighted least-squares estimate of (φ_v, φ_f) given θ = g_v φ_v + g_f φ_f + c
   and each encoder's resolution (``σ = step / √12``). A joint whose encoders disagree by more
@@ -81,40 +81,85 @@ class StateEstimate:
 # --------------------------------------------------------------------------------------------
 
 
-def encoder_resolution(x: np.ndarray) -> dict[str, Any]:
-    """Quantization step of an angle column, or its white-noise level when not quantized.
+#: A quantized encoder's fourth-difference error level must exceed ``step/√12`` by this factor
+#: to count as jitter beyond its counts (a pure quantization error reads 0.8–1.4x: less on a
+#: slow shaft, whose error is not white, more where a very fast smooth motion leaks in).
+JITTER_FACTOR = 1.5
+
+
+def _fourth_differences(x: np.ndarray, t: np.ndarray | None) -> np.ndarray:
+    """Fourth (divided) differences of ``x`` normalised to unit gain on white noise: they
+    annihilate cubics in time, also at irregular sample times ``t`` [s], where plain
+    differences would read the velocity times the timing jitter as noise."""
+    if x.size < 9:
+        return np.zeros(1)
+    if t is None:
+        return (x[4:] - 4.0 * x[3:-1] + 6.0 * x[2:-2] - 4.0 * x[1:-3] + x[:-4]) / math.sqrt(70.0)
+    T = x.size - 4
+    ts = [t[j: j + T] for j in range(5)]
+    w = np.ones((5, T))
+    for j in range(5):
+        for k in range(5):
+            if k != j:
+                w[j] *= ts[j] - ts[k]
+    w = 1.0 / w
+    return np.einsum("jt,jt->t", w, np.stack([x[j: j + T] for j in range(5)])) \
+        / np.sqrt(np.einsum("jt,jt->t", w, w))
+
+
+def encoder_resolution(x: np.ndarray, t: np.ndarray | None = None) -> dict[str, Any]:
+    """Quantization step of an angle column, and the std of its error.
+
+    The white error level is read from fourth differences (divided differences at the sample
+    times ``t`` when given): an angle has no jumps, and a smooth motion adds only its fourth
+    derivative times dt⁴ to them, negligible even on a fast motor shaft, where second
+    differences would read the acceleration times dt² as noise. On a continuous column the
+    error std is that level (median-based: MAD); on a quantized one, whose differences take
+    a few discrete values, it is ``step/√12`` unless the level (RMS) exceeds that by
+    :data:`JITTER_FACTOR`: an encoder that jitters by more than its counts is as noisy as its
+    jitter.
 
     Parameters
     ----------
     x : (T,) array
         Angle samples [rad].
+    t : (T,) array, optional
+        Their times [s] (default: uniform).
 
     Returns
     -------
     dict
-        ``step`` [rad] (``None`` when the column is not quantized), ``std`` [rad] (``step/√12``
-        or the robust white-noise estimate of :func:`raw_noise_std`), ``quantized`` (bool).
+        ``step`` [rad] (``None`` when the column is not quantized), ``std`` [rad] (the error
+        std), ``quantized`` (bool), ``white_std`` [rad] (the fourth-difference level).
     """
     x = np.asarray(x, float)
-    d = np.abs(np.diff(x))
-    d = d[d > 0]
-    noise = float(raw_noise_std(x[:, None])[0])
-    if d.size < 10:
-        return {"step": None, "std": noise, "quantized": False}
-    q = float(np.quantile(d, 0.01))
-    if q <= 0:
-        return {"step": None, "std": noise, "quantized": False}
+    d4 = _fourth_differences(x, None if t is None else np.asarray(t, float))
+
+    def unquantized() -> dict[str, Any]:
+        noise = 1.4826 * float(np.median(np.abs(d4 - np.median(d4))))
+        return {"step": None, "std": noise, "quantized": False, "white_std": noise}
+
     # quantized: every step is an integer multiple of one count. The smallest steps are one
     # count only when the shaft is ever slow; a fast shaft (a high-reduction VA) moves many
-    # counts per sample, so try the divisors q/k of the small-step level as well.
-    for k in range(1, 65):
-        s = q / k
-        r = d / s
-        if float(np.mean(np.abs(r - np.round(r)) < 0.02)) > 0.95:
-            n = np.round(r)
-            step = float(np.sum(d) / np.sum(n))    # least squares over all steps
-            return {"step": step, "std": step / math.sqrt(12.0), "quantized": True}
-    return {"step": None, "std": noise, "quantized": False}
+    # counts per sample, so try the divisors q/k of the small-step level as well, and the
+    # second differences (integers too, and a few counts where the shaft hardly accelerates).
+    for order in (1, 2):
+        d = np.abs(np.diff(x, order))
+        d = d[d > 0]
+        if d.size < 10:
+            continue
+        q = float(np.quantile(d, 0.01))
+        for k in range(1, 65):
+            s = q / k
+            r = d / s
+            if float(np.mean(np.abs(r - np.round(r)) < 0.02)) > 0.95:
+                n = np.round(r)
+                step = float(np.sum(d) / np.sum(n))    # least squares over all steps
+                white = math.sqrt(float(np.mean(d4 * d4)))
+                sq = step / math.sqrt(12.0)
+                return {"step": step, "std": white if white > JITTER_FACTOR * sq else sq,
+                        "quantized": True, "white_std": white}
+    return unquantized()
 
 
 def raw_noise_std(y: np.ndarray) -> np.ndarray:
@@ -558,7 +603,8 @@ def estimate_states(q_cols: np.ndarray, theta_meas: np.ndarray, robot: PFVARobot
                     cutoff_hz: float | None = None, method: str = "butterworth",
                     options: dict[str, Any] | None = None, fuse: bool = True,
                     filter_torque: bool = True, q_raw: np.ndarray | None = None,
-                    theta_raw: np.ndarray | None = None) -> StateEstimate:
+                    theta_raw: np.ndarray | None = None, t_raw: np.ndarray | None = None
+                    ) -> StateEstimate:
     """Input angles and derivatives from the input encoders and, where present, the output
     encoders.
 
@@ -587,6 +633,9 @@ def estimate_states(q_cols: np.ndarray, theta_meas: np.ndarray, robot: PFVARobot
     q_raw, theta_raw : arrays, optional
         The same columns as measured, before resampling: resolutions are read there
         (interpolation hides the quantization step).
+    t_raw : (T_raw,) array, optional
+        The times of ``q_raw`` [s] when they are not uniform (the encoders' white error
+        level is read from divided differences at these times).
 
     Returns
     -------
@@ -596,11 +645,12 @@ def estimate_states(q_cols: np.ndarray, theta_meas: np.ndarray, robot: PFVARobot
     phi = (q_cols - angle_offset) * angle_scale
     qr = q_cols if q_raw is None else q_raw
     thr = theta_meas if theta_raw is None else theta_raw
-    res_in = [encoder_resolution(qr[:, k]) for k in range(m)]
+    tr_ = None if q_raw is None else t_raw   # the raw samples' times (irregular runs)
+    res_in = [encoder_resolution(qr[:, k], tr_) for k in range(m)]
     sig_in = np.array([r["std"] for r in res_in]) * np.abs(angle_scale)
     n = theta_meas.shape[1]
     res_out: list[dict[str, Any] | None] = [
-        encoder_resolution(thr[:, i]) if np.all(np.isfinite(thr[:, i])) else None
+        encoder_resolution(thr[:, i], tr_) if np.all(np.isfinite(thr[:, i])) else None
         for i in range(n)]
     sig_out = np.array([r["std"] if r else np.nan for r in res_out])
     rec: dict[str, Any] = {

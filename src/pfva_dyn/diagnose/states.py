@@ -370,7 +370,8 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
     est = estimate_states(m.stack(need_q), theta, robot, m.dt, angle_scale=cm.angle_scale,
                           angle_offset=cm.angle_offset, cutoff_hz=cutoff_hz, method=method,
                           options=smoother_options, fuse=fuse, filter_torque=filter_torque,
-                          q_raw=raw.stack(need_q), theta_raw=_output_encoders(raw, robot))
+                          q_raw=raw.stack(need_q), theta_raw=_output_encoders(raw, robot),
+                          t_raw=None if sampling is None else raw.t)
     cutoff_hz = est.cutoff_hz
     dt = m.dt
     phi, dphi, ddphi = est.phi, est.dphi, est.ddphi
