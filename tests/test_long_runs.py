@@ -209,6 +209,16 @@ def test_cli_several_runs_a_folder_of_runs_and_validate(robot, five, tmp_path, c
     runs = a["run"]["split"]["runs"] if "run" in a and "split" in a["run"] else a["split"]["runs"]
     assert [r["role"] for r in runs] == ["fit"] * 4 + ["validation"]
     assert a["setup"]["data"] == files and a["setup"]["validate"] == [val]
+    assert b["setup"]["warnings"] == []
+    # a folder of runs with other files in it: they are named, not silently dropped
+    (fit / "notes.txt").write_text("run log")
+    capsys.readouterr()
+    assert main(["--robot", "arm3r", "--data", str(fit), "--validate", val, "--ladder", "0",
+                 "--kinds", "offset", "--json", str(tmp_path / "w.json")]) == 0
+    err = capsys.readouterr().err
+    assert f"warning: {fit / 'notes.txt'}: not run files" in err
+    w = json.loads((tmp_path / "w.json").read_text())
+    assert w["setup"]["data"] == files and "notes.txt" in w["setup"]["warnings"][0]
 
 
 def test_cli_scheduler_errors(robot, five, tmp_path, capsys, monkeypatch):

@@ -199,7 +199,9 @@ def test_round_trip_property(times, names, data, note):
 
 def test_missing_required_channels(tmp_path):
     p = write_measurement(_run(10), tmp_path / "run.csv")
-    with pytest.raises(MissingChannelError, match=r"'joint1\.fa\.q', 'joint4\.tau'"):
+    # each missing channel named once, with the similar present names after it
+    with pytest.raises(MissingChannelError,
+                       match=r"channel\(s\): 'joint1\.fa\.q' \(similar: [^)]*\), 'joint4\.tau'"):
         read_measurement(p, required=["joint1.va.q", "joint1.fa.q", "joint4.tau"])
     with pytest.raises(MeasurementError, match="missing required channel"):
         require(_run(5), required_channels(["joint1"], ["joint4"]))

@@ -195,16 +195,20 @@ def _check_args(args: argparse.Namespace) -> dict[str, Any]:
                 raise _Usage(f"--lock {spec!r}: VALUE must be finite")
         locks[name] = v
     out["lock"] = locks
-    from ..diagnose.runs import run_files
+    from ..diagnose.runs import RUN_SUFFIXES, run_files
 
+    skipped: list[Path] = []
     for opt, key in (("--data", "data"), ("--validate", "validate")):
         v = getattr(args, key)
         paths = [v] if isinstance(v, str) else list(v or [])   # one path, as run(args) may get
         for path in paths:
             if not Path(path).exists():
                 raise FileNotFoundError(f"{opt} {path!r}: no such file or folder")
-        out[key] = run_files(paths, column_map=True if args.map is not None else None) \
-            if paths else []
+        out[key] = run_files(paths, column_map=True if args.map is not None else None,
+                             skipped=skipped) if paths else []
+    out["skipped"] = [f"{', '.join(str(f) for f in skipped[:6])}"
+                      f"{' ...' if len(skipped) > 6 else ''}: not run files (a folder of runs "
+                      f"takes its {'/'.join(RUN_SUFFIXES)} files), skipped"] if skipped else []
     if args.scheduler is not None:   # checked before any work; connected later
         from .._dask import check_scheduler
 
@@ -548,7 +552,7 @@ def _run(args: argparse.Namespace) -> int:
                                  if _has_angle(meas, j) and not _has_torque(meas, j)]}
     known = set(j[0] for j in joints) if joints is not None else set(model.robot.joint_names)
     strays = [c for c in meas.names if _joint_of(c) is not None and _joint_of(c) not in known]
-    lines = [" ".join(str(w.message).split()) for w in caught]
+    lines = parsed["skipped"] + [" ".join(str(w.message).split()) for w in caught]
     if strays:
         lines.append(f"columns of joints that {Path(args.robot).name} does not have are "
                      f"ignored: {strays[:8]}{' ...' if len(strays) > 8 else ''} (check the "

@@ -26,11 +26,14 @@ __all__ = ["prepare_runs", "run_files", "dask_client", "close_client", "RUN_SUFF
 RUN_SUFFIXES = (".csv", ".parquet", ".pq")
 
 
-def run_files(paths: Sequence[str | Path], *, column_map: Any = None) -> list[Path]:
+def run_files(paths: Sequence[str | Path], *, column_map: Any = None,
+              skipped: list[Path] | None = None) -> list[Path]:
     """One path per run from ``--data``-style arguments.
 
     A file is one run; a folder without a column map is a folder of runs (its ``.csv``,
     ``.parquet`` and ``.pq`` files in name order); a folder with a column map is one run.
+    The other files of a folder of runs are appended to ``skipped`` when it is given (the
+    command line names them in a warning).
 
     Raises
     ------
@@ -42,8 +45,14 @@ def run_files(paths: Sequence[str | Path], *, column_map: Any = None) -> list[Pa
         if not p.exists():
             raise FileNotFoundError(f"{p}: no such file or folder")
         if p.is_dir() and column_map is None:
-            files = sorted(f for f in p.iterdir()
-                           if f.is_file() and f.suffix.lower() in RUN_SUFFIXES)
+            inside = sorted(f for f in p.iterdir() if f.is_file())
+            files = [f for f in inside if f.suffix.lower() in RUN_SUFFIXES]
+            if skipped is not None:   # neither a run nor a run's metadata sidecar
+                from ..measure.io import _sidecar_paths
+
+                side = {s for f in files for s in _sidecar_paths(f)}
+                skipped += [f for f in inside
+                            if f.suffix.lower() not in RUN_SUFFIXES and f not in side]
             if not files:
                 raise FileNotFoundError(
                     f"{p}: a folder given without a column map is a folder of runs, but it "

@@ -408,14 +408,11 @@ class Measurement:
 def _missing_message(missing: Sequence[str], present: Sequence[str]) -> str:
     import difflib
 
-    hints = []
-    for m in missing[:_MAX_LISTED]:
-        close = difflib.get_close_matches(m, present, n=2)
-        if close:
-            hints.append(f"{m!r} (similar: {', '.join(map(repr, close))})")
-    msg = f"missing required channel(s): {', '.join(map(repr, missing))}"
-    if hints:
-        msg += "; " + "; ".join(hints)
+    named = []   # each missing channel once, with the similar present names after it
+    for i, m in enumerate(missing):
+        close = difflib.get_close_matches(m, present, n=2) if i < _MAX_LISTED else []
+        named.append(f"{m!r} (similar: {', '.join(map(repr, close))})" if close else repr(m))
+    msg = f"missing required channel(s): {', '.join(named)}"
     shown = ", ".join(present[:12]) + (", ..." if len(present) > 12 else "")
     return msg + f". Present: [{shown}]"
 
