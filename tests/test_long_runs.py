@@ -215,8 +215,10 @@ def test_cli_several_runs_a_folder_of_runs_and_validate(robot, five, tmp_path, c
     capsys.readouterr()
     assert main(["--robot", "arm3r", "--data", str(fit), "--validate", val, "--ladder", "0",
                  "--kinds", "offset", "--json", str(tmp_path / "w.json")]) == 0
-    err = capsys.readouterr().err
+    out, err = capsys.readouterr()
     assert f"warning: {fit / 'notes.txt'}: not run files" in err
+    assert "candidates (best first by held-out variance removed, each channel in units of its " \
+        "noise floor)" in out
     w = json.loads((tmp_path / "w.json").read_text())
     assert w["setup"]["data"] == files and "notes.txt" in w["setup"]["warnings"][0]
 

@@ -650,7 +650,12 @@ def _run(args: argparse.Namespace) -> int:
     rep["hints"] = hints
     for w in rep["words"]:
         print("  " + w)
-    print("candidates (best first):")
+    # "explained" is the share of the held-out *weighted* residual variance a candidate
+    # removes: with --weighting noise each channel counts in units of its noise floor, so a
+    # small effect on a quiet channel can rank above a larger one (N·m) on a noisy channel
+    per = ("held-out variance removed, each channel in units of its noise floor"
+           if args.weighting == "noise" else "held-out variance removed, unweighted")
+    print(f"candidates (best first by {per}):")
     for c in rep["candidates"][:8]:
         kind = c["key"].split("@")[0]   # with its variant: coupled_viscous[full]
         print(f"  {kind:22s} {str(c['joint'] or 'all'):16s} {str(c['input'] or '-'):6s} "
