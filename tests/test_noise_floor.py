@@ -376,3 +376,29 @@ def test_jittering_encoders_keep_the_floor_and_its_colour():
     ident, _ = _diagnose(R3, [], angle_noise=3e-3)
     assert ident.rungs_[-1]["verdict"]["done"], ident.verdict_
     assert _ratio(ident) <= 1.2
+
+
+def test_a_colour_too_small_to_matter_is_white_and_one_hidden_in_the_rms_is_not():
+    """The whiteness test of a long run resolves tiny colourings: a slow component carrying
+    2 % of the variance puts most lags outside the bounds of 20 000 samples, yet its colour
+    (≈ 25 lags x 0.02²) is far below :data:`MIN_COLOUR`, so it is white; one carrying 25 % is
+    not. On a diagnosed run, a viscous friction that leaves the RMS within the floor's
+    tolerance (1.14x) is still caught by its colour (0.24 at 2 minutes)."""
+    from scipy.signal import lfilter
+
+    from pfva_dyn.diagnose.residuals import MIN_COLOUR, whiteness
+
+    rng = np.random.default_rng(4)
+    e = rng.normal(size=20000)
+    slow = lfilter([1.0], [1.0, -0.995], rng.normal(size=20000))
+    slow /= slow.std()
+    small = whiteness(np.sqrt(0.98) * e + np.sqrt(0.02) * slow)
+    assert small["outside"] > small["allowed"] and small["colour"] < MIN_COLOUR / 2
+    assert small["white"]
+    big = whiteness(np.sqrt(0.75) * e + 0.5 * slow)
+    assert big["colour"] > 10 * MIN_COLOUR and not big["white"]
+    ident = Identifier(R3, kinds=("offset",)).fit(prepare(generate(
+        R3, [fx.Viscous("joint2", "fa", 0.01)], **dict(REAL, duration=120.0))[0], R3))
+    v = ident.rungs_[0]["verdict"]
+    assert v["ratio"]["joint2.fa.tau"] < ident.rungs_[0]["verdict"]["tolerance"]
+    assert "joint2.fa.tau" in v["not_white"] and not v["done"]

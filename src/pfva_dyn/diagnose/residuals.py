@@ -129,8 +129,14 @@ def cross_correlation(r: np.ndarray, u: np.ndarray, max_lag: int = 25) -> np.nda
     return np.array(out)
 
 
+#: The least colour (:func:`whiteness`) a residual must carry beyond its noise's own to be
+#: called not white: Σ_k (ρ_k − ρ_null,k)² over the lags, less its sampling expectation.
+MIN_COLOUR = 0.05
+
+
 def whiteness(r: np.ndarray, max_lag: int = 25, confidence: float = 0.95, *,
-              null: np.ndarray | None = None, family: int = 1) -> dict[str, Any]:
+              null: np.ndarray | None = None, family: int = 1,
+              min_colour: float = MIN_COLOUR) -> dict[str, Any]:
     """Residual whiteness test (MATLAB ``resid`` convention), against the noise's own
     autocorrelation when it is known.
 
@@ -141,6 +147,13 @@ def whiteness(r: np.ndarray, max_lag: int = 25, confidence: float = 0.95, *,
     of lags outside the bounds does not exceed the 1 − 0.01/``family`` quantile of its
     binomial distribution under the null (4 of 25 at 95 % for one channel): ``family``
     channels tested together are all called white by pure noise 99 % of the time.
+
+    A long run resolves colourings far too small to matter (at 10 minutes the bounds are
+    about ±0.04), so a residual is also called white when its *colour*, the squared distance
+    of its autocorrelation from the null over the lags less the sampling part of it
+    (Σ_k (ρ_k − ρ_null,k)² − Σ_k σ_k²: about the share of its variance a linear predictor
+    from its past could remove beyond the noise's own), is below ``min_colour`` (5 %): an
+    effect that leaves less than that is far inside the RMS tolerance of "at the floor" too.
 
     Parameters
     ----------
@@ -153,12 +166,15 @@ def whiteness(r: np.ndarray, max_lag: int = 25, confidence: float = 0.95, *,
         Autocorrelation of the noise at lags 0, 1, ... (lag 0 is 1).
     family : int
         Channels tested together (Bonferroni on the count of lags outside).
+    min_colour : float
+        Colour below which the residual is white, however many lags are outside.
 
     Returns
     -------
     dict
         ``acf`` (lags 0..L), ``null`` (lags 0..L), ``bound`` (lags 1..L, half-widths),
-        ``outside`` (count), ``allowed``, ``white`` (bool), ``n``, ``max_lag``.
+        ``outside`` (count), ``allowed``, ``colour``, ``min_colour``, ``white`` (bool),
+        ``n``, ``max_lag``.
     """
     from scipy.stats import binom, norm
 
@@ -178,10 +194,14 @@ def whiteness(r: np.ndarray, max_lag: int = 25, confidence: float = 0.95, *,
         sd[k - 1] = math.sqrt(float(np.sum((rho[j + k] + rho[np.abs(j - k)]
                                              - 2.0 * rho[j] * rho[k]) ** 2)) / n)
     bound = z * sd
-    out = int(np.sum(np.abs(acf[1:] - rho[1: max_lag + 1]) > bound))
+    dev = acf[1:] - rho[1: max_lag + 1]
+    out = int(np.sum(np.abs(dev) > bound))
     allowed = int(binom.ppf(1.0 - 0.01 / max(1, int(family)), max_lag, 1.0 - confidence))
+    colour = max(0.0, float(dev @ dev - sd @ sd))
     return {"acf": acf.tolist(), "null": rho[: max_lag + 1].tolist(), "bound": bound.tolist(),
-            "outside": out, "allowed": allowed, "white": bool(out <= allowed), "n": int(r.size),
+            "outside": out, "allowed": allowed, "colour": colour,
+            "min_colour": float(min_colour),
+            "white": bool(out <= allowed or colour < min_colour), "n": int(r.size),
             "max_lag": int(max_lag)}
 
 
@@ -322,8 +342,8 @@ def describe(diag: dict[str, Any], cmap: ChannelMap) -> list[str]:
     """Sentences stating where the model fails, one per channel with a non-white residual.
 
     Example: ``"joint2.fa.tau: residual RMS 0.31 N·m, not white (9/25 lags outside the 95 %
-    bounds); concentrated below 1.5 rad/s (62 % of its variance in 18 % of the samples),
-    sign-dependent (corr. with sign(dφ) 0.81)"``.
+    bounds, colour 0.42); concentrated below 1.5 rad/s (62 % of its variance in 18 % of the
+    samples), sign-dependent (corr. with sign(dφ) 0.81)"``.
     """
     words = []
     for k, (ch, d) in enumerate(diag["channels"].items()):
@@ -336,7 +356,8 @@ def describe(diag: dict[str, Any], cmap: ChannelMap) -> list[str]:
             parts[0] += (f" ({d['floor_ratio']:.2g}x its noise floor "
                          f"{d['noise_floor']:.2g} {unit})")
         parts.append("white" if w["white"] else
-                     f"not white ({w['outside']}/{w['max_lag']} lags outside the 95 % bounds)")
+                     f"not white ({w['outside']}/{w['max_lag']} lags outside the 95 % bounds, "
+                     f"colour {w['colour']:.2f})")
         det = []
         vz = d["velocity_zone"]
         if vz["low_velocity"] is not None and (vz["low_share"] or 0) > 0.3:
