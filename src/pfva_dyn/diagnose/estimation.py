@@ -102,9 +102,12 @@ def _fourth_differences(x: np.ndarray, t: np.ndarray | None) -> np.ndarray:
         for k in range(5):
             if k != j:
                 w[j] *= ts[j] - ts[k]
-    w = 1.0 / w
-    return np.einsum("jt,jt->t", w, np.stack([x[j: j + T] for j in range(5)])) \
-        / np.sqrt(np.einsum("jt,jt->t", w, w))
+    with np.errstate(divide="ignore", invalid="ignore"):   # repeated time stamps: dropped
+        w = 1.0 / w
+        d = np.einsum("jt,jt->t", w, np.stack([x[j: j + T] for j in range(5)])) \
+            / np.sqrt(np.einsum("jt,jt->t", w, w))
+    d = d[np.isfinite(d)]
+    return d if d.size else np.zeros(1)
 
 
 def encoder_resolution(x: np.ndarray, t: np.ndarray | None = None) -> dict[str, Any]:
