@@ -253,12 +253,8 @@ def test_cli_weighting_option():
 def test_estimation_building_blocks():
     """Encoder step and torque noise read from raw samples; the resampling weights reproduce
     np.interp; the excitation band of a 0.5 Hz Fourier series is found."""
-    from pfva_dyn.diagnose.estimation import (
-        Sampling,
-        encoder_resolution,
-        excitation_bandwidth,
-        raw_noise_std,
-    )
+    from pfva_dyn.diagnose.estimation import Sampling, excitation_bandwidth
+    from pfva_dyn.diagnose.sensors import encoder_resolution, raw_noise_std
 
     rng = np.random.default_rng(0)
     t = np.arange(10000) * 2e-3
@@ -341,7 +337,7 @@ def test_encoder_error_includes_jitter_beyond_one_count():
     """A quantized encoder that jitters by several counts is as noisy as its jitter (fourth
     differences), one that does not keeps step/√12, on a slow and on a fast shaft; a smooth
     unquantized motor-shaft angle is not read as noise."""
-    from pfva_dyn.diagnose.estimation import encoder_resolution
+    from pfva_dyn.diagnose.sensors import encoder_resolution
 
     rng = np.random.default_rng(2)
     t = np.arange(200_000) * 1e-3

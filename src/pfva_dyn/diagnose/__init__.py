@@ -3,8 +3,9 @@
 Shaped like PySINDy's three stages:
 
 * state estimation, :mod:`~.states` (:func:`prepare`: derivatives, filters, the held-out
-  split), :mod:`~.estimation` (encoder fusion, smoothers, data-driven cutoff, settling
-  length, parallel resampling), :mod:`~.noise` (the noise floor per channel, bias, verdict)
+  split), :mod:`~.sensors` (encoder resolution and jitter, torque-sensor noise, encoder
+  fusion), :mod:`~.estimation` (smoothers, data-driven cutoff, settling length, parallel
+  resampling), :mod:`~.noise` (the noise floor per channel, bias, verdict)
   and :mod:`~.free_run`;
 * the candidate library, :mod:`~.library` (effect kinds and their evidence), with the model
   they change in :mod:`~.modelspec` and the consistent export in :mod:`~.export`;
@@ -19,7 +20,7 @@ effects; :mod:`~.report` tells the story in JSON
 (``summary``), HTML and the terminal.
 """
 
-from . import chunks, estimation, gram, noise, report, runs, selection, synthetic
+from . import chunks, estimation, gram, noise, report, runs, selection, sensors, synthetic
 from .export import consistent_link_parameters
 from .free_run import free_run
 from .identify import Identifier
@@ -46,5 +47,5 @@ __all__ = ['ChannelMap', 'PreparedRun', 'prepare', 'predict_baseline', 'metrics'
            'describe', 'free_run', 'consistent_link_parameters', 'KINDS', 'ModelSpec',
            'apply_effects', 'Candidate', 'Identifier', 'save_model', 'load_model', 'Truth',
            'generate', 'build_report', 'write_json', 'write_html', 'figures', 'summarise',
-           'summary_text', 'report', 'synthetic', 'estimation', 'noise', 'selection',
+           'summary_text', 'report', 'synthetic', 'estimation', 'sensors', 'noise', 'selection',
            'noise_floor', 'prepare_runs', 'run_files', 'chunks', 'gram', 'runs']

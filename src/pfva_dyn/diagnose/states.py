@@ -362,7 +362,8 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
 
         m = _meas.resample(m, method="linear", max_gap=max_gap)
         sampling = Sampling.linear(raw.t, m.t)
-    from .estimation import estimate_states, padlen_for, raw_noise_std
+    from .estimation import estimate_states, padlen_for
+    from .sensors import raw_noise_std
 
     theta = _output_encoders(m, robot)
     raw_noise = raw_noise_std(raw.stack(list(cm.channels)))

@@ -1,0 +1,210 @@
+"""What the sensors tell by themselves: encoder resolution and jitter, torque-sensor noise,
+and the fusion of PFVA output encoders with the input encoders.
+
+* :func:`encoder_resolution` finds an angle column's quantization step and the std of its
+  error (its white level from fourth differences, divided differences at irregular times).
+* :func:`raw_noise_std` is a torque sensor's white-noise std (MAD of second differences).
+* :func:`fuse_output_encoders` combines a PFVA joint's output encoder ``J.q`` with the input
+  encoders: the weighted least-squares estimate of (φ_v, φ_f) given θ = g_v φ_v + g_f φ_f + c
+  and each encoder's error std. A joint whose encoders disagree by more than their
+  resolutions allow (a ratio error, a slipping belt) is not fused, and says so.
+
+:mod:`~.estimation` uses them (and re-exports them) for the states of a run.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from ..model import PFVA, PFVARobot
+
+__all__ = ["JITTER_FACTOR", "encoder_resolution", "raw_noise_std", "fuse_output_encoders"]
+
+
+#: A quantized encoder's fourth-difference error level must exceed ``step/√12`` by this factor
+#: to count as jitter beyond its counts (a pure quantization error reads 0.8–1.4x: less on a
+#: slow shaft, whose error is not white, more where a very fast smooth motion leaks in).
+JITTER_FACTOR = 1.5
+
+
+def _fourth_differences(x: np.ndarray, t: np.ndarray | None) -> np.ndarray:
+    """Fourth (divided) differences of ``x`` normalised to unit gain on white noise: they
+    annihilate cubics in time, also at irregular sample times ``t`` [s], where plain
+    differences would read the velocity times the timing jitter as noise."""
+    if x.size < 9:
+        return np.zeros(1)
+    if t is None:
+        return (x[4:] - 4.0 * x[3:-1] + 6.0 * x[2:-2] - 4.0 * x[1:-3] + x[:-4]) / math.sqrt(70.0)
+    T = x.size - 4
+    ts = [t[j: j + T] for j in range(5)]
+    w = np.ones((5, T))
+    for j in range(5):
+        for k in range(5):
+            if k != j:
+                w[j] *= ts[j] - ts[k]
+    with np.errstate(divide="ignore", invalid="ignore"):   # repeated time stamps: dropped
+        w = 1.0 / w
+        d = np.einsum("jt,jt->t", w, np.stack([x[j: j + T] for j in range(5)])) \
+            / np.sqrt(np.einsum("jt,jt->t", w, w))
+    d = d[np.isfinite(d)]
+    return d if d.size else np.zeros(1)
+
+
+def encoder_resolution(x: np.ndarray, t: np.ndarray | None = None) -> dict[str, Any]:
+    """Quantization step of an angle column, and the std of its error.
+
+    The white error level is read from fourth differences (divided differences at the sample
+    times ``t`` when given): an angle has no jumps, and a smooth motion adds only its fourth
+    derivative times dt⁴ to them, negligible even on a fast motor shaft, where second
+    differences would read the acceleration times dt² as noise. On a continuous column the
+    error std is that level (median-based: MAD); on a quantized one, whose differences take
+    a few discrete values, it is ``step/√12`` unless the level (RMS) exceeds that by
+    :data:`JITTER_FACTOR`: an encoder that jitters by more than its counts is as noisy as its
+    jitter.
+
+    Parameters
+    ----------
+    x : (T,) array
+        Angle samples [rad].
+    t : (T,) array, optional
+        Their times [s] (default: uniform).
+
+    Returns
+    -------
+    dict
+        ``step`` [rad] (``None`` when the column is not quantized), ``std`` [rad] (the error
+        std), ``quantized`` (bool), ``white_std`` [rad] (the fourth-difference level).
+    """
+    x = np.asarray(x, float)
+    d4 = _fourth_differences(x, None if t is None else np.asarray(t, float))
+
+    def unquantized() -> dict[str, Any]:
+        noise = 1.4826 * float(np.median(np.abs(d4 - np.median(d4))))
+        return {"step": None, "std": noise, "quantized": False, "white_std": noise}
+
+    # quantized: every step is an integer multiple of one count. The smallest steps are one
+    # count only when the shaft is ever slow; a fast shaft (a high-reduction VA) moves many
+    # counts per sample, so try the divisors q/k of the small-step level as well, and the
+    # second differences (integers too, and a few counts where the shaft hardly accelerates).
+    for order in (1, 2):
+        d = np.abs(np.diff(x, order))
+        d = d[d > 0]
+        if d.size < 10:
+            continue
+        q = float(np.quantile(d, 0.01))
+        for k in range(1, 65):
+            s = q / k
+            r = d / s
+            if float(np.mean(np.abs(r - np.round(r)) < 0.02)) > 0.95:
+                n = np.round(r)
+                step = float(np.sum(d) / np.sum(n))    # least squares over all steps
+                white = math.sqrt(float(np.mean(d4 * d4)))
+                sq = step / math.sqrt(12.0)
+                return {"step": step, "std": white if white > JITTER_FACTOR * sq else sq,
+                        "quantized": True, "white_std": white}
+    return unquantized()
+
+
+def raw_noise_std(y: np.ndarray) -> np.ndarray:
+    """Robust white-noise std per column from second differences (MAD / √6).
+
+    Smooth signals contribute ``y'' dt²`` (negligible at sensor rates); isolated jumps (Coulomb
+    friction reversals) do not move the median.
+
+    Parameters
+    ----------
+    y : (T, k) array
+
+    Returns
+    -------
+    (k,) array
+    """
+    y = np.asarray(y, float)
+    if y.shape[0] < 5:
+        return np.zeros(y.shape[1])
+    out = np.empty(y.shape[1])
+    for k in range(y.shape[1]):   # column by column: temporaries of one column, same numbers
+        c = y[:, k]
+        d2 = c[2:] - 2 * c[1:-1] + c[:-2]
+        med = np.median(d2)
+        out[k] = 1.4826 * np.median(np.abs(d2 - med)) / math.sqrt(6.0)
+    return out
+
+
+def fuse_output_encoders(phi: np.ndarray, theta_meas: np.ndarray, robot: PFVARobot,
+                         sigma_in: np.ndarray, sigma_out: np.ndarray, *,
+                         consistency: float = 4.0) -> tuple[np.ndarray, np.ndarray,
+                                                            dict[str, Any]]:
+    """Fuse PFVA output encoders with the input encoders (weighted least squares).
+
+    For a PFVA joint with input measurements m = (φ_v, φ_f) of covariance Σ = diag(σ_v², σ_f²)
+    and an output measurement θ of variance σ_θ², the estimate is
+    φ̂ = m + Σ gᵀ (g Σ gᵀ + σ_θ²)⁻¹ (θ − g m − c) with error covariance
+    P = Σ − Σ gᵀ (g Σ gᵀ + σ_θ²)⁻¹ g Σ; c is the mean encoder offset.
+
+    Parameters
+    ----------
+    phi : (T, m) array
+        Input angles from the input encoders [rad].
+    theta_meas : (T, n) array
+        Output-encoder angles [rad]; NaN columns where absent (and for Gear joints).
+    robot : PFVARobot
+    sigma_in : (m,) array
+        Input-encoder error std [rad].
+    sigma_out : (n,) array
+        Output-encoder error std [rad] (ignored where ``theta_meas`` is NaN).
+    consistency : float
+        A joint is fused only if the RMS of θ − g m − c is at most this many times the std
+        the resolutions predict (otherwise the encoders disagree: see the ``ratio``
+        candidate).
+
+    Returns
+    -------
+    phi_fused : (T, m) array
+    cov : (m, m) array
+        Angle error covariance after fusion [rad²].
+    record : dict
+        Per joint: ``fused`` (bool), ``reason``, ``kinematic_rms``, ``expected_rms`` [rad],
+        ``theta_std_before`` / ``theta_std_after`` [rad].
+    """
+    tr = robot.transmission
+    out = np.array(phi, float, copy=True)
+    cov = np.diag(np.asarray(sigma_in, float) ** 2)
+    rec: dict[str, Any] = {}
+    for i, j in enumerate(tr.joint_names):
+        if not isinstance(tr.specs[j], PFVA):
+            continue
+        th = theta_meas[:, i]
+        if not np.all(np.isfinite(th)):
+            rec[j] = {"fused": False, "reason": "no output encoder"}
+            continue
+        ks = np.flatnonzero(tr.input_joint == i)
+        g = tr.G[i, ks]
+        S = cov[np.ix_(ks, ks)]
+        pred = phi[:, ks] @ g
+        e = th - pred
+        c = float(np.mean(e))
+        e = e - c
+        s_out = float(sigma_out[i])
+        var_e = float(g @ S @ g) + s_out**2
+        rms = float(np.sqrt(np.mean(e**2)))
+        ok = rms <= consistency * math.sqrt(var_e) + 1e-15
+        r = {"kinematic_rms": rms, "expected_rms": math.sqrt(var_e),
+             "theta_std_before": math.sqrt(float(g @ S @ g)), "encoder_offset": c}
+        if not ok:
+            r.update(fused=False, reason=f"encoders disagree: RMS of θ − G φ {rms:.3g} rad "
+                     f"> {consistency:g} x {math.sqrt(var_e):.3g} rad from their resolutions "
+                     "(see the ratio candidate)", theta_std_after=r["theta_std_before"])
+            rec[j] = r
+            continue
+        K = S @ g / var_e
+        out[:, ks] = phi[:, ks] + np.outer(e, K)
+        P = S - np.outer(K, g @ S)
+        cov[np.ix_(ks, ks)] = P
+        r.update(fused=True, reason="weighted least squares with the input encoders",
+                 theta_std_after=math.sqrt(max(float(g @ P @ g), 0.0)))
+        rec[j] = r
+    return out, cov, rec
