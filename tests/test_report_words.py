@@ -245,3 +245,16 @@ def test_run_words_count_the_measured_samples_of_an_irregular_run():
     run = prepare(m, r)
     assert run.sampling is not None and run.t.size != m.t.size
     assert _run_words(Identifier(r, kinds=("viscous",)).fit(run))["samples"] == m.t.size
+
+
+def test_prismatic_joint_contact_is_in_newton(tmp_path):
+    """A stop and a load on a prismatic joint record forces [N] (a revolute one's are N·m),
+    and a simulation result keeps each contact value's unit for its plot."""
+    from pfva_dyn.simulate import JointLoad, JointObstacle
+
+    p = tmp_path / "slide.urdf"
+    p.write_text(SLIDE_URDF)
+    rob = load_urdf(p, None, default=Gear(1.0, InputSpec(inertia=0.0)), check_meshes=False)
+    assert JointObstacle("slide", 0.1, 1e3).contact_units(rob) == {
+        "obstacle.slide": "N", "obstacle.slide.force": "N"}
+    assert JointLoad("slide", 2.0).contact_units(rob) == {"load.slide": "N"}

@@ -210,6 +210,11 @@ def test_export_csv_parquet_and_plot(tmp_path):
     png = res.plot(tmp_path / "run.png")
     assert png.stat().st_size > 10_000
     assert png.read_bytes()[:4] == b"\x89PNG"
+    # one contact panel per unit: the stop's torque [N·m] apart from its tip force [N]
+    assert res.meta["contact_units"] == {"obstacle.joint1": "N·m",
+                                         "obstacle.joint1.force": "N"}
+    assert res.contact_panels() == [("contact [N·m]", ["obstacle.joint1"]),
+                                    ("contact [N]", ["obstacle.joint1.force"])]
 
 
 def test_progress_bar_only_on_terminal(capsys):

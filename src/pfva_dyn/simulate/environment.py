@@ -11,6 +11,10 @@ objects with validated parameters:
 * :class:`ExternalWrench` — a time-varying wrench on a frame;
 * :class:`JointLoad` — a time-varying torque on a joint (e.g. a load motor).
 
+Each element that records contact values names their units (``contact_units(robot)``:
+N·m, or N for a force or a prismatic joint's torque); :class:`~.results.Result` keeps them
+in ``meta["contact_units"]`` and plots one panel per unit.
+
 Sign conventions: wrenches are (fx, fy, fz, mx, my, mz) [N, N·m], world-aligned axes at the
 frame origin, applied *on* the robot (as in :mod:`pfva_dyn.dynamics`); ``τ_load = −Jᵀ w``.
 """
@@ -26,7 +30,7 @@ import numpy as np
 import pinocchio as pin
 
 __all__ = ["EnvironmentLoad", "JointObstacle", "FrameObstacle", "ExternalWrench", "JointLoad",
-           "environment_load"]
+           "environment_load", "joint_unit"]
 
 
 def _num(owner: str, name: str, v: Any, *, positive: bool = False, nonneg: bool = False
@@ -60,6 +64,13 @@ class EnvironmentLoad:
     tau: np.ndarray
     wrenches: dict[str, np.ndarray]
     contact: dict[str, float]
+
+
+def joint_unit(robot: Any, joint: str) -> str:
+    """Unit of a torque at ``joint``: ``"N"`` on a prismatic joint, else ``"N·m"``."""
+    model = robot.model
+    sn = model.joints[model.getJointId(joint)].shortname()
+    return "N" if sn.startswith("JointModelP") or "Prismatic" in sn else "N·m"
 
 
 class JointObstacle:
@@ -108,6 +119,11 @@ class JointObstacle:
             raise KeyError(f"JointObstacle: unknown joint {self.joint!r}; joints are "
                            f"{list(robot.joint_names)}")
         self._j = robot.joint_names.index(self.joint)
+
+    def contact_units(self, robot: Any) -> dict[str, str]:
+        """Units of the recorded contact values: the joint's torque (N·m, N on a prismatic
+        joint) and ``<name>.force`` [N]."""
+        return {self.name: joint_unit(robot, self.joint), self.name + ".force": "N"}
 
     def gap(self, theta: np.ndarray) -> float:
         """Signed distance to contact [rad]: > 0 free, ≤ 0 in contact."""
@@ -189,6 +205,10 @@ class FrameObstacle:
     def bind(self, robot: Any) -> None:
         """Resolve the frame id on ``robot``."""
         self._fid = robot.frame_id(self.frame)
+
+    def contact_units(self, robot: Any) -> dict[str, str]:
+        """Unit of the recorded contact value: the normal force [N]."""
+        return {self.name: "N"}
 
     def _kin(self, robot: Any, theta: np.ndarray, dtheta: np.ndarray
              ) -> tuple[np.ndarray, np.ndarray]:
@@ -305,6 +325,10 @@ class JointLoad:
             raise KeyError(f"JointLoad: unknown joint {self.joint!r}; joints are "
                            f"{list(robot.joint_names)}")
         self._j = robot.joint_names.index(self.joint)
+
+    def contact_units(self, robot: Any) -> dict[str, str]:
+        """Unit of the recorded value: the joint's torque (N·m, N on a prismatic joint)."""
+        return {self.name: joint_unit(robot, self.joint)}
 
     def apply(self, t: float, robot: Any, theta: np.ndarray, dtheta: np.ndarray,
               out: EnvironmentLoad) -> None:

@@ -231,13 +231,25 @@ class Result:
                              "allow_partial=True to write it, marked complete=false")
         return write_measurement(self.to_measurement(), path)
 
+    def contact_panels(self) -> list[tuple[str, list[str]]]:
+        """The contact values grouped by unit, as :meth:`plot` draws them: (axis label,
+        names) per panel, in the order of first appearance."""
+        cu = self.meta.get("contact_units") or {}
+        by_unit: dict[str, list[str]] = {}
+        for nm in self.contact:
+            by_unit.setdefault(cu.get(nm, ""), []).append(nm)
+        return [(f"contact [{u}]" if u else "contact (unit not given)", nms)
+                for u, nms in by_unit.items()]
+
     def plot(self, path: str | Path, inputs: Sequence[str] | None = None) -> Path:
         """Plot input velocities, input torques, joint angles, contacts and the energy change
         to a PNG, one quantity (one unit) per panel.
 
-        Contact values are in their element's unit (joint obstacles and joint loads: the
-        joint's torque or force; ``<name>.force`` and frame obstacles: N); the legend names
-        them. Uses matplotlib's Agg backend; the file is written atomically. Returns the path.
+        Contact values get one panel per unit (``meta["contact_units"]``: joint obstacles and
+        joint loads in the joint's N·m, or N on a prismatic joint; ``<name>.force`` and frame
+        obstacles in N; a value of an element that names no unit in a panel of its own); the
+        legend names them. Uses matplotlib's Agg backend; the file is written atomically.
+        Returns the path.
         """
         import matplotlib
 
@@ -248,7 +260,8 @@ class Result:
 
         p = Path(path)
         names = list(inputs) if inputs is not None else list(self.names)[:8]
-        rows = 5 if self.contact else 4
+        panels = self.contact_panels()
+        rows = 4 + len(panels)
         fig, ax = plt.subplots(rows, 1, figsize=(9, 2.4 * rows + 0.6), sharex=True,
                                layout="constrained")
         for nm in names:
@@ -258,10 +271,10 @@ class Result:
         for j, jn in enumerate(self.robot.joint_names[:8]):
             ax[2].plot(self.t, np.degrees(self.theta[:, j]), label=jn)
         labels = ["input velocity [rad/s]", "input torque [N·m]", "joint angle [deg]"]
-        if self.contact:
-            for nm, v in self.contact.items():
-                ax[3].plot(self.t, v, label=nm)
-            labels.append("contact [N·m or N]")
+        for i, (label, nms) in enumerate(panels):
+            for nm in nms:
+                ax[3 + i].plot(self.t, self.contact[nm], label=nm)
+            labels.append(label)
         ax[-1].plot(self.t, self.energy - self.energy[0], "k-", label="ΔE")
         labels.append("energy change ΔE [J]")
         for a, lab in zip(ax, labels):

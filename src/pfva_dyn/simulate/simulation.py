@@ -492,8 +492,15 @@ class Simulation:
             wrench = {k: np.array([e.wrenches.get(k, np.zeros(6)) if e is not None else
                                    np.full(6, np.nan) for e in envs]).reshape(T, 6)
                       for k in keys_w}
+        meta = dict(self._meta)
+        if contact:   # the unit of each contact value, from the element that records it
+            units: dict[str, str] = {}
+            for e in self.environment:
+                if hasattr(e, "contact_units"):
+                    units.update(e.contact_units(self.robot))
+            meta["contact_units"] = {k: units.get(k, "") for k in contact}
         return Result(self.robot, t, phi, dphi, ddphi, gam, lam, tau_env, contact, wrench,
-                      list(self._events), complete, dict(self._meta))
+                      list(self._events), complete, meta)
 
     def _fail(self, t: float, phi: np.ndarray, dphi: np.ndarray, what: str, cause: str
               ) -> SimulationError:
