@@ -258,3 +258,9 @@ def test_prismatic_joint_contact_is_in_newton(tmp_path):
     assert JointObstacle("slide", 0.1, 1e3).contact_units(rob) == {
         "obstacle.slide": "N", "obstacle.slide.force": "N"}
     assert JointLoad("slide", 2.0).contact_units(rob) == {"load.slide": "N"}
+    from pfva_dyn.simulate import TorqueCommand, simulate
+
+    res = simulate(rob, TorqueCommand([0.5, 0.5]), 0.05, dt=1e-3,
+                   environment=[JointLoad("slide", 1.0)])
+    assert res.contact_panels() == [("contact [N]", ["load.slide"])]
+    assert res.plot(tmp_path / "slide.png").read_bytes()[:4] == b"\x89PNG"

@@ -242,8 +242,9 @@ class Result:
                 for u, nms in by_unit.items()]
 
     def plot(self, path: str | Path, inputs: Sequence[str] | None = None) -> Path:
-        """Plot input velocities, input torques, joint angles, contacts and the energy change
-        to a PNG, one quantity (one unit) per panel.
+        """Plot input velocities, input torques, joint angles (prismatic joints' positions in
+        a panel of their own, m), contacts and the energy change to a PNG, one quantity (one
+        unit) per panel.
 
         Contact values get one panel per unit (``meta["contact_units"]``: joint obstacles and
         joint loads in the joint's N·m, or N on a prismatic joint; ``<name>.force`` and frame
@@ -257,23 +258,34 @@ class Result:
         import matplotlib.pyplot as plt
 
         from .._atomic import atomic_write
+        from .environment import joint_unit
 
         p = Path(path)
         names = list(inputs) if inputs is not None else list(self.names)[:8]
         panels = self.contact_panels()
-        rows = 4 + len(panels)
+        joints = list(self.robot.joint_names[:8])
+        slides = [j for j in joints if joint_unit(self.robot, j) == "N"]   # prismatic: m
+        rows = 4 + len(panels) + (1 if slides and len(slides) < len(joints) else 0)
         fig, ax = plt.subplots(rows, 1, figsize=(9, 2.4 * rows + 0.6), sharex=True,
                                layout="constrained")
         for nm in names:
             d = self.input(nm)
             ax[0].plot(self.t, d["dq"], label=nm)
             ax[1].plot(self.t, d["tau"], label=nm)
-        for j, jn in enumerate(self.robot.joint_names[:8]):
-            ax[2].plot(self.t, np.degrees(self.theta[:, j]), label=jn)
-        labels = ["input velocity [rad/s]", "input torque [N·m]", "joint angle [deg]"]
+        labels = ["input velocity [rad/s]", "input torque [N·m]"]
+        turns = [j for j in joints if j not in slides]
+        row = 2
+        for group, label, scale in ((turns, "joint angle [deg]", 180.0 / np.pi),
+                                    (slides, "joint position [m]", 1.0)):
+            if not group:
+                continue
+            for jn in group:
+                ax[row].plot(self.t, scale * self.theta[:, joints.index(jn)], label=jn)
+            labels.append(label)
+            row += 1
         for i, (label, nms) in enumerate(panels):
             for nm in nms:
-                ax[3 + i].plot(self.t, self.contact[nm], label=nm)
+                ax[row + i].plot(self.t, self.contact[nm], label=nm)
             labels.append(label)
         ax[-1].plot(self.t, self.energy - self.energy[0], "k-", label="ΔE")
         labels.append("energy change ΔE [J]")
