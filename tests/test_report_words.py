@@ -258,6 +258,11 @@ def test_prismatic_joint_contact_is_in_newton(tmp_path):
     assert JointObstacle("slide", 0.1, 1e3).contact_units(rob) == {
         "obstacle.slide": "N", "obstacle.slide.force": "N"}
     assert JointLoad("slide", 2.0).contact_units(rob) == {"load.slide": "N"}
+    from pfva_dyn.model import is_prismatic
+
+    assert [is_prismatic(rob.model, j) for j in ("slide", "turn", "nope")] == [True, False,
+                                                                               False]
+    assert JointLoad("turn", 2.0).contact_units(rob) == {"load.turn": "N·m"}
     from pfva_dyn.simulate import TorqueCommand, simulate
 
     res = simulate(rob, TorqueCommand([0.5, 0.5]), 0.05, dt=1e-3,

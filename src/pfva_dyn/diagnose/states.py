@@ -59,7 +59,7 @@ from typing import Any
 import numpy as np
 
 from .. import measure as _meas
-from ..model import PFVA, PFVARobot
+from ..model import PFVA, PFVARobot, is_prismatic
 
 # --------------------------------------------------------------------------------------------
 # channel mapping (the one place)
@@ -152,8 +152,7 @@ class ChannelMap:
                 asc[k] = 1.0 / tr.g[k]
                 aoff[k] = tr.offset[ji]
                 tsc[k] = 1.0 / tr.g[k]
-                sn = model.joints[model.getJointId(j)].shortname()
-                if sn.startswith("JointModelP") or "Prismatic" in sn:
+                if is_prismatic(model, j):
                     unit = "N"
             else:
                 pre.append(name)

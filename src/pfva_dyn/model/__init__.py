@@ -17,6 +17,7 @@ from .robot import (
     default_pfva,
     example_robot,
     example_robot_data_dir,
+    is_prismatic,
     load_urdf,
     random_pfva_transmission,
     resource_path,
@@ -27,5 +28,5 @@ from .transmission import PFVA, Gear, InputSpec, Transmission, TransmissionError
 __all__ = ['InputSpec', 'PFVA', 'Gear', 'Transmission', 'TransmissionError', 'rsf_ratios',
            'PFVARobot', 'load_urdf', 'example_robot', 'example_robot_data_dir', 'EXAMPLE_ROBOTS',
            'resource_path', 'urdf_joints', 'default_pfva', 'random_pfva_transmission',
-           'apply_link_effects',
+           'apply_link_effects', 'is_prismatic',
            'arm3r', 'chains', 'effects', 'prototype', 'spec']

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import functools
 import importlib.metadata
+import re
 import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
@@ -39,6 +40,7 @@ __all__ = [
     "resource_path",
     "default_pfva",
     "urdf_joints",
+    "is_prismatic",
 ]
 
 # name → (path under robots/, joints locked by default, tool frame)
@@ -364,6 +366,20 @@ def _build_model(urdf: Path, locked: Mapping[str, float | None]) -> pin.Model:
         ids, q = _lock_configuration(model, locked, str(urdf))
         model = pin.buildReducedModel(model, ids, q)
     return model
+
+
+def is_prismatic(model: Any, joint: str) -> bool:
+    """True when the Pinocchio joint ``joint`` of ``model`` is prismatic (any axis, or
+    unaligned): its torques are forces [N] and its positions lengths [m]. False for an
+    unknown joint, and for an object that is not a Pinocchio model (taken as revolute)."""
+    try:
+        jid = model.getJointId(joint)
+        if jid >= model.njoints:
+            return False
+        sn = model.joints[jid].shortname()
+    except Exception:  # noqa: BLE001 - not a pinocchio model: revolute
+        return False
+    return "Prismatic" in sn or bool(re.fullmatch(r"JointModelP[XYZ]", sn))
 
 
 def urdf_joints(urdf: str | Path) -> list[tuple[str, str, int, int]]:

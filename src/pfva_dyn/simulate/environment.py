@@ -68,9 +68,9 @@ class EnvironmentLoad:
 
 def joint_unit(robot: Any, joint: str) -> str:
     """Unit of a torque at ``joint``: ``"N"`` on a prismatic joint, else ``"N·m"``."""
-    model = robot.model
-    sn = model.joints[model.getJointId(joint)].shortname()
-    return "N" if sn.startswith("JointModelP") or "Prismatic" in sn else "N·m"
+    from ..model import is_prismatic
+
+    return "N" if is_prismatic(robot.model, joint) else "N·m"
 
 
 class JointObstacle:

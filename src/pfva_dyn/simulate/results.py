@@ -258,13 +258,13 @@ class Result:
         import matplotlib.pyplot as plt
 
         from .._atomic import atomic_write
-        from .environment import joint_unit
+        from ..model import is_prismatic
 
         p = Path(path)
         names = list(inputs) if inputs is not None else list(self.names)[:8]
         panels = self.contact_panels()
         joints = list(self.robot.joint_names[:8])
-        slides = [j for j in joints if joint_unit(self.robot, j) == "N"]   # prismatic: m
+        slides = [j for j in joints if is_prismatic(self.robot.model, j)]   # positions in m
         rows = 4 + len(panels) + (1 if slides and len(slides) < len(joints) else 0)
         fig, ax = plt.subplots(rows, 1, figsize=(9, 2.4 * rows + 0.6), sharex=True,
                                layout="constrained")

@@ -14,6 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from ...model import is_prismatic
+
 MINUS = "\u2212"
 _SUP = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
 
@@ -148,18 +150,6 @@ class ChannelUnits:
     def joint_side(self) -> bool:
         """True for the single input of a geared or direct-drive joint (joint-side torque)."""
         return self.role == "motor"
-
-
-def is_prismatic(model: Any, joint: str) -> bool:
-    """True when the Pinocchio joint ``joint`` is prismatic (any axis)."""
-    try:
-        jid = model.getJointId(joint)
-        if jid >= model.njoints:
-            return False
-        sn = model.joints[jid].shortname()
-    except Exception:  # noqa: BLE001 - not a pinocchio model: assume revolute
-        return False
-    return "Prismatic" in sn or bool(re.fullmatch(r"JointModelP[XYZ]", sn))
 
 
 def channel_units(robot: Any, cmap: Any) -> list[ChannelUnits]:
