@@ -80,9 +80,11 @@ class CandidateBuilder:
     kinds: tuple[str, ...]
     candidates_: dict[str, Candidate]
 
-    def _library(self, robot: PFVARobot, joint_states: Any) -> dict[str, Candidate]:
+    def _library(self, robot: PFVARobot, joint_states: Any, trq: np.ndarray | None = None
+                 ) -> dict[str, Candidate]:
         """The candidates of :attr:`kinds` on the run; ``joint_states(rows)``: (θ, dθ, ddθ)
-        at the sample rows (slice or indices) of :meth:`_states`."""
+        at the sample rows (slice or indices) of :meth:`_states`; ``trq`` (T, m_c): the
+        transmitted (lossless) torques in channel units, needed by the efficiency kind."""
         run, cm, tr = self.run_, self.run_.cmap, robot.transmission
         phi, dphi, _ = self._states()
         if not np.array_equal(cm.index, np.arange(phi.shape[1])):   # a copy only if needed
@@ -98,7 +100,6 @@ class CandidateBuilder:
         def add(c: Candidate) -> None:
             cands[c.key] = c
 
-        trq = getattr(self, "_trq", None)   # transmitted (lossless), channel units
         sv = self._velocity_std()
         stage = getattr(self, "stage_progress", None)
 

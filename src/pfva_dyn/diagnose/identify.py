@@ -264,9 +264,9 @@ class Identifier(GramSolver, CandidateBuilder):
             """(θ, dθ, ddθ) at the sample rows (a slice or indices) of :meth:`_states`."""
             return phi[rows] @ Gt + tr.offset, dphi[rows] @ Gt, ddphi[rows] @ Gt
 
-        self._trq = None
+        trq = None
         if "efficiency" in self.kinds:   # transmitted (lossless) torques, channel units
-            self._trq = np.empty((T, len(cm.channels)))
+            trq = np.empty((T, len(cm.channels)))
             model, data = robot.model, robot.data
             for a in range(0, T, 1 << 16):
                 b = min(T, a + (1 << 16))
@@ -274,12 +274,12 @@ class Identifier(GramSolver, CandidateBuilder):
                 tau = np.empty((b - a, robot.n))
                 for k in range(b - a):
                     tau[k] = pin.rnea(model, data, th[k], dth[k], ddth[k])
-                self._trq[a:b] = cm.to_channels(tau @ tr.G)
+                trq[a:b] = cm.to_channels(tau @ tr.G)
         self._base_fit = self._grid_chunks(
             lambda a, b: cm.to_channels(self._base_inputs(robot, slice(a, b))), T,
             progress=False)
-        self.candidates_ = self._library(robot, joint_states)
-        self._trq = None   # full-rate temporary: only the fitting grid is kept
+        self.candidates_ = self._library(robot, joint_states, trq)
+        del trq   # full-rate temporary: only the fitting grid is kept
         self._assemble()
         pays = [c for c in self.candidates_.values() if c.kind == "payload"]
         if pays:
@@ -324,7 +324,7 @@ class Identifier(GramSolver, CandidateBuilder):
         rob2 = rob.with_transmission(tr)
         base = self._grid_chunks(
             lambda a, b: run.cmap.to_channels(self._base_inputs(rob2, slice(a, b))),
-            run.t.size if run.sampling is None else run.sampling.t_raw.size, progress=False)
+            self._states()[0].shape[0], progress=False)
         r0 = run.tau_fit - base
         idx = self._idx(added)
         X = self._dense(added)

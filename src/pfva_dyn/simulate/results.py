@@ -265,7 +265,13 @@ class Result:
         panels = self.contact_panels()
         joints = list(self.robot.joint_names[:8])
         slides = [j for j in joints if is_prismatic(self.robot.model, j)]   # positions in m
-        rows = 4 + len(panels) + (1 if slides and len(slides) < len(joints) else 0)
+        positions = [g for g in (([j for j in joints if j not in slides], "joint angle [deg]",
+                                  180.0 / np.pi), (slides, "joint position [m]", 1.0)) if g[0]]
+        # the panels after the inputs': (axis label, [(legend name, series)])
+        series = ([(lab, [(jn, sc * self.theta[:, joints.index(jn)]) for jn in group])
+                   for group, lab, sc in positions]
+                  + [(lab, [(nm, self.contact[nm]) for nm in nms]) for lab, nms in panels])
+        rows = 3 + len(series)
         fig, ax = plt.subplots(rows, 1, figsize=(9, 2.4 * rows + 0.6), sharex=True,
                                layout="constrained")
         for nm in names:
@@ -273,19 +279,9 @@ class Result:
             ax[0].plot(self.t, d["dq"], label=nm)
             ax[1].plot(self.t, d["tau"], label=nm)
         labels = ["input velocity [rad/s]", "input torque [N·m]"]
-        turns = [j for j in joints if j not in slides]
-        row = 2
-        for group, label, scale in ((turns, "joint angle [deg]", 180.0 / np.pi),
-                                    (slides, "joint position [m]", 1.0)):
-            if not group:
-                continue
-            for jn in group:
-                ax[row].plot(self.t, scale * self.theta[:, joints.index(jn)], label=jn)
-            labels.append(label)
-            row += 1
-        for i, (label, nms) in enumerate(panels):
-            for nm in nms:
-                ax[row + i].plot(self.t, self.contact[nm], label=nm)
+        for row, (label, lines) in enumerate(series, 2):
+            for nm, v in lines:
+                ax[row].plot(self.t, v, label=nm)
             labels.append(label)
         ax[-1].plot(self.t, self.energy - self.energy[0], "k-", label="ΔE")
         labels.append("energy change ΔE [J]")
