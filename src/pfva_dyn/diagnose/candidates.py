@@ -527,14 +527,23 @@ class CandidateBuilder:
         if c.extra.get("full"):
             return
         run = self.run_
-        W = self.w_
-        Xa = self._dense([k for k in added if k in self._slices])
-        for _ in range(iters):
+        W2 = self.w_**2
+        tr = run.train
+        keys = [k for k in added if k in self._slices and k != c.key]
+        ia = self._idx(keys)
+        pa = ia.size
+        A = np.zeros((pa + 4, pa + 4))
+        b = np.zeros(pa + 4)
+        A[:pa, :pa], b[:pa] = self._At[np.ix_(ia, ia)], self._bt[ia]
+        r0t = self._r0[tr]
+        for _ in range(iters):   # the weighted normal equations of [added, payload]
             assert c.X is not None
-            X = np.concatenate([Xa, c.X], axis=2)
-            A = (X[run.train] * W[None, :, None]).reshape(-1, X.shape[2])
-            b = (self._r0[run.train] * W).ravel()
-            th = np.linalg.lstsq(A, b, rcond=None)[0][-4:]
+            Zt = c.X[tr]
+            A[:pa, pa:] = self._cross(keys, c.X, tr)
+            A[pa:, :pa] = A[:pa, pa:].T
+            A[pa:, pa:] = np.einsum("tkq,k,tkr->qr", Zt, W2, Zt)
+            b[pa:] = np.einsum("tkq,k,tk->q", Zt, W2, r0t)
+            th = self._gram_solve(A, b)[0][-4:]
             if abs(th[0]) < 1e-9:
                 return
             new = th[1:] / th[0]
@@ -593,24 +602,30 @@ class CandidateBuilder:
                            * run.cmap.torque_scale[k])
             c.extra["D_grid"] = ((vs, dl), D)
         th = f.theta[-6:]
-        g = (th[2] - th[0]) * D[:, 0] + (th[3] - th[1]) * D[:, 1]
-        X = self._dense(f.keys)
-        N, m, p = X.shape
-        J = np.zeros((N, m, p + 1))
-        J[:, :, :p] = X
-        J[:, k, p] = g
-        # the sandwich covariance over the channels J touches, each channel with its own
-        # residual variance and autocorrelation inflation (as :meth:`GramSolver._meat`)
+        g = (th[2] - th[0]) * D[:, 0] + (th[3] - th[1]) * D[:, 1]   # ∂prediction/∂ log vs
+        # the sandwich covariance of J = [X, g] (g on channel k only), from the per-channel
+        # Grams: each channel with its own residual variance and autocorrelation inflation
+        # (as :meth:`GramSolver._meat`)
         W = self.w_
-        Jt = J[run.train]
-        R = (self._r0 - X @ f.theta)[run.train]
-        var = np.sum(R**2, axis=0) * m / max(1, R.size - p - 1)
+        tr = run.train
+        idx = self._idx(f.keys)
+        p = idx.size
+        st, _ = self._sse_channels(idx, f.theta)
+        m = st.size
+        var = st * m / max(1, int(tr.sum()) * m - p - 1)
+        Z = np.zeros((g.size, m, 1))
+        Z[:, k, 0] = g
+        xg = self._cross(f.keys, Z, tr, channels=[k])[:, 0]    # w_k² X_kᵀ g
+        gg = float(g[tr] @ g[tr])
         A = np.zeros((p + 1, p + 1))
+        A[:p, :p] = self._At[np.ix_(idx, idx)]
+        A[:p, p] = A[p, :p] = xg
+        A[p, p] = W[k] ** 2 * gg
+        s_k = W[k] ** 2 * var[k] * self._train_inflation(f.keys, f.theta, [k])[k]
         B = np.zeros((p + 1, p + 1))
-        for ch in np.flatnonzero(np.any(Jt != 0, axis=(0, 2))):
-            Gk = Jt[:, ch, :].T @ Jt[:, ch, :]
-            A += W[ch] ** 2 * Gk
-            B += W[ch] ** 4 * var[ch] * self._inflation(R[:, ch]) * Gk
+        B[:p, :p] = self._meat(f.keys, idx, f.theta, var)
+        B[:p, p] = B[p, :p] = s_k * xg
+        B[p, p] = W[k] ** 2 * s_k * gg
         dd = np.sqrt(np.where(np.diag(A) > 0, np.diag(A), 1.0))
         C = np.linalg.pinv(A / np.outer(dd, dd), rcond=1.0 / self.cond_limit**2)
         Ainv = C / np.outer(dd, dd)

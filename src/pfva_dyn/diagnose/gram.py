@@ -8,7 +8,11 @@ training and the held-out part, unweighted, and their weighted sums. Every fit
 (:meth:`GramSolver._solve`) then costs O(p²) per channel, whatever the run length: its
 per-channel χ² and RMS come from the Grams; the standard errors are the sandwich of the
 per-channel Grams, each channel with its own residual variance and the autocorrelation
-inflation of its own training residual (read on the channels the fit touches).
+inflation of its own training residual (read on the channels the fit touches). The nonlinear
+refinements solve from the same Grams: the payload's Gauss-Newton steps and the ratio score
+need only the cross products of the added columns with a new column or residual
+(:meth:`GramSolver._cross`), the Stribeck covariance with its velocity free one extra column
+on one channel. No dense (N, m, p) stack is formed.
 """
 
 from __future__ import annotations
@@ -94,11 +98,15 @@ class GramSolver:
         self._ct = float(np.sum((r0[t] * self.w_[None, :]) ** 2))
         self._ch = float(np.sum((r0[h] * self.w_[None, :]) ** 2))
 
-    def _channel_columns(self, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """(the columns on channel k of every candidate that touches it, (N, q); their global
-        column indices (q,)), in layout order."""
+    def _channel_columns(self, k: int, keys: Sequence[str] | None = None
+                         ) -> tuple[np.ndarray, np.ndarray]:
+        """(the columns on channel k of every candidate that touches it, or of those among
+        ``keys``, (N, q); their global column indices (q,)), in layout order."""
         blocks, idx = [], []
+        want = None if keys is None else set(keys)
         for key in self._touching[k]:
+            if want is not None and key not in want:
+                continue
             c = self.candidates_[key]
             blocks.append(c.Xc[:, int(np.searchsorted(c.channels, k)), :])
             sl = self._slices[key]
@@ -108,6 +116,40 @@ class GramSolver:
         if len(blocks) == 1:
             return blocks[0], idx[0]
         return np.concatenate(blocks, axis=1), np.concatenate(idx)
+
+    def _cross(self, keys: Sequence[str], Z: np.ndarray, rows: np.ndarray,
+               channels: Sequence[int] | None = None) -> np.ndarray:
+        """The weighted cross products ``Σ_k w_k² X_kᵀ Z_k`` over the sample ``rows`` (a
+        mask or indices of the fitting grid) of the columns of ``keys`` (in the order of
+        :meth:`_idx`) and ``Z`` (N, m, q), per channel on the columns that touch it
+        (``channels``: only those channels; default every channel): (p_keys, q). With ``Z``
+        the residual r[:, :, None] this is the right-hand side of the normal equations."""
+        idx = self._idx(keys)
+        pos = np.full(self._p, -1)
+        pos[idx] = np.arange(idx.size)
+        out = np.zeros((idx.size, Z.shape[2]))
+        for k in range(Z.shape[1]) if channels is None else channels:
+            Xs, gidx = self._channel_columns(int(k), keys)
+            if gidx.size == 0:
+                continue
+            out[pos[gidx]] += self.w_[k] ** 2 * (Xs[rows].T @ Z[rows, k, :])
+        return out
+
+    def _gram_solve(self, A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+        """θ of the normal equations ``A θ = b``, column-scaled and truncated where the
+        scaled A's condition number passes ``cond_limit`` (minimum norm in the directions
+        that are not identifiable); also ``Cinv`` (the scaled pseudo-inverse), ``d`` (the
+        scales), ``keep``, ``V`` (eigenvectors) and ``cond``."""
+        d = np.sqrt(np.diag(A))
+        d = np.where(d > 0, d, 1.0)
+        C = A / np.outer(d, d)
+        wv, V = np.linalg.eigh(C)
+        wmax = float(wv.max())
+        keep = wv > wmax / self.cond_limit**2
+        cond = math.sqrt(wmax / max(float(wv.min()), 1e-300))
+        Cinv = (V[:, keep] / wv[keep]) @ V[:, keep].T
+        theta = (Cinv @ (b / d)) / d
+        return theta, {"Cinv": Cinv, "d": d, "keep": keep, "V": V, "cond": cond}
 
     def _columns_times(self, keys: Sequence[str], theta: np.ndarray,
                        channels: Sequence[int] | None = None) -> np.ndarray:
@@ -132,8 +174,9 @@ class GramSolver:
         return out
 
     def _dense(self, keys: Sequence[str]) -> np.ndarray:
-        """The dense columns ``X[:, :, idx(keys)]`` (N, m, p_keys) of a few candidates (the
-        nonlinear refinements and the ratio score solve them as one least-squares problem)."""
+        """The dense columns ``X[:, :, idx(keys)]`` (N, m, p_keys) of a few candidates: the
+        reference the compact columns are checked against (every solve works from the
+        per-channel Grams and :meth:`_cross`, none from this stack)."""
         N = self.run_.fit_index.size
         m = len(self.run_.cmap.inputs)
         out = np.zeros((N, m, sum(self.candidates_[k].width for k in keys)))
@@ -173,6 +216,14 @@ class GramSolver:
             s += rho
         return 1.0 + 2.0 * s
 
+    def _train_inflation(self, keys: Sequence[str], theta: np.ndarray,
+                         channels: Sequence[int]) -> dict[int, float]:
+        """{channel: the variance inflation of the autocorrelation of its training residual
+        after the fit ``theta`` of ``keys``} (:meth:`_inflation`)."""
+        tr = self.run_.train
+        r = self._columns_times(keys, theta, channels=channels)
+        return {int(k): self._inflation(self._r0[tr, k] - r[tr, k]) for k in channels}
+
     def _meat(self, keys: Sequence[str], idx: np.ndarray, theta: np.ndarray,
               var: np.ndarray) -> np.ndarray:
         """The middle of the sandwich covariance ``A⁻¹ B A⁻¹`` of the weighted fit ``theta``
@@ -181,20 +232,18 @@ class GramSolver:
         variance [channel units²] and ν_k the variance inflation of the autocorrelation of
         its own training residual; with one whitened variance and no autocorrelation on every
         channel this is σ² A, the homoscedastic covariance."""
-        run = self.run_
         pos = np.full(self._p, -1)
         pos[idx] = np.arange(idx.size)
         touched = sorted({int(ch) for k in keys for ch in self.candidates_[k].channels})
-        r = self._columns_times(keys, theta, channels=touched)
+        nus = self._train_inflation(keys, theta, touched)
         B = np.zeros((idx.size, idx.size))
         for k in touched:
             nz, (G, _g, _c), _held = self._pc[k]
             sel = np.flatnonzero(pos[nz] >= 0)
             if sel.size == 0:
                 continue
-            nu = self._inflation(self._r0[run.train, k] - r[run.train, k])
             ib = pos[nz[sel]]
-            B[np.ix_(ib, ib)] += self.w_[k] ** 4 * var[k] * nu * G[np.ix_(sel, sel)]
+            B[np.ix_(ib, ib)] += self.w_[k] ** 4 * var[k] * nus[k] * G[np.ix_(sel, sel)]
         return B
 
     def _idx(self, keys: Sequence[str]) -> np.ndarray:
@@ -214,15 +263,8 @@ class GramSolver:
                         False, 0, self._chi2(rt), self._chi2(rh, self._fl_held))
         A = self._At[np.ix_(idx, idx)]
         b = self._bt[idx]
-        d = np.sqrt(np.diag(A))
-        d = np.where(d > 0, d, 1.0)
-        C = A / np.outer(d, d)
-        wv, V = np.linalg.eigh(C)
-        wmax = float(wv.max())
-        keep = wv > wmax / self.cond_limit**2
-        cond = math.sqrt(wmax / max(float(wv.min()), 1e-300))
-        Cinv = (V[:, keep] / wv[keep]) @ V[:, keep].T
-        theta = (Cinv @ (b / d)) / d
+        theta, sv = self._gram_solve(A, b)
+        Cinv, d, keep, V, cond = sv["Cinv"], sv["d"], sv["keep"], sv["V"], sv["cond"]
         sse_t = self._ct - 2 * theta @ b + theta @ A @ theta
         Ah, bh = self._Ah[np.ix_(idx, idx)], self._bh[idx]
         sse_h = self._ch - 2 * theta @ bh + theta @ Ah @ theta

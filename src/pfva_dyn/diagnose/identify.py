@@ -327,14 +327,12 @@ class Identifier(GramSolver, CandidateBuilder):
             self._states()[0].shape[0], progress=False)
         r0 = run.tau_fit - base
         idx = self._idx(added)
-        X = self._dense(added)
         W = self.w_
         theta = np.zeros(0)
-        if idx.size:
-            Xt = (X[run.train] * W[None, :, None]).reshape(-1, idx.size)
-            rt = (r0[run.train] * W).ravel()
-            theta = np.linalg.lstsq(Xt, rt, rcond=None)[0]
-        r = r0 - X @ theta
+        if idx.size:   # the weighted normal equations: the Grams of the build, a new r0
+            b = self._cross(added, r0[:, :, None], run.train)[:, 0]
+            theta = self._gram_solve(self._At[np.ix_(idx, idx)], b)[0]
+        r = r0 - self._columns_times(added, theta)
         sse_t = float(np.sum((r[run.train] * W) ** 2))
         sse_h = float(np.sum((r[run.held] * W) ** 2))
         return _Fit(list(added), theta, np.full(idx.size, np.nan), sse_t, sse_h,
