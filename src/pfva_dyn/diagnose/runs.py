@@ -95,16 +95,16 @@ def _dask_map(client: Any) -> Callable[[Any, list[Any]], list[Any]]:
     def mapper(fn: Any, items: list[Any]) -> list[Any]:
         if not items:
             return []
-        # what every item shares (the robot model, the options) is sent to the workers once,
-        # not inside every task's graph
+        # what every item of a call shares (the robot model, the options; with one item, all
+        # but its numbers and strings) is scattered once, not put inside every task's graph
+        # (the robot would be a graph of tens of MB); a worker that needs it fetches it from
+        # its peer. Per call: prepare changes the options between its two calls.
         if all(isinstance(it, tuple) and len(it) == len(items[0]) for it in items):
             shared = {i for i, x in enumerate(items[0])
                       if not isinstance(x, (str, int, float, type(None)))
                       and all(it[i] is x for it in items)}
-            if shared and len(items) > 1:
-                sent = {i: client.scatter(items[0][i], broadcast=True, hash=False)
-                        for i in shared}
-                items = [tuple(sent.get(i, x) for i, x in enumerate(it)) for it in items]
+            sent = {i: client.scatter(items[0][i], hash=False) for i in shared}
+            items = [tuple(sent.get(i, x) for i, x in enumerate(it)) for it in items]
         futs = [client.submit(fn, it, pure=False) for it in items]
         return client.gather(futs)
 
