@@ -17,7 +17,7 @@ import pytest
 
 from pfva_dyn.diagnose import Identifier, generate, prepare
 from pfva_dyn.diagnose.chunks import grid_columns, overlap_samples, windows
-from pfva_dyn.diagnose.runs import prepare_runs, run_files
+from pfva_dyn.diagnose.runs import _dask_map, prepare_runs, run_files
 from pfva_dyn.measure import Measurement, read_measurement, write_measurement
 from pfva_dyn.model import arm3r
 from pfva_dyn.model.effects import Coulomb, Viscous
@@ -310,3 +310,35 @@ def test_sparse_signal_filtered_as_impulses_equals_the_whole_filter(robot, jitte
     ref2 = run.on_grid(to_run_grid(run, x2), chunk=0)
     np.testing.assert_allclose(sparse_on_grid(run, S, v1, col, 5), ref2, rtol=0,
                                atol=1e-12 * np.abs(ref2).max())
+
+
+def test_dask_map_scatters_what_the_tasks_share():
+    """The robot and options reach the workers as scattered data, never inside the task graph
+    (a PFVA robot is tens of MB pickled): also for prepare's first call, which has one task,
+    and per call (the options change between prepare's two calls)."""
+    class Client:   # records what the map sends
+        def __init__(self):
+            self.scattered, self.tasks = [], []
+
+        def scatter(self, x, hash=True):
+            self.scattered.append(x)
+            return ("future", len(self.scattered))
+
+        def submit(self, fn, item, pure=True):
+            self.tasks.append(item)
+            return item
+
+        def gather(self, futs):
+            return futs
+
+    rob, opts = object(), {"cutoff_hz": None}
+    c = Client()
+    mapper = _dask_map(c)
+    mapper(None, [("run1.csv", rob, opts, "run 1 of 3")])
+    assert c.scattered == [rob, opts] and c.tasks[0] == ("run1.csv", ("future", 1),
+                                                         ("future", 2), "run 1 of 3")
+    opts["cutoff_hz"] = 2.0   # prepare fixes the shared cutoff between its calls
+    runs = [object(), object()]
+    mapper(None, [(r, rob, opts, f"run {i}") for i, r in enumerate(runs, 2)])
+    assert c.scattered[2:] == [rob, opts]   # sent again: the options may have changed
+    assert [t[0] for t in c.tasks[1:]] == runs and {t[1] for t in c.tasks[1:]} == {("future", 3)}
