@@ -93,9 +93,12 @@ class CandidateBuilder:
         cands: dict[str, Candidate] = {}
         kinds = self.kinds
 
-        def single(k: int, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
-            """(T, c) columns on channel k → filtered on the grid, on channel k only."""
-            return (self._grid(cols * cm.torque_scale[k])[:, None, :], np.array([k]), m)
+        def single(k: int, cols: Any) -> tuple[np.ndarray, np.ndarray, int]:
+            """Columns on channel k, ``cols(rows)`` (rows, c) at the sample ``rows`` (a slice)
+            → filtered on the grid, on channel k only (:meth:`_grid_of`)."""
+            sc = cm.torque_scale[k]
+            return (self._grid_of(lambda rows: cols(rows) * sc, T)[:, None, :],
+                    np.array([k]), m)
 
         def add(c: Candidate) -> None:
             cands[c.key] = c
@@ -115,17 +118,22 @@ class CandidateBuilder:
             p_, n_ = self._sign_parts(v, svk)
             r_k = run.tau_fit[:, k] - self._base_fit[:, k]   # the channel's baseline residual
             if "viscous" in kinds:
-                add(Candidate("viscous", j, role, ["b"], single(k, v[:, None]),
-                              _EVIDENCE["viscous"]))
+                add(Candidate("viscous", j, role, ["b"],
+                              single(k, lambda rows: v[rows, None]), _EVIDENCE["viscous"]))
             if "coulomb" in kinds:
                 # columns [D, D − 1], D the switch at the velocity reversal
-                D = self._switch_posterior(k, p_, np.column_stack([np.zeros(T), -np.ones(T)]),
-                                           np.ones((T, 2)), r_k)
+                def coulomb(rows: Any) -> tuple[np.ndarray, np.ndarray]:
+                    n = v[rows].shape[0]
+                    return np.column_stack([np.zeros(n), -np.ones(n)]), np.ones((n, 2))
+
+                Dc = self._switch_posterior(k, p_, coulomb, r_k)
                 add(Candidate("coulomb", j, role, ["fc_pos", "fc_neg"],
-                              single(k, np.column_stack([D, D - 1.0])), _EVIDENCE["coulomb"],
-                              {f"offset@{j}.{role}"}))
+                              single(k, lambda rows: np.column_stack([Dc[rows],
+                                                                      Dc[rows] - 1.0])),
+                              _EVIDENCE["coulomb"], {f"offset@{j}.{role}"}))
             if "offset" in kinds:
-                add(Candidate("offset", j, role, ["c"], single(k, np.ones((T, 1))),
+                add(Candidate("offset", j, role, ["c"],
+                              single(k, lambda rows: np.ones((v[rows].shape[0], 1))),
                               _EVIDENCE["offset"]))
             if "stribeck" in kinds:
                 c = Candidate("stribeck", j, role,
@@ -138,23 +146,30 @@ class CandidateBuilder:
                 add(c)
             if "position_ripple" in kinds and np.ptp(q) > math.pi:
                 hs = list(range(1, self.ripple_harmonics + 1))
-                ang = q[:, None] * np.array(hs, float)
+
+                def ripple(rows: Any) -> np.ndarray:
+                    ang = q[rows, None] * np.array(hs, float)
+                    return np.column_stack([np.sin(ang), np.cos(ang)])
+
                 add(Candidate("position_ripple", j, role, [f"a_{h}" for h in hs]
-                              + [f"b_{h}" for h in hs],
-                              single(k, np.column_stack([np.sin(ang), np.cos(ang)])),
+                              + [f"b_{h}" for h in hs], single(k, ripple),
                               _EVIDENCE["position_ripple"], extra={"harmonics": hs}))
             if "efficiency" in kinds:
                 t_ = trq[:, k] / cm.torque_scale[k]
                 D = np.where(svk > 0, self._sign_parts(np.sign(t_) * v, svk)[0],
                              (t_ * v >= 0).astype(float))
                 # columns C0 + C1 D: [τ D, τ (1 − D)]
-                C1 = np.column_stack([t_, -t_])
-                D = self._switch_posterior(k, D, np.column_stack([np.zeros(T), t_]), C1, r_k)
-                cols = np.column_stack([t_ * D, t_ * (1 - D)])
+                def eff(rows: Any, t_: np.ndarray = t_) -> tuple[np.ndarray, np.ndarray]:
+                    tr_ = t_[rows]
+                    return (np.column_stack([np.zeros(tr_.size), tr_]),
+                            np.column_stack([tr_, -tr_]))
+
+                De = self._switch_posterior(k, D, eff, r_k)
                 add(Candidate("efficiency", j, role, ["inv_eta_forward_minus_1",
                                                       "eta_backdrive_minus_1"],
-                              single(k, cols), _EVIDENCE["efficiency"],
-                              {f"ratio@{j}.{role}"}))
+                              single(k, lambda rows, t_=t_: np.column_stack(
+                                  [t_[rows] * De[rows], t_[rows] * (1 - De[rows])])),
+                              _EVIDENCE["efficiency"], {f"ratio@{j}.{role}"}))
             return out
 
         # the channels' candidates are independent: built two at a time (the filter and the
@@ -208,6 +223,13 @@ class CandidateBuilder:
                             progress=getattr(self, "chunk_progress", None) if progress
                             else None)
 
+    def _grid_of(self, cols: Any, T: int, select: np.ndarray | None = None) -> np.ndarray:
+        """``self._grid(cols(slice(0, T)), select)`` window by window: ``cols(rows)`` the
+        columns (rows, c) at the sample ``rows`` (a slice) of :meth:`_states`. The windows
+        are those of :meth:`_grid` (the same numbers, bit for bit), and no (T, c) array of
+        the run's length is formed."""
+        return self._grid_chunks(lambda a, b: cols(slice(a, b)), T, select, progress=False)
+
     def _velocity_std(self) -> np.ndarray:
         """Velocity estimation error std per channel's input [rad/s] (0 when unknown)."""
         se = self.run_.meta.get("state_estimation") or {}
@@ -247,19 +269,21 @@ class CandidateBuilder:
         p = ndtr(v / np.where(pos, sv, 1.0))
         return np.where(pos, p, hp), np.where(pos, p - 1.0, hn)
 
-    def _switch_posterior(self, k: int, D: np.ndarray, C0: np.ndarray, C1: np.ndarray,
-                          r_fit: np.ndarray, iters: int = 3) -> np.ndarray:
+    def _switch_posterior(self, k: int, D: np.ndarray, cols: Any, r_fit: np.ndarray,
+                          iters: int = 3) -> np.ndarray:
         """The switch D (T,) of a switching candidate on channel k given the estimated
         velocity *and* the measured torque.
 
-        The columns are ``C0 + C1 D`` (T, c) in input units. Where the velocity estimate leaves
-        a switch ambiguous (0 < D < 1: samples within a few σ_v of a reversal), the prior
-        D ~ Bernoulli(Φ) is updated by the channel's filtered residual ``r_fit`` (fitting grid,
-        channel units): a linear-Gaussian (Kalman) update of the switch mass of each group of
-        ambiguous samples, with the jump ``C1 θ`` of the current fit of the candidate alone and
-        the channel's noise floor as measurement noise; θ is refitted with the updated switch
-        (``iters`` times). A jump much larger than the torque noise (a high load at an input
-        reversal) thus switches where the torque says it did, a small one stays at its prior.
+        The columns are ``C0 + C1 D`` (T, c) in input units, ``cols(rows)`` → (C0, C1) at
+        the sample ``rows`` (a slice or indices; never formed for the whole run). Where the
+        velocity estimate leaves a switch ambiguous (0 < D < 1: samples within a few σ_v of a
+        reversal), the prior D ~ Bernoulli(Φ) is updated by the channel's filtered residual
+        ``r_fit`` (fitting grid, channel units): a linear-Gaussian (Kalman) update of the
+        switch mass of each group of ambiguous samples, with the jump ``C1 θ`` of the current
+        fit of the candidate alone and the channel's noise floor as measurement noise; θ is
+        refitted with the updated switch (``iters`` times). A jump much larger than the torque
+        noise (a high load at an input reversal) thus switches where the torque says it did, a
+        small one stays at its prior.
         Returns the prior unchanged where nothing is ambiguous."""
         run = self.run_
         fl = getattr(self, "_fl", None)
@@ -278,9 +302,13 @@ class CandidateBuilder:
         # the prior's columns filtered once; a change of the switch (and the posterior's
         # group columns) is zero but at the ambiguous samples: filtered as impulses
         # (linearity: the same numbers as filtering the whole columns, to ~1e-13)
-        base = self._grid((C0 + C1 * Dp[:, None]) * sc)
+        def prior(rows: Any) -> np.ndarray:
+            c0, c1 = cols(rows)
+            return (c0 + c1 * Dp[rows, None]) * sc
+
+        base = self._grid_of(prior, D.size)
         gid = np.concatenate([np.full(g.size, e) for e, g in enumerate(groups)])
-        C1a = C1[amb]
+        C1a = cols(amb)[1]
         for _ in range(iters):
             dD = Dc[amb] - Dp[amb]
             X = base + sparse_on_grid(run, amb, C1a * (dD * sc)[:, None]) if np.any(dD) \
@@ -316,14 +344,18 @@ class CandidateBuilder:
         a = np.abs(v)
         p_, n_ = self._sign_parts(v, self._switch_std(self._velocity_std()[k], v.size))
         sc = run.cmap.torque_scale[k]
-        fixed = self._grid(np.column_stack([p_, n_, np.maximum(v, 0), np.minimum(v, 0)]) * sc)
+        fixed = self._grid_of(lambda rows: np.column_stack(
+            [p_[rows], n_[rows], np.maximum(v[rows], 0), np.minimum(v[rows], 0)]) * sc, v.size)
         tr_ = run.train
         delta = c.extra["delta"]
         vmax = float(np.quantile(a, 0.99)) or 1.0
 
         def cols(lv: float, select: np.ndarray | None = None) -> np.ndarray:
-            e = np.exp(-((a / math.exp(lv)) ** delta))
-            return self._grid(np.column_stack([p_ * e, n_ * e]) * sc, select)
+            def at(rows: Any) -> np.ndarray:
+                e = np.exp(-((a[rows] / math.exp(lv)) ** delta))
+                return np.column_stack([p_[rows] * e, n_[rows] * e]) * sc
+
+            return self._grid_of(at, a.size, select)
 
         memo: dict[float, float] = {}
 
@@ -360,14 +392,24 @@ class CandidateBuilder:
         lv = float(res.x)
         # columns in the Stribeck class order: p(1-e), n(1-e), p e, n e, v+, v-, with
         # p = D, n = D - 1 and the switch D placed by the torque where it is ambiguous
-        e = np.exp(-((a / math.exp(lv)) ** delta))
-        z = np.zeros_like(e)
-        C0 = np.column_stack([z, e - 1.0, z, -e, np.maximum(v, 0), np.minimum(v, 0)])
-        C1 = np.column_stack([1.0 - e, 1.0 - e, e, e, z, z])
-        D = self._switch_posterior(k, p_, C0, C1, r_fit)
-        X = self._grid((C0 + C1 * D[:, None]) * sc)
+        vs = math.exp(lv)
+
+        def parts(rows: Any) -> tuple[np.ndarray, np.ndarray]:
+            e = np.exp(-((a[rows] / vs) ** delta))
+            z = np.zeros_like(e)
+            return (np.column_stack([z, e - 1.0, z, -e, np.maximum(v[rows], 0),
+                                     np.minimum(v[rows], 0)]),
+                    np.column_stack([1.0 - e, 1.0 - e, e, e, z, z]))
+
+        D = self._switch_posterior(k, p_, parts, r_fit)
+
+        def final(rows: Any) -> np.ndarray:
+            c0, c1 = parts(rows)
+            return (c0 + c1 * D[rows, None]) * sc
+
+        X = self._grid_of(final, a.size)
         c.set_columns(X[:, None, :], [k], len(run.cmap.inputs))
-        c.extra["vs"] = math.exp(lv)
+        c.extra["vs"] = vs
         # curvature-based std of vs (profile SSE): var(lv) ≈ 2 σ² / SSE''
         h = 0.02
         f0, fp, fm = sse(lv), sse(lv + h), sse(lv - h)
@@ -442,9 +484,25 @@ class CandidateBuilder:
 
         G = tr.G[:, cm.index]   # the inputs that have a channel
         sc = cm.torque_scale
+        m = len(cm.channels)
 
-        def reflect(cols: np.ndarray) -> np.ndarray:
-            return np.einsum("tnc,nm->tmc", Y[:, :, cols], G) * sc[None, :, None]
+        def terms(cols: np.ndarray) -> dict[int, Any]:
+            """{channel: (its scale, [(joint, ratio), ...])} of the joints whose regressor
+            rows at ``cols`` are not zero: the channels these columns reach."""
+            rows = [i for i in range(n) if np.any(Y[:, i, cols] != 0)]
+            out = {}
+            for ch in range(m):
+                parts = [(i, float(G[i, ch])) for i in rows if G[i, ch] != 0]
+                if parts and sc[ch] != 0:
+                    out[ch] = (float(sc[ch]), parts)
+            return out
+
+        def reflect(c: Candidate, cols: np.ndarray, lin: np.ndarray | None = None
+                    ) -> Candidate:
+            """The candidate with the columns Gᵀ Y[:, :, cols] (@ lin) on its channels, kept
+            as a map of Y (every link-level candidate shares it)."""
+            c.set_factored(Y, cols, terms(cols), m, lin)
+            return c
 
         frames: list[str] = []
         if "payload" in self.kinds:
@@ -459,19 +517,19 @@ class CandidateBuilder:
             allb = base_cols(np.arange(10 * n))
             extra = {"full_index": allb, "n_full": 10 * n, "link_joints": links,
                      "base_count": int(allb.size), "H": H, "pi0": pi0}
-            add(Candidate("inertial", None, None, [f"beta_{i}" for i in allb], reflect(allb),
-                          _EVIDENCE["inertial"], {f"inertial@{j}.joint" for j in links}
-                          | {"payload@*"} | full_keys, extra))
+            add(reflect(Candidate("inertial", None, None, [f"beta_{i}" for i in allb], None,
+                                  _EVIDENCE["inertial"], {f"inertial@{j}.joint" for j in links}
+                                  | {"payload@*"} | full_keys, extra), allb))
             for i, j in enumerate(links):
                 b = base_cols(np.arange(10 * i, 10 * i + 10))
                 if b.size == 0:
                     continue
                 # a payload (one mass) is simpler than a link's inertial group, and base
                 # parameters regroup distal links into proximal ones: every payload is nested
-                add(Candidate("inertial", j, "joint", [f"pi_{c - 10 * i}" for c in b],
-                              reflect(b), _EVIDENCE["inertial"], {"payload@*"} | full_keys,
-                              {"full_index": b, "n_full": 10 * n, "link_joints": links,
-                               "H": H, "pi0": pi0}))
+                add(reflect(Candidate("inertial", j, "joint", [f"pi_{c - 10 * i}" for c in b],
+                                      None, _EVIDENCE["inertial"], {"payload@*"} | full_keys,
+                                      {"full_index": b, "n_full": 10 * n,
+                                       "link_joints": links, "H": H, "pi0": pi0}), b))
         if "payload" in self.kinds:
             for fname in frames:
                 fid = model.getFrameId(fname)
@@ -479,12 +537,13 @@ class CandidateBuilder:
                 jid = fr.parentJoint
                 li = jid - 1
                 jn = model.names[jid]
+                link = np.arange(10 * li, 10 * li + 10)
                 c = Candidate("payload", jn, "joint", ["mass", "mx", "my", "mz"], None,
                               _EVIDENCE["payload"],
                               extra={"frame": fname, "com": np.zeros(3),
                                      "t": np.array(fr.placement.translation),
                                      "R": np.array(fr.placement.rotation),
-                                     "Y": Y[:, :, 10 * li: 10 * li + 10], "G": G, "sc": sc})
+                                     "Y": Y, "link": link, "terms": terms(link), "m": m})
                 self._payload_columns(c)
                 add(c)
                 # the full rigid body at the frame: mass, first moment and inertia at the
@@ -495,13 +554,11 @@ class CandidateBuilder:
                 sel = _identifiable(A)
                 if sel[:4] == [0, 1, 2, 3] and len(sel) > 4:
                     # Y is already filtered and on the fitting grid (linear maps commute)
-                    Z = np.einsum("tnc,ck,nm->tmk", Y[:, :, 10 * li: 10 * li + 10],
-                                  P[:, sel], G) * sc[None, :, None]
-                    cf = Candidate("payload", jn, "joint", [_PAYLOAD10[i] for i in sel], Z,
+                    cf = Candidate("payload", jn, "joint", [_PAYLOAD10[i] for i in sel], None,
                                    _EVIDENCE["payload"], {c.key},
                                    {"frame": fname, "full": True, "P": P, "sel": sel})
                     cf.variant = "full"
-                    add(cf)
+                    add(reflect(cf, link, P[:, sel]))
 
     def _payload_columns(self, c: Candidate) -> None:
         """Columns of a payload (mass m, first moment h = m c at the frame), linearised at the
@@ -519,8 +576,9 @@ class CandidateBuilder:
         J = np.column_stack([(unit(p0 + 1e-4 * e) - unit(p0 - 1e-4 * e)) / 2e-4
                              for e in np.eye(3)]) @ R
         P = np.column_stack([unit(p0) - J @ c0, J])  # (10, 4)
-        # ex["Y"]: the link's regressor columns already filtered and on the fitting grid
-        c.X = np.einsum("tnc,ck,nm->tmk", ex["Y"], P, ex["G"]) * ex["sc"][None, :, None]
+        # ex["Y"]: the regressor already filtered and on the fitting grid, ex["link"] the
+        # link's columns (linear maps commute with the filter)
+        c.set_factored(ex["Y"], ex["link"], ex["terms"], ex["m"], P)
 
     def _refine_payload(self, c: Candidate, added: Sequence[str], iters: int = 4) -> None:
         """Gauss-Newton on the centre of mass: refit (with ``added``) and re-linearise."""
@@ -595,11 +653,15 @@ class CandidateBuilder:
             D = cached[1]
         else:
             v = self._states()[1][:, run.cmap.index[k]]
-            a, s = np.abs(v), np.sign(v)
-            z = (a / vs) ** dl
-            de = np.exp(-z) * dl * z  # d e / d ln vs
-            D = self._grid(np.column_stack([np.maximum(s, 0) * de, np.minimum(s, 0) * de])
-                           * run.cmap.torque_scale[k])
+            sc = run.cmap.torque_scale[k]
+
+            def deriv(rows: Any) -> np.ndarray:
+                a, s = np.abs(v[rows]), np.sign(v[rows])
+                z = (a / vs) ** dl
+                de = np.exp(-z) * dl * z  # d e / d ln vs
+                return np.column_stack([np.maximum(s, 0) * de, np.minimum(s, 0) * de]) * sc
+
+            D = self._grid_of(deriv, v.size)
             c.extra["D_grid"] = ((vs, dl), D)
         th = f.theta[-6:]
         g = (th[2] - th[0]) * D[:, 0] + (th[3] - th[1]) * D[:, 1]   # ∂prediction/∂ log vs

@@ -108,7 +108,7 @@ class GramSolver:
             if want is not None and key not in want:
                 continue
             c = self.candidates_[key]
-            blocks.append(c.Xc[:, int(np.searchsorted(c.channels, k)), :])
+            blocks.append(c.block(int(np.searchsorted(c.channels, k))))
             sl = self._slices[key]
             idx.append(np.arange(sl.start, sl.stop))
         if not blocks:
@@ -165,12 +165,9 @@ class GramSolver:
             c = self.candidates_[key]
             th = np.asarray(theta[off: off + c.width], dtype=float)
             off += c.width
-            if want is None:
-                out[:, c.channels] += c.Xc @ th
-            else:
-                for j, ch in enumerate(c.channels):
-                    if int(ch) in want:
-                        out[:, ch] += c.Xc[:, j, :] @ th
+            for j, ch in enumerate(c.channels):
+                if want is None or int(ch) in want:
+                    out[:, ch] += c.block(j) @ th
         return out
 
     def _dense(self, keys: Sequence[str]) -> np.ndarray:

@@ -45,7 +45,8 @@ class Candidate:
         or as ``(Xc, channels, m)`` (see :meth:`set_columns`). Stored by
         the channels it touches only (:attr:`channels`, :attr:`Xc`): most candidates act on
         one channel of m, so the library's memory is N × (its parameters on each channel),
-        not N × m × p; reading ``X`` builds the dense array.
+        not N × m × p; reading ``X`` builds the dense array. The link-level candidates keep
+        theirs as maps of the one joint torque regressor they share (:meth:`set_factored`).
     evidence : str
         Which diagnostic shows this kind of effect.
     contains : set of str
@@ -70,6 +71,7 @@ class Candidate:
     def __setattr__(self, name: str, value: Any) -> None:
         if name == "X":   # stored by the channels it touches (see the class docstring)
             if value is None:
+                self.__dict__.pop("_fac", None)
                 object.__setattr__(self, "Xc", None)
                 object.__setattr__(self, "channels", np.zeros(0, dtype=int))
                 object.__setattr__(self, "m", 0)
@@ -87,13 +89,48 @@ class Candidate:
 
     def __getattr__(self, name: str) -> Any:   # only for attributes not set: the dense X
         if name == "X":
-            Xc = self.__dict__.get("Xc")
+            Xc = self.Xc
             if Xc is None:
                 return None
             out = np.zeros((Xc.shape[0], self.m, Xc.shape[2]))
             out[:, self.channels, :] = Xc
             return out
+        if name == "Xc" and "_fac" in self.__dict__:   # factored columns, built on request
+            return np.stack([self.block(j) for j in range(self.channels.size)], axis=1)
         raise AttributeError(name)
+
+    def set_factored(self, source: np.ndarray, sel: Any, terms: dict[int, list[Any]],
+                     m: int, lin: np.ndarray | None = None) -> None:
+        """Keep the columns as maps of a shared array instead of copies: on each channel ``c``
+        of ``terms`` (the channels it touches), ``(Σ_(n, g) source[:, n, sel] g) s @ lin``
+        for ``terms[c] = (s, [(n, g), ...])`` (``lin`` (len(sel), k), default the identity).
+        The link-level candidates share the joint torque regressor on the fitting grid
+        ``source`` (N, n, 10 n) this way: a joint's torque reaches each of its inputs' channels
+        with the ratio g and the channel's scale s, so the library holds the regressor once,
+        not once per candidate and channel."""
+        ch = sorted(int(c) for c in terms)
+        if ch and (ch[0] < 0 or ch[-1] >= m):
+            raise ValueError(f"channels {ch} must be in 0..{m - 1}")
+        object.__setattr__(self, "_fac", (source, np.asarray(sel, dtype=int),
+                                          [terms[c] for c in ch], lin))
+        object.__setattr__(self, "channels", np.asarray(ch, dtype=int))
+        object.__setattr__(self, "m", int(m))
+        self.__dict__.pop("Xc", None)
+
+    def block(self, j: int) -> np.ndarray:
+        """The columns (N, k) on the j-th channel it touches (``channels[j]``)."""
+        fac = self.__dict__.get("_fac")
+        if fac is None:
+            return self.__dict__["Xc"][:, j, :]
+        src, sel, terms, lin = fac
+        s, parts = terms[j]
+        out = None
+        for n, g in parts:   # in the order of the joints, summed before the scale
+            b = src[:, n, sel] * g
+            out = b if out is None else out + b
+        assert out is not None
+        out = out * s
+        return out if lin is None else out @ lin
 
     def set_columns(self, Xc: np.ndarray, channels: Any, m: int) -> None:
         """Set the columns by the channels they touch: ``Xc`` (N, len(channels), k) on the
@@ -107,10 +144,14 @@ class Candidate:
         object.__setattr__(self, "Xc", Xc)
         object.__setattr__(self, "channels", ch)
         object.__setattr__(self, "m", int(m))
+        self.__dict__.pop("_fac", None)
 
     @property
     def width(self) -> int:
         """Number of columns k (0 without columns)."""
+        fac = self.__dict__.get("_fac")
+        if fac is not None:
+            return int(fac[1].size if fac[3] is None else fac[3].shape[1])
         Xc = self.__dict__.get("Xc")
         return 0 if Xc is None else int(Xc.shape[2])
 
