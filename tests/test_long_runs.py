@@ -92,7 +92,24 @@ def test_columns_kept_by_channel_equal_the_dense_stack(robot):
     W = idf.w_
     Xt = (X[run.train] * W[None, :, None]).reshape(-1, X.shape[2])
     np.testing.assert_allclose(idf._At, Xt.T @ Xt, rtol=1e-10, atol=1e-12 * np.abs(idf._At).max())
-    stored = sum(idf.candidates_[k].Xc.size for k in keys)
+    # the link-level candidates are maps of the one regressor they share: Gᵀ Y[:, :, cols],
+    # the formula of the dense stack, and the library holds that regressor once
+    tr, cm = robot.transmission, run.cmap
+    shared, links = {}, 0
+    for c in idf.candidates_.values():
+        fac = c.__dict__.get("_fac")
+        if fac is None:
+            continue
+        links += 1
+        Y, sel, _terms, lin = fac
+        shared[id(Y)] = Y
+        ref = np.einsum("tnc,nm->tmc", Y[:, :, sel], tr.G[:, cm.index]) \
+            * cm.torque_scale[None, :, None]
+        ref = ref if lin is None else ref @ lin
+        np.testing.assert_allclose(c.X, ref, rtol=1e-13, atol=1e-14 * np.abs(ref).max())
+    assert links >= 5 and len(shared) == 1   # inertial (all, per link), payload (point, full)
+    stored = sum(c.__dict__["Xc"].size for c in idf.candidates_.values()
+                 if c.__dict__.get("Xc") is not None) + sum(Y.size for Y in shared.values())
     assert stored < 0.5 * X.size   # 6 channels: most candidates on one of them
 
 
