@@ -126,11 +126,10 @@ class CandidateBuilder:
                     n = v[rows].shape[0]
                     return np.column_stack([np.zeros(n), -np.ones(n)]), np.ones((n, 2))
 
-                Dc = self._switch_posterior(k, p_, coulomb, r_k)
+                Xk = self._switch_posterior(k, p_, coulomb, r_k)[1]
                 add(Candidate("coulomb", j, role, ["fc_pos", "fc_neg"],
-                              single(k, lambda rows: np.column_stack([Dc[rows],
-                                                                      Dc[rows] - 1.0])),
-                              _EVIDENCE["coulomb"], {f"offset@{j}.{role}"}))
+                              (Xk[:, None, :], np.array([k]), m), _EVIDENCE["coulomb"],
+                              {f"offset@{j}.{role}"}))
             if "offset" in kinds:
                 add(Candidate("offset", j, role, ["c"],
                               single(k, lambda rows: np.ones((v[rows].shape[0], 1))),
@@ -164,12 +163,11 @@ class CandidateBuilder:
                     return (np.column_stack([np.zeros(tr_.size), tr_]),
                             np.column_stack([tr_, -tr_]))
 
-                De = self._switch_posterior(k, D, eff, r_k)
+                Xk = self._switch_posterior(k, D, eff, r_k)[1]
                 add(Candidate("efficiency", j, role, ["inv_eta_forward_minus_1",
                                                       "eta_backdrive_minus_1"],
-                              single(k, lambda rows, t_=t_: np.column_stack(
-                                  [t_[rows] * De[rows], t_[rows] * (1 - De[rows])])),
-                              _EVIDENCE["efficiency"], {f"ratio@{j}.{role}"}))
+                              (Xk[:, None, :], np.array([k]), m), _EVIDENCE["efficiency"],
+                              {f"ratio@{j}.{role}"}))
             return out
 
         # the channels' candidates are independent: built two at a time (the filter and the
@@ -270,7 +268,7 @@ class CandidateBuilder:
         return np.where(pos, p, hp), np.where(pos, p - 1.0, hn)
 
     def _switch_posterior(self, k: int, D: np.ndarray, cols: Any, r_fit: np.ndarray,
-                          iters: int = 3) -> np.ndarray:
+                          iters: int = 3) -> tuple[np.ndarray, np.ndarray]:
         """The switch D (T,) of a switching candidate on channel k given the estimated
         velocity *and* the measured torque.
 
@@ -284,39 +282,53 @@ class CandidateBuilder:
         refitted with the updated switch (``iters`` times). A jump much larger than the torque
         noise (a high load at an input reversal) thus switches where the torque says it did, a
         small one stays at its prior.
-        Returns the prior unchanged where nothing is ambiguous."""
+
+        Returns
+        -------
+        D : (T,) array
+            The switch (the prior unchanged where nothing is ambiguous).
+        X : (N, c) array
+            The columns ``(C0 + C1 D)`` in channel units, filtered on the fitting grid (the
+            prior's columns filtered once, plus the change of the switch as impulses).
+        """
         run = self.run_
         fl = getattr(self, "_fl", None)
         var = D * (1.0 - D)
         amb = np.flatnonzero(var > 1e-6)
-        if fl is None or amb.size == 0 or not run.train.any():
-            return D
-        groups = np.split(amb, np.flatnonzero(np.diff(amb) > 1) + 1)
         sc = float(run.cmap.torque_scale[k])
+        Dp = D
+
+        def prior(rows: Any) -> np.ndarray:
+            c0, c1 = cols(rows)
+            return (c0 + c1 * Dp[rows, None]) * sc
+
+        if fl is None or amb.size == 0 or not run.train.any():
+            return D, self._grid_of(prior, D.size)
+        groups = np.split(amb, np.flatnonzero(np.diff(amb) > 1) + 1)
         R = float(fl[k]) ** 2 * max(1, int(run.white_step))  # noise per fitting sample
         V = np.array([var[g].sum() for g in groups])
         tr_ = run.train
-        Dp, Dc = D, D.copy()
+        Dc = D.copy()
         from .chunks import sparse_on_grid
 
         # the prior's columns filtered once; a change of the switch (and the posterior's
         # group columns) is zero but at the ambiguous samples: filtered as impulses
         # (linearity: the same numbers as filtering the whole columns, to ~1e-13)
-        def prior(rows: Any) -> np.ndarray:
-            c0, c1 = cols(rows)
-            return (c0 + c1 * Dp[rows, None]) * sc
-
         base = self._grid_of(prior, D.size)
         gid = np.concatenate([np.full(g.size, e) for e, g in enumerate(groups)])
         C1a = cols(amb)[1]
+
+        def columns(Dn: np.ndarray) -> np.ndarray:   # (C0 + C1 Dn) filtered on the grid
+            dD = Dn[amb] - Dp[amb]
+            return base + sparse_on_grid(run, amb, C1a * (dD * sc)[:, None]) \
+                if np.any(dD) else base
+
         for _ in range(iters):
-            dD = Dc[amb] - Dp[amb]
-            X = base + sparse_on_grid(run, amb, C1a * (dD * sc)[:, None]) if np.any(dD) \
-                else base
+            X = columns(Dc)
             th, *_ = np.linalg.lstsq(X[tr_], r_fit[tr_], rcond=None)
             Ja = C1a @ th                                # jump of the prediction per unit D
             if not np.any(Ja):
-                return Dp
+                return Dp, base
             Q = sparse_on_grid(run, amb, var[amb] / V[gid] * Ja * sc, gid,
                                len(groups))              # (N, groups)
             e0 = r_fit - base @ th
@@ -332,7 +344,7 @@ class CandidateBuilder:
             for e, g in enumerate(groups):
                 Dc[g] = Dp[g] + var[g] / V[e] * u[e]
             np.clip(Dc, 0.0, 1.0, out=Dc)
-        return Dc
+        return Dc, columns(Dc)
 
     def _stribeck_columns(self, c: Candidate, r_fit: np.ndarray) -> None:
         """Select the Stribeck velocity by variable projection on the channel's residual."""
@@ -401,13 +413,7 @@ class CandidateBuilder:
                                      np.minimum(v[rows], 0)]),
                     np.column_stack([1.0 - e, 1.0 - e, e, e, z, z]))
 
-        D = self._switch_posterior(k, p_, parts, r_fit)
-
-        def final(rows: Any) -> np.ndarray:
-            c0, c1 = parts(rows)
-            return (c0 + c1 * D[rows, None]) * sc
-
-        X = self._grid_of(final, a.size)
+        X = self._switch_posterior(k, p_, parts, r_fit)[1]
         c.set_columns(X[:, None, :], [k], len(run.cmap.inputs))
         c.extra["vs"] = vs
         # curvature-based std of vs (profile SSE): var(lv) ≈ 2 σ² / SSE''
