@@ -83,8 +83,9 @@ class CandidateBuilder:
     def _library(self, robot: PFVARobot, joint_states: Any, trq: np.ndarray | None = None
                  ) -> dict[str, Candidate]:
         """The candidates of :attr:`kinds` on the run; ``joint_states(rows)``: (θ, dθ, ddθ)
-        at the sample rows (slice or indices) of :meth:`_states`; ``trq`` (T, m_c): the
-        transmitted (lossless) torques in channel units, needed by the efficiency kind."""
+        at the sample rows (slice or indices) of :meth:`_states`; ``trq`` (T, n): the
+        transmitted (lossless) joint torques, needed by the efficiency kind (each channel's
+        input torque is Gᵀ of them)."""
         run, cm, tr = self.run_, self.run_.cmap, robot.transmission
         phi, dphi, _ = self._states()
         if not np.array_equal(cm.index, np.arange(phi.shape[1])):   # a copy only if needed
@@ -154,7 +155,7 @@ class CandidateBuilder:
                               + [f"b_{h}" for h in hs], single(k, ripple),
                               _EVIDENCE["position_ripple"], extra={"harmonics": hs}))
             if "efficiency" in kinds:
-                t_ = trq[:, k] / cm.torque_scale[k]
+                t_ = trq @ tr.G[:, cm.index[k]]   # the input's transmitted torque
                 D = np.where(svk > 0, self._sign_parts(np.sign(t_) * v, svk)[0],
                              (t_ * v >= 0).astype(float))
                 # columns C0 + C1 D: [τ D, τ (1 − D)]

@@ -265,16 +265,14 @@ class Identifier(GramSolver, CandidateBuilder):
             return phi[rows] @ Gt + tr.offset, dphi[rows] @ Gt, ddphi[rows] @ Gt
 
         trq = None
-        if "efficiency" in self.kinds:   # transmitted (lossless) torques, channel units
-            trq = np.empty((T, len(cm.channels)))
+        if "efficiency" in self.kinds:   # transmitted (lossless) joint torques (T, n)
+            trq = np.empty((T, robot.n))
             model, data = robot.model, robot.data
             for a in range(0, T, 1 << 16):
                 b = min(T, a + (1 << 16))
                 th, dth, ddth = joint_states(slice(a, b))
-                tau = np.empty((b - a, robot.n))
                 for k in range(b - a):
-                    tau[k] = pin.rnea(model, data, th[k], dth[k], ddth[k])
-                trq[a:b] = cm.to_channels(tau @ tr.G)
+                    trq[a + k] = pin.rnea(model, data, th[k], dth[k], ddth[k])
         self._base_fit = self._grid_chunks(
             lambda a, b: cm.to_channels(self._base_inputs(robot, slice(a, b))), T,
             progress=False)
