@@ -102,6 +102,32 @@ def test_hidden_effect_ur5(ur5, name, hidden, key, params):
     _check(ur5, hidden, key, params, **gen)
 
 
+def test_a_rich_group_that_won_a_rung_with_a_second_effect_is_replaced(ur5):
+    """A payload and an offset hidden together on the UR5: the links' inertial group wins
+    the first rung, because it also absorbs part of the offset; once the offset is added it is
+    no longer significantly better than the payload nested in it, which replaces it in its
+    rung. The ladder ends with the two true effects and their values."""
+    hidden = [Payload("tool0", 0.8), Offset("wrist_1_joint", "fa", 0.3)]
+    meas, truth = generate(ur5, hidden, duration=20.0, dt=2e-3, seed=1)
+    run = prepare(meas, ur5)
+    ident = Identifier(ur5).fit(run)
+    assert ident.ranking_[0]["key"] == "inertial@all"   # greedy: the rich group first
+    rungs = ident.ladder()
+    assert [g["added"] for g in rungs[1:]] == ["payload@wrist_3_joint.joint",
+                                              "offset@wrist_1_joint.fa"]
+    assert rungs[1]["replaces"] == "inertial@all" and "replaces" not in rungs[2]
+    fe = {f["key"]: f["params"] for f in ident.fitted_effects()}
+    assert abs(fe["payload@wrist_3_joint.joint"]["mass"]["value"] - 0.8) < 0.01
+    assert abs(fe["offset@wrist_1_joint.fa"]["c"]["value"] - 0.3) < 0.003
+    floor = compare(run, truth.model.predict(run))["held_out"]["rms_total"]
+    assert rungs[-1]["rms_total_heldout"] <= 1.2 * floor
+    assert ident.verdict_ == "nothing systematic is left"
+    # the rung is recomputed: the fit of the payload alone, not of the group it replaced
+    alone = ident._solve(["payload@wrist_3_joint.joint"])
+    assert rungs[1]["rms_total_heldout"] == pytest.approx(alone.rms_held, rel=1e-12)
+    assert rungs[1]["rms_total_heldout"] > 10 * rungs[2]["rms_total_heldout"]
+
+
 def test_add_one_call_save_load_roundtrip(tmp_path):
     """A user adds an effect by hand, re-identifies, saves and reloads the improved model."""
     hidden = [fx.Coulomb("joint2", "fa", 0.8, 0.6), Offset("joint1", "fa", 0.4)]

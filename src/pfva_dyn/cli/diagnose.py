@@ -664,8 +664,10 @@ def _run(args: argparse.Namespace) -> int:
     if args.ladder > 0:
         print("ladder:")
         for i, g in enumerate(rep["ladder"]):
+            rep_ = (f"  (replaces {g['replaces']}: not significantly better once the later "
+                    "rungs were added)") if g.get("replaces") else ""
             print(f"  {i:2d} {str(g['added'] or 'baseline'):34s} train {g['rms_total']:.4g}  "
-                  f"held-out {g['rms_total_heldout']:.4g}  white {g['white']}")
+                  f"held-out {g['rms_total_heldout']:.4g}  white {g['white']}{rep_}")
         print(f"  stopped: {rep['stop_reason']}")
         fu = _by_unit(rep["final"]["rms"], units)
         rep["final"]["rms_by_unit"] = fu

@@ -598,8 +598,78 @@ class Identifier(GramSolver, CandidateBuilder):
                 break
             self._add_key(best["key"])
             self.rungs_.append(self._rung(best["key"], best))
+            self._simplify()
         self.ranking_ = self.rank()
         return self.rungs_
+
+    def _simplify(self) -> None:
+        """Replace an added group by a simpler one nested in it when, with everything else
+        added, the richer one is no longer significantly better (the test of the ranking's
+        nested choices, :mod:`~.selection`).
+
+        The ladder is greedy: a rich group (the links' inertial parameters) can win a rung by
+        also absorbing part of a second effect (an offset) that a later rung then explains,
+        where the first effect was a simple one (a payload). The simplest candidate that is
+        not significantly worse and is physical is taken (fewest parameters, then least
+        held-out residual) in the rung of the one it replaces, whose key the rung keeps as
+        ``replaces``; the rungs from there on are recomputed, and the check repeats until
+        nothing changes. Not done once a ratio has been added (its rung changes the
+        baseline, not the added columns)."""
+        for _ in range(len(self.added_)):
+            if [g["added"] for g in self.rungs_[1:]] != self.added_:
+                return   # a ratio rung (or a manual change): the rungs are not the columns
+            best = None
+            f1 = self.fit_
+            for key in self.added_:
+                rich = self.candidates_[key]
+                others = [k for k in self.added_ if k != key]
+                for sk in self._nested_keys(rich):
+                    simple = self.candidates_.get(sk)
+                    if simple is None or sk in self.added_ or simple.structural \
+                            or not simple.width:
+                        continue
+                    if simple.kind == "payload":   # its centre of mass given the others
+                        self._refine_payload(simple, others)
+                        self._assemble()
+                    trial = [sk if k == key else k for k in self.added_]
+                    f0 = self._solve(trial)
+                    if self._significance(f0, f1, max(len(f1.theta) - len(f0.theta),
+                                                      1))["significant"]:
+                        continue
+                    off = sum(self.candidates_[k].width for k in trial[: trial.index(sk)])
+                    sl = slice(off, off + simple.width)
+                    if not self._physical(sk, f0.theta[sl], f0.sd[sl]):
+                        continue
+                    rank = (simple.width, f0.sse_held_w)
+                    if best is None or rank < best[0]:
+                        best = (rank, key, sk)
+            if best is None:
+                return
+            _, key, sk = best
+            at = self.added_.index(key)
+            self.added_[at] = sk
+            self._replay(at + 1, {at + 1: key})
+
+    def _replay(self, start: int, replaces: dict[int, str]) -> None:
+        """Recompute the rungs from ``start`` on (rung i adds ``added_[i - 1]``), after the
+        added list changed there; ``replaces`` {rung: the key its candidate replaced}."""
+        rungs = self.rungs_[:start]
+        for i in range(start, len(self.added_) + 1):
+            key = self.added_[i - 1]
+            c = self.candidates_[key]
+            prev = self._solve(self.added_[: i - 1], full=False)
+            self.fit_ = self._solve(self.added_[:i])
+            sig = self._significance(prev, self.fit_, c.width)
+            rung = self._rung(key, {"kind": c.kind, "joint": c.joint,
+                                    "input": c.public_input(),
+                                    "significance": self._sig_record(sig),
+                                    "explained": (1.0 - self.fit_.sse_held_w / prev.sse_held_w
+                                                  if prev.sse_held_w > 0 else 0.0)})
+            old = self.rungs_[i] if i < len(self.rungs_) else {}
+            if i in replaces or old.get("replaces"):
+                rung["replaces"] = replaces.get(i, old.get("replaces"))
+            rungs.append(rung)
+        self.rungs_ = rungs
 
     # ------------------------------------------------------------------ results
     def fitted_effects(self) -> list[dict[str, Any]]:

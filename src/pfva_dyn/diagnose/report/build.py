@@ -127,8 +127,9 @@ def build_report(ident: Any, *, free_run: dict[str, Any] | None = None,
                      "white": ident.diagnostics_["white"]},
         "words": channel_words(ident.diagnostics_["words"], units),
         "candidates": cands,
-        "ladder": [{k: g[k] for k in ("added", "kind", "joint", "input", "rms_total",
-                                      "rms_total_heldout", "white", "explained")}
+        "ladder": [{**{k: g[k] for k in ("added", "kind", "joint", "input", "rms_total",
+                                         "rms_total_heldout", "white", "explained")},
+                    **({"replaces": g["replaces"]} if g.get("replaces") else {})}
                    for g in ident.rungs_],
         "stop_reason": getattr(ident, "stop_reason_", None),
         "fitted": fitted,

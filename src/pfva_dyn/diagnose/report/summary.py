@@ -168,6 +168,9 @@ def _added(ident: Any, units: Sequence[ChannelUnits]) -> list[dict[str, Any]]:
             r = np.sqrt(np.mean(c**2, axis=0))
             contrib = {run.channels[k]: float(r[k]) for k in range(r.size) if r[k] > 0}
         notes = list(extra.get("clipped") or [])
+        if g.get("replaces"):
+            notes.append(f"replaces {g['replaces']}, which the ladder had added here: it is "
+                         "not significantly better once the later rungs are added")
         if kind == "coulomb" and any((params.get(n) or {}).get("value", 0) < 0
                                      for n in ("fc_pos", "fc_neg")):
             notes.append("a level is negative: saved as symmetric Coulomb friction plus an "
