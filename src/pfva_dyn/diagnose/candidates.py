@@ -588,9 +588,11 @@ class CandidateBuilder:
         c.set_factored(ex["Y"], ex["link"], ex["terms"], ex["m"], P)
 
     def _refine_payload(self, c: Candidate, added: Sequence[str], iters: int = 4) -> None:
-        """Gauss-Newton on the centre of mass: refit (with ``added``) and re-linearise."""
+        """Gauss-Newton on the centre of mass: refit (with ``added``) and re-linearise
+        (``extra["refined_with"]`` records the added keys it was refined with)."""
         if c.extra.get("full"):
             return
+        c.extra["refined_with"] = tuple(k for k in added if k != c.key)
         run = self.run_
         W2 = self.w_**2
         tr = run.train

@@ -609,12 +609,13 @@ class Identifier(GramSolver, CandidateBuilder):
 
         The ladder is greedy: a rich group (the links' inertial parameters) can win a rung by
         also absorbing part of a second effect (an offset) that a later rung then explains,
-        where the first effect was a simple one (a payload). The simplest candidate that is
-        not significantly worse and is physical is taken (fewest parameters, then least
-        held-out residual) in the rung of the one it replaces, whose key the rung keeps as
-        ``replaces``; the rungs from there on are recomputed, and the check repeats until
-        nothing changes. Not done once a ratio has been added (its rung changes the
-        baseline, not the added columns)."""
+        where the first effect was a simple one (a payload, whose centre of mass is refined
+        given the others before it is tested). The simplest candidate that is not
+        significantly worse and is physical is taken (fewest parameters, then least held-out
+        residual) in the rung of the one it replaces, whose
+        key the rung keeps as ``replaces``; the rungs from there on are recomputed, and the
+        check repeats until nothing changes. Not done once a ratio has been added (its rung
+        changes the baseline, not the added columns)."""
         for _ in range(len(self.added_)):
             if [g["added"] for g in self.rungs_[1:]] != self.added_:
                 return   # a ratio rung (or a manual change): the rungs are not the columns
@@ -622,20 +623,22 @@ class Identifier(GramSolver, CandidateBuilder):
             f1 = self.fit_
             for key in self.added_:
                 rich = self.candidates_[key]
-                others = [k for k in self.added_ if k != key]
                 for sk in self._nested_keys(rich):
                     simple = self.candidates_.get(sk)
                     if simple is None or sk in self.added_ or simple.structural \
                             or not simple.width:
                         continue
-                    if simple.kind == "payload":   # its centre of mass given the others
-                        self._refine_payload(simple, others)
-                        self._assemble()
                     trial = [sk if k == key else k for k in self.added_]
-                    f0 = self._solve(trial)
+                    if simple.kind == "payload":   # its centre of mass given the others
+                        others = tuple(k for k in trial if k != sk)
+                        if simple.extra.get("refined_with") != others:
+                            self._refine_payload(simple, list(others))
+                            self._assemble()
+                    f0 = self._solve(trial, full=False)   # from the Grams: cheap
                     if self._significance(f0, f1, max(len(f1.theta) - len(f0.theta),
                                                       1))["significant"]:
                         continue
+                    f0 = self._solve(trial)   # with the stds, for the physical check
                     off = sum(self.candidates_[k].width for k in trial[: trial.index(sk)])
                     sl = slice(off, off + simple.width)
                     if not self._physical(sk, f0.theta[sl], f0.sd[sl]):
