@@ -128,6 +128,35 @@ def test_a_rich_group_that_won_a_rung_with_a_second_effect_is_replaced(ur5):
     assert rungs[1]["rms_total_heldout"] > 10 * rungs[2]["rms_total_heldout"]
 
 
+def test_a_coulomb_switch_is_placed_on_the_residual_it_is_fitted_to(ur5):
+    """A payload and a Coulomb friction hidden together on the UR5, the friction on an input
+    the payload loads. A switch sample near a reversal is placed by the torque residual (the
+    velocity leaves it ambiguous); placed on the baseline's residual, which the payload
+    dominates, one wrong sample costs tens of noise stds. Whichever is added first, the
+    switch follows the residual the other leaves, and the fit ends at the floor."""
+    hidden = [Payload("tool0", 0.8), fx.Coulomb("elbow_joint", "fa", 1.0, 0.7)]
+    meas, truth = generate(ur5, hidden, duration=20.0, dt=2e-3, seed=1)
+    run = prepare(meas, ur5)
+    k = run.channels.index("elbow_joint.fa.tau")
+    ident = Identifier(ur5).fit(run)
+    rungs = ident.ladder()
+    assert [g["added"] for g in rungs[1:]] == ["payload@wrist_3_joint.joint",
+                                              "coulomb@elbow_joint.fa"]
+    assert ident.verdict_ == "nothing systematic is left"
+    for order in (("coulomb", "payload"), ("payload", "coulomb")):
+        ident = Identifier(ur5).fit(run)
+        for kind in order:
+            if kind == "coulomb":
+                ident.add("coulomb", "elbow_joint", "fa")
+            else:
+                ident.add("payload", "wrist_3_joint", "joint")
+        r = ident.residual()[:, k]
+        assert np.sqrt(np.mean(r**2)) < 1.2 * ident._fl[k], order   # 2.8x before
+        fe = {f["key"]: f["params"] for f in ident.fitted_effects()}
+        assert abs(fe["coulomb@elbow_joint.fa"]["fc_pos"]["value"] - 1.0) < 0.01
+        assert abs(fe["payload@wrist_3_joint.joint"]["mass"]["value"] - 0.8) < 0.01
+
+
 def test_add_one_call_save_load_roundtrip(tmp_path):
     """A user adds an effect by hand, re-identifies, saves and reloads the improved model."""
     hidden = [fx.Coulomb("joint2", "fa", 0.8, 0.6), Offset("joint1", "fa", 0.4)]

@@ -122,15 +122,10 @@ class CandidateBuilder:
                 add(Candidate("viscous", j, role, ["b"],
                               single(k, lambda rows: v[rows, None]), _EVIDENCE["viscous"]))
             if "coulomb" in kinds:
-                # columns [D, D − 1], D the switch at the velocity reversal
-                def coulomb(rows: Any) -> tuple[np.ndarray, np.ndarray]:
-                    n = v[rows].shape[0]
-                    return np.column_stack([np.zeros(n), -np.ones(n)]), np.ones((n, 2))
-
-                Xk = self._switch_posterior(k, p_, coulomb, r_k)[1]
-                add(Candidate("coulomb", j, role, ["fc_pos", "fc_neg"],
-                              (Xk[:, None, :], np.array([k]), m), _EVIDENCE["coulomb"],
-                              {f"offset@{j}.{role}"}))
+                c = Candidate("coulomb", j, role, ["fc_pos", "fc_neg"], None,
+                              _EVIDENCE["coulomb"], {f"offset@{j}.{role}"}, {"channel": k})
+                self._coulomb_columns(c, r_k, p_)
+                add(c)
             if "offset" in kinds:
                 add(Candidate("offset", j, role, ["c"],
                               single(k, lambda rows: np.ones((v[rows].shape[0], 1))),
@@ -155,20 +150,11 @@ class CandidateBuilder:
                               + [f"b_{h}" for h in hs], single(k, ripple),
                               _EVIDENCE["position_ripple"], extra={"harmonics": hs}))
             if "efficiency" in kinds:
-                t_ = trq @ tr.G[:, cm.index[k]]   # the input's transmitted torque
-                D = np.where(svk > 0, self._sign_parts(np.sign(t_) * v, svk)[0],
-                             (t_ * v >= 0).astype(float))
-                # columns C0 + C1 D: [τ D, τ (1 − D)]
-                def eff(rows: Any, t_: np.ndarray = t_) -> tuple[np.ndarray, np.ndarray]:
-                    tr_ = t_[rows]
-                    return (np.column_stack([np.zeros(tr_.size), tr_]),
-                            np.column_stack([tr_, -tr_]))
-
-                Xk = self._switch_posterior(k, D, eff, r_k)[1]
-                add(Candidate("efficiency", j, role, ["inv_eta_forward_minus_1",
-                                                      "eta_backdrive_minus_1"],
-                              (Xk[:, None, :], np.array([k]), m), _EVIDENCE["efficiency"],
-                              {f"ratio@{j}.{role}"}))
+                c = Candidate("efficiency", j, role, ["inv_eta_forward_minus_1",
+                                                      "eta_backdrive_minus_1"], None,
+                              _EVIDENCE["efficiency"], {f"ratio@{j}.{role}"}, {"channel": k})
+                self._efficiency_columns(c, r_k, trq @ tr.G[:, cm.index[k]])
+                add(c)
             return out
 
         # the channels' candidates are independent: built two at a time (the filter and the
@@ -346,6 +332,42 @@ class CandidateBuilder:
                 Dc[g] = Dp[g] + var[g] / V[e] * u[e]
             np.clip(Dc, 0.0, 1.0, out=Dc)
         return Dc, columns(Dc)
+
+    def _coulomb_columns(self, c: Candidate, r_fit: np.ndarray,
+                         p_: np.ndarray | None = None) -> None:
+        """Columns [D, D − 1] of a Coulomb candidate on its channel, D the switch at the
+        velocity reversal placed given the channel's residual ``r_fit`` (fitting grid) it is
+        fitted to (:meth:`_switch_posterior`); ``p_`` the prior Φ(v/σ_v) if known."""
+        k = c.extra["channel"]
+        cm = self.run_.cmap
+        v = self._states()[1][:, cm.index[k]]
+        if p_ is None:
+            p_ = self._sign_parts(v, self._switch_std(self._velocity_std()[k], v.size))[0]
+
+        def coulomb(rows: Any) -> tuple[np.ndarray, np.ndarray]:
+            n = v[rows].shape[0]
+            return np.column_stack([np.zeros(n), -np.ones(n)]), np.ones((n, 2))
+
+        X = self._switch_posterior(k, p_, coulomb, r_fit)[1]
+        c.set_columns(X[:, None, :], [k], len(cm.channels))
+
+    def _efficiency_columns(self, c: Candidate, r_fit: np.ndarray, t_: np.ndarray) -> None:
+        """Columns [τ D, τ (1 − D)] of an efficiency candidate on its channel, τ = ``t_``
+        (T,) its input's transmitted torque, D the power-flow switch (τ dφ ≥ 0) placed given
+        the channel's residual ``r_fit`` (:meth:`_switch_posterior`)."""
+        k = c.extra["channel"]
+        cm = self.run_.cmap
+        v = self._states()[1][:, cm.index[k]]
+        svk = self._switch_std(self._velocity_std()[k], v.size)
+        D = np.where(svk > 0, self._sign_parts(np.sign(t_) * v, svk)[0],
+                     (t_ * v >= 0).astype(float))
+
+        def eff(rows: Any) -> tuple[np.ndarray, np.ndarray]:   # C0 + C1 D
+            tr_ = t_[rows]
+            return np.column_stack([np.zeros(tr_.size), tr_]), np.column_stack([tr_, -tr_])
+
+        X = self._switch_posterior(k, D, eff, r_fit)[1]
+        c.set_columns(X[:, None, :], [k], len(cm.channels))
 
     def _stribeck_columns(self, c: Candidate, r_fit: np.ndarray) -> None:
         """Select the Stribeck velocity by variable projection on the channel's residual."""

@@ -53,10 +53,17 @@ class GramSolver:
     _base_fit: np.ndarray
 
     # ------------------------------------------------------------------ linear algebra
-    def _assemble(self) -> None:
+    def _assemble(self, channels: Sequence[int] | None = None) -> None:
         """Lay out the columns of all linear candidates (global column indices) and
-        accumulate the Grams, channel by channel on the columns that touch each channel."""
+        accumulate the Grams, channel by channel on the columns that touch each channel;
+        ``channels``: only those channels' Grams are recomputed (the columns of candidates on
+        them changed, not their widths)."""
         run = self.run_
+        if channels is not None:
+            for k in channels:
+                self._channel_gram(int(k), -1.0)   # out with the old columns' Grams
+                self._pc[int(k)] = self._channel_gram(int(k), 1.0)
+            return
         keys = [k for k, c in self.candidates_.items() if c.width]
         m = len(run.cmap.inputs)
         slices: dict[str, slice] = {}
@@ -80,23 +87,32 @@ class GramSolver:
         # Grams channel by channel on the columns that touch the channel (most candidates act
         # on one): per channel (nz, XᵀX, Xᵀr0, r0ᵀr0) for train and held-out, unweighted;
         # the weighted totals are their sums. Only one channel's columns at a time.
-        self._pc: list[tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]]] = []
-        for k in range(m):
+        self._pc: list[tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]]] = [
+            self._channel_gram(k, 1.0) for k in range(m)]
+        self._ct = float(np.sum((r0[t] * self.w_[None, :]) ** 2))
+        self._ch = float(np.sum((r0[h] * self.w_[None, :]) ** 2))
+
+    def _channel_gram(self, k: int, sign: float) -> tuple[np.ndarray, tuple[Any, ...],
+                                                           tuple[Any, ...]]:
+        """Channel k's Grams (nz, (XᵀX, Xᵀr0, r0ᵀr0) train, held-out) on its nonzero columns,
+        added to the weighted totals with ``sign`` (-1: the stored ones taken out)."""
+        run, r0 = self.run_, self._r0
+        if sign < 0:
+            nz, *parts = self._pc[k]
+        else:
             Xs, gidx = self._channel_columns(k)
             nzl = np.flatnonzero(np.any(Xs != 0, axis=0))
             Xs, nz = Xs[:, nzl], gidx[nzl]
-            ix = np.ix_(nz, nz)
-            w2 = self.w_[k] ** 2
             parts = []
-            for part, A, b in ((t, self._At, self._bt), (h, self._Ah, self._bh)):
+            for part in (run.train, run.held):
                 Xp, rp = Xs[part], r0[part, k]
-                G, g = Xp.T @ Xp, Xp.T @ rp
-                A[ix] += w2 * G
-                b[nz] += w2 * g
-                parts.append((G, g, float(rp @ rp)))
-            self._pc.append((nz, parts[0], parts[1]))
-        self._ct = float(np.sum((r0[t] * self.w_[None, :]) ** 2))
-        self._ch = float(np.sum((r0[h] * self.w_[None, :]) ** 2))
+                parts.append((Xp.T @ Xp, Xp.T @ rp, float(rp @ rp)))
+        ix = np.ix_(nz, nz)
+        w2 = sign * self.w_[k] ** 2
+        for (G, g, _c), A, b in zip(parts, (self._At, self._Ah), (self._bt, self._bh)):
+            A[ix] += w2 * G
+            b[nz] += w2 * g
+        return nz, parts[0], parts[1]
 
     def _channel_columns(self, k: int, keys: Sequence[str] | None = None
                          ) -> tuple[np.ndarray, np.ndarray]:

@@ -264,15 +264,7 @@ class Identifier(GramSolver, CandidateBuilder):
             """(θ, dθ, ddθ) at the sample rows (a slice or indices) of :meth:`_states`."""
             return phi[rows] @ Gt + tr.offset, dphi[rows] @ Gt, ddphi[rows] @ Gt
 
-        trq = None
-        if "efficiency" in self.kinds:   # transmitted (lossless) joint torques (T, n)
-            trq = np.empty((T, robot.n))
-            model, data = robot.model, robot.data
-            for a in range(0, T, 1 << 16):
-                b = min(T, a + (1 << 16))
-                th, dth, ddth = joint_states(slice(a, b))
-                for k in range(b - a):
-                    trq[a + k] = pin.rnea(model, data, th[k], dth[k], ddth[k])
+        trq = self._transmitted(robot) if "efficiency" in self.kinds else None
         self._base_fit = self._grid_chunks(
             lambda a, b: cm.to_channels(self._base_inputs(robot, slice(a, b))), T,
             progress=False)
@@ -284,6 +276,22 @@ class Identifier(GramSolver, CandidateBuilder):
             for c in pays:
                 self._refine_payload(c, getattr(self, "added_", []))
             self._assemble()
+
+    def _transmitted(self, robot: PFVARobot) -> np.ndarray:
+        """The transmitted (lossless) joint torques (T, n) of ``robot`` at the sample times of
+        :meth:`_states` (one RNEA per sample, in time chunks of the joint states)."""
+        phi, dphi, ddphi = self._states()
+        tr = robot.transmission
+        Gt = tr.G.T
+        T = phi.shape[0]
+        out = np.empty((T, robot.n))
+        model, data = robot.model, robot.data
+        for a in range(0, T, 1 << 16):
+            b = min(T, a + (1 << 16))
+            th, dth, ddth = phi[a:b] @ Gt + tr.offset, dphi[a:b] @ Gt, ddphi[a:b] @ Gt
+            for k in range(b - a):
+                out[a + k] = pin.rnea(model, data, th[k], dth[k], ddth[k])
+        return out
 
     def _base_inputs(self, robot: PFVARobot, rows: Any = slice(None)) -> np.ndarray:
         """Baseline input torques (rows, m) [N·m] of ``robot`` at the sample ``rows`` of
@@ -511,17 +519,50 @@ class Identifier(GramSolver, CandidateBuilder):
             self.added_ = [k for k in added if k in self.candidates_]
             self.ratio_added_ = getattr(self, "ratio_added_", []) + [(key, c)]
         else:
-            if c.kind == "stribeck":  # re-select vs on the residual without this candidate
-                f = self._solve(self.added_)
-                k = c.extra["channel"]
-                r = self._r0 - self._columns_times(f.keys, f.theta)
-                self._stribeck_columns(c, r[:, k])
-                self._assemble()
+            if c.kind in ("stribeck", "coulomb", "efficiency") and self.added_:
+                # the switch (and a Stribeck velocity) placed again on the residual it is now
+                # fitted to: the one the effects added so far leave (the build placed it on
+                # the baseline's, which another effect may dominate)
+                self._place_switch(key, self.added_)
             if c.kind == "payload":
                 self._refine_payload(c, self.added_)
                 self._assemble()
             self.added_.append(key)
+            self._backfit(key)
         self.fit_ = self._solve(self.added_)
+
+    def _place_switch(self, key: str, others: Sequence[str]) -> None:
+        """Place a switching candidate's switch (a Stribeck candidate's velocity too) on its
+        channel's residual left by the fit of ``others``; its channel's Grams follow."""
+        c = self.candidates_[key]
+        k = c.extra["channel"]
+        f = self._solve([o for o in others if o != key], full=False)
+        r = self._r0[:, k] - self._columns_times(f.keys, f.theta, channels=[k])[:, k]
+        if c.kind == "stribeck":
+            self._stribeck_columns(c, r)
+        elif c.kind == "coulomb":
+            self._coulomb_columns(c, r)
+        else:
+            if "t_input" not in c.extra:   # its input's transmitted torque (T,), kept
+                rob = self.cur_robot_
+                c.extra["t_input"] = (self._transmitted(rob)
+                                      @ rob.transmission.G[:, self.run_.cmap.index[k]])
+            self._efficiency_columns(c, r, c.extra["t_input"])
+        self._assemble(channels=[k])
+
+    def _backfit(self, new: str | None = None) -> None:
+        """Place the switches of the added Coulomb and efficiency candidates again, each on
+        the residual the other added effects leave (``new``: the key just added, placed
+        already): a switch placed before an effect on its channel was added was placed on a
+        residual that effect dominated (a Coulomb friction added before a payload), and one
+        wrong sample at a reversal with a large jump costs tens of noise stds."""
+        for key in list(self.added_):
+            c = self.candidates_[key]
+            if key != new and c.kind in ("coulomb", "efficiency") \
+                    and any(self.candidates_[o].channels.size and
+                            c.extra["channel"] in self.candidates_[o].channels
+                            for o in self.added_ if o != key):
+                self._place_switch(key, self.added_)
 
     def add(self, kind: str, joint: str | None = None, input: str | None = None) -> Identifier:
         """Add one effect by hand and re-identify everything added so far.
@@ -651,6 +692,7 @@ class Identifier(GramSolver, CandidateBuilder):
             _, key, sk = best
             at = self.added_.index(key)
             self.added_[at] = sk
+            self._backfit()
             self._replay(at + 1, {at + 1: key})
 
     def _replay(self, start: int, replaces: dict[int, str]) -> None:
