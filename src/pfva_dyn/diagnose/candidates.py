@@ -350,6 +350,7 @@ class CandidateBuilder:
 
         X = self._switch_posterior(k, p_, coulomb, r_fit)[1]
         c.set_columns(X[:, None, :], [k], len(cm.channels))
+        c.extra["placed_on"] = r_fit
 
     def _efficiency_columns(self, c: Candidate, r_fit: np.ndarray, t_: np.ndarray) -> None:
         """Columns [τ D, τ (1 − D)] of an efficiency candidate on its channel, τ = ``t_``
@@ -368,6 +369,7 @@ class CandidateBuilder:
 
         X = self._switch_posterior(k, D, eff, r_fit)[1]
         c.set_columns(X[:, None, :], [k], len(cm.channels))
+        c.extra["placed_on"] = r_fit
 
     def _stribeck_columns(self, c: Candidate, r_fit: np.ndarray) -> None:
         """Select the Stribeck velocity by variable projection on the channel's residual."""
@@ -439,6 +441,7 @@ class CandidateBuilder:
         X = self._switch_posterior(k, p_, parts, r_fit)[1]
         c.set_columns(X[:, None, :], [k], len(run.cmap.inputs))
         c.extra["vs"] = vs
+        c.extra["placed_on"] = r_fit
         # curvature-based std of vs (profile SSE): var(lv) ≈ 2 σ² / SSE''
         h = 0.02
         f0, fp, fm = sse(lv), sse(lv + h), sse(lv - h)

@@ -533,11 +533,16 @@ class Identifier(GramSolver, CandidateBuilder):
 
     def _place_switch(self, key: str, others: Sequence[str]) -> None:
         """Place a switching candidate's switch (a Stribeck candidate's velocity too) on its
-        channel's residual left by the fit of ``others``; its channel's Grams follow."""
+        channel's residual left by the fit of ``others``; its channel's Grams follow. Kept
+        when that residual differs from the one it was placed on (``extra["placed_on"]``) by
+        less than a tenth of the channel's noise floor (RMS): the switch would not move."""
         c = self.candidates_[key]
         k = c.extra["channel"]
         f = self._solve([o for o in others if o != key], full=False)
         r = self._r0[:, k] - self._columns_times(f.keys, f.theta, channels=[k])[:, k]
+        old = c.extra.get("placed_on")
+        if old is not None and math.sqrt(float(np.mean((r - old) ** 2))) < 0.1 * self._fl[k]:
+            return
         if c.kind == "stribeck":
             self._stribeck_columns(c, r)
         elif c.kind == "coulomb":
