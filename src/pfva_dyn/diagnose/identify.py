@@ -658,10 +658,10 @@ class Identifier(GramSolver, CandidateBuilder):
         where the first effect was a simple one (a payload, whose centre of mass is refined
         given the others before it is tested). The simplest candidate that is not
         significantly worse and is physical is taken (fewest parameters, then least held-out
-        residual) in the rung of the one it replaces, whose
-        key the rung keeps as ``replaces``; the rungs from there on are recomputed, and the
-        check repeats until nothing changes. Not done once a ratio has been added (its rung
-        changes the baseline, not the added columns)."""
+        residual) in the rung of the one it replaces, whose key the rung keeps as
+        ``replaces``; the rungs from there on are recomputed, and the check repeats until
+        nothing changes. Not done once a ratio has been added (its rung changes the baseline,
+        not the added columns)."""
         for _ in range(len(self.added_)):
             if [g["added"] for g in self.rungs_[1:]] != self.added_:
                 return   # a ratio rung (or a manual change): the rungs are not the columns
