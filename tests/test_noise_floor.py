@@ -398,3 +398,37 @@ def test_a_colour_too_small_to_matter_is_white_and_one_hidden_in_the_rms_is_not(
     v = ident.rungs_[0]["verdict"]
     assert v["ratio"]["joint2.fa.tau"] < ident.rungs_[0]["verdict"]["tolerance"]
     assert "joint2.fa.tau" in v["not_white"] and not v["done"]
+
+
+def test_runs_fitted_together_each_have_their_own_floor():
+    """Three runs, the last with three times the torque noise: each run's floor is the one
+    it has when prepared alone, the fitting grid's rows carry their own run's, and the true
+    model's residual is at the pooled floor (the first run's floor for every run called it
+    1.8x above on a real arm: one louder run)."""
+    from pfva_dyn.diagnose import noise_floor
+    from pfva_dyn.diagnose.noise import rows_floor
+
+    runs = [generate(R3, [fx.Viscous("joint2", "fa", 0.3)], duration=10.0, dt=2e-3,
+                     seed=20 + s, torque_noise=0.005 * (3 if s == 2 else 1),
+                     torque_noise_abs=1e-3 * (3 if s == 2 else 1)) for s in range(3)]
+    alone = [noise_floor(prepare(m, R3, cutoff_hz=3.0), R3)["values"] for m, _ in runs]
+    run = prepare([m for m, _ in runs], R3, cutoff_hz=3.0)
+    nf = noise_floor(run, R3)
+    assert len(nf["runs"]) == 3
+    for r, a in zip(nf["runs"], alone):
+        np.testing.assert_allclose(r["values"], a, rtol=0.02)
+    assert np.all(alone[2] > 2.0 * alone[0])   # the loud run
+    fl = rows_floor(nf, run)
+    for r, a in zip(nf["runs"], alone):
+        s0, s1 = r["segment"]
+        rows = (run.fit_index >= s0) & (run.fit_index < s1)
+        np.testing.assert_allclose(fl[rows], np.broadcast_to(a, fl[rows].shape), rtol=0.02)
+    resid = run.tau_fit - run.on_grid(runs[0][1].model.predict(run))
+    ratio = np.sqrt(np.mean(resid**2, axis=0)) / np.sqrt(np.mean(fl**2, axis=0))
+    assert np.all((ratio > 0.8) & (ratio < 1.2)), ratio
+    one = np.sqrt(np.mean(resid**2, axis=0)) / alone[0]   # against the first run's floor
+    assert one.max() > 1.5, one
+    ident = Identifier(R3).fit(run)
+    ident.ladder()
+    assert [g["added"] for g in ident.rungs_[1:]] == ["viscous@joint2.fa"]
+    assert ident.verdict_ == "nothing systematic is left"

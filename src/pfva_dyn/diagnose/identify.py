@@ -206,7 +206,9 @@ class Identifier(GramSolver, CandidateBuilder):
         fl = self.noise_floor_["values"]
         self._fl = fl
         self._fl_rows = rows_floor(self.noise_floor_, run)  # (N, m_c): per segment
-        self._fl_held = self._fl_rows[run.held][0] if run.held.any() else fl
+        flh = self._fl_rows[run.held]   # the held-out rows' floor (pooled over runs)
+        self._fl_held = (fl if flh.size == 0 else flh[0] if np.all(flh == flh[0])
+                         else np.sqrt(np.mean(flh**2, axis=0)))
         if self.weighting == "noise":
             w = 1.0 / fl
         elif self.weighting == "fit":
@@ -479,9 +481,10 @@ class Identifier(GramSolver, CandidateBuilder):
         f = self.fit_
         run = self.run_
         r = self._r0 - self._columns_times(f.keys, f.theta)
-        wt = whiteness_all(run, r, null=self.noise_floor_.get("acf"))
-        ch = run.channels
         flr = self._fl_rows
+        # whitened by each row's floor: runs with their own noise levels are tested as one
+        wt = whiteness_all(run, r / flr, null=self.noise_floor_.get("acf"))
+        ch = run.channels
         fl = np.sqrt(np.mean(flr**2, axis=0))   # pooled over the segments (one run: the floor)
         n_eff = r.shape[0] / run.white_step
         bi = bias(r, fl, n_eff)

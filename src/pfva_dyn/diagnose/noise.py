@@ -75,10 +75,22 @@ def noise_floor(run: PreparedRun, robot: PFVARobot, *, points: int = 24) -> dict
                          "pfva_dyn.diagnose.prepare")
     sp = run.meta.get("split") or {}
     vz = sp.get("validation_noise")
-    if not vz:   # one run: one floor
+    fits = [r for r in sp.get("runs") or [] if r.get("role") == "fit" and r.get("noise")]
+    if len(fits) > 1:   # several runs fitted together: each its own floor, then pooled
+        fi = np.asarray(run.fit_index)
+        per = []
+        for r in fits:
+            s0, s1 = r["segment"]
+            per.append((s0, s1, _floor(run, robot, r["noise"],
+                                       fi[(fi >= s0) & (fi < s1)], points)))
+        out = _pooled(per, fi)
+    elif not vz:   # one run: one floor
         return _floor(run, robot, nz, run.fit_index, points)
+    else:
+        out = _floor(run, robot, nz, run.fit_index[run.train], points)
+    if not vz:
+        return out
     # a separate validation run has its own filter and encoders: its own floor
-    out = _floor(run, robot, nz, run.fit_index[run.train], points)
     out["held_out"] = _floor(run, robot, vz, run.fit_index[run.held], points)
     out["note"] = ("channels/values: the identification run (training part); held_out: the "
                    "validation run, estimated and filtered on its own")
@@ -87,11 +99,44 @@ def noise_floor(run: PreparedRun, robot: PFVARobot, *, points: int = 24) -> dict
 
 def rows_floor(nf: dict[str, Any], run: PreparedRun) -> np.ndarray:
     """(N, m_c) floor of every sample of the fitting grid: the identification run's floor on
-    its rows, the validation run's on the held-out rows."""
+    its rows (each run's own, with several), the validation run's on the held-out rows."""
     fl = np.tile(np.asarray(nf["values"], float), (run.fit_index.size, 1))
+    fi = np.asarray(run.fit_index)
+    for r in nf.get("runs") or []:
+        s0, s1 = r["segment"]
+        fl[(fi >= s0) & (fi < s1)] = r["values"]
     if "held_out" in nf:
         fl[run.held] = nf["held_out"]["values"]
     return fl
+
+
+def _pooled(per: list[tuple[int, int, dict[str, Any]]], fi: np.ndarray) -> dict[str, Any]:
+    """One floor of several runs fitted together, from each run's ``(start, stop, floor)``:
+    the RMS over their fitting-grid samples (a residual of the runs one after the other has
+    that variance); the null autocorrelation of the residual whitened by each run's own floor
+    (:func:`rows_floor`: the whiteness test's, so that a louder run does not narrow its
+    effective sample count), the runs' nulls weighted by their samples; the runs' own floors
+    under ``runs``."""
+    n = np.array([np.count_nonzero((fi >= s0) & (fi < s1)) for s0, s1, _ in per], float)
+    wts = n / max(n.sum(), 1.0)
+
+    def pool(name: str) -> np.ndarray:
+        v = np.array([[f[name][c] for c in f["channels"]] if isinstance(f[name], dict)
+                      else f[name] for _, _, f in per], float)
+        return np.sqrt(wts @ v**2)
+
+    first = per[0][2]
+    ch = list(first["channels"])
+    tot = pool("values")
+    acf = np.einsum("r,rcl->cl", wts, np.array([f["acf"] for _, _, f in per]))
+    out = dict(first, values=tot, channels=dict(zip(ch, tot.tolist())),
+               sensor=dict(zip(ch, pool("sensor").tolist())),
+               states=dict(zip(ch, pool("states").tolist())),
+               total=float(np.sqrt(np.mean(tot**2))), acf=acf,
+               method=first["method"] + "; each run its own, pooled over their samples")
+    out["runs"] = [{"segment": [int(s0), int(s1)], "channels": f["channels"],
+                    "total": f["total"], "values": f["values"]} for s0, s1, f in per]
+    return out
 
 
 def _floor(run: PreparedRun, robot: PFVARobot, nz: dict[str, Any], rows: np.ndarray,

@@ -608,7 +608,7 @@ def _join(parts: list[dict[str, Any]], vparts: list[dict[str, Any]], runs: list[
     run_rec = [{"source": (x.meta or {}).get("source_files"), "role": role,
                 "time_shift_s": sh, "samples": int(p["t"].size),
                 "segment": [int(s[0]), int(s[1])], "fit_grid": p["meta"]["fit_grid"],
-                "cutoff_hz": float(p["cutoff_hz"])}
+                "cutoff_hz": float(p["cutoff_hz"]), "noise": p["meta"]["noise"]}
                for x, p, sh, s, role in zip(runs + vals, allp, shifts, segs,
                                              ["fit"] * len(parts) + ["validation"] * len(vparts))]
     meta["split"] = {"held_out": None if vparts else float(held_out),  # type: ignore[arg-type]

@@ -165,7 +165,9 @@ def noise_section(ident: Any) -> dict[str, Any]:
                         "unit": units if len(set(units.values())) > 1 else "N·m",
                         **({"held_out": {k: nf["held_out"][k] for k in
                                          ("channels", "total", "sensor", "states")},
-                            "note": nf.get("note")} if "held_out" in nf else {})},
+                            "note": nf.get("note")} if "held_out" in nf else {}),
+                        **({"runs": [{k: r[k] for k in ("segment", "channels", "total")}
+                                     for r in nf["runs"]]} if "runs" in nf else {})},
         "weighting": ident.weighting,
         "selection": {"rule": RULE, "overfitting_guard": GUARD, "alpha": ident.alpha,
                       "floor_tolerance": ident.floor_tolerance},
