@@ -19,6 +19,7 @@ from .robot import (
     example_robot_data_dir,
     is_prismatic,
     load_urdf,
+    mesh_package_dirs,
     random_pfva_transmission,
     resource_path,
     urdf_joints,
@@ -28,5 +29,5 @@ from .transmission import PFVA, Gear, InputSpec, Transmission, TransmissionError
 __all__ = ['InputSpec', 'PFVA', 'Gear', 'Transmission', 'TransmissionError', 'rsf_ratios',
            'PFVARobot', 'load_urdf', 'example_robot', 'example_robot_data_dir', 'EXAMPLE_ROBOTS',
            'resource_path', 'urdf_joints', 'default_pfva', 'random_pfva_transmission',
-           'apply_link_effects', 'is_prismatic',
+           'apply_link_effects', 'is_prismatic', 'mesh_package_dirs',
            'arm3r', 'chains', 'effects', 'prototype', 'spec']

@@ -41,6 +41,7 @@ __all__ = [
     "default_pfva",
     "urdf_joints",
     "is_prismatic",
+    "mesh_package_dirs",
 ]
 
 # name → (path under robots/, joints locked by default, tool frame)
@@ -82,17 +83,43 @@ def example_robot_data_dir() -> Path:
                             "folder was not found among its files")
 
 
+def mesh_package_dirs(urdf: Path | str | None, package_dirs: Sequence[Path | str] = ()
+                      ) -> list[Path]:
+    """Folders where the ``package://PKG/...`` meshes of ``urdf`` are looked up, in order.
+
+    The given ``package_dirs``; then every folder above the URDF (the ROS layout, where
+    ``package://PKG/urdf/x.urdf`` lives in ``<folder>/PKG/urdf/``); then the share folder of
+    example-robot-data when it is installed. Each ``package://PKG/rest`` is ``DIR/PKG/rest``
+    for the first ``DIR`` that has it (as ``pinocchio.buildGeomFromUrdf`` resolves it).
+    Folders that do not exist are left out.
+    """
+    dirs = [Path(p) for p in package_dirs]
+    if urdf is not None:
+        dirs += list(Path(urdf).resolve().parent.parents)
+        dirs.insert(len(package_dirs), Path(urdf).resolve().parent)
+    try:
+        root = example_robot_data_dir()
+        dirs += [root.parent, root / "robots"]
+    except FileNotFoundError:
+        pass
+    out: list[Path] = []
+    for d in dirs:
+        if d.is_dir() and d not in out:
+            out.append(d)
+    return out
+
+
 def _missing_meshes(urdf: Path, text: str, package_dirs: Sequence[Path]) -> list[str]:
-    """``"<file> (link <name>)"`` for every mesh file that cannot be found."""
+    """``(file, link, candidates)`` for every mesh file that cannot be found."""
     root = ET.fromstring(text)
+    dirs = mesh_package_dirs(urdf, package_dirs)
     out = []
     for link in root.findall("link"):
         for mesh in link.iter("mesh"):
             fn = mesh.get("filename", "")
             if fn.startswith("package://"):
                 rel = fn[len("package://"):]
-                cands = [Path(d) / rel for d in package_dirs]
-                cands += [Path(d) / rel.split("/", 1)[1] for d in package_dirs if "/" in rel]
+                cands = [Path(d) / rel for d in dirs]
             elif fn.startswith("file://"):
                 cands = [Path(fn[len("file://"):])]
             else:
@@ -115,8 +142,10 @@ def _check_meshes(urdf: Path, text: str, package_dirs: Sequence[Path], mode: Any
                       "not matter for dynamics; give package_dirs to draw the robot)",
                       stacklevel=3)
         return
+    shown = [str(c) for c in cands[:6]] + ([f"... {len(cands) - 6} more"]
+                                           if len(cands) > 6 else [])
     raise FileNotFoundError(f"{urdf}: mesh {fn!r} of link {link!r} "
-                            f"not found (looked in {[str(c) for c in cands]})")
+                            f"not found (looked for {shown})")
 
 
 class PFVARobot:
@@ -456,6 +485,17 @@ def load_urdf(urdf: str | Path, transmissions: str | Path | Transmission | Mappi
         if transmissions is None:
             specs, offsets = read_urdf_transmissions(urdf, text=text, unmodelled=unmodelled)
             specs = {k: v for k, v in specs.items() if k not in locked_map}
+            # a ROS URDF often keeps the <transmission> of a joint it made fixed (Kinova's
+            # fingers) or left out (TALOS's one-arm file): it drives nothing; one warning
+            types = {j.get("name", ""): j.get("type") for j in ET.fromstring(text).iter("joint")
+                     if j.get("type") is not None}
+            idle = {k: types.get(k) or "not in the URDF" for k in specs
+                    if k not in joints and types.get(k) in (None, "fixed")}
+            if idle:
+                warnings.warn(f"{urdf.name}: ignoring the <transmission> element(s) of "
+                              f"joint(s) that do not move: "
+                              + ", ".join(f"{k} ({v})" for k, v in idle.items()), stacklevel=2)
+                specs = {k: v for k, v in specs.items() if k not in idle}
             unmodelled = {t: [j for j in js if j in joints] for t, js in unmodelled.items()}
             unmodelled = {t: js for t, js in unmodelled.items() if js}
             if unmodelled:

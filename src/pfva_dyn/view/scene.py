@@ -135,23 +135,10 @@ class RobotGeometry:
 
 
 def _package_dirs(robot: Any) -> list[str]:
-    dirs = [Path(p) for p in getattr(robot, "package_dirs", ())]
-    urdf = getattr(robot, "urdf_path", None)
-    if urdf is not None:
-        dirs += [Path(urdf).parent, Path(urdf).parent.parent]
-    try:
-        from ..model import example_robot_data_dir
+    from ..model import mesh_package_dirs
 
-        root = example_robot_data_dir()
-        dirs += [root.parent, root / "robots"]
-    except (ImportError, FileNotFoundError):
-        pass
-    seen: list[str] = []
-    for d in dirs:
-        s = str(d)
-        if d.is_dir() and s not in seen:
-            seen.append(s)
-    return seen
+    return [str(d) for d in mesh_package_dirs(getattr(robot, "urdf_path", None),
+                                              getattr(robot, "package_dirs", ()))]
 
 
 def _urdf_visuals(robot: Any) -> pin.GeometryModel | None:
