@@ -31,8 +31,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="URDF file, example robot name (panda, ur5, ...) or arm3r "
                              "(default arm3r; --run needs it)")
     parser.add_argument("--transmissions", default=None, metavar="SPEC",
-                        help="transmission spec (TOML); default: the URDF's own, PFVAs for "
-                             "example robots, design case 3 for arm3r")
+                        help="transmission spec (TOML), or pfva (a PFVA on every joint); "
+                             "default: the URDF's own, PFVAs for example robots, design case "
+                             "3 for arm3r")
     src = parser.add_mutually_exclusive_group()
     src.add_argument("--run", default=None, metavar="FILE",
                      help="measured or simulated run (CSV/Parquet in the measurement format)")
@@ -67,6 +68,9 @@ def load_robot(name: str | None, transmissions: str | None = None, *,
     checked when the robot is drawn, see :func:`run`)."""
     from ..model import EXAMPLE_ROBOTS, arm3r, default_pfva, example_robot, load_urdf
 
+    if transmissions == "pfva" and not (name and (name.lower().endswith(".urdf")
+                                                  or Path(name).exists())):
+        transmissions = None          # example robots and arm3r have a PFVA on every joint
     if name is None or name in ("arm3r", "planar3r"):
         if transmissions:
             return load_urdf(arm3r.urdf_path(), transmissions, gravity=arm3r.GRAVITY,
@@ -76,6 +80,10 @@ def load_robot(name: str | None, transmissions: str | None = None, *,
     if p.suffix.lower() == ".urdf" or p.exists():
         if not p.is_file():
             raise FileNotFoundError(f"--robot {name}: URDF not found")
+        if transmissions == "pfva":     # a PFVA on every joint, as diagnose and study take it
+            rob = load_urdf(p, None, default=default_pfva(), check_meshes=False)
+            return load_urdf(p, dict.fromkeys(rob.joint_names, default_pfva()),
+                             check_meshes=False, package_dirs=package_dirs)
         return load_urdf(p, transmissions, default=default_pfva(), check_meshes=False,
                          package_dirs=package_dirs)
     if name in EXAMPLE_ROBOTS:

@@ -105,10 +105,37 @@ def modes_from_powers(robot: Any, torque: np.ndarray, speed: np.ndarray) -> dict
     return out
 
 
+def _check_inputs(meas: Any, robot: Any) -> None:
+    """Raise when the run logs input channels (``J.va.*``, ``J.fa.*``, ``J.motor.*``) that
+    the robot's transmission does not have: its torques and speeds would not be drawn."""
+    inputs = set(robot.transmission.input_names)
+    joints = set(robot.joint_names)
+    foreign: dict[str, list[str]] = {}
+    for name in meas.names:
+        parts = name.split(".")
+        if len(parts) >= 3 and parts[-2] in ("va", "fa", "motor"):
+            j = ".".join(parts[:-2])
+            if j in joints and f"{j}.{parts[-2]}" not in inputs:
+                foreign.setdefault(j, [])
+                if parts[-2] not in foreign[j]:
+                    foreign[j].append(parts[-2])
+    if foreign:
+        tr = robot.transmission
+        shown = "; ".join(
+            f"{j}: the run has {'/'.join(r)} channels, the robot's input(s) are "
+            f"{[n for n in tr.input_names if n.rsplit('.', 1)[0] == j]}"
+            for j, r in list(foreign.items())[:4]) + (
+            f"; and {len(foreign) - 4} more joints" if len(foreign) > 4 else "")
+        raise ValueError(f"the run does not match the robot's transmissions ({shown}); give "
+                         "the transmissions the run was made with (--transmissions SPEC, or "
+                         "--transmissions pfva for a PFVA on every joint)")
+
+
 def from_measurement(meas: Any, robot: Any) -> Playback:
     """A playback of a measured run (see the module docstring for the channels used)."""
     tr = robot.transmission
     t = np.asarray(meas.t, dtype=float)
+    _check_inputs(meas, robot)
     cols = []
     for i, j in enumerate(robot.joint_names):
         if meas.has(f"{j}.q"):
