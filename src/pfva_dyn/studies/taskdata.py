@@ -124,7 +124,10 @@ def joint_task_data(robot: PFVARobot, t: np.ndarray, theta: np.ndarray, dtheta: 
     load = load_torque(robot, th, wr) if wr else np.zeros((T, n))
     frame = frame or robot.tool_frame
     if frame is None:
-        raise ValueError("the robot has no tool frame; give the task's disturbance frame")
+        last = robot.model.frames[len(robot.model.frames) - 1].name
+        raise ValueError("the robot has no tool frame: give the frame where the task's "
+                         "disturbance acts (frame=..., on the command line --tool-frame "
+                         f"FRAME), e.g. its last frame {last!r}")
     rows = tuple(rows)
     Jref = frame_jacobian(robot, th[reference], frame, rows)
     if response is None:
