@@ -42,6 +42,7 @@ __all__ = [
     "urdf_joints",
     "is_prismatic",
     "mesh_package_dirs",
+    "frame_index",
 ]
 
 # name → (path under robots/, joints locked by default, tool frame)
@@ -271,7 +272,7 @@ class PFVARobot:
         if not self.model.existFrame(name):
             names = [f.name for f in self.model.frames]
             raise KeyError(f"frame {name!r} is not in the model; frames are {names}")
-        return self.model.getFrameId(name)
+        return frame_index(self.model, name)
 
     def __repr__(self) -> str:
         return f"PFVARobot({self.name!r}, n={self.n}, {self.transmission!r})"
@@ -301,7 +302,7 @@ def apply_link_effects(model: pin.Model, effects: Sequence[Any]) -> tuple[pin.Mo
             if not model.existFrame(e.frame):
                 raise KeyError(f"payload frame {e.frame!r} is not in the model; frames are "
                                f"{[f.name for f in model.frames]}")
-            fr = model.frames[model.getFrameId(e.frame)]
+            fr = model.frames[frame_index(model, e.frame)]
             jid = fr.parentJoint
             com = np.array(fr.placement.translation) + np.array(fr.placement.rotation) @ \
                 np.asarray(getattr(e, "com", (0.0, 0.0, 0.0)), float)
@@ -389,11 +390,41 @@ def _urdf_model(urdf: Path, text: str | None = None) -> tuple[pin.Model, dict[st
     return model, types
 
 
+def frame_index(model: pin.Model, name: str) -> int:
+    """Pinocchio frame id of ``name``; where a URDF gives a link and a fixed joint the same
+    name (legal: they are separate namespaces; Unitree's Z1 ``gripperStator``), the link's
+    frame (``pin.getFrameId`` refuses the ambiguous name)."""
+    ids = [i for i, f in enumerate(model.frames) if f.name == name]
+    if len(ids) > 1:
+        body = [i for i in ids if model.frames[i].type == pin.FrameType.BODY]
+        return body[0] if body else ids[0]
+    return model.getFrameId(name)
+
+
+def _reduce(model: pin.Model, ids: list[int], q: np.ndarray) -> pin.Model:
+    """``pin.buildReducedModel`` of a model whose frame names may repeat (a link and a fixed
+    joint of one name: Pinocchio's reduction looks frames up by name and refuses)."""
+    names = [f.name for f in model.frames]
+    dup = {n for n in names if names.count(n) > 1}
+    if not dup:
+        return pin.buildReducedModel(model, ids, q)
+    model = pin.Model(model)
+    tag = "\x1fpfva-frame-"
+    for i, f in enumerate(model.frames):
+        if f.name in dup:
+            f.name = f"{f.name}{tag}{i}"
+    red = pin.buildReducedModel(model, ids, q)
+    for f in red.frames:
+        if tag in f.name:
+            f.name = f.name.split(tag, 1)[0]
+    return red
+
+
 def _build_model(urdf: Path, locked: Mapping[str, float | None]) -> pin.Model:
     model, _ = _urdf_model(urdf)
     if locked:
         ids, q = _lock_configuration(model, locked, str(urdf))
-        model = pin.buildReducedModel(model, ids, q)
+        model = _reduce(model, ids, q)
     return model
 
 

@@ -142,22 +142,20 @@ def _package_dirs(robot: Any) -> list[str]:
 
 
 def _urdf_visuals(robot: Any) -> pin.GeometryModel | None:
+    """The URDF's visual geometry on ``robot.model`` itself: locked joints are then drawn at
+    the values they were locked at (not at neutral), and a URDF whose link and fixed joint
+    share a name is read (``buildReducedModel`` refuses its frames); None when the model's
+    links are not the URDF's."""
     urdf = getattr(robot, "urdf_path", None)
     if urdf is None or not Path(urdf).is_file():
         return None
-    model = robot.model
-    full = pin.buildModelFromUrdf(str(urdf))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        geom = pin.buildGeomFromUrdf(full, str(urdf), pin.GeometryType.VISUAL,
-                                     package_dirs=_package_dirs(robot))
-    names = [model.names[i] for i in range(1, model.njoints)]
-    locked = [i for i in range(1, full.njoints) if full.names[i] not in names]
-    if locked:
-        full, geom = pin.buildReducedModel(full, geom, locked, pin.neutral(full))
-    if [full.names[i] for i in range(1, full.njoints)] != names:
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return pin.buildGeomFromUrdf(robot.model, str(urdf), pin.GeometryType.VISUAL,
+                                         package_dirs=_package_dirs(robot))
+    except (ValueError, RuntimeError):     # links of the URDF missing from the model
         return None
-    return geom
 
 
 def _primitive_visuals(model: pin.Model) -> pin.GeometryModel:
