@@ -258,6 +258,24 @@ def _joint_of(column: str) -> str | None:
     return ".".join(parts[:-1])
 
 
+def _header(path: Any) -> list[str]:
+    """The column names of a CSV or Parquet run (for error messages; [] when unreadable)."""
+    import csv
+
+    p = Path(path)
+    try:
+        if p.suffix.lower() in (".parquet", ".pq"):
+            import pyarrow.parquet as pq
+
+            return list(pq.read_schema(p).names)
+        with open(p, newline="") as f:
+            first = next((ln for ln in f if ln.strip() and not ln.startswith("#")), "")
+        delim = max(",;\t|", key=first.count)
+        return [c.strip() for c in next(csv.reader([first], delimiter=delim))]
+    except (OSError, ValueError, ImportError, StopIteration):
+        return []
+
+
 def _is_joint_column(column: str) -> bool:
     """A joint's column (``J.q``, ``J.va.tau`` ...): the only ones the diagnosis reads."""
     return _joint_of(column) is not None
@@ -536,10 +554,20 @@ def _run(args: argparse.Namespace) -> int:
             cls = classify_joints(joints, meas, parsed["lock"])
             if not cls["actuated"]:
                 have = [n for n in meas.names if n.endswith(".tau")][:8]
+                names = {j[0] for j in joints}
+                odd = [n for n in (_header(files[0]) if cmap is None else [])
+                       if n.split(".", 1)[0] in names and not _is_joint_column(n)][:8]
+                hint = (f"; columns of its joints with a quantity it does not read: {odd} "
+                        "(torques are J.tau, J.va.tau, J.fa.tau)" if odd else "")
+                ran = list(dict.fromkeys(j for j in map(_joint_of, meas.names) if j))
+                if ran and not names.intersection(ran):
+                    hint += (f"; the run's columns name joints {ran[:6]}, none of which "
+                             f"{Path(args.robot).name} has (its joints are "
+                             f"{[j[0] for j in joints][:6]}): is --robot the run's robot?")
                 raise M.MissingChannelError(
                     f"--data {files[0]}: no joint of {Path(args.robot).name} has both an "
                     f"angle and a torque column (J.q and J.tau, or J.va.*/J.fa.*); torque "
-                    f"columns present: {have}; check the column map (--map)")
+                    f"columns present: {have}{hint}; check the column map (--map)")
             model = load_robot(args.robot, args.transmissions, args.gravity,
                                locked=cls["locked"])
         else:
@@ -553,6 +581,11 @@ def _run(args: argparse.Namespace) -> int:
     known = set(j[0] for j in joints) if joints is not None else set(model.robot.joint_names)
     strays = [c for c in meas.names if _joint_of(c) is not None and _joint_of(c) not in known]
     lines = parsed["skipped"] + [" ".join(str(w.message).split()) for w in caught]
+    if meas.dt > 0.05:          # a time column in ms reads as a 2000 s run at 0.5 Hz
+        lines.append(f"the median time step of --data {files[0]} is {meas.dt:.4g} s "
+                     f"({1.0 / meas.dt:.3g} Hz), slow for a robot log: if its time column "
+                     "is not in seconds, scale it (--map with time = {source = \"t\", scale = "
+                     "0.001} for milliseconds, and its [columns])")
     if strays:
         lines.append(f"columns of joints that {Path(args.robot).name} does not have are "
                      f"ignored: {strays[:8]}{' ...' if len(strays) > 8 else ''} (check the "
@@ -643,8 +676,9 @@ def _run(args: argparse.Namespace) -> int:
     if fit_total is not None and fit_total < -100:
         h = (f"the baseline fit is {fit_total:.0f} %: the model is far from the data; check "
              "units (degrees vs rad: --degrees-ok is off only when the angles are rad; torque "
-             "scale factors in the column map) and the column map (a column mapped to the "
-             "wrong joint, a sign)")
+             "scale factors in the column map), the column map (a column mapped to the "
+             "wrong joint, a sign), that --robot is the robot of the run, and --gravity for "
+             "a robot not mounted upright")
         hints.append(h)
         print("hint: " + h)
     rep["hints"] = hints
