@@ -132,3 +132,94 @@ def test_study_without_tool_frame_names_the_cli_option_and_a_frame(tmp_path):
     with pytest.raises(ValueError, match=r"--tool-frame FRAME.*'l2'"):
         fourier_task_data(rob, duration=1.0, samples=50)
 
+
+
+def _stator_urdf() -> str:
+    # Unitree Z1: a link and the fixed joint above it are both "gripperStator" (legal URDF:
+    # links and joints are separate namespaces); locking any joint went through Pinocchio's
+    # frame lookup by name and failed with "Several frames match the filter"
+    box = '<visual><geometry><box size="0.05 0.05 0.2"/></geometry></visual>'
+    text = _urdf([("j1", "revolute"), ("j2", "revolute")])
+    text = text.replace('<link name="l2">', f'<link name="l2">{box}', 1)
+    return text.replace("</robot>", '<link name="stator"><inertial><mass value="0.3"/>'
+                        '<inertia ixx="1e-3" ixy="0" ixz="0" iyy="1e-3" iyz="0" izz="1e-3"/>'
+                        f"</inertial>{box}</link>"
+                        '<joint name="stator" type="fixed"><parent link="l2"/>'
+                        '<child link="stator"/><origin xyz="0 0 0.1"/></joint></robot>')
+
+
+def test_lock_a_joint_of_a_urdf_whose_link_and_joint_share_a_name(tmp_path):
+    import pinocchio as pin
+
+    from pfva_dyn.model.effects import Payload
+    from pfva_dyn.view.scene import _urdf_visuals
+
+    p = tmp_path / "z1like.urdf"
+    p.write_text(_stator_urdf())
+    rob = load_urdf(p, default=default_pfva(), locked_joints={"j1": 0.4}, check_meshes=False)
+    assert rob.joint_names == ("j2",)
+    fid = rob.frame_id("stator")
+    assert rob.model.frames[fid].type == pin.FrameType.BODY
+    assert sum(f.name == "stator" for f in rob.model.frames) == 2     # both names kept
+    # the link frame of the locked model sits where the full model puts it at j1 = 0.4
+    full = pin.buildModelFromUrdf(str(p))
+    fd = full.createData()
+    pin.framesForwardKinematics(full, fd, np.array([0.4, 0.3]))
+    d = rob.model.createData()
+    pin.framesForwardKinematics(rob.model, d, np.array([0.3]))
+    ref = [i for i, f in enumerate(full.frames) if f.name == "stator"
+           and f.type == pin.FrameType.BODY][0]
+    assert np.allclose(d.oMf[fid].translation, fd.oMf[ref].translation, atol=1e-12)
+    # a payload on that link, and the drawing: visuals at the locked angle, not at neutral
+    from pfva_dyn.model.robot import apply_link_effects
+
+    _, (pl,) = apply_link_effects(rob.model, [Payload("stator", 0.5)])
+    assert pl.joint == "j2"
+    geom = _urdf_visuals(rob)
+    assert geom is not None and geom.ngeoms == 2
+    gd = pin.GeometryData(geom)
+    pin.updateGeometryPlacements(rob.model, d, geom, gd, np.array([0.3]))
+    fg = pin.buildGeomFromUrdf(full, str(p), pin.GeometryType.VISUAL)
+    fgd = pin.GeometryData(fg)
+    pin.updateGeometryPlacements(full, fd, fg, fgd, np.array([0.4, 0.3]))
+    for k in range(2):
+        assert np.allclose(gd.oMg[k].homogeneous, fgd.oMg[k].homogeneous, atol=1e-12)
+
+
+def _chain_run(tmp_path, joints=("j1", "j2")):
+    from pfva_dyn.diagnose import generate
+    from pfva_dyn.measure import write_measurement
+
+    p = tmp_path / "arm.urdf"
+    p.write_text(_urdf([(j, "revolute") for j in joints]))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rob = load_urdf(p, default=Gear(1.0), check_meshes=False)
+    m, _ = generate(rob, duration=3.0, dt=2e-3, seed=0)
+    return p, m, write_measurement
+
+
+def test_diagnose_names_unread_columns_a_foreign_robot_and_a_time_in_ms(tmp_path, capsys):
+    from pfva_dyn.cli import main
+
+    p, m, write = _chain_run(tmp_path)
+    df = m.to_pandas()
+    df.rename(columns={c: c.replace(".tau", ".torque") for c in df.columns}).to_csv(
+        tmp_path / "names.csv", index=False)
+    assert main(["diagnose", "--robot", str(p), "--data", str(tmp_path / "names.csv")]) == 2
+    err = capsys.readouterr().err
+    assert "quantity it does not read: ['j1.torque', 'j2.torque']" in err
+    other = tmp_path / "other.urdf"
+    other.write_text(_urdf([("shoulder", "revolute"), ("elbow", "revolute")]))
+    write(m, tmp_path / "run.csv")
+    assert main(["diagnose", "--robot", str(other), "--data", str(tmp_path / "run.csv")]) == 2
+    err = capsys.readouterr().err
+    assert ("the run's columns name joints ['j1', 'j2'], none of which other.urdf has (its "
+            "joints are ['shoulder', 'elbow']): is --robot the run's robot?") in err
+    df["t"] = df["t"] * 1000.0                      # a logger's milliseconds
+    df.to_csv(tmp_path / "ms.csv", index=False)
+    main(["diagnose", "--robot", str(p), "--data", str(tmp_path / "ms.csv"), "--ladder", "0",
+          "--kinds", "viscous"])
+    err = capsys.readouterr().err
+    assert "the median time step of --data" in err and "Hz), slow for a robot log" in err
+    assert " is 2.0" in err
