@@ -361,6 +361,43 @@ def _lock_configuration(model: pin.Model, locked: Mapping[str, float | None], wh
 _UNBOUNDED = 1e12   # stands for ±inf in the URDF text (urdfdom does not read "inf")
 
 
+def _urdf_problem(root: ET.Element) -> str | None:
+    """What urdfdom refuses in a URDF (it only prints it): the first joint whose limits,
+    parent or child are missing; None if none is found."""
+    links = {ln.get("name") for ln in root.findall("link")}
+    for j in root.findall("joint"):
+        name, kind = j.get("name"), j.get("type")
+        where = f"joint {name!r} ({kind})"
+        for end in ("parent", "child"):
+            el = j.find(end)
+            if el is None or el.get("link") not in links:
+                return (f"{where}: <{end} link=...> names no link of the file "
+                        f"({None if el is None else el.get('link')!r})")
+        if kind in ("revolute", "prismatic"):
+            lim = j.find("limit")
+            if lim is None:
+                return (f"{where} has no <limit>; URDF requires one, with effort= [N·m or N] "
+                        "and velocity= [rad/s or m/s], on revolute and prismatic joints")
+            gone = [a for a in ("effort", "velocity") if lim.get(a) is None]
+            if gone:
+                return (f"{where}: <limit> has no {' and no '.join(gone)} attribute; URDF "
+                        "requires effort= [N·m or N] and velocity= [rad/s or m/s] (0 is "
+                        "accepted)")
+    return None
+
+
+def _pin_model(urdf: Path, root: ET.Element, xml: str | None) -> pin.Model:
+    """Pinocchio's model of the URDF (``xml``: edited text), with the reason named when
+    urdfdom refuses the file (its own message goes to stderr only)."""
+    try:
+        return (pin.buildModelFromUrdf(str(urdf)) if xml is None
+                else pin.buildModelFromXML(xml))
+    except ValueError as e:
+        why = _urdf_problem(root)
+        raise ValueError(f"{urdf}: not a valid URDF: "
+                         + (why if why else str(e))) from None
+
+
 def _urdf_model(urdf: Path, text: str | None = None) -> tuple[pin.Model, dict[str, str]]:
     """The link model of a URDF with continuous joints as unbounded revolute joints (one
     angle coordinate instead of Pinocchio's (cos, sin) pair: the same dynamics), and the
@@ -371,7 +408,7 @@ def _urdf_model(urdf: Path, text: str | None = None) -> tuple[pin.Model, dict[st
              if j.get("type") is not None}
     cont = [j for j in root.iter("joint") if j.get("type") == "continuous"]
     if not cont:
-        return pin.buildModelFromUrdf(str(urdf)), types
+        return _pin_model(urdf, root, None), types
     for j in cont:
         j.set("type", "revolute")
         lim = j.find("limit")
@@ -379,7 +416,7 @@ def _urdf_model(urdf: Path, text: str | None = None) -> tuple[pin.Model, dict[st
             lim = ET.SubElement(j, "limit", {"effort": "0", "velocity": "0"})
         lim.set("lower", repr(-_UNBOUNDED))
         lim.set("upper", repr(_UNBOUNDED))
-    model = pin.buildModelFromXML(ET.tostring(root, encoding="unicode"))
+    model = _pin_model(urdf, root, ET.tostring(root, encoding="unicode"))
     lo, hi = np.array(model.lowerPositionLimit), np.array(model.upperPositionLimit)
     for j in cont:
         name = j.get("name", "")
@@ -504,6 +541,14 @@ def load_urdf(urdf: str | Path, transmissions: str | Path | Transmission | Mappi
         _check_meshes(urdf, text, [Path(p) for p in package_dirs], check_meshes)
     locked_map = _as_lock_map(locked_joints)
     model = _build_model(urdf, locked_map)
+    mimic = {j.get("name"): j.find("mimic").get("joint") for j in ET.fromstring(text).iter("joint")
+             if j.find("mimic") is not None and j.get("name") not in locked_map}
+    if mimic:
+        warnings.warn(f"{urdf.name}: joint(s) with <mimic> are modelled as independent joints "
+                      "(their own transmission, torque and motion): "
+                      + ", ".join(f"{k} (mimics {v})" for k, v in mimic.items())
+                      + "; lock them (locked_joints, pfva diagnose --lock J) if they only "
+                      "follow another joint", stacklevel=2)
     if gravity is not None:
         model.gravity = pin.Motion(np.asarray(gravity, dtype=float), np.zeros(3))
     joints = [model.names[i] for i in range(1, model.njoints)]
