@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from ..measure import atomic_write, check_writable
-from ..model import load_urdf
+from ..model import Gear, InputSpec, TransmissionError, default_pfva, load_urdf
 from ..model.spec import urdf_with_transmissions, write_toml
 
 __all__ = ["add_arguments", "run"]
@@ -17,6 +17,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--urdf", required=True)
     parser.add_argument("--transmissions", default=None,
                         help="TOML spec (default: the URDF's own)")
+    parser.add_argument("--default", choices=("direct", "pfva"), default=None,
+                        help="spec of the joints the URDF/TOML gives none: direct (joint-side "
+                             "direct drive, as pfva diagnose) or pfva (the default PFVA)")
     parser.add_argument("--to-toml", default=None)
     parser.add_argument("--to-urdf", default=None)
 
@@ -26,7 +29,15 @@ def run(args: argparse.Namespace) -> int:
     for opt, path in (("--to-toml", args.to_toml), ("--to-urdf", args.to_urdf)):
         if path:
             check_writable(path, what=opt)   # before any work
-    rob = load_urdf(args.urdf, args.transmissions, check_meshes=False)
+    default = {None: None, "direct": Gear(1.0, InputSpec(inertia=0.0)),
+               "pfva": default_pfva()}[getattr(args, "default", None)]
+    try:
+        rob = load_urdf(args.urdf, args.transmissions, check_meshes=False, default=default)
+    except TransmissionError as e:
+        if "no transmission for joint" not in str(e):
+            raise
+        raise TransmissionError(f"{e}; on the command line: --default direct (joint-side "
+                                "direct drive) or --default pfva") from None
     if args.to_toml:   # atomic, through a unique temporary name (concurrent writers)
         atomic_write(args.to_toml, lambda tmp: write_toml(tmp, rob.transmission,
                                                           list(rob.effects)))
