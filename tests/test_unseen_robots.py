@@ -223,3 +223,45 @@ def test_diagnose_names_unread_columns_a_foreign_robot_and_a_time_in_ms(tmp_path
     err = capsys.readouterr().err
     assert "the median time step of --data" in err and "Hz), slow for a robot log" in err
     assert " is 2.0" in err
+
+
+def test_invalid_limits_are_named_and_mimic_joints_announced(tmp_path):
+    text = _urdf([("j1", "revolute"), ("lift", "prismatic"), ("f", "revolute"),
+                  ("f_mimic", "revolute")])
+    bad = text.replace('<limit lower="-3" upper="3" effort="50" velocity="3"/></joint>\n'
+                       '<link name="l3">', '<limit lower="0" upper="0.4" velocity="0.5"/>'
+                       '</joint>\n<link name="l3">', 1)
+    assert bad != text
+    p = tmp_path / "bad.urdf"
+    p.write_text(bad)
+    # urdfdom only prints why; Pinocchio said "does not contain a valid URDF model"
+    with pytest.raises(ValueError, match=r"not a valid URDF: joint 'lift' \(prismatic\): "
+                                         r"<limit> has no effort attribute"):
+        load_urdf(p, default=default_pfva(), check_meshes=False)
+    p.write_text(text.replace('<child link="l4"/><origin xyz="0 0 0.2"/><axis xyz="0 1 0"/>',
+                          '<child link="l4"/><origin xyz="0 0 0.2"/><axis xyz="0 1 0"/>'
+                          '<mimic joint="f" multiplier="-1"/>'))
+    with pytest.warns(UserWarning, match=r"modelled as independent joints .*: f_mimic "
+                                         r"\(mimics f\); lock them"):
+        rob = load_urdf(p, default=default_pfva(), check_meshes=False)
+    assert rob.n == 4
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")                      # locked: nothing to announce
+        assert load_urdf(p, default=default_pfva(), check_meshes=False,
+                         locked_joints=["f_mimic"]).n == 3
+
+
+def test_spec_cli_default_for_joints_without_transmission(tmp_path, capsys):
+    from pfva_dyn.cli import main
+
+    p = tmp_path / "arm.urdf"
+    p.write_text(_urdf([("j1", "revolute"), ("j2", "revolute")], _simple("j1", 50)))
+    assert main(["spec", "--urdf", str(p)]) == 2
+    assert "on the command line: --default direct" in capsys.readouterr().err
+    out = tmp_path / "arm.toml"
+    assert main(["spec", "--urdf", str(p), "--default", "pfva", "--to-toml", str(out)]) == 0
+    rob = load_urdf(p, out, check_meshes=False)
+    assert rob.transmission.specs["j1"].reduction == 50.0
+    assert rob.input_names == ("j1.motor", "j2.va", "j2.fa")
+    assert main(["spec", "--urdf", str(p), "--default", "direct"]) == 0
+    assert "j2: Gear(N=1)" in capsys.readouterr().out
