@@ -265,3 +265,38 @@ def test_spec_cli_default_for_joints_without_transmission(tmp_path, capsys):
     assert rob.input_names == ("j1.motor", "j2.va", "j2.fa")
     assert main(["spec", "--urdf", str(p), "--default", "direct"]) == 0
     assert "j2: Gear(N=1)" in capsys.readouterr().out
+
+
+def test_view_plays_a_design_of_a_fourier_study_on_any_arm(tmp_path):
+    # `pfva view --study DIR --design K` only knew the 3R finishing task: every study of
+    # another arm (fourier task, or a trajectory file) was "cannot be played back"
+    from pfva_dyn.cli import main
+    from pfva_dyn.cli.view import load_robot
+    from pfva_dyn.studies import DesignSpace, Study
+    from pfva_dyn.view.study import design_robot, design_task_playback
+
+    p = tmp_path / "arm.urdf"
+    p.write_text(_urdf([("j1", "revolute"), ("j2", "revolute")]))
+    out = tmp_path / "study"
+    assert main(["study", "rsf", "--robot", str(p), "--tool-frame", "l2", "--task", "fourier",
+                 "--samples", "200", "--duration", "4", "--values", "1", "24.3",
+                 "--design-torque", "20", "20", "--out", str(out), "--no-figures",
+                 "--no-progress", "--workers", "1"]) == 0
+    html = tmp_path / "d3.html"
+    assert main(["view", "--study", str(out), "--robot", str(p), "--design", "3",
+                 "--html", str(html)]) == 0
+    assert html.stat().st_size > 10_000
+    robot = load_robot(str(p))
+    design = design_robot(out, 3, robot)
+    pb = design_task_playback(out, design, robot)
+    assert pb.theta.shape == (200, 2) and pb.tool_frame == "l2"
+    # the torques drawn are the study's own partitioned torques of that design
+    import pandas as pd
+
+    row = pd.read_parquet(out / "results.parquet").set_index("design").loc[3]
+    rsf = [row["rsf.j1"], row["rsf.j2"]]
+    rob_tf = load_urdf(p, default=default_pfva(), check_meshes=False, tool_frame="l2")
+    st = Study(rob_tf, "fourier", DesignSpace.grid([1, 24.3], ["j1", "j2"]), samples=200,
+               duration=4.0, design_torque=[20.0, 20.0])
+    ref = st.torques(rsf).total
+    assert np.abs(pb.torque - ref).max() < 1e-9 * max(1.0, np.abs(ref).max())

@@ -119,7 +119,10 @@ def _source(args: argparse.Namespace, robot: Any) -> tuple[Any, Any]:
         if args.design is None:
             raise ValueError("--study DIR needs --design K (a row of DIR/results.parquet)")
         design = design_robot(args.study, args.design, robot)
-        design_task(args.study)        # the only task a design plays on: finishing
+        if design_task(args.study) != "finishing":
+            from ..view.study import design_task_playback
+
+            return design, design_task_playback(args.study, design, robot)
         return design, run_finishing_task(design)
     return robot, None
 

@@ -122,7 +122,8 @@ def load_design(out: str | Path, k: int, robot: PFVARobot) -> PFVARobot:
     unknown = [j for j in joints if j not in robot.joint_names]
     if unknown:
         raise ValueError(f"{str(out)!r} varies joint(s) {unknown} that robot {robot.name!r} "
-                         f"does not have; give the study's robot")
+                         f"does not have; give the study's robot (the study ran on "
+                         f"{s.get('robot')!r}; pfva view --robot URDF)")
     pts = s.get("catalog_points", "keep")
     cat = None if pts == "keep" else Catalog.from_fingerprint(pts, name=str(s.get("catalog")))
     model = DesignModel(robot.transmission, joints, np.asarray(s["design_torque"], float), cat,

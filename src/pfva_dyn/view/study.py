@@ -4,7 +4,9 @@ A study folder holds ``results.parquet`` (or ``results.csv``): one row per desig
 column ``rsf.<joint>`` per PFVA joint it varies (plus objectives), and optionally
 ``summary.json``. :func:`design_robot` reads row K and rebuilds the design with
 ``robot.with_rsf``; :func:`design_playback` runs it on the study's task (the finishing
-task unless ``summary.json`` names another this module knows).
+task unless ``summary.json`` names another; a ``fourier`` or trajectory-``file`` task is
+rebuilt from the summary's task record and played with the minimum-norm input motion, as
+the study evaluated it, see :func:`design_task_playback`).
 """
 
 from __future__ import annotations
@@ -15,9 +17,10 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["read_results", "design_rsf", "design_robot", "design_task", "TASKS"]
+__all__ = ["read_results", "design_rsf", "design_robot", "design_task",
+           "design_task_playback", "TASKS"]
 
-TASKS = ("finishing",)
+TASKS = ("finishing", "fourier", "file")
 """Tasks a study design can be played on."""
 
 
@@ -133,7 +136,51 @@ def design_task(folder: str | Path) -> str:
     if isinstance(task, dict):
         task = task.get("name", "finishing")
     task = str(task)
+    if isinstance(summary, dict) and isinstance(summary.get("task"), dict):
+        task = str(summary["task"].get("kind", task))
     if task not in TASKS:
         raise ValueError(f"{p}: task {task!r} cannot be played back; known tasks: "
                          f"{list(TASKS)}")
     return task
+
+
+def design_task_playback(folder: str | Path, design: Any, robot: Any) -> Any:
+    """A :class:`~pfva_dyn.view.playback.Playback` of ``design`` on the ``fourier`` or
+    ``file`` task of the study in ``folder``.
+
+    The task is rebuilt on ``robot`` (the study's robot) from ``summary.json``'s task record
+    (seed, samples, duration; the file's path); the inputs follow the minimum-norm inverse
+    φ = G⁺θ of the design, as the study evaluates designs, and the input torques are the
+    design's inverse dynamics with the study's efficiency placement and the task's wrenches.
+    """
+    from ..dynamics import inverse_dynamics
+    from ..dynamics.kinematics import inverse_position, inverse_velocity
+    from ..studies import file_task_data, fourier_task_data
+    from .playback import Playback, modes_from_powers
+
+    p = Path(folder) / "summary.json"
+    summary = json.loads(p.read_text())
+    info = summary.get("task") if isinstance(summary, dict) else None
+    if not isinstance(info, dict) or info.get("kind") not in ("fourier", "file"):
+        raise ValueError(f"{p}: no fourier or file task record; found {info!r}")
+    frame = info.get("frame") or robot.tool_frame
+    if frame != robot.tool_frame:            # the study's --tool-frame
+        robot = type(robot)(robot.model, robot.transmission, effects=robot.effects,
+                            name=robot.name, urdf_path=robot.urdf_path, tool_frame=frame,
+                            package_dirs=robot.package_dirs)
+    tau_d = summary.get("design_torque")
+    if info["kind"] == "fourier":
+        td = fourier_task_data(robot, samples=int(info["samples"]),
+                               duration=float(info["duration"]), seed=int(info["seed"]),
+                               design_torque=tau_d)
+    else:
+        td = file_task_data(robot, info["path"], samples=info.get("samples"),
+                            design_torque=tau_d)
+    phi = inverse_position(design, td.theta)
+    dphi = inverse_velocity(design, td.dtheta)
+    ddphi = inverse_velocity(design, td.ddtheta)
+    eff = str(summary.get("efficiency", "dissertation"))
+    gamma = inverse_dynamics(design, phi, dphi, ddphi, td.wrenches or None, efficiency=eff)
+    return Playback(td.t, td.theta, gamma, dphi, modes_from_powers(design, gamma, dphi),
+                    dict(td.wrenches), frame,
+                    label=f"design of {Path(folder).name} on the {info['kind']} task")
