@@ -300,3 +300,44 @@ def test_view_plays_a_design_of_a_fourier_study_on_any_arm(tmp_path):
                duration=4.0, design_torque=[20.0, 20.0])
     ref = st.torques(rsf).total
     assert np.abs(pb.torque - ref).max() < 1e-9 * max(1.0, np.abs(ref).max())
+
+
+def test_view_holds_joints_without_data_and_draws_joint_side_logs(tmp_path, capsys):
+    # a one-arm run of a two-arm robot (Baxter): the view asked for every joint's angle; and a
+    # conventional arm's J.q/J.tau log drew no torque bars (only J.motor.tau was read)
+    from pfva_dyn.cli import main
+    from pfva_dyn.cli.view import load_robot
+    from pfva_dyn.view.playback import from_measurement
+
+    p = tmp_path / "arm.urdf"
+    p.write_text(_urdf([("j1", "revolute"), ("j2", "revolute"), ("j3", "revolute")],
+                       _simple("j1", 10) + _simple("j2", 10) + _simple("j3", 10)))
+    t = np.linspace(0.0, 2.0, 201)
+    cols = {"j1.q": 0.5 * np.sin(t), "j1.tau": 3.0 * np.cos(t),
+            "j2.q": 0.2 * t, "j2.tau": np.full_like(t, -2.0)}
+    from pfva_dyn.measure import write_measurement
+
+    write_measurement(Measurement(t, cols), tmp_path / "run.csv")
+    html = tmp_path / "run.html"
+    assert main(["view", "--robot", str(p), "--run", str(tmp_path / "run.csv"),
+                 "--html", str(html)]) == 0
+    assert html.is_file()
+    out = capsys.readouterr().out
+    assert "held 1 joint(s) the run has no angle for at neutral" in out and ": j3" in out
+    assert main(["view", "--robot", str(p), "--run", str(tmp_path / "run.csv"), "--lock",
+                 "j3=0.7", "--html", str(html)]) == 0
+    assert "held" not in capsys.readouterr().out            # locked on request
+    assert main(["view", "--robot", str(p), "--lock", "j3=deg", "--html", str(html)]) == 2
+    assert "--lock 'j3=deg': VALUE 'deg' is not a number" in capsys.readouterr().err
+    rob = load_robot(str(p), locked={"j3": 0.7})
+    assert rob.joint_names == ("j1", "j2")
+    pb = from_measurement(Measurement(t, cols), rob)
+    # motor torque = g τ_J with g = 1/10 (lossless); motor speed = θ̇ / g
+    assert np.allclose(pb.torque[:, 0], 0.3 * np.cos(t)) and np.allclose(pb.torque[:, 1], -0.2)
+    assert np.allclose(pb.speed[1:-1, 1], 2.0, rtol=1e-9)
+    assert np.allclose(pb.speed[50, 0], 5.0 * np.cos(t[50]), rtol=1e-3)
+    # the same log on PFVA joints cannot be split into VA and FA torques: named
+    with pytest.raises(ValueError, match=r"j1: the run has joint-side tau channels.*"
+                                         r"--transmissions direct"):
+        from_measurement(Measurement(t, cols), load_robot(str(p), "pfva", locked={"j3": None}))
+    assert load_robot(str(p), "direct").transmission.specs["j1"].reduction == 1.0

@@ -31,9 +31,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="URDF file, example robot name (panda, ur5, ...) or arm3r "
                              "(default arm3r; --run needs it)")
     parser.add_argument("--transmissions", default=None, metavar="SPEC",
-                        help="transmission spec (TOML), or pfva (a PFVA on every joint); "
-                             "default: the URDF's own, PFVAs for example robots, design case "
-                             "3 for arm3r")
+                        help="transmission spec (TOML), pfva (a PFVA on every joint) or "
+                             "direct (joint-side direct drives); default: the URDF's own, "
+                             "PFVAs for example robots, design case 3 for arm3r")
     src = parser.add_mutually_exclusive_group()
     src.add_argument("--run", default=None, metavar="FILE",
                      help="measured or simulated run (CSV/Parquet in the measurement format)")
@@ -58,16 +58,32 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "is DIR/NAME/...); repeatable")
     parser.add_argument("--primitive", action="store_true",
                         help="draw links as cylinders instead of the URDF's meshes")
+    parser.add_argument("--lock", action="append", default=[], metavar="J[=VALUE]",
+                        help="hold joint J of a URDF robot at VALUE [rad or m] (default "
+                             "neutral); with --run, joints the run has no angle for are held "
+                             "at neutral; repeatable")
 
 
 def load_robot(name: str | None, transmissions: str | None = None, *,
-               package_dirs: Any = ()) -> Any:
+               package_dirs: Any = (), locked: Any = None) -> Any:
     """A robot from a URDF path, an example-robot-data name or ``arm3r``.
 
     ``package_dirs`` are where a URDF's ``package://`` meshes are looked up (the meshes are
-    checked when the robot is drawn, see :func:`run`)."""
-    from ..model import EXAMPLE_ROBOTS, arm3r, default_pfva, example_robot, load_urdf
+    checked when the robot is drawn, see :func:`run`); ``locked`` maps joints of a URDF to
+    the value they are held at (None: neutral)."""
+    from ..model import (
+        EXAMPLE_ROBOTS,
+        Gear,
+        InputSpec,
+        arm3r,
+        default_pfva,
+        example_robot,
+        load_urdf,
+    )
 
+    if transmissions == "direct" and not (name and (name.lower().endswith(".urdf")
+                                                    or Path(name).exists())):
+        raise ValueError("--transmissions direct applies to a URDF file as --robot")
     if transmissions == "pfva" and not (name and (name.lower().endswith(".urdf")
                                                   or Path(name).exists())):
         transmissions = None          # example robots and arm3r have a PFVA on every joint
@@ -80,12 +96,18 @@ def load_robot(name: str | None, transmissions: str | None = None, *,
     if p.suffix.lower() == ".urdf" or p.exists():
         if not p.is_file():
             raise FileNotFoundError(f"--robot {name}: URDF not found")
-        if transmissions == "pfva":     # a PFVA on every joint, as diagnose and study take it
-            rob = load_urdf(p, None, default=default_pfva(), check_meshes=False)
-            return load_urdf(p, dict.fromkeys(rob.joint_names, default_pfva()),
-                             check_meshes=False, package_dirs=package_dirs)
+        lk = dict(locked or {})
+        if transmissions in ("pfva", "direct"):   # on every joint: the PFVA of diagnose, or
+            every = (default_pfva() if transmissions == "pfva"    # a joint-side direct drive
+                     else Gear(1.0, InputSpec(inertia=0.0)))
+            rob = load_urdf(p, None, default=every, check_meshes=False, locked_joints=lk)
+            return load_urdf(p, dict.fromkeys(rob.joint_names, every),
+                             check_meshes=False, package_dirs=package_dirs, locked_joints=lk)
         return load_urdf(p, transmissions, default=default_pfva(), check_meshes=False,
-                         package_dirs=package_dirs)
+                         package_dirs=package_dirs, locked_joints=lk)
+    if locked:
+        raise ValueError("--lock applies to a URDF file as --robot (example robots and arm3r "
+                         "are loaded with their own locks)")
     if name in EXAMPLE_ROBOTS:
         return example_robot(name, transmissions)
     raise ValueError(f"--robot {name!r} is neither a URDF file nor one of "
@@ -102,7 +124,34 @@ def _check_meshes(robot: Any) -> None:
                                 "DIR, or draw cylinders with --primitive") from None
 
 
-def _source(args: argparse.Namespace, robot: Any) -> tuple[Any, Any]:
+def _locks(specs: list[str]) -> dict[str, float | None]:
+    """``--lock J[=VALUE]`` options as joint → value (None: neutral)."""
+    import math
+
+    out: dict[str, float | None] = {}
+    for spec in specs:
+        name, eq, val = spec.partition("=")
+        if not name.strip():
+            raise ValueError(f"--lock {spec!r}: expected J or J=VALUE")
+        v = None
+        if eq:
+            try:
+                v = float(val)
+            except ValueError:
+                raise ValueError(f"--lock {spec!r}: VALUE {val!r} is not a number [rad or m]"
+                                 ) from None
+            if not math.isfinite(v):
+                raise ValueError(f"--lock {spec!r}: VALUE must be finite")
+        out[name.strip()] = v
+    return out
+
+
+def _has_angle(meas: Any, joint: str) -> bool:
+    return meas.has(f"{joint}.q") or any(meas.has(f"{joint}.{r}.q")
+                                         for r in ("va", "fa", "motor"))
+
+
+def _source(args: argparse.Namespace, robot: Any, meas: Any = None) -> tuple[Any, Any]:
     from ..studies import run_finishing_task
 
     if args.design is not None and args.study is None:
@@ -110,7 +159,7 @@ def _source(args: argparse.Namespace, robot: Any) -> tuple[Any, Any]:
     if args.run:
         from ..measure import read_measurement
 
-        return robot, read_measurement(args.run)
+        return robot, meas if meas is not None else read_measurement(args.run)
     if args.task == "finishing":
         return robot, run_finishing_task(robot)
     if args.study:
@@ -174,10 +223,27 @@ def run(args: argparse.Namespace) -> int:
         for d in args.package_dir:
             if not Path(d).is_dir():
                 raise FileNotFoundError(f"--package-dir {d}: not a folder")
-        robot = load_robot(args.robot, args.transmissions, package_dirs=args.package_dir)
+        locks = _locks(getattr(args, "lock", []))
+        robot = load_robot(args.robot, args.transmissions, package_dirs=args.package_dir,
+                           locked=locks)
+        meas = None
+        if args.run:
+            from ..measure import read_measurement
+
+            meas = read_measurement(args.run)
+            idle = [j for j in robot.joint_names if not _has_angle(meas, j)]
+            if idle and robot.urdf_path is not None and args.robot is not None and \
+                    Path(args.robot).is_file():   # a one-arm run of a two-arm robot ...
+                robot = load_robot(args.robot, args.transmissions,
+                                   package_dirs=args.package_dir,
+                                   locked={**dict.fromkeys(idle), **locks})
+                shown = ", ".join(idle[:12]) + (f" and {len(idle) - 12} more"
+                                                if len(idle) > 12 else "")
+                print(f"held {len(idle)} joint(s) the run has no angle for at neutral "
+                      f"(--lock J=VALUE for another value): {shown}")
         if not args.primitive:
             _check_meshes(robot)
-        robot, source = _source(args, robot)
+        robot, source = _source(args, robot, meas)
         kwargs: dict[str, Any] = {"speed": args.speed}
         if args.primitive:
             kwargs["primitive"] = True

@@ -119,16 +119,53 @@ def _check_inputs(meas: Any, robot: Any) -> None:
                 foreign.setdefault(j, [])
                 if parts[-2] not in foreign[j]:
                     foreign[j].append(parts[-2])
+    tr = robot.transmission
+    for j in tr.pfva_joint:                     # a conventional arm's log on PFVA joints
+        jn = tr.joint_names[j]
+        if meas.has(f"{jn}.tau") and not (meas.has(f"{jn}.va.tau")
+                                          or meas.has(f"{jn}.fa.tau")):
+            foreign.setdefault(jn, []).append("joint-side tau")
     if foreign:
-        tr = robot.transmission
         shown = "; ".join(
             f"{j}: the run has {'/'.join(r)} channels, the robot's input(s) are "
             f"{[n for n in tr.input_names if n.rsplit('.', 1)[0] == j]}"
             for j, r in list(foreign.items())[:4]) + (
             f"; and {len(foreign) - 4} more joints" if len(foreign) > 4 else "")
         raise ValueError(f"the run does not match the robot's transmissions ({shown}); give "
-                         "the transmissions the run was made with (--transmissions SPEC, or "
-                         "--transmissions pfva for a PFVA on every joint)")
+                         "the transmissions the run was made with (--transmissions SPEC, "
+                         "--transmissions pfva for a PFVA on every joint, or --transmissions "
+                         "direct for joint-side direct drives)")
+
+
+def _input_signals(meas: Any, robot: Any, what: str, t: np.ndarray, theta: np.ndarray
+                   ) -> np.ndarray | None:
+    """(T, m) input torques (``what="tau"``) or speeds (``"dq"``) of a run, None unless every
+    input has one. An input's own column (``J.va.tau``; speeds also from ``J.va.q``), else,
+    for a geared joint's motor, its joint-side column reflected through the gear (torque
+    g·τ_J, lossless; speed θ̇/g, θ̇ from ``J.dq`` or the joint angles)."""
+    tr = robot.transmission
+    out = np.empty((len(t), tr.m))
+    for k, name in enumerate(tr.input_names):
+        if meas.has(f"{name}.{what}"):
+            out[:, k] = meas.channel(f"{name}.{what}")
+            continue
+        if what == "dq" and meas.has(f"{name}.q") and len(t) > 1:
+            out[:, k] = np.gradient(meas.channel(f"{name}.q"), t)
+            continue
+        j = name.rsplit(".", 1)[0]
+        i = robot.joint_names.index(j) if j in robot.joint_names else -1
+        if not name.endswith(".motor") or i < 0 or tr.G[i, k] == 0.0:
+            return None
+        g = float(tr.G[i, k])
+        if what == "tau" and meas.has(f"{j}.tau"):
+            out[:, k] = g * meas.channel(f"{j}.tau")
+        elif what == "dq":
+            dth = (meas.channel(f"{j}.dq") if meas.has(f"{j}.dq") else
+                   np.gradient(theta[:, i], t) if len(t) > 1 else np.zeros(len(t)))
+            out[:, k] = dth / g
+        else:
+            return None
+    return out
 
 
 def from_measurement(meas: Any, robot: Any) -> Playback:
@@ -144,21 +181,17 @@ def from_measurement(meas: Any, robot: Any) -> Playback:
         names = [f"{name}.q" for name in tr.input_names]
         missing = [n for n in names if not meas.has(n)]
         if missing:
-            raise ValueError(f"measurement has no joint angle for {j!r}: neither {j}.q nor all "
-                             f"input angles ({', '.join(missing)} missing); channels are "
-                             f"{meas.names[:12]}")
+            own = [n for k, n in enumerate(names) if tr.G[i, k] != 0.0]
+            lack = [n for n in missing if n in own] or missing
+            raise ValueError(f"measurement has no joint angle for {j!r}: neither {j}.q nor "
+                             f"its input angles ({', '.join(lack)} missing); channels are "
+                             f"{meas.names[:12]}; hold joints without data fixed (pfva view "
+                             "--robot URDF holds them at neutral, --lock J=VALUE)")
         phi = meas.stack(names)
         cols.append(phi @ tr.G[i] + tr.offset[i])
     theta = np.stack(cols, axis=1)
-    torque = speed = None
-    tau_names = [f"{n}.tau" for n in tr.input_names]
-    if all(meas.has(n) for n in tau_names):
-        torque = meas.stack(tau_names)
-    q_names = [f"{n}.q" for n in tr.input_names]
-    if all(meas.has(f"{n}.dq") for n in tr.input_names):
-        speed = meas.stack([f"{n}.dq" for n in tr.input_names])
-    elif all(meas.has(n) for n in q_names) and len(t) > 1:
-        speed = np.gradient(meas.stack(q_names), t, axis=0)
+    torque = _input_signals(meas, robot, "tau", t, theta)
+    speed = _input_signals(meas, robot, "dq", t, theta)
     modes = modes_from_powers(robot, torque, speed) if (torque is not None
                                                         and speed is not None) else {}
     wrenches = {}
