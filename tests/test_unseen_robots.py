@@ -341,3 +341,11 @@ def test_view_holds_joints_without_data_and_draws_joint_side_logs(tmp_path, caps
                                          r"--transmissions direct"):
         from_measurement(Measurement(t, cols), load_robot(str(p), "pfva", locked={"j3": None}))
     assert load_robot(str(p), "direct").transmission.specs["j1"].reduction == 1.0
+
+
+def test_example_robot_by_path_is_named_after_its_urdf():
+    from pfva_dyn.model import example_robot
+
+    rob = example_robot("kinova_description/robots/kinova.urdf")
+    assert rob.name == "kinova" and rob.n == 6          # reports said the whole path
+    assert example_robot("ur5").name == "ur5"

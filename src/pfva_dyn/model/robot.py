@@ -642,7 +642,7 @@ def example_robot(name: str, transmissions: Any = None, *, default: Any = None,
                          default=default,
                          locked_joints=locked if locked_joints is None else locked_joints,
                          package_dirs=[root.parent, root / "robots"], tool_frame=tool,
-                         name=name)
+                         name=name if name in EXAMPLE_ROBOTS else Path(rel).stem)
 
 
 def random_pfva_transmission(joint_names: Sequence[str], rng: np.random.Generator, *,
