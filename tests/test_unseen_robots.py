@@ -349,3 +349,18 @@ def test_example_robot_by_path_is_named_after_its_urdf():
     rob = example_robot("kinova_description/robots/kinova.urdf")
     assert rob.name == "kinova" and rob.n == 6          # reports said the whole path
     assert example_robot("ur5").name == "ur5"
+
+
+def test_cli_warnings_are_one_line_and_fixed_mimic_joints_are_not_announced(tmp_path, capsys):
+    # TALOS's gripper has fixed joints with a <mimic> tag: they do not move, nothing to say;
+    # the CLI printed Python warnings with a pfva-dyn source line under each
+    from pfva_dyn.cli import main
+
+    text = _urdf([("j1", "revolute"), ("pin", "fixed")], _simple("j1", 5) + _simple("gone", 1))
+    text = text.replace('<child link="l2"/>', '<child link="l2"/><mimic joint="j1"/>')
+    p = tmp_path / "arm.urdf"
+    p.write_text(text)
+    assert main(["spec", "--urdf", str(p)]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["pfva spec: warning: arm.urdf: ignoring the <transmission> element(s) of "
+                   "joint(s) that do not move: gone (not in the URDF)"]

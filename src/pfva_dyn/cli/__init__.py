@@ -49,8 +49,17 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``pfva`` command."""
     args = _parser().parse_args(argv)
+    import warnings
+
+    def one_line(message, category, filename, lineno, file=None, line=None) -> None:
+        # a user of the command sees what happened, not a source line of pfva-dyn
+        print(f"pfva {args.command}: warning: {' '.join(str(message).split())}",
+              file=sys.stderr if file is None else file)
+
     try:
-        return int(args.func(args) or 0)
+        with warnings.catch_warnings():
+            warnings.showwarning = one_line
+            return int(args.func(args) or 0)
     except (FileNotFoundError, ValueError, KeyError, PermissionError, NotADirectoryError,
             IsADirectoryError) as e:
         print(f"pfva {args.command}: error: {e}", file=sys.stderr)

@@ -542,7 +542,7 @@ def load_urdf(urdf: str | Path, transmissions: str | Path | Transmission | Mappi
     locked_map = _as_lock_map(locked_joints)
     model = _build_model(urdf, locked_map)
     mimic = {j.get("name"): j.find("mimic").get("joint") for j in ET.fromstring(text).iter("joint")
-             if j.find("mimic") is not None and j.get("name") not in locked_map}
+             if j.find("mimic") is not None and model.existJointName(j.get("name", ""))}
     if mimic:
         warnings.warn(f"{urdf.name}: joint(s) with <mimic> are modelled as independent joints "
                       "(their own transmission, torque and motion): "
