@@ -364,3 +364,22 @@ def test_cli_warnings_are_one_line_and_fixed_mimic_joints_are_not_announced(tmp_
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["pfva spec: warning: arm.urdf: ignoring the <transmission> element(s) of "
                    "joint(s) that do not move: gone (not in the URDF)"]
+
+
+def test_view_plays_a_mixed_pfva_and_gear_run(tmp_path):
+    # joint angles of PFVA joints from their VA/FA angles, geared joints from J.q: the view
+    # asked for every input's angle (j1.motor.q) to rebuild a PFVA joint's angle
+    from pfva_dyn.view.playback import from_measurement
+
+    p = tmp_path / "arm.urdf"
+    p.write_text(_urdf([("j1", "revolute"), ("j2", "revolute")]))
+    rob = load_urdf(p, {"j1": Gear(10.0), "j2": default_pfva()}, check_meshes=False)
+    tr = rob.transmission
+    t = np.linspace(0.0, 1.0, 101)
+    cols = {"j1.q": 0.3 * t, "j1.tau": np.ones_like(t), "j2.va.q": np.sin(t),
+            "j2.fa.q": np.cos(t), "j2.va.tau": 0.1 * t, "j2.fa.tau": 0.2 * t}
+    pb = from_measurement(Measurement(t, cols), rob)
+    k_va, k_fa = tr.input_names.index("j2.va"), tr.input_names.index("j2.fa")
+    expect = tr.G[1, k_va] * np.sin(t) + tr.G[1, k_fa] * np.cos(t) + tr.offset[1]
+    assert np.allclose(pb.theta[:, 1], expect) and np.allclose(pb.theta[:, 0], 0.3 * t)
+    assert np.allclose(pb.torque[:, 0], 0.1)                  # g τ_J of the 1:10 gear

@@ -178,17 +178,16 @@ def from_measurement(meas: Any, robot: Any) -> Playback:
         if meas.has(f"{j}.q"):
             cols.append(meas.channel(f"{j}.q"))
             continue
-        names = [f"{name}.q" for name in tr.input_names]
+        own = [k for k in range(tr.m) if tr.G[i, k] != 0.0]    # θ_j = Σ_k G_jk φ_k
+        names = [f"{tr.input_names[k]}.q" for k in own]
         missing = [n for n in names if not meas.has(n)]
         if missing:
-            own = [n for k, n in enumerate(names) if tr.G[i, k] != 0.0]
-            lack = [n for n in missing if n in own] or missing
             raise ValueError(f"measurement has no joint angle for {j!r}: neither {j}.q nor "
-                             f"its input angles ({', '.join(lack)} missing); channels are "
+                             f"its input angles ({', '.join(missing)} missing); channels are "
                              f"{meas.names[:12]}; hold joints without data fixed (pfva view "
                              "--robot URDF holds them at neutral, --lock J=VALUE)")
         phi = meas.stack(names)
-        cols.append(phi @ tr.G[i] + tr.offset[i])
+        cols.append(phi @ tr.G[i, own] + tr.offset[i])
     theta = np.stack(cols, axis=1)
     torque = _input_signals(meas, robot, "tau", t, theta)
     speed = _input_signals(meas, robot, "dq", t, theta)
