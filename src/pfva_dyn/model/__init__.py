@@ -17,6 +17,7 @@ from .robot import (
     default_pfva,
     example_robot,
     example_robot_data_dir,
+    frame_index,
     is_prismatic,
     load_urdf,
     mesh_package_dirs,
@@ -29,5 +30,5 @@ from .transmission import PFVA, Gear, InputSpec, Transmission, TransmissionError
 __all__ = ['InputSpec', 'PFVA', 'Gear', 'Transmission', 'TransmissionError', 'rsf_ratios',
            'PFVARobot', 'load_urdf', 'example_robot', 'example_robot_data_dir', 'EXAMPLE_ROBOTS',
            'resource_path', 'urdf_joints', 'default_pfva', 'random_pfva_transmission',
-           'apply_link_effects', 'is_prismatic', 'mesh_package_dirs',
+           'apply_link_effects', 'is_prismatic', 'mesh_package_dirs', 'frame_index',
            'arm3r', 'chains', 'effects', 'prototype', 'spec']
