@@ -383,3 +383,29 @@ def test_view_plays_a_mixed_pfva_and_gear_run(tmp_path):
     expect = tr.G[1, k_va] * np.sin(t) + tr.G[1, k_fa] * np.cos(t) + tr.offset[1]
     assert np.allclose(pb.theta[:, 1], expect) and np.allclose(pb.theta[:, 0], 0.3 * t)
     assert np.allclose(pb.torque[:, 0], 0.1)                  # g τ_J of the 1:10 gear
+
+
+def test_result_plot_shows_the_energy_balance_of_a_loaded_run(tmp_path, monkeypatch):
+    # a constant JointLoad on a continuous joint does work: E_k + E_p climbs while the energy
+    # watchdog reports no error; the plot showed ΔE alone ("energy change"), which read as drift
+    import matplotlib.figure
+
+    from pfva_dyn.simulate import JointLoad, Simulation
+
+    p = tmp_path / "yaw.urdf"
+    p.write_text(_urdf([("yaw", "continuous"), ("j2", "revolute")]).replace(
+        '<axis xyz="0 1 0"/></joint>', '<axis xyz="0 0 1"/></joint>', 1))
+    rob = load_urdf(p, default=default_pfva(), check_meshes=False)
+    res = Simulation(rob, environment=[JointLoad("yaw", 0.5)]).run(
+        0.5, integrator="rk4", dt=1e-3, progress=False)
+    figs = []
+    real = matplotlib.figure.Figure.savefig
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig",
+                        lambda self, *a, **k: (figs.append(self), real(self, *a, **k))[1])
+    res.plot(tmp_path / "run.png")
+    ax = figs[0].axes[-1]
+    lines = {ln.get_label(): ln.get_ydata() for ln in ax.get_lines()}
+    assert ax.get_ylabel() == "energy [J]"
+    assert list(lines) == ["Δ(E_k + E_p)", "input work", "environment work", "dissipated"]
+    assert lines["environment work"][-1] > 0.01            # the load's work, J
+    assert np.allclose(lines["Δ(E_k + E_p)"], lines["environment work"], atol=1e-4)

@@ -243,8 +243,8 @@ class Result:
 
     def plot(self, path: str | Path, inputs: Sequence[str] | None = None) -> Path:
         """Plot input velocities, input torques, joint angles (prismatic joints' positions in
-        a panel of their own, m), contacts and the energy change to a PNG, one quantity (one
-        unit) per panel.
+        a panel of their own, m), contacts and the energy balance (change of E_k + E_p, input
+        and environment work, dissipated) to a PNG, one quantity (one unit) per panel.
 
         Contact values get one panel per unit (``meta["contact_units"]``: joint obstacles and
         joint loads in the joint's N·m, or N on a prismatic joint; ``<name>.force`` and frame
@@ -283,8 +283,14 @@ class Result:
             for nm, v in lines:
                 ax[row].plot(self.t, v, label=nm)
             labels.append(label)
-        ax[-1].plot(self.t, self.energy - self.energy[0], "k-", label="ΔE")
-        labels.append("energy change ΔE [J]")
+        # the balance, not ΔE alone: a load or an obstacle that does work changes E_k + E_p
+        # without any error of the integration (Result.meta["energy_error"] is that error)
+        ax[-1].plot(self.t, self.energy - self.energy[0], "k-", label="Δ(E_k + E_p)")
+        ax[-1].plot(self.t, self.work_input, "C0--", label="input work")
+        if np.any(self.work_env != 0.0):
+            ax[-1].plot(self.t, self.work_env, "C1--", label="environment work")
+        ax[-1].plot(self.t, self.dissipated, "C3:", label="dissipated")
+        labels.append("energy [J]")
         for a, lab in zip(ax, labels):
             a.set_ylabel(lab)
             a.grid(True, alpha=0.3)
