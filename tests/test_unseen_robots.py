@@ -409,3 +409,14 @@ def test_result_plot_shows_the_energy_balance_of_a_loaded_run(tmp_path, monkeypa
     assert list(lines) == ["Δ(E_k + E_p)", "input work", "environment work", "dissipated"]
     assert lines["environment work"][-1] > 0.01            # the load's work, J
     assert np.allclose(lines["Δ(E_k + E_p)"], lines["environment work"], atol=1e-4)
+
+
+def test_cli_key_errors_are_printed_without_repr_quotes(tmp_path, capsys):
+    from pfva_dyn.cli import main
+
+    p = tmp_path / "arm.urdf"
+    p.write_text(_urdf([("j1", "revolute"), ("j2", "revolute")]))
+    assert main(["view", "--robot", str(p), "--lock", "j9", "--html",
+                 str(tmp_path / "x.html")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"pfva view: error: {p}: joint 'j9' to lock is not in the model")

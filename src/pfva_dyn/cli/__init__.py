@@ -62,7 +62,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return int(args.func(args) or 0)
     except (FileNotFoundError, ValueError, KeyError, PermissionError, NotADirectoryError,
             IsADirectoryError) as e:
-        print(f"pfva {args.command}: error: {e}", file=sys.stderr)
+        msg = e.args[0] if isinstance(e, KeyError) and len(e.args) == 1 else e  # no repr quotes
+        print(f"pfva {args.command}: error: {msg}", file=sys.stderr)
         return 2
     except ImportError as e:
         if "pip install" not in str(e):      # only a missing optional dependency we name

@@ -140,8 +140,8 @@ def _check_meshes(urdf: Path, text: str, package_dirs: Sequence[Path], mode: Any
     if mode == "warn":
         more = f" and {len(missing) - 1} more" if len(missing) > 1 else ""
         warnings.warn(f"{urdf.name}: mesh {fn!r} of link {link!r}{more} not found (meshes do "
-                      "not matter for dynamics; give package_dirs to draw the robot)",
-                      stacklevel=3)
+                      "not matter for dynamics; to draw the robot give package_dirs, pfva "
+                      "view --package-dir DIR)", stacklevel=3)
         return
     shown = [str(c) for c in cands[:6]] + ([f"... {len(cands) - 6} more"]
                                            if len(cands) > 6 else [])
