@@ -41,6 +41,8 @@ __all__ = [
     "default_pfva",
     "urdf_joints",
     "is_prismatic",
+    "mesh_package_dirs",
+    "frame_index",
 ]
 
 # name → (path under robots/, joints locked by default, tool frame)
@@ -82,17 +84,43 @@ def example_robot_data_dir() -> Path:
                             "folder was not found among its files")
 
 
+def mesh_package_dirs(urdf: Path | str | None, package_dirs: Sequence[Path | str] = ()
+                      ) -> list[Path]:
+    """Folders where the ``package://PKG/...`` meshes of ``urdf`` are looked up, in order.
+
+    The given ``package_dirs``; then every folder above the URDF (the ROS layout, where
+    ``package://PKG/urdf/x.urdf`` lives in ``<folder>/PKG/urdf/``); then the share folder of
+    example-robot-data when it is installed. Each ``package://PKG/rest`` is ``DIR/PKG/rest``
+    for the first ``DIR`` that has it (as ``pinocchio.buildGeomFromUrdf`` resolves it).
+    Folders that do not exist are left out.
+    """
+    dirs = [Path(p) for p in package_dirs]
+    if urdf is not None:
+        dirs += list(Path(urdf).resolve().parent.parents)
+        dirs.insert(len(package_dirs), Path(urdf).resolve().parent)
+    try:
+        root = example_robot_data_dir()
+        dirs += [root.parent, root / "robots"]
+    except FileNotFoundError:
+        pass
+    out: list[Path] = []
+    for d in dirs:
+        if d.is_dir() and d not in out:
+            out.append(d)
+    return out
+
+
 def _missing_meshes(urdf: Path, text: str, package_dirs: Sequence[Path]) -> list[str]:
-    """``"<file> (link <name>)"`` for every mesh file that cannot be found."""
+    """``(file, link, candidates)`` for every mesh file that cannot be found."""
     root = ET.fromstring(text)
+    dirs = mesh_package_dirs(urdf, package_dirs)
     out = []
     for link in root.findall("link"):
         for mesh in link.iter("mesh"):
             fn = mesh.get("filename", "")
             if fn.startswith("package://"):
                 rel = fn[len("package://"):]
-                cands = [Path(d) / rel for d in package_dirs]
-                cands += [Path(d) / rel.split("/", 1)[1] for d in package_dirs if "/" in rel]
+                cands = [Path(d) / rel for d in dirs]
             elif fn.startswith("file://"):
                 cands = [Path(fn[len("file://"):])]
             else:
@@ -112,11 +140,13 @@ def _check_meshes(urdf: Path, text: str, package_dirs: Sequence[Path], mode: Any
     if mode == "warn":
         more = f" and {len(missing) - 1} more" if len(missing) > 1 else ""
         warnings.warn(f"{urdf.name}: mesh {fn!r} of link {link!r}{more} not found (meshes do "
-                      "not matter for dynamics; give package_dirs to draw the robot)",
-                      stacklevel=3)
+                      "not matter for dynamics; to draw the robot give package_dirs, pfva "
+                      "view --package-dir DIR)", stacklevel=3)
         return
+    shown = [str(c) for c in cands[:6]] + ([f"... {len(cands) - 6} more"]
+                                           if len(cands) > 6 else [])
     raise FileNotFoundError(f"{urdf}: mesh {fn!r} of link {link!r} "
-                            f"not found (looked in {[str(c) for c in cands]})")
+                            f"not found (looked for {shown})")
 
 
 class PFVARobot:
@@ -242,7 +272,7 @@ class PFVARobot:
         if not self.model.existFrame(name):
             names = [f.name for f in self.model.frames]
             raise KeyError(f"frame {name!r} is not in the model; frames are {names}")
-        return self.model.getFrameId(name)
+        return frame_index(self.model, name)
 
     def __repr__(self) -> str:
         return f"PFVARobot({self.name!r}, n={self.n}, {self.transmission!r})"
@@ -272,7 +302,7 @@ def apply_link_effects(model: pin.Model, effects: Sequence[Any]) -> tuple[pin.Mo
             if not model.existFrame(e.frame):
                 raise KeyError(f"payload frame {e.frame!r} is not in the model; frames are "
                                f"{[f.name for f in model.frames]}")
-            fr = model.frames[model.getFrameId(e.frame)]
+            fr = model.frames[frame_index(model, e.frame)]
             jid = fr.parentJoint
             com = np.array(fr.placement.translation) + np.array(fr.placement.rotation) @ \
                 np.asarray(getattr(e, "com", (0.0, 0.0, 0.0)), float)
@@ -331,6 +361,43 @@ def _lock_configuration(model: pin.Model, locked: Mapping[str, float | None], wh
 _UNBOUNDED = 1e12   # stands for ±inf in the URDF text (urdfdom does not read "inf")
 
 
+def _urdf_problem(root: ET.Element) -> str | None:
+    """What urdfdom refuses in a URDF (it only prints it): the first joint whose limits,
+    parent or child are missing; None if none is found."""
+    links = {ln.get("name") for ln in root.findall("link")}
+    for j in root.findall("joint"):
+        name, kind = j.get("name"), j.get("type")
+        where = f"joint {name!r} ({kind})"
+        for end in ("parent", "child"):
+            el = j.find(end)
+            if el is None or el.get("link") not in links:
+                return (f"{where}: <{end} link=...> names no link of the file "
+                        f"({None if el is None else el.get('link')!r})")
+        if kind in ("revolute", "prismatic"):
+            lim = j.find("limit")
+            if lim is None:
+                return (f"{where} has no <limit>; URDF requires one, with effort= [N·m or N] "
+                        "and velocity= [rad/s or m/s], on revolute and prismatic joints")
+            gone = [a for a in ("effort", "velocity") if lim.get(a) is None]
+            if gone:
+                return (f"{where}: <limit> has no {' and no '.join(gone)} attribute; URDF "
+                        "requires effort= [N·m or N] and velocity= [rad/s or m/s] (0 is "
+                        "accepted)")
+    return None
+
+
+def _pin_model(urdf: Path, root: ET.Element, xml: str | None) -> pin.Model:
+    """Pinocchio's model of the URDF (``xml``: edited text), with the reason named when
+    urdfdom refuses the file (its own message goes to stderr only)."""
+    try:
+        return (pin.buildModelFromUrdf(str(urdf)) if xml is None
+                else pin.buildModelFromXML(xml))
+    except ValueError as e:
+        why = _urdf_problem(root)
+        raise ValueError(f"{urdf}: not a valid URDF: "
+                         + (why if why else str(e))) from None
+
+
 def _urdf_model(urdf: Path, text: str | None = None) -> tuple[pin.Model, dict[str, str]]:
     """The link model of a URDF with continuous joints as unbounded revolute joints (one
     angle coordinate instead of Pinocchio's (cos, sin) pair: the same dynamics), and the
@@ -341,7 +408,7 @@ def _urdf_model(urdf: Path, text: str | None = None) -> tuple[pin.Model, dict[st
              if j.get("type") is not None}
     cont = [j for j in root.iter("joint") if j.get("type") == "continuous"]
     if not cont:
-        return pin.buildModelFromUrdf(str(urdf)), types
+        return _pin_model(urdf, root, None), types
     for j in cont:
         j.set("type", "revolute")
         lim = j.find("limit")
@@ -349,7 +416,7 @@ def _urdf_model(urdf: Path, text: str | None = None) -> tuple[pin.Model, dict[st
             lim = ET.SubElement(j, "limit", {"effort": "0", "velocity": "0"})
         lim.set("lower", repr(-_UNBOUNDED))
         lim.set("upper", repr(_UNBOUNDED))
-    model = pin.buildModelFromXML(ET.tostring(root, encoding="unicode"))
+    model = _pin_model(urdf, root, ET.tostring(root, encoding="unicode"))
     lo, hi = np.array(model.lowerPositionLimit), np.array(model.upperPositionLimit)
     for j in cont:
         name = j.get("name", "")
@@ -360,11 +427,41 @@ def _urdf_model(urdf: Path, text: str | None = None) -> tuple[pin.Model, dict[st
     return model, types
 
 
+def frame_index(model: pin.Model, name: str) -> int:
+    """Pinocchio frame id of ``name``; where a URDF gives a link and a fixed joint the same
+    name (legal: they are separate namespaces; Unitree's Z1 ``gripperStator``), the link's
+    frame (``pin.getFrameId`` refuses the ambiguous name)."""
+    ids = [i for i, f in enumerate(model.frames) if f.name == name]
+    if len(ids) > 1:
+        body = [i for i in ids if model.frames[i].type == pin.FrameType.BODY]
+        return body[0] if body else ids[0]
+    return model.getFrameId(name)
+
+
+def _reduce(model: pin.Model, ids: list[int], q: np.ndarray) -> pin.Model:
+    """``pin.buildReducedModel`` of a model whose frame names may repeat (a link and a fixed
+    joint of one name: Pinocchio's reduction looks frames up by name and refuses)."""
+    names = [f.name for f in model.frames]
+    dup = {n for n in names if names.count(n) > 1}
+    if not dup:
+        return pin.buildReducedModel(model, ids, q)
+    model = pin.Model(model)
+    tag = "\x1fpfva-frame-"
+    for i, f in enumerate(model.frames):
+        if f.name in dup:
+            f.name = f"{f.name}{tag}{i}"
+    red = pin.buildReducedModel(model, ids, q)
+    for f in red.frames:
+        if tag in f.name:
+            f.name = f.name.split(tag, 1)[0]
+    return red
+
+
 def _build_model(urdf: Path, locked: Mapping[str, float | None]) -> pin.Model:
     model, _ = _urdf_model(urdf)
     if locked:
         ids, q = _lock_configuration(model, locked, str(urdf))
-        model = pin.buildReducedModel(model, ids, q)
+        model = _reduce(model, ids, q)
     return model
 
 
@@ -444,6 +541,14 @@ def load_urdf(urdf: str | Path, transmissions: str | Path | Transmission | Mappi
         _check_meshes(urdf, text, [Path(p) for p in package_dirs], check_meshes)
     locked_map = _as_lock_map(locked_joints)
     model = _build_model(urdf, locked_map)
+    mimic = {j.get("name"): j.find("mimic").get("joint") for j in ET.fromstring(text).iter("joint")
+             if j.find("mimic") is not None and model.existJointName(j.get("name", ""))}
+    if mimic:
+        warnings.warn(f"{urdf.name}: joint(s) with <mimic> are modelled as independent joints "
+                      "(their own transmission, torque and motion): "
+                      + ", ".join(f"{k} (mimics {v})" for k, v in mimic.items())
+                      + "; lock them (locked_joints, pfva diagnose --lock J) if they only "
+                      "follow another joint", stacklevel=2)
     if gravity is not None:
         model.gravity = pin.Motion(np.asarray(gravity, dtype=float), np.zeros(3))
     joints = [model.names[i] for i in range(1, model.njoints)]
@@ -456,6 +561,17 @@ def load_urdf(urdf: str | Path, transmissions: str | Path | Transmission | Mappi
         if transmissions is None:
             specs, offsets = read_urdf_transmissions(urdf, text=text, unmodelled=unmodelled)
             specs = {k: v for k, v in specs.items() if k not in locked_map}
+            # a ROS URDF often keeps the <transmission> of a joint it made fixed (Kinova's
+            # fingers) or left out (TALOS's one-arm file): it drives nothing; one warning
+            types = {j.get("name", ""): j.get("type") for j in ET.fromstring(text).iter("joint")
+                     if j.get("type") is not None}
+            idle = {k: types.get(k) or "not in the URDF" for k in specs
+                    if k not in joints and types.get(k) in (None, "fixed")}
+            if idle:
+                warnings.warn(f"{urdf.name}: ignoring the <transmission> element(s) of "
+                              f"joint(s) that do not move: "
+                              + ", ".join(f"{k} ({v})" for k, v in idle.items()), stacklevel=2)
+                specs = {k: v for k, v in specs.items() if k not in idle}
             unmodelled = {t: [j for j in js if j in joints] for t, js in unmodelled.items()}
             unmodelled = {t: js for t, js in unmodelled.items() if js}
             if unmodelled:
@@ -526,7 +642,7 @@ def example_robot(name: str, transmissions: Any = None, *, default: Any = None,
                          default=default,
                          locked_joints=locked if locked_joints is None else locked_joints,
                          package_dirs=[root.parent, root / "robots"], tool_frame=tool,
-                         name=name)
+                         name=name if name in EXAMPLE_ROBOTS else Path(rel).stem)
 
 
 def random_pfva_transmission(joint_names: Sequence[str], rng: np.random.Generator, *,
