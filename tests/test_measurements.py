@@ -551,3 +551,20 @@ def test_real_panda_log():
         assert np.sqrt(np.mean(diff**2)) < 0.03, j  # rad/s (signals ~0.7-0.9 rad/s RMS)
     assert np.abs(d.stack([f"{j}.ddq" for j in joints])).max() < 20.0  # rad/s^2
     assert d.meta["derivative_filter"]["cutoff_hz"] == 10.0
+
+
+def test_a_column_map_that_maps_no_channel_is_refused(tmp_path):
+    """A map giving only the time's scale used to read a headed log as no channel at all
+    (every other column dropped, in silence); it is refused, naming the two ways out, and
+    keep_unmapped keeps the file's own project-named columns."""
+    t = np.arange(0, 2000, 2.0)   # a logger's milliseconds
+    np.savetxt(tmp_path / "ms.csv", np.column_stack([t, np.sin(t / 1e3), np.cos(t / 1e3)]),
+               delimiter=",", header="t,j1.q,j1.tau", comments="")
+    with pytest.raises(MeasurementError, match="maps no channel.*keep_unmapped = true"):
+        read_measurement(tmp_path / "ms.csv", column_map={"time": {"source": "t",
+                                                                   "scale": 1e-3}})
+    with pytest.raises(MeasurementError, match="keep_unmapped must be true or false, got 'yes'"):
+        ColumnMap.from_dict({"keep_unmapped": "yes"})
+    m = read_measurement(tmp_path / "ms.csv", column_map={
+        "time": {"source": "t", "scale": 1e-3}, "keep_unmapped": True})
+    assert m.names == ["j1.q", "j1.tau"] and m.t[-1] == pytest.approx(1.998)

@@ -312,6 +312,16 @@ class ColumnMap:
             raise MeasurementError(
                 f"column map: duplicates must be one of {_DUPLICATE_POLICIES}, got {dup!r}"
             )
+        keep = d.get("keep_unmapped", False)
+        if not isinstance(keep, bool):
+            raise MeasurementError(f"column map: keep_unmapped must be true or false, got "
+                                   f"{keep!r}")
+        if not cols and not keep:
+            raise MeasurementError(
+                "column map: 'columns' maps no channel, so nothing but the time would be "
+                "read; give 'columns' (target = source, e.g. \"joint1.q\" = \"pos1\"), or "
+                "keep_unmapped = true to keep the file's own columns (named in the project "
+                "format) next to the mapped ones")
         bd = base_dir if base_dir is not None else d.get("base_dir")
         return cls(
             columns=cols,
@@ -325,7 +335,7 @@ class ColumnMap:
             degrees=degrees,
             files=files,
             duplicates=dup,
-            keep_unmapped=bool(d.get("keep_unmapped", False)),
+            keep_unmapped=keep,
             meta=dict(d.get("meta", {})),
             base_dir=None if bd is None else Path(bd),
         )
