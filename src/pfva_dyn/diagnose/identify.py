@@ -521,6 +521,7 @@ class Identifier(GramSolver, CandidateBuilder):
             self._build(rob)
             self.added_ = [k for k in added if k in self.candidates_]
             self.ratio_added_ = getattr(self, "ratio_added_", []) + [(key, c)]
+            self._backfit()   # the rebuilt switches were placed on the new baseline's residual
         else:
             if c.kind in ("stribeck", "coulomb", "efficiency") and self.added_:
                 # the switch (and a Stribeck velocity) placed again on the residual it is now
