@@ -163,3 +163,37 @@ def test_figures_have_data_units_and_sentences(cli_run):
     assert any("less than one revolution" in n and "joint2 FA" in n for n in sp["notes"])
     html = (out / "report.html").read_text(encoding="utf-8")
     assert "less than one revolution" in html
+
+
+def test_residual_against_time_shows_every_runs_held_out_part_and_breaks_at_joins(monkeypatch):
+    """Three runs fitted together: the last 30 % of each is held out, so three spans are
+    shaded, and the residual lines break where one run ends (no straight line across a
+    join); before, a held-out part was shaded only for one run split at one time."""
+    import importlib
+
+    import numpy as np
+
+    from pfva_dyn.diagnose import Identifier, prepare
+
+    figures = importlib.import_module("pfva_dyn.diagnose.report.figures")
+
+    R3 = arm3r.robot(case=3)
+    runs = [generate(R3, [fx.Viscous("joint2", "fa", 0.3)], duration=6.0, dt=2e-3,
+                     seed=50 + s)[0] for s in range(3)]
+    ident = Identifier(R3).fit(prepare(runs, R3))
+    ident.ladder(2)
+    seen = {}
+    finish = figures._finish
+
+    def spy(fig, fid, *a, **k):
+        if fid == "residual_time":
+            ax = fig.axes[0]
+            seen["spans"] = len(ax.patches)
+            seen["breaks"] = [int(np.isnan(ln.get_xdata()).sum()) for ln in ax.get_lines()
+                              if ln.get_gid() != figures._REF]
+        return finish(fig, fid, *a, **k)
+
+    monkeypatch.setattr(figures, "_finish", spy)
+    figures.figures(ident)
+    assert seen["spans"] == 3
+    assert seen["breaks"] == [2, 2]   # baseline and final, each broken at the two joins

@@ -315,16 +315,23 @@ def _residual_figures(ident: Any, units: Sequence[ChannelUnits], d0: Mapping[str
     sub = max(1, idx.size // 2000)   # at most ~2000 points per series
     chs = [u.channel for u in units]
     out = []
-    split = (run.meta.get("split") or {}).get("t_split")
-
-    # residual against time, the held-out part shaded
+    # residual against time, the held-out parts shaded (every run's, with several), the
+    # lines broken where one run ends and the next begins
+    held = np.asarray(run.held, bool)
+    edges = np.flatnonzero(np.diff(held.astype(int)) != 0) + 1
+    spans = [(tt[a], tt[b - 1]) for a, b in zip(np.r_[0, edges], np.r_[edges, held.size])
+             if held[a]]
+    starts = np.array([s0 for s0, *_ in run.segments] or [0])
+    seg = np.searchsorted(starts, idx[::sub], side="right")
+    cut = np.flatnonzero(np.diff(seg) != 0) + 1   # first point of each later run
+    ts = np.insert(tt[::sub], cut, np.nan)
     fig, axs = _small(m)
     for k, (ax, u) in enumerate(zip(axs, units)):
-        if split is not None:
-            ax.axvspan(split, tt[-1], color=HELD_OUT, alpha=0.15, lw=0, gid=_REF)
-            ax.axvline(split, color=HELD_OUT, lw=1.0, gid=_REF)
-        ax.plot(tt[::sub], r0[::sub, k], color=BASELINE, lw=0.6)
-        ax.plot(tt[::sub], r1[::sub, k], color=FINAL, lw=0.6)
+        for a, b in spans:
+            ax.axvspan(a, b, color=HELD_OUT, alpha=0.15, lw=0, gid=_REF)
+            ax.axvline(a, color=HELD_OUT, lw=1.0, gid=_REF)
+        ax.plot(ts, np.insert(r0[::sub, k], cut, np.nan), color=BASELINE, lw=0.6)
+        ax.plot(ts, np.insert(r1[::sub, k], cut, np.nan), color=FINAL, lw=0.6)
         _style(ax, u.where, "t [s]", f"residual [{u.torque}]")
     _legend(fig, _handles(("line", BASELINE, "baseline"), ("line", FINAL, "final"),
                           ("patch", HELD_OUT, "held-out part")))
