@@ -420,3 +420,21 @@ def test_cli_key_errors_are_printed_without_repr_quotes(tmp_path, capsys):
                  str(tmp_path / "x.html")]) == 2
     err = capsys.readouterr().err
     assert err.startswith(f"pfva view: error: {p}: joint 'j9' to lock is not in the model")
+
+
+@pytest.mark.parametrize("name,n,tool", [("ur3", 6, "tool0"), ("ur10", 6, "tool0"),
+                                         ("xarm7", 7, "link_eef"), ("z1", 6, "gripperStator")])
+def test_more_example_robots_by_name(name, n, tool):
+    """The arms of example-robot-data beyond ur5 and panda by name (their grippers locked),
+    with a tool frame; the CLI takes the same names."""
+    from pfva_dyn.cli.diagnose import load_robot
+    from pfva_dyn.dynamics import inverse_dynamics
+    from pfva_dyn.model import EXAMPLE_ROBOTS, example_robot
+
+    assert name in EXAMPLE_ROBOTS
+    rob = example_robot(name)
+    assert rob.n == n and rob.tool_frame == tool
+    assert rob.model.frames[rob.frame_id(tool)].name == tool
+    assert load_robot(name, "pfva").robot.n == n
+    q = np.zeros((1, rob.transmission.G.shape[1]))
+    assert np.all(np.isfinite(inverse_dynamics(rob, q, q, q)))

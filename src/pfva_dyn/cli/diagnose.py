@@ -47,7 +47,8 @@ _DUPLICATES = {"error": "raise", "drop": "drop", "first": "first"}
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the ``diagnose`` options to a parser."""
     parser.add_argument("--robot", required=True,
-                        help="URDF file, or example robot name (panda, ur5, arm3r)")
+                        help="URDF file, or example robot name (panda, ur3, ur5, ur10, xarm7, z1, "
+                             "arm3r)")
     parser.add_argument("--gravity", type=float, nargs=3, default=None,
                         metavar=("GX", "GY", "GZ"),
                         help="gravity in the URDF's world frame [m/s^2] (default: the robot's; "

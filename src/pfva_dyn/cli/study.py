@@ -30,7 +30,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest="study_command", required=True)
     p = sub.add_parser("rsf", help="RSF distribution study: which RSF for which joint")
     p.add_argument("--robot", required=True,
-                   help="arm3r, an example robot name (panda, ur5) or a URDF file")
+                   help="arm3r, an example robot name (panda, ur3, ur5, ur10, xarm7, z1) or a "
+                        "URDF file")
     p.add_argument("--transmissions", default=None,
                    help="TOML transmission spec (the joints not varied keep it)")
     p.add_argument("--tool-frame", default=None, help="end-effector frame of a URDF robot")

@@ -51,6 +51,10 @@ EXAMPLE_ROBOTS: dict[str, tuple[str, tuple[str, ...], str]] = {
     "ur5_limited": ("ur_description/urdf/ur5_joint_limited_robot.urdf", (), "tool0"),
     "panda": ("panda_description/urdf/panda.urdf",
               ("panda_finger_joint1", "panda_finger_joint2"), "panda_link8"),
+    "ur3": ("ur_description/urdf/ur3_robot.urdf", (), "tool0"),
+    "ur10": ("ur_description/urdf/ur10_robot.urdf", (), "tool0"),
+    "xarm7": ("xarm_description/urdf/xarm7.urdf", (), "link_eef"),
+    "z1": ("z1_description/urdf/z1.urdf", ("jointGripper",), "gripperStator"),
 }
 
 
@@ -618,8 +622,9 @@ def example_robot(name: str, transmissions: Any = None, *, default: Any = None,
     Parameters
     ----------
     name : str
-        One of :data:`EXAMPLE_ROBOTS` (``"ur5"``, ``"ur5_limited"``, ``"panda"``), or a path
-        under ``robots/`` of the example-robot-data share folder.
+        One of :data:`EXAMPLE_ROBOTS` (``"ur3"``, ``"ur5"``, ``"ur5_limited"``, ``"ur10"``,
+        ``"panda"``, ``"xarm7"``, ``"z1"``), or a path under ``robots/`` of the
+        example-robot-data share folder.
     transmissions : see :func:`load_urdf`
         Default: every joint gets ``default`` (or :func:`default_pfva`).
     locked_joints : sequence of str, optional
