@@ -243,8 +243,9 @@ def settling_length(sos: np.ndarray, dt: float, *, tol: float = 1e-3) -> float:
 
 
 def smooth_derivatives(phi: np.ndarray, dt: float, *, method: str = "butterworth",
-                       cutoff_hz: float, options: dict[str, Any] | None = None
-                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+                       cutoff_hz: float, options: dict[str, Any] | None = None,
+                       angles: bool = True
+                       ) -> tuple[np.ndarray | None, np.ndarray, np.ndarray, dict[str, Any]]:
     """Smoothed angles, velocities and accelerations of (T, m) angles.
 
     Parameters
@@ -260,6 +261,9 @@ def smooth_derivatives(phi: np.ndarray, dt: float, *, method: str = "butterworth
         first).
     cutoff_hz : float
     options : dict, optional
+    angles : bool
+        Also return the smoothed angles; ``False``: ``phi_s`` is ``None`` and never formed (a
+        (T, m) array less; the derivatives are the same numbers).
 
     Returns
     -------
@@ -273,11 +277,16 @@ def smooth_derivatives(phi: np.ndarray, dt: float, *, method: str = "butterworth
         sos = butter_sos(cutoff_hz, dt, int(opt.get("order", 4)))
         pl = padlen_for(cutoff_hz, dt, T)
         # column by column (one column's temporaries at a time; the same numbers)
-        qf, dq, ddq = (np.empty(np.shape(phi)) for _ in range(3))
+        qf = np.empty(np.shape(phi)) if angles else None
+        dq, ddq = np.empty(np.shape(phi)), np.empty(np.shape(phi))
         for k in range(np.shape(phi)[1]):
-            qf[:, k] = sosfiltfilt(sos, phi[:, k], padtype="odd", padlen=pl)
-            dq[:, k] = np.gradient(qf[:, k], dt, edge_order=2)
-            ddq[:, k] = np.gradient(dq[:, k], dt, edge_order=2)
+            f = sosfiltfilt(sos, phi[:, k], padtype="odd", padlen=pl)
+            if qf is not None:
+                qf[:, k] = f
+            d = np.gradient(f, dt, edge_order=2)
+            dq[:, k] = d
+            ddq[:, k] = np.gradient(d, dt, edge_order=2)
+            del f, d
         rec = {"method": "butterworth", "cutoff_hz": float(cutoff_hz),
                "order": int(opt.get("order", 4)), "zero_phase": True, "padtype": "odd",
                "padlen": pl, "differentiation": "central differences (np.gradient)",
@@ -292,8 +301,8 @@ def smooth_derivatives(phi: np.ndarray, dt: float, *, method: str = "butterworth
         kw = {"window_length": w, "polyorder": po, "delta": dt, "axis": 0, "mode": "interp"}
         rec = {"method": "savgol", "window": w, "polyorder": po, "cutoff_hz": float(cutoff_hz),
                "implementation": "scipy.signal.savgol_filter(deriv=0, 1, 2)"}
-        return (savgol_filter(phi, deriv=0, **kw), savgol_filter(phi, deriv=1, **kw),
-                savgol_filter(phi, deriv=2, **kw), rec)
+        return (savgol_filter(phi, deriv=0, **kw) if angles else None,
+                savgol_filter(phi, deriv=1, **kw), savgol_filter(phi, deriv=2, **kw), rec)
     if method.startswith("derivative:"):
         import derivative
 
@@ -306,14 +315,14 @@ def smooth_derivatives(phi: np.ndarray, dt: float, *, method: str = "butterworth
         elif kind == "kalman" and not opt:
             opt = {"alpha": (2 * math.pi * cutoff_hz) ** -4 * 1e-2}
         t = np.arange(T) * dt
-        qf = derivative.smooth_x(phi, t, kind=kind, axis=0, **opt)
+        qf = derivative.smooth_x(phi, t, kind=kind, axis=0, **opt) if angles else None
         dq = derivative.dxdt(phi, t, kind=kind, axis=0, **opt)
         ddq = derivative.dxdt(dq, t, kind=kind, axis=0, **opt)
         rec = {"method": method, "options": {k: (v if isinstance(v, (int, float, str))
                                                  else repr(v)) for k, v in opt.items()},
                "cutoff_hz": float(cutoff_hz),
                "implementation": f"derivative.dxdt(kind={kind!r}) twice"}
-        return np.asarray(qf), np.asarray(dq), np.asarray(ddq), rec
+        return (None if qf is None else np.asarray(qf)), np.asarray(dq), np.asarray(ddq), rec
     raise ValueError(f"smoother must be one of {list(SMOOTHERS)} or 'derivative:<kind>', "
                      f"got {method!r}")
 
@@ -334,7 +343,8 @@ def _noise_paths(dt: float, *, method: str, cutoff_hz: float, torque_sos: np.nda
         x[L // 2] = 1.0
     else:
         x = np.random.default_rng(0).normal(size=(L, 1))
-    _, b, c, _ = smooth_derivatives(x, dt, method=method, cutoff_hz=cutoff_hz, options=options)
+    _, b, c, _ = smooth_derivatives(x, dt, method=method, cutoff_hz=cutoff_hz, options=options,
+                                    angles=False)
     out = []
     for y in (x, b, c):
         if torque_sos is not None:
@@ -419,8 +429,8 @@ def estimate_states(q_cols: np.ndarray, theta_meas: np.ndarray, robot: PFVARobot
                     cutoff_hz: float | None = None, method: str = "butterworth",
                     options: dict[str, Any] | None = None, fuse: bool = True,
                     filter_torque: bool = True, q_raw: np.ndarray | None = None,
-                    theta_raw: np.ndarray | None = None, t_raw: np.ndarray | None = None
-                    ) -> StateEstimate:
+                    theta_raw: np.ndarray | None = None, t_raw: np.ndarray | None = None,
+                    overwrite_input: bool = False) -> StateEstimate:
     """Input angles and derivatives from the input encoders and, where present, the output
     encoders.
 
@@ -452,13 +462,15 @@ def estimate_states(q_cols: np.ndarray, theta_meas: np.ndarray, robot: PFVARobot
     t_raw : (T_raw,) array, optional
         The times of ``q_raw`` [s] when they are not uniform (the encoders' white error
         level is read from divided differences at these times).
+    overwrite_input : bool
+        ``q_cols`` (float64) may be overwritten by the angles φ (no (T, m) copy of a long
+        run's angles; ``q_raw`` may be ``q_cols`` itself: the resolutions are read first).
 
     Returns
     -------
     StateEstimate
     """
     T, m = q_cols.shape
-    phi = (q_cols - angle_offset) * angle_scale
     qr = q_cols if q_raw is None else q_raw
     thr = theta_meas if theta_raw is None else theta_raw
     tr_ = None if q_raw is None else t_raw   # the raw samples' times (irregular runs)
@@ -469,6 +481,11 @@ def estimate_states(q_cols: np.ndarray, theta_meas: np.ndarray, robot: PFVARobot
         encoder_resolution(thr[:, i], tr_) if np.all(np.isfinite(thr[:, i])) else None
         for i in range(n)]
     sig_out = np.array([r["std"] if r else np.nan for r in res_out])
+    # φ = (q − offset) · scale, the same arithmetic with one (T, m) array (or none: q itself)
+    own = overwrite_input and isinstance(q_cols, np.ndarray) and q_cols.dtype == np.float64 \
+        and q_cols.flags.writeable
+    phi = np.subtract(q_cols, angle_offset, out=q_cols if own else None)
+    phi *= angle_scale
     rec: dict[str, Any] = {
         # one naming of inputs: ``J.joint`` for a single-input joint (never ``J.motor``)
         "input_encoders": {(name[: -len(".motor")] + ".joint" if name.endswith(".motor")
@@ -477,7 +494,8 @@ def estimate_states(q_cols: np.ndarray, theta_meas: np.ndarray, robot: PFVARobot
         "output_encoders": {j: r for j, r in zip(robot.transmission.joint_names, res_out)
                             if r is not None}}
     if fuse and np.any(np.isfinite(sig_out)):
-        phi, cov, frec = fuse_output_encoders(phi, theta_meas, robot, sig_in, sig_out)
+        phi, cov, frec = fuse_output_encoders(phi, theta_meas, robot, sig_in, sig_out,
+                                              overwrite_phi=True)   # φ is ours
         rec["fusion"] = frec
     else:
         cov = np.diag(sig_in**2)
@@ -490,7 +508,7 @@ def estimate_states(q_cols: np.ndarray, theta_meas: np.ndarray, robot: PFVARobot
     sos = butter_sos(cutoff_hz, dt)
     settle = settling_length(sos, dt)
     _, dph, ddph, srec = smooth_derivatives(phi, dt, method=method, cutoff_hz=cutoff_hz,
-                                            options=options)
+                                            options=options, angles=False)
     gains = noise_gains(dt, method=method, cutoff_hz=cutoff_hz,
                         torque_sos=sos if filter_torque else None,
                         torque_padlen=padlen_for(cutoff_hz, dt, T), options=options)

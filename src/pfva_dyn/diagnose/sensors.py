@@ -15,6 +15,7 @@ and the fusion of PFVA output encoders with the input encoders.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -108,7 +109,7 @@ def encoder_resolution(x: np.ndarray, t: np.ndarray | None = None) -> dict[str, 
     return unquantized()
 
 
-def raw_noise_std(y: np.ndarray) -> np.ndarray:
+def raw_noise_std(y: np.ndarray | Sequence[np.ndarray]) -> np.ndarray:
     """Robust white-noise std per column from second differences (MAD / √6).
 
     Smooth signals contribute ``y'' dt²`` (negligible at sensor rates); isolated jumps (Coulomb
@@ -116,18 +117,22 @@ def raw_noise_std(y: np.ndarray) -> np.ndarray:
 
     Parameters
     ----------
-    y : (T, k) array
+    y : (T, k) array, or a sequence of k (T,) columns
+        The columns need not be stacked (a long run's columns as measured: no (T, k) copy).
 
     Returns
     -------
     (k,) array
     """
-    y = np.asarray(y, float)
-    if y.shape[0] < 5:
-        return np.zeros(y.shape[1])
-    out = np.empty(y.shape[1])
-    for k in range(y.shape[1]):   # column by column: temporaries of one column, same numbers
-        c = y[:, k]
+    if isinstance(y, (list, tuple)):
+        cols = [np.asarray(c, float) for c in y]
+    else:
+        a = np.asarray(y, float)
+        cols = [a[:, k] for k in range(a.shape[1])]
+    out = np.zeros(len(cols))
+    if not cols or cols[0].shape[0] < 5:
+        return out
+    for k, c in enumerate(cols):   # column by column: temporaries of one column, same numbers
         d2 = c[2:] - 2 * c[1:-1] + c[:-2]
         med = np.median(d2)
         out[k] = 1.4826 * np.median(np.abs(d2 - med)) / math.sqrt(6.0)
@@ -136,8 +141,8 @@ def raw_noise_std(y: np.ndarray) -> np.ndarray:
 
 def fuse_output_encoders(phi: np.ndarray, theta_meas: np.ndarray, robot: PFVARobot,
                          sigma_in: np.ndarray, sigma_out: np.ndarray, *,
-                         consistency: float = 4.0) -> tuple[np.ndarray, np.ndarray,
-                                                            dict[str, Any]]:
+                         consistency: float = 4.0, overwrite_phi: bool = False
+                         ) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
     """Fuse PFVA output encoders with the input encoders (weighted least squares).
 
     For a PFVA joint with input measurements m = (φ_v, φ_f) of covariance Σ = diag(σ_v², σ_f²)
@@ -160,6 +165,8 @@ def fuse_output_encoders(phi: np.ndarray, theta_meas: np.ndarray, robot: PFVARob
         A joint is fused only if the RMS of θ − g m − c is at most this many times the std
         the resolutions predict (otherwise the encoders disagree: see the ``ratio``
         candidate).
+    overwrite_phi : bool
+        Fuse into ``phi`` itself (a float64 array; no (T, m) copy) and return it.
 
     Returns
     -------
@@ -171,7 +178,9 @@ def fuse_output_encoders(phi: np.ndarray, theta_meas: np.ndarray, robot: PFVARob
         ``theta_std_before`` / ``theta_std_after`` [rad].
     """
     tr = robot.transmission
-    out = np.array(phi, float, copy=True)
+    # in place: each joint reads and writes only its own inputs' columns (the same numbers)
+    out = phi if overwrite_phi and isinstance(phi, np.ndarray) and phi.dtype == np.float64 \
+        and phi.flags.writeable else np.array(phi, float, copy=True)
     cov = np.diag(np.asarray(sigma_in, float) ** 2)
     rec: dict[str, Any] = {}
     for i, j in enumerate(tr.joint_names):

@@ -218,7 +218,8 @@ class PreparedRun:
     tau : (T, m_c) array
         Measured torques in channel units [N·m, N] (filtered if ``sos`` is set).
     theta_meas : (T, n) array
-        Output-encoder angles of PFVA joints [rad]; NaN columns where absent.
+        Output-encoder angles of PFVA joints [rad]; NaN columns where absent (a read-only
+        all-NaN view, taking no memory, when the run has no output encoder).
     cmap : ChannelMap
     meta : dict
         Measurement meta plus the preparation record (``derivative_filter``,
@@ -364,14 +365,19 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
     from .estimation import estimate_states, padlen_for
     from .sensors import raw_noise_std
 
+    # a long run's columns are used as measured, without (T, m) copies that nothing needs
+    # (a uniform run is its own raw run; its angles are overwritten by φ once read)
     theta = _output_encoders(m, robot)
-    raw_noise = raw_noise_std(raw.stack(list(cm.channels)))
+    raw_noise = raw_noise_std([raw.channel(c) for c in cm.channels])
     given = all(m.has(c[:-2] + ".dq") and m.has(c[:-2] + ".ddq") for c in need_q)
-    est = estimate_states(m.stack(need_q), theta, robot, m.dt, angle_scale=cm.angle_scale,
+    q = m.stack(need_q)
+    est = estimate_states(q, theta, robot, m.dt, angle_scale=cm.angle_scale,
                           angle_offset=cm.angle_offset, cutoff_hz=cutoff_hz, method=method,
                           options=smoother_options, fuse=fuse, filter_torque=filter_torque,
-                          q_raw=raw.stack(need_q), theta_raw=_output_encoders(raw, robot),
-                          t_raw=None if sampling is None else raw.t)
+                          q_raw=q if raw is m else raw.stack(need_q),
+                          theta_raw=theta if raw is m else _output_encoders(raw, robot),
+                          t_raw=None if sampling is None else raw.t, overwrite_input=True)
+    del q
     cutoff_hz = est.cutoff_hz
     dt = m.dt
     phi, dphi, ddphi = est.phi, est.dphi, est.ddphi
@@ -380,7 +386,6 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
         ddphi = m.stack(cm.columns("ddq")) * cm.angle_scale
         est.record["smoother"] = {"method": "none (velocities and accelerations given in the "
                                             "run)"}
-    tau = m.stack(list(cm.channels))
     sos = None
     padlen = 0
     meta = dict(m.meta)
@@ -390,14 +395,18 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
                      "angle_cov": est.angle_cov.tolist(), "gains": est.gains.tolist()}
     meta["derivative_filter"] = est.record["smoother"]
     if filter_torque:
-        from .chunks import filtfilt
+        from .chunks import filtfilt_columns
 
         sos = est.sos
         padlen = padlen_for(cutoff_hz, dt, len(m))
-        tau = filtfilt(sos, tau, padlen)   # the filter of the predicted columns
+        # the filter of the predicted columns, column by column from the measured ones
+        tau = (filtfilt_columns(sos, [m.channel(c) for c in cm.channels], padlen)
+               if cm.channels else m.stack([]))
         meta["torque_filter"] = {"method": "butterworth", "order": 4, "zero_phase": True,
                                  "cutoff_hz": float(cutoff_hz), "parallel": True,
                                  "note": "predicted torque columns are filtered identically"}
+    else:
+        tau = m.stack(list(cm.channels))
     fdt = max(dt, 1.0 / (10.0 * cutoff_hz)) if fit_dt is None else max(float(fit_dt), dt)
     step = max(1, int(round(fdt / dt)))
     e = est.settling_s if edge is None else float(edge)
@@ -415,17 +424,26 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
     return {"t": m.t.copy(), "phi": phi, "dphi": dphi, "ddphi": ddphi, "tau": tau,
             "theta": theta, "meta": meta, "sos": sos, "padlen": padlen, "idx": idx,
             "wstep": wstep, "dt": dt, "cutoff_hz": cutoff_hz, "sampling": sampling,
-            "t_raw": raw.t.copy()}
+            "t_raw": None if sampling is None else raw.t.copy()}
 
 
 def _output_encoders(m: _meas.Measurement, robot: PFVARobot) -> np.ndarray:
-    """(T, n) output-encoder angles of PFVA joints, NaN where absent."""
-    theta = np.full((len(m), robot.n), np.nan)
+    """(T, n) output-encoder angles of PFVA joints, NaN where absent; a run without any is a
+    read-only all-NaN view (no memory: nothing but the encoder checks reads it)."""
     tr = robot.transmission
-    for i, j in enumerate(tr.joint_names):
-        if isinstance(tr.specs[j], PFVA) and m.has(f"{j}.q"):
-            theta[:, i] = m.channel(f"{j}.q")
+    have = [(i, j) for i, j in enumerate(tr.joint_names)
+            if isinstance(tr.specs[j], PFVA) and m.has(f"{j}.q")]
+    if not have:
+        return _no_encoders(len(m), robot.n)
+    theta = np.full((len(m), robot.n), np.nan)
+    for i, j in have:
+        theta[:, i] = m.channel(f"{j}.q")
     return theta
+
+
+def _no_encoders(T: int, n: int) -> np.ndarray:
+    """(T, n) all-NaN read-only view: no output encoders."""
+    return np.broadcast_to(np.float64(np.nan), (T, n))
 
 
 def prepare(measurement: _meas.Measurement | Sequence[_meas.Measurement], robot: PFVARobot, *,
@@ -624,13 +642,17 @@ def _join(parts: list[dict[str, Any]], vparts: list[dict[str, Any]], runs: list[
                               "validation_state_estimation": b["meta"]["state_estimation"],
                               "validation_noise": b["meta"]["noise"]})
     cat = {k: np.concatenate([p[k] for p in allp], axis=0)
-           for k in ("phi", "dphi", "ddphi", "tau", "theta")}
+           for k in ("phi", "dphi", "ddphi", "tau")}
+    cat["theta"] = (_no_encoders(T, allp[0]["theta"].shape[1])
+                    if all(p["theta"].strides == (0, 0) for p in allp)   # none has encoders
+                    else np.concatenate([p["theta"] for p in allp], axis=0))
     sampling = None
     if any(p["sampling"] is not None for p in allp):
         from .estimation import SegmentedSampling
 
-        sampling = SegmentedSampling.of([(p["sampling"], p["t"] + sh, p["t_raw"] + sh)
-                                         for p, sh in zip(allp, shifts)])
+        sampling = SegmentedSampling.of([
+            (p["sampling"], p["t"] + sh, (p["t"] if p["t_raw"] is None else p["t_raw"]) + sh)
+            for p, sh in zip(allp, shifts)])
     a = parts[0]
     return PreparedRun(np.concatenate(tcat), cat["phi"], cat["dphi"], cat["ddphi"], cat["tau"],
                        cat["theta"], cm, meta, a["sos"], a["padlen"], np.concatenate(idx),
