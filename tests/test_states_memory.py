@@ -58,9 +58,22 @@ def test_filtfilt_in_a_workspace_equals_sosfiltfilt_bit_for_bit(fc):
 def test_filtfilt_without_the_in_place_kernel_falls_back(monkeypatch):
     sos = butter(4, 5.0, fs=1000.0, output="sos")
     x = np.random.default_rng(1).normal(size=(3000, 5))
+    ref = sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=300)
     monkeypatch.setattr(chunks, "_sosfilt_inplace", lambda: None)
-    np.testing.assert_array_equal(chunks.filtfilt(sos, x, 300, work=chunks.Workspace()),
-                                  sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=300))
+    np.testing.assert_array_equal(chunks.filtfilt(sos, x, 300, work=chunks.Workspace()), ref)
+
+
+def test_a_kernel_that_does_not_give_sosfiltfilt_numbers_is_not_used(monkeypatch):
+    import scipy.signal._sosfilt as private
+
+    chunks._sosfilt_inplace.cache_clear()
+    monkeypatch.setattr(private, "_sosfilt", lambda sos, x, zi: None)   # filters nothing
+    try:
+        assert chunks._sosfilt_inplace() is None
+    finally:
+        monkeypatch.undo()
+        chunks._sosfilt_inplace.cache_clear()
+    assert chunks._sosfilt_inplace() is not None
 
 
 @pytest.mark.parametrize("T", [3000, 80000])   # one thread; two threads (≥ 2²⁰ values)
@@ -146,3 +159,24 @@ def test_prepared_torques_are_the_filter_of_the_measured_columns(robot):
     th = joined.theta_meas
     assert th.strides != (0, 0) and np.isnan(th[: m.t.size]).all()
     assert np.isfinite(th[m.t.size:]).any()
+
+
+def test_raw_states_of_an_irregular_run_are_the_whole_spline(robot):
+    """The states at the raw times of a jittered run (alone, and joined to a validation run)
+    are spline-interpolated column by column: the numbers of one spline over all columns."""
+    from scipy.interpolate import CubicSpline
+
+    from pfva_dyn.diagnose.estimation import sample_states
+
+    m, _ = generate(robot, [], duration=4.0, dt=2e-3, seed=8, jitter=0.2)
+    v, _ = generate(robot, [], duration=3.0, dt=2e-3, seed=9, jitter=0.2)
+    for run in (prepare(m, robot), prepare(m, robot, validation=v)):
+        assert run.sampling is not None
+        got = sample_states(run)
+        smp = run.sampling
+        parts = getattr(smp, "parts", None) or [(slice(None), slice(None), smp)]
+        for x, y in zip((run.phi, run.dphi, run.ddphi), got):
+            ref = np.concatenate([CubicSpline(run.t[g], x[g], axis=0)(smp.t_raw[r])
+                                  for g, r, _ in parts], axis=0)
+            assert y.shape == ref.shape == (smp.t_raw.size, x.shape[1])
+            np.testing.assert_array_equal(y, ref)

@@ -21,6 +21,7 @@ every sample (and filters a segment's ends exactly, in a window).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -93,8 +94,7 @@ class Workspace:
             for i, b in enumerate(self._free):
                 if b.size >= n:
                     return self._free.pop(i)
-            if self._free:   # too small: replaced by a larger one
-                self._free.pop(0)
+            self._free.clear()   # all too small: freed before a larger one is made
         return np.empty(n)
 
     def give(self, b: np.ndarray) -> None:
@@ -120,24 +120,33 @@ class Workspace:
         return self._zi[key]
 
 
+@functools.lru_cache(maxsize=1)
 def _sosfilt_inplace() -> Any:
     """SciPy's in-place second-order-sections kernel (what ``sosfilt`` runs on its copy of
-    the input), or None if this SciPy has no such private function: then :func:`filtfilt`
+    the input), or None if this SciPy has no such private function or it does not give
+    ``sosfiltfilt``'s numbers exactly on a test signal (checked once): then :func:`filtfilt`
     calls ``sosfiltfilt`` itself."""
     try:
+        from scipy.signal import butter, sosfiltfilt
         from scipy.signal._sosfilt import _sosfilt
-    except ImportError:   # pragma: no cover - other SciPy versions
+
+        sos = butter(4, 0.05, output="sos")
+        x = np.random.default_rng(0).normal(size=(200, 3)).cumsum(axis=0)
+        got = np.empty_like(x)
+        _zero_phase_into(sos, x, 30, got, Workspace(), _sosfilt)
+        ok = np.array_equal(got, sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=30))
+    except (ImportError, TypeError, ValueError):   # pragma: no cover - other SciPy versions
         return None
-    return _sosfilt
+    return _sosfilt if ok else None
 
 
 def _zero_phase_into(sos: Any, x: np.ndarray, padlen: int, dst: np.ndarray,
-                     ws: Workspace) -> None:
+                     ws: Workspace, kernel: Any = None) -> None:
     """``dst[...] = sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=padlen)`` of a (r, w)
     block, computed as SciPy does (odd extension, the forward pass from the steady state of
     the first sample, the backward pass from that of the last), in one buffer of ``ws``:
     the same numbers (the tests compare them bitwise)."""
-    kernel = _sosfilt_inplace()
+    kernel = _sosfilt_inplace() if kernel is None else kernel
     r, w = x.shape
     p = int(padlen)
     L = r + 2 * p

@@ -133,10 +133,15 @@ def excitation_bandwidth(x: np.ndarray, dt: float, *, noise_std: Any = None,
     w = np.hanning(T)
 
     def power(k: int) -> np.ndarray:
-        """Periodogram of column k (one column's temporaries at a time)."""
-        xd = x[:, k] - np.linspace(x[0, k], x[-1, k], T)  # remove the trend: no step at the ends
+        """Periodogram of column k (one column's temporaries at a time, in place where the
+        arithmetic allows: the same numbers)."""
+        xd = np.linspace(x[0, k], x[-1, k], T)
+        np.subtract(x[:, k], xd, out=xd)   # remove the trend: no step at the ends
         mean = np.cumsum(xd)[-1] / T   # summed in order, as the mean over all columns was
-        return np.abs(np.fft.rfft((xd - mean) * w)) ** 2
+        xd -= mean
+        xd *= w
+        p = np.abs(np.fft.rfft(xd))
+        return np.square(p, out=p)
 
     f = np.fft.rfftfreq(T, dt)
     df = float(f[1])
@@ -565,9 +570,7 @@ class Sampling:
 
     def at_raw(self, t: np.ndarray, *arrays: np.ndarray) -> list[np.ndarray]:
         """Smooth grid signals (T, k) evaluated at the raw times (cubic spline)."""
-        from scipy.interpolate import CubicSpline
-
-        return [CubicSpline(t, a, axis=0)(self.t_raw) for a in arrays]
+        return [_spline_at(t, a, self.t_raw) for a in arrays]
 
 
 @dataclass
@@ -607,10 +610,24 @@ class SegmentedSampling:
 
     def at_raw(self, t: np.ndarray, *arrays: np.ndarray) -> list[np.ndarray]:
         """Grid signals at the raw times, segment by segment (no spline across segments)."""
-        from scipy.interpolate import CubicSpline
+        return [np.concatenate([a[g] if s is None else _spline_at(t[g], a[g], self.t_raw[r])
+                                for g, r, s in self.parts], axis=0) for a in arrays]
 
-        return [np.concatenate([a[g] if s is None else CubicSpline(t[g], a[g], axis=0)(
-            self.t_raw[r]) for g, r, s in self.parts], axis=0) for a in arrays]
+
+def _spline_at(t: np.ndarray, a: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """``CubicSpline(t, a, axis=0)(at)`` column by column: the coefficients of one column at
+    a time (four times its size) instead of all columns' (the same numbers: the spline's
+    banded solve treats every column alike)."""
+    from scipy.interpolate import CubicSpline
+
+    a = np.asarray(a)
+    if a.ndim == 1:
+        return CubicSpline(t, a)(at)
+    out = np.empty((np.size(at),) + a.shape[1:], dtype=np.result_type(a, float))
+    flat, of = a.reshape(a.shape[0], -1), out.reshape(out.shape[0], -1)
+    for k in range(flat.shape[1]):
+        of[:, k] = CubicSpline(t, flat[:, k])(at)
+    return out
 
 
 def sample_states(run: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
