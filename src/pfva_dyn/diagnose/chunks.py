@@ -151,16 +151,18 @@ def _zero_phase_into(sos: Any, x: np.ndarray, padlen: int, dst: np.ndarray,
     p = int(padlen)
     L = r + 2 * p
     s6, zi0 = ws.sections(sos)
-    buf = ws.take(w * L)
+    buf = ws.take((w + 1) * L)
     try:
         A = buf[: w * L].reshape(w, L)
+        tmp = buf[w * L: (w + 1) * L]
         A[:, p: p + r] = x.T
         if p:
             A[:, :p] = (2 * x[0:1] - x[p:0:-1]).T
             A[:, p + r:] = (2 * x[-1:] - x[-2:-(p + 2):-1]).T
         kernel(s6, A, zi0[None, :, :] * A[:, :1, None])
-        for row in A:   # reversed in place, row by row (one row's temporary)
-            row[:] = row[::-1]
+        for row in A:   # reversed in place, row by row through one row of the buffer
+            np.copyto(tmp, row[::-1])
+            row[:] = tmp
         kernel(s6, A, zi0[None, :, :] * A[:, :1, None])
         dst[...] = A[:, ::-1][:, p: p + r].T
     finally:
