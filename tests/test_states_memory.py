@@ -1,9 +1,8 @@
-"""Issue 14: preparing a long run without (T, m) copies nothing needs, and filtering chunks in
-reused buffers, gives the same numbers bit for bit.
+"""Issue 14: preparing a long run without (T, m) copies nothing needs gives the same numbers
+bit for bit.
 
-* :func:`~.chunks.filtfilt` with a :class:`~.chunks.Workspace` (SciPy's in-place kernel on
-  reused buffers) and :func:`~.chunks.filtfilt_columns` (columns filtered one by one, not
-  stacked) equal ``scipy.signal.sosfiltfilt`` exactly.
+* :func:`~.chunks.filtfilt_columns` (columns filtered one by one, not stacked) equals
+  ``scipy.signal.sosfiltfilt`` exactly.
 * The state estimation's memory savings (angles overwritten in place, the smoothed angles not
   formed, fusion in place, torque noise from the columns as measured) change no number.
 * A run without output encoders keeps a zero-memory all-NaN ``theta_meas``.
@@ -13,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.signal import butter, sosfiltfilt
+from scipy.signal import butter
 
 from pfva_dyn.diagnose import chunks, generate, prepare
 from pfva_dyn.diagnose.estimation import estimate_states, smooth_derivatives
@@ -25,55 +24,6 @@ from pfva_dyn.model.effects import Viscous
 @pytest.fixture(scope="module")
 def robot():
     return arm3r.robot(case=3)
-
-
-# shapes: narrow, a 3-D stack, a wide array filtered in blocks by two threads, a short one
-SHAPES = [((5000,), 100), ((5000, 3), 1645), ((2000, 2, 3), 0), ((30000, 40), 1645),
-          ((20, 4), 19)]
-
-
-@pytest.mark.parametrize("fc", [1.8, 40.0])
-def test_filtfilt_in_a_workspace_equals_sosfiltfilt_bit_for_bit(fc):
-    sos = butter(4, fc, fs=1000.0, output="sos")
-    rng = np.random.default_rng(0)
-    ws = chunks.Workspace()
-    for shape, pad in SHAPES:
-        x = np.cumsum(rng.normal(size=shape), axis=0) + rng.normal(size=shape)
-        ref = sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=pad)
-        got = chunks.filtfilt(sos, x, pad, work=ws)
-        assert got.shape == x.shape
-        np.testing.assert_array_equal(got, ref)
-        np.testing.assert_array_equal(chunks.filtfilt(sos, x, pad), ref)
-    assert chunks._blocked((30000, 40)) and not chunks._blocked((5000, 3))
-    # the result is the workspace's buffer: the next call of the same shape overwrites it
-    x = rng.normal(size=(500, 2))
-    a = chunks.filtfilt(sos, x, 27, work=ws)
-    b = chunks.filtfilt(sos, 2.0 * x, 27, work=ws)
-    assert a is not b and np.shares_memory(a, b)
-    # a pad as long as the input: sosfiltfilt's own error, with or without a workspace
-    with pytest.raises(ValueError, match="padlen"):
-        chunks.filtfilt(sos, x[:20], 20, work=ws)
-
-
-def test_filtfilt_without_the_in_place_kernel_falls_back(monkeypatch):
-    sos = butter(4, 5.0, fs=1000.0, output="sos")
-    x = np.random.default_rng(1).normal(size=(3000, 5))
-    ref = sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=300)
-    monkeypatch.setattr(chunks, "_sosfilt_inplace", lambda: None)
-    np.testing.assert_array_equal(chunks.filtfilt(sos, x, 300, work=chunks.Workspace()), ref)
-
-
-def test_a_kernel_that_does_not_give_sosfiltfilt_numbers_is_not_used(monkeypatch):
-    import scipy.signal._sosfilt as private
-
-    chunks._sosfilt_inplace.cache_clear()
-    monkeypatch.setattr(private, "_sosfilt", lambda sos, x, zi: None)   # filters nothing
-    try:
-        assert chunks._sosfilt_inplace() is None
-    finally:
-        monkeypatch.undo()
-        chunks._sosfilt_inplace.cache_clear()
-    assert chunks._sosfilt_inplace() is not None
 
 
 @pytest.mark.parametrize("T", [3000, 80000])   # one thread; two threads (≥ 2²⁰ values)

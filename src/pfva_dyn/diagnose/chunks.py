@@ -21,7 +21,6 @@ every sample (and filters a segment's ends exactly, in a window).
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -29,8 +28,7 @@ from typing import Any
 import numpy as np
 
 __all__ = ["DEFAULT_CHUNK", "windows", "lowpass", "overlap_samples", "segments_of",
-           "grid_columns", "filtfilt", "filtfilt_columns", "Workspace", "sparse_on_grid",
-           "blend"]
+           "grid_columns", "filtfilt", "filtfilt_columns", "sparse_on_grid", "blend"]
 
 #: Default chunk core length [samples]: windows of this plus twice the overlap stay in the
 #: processor cache, where the filter runs several times faster than over a long array.
@@ -68,143 +66,27 @@ def segments_of(run: Any) -> list[tuple[int, int, int, Any]]:
     return [(0, int(run.t.size), int(run.padlen), run.sos)]
 
 
-def _blocked(shape: tuple[int, ...]) -> bool:
-    """Whether :func:`filtfilt` filters an array of this shape in blocks of columns."""
-    k = int(np.prod(shape[1:], dtype=int))
-    return k >= 4 and shape[0] * k >= 1 << 20
-
-
-class Workspace:
-    """Buffers of :func:`filtfilt` reused from chunk to chunk: a loop over a run's chunks holds
-    one, so that every window is filtered in the same memory instead of fresh arrays (which
-    the allocator would map and unmap, window after window: the kernel's page clearing was a
-    sixth of a long diagnosis' CPU time). Thread-safe: each block job takes its own buffer."""
-
-    def __init__(self) -> None:
-        import threading
-
-        self._lock = threading.Lock()
-        self._free: list[np.ndarray] = []
-        self._res = np.empty(0)
-        self._zi: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
-
-    def take(self, n: int) -> np.ndarray:
-        """A float buffer of at least ``n`` values (give it back with :meth:`give`)."""
-        with self._lock:
-            for i, b in enumerate(self._free):
-                if b.size >= n:
-                    return self._free.pop(i)
-            self._free.clear()   # all too small: freed before a larger one is made
-        return np.empty(n)
-
-    def give(self, b: np.ndarray) -> None:
-        with self._lock:
-            self._free.append(b)
-
-    def result(self, shape: tuple[int, ...]) -> np.ndarray:
-        """The C-contiguous result array of one call (overwritten by the next)."""
-        n = int(np.prod(shape, dtype=int))
-        if self._res.size < n:
-            self._res = np.empty(0)   # the old one freed first
-            self._res = np.empty(n)
-        return self._res[:n].reshape(shape)
-
-    def sections(self, sos: Any) -> tuple[np.ndarray, np.ndarray]:
-        """(sos as C-contiguous float, ``sosfilt_zi(sos)``), computed once per filter."""
-        a = np.ascontiguousarray(sos, dtype=float)
-        key = a.tobytes()
-        if key not in self._zi:
-            from scipy.signal import sosfilt_zi
-
-            self._zi[key] = (a, sosfilt_zi(a))
-        return self._zi[key]
-
-
-@functools.lru_cache(maxsize=1)
-def _sosfilt_inplace() -> Any:
-    """SciPy's in-place second-order-sections kernel (what ``sosfilt`` runs on its copy of
-    the input), or None if this SciPy has no such private function or it does not give
-    ``sosfiltfilt``'s numbers exactly on a test signal (checked once): then :func:`filtfilt`
-    calls ``sosfiltfilt`` itself."""
-    try:
-        from scipy.signal import butter, sosfiltfilt
-        from scipy.signal._sosfilt import _sosfilt
-
-        sos = butter(4, 0.05, output="sos")
-        x = np.random.default_rng(0).normal(size=(200, 3)).cumsum(axis=0)
-        got = np.empty_like(x)
-        _zero_phase_into(sos, x, 30, got, Workspace(), _sosfilt)
-        ok = np.array_equal(got, sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=30))
-    except (ImportError, TypeError, ValueError):   # pragma: no cover - other SciPy versions
-        return None
-    return _sosfilt if ok else None
-
-
-def _zero_phase_into(sos: Any, x: np.ndarray, padlen: int, dst: np.ndarray,
-                     ws: Workspace, kernel: Any = None) -> None:
-    """``dst[...] = sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=padlen)`` of a (r, w)
-    block, computed as SciPy does (odd extension, the forward pass from the steady state of
-    the first sample, the backward pass from that of the last), in one buffer of ``ws``:
-    the same numbers (the tests compare them bitwise)."""
-    kernel = _sosfilt_inplace() if kernel is None else kernel
-    r, w = x.shape
-    p = int(padlen)
-    L = r + 2 * p
-    s6, zi0 = ws.sections(sos)
-    buf = ws.take((w + 1) * L)
-    try:
-        A = buf[: w * L].reshape(w, L)
-        tmp = buf[w * L: (w + 1) * L]
-        A[:, p: p + r] = x.T
-        if p:
-            A[:, :p] = (2 * x[0:1] - x[p:0:-1]).T
-            A[:, p + r:] = (2 * x[-1:] - x[-2:-(p + 2):-1]).T
-        kernel(s6, A, zi0[None, :, :] * A[:, :1, None])
-        for row in A:   # reversed in place, row by row through one row of the buffer
-            np.copyto(tmp, row[::-1])
-            row[:] = tmp
-        kernel(s6, A, zi0[None, :, :] * A[:, :1, None])
-        dst[...] = A[:, ::-1][:, p: p + r].T
-    finally:
-        ws.give(buf)
-
-
-def filtfilt(sos: Any, x: np.ndarray, padlen: int, work: Workspace | None = None
-             ) -> np.ndarray:
+def filtfilt(sos: Any, x: np.ndarray, padlen: int) -> np.ndarray:
     """``sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=padlen)``; identity without a
     filter. Wide arrays are filtered in blocks of columns (bounded temporaries), two threads
-    at a time (the filter releases the GIL; columns are independent: the same numbers).
-
-    With ``work`` (a :class:`Workspace`), everything is computed in its buffers and the
-    result is one of them: valid until the next call with the same workspace (the same
-    numbers, without fresh memory per call)."""
+    at a time (the filter releases the GIL; columns are independent: the same numbers)."""
     x = np.asarray(x, dtype=float)
     if sos is None:
         return x
     from scipy.signal import sosfiltfilt
 
-    if work is not None and (_sosfilt_inplace() is None or not 0 <= padlen < x.shape[0]):
-        work = None   # no in-place kernel, or sosfiltfilt's own error for a too long pad
     flat = x.reshape(x.shape[0], -1)
     k = flat.shape[1]
-    if not _blocked(x.shape):
-        if work is None:
-            return sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=padlen)
-        res = work.result(x.shape)
-        _zero_phase_into(sos, flat, padlen, res.reshape(flat.shape), work)
-        return res
+    if k < 4 or flat.size < 1 << 20:
+        return sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=padlen)
     from concurrent.futures import ThreadPoolExecutor
 
     width = max(1, min((k + 1) // 2, (1 << 21) // flat.shape[0]))   # ≤ 16 MB per block
-    out = np.empty_like(flat) if work is None else work.result(flat.shape)
-    ws = work
+    out = np.empty_like(flat)
 
     def one(a: int) -> None:
-        if ws is None:
-            out[:, a: a + width] = sosfiltfilt(sos, flat[:, a: a + width], axis=0,
-                                               padtype="odd", padlen=padlen)
-        else:
-            _zero_phase_into(sos, flat[:, a: a + width], padlen, out[:, a: a + width], ws)
+        out[:, a: a + width] = sosfiltfilt(sos, flat[:, a: a + width], axis=0,
+                                           padtype="odd", padlen=padlen)
 
     with ThreadPoolExecutor(2) as ex:
         list(ex.map(one, range(0, k, width)))
@@ -264,7 +146,6 @@ def lowpass(run: Any, x: np.ndarray, *, chunk: int | None = None,
     ``rows`` (sorted sample indices) only those rows are returned."""
     x = np.asarray(x, dtype=float)
     out = np.empty((x.shape[0] if rows is None else rows.size,) + x.shape[1:])
-    ws = Workspace()   # every window filtered in the same buffers
     for s0, s1, pad, sos in segments_of(run):
         L = overlap_samples(sos)
         for c0, c1, w0, w1 in windows(s0, s1, L, chunk):
@@ -276,7 +157,7 @@ def lowpass(run: Any, x: np.ndarray, *, chunk: int | None = None,
                 src = rows[a:b]
             if b <= a:
                 continue
-            y = filtfilt(sos, x[w0:w1], min(pad, w1 - w0 - 1), work=ws)
+            y = filtfilt(sos, x[w0:w1], min(pad, w1 - w0 - 1))
             out[a:b] = y[src - w0]
     return out
 
@@ -319,7 +200,6 @@ def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
     out: np.ndarray | None = None
     T = int(run.t.size)
     done = 0
-    ws = Workspace()   # every window filtered in the same buffers
     for s0, s1, pad, sos in segments_of(run):
         sel = np.flatnonzero((fi >= s0) & (fi < s1))
         if sel.size == 0:
@@ -341,7 +221,7 @@ def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
                 x = blend(xr, i - r0, wt, np.minimum(i + 1, r1 - 1) - r0)
                 del xr
             p = min(pad, x.shape[0] - 1)
-            y = filtfilt(sos, x, p, work=ws)
+            y = filtfilt(sos, x, p)
             del x
             if out is None:
                 out = np.zeros((fi.size,) + y.shape[1:])

@@ -355,9 +355,15 @@ def describe(diag: dict[str, Any], cmap: ChannelMap) -> list[str]:
         if "floor_ratio" in d:
             parts[0] += (f" ({d['floor_ratio']:.2g}x its noise floor "
                          f"{d['noise_floor']:.2g} {unit})")
-        parts.append("white" if w["white"] else
-                     f"not white ({w['outside']}/{w['max_lag']} lags outside the 95 % bounds, "
-                     f"colour {w['colour']:.2f})")
+        if not w["white"]:
+            parts.append(f"not white ({w['outside']}/{w['max_lag']} lags outside the 95 % "
+                         f"bounds, colour {w['colour']:.2f})")
+        elif d.get("floor_ratio", 0.0) > 2.0:   # far above the floor: the test cannot tell
+            parts.append("white on the whiteness grid, which samples the filter band at its "
+                         "Nyquist rate: an error inside the band looks white there, its "
+                         "level shows it")
+        else:
+            parts.append("white")
         det = []
         vz = d["velocity_zone"]
         if vz["low_velocity"] is not None and (vz["low_share"] or 0) > 0.3:
