@@ -179,22 +179,12 @@ def _check_args(args: argparse.Namespace) -> dict[str, Any]:
         if t0 is not None and t1 is not None and not t0 < t1:
             raise _Usage(f"--window {w!r}: T0 = {t0:g} must be less than T1 = {t1:g}")
         out["window"] = (t0, t1)
-    locks: dict[str, float | None] = {}
-    for spec in args.lock:
-        name, eq, val = spec.partition("=")
-        name = name.strip()
-        if not name:
-            raise _Usage(f"--lock {spec!r}: expected J or J=VALUE")
-        v = None
-        if eq:
-            try:
-                v = float(val)
-            except ValueError:
-                raise _Usage(f"--lock {spec!r}: VALUE {val!r} is not a number [rad or m]"
-                             ) from None
-            if not math.isfinite(v):
-                raise _Usage(f"--lock {spec!r}: VALUE must be finite")
-        locks[name] = v
+    from ._options import lock_options
+
+    try:
+        locks = lock_options(args.lock)
+    except ValueError as e:
+        raise _Usage(str(e)) from None
     out["lock"] = locks
     from ..diagnose.runs import RUN_SUFFIXES, run_files
 

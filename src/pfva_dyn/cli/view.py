@@ -124,28 +124,6 @@ def _check_meshes(robot: Any) -> None:
                                 "DIR, or draw cylinders with --primitive") from None
 
 
-def _locks(specs: list[str]) -> dict[str, float | None]:
-    """``--lock J[=VALUE]`` options as joint → value (None: neutral)."""
-    import math
-
-    out: dict[str, float | None] = {}
-    for spec in specs:
-        name, eq, val = spec.partition("=")
-        if not name.strip():
-            raise ValueError(f"--lock {spec!r}: expected J or J=VALUE")
-        v = None
-        if eq:
-            try:
-                v = float(val)
-            except ValueError:
-                raise ValueError(f"--lock {spec!r}: VALUE {val!r} is not a number [rad or m]"
-                                 ) from None
-            if not math.isfinite(v):
-                raise ValueError(f"--lock {spec!r}: VALUE must be finite")
-        out[name.strip()] = v
-    return out
-
-
 def _has_angle(meas: Any, joint: str) -> bool:
     return meas.has(f"{joint}.q") or any(meas.has(f"{joint}.{r}.q")
                                          for r in ("va", "fa", "motor"))
@@ -223,7 +201,9 @@ def run(args: argparse.Namespace) -> int:
         for d in args.package_dir:
             if not Path(d).is_dir():
                 raise FileNotFoundError(f"--package-dir {d}: not a folder")
-        locks = _locks(getattr(args, "lock", []))
+        from ._options import lock_options
+
+        locks = lock_options(getattr(args, "lock", []))
         robot = load_robot(args.robot, args.transmissions, package_dirs=args.package_dir,
                            locked=locks)
         meas = None
