@@ -115,8 +115,7 @@ class CandidateBuilder:
             if stage is not None:
                 stage(f"candidate columns: channel {k + 1} of {m} ({cm.channels[k]})")
             v, q = dphi[:, k], phi[:, k]
-            svk = self._switch_std(sv[k], T)
-            p_, n_ = self._sign_parts(v, svk)
+            p_ = self._sign_parts(v, self._switch_std(sv[k], T))[0]   # Coulomb's prior
             r_k = run.tau_fit[:, k] - self._base_fit[:, k]   # the channel's baseline residual
             if "viscous" in kinds:
                 add(Candidate("viscous", j, role, ["b"],
