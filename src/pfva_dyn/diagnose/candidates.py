@@ -332,6 +332,12 @@ class CandidateBuilder:
             np.clip(Dc, 0.0, 1.0, out=Dc)
         return Dc, columns(Dc)
 
+    def _switch_inputs(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """(the velocity (T,) of channel k's input at the sample times, the error std (T,) of
+        its switching columns, :meth:`_switch_std`)."""
+        v = self._states()[1][:, self.run_.cmap.index[k]]
+        return v, self._switch_std(self._velocity_std()[k], v.size)
+
     def _coulomb_columns(self, c: Candidate, r_fit: np.ndarray,
                          p_: np.ndarray | None = None) -> None:
         """Columns [D, D − 1] of a Coulomb candidate on its channel, D the switch at the
@@ -339,9 +345,9 @@ class CandidateBuilder:
         fitted to (:meth:`_switch_posterior`); ``p_`` the prior Φ(v/σ_v) if known."""
         k = c.extra["channel"]
         cm = self.run_.cmap
-        v = self._states()[1][:, cm.index[k]]
+        v, svk = self._switch_inputs(k)
         if p_ is None:
-            p_ = self._sign_parts(v, self._switch_std(self._velocity_std()[k], v.size))[0]
+            p_ = self._sign_parts(v, svk)[0]
 
         def coulomb(rows: Any) -> tuple[np.ndarray, np.ndarray]:
             n = v[rows].shape[0]
@@ -357,8 +363,7 @@ class CandidateBuilder:
         the channel's residual ``r_fit`` (:meth:`_switch_posterior`)."""
         k = c.extra["channel"]
         cm = self.run_.cmap
-        v = self._states()[1][:, cm.index[k]]
-        svk = self._switch_std(self._velocity_std()[k], v.size)
+        v, svk = self._switch_inputs(k)
         D = np.where(svk > 0, self._sign_parts(np.sign(t_) * v, svk)[0],
                      (t_ * v >= 0).astype(float))
 
@@ -376,9 +381,9 @@ class CandidateBuilder:
 
         run = self.run_
         k = c.extra["channel"]
-        v = self._states()[1][:, run.cmap.index[k]]
+        v, svk = self._switch_inputs(k)
         a = np.abs(v)
-        p_, n_ = self._sign_parts(v, self._switch_std(self._velocity_std()[k], v.size))
+        p_, n_ = self._sign_parts(v, svk)
         sc = run.cmap.torque_scale[k]
         fixed = self._grid_of(lambda rows: np.column_stack(
             [p_[rows], n_[rows], np.maximum(v[rows], 0), np.minimum(v[rows], 0)]) * sc, v.size)

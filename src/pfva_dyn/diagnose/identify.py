@@ -251,21 +251,14 @@ class Identifier(GramSolver, CandidateBuilder):
     def _build(self, robot: PFVARobot) -> None:
         """Baseline prediction and all candidate columns for a robot model.
 
-        Nothing of run length is formed at the full rate but the transmitted torques of the
-        efficiency candidates (T, m_c): the joint states, the baseline torques and every
+        Nothing of run length is formed at the full rate but the transmitted joint torques of
+        the efficiency candidates (T, n): the joint states, the baseline torques and every
         column are computed in time chunks and kept on the fitting grid only."""
         run = self.run_
         self.cur_robot_ = robot
-        tr = robot.transmission
         cm = run.cmap
-        phi, dphi, ddphi = self._states()
-        T = phi.shape[0]
-        Gt = tr.G.T
-
-        def joint_states(rows: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-            """(θ, dθ, ddθ) at the sample rows (a slice or indices) of :meth:`_states`."""
-            return phi[rows] @ Gt + tr.offset, dphi[rows] @ Gt, ddphi[rows] @ Gt
-
+        T = self._states()[0].shape[0]
+        joint_states = self._joint_states(robot)
         trq = self._transmitted(robot) if "efficiency" in self.kinds else None
         self._base_fit = self._grid_chunks(
             lambda a, b: cm.to_channels(self._base_inputs(robot, slice(a, b))), T,
@@ -279,18 +272,28 @@ class Identifier(GramSolver, CandidateBuilder):
                 self._refine_payload(c, getattr(self, "added_", []))
             self._assemble()
 
-    def _transmitted(self, robot: PFVARobot) -> np.ndarray:
-        """The transmitted (lossless) joint torques (T, n) of ``robot`` at the sample times of
-        :meth:`_states` (one RNEA per sample, in time chunks of the joint states)."""
+    def _joint_states(self, robot: PFVARobot) -> Any:
+        """``rows → (θ, dθ, ddθ)`` of ``robot`` at the sample rows (a slice or indices) of
+        :meth:`_states`."""
         phi, dphi, ddphi = self._states()
         tr = robot.transmission
         Gt = tr.G.T
-        T = phi.shape[0]
+
+        def joint_states(rows: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            return phi[rows] @ Gt + tr.offset, dphi[rows] @ Gt, ddphi[rows] @ Gt
+
+        return joint_states
+
+    def _transmitted(self, robot: PFVARobot) -> np.ndarray:
+        """The transmitted (lossless) joint torques (T, n) of ``robot`` at the sample times of
+        :meth:`_states` (one RNEA per sample, in time chunks of the joint states)."""
+        joint_states = self._joint_states(robot)
+        T = self._states()[0].shape[0]
         out = np.empty((T, robot.n))
         model, data = robot.model, robot.data
         for a in range(0, T, 1 << 16):
             b = min(T, a + (1 << 16))
-            th, dth, ddth = phi[a:b] @ Gt + tr.offset, dphi[a:b] @ Gt, ddphi[a:b] @ Gt
+            th, dth, ddth = joint_states(slice(a, b))
             for k in range(b - a):
                 out[a + k] = pin.rnea(model, data, th[k], dth[k], ddth[k])
         return out
