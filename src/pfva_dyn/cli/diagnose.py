@@ -607,43 +607,67 @@ def _run(args: argparse.Namespace) -> int:
                  validate=[str(f) for f in vfiles] or None,
                  data=[str(f) for f in files], scheduler=args.scheduler)
 
-    prog("preparing (derivatives, filters)" + (f" of {nrun} runs" if nrun > 1 else "")
-         + (f" on {args.scheduler}" if client is not None else ""))
-    from ..diagnose.runs import prepare_runs
-
-    try:
-        prun = prepare_runs([meas] + others, robot, validation=vals, client=client,
-                            cutoff_hz=args.cutoff, held_out=parsed["held_out"], kinematic=kin,
-                            degrees_ok=args.degrees_ok, max_gap=gap)
-    finally:
-        if client is not None:
-            from ..diagnose.runs import close_client
-
-            close_client(client)
-    del meas, others, vals   # the prepared run holds what is needed: free the raw runs
     kinds = tuple(k.strip() for k in args.kinds.split(",")) if args.kinds else KINDS
-    prog(f"fitting and ranking the candidates ({len(prun.channels)} channels)")
-    ident = Identifier(model, kinds=kinds, min_improvement=args.min_improvement,
-                       max_rungs=max(args.ladder, 0), weighting=args.weighting)
-    ident.chunk_progress = (   # type: ignore[attr-defined]
-        lambda done, total: prog(f"regressor columns: {done} of {total} samples done"))
-    ident.stage_progress = prog   # type: ignore[attr-defined]
-    ident.fit(prun)
-    t_fit = time.perf_counter()
-    if args.ladder > 0:
-        rank = ident.rank
+    options = {"kinds": kinds, "min_improvement": args.min_improvement,
+               "max_rungs": max(args.ladder, 0), "weighting": args.weighting}
+    if nrun > 1:   # one rank per run, each with its own data (threads, or Dask tasks)
+        from ..diagnose.shards import fit_shards
 
-        def ranked(*a: Any, **k: Any) -> Any:   # the ladder re-ranks once per rung
-            last = ident.rungs_[-1]["added"]
-            prog(f"ladder: {len(ident.rungs_) - 1} rung(s)"
-                 + (f", last added {last}" if last else "") + "; ranking the candidates")
-            return rank(*a, **k)
-
-        ident.rank = ranked   # type: ignore[method-assign]
+        prog(f"preparing and fitting {nrun} runs, one rank each"
+             + (f", on {args.scheduler}" if client is not None else " (threads)")
+             + (", then the ladder" if args.ladder > 0 else ""))
+        first = meas if client is None else reader(files[0], parsed["window"], "--data")
+        del meas
         try:
-            ident.ladder()
+            ident = fit_shards([first] + others, model, validation=vals, client=client,
+                               ladder=args.ladder > 0, held_out=parsed["held_out"],
+                               kinematic=kin, options=options,
+                               progress=prog if client is None else None,
+                               cutoff_hz=args.cutoff, degrees_ok=args.degrees_ok,
+                               max_gap=gap)
         finally:
-            del ident.rank
+            if client is not None:
+                from ..diagnose.runs import close_client
+
+                close_client(client)
+        del first, others, vals
+        prun = ident.run_
+        t_fit = time.perf_counter()
+    else:
+        prog("preparing (derivatives, filters)")
+        from ..diagnose.runs import prepare_runs
+
+        try:
+            prun = prepare_runs([meas], robot, client=client, cutoff_hz=args.cutoff,
+                                held_out=parsed["held_out"], kinematic=kin,
+                                degrees_ok=args.degrees_ok, max_gap=gap)
+        finally:
+            if client is not None:
+                from ..diagnose.runs import close_client
+
+                close_client(client)
+        del meas, others, vals   # the prepared run holds what is needed: free the raw run
+        prog(f"fitting and ranking the candidates ({len(prun.channels)} channels)")
+        ident = Identifier(model, **options)
+        ident.chunk_progress = (   # type: ignore[attr-defined]
+            lambda done, total: prog(f"regressor columns: {done} of {total} samples done"))
+        ident.stage_progress = prog   # type: ignore[attr-defined]
+        ident.fit(prun)
+        t_fit = time.perf_counter()
+        if args.ladder > 0:
+            rank = ident.rank
+
+            def ranked(*a: Any, **k: Any) -> Any:   # the ladder re-ranks once per rung
+                last = ident.rungs_[-1]["added"]
+                prog(f"ladder: {len(ident.rungs_) - 1} rung(s)"
+                     + (f", last added {last}" if last else "") + "; ranking the candidates")
+                return rank(*a, **k)
+
+            ident.rank = ranked   # type: ignore[method-assign]
+            try:
+                ident.ladder()
+            finally:
+                del ident.rank
     t_lad = time.perf_counter()
     fr = None
     if args.free_run:   # the nominal model and the final fitted one

@@ -138,7 +138,7 @@ class CandidateBuilder:
                               {"channel": k, "delta": self.stribeck_delta})
                 self._stribeck_columns(c, r_k)
                 add(c)
-            if "position_ripple" in kinds and np.ptp(q) > math.pi:
+            if "position_ripple" in kinds and self._span(q) > math.pi:
                 hs = list(range(1, self.ripple_harmonics + 1))
 
                 def ripple(rows: Any) -> np.ndarray:
@@ -160,30 +160,39 @@ class CandidateBuilder:
         # least squares release the GIL), added in channel order, so the same library
         from concurrent.futures import ThreadPoolExecutor
 
-        with ThreadPoolExecutor(max(1, min(CHANNEL_THREADS, m))) as ex:
-            for group in ex.map(channel, range(m)):
-                for c in group:
+        # (one at a time when the ranks of several runs sum over their runs: the sums of each
+        # rank must come in one order)
+        if self.comm.size > 1:
+            for k in range(m):
+                for c in channel(k):
                     cands[c.key] = c
+        else:
+            with ThreadPoolExecutor(max(1, min(CHANNEL_THREADS, m))) as ex:
+                for group in ex.map(channel, range(m)):
+                    for c in group:
+                        cands[c.key] = c
         if "coupled_viscous" in kinds:
             for i in tr.pfva_joint:
                 j = tr.joint_names[i]
                 if j in cm.kinematic:   # no channel
                     continue
                 kv, kf = cm.channel_of(j, "va"), cm.channel_of(j, "fa")
-                X = np.zeros((N, m, 3))
                 vv = self._grid(dphi[:, kv])
                 vf = self._grid(dphi[:, kf])
-                X[:, kv, 0], X[:, kv, 1] = vv, vf
-                X[:, kf, 1], X[:, kf, 2] = vv, vf
-                add(Candidate("coupled_viscous", j, None, ["B_vv", "B_vf", "B_ff"], X,
-                              _EVIDENCE["coupled_viscous"], {f"viscous@{j}.va",
-                                                             f"viscous@{j}.fa"}))
+                # on the two channels, whatever the data (every rank the same channels)
+                lo, hi = sorted((kv, kf))
+                X = np.zeros((N, 2, 3))
+                X[:, int(kv == hi), 0], X[:, int(kv == hi), 1] = vv, vf
+                X[:, int(kf == hi), 1], X[:, int(kf == hi), 2] = vv, vf
+                add(Candidate("coupled_viscous", j, None, ["B_vv", "B_vf", "B_ff"],
+                              (X, [lo, hi], m), _EVIDENCE["coupled_viscous"],
+                              {f"viscous@{j}.va", f"viscous@{j}.fa"}))
                 # the full (asymmetric) coupling: B_vf and B_fv separately
-                X4 = np.zeros((N, m, 4))
-                X4[:, kv, 0], X4[:, kv, 1] = vv, vf
-                X4[:, kf, 2], X4[:, kf, 3] = vv, vf
+                X4 = np.zeros((N, 2, 4))
+                X4[:, int(kv == hi), 0], X4[:, int(kv == hi), 1] = vv, vf
+                X4[:, int(kf == hi), 2], X4[:, int(kf == hi), 3] = vv, vf
                 c4 = Candidate("coupled_viscous", j, None, ["B_vv", "B_vf", "B_fv", "B_ff"],
-                               X4, _EVIDENCE["coupled_viscous"],
+                               (X4, [lo, hi], m), _EVIDENCE["coupled_viscous"],
                                {f"viscous@{j}.va", f"viscous@{j}.fa",
                                 f"coupled_viscous@{j}"}, {"asymmetric": True})
                 c4.variant = "full"
@@ -223,12 +232,59 @@ class CandidateBuilder:
             return np.zeros(len(cm.channels))
         return np.asarray(sv, float)[cm.index]
 
+    # ------------------------------------------------------------------ sums over the ranks
+    def _span(self, x: np.ndarray) -> float:
+        """max − min of ``x`` over every rank's run (:attr:`comm`)."""
+        hi, lo = self.comm.allreduce("span.max", float(np.max(x)), "max"), \
+            self.comm.allreduce("span.min", float(np.min(x)), "min")
+        return float(hi - lo)
+
+    def _quantile(self, x: np.ndarray, q: float) -> float:
+        """``np.quantile(x, q)`` of ``x`` over every rank's run (exact: the order statistics
+        it interpolates are gathered, the top ``n (1 − q)`` values of each rank)."""
+        if self.comm.size == 1:
+            return float(np.quantile(x, q))
+        n = int(self.comm.allreduce("quantile.n", int(x.size)))
+        h = (n - 1) * q
+        lo = int(math.floor(h))
+        k = n - lo
+        top = np.sort(np.asarray(x, float).ravel())[-k:]
+        s = np.sort(np.concatenate(self.comm.allgather("quantile.top", top)))[-k:]
+        a, b = float(s[0]), float(s[min(1, k - 1)])
+        t = h - lo
+        return a + (b - a) * t if t < 0.5 else b - (b - a) * (1.0 - t)
+
+    def _lstsq_sse(self, tag: str, Xs: Sequence[np.ndarray], y: np.ndarray, *,
+                   sse: bool = True) -> tuple[list[np.ndarray], list[float]]:
+        """Least squares of ``y`` on each of the column sets ``Xs`` over every rank's run:
+        (θ of each, the residual sums of squares of each, summed over the ranks; empty when
+        ``sse`` is False). One rank: ``np.linalg.lstsq``; several: the column-scaled normal
+        equations, summed over the ranks."""
+        if self.comm.size == 1:
+            ths = [np.linalg.lstsq(X, y, rcond=None)[0] for X in Xs]
+        else:
+            grams = self.comm.allreduce(tag + ".gram", [(X.T @ X, X.T @ y) for X in Xs])
+            ths = []
+            for A, b in grams:
+                d = np.sqrt(np.diag(A))
+                d = np.where(d > 0, d, 1.0)
+                ths.append(np.linalg.lstsq(A / np.outer(d, d), b / d, rcond=None)[0] / d)
+        if not sse:
+            return ths, []
+        out = []
+        for X, th in zip(Xs, ths):
+            e = y - X @ th
+            out.append(float(e @ e))
+        return ths, list(self.comm.allreduce(tag + ".sse", out))
+
     def _switch_std(self, sv: float, T: int) -> np.ndarray:
         """(T,) velocity error std of the switching columns at the sample times: ``sv`` on the
         identification run, 0 (the hard switch of the saved model) on a separate validation
         run, so that its held-out figures are those of the saved model."""
         out = np.full(T, float(sv))
         run = self.run_
+        if (run.meta.get("split") or {}).get("role") == "validation":   # a rank's (shards)
+            return np.zeros(T)
         iv = (run.meta.get("split") or {}).get("validation_segment")
         if iv is not None and len(run.segments) > iv:
             smp = run.sampling
@@ -288,9 +344,10 @@ class CandidateBuilder:
             c0, c1 = cols(rows)
             return (c0 + c1 * Dp[rows, None]) * sc
 
-        if fl is None or amb.size == 0 or not run.train.any():
+        if fl is None or not all(self.comm.allreduce("posterior.any",
+                                                     [amb.size, int(run.train.sum())])):
             return D, self._grid_of(prior, D.size)
-        groups = np.split(amb, np.flatnonzero(np.diff(amb) > 1) + 1)
+        groups = np.split(amb, np.flatnonzero(np.diff(amb) > 1) + 1) if amb.size else []
         R = float(fl[k]) ** 2 * max(1, int(run.white_step))  # noise per fitting sample
         V = np.array([var[g].sum() for g in groups])
         tr_ = run.train
@@ -301,7 +358,8 @@ class CandidateBuilder:
         # group columns) is zero but at the ambiguous samples: filtered as impulses
         # (linearity: the same numbers as filtering the whole columns, to ~1e-13)
         base = self._grid_of(prior, D.size)
-        gid = np.concatenate([np.full(g.size, e) for e, g in enumerate(groups)])
+        gid = np.concatenate([np.full(g.size, e) for e, g in enumerate(groups)]
+                             + [np.zeros(0, dtype=int)])
         C1a = cols(amb)[1]
 
         def columns(Dn: np.ndarray) -> np.ndarray:   # (C0 + C1 Dn) filtered on the grid
@@ -311,10 +369,12 @@ class CandidateBuilder:
 
         for _ in range(iters):
             X = columns(Dc)
-            th, *_ = np.linalg.lstsq(X[tr_], r_fit[tr_], rcond=None)
+            th = self._lstsq_sse("posterior", [X[tr_]], r_fit[tr_], sse=False)[0][0]
             Ja = C1a @ th                                # jump of the prediction per unit D
-            if not np.any(Ja):
+            if not self.comm.allreduce("posterior.jump", bool(np.any(Ja)), "any"):
                 return Dp, base
+            if amb.size == 0:   # nothing ambiguous on this rank's run
+                continue
             Q = sparse_on_grid(run, amb, var[amb] / V[gid] * Ja * sc, gid,
                                len(groups))              # (N, groups)
             e0 = r_fit - base @ th
@@ -389,7 +449,7 @@ class CandidateBuilder:
             [p_[rows], n_[rows], np.maximum(v[rows], 0), np.minimum(v[rows], 0)]) * sc, v.size)
         tr_ = run.train
         delta = c.extra["delta"]
-        vmax = float(np.quantile(a, 0.99)) or 1.0
+        vmax = self._quantile(a, 0.99) or 1.0
 
         def cols(lv: float, select: np.ndarray | None = None) -> np.ndarray:
             def at(rows: Any) -> np.ndarray:
@@ -419,12 +479,10 @@ class CandidateBuilder:
         fixed_t, r_t = fixed[tr_], r_fit[tr_]
 
         def sse_cols(E2: np.ndarray) -> float:   # E2: the training samples
-            X = np.column_stack([fixed_t, E2])
-            th, *_ = np.linalg.lstsq(X, r_t, rcond=None)
-            e = r_t - X @ th
-            return float(e @ e)
+            return self._lstsq_sse("stribeck", [np.column_stack([fixed_t, E2])], r_t)[1][0]
 
-        vals = [sse_cols(Eg[:, [i, G + i]]) for i in range(G)]
+        vals = self._lstsq_sse("stribeck.grid", [np.column_stack([fixed_t, Eg[:, [i, G + i]]])
+                                                 for i in range(G)], r_t)[1]
         del Eg
         i = int(np.argmin(vals))
         lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
@@ -450,8 +508,8 @@ class CandidateBuilder:
         h = 0.02
         f0, fp, fm = sse(lv), sse(lv + h), sse(lv - h)
         curv = (fp + fm - 2 * f0) / h**2
-        dof = max(1, int(tr_.sum()) - 6)
-        s2 = f0 / dof * self._inflation(r_fit[tr_])
+        dof = max(1, self._counts["train"] - 6)
+        s2 = f0 / dof * self._inflations([r_fit[tr_]])[0]
         c.extra["vs_std"] = (float(math.exp(lv) * math.sqrt(2 * s2 / curv)) if curv > 0
                              else None)
 
@@ -493,14 +551,18 @@ class CandidateBuilder:
         Y = np.zeros((_run.fit_index.size, n, 10 * n))
         Y[:, nzr, nzc] = self._grid_chunks(regressor, T, width=nzr.size)
         # for exporting physically consistent link parameters (see consistent_link_parameters)
-        step = max(1, T // 4000)
-        rows = np.arange(0, T, step)
+        # (every 1/4000 of all ranks' samples, counted from the first run's start)
+        Ts = self.comm.allgather("link.T", int(T)) if self.comm.size > 1 else [T]
+        o = int(sum(Ts[: self.comm.rank]))
+        step = max(1, int(sum(Ts)) // 4000)
+        rows = np.arange((-o) % step, T, step)
         sub = np.zeros((rows.size, n, 10 * n))
         th, dth, ddth = joint_states(rows)
         for i in range(rows.size):
             sub[i] = pin.computeJointTorqueRegressor(model, data, th[i], dth[i], ddth[i])
         Yf = sub.reshape(-1, 10 * n)
-        H = Yf.T @ Yf / sub.shape[0]
+        HH, cnt = self.comm.allreduce("link.H", [Yf.T @ Yf, int(sub.shape[0])])
+        H = HH / cnt
         pi0 = np.concatenate([model.inertias[j].toDynamicParameters() for j in range(1, n + 1)])
 
         def base_cols(cols: np.ndarray) -> np.ndarray:
@@ -525,7 +587,9 @@ class CandidateBuilder:
         def terms(cols: np.ndarray) -> dict[int, Any]:
             """{channel: (its scale, [(joint, ratio), ...])} of the joints whose regressor
             rows at ``cols`` are not zero: the channels these columns reach."""
-            rows = [i for i in range(n) if np.any(Y[:, i, cols] != 0)]
+            nzrow = self.comm.allreduce("link.rows", np.any(Y[:, :, cols] != 0, axis=(0, 2)),
+                                        "any")
+            rows = [i for i in range(n) if nzrow[i]]
             out = {}
             for ch in range(m):
                 parts = [(i, float(G[i, ch])) for i in rows if G[i, ch] != 0]
@@ -637,8 +701,9 @@ class CandidateBuilder:
             Zt = c.X[tr]
             A[:pa, pa:] = self._cross(keys, c.X, tr)
             A[pa:, :pa] = A[:pa, pa:].T
-            A[pa:, pa:] = np.einsum("tkq,k,tkr->qr", Zt, W2, Zt)
-            b[pa:] = np.einsum("tkq,k,tk->q", Zt, W2, r0t)
+            A[pa:, pa:], b[pa:] = self.comm.allreduce(
+                "payload.gram", [np.einsum("tkq,k,tkr->qr", Zt, W2, Zt),
+                                 np.einsum("tkq,k,tk->q", Zt, W2, r0t)])
             th = self._gram_solve(A, b)[0][-4:]
             if abs(th[0]) < 1e-9:
                 return
@@ -656,15 +721,16 @@ class CandidateBuilder:
         run, tr = self.run_, robot.transmission
         for i, j in enumerate(tr.joint_names):
             thm = run.theta_meas[:, i]
-            if (not isinstance(tr.specs[j], PFVA) or not np.all(np.isfinite(thm))
-                    or j in run.cmap.kinematic):
+            if (not isinstance(tr.specs[j], PFVA) or j in run.cmap.kinematic
+                    or not self.comm.allreduce("ratio.encoder", bool(np.all(np.isfinite(thm))),
+                                               "all")):
                 continue
             kv, kf = run.cmap.input_of(j, "va"), run.cmap.input_of(j, "fa")
             A = np.column_stack([run.phi[:, kv], run.phi[:, kf], np.ones_like(thm)])
-            th_, *_ = np.linalg.lstsq(A, thm, rcond=None)
-            e = thm - A @ th_
-            s2 = float(e @ e) / max(1, thm.size - 3)
-            cov = s2 * np.linalg.inv(A.T @ A)
+            (th_,), (sse,) = self._lstsq_sse("ratio", [A], thm)
+            n_all = int(self.comm.allreduce("ratio.n", int(thm.size)))
+            s2 = sse / max(1, n_all - 3)
+            cov = s2 * np.linalg.inv(self.comm.allreduce("ratio.AtA", A.T @ A))
             for kk, col in ((kv, 0), (kf, 1)):
                 g0 = tr.g[kk]
                 f = float(th_[col] / g0)
@@ -674,9 +740,10 @@ class CandidateBuilder:
                     add(Candidate("ratio", j, role, ["factor"], None, _EVIDENCE["ratio"],
                                   extra={"factor": f, "std": sd,
                                          "channel": run.cmap.channel_of(j, role),
-                                         "kinematic_rms_before": float(np.sqrt(np.mean(
-                                             (thm - run.phi @ tr.G[i] - tr.offset[i]) ** 2))),
-                                         "kinematic_rms_after": float(np.sqrt(np.mean(e**2)))}))
+                                         "kinematic_rms_before": float(np.sqrt(
+                                             self._mean_squares([thm - run.phi @ tr.G[i]
+                                                                 - tr.offset[i]])[0])),
+                                         "kinematic_rms_after": float(np.sqrt(sse / n_all))}))
 
     def _stribeck_sd(self, key: str, f: Any, sd_lin: np.ndarray) -> np.ndarray:
         """Stds of a Stribeck candidate's parameters with its velocity free (the Gauss-Newton
@@ -712,11 +779,11 @@ class CandidateBuilder:
         p = idx.size
         st, _ = self._sse_channels(idx, f.theta)
         m = st.size
-        var = st * m / max(1, int(tr.sum()) * m - p - 1)
+        var = st * m / max(1, self._counts["train"] * m - p - 1)
         Z = np.zeros((g.size, m, 1))
         Z[:, k, 0] = g
         xg = self._cross(f.keys, Z, tr, channels=[k])[:, 0]    # w_k² X_kᵀ g
-        gg = float(g[tr] @ g[tr])
+        gg = float(self.comm.allreduce("stribeck_sd.gg", float(g[tr] @ g[tr])))
         A = np.zeros((p + 1, p + 1))
         A[:p, :p] = self._At[np.ix_(idx, idx)]
         A[:p, p] = A[p, :p] = xg
@@ -738,6 +805,8 @@ class CandidateBuilder:
     def _evidence(self, c: Candidate) -> str:
         """Evidence sentence: the generic signature plus the diagnostic value that shows it."""
         ev = _EVIDENCE[c.kind]
+        if not hasattr(self, "diagnostics_"):   # ranks of several runs: the caller's words
+            return ev
         d = self.diagnostics_["channels"]
         cm = self.run_.cmap
         try:

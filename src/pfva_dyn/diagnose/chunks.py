@@ -230,7 +230,10 @@ def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
             if progress is not None:
                 progress(done, T)
     if out is None:
-        raise ValueError("the run has no fitting-grid samples")
+        if fi.size or not T:
+            raise ValueError("the run has no fitting-grid samples")
+        # nothing selected (a validation run's training part): no rows, the columns' shape
+        return np.zeros((0,) + np.asarray(fn(0, 1), dtype=float).shape[1:])
     return out
 
 

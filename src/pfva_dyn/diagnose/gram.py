@@ -60,9 +60,10 @@ class GramSolver:
         them changed, not their widths)."""
         run = self.run_
         if channels is not None:
-            for k in channels:
-                self._channel_gram(int(k), -1.0)   # out with the old columns' Grams
-                self._pc[int(k)] = self._channel_gram(int(k), 1.0)
+            ks = [int(k) for k in channels]
+            for k, parts in zip(ks, self._channel_parts(ks)):
+                self._add_gram(k, self._pc[k], -1.0)   # out with the old columns' Grams
+                self._pc[k] = self._add_gram(k, parts, 1.0)
             return
         keys = [k for k, c in self.candidates_.items() if c.width]
         m = len(run.cmap.inputs)
@@ -87,32 +88,63 @@ class GramSolver:
         # Grams channel by channel on the columns that touch the channel (most candidates act
         # on one): per channel (nz, XᵀX, Xᵀr0, r0ᵀr0) for train and held-out, unweighted;
         # the weighted totals are their sums. Only one channel's columns at a time.
-        self._pc: list[tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]]] = [
-            self._channel_gram(k, 1.0) for k in range(m)]
-        self._ct = float(np.sum((r0[t] * self.w_[None, :]) ** 2))
-        self._ch = float(np.sum((r0[h] * self.w_[None, :]) ** 2))
+        self._pc: list[tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]]] = []
+        tot = [float(np.sum((r0[t] * self.w_[None, :]) ** 2)),
+               float(np.sum((r0[h] * self.w_[None, :]) ** 2))]
+        for k, parts in enumerate(self._channel_parts(range(m), tot)):
+            self._pc.append(self._add_gram(k, parts, 1.0))
+        self._ct, self._ch = tot
 
-    def _channel_gram(self, k: int, sign: float) -> tuple[np.ndarray, tuple[Any, ...],
-                                                           tuple[Any, ...]]:
-        """Channel k's Grams (nz, (XᵀX, Xᵀr0, r0ᵀr0) train, held-out) on its nonzero columns,
-        added to the weighted totals with ``sign`` (-1: the stored ones taken out)."""
+    def _channel_parts(self, ks: Sequence[int], extra: Any = None
+                       ) -> list[tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]]]:
+        """(nz, (XᵀX, Xᵀr0, r0ᵀr0) train, held-out) of the channels ``ks`` on their columns
+        that are not zero (of every rank's run, :attr:`comm`), summed over the ranks; ``extra``
+        (a list of numbers) is summed along, in place."""
         run, r0 = self.run_, self._r0
-        if sign < 0:
-            nz, *parts = self._pc[k]
-        else:
-            Xs, gidx = self._channel_columns(k)
-            nzl = np.flatnonzero(np.any(Xs != 0, axis=0))
-            Xs, nz = Xs[:, nzl], gidx[nzl]
+        local = []
+        for k in ks:
+            Xs, gidx = self._channel_columns(int(k))
+            nzm = np.any(Xs != 0, axis=0)
+            Xs = Xs[:, nzm]
             parts = []
             for part in (run.train, run.held):
-                Xp, rp = Xs[part], r0[part, k]
+                Xp, rp = Xs[part], r0[part, int(k)]
                 parts.append((Xp.T @ Xp, Xp.T @ rp, float(rp @ rp)))
+            local.append((nzm, gidx, parts))
+        if self.comm.size == 1:
+            out = [(gidx[nzm], parts[0], parts[1]) for nzm, gidx, parts in local]
+            return out
+        # a column zero on this rank's run adds nothing to its Grams: the local Grams on the
+        # columns not zero on every rank's run, zero where they are zero here
+        nzs = self.comm.allreduce("gram.nz", [nzm for nzm, _, _ in local], "any")
+        mine = []
+        for (nzm, _, parts), nz in zip(local, nzs):
+            pos = np.flatnonzero(nzm[nz])        # this rank's columns among the global ones
+            q = int(nz.sum())
+            emb = []
+            for G, g, c in parts:
+                G2, g2 = np.zeros((q, q)), np.zeros(q)
+                G2[np.ix_(pos, pos)] = G
+                g2[pos] = g
+                emb.append((G2, g2, c))
+            mine.append(emb)
+        tot = self.comm.allreduce("gram.parts", (mine, list(extra or [])))
+        if extra is not None:
+            extra[:] = tot[1]
+        return [(gidx[nz], parts[0], parts[1])
+                for (_, gidx, _), nz, parts in zip(local, nzs, tot[0])]
+
+    def _add_gram(self, k: int, parts: tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]],
+                  sign: float) -> tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]]:
+        """Add channel k's Grams ``(nz, train, held-out)`` to the weighted totals with
+        ``sign`` (-1: the stored ones taken out); returns them."""
+        nz, pt, ph = parts
         ix = np.ix_(nz, nz)
         w2 = sign * self.w_[k] ** 2
-        for (G, g, _c), A, b in zip(parts, (self._At, self._Ah), (self._bt, self._bh)):
+        for (G, g, _c), A, b in zip((pt, ph), (self._At, self._Ah), (self._bt, self._bh)):
             A[ix] += w2 * G
             b[nz] += w2 * g
-        return nz, parts[0], parts[1]
+        return parts
 
     def _channel_columns(self, k: int, keys: Sequence[str] | None = None
                          ) -> tuple[np.ndarray, np.ndarray]:
@@ -149,7 +181,7 @@ class GramSolver:
             if gidx.size == 0:
                 continue
             out[pos[gidx]] += self.w_[k] ** 2 * (Xs[rows].T @ Z[rows, k, :])
-        return out
+        return self.comm.allreduce("cross", out)
 
     def _gram_solve(self, A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
         """θ of the normal equations ``A θ = b``, column-scaled and truncated where the
@@ -235,7 +267,42 @@ class GramSolver:
         after the fit ``theta`` of ``keys``} (:meth:`_inflation`)."""
         tr = self.run_.train
         r = self._columns_times(keys, theta, channels=channels)
-        return {int(k): self._inflation(self._r0[tr, k] - r[tr, k]) for k in channels}
+        nus = self._inflations([self._r0[tr, k] - r[tr, k] for k in channels])
+        return {int(k): nu for k, nu in zip(channels, nus)}
+
+    def _inflations(self, rs: Sequence[np.ndarray], lags: int = 50) -> list[float]:
+        """:meth:`_inflation` of each residual of ``rs``, over every rank's samples (each
+        rank's run is one residual: lag products are summed within the runs, with the mean of
+        all of them)."""
+        if self.comm.size == 1:
+            return [self._inflation(r, lags) for r in rs]
+        mean = self.comm.allreduce("inflation.mean",
+                                   [np.array([float(r.sum()), r.size]) for r in rs])
+        xs = [r - (sm / n if n else 0.0) for r, (sm, n) in zip(rs, mean)]
+        Ls = [max(1, min(lags, int(n) - 1)) for _, n in mean]
+        acc = [0.0] * len(rs)
+        c0 = self.comm.allreduce("inflation.var", [float(x @ x) for x in xs])
+        live = [n >= 4 and d != 0 for (_, n), d in zip(mean, c0)]
+        k0, block = 1, 8   # the lags in blocks (the sum stops at the first ρ ≤ 0.05)
+        while any(live):
+            part = [np.array([float(x[: x.size - k] @ x[k:]) if (ok and k < min(L, x.size))
+                              else 0.0 for k in range(k0, k0 + block)])
+                    for x, L, ok in zip(xs, Ls, live)]
+            sums = self.comm.allreduce("inflation.lags", part)
+            for i, cs in enumerate(sums):
+                if not live[i]:
+                    continue
+                for j, ck in enumerate(cs):
+                    if k0 + j >= Ls[i]:
+                        live[i] = False
+                        break
+                    rho = float(ck) / float(c0[i])
+                    if rho <= 0.05:
+                        live[i] = False
+                        break
+                    acc[i] += rho
+            k0 += block
+        return [1.0 + 2.0 * a for a in acc]
 
     def _meat(self, keys: Sequence[str], idx: np.ndarray, theta: np.ndarray,
               var: np.ndarray) -> np.ndarray:
@@ -271,8 +338,9 @@ class GramSolver:
         if idx.size == 0:
             rt = self._r0[self.run_.train]
             rh = self._r0[self.run_.held]
+            ms = self._mean_squares([rt, rh])
             return _Fit([], np.zeros(0), np.zeros(0), self._ct, self._ch,
-                        float(np.sqrt(np.mean(rt**2))), float(np.sqrt(np.mean(rh**2))), 1.0,
+                        float(np.sqrt(ms[0])), float(np.sqrt(ms[1])), 1.0,
                         False, 0, self._chi2(rt), self._chi2(rh, self._fl_held))
         A = self._At[np.ix_(idx, idx)]
         b = self._bt[idx]
@@ -286,7 +354,7 @@ class GramSolver:
         ws = run.white_step
         c2t, c2h = st / self._fl**2 / ws, sh / self._fl_held**2 / ws
         m = len(st)
-        nt, nh = int(run.train.sum()), int(run.held.sum())
+        nt, nh = self._counts["train"], self._counts["held"]
         if not full:
             return _Fit(list(keys), theta, np.full(idx.size, np.nan), float(sse_t), float(sse_h),
                         math.nan, math.nan, cond, bool((~keep).any()), int((~keep).sum()),
@@ -306,7 +374,13 @@ class GramSolver:
         """Noise-weighted sum of squares per channel in effective samples, (m,); ``floor``
         default the training part's (a separate validation run has its own)."""
         fl = self._fl if floor is None else floor
-        return np.sum((r / fl) ** 2, axis=0) / self.run_.white_step
+        return self.comm.allreduce("chi2", np.sum((r / fl) ** 2, axis=0)) / self.run_.white_step
+
+    def _mean_squares(self, rs: Sequence[np.ndarray]) -> list[float]:
+        """The mean squares of the arrays ``rs`` over every rank's samples (0 when empty)."""
+        tot = self.comm.allreduce("mean_squares",
+                                  [np.array([float(np.sum(r**2)), r.size]) for r in rs])
+        return [float(a / n) if n else math.nan for a, n in tot]
 
     def _collinear_with(self, key: str, others: Sequence[str]) -> list[str]:
         """Added groups whose columns explain ≥ 99 % of the candidate's columns (train)."""

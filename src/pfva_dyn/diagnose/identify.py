@@ -92,6 +92,16 @@ from .states import PreparedRun
 #: Channel weightings of :class:`Identifier`.
 WEIGHTINGS: tuple[str, ...] = ("noise", "none", "fit")
 
+
+class _Grid:
+    """What :func:`~.residuals.whiteness_all` reads of a run, for a residual already on the
+    whiteness grid."""
+
+    white_step = 1
+
+    def __init__(self, channels: tuple[str, ...]) -> None:
+        self.channels = channels
+
 # --------------------------------------------------------------------------------------------
 # the identifier
 # --------------------------------------------------------------------------------------------
@@ -172,7 +182,7 @@ class Identifier(GramSolver, CandidateBuilder):
                  stribeck_delta: float = 2.0, payload_frames: Sequence[str] | None = None,
                  stop_when_white: bool = True, efficiency: str = "lossless",
                  alpha: float = 1e-3, floor_tolerance: float = 1.2,
-                 chunk: int | None = None) -> None:
+                 chunk: int | None = None, comm: Any = None) -> None:
         bad = [k for k in kinds if k not in KINDS]
         if bad:
             raise ValueError(f"unknown candidate kind(s) {bad}; kinds are {list(KINDS)}")
@@ -194,43 +204,78 @@ class Identifier(GramSolver, CandidateBuilder):
         self.stop_when_white = bool(stop_when_white)
         self.efficiency = efficiency
         self.chunk = chunk
+        if comm is None:
+            from .comm import SerialComm
+
+            comm = SerialComm()
+        self.comm = comm
 
     # ------------------------------------------------------------------ building
     def fit(self, run: PreparedRun) -> Identifier:
-        """Compute the baseline, its diagnostics, the candidate library and the ranking."""
+        """Compute the baseline, its diagnostics, the candidate library and the ranking.
+
+        With a :attr:`comm` of several ranks (:mod:`~.shards`), ``run`` is this rank's run,
+        and every sum over samples is taken over every rank's run; the baseline's
+        diagnostics (:attr:`baseline_`, :attr:`diagnostics_`, the ranking's evidence) are
+        then left to the caller, who has the residuals of all runs
+        (:func:`~.shards.fit_shards`)."""
         self.run_ = run
         self.base_robot_ = self.robot
         self.ratios_: list[RatioError] = []
         y = run.tau_fit
-        self.noise_floor_ = noise_floor(run, self.robot)
+        comm = self.comm
+        nt, nh = int(run.train.sum()), int(run.held.sum())
+        nt, nh, nn = comm.allreduce("counts", [nt, nh, int(run.fit_index.size)])
+        self._counts = {"train": int(nt), "held": int(nh), "all": int(nn)}
+        if comm.size == 1:
+            self.noise_floor_ = noise_floor(run, self.robot)
+            self._fl_rows = rows_floor(self.noise_floor_, run)  # (N, m_c): per segment
+        else:   # each rank's run its own floor, pooled over the runs
+            from .noise import shard_floor
+
+            self.noise_floor_, self._fl_rows = shard_floor(run, self.robot, comm)
         fl = self.noise_floor_["values"]
         self._fl = fl
-        self._fl_rows = rows_floor(self.noise_floor_, run)  # (N, m_c): per segment
         flh = self._fl_rows[run.held]   # the held-out rows' floor (pooled over runs)
-        self._fl_held = (fl if flh.size == 0 else flh[0] if np.all(flh == flh[0])
-                         else np.sqrt(np.mean(flh**2, axis=0)))
+        if comm.size == 1:
+            self._fl_held = (fl if flh.size == 0 else flh[0] if np.all(flh == flh[0])
+                             else np.sqrt(np.mean(flh**2, axis=0)))
+        else:
+            s2 = comm.allreduce("floor.held", np.sum(flh**2, axis=0))
+            self._fl_held = fl if nh == 0 else np.sqrt(s2 / nh)
         if self.weighting == "noise":
             w = 1.0 / fl
         elif self.weighting == "fit":
-            sd = np.std(y[run.train], axis=0)
+            yt = y[run.train]
+            if comm.size == 1:
+                sd = np.std(yt, axis=0)
+            else:
+                s1, s2 = comm.allreduce("weights.fit", [yt.sum(axis=0), (yt**2).sum(axis=0)])
+                sd = np.sqrt(np.maximum(s2 / max(nt, 1) - (s1 / max(nt, 1)) ** 2, 0.0))
             w = 1.0 / np.where(sd > 0, sd, 1.0)
         else:
             w = np.ones(y.shape[1])
         self.w_ = w
         self._build(self.robot)
-        self.baseline_ = compare(run, self._base_fit)
         self.added_: list[str] = []
         self.fit_ = self._solve([])
         self.rungs_ = [self._rung(None, None)]
+        if comm.size == 1:
+            self._diagnose_baseline(run, self._base_fit)
+        self.ranking_ = self.rank()
+        self.initial_ranking_ = list(self.ranking_)
+        return self
+
+    def _diagnose_baseline(self, run: PreparedRun, base_fit: np.ndarray) -> None:
+        """:attr:`baseline_` and :attr:`diagnostics_` of the baseline prediction ``base_fit``
+        (fitting grid) of ``run``; the verdict is the first rung's."""
+        self.baseline_ = compare(run, base_fit)
         self.diagnostics_ = residual_diagnostics(run, self.baseline_["residual"],
                                                  floor=self._fl,
                                                  null_acf=self.noise_floor_.get("acf"))
         self.diagnostics_["verdict"] = self.rungs_[0]["verdict"]
         self.diagnostics_["words"] = [self._verdict_words(self.rungs_[0], "baseline")] \
             + self.diagnostics_["words"]
-        self.ranking_ = self.rank()
-        self.initial_ranking_ = list(self.ranking_)
-        return self
 
     def _verdict_words(self, rung: dict[str, Any], what: str) -> str:
         """One sentence: held-out RMS against the noise floor, and the verdict."""
@@ -344,11 +389,11 @@ class Identifier(GramSolver, CandidateBuilder):
             b = self._cross(added, r0[:, :, None], run.train)[:, 0]
             theta = self._gram_solve(self._At[np.ix_(idx, idx)], b)[0]
         r = r0 - self._columns_times(added, theta)
-        sse_t = float(np.sum((r[run.train] * W) ** 2))
-        sse_h = float(np.sum((r[run.held] * W) ** 2))
-        return _Fit(list(added), theta, np.full(idx.size, np.nan), sse_t, sse_h,
-                    float(np.sqrt(np.mean(r[run.train] ** 2))),
-                    float(np.sqrt(np.mean(r[run.held] ** 2))), 1.0, False, 0,
+        sse_t, sse_h = self.comm.allreduce("ratio.sse", [float(np.sum((r[run.train] * W) ** 2)),
+                                                         float(np.sum((r[run.held] * W) ** 2))])
+        ms = self._mean_squares([r[run.train], r[run.held]])
+        return _Fit(list(added), theta, np.full(idx.size, np.nan), float(sse_t), float(sse_h),
+                    float(np.sqrt(ms[0])), float(np.sqrt(ms[1])), 1.0, False, 0,
                     self._chi2(r[run.train]), self._chi2(r[run.held], self._fl_held))
 
     def rank(self, added: Sequence[str] | None = None) -> list[dict[str, Any]]:
@@ -362,6 +407,7 @@ class Identifier(GramSolver, CandidateBuilder):
             ({name: {value, std}}), ``collinear`` (bool), ``collinear_with`` (keys),
             ``cond``, ``evidence``.
         """
+        self._check_columns()
         added = list(self.added_ if added is None else added)
         cur = self._solve(added, full=False)
         self._fits: dict[str, _Fit] = {"": cur}
@@ -400,9 +446,16 @@ class Identifier(GramSolver, CandidateBuilder):
         out.sort(key=lambda d: -d["explained"])
         return self._parsimony(out)
 
+    def _check_columns(self) -> None:
+        if hasattr(self, "_pred_light"):
+            raise RuntimeError(
+                "this Identifier was fitted on the ranks of several runs (fit_shards): their "
+                "candidate columns stayed with the ranks, so it cannot rank or add effects; "
+                "pass ladder=True (or the options) to fit_shards")
+
     def _significance(self, f0: _Fit, f1: _Fit, k: int) -> dict[str, Any]:
         run = self.run_
-        n_train = float(run.train.sum()) * len(run.channels) / run.white_step
+        n_train = float(self._counts["train"]) * len(run.channels) / run.white_step
         assert f0.chi2_train is not None and f0.chi2_held is not None
         assert f1.chi2_train is not None and f1.chi2_held is not None
         return significance(f0.chi2_train, f0.chi2_held, f1.chi2_train, f1.chi2_held, k,
@@ -485,14 +538,25 @@ class Identifier(GramSolver, CandidateBuilder):
         run = self.run_
         r = self._r0 - self._columns_times(f.keys, f.theta)
         flr = self._fl_rows
+        comm = self.comm
+        ws = run.white_step
         # whitened by each row's floor: runs with their own noise levels are tested as one
-        wt = whiteness_all(run, r / flr, null=self.noise_floor_.get("acf"))
+        # (several ranks: their runs' whiteness-grid residuals one after the other)
+        rw = (r / flr)[::ws]
+        rw = np.concatenate(comm.allgather("rung.white", rw)) if comm.size > 1 else rw
+        wt = whiteness_all(_Grid(run.channels), rw, null=self.noise_floor_.get("acf"))
         ch = run.channels
-        fl = np.sqrt(np.mean(flr**2, axis=0))   # pooled over the segments (one run: the floor)
-        n_eff = r.shape[0] / run.white_step
-        bi = bias(r, fl, n_eff)
-        rms = np.sqrt(np.mean(r**2, axis=0))
-        rms_h = np.sqrt(np.mean(r[run.held] ** 2, axis=0))
+        h = run.held
+        S = comm.allreduce("rung.sums", [np.sum(flr**2, axis=0), np.sum(r, axis=0),
+                                         np.sum(r**2, axis=0), np.sum(r[h] ** 2, axis=0),
+                                         float(np.sum(r**2)), float(np.sum((r / flr) ** 2)),
+                                         float(np.sum((r[h] / flr[h]) ** 2))])
+        N, nh = self._counts["all"], self._counts["held"]
+        fl = np.sqrt(S[0] / N)   # pooled over the segments (one run: the floor)
+        n_eff = N / run.white_step
+        bi = bias(None, fl, n_eff, mean=S[1] / N)
+        rms = np.sqrt(S[2] / N)
+        rms_h = np.sqrt(S[3] / nh)
         from scipy.stats import chi2
 
         tol = max(self.floor_tolerance,
@@ -502,11 +566,10 @@ class Identifier(GramSolver, CandidateBuilder):
                 "joint": ranked["joint"] if ranked else None,
                 "input": ranked["input"] if ranked else None,
                 "rms_total": f.rms_train, "rms_total_heldout": f.rms_held,
-                "rms_total_all": float(np.sqrt(np.mean(r**2))),
+                "rms_total_all": float(np.sqrt(S[4] / (N * r.shape[1]))),
                 "rms_heldout": dict(zip(ch, rms_h.tolist())),
-                "rms_whitened": float(np.sqrt(np.mean((r / flr) ** 2))),
-                "rms_whitened_heldout": float(np.sqrt(np.mean((r[run.held]
-                                                               / flr[run.held]) ** 2))),
+                "rms_whitened": float(np.sqrt(S[5] / (N * r.shape[1]))),
+                "rms_whitened_heldout": float(np.sqrt(S[6] / (nh * r.shape[1]))),
                 "floor_ratio": v["ratio"], "bias": dict(zip(ch, bi["mean"].tolist())),
                 "bias_z": dict(zip(ch, bi["z"].tolist())),
                 "white": wt["white"], "white_channels": wt["channels"],
@@ -548,7 +611,7 @@ class Identifier(GramSolver, CandidateBuilder):
         f = self._solve([o for o in others if o != key], full=False)
         r = self._r0[:, k] - self._columns_times(f.keys, f.theta, channels=[k])[:, k]
         old = c.extra.get("placed_on")
-        if old is not None and math.sqrt(float(np.mean((r - old) ** 2))) < 0.1 * self._fl[k]:
+        if old is not None and math.sqrt(self._mean_squares([r - old])[0]) < 0.1 * self._fl[k]:
             return
         if c.kind == "stribeck":
             self._stribeck_columns(c, r)
@@ -593,6 +656,7 @@ class Identifier(GramSolver, CandidateBuilder):
         Identifier
             ``self``; :attr:`rungs_` gains a rung and :attr:`ranking_` is recomputed.
         """
+        self._check_columns()
         cands = [c for c in self.candidates_.values()
                  if c.kind == kind and c.joint == joint
                  and (c.public_input() == input or c.input == input)]
@@ -772,6 +836,8 @@ class Identifier(GramSolver, CandidateBuilder):
         With another run, the exported :attr:`model_` predicts it on its full grid (T, m).
         """
         if run is None or run is self.run_:
+            if hasattr(self, "_pred_light"):   # fitted on ranks: their predictions
+                return self._pred_light
             f = self.fit_
             return self._base_fit + self._columns_times(f.keys, f.theta)
         return self.model_.predict(run)

@@ -83,7 +83,7 @@ def noise_floor(run: PreparedRun, robot: PFVARobot, *, points: int = 24) -> dict
             s0, s1 = r["segment"]
             per.append((s0, s1, _floor(run, robot, r["noise"],
                                        fi[(fi >= s0) & (fi < s1)], points)))
-        out = _pooled(per, fi)
+        out = _pooled(per, [np.count_nonzero((fi >= s0) & (fi < s1)) for s0, s1, _ in per])
     elif not vz:   # one run: one floor
         return _floor(run, robot, nz, run.fit_index, points)
     else:
@@ -110,14 +110,53 @@ def rows_floor(nf: dict[str, Any], run: PreparedRun) -> np.ndarray:
     return fl
 
 
-def _pooled(per: list[tuple[int, int, dict[str, Any]]], fi: np.ndarray) -> dict[str, Any]:
+def shard_floor(run: PreparedRun, robot: PFVARobot, comm: Any, *, points: int = 24
+                ) -> tuple[dict[str, Any], np.ndarray]:
+    """The noise floor of runs fitted on ranks (:mod:`~.shards`), ``run`` this rank's (one
+    run, ``meta["split"]["role"]`` ``"fit"`` or ``"validation"``): each run's own floor
+    (:func:`noise_floor` of it alone), gathered from the ranks and pooled as
+    :func:`noise_floor` pools several runs (the validation runs pooled into ``held_out``).
+
+    Returns
+    -------
+    (dict, (N, m_c) array)
+        The floor (as :func:`noise_floor`'s; ``runs`` gives each fitted run's, its
+        ``segment`` the sample range of the runs one after the other) and this rank's rows'
+        floor (:func:`rows_floor`).
+    """
+    role = (run.meta.get("split") or {}).get("role", "fit")
+    own = _floor(run, robot, run.meta["noise"], run.fit_index, points)
+    recs = comm.allgather("floor", (role, int(run.fit_index.size), int(run.t.size), own))
+    offs = np.cumsum([0] + [r[2] for r in recs])
+    fits = [(int(offs[i]), int(offs[i + 1]), f, n)
+            for i, (rl, n, _, f) in enumerate(recs) if rl == "fit"]
+    vals = [(int(offs[i]), int(offs[i + 1]), f, n)
+            for i, (rl, n, _, f) in enumerate(recs) if rl != "fit"]
+    if not fits:
+        raise ValueError("shard_floor: no rank holds a fitted run")
+
+    def pool(per: list[Any]) -> dict[str, Any]:
+        if len(per) == 1:
+            return dict(per[0][2])
+        return _pooled([(s0, s1, f) for s0, s1, f, _ in per], [n for *_, n in per])
+
+    out = pool(fits)
+    if vals:
+        out["held_out"] = pool(vals)
+        out["note"] = ("channels/values: the identification runs; held_out: the validation "
+                       "runs, each estimated and filtered on its own")
+    mine = own["values"] if role == "fit" else out["held_out"]["values"]
+    return out, np.tile(np.asarray(mine, float), (run.fit_index.size, 1))
+
+
+def _pooled(per: list[tuple[int, int, dict[str, Any]]], counts: Any) -> dict[str, Any]:
     """One floor of several runs fitted together, from each run's ``(start, stop, floor)``:
     the RMS over their fitting-grid samples (a residual of the runs one after the other has
     that variance); the null autocorrelation of the residual whitened by each run's own floor
     (:func:`rows_floor`: the whiteness test's, so that a louder run does not narrow its
     effective sample count), the runs' nulls weighted by their samples; the runs' own floors
-    under ``runs``."""
-    n = np.array([np.count_nonzero((fi >= s0) & (fi < s1)) for s0, s1, _ in per], float)
+    under ``runs``; ``counts``: each run's fitting-grid samples."""
+    n = np.asarray(counts, float)
     wts = n / max(n.sum(), 1.0)
 
     def pool(name: str) -> np.ndarray:
@@ -222,8 +261,8 @@ def _null_acf(run: PreparedRun, rows: np.ndarray, shares: np.ndarray, max_lag: i
     return w @ paths
 
 
-def bias(r: np.ndarray, floor: np.ndarray, n_eff: float, *, z: float = 4.0
-         ) -> dict[str, Any]:
+def bias(r: np.ndarray | None, floor: np.ndarray, n_eff: float, *, z: float = 4.0,
+         mean: np.ndarray | None = None) -> dict[str, Any]:
     """Mean offset per channel against its standard error ``floor / √n_eff``.
 
     Parameters
@@ -236,13 +275,16 @@ def bias(r: np.ndarray, floor: np.ndarray, n_eff: float, *, z: float = 4.0
         Independent samples in ``r`` (the filter band: 2 cutoff x duration).
     z : float
         A mean beyond ``z`` standard errors is a bias.
+    mean : (m,) array, optional
+        The mean of the residual per channel, when ``r`` is not given (the mean of several
+        ranks' runs).
 
     Returns
     -------
     dict
         ``mean`` (m,), ``z`` (m,) (mean / standard error), ``biased`` (m,) bool.
     """
-    mu = r.mean(axis=0)
+    mu = r.mean(axis=0) if mean is None else np.asarray(mean, float)
     se = floor / math.sqrt(max(n_eff, 1.0))
     zz = mu / se
     return {"mean": mu, "z": zz, "biased": np.abs(zz) > z}

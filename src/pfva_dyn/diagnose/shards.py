@@ -1,0 +1,340 @@
+"""Several runs diagnosed where they live: one rank per run, the ranks in lockstep.
+
+:func:`fit_shards` fits one model to several runs of a robot without ever putting them
+together. Each run is a *rank*: it reads and prepares its run (:func:`~.states.prepare`'s
+per-run work: resampling, state estimation, filter, edges), builds its baseline and candidate
+columns on its own fitting grid and keeps them; the :class:`~.identify.Identifier` then runs
+the same algorithm on every rank, and wherever it needs a sum over samples (the Grams of the
+normal equations, a residual sum of squares, an autocorrelation, a quantile, the noise
+floors) the ranks exchange their runs' sums through a communicator (:mod:`~.comm`) and go on
+with the total. Only those statistics travel; the columns and the states stay with their run.
+Ranks run in threads here, or in tasks on a Dask cluster (``client``), several ranks per task
+when the cluster has fewer threads than runs; a rank's sums are added in rank order, so both
+give the same numbers, bit for bit.
+
+What comes back to the caller is an :class:`~.identify.Identifier` with the fitted model, the
+ranking and the ladder of rank 0 (every rank holds the same), and a *light run*: the runs'
+fitting-grid samples one after the other (:class:`LightRun`: times, states, torques and the
+baseline and fitted predictions), from which the baseline's diagnostics and the report are
+computed. It cannot add effects (its columns stayed with the ranks): everything is done on the
+ranks, ``ladder`` included.
+
+The numbers equal those of the runs prepared together (:func:`~.states.prepare` of a list)
+and fitted as one run, to rounding, with these differences of definition: a run's
+autocorrelations (the standard errors' inflation) are summed within each run, not across the
+joins; each run's switching columns use its own velocity error; the validation runs' floor is
+pooled over them like the fitted runs'.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .. import measure as _meas
+from .states import ChannelMap, PreparedRun, _no_encoders, _prepare_source
+
+__all__ = ["fit_shards", "LightRun"]
+
+#: Sample-length arrays of a candidate's ``extra`` that stay with its rank.
+_RUN_LENGTH = ("placed_on", "t_input", "D_grid", "Y")
+
+
+@dataclass
+class LightRun(PreparedRun):
+    """The fitting grid of several runs one after the other (:func:`fit_shards`): ``t``, the
+    states and ``tau`` are their fitting-grid samples (``fit_index`` is every sample, no
+    filter is left to apply), ``segments`` the runs' ranges; ``raw_dt`` [s] and
+    ``raw_samples`` are those of the measured runs."""
+
+    raw_dt: float = math.nan
+    raw_samples: int = 0
+
+    @property
+    def dt(self) -> float:
+        """The measured runs' grid step [s] (not the fitting grid's)."""
+        return float(self.raw_dt)
+
+
+def _prepare_rank(rank: int, src: Any, role: str, label: str, robot: Any, cm: ChannelMap,
+                  kw: dict[str, Any], held_out: float, n_val: int, comm: Any
+                  ) -> tuple[PreparedRun, dict[str, Any]]:
+    """This rank's run prepared as :func:`~.states.prepare` prepares each of several runs:
+    the fitted runs with the first one's cutoff (unless given), the validation runs each
+    with its own; held out the validation runs whole, or without them the last ``held_out``
+    of every run. Returns the run and its record (for the joined split)."""
+    part = None
+    if rank == 0:
+        part = _prepare_source((src, robot, cm, kw, label))
+    cut = comm.allgather("prepare.cutoff", None if part is None else float(part["cutoff_hz"]))
+    if part is None:
+        k = dict(kw)
+        if role == "fit" and kw.get("cutoff_hz") is None:
+            k["cutoff_hz"] = cut[0]
+        part = _prepare_source((src, robot, cm, k, label))
+    source = part.pop("source")
+    idx = part["idx"]
+    tt = part["t"][idx]
+    if role != "fit":
+        held = np.ones(idx.size, bool)
+    elif n_val:
+        held = np.zeros(idx.size, bool)
+    else:
+        held = tt >= tt[0] + (1.0 - float(held_out)) * (tt[-1] - tt[0])
+    meta = part["meta"]
+    meta["kinematic_joints"] = list(cm.kinematic)
+    meta["split"] = {"role": role, "rank": rank, "train_samples": int((~held).sum()),
+                     "held_samples": int(held.sum())}
+    run = PreparedRun(part["t"], part["phi"], part["dphi"], part["ddphi"], part["tau"],
+                      part["theta"], cm, meta, part["sos"], part["padlen"], idx, ~held, held,
+                      part["wstep"], sampling=part["sampling"])
+    rec = {"source": (source.meta or {}).get("source_files"), "role": role,
+           "samples": int(part["t"].size), "fit_grid": meta["fit_grid"],
+           "cutoff_hz": float(part["cutoff_hz"]), "noise": meta["noise"],
+           "state_estimation": meta["state_estimation"], "t0": float(part["t"][0]),
+           "t_end": float(part["t"][-1] + part["dt"]), "dt": float(part["dt"]),
+           "raw_samples": int(part["t_raw"].size if part["t_raw"] is not None
+                              else part["t"].size)}
+    return run, rec
+
+
+def _light_state(ident: Any) -> dict[str, Any]:
+    """What the caller's :class:`~.identify.Identifier` needs of rank 0's: its fitted state,
+    with the candidates' columns (and sample-length extras) left on the rank."""
+    import copy
+
+    cands = {}
+    for key, c in ident.candidates_.items():
+        d = copy.copy(c)
+        d.__dict__.pop("_fac", None)
+        d.__dict__.pop("Xc", None)
+        d.__dict__["extra"] = {k: v for k, v in c.extra.items() if k not in _RUN_LENGTH}
+        cands[key] = d
+    keep = ("base_robot_", "ratios_", "noise_floor_", "_fl", "_fl_held", "w_", "_counts",
+            "added_", "fit_", "rungs_", "ranking_", "initial_ranking_", "stop_reason_",
+            "cur_robot_", "_slices", "_p")
+    out = {k: getattr(ident, k) for k in keep if hasattr(ident, k)}
+    out["ratio_added_"] = [(k, cands.get(k, c)) for k, c in getattr(ident, "ratio_added_", [])]
+    out["candidates_"] = cands
+    return out
+
+
+def _rank_main(rank: int, src: Any, role: str, label: str, robot: Any, cm: ChannelMap,
+               kw: dict[str, Any], held_out: float, n_val: int, spec: Any,
+               options: dict[str, Any], ladder: bool, comm: Any,
+               progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """One rank: prepare its run, fit (and climb the ladder) in lockstep with the others;
+    returns its run's fitting-grid samples and predictions (rank 0: the fitted state too)."""
+    from .identify import Identifier
+
+    try:
+        run, rec = _prepare_rank(rank, src, role, label, robot, cm, kw, held_out, n_val, comm)
+        ident = Identifier(spec, comm=comm, **options)
+        if progress is not None and rank == 0:
+            ident.stage_progress = progress  # type: ignore[attr-defined]
+        ident.fit(run)
+        if ladder:
+            ident.ladder()
+        fi = run.fit_index
+        theta = run.theta_meas
+        out = {"rec": rec, "t": run.t[fi], "phi": run.phi[fi], "dphi": run.dphi[fi],
+               "ddphi": run.ddphi[fi], "tau": run.tau_fit,
+               "theta": None if theta.strides == (0, 0) else theta[fi],
+               "base": ident._base_fit, "pred": ident.predict(), "train": run.train,
+               "held": run.held, "fl_rows": ident._fl_rows, "white_step": run.white_step,
+               "meta": run.meta if rank == 0 else None}
+        if rank == 0:
+            out["state"] = _light_state(ident)
+        return out
+    except BaseException as e:
+        comm.abort(f"{type(e).__name__}: {e}")
+        raise
+
+
+def _task(ranks: list[tuple[Any, ...]], robot: Any, cm: ChannelMap, kw: dict[str, Any],
+          held_out: float, n_val: int, spec: Any, options: dict[str, Any], ladder: bool,
+          comms: list[Any], progress: Any = None) -> list[dict[str, Any]]:
+    """The ranks ``ranks`` ((rank, source, role, label)) in threads of this process."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    if len(ranks) == 1:
+        r, src, role, label = ranks[0]
+        return [_rank_main(r, src, role, label, robot, cm, kw, held_out, n_val, spec,
+                           options, ladder, comms[0], progress)]
+    with ThreadPoolExecutor(len(ranks)) as ex:
+        futs = [ex.submit(_rank_main, r, src, role, label, robot, cm, kw, held_out, n_val,
+                          spec, options, ladder, c, progress)
+                for (r, src, role, label), c in zip(ranks, comms)]
+        return [f.result() for f in futs]
+
+
+def fit_shards(runs: Sequence[Any], robot: Any, *, validation: Sequence[Any] = (),
+               client: Any = None, ladder: bool = False, held_out: float | None = 0.3,
+               kinematic: Any = (), options: dict[str, Any] | None = None,
+               progress: Callable[[str], None] | None = None, timeout: float = 3600.0,
+               **prepare_kw: Any) -> Any:
+    """Fit one model to several runs, each run a rank holding its own data (see the module).
+
+    Parameters
+    ----------
+    runs, validation : sequences of Measurement or zero-argument callables
+        The runs fitted together and the runs held out whole; a callable (e.g.
+        ``functools.partial(read_measurement, path, column_map=...)``) is called by its rank
+        (on a worker with ``client``: the file is read there).
+    robot : PFVARobot or ModelSpec
+        The model to improve (as :class:`~.identify.Identifier`'s ``robot``).
+    client : dask.distributed.Client, optional
+        Run the ranks in tasks on its cluster (at most one task per worker thread, several
+        ranks per task when there are more runs); without one, in threads here.
+    ladder : bool
+        Climb the ladder after the fit (:meth:`~.identify.Identifier.ladder`).
+    held_out : float in (0, 1)
+        Without ``validation``: the fraction of every run held out at its end (not used
+        with it).
+    kinematic : iterable of str
+        Joints with measured angles but no torque (:func:`~.states.prepare`).
+    options : dict, optional
+        Options of :class:`~.identify.Identifier` (``kinds``, ``max_rungs``, ...).
+    progress : callable(str), optional
+        Called with what rank 0 is doing (threads only).
+    timeout : float
+        Seconds a rank waits for the others at one exchange before it gives up.
+    **prepare_kw
+        Options of :func:`~.states.prepare` (``cutoff_hz``, ``degrees_ok``, ``max_gap``, ...).
+
+    Returns
+    -------
+    Identifier
+        Fitted (and laddered), on a :class:`LightRun` of all the runs' fitting grids.
+
+    Raises
+    ------
+    ValueError
+        For fewer than one fitted run, or a bad ``held_out``.
+    """
+    from ..model import PFVARobot
+    from .comm import DaskReducer, thread_group
+    from .identify import Identifier
+    from .modelspec import ModelSpec
+
+    runs, vals = list(runs), list(validation)
+    if not runs:
+        raise ValueError("fit_shards: no run given (expected one or more runs of the robot)")
+    if not vals and (held_out is None or not 0.0 < float(held_out) < 1.0):
+        raise ValueError(f"held_out = {held_out!r}; expected a fraction in (0, 1) of every run "
+                         "held out at its end (or validation runs)")
+    for what, xs in (("runs", runs), ("validation", vals)):
+        bad = [type(x).__name__ for x in xs
+               if not (isinstance(x, _meas.Measurement) or callable(x))]
+        if bad:
+            raise TypeError(f"fit_shards: {what} must be Measurement objects or callables "
+                            f"that read one, got {bad}")
+    spec = robot
+    rob = robot.robot if isinstance(robot, ModelSpec) else robot
+    if not isinstance(rob, PFVARobot):
+        raise TypeError(f"fit_shards: robot must be a PFVARobot or ModelSpec, got "
+                        f"{type(robot).__name__}")
+    cm = ChannelMap.from_robot(rob, kinematic)
+    kw = {"cutoff_hz": None, "method": "butterworth", "filter_torque": True, "fit_dt": None,
+          "edge": None, "overwrite_derivatives": False, "degrees_ok": False, "max_gap": None,
+          "fuse": True, "smoother_options": None}
+    unknown = sorted(set(prepare_kw) - set(kw))
+    if unknown:
+        raise TypeError(f"fit_shards: unknown preparation option(s) {unknown}; options are "
+                        f"{sorted(kw)}")
+    kw.update(prepare_kw)
+    R = len(runs) + len(vals)
+    ranks = [(i, src, "fit" if i < len(runs) else "validation",
+              f"run {i + 1} of {len(runs)}" if i < len(runs)
+              else f"validation run {i - len(runs) + 1} of {len(vals)}")
+             for i, src in enumerate(runs + vals)]
+    opts = dict(options or {})
+    held_out = math.nan if vals else float(held_out)  # type: ignore[arg-type]
+    args = (rob, cm, kw, held_out, len(vals), spec, opts, bool(ladder))
+    if client is None:
+        comms = thread_group(R, timeout=timeout)
+        res = _task(ranks, *args, comms, progress)
+    else:
+        slots = max(1, int(sum(client.nthreads().values())))
+        ntask = min(R, slots)
+        groups = [list(range(R))[i::ntask] for i in range(ntask)]
+        with DaskReducer(client, R, timeout=timeout) as red:
+            shared = client.scatter(list(args[:1]) + [args[5]], broadcast=False, hash=False)
+            futs = [client.submit(_task, [ranks[r] for r in g], shared[0], cm, kw,
+                                  held_out, len(vals), shared[1], opts, bool(ladder),
+                                  [red.comm(r) for r in g], pure=False)
+                    for g in groups]
+            out = client.gather(futs)
+        res = [None] * R
+        for g, rs in zip(groups, out):
+            for r, x in zip(g, rs):
+                res[r] = x
+    return _assemble(Identifier(spec, comm=None, **opts), res, cm, vals, held_out)
+
+
+def _assemble(ident: Any, res: list[dict[str, Any]], cm: ChannelMap, vals: list[Any],
+              held_out: float) -> Any:
+    """The caller's Identifier: rank 0's fitted state on the light run of every rank's grid."""
+    first = res[0]
+    for k, v in first["state"].items():
+        setattr(ident, k, v)
+    shifts, segs, recs = [], [], []
+    t_end = None
+    off = 0
+    for x in res:
+        rc = x["rec"]
+        sh = 0.0 if t_end is None else float(t_end - rc["t0"])
+        t_end = rc["t_end"] + sh
+        shifts.append(sh)
+        n = int(x["t"].size)
+        segs.append((off, off + n, 0, None))
+        recs.append({"source": rc["source"], "role": rc["role"], "time_shift_s": sh,
+                     "samples": rc["samples"], "segment": [off, off + n],
+                     "fit_grid": rc["fit_grid"], "cutoff_hz": rc["cutoff_hz"],
+                     "noise": rc["noise"]})
+        off += n
+
+    def cat(k: str) -> np.ndarray:
+        return np.concatenate([x[k] for x in res], axis=0)
+
+    t = np.concatenate([x["t"] + sh for x, sh in zip(res, shifts)])
+    train, held = cat("train"), cat("held")
+    meta = dict(first["meta"])
+    n_fit = len(res) - len(vals)
+    split = {"held_out": None if vals else float(held_out),
+             "t_split": float(t[segs[n_fit - 1][1] - 1]) if vals else None,
+             "runs": recs, "train_samples": int(train.sum()), "held_samples": int(held.sum()),
+             "ranks": len(res)}
+    if vals:
+        v = res[n_fit]["rec"]
+        split.update({"validation": True, "validation_time_shift": shifts[n_fit],
+                      "validation_segment": n_fit, "validation_source": v["source"],
+                      "validation_fit_grid": v["fit_grid"],
+                      "validation_state_estimation": v["state_estimation"],
+                      "validation_noise": v["noise"]})
+    meta["split"] = split
+    thetas = [x["theta"] for x in res]
+    N = t.size
+    theta = (_no_encoders(N, len(ident.robot.joint_names)) if all(th is None for th in thetas)
+             else np.concatenate([np.full((x["t"].size, len(ident.robot.joint_names)), np.nan)
+                                  if th is None else th for x, th in zip(res, thetas)]))
+    light = LightRun(t, cat("phi"), cat("dphi"), cat("ddphi"), cat("tau"), theta, cm, meta,
+                     None, 0, np.arange(N), train, held, int(first["white_step"]), tuple(segs),
+                     raw_dt=float(first["rec"]["dt"]),
+                     raw_samples=int(sum(x["rec"]["raw_samples"] for x in res)))
+    ident.run_ = light
+    ident._base_fit = cat("base")
+    ident._pred_light = cat("pred")
+    ident._fl_rows = cat("fl_rows")
+    ident._r0 = light.tau_fit - ident._base_fit
+    ident._diagnose_baseline(light, ident._base_fit)
+    for lst in (ident.ranking_, ident.initial_ranking_):
+        for d in lst:
+            c = ident.candidates_.get(d["key"])
+            if c is not None:
+                d["evidence"] = ident._evidence(c)
+    return ident
