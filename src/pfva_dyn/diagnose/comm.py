@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 __all__ = ["LockstepError", "Comm", "SerialComm", "thread_group", "DaskReducer", "combine",
-           "OPS"]
+           "check_pytree", "OPS"]
 
 #: The reductions of :meth:`Comm.allreduce`.
 OPS = ("sum", "max", "min", "any", "all")
