@@ -232,51 +232,6 @@ class CandidateBuilder:
             return np.zeros(len(cm.channels))
         return np.asarray(sv, float)[cm.index]
 
-    # ------------------------------------------------------------------ sums over the ranks
-    def _span(self, x: np.ndarray) -> float:
-        """max − min of ``x`` over every rank's run (:attr:`comm`)."""
-        hi, lo = self.comm.allreduce("span.max", float(np.max(x)), "max"), \
-            self.comm.allreduce("span.min", float(np.min(x)), "min")
-        return float(hi - lo)
-
-    def _quantile(self, x: np.ndarray, q: float) -> float:
-        """``np.quantile(x, q)`` of ``x`` over every rank's run (exact: the order statistics
-        it interpolates are gathered, the top ``n (1 − q)`` values of each rank)."""
-        if self.comm.size == 1:
-            return float(np.quantile(x, q))
-        n = int(self.comm.allreduce("quantile.n", int(x.size)))
-        h = (n - 1) * q
-        lo = int(math.floor(h))
-        k = n - lo
-        top = np.sort(np.asarray(x, float).ravel())[-k:]
-        s = np.sort(np.concatenate(self.comm.allgather("quantile.top", top)))[-k:]
-        a, b = float(s[0]), float(s[min(1, k - 1)])
-        t = h - lo
-        return a + (b - a) * t if t < 0.5 else b - (b - a) * (1.0 - t)
-
-    def _lstsq_sse(self, tag: str, Xs: Sequence[np.ndarray], y: np.ndarray, *,
-                   sse: bool = True) -> tuple[list[np.ndarray], list[float]]:
-        """Least squares of ``y`` on each of the column sets ``Xs`` over every rank's run:
-        (θ of each, the residual sums of squares of each, summed over the ranks; empty when
-        ``sse`` is False). One rank: ``np.linalg.lstsq``; several: the column-scaled normal
-        equations, summed over the ranks."""
-        if self.comm.size == 1:
-            ths = [np.linalg.lstsq(X, y, rcond=None)[0] for X in Xs]
-        else:
-            grams = self.comm.allreduce(tag + ".gram", [(X.T @ X, X.T @ y) for X in Xs])
-            ths = []
-            for A, b in grams:
-                d = np.sqrt(np.diag(A))
-                d = np.where(d > 0, d, 1.0)
-                ths.append(np.linalg.lstsq(A / np.outer(d, d), b / d, rcond=None)[0] / d)
-        if not sse:
-            return ths, []
-        out = []
-        for X, th in zip(Xs, ths):
-            e = y - X @ th
-            out.append(float(e @ e))
-        return ths, list(self.comm.allreduce(tag + ".sse", out))
-
     def _switch_std(self, sv: float, T: int) -> np.ndarray:
         """(T,) velocity error std of the switching columns at the sample times: ``sv`` on the
         identification run, 0 (the hard switch of the saved model) on a separate validation
@@ -371,7 +326,7 @@ class CandidateBuilder:
             X = columns(Dc)
             th = self._lstsq_sse("posterior", [X[tr_]], r_fit[tr_], sse=False)[0][0]
             Ja = C1a @ th                                # jump of the prediction per unit D
-            if not self.comm.allreduce("posterior.jump", bool(np.any(Ja)), "any"):
+            if self.comm.size == 1 and not np.any(Ja):   # (ranks: no jump, no update)
                 return Dp, base
             if amb.size == 0:   # nothing ambiguous on this rank's run
                 continue

@@ -42,8 +42,11 @@ class _Fit:
 
 
 class GramSolver:
-    """Mixin of :class:`~.identify.Identifier`: the stacked columns, Grams and solves."""
+    """Mixin of :class:`~.identify.Identifier`: the stacked columns, Grams and solves, and
+    the sums over the ranks of several runs (:attr:`comm`, :mod:`~.shards`)."""
 
+    comm: Any
+    _counts: dict[str, int]
     run_: Any
     candidates_: dict[str, Any]
     w_: np.ndarray
@@ -276,32 +279,53 @@ class GramSolver:
         all of them)."""
         if self.comm.size == 1:
             return [self._inflation(r, lags) for r in rs]
-        mean = self.comm.allreduce("inflation.mean",
-                                   [np.array([float(r.sum()), r.size]) for r in rs])
-        xs = [r - (sm / n if n else 0.0) for r, (sm, n) in zip(rs, mean)]
-        Ls = [max(1, min(lags, int(n) - 1)) for _, n in mean]
+        # one exchange per block of lags: the raw lag products and the sums their centring
+        # needs (Σ (x_t − μ)(x_t+k − μ) = Σ x_t x_t+k − μ (A_k + B_k) + n_k μ², A_k and B_k
+        # the sums of the first and the last n_k = n − k samples), the mean with the first
+        k0, block = 1, 8   # (the sum stops at the first ρ ≤ 0.05)
+
+        def raw(x: np.ndarray, ks: range) -> np.ndarray:
+            out = []
+            for k in ks:
+                if k < x.size:
+                    out += [float(x[: x.size - k] @ x[k:]), float(x[: x.size - k].sum()),
+                            float(x[k:].sum()), float(x.size - k)]
+                else:
+                    out += [0.0, 0.0, 0.0, 0.0]
+            return np.array(out)
+
+        first = self.comm.allreduce("inflation", [np.concatenate(
+            [[float(r.sum()), float(r.size), float(r @ r)], raw(r, range(k0, k0 + block))])
+            for r in rs])
+        n = [float(f[1]) for f in first]
+        mu = [float(f[0]) / m if m else 0.0 for f, m in zip(first, n)]
+        c0 = [float(f[2]) - m * u * u for f, m, u in zip(first, n, mu)]
+        Ls = [max(1, min(lags, int(m) - 1)) for m in n]
+        live = [m >= 4 and d > 0 for m, d in zip(n, c0)]
         acc = [0.0] * len(rs)
-        c0 = self.comm.allreduce("inflation.var", [float(x @ x) for x in xs])
-        live = [n >= 4 and d != 0 for (_, n), d in zip(mean, c0)]
-        k0, block = 1, 8   # the lags in blocks (the sum stops at the first ρ ≤ 0.05)
-        while any(live):
-            part = [np.array([float(x[: x.size - k] @ x[k:]) if (ok and k < min(L, x.size))
-                              else 0.0 for k in range(k0, k0 + block)])
-                    for x, L, ok in zip(xs, Ls, live)]
-            sums = self.comm.allreduce("inflation.lags", part)
+        sums = [f[3:] for f in first]
+        while True:
             for i, cs in enumerate(sums):
                 if not live[i]:
                     continue
-                for j, ck in enumerate(cs):
-                    if k0 + j >= Ls[i]:
+                for j in range(block):
+                    k = k0 + j
+                    if k >= Ls[i]:
                         live[i] = False
                         break
-                    rho = float(ck) / float(c0[i])
+                    p, A, B, nk = cs[4 * j: 4 * j + 4]
+                    rho = (float(p) - mu[i] * (float(A) + float(B)) + float(nk) * mu[i] ** 2) \
+                        / c0[i]
                     if rho <= 0.05:
                         live[i] = False
                         break
                     acc[i] += rho
             k0 += block
+            if not any(live):
+                break
+            sums = self.comm.allreduce("inflation.lags", [
+                raw(r, range(k0, k0 + block)) if ok else np.zeros(4 * block)
+                for r, ok in zip(rs, live)])
         return [1.0 + 2.0 * a for a in acc]
 
     def _meat(self, keys: Sequence[str], idx: np.ndarray, theta: np.ndarray,
@@ -369,6 +393,51 @@ class GramSolver:
         return _Fit(list(keys), theta, sd, float(sse_t), float(sse_h),
                     math.sqrt(st.sum() / max(nt * m, 1)), math.sqrt(sh.sum() / max(nh * m, 1)),
                     cond, bool((~keep).any()), int((~keep).sum()), c2t, c2h)
+
+    # ------------------------------------------------------------------ sums over the ranks
+    def _span(self, x: np.ndarray) -> float:
+        """max − min of ``x`` over every rank's run (:attr:`comm`)."""
+        hi, lo = self.comm.allreduce("span.max", float(np.max(x)), "max"), \
+            self.comm.allreduce("span.min", float(np.min(x)), "min")
+        return float(hi - lo)
+
+    def _quantile(self, x: np.ndarray, q: float) -> float:
+        """``np.quantile(x, q)`` of ``x`` over every rank's run (exact: the order statistics
+        it interpolates are gathered, the top ``n (1 − q)`` values of each rank)."""
+        if self.comm.size == 1:
+            return float(np.quantile(x, q))
+        n = int(self.comm.allreduce("quantile.n", int(x.size)))
+        h = (n - 1) * q
+        lo = int(math.floor(h))
+        k = n - lo
+        top = np.sort(np.asarray(x, float).ravel())[-k:]
+        s = np.sort(np.concatenate(self.comm.allgather("quantile.top", top)))[-k:]
+        a, b = float(s[0]), float(s[min(1, k - 1)])
+        t = h - lo
+        return a + (b - a) * t if t < 0.5 else b - (b - a) * (1.0 - t)
+
+    def _lstsq_sse(self, tag: str, Xs: Sequence[np.ndarray], y: np.ndarray, *,
+                   sse: bool = True) -> tuple[list[np.ndarray], list[float]]:
+        """Least squares of ``y`` on each of the column sets ``Xs`` over every rank's run:
+        (θ of each, the residual sums of squares of each, summed over the ranks; empty when
+        ``sse`` is False). One rank: ``np.linalg.lstsq``; several: the column-scaled normal
+        equations, summed over the ranks."""
+        if self.comm.size == 1:
+            ths = [np.linalg.lstsq(X, y, rcond=None)[0] for X in Xs]
+        else:
+            grams = self.comm.allreduce(tag + ".gram", [(X.T @ X, X.T @ y) for X in Xs])
+            ths = []
+            for A, b in grams:
+                d = np.sqrt(np.diag(A))
+                d = np.where(d > 0, d, 1.0)
+                ths.append(np.linalg.lstsq(A / np.outer(d, d), b / d, rcond=None)[0] / d)
+        if not sse:
+            return ths, []
+        out = []
+        for X, th in zip(Xs, ths):
+            e = y - X @ th
+            out.append(float(e @ e))
+        return ths, list(self.comm.allreduce(tag + ".sse", out))
 
     def _chi2(self, r: np.ndarray, floor: np.ndarray | None = None) -> np.ndarray:
         """Noise-weighted sum of squares per channel in effective samples, (m,); ``floor``

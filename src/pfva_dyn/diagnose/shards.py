@@ -165,11 +165,24 @@ def _task(ranks: list[tuple[Any, ...]], robot: Any, cm: ChannelMap, kw: dict[str
         r, src, role, label = ranks[0]
         return [_rank_main(r, src, role, label, robot, cm, kw, held_out, n_val, spec,
                            options, ladder, comms[0], progress)]
-    with ThreadPoolExecutor(len(ranks)) as ex:
-        futs = [ex.submit(_rank_main, r, src, role, label, robot, cm, kw, held_out, n_val,
-                          spec, options, ladder, c, progress)
+    import contextvars
+
+    with ThreadPoolExecutor(len(ranks)) as ex:   # each thread in a copy of this context
+        futs = [ex.submit(contextvars.copy_context().run, _rank_main, r, src, role, label,
+                          robot, cm, kw, held_out, n_val, spec, options, ladder, c, progress)
                 for (r, src, role, label), c in zip(ranks, comms)]
+        _raise_cause([f.exception() for f in futs])
         return [f.result() for f in futs]
+
+
+def _raise_cause(errors: list[BaseException | None]) -> None:
+    """Raise the error of the rank that failed first-hand, not the others' stop
+    (:class:`~.comm.LockstepError` naming it), if any rank failed."""
+    from .comm import LockstepError
+
+    errs = [e for e in errors if e is not None]
+    if errs:
+        raise next((e for e in errs if not isinstance(e, LockstepError)), errs[0])
 
 
 def fit_shards(runs: Sequence[Any], robot: Any, *, validation: Sequence[Any] = (),
@@ -268,6 +281,10 @@ def fit_shards(runs: Sequence[Any], robot: Any, *, validation: Sequence[Any] = (
                                   held_out, len(vals), shared[1], opts, bool(ladder),
                                   [red.comm(r) for r in g], pure=False)
                     for g in groups]
+            from distributed import wait
+
+            wait(futs)
+            _raise_cause([f.exception() if f.status == "error" else None for f in futs])
             out = client.gather(futs)
         res = [None] * R
         for g, rs in zip(groups, out):

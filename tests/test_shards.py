@@ -1,0 +1,105 @@
+"""Several runs diagnosed as lockstep ranks (diagnose/shards.py), one rank per run.
+
+* The ranks (threads) give the model, the ranking and the ladder of the runs prepared
+  together and fitted as one run (to rounding; the definitions that differ are in the
+  module's docstring), with and without validation runs.
+* One run as one rank is the Identifier on that run, number for number.
+* The ranks as tasks on a Dask LocalCluster (several ranks per task) equal the threads bit
+  for bit: only sums travel, folded in rank order.
+* A rank that fails names its run, and the others stop instead of waiting.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pfva_dyn.diagnose import Identifier, generate, prepare
+from pfva_dyn.diagnose.comm import LockstepError
+from pfva_dyn.diagnose.shards import LightRun, fit_shards
+from pfva_dyn.measure import Measurement
+from pfva_dyn.model import arm3r
+from pfva_dyn.model.effects import Coulomb, Viscous
+
+HIDDEN = [Viscous("joint2", "fa", 0.05), Coulomb("joint1", "va", 0.3, 0.3)]
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return arm3r.robot(case=3)
+
+
+@pytest.fixture(scope="module")
+def five(robot):
+    return [generate(robot, HIDDEN, duration=8.0, dt=2e-3, seed=40 + s)[0] for s in range(5)]
+
+
+def _joined(robot, fit, val):
+    idf = Identifier(robot).fit(prepare(fit, robot, validation=val or None))
+    idf.ladder()
+    return idf
+
+
+@pytest.mark.parametrize("nval", [0, 1])
+def test_ranks_equal_the_runs_fitted_as_one(robot, five, nval):
+    fit, val = five[: 5 - nval], five[5 - nval:]
+    a = _joined(robot, fit, val)
+    b = fit_shards(fit, robot, validation=val, ladder=True)
+    assert isinstance(b.run_, LightRun) and len(b.run_.segments) == 5
+    assert [g["added"] for g in b.rungs_] == [g["added"] for g in a.rungs_] \
+        == [None, "coulomb@joint1.va", "viscous@joint2.fa"]
+    assert [d["key"] for d in b.initial_ranking_] == [d["key"] for d in a.initial_ranking_]
+    np.testing.assert_allclose(b.fit_.theta, a.fit_.theta, rtol=1e-9)
+    assert b.fit_.theta[2] == pytest.approx(0.05, rel=0.05)      # the hidden viscous friction
+    # the stds' autocorrelation inflation is summed within each run, not across the joins
+    np.testing.assert_allclose(b.fit_.sd, a.fit_.sd, rtol=0.02)
+    np.testing.assert_allclose([g["rms_total_heldout"] for g in b.rungs_],
+                               [g["rms_total_heldout"] for g in a.rungs_], rtol=1e-9)
+    np.testing.assert_array_equal(b._fl, a._fl)                   # each run its own floor
+    np.testing.assert_array_equal(b._fl_rows, a._fl_rows)
+    np.testing.assert_allclose(b.residual(), a.residual(), rtol=0,
+                               atol=1e-9 * np.abs(a.residual()).max())
+    np.testing.assert_array_equal(b.run_.held, a.run_.held)
+    assert b.baseline_["held_out"]["rms_total"] \
+        == pytest.approx(a.baseline_["held_out"]["rms_total"], rel=1e-12)
+    assert b.model_.effects and [type(e).__name__ for e in b.model_.effects] \
+        == [type(e).__name__ for e in a.model_.effects]
+    runs = b.run_.meta["split"]["runs"]
+    assert [r["role"] for r in runs] == ["fit"] * (5 - nval) + ["validation"] * nval
+    with pytest.raises(RuntimeError, match="ranks"):   # its columns stayed with the ranks
+        b.add("offset", "joint1", "va")
+
+
+def test_one_run_as_one_rank_is_the_identifier(robot, five):
+    a = _joined(robot, five[0], [])
+    b = fit_shards([five[0]], robot, ladder=True)
+    assert [g["added"] for g in b.rungs_] == [g["added"] for g in a.rungs_]
+    np.testing.assert_array_equal(b.fit_.theta, a.fit_.theta)
+    np.testing.assert_array_equal(b.fit_.sd, a.fit_.sd)
+    np.testing.assert_array_equal(b.residual(), a.residual())
+    assert b.verdict_ == a.verdict_
+
+
+def test_ranks_on_a_local_cluster_equal_the_threads(robot, five):
+    distributed = pytest.importorskip("distributed")
+    a = fit_shards(five[:4], robot, validation=five[4:], ladder=True)
+    with distributed.LocalCluster(n_workers=2, processes=False, threads_per_worker=1,
+                                  dashboard_address=None) as cl, distributed.Client(cl) as c:
+        b = fit_shards(five[:4], robot, validation=five[4:], ladder=True, client=c)
+    assert [g["added"] for g in b.rungs_] == [g["added"] for g in a.rungs_]
+    np.testing.assert_array_equal(b.fit_.theta, a.fit_.theta)
+    np.testing.assert_array_equal(b.fit_.sd, a.fit_.sd)
+    np.testing.assert_array_equal([g["rms_total_heldout"] for g in b.rungs_],
+                                  [g["rms_total_heldout"] for g in a.rungs_])
+    np.testing.assert_array_equal(b.residual(), a.residual())
+    assert [d["explained"] for d in b.initial_ranking_] \
+        == [d["explained"] for d in a.initial_ranking_]
+
+
+def test_a_failing_rank_names_its_run_and_the_others_stop(robot, five):
+    bad = five[2]
+    cols = {n: bad.channel(n) for n in bad.names if n != "joint2.fa.tau"}
+    broken = Measurement(bad.t, cols, dict(bad.meta))
+    with pytest.raises(Exception, match="run 3 of 5") as e:
+        fit_shards([five[0], five[1], broken, five[3], five[4]], robot, timeout=60)
+    assert not isinstance(e.value, LockstepError)   # the cause, not the others' stop
