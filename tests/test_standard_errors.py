@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter
 
+from pfva_dyn.diagnose.comm import SerialComm
 from pfva_dyn.diagnose.gram import GramSolver
 from pfva_dyn.diagnose.library import Candidate
 
@@ -35,6 +36,8 @@ class _Solver(GramSolver):
         self._fl = self._fl_held = np.ones(2)
         self._base_fit = np.zeros_like(y)
         self.cond_limit = 1e5
+        self.comm = SerialComm()   # one run (the sums over ranks are the run's)
+        self._counts = {"train": int(train.sum()), "held": int((~train).sum()), "all": N}
         self._assemble()
 
 
