@@ -533,9 +533,7 @@ def _run(args: argparse.Namespace) -> int:
 
     others = [reader(f, parsed["window"], "--data") for f in files[1:]]
     vals = [reader(f, None, "--validate") for f in vfiles]
-    if client is None:   # read here (errors before any work), one after the other
-        others = [r() for r in others]
-        vals = [r() for r in vals]
+    # several runs: each rank reads its own (and frees it once prepared), here or on a worker
     t_read = time.perf_counter()
 
     setup: dict[str, Any] = {"warnings": []}
@@ -616,7 +614,7 @@ def _run(args: argparse.Namespace) -> int:
         prog(f"preparing and fitting {nrun} runs, one rank each"
              + (f", on {args.scheduler}" if client is not None else " (threads)")
              + (", then the ladder" if args.ladder > 0 else ""))
-        first = meas if client is None else reader(files[0], parsed["window"], "--data")
+        first = reader(files[0], parsed["window"], "--data")   # read again by its rank
         del meas
         try:
             ident = fit_shards([first] + others, model, validation=vals, client=client,

@@ -23,6 +23,7 @@ tens of noise stds of the filtered residual.
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Sequence
 from typing import Any
 
@@ -35,6 +36,11 @@ from .library import _EVIDENCE, Candidate
 #: Channels whose candidate columns are built at once (threads: the zero-phase filter and the
 #: least squares release the GIL; each channel's full-rate temporaries are held meanwhile).
 CHANNEL_THREADS = 2
+
+
+#: At most :data:`CHANNEL_THREADS` windows of full-rate columns at a time among the ranks of
+#: a process (:mod:`~.shards`), as the channel threads of one run.
+_WINDOWS = threading.BoundedSemaphore(CHANNEL_THREADS)
 
 #: Parameters of a full rigid-body payload at a frame (Pinocchio's dynamic-parameter order:
 #: mass, first moment m c, inertia at the frame origin in its axes).
@@ -209,12 +215,18 @@ class CandidateBuilder:
                      progress: bool = True, width: int = 1) -> np.ndarray:
         """``self._grid(fn(0, T), select)`` in time chunks (:func:`~.chunks.grid_columns`;
         ``fn(a, b)``: the columns at the samples a .. b - 1 of :meth:`_states`)."""
+        import contextlib
+
         from .chunks import grid_columns
 
-        return grid_columns(self.run_, fn, chunk=getattr(self, "chunk", None), select=select,
-                            width=width,
-                            progress=getattr(self, "chunk_progress", None) if progress
-                            else None)
+        # the ranks of several runs in one process build their windows two at a time (a
+        # window of the regressor is up to a few hundred MB with its filter's temporaries;
+        # nothing in a column function waits for another rank)
+        with _WINDOWS if self.comm.size > 1 else contextlib.nullcontext():
+            return grid_columns(self.run_, fn, chunk=getattr(self, "chunk", None),
+                                select=select, width=width,
+                                progress=getattr(self, "chunk_progress", None) if progress
+                                else None)
 
     def _grid_of(self, cols: Any, T: int, select: np.ndarray | None = None) -> np.ndarray:
         """``self._grid(cols(slice(0, T)), select)`` window by window: ``cols(rows)`` the

@@ -151,6 +151,9 @@ class Identifier(GramSolver, CandidateBuilder):
         default from a memory budget, 0: the whole run at once). The result does not depend
         on it (to rounding). ``chunk_progress(done, total)``, if set, is called per chunk;
         ``stage_progress(text)``, if set, as each channel's candidate columns are started.
+    comm : Comm, optional
+        The communicator of the ranks of several runs (:mod:`~.comm`, :mod:`~.shards`);
+        default one run (:class:`~.comm.SerialComm`).
 
     Attributes (after :meth:`fit`)
     ------------------------------

@@ -66,7 +66,10 @@ def _prepare_rank(rank: int, src: Any, role: str, label: str, robot: Any, cm: Ch
     """This rank's run prepared as :func:`~.states.prepare` prepares each of several runs:
     the fitted runs with the first one's cutoff (unless given), the validation runs each
     with its own; held out the validation runs whole, or without them the last ``held_out``
-    of every run. Returns the run and its record (for the joined split)."""
+    of every run. Returns the run and its record (for the joined split). ``src`` is a
+    one-item list holding the run (or its reader), emptied once it is prepared: the raw run
+    is not kept while the ranks fit."""
+    src = _Once(src)
     part = None
     if rank == 0:
         part = _prepare_source((src, robot, cm, kw, label))
@@ -76,6 +79,7 @@ def _prepare_rank(rank: int, src: Any, role: str, label: str, robot: Any, cm: Ch
         if role == "fit" and kw.get("cutoff_hz") is None:
             k["cutoff_hz"] = cut[0]
         part = _prepare_source((src, robot, cm, k, label))
+    src.clear()
     source = part.pop("source")
     idx = part["idx"]
     tt = part["t"][idx]
@@ -100,6 +104,21 @@ def _prepare_rank(rank: int, src: Any, role: str, label: str, robot: Any, cm: Ch
            "raw_samples": int(part["t_raw"].size if part["t_raw"] is not None
                               else part["t"].size)}
     return run, rec
+
+
+class _Once:
+    """A run handed to its rank once: ``()`` gives it (read when it is a reader), and the
+    holder it came in (a one-item list) is emptied by :meth:`clear`."""
+
+    def __init__(self, box: list[Any]) -> None:
+        self.box = box
+
+    def __call__(self) -> Any:
+        x = self.box[0]
+        return x() if callable(x) and not isinstance(x, _meas.Measurement) else x
+
+    def clear(self) -> None:
+        self.box.clear()
 
 
 def _light_state(ident: Any) -> dict[str, Any]:
@@ -260,14 +279,18 @@ def fit_shards(runs: Sequence[Any], robot: Any, *, validation: Sequence[Any] = (
         raise TypeError(f"fit_shards: unknown preparation option(s) {unknown}; options are "
                         f"{sorted(kw)}")
     kw.update(prepare_kw)
-    R = len(runs) + len(vals)
-    ranks = [(i, src, "fit" if i < len(runs) else "validation",
-              f"run {i + 1} of {len(runs)}" if i < len(runs)
-              else f"validation run {i - len(runs) + 1} of {len(vals)}")
+    n_fit, n_val = len(runs), len(vals)
+    R = n_fit + n_val
+    # each run in a box its rank empties once it has prepared it (the caller should not
+    # keep the runs either: readers are best, and the raw runs are freed as they are used)
+    ranks = [(i, [src], "fit" if i < n_fit else "validation",
+              f"run {i + 1} of {n_fit}" if i < n_fit
+              else f"validation run {i - n_fit + 1} of {n_val}")
              for i, src in enumerate(runs + vals)]
+    del runs[:], vals[:]
     opts = dict(options or {})
-    held_out = math.nan if vals else float(held_out)  # type: ignore[arg-type]
-    args = (rob, cm, kw, held_out, len(vals), spec, opts, bool(ladder))
+    held_out = math.nan if n_val else float(held_out)  # type: ignore[arg-type]
+    args = (rob, cm, kw, held_out, n_val, spec, opts, bool(ladder))
     if client is None:
         comms = thread_group(R, timeout=timeout)
         res = _task(ranks, *args, comms, progress)
@@ -278,7 +301,7 @@ def fit_shards(runs: Sequence[Any], robot: Any, *, validation: Sequence[Any] = (
         with DaskReducer(client, R, timeout=timeout) as red:
             shared = client.scatter(list(args[:1]) + [args[5]], broadcast=False, hash=False)
             futs = [client.submit(_task, [ranks[r] for r in g], shared[0], cm, kw,
-                                  held_out, len(vals), shared[1], opts, bool(ladder),
+                                  held_out, n_val, shared[1], opts, bool(ladder),
                                   [red.comm(r) for r in g], pure=False)
                     for g in groups]
             from distributed import wait
@@ -290,10 +313,10 @@ def fit_shards(runs: Sequence[Any], robot: Any, *, validation: Sequence[Any] = (
         for g, rs in zip(groups, out):
             for r, x in zip(g, rs):
                 res[r] = x
-    return _assemble(Identifier(spec, comm=None, **opts), res, cm, vals, held_out)
+    return _assemble(Identifier(spec, comm=None, **opts), res, cm, n_val, held_out)
 
 
-def _assemble(ident: Any, res: list[dict[str, Any]], cm: ChannelMap, vals: list[Any],
+def _assemble(ident: Any, res: list[dict[str, Any]], cm: ChannelMap, n_val: int,
               held_out: float) -> Any:
     """The caller's Identifier: rank 0's fitted state on the light run of every rank's grid."""
     first = res[0]
@@ -321,12 +344,12 @@ def _assemble(ident: Any, res: list[dict[str, Any]], cm: ChannelMap, vals: list[
     t = np.concatenate([x["t"] + sh for x, sh in zip(res, shifts)])
     train, held = cat("train"), cat("held")
     meta = dict(first["meta"])
-    n_fit = len(res) - len(vals)
-    split = {"held_out": None if vals else float(held_out),
-             "t_split": float(t[segs[n_fit - 1][1] - 1]) if vals else None,
+    n_fit = len(res) - n_val
+    split = {"held_out": None if n_val else float(held_out),
+             "t_split": float(t[segs[n_fit - 1][1] - 1]) if n_val else None,
              "runs": recs, "train_samples": int(train.sum()), "held_samples": int(held.sum()),
              "ranks": len(res)}
-    if vals:
+    if n_val:
         v = res[n_fit]["rec"]
         split.update({"validation": True, "validation_time_shift": shifts[n_fit],
                       "validation_segment": n_fit, "validation_source": v["source"],
