@@ -268,10 +268,37 @@ class GramSolver:
                          channels: Sequence[int]) -> dict[int, float]:
         """{channel: the variance inflation of the autocorrelation of its training residual
         after the fit ``theta`` of ``keys``} (:meth:`_inflation`)."""
+        memo = getattr(self, "_nu_memo", {})
+        got = [memo.get((tuple(keys), int(k))) for k in channels]
+        if all(g is not None and np.array_equal(g[0], theta) for g in got):
+            return {int(k): g[1] for k, g in zip(channels, got)}   # (fetched with others)
         tr = self.run_.train
         r = self._columns_times(keys, theta, channels=channels)
         nus = self._inflations([self._r0[tr, k] - r[tr, k] for k in channels])
         return {int(k): nu for k, nu in zip(channels, nus)}
+
+    def _fetch_inflations(self, keysets: Sequence[Sequence[str]], group: int = 16) -> None:
+        """The training-residual inflations of the fits of every key set in ``keysets``, on
+        the channels each touches, fetched from the ranks ``group`` fits per exchange (one
+        exchange per fit otherwise) and kept for :meth:`_train_inflation` with the fit's θ
+        (the same numbers: each residual's own inflation)."""
+        memo: dict[tuple[tuple[str, ...], int], tuple[np.ndarray, float]] = {}
+        self._nu_memo = memo
+        tr = self.run_.train
+        for i in range(0, len(keysets), group):
+            want: list[tuple[tuple[str, ...], int, np.ndarray]] = []
+            vecs = []
+            for ks in keysets[i: i + group]:
+                if not len(ks):
+                    continue
+                f = self._solve(ks, full=False)
+                touched = sorted({int(ch) for k in ks for ch in self.candidates_[k].channels})
+                r = self._columns_times(ks, f.theta, channels=touched)
+                for k in touched:
+                    want.append((tuple(ks), k, f.theta))
+                    vecs.append(self._r0[tr, k] - r[tr, k])
+            for (ks, k, th), nu in zip(want, self._inflations(vecs)):
+                memo[(ks, k)] = (th, nu)
 
     def _inflations(self, rs: Sequence[np.ndarray], lags: int = 50) -> list[float]:
         """:meth:`_inflation` of each residual of ``rs``, over every rank's samples (each

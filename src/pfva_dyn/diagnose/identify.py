@@ -414,6 +414,9 @@ class Identifier(GramSolver, CandidateBuilder):
         added = list(self.added_ if added is None else added)
         cur = self._solve(added, full=False)
         self._fits: dict[str, _Fit] = {"": cur}
+        if self.comm.size > 1:   # the ranks: the candidates' inflations a few per exchange
+            self._fetch_inflations([added + [k] for k, c in self.candidates_.items()
+                                    if k not in added and not c.structural])
         out = []
         for key, c in self.candidates_.items():
             if key in added:
