@@ -31,7 +31,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..model import PFVA, PFVARobot
-from .library import _EVIDENCE, Candidate
+from .library import _EVIDENCE, Candidate, _frame_inertia_map, _identifiable
 
 #: Channels whose candidate columns are built at once (threads: the zero-phase filter and the
 #: least squares release the GIL; each channel's full-rate temporaries are held meanwhile).
@@ -45,38 +45,6 @@ _WINDOWS = threading.BoundedSemaphore(CHANNEL_THREADS)
 #: Parameters of a full rigid-body payload at a frame (Pinocchio's dynamic-parameter order:
 #: mass, first moment m c, inertia at the frame origin in its axes).
 _PAYLOAD10 = ("mass", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
-
-
-def _frame_inertia_map(placement: Any) -> np.ndarray:
-    """(10, 10) linear map of dynamic parameters at a frame (its axes, its origin) to those
-    at its parent joint, ``placement`` the frame in the joint (``jMf.act`` on inertias, which
-    is linear in the parameters: solved exactly on random inertias)."""
-    rng = np.random.default_rng(7)
-    basis = []
-    for _ in range(14):
-        L = rng.normal(size=(3, 3))
-        basis.append(pin.Inertia(float(rng.uniform(0.5, 2.0)), rng.normal(size=3),
-                                 L @ L.T + np.eye(3)))
-    Pi = np.array([b.toDynamicParameters() for b in basis]).T
-    F = np.array([placement.act(b).toDynamicParameters() for b in basis]).T
-    return F @ np.linalg.pinv(Pi)
-
-
-def _identifiable(A: np.ndarray, tol: float = 1e-6) -> list[int]:
-    """Columns of A, in order, that each add a direction the earlier ones do not span."""
-    nrm = np.linalg.norm(A, axis=0)
-    scale = float(nrm.max()) if nrm.size else 0.0
-    keep: list[int] = []
-    Q = np.zeros((A.shape[0], 0))
-    for i in range(A.shape[1]):
-        if nrm[i] <= tol * max(scale, 1e-300):
-            continue
-        a = A[:, i] / nrm[i]
-        r = a - Q @ (Q.T @ a)
-        if np.linalg.norm(r) > tol ** 0.5:
-            keep.append(i)
-            Q = np.column_stack([Q, r / np.linalg.norm(r)])
-    return keep
 
 
 class CandidateBuilder:
