@@ -46,6 +46,10 @@ def test_ranks_equal_the_runs_fitted_as_one(robot, five, nval):
     a = _joined(robot, fit, val)
     b = fit_shards(fit, robot, validation=val, ladder=True)
     assert isinstance(b.run_, LightRun) and len(b.run_.segments) == 5
+    smp = a.run_.sampling   # the measured samples (jittered runs: their raw times)
+    assert b.run_.raw_samples == sum(len(m) for m in five) \
+        == (a.run_.t.size if smp is None else smp.t_raw.size)
+    assert b.run_.dt == pytest.approx(a.run_.dt, rel=0.01)
     assert [g["added"] for g in b.rungs_] == [g["added"] for g in a.rungs_] \
         == [None, "coulomb@joint1.va", "viscous@joint2.fa"]
     assert [d["key"] for d in b.initial_ranking_] == [d["key"] for d in a.initial_ranking_]

@@ -343,7 +343,8 @@ def _run_words(ident: Any) -> dict[str, Any]:
     t0, t1 = float(run.t[0]), float(run.t[-1])
     # the measured samples: an irregular run's raw ones, not those of the grid it is on
     smp = getattr(run, "sampling", None)
-    n_meas = int(smp.t_raw.size) if smp is not None else int(run.t.size)
+    n_meas = (int(smp.t_raw.size) if smp is not None else
+              int(getattr(run, "raw_samples", 0) or run.t.size))   # several runs' ranks: theirs
     return {"robot": str(ident.robot.name), "source": src, "samples": n_meas,
             "duration_s": t1 - t0, "dt_s": float(run.dt), "channels": list(run.channels),
             "held_out": {"fraction": sp.get("held_out"), "t_split_s": sp.get("t_split"),
