@@ -141,6 +141,7 @@ class GramSolver:
                   sign: float) -> tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]]:
         """Add channel k's Grams ``(nz, train, held-out)`` to the weighted totals with
         ``sign`` (-1: the stored ones taken out); returns them."""
+        self._gram_version = getattr(self, "_gram_version", 0) + 1   # the solves' memo key
         nz, pt, ph = parts
         ix = np.ix_(nz, nz)
         w2 = sign * self.w_[k] ** 2
@@ -395,7 +396,17 @@ class GramSolver:
                         False, 0, self._chi2(rt), self._chi2(rh, self._fl_held))
         A = self._At[np.ix_(idx, idx)]
         b = self._bt[idx]
-        theta, sv = self._gram_solve(A, b)
+        # the same keys on the same Grams solve alike: kept until the Grams change (the
+        # ranking's inflations and the ladder's simplification solve each set twice)
+        memo = self.__dict__.setdefault("_solve_memo", {})
+        ver = getattr(self, "_gram_version", 0)
+        if memo.get("version") != ver:
+            memo.clear()
+            memo["version"] = ver
+        if tuple(keys) not in memo:
+            memo[tuple(keys)] = self._gram_solve(A, b)
+        theta, sv = memo[tuple(keys)]
+        theta = theta.copy()
         Cinv, d, keep, V, cond = sv["Cinv"], sv["d"], sv["keep"], sv["V"], sv["cond"]
         sse_t = self._ct - 2 * theta @ b + theta @ A @ theta
         Ah, bh = self._Ah[np.ix_(idx, idx)], self._bh[idx]

@@ -177,7 +177,19 @@ def _rank_main(rank: int, src: Any, role: str, label: str, robot: Any, cm: Chann
 def _task(ranks: list[tuple[Any, ...]], robot: Any, cm: ChannelMap, kw: dict[str, Any],
           held_out: float, n_val: int, spec: Any, options: dict[str, Any], ladder: bool,
           comms: list[Any], progress: Any = None) -> list[dict[str, Any]]:
-    """The ranks ``ranks`` ((rank, source, role, label)) in threads of this process."""
+    """The ranks ``ranks`` ((rank, source, role, label)) in threads of this process, with one
+    BLAS thread each (the ranks' linear algebra is small and they run side by side: BLAS
+    threads of their own made the 3-run UR5 ladder 3.5 times slower)."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _threads(ranks, robot, cm, kw, held_out, n_val, spec, options, ladder, comms,
+                        progress)
+
+
+def _threads(ranks: list[tuple[Any, ...]], robot: Any, cm: ChannelMap, kw: dict[str, Any],
+             held_out: float, n_val: int, spec: Any, options: dict[str, Any], ladder: bool,
+             comms: list[Any], progress: Any = None) -> list[dict[str, Any]]:
     from concurrent.futures import ThreadPoolExecutor
 
     if len(ranks) == 1:
