@@ -295,7 +295,7 @@ def _sequence(comm):
     rng = np.random.default_rng(100 + comm.rank)
     A = rng.normal(size=(400, 60)) * 10.0 ** rng.integers(-8, 8, size=60)
     gram = {"G": A.T @ A, "b": A.T @ rng.normal(size=400), "n": 400, "rss": float(A.sum())}
-    big = {"v": [1e16, 1.0, -1e16][comm.rank] * np.ones(3)}
+    big = {"v": [1e16, 1.0, -1e16, 3.0, -0.5][comm.rank] * np.ones(3)}
     return [comm.allreduce("gram", gram), comm.allreduce("order", big),
             comm.allreduce("scale", np.abs(A).max(axis=0), op="max"),
             comm.allreduce("lo", (np.float32(comm.rank - 1.5), comm.rank), op="min"),
@@ -350,6 +350,52 @@ def test_dask_reducer_equals_thread_group_bit_for_bit(client):
         assert_same(got, ref[0])
     assert r0[1]["v"][0] == 0.0                          # ((1e16 + 1) - 1e16), rank order
     assert r0[0]["G"].shape == (60, 60) and r0[0]["n"] == 1200
+    # one process (processes=False): its ranks travel together, one answer per call; a
+    # rank that connects after the others made the first call may send that one alone
+    assert red.stats["calls"] == 7 and red.stats["replies"] == 7
+    assert 7 <= red.stats["messages"] <= 7 + 2
+
+
+def _ranks_in_threads(fn, comms):
+    """Ranks ``comms`` in one task, each in a thread started in a copy of the task's context
+    (as :func:`pfva_dyn.diagnose.shards` runs them)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(len(comms)) as ex:
+        futs = [ex.submit(contextvars.copy_context().run, fn, c) for c in comms]
+        return [f.result() for f in futs]
+
+
+def test_dask_ranks_in_threads_of_two_processes_equal_thread_group_bit_for_bit():
+    """Five ranks as 3 + 2 threads in two tasks on two worker processes (the grouping of
+    fit_shards: ranks 0, 2, 4 and 1, 3): the same bits as five threads; one message into the
+    driver and one answer per process and call (the first call: at most one per rank)."""
+    distributed = pytest.importorskip("distributed")
+    cloudpickle = pytest.importorskip("cloudpickle")
+    import sys
+
+    ref = run_ranks(thread_group(5), _sequence)
+    here = sys.modules[__name__]               # the workers cannot import the test module
+    cloudpickle.register_pickle_by_value(here)
+    try:
+        with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
+                                      dashboard_address=None) as cluster, \
+                distributed.Client(cluster) as cl:
+            with DaskReducer(cl, 5, timeout=60) as red:
+                groups = [[0, 2, 4], [1, 3]]
+                futs = [cl.submit(_ranks_in_threads, _sequence, [red.comm(r) for r in g],
+                                  pure=False, workers=[w], allow_other_workers=False)
+                        for g, w in zip(groups, sorted(cl.nthreads()))]
+                out = cl.gather(futs)
+    finally:
+        cloudpickle.unregister_pickle_by_value(here)
+    for g, res in zip(groups, out):
+        for r, got in zip(g, res):
+            assert_same(got, ref[r])
+            assert_same(got, ref[0])
+    assert out[0][0][1]["v"][0] == 2.5                   # ((((1e16 + 1) - 1e16) + 3) - .5)
+    assert red.stats["calls"] == 7 and red.stats["replies"] == 2 * 7
+    assert 2 * 7 <= red.stats["messages"] <= 2 * 7 + 3
 
 
 def _failing(comm):

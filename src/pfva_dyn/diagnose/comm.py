@@ -34,6 +34,7 @@ import pickle
 import threading
 import time
 import uuid
+import weakref
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -499,6 +500,140 @@ def _check_timeout(timeout: float | None) -> None:
 
 # Seconds a Dask rank waits beyond the reducer's timeout before it gives the driver up.
 _GRACE = 5.0
+# Seconds at most the first rank of a process to arrive at a call waits for the others there
+# before its contribution travels alone (a quarter of the timeout if shorter).
+_HOLD = 0.25
+# The posts of this process, by reducer name (a post lives while a comm of it does).
+_POSTS: weakref.WeakValueDictionary[str, _Post] = weakref.WeakValueDictionary()
+_POSTS_LOCK = threading.Lock()
+
+
+class _Post:
+    """The ranks of one :class:`DaskReducer` that live in this process.
+
+    The ranks that arrive at a call together travel as one message (each rank's call
+    pickled on its own: packed, never folded here), sent by the last of them to arrive (or
+    by the first after ``hold`` s); the driver answers the process once, into the reply
+    queue of its first connected rank (the *leader*), which one waiting rank at a time
+    reads; every rank unpickles its own copy. Errors the driver broadcasts reach every
+    rank's queue, the leader's too."""
+
+    def __init__(self, name: str, leader: int, client: Any, timeout: float | None) -> None:
+        from distributed import Queue
+
+        self.name, self.leader, self.client, self.timeout = name, leader, client, timeout
+        self.hold = _HOLD if timeout is None else min(_HOLD, timeout / 4)
+        self.inbox = Queue(f"{name}-in", client=client)
+        self.outbox = Queue(f"{name}-out-{leader}", client=client)
+        self.cond = threading.Condition()
+        self.members: set[int] = set()
+        self.pending: dict[int, dict[int, bytes]] = {}  # seq -> rank -> pickled call, unsent
+        self.since: dict[int, float] = {}               # seq -> first unsent arrival
+        self.sent: dict[int, set[int]] = {}             # seq -> ranks sent, not answered
+        self.results: dict[int, list] = {}              # seq -> [pickled result, pick-ups]
+        self.reading = False
+        self.failure: str | None = None
+
+    def fail(self, msg: str) -> None:
+        with self.cond:
+            if self.failure is None:
+                self.failure = msg
+            self.cond.notify_all()
+
+    def _transport(self, msg: list | None, wait: float | None, read: bool) -> Any:
+        """Put ``msg`` into the inbound queue and/or read one reply, both at once."""
+        async def go() -> Any:
+            jobs = ([self.inbox.put(msg)] if msg is not None else []) + (
+                [self.outbox.get(timeout=wait)] if read else [])
+            out = await asyncio.gather(*jobs)
+            return out[-1] if read else None
+
+        return self.client.sync(go)
+
+    def call(self, rank: int, seq: int, blob: bytes, head: tuple) -> bytes:
+        """Send this rank's pickled call ``seq``; the pickled result."""
+        t0 = time.monotonic()
+        wait = (None if self.timeout is None else
+                self.hold + self.timeout + max(_GRACE, 0.5 * self.timeout))
+        deadline = None if wait is None else t0 + wait
+        with self.cond:
+            if self.failure is None and (rank in self.pending.get(seq, ())
+                                         or rank in self.sent.get(seq, ())):
+                self.failure = (f"rank {rank} called twice at call #{seq} (one comm shared "
+                                "by two threads?)")
+                self._abort_all(self.failure)
+            self.pending.setdefault(seq, {})[rank] = blob
+            self.since.setdefault(seq, t0)
+        while True:
+            msg, read = None, False
+            with self.cond:
+                while True:
+                    if self.failure is not None:
+                        raise LockstepError(self.failure)
+                    now = time.monotonic()
+                    entry = self.results.get(seq)
+                    if entry is not None:
+                        entry[1] -= 1
+                        if entry[1] == 0:
+                            del self.results[seq]
+                        return entry[0]
+                    pend = self.pending.get(seq, {})
+                    if rank in pend:       # not sent yet: all here, or held long enough
+                        if (set(pend) | self.sent.get(seq, set()) >= self.members
+                                or now >= self.since[seq] + self.hold):
+                            del self.pending[seq], self.since[seq]
+                            self.sent.setdefault(seq, set()).update(pend)
+                            msg = ["calls", self.leader, seq, list(pend), list(pend.values())]
+                            read = not self.reading
+                            self.reading = self.reading or read
+                            break
+                        self.cond.wait(self.since[seq] + self.hold - now)
+                    elif not self.reading:
+                        self.reading = read = True
+                        break
+                    elif deadline is not None and now >= deadline:
+                        self._no_answer(rank, seq, head, wait)
+                    else:
+                        self.cond.wait(None if deadline is None else deadline - now)
+            left = None if deadline is None else max(0.0, deadline - time.monotonic())
+            try:
+                reply = self._transport(msg, left, read)
+            except TimeoutError:
+                self._no_answer(rank, seq, head, wait)
+            except Exception as e:
+                self.fail(f"rank {rank}: DaskReducer {self.name!r} unreachable at call "
+                          f"#{seq} {_call_name(*head)} ({type(e).__name__}: {e})")
+                raise LockstepError(self.failure) from e
+            finally:
+                if read:
+                    with self.cond:
+                        self.reading = False
+                        self.cond.notify_all()
+            if read:
+                self._deliver(reply)
+
+    def _deliver(self, reply: list) -> None:
+        with self.cond:
+            if reply[0] == "error":
+                self.failure = self.failure or reply[2]
+            elif reply[1] in self.sent:
+                self.results[reply[1]] = [reply[2], len(self.sent.pop(reply[1]))]
+            else:
+                self.failure = self.failure or (f"ranks {sorted(self.members)} got an answer "
+                                                f"to call #{reply[1]} they did not make")
+            self.cond.notify_all()
+
+    def _no_answer(self, rank: int, seq: int, head: tuple, wait: float | None) -> None:
+        self.fail(f"rank {rank}: no answer from the DaskReducer {self.name!r} driver within "
+                  f"{wait:g} s at call #{seq} {_call_name(*head)} (is it started, its client "
+                  "connected?)")
+        raise LockstepError(self.failure)
+
+    def _abort_all(self, msg: str) -> None:
+        try:
+            self.inbox.put(["abort", None, msg])
+        except Exception:      # the rank is failing already; its error wins
+            pass
 
 
 class _DaskComm(Comm):
@@ -509,8 +644,7 @@ class _DaskComm(Comm):
         super().__init__(rank, size)
         self.name = name
         self.timeout = timeout
-        self._inbox: Any = None
-        self._outbox: Any = None
+        self._post: _Post | None = None
 
     def __getstate__(self) -> dict:
         return {"name": self.name, "rank": self.rank, "size": self.size,
@@ -523,70 +657,70 @@ class _DaskComm(Comm):
         return ("pfva-dask-comm", self.name, self.rank, self.size)
 
     def connect(self, client: Any = None) -> _DaskComm:
-        """Connect now (else the first call does): through ``client``, or
-        :func:`distributed.get_client`. Call it in the task's own thread before starting
-        threads that hold further ranks, or start them in ``contextvars.copy_context().run``
-        (a plain thread inside a task on a worker process does not see the worker)."""
-        if self._inbox is not None:
+        """Connect now (else the first call does): join this process's post of the reducer
+        (the ranks in one process share it), made through ``client`` or
+        :func:`distributed.get_client` by its first rank. Call it in the task's own thread
+        before starting threads that hold further ranks, or start them in
+        ``contextvars.copy_context().run`` (a plain thread inside a task on a worker process
+        does not see the worker)."""
+        if self._post is not None:
             return self
-        from distributed import Queue, get_client
-
-        if client is None:
-            try:
-                client = get_client()
-            except ValueError as e:
-                raise RuntimeError(
-                    f"rank {self.rank} of DaskReducer {self.name!r} cannot find a Dask client "
-                    f"({e}); call comm.connect() in the task's own thread, or run the rank's "
-                    "thread in contextvars.copy_context().run") from None
-        self._outbox = Queue(f"{self.name}-out-{self.rank}", client=client)
-        self._inbox = Queue(f"{self.name}-in", client=client)
+        with _POSTS_LOCK:
+            post = _POSTS.get(self.name)
+            if post is None:
+                if client is None:
+                    from distributed import get_client
+                    try:
+                        client = get_client()
+                    except ValueError as e:
+                        raise RuntimeError(
+                            f"rank {self.rank} of DaskReducer {self.name!r} cannot find a "
+                            f"Dask client ({e}); call comm.connect() in the task's own "
+                            "thread, or run the rank's thread in "
+                            "contextvars.copy_context().run") from None
+                post = _POSTS[self.name] = _Post(self.name, self.rank, client, self.timeout)
+        with post.cond:
+            post.members.add(self.rank)
+        self._post = post
         return self
 
     def _call(self, kind: str, tag: str, op: str | None, x: Any) -> Any:
         self.connect()
         self._seq += 1
-        seq = self._seq
         try:
-            msg = _dumps(("call", self.rank, seq, kind, tag, op, x))
+            blob = _dumps((kind, tag, op, x))
         except Exception as e:
             self.abort(f"{kind} {tag!r}: cannot pickle the payload ({type(e).__name__}: {e})")
             raise
-        self._inbox.put(msg)
-        wait = None if self.timeout is None else self.timeout + max(_GRACE, 0.5 * self.timeout)
         try:
-            reply = pickle.loads(self._outbox.get(timeout=wait))
-        except TimeoutError:
-            self._failure = (f"rank {self.rank}: no answer from the DaskReducer {self.name!r} "
-                             f"driver within {wait:g} s at call #{seq} "
-                             f"{_call_name(kind, tag, op)} (is it started, its client "
-                             "connected?)")
-            raise LockstepError(self._failure) from None
-        if reply[0] == "ok" and reply[1] == seq:
-            return reply[2]
-        self._failure = (reply[2] if reply[0] == "error" else
-                         f"rank {self.rank} got the answer to call #{reply[1]} at #{seq}")
-        raise LockstepError(self._failure)
+            return pickle.loads(self._post.call(self.rank, self._seq, blob, (kind, tag, op)))
+        except LockstepError as e:
+            self._failure = str(e)
+            raise
 
     def _abort(self, msg: str) -> None:
         try:
             self.connect()
-            self._inbox.put(_dumps(("abort", self.rank, msg)))
         except Exception:      # the rank is failing already; its error wins
-            pass
+            return
+        self._post.fail(msg)
+        self._post._abort_all(msg)
 
 
 class DaskReducer:
     """Collective calls for ranks run in Dask tasks, served by a thread on the driver.
 
     Each rank's task holds the comm :meth:`comm` returns (picklable; it connects on the
-    worker through :func:`distributed.get_client`). A rank sends each call, pickled, to one
-    inbound :class:`distributed.Queue`; the driver thread collects the ``size``
-    contributions of a call, folds them in rank order with :func:`combine` (the same fold as
-    :func:`thread_group`, so results are equal bit for bit), pickles the result once and puts
-    it into each rank's own reply queue. The queues live on the scheduler, so ranks may run
-    on any workers in any processes; several ranks may share a task (threads, one comm each:
-    see :meth:`_DaskComm.connect`).
+    worker through :func:`distributed.get_client`). The ranks of one process share a post:
+    those that arrive at a call together send their calls (each pickled on its own) as one
+    message into one inbound :class:`distributed.Queue`; the driver thread collects the
+    ``size`` contributions of a call, folds them in rank order with :func:`combine` (the
+    same fold as :func:`thread_group`, so results are equal bit for bit), pickles the result
+    once and puts it once per process, into the reply queue of its first rank; each rank
+    unpickles its own copy. The queues live on the scheduler, so ranks may run on any
+    workers in any processes; several ranks may share a task (threads, one comm each: see
+    :meth:`_DaskComm.connect`). Once every rank has connected, a call costs one inbound
+    message and one reply per process (:attr:`stats` counts them).
 
     Every rank task must run at the same time: with fewer free worker threads than rank
     tasks, the tasks should call :func:`distributed.secede` first, else the calls time out
@@ -599,11 +733,19 @@ class DaskReducer:
     size : int
         Number of ranks.
     timeout : float or None
-        Seconds from the first rank's arrival at a call to the last one's; then every
-        rank's call raises :class:`LockstepError` naming the missing ranks. A rank gives
-        the driver up after ``timeout + max(5, timeout / 2)`` s.
+        Seconds from the first rank's contribution reaching the driver to the last one's
+        (the first rank of a process to arrive waits at most ``min(0.25, timeout / 4)`` s
+        for the others there); then every rank's call raises :class:`LockstepError` naming
+        the missing ranks. A rank gives the driver up after ``timeout + max(5, timeout / 2)``
+        s more.
     name : str, optional
         Prefix of the queue names (default: a fresh ``pfva-comm-<uuid>``).
+
+    Attributes
+    ----------
+    stats : dict
+        ``"calls"``: calls completed; ``"messages"``: inbound call messages;
+        ``"replies"``: result messages put (errors not counted).
 
     Examples
     --------
@@ -623,6 +765,7 @@ class DaskReducer:
         self.name = name or f"pfva-comm-{uuid.uuid4().hex}"
         self.failure: str | None = None
         self.error: BaseException | None = None    # the driver thread's own crash, if any
+        self.stats = {"calls": 0, "messages": 0, "replies": 0}
         self._thread: threading.Thread | None = None
         self._closed = False
         self._inbox: Any = None
@@ -663,7 +806,7 @@ class DaskReducer:
         if self._thread is None:
             return
         try:
-            self._inbox.put(_dumps(("stop",)))
+            self._inbox.put(["stop"])
         except Exception:      # the client is gone; the thread ends on its own
             pass
         self._thread.join(timeout)
@@ -680,19 +823,24 @@ class DaskReducer:
         if self.failure is not None:
             return
         self.failure = msg
-        self._put_all(_dumps(("error", None, msg)))
+        self._put(range(self.size), ["error", None, msg])
 
-    def _put_all(self, blob: bytes) -> None:
-        """``blob`` into every rank's reply queue, the puts concurrent on the client's loop
-        (a Queue method called on the loop returns an awaitable)."""
-        async def put_all() -> None:
-            await asyncio.gather(*(q.put(blob) for q in self._outboxes))
+    def _put(self, ranks: Any, reply: list, wait: float | None = None) -> Any:
+        """``reply`` into the reply queues of ``ranks`` and, with ``wait``, the next inbound
+        message (within ``wait`` s), all at once on the client's loop (a Queue method called
+        on the loop returns an awaitable)."""
+        async def put_all() -> Any:
+            get = None if wait is None else asyncio.ensure_future(self._inbox.get(timeout=wait))
+            await asyncio.gather(*(self._outboxes[r].put(reply) for r in ranks))
+            return None if get is None else await get
 
-        self.client.sync(put_all)
+        return self.client.sync(put_all)
 
     def _serve(self) -> None:
         pending: dict[int, dict[int, tuple]] = {}
+        leaders: dict[int, set[int]] = {}
         first: dict[int, float] = {}
+        reply: tuple | None = None      # (ranks, message) to put with the next get
         try:
             while True:
                 wait = 5.0
@@ -700,13 +848,20 @@ class DaskReducer:
                     seq = min(first, key=first.get)
                     left = first[seq] + self.timeout - time.monotonic()
                     if left <= 0:
+                        if reply is not None:
+                            self._put(*reply)
+                            reply = None
                         head = next(iter(pending[seq].values()))[:3]
                         self._broadcast(_timeout_message(self.timeout, seq, head,
                                                          list(pending[seq]), self.size))
                         continue
                     wait = min(wait, left)
                 try:
-                    msg = pickle.loads(self._inbox.get(timeout=wait))
+                    if reply is None:
+                        msg = self._inbox.get(timeout=wait)
+                    else:
+                        to, reply = reply, None
+                        msg = self._put(*to, wait=wait)
                 except TimeoutError:
                     continue
                 if msg[0] == "stop":
@@ -717,16 +872,20 @@ class DaskReducer:
                 if msg[0] == "abort":
                     self._broadcast(msg[2])
                     continue
-                _, rank, seq, kind, tag, op, x = msg
+                _, leader, seq, ranks, blobs = msg
                 if self.failure is not None:
                     continue              # every rank has its error message already
+                self.stats["messages"] += 1
                 arrived = pending.setdefault(seq, {})
+                leaders.setdefault(seq, set()).add(leader)
                 first.setdefault(seq, time.monotonic())
-                if rank in arrived:
-                    self._broadcast(f"rank {rank} called twice at call #{seq} (one comm in "
-                                    "two tasks, or a task retried?)")
+                twice = [r for r in ranks if r in arrived]
+                if twice:
+                    self._broadcast(f"rank {twice[0]} called twice at call #{seq} (one comm "
+                                    "in two tasks, or a task retried?)")
                     continue
-                arrived[rank] = (kind, tag, op, x)
+                for r, blob in zip(ranks, blobs):
+                    arrived[r] = pickle.loads(blob)
                 if len(arrived) < self.size:
                     continue
                 del pending[seq], first[seq]
@@ -735,7 +894,10 @@ class DaskReducer:
                 except _Mismatch as e:
                     self._broadcast(str(e))
                     continue
-                self._put_all(_dumps(("ok", seq, out)))
+                to = sorted(leaders.pop(seq))
+                reply = (to, ["ok", seq, _dumps(out)])
+                self.stats["calls"] += 1
+                self.stats["replies"] += len(to)
         except BaseException as e:    # the client went away, or a bug: fail the ranks
             self.error = e
             try:
