@@ -23,6 +23,10 @@ Payloads are *pytrees*: nested ``dict`` (the same keys in every rank), ``list``,
 (named tuples too) of numpy arrays, numpy scalars, Python ``float``/``int``/``bool`` or
 ``None`` (None in every rank). Results travel pickled (protocol 5), which round-trips numpy
 arrays exactly; each rank unpickles its own copy, so it may mutate it freely.
+
+The module is cohesive (over 800 lines): the three communicators share the lockstep
+checks, the fold and the error messages, which must stay word for word and bit for bit the
+same for every kind of group.
 """
 
 from __future__ import annotations
