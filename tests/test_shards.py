@@ -82,6 +82,12 @@ def test_one_run_as_one_rank_is_the_identifier(robot, five):
     np.testing.assert_array_equal(b.fit_.sd, a.fit_.sd)
     np.testing.assert_array_equal(b.residual(), a.residual())
     assert b.verdict_ == a.verdict_
+    for fe in a.fitted_effects():   # what each effect changes (the report's words)
+        c = a._columns_times([fe["key"]], fe["theta"])
+        np.testing.assert_allclose(b.effect_rms_[fe["key"]], np.sqrt(np.mean(c**2, axis=0)),
+                                   rtol=1e-12)
+    assert b.run_.span == (a.run_.t[0], a.run_.t[-1])
+    assert b.run_.meta["split"]["t_split"] == a.run_.meta["split"]["t_split"]
 
 
 def test_ranks_on_a_local_cluster_equal_the_threads(robot, five):

@@ -19,9 +19,10 @@ have no residual channel). ``--map`` is a column-map file or ``panda_gaz2019``.
 
 Several ``--data`` runs (or a folder of runs: a folder given without ``--map``, every
 ``.csv``/``.parquet``/``.pq`` file in it one run; with ``--map`` a folder is one measurement)
-are fitted together, each filtered on its own (:func:`pfva_dyn.diagnose.prepare`);
-``--validate`` holds out one or several runs whole. ``--scheduler`` (``local:N`` or a Dask
-address) reads and prepares every run on Dask workers (:mod:`pfva_dyn.diagnose.runs`).
+are fitted together, each run a rank that prepares and keeps its own data, the ranks
+exchanging only sums (:mod:`pfva_dyn.diagnose.shards`); ``--validate`` holds out one or
+several runs whole. ``--scheduler`` (``local:N`` or a Dask address) runs the ranks on Dask
+workers, one run too: this process then holds only the fitting-grid residuals.
 
 Every output is checked for writability before any work and written atomically; one failing
 output does not prevent the others (the JSON records what failed and why). Ctrl-C exits with
@@ -69,8 +70,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "--data): fit on the whole --data, hold these runs out whole (each "
                         "filtered on its own)")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                        help="read and prepare the runs on Dask workers: local:N (a local "
-                        "cluster of N processes) or a scheduler address tcp://host:8786")
+                        help="run the diagnosis on Dask workers, each run where it is read "
+                        "(only sums come back): local:N (a local cluster of N processes) or "
+                        "a scheduler address tcp://host:8786")
     parser.add_argument("--window", default=None, metavar="T0:T1",
                         help="use only the samples of --data with T0 <= t < T1 [s] (either "
                         "end may be empty: '5:' or ':60')")
@@ -505,6 +507,9 @@ def _run(args: argparse.Namespace) -> int:
     if getattr(args, "free_run", False) and (args.validate or len(parsed["data"]) > 1):
         raise _Usage("--free-run with --validate or several --data runs: the free run needs "
                      "one continuous run; leave one out")
+    if getattr(args, "free_run", False) and args.scheduler is not None:
+        raise _Usage("--free-run with --scheduler: the free run needs the run in this "
+                     "process, and with --scheduler it stays on a worker; drop one of them")
     is_urdf = Path(args.robot).is_file()
     joints = urdf_joints(args.robot) if is_urdf else None
     cmap: Any = args.map
@@ -608,10 +613,10 @@ def _run(args: argparse.Namespace) -> int:
     kinds = tuple(k.strip() for k in args.kinds.split(",")) if args.kinds else KINDS
     options = {"kinds": kinds, "min_improvement": args.min_improvement,
                "max_rungs": max(args.ladder, 0), "weighting": args.weighting}
-    if nrun > 1:   # one rank per run, each with its own data (threads, or Dask tasks)
+    if nrun > 1 or client is not None:   # one rank per run (threads, or Dask tasks)
         from ..diagnose.shards import fit_shards
 
-        prog(f"preparing and fitting {nrun} runs, one rank each"
+        prog(f"preparing and fitting {nrun} run{'s' if nrun > 1 else ''}, one rank each"
              + (f", on {args.scheduler}" if client is not None else " (threads)")
              + (", then the ladder" if args.ladder > 0 else ""))
         first = reader(files[0], parsed["window"], "--data")   # read again by its rank
@@ -633,17 +638,10 @@ def _run(args: argparse.Namespace) -> int:
         t_fit = time.perf_counter()
     else:
         prog("preparing (derivatives, filters)")
-        from ..diagnose.runs import prepare_runs
+        from ..diagnose import prepare
 
-        try:
-            prun = prepare_runs([meas], robot, client=client, cutoff_hz=args.cutoff,
-                                held_out=parsed["held_out"], kinematic=kin,
-                                degrees_ok=args.degrees_ok, max_gap=gap)
-        finally:
-            if client is not None:
-                from ..diagnose.runs import close_client
-
-                close_client(client)
+        prun = prepare(meas, robot, cutoff_hz=args.cutoff, held_out=parsed["held_out"],
+                       kinematic=kin, degrees_ok=args.degrees_ok, max_gap=gap)
         del meas, others, vals   # the prepared run holds what is needed: free the raw run
         prog(f"fitting and ranking the candidates ({len(prun.channels)} channels)")
         ident = Identifier(model, **options)

@@ -49,10 +49,13 @@ class LightRun(PreparedRun):
     """The fitting grid of several runs one after the other (:func:`fit_shards`): ``t``, the
     states and ``tau`` are their fitting-grid samples (``fit_index`` is every sample, no
     filter is left to apply), ``segments`` the runs' ranges; ``raw_dt`` [s] and
-    ``raw_samples`` are those of the measured runs."""
+    ``raw_samples`` are those of the measured runs, ``grid_samples`` the samples of their
+    uniform grids and ``span`` [s] their first and last grid time (one after the other)."""
 
     raw_dt: float = math.nan
     raw_samples: int = 0
+    grid_samples: int = 0
+    span: tuple[float, float] = (math.nan, math.nan)
 
     @property
     def dt(self) -> float:
@@ -166,8 +169,17 @@ def _rank_main(rank: int, src: Any, role: str, label: str, robot: Any, cm: Chann
                "base": ident._base_fit, "pred": ident.predict(), "train": run.train,
                "held": run.held, "fl_rows": ident._fl_rows, "white_step": run.white_step,
                "meta": run.meta if rank == 0 else None}
+        # what each added effect changes, per channel (RMS over every run's fitting grid)
+        eff = {}
+        for fe in ident.fitted_effects():
+            if fe["key"] in ident._slices:
+                c = ident._columns_times([fe["key"]], fe["theta"])
+                eff[fe["key"]] = np.sum(c**2, axis=0)
+        eff = comm.allreduce("effects", eff)
         if rank == 0:
             out["state"] = _light_state(ident)
+            n = max(ident._counts["all"], 1)
+            out["effect_rms"] = {k: np.sqrt(v / n) for k, v in eff.items()}
         return out
     except BaseException as e:
         comm.abort(f"{type(e).__name__}: {e}")
@@ -361,6 +373,9 @@ def _assemble(ident: Any, res: list[dict[str, Any]], cm: ChannelMap, n_val: int,
              "t_split": float(t[segs[n_fit - 1][1] - 1]) if n_val else None,
              "runs": recs, "train_samples": int(train.sum()), "held_samples": int(held.sum()),
              "ranks": len(res)}
+    if len(res) == 1:   # one run: its split as prepare records it
+        split.pop("runs")
+        split["t_split"] = float(t[0] + (1.0 - float(held_out)) * (t[-1] - t[0]))
     if n_val:
         v = res[n_fit]["rec"]
         split.update({"validation": True, "validation_time_shift": shifts[n_fit],
@@ -377,7 +392,11 @@ def _assemble(ident: Any, res: list[dict[str, Any]], cm: ChannelMap, n_val: int,
     light = LightRun(t, cat("phi"), cat("dphi"), cat("ddphi"), cat("tau"), theta, cm, meta,
                      None, 0, np.arange(N), train, held, int(first["white_step"]), tuple(segs),
                      raw_dt=float(first["rec"]["dt"]),
-                     raw_samples=int(sum(x["rec"]["raw_samples"] for x in res)))
+                     raw_samples=int(sum(x["rec"]["raw_samples"] for x in res)),
+                     grid_samples=int(sum(x["rec"]["samples"] for x in res)),
+                     span=(float(res[0]["rec"]["t0"]),
+                           float(res[-1]["rec"]["t_end"] + shifts[-1] - res[-1]["rec"]["dt"])))
+    ident.effect_rms_ = first["effect_rms"]
     ident.run_ = light
     ident._base_fit = cat("base")
     ident._pred_light = cat("pred")

@@ -104,6 +104,7 @@ def build_report(ident: Any, *, free_run: dict[str, Any] | None = None,
     final = ident.score()
     summary = summarise(ident, fd)
     units = channel_units(ident.robot, run.cmap)
+    span = getattr(run, "span", (run.t[0], run.t[-1]))   # ranks: the runs' (LightRun)
     rep = {
         "summary": summary,
         "robot": ident.robot.name,
@@ -111,8 +112,8 @@ def build_report(ident: Any, *, free_run: dict[str, Any] | None = None,
         "units": summary["units"],
         "inputs": list(run.cmap.inputs),
         "samples": summary["run"]["samples"],   # the measured samples (raw, if irregular)
-        "grid_samples": int(run.t.size),
-        "duration_s": float(run.t[-1] - run.t[0]),
+        "grid_samples": int(getattr(run, "grid_samples", 0) or run.t.size),
+        "duration_s": float(span[1] - span[0]),
         "filters": {"derivative_filter": run.meta.get("derivative_filter"),
                     "torque_filter": run.meta.get("torque_filter"),
                     "resample": run.meta.get("resample"),

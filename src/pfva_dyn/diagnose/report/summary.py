@@ -167,6 +167,9 @@ def _added(ident: Any, units: Sequence[ChannelUnits]) -> list[dict[str, Any]]:
             c = X @ np.asarray(f["theta"], float)
             r = np.sqrt(np.mean(c**2, axis=0))
             contrib = {run.channels[k]: float(r[k]) for k in range(r.size) if r[k] > 0}
+        elif f is not None and key in getattr(ident, "effect_rms_", {}):   # fitted on ranks
+            r = ident.effect_rms_[key]
+            contrib = {run.channels[k]: float(r[k]) for k in range(r.size) if r[k] > 0}
         notes = list(extra.get("clipped") or [])
         if g.get("replaces"):
             notes.append(f"replaces {g['replaces']}, which the ladder had added here: it is "
@@ -340,7 +343,8 @@ def _run_words(ident: Any) -> dict[str, Any]:
         if meta.get("seed") is not None:
             src += f" (seed {meta['seed']})"
     sp = meta.get("split") or {}
-    t0, t1 = float(run.t[0]), float(run.t[-1])
+    t0, t1 = getattr(run, "span", (float(run.t[0]), float(run.t[-1])))   # ranks: the runs'
+    t0, t1 = float(t0), float(t1)
     # the measured samples: an irregular run's raw ones, not those of the grid it is on
     smp = getattr(run, "sampling", None)
     n_meas = (int(smp.t_raw.size) if smp is not None else
