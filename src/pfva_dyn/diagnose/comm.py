@@ -393,7 +393,21 @@ def _timeout_message(timeout: float, seq: int, head: tuple, arrived: Sequence[in
 # ---------------------------------------------------------------------------- threads
 
 
-class _ThreadHub:
+class _Failing:
+    """A meeting point of ranks that can fail: the first failure is kept, every waiter woken
+    (``cond`` and ``failure`` are set by the subclass)."""
+
+    cond: threading.Condition
+    failure: str | None
+
+    def fail(self, msg: str) -> None:
+        with self.cond:
+            if self.failure is None:
+                self.failure = msg
+            self.cond.notify_all()
+
+
+class _ThreadHub(_Failing):
     """The meeting point of a :func:`thread_group`."""
 
     def __init__(self, size: int, timeout: float | None) -> None:
@@ -404,11 +418,6 @@ class _ThreadHub:
         self.results: dict[int, list] = {}       # seq -> [pickled result, pick-ups left]
         self.failure: str | None = None
 
-    def fail(self, msg: str) -> None:
-        with self.cond:
-            if self.failure is None:
-                self.failure = msg
-            self.cond.notify_all()
 
     def exchange(self, rank: int, seq: int, call: tuple) -> bytes:
         with self.cond:
@@ -512,7 +521,7 @@ _POSTS: weakref.WeakValueDictionary[str, _Post] = weakref.WeakValueDictionary()
 _POSTS_LOCK = threading.Lock()
 
 
-class _Post:
+class _Post(_Failing):
     """The ranks of one :class:`DaskReducer` that live in this process.
 
     The ranks that arrive at a call together travel as one message (each rank's call
@@ -538,11 +547,6 @@ class _Post:
         self.reading = False
         self.failure: str | None = None
 
-    def fail(self, msg: str) -> None:
-        with self.cond:
-            if self.failure is None:
-                self.failure = msg
-            self.cond.notify_all()
 
     def _transport(self, msg: list | None, wait: float | None, read: bool) -> Any:
         """Put ``msg`` into the inbound queue and/or read one reply, both at once."""

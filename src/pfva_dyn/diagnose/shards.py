@@ -36,7 +36,15 @@ from typing import Any
 import numpy as np
 
 from .. import measure as _meas
-from .states import ChannelMap, PreparedRun, _no_encoders, _prepare_source
+from .states import (
+    ChannelMap,
+    PreparedRun,
+    _no_encoders,
+    _prepare_one,
+    _prepare_source,
+    prepare,
+    split_time,
+)
 
 __all__ = ["fit_shards", "LightRun"]
 
@@ -61,6 +69,15 @@ class LightRun(PreparedRun):
     def dt(self) -> float:
         """The measured runs' grid step [s] (not the fitting grid's)."""
         return float(self.raw_dt)
+
+
+def _prepare_defaults() -> dict[str, Any]:
+    """:func:`~.states.prepare`'s defaults of the options each run is prepared with."""
+    import inspect
+
+    per_run = inspect.signature(_prepare_one).parameters
+    return {k: p.default for k, p in inspect.signature(prepare).parameters.items()
+            if k in per_run and p.kind is p.KEYWORD_ONLY}
 
 
 def _prepare_rank(rank: int, src: Any, role: str, label: str, robot: Any, cm: ChannelMap,
@@ -91,7 +108,7 @@ def _prepare_rank(rank: int, src: Any, role: str, label: str, robot: Any, cm: Ch
     elif n_val:
         held = np.zeros(idx.size, bool)
     else:
-        held = tt >= tt[0] + (1.0 - float(held_out)) * (tt[-1] - tt[0])
+        held = tt >= split_time(tt, held_out)
     meta = part["meta"]
     meta["kinematic_joints"] = list(cm.kinematic)
     meta["split"] = {"role": role, "rank": rank, "train_samples": int((~held).sum()),
@@ -295,9 +312,7 @@ def fit_shards(runs: Sequence[Any], robot: Any, *, validation: Sequence[Any] = (
         raise TypeError(f"fit_shards: robot must be a PFVARobot or ModelSpec, got "
                         f"{type(robot).__name__}")
     cm = ChannelMap.from_robot(rob, kinematic)
-    kw = {"cutoff_hz": None, "method": "butterworth", "filter_torque": True, "fit_dt": None,
-          "edge": None, "overwrite_derivatives": False, "degrees_ok": False, "max_gap": None,
-          "fuse": True, "smoother_options": None}
+    kw = _prepare_defaults()
     unknown = sorted(set(prepare_kw) - set(kw))
     if unknown:
         raise TypeError(f"fit_shards: unknown preparation option(s) {unknown}; options are "
@@ -337,10 +352,10 @@ def fit_shards(runs: Sequence[Any], robot: Any, *, validation: Sequence[Any] = (
         for g, rs in zip(groups, out):
             for r, x in zip(g, rs):
                 res[r] = x
-    return _assemble(Identifier(spec, comm=None, **opts), res, cm, n_val, held_out)
+    return _caller_identifier(Identifier(spec, comm=None, **opts), res, cm, n_val, held_out)
 
 
-def _assemble(ident: Any, res: list[dict[str, Any]], cm: ChannelMap, n_val: int,
+def _caller_identifier(ident: Any, res: list[dict[str, Any]], cm: ChannelMap, n_val: int,
               held_out: float) -> Any:
     """The caller's Identifier: rank 0's fitted state on the light run of every rank's grid."""
     first = res[0]
@@ -375,7 +390,7 @@ def _assemble(ident: Any, res: list[dict[str, Any]], cm: ChannelMap, n_val: int,
              "ranks": len(res)}
     if len(res) == 1:   # one run: its split as prepare records it
         split.pop("runs")
-        split["t_split"] = float(t[0] + (1.0 - float(held_out)) * (t[-1] - t[0]))
+        split["t_split"] = split_time(t, held_out)
     if n_val:
         v = res[n_fit]["rec"]
         split.update({"validation": True, "validation_time_shift": shifts[n_fit],

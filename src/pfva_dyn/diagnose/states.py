@@ -558,7 +558,7 @@ def prepare(measurement: _meas.Measurement | Sequence[_meas.Measurement], robot:
     if len(parts) == 1 and not vals:
         idx = a["idx"]
         tt = a["t"][idx]
-        t_split = tt[0] + (1.0 - float(held_out)) * (tt[-1] - tt[0])
+        t_split = split_time(tt, held_out)  # type: ignore[arg-type]
         held = tt >= t_split
         meta["split"] = {"held_out": float(held_out), "t_split": float(t_split),
                          "train_samples": int((~held).sum()), "held_samples": int(held.sum())}
@@ -568,6 +568,12 @@ def prepare(measurement: _meas.Measurement | Sequence[_meas.Measurement], robot:
     # validation runs: their own grid, states, filter and edges (and their own default
     # cutoff, as when prepared alone)
     return _join(parts, vparts, runs, vals, cm, meta, held_out)
+
+
+def split_time(tt: np.ndarray, held_out: float) -> float:
+    """The time from which the last ``held_out`` of a run's fitting-grid times ``tt`` is
+    held out (samples at or after it)."""
+    return float(tt[0] + (1.0 - float(held_out)) * (tt[-1] - tt[0]))
 
 
 def _serial_map(fn: Any, items: list[Any]) -> list[Any]:
@@ -618,7 +624,7 @@ def _join(parts: list[dict[str, Any]], vparts: list[dict[str, Any]], runs: list[
             h = np.zeros(p["idx"].size, bool)
         else:
             tt = p["t"][p["idx"]]
-            h = tt >= tt[0] + (1.0 - float(held_out)) * (tt[-1] - tt[0])  # type: ignore[arg-type]
+            h = tt >= split_time(tt, held_out)  # type: ignore[arg-type]
         held.append(h)
         segs.append((T, T + p["t"].size, p["padlen"], p["sos"]))
         T += p["t"].size
