@@ -5,7 +5,7 @@
   module's docstring), with and without validation runs.
 * One run as one rank is the Identifier on that run, number for number.
 * The ranks as tasks on a Dask LocalCluster (several ranks per task) equal the threads bit
-  for bit: only sums travel, folded in rank order.
+  for bit: only sums travel, folded in rank order; their progress lines reach the caller.
 * A rank that fails names its run, and the others stop instead of waiting.
 """
 
@@ -92,10 +92,19 @@ def test_one_run_as_one_rank_is_the_identifier(robot, five):
 
 def test_ranks_on_a_local_cluster_equal_the_threads(robot, five):
     distributed = pytest.importorskip("distributed")
-    a = fit_shards(five[:4], robot, validation=five[4:], ladder=True)
+    la, lb = [], []
+    a = fit_shards(five[:4], robot, validation=five[4:], ladder=True, progress=la.append)
     with distributed.LocalCluster(n_workers=2, processes=False, threads_per_worker=1,
                                   dashboard_address=None) as cl, distributed.Client(cl) as c:
-        b = fit_shards(five[:4], robot, validation=five[4:], ladder=True, client=c)
+        b = fit_shards(five[:4], robot, validation=five[4:], ladder=True, client=c,
+                       progress=lb.append)
+    # the progress of the workers' ranks reaches the caller, line for line, before the result
+    assert sorted(lb) == sorted(la)
+    assert sum(x.endswith("on its fitting grid)") for x in lb) == 5
+    assert "validation run 1 of 1: prepared (4001 samples, 101 on its fitting grid)" in lb
+    assert any(x.startswith("run 1 of 4: candidate columns: channel 6 of 6") for x in lb)
+    assert any(x.startswith("run 1 of 4: ladder: 2 rung(s), last added viscous@joint2.fa")
+               for x in lb)
     assert [g["added"] for g in b.rungs_] == [g["added"] for g in a.rungs_]
     np.testing.assert_array_equal(b.fit_.theta, a.fit_.theta)
     np.testing.assert_array_equal(b.fit_.sd, a.fit_.sd)

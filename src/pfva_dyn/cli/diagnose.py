@@ -616,7 +616,8 @@ def _run(args: argparse.Namespace) -> int:
     if nrun > 1 or client is not None:   # one rank per run (threads, or Dask tasks)
         from ..diagnose.shards import fit_shards
 
-        prog(f"preparing and fitting {nrun} run{'s' if nrun > 1 else ''}, one rank each"
+        prog(f"preparing and fitting {nrun} run" + ("s, one rank each" if nrun > 1 else
+                                                     ", as one rank")
              + (f", on {args.scheduler}" if client is not None else " (threads)")
              + (", then the ladder" if args.ladder > 0 else ""))
         first = reader(files[0], parsed["window"], "--data")   # read again by its rank
@@ -625,7 +626,7 @@ def _run(args: argparse.Namespace) -> int:
             ident = fit_shards([first] + others, model, validation=vals, client=client,
                                ladder=args.ladder > 0, held_out=parsed["held_out"],
                                kinematic=kin, options=options,
-                               progress=prog if client is None else None,
+                               progress=prog,
                                cutoff_hz=args.cutoff, degrees_ok=args.degrees_ok,
                                max_gap=gap)
         finally:
@@ -644,26 +645,15 @@ def _run(args: argparse.Namespace) -> int:
                        kinematic=kin, degrees_ok=args.degrees_ok, max_gap=gap)
         del meas, others, vals   # the prepared run holds what is needed: free the raw run
         prog(f"fitting and ranking the candidates ({len(prun.channels)} channels)")
+        from ..diagnose.shards import watched
+
         ident = Identifier(model, **options)
-        ident.chunk_progress = (   # type: ignore[attr-defined]
-            lambda done, total: prog(f"regressor columns: {done} of {total} samples done"))
-        ident.stage_progress = prog   # type: ignore[attr-defined]
-        ident.fit(prun)
+        with watched(ident, prog):
+            ident.fit(prun)
         t_fit = time.perf_counter()
         if args.ladder > 0:
-            rank = ident.rank
-
-            def ranked(*a: Any, **k: Any) -> Any:   # the ladder re-ranks once per rung
-                last = ident.rungs_[-1]["added"]
-                prog(f"ladder: {len(ident.rungs_) - 1} rung(s)"
-                     + (f", last added {last}" if last else "") + "; ranking the candidates")
-                return rank(*a, **k)
-
-            ident.rank = ranked   # type: ignore[method-assign]
-            try:
+            with watched(ident, prog, rungs=True):
                 ident.ladder()
-            finally:
-                del ident.rank
     t_lad = time.perf_counter()
     fr = None
     if args.free_run:   # the nominal model and the final fitted one

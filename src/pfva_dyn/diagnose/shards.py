@@ -28,8 +28,9 @@ pooled over them like the fitted runs'.
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -141,6 +142,63 @@ class _Once:
         self.box.clear()
 
 
+@contextlib.contextmanager
+def watched(ident: Any, progress: Callable[[str], None] | None, prefix: str = "", *,
+            rungs: bool = False) -> Iterator[Any]:
+    """Report what an :class:`~.identify.Identifier` does to ``progress(text)`` while in the
+    block: each channel's candidate columns and the regressor's time chunks (samples done of
+    the run's), with ``rungs`` also each rung of the ladder as it ranks the candidates.
+    ``prefix`` starts every line; nothing is reported with ``progress`` None."""
+    if progress is None:
+        yield ident
+        return
+    hooks = {"chunk_progress": lambda done, total: progress(
+                 f"{prefix}regressor columns: {done} of {total} samples done"),
+             "stage_progress": lambda text: progress(prefix + text)}
+    if rungs:
+        rank = ident.rank
+
+        def ranked(*a: Any, **k: Any) -> Any:   # the ladder re-ranks once per rung
+            last = ident.rungs_[-1]["added"]
+            progress(f"{prefix}ladder: {len(ident.rungs_) - 1} rung(s)"
+                     + (f", last added {last}" if last else "") + "; ranking the candidates")
+            return rank(*a, **k)
+
+        hooks = {"rank": ranked}
+    ident.__dict__.update(hooks)
+    try:
+        yield ident
+    finally:
+        for k in hooks:
+            ident.__dict__.pop(k, None)
+
+
+#: The last line a Dask rank 0 publishes: the caller stops listening when it has it.
+_DONE = "\x00pfva-diagnose: done"
+
+
+class _Publisher:
+    """``progress(text)`` of the ranks in a Dask task: an event of ``topic`` logged by the
+    task's worker (:meth:`distributed.Worker.log_event`), which the caller subscribes to and
+    prints (:func:`fit_shards`). :meth:`bind` it in the task, on its worker."""
+
+    def __init__(self, topic: str) -> None:
+        self.topic = topic
+        self._worker: Any = None
+
+    def bind(self) -> _Publisher:
+        """This publisher on the worker running the calling task."""
+        from distributed import get_worker
+
+        out = _Publisher(self.topic)
+        out._worker = get_worker()
+        return out
+
+    def __call__(self, text: str) -> None:
+        if self._worker is not None:   # thread-safe: the worker's loop sends it
+            self._worker.log_event(self.topic, text)
+
+
 def _light_state(ident: Any) -> dict[str, Any]:
     """What the caller's :class:`~.identify.Identifier` needs of rank 0's: its fitted state,
     with the candidates' columns (and sample-length extras) left on the rank."""
@@ -172,12 +230,16 @@ def _rank_main(rank: int, src: Any, role: str, label: str, robot: Any, cm: Chann
 
     try:
         run, rec = _prepare_rank(rank, src, role, label, robot, cm, kw, held_out, n_val, comm)
+        if progress is not None:
+            progress(f"{label}: prepared ({rec['raw_samples']} samples, "
+                     f"{run.fit_index.size} on its fitting grid)")
         ident = Identifier(spec, comm=comm, **options)
-        if progress is not None and rank == 0:
-            ident.stage_progress = progress  # type: ignore[attr-defined]
-        ident.fit(run)
+        prog = progress if rank == 0 else None
+        with watched(ident, prog, f"{label}: "):
+            ident.fit(run)
         if ladder:
-            ident.ladder()
+            with watched(ident, prog, f"{label}: ", rungs=True):
+                ident.ladder()
         fi = run.fit_index
         theta = run.theta_meas
         out = {"rec": rec, "t": run.t[fi], "phi": run.phi[fi], "dphi": run.dphi[fi],
@@ -197,6 +259,8 @@ def _rank_main(rank: int, src: Any, role: str, label: str, robot: Any, cm: Chann
             out["state"] = _light_state(ident)
             n = max(ident._counts["all"], 1)
             out["effect_rms"] = {k: np.sqrt(v / n) for k, v in eff.items()}
+            if isinstance(progress, _Publisher):
+                progress(_DONE)   # the caller waits for this last line
         return out
     except BaseException as e:
         comm.abort(f"{type(e).__name__}: {e}")
@@ -211,6 +275,8 @@ def _task(ranks: list[tuple[Any, ...]], robot: Any, cm: ChannelMap, kw: dict[str
     threads of their own made the 3-run UR5 ladder 3.5 times slower)."""
     from threadpoolctl import threadpool_limits
 
+    if isinstance(progress, _Publisher):
+        progress = progress.bind()
     with threadpool_limits(limits=1, user_api="blas"):
         return _threads(ranks, robot, cm, kw, held_out, n_val, spec, options, ladder, comms,
                         progress)
@@ -273,7 +339,9 @@ def fit_shards(runs: Sequence[Any], robot: Any, *, validation: Sequence[Any] = (
     options : dict, optional
         Options of :class:`~.identify.Identifier` (``kinds``, ``max_rungs``, ...).
     progress : callable(str), optional
-        Called with what rank 0 is doing (threads only).
+        Called with each rank's preparation and what rank 0 does (its channels' columns,
+        its regressor's time chunks, the ladder's rungs); on a Dask cluster the lines come
+        as the workers' events (called on the client's thread).
     timeout : float
         Seconds a rank waits for the others at one exchange before it gives up.
     **prepare_kw
@@ -337,11 +405,11 @@ def fit_shards(runs: Sequence[Any], robot: Any, *, validation: Sequence[Any] = (
         slots = max(1, int(sum(client.nthreads().values())))
         ntask = min(R, slots)
         groups = [list(range(R))[i::ntask] for i in range(ntask)]
-        with DaskReducer(client, R, timeout=timeout) as red:
+        with DaskReducer(client, R, timeout=timeout) as red, _listen(client, progress) as pub:
             shared = client.scatter(list(args[:1]) + [args[5]], broadcast=False, hash=False)
             futs = [client.submit(_task, [ranks[r] for r in g], shared[0], cm, kw,
                                   held_out, n_val, shared[1], opts, bool(ladder),
-                                  [red.comm(r) for r in g], pure=False)
+                                  [red.comm(r) for r in g], pub, pure=False)
                     for g in groups]
             from distributed import wait
 
@@ -353,6 +421,36 @@ def fit_shards(runs: Sequence[Any], robot: Any, *, validation: Sequence[Any] = (
             for r, x in zip(g, rs):
                 res[r] = x
     return _caller_identifier(Identifier(spec, comm=None, **opts), res, cm, n_val, held_out)
+
+
+@contextlib.contextmanager
+def _listen(client: Any, progress: Callable[[str], None] | None
+            ) -> Iterator[_Publisher | None]:
+    """The Dask ranks' progress lines handed to ``progress`` while in the block (a topic of
+    this call's own); gives the ranks' publisher (None without ``progress``). On leaving
+    without an error it waits (up to 10 s) for rank 0's last line, so that no line comes
+    after the result."""
+    if progress is None:
+        yield None
+        return
+    import threading
+    import uuid
+
+    topic = f"pfva-diagnose-{uuid.uuid4().hex}"
+    done = threading.Event()
+
+    def handler(event: tuple[float, Any]) -> None:
+        if event[1] == _DONE:
+            done.set()
+        else:
+            progress(str(event[1]))
+
+    client.subscribe_topic(topic, handler)
+    try:
+        yield _Publisher(topic)
+        done.wait(10.0)
+    finally:
+        client.unsubscribe_topic(topic)
 
 
 def _caller_identifier(ident: Any, res: list[dict[str, Any]], cm: ChannelMap, n_val: int,
