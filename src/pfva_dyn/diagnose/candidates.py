@@ -32,6 +32,7 @@ import pinocchio as pin
 
 from ..model import PFVA, PFVARobot
 from .library import _EVIDENCE, Candidate, _frame_inertia_map, _identifiable
+from .scratch import release
 
 #: Channels whose candidate columns are built at once (threads: the zero-phase filter and the
 #: least squares release the GIL; each channel's full-rate temporaries are held meanwhile).
@@ -128,6 +129,7 @@ class CandidateBuilder:
                               _EVIDENCE["efficiency"], {f"ratio@{j}.{role}"}, {"channel": k})
                 self._efficiency_columns(c, r_k, trq @ tr.G[:, cm.index[k]])
                 add(c)
+            release(self.run_)   # a spilled run's pages read for this channel
             return out
 
         # the channels' candidates are independent: built two at a time (the filter and the
@@ -177,6 +179,7 @@ class CandidateBuilder:
             self._link_candidates(robot, joint_states, T, add)
         if "ratio" in kinds:
             self._ratio_candidates(robot, add)
+        release(self.run_)
         return cands
 
     def _grid_chunks(self, fn: Any, T: int, select: np.ndarray | None = None,

@@ -27,6 +27,8 @@ from typing import Any
 
 import numpy as np
 
+from .scratch import release
+
 __all__ = ["DEFAULT_CHUNK", "windows", "lowpass", "overlap_samples", "segments_of",
            "grid_columns", "filtfilt", "filtfilt_columns", "sparse_on_grid", "blend"]
 
@@ -220,6 +222,7 @@ def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
                 xr = np.asarray(fn(r0, r1), dtype=float)
                 x = blend(xr, i - r0, wt, np.minimum(i + 1, r1 - 1) - r0)
                 del xr
+            release(run)   # a spilled run's pages of this window (kept in its files)
             p = min(pad, x.shape[0] - 1)
             y = filtfilt(sos, x, p)
             del x

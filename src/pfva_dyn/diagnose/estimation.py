@@ -637,7 +637,11 @@ def sample_states(run: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return run.phi, run.dphi, run.ddphi
     key = "raw_states"
     if key not in run._cache:
-        run._cache[key] = tuple(run.sampling.at_raw(run.t, run.phi, run.dphi, run.ddphi))
+        st = tuple(run.sampling.at_raw(run.t, run.phi, run.dphi, run.ddphi))
+        sc = run._cache.get("scratch")   # a spilled run keeps these on disk too
+        if sc is not None:
+            st = tuple(sc.put(f"raw_{k}", x) for k, x in zip(("phi", "dphi", "ddphi"), st))
+        run._cache[key] = st
     return run._cache[key]
 
 

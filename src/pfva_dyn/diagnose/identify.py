@@ -86,6 +86,7 @@ from .library import KINDS, Candidate
 from .modelspec import ModelSpec, _apply_ratio, apply_effects, save_model
 from .noise import bias, noise_floor, rows_floor, verdict
 from .residuals import compare, residual_diagnostics, whiteness_all
+from .scratch import release
 from .selection import significance
 from .states import PreparedRun
 
@@ -267,6 +268,7 @@ class Identifier(GramSolver, CandidateBuilder):
             self._diagnose_baseline(run, self._base_fit)
         self.ranking_ = self.rank()
         self.initial_ranking_ = list(self.ranking_)
+        release(run)
         return self
 
     def _diagnose_baseline(self, run: PreparedRun, base_fit: np.ndarray) -> None:
@@ -279,6 +281,7 @@ class Identifier(GramSolver, CandidateBuilder):
         self.diagnostics_["verdict"] = self.rungs_[0]["verdict"]
         self.diagnostics_["words"] = [self._verdict_words(self.rungs_[0], "baseline")] \
             + self.diagnostics_["words"]
+        release(run)
 
     def _verdict_words(self, rung: dict[str, Any], what: str) -> str:
         """One sentence: held-out RMS against the noise floor, and the verdict."""
@@ -344,6 +347,7 @@ class Identifier(GramSolver, CandidateBuilder):
             th, dth, ddth = joint_states(slice(a, b))
             for k in range(b - a):
                 out[a + k] = pin.rnea(model, data, th[k], dth[k], ddth[k])
+            release(self.run_)   # a spilled run's pages of this chunk
         return out
 
     def _base_inputs(self, robot: PFVARobot, rows: Any = slice(None)) -> np.ndarray:
@@ -629,6 +633,7 @@ class Identifier(GramSolver, CandidateBuilder):
                 c.extra["t_input"] = (self._transmitted(rob)
                                       @ rob.transmission.G[:, self.run_.cmap.index[k]])
             self._efficiency_columns(c, r, c.extra["t_input"])
+        release(self.run_)
         self._assemble(channels=[k])
 
     def _backfit(self, new: str | None = None) -> None:

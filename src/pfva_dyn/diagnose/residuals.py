@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from ..model import PFVARobot
+from .scratch import take
 from .states import ChannelMap, PreparedRun
 
 
@@ -294,7 +295,7 @@ def residual_diagnostics(run: PreparedRun, residual: np.ndarray, *, max_lag: int
         (all channels), ``words`` (list of sentences).
     """
     idx = run.fit_index
-    phi, dphi, ddphi = run.phi[idx], run.dphi[idx], run.ddphi[idx]
+    phi, dphi, ddphi = (take(run, x, idx) for x in (run.phi, run.dphi, run.ddphi))
     cm = run.cmap
     cphi, cdphi, cddphi = (x[:, cm.index] for x in (phi, dphi, ddphi))  # channel inputs
     out: dict[str, Any] = {}

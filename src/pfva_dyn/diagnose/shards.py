@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from .. import measure as _meas
+from .scratch import take
 from .states import (
     ChannelMap,
     PreparedRun,
@@ -44,10 +45,14 @@ from .states import (
     _prepare_one,
     _prepare_source,
     prepare,
+    spilled,
     split_time,
 )
 
 __all__ = ["fit_shards", "LightRun"]
+
+#: The full-rate arrays of a prepared part (:func:`~.states._prepare_one`).
+_FULL_RATE_PARTS = ("phi", "dphi", "ddphi", "tau", "theta")
 
 #: Sample-length arrays of a candidate's ``extra`` that stay with its rank.
 _RUN_LENGTH = ("placed_on", "t_input", "D_grid", "Y")
@@ -76,7 +81,7 @@ def _prepare_defaults() -> dict[str, Any]:
     """:func:`~.states.prepare`'s defaults of the options each run is prepared with."""
     import inspect
 
-    per_run = inspect.signature(_prepare_one).parameters
+    per_run = set(inspect.signature(_prepare_one).parameters) | {"spill", "scratch"}
     return {k: p.default for k, p in inspect.signature(prepare).parameters.items()
             if k in per_run and p.kind is p.KEYWORD_ONLY}
 
@@ -91,6 +96,9 @@ def _prepare_rank(rank: int, src: Any, role: str, label: str, robot: Any, cm: Ch
     one-item list holding the run (or its reader), emptied once it is prepared: the raw run
     is not kept while the ranks fit."""
     src = _Once(src)
+    kw = dict(kw)
+    spill = kw.pop("spill", None)   # what is done with the prepared run, not how
+    scratch = kw.pop("scratch", None)
     part = None
     if rank == 0:
         part = _prepare_source((src, robot, cm, kw, label))
@@ -117,6 +125,9 @@ def _prepare_rank(rank: int, src: Any, role: str, label: str, robot: Any, cm: Ch
     run = PreparedRun(part["t"], part["phi"], part["dphi"], part["ddphi"], part["tau"],
                       part["theta"], cm, meta, part["sos"], part["padlen"], idx, ~held, held,
                       part["wstep"], sampling=part["sampling"])
+    for f in _FULL_RATE_PARTS:   # the run holds them (and may spill them): not the part
+        part.pop(f)
+    run = spilled(run, spill, scratch)
     rec = {"source": (source.meta or {}).get("source_files"), "role": role,
            "samples": int(part["t"].size), "fit_grid": meta["fit_grid"],
            "cutoff_hz": float(part["cutoff_hz"]), "noise": meta["noise"],
@@ -242,9 +253,10 @@ def _rank_main(rank: int, src: Any, role: str, label: str, robot: Any, cm: Chann
                 ident.ladder()
         fi = run.fit_index
         theta = run.theta_meas
-        out = {"rec": rec, "t": run.t[fi], "phi": run.phi[fi], "dphi": run.dphi[fi],
-               "ddphi": run.ddphi[fi], "tau": run.tau_fit,
-               "theta": None if theta.strides == (0, 0) else theta[fi],
+        out = {"rec": rec, "t": run.t[fi], "phi": take(run, run.phi, fi),
+               "dphi": take(run, run.dphi, fi), "ddphi": take(run, run.ddphi, fi),
+               "tau": run.tau_fit,
+               "theta": None if theta.strides == (0, 0) else take(run, theta, fi),
                "base": ident._base_fit, "pred": ident.predict(), "train": run.train,
                "held": run.held, "fl_rows": ident._fl_rows, "white_step": run.white_step,
                "meta": run.meta if rank == 0 else None}

@@ -54,6 +54,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -304,8 +305,16 @@ class PreparedRun:
 
     @property
     def tau_fit(self) -> np.ndarray:
-        """Measured torques on the fitting grid, (N, m) [N·m]."""
-        return self.tau[self.fit_index]
+        """Measured torques on the fitting grid, (N, m) [N·m] (a spilled run's kept: read
+        from its file once)."""
+        if "scratch" not in self._cache:
+            return self.tau[self.fit_index]
+        got = self._cache.get("tau_fit")
+        if got is None or got[0] is not self.tau:
+            from .scratch import take
+
+            got = self._cache["tau_fit"] = (self.tau, take(self, self.tau, self.fit_index))
+        return got[1]
 
 
 def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
@@ -454,7 +463,8 @@ def prepare(measurement: _meas.Measurement | Sequence[_meas.Measurement], robot:
             validation: _meas.Measurement | Sequence[_meas.Measurement] | None = None,
             degrees_ok: bool = False,
             max_gap: float | None = None, fuse: bool = True,
-            smoother_options: dict[str, Any] | None = None, _map: Any = None) -> PreparedRun:
+            smoother_options: dict[str, Any] | None = None, spill: Any = None,
+            scratch: str | Path | None = None, _map: Any = None) -> PreparedRun:
     """Bring a measurement into input form on a uniform grid.
 
     Parameters
@@ -507,6 +517,14 @@ def prepare(measurement: _meas.Measurement | Sequence[_meas.Measurement], robot:
         (:func:`pfva_dyn.diagnose.estimation.fuse_output_encoders`).
     smoother_options : dict, optional
         Options of the smoother.
+    spill : None, bool or path
+        Keep the full-rate states and torques in files of a scratch folder, mapped back
+        read-only and read window by window (:mod:`~.scratch`; the same numbers): None (the
+        default) when they take more than :data:`~.scratch.SPILL_BYTES` (1 GB), True
+        always, False never, a folder always there.
+    scratch : path, optional
+        The folder of those files (default ``PFVA_SCRATCH``, else the system's temporary
+        folder); on a disk, not a RAM file system.
     _map : callable (fn, items) -> list, optional
         How the runs are prepared (default one after the other); :func:`~.runs.prepare_runs`
         passes a Dask map. A run may then be a zero-argument callable that reads it.
@@ -562,12 +580,42 @@ def prepare(measurement: _meas.Measurement | Sequence[_meas.Measurement], robot:
         held = tt >= t_split
         meta["split"] = {"held_out": float(held_out), "t_split": float(t_split),
                          "train_samples": int((~held).sum()), "held_samples": int(held.sum())}
-        return PreparedRun(a["t"], a["phi"], a["dphi"], a["ddphi"], a["tau"], a["theta"], cm,
-                           meta, a["sos"], a["padlen"], idx, ~held, held, a["wstep"],
-                           sampling=a["sampling"])
+        run = PreparedRun(a["t"], a["phi"], a["dphi"], a["ddphi"], a["tau"], a["theta"], cm,
+                          meta, a["sos"], a["padlen"], idx, ~held, held, a["wstep"],
+                          sampling=a["sampling"])
+        for k in ("phi", "dphi", "ddphi", "tau", "theta"):   # the run holds them, not a
+            a.pop(k)
+        return spilled(run, spill, scratch)
     # validation runs: their own grid, states, filter and edges (and their own default
     # cutoff, as when prepared alone)
-    return _join(parts, vparts, runs, vals, cm, meta, held_out)
+    del a
+    return spilled(_join(parts, vparts, runs, vals, cm, meta, held_out), spill, scratch)
+
+
+#: The full-rate fields of a prepared run that :func:`spilled` keeps on disk.
+_FULL_RATE = ("phi", "dphi", "ddphi", "tau", "theta_meas")
+
+
+def spilled(run: PreparedRun, spill: Any = None, scratch: str | Path | None = None
+            ) -> PreparedRun:
+    """The run with its full-rate states and torques in a scratch folder's files when
+    ``spill`` asks for it (in ``scratch``: see :func:`prepare` and
+    :func:`~.scratch.spill_wanted`), mapped
+    back read-only (the same numbers); the run holds the :class:`~.scratch.Scratch` in its
+    cache (``run._cache["scratch"]``), and the files go with it. Returns ``run``."""
+    from .scratch import Scratch, spill_wanted
+
+    arrays = {k: getattr(run, k) for k in _FULL_RATE}
+    arrays = {k: v for k, v in arrays.items() if v.strides != (0,) * v.ndim}  # not a NaN view
+    root = spill_wanted(spill, sum(v.nbytes for v in arrays.values()), scratch)
+    if root is None:
+        return run
+    sc = Scratch(root)
+    for k in list(arrays):
+        setattr(run, k, sc.put(k, arrays.pop(k)))   # each freed as it is copied
+    run._cache["scratch"] = sc
+    run.meta["spilled"] = {"bytes": int(sc.nbytes), "fields": list(_FULL_RATE)}
+    return run
 
 
 def split_time(tt: np.ndarray, held_out: float) -> float:

@@ -1,0 +1,128 @@
+"""A long run's full-rate states and torques kept on disk (diagnose/scratch.py).
+
+* A spilled run (``prepare(spill=...)``) is diagnosed to the same numbers, bit for bit, as the
+  run in memory: uniform, irregular (its raw-time states spilled too) and with output
+  encoders; as ranks too.
+* The files leave nothing behind: unlinked once mapped, their folder removed with the run.
+* Releasing a mapping gives its pages back (the resident memory of a long run is its
+  windows'), and reading again gives the same values.
+* Bad spill settings are refused, naming the value.
+"""
+
+from __future__ import annotations
+
+import gc
+import sys
+
+import numpy as np
+import pytest
+
+from pfva_dyn.diagnose import Identifier, generate, prepare
+from pfva_dyn.diagnose.scratch import Scratch, spill_wanted
+from pfva_dyn.diagnose.shards import fit_shards
+from pfva_dyn.model import arm3r
+from pfva_dyn.model.effects import Coulomb, Viscous
+
+HIDDEN = [Viscous("joint2", "fa", 0.05), Coulomb("joint1", "va", 0.3, 0.3)]
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return arm3r.robot(case=3)
+
+
+def _ladder(robot, run):
+    idf = Identifier(robot).fit(run)
+    idf.ladder()
+    return idf
+
+
+@pytest.mark.parametrize("kind", ["uniform", "irregular", "encoders"])
+def test_a_spilled_run_gives_the_same_diagnosis(robot, kind, tmp_path):
+    m, _ = generate(robot, HIDDEN, duration=8.0, dt=2e-3, seed=41,
+                    jitter=0.3 if kind == "irregular" else 0.0,
+                    output_encoder=kind == "encoders")
+    a = _ladder(robot, prepare(m, robot, spill=False))
+    run = prepare(m, robot, spill=tmp_path)
+    assert isinstance(run.phi, np.memmap) and isinstance(run.tau, np.memmap)
+    assert run.meta["spilled"]["bytes"] > 0
+    assert (run.sampling is not None) == (kind == "irregular")
+    assert isinstance(run.theta_meas, np.memmap) == (kind == "encoders")
+    b = _ladder(robot, run)
+    assert [g["added"] for g in b.rungs_] == [g["added"] for g in a.rungs_] \
+        == [None, "coulomb@joint1.va", "viscous@joint2.fa"]
+    np.testing.assert_array_equal(b.fit_.theta, a.fit_.theta)
+    np.testing.assert_array_equal(b.fit_.sd, a.fit_.sd)
+    np.testing.assert_array_equal(b.residual(), a.residual())
+    np.testing.assert_array_equal(b.predict(), a.predict())
+    if kind == "irregular":   # the states at the raw times are kept on disk too
+        assert all(isinstance(x, np.memmap) for x in run._cache["raw_states"])
+    with pytest.raises(ValueError, match="read-only"):   # nothing writes into the run
+        run.phi[0, 0] = 1.0
+
+
+def test_ranks_of_spilled_runs_give_the_same_model(robot):
+    runs = [generate(robot, HIDDEN, duration=8.0, dt=2e-3, seed=50 + s)[0] for s in range(2)]
+    a = fit_shards(runs, robot, ladder=True, spill=False)
+    b = fit_shards(runs, robot, ladder=True, spill=True)
+    assert [g["added"] for g in b.rungs_] == [g["added"] for g in a.rungs_]
+    np.testing.assert_array_equal(b.fit_.theta, a.fit_.theta)
+    np.testing.assert_array_equal(b.residual(), a.residual())
+
+
+def test_the_files_leave_nothing_behind(robot, tmp_path):
+    m, _ = generate(robot, HIDDEN, duration=2.0, dt=2e-3, seed=42)
+    run = prepare(m, robot, spill=tmp_path)
+    sc = run._cache["scratch"]
+    assert sc.path.parent == tmp_path and sc.path.is_dir()
+    if sys.platform != "win32":   # unlinked as soon as mapped: the mapping holds the data
+        assert list(sc.path.iterdir()) == []
+    phi = np.array(run.phi)
+    del run, sc
+    gc.collect()
+    assert list(tmp_path.iterdir()) == []
+    assert np.isfinite(phi).all()
+
+
+def _rss_file_kb() -> int:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("RssFile:"):
+                return int(line.split()[1])
+    raise RuntimeError("no RssFile line")
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/self/status")
+def test_release_gives_the_pages_back(tmp_path):
+    x = np.random.default_rng(0).standard_normal((1 << 20, 8))   # 64 MB
+    sc = Scratch(tmp_path)
+    y = sc.put("x", x)
+    s0 = float(y.sum())                 # every page read
+    before = _rss_file_kb()
+    sc.release()
+    after = _rss_file_kb()
+    assert before - after > 0.8 * x.nbytes / 1024   # at least 80 % of 64 MB given back
+    assert float(y.sum()) == s0 == float(x.sum())   # read again, the same values
+    np.testing.assert_array_equal(y, x)
+    f = sc.put("f", np.asfortranarray(x[:1000, :3]))   # a column-major array keeps its order
+    assert f.flags.f_contiguous and not f.flags.c_contiguous
+    np.testing.assert_array_equal(f, x[:1000, :3])
+
+
+def test_bad_spill_settings_are_refused(tmp_path, monkeypatch):
+    with pytest.raises(ValueError, match="spill=.*does-not-exist.*does not exist"):
+        spill_wanted(str(tmp_path / "does-not-exist"), 10)
+    with pytest.raises(ValueError, match="scratch=.*nowhere.*does not exist"):
+        spill_wanted(True, 10, tmp_path / "nowhere")
+    with pytest.raises(TypeError, match="spill=3"):
+        spill_wanted(3, 10)
+    assert spill_wanted(False, 1 << 40) is None
+    assert spill_wanted(tmp_path, 0) == tmp_path
+    assert spill_wanted(True, 0, tmp_path) == tmp_path
+    monkeypatch.setenv("PFVA_SPILL_BYTES", "100")
+    assert spill_wanted(None, 100) is None
+    monkeypatch.setenv("PFVA_SCRATCH", str(tmp_path))
+    assert spill_wanted(None, 101) == tmp_path
+    monkeypatch.setenv("PFVA_SPILL_BYTES", "lots")
+    with pytest.raises(ValueError, match="PFVA_SPILL_BYTES='lots'"):
+        spill_wanted(None, 10)
