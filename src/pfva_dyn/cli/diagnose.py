@@ -628,7 +628,7 @@ def _run(args: argparse.Namespace) -> int:
                                kinematic=kin, options=options,
                                progress=prog,
                                cutoff_hz=args.cutoff, degrees_ok=args.degrees_ok,
-                               max_gap=gap)
+                               max_gap=args.max_gap)   # default: 10 of each run's own steps
         finally:
             if client is not None:
                 from ..diagnose.runs import close_client
