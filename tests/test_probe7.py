@@ -3,6 +3,8 @@ per fix.
 
 * Runs sampled at different rates: each run's longest accepted step is its own (10 of its
   steps), not the first run's.
+* A run whose Nyquist frequency is below the first run's cutoff (chosen from its data, or
+  given) is named, and the message says where the cutoff came from and what to give.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import pytest
 
 from pfva_dyn.cli.diagnose import main
 from pfva_dyn.diagnose import generate
+from pfva_dyn.diagnose.shards import fit_shards
 from pfva_dyn.measure import Measurement, MeasurementError, write_measurement
 from pfva_dyn.model import arm3r
 from pfva_dyn.model.effects import Viscous
@@ -45,3 +48,20 @@ def test_runs_at_different_rates_each_keep_their_own_gap_limit(robot, tmp_path):
     write_measurement(gappy, tmp_path / "r1.csv")
     with pytest.raises(MeasurementError, match=r"r1\.csv: 1 gap\(s\) longer than max_gap"):
         main(["--robot", "arm3r", "--data", *files, *KINDS])
+
+
+def test_first_runs_cutoff_above_another_runs_nyquist_is_named(robot):
+    # run 1 (1 kHz, fast motion) picks 40 Hz; run 2 is logged at 50 Hz (Nyquist 25 Hz): the
+    # user, who gave no cutoff, read "cutoff_hz must be in (0, 24.9) Hz, got 40" of no run
+    fast = generate(robot, HIDDEN, duration=3.0, dt=1e-3, seed=1,
+                    trajectory_options={"base_frequency": 2.0})[0]
+    slow = generate(robot, HIDDEN, duration=6.0, dt=2e-2, seed=2)[0]
+    with pytest.raises(ValueError, match=r"run 2 of 2: cutoff_hz must be in \(0, 24\.\d+\) "
+                       r"Hz .*got 39\.\d+: the cutoff is run 1's \(40 Hz, chosen from its "
+                       r"data\).*--cutoff HZ"):
+        fit_shards([fast, slow], robot, options={"kinds": ("viscous",)})
+    # a cutoff given for all runs: the run it does not fit is named
+    with pytest.raises(ValueError, match=r"run 2 of 2: cutoff_hz must be .* got 30\.0$"):
+        fit_shards([fast, slow], robot, cutoff_hz=30.0, options={"kinds": ("viscous",)})
+    sh = fit_shards([fast, slow], robot, cutoff_hz=10.0, options={"kinds": ("viscous",)})
+    assert [r["cutoff_hz"] for r in sh.run_.meta["split"]["runs"]] == [10.0, 10.0]

@@ -97,9 +97,17 @@ def _prepare_rank(rank: int, src: Any, role: str, label: str, robot: Any, cm: Ch
     cut = comm.allgather("prepare.cutoff", None if part is None else float(part["cutoff_hz"]))
     if part is None:
         k = dict(kw)
-        if role == "fit" and kw.get("cutoff_hz") is None:
+        inherited = role == "fit" and kw.get("cutoff_hz") is None
+        if inherited:
             k["cutoff_hz"] = cut[0]
-        part = _prepare_source((src, robot, cm, k, label))
+        try:
+            part = _prepare_source((src, robot, cm, k, label))
+        except ValueError as e:   # run 1's cutoff above this run's Nyquist frequency
+            if not (inherited and "cutoff_hz must be" in str(e)):
+                raise
+            raise ValueError(f"{e}: the cutoff is run 1's ({cut[0]:.4g} Hz, chosen from its "
+                          "data), used for every fitted run; give one below every run's "
+                          "Nyquist frequency (--cutoff HZ, cutoff_hz=)") from None
     src.clear()
     source = part.pop("source")
     idx = part["idx"]

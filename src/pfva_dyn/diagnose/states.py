@@ -589,7 +589,7 @@ def _prepare_source(item: tuple[Any, PFVARobot, ChannelMap, dict[str, Any], str]
     m = src() if callable(src) and not isinstance(src, _meas.Measurement) else src
     try:
         out = _prepare_one(m, robot, cm, **kw)
-    except _meas.MeasurementError as e:
+    except ValueError as e:   # a MeasurementError, or a bad option for this run (a cutoff)
         if not label:
             raise
         files = (m.meta or {}).get("source_files") or getattr(src, "args", None)
@@ -597,7 +597,8 @@ def _prepare_source(item: tuple[Any, PFVARobot, ChannelMap, dict[str, Any], str]
             files = list(files.values())
         where = f" ({files[0] if isinstance(files, (list, tuple)) and files else files})" \
             if files else ""
-        raise type(e)(f"{label}{where}: {e}") from None
+        cls = type(e) if isinstance(e, _meas.MeasurementError) else ValueError
+        raise cls(f"{label}{where}: {e}") from None
     out["source"] = _meas.Measurement(m.t[:2], {}, dict(m.meta))   # meta only, small
     return out
 
