@@ -5,6 +5,8 @@ per fix.
   steps), not the first run's.
 * A run whose Nyquist frequency is below the first run's cutoff (chosen from its data, or
   given) is named, and the message says where the cutoff came from and what to give.
+* A --validate run inside a --data folder is held out, not fitted as well; a file named
+  twice (--data and --validate, or twice as --data) is refused.
 """
 
 from __future__ import annotations
@@ -65,3 +67,34 @@ def test_first_runs_cutoff_above_another_runs_nyquist_is_named(robot):
         fit_shards([fast, slow], robot, cutoff_hz=30.0, options={"kinds": ("viscous",)})
     sh = fit_shards([fast, slow], robot, cutoff_hz=10.0, options={"kinds": ("viscous",)})
     assert [r["cutoff_hz"] for r in sh.run_.meta["split"]["runs"]] == [10.0, 10.0]
+
+
+def test_a_validation_run_is_never_fitted_too(robot, tmp_path, capsys, monkeypatch):
+    # all runs in one folder, one of them named by --validate: it was fitted AND held out
+    # ("fitted on ... of 4 runs", the held-out RMS that of a fitted run)
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    ms = [generate(robot, HIDDEN, duration=4.0, dt=2e-3, seed=s)[0] for s in range(3)]
+    files = [str(write_measurement(m, runs / f"r{i}.csv")) for i, m in enumerate(ms)]
+    monkeypatch.chdir(tmp_path)
+    js = tmp_path / "v.json"
+    assert main(["--robot", "arm3r", "--data", "runs", "--validate", "./runs/r2.csv", *KINDS,
+                 "--json", str(js)]) == 0
+    err = capsys.readouterr().err
+    rep = json.loads(js.read_text())
+    assert [(r["source"]["main"], r["role"]) for r in rep["split"]["runs"]] \
+        == [("runs/r0.csv", "fit"), ("runs/r1.csv", "fit"), ("runs/r2.csv", "validation")]
+    assert rep["setup"]["data"] == ["runs/r0.csv", "runs/r1.csv"]
+    line = "runs/r2.csv of --data runs is the --validate run ./runs/r2.csv: held out, not fitted"
+    assert line in err and line in rep["setup"]["warnings"]
+    # a file named twice (as --data and --validate, or twice as --data) is refused
+    assert main(["--robot", "arm3r", "--data", files[0], files[1], "--validate",
+                 "runs/../runs/r1.csv", *KINDS]) == 2
+    assert (f"--data {files[1]} and --validate runs/../runs/r1.csv are the same file: a run "
+            "is fitted or held out, not both") in capsys.readouterr().err
+    assert main(["--robot", "arm3r", "--data", "runs", files[0], *KINDS]) == 2
+    assert (f"--data runs/r0.csv and {files[0]} are the same file: each run is given "
+            "once") in capsys.readouterr().err
+    assert main(["--robot", "arm3r", "--data", "runs", "--validate", "runs", *KINDS]) == 2
+    assert "every run is also a --validate run; nothing is left to fit" \
+        in capsys.readouterr().err
