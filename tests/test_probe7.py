@@ -7,6 +7,8 @@ per fix.
   given) is named, and the message says where the cutoff came from and what to give.
 * A --validate run inside a --data folder is held out, not fitted as well; a file named
   twice (--data and --validate, or twice as --data) is refused.
+* The ranks' threads never import a module for the first time side by side (a fresh Dask
+  worker failed one rank of four at random: "partially initialized module").
 """
 
 from __future__ import annotations
@@ -98,3 +100,34 @@ def test_a_validation_run_is_never_fitted_too(robot, tmp_path, capsys, monkeypat
     assert main(["--robot", "arm3r", "--data", "runs", "--validate", "runs", *KINDS]) == 2
     assert "every run is also a --validate run; nothing is left to fit" \
         in capsys.readouterr().err
+
+
+_FRESH = """
+import sys, threading
+from pfva_dyn.diagnose import generate
+from pfva_dyn.diagnose.shards import fit_shards
+from pfva_dyn.model import arm3r
+from pfva_dyn.model.effects import Viscous
+rob = arm3r.robot(case=3)
+runs = [generate(rob, [Viscous("joint2", "fa", 0.05)], duration=2.0, dt=2e-3, seed=s)[0]
+        for s in range(2)]
+first = []   # modules imported for the first time by a rank's thread
+sys.addaudithook(lambda ev, a: ev == "import" and threading.current_thread()
+                 is not threading.main_thread() and first.append(a[0]))
+fit_shards(runs, rob, options={"kinds": ("viscous",)})
+print(sorted(set(first)))
+"""
+
+
+def test_ranks_never_import_a_module_side_by_side():
+    # a fresh process (a Dask worker, a script): the ranks' threads imported scipy together,
+    # and one of four ranks failed at random with "partially initialized module"
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1] / "src"))
+    out = subprocess.run([sys.executable, "-c", _FRESH], capture_output=True, text=True,
+                         env=env, timeout=120, check=True).stdout
+    assert out.strip().splitlines()[-1] == "[]"

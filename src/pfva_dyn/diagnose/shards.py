@@ -285,9 +285,25 @@ def _task(ranks: list[tuple[Any, ...]], robot: Any, cm: ChannelMap, kw: dict[str
 
     if isinstance(progress, _Publisher):
         progress = progress.bind()
+    _import_first()
     with threadpool_limits(limits=1, user_api="blas"):
         return _threads(ranks, robot, cm, kw, held_out, n_val, spec, options, ladder, comms,
                         progress)
+
+
+#: What the ranks import lazily, imported before they start: modules imported for the first
+#: time by several threads at once can meet half-initialized (in a fresh Dask worker, one
+#: rank of four failed with "cannot import name 'PytestTester' from partially initialized
+#: module 'scipy._lib._testutils'", another with KeyError: 'scipy').
+_RANK_IMPORTS = ("scipy.interpolate", "scipy.linalg", "scipy.ndimage", "scipy.optimize",
+                 "scipy.signal", "scipy.sparse.linalg", "scipy.special", "scipy.stats")
+
+
+def _import_first() -> None:
+    import importlib
+
+    for name in _RANK_IMPORTS:
+        importlib.import_module(name)
 
 
 def _threads(ranks: list[tuple[Any, ...]], robot: Any, cm: ChannelMap, kw: dict[str, Any],
