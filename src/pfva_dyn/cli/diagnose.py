@@ -188,25 +188,26 @@ def _check_args(args: argparse.Namespace) -> dict[str, Any]:
     except ValueError as e:
         raise _Usage(str(e)) from None
     out["lock"] = locks
-    from ..diagnose.runs import RUN_SUFFIXES, run_files
+    from ..diagnose.runs import RUN_SUFFIXES, fit_and_validation_files
 
     skipped: list[Path] = []
-    given: dict[str, list[tuple[Path, str, bool]]] = {}   # (run, as given, from a folder)
+    notes: list[str] = []
     for opt, key in (("--data", "data"), ("--validate", "validate")):
         v = getattr(args, key)
-        paths = [v] if isinstance(v, str) else list(v or [])   # one path, as run(args) may get
-        for path in paths:
+        out[key] = [v] if isinstance(v, str) else list(v or [])   # one path, as run(args) may get
+        for path in out[key]:
             if not Path(path).exists():
                 raise FileNotFoundError(f"{opt} {path!r}: no such file or folder")
-        given[key] = [(f, str(path), f != Path(path))
-                      for path in paths
-                      for f in run_files([path], column_map=True if args.map is not None
-                                         else None, skipped=skipped)]
+    try:   # a run is fitted or held out, once
+        out["data"], out["validate"] = fit_and_validation_files(
+            out["data"], out["validate"], column_map=True if args.map is not None else None,
+            skipped=skipped, notes=notes)
+    except ValueError as e:
+        raise _Usage(str(e)) from None
     out["skipped"] = [f"{', '.join(str(f) for f in skipped[:6])}"
                       f"{' ...' if len(skipped) > 6 else ''}: not run files (a folder of runs "
                       f"takes its {'/'.join(RUN_SUFFIXES)} files), skipped"] if skipped else []
-    out["data"], out["validate"] = _distinct_runs(given["data"], given["validate"],
-                                                  out["skipped"])
+    out["skipped"] += notes
     if args.scheduler is not None:   # checked before any work; connected later
         from .._dask import check_scheduler
 
@@ -229,40 +230,6 @@ def _check_args(args: argparse.Namespace) -> dict[str, Any]:
             if (Path(args.report) / name).exists():
                 check_writable(Path(args.report) / name, what="--report")
     return out
-
-
-def _distinct_runs(data: list[tuple[Path, str, bool]], val: list[tuple[Path, str, bool]],
-                   lines: list[str]) -> tuple[list[Path], list[Path]]:
-    """The --data and --validate runs ((file, argument, found in a folder)), each file once:
-    a file of a --data folder that is a --validate run is held out, not fitted (a line in
-    ``lines`` says so); a file named twice otherwise is refused (it would be fitted twice,
-    or fitted and held out)."""
-    def once(runs: list[tuple[Path, str, bool]], opt: str) -> dict[Path, str]:
-        seen: dict[Path, str] = {}
-        for f, arg, in_folder in runs:
-            name, r = str(f) if in_folder else arg, f.resolve()
-            if r in seen:
-                raise _Usage(f"{opt} {seen[r]} and {name} are the same file: each run is "
-                             "given once")
-            seen[r] = name
-        return seen
-
-    vals = once(val, "--validate")
-    fit: list[tuple[Path, str, bool]] = []
-    for f, arg, in_folder in data:
-        r = f.resolve()
-        if r not in vals:
-            fit.append((f, arg, in_folder))
-        elif in_folder:
-            lines.append(f"{f} of --data {arg} is the --validate run {vals[r]}: held out, "
-                         "not fitted")
-        else:
-            raise _Usage(f"--data {arg} and --validate {vals[r]} are the same file: a run is "
-                         "fitted or held out, not both")
-    once(fit, "--data")
-    if data and not fit:
-        raise _Usage("--data: every run is also a --validate run; nothing is left to fit")
-    return [f for f, _, _ in fit], [f for f, _, _ in val]
 
 
 # --------------------------------------------------------------------------------------------

@@ -20,7 +20,8 @@ from typing import Any
 
 from .states import PreparedRun, prepare
 
-__all__ = ["prepare_runs", "run_files", "dask_client", "close_client", "RUN_SUFFIXES"]
+__all__ = ["prepare_runs", "run_files", "fit_and_validation_files", "dask_client", "close_client",
+           "RUN_SUFFIXES"]
 
 #: File suffixes of the runs in a folder of runs.
 RUN_SUFFIXES = (".csv", ".parquet", ".pq")
@@ -62,6 +63,54 @@ def run_files(paths: Sequence[str | Path], *, column_map: Any = None,
         else:
             out.append(p)
     return out
+
+
+def fit_and_validation_files(data: Sequence[str | Path], validation: Sequence[str | Path] = (),
+                             *, column_map: Any = None, skipped: list[Path] | None = None,
+                             notes: list[str] | None = None) -> tuple[list[Path], list[Path]]:
+    """The fitted and the validation runs' files (:func:`run_files` of each), each file once.
+
+    A file of a ``data`` folder that is also a validation run is held out, not fitted (a line
+    appended to ``notes`` says so); any other file named twice (in both, or twice in one,
+    however its path is spelled) is refused: it would be fitted twice, or fitted and held out.
+
+    Raises
+    ------
+    ValueError
+        Naming the two arguments that are the same file, or when no run is left to fit.
+    """
+    def expand(paths: Sequence[str | Path]) -> list[tuple[Path, str, bool]]:
+        return [(f, str(p), f != Path(p)) for p in paths
+                for f in run_files([p], column_map=column_map, skipped=skipped)]
+
+    def once(runs: list[tuple[Path, str, bool]], opt: str) -> dict[Path, str]:
+        seen: dict[Path, str] = {}
+        for f, arg, in_folder in runs:
+            name, r = str(f) if in_folder else arg, f.resolve()
+            if r in seen:
+                raise ValueError(f"{opt} {seen[r]} and {name} are the same file: each run is "
+                                 "given once")
+            seen[r] = name
+        return seen
+
+    val = expand(validation)
+    vals = once(val, "--validate")
+    fit: list[tuple[Path, str, bool]] = []
+    for f, arg, in_folder in expand(data):
+        r = f.resolve()
+        if r not in vals:
+            fit.append((f, arg, in_folder))
+        elif in_folder:
+            if notes is not None:
+                notes.append(f"{f} of --data {arg} is the --validate run {vals[r]}: held "
+                             "out, not fitted")
+        else:
+            raise ValueError(f"--data {arg} and --validate {vals[r]} are the same file: a run "
+                             "is fitted or held out, not both")
+    once(fit, "--data")
+    if data and not fit:
+        raise ValueError("--data: every run is also a --validate run; nothing is left to fit")
+    return [f for f, _, _ in fit], [f for f, _, _ in val]
 
 
 def dask_client(scheduler: str, *, timeout: float = 10.0) -> Any:
