@@ -9,6 +9,8 @@ per fix.
   twice (--data and --validate, or twice as --data) is refused.
 * The ranks' threads never import a module for the first time side by side (a fresh Dask
   worker failed one rank of four at random: "partially initialized module").
+* fit_shards takes one run as prepare does, and refuses bad Identifier options before any
+  run is read.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import numpy as np
 import pytest
 
 from pfva_dyn.cli.diagnose import main
-from pfva_dyn.diagnose import generate
+from pfva_dyn.diagnose import generate, prepare
 from pfva_dyn.diagnose.shards import fit_shards
 from pfva_dyn.measure import Measurement, MeasurementError, write_measurement
 from pfva_dyn.model import arm3r
@@ -104,7 +106,7 @@ def test_a_validation_run_is_never_fitted_too(robot, tmp_path, capsys, monkeypat
 
 _FRESH = """
 import sys, threading
-from pfva_dyn.diagnose import generate
+from pfva_dyn.diagnose import generate, prepare
 from pfva_dyn.diagnose.shards import fit_shards
 from pfva_dyn.model import arm3r
 from pfva_dyn.model.effects import Viscous
@@ -131,3 +133,26 @@ def test_ranks_never_import_a_module_side_by_side():
     out = subprocess.run([sys.executable, "-c", _FRESH], capture_output=True, text=True,
                          env=env, timeout=120, check=True).stdout
     assert out.strip().splitlines()[-1] == "[]"
+
+
+def test_fit_shards_takes_runs_as_prepare_does_and_checks_options_first(robot):
+    ms = [generate(robot, HIDDEN, duration=2.5, dt=2e-3, seed=s)[0] for s in range(2)]
+    # prepare(runs, robot, validation=run) takes one run; fit_shards said "'Measurement'
+    # object is not iterable"
+    sh = fit_shards(ms[0], robot, validation=ms[1], options={"kinds": ("viscous",)})
+    assert [r["role"] for r in sh.run_.meta["split"]["runs"]] == ["fit", "validation"]
+    assert sh.run_.held.sum() == prepare([ms[0]], robot, validation=ms[1]).held.sum()
+    # a bad option is refused before any run is read (it stopped every rank after reading)
+    read = []
+
+    def reader():
+        read.append(1)
+        return ms[0]
+
+    with pytest.raises(TypeError, match="unexpected keyword argument 'kind'"):
+        fit_shards([reader, reader], robot, options={"kind": ("viscous",)})
+    with pytest.raises(ValueError, match=r"unknown candidate kind\(s\) \['viscus'\]"):
+        fit_shards([reader, reader], robot, options={"kinds": ("viscus",)})
+    assert read == []
+    with pytest.raises(TypeError, match=r"functools\.partial\(read_measurement, path\)"):
+        fit_shards(["run.csv"], robot)

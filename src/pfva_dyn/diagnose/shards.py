@@ -335,7 +335,7 @@ def _raise_cause(errors: list[BaseException | None]) -> None:
         raise next((e for e in errs if not isinstance(e, LockstepError)), errs[0])
 
 
-def fit_shards(runs: Sequence[Any], robot: Any, *, validation: Sequence[Any] = (),
+def fit_shards(runs: Sequence[Any] | Any, robot: Any, *, validation: Sequence[Any] | Any = (),
                client: Any = None, ladder: bool = False, held_out: float | None = 0.3,
                kinematic: Any = (), options: dict[str, Any] | None = None,
                progress: Callable[[str], None] | None = None, timeout: float = 3600.0,
@@ -344,7 +344,7 @@ def fit_shards(runs: Sequence[Any], robot: Any, *, validation: Sequence[Any] = (
 
     Parameters
     ----------
-    runs, validation : sequences of Measurement or zero-argument callables
+    runs, validation : Measurement or zero-argument callable, or sequences of them
         The runs fitted together and the runs held out whole; a callable (e.g.
         ``functools.partial(read_measurement, path, column_map=...)``) is called by its rank
         (on a worker with ``client``: the file is read there).
@@ -386,7 +386,10 @@ def fit_shards(runs: Sequence[Any], robot: Any, *, validation: Sequence[Any] = (
     from .identify import Identifier
     from .modelspec import ModelSpec
 
-    runs, vals = list(runs), list(validation)
+    def listed(x: Any) -> list[Any]:   # one run, as prepare takes it, or several
+        return [x] if isinstance(x, _meas.Measurement) or callable(x) else list(x)
+
+    runs, vals = listed(runs), listed(validation)
     if not runs:
         raise ValueError("fit_shards: no run given (expected one or more runs of the robot)")
     if not vals and (held_out is None or not 0.0 < float(held_out) < 1.0):
@@ -397,7 +400,8 @@ def fit_shards(runs: Sequence[Any], robot: Any, *, validation: Sequence[Any] = (
                if not (isinstance(x, _meas.Measurement) or callable(x))]
         if bad:
             raise TypeError(f"fit_shards: {what} must be Measurement objects or callables "
-                            f"that read one, got {bad}")
+                            f"that read one (functools.partial(read_measurement, path) reads "
+                            f"a file on its rank), got {bad}")
     spec = robot
     rob = robot.robot if isinstance(robot, ModelSpec) else robot
     if not isinstance(rob, PFVARobot):
@@ -410,6 +414,8 @@ def fit_shards(runs: Sequence[Any], robot: Any, *, validation: Sequence[Any] = (
         raise TypeError(f"fit_shards: unknown preparation option(s) {unknown}; options are "
                         f"{sorted(kw)}")
     kw.update(prepare_kw)
+    opts = dict(options or {})
+    caller = Identifier(spec, comm=None, **opts)   # bad options refused before any work
     n_fit, n_val = len(runs), len(vals)
     R = n_fit + n_val
     # each run in a box its rank empties once it has prepared it (the caller should not
@@ -419,7 +425,6 @@ def fit_shards(runs: Sequence[Any], robot: Any, *, validation: Sequence[Any] = (
               else f"validation run {i - n_fit + 1} of {n_val}")
              for i, src in enumerate(runs + vals)]
     del runs[:], vals[:]
-    opts = dict(options or {})
     held_out = math.nan if n_val else float(held_out)  # type: ignore[arg-type]
     args = (rob, cm, kw, held_out, n_val, spec, opts, bool(ladder))
     if client is None:
@@ -444,7 +449,7 @@ def fit_shards(runs: Sequence[Any], robot: Any, *, validation: Sequence[Any] = (
         for g, rs in zip(groups, out):
             for r, x in zip(g, rs):
                 res[r] = x
-    return _caller_identifier(Identifier(spec, comm=None, **opts), res, cm, n_val, held_out)
+    return _caller_identifier(caller, res, cm, n_val, held_out)
 
 
 @contextlib.contextmanager
