@@ -257,24 +257,6 @@ def _joint_of(column: str) -> str | None:
     return ".".join(parts[:-1])
 
 
-def _header(path: Any) -> list[str]:
-    """The column names of a CSV or Parquet run (for error messages; [] when unreadable)."""
-    import csv
-
-    p = Path(path)
-    try:
-        if p.suffix.lower() in (".parquet", ".pq"):
-            import pyarrow.parquet as pq
-
-            return list(pq.read_schema(p).names)
-        with open(p, newline="") as f:
-            first = next((ln for ln in f if ln.strip() and not ln.startswith("#")), "")
-        delim = max(",;\t|", key=first.count)
-        return [c.strip() for c in next(csv.reader([first], delimiter=delim))]
-    except (OSError, ValueError, ImportError, StopIteration):
-        return []
-
-
 def _is_joint_column(column: str) -> bool:
     """A joint's column (``J.q``, ``J.va.tau`` ...): the only ones the diagnosis reads."""
     return _joint_of(column) is not None
@@ -505,6 +487,7 @@ def run(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> int:
     from .. import measure as M
     from ..diagnose import KINDS, Identifier, build_report, free_run, summary_text
+    from ..diagnose.runs import run_columns, runs_logging
     from ..model import urdf_joints
 
     prog = _Progress()
@@ -555,7 +538,7 @@ def _run(args: argparse.Namespace) -> int:
             if not cls["actuated"]:
                 have = [n for n in meas.names if n.endswith(".tau")][:8]
                 names = {j[0] for j in joints}
-                odd = [n for n in (_header(files[0]) if cmap is None else [])
+                odd = [n for n in (run_columns(files[0]) if cmap is None else [])
                        if n.split(".", 1)[0] in names and not _is_joint_column(n)][:8]
                 hint = (f"; columns of its joints with a quantity it does not read: {odd} "
                         "(torques are J.tau, J.va.tau, J.fa.tau)" if odd else "")
@@ -590,6 +573,19 @@ def _run(args: argparse.Namespace) -> int:
         lines.append(f"columns of joints that {Path(args.robot).name} does not have are "
                      f"ignored: {strays[:8]}{' ...' if len(strays) > 8 else ''} (check the "
                      "joint names in the column map)")
+    moving, torque = runs_logging(   # what the first run decides, later runs may log
+        files[1:] + vfiles if cmap is None else [], torques=cls["kinematic"],
+        angles=[j for j, why in cls["lock_reason"].items()
+                if why.startswith("neutral") and j not in parsed["lock"]])
+    for j, ps in moving.items():
+        raise _Usage(f"--data {files[0]} has no angle of {j}, so it is locked at neutral for "
+                     f"every run, but {', '.join(ps[:3])} log{'s' if len(ps) == 1 else ''} it: "
+                     "every run must log the angle of a joint that moves; leave out the runs "
+                     f"without it, or --lock {j}=VALUE to lock it on purpose")
+    lines += [f"--data {files[0]} has no torque of {j}, so it is kinematic in every run, but "
+              f"{', '.join(ps[:3])} log{'s' if len(ps) == 1 else ''} it: ignored there (a "
+              "residual channel for it needs its torque in every run)"
+              for j, ps in torque.items()]
     for line in lines:
         setup["warnings"].append(line)
         print(f"pfva diagnose: warning: {line}", file=sys.stderr)

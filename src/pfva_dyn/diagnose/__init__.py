@@ -38,7 +38,7 @@ from .residuals import (
     residual_diagnostics,
     whiteness,
 )
-from .runs import fit_and_validation_files, prepare_runs, run_files
+from .runs import fit_and_validation_files, prepare_runs, run_columns, run_files, runs_logging
 from .states import ChannelMap, PreparedRun, prepare
 from .synthetic import Truth, generate
 
@@ -48,5 +48,5 @@ __all__ = ['ChannelMap', 'PreparedRun', 'prepare', 'predict_baseline', 'metrics'
            'apply_effects', 'Candidate', 'Identifier', 'save_model', 'load_model', 'Truth',
            'generate', 'build_report', 'write_json', 'write_html', 'figures', 'summarise',
            'summary_text', 'report', 'synthetic', 'estimation', 'sensors', 'noise', 'selection',
-           'noise_floor', 'prepare_runs', 'run_files', 'fit_and_validation_files', 'chunks',
-           'gram', 'runs']
+           'noise_floor', 'prepare_runs', 'run_files', 'fit_and_validation_files', 'run_columns',
+           'runs_logging', 'chunks', 'gram', 'runs']

@@ -20,8 +20,8 @@ from typing import Any
 
 from .states import PreparedRun, prepare
 
-__all__ = ["prepare_runs", "run_files", "fit_and_validation_files", "dask_client", "close_client",
-           "RUN_SUFFIXES"]
+__all__ = ["prepare_runs", "run_files", "fit_and_validation_files", "run_columns", "runs_logging",
+           "dask_client", "close_client", "RUN_SUFFIXES"]
 
 #: File suffixes of the runs in a folder of runs.
 RUN_SUFFIXES = (".csv", ".parquet", ".pq")
@@ -111,6 +111,44 @@ def fit_and_validation_files(data: Sequence[str | Path], validation: Sequence[st
     if data and not fit:
         raise ValueError("--data: every run is also a --validate run; nothing is left to fit")
     return [f for f, _, _ in fit], [f for f, _, _ in val]
+
+
+def run_columns(path: str | Path) -> list[str]:
+    """The column names of a CSV or Parquet run, from its header alone ([] when unreadable)."""
+    import csv
+
+    p = Path(path)
+    try:
+        if p.suffix.lower() in (".parquet", ".pq"):
+            import pyarrow.parquet as pq
+
+            return list(pq.read_schema(p).names)
+        with open(p, newline="") as f:
+            first = next((ln for ln in f if ln.strip() and not ln.startswith("#")), "")
+        delim = max(",;\t|", key=first.count)
+        return [c.strip() for c in next(csv.reader([first], delimiter=delim))]
+    except (OSError, ValueError, ImportError, StopIteration):
+        return []
+
+
+def runs_logging(paths: Sequence[str | Path], *, angles: Sequence[str] = (),
+                 torques: Sequence[str] = ()) -> tuple[dict[str, list[str]], dict[str, list[str]]]:
+    """Which runs (files, by their headers) log the angle of each joint in ``angles`` and the
+    torque of each joint in ``torques`` (``J.q``/``J.tau``, or both ``J.va.*`` and ``J.fa.*``).
+
+    Returns
+    -------
+    ({joint: [path]}, {joint: [path]})
+        The runs logging each angle, and each torque (joints no run logs left out).
+    """
+    found: tuple[dict[str, list[str]], dict[str, list[str]]] = ({}, {})
+    for p in paths:
+        cols = set(run_columns(p))
+        for out, joints, k in ((found[0], angles, "q"), (found[1], torques, "tau")):
+            for j in joints:
+                if f"{j}.{k}" in cols or {f"{j}.va.{k}", f"{j}.fa.{k}"} <= cols:
+                    out.setdefault(j, []).append(str(p))
+    return found
 
 
 def dask_client(scheduler: str, *, timeout: float = 10.0) -> Any:
