@@ -2,7 +2,8 @@
 per fix.
 
 * Runs sampled at different rates: each run's longest accepted step is its own (10 of its
-  steps), not the first run's.
+  steps), not the first run's; a run with a gap is refused with the advice to split it at
+  the gap into run files (--window cuts every run).
 * A run whose Nyquist frequency is below the first run's cutoff (chosen from its data, or
   given) is named, and the message says where the cutoff came from and what to give.
 * A --validate run inside a --data folder is held out, not fitted as well; a file named
@@ -55,7 +56,9 @@ def test_runs_at_different_rates_each_keep_their_own_gap_limit(robot, tmp_path):
     gappy = Measurement(np.concatenate([a.t, b.t]),
                         {k: np.concatenate([a.channel(k), b.channel(k)]) for k in slow.names})
     write_measurement(gappy, tmp_path / "r1.csv")
-    with pytest.raises(MeasurementError, match=r"r1\.csv: 1 gap\(s\) longer than max_gap"):
+    with pytest.raises(MeasurementError, match=r"r1\.csv: 1 gap\(s\) longer than max_gap.*"
+                       r"; split the run at its gaps into run files \(several runs are "
+                       r"fitted together, each filtered on its own\), pass --max-gap"):
         main(["--robot", "arm3r", "--data", *files, *KINDS])
 
 

@@ -428,7 +428,9 @@ def _read_run(path: str, cmap: Any, duplicates: str | None, degrees_ok: bool, wi
         msg = str(e).replace("duplicates='drop' or 'first'", "--duplicates drop or first")
         msg = msg.replace("pass degrees_ok=True", "pass --degrees-ok")
         if "max_gap" in msg:
-            msg += "; pass --max-gap SECONDS (or 'inf'), or --window T0:T1 to cut the run"
+            msg += ("; split the run at its gaps into run files (several runs are fitted "
+                    "together, each filtered on its own), pass --max-gap SECONDS (or 'inf': "
+                    "interpolated across), or --window T0:T1 to cut every --data run")
         raise M.MeasurementError(f"{what} {path}: {msg}") from None
     return (m, gap) if with_gap else m
 
