@@ -15,6 +15,8 @@ per fix.
 * The report of several generated runs does not give the first run's seed as theirs.
 * A joint the first run locks (no angle) but a later run logs is refused; one it makes
   kinematic (no torque) that a later run logs the torque of is named in a warning.
+* The HTML report's split table gives each run a row (its file, grids, cutoff, shift), not
+  a list of dicts in one cell.
 """
 
 from __future__ import annotations
@@ -206,3 +208,26 @@ def test_what_the_first_run_lacks_and_later_runs_log_is_said(robot, tmp_path, ca
         in capsys.readouterr().err
     assert main(["--robot", urdf, "--data", no_j3, full, "--lock", "joint3=0.2", *KINDS]) == 0
     assert "joint3" not in capsys.readouterr().err
+
+
+def test_the_html_split_table_gives_each_run_a_row(robot, tmp_path):
+    import html
+    import re
+
+    from pfva_dyn.diagnose import write_html
+
+    ms = [generate(robot, HIDDEN, duration=2.5, dt=2e-3, seed=s)[0] for s in (5, 6)]
+    ms[0].meta["source_files"] = {"main": "a.csv"}
+    ms[1].meta["source_files"] = {"main": "b.parquet"}
+    sh = fit_shards(ms[0], robot, validation=ms[1], options={"kinds": ("viscous",)})
+    write_html(sh, tmp_path / "r.html")
+    page = html.unescape((tmp_path / "r.html").read_text())
+    split = page[page.index('id="audit-split"'):]
+    split = re.sub(r"\s+", " ", re.sub(r"<[^>]+>", " ", split[:split.index("</details>")]))
+    # the runs were one cell: "{'source': {'main': 'a.csv'}, 'role': 'fit', ..."
+    assert "{'source'" not in split
+    recs = sh.run_.meta["split"]["runs"]
+    for i, (r, name) in enumerate(zip(recs, ("a.csv", "b.parquet")), 1):
+        a, b = r["segment"]
+        assert (f"run {i} ({r['role']}) {name}: {r['samples']} samples on its uniform grid, "
+                f"{b - a} on the fitting grid (rows {a}–{b - 1}), cutoff ") in split

@@ -93,6 +93,23 @@ def _flat(d: Any, prefix: str = "") -> list[tuple[str, str]]:
     return [(prefix, str(d))]
 
 
+def _split_rows(split: Mapping[str, Any] | None) -> list[tuple[str, str]]:
+    """The split's rows, several runs first, one row each (not a list of dicts in one cell)."""
+    sp = dict(split or {})
+    runs = sp.pop("runs", None) or []
+    rows: list[tuple[str, str]] = []   # the runs first, then the rest
+    for i, r in enumerate(runs, 1):
+        src = r.get("source")
+        name = ", ".join(map(str, src.values())) if isinstance(src, Mapping) else str(src)
+        seg = r.get("segment") or [0, 0]
+        rows.append((f"run {i} ({r.get('role')})",
+                     f"{name}: {r.get('samples')} samples on its uniform grid, "
+                     f"{seg[1] - seg[0]} on the fitting grid (rows {seg[0]}–{seg[1] - 1}), "
+                     f"cutoff {num(r.get('cutoff_hz'), 3)} Hz, shifted by "
+                     f"{num(r.get('time_shift_s'), 4, trim=True)} s"))
+    return rows + _flat(sp)
+
+
 def _free_run_words(fr: Mapping[str, Any]) -> str:
     line = (f"Simulated from the measured torques in windows of {num(fr['window_s'], 3)} s, "
             f"each from the measured state: joint-angle RMS {num(fr['rms_total'], 3)} rad with "
@@ -169,7 +186,7 @@ def render_html(ident: Any, report: Mapping[str, Any], figs: Sequence[Figure]) -
                         "torque filter": filt.get("torque_filter")})},
         {"id": "resampling", "title": "Resampling and fitting grid",
          "rows": _flat({"resample": filt.get("resample"), "fit grid": filt.get("fit_grid")})},
-        {"id": "split", "title": "Held-out split", "rows": _flat(report.get("split") or {})},
+        {"id": "split", "title": "Held-out split", "rows": _split_rows(report.get("split"))},
     ]
     if s.get("noise_floor"):
         audit.append({"id": "noise-floor", "title": "Noise floor (from the identifier)",
