@@ -17,6 +17,7 @@ per fix.
   kinematic (no torque) that a later run logs the torque of is named in a warning.
 * The HTML report's split table gives each run a row (its file, grids, cutoff, shift), not
   a list of dicts in one cell.
+* A TOML spec that leaves joints out says what to write in TOML, not "use Gear()".
 """
 
 from __future__ import annotations
@@ -231,3 +232,23 @@ def test_the_html_split_table_gives_each_run_a_row(robot, tmp_path):
         a, b = r["segment"]
         assert (f"run {i} ({r['role']}) {name}: {r['samples']} samples on its uniform grid, "
                 f"{b - a} on the fitting grid (rows {a}–{b - 1}), cutoff ") in split
+
+
+def test_a_toml_spec_missing_joints_says_what_to_write(robot, tmp_path):
+    # a spec for the PFVA joints only: "every joint needs a PFVA or a Gear (use Gear() for
+    # direct drive)", Python the TOML user does not write
+    from pfva_dyn.model import resource_path
+
+    spec = tmp_path / "part.toml"
+    spec.write_text('[joints.joint1]\ntype = "gear"\nreduction = 10\n')
+    run = str(write_measurement(generate(robot, HIDDEN, duration=2.0, dt=2e-3)[0],
+                                tmp_path / "r.csv"))
+    from pfva_dyn.model.transmission import TransmissionError
+
+    msg = (f"--transmissions {spec}: no transmission spec for joint(s) ['joint2', 'joint3']; "
+           "every joint needs a PFVA or a Gear (a TOML spec names every joint: [joints.J] "
+           'with type = "gear" and reduction = 1 for direct drive)')
+    with pytest.raises(TransmissionError) as e:
+        main(["--robot", str(resource_path("urdf", "planar3r.urdf")), "--transmissions",
+              str(spec), "--data", run, *KINDS])
+    assert str(e.value) == msg

@@ -378,7 +378,14 @@ def load_robot(name: str, transmissions: str | None = None,
     if gravity is not None:
         rob = rob.with_gravity(gravity)
     if transmissions and every is None:
-        return load_model(transmissions, rob)
+        from ..model.transmission import TransmissionError
+
+        try:
+            return load_model(transmissions, rob)
+        except TransmissionError as e:   # in the spec's words, not Python's
+            raise TransmissionError(f"--transmissions {transmissions}: " + str(e).replace(
+                "(use Gear() for direct drive)", "(a TOML spec names every joint: [joints.J] "
+                "with type = \"gear\" and reduction = 1 for direct drive)")) from None
     from ..diagnose import ModelSpec
 
     return ModelSpec(rob)
