@@ -18,6 +18,8 @@ per fix.
 * The HTML report's split table gives each run a row (its file, grids, cutoff, shift), not
   a list of dicts in one cell.
 * A TOML spec that leaves joints out says what to write in TOML, not "use Gear()".
+* A PFVA joint's output encoder logged in some runs only is named (its ratio is then no
+  candidate).
 """
 
 from __future__ import annotations
@@ -252,3 +254,25 @@ def test_a_toml_spec_missing_joints_says_what_to_write(robot, tmp_path):
         main(["--robot", str(resource_path("urdf", "planar3r.urdf")), "--transmissions",
               str(spec), "--data", run, *KINDS])
     assert str(e.value) == msg
+
+
+def test_an_output_encoder_in_some_runs_only_is_named(robot, tmp_path, capsys):
+    # a ratio is fitted on every run's output encoder: with J.q in run 1 only, the hidden
+    # ratio error was never a candidate and the ladder added offsets instead, without a word
+    from pfva_dyn.model.effects import RatioError
+
+    hid = [RatioError("joint1", "fa", 1.03)]
+    a = str(write_measurement(generate(robot, hid, duration=3.0, dt=2e-3, seed=1,
+                                       output_encoder=True)[0], tmp_path / "enc.csv"))
+    b = str(write_measurement(generate(robot, hid, duration=3.0, dt=2e-3, seed=2)[0],
+                              tmp_path / "no_enc.csv"))
+    for data in ([a, b], [b, a]):
+        assert main(["--robot", "arm3r", "--data", *data, "--ladder", "0"]) == 0
+        assert ("warning: the output encoders (J.q) of PFVA joint(s) joint1, joint2, joint3 "
+                f"are not in {b}: no ratio candidate for them (a ratio needs the encoder in "
+                "every run)") in capsys.readouterr().err
+    c = str(write_measurement(generate(robot, hid, duration=3.0, dt=2e-3, seed=3,
+                                       output_encoder=True)[0], tmp_path / "enc3.csv"))
+    assert main(["--robot", "arm3r", "--data", a, c, "--ladder", "1"]) == 0
+    out = capsys.readouterr()
+    assert "output encoders" not in out.err and "ratio@joint1.fa" in out.out

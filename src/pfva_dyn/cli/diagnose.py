@@ -582,10 +582,21 @@ def _run(args: argparse.Namespace) -> int:
         lines.append(f"columns of joints that {Path(args.robot).name} does not have are "
                      f"ignored: {strays[:8]}{' ...' if len(strays) > 8 else ''} (check the "
                      "joint names in the column map)")
-    moving, torque = runs_logging(   # what the first run decides, later runs may log
+    moving, torque, _ = runs_logging(   # what the first run decides, later runs may log
         files[1:] + vfiles if cmap is None else [], torques=cls["kinematic"],
         angles=[j for j, why in cls["lock_reason"].items()
                 if why.startswith("neutral") and j not in parsed["lock"]])
+    every = [str(f) for f in files + vfiles] if cmap is None and nrun > 1 else []
+    tr = model.robot.transmission   # a ratio is fitted on every run's output encoder
+    lacking: dict[tuple[str, ...], list[str]] = {}
+    for j, ps in runs_logging(every, outputs=[j for j in tr.joint_names
+                                              if f"{j}.va" in tr.input_names])[2].items():
+        if len(ps) < len(every):
+            lacking.setdefault(tuple(f for f in every if f not in ps), []).append(j)
+    lines += [f"the output encoders (J.q) of PFVA joint(s) {', '.join(js)} are not in "
+              f"{', '.join(miss[:3])}{' ...' if len(miss) > 3 else ''}: no ratio candidate "
+              "for them (a ratio needs the encoder in every run)"
+              for miss, js in lacking.items()]
     for j, ps in moving.items():
         raise _Usage(f"--data {files[0]} has no angle of {j}, so it is locked at neutral for "
                      f"every run, but {', '.join(ps[:3])} log{'s' if len(ps) == 1 else ''} it: "

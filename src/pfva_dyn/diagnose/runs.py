@@ -132,21 +132,25 @@ def run_columns(path: str | Path) -> list[str]:
 
 
 def runs_logging(paths: Sequence[str | Path], *, angles: Sequence[str] = (),
-                 torques: Sequence[str] = ()) -> tuple[dict[str, list[str]], dict[str, list[str]]]:
-    """Which runs (files, by their headers) log the angle of each joint in ``angles`` and the
-    torque of each joint in ``torques`` (``J.q``/``J.tau``, or both ``J.va.*`` and ``J.fa.*``).
+                 torques: Sequence[str] = (), outputs: Sequence[str] = ()
+                 ) -> tuple[dict[str, list[str]], ...]:
+    """Which runs (files, by their headers) log the angle of each joint in ``angles``, the
+    torque of each joint in ``torques`` (``J.q``/``J.tau``, or both ``J.va.*`` and
+    ``J.fa.*``) and the output encoder ``J.q`` of each (PFVA) joint in ``outputs``.
 
     Returns
     -------
-    ({joint: [path]}, {joint: [path]})
-        The runs logging each angle, and each torque (joints no run logs left out).
+    ({joint: [path]}, {joint: [path]}, {joint: [path]})
+        The runs logging each angle, each torque and each output encoder (joints no run logs
+        left out).
     """
-    found: tuple[dict[str, list[str]], dict[str, list[str]]] = ({}, {})
+    found: tuple[dict[str, list[str]], ...] = ({}, {}, {})
     for p in paths:
         cols = set(run_columns(p))
-        for out, joints, k in ((found[0], angles, "q"), (found[1], torques, "tau")):
+        for out, joints, k in ((found[0], angles, "q"), (found[1], torques, "tau"),
+                               (found[2], outputs, "")):
             for j in joints:
-                if f"{j}.{k}" in cols or {f"{j}.va.{k}", f"{j}.fa.{k}"} <= cols:
+                if f"{j}.{k or 'q'}" in cols or k and {f"{j}.va.{k}", f"{j}.fa.{k}"} <= cols:
                     out.setdefault(j, []).append(str(p))
     return found
 
