@@ -188,20 +188,26 @@ def _check_args(args: argparse.Namespace) -> dict[str, Any]:
     except ValueError as e:
         raise _Usage(str(e)) from None
     out["lock"] = locks
-    from ..diagnose.runs import RUN_SUFFIXES, run_files
+    from ..diagnose.runs import RUN_SUFFIXES, fit_and_validation_files
 
     skipped: list[Path] = []
+    notes: list[str] = []
     for opt, key in (("--data", "data"), ("--validate", "validate")):
         v = getattr(args, key)
-        paths = [v] if isinstance(v, str) else list(v or [])   # one path, as run(args) may get
-        for path in paths:
+        out[key] = [v] if isinstance(v, str) else list(v or [])   # one path, as run(args) may get
+        for path in out[key]:
             if not Path(path).exists():
                 raise FileNotFoundError(f"{opt} {path!r}: no such file or folder")
-        out[key] = run_files(paths, column_map=True if args.map is not None else None,
-                             skipped=skipped) if paths else []
+    try:   # a run is fitted or held out, once
+        out["data"], out["validate"] = fit_and_validation_files(
+            out["data"], out["validate"], column_map=True if args.map is not None else None,
+            skipped=skipped, notes=notes)
+    except ValueError as e:
+        raise _Usage(str(e)) from None
     out["skipped"] = [f"{', '.join(str(f) for f in skipped[:6])}"
                       f"{' ...' if len(skipped) > 6 else ''}: not run files (a folder of runs "
                       f"takes its {'/'.join(RUN_SUFFIXES)} files), skipped"] if skipped else []
+    out["skipped"] += notes
     if args.scheduler is not None:   # checked before any work; connected later
         from .._dask import check_scheduler
 
@@ -249,24 +255,6 @@ def _joint_of(column: str) -> str | None:
     if len(parts) >= 3 and parts[-2] in ("va", "fa"):
         return ".".join(parts[:-2])
     return ".".join(parts[:-1])
-
-
-def _header(path: Any) -> list[str]:
-    """The column names of a CSV or Parquet run (for error messages; [] when unreadable)."""
-    import csv
-
-    p = Path(path)
-    try:
-        if p.suffix.lower() in (".parquet", ".pq"):
-            import pyarrow.parquet as pq
-
-            return list(pq.read_schema(p).names)
-        with open(p, newline="") as f:
-            first = next((ln for ln in f if ln.strip() and not ln.startswith("#")), "")
-        delim = max(",;\t|", key=first.count)
-        return [c.strip() for c in next(csv.reader([first], delimiter=delim))]
-    except (OSError, ValueError, ImportError, StopIteration):
-        return []
 
 
 def _is_joint_column(column: str) -> bool:
@@ -390,7 +378,14 @@ def load_robot(name: str, transmissions: str | None = None,
     if gravity is not None:
         rob = rob.with_gravity(gravity)
     if transmissions and every is None:
-        return load_model(transmissions, rob)
+        from ..model.transmission import TransmissionError
+
+        try:
+            return load_model(transmissions, rob)
+        except TransmissionError as e:   # in the spec's words, not Python's
+            raise TransmissionError(f"--transmissions {transmissions}: " + str(e).replace(
+                "(use Gear() for direct drive)", "(a TOML spec names every joint: [joints.J] "
+                "with type = \"gear\" and reduction = 1 for direct drive)")) from None
     from ..diagnose import ModelSpec
 
     return ModelSpec(rob)
@@ -440,7 +435,9 @@ def _read_run(path: str, cmap: Any, duplicates: str | None, degrees_ok: bool, wi
         msg = str(e).replace("duplicates='drop' or 'first'", "--duplicates drop or first")
         msg = msg.replace("pass degrees_ok=True", "pass --degrees-ok")
         if "max_gap" in msg:
-            msg += "; pass --max-gap SECONDS (or 'inf'), or --window T0:T1 to cut the run"
+            msg += ("; split the run at its gaps into run files (several runs are fitted "
+                    "together, each filtered on its own), pass --max-gap SECONDS (or 'inf': "
+                    "interpolated across), or --window T0:T1 to cut every --data run")
         raise M.MeasurementError(f"{what} {path}: {msg}") from None
     return (m, gap) if with_gap else m
 
@@ -499,6 +496,7 @@ def run(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> int:
     from .. import measure as M
     from ..diagnose import KINDS, Identifier, build_report, free_run, summary_text
+    from ..diagnose.runs import run_columns, runs_logging
     from ..model import urdf_joints
 
     prog = _Progress()
@@ -549,7 +547,7 @@ def _run(args: argparse.Namespace) -> int:
             if not cls["actuated"]:
                 have = [n for n in meas.names if n.endswith(".tau")][:8]
                 names = {j[0] for j in joints}
-                odd = [n for n in (_header(files[0]) if cmap is None else [])
+                odd = [n for n in (run_columns(files[0]) if cmap is None else [])
                        if n.split(".", 1)[0] in names and not _is_joint_column(n)][:8]
                 hint = (f"; columns of its joints with a quantity it does not read: {odd} "
                         "(torques are J.tau, J.va.tau, J.fa.tau)" if odd else "")
@@ -584,6 +582,30 @@ def _run(args: argparse.Namespace) -> int:
         lines.append(f"columns of joints that {Path(args.robot).name} does not have are "
                      f"ignored: {strays[:8]}{' ...' if len(strays) > 8 else ''} (check the "
                      "joint names in the column map)")
+    moving, torque, _ = runs_logging(   # what the first run decides, later runs may log
+        files[1:] + vfiles if cmap is None else [], torques=cls["kinematic"],
+        angles=[j for j, why in cls["lock_reason"].items()
+                if why.startswith("neutral") and j not in parsed["lock"]])
+    every = [str(f) for f in files + vfiles] if cmap is None and nrun > 1 else []
+    tr = model.robot.transmission   # a ratio is fitted on every run's output encoder
+    lacking: dict[tuple[str, ...], list[str]] = {}
+    for j, ps in runs_logging(every, outputs=[j for j in tr.joint_names
+                                              if f"{j}.va" in tr.input_names])[2].items():
+        if len(ps) < len(every):
+            lacking.setdefault(tuple(f for f in every if f not in ps), []).append(j)
+    lines += [f"the output encoders (J.q) of PFVA joint(s) {', '.join(js)} are not in "
+              f"{', '.join(miss[:3])}{' ...' if len(miss) > 3 else ''}: no ratio candidate "
+              "for them (a ratio needs the encoder in every run)"
+              for miss, js in lacking.items()]
+    for j, ps in moving.items():
+        raise _Usage(f"--data {files[0]} has no angle of {j}, so it is locked at neutral for "
+                     f"every run, but {', '.join(ps[:3])} log{'s' if len(ps) == 1 else ''} it: "
+                     "every run must log the angle of a joint that moves; leave out the runs "
+                     f"without it, or --lock {j}=VALUE to lock it on purpose")
+    lines += [f"--data {files[0]} has no torque of {j}, so it is kinematic in every run, but "
+              f"{', '.join(ps[:3])} log{'s' if len(ps) == 1 else ''} it: ignored there (a "
+              "residual channel for it needs its torque in every run)"
+              for j, ps in torque.items()]
     for line in lines:
         setup["warnings"].append(line)
         print(f"pfva diagnose: warning: {line}", file=sys.stderr)
@@ -628,7 +650,7 @@ def _run(args: argparse.Namespace) -> int:
                                kinematic=kin, options=options,
                                progress=prog,
                                cutoff_hz=args.cutoff, degrees_ok=args.degrees_ok,
-                               max_gap=gap)
+                               max_gap=args.max_gap)   # default: 10 of each run's own steps
         finally:
             if client is not None:
                 from ..diagnose.runs import close_client

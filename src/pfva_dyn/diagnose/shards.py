@@ -105,9 +105,17 @@ def _prepare_rank(rank: int, src: Any, role: str, label: str, robot: Any, cm: Ch
     cut = comm.allgather("prepare.cutoff", None if part is None else float(part["cutoff_hz"]))
     if part is None:
         k = dict(kw)
-        if role == "fit" and kw.get("cutoff_hz") is None:
+        inherited = role == "fit" and kw.get("cutoff_hz") is None
+        if inherited:
             k["cutoff_hz"] = cut[0]
-        part = _prepare_source((src, robot, cm, k, label))
+        try:
+            part = _prepare_source((src, robot, cm, k, label))
+        except ValueError as e:   # run 1's cutoff above this run's Nyquist frequency
+            if not (inherited and "cutoff_hz must be" in str(e)):
+                raise
+            raise ValueError(f"{e}: the cutoff is run 1's ({cut[0]:.4g} Hz, chosen from its "
+                          "data), used for every fitted run; give one below every run's "
+                          "Nyquist frequency (--cutoff HZ, cutoff_hz=)") from None
     src.clear()
     source = part.pop("source")
     idx = part["idx"]
@@ -289,9 +297,25 @@ def _task(ranks: list[tuple[Any, ...]], robot: Any, cm: ChannelMap, kw: dict[str
 
     if isinstance(progress, _Publisher):
         progress = progress.bind()
+    _import_first()
     with threadpool_limits(limits=1, user_api="blas"):
         return _threads(ranks, robot, cm, kw, held_out, n_val, spec, options, ladder, comms,
                         progress)
+
+
+#: What the ranks import lazily, imported before they start: modules imported for the first
+#: time by several threads at once can meet half-initialized (in a fresh Dask worker, one
+#: rank of four failed with "cannot import name 'PytestTester' from partially initialized
+#: module 'scipy._lib._testutils'", another with KeyError: 'scipy').
+_RANK_IMPORTS = ("scipy.interpolate", "scipy.linalg", "scipy.ndimage", "scipy.optimize",
+                 "scipy.signal", "scipy.sparse.linalg", "scipy.special", "scipy.stats")
+
+
+def _import_first() -> None:
+    import importlib
+
+    for name in _RANK_IMPORTS:
+        importlib.import_module(name)
 
 
 def _threads(ranks: list[tuple[Any, ...]], robot: Any, cm: ChannelMap, kw: dict[str, Any],
@@ -323,7 +347,7 @@ def _raise_cause(errors: list[BaseException | None]) -> None:
         raise next((e for e in errs if not isinstance(e, LockstepError)), errs[0])
 
 
-def fit_shards(runs: Sequence[Any], robot: Any, *, validation: Sequence[Any] = (),
+def fit_shards(runs: Sequence[Any] | Any, robot: Any, *, validation: Sequence[Any] | Any = (),
                client: Any = None, ladder: bool = False, held_out: float | None = 0.3,
                kinematic: Any = (), options: dict[str, Any] | None = None,
                progress: Callable[[str], None] | None = None, timeout: float = 3600.0,
@@ -332,7 +356,7 @@ def fit_shards(runs: Sequence[Any], robot: Any, *, validation: Sequence[Any] = (
 
     Parameters
     ----------
-    runs, validation : sequences of Measurement or zero-argument callables
+    runs, validation : Measurement or zero-argument callable, or sequences of them
         The runs fitted together and the runs held out whole; a callable (e.g.
         ``functools.partial(read_measurement, path, column_map=...)``) is called by its rank
         (on a worker with ``client``: the file is read there).
@@ -374,7 +398,10 @@ def fit_shards(runs: Sequence[Any], robot: Any, *, validation: Sequence[Any] = (
     from .identify import Identifier
     from .modelspec import ModelSpec
 
-    runs, vals = list(runs), list(validation)
+    def listed(x: Any) -> list[Any]:   # one run, as prepare takes it, or several
+        return [x] if isinstance(x, _meas.Measurement) or callable(x) else list(x)
+
+    runs, vals = listed(runs), listed(validation)
     if not runs:
         raise ValueError("fit_shards: no run given (expected one or more runs of the robot)")
     if not vals and (held_out is None or not 0.0 < float(held_out) < 1.0):
@@ -385,7 +412,8 @@ def fit_shards(runs: Sequence[Any], robot: Any, *, validation: Sequence[Any] = (
                if not (isinstance(x, _meas.Measurement) or callable(x))]
         if bad:
             raise TypeError(f"fit_shards: {what} must be Measurement objects or callables "
-                            f"that read one, got {bad}")
+                            f"that read one (functools.partial(read_measurement, path) reads "
+                            f"a file on its rank), got {bad}")
     spec = robot
     rob = robot.robot if isinstance(robot, ModelSpec) else robot
     if not isinstance(rob, PFVARobot):
@@ -398,6 +426,8 @@ def fit_shards(runs: Sequence[Any], robot: Any, *, validation: Sequence[Any] = (
         raise TypeError(f"fit_shards: unknown preparation option(s) {unknown}; options are "
                         f"{sorted(kw)}")
     kw.update(prepare_kw)
+    opts = dict(options or {})
+    caller = Identifier(spec, comm=None, **opts)   # bad options refused before any work
     n_fit, n_val = len(runs), len(vals)
     R = n_fit + n_val
     # each run in a box its rank empties once it has prepared it (the caller should not
@@ -407,7 +437,6 @@ def fit_shards(runs: Sequence[Any], robot: Any, *, validation: Sequence[Any] = (
               else f"validation run {i - n_fit + 1} of {n_val}")
              for i, src in enumerate(runs + vals)]
     del runs[:], vals[:]
-    opts = dict(options or {})
     held_out = math.nan if n_val else float(held_out)  # type: ignore[arg-type]
     args = (rob, cm, kw, held_out, n_val, spec, opts, bool(ladder))
     if client is None:
@@ -432,7 +461,7 @@ def fit_shards(runs: Sequence[Any], robot: Any, *, validation: Sequence[Any] = (
         for g, rs in zip(groups, out):
             for r, x in zip(g, rs):
                 res[r] = x
-    return _caller_identifier(Identifier(spec, comm=None, **opts), res, cm, n_val, held_out)
+    return _caller_identifier(caller, res, cm, n_val, held_out)
 
 
 @contextlib.contextmanager
