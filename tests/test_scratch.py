@@ -126,3 +126,31 @@ def test_bad_spill_settings_are_refused(tmp_path, monkeypatch):
     monkeypatch.setenv("PFVA_SPILL_BYTES", "lots")
     with pytest.raises(ValueError, match="PFVA_SPILL_BYTES='lots'"):
         spill_wanted(None, 10)
+
+
+def test_the_command_line_spills_to_the_same_report(robot, tmp_path, capsys, monkeypatch):
+    import json
+
+    from pfva_dyn.cli.diagnose import main
+    from pfva_dyn.measure import write_measurement
+
+    m, _ = generate(robot, HIDDEN, duration=8.0, dt=2e-3, seed=43)
+    f = str(write_measurement(m, tmp_path / "run.parquet"))
+    scratch = tmp_path / "scratch"
+    scratch.mkdir()
+    monkeypatch.setenv("PFVA_PROGRESS_AFTER", "0")
+    out = {}
+    for when in ("never", "always"):
+        js = tmp_path / f"{when}.json"
+        assert main(["--robot", "arm3r", "--data", f, "--ladder", "3", "--spill", when,
+                     "--scratch", str(scratch), "--json", str(js)]) == 0
+        out[when] = json.loads(js.read_text())
+        err = capsys.readouterr().err
+        assert ("are in files in " + str(scratch) in err) == (when == "always")
+    a, b = out["never"], out["always"]
+    assert [g["added"] for g in a["ladder"]] == [g["added"] for g in b["ladder"]] \
+        == [None, "coulomb@joint1.va", "viscous@joint2.fa"]
+    assert a["final"] == b["final"] and a["candidates"] == b["candidates"]
+    assert list(scratch.iterdir()) == []   # nothing left behind
+    assert main(["--robot", "arm3r", "--data", f, "--scratch", str(tmp_path / "no")]) == 2
+    assert "--scratch" in capsys.readouterr().err

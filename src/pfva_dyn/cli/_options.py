@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 
 def lock_options(specs: list[str]) -> dict[str, float | None]:
@@ -29,3 +30,33 @@ def lock_options(specs: list[str]) -> dict[str, float | None]:
                 raise ValueError(f"--lock {spec!r}: VALUE must be finite")
         out[name.strip()] = v
     return out
+
+
+def add_spill_arguments(parser: Any) -> None:
+    """``--spill WHEN`` and ``--scratch DIR`` (:func:`pfva_dyn.diagnose.prepare`'s ``spill``
+    and ``scratch``)."""
+    parser.add_argument("--spill", choices=("auto", "always", "never"), default="auto",
+                        help="keep a run's full-rate states and torques in files, read back "
+                        "window by window (the same numbers): auto (default) when they take "
+                        "more than 1 GB (about 40 min of an all-PFVA Panda at 1 kHz)")
+    parser.add_argument("--scratch", default=None, metavar="DIR",
+                        help="the folder of those files, on a disk (default: $PFVA_SCRATCH, "
+                        "else the system's temporary folder; on the workers with --scheduler)")
+
+
+def spill_options(args: Any) -> tuple[bool | None, str | None]:
+    """(``spill``, ``scratch``) of ``--spill`` and ``--scratch`` (defaults when absent).
+
+    Raises
+    ------
+    ValueError
+        Naming ``--scratch`` when its folder does not exist.
+    """
+    from pathlib import Path
+
+    scratch = getattr(args, "scratch", None)
+    if scratch is not None and not Path(scratch).is_dir():
+        raise ValueError(f"--scratch {scratch!r}: no such folder (expected an existing folder "
+                         "on a disk for a long run's full-rate arrays)")
+    when = getattr(args, "spill", "auto")
+    return {"auto": None, "always": True, "never": False}[when], scratch

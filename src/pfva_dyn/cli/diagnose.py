@@ -4,7 +4,7 @@ Usage::
 
     pfva diagnose --robot URDF [--transmissions SPEC] --data FILE [FILE ...] [--map MAP]
                   [--validate FILE [FILE ...]] [--window T0:T1] [--max-gap S]
-                  [--duplicates POLICY] [--scheduler ADDRESS]
+                  [--duplicates POLICY] [--scheduler ADDRESS] [--spill WHEN] [--scratch DIR]
                   [--degrees-ok] [--lock J[=VALUE]] ...
                   [--held-out FRACTION] [--ladder N] [--report DIR] [--json FILE] [--save FILE]
 
@@ -40,6 +40,8 @@ import warnings
 from pathlib import Path
 from typing import Any
 
+from ._options import add_spill_arguments
+
 __all__ = ["add_arguments", "run", "main", "load_robot", "classify_joints"]
 
 _DUPLICATES = {"error": "raise", "drop": "drop", "first": "first"}
@@ -73,6 +75,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="run the diagnosis on Dask workers, each run where it is read "
                         "(only sums come back): local:N (a local cluster of N processes) or "
                         "a scheduler address tcp://host:8786")
+    add_spill_arguments(parser)
     parser.add_argument("--window", default=None, metavar="T0:T1",
                         help="use only the samples of --data with T0 <= t < T1 [s] (either "
                         "end may be empty: '5:' or ':60')")
@@ -167,6 +170,12 @@ def _check_args(args: argparse.Namespace) -> dict[str, Any]:
     if args.max_gap is not None and not args.max_gap > 0:
         raise _Usage(f"--max-gap {args.max_gap:g}: expected a time step > 0 [s] ('inf' "
                      "accepts any)")
+    from ._options import lock_options, spill_options
+
+    try:
+        out["spill"], out["scratch"] = spill_options(args)
+    except ValueError as e:
+        raise _Usage(str(e)) from None
     out["window"] = None
     if args.window is not None:
         w = args.window
@@ -181,8 +190,6 @@ def _check_args(args: argparse.Namespace) -> dict[str, Any]:
         if t0 is not None and t1 is not None and not t0 < t1:
             raise _Usage(f"--window {w!r}: T0 = {t0:g} must be less than T1 = {t1:g}")
         out["window"] = (t0, t1)
-    from ._options import lock_options
-
     try:
         locks = lock_options(args.lock)
     except ValueError as e:
@@ -639,18 +646,17 @@ def _run(args: argparse.Namespace) -> int:
         from ..diagnose.shards import fit_shards
 
         prog(f"preparing and fitting {nrun} run" + ("s, one rank each" if nrun > 1 else
-                                                     ", as one rank")
-             + (f", on {args.scheduler}" if client is not None else " (threads)")
+             ", as one rank") + (f", on {args.scheduler}" if client is not None else " (threads)")
              + (", then the ladder" if args.ladder > 0 else ""))
         first = reader(files[0], parsed["window"], "--data")   # read again by its rank
         del meas
         try:
             ident = fit_shards([first] + others, model, validation=vals, client=client,
                                ladder=args.ladder > 0, held_out=parsed["held_out"],
-                               kinematic=kin, options=options,
-                               progress=prog,
+                               kinematic=kin, options=options, progress=prog,
                                cutoff_hz=args.cutoff, degrees_ok=args.degrees_ok,
-                               max_gap=args.max_gap)   # default: 10 of each run's own steps
+                               max_gap=args.max_gap,   # default: 10 of each run's own steps
+                               spill=parsed["spill"], scratch=parsed["scratch"])
         finally:
             if client is not None:
                 from ..diagnose.runs import close_client
@@ -662,10 +668,14 @@ def _run(args: argparse.Namespace) -> int:
     else:
         prog("preparing (derivatives, filters)")
         from ..diagnose import prepare
+        from ..diagnose.scratch import spill_words
 
         prun = prepare(meas, robot, cutoff_hz=args.cutoff, held_out=parsed["held_out"],
-                       kinematic=kin, degrees_ok=args.degrees_ok, max_gap=gap)
+                       kinematic=kin, degrees_ok=args.degrees_ok, max_gap=gap,
+                       spill=parsed["spill"], scratch=parsed["scratch"])
         del meas, others, vals   # the prepared run holds what is needed: free the raw run
+        if spill_words(prun.meta):
+            prog("prepared; " + spill_words(prun.meta))
         prog(f"fitting and ranking the candidates ({len(prun.channels)} channels)")
         from ..diagnose.shards import watched
 

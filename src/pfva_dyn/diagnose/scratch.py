@@ -84,6 +84,7 @@ class Scratch:
             raise OSError(f"scratch folder {str(root)!r}: cannot make a folder there ({e}); "
                           "give a writable one") from None
         self._maps: list[np.memmap] = []
+        self.names: list[str] = []   # what was put, in order
         self.nbytes = 0
         self._gone = weakref.finalize(self, shutil.rmtree, str(self.path), True)
 
@@ -106,6 +107,7 @@ class Scratch:
         except OSError:
             pass
         self._maps.append(out)
+        self.names.append(name)
         self.nbytes += x.nbytes
         return out
 
@@ -146,3 +148,14 @@ def take(run: Any, x: np.ndarray, idx: np.ndarray) -> np.ndarray:
             out[a:b] = x[idx[a:b]]
             release(run)
     return out
+
+
+def spill_words(meta: dict[str, Any]) -> str | None:
+    """Where a prepared run's full-rate arrays are (its ``meta``), in words; None when they
+    are in memory."""
+    sp = meta.get("spilled")
+    if not sp:
+        return None
+    b = float(sp["bytes"])
+    size = f"{b / 1e9:.3g} GB" if b >= 1e9 else f"{b / 1e6:.3g} MB"
+    return f"its full-rate arrays ({size}) are in files in {sp['folder']} (--spill, --scratch)"

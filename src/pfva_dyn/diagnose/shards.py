@@ -32,12 +32,13 @@ import contextlib
 import math
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .. import measure as _meas
-from .scratch import take
+from .scratch import spill_words, take
 from .states import (
     ChannelMap,
     PreparedRun,
@@ -250,8 +251,12 @@ def _rank_main(rank: int, src: Any, role: str, label: str, robot: Any, cm: Chann
     try:
         run, rec = _prepare_rank(rank, src, role, label, robot, cm, kw, held_out, n_val, comm)
         if progress is not None:
-            progress(f"{label}: prepared ({rec['raw_samples']} samples, "
-                     f"{run.fit_index.size} on its fitting grid)")
+            src_ = rec["source"]
+            src_ = next(iter(src_.values()), None) if isinstance(src_, dict) else src_
+            name = f" ({Path(str(src_)).name})" if isinstance(src_, (str, Path)) else ""
+            sp = spill_words(run.meta)
+            progress(f"{label}{name}: prepared ({rec['raw_samples']} samples, "
+                     f"{run.fit_index.size} on its fitting grid)" + (f"; {sp}" if sp else ""))
         ident = Identifier(spec, comm=comm, **options)
         prog = progress if rank == 0 else None
         with watched(ident, prog, f"{label}: "):

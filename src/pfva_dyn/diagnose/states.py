@@ -614,7 +614,9 @@ def spilled(run: PreparedRun, spill: Any = None, scratch: str | Path | None = No
     for k in list(arrays):
         setattr(run, k, sc.put(k, arrays.pop(k)))   # each freed as it is copied
     run._cache["scratch"] = sc
-    run.meta["spilled"] = {"bytes": int(sc.nbytes), "fields": list(_FULL_RATE)}
+    run.meta["spilled"] = {"bytes": int(sc.nbytes), "folder": str(root),
+                           "fields": sorted(k for k in _FULL_RATE if k in run._cache["scratch"]
+                                            .names)}
     return run
 
 
