@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from pfva_dyn.diagnose import Identifier, generate, prepare
-from pfva_dyn.diagnose.scratch import Scratch, spill_wanted
+from pfva_dyn.diagnose.scratch import Scratch, spill_wanted, take
 from pfva_dyn.diagnose.shards import fit_shards
 from pfva_dyn.model import arm3r
 from pfva_dyn.model.effects import Coulomb, Viscous
@@ -104,6 +104,16 @@ def test_release_gives_the_pages_back(tmp_path):
     assert before - after > 0.8 * x.nbytes / 1024   # at least 80 % of 64 MB given back
     assert float(y.sum()) == s0 == float(x.sum())   # read again, the same values
     np.testing.assert_array_equal(y, x)
+    from types import SimpleNamespace
+
+    run = SimpleNamespace(_cache={"scratch": sc})   # rows read in pieces, pages released
+    idx = np.arange(3, x.shape[0], 50)
+    np.testing.assert_array_equal(take(run, y, idx), x[idx])
+    np.testing.assert_array_equal(take(run, y, idx[::-1]), x[idx[::-1]])
+    mask = np.zeros(x.shape[0], bool)
+    mask[idx] = True
+    np.testing.assert_array_equal(take(run, y, mask), x[mask])
+    assert _rss_file_kb() - after < 0.3 * x.nbytes / 1024
     f = sc.put("f", np.asfortranarray(x[:1000, :3]))   # a column-major array keeps its order
     assert f.flags.f_contiguous and not f.flags.c_contiguous
     np.testing.assert_array_equal(f, x[:1000, :3])

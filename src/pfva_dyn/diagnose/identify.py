@@ -86,7 +86,7 @@ from .library import KINDS, Candidate
 from .modelspec import ModelSpec, _apply_ratio, apply_effects, save_model
 from .noise import bias, noise_floor, rows_floor, verdict
 from .residuals import compare, residual_diagnostics, whiteness_all
-from .scratch import release
+from .scratch import release, take
 from .selection import significance
 from .states import PreparedRun
 
@@ -329,8 +329,12 @@ class Identifier(GramSolver, CandidateBuilder):
         phi, dphi, ddphi = self._states()
         tr = robot.transmission
         Gt = tr.G.T
+        run = self.run_
 
         def joint_states(rows: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            if not isinstance(rows, slice):   # sample indices: a spilled run's in pieces
+                p, d, dd = (take(run, x, rows) for x in (phi, dphi, ddphi))
+                return p @ Gt + tr.offset, d @ Gt, dd @ Gt
             return phi[rows] @ Gt + tr.offset, dphi[rows] @ Gt, ddphi[rows] @ Gt
 
         return joint_states

@@ -135,12 +135,17 @@ TAKE_ROWS = 1 << 17
 
 
 def take(run: Any, x: np.ndarray, idx: np.ndarray) -> np.ndarray:
-    """``x[idx]`` (rows ``idx``, increasing, of a full-rate array of ``run``) as an array in
-    memory; of a spilled run read :data:`TAKE_ROWS` full-rate rows at a time, its pages
-    released after each (a fitting-grid sample every few rows touches every page)."""
+    """``x[idx]`` (rows ``idx`` of a full-rate array of ``run``: indices or a mask) as an array
+    in memory; of a spilled run, increasing rows are read :data:`TAKE_ROWS` full-rate rows at
+    a time, its pages released after each (a fitting-grid sample every few rows touches
+    every page)."""
     if getattr(run, "_cache", {}).get("scratch") is None:
         return x[idx]
     idx = np.asarray(idx)
+    if idx.dtype == bool:   # a mask of the rows
+        idx = np.flatnonzero(idx)
+    if idx.size > 1 and np.any(np.diff(idx) < 0):   # in pieces needs increasing rows
+        return x[idx]
     out = np.empty((idx.size,) + x.shape[1:], dtype=x.dtype)
     cuts = np.searchsorted(idx, np.arange(0, int(x.shape[0]) + TAKE_ROWS, TAKE_ROWS))
     for a, b in zip(cuts[:-1], cuts[1:]):
