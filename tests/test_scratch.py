@@ -72,16 +72,35 @@ def test_ranks_of_spilled_runs_give_the_same_model(robot):
 
 def test_the_files_leave_nothing_behind(robot, tmp_path):
     m, _ = generate(robot, HIDDEN, duration=2.0, dt=2e-3, seed=42)
+    ref = prepare(m, robot, spill=False)
     run = prepare(m, robot, spill=tmp_path)
-    sc = run._cache["scratch"]
-    assert sc.path.parent == tmp_path and sc.path.is_dir()
-    if sys.platform != "win32":   # unlinked as soon as mapped: the mapping holds the data
-        assert list(sc.path.iterdir()) == []
-    phi = np.array(run.phi)
-    del run, sc
+    assert run.meta["spilled"]["folder"] == str(tmp_path)
+    assert sorted(run.meta["spilled"]["fields"]) == ["ddphi", "dphi", "phi", "tau"]
+    if sys.platform != "win32":   # unlinked as soon as mapped: the mappings hold the data
+        gc.collect()
+        assert list(tmp_path.iterdir()) == []
+    for k in ("phi", "dphi", "ddphi", "tau"):
+        np.testing.assert_array_equal(getattr(run, k), getattr(ref, k))
+    del run
     gc.collect()
     assert list(tmp_path.iterdir()) == []
-    assert np.isfinite(phi).all()
+
+
+def test_a_handed_over_run_is_emptied_as_it_is_used(robot):
+    from pfva_dyn.diagnose.states import handover
+
+    m, _ = generate(robot, HIDDEN, duration=2.0, dt=2e-3, seed=42, jitter=0.0)
+    names = set(m.columns)
+    ref = prepare(m, robot)
+    assert set(m.columns) == names   # a run that is not handed over is left as it is
+    h = handover(m)
+    run = prepare(h, robot)
+    used = {c for c in names if c.endswith((".q", ".tau"))}
+    assert used and not used & set(m.columns)   # its angles and torques were dropped
+    np.testing.assert_array_equal(run.tau, ref.tau)
+    np.testing.assert_array_equal(run.ddphi, ref.ddphi)
+    with pytest.raises(RuntimeError, match="once"):
+        h()
 
 
 def _rss_file_kb() -> int:
@@ -106,7 +125,7 @@ def test_release_gives_the_pages_back(tmp_path):
     np.testing.assert_array_equal(y, x)
     from types import SimpleNamespace
 
-    run = SimpleNamespace(_cache={"scratch": sc})   # rows read in pieces, pages released
+    run = SimpleNamespace(phi=y, _cache={})   # rows read in pieces, pages released
     idx = np.arange(3, x.shape[0], 50)
     np.testing.assert_array_equal(take(run, y, idx), x[idx])
     np.testing.assert_array_equal(take(run, y, idx[::-1]), x[idx[::-1]])

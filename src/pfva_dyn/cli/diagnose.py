@@ -669,8 +669,10 @@ def _run(args: argparse.Namespace) -> int:
         prog("preparing (derivatives, filters)")
         from ..diagnose import prepare
         from ..diagnose.scratch import spill_words
+        from ..diagnose.states import handover
 
-        prun = prepare(meas, robot, cutoff_hz=args.cutoff, held_out=parsed["held_out"],
+        prun = prepare(handover(meas), robot, cutoff_hz=args.cutoff,  # its columns dropped
+                       held_out=parsed["held_out"],
                        kinematic=kin, degrees_ok=args.degrees_ok, max_gap=gap,
                        spill=parsed["spill"], scratch=parsed["scratch"])
         del meas, others, vals   # the prepared run holds what is needed: free the raw run

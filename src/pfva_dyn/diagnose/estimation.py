@@ -638,8 +638,11 @@ def sample_states(run: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     key = "raw_states"
     if key not in run._cache:
         st = tuple(run.sampling.at_raw(run.t, run.phi, run.dphi, run.ddphi))
-        sc = run._cache.get("scratch")   # a spilled run keeps these on disk too
-        if sc is not None:
+        from .scratch import Scratch, mapped
+
+        sp = run.meta.get("spilled")   # a spilled run keeps these in files too
+        if mapped(run.phi) and sp:
+            sc = Scratch(sp["folder"])
             st = tuple(sc.put(f"raw_{k}", x) for k, x in zip(("phi", "dphi", "ddphi"), st))
         run._cache[key] = st
     return run._cache[key]

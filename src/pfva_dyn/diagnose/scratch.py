@@ -28,7 +28,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Scratch", "SPILL_BYTES", "spill_wanted"]
+__all__ = ["Scratch", "SPILL_BYTES", "mapped", "release", "spill_wanted", "spill_words",
+           "take"]
 
 #: A run is spilled by default when its full-rate states and torques take more than this
 #: [bytes] (1 GB: about 40 minutes of an all-PFVA Panda at 1 kHz).
@@ -123,11 +124,26 @@ class Scratch:
                     pass
 
 
+def mapped(x: Any) -> bool:
+    """Whether ``x`` is an array read from a file mapping (a spilled run's)."""
+    return isinstance(x, np.memmap) and getattr(x, "_mmap", None) is not None
+
+
+#: The fields of a prepared run that may be in files.
+_FIELDS = ("phi", "dphi", "ddphi", "tau", "theta_meas")
+
+
 def release(run: Any) -> None:
-    """:meth:`Scratch.release` of a run's scratch, if it has one."""
-    s = getattr(run, "_cache", {}).get("scratch")
-    if s is not None:
-        s.release()
+    """Give back the pages of a run's arrays that are in files (its full-rate fields and
+    cached raw-time states): see :meth:`Scratch.release`. Nothing for a run in memory."""
+    xs = [getattr(run, k, None) for k in _FIELDS]
+    xs += list(getattr(run, "_cache", {}).get("raw_states", ()))
+    for x in xs:
+        if mapped(x) and hasattr(x._mmap, "madvise") and hasattr(mmap, "MADV_DONTNEED"):
+            try:
+                x._mmap.madvise(mmap.MADV_DONTNEED)
+            except (OSError, ValueError):
+                pass
 
 
 #: Full-rate rows read between two releases by :func:`take` [samples].
@@ -139,7 +155,7 @@ def take(run: Any, x: np.ndarray, idx: np.ndarray) -> np.ndarray:
     in memory; of a spilled run, increasing rows are read :data:`TAKE_ROWS` full-rate rows at
     a time, its pages released after each (a fitting-grid sample every few rows touches
     every page)."""
-    if getattr(run, "_cache", {}).get("scratch") is None:
+    if not mapped(x):
         return x[idx]
     idx = np.asarray(idx)
     if idx.dtype == bool:   # a mask of the rows

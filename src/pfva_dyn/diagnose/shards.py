@@ -46,7 +46,6 @@ from .states import (
     _prepare_one,
     _prepare_source,
     prepare,
-    spilled,
     split_time,
 )
 
@@ -82,7 +81,7 @@ def _prepare_defaults() -> dict[str, Any]:
     """:func:`~.states.prepare`'s defaults of the options each run is prepared with."""
     import inspect
 
-    per_run = set(inspect.signature(_prepare_one).parameters) | {"spill", "scratch"}
+    per_run = inspect.signature(_prepare_one).parameters
     return {k: p.default for k, p in inspect.signature(prepare).parameters.items()
             if k in per_run and p.kind is p.KEYWORD_ONLY}
 
@@ -97,9 +96,6 @@ def _prepare_rank(rank: int, src: Any, role: str, label: str, robot: Any, cm: Ch
     one-item list holding the run (or its reader), emptied once it is prepared: the raw run
     is not kept while the ranks fit."""
     src = _Once(src)
-    kw = dict(kw)
-    spill = kw.pop("spill", None)   # what is done with the prepared run, not how
-    scratch = kw.pop("scratch", None)
     part = None
     if rank == 0:
         part = _prepare_source((src, robot, cm, kw, label))
@@ -134,9 +130,8 @@ def _prepare_rank(rank: int, src: Any, role: str, label: str, robot: Any, cm: Ch
     run = PreparedRun(part["t"], part["phi"], part["dphi"], part["ddphi"], part["tau"],
                       part["theta"], cm, meta, part["sos"], part["padlen"], idx, ~held, held,
                       part["wstep"], sampling=part["sampling"])
-    for f in _FULL_RATE_PARTS:   # the run holds them (and may spill them): not the part
+    for f in _FULL_RATE_PARTS:   # the run holds them (in files when spilled): not the part
         part.pop(f)
-    run = spilled(run, spill, scratch)
     rec = {"source": (source.meta or {}).get("source_files"), "role": role,
            "samples": int(part["t"].size), "fit_grid": meta["fit_grid"],
            "cutoff_hz": float(part["cutoff_hz"]), "noise": meta["noise"],
@@ -153,6 +148,8 @@ class _Once:
 
     def __init__(self, box: list[Any]) -> None:
         self.box = box
+        # a reader's run is the rank's own: its columns are dropped as they are used
+        self.own = bool(box) and callable(box[0]) and not isinstance(box[0], _meas.Measurement)
 
     def __call__(self) -> Any:
         x = self.box[0]
@@ -364,7 +361,8 @@ def fit_shards(runs: Sequence[Any] | Any, robot: Any, *, validation: Sequence[An
     runs, validation : Measurement or zero-argument callable, or sequences of them
         The runs fitted together and the runs held out whole; a callable (e.g.
         ``functools.partial(read_measurement, path, column_map=...)``) is called by its rank
-        (on a worker with ``client``: the file is read there).
+        (on a worker with ``client``: the file is read there) and must return a run of its
+        own, which the rank empties column by column as it prepares it.
     robot : PFVARobot or ModelSpec
         The model to improve (as :class:`~.identify.Identifier`'s ``robot``).
     client : dask.distributed.Client, optional

@@ -61,6 +61,7 @@ import numpy as np
 
 from .. import measure as _meas
 from ..model import PFVA, PFVARobot, is_prismatic
+from .scratch import Scratch, mapped, spill_wanted, take
 
 # --------------------------------------------------------------------------------------------
 # channel mapping (the one place)
@@ -307,12 +308,10 @@ class PreparedRun:
     def tau_fit(self) -> np.ndarray:
         """Measured torques on the fitting grid, (N, m) [N·m] (a spilled run's kept: read
         from its file once)."""
-        if "scratch" not in self._cache:
+        if not mapped(self.tau):
             return self.tau[self.fit_index]
         got = self._cache.get("tau_fit")
         if got is None or got[0] is not self.tau:
-            from .scratch import take
-
             got = self._cache["tau_fit"] = (self.tau, take(self, self.tau, self.fit_index))
         return got[1]
 
@@ -321,8 +320,12 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
                  cutoff_hz: float | None, method: str, filter_torque: bool,
                  fit_dt: float | None, edge: float | None, overwrite_derivatives: bool,
                  degrees_ok: bool = False, max_gap: float | None = None, fuse: bool = True,
-                 smoother_options: dict[str, Any] | None = None) -> dict[str, Any]:
-    """One run on its own uniform grid, its states estimated and filtered on its own."""
+                 smoother_options: dict[str, Any] | None = None, spill: Any = None,
+                 scratch: Any = None, own: bool = False) -> dict[str, Any]:
+    """One run on its own uniform grid, its states estimated and filtered on its own; its
+    full-rate arrays in a scratch folder's files as they are made when ``spill`` asks for it
+    (:func:`spilled`). ``own``: ``m`` is this call's alone, and its columns are dropped as
+    they are used (the raw angles once stacked, the raw torques once filtered)."""
     need_q = cm.columns("q")
     tr = robot.transmission
     if not degrees_ok:   # motor-side degrees: compare G φ with the output encoder J.q
@@ -380,6 +383,9 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
     raw_noise = raw_noise_std([raw.channel(c) for c in cm.channels])
     given = all(m.has(c[:-2] + ".dq") and m.has(c[:-2] + ".ddq") for c in need_q)
     q = m.stack(need_q)
+    if own or raw is not m:   # the raw angles are in q now (a resampled run is ours)
+        for c in need_q:
+            m.columns.pop(c, None)
     est = estimate_states(q, theta, robot, m.dt, angle_scale=cm.angle_scale,
                           angle_offset=cm.angle_offset, cutoff_hz=cutoff_hz, method=method,
                           options=smoother_options, fuse=fuse, filter_torque=filter_torque,
@@ -395,6 +401,15 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
         ddphi = m.stack(cm.columns("ddq")) * cm.angle_scale
         est.record["smoother"] = {"method": "none (velocities and accelerations given in the "
                                             "run)"}
+    est.phi = est.dphi = est.ddphi = None   # the record is kept, not the states
+    T, n_in = phi.shape
+    room = spill_wanted(spill, 8 * T * (3 * n_in + len(cm.channels))
+                        + (0 if theta.strides == (0, 0) else theta.nbytes), scratch)
+    sc = None
+    if room is not None:   # the states in files before the torques are filtered
+        sc = Scratch(room)
+        phi, dphi, ddphi = (sc.put(k, x) for k, x in (("phi", phi), ("dphi", dphi),
+                                                     ("ddphi", ddphi)))
     sos = None
     padlen = 0
     meta = dict(m.meta)
@@ -416,6 +431,14 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
                                  "note": "predicted torque columns are filtered identically"}
     else:
         tau = m.stack(list(cm.channels))
+    if own or raw is not m:   # the raw torques are filtered into tau now
+        for c in cm.channels:
+            m.columns.pop(c, None)
+    if sc is not None:
+        tau = sc.put("tau", tau)
+        if theta.strides != (0, 0):
+            theta = sc.put("theta", theta)
+        meta["spilled"] = {"bytes": int(sc.nbytes), "folder": str(room), "fields": sc.names}
     fdt = max(dt, 1.0 / (10.0 * cutoff_hz)) if fit_dt is None else max(float(fit_dt), dt)
     step = max(1, int(round(fdt / dt)))
     e = est.settling_s if edge is None else float(edge)
@@ -538,9 +561,11 @@ def prepare(measurement: _meas.Measurement | Sequence[_meas.Measurement], robot:
     -------
     PreparedRun
     """
-    runs = [measurement] if isinstance(measurement, _meas.Measurement) else list(measurement)
-    vals = ([] if validation is None else [validation]
-            if isinstance(validation, _meas.Measurement) else list(validation))
+    def one(x: Any) -> bool:   # one run: a Measurement, or a callable giving one
+        return isinstance(x, _meas.Measurement) or callable(x)
+
+    runs = [measurement] if one(measurement) else list(measurement)
+    vals = [] if validation is None else [validation] if one(validation) else list(validation)
     if not runs:
         raise ValueError("prepare: no measurement given (expected one Measurement or a "
                          "sequence of runs of the same robot)")
@@ -601,23 +626,38 @@ def spilled(run: PreparedRun, spill: Any = None, scratch: str | Path | None = No
     """The run with its full-rate states and torques in a scratch folder's files when
     ``spill`` asks for it (in ``scratch``: see :func:`prepare` and
     :func:`~.scratch.spill_wanted`), mapped
-    back read-only (the same numbers); the run holds the :class:`~.scratch.Scratch` in its
-    cache (``run._cache["scratch"]``), and the files go with it. Returns ``run``."""
-    from .scratch import Scratch, spill_wanted
-
+    back read-only (the same numbers; :func:`~.scratch.release` gives their pages back);
+    arrays already in files are left. Returns ``run``."""
     arrays = {k: getattr(run, k) for k in _FULL_RATE}
-    arrays = {k: v for k, v in arrays.items() if v.strides != (0,) * v.ndim}  # not a NaN view
+    arrays = {k: v for k, v in arrays.items()
+              if v.strides != (0,) * v.ndim and not mapped(v)}   # not a NaN view, not in files
+    if not arrays:
+        return run
     root = spill_wanted(spill, sum(v.nbytes for v in arrays.values()), scratch)
     if root is None:
         return run
     sc = Scratch(root)
     for k in list(arrays):
         setattr(run, k, sc.put(k, arrays.pop(k)))   # each freed as it is copied
-    run._cache["scratch"] = sc
-    run.meta["spilled"] = {"bytes": int(sc.nbytes), "folder": str(root),
-                           "fields": sorted(k for k in _FULL_RATE if k in run._cache["scratch"]
-                                            .names)}
+    run.meta["spilled"] = {"bytes": int(sc.nbytes), "folder": str(root), "fields": sc.names}
     return run
+
+
+class handover:  # noqa: N801 (used as a function: prepare(handover(m)))
+    """A measurement handed over to :func:`prepare`: ``prepare(handover(m), ...)`` may drop
+    the columns of ``m`` as it uses them (the raw angles once stacked, the raw torques once
+    filtered), so that a long run's raw columns do not stay beside its states. Do not use
+    ``m`` afterwards; keep no other reference to it (the command line does this)."""
+
+    own = True
+
+    def __init__(self, m: _meas.Measurement) -> None:
+        self._box = [m]
+
+    def __call__(self) -> _meas.Measurement:
+        if not self._box:
+            raise RuntimeError("handover: the measurement was handed over once already")
+        return self._box.pop()
 
 
 def split_time(tt: np.ndarray, held_out: float) -> float:
@@ -636,9 +676,10 @@ def _prepare_source(item: tuple[Any, PFVARobot, ChannelMap, dict[str, Any], str]
     (so that a worker reads its run itself); the result keeps the run's meta as ``source``.
     A run of several that cannot be used is named in the error (its file, if known)."""
     src, robot, cm, kw, label = item
+    own = bool(getattr(src, "own", False))   # a reader's fresh run, or one handed over
     m = src() if callable(src) and not isinstance(src, _meas.Measurement) else src
     try:
-        out = _prepare_one(m, robot, cm, **kw)
+        out = _prepare_one(m, robot, cm, own=own, **kw)
     except ValueError as e:   # a MeasurementError, or a bad option for this run (a cutoff)
         if not label:
             raise
