@@ -582,7 +582,7 @@ def prepare(measurement: _meas.Measurement | Sequence[_meas.Measurement], robot:
     kw = {"cutoff_hz": cutoff_hz, "method": method, "filter_torque": filter_torque,
           "fit_dt": fit_dt, "edge": edge, "overwrite_derivatives": overwrite_derivatives,
           "degrees_ok": degrees_ok, "max_gap": max_gap, "fuse": fuse,
-          "smoother_options": smoother_options}
+          "smoother_options": smoother_options, "spill": spill, "scratch": scratch}
     mapper = _serial_map if _map is None else _map
     many = len(runs) + len(vals) > 1
     lab = [f"run {i + 1} of {len(runs)}" if many else "" for i in range(len(runs))] \
