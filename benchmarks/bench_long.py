@@ -17,7 +17,8 @@ Printed: wall and CPU time of the command, peak resident memory of the child
 test: the targets (issue 14) are under 60 s and under 3 GB on the 2-core development machine
 for a 10-minute run.
 
-Usage: ``python benchmarks/bench_long.py [--minutes 10] [--work DIR] [--csv]``.
+Usage: ``python benchmarks/bench_long.py [--minutes 10] [--work DIR] [--csv]
+[--spill auto|always|never]``.
 """
 
 from __future__ import annotations
@@ -63,13 +64,14 @@ def make_run(work: Path, minutes: float, csv: bool = False) -> tuple[Path, Path]
     return data, spec
 
 
-def bench(data: Path, spec: Path, ladder: int = 12, html: bool = False) -> dict:
+def bench(data: Path, spec: Path, ladder: int = 12, html: bool = False,
+          spill: str = "auto") -> dict:
     """Run the command in a child process; wall time [s], peak RSS [GB], the JSON report."""
     with tempfile.TemporaryDirectory() as tmp:
         js = Path(tmp) / "run.json"
         cmd = [sys.executable, "-m", "pfva_dyn", "diagnose", "--robot", "panda",
                "--transmissions", str(spec), "--data", str(data), "--ladder", str(ladder),
-               "--json", str(js)] + (["--report", tmp] if html else [])
+               "--json", str(js), "--spill", spill] + (["--report", tmp] if html else [])
         env = dict(os.environ, PFVA_PROGRESS_AFTER="0")
         t0 = time.perf_counter()
         p = subprocess.run(cmd, env=env, capture_output=True, text=True)
@@ -90,9 +92,11 @@ if __name__ == "__main__":
     ap.add_argument("--csv", action="store_true", help="read the run from CSV, not Parquet")
     ap.add_argument("--ladder", type=int, default=12)
     ap.add_argument("--html", action="store_true", help="also write the HTML report")
+    ap.add_argument("--spill", choices=("auto", "always", "never"), default="auto",
+                    help="pfva diagnose --spill (full-rate arrays in files; auto: above 1 GB)")
     a = ap.parse_args()
     data, spec = make_run(Path(a.work), a.minutes, a.csv)
-    r = bench(data, spec, a.ladder, a.html)
+    r = bench(data, spec, a.ladder, a.html, a.spill)
     rep = r["report"]
     print(r["stderr"][-4000:])
     print(f"pfva diagnose, Panda all-PFVA, {a.minutes:g} min at 1 kHz "

@@ -100,8 +100,9 @@ def test_ranks_on_a_local_cluster_equal_the_threads(robot, five):
                        progress=lb.append)
     # the progress of the workers' ranks reaches the caller, line for line, before the result
     assert sorted(lb) == sorted(la)
-    assert sum(x.endswith("on its fitting grid)") for x in lb) == 5
-    assert "validation run 1 of 1: prepared (4001 samples, 101 on its fitting grid)" in lb
+    assert sum(": prepared (" in x for x in lb) == 5
+    assert any(x.startswith("validation run 1 of 1: prepared (4001 samples, 101 on its "
+                            "fitting grid)") for x in lb)
     assert any(x.startswith("run 1 of 4: candidate columns: channel 6 of 6") for x in lb)
     assert any(x.startswith("run 1 of 4: ladder: 2 rung(s), last added viscous@joint2.fa")
                for x in lb)
