@@ -143,7 +143,13 @@ class CandidateBuilder:
                 for c in channel(k):
                     cands[c.key] = c
         else:
-            with ThreadPoolExecutor(max(1, min(CHANNEL_THREADS, m))) as ex:
+            from threadpoolctl import threadpool_limits
+
+            # the cores shared among the channel threads' BLAS (its own threads beside them
+            # oversubscribed two cores: 10 % more CPU, the same numbers)
+            nth = max(1, min(CHANNEL_THREADS, m))
+            with threadpool_limits(limits=max(1, _cores() // nth), user_api="blas"), \
+                    ThreadPoolExecutor(nth) as ex:
                 for group in ex.map(channel, range(m)):
                     for c in group:
                         cands[c.key] = c
@@ -777,3 +783,13 @@ class CandidateBuilder:
         except (KeyError, ValueError):
             pass
         return ev
+
+
+def _cores() -> int:
+    """The cores this process may run on."""
+    import os
+
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:   # not on Linux
+        return os.cpu_count() or 1
