@@ -5,15 +5,16 @@ A prepared run's states and torques at the measured rate (:class:`~.states.Prepa
 at 1 kHz) are read by the fit only in time windows (:func:`~.chunks.grid_columns`) and, a
 column at a time, by a few candidates. :class:`Scratch` writes them once to files in a
 scratch folder and maps them back read-only (:class:`numpy.memmap`, the same layout and
-numbers: a drop-in array); :meth:`Scratch.release` drops the pages a window has read from the
+numbers: a drop-in array); :func:`release` drops the pages a window has read from the
 process (``madvise(MADV_DONTNEED)``: the data stays in the file and the page cache, so that
-the resident memory of a long run is its windows', not its length's).
+the resident memory of a long run is its windows', not its length's), and :func:`take` reads
+fitting-grid rows in pieces.
 
-The files are unlinked as soon as they are mapped where the system allows it (POSIX: the
-mapping keeps the data until it goes), so nothing is left behind when the process ends, and
-otherwise removed with the scratch folder when the :class:`Scratch` is collected. A scratch
-folder on a RAM file system (``tmpfs``) saves nothing: give one on a disk (``spill=DIR`` of
-:func:`~.states.prepare`, ``--scratch DIR`` of ``pfva diagnose``).
+The files are unlinked as soon as they are mapped (POSIX: the mapping keeps the data until
+it goes), so nothing is left behind when the process ends, and their folder is removed with
+the :class:`Scratch`; a system that cannot unlink a mapped file (Windows) leaves them in the
+scratch folder. A scratch folder on a RAM file system (``tmpfs``) saves nothing: give one on
+a disk (``scratch=DIR`` of :func:`~.states.prepare`, ``--scratch DIR`` of ``pfva diagnose``).
 """
 
 from __future__ import annotations
@@ -28,8 +29,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Scratch", "SPILL_BYTES", "mapped", "release", "spill_wanted", "spill_words",
-           "take"]
+__all__ = ["Scratch", "SPILL_BYTES", "FIELDS", "mapped", "release", "spill_wanted",
+           "spill_words", "take"]
 
 #: A run is spilled by default when its full-rate states and torques take more than this
 #: [bytes] (1 GB: about 40 minutes of an all-PFVA Panda at 1 kHz).
@@ -116,12 +117,7 @@ class Scratch:
         """Drop the mapped pages from this process's memory (they are read again from the
         page cache or the file when next used)."""
         for a in self._maps:
-            mm = getattr(a, "_mmap", None)
-            if mm is not None and hasattr(mm, "madvise") and hasattr(mmap, "MADV_DONTNEED"):
-                try:
-                    mm.madvise(mmap.MADV_DONTNEED)
-                except (OSError, ValueError):
-                    pass
+            _drop(a)
 
 
 def mapped(x: Any) -> bool:
@@ -129,21 +125,25 @@ def mapped(x: Any) -> bool:
     return isinstance(x, np.memmap) and getattr(x, "_mmap", None) is not None
 
 
-#: The fields of a prepared run that may be in files.
-_FIELDS = ("phi", "dphi", "ddphi", "tau", "theta_meas")
+def _drop(x: Any) -> None:
+    """``madvise(MADV_DONTNEED)`` on the mapping of ``x`` (nothing where unsupported)."""
+    if mapped(x) and hasattr(x._mmap, "madvise") and hasattr(mmap, "MADV_DONTNEED"):
+        try:
+            x._mmap.madvise(mmap.MADV_DONTNEED)
+        except (OSError, ValueError):
+            pass
+
+
+#: The full-rate fields of a prepared run that may be in files.
+FIELDS = ("phi", "dphi", "ddphi", "tau", "theta_meas")
 
 
 def release(run: Any) -> None:
     """Give back the pages of a run's arrays that are in files (its full-rate fields and
     cached raw-time states): see :meth:`Scratch.release`. Nothing for a run in memory."""
-    xs = [getattr(run, k, None) for k in _FIELDS]
-    xs += list(getattr(run, "_cache", {}).get("raw_states", ()))
-    for x in xs:
-        if mapped(x) and hasattr(x._mmap, "madvise") and hasattr(mmap, "MADV_DONTNEED"):
-            try:
-                x._mmap.madvise(mmap.MADV_DONTNEED)
-            except (OSError, ValueError):
-                pass
+    for x in [getattr(run, k, None) for k in FIELDS] + list(
+            getattr(run, "_cache", {}).get("raw_states", ())):
+        _drop(x)
 
 
 #: Full-rate rows read between two releases by :func:`take` [samples].

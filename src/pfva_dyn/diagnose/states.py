@@ -61,7 +61,7 @@ import numpy as np
 
 from .. import measure as _meas
 from ..model import PFVA, PFVARobot, is_prismatic
-from .scratch import Scratch, mapped, spill_wanted, take
+from .scratch import FIELDS, Scratch, mapped, spill_wanted, take
 
 # --------------------------------------------------------------------------------------------
 # channel mapping (the one place)
@@ -243,6 +243,10 @@ class PreparedRun:
     sampling : Sampling or SegmentedSampling or None
         How an irregular run was resampled (:mod:`~.estimation`): predictions are evaluated
         at the raw sample times and resampled alike. ``None`` for a uniform run.
+
+    A long run's ``phi``, ``dphi``, ``ddphi``, ``tau`` (and ``theta_meas``) may be read-only
+    file mappings (:class:`numpy.memmap`, ``meta["spilled"]``: see :func:`prepare`'s
+    ``spill``); they are read like arrays.
     """
 
     t: np.ndarray
@@ -437,7 +441,7 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
     if sc is not None:
         tau = sc.put("tau", tau)
         if theta.strides != (0, 0):
-            theta = sc.put("theta", theta)
+            theta = sc.put("theta_meas", theta)
         meta["spilled"] = {"bytes": int(sc.nbytes), "folder": str(room), "fields": sc.names}
     fdt = max(dt, 1.0 / (10.0 * cutoff_hz)) if fit_dt is None else max(float(fit_dt), dt)
     step = max(1, int(round(fdt / dt)))
@@ -617,18 +621,14 @@ def prepare(measurement: _meas.Measurement | Sequence[_meas.Measurement], robot:
     return spilled(_join(parts, vparts, runs, vals, cm, meta, held_out), spill, scratch)
 
 
-#: The full-rate fields of a prepared run that :func:`spilled` keeps on disk.
-_FULL_RATE = ("phi", "dphi", "ddphi", "tau", "theta_meas")
-
-
 def spilled(run: PreparedRun, spill: Any = None, scratch: str | Path | None = None
             ) -> PreparedRun:
     """The run with its full-rate states and torques in a scratch folder's files when
     ``spill`` asks for it (in ``scratch``: see :func:`prepare` and
-    :func:`~.scratch.spill_wanted`), mapped
-    back read-only (the same numbers; :func:`~.scratch.release` gives their pages back);
-    arrays already in files are left. Returns ``run``."""
-    arrays = {k: getattr(run, k) for k in _FULL_RATE}
+    :func:`~.scratch.spill_wanted`), mapped back read-only (the same numbers;
+    :func:`~.scratch.release` gives their pages back); arrays already in files are left.
+    Returns ``run``."""
+    arrays = {k: getattr(run, k) for k in FIELDS}
     arrays = {k: v for k, v in arrays.items()
               if v.strides != (0,) * v.ndim and not mapped(v)}   # not a NaN view, not in files
     if not arrays:
