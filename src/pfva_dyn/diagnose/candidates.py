@@ -14,7 +14,7 @@ one is exported as the change of its link's dynamic parameters (an ``InertialDel
 
 Switching columns (Coulomb, Stribeck, efficiency) switch at a velocity reversal. The switch is
 the conditional expectation Φ(v/σ_v) given the estimated velocity, updated by the measured
-torque where the velocity leaves it ambiguous (:meth:`CandidateBuilder._switch_posterior`): a
+torque where the velocity leaves it ambiguous (:mod:`~.switching`): a
 load of tens of N·m on an input makes a power-flow loss jump by a large fraction of it at a
 reversal, and one sample on the wrong side of it, a velocity error of a few σ_v, would cost
 tens of noise stds of the filtered residual.
@@ -33,6 +33,7 @@ import pinocchio as pin
 from ..model import PFVA, PFVARobot
 from .library import _EVIDENCE, Candidate, _frame_inertia_map, _identifiable
 from .scratch import release
+from .switching import SwitchColumns
 
 #: Channels whose candidate columns are built at once (threads: the zero-phase filter and the
 #: least squares release the GIL; each channel's full-rate temporaries are held meanwhile).
@@ -48,7 +49,7 @@ _WINDOWS = threading.BoundedSemaphore(CHANNEL_THREADS)
 _PAYLOAD10 = ("mass", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
 
 
-class CandidateBuilder:
+class CandidateBuilder(SwitchColumns):
     """Mixin of :class:`~.identify.Identifier`: the candidate library and its columns."""
 
     run_: Any
@@ -62,9 +63,7 @@ class CandidateBuilder:
         transmitted (lossless) joint torques, needed by the efficiency kind (each channel's
         input torque is Gᵀ of them)."""
         run, cm, tr = self.run_, self.run_.cmap, robot.transmission
-        phi, dphi, _ = self._states()
-        if not np.array_equal(cm.index, np.arange(phi.shape[1])):   # a copy only if needed
-            phi, dphi = phi[:, cm.index], dphi[:, cm.index]  # inputs of the channels
+        phi, dphi, _ = self._states()   # columns of the channels' inputs: cm.index
         T, m, N = phi.shape[0], len(cm.channels), run.fit_index.size
         cands: dict[str, Candidate] = {}
         kinds = self.kinds
@@ -79,7 +78,6 @@ class CandidateBuilder:
         def add(c: Candidate) -> None:
             cands[c.key] = c
 
-        sv = self._velocity_std()
         stage = getattr(self, "stage_progress", None)
 
         def channel(k: int) -> list[Candidate]:
@@ -89,8 +87,7 @@ class CandidateBuilder:
             j, role = cm.joints[k], cm.roles[k]
             if stage is not None:
                 stage(f"candidate columns: channel {k + 1} of {m} ({cm.channels[k]})")
-            v, q = dphi[:, k], phi[:, k]
-            p_ = self._sign_parts(v, self._switch_std(sv[k], T))[0]   # Coulomb's prior
+            v, q = dphi[:, cm.index[k]], phi[:, cm.index[k]]   # views
             r_k = run.tau_fit[:, k] - self._base_fit[:, k]   # the channel's baseline residual
             if "viscous" in kinds:
                 add(Candidate("viscous", j, role, ["b"],
@@ -98,7 +95,7 @@ class CandidateBuilder:
             if "coulomb" in kinds:
                 c = Candidate("coulomb", j, role, ["fc_pos", "fc_neg"], None,
                               _EVIDENCE["coulomb"], {f"offset@{j}.{role}"}, {"channel": k})
-                self._coulomb_columns(c, r_k, p_)
+                self._coulomb_columns(c, r_k)
                 add(c)
             if "offset" in kinds:
                 add(Candidate("offset", j, role, ["c"],
@@ -159,8 +156,8 @@ class CandidateBuilder:
                 if j in cm.kinematic:   # no channel
                     continue
                 kv, kf = cm.channel_of(j, "va"), cm.channel_of(j, "fa")
-                vv = self._grid(dphi[:, kv])
-                vf = self._grid(dphi[:, kf])
+                vv = self._grid(dphi[:, cm.index[kv]])
+                vf = self._grid(dphi[:, cm.index[kf]])
                 # on the two channels, whatever the data (every rank the same channels)
                 lo, hi = sorted((kv, kf))
                 X = np.zeros((N, 2, 3))
@@ -221,143 +218,24 @@ class CandidateBuilder:
             return np.zeros(len(cm.channels))
         return np.asarray(sv, float)[cm.index]
 
-    def _switch_std(self, sv: float, T: int) -> np.ndarray:
-        """(T,) velocity error std of the switching columns at the sample times: ``sv`` on the
-        identification run, 0 (the hard switch of the saved model) on a separate validation
-        run, so that its held-out figures are those of the saved model."""
-        out = np.full(T, float(sv))
-        run = self.run_
-        if (run.meta.get("split") or {}).get("role") == "validation":   # a rank's (shards)
-            return np.zeros(T)
-        iv = (run.meta.get("split") or {}).get("validation_segment")
-        if iv is not None and len(run.segments) > iv:
-            smp = run.sampling
-            start = run.segments[iv][0] if smp is None else smp.parts[iv][1].start
-            out[start:] = 0.0
-        return out
-
-    @staticmethod
-    def _sign_parts(v: np.ndarray, sv: Any) -> tuple[np.ndarray, np.ndarray]:
-        """(max(sgn v, 0), min(sgn v, 0)) given the estimate v of a velocity with error std
-        ``sv`` (a number or one per sample): their conditional expectations Φ(v/σ) and
-        Φ(v/σ) − 1, so that a switch at a velocity reversal is not placed by the noise of the
-        estimate; the hard switch where σ = 0."""
-        s = np.sign(v)
-        hp, hn = np.maximum(s, 0), np.minimum(s, 0)
-        sv = np.broadcast_to(np.asarray(sv, float), np.shape(v))
-        pos = sv > 0
-        if not np.any(pos):
-            return hp, hn
-        from scipy.special import ndtr
-
-        p = ndtr(v / np.where(pos, sv, 1.0))
-        return np.where(pos, p, hp), np.where(pos, p - 1.0, hn)
-
-    def _switch_posterior(self, k: int, D: np.ndarray, cols: Any, r_fit: np.ndarray,
-                          iters: int = 3) -> tuple[np.ndarray, np.ndarray]:
-        """The switch D (T,) of a switching candidate on channel k given the estimated
-        velocity *and* the measured torque.
-
-        The columns are ``C0 + C1 D`` (T, c) in input units, ``cols(rows)`` → (C0, C1) at
-        the sample ``rows`` (a slice or indices; never formed for the whole run). Where the
-        velocity estimate leaves a switch ambiguous (0 < D < 1: samples within a few σ_v of a
-        reversal), the prior D ~ Bernoulli(Φ) is updated by the channel's filtered residual
-        ``r_fit`` (fitting grid, channel units): a linear-Gaussian (Kalman) update of the
-        switch mass of each group of ambiguous samples, with the jump ``C1 θ`` of the current
-        fit of the candidate alone and the channel's noise floor as measurement noise; θ is
-        refitted with the updated switch (``iters`` times). A jump much larger than the torque
-        noise (a high load at an input reversal) thus switches where the torque says it did, a
-        small one stays at its prior.
-
-        Returns
-        -------
-        D : (T,) array
-            The switch (the prior unchanged where nothing is ambiguous).
-        X : (N, c) array
-            The columns ``(C0 + C1 D)`` in channel units, filtered on the fitting grid (the
-            prior's columns filtered once, plus the change of the switch as impulses).
-        """
-        run = self.run_
-        fl = getattr(self, "_fl", None)
-        var = D * (1.0 - D)
-        amb = np.flatnonzero(var > 1e-6)
-        sc = float(run.cmap.torque_scale[k])
-        Dp = D
-
-        def prior(rows: Any) -> np.ndarray:
-            c0, c1 = cols(rows)
-            return (c0 + c1 * Dp[rows, None]) * sc
-
-        if fl is None or not all(self.comm.allreduce("posterior.any",
-                                                     [amb.size, int(run.train.sum())])):
-            return D, self._grid_of(prior, D.size)
-        groups = np.split(amb, np.flatnonzero(np.diff(amb) > 1) + 1) if amb.size else []
-        R = float(fl[k]) ** 2 * max(1, int(run.white_step))  # noise per fitting sample
-        V = np.array([var[g].sum() for g in groups])
-        tr_ = run.train
-        Dc = D.copy()
-        from .chunks import sparse_on_grid
-
-        # the prior's columns filtered once; a change of the switch (and the posterior's
-        # group columns) is zero but at the ambiguous samples: filtered as impulses
-        # (linearity: the same numbers as filtering the whole columns, to ~1e-13)
-        base = self._grid_of(prior, D.size)
-        gid = np.concatenate([np.full(g.size, e) for e, g in enumerate(groups)]
-                             + [np.zeros(0, dtype=int)])
-        C1a = cols(amb)[1]
-
-        def columns(Dn: np.ndarray) -> np.ndarray:   # (C0 + C1 Dn) filtered on the grid
-            dD = Dn[amb] - Dp[amb]
-            return base + sparse_on_grid(run, amb, C1a * (dD * sc)[:, None]) \
-                if np.any(dD) else base
-
-        for _ in range(iters):
-            X = columns(Dc)
-            th = self._lstsq_sse("posterior", [X[tr_]], r_fit[tr_], sse=False)[0][0]
-            Ja = C1a @ th                                # jump of the prediction per unit D
-            if self.comm.size == 1 and not np.any(Ja):   # (ranks: no jump, no update)
-                return Dp, base
-            if amb.size == 0:   # nothing ambiguous on this rank's run
-                continue
-            Q = sparse_on_grid(run, amb, var[amb] / V[gid] * Ja * sc, gid,
-                               len(groups))              # (N, groups)
-            e0 = r_fit - base @ th
-            # only where the torque tells more about the switch than the velocity does
-            # (information ratio |q|² V / R ≥ 1); elsewhere the update would fit the noise
-            use = np.einsum("ij,ij->j", Q, Q) * V / R >= 1.0
-            u = np.zeros(len(groups))
-            if use.any():
-                Qu = Q[:, use]
-                A = Qu.T @ Qu / R + np.diag(1.0 / V[use])
-                u[use] = np.linalg.solve(A, Qu.T @ e0 / R)   # posterior switch mass per group
-            Dc = Dp.copy()
-            for e, g in enumerate(groups):
-                Dc[g] = Dp[g] + var[g] / V[e] * u[e]
-            np.clip(Dc, 0.0, 1.0, out=Dc)
-        return Dc, columns(Dc)
-
-    def _switch_inputs(self, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """(the velocity (T,) of channel k's input at the sample times, the error std (T,) of
-        its switching columns, :meth:`_switch_std`)."""
-        v = self._states()[1][:, self.run_.cmap.index[k]]
-        return v, self._switch_std(self._velocity_std()[k], v.size)
-
-    def _coulomb_columns(self, c: Candidate, r_fit: np.ndarray,
-                         p_: np.ndarray | None = None) -> None:
+    def _coulomb_columns(self, c: Candidate, r_fit: np.ndarray, p_: Any = None) -> None:
         """Columns [D, D − 1] of a Coulomb candidate on its channel, D the switch at the
         velocity reversal placed given the channel's residual ``r_fit`` (fitting grid) it is
-        fitted to (:meth:`_switch_posterior`); ``p_`` the prior Φ(v/σ_v) if known."""
+        fitted to (:meth:`_switch_posterior`); ``p_`` the prior Φ(v/σ_v) (``rows →`` its
+        values; default from the channel's velocity, window by window)."""
         k = c.extra["channel"]
         cm = self.run_.cmap
         v, svk = self._switch_inputs(k)
-        if p_ is None:
-            p_ = self._sign_parts(v, svk)[0]
+        if p_ is None:   # the prior, at the rows asked for
+
+            def p_(rows: Any) -> np.ndarray:
+                return self._sign_parts(v[rows], svk(rows))[0]
 
         def coulomb(rows: Any) -> tuple[np.ndarray, np.ndarray]:
             n = v[rows].shape[0]
             return np.column_stack([np.zeros(n), -np.ones(n)]), np.ones((n, 2))
 
-        X = self._switch_posterior(k, p_, coulomb, r_fit)[1]
+        X = self._switch_posterior(k, p_, coulomb, r_fit, v.size)[1]
         c.set_columns(X[:, None, :], [k], len(cm.channels))
         c.extra["placed_on"] = r_fit
 
@@ -368,14 +246,17 @@ class CandidateBuilder:
         k = c.extra["channel"]
         cm = self.run_.cmap
         v, svk = self._switch_inputs(k)
-        D = np.where(svk > 0, self._sign_parts(np.sign(t_) * v, svk)[0],
-                     (t_ * v >= 0).astype(float))
+
+        def D(rows: Any) -> np.ndarray:   # the power-flow prior at the rows asked for
+            s, tr_, vr = svk(rows), t_[rows], v[rows]
+            return np.where(s > 0, self._sign_parts(np.sign(tr_) * vr, s)[0],
+                            (tr_ * vr >= 0).astype(float))
 
         def eff(rows: Any) -> tuple[np.ndarray, np.ndarray]:   # C0 + C1 D
             tr_ = t_[rows]
             return np.column_stack([np.zeros(tr_.size), tr_]), np.column_stack([tr_, -tr_])
 
-        X = self._switch_posterior(k, D, eff, r_fit)[1]
+        X = self._switch_posterior(k, D, eff, r_fit, v.size)[1]
         c.set_columns(X[:, None, :], [k], len(cm.channels))
         c.extra["placed_on"] = r_fit
 
@@ -386,21 +267,28 @@ class CandidateBuilder:
         run = self.run_
         k = c.extra["channel"]
         v, svk = self._switch_inputs(k)
-        a = np.abs(v)
-        p_, n_ = self._sign_parts(v, svk)
+        T = v.size
+
+        def pn(rows: Any) -> tuple[np.ndarray, np.ndarray]:   # the sign parts at the rows
+            return self._sign_parts(v[rows], svk(rows))
+
+        def fixed_at(rows: Any) -> np.ndarray:
+            p, n = pn(rows)
+            return np.column_stack([p, n, np.maximum(v[rows], 0), np.minimum(v[rows], 0)]) * sc
+
         sc = run.cmap.torque_scale[k]
-        fixed = self._grid_of(lambda rows: np.column_stack(
-            [p_[rows], n_[rows], np.maximum(v[rows], 0), np.minimum(v[rows], 0)]) * sc, v.size)
+        fixed = self._grid_of(fixed_at, T)
         tr_ = run.train
         delta = c.extra["delta"]
-        vmax = self._quantile(a, 0.99) or 1.0
+        vmax = self._quantile(np.abs(v), 0.99) or 1.0
 
         def cols(lv: float, select: np.ndarray | None = None) -> np.ndarray:
             def at(rows: Any) -> np.ndarray:
-                e = np.exp(-((a[rows] / math.exp(lv)) ** delta))
-                return np.column_stack([p_[rows] * e, n_[rows] * e]) * sc
+                e = np.exp(-((np.abs(v[rows]) / math.exp(lv)) ** delta))
+                p, n = pn(rows)
+                return np.column_stack([p * e, n * e]) * sc
 
-            return self._grid_of(at, a.size, select)
+            return self._grid_of(at, T, select)
 
         memo: dict[float, float] = {}
 
@@ -415,10 +303,11 @@ class CandidateBuilder:
         vg = np.exp(grid)[None, :]
 
         def grid_cols(i: int, j: int) -> np.ndarray:
-            eg = np.exp(-((a[i:j, None] / vg) ** delta))
-            return np.concatenate([p_[i:j, None] * eg, n_[i:j, None] * eg], axis=1) * sc
+            eg = np.exp(-((np.abs(v[i:j])[:, None] / vg) ** delta))
+            p, n = pn(slice(i, j))
+            return np.concatenate([p[:, None] * eg, n[:, None] * eg], axis=1) * sc
 
-        Eg = self._grid_chunks(grid_cols, a.size, tr_, progress=False)
+        Eg = self._grid_chunks(grid_cols, T, tr_, progress=False)
         G = grid.size
         fixed_t, r_t = fixed[tr_], r_fit[tr_]
 
@@ -438,13 +327,13 @@ class CandidateBuilder:
         vs = math.exp(lv)
 
         def parts(rows: Any) -> tuple[np.ndarray, np.ndarray]:
-            e = np.exp(-((a[rows] / vs) ** delta))
+            e = np.exp(-((np.abs(v[rows]) / vs) ** delta))
             z = np.zeros_like(e)
             return (np.column_stack([z, e - 1.0, z, -e, np.maximum(v[rows], 0),
                                      np.minimum(v[rows], 0)]),
                     np.column_stack([1.0 - e, 1.0 - e, e, e, z, z]))
 
-        X = self._switch_posterior(k, p_, parts, r_fit)[1]
+        X = self._switch_posterior(k, lambda rows: pn(rows)[0], parts, r_fit, T)[1]
         c.set_columns(X[:, None, :], [k], len(run.cmap.inputs))
         c.extra["vs"] = vs
         c.extra["placed_on"] = r_fit
