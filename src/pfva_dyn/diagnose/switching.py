@@ -41,7 +41,7 @@ class SwitchColumns:
         sv = float(sv)
 
         def at(rows: Any) -> np.ndarray:
-            r = np.arange(T)[rows] if isinstance(rows, slice) else np.asarray(rows)
+            r = np.arange(*rows.indices(T)) if isinstance(rows, slice) else np.asarray(rows)
             return np.where(r >= start, 0.0, sv) if start < T else np.full(r.shape, sv)
 
         return at
