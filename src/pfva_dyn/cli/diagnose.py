@@ -676,8 +676,9 @@ def _run(args: argparse.Namespace) -> int:
                        kinematic=kin, degrees_ok=args.degrees_ok, max_gap=gap,
                        spill=parsed["spill"], scratch=parsed["scratch"])
         del meas, others, vals   # the prepared run holds what is needed: free the raw run
-        if spill_words(prun.meta):
-            prog("prepared; " + spill_words(prun.meta))
+        where = spill_words(prun.meta)
+        if where:
+            prog("prepared; " + where)
         prog(f"fitting and ranking the candidates ({len(prun.channels)} channels)")
         from ..diagnose.shards import watched
 

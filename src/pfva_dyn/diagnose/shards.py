@@ -40,6 +40,7 @@ import numpy as np
 from .. import measure as _meas
 from .scratch import spill_words, take
 from .states import (
+    PART_ARRAYS,
     ChannelMap,
     PreparedRun,
     _no_encoders,
@@ -50,9 +51,6 @@ from .states import (
 )
 
 __all__ = ["fit_shards", "LightRun"]
-
-#: The full-rate arrays of a prepared part (:func:`~.states._prepare_one`).
-_FULL_RATE_PARTS = ("phi", "dphi", "ddphi", "tau", "theta")
 
 #: Sample-length arrays of a candidate's ``extra`` that stay with its rank.
 _RUN_LENGTH = ("placed_on", "t_input", "D_grid", "Y")
@@ -130,7 +128,7 @@ def _prepare_rank(rank: int, src: Any, role: str, label: str, robot: Any, cm: Ch
     run = PreparedRun(part["t"], part["phi"], part["dphi"], part["ddphi"], part["tau"],
                       part["theta"], cm, meta, part["sos"], part["padlen"], idx, ~held, held,
                       part["wstep"], sampling=part["sampling"])
-    for f in _FULL_RATE_PARTS:   # the run holds them (in files when spilled): not the part
+    for f in PART_ARRAYS:   # the run holds them (in files when spilled): not the part
         part.pop(f)
     rec = {"source": (source.meta or {}).get("source_files"), "role": role,
            "samples": int(part["t"].size), "fit_grid": meta["fit_grid"],

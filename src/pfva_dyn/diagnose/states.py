@@ -320,6 +320,10 @@ class PreparedRun:
         return got[1]
 
 
+#: The full-rate arrays of a prepared part (:func:`_prepare_one`'s result).
+PART_ARRAYS = ("phi", "dphi", "ddphi", "tau", "theta")
+
+
 def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
                  cutoff_hz: float | None, method: str, filter_torque: bool,
                  fit_dt: float | None, edge: float | None, overwrite_derivatives: bool,
@@ -612,7 +616,7 @@ def prepare(measurement: _meas.Measurement | Sequence[_meas.Measurement], robot:
         run = PreparedRun(a["t"], a["phi"], a["dphi"], a["ddphi"], a["tau"], a["theta"], cm,
                           meta, a["sos"], a["padlen"], idx, ~held, held, a["wstep"],
                           sampling=a["sampling"])
-        for k in ("phi", "dphi", "ddphi", "tau", "theta"):   # the run holds them, not a
+        for k in PART_ARRAYS:   # the run holds them, not a
             a.pop(k)
         return spilled(run, spill, scratch)
     # validation runs: their own grid, states, filter and edges (and their own default

@@ -100,11 +100,11 @@ class SwitchColumns:
             raise TypeError("_switch_posterior: a prior given as rows -> D needs T")
         fl = getattr(self, "_fl", None)
         # the ambiguous samples (0 < D < 1), window by window
-        step = 1 << 16
-        amb = np.concatenate([a + np.flatnonzero((lambda d: d * (1.0 - d))(D(slice(a, b)))
-                                                 > 1e-6)
-                              for a, b in ((a, min(T, a + step)) for a in range(0, T, step))]
-                             + [np.zeros(0, dtype=int)])
+        found = [np.zeros(0, dtype=int)]
+        for a in range(0, T, 1 << 16):
+            d = D(slice(a, min(T, a + (1 << 16))))
+            found.append(a + np.flatnonzero(d * (1.0 - d) > 1e-6))
+        amb = np.concatenate(found)
         Da = D(amb)
         var = Da * (1.0 - Da)    # at the ambiguous samples
         sc = float(run.cmap.torque_scale[k])
