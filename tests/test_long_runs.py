@@ -359,3 +359,27 @@ def test_dask_map_scatters_what_the_tasks_share():
     mapper(None, [(r, rob, opts, f"run {i}") for i, r in enumerate(runs, 2)])
     assert c.scattered[2:] == [rob, opts]   # sent again: the options may have changed
     assert [t[0] for t in c.tasks[1:]] == runs and {t[1] for t in c.tasks[1:]} == {("future", 3)}
+
+
+@pytest.mark.parametrize("jitter", [0.0, 0.2])
+def test_sparse_columns_equal_the_dense_ones(robot, jitter):
+    """The switch groups' columns formed a few at a time over the rows they reach (a sparse
+    matrix) equal the dense impulse responses, at the edges and the join of a validated run
+    too, for groups in any order."""
+    from pfva_dyn.diagnose.chunks import sparse_columns, sparse_on_grid
+    from pfva_dyn.diagnose.estimation import sample_states
+
+    ms = [generate(robot, [], duration=12.0, dt=2e-3, seed=s, jitter=jitter)[0] for s in (3, 4)]
+    run = prepare(ms[0], robot, validation=ms[1])
+    T = sample_states(run)[0].shape[0]
+    rng = np.random.default_rng(1)
+    S = np.unique(np.concatenate([rng.choice(T, 300, replace=False),
+                                  [0, 2, T - 2, T - 1, ms[0].t.size - 1, ms[0].t.size]]))
+    col = np.sort(rng.integers(0, 40, S.size))   # groups in time, as the switch's
+    col[::7] = rng.integers(0, 40, col[::7].size)   # and some far apart
+    v = rng.normal(size=S.size)
+    ref = sparse_on_grid(run, S, v, col, 41)
+    got = sparse_columns(run, S, v, col, 41, per=6)
+    assert got.shape == ref.shape and got.nnz < ref.size
+    np.testing.assert_allclose(got.toarray(), ref, rtol=0, atol=1e-13 * np.abs(ref).max())
+    assert not got[:, 40].nnz   # an empty group stays empty

@@ -30,7 +30,7 @@ import numpy as np
 from .scratch import release
 
 __all__ = ["DEFAULT_CHUNK", "windows", "lowpass", "overlap_samples", "segments_of",
-           "grid_columns", "filtfilt", "filtfilt_columns", "sparse_on_grid", "blend"]
+           "grid_columns", "filtfilt", "filtfilt_columns", "sparse_on_grid", "sparse_columns", "blend"]
 
 #: Default chunk core length [samples]: windows of this plus twice the overlap stay in the
 #: processor cache, where the filter runs several times faster than over a long array.
@@ -291,7 +291,8 @@ def _kernel(run: Any, sos: Any, L: int) -> np.ndarray:
 
 
 def sparse_on_grid(run: Any, samples: np.ndarray, values: np.ndarray,
-                   col: np.ndarray | None = None, ncols: int | None = None) -> np.ndarray:
+                   col: np.ndarray | None = None, ncols: int | None = None, *,
+                   compact: bool = False) -> Any:
     """``run.on_grid(to_run_grid(run, x))`` of a signal ``x`` that is zero except at a few
     samples, without forming it: each sample adds the filter's impulse response (the same
     numbers to the 1e-14 of :func:`overlap_samples`; near a segment's edges the edge is
@@ -306,9 +307,13 @@ def sparse_on_grid(run: Any, samples: np.ndarray, values: np.ndarray,
     col : (s,) int array, optional
         With 1-D ``values``: the output column of each sample (``ncols`` columns).
 
+    compact : bool
+        Return only the fitting-grid rows the samples reach, as ``(r0, block)``: rows
+        ``r0 .. r0 + len(block)`` of the result (the rest is zero).
+
     Returns
     -------
-    (N, c) or (N, ncols) array on the fitting grid.
+    (N, c) or (N, ncols) array on the fitting grid (``compact``: ``(r0, block)``).
     """
     samples = np.asarray(samples, dtype=int)
     vals = np.asarray(values, dtype=float)
@@ -339,13 +344,20 @@ def sparse_on_grid(run: Any, samples: np.ndarray, values: np.ndarray,
     else:
         J, gv, gc = samples, vals, col
     fi = np.asarray(run.fit_index)
-    out = np.zeros((fi.size, nc))
+    r0, r1 = 0, fi.size
+    if compact:   # the rows within reach: an impulse response, or an edge's window
+        reach = 1 + max(2 * overlap_samples(sos) + pad + 1 for _, _, pad, sos in
+                        segments_of(run))
+        r0, r1 = (int(r) for r in np.searchsorted(
+            fi, [J.min() - reach, J.max() + reach + 1] if J.size else [0, 0]))
+    out = np.zeros((r1 - r0, nc))
     for s0, s1, pad, sos in segments_of(run):
         inseg = (J >= s0) & (J < s1)
         if not inseg.any():
             continue
         sel = np.flatnonzero((fi >= s0) & (fi < s1))
         F = fi[sel]
+        sel -= r0   # rows of out
         if sos is None:   # no filter: the samples themselves
             for i in np.flatnonzero(inseg):
                 r = np.searchsorted(F, J[i])
@@ -387,4 +399,50 @@ def sparse_on_grid(run: Any, samples: np.ndarray, values: np.ndarray,
             yw = filtfilt(sos, xw, min(pad, w1 - w0 - 1))
             a, b = np.searchsorted(F, [w0, w1])
             out[np.ix_(sel[a:b], cols_used)] += yw[F[a:b] - w0]
-    return out
+    return (r0, out) if compact else out
+
+
+def sparse_columns(run: Any, samples: np.ndarray, values: np.ndarray, col: np.ndarray,
+                   ncols: int, per: int = 64) -> Any:
+    """:func:`sparse_on_grid` with a column per group of samples, as a sparse matrix.
+
+    A group's column is zero but within the filter's reach of its samples, so the dense
+    (N, ncols) result of a run with a switch group per velocity reversal would grow with the
+    square of the run length; the columns are formed ``per`` at a time over the rows they
+    reach (the same numbers).
+
+    Parameters
+    ----------
+    samples : (s,) int array
+        Sample indices (of the state times).
+    values : (s,) array
+    col : (s,) int array
+        The column of each sample, in ``0 .. ncols - 1``.
+    ncols : int
+    per : int
+        Columns formed at once.
+
+    Returns
+    -------
+    scipy.sparse.csc_matrix, (N, ncols)
+    """
+    from scipy import sparse
+
+    samples = np.asarray(samples, dtype=int)
+    vals = np.asarray(values, dtype=float).reshape(-1)
+    col = np.asarray(col, dtype=int)
+    N = int(np.asarray(run.fit_index).size)
+    rows, cols, data = [np.zeros(0, int)], [np.zeros(0, int)], [np.zeros(0)]
+    for c0 in range(0, int(ncols), int(per)):
+        c1 = min(int(ncols), c0 + int(per))
+        pick = np.flatnonzero((col >= c0) & (col < c1))
+        if pick.size == 0:
+            continue
+        r0, blk = sparse_on_grid(run, samples[pick], vals[pick], col[pick] - c0, c1 - c0,
+                                 compact=True)
+        rr, cc = np.nonzero(blk)
+        rows.append(rr + r0)
+        cols.append(cc + c0)
+        data.append(blk[rr, cc])
+    return sparse.csc_matrix((np.concatenate(data), (np.concatenate(rows),
+                                                     np.concatenate(cols))), shape=(N, ncols))

@@ -14,6 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from .scratch import release
+
 
 class SwitchColumns:
     """Mixin of :class:`~.candidates.CandidateBuilder`: the switch of its switching columns."""
@@ -104,8 +106,10 @@ class SwitchColumns:
         for a in range(0, T, 1 << 16):
             d = D(slice(a, min(T, a + (1 << 16))))
             found.append(a + np.flatnonzero(d * (1.0 - d) > 1e-6))
+            release(run)   # a spilled run's pages of this window
         amb = np.concatenate(found)
         Da = D(amb)
+        release(run)
         var = Da * (1.0 - Da)    # at the ambiguous samples
         sc = float(run.cmap.torque_scale[k])
 
@@ -122,7 +126,10 @@ class SwitchColumns:
         V = np.array([var[g].sum() for g in groups])
         tr_ = run.train
         Dc = Da.copy()
-        from .chunks import sparse_on_grid
+        from scipy.sparse import diags
+        from scipy.sparse.linalg import spsolve
+
+        from .chunks import sparse_columns, sparse_on_grid
 
         # the prior's columns filtered once; a change of the switch (and the posterior's
         # group columns) is zero but at the ambiguous samples: filtered as impulses
@@ -131,6 +138,7 @@ class SwitchColumns:
         gid = np.concatenate([np.full(g.size, e) for e, g in enumerate(groups)]
                              + [np.zeros(0, dtype=int)])
         C1a = cols(amb)[1]
+        release(run)
 
         def columns(Dn: np.ndarray) -> np.ndarray:   # (C0 + C1 Dn) filtered on the grid
             dD = Dn - Da
@@ -145,17 +153,19 @@ class SwitchColumns:
                 return (amb, Da), base
             if amb.size == 0:   # nothing ambiguous on this rank's run
                 continue
-            Q = sparse_on_grid(run, amb, var / V[gid] * Ja * sc, gid,
-                               len(groups))              # (N, groups)
+            # (N, groups), sparse: a group's column is zero beyond the filter's reach (dense,
+            # it would grow with the square of the run length: a group per reversal)
+            Q = sparse_columns(run, amb, var / V[gid] * Ja * sc, gid, len(groups))
             e0 = r_fit - base @ th
             # only where the torque tells more about the switch than the velocity does
             # (information ratio |q|² V / R ≥ 1); elsewhere the update would fit the noise
-            use = np.einsum("ij,ij->j", Q, Q) * V / R >= 1.0
+            use = np.asarray(Q.multiply(Q).sum(axis=0)).ravel() * V / R >= 1.0
             u = np.zeros(len(groups))
             if use.any():
-                Qu = Q[:, use]
-                A = Qu.T @ Qu / R + np.diag(1.0 / V[use])
-                u[use] = np.linalg.solve(A, Qu.T @ e0 / R)   # posterior switch mass per group
+                Qu = Q[:, np.flatnonzero(use)]
+                # banded: groups overlap only with their neighbours within the filter's reach
+                A = (Qu.T @ Qu).tocsc() / R + diags(1.0 / V[use], format="csc")
+                u[use] = np.atleast_1d(spsolve(A, Qu.T @ e0 / R))   # switch mass per group
             Dc = Da.copy()
             for e, g in enumerate(groups):
                 Dc[g] = Da[g] + var[g] / V[e] * u[e]
