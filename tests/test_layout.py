@@ -15,10 +15,10 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src" / "pfva_dyn"
 
 # stage → rank; a stage may import only stages of lower rank (and itself). ``_atomic`` (atomic
-# file writing) and ``_dask`` (connecting to a Dask cluster) are the private modules below the
-# stages: every stage may use them.
-RANK = {"_atomic": -1, "_dask": -1, "model": 0, "measure": 0, "dynamics": 1, "simulate": 2,
-        "diagnose": 3, "studies": 3, "view": 4, "bench": 5, "cli": 6}
+# file writing), ``_dask`` (connecting to a Dask cluster) and ``_scratch`` (arrays in scratch
+# files) are the private modules below the stages: every stage may use them.
+RANK = {"_atomic": -1, "_dask": -1, "_scratch": -1, "model": 0, "measure": 0, "dynamics": 1,
+        "simulate": 2, "diagnose": 3, "studies": 3, "view": 4, "bench": 5, "cli": 6}
 
 
 def _module_name(path: Path) -> str:
@@ -91,7 +91,7 @@ def test_tree_has_the_stages():
             continue
         assert (SRC / stage / "__init__.py").is_file(), f"missing stage package {stage}/"
     flat = sorted(p.name for p in SRC.glob("*.py"))
-    assert flat == ["__init__.py", "__main__.py", "_atomic.py", "_dask.py"], \
+    assert flat == ["__init__.py", "__main__.py", "_atomic.py", "_dask.py", "_scratch.py"], \
         f"modules outside stages: {flat}"
 
 

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from pfva_dyn.diagnose import Identifier, generate, prepare
-from pfva_dyn.diagnose.scratch import Scratch, spill_wanted, take
+from pfva_dyn.diagnose.scratch import Scratch, mapped, spill_wanted, take
 from pfva_dyn.diagnose.shards import fit_shards
 from pfva_dyn.model import arm3r
 from pfva_dyn.model.effects import Coulomb, Viscous
@@ -183,3 +183,73 @@ def test_the_command_line_spills_to_the_same_report(robot, tmp_path, capsys, mon
     assert list(scratch.iterdir()) == []   # nothing left behind
     assert main(["--robot", "arm3r", "--data", f, "--scratch", str(tmp_path / "no")]) == 2
     assert "--scratch" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("fmt", ["parquet", "csv", "irregular"])
+def test_a_log_read_into_files_is_prepared_to_the_same_arrays(robot, fmt, tmp_path):
+    """A long log read into scratch files (``read_measurement(store=...)``: Parquet and a plain
+    CSV, column by column) holds the same columns, mapped, with ``t`` in memory; prepared
+    spilled (every state made column by column into files) it gives the in-memory run's
+    arrays bit for bit, also resampled from irregular times, and leaves no file behind."""
+    from pfva_dyn.diagnose.scratch import read_store
+    from pfva_dyn.measure import read_measurement, write_measurement
+
+    m, _ = generate(robot, HIDDEN, duration=6.0, dt=2e-3, seed=44,
+                    jitter=0.3 if fmt == "irregular" else 0.0, output_encoder=True)
+    f = write_measurement(m, tmp_path / ("run.csv" if fmt == "csv" else "run.parquet"))
+    ref = read_measurement(f)
+    root = tmp_path / "scratch"
+    root.mkdir()
+    store = read_store(f, "always", root)
+    assert read_store(f, "never", root) is None and read_store(f, None, root) is None
+    got = read_measurement(f, store=store)
+    assert got.names == ref.names and not mapped(got.t)
+    for c in ref.names:
+        assert mapped(got.channel(c)), c
+        np.testing.assert_array_equal(got.channel(c), ref.channel(c))
+    a = prepare(ref, robot, spill=False)
+    b = prepare(got, robot, spill=root)
+    assert b.meta["spilled"]["fields"] == ["phi", "dphi", "ddphi", "tau", "theta_meas"]
+    for k in ("phi", "dphi", "ddphi", "tau", "theta_meas"):
+        assert isinstance(getattr(b, k), np.memmap), k
+        np.testing.assert_array_equal(getattr(b, k), getattr(a, k))
+    assert b.meta["state_estimation"] == a.meta["state_estimation"]
+    assert b.meta["noise"] == a.meta["noise"]
+    del got, store, b
+    gc.collect()
+    assert list(root.iterdir()) == []
+
+
+def test_columns_and_joins_in_files_equal_those_in_memory(robot, tmp_path):
+    """Columns set one at a time are the same (T, k) array in memory and in a file; a stack
+    with a missing column fills it with NaN; several spilled runs are joined in a file
+    (``Scratch.concat``) to the arrays of the runs joined in memory."""
+    from pfva_dyn.diagnose.scratch import Columns
+
+    rng = np.random.default_rng(2)
+    x = rng.normal(size=(1000, 3))
+    sc = Scratch(tmp_path)
+    mem, fil = Columns(1000, 3), Columns(1000, 3, sc, "x")
+    for k in range(3):
+        mem[k], fil[k] = x[:, k], x[:, k]
+    np.testing.assert_array_equal(fil[1], x[:, 1])
+    a, b = mem.array(), fil.array()
+    assert isinstance(b, np.memmap) and b.flags.c_contiguous
+    np.testing.assert_array_equal(a, x)
+    np.testing.assert_array_equal(b, x)
+    s = sc.stack("s", [x[:, 0], None], rows=64)
+    np.testing.assert_array_equal(s[:, 0], x[:, 0])
+    assert np.isnan(s[:, 1]).all()
+    np.testing.assert_array_equal(sc.concat("c", [x, b], rows=77), np.concatenate([x, x]))
+    with pytest.raises(IndexError, match="column 2 of y was not set"):
+        Columns(5, 3, sc, "y")[2]
+    runs = [generate(robot, HIDDEN, duration=4.0, dt=2e-3, seed=s, output_encoder=s == 46)[0]
+            for s in (45, 46)]
+    r0 = prepare(runs, robot, spill=False)
+    r1 = prepare(runs, robot, spill=tmp_path)
+    assert r1.meta["spilled"]["fields"] == ["phi", "dphi", "ddphi", "tau", "theta_meas"]
+    assert r1.meta["spilled"]["bytes"] == sum(getattr(r1, k).nbytes for k in
+                                              r1.meta["spilled"]["fields"])
+    for k in ("phi", "dphi", "ddphi", "tau", "theta_meas"):
+        assert isinstance(getattr(r1, k), np.memmap), k
+        np.testing.assert_array_equal(getattr(r1, k), getattr(r0, k))

@@ -413,18 +413,21 @@ def _read(path: str, cmap: Any, args: argparse.Namespace, window: Any, what: str
             prog(f"reading {path}: {done} " + (f"of {total} rows" if total else "rows"))
 
     return _read_run(str(path), cmap, args.duplicates, args.degrees_ok, window, args.window,
-                     args.max_gap, what, with_gap=True, progress=rows)
+                     args.max_gap, what, True, rows, args.spill, args.scratch)
 
 
 def _read_run(path: str, cmap: Any, duplicates: str | None, degrees_ok: bool, window: Any,
               window_arg: str | None, max_gap: float | None, what: str,
-              with_gap: bool = False, progress: Any = None) -> Any:
-    """Read and check one run (a module-level function: Dask workers call it)."""
+              with_gap: bool = False, progress: Any = None, spill: str = "auto",
+              scratch: str | None = None) -> Any:
+    """Read and check one run (Dask workers call it); into scratch files if it is spilled."""
     from .. import measure as M
+    from ..diagnose.scratch import read_store
 
     policy = _DUPLICATES[duplicates] if duplicates else None
+    store = None if cmap is not None else read_store(path, spill, scratch)
     try:
-        m = M.read_measurement(path, column_map=cmap, degrees_ok=degrees_ok,
+        m = M.read_measurement(path, column_map=cmap, degrees_ok=degrees_ok, store=store,
                                duplicates=policy, columns=_is_joint_column, progress=progress)
         if not m.meta.get("source_files"):   # the reports name each run's file
             m.meta["source_files"] = {"main": str(path)}
@@ -539,7 +542,7 @@ def _run(args: argparse.Namespace) -> int:
 
     def reader(path: Path, window: Any, what: str) -> Any:
         return partial(_read_run, str(path), cmap, args.duplicates, args.degrees_ok, window,
-                       args.window, args.max_gap, what)
+                       args.window, args.max_gap, what, spill=args.spill, scratch=args.scratch)
 
     others = [reader(f, parsed["window"], "--data") for f in files[1:]]
     vals = [reader(f, None, "--validate") for f in vfiles]
@@ -672,12 +675,10 @@ def _run(args: argparse.Namespace) -> int:
         from ..diagnose.states import handover
 
         prun = prepare(handover(meas), robot, cutoff_hz=args.cutoff,  # its columns dropped
-                       held_out=parsed["held_out"],
-                       kinematic=kin, degrees_ok=args.degrees_ok, max_gap=gap,
-                       spill=parsed["spill"], scratch=parsed["scratch"])
+                       held_out=parsed["held_out"], kinematic=kin, degrees_ok=args.degrees_ok,
+                       max_gap=gap, spill=parsed["spill"], scratch=parsed["scratch"])
         del meas, others, vals   # the prepared run holds what is needed: free the raw run
-        where = spill_words(prun.meta)
-        if where:
+        if where := spill_words(prun.meta):
             prog("prepared; " + where)
         prog(f"fitting and ranking the candidates ({len(prun.channels)} channels)")
         from ..diagnose.shards import watched

@@ -27,10 +27,11 @@ from typing import Any
 
 import numpy as np
 
-from .scratch import release
+from .scratch import drop, release
 
 __all__ = ["DEFAULT_CHUNK", "windows", "lowpass", "overlap_samples", "segments_of",
-           "grid_columns", "filtfilt", "filtfilt_columns", "sparse_on_grid", "sparse_columns", "blend"]
+           "grid_columns", "filtfilt", "filtfilt_columns", "sparse_on_grid",
+           "sparse_columns", "blend"]
 
 #: Default chunk core length [samples]: windows of this plus twice the overlap stay in the
 #: processor cache, where the filter runs several times faster than over a long array.
@@ -95,34 +96,41 @@ def filtfilt(sos: Any, x: np.ndarray, padlen: int) -> np.ndarray:
     return out.reshape(x.shape)
 
 
-def filtfilt_columns(sos: Any, columns: Sequence[np.ndarray], padlen: int) -> np.ndarray:
+def filtfilt_columns(sos: Any, columns: Sequence[np.ndarray], padlen: int,
+                     out: Any = None) -> np.ndarray:
     """:func:`filtfilt` of ``np.column_stack(columns)`` without stacking them: each (T,)
     column is filtered on its own into the (T, k) result (two threads at a time), so that a
     long run's measured columns are filtered with one (T, k) array, the result. The same
-    numbers (the filter treats the columns of a block independently)."""
+    numbers (the filter treats the columns of a block independently). ``out``: a
+    :class:`~.scratch.Columns` to set the filtered columns in (its :meth:`array` is
+    returned: in files, a long run's torques are never all in memory); a mapped column's
+    pages are given back once filtered."""
+    from .scratch import Columns
+
     cols = list(columns)
     if not cols:
         raise ValueError("filtfilt_columns: no columns given")
-    out = np.empty((np.shape(cols[0])[0], len(cols)))
+    res = Columns(np.shape(cols[0])[0], len(cols)) if out is None else out
     if sos is None:
         for k, c in enumerate(cols):
-            out[:, k] = c
-        return out
+            res[k] = c
+        return res.array()
     from scipy.signal import sosfiltfilt
 
     def one(k: int) -> None:
-        out[:, k] = sosfiltfilt(sos, np.asarray(cols[k], dtype=float), padtype="odd",
-                                padlen=padlen)
+        res[k] = sosfiltfilt(sos, np.asarray(cols[k], dtype=float), padtype="odd",
+                             padlen=padlen)
+        drop(cols[k])
 
-    if len(cols) < 2 or out.size < 1 << 20:
+    if len(cols) < 2 or len(cols) * np.shape(cols[0])[0] < 1 << 20:
         for k in range(len(cols)):
             one(k)
-        return out
+        return res.array()
     from concurrent.futures import ThreadPoolExecutor
 
     with ThreadPoolExecutor(2) as ex:
         list(ex.map(one, range(len(cols))))
-    return out
+    return res.array()
 
 
 def windows(s0: int, s1: int, overlap: int, chunk: int | None = None, width: int = 1

@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from .._scratch import drop
 from ..model import PFVARobot
 from .sensors import encoder_resolution, fuse_output_encoders, raw_noise_std
 
@@ -105,8 +106,9 @@ def excitation_bandwidth(x: np.ndarray, dt: float, *, noise_std: Any = None,
 
     Parameters
     ----------
-    x : (T, k) array
-        Angles [rad] on a uniform grid.
+    x : (T, k) array, or a sequence of k (T,) columns
+        Angles [rad] on a uniform grid (columns: not stacked; a mapped column's pages are
+        given back once read).
     dt : float
         Step [s].
     noise_std : float or (k,) array, optional
@@ -122,10 +124,16 @@ def excitation_bandwidth(x: np.ndarray, dt: float, *, noise_std: Any = None,
     float
         [Hz]; 0 when nothing stands out.
     """
-    x = np.asarray(x, float)
-    if x.ndim == 1:
-        x = x[:, None]
-    T, K = x.shape
+    if isinstance(x, (list, tuple)):
+        cols = [np.asarray(c, float) for c in x]
+        K = len(cols)
+        T = int(cols[0].shape[0]) if cols else 0
+    else:
+        a = np.asarray(x, float)
+        if a.ndim == 1:
+            a = a[:, None]
+        T, K = a.shape
+        cols = [a[:, k] for k in range(K)]
     if T < 16:
         return 0.0
     sd = np.zeros(K) if noise_std is None else np.broadcast_to(
@@ -135,8 +143,10 @@ def excitation_bandwidth(x: np.ndarray, dt: float, *, noise_std: Any = None,
     def power(k: int) -> np.ndarray:
         """Periodogram of column k (one column's temporaries at a time, in place where the
         arithmetic allows: the same numbers)."""
-        xd = np.linspace(x[0, k], x[-1, k], T)
-        np.subtract(x[:, k], xd, out=xd)   # remove the trend: no step at the ends
+        xk = cols[k]
+        xd = np.linspace(xk[0], xk[-1], T)
+        np.subtract(xk, xd, out=xd)   # remove the trend: no step at the ends
+        drop(xk)
         mean = np.cumsum(xd)[-1] / T   # summed in order, as the mean over all columns was
         xd -= mean
         xd *= w
@@ -429,22 +439,26 @@ def noise_autocorrelations(dt: float, *, method: str, cutoff_hz: float,
 # --------------------------------------------------------------------------------------------
 
 
-def estimate_states(q_cols: np.ndarray, theta_meas: np.ndarray, robot: PFVARobot, dt: float, *,
+def estimate_states(q_cols: Any, theta_meas: Any, robot: PFVARobot, dt: float, *,
                     angle_scale: np.ndarray, angle_offset: np.ndarray,
                     cutoff_hz: float | None = None, method: str = "butterworth",
                     options: dict[str, Any] | None = None, fuse: bool = True,
-                    filter_torque: bool = True, q_raw: np.ndarray | None = None,
-                    theta_raw: np.ndarray | None = None, t_raw: np.ndarray | None = None,
-                    overwrite_input: bool = False) -> StateEstimate:
+                    filter_torque: bool = True, q_raw: Any = None,
+                    theta_raw: Any = None, t_raw: np.ndarray | None = None,
+                    overwrite_input: bool = False, scratch: Any = None,
+                    used: Any = None) -> StateEstimate:
     """Input angles and derivatives from the input encoders and, where present, the output
     encoders.
 
+    Every step works column by column (an input's angle, a joint's encoders), so that a long
+    run is estimated with a few columns in memory at a time (``scratch``).
+
     Parameters
     ----------
-    q_cols : (T, m) array
+    q_cols : (T, m) array, or a sequence of m (T,) columns
         Input angle columns as measured (``J.va.q``, ``J.fa.q``; joint side ``J.q`` for a
         Gear joint) [rad].
-    theta_meas : (T, n) array
+    theta_meas : (T, n) array, or a sequence of n (T,) columns (None where absent)
         Output-encoder angles of PFVA joints [rad], NaN where absent.
     robot : PFVARobot
     dt : float
@@ -454,43 +468,74 @@ def estimate_states(q_cols: np.ndarray, theta_meas: np.ndarray, robot: PFVARobot
     cutoff_hz : float, optional
         Default: :func:`default_cutoff` of the angles.
     method : str
-        Smoother (:func:`smooth_derivatives`).
+        Smoother (:func:`smooth_derivatives`, applied column by column).
     options : dict, optional
         Smoother options.
     fuse : bool
         Fuse output encoders (:func:`fuse_output_encoders`).
     filter_torque : bool
         Whether the torques get the Butterworth filter (for the noise gains).
-    q_raw, theta_raw : arrays, optional
+    q_raw, theta_raw : arrays or column sequences, optional
         The same columns as measured, before resampling: resolutions are read there
         (interpolation hides the quantization step).
     t_raw : (T_raw,) array, optional
         The times of ``q_raw`` [s] when they are not uniform (the encoders' white error
         level is read from divided differences at these times).
     overwrite_input : bool
-        ``q_cols`` (float64) may be overwritten by the angles φ (no (T, m) copy of a long
-        run's angles; ``q_raw`` may be ``q_cols`` itself: the resolutions are read first).
+        ``q_cols`` (a float64 (T, m) array) may be overwritten by the angles φ (no (T, m) copy
+        of a long run's angles; ``q_raw`` may be ``q_cols`` itself: the resolutions are read
+        first).
+    scratch : :class:`~.scratch.Scratch`, optional
+        Make φ, dφ, ddφ column by column in its files (:class:`~.scratch.Columns`): the
+        results are read-only file mappings, the same numbers.
+    used : callable k -> None, optional
+        Called once input column k of ``q_cols`` has been read for the last time (the caller
+        may drop it).
 
     Returns
     -------
     StateEstimate
     """
-    T, m = q_cols.shape
-    qr = q_cols if q_raw is None else q_raw
-    thr = theta_meas if theta_raw is None else theta_raw
+    from .scratch import Columns
+
+    def columns(x: Any) -> list[Any]:
+        if isinstance(x, np.ndarray):
+            return [x[:, k] for k in range(x.shape[1])]
+        return list(x)
+
+    qc = columns(q_cols)
+    m = len(qc)
+    T = int(np.shape(q_cols)[0]) if isinstance(q_cols, np.ndarray) else \
+        int(np.shape(qc[0])[0]) if qc else 0
+    qr = qc if q_raw is None else columns(q_raw)
+    th = columns(theta_meas)
+    thr = th if theta_raw is None else columns(theta_raw)
     tr_ = None if q_raw is None else t_raw   # the raw samples' times (irregular runs)
-    res_in = [encoder_resolution(qr[:, k], tr_) for k in range(m)]
+    res_in = []
+    for k in range(m):
+        res_in.append(encoder_resolution(qr[k], tr_))
+        drop(qr[k])
     sig_in = np.array([r["std"] for r in res_in]) * np.abs(angle_scale)
-    n = theta_meas.shape[1]
-    res_out: list[dict[str, Any] | None] = [
-        encoder_resolution(thr[:, i], tr_) if np.all(np.isfinite(thr[:, i])) else None
-        for i in range(n)]
+    n = len(th)
+    res_out: list[dict[str, Any] | None] = []
+    for i in range(n):
+        c = thr[i]
+        res_out.append(encoder_resolution(c, tr_) if c is not None and np.all(np.isfinite(c))
+                       else None)
+        drop(c)
     sig_out = np.array([r["std"] if r else np.nan for r in res_out])
-    # φ = (q − offset) · scale, the same arithmetic with one (T, m) array (or none: q itself)
+    # φ = (q − offset) · scale, column by column (into q itself when it may be overwritten)
     own = overwrite_input and isinstance(q_cols, np.ndarray) and q_cols.dtype == np.float64 \
-        and q_cols.flags.writeable
-    phi = np.subtract(q_cols, angle_offset, out=q_cols if own else None)
-    phi *= angle_scale
+        and q_cols.flags.writeable and scratch is None
+    phi = Columns(T, m, scratch, "phi", into=q_cols if own else None)
+    for k in range(m):
+        x = np.subtract(qc[k], angle_offset[k])
+        x *= angle_scale[k]
+        qc[k] = None   # (a view of q_cols stays valid: φ_k is written over it)
+        phi[k] = x
+        del x
+        if used is not None:
+            used(k)
     rec: dict[str, Any] = {
         # one naming of inputs: ``J.joint`` for a single-input joint (never ``J.motor``)
         "input_encoders": {(name[: -len(".motor")] + ".joint" if name.endswith(".motor")
@@ -499,21 +544,32 @@ def estimate_states(q_cols: np.ndarray, theta_meas: np.ndarray, robot: PFVARobot
         "output_encoders": {j: r for j, r in zip(robot.transmission.joint_names, res_out)
                             if r is not None}}
     if fuse and np.any(np.isfinite(sig_out)):
-        phi, cov, frec = fuse_output_encoders(phi, theta_meas, robot, sig_in, sig_out,
-                                              overwrite_phi=True)   # φ is ours
+        _, cov, frec = fuse_output_encoders(phi, th, robot, sig_in, sig_out)   # in place
         rec["fusion"] = frec
     else:
         cov = np.diag(sig_in**2)
         rec["fusion"] = {"note": "no output encoders" if fuse else "fusion switched off"}
+    phis = [phi[k] for k in range(m)]
     if cutoff_hz is None:
-        cutoff_hz, crec = default_cutoff(phi, dt, noise_std=np.sqrt(np.diag(cov)))
+        cutoff_hz, crec = default_cutoff(phis, dt, noise_std=np.sqrt(np.diag(cov)))
     else:
         crec = {"chosen": "given"}
     cutoff_hz = float(cutoff_hz)
     sos = butter_sos(cutoff_hz, dt)
     settle = settling_length(sos, dt)
-    _, dph, ddph, srec = smooth_derivatives(phi, dt, method=method, cutoff_hz=cutoff_hz,
-                                            options=options, angles=False)
+    dph, ddph = Columns(T, m, scratch, "dphi"), Columns(T, m, scratch, "ddphi")
+    srec: dict[str, Any] = {}
+    for k in range(m):   # column by column (the smoothers treat columns alike)
+        _, d, dd, srec = smooth_derivatives(phis[k][:, None], dt, method=method,
+                                            cutoff_hz=cutoff_hz, options=options,
+                                            angles=False)
+        drop(phis[k])
+        dph[k], ddph[k] = d[:, 0], dd[:, 0]
+        del d, dd
+    if m == 0:
+        srec = smooth_derivatives(np.zeros((T, 0)), dt, method=method, cutoff_hz=cutoff_hz,
+                                  options=options, angles=False)[3]
+    del phis
     gains = noise_gains(dt, method=method, cutoff_hz=cutoff_hz,
                         torque_sos=sos if filter_torque else None,
                         torque_padlen=padlen_for(cutoff_hz, dt, T), options=options)
@@ -524,7 +580,8 @@ def estimate_states(q_cols: np.ndarray, theta_meas: np.ndarray, robot: PFVARobot
                settling_s=settle, noise_gains={"angle": gains[0], "velocity": gains[1],
                                                "acceleration": gains[2]})
     # angles stay unsmoothed (fused where possible): the torque filter smooths predictions
-    return StateEstimate(phi, dph, ddph, cov, gains, cutoff_hz, settle, sos, rec)
+    return StateEstimate(phi.array(), dph.array(), ddph.array(), cov, gains, cutoff_hz, settle,
+                         sos, rec)
 
 
 # --------------------------------------------------------------------------------------------

@@ -19,18 +19,17 @@ a disk (``scratch=DIR`` of :func:`~.states.prepare`, ``--scratch DIR`` of ``pfva
 
 from __future__ import annotations
 
-import mmap
 import os
-import shutil
 import tempfile
-import weakref
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["Scratch", "SPILL_BYTES", "FIELDS", "mapped", "release", "spill_wanted",
-           "spill_words", "take"]
+from .._scratch import Scratch, drop, mapped
+
+__all__ = ["Columns", "Scratch", "SPILL_BYTES", "FIELDS", "drop", "mapped", "read_store",
+           "release", "spill_wanted", "spill_words", "take"]
 
 #: A run is spilled by default when its full-rate states and torques take more than this
 #: [bytes] (1 GB: about 40 minutes of an all-PFVA Panda at 1 kHz).
@@ -70,68 +69,82 @@ def spill_wanted(spill: Any, nbytes: int, scratch: str | Path | None = None) -> 
     return p
 
 
-class Scratch:
-    """Arrays written to files in a private folder under ``root`` and mapped back read-only.
+def read_store(path: str | Path, spill: Any = None, scratch: str | Path | None = None
+               ) -> Scratch | None:
+    """Where the columns of the run file ``path`` go as they are read
+    (:func:`pfva_dyn.measure.read_measurement`'s ``store``): a :class:`Scratch` when the run
+    will be spilled (:func:`spill_wanted` of twice its raw columns at 8 bytes a value, about
+    its prepared arrays: a Parquet file's rows and columns, half a text file's bytes), else
+    None (memory). ``spill`` may also be a word of ``--spill``: auto, always, never."""
+    spill = {"auto": None, "always": True, "never": False}.get(spill, spill) \
+        if isinstance(spill, str) else spill
+    if spill is False:
+        return None
+    p = Path(path)
+    try:
+        if p.suffix.lower() in (".parquet", ".pq"):
+            import pyarrow.parquet as pq
+
+            md = pq.ParquetFile(p).metadata
+            nbytes = 8 * int(md.num_rows) * int(md.num_columns)
+        else:
+            nbytes = p.stat().st_size // 2
+    except Exception:   # noqa: BLE001 - unreadable here: the reader names the problem
+        return None
+    room = spill_wanted(spill, 2 * nbytes, scratch)
+    return None if room is None else Scratch(room)
+
+
+class Columns:
+    """k full-rate columns of T samples, set one at a time (``cols[j] = x``) and read back
+    (``cols[j]``): side by side in one (T, k) array in memory, or, with a :class:`Scratch`,
+    each in a file of its own until :meth:`array` puts them side by side in one file (so
+    that a long run's states are made column by column without holding them in memory).
 
     Parameters
     ----------
-    root : path
-        Where the private folder is made (it must exist and be writable).
+    T, k : int
+    scratch : Scratch, optional
+        Where the columns go (default: memory).
+    name : str
+        The file name of the (T, k) array.
+    into : (T, k) float array, optional
+        In memory, the array written (default a new one).
     """
 
-    def __init__(self, root: str | Path) -> None:
-        try:
-            self.path = Path(tempfile.mkdtemp(prefix="pfva-scratch-", dir=root))
-        except OSError as e:
-            raise OSError(f"scratch folder {str(root)!r}: cannot make a folder there ({e}); "
-                          "give a writable one") from None
-        self._maps: list[np.memmap] = []
-        self.names: list[str] = []   # what was put, in order
-        self.nbytes = 0
-        self._gone = weakref.finalize(self, shutil.rmtree, str(self.path), True)
+    def __init__(self, T: int, k: int, scratch: Scratch | None = None, name: str = "",
+                 into: np.ndarray | None = None) -> None:
+        self.sc, self.name, self.shape = scratch, name, (int(T), int(k))
+        self._arr = None if scratch is not None else (
+            into if into is not None else np.empty(self.shape))
+        self._cols: list[Any] = [None] * int(k)
 
-    def put(self, name: str, x: np.ndarray) -> np.memmap:
-        """``x`` written to the file ``name`` and mapped back read-only, in its own layout
-        (C or Fortran order): the same shape, dtype and values."""
-        x = np.asarray(x)
-        order = "F" if x.flags.f_contiguous and not x.flags.c_contiguous else "C"
-        f = self.path / f"{name}.bin"
-        try:
-            # written through the file, not a writable mapping (whose dirty pages would count
-            # as this process's memory until unmapped)
-            (x.T if order == "F" else x).tofile(f)
-            out = np.memmap(f, dtype=x.dtype, mode="r", shape=x.shape, order=order)
-        except OSError as e:
-            raise OSError(f"scratch folder {str(self.path)!r}: cannot write {x.nbytes} bytes "
-                          f"({e}); give another with spill=DIR (--scratch DIR)") from None
-        try:
-            f.unlink()   # POSIX: the mapping keeps the data; nothing is left behind
-        except OSError:
-            pass
-        self._maps.append(out)
-        self.names.append(name)
-        self.nbytes += x.nbytes
+    def __setitem__(self, j: int, x: np.ndarray) -> None:
+        if self._arr is not None:
+            self._arr[:, j] = x
+            self._cols[j] = self._arr[:, j]
+        else:
+            self._cols[j] = self.sc.put(f"{self.name}.{j}",   # type: ignore[union-attr]
+                                        np.asarray(x, dtype=float))
+
+    def __getitem__(self, j: int) -> np.ndarray:
+        got = self._cols[j]
+        if got is None:
+            raise IndexError(f"column {j} of {self.name or 'the columns'} was not set")
+        return got
+
+    def __len__(self) -> int:
+        return self.shape[1]
+
+    def array(self) -> np.ndarray:
+        """The (T, k) array: in memory, or read-only from its file (the columns' files go)."""
+        if self._arr is not None:
+            return self._arr
+        if self.shape[1] == 0:
+            return np.empty(self.shape)
+        out = self.sc.stack(self.name, [self[j] for j in range(self.shape[1])])  # type: ignore
+        self._cols = [None] * self.shape[1]
         return out
-
-    def release(self) -> None:
-        """Drop the mapped pages from this process's memory (they are read again from the
-        page cache or the file when next used)."""
-        for a in self._maps:
-            _drop(a)
-
-
-def mapped(x: Any) -> bool:
-    """Whether ``x`` is an array read from a file mapping (a spilled run's)."""
-    return isinstance(x, np.memmap) and getattr(x, "_mmap", None) is not None
-
-
-def _drop(x: Any) -> None:
-    """``madvise(MADV_DONTNEED)`` on the mapping of ``x`` (nothing where unsupported)."""
-    if mapped(x) and hasattr(x._mmap, "madvise") and hasattr(mmap, "MADV_DONTNEED"):
-        try:
-            x._mmap.madvise(mmap.MADV_DONTNEED)
-        except (OSError, ValueError):
-            pass
 
 
 #: The full-rate fields of a prepared run that may be in files.
@@ -143,7 +156,7 @@ def release(run: Any) -> None:
     cached raw-time states): see :meth:`Scratch.release`. Nothing for a run in memory."""
     for x in [getattr(run, k, None) for k in FIELDS] + list(
             getattr(run, "_cache", {}).get("raw_states", ())):
-        _drop(x)
+        drop(x)
 
 
 #: Full-rate rows read between two releases by :func:`take` [samples].

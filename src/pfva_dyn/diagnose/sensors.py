@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from .._scratch import drop
 from ..model import PFVA, PFVARobot
 
 __all__ = ["JITTER_FACTOR", "encoder_resolution", "raw_noise_std", "fuse_output_encoders"]
@@ -134,6 +135,7 @@ def raw_noise_std(y: np.ndarray | Sequence[np.ndarray]) -> np.ndarray:
         return out
     for k, c in enumerate(cols):   # column by column: temporaries of one column, same numbers
         d2 = c[2:] - 2 * c[1:-1] + c[:-2]
+        drop(c)   # a mapped column's pages, once read
         med = np.median(d2)
         out[k] = 1.4826 * np.median(np.abs(d2 - med)) / math.sqrt(6.0)
     return out
@@ -152,9 +154,10 @@ def fuse_output_encoders(phi: np.ndarray, theta_meas: np.ndarray, robot: PFVARob
 
     Parameters
     ----------
-    phi : (T, m) array
+    phi : (T, m) array, or columns (``phi[k]`` reads and ``phi[k] = x`` sets input k: a
+        :class:`~.scratch.Columns`, fused in place)
         Input angles from the input encoders [rad].
-    theta_meas : (T, n) array
+    theta_meas : (T, n) array, or a sequence of n (T,) columns (None where absent)
         Output-encoder angles [rad]; NaN columns where absent (and for Gear joints).
     robot : PFVARobot
     sigma_in : (m,) array
@@ -170,7 +173,7 @@ def fuse_output_encoders(phi: np.ndarray, theta_meas: np.ndarray, robot: PFVARob
 
     Returns
     -------
-    phi_fused : (T, m) array
+    phi_fused : (T, m) array (columns: ``phi`` itself)
     cov : (m, m) array
         Angle error covariance after fusion [rad²].
     record : dict
@@ -179,22 +182,32 @@ def fuse_output_encoders(phi: np.ndarray, theta_meas: np.ndarray, robot: PFVARob
     """
     tr = robot.transmission
     # in place: each joint reads and writes only its own inputs' columns (the same numbers)
-    out = phi if overwrite_phi and isinstance(phi, np.ndarray) and phi.dtype == np.float64 \
-        and phi.flags.writeable else np.array(phi, float, copy=True)
+    if isinstance(phi, np.ndarray):
+        out = phi if overwrite_phi and phi.dtype == np.float64 and phi.flags.writeable \
+            else np.array(phi, float, copy=True)
+
+        def get(k: int) -> np.ndarray:
+            return out[:, k]
+
+        def put(k: int, x: np.ndarray) -> None:
+            out[:, k] = x
+    else:   # columns, fused in place
+        out, get, put = phi, phi.__getitem__, phi.__setitem__
     cov = np.diag(np.asarray(sigma_in, float) ** 2)
     rec: dict[str, Any] = {}
     for i, j in enumerate(tr.joint_names):
         if not isinstance(tr.specs[j], PFVA):
             continue
-        th = theta_meas[:, i]
-        if not np.all(np.isfinite(th)):
+        th = theta_meas[:, i] if isinstance(theta_meas, np.ndarray) else theta_meas[i]
+        if th is None or not np.all(np.isfinite(th)):
             rec[j] = {"fused": False, "reason": "no output encoder"}
             continue
         ks = np.flatnonzero(tr.input_joint == i)
         g = tr.G[i, ks]
         S = cov[np.ix_(ks, ks)]
-        pred = phi[:, ks] @ g
+        pred = np.column_stack([get(k) for k in ks]) @ g
         e = th - pred
+        drop(th)
         c = float(np.mean(e))
         e = e - c
         s_out = float(sigma_out[i])
@@ -210,7 +223,8 @@ def fuse_output_encoders(phi: np.ndarray, theta_meas: np.ndarray, robot: PFVARob
             rec[j] = r
             continue
         K = S @ g / var_e
-        out[:, ks] = phi[:, ks] + np.outer(e, K)
+        for c, k in enumerate(ks):   # φ_k + e K_c: the columns of φ + outer(e, K)
+            put(k, get(k) + e * K[c])
         P = S - np.outer(K, g @ S)
         cov[np.ix_(ks, ks)] = P
         r.update(fused=True, reason="weighted least squares with the input encoders",

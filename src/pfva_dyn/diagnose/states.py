@@ -61,7 +61,7 @@ import numpy as np
 
 from .. import measure as _meas
 from ..model import PFVA, PFVARobot, is_prismatic
-from .scratch import FIELDS, Scratch, mapped, spill_wanted, take
+from .scratch import FIELDS, Columns, Scratch, mapped, spill_wanted, take
 
 # --------------------------------------------------------------------------------------------
 # channel mapping (the one place)
@@ -376,48 +376,62 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
             raise _meas.MissingChannelError(str(e) + hint) from None
     m.require(need_q + list(cm.channels))
     raw = m
+    tr_enc = [i for i, j in enumerate(tr.joint_names)
+              if isinstance(tr.specs[j], PFVA) and m.has(f"{j}.q")]
+    T0 = len(m)   # (about the resampled length)
+    room = spill_wanted(spill, 8 * T0 * (3 * len(need_q) + len(cm.channels) + len(tr_enc)),
+                        scratch)
+    # spilled: every full-rate array is made column by column into the files of sc (the
+    # raw columns as measured, a few columns at a time in memory)
+    sc = None if room is None else Scratch(room)
     sampling = None
     if not m.is_uniform(rtol=1e-6):
         from .estimation import Sampling
 
-        m = _meas.resample(m, method="linear", max_gap=max_gap)
+        m = _meas.resample(m, method="linear", max_gap=max_gap, store=sc)
         sampling = Sampling.linear(raw.t, m.t)
     from .estimation import estimate_states, padlen_for
     from .sensors import raw_noise_std
 
+    def encoders(x: _meas.Measurement) -> Any:   # (T, n) in memory; columns when spilled
+        if sc is None:
+            return _output_encoders(x, robot)
+        cols: list[Any] = [None] * robot.n
+        for i in tr_enc:
+            cols[i] = x.channel(f"{tr.joint_names[i]}.q")
+        return cols
+
     # a long run's columns are used as measured, without (T, m) copies that nothing needs
-    # (a uniform run is its own raw run; its angles are overwritten by φ once read)
-    theta = _output_encoders(m, robot)
+    theta = encoders(m)
     raw_noise = raw_noise_std([raw.channel(c) for c in cm.channels])
     given = all(m.has(c[:-2] + ".dq") and m.has(c[:-2] + ".ddq") for c in need_q)
-    q = m.stack(need_q)
-    if own or raw is not m:   # the raw angles are in q now (a resampled run is ours)
-        for c in need_q:
-            m.columns.pop(c, None)
+    drop_raw = own or raw is not m   # the columns are ours (a resampled run is)
+
+    def used(k: int) -> None:   # the raw angle of input k is in φ now
+        if drop_raw:
+            m.columns.pop(need_q[k], None)
+
+    q = [m.channel(c) for c in need_q]
     est = estimate_states(q, theta, robot, m.dt, angle_scale=cm.angle_scale,
                           angle_offset=cm.angle_offset, cutoff_hz=cutoff_hz, method=method,
                           options=smoother_options, fuse=fuse, filter_torque=filter_torque,
-                          q_raw=q if raw is m else raw.stack(need_q),
-                          theta_raw=theta if raw is m else _output_encoders(raw, robot),
-                          t_raw=None if sampling is None else raw.t, overwrite_input=True)
+                          q_raw=None if raw is m else [raw.channel(c) for c in need_q],
+                          theta_raw=None if raw is m else encoders(raw),
+                          t_raw=None if sampling is None else raw.t, scratch=sc, used=used)
     del q
     cutoff_hz = est.cutoff_hz
     dt = m.dt
+    T, n_in = est.phi.shape
     phi, dphi, ddphi = est.phi, est.dphi, est.ddphi
     if given and not overwrite_derivatives:
-        dphi = m.stack(cm.columns("dq")) * cm.angle_scale
-        ddphi = m.stack(cm.columns("ddq")) * cm.angle_scale
+        dphi, ddphi = Columns(T, n_in, sc, "dphi"), Columns(T, n_in, sc, "ddphi")
+        for k, c in enumerate(need_q):
+            dphi[k] = m.channel(c[:-2] + ".dq") * cm.angle_scale[k]
+            ddphi[k] = m.channel(c[:-2] + ".ddq") * cm.angle_scale[k]
+        dphi, ddphi = dphi.array(), ddphi.array()
         est.record["smoother"] = {"method": "none (velocities and accelerations given in the "
                                             "run)"}
     est.phi = est.dphi = est.ddphi = None   # the record is kept, not the states
-    T, n_in = phi.shape
-    room = spill_wanted(spill, 8 * T * (3 * n_in + len(cm.channels))
-                        + (0 if theta.strides == (0, 0) else theta.nbytes), scratch)
-    sc = None
-    if room is not None:   # the states in files before the torques are filtered
-        sc = Scratch(room)
-        phi, dphi, ddphi = (sc.put(k, x) for k, x in (("phi", phi), ("dphi", dphi),
-                                                     ("ddphi", ddphi)))
     sos = None
     padlen = 0
     meta = dict(m.meta)
@@ -426,27 +440,33 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
                      "method": "MAD of second differences of the raw torque samples / sqrt(6)",
                      "angle_cov": est.angle_cov.tolist(), "gains": est.gains.tolist()}
     meta["derivative_filter"] = est.record["smoother"]
+    taus = Columns(T, len(cm.channels), sc, "tau")
     if filter_torque:
         from .chunks import filtfilt_columns
 
         sos = est.sos
         padlen = padlen_for(cutoff_hz, dt, len(m))
         # the filter of the predicted columns, column by column from the measured ones
-        tau = (filtfilt_columns(sos, [m.channel(c) for c in cm.channels], padlen)
-               if cm.channels else m.stack([]))
+        tau = (filtfilt_columns(sos, [m.channel(c) for c in cm.channels], padlen, out=taus)
+               if cm.channels else taus.array())
         meta["torque_filter"] = {"method": "butterworth", "order": 4, "zero_phase": True,
                                  "cutoff_hz": float(cutoff_hz), "parallel": True,
                                  "note": "predicted torque columns are filtered identically"}
     else:
-        tau = m.stack(list(cm.channels))
-    if own or raw is not m:   # the raw torques are filtered into tau now
+        for k, c in enumerate(cm.channels):
+            taus[k] = m.channel(c)
+        tau = taus.array()
+    del taus
+    if drop_raw:   # the raw torques are filtered into tau now
         for c in cm.channels:
             m.columns.pop(c, None)
     if sc is not None:
-        tau = sc.put("tau", tau)
-        if theta.strides != (0, 0):
-            theta = sc.put("theta_meas", theta)
-        meta["spilled"] = {"bytes": int(sc.nbytes), "folder": str(room), "fields": sc.names}
+        theta = (sc.stack("theta_meas", theta) if tr_enc else _no_encoders(T, robot.n))
+        kept = [("phi", phi), ("dphi", dphi), ("ddphi", ddphi), ("tau", tau),
+                ("theta_meas", theta)]
+        kept = [(k, x) for k, x in kept if mapped(x)]
+        meta["spilled"] = {"bytes": int(sum(x.nbytes for _, x in kept)), "folder": str(room),
+                           "fields": [k for k, _ in kept]}
     fdt = max(dt, 1.0 / (10.0 * cutoff_hz)) if fit_dt is None else max(float(fit_dt), dt)
     step = max(1, int(round(fdt / dt)))
     e = est.settling_s if edge is None else float(edge)
@@ -743,11 +763,23 @@ def _join(parts: list[dict[str, Any]], vparts: list[dict[str, Any]], runs: list[
                               "validation_fit_grid": b["meta"]["fit_grid"],
                               "validation_state_estimation": b["meta"]["state_estimation"],
                               "validation_noise": b["meta"]["noise"]})
-    cat = {k: np.concatenate([p[k] for p in allp], axis=0)
-           for k in ("phi", "dphi", "ddphi", "tau")}
+    # spilled parts are joined in a file, a few rows at a time (never all in memory)
+    sp = next((p["meta"]["spilled"] for p in allp if p["meta"].get("spilled")), None)
+    sc = None if sp is None else Scratch(sp["folder"])
+
+    def joined(k: str) -> np.ndarray:
+        xs = [p.pop(k) for p in allp]   # each part's array goes once joined
+        return np.concatenate(xs, axis=0) if sc is None else sc.concat(k, xs)
+
+    cat = {k: joined(k) for k in ("phi", "dphi", "ddphi", "tau")}
     cat["theta"] = (_no_encoders(T, allp[0]["theta"].shape[1])
                     if all(p["theta"].strides == (0, 0) for p in allp)   # none has encoders
-                    else np.concatenate([p["theta"] for p in allp], axis=0))
+                    else joined("theta"))
+    if sc is not None:
+        kept = [(k, x) for k, x in zip(("phi", "dphi", "ddphi", "tau", "theta_meas"),
+                                       cat.values()) if mapped(x)]
+        meta["spilled"] = {"bytes": int(sum(x.nbytes for _, x in kept)),
+                           "folder": sp["folder"], "fields": [k for k, _ in kept]}
     sampling = None
     if any(p["sampling"] is not None for p in allp):
         from .estimation import SegmentedSampling

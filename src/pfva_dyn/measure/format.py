@@ -62,6 +62,8 @@ from typing import Any
 
 import numpy as np
 
+from .._scratch import drop
+
 #: Joint-side angle columns (``J.q``) whose largest magnitude exceeds this [rad] (two full
 #: turns) are taken to be in degrees unless ``degrees_ok``.
 DEGREES_MAX_ABS_Q = 4.0 * math.pi
@@ -640,6 +642,7 @@ def _validate(
     first_bad = {}
     for name, v in m.columns.items():
         bad = ~np.isfinite(v)
+        drop(v)   # a column in a file: its pages given back once read
         if bad.any():
             first_bad[name] = (int(np.argmax(bad)), int(bad.sum()))
     if first_bad:
@@ -656,6 +659,7 @@ def _validate(
     if not degrees_ok:
         for name, v in m.columns.items():
             hit = _degrees_check(name, v)
+            drop(v)
             if hit is not None:
                 raise MeasurementError(
                     f"column {name!r} looks like degrees: {hit[1].format(row=lab(hit[0]))}; "

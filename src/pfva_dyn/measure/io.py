@@ -203,7 +203,8 @@ Progress = Callable[[int, int | None], None]
 
 
 def _read_csv_columns(path: Path, keep: Callable[[str], bool] | None = None,
-                      progress: Progress | None = None) -> dict[str, np.ndarray] | None:
+                      progress: Progress | None = None, store: Any = None
+                      ) -> dict[str, np.ndarray] | None:
     """{name: (T,) float array} of a plain CSV (comma separated, a header row, every needed
     field a number, no BOM), streamed block by block by pyarrow (``_CSV_BLOCK_BYTES``); only
     ``t`` and the columns ``keep`` accepts are converted. ``None`` for anything else (read line
@@ -211,7 +212,9 @@ def _read_csv_columns(path: Path, keep: Callable[[str], bool] | None = None,
 
     The row count is not in the file: each needed column is written into one array as long as
     the file has line breaks (an upper bound, found by a quick byte count), which is shortened
-    in place at the end; the peak is the final arrays plus one block.
+    in place at the end; the peak is the final arrays plus one block. With ``store`` (a
+    :class:`~pfva_dyn._scratch.Scratch`) every column but ``t`` goes to its file block by
+    block instead, and is mapped back at the end: the peak is ``t`` and one block.
     """
     try:
         import pyarrow as pa
@@ -230,7 +233,9 @@ def _read_csv_columns(path: Path, keep: Callable[[str], bool] | None = None,
     # The row count is at most the number of line breaks: arrays of that length cost memory
     # only where written (untouched pages are not resident); grown if "\r"-only lines beat it.
     cap = _count_newlines(path) + 1
-    out = [np.empty(cap) for _ in use]
+    filed = [store is not None and n != "t" for n in names]
+    out = [np.empty(0 if f else cap) for f in filed]
+    writers = [store.column(n) if f else None for n, f in zip(names, filed)]
     rows = 0
     try:
         reader = pc.open_csv(
@@ -247,19 +252,26 @@ def _read_csv_columns(path: Path, keep: Callable[[str], bool] | None = None,
                 k = batch.num_rows
                 if rows + k > cap:
                     cap = max(2 * cap, rows + k)
-                    out = [_grown(a, rows, cap) for a in out]
+                    out = [a if f else _grown(a, rows, cap) for a, f in zip(out, filed)]
                 for i in range(batch.num_columns):
                     col = batch.column(i)
                     if col.null_count or not pa.types.is_float64(col.type):
                         return None
-                    out[i][rows:rows + k] = col.to_numpy()
+                    w = writers[i]
+                    if w is not None:
+                        w.write(col.to_numpy())
+                    else:
+                        out[i][rows:rows + k] = col.to_numpy()
                 rows += k
                 if progress is not None:
                     progress(rows, None)
     except (pa.ArrowException, OSError, ValueError):
         return None
     cols: dict[str, np.ndarray] = {}
-    for name, a in zip(names, out):
+    for name, a, w in zip(names, out, writers):
+        if w is not None:
+            cols[name] = w.done()
+            continue
         a.resize(rows, refcheck=False)   # in place (realloc): the tail was never written
         cols[name] = a
     return cols
@@ -280,20 +292,23 @@ def _grown(a: np.ndarray, rows: int, cap: int) -> np.ndarray:
 
 
 def _read_parquet_columns(path: Path, keep: Callable[[str], bool] | None = None,
-                          progress: Progress | None = None
+                          progress: Progress | None = None, store: Any = None
                           ) -> tuple[list[str], dict[str, np.ndarray], dict[str, Any]]:
     """(names, {name: (T,) float array}, meta) of a Parquet file; only ``t`` and the columns
     ``keep`` accepts are read, one column at a time and batch by batch (``_PARQUET_BATCH_ROWS``
     rows), into float arrays allocated once from the row count in the file metadata: the peak
     is the final arrays plus one batch and one column's pages (all columns at once would hold
     a dictionary page and a data page of each, ~2 MB per column). Nulls become NaN (which
-    :func:`validate` reports); ``progress`` gets the rows read, counted over all columns."""
+    :func:`validate` reports); ``progress`` gets the rows read, counted over all columns.
+    With ``store`` (a :class:`~pfva_dyn._scratch.Scratch`) every column but ``t`` goes to
+    its file batch by batch and is mapped back: the peak is ``t`` and one batch."""
     _, pq = _pyarrow()
     pf = pq.ParquetFile(path, pre_buffer=False, buffer_size=1 << 16)
     schema = pf.schema_arrow
     names = [n for n in schema.names if keep is None or n == "t" or keep(n)]
     total = int(pf.metadata.num_rows)
-    cols = {n: np.empty(total) for n in names}
+    cols: dict[str, Any] = {n: np.empty(total) if store is None or n == "t" else
+                            store.column(n) for n in names}
     cells, done = len(names) * total, 0
     for n, a in cols.items():   # one column at a time: Arrow holds one column's pages
         r = 0
@@ -308,7 +323,10 @@ def _read_parquet_columns(path: Path, keep: Callable[[str], bool] | None = None,
             except (TypeError, ValueError):
                 raise MeasurementError(f"{path}: column {n!r} is not numeric "
                                        f"({schema.field(n).type})") from None
-            a[r:r + k] = v
+            if isinstance(a, np.ndarray):
+                a[r:r + k] = v
+            else:
+                a.write(v)
             r += k
             done += k
             if progress is not None:
@@ -316,6 +334,8 @@ def _read_parquet_columns(path: Path, keep: Callable[[str], bool] | None = None,
         if r != total:
             raise MeasurementError(f"{path}: the file metadata gives {total} rows, but "
                                    f"column {n!r} holds {r}")
+        if not isinstance(a, np.ndarray):
+            cols[n] = a.done()
     md = schema.metadata or {}
     raw = md.get(PARQUET_META_KEY.encode())
     meta: dict[str, Any] = json.loads(raw.decode("utf-8")) if raw is not None else {}
@@ -506,6 +526,7 @@ def read_measurement(
     check: bool = True,
     columns: Callable[[str], bool] | None = None,
     progress: Progress | None = None,
+    store: Any = None,
 ) -> Measurement:
     """Read a run from CSV / Parquet (by suffix) or through a column map.
 
@@ -542,6 +563,11 @@ def read_measurement(
         file's row count, ``None`` for a CSV (its length is known only at the end). Called
         once with ``(T, T)`` when another source (line by line, column map, DataFrame) has
         been read.
+    store : pfva_dyn._scratch.Scratch, optional
+        Keep the columns of a Parquet file or a plain numeric CSV in files of this scratch
+        folder as they are read, mapped back read-only (``t`` stays in memory): a long log
+        costs its pages being read, not its length (the checks give each column's pages back
+        after reading it). Other sources are read into memory.
 
     Notes
     -----
@@ -598,7 +624,7 @@ def read_measurement(
         if not p.is_file():
             raise FileNotFoundError(f"measurement file not found: {p}")
         if _is_parquet(p):   # column by column: no (T, columns) copy of a long run
-            names, pcols, meta = _read_parquet_columns(p, columns, progress)
+            names, pcols, meta = _read_parquet_columns(p, columns, progress, store)
             if not meta:
                 meta = _read_sidecar(p)
             if "t" not in pcols:
@@ -609,7 +635,7 @@ def read_measurement(
             return _finish(t, pcols, meta, duplicates or "raise", None, required, max_gap,
                            degrees_ok, check, columns, owned=True)
         elif p.suffix.lower() == ".csv":
-            fast = _read_csv_columns(p, columns, progress)
+            fast = _read_csv_columns(p, columns, progress, store)
             if fast is not None and "t" in fast:   # a plain numeric CSV: read by pyarrow
                 t = fast.pop("t")
                 try:

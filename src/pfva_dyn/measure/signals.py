@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from .._scratch import drop
 from .format import Measurement, MeasurementError, _check_gaps, _expand_names, uniform_dt, validate
 
 # --------------------------------------------------------------------------------------------
@@ -23,6 +24,7 @@ def resample(
     *,
     method: str = "linear",
     max_gap: float | None = None,
+    store: Any = None,
 ) -> Measurement:
     """Interpolate an irregularly sampled run onto a uniform grid.
 
@@ -36,6 +38,9 @@ def resample(
     max_gap : float, optional
         Longest source step interpolated across [s]; default ``10 * dt``; ``math.inf``
         disables the check. Longer steps raise, naming the rows and times.
+    store : pfva_dyn._scratch.Scratch, optional
+        Linear resampling only: each resampled column goes to a file of this scratch folder
+        as it is made, mapped back read-only (a long run is not held twice in memory).
 
     Returns
     -------
@@ -60,7 +65,12 @@ def resample(
     if not m.columns:
         cols: dict[str, np.ndarray] = {}
     elif method == "linear":
-        cols = {k: np.interp(grid, m.t, v) for k, v in m.columns.items()}
+        cols = {}
+        for k, v in m.columns.items():   # one column at a time
+            c = np.interp(grid, m.t, v)
+            drop(v)
+            cols[k] = c if store is None else store.put(k, c)
+            del c
     elif method in ("cubic", "pchip"):
         from scipy.interpolate import CubicSpline, PchipInterpolator
 
@@ -85,7 +95,7 @@ def resample(
         "source_min_dt": float(steps.min()),
         "source_max_dt": float(steps.max()),
     }
-    return Measurement(grid, cols, meta)
+    return Measurement(grid, cols, meta, copy_arrays=False)   # made here: not copied again
 
 
 def _butter_sos(cutoff_hz: float, order: int, dt: float, what: str) -> Any:
