@@ -101,15 +101,17 @@ def test_columns_kept_by_channel_equal_the_dense_stack(robot):
         if fac is None:
             continue
         links += 1
-        Y, sel, _terms, lin = fac
-        shared[id(Y)] = Y
+        Yp, sel, _terms, lin = fac
+        shared[id(Yp)] = Yp
+        Y = Yp.dense()   # kept without its structural zeros: less than the dense array
+        assert Yp.nbytes < 0.75 * Y.nbytes
         ref = np.einsum("tnc,nm->tmc", Y[:, :, sel], tr.G[:, cm.index]) \
             * cm.torque_scale[None, :, None]
         ref = ref if lin is None else ref @ lin
         np.testing.assert_allclose(c.X, ref, rtol=1e-13, atol=1e-14 * np.abs(ref).max())
     assert links >= 5 and len(shared) == 1   # inertial (all, per link), payload (point, full)
     stored = sum(c.__dict__["Xc"].size for c in idf.candidates_.values()
-                 if c.__dict__.get("Xc") is not None) + sum(Y.size for Y in shared.values())
+                 if c.__dict__.get("Xc") is not None) + sum(Y.packed.size for Y in shared.values())
     assert stored < 0.5 * X.size   # 6 channels: most candidates on one of them
 
 

@@ -31,7 +31,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..model import PFVA, PFVARobot
-from .library import _EVIDENCE, Candidate, _frame_inertia_map, _identifiable
+from .library import _EVIDENCE, Candidate, PackedRegressor, _frame_inertia_map, _identifiable
 from .scratch import release
 from .switching import SwitchColumns
 
@@ -381,8 +381,7 @@ class CandidateBuilder(SwitchColumns):
 
         # the joint torque regressor filtered and on the fitting grid, computed in time chunks
         # (filtering commutes with the constant maps Gᵀ and the payload parametrisation)
-        Y = np.zeros((_run.fit_index.size, n, 10 * n))
-        Y[:, nzr, nzc] = self._grid_chunks(regressor, T, width=nzr.size)
+        Y = PackedRegressor(self._grid_chunks(regressor, T, width=nzr.size), nzr, nzc, n)
         # for exporting physically consistent link parameters (see consistent_link_parameters)
         # (every 1/4000 of all ranks' samples, counted from the first run's start)
         Ts = self.comm.allgather("link.T", int(T)) if self.comm.size > 1 else [T]
@@ -420,8 +419,7 @@ class CandidateBuilder(SwitchColumns):
         def terms(cols: np.ndarray) -> dict[int, Any]:
             """{channel: (its scale, [(joint, ratio), ...])} of the joints whose regressor
             rows at ``cols`` are not zero: the channels these columns reach."""
-            nzrow = self.comm.allreduce("link.rows", np.any(Y[:, :, cols] != 0, axis=(0, 2)),
-                                        "any")
+            nzrow = self.comm.allreduce("link.rows", Y.nonzero_rows(cols), "any")
             rows = [i for i in range(n) if nzrow[i]]
             out = {}
             for ch in range(m):

@@ -26,6 +26,57 @@ KINDS: tuple[str, ...] = ("viscous", "coulomb", "stribeck", "position_ripple", "
 # --------------------------------------------------------------------------------------------
 
 
+class PackedRegressor:
+    """The joint torque regressor on the fitting grid, (N, n, 10 n), without its structural
+    zeros (a joint's row is zero for the parameters of the links before it): only the
+    (N, nz) entries that can be non-zero are kept (about half on a serial arm).
+
+    Parameters
+    ----------
+    packed : (N, nz) array
+        The entries ``Y[:, rows[k], cols[k]]``.
+    rows, cols : (nz,) int arrays
+        Their joint row and parameter column.
+    n : int
+        Joints.
+    """
+
+    def __init__(self, packed: np.ndarray, rows: np.ndarray, cols: np.ndarray,
+                 n: int) -> None:
+        self.packed = packed
+        self.pos = np.full((int(n), 10 * int(n)), -1, dtype=int)
+        self.pos[np.asarray(rows, int), np.asarray(cols, int)] = np.arange(len(rows))
+        self.shape = (int(packed.shape[0]), int(n), 10 * int(n))
+
+    @property
+    def nbytes(self) -> int:
+        return int(self.packed.nbytes)
+
+    def rows(self, n: int, sel: np.ndarray) -> np.ndarray:
+        """``Y[:, n, sel]``, (N, len(sel)): the values of the dense regressor."""
+        p = self.pos[int(n), np.asarray(sel, int)]
+        out = np.zeros((self.shape[0], p.size))
+        ok = p >= 0
+        out[:, ok] = self.packed[:, p[ok]]
+        return out
+
+    def nonzero_rows(self, sel: np.ndarray) -> np.ndarray:
+        """(n,) bool: the joints whose row has a non-zero value at the columns ``sel``."""
+        out = np.zeros(self.shape[1], dtype=bool)
+        for i in range(self.shape[1]):
+            p = self.pos[i, np.asarray(sel, int)]
+            p = p[p >= 0]
+            out[i] = bool(p.size) and bool(np.any(self.packed[:, p] != 0))
+        return out
+
+    def dense(self) -> np.ndarray:
+        """The (N, n, 10 n) regressor."""
+        out = np.zeros(self.shape)
+        r, c = np.nonzero(self.pos >= 0)
+        out[:, r, c] = self.packed[:, self.pos[r, c]]
+        return out
+
+
 @dataclass
 class Candidate:
     """One candidate effect: a group of regressor columns and how to turn parameters into an
@@ -127,7 +178,7 @@ class Candidate:
         s, parts = terms[j]
         out = None
         for n, g in parts:   # in the order of the joints, summed before the scale
-            b = src[:, n, sel] * g
+            b = (src.rows(n, sel) if isinstance(src, PackedRegressor) else src[:, n, sel]) * g
             out = b if out is None else out + b
         assert out is not None
         out = out * s
