@@ -531,6 +531,7 @@ def estimate_states(q_cols: Any, theta_meas: Any, robot: PFVARobot, dt: float, *
     for k in range(m):
         x = np.subtract(qc[k], angle_offset[k])
         x *= angle_scale[k]
+        drop(qc[k])    # a mapped column's pages, once read
         qc[k] = None   # (a view of q_cols stays valid: φ_k is written over it)
         phi[k] = x
         del x

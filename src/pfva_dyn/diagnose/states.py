@@ -61,7 +61,7 @@ import numpy as np
 
 from .. import measure as _meas
 from ..model import PFVA, PFVARobot, is_prismatic
-from .scratch import FIELDS, Columns, Scratch, mapped, spill_wanted, take
+from .scratch import FIELDS, Columns, Scratch, drop, mapped, spill_wanted, take
 
 # --------------------------------------------------------------------------------------------
 # channel mapping (the one place)
@@ -345,6 +345,8 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
             ks = [cm.input_of(j, "va"), cm.input_of(j, "fa")]
             why = _meas.motor_side_degrees(
                 m.channel(f"{j}.q"), {c: (m.channel(c), tr.G[i, k]) for c, k in zip(cols, ks)})
+            for c in [f"{j}.q"] + cols:   # a column in a file: its pages, once read
+                drop(m.channel(c))
             if why:
                 raise _meas.MeasurementError(
                     f"{why}; convert them (column map 'degrees') or pass --degrees-ok "
@@ -411,14 +413,13 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
         if drop_raw:
             m.columns.pop(need_q[k], None)
 
-    q = [m.channel(c) for c in need_q]
-    est = estimate_states(q, theta, robot, m.dt, angle_scale=cm.angle_scale,
-                          angle_offset=cm.angle_offset, cutoff_hz=cutoff_hz, method=method,
+    est = estimate_states([m.channel(c) for c in need_q], theta, robot, m.dt,
+                          angle_scale=cm.angle_scale, angle_offset=cm.angle_offset,
+                          cutoff_hz=cutoff_hz, method=method,
                           options=smoother_options, fuse=fuse, filter_torque=filter_torque,
                           q_raw=None if raw is m else [raw.channel(c) for c in need_q],
                           theta_raw=None if raw is m else encoders(raw),
                           t_raw=None if sampling is None else raw.t, scratch=sc, used=used)
-    del q
     cutoff_hz = est.cutoff_hz
     dt = m.dt
     T, n_in = est.phi.shape
