@@ -186,7 +186,8 @@ def test_the_command_line_spills_to_the_same_report(robot, tmp_path, capsys, mon
 
 
 @pytest.mark.parametrize("fmt", ["parquet", "csv", "irregular"])
-def test_a_log_read_into_files_is_prepared_to_the_same_arrays(robot, fmt, tmp_path):
+def test_a_log_read_into_files_is_prepared_to_the_same_arrays(robot, fmt, tmp_path,
+                                                              monkeypatch):
     """A long log read into scratch files (``read_measurement(store=...)``: Parquet and a plain
     CSV, column by column) holds the same columns, mapped, with ``t`` in memory; prepared
     spilled (every state made column by column into files) it gives the in-memory run's
@@ -200,6 +201,7 @@ def test_a_log_read_into_files_is_prepared_to_the_same_arrays(robot, fmt, tmp_pa
     ref = read_measurement(f)
     root = tmp_path / "scratch"
     root.mkdir()
+    monkeypatch.delenv("PFVA_SPILL_BYTES", raising=False)   # automatic: a short run stays
     store = read_store(f, "always", root)
     assert read_store(f, "never", root) is None and read_store(f, None, root) is None
     got = read_measurement(f, store=store)

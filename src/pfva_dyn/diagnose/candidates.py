@@ -32,7 +32,7 @@ import pinocchio as pin
 
 from ..model import PFVA, PFVARobot
 from .library import _EVIDENCE, Candidate, PackedRegressor, _frame_inertia_map, _identifiable
-from .scratch import release
+from .scratch import read, release
 from .switching import SwitchColumns
 
 #: Channels whose candidate columns are built at once (threads: the zero-phase filter and the
@@ -280,7 +280,7 @@ class CandidateBuilder(SwitchColumns):
         fixed = self._grid_of(fixed_at, T)
         tr_ = run.train
         delta = c.extra["delta"]
-        vmax = self._quantile(np.abs(v), 0.99) or 1.0
+        vmax = self._quantile(np.abs(read(run, v)), 0.99) or 1.0   # (in pieces if spilled)
 
         def cols(lv: float, select: np.ndarray | None = None) -> np.ndarray:
             def at(rows: Any) -> np.ndarray:

@@ -28,7 +28,7 @@ import numpy as np
 
 from .._scratch import Scratch, drop, mapped
 
-__all__ = ["Columns", "Scratch", "SPILL_BYTES", "FIELDS", "drop", "mapped", "read_store",
+__all__ = ["Columns", "Scratch", "SPILL_BYTES", "FIELDS", "drop", "mapped", "read", "read_store",
            "release", "spill_wanted", "spill_words", "take"]
 
 #: A run is spilled by default when its full-rate states and torques take more than this
@@ -181,6 +181,19 @@ def take(run: Any, x: np.ndarray, idx: np.ndarray) -> np.ndarray:
         if b > a:
             out[a:b] = x[idx[a:b]]
             release(run)
+    return out
+
+
+def read(run: Any, x: np.ndarray) -> np.ndarray:
+    """A full-rate array of ``run`` (or a view of one: an input's column) in memory: of a
+    spilled run a copy read :data:`TAKE_ROWS` rows at a time, its pages released after each
+    (a column of a (T, m) file touches every page); else ``x`` itself."""
+    if not mapped(x):
+        return x
+    out = np.empty(x.shape, dtype=x.dtype)
+    for a in range(0, int(x.shape[0]), TAKE_ROWS):
+        out[a:a + TAKE_ROWS] = x[a:a + TAKE_ROWS]
+        release(run)
     return out
 
 
