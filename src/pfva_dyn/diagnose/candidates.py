@@ -32,7 +32,7 @@ import pinocchio as pin
 
 from ..model import PFVA, PFVARobot
 from .library import _EVIDENCE, Candidate, PackedRegressor, _frame_inertia_map, _identifiable
-from .scratch import read, release
+from .scratch import Scratch, read, release, rows_product
 from .switching import SwitchColumns
 
 #: Channels whose candidate columns are built at once (threads: the zero-phase filter and the
@@ -124,7 +124,8 @@ class CandidateBuilder(SwitchColumns):
                 c = Candidate("efficiency", j, role, ["inv_eta_forward_minus_1",
                                                       "eta_backdrive_minus_1"], None,
                               _EVIDENCE["efficiency"], {f"ratio@{j}.{role}"}, {"channel": k})
-                self._efficiency_columns(c, r_k, trq @ tr.G[:, cm.index[k]])
+                self._efficiency_columns(c, r_k, rows_product(self.run_, trq,
+                                                              tr.G[:, cm.index[k]]))
                 add(c)
             release(self.run_)   # a spilled run's pages read for this channel
             return out
@@ -381,7 +382,12 @@ class CandidateBuilder(SwitchColumns):
 
         # the joint torque regressor filtered and on the fitting grid, computed in time chunks
         # (filtering commutes with the constant maps Gᵀ and the payload parametrisation)
-        Y = PackedRegressor(self._grid_chunks(regressor, T, width=nzr.size), nzr, nzc, n)
+        Yc = self._grid_chunks(regressor, T, width=nzr.size)
+        sp = _run.meta.get("spilled")   # a spilled run's regressor in a file too
+        if sp:
+            Yc = Scratch(sp["folder"]).put("regressor", Yc)
+        Y = PackedRegressor(Yc, nzr, nzc, n)
+        del Yc
         # for exporting physically consistent link parameters (see consistent_link_parameters)
         # (every 1/4000 of all ranks' samples, counted from the first run's start)
         Ts = self.comm.allgather("link.T", int(T)) if self.comm.size > 1 else [T]

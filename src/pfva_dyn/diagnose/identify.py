@@ -86,7 +86,7 @@ from .library import KINDS, Candidate
 from .modelspec import ModelSpec, _apply_ratio, apply_effects, save_model
 from .noise import bias, noise_floor, rows_floor, verdict
 from .residuals import compare, residual_diagnostics, whiteness_all
-from .scratch import release, take
+from .scratch import Scratch, release, rows_product, take
 from .selection import significance
 from .states import PreparedRun
 
@@ -344,15 +344,20 @@ class Identifier(GramSolver, CandidateBuilder):
         :meth:`_states` (one RNEA per sample, in time chunks of the joint states)."""
         joint_states = self._joint_states(robot)
         T = self._states()[0].shape[0]
-        out = np.empty((T, robot.n))
+        sp = self.run_.meta.get("spilled")   # a spilled run's: in a file, block by block
+        w = None if not sp else Scratch(sp["folder"]).column("transmitted")
+        out = np.empty((T if w is None else min(T, 1 << 16), robot.n))
         model, data = robot.model, robot.data
         for a in range(0, T, 1 << 16):
             b = min(T, a + (1 << 16))
             th, dth, ddth = joint_states(slice(a, b))
+            o = 0 if w is not None else a
             for k in range(b - a):
-                out[a + k] = pin.rnea(model, data, th[k], dth[k], ddth[k])
+                out[o + k] = pin.rnea(model, data, th[k], dth[k], ddth[k])
+            if w is not None:
+                w.write(out[: b - a])
             release(self.run_)   # a spilled run's pages of this chunk
-        return out
+        return out if w is None else w.done().reshape(T, robot.n)
 
     def _base_inputs(self, robot: PFVARobot, rows: Any = slice(None)) -> np.ndarray:
         """Baseline input torques (rows, m) [N·m] of ``robot`` at the sample ``rows`` of
@@ -634,8 +639,8 @@ class Identifier(GramSolver, CandidateBuilder):
         else:
             if "t_input" not in c.extra:   # its input's transmitted torque (T,), kept
                 rob = self.cur_robot_
-                c.extra["t_input"] = (self._transmitted(rob)
-                                      @ rob.transmission.G[:, self.run_.cmap.index[k]])
+                c.extra["t_input"] = rows_product(self.run_, self._transmitted(rob),
+                                                  rob.transmission.G[:, self.run_.cmap.index[k]])
             self._efficiency_columns(c, r, c.extra["t_input"])
         release(self.run_)
         self._assemble(channels=[k])

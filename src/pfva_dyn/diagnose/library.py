@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from .._scratch import drop
 from ..model import PFVARobot
 from ..model import effects as fx
 from ..model.effects import InertialDelta, Offset, Payload, RatioError
@@ -34,7 +35,8 @@ class PackedRegressor:
     Parameters
     ----------
     packed : (N, nz) array
-        The entries ``Y[:, rows[k], cols[k]]``.
+        The entries ``Y[:, rows[k], cols[k]]`` (a file mapping for a spilled run: its pages
+        are given back after each read).
     rows, cols : (nz,) int arrays
         Their joint row and parameter column.
     n : int
@@ -58,6 +60,7 @@ class PackedRegressor:
         out = np.zeros((self.shape[0], p.size))
         ok = p >= 0
         out[:, ok] = self.packed[:, p[ok]]
+        drop(self.packed)   # in a file (a spilled run's): its pages, once read
         return out
 
     def nonzero_rows(self, sel: np.ndarray) -> np.ndarray:
@@ -67,6 +70,7 @@ class PackedRegressor:
             p = self.pos[i, np.asarray(sel, int)]
             p = p[p >= 0]
             out[i] = bool(p.size) and bool(np.any(self.packed[:, p] != 0))
+            drop(self.packed)
         return out
 
     def dense(self) -> np.ndarray:

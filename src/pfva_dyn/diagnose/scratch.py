@@ -29,7 +29,7 @@ import numpy as np
 from .._scratch import Scratch, drop, mapped
 
 __all__ = ["Columns", "Scratch", "SPILL_BYTES", "FIELDS", "drop", "mapped", "read", "read_store",
-           "release", "spill_wanted", "spill_words", "take"]
+           "release", "rows_product", "spill_wanted", "spill_words", "take"]
 
 #: A run is spilled by default when its full-rate states and torques take more than this
 #: [bytes] (1 GB: about 40 minutes of an all-PFVA Panda at 1 kHz).
@@ -193,6 +193,20 @@ def read(run: Any, x: np.ndarray) -> np.ndarray:
     out = np.empty(x.shape, dtype=x.dtype)
     for a in range(0, int(x.shape[0]), TAKE_ROWS):
         out[a:a + TAKE_ROWS] = x[a:a + TAKE_ROWS]
+        release(run)
+    return out
+
+
+def rows_product(run: Any, x: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """``x @ g`` of a full-rate (T, n) array of ``run`` and an (n,) vector: of a spilled run
+    (``x`` in a file) :data:`TAKE_ROWS` rows at a time, its pages released after each (the
+    same numbers: rows are independent)."""
+    if not mapped(x):
+        return x @ g
+    out = np.empty(int(x.shape[0]))
+    for a in range(0, int(x.shape[0]), TAKE_ROWS):
+        out[a:a + TAKE_ROWS] = x[a:a + TAKE_ROWS] @ g
+        drop(x)
         release(run)
     return out
 
