@@ -13,7 +13,7 @@ diagnosed by the command line in a child process::
         --data run.parquet --ladder 12 --json DIR/run.json [--report DIR]
 
 Printed: wall and CPU time of the command, peak resident memory of the child
-(``resource.getrusage(RUSAGE_CHILDREN).ru_maxrss``), the fitting grid, the ladder. Not a
+(``ru_maxrss`` of its ``os.wait4``), the fitting grid, the ladder. Not a
 test: the targets (issue 14) are under 60 s and under 3 GB on the 2-core development machine
 for a 10-minute run.
 
@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import subprocess
 import sys
 import tempfile
@@ -74,15 +73,19 @@ def bench(data: Path, spec: Path, ladder: int = 12, html: bool = False,
                "--json", str(js), "--spill", spill] + (["--report", tmp] if html else [])
         env = dict(os.environ, PFVA_PROGRESS_AFTER="0")
         t0 = time.perf_counter()
-        p = subprocess.run(cmd, env=env, capture_output=True, text=True)
-        wall = time.perf_counter() - t0
+        with tempfile.TemporaryFile("w+") as fe:
+            p = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=fe, text=True)
+            _, status, ru = os.wait4(p.pid, 0)   # this child's own resource usage
+            p.returncode = os.waitstatus_to_exitcode(status)
+            wall = time.perf_counter() - t0
+            fe.seek(0)
+            stderr = fe.read()
         if p.returncode != 0:
-            raise SystemExit(f"pfva diagnose failed ({p.returncode}):\n{p.stderr[-3000:]}")
-        ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+            raise SystemExit(f"pfva diagnose failed ({p.returncode}):\n{stderr[-3000:]}")
         rss = ru.ru_maxrss / 2**20   # kB → GB
         rep = json.loads(js.read_text())
     return {"wall_s": wall, "peak_rss_gb": rss, "cpu_s": ru.ru_utime + ru.ru_stime,
-            "report": rep, "stderr": p.stderr, "load": os.getloadavg()}
+            "report": rep, "stderr": stderr, "load": os.getloadavg()}
 
 
 if __name__ == "__main__":
@@ -94,7 +97,15 @@ if __name__ == "__main__":
     ap.add_argument("--html", action="store_true", help="also write the HTML report")
     ap.add_argument("--spill", choices=("auto", "always", "never"), default="auto",
                     help="pfva diagnose --spill (full-rate arrays in files; auto: above 1 GB)")
+    ap.add_argument("--generate-only", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args()
+    if a.generate_only:
+        make_run(Path(a.work), a.minutes, a.csv)
+        raise SystemExit(0)
+    # generated in a child of its own: the command's peak RSS (ru_maxrss of the children) would
+    # otherwise include this process's generation peak (a vfork child reports its parent's)
+    subprocess.run([sys.executable, __file__, "--generate-only", "--minutes", str(a.minutes),
+                    "--work", a.work] + (["--csv"] if a.csv else []), check=True)
     data, spec = make_run(Path(a.work), a.minutes, a.csv)
     r = bench(data, spec, a.ladder, a.html, a.spill)
     rep = r["report"]

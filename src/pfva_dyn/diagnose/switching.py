@@ -108,8 +108,7 @@ class SwitchColumns:
             found.append(a + np.flatnonzero(d * (1.0 - d) > 1e-6))
             release(run)   # a spilled run's pages of this window
         amb = np.concatenate(found)
-        Da = D(amb)
-        release(run)
+        Da = self._at_rows(D, amb)
         var = Da * (1.0 - Da)    # at the ambiguous samples
         sc = float(run.cmap.torque_scale[k])
 
@@ -137,8 +136,7 @@ class SwitchColumns:
         base = self._grid_of(prior, T)
         gid = np.concatenate([np.full(g.size, e) for e, g in enumerate(groups)]
                              + [np.zeros(0, dtype=int)])
-        C1a = cols(amb)[1]
-        release(run)
+        C1a = self._at_rows(lambda rows: cols(rows)[1], amb)
 
         def columns(Dn: np.ndarray) -> np.ndarray:   # (C0 + C1 Dn) filtered on the grid
             dD = Dn - Da
@@ -171,6 +169,24 @@ class SwitchColumns:
                 Dc[g] = Da[g] + var[g] / V[e] * u[e]
             np.clip(Dc, 0.0, 1.0, out=Dc)
         return (amb, Dc), columns(Dc)
+
+    def _at_rows(self, fn: Any, idx: np.ndarray) -> np.ndarray:
+        """``fn(idx)`` (an array of rows) at increasing sample indices ``idx``, evaluated
+        :data:`~.scratch.TAKE_ROWS` samples of the run at a time, a spilled run's pages
+        released after each (samples spread over the whole run touch every page); the same
+        numbers (``fn`` is pointwise)."""
+        from .scratch import TAKE_ROWS
+
+        run = self.run_
+        if idx.size == 0:
+            return fn(idx)
+        cuts = np.searchsorted(idx, np.arange(0, int(idx[-1]) + TAKE_ROWS + 1, TAKE_ROWS))
+        parts = []
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            if b > a:
+                parts.append(fn(idx[a:b]))
+                release(run)
+        return np.concatenate(parts, axis=0)
 
     def _switch_inputs(self, k: int) -> tuple[np.ndarray, Any]:
         """(the velocity (T,) of channel k's input at the sample times (a view), ``rows →``
