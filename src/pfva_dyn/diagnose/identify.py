@@ -303,8 +303,9 @@ class Identifier(GramSolver, CandidateBuilder):
         """Baseline prediction and all candidate columns for a robot model.
 
         Nothing of run length is formed at the full rate but the transmitted joint torques of
-        the efficiency candidates (T, n): the joint states, the baseline torques and every
-        column are computed in time chunks and kept on the fitting grid only."""
+        the efficiency candidates (T, n; in the run's scratch files when it is spilled): the
+        joint states, the baseline torques and every column are computed in time chunks and
+        kept on the fitting grid only."""
         run = self.run_
         self.cur_robot_ = robot
         cm = run.cmap
