@@ -110,7 +110,7 @@ class CandidateBuilder(SwitchColumns):
                               {"channel": k, "delta": self.stribeck_delta})
                 self._stribeck_columns(c, r_k)
                 add(c)
-            if "position_ripple" in kinds and self._span(q) > math.pi:
+            if "position_ripple" in kinds and self._span(read(self.run_, q)) > math.pi:
                 hs = list(range(1, self.ripple_harmonics + 1))
 
                 def ripple(rows: Any) -> np.ndarray:
