@@ -28,8 +28,9 @@ import numpy as np
 
 from .._scratch import Scratch, drop, mapped
 
-__all__ = ["Columns", "Scratch", "SPILL_BYTES", "FIELDS", "drop", "mapped", "read", "read_store",
-           "release", "rows_product", "spill_wanted", "spill_words", "take"]
+__all__ = ["Columns", "Scratch", "SPILL_BYTES", "SPILL_WORDS", "FIELDS", "drop", "mapped",
+           "read", "read_store", "release", "rows_product", "spill_record", "spill_wanted",
+           "spill_words", "take"]
 
 #: A run is spilled by default when its full-rate states and torques take more than this
 #: [bytes] (1 GB: about 40 minutes of an all-PFVA Panda at 1 kHz).
@@ -69,6 +70,18 @@ def spill_wanted(spill: Any, nbytes: int, scratch: str | Path | None = None) -> 
     return p
 
 
+#: ``--spill`` words → ``spill`` of :func:`spill_wanted`.
+SPILL_WORDS: dict[str, bool | None] = {"auto": None, "always": True, "never": False}
+
+
+def spill_record(arrays: dict[str, Any], folder: str | Path) -> dict[str, Any]:
+    """``meta["spilled"]`` of a run: the bytes and names of those of its full-rate
+    ``arrays`` (name → array) that are in files, and their folder."""
+    kept = {k: x for k, x in arrays.items() if mapped(x)}
+    return {"bytes": int(sum(x.nbytes for x in kept.values())), "folder": str(folder),
+            "fields": list(kept)}
+
+
 def read_store(path: str | Path, spill: Any = None, scratch: str | Path | None = None
                ) -> Scratch | None:
     """Where the columns of the run file ``path`` go as they are read
@@ -76,8 +89,7 @@ def read_store(path: str | Path, spill: Any = None, scratch: str | Path | None =
     will be spilled (:func:`spill_wanted` of twice its raw columns at 8 bytes a value, about
     its prepared arrays: a Parquet file's rows and columns, half a text file's bytes), else
     None (memory). ``spill`` may also be a word of ``--spill``: auto, always, never."""
-    spill = {"auto": None, "always": True, "never": False}.get(spill, spill) \
-        if isinstance(spill, str) else spill
+    spill = SPILL_WORDS.get(spill, spill) if isinstance(spill, str) else spill
     if spill is False:
         return None
     p = Path(path)

@@ -61,7 +61,7 @@ import numpy as np
 
 from .. import measure as _meas
 from ..model import PFVA, PFVARobot, is_prismatic
-from .scratch import FIELDS, Columns, Scratch, drop, mapped, spill_wanted, take
+from .scratch import FIELDS, Columns, Scratch, drop, mapped, spill_record, spill_wanted, take
 
 # --------------------------------------------------------------------------------------------
 # channel mapping (the one place)
@@ -463,11 +463,8 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
             m.columns.pop(c, None)
     if sc is not None:
         theta = (sc.stack("theta_meas", theta) if tr_enc else _no_encoders(T, robot.n))
-        kept = [("phi", phi), ("dphi", dphi), ("ddphi", ddphi), ("tau", tau),
-                ("theta_meas", theta)]
-        kept = [(k, x) for k, x in kept if mapped(x)]
-        meta["spilled"] = {"bytes": int(sum(x.nbytes for _, x in kept)), "folder": str(room),
-                           "fields": [k for k, _ in kept]}
+        meta["spilled"] = spill_record({"phi": phi, "dphi": dphi, "ddphi": ddphi,
+                                        "tau": tau, "theta_meas": theta}, room)
     fdt = max(dt, 1.0 / (10.0 * cutoff_hz)) if fit_dt is None else max(float(fit_dt), dt)
     step = max(1, int(round(fdt / dt)))
     e = est.settling_s if edge is None else float(edge)
@@ -777,10 +774,7 @@ def _join(parts: list[dict[str, Any]], vparts: list[dict[str, Any]], runs: list[
                     if all(p["theta"].strides == (0, 0) for p in allp)   # none has encoders
                     else joined("theta"))
     if sc is not None:
-        kept = [(k, x) for k, x in zip(("phi", "dphi", "ddphi", "tau", "theta_meas"),
-                                       cat.values()) if mapped(x)]
-        meta["spilled"] = {"bytes": int(sum(x.nbytes for _, x in kept)),
-                           "folder": sp["folder"], "fields": [k for k, _ in kept]}
+        meta["spilled"] = spill_record(dict(zip(FIELDS, cat.values())), sp["folder"])
     sampling = None
     if any(p["sampling"] is not None for p in allp):
         from .estimation import SegmentedSampling
