@@ -71,6 +71,40 @@ def test_chunked_equals_in_memory(robot, jitter):
     assert len(calls) >= 4 * 2   # the regressor and the Stribeck grid, chunk by chunk
 
 
+def test_grams_summed_over_pieces_of_the_grid_equal_the_whole(robot, monkeypatch):
+    """A long run's channel columns are formed piece by piece of the fitting grid for the
+    Grams, the cross products and the predictions (gram.GRAM_BYTES): the same ranking,
+    ladder, Grams and fit (to rounding) as with the whole grid at once."""
+    import pfva_dyn.diagnose.gram as gram
+
+    m, _ = generate(robot, HIDDEN, duration=20.0, dt=2e-3, seed=7)
+    run = prepare(m, robot)
+    whole = Identifier(robot).fit(run)
+    whole.ladder(4)
+    monkeypatch.setattr(gram, "GRAM_BYTES", 1)
+    monkeypatch.setattr(gram, "GRAM_MIN_ROWS", 61)
+    pieces = Identifier(robot).fit(run)
+    assert len(pieces._pieces(1)) >= 5   # really in pieces
+    pieces.ladder(4)
+    a, b = _summary(pieces), _summary(whole)
+    assert a["ranking"] == b["ranking"] and a["ladder"] == b["ladder"]
+    assert {"viscous@joint2.fa", "coulomb@joint1.va"} <= set(a["ladder"])
+    np.testing.assert_allclose(a["explained"], b["explained"], rtol=1e-10, atol=1e-13)
+    np.testing.assert_allclose(a["rms"], b["rms"], rtol=1e-12)
+    # (the tolerances of the chunked filter's test above: θ is as well conditioned as that)
+    np.testing.assert_allclose(a["theta"], b["theta"], rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(a["sd"], b["sd"], rtol=1e-6)
+    for x in ("_At", "_Ah"):
+        np.testing.assert_allclose(getattr(pieces, x), getattr(whole, x), rtol=1e-12,
+                                   atol=1e-12 * np.abs(getattr(whole, x)).max())
+    np.testing.assert_allclose(pieces.residual(), whole.residual(), rtol=0,
+                               atol=1e-12 * np.abs(whole.residual()).max())
+    z = np.random.default_rng(1).standard_normal((run.fit_index.size, len(run.cmap.inputs), 2))
+    keys = list(whole._slices)
+    np.testing.assert_allclose(pieces._cross(keys, z, run.train), whole._cross(keys, z, run.train),
+                               rtol=1e-11, atol=1e-11)
+
+
 def test_columns_kept_by_channel_equal_the_dense_stack(robot):
     """Each candidate keeps its columns on the channels it acts on only: the dense columns are
     zero elsewhere, every prediction and Gram equals the dense computation, and the library
@@ -124,6 +158,25 @@ def test_grid_columns_equal_whole_filter(robot):
     for chunk in (300, 1000):
         got = grid_columns(run, lambda a, b: x[a:b], chunk=chunk)
         np.testing.assert_allclose(got, whole, rtol=0, atol=1e-12 * np.abs(whole).max())
+
+
+def test_grid_columns_written_to_a_file_equal_those_in_memory(robot, five, tmp_path):
+    """``store=``: the rows written window by window to a file are the array in memory, bit
+    for bit (of a run of five joined segments, with a selection and one window per segment)."""
+    from pfva_dyn.diagnose.estimation import sample_states
+    from pfva_dyn.diagnose.scratch import Scratch, mapped
+
+    run = prepare(five, robot, cutoff_hz=4.0)
+    phi, dphi, _ = sample_states(run)   # at the samples the column functions are given
+    x = np.column_stack([np.sign(dphi[:, 0]), phi[:, 2]])[:, None, :]   # (T, 1, 2)
+    sc = Scratch(tmp_path)
+    sel = np.flatnonzero(run.held)
+    for chunk, select in ((300, None), (0, None), (300, run.train), (300, sel[sel.size // 2:])):
+        mem = grid_columns(run, lambda a, b: x[a:b], chunk=chunk, select=select)
+        got = grid_columns(run, lambda a, b: x[a:b], chunk=chunk, select=select, store=sc)
+        assert mapped(got) and got.shape == mem.shape == (
+            run.fit_index.size if select is None else run.fit_index[select].size, 1, 2)
+        np.testing.assert_array_equal(got, mem)
 
 
 def test_five_runs_equal_stacked_runs_and_never_filter_across_a_join(robot, five):

@@ -38,7 +38,10 @@ def _ladder(robot, run):
 
 
 @pytest.mark.parametrize("kind", ["uniform", "irregular", "encoders"])
-def test_a_spilled_run_gives_the_same_diagnosis(robot, kind, tmp_path):
+def test_a_spilled_run_gives_the_same_diagnosis(robot, kind, tmp_path, monkeypatch):
+    import pfva_dyn._scratch as low
+    import pfva_dyn.diagnose.candidates as cb
+
     m, _ = generate(robot, HIDDEN, duration=8.0, dt=2e-3, seed=41,
                     jitter=0.3 if kind == "irregular" else 0.0,
                     output_encoder=kind == "encoders")
@@ -48,7 +51,14 @@ def test_a_spilled_run_gives_the_same_diagnosis(robot, kind, tmp_path):
     assert run.meta["spilled"]["bytes"] > 0
     assert (run.sampling is not None) == (kind == "irregular")
     assert isinstance(run.theta_meas, np.memmap) == (kind == "encoders")
+    # every candidate's columns in files, and every file read in pieces of a few rows
+    monkeypatch.setattr(cb, "KEEP_BYTES", 0)
+    monkeypatch.setattr(low, "PIECE_BYTES", 4096)
     b = _ladder(robot, run)
+    kept = [c for c in b.candidates_.values() if c.__dict__.get("Xc") is not None]
+    assert kept and all(mapped(c.Xc) for c in kept)
+    regs = [c.__dict__["_fac"][0] for c in b.candidates_.values() if "_fac" in c.__dict__]
+    assert regs and all(mapped(y.packed) for y in regs)   # the joint torque regressor too
     assert [g["added"] for g in b.rungs_] == [g["added"] for g in a.rungs_] \
         == [None, "coulomb@joint1.va", "viscous@joint2.fa"]
     np.testing.assert_array_equal(b.fit_.theta, a.fit_.theta)

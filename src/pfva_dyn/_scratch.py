@@ -8,6 +8,9 @@ again when next used), so that a long run's resident memory is what is being rea
 length. The files are unlinked as soon as they are mapped (POSIX: the mapping keeps the data
 until it goes), and the private folder is removed with its :class:`Scratch`.
 
+:func:`pieces` reads a mapped array a bounded number of bytes at a time, and
+:func:`drop_all` gives back the pages of every array mapped by this process's scratches.
+
 The measure stage reads long logs into such files (``read_measurement(store=...)``); the
 diagnosis keeps its full-rate states there (:mod:`pfva_dyn.diagnose.scratch`).
 """
@@ -17,17 +20,22 @@ from __future__ import annotations
 import mmap
 import shutil
 import tempfile
+import threading
 import weakref
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["Scratch", "ColumnWriter", "mapped", "drop", "ROWS"]
+__all__ = ["Scratch", "ColumnWriter", "mapped", "drop", "drop_all", "pieces", "ROWS",
+           "PIECE_BYTES"]
 
 #: Rows written or read at once when columns are put side by side [samples].
 ROWS = 1 << 16
+
+#: Bytes of a mapped array read between two :func:`drop` by :func:`pieces`.
+PIECE_BYTES = 1 << 25
 
 
 def _mmap_of(x: Any) -> Any:
@@ -60,6 +68,53 @@ def drop(x: Any) -> None:
             pass
 
 
+def pieces(x: np.ndarray, rows: slice = slice(None)) -> Iterator[slice]:
+    """Slices of the ``rows`` of ``x`` (along axis 0; a slice of step 1, default all) of at
+    most :data:`PIECE_BYTES` each (at least one row), the pages of ``x`` given back
+    (:func:`drop`) after each: a read of a few columns of a mapped (N, k) array touches every
+    page, so it is read piece by piece. One slice, all the rows, for an array in memory."""
+    a0, n, st = rows.indices(int(x.shape[0]))
+    if st != 1:
+        raise ValueError(f"pieces: rows must be a slice of step 1, got {rows}")
+    if not mapped(x):
+        yield slice(a0, max(a0, n))
+        return
+    # the bytes a row spans in the file (a column of a (T, k) array: its stride)
+    row = max(1, int(x.itemsize * np.prod(x.shape[1:], dtype=np.int64)), abs(x.strides[0]))
+    step = max(1, PIECE_BYTES // row)
+    for a in range(a0, n, step):
+        try:
+            yield slice(a, min(n, a + step))
+        finally:   # also when the loop over the pieces stops early
+            drop(x)
+
+
+#: Every array mapped by a :class:`Scratch` of this process (not kept alive here).
+_LIVE: list[weakref.ref] = []
+_LIVE_LOCK = threading.Lock()
+
+
+def _register(x: np.memmap) -> None:
+    with _LIVE_LOCK:
+        if len(_LIVE) >= 256:   # forget the arrays that are gone
+            _LIVE[:] = [r for r in _LIVE if r() is not None]
+        _LIVE.append(weakref.ref(x))
+
+
+def drop_all() -> None:
+    """:func:`drop` of every array mapped by a :class:`Scratch` of this process that is still
+    alive (whichever stage holds it: a read that walks one array gives back the pages of all
+    the others it touched before)."""
+    if not _LIVE:
+        return
+    with _LIVE_LOCK:
+        refs = list(_LIVE)
+    for r in refs:
+        x = r()
+        if x is not None:
+            drop(x)
+
+
 class Scratch:
     """Arrays written to files in a private folder under ``root`` and mapped back read-only.
 
@@ -77,8 +132,17 @@ class Scratch:
                           "give a writable one") from None
         self._maps: list[weakref.ref] = []   # what is mapped (not kept alive here)
         self.names: list[str] = []   # what was put, in order
+        self._files = 0   # files made
         self.nbytes = 0
         self._gone = weakref.finalize(self, shutil.rmtree, str(self.path), True)
+
+    def _file(self, name: str) -> Path:
+        """A new file's path for the array ``name`` (a file of its own: arrays of one name
+        may be written side by side, by threads)."""
+        with _LIVE_LOCK:
+            self._files += 1
+            k = self._files
+        return self.path / f"{name}.{k}.bin"
 
     def _fail(self, nbytes: int, e: OSError) -> OSError:
         return OSError(f"scratch folder {str(self.path)!r}: cannot write {nbytes} bytes ({e}); "
@@ -96,6 +160,7 @@ class Scratch:
             pass
         if isinstance(out, np.memmap):
             self._maps.append(weakref.ref(out))
+            _register(out)
         self.names.append(name)
         self.nbytes += out.nbytes
         return out
@@ -105,7 +170,7 @@ class Scratch:
         (C or Fortran order): the same shape, dtype and values."""
         x = np.asarray(x)
         order = "F" if x.flags.f_contiguous and not x.flags.c_contiguous else "C"
-        f = self.path / f"{name}.bin"
+        f = self._file(name)
         try:
             # written through the file, not a writable mapping (whose dirty pages would count
             # as this process's memory until unmapped)
@@ -130,7 +195,7 @@ class Scratch:
         T = next((int(np.shape(c)[0]) for c in cols if c is not None), None)
         if T is None:
             raise ValueError("Scratch.stack: every column is None (no length)")
-        f = self.path / f"{name}.bin"
+        f = self._file(name)
         blk = np.empty((min(rows, max(T, 1)), len(cols)))
         try:
             with open(f, "wb") as fh:
@@ -151,7 +216,7 @@ class Scratch:
         parts = [np.asarray(p) for p in parts]
         if not parts:
             raise ValueError("Scratch.concat: no arrays given")
-        f = self.path / f"{name}.bin"
+        f = self._file(name)
         shape = (sum(p.shape[0] for p in parts),) + parts[0].shape[1:]
         dtype = np.result_type(*parts)
         try:
@@ -177,7 +242,7 @@ class ColumnWriter:
 
     def __init__(self, scratch: Scratch, name: str, dtype: np.dtype) -> None:
         self._sc, self.name, self.dtype = scratch, name, dtype
-        self._f = scratch.path / f"{name}.bin"
+        self._f = scratch._file(name)
         self.size = 0
         try:
             self._fh: Any = open(self._f, "wb")

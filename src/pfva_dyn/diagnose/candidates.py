@@ -32,13 +32,17 @@ import pinocchio as pin
 
 from ..model import PFVA, PFVARobot
 from .library import _EVIDENCE, Candidate, PackedRegressor, _frame_inertia_map, _identifiable
-from .scratch import Scratch, read, release, rows_product
+from .scratch import Scratch, mapped, read, release, rows_product
 from .switching import SwitchColumns
 
 #: Channels whose candidate columns are built at once (threads: the zero-phase filter and the
 #: least squares release the GIL; each channel's full-rate temporaries are held meanwhile).
 CHANNEL_THREADS = 2
 
+
+#: A spilled run's candidate columns of at least this many bytes are kept in its scratch
+#: files (:meth:`CandidateBuilder._keep`).
+KEEP_BYTES = 1 << 16
 
 #: At most :data:`CHANNEL_THREADS` windows of full-rate columns at a time among the ranks of
 #: a process (:mod:`~.shards`), as the channel threads of one run.
@@ -63,6 +67,7 @@ class CandidateBuilder(SwitchColumns):
         transmitted (lossless) joint torques, needed by the efficiency kind (each channel's
         input torque is Gᵀ of them)."""
         run, cm, tr = self.run_, self.run_.cmap, robot.transmission
+        self._fit_scratch()   # (made here, before the channel threads use it)
         phi, dphi, _ = self._states()   # columns of the channels' inputs: cm.index
         T, m, N = phi.shape[0], len(cm.channels), run.fit_index.size
         cands: dict[str, Candidate] = {}
@@ -110,7 +115,7 @@ class CandidateBuilder(SwitchColumns):
                               {"channel": k, "delta": self.stribeck_delta})
                 self._stribeck_columns(c, r_k)
                 add(c)
-            if "position_ripple" in kinds and self._span(read(self.run_, q)) > math.pi:
+            if "position_ripple" in kinds and self._span(q) > math.pi:
                 hs = list(range(1, self.ripple_harmonics + 1))
 
                 def ripple(rows: Any) -> np.ndarray:
@@ -124,8 +129,8 @@ class CandidateBuilder(SwitchColumns):
                 c = Candidate("efficiency", j, role, ["inv_eta_forward_minus_1",
                                                       "eta_backdrive_minus_1"], None,
                               _EVIDENCE["efficiency"], {f"ratio@{j}.{role}"}, {"channel": k})
-                self._efficiency_columns(c, r_k, rows_product(self.run_, trq,
-                                                              tr.G[:, cm.index[k]]))
+                self._efficiency_columns(c, r_k, rows_product(
+                    self.run_, trq, tr.G[:, cm.index[k]], self._fit_scratch()))
                 add(c)
             release(self.run_)   # a spilled run's pages read for this channel
             return out
@@ -139,7 +144,7 @@ class CandidateBuilder(SwitchColumns):
         if self.comm.size > 1:
             for k in range(m):
                 for c in channel(k):
-                    cands[c.key] = c
+                    cands[c.key] = self._keep(c)
         else:
             from threadpoolctl import threadpool_limits
 
@@ -150,7 +155,7 @@ class CandidateBuilder(SwitchColumns):
                     ThreadPoolExecutor(nth) as ex:
                 for group in ex.map(channel, range(m)):
                     for c in group:
-                        cands[c.key] = c
+                        cands[c.key] = self._keep(c)
         if "coupled_viscous" in kinds:
             for i in tr.pfva_joint:
                 j = tr.joint_names[i]
@@ -183,13 +188,38 @@ class CandidateBuilder(SwitchColumns):
             self._link_candidates(robot, joint_states, T, add)
         if "ratio" in kinds:
             self._ratio_candidates(robot, add)
+        for c in cands.values():
+            self._keep(c)
         release(self.run_)
         return cands
 
+    def _fit_scratch(self) -> Scratch | None:
+        """The :class:`~.scratch.Scratch` of this fit's arrays of a spilled run (in its
+        folder; made once), else None."""
+        sp = self.run_.meta.get("spilled")
+        if not sp:
+            return None
+        got = self.__dict__.get("_scratch_of")
+        if got is None or got[0] is not self.run_:
+            got = self.__dict__["_scratch_of"] = (self.run_, Scratch(sp["folder"]))
+        return got[1]
+
+    def _keep(self, c: Candidate) -> Candidate:
+        """``c`` with its columns (:attr:`~.library.Candidate.Xc`) moved to a file of a
+        spilled run (:meth:`_fit_scratch`; read back piece by piece by
+        :meth:`~.library.Candidate.block`): a long run's library is then not in memory."""
+        sc = self._fit_scratch()
+        Xc = c.__dict__.get("Xc")
+        if sc is not None and isinstance(Xc, np.ndarray) and Xc.nbytes >= KEEP_BYTES \
+                and not mapped(Xc):
+            c.set_columns(sc.put("columns", Xc), c.channels, c.m)
+        return c
+
     def _grid_chunks(self, fn: Any, T: int, select: np.ndarray | None = None,
-                     progress: bool = True, width: int = 1) -> np.ndarray:
+                     progress: bool = True, width: int = 1, store: Any = None) -> np.ndarray:
         """``self._grid(fn(0, T), select)`` in time chunks (:func:`~.chunks.grid_columns`;
-        ``fn(a, b)``: the columns at the samples a .. b - 1 of :meth:`_states`)."""
+        ``fn(a, b)``: the columns at the samples a .. b - 1 of :meth:`_states`; ``store``: a
+        :class:`~.scratch.Scratch` to write the result to)."""
         import contextlib
 
         from .chunks import grid_columns
@@ -199,7 +229,7 @@ class CandidateBuilder(SwitchColumns):
         # nothing in a column function waits for another rank)
         with _WINDOWS if self.comm.size > 1 else contextlib.nullcontext():
             return grid_columns(self.run_, fn, chunk=getattr(self, "chunk", None),
-                                select=select, width=width,
+                                select=select, width=width, store=store,
                                 progress=getattr(self, "chunk_progress", None) if progress
                                 else None)
 
@@ -238,6 +268,7 @@ class CandidateBuilder(SwitchColumns):
 
         X = self._switch_posterior(k, p_, coulomb, r_fit, v.size)[1]
         c.set_columns(X[:, None, :], [k], len(cm.channels))
+        self._keep(c)
         c.extra["placed_on"] = r_fit
 
     def _efficiency_columns(self, c: Candidate, r_fit: np.ndarray, t_: np.ndarray) -> None:
@@ -259,6 +290,7 @@ class CandidateBuilder(SwitchColumns):
 
         X = self._switch_posterior(k, D, eff, r_fit, v.size)[1]
         c.set_columns(X[:, None, :], [k], len(cm.channels))
+        self._keep(c)
         c.extra["placed_on"] = r_fit
 
     def _stribeck_columns(self, c: Candidate, r_fit: np.ndarray) -> None:
@@ -281,7 +313,10 @@ class CandidateBuilder(SwitchColumns):
         fixed = self._grid_of(fixed_at, T)
         tr_ = run.train
         delta = c.extra["delta"]
-        vmax = self._quantile(np.abs(read(run, v)), 0.99) or 1.0   # (in pieces if spilled)
+        a = read(run, v)   # (a copy read in pieces if spilled: made absolute in place)
+        a = np.abs(a, out=a) if a is not v else np.abs(v)
+        vmax = self._quantile(a, 0.99, overwrite=True) or 1.0
+        del a
 
         def cols(lv: float, select: np.ndarray | None = None) -> np.ndarray:
             def at(rows: Any) -> np.ndarray:
@@ -336,6 +371,7 @@ class CandidateBuilder(SwitchColumns):
 
         X = self._switch_posterior(k, lambda rows: pn(rows)[0], parts, r_fit, T)[1]
         c.set_columns(X[:, None, :], [k], len(run.cmap.inputs))
+        self._keep(c)
         c.extra["vs"] = vs
         c.extra["placed_on"] = r_fit
         # curvature-based std of vs (profile SSE): var(lv) ≈ 2 σ² / SSE''
@@ -382,10 +418,8 @@ class CandidateBuilder(SwitchColumns):
 
         # the joint torque regressor filtered and on the fitting grid, computed in time chunks
         # (filtering commutes with the constant maps Gᵀ and the payload parametrisation)
-        Yc = self._grid_chunks(regressor, T, width=nzr.size)
-        sp = _run.meta.get("spilled")   # a spilled run's regressor in a file too
-        if sp:
-            Yc = Scratch(sp["folder"]).put("regressor", Yc)
+        # (a spilled run's in a file, written window by window)
+        Yc = self._grid_chunks(regressor, T, width=nzr.size, store=self._fit_scratch())
         Y = PackedRegressor(Yc, nzr, nzc, n)
         del Yc
         # for exporting physically consistent link parameters (see consistent_link_parameters)

@@ -153,7 +153,8 @@ def windows(s0: int, s1: int, overlap: int, chunk: int | None = None, width: int
 def lowpass(run: Any, x: np.ndarray, *, chunk: int | None = None,
             rows: np.ndarray | None = None) -> np.ndarray:
     """The run's zero-phase low pass of ``x`` (T, ...) segment by segment, in chunks; with
-    ``rows`` (sorted sample indices) only those rows are returned."""
+    ``rows`` (sorted sample indices) only those rows are returned. A spilled run's pages
+    (``x`` a column of one of its files) are given back after each window."""
     x = np.asarray(x, dtype=float)
     out = np.empty((x.shape[0] if rows is None else rows.size,) + x.shape[1:])
     for s0, s1, pad, sos in segments_of(run):
@@ -168,6 +169,8 @@ def lowpass(run: Any, x: np.ndarray, *, chunk: int | None = None,
             if b <= a:
                 continue
             y = filtfilt(sos, x[w0:w1], min(pad, w1 - w0 - 1))
+            drop(x)
+            release(run)
             out[a:b] = y[src - w0]
     return out
 
@@ -175,7 +178,7 @@ def lowpass(run: Any, x: np.ndarray, *, chunk: int | None = None,
 def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
                  chunk: int | None = None, width: int = 1,
                  progress: Callable[[int, int], None] | None = None,
-                 select: np.ndarray | None = None) -> np.ndarray:
+                 select: np.ndarray | None = None, store: Any = None) -> np.ndarray:
     """``run.on_grid(fn(0, T))`` without evaluating ``fn`` on the whole run at once.
 
     Parameters
@@ -195,6 +198,10 @@ def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
         shorter, see :func:`windows`).
     select : (N,) bool array or indices, optional
         Only these samples of the fitting grid (chunks without any are skipped).
+    store : Scratch, optional
+        Write the result's rows to a file of this :class:`~.scratch.Scratch` as the windows
+        are done, and return it mapped read-only (a long run's wide columns are never all in
+        memory); the same values.
 
     Returns
     -------
@@ -210,6 +217,7 @@ def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
     out: np.ndarray | None = None
     T = int(run.t.size)
     done = 0
+    w, wrote = None, 0   # the file's writer (``store``) and the rows it has
     for s0, s1, pad, sos in segments_of(run):
         sel = np.flatnonzero((fi >= s0) & (fi < s1))
         if sel.size == 0:
@@ -234,9 +242,17 @@ def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
             p = min(pad, x.shape[0] - 1)
             y = filtfilt(sos, x, p)
             del x
-            if out is None:
-                out = np.zeros((fi.size,) + y.shape[1:])
-            out[pick] = y[fi[pick] - w0]
+            if store is not None:   # the picks follow each other: rows appended in order
+                if w is None:
+                    w, out = store.column("grid_columns"), np.zeros((0,) + y.shape[1:])
+                if pick[0] > wrote:   # rows no window reaches: zero, as in memory
+                    w.write(np.zeros((int(pick[0]) - wrote,) + y.shape[1:]))
+                w.write(y[fi[pick] - w0])
+                wrote = int(pick[-1]) + 1
+            else:
+                if out is None:
+                    out = np.zeros((fi.size,) + y.shape[1:])
+                out[pick] = y[fi[pick] - w0]
             done += c1 - c0
             if progress is not None:
                 progress(done, T)
@@ -245,6 +261,10 @@ def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
             raise ValueError("the run has no fitting-grid samples")
         # nothing selected (a validation run's training part): no rows, the columns' shape
         return np.zeros((0,) + np.asarray(fn(0, 1), dtype=float).shape[1:])
+    if w is not None:
+        if wrote < fi.size:
+            w.write(np.zeros((fi.size - wrote,) + out.shape[1:]))
+        return w.done().reshape((fi.size,) + out.shape[1:])
     return out
 
 

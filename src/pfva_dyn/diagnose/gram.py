@@ -12,7 +12,8 @@ inflation of its own training residual (read on the channels the fit touches). T
 refinements solve from the same Grams: the payload's Gauss-Newton steps and the ratio score
 need only the cross products of the added columns with a new column or residual
 (:meth:`GramSolver._cross`), the Stribeck covariance with its velocity free one extra column
-on one channel. No dense (N, m, p) stack is formed.
+on one channel. No dense (N, m, p) stack is formed, and a channel's columns are formed
+:data:`GRAM_BYTES` at a time (by pieces of the fitting grid; one piece for a short run).
 """
 
 from __future__ import annotations
@@ -23,6 +24,13 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
+#: Bytes of one channel's columns formed at once, by fitting-grid pieces, for its Grams and
+#: cross products (a long run's channel with the link-level candidates has hundreds).
+GRAM_BYTES = 1 << 25
+
+#: The fewest fitting-grid samples in a piece of :data:`GRAM_BYTES`.
+GRAM_MIN_ROWS = 4096
 
 
 @dataclass
@@ -106,13 +114,32 @@ class GramSolver:
         run, r0 = self.run_, self._r0
         local = []
         for k in ks:
-            Xs, gidx = self._channel_columns(int(k))
-            nzm = np.any(Xs != 0, axis=0)
-            Xs = Xs[:, nzm]
-            parts = []
-            for part in (run.train, run.held):
-                Xp, rp = Xs[part], r0[part, int(k)]
-                parts.append((Xp.T @ Xp, Xp.T @ rp, float(rp @ rp)))
+            at = self._pieces(self._width(int(k)))
+            if len(at) == 1:   # on the non-zero columns
+                Xs, gidx = self._channel_columns(int(k))
+                nzm = np.any(Xs != 0, axis=0)
+                Xs = Xs[:, nzm]
+                parts = []
+                for part in (run.train, run.held):
+                    Xp, rp = Xs[part], r0[part, int(k)]
+                    parts.append((Xp.T @ Xp, Xp.T @ rp, float(rp @ rp)))
+            else:   # summed over the pieces on every column, then the non-zero ones kept
+                acc: list[list[Any]] = []
+                for r in at:
+                    Xs, gidx = self._channel_columns(int(k), at=r)
+                    if not acc:
+                        q = Xs.shape[1]
+                        nzm = np.zeros(q, dtype=bool)
+                        acc = [[np.zeros((q, q)), np.zeros(q), 0.0] for _ in range(2)]
+                    nzm |= np.any(Xs != 0, axis=0)
+                    for a, part in zip(acc, (run.train[r], run.held[r])):
+                        Xp, rp = Xs[part], r0[r][part, int(k)]
+                        a[0] += Xp.T @ Xp
+                        a[1] += Xp.T @ rp
+                        a[2] += float(rp @ rp)
+                    del Xs
+                ix = np.ix_(nzm, nzm)
+                parts = [(G[ix], g[nzm], c) for G, g, c in acc]
             local.append((nzm, gidx, parts))
         if self.comm.size == 1:
             out = [(gidx[nzm], parts[0], parts[1]) for nzm, gidx, parts in local]
@@ -150,21 +177,38 @@ class GramSolver:
             b[nz] += w2 * g
         return parts
 
-    def _channel_columns(self, k: int, keys: Sequence[str] | None = None
-                         ) -> tuple[np.ndarray, np.ndarray]:
+    def _width(self, k: int, keys: Sequence[str] | None = None) -> int:
+        """The number of columns on channel k (of ``keys``: see :meth:`_channel_columns`)."""
+        want = None if keys is None else set(keys)
+        return sum(self.candidates_[key].width for key in self._touching[k]
+                   if want is None or key in want)
+
+    def _pieces(self, q: int) -> list[slice]:
+        """Pieces of the fitting grid in which q columns take at most :data:`GRAM_BYTES`
+        (at least :data:`GRAM_MIN_ROWS` samples; one piece for a short run)."""
+        N = int(self.run_.fit_index.size)
+        step = max(GRAM_MIN_ROWS, GRAM_BYTES // (8 * max(int(q), 1)))
+        if N <= step:
+            return [slice(0, N)]
+        return [slice(a, min(N, a + step)) for a in range(0, N, step)]
+
+    def _channel_columns(self, k: int, keys: Sequence[str] | None = None,
+                         at: slice = slice(None)) -> tuple[np.ndarray, np.ndarray]:
         """(the columns on channel k of every candidate that touches it, or of those among
-        ``keys``, (N, q); their global column indices (q,)), in layout order."""
+        ``keys``, (N, q) (at the fitting-grid samples ``at``, a slice); their global column
+        indices (q,)), in layout order."""
         blocks, idx = [], []
         want = None if keys is None else set(keys)
         for key in self._touching[k]:
             if want is not None and key not in want:
                 continue
             c = self.candidates_[key]
-            blocks.append(c.block(int(np.searchsorted(c.channels, k))))
+            blocks.append(c.block(int(np.searchsorted(c.channels, k)), at))
             sl = self._slices[key]
             idx.append(np.arange(sl.start, sl.stop))
         if not blocks:
-            return np.zeros((self.run_.fit_index.size, 0)), np.zeros(0, dtype=int)
+            a0, a1, _ = at.indices(int(self.run_.fit_index.size))
+            return np.zeros((max(a1 - a0, 0), 0)), np.zeros(0, dtype=int)
         if len(blocks) == 1:
             return blocks[0], idx[0]
         return np.concatenate(blocks, axis=1), np.concatenate(idx)
@@ -180,11 +224,27 @@ class GramSolver:
         pos = np.full(self._p, -1)
         pos[idx] = np.arange(idx.size)
         out = np.zeros((idx.size, Z.shape[2]))
+        rows = np.asarray(rows)
+        whole = rows.dtype != bool and bool(np.any(np.diff(rows) <= 0))   # (repeated rows)
         for k in range(Z.shape[1]) if channels is None else channels:
-            Xs, gidx = self._channel_columns(int(k), keys)
-            if gidx.size == 0:
+            at = self._pieces(self._width(int(k), keys))
+            if len(at) == 1 or whole:
+                Xs, gidx = self._channel_columns(int(k), keys)
+                if gidx.size:
+                    out[pos[gidx]] += self.w_[k] ** 2 * (Xs[rows].T @ Z[rows, k, :])
                 continue
-            out[pos[gidx]] += self.w_[k] ** 2 * (Xs[rows].T @ Z[rows, k, :])
+            mask = np.zeros(Z.shape[0], dtype=bool)   # the rows, piece by piece
+            mask[rows] = True
+            acc = None
+            for r in at:
+                Xs, gidx = self._channel_columns(int(k), keys, at=r)
+                if gidx.size == 0:
+                    break
+                mr = mask[r]
+                x = Xs[mr].T @ Z[r][mr, k, :]
+                acc = x if acc is None else acc + x
+            if acc is not None:
+                out[pos[gidx]] += self.w_[k] ** 2 * acc
         return self.comm.allreduce("cross", out)
 
     def _gram_solve(self, A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
@@ -219,7 +279,8 @@ class GramSolver:
             off += c.width
             for j, ch in enumerate(c.channels):
                 if want is None or int(ch) in want:
-                    out[:, ch] += c.block(j) @ th
+                    for r in self._pieces(c.width):
+                        out[r, ch] += c.block(j, r) @ th
         return out
 
     def _dense(self, keys: Sequence[str]) -> np.ndarray:
@@ -434,21 +495,34 @@ class GramSolver:
 
     # ------------------------------------------------------------------ sums over the ranks
     def _span(self, x: np.ndarray) -> float:
-        """max − min of ``x`` over every rank's run (:attr:`comm`)."""
-        hi, lo = self.comm.allreduce("span.max", float(np.max(x)), "max"), \
-            self.comm.allreduce("span.min", float(np.min(x)), "min")
+        """max − min of ``x`` over every rank's run (:attr:`comm`; a column of a file read in
+        pieces, :func:`~pfva_dyn._scratch.pieces`)."""
+        from .._scratch import pieces
+
+        mx, mn = -np.inf, np.inf
+        for r in pieces(x) if x.size else [slice(None)]:   # (empty: np.max's error)
+            mx, mn = np.maximum(mx, np.max(x[r])), np.minimum(mn, np.min(x[r]))
+        mx, mn = float(mx), float(mn)
+        hi, lo = self.comm.allreduce("span.max", mx, "max"), \
+            self.comm.allreduce("span.min", mn, "min")
         return float(hi - lo)
 
-    def _quantile(self, x: np.ndarray, q: float) -> float:
+    def _quantile(self, x: np.ndarray, q: float, overwrite: bool = False) -> float:
         """``np.quantile(x, q)`` of ``x`` over every rank's run (exact: the order statistics
-        it interpolates are gathered, the top ``n (1 − q)`` values of each rank)."""
+        it interpolates are gathered, the top ``n (1 − q)`` values of each rank);
+        ``overwrite``: ``x`` (a float array of this call's own) may be reordered in place
+        instead of copied (a long run's column)."""
         if self.comm.size == 1:
-            return float(np.quantile(x, q))
+            return float(np.quantile(x, q, overwrite_input=overwrite))
         n = int(self.comm.allreduce("quantile.n", int(x.size)))
         h = (n - 1) * q
         lo = int(math.floor(h))
         k = n - lo
-        top = np.sort(np.asarray(x, float).ravel())[-k:]
+        if overwrite and x.dtype == np.float64 and x.ndim == 1:
+            x.sort()
+            top = x[-k:].copy()
+        else:
+            top = np.sort(np.asarray(x, float).ravel())[-k:]
         s = np.sort(np.concatenate(self.comm.allgather("quantile.top", top)))[-k:]
         a, b = float(s[0]), float(s[min(1, k - 1)])
         t = h - lo

@@ -86,7 +86,7 @@ from .library import KINDS, Candidate
 from .modelspec import ModelSpec, _apply_ratio, apply_effects, save_model
 from .noise import bias, noise_floor, rows_floor, verdict
 from .residuals import compare, residual_diagnostics, whiteness_all
-from .scratch import Scratch, release, rows_product, take
+from .scratch import release, rows_product, take
 from .selection import significance
 from .states import PreparedRun
 
@@ -345,8 +345,8 @@ class Identifier(GramSolver, CandidateBuilder):
         :meth:`_states` (one RNEA per sample, in time chunks of the joint states)."""
         joint_states = self._joint_states(robot)
         T = self._states()[0].shape[0]
-        sp = self.run_.meta.get("spilled")   # a spilled run's: in a file, block by block
-        w = None if not sp else Scratch(sp["folder"]).column("transmitted")
+        sc = self._fit_scratch()   # a spilled run's: in a file, block by block
+        w = None if sc is None else sc.column("transmitted")
         out = np.empty((T if w is None else min(T, 1 << 16), robot.n))
         model, data = robot.model, robot.data
         for a in range(0, T, 1 << 16):
@@ -640,8 +640,9 @@ class Identifier(GramSolver, CandidateBuilder):
         else:
             if "t_input" not in c.extra:   # its input's transmitted torque (T,), kept
                 rob = self.cur_robot_
-                c.extra["t_input"] = rows_product(self.run_, self._transmitted(rob),
-                                                  rob.transmission.G[:, self.run_.cmap.index[k]])
+                c.extra["t_input"] = rows_product(
+                    self.run_, self._transmitted(rob),
+                    rob.transmission.G[:, self.run_.cmap.index[k]], self._fit_scratch())
             self._efficiency_columns(c, r, c.extra["t_input"])
         release(self.run_)
         self._assemble(channels=[k])

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from .._scratch import drop
+from .._scratch import mapped, pieces
 from ..model import PFVARobot
 from ..model import effects as fx
 from ..model.effects import InertialDelta, Offset, Payload, RatioError
@@ -54,13 +54,15 @@ class PackedRegressor:
     def nbytes(self) -> int:
         return int(self.packed.nbytes)
 
-    def rows(self, n: int, sel: np.ndarray) -> np.ndarray:
-        """``Y[:, n, sel]``, (N, len(sel)): the values of the dense regressor."""
+    def rows(self, n: int, sel: np.ndarray, at: slice = slice(None)) -> np.ndarray:
+        """``Y[at, n, sel]``, (len(at), len(sel)): the values of the dense regressor at the
+        fitting-grid samples ``at`` (a slice, default all)."""
         p = self.pos[int(n), np.asarray(sel, int)]
-        out = np.zeros((self.shape[0], p.size))
+        a0, a1, _ = at.indices(self.shape[0])
+        out = np.zeros((max(a1 - a0, 0), p.size))
         ok = p >= 0
-        out[:, ok] = self.packed[:, p[ok]]
-        drop(self.packed)   # in a file (a spilled run's): its pages, once read
+        for r in pieces(self.packed, at):   # in a file (a spilled run's): piece by piece
+            out[r.start - a0: r.stop - a0, ok] = self.packed[r, p[ok]]
         return out
 
     def nonzero_rows(self, sel: np.ndarray) -> np.ndarray:
@@ -69,8 +71,8 @@ class PackedRegressor:
         for i in range(self.shape[1]):
             p = self.pos[i, np.asarray(sel, int)]
             p = p[p >= 0]
-            out[i] = bool(p.size) and bool(np.any(self.packed[:, p] != 0))
-            drop(self.packed)
+            out[i] = bool(p.size) and any(bool(np.any(self.packed[r, p] != 0))
+                                          for r in pieces(self.packed))
         return out
 
     def dense(self) -> np.ndarray:
@@ -173,16 +175,25 @@ class Candidate:
         object.__setattr__(self, "m", int(m))
         self.__dict__.pop("Xc", None)
 
-    def block(self, j: int) -> np.ndarray:
-        """The columns (N, k) on the j-th channel it touches (``channels[j]``)."""
+    def block(self, j: int, at: slice = slice(None)) -> np.ndarray:
+        """The columns (N, k) on the j-th channel it touches (``channels[j]``), at the
+        fitting-grid samples ``at`` (a slice, default all)."""
         fac = self.__dict__.get("_fac")
         if fac is None:
-            return self.__dict__["Xc"][:, j, :]
+            Xc = self.__dict__["Xc"]
+            if not mapped(Xc):
+                return Xc[at, j, :]
+            a0, a1, _ = at.indices(Xc.shape[0])
+            out = np.empty((max(a1 - a0, 0),) + Xc.shape[2:])   # in a file: a copy, in pieces
+            for r in pieces(Xc, at):
+                out[r.start - a0: r.stop - a0] = Xc[r, j, :]
+            return out
         src, sel, terms, lin = fac
         s, parts = terms[j]
         out = None
         for n, g in parts:   # in the order of the joints, summed before the scale
-            b = (src.rows(n, sel) if isinstance(src, PackedRegressor) else src[:, n, sel]) * g
+            b = (src.rows(n, sel, at) if isinstance(src, PackedRegressor)
+                 else src[at, n, sel]) * g
             out = b if out is None else out + b
         assert out is not None
         out = out * s

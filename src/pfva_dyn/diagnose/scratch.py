@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from .._scratch import Scratch, drop, mapped
+from .._scratch import Scratch, drop, drop_all, mapped
 
 __all__ = ["Columns", "Scratch", "SPILL_BYTES", "SPILL_WORDS", "FIELDS", "drop", "mapped",
            "read", "read_store", "release", "rows_product", "spill_record", "spill_wanted",
@@ -165,10 +165,13 @@ FIELDS = ("phi", "dphi", "ddphi", "tau", "theta_meas")
 
 def release(run: Any) -> None:
     """Give back the pages of a run's arrays that are in files (its full-rate fields and
-    cached raw-time states): see :meth:`Scratch.release`. Nothing for a run in memory."""
+    cached raw-time states), and of every other array in a scratch file of this process
+    (:func:`~pfva_dyn._scratch.drop_all`: the transmitted torques, the packed regressor,
+    another run's fields): see :meth:`Scratch.release`. Nothing when nothing is in files."""
     for x in [getattr(run, k, None) for k in FIELDS] + list(
             getattr(run, "_cache", {}).get("raw_states", ())):
         drop(x)
+    drop_all()
 
 
 #: Full-rate rows read between two releases by :func:`take` [samples].
@@ -209,18 +212,27 @@ def read(run: Any, x: np.ndarray) -> np.ndarray:
     return out
 
 
-def rows_product(run: Any, x: np.ndarray, g: np.ndarray) -> np.ndarray:
+def rows_product(run: Any, x: np.ndarray, g: np.ndarray, store: Scratch | None = None
+                 ) -> np.ndarray:
     """``x @ g`` of a full-rate (T, n) array of ``run`` and an (n,) vector: of a spilled run
     (``x`` in a file) :data:`TAKE_ROWS` rows at a time, its pages released after each (the
-    same numbers: rows are independent)."""
+    same numbers: rows are independent), written to a file of ``store`` when given (and
+    returned mapped)."""
     if not mapped(x):
         return x @ g
-    out = np.empty(int(x.shape[0]))
-    for a in range(0, int(x.shape[0]), TAKE_ROWS):
-        out[a:a + TAKE_ROWS] = x[a:a + TAKE_ROWS] @ g
+    T = int(x.shape[0])
+    w = None if store is None else store.column("rows_product")
+    out = np.empty(T if w is None else min(T, TAKE_ROWS))
+    for a in range(0, T, TAKE_ROWS):
+        b = min(T, a + TAKE_ROWS)
+        if w is None:
+            out[a:b] = x[a:b] @ g
+        else:
+            out[: b - a] = x[a:b] @ g
+            w.write(out[: b - a])
         drop(x)
         release(run)
-    return out
+    return out if w is None else w.done()
 
 
 def spill_words(meta: dict[str, Any]) -> str | None:
