@@ -47,7 +47,7 @@ def test_a_spilled_run_gives_the_same_diagnosis(robot, kind, tmp_path, monkeypat
                     output_encoder=kind == "encoders")
     a = _ladder(robot, prepare(m, robot, spill=False))
     run = prepare(m, robot, spill=tmp_path)
-    assert isinstance(run.phi, np.memmap) and isinstance(run.tau, np.memmap)
+    assert all(isinstance(x, np.memmap) for x in (run.t, run.phi, run.tau))
     assert run.meta["spilled"]["bytes"] > 0
     assert (run.sampling is not None) == (kind == "irregular")
     assert isinstance(run.theta_meas, np.memmap) == (kind == "encoders")
@@ -262,6 +262,6 @@ def test_columns_and_joins_in_files_equal_those_in_memory(robot, tmp_path):
     assert r1.meta["spilled"]["fields"] == ["phi", "dphi", "ddphi", "tau", "theta_meas"]
     assert r1.meta["spilled"]["bytes"] == sum(getattr(r1, k).nbytes for k in
                                               r1.meta["spilled"]["fields"])
-    for k in ("phi", "dphi", "ddphi", "tau", "theta_meas"):
+    for k in ("t", "phi", "dphi", "ddphi", "tau", "theta_meas"):
         assert isinstance(getattr(r1, k), np.memmap), k
         np.testing.assert_array_equal(getattr(r1, k), getattr(r0, k))

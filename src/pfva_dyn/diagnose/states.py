@@ -244,8 +244,8 @@ class PreparedRun:
         How an irregular run was resampled (:mod:`~.estimation`): predictions are evaluated
         at the raw sample times and resampled alike. ``None`` for a uniform run.
 
-    A long run's ``phi``, ``dphi``, ``ddphi``, ``tau`` (and ``theta_meas``) may be read-only
-    file mappings (:class:`numpy.memmap`, ``meta["spilled"]``: see :func:`prepare`'s
+    A long run's ``t``, ``phi``, ``dphi``, ``ddphi``, ``tau`` (and ``theta_meas``) may be
+    read-only file mappings (:class:`numpy.memmap`, ``meta["spilled"]``: see :func:`prepare`'s
     ``spill``); they are read like arrays.
     """
 
@@ -479,7 +479,7 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
                         "whiteness_dt": wstep * step * dt,
                         "edge_rule": "given" if edge is not None else
                         "settling length of the filter's impulse response (1e-3 of its peak)"}
-    return {"t": m.t.copy(), "phi": phi, "dphi": dphi, "ddphi": ddphi, "tau": tau,
+    return {"t": m.t.copy() if sc is None else sc.put("t", m.t), "phi": phi, "dphi": dphi, "ddphi": ddphi, "tau": tau,
             "theta": theta, "meta": meta, "sos": sos, "padlen": padlen, "idx": idx,
             "wstep": wstep, "dt": dt, "cutoff_hz": cutoff_hz, "sampling": sampling,
             "t_raw": None if sampling is None else raw.t.copy()}
@@ -783,6 +783,7 @@ def _join(parts: list[dict[str, Any]], vparts: list[dict[str, Any]], runs: list[
             (p["sampling"], p["t"] + sh, (p["t"] if p["t_raw"] is None else p["t_raw"]) + sh)
             for p, sh in zip(allp, shifts)])
     a = parts[0]
-    return PreparedRun(np.concatenate(tcat), cat["phi"], cat["dphi"], cat["ddphi"], cat["tau"],
+    tt = np.concatenate(tcat) if sc is None else sc.concat("t", tcat)
+    return PreparedRun(tt, cat["phi"], cat["dphi"], cat["ddphi"], cat["tau"],
                        cat["theta"], cm, meta, a["sos"], a["padlen"], np.concatenate(idx),
                        ~hh, hh, a["wstep"], tuple(segs), sampling=sampling)
