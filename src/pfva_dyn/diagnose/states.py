@@ -479,10 +479,10 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
                         "whiteness_dt": wstep * step * dt,
                         "edge_rule": "given" if edge is not None else
                         "settling length of the filter's impulse response (1e-3 of its peak)"}
-    return {"t": m.t.copy() if sc is None else sc.put("t", m.t), "phi": phi, "dphi": dphi, "ddphi": ddphi, "tau": tau,
-            "theta": theta, "meta": meta, "sos": sos, "padlen": padlen, "idx": idx,
-            "wstep": wstep, "dt": dt, "cutoff_hz": cutoff_hz, "sampling": sampling,
-            "t_raw": None if sampling is None else raw.t.copy()}
+    return {"t": m.t.copy() if sc is None else sc.put("t", m.t), "phi": phi, "dphi": dphi,
+            "ddphi": ddphi, "tau": tau, "theta": theta, "meta": meta, "sos": sos,
+            "padlen": padlen, "idx": idx, "wstep": wstep, "dt": dt, "cutoff_hz": cutoff_hz,
+            "sampling": sampling, "t_raw": None if sampling is None else raw.t.copy()}
 
 
 def _output_encoders(m: _meas.Measurement, robot: PFVARobot) -> np.ndarray:
