@@ -80,15 +80,18 @@ class CandidateBuilder(SwitchColumns):
             return (self._grid_of(lambda rows: cols(rows) * sc, T)[:, None, :],
                     np.array([k]), m)
 
-        def add(c: Candidate) -> None:
-            cands[c.key] = c
+        def add(c: Candidate) -> None:   # (a spilled run's columns to its files at once)
+            cands[c.key] = self._keep(c)
 
         stage = getattr(self, "stage_progress", None)
 
         def channel(k: int) -> list[Candidate]:
             """The candidates of channel k (independent of the other channels)."""
             out: list[Candidate] = []
-            add = out.append
+
+            def add(c: Candidate) -> None:   # (a spilled run's columns to its files at once)
+                out.append(self._keep(c))
+
             j, role = cm.joints[k], cm.roles[k]
             if stage is not None:
                 stage(f"candidate columns: channel {k + 1} of {m} ({cm.channels[k]})")
@@ -144,7 +147,7 @@ class CandidateBuilder(SwitchColumns):
         if self.comm.size > 1:
             for k in range(m):
                 for c in channel(k):
-                    cands[c.key] = self._keep(c)
+                    cands[c.key] = c
         else:
             from threadpoolctl import threadpool_limits
 
@@ -155,7 +158,7 @@ class CandidateBuilder(SwitchColumns):
                     ThreadPoolExecutor(nth) as ex:
                 for group in ex.map(channel, range(m)):
                     for c in group:
-                        cands[c.key] = self._keep(c)
+                        cands[c.key] = c
         if "coupled_viscous" in kinds:
             for i in tr.pfva_joint:
                 j = tr.joint_names[i]
@@ -188,8 +191,6 @@ class CandidateBuilder(SwitchColumns):
             self._link_candidates(robot, joint_states, T, add)
         if "ratio" in kinds:
             self._ratio_candidates(robot, add)
-        for c in cands.values():
-            self._keep(c)
         release(self.run_)
         return cands
 

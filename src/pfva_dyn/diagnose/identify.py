@@ -312,9 +312,9 @@ class Identifier(GramSolver, CandidateBuilder):
         T = self._states()[0].shape[0]
         joint_states = self._joint_states(robot)
         trq = self._transmitted(robot) if "efficiency" in self.kinds else None
-        self._base_fit = self._grid_chunks(
+        self._base_fit = self._grid_chunks(   # (a spilled run's in a file)
             lambda a, b: cm.to_channels(self._base_inputs(robot, slice(a, b))), T,
-            progress=False)
+            progress=False, store=self._fit_scratch())
         self.candidates_ = self._library(robot, joint_states, trq)
         del trq   # full-rate temporary: only the fitting grid is kept
         self._assemble()

@@ -315,8 +315,12 @@ class PreparedRun:
         if not mapped(self.tau):
             return self.tau[self.fit_index]
         got = self._cache.get("tau_fit")
-        if got is None or got[0] is not self.tau:
-            got = self._cache["tau_fit"] = (self.tau, take(self, self.tau, self.fit_index))
+        if got is None or got[0] is not self.tau:   # (in a file of the run's folder too)
+            x = take(self, self.tau, self.fit_index)
+            sp = self.meta.get("spilled")
+            if sp:
+                x = Scratch(sp["folder"]).put("tau_fit", x)
+            got = self._cache["tau_fit"] = (self.tau, x)
         return got[1]
 
 
