@@ -132,8 +132,8 @@ class CandidateBuilder(SwitchColumns):
                 c = Candidate("efficiency", j, role, ["inv_eta_forward_minus_1",
                                                       "eta_backdrive_minus_1"], None,
                               _EVIDENCE["efficiency"], {f"ratio@{j}.{role}"}, {"channel": k})
-                self._efficiency_columns(c, r_k, rows_product(
-                    self.run_, trq, tr.G[:, cm.index[k]], self._fit_scratch()))
+                self._efficiency_columns(c, r_k, rows_product(trq, tr.G[:, cm.index[k]],
+                                                              self._fit_scratch()))
                 add(c)
             release(self.run_)   # a spilled run's pages read for this channel
             return out
@@ -314,7 +314,7 @@ class CandidateBuilder(SwitchColumns):
         fixed = self._grid_of(fixed_at, T)
         tr_ = run.train
         delta = c.extra["delta"]
-        a = read(run, v)   # (a copy read in pieces if spilled: made absolute in place)
+        a = read(v)   # (a copy read in pieces if spilled: made absolute in place)
         a = np.abs(a, out=a) if a is not v else np.abs(v)
         vmax = self._quantile(a, 0.99, overwrite=True) or 1.0
         del a

@@ -169,8 +169,7 @@ def lowpass(run: Any, x: np.ndarray, *, chunk: int | None = None,
             if b <= a:
                 continue
             y = filtfilt(sos, x[w0:w1], min(pad, w1 - w0 - 1))
-            drop(x)
-            release(run)
+            release(run)   # (``x`` in a file of the run's: its pages of this window)
             out[a:b] = y[src - w0]
     return out
 
@@ -242,29 +241,30 @@ def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
             p = min(pad, x.shape[0] - 1)
             y = filtfilt(sos, x, p)
             del x
+            tail = y.shape[1:]
             if store is not None:   # the picks follow each other: rows appended in order
                 if w is None:
-                    w, out = store.column("grid_columns"), np.zeros((0,) + y.shape[1:])
+                    w = store.column("grid_columns")
                 if pick[0] > wrote:   # rows no window reaches: zero, as in memory
-                    w.write(np.zeros((int(pick[0]) - wrote,) + y.shape[1:]))
+                    w.write(np.zeros((int(pick[0]) - wrote,) + tail))
                 w.write(y[fi[pick] - w0])
                 wrote = int(pick[-1]) + 1
             else:
                 if out is None:
-                    out = np.zeros((fi.size,) + y.shape[1:])
+                    out = np.zeros((fi.size,) + tail)
                 out[pick] = y[fi[pick] - w0]
             done += c1 - c0
             if progress is not None:
                 progress(done, T)
+    if w is not None:
+        if wrote < fi.size:
+            w.write(np.zeros((fi.size - wrote,) + tail))
+        return w.done().reshape((fi.size,) + tail)
     if out is None:
         if fi.size or not T:
             raise ValueError("the run has no fitting-grid samples")
         # nothing selected (a validation run's training part): no rows, the columns' shape
         return np.zeros((0,) + np.asarray(fn(0, 1), dtype=float).shape[1:])
-    if w is not None:
-        if wrote < fi.size:
-            w.write(np.zeros((fi.size - wrote,) + out.shape[1:]))
-        return w.done().reshape((fi.size,) + out.shape[1:])
     return out
 
 

@@ -641,8 +641,8 @@ class Identifier(GramSolver, CandidateBuilder):
             if "t_input" not in c.extra:   # its input's transmitted torque (T,), kept
                 rob = self.cur_robot_
                 c.extra["t_input"] = rows_product(
-                    self.run_, self._transmitted(rob),
-                    rob.transmission.G[:, self.run_.cmap.index[k]], self._fit_scratch())
+                    self._transmitted(rob), rob.transmission.G[:, self.run_.cmap.index[k]],
+                    self._fit_scratch())
             self._efficiency_columns(c, r, c.extra["t_input"])
         release(self.run_)
         self._assemble(channels=[k])

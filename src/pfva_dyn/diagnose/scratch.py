@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from .._scratch import Scratch, drop, drop_all, mapped
+from .._scratch import Scratch, drop, drop_all, mapped, pieces
 
 __all__ = ["Columns", "Scratch", "SPILL_BYTES", "SPILL_WORDS", "FIELDS", "drop", "mapped",
            "read", "read_store", "release", "rows_product", "spill_record", "spill_wanted",
@@ -199,39 +199,32 @@ def take(run: Any, x: np.ndarray, idx: np.ndarray) -> np.ndarray:
     return out
 
 
-def read(run: Any, x: np.ndarray) -> np.ndarray:
-    """A full-rate array of ``run`` (or a view of one: an input's column) in memory: of a
-    spilled run a copy read :data:`TAKE_ROWS` rows at a time, its pages released after each
-    (a column of a (T, m) file touches every page); else ``x`` itself."""
+def read(x: np.ndarray) -> np.ndarray:
+    """A full-rate array (or a view of one: an input's column) in memory: of a file a copy
+    read in :func:`~pfva_dyn._scratch.pieces`, its pages given back after each (a column of
+    a (T, m) file touches every page); else ``x`` itself."""
     if not mapped(x):
         return x
     out = np.empty(x.shape, dtype=x.dtype)
-    for a in range(0, int(x.shape[0]), TAKE_ROWS):
-        out[a:a + TAKE_ROWS] = x[a:a + TAKE_ROWS]
-        release(run)
+    for r in pieces(x):
+        out[r] = x[r]
     return out
 
 
-def rows_product(run: Any, x: np.ndarray, g: np.ndarray, store: Scratch | None = None
-                 ) -> np.ndarray:
-    """``x @ g`` of a full-rate (T, n) array of ``run`` and an (n,) vector: of a spilled run
-    (``x`` in a file) :data:`TAKE_ROWS` rows at a time, its pages released after each (the
-    same numbers: rows are independent), written to a file of ``store`` when given (and
-    returned mapped)."""
+def rows_product(x: np.ndarray, g: np.ndarray, store: Scratch | None = None) -> np.ndarray:
+    """``x @ g`` of a full-rate (T, n) array and an (n,) vector: of a file in
+    :func:`~pfva_dyn._scratch.pieces`, its pages given back after each (the same numbers:
+    rows are independent), written to a file of ``store`` when given (and returned
+    mapped)."""
     if not mapped(x):
         return x @ g
-    T = int(x.shape[0])
     w = None if store is None else store.column("rows_product")
-    out = np.empty(T if w is None else min(T, TAKE_ROWS))
-    for a in range(0, T, TAKE_ROWS):
-        b = min(T, a + TAKE_ROWS)
+    out = np.empty(int(x.shape[0])) if w is None else None
+    for r in pieces(x):
         if w is None:
-            out[a:b] = x[a:b] @ g
+            out[r] = x[r] @ g
         else:
-            out[: b - a] = x[a:b] @ g
-            w.write(out[: b - a])
-        drop(x)
-        release(run)
+            w.write(x[r] @ g)
     return out if w is None else w.done()
 
 
