@@ -1,4 +1,4 @@
-"""Communicators for ranks in lockstep (pfva_dyn.diagnose.comm): serial, threads, Dask.
+"""Communicators for ranks in lockstep (pfva_dyn.diagnose.selection.comm): serial, threads, Dask.
 
 The sums are checked bit for bit against an explicit left fold in rank order, with the ranks
 made to arrive in other orders (sleeps); a case whose float sum depends on the order
@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 from numpy.testing import assert_array_equal
 
-from pfva_dyn.diagnose.comm import DaskReducer, LockstepError, SerialComm, thread_group
+from pfva_dyn.diagnose.selection.comm import DaskReducer, LockstepError, SerialComm, thread_group
 
 # ------------------------------------------------------------------------------- helpers
 
@@ -358,7 +358,7 @@ def test_dask_reducer_equals_thread_group_bit_for_bit(client):
 
 def _ranks_in_threads(fn, comms):
     """Ranks ``comms`` in one task, each in a thread started in a copy of the task's context
-    (as :func:`pfva_dyn.diagnose.shards` runs them)."""
+    (as :func:`pfva_dyn.diagnose.runs.shards` runs them)."""
     from concurrent.futures import ThreadPoolExecutor
 
     with ThreadPoolExecutor(len(comms)) as ex:

@@ -1,7 +1,7 @@
 """The data-driven default cutoff depends on the excitation, not on the run length, the sensor
 noise or the spectral leakage of a run that does not end where it began (issue 13).
 
-Properties of :func:`~pfva_dyn.diagnose.estimation.excitation_bandwidth` on signals whose band
+Properties of :func:`~pfva_dyn.diagnose.states.excitation_bandwidth` on signals whose band
 is known, then the whole state estimation (``prepare`` with defaults) on generated runs that
 differ only in length and in their sensors.
 """
@@ -16,7 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pfva_dyn.diagnose import generate, prepare
-from pfva_dyn.diagnose.estimation import default_cutoff, excitation_bandwidth
+from pfva_dyn.diagnose.states.estimation import default_cutoff, excitation_bandwidth
 from pfva_dyn.model import arm3r, example_robot
 
 DT = 2e-3

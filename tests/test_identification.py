@@ -184,7 +184,7 @@ def test_add_one_call_save_load_roundtrip(tmp_path):
 def test_consistent_link_parameters():
     """Exported link parameters are physically consistent (positive definite pseudo-inertia)
     and, where a consistent set predicts the same torques, reach it."""
-    from pfva_dyn.diagnose import export as I
+    from pfva_dyn.diagnose.library import export as I
 
     rng = np.random.default_rng(0)
     n = 3

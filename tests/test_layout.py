@@ -21,6 +21,14 @@ RANK = {"_atomic": -1, "_dask": -1, "_scratch": -1, "model": 0, "measure": 0, "d
         "simulate": 2, "diagnose": 3, "studies": 3, "view": 4, "bench": 5, "cli": 6}
 
 
+# the rooms of a diagnosis, inside ``diagnose/``, in the order a run goes through them: a
+# sub-stage may import only sub-stages of lower rank (and itself). ``synthetic`` (runs with
+# hidden effects) stands on the library and the states; the package ``__init__`` re-exports
+# them all.
+DIAGNOSE_RANK = {"long": 0, "states": 1, "library": 2, "synthetic": 3, "selection": 3,
+                 "runs": 4, "report": 5}
+
+
 def _module_name(path: Path) -> str:
     rel = path.relative_to(SRC.parent).with_suffix("")
     parts = list(rel.parts)
@@ -85,6 +93,11 @@ def _stage(mod: str) -> str | None:
     return parts[1] if len(parts) > 1 and parts[1] in RANK else None
 
 
+def _substage(mod: str) -> str | None:
+    parts = mod.split(".")
+    return parts[2] if len(parts) > 2 and parts[1] == "diagnose" else None
+
+
 def test_tree_has_the_stages():
     for stage in RANK:
         if stage.startswith("_"):
@@ -114,6 +127,37 @@ def test_imports_follow_the_stage_order():
             if RANK[t] >= RANK[s]:
                 bad.append(f"{mod} ({s}) -> {d} ({t})")
     assert not bad, "imports against the stage order:\n" + "\n".join(sorted(bad))
+
+
+def test_diagnose_has_its_sub_stages():
+    diag = SRC / "diagnose"
+    for sub, _ in sorted(DIAGNOSE_RANK.items(), key=lambda kv: kv[1]):
+        path = diag / sub
+        assert (path / "__init__.py").is_file() or path.with_suffix(".py").is_file(), \
+            f"missing diagnose sub-stage {sub}"
+    flat = sorted(p.name for p in diag.glob("*.py"))
+    assert flat == ["__init__.py", "synthetic.py"], f"modules outside the sub-stages: {flat}"
+    subs = sorted(p.name for p in diag.iterdir() if (p / "__init__.py").is_file())
+    assert subs == sorted(k for k in DIAGNOSE_RANK if k != "synthetic"), subs
+    assert all(_substage(m) in DIAGNOSE_RANK for m in MODULES if m.startswith(
+        "pfva_dyn.diagnose.")), "a diagnose module outside the sub-stages"
+
+
+def _against(rank: dict[str, int], stage_of, edges: dict[str, set[str]]) -> list[str]:
+    """Imports from a (sub-)stage to one of the same or higher rank but itself."""
+    bad = []
+    for mod, deps in edges.items():
+        s = stage_of(mod)
+        for d in deps:
+            t = stage_of(d)
+            if s is not None and t is not None and t != s and rank[t] >= rank[s]:
+                bad.append(f"{mod} ({s}) -> {d} ({t})")
+    return sorted(bad)
+
+
+def test_diagnose_imports_follow_the_sub_stage_order():
+    bad = _against(DIAGNOSE_RANK, _substage, EDGES)
+    assert not bad, "imports against the order of diagnose's sub-stages:\n" + "\n".join(bad)
 
 
 def _cycles(edges: dict[str, set[str]]) -> list[list[str]]:
@@ -168,6 +212,16 @@ def test_checker_catches_violations():
     assert _resolve("pfva_dyn.model", node) == ["pfva_dyn.model.effects"]
     node = ast.parse("from ..model import PFVARobot, effects").body[0]
     assert _resolve("pfva_dyn.dynamics.fast", node) == ["pfva_dyn.model", "pfva_dyn.model.effects"]
+    node = ast.parse("from ..states.noise import bias").body[0]
+    assert _resolve("pfva_dyn.diagnose.selection.identify", node) \
+        == ["pfva_dyn.diagnose.states.noise"]
+    back = {"pfva_dyn.diagnose.states.noise": {"pfva_dyn.diagnose.selection.gram"},
+            "pfva_dyn.diagnose.selection.gram": {"pfva_dyn.diagnose.long.scratch"},
+            "pfva_dyn.diagnose.synthetic": {"pfva_dyn.diagnose.selection"}}
+    assert _against(DIAGNOSE_RANK, _substage, back) == [
+        "pfva_dyn.diagnose.states.noise (states) -> pfva_dyn.diagnose.selection.gram "
+        "(selection)",
+        "pfva_dyn.diagnose.synthetic (synthetic) -> pfva_dyn.diagnose.selection (selection)"]
 
 
 @pytest.mark.parametrize("a,b", [("model", "measure"), ("measure", "model"),

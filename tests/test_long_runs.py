@@ -16,8 +16,9 @@ import numpy as np
 import pytest
 
 from pfva_dyn.diagnose import Identifier, generate, prepare
-from pfva_dyn.diagnose.chunks import grid_columns, overlap_samples, windows
-from pfva_dyn.diagnose.runs import _dask_map, prepare_runs, run_files
+from pfva_dyn.diagnose.long.chunks import grid_columns, overlap_samples, windows
+from pfva_dyn.diagnose.runs import prepare_runs, run_files
+from pfva_dyn.diagnose.runs.sources import _dask_map
 from pfva_dyn.measure import Measurement, read_measurement, write_measurement
 from pfva_dyn.model import arm3r
 from pfva_dyn.model.effects import Coulomb, Viscous
@@ -75,7 +76,7 @@ def test_grams_summed_over_pieces_of_the_grid_equal_the_whole(robot, monkeypatch
     """A long run's channel columns are formed piece by piece of the fitting grid for the
     Grams, the cross products and the predictions (gram.GRAM_BYTES): the same ranking,
     ladder, Grams and fit (to rounding) as with the whole grid at once."""
-    import pfva_dyn.diagnose.gram as gram
+    import pfva_dyn.diagnose.selection.gram as gram
 
     m, _ = generate(robot, HIDDEN, duration=20.0, dt=2e-3, seed=7)
     run = prepare(m, robot)
@@ -163,8 +164,8 @@ def test_grid_columns_equal_whole_filter(robot):
 def test_grid_columns_written_to_a_file_equal_those_in_memory(robot, five, tmp_path):
     """``store=``: the rows written window by window to a file are the array in memory, bit
     for bit (of a run of five joined segments, with a selection and one window per segment)."""
-    from pfva_dyn.diagnose.estimation import sample_states
-    from pfva_dyn.diagnose.scratch import Scratch, mapped
+    from pfva_dyn.diagnose.long.scratch import Scratch, mapped
+    from pfva_dyn.diagnose.states.estimation import sample_states
 
     run = prepare(five, robot, cutoff_hz=4.0)
     phi, dphi, _ = sample_states(run)   # at the samples the column functions are given
@@ -360,8 +361,8 @@ def test_sparse_signal_filtered_as_impulses_equals_the_whole_filter(robot, jitte
     """The switch updates are zero but near reversals: filtered as impulse responses (and the
     segment ends in windows) they equal the whole filter, on both segments of a validated
     run, at its edges and at the join."""
-    from pfva_dyn.diagnose.chunks import sparse_on_grid
-    from pfva_dyn.diagnose.estimation import sample_states, to_run_grid
+    from pfva_dyn.diagnose.long.chunks import sparse_on_grid
+    from pfva_dyn.diagnose.states.estimation import sample_states, to_run_grid
 
     ms = [generate(robot, [], duration=12.0, dt=2e-3, seed=s, jitter=jitter)[0] for s in (1, 2)]
     run = prepare(ms[0], robot, validation=ms[1])
@@ -421,8 +422,8 @@ def test_sparse_columns_equal_the_dense_ones(robot, jitter):
     """The switch groups' columns formed a few at a time over the rows they reach (a sparse
     matrix) equal the dense impulse responses, at the edges and the join of a validated run
     too, for groups in any order."""
-    from pfva_dyn.diagnose.chunks import sparse_columns, sparse_on_grid
-    from pfva_dyn.diagnose.estimation import sample_states
+    from pfva_dyn.diagnose.long.chunks import sparse_columns, sparse_on_grid
+    from pfva_dyn.diagnose.states.estimation import sample_states
 
     ms = [generate(robot, [], duration=12.0, dt=2e-3, seed=s, jitter=jitter)[0] for s in (3, 4)]
     run = prepare(ms[0], robot, validation=ms[1])

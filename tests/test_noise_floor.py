@@ -253,8 +253,8 @@ def test_cli_weighting_option():
 def test_estimation_building_blocks():
     """Encoder step and torque noise read from raw samples; the resampling weights reproduce
     np.interp; the excitation band of a 0.5 Hz Fourier series is found."""
-    from pfva_dyn.diagnose.estimation import Sampling, excitation_bandwidth
-    from pfva_dyn.diagnose.sensors import encoder_resolution, raw_noise_std
+    from pfva_dyn.diagnose.states.estimation import Sampling, excitation_bandwidth
+    from pfva_dyn.diagnose.states.sensors import encoder_resolution, raw_noise_std
 
     rng = np.random.default_rng(0)
     t = np.arange(10000) * 2e-3
@@ -290,8 +290,8 @@ def test_whiteness_is_judged_against_the_noise_own_autocorrelation():
     sine at the noise's own level is always caught."""
     from scipy.signal import sosfiltfilt
 
-    from pfva_dyn.diagnose.estimation import butter_sos, noise_autocorrelations
-    from pfva_dyn.diagnose.residuals import autocorrelation, whiteness
+    from pfva_dyn.diagnose.selection.residuals import autocorrelation, whiteness
+    from pfva_dyn.diagnose.states.estimation import butter_sos, noise_autocorrelations
 
     dt, fc = 2e-3, 2.0
     sos = butter_sos(fc, dt)
@@ -337,7 +337,7 @@ def test_encoder_error_includes_jitter_beyond_one_count():
     """A quantized encoder that jitters by several counts is as noisy as its jitter (fourth
     differences), one that does not keeps step/√12, on a slow and on a fast shaft; a smooth
     unquantized motor-shaft angle is not read as noise."""
-    from pfva_dyn.diagnose.sensors import encoder_resolution
+    from pfva_dyn.diagnose.states.sensors import encoder_resolution
 
     rng = np.random.default_rng(2)
     t = np.arange(200_000) * 1e-3
@@ -382,7 +382,7 @@ def test_a_colour_too_small_to_matter_is_white_and_one_hidden_in_the_rms_is_not(
     tolerance (1.14x) is still caught by its colour (0.24 at 2 minutes)."""
     from scipy.signal import lfilter
 
-    from pfva_dyn.diagnose.residuals import MIN_COLOUR, whiteness
+    from pfva_dyn.diagnose.selection.residuals import MIN_COLOUR, whiteness
 
     rng = np.random.default_rng(4)
     e = rng.normal(size=20000)
@@ -406,7 +406,7 @@ def test_runs_fitted_together_each_have_their_own_floor():
     model's residual is at the pooled floor (the first run's floor for every run called it
     1.8x above on a real arm: one louder run)."""
     from pfva_dyn.diagnose import noise_floor
-    from pfva_dyn.diagnose.noise import rows_floor
+    from pfva_dyn.diagnose.states.noise import rows_floor
 
     runs = [generate(R3, [fx.Viscous("joint2", "fa", 0.3)], duration=10.0, dt=2e-3,
                      seed=20 + s, torque_noise=0.005 * (3 if s == 2 else 1),

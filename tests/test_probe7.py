@@ -31,7 +31,7 @@ import pytest
 
 from pfva_dyn.cli.diagnose import main
 from pfva_dyn.diagnose import generate, prepare
-from pfva_dyn.diagnose.shards import fit_shards
+from pfva_dyn.diagnose.runs.shards import fit_shards
 from pfva_dyn.measure import Measurement, MeasurementError, write_measurement
 from pfva_dyn.model import arm3r
 from pfva_dyn.model.effects import Viscous
@@ -118,7 +118,7 @@ def test_a_validation_run_is_never_fitted_too(robot, tmp_path, capsys, monkeypat
 _FRESH = """
 import sys, threading
 from pfva_dyn.diagnose import generate, prepare
-from pfva_dyn.diagnose.shards import fit_shards
+from pfva_dyn.diagnose.runs.shards import fit_shards
 from pfva_dyn.model import arm3r
 from pfva_dyn.model.effects import Viscous
 rob = arm3r.robot(case=3)

@@ -92,8 +92,7 @@ def test_every_option_a_message_suggests_exists():
     opts = {o for s in sub.choices.values() for a in s._actions for o in a.option_strings}
     opts |= {o for a in p._actions for o in a.option_strings}
     files = [SRC / "cli" / "diagnose.py", *sorted((SRC / "measure").glob("*.py")),
-             SRC / "diagnose" / "states.py", SRC / "diagnose" / "free_run.py",
-             SRC / "diagnose" / "export.py", SRC / "model" / "robot.py",
+             *sorted((SRC / "diagnose").rglob("*.py")), SRC / "model" / "robot.py",
              SRC / "model" / "spec" / "urdf.py"]
     named = set()
     for f in files:

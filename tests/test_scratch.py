@@ -1,4 +1,4 @@
-"""A long run's full-rate states and torques kept on disk (diagnose/scratch.py).
+"""A long run's full-rate states and torques kept on disk (diagnose/long/scratch.py).
 
 * A spilled run (``prepare(spill=...)``) is diagnosed to the same numbers, bit for bit, as the
   run in memory: uniform, irregular (its raw-time states spilled too) and with output
@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 
 from pfva_dyn.diagnose import Identifier, generate, prepare
-from pfva_dyn.diagnose.scratch import Scratch, mapped, spill_wanted, take
-from pfva_dyn.diagnose.shards import fit_shards
+from pfva_dyn.diagnose.long.scratch import Scratch, mapped, spill_wanted, take
+from pfva_dyn.diagnose.runs.shards import fit_shards
 from pfva_dyn.model import arm3r
 from pfva_dyn.model.effects import Coulomb, Viscous
 
@@ -40,7 +40,7 @@ def _ladder(robot, run):
 @pytest.mark.parametrize("kind", ["uniform", "irregular", "encoders"])
 def test_a_spilled_run_gives_the_same_diagnosis(robot, kind, tmp_path, monkeypatch):
     import pfva_dyn._scratch as low
-    import pfva_dyn.diagnose.candidates as cb
+    import pfva_dyn.diagnose.library.candidates as cb
 
     m, _ = generate(robot, HIDDEN, duration=8.0, dt=2e-3, seed=41,
                     jitter=0.3 if kind == "irregular" else 0.0,
@@ -202,7 +202,7 @@ def test_a_log_read_into_files_is_prepared_to_the_same_arrays(robot, fmt, tmp_pa
     CSV, column by column) holds the same columns, mapped, with ``t`` in memory; prepared
     spilled (every state made column by column into files) it gives the in-memory run's
     arrays bit for bit, also resampled from irregular times, and leaves no file behind."""
-    from pfva_dyn.diagnose.scratch import read_store
+    from pfva_dyn.diagnose.long.scratch import read_store
     from pfva_dyn.measure import read_measurement, write_measurement
 
     m, _ = generate(robot, HIDDEN, duration=6.0, dt=2e-3, seed=44,
@@ -236,7 +236,7 @@ def test_columns_and_joins_in_files_equal_those_in_memory(robot, tmp_path):
     """Columns set one at a time are the same (T, k) array in memory and in a file; a stack
     with a missing column fills it with NaN; several spilled runs are joined in a file
     (``Scratch.concat``) to the arrays of the runs joined in memory."""
-    from pfva_dyn.diagnose.scratch import Columns
+    from pfva_dyn.diagnose.long.scratch import Columns
 
     rng = np.random.default_rng(2)
     x = rng.normal(size=(1000, 3))

@@ -1,4 +1,4 @@
-"""Several runs diagnosed as lockstep ranks (diagnose/shards.py), one rank per run.
+"""Several runs diagnosed as lockstep ranks (diagnose/runs/shards.py), one rank per run.
 
 * The ranks (threads) give the model, the ranking and the ladder of the runs prepared
   together and fitted as one run (to rounding; the definitions that differ are in the
@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from pfva_dyn.diagnose import Identifier, generate, prepare
-from pfva_dyn.diagnose.comm import LockstepError
-from pfva_dyn.diagnose.shards import LightRun, fit_shards
+from pfva_dyn.diagnose.runs.shards import LightRun, fit_shards
+from pfva_dyn.diagnose.selection.comm import LockstepError
 from pfva_dyn.measure import Measurement
 from pfva_dyn.model import arm3r
 from pfva_dyn.model.effects import Coulomb, Viscous

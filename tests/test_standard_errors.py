@@ -1,4 +1,4 @@
-"""Standard errors of the least-squares core (:class:`~pfva_dyn.diagnose.gram.GramSolver`).
+"""Standard errors of the least-squares core (:class:`~pfva_dyn.diagnose.selection.GramSolver`).
 
 The parameter stds are the sandwich of the per-channel Grams: each channel with its own
 residual variance and the autocorrelation inflation of its own residual. Checked by Monte
@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter
 
-from pfva_dyn.diagnose.comm import SerialComm
-from pfva_dyn.diagnose.gram import GramSolver
 from pfva_dyn.diagnose.library import Candidate
+from pfva_dyn.diagnose.selection.comm import SerialComm
+from pfva_dyn.diagnose.selection.gram import GramSolver
 
 N = 4000   # fitting-grid samples
 RHO = 0.8  # AR(1) coefficient of the second channel's noise

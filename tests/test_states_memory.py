@@ -15,8 +15,8 @@ import pytest
 from scipy.signal import butter
 
 from pfva_dyn.diagnose import chunks, generate, prepare
-from pfva_dyn.diagnose.estimation import estimate_states, smooth_derivatives
-from pfva_dyn.diagnose.sensors import fuse_output_encoders, raw_noise_std
+from pfva_dyn.diagnose.states.estimation import estimate_states, smooth_derivatives
+from pfva_dyn.diagnose.states.sensors import fuse_output_encoders, raw_noise_std
 from pfva_dyn.model import arm3r
 from pfva_dyn.model.effects import Viscous
 
@@ -116,7 +116,7 @@ def test_raw_states_of_an_irregular_run_are_the_whole_spline(robot):
     are spline-interpolated column by column: the numbers of one spline over all columns."""
     from scipy.interpolate import CubicSpline
 
-    from pfva_dyn.diagnose.estimation import sample_states
+    from pfva_dyn.diagnose.states.estimation import sample_states
 
     m, _ = generate(robot, [], duration=4.0, dt=2e-3, seed=8, jitter=0.2)
     v, _ = generate(robot, [], duration=3.0, dt=2e-3, seed=9, jitter=0.2)

@@ -12,7 +12,7 @@ until it goes), and the private folder is removed with its :class:`Scratch`.
 :func:`drop_all` gives back the pages of every array mapped by this process's scratches.
 
 The measure stage reads long logs into such files (``read_measurement(store=...)``); the
-diagnosis keeps its full-rate states there (:mod:`pfva_dyn.diagnose.scratch`).
+diagnosis keeps its full-rate states there (:mod:`pfva_dyn.diagnose.long.scratch`).
 """
 
 from __future__ import annotations

@@ -59,6 +59,6 @@ def spill_options(args: Any) -> tuple[bool | None, str | None]:
         raise ValueError(f"--scratch {scratch!r}: no such folder (expected an existing folder "
                          "on a disk for a long run's full-rate arrays)")
     when = getattr(args, "spill", "auto")
-    from ..diagnose.scratch import SPILL_WORDS
+    from ..diagnose.long import SPILL_WORDS
 
     return SPILL_WORDS[when], scratch

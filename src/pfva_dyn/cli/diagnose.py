@@ -20,7 +20,7 @@ have no residual channel). ``--map`` is a column-map file or ``panda_gaz2019``.
 Several ``--data`` runs (or a folder of runs: a folder given without ``--map``, every
 ``.csv``/``.parquet``/``.pq`` file in it one run; with ``--map`` a folder is one measurement)
 are fitted together, each run a rank that prepares and keeps its own data, the ranks
-exchanging only sums (:mod:`pfva_dyn.diagnose.shards`); ``--validate`` holds out one or
+exchanging only sums (:mod:`pfva_dyn.diagnose.runs.shards`); ``--validate`` holds out one or
 several runs whole. ``--scheduler`` (``local:N`` or a Dask address) runs the ranks on Dask
 workers, one run too: this process then holds only the fitting-grid residuals.
 
@@ -422,7 +422,7 @@ def _read_run(path: str, cmap: Any, duplicates: str | None, degrees_ok: bool, wi
               scratch: str | None = None) -> Any:
     """Read and check one run (Dask workers call it); into scratch files if it is spilled."""
     from .. import measure as M
-    from ..diagnose.scratch import read_store
+    from ..diagnose.long import read_store
 
     policy = _DUPLICATES[duplicates] if duplicates else None
     store = None if cmap is not None else read_store(path, spill, scratch)
@@ -646,7 +646,7 @@ def _run(args: argparse.Namespace) -> int:
     options = {"kinds": kinds, "min_improvement": args.min_improvement,
                "max_rungs": max(args.ladder, 0), "weighting": args.weighting}
     if nrun > 1 or client is not None:   # one rank per run (threads, or Dask tasks)
-        from ..diagnose.shards import fit_shards
+        from ..diagnose.runs import fit_shards
 
         prog(f"preparing and fitting {nrun} run" + ("s, one rank each" if nrun > 1 else
              ", as one rank") + (f", on {args.scheduler}" if client is not None else " (threads)")
@@ -671,7 +671,7 @@ def _run(args: argparse.Namespace) -> int:
     else:
         prog("preparing (derivatives, filters)")
         from ..diagnose import prepare
-        from ..diagnose.scratch import spill_words
+        from ..diagnose.long import spill_words
         from ..diagnose.states import handover
 
         prun = prepare(handover(meas), robot, cutoff_hz=args.cutoff,  # its columns dropped
@@ -681,7 +681,7 @@ def _run(args: argparse.Namespace) -> int:
         if where := spill_words(prun.meta):
             prog("prepared; " + where)
         prog(f"fitting and ranking the candidates ({len(prun.channels)} channels)")
-        from ..diagnose.shards import watched
+        from ..diagnose.runs import watched
 
         ident = Identifier(model, **options)
         with watched(ident, prog):

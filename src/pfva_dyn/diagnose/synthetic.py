@@ -26,8 +26,8 @@ import numpy as np
 from ..dynamics import Trajectory, exciting_trajectory
 from ..measure import Measurement
 from ..model import PFVA, PFVARobot
-from .modelspec import ModelSpec, apply_effects
-from .states import ChannelMap
+from .library.modelspec import ModelSpec, apply_effects
+from .states.preparation import ChannelMap
 
 
 @dataclass

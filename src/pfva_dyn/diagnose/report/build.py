@@ -61,7 +61,7 @@ def clean(o: Any) -> Any:
 def final_diagnostics(ident: Any) -> dict[str, Any]:
     """:func:`~pfva_dyn.diagnose.residual_diagnostics` of the identifier's final residual
     (against its noise floor when it has one), led by the identifier's verdict sentence."""
-    from ..residuals import residual_diagnostics
+    from ..selection.residuals import residual_diagnostics
     from .summary import _null_acf
 
     d = residual_diagnostics(ident.run_, ident.residual(), floor=getattr(ident, "_fl", None),
@@ -154,7 +154,7 @@ def noise_section(ident: Any) -> dict[str, Any]:
     nf = getattr(ident, "noise_floor_", None)
     if nf is None or not hasattr(ident, "rungs_"):
         return {}
-    from ..selection import GUARD, RULE
+    from ..selection.evidence import GUARD, RULE
 
     last, first = ident.rungs_[-1], ident.rungs_[0]
     keys = ("rms_heldout", "rms_whitened", "rms_whitened_heldout", "floor_ratio", "bias",

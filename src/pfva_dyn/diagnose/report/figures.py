@@ -304,7 +304,7 @@ def _state(run: Any, u: ChannelUnits, k: int, which: str) -> np.ndarray:
 
 def _residual_figures(ident: Any, units: Sequence[ChannelUnits], d0: Mapping[str, Any],
                       d1: Mapping[str, Any]) -> list[Figure]:
-    from ..residuals import autocorrelation
+    from ..selection.residuals import autocorrelation
 
     run = ident.run_
     idx = run.fit_index

@@ -391,7 +391,7 @@ def summarise(ident: Any, final_diagnostics: Mapping[str, Any] | None = None
         rms_total_heldout), ``added_words``, ``verdict`` (nothing_left, words, channels_left,
         ...), ``stop_reason``, ``headline``.
     """
-    from ..residuals import residual_diagnostics
+    from ..selection.residuals import residual_diagnostics
 
     run = ident.run_
     units = channel_units(ident.robot, run.cmap)

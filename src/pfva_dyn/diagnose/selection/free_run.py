@@ -7,8 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from ..model import PFVARobot
-from .states import PreparedRun
+from ...model import PFVARobot
+from ..states.preparation import PreparedRun
 
 # --------------------------------------------------------------------------------------------
 # free run
@@ -49,7 +49,7 @@ def free_run(robot: PFVARobot, run: PreparedRun, *, window: float = 0.2, substep
         angle RMS error [rad]), ``rms_total`` [rad], ``final_error`` ((windows, n) [rad]),
         ``diverged`` (list of {``t0``, ``t``}: windows whose simulation ran away, and when).
     """
-    from ..dynamics import forward_dynamics
+    from ...dynamics import forward_dynamics
 
     tr = robot.transmission
     dt = run.dt / substeps

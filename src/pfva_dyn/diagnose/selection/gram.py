@@ -497,7 +497,7 @@ class GramSolver:
     def _span(self, x: np.ndarray) -> float:
         """max − min of ``x`` over every rank's run (:attr:`comm`; a column of a file read in
         pieces, :func:`~pfva_dyn._scratch.pieces`)."""
-        from .._scratch import pieces
+        from ..._scratch import pieces
 
         mx, mn = -np.inf, np.inf
         for r in pieces(x) if x.size else [slice(None)]:   # (empty: np.max's error)

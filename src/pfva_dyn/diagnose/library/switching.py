@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from .scratch import release
+from ..long.scratch import release
 
 
 class SwitchColumns:
@@ -128,7 +128,7 @@ class SwitchColumns:
         from scipy.sparse import diags
         from scipy.sparse.linalg import spsolve
 
-        from .chunks import sparse_columns, sparse_on_grid
+        from ..long.chunks import sparse_columns, sparse_on_grid
 
         # the prior's columns filtered once; a change of the switch (and the posterior's
         # group columns) is zero but at the ambiguous samples: filtered as impulses
@@ -175,7 +175,7 @@ class SwitchColumns:
         :data:`~.scratch.TAKE_ROWS` samples of the run at a time, a spilled run's pages
         released after each (samples spread over the whole run touch every page); the same
         numbers (``fn`` is pointwise)."""
-        from .scratch import TAKE_ROWS
+        from ..long.scratch import TAKE_ROWS
 
         run = self.run_
         if idx.size == 0:

@@ -30,8 +30,8 @@ from typing import Any
 
 import numpy as np
 
-from .._scratch import drop
-from ..model import PFVARobot
+from ..._scratch import drop
+from ...model import PFVARobot
 from .sensors import encoder_resolution, fuse_output_encoders, raw_noise_std
 
 __all__ = ["StateEstimate", "encoder_resolution", "fuse_output_encoders",
@@ -496,7 +496,7 @@ def estimate_states(q_cols: Any, theta_meas: Any, robot: PFVARobot, dt: float, *
     -------
     StateEstimate
     """
-    from .scratch import Columns
+    from ..long.scratch import Columns
 
     def columns(x: Any) -> list[Any]:
         if isinstance(x, np.ndarray):
@@ -622,7 +622,7 @@ class Sampling:
 
     def to_grid(self, x: np.ndarray) -> np.ndarray:
         """Values at the raw times (T_raw, ...) → the uniform grid (T, ...), like the data."""
-        from .chunks import blend
+        from ..long.chunks import blend
 
         return blend(np.asarray(x), self.index, self.weight)
 
@@ -696,7 +696,7 @@ def sample_states(run: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     key = "raw_states"
     if key not in run._cache:
         st = tuple(run.sampling.at_raw(run.t, run.phi, run.dphi, run.ddphi))
-        from .scratch import Scratch, mapped
+        from ..long.scratch import Scratch, mapped
 
         sp = run.meta.get("spilled")   # a spilled run keeps these in files too
         if mapped(run.phi) and sp:

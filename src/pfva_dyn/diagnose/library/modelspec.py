@@ -10,10 +10,10 @@ from typing import Any
 
 import numpy as np
 
-from ..model import PFVA, Gear, PFVARobot, Transmission, apply_link_effects
-from ..model import effects as fx
-from ..model.effects import RatioError
-from .states import PreparedRun
+from ...model import PFVA, Gear, PFVARobot, Transmission, apply_link_effects
+from ...model import effects as fx
+from ...model.effects import RatioError
+from ..states.preparation import PreparedRun
 
 _LINK_KINDS = fx.LINK_KINDS
 
@@ -96,7 +96,7 @@ class ModelSpec:
         """Input torques Γ (T, m) [N·m] for input motions (T, m): lossless inverse dynamics
         of the robot with the efficiencies as :class:`~pfva_dyn.model.effects.Efficiency` effects
         on what each input transmits."""
-        from ..dynamics import inverse_dynamics
+        from ...dynamics import inverse_dynamics
 
         rob = self.robot.with_effects(self.efficiencies) if self.efficiencies else self.robot
         return inverse_dynamics(rob, phi, dphi, ddphi)
@@ -106,7 +106,7 @@ class ModelSpec:
 
         An irregularly sampled run is predicted at its raw sample times and interpolated
         onto the grid like the data (:class:`~.estimation.Sampling`)."""
-        from .estimation import sample_states, to_run_grid
+        from ..states.estimation import sample_states, to_run_grid
 
         return run.cmap.to_channels(to_run_grid(run, self.predict_inputs(*sample_states(run))))
 
@@ -124,7 +124,7 @@ def save_model(path: str | Path, model: ModelSpec) -> Path:
     ``efficiency``, ``offset``, ``payload`` and ``inertial``. Read it back with
     :func:`load_model` (``spec.read_toml`` knows only the kinds of :mod:`pfva_dyn.model.effects`).
     """
-    from ..model.spec import write_toml
+    from ...model.spec import write_toml
 
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     return write_toml(path, model.robot.transmission, model.effects)
@@ -145,7 +145,7 @@ def load_model(path: str | Path, robot: PFVARobot) -> ModelSpec:
     -------
     ModelSpec
     """
-    from ..model.spec import read_toml
+    from ...model.spec import read_toml
 
     tr, effects = read_toml(path, list(robot.joint_names))
     base = PFVARobot(robot.model, tr, name=robot.name, urdf_path=robot.urdf_path,

@@ -30,9 +30,9 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ..model import PFVA, PFVARobot
-from .library import _EVIDENCE, Candidate, PackedRegressor, _frame_inertia_map, _identifiable
-from .scratch import Scratch, mapped, read, release, rows_product
+from ...model import PFVA, PFVARobot
+from ..long.scratch import Scratch, mapped, read, release, rows_product
+from .kinds import _EVIDENCE, Candidate, PackedRegressor, _frame_inertia_map, _identifiable
 from .switching import SwitchColumns
 
 #: Channels whose candidate columns are built at once (threads: the zero-phase filter and the
@@ -223,7 +223,7 @@ class CandidateBuilder(SwitchColumns):
         :class:`~.scratch.Scratch` to write the result to)."""
         import contextlib
 
-        from .chunks import grid_columns
+        from ..long.chunks import grid_columns
 
         # the ranks of several runs in one process build their windows two at a time (a
         # window of the regressor is up to a few hundred MB with its filter's temporaries;

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from .._scratch import Scratch, drop, drop_all, mapped, pieces
+from ..._scratch import Scratch, drop, drop_all, mapped, pieces
 
 __all__ = ["Columns", "Scratch", "SPILL_BYTES", "SPILL_WORDS", "FIELDS", "drop", "mapped",
            "read", "read_store", "release", "rows_product", "spill_record", "spill_wanted",

@@ -10,12 +10,12 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from .._scratch import mapped, pieces
-from ..model import PFVARobot
-from ..model import effects as fx
-from ..model.effects import InertialDelta, Offset, Payload, RatioError
+from ..._scratch import mapped, pieces
+from ...model import PFVARobot
+from ...model import effects as fx
+from ...model.effects import InertialDelta, Offset, Payload, RatioError
+from ..states.preparation import ChannelMap
 from .export import consistent_link_parameters
-from .states import ChannelMap
 
 #: Candidate kinds, in the order they are listed.
 KINDS: tuple[str, ...] = ("viscous", "coulomb", "stribeck", "position_ripple", "coupled_viscous",

@@ -28,8 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from ..model import PFVARobot
-from .states import PreparedRun
+from ...model import PFVARobot
+from .preparation import PreparedRun
 
 __all__ = ["noise_floor", "rows_floor", "bias", "verdict"]
 
@@ -37,7 +37,7 @@ __all__ = ["noise_floor", "rows_floor", "bias", "verdict"]
 def _input_inertia(robot: PFVARobot, phi: np.ndarray) -> np.ndarray:
     """∂Γ/∂ddφ at zero velocity for a few configurations: (P, m, m) [p, torque input,
     acceleration input]."""
-    from ..dynamics import inverse_dynamics
+    from ...dynamics import inverse_dynamics
 
     P, m = phi.shape
     E = np.eye(m)
@@ -196,7 +196,7 @@ def _floor(run: PreparedRun, robot: PFVARobot, nz: dict[str, Any], rows: np.ndar
     Pd = gains[1] ** 2 * P
     var_state = np.einsum("pci,ij,pcj->pc", Min, Pdd, Min).mean(axis=0)
     # viscous-like terms of the model (damping of the transmission) on velocity errors
-    from ..dynamics import inverse_dynamics
+    from ...dynamics import inverse_dynamics
 
     v = run.dphi[idx]
     a = run.ddphi[idx]

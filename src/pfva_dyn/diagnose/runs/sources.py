@@ -18,7 +18,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from .states import PreparedRun, prepare
+from ..states.preparation import PreparedRun, prepare
 
 __all__ = ["prepare_runs", "run_files", "fit_and_validation_files", "run_columns", "runs_logging",
            "dask_client", "close_client", "RUN_SUFFIXES"]
@@ -49,7 +49,7 @@ def run_files(paths: Sequence[str | Path], *, column_map: Any = None,
             inside = sorted(f for f in p.iterdir() if f.is_file())
             files = [f for f in inside if f.suffix.lower() in RUN_SUFFIXES]
             if skipped is not None:   # neither a run nor a run's metadata sidecar
-                from ..measure.io import _sidecar_paths
+                from ...measure.io import _sidecar_paths
 
                 side = {s for f in files for s in _sidecar_paths(f)}
                 skipped += [f for f in inside
@@ -167,7 +167,7 @@ def dask_client(scheduler: str, *, timeout: float = 10.0) -> Any:
     ValueError
         For a malformed scheduler or one that cannot be reached.
     """
-    from .._dask import connect
+    from ..._dask import connect
 
     client, cluster = connect(scheduler, timeout=timeout)
     client._pfva_cluster = cluster   # started here: closed with the client

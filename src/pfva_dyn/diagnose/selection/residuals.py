@@ -9,9 +9,9 @@ from typing import Any
 
 import numpy as np
 
-from ..model import PFVARobot
-from .scratch import take
-from .states import ChannelMap, PreparedRun
+from ...model import PFVARobot
+from ..long.scratch import take
+from ..states.preparation import ChannelMap, PreparedRun
 
 
 def predict_baseline(robot: PFVARobot, run: PreparedRun, *, efficiency: str = "lossless"
@@ -21,8 +21,8 @@ def predict_baseline(robot: PFVARobot, run: PreparedRun, *, efficiency: str = "l
     Uses :func:`pfva_dyn.dynamics.inverse_dynamics` (one RNEA pass per sample); an irregular
     run is predicted at its raw sample times and interpolated like the data.
     """
-    from ..dynamics import inverse_dynamics
-    from .estimation import sample_states, to_run_grid
+    from ...dynamics import inverse_dynamics
+    from ..states.estimation import sample_states, to_run_grid
 
     g = inverse_dynamics(robot, *sample_states(run), efficiency=efficiency)
     return run.cmap.to_channels(to_run_grid(run, g))

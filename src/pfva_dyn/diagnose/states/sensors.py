@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from .._scratch import drop
-from ..model import PFVA, PFVARobot
+from ..._scratch import drop
+from ...model import PFVA, PFVARobot
 
 __all__ = ["JITTER_FACTOR", "encoder_resolution", "raw_noise_std", "fuse_output_encoders"]
 

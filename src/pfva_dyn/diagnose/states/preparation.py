@@ -59,9 +59,9 @@ from typing import Any
 
 import numpy as np
 
-from .. import measure as _meas
-from ..model import PFVA, PFVARobot, is_prismatic
-from .scratch import FIELDS, Columns, Scratch, drop, mapped, spill_record, spill_wanted, take
+from ... import measure as _meas
+from ...model import PFVA, PFVARobot, is_prismatic
+from ..long.scratch import FIELDS, Columns, Scratch, drop, mapped, spill_record, spill_wanted, take
 
 # --------------------------------------------------------------------------------------------
 # channel mapping (the one place)
@@ -295,7 +295,7 @@ class PreparedRun:
     def lowpass(self, x: np.ndarray, chunk: int | None = None) -> np.ndarray:
         """Apply the run's torque filter along axis 0 (identity without a filter), segment by
         segment, in time chunks (:func:`~.chunks.lowpass`; ``chunk=0``: each segment whole)."""
-        from .chunks import lowpass
+        from ..long.chunks import lowpass
 
         return lowpass(self, x, chunk=chunk)
 
@@ -303,7 +303,7 @@ class PreparedRun:
                 select: np.ndarray | None = None) -> np.ndarray:
         """Filter like the torques and sample on the fitting grid: (T, ...) → (N, ...)
         (``select``: only those fitting-grid samples, a boolean mask or indices)."""
-        from .chunks import lowpass
+        from ..long.chunks import lowpass
 
         fi = np.asarray(self.fit_index)
         return lowpass(self, x, chunk=chunk, rows=fi if select is None else fi[select])
@@ -447,7 +447,7 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
     meta["derivative_filter"] = est.record["smoother"]
     taus = Columns(T, len(cm.channels), sc, "tau")
     if filter_torque:
-        from .chunks import filtfilt_columns
+        from ..long.chunks import filtfilt_columns
 
         sos = est.sos
         padlen = padlen_for(cutoff_hz, dt, len(m))

@@ -37,9 +37,9 @@ from typing import Any
 
 import numpy as np
 
-from .. import measure as _meas
-from .scratch import spill_words, take
-from .states import (
+from ... import measure as _meas
+from ..long.scratch import spill_words, take
+from ..states.preparation import (
     PART_ARRAYS,
     ChannelMap,
     PreparedRun,
@@ -241,7 +241,7 @@ def _rank_main(rank: int, src: Any, role: str, label: str, robot: Any, cm: Chann
                progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """One rank: prepare its run, fit (and climb the ladder) in lockstep with the others;
     returns its run's fitting-grid samples and predictions (rank 0: the fitted state too)."""
-    from .identify import Identifier
+    from ..selection.identify import Identifier
 
     try:
         run, rec = _prepare_rank(rank, src, role, label, robot, cm, kw, held_out, n_val, comm)
@@ -340,7 +340,7 @@ def _threads(ranks: list[tuple[Any, ...]], robot: Any, cm: ChannelMap, kw: dict[
 def _raise_cause(errors: list[BaseException | None]) -> None:
     """Raise the error of the rank that failed first-hand, not the others' stop
     (:class:`~.comm.LockstepError` naming it), if any rank failed."""
-    from .comm import LockstepError
+    from ..selection.comm import LockstepError
 
     errs = [e for e in errors if e is not None]
     if errs:
@@ -394,10 +394,10 @@ def fit_shards(runs: Sequence[Any] | Any, robot: Any, *, validation: Sequence[An
     ValueError
         For fewer than one fitted run, or a bad ``held_out``.
     """
-    from ..model import PFVARobot
-    from .comm import DaskReducer, thread_group
-    from .identify import Identifier
-    from .modelspec import ModelSpec
+    from ...model import PFVARobot
+    from ..library.modelspec import ModelSpec
+    from ..selection.comm import DaskReducer, thread_group
+    from ..selection.identify import Identifier
 
     def listed(x: Any) -> list[Any]:   # one run, as prepare takes it, or several
         return [x] if isinstance(x, _meas.Measurement) or callable(x) else list(x)

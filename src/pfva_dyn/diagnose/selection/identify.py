@@ -1,8 +1,9 @@
 """Learn which effect is missing: a candidate library, ranking, the ladder, fitted models.
 
-This module is one cohesive thing, the :class:`Identifier` estimator: its fit, ranking,
-ladder and manual additions share one fitted state, so it is kept whole (the candidate
-library, the model it changes and the consistent export live in their own modules).
+The :class:`Identifier` estimator: its fit, ladder and manual additions share one fitted
+state; its ranking (:mod:`~.ranking`), normal equations (:mod:`~.gram`) and candidate
+columns (:mod:`~.library.candidates`) are mixins in their own modules, as are the candidate
+library, the model it changes and the consistent export (:mod:`~.library`).
 
 Estimator style (scikit-learn / PySINDy): an :class:`Identifier` is a plain object with
 documented parameters; :meth:`Identifier.fit` takes a prepared run
@@ -78,17 +79,17 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ..model import PFVARobot
-from ..model.effects import RatioError
-from .candidates import CandidateBuilder
-from .gram import GramSolver, _Fit
-from .library import KINDS, Candidate
-from .modelspec import ModelSpec, _apply_ratio, apply_effects, save_model
-from .noise import bias, noise_floor, rows_floor, verdict
+from ...model import PFVARobot
+from ...model.effects import RatioError
+from ..library.candidates import CandidateBuilder
+from ..library.kinds import KINDS
+from ..library.modelspec import ModelSpec, _apply_ratio, apply_effects, save_model
+from ..long.scratch import release, rows_product, take
+from ..states.noise import bias, noise_floor, rows_floor, verdict
+from ..states.preparation import PreparedRun
+from .gram import GramSolver
+from .ranking import Ranking
 from .residuals import compare, residual_diagnostics, whiteness_all
-from .scratch import release, rows_product, take
-from .selection import significance
-from .states import PreparedRun
 
 #: Channel weightings of :class:`Identifier`.
 WEIGHTINGS: tuple[str, ...] = ("noise", "none", "fit")
@@ -108,7 +109,7 @@ class _Grid:
 # --------------------------------------------------------------------------------------------
 
 
-class Identifier(GramSolver, CandidateBuilder):
+class Identifier(Ranking, GramSolver, CandidateBuilder):
     """Rank candidate effects and climb the ladder.
 
     Parameters
@@ -235,7 +236,7 @@ class Identifier(GramSolver, CandidateBuilder):
             self.noise_floor_ = noise_floor(run, self.robot)
             self._fl_rows = rows_floor(self.noise_floor_, run)  # (N, m_c): per segment
         else:   # each rank's run its own floor, pooled over the runs
-            from .noise import shard_floor
+            from ..states.noise import shard_floor
 
             self.noise_floor_, self._fl_rows = shard_floor(run, self.robot, comm)
         fl = self.noise_floor_["values"]
@@ -368,189 +369,23 @@ class Identifier(GramSolver, CandidateBuilder):
         st = (phi[rows], dphi[rows], ddphi[rows])
         if self.base_spec.efficiencies:
             return ModelSpec(robot, self.base_spec.efficiencies).predict_inputs(*st)
-        from ..dynamics import inverse_dynamics
+        from ...dynamics import inverse_dynamics
 
         return inverse_dynamics(robot, *st, efficiency=self.efficiency)
 
     def _states(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(φ, dφ, ddφ) at the measured sample times: the grid states, or for an irregular
         run the states at its raw times (see :class:`~.estimation.Sampling`)."""
-        from .estimation import sample_states
+        from ..states.estimation import sample_states
 
         return sample_states(self.run_)
 
     def _grid(self, x: np.ndarray, select: np.ndarray | None = None) -> np.ndarray:
         """Columns at the sample times → resampled like the data, filtered like the torques,
         on the fitting grid (``select``: only those of its samples)."""
-        from .estimation import to_run_grid
+        from ..states.estimation import to_run_grid
 
         return self.run_.on_grid(to_run_grid(self.run_, x), chunk=self.chunk, select=select)
-
-    # ------------------------------------------------------------------ ranking
-    def _score_ratio(self, c: Candidate, added: Sequence[str]) -> _Fit:
-        """Held-out score of a ratio change: recompute the baseline with the corrected
-        transmission and refit the added columns (kept from the current build)."""
-        run = self.run_
-        rob = self.cur_robot_
-        tr = _apply_ratio(rob.transmission, RatioError(c.joint or "", c.input or "",
-                                                       c.extra["factor"]))
-        rob2 = rob.with_transmission(tr)
-        base = self._grid_chunks(
-            lambda a, b: run.cmap.to_channels(self._base_inputs(rob2, slice(a, b))),
-            self._states()[0].shape[0], progress=False)
-        r0 = run.tau_fit - base
-        idx = self._idx(added)
-        W = self.w_
-        theta = np.zeros(0)
-        if idx.size:   # the weighted normal equations: the Grams of the build, a new r0
-            b = self._cross(added, r0[:, :, None], run.train)[:, 0]
-            theta = self._gram_solve(self._At[np.ix_(idx, idx)], b)[0]
-        r = r0 - self._columns_times(added, theta)
-        sse_t, sse_h = self.comm.allreduce("ratio.sse", [float(np.sum((r[run.train] * W) ** 2)),
-                                                         float(np.sum((r[run.held] * W) ** 2))])
-        ms = self._mean_squares([r[run.train], r[run.held]])
-        return _Fit(list(added), theta, np.full(idx.size, np.nan), float(sse_t), float(sse_h),
-                    float(np.sqrt(ms[0])), float(np.sqrt(ms[1])), 1.0, False, 0,
-                    self._chi2(r[run.train]), self._chi2(r[run.held], self._fl_held))
-
-    def rank(self, added: Sequence[str] | None = None) -> list[dict[str, Any]]:
-        """Rank the candidates not yet added by held-out variance removed.
-
-        Returns
-        -------
-        list of dict, best first
-            ``key, kind, joint, input, explained`` (fraction of the current held-out weighted
-            residual variance removed), ``rms_total_heldout_after`` [N·m], ``params``
-            ({name: {value, std}}), ``collinear`` (bool), ``collinear_with`` (keys),
-            ``cond``, ``evidence``.
-        """
-        self._check_columns()
-        added = list(self.added_ if added is None else added)
-        cur = self._solve(added, full=False)
-        self._fits: dict[str, _Fit] = {"": cur}
-        if self.comm.size > 1:   # the ranks: the candidates' inflations a few per exchange
-            self._fetch_inflations([added + [k] for k, c in self.candidates_.items()
-                                    if k not in added and not c.structural])
-        out = []
-        for key, c in self.candidates_.items():
-            if key in added:
-                continue
-            if c.structural:
-                f = self._score_ratio(c, added)
-                theta = np.array([c.extra["factor"]])
-                sd = np.array([c.extra["std"]])
-            else:
-                f = self._solve(added + [key])
-                sl = slice(len(f.theta) - (self._slices[key].stop - self._slices[key].start),
-                           None)
-                theta, sd = f.theta[sl], f.sd[sl]
-            expl = 1.0 - f.sse_held_w / cur.sse_held_w if cur.sse_held_w > 0 else 0.0
-            colw = self._collinear_with(key, added) if (f.collinear and not c.structural) \
-                else []
-            self._fits[key] = f
-            k_new = 1 if c.structural else len(theta)
-            sig = self._significance(cur, f, k_new)
-            if c.kind == "stribeck" and not c.structural:
-                sd = self._stribeck_sd(key, f, sd)
-            out.append({"key": key, "kind": c.kind, "joint": c.joint,
-                        "input": c.public_input(), "explained": float(expl),
-                        "significant": sig["significant"],
-                        "physical": c.structural or self._physical(key, theta, sd),
-                        "significance": self._sig_record(sig),
-                        "sse_heldout_w": f.sse_held_w,
-                        "rms_total_heldout_after": f.rms_held,
-                        "rms_total_train_after": f.rms_train,
-                        "params": c.physical_params(theta, sd), "collinear": f.collinear,
-                        "collinear_with": colw, "cond": f.cond,
-                        "evidence": self._evidence(c)})
-        out.sort(key=lambda d: -d["explained"])
-        return self._parsimony(out)
-
-    def _check_columns(self) -> None:
-        if hasattr(self, "_pred_light"):
-            raise RuntimeError(
-                "this Identifier was fitted on the ranks of several runs (fit_shards): their "
-                "candidate columns stayed with the ranks, so it cannot rank or add effects; "
-                "pass ladder=True (or the options) to fit_shards")
-
-    def _significance(self, f0: _Fit, f1: _Fit, k: int) -> dict[str, Any]:
-        run = self.run_
-        n_train = float(self._counts["train"]) * len(run.channels) / run.white_step
-        assert f0.chi2_train is not None and f0.chi2_held is not None
-        assert f1.chi2_train is not None and f1.chi2_held is not None
-        return significance(f0.chi2_train, f0.chi2_held, f1.chi2_train, f1.chi2_held, k,
-                            n_train, len(f1.theta), alpha=self.alpha)
-
-    def _sig_record(self, sig: dict[str, Any]) -> dict[str, Any]:
-        ch = self.run_.channels
-        return {"significant": sig["significant"],
-                "delta_chi2_heldout": dict(zip(ch, np.round(sig["held_gain"], 3).tolist())),
-                "delta_chi2_heldout_total": sig["held_gain_total"],
-                "best_channel": ch[sig["best_channel"]], "threshold": sig["threshold"],
-                "f_train": sig["f"], "p_value_train": sig["p_value"], "alpha": sig["alpha"]}
-
-    def _parsimony(self, ranked: list[dict[str, Any]]) -> list[dict[str, Any]]:
-        """Move a nested simpler candidate ahead of a richer one unless the richer one is
-        significantly better than it (noise-weighted held-out Δχ² and training F-test, see
-        :mod:`~.selection`)."""
-        for _ in range(len(ranked)):
-            moved = False
-            pos = {d["key"]: i for i, d in enumerate(ranked)}
-            for i, rich in enumerate(ranked):
-                c = self.candidates_[rich["key"]]
-                nested = [pos[k] for k in self._nested_keys(c) if k in pos and pos[k] > i]
-                best = None
-                for jpos in nested:
-                    simple = ranked[jpos]
-                    if (simple["explained"] >= 0.5 * rich["explained"]
-                            and (not rich["physical"]
-                                 or not self._richer_significant(rich["key"], simple["key"]))):
-                        if best is None or ranked[jpos]["explained"] > ranked[best]["explained"]:
-                            best = jpos
-                if best is not None:
-                    ranked.insert(i, ranked.pop(best))
-                    moved = True
-                    break
-            if not moved:
-                break
-        return ranked
-
-    def _physical(self, key: str, theta: np.ndarray, sd: np.ndarray) -> bool:
-        """Are the fitted parameters physical (friction ≥ 0, 0 < η ≤ 1, a dissipative
-        coupling) up to the smaller of 3 stds and 5 % of the group's largest parameter?
-
-        Link-level kinds are made consistent on export: True."""
-        c = self.candidates_[key]
-        th = np.asarray(theta, float)
-        # a negative value counts when it is beyond 3 stds or 5 % of the group's scale
-        scale = float(np.abs(th).max()) if th.size else 0.0
-        tol = np.minimum(3.0 * np.where(np.isfinite(sd), sd, 0.0), 0.05 * scale) + 1e-12
-        if c.kind in ("viscous", "coulomb", "stribeck"):
-            return bool(np.all(th > -tol))
-        if c.kind == "efficiency":  # 1/η_f − 1 ≥ 0, η_b − 1 ≤ 0
-            return bool(th[0] > -tol[0] and th[1] < tol[1])
-        if c.kind == "coupled_viscous":
-            B = np.array([[th[0], th[1]], [th[2], th[3]]]) if th.size == 4 else \
-                np.array([[th[0], th[1]], [th[1], th[2]]])
-            return bool(np.linalg.eigvalsh(0.5 * (B + B.T)).min() > -float(tol.max()))
-        return True
-
-    def _richer_significant(self, rich: str, simple: str) -> bool:
-        """Is the richer of two nested candidates significantly better than the simpler?"""
-        f1, f0 = self._fits.get(rich), self._fits.get(simple)
-        if f1 is None or f0 is None:
-            return True
-        k = max(len(f1.theta) - len(f0.theta), 1)
-        return bool(self._significance(f0, f1, k)["significant"])
-
-    def _nested_keys(self, c: Candidate) -> list[str]:
-        out = []
-        for k in c.contains:
-            if k == "payload@*":
-                out += [kk for kk in self.candidates_ if kk.startswith("payload@")]
-            else:
-                out.append(k)
-        return out
 
     # ------------------------------------------------------------------ adding and ladder
     def _rung(self, added: str | None, ranked: dict[str, Any] | None) -> dict[str, Any]:

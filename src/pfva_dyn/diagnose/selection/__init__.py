@@ -1,0 +1,36 @@
+"""Selection: the :class:`Identifier` fits the library, ranks it and climbs the ladder.
+
+* :mod:`.identify`: the estimator (:class:`Identifier`: ``fit``, ``ladder``, ``add``,
+  ``predict``, the fitted model);
+* :mod:`.ranking`: each candidate fitted with what is added, scored and nested;
+* :mod:`.evidence`: significance on noise-weighted residuals (held-out Δχ² per channel,
+  training F-test: :func:`significance`);
+* :mod:`.gram`: the weighted least squares from per-channel normal equations
+  (:class:`GramSolver`);
+* :mod:`.residuals`: how a model is judged (:func:`compare`, :func:`whiteness`,
+  :func:`residual_diagnostics`: where it fails, in words), and :mod:`.free_run`, the windowed
+  free-run comparison;
+* :mod:`.comm`: the sums over several runs, for the ranks of :func:`~.runs.fit_shards`.
+"""
+
+from . import evidence, gram, residuals
+from .evidence import GUARD, RULE, significance
+from .free_run import free_run
+from .gram import GramSolver
+from .identify import WEIGHTINGS, Identifier
+from .residuals import (
+    autocorrelation,
+    compare,
+    cross_correlation,
+    describe,
+    metrics,
+    predict_baseline,
+    residual_diagnostics,
+    whiteness,
+    whiteness_all,
+)
+
+__all__ = ["Identifier", "WEIGHTINGS", "significance", "GUARD", "RULE", "GramSolver",
+           "free_run", "predict_baseline", "metrics", "compare", "autocorrelation",
+           "cross_correlation", "whiteness", "whiteness_all", "residual_diagnostics",
+           "describe", "evidence", "gram", "residuals"]
