@@ -22,6 +22,7 @@ from .model import (
     effects,
     example_robot,
     load_urdf,
+    resolve_robot,
 )
 
 __version__ = "0.1.0"
@@ -35,6 +36,7 @@ __all__ = [
     "PFVARobot",
     "load_urdf",
     "example_robot",
+    "resolve_robot",
     "arm3r",
     "dynamics",
     "effects",

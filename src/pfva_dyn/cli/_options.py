@@ -62,3 +62,20 @@ def spill_options(args: Any) -> tuple[bool | None, str | None]:
     from ..diagnose.scratch import SPILL_WORDS
 
     return SPILL_WORDS[when], scratch
+
+
+def robot_option(name: str, transmissions: str | None = None, **kw: Any) -> Any:
+    """The robot of ``--robot NAME [--transmissions SPEC]``: one meaning in every command
+    (:func:`pfva_dyn.model.resolve_robot`), its errors in the options' words."""
+    from ..model import resolve_robot
+
+    try:
+        return resolve_robot(name, transmissions, **kw)
+    except (ValueError, FileNotFoundError) as e:
+        msg = (str(e).replace(f"robot {str(name)!r}", f"--robot {name}", 1)
+               .replace(f"transmissions {str(transmissions)!r}", f"--transmissions "
+                        f"{transmissions}", 1)
+               .replace("locking joints applies", "--lock applies", 1)
+               .replace("give its URDF file to lock", "give its URDF file as --robot to lock",
+                        1))
+        raise type(e)(msg) from None

@@ -58,8 +58,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "Pinocchio's is 0 0 -9.81, the arm3r arm's 0 -9.81 0)")
     parser.add_argument("--transmissions", default=None,
                         help="TOML transmission/effects spec (e.g. a model saved by --save), "
-                        "or 'pfva': the default PFVA on every joint (default: the URDF's own "
-                        "transmissions, other joints direct drive)")
+                        "'pfva' (the default PFVA on every joint) or 'direct' (joint-side "
+                        "direct drives); default: the robot's own (a URDF's <transmission> "
+                        "elements and direct drive elsewhere, design case 3 for arm3r), as "
+                        "in every command")
     parser.add_argument("--data", required=True, nargs="+", metavar="FILE",
                         help="measurement file(s), or a folder: with --map one measurement, "
                         "without it a folder of runs (each .csv/.parquet file one run); "
@@ -345,8 +347,9 @@ def load_robot(name: str, transmissions: str | None = None,
     name : str
         URDF path or example robot name.
     transmissions : str, optional
-        TOML spec (e.g. a saved model), or ``"pfva"``: the default PFVA
-        (:func:`pfva_dyn.model.default_pfva`) on every joint.
+        TOML spec (e.g. a saved model), ``"pfva"`` (the default PFVA,
+        :func:`pfva_dyn.model.default_pfva`, on every joint) or ``"direct"``; default the
+        robot's own, as in every command (:func:`pfva_dyn.model.resolve_robot`).
     gravity : 3 floats, optional
     locked : dict joint → value (None: neutral), optional
         Joints to lock (URDF files only).
@@ -357,34 +360,13 @@ def load_robot(name: str, transmissions: str | None = None,
         The robot plus, from a saved model, its efficiencies and link changes.
     """
     from ..diagnose import load_model
-    from ..model import EXAMPLE_ROBOTS, Gear, InputSpec, default_pfva, example_robot, load_urdf
+    from ._options import robot_option
 
-    direct = Gear(1.0, InputSpec(inertia=0.0))
-    every = default_pfva() if transmissions == "pfva" else None
-    p = Path(name)
-    if p.is_file():
-        # the URDF's own <transmission> elements; joints without one are direct drive
-        rob = load_urdf(p, None, default=direct, check_meshes="warn",
-                        locked_joints=locked or {})
-        if every is not None:
-            rob = load_urdf(p, dict.fromkeys(rob.joint_names, every), check_meshes=False,
-                            locked_joints=locked or {})
-    elif name in ("arm3r", "planar3r"):
-        from ..model import arm3r
-
-        rob = arm3r.robot(case=3)
-    elif name in EXAMPLE_ROBOTS:
-        import pinocchio  # noqa: F401
-
-        probe = example_robot(name, default=direct)
-        rob = example_robot(name, transmissions=dict.fromkeys(probe.joint_names,
-                                                              every or direct))
-    else:
-        raise FileNotFoundError(f"--robot {name!r} is neither a file nor one of "
-                                f"{sorted(EXAMPLE_ROBOTS) + ['arm3r']}")
+    spec = transmissions not in (None, "pfva", "direct")
+    rob = robot_option(name, None if spec else transmissions, locked=locked)
     if gravity is not None:
         rob = rob.with_gravity(gravity)
-    if transmissions and every is None:
+    if spec:
         from ..model.transmission import TransmissionError
 
         try:

@@ -33,7 +33,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="arm3r, an example robot name (panda, ur3, ur5, ur10, xarm7, z1) or a "
                         "URDF file")
     p.add_argument("--transmissions", default=None,
-                   help="TOML transmission spec (the joints not varied keep it)")
+                   help="TOML spec, pfva or direct, as in every command (default: the "
+                        "robot's own); the joints not varied keep it, the varied ones get "
+                        "a PFVA where it has none")
     p.add_argument("--tool-frame", default=None, help="end-effector frame of a URDF robot")
     p.add_argument("--task", required=True,
                    help="finishing (the 3R arm's Appendix D task), fourier (an exciting "
@@ -81,24 +83,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def load_study_robot(name: str, transmissions: str | None = None,
                      tool_frame: str | None = None):
-    """The study's robot: ``arm3r``/``planar3r`` (case 3 spec), an example robot (a PFVA on
-    every joint unless ``transmissions`` says otherwise) or a URDF file."""
-    from ..model import EXAMPLE_ROBOTS, arm3r, default_pfva, example_robot, load_urdf
+    """The study's robot as every command reads ``--robot`` and ``--transmissions``
+    (:func:`pfva_dyn.model.resolve_robot`); the study puts a PFVA on each joint it varies
+    that has none (:func:`pfva_dyn.model.with_pfvas`)."""
+    from ._options import robot_option
 
-    if name in ("arm3r", "planar3r", "3r"):
-        rob = arm3r.robot(3)
-        if transmissions:
-            rob = load_urdf(arm3r.urdf_path(), transmissions, gravity=arm3r.GRAVITY,
-                            tool_frame="tool", name="planar3r")
-        return rob
-    if name in EXAMPLE_ROBOTS:
-        return example_robot(name, transmissions) if transmissions else example_robot(name)
-    p = Path(name)
-    if p.is_file():
-        return load_urdf(p, transmissions, default=default_pfva(), tool_frame=tool_frame,
-                         check_meshes=False)
-    raise FileNotFoundError(f"--robot {name!r} is neither a URDF file nor one of "
-                            f"{sorted(EXAMPLE_ROBOTS) + ['arm3r']}")
+    return robot_option(name, transmissions, tool_frame=tool_frame)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -123,6 +113,9 @@ def run(args: argparse.Namespace) -> int:
                                  "optimizer (--range) runs in this process")
     robot = load_study_robot(args.robot, args.transmissions, args.tool_frame)
     joints = args.joints or list(robot.joint_names)
+    from ..model import with_pfvas
+
+    robot = with_pfvas(robot, [j for j in joints if j in robot.joint_names])
     if args.range is not None:
         space = DesignSpace.ranges([tuple(args.range)], joints, robot_joints=robot.joint_names)
     else:

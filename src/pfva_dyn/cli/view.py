@@ -32,8 +32,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(default arm3r; --run needs it)")
     parser.add_argument("--transmissions", default=None, metavar="SPEC",
                         help="transmission spec (TOML), pfva (a PFVA on every joint) or "
-                             "direct (joint-side direct drives); default: the URDF's own, "
-                             "PFVAs for example robots, design case 3 for arm3r")
+                             "direct (joint-side direct drives); default: the robot's own "
+                             "(a URDF's <transmission> elements and direct drive elsewhere, "
+                             "design case 3 for arm3r), as in every command")
     src = parser.add_mutually_exclusive_group()
     src.add_argument("--run", default=None, metavar="FILE",
                      help="measured or simulated run (CSV/Parquet in the measurement format)")
@@ -66,52 +67,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def load_robot(name: str | None, transmissions: str | None = None, *,
                package_dirs: Any = (), locked: Any = None) -> Any:
-    """A robot from a URDF path, an example-robot-data name or ``arm3r``.
+    """The robot of ``--robot`` (default ``arm3r``) and ``--transmissions``, as every command
+    reads them (:func:`pfva_dyn.model.resolve_robot`).
 
     ``package_dirs`` are where a URDF's ``package://`` meshes are looked up (the meshes are
     checked when the robot is drawn, see :func:`run`); ``locked`` maps joints of a URDF to
     the value they are held at (None: neutral)."""
-    from ..model import (
-        EXAMPLE_ROBOTS,
-        Gear,
-        InputSpec,
-        arm3r,
-        default_pfva,
-        example_robot,
-        load_urdf,
-    )
+    from ._options import robot_option
 
-    if transmissions == "direct" and not (name and (name.lower().endswith(".urdf")
-                                                    or Path(name).exists())):
-        raise ValueError("--transmissions direct applies to a URDF file as --robot")
-    if transmissions == "pfva" and not (name and (name.lower().endswith(".urdf")
-                                                  or Path(name).exists())):
-        transmissions = None          # example robots and arm3r have a PFVA on every joint
-    if name is None or name in ("arm3r", "planar3r"):
-        if transmissions:
-            return load_urdf(arm3r.urdf_path(), transmissions, gravity=arm3r.GRAVITY,
-                             tool_frame="tool", name="planar3r")
-        return arm3r.robot(3)
-    p = Path(name)
-    if p.suffix.lower() == ".urdf" or p.exists():
-        if not p.is_file():
-            raise FileNotFoundError(f"--robot {name}: URDF not found")
-        lk = dict(locked or {})
-        if transmissions in ("pfva", "direct"):   # on every joint: the PFVA of diagnose, or
-            every = (default_pfva() if transmissions == "pfva"    # a joint-side direct drive
-                     else Gear(1.0, InputSpec(inertia=0.0)))
-            rob = load_urdf(p, None, default=every, check_meshes=False, locked_joints=lk)
-            return load_urdf(p, dict.fromkeys(rob.joint_names, every),
-                             check_meshes=False, package_dirs=package_dirs, locked_joints=lk)
-        return load_urdf(p, transmissions, default=default_pfva(), check_meshes=False,
-                         package_dirs=package_dirs, locked_joints=lk)
-    if locked:
-        raise ValueError("--lock applies to a URDF file as --robot (example robots and arm3r "
-                         "are loaded with their own locks)")
-    if name in EXAMPLE_ROBOTS:
-        return example_robot(name, transmissions)
-    raise ValueError(f"--robot {name!r} is neither a URDF file nor one of "
-                     f"{sorted(EXAMPLE_ROBOTS) + ['arm3r']}")
+    return robot_option("arm3r" if name is None else name, transmissions,
+                        package_dirs=package_dirs, locked=locked)
 
 
 def _check_meshes(robot: Any) -> None:

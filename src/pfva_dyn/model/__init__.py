@@ -10,6 +10,7 @@ Nothing here imports another pfva_dyn stage.
 """
 
 from . import arm3r, chains, effects, prototype, spec
+from .named import ARM3R_NAMES, resolve_robot, robot_names, with_pfvas
 from .robot import (
     EXAMPLE_ROBOTS,
     PFVARobot,
@@ -31,4 +32,5 @@ __all__ = ['InputSpec', 'PFVA', 'Gear', 'Transmission', 'TransmissionError', 'rs
            'PFVARobot', 'load_urdf', 'example_robot', 'example_robot_data_dir', 'EXAMPLE_ROBOTS',
            'resource_path', 'urdf_joints', 'default_pfva', 'random_pfva_transmission',
            'apply_link_effects', 'is_prismatic', 'mesh_package_dirs', 'frame_index',
+           'resolve_robot', 'robot_names', 'with_pfvas', 'ARM3R_NAMES',
            'arm3r', 'chains', 'effects', 'prototype', 'spec']

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["read_results", "design_rsf", "design_robot", "design_task",
+__all__ = ["read_results", "design_rsf", "design_robot", "study_robot", "design_task",
            "design_task_playback", "TASKS"]
 
 TASKS = ("finishing", "fourier", "file")
@@ -107,9 +107,21 @@ def design_rsf(folder: str | Path, k: int, robot: Any) -> dict[str, float]:
     return out
 
 
+def study_robot(folder: str | Path, robot: Any) -> Any:
+    """``robot`` as the study in ``folder`` ran it: a PFVA on each varied joint (an
+    ``rsf.J`` column) that has none (:func:`pfva_dyn.model.with_pfvas`), as ``pfva study``
+    gives it."""
+    from ..model import with_pfvas
+
+    varied = [c[4:] for c in read_results(folder) if c.startswith("rsf.")]
+    return with_pfvas(robot, [j for j in varied if j in robot.joint_names])
+
+
 def design_robot(folder: str | Path, k: int, robot: Any) -> Any:
     """``robot`` with the RSF values of design ``k`` (``studies.load_design`` when the
-    studies stage provides it)."""
+    studies stage provides it); a varied joint without a PFVA gets one first, as the study
+    gave it (:func:`study_robot`)."""
+    robot = study_robot(folder, robot)
     try:
         from ..studies import load_design  # type: ignore[attr-defined]
     except ImportError:
@@ -163,6 +175,7 @@ def design_task_playback(folder: str | Path, design: Any, robot: Any) -> Any:
     info = summary.get("task") if isinstance(summary, dict) else None
     if not isinstance(info, dict) or info.get("kind") not in ("fourier", "file"):
         raise ValueError(f"{p}: no fourier or file task record; found {info!r}")
+    robot = study_robot(folder, robot)
     frame = info.get("frame") or robot.tool_frame
     if frame != robot.tool_frame:            # the study's --tool-frame
         robot = type(robot)(robot.model, robot.transmission, effects=robot.effects,
