@@ -1,4 +1,8 @@
-"""Example 6.2: VA on a trapezoidal velocity profile, FA at zero torque (no gravity, no
+"""
+Example 6.2: the FA disturbed only while the VA accelerates
+===========================================================
+
+Example 6.2: VA on a trapezoidal velocity profile, FA at zero torque (no gravity, no
 friction, no load): the FA is disturbed through I_vf only during the acceleration phases.
 
 With the VA following the profile, the FA's equation I_vf φ̈_v + I_ff φ̈_f = 0 (Eq. 6.25)
@@ -50,3 +54,18 @@ if __name__ == "__main__":
     print(f"FA speed constant at cruise (span {r['fa_speed_cruise_span']:.2e} rad/s); VA "
           f"tracking error max {r['va_speed_error_max']:.3f} rad/s; modes while accelerating "
           f"{r['modes_accel']}")
+
+    # the inputs' speeds and torques over the run (VA and FA of joint 1).
+    import matplotlib.pyplot as plt
+
+    res = r["result"]
+    fig, (ax1, ax2) = plt.subplots(2, 1, sharex=True, figsize=(7, 5), layout="constrained")
+    for i, name in enumerate(res.names):
+        ax1.plot(res.t, res.dphi[:, i], label=name)
+        ax2.plot(res.t, res.gamma[:, i], label=name)
+    ax1.set_ylabel("input speed [rad/s]")
+    ax2.set_ylabel("input torque [N·m]")
+    ax2.set_xlabel("t [s]")
+    ax1.legend()
+    ax1.set_title('Example 6.2: the FA disturbed only while the VA accelerates')
+    plt.show()

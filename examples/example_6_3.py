@@ -1,4 +1,8 @@
-"""Example 6.3: as Example 6.2, with the output held by a load motor (a stiff position loop on
+"""
+Example 6.3: output held, VA/FA speed ratio ≈ −ρ
+================================================
+
+Example 6.3: as Example 6.2, with the output held by a load motor (a stiff position loop on
 the joint): the FA moves to cancel the VA so that VA/FA speed ratio ≈ −ρ (Fig. 6.15).
 
 The load motor is modelled as a joint torque −K_L θ − B_L θ̇ with K_L = 1e5 N·m/rad and
@@ -44,3 +48,18 @@ if __name__ == "__main__":
           f"[{r['ratio_min']:.3f}, {r['ratio_max']:.3f}] (-rho = {-r['rsf']:.2f})")
     print(f"output speed max {r['output_speed_max']:.2e} rad/s while the VA reaches "
           f"{r['va_speed_max']:.2f} rad/s; load-motor torque max {r['holding_torque_max']:.2f} N·m")
+
+    # the inputs' speeds and torques over the run (VA and FA of joint 1).
+    import matplotlib.pyplot as plt
+
+    res = r["result"]
+    fig, (ax1, ax2) = plt.subplots(2, 1, sharex=True, figsize=(7, 5), layout="constrained")
+    for i, name in enumerate(res.names):
+        ax1.plot(res.t, res.dphi[:, i], label=name)
+        ax2.plot(res.t, res.gamma[:, i], label=name)
+    ax1.set_ylabel("input speed [rad/s]")
+    ax2.set_ylabel("input torque [N·m]")
+    ax2.set_xlabel("t [s]")
+    ax1.legend()
+    ax1.set_title('Example 6.3: output held, VA/FA speed ratio ≈ −ρ')
+    plt.show()

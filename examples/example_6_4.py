@@ -1,4 +1,8 @@
-"""Example 6.4: VA on a trapezoid by computed torque, FA compensating the coupling torque and
+"""
+Example 6.4: a collision backdrives the torque-limited FA
+=========================================================
+
+Example 6.4: VA on a trapezoid by computed torque, FA compensating the coupling torque and
 torque-limited; a collision at 50° with a 94,000 N·m/rad obstacle backdrives the FA.
 
 Seed numbers (Sec. 6.3): ρ = 24.27, I_vf = 0.0511 kg·m², VA acceleration 70.219 rad/s², FA
@@ -78,3 +82,18 @@ if __name__ == "__main__":
     print(f"  FA backdriven, final FA speed {r['fa_speed_after_rad_s']:.3f} rad/s (seed -1.5); "
           f"VA speed deviation during contact {100 * r['va_speed_change_during_contact']:.2f}% "
           f"of its cruise speed; FA active torque stays {r['fa_torque_max_Nm']:.3f} N·m")
+
+    # the inputs' speeds and torques over the run (VA and FA of joint 1).
+    import matplotlib.pyplot as plt
+
+    res = r["result"]
+    fig, (ax1, ax2) = plt.subplots(2, 1, sharex=True, figsize=(7, 5), layout="constrained")
+    for i, name in enumerate(res.names):
+        ax1.plot(res.t, res.dphi[:, i], label=name)
+        ax2.plot(res.t, res.gamma[:, i], label=name)
+    ax1.set_ylabel("input speed [rad/s]")
+    ax2.set_ylabel("input torque [N·m]")
+    ax2.set_xlabel("t [s]")
+    ax1.legend()
+    ax1.set_title('Example 6.4: a collision backdrives the torque-limited FA')
+    plt.show()

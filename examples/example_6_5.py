@@ -1,4 +1,8 @@
-"""Example 6.5: approach, collision at the 75 N threshold, then 15 N force control, with
+"""
+Example 6.5: approach, collision, then force control
+====================================================
+
+Example 6.5: approach, collision at the 75 N threshold, then 15 N force control, with
 continuous Stribeck friction (Eq. 6.35) on both inputs and gravity.
 
 Seed (Sec. 6.4): Phase I — polynomial motion at the output by VA position control, FA holding
@@ -112,3 +116,18 @@ if __name__ == "__main__":
           f"{r['switch_time_s']:.3f} s; peak contact force {r['peak_force_N']:.1f} N")
     print(f"force control: contact force {r['force_final_mean_N']:.2f} ± "
           f"{r['force_final_std_N']:.2f} N (set point 15 N)")
+
+    # the inputs' speeds and torques over the run (VA and FA of joint 1).
+    import matplotlib.pyplot as plt
+
+    res = r["result"]
+    fig, (ax1, ax2) = plt.subplots(2, 1, sharex=True, figsize=(7, 5), layout="constrained")
+    for i, name in enumerate(res.names):
+        ax1.plot(res.t, res.dphi[:, i], label=name)
+        ax2.plot(res.t, res.gamma[:, i], label=name)
+    ax1.set_ylabel("input speed [rad/s]")
+    ax2.set_ylabel("input torque [N·m]")
+    ax2.set_xlabel("t [s]")
+    ax1.legend()
+    ax1.set_title('Example 6.5: approach, collision, then force control')
+    plt.show()

@@ -1,4 +1,8 @@
-"""Experiment III (Sec. 7.2.3): both inputs in velocity mode with null-space speeds.
+"""
+Experiment III: both inputs in velocity mode with null-space speeds
+===================================================================
+
+Experiment III (Sec. 7.2.3): both inputs in velocity mode with null-space speeds.
 
 Output velocity: a 0.25 rpm amplitude sinusoid at 0.1 Hz; ρ = 24.27, VA timing belt 0.4383
 (gross FA/VA scaling 55.367), motor limits 200 rpm, null-space scaling k = 50. Alone, the VA
@@ -72,3 +76,18 @@ if __name__ == "__main__":
           f"FA {r['fa_crosses_zero']}")
     print(f"  output velocity RMS error {r['output_rms_error_rpm']:.4f} rpm; VA tracking RMS "
           f"error {r['va_rms_error_rpm']:.3f} rpm")
+
+    # the inputs' speeds and torques over the run (VA and FA of joint 1).
+    import matplotlib.pyplot as plt
+
+    res = r["result"]
+    fig, (ax1, ax2) = plt.subplots(2, 1, sharex=True, figsize=(7, 5), layout="constrained")
+    for i, name in enumerate(res.names):
+        ax1.plot(res.t, res.dphi[:, i], label=name)
+        ax2.plot(res.t, res.gamma[:, i], label=name)
+    ax1.set_ylabel("input speed [rad/s]")
+    ax2.set_ylabel("input torque [N·m]")
+    ax2.set_xlabel("t [s]")
+    ax1.legend()
+    ax1.set_title('Experiment III: both inputs in velocity mode with null-space speeds')
+    plt.show()

@@ -288,8 +288,8 @@ def apply_link_effects(model: pin.Model, effects: Sequence[Any]) -> tuple[pin.Mo
     Parameters
     ----------
     model : pinocchio.Model
-    effects : sequence of :class:`~.effects.Payload` / :class:`~.effects.
-        InertialDelta` (other kinds raise)
+    effects : sequence of Payload / InertialDelta
+        :class:`~.effects.Payload` and :class:`~.effects.InertialDelta` (other kinds raise).
 
     Returns
     -------
