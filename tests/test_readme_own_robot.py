@@ -1,5 +1,5 @@
-"""The README section "Your own robot and logs" runs as written, shell blocks included, in
-order in one folder, and says what the commands print."""
+"""The tutorial "Your own robot and logs" (docs/tutorials/own-robot.md) runs as written, shell
+blocks included, in order in one folder, and says what the commands print."""
 
 from __future__ import annotations
 
@@ -10,9 +10,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-TEXT = (ROOT / "README.md").read_text()
-SECTION = TEXT[TEXT.index("## Your own robot and logs"):]
-SECTION = SECTION[: SECTION.index("\n## ", 5)]
+SECTION = (ROOT / "docs" / "tutorials" / "own-robot.md").read_text()
 BLOCKS = re.findall(r"```(python|sh)\n(.*?)```", SECTION, flags=re.S)
 
 

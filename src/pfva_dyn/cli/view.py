@@ -104,6 +104,10 @@ def _source(args: argparse.Namespace, robot: Any, meas: Any = None) -> tuple[Any
 
         return robot, meas if meas is not None else read_measurement(args.run)
     if args.task == "finishing":
+        if robot.n != 3 or "tool" not in [f.name for f in robot.model.frames]:
+            raise ValueError(f"--task finishing is the planar 3R arm's (3 joints and a 'tool' "
+                             f"frame); --robot {args.robot} has {robot.n} joints: give "
+                             "--robot arm3r, or play a run of this robot with --run FILE")
         return robot, run_finishing_task(robot)
     if args.study:
         from ..view.study import design_robot, design_task
