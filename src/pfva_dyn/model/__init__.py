@@ -4,7 +4,8 @@
 (one :class:`PFVA` or :class:`Gear` per joint). Specs are read from TOML or URDF
 (:mod:`~.spec`); effects (:mod:`~.effects`) add friction, ripple, coupling, efficiencies and
 model-level changes. Built-in robots: :mod:`~.arm3r` (the Appendix D planar 3R arm),
-:mod:`~.prototype` (the seed's 1-DOF PFVA), :mod:`~.chains` (generated n-joint chains).
+:mod:`~.prototype` (the seed's 1-DOF PFVA), :mod:`~.chains` (generated n-joint chains);
+:func:`resolve_robot` is what a robot name means in every command and in Python.
 
 Nothing here imports another pfva_dyn stage.
 """

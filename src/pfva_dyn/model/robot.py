@@ -617,7 +617,12 @@ def load_urdf(urdf: str | Path, transmissions: str | Path | Transmission | Mappi
 
 def example_robot(name: str, transmissions: Any = None, *, default: Any = None,
                   locked_joints: Sequence[str] | None = None) -> PFVARobot:
-    """An example-robot-data robot by name, with a transmission layer.
+    """An example-robot-data robot by name, with a transmission layer (a PFVA on every joint
+    unless said otherwise).
+
+    The robot a name means in the commands (the URDF's own transmissions, joint-side direct
+    drives elsewhere) is :func:`pfva_dyn.model.resolve_robot`; this loader is for building a
+    robot with other transmissions.
 
     Parameters
     ----------
