@@ -171,6 +171,10 @@ def test_direct_is_accepted_for_every_kind_of_robot(urdf, tmp_path, capsys):
 # every option a message names is an option the commands accept
 # --------------------------------------------------------------------------------------------
 
+# words of a sentence that may follow an option's name ("--start applies to ...")
+PROSE = {"applies", "apply", "needs", "need", "with", "is", "are", "and", "or", "to", "sets",
+         "sizes", "alone", "for", "of", "in", "on", "at", "as", "the", "a", "an", "was",
+         "does", "must", "can", "cannot", "takes", "gives", "given", "only", "also"}
 OPTION = re.compile(r"(?<![\w-])--([a-z][a-z0-9]*(?:-[a-z0-9]+)*)(?:[ =]([a-z0-9_.:]+))?")
 
 
@@ -221,7 +225,7 @@ def _actions() -> dict[str, dict[str, argparse.Action]]:
 def _accepts(action: argparse.Action, opt: str, value: str) -> bool | None:
     """Whether ``opt value`` is accepted; None when ``value`` is a word of the sentence, not
     a value (a flag, or a free-text option followed by prose)."""
-    if action.nargs == 0:
+    if action.nargs == 0 or value in PROSE:
         return None
     if action.choices is not None:
         return value in action.choices
@@ -245,8 +249,8 @@ def test_the_scan_finds_the_suggestions():
     assert any(o == "transmissions" and v == "pfva" for _, o, v in found)
     assert len(found) >= 40
     bad = argparse.Namespace()      # and _accepts can refuse
-    bad.nargs, bad.choices, bad.type = None, ["a"], None
-    assert _accepts(bad, "--x", "b") is False and _accepts(bad, "--x", "a")
+    bad.nargs, bad.choices, bad.type = None, ["fast"], None
+    assert _accepts(bad, "--x", "slow") is False and _accepts(bad, "--x", "fast")
     bad.choices = None
     assert _accepts(bad, "--transmissions", "pdva") is False
 
@@ -282,3 +286,15 @@ def test_view_finishing_task_on_another_robot_names_the_way_out(tmp_path, capsys
     err = capsys.readouterr().err
     assert "--task finishing is the planar 3R arm's" in err and "--robot arm3r" in err, err
     assert main(["view", "--robot", "arm3r", "--task", "finishing", "--html", html]) == 0
+
+
+@pytest.mark.parametrize("name,transmissions", [("panda", None), ("arm3r", None),
+                                                ("ur5", "pfva")])
+def test_spec_writes_the_spec_a_name_means_and_it_reads_back(name, transmissions, tmp_path):
+    toml = tmp_path / "spec.toml"
+    argv = ["spec", "--robot", name, "--to-toml", str(toml)]
+    assert main(argv + (["--transmissions", transmissions] if transmissions else [])) == 0
+    ref = _layer(resolve_robot(name, transmissions))
+    for load in (resolve_robot, view_robot, load_study_robot):
+        assert _layer(load(name, str(toml))) == ref
+    assert _layer(diagnose_robot(name, str(toml)).robot) == ref
