@@ -8,6 +8,7 @@ every script in ``examples/`` at build time.
 
 from __future__ import annotations
 
+import difflib
 import importlib
 import inspect
 import re
@@ -103,31 +104,63 @@ def public_names(package: str) -> list[str]:
             if not isinstance(getattr(mod, n), types.ModuleType)]
 
 
+def _sections(title: str, mod: types.ModuleType, names: list[str], level: str) -> list[str]:
+    """reST of one autosummary table per kind (classes, functions, data) of ``names``."""
+    kinds: dict[str, list[str]] = {"Classes": [], "Functions": [], "Data": []}
+    for n in names:
+        obj = getattr(mod, n)
+        kinds["Classes" if inspect.isclass(obj) else
+              "Functions" if callable(obj) else "Data"].append(n)
+    lines = [title, level * len(title), "", f".. currentmodule:: {mod.__name__}", ""]
+    for key, group in kinds.items():
+        if group and key == "Data":    # constants: on this page (a table would show the
+            lines += [f"**{key}**", ""]  # docstring of their type)
+            lines += [ln for n in group for ln in (f".. autodata:: {n}", "")]
+        elif group:
+            lines += [f"**{key}**", "", ".. autosummary::", "   :toctree: generated",
+                      "   :nosignatures:", ""] + [f"   {n}" for n in group] + [""]
+    return lines
+
+
+def _summary(mod: types.ModuleType) -> str:
+    return (inspect.getdoc(mod) or "").split("\n\n")[0].replace("\n", " ")
+
+
+def public_namespaces(package: str) -> list[tuple[str, list[str]]]:
+    """The modules a stage package exports by name (``pfva_dyn.dynamics.metrics``), each with
+    its ``__all__`` names the package does not export itself."""
+    mod = importlib.import_module(package)
+    stages = {p for p, _ in STAGES}
+    out = []
+    for n in getattr(mod, "__all__", []):
+        sub = getattr(mod, n)
+        full = f"{package}.{n}"
+        if isinstance(sub, types.ModuleType) and full not in stages:
+            names = [m for m in getattr(sub, "__all__", []) if m not in mod.__all__
+                     and not isinstance(getattr(sub, m), types.ModuleType)]
+            if names:
+                out.append((full, names))
+    return out
+
+
 def _write_api() -> None:
     api = HERE / "api"
-    api.mkdir(exist_ok=True)
+    (api / "generated").mkdir(parents=True, exist_ok=True)
     index = ["API reference", "=============", "",
-             "Every public name of each stage package (its ``__all__``), documented from its",
-             "docstring. Import them from the package: ``from pfva_dyn.simulate import",
-             "Simulation``.", "", ".. toctree::", "   :maxdepth: 1", ""]
+             "Every public name of each stage package (its ``__all__``, and the ``__all__`` of",
+             "the modules it exports by name), documented from its docstring. Import the names",
+             "from the package: ``from pfva_dyn.simulate import Simulation``.", "",
+             ".. toctree::", "   :maxdepth: 2", ""]
     for package, title in STAGES:
         stem = package.replace("pfva_dyn.", "").replace(".", "_")
         index.append(f"   {stem}")
         mod = importlib.import_module(package)
-        lines = [title, "=" * len(title), "", f".. currentmodule:: {package}", "",
-                 f"``{package}``: " + (inspect.getdoc(mod) or "").split("\n\n")[0]
-                 .replace("\n", " "), ""]
-        kinds = {"Classes": [], "Functions": [], "Data": []}
-        for n in public_names(package):
-            obj = getattr(mod, n)
-            key = ("Classes" if inspect.isclass(obj) else
-                   "Functions" if callable(obj) else "Data")
-            kinds[key].append(n)
-        for key, names in kinds.items():
-            if not names:
-                continue
-            lines += [key, "-" * len(key), "", ".. autosummary::", "   :toctree: generated",
-                      "   :nosignatures:", ""] + [f"   {n}" for n in names] + [""]
+        lines = _sections(title, mod, public_names(package), "=")
+        lines[5:5] = [f"``{package}``: {_summary(mod)}", ""]
+        for full, names in public_namespaces(package):
+            sub = importlib.import_module(full) if full in sys.modules else getattr(
+                mod, full.rsplit(".", 1)[1])
+            lines += _sections(f"``{full}``", sub, names, "-")
         text = "\n".join(lines)
         path = api / f"{stem}.rst"
         if not path.is_file() or path.read_text() != text:
@@ -149,5 +182,31 @@ def _absolute_values(app, what, name, obj, options, lines) -> None:
             lines[i] = _BARS.sub(r"\\|\1\\|", line)
 
 
+def _no_type_docstring(app, what, name, obj, options, lines) -> None:
+    # a constant (a dict, a tuple) has no docstring of its own: not its type's
+    doc = (inspect.getdoc(type(obj)) or "").strip().splitlines()
+    if what in ("data", "attribute") and lines and doc and \
+            difflib.SequenceMatcher(None, lines[0], doc[0]).ratio() > 0.8:
+        lines[:] = []
+
+
+def _summary_keeps_literals() -> None:
+    """autosummary's one-line summaries end at the first ". ", also inside ``a .. b``."""
+    from sphinx.ext import autosummary
+
+    extract = autosummary.extract_summary
+
+    def extract_summary(doc: list[str], document) -> str:
+        doc = [re.sub(r"``[^`]*``", lambda m: m.group(0).replace(". ", ".\u200b\u00a0"), ln)
+               for ln in doc]
+        return extract(doc, document)
+
+    autosummary.extract_summary = extract_summary
+
+
+_summary_keeps_literals()
+
+
 def setup(app) -> None:
+    app.connect("autodoc-process-docstring", _no_type_docstring, priority=100)
     app.connect("autodoc-process-docstring", _absolute_values, priority=600)

@@ -123,12 +123,20 @@ def test_a_missing_figure_is_caught(site, tmp_path):
     assert len(figs) == 1 and not figs[0]["ok"], figs
 
 
-def test_every_stage_public_name_has_an_api_page(site):
+def test_every_public_name_is_documented(site):
+    # each stage package's __all__ and the __all__ of the modules it exports by name: an
+    # entry with the name's anchor (its own page, or the stage page for a constant)
     sys.path.insert(0, str(ROOT / "docs"))
     try:
         import conf
     finally:
         sys.path.pop(0)
-    missing = [f"{pkg}.{n}" for pkg, _ in conf.STAGES for n in conf.public_names(pkg)
-               if not (site / "api" / "generated" / f"{pkg}.{n}.html").is_file()]
+    anchors = set()
+    for page in (site / "api").rglob("*.html"):
+        anchors.update(re.findall(r'id="(pfva_dyn\.[\w.]+)"', page.read_text()))
+    names = [f"{pkg}.{n}" for pkg, _ in conf.STAGES for n in conf.public_names(pkg)]
+    names += [f"{full}.{n}" for pkg, _ in conf.STAGES
+              for full, sub in conf.public_namespaces(pkg) for n in sub]
+    assert len(names) > 300 and "pfva_dyn.dynamics.metrics.coupling_factor" in names
+    missing = [n for n in names if n not in anchors]
     assert not missing, missing
