@@ -24,6 +24,6 @@ def test_ruff_clean():
     cmd = _ruff()
     if cmd is None:
         pytest.skip("ruff is not installed (pip install -e '.[test]')")
-    res = subprocess.run([*cmd, "check", "src", "tests", "benchmarks", "examples"], cwd=ROOT,
-                         capture_output=True, text=True)
+    res = subprocess.run([*cmd, "check", "src", "tests", "benchmarks", "examples", "docs"],
+                         cwd=ROOT, capture_output=True, text=True)
     assert res.returncode == 0, res.stdout + res.stderr
