@@ -50,15 +50,14 @@ def run(args: argparse.Namespace) -> int:
 
         rob = robot_option(args.robot, args.transmissions)
     else:
-        rob = None
-    try:
-        if rob is None:
-            rob = load_urdf(args.urdf, args.transmissions, check_meshes=False, default=default)
-    except TransmissionError as e:
-        if "no transmission for joint" not in str(e):
-            raise
-        raise TransmissionError(f"{e}; on the command line: --default direct (joint-side "
-                                "direct drive) or --default pfva") from None
+        try:
+            rob = load_urdf(args.urdf, args.transmissions, check_meshes=False,
+                            default=default)
+        except TransmissionError as e:
+            if "no transmission for joint" not in str(e):
+                raise
+            raise TransmissionError(f"{e}; on the command line: --default direct (joint-side "
+                                    "direct drive) or --default pfva") from None
     if args.to_toml:   # atomic, through a unique temporary name (concurrent writers)
         atomic_write(args.to_toml, lambda tmp: write_toml(tmp, rob.transmission,
                                                           list(rob.effects)))
