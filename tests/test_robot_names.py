@@ -298,3 +298,17 @@ def test_spec_writes_the_spec_a_name_means_and_it_reads_back(name, transmissions
     for load in (resolve_robot, view_robot, load_study_robot):
         assert _layer(load(name, str(toml))) == ref
     assert _layer(diagnose_robot(name, str(toml)).robot) == ref
+
+
+def test_diagnose_with_a_spec_is_not_called_by_the_design_case_it_replaced(tmp_path, capsys):
+    # `--robot arm3r --transmissions planar3r_case1.toml` said "planar3r-case3" in its summary
+    toml = str(ROOT / "urdf" / "planar3r_case1.toml")
+    model = diagnose_robot("arm3r", toml)
+    assert model.robot.name == "planar3r"
+    assert [model.robot.transmission.specs[j].rsf for j in arm3r.JOINTS] == [255.4] * 3
+    meas, _ = generate(model.robot, duration=4.0, dt=2e-3)
+    log = write_measurement(meas, tmp_path / "case1.csv")
+    assert main(["diagnose", "--robot", "arm3r", "--transmissions", toml, "--data", str(log),
+                 "--ladder", "0", "--json", str(tmp_path / "c.json")]) == 0
+    out = capsys.readouterr().out
+    assert "summary: planar3r," in out and "case3" not in out

@@ -363,7 +363,9 @@ def load_robot(name: str, transmissions: str | None = None,
     from ._options import robot_option
 
     spec = transmissions not in (None, "pfva", "direct")
-    rob = robot_option(name, None if spec else transmissions, locked=locked)
+    # a TOML spec replaces every joint's transmission (load_model): the links are the name's,
+    # and the robot is not called by the design case it no longer has ("planar3r")
+    rob = robot_option(name, "direct" if spec else transmissions, locked=locked)
     if gravity is not None:
         rob = rob.with_gravity(gravity)
     if spec:
