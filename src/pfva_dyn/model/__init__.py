@@ -4,12 +4,14 @@
 (one :class:`PFVA` or :class:`Gear` per joint). Specs are read from TOML or URDF
 (:mod:`~.spec`); effects (:mod:`~.effects`) add friction, ripple, coupling, efficiencies and
 model-level changes. Built-in robots: :mod:`~.arm3r` (the Appendix D planar 3R arm),
-:mod:`~.prototype` (the seed's 1-DOF PFVA), :mod:`~.chains` (generated n-joint chains).
+:mod:`~.prototype` (the seed's 1-DOF PFVA), :mod:`~.chains` (generated n-joint chains);
+:func:`resolve_robot` is what a robot name means in every command and in Python.
 
 Nothing here imports another pfva_dyn stage.
 """
 
 from . import arm3r, chains, effects, prototype, spec
+from .named import ARM3R_NAMES, resolve_robot, robot_names, with_pfvas
 from .robot import (
     EXAMPLE_ROBOTS,
     PFVARobot,
@@ -31,4 +33,5 @@ __all__ = ['InputSpec', 'PFVA', 'Gear', 'Transmission', 'TransmissionError', 'rs
            'PFVARobot', 'load_urdf', 'example_robot', 'example_robot_data_dir', 'EXAMPLE_ROBOTS',
            'resource_path', 'urdf_joints', 'default_pfva', 'random_pfva_transmission',
            'apply_link_effects', 'is_prismatic', 'mesh_package_dirs', 'frame_index',
+           'resolve_robot', 'robot_names', 'with_pfvas', 'ARM3R_NAMES',
            'arm3r', 'chains', 'effects', 'prototype', 'spec']
