@@ -134,7 +134,7 @@ def public_namespaces(package: str) -> list[tuple[str, list[str]]]:
     out = []
     for n in getattr(mod, "__all__", []):
         sub = getattr(mod, n)
-        full = f"{package}.{n}"
+        full = getattr(sub, "__name__", f"{package}.{n}")   # where it lives (a sub-package's)
         if isinstance(sub, types.ModuleType) and full not in stages:
             names = [m for m in getattr(sub, "__all__", []) if m not in mod.__all__
                      and not isinstance(getattr(sub, m), types.ModuleType)]
