@@ -15,9 +15,11 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src" / "pfva_dyn"
 
 # stage → rank; a stage may import only stages of lower rank (and itself). ``_atomic`` (atomic
-# file writing), ``_dask`` (connecting to a Dask cluster) and ``_scratch`` (arrays in scratch
-# files) are the private modules below the stages: every stage may use them.
-RANK = {"_atomic": -1, "_dask": -1, "_scratch": -1, "model": 0, "measure": 0, "dynamics": 1,
+# file writing), ``_dask`` (connecting to a Dask cluster), ``_scratch`` (arrays in scratch
+# files) and ``_validate`` (checks of user input) are the private modules below the stages:
+# every stage may use them.
+RANK = {"_atomic": -1, "_dask": -1, "_scratch": -1, "_validate": -1, "model": 0, "measure": 0,
+        "dynamics": 1,
         "simulate": 2, "diagnose": 3, "studies": 3, "view": 4, "bench": 5, "cli": 6}
 
 
@@ -91,7 +93,8 @@ def test_tree_has_the_stages():
             continue
         assert (SRC / stage / "__init__.py").is_file(), f"missing stage package {stage}/"
     flat = sorted(p.name for p in SRC.glob("*.py"))
-    assert flat == ["__init__.py", "__main__.py", "_atomic.py", "_dask.py", "_scratch.py"], \
+    assert flat == ["__init__.py", "__main__.py", "_atomic.py", "_dask.py", "_scratch.py",
+                    "_validate.py"], \
         f"modules outside stages: {flat}"
 
 

@@ -78,21 +78,38 @@ def test_with_rsf_variants():
         tr.with_rsf({"joint9": 3.0})
 
 
-@pytest.mark.parametrize("spec, match", [
-    (PFVA(-1.0, InputSpec(1), InputSpec(1)), r"rsf = -1.0 is singular"),
-    (PFVA(0.5, InputSpec(1), InputSpec(1)), r"rsf = 0.5 has \|rsf\| < 1.*allow_low_rsf"),
-    (PFVA(float("nan"), InputSpec(1), InputSpec(1)), r"rsf = nan must be finite"),
-    (PFVA(10.0, InputSpec(0.0), InputSpec(1)), r"'j' \(PFVA\): Pi_M block .* not positive"),
-    (PFVA(10.0, InputSpec(1, efficiency=1.2), InputSpec(1)), r"va: efficiency = 1.2 must lie"),
-    (PFVA(10.0, InputSpec(1, viscous=-0.1), InputSpec(1)), r"va: viscous = -0.1 must be >= 0"),
-    (PFVA(10.0, InputSpec(1), InputSpec(1), gear_train=(1.0, 2.0, 1.0)),
+@pytest.mark.parametrize("make, match", [
+    (lambda: PFVA(-1.0, InputSpec(1), InputSpec(1)), r"rsf = -1.0 is singular"),
+    (lambda: PFVA(0.5, InputSpec(1), InputSpec(1)), r"rsf = 0.5 has \|rsf\| < 1.*allow_low_rsf"),
+    (lambda: PFVA(float("nan"), InputSpec(1), InputSpec(1)),
+     r"rsf = nan; expected a finite real number"),
+    (lambda: PFVA(10.0, InputSpec(1, efficiency=1.2), InputSpec(1)),
+     r"efficiency = 1.2 must lie"),
+    (lambda: PFVA(10.0, InputSpec(1, viscous=-0.1), InputSpec(1)),
+     r"viscous = -0.1 must be >= 0"),
+    (lambda: PFVA(10.0, InputSpec(1), InputSpec(1), gear_train=(1.0, 2.0, 1.0)),
      r"gear_train = \(1.0, 2.0, 1.0\) is not positive semidefinite"),
-    (Gear(0.0), r"reduction = 0 is not a transmission"),
-    (Gear(10.0, InputSpec(1, backend_ratio=2.0)), r"backend_ratio = 2.0"),
+    (lambda: Gear(0.0), r"reduction = 0 is not a transmission"),
+    (lambda: Gear(10.0, InputSpec(1, backend_ratio=2.0)), r"backend_ratio = 2.0"),
+    (lambda: PFVA(rsf=-1), r"^PFVA: rsf = -1 is singular"),
+    (lambda: InputSpec(efficiency=1.5), r"^InputSpec: efficiency = 1.5 must lie in \(0, 1\]"),
+    (lambda: InputSpec(inertia="1"), r"^InputSpec: inertia = '1'; expected a real number"),
 ])
-def test_bad_specs_name_field_value_and_expectation(spec, match):
+def test_bad_specs_refused_where_made(make, match):
+    """A spec is refused by its constructor, naming the field, the value and what was
+    expected (not later, where it is used)."""
     with pytest.raises(TransmissionError, match=match):
-        Transmission(["j"], {"j": spec})
+        make()
+
+
+def test_bad_spec_of_a_joint_names_the_joint():
+    with pytest.raises(TransmissionError, match=r"'j' \(PFVA\): Pi_M block .* not positive"):
+        Transmission(["j"], {"j": PFVA(10.0, InputSpec(0.0), InputSpec(1))})
+    tr = Transmission(["j"], {"j": PFVA(10.0, InputSpec(1), InputSpec(1))})
+    with pytest.raises(TransmissionError, match=r"joint 'j': PFVA: rsf = -1.0 is singular"):
+        tr.with_rsf(-1.0)
+    with pytest.raises(TransmissionError, match=r"joint 'j': PFVA: gear_inertia = -1"):
+        tr.replace("j", gear_inertia=-1.0)
 
 
 def test_low_rsf_opt_in_and_negative_ratio():

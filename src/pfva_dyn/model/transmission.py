@@ -30,12 +30,14 @@ g_f b_f. A :class:`Gear` of reduction N has ratio 1/N (N = 1 is direct drive).
 
 from __future__ import annotations
 
-import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
+
+from .._validate import real
 
 __all__ = [
     "InputSpec",
@@ -53,12 +55,7 @@ class TransmissionError(ValueError):
 
 
 def _check_finite(owner: str, name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise TransmissionError(f"{owner}: {name} = {value!r} must be a real number")
-    v = float(value)
-    if not math.isfinite(v):
-        raise TransmissionError(f"{owner}: {name} = {value!r} must be finite")
-    return v
+    return real(owner, name, value, error=TransmissionError)
 
 
 def rsf_ratios(rsf: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -110,6 +107,9 @@ class InputSpec:
     viscous: float = 0.0
     coulomb: float = 0.0
     coulomb_neg: float | None = None
+
+    def __post_init__(self) -> None:
+        self.validate("InputSpec")   # refused where it is made, not where it is used
 
     def validate(self, owner: str) -> None:
         """Raise :class:`TransmissionError` naming ``owner`` and the field if invalid."""
@@ -173,9 +173,12 @@ class PFVA:
     gear_train: tuple[float, float, float] | None = None
     allow_low_rsf: bool = False
 
-    def validate(self, joint: str) -> None:
-        """Raise :class:`TransmissionError` naming the joint and field if invalid."""
-        owner = f"joint {joint!r} (PFVA)"
+    def __post_init__(self) -> None:
+        self.validate()   # refused where it is made, not where it is used
+
+    def validate(self, joint: str | None = None) -> None:
+        """Raise :class:`TransmissionError` naming the joint (if given) and field if invalid."""
+        owner = "PFVA" if joint is None else f"joint {joint!r} (PFVA)"
         r = _check_finite(owner, "rsf", self.rsf)
         if abs(r + 1.0) < 1e-12:
             raise TransmissionError(f"{owner}: rsf = {self.rsf!r} is singular "
@@ -250,9 +253,12 @@ class Gear:
     motor: InputSpec = field(default_factory=InputSpec)
     gear_inertia: float = 0.0
 
-    def validate(self, joint: str) -> None:
-        """Raise :class:`TransmissionError` naming the joint and field if invalid."""
-        owner = f"joint {joint!r} (Gear)"
+    def __post_init__(self) -> None:
+        self.validate()   # refused where it is made, not where it is used
+
+    def validate(self, joint: str | None = None) -> None:
+        """Raise :class:`TransmissionError` naming the joint (if given) and field if invalid."""
+        owner = "Gear" if joint is None else f"joint {joint!r} (Gear)"
         n = _check_finite(owner, "reduction", self.reduction)
         if n == 0:
             raise TransmissionError(f"{owner}: reduction = 0 is not a transmission; "
@@ -273,6 +279,22 @@ class Gear:
 
 
 JointSpec = PFVA | Gear
+
+
+@contextmanager
+def naming(where: str) -> Iterator[None]:
+    """A :class:`TransmissionError` raised inside is raised again prefixed ``"<where>: "``
+    (the file and table, or the joint, a spec was made for)."""
+    try:
+        yield
+    except TransmissionError as e:
+        raise TransmissionError(f"{where}: {e}") from None
+
+
+def _replaced(joint: str, spec: Any, **changes: Any) -> Any:
+    """``dataclasses.replace(spec, **changes)``, a refusal naming the joint."""
+    with naming(f"joint {joint!r}"):
+        return replace(spec, **changes)
 
 
 class Transmission:
@@ -505,7 +527,7 @@ class Transmission:
             else:
                 raise TransmissionError(f"with_rsf: got {len(vals)} values; expected 1, "
                                         f"n = {self.n} or p = {self.p} (PFVA joints)")
-        specs = {j: (replace(s, rsf=float(new[j])) if j in new else s)
+        specs = {j: (_replaced(j, s, rsf=float(new[j])) if j in new else s)
                  for j, s in self.specs.items()}
         return Transmission(self.joint_names, specs, dict(zip(self.joint_names, self.offset)))
 
@@ -523,7 +545,7 @@ class Transmission:
             if bad:
                 raise TransmissionError(f"{type(s).__name__} of {joint!r} has no field(s) {bad}; "
                                         f"fields are {sorted(allowed)}")
-            s = replace(s, **changes)
+            s = _replaced(joint, s, **changes)
         specs = dict(self.specs)
         specs[joint] = s
         return Transmission(self.joint_names, specs, dict(zip(self.joint_names, self.offset)))

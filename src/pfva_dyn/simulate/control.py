@@ -34,6 +34,8 @@ from typing import Any
 
 import numpy as np
 
+from .._validate import real as _finite
+
 __all__ = [
     "Controller",
     "trapezoid",
@@ -51,15 +53,6 @@ __all__ = [
 
 Controller = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
 Reference = Callable[[float], tuple[float, float, float]]
-
-
-def _finite(owner: str, name: str, v: Any) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{owner}: {name} = {v!r}; expected a real number")
-    x = float(v)
-    if not math.isfinite(x):
-        raise ValueError(f"{owner}: {name} = {v!r}; expected a finite number")
-    return x
 
 
 def _vec(owner: str, name: str, v: Any, m: int, *, nonneg: bool = False,

@@ -29,22 +29,10 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from .._validate import real as _num
+
 __all__ = ["EnvironmentLoad", "JointObstacle", "FrameObstacle", "ExternalWrench", "JointLoad",
            "environment_load", "joint_unit"]
-
-
-def _num(owner: str, name: str, v: Any, *, positive: bool = False, nonneg: bool = False
-         ) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{owner}: {name} = {v!r}; expected a real number")
-    x = float(v)
-    if not math.isfinite(x):
-        raise ValueError(f"{owner}: {name} = {v!r}; expected a finite number")
-    if positive and x <= 0:
-        raise ValueError(f"{owner}: {name} = {v!r}; expected > 0")
-    if nonneg and x < 0:
-        raise ValueError(f"{owner}: {name} = {v!r}; expected >= 0")
-    return x
 
 
 @dataclass

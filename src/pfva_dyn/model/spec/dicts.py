@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import fields
 from typing import Any
 
-from ..transmission import PFVA, Gear, InputSpec, Transmission, TransmissionError
+from ..transmission import PFVA, Gear, InputSpec, Transmission, TransmissionError, naming
 
 _INPUT_FIELDS = {f.name for f in fields(InputSpec)}
 _PFVA_KEYS = {"type", "rsf", "gear_inertia", "gear_train", "allow_low_rsf", "offset", "va", "fa"}
@@ -32,7 +32,8 @@ def _input_from_dict(d: Any, where: str) -> InputSpec:
     if bad:
         raise TransmissionError(f"{where}: unknown key(s) {bad}; expected some of "
                                 f"{sorted(_INPUT_FIELDS)}")
-    return InputSpec(**d)
+    with naming(where):
+        return InputSpec(**d)
 
 
 def transmission_to_dict(tr: Transmission, effects: list[Any] | None = None) -> dict[str, Any]:
@@ -111,19 +112,22 @@ def transmission_from_dict(d: dict[str, Any], joint_names: list[str] | tuple[str
             if "rsf" not in jd:
                 raise TransmissionError(f"{where}: missing 'rsf'")
             gt = jd.get("gear_train")
-            specs[j] = PFVA(rsf=jd["rsf"], va=_input_from_dict(jd.get("va", {}), f"{where}.va"),
-                            fa=_input_from_dict(jd.get("fa", {}), f"{where}.fa"),
-                            gear_inertia=jd.get("gear_inertia"),
-                            gear_train=tuple(gt) if gt is not None else None,
-                            allow_low_rsf=bool(jd.get("allow_low_rsf", False)))
+            va = _input_from_dict(jd.get("va", {}), f"{where}.va")
+            fa = _input_from_dict(jd.get("fa", {}), f"{where}.fa")
+            with naming(where):
+                specs[j] = PFVA(rsf=jd["rsf"], va=va, fa=fa,
+                                gear_inertia=jd.get("gear_inertia"),
+                                gear_train=tuple(gt) if gt is not None else None,
+                                allow_low_rsf=bool(jd.get("allow_low_rsf", False)))
         elif kind == "gear":
             bad = sorted(set(jd) - _GEAR_KEYS)
             if bad:
                 raise TransmissionError(f"{where}: unknown key(s) {bad}; expected some of "
                                         f"{sorted(_GEAR_KEYS)}")
-            specs[j] = Gear(reduction=jd.get("reduction", 1.0),
-                            motor=_input_from_dict(jd.get("motor", {}), f"{where}.motor"),
-                            gear_inertia=jd.get("gear_inertia", 0.0))
+            motor = _input_from_dict(jd.get("motor", {}), f"{where}.motor")
+            with naming(where):
+                specs[j] = Gear(reduction=jd.get("reduction", 1.0), motor=motor,
+                                gear_inertia=jd.get("gear_inertia", 0.0))
         else:
             raise TransmissionError(f"{where}: type = {kind!r}; expected 'pfva' or 'gear'")
         if "offset" in jd:

@@ -7,7 +7,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
 
-from ..transmission import PFVA, Gear, InputSpec, Transmission, TransmissionError
+from ..transmission import PFVA, Gear, InputSpec, Transmission, TransmissionError, naming
 from .dicts import _input_to_dict
 
 # ---------------------------------------------------------------------- URDF
@@ -53,7 +53,8 @@ def _actuator_input(el: ET.Element, where: str, *, backend: bool) -> InputSpec:
         if red == 0:
             raise TransmissionError(f"{where}: mechanical_reduction = 0; expected nonzero")
         kw["backend_ratio"] = 1.0 / red
-    return InputSpec(**kw)
+    with naming(where):
+        return InputSpec(**kw)
 
 
 #: ROS ``transmission_interface`` types that are single-joint gears (read as :class:`Gear`).
@@ -155,14 +156,15 @@ def read_urdf_transmissions(urdf: str | Path, *, text: str | None = None,
             if "rsf" not in ps:
                 raise TransmissionError(f"{where}: missing <param name=\"rsf\">")
             gt = ps.get("gear_train")
-            specs[jname] = PFVA(
-                rsf=float(ps["rsf"]),
-                va=_actuator_input(acts["va"], f"{where} actuator va", backend=True),
-                fa=_actuator_input(acts["fa"], f"{where} actuator fa", backend=True),
-                gear_inertia=float(ps["gear_inertia"]) if "gear_inertia" in ps else None,
-                gear_train=tuple(_float(x, f"{where} gear_train") for x in str(gt).split())
-                if gt is not None else None,
-                allow_low_rsf=bool(ps.get("allow_low_rsf", 0.0)))
+            va = _actuator_input(acts["va"], f"{where} actuator va", backend=True)
+            fa = _actuator_input(acts["fa"], f"{where} actuator fa", backend=True)
+            gtf = (tuple(_float(x, f"{where} gear_train") for x in str(gt).split())
+                   if gt is not None else None)
+            with naming(where):
+                specs[jname] = PFVA(
+                    rsf=float(ps["rsf"]), va=va, fa=fa,
+                    gear_inertia=float(ps["gear_inertia"]) if "gear_inertia" in ps else None,
+                    gear_train=gtf, allow_low_rsf=bool(ps.get("allow_low_rsf", 0.0)))
         elif typ.endswith("Gear") or simple:
             act = acts.get("motor") or (next(iter(acts.values())) if len(acts) == 1 else None)
             if act is None:
@@ -179,8 +181,9 @@ def read_urdf_transmissions(urdf: str | Path, *, text: str | None = None,
                 ps = _params(t, where) if ours else {}
                 motor = (_actuator_input(act, f"{where} actuator", backend=False) if ours
                          else InputSpec())
-                specs[jname] = Gear(reduction=red, motor=motor,
-                                    gear_inertia=float(ps.get("gear_inertia", 0.0)))
+                with naming(where):
+                    specs[jname] = Gear(reduction=red, motor=motor,
+                                        gear_inertia=float(ps.get("gear_inertia", 0.0)))
             except TransmissionError:
                 if ours:
                     raise

@@ -1,0 +1,101 @@
+"""Checks of user input shared by every stage: one message form for a bad value.
+
+Every refusal names the owner (a joint, a file, an option), the field, the value given and
+what was expected: ``"joint 'j1' (PFVA): rsf = nan; expected a finite real number"``. The
+private module below the stages (it imports nothing from pfva_dyn).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+__all__ = ["real", "count", "is_real", "array"]
+
+
+def is_real(v: Any) -> bool:
+    """``v`` is a finite real number (not a bool, not None, not a string)."""
+    return (not isinstance(v, bool) and isinstance(v, (int, float, np.integer, np.floating))
+            and math.isfinite(float(v)))
+
+
+def _where(owner: str, name: str) -> str:
+    return f"{owner}: {name}" if owner else name
+
+
+def real(owner: str, name: str, v: Any, *, positive: bool = False, nonneg: bool = False,
+         low: float | None = None, high: float | None = None,
+         error: type[Exception] = ValueError) -> float:
+    """``v`` as a float, refused unless it is a finite real number (and in range).
+
+    Parameters
+    ----------
+    owner, name : str
+        Named in the error: ``"<owner>: <name> = <v>; expected ..."`` (``owner`` may be "").
+    v : number
+        The value.
+    positive, nonneg : bool
+        Require ``v > 0`` / ``v >= 0``.
+    low, high : float, optional
+        Require ``low < v <= high`` (either bound alone as well).
+    error : exception class
+        Raised (a subclass of ValueError: a stage's own error type).
+
+    Returns
+    -------
+    float
+    """
+    where = _where(owner, name)
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+        raise error(f"{where} = {v!r}; expected a real number")
+    x = float(v)
+    if not math.isfinite(x):
+        raise error(f"{where} = {v!r}; expected a finite real number")
+    if positive and x <= 0:
+        raise error(f"{where} = {v!r}; expected > 0")
+    if nonneg and x < 0:
+        raise error(f"{where} = {v!r}; expected >= 0")
+    if (low is not None and x <= low) or (high is not None and x > high):
+        lo = "(-inf" if low is None else f"({low:g}"
+        hi = "inf)" if high is None else f"{high:g}]"
+        raise error(f"{where} = {v!r}; expected a value in {lo}, {hi}")
+    return x
+
+
+def count(owner: str, name: str, v: Any, *, minimum: int = 1,
+          error: type[Exception] = ValueError) -> int:
+    """``v`` as an int, refused unless it is a whole number ``>= minimum``."""
+    where = _where(owner, name)
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+        if isinstance(v, (float, np.floating)) and math.isfinite(v) and float(v).is_integer():
+            v = int(v)
+        else:
+            raise error(f"{where} = {v!r}; expected a whole number >= {minimum}")
+    if v < minimum:
+        raise error(f"{where} = {v!r}; expected a whole number >= {minimum}")
+    return int(v)
+
+
+def array(owner: str, name: str, v: Any, *, ndim: int | None = None, min_rows: int = 0,
+          error: type[Exception] = ValueError) -> np.ndarray:
+    """``v`` as a float array, refused if not numeric, not finite, of the wrong number of
+    dimensions or with fewer than ``min_rows`` rows (along the first axis)."""
+    where = _where(owner, name)
+    try:
+        a = np.asarray(v, dtype=float)
+    except (TypeError, ValueError):
+        raise error(f"{where}: expected an array of real numbers, got "
+                    f"{type(v).__name__}") from None
+    if ndim is not None and a.ndim != ndim:
+        raise error(f"{where} has shape {a.shape}; expected {ndim} dimension(s)")
+    if a.ndim and a.shape[0] < min_rows:
+        raise error(f"{where} has {a.shape[0]} row(s) (shape {a.shape}); expected at least "
+                    f"{min_rows}")
+    bad = ~np.isfinite(a)
+    if bad.any():
+        idx = tuple(int(i) for i in np.argwhere(bad)[0])
+        raise error(f"{where} has a non-finite value {a[idx]!r} at index {idx}; expected "
+                    "finite numbers")
+    return a
