@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["real", "count", "is_real", "array"]
+__all__ = ["real", "count", "is_real", "array", "read_text"]
 
 
 def is_real(v: Any) -> bool:
@@ -99,3 +99,33 @@ def array(owner: str, name: str, v: Any, *, ndim: int | None = None, min_rows: i
         raise error(f"{where} has a non-finite value {a[idx]!r} at index {idx}; expected "
                     "finite numbers")
     return a
+
+
+def read_text(path: Any, what: str = "file", *, allow_empty: bool = False) -> str:
+    """The text of ``path``, refused (``ValueError`` naming ``what`` and the file) when it is
+    not UTF-8 text (a binary file) or, unless ``allow_empty``, empty.
+
+    Raises
+    ------
+    FileNotFoundError
+        Naming ``what`` and the path, if it is not a file.
+    ValueError
+        For binary or empty content.
+    """
+    from pathlib import Path
+
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"{what} {str(p)!r} not found"
+                                + (" (it is a folder)" if p.is_dir() else ""))
+    data = p.read_bytes()
+    if b"\x00" in data[:8192]:
+        raise ValueError(f"{what} {str(p)!r} is a binary file, not text")
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise ValueError(f"{what} {str(p)!r} is not UTF-8 text (byte {e.start}: "
+                         f"{data[e.start:e.start + 1]!r}); is it a binary file?") from None
+    if not allow_empty and not text.strip():
+        raise ValueError(f"{what} {str(p)!r} is empty")
+    return text

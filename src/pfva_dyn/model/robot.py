@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from .._validate import read_text
 from .spec.toml import read_toml
 from .spec.urdf import describe_unmodelled, read_urdf_transmissions
 from .transmission import PFVA, Gear, InputSpec, Transmission, TransmissionError
@@ -402,12 +403,107 @@ def _pin_model(urdf: Path, root: ET.Element, xml: str | None) -> pin.Model:
                          + (why if why else str(e))) from None
 
 
+_NUMERIC = {"origin": ("xyz", "rpy"), "axis": ("xyz",), "mass": ("value",),
+            "inertia": ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"),
+            "limit": ("lower", "upper", "effort", "velocity"),
+            "dynamics": ("damping", "friction")}
+
+
+def _numbers(where: str, el: ET.Element) -> dict[str, np.ndarray]:
+    """The numeric attributes of a URDF element, refused unless they are finite numbers."""
+    out = {}
+    for a in _NUMERIC.get(el.tag, ()):
+        raw = el.get(a)
+        if raw is None:
+            continue
+        try:
+            v = np.array([float(x) for x in raw.split()])
+        except ValueError:
+            v = np.array([np.nan])
+        if v.size == 0 or not np.isfinite(v).all():
+            raise ValueError(f"{where}: <{el.tag} {a}={raw!r}>; expected finite number(s)")
+        out[a] = v
+    return out
+
+
+def _check_links_and_joints(name: str, root: ET.Element) -> None:
+    """Refuse what urdfdom would only print or silently zero: non-numeric or non-finite
+    numbers, a negative mass, a negative moment of inertia; warn (one line) of inertia
+    tensors that are not positive semidefinite (vendor files ship small ones: TIAGo's
+    antenna links)."""
+    doubted = []
+    for link in root.findall("link"):
+        where = f"{name}: link {link.get('name')!r}"
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        for el in inertial:
+            _numbers(where, el)
+        mass = inertial.find("mass")
+        if mass is None or mass.get("value") is None:
+            raise ValueError(f"{where}: <inertial> has no <mass value=...>; expected a mass "
+                             ">= 0 [kg]")
+        if float(_numbers(where, mass)["value"][0]) < 0:
+            raise ValueError(f"{where}: <mass value={mass.get('value')!r}> is negative; "
+                             "expected a mass >= 0 [kg]")
+        el = inertial.find("inertia")
+        if el is None:
+            continue
+        got = _numbers(where, el)
+        xx, xy, xz, yy, yz, zz = (float(got[k][0]) if k in got else 0.0
+                                  for k in _NUMERIC["inertia"])
+        tol = 1e-9 * max(1.0, abs(xx), abs(yy), abs(zz)) + 1e-12   # rounding in the file
+        neg = [k for k, v in (("ixx", xx), ("iyy", yy), ("izz", zz)) if v < -tol]
+        if neg:
+            raise ValueError(f"{where}: <inertia {neg[0]}={el.get(neg[0])!r}> is negative; "
+                             "expected moments of inertia >= 0 [kg·m²]")
+        eig = np.linalg.eigvalsh(np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]))
+        if eig[0] < -tol:
+            doubted.append(f"{link.get('name')!r} (eigenvalues "
+                           f"{', '.join(f'{x:.3g}' for x in eig)})")
+    if doubted:
+        warnings.warn(f"{name}: the inertia tensor of link(s) {', '.join(doubted)} [kg·m²] is "
+                      "not positive semidefinite (no rigid body has one): their dynamics "
+                      "are doubtful", stacklevel=3)
+    for j in root.findall("joint"):
+        where = f"{name}: joint {j.get('name')!r}"
+        for el in j:
+            _numbers(where, el)
+
+
+def parse_urdf(urdf: str | Path, text: str | None = None) -> tuple[str, ET.Element]:
+    """The text and XML root of a URDF, checked before Pinocchio reads it.
+
+    Raises
+    ------
+    FileNotFoundError
+        Naming the file.
+    ValueError
+        Naming the file (and link or joint) for an empty, binary or mistyped file, a root
+        that is not ``<robot>``, a negative or non-finite mass, an inertia that is not
+        positive semidefinite, a non-finite origin, axis or limit.
+    """
+    urdf = Path(urdf)
+    name = f"URDF {str(urdf)!r}"
+    if text is None:
+        text = read_text(urdf, "URDF")
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as e:
+        raise ValueError(f"{name} is not valid XML: {e}") from None
+    if root.tag != "robot":
+        raise ValueError(f"{name}: the root element is <{root.tag}>; expected <robot>")
+    if root.find("link") is None:
+        raise ValueError(f"{name} has no <link>; expected a robot's links and joints")
+    _check_links_and_joints(name, root)
+    return text, root
+
+
 def _urdf_model(urdf: Path, text: str | None = None) -> tuple[pin.Model, dict[str, str]]:
     """The link model of a URDF with continuous joints as unbounded revolute joints (one
     angle coordinate instead of Pinocchio's (cos, sin) pair: the same dynamics), and the
     URDF type of every joint."""
-    text = urdf.read_text() if text is None else text
-    root = ET.fromstring(text)
+    text, root = parse_urdf(urdf, text)
     types = {j.get("name", ""): j.get("type", "") for j in root.iter("joint")
              if j.get("type") is not None}
     cont = [j for j in root.iter("joint") if j.get("type") == "continuous"]
@@ -461,8 +557,9 @@ def _reduce(model: pin.Model, ids: list[int], q: np.ndarray) -> pin.Model:
     return red
 
 
-def _build_model(urdf: Path, locked: Mapping[str, float | None]) -> pin.Model:
-    model, _ = _urdf_model(urdf)
+def _build_model(urdf: Path, locked: Mapping[str, float | None], text: str | None = None
+                 ) -> pin.Model:
+    model, _ = _urdf_model(urdf, text)
     if locked:
         ids, q = _lock_configuration(model, locked, str(urdf))
         model = _reduce(model, ids, q)
@@ -538,13 +635,11 @@ def load_urdf(urdf: str | Path, transmissions: str | Path | Transmission | Mappi
     PFVARobot
     """
     urdf = Path(urdf)
-    if not urdf.is_file():
-        raise FileNotFoundError(f"URDF {str(urdf)!r} not found")
-    text = urdf.read_text()
+    text, _ = parse_urdf(urdf)
     if check_meshes:
         _check_meshes(urdf, text, [Path(p) for p in package_dirs], check_meshes)
     locked_map = _as_lock_map(locked_joints)
-    model = _build_model(urdf, locked_map)
+    model = _build_model(urdf, locked_map, text)
     mimic = {j.get("name"): j.find("mimic").get("joint") for j in ET.fromstring(text).iter("joint")
              if j.find("mimic") is not None and model.existJointName(j.get("name", ""))}
     if mimic:
@@ -630,6 +725,10 @@ def example_robot(name: str, transmissions: Any = None, *, default: Any = None,
     locked_joints : sequence of str, optional
         Default: the robot's grippers (the Panda's two finger joints).
     """
+    if not isinstance(name, str):
+        raise TypeError(f"example_robot: name = {name!r}; expected one of "
+                        f"{sorted(EXAMPLE_ROBOTS)} or a path like "
+                        "'ur_description/urdf/ur5_robot.urdf'")
     root = example_robot_data_dir()
     if name in EXAMPLE_ROBOTS:
         rel, locked, tool = EXAMPLE_ROBOTS[name]

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from ..._atomic import atomic_write
+from ..._validate import read_text
 from ..transmission import Transmission, TransmissionError
 from .dicts import transmission_from_dict, transmission_to_dict
 
@@ -77,10 +78,9 @@ def read_toml(path: str | Path, joint_names: list[str] | tuple[str, ...] | None 
               ) -> tuple[Transmission, list[Any]]:
     """Read a TOML transmission spec; see the module docstring for the format."""
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"transmission spec {str(path)!r} not found")
+    text = read_text(path, "transmission spec")
     try:
-        d = tomllib.loads(path.read_text())
+        d = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise TransmissionError(f"{path}: not valid TOML: {e}") from None
     return transmission_from_dict(d, joint_names, source=str(path))

@@ -7,6 +7,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
 
+from ..._validate import read_text
 from ..transmission import PFVA, Gear, InputSpec, Transmission, TransmissionError, naming
 from .dicts import _input_to_dict
 
@@ -95,10 +96,7 @@ def read_urdf_transmissions(urdf: str | Path, *, text: str | None = None,
     """
     where0 = str(urdf)
     if text is None:
-        p = Path(urdf)
-        if not p.is_file():
-            raise FileNotFoundError(f"URDF {where0!r} not found")
-        text = p.read_text()
+        text = read_text(urdf, "URDF")
     try:
         root = ET.fromstring(text)
     except ET.ParseError as e:
