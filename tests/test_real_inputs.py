@@ -211,8 +211,8 @@ def test_columns_of_unknown_joints_are_named(meas, tmp_path, capsys):
     f = write_measurement(m, tmp_path / "typo.csv")
     rc, _, err = _diag(capsys, "--data", f, "--ladder", "0", "--kinds", "viscous")
     assert rc == 0
-    assert "warning: columns of joints that arm3r does not have are ignored: ['jiont2.fa.q']" \
-        in err
+    assert ("warning: --data " + str(f) + ": 1 column(s) map to no channel of the robot and "
+            "are ignored: 'jiont2.fa.q'") in err
 
 
 def test_pfva_log_on_a_direct_drive_model_says_transmissions_pfva(tmp_path, capsys):

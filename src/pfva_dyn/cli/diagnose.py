@@ -581,23 +581,36 @@ def _run(args: argparse.Namespace) -> int:
                    "kinematic": [j for j in model.robot.joint_names
                                  if _has_angle(meas, j) and not _has_torque(meas, j)]}
     known = set(j[0] for j in joints) if joints is not None else set(model.robot.joint_names)
-    strays = [c for c in meas.names if _joint_of(c) is not None and _joint_of(c) not in known]
     lines = parsed["skipped"] + [" ".join(str(w.message).split()) for w in caught]
+    tr = model.robot.transmission
+    pfva = [j for j in tr.joint_names if f"{j}.va" in tr.input_names]
+    for f, cols in ([(f, run_columns(f)) for f in files + vfiles] if cmap is None else
+                    [(files[0], list(M.load_column_map(cmap).columns))]):
+        opt = f"--data {f}" if f in files else f"--validate {f}"
+        unread = M.unread_columns(cols, known)   # every column dropped is named
+        half = M.half_logged(cols, pfva)
+        if half:
+            raise M.MissingChannelError(
+                f"{opt}: " + "; ".join(f"PFVA joint {j} logs {a} but not {b}"
+                                       for j, (a, b) in half.items())
+                + ": a PFVA's torque (and angle) needs both prime movers; rename the column "
+                "that holds it (or map it with --map), or leave both out to make the joint "
+                "kinematic" + (f". {M.unread_message(unread, 'The run')}" if unread else ""))
+        if unread:
+            lines.append(M.unread_message(unread, opt))
+    lines += M.magnitude_notes(meas.names, [meas.channel(n) for n in meas.names],
+                               f"--data {files[0]}", meas.t)
     if meas.dt > 0.05:          # a time column in ms reads as a 2000 s run at 0.5 Hz
         lines.append(f"the median time step of --data {files[0]} is {meas.dt:.4g} s "
                      f"({1.0 / meas.dt:.3g} Hz), slow for a robot log: if its time column "
                      "is not in seconds, scale it (--map with time = {source = \"t\", scale = "
                      "0.001} for milliseconds, and its [columns])")
-    if strays:
-        lines.append(f"columns of joints that {Path(args.robot).name} does not have are "
-                     f"ignored: {strays[:8]}{' ...' if len(strays) > 8 else ''} (check the "
-                     "joint names in the column map)")
     moving, torque, _ = runs_logging(   # what the first run decides, later runs may log
         files[1:] + vfiles if cmap is None else [], torques=cls["kinematic"],
         angles=[j for j, why in cls["lock_reason"].items()
                 if why.startswith("neutral") and j not in parsed["lock"]])
     every = [str(f) for f in files + vfiles] if cmap is None and nrun > 1 else []
-    tr = model.robot.transmission   # a ratio is fitted on every run's output encoder
+    # a ratio is fitted on every run's output encoder
     lacking: dict[tuple[str, ...], list[str]] = {}
     for j, ps in runs_logging(every, outputs=[j for j in tr.joint_names
                                               if f"{j}.va" in tr.input_names])[2].items():

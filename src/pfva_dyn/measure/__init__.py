@@ -7,6 +7,7 @@ estimates. Nothing here imports another pfva_dyn stage.
 """
 
 from .._atomic import atomic_write, check_writable, temp_path
+from .channels import half_logged, magnitude_notes, unread_columns, unread_message
 from .columns import (
     PANDA_GAZ2019_MAP,
     ColumnMap,
@@ -36,4 +37,5 @@ __all__ = ['atomic_write', 'check_writable', 'temp_path', 'motor_side_degrees',
            'MeasurementError', 'MissingChannelError', 'PANDA_GAZ2019_MAP', 'check_channels',
            'estimate_derivatives', 'filter_columns', 'load_column_map', 'looks_like_degrees',
            'panda_gaz2019_map', 'read_measurement', 'require', 'required_channels', 'resample',
-           'uniform_dt', 'validate', 'write_measurement']
+           'uniform_dt', 'validate', 'write_measurement', 'half_logged', 'magnitude_notes',
+           'unread_columns', 'unread_message']

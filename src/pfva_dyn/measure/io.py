@@ -7,6 +7,7 @@ import copy
 import csv
 import json
 import os
+import warnings
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -112,6 +113,21 @@ def _to_float_table(rows: list[list[str]], names: list[str], lines: np.ndarray,
     raise MeasurementError(f"{where}: cannot read the table as numbers")  # pragma: no cover
 
 
+def _warn_blank_rows(path: Path, text_lines: list[str], parsed: list[list[str]],
+                     keep: list[int], comment: str | None) -> None:
+    """One warning naming the blank rows (no cell with a value) between data rows: they are
+    dropped, and a reader should know samples may be missing there."""
+    kept = set(keep)
+    blank = [i for i in range(keep[0], keep[-1]) if i not in kept
+             and not (comment and text_lines[i].lstrip().startswith(comment))]
+    if blank:
+        shown = ", ".join(str(i + 1) for i in blank[:5])
+        more = f" and {len(blank) - 5} more" if len(blank) > 5 else ""
+        warnings.warn(f"{path}: {len(blank)} blank row(s) between the data rows dropped "
+                      f"(file line(s) {shown}{more}): samples may be missing there",
+                      stacklevel=4)
+
+
 def _read_text_table(
     path: Path,
     *,
@@ -156,6 +172,7 @@ def _read_text_table(
         names = [str(i) for i in range(width)]
     if not keep:
         raise MeasurementError(f"{path}: no data rows")
+    _warn_blank_rows(path, text_lines, parsed, keep, comment)
     if header and len(set(names)) != len(names):
         dup = sorted({n for n in names if names.count(n) > 1})
         raise MeasurementError(f"{path}: repeated column name(s) in the header: {dup}")
@@ -241,7 +258,7 @@ def _read_csv_columns(path: Path, keep: Callable[[str], bool] | None = None,
         reader = pc.open_csv(
             path,
             read_options=pc.ReadOptions(block_size=_CSV_BLOCK_BYTES),
-            parse_options=pc.ParseOptions(delimiter=","),
+            parse_options=pc.ParseOptions(delimiter=",", ignore_empty_lines=False),
             convert_options=pc.ConvertOptions(
                 column_types={h: pa.float64() for h in use}, include_columns=use,
                 null_values=[], strings_can_be_null=False, quoted_strings_can_be_null=False))

@@ -1,0 +1,142 @@
+"""What a run's columns mean for a robot: the channel names of the format, the columns no
+channel reads, the joints logged by halves, and magnitudes no robot produces.
+
+Checks that a reader cannot make alone (it does not know the robot): the diagnosis calls them
+once it knows the joints, and names every column it would otherwise drop without a word.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+import numpy as np
+
+__all__ = ["JOINT_QUANTITIES", "channel_joint", "unread_columns", "half_logged",
+           "magnitude_notes", "unread_message"]
+
+#: The quantities of a joint channel: ``J.<q>`` (joint side, or a PFVA's output encoder) and
+#: ``J.va.<q>`` / ``J.fa.<q>`` (the prime movers); ``J.fa.sensor`` is the in-line sensor.
+JOINT_QUANTITIES = ("q", "dq", "ddq", "tau")
+_WRENCH = ("fx", "fy", "fz", "mx", "my", "mz")
+
+#: Magnitudes no robot arm's log holds (they are a unit or scale error): angles [rad],
+#: velocities [rad/s], torques or forces [N·m or N].
+ABSURD = {"q": 1e6, "dq": 1e5, "ddq": 1e8, "tau": 1e6, "sensor": 1e6}
+#: A sample further from the channel's median than this many times the channel's 99th
+#: percentile distance is an outlier worth naming (a spike, a corrupt sample).
+SPIKE_FACTOR = 100.0
+
+
+def channel_joint(column: str) -> str | None:
+    """The joint a channel column belongs to (``"j1"`` for ``j1.q``, ``j1.va.tau``,
+    ``j1.fa.sensor``), None for ``t``, ``wrench.*`` and names that are no channel."""
+    parts = column.split(".")
+    if len(parts) >= 3 and parts[-2] in ("va", "fa") and (
+            parts[-1] in JOINT_QUANTITIES or column.endswith(".fa.sensor")):
+        return ".".join(parts[:-2])
+    if len(parts) >= 2 and parts[-1] in JOINT_QUANTITIES:
+        return ".".join(parts[:-1])
+    return None
+
+
+def _is_wrench(column: str) -> bool:
+    parts = column.split(".")
+    return len(parts) >= 3 and parts[0] == "wrench" and parts[-1] in _WRENCH
+
+
+def unread_columns(columns: Iterable[str], joints: Iterable[str], *,
+                   time: str = "t") -> list[str]:
+    """The columns of a run that no channel of a robot with ``joints`` reads: names outside
+    the format (``joint1.va.torque``, ``J2_FA_TAU``) and channels of joints the robot does not
+    have, in the run's order."""
+    known = set(joints)
+    out = []
+    for c in columns:
+        if c == time or _is_wrench(c):
+            continue
+        j = channel_joint(c)
+        if j is None or j not in known:
+            out.append(c)
+    return out
+
+
+def unread_message(unread: Sequence[str], where: str) -> str:
+    """One line naming the columns :func:`unread_columns` found."""
+    shown = ", ".join(repr(c) for c in unread[:8]) + (" ..." if len(unread) > 8 else "")
+    return (f"{where}: {len(unread)} column(s) map to no channel of the robot and are "
+            f"ignored: {shown} (channels are t, J.q, J.dq, J.ddq, J.tau, J.va.q ... J.va.tau, "
+            "J.fa.q ... J.fa.tau, J.fa.sensor, wrench.F.fx ... wrench.F.mz for the robot's "
+            "joints J and frames F; rename them, or map them with a column map)")
+
+
+def half_logged(columns: Iterable[str], pfva_joints: Iterable[str]) -> dict[str, tuple[str, str]]:
+    """PFVA joints with one prime mover's torque (or angle) logged and the other's missing:
+    joint → (the column present, the column missing). Such a joint cannot be compared and
+    would otherwise become kinematic without a word."""
+    have = set(columns)
+    out = {}
+    for j in pfva_joints:
+        for k in ("tau", "q"):
+            va, fa = f"{j}.va.{k}", f"{j}.fa.{k}"
+            if (va in have) != (fa in have):
+                out[j] = (va, fa) if va in have else (fa, va)
+                break
+    return out
+
+
+def magnitude_notes(names: Sequence[str], values: Any, where: str, t: Any = None
+                    ) -> list[str]:
+    """Lines naming channels whose magnitudes no robot produces (a unit or scale error) and
+    single samples far outside their channel (spikes), for a warning.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Channel names (columns of ``values``).
+    values : (T, len(names)) array or sequence of (T,) arrays
+    where : str
+        The run, named in every line.
+    t : (T,) array, optional
+        Time [s]: angles are then checked by the velocity they imply as well.
+    """
+    notes = []
+    for name, col in zip(names, values):
+        kind = name.rsplit(".", 1)[-1]
+        if kind not in ABSURD or channel_joint(name) is None:
+            continue
+        x = np.asarray(col, dtype=float)
+        x = x[np.isfinite(x)]
+        if x.size == 0:
+            continue
+        peak = float(np.max(np.abs(x)))
+        if peak > ABSURD[kind]:
+            unit = {"q": "rad (or m)", "dq": "rad/s", "ddq": "rad/s²"}.get(kind, "N·m (or N)")
+            notes.append(f"{where}: {name} reaches {peak:.3g} {unit}, beyond any robot "
+                         f"(> {ABSURD[kind]:.0e}): check its unit or scale factor")
+            continue
+        if kind == "q" and t is not None and len(col) > 1:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                rate = np.abs(np.diff(np.asarray(col, dtype=float)) / np.diff(t))
+            rate = rate[np.isfinite(rate)]
+            if rate.size and float(rate.max()) > ABSURD["dq"]:
+                notes.append(f"{where}: {name} moves at up to {float(rate.max()):.3g} rad/s "
+                             f"(or m/s) between samples, beyond any robot (> "
+                             f"{ABSURD['dq']:.0e}): check its unit or scale factor")
+                continue
+        if x.size < 20:
+            continue
+        med = float(np.median(x))
+        dev = np.abs(x - med)
+        scale = float(np.percentile(dev, 99))
+        if scale <= 0:
+            continue
+        out = np.flatnonzero(dev > SPIKE_FACTOR * scale)
+        if out.size and out.size <= max(3, x.size // 1000):
+            worst = float(x[out[np.argmax(dev[out])]])
+            notes.append(f"{where}: {name} has {out.size} outlier sample(s), the worst "
+                         f"{worst:.3g}, more than {SPIKE_FACTOR:.0f}× the channel's "
+                         f"99th-percentile spread ({scale:.3g}) from its median ({med:.3g}): "
+                         "a spike or a corrupt sample, which weighs on a fit; drop it or "
+                         "leave it out of the window")
+    return notes
