@@ -9,6 +9,7 @@ CLI): the one private module below the stages (it imports nothing from pfva_dyn)
 
 from __future__ import annotations
 
+import errno
 import os
 import tempfile
 from collections.abc import Callable
@@ -16,6 +17,8 @@ from pathlib import Path
 from typing import Any
 
 __all__ = ["atomic_write", "temp_path", "check_writable"]
+
+_PROBE_BYTES = 1 << 16   # what the output check writes: a full disk refuses it
 
 
 def temp_path(path: str | Path) -> Path:
@@ -32,6 +35,18 @@ def temp_path(path: str | Path) -> Path:
     os.umask(umask)
     os.chmod(tmp, 0o666 & ~umask)   # mkstemp makes 0600; give the file ordinary permissions
     return Path(tmp)
+
+
+def _named(e: OSError, message: str) -> OSError:
+    """``e`` again (same class and errno) with a message naming the user's path."""
+    err = type(e)(message)
+    err.errno = e.errno
+    return err
+
+
+_WHY = {errno.EROFS: "is on a read-only file system", errno.ENOSPC: "is on a full disk",
+        errno.EDQUOT: "is over its disk quota", errno.EACCES: "is not writable",
+        errno.EPERM: "is not writable"}
 
 
 def atomic_write(path: str | Path, data: str | bytes | Callable[[Path], Any], *,
@@ -56,11 +71,13 @@ def atomic_write(path: str | Path, data: str | bytes | Callable[[Path], Any], *,
     Raises
     ------
     OSError
-        If the folder is missing or not writable (nothing is changed at ``path``).
+        If the folder is missing, not writable or full: the message names ``path`` (not the
+        temporary file) and the reason; nothing is changed at ``path``.
     """
     p = Path(path)
-    tmp = temp_path(p)
+    tmp: Path | None = None
     try:
+        tmp = temp_path(p)
         if callable(data):
             data(tmp)
         else:
@@ -71,15 +88,20 @@ def atomic_write(path: str | Path, data: str | bytes | Callable[[Path], Any], *,
                 fh.flush()
                 os.fsync(fh.fileno())
         os.replace(tmp, p)
+    except OSError as e:
+        why = _WHY.get(e.errno or 0, e.strerror or str(e))
+        where = "its folder " + why if e.errno in _WHY else why
+        raise _named(e, f"cannot write {str(p)!r}: {where}") from None
     finally:
-        if tmp.exists():
+        if tmp is not None and tmp.exists():
             tmp.unlink()
     return p
 
 
 def check_writable(path: str | Path, *, what: str = "output", directory: bool = False) -> Path:
-    """Check before any work that ``path`` can be written (its folder exists or can be made,
-    and accepts a new file).
+    """Check before any work that ``path`` can be written: its folder exists or can be made,
+    and really accepts a file (a probe is written and removed: a read-only mount, a full disk
+    and permissions are found even for root, whom permission bits do not stop).
 
     Parameters
     ----------
@@ -92,30 +114,43 @@ def check_writable(path: str | Path, *, what: str = "output", directory: bool = 
 
     Raises
     ------
-    PermissionError, NotADirectoryError, IsADirectoryError
+    PermissionError, NotADirectoryError, IsADirectoryError, FileExistsError, OSError
         Naming ``what``, the path and the reason.
     """
     p = Path(path)
-    folder = p if directory else p.parent
-    if not directory and p.is_dir():
-        raise IsADirectoryError(f"{what} {str(p)!r} is a folder; expected a file name")
-    if directory and p.exists() and not p.is_dir():
-        raise NotADirectoryError(f"{what} {str(p)!r} exists and is not a folder")
+    name = f"{what} {str(p)!r}"
+    if directory:
+        if p.exists() and not p.is_dir():
+            raise NotADirectoryError(f"{name} exists and is not a folder; expected a folder "
+                                     "to write into (or a new name)")
+        folder = p
+    else:
+        if p.is_dir():
+            raise IsADirectoryError(f"{name} is a folder; expected a file name")
+        if p.exists() and not p.is_file():
+            raise FileExistsError(f"{name} exists and is not a regular file (a device, a "
+                                  "pipe); expected a file name")
+        folder = p.parent if str(p.parent) else Path(".")
     probe = folder
-    while not probe.exists():   # the nearest existing ancestor must accept new entries
+    while not probe.exists() and probe != probe.parent:   # the nearest existing ancestor
         probe = probe.parent
     if not probe.is_dir():
-        raise NotADirectoryError(f"{what} {str(p)!r}: {str(probe)!r} is not a folder")
-    if not os.access(probe, os.W_OK | os.X_OK):
-        raise PermissionError(f"{what} {str(p)!r}: folder {str(probe)!r} is not writable")
-    if probe == folder:
-        try:   # os.access can be wrong (root, ACLs, read-only mounts): really try
-            tmp = temp_path(folder / (p.name if not directory else "probe"))
-            tmp.unlink()
-        except OSError as e:
-            raise PermissionError(f"{what} {str(p)!r}: folder {str(folder)!r} is not writable "
-                                  f"({e.strerror})") from None
+        raise NotADirectoryError(f"{name}: {str(probe)!r} is not a folder")
+    try:   # os.access is wrong for root and read-only mounts: really write
+        fd, tmp = tempfile.mkstemp(prefix=".pfva-write-test.", dir=probe)
+        try:
+            os.write(fd, bytes(_PROBE_BYTES))
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+            os.unlink(tmp)
+    except OSError as e:
+        why = _WHY.get(e.errno or 0, f"cannot be written ({e.strerror or e})")
+        where = (f"{name}" if directory and probe == folder else
+                 f"{name}: its folder" if probe == folder else
+                 f"{name}: {str(probe)!r}, where it would be made,")
+        raise _named(e, f"{where} {why}") from None
     if not directory and p.exists() and not os.access(p, os.W_OK):
         # os.replace needs only the folder, but a read-only file signals intent
-        raise PermissionError(f"{what} {str(p)!r} exists and is read-only")
+        raise PermissionError(f"{name} exists and is read-only")
     return p

@@ -47,7 +47,8 @@ import numpy as np
 import pinocchio as pin
 
 from .. import dynamics as D
-from .._atomic import atomic_write
+from .._atomic import atomic_write, check_writable
+from .._validate import count, real
 from ..model import (
     PFVA,
     InputSpec,
@@ -728,14 +729,19 @@ def run(args: argparse.Namespace) -> int:
     0 (targets are reported, never asserted).
     """
     quick = bool(args.quick)
+
+    def given(opt: str, value: Any, default: Any, check: Callable[..., Any], **kw: Any) -> Any:
+        return default if value is None else check("", opt, value, **kw)
+
     robots = args.robots or list(QUICK_ROBOTS if quick else ROBOTS)
-    T = args.T or (20 if quick else 200)
-    batch = args.batch or (16 if quick else 64)
-    repeats = args.repeats or (3 if quick else 9)
-    min_time = args.min_time or (0.005 if quick else 0.05)
-    pairs = args.pairs if args.pairs is not None else (3 if quick else 15)
-    if pairs < 0:
-        raise SystemExit(f"--pairs = {pairs}; expected 0 or more")
+    T = given("--T", args.T, 20 if quick else 200, count, minimum=2)
+    batch = given("--batch", args.batch, 16 if quick else 64, count)
+    repeats = given("--repeats", args.repeats, 3 if quick else 9, count)
+    min_time = given("--min-time", args.min_time, 0.005 if quick else 0.05, real,
+                     positive=True)
+    pairs = given("--pairs", args.pairs, 3 if quick else 15, count, minimum=0)
+    real("", "--mujoco-seconds", args.mujoco_seconds, positive=True)
+    check_writable(args.out, what="--out", directory=True)   # before any work
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
@@ -748,8 +754,8 @@ def run(args: argparse.Namespace) -> int:
                       "median of per-repeat ratios of the interleaved run); times per "
                       "trajectory sample, per call or per rollout"},
         "robots": {}, "mujoco": {}}
-    for name in robots:
-        robot = make_robot(name, seed=args.seed)
+    made = {name: make_robot(name, seed=args.seed) for name in robots}   # unknown: refused now
+    for name, robot in made.items():
         r = benchmark_robot(robot, T=T, batch=batch, repeats=repeats, min_time=min_time,
                             seed=args.seed, pairs=pairs)
         res["robots"][name] = r

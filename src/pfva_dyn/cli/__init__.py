@@ -7,6 +7,7 @@ Nothing in pfva_dyn imports this stage.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from collections.abc import Sequence
 
@@ -35,12 +36,27 @@ def _version() -> str:
         return "unknown (not installed)"
 
 
+_NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|nan)$", re.I)
+
+
+def _numbers_are_not_options(parser: argparse.ArgumentParser) -> None:
+    """Let ``-9.81e0`` and ``-1e-3`` be values (``--gravity 0 -9.81e0 0``): argparse takes
+    only ``-9.81`` and ``-1`` for negative numbers, anything else starting with ``-`` for an
+    option (no option of pfva looks like a number)."""
+    parser._negative_number_matcher = _NEGATIVE_NUMBER   # argparse's own hook
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                _numbers_are_not_options(sub)
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="pfva", description="Dynamics of PFVA-driven robot arms")
     p.add_argument("--version", action="version", version=f"pfva-dyn {_version()}")
     sub = p.add_subparsers(dest="command", required=True)
     for name, module, help_ in COMMANDS:
         s = sub.add_parser(name, help=help_)
+        _numbers_are_not_options(s)
         module.add_arguments(s)
         s.set_defaults(func=module.run)
     return p
@@ -60,8 +76,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         with warnings.catch_warnings():
             warnings.showwarning = one_line
             return int(args.func(args) or 0)
-    except (FileNotFoundError, ValueError, KeyError, PermissionError, NotADirectoryError,
-            IsADirectoryError) as e:
+    except (OSError, ValueError, KeyError) as e:   # a full disk, a read-only folder too
         msg = e.args[0] if isinstance(e, KeyError) and len(e.args) == 1 else e  # no repr quotes
         print(f"pfva {args.command}: error: {msg}", file=sys.stderr)
         return 2

@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from ..measure import atomic_write
+from ..measure import atomic_write, check_writable
 from ..studies import design_cases_study, format_summary
 from ..view import write_plots
 
@@ -22,6 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the three design cases, print the comparison, write plots and ``summary.json``."""
+    check_writable(args.out, what="--out", directory=True)   # before any work
     cases = design_cases_study(tuple(args.cases))
     print(format_summary(cases))
     out = Path(args.out)

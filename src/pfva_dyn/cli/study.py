@@ -20,7 +20,7 @@ import sys
 import time
 from pathlib import Path
 
-from .._atomic import atomic_write
+from .._atomic import atomic_write, check_writable
 
 __all__ = ["add_arguments", "run", "load_study_robot"]
 
@@ -107,6 +107,7 @@ def run(args: argparse.Namespace) -> int:
     from ..studies.runner import check_output_folder
 
     t0 = time.perf_counter()
+    check_writable(args.out, what="--out", directory=True)   # before any work
     if args.values is None and args.range is None:
         raise ValueError("give --values V [V ...] (a grid) or --range LO HI (continuous)")
     if args.duration is not None and args.task != "fourier":

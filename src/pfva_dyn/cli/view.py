@@ -186,6 +186,22 @@ def _serve(scene_kwargs: dict[str, Any], robot: Any, source: Any, args: argparse
     return 0
 
 
+def _check_view_options(args: argparse.Namespace) -> None:
+    """``--html`` writable, ``--start`` and ``--speed`` numbers in range (the end of the run
+    is checked once it is known, by :func:`~pfva_dyn.view.export_html`)."""
+    from .._atomic import check_writable
+    from .._validate import real
+
+    if args.html:
+        check_writable(args.html, what="--html")
+    if args.start is not None:
+        if not args.html:
+            raise ValueError("--start applies to --html pages; in the live viewer use the "
+                             "Animations panel's time slider")
+        real("", "--start", args.start, nonneg=True)
+    real("", "--speed", args.speed, positive=True)
+
+
 def run(args: argparse.Namespace) -> int:
     """Serve or export the scene; returns the exit code."""
     def stop(signum: int, frame: Any) -> None:
@@ -198,6 +214,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         if args.run and args.robot is None:
             raise ValueError("--run FILE needs the robot that made it: --robot ROBOT")
+        _check_view_options(args)   # before any work
         for d in args.package_dir:
             if not Path(d).is_dir():
                 raise FileNotFoundError(f"--package-dir {d}: not a folder")
@@ -233,9 +250,6 @@ def run(args: argparse.Namespace) -> int:
             out = export_html(robot, source, args.html, start=args.start, **kwargs)
             print(f"wrote {out}")
             return 0
-        if args.start is not None:
-            raise ValueError("--start applies to --html pages; in the live viewer use the "
-                             "Animations panel's time slider")
         return _serve(kwargs, robot, source, args)
     except KeyboardInterrupt:
         print("pfva view: interrupted", file=sys.stderr, flush=True)

@@ -21,6 +21,8 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from .._atomic import check_writable
+from .._validate import real
 from .html import import_meshcat, live_page, static_page, write_atomic
 from .overlays import COLORS, LEGEND_CSS, MODE_COLORS, OverlayStyle, legend_html
 from .playback import Playback, playback
@@ -390,7 +392,16 @@ def export_html(robot: Any, source: Any, path: str | Path, *, start: float | Non
     -------
     Path of the file.
     """
+    check_writable(path, what="export_html path")   # before any work
+    if start is not None:
+        start = real("export_html", "start", start, nonneg=True)
     rec, scene = recorded_scene(robot, source, **kwargs)
+    t = np.asarray(scene.playback.t, dtype=float)
+    span = float(t[-1] - t[0]) / float(kwargs.get("speed", 1.0))
+    if start is not None and start > span:
+        raise ValueError(f"start time {start:g} s (export_html start, pfva view --start) is "
+                         f"past the end of the animation; expected an animation time in "
+                         f"[0, {span:.6g}] s")
     page = static_page(rec.commands(), title=title or scene.playback.label or "pfva-dyn",
                        overlay=scene.legend if legend else "", style=LEGEND_CSS,
                        start=start, play=kwargs.get("play", True))
