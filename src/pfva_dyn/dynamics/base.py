@@ -55,12 +55,19 @@ def as_trajectory(x: np.ndarray, width: int, name: str, labels: tuple[str, ...] 
     -------
     (array (T, width), single) where ``single`` is True if a (width,) vector was given.
     """
-    a = np.asarray(x, dtype=float)
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} = {x!r:.60}; expected an array of real numbers of shape "
+                         f"({width},) or (T, {width})") from None
     single = a.ndim == 1
     if single:
         a = a[None, :]
     if a.ndim != 2 or a.shape[1] != width:
         raise ValueError(f"{name} has shape {np.shape(x)}; expected ({width},) or (T, {width})")
+    if a.shape[0] == 0:
+        raise ValueError(f"{name} has no samples (shape {np.shape(x)}); expected ({width},) or "
+                         f"(T, {width}) with T >= 1")
     if not np.isfinite(a).all():
         t, c = np.argwhere(~np.isfinite(a))[0]
         col = labels[c] if labels is not None and c < len(labels) else f"column {c}"

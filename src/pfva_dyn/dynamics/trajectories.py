@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._validate import count, real
 from ..model import PFVA, PFVARobot
 
 
@@ -57,10 +58,14 @@ def exciting_trajectory(robot: PFVARobot, *, base_frequency: float = 0.1, harmon
     -------
     Trajectory
     """
+    for name, v in (("base_frequency", base_frequency), ("joint_speed", joint_speed),
+                    ("motor_speed_limit", motor_speed_limit), ("duration", duration)):
+        real("exciting_trajectory", name, v, positive=True)
+    real("exciting_trajectory", "range_fraction", range_fraction, low=0.0, high=1.0)
+    L = count("exciting_trajectory", "harmonics", harmonics)
     rng = np.random.default_rng(seed)
     tr = robot.transmission
     m, n = tr.m, tr.n
-    L = int(harmonics)
     omega = 2 * math.pi * base_frequency * np.arange(1, L + 1)
     a = rng.normal(size=(m, L)) / np.arange(1, L + 1) ** 0.5
     b = rng.normal(size=(m, L)) / np.arange(1, L + 1) ** 0.5

@@ -52,6 +52,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -65,7 +66,7 @@ from .environment import EnvironmentLoad, JointObstacle, environment_load
 from .events import Event, EventRecord
 from .integrators import FixedRun, run_fixed
 from .results import Result, SimulationError
-from .watchdog import EnergyWatch
+from .watchdog import EnergyWatch, step_notes
 
 INTEGRATORS = ("euler", "rk4", "adaptive")
 _EFFICIENCY = ("lossless", "power_flow")
@@ -410,6 +411,8 @@ class Simulation:
                 if not (math.isfinite(dt) and dt > 0):
                     raise ValueError(f"dt = {dt!r}; expected a positive step [s]")
                 self._meta.update(dt=dt)
+                for note in step_notes(self, integrator, t0, t_end, dt, phi, dphi):
+                    warnings.warn(note, RuntimeWarning, stacklevel=2)
                 self._fixed = FixedRun(self, integrator, t0, t_end, dt, control_dt, output_dt)
                 run_fixed(self, self._fixed, phi, dphi, max_speed, watch, bar)
         except SimulationError as err:

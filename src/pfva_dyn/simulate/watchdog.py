@@ -29,9 +29,11 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from .environment import JointObstacle, environment_load
+from .environment import FrameObstacle, JointObstacle, environment_load
 
 ENERGY_CHECKS = ("raise", "warn", "off")
+#: Fewer fixed steps than this in a run draw a warning (a step as long as the run).
+MIN_STEPS = 10
 
 
 class EnergyWatch:
@@ -125,10 +127,15 @@ def stable_step(sim: Any, t: float, phi: np.ndarray, dphi: np.ndarray
             e = np.zeros(n)
             e[j] = eps
             K[:, j] = (environment_load(sim.environment, t, r, th + e, dth).tau - base) / eps
-        # a contact may be just left at this state: count every joint stop's stiffness
+        # a contact may be just left (or not reached yet) at this state: count every
+        # obstacle's stiffness, a plane's along its normal at the frame
         for e in sim.environment:
             if isinstance(e, JointObstacle) and e._j is not None:
                 K[e._j, e._j] = max(K[e._j, e._j], e.stiffness)
+            elif isinstance(e, FrameObstacle) and e._fid is not None:
+                _, J = e._kin(r, th, dth)
+                jn = J[:3].T @ e.normal
+                K = np.maximum(K, e.stiffness * np.outer(jn, jn))
         data = r.model_fd.createData()
         M = pin.crba(r.model_fd, data, th)
         M = np.triu(M) + np.triu(M, 1).T
@@ -142,3 +149,33 @@ def stable_step(sim: Any, t: float, phi: np.ndarray, dphi: np.ndarray
     what = (f"environment stiffness {k_max:.3g} N·m/rad against the joint inertia, "
             f"ω ≈ {w:.3g} rad/s")
     return what, 2.0 / w, 2.8 / w
+
+
+def step_notes(sim: Any, integrator: str, t0: float, t_end: float, dt: float,
+               phi: np.ndarray, dphi: np.ndarray) -> list[str]:
+    """What is doubtful about a fixed step before a run: fewer than :data:`MIN_STEPS` steps
+    in the run (a step as long as the run), a step beyond the stable step of the stiffest
+    element (:func:`stable_step`), or too coarse to resolve a contact (which lasts about
+    π/ω: a step of at most a tenth of it resolves it)."""
+    notes = []
+    span = t_end - t0
+    steps = int(math.ceil(span / dt - 1e-9))
+    end = t0 + steps * dt
+    if steps < MIN_STEPS:
+        notes.append(f"dt = {dt:g} s against a run of {span:g} s (t0 = {t0:g} to t_end = "
+                     f"{t_end:g} s): only {steps} step(s), ending at t = {end:g} s; expected "
+                     f"a step that divides the run into at least {MIN_STEPS}")
+    est = stable_step(sim, t0, phi, dphi)
+    if est is not None:
+        what, h_eu, h_rk = est
+        h = h_eu if integrator == "euler" else h_rk
+        last = 0.5 * math.pi * h_eu   # π/ω: how long a contact lasts
+        if dt > h:
+            notes.append(f"dt = {dt:g} s exceeds the stable step of {integrator}, {h:.3g} s "
+                         f"({what}): a contact will blow up or be missed; expected dt <= "
+                         f"{0.1 * last:.3g} s, or integrator='adaptive'")
+        elif dt > 0.1 * last:
+            notes.append(f"dt = {dt:g} s is too coarse to resolve a contact ({what}; it "
+                         f"lasts about {last:.3g} s): its force peak will be missed or "
+                         f"wrong; expected dt <= {0.1 * last:.3g} s, or integrator='adaptive'")
+    return notes
