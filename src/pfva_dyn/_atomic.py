@@ -16,7 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-__all__ = ["atomic_write", "temp_path", "check_writable"]
+__all__ = ["atomic_write", "temp_path", "check_writable", "write_error"]
 
 _PROBE_BYTES = 1 << 16   # what the output check writes: a full disk refuses it
 
@@ -46,7 +46,15 @@ def _named(e: OSError, message: str) -> OSError:
 
 _WHY = {errno.EROFS: "is on a read-only file system", errno.ENOSPC: "is on a full disk",
         errno.EDQUOT: "is over its disk quota", errno.EACCES: "is not writable",
-        errno.EPERM: "is not writable"}
+        errno.EPERM: "is not writable", errno.ENOENT: "does not exist"}
+
+
+def write_error(e: OSError, path: str | Path) -> OSError:
+    """The error of a failed write of ``path`` (through a temporary file) naming ``path``,
+    not the temporary file, and the reason."""
+    why = _WHY.get(e.errno or 0, e.strerror or str(e))
+    return _named(e, f"cannot write {str(path)!r}: " + ("its folder " + why if e.errno in _WHY
+                                                         else why))
 
 
 def atomic_write(path: str | Path, data: str | bytes | Callable[[Path], Any], *,
@@ -89,9 +97,7 @@ def atomic_write(path: str | Path, data: str | bytes | Callable[[Path], Any], *,
                 os.fsync(fh.fileno())
         os.replace(tmp, p)
     except OSError as e:
-        why = _WHY.get(e.errno or 0, e.strerror or str(e))
-        where = "its folder " + why if e.errno in _WHY else why
-        raise _named(e, f"cannot write {str(p)!r}: {where}") from None
+        raise write_error(e, p) from None
     finally:
         if tmp is not None and tmp.exists():
             tmp.unlink()

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from .._atomic import temp_path
+from .._atomic import temp_path, write_error
 from .columns import ColumnMap, ColumnSpec, FileSpec, load_column_map
 from .format import (
     Measurement,
@@ -789,6 +789,8 @@ def write_measurement(m: Measurement, path: str | Path) -> Path:
             _write_text_atomic(meta_text + "\n", tmp_side)
             os.replace(tmp, p)
             os.replace(tmp_side, side)
+    except OSError as e:   # named by the user's path, not the temporary file
+        raise write_error(e, p) from None
     finally:
         for tmp in tmps:
             if tmp.exists():
