@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 from .._atomic import atomic_write, check_writable
+from .._validate import count, real
 
 __all__ = ["add_arguments", "run", "load_study_robot"]
 
@@ -107,7 +108,16 @@ def run(args: argparse.Namespace) -> int:
     from ..studies.runner import check_output_folder
 
     t0 = time.perf_counter()
-    check_writable(args.out, what="--out", directory=True)   # before any work
+    for opt, v, check, kw in (   # numbers checked before any work
+            ("--duration", args.duration, real, {"positive": True}),
+            ("--timeout", args.timeout, real, {"positive": True}),
+            ("--workers", args.workers, count, {}), ("--chunk-size", args.chunk_size, count, {}),
+            ("--samples", args.samples, count, {"minimum": 2}),
+            ("--generations", args.generations, count, {}),
+            ("--pop-size", args.pop_size, count, {"minimum": 2})):
+        if v is not None:
+            check("", opt, v, **kw)
+    check_writable(args.out, what="--out", directory=True)
     if args.values is None and args.range is None:
         raise ValueError("give --values V [V ...] (a grid) or --range LO HI (continuous)")
     if args.duration is not None and args.task != "fourier":
