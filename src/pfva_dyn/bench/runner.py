@@ -742,6 +742,9 @@ def run(args: argparse.Namespace) -> int:
     pairs = given("--pairs", args.pairs, 3 if quick else 15, count, minimum=0)
     real("", "--mujoco-seconds", args.mujoco_seconds, positive=True)
     check_writable(args.out, what="--out", directory=True)   # before any work
+    made = {name: make_robot(name, seed=args.seed) for name in robots}   # unknown: refused now
+    mj = args.mujoco_robot
+    mj_robot = make_robot(mj, seed=args.seed) if mj and mj != "none" else None
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
@@ -754,22 +757,20 @@ def run(args: argparse.Namespace) -> int:
                       "median of per-repeat ratios of the interleaved run); times per "
                       "trajectory sample, per call or per rollout"},
         "robots": {}, "mujoco": {}}
-    made = {name: make_robot(name, seed=args.seed) for name in robots}   # unknown: refused now
     for name, robot in made.items():
         r = benchmark_robot(robot, T=T, batch=batch, repeats=repeats, min_time=min_time,
                             seed=args.seed, pairs=pairs)
         res["robots"][name] = r
         print(f"[bench] {name} (n={r['n']}) done at {time.perf_counter() - t_start:.1f} s",
               flush=True)
-    mj = args.mujoco_robot
-    if mj and mj != "none":
+    if mj_robot is not None:
         try:
             import mujoco  # noqa: F401
         except ImportError:
             print("[bench] mujoco not installed (pip install pfva-dyn[bench]); skipped")
         else:
             res["mujoco"][mj] = mujoco_comparison(
-                make_robot(mj, seed=args.seed),
+                mj_robot,
                 seconds=args.mujoco_seconds if not quick else min(args.mujoco_seconds, 2.0),
                 repeats=repeats, min_time=min_time, seed=args.seed,
                 sim_seconds=0.3 if quick else 2.0, pairs=pairs)
