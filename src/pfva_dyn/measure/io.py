@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from .._atomic import temp_path, write_error
+from .._validate import read_text
 from .columns import ColumnMap, ColumnSpec, FileSpec, load_column_map
 from .format import (
     Measurement,
@@ -143,8 +144,7 @@ def _read_text_table(
     With ``sniff`` a file whose first line has no comma but a consistent ``;``, tab or ``|``
     is read with that separator (recorded in ``info["delimiter_detected"]``).
     """
-    with path.open("r", encoding="utf-8-sig", newline="") as fh:
-        text_lines = fh.read().splitlines()
+    text_lines = read_text(path, "run file", allow_empty=True).splitlines()
     if sniff and delimiter == ",":
         body = [ln for ln in text_lines[skip_rows:] if ln.strip()
                 and not (comment and ln.lstrip().startswith(comment))]
@@ -190,8 +190,11 @@ def _read_text_table(
 
 
 def _read_parquet_table(path: Path) -> tuple[list[str], np.ndarray, dict[str, Any]]:
-    _, pq = _pyarrow()
-    table = pq.read_table(path)
+    pa, pq = _pyarrow()
+    try:
+        table = pq.read_table(path)
+    except (pa.ArrowException, OSError) as e:
+        raise MeasurementError(f"{path}: not a readable Parquet file ({e})") from None
     names = list(table.column_names)
     cols = []
     for n in names:
@@ -319,8 +322,11 @@ def _read_parquet_columns(path: Path, keep: Callable[[str], bool] | None = None,
     :func:`validate` reports); ``progress`` gets the rows read, counted over all columns.
     With ``store`` (a :class:`~pfva_dyn._scratch.Scratch`) every column but ``t`` goes to
     its file batch by batch and is mapped back: the peak is ``t`` and one batch."""
-    _, pq = _pyarrow()
-    pf = pq.ParquetFile(path, pre_buffer=False, buffer_size=1 << 16)
+    pa, pq = _pyarrow()
+    try:
+        pf = pq.ParquetFile(path, pre_buffer=False, buffer_size=1 << 16)
+    except (pa.ArrowException, OSError) as e:
+        raise MeasurementError(f"{path}: not a readable Parquet file ({e})") from None
     schema = pf.schema_arrow
     names = [n for n in schema.names if keep is None or n == "t" or keep(n)]
     total = int(pf.metadata.num_rows)
