@@ -155,3 +155,15 @@ def test_missing_folder_is_named(tmp_path):
     with pytest.raises(FileNotFoundError, match=rf"cannot write '{target}': its folder "
                                                 "does not exist"):
         atomic_write(target, "x")
+
+
+@pytest.mark.parametrize("where", ["read_only", "full"])
+def test_scratch_folder_checked_before_any_work(where, request, capsys):
+    """``--spill always --scratch FULL``: a message before reading the run, not a
+    traceback after it."""
+    folder = request.getfixturevalue(where)
+    rc, out, err = _cli(capsys, "diagnose", "--robot", "arm3r", "--data", RUN, "--spill",
+                        "always", "--scratch", folder)
+    assert rc == 2 and out == ""
+    assert f"error: --scratch '{folder}' is on a " \
+           f"{'read-only file system' if where == 'read_only' else 'full disk'}" in err

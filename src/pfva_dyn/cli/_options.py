@@ -51,14 +51,21 @@ def spill_options(args: Any) -> tuple[bool | None, str | None]:
     ------
     ValueError
         Naming ``--scratch`` when its folder does not exist.
+    OSError
+        Naming ``--scratch`` when its folder cannot be written (read-only, full).
     """
     from pathlib import Path
 
     scratch = getattr(args, "scratch", None)
-    if scratch is not None and not Path(scratch).is_dir():
-        raise ValueError(f"--scratch {scratch!r}: no such folder (expected an existing folder "
-                         "on a disk for a long run's full-rate arrays)")
     when = getattr(args, "spill", "auto")
+    if scratch is not None:
+        if not Path(scratch).is_dir():
+            raise ValueError(f"--scratch {scratch!r}: no such folder (expected an existing "
+                             "folder on a disk for a long run's full-rate arrays)")
+        if when != "never":   # a read-only or full disk: said before any work
+            from .._atomic import check_writable
+
+            check_writable(scratch, what="--scratch", directory=True)
     from ..diagnose.scratch import SPILL_WORDS
 
     return SPILL_WORDS[when], scratch
