@@ -155,3 +155,47 @@ def test_write_then_read_keeps_every_column(df, tmp_path):
     m = read_measurement(df)
     p = write_measurement(m, tmp_path / "r.csv")
     assert unread_columns(read_measurement(p).names, ["joint1", "joint2", "joint3"]) == []
+
+
+@pytest.mark.parametrize("name, content, words", [
+    ("none.toml", None, r"column map '.*none.toml' not found"),
+    ("bin.toml", b"\x00\xff\x10binary", r"column map '.*bin.toml' is a binary file"),
+    ("bad.toml", b"[columns\n", r"column map '.*bad.toml': not valid TOML: .*line 1"),
+    ("list.json", b"[1, 2]", r"column map '.*list.json': expected a table"),
+    ("bad.json", b"{nope", r"column map '.*bad.json': not valid JSON"),
+])
+def test_unreadable_column_map_names_the_file(df, tmp_path, capsys, name, content, words):
+    import re
+
+    run = tmp_path / "run.csv"
+    df.to_csv(run, index=False)
+    if content is not None:
+        (tmp_path / name).write_bytes(content)
+    rc = main(["diagnose", "--robot", "arm3r", "--data", str(run), "--map",
+               str(tmp_path / name)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "Traceback" not in err and re.search(words, err), err
+
+
+@pytest.mark.parametrize("content, words", [
+    (bytes(range(256)) * 8, r"run file '.*run.csv' is a binary file, not text"),
+    ("t,joint1.va.q\n".encode("utf-16"), r"run file '.*run.csv' is a binary file"),
+    ("t,joint1.va.q\n0,1\n0.1,\xe9\n".encode("latin-1"), r"run file '.*run.csv' is not UTF-8 text"),
+])
+def test_unreadable_run_file_names_the_file(tmp_path, capsys, content, words):
+    import re
+
+    run = tmp_path / "run.csv"
+    run.write_bytes(content)
+    rc = main(["diagnose", "--robot", "arm3r", "--data", str(run)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "Traceback" not in err and re.search(words, err), err
+
+
+def test_unreadable_parquet_names_the_file(tmp_path):
+    from pfva_dyn.measure import MeasurementError
+
+    p = tmp_path / "run.parquet"
+    p.write_text("t,x\n0,1\n")
+    with pytest.raises(MeasurementError, match=rf"{p}: not a readable Parquet file"):
+        read_measurement(p)

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from .._validate import read_text
 from .format import _DUPLICATE_POLICIES, MeasurementError
 
 # --------------------------------------------------------------------------------------------
@@ -344,17 +345,25 @@ class ColumnMap:
     def from_file(cls, path: str | Path) -> ColumnMap:
         """Read a ``.toml`` or ``.json`` map; relative file paths resolve to its folder."""
         p = Path(path)
+        if p.suffix.lower() not in (".toml", ".json"):
+            raise MeasurementError(f"column map {p}: expected a .toml or .json file")
+        text = read_text(p, "column map")
         if p.suffix.lower() == ".toml":
             if sys.version_info >= (3, 11):
                 import tomllib
             else:  # pragma: no cover
                 import tomli as tomllib
-            with p.open("rb") as fh:
-                d = tomllib.load(fh)
-        elif p.suffix.lower() == ".json":
-            d = json.loads(p.read_text(encoding="utf-8"))
+            try:
+                d = tomllib.loads(text)
+            except tomllib.TOMLDecodeError as e:
+                raise MeasurementError(f"column map {str(p)!r}: not valid TOML: {e}") from None
         else:
-            raise MeasurementError(f"column map {p}: expected a .toml or .json file")
+            try:
+                d = json.loads(text)
+            except json.JSONDecodeError as e:
+                raise MeasurementError(f"column map {str(p)!r}: not valid JSON: {e}") from None
+        if not isinstance(d, dict):
+            raise MeasurementError(f"column map {str(p)!r}: expected a table (a JSON object)")
         bd = d.pop("base_dir", None)
         base = p.parent if bd is None else (p.parent / bd)
         return cls.from_dict(d, base_dir=base)
