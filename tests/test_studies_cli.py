@@ -127,7 +127,7 @@ def test_cli_unwritable_output(tmp_path, capsys, no_work):
     f.write_text("x")
     rc, _, err = _cli(capsys, "--robot", "arm3r", "--task", "finishing", "--values", "1",
                       "--out", str(f / "sub"))
-    assert rc == 2 and "output folder" in err and "cannot be written" in err
+    assert rc == 2 and f"--out '{f / 'sub'}': '{f}' is not a folder" in err
 
 
 def test_cli_unreachable_scheduler(tmp_path, capsys, no_work):

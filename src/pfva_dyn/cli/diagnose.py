@@ -582,22 +582,11 @@ def _run(args: argparse.Namespace) -> int:
                                  if _has_angle(meas, j) and not _has_torque(meas, j)]}
     known = set(j[0] for j in joints) if joints is not None else set(model.robot.joint_names)
     lines = parsed["skipped"] + [" ".join(str(w.message).split()) for w in caught]
-    tr = model.robot.transmission
-    pfva = [j for j in tr.joint_names if f"{j}.va" in tr.input_names]
-    for f, cols in ([(f, run_columns(f)) for f in files + vfiles] if cmap is None else
-                    [(files[0], list(M.load_column_map(cmap).columns))]):
-        opt = f"--data {f}" if f in files else f"--validate {f}"
-        unread = M.unread_columns(cols, known)   # every column dropped is named
-        half = M.half_logged(cols, pfva)
-        if half:
-            raise M.MissingChannelError(
-                f"{opt}: " + "; ".join(f"PFVA joint {j} logs {a} but not {b}"
-                                       for j, (a, b) in half.items())
-                + ": a PFVA's torque (and angle) needs both prime movers; rename the column "
-                "that holds it (or map it with --map), or leave both out to make the joint "
-                "kinematic" + (f". {M.unread_message(unread, 'The run')}" if unread else ""))
-        if unread:
-            lines.append(M.unread_message(unread, opt))
+    tr = model.robot.transmission   # every column dropped is named, half a PFVA refused
+    cols = [(f, run_columns(f)) for f in files + vfiles] if cmap is None else [
+        (files[0], list(M.load_column_map(cmap).columns))]
+    lines += M.check_run_columns([(f"{'--data' if f in files else '--validate'} {f}", c)
+                                  for f, c in cols], known, tr.pfva_joints)
     lines += M.magnitude_notes(meas.names, [meas.channel(n) for n in meas.names],
                                f"--data {files[0]}", meas.t)
     if meas.dt > 0.05:          # a time column in ms reads as a 2000 s run at 0.5 Hz
@@ -610,10 +599,8 @@ def _run(args: argparse.Namespace) -> int:
         angles=[j for j, why in cls["lock_reason"].items()
                 if why.startswith("neutral") and j not in parsed["lock"]])
     every = [str(f) for f in files + vfiles] if cmap is None and nrun > 1 else []
-    # a ratio is fitted on every run's output encoder
-    lacking: dict[tuple[str, ...], list[str]] = {}
-    for j, ps in runs_logging(every, outputs=[j for j in tr.joint_names
-                                              if f"{j}.va" in tr.input_names])[2].items():
+    lacking: dict[tuple[str, ...], list[str]] = {}   # a ratio: every run's output encoder
+    for j, ps in runs_logging(every, outputs=list(tr.pfva_joints))[2].items():
         if len(ps) < len(every):
             lacking.setdefault(tuple(f for f in every if f not in ps), []).append(j)
     lines += [f"the output encoders (J.q) of PFVA joint(s) {', '.join(js)} are not in "

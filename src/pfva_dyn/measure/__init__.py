@@ -7,7 +7,13 @@ estimates. Nothing here imports another pfva_dyn stage.
 """
 
 from .._atomic import atomic_write, check_writable, temp_path
-from .channels import half_logged, magnitude_notes, unread_columns, unread_message
+from .channels import (
+    check_run_columns,
+    half_logged,
+    magnitude_notes,
+    unread_columns,
+    unread_message,
+)
 from .columns import (
     PANDA_GAZ2019_MAP,
     ColumnMap,
@@ -38,4 +44,4 @@ __all__ = ['atomic_write', 'check_writable', 'temp_path', 'motor_side_degrees',
            'estimate_derivatives', 'filter_columns', 'load_column_map', 'looks_like_degrees',
            'panda_gaz2019_map', 'read_measurement', 'require', 'required_channels', 'resample',
            'uniform_dt', 'validate', 'write_measurement', 'half_logged', 'magnitude_notes',
-           'unread_columns', 'unread_message']
+           'unread_columns', 'unread_message', 'check_run_columns']

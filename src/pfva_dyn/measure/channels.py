@@ -12,8 +12,10 @@ from typing import Any
 
 import numpy as np
 
+from .format import MissingChannelError
+
 __all__ = ["JOINT_QUANTITIES", "channel_joint", "unread_columns", "half_logged",
-           "magnitude_notes", "unread_message"]
+           "magnitude_notes", "unread_message", "check_run_columns"]
 
 #: The quantities of a joint channel: ``J.<q>`` (joint side, or a PFVA's output encoder) and
 #: ``J.va.<q>`` / ``J.fa.<q>`` (the prime movers); ``J.fa.sensor`` is the in-line sensor.
@@ -83,6 +85,46 @@ def half_logged(columns: Iterable[str], pfva_joints: Iterable[str]) -> dict[str,
                 out[j] = (va, fa) if va in have else (fa, va)
                 break
     return out
+
+
+def check_run_columns(runs: Sequence[tuple[str, Sequence[str]]], joints: Iterable[str],
+                      pfva_joints: Iterable[str]) -> list[str]:
+    """Check the columns of runs for a robot: refuse a PFVA joint logged by halves, name
+    every column no channel reads.
+
+    Parameters
+    ----------
+    runs : sequence of (label, columns)
+        Each run's label in messages (``"--data run.csv"``) and its column names.
+    joints, pfva_joints : iterables of str
+        The robot's joints and its PFVA joints.
+
+    Returns
+    -------
+    list of str
+        One warning line per run with unread columns (:func:`unread_message`).
+
+    Raises
+    ------
+    MissingChannelError
+        Naming the run, each half-logged joint, the column present and the one missing
+        (and the unread columns, where the missing one may hide).
+    """
+    joints, pfva = list(joints), list(pfva_joints)
+    lines = []
+    for label, cols in runs:
+        unread = unread_columns(cols, joints)
+        half = half_logged(cols, pfva)
+        if half:
+            raise MissingChannelError(
+                f"{label}: " + "; ".join(f"PFVA joint {j} logs {a} but not {b}"
+                                         for j, (a, b) in half.items())
+                + ": a PFVA's torque (and angle) needs both prime movers; rename the column "
+                "that holds it (or map it with a column map), or leave both out to make the "
+                "joint kinematic" + (f". {unread_message(unread, 'The run')}" if unread else ""))
+        if unread:
+            lines.append(unread_message(unread, label))
+    return lines
 
 
 def magnitude_notes(names: Sequence[str], values: Any, where: str, t: Any = None

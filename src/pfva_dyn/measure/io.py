@@ -114,18 +114,16 @@ def _to_float_table(rows: list[list[str]], names: list[str], lines: np.ndarray,
     raise MeasurementError(f"{where}: cannot read the table as numbers")  # pragma: no cover
 
 
-def _warn_blank_rows(path: Path, text_lines: list[str], parsed: list[list[str]],
-                     keep: list[int], comment: str | None) -> None:
-    """One warning naming the blank rows (no cell with a value) between data rows: they are
-    dropped, and a reader should know samples may be missing there."""
+def _warn_blank_rows(path: Path, text_lines: list[str], keep: list[int], comment: str | None
+                     ) -> None:
+    """One warning naming the blank rows (no cell with a value) between data rows."""
     kept = set(keep)
-    blank = [i for i in range(keep[0], keep[-1]) if i not in kept
+    blank = [i + 1 for i in range(keep[0], keep[-1]) if i not in kept
              and not (comment and text_lines[i].lstrip().startswith(comment))]
     if blank:
-        shown = ", ".join(str(i + 1) for i in blank[:5])
-        more = f" and {len(blank) - 5} more" if len(blank) > 5 else ""
-        warnings.warn(f"{path}: {len(blank)} blank row(s) between the data rows dropped "
-                      f"(file line(s) {shown}{more}): samples may be missing there",
+        warnings.warn(f"{path}: {len(blank)} blank row(s) between the data rows dropped (file "
+                      f"line(s) {', '.join(map(str, blank[:5]))}"
+                      f"{' ...' if len(blank) > 5 else ''}): samples may be missing there",
                       stacklevel=4)
 
 
@@ -172,7 +170,7 @@ def _read_text_table(
         names = [str(i) for i in range(width)]
     if not keep:
         raise MeasurementError(f"{path}: no data rows")
-    _warn_blank_rows(path, text_lines, parsed, keep, comment)
+    _warn_blank_rows(path, text_lines, keep, comment)
     if header and len(set(names)) != len(names):
         dup = sorted({n for n in names if names.count(n) > 1})
         raise MeasurementError(f"{path}: repeated column name(s) in the header: {dup}")
@@ -732,10 +730,6 @@ def _meta_json(meta: Mapping[str, Any]) -> str:
         raise MeasurementError(f"meta cannot be written as JSON: {exc}") from None
 
 
-def _atomic_target(path: Path) -> Path:
-    return temp_path(path)
-
-
 def _write_text_atomic(text: str, tmp: Path) -> None:
     with tmp.open("w", encoding="utf-8", newline="") as fh:
         fh.write(text)
@@ -773,7 +767,7 @@ def write_measurement(m: Measurement, path: str | Path) -> Path:
             pa, pq = _pyarrow()
             table = pa.table({n: m.channel(n) for n in names})
             table = table.replace_schema_metadata({PARQUET_META_KEY: meta_text})
-            tmp = _atomic_target(p)
+            tmp = temp_path(p)
             tmps.append(tmp)
             pq.write_table(table, tmp)
             os.replace(tmp, p)
@@ -786,11 +780,11 @@ def write_measurement(m: Measurement, path: str | Path) -> Path:
             csv.writer(buf, lineterminator="\n").writerow(names)
             data = m.to_table().tolist()
             buf.write("".join(",".join(map(repr, row)) + "\n" for row in data))
-            tmp = _atomic_target(p)
+            tmp = temp_path(p)
             tmps.append(tmp)
             _write_text_atomic(buf.getvalue(), tmp)
             side = _sidecar_paths(p)[0]
-            tmp_side = _atomic_target(side)
+            tmp_side = temp_path(side)
             tmps.append(tmp_side)
             _write_text_atomic(meta_text + "\n", tmp_side)
             os.replace(tmp, p)

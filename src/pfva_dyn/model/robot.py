@@ -503,7 +503,8 @@ def _urdf_model(urdf: Path, text: str | None = None) -> tuple[pin.Model, dict[st
     """The link model of a URDF with continuous joints as unbounded revolute joints (one
     angle coordinate instead of Pinocchio's (cos, sin) pair: the same dynamics), and the
     URDF type of every joint."""
-    text, root = parse_urdf(urdf, text)
+    # text given: the caller checked it (parse_urdf), root parsed again as it is edited below
+    text, root = parse_urdf(urdf) if text is None else (text, ET.fromstring(text))
     types = {j.get("name", ""): j.get("type", "") for j in root.iter("joint")
              if j.get("type") is not None}
     cont = [j for j in root.iter("joint") if j.get("type") == "continuous"]

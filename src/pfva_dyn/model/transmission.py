@@ -474,6 +474,11 @@ class Transmission:
         """(n,) bool, True where the joint is a PFVA."""
         return np.array([isinstance(s, PFVA) for s in self.specs.values()])
 
+    @property
+    def pfva_joints(self) -> tuple[str, ...]:
+        """The names of the PFVA joints, in joint order."""
+        return tuple(j for j in self.joint_names if isinstance(self.specs[j], PFVA))
+
     def index(self, name: str) -> int:
         """Index of input ``name`` (``"<joint>.va"`` etc.) in φ; clear error if unknown."""
         try:
