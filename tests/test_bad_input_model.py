@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from pfva_dyn.cli import main
-from pfva_dyn.model import Gear, InputSpec, TransmissionError, example_robot, load_urdf
+from pfva_dyn.model import PFVA, Gear, InputSpec, TransmissionError, example_robot, load_urdf
 
 ROOT = Path(__file__).resolve().parents[1]
 URDF = ROOT / "urdf" / "planar3r.urdf"
@@ -137,3 +137,21 @@ def test_input_spec_refused_where_made():
     with pytest.raises(TransmissionError, match=r"^InputSpec: backdrive_efficiency = 0.0 must "
                                                 r"lie in \(0, 1\]"):
         InputSpec(backdrive_efficiency=0)
+
+
+@pytest.mark.parametrize("call, error, words", [
+    (lambda: load_urdf(3), TypeError, r"urdf = 3; expected the path of a URDF file"),
+    (lambda: load_urdf(URDF, 3), TypeError, r"transmissions = 3; expected a TOML spec's path"),
+    (lambda: load_urdf(URDF, default=Gear(1.0), gravity=[1, 2]), ValueError,
+     r"gravity = \[1, 2\]; expected 3 finite numbers"),
+    (lambda: load_urdf(URDF, default=Gear(1.0), gravity="down"), ValueError,
+     r"gravity = 'down'; expected 3 finite numbers"),
+    (lambda: PFVA(10.0, va=3), TransmissionError, r"^PFVA: va = 3; expected an InputSpec"),
+    (lambda: Gear(5.0, motor="m"), TransmissionError, r"^Gear: motor = 'm'; expected an "
+                                                      "InputSpec"),
+    (lambda: load_urdf(URDF, default=Gear(1.0)).with_rsf("big"), TransmissionError,
+     r"with_rsf: rsf = 'big'; expected a real number"),
+])
+def test_library_arguments_named(call, error, words):
+    with pytest.raises(error, match=words):
+        call()

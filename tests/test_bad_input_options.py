@@ -154,3 +154,13 @@ def test_readme_step_resolves_the_wall_without_a_warning():
     res, notes = _wall_run("rk4", 2.5e-4)
     assert notes == []
     assert float(np.max(next(iter(res.contact.values())))) > 200.0
+
+
+def test_simulation_arguments_named():
+    from pfva_dyn.simulate import Simulation, simulate
+
+    rob = arm3r.robot(case=3)
+    with pytest.raises(ValueError, match=r"Simulation.run: dt = 'x'; expected a real number"):
+        simulate(rob, None, 0.1, dt="x")
+    with pytest.raises(TypeError, match=r"Simulation: environment element 3 is not one"):
+        Simulation(rob, None, environment=3)

@@ -48,6 +48,8 @@ def real(owner: str, name: str, v: Any, *, positive: bool = False, nonneg: bool 
     float
     """
     where = _where(owner, name)
+    if isinstance(v, np.ndarray) and v.ndim == 0:
+        v = v.item()   # a 0-d array is a number
     if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
         raise error(f"{where} = {v!r}; expected a real number")
     x = float(v)

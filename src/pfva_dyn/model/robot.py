@@ -244,10 +244,7 @@ class PFVARobot:
     def with_gravity(self, gravity: Sequence[float] | None) -> PFVARobot:
         """A copy with another gravity vector [m/s²] (``None`` or zeros: gravity off)."""
         md = pin.Model(self.model)
-        g = np.zeros(3) if gravity is None else np.asarray(gravity, dtype=float)
-        if g.shape != (3,) or not np.all(np.isfinite(g)):
-            raise ValueError(f"gravity = {gravity!r}; expected 3 finite numbers [m/s^2]")
-        md.gravity = pin.Motion(g, np.zeros(3))
+        md.gravity = pin.Motion(_gravity(gravity), np.zeros(3))
         return PFVARobot(md, self.transmission, effects=self.effects, name=self.name,
                          urdf_path=self.urdf_path, tool_frame=self.tool_frame,
                          package_dirs=self.package_dirs)
@@ -281,6 +278,17 @@ class PFVARobot:
 
     def __repr__(self) -> str:
         return f"PFVARobot({self.name!r}, n={self.n}, {self.transmission!r})"
+
+
+def _gravity(gravity: Any) -> np.ndarray:
+    """A gravity vector [m/s²] (None: zeros), refused unless 3 finite numbers."""
+    try:
+        g = np.zeros(3) if gravity is None else np.asarray(gravity, dtype=float)
+    except (TypeError, ValueError):
+        g = np.full(1, np.nan)
+    if g.shape != (3,) or not np.all(np.isfinite(g)):
+        raise ValueError(f"gravity = {gravity!r}; expected 3 finite numbers [m/s^2]")
+    return g
 
 
 def apply_link_effects(model: pin.Model, effects: Sequence[Any]) -> tuple[pin.Model, list[Any]]:
@@ -483,6 +491,8 @@ def parse_urdf(urdf: str | Path, text: str | None = None) -> tuple[str, ET.Eleme
         that is not ``<robot>``, a negative or non-finite mass, an inertia that is not
         positive semidefinite, a non-finite origin, axis or limit.
     """
+    if not isinstance(urdf, (str, Path)):
+        raise TypeError(f"urdf = {urdf!r}; expected the path of a URDF file")
     urdf = Path(urdf)
     name = f"URDF {str(urdf)!r}"
     if text is None:
@@ -635,8 +645,8 @@ def load_urdf(urdf: str | Path, transmissions: str | Path | Transmission | Mappi
     -------
     PFVARobot
     """
-    urdf = Path(urdf)
     text, _ = parse_urdf(urdf)
+    urdf = Path(urdf)
     if check_meshes:
         _check_meshes(urdf, text, [Path(p) for p in package_dirs], check_meshes)
     locked_map = _as_lock_map(locked_joints)
@@ -650,7 +660,7 @@ def load_urdf(urdf: str | Path, transmissions: str | Path | Transmission | Mappi
                       + "; lock them (locked_joints, pfva diagnose --lock J) if they only "
                       "follow another joint", stacklevel=2)
     if gravity is not None:
-        model.gravity = pin.Motion(np.asarray(gravity, dtype=float), np.zeros(3))
+        model.gravity = pin.Motion(_gravity(gravity), np.zeros(3))
     joints = [model.names[i] for i in range(1, model.njoints)]
     effects: list[Any] = []
     offsets: dict[str, float] = {}
@@ -682,6 +692,9 @@ def load_urdf(urdf: str | Path, transmissions: str | Path | Transmission | Mappi
                         specs.setdefault(j, side)
         elif isinstance(transmissions, Mapping):
             specs = dict(transmissions)
+        elif not isinstance(transmissions, (str, Path)):
+            raise TypeError(f"transmissions = {transmissions!r}; expected a TOML spec's path, "
+                            "a Transmission, a mapping joint -> PFVA/Gear, or None")
         else:
             tr0, effects = read_toml(transmissions)
             specs = dict(tr0.specs)

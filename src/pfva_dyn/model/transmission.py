@@ -190,8 +190,10 @@ class PFVA:
             raise TransmissionError(
                 f"{owner}: rsf = {self.rsf!r} has |rsf| < 1, i.e. the VA has the lower "
                 "reduction; expected |rsf| >= 1, or pass allow_low_rsf=True to opt in")
-        self.va.validate(f"{owner} va")
-        self.fa.validate(f"{owner} fa")
+        for role, spec in (("va", self.va), ("fa", self.fa)):
+            if not isinstance(spec, InputSpec):
+                raise TransmissionError(f"{owner}: {role} = {spec!r}; expected an InputSpec")
+            spec.validate(f"{owner} {role}")
         if self.gear_inertia is not None:
             v = _check_finite(owner, "gear_inertia", self.gear_inertia)
             if v < 0:
@@ -263,6 +265,8 @@ class Gear:
         if n == 0:
             raise TransmissionError(f"{owner}: reduction = 0 is not a transmission; "
                                     "expected a nonzero ratio (1 = direct drive)")
+        if not isinstance(self.motor, InputSpec):
+            raise TransmissionError(f"{owner}: motor = {self.motor!r}; expected an InputSpec")
         self.motor.validate(f"{owner} motor")
         if self.motor.backend_ratio != 1.0:
             raise TransmissionError(f"{owner} motor: backend_ratio = "
@@ -518,9 +522,12 @@ class Transmission:
                 raise TransmissionError(f"with_rsf names joint(s) {bad} that are not PFVA "
                                         f"joints; PFVA joints are {pf_names}")
         elif np.ndim(rsf) == 0:
-            new = dict.fromkeys(pf_names, float(rsf))
+            new = dict.fromkeys(pf_names, real("with_rsf", "rsf", rsf, error=TransmissionError))
         else:
-            vals = list(np.asarray(rsf, dtype=float).ravel())
+            try:
+                vals = list(np.asarray(rsf, dtype=float).ravel())
+            except (TypeError, ValueError):
+                raise TransmissionError(f"with_rsf: rsf = {rsf!r}; expected numbers") from None
             if len(vals) == self.n:
                 for j, v in zip(self.joint_names, vals):
                     if j not in pf_names and not np.isnan(v):

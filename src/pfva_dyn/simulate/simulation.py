@@ -59,6 +59,7 @@ from typing import Any
 import numpy as np
 
 from .. import dynamics as dyn
+from .._validate import real
 from ..model import PFVARobot
 from .adaptive import run_adaptive
 from .control import Limits
@@ -170,8 +171,13 @@ class Simulation:
         self.controller = controller
         if controller is not None and hasattr(controller, "bind"):
             controller.bind(robot)
+        if not isinstance(environment, (list, tuple)):
+            environment = [environment]   # one element given alone
         self.environment = list(environment)
         for e in self.environment:
+            if not hasattr(e, "bind") or not hasattr(e, "apply"):
+                raise TypeError(f"Simulation: environment element {e!r} is not one; expected "
+                                "JointObstacle, FrameObstacle, ExternalWrench or JointLoad")
             e.bind(robot)
         self._env_springs = [e for e in self.environment if hasattr(e, "stored_energy")]
         self._env_sources = [e for e in self.environment if not hasattr(e, "stored_energy")]
@@ -408,8 +414,7 @@ class Simulation:
                 run_adaptive(self, t0, t_end, phi, dphi, method, rtol, atol, max_step,
                              control_dt, output_dt, max_speed, max_evals, watch, bar)
             else:
-                if not (math.isfinite(dt) and dt > 0):
-                    raise ValueError(f"dt = {dt!r}; expected a positive step [s]")
+                dt = real("Simulation.run", "dt", dt, positive=True)
                 self._meta.update(dt=dt)
                 for note in step_notes(self, integrator, t0, t_end, dt, phi, dphi):
                     warnings.warn(note, RuntimeWarning, stacklevel=2)
