@@ -72,7 +72,7 @@ def test_add_an_unknown_kind_lists_the_kinds(robot, run):
                                          rf"of {re.escape(str(list(KINDS)))}"):
         ident.add("friction", "joint2", "fa")
     with pytest.raises(KeyError, match=r"no candidate 'coulomb' at joint 'joint9'.*available: "
-                                       r"\['coulomb\."):
+                                       r"\['coulomb@joint1.fa'"):
         ident.add("coulomb", "joint9", "fa")
 
 
