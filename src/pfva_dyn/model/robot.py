@@ -428,8 +428,10 @@ def _numbers(where: str, el: ET.Element) -> dict[str, np.ndarray]:
             v = np.array([float(x) for x in raw.split()])
         except ValueError:
             v = np.array([np.nan])
-        if v.size == 0 or not np.isfinite(v).all():
-            raise ValueError(f"{where}: <{el.tag} {a}={raw!r}>; expected finite number(s)")
+        size = 3 if a in ("xyz", "rpy") else 1
+        if v.size != size or not np.isfinite(v).all():
+            raise ValueError(f"{where}: <{el.tag} {a}={raw!r}>; expected "
+                             + ("3 finite numbers" if size == 3 else "a finite number"))
         out[a] = v
     return out
 
@@ -476,7 +478,11 @@ def _check_links_and_joints(name: str, root: ET.Element) -> None:
     for j in root.findall("joint"):
         where = f"{name}: joint {j.get('name')!r}"
         for el in j:
-            _numbers(where, el)
+            got = _numbers(where, el)
+            if el.tag == "axis" and "xyz" in got and not np.any(got["xyz"]) \
+                    and j.get("type") in ("revolute", "continuous", "prismatic"):
+                raise ValueError(f"{where} ({j.get('type')}): <axis xyz={el.get('xyz')!r}> is "
+                                 "zero; expected the direction it moves along")
 
 
 def parse_urdf(urdf: str | Path, text: str | None = None) -> tuple[str, ET.Element]:
