@@ -66,6 +66,6 @@ def spill_options(args: Any) -> tuple[bool | None, str | None]:
             from .._atomic import check_writable
 
             check_writable(scratch, what="--scratch", directory=True)
-    from ..diagnose.scratch import SPILL_WORDS
+    from ..diagnose.long import SPILL_WORDS
 
     return SPILL_WORDS[when], scratch
