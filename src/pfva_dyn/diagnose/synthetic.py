@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from .._validate import real
 from ..dynamics import Trajectory, exciting_trajectory
 from ..measure import Measurement
 from ..model import PFVA, PFVARobot
@@ -99,6 +100,11 @@ def generate(robot: PFVARobot, hidden: Iterable[Any] = (), *, duration: float = 
         ``J.tau`` (Gear joints, joint side); ``meta`` records the generator settings (not the
         hidden effects).
     """
+    duration = real("generate", "duration", duration, positive=True)
+    dt = real("generate", "dt", dt, positive=True)
+    if dt >= duration:
+        raise ValueError(f"generate: dt = {dt!r} s is not smaller than duration = {duration!r} "
+                         "s; expected a step that divides the run into samples")
     rng = np.random.default_rng(seed + 1)
     hidden = list(hidden)
     truth_model = apply_effects(robot, hidden)

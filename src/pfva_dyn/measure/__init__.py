@@ -8,11 +8,13 @@ estimates. Nothing here imports another pfva_dyn stage.
 
 from .._atomic import atomic_write, check_writable, temp_path
 from .channels import (
+    check_length,
     check_run_columns,
     half_logged,
     magnitude_notes,
     unread_columns,
     unread_message,
+    warn_magnitudes,
 )
 from .columns import (
     PANDA_GAZ2019_MAP,
@@ -44,4 +46,5 @@ __all__ = ['atomic_write', 'check_writable', 'temp_path', 'motor_side_degrees',
            'estimate_derivatives', 'filter_columns', 'load_column_map', 'looks_like_degrees',
            'panda_gaz2019_map', 'read_measurement', 'require', 'required_channels', 'resample',
            'uniform_dt', 'validate', 'write_measurement', 'half_logged', 'magnitude_notes',
-           'unread_columns', 'unread_message', 'check_run_columns']
+           'unread_columns', 'unread_message', 'check_run_columns',
+           'warn_magnitudes', 'check_length']

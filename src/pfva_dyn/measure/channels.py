@@ -7,15 +7,17 @@ once it knows the joints, and names every column it would otherwise drop without
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Iterable, Sequence
 from typing import Any
 
 import numpy as np
 
-from .format import MissingChannelError
+from .format import Measurement, MeasurementError, MissingChannelError
 
 __all__ = ["JOINT_QUANTITIES", "channel_joint", "unread_columns", "half_logged",
-           "magnitude_notes", "unread_message", "check_run_columns"]
+           "magnitude_notes", "unread_message", "check_run_columns", "warn_magnitudes",
+           "check_length"]
 
 #: The quantities of a joint channel: ``J.<q>`` (joint side, or a PFVA's output encoder) and
 #: ``J.va.<q>`` / ``J.fa.<q>`` (the prime movers); ``J.fa.sensor`` is the in-line sensor.
@@ -182,3 +184,19 @@ def magnitude_notes(names: Sequence[str], values: Any, where: str, t: Any = None
                          "a spike or a corrupt sample, which weighs on a fit; drop it or "
                          "leave it out of the window")
     return notes
+
+
+def warn_magnitudes(m: Any, where: str = "the run") -> None:
+    """One warning per line of :func:`magnitude_notes` of a :class:`Measurement` (anything
+    else, a reader of one, is left alone)."""
+    if not isinstance(m, Measurement):
+        return
+    for note in magnitude_notes(m.names, [m.channel(n) for n in m.names], where, m.t):
+        warnings.warn(note, stacklevel=3)
+
+
+def check_length(m: Any, minimum: int, needs: str) -> None:
+    """Refuse a run of fewer than ``minimum`` samples, naming what ``needs`` them."""
+    if len(m) < minimum:
+        raise MeasurementError(f"the run has {len(m)} sample(s); expected at least {minimum} "
+                               f"({needs} need {minimum})")

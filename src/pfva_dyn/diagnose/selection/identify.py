@@ -79,6 +79,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from ...measure import Measurement
 from ...model import PFVARobot
 from ...model.effects import RatioError
 from ..library.candidates import CandidateBuilder
@@ -224,6 +225,11 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         diagnostics (:attr:`baseline_`, :attr:`diagnostics_`, the ranking's evidence) are
         then left to the caller, who has the residuals of all runs
         (:func:`~.shards.fit_shards`)."""
+        if not isinstance(run, PreparedRun):
+            got = ("is a Measurement" if isinstance(run, Measurement) else
+                   f"= {run!r:.60} ({type(run).__name__})")
+            raise TypeError(f"Identifier.fit: run {got}; expected a PreparedRun: "
+                            "prepare(measurement, robot) first")
         self.run_ = run
         self.base_robot_ = self.robot
         self.ratios_: list[RatioError] = []
@@ -513,12 +519,16 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         Identifier
             ``self``; :attr:`rungs_` gains a rung and :attr:`ranking_` is recomputed.
         """
+        self._fitted("add")
+        if kind not in KINDS:
+            raise ValueError(f"Identifier.add: kind = {kind!r}; expected one of {list(KINDS)}")
         self._check_columns()
         cands = [c for c in self.candidates_.values()
                  if c.kind == kind and c.joint == joint
                  and (c.public_input() == input or c.input == input)]
         if not cands:
-            avail = sorted(k for k, c in self.candidates_.items() if c.kind == kind)
+            avail = sorted(k for k, c in self.candidates_.items() if c.kind == kind) or (
+                f"none of kind {kind!r} (kinds of this Identifier: {list(self.kinds)})")
             raise KeyError(f"no candidate {kind!r} at joint {joint!r}, input {input!r}; "
                            f"available: {avail}")
         key = cands[0].key
@@ -542,6 +552,11 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
             ``input``, ``rms_total`` (train) and ``rms_total_heldout`` [N·m], ``white``,
             ``explained``; :attr:`stop_reason_` says why it stopped.
         """
+        self._fitted("ladder")
+        if max_rungs is not None and (isinstance(max_rungs, bool) or not isinstance(
+                max_rungs, (int, np.integer)) or max_rungs < 0):
+            raise ValueError(f"Identifier.ladder: max_rungs = {max_rungs!r}; expected a whole "
+                             "number >= 0 (0: the baseline alone)")
         n = self.max_rungs if max_rungs is None else int(max_rungs)
         self.stop_reason_ = f"reached {n} rungs"
         for _ in range(n):
@@ -652,6 +667,7 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
     # ------------------------------------------------------------------ results
     def fitted_effects(self) -> list[dict[str, Any]]:
         """The added effects with their fitted parameters: key, kind, joint, input, params."""
+        self._fitted("fitted_effects")
         f = self.fit_
         out = []
         off = 0
@@ -692,6 +708,7 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
 
         With another run, the exported :attr:`model_` predicts it on its full grid (T, m).
         """
+        self._fitted("predict")
         if run is None or run is self.run_:
             if hasattr(self, "_pred_light"):   # fitted on ranks: their predictions
                 return self._pred_light
@@ -701,14 +718,17 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
 
     def score(self, run: PreparedRun | None = None) -> dict[str, Any]:
         """:func:`pfva_dyn.diagnose.compare` of the fitted model."""
+        self._fitted("score")
         run = self.run_ if run is None else run
         return compare(run, self.predict(run))
 
     def residual(self) -> np.ndarray:
         """Residual of the current fit on the fitting grid (N, m) [N·m]."""
+        self._fitted("residual")
         return self.run_.tau_fit - self.predict()
 
     def save(self, path: str | Path) -> Path:
         """Save :attr:`model_` (transmission + effects TOML); see :func:`save_model`."""
+        self._fitted("save")
         return save_model(path, self.model_)
 

@@ -26,8 +26,18 @@ from .evidence import significance
 from .gram import _Fit
 
 
+class NotFittedError(ValueError, AttributeError):
+    """A method of an :class:`~.identify.Identifier` that needs its ``fit`` first
+    (scikit-learn's convention: also a ValueError and an AttributeError)."""
+
+
 class Ranking:
     """The ranking of an :class:`~.identify.Identifier` (a mixin)."""
+
+    def _fitted(self, method: str) -> None:
+        if not hasattr(self, "run_"):
+            raise NotFittedError(f"Identifier.{method}: not fitted yet; call fit(run) first "
+                                 "(run = prepare(measurement, robot))")
 
     def _score_ratio(self, c: Candidate, added: Sequence[str]) -> _Fit:
         """Held-out score of a ratio change: recompute the baseline with the corrected
@@ -66,6 +76,7 @@ class Ranking:
             ({name: {value, std}}), ``collinear`` (bool), ``collinear_with`` (keys),
             ``cond``, ``evidence``.
         """
+        self._fitted("rank")
         self._check_columns()
         added = list(self.added_ if added is None else added)
         cur = self._solve(added, full=False)

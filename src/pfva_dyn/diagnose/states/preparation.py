@@ -338,6 +338,7 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
     full-rate arrays in a scratch folder's files as they are made when ``spill`` asks for it
     (:func:`spilled`). ``own``: ``m`` is this call's alone, and its columns are dropped as
     they are used (the raw angles once stacked, the raw torques once filtered)."""
+    _meas.check_length(m, 3, "a velocity and an acceleration")
     need_q = cm.columns("q")
     tr = robot.transmission
     if not degrees_ok:   # motor-side degrees: compare G φ with the output encoder J.q
@@ -609,6 +610,12 @@ def prepare(measurement: _meas.Measurement | Sequence[_meas.Measurement], robot:
             raise ValueError(f"held_out = {held_out!r}; expected a fraction in (0, 1) of the run "
                              "held out at its end (or a separate validation run)")
     cm = ChannelMap.from_robot(robot, kinematic)
+    if not cm.channels:
+        raise _meas.MissingChannelError("prepare: no torque channel to compare: every joint is "
+                                        "kinematic; log the torques (J.tau, or J.va.tau and "
+                                        "J.fa.tau) of at least one joint")
+    for i, x in enumerate(runs + vals):   # the runs given whole (not read on a worker)
+        _meas.warn_magnitudes(x, "the run" if len(runs) + len(vals) < 2 else f"run {i + 1}")
     kw = {"cutoff_hz": cutoff_hz, "method": method, "filter_torque": filter_torque,
           "fit_dt": fit_dt, "edge": edge, "overwrite_derivatives": overwrite_derivatives,
           "degrees_ok": degrees_ok, "max_gap": max_gap, "fuse": fuse,
