@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["real", "count", "is_real", "array", "read_text"]
+__all__ = ["real", "count", "is_real", "read_text"]
 
 
 def is_real(v: Any) -> bool:
@@ -78,29 +78,6 @@ def count(owner: str, name: str, v: Any, *, minimum: int = 1,
     if v < minimum:
         raise error(f"{where} = {v!r}; expected a whole number >= {minimum}")
     return int(v)
-
-
-def array(owner: str, name: str, v: Any, *, ndim: int | None = None, min_rows: int = 0,
-          error: type[Exception] = ValueError) -> np.ndarray:
-    """``v`` as a float array, refused if not numeric, not finite, of the wrong number of
-    dimensions or with fewer than ``min_rows`` rows (along the first axis)."""
-    where = _where(owner, name)
-    try:
-        a = np.asarray(v, dtype=float)
-    except (TypeError, ValueError):
-        raise error(f"{where}: expected an array of real numbers, got "
-                    f"{type(v).__name__}") from None
-    if ndim is not None and a.ndim != ndim:
-        raise error(f"{where} has shape {a.shape}; expected {ndim} dimension(s)")
-    if a.ndim and a.shape[0] < min_rows:
-        raise error(f"{where} has {a.shape[0]} row(s) (shape {a.shape}); expected at least "
-                    f"{min_rows}")
-    bad = ~np.isfinite(a)
-    if bad.any():
-        idx = tuple(int(i) for i in np.argwhere(bad)[0])
-        raise error(f"{where} has a non-finite value {a[idx]!r} at index {idx}; expected "
-                    "finite numbers")
-    return a
 
 
 def read_text(path: Any, what: str = "file", *, allow_empty: bool = False) -> str:

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from ..._validate import is_real as _finite
 from ...model import is_prismatic
 
 MINUS = "\u2212"
@@ -22,11 +23,6 @@ _SUP = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
 # --------------------------------------------------------------------------------------------
 # numbers
 # --------------------------------------------------------------------------------------------
-
-
-def _finite(x: Any) -> bool:
-    return x is not None and isinstance(x, (int, float, np.floating, np.integer)) \
-        and math.isfinite(float(x))
 
 
 def num(x: Any, sig: int = 3, *, sign: bool = False, trim: bool = False) -> str:
