@@ -116,3 +116,14 @@ def test_prepare_warns_of_absurd_magnitudes(robot, meas):
     with pytest.warns(UserWarning, match=r"joint1.va.tau reaches .*e\+29 N·m \(or N\), beyond "
                                          "any robot"):
         prepare(big, robot)
+
+
+def test_identifier_save_names_the_users_path(robot, run, tmp_path):
+    """A path that cannot be written (here: below a file) is named, not a temporary file."""
+    ident = Identifier(robot, kinds=["coulomb"]).fit(run)
+    (tmp_path / "a-file").write_text("x")
+    target = tmp_path / "a-file" / "model.toml"
+    with pytest.raises(OSError, match=re.escape(str(target))):
+        ident.save(target)
+    ok = ident.save(tmp_path / "model.toml")
+    assert "[joints.joint1]" in ok.read_text()

@@ -126,6 +126,9 @@ def save_model(path: str | Path, model: ModelSpec) -> Path:
     """
     from ...model.spec import write_toml
 
+    from ..._atomic import check_writable
+
+    check_writable(path, what="model file")   # the user's path named, before any work
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     return write_toml(path, model.robot.transmission, model.effects)
 
