@@ -124,9 +124,8 @@ def save_model(path: str | Path, model: ModelSpec) -> Path:
     ``efficiency``, ``offset``, ``payload`` and ``inertial``. Read it back with
     :func:`load_model` (``spec.read_toml`` knows only the kinds of :mod:`pfva_dyn.model.effects`).
     """
-    from ...model.spec import write_toml
-
     from ..._atomic import check_writable
+    from ...model.spec import write_toml
 
     check_writable(path, what="model file")   # the user's path named, before any work
     Path(path).parent.mkdir(parents=True, exist_ok=True)
