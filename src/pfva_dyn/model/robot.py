@@ -494,8 +494,9 @@ def parse_urdf(urdf: str | Path, text: str | None = None) -> tuple[str, ET.Eleme
         Naming the file.
     ValueError
         Naming the file (and link or joint) for an empty, binary or mistyped file, a root
-        that is not ``<robot>``, a negative or non-finite mass, an inertia that is not
-        positive semidefinite, a non-finite origin, axis or limit.
+        that is not ``<robot>``, a negative or non-finite mass or moment of inertia, a
+        non-finite origin, axis or limit, a moving joint's zero axis. An inertia tensor that
+        is not positive semidefinite draws one warning naming the links.
     """
     if not isinstance(urdf, (str, Path)):
         raise TypeError(f"urdf = {urdf!r}; expected the path of a URDF file")
