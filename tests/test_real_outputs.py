@@ -107,7 +107,8 @@ def test_read_only_output_folder_checked_before_work(data_dir, tmp_path):
                      target)
             out, err = p.communicate(timeout=120)
             assert p.returncode == 2, err
-            assert f"{opt} '{target}': folder '{ro}' is not writable" in err, err
+            where = "" if opt == "--report" else ": its folder"   # the folder itself
+            assert f"{opt} '{target}'{where} is not writable" in err, err
             assert "Traceback" not in err and "baseline" not in out      # before any work
             assert len(err.strip().splitlines()) == 1
             assert time.perf_counter() - t0 < 60
