@@ -127,3 +127,10 @@ def test_identifier_save_names_the_users_path(robot, run, tmp_path):
         ident.save(target)
     ok = ident.save(tmp_path / "model.toml")
     assert "[joints.joint1]" in ok.read_text()
+
+
+def test_prepare_names_columns_it_does_not_read(robot, meas):
+    m = meas.with_columns({"joint1.va.torque": meas.channel("joint1.va.tau")})
+    with pytest.warns(UserWarning, match=r"the run: 1 column\(s\) map to no channel of the "
+                                         r"robot and are ignored: 'joint1.va.torque'"):
+        prepare(m, robot)

@@ -14,7 +14,7 @@ from .channels import (
     magnitude_notes,
     unread_columns,
     unread_message,
-    warn_magnitudes,
+    warn_doubtful,
 )
 from .columns import (
     PANDA_GAZ2019_MAP,
@@ -47,4 +47,4 @@ __all__ = ['atomic_write', 'check_writable', 'temp_path', 'motor_side_degrees',
            'panda_gaz2019_map', 'read_measurement', 'require', 'required_channels', 'resample',
            'uniform_dt', 'validate', 'write_measurement', 'half_logged', 'magnitude_notes',
            'unread_columns', 'unread_message', 'check_run_columns',
-           'warn_magnitudes', 'check_length']
+           'warn_doubtful', 'check_length']

@@ -16,7 +16,7 @@ import numpy as np
 from .format import Measurement, MeasurementError, MissingChannelError
 
 __all__ = ["JOINT_QUANTITIES", "channel_joint", "unread_columns", "half_logged",
-           "magnitude_notes", "unread_message", "check_run_columns", "warn_magnitudes",
+           "magnitude_notes", "unread_message", "check_run_columns", "warn_doubtful",
            "check_length"]
 
 #: The quantities of a joint channel: ``J.<q>`` (joint side, or a PFVA's output encoder) and
@@ -186,12 +186,16 @@ def magnitude_notes(names: Sequence[str], values: Any, where: str, t: Any = None
     return notes
 
 
-def warn_magnitudes(m: Any, where: str = "the run") -> None:
-    """One warning per line of :func:`magnitude_notes` of a :class:`Measurement` (anything
-    else, a reader of one, is left alone)."""
+def warn_doubtful(m: Any, joints: Iterable[str] | None = None, where: str = "the run"
+                  ) -> None:
+    """Warnings for what is doubtful in a :class:`Measurement` (anything else, a reader of
+    one, is left alone): its columns no channel of a robot with ``joints`` reads
+    (:func:`unread_columns`), one line per :func:`magnitude_notes`."""
     if not isinstance(m, Measurement):
         return
-    for note in magnitude_notes(m.names, [m.channel(n) for n in m.names], where, m.t):
+    unread = unread_columns(m.names, joints) if joints is not None else []
+    notes = [unread_message(unread, where)] if unread else []
+    for note in notes + magnitude_notes(m.names, [m.channel(n) for n in m.names], where, m.t):
         warnings.warn(note, stacklevel=3)
 
 

@@ -615,7 +615,7 @@ def prepare(measurement: _meas.Measurement | Sequence[_meas.Measurement], robot:
                                         "kinematic; log the torques (J.tau, or J.va.tau and "
                                         "J.fa.tau) of at least one joint")
     for i, x in enumerate(runs + vals):   # the runs given whole (not read on a worker)
-        _meas.warn_magnitudes(x, "the run" if len(runs) + len(vals) < 2 else f"run {i + 1}")
+        _meas.warn_doubtful(x, robot.joint_names, f"run {i + 1}" if vals or runs[1:] else "the run")
     kw = {"cutoff_hz": cutoff_hz, "method": method, "filter_torque": filter_torque,
           "fit_dt": fit_dt, "edge": edge, "overwrite_derivatives": overwrite_derivatives,
           "degrees_ok": degrees_ok, "max_gap": max_gap, "fuse": fuse,
