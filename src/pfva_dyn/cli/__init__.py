@@ -67,10 +67,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     import warnings
 
+    shown: set[str] = set()
+
     def one_line(message, category, filename, lineno, file=None, line=None) -> None:
-        # a user of the command sees what happened, not a source line of pfva-dyn
-        print(f"pfva {args.command}: warning: {' '.join(str(message).split())}",
-              file=sys.stderr if file is None else file)
+        # a user of the command sees what happened, once, not a source line of pfva-dyn
+        text = " ".join(str(message).split())
+        if text not in shown:
+            shown.add(text)
+            print(f"pfva {args.command}: warning: {text}",
+                  file=sys.stderr if file is None else file)
 
     try:
         with warnings.catch_warnings():

@@ -602,7 +602,9 @@ def urdf_joints(urdf: str | Path) -> list[tuple[str, str, int, int]]:
     """The movable joints of a URDF as :func:`load_urdf` models them: ``(name, kind, nq,
     nv)``, kind the URDF type (``"revolute"``, ``"prismatic"``, ``"continuous"`` — modelled
     as an unbounded revolute joint, nq = nv = 1 — ``"floating"``, ``"planar"``)."""
-    model, types = _urdf_model(Path(urdf))
+    with warnings.catch_warnings():   # load_urdf says what is doubtful; this lists joints
+        warnings.simplefilter("ignore")
+        model, types = _urdf_model(Path(urdf))
     return [(model.names[i], types.get(model.names[i], model.joints[i].shortname()),
              model.joints[i].nq, model.joints[i].nv) for i in range(1, model.njoints)]
 
