@@ -167,3 +167,12 @@ def test_scratch_folder_checked_before_any_work(where, request, capsys):
     assert rc == 2 and out == ""
     assert f"error: --scratch '{folder}' is on a " \
            f"{'read-only file system' if where == 'read_only' else 'full disk'}" in err
+
+
+@pytest.mark.parametrize("opt", ["--to-toml", "--to-urdf"])
+def test_spec_makes_the_folder_of_its_output(opt, tmp_path, capsys):
+    """As diagnose --json and view --html do: a new folder is made, not an error after the
+    work."""
+    out = tmp_path / "new" / "deeper" / "robot.out"
+    rc, stdout, _ = _cli(capsys, "spec", "--urdf", URDF, opt, out)
+    assert rc == 0 and out.is_file() and f"wrote {out}" in stdout

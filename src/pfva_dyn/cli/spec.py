@@ -38,6 +38,9 @@ def run(args: argparse.Namespace) -> int:
             raise
         raise TransmissionError(f"{e}; on the command line: --default direct (joint-side "
                                 "direct drive) or --default pfva") from None
+    for path in (args.to_toml, args.to_urdf):   # their folders made, as every command does
+        if path:
+            Path(path).parent.mkdir(parents=True, exist_ok=True)
     if args.to_toml:   # atomic, through a unique temporary name (concurrent writers)
         atomic_write(args.to_toml, lambda tmp: write_toml(tmp, rob.transmission,
                                                           list(rob.effects)))
