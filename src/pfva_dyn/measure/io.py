@@ -7,13 +7,15 @@ import copy
 import csv
 import json
 import os
+import warnings
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .._atomic import temp_path
+from .._atomic import temp_path, write_error
+from .._validate import read_text
 from .columns import ColumnMap, ColumnSpec, FileSpec, load_column_map
 from .format import (
     Measurement,
@@ -112,6 +114,19 @@ def _to_float_table(rows: list[list[str]], names: list[str], lines: np.ndarray,
     raise MeasurementError(f"{where}: cannot read the table as numbers")  # pragma: no cover
 
 
+def _warn_blank_rows(path: Path, text_lines: list[str], keep: list[int], comment: str | None
+                     ) -> None:
+    """One warning naming the blank rows (no cell with a value) between data rows."""
+    kept = set(keep)
+    blank = [i + 1 for i in range(keep[0], keep[-1]) if i not in kept
+             and not (comment and text_lines[i].lstrip().startswith(comment))]
+    if blank:
+        warnings.warn(f"{path}: {len(blank)} blank row(s) between the data rows dropped (file "
+                      f"line(s) {', '.join(map(str, blank[:5]))}"
+                      f"{' ...' if len(blank) > 5 else ''}): samples may be missing there",
+                      stacklevel=4)
+
+
 def _read_text_table(
     path: Path,
     *,
@@ -127,8 +142,7 @@ def _read_text_table(
     With ``sniff`` a file whose first line has no comma but a consistent ``;``, tab or ``|``
     is read with that separator (recorded in ``info["delimiter_detected"]``).
     """
-    with path.open("r", encoding="utf-8-sig", newline="") as fh:
-        text_lines = fh.read().splitlines()
+    text_lines = read_text(path, "run file", allow_empty=True).splitlines()
     if sniff and delimiter == ",":
         body = [ln for ln in text_lines[skip_rows:] if ln.strip()
                 and not (comment and ln.lstrip().startswith(comment))]
@@ -156,6 +170,7 @@ def _read_text_table(
         names = [str(i) for i in range(width)]
     if not keep:
         raise MeasurementError(f"{path}: no data rows")
+    _warn_blank_rows(path, text_lines, keep, comment)
     if header and len(set(names)) != len(names):
         dup = sorted({n for n in names if names.count(n) > 1})
         raise MeasurementError(f"{path}: repeated column name(s) in the header: {dup}")
@@ -173,8 +188,11 @@ def _read_text_table(
 
 
 def _read_parquet_table(path: Path) -> tuple[list[str], np.ndarray, dict[str, Any]]:
-    _, pq = _pyarrow()
-    table = pq.read_table(path)
+    pa, pq = _pyarrow()
+    try:
+        table = pq.read_table(path)
+    except (pa.ArrowException, OSError) as e:
+        raise MeasurementError(f"{path}: not a readable Parquet file ({e})") from None
     names = list(table.column_names)
     cols = []
     for n in names:
@@ -241,7 +259,7 @@ def _read_csv_columns(path: Path, keep: Callable[[str], bool] | None = None,
         reader = pc.open_csv(
             path,
             read_options=pc.ReadOptions(block_size=_CSV_BLOCK_BYTES),
-            parse_options=pc.ParseOptions(delimiter=","),
+            parse_options=pc.ParseOptions(delimiter=",", ignore_empty_lines=False),
             convert_options=pc.ConvertOptions(
                 column_types={h: pa.float64() for h in use}, include_columns=use,
                 null_values=[], strings_can_be_null=False, quoted_strings_can_be_null=False))
@@ -302,8 +320,11 @@ def _read_parquet_columns(path: Path, keep: Callable[[str], bool] | None = None,
     :func:`validate` reports); ``progress`` gets the rows read, counted over all columns.
     With ``store`` (a :class:`~pfva_dyn._scratch.Scratch`) every column but ``t`` goes to
     its file batch by batch and is mapped back: the peak is ``t`` and one batch."""
-    _, pq = _pyarrow()
-    pf = pq.ParquetFile(path, pre_buffer=False, buffer_size=1 << 16)
+    pa, pq = _pyarrow()
+    try:
+        pf = pq.ParquetFile(path, pre_buffer=False, buffer_size=1 << 16)
+    except (pa.ArrowException, OSError) as e:
+        raise MeasurementError(f"{path}: not a readable Parquet file ({e})") from None
     schema = pf.schema_arrow
     names = [n for n in schema.names if keep is None or n == "t" or keep(n)]
     total = int(pf.metadata.num_rows)
@@ -709,10 +730,6 @@ def _meta_json(meta: Mapping[str, Any]) -> str:
         raise MeasurementError(f"meta cannot be written as JSON: {exc}") from None
 
 
-def _atomic_target(path: Path) -> Path:
-    return temp_path(path)
-
-
 def _write_text_atomic(text: str, tmp: Path) -> None:
     with tmp.open("w", encoding="utf-8", newline="") as fh:
         fh.write(text)
@@ -750,7 +767,7 @@ def write_measurement(m: Measurement, path: str | Path) -> Path:
             pa, pq = _pyarrow()
             table = pa.table({n: m.channel(n) for n in names})
             table = table.replace_schema_metadata({PARQUET_META_KEY: meta_text})
-            tmp = _atomic_target(p)
+            tmp = temp_path(p)
             tmps.append(tmp)
             pq.write_table(table, tmp)
             os.replace(tmp, p)
@@ -763,15 +780,17 @@ def write_measurement(m: Measurement, path: str | Path) -> Path:
             csv.writer(buf, lineterminator="\n").writerow(names)
             data = m.to_table().tolist()
             buf.write("".join(",".join(map(repr, row)) + "\n" for row in data))
-            tmp = _atomic_target(p)
+            tmp = temp_path(p)
             tmps.append(tmp)
             _write_text_atomic(buf.getvalue(), tmp)
             side = _sidecar_paths(p)[0]
-            tmp_side = _atomic_target(side)
+            tmp_side = temp_path(side)
             tmps.append(tmp_side)
             _write_text_atomic(meta_text + "\n", tmp_side)
             os.replace(tmp, p)
             os.replace(tmp_side, side)
+    except OSError as e:   # named by the user's path, not the temporary file
+        raise write_error(e, p) from None
     finally:
         for tmp in tmps:
             if tmp.exists():

@@ -30,12 +30,14 @@ g_f b_f. A :class:`Gear` of reduction N has ratio 1/N (N = 1 is direct drive).
 
 from __future__ import annotations
 
-import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
+
+from .._validate import real
 
 __all__ = [
     "InputSpec",
@@ -53,12 +55,7 @@ class TransmissionError(ValueError):
 
 
 def _check_finite(owner: str, name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise TransmissionError(f"{owner}: {name} = {value!r} must be a real number")
-    v = float(value)
-    if not math.isfinite(v):
-        raise TransmissionError(f"{owner}: {name} = {value!r} must be finite")
-    return v
+    return real(owner, name, value, error=TransmissionError)
 
 
 def rsf_ratios(rsf: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -110,6 +107,9 @@ class InputSpec:
     viscous: float = 0.0
     coulomb: float = 0.0
     coulomb_neg: float | None = None
+
+    def __post_init__(self) -> None:
+        self.validate("InputSpec")   # refused where it is made, not where it is used
 
     def validate(self, owner: str) -> None:
         """Raise :class:`TransmissionError` naming ``owner`` and the field if invalid."""
@@ -173,9 +173,12 @@ class PFVA:
     gear_train: tuple[float, float, float] | None = None
     allow_low_rsf: bool = False
 
-    def validate(self, joint: str) -> None:
-        """Raise :class:`TransmissionError` naming the joint and field if invalid."""
-        owner = f"joint {joint!r} (PFVA)"
+    def __post_init__(self) -> None:
+        self.validate()   # refused where it is made, not where it is used
+
+    def validate(self, joint: str | None = None) -> None:
+        """Raise :class:`TransmissionError` naming the joint (if given) and field if invalid."""
+        owner = "PFVA" if joint is None else f"joint {joint!r} (PFVA)"
         r = _check_finite(owner, "rsf", self.rsf)
         if abs(r + 1.0) < 1e-12:
             raise TransmissionError(f"{owner}: rsf = {self.rsf!r} is singular "
@@ -187,8 +190,10 @@ class PFVA:
             raise TransmissionError(
                 f"{owner}: rsf = {self.rsf!r} has |rsf| < 1, i.e. the VA has the lower "
                 "reduction; expected |rsf| >= 1, or pass allow_low_rsf=True to opt in")
-        self.va.validate(f"{owner} va")
-        self.fa.validate(f"{owner} fa")
+        for role, spec in (("va", self.va), ("fa", self.fa)):
+            if not isinstance(spec, InputSpec):
+                raise TransmissionError(f"{owner}: {role} = {spec!r}; expected an InputSpec")
+            spec.validate(f"{owner} {role}")
         if self.gear_inertia is not None:
             v = _check_finite(owner, "gear_inertia", self.gear_inertia)
             if v < 0:
@@ -250,13 +255,18 @@ class Gear:
     motor: InputSpec = field(default_factory=InputSpec)
     gear_inertia: float = 0.0
 
-    def validate(self, joint: str) -> None:
-        """Raise :class:`TransmissionError` naming the joint and field if invalid."""
-        owner = f"joint {joint!r} (Gear)"
+    def __post_init__(self) -> None:
+        self.validate()   # refused where it is made, not where it is used
+
+    def validate(self, joint: str | None = None) -> None:
+        """Raise :class:`TransmissionError` naming the joint (if given) and field if invalid."""
+        owner = "Gear" if joint is None else f"joint {joint!r} (Gear)"
         n = _check_finite(owner, "reduction", self.reduction)
         if n == 0:
             raise TransmissionError(f"{owner}: reduction = 0 is not a transmission; "
                                     "expected a nonzero ratio (1 = direct drive)")
+        if not isinstance(self.motor, InputSpec):
+            raise TransmissionError(f"{owner}: motor = {self.motor!r}; expected an InputSpec")
         self.motor.validate(f"{owner} motor")
         if self.motor.backend_ratio != 1.0:
             raise TransmissionError(f"{owner} motor: backend_ratio = "
@@ -273,6 +283,22 @@ class Gear:
 
 
 JointSpec = PFVA | Gear
+
+
+@contextmanager
+def naming(where: str) -> Iterator[None]:
+    """A :class:`TransmissionError` raised inside is raised again prefixed ``"<where>: "``
+    (the file and table, or the joint, a spec was made for)."""
+    try:
+        yield
+    except TransmissionError as e:
+        raise TransmissionError(f"{where}: {e}") from None
+
+
+def _replaced(joint: str, spec: Any, **changes: Any) -> Any:
+    """``dataclasses.replace(spec, **changes)``, a refusal naming the joint."""
+    with naming(f"joint {joint!r}"):
+        return replace(spec, **changes)
 
 
 class Transmission:
@@ -452,6 +478,11 @@ class Transmission:
         """(n,) bool, True where the joint is a PFVA."""
         return np.array([isinstance(s, PFVA) for s in self.specs.values()])
 
+    @property
+    def pfva_joints(self) -> tuple[str, ...]:
+        """The names of the PFVA joints, in joint order."""
+        return tuple(j for j in self.joint_names if isinstance(self.specs[j], PFVA))
+
     def index(self, name: str) -> int:
         """Index of input ``name`` (``"<joint>.va"`` etc.) in φ; clear error if unknown."""
         try:
@@ -491,9 +522,12 @@ class Transmission:
                 raise TransmissionError(f"with_rsf names joint(s) {bad} that are not PFVA "
                                         f"joints; PFVA joints are {pf_names}")
         elif np.ndim(rsf) == 0:
-            new = dict.fromkeys(pf_names, float(rsf))
+            new = dict.fromkeys(pf_names, real("with_rsf", "rsf", rsf, error=TransmissionError))
         else:
-            vals = list(np.asarray(rsf, dtype=float).ravel())
+            try:
+                vals = list(np.asarray(rsf, dtype=float).ravel())
+            except (TypeError, ValueError):
+                raise TransmissionError(f"with_rsf: rsf = {rsf!r}; expected numbers") from None
             if len(vals) == self.n:
                 for j, v in zip(self.joint_names, vals):
                     if j not in pf_names and not np.isnan(v):
@@ -505,7 +539,7 @@ class Transmission:
             else:
                 raise TransmissionError(f"with_rsf: got {len(vals)} values; expected 1, "
                                         f"n = {self.n} or p = {self.p} (PFVA joints)")
-        specs = {j: (replace(s, rsf=float(new[j])) if j in new else s)
+        specs = {j: (_replaced(j, s, rsf=float(new[j])) if j in new else s)
                  for j, s in self.specs.items()}
         return Transmission(self.joint_names, specs, dict(zip(self.joint_names, self.offset)))
 
@@ -523,7 +557,7 @@ class Transmission:
             if bad:
                 raise TransmissionError(f"{type(s).__name__} of {joint!r} has no field(s) {bad}; "
                                         f"fields are {sorted(allowed)}")
-            s = replace(s, **changes)
+            s = _replaced(joint, s, **changes)
         specs = dict(self.specs)
         specs[joint] = s
         return Transmission(self.joint_names, specs, dict(zip(self.joint_names, self.offset)))
