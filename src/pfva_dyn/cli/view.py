@@ -164,8 +164,8 @@ def _check_view_options(args: argparse.Namespace) -> None:
     if args.html:
         check_writable(args.html, what="--html")
     if args.study and not (Path(args.study) / "results.parquet").is_file():
-        raise FileNotFoundError(f"--study {args.study!r}: no results.parquet there; expected "
-                                "the --out folder of a `pfva study rsf` run")
+        raise FileNotFoundError(f"--study {args.study!r}: no results.parquet there; expected a "
+                                "folder written by `pfva study rsf`")
     if args.start is not None:
         if not args.html:
             raise ValueError("--start applies to --html pages; in the live viewer use the "
