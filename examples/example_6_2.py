@@ -55,17 +55,9 @@ if __name__ == "__main__":
           f"tracking error max {r['va_speed_error_max']:.3f} rad/s; modes while accelerating "
           f"{r['modes_accel']}")
 
-    # the inputs' speeds and torques over the run (VA and FA of joint 1).
+    # the run: its inputs' speeds and torques, the joint angles and the energy balance.
     import matplotlib.pyplot as plt
 
-    res = r["result"]
-    fig, (ax1, ax2) = plt.subplots(2, 1, sharex=True, figsize=(7, 5), layout="constrained")
-    for i, name in enumerate(res.names):
-        ax1.plot(res.t, res.dphi[:, i], label=name)
-        ax2.plot(res.t, res.gamma[:, i], label=name)
-    ax1.set_ylabel("input speed [rad/s]")
-    ax2.set_ylabel("input torque [N·m]")
-    ax2.set_xlabel("t [s]")
-    ax1.legend()
-    ax1.set_title('Example 6.2: the FA disturbed only while the VA accelerates')
+    fig = r["result"].figure()   # input speeds and torques, angles, energy balance
+    fig.suptitle('Example 6.2: the FA disturbed only while the VA accelerates')
     plt.show()

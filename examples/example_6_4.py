@@ -83,17 +83,9 @@ if __name__ == "__main__":
           f"VA speed deviation during contact {100 * r['va_speed_change_during_contact']:.2f}% "
           f"of its cruise speed; FA active torque stays {r['fa_torque_max_Nm']:.3f} N·m")
 
-    # the inputs' speeds and torques over the run (VA and FA of joint 1).
+    # the run: its inputs' speeds and torques, the joint angles and the energy balance.
     import matplotlib.pyplot as plt
 
-    res = r["result"]
-    fig, (ax1, ax2) = plt.subplots(2, 1, sharex=True, figsize=(7, 5), layout="constrained")
-    for i, name in enumerate(res.names):
-        ax1.plot(res.t, res.dphi[:, i], label=name)
-        ax2.plot(res.t, res.gamma[:, i], label=name)
-    ax1.set_ylabel("input speed [rad/s]")
-    ax2.set_ylabel("input torque [N·m]")
-    ax2.set_xlabel("t [s]")
-    ax1.legend()
-    ax1.set_title('Example 6.4: a collision backdrives the torque-limited FA')
+    fig = r["result"].figure()   # input speeds and torques, angles, energy balance
+    fig.suptitle('Example 6.4: a collision backdrives the torque-limited FA')
     plt.show()

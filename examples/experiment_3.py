@@ -77,17 +77,9 @@ if __name__ == "__main__":
     print(f"  output velocity RMS error {r['output_rms_error_rpm']:.4f} rpm; VA tracking RMS "
           f"error {r['va_rms_error_rpm']:.3f} rpm")
 
-    # the inputs' speeds and torques over the run (VA and FA of joint 1).
+    # the run: its inputs' speeds and torques, the joint angles and the energy balance.
     import matplotlib.pyplot as plt
 
-    res = r["result"]
-    fig, (ax1, ax2) = plt.subplots(2, 1, sharex=True, figsize=(7, 5), layout="constrained")
-    for i, name in enumerate(res.names):
-        ax1.plot(res.t, res.dphi[:, i], label=name)
-        ax2.plot(res.t, res.gamma[:, i], label=name)
-    ax1.set_ylabel("input speed [rad/s]")
-    ax2.set_ylabel("input torque [N·m]")
-    ax2.set_xlabel("t [s]")
-    ax1.legend()
-    ax1.set_title('Experiment III: both inputs in velocity mode with null-space speeds')
+    fig = r["result"].figure()   # input speeds and torques, angles, energy balance
+    fig.suptitle('Experiment III: both inputs in velocity mode with null-space speeds')
     plt.show()

@@ -242,25 +242,46 @@ class Result:
                 for u, nms in by_unit.items()]
 
     def plot(self, path: str | Path, inputs: Sequence[str] | None = None) -> Path:
-        """Plot input velocities, input torques, joint angles (prismatic joints' positions in
-        a panel of their own, m), contacts and the energy balance (change of E_k + E_p, input
-        and environment work, dissipated) to a PNG, one quantity (one unit) per panel.
-
-        Contact values get one panel per unit (``meta["contact_units"]``: joint obstacles and
-        joint loads in the joint's N·m, or N on a prismatic joint; ``<name>.force`` and frame
-        obstacles in N; a value of an element that names no unit in a panel of its own); the
-        legend names them. Uses matplotlib's Agg backend; the file is written atomically.
-        Returns the path.
-        """
+        """Write :meth:`figure` to a PNG with matplotlib's Agg backend, atomically; returns
+        the path."""
         import matplotlib
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
         from .._atomic import atomic_write
+
+        fig = self.figure(inputs)
+        try:
+            return atomic_write(Path(path), lambda tmp: fig.savefig(tmp, dpi=90, format="png"))
+        finally:
+            plt.close(fig)
+
+    def figure(self, inputs: Sequence[str] | None = None) -> Any:
+        """A matplotlib figure of the run: input velocities, input torques, joint angles
+        (prismatic joints' positions in a panel of their own, m), contacts and the energy
+        balance (change of E_k + E_p, input and environment work, dissipated), one quantity
+        (one unit) per panel, sharing the time axis.
+
+        Contact values get one panel per unit (``meta["contact_units"]``: joint obstacles and
+        joint loads in the joint's N·m, or N on a prismatic joint; ``<name>.force`` and frame
+        obstacles in N; a value of an element that names no unit in a panel of its own); the
+        legend names them.
+
+        Parameters
+        ----------
+        inputs : sequence of str, optional
+            The inputs drawn in the first two panels (default: the first eight).
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+            Made with pyplot in the current backend (``plt.show()`` shows it).
+        """
+        import matplotlib.pyplot as plt
+
         from ..model import is_prismatic
 
-        p = Path(path)
         names = list(inputs) if inputs is not None else list(self.names)[:8]
         panels = self.contact_panels()
         joints = list(self.robot.joint_names[:8])
@@ -302,10 +323,7 @@ class Result:
         ax[-1].set_xlabel("time [s]")
         fig.suptitle(f"{self.robot.name}: {self.meta.get('integrator', '')}"
                      + ("" if self.complete else " (PARTIAL)"))
-        try:
-            return atomic_write(p, lambda tmp: fig.savefig(tmp, dpi=90, format="png"))
-        finally:
-            plt.close(fig)
+        return fig
 
 
 def _friction_robot(robot: PFVARobot) -> PFVARobot:
