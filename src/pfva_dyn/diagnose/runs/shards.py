@@ -87,30 +87,38 @@ def _prepare_defaults() -> dict[str, Any]:
 def _prepare_rank(rank: int, src: Any, role: str, label: str, robot: Any, cm: ChannelMap,
                   kw: dict[str, Any], held_out: float, n_val: int, comm: Any
                   ) -> tuple[PreparedRun, dict[str, Any]]:
-    """This rank's run prepared as :func:`~.states.prepare` prepares each of several runs:
-    the fitted runs with the first one's cutoff (unless given), the validation runs each
-    with its own; held out the validation runs whole, or without them the last ``held_out``
-    of every run. Returns the run and its record (for the joined split). ``src`` is a
-    one-item list holding the run (or its reader), emptied once it is prepared: the raw run
-    is not kept while the ranks fit."""
-    src = _Once(src)
-    part = None
+    """This rank's run prepared as :func:`~.states.prepare` prepares each of several runs
+    (:func:`prepare_part`), with the first run's cutoff exchanged through ``comm``."""
     if rank == 0:
-        part = _prepare_source((src, robot, cm, kw, label))
-    cut = comm.allgather("prepare.cutoff", None if part is None else float(part["cutoff_hz"]))
-    if part is None:
-        k = dict(kw)
-        inherited = role == "fit" and kw.get("cutoff_hz") is None
-        if inherited:
-            k["cutoff_hz"] = cut[0]
-        try:
-            part = _prepare_source((src, robot, cm, k, label))
-        except ValueError as e:   # run 1's cutoff above this run's Nyquist frequency
-            if not (inherited and "cutoff_hz must be" in str(e)):
-                raise
-            raise ValueError(f"{e}: the cutoff is run 1's ({cut[0]:.4g} Hz, chosen from its "
-                          "data), used for every fitted run; give one below every run's "
-                          "Nyquist frequency (--cutoff HZ, cutoff_hz=)") from None
+        out = prepare_part(rank, src, role, label, robot, cm, kw, held_out, n_val)
+        comm.allgather("prepare.cutoff", out[1]["cutoff_hz"])
+        return out
+    cut = comm.allgather("prepare.cutoff", None)
+    return prepare_part(rank, src, role, label, robot, cm, kw, held_out, n_val, cut[0])
+
+
+def prepare_part(rank: int, src: Any, role: str, label: str, robot: Any, cm: ChannelMap,
+                 kw: dict[str, Any], held_out: float, n_val: int,
+                 first_cutoff: float | None = None) -> tuple[PreparedRun, dict[str, Any]]:
+    """Run ``rank`` prepared as :func:`~.states.prepare` prepares each of several runs: the
+    fitted runs with the first one's cutoff ``first_cutoff`` (unless one is given in
+    ``kw``), the validation runs each with its own; held out the validation runs whole, or
+    without them the last ``held_out`` of every run. Returns the run and its record (for the
+    joined split). ``src`` is a one-item list holding the run (or its reader), emptied once
+    it is prepared: the raw run is not kept while the runs are fitted."""
+    src = _Once(src)
+    k = dict(kw)
+    inherited = rank > 0 and role == "fit" and kw.get("cutoff_hz") is None
+    if inherited:
+        k["cutoff_hz"] = first_cutoff
+    try:
+        part = _prepare_source((src, robot, cm, k, label))
+    except ValueError as e:   # run 1's cutoff above this run's Nyquist frequency
+        if not (inherited and "cutoff_hz must be" in str(e)):
+            raise
+        raise ValueError(f"{e}: the cutoff is run 1's ({first_cutoff:.4g} Hz, chosen from "
+                         "its data), used for every fitted run; give one below every run's "
+                         "Nyquist frequency (--cutoff HZ, cutoff_hz=)") from None
     src.clear()
     source = part.pop("source")
     idx = part["idx"]
@@ -347,6 +355,80 @@ def _raise_cause(errors: list[BaseException | None]) -> None:
         raise next((e for e in errs if not isinstance(e, LockstepError)), errs[0])
 
 
+@dataclass
+class Sources:
+    """Several runs checked and numbered for their preparation (:func:`sources`).
+
+    ``ranks``: (index, [run or reader], role, label) per run, the fitted ones first, each in
+    a box emptied once its run is prepared; ``robot`` the PFVARobot of ``spec`` (the model to
+    improve), ``cmap`` its channels, ``kw`` the preparation options, ``held_out`` NaN with
+    validation runs."""
+
+    ranks: list[tuple[int, list[Any], str, str]]
+    robot: Any
+    spec: Any
+    cmap: ChannelMap
+    kw: dict[str, Any]
+    n_val: int
+    held_out: float
+
+
+def sources(runs: Sequence[Any] | Any, robot: Any, *, validation: Sequence[Any] | Any = (),
+            held_out: float | None = 0.3, kinematic: Any = (),
+            prepare_kw: dict[str, Any] | None = None, who: str = "fit_shards") -> Sources:
+    """The runs and options of a several-run fit checked (``who`` names the caller in the
+    errors) and numbered, each run in its box.
+
+    Raises
+    ------
+    ValueError
+        For no fitted run, or a ``held_out`` outside (0, 1) without validation runs.
+    TypeError
+        For a run that is neither a Measurement nor a reader, a robot that is neither a
+        PFVARobot nor a ModelSpec, or an unknown preparation option.
+    """
+    from ...model import PFVARobot
+    from ..library.modelspec import ModelSpec
+
+    def listed(x: Any) -> list[Any]:   # one run, as prepare takes it, or several
+        return [x] if isinstance(x, _meas.Measurement) or callable(x) else list(x)
+
+    runs, vals = listed(runs), listed(validation)
+    if not runs:
+        raise ValueError(f"{who}: no run given (expected one or more runs of the robot)")
+    if not vals and (held_out is None or not 0.0 < float(held_out) < 1.0):
+        raise ValueError(f"held_out = {held_out!r}; expected a fraction in (0, 1) of every run "
+                         "held out at its end (or validation runs)")
+    for what, xs in (("runs", runs), ("validation", vals)):
+        bad = [type(x).__name__ for x in xs
+               if not (isinstance(x, _meas.Measurement) or callable(x))]
+        if bad:
+            raise TypeError(f"{who}: {what} must be Measurement objects or callables "
+                            f"that read one (functools.partial(read_measurement, path) reads "
+                            f"a file where its run is prepared), got {bad}")
+    rob = robot.robot if isinstance(robot, ModelSpec) else robot
+    if not isinstance(rob, PFVARobot):
+        raise TypeError(f"{who}: robot must be a PFVARobot or ModelSpec, got "
+                        f"{type(robot).__name__}")
+    cm = ChannelMap.from_robot(rob, kinematic)
+    kw = _prepare_defaults()
+    unknown = sorted(set(prepare_kw or {}) - set(kw))
+    if unknown:
+        raise TypeError(f"{who}: unknown preparation option(s) {unknown}; options are "
+                        f"{sorted(kw)}")
+    kw.update(prepare_kw or {})
+    n_fit, n_val = len(runs), len(vals)
+    # each run in a box emptied once it is prepared (the caller should not keep the runs
+    # either: readers are best, and the raw runs are freed as they are used)
+    ranks = [(i, [src], "fit" if i < n_fit else "validation",
+              f"run {i + 1} of {n_fit}" if i < n_fit
+              else f"validation run {i - n_fit + 1} of {n_val}")
+             for i, src in enumerate(runs + vals)]
+    del runs[:], vals[:]   # (this function's lists: the runs are in their boxes now)
+    return Sources(ranks, rob, robot, cm, kw, n_val,
+                   math.nan if n_val else float(held_out))  # type: ignore[arg-type]
+
+
 def fit_shards(runs: Sequence[Any] | Any, robot: Any, *, validation: Sequence[Any] | Any = (),
                client: Any = None, ladder: bool = False, held_out: float | None = 0.3,
                kinematic: Any = (), options: dict[str, Any] | None = None,
@@ -394,51 +476,15 @@ def fit_shards(runs: Sequence[Any] | Any, robot: Any, *, validation: Sequence[An
     ValueError
         For fewer than one fitted run, or a bad ``held_out``.
     """
-    from ...model import PFVARobot
-    from ..library.modelspec import ModelSpec
     from ..selection.comm import DaskReducer, thread_group
     from ..selection.identify import Identifier
 
-    def listed(x: Any) -> list[Any]:   # one run, as prepare takes it, or several
-        return [x] if isinstance(x, _meas.Measurement) or callable(x) else list(x)
-
-    runs, vals = listed(runs), listed(validation)
-    if not runs:
-        raise ValueError("fit_shards: no run given (expected one or more runs of the robot)")
-    if not vals and (held_out is None or not 0.0 < float(held_out) < 1.0):
-        raise ValueError(f"held_out = {held_out!r}; expected a fraction in (0, 1) of every run "
-                         "held out at its end (or validation runs)")
-    for what, xs in (("runs", runs), ("validation", vals)):
-        bad = [type(x).__name__ for x in xs
-               if not (isinstance(x, _meas.Measurement) or callable(x))]
-        if bad:
-            raise TypeError(f"fit_shards: {what} must be Measurement objects or callables "
-                            f"that read one (functools.partial(read_measurement, path) reads "
-                            f"a file on its rank), got {bad}")
-    spec = robot
-    rob = robot.robot if isinstance(robot, ModelSpec) else robot
-    if not isinstance(rob, PFVARobot):
-        raise TypeError(f"fit_shards: robot must be a PFVARobot or ModelSpec, got "
-                        f"{type(robot).__name__}")
-    cm = ChannelMap.from_robot(rob, kinematic)
-    kw = _prepare_defaults()
-    unknown = sorted(set(prepare_kw) - set(kw))
-    if unknown:
-        raise TypeError(f"fit_shards: unknown preparation option(s) {unknown}; options are "
-                        f"{sorted(kw)}")
-    kw.update(prepare_kw)
+    src = sources(runs, robot, validation=validation, held_out=held_out, kinematic=kinematic,
+                  prepare_kw=prepare_kw, who="fit_shards")
     opts = dict(options or {})
-    caller = Identifier(spec, comm=None, **opts)   # bad options refused before any work
-    n_fit, n_val = len(runs), len(vals)
-    R = n_fit + n_val
-    # each run in a box its rank empties once it has prepared it (the caller should not
-    # keep the runs either: readers are best, and the raw runs are freed as they are used)
-    ranks = [(i, [src], "fit" if i < n_fit else "validation",
-              f"run {i + 1} of {n_fit}" if i < n_fit
-              else f"validation run {i - n_fit + 1} of {n_val}")
-             for i, src in enumerate(runs + vals)]
-    del runs[:], vals[:]
-    held_out = math.nan if n_val else float(held_out)  # type: ignore[arg-type]
+    caller = Identifier(src.spec, comm=None, **opts)   # bad options refused before any work
+    ranks, rob, spec, cm, kw, n_val = src.ranks, src.robot, src.spec, src.cmap, src.kw, src.n_val
+    held_out, R = src.held_out, len(src.ranks)
     args = (rob, cm, kw, held_out, n_val, spec, opts, bool(ladder))
     if client is None:
         comms = thread_group(R, timeout=timeout)

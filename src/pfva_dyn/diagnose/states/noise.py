@@ -112,10 +112,9 @@ def rows_floor(nf: dict[str, Any], run: PreparedRun) -> np.ndarray:
 
 def shard_floor(run: PreparedRun, robot: PFVARobot, comm: Any, *, points: int = 24
                 ) -> tuple[dict[str, Any], np.ndarray]:
-    """The noise floor of runs fitted on ranks (:mod:`~.shards`), ``run`` this rank's (one
-    run, ``meta["split"]["role"]`` ``"fit"`` or ``"validation"``): each run's own floor
-    (:func:`noise_floor` of it alone), gathered from the ranks and pooled as
-    :func:`noise_floor` pools several runs (the validation runs pooled into ``held_out``).
+    """The noise floor of runs fitted on ranks (:mod:`~.shards`), ``run`` this rank's: each
+    run's own floor (:func:`own_floor`), gathered from the ranks and pooled
+    (:func:`pool_floors`).
 
     Returns
     -------
@@ -124,16 +123,32 @@ def shard_floor(run: PreparedRun, robot: PFVARobot, comm: Any, *, points: int = 
         ``segment`` the sample range of the runs one after the other) and this rank's rows'
         floor (:func:`rows_floor`).
     """
+    own = own_floor(run, robot, points=points)
+    out = pool_floors(comm.allgather("floor", own))
+    return out, run_rows_floor(out, own)
+
+
+def own_floor(run: PreparedRun, robot: PFVARobot, *, points: int = 24
+              ) -> tuple[str, int, int, dict[str, Any]]:
+    """One run's own floor (:func:`noise_floor` of it alone; ``meta["split"]["role"]``
+    ``"fit"`` or ``"validation"``) with its role and sizes: (role, fitting-grid samples, grid
+    samples, floor), what :func:`pool_floors` pools."""
     role = (run.meta.get("split") or {}).get("role", "fit")
     own = _floor(run, robot, run.meta["noise"], run.fit_index, points)
-    recs = comm.allgather("floor", (role, int(run.fit_index.size), int(run.t.size), own))
+    return role, int(run.fit_index.size), int(run.t.size), own
+
+
+def pool_floors(recs: list[tuple[str, int, int, dict[str, Any]]]) -> dict[str, Any]:
+    """The floor of several runs from each one's (:func:`own_floor`, in run order), pooled as
+    :func:`noise_floor` pools several runs (the validation runs pooled into ``held_out``)."""
     offs = np.cumsum([0] + [r[2] for r in recs])
     fits = [(int(offs[i]), int(offs[i + 1]), f, n)
             for i, (rl, n, _, f) in enumerate(recs) if rl == "fit"]
     vals = [(int(offs[i]), int(offs[i + 1]), f, n)
             for i, (rl, n, _, f) in enumerate(recs) if rl != "fit"]
     if not fits:
-        raise ValueError("shard_floor: no rank holds a fitted run")
+        raise ValueError("pool_floors: no fitted run among the runs (every run is a "
+                         "validation run)")
 
     def pool(per: list[Any]) -> dict[str, Any]:
         if len(per) == 1:
@@ -145,8 +160,17 @@ def shard_floor(run: PreparedRun, robot: PFVARobot, comm: Any, *, points: int = 
         out["held_out"] = pool(vals)
         out["note"] = ("channels/values: the identification runs; held_out: the validation "
                        "runs, each estimated and filtered on its own")
-    mine = own["values"] if role == "fit" else out["held_out"]["values"]
-    return out, np.tile(np.asarray(mine, float), (run.fit_index.size, 1))
+    return out
+
+
+def run_rows_floor(pooled: dict[str, Any], own: tuple[str, int, int, dict[str, Any]]
+                   ) -> np.ndarray:
+    """(N, m_c) floor of one run's fitting-grid rows (``own``: its :func:`own_floor`) given
+    the pooled floor (:func:`pool_floors`): its own for a fitted run, the validation runs'
+    pooled one for a validation run."""
+    role, n, _, floor = own
+    mine = floor["values"] if role == "fit" else pooled["held_out"]["values"]
+    return np.tile(np.asarray(mine, float), (n, 1))
 
 
 def _pooled(per: list[tuple[int, int, dict[str, Any]]], counts: Any) -> dict[str, Any]:

@@ -1,0 +1,116 @@
+"""Several runs as per-run statistics combined by a reduction (diagnose/selection/stats.py,
+diagnose/runs/placed.py): the same numbers in this process and on Dask, and a lost worker's
+runs recomputed from their lineage.
+
+* The tree combines the parts pairwise in run order, whatever the backend.
+* Five runs prepared where they live (here, or as futures on a LocalCluster) give the
+  counts and the pooled noise floor of the runs prepared together, bit for bit.
+* A worker killed after the runs are prepared: its runs are prepared again from their
+  readers on the replacement, and the statistics are the same.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from pfva_dyn.diagnose import generate, noise_floor, prepare
+from pfva_dyn.diagnose.runs.placed import counts, place_runs, pooled_floor, rows_floors
+from pfva_dyn.diagnose.selection.stats import DaskRuns, LocalRuns, add, merge, tree
+from pfva_dyn.measure import read_measurement, write_measurement
+from pfva_dyn.model import arm3r
+from pfva_dyn.model.effects import Coulomb, Viscous
+
+HIDDEN = [Viscous("joint2", "fa", 0.05), Coulomb("joint1", "va", 0.3, 0.3)]
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return arm3r.robot(case=3)
+
+
+@pytest.fixture(scope="module")
+def files(robot, tmp_path_factory):
+    d = tmp_path_factory.mktemp("runs")
+    out = []
+    for s in range(5):
+        m = generate(robot, HIDDEN, duration=8.0, dt=2e-3, seed=40 + s)[0]
+        write_measurement(m, d / f"run{s}.csv")
+        out.append(d / f"run{s}.csv")
+    return out
+
+
+def _readers(files):
+    return [functools.partial(read_measurement, str(f)) for f in files]
+
+
+def test_the_tree_combines_pairs_in_run_order():
+    assert tree(list("abcde"), lambda x, y: f"({x}{y})") == "(((ab)(cd))e)"
+    assert tree(["a"], lambda x, y: x + y) == "a"
+    with pytest.raises(ValueError, match="no parts"):
+        tree([])
+    parts = [[np.ones(2), (1.0, {"n": 2})], [np.full(2, 2.0), (0.5, {"n": 3})]]
+    s = tree(parts, add)
+    np.testing.assert_array_equal(s[0], [3.0, 3.0])
+    assert s[1] == (1.5, {"n": 5})
+    assert tree([[1], [2], [3]], merge) == [1, 2, 3]
+    runs = LocalRuns([1.0, 2.0, 3.0])
+    assert runs.reduce(lambda x, k: x * k, 2.0) == 12.0
+    runs.update(lambda x: x + 1)
+    assert runs.map(lambda x: x) == [2.0, 3.0, 4.0]
+
+
+def test_placed_runs_give_the_statistics_of_the_runs_prepared_together(robot, files):
+    one = prepare([read_measurement(str(f)) for f in files[:4]], robot,
+                  validation=[read_measurement(str(files[4]))])
+    nf = noise_floor(one, robot)
+    runs = place_runs(_readers(files[:4]), robot, validation=_readers(files[4:]))
+    assert isinstance(runs, LocalRuns) and len(runs) == 5
+    c = counts(runs)
+    assert c == {"train": int(one.train.sum()), "held": int(one.held.sum()),
+                 "all": int(one.fit_index.size)}
+    pf = pooled_floor(runs)
+    np.testing.assert_array_equal(pf["values"], nf["values"])
+    np.testing.assert_array_equal(pf["held_out"]["values"], nf["held_out"]["values"])
+    assert pf["total"] == nf["total"]
+    from pfva_dyn.diagnose.states import rows_floor
+
+    np.testing.assert_array_equal(np.concatenate(rows_floors(runs, pf)), rows_floor(nf, one))
+    # every fitted run filtered with run 1's cutoff, the validation run with its own
+    cuts = [p.rec["cutoff_hz"] for p in runs.states]
+    assert cuts[:4] == [cuts[0]] * 4
+
+
+def test_placed_runs_on_dask_equal_local_and_survive_a_lost_worker(robot, files):
+    distributed = pytest.importorskip("distributed")
+    local = place_runs(_readers(files[:4]), robot, validation=_readers(files[4:]))
+    want_c, want_f = counts(local), pooled_floor(local)
+    with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
+                                  dashboard_address=None) as cl, distributed.Client(cl) as c:
+        runs = place_runs(_readers(files[:4]), robot, validation=_readers(files[4:]),
+                          client=c)
+        assert isinstance(runs, DaskRuns)
+        distributed.wait(runs.futures)
+        assert counts(runs) == want_c
+        holders = c.who_has(runs.futures)
+        victim = next(iter(holders[runs.futures[0].key]))
+        lost = [f.key for f in runs.futures if victim in holders[f.key]]
+        pid = c.run(os.getpid, workers=[victim])[victim]
+        os.kill(pid, signal.SIGKILL)   # the worker process dies with its runs
+        t0 = time.monotonic()
+        while victim in c.scheduler_info()["workers"]:
+            assert time.monotonic() - t0 < 120, "the killed worker did not leave"
+            time.sleep(0.2)
+        c.wait_for_workers(2, timeout=120)   # its nanny started a replacement
+        assert lost and victim not in c.scheduler_info()["workers"]
+        got = pooled_floor(runs)
+        np.testing.assert_array_equal(got["values"], want_f["values"])
+        np.testing.assert_array_equal(got["held_out"]["values"], want_f["held_out"]["values"])
+        assert counts(runs) == want_c
+        now = c.who_has(runs.futures)
+        assert all(victim not in now[k] and now[k] for k in lost)   # recomputed elsewhere
