@@ -21,7 +21,18 @@ import pytest
 
 from pfva_dyn.diagnose import generate, noise_floor, prepare
 from pfva_dyn.diagnose.runs.placed import counts, place_runs, pooled_floor, rows_floors
-from pfva_dyn.diagnose.selection.stats import DaskRuns, LocalRuns, add, merge, tree
+from pfva_dyn.diagnose.selection.stats import (
+    DaskRuns,
+    LocalRuns,
+    add,
+    gram_parts,
+    lstsq,
+    merge,
+    quantile,
+    span,
+    tree,
+    union_gram,
+)
 from pfva_dyn.measure import read_measurement, write_measurement
 from pfva_dyn.model import arm3r
 from pfva_dyn.model.effects import Coulomb, Viscous
@@ -63,6 +74,68 @@ def test_the_tree_combines_pairs_in_run_order():
     assert runs.reduce(lambda x, k: x * k, 2.0) == 12.0
     runs.update(lambda x: x + 1)
     assert runs.map(lambda x: x) == [2.0, 3.0, 4.0]
+
+
+def _col(state, k):
+    return state["x"][:, k]
+
+
+def _xy(state):
+    return state["X"], state["y"]
+
+
+def _gram(state):
+    return gram_parts(state["X"], state["y"])
+
+
+def _parts(seed=0):
+    rng = np.random.default_rng(seed)
+    out = []
+    for n in (7, 300, 1, 45, 1000):
+        X = rng.normal(size=(n, 4)) * [1.0, 1e3, 1e-3, 1.0]
+        X[:, 3] = 0.0 if n != 45 else X[:, 3]   # a column zero but on one run
+        out.append({"x": rng.standard_t(3, size=(n, 2)), "X": X,
+                    "y": X @ [1.0, -2.0, 3.0, 0.5] + rng.normal(size=n)})
+    return out
+
+
+@pytest.mark.parametrize("q", [0.0, 0.5, 0.99, 0.999, 1.0])
+def test_statistics_of_the_runs_are_those_of_the_runs_stacked(q):
+    parts = _parts()
+    runs = LocalRuns(parts)
+    x = np.concatenate([p["x"][:, 1] for p in parts])
+    assert quantile(runs, _col, q, 1) == np.quantile(x, q)   # exact
+    assert span(runs, _col, 1) == float(x.max() - x.min())
+    X, y = np.concatenate([p["X"] for p in parts]), np.concatenate([p["y"] for p in parts])
+    th, sse = lstsq(runs, _xy)
+    ref = np.linalg.lstsq(X, y, rcond=None)[0]
+    np.testing.assert_allclose(th, ref, rtol=1e-10)
+    assert sse == pytest.approx(float(np.sum((y - X @ ref) ** 2)), rel=1e-10)
+    nz, G, g, yy = runs.reduce(_gram, combine=union_gram)
+    assert nz.tolist() == [True, True, True, True]
+    np.testing.assert_allclose(G, X.T @ X, rtol=1e-13)
+    np.testing.assert_allclose(g, X.T @ y, rtol=1e-13)
+    assert yy == pytest.approx(float(y @ y), rel=1e-14)
+    one = LocalRuns(parts[1:2])   # one run: its own numbers
+    assert quantile(one, _col, q, 0) == np.quantile(parts[1]["x"][:, 0], q)
+    assert one.reduce(_gram, combine=union_gram)[0].tolist() == [True, True, True, False]
+
+
+def test_statistics_on_dask_equal_local_bit_for_bit():
+    distributed = pytest.importorskip("distributed")
+    parts = _parts(1)
+    local = LocalRuns(parts)
+    with distributed.LocalCluster(n_workers=2, processes=False, threads_per_worker=1,
+                                  dashboard_address=None) as cl, distributed.Client(cl) as c:
+        runs = DaskRuns(c, [c.submit(lambda p: p, p, pure=False) for p in parts])
+        assert quantile(runs, _col, 0.99, 0) == quantile(local, _col, 0.99, 0)
+        assert span(runs, _col, 0) == span(local, _col, 0)
+        a, b = lstsq(runs, _xy), lstsq(local, _xy)
+        np.testing.assert_array_equal(a[0], b[0])
+        assert a[1] == b[1]
+        for u, v in zip(runs.reduce(_gram, combine=union_gram),
+                        local.reduce(_gram, combine=union_gram)):
+            np.testing.assert_array_equal(u, v)
 
 
 def test_placed_runs_give_the_statistics_of_the_runs_prepared_together(robot, files):

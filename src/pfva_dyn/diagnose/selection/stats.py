@@ -18,12 +18,15 @@ Both backends use the same tree, so they give the same numbers, bit for bit.
 
 from __future__ import annotations
 
+import functools
+import math
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 
-__all__ = ["Runs", "LocalRuns", "DaskRuns", "tree", "add", "merge", "any_of"]
+__all__ = ["Runs", "LocalRuns", "DaskRuns", "tree", "add", "merge", "any_of", "quantile",
+           "span", "lstsq", "gram_parts", "union_gram"]
 
 
 def add(a: Any, b: Any) -> Any:
@@ -141,3 +144,91 @@ class DaskRuns(Runs):
 
     def update(self, fn: Callable[..., Any], *args: Any) -> None:
         self.futures = self._parts(fn, args)
+
+
+# ------------------------------------------------------------------ statistics of the runs
+# Each is a reduction of per-run parts: ``fn(state, *args)`` gives the run's array (its
+# column, its residual, its regressor and target), the part is computed where the run lives.
+
+
+def _size(state: Any, fn: Callable[..., Any], args: tuple[Any, ...]) -> int:
+    return int(np.asarray(fn(state, *args)).size)
+
+
+def _top(state: Any, fn: Callable[..., Any], args: tuple[Any, ...], k: int) -> np.ndarray:
+    x = np.asarray(fn(state, *args), float).ravel()
+    return np.sort(x)[-k:] if x.size else x
+
+
+def _top_merge(a: np.ndarray, b: np.ndarray, k: int) -> np.ndarray:
+    return np.sort(np.concatenate([a, b]))[-k:]
+
+
+def quantile(runs: Runs, fn: Callable[..., Any], q: float, *args: Any) -> float:
+    """``np.quantile`` of the runs' arrays ``fn(state, *args)`` put together (exact: the
+    order statistics it interpolates, the top ``n (1 − q)`` values of the runs, are merged by
+    the reduction; two rounds, the count and the tops)."""
+    n = int(runs.reduce(_size, fn, args))
+    h = (n - 1) * q
+    lo = int(math.floor(h))
+    k = n - lo
+    s = runs.reduce(_top, fn, args, k, combine=functools.partial(_top_merge, k=k))
+    a, b = float(s[0]), float(s[min(1, k - 1)])
+    t = h - lo   # numpy's linear interpolation, in its order of operations
+    return a + (b - a) * t if t < 0.5 else b - (b - a) * (1.0 - t)
+
+
+def _extremes(state: Any, fn: Callable[..., Any], args: tuple[Any, ...]) -> np.ndarray:
+    x = np.asarray(fn(state, *args), float)
+    return np.array([np.max(x), -np.min(x)]) if x.size else np.array([-np.inf, -np.inf])
+
+
+def span(runs: Runs, fn: Callable[..., Any], *args: Any) -> float:
+    """max − min of the runs' arrays ``fn(state, *args)`` together."""
+    hi, neg_lo = runs.reduce(_extremes, fn, args, combine=np.maximum)
+    return float(hi + neg_lo)
+
+
+def _normal(state: Any, fn: Callable[..., Any], args: tuple[Any, ...]) -> list[Any]:
+    X, y = fn(state, *args)
+    return [X.T @ X, X.T @ y]
+
+
+def _sse(state: Any, fn: Callable[..., Any], args: tuple[Any, ...], th: np.ndarray) -> float:
+    X, y = fn(state, *args)
+    e = y - X @ th
+    return float(e @ e)
+
+
+def lstsq(runs: Runs, fn: Callable[..., Any], *args: Any) -> tuple[np.ndarray, float]:
+    """Least squares of the runs' ``(X, y) = fn(state, *args)`` stacked: (θ, the residual sum
+    of squares). θ from the column-scaled normal equations summed over the runs, then the
+    residuals' sums of squares, each run's own (two rounds)."""
+    A, b = runs.reduce(_normal, fn, args)
+    d = np.sqrt(np.diag(A))
+    d = np.where(d > 0, d, 1.0)
+    th = np.linalg.lstsq(A / np.outer(d, d), b / d, rcond=None)[0] / d
+    return th, float(runs.reduce(_sse, fn, args, th))
+
+
+def gram_parts(X: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                      float]:
+    """One run's part of a Gram on its columns that are not all zero: (mask of those of
+    ``X``'s columns, XᵀX and Xᵀr on them, rᵀr); see :func:`union_gram`."""
+    nz = np.any(X != 0, axis=0)
+    Xn = X[:, nz]
+    return nz, Xn.T @ Xn, Xn.T @ r, float(r @ r)
+
+
+def union_gram(a: tuple[Any, ...], b: tuple[Any, ...]) -> tuple[Any, ...]:
+    """Two Gram parts (:func:`gram_parts`) added on the union of their non-zero columns (a
+    column zero on a run adds nothing to its Gram): associative, so a tree reduction gives
+    the Gram of the runs stacked on the columns not zero on any run."""
+    nz = a[0] | b[0]
+    q = int(nz.sum())
+    G, g = np.zeros((q, q)), np.zeros(q)
+    for part in (a, b):
+        pos = np.flatnonzero(part[0][nz])
+        G[np.ix_(pos, pos)] += part[1]
+        g[pos] += part[2]
+    return nz, G, g, a[3] + b[3]
