@@ -514,19 +514,17 @@ class GramSolver:
         instead of copied (a long run's column)."""
         if self.comm.size == 1:
             return float(np.quantile(x, q, overwrite_input=overwrite))
+        from .stats import from_top, top_count
+
         n = int(self.comm.allreduce("quantile.n", int(x.size)))
-        h = (n - 1) * q
-        lo = int(math.floor(h))
-        k = n - lo
+        k = top_count(n, q)
         if overwrite and x.dtype == np.float64 and x.ndim == 1:
             x.sort()
             top = x[-k:].copy()
         else:
             top = np.sort(np.asarray(x, float).ravel())[-k:]
-        s = np.sort(np.concatenate(self.comm.allgather("quantile.top", top)))[-k:]
-        a, b = float(s[0]), float(s[min(1, k - 1)])
-        t = h - lo
-        return a + (b - a) * t if t < 0.5 else b - (b - a) * (1.0 - t)
+        return from_top(np.sort(np.concatenate(self.comm.allgather("quantile.top", top)))[-k:],
+                        n, q)
 
     def _lstsq_sse(self, tag: str, Xs: Sequence[np.ndarray], y: np.ndarray, *,
                    sse: bool = True) -> tuple[list[np.ndarray], list[float]]:
@@ -537,12 +535,10 @@ class GramSolver:
         if self.comm.size == 1:
             ths = [np.linalg.lstsq(X, y, rcond=None)[0] for X in Xs]
         else:
+            from .stats import scaled_solve
+
             grams = self.comm.allreduce(tag + ".gram", [(X.T @ X, X.T @ y) for X in Xs])
-            ths = []
-            for A, b in grams:
-                d = np.sqrt(np.diag(A))
-                d = np.where(d > 0, d, 1.0)
-                ths.append(np.linalg.lstsq(A / np.outer(d, d), b / d, rcond=None)[0] / d)
+            ths = [scaled_solve(A, b) for A, b in grams]
         if not sse:
             return ths, []
         out = []

@@ -26,7 +26,8 @@ from typing import Any
 import numpy as np
 
 __all__ = ["Runs", "LocalRuns", "DaskRuns", "tree", "add", "merge", "any_of", "quantile",
-           "span", "lstsq", "gram_parts", "union_gram"]
+           "span", "lstsq", "gram_parts", "union_gram", "top_count", "from_top",
+           "scaled_solve"]
 
 
 def add(a: Any, b: Any) -> Any:
@@ -169,12 +170,24 @@ def quantile(runs: Runs, fn: Callable[..., Any], q: float, *args: Any) -> float:
     order statistics it interpolates, the top ``n (1 − q)`` values of the runs, are merged by
     the reduction; two rounds, the count and the tops)."""
     n = int(runs.reduce(_size, fn, args))
+    k = top_count(n, q)
+    return from_top(runs.reduce(_top, fn, args, k, combine=functools.partial(_top_merge, k=k)),
+                    n, q)
+
+
+def top_count(n: int, q: float) -> int:
+    """How many of the largest of ``n`` values the ``q`` quantile interpolates between."""
+    return n - int(math.floor((n - 1) * q))
+
+
+def from_top(top: np.ndarray, n: int, q: float) -> float:
+    """``np.quantile`` of ``n`` values, ``q`` in [0, 1], from their ``top_count(n, q)``
+    largest (sorted): numpy's linear interpolation, in its order of operations."""
     h = (n - 1) * q
     lo = int(math.floor(h))
     k = n - lo
-    s = runs.reduce(_top, fn, args, k, combine=functools.partial(_top_merge, k=k))
-    a, b = float(s[0]), float(s[min(1, k - 1)])
-    t = h - lo   # numpy's linear interpolation, in its order of operations
+    a, b = float(top[-k]), float(top[-k:][min(1, k - 1)])
+    t = h - lo
     return a + (b - a) * t if t < 0.5 else b - (b - a) * (1.0 - t)
 
 
@@ -204,11 +217,16 @@ def lstsq(runs: Runs, fn: Callable[..., Any], *args: Any) -> tuple[np.ndarray, f
     """Least squares of the runs' ``(X, y) = fn(state, *args)`` stacked: (θ, the residual sum
     of squares). θ from the column-scaled normal equations summed over the runs, then the
     residuals' sums of squares, each run's own (two rounds)."""
-    A, b = runs.reduce(_normal, fn, args)
+    th = scaled_solve(*runs.reduce(_normal, fn, args))
+    return th, float(runs.reduce(_sse, fn, args, th))
+
+
+def scaled_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """θ of the normal equations ``A θ = b`` (A = XᵀX, b = Xᵀy), solved column-scaled (the
+    minimum-norm least squares of the scaled system)."""
     d = np.sqrt(np.diag(A))
     d = np.where(d > 0, d, 1.0)
-    th = np.linalg.lstsq(A / np.outer(d, d), b / d, rcond=None)[0] / d
-    return th, float(runs.reduce(_sse, fn, args, th))
+    return np.linalg.lstsq(A / np.outer(d, d), b / d, rcond=None)[0] / d
 
 
 def gram_parts(X: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
