@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from pfva_dyn.diagnose import generate, noise_floor, prepare
-from pfva_dyn.diagnose.runs.placed import counts, place_runs, pooled_floor, rows_floors
+from pfva_dyn.diagnose.runs.placed import Placed, counts, place_runs, pooled_floor, rows_floors
 from pfva_dyn.diagnose.selection.stats import (
     DaskRuns,
     LocalRuns,
@@ -54,6 +54,14 @@ def files(robot, tmp_path_factory):
         write_measurement(m, d / f"run{s}.csv")
         out.append(d / f"run{s}.csv")
     return out
+
+
+def _tagged(p, tag):
+    return Placed(p.run, {**p.rec, "tag": tag}, p.floor)
+
+
+def _tag(p):
+    return p.rec.get("tag")
 
 
 def _readers(files):
@@ -170,6 +178,8 @@ def test_placed_runs_on_dask_equal_local_and_survive_a_lost_worker(robot, files)
         assert isinstance(runs, DaskRuns)
         distributed.wait(runs.futures)
         assert counts(runs) == want_c
+        runs.update(_tagged, "refit")   # a state changed where it lives: a new future
+        distributed.wait(runs.futures)
         holders = c.who_has(runs.futures)
         victim = next(iter(holders[runs.futures[0].key]))
         lost = [f.key for f in runs.futures if victim in holders[f.key]]
@@ -185,5 +195,6 @@ def test_placed_runs_on_dask_equal_local_and_survive_a_lost_worker(robot, files)
         np.testing.assert_array_equal(got["values"], want_f["values"])
         np.testing.assert_array_equal(got["held_out"]["values"], want_f["held_out"]["values"])
         assert counts(runs) == want_c
+        assert runs.map(_tag) == ["refit"] * 5   # the changed states, recomputed
         now = c.who_has(runs.futures)
         assert all(victim not in now[k] and now[k] for k in lost)   # recomputed elsewhere

@@ -86,8 +86,9 @@ class Runs:
         raise NotImplementedError
 
     def update(self, fn: Callable[..., Any], *args: Any) -> None:
-        """Each run's state becomes ``fn(state, *args)`` (a new state; the old one is let
-        go)."""
+        """Each run's state becomes ``fn(state, *args)``, a new state: ``fn`` must not change
+        ``state`` (on Dask the old state is still what the new one is recomputed from when
+        its worker is lost)."""
         raise NotImplementedError
 
 
