@@ -2,7 +2,7 @@
 diagnose/runs/placed.py): the same numbers in this process and on Dask, and a lost worker's
 runs recomputed from their lineage.
 
-* The tree combines the parts pairwise in run order, whatever the backend.
+* The fold combines the parts from the left in run order, whatever the backend.
 * Five runs prepared where they live (here, or as futures on a LocalCluster) give the
   counts and the pooled noise floor of the runs prepared together, bit for bit.
 * A worker killed after the runs are prepared: its runs are prepared again from their
@@ -25,12 +25,12 @@ from pfva_dyn.diagnose.selection.stats import (
     DaskRuns,
     LocalRuns,
     add,
+    fold,
     gram_parts,
     lstsq,
     merge,
     quantile,
     span,
-    tree,
     union_gram,
 )
 from pfva_dyn.measure import read_measurement, write_measurement
@@ -68,16 +68,16 @@ def _readers(files):
     return [functools.partial(read_measurement, str(f)) for f in files]
 
 
-def test_the_tree_combines_pairs_in_run_order():
-    assert tree(list("abcde"), lambda x, y: f"({x}{y})") == "(((ab)(cd))e)"
-    assert tree(["a"], lambda x, y: x + y) == "a"
+def test_the_fold_combines_the_parts_from_the_left_in_run_order():
+    assert fold(list("abcde"), lambda x, y: f"({x}{y})") == "((((ab)c)d)e)"
+    assert fold(["a"], lambda x, y: x + y) == "a"
     with pytest.raises(ValueError, match="no parts"):
-        tree([])
+        fold([])
     parts = [[np.ones(2), (1.0, {"n": 2})], [np.full(2, 2.0), (0.5, {"n": 3})]]
-    s = tree(parts, add)
+    s = fold(parts, add)
     np.testing.assert_array_equal(s[0], [3.0, 3.0])
     assert s[1] == (1.5, {"n": 5})
-    assert tree([[1], [2], [3]], merge) == [1, 2, 3]
+    assert fold([[1], [2], [3]], merge) == [1, 2, 3]
     runs = LocalRuns([1.0, 2.0, 3.0])
     assert runs.reduce(lambda x, k: x * k, 2.0) == 12.0
     runs.update(lambda x: x + 1)

@@ -316,7 +316,7 @@ class CandidateBuilder(SwitchColumns):
         delta = c.extra["delta"]
         a = read(v)   # (a copy read in pieces if spilled: made absolute in place)
         a = np.abs(a, out=a) if a is not v else np.abs(v)
-        vmax = self._quantile(a, 0.99, overwrite=True) or 1.0
+        vmax = self._quantile(a, 0.99) or 1.0
         del a
 
         def cols(lv: float, select: np.ndarray | None = None) -> np.ndarray:
@@ -349,9 +349,9 @@ class CandidateBuilder(SwitchColumns):
         fixed_t, r_t = fixed[tr_], r_fit[tr_]
 
         def sse_cols(E2: np.ndarray) -> float:   # E2: the training samples
-            return self._lstsq_sse("stribeck", [np.column_stack([fixed_t, E2])], r_t)[1][0]
+            return self._lstsq_sse([np.column_stack([fixed_t, E2])], r_t)[1][0]
 
-        vals = self._lstsq_sse("stribeck.grid", [np.column_stack([fixed_t, Eg[:, [i, G + i]]])
+        vals = self._lstsq_sse([np.column_stack([fixed_t, Eg[:, [i, G + i]]])
                                                  for i in range(G)], r_t)[1]
         del Eg
         i = int(np.argmin(vals))
@@ -599,7 +599,7 @@ class CandidateBuilder(SwitchColumns):
                 continue
             kv, kf = run.cmap.input_of(j, "va"), run.cmap.input_of(j, "fa")
             A = np.column_stack([run.phi[:, kv], run.phi[:, kf], np.ones_like(thm)])
-            (th_,), (sse,) = self._lstsq_sse("ratio", [A], thm)
+            (th_,), (sse,) = self._lstsq_sse([A], thm)
             n_all = int(self.comm.allreduce("ratio.n", int(thm.size)))
             s2 = sse / max(1, n_all - 3)
             cov = s2 * np.linalg.inv(self.comm.allreduce("ratio.AtA", A.T @ A))

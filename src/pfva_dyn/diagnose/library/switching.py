@@ -145,7 +145,7 @@ class SwitchColumns:
 
         for _ in range(iters):
             X = columns(Dc)
-            th = self._lstsq_sse("posterior", [X[tr_]], r_fit[tr_], sse=False)[0][0]
+            th = self._lstsq_sse([X[tr_]], r_fit[tr_], sse=False)[0][0]
             Ja = C1a @ th                                # jump of the prediction per unit D
             if self.comm.size == 1 and not np.any(Ja):   # (ranks: no jump, no update)
                 return (amb, Da), base

@@ -44,6 +44,8 @@ from typing import Any
 
 import numpy as np
 
+from .stats import Runs, add, fold
+
 __all__ = ["LockstepError", "Comm", "SerialComm", "thread_group", "DaskReducer", "combine",
            "check_pytree", "OPS"]
 
@@ -349,6 +351,32 @@ class SerialComm(Comm):
 
     def _abort(self, msg: str) -> None:
         pass
+
+
+class CommRuns(Runs):
+    """The ranks' runs as :class:`~.stats.Runs`, seen from one rank (transitional: until the
+    runs' states live on the workers as :class:`~.stats.DaskRuns`' futures): ``state`` this
+    rank's; every rank's part is gathered (``allgather``) and the parts are combined by the
+    same fold as :class:`~.stats.LocalRuns` and :class:`~.stats.DaskRuns`, so the three give
+    the same numbers."""
+
+    def __init__(self, comm: Comm, state: Any) -> None:
+        self.comm = comm
+        self.state = state
+
+    def __len__(self) -> int:
+        return self.comm.size
+
+    def map(self, fn: Callable[..., Any], *args: Any) -> list[Any]:
+        return self.comm.allgather(f"runs.{getattr(fn, '__name__', 'part')}",
+                                   fn(self.state, *args))
+
+    def reduce(self, fn: Callable[..., Any], *args: Any,
+               combine: Callable[[Any, Any], Any] = add) -> Any:
+        return fold(self.map(fn, *args), combine)
+
+    def update(self, fn: Callable[..., Any], *args: Any) -> None:
+        self.state = fn(self.state, *args)
 
 
 # ---------------------------------------------------------------------------- messages

@@ -25,6 +25,8 @@ from typing import Any
 
 import numpy as np
 
+from .stats import LocalRuns, Runs, lstsq_sets, quantile
+
 #: Bytes of one channel's columns formed at once, by fitting-grid pieces, for its Grams and
 #: cross products (a long run's channel with the link-level candidates has hundreds).
 GRAM_BYTES = 1 << 25
@@ -493,70 +495,43 @@ class GramSolver:
                     math.sqrt(st.sum() / max(nt * m, 1)), math.sqrt(sh.sum() / max(nh * m, 1)),
                     cond, bool((~keep).any()), int((~keep).sum()), c2t, c2h)
 
-    # ------------------------------------------------------------------ sums over the ranks
+    # ------------------------------------------------------------------ sums over the runs
+    @property
+    def _runs(self) -> Runs:
+        """This run among the runs fitted together, as :class:`~.stats.Runs` (its state:
+        this Identifier); one run: :class:`~.stats.LocalRuns`."""
+        if self.comm.size == 1:   # (transitional, until the ranks' comm is gone)
+            return LocalRuns([self])
+        from .comm import CommRuns
+
+        return CommRuns(self.comm, self)
+
     def _span(self, x: np.ndarray) -> float:
-        """max − min of ``x`` over every rank's run (:attr:`comm`; a column of a file read in
-        pieces, :func:`~pfva_dyn._scratch.pieces`)."""
-        from ..._scratch import pieces
+        """max − min of ``x`` over every run (a column of a file read in pieces,
+        :func:`~pfva_dyn._scratch.pieces`)."""
+        hi, neg_lo = self._runs.reduce(_extremes, x, combine=np.maximum)
+        return float(hi + neg_lo)
 
-        mx, mn = -np.inf, np.inf
-        for r in pieces(x) if x.size else [slice(None)]:   # (empty: np.max's error)
-            mx, mn = np.maximum(mx, np.max(x[r])), np.minimum(mn, np.min(x[r]))
-        mx, mn = float(mx), float(mn)
-        hi, lo = self.comm.allreduce("span.max", mx, "max"), \
-            self.comm.allreduce("span.min", mn, "min")
-        return float(hi - lo)
+    def _quantile(self, x: np.ndarray, q: float) -> float:
+        """``np.quantile(x, q)`` of ``x`` over every run (exact, :func:`~.stats.quantile`)."""
+        return quantile(self._runs, _given, q, x)
 
-    def _quantile(self, x: np.ndarray, q: float, overwrite: bool = False) -> float:
-        """``np.quantile(x, q)`` of ``x`` over every rank's run (exact: the order statistics
-        it interpolates are gathered, the top ``n (1 − q)`` values of each rank);
-        ``overwrite``: ``x`` (a float array of this call's own) may be reordered in place
-        instead of copied (a long run's column)."""
-        if self.comm.size == 1:
-            return float(np.quantile(x, q, overwrite_input=overwrite))
-        from .stats import from_top, top_count
-
-        n = int(self.comm.allreduce("quantile.n", int(x.size)))
-        k = top_count(n, q)
-        if overwrite and x.dtype == np.float64 and x.ndim == 1:
-            x.sort()
-            top = x[-k:].copy()
-        else:
-            top = np.sort(np.asarray(x, float).ravel())[-k:]
-        return from_top(np.sort(np.concatenate(self.comm.allgather("quantile.top", top)))[-k:],
-                        n, q)
-
-    def _lstsq_sse(self, tag: str, Xs: Sequence[np.ndarray], y: np.ndarray, *,
+    def _lstsq_sse(self, Xs: Sequence[np.ndarray], y: np.ndarray, *,
                    sse: bool = True) -> tuple[list[np.ndarray], list[float]]:
-        """Least squares of ``y`` on each of the column sets ``Xs`` over every rank's run:
-        (θ of each, the residual sums of squares of each, summed over the ranks; empty when
-        ``sse`` is False). One rank: ``np.linalg.lstsq``; several: the column-scaled normal
-        equations, summed over the ranks."""
-        if self.comm.size == 1:
-            ths = [np.linalg.lstsq(X, y, rcond=None)[0] for X in Xs]
-        else:
-            from .stats import scaled_solve
-
-            grams = self.comm.allreduce(tag + ".gram", [(X.T @ X, X.T @ y) for X in Xs])
-            ths = [scaled_solve(A, b) for A, b in grams]
-        if not sse:
-            return ths, []
-        out = []
-        for X, th in zip(Xs, ths):
-            e = y - X @ th
-            out.append(float(e @ e))
-        return ths, list(self.comm.allreduce(tag + ".sse", out))
+        """Least squares of ``y`` on each of the column sets ``Xs`` over every run: (θ of
+        each, the residual sums of squares of each; empty when ``sse`` is False), see
+        :func:`~.stats.lstsq_sets`."""
+        return lstsq_sets(self._runs, _given_sets, Xs, y, sse=sse)
 
     def _chi2(self, r: np.ndarray, floor: np.ndarray | None = None) -> np.ndarray:
         """Noise-weighted sum of squares per channel in effective samples, (m,); ``floor``
         default the training part's (a separate validation run has its own)."""
         fl = self._fl if floor is None else floor
-        return self.comm.allreduce("chi2", np.sum((r / fl) ** 2, axis=0)) / self.run_.white_step
+        return self._runs.reduce(_chi2_part, r, fl) / self.run_.white_step
 
     def _mean_squares(self, rs: Sequence[np.ndarray]) -> list[float]:
-        """The mean squares of the arrays ``rs`` over every rank's samples (0 when empty)."""
-        tot = self.comm.allreduce("mean_squares",
-                                  [np.array([float(np.sum(r**2)), r.size]) for r in rs])
+        """The mean squares of the arrays ``rs`` over every run's samples (0 when empty)."""
+        tot = self._runs.reduce(_squares_part, rs)
         return [float(a / n) if n else math.nan for a, n in tot]
 
     def _collinear_with(self, key: str, others: Sequence[str]) -> list[str]:
@@ -577,3 +552,31 @@ class GramSolver:
                 out.append(o)
         return out
 
+
+
+# ---------------------------------------------------------------------------- per-run parts
+# (transitional: the caller's arrays of this run, until the parts are computed from the
+# runs' states where they live)
+def _given(_state: Any, x: Any) -> Any:
+    return x
+
+
+def _given_sets(_state: Any, Xs: Any, y: Any) -> tuple[Any, Any]:
+    return Xs, y
+
+
+def _extremes(_state: Any, x: np.ndarray) -> np.ndarray:
+    from ..._scratch import pieces
+
+    mx, mn = -np.inf, np.inf
+    for r in pieces(x) if x.size else [slice(None)]:   # (empty: np.max's error)
+        mx, mn = np.maximum(mx, np.max(x[r])), np.minimum(mn, np.min(x[r]))
+    return np.array([float(mx), -float(mn)])
+
+
+def _chi2_part(_state: Any, r: np.ndarray, fl: np.ndarray) -> np.ndarray:
+    return np.sum((r / fl) ** 2, axis=0)
+
+
+def _squares_part(_state: Any, rs: Sequence[np.ndarray]) -> list[np.ndarray]:
+    return [np.array([float(np.sum(r**2)), r.size]) for r in rs]

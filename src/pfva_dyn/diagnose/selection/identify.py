@@ -90,6 +90,7 @@ from ..states.preparation import PreparedRun
 from .gram import GramSolver
 from .ranking import Ranking
 from .residuals import compare, residual_diagnostics, whiteness_all
+from .stats import fold
 
 #: Channel weightings of :class:`Identifier`.
 WEIGHTINGS: tuple[str, ...] = ("noise", "none", "fit")
@@ -229,8 +230,7 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         self.ratios_: list[RatioError] = []
         y = run.tau_fit
         comm = self.comm
-        nt, nh = int(run.train.sum()), int(run.held.sum())
-        nt, nh, nn = comm.allreduce("counts", [nt, nh, int(run.fit_index.size)])
+        nt, nh, nn = self._runs.reduce(_counts)
         self._counts = {"train": int(nt), "held": int(nh), "all": int(nn)}
         if comm.size == 1:
             self.noise_floor_ = noise_floor(run, self.robot)
@@ -391,21 +391,14 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
     def _rung(self, added: str | None, ranked: dict[str, Any] | None) -> dict[str, Any]:
         f = self.fit_
         run = self.run_
-        r = self._r0 - self._columns_times(f.keys, f.theta)
-        flr = self._fl_rows
-        comm = self.comm
-        ws = run.white_step
         # whitened by each row's floor: runs with their own noise levels are tested as one
-        # (several ranks: their runs' whiteness-grid residuals one after the other)
-        rw = (r / flr)[::ws]
-        rw = np.concatenate(comm.allgather("rung.white", rw)) if comm.size > 1 else rw
+        # (several runs: their whiteness-grid residuals one after the other)
+        parts = self._runs.map(_rung_part, f.keys, f.theta)
+        rw = np.concatenate([p[0] for p in parts])
+        S = fold([p[1] for p in parts])
         wt = whiteness_all(_Grid(run.channels), rw, null=self.noise_floor_.get("acf"))
         ch = run.channels
-        h = run.held
-        S = comm.allreduce("rung.sums", [np.sum(flr**2, axis=0), np.sum(r, axis=0),
-                                         np.sum(r**2, axis=0), np.sum(r[h] ** 2, axis=0),
-                                         float(np.sum(r**2)), float(np.sum((r / flr) ** 2)),
-                                         float(np.sum((r[h] / flr[h]) ** 2))])
+        m = len(ch)
         N, nh = self._counts["all"], self._counts["held"]
         fl = np.sqrt(S[0] / N)   # pooled over the segments (one run: the floor)
         n_eff = N / run.white_step
@@ -421,10 +414,10 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
                 "joint": ranked["joint"] if ranked else None,
                 "input": ranked["input"] if ranked else None,
                 "rms_total": f.rms_train, "rms_total_heldout": f.rms_held,
-                "rms_total_all": float(np.sqrt(S[4] / (N * r.shape[1]))),
+                "rms_total_all": float(np.sqrt(S[4] / (N * m))),
                 "rms_heldout": dict(zip(ch, rms_h.tolist())),
-                "rms_whitened": float(np.sqrt(S[5] / (N * r.shape[1]))),
-                "rms_whitened_heldout": float(np.sqrt(S[6] / (nh * r.shape[1]))),
+                "rms_whitened": float(np.sqrt(S[5] / (N * m))),
+                "rms_whitened_heldout": float(np.sqrt(S[6] / (nh * m))),
                 "floor_ratio": v["ratio"], "bias": dict(zip(ch, bi["mean"].tolist())),
                 "bias_z": dict(zip(ch, bi["z"].tolist())),
                 "white": wt["white"], "white_channels": wt["channels"],
@@ -712,3 +705,25 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         """Save :attr:`model_` (transmission + effects TOML); see :func:`save_model`."""
         return save_model(path, self.model_)
 
+
+
+# ---------------------------------------------------------------------------- per-run parts
+def _counts(ident: Identifier) -> list[int]:
+    """A run's training, held-out and fitting-grid samples."""
+    run = ident.run_
+    return [int(run.train.sum()), int(run.held.sum()), int(run.fit_index.size)]
+
+
+def _rung_part(ident: Identifier, keys: Sequence[str], theta: np.ndarray
+               ) -> tuple[np.ndarray, list[Any]]:
+    """A run's part of a rung of the fit ``theta`` of ``keys``: its whitened residual on the
+    whiteness grid, and its sums (floor², residual, residual², held-out residual², total
+    residual², whitened², held-out whitened²)."""
+    run = ident.run_
+    r = ident._r0 - ident._columns_times(keys, theta)
+    flr = ident._fl_rows
+    h = run.held
+    return (r / flr)[:: run.white_step], [
+        np.sum(flr**2, axis=0), np.sum(r, axis=0), np.sum(r**2, axis=0),
+        np.sum(r[h] ** 2, axis=0), float(np.sum(r**2)), float(np.sum((r / flr) ** 2)),
+        float(np.sum((r[h] / flr[h]) ** 2))]

@@ -2,18 +2,24 @@
 
 A fit over several runs needs, at every step, a few *global* quantities: Gram sums, residual
 sums of squares, counts, lag products, the top order statistics of a quantile. Each is a sum
-(or a merge) of per-run parts, computed where the run lives and combined by a pairwise tree
-in run order (:func:`tree`), so that the result does not depend on where or in which order
-the parts were computed. :class:`Runs` is that interface, with two backends:
+(or a merge) of per-run parts, computed where the run lives and combined in run order
+(:func:`fold`, ``((p0 ∘ p1) ∘ p2) ∘ ...``), so that the result does not depend on where or in
+which order the parts were computed. (A left fold, not a pairwise tree: the same sums, bit
+for bit, as the ranks' exchanges it replaces; the Stribeck velocity's grid solves normal
+equations ill-conditioned enough that a tree's other order of four runs' sums moved its
+velocity and its fit's conditioning by 1e-10 relative.)
+
+:class:`Runs` is that interface, with two backends:
 
 * :class:`LocalRuns`: the runs' states in this process (one run: the one-run case; no Dask);
 * :class:`DaskRuns`: the runs' states as Dask futures kept on the workers; each part is a
-  task on its run's future, the tree is tasks on pairs of parts (``client.submit``), driven
-  from the client. A state that changes (a fitted column updated) is a new future computed
-  from the old one (:meth:`Runs.update`), so that a worker lost in the middle of a fit is
-  replaced and its runs are recomputed from their lineage.
+  task on its run's future, the fold is a chain of tasks combining two parts
+  (``client.submit``), driven from the client. A state that changes (a fitted column
+  updated) is a new future computed from the old one (:meth:`Runs.update`), so that a
+  worker lost in the middle of a fit is replaced and its runs are recomputed from their
+  lineage.
 
-Both backends use the same tree, so they give the same numbers, bit for bit.
+Both backends fold alike, so they give the same numbers, bit for bit.
 """
 
 from __future__ import annotations
@@ -25,8 +31,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Runs", "LocalRuns", "DaskRuns", "tree", "add", "merge", "any_of", "quantile",
-           "span", "lstsq", "gram_parts", "union_gram", "top_count", "from_top",
+__all__ = ["Runs", "LocalRuns", "DaskRuns", "fold", "add", "merge", "any_of", "quantile",
+           "span", "lstsq", "lstsq_sets", "gram_parts", "union_gram", "top_count", "from_top",
            "scaled_solve"]
 
 
@@ -55,15 +61,15 @@ def merge(a: Sequence[Any], b: Sequence[Any]) -> list[Any]:
     return list(a) + list(b)
 
 
-def tree(parts: Sequence[Any], combine: Callable[[Any, Any], Any] = add) -> Any:
-    """Combine ``parts`` (in run order) pairwise: ``((p0 ∘ p1) ∘ (p2 ∘ p3)) ∘ p4`` ..."""
+def fold(parts: Sequence[Any], combine: Callable[[Any, Any], Any] = add) -> Any:
+    """Combine ``parts`` (in run order) from the left: ``((p0 ∘ p1) ∘ p2) ∘ p3`` ..."""
     xs = list(parts)
     if not xs:
-        raise ValueError("tree: no parts to combine (expected one per run)")
-    while len(xs) > 1:
-        xs = [combine(xs[i], xs[i + 1]) if i + 1 < len(xs) else xs[i]
-              for i in range(0, len(xs), 2)]
-    return xs[0]
+        raise ValueError("fold: no parts to combine (expected one per run)")
+    acc = xs[0]
+    for x in xs[1:]:
+        acc = combine(acc, x)
+    return acc
 
 
 class Runs:
@@ -82,7 +88,7 @@ class Runs:
 
     def reduce(self, fn: Callable[..., Any], *args: Any,
                combine: Callable[[Any, Any], Any] = add) -> Any:
-        """``tree([fn(state, *args) for each run], combine)``, computed where the runs are."""
+        """``fold([fn(state, *args) for each run], combine)``, computed where the runs are."""
         raise NotImplementedError
 
     def update(self, fn: Callable[..., Any], *args: Any) -> None:
@@ -106,7 +112,7 @@ class LocalRuns(Runs):
 
     def reduce(self, fn: Callable[..., Any], *args: Any,
                combine: Callable[[Any, Any], Any] = add) -> Any:
-        return tree(self.map(fn, *args), combine)
+        return fold(self.map(fn, *args), combine)
 
     def update(self, fn: Callable[..., Any], *args: Any) -> None:
         self.states = self.map(fn, *args)
@@ -139,10 +145,10 @@ class DaskRuns(Runs):
     def reduce(self, fn: Callable[..., Any], *args: Any,
                combine: Callable[[Any, Any], Any] = add) -> Any:
         xs = self._parts(fn, args)
-        while len(xs) > 1:   # the same pairs as tree(): the same numbers as LocalRuns
-            xs = [self.client.submit(combine, xs[i], xs[i + 1], pure=False)
-                  if i + 1 < len(xs) else xs[i] for i in range(0, len(xs), 2)]
-        return xs[0].result()
+        acc = xs[0]
+        for x in xs[1:]:   # as fold(): the same numbers as LocalRuns
+            acc = self.client.submit(combine, acc, x, pure=False)
+        return acc.result()
 
     def update(self, fn: Callable[..., Any], *args: Any) -> None:
         self.futures = self._parts(fn, args)
@@ -222,6 +228,41 @@ def lstsq(runs: Runs, fn: Callable[..., Any], *args: Any) -> tuple[np.ndarray, f
     return th, float(runs.reduce(_sse, fn, args, th))
 
 
+def _normals(state: Any, fn: Callable[..., Any], args: tuple[Any, ...]) -> list[Any]:
+    Xs, y = fn(state, *args)
+    return [[X.T @ X, X.T @ y] for X in Xs]
+
+
+def _own_lstsq(state: Any, fn: Callable[..., Any], args: tuple[Any, ...]
+               ) -> list[np.ndarray]:
+    Xs, y = fn(state, *args)
+    return [np.linalg.lstsq(X, y, rcond=None)[0] for X in Xs]
+
+
+def _sses(state: Any, fn: Callable[..., Any], args: tuple[Any, ...],
+          ths: Sequence[np.ndarray]) -> list[float]:
+    Xs, y = fn(state, *args)
+    out = []
+    for X, th in zip(Xs, ths, strict=True):
+        e = y - X @ th
+        out.append(float(e @ e))
+    return out
+
+
+def lstsq_sets(runs: Runs, fn: Callable[..., Any], *args: Any, sse: bool = True
+               ) -> tuple[list[np.ndarray], list[float]]:
+    """Least squares of the runs' ``y`` on each of several column sets, ``(Xs, y) =
+    fn(state, *args)`` stacked: (θ of each, the residual sums of squares of each; empty when
+    ``sse`` is False). One run: its own ``np.linalg.lstsq`` (orthogonal, not the normal
+    equations' squared condition number); several: the column-scaled normal equations
+    summed over the runs (:func:`scaled_solve`)."""
+    if len(runs) == 1:
+        ths = runs.map(_own_lstsq, fn, args)[0]
+    else:
+        ths = [scaled_solve(A, b) for A, b in runs.reduce(_normals, fn, args)]
+    return ths, (list(runs.reduce(_sses, fn, args, ths)) if sse else [])
+
+
 def scaled_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """θ of the normal equations ``A θ = b`` (A = XᵀX, b = Xᵀy), solved column-scaled (the
     minimum-norm least squares of the scaled system)."""
@@ -241,7 +282,7 @@ def gram_parts(X: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray, np
 
 def union_gram(a: tuple[Any, ...], b: tuple[Any, ...]) -> tuple[Any, ...]:
     """Two Gram parts (:func:`gram_parts`) added on the union of their non-zero columns (a
-    column zero on a run adds nothing to its Gram): associative, so a tree reduction gives
+    column zero on a run adds nothing to its Gram): associative, so a reduction gives
     the Gram of the runs stacked on the columns not zero on any run."""
     nz = a[0] | b[0]
     q = int(nz.sum())
