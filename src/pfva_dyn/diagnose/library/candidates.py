@@ -142,9 +142,8 @@ class CandidateBuilder(SwitchColumns):
         # least squares release the GIL), added in channel order, so the same library
         from concurrent.futures import ThreadPoolExecutor
 
-        # (one at a time when the ranks of several runs sum over their runs: the sums of each
-        # rank must come in one order)
-        if self.comm.size > 1:
+        # (one at a time with several runs: their sums must come in one order)
+        if len(self._runs) > 1:
             for k in range(m):
                 for c in channel(k):
                     cands[c.key] = c
@@ -225,10 +224,10 @@ class CandidateBuilder(SwitchColumns):
 
         from ..long.chunks import grid_columns
 
-        # the ranks of several runs in one process build their windows two at a time (a
-        # window of the regressor is up to a few hundred MB with its filter's temporaries;
-        # nothing in a column function waits for another rank)
-        with _WINDOWS if self.comm.size > 1 else contextlib.nullcontext():
+        # several runs in one process build their windows two at a time (a window of the
+        # regressor is up to a few hundred MB with its filter's temporaries; nothing in a
+        # column function waits for another run)
+        with _WINDOWS if len(self._runs) > 1 else contextlib.nullcontext():
             return grid_columns(self.run_, fn, chunk=getattr(self, "chunk", None),
                                 select=select, width=width, store=store,
                                 progress=getattr(self, "chunk_progress", None) if progress
@@ -424,9 +423,9 @@ class CandidateBuilder(SwitchColumns):
         Y = PackedRegressor(Yc, nzr, nzc, n)
         del Yc
         # for exporting physically consistent link parameters (see consistent_link_parameters)
-        # (every 1/4000 of all ranks' samples, counted from the first run's start)
-        Ts = self.comm.allgather("link.T", int(T)) if self.comm.size > 1 else [T]
-        o = int(sum(Ts[: self.comm.rank]))
+        # (every 1/4000 of all runs' samples, counted from the first run's start)
+        Ts = self._gather(int(T))
+        o = int(sum(Ts[: self._run_index()]))
         step = max(1, int(sum(Ts)) // 4000)
         rows = np.arange((-o) % step, T, step)
         sub = np.zeros((rows.size, n, 10 * n))
@@ -434,7 +433,7 @@ class CandidateBuilder(SwitchColumns):
         for i in range(rows.size):
             sub[i] = pin.computeJointTorqueRegressor(model, data, th[i], dth[i], ddth[i])
         Yf = sub.reshape(-1, 10 * n)
-        HH, cnt = self.comm.allreduce("link.H", [Yf.T @ Yf, int(sub.shape[0])])
+        HH, cnt = self._sum([Yf.T @ Yf, int(sub.shape[0])])
         H = HH / cnt
         pi0 = np.concatenate([model.inertias[j].toDynamicParameters() for j in range(1, n + 1)])
 
@@ -460,7 +459,7 @@ class CandidateBuilder(SwitchColumns):
         def terms(cols: np.ndarray) -> dict[int, Any]:
             """{channel: (its scale, [(joint, ratio), ...])} of the joints whose regressor
             rows at ``cols`` are not zero: the channels these columns reach."""
-            nzrow = self.comm.allreduce("link.rows", Y.nonzero_rows(cols), "any")
+            nzrow = self._any(Y.nonzero_rows(cols))
             rows = [i for i in range(n) if nzrow[i]]
             out = {}
             for ch in range(m):
@@ -573,9 +572,8 @@ class CandidateBuilder(SwitchColumns):
             Zt = c.X[tr]
             A[:pa, pa:] = self._cross(keys, c.X, tr)
             A[pa:, :pa] = A[:pa, pa:].T
-            A[pa:, pa:], b[pa:] = self.comm.allreduce(
-                "payload.gram", [np.einsum("tkq,k,tkr->qr", Zt, W2, Zt),
-                                 np.einsum("tkq,k,tk->q", Zt, W2, r0t)])
+            A[pa:, pa:], b[pa:] = self._sum([np.einsum("tkq,k,tkr->qr", Zt, W2, Zt),
+                                             np.einsum("tkq,k,tk->q", Zt, W2, r0t)])
             th = self._gram_solve(A, b)[0][-4:]
             if abs(th[0]) < 1e-9:
                 return
@@ -594,15 +592,14 @@ class CandidateBuilder(SwitchColumns):
         for i, j in enumerate(tr.joint_names):
             thm = run.theta_meas[:, i]
             if (not isinstance(tr.specs[j], PFVA) or j in run.cmap.kinematic
-                    or not self.comm.allreduce("ratio.encoder", bool(np.all(np.isfinite(thm))),
-                                               "all")):
+                    or not self._all(bool(np.all(np.isfinite(thm))))):
                 continue
             kv, kf = run.cmap.input_of(j, "va"), run.cmap.input_of(j, "fa")
             A = np.column_stack([run.phi[:, kv], run.phi[:, kf], np.ones_like(thm)])
             (th_,), (sse,) = self._lstsq_sse([A], thm)
-            n_all = int(self.comm.allreduce("ratio.n", int(thm.size)))
+            n_all = int(self._sum(int(thm.size)))
             s2 = sse / max(1, n_all - 3)
-            cov = s2 * np.linalg.inv(self.comm.allreduce("ratio.AtA", A.T @ A))
+            cov = s2 * np.linalg.inv(self._sum(A.T @ A))
             for kk, col in ((kv, 0), (kf, 1)):
                 g0 = tr.g[kk]
                 f = float(th_[col] / g0)
@@ -655,7 +652,7 @@ class CandidateBuilder(SwitchColumns):
         Z = np.zeros((g.size, m, 1))
         Z[:, k, 0] = g
         xg = self._cross(f.keys, Z, tr, channels=[k])[:, 0]    # w_k² X_kᵀ g
-        gg = float(self.comm.allreduce("stribeck_sd.gg", float(g[tr] @ g[tr])))
+        gg = float(self._sum(float(g[tr] @ g[tr])))
         A = np.zeros((p + 1, p + 1))
         A[:p, :p] = self._At[np.ix_(idx, idx)]
         A[:p, p] = A[p, :p] = xg

@@ -21,9 +21,10 @@ class SwitchColumns:
     """Mixin of :class:`~.candidates.CandidateBuilder`: the switch of its switching columns."""
 
     run_: Any
-    comm: Any
+    _runs: Any         # the host's: this run among the runs (selection.stats.Runs)
+    _sum: Any          # the host's: summed over the runs
     _grid_of: Any      # the host's: columns at rows -> filtered on the fitting grid
-    _lstsq_sse: Any    # the host's: least squares summed over the ranks
+    _lstsq_sse: Any    # the host's: least squares over the runs
     _states: Any
     _velocity_std: Any
 
@@ -116,8 +117,7 @@ class SwitchColumns:
             c0, c1 = cols(rows)
             return (c0 + c1 * D(rows)[:, None]) * sc
 
-        if fl is None or not all(self.comm.allreduce("posterior.any",
-                                                     [amb.size, int(run.train.sum())])):
+        if fl is None or not all(self._sum([amb.size, int(run.train.sum())])):
             return (amb, Da), self._grid_of(prior, T)
         cuts = np.flatnonzero(np.diff(amb) > 1) + 1
         groups = np.split(np.arange(amb.size), cuts) if amb.size else []   # positions in amb
@@ -147,7 +147,7 @@ class SwitchColumns:
             X = columns(Dc)
             th = self._lstsq_sse([X[tr_]], r_fit[tr_], sse=False)[0][0]
             Ja = C1a @ th                                # jump of the prediction per unit D
-            if self.comm.size == 1 and not np.any(Ja):   # (ranks: no jump, no update)
+            if len(self._runs) == 1 and not np.any(Ja):   # (several: every run updates)
                 return (amb, Da), base
             if amb.size == 0:   # nothing ambiguous on this rank's run
                 continue

@@ -367,6 +367,11 @@ class CommRuns(Runs):
     def __len__(self) -> int:
         return self.comm.size
 
+    @property
+    def index(self) -> int:
+        """This rank's run's place among the runs."""
+        return self.comm.rank
+
     def map(self, fn: Callable[..., Any], *args: Any) -> list[Any]:
         return self.comm.allgather(f"runs.{getattr(fn, '__name__', 'part')}",
                                    fn(self.state, *args))

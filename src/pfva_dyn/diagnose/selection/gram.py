@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from .stats import LocalRuns, Runs, lstsq_sets, quantile
+from .stats import LocalRuns, Runs, any_of, lstsq_sets, quantile
 
 #: Bytes of one channel's columns formed at once, by fitting-grid pieces, for its Grams and
 #: cross products (a long run's channel with the link-level candidates has hundreds).
@@ -53,7 +53,7 @@ class _Fit:
 
 class GramSolver:
     """Mixin of :class:`~.identify.Identifier`: the stacked columns, Grams and solves, and
-    the sums over the ranks of several runs (:attr:`comm`, :mod:`~.shards`)."""
+    the sums over the runs fitted together (:attr:`_runs`, :mod:`~.stats`)."""
 
     comm: Any
     _counts: dict[str, int]
@@ -111,7 +111,7 @@ class GramSolver:
     def _channel_parts(self, ks: Sequence[int], extra: Any = None
                        ) -> list[tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]]]:
         """(nz, (XᵀX, Xᵀr0, r0ᵀr0) train, held-out) of the channels ``ks`` on their columns
-        that are not zero (of every rank's run, :attr:`comm`), summed over the ranks; ``extra``
+        that are not zero (on any run, :attr:`_runs`), summed over the runs; ``extra``
         (a list of numbers) is summed along, in place."""
         run, r0 = self.run_, self._r0
         local = []
@@ -143,15 +143,12 @@ class GramSolver:
                 ix = np.ix_(nzm, nzm)
                 parts = [(G[ix], g[nzm], c) for G, g, c in acc]
             local.append((nzm, gidx, parts))
-        if self.comm.size == 1:
-            out = [(gidx[nzm], parts[0], parts[1]) for nzm, gidx, parts in local]
-            return out
-        # a column zero on this rank's run adds nothing to its Grams: the local Grams on the
-        # columns not zero on every rank's run, zero where they are zero here
-        nzs = self.comm.allreduce("gram.nz", [nzm for nzm, _, _ in local], "any")
+        # a column zero on this run adds nothing to its Grams: its Grams on the columns not
+        # zero on any run, zero where they are zero on it (one run: its own)
+        nzs = self._any([nzm for nzm, _, _ in local])
         mine = []
         for (nzm, _, parts), nz in zip(local, nzs):
-            pos = np.flatnonzero(nzm[nz])        # this rank's columns among the global ones
+            pos = np.flatnonzero(nzm[nz])        # this run's columns among the global ones
             q = int(nz.sum())
             emb = []
             for G, g, c in parts:
@@ -160,7 +157,7 @@ class GramSolver:
                 g2[pos] = g
                 emb.append((G2, g2, c))
             mine.append(emb)
-        tot = self.comm.allreduce("gram.parts", (mine, list(extra or [])))
+        tot = self._sum((mine, list(extra or [])))
         if extra is not None:
             extra[:] = tot[1]
         return [(gidx[nz], parts[0], parts[1])
@@ -247,7 +244,7 @@ class GramSolver:
                 acc = x if acc is None else acc + x
             if acc is not None:
                 out[pos[gidx]] += self.w_[k] ** 2 * acc
-        return self.comm.allreduce("cross", out)
+        return self._sum(out)
 
     def _gram_solve(self, A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
         """θ of the normal equations ``A θ = b``, column-scaled and truncated where the
@@ -368,7 +365,7 @@ class GramSolver:
         """:meth:`_inflation` of each residual of ``rs``, over every rank's samples (each
         rank's run is one residual: lag products are summed within the runs, with the mean of
         all of them)."""
-        if self.comm.size == 1:
+        if len(self._runs) == 1:   # its own autocorrelation, at once
             return [self._inflation(r, lags) for r in rs]
         # one exchange per block of lags: the raw lag products and the sums their centring
         # needs (Σ (x_t − μ)(x_t+k − μ) = Σ x_t x_t+k − μ (A_k + B_k) + n_k μ², A_k and B_k
@@ -385,7 +382,7 @@ class GramSolver:
                     out += [0.0, 0.0, 0.0, 0.0]
             return np.array(out)
 
-        first = self.comm.allreduce("inflation", [np.concatenate(
+        first = self._sum([np.concatenate(
             [[float(r.sum()), float(r.size), float(r @ r)], raw(r, range(k0, k0 + block))])
             for r in rs])
         n = [float(f[1]) for f in first]
@@ -414,7 +411,7 @@ class GramSolver:
             k0 += block
             if not any(live):
                 break
-            sums = self.comm.allreduce("inflation.lags", [
+            sums = self._sum([
                 raw(r, range(k0, k0 + block)) if ok else np.zeros(4 * block)
                 for r, ok in zip(rs, live)])
         return [1.0 + 2.0 * a for a in acc]
@@ -506,6 +503,26 @@ class GramSolver:
 
         return CommRuns(self.comm, self)
 
+    def _sum(self, x: Any) -> Any:
+        """``x``, this run's (a pytree of arrays and numbers), summed over the runs."""
+        return self._runs.reduce(_given, x)
+
+    def _any(self, x: Any) -> Any:
+        """``x``, this run's flags (a bool, array or list of them), or-ed over the runs."""
+        return self._runs.reduce(_given, x, combine=any_of)
+
+    def _all(self, x: bool) -> bool:
+        """``x``, this run's flag, and-ed over the runs."""
+        return bool(self._runs.reduce(_given, bool(x), combine=_both))
+
+    def _gather(self, x: Any) -> list[Any]:
+        """``x`` of every run, in run order."""
+        return self._runs.map(_given, x)
+
+    def _run_index(self) -> int:
+        """This run's place among the runs (0 for one run)."""
+        return int(getattr(self._runs, "index", 0))
+
     def _span(self, x: np.ndarray) -> float:
         """max − min of ``x`` over every run (a column of a file read in pieces,
         :func:`~pfva_dyn._scratch.pieces`)."""
@@ -559,6 +576,10 @@ class GramSolver:
 # runs' states where they live)
 def _given(_state: Any, x: Any) -> Any:
     return x
+
+
+def _both(a: bool, b: bool) -> bool:
+    return bool(a and b)
 
 
 def _given_sets(_state: Any, Xs: Any, y: Any) -> tuple[Any, Any]:

@@ -85,7 +85,15 @@ from ..library.candidates import CandidateBuilder
 from ..library.kinds import KINDS
 from ..library.modelspec import ModelSpec, _apply_ratio, apply_effects, save_model
 from ..long.scratch import release, rows_product, take
-from ..states.noise import bias, noise_floor, rows_floor, verdict
+from ..states.noise import (
+    bias,
+    noise_floor,
+    own_floor,
+    pool_floors,
+    rows_floor,
+    run_rows_floor,
+    verdict,
+)
 from ..states.preparation import PreparedRun
 from .gram import GramSolver
 from .ranking import Ranking
@@ -229,33 +237,33 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         self.base_robot_ = self.robot
         self.ratios_: list[RatioError] = []
         y = run.tau_fit
-        comm = self.comm
+        several = len(self._runs) > 1
         nt, nh, nn = self._runs.reduce(_counts)
         self._counts = {"train": int(nt), "held": int(nh), "all": int(nn)}
-        if comm.size == 1:
+        if not several:   # (runs prepared together: their segments' floors pooled)
             self.noise_floor_ = noise_floor(run, self.robot)
             self._fl_rows = rows_floor(self.noise_floor_, run)  # (N, m_c): per segment
-        else:   # each rank's run its own floor, pooled over the runs
-            from ..states.noise import shard_floor
-
-            self.noise_floor_, self._fl_rows = shard_floor(run, self.robot, comm)
+        else:   # each run its own floor, pooled over the runs
+            own = own_floor(run, self.robot)
+            self.noise_floor_ = pool_floors(self._gather(own))
+            self._fl_rows = run_rows_floor(self.noise_floor_, own)
         fl = self.noise_floor_["values"]
         self._fl = fl
         flh = self._fl_rows[run.held]   # the held-out rows' floor (pooled over runs)
-        if comm.size == 1:
+        if not several:
             self._fl_held = (fl if flh.size == 0 else flh[0] if np.all(flh == flh[0])
                              else np.sqrt(np.mean(flh**2, axis=0)))
         else:
-            s2 = comm.allreduce("floor.held", np.sum(flh**2, axis=0))
+            s2 = self._sum(np.sum(flh**2, axis=0))
             self._fl_held = fl if nh == 0 else np.sqrt(s2 / nh)
         if self.weighting == "noise":
             w = 1.0 / fl
         elif self.weighting == "fit":
             yt = y[run.train]
-            if comm.size == 1:
+            if not several:
                 sd = np.std(yt, axis=0)
             else:
-                s1, s2 = comm.allreduce("weights.fit", [yt.sum(axis=0), (yt**2).sum(axis=0)])
+                s1, s2 = self._sum([yt.sum(axis=0), (yt**2).sum(axis=0)])
                 sd = np.sqrt(np.maximum(s2 / max(nt, 1) - (s1 / max(nt, 1)) ** 2, 0.0))
             w = 1.0 / np.where(sd > 0, sd, 1.0)
         else:
@@ -265,7 +273,7 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         self.added_: list[str] = []
         self.fit_ = self._solve([])
         self.rungs_ = [self._rung(None, None)]
-        if comm.size == 1:
+        if not several:
             self._diagnose_baseline(run, self._base_fit)
         self.ranking_ = self.rank()
         self.initial_ranking_ = list(self.ranking_)

@@ -48,8 +48,8 @@ class Ranking:
             b = self._cross(added, r0[:, :, None], run.train)[:, 0]
             theta = self._gram_solve(self._At[np.ix_(idx, idx)], b)[0]
         r = r0 - self._columns_times(added, theta)
-        sse_t, sse_h = self.comm.allreduce("ratio.sse", [float(np.sum((r[run.train] * W) ** 2)),
-                                                         float(np.sum((r[run.held] * W) ** 2))])
+        sse_t, sse_h = self._sum([float(np.sum((r[run.train] * W) ** 2)),
+                                  float(np.sum((r[run.held] * W) ** 2))])
         ms = self._mean_squares([r[run.train], r[run.held]])
         return _Fit(list(added), theta, np.full(idx.size, np.nan), float(sse_t), float(sse_h),
                     float(np.sqrt(ms[0])), float(np.sqrt(ms[1])), 1.0, False, 0,
@@ -70,7 +70,7 @@ class Ranking:
         added = list(self.added_ if added is None else added)
         cur = self._solve(added, full=False)
         self._fits: dict[str, _Fit] = {"": cur}
-        if self.comm.size > 1:   # the ranks: the candidates' inflations a few per exchange
+        if len(self._runs) > 1:   # several runs: the candidates' inflations a few at a time
             self._fetch_inflations([added + [k] for k, c in self.candidates_.items()
                                     if k not in added and not c.structural])
         out = []

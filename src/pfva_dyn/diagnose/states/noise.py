@@ -110,24 +110,6 @@ def rows_floor(nf: dict[str, Any], run: PreparedRun) -> np.ndarray:
     return fl
 
 
-def shard_floor(run: PreparedRun, robot: PFVARobot, comm: Any, *, points: int = 24
-                ) -> tuple[dict[str, Any], np.ndarray]:
-    """The noise floor of runs fitted on ranks (:mod:`~.shards`), ``run`` this rank's: each
-    run's own floor (:func:`own_floor`), gathered from the ranks and pooled
-    (:func:`pool_floors`).
-
-    Returns
-    -------
-    (dict, (N, m_c) array)
-        The floor (as :func:`noise_floor`'s; ``runs`` gives each fitted run's, its
-        ``segment`` the sample range of the runs one after the other) and this rank's rows'
-        floor (:func:`rows_floor`).
-    """
-    own = own_floor(run, robot, points=points)
-    out = pool_floors(comm.allgather("floor", own))
-    return out, run_rows_floor(out, own)
-
-
 def own_floor(run: PreparedRun, robot: PFVARobot, *, points: int = 24
               ) -> tuple[str, int, int, dict[str, Any]]:
     """One run's own floor (:func:`noise_floor` of it alone; ``meta["split"]["role"]``
