@@ -714,7 +714,6 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         return save_model(path, self.model_)
 
 
-
 # ---------------------------------------------------------------------------- per-run parts
 def _counts(ident: Identifier) -> list[int]:
     """A run's training, held-out and fitting-grid samples."""
