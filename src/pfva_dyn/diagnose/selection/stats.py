@@ -165,7 +165,9 @@ def _size(state: Any, fn: Callable[..., Any], args: tuple[Any, ...]) -> int:
 
 def _top(state: Any, fn: Callable[..., Any], args: tuple[Any, ...], k: int) -> np.ndarray:
     x = np.asarray(fn(state, *args), float).ravel()
-    return np.sort(x)[-k:] if x.size else x
+    if k >= x.size:
+        return np.sort(x)
+    return np.sort(np.partition(x, x.size - k)[x.size - k:])   # (the top k, in O(n))
 
 
 def _top_merge(a: np.ndarray, b: np.ndarray, k: int) -> np.ndarray:
