@@ -20,7 +20,14 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 from numpy.testing import assert_array_equal
 
-from pfva_dyn.diagnose.selection.comm import DaskReducer, LockstepError, SerialComm, thread_group
+from pfva_dyn.diagnose.selection.comm import (
+    CommRuns,
+    DaskReducer,
+    LockstepError,
+    SerialComm,
+    thread_group,
+)
+from pfva_dyn.diagnose.selection.stats import LocalRuns
 
 # ------------------------------------------------------------------------------- helpers
 
@@ -173,6 +180,27 @@ def test_thread_sum_order_matters_and_is_rank_order():
                         delays)
         for r in range(3):
             assert out[r]["v"][0] == 0.0              # ((1e16 + 1) - 1e16)
+
+
+def _part(state, k):
+    return [state * k, np.full(2, state)]
+
+
+def test_comm_runs_fold_like_local_runs_bit_for_bit():
+    # the ranks' Runs (transitional) fold the parts in run order, as LocalRuns: the sum
+    # 1e16 + 1 - 1e16 depends on the order, so another order would give another number
+    states = [1e16, 1.0, -1e16, 3.0]
+    ref = LocalRuns(states)
+    out = run_ranks([c for c in thread_group(4)],
+                    lambda c: (CommRuns(c, states[c.rank]).reduce(_part, 2.0),
+                               CommRuns(c, states[c.rank]).map(_part, 1.0), len(CommRuns(c, 0)),
+                               CommRuns(c, 0).index),
+                    delays=[0.05, 0.0, 0.02, 0.01])
+    want = ref.reduce(_part, 2.0)
+    for r, (red, gathered, n, idx) in enumerate(out):
+        assert red[0] == want[0] == (2e16 + 2.0 - 2e16) + 6.0
+        assert_array_equal(red[1], want[1])
+        assert [g[0] for g in gathered] == states and (n, idx) == (4, r)
 
 
 def test_thread_max_min_any_all_and_private_copies():
