@@ -1,4 +1,4 @@
-"""Communicators for ranks in lockstep (pfva_dyn.diagnose.selection.comm): serial, threads, Dask.
+"""Communicators for ranks in lockstep (pfva_dyn.diagnose.selection.comm): threads, Dask.
 
 The sums are checked bit for bit against an explicit left fold in rank order, with the ranks
 made to arrive in other orders (sleeps); a case whose float sum depends on the order
@@ -24,7 +24,6 @@ from pfva_dyn.diagnose.selection.comm import (
     CommRuns,
     DaskReducer,
     LockstepError,
-    SerialComm,
     thread_group,
 )
 from pfva_dyn.diagnose.selection.stats import LocalRuns
@@ -136,25 +135,6 @@ def _value(draw, spec):
 def rank_trees(draw, size=3):
     spec = draw(_templates)
     return [_value(draw, spec) for _ in range(size)]
-
-
-# ------------------------------------------------------------------------------- serial
-
-
-def test_serial_comm_returns_the_object_itself():
-    c = SerialComm()
-    x = {"G": np.arange(6.0).reshape(2, 3), "n": 3, "s": [np.float32(1.5), None]}
-    assert (c.rank, c.size) == (0, 1)
-    assert c.allreduce("gram", x) is x
-    assert c.allreduce("gram", x, op="max") is x
-    g = c.allgather("runs", x)
-    assert g == [x] and g[0] is x
-    with pytest.raises(TypeError, match=r"x\['s'\]\[0\]"):     # names the bad leaf
-        c.allreduce("bad", {"s": ["text"]})
-    with pytest.raises(LockstepError, match="rank 0 failed"):      # the comm is dead now
-        c.allreduce("gram", x)
-    with pytest.raises(ValueError, match="'mean'"):
-        SerialComm().allreduce("bad", 1.0, op="mean")
 
 
 # ------------------------------------------------------------------------------- threads

@@ -16,7 +16,6 @@ import pytest
 from scipy.signal import lfilter
 
 from pfva_dyn.diagnose.library import Candidate
-from pfva_dyn.diagnose.selection.comm import SerialComm
 from pfva_dyn.diagnose.selection.gram import GramSolver
 
 N = 4000   # fitting-grid samples
@@ -36,7 +35,7 @@ class _Solver(GramSolver):
         self._fl = self._fl_held = np.ones(2)
         self._base_fit = np.zeros_like(y)
         self.cond_limit = 1e5
-        self.comm = SerialComm()   # one run (the sums over ranks are the run's)
+        self.comm = None   # one run (its sums are the run's)
         self._counts = {"train": int(train.sum()), "held": int((~train).sum()), "all": N}
         self._assemble()
 

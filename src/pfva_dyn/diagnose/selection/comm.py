@@ -2,9 +2,10 @@
 
 Every rank holds some of the measured runs and runs the same algorithm; wherever the
 algorithm needs a global quantity (a Gram matrix sum, a residual sum of squares, a
-quantile) it calls :meth:`Comm.allreduce` or :meth:`Comm.allgather`. Three communicators:
+quantile) it calls :meth:`Comm.allreduce` or :meth:`Comm.allgather`. Two communicators (one
+run needs none: :class:`~.stats.LocalRuns`), and :class:`CommRuns`, a rank's runs as
+:class:`~.stats.Runs` (transitional, until the runs' states live on the workers):
 
-* :class:`SerialComm`, one rank: ``allreduce`` returns its argument itself;
 * :func:`thread_group`, ranks in threads of this process;
 * :class:`DaskReducer`, ranks in Dask tasks (any workers, any processes), served by a
   background thread on the driver.
@@ -46,7 +47,7 @@ import numpy as np
 
 from .stats import Runs, add, fold
 
-__all__ = ["LockstepError", "Comm", "SerialComm", "thread_group", "DaskReducer", "combine",
+__all__ = ["LockstepError", "Comm", "CommRuns", "thread_group", "DaskReducer", "combine",
            "check_pytree", "OPS"]
 
 #: The reductions of :meth:`Comm.allreduce`.
@@ -268,7 +269,7 @@ class Comm:
         -------
         pytree
             The structure of ``x``; each array of the same dtype and shape as in ``x``.
-            This rank's own copy (except :class:`SerialComm`, which returns ``x`` itself).
+            This rank's own copy.
 
         Raises
         ------
@@ -336,21 +337,6 @@ class Comm:
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(rank={self.rank}, size={self.size})"
-
-
-class SerialComm(Comm):
-    """The one-rank communicator (rank 0, size 1): ``allreduce`` checks ``x`` and returns it
-    itself (the same object: no copy, no conversion); ``allgather`` returns ``[x]``."""
-
-    def __init__(self) -> None:
-        super().__init__(0, 1)
-
-    def _call(self, kind: str, tag: str, op: str | None, x: Any) -> Any:
-        self._seq += 1
-        return x if kind == "allreduce" else [x]
-
-    def _abort(self, msg: str) -> None:
-        pass
 
 
 class CommRuns(Runs):

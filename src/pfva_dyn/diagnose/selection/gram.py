@@ -497,7 +497,7 @@ class GramSolver:
     def _runs(self) -> Runs:
         """This run among the runs fitted together, as :class:`~.stats.Runs` (its state:
         this Identifier); one run: :class:`~.stats.LocalRuns`."""
-        if self.comm.size == 1:   # (transitional, until the ranks' comm is gone)
+        if self.comm is None:   # (the ranks' comm: transitional)
             return LocalRuns([self])
         from .comm import CommRuns
 

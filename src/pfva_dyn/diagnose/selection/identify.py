@@ -163,8 +163,8 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         on it (to rounding). ``chunk_progress(done, total)``, if set, is called per chunk;
         ``stage_progress(text)``, if set, as each channel's candidate columns are started.
     comm : Comm, optional
-        The communicator of the ranks of several runs (:mod:`~.comm`, :mod:`~.shards`);
-        default one run (:class:`~.comm.SerialComm`).
+        The communicator of a rank of several runs in lockstep (:mod:`~.comm`,
+        :mod:`~.shards`; transitional); default one run, no communicator.
 
     Attributes (after :meth:`fit`)
     ------------------------------
@@ -218,10 +218,6 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         self.stop_when_white = bool(stop_when_white)
         self.efficiency = efficiency
         self.chunk = chunk
-        if comm is None:
-            from .comm import SerialComm
-
-            comm = SerialComm()
         self.comm = comm
 
     # ------------------------------------------------------------------ building
