@@ -74,7 +74,7 @@ class GramSolver:
         run = self.run_
         if channels is not None:
             ks = [int(k) for k in channels]
-            for k, parts in zip(ks, self._channel_parts(ks)):
+            for k, parts in zip(ks, self._channel_parts(ks)[0]):
                 self._add_gram(k, self._pc[k], -1.0)   # out with the old columns' Grams
                 self._pc[k] = self._add_gram(k, parts, 1.0)
             return
@@ -94,7 +94,6 @@ class GramSolver:
         self._touching = touching
         r0 = run.tau_fit - self._base_fit
         self._r0 = r0
-        t, h = run.train, run.held
         p = off
         self._At, self._bt = np.zeros((p, p)), np.zeros(p)
         self._Ah, self._bh = np.zeros((p, p)), np.zeros(p)
@@ -102,66 +101,21 @@ class GramSolver:
         # on one): per channel (nz, XᵀX, Xᵀr0, r0ᵀr0) for train and held-out, unweighted;
         # the weighted totals are their sums. Only one channel's columns at a time.
         self._pc: list[tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]]] = []
-        tot = [float(np.sum((r0[t] * self.w_[None, :]) ** 2)),
-               float(np.sum((r0[h] * self.w_[None, :]) ** 2))]
-        for k, parts in enumerate(self._channel_parts(range(m), tot)):
-            self._pc.append(self._add_gram(k, parts, 1.0))
+        parts, tot = self._channel_parts(range(m), totals=True)
+        for k, part in enumerate(parts):
+            self._pc.append(self._add_gram(k, part, 1.0))
         self._ct, self._ch = tot
 
-    def _channel_parts(self, ks: Sequence[int], extra: Any = None
-                       ) -> list[tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]]]:
+    def _channel_parts(self, ks: Sequence[int], totals: bool = False
+                       ) -> tuple[list[tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]]],
+                                  list[float] | None]:
         """(nz, (XᵀX, Xᵀr0, r0ᵀr0) train, held-out) of the channels ``ks`` on their columns
-        that are not zero (on any run, :attr:`_runs`), summed over the runs; ``extra``
-        (a list of numbers) is summed along, in place."""
-        run, r0 = self.run_, self._r0
-        local = []
-        for k in ks:
-            at = self._pieces(self._width(int(k)))
-            if len(at) == 1:   # on the non-zero columns
-                Xs, gidx = self._channel_columns(int(k))
-                nzm = np.any(Xs != 0, axis=0)
-                Xs = Xs[:, nzm]
-                parts = []
-                for part in (run.train, run.held):
-                    Xp, rp = Xs[part], r0[part, int(k)]
-                    parts.append((Xp.T @ Xp, Xp.T @ rp, float(rp @ rp)))
-            else:   # summed over the pieces on every column, then the non-zero ones kept
-                acc: list[list[Any]] = []
-                for r in at:
-                    Xs, gidx = self._channel_columns(int(k), at=r)
-                    if not acc:
-                        q = Xs.shape[1]
-                        nzm = np.zeros(q, dtype=bool)
-                        acc = [[np.zeros((q, q)), np.zeros(q), 0.0] for _ in range(2)]
-                    nzm |= np.any(Xs != 0, axis=0)
-                    for a, part in zip(acc, (run.train[r], run.held[r])):
-                        Xp, rp = Xs[part], r0[r][part, int(k)]
-                        a[0] += Xp.T @ Xp
-                        a[1] += Xp.T @ rp
-                        a[2] += float(rp @ rp)
-                    del Xs
-                ix = np.ix_(nzm, nzm)
-                parts = [(G[ix], g[nzm], c) for G, g, c in acc]
-            local.append((nzm, gidx, parts))
-        # a column zero on this run adds nothing to its Grams: its Grams on the columns not
-        # zero on any run, zero where they are zero on it (one run: its own)
-        nzs = self._any([nzm for nzm, _, _ in local])
-        mine = []
-        for (nzm, _, parts), nz in zip(local, nzs):
-            pos = np.flatnonzero(nzm[nz])        # this run's columns among the global ones
-            q = int(nz.sum())
-            emb = []
-            for G, g, c in parts:
-                G2, g2 = np.zeros((q, q)), np.zeros(q)
-                G2[np.ix_(pos, pos)] = G
-                g2[pos] = g
-                emb.append((G2, g2, c))
-            mine.append(emb)
-        tot = self._sum((mine, list(extra or [])))
-        if extra is not None:
-            extra[:] = tot[1]
-        return [(gidx[nz], parts[0], parts[1])
-                for (_, gidx, _), nz, parts in zip(local, nzs, tot[0])]
+        that are not zero (on any run), summed over the runs (:attr:`_runs`; a column zero
+        on a run adds nothing to its Grams, :func:`_union_channels`); with ``totals``, and
+        the weighted r0ᵀr0 of the training and the held-out part (else None)."""
+        parts, tot = self._runs.reduce(_channel_grams, [int(k) for k in ks], bool(totals),
+                                       combine=_union_channels)
+        return [(gidx[nz], pt, ph) for gidx, nz, pt, ph in parts], tot
 
     def _add_gram(self, k: int, parts: tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]],
                   sign: float) -> tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]]:
@@ -576,6 +530,70 @@ class GramSolver:
 # runs' states where they live)
 def _given(_state: Any, x: Any) -> Any:
     return x
+
+
+def _channel_grams(ident: Any, ks: Sequence[int], totals: bool
+                   ) -> tuple[list[tuple[Any, ...]], list[float] | None]:
+    """A run's part of :meth:`GramSolver._channel_parts`: per channel of ``ks`` (its columns'
+    global indices, the mask of those not zero on this run, (XᵀX, Xᵀr0, r0ᵀr0) of the
+    training and the held-out part on them), and the weighted r0ᵀr0 of both parts."""
+    run, r0 = ident.run_, ident._r0
+    out = []
+    for k in ks:
+        at = ident._pieces(ident._width(int(k)))
+        if len(at) == 1:   # on the non-zero columns
+            Xs, gidx = ident._channel_columns(int(k))
+            nzm = np.any(Xs != 0, axis=0)
+            Xs = Xs[:, nzm]
+            parts = []
+            for part in (run.train, run.held):
+                Xp, rp = Xs[part], r0[part, int(k)]
+                parts.append((Xp.T @ Xp, Xp.T @ rp, float(rp @ rp)))
+        else:   # summed over the pieces on every column, then the non-zero ones kept
+            acc: list[list[Any]] = []
+            for r in at:
+                Xs, gidx = ident._channel_columns(int(k), at=r)
+                if not acc:
+                    q = Xs.shape[1]
+                    nzm = np.zeros(q, dtype=bool)
+                    acc = [[np.zeros((q, q)), np.zeros(q), 0.0] for _ in range(2)]
+                nzm |= np.any(Xs != 0, axis=0)
+                for a, part in zip(acc, (run.train[r], run.held[r])):
+                    Xp, rp = Xs[part], r0[r][part, int(k)]
+                    a[0] += Xp.T @ Xp
+                    a[1] += Xp.T @ rp
+                    a[2] += float(rp @ rp)
+                del Xs
+            ix = np.ix_(nzm, nzm)
+            parts = [(G[ix], g[nzm], c) for G, g, c in acc]
+        out.append((gidx, nzm, parts[0], parts[1]))
+    if not totals:
+        return out, None
+    w = ident.w_[None, :]
+    return out, [float(np.sum((r0[run.train] * w) ** 2)), float(np.sum((r0[run.held] * w) ** 2))]
+
+
+def _union_channels(a: tuple[list[tuple[Any, ...]], list[float] | None],
+                    b: tuple[list[tuple[Any, ...]], list[float] | None]
+                    ) -> tuple[list[tuple[Any, ...]], list[float] | None]:
+    """Two runs' :func:`_channel_grams` added, each channel's on the union of the columns not
+    zero on either (entry by entry the sum of the two, in this order: a fold of these is
+    the runs' Grams summed in run order)."""
+    out = []
+    for (gidx, nza, *pa), (_, nzb, *pb) in zip(a[0], b[0], strict=True):
+        nz = nza | nzb
+        q = int(nz.sum())
+        both = []
+        for x, y in zip(pa, pb, strict=True):
+            G, g = np.zeros((q, q)), np.zeros(q)
+            for mask, (Gx, gx, _c) in ((nza, x), (nzb, y)):
+                pos = np.flatnonzero(mask[nz])
+                G[np.ix_(pos, pos)] += Gx
+                g[pos] += gx
+            both.append((G, g, x[2] + y[2]))
+        out.append((gidx, nz, both[0], both[1]))
+    tot = None if a[1] is None else [a[1][0] + b[1][0], a[1][1] + b[1][1]]
+    return out, tot
 
 
 def _both(a: bool, b: bool) -> bool:
