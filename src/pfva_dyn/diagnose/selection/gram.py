@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from .stats import LocalRuns, Runs, any_of, lstsq_sets, quantile
+from .stats import LocalRuns, Runs, any_of, lstsq_sets, quantile, union_gram
 
 #: Bytes of one channel's columns formed at once, by fitting-grid pieces, for its Grams and
 #: cross products (a long run's channel with the link-level candidates has hundreds).
@@ -581,17 +581,8 @@ def _union_channels(a: tuple[list[tuple[Any, ...]], list[float] | None],
     the runs' Grams summed in run order)."""
     out = []
     for (gidx, nza, *pa), (_, nzb, *pb) in zip(a[0], b[0], strict=True):
-        nz = nza | nzb
-        q = int(nz.sum())
-        both = []
-        for x, y in zip(pa, pb, strict=True):
-            G, g = np.zeros((q, q)), np.zeros(q)
-            for mask, (Gx, gx, _c) in ((nza, x), (nzb, y)):
-                pos = np.flatnonzero(mask[nz])
-                G[np.ix_(pos, pos)] += Gx
-                g[pos] += gx
-            both.append((G, g, x[2] + y[2]))
-        out.append((gidx, nz, both[0], both[1]))
+        both = [union_gram((nza, *x), (nzb, *y)) for x, y in zip(pa, pb, strict=True)]
+        out.append((gidx, both[0][0], both[0][1:], both[1][1:]))
     tot = None if a[1] is None else [a[1][0] + b[1][0], a[1][1] + b[1][1]]
     return out, tot
 
