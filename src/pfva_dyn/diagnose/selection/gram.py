@@ -287,9 +287,7 @@ class GramSolver:
         got = [memo.get((tuple(keys), int(k))) for k in channels]
         if all(g is not None and np.array_equal(g[0], theta) for g in got):
             return {int(k): g[1] for k, g in zip(channels, got)}   # (fetched with others)
-        tr = self.run_.train
-        r = self._columns_times(keys, theta, channels=channels)
-        nus = self._inflations([self._r0[tr, k] - r[tr, k] for k in channels])
+        nus = self._inflations(fits=[(tuple(keys), theta, [int(k) for k in channels])])
         return {int(k): nu for k, nu in zip(channels, nus)}
 
     def _fetch_inflations(self, keysets: Sequence[Sequence[str]], group: int = 16) -> None:
@@ -299,52 +297,40 @@ class GramSolver:
         (the same numbers: each residual's own inflation)."""
         memo: dict[tuple[tuple[str, ...], int], tuple[np.ndarray, float]] = {}
         self._nu_memo = memo
-        tr = self.run_.train
         for i in range(0, len(keysets), group):
             want: list[tuple[tuple[str, ...], int, np.ndarray]] = []
-            vecs = []
+            fits = []
             for ks in keysets[i: i + group]:
                 if not len(ks):
                     continue
                 f = self._solve(ks, full=False)
                 touched = sorted({int(ch) for k in ks for ch in self.candidates_[k].channels})
-                r = self._columns_times(ks, f.theta, channels=touched)
-                for k in touched:
-                    want.append((tuple(ks), k, f.theta))
-                    vecs.append(self._r0[tr, k] - r[tr, k])
-            for (ks, k, th), nu in zip(want, self._inflations(vecs)):
+                fits.append((tuple(ks), f.theta, touched))
+                want += [(tuple(ks), k, f.theta) for k in touched]
+            for (ks, k, th), nu in zip(want, self._inflations(fits=fits)):
                 memo[(ks, k)] = (th, nu)
 
-    def _inflations(self, rs: Sequence[np.ndarray], lags: int = 50) -> list[float]:
-        """:meth:`_inflation` of each residual of ``rs``, over every rank's samples (each
-        rank's run is one residual: lag products are summed within the runs, with the mean of
-        all of them)."""
+    def _inflations(self, rs: Sequence[np.ndarray] | None = None, *,
+                    fits: Sequence[tuple[tuple[str, ...], np.ndarray, Sequence[int]]]
+                    | None = None, lags: int = 50) -> list[float]:
+        """:meth:`_inflation` of each residual over every run's samples (each run's is one
+        residual: lag products are summed within the runs, with the mean of all of them):
+        of this run's residuals ``rs``, or of the training residuals on the channels of each
+        fit of ``fits`` ((keys, θ, channels), computed from each run's state)."""
+        part, arg = (_given, rs) if fits is None else (_fit_residuals, fits)
         if len(self._runs) == 1:   # its own autocorrelation, at once
-            return [self._inflation(r, lags) for r in rs]
+            return [self._inflation(r, lags) for r in self._runs.map(part, arg)[0]]
         # one exchange per block of lags: the raw lag products and the sums their centring
         # needs (Σ (x_t − μ)(x_t+k − μ) = Σ x_t x_t+k − μ (A_k + B_k) + n_k μ², A_k and B_k
         # the sums of the first and the last n_k = n − k samples), the mean with the first
         k0, block = 1, 8   # (the sum stops at the first ρ ≤ 0.05)
-
-        def raw(x: np.ndarray, ks: range) -> np.ndarray:
-            out = []
-            for k in ks:
-                if k < x.size:
-                    out += [float(x[: x.size - k] @ x[k:]), float(x[: x.size - k].sum()),
-                            float(x[k:].sum()), float(x.size - k)]
-                else:
-                    out += [0.0, 0.0, 0.0, 0.0]
-            return np.array(out)
-
-        first = self._sum([np.concatenate(
-            [[float(r.sum()), float(r.size), float(r @ r)], raw(r, range(k0, k0 + block))])
-            for r in rs])
+        first = self._runs.reduce(_lags_first, part, arg, k0, block)
         n = [float(f[1]) for f in first]
         mu = [float(f[0]) / m if m else 0.0 for f, m in zip(first, n)]
         c0 = [float(f[2]) - m * u * u for f, m, u in zip(first, n, mu)]
         Ls = [max(1, min(lags, int(m) - 1)) for m in n]
         live = [m >= 4 and d > 0 for m, d in zip(n, c0)]
-        acc = [0.0] * len(rs)
+        acc = [0.0] * len(first)
         sums = [f[3:] for f in first]
         while True:
             for i, cs in enumerate(sums):
@@ -365,9 +351,7 @@ class GramSolver:
             k0 += block
             if not any(live):
                 break
-            sums = self._sum([
-                raw(r, range(k0, k0 + block)) if ok else np.zeros(4 * block)
-                for r, ok in zip(rs, live)])
+            sums = self._runs.reduce(_lags_block, part, arg, live, k0, block)
         return [1.0 + 2.0 * a for a in acc]
 
     def _meat(self, keys: Sequence[str], idx: np.ndarray, theta: np.ndarray,
@@ -585,6 +569,43 @@ def _union_channels(a: tuple[list[tuple[Any, ...]], list[float] | None],
         out.append((gidx, both[0][0], both[0][1:], both[1][1:]))
     tot = None if a[1] is None else [a[1][0] + b[1][0], a[1][1] + b[1][1]]
     return out, tot
+
+
+def _fit_residuals(ident: Any, fits: Sequence[tuple[tuple[str, ...], np.ndarray,
+                                                     Sequence[int]]]) -> list[np.ndarray]:
+    """A run's training residuals of the fits ``fits`` ((keys, θ, channels)), on each fit's
+    channels in turn."""
+    tr = ident.run_.train
+    out = []
+    for keys, theta, channels in fits:
+        r = ident._columns_times(keys, theta, channels=channels)
+        out += [ident._r0[tr, k] - r[tr, k] for k in channels]
+    return out
+
+
+def _raw_lags(x: np.ndarray, ks: range) -> np.ndarray:
+    """(Σ x_t x_t+k, the sums of the first and the last n − k samples, n − k) per lag k."""
+    out = []
+    for k in ks:
+        if k < x.size:
+            out += [float(x[: x.size - k] @ x[k:]), float(x[: x.size - k].sum()),
+                    float(x[k:].sum()), float(x.size - k)]
+        else:
+            out += [0.0, 0.0, 0.0, 0.0]
+    return np.array(out)
+
+
+def _lags_first(state: Any, part: Any, arg: Any, k0: int, block: int) -> list[np.ndarray]:
+    """A run's residuals' sums, sizes, sums of squares and first block of lags."""
+    return [np.concatenate([[float(r.sum()), float(r.size), float(r @ r)],
+                            _raw_lags(r, range(k0, k0 + block))]) for r in part(state, arg)]
+
+
+def _lags_block(state: Any, part: Any, arg: Any, live: Sequence[bool], k0: int,
+                block: int) -> list[np.ndarray]:
+    """A run's residuals' next block of lags (zeros for those done)."""
+    return [_raw_lags(r, range(k0, k0 + block)) if ok else np.zeros(4 * block)
+            for r, ok in zip(part(state, arg), live, strict=True)]
 
 
 def _both(a: bool, b: bool) -> bool:
