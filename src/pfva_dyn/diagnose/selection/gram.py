@@ -385,13 +385,14 @@ class GramSolver:
     def _solve(self, keys: Sequence[str], *, full: bool = True) -> _Fit:
         """Weighted LS on the train part for the columns of ``keys`` (truncated if collinear)."""
         idx = self._idx(keys)
-        if idx.size == 0:
-            rt = self._r0[self.run_.train]
-            rh = self._r0[self.run_.held]
-            ms = self._mean_squares([rt, rh])
+        if idx.size == 0:   # the baseline: its residual's sums over the runs
+            (st, nt), (sh, nh), c2t, c2h = self._runs.reduce(_baseline_sums, self._fl,
+                                                             self._fl_held)
+            ws = self.run_.white_step
             return _Fit([], np.zeros(0), np.zeros(0), self._ct, self._ch,
-                        float(np.sqrt(ms[0])), float(np.sqrt(ms[1])), 1.0,
-                        False, 0, self._chi2(rt), self._chi2(rh, self._fl_held))
+                        float(np.sqrt(float(st / nt) if nt else math.nan)),
+                        float(np.sqrt(float(sh / nh) if nh else math.nan)), 1.0,
+                        False, 0, c2t / ws, c2h / ws)
         A = self._At[np.ix_(idx, idx)]
         b = self._bt[idx]
         # the same keys on the same Grams solve alike: kept until the Grams change (the
@@ -606,6 +607,16 @@ def _lags_block(state: Any, part: Any, arg: Any, live: Sequence[bool], k0: int,
     """A run's residuals' next block of lags (zeros for those done)."""
     return [_raw_lags(r, range(k0, k0 + block)) if ok else np.zeros(4 * block)
             for r, ok in zip(part(state, arg), live, strict=True)]
+
+
+def _baseline_sums(ident: Any, fl: np.ndarray, fl_held: np.ndarray) -> list[Any]:
+    """A run's baseline residual's (sum of squares, samples) of the training and the
+    held-out part, and their (m,) sums of squares in floors (of the training part's floor
+    and the held-out part's)."""
+    run, r0 = ident.run_, ident._r0
+    rt, rh = r0[run.train], r0[run.held]
+    return [*_squares_part(None, [rt, rh]), _chi2_part(None, rt, fl),
+            _chi2_part(None, rh, fl_held)]
 
 
 def _both(a: bool, b: bool) -> bool:
