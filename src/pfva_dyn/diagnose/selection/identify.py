@@ -240,9 +240,9 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
             self.noise_floor_ = noise_floor(run, self.robot)
             self._fl_rows = rows_floor(self.noise_floor_, run)  # (N, m_c): per segment
         else:   # each run its own floor, pooled over the runs
-            own = own_floor(run, self.robot)
-            self.noise_floor_ = pool_floors(self._gather(own))
-            self._fl_rows = run_rows_floor(self.noise_floor_, own)
+            owns = self._runs.map(_own_floor, self.robot)
+            self.noise_floor_ = pool_floors(owns)
+            self._fl_rows = run_rows_floor(self.noise_floor_, owns[self._run_index()])
         fl = self.noise_floor_["values"]
         self._fl = fl
         flh = self._fl_rows[run.held]   # the held-out rows' floor (pooled over runs)
@@ -250,16 +250,15 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
             self._fl_held = (fl if flh.size == 0 else flh[0] if np.all(flh == flh[0])
                              else np.sqrt(np.mean(flh**2, axis=0)))
         else:
-            s2 = self._sum(np.sum(flh**2, axis=0))
+            s2 = self._runs.reduce(_held_floor_squares)
             self._fl_held = fl if nh == 0 else np.sqrt(s2 / nh)
         if self.weighting == "noise":
             w = 1.0 / fl
         elif self.weighting == "fit":
-            yt = y[run.train]
             if not several:
-                sd = np.std(yt, axis=0)
+                sd = np.std(y[run.train], axis=0)
             else:
-                s1, s2 = self._sum([yt.sum(axis=0), (yt**2).sum(axis=0)])
+                s1, s2 = self._runs.reduce(_train_torque_sums)
                 sd = np.sqrt(np.maximum(s2 / max(nt, 1) - (s1 / max(nt, 1)) ** 2, 0.0))
             w = 1.0 / np.where(sd > 0, sd, 1.0)
         else:
@@ -715,6 +714,22 @@ def _counts(ident: Identifier) -> list[int]:
     """A run's training, held-out and fitting-grid samples."""
     run = ident.run_
     return [int(run.train.sum()), int(run.held.sum()), int(run.fit_index.size)]
+
+
+def _own_floor(ident: Identifier, robot: PFVARobot) -> tuple[str, int, int, dict[str, Any]]:
+    """A run's own noise floor (:func:`~.states.noise.own_floor`)."""
+    return own_floor(ident.run_, robot)
+
+
+def _held_floor_squares(ident: Identifier) -> np.ndarray:
+    """A run's (m,) sums of its held-out rows' squared floors."""
+    return np.sum(ident._fl_rows[ident.run_.held] ** 2, axis=0)
+
+
+def _train_torque_sums(ident: Identifier) -> list[np.ndarray]:
+    """A run's (m,) sums of its training torques and of their squares."""
+    yt = ident.run_.tau_fit[ident.run_.train]
+    return [yt.sum(axis=0), (yt**2).sum(axis=0)]
 
 
 def _rung_part(ident: Identifier, keys: Sequence[str], theta: np.ndarray
