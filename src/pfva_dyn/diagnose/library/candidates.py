@@ -590,16 +590,15 @@ class CandidateBuilder(SwitchColumns):
         """Kinematic fit θ = Σ g_k φ_k + c where an output encoder exists."""
         run, tr = self.run_, robot.transmission
         for i, j in enumerate(tr.joint_names):
-            thm = run.theta_meas[:, i]
             if (not isinstance(tr.specs[j], PFVA) or j in run.cmap.kinematic
-                    or not self._all(bool(np.all(np.isfinite(thm))))):
+                    or self._reduce(_encoder_gaps, i)):
                 continue
             kv, kf = run.cmap.input_of(j, "va"), run.cmap.input_of(j, "fa")
-            A = np.column_stack([run.phi[:, kv], run.phi[:, kf], np.ones_like(thm)])
-            (th_,), (sse,) = self._lstsq_sse([A], thm)
-            n_all = int(self._sum(int(thm.size)))
+            (th_,), (sse,) = self._lstsq_of(_ratio_xy, i, kv, kf)
+            n_all, AtA, before = self._reduce(_ratio_sums, i, kv, kf, tr.G[i], tr.offset[i])
+            n_all = int(n_all)
             s2 = sse / max(1, n_all - 3)
-            cov = s2 * np.linalg.inv(self._sum(A.T @ A))
+            cov = s2 * np.linalg.inv(AtA)
             for kk, col in ((kv, 0), (kf, 1)):
                 g0 = tr.g[kk]
                 f = float(th_[col] / g0)
@@ -610,8 +609,8 @@ class CandidateBuilder(SwitchColumns):
                                   extra={"factor": f, "std": sd,
                                          "channel": run.cmap.channel_of(j, role),
                                          "kinematic_rms_before": float(np.sqrt(
-                                             self._mean_squares([thm - run.phi @ tr.G[i]
-                                                                 - tr.offset[i]])[0])),
+                                             float(before[0] / before[1]) if before[1]
+                                             else math.nan)),
                                          "kinematic_rms_after": float(np.sqrt(sse / n_all))}))
 
     def _stribeck_sd(self, key: str, f: Any, sd_lin: np.ndarray) -> np.ndarray:
@@ -718,3 +717,25 @@ def _cores() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:   # not on Linux
         return os.cpu_count() or 1
+
+
+# ---------------------------------------------------------------------------- per-run parts
+def _encoder_gaps(host: Any, i: int) -> int:
+    """1 when the run's output encoder ``i`` has a sample that is not finite, else 0."""
+    return int(not np.all(np.isfinite(host.run_.theta_meas[:, i])))
+
+
+def _ratio_xy(host: Any, i: int, kv: int, kf: int) -> tuple[list[np.ndarray], np.ndarray]:
+    """A run's kinematic fit of encoder ``i`` on its inputs' angles ``kv``, ``kf`` and 1."""
+    run = host.run_
+    thm = run.theta_meas[:, i]
+    return [np.column_stack([run.phi[:, kv], run.phi[:, kf], np.ones_like(thm)])], thm
+
+
+def _ratio_sums(host: Any, i: int, kv: int, kf: int, g: np.ndarray, offset: float
+                ) -> list[Any]:
+    """A run's samples, AᵀA of :func:`_ratio_xy` and (sum of squares, samples) of its encoder
+    against the model's kinematics ``φ g + offset``."""
+    (A,), thm = _ratio_xy(host, i, kv, kf)
+    e = thm - host.run_.phi @ g - offset
+    return [int(thm.size), A.T @ A, np.array([float(np.sum(e**2)), e.size])]

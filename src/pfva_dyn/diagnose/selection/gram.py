@@ -442,6 +442,16 @@ class GramSolver:
 
         return CommRuns(self.comm, self)
 
+    def _reduce(self, fn: Any, *args: Any) -> Any:
+        """``fn(state, *args)`` of every run's state, summed over the runs."""
+        return self._runs.reduce(fn, *args)
+
+    def _lstsq_of(self, fn: Any, *args: Any, sse: bool = True
+                  ) -> tuple[list[np.ndarray], list[float]]:
+        """Least squares of the runs' ``(Xs, y) = fn(state, *args)`` stacked
+        (:func:`~.stats.lstsq_sets`)."""
+        return lstsq_sets(self._runs, fn, *args, sse=sse)
+
     def _sum(self, x: Any) -> Any:
         """``x``, this run's (a pytree of arrays and numbers), summed over the runs."""
         return self._runs.reduce(_given, x)
