@@ -211,23 +211,17 @@ def span(runs: Runs, fn: Callable[..., Any], *args: Any) -> float:
     return float(hi + neg_lo)
 
 
-def _normal(state: Any, fn: Callable[..., Any], args: tuple[Any, ...]) -> list[Any]:
+def _one_set(state: Any, fn: Callable[..., Any], args: tuple[Any, ...]
+             ) -> tuple[list[np.ndarray], np.ndarray]:
     X, y = fn(state, *args)
-    return [X.T @ X, X.T @ y]
-
-
-def _sse(state: Any, fn: Callable[..., Any], args: tuple[Any, ...], th: np.ndarray) -> float:
-    X, y = fn(state, *args)
-    e = y - X @ th
-    return float(e @ e)
+    return [X], y
 
 
 def lstsq(runs: Runs, fn: Callable[..., Any], *args: Any) -> tuple[np.ndarray, float]:
     """Least squares of the runs' ``(X, y) = fn(state, *args)`` stacked: (θ, the residual sum
-    of squares). θ from the column-scaled normal equations summed over the runs, then the
-    residuals' sums of squares, each run's own (two rounds)."""
-    th = scaled_solve(*runs.reduce(_normal, fn, args))
-    return th, float(runs.reduce(_sse, fn, args, th))
+    of squares); :func:`lstsq_sets` of one column set."""
+    (th,), (sse,) = lstsq_sets(runs, _one_set, fn, args)
+    return th, float(sse)
 
 
 def _normals(state: Any, fn: Callable[..., Any], args: tuple[Any, ...]) -> list[Any]:
