@@ -1,4 +1,4 @@
-"""Communicators for ranks in lockstep (pfva_dyn.diagnose.selection.comm): serial, threads, Dask.
+"""Communicators for ranks in lockstep (pfva_dyn.diagnose.selection.comm): threads, Dask.
 
 The sums are checked bit for bit against an explicit left fold in rank order, with the ranks
 made to arrive in other orders (sleeps); a case whose float sum depends on the order
@@ -20,7 +20,13 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 from numpy.testing import assert_array_equal
 
-from pfva_dyn.diagnose.selection.comm import DaskReducer, LockstepError, SerialComm, thread_group
+from pfva_dyn.diagnose.selection.comm import (
+    CommRuns,
+    DaskReducer,
+    LockstepError,
+    thread_group,
+)
+from pfva_dyn.diagnose.selection.stats import LocalRuns
 
 # ------------------------------------------------------------------------------- helpers
 
@@ -131,25 +137,6 @@ def rank_trees(draw, size=3):
     return [_value(draw, spec) for _ in range(size)]
 
 
-# ------------------------------------------------------------------------------- serial
-
-
-def test_serial_comm_returns_the_object_itself():
-    c = SerialComm()
-    x = {"G": np.arange(6.0).reshape(2, 3), "n": 3, "s": [np.float32(1.5), None]}
-    assert (c.rank, c.size) == (0, 1)
-    assert c.allreduce("gram", x) is x
-    assert c.allreduce("gram", x, op="max") is x
-    g = c.allgather("runs", x)
-    assert g == [x] and g[0] is x
-    with pytest.raises(TypeError, match=r"x\['s'\]\[0\]"):     # names the bad leaf
-        c.allreduce("bad", {"s": ["text"]})
-    with pytest.raises(LockstepError, match="rank 0 failed"):      # the comm is dead now
-        c.allreduce("gram", x)
-    with pytest.raises(ValueError, match="'mean'"):
-        SerialComm().allreduce("bad", 1.0, op="mean")
-
-
 # ------------------------------------------------------------------------------- threads
 
 
@@ -173,6 +160,27 @@ def test_thread_sum_order_matters_and_is_rank_order():
                         delays)
         for r in range(3):
             assert out[r]["v"][0] == 0.0              # ((1e16 + 1) - 1e16)
+
+
+def _part(state, k):
+    return [state * k, np.full(2, state)]
+
+
+def test_comm_runs_fold_like_local_runs_bit_for_bit():
+    # the ranks' Runs (transitional) fold the parts in run order, as LocalRuns: the sum
+    # 1e16 + 1 - 1e16 depends on the order, so another order would give another number
+    states = [1e16, 1.0, -1e16, 3.0]
+    ref = LocalRuns(states)
+    out = run_ranks([c for c in thread_group(4)],
+                    lambda c: (CommRuns(c, states[c.rank]).reduce(_part, 2.0),
+                               CommRuns(c, states[c.rank]).map(_part, 1.0), len(CommRuns(c, 0)),
+                               CommRuns(c, 0).index),
+                    delays=[0.05, 0.0, 0.02, 0.01])
+    want = ref.reduce(_part, 2.0)
+    for r, (red, gathered, n, idx) in enumerate(out):
+        assert red[0] == want[0] == (2e16 + 2.0 - 2e16) + 6.0
+        assert_array_equal(red[1], want[1])
+        assert [g[0] for g in gathered] == states and (n, idx) == (4, r)
 
 
 def test_thread_max_min_any_all_and_private_copies():

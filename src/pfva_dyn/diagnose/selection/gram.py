@@ -25,6 +25,8 @@ from typing import Any
 
 import numpy as np
 
+from .stats import LocalRuns, Runs, any_of, lstsq_sets, quantile, union_gram
+
 #: Bytes of one channel's columns formed at once, by fitting-grid pieces, for its Grams and
 #: cross products (a long run's channel with the link-level candidates has hundreds).
 GRAM_BYTES = 1 << 25
@@ -51,7 +53,7 @@ class _Fit:
 
 class GramSolver:
     """Mixin of :class:`~.identify.Identifier`: the stacked columns, Grams and solves, and
-    the sums over the ranks of several runs (:attr:`comm`, :mod:`~.shards`)."""
+    the sums over the runs fitted together (:attr:`_runs`, :mod:`~.stats`)."""
 
     comm: Any
     _counts: dict[str, int]
@@ -72,7 +74,7 @@ class GramSolver:
         run = self.run_
         if channels is not None:
             ks = [int(k) for k in channels]
-            for k, parts in zip(ks, self._channel_parts(ks)):
+            for k, parts in zip(ks, self._channel_parts(ks)[0]):
                 self._add_gram(k, self._pc[k], -1.0)   # out with the old columns' Grams
                 self._pc[k] = self._add_gram(k, parts, 1.0)
             return
@@ -92,7 +94,6 @@ class GramSolver:
         self._touching = touching
         r0 = run.tau_fit - self._base_fit
         self._r0 = r0
-        t, h = run.train, run.held
         p = off
         self._At, self._bt = np.zeros((p, p)), np.zeros(p)
         self._Ah, self._bh = np.zeros((p, p)), np.zeros(p)
@@ -100,69 +101,21 @@ class GramSolver:
         # on one): per channel (nz, XᵀX, Xᵀr0, r0ᵀr0) for train and held-out, unweighted;
         # the weighted totals are their sums. Only one channel's columns at a time.
         self._pc: list[tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]]] = []
-        tot = [float(np.sum((r0[t] * self.w_[None, :]) ** 2)),
-               float(np.sum((r0[h] * self.w_[None, :]) ** 2))]
-        for k, parts in enumerate(self._channel_parts(range(m), tot)):
-            self._pc.append(self._add_gram(k, parts, 1.0))
+        parts, tot = self._channel_parts(range(m), totals=True)
+        for k, part in enumerate(parts):
+            self._pc.append(self._add_gram(k, part, 1.0))
         self._ct, self._ch = tot
 
-    def _channel_parts(self, ks: Sequence[int], extra: Any = None
-                       ) -> list[tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]]]:
+    def _channel_parts(self, ks: Sequence[int], totals: bool = False
+                       ) -> tuple[list[tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]]],
+                                  list[float] | None]:
         """(nz, (XᵀX, Xᵀr0, r0ᵀr0) train, held-out) of the channels ``ks`` on their columns
-        that are not zero (of every rank's run, :attr:`comm`), summed over the ranks; ``extra``
-        (a list of numbers) is summed along, in place."""
-        run, r0 = self.run_, self._r0
-        local = []
-        for k in ks:
-            at = self._pieces(self._width(int(k)))
-            if len(at) == 1:   # on the non-zero columns
-                Xs, gidx = self._channel_columns(int(k))
-                nzm = np.any(Xs != 0, axis=0)
-                Xs = Xs[:, nzm]
-                parts = []
-                for part in (run.train, run.held):
-                    Xp, rp = Xs[part], r0[part, int(k)]
-                    parts.append((Xp.T @ Xp, Xp.T @ rp, float(rp @ rp)))
-            else:   # summed over the pieces on every column, then the non-zero ones kept
-                acc: list[list[Any]] = []
-                for r in at:
-                    Xs, gidx = self._channel_columns(int(k), at=r)
-                    if not acc:
-                        q = Xs.shape[1]
-                        nzm = np.zeros(q, dtype=bool)
-                        acc = [[np.zeros((q, q)), np.zeros(q), 0.0] for _ in range(2)]
-                    nzm |= np.any(Xs != 0, axis=0)
-                    for a, part in zip(acc, (run.train[r], run.held[r])):
-                        Xp, rp = Xs[part], r0[r][part, int(k)]
-                        a[0] += Xp.T @ Xp
-                        a[1] += Xp.T @ rp
-                        a[2] += float(rp @ rp)
-                    del Xs
-                ix = np.ix_(nzm, nzm)
-                parts = [(G[ix], g[nzm], c) for G, g, c in acc]
-            local.append((nzm, gidx, parts))
-        if self.comm.size == 1:
-            out = [(gidx[nzm], parts[0], parts[1]) for nzm, gidx, parts in local]
-            return out
-        # a column zero on this rank's run adds nothing to its Grams: the local Grams on the
-        # columns not zero on every rank's run, zero where they are zero here
-        nzs = self.comm.allreduce("gram.nz", [nzm for nzm, _, _ in local], "any")
-        mine = []
-        for (nzm, _, parts), nz in zip(local, nzs):
-            pos = np.flatnonzero(nzm[nz])        # this rank's columns among the global ones
-            q = int(nz.sum())
-            emb = []
-            for G, g, c in parts:
-                G2, g2 = np.zeros((q, q)), np.zeros(q)
-                G2[np.ix_(pos, pos)] = G
-                g2[pos] = g
-                emb.append((G2, g2, c))
-            mine.append(emb)
-        tot = self.comm.allreduce("gram.parts", (mine, list(extra or [])))
-        if extra is not None:
-            extra[:] = tot[1]
-        return [(gidx[nz], parts[0], parts[1])
-                for (_, gidx, _), nz, parts in zip(local, nzs, tot[0])]
+        that are not zero (on any run), summed over the runs (:attr:`_runs`; a column zero
+        on a run adds nothing to its Grams, :func:`_union_channels`); with ``totals``, and
+        the weighted r0ᵀr0 of the training and the held-out part (else None)."""
+        parts, tot = self._runs.reduce(_channel_grams, [int(k) for k in ks], bool(totals),
+                                       combine=_union_channels)
+        return [(gidx[nz], pt, ph) for gidx, nz, pt, ph in parts], tot
 
     def _add_gram(self, k: int, parts: tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]],
                   sign: float) -> tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]]:
@@ -245,7 +198,7 @@ class GramSolver:
                 acc = x if acc is None else acc + x
             if acc is not None:
                 out[pos[gidx]] += self.w_[k] ** 2 * acc
-        return self.comm.allreduce("cross", out)
+        return self._sum(out)
 
     def _gram_solve(self, A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
         """θ of the normal equations ``A θ = b``, column-scaled and truncated where the
@@ -334,9 +287,7 @@ class GramSolver:
         got = [memo.get((tuple(keys), int(k))) for k in channels]
         if all(g is not None and np.array_equal(g[0], theta) for g in got):
             return {int(k): g[1] for k, g in zip(channels, got)}   # (fetched with others)
-        tr = self.run_.train
-        r = self._columns_times(keys, theta, channels=channels)
-        nus = self._inflations([self._r0[tr, k] - r[tr, k] for k in channels])
+        nus = self._inflations(fits=[(tuple(keys), theta, [int(k) for k in channels])])
         return {int(k): nu for k, nu in zip(channels, nus)}
 
     def _fetch_inflations(self, keysets: Sequence[Sequence[str]], group: int = 16) -> None:
@@ -346,52 +297,40 @@ class GramSolver:
         (the same numbers: each residual's own inflation)."""
         memo: dict[tuple[tuple[str, ...], int], tuple[np.ndarray, float]] = {}
         self._nu_memo = memo
-        tr = self.run_.train
         for i in range(0, len(keysets), group):
             want: list[tuple[tuple[str, ...], int, np.ndarray]] = []
-            vecs = []
+            fits = []
             for ks in keysets[i: i + group]:
                 if not len(ks):
                     continue
                 f = self._solve(ks, full=False)
                 touched = sorted({int(ch) for k in ks for ch in self.candidates_[k].channels})
-                r = self._columns_times(ks, f.theta, channels=touched)
-                for k in touched:
-                    want.append((tuple(ks), k, f.theta))
-                    vecs.append(self._r0[tr, k] - r[tr, k])
-            for (ks, k, th), nu in zip(want, self._inflations(vecs)):
+                fits.append((tuple(ks), f.theta, touched))
+                want += [(tuple(ks), k, f.theta) for k in touched]
+            for (ks, k, th), nu in zip(want, self._inflations(fits=fits)):
                 memo[(ks, k)] = (th, nu)
 
-    def _inflations(self, rs: Sequence[np.ndarray], lags: int = 50) -> list[float]:
-        """:meth:`_inflation` of each residual of ``rs``, over every rank's samples (each
-        rank's run is one residual: lag products are summed within the runs, with the mean of
-        all of them)."""
-        if self.comm.size == 1:
-            return [self._inflation(r, lags) for r in rs]
+    def _inflations(self, rs: Sequence[np.ndarray] | None = None, *,
+                    fits: Sequence[tuple[tuple[str, ...], np.ndarray, Sequence[int]]]
+                    | None = None, lags: int = 50) -> list[float]:
+        """:meth:`_inflation` of each residual over every run's samples (each run's is one
+        residual: lag products are summed within the runs, with the mean of all of them):
+        of this run's residuals ``rs``, or of the training residuals on the channels of each
+        fit of ``fits`` ((keys, θ, channels), computed from each run's state)."""
+        part, arg = (_given, rs) if fits is None else (_fit_residuals, fits)
+        if len(self._runs) == 1:   # its own autocorrelation, at once
+            return [self._inflation(r, lags) for r in self._runs.map(part, arg)[0]]
         # one exchange per block of lags: the raw lag products and the sums their centring
         # needs (Σ (x_t − μ)(x_t+k − μ) = Σ x_t x_t+k − μ (A_k + B_k) + n_k μ², A_k and B_k
         # the sums of the first and the last n_k = n − k samples), the mean with the first
         k0, block = 1, 8   # (the sum stops at the first ρ ≤ 0.05)
-
-        def raw(x: np.ndarray, ks: range) -> np.ndarray:
-            out = []
-            for k in ks:
-                if k < x.size:
-                    out += [float(x[: x.size - k] @ x[k:]), float(x[: x.size - k].sum()),
-                            float(x[k:].sum()), float(x.size - k)]
-                else:
-                    out += [0.0, 0.0, 0.0, 0.0]
-            return np.array(out)
-
-        first = self.comm.allreduce("inflation", [np.concatenate(
-            [[float(r.sum()), float(r.size), float(r @ r)], raw(r, range(k0, k0 + block))])
-            for r in rs])
+        first = self._runs.reduce(_lags_first, part, arg, k0, block)
         n = [float(f[1]) for f in first]
         mu = [float(f[0]) / m if m else 0.0 for f, m in zip(first, n)]
         c0 = [float(f[2]) - m * u * u for f, m, u in zip(first, n, mu)]
         Ls = [max(1, min(lags, int(m) - 1)) for m in n]
         live = [m >= 4 and d > 0 for m, d in zip(n, c0)]
-        acc = [0.0] * len(rs)
+        acc = [0.0] * len(first)
         sums = [f[3:] for f in first]
         while True:
             for i, cs in enumerate(sums):
@@ -412,9 +351,7 @@ class GramSolver:
             k0 += block
             if not any(live):
                 break
-            sums = self.comm.allreduce("inflation.lags", [
-                raw(r, range(k0, k0 + block)) if ok else np.zeros(4 * block)
-                for r, ok in zip(rs, live)])
+            sums = self._runs.reduce(_lags_block, part, arg, live, k0, block)
         return [1.0 + 2.0 * a for a in acc]
 
     def _meat(self, keys: Sequence[str], idx: np.ndarray, theta: np.ndarray,
@@ -448,13 +385,14 @@ class GramSolver:
     def _solve(self, keys: Sequence[str], *, full: bool = True) -> _Fit:
         """Weighted LS on the train part for the columns of ``keys`` (truncated if collinear)."""
         idx = self._idx(keys)
-        if idx.size == 0:
-            rt = self._r0[self.run_.train]
-            rh = self._r0[self.run_.held]
-            ms = self._mean_squares([rt, rh])
+        if idx.size == 0:   # the baseline: its residual's sums over the runs
+            (st, nt), (sh, nh), c2t, c2h = self._runs.reduce(_baseline_sums, self._fl,
+                                                             self._fl_held)
+            ws = self.run_.white_step
             return _Fit([], np.zeros(0), np.zeros(0), self._ct, self._ch,
-                        float(np.sqrt(ms[0])), float(np.sqrt(ms[1])), 1.0,
-                        False, 0, self._chi2(rt), self._chi2(rh, self._fl_held))
+                        float(np.sqrt(float(st / nt) if nt else math.nan)),
+                        float(np.sqrt(float(sh / nh) if nh else math.nan)), 1.0,
+                        False, 0, c2t / ws, c2h / ws)
         A = self._At[np.ix_(idx, idx)]
         b = self._bt[idx]
         # the same keys on the same Grams solve alike: kept until the Grams change (the
@@ -493,74 +431,73 @@ class GramSolver:
                     math.sqrt(st.sum() / max(nt * m, 1)), math.sqrt(sh.sum() / max(nh * m, 1)),
                     cond, bool((~keep).any()), int((~keep).sum()), c2t, c2h)
 
-    # ------------------------------------------------------------------ sums over the ranks
+    # ------------------------------------------------------------------ sums over the runs
+    @property
+    def _runs(self) -> Runs:
+        """This run among the runs fitted together, as :class:`~.stats.Runs` (its state:
+        this Identifier); one run: :class:`~.stats.LocalRuns`."""
+        if self.comm is None:   # (the ranks' comm: transitional)
+            return LocalRuns([self])
+        from .comm import CommRuns
+
+        return CommRuns(self.comm, self)
+
+    def _reduce(self, fn: Any, *args: Any) -> Any:
+        """``fn(state, *args)`` of every run's state, summed over the runs."""
+        return self._runs.reduce(fn, *args)
+
+    def _lstsq_of(self, fn: Any, *args: Any, sse: bool = True
+                  ) -> tuple[list[np.ndarray], list[float]]:
+        """Least squares of the runs' ``(Xs, y) = fn(state, *args)`` stacked
+        (:func:`~.stats.lstsq_sets`)."""
+        return lstsq_sets(self._runs, fn, *args, sse=sse)
+
+    def _sum(self, x: Any) -> Any:
+        """``x``, this run's (a pytree of arrays and numbers), summed over the runs."""
+        return self._runs.reduce(_given, x)
+
+    def _any(self, x: Any) -> Any:
+        """``x``, this run's flags (a bool, array or list of them), or-ed over the runs."""
+        return self._runs.reduce(_given, x, combine=any_of)
+
+    def _all(self, x: bool) -> bool:
+        """``x``, this run's flag, and-ed over the runs."""
+        return bool(self._runs.reduce(_given, bool(x), combine=_both))
+
+    def _gather(self, x: Any) -> list[Any]:
+        """``x`` of every run, in run order."""
+        return self._runs.map(_given, x)
+
+    def _run_index(self) -> int:
+        """This run's place among the runs (0 for one run)."""
+        return int(getattr(self._runs, "index", 0))
+
     def _span(self, x: np.ndarray) -> float:
-        """max − min of ``x`` over every rank's run (:attr:`comm`; a column of a file read in
-        pieces, :func:`~pfva_dyn._scratch.pieces`)."""
-        from ..._scratch import pieces
+        """max − min of ``x`` over every run (a column of a file read in pieces,
+        :func:`~pfva_dyn._scratch.pieces`)."""
+        hi, neg_lo = self._runs.reduce(_extremes, x, combine=np.maximum)
+        return float(hi + neg_lo)
 
-        mx, mn = -np.inf, np.inf
-        for r in pieces(x) if x.size else [slice(None)]:   # (empty: np.max's error)
-            mx, mn = np.maximum(mx, np.max(x[r])), np.minimum(mn, np.min(x[r]))
-        mx, mn = float(mx), float(mn)
-        hi, lo = self.comm.allreduce("span.max", mx, "max"), \
-            self.comm.allreduce("span.min", mn, "min")
-        return float(hi - lo)
+    def _quantile(self, x: np.ndarray, q: float) -> float:
+        """``np.quantile(x, q)`` of ``x`` over every run (exact, :func:`~.stats.quantile`)."""
+        return quantile(self._runs, _given, q, x)
 
-    def _quantile(self, x: np.ndarray, q: float, overwrite: bool = False) -> float:
-        """``np.quantile(x, q)`` of ``x`` over every rank's run (exact: the order statistics
-        it interpolates are gathered, the top ``n (1 − q)`` values of each rank);
-        ``overwrite``: ``x`` (a float array of this call's own) may be reordered in place
-        instead of copied (a long run's column)."""
-        if self.comm.size == 1:
-            return float(np.quantile(x, q, overwrite_input=overwrite))
-        n = int(self.comm.allreduce("quantile.n", int(x.size)))
-        h = (n - 1) * q
-        lo = int(math.floor(h))
-        k = n - lo
-        if overwrite and x.dtype == np.float64 and x.ndim == 1:
-            x.sort()
-            top = x[-k:].copy()
-        else:
-            top = np.sort(np.asarray(x, float).ravel())[-k:]
-        s = np.sort(np.concatenate(self.comm.allgather("quantile.top", top)))[-k:]
-        a, b = float(s[0]), float(s[min(1, k - 1)])
-        t = h - lo
-        return a + (b - a) * t if t < 0.5 else b - (b - a) * (1.0 - t)
-
-    def _lstsq_sse(self, tag: str, Xs: Sequence[np.ndarray], y: np.ndarray, *,
+    def _lstsq_sse(self, Xs: Sequence[np.ndarray], y: np.ndarray, *,
                    sse: bool = True) -> tuple[list[np.ndarray], list[float]]:
-        """Least squares of ``y`` on each of the column sets ``Xs`` over every rank's run:
-        (θ of each, the residual sums of squares of each, summed over the ranks; empty when
-        ``sse`` is False). One rank: ``np.linalg.lstsq``; several: the column-scaled normal
-        equations, summed over the ranks."""
-        if self.comm.size == 1:
-            ths = [np.linalg.lstsq(X, y, rcond=None)[0] for X in Xs]
-        else:
-            grams = self.comm.allreduce(tag + ".gram", [(X.T @ X, X.T @ y) for X in Xs])
-            ths = []
-            for A, b in grams:
-                d = np.sqrt(np.diag(A))
-                d = np.where(d > 0, d, 1.0)
-                ths.append(np.linalg.lstsq(A / np.outer(d, d), b / d, rcond=None)[0] / d)
-        if not sse:
-            return ths, []
-        out = []
-        for X, th in zip(Xs, ths):
-            e = y - X @ th
-            out.append(float(e @ e))
-        return ths, list(self.comm.allreduce(tag + ".sse", out))
+        """Least squares of ``y`` on each of the column sets ``Xs`` over every run: (θ of
+        each, the residual sums of squares of each; empty when ``sse`` is False), see
+        :func:`~.stats.lstsq_sets`."""
+        return lstsq_sets(self._runs, _given_sets, Xs, y, sse=sse)
 
     def _chi2(self, r: np.ndarray, floor: np.ndarray | None = None) -> np.ndarray:
         """Noise-weighted sum of squares per channel in effective samples, (m,); ``floor``
         default the training part's (a separate validation run has its own)."""
         fl = self._fl if floor is None else floor
-        return self.comm.allreduce("chi2", np.sum((r / fl) ** 2, axis=0)) / self.run_.white_step
+        return self._runs.reduce(_chi2_part, r, fl) / self.run_.white_step
 
     def _mean_squares(self, rs: Sequence[np.ndarray]) -> list[float]:
-        """The mean squares of the arrays ``rs`` over every rank's samples (0 when empty)."""
-        tot = self.comm.allreduce("mean_squares",
-                                  [np.array([float(np.sum(r**2)), r.size]) for r in rs])
+        """The mean squares of the arrays ``rs`` over every run's samples (0 when empty)."""
+        tot = self._runs.reduce(_squares_part, rs)
         return [float(a / n) if n else math.nan for a, n in tot]
 
     def _collinear_with(self, key: str, others: Sequence[str]) -> list[str]:
@@ -581,3 +518,137 @@ class GramSolver:
                 out.append(o)
         return out
 
+
+
+# ---------------------------------------------------------------------------- per-run parts
+# (transitional: the caller's arrays of this run, until the parts are computed from the
+# runs' states where they live)
+def _given(_state: Any, x: Any) -> Any:
+    return x
+
+
+def _channel_grams(ident: Any, ks: Sequence[int], totals: bool
+                   ) -> tuple[list[tuple[Any, ...]], list[float] | None]:
+    """A run's part of :meth:`GramSolver._channel_parts`: per channel of ``ks`` (its columns'
+    global indices, the mask of those not zero on this run, (XᵀX, Xᵀr0, r0ᵀr0) of the
+    training and the held-out part on them), and the weighted r0ᵀr0 of both parts."""
+    run, r0 = ident.run_, ident._r0
+    out = []
+    for k in ks:
+        at = ident._pieces(ident._width(int(k)))
+        if len(at) == 1:   # on the non-zero columns
+            Xs, gidx = ident._channel_columns(int(k))
+            nzm = np.any(Xs != 0, axis=0)
+            Xs = Xs[:, nzm]
+            parts = []
+            for part in (run.train, run.held):
+                Xp, rp = Xs[part], r0[part, int(k)]
+                parts.append((Xp.T @ Xp, Xp.T @ rp, float(rp @ rp)))
+        else:   # summed over the pieces on every column, then the non-zero ones kept
+            acc: list[list[Any]] = []
+            for r in at:
+                Xs, gidx = ident._channel_columns(int(k), at=r)
+                if not acc:
+                    q = Xs.shape[1]
+                    nzm = np.zeros(q, dtype=bool)
+                    acc = [[np.zeros((q, q)), np.zeros(q), 0.0] for _ in range(2)]
+                nzm |= np.any(Xs != 0, axis=0)
+                for a, part in zip(acc, (run.train[r], run.held[r])):
+                    Xp, rp = Xs[part], r0[r][part, int(k)]
+                    a[0] += Xp.T @ Xp
+                    a[1] += Xp.T @ rp
+                    a[2] += float(rp @ rp)
+                del Xs
+            ix = np.ix_(nzm, nzm)
+            parts = [(G[ix], g[nzm], c) for G, g, c in acc]
+        out.append((gidx, nzm, parts[0], parts[1]))
+    if not totals:
+        return out, None
+    w = ident.w_[None, :]
+    return out, [float(np.sum((r0[run.train] * w) ** 2)), float(np.sum((r0[run.held] * w) ** 2))]
+
+
+def _union_channels(a: tuple[list[tuple[Any, ...]], list[float] | None],
+                    b: tuple[list[tuple[Any, ...]], list[float] | None]
+                    ) -> tuple[list[tuple[Any, ...]], list[float] | None]:
+    """Two runs' :func:`_channel_grams` added, each channel's on the union of the columns not
+    zero on either (entry by entry the sum of the two, in this order: a fold of these is
+    the runs' Grams summed in run order)."""
+    out = []
+    for (gidx, nza, *pa), (_, nzb, *pb) in zip(a[0], b[0], strict=True):
+        both = [union_gram((nza, *x), (nzb, *y)) for x, y in zip(pa, pb, strict=True)]
+        out.append((gidx, both[0][0], both[0][1:], both[1][1:]))
+    tot = None if a[1] is None else [a[1][0] + b[1][0], a[1][1] + b[1][1]]
+    return out, tot
+
+
+def _fit_residuals(ident: Any, fits: Sequence[tuple[tuple[str, ...], np.ndarray,
+                                                     Sequence[int]]]) -> list[np.ndarray]:
+    """A run's training residuals of the fits ``fits`` ((keys, θ, channels)), on each fit's
+    channels in turn."""
+    tr = ident.run_.train
+    out = []
+    for keys, theta, channels in fits:
+        r = ident._columns_times(keys, theta, channels=channels)
+        out += [ident._r0[tr, k] - r[tr, k] for k in channels]
+    return out
+
+
+def _raw_lags(x: np.ndarray, ks: range) -> np.ndarray:
+    """(Σ x_t x_t+k, the sums of the first and the last n − k samples, n − k) per lag k."""
+    out = []
+    for k in ks:
+        if k < x.size:
+            out += [float(x[: x.size - k] @ x[k:]), float(x[: x.size - k].sum()),
+                    float(x[k:].sum()), float(x.size - k)]
+        else:
+            out += [0.0, 0.0, 0.0, 0.0]
+    return np.array(out)
+
+
+def _lags_first(state: Any, part: Any, arg: Any, k0: int, block: int) -> list[np.ndarray]:
+    """A run's residuals' sums, sizes, sums of squares and first block of lags."""
+    return [np.concatenate([[float(r.sum()), float(r.size), float(r @ r)],
+                            _raw_lags(r, range(k0, k0 + block))]) for r in part(state, arg)]
+
+
+def _lags_block(state: Any, part: Any, arg: Any, live: Sequence[bool], k0: int,
+                block: int) -> list[np.ndarray]:
+    """A run's residuals' next block of lags (zeros for those done)."""
+    return [_raw_lags(r, range(k0, k0 + block)) if ok else np.zeros(4 * block)
+            for r, ok in zip(part(state, arg), live, strict=True)]
+
+
+def _baseline_sums(ident: Any, fl: np.ndarray, fl_held: np.ndarray) -> list[Any]:
+    """A run's baseline residual's (sum of squares, samples) of the training and the
+    held-out part, and their (m,) sums of squares in floors (of the training part's floor
+    and the held-out part's)."""
+    run, r0 = ident.run_, ident._r0
+    rt, rh = r0[run.train], r0[run.held]
+    return [*_squares_part(None, [rt, rh]), _chi2_part(None, rt, fl),
+            _chi2_part(None, rh, fl_held)]
+
+
+def _both(a: bool, b: bool) -> bool:
+    return bool(a and b)
+
+
+def _given_sets(_state: Any, Xs: Any, y: Any) -> tuple[Any, Any]:
+    return Xs, y
+
+
+def _extremes(_state: Any, x: np.ndarray) -> np.ndarray:
+    from ..._scratch import pieces
+
+    mx, mn = -np.inf, np.inf
+    for r in pieces(x) if x.size else [slice(None)]:   # (empty: np.max's error)
+        mx, mn = np.maximum(mx, np.max(x[r])), np.minimum(mn, np.min(x[r]))
+    return np.array([float(mx), -float(mn)])
+
+
+def _chi2_part(_state: Any, r: np.ndarray, fl: np.ndarray) -> np.ndarray:
+    return np.sum((r / fl) ** 2, axis=0)
+
+
+def _squares_part(_state: Any, rs: Sequence[np.ndarray]) -> list[np.ndarray]:
+    return [np.array([float(np.sum(r**2)), r.size]) for r in rs]

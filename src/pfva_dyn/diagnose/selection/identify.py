@@ -86,11 +86,20 @@ from ..library.candidates import CandidateBuilder
 from ..library.kinds import KINDS
 from ..library.modelspec import ModelSpec, _apply_ratio, apply_effects, save_model
 from ..long.scratch import release, rows_product, take
-from ..states.noise import bias, noise_floor, rows_floor, verdict
+from ..states.noise import (
+    bias,
+    noise_floor,
+    own_floor,
+    pool_floors,
+    rows_floor,
+    run_rows_floor,
+    verdict,
+)
 from ..states.preparation import PreparedRun
 from .gram import GramSolver
 from .ranking import Ranking
 from .residuals import compare, residual_diagnostics, whiteness_all
+from .stats import fold
 
 #: Channel weightings of :class:`Identifier`.
 WEIGHTINGS: tuple[str, ...] = ("noise", "none", "fit")
@@ -155,8 +164,8 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         on it (to rounding). ``chunk_progress(done, total)``, if set, is called per chunk;
         ``stage_progress(text)``, if set, as each channel's candidate columns are started.
     comm : Comm, optional
-        The communicator of the ranks of several runs (:mod:`~.comm`, :mod:`~.shards`);
-        default one run (:class:`~.comm.SerialComm`).
+        The communicator of a rank of several runs in lockstep (:mod:`~.comm`,
+        :mod:`~.shards`; transitional); default one run, no communicator.
 
     Attributes (after :meth:`fit`)
     ------------------------------
@@ -210,10 +219,6 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         self.stop_when_white = bool(stop_when_white)
         self.efficiency = efficiency
         self.chunk = chunk
-        if comm is None:
-            from .comm import SerialComm
-
-            comm = SerialComm()
         self.comm = comm
 
     # ------------------------------------------------------------------ building
@@ -234,34 +239,32 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         self.base_robot_ = self.robot
         self.ratios_: list[RatioError] = []
         y = run.tau_fit
-        comm = self.comm
-        nt, nh = int(run.train.sum()), int(run.held.sum())
-        nt, nh, nn = comm.allreduce("counts", [nt, nh, int(run.fit_index.size)])
+        several = len(self._runs) > 1
+        nt, nh, nn = self._runs.reduce(_counts)
         self._counts = {"train": int(nt), "held": int(nh), "all": int(nn)}
-        if comm.size == 1:
+        if not several:   # (runs prepared together: their segments' floors pooled)
             self.noise_floor_ = noise_floor(run, self.robot)
             self._fl_rows = rows_floor(self.noise_floor_, run)  # (N, m_c): per segment
-        else:   # each rank's run its own floor, pooled over the runs
-            from ..states.noise import shard_floor
-
-            self.noise_floor_, self._fl_rows = shard_floor(run, self.robot, comm)
+        else:   # each run its own floor, pooled over the runs
+            owns = self._runs.map(_own_floor, self.robot)
+            self.noise_floor_ = pool_floors(owns)
+            self._fl_rows = run_rows_floor(self.noise_floor_, owns[self._run_index()])
         fl = self.noise_floor_["values"]
         self._fl = fl
         flh = self._fl_rows[run.held]   # the held-out rows' floor (pooled over runs)
-        if comm.size == 1:
+        if not several:
             self._fl_held = (fl if flh.size == 0 else flh[0] if np.all(flh == flh[0])
                              else np.sqrt(np.mean(flh**2, axis=0)))
         else:
-            s2 = comm.allreduce("floor.held", np.sum(flh**2, axis=0))
+            s2 = self._runs.reduce(_held_floor_squares)
             self._fl_held = fl if nh == 0 else np.sqrt(s2 / nh)
         if self.weighting == "noise":
             w = 1.0 / fl
         elif self.weighting == "fit":
-            yt = y[run.train]
-            if comm.size == 1:
-                sd = np.std(yt, axis=0)
+            if not several:
+                sd = np.std(y[run.train], axis=0)
             else:
-                s1, s2 = comm.allreduce("weights.fit", [yt.sum(axis=0), (yt**2).sum(axis=0)])
+                s1, s2 = self._runs.reduce(_train_torque_sums)
                 sd = np.sqrt(np.maximum(s2 / max(nt, 1) - (s1 / max(nt, 1)) ** 2, 0.0))
             w = 1.0 / np.where(sd > 0, sd, 1.0)
         else:
@@ -271,7 +274,7 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         self.added_: list[str] = []
         self.fit_ = self._solve([])
         self.rungs_ = [self._rung(None, None)]
-        if comm.size == 1:
+        if not several:
             self._diagnose_baseline(run, self._base_fit)
         self.ranking_ = self.rank()
         self.initial_ranking_ = list(self.ranking_)
@@ -397,21 +400,14 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
     def _rung(self, added: str | None, ranked: dict[str, Any] | None) -> dict[str, Any]:
         f = self.fit_
         run = self.run_
-        r = self._r0 - self._columns_times(f.keys, f.theta)
-        flr = self._fl_rows
-        comm = self.comm
-        ws = run.white_step
         # whitened by each row's floor: runs with their own noise levels are tested as one
-        # (several ranks: their runs' whiteness-grid residuals one after the other)
-        rw = (r / flr)[::ws]
-        rw = np.concatenate(comm.allgather("rung.white", rw)) if comm.size > 1 else rw
+        # (several runs: their whiteness-grid residuals one after the other)
+        parts = self._runs.map(_rung_part, f.keys, f.theta)
+        rw = np.concatenate([p[0] for p in parts])
+        S = fold([p[1] for p in parts])
         wt = whiteness_all(_Grid(run.channels), rw, null=self.noise_floor_.get("acf"))
         ch = run.channels
-        h = run.held
-        S = comm.allreduce("rung.sums", [np.sum(flr**2, axis=0), np.sum(r, axis=0),
-                                         np.sum(r**2, axis=0), np.sum(r[h] ** 2, axis=0),
-                                         float(np.sum(r**2)), float(np.sum((r / flr) ** 2)),
-                                         float(np.sum((r[h] / flr[h]) ** 2))])
+        m = len(ch)
         N, nh = self._counts["all"], self._counts["held"]
         fl = np.sqrt(S[0] / N)   # pooled over the segments (one run: the floor)
         n_eff = N / run.white_step
@@ -427,10 +423,10 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
                 "joint": ranked["joint"] if ranked else None,
                 "input": ranked["input"] if ranked else None,
                 "rms_total": f.rms_train, "rms_total_heldout": f.rms_held,
-                "rms_total_all": float(np.sqrt(S[4] / (N * r.shape[1]))),
+                "rms_total_all": float(np.sqrt(S[4] / (N * m))),
                 "rms_heldout": dict(zip(ch, rms_h.tolist())),
-                "rms_whitened": float(np.sqrt(S[5] / (N * r.shape[1]))),
-                "rms_whitened_heldout": float(np.sqrt(S[6] / (nh * r.shape[1]))),
+                "rms_whitened": float(np.sqrt(S[5] / (N * m))),
+                "rms_whitened_heldout": float(np.sqrt(S[6] / (nh * m))),
                 "floor_ratio": v["ratio"], "bias": dict(zip(ch, bi["mean"].tolist())),
                 "bias_z": dict(zip(ch, bi["z"].tolist())),
                 "white": wt["white"], "white_channels": wt["channels"],
@@ -732,3 +728,40 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         self._fitted("save")
         return save_model(path, self.model_)
 
+
+# ---------------------------------------------------------------------------- per-run parts
+def _counts(ident: Identifier) -> list[int]:
+    """A run's training, held-out and fitting-grid samples."""
+    run = ident.run_
+    return [int(run.train.sum()), int(run.held.sum()), int(run.fit_index.size)]
+
+
+def _own_floor(ident: Identifier, robot: PFVARobot) -> tuple[str, int, int, dict[str, Any]]:
+    """A run's own noise floor (:func:`~.states.noise.own_floor`)."""
+    return own_floor(ident.run_, robot)
+
+
+def _held_floor_squares(ident: Identifier) -> np.ndarray:
+    """A run's (m,) sums of its held-out rows' squared floors."""
+    return np.sum(ident._fl_rows[ident.run_.held] ** 2, axis=0)
+
+
+def _train_torque_sums(ident: Identifier) -> list[np.ndarray]:
+    """A run's (m,) sums of its training torques and of their squares."""
+    yt = ident.run_.tau_fit[ident.run_.train]
+    return [yt.sum(axis=0), (yt**2).sum(axis=0)]
+
+
+def _rung_part(ident: Identifier, keys: Sequence[str], theta: np.ndarray
+               ) -> tuple[np.ndarray, list[Any]]:
+    """A run's part of a rung of the fit ``theta`` of ``keys``: its whitened residual on the
+    whiteness grid, and its sums (floor², residual, residual², held-out residual², total
+    residual², whitened², held-out whitened²)."""
+    run = ident.run_
+    r = ident._r0 - ident._columns_times(keys, theta)
+    flr = ident._fl_rows
+    h = run.held
+    return (r / flr)[:: run.white_step], [
+        np.sum(flr**2, axis=0), np.sum(r, axis=0), np.sum(r**2, axis=0),
+        np.sum(r[h] ** 2, axis=0), float(np.sum(r**2)), float(np.sum((r / flr) ** 2)),
+        float(np.sum((r[h] / flr[h]) ** 2))]

@@ -1,0 +1,290 @@
+"""Per-run statistics combined by a reduction: several runs seen as one, wherever they live.
+
+A fit over several runs needs, at every step, a few *global* quantities: Gram sums, residual
+sums of squares, counts, lag products, the top order statistics of a quantile. Each is a sum
+(or a merge) of per-run parts, computed where the run lives and combined in run order
+(:func:`fold`, ``((p0 ∘ p1) ∘ p2) ∘ ...``), so that the result does not depend on where or in
+which order the parts were computed. (A left fold, not a pairwise tree: the same sums, bit
+for bit, as the ranks' exchanges it replaces; the Stribeck velocity's grid solves normal
+equations ill-conditioned enough that a tree's other order of four runs' sums moved its
+velocity and its fit's conditioning by 1e-10 relative.)
+
+:class:`Runs` is that interface, with two backends:
+
+* :class:`LocalRuns`: the runs' states in this process (one run: the one-run case; no Dask);
+* :class:`DaskRuns`: the runs' states as Dask futures kept on the workers; each part is a
+  task on its run's future, the fold is a chain of tasks combining two parts
+  (``client.submit``), driven from the client. A state that changes (a fitted column
+  updated) is a new future computed from the old one (:meth:`Runs.update`), so that a
+  worker lost in the middle of a fit is replaced and its runs are recomputed from their
+  lineage.
+
+Both backends fold alike, so they give the same numbers, bit for bit.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+__all__ = ["Runs", "LocalRuns", "DaskRuns", "fold", "add", "merge", "any_of", "quantile",
+           "span", "lstsq", "lstsq_sets", "gram_parts", "union_gram", "top_count", "from_top",
+           "scaled_solve"]
+
+
+def add(a: Any, b: Any) -> Any:
+    """``a + b`` leaf by leaf over nested lists, tuples and dicts (arrays, numbers; None
+    stays None)."""
+    if isinstance(a, dict):
+        return {k: add(a[k], b[k]) for k in a}
+    if isinstance(a, (list, tuple)):
+        out = [add(x, y) for x, y in zip(a, b, strict=True)]
+        return type(a)(out) if isinstance(a, tuple) else out
+    if a is None:
+        return None
+    return a + b
+
+
+def any_of(a: Any, b: Any) -> Any:
+    """Logical or leaf by leaf (boolean masks, flags)."""
+    if isinstance(a, (list, tuple)):
+        return [any_of(x, y) for x, y in zip(a, b, strict=True)]
+    return np.logical_or(a, b) if isinstance(a, np.ndarray) else bool(a or b)
+
+
+def merge(a: Sequence[Any], b: Sequence[Any]) -> list[Any]:
+    """The concatenation of two lists of per-run items (a gather, as a reduction)."""
+    return list(a) + list(b)
+
+
+def fold(parts: Sequence[Any], combine: Callable[[Any, Any], Any] = add) -> Any:
+    """Combine ``parts`` (in run order) from the left: ``((p0 ∘ p1) ∘ p2) ∘ p3`` ..."""
+    xs = list(parts)
+    if not xs:
+        raise ValueError("fold: no parts to combine (expected one per run)")
+    acc = xs[0]
+    for x in xs[1:]:
+        acc = combine(acc, x)
+    return acc
+
+
+class Runs:
+    """Several runs' states, and the statistics of them.
+
+    ``fn(state, *args)`` is called once per run, where the run lives; ``args`` are sent to
+    every run (small: parameters, a θ, the keys of a fit).
+    """
+
+    def __len__(self) -> int:
+        raise NotImplementedError
+
+    def map(self, fn: Callable[..., Any], *args: Any) -> list[Any]:
+        """``[fn(state, *args) for each run]``, brought here."""
+        raise NotImplementedError
+
+    def reduce(self, fn: Callable[..., Any], *args: Any,
+               combine: Callable[[Any, Any], Any] = add) -> Any:
+        """``fold([fn(state, *args) for each run], combine)``, computed where the runs are."""
+        raise NotImplementedError
+
+    def update(self, fn: Callable[..., Any], *args: Any) -> None:
+        """Each run's state becomes ``fn(state, *args)``, a new state: ``fn`` must not change
+        ``state`` (on Dask the old state is still what the new one is recomputed from when
+        its worker is lost)."""
+        raise NotImplementedError
+
+
+class LocalRuns(Runs):
+    """Runs in this process: a list of their states."""
+
+    def __init__(self, states: Sequence[Any]) -> None:
+        self.states = list(states)
+
+    def __len__(self) -> int:
+        return len(self.states)
+
+    def map(self, fn: Callable[..., Any], *args: Any) -> list[Any]:
+        return [fn(s, *args) for s in self.states]
+
+    def reduce(self, fn: Callable[..., Any], *args: Any,
+               combine: Callable[[Any, Any], Any] = add) -> Any:
+        return fold(self.map(fn, *args), combine)
+
+    def update(self, fn: Callable[..., Any], *args: Any) -> None:
+        self.states = self.map(fn, *args)
+
+
+class DaskRuns(Runs):
+    """Runs on a Dask cluster: a future of each run's state, kept on its worker.
+
+    Parameters
+    ----------
+    client : distributed.Client
+    futures : sequence of distributed.Future
+        Each run's state (e.g. ``client.submit(prepare_one, reader)``): read and prepared
+        where it lives.
+    """
+
+    def __init__(self, client: Any, futures: Sequence[Any]) -> None:
+        self.client = client
+        self.futures = list(futures)
+
+    def __len__(self) -> int:
+        return len(self.futures)
+
+    def _parts(self, fn: Callable[..., Any], args: tuple[Any, ...]) -> list[Any]:
+        return [self.client.submit(fn, f, *args, pure=False) for f in self.futures]
+
+    def map(self, fn: Callable[..., Any], *args: Any) -> list[Any]:
+        return self.client.gather(self._parts(fn, args))
+
+    def reduce(self, fn: Callable[..., Any], *args: Any,
+               combine: Callable[[Any, Any], Any] = add) -> Any:
+        xs = self._parts(fn, args)
+        acc = xs[0]
+        for x in xs[1:]:   # as fold(): the same numbers as LocalRuns
+            acc = self.client.submit(combine, acc, x, pure=False)
+        return acc.result()
+
+    def update(self, fn: Callable[..., Any], *args: Any) -> None:
+        self.futures = self._parts(fn, args)
+
+
+# ------------------------------------------------------------------ statistics of the runs
+# Each is a reduction of per-run parts: ``fn(state, *args)`` gives the run's array (its
+# column, its residual, its regressor and target), the part is computed where the run lives.
+
+
+def _size(state: Any, fn: Callable[..., Any], args: tuple[Any, ...]) -> int:
+    return int(np.asarray(fn(state, *args)).size)
+
+
+def _top(state: Any, fn: Callable[..., Any], args: tuple[Any, ...], k: int) -> np.ndarray:
+    x = np.asarray(fn(state, *args), float).ravel()
+    if k >= x.size:
+        return np.sort(x)
+    return np.sort(np.partition(x, x.size - k)[x.size - k:])   # (the top k, in O(n))
+
+
+def _top_merge(a: np.ndarray, b: np.ndarray, k: int) -> np.ndarray:
+    return np.sort(np.concatenate([a, b]))[-k:]
+
+
+def quantile(runs: Runs, fn: Callable[..., Any], q: float, *args: Any) -> float:
+    """``np.quantile`` of the runs' arrays ``fn(state, *args)`` put together (exact: the
+    order statistics it interpolates, the top ``n (1 − q)`` values of the runs, are merged by
+    the reduction; two rounds, the count and the tops)."""
+    n = int(runs.reduce(_size, fn, args))
+    k = top_count(n, q)
+    return from_top(runs.reduce(_top, fn, args, k, combine=functools.partial(_top_merge, k=k)),
+                    n, q)
+
+
+def top_count(n: int, q: float) -> int:
+    """How many of the largest of ``n`` values the ``q`` quantile interpolates between."""
+    return n - int(math.floor((n - 1) * q))
+
+
+def from_top(top: np.ndarray, n: int, q: float) -> float:
+    """``np.quantile`` of ``n`` values, ``q`` in [0, 1], from their ``top_count(n, q)``
+    largest (sorted): numpy's linear interpolation, in its order of operations."""
+    h = (n - 1) * q
+    lo = int(math.floor(h))
+    k = n - lo
+    a, b = float(top[-k]), float(top[-k:][min(1, k - 1)])
+    t = h - lo
+    return a + (b - a) * t if t < 0.5 else b - (b - a) * (1.0 - t)
+
+
+def _extremes(state: Any, fn: Callable[..., Any], args: tuple[Any, ...]) -> np.ndarray:
+    x = np.asarray(fn(state, *args), float)
+    return np.array([np.max(x), -np.min(x)]) if x.size else np.array([-np.inf, -np.inf])
+
+
+def span(runs: Runs, fn: Callable[..., Any], *args: Any) -> float:
+    """max − min of the runs' arrays ``fn(state, *args)`` together."""
+    hi, neg_lo = runs.reduce(_extremes, fn, args, combine=np.maximum)
+    return float(hi + neg_lo)
+
+
+def _one_set(state: Any, fn: Callable[..., Any], args: tuple[Any, ...]
+             ) -> tuple[list[np.ndarray], np.ndarray]:
+    X, y = fn(state, *args)
+    return [X], y
+
+
+def lstsq(runs: Runs, fn: Callable[..., Any], *args: Any) -> tuple[np.ndarray, float]:
+    """Least squares of the runs' ``(X, y) = fn(state, *args)`` stacked: (θ, the residual sum
+    of squares); :func:`lstsq_sets` of one column set."""
+    (th,), (sse,) = lstsq_sets(runs, _one_set, fn, args)
+    return th, float(sse)
+
+
+def _normals(state: Any, fn: Callable[..., Any], args: tuple[Any, ...]) -> list[Any]:
+    Xs, y = fn(state, *args)
+    return [[X.T @ X, X.T @ y] for X in Xs]
+
+
+def _own_lstsq(state: Any, fn: Callable[..., Any], args: tuple[Any, ...]
+               ) -> list[np.ndarray]:
+    Xs, y = fn(state, *args)
+    return [np.linalg.lstsq(X, y, rcond=None)[0] for X in Xs]
+
+
+def _sses(state: Any, fn: Callable[..., Any], args: tuple[Any, ...],
+          ths: Sequence[np.ndarray]) -> list[float]:
+    Xs, y = fn(state, *args)
+    out = []
+    for X, th in zip(Xs, ths, strict=True):
+        e = y - X @ th
+        out.append(float(e @ e))
+    return out
+
+
+def lstsq_sets(runs: Runs, fn: Callable[..., Any], *args: Any, sse: bool = True
+               ) -> tuple[list[np.ndarray], list[float]]:
+    """Least squares of the runs' ``y`` on each of several column sets, ``(Xs, y) =
+    fn(state, *args)`` stacked: (θ of each, the residual sums of squares of each; empty when
+    ``sse`` is False). One run: its own ``np.linalg.lstsq`` (orthogonal, not the normal
+    equations' squared condition number); several: the column-scaled normal equations
+    summed over the runs (:func:`scaled_solve`)."""
+    if len(runs) == 1:
+        ths = runs.map(_own_lstsq, fn, args)[0]
+    else:
+        ths = [scaled_solve(A, b) for A, b in runs.reduce(_normals, fn, args)]
+    return ths, (list(runs.reduce(_sses, fn, args, ths)) if sse else [])
+
+
+def scaled_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """θ of the normal equations ``A θ = b`` (A = XᵀX, b = Xᵀy), solved column-scaled (the
+    minimum-norm least squares of the scaled system)."""
+    d = np.sqrt(np.diag(A))
+    d = np.where(d > 0, d, 1.0)
+    return np.linalg.lstsq(A / np.outer(d, d), b / d, rcond=None)[0] / d
+
+
+def gram_parts(X: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                      float]:
+    """One run's part of a Gram on its columns that are not all zero: (mask of those of
+    ``X``'s columns, XᵀX and Xᵀr on them, rᵀr); see :func:`union_gram`."""
+    nz = np.any(X != 0, axis=0)
+    Xn = X[:, nz]
+    return nz, Xn.T @ Xn, Xn.T @ r, float(r @ r)
+
+
+def union_gram(a: tuple[Any, ...], b: tuple[Any, ...]) -> tuple[Any, ...]:
+    """Two Gram parts (:func:`gram_parts`) added on the union of their non-zero columns (a
+    column zero on a run adds nothing to its Gram): associative, so a reduction gives
+    the Gram of the runs stacked on the columns not zero on any run."""
+    nz = a[0] | b[0]
+    q = int(nz.sum())
+    G, g = np.zeros((q, q)), np.zeros(q)
+    for part in (a, b):
+        pos = np.flatnonzero(part[0][nz])
+        G[np.ix_(pos, pos)] += part[1]
+        g[pos] += part[2]
+    return nz, G, g, a[3] + b[3]
