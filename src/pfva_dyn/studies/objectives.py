@@ -67,6 +67,13 @@ OBJECTIVES: dict[str, tuple[str, str, str]] = {
                 "samples, 1 - PVKE_v (Eq. 8.84-8.87)"),
     "futile_power": ("-", "min", "futile energy over output energy of the task (Sec. 4.2)"),
     "motor_inertia": ("kg m^2", "min", "sum of the prime-mover inertias (mass content)"),
+    "energy_supplied": ("J", "min", "energy the prime movers supply over the task, summed "
+                        "over the inputs (both directions of power counted apart)"),
+    "energy_absorbed": ("J", "max", "energy the prime movers absorb over the task (the "
+                        "inputs backdriven by the load), summed over the inputs"),
+    "efficiency_roundtrip": ("-", "max", "round-trip efficiency over the task: (driving "
+                             "output energy + energy absorbed by the inputs) / (energy "
+                             "supplied by the inputs + energy the load puts into the joints)"),
 }
 # per-joint columns "<name>.<joint>"
 PER_JOINT: dict[str, tuple[str, str, str]] = {
@@ -83,6 +90,18 @@ PER_JOINT: dict[str, tuple[str, str, str]] = {
     "peak_power_fa": ("W", "min", "peak |FA power|"),
     "design_torque_va": ("N m", "min", "VA design torque g_v tau_D"),
     "design_torque_fa": ("N m", "min", "FA design torque g_f tau_D"),
+    "energy_supplied_va": ("J", "min", "energy the VA (or motor) supplies over the task"),
+    "energy_supplied_fa": ("J", "min", "energy the FA supplies over the task"),
+    "energy_absorbed_va": ("J", "max", "energy the VA (or motor) absorbs over the task, "
+                           "backdriven"),
+    "energy_absorbed_fa": ("J", "max", "energy the FA absorbs over the task, backdriven"),
+    "efficiency_roundtrip": ("-", "max", "round-trip efficiency of joint <joint> over the "
+                             "task (both directions of power)"),
+    "efficiency_roundtrip_va": ("-", "max", "round-trip efficiency of the VA (or motor) "
+                                "path: its share g_v^2/s of the joint's energies with what "
+                                "the VA supplies and absorbs (shows the VA's backdriving "
+                                "efficiency)"),
+    "efficiency_roundtrip_fa": ("-", "max", "round-trip efficiency of the FA path"),
 }
 
 
@@ -399,24 +418,26 @@ def _combine(C: np.ndarray, S: np.ndarray) -> np.ndarray:
 
 
 def _input_stats(S: np.ndarray, dth: np.ndarray, w: np.ndarray, C: np.ndarray,
-                 block: int = 256) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Peak |Γ|, peak |Γ θ̇| and ∫|Γ θ̇| dt of U coefficient rows C (U, K) on basis S (K, T)."""
+                 block: int = 256) -> tuple[np.ndarray, ...]:
+    """Peak |Γ|, peak |Γ θ̇|, ∫|Γ θ̇| dt, ∫max(Γ θ̇, 0) dt and ∫max(−Γ θ̇, 0) dt of U
+    coefficient rows C (U, K) on basis S (K, T)."""
     keep = np.flatnonzero(np.any(C != 0, axis=0))
     if keep.size == 0:
-        z = np.zeros(C.shape[0])
-        return z, z.copy(), z.copy()
+        return tuple(np.zeros(C.shape[0]) for _ in range(5))
     S, C = S[keep], C[:, keep]
     U = C.shape[0]
-    pk, pp, ia = np.empty(U), np.empty(U), np.empty(U)
+    pk, pp, ia, ip, im = (np.empty(U) for _ in range(5))
     for a in range(0, U, block):
         G = _combine(C[a: a + block], S)                   # (u, T) torques
         pk[a: a + block] = np.maximum(G.max(1), -G.min(1))
         G *= dth
         pp[a: a + block] = np.maximum(G.max(1), -G.min(1))
+        ip[a: a + block] = np.maximum(G, 0.0) @ w
+        im[a: a + block] = np.maximum(-G, 0.0) @ w
         np.abs(G, out=G)
         G *= w
         ia[a: a + block] = G.sum(1)
-    return pk, pp, ia
+    return pk, pp, ia, ip, im
 
 
 def evaluate(task: TaskData, P: DesignParams, *, efficiency: str = "dissertation",
@@ -444,7 +465,8 @@ def evaluate(task: TaskData, P: DesignParams, *, efficiency: str = "dissertation
     s = P.gv**2 + P.gf**2
     pf = P.pfva[None, :] & np.ones((D, 1), dtype=bool)
     # ---- per-input peaks, powers and futile energy: once per distinct (joint, design)
-    stats = {k: np.zeros((D, n)) for k in ("pk_va", "pk_fa", "pp_va", "pp_fa", "fut")}
+    stats = {k: np.zeros((D, n)) for k in ("pk_va", "pk_fa", "pp_va", "pp_fa", "fut", "es_va",
+                                            "es_fa", "ea_va", "ea_fa")}
     Cv = _input_coefs(P, "va", efficiency)
     Cf = _input_coefs(P, "fa", efficiency)
     cC, cR, cV = P.gf / s, (P.gv - P.gf) / s, P.gv / s
@@ -452,14 +474,17 @@ def evaluate(task: TaskData, P: DesignParams, *, efficiency: str = "dissertation
     for j in range(n):
         for role, C in (("va", Cv), ("fa", Cf)):
             if role == "fa" and not P.pfva[j]:
-                stats["pk_fa"][:, j] = np.nan
-                stats["pp_fa"][:, j] = np.nan
+                for k in ("pk_fa", "pp_fa", "es_fa", "ea_fa"):
+                    stats[k][:, j] = np.nan
                 continue
             U, inv = _unique_rows(C[:, j, :])
-            pk, pp, ia = _input_stats(S[j], dth[:, j], w, U)
+            pk, pp, ia, ip, im = _input_stats(S[j], dth[:, j], w, U)
             g = P.gv[:, j] if role == "va" else P.gf[:, j]
+            c = g / s[:, j]                                 # input power = c Γ θ̇
             stats[f"pk_{role}"][:, j] = pk[inv]
-            stats[f"pp_{role}"][:, j] = pp[inv] * np.abs(g / s[:, j])
+            stats[f"pp_{role}"][:, j] = pp[inv] * np.abs(c)
+            stats[f"es_{role}"][:, j] = np.abs(c) * np.where(c >= 0, ip[inv], im[inv])
+            stats[f"ea_{role}"][:, j] = np.abs(c) * np.where(c >= 0, im[inv], ip[inv])
             if role == "va":
                 stats["fut"][:, j] = ia[inv] * fut_coef[:, j] * P.pfva[j]
     tau = task.tau
@@ -497,6 +522,17 @@ def evaluate(task: TaskData, P: DesignParams, *, efficiency: str = "dissertation
     else:
         out["efficiency_mean"] = eta_j.mean(1)
     out["motor_inertia"] = (P.Iv + np.where(pf, P.If, 0.0)).sum(1)
+    # ---- energy both ways: supplied and absorbed by the inputs, round trip over the task
+    Eload = w @ np.clip(-tau * dth, 0.0, None)                 # (n,) energy the load puts in
+    es = stats["es_va"] + np.nan_to_num(stats["es_fa"])
+    ea = stats["ea_va"] + np.nan_to_num(stats["ea_fa"])
+    out["energy_supplied"] = es.sum(1)
+    out["energy_absorbed"] = ea.sum(1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rt_j = (Edrive[None, :] + ea) / (es + Eload[None, :])
+        rt_in = {r: (a * Edrive + stats[f"ea_{r}"]) / (stats[f"es_{r}"] + a * Eload)
+                 for r, a in (("va", P.gv**2 / s), ("fa", P.gf**2 / s))}
+        out["efficiency_roundtrip"] = (Edrive.sum() + ea.sum(1)) / (es.sum(1) + Eload.sum())
     # ---- GRSF at the reference pose: (D, n, n) symmetric eigenproblems
     Jr = task.jacobian_ref
     if np.all(P.pfva) and Jr.size:
@@ -521,10 +557,14 @@ def evaluate(task: TaskData, P: DesignParams, *, efficiency: str = "dissertation
         av = P.gv**2 / s
         beta = (P.gv**2 * P.Pvv + 2 * P.gv * P.gf * P.Pvf + P.gf**2 * P.Pff) / s**2
         gam = P.gv * (P.Pvv * P.gv + P.Pvf * P.gf) / s**2
-        num = _combine(np.hstack([av, gam]), np.vstack([q, d2]))
-        den = _combine(beta, d2)
-        den += q.sum(0)
-        out["pvke_fa"] = 1.0 - (num / den).mean(1)
+        A, Sq, qs = np.hstack([av, gam]), np.vstack([q, d2]), q.sum(0)
+        ev = np.empty(D)
+        for a in range(0, D, 64):     # rows in blocks that stay in cache
+            num = _combine(A[a: a + 64], Sq)
+            den = _combine(beta[a: a + 64], d2)
+            den += qs
+            ev[a: a + 64] = (num / den).mean(1)
+        out["pvke_fa"] = 1.0 - ev
     else:
         out["pvke_fa"] = np.full(D, np.nan)
     # ---- per joint columns
@@ -541,6 +581,13 @@ def evaluate(task: TaskData, P: DesignParams, *, efficiency: str = "dissertation
         out[f"peak_power_fa.{nm}"] = stats["pp_fa"][:, j]
         out[f"design_torque_va.{nm}"] = P.tv[:, j]
         out[f"design_torque_fa.{nm}"] = np.where(pf[:, j], P.tf[:, j], np.nan)
+        out[f"energy_supplied_va.{nm}"] = stats["es_va"][:, j]
+        out[f"energy_supplied_fa.{nm}"] = stats["es_fa"][:, j]
+        out[f"energy_absorbed_va.{nm}"] = stats["ea_va"][:, j]
+        out[f"energy_absorbed_fa.{nm}"] = stats["ea_fa"][:, j]
+        out[f"efficiency_roundtrip.{nm}"] = rt_j[:, j]
+        out[f"efficiency_roundtrip_va.{nm}"] = rt_in["va"][:, j]
+        out[f"efficiency_roundtrip_fa.{nm}"] = rt_in["fa"][:, j]
     return out
 
 
