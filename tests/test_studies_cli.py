@@ -159,13 +159,16 @@ def test_optimizer_front_dominates_or_matches_the_grid_front():
     cols = list(cont.pareto)
     senses = ["max", "min", "min", "max"]
     gfront = gtab[gtab["pareto"]][cols].to_numpy()
-    opt = res.table[cols].to_numpy()
+    opt = res.pareto[cols].to_numpy()
     assert dominates_or_matches(opt, gfront, senses, rtol=1e-12).all()
     # and it finds designs the grid does not have that no grid design dominates
     new = ~dominates_or_matches(gtab[cols].to_numpy(), opt, senses, rtol=0)
     assert new.sum() >= 10
-    assert res.summary["optimizer"]["evaluated"] == 30 * 25
-    assert res.table["pareto"].all()
+    assert res.summary["optimizer"]["evaluated"] == 30 * 25 == len(res.table)
+    assert res.table["design"].tolist() == list(range(750))
+    # every evaluated design is kept, the dominated ones flagged off the front
+    assert 0 < res.table["pareto"].sum() < 750
+    assert res.summary["pareto"] == np.flatnonzero(res.table["pareto"]).tolist()
 
 
 def test_missing_optimizer_is_one_line(tmp_path, monkeypatch, capsys):

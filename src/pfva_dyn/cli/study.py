@@ -1,15 +1,22 @@
-"""``pfva study rsf``: an RSF distribution study (grid, or continuous ranges by NSGA-II).
+"""``pfva study``: RSF distribution studies (grid, or continuous ranges by NSGA-II), and
+what a designer does next with one design.
 
 Usage::
 
     pfva study rsf --robot ROBOT [--transmissions SPEC] --task {finishing,fourier,FILE}
                    [--samples N] --values V [V ...] [--joints J ...] [--catalog FILE]
+                   [--max OBJ=V ...] [--min OBJ=V ...] [--design K ...]
                    --out DIR [--scheduler ADDRESS] [--resume]
+    pfva study export DIR --design K --out design.toml [--robot ROBOT]
+    pfva study figures DIR [--design K ...] [--robot ROBOT]
 
 ``--robot`` is ``arm3r`` (the Appendix D arm), an example robot name (``panda``, ``ur5``) or
 a URDF file. Writes ``DIR/results.parquet`` (one row per design: ``rsf.<joint>``, every
-objective, ``pareto``), ``DIR/summary.json`` and figures. With ``--range LO HI`` the joints'
-RSF ranges are explored by NSGA-II instead (``--values`` then seed its first population).
+objective, ``feasible``, ``pareto``), ``DIR/summary.json`` and figures. With ``--range LO HI``
+the joints' RSF ranges are explored by NSGA-II instead (``--values`` then seed its first
+population; every evaluated design is kept in the table). ``export`` writes design K's
+transmission spec (TOML) for ``load_urdf``, ``pfva diagnose --transmissions`` and
+simulation; ``figures`` redraws a folder's figures, with the VA/FA torques of designs K.
 """
 
 from __future__ import annotations
@@ -29,6 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the ``study`` sub-commands to a parser."""
     sub = parser.add_subparsers(dest="study_command", required=True)
     p = sub.add_parser("rsf", help="RSF distribution study: which RSF for which joint")
+    p.set_defaults(study_run=run_rsf)
     p.add_argument("--robot", required=True,
                    help="arm3r, an example robot name (panda, ur3, ur5, ur10, xarm7, z1) or a "
                         "URDF file")
@@ -75,8 +83,38 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="continue the study already in --out (finished chunks are kept)")
     p.add_argument("--generations", type=int, default=60, help="NSGA-II generations")
     p.add_argument("--pop-size", type=int, default=40, help="NSGA-II population")
+    p.add_argument("--max", action="extend", nargs="+", default=[], metavar="OBJ=V",
+                   help="upper limit on an objective column (per joint too: "
+                        "peak_torque_fa.J=30); V = rated bounds peak input torques by the "
+                        "catalog's rated torque (peak_torque_fa=rated, peak_torque=rated)")
+    p.add_argument("--min", action="extend", nargs="+", default=[], metavar="OBJ=V",
+                   help="lower limit on an objective column (e.g. efficiency_roundtrip=0.9)")
+    p.add_argument("--design", type=int, nargs="+", default=[], metavar="K",
+                   help="also draw the VA/FA torques of these designs (torques_design-K.png)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    e = sub.add_parser("export", help="write one design's transmission spec (TOML)")
+    e.set_defaults(study_run=run_export)
+    e.add_argument("folder", metavar="DIR", help="a pfva study rsf folder")
+    e.add_argument("--design", type=int, required=True, metavar="K", help="design number")
+    e.add_argument("--out", required=True, help="TOML file to write (e.g. design.toml)")
+    _folder_robot_options(e)
+
+    f = sub.add_parser("figures", help="redraw a study's figures; VA/FA torques of designs K")
+    f.set_defaults(study_run=run_figures)
+    f.add_argument("folder", metavar="DIR", help="a pfva study rsf folder")
+    f.add_argument("--design", type=int, nargs="+", default=[], metavar="K",
+                   help="designs whose VA/FA torques to draw (torques_design-K.png)")
+    _folder_robot_options(f)
+
+
+def _folder_robot_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--robot", default=None,
+                   help="the study's robot (default: the one summary.json records)")
+    p.add_argument("--transmissions", default=None,
+                   help="the study's --transmissions (default: as recorded)")
+    p.add_argument("--tool-frame", default=None, help="the study's --tool-frame")
 
 
 def load_study_robot(name: str, transmissions: str | None = None,
@@ -102,6 +140,68 @@ def load_study_robot(name: str, transmissions: str | None = None,
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run a ``pfva study`` sub-command; returns the exit code."""
+    return args.study_run(args)
+
+
+def _folder_robot(args: argparse.Namespace):
+    """The robot a study folder was made with (``--robot`` overrides the record)."""
+    folder = Path(args.folder)
+    p = folder / "summary.json"
+    if not p.is_file():
+        raise FileNotFoundError(f"{str(p)!r} not found; expected a folder written by pfva "
+                                "study rsf")
+    src = json.loads(p.read_text()).get("source") or {}
+    name = args.robot or src.get("robot")
+    if name is None:
+        raise ValueError(f"{str(p)!r} does not record the study's robot; give --robot ROBOT "
+                         "(and --transmissions SPEC if the study had one)")
+    return load_study_robot(name, args.transmissions or (None if args.robot else
+                                                         src.get("transmissions")),
+                            args.tool_frame or (None if args.robot else src.get("tool_frame")))
+
+
+def _design_line(k: int, rsf: dict[str, float]) -> str:
+    from ..studies import design_label
+
+    return f"{design_label(k, rsf)}: " + ", ".join(f"{j} {v:g}" for j, v in rsf.items())
+
+
+def run_export(args: argparse.Namespace) -> int:
+    """``pfva study export DIR --design K --out design.toml``."""
+    from .._atomic import check_writable
+    from ..model.spec import dumps_toml, transmission_to_dict
+    from ..studies import design_rsf_of, load_design
+
+    check_writable(args.out, what="--out")
+    robot = _folder_robot(args)
+    rsf = design_rsf_of(args.folder, args.design)
+    design = load_design(args.folder, args.design, robot)
+    head = (f"# {_design_line(args.design, rsf)}\n# of the study in {args.folder} "
+            f"({robot.name}); use with: load_urdf(URDF, this file), pfva diagnose "
+            "--transmissions this file\n")
+    atomic_write(args.out, head + dumps_toml(transmission_to_dict(design.transmission)))
+    print(f"wrote {args.out}: {_design_line(args.design, rsf)}")
+    if robot.urdf_path is not None:
+        print(f"  its robot: {robot.urdf_path} (pfva diagnose --robot {robot.urdf_path} "
+              f"--transmissions {args.out})")
+    return 0
+
+
+def run_figures(args: argparse.Namespace) -> int:
+    """``pfva study figures DIR [--design K ...]``."""
+    from ..studies import load_result, study_from_folder
+    from ..view.study_plots import write_study_figures
+
+    robot = _folder_robot(args)
+    study = study_from_folder(args.folder, robot)
+    res = load_result(args.folder)
+    for p in write_study_figures(study, res, Path(args.folder), chosen=args.design):
+        print(f"wrote {p}")
+    return 0
+
+
+def run_rsf(args: argparse.Namespace) -> int:
     """Run ``pfva study rsf``; returns the exit code."""
     from ..studies import DEFAULT_PARETO, DesignSpace, Study, optimize
     from ..studies.runner import check_output_folder
@@ -131,8 +231,14 @@ def run(args: argparse.Namespace) -> int:
     study = Study(robot, args.task, space, catalog=args.catalog, efficiency=args.efficiency,
                   samples=args.samples, duration=duration, seed=args.seed,
                   design_torque=args.design_torque, extrapolate=args.extrapolate,
-                  pareto=tuple(args.pareto or DEFAULT_PARETO), chunk_size=args.chunk_size)
+                  pareto=tuple(args.pareto or DEFAULT_PARETO), chunk_size=args.chunk_size,
+                  constraints=[*(f"{c.replace('=', '<=', 1)}" for c in _pairs(args.max, "--max")),
+                               *(f"{c.replace('=', '>=', 1)}" for c in _pairs(args.min,
+                                                                           "--min"))])
+    source = {"robot": args.robot, "transmissions": args.transmissions,
+              "tool_frame": args.tool_frame}
 
+    t_setup = time.perf_counter() - t0
     if args.range is None:
         res = study.run(args.out, scheduler=args.scheduler, workers=args.workers,
                         resume=args.resume, progress=not args.no_progress,
@@ -146,25 +252,43 @@ def run(args: argparse.Namespace) -> int:
             study.space.validate(robot.joint_names)
             init = init.designs()
         res = optimize(study, pop_size=args.pop_size, generations=args.generations,
-                             seed=args.seed, initial=init)
-        res.summary["wall_s"] = time.perf_counter() - t0
+                       seed=args.seed, initial=init, progress=not args.no_progress)
         atomic_write(out / "results.parquet", lambda p: res.table.to_parquet(p, index=False))
-        atomic_write(out / "summary.json", json.dumps(res.summary, indent=1))
     s = res.summary
+    s["source"] = source
+    s["phases"] = {"setup": t_setup, **s.get("phases", {"optimize": s["wall_s"]})}
+    feas = (f", {s['feasible']} feasible under {', '.join(s['constraints'])}"
+            if s["constraints"] else "")
     print(f"{s['designs']} designs of {robot.name} on {s['task']['name']} "
-          f"({s['task']['samples']} samples), {len(s['pareto'])} on the Pareto front of "
-          f"{', '.join(s['pareto_objectives'])}; {s['wall_s']:.2f} s")
-    rsf_cols = [c for c in res.table.columns if c.startswith("rsf.")]
+          f"({s['task']['samples']} samples){feas}, {len(s['pareto'])} on the Pareto front "
+          f"of {', '.join(s['pareto_objectives'])}")
     for o in s["pareto_objectives"]:
-        b = s["best"][o]
-        print(f"  best {o}: {b['value']:.6g} at rsf = "
-              + ", ".join(f"{k} {v:g}" for k, v in b["rsf"].items()))
+        b = s["best"].get(o)
+        if b is None:
+            print(f"  best {o}: no feasible design")
+            continue
+        print(f"  best {o}: {b['value']:.6g} at {_design_line(b['design'], b['rsf'])}")
+    t = time.perf_counter()
     if not args.no_figures:
         from ..view.study_plots import write_study_figures
 
-        for p in write_study_figures(study, res, out):
+        for p in write_study_figures(study, res, out, chosen=args.design,
+                                     progress=not args.no_progress):
             print(f"wrote {p}")
-    print(f"wrote {out / 'results.parquet'} ({len(res.table)} rows, {len(rsf_cols)} rsf "
-          f"columns) and {out / 'summary.json'}")
+    s.setdefault("phases", {})["figures"] = time.perf_counter() - t
+    s["wall_s"] = time.perf_counter() - t0
+    atomic_write(out / "summary.json", json.dumps(s, indent=1))
+    print(f"wrote {out / 'results.parquet'} ({s['designs']} rows) and "
+          f"{out / 'summary.json'}; {s['wall_s']:.2f} s in all ("
+          + ", ".join(f"{k} {v:.2f}" for k, v in s["phases"].items()) + ")")
     sys.stdout.flush()
     return 0
+
+
+def _pairs(items: list[str], opt: str) -> list[str]:
+    """``OBJ=V`` items of ``--max``/``--min``, checked for their form."""
+    for it in items:
+        if it.count("=") != 1 or it.startswith("=") or it.endswith("="):
+            raise ValueError(f"{opt} {it!r}; expected OBJ=VALUE (e.g. {opt} "
+                             "motor_inertia=0.05, --max peak_torque_fa.J=rated)")
+    return items

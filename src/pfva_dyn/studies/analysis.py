@@ -64,7 +64,8 @@ def best_designs(table: pd.DataFrame, summary: dict, objectives: Sequence[str], 
             seen[b["row"]]["objective"] += f", {o}"
             continue
         r = table.iloc[b["row"]]
-        d = {"objective": o, **{c: float(r[c]) for c in rsf},
+        d = {"objective": o, "design": int(b.get("design", b["row"])),
+             **{c: float(r[c]) for c in rsf},
              **{p: float(r[p]) for p in objectives}}
         seen[b["row"]] = d
         rows.append(d)

@@ -432,8 +432,8 @@ def _input_stats(S: np.ndarray, dth: np.ndarray, w: np.ndarray, C: np.ndarray,
         pk[a: a + block] = np.maximum(G.max(1), -G.min(1))
         G *= dth
         pp[a: a + block] = np.maximum(G.max(1), -G.min(1))
-        ip[a: a + block] = np.maximum(G, 0.0) @ w
-        im[a: a + block] = np.maximum(-G, 0.0) @ w
+        ip[a: a + block] = (np.maximum(G, 0.0) * w).sum(1)   # not BLAS: row-independent
+        im[a: a + block] = (np.maximum(-G, 0.0) * w).sum(1)
         np.abs(G, out=G)
         G *= w
         ia[a: a + block] = G.sum(1)

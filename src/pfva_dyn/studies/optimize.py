@@ -4,45 +4,54 @@ The decision variables are log ρ of the varied joints within their ranges; the 
 are the study's Pareto objectives (maximized ones negated). Each generation's population is
 evaluated in one vectorized call (:meth:`Study.evaluate`), so an optimization costs a few
 thousand designs' worth of array arithmetic on the task data computed once. Every evaluated
-design is archived, and the returned Pareto set is the non-dominated subset of the archive
-(an external archive: nothing good found along the way is dropped by NSGA-II's crowding
-truncation).
+design is kept: the returned table holds all of them with the ``pareto`` flag of the
+non-dominated ones (an external archive: nothing good found along the way is dropped by
+NSGA-II's crowding truncation, and the dominated designs can be seen).
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 
 from .objectives import objective_info
-from .pareto import pareto_mask, to_minimization
+from .constraints import evaluate_constraints
+from .pareto import to_minimization
+from .runner import Progress
 from .space import DesignSpace
 from .study import Study, StudyResult
 
 __all__ = ["optimize", "OptimizationResult"]
 
 
-@dataclass
 class OptimizationResult(StudyResult):
-    """A :class:`StudyResult` whose ``table`` is the Pareto set found (``pareto`` all True)
-    and whose ``archive`` holds every design evaluated."""
+    """A :class:`StudyResult` whose ``table`` holds every design NSGA-II evaluated (in
+    evaluation order, ``design`` numbering them) with its ``pareto`` flag."""
 
-    archive: pd.DataFrame | None = None
+    @property
+    def archive(self) -> pd.DataFrame:
+        """Every design evaluated (the ``table``)."""
+        return self.table
 
 
-def optimize(study: Study, *, pop_size: int = 40, generations: int = 60, seed: int = 1,
-             initial: np.ndarray | None = None) -> OptimizationResult:
+def optimize(study: Study, *, pop_size: int = 40, generations: int = 60, seed: int = 0,
+             initial: np.ndarray | None = None, progress: bool = False,
+             stream=None) -> OptimizationResult:
     """NSGA-II over the study's continuous ranges.
 
     Parameters
     ----------
     study : Study whose ``space`` is continuous (:meth:`DesignSpace.ranges`)
     pop_size, generations : NSGA-II population and number of generations
-    seed : random seed (the result is reproducible)
+    seed : random seed (the result is reproducible; the CLI's ``--seed``, default 0)
     initial : optional (k0, k) ρ designs to start the population from (else random)
+    progress : a progress bar over the generations (stderr, or ``stream``)
+
+    The study's constraints steer the search (their least margin is NSGA-II's inequality
+    constraint) and flag the table as in a grid study: ``pareto`` is the front of the
+    feasible designs among all evaluated ones.
 
     Returns
     -------
@@ -69,19 +78,24 @@ def optimize(study: Study, *, pop_size: int = 40, generations: int = 60, seed: i
     unit = study.task_data().response_unit
     senses = [objective_info(p, unit)["sense"] for p in study.pareto]
     archive: list[pd.DataFrame] = []
+    cons = list(study.constraints)
 
     def decode(x: np.ndarray) -> np.ndarray:
         return sign * np.exp(np.clip(x, lo, hi))
 
     class _Problem(Problem):
         def __init__(self) -> None:
-            super().__init__(n_var=len(lo), n_obj=len(senses), xl=lo, xu=hi)
+            super().__init__(n_var=len(lo), n_obj=len(senses), n_ieq_constr=int(bool(cons)),
+                             xl=lo, xu=hi)
 
         def _evaluate(self, x, out, *args, **kwargs):
             tab = study.evaluate(decode(np.atleast_2d(x)))
             archive.append(tab)
             F = to_minimization(tab[list(study.pareto)].to_numpy(), senses)
             out["F"] = np.where(np.isfinite(F), F, 1e300)
+            if cons:
+                g = -evaluate_constraints(tab, cons)["margin"].to_numpy()
+                out["G"] = np.where(np.isfinite(g), g, 1e300)[:, None]
 
     kw = {}
     if initial is not None:
@@ -92,17 +106,18 @@ def optimize(study: Study, *, pop_size: int = 40, generations: int = 60, seed: i
             x0 = np.vstack([x0, extra])
         kw["sampling"] = np.clip(x0, lo, hi)
     algo = NSGA2(pop_size=pop_size, **kw)
-    minimize(_Problem(), algo, ("n_gen", int(generations)), seed=seed, verbose=False)
+    bar = Progress(int(generations), stream=stream, enabled=progress, label="nsga-ii",
+                   unit="generations")
+    minimize(_Problem(), algo, ("n_gen", int(generations)), seed=seed, verbose=False,
+             callback=lambda algorithm: bar.update())
     arch = pd.concat(archive, ignore_index=True)
     arch["design"] = np.arange(len(arch))
-    mask = pareto_mask(arch[list(study.pareto)].to_numpy(), senses)
-    front = arch[mask].copy()
-    # one row per distinct design
-    rsf_cols = [c for c in front.columns if c.startswith("rsf.")]
-    front = front.drop_duplicates(subset=rsf_cols).reset_index(drop=True)
-    summ = study.summarize(front, wall_s=time.perf_counter() - t0, chunks=0,
+    summ = study.summarize(arch, wall_s=time.perf_counter() - t0, chunks=0,
                            extra={"optimizer": {"algorithm": "NSGA-II (pymoo)",
                                                 "pop_size": pop_size,
                                                 "generations": generations, "seed": seed,
                                                 "evaluated": int(len(arch))}})
-    return OptimizationResult(front, summ, None, archive=arch)
+    rsf_cols = [c for c in arch.columns if c.startswith("rsf.")]
+    summ["optimizer"]["pareto_distinct"] = int(
+        len(arch[arch["pareto"]].drop_duplicates(subset=rsf_cols)))
+    return OptimizationResult(arch, summ, None)

@@ -38,7 +38,7 @@ from .objectives import DesignModel, TaskData, evaluate
 from .space import DesignSpace
 
 __all__ = ["StudyError", "ChunkContext", "evaluate_chunk", "Executor", "open_executor",
-           "run_chunks", "Progress", "fingerprint", "check_output_folder"]
+           "run_chunks", "Progress", "fingerprint", "check_output_folder", "chunk_path"]
 
 MANIFEST = "manifest.json"
 CHUNKS = "chunks"
@@ -171,17 +171,21 @@ class Executor:
             with cf.ProcessPoolExecutor(max_workers=min(self.workers, len(todo)),
                                         mp_context=mp.get_context(method),
                                         initializer=_init_worker, initargs=(ctx,)) as ex:
-                futs = [ex.submit(_pool_chunk, k) for k in todo]
-                for f in cf.as_completed(futs):
-                    yield f.result()
+                futs = {ex.submit(_pool_chunk, k) for k in todo}
+                while futs:            # done futures are dropped: no results pile up
+                    done, futs = cf.wait(futs, return_when=cf.FIRST_COMPLETED)
+                    for f in done:
+                        yield f.result()
         else:
             from dask.distributed import as_completed
 
             c = self.client
             ctx_f = c.scatter(ctx, broadcast=True, hash=False)
-            futs = [c.submit(_dask_chunk, ctx_f, k, pure=False) for k in todo]
-            for f in as_completed(futs):
-                yield f.result()
+            ac = as_completed([c.submit(_dask_chunk, ctx_f, k, pure=False) for k in todo])
+            for f in ac:
+                r = f.result()
+                f.release()            # the worker forgets the chunk once it is here
+                yield r
 
     def close(self) -> None:
         if self.client is not None:
@@ -222,12 +226,13 @@ class Progress:
     redraws one line; otherwise it prints a line at most every ``every`` seconds."""
 
     def __init__(self, total: int, done: int = 0, *, stream: TextIO | None = None,
-                 enabled: bool = True, every: float = 2.0, label: str = "study") -> None:
+                 enabled: bool = True, every: float = 2.0, label: str = "study",
+                 unit: str = "chunks") -> None:
         self.total, self.done0, self.done = total, done, done
         self.stream = stream or sys.stderr
         self.enabled = enabled and total > 0
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
-        self.every, self.label = every, label
+        self.every, self.label, self.unit = every, label, unit
         self.t0 = time.perf_counter()
         self._last = -math.inf
 
@@ -239,7 +244,7 @@ class Progress:
         fill = int(round(w * self.done / self.total)) if self.total else w
         eta = f"~{left:.1f} s left" if math.isfinite(left) else "time left unknown"
         return (f"{self.label}: [{'#' * fill}{'.' * (w - fill)}] {self.done}/{self.total} "
-                f"chunks, {el:.1f} s, {eta}")
+                f"{self.unit}, {el:.1f} s, {eta}")
 
     def update(self, k: int = 1) -> None:
         self.done += k
@@ -257,7 +262,7 @@ class Progress:
 
 
 # ----------------------------------------------------------------------------- the run
-def _chunk_path(out: Path, k: int) -> Path:
+def chunk_path(out: Path, k: int) -> Path:
     return out / CHUNKS / f"chunk-{k:05d}.parquet"
 
 
@@ -274,9 +279,9 @@ def _chunk_done(path: Path, rows: int) -> bool:
 
 def run_chunks(ctx: ChunkContext, out: Path, definition: dict[str, Any], executor: Executor, *,
                resume: bool = False, progress: bool = True,
-               stream: TextIO | None = None) -> tuple[pd.DataFrame, dict[str, Any]]:
-    """Evaluate every chunk not yet on disk, write each as it finishes, and return the
-    whole table (design order) and run statistics."""
+               stream: TextIO | None = None) -> dict[str, Any]:
+    """Evaluate every chunk not yet on disk, write each as it finishes (its file,
+    :func:`chunk_path`, is the truth), and return run statistics."""
     out = Path(out)
     fp = fingerprint(definition)
     man_path = out / MANIFEST
@@ -297,7 +302,7 @@ def run_chunks(ctx: ChunkContext, out: Path, definition: dict[str, Any], executo
     for stale in (out / CHUNKS).glob(".chunk-*.tmp"):
         stale.unlink()
     n = ctx.n_chunks
-    done = [k for k in range(n) if _chunk_done(_chunk_path(out, k),
+    done = [k for k in range(n) if _chunk_done(chunk_path(out, k),
                                                ctx.bounds(k)[1] - ctx.bounds(k)[0])]
     manifest = {"version": 1, "fingerprint": fp, "definition": definition, "chunks": n,
                 "chunk_size": ctx.chunk_size, "designs": ctx.space.size, "done": done}
@@ -307,17 +312,11 @@ def run_chunks(ctx: ChunkContext, out: Path, definition: dict[str, Any], executo
     t0 = time.perf_counter()
     computed = []
     for k, df in executor.map(ctx, todo):
-        atomic_write(_chunk_path(out, k), lambda p, df=df: df.to_parquet(p, index=False))
+        atomic_write(chunk_path(out, k), lambda p, df=df: df.to_parquet(p, index=False))
         computed.append(k)
         manifest["done"] = sorted(set(manifest["done"]) | {k})
         atomic_write(man_path, json.dumps(manifest, indent=1, default=str))
         bar.update()
     compute_s = time.perf_counter() - t0
-    frames = [pd.read_parquet(_chunk_path(out, k)) for k in range(n)]
-    tab = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
-    if len(tab) != ctx.space.size or not np.array_equal(tab["design"].to_numpy(),
-                                                         np.arange(ctx.space.size)):
-        raise StudyError(f"the chunks in {str(out / CHUNKS)!r} do not hold designs 0..."
-                         f"{ctx.space.size - 1} exactly once; remove the folder and rerun")
-    return tab, {"chunks": n, "chunks_resumed": len(done), "chunks_computed": computed,
-                 "compute_s": compute_s, "executor": executor.describe()}
+    return {"chunks": n, "chunks_resumed": len(done), "chunks_computed": computed,
+            "compute_s": compute_s, "executor": executor.describe()}

@@ -38,11 +38,14 @@ from .objectives import (
     objective_info,
     objective_names,
 )
-from .pareto import pareto_mask, to_minimization
+from .constraints import Constraint, check_constraints, parse_constraints
+from .finish import Finisher
 from .runner import (
     ChunkContext,
+    Progress,
     StudyError,
     check_output_folder,
+    chunk_path,
     open_executor,
     run_chunks,
     table,
@@ -58,31 +61,49 @@ from .taskdata import (
 )
 from .tasks import FinishingTask
 
-__all__ = ["Study", "StudyResult", "DEFAULT_PARETO", "load_result", "load_design"]
+__all__ = ["Study", "StudyResult", "DEFAULT_PARETO", "FLAGS", "load_result", "load_design",
+           "study_from_folder", "design_label", "design_rsf_of"]
 
 # The objectives the Pareto flag and the optimizer use by default: the backdriveability the
 # FA buys, what it costs in FA size, how much the two inputs fight, and the losses.
 DEFAULT_PARETO = ("fa_share", "peak_torque_fa", "coupling_max", "efficiency_mean")
+FLAGS = ("feasible", "binding", "margin", "pareto")
+"""The columns a study adds to the objectives (``binding``, ``margin`` with constraints)."""
 
 
-@dataclass
 class StudyResult:
     """The outcome of a study.
 
     Attributes
     ----------
     table : DataFrame, one row per design: ``design``, ``rsf.<joint>``, every objective,
-        ``pareto``
+        ``feasible`` (and ``binding``, ``margin`` with constraints), ``pareto``. A study
+        written to a folder reads it from ``results.parquet`` when first asked for.
     summary : dict (the content of ``summary.json``)
     out : output folder or None
     """
 
-    table: pd.DataFrame
-    summary: dict[str, Any]
-    out: Path | None = None
+    def __init__(self, table: pd.DataFrame | None, summary: dict[str, Any],
+                 out: Path | None = None) -> None:
+        self._table, self.summary, self.out = table, summary, out
+
+    @property
+    def table(self) -> pd.DataFrame:
+        if self._table is None:
+            if self.out is None:
+                raise ValueError("this study result holds no table and no folder")
+            self._table = pd.read_parquet(Path(self.out) / "results.parquet")
+        return self._table
+
+    def columns(self, names: Sequence[str]) -> pd.DataFrame:
+        """Only the columns ``names`` of the table (read from the folder alone if the
+        whole table is not in memory: a million designs need not be loaded)."""
+        if self._table is None and self.out is not None:
+            return pd.read_parquet(Path(self.out) / "results.parquet", columns=list(names))
+        return self.table[list(names)]
 
     def best(self, objective: str) -> int:
-        """Row index of the best design under ``objective``."""
+        """Row index of the best (feasible) design under ``objective``."""
         return int(self.summary["best"][objective]["row"])
 
     @property
@@ -92,10 +113,14 @@ class StudyResult:
 
 
 def load_result(out: str | Path) -> StudyResult:
-    """Read a finished study folder (``results.parquet`` and ``summary.json``)."""
+    """A finished study folder (``summary.json``; ``results.parquet`` is read when its
+    ``table`` is first asked for, or only some :meth:`StudyResult.columns`)."""
     out = Path(out)
-    return StudyResult(pd.read_parquet(out / "results.parquet"),
-                       json.loads((out / "summary.json").read_text()), out)
+    for f in ("summary.json", "results.parquet"):
+        if not (out / f).is_file():
+            raise FileNotFoundError(f"{str(out / f)!r} not found; expected a finished study "
+                                    "folder (pfva study rsf --out DIR; --resume a killed one)")
+    return StudyResult(None, json.loads((out / "summary.json").read_text()), out)
 
 
 def load_design(out: str | Path, k: int, robot: PFVARobot) -> PFVARobot:
@@ -132,6 +157,58 @@ def load_design(out: str | Path, k: int, robot: PFVARobot) -> PFVARobot:
     return robot.with_transmission(model.transmission(rsf))
 
 
+def design_label(k: int, rsf: dict[str, float] | Sequence[float]) -> str:
+    """``"design 13 (ρ 24.3/24.3/24.3)"``: a design's number and its ρ per varied joint
+    (base to tip), as every figure, page and CLI line names it."""
+    vals = list(rsf.values()) if isinstance(rsf, dict) else list(rsf)
+    return f"design {int(k)} (ρ {'/'.join(f'{float(v):g}' for v in vals)})"
+
+
+def design_rsf_of(out: str | Path, k: int) -> dict[str, float]:
+    """``{joint: ρ}`` of design ``k`` of a study folder (its ``design`` value)."""
+    import pyarrow.parquet as pq
+
+    out = Path(out)
+    pf = pq.ParquetFile(out / "results.parquet")
+    cols = [c for c in pf.schema_arrow.names if c == "design" or c.startswith("rsf.")]
+    tab = pd.read_parquet(out / "results.parquet", columns=cols,
+                          filters=[("design", "==", int(k))])
+    if not len(tab):
+        ids = pd.read_parquet(out / "results.parquet", columns=["design"])["design"]
+        raise ValueError(f"design {k} is not in {str(out)!r} (designs "
+                         f"{int(ids.min())}..{int(ids.max())})")
+    return {c[4:]: float(tab[c].iloc[0]) for c in cols if c.startswith("rsf.")}
+
+
+def study_from_folder(out: str | Path, robot: PFVARobot) -> Study:
+    """The :class:`Study` a ``pfva study rsf`` folder was made by, rebuilt on ``robot``
+    (the study's robot): task, design space, catalog, efficiency, design torques,
+    objectives and constraints from ``summary.json``. Its :meth:`Study.torques` then give
+    any design's partitioned input torques."""
+    out = Path(out)
+    p = out / "summary.json"
+    if not p.is_file():
+        raise FileNotFoundError(f"{str(p)!r} not found; expected a folder written by "
+                                "pfva study rsf")
+    s = json.loads(p.read_text())
+    o = s.get("options")
+    if not isinstance(o, dict) or o.get("task") is None:
+        raise ValueError(f"{str(p)!r} records no task options (a study run from Python on "
+                         "its own TaskData, or by an older pfva-dyn); rebuild the Study in "
+                         "Python")
+    sp = s["space"]
+    space = DesignSpace(tuple(sp["joints"]),
+                        values=None if sp["values"] is None else tuple(map(tuple, sp["values"])),
+                        bounds=None if sp["bounds"] is None else tuple(map(tuple, sp["bounds"])))
+    pts = s.get("catalog_points", "keep")
+    cat = "keep" if pts == "keep" else Catalog.from_fingerprint(pts, name=str(s.get("catalog")))
+    return Study(robot, o["task"], space, catalog=cat, efficiency=s["efficiency"],
+                 samples=o["samples"], duration=o["duration"], seed=o["seed"],
+                 design_torque=o["design_torque"], extrapolate=bool(s["extrapolate"]),
+                 pareto=tuple(s["pareto_objectives"]),
+                 constraints=tuple(s.get("constraints", ())))
+
+
 @dataclass
 class Study:
     """A design study.
@@ -153,6 +230,11 @@ class Study:
     extrapolate : allow catalog queries outside its ranges
     pareto : objectives of the ``pareto`` flag (and of the optimizer)
     chunk_size : designs per chunk (default: about 16 chunks, 64 to 4096 designs each)
+    constraints : limits on objective columns, :class:`~.constraints.Constraint` or
+        ``"OBJ<=V"`` / ``"OBJ>=V"`` strings (``V`` a number, or ``rated`` for peak input
+        torques); the ``pareto`` flag and ``best`` are then among the feasible designs.
+        They do not enter the resume fingerprint: a finished study can be resumed with
+        other constraints and only its flags are recomputed.
     """
 
     robot: PFVARobot
@@ -167,6 +249,7 @@ class Study:
     extrapolate: bool = False
     pareto: Sequence[str] = DEFAULT_PARETO
     chunk_size: int | None = None
+    constraints: Sequence[Constraint | str] = ()
     _task_data: TaskData | None = field(default=None, repr=False)
     _model: DesignModel | None = field(default=None, repr=False)
     _ctx: ChunkContext | None = field(default=None, repr=False)
@@ -205,6 +288,12 @@ class Study:
         if bad or not self.pareto:
             raise StudyError(f"pareto objectives {bad or list(self.pareto)} unknown or empty; "
                              f"expected names from {list(OBJECTIVES)} or <objective>.<joint>")
+        try:
+            self.constraints = parse_constraints(constraints=self.constraints)
+            check_constraints(self.constraints, ["design", *[f"rsf.{j}" for j in
+                                                             self.space.joints], *names])
+        except ValueError as e:
+            raise StudyError(str(e)) from None
         if self.robot.effects:
             raise StudyError(f"robot {self.robot.name!r} carries effects "
                              f"{[type(e).__name__ for e in self.robot.effects]}; design studies "
@@ -329,44 +418,56 @@ class Study:
                                      self.efficiency, self._chunk_size(), self.columns())
         return self._ctx
 
+    def _infos(self) -> list[dict[str, str]]:
+        unit = self.task_data().response_unit
+        return [objective_info(c, unit) for c in self.columns()]
+
+    def finisher(self) -> Finisher:
+        """The two-pass flagging of this study's tables (:mod:`.finish`)."""
+        return Finisher(self.pareto, self._infos(), self.constraints)
+
     def summarize(self, tab: pd.DataFrame, *, wall_s: float, chunks: int,
                   extra: dict[str, Any] | None = None) -> dict[str, Any]:
-        """Add the ``pareto`` column to ``tab`` and build the summary dict."""
-        unit = self.task_data().response_unit
-        infos = [objective_info(c, unit) for c in self.columns()]
-        senses = [objective_info(p, unit)["sense"] for p in self.pareto]
-        tab["pareto"] = pareto_mask(tab[list(self.pareto)].to_numpy(), senses)
-        rsf_cols = [c for c in tab.columns if c.startswith("rsf.")]
-        best = {}
-        tie = to_minimization(tab[list(self.pareto)].to_numpy(dtype=float), senses)
-        for inf in infos:
-            col = tab[inf["name"]].to_numpy(dtype=float)
-            if not np.isfinite(col).any():
-                continue
-            b = np.nanmax(col) if inf["sense"] == "max" else np.nanmin(col)
-            cand = np.flatnonzero(np.abs(col - b) <= 1e-12 * max(1.0, abs(b)))
-            # ties (e.g. a joint that does not affect this objective) go to the design that
-            # is best on the Pareto objectives, in their order
-            order = np.lexsort(tie[cand].T[::-1])
-            r = int(cand[order[0]])
-            best[inf["name"]] = {"row": r, "value": float(col[r]),
-                                 "rsf": {c[4:]: float(tab[c].iloc[r]) for c in rsf_cols}}
+        """Add the ``feasible`` (``binding``, ``margin``) and ``pareto`` columns to ``tab``
+        (in memory) and build the summary dict."""
+        for c in FLAGS:
+            if c in tab:
+                del tab[c]
+        f = self.finisher()
+        f.scan(tab)
+        lab = f.label(tab)
+        for c in FLAGS:
+            if c in lab:
+                tab[c] = lab[c].to_numpy()
+        return self._summary(f, wall_s=wall_s, chunks=chunks, extra=extra)
+
+    def _summary(self, f: Finisher, *, wall_s: float, chunks: int,
+                 extra: dict[str, Any] | None = None) -> dict[str, Any]:
         cat = self.catalog
+        td = self.task_data()
         return {
-            "designs": int(len(tab)),
-            "objectives": [{k: i[k] for k in ("name", "unit", "sense")} for i in infos],
-            "pareto": [int(i) for i in np.flatnonzero(tab["pareto"].to_numpy())],
+            "designs": int(f.rows),
+            "objectives": [{k: i[k] for k in ("name", "unit", "sense")} for i in self._infos()],
+            **f.summary(),
             "pareto_objectives": list(self.pareto),
-            "best": best, "wall_s": float(wall_s), "chunks": int(chunks),
-            "robot": self.robot.name, "task": self.task_data().info | {"name":
-                                                                       self.task_data().name},
+            "wall_s": float(wall_s), "chunks": int(chunks),
+            "robot": self.robot.name, "task": td.info | {"name": td.name},
             "space": self.space.as_dict(), "efficiency": self.efficiency,
             "catalog": cat if isinstance(cat, str) else cat.name,
             "catalog_points": cat if isinstance(cat, str) else cat.fingerprint(),
             "extrapolate": self.extrapolate,
-            "design_torque": self.task_data().design_torque.tolist(),
+            "design_torque": td.design_torque.tolist(),
+            "options": self._options(),
             **(extra or {}),
         }
+
+    def _options(self) -> dict[str, Any]:
+        """What :func:`study_from_folder` needs to rebuild this study on its robot."""
+        task = self.task
+        return {"task": None if isinstance(task, TaskData) else str(task),
+                "samples": self.samples, "duration": self.duration, "seed": self.seed,
+                "design_torque": None if self.design_torque is None
+                else [float(x) for x in self.design_torque], "chunk_size": self.chunk_size}
 
     def run(self, out: str | Path | None = None, *, scheduler: str | None = None,
             workers: int | None = None, resume: bool = False, progress: bool = True,
@@ -380,8 +481,13 @@ class Study:
         scheduler : None (local process pool), "serial", "local:N" or a Dask address
         workers : processes of the local pool (default: the CPU count)
         resume : continue the study already in ``out``
-        progress : show the progress bar (stderr)
+        progress : show progress (stderr) in every phase: task, chunks, Pareto, write
         timeout : seconds to wait for a Dask scheduler
+
+        The summary's ``wall_s`` covers the whole call; ``phases`` gives its parts [s]
+        (``task``, ``evaluate``, ``pareto``, ``write``). With ``out`` the table is not
+        held in memory: the Pareto step and the final ``results.parquet`` go chunk by
+        chunk (``StudyResult.table`` reads the file when asked).
         """
         t0 = time.perf_counter()
         if not self.space.is_grid:
@@ -407,14 +513,67 @@ class Study:
                 except OSError:
                     pass
             raise
+        phases: dict[str, float] = {}
         try:
+            t = time.perf_counter()
+            _say(progress, stream, f"study: {self.space.size} designs; computing the task's "
+                                   "joint-space signals")
             ctx = self._context()
-            tab, stats = run_chunks(ctx, out, self.definition(), ex, resume=resume,
-                                    progress=progress, stream=stream)
+            phases["task"] = time.perf_counter() - t
+            t = time.perf_counter()
+            stats = run_chunks(ctx, out, self.definition(), ex, resume=resume,
+                               progress=progress, stream=stream)
+            phases["evaluate"] = time.perf_counter() - t
         finally:
             ex.close()
-        summ = self.summarize(tab, wall_s=time.perf_counter() - t0, chunks=stats["chunks"],
-                              extra={"run": stats})
-        atomic_write(out / "results.parquet", lambda p: tab.to_parquet(p, index=False))
+        n = stats["chunks"]
+        f = self.finisher()
+        t = time.perf_counter()
+        bar = Progress(n, stream=stream, enabled=progress, label="pareto")
+        for k in range(n):
+            f.scan(_read_chunk(ctx, out, k))
+            bar.update()
+        phases["pareto"] = time.perf_counter() - t
+        t = time.perf_counter()
+        bar = Progress(n, stream=stream, enabled=progress, label="write")
+
+        def write(tmp: Path) -> None:
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+
+            writer = None
+            try:
+                for k in range(n):
+                    at = pa.Table.from_pandas(f.label(_read_chunk(ctx, out, k)),
+                                              preserve_index=False)
+                    if writer is None:
+                        writer = pq.ParquetWriter(tmp, at.schema)
+                    writer.write_table(at)
+                    bar.update()
+            finally:
+                if writer is not None:
+                    writer.close()
+
+        atomic_write(out / "results.parquet", write)
+        phases["write"] = time.perf_counter() - t
+        summ = self._summary(f, wall_s=time.perf_counter() - t0, chunks=n,
+                             extra={"run": stats, "phases": phases})
         atomic_write(out / "summary.json", json.dumps(summ, indent=1))
-        return StudyResult(tab, summ, out)
+        return StudyResult(None, summ, out)
+
+
+def _say(enabled: bool, stream, text: str) -> None:
+    if enabled:
+        import sys
+
+        print(text, file=stream or sys.stderr, flush=True)
+
+
+def _read_chunk(ctx: ChunkContext, out: Path, k: int) -> pd.DataFrame:
+    """Chunk ``k`` of a study folder, checked to hold exactly its designs."""
+    df = pd.read_parquet(chunk_path(out, k))
+    a, b = ctx.bounds(k)
+    if not np.array_equal(df["design"].to_numpy(), np.arange(a, b)):
+        raise StudyError(f"{str(chunk_path(out, k))!r} does not hold designs {a}..{b - 1} "
+                         "exactly; remove the folder and rerun")
+    return df
