@@ -21,6 +21,7 @@ from .runner import StudyError
 from .space import DesignSpace, DesignSpaceError
 from .study import (
     DEFAULT_PARETO,
+    FLAGS,
     Study,
     StudyResult,
     design_label,
@@ -42,4 +43,4 @@ __all__ = ['CaseSummary', 'design_cases_study', 'format_summary', 'PUBLISHED', '
            'file_task_data', 'joint_task_data', 'analysis', 'catalog', 'objectives', 'pareto',
            'runner', 'taskdata', 'constraints', 'Constraint', 'parse_constraints',
            'evaluate_constraints', 'FrontMerger', 'design_label', 'design_rsf_of',
-           'study_from_folder']
+           'study_from_folder', 'FLAGS']
