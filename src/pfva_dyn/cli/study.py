@@ -175,6 +175,7 @@ def run_export(args: argparse.Namespace) -> int:
 
     check_writable(args.out, what="--out")
     robot = _folder_robot(args)
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     rsf = design_rsf_of(args.folder, args.design)
     design = load_design(args.folder, args.design, robot)
     head = (f"# {_design_line(args.design, rsf)}\n# of the study in {args.folder} "

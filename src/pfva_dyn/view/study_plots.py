@@ -267,9 +267,11 @@ def write_study_figures(study, result, out: str | Path, *, designs: int = 3,
     units = {o["name"]: o["unit"] for o in summ["objectives"]}
     senses = {o["name"]: o["sense"] for o in summ["objectives"]}
     par = list(summ["pareto_objectives"])
-    joints = list(study.space.joints)
-    rsf_cols = [f"rsf.{j}" for j in joints]
-    flags = [c for c in ("feasible", "binding", "pareto") if c in _names(result)]
+    names = _names(result)
+    varied = [f"rsf.{j}" for j in study.space.joints]     # the axes of the figures
+    rsf_cols = [c for c in names if c.startswith("rsf.")]  # a design's label: every ρ
+    joints = [c[4:] for c in rsf_cols]
+    flags = [c for c in ("feasible", "binding", "pareto") if c in names]
     tab = result.columns(["design", *rsf_cols, *dict.fromkeys(par), *flags])
     best = best_designs(tab, summ, par)
     best_ids: dict[int, list[str]] = {}
@@ -294,7 +296,7 @@ def write_study_figures(study, result, out: str | Path, *, designs: int = 3,
     front = tab[tab["pareto"]]
     hl = {d: f"best {', '.join(o)}: {design_label(d, summ['best'][o[0]]['rsf'])}"
           for d, o in best_ids.items()}
-    done(plot_parallel(front, [*rsf_cols, *par], out / "pareto_parallel.png", units=units,
+    done(plot_parallel(front, [*varied, *par], out / "pareto_parallel.png", units=units,
                        senses=senses, highlight=hl,
                        title=f"Pareto front of {summ['robot']}, {summ['task']['name']}: "
                              f"{len(front)} designs"))
@@ -305,8 +307,8 @@ def write_study_figures(study, result, out: str | Path, *, designs: int = 3,
         if not len(row):
             raise ValueError(f"--design {d} is not in the study (designs "
                              f"{int(tab['design'].min())}..{int(tab['design'].max())})")
-        rsf = [float(row[c].iloc[0]) for c in rsf_cols]
-        return design_label(d, rsf), (t, study.torques(rsf))
+        rsf = [float(row[c].iloc[0]) for c in varied]
+        return design_label(d, [row[c].iloc[0] for c in rsf_cols]), (t, study.torques(rsf))
 
     chosen_b = {}
     for d, objs in list(best_ids.items())[:designs]:
