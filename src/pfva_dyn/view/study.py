@@ -24,8 +24,10 @@ TASKS = ("finishing", "fourier", "file")
 """Tasks a study design can be played on."""
 
 
-def read_results(folder: str | Path) -> dict[str, np.ndarray]:
-    """The results table of a study folder as columns (name → (N,) array)."""
+def read_results(folder: str | Path, only_rsf: bool = False) -> dict[str, np.ndarray]:
+    """The results table of a study folder as columns (name → (N,) array); with
+    ``only_rsf`` only the design number and ``rsf.<joint>`` columns (a parquet table of a
+    million designs is then not read whole)."""
     folder = Path(folder)
     if not folder.is_dir():
         raise FileNotFoundError(f"study folder {str(folder)!r} not found")
@@ -36,7 +38,10 @@ def read_results(folder: str | Path) -> dict[str, np.ndarray]:
         except ImportError:
             raise ImportError("reading results.parquet needs pyarrow: pip install "
                               "'pfva-dyn[parquet]'") from None
-        table = pq.read_table(pq_path)
+        names = pq.ParquetFile(pq_path).schema_arrow.names
+        keep = [c for c in names if not only_rsf or c.startswith("rsf.")
+                or c in ("design", "design_id", "id")]
+        table = pq.read_table(pq_path, columns=keep)
         return {name: np.asarray(table.column(name).to_numpy(zero_copy_only=False))
                 for name in table.column_names}
     if csv_path.is_file():
@@ -81,7 +86,7 @@ def design_rsf(folder: str | Path, k: int, robot: Any) -> dict[str, float]:
     """The RSF values ``{joint: ρ}`` of design ``k`` (its ``design``/``id`` column value,
     else its row number, from 0) for the PFVA joints of ``robot`` the table names."""
     folder = Path(folder)
-    cols = read_results(folder)
+    cols = read_results(folder, only_rsf=True)
     i = _row_index(cols, int(k), folder)
     tr = robot.transmission
     pf = [tr.joint_names[j] for j in tr.pfva_joint]
@@ -108,18 +113,16 @@ def design_rsf(folder: str | Path, k: int, robot: Any) -> dict[str, float]:
 
 
 def design_robot(folder: str | Path, k: int, robot: Any) -> Any:
-    """``robot`` with the RSF values of design ``k`` (``studies.load_design`` when the
-    studies stage provides it)."""
-    try:
-        from ..studies import load_design  # type: ignore[attr-defined]
-    except ImportError:
-        load_design = None
-    if load_design is not None:
-        try:
-            return load_design(folder, k, robot)
-        except TypeError:
-            pass
-    return robot.with_rsf(design_rsf(folder, k, robot))
+    """``robot`` with the drive of design ``k`` (:func:`pfva_dyn.studies.load_design`),
+    named by the design number and its ρ per joint (``"planar3r-case3, design 13 (ρ
+    24.3/24.3/24.3)"``): the page title, the legend and every label of ``pfva view
+    --study DIR --design K`` carry it."""
+    from ..studies import design_label, load_design
+
+    rsf = design_rsf(folder, k, robot)
+    design = load_design(folder, k, robot)
+    design.name = f"{robot.name}, {design_label(k, rsf)}"
+    return design
 
 
 def design_task(folder: str | Path) -> str:
@@ -183,4 +186,4 @@ def design_task_playback(folder: str | Path, design: Any, robot: Any) -> Any:
     gamma = inverse_dynamics(design, phi, dphi, ddphi, td.wrenches or None, efficiency=eff)
     return Playback(td.t, td.theta, gamma, dphi, modes_from_powers(design, gamma, dphi),
                     dict(td.wrenches), frame,
-                    label=f"design of {Path(folder).name} on the {info['kind']} task")
+                    label=f"{info['kind']} task of {Path(folder).name}, {design.name}")
