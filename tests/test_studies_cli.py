@@ -35,7 +35,7 @@ def _cli(capsys, *args):
 def test_cli_contract(tmp_path, capsys):
     out = tmp_path / "s"
     rc, so, se = _cli(capsys, "--robot", "arm3r", "--task", "finishing", "--values", "1",
-                      "24.3", "255.4", "--out", str(out), "--workers", "1")
+                      "24.3", "255.4", "--out", str(out), "--workers", "1", "--design", "13")
     assert rc == 0, se
     tab = pd.read_parquet(out / "results.parquet")
     assert len(tab) == 27
@@ -52,9 +52,47 @@ def test_cli_contract(tmp_path, capsys):
     assert {o["name"] for o in s["objectives"]} >= {"fa_share", "futile_power"}
     assert all(o["sense"] in ("min", "max") for o in s["objectives"])
     assert s["best"]["fa_share"]["rsf"] == {j: 255.4 for j in arm3r.JOINTS}
-    for f in ("pareto_matrix.png", "torques_best.png", "rsf_profiles.png", "main_effects.png"):
+    for f in ("pareto_matrix.png", "pareto_parallel.png", "torques_best.png",
+              "torques_design-13.png", "rsf_profiles.png", "main_effects.png"):
         assert (out / f).stat().st_size > 5000
-    assert "best fa_share: 0.999117" in so
+    # every CLI line names the design by number and rho
+    assert ("best fa_share: 0.999117 at design 26 (ρ 255.4/255.4/255.4): joint1 255.4, "
+            "joint2 255.4, joint3 255.4") in so
+    assert tab["feasible"].all() and s["feasible"] == 27 and s["constraints"] == []
+    assert s["best"]["fa_share"]["design"] == 26
+    # wall_s covers the whole command, its phases add up to it; progress in every phase
+    ph = s["phases"]
+    assert set(ph) == {"setup", "task", "evaluate", "pareto", "write", "figures"}
+    assert s["wall_s"] >= sum(ph.values()) > 0.9 * s["wall_s"]
+    for phase in ("study: 27 designs", "study: [", "pareto: [", "write: [", "figures: 6/6"):
+        assert phase in se, phase
+    assert s["source"] == {"robot": "arm3r", "transmissions": None, "tool_frame": None}
+
+
+def test_cli_optimizer_keeps_every_design(tmp_path, capsys):
+    out = tmp_path / "o"
+    rc, so, se = _cli(capsys, "--robot", "arm3r", "--task", "finishing", "--range", "1",
+                      "255.4", "--generations", "5", "--pop-size", "12", "--out", str(out),
+                      "--no-figures")
+    assert rc == 0, se
+    tab = pd.read_parquet(out / "results.parquet")
+    s = json.loads((out / "summary.json").read_text())
+    assert len(tab) == 60 == s["designs"] and s["optimizer"]["seed"] == 0
+    assert 0 < tab["pareto"].sum() < 60 and s["pareto"] == np.flatnonzero(tab["pareto"]).tolist()
+    assert "nsga-ii: [########################] 5/5 generations" in se
+
+
+def test_cli_figures_of_a_finished_study(tmp_path, capsys):
+    out = tmp_path / "f"
+    _cli(capsys, "--robot", "arm3r", "--task", "finishing", "--values", "1", "255.4",
+         "--out", str(out), "--workers", "1", "--no-figures")
+    rc = main(["study", "figures", str(out), "--design", "5", "2"])
+    so = capsys.readouterr().out
+    assert rc == 0
+    for f in ("torques_design-5.png", "torques_design-2.png", "pareto_parallel.png"):
+        assert f"wrote {out / f}" in so and (out / f).stat().st_size > 5000
+    rc = main(["study", "figures", str(out), "--design", "8"])
+    assert rc == 2 and "--design 8 is not in the study" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("args, message", [
