@@ -16,8 +16,8 @@ import time
 import numpy as np
 import pandas as pd
 
-from .objectives import objective_info
 from .constraints import evaluate_constraints
+from .objectives import objective_info
 from .pareto import to_minimization
 from .runner import Progress
 from .space import DesignSpace

@@ -30,6 +30,8 @@ from .._atomic import atomic_write
 from ..dynamics import EFFICIENCY_MODELS, InputTorques
 from ..model import PFVARobot
 from .catalog import Catalog, default_catalog
+from .constraints import Constraint, check_constraints, parse_constraints
+from .finish import Finisher
 from .objectives import (
     OBJECTIVES,
     DesignModel,
@@ -38,8 +40,6 @@ from .objectives import (
     objective_info,
     objective_names,
 )
-from .constraints import Constraint, check_constraints, parse_constraints
-from .finish import Finisher
 from .runner import (
     ChunkContext,
     Progress,

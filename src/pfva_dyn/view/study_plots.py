@@ -148,9 +148,9 @@ def plot_parallel(front: pd.DataFrame, columns: Sequence[str], path: str | Path,
             ax.plot(x, Y[hit[0]], lw=1.8, color=f"C{i % 10}", label=text)
     for c, name in enumerate(cols):
         ax.axvline(c, color="k", lw=0.6)
-        raw = (lambda v, n=name: f"{10 ** v:.3g}" if n.startswith("rsf.") else f"{v:.3g}")
-        ax.text(c, -0.06, raw(lo[c]), ha="center", va="top", fontsize=6)
-        ax.text(c, 1.04, raw(hi[c]), ha="center", va="bottom", fontsize=6)
+        for y, v, va in ((-0.06, lo[c], "top"), (1.04, hi[c], "bottom")):
+            ax.text(c, y, f"{10 ** v:.3g}" if name.startswith("rsf.") else f"{v:.3g}",
+                    ha="center", va=va, fontsize=6)
     labels = []
     for name in cols:
         if name.startswith("rsf."):
