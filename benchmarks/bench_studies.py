@@ -17,6 +17,17 @@ Panda (3⁷ = 2187 designs over {1, 24.3, 255.4}), the UR5 (3⁶ = 729) on Fouri
   computed), and the speed-up of ``task + grid`` and ``task + random`` over it.
 
 Not a test: the target is the Panda grid over a 5,000-sample trajectory in < 5 s.
+
+``--scale panda78k`` and ``--scale million`` run the whole command instead (``pfva study
+rsf`` in a subprocess, Pareto step and figures included) on the grids of issue 31 and
+report the wall clock, the summary's ``wall_s`` and phases, the peak resident memory of the
+command's whole process tree (sampled every 0.2 s: the command, its pool or Dask workers)
+and the load average before and after:
+
+* ``panda78k``: the Panda, 5 values on 7 joints (78,125 designs), 5,000 samples, a local
+  pool of 2 (target < 60 s);
+* ``million``: the Panda, 10 values on joints 1-6 (1,000,000 designs; joint 7 keeps its
+  spec), 5,000 samples, ``--scheduler local:2`` (target < 10 min, < 4 GB).
 """
 
 from __future__ import annotations
@@ -83,12 +94,65 @@ def bench(robot, task: str, samples: int, per_design: int) -> dict:
             "speedup_random": t_id / (t_task + t_rand)}
 
 
+PANDA = ["--robot", "panda", "--task", "fourier", "--samples", "5000", "--extrapolate"]
+SCALE = {
+    "panda78k": [*PANDA, "--values", "1", "5", "24.3", "100", "255.4", "--workers", "2"],
+    "million": [*PANDA, "--values", "1", "2", "3.7", "7", "12", "24.3", "50", "100", "170",
+                "255.4", "--joints", *[f"panda_joint{i}" for i in range(1, 7)],
+                "--scheduler", "local:2"],
+}
+
+
+def scale(name: str, out: Path) -> dict:
+    """Run ``pfva study rsf`` on grid ``name`` (see the module docstring) into ``out``."""
+    import os
+    import subprocess
+    import sys
+
+    import psutil
+
+    cmd = [sys.executable, "-m", "pfva_dyn", "study", "rsf", *SCALE[name], "--out", str(out)]
+    load0 = os.getloadavg()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with open(f"{out}.log", "w") as log:
+        t0 = time.perf_counter()
+        proc = psutil.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
+        peak = 0
+        while proc.poll() is None:
+            rss = 0
+            for q in [proc, *proc.children(recursive=True)]:
+                try:
+                    rss += q.memory_info().rss
+                except psutil.Error:
+                    pass
+            peak = max(peak, rss)
+            time.sleep(0.2)
+        wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed ({proc.returncode}); see {out}.log")
+    s = json.loads((out / "summary.json").read_text())
+    return {"grid": name, "designs": s["designs"], "pareto": len(s["pareto"]),
+            "wall_clock_s": wall, "wall_s": s["wall_s"], "phases": s["phases"],
+            "peak_rss_gb": peak / 1e9, "load_before": load0, "load_after": os.getloadavg(),
+            "command": " ".join(cmd[2:])}
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--samples", type=int, default=5000)
     p.add_argument("--per-design", type=int, default=20)
     p.add_argument("--json", default=None, help="write the figures to this JSON file")
+    p.add_argument("--scale", choices=sorted(SCALE), default=None,
+                   help="run the whole command on a large grid instead (see above)")
+    p.add_argument("--out", default="out/bench-studies",
+                   help="folder of the --scale study (must not hold one)")
     a = p.parse_args()
+    if a.scale:
+        r = scale(a.scale, Path(a.out) / a.scale)
+        print(json.dumps(r, indent=1))
+        if a.json:
+            Path(a.json).write_text(json.dumps(r, indent=1))
+        return
     rows = [bench(example_robot("panda"), "fourier", a.samples, a.per_design),
             bench(example_robot("ur5"), "fourier", a.samples, a.per_design),
             bench(arm3r.robot(3), "finishing", a.samples, a.per_design)]

@@ -62,7 +62,8 @@ def test_cli_contract(tmp_path, capsys):
     assert s["best"]["fa_share"]["design"] == 26
     # wall_s covers the whole command, its phases add up to it; progress in every phase
     ph = s["phases"]
-    assert set(ph) == {"setup", "task", "evaluate", "pareto", "write", "figures"}
+    assert set(ph) == {"startup", "setup", "executor", "task", "evaluate", "pareto", "write",
+                       "figures"}
     assert s["wall_s"] >= sum(ph.values()) > 0.9 * s["wall_s"]
     for phase in ("study: 27 designs", "study: [", "pareto: [", "write: [", "figures: 6/6"):
         assert phase in se, phase

@@ -207,7 +207,8 @@ def run_rsf(args: argparse.Namespace) -> int:
     from ..studies import DEFAULT_PARETO, DesignSpace, Study, optimize
     from ..studies.runner import check_output_folder
 
-    t0 = time.perf_counter()
+    startup = _startup_s()
+    t0 = time.perf_counter() - startup
     if args.values is None and args.range is None:
         raise ValueError("give --values V [V ...] (a grid) or --range LO HI (continuous)")
     if args.duration is not None and args.task != "fourier":
@@ -257,7 +258,8 @@ def run_rsf(args: argparse.Namespace) -> int:
         atomic_write(out / "results.parquet", lambda p: res.table.to_parquet(p, index=False))
     s = res.summary
     s["source"] = source
-    s["phases"] = {"setup": t_setup, **s.get("phases", {"optimize": s["wall_s"]})}
+    s["phases"] = {"startup": startup, "setup": t_setup - startup,
+                   **s.get("phases", {"optimize": s["wall_s"]})}
     feas = (f", {s['feasible']} feasible under {', '.join(s['constraints'])}"
             if s["constraints"] else "")
     print(f"{s['designs']} designs of {robot.name} on {s['task']['name']} "
@@ -284,6 +286,22 @@ def run_rsf(args: argparse.Namespace) -> int:
           + ", ".join(f"{k} {v:.2f}" for k, v in s["phases"].items()) + ")")
     sys.stdout.flush()
     return 0
+
+
+def _startup_s() -> float:
+    """Seconds this process ran before the command (the interpreter and the imports), when
+    it is the ``pfva`` command itself (Linux ``/proc``); else 0 (``main()`` called from
+    Python)."""
+    import os
+
+    if Path(sys.argv[0]).name not in ("pfva", "__main__.py"):
+        return 0.0
+    try:
+        stat = Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()
+        up = float(Path("/proc/uptime").read_text().split()[0])
+        return max(0.0, up - int(stat[19]) / os.sysconf("SC_CLK_TCK"))
+    except (OSError, ValueError, IndexError):
+        return 0.0
 
 
 def _pairs(items: list[str], opt: str) -> list[str]:

@@ -485,7 +485,8 @@ class Study:
         timeout : seconds to wait for a Dask scheduler
 
         The summary's ``wall_s`` covers the whole call; ``phases`` gives its parts [s]
-        (``task``, ``evaluate``, ``pareto``, ``write``). With ``out`` the table is not
+        (``executor``: starting and stopping the pool or cluster, ``task``, ``evaluate``,
+        ``pareto``, ``write``). With ``out`` the table is not
         held in memory: the Pareto step and the final ``results.parquet`` go chunk by
         chunk (``StudyResult.table`` reads the file when asked).
         """
@@ -504,6 +505,7 @@ class Study:
         if not resume and (out / "manifest.json").exists():
             raise StudyError(f"{str(out)!r} already holds a study (manifest.json); pass "
                              "--resume to continue it, or choose an empty --out folder")
+        t = time.perf_counter()
         try:
             ex = open_executor(scheduler, workers=workers, timeout=timeout)
         except BaseException:
@@ -513,7 +515,7 @@ class Study:
                 except OSError:
                     pass
             raise
-        phases: dict[str, float] = {}
+        phases: dict[str, float] = {"executor": time.perf_counter() - t}
         try:
             t = time.perf_counter()
             _say(progress, stream, f"study: {self.space.size} designs; computing the task's "
@@ -525,7 +527,9 @@ class Study:
                                progress=progress, stream=stream)
             phases["evaluate"] = time.perf_counter() - t
         finally:
+            t = time.perf_counter()
             ex.close()
+            phases["executor"] = phases["executor"] + time.perf_counter() - t
         n = stats["chunks"]
         f = self.finisher()
         t = time.perf_counter()
