@@ -55,10 +55,11 @@ def test_front_of_20000_designs_equals_brute_force(panda_table, cols, senses):
     ref = brute(v, senses)
     assert 0 < ref.sum() < len(v)
     assert np.array_equal(pareto_mask(v, senses), ref)
-    m = FrontMerger(senses)                       # chunk by chunk, uneven chunks
-    for a, b in ((0, 4096), (4096, 4100), (4100, 13000), (13000, 20000)):
-        m.add(np.arange(a, b), v[a:b])
-    assert np.array_equal(np.sort(m.ids), np.flatnonzero(ref))
+    for batch in (1, 65536):                      # chunk by chunk, uneven chunks
+        m = FrontMerger(senses, batch=batch)
+        for a, b in ((0, 4096), (4096, 4100), (4100, 13000), (13000, 20000)):
+            m.add(np.arange(a, b), v[a:b])
+        assert np.array_equal(np.sort(m.ids), np.flatnonzero(ref))
 
 
 # small integer values make ties and duplicated rows common
@@ -83,10 +84,11 @@ def test_front_equals_brute_force_with_ties_duplicates_and_nan(v, data):
         same = np.all((v == v[i]) | (np.isnan(v) & np.isnan(v[i])), axis=1)
         assert len(set(mask[same])) == 1
     cut = sorted(data.draw(st.lists(st.integers(0, len(v)), max_size=4)))
-    m = FrontMerger(senses)
-    for a, b in zip([0, *cut], [*cut, len(v)]):
-        m.add(np.arange(a, b), v[a:b])
-    assert np.array_equal(np.sort(m.ids), np.flatnonzero(ref))
+    for batch in (1, 7, 65536):                   # re-filtered after every chunk, ..., once
+        m = FrontMerger(senses, batch=batch)
+        for a, b in zip([0, *cut], [*cut, len(v)]):
+            m.add(np.arange(a, b), v[a:b])
+        assert np.array_equal(np.sort(m.ids), np.flatnonzero(ref))
 
 
 def test_front_basics():

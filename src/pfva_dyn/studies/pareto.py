@@ -68,28 +68,51 @@ class FrontMerger:
     >>> m.ids.tolist()
     [7]
 
-    Each :meth:`add` filters the current front and the chunk together; memory holds the
-    front and one chunk.
+    Each :meth:`add` keeps the chunk's own front; those wait until they outnumber the
+    current front (and at least ``batch`` rows), then all are filtered together, so the
+    front is re-filtered O(log) times, not once per chunk. Memory holds the front, the
+    waiting chunk fronts and one chunk.
     """
 
-    def __init__(self, senses: Sequence[str]) -> None:
+    def __init__(self, senses: Sequence[str], batch: int = 65536) -> None:
         self.senses = list(senses)
-        self.ids = np.zeros(0, dtype=np.int64)
+        self.batch = int(batch)
+        self._ids = np.zeros(0, dtype=np.int64)
         self._F = np.empty((0, len(self.senses)))
+        self._wait: list[tuple[np.ndarray, np.ndarray]] = []
+        self._n_wait = 0
 
     def add(self, ids: np.ndarray, values: np.ndarray) -> None:
         """Add rows ``ids`` (c,) with objective ``values`` (c, k)."""
         ids = np.asarray(ids, dtype=np.int64)
         F = to_minimization(values, self.senses)
         ok = np.all(np.isfinite(F), axis=1)
-        ids = np.concatenate([self.ids, ids[ok]])
-        F = np.vstack([self._F, F[ok]])
+        ids, F = ids[ok], F[ok]
         m = _nondominated(F)
-        self.ids, self._F = ids[m], F[m]
+        self._wait.append((ids[m], F[m]))
+        self._n_wait += int(m.sum())
+        if self._n_wait > max(len(self._ids), self.batch):
+            self._flush()
+
+    def _flush(self) -> None:
+        if not self._wait:
+            return
+        ids = np.concatenate([self._ids, *(i for i, _ in self._wait)])
+        F = np.vstack([self._F, *(f for _, f in self._wait)])
+        m = _nondominated(F)
+        self._ids, self._F = ids[m], F[m]
+        self._wait, self._n_wait = [], 0
+
+    @property
+    def ids(self) -> np.ndarray:
+        """(F,) ids of the front rows (in the order added)."""
+        self._flush()
+        return self._ids
 
     @property
     def values(self) -> np.ndarray:
         """(F, k) objective values of the front, in the original senses."""
+        self._flush()
         s = np.where(np.array(self.senses) == "max", -1.0, 1.0)
         return self._F * s
 

@@ -117,12 +117,14 @@ def plot_pareto_matrix(table: pd.DataFrame, objectives: Sequence[str], path: str
 def plot_parallel(front: pd.DataFrame, columns: Sequence[str], path: str | Path, *,
                   units: Mapping[str, str] | None = None,
                   senses: Mapping[str, str] | None = None,
-                  highlight: Mapping[int, str] | None = None, title: str = "") -> Path:
+                  highlight: Mapping[int, str] | None = None, title: str = "",
+                  max_lines: int = 5000) -> Path:
     """Parallel coordinates of the Pareto front: one line per design across ``columns``
     (ρ per joint on a log axis, then the objectives, each scaled to its range over the
     front with its extremes written at the axis ends; "better" marked per objective).
     ``highlight`` maps design numbers to labels drawn in colour (e.g. the best per
-    objective)."""
+    objective). A front of more than ``max_lines`` designs is drawn as a fixed random
+    sample of them (the axis ranges are those of the whole front)."""
     from matplotlib.collections import LineCollection
 
     units, senses, highlight = units or {}, senses or {}, dict(highlight or {})
@@ -137,10 +139,15 @@ def plot_parallel(front: pd.DataFrame, columns: Sequence[str], path: str | Path,
     Y = (V - lo) / span
     x = np.arange(len(cols))
     fig, ax = plt.subplots(figsize=(1.2 * len(cols) + 2.5, 4.6))
-    if len(Y):
-        seg = np.stack([np.broadcast_to(x, Y.shape), Y], axis=-1)
-        ax.add_collection(LineCollection(seg, colors="0.55", alpha=min(1.0, max(0.03, 30 / len(Y))),
-                                         lw=0.7))
+    Ys = Y
+    if len(Y) > max_lines:
+        Ys = Y[np.random.default_rng(0).choice(len(Y), max_lines, replace=False)]
+        title = (title or f"Pareto front, {len(front)} designs") + \
+            f" (a sample of {max_lines} drawn)"
+    if len(Ys):
+        seg = np.stack([np.broadcast_to(x, Ys.shape), Ys], axis=-1)
+        ax.add_collection(LineCollection(seg, colors="0.55", lw=0.7,
+                                         alpha=min(1.0, max(0.03, 30 / len(Ys)))))
     ids = front["design"].to_numpy() if "design" in front else np.arange(len(front))
     for i, (d, text) in enumerate(highlight.items()):
         hit = np.flatnonzero(ids == d)
