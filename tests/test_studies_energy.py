@@ -73,3 +73,19 @@ def test_low_backdriving_efficiency_shows_in_the_round_trip():
     assert va < 0.5 < c2["efficiency_roundtrip_va.joint1"]
     assert c1["efficiency_roundtrip.joint1"] > 0.99
 
+
+def test_power_flow_round_trip_of_the_va_path_is_its_efficiency():
+    """With the power-flow placement an input that loses the same fraction both ways
+    returns exactly that fraction over a round trip, (E_d + η E_a) / (E_d / η + E_a) = η:
+    the VA path of ρ = 255.4 (Table D.3: 0.225 both ways) shows 0.225, ρ = 1 its 0.995."""
+    robot = arm3r.robot(3)
+    study = Study(robot, "finishing", DesignSpace.grid([1, 255.4], ["joint1"]),
+                  efficiency="power_flow")
+    tab = study.evaluate()
+    rt = tab["efficiency_roundtrip_va.joint1"].to_numpy()
+    assert rt[0] == pytest.approx(0.995, abs=2e-3) and rt[1] == pytest.approx(0.225, abs=2e-3)
+    # the dissertation placement scales static loads by the backdriving efficiency both
+    # ways: on this task it hides most of that loss (0.41 instead of 0.225)
+    d = Study(robot, "finishing", DesignSpace.grid([1, 255.4], ["joint1"])).evaluate()
+    assert d["efficiency_roundtrip_va.joint1"].iloc[1] > 0.3
+
