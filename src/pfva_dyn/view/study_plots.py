@@ -138,7 +138,7 @@ def plot_parallel(front: pd.DataFrame, columns: Sequence[str], path: str | Path,
     span = np.where(hi > lo, hi - lo, 1.0)
     Y = (V - lo) / span
     x = np.arange(len(cols))
-    fig, ax = plt.subplots(figsize=(1.2 * len(cols) + 2.5, 4.6))
+    fig, ax = plt.subplots(figsize=(1.2 * len(cols) + 2.5, 4.6 + 0.22 * len(highlight)))
     Ys = Y
     if len(Y) > max_lines:
         Ys = Y[np.random.default_rng(0).choice(len(Y), max_lines, replace=False)]
@@ -170,10 +170,12 @@ def plot_parallel(front: pd.DataFrame, columns: Sequence[str], path: str | Path,
     ax.set_xlim(-0.3, len(cols) - 0.7)
     ax.set_ylim(-0.12, 1.1)
     ax.set_yticks([])
-    if highlight:
-        ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     ax.set_title(title or f"Pareto front, {len(front)} designs", fontsize=10)
-    fig.tight_layout()
+    bottom = 0.0
+    if highlight:
+        fig.legend(fontsize=7, loc="lower center", ncol=1, frameon=False)
+        bottom = (0.22 * len(highlight) + 0.1) / fig.get_figheight()
+    fig.tight_layout(rect=(0, bottom, 1, 1))
     return _save(fig, path)
 
 
