@@ -204,7 +204,7 @@ def run_figures(args: argparse.Namespace) -> int:
 
 def run_rsf(args: argparse.Namespace) -> int:
     """Run ``pfva study rsf``; returns the exit code."""
-    from ..studies import DEFAULT_PARETO, DesignSpace, Study, optimize
+    from ..studies import DEFAULT_PARETO, DesignSpace, Study, optimize, parse_constraints
     from ..studies.runner import check_output_folder
 
     startup = _startup_s()
@@ -234,9 +234,7 @@ def run_rsf(args: argparse.Namespace) -> int:
                   samples=args.samples, duration=duration, seed=args.seed,
                   design_torque=args.design_torque, extrapolate=args.extrapolate,
                   pareto=tuple(args.pareto or DEFAULT_PARETO), chunk_size=args.chunk_size,
-                  constraints=[*(f"{c.replace('=', '<=', 1)}" for c in _pairs(args.max, "--max")),
-                               *(f"{c.replace('=', '>=', 1)}" for c in _pairs(args.min,
-                                                                           "--min"))])
+                  constraints=parse_constraints(max=args.max, min=args.min))
     source = {"robot": args.robot, "transmissions": args.transmissions,
               "tool_frame": args.tool_frame}
 
@@ -302,12 +300,3 @@ def _startup_s() -> float:
         return max(0.0, up - int(stat[19]) / os.sysconf("SC_CLK_TCK"))
     except (OSError, ValueError, IndexError):
         return 0.0
-
-
-def _pairs(items: list[str], opt: str) -> list[str]:
-    """``OBJ=V`` items of ``--max``/``--min``, checked for their form."""
-    for it in items:
-        if it.count("=") != 1 or it.startswith("=") or it.endswith("="):
-            raise ValueError(f"{opt} {it!r}; expected OBJ=VALUE (e.g. {opt} "
-                             "motor_inertia=0.05, --max peak_torque_fa.J=rated)")
-    return items

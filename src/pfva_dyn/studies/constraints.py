@@ -104,8 +104,13 @@ def parse_constraints(max: Iterable[str] = (), min: Iterable[str] = (),
                       constraints: Iterable[str | Constraint] = ()) -> list[Constraint]:
     """Constraints from the CLI's ``--max OBJ=V`` and ``--min OBJ=V`` and from
     ``Constraint`` objects or ``"OBJ<=V"`` / ``"OBJ>=V"`` strings."""
-    out = [Constraint.parse(t, "max") for t in max or ()]
-    out += [Constraint.parse(t, "min") for t in min or ()]
+    out = []
+    for bound, items in (("max", max), ("min", min)):
+        for t in items or ():
+            try:
+                out.append(Constraint.parse(t, bound))
+            except ValueError as e:
+                raise ValueError(f"--{bound} {t}: {e}") from None
     out += [c if isinstance(c, Constraint) else Constraint.parse(c) for c in constraints or ()]
     return out
 
