@@ -129,8 +129,12 @@ def load_design(out: str | Path, k: int, robot: PFVARobot) -> PFVARobot:
     catalog's actuators for the study's design torques; the other joints keep ``robot``'s
     spec (give the study's robot). A results table without a ``pfva study`` summary (no
     design space recorded) changes only ρ (:meth:`PFVARobot.with_rsf`)."""
+    import pyarrow.parquet as pq
+
     out = Path(out)
-    tab = pd.read_parquet(out / "results.parquet")
+    names = pq.ParquetFile(out / "results.parquet").schema_arrow.names
+    tab = pd.read_parquet(out / "results.parquet", columns=[
+        c for c in names if c == "design" or c.startswith("rsf.")])   # not the whole table
     sp = out / "summary.json"
     s = json.loads(sp.read_text()) if sp.is_file() else {}
     ids = tab["design"].to_numpy() if "design" in tab else np.arange(len(tab))
@@ -158,8 +162,9 @@ def load_design(out: str | Path, k: int, robot: PFVARobot) -> PFVARobot:
 
 
 def design_label(k: int, rsf: dict[str, float] | Sequence[float]) -> str:
-    """``"design 13 (ρ 24.3/24.3/24.3)"``: a design's number and its ρ per varied joint
-    (base to tip), as every figure, page and CLI line names it."""
+    """``"design 13 (ρ 24.3/24.3/24.3)"``: a design's number and its ρ per joint (the
+    table's ``rsf.<joint>`` values, base to tip), as every figure, page and CLI line names
+    it."""
     vals = list(rsf.values()) if isinstance(rsf, dict) else list(rsf)
     return f"design {int(k)} (ρ {'/'.join(f'{float(v):g}' for v in vals)})"
 
