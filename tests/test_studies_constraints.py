@@ -79,6 +79,7 @@ def test_binding_constraint_and_margin(runs):
     assert tab["binding"].tolist() == [CONS[i] for i in k]
     assert (tab["feasible"] == (tab["margin"] >= 0)).all()
     assert len(set(k)) == 3                              # each constraint binds somewhere
+    assert cons.summary["binding"] == {c: int((k == i).sum()) for i, c in enumerate(CONS)}
 
 
 def test_removing_the_constraints_gives_back_the_unconstrained_front(runs):
@@ -161,6 +162,7 @@ def test_cli_constraints(tmp_path, capsys):
                                 "efficiency_roundtrip>=0.5"]
     tab = pd.read_parquet(out / "results.parquet")
     assert f"{s['feasible']} feasible under motor_inertia<=0.06" in so
+    assert "  binding constraint (designs): " in so and sum(s["binding"].values()) == 27
     assert tab.loc[tab["pareto"], "feasible"].all() and s["feasible"] == tab["feasible"].sum()
     with pytest.raises(StudyError, match="no column"):
         _study(["nonsense<=1"])

@@ -263,6 +263,9 @@ def run_rsf(args: argparse.Namespace) -> int:
     print(f"{s['designs']} designs of {robot.name} on {s['task']['name']} "
           f"({s['task']['samples']} samples){feas}, {len(s['pareto'])} on the Pareto front "
           f"of {', '.join(s['pareto_objectives'])}")
+    if s["binding"]:
+        print("  binding constraint (designs): " + ", ".join(f"{k} ({v})" for k, v in
+                                                          s["binding"].items()))
     for o in s["pareto_objectives"]:
         b = s["best"].get(o)
         if b is None:

@@ -48,6 +48,7 @@ class Finisher:
         self._best: dict[str, tuple] = {}
         self._front: np.ndarray | None = None
         self._row2 = 0
+        self._binding: dict[str, int] = {}
 
     # ------------------------------------------------------------------ pass 1
     def scan(self, frame: pd.DataFrame) -> None:
@@ -80,6 +81,10 @@ class Finisher:
             out[c] = con[c].to_numpy()
         out["pareto"] = np.isin(rows, self._front)
         feas = con["feasible"].to_numpy()
+        if "binding" in con:
+            lab, cnt = np.unique(con["binding"].to_numpy(dtype=str), return_counts=True)
+            for a, c in zip(lab.tolist(), cnt.tolist()):
+                self._binding[a] = self._binding.get(a, 0) + c
         key = to_minimization(frame[self.pareto].to_numpy(dtype=float), self.senses)
         key = np.where(np.isnan(key), np.inf, key)
         rsf = [c for c in frame.columns if c.startswith("rsf.")]
@@ -99,10 +104,12 @@ class Finisher:
 
     # ------------------------------------------------------------------ result
     def summary(self) -> dict[str, Any]:
-        """``pareto`` (rows), ``best``, ``feasible`` (count) and ``constraints``."""
+        """``pareto`` (rows), ``best``, ``feasible`` (count), ``constraints`` and
+        ``binding`` (how many designs each constraint binds, after pass 2)."""
         front = np.sort(self.merger.ids) if self._front is None else self._front
         return {"pareto": [int(i) for i in front],
                 "best": {i["name"]: self._best[i["name"]][1] for i in self.infos
                          if i["name"] in self._best},
                 "feasible": self.feasible,
-                "constraints": [c.label for c in self.constraints]}
+                "constraints": [c.label for c in self.constraints],
+                "binding": dict(sorted(self._binding.items(), key=lambda kv: -kv[1]))}
