@@ -50,7 +50,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="samples of the task (fourier: default 5000)")
     p.add_argument("--duration", type=float, default=None,
                    help="fourier task duration [s] (default 20)")
-    p.add_argument("--seed", type=int, default=0, help="fourier task / optimizer seed")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the fourier task and of NSGA-II (default 0; the same seed, the "
+                        "same table)")
     p.add_argument("--values", type=float, nargs="+", default=None, metavar="V",
                    help="RSF values of the grid, for every varied joint")
     p.add_argument("--range", type=float, nargs=2, default=None, metavar=("LO", "HI"),
