@@ -224,3 +224,10 @@ def test_missing_optimizer_is_one_line(tmp_path, monkeypatch, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1
     assert "pymoo" in err[0] and "pip install" in err[0]
+
+
+def test_cli_design_outside_the_study_is_refused_before_any_work(tmp_path, capsys, no_work):
+    rc, so, se = _cli(capsys, "--robot", "arm3r", "--task", "finishing", "--values", "1",
+                      "24.3", "--out", str(tmp_path / "o"), "--design", "8")
+    assert rc == 2 and "--design 8: the study will have designs 0..7" in se
+    assert not (tmp_path / "o").exists()

@@ -240,6 +240,10 @@ def run_rsf(args: argparse.Namespace) -> int:
     source = {"robot": args.robot, "transmissions": args.transmissions,
               "tool_frame": args.tool_frame}
 
+    n = space.size if space.is_grid else args.pop_size * args.generations
+    bad = [k for k in args.design if not 0 <= k < n]
+    if bad:
+        raise ValueError(f"--design {bad[0]}: the study will have designs 0..{n - 1}")
     t_setup = time.perf_counter() - t0
     if args.range is None:
         res = study.run(args.out, scheduler=args.scheduler, workers=args.workers,

@@ -287,7 +287,12 @@ def write_study_figures(study, result, out: str | Path, *, designs: int = 3,
     for o in par:
         if o in summ["best"]:
             best_ids.setdefault(int(summ["best"][o]["design"]), []).append(o)
-    n_fig = 4 + len(chosen) + int(study.space.is_grid)
+    missing = sorted(set(int(d) for d in chosen) - set(tab["design"].tolist()))
+    if missing:
+        raise ValueError(f"--design {missing[0]} is not in the study (designs "
+                         f"{int(tab['design'].min())}..{int(tab['design'].max())})")
+    n_fig = (2 + int(bool(best_ids)) + len(chosen) + int(len(best) > 0)
+             + int(study.space.is_grid and all(len(v) > 1 for v in study.space.values)))
     paths: list[Path] = []
 
     def done(p: Path) -> None:
@@ -313,9 +318,6 @@ def write_study_figures(study, result, out: str | Path, *, designs: int = 3,
 
     def torques(d: int) -> tuple[str, tuple]:
         row = tab[tab["design"] == d]
-        if not len(row):
-            raise ValueError(f"--design {d} is not in the study (designs "
-                             f"{int(tab['design'].min())}..{int(tab['design'].max())})")
         rsf = [float(row[c].iloc[0]) for c in varied]
         return design_label(d, [row[c].iloc[0] for c in rsf_cols]), (t, study.torques(rsf))
 
