@@ -25,6 +25,7 @@ import argparse
 import json
 import sys
 import time
+from pathlib import Path
 
 from .._atomic import atomic_write, check_writable
 from .._validate import count, real
