@@ -57,8 +57,8 @@ def pages(tmp_path_factory):
 
 def test_title_and_legend_name_the_design(pages):
     text = pages["page"]
-    assert f"<title>finishing task, planar3r-case3, {LABEL}</title>" in text
-    assert f'pl-title">finishing task, planar3r-case3, {LABEL}<' in text
+    assert f"<title>finishing task, planar3r, {LABEL}</title>" in text
+    assert f'pl-title">finishing task, planar3r, {LABEL}<' in text
 
 
 @pytest.mark.parametrize("changed", ["number", "rho"])

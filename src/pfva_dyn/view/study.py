@@ -124,15 +124,16 @@ def study_robot(folder: str | Path, robot: Any) -> Any:
 
 def design_robot(folder: str | Path, k: int, robot: Any) -> Any:
     """``robot`` with the drive of design ``k`` (:func:`pfva_dyn.studies.load_design`),
-    named by the design number and its ρ per joint (``"planar3r-case3, design 13 (ρ
-    24.3/24.3/24.3)"``): the page title, the legend and every label of ``pfva view
-    --study DIR --design K`` carry it."""
+    named by its URDF robot, the design number and its ρ per joint (``"planar3r, design 13
+    (ρ 24.3/24.3/24.3)"``, not the name of the drive it replaced, such as
+    ``planar3r-case3``): the page title, the legend and every label of ``pfva view --study
+    DIR --design K`` carry it."""
     from ..studies import design_label, load_design
 
     robot = study_robot(folder, robot)   # a varied joint without a PFVA gets one first
     rsf = design_rsf(folder, k, robot)
     design = load_design(folder, k, robot)
-    design.name = f"{robot.name}, {design_label(k, rsf)}"
+    design.name = f"{robot.model.name or robot.name}, {design_label(k, rsf)}"
     return design
 
 
