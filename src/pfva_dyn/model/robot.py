@@ -27,10 +27,10 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from .._validate import read_text
 from .spec.toml import read_toml
 from .spec.urdf import describe_unmodelled, read_urdf_transmissions
 from .transmission import PFVA, Gear, InputSpec, Transmission, TransmissionError
+from .urdf_checks import parse_urdf
 
 __all__ = [
     "PFVARobot",
@@ -362,6 +362,10 @@ def _lock_configuration(model: pin.Model, locked: Mapping[str, float | None], wh
             raise ValueError(f"{where}: lock value of joint {j!r} = {v!r}; expected a finite "
                              "number [rad or m]")
         if jm.nq == 1:
+            lo, hi = model.lowerPositionLimit[jm.idx_q], model.upperPositionLimit[jm.idx_q]
+            if lo < hi and not lo - 1e-9 <= v <= hi + 1e-9:
+                raise ValueError(f"{where}: lock value of joint {j!r} = {v!r} is outside its "
+                                 f"limits; expected a value in [{lo:g}, {hi:g}] [rad or m]")
             q[jm.idx_q] = v
         elif jm.nq == 2 and jm.nv == 1:      # continuous (cos θ, sin θ)
             q[jm.idx_q: jm.idx_q + 2] = (np.cos(v), np.sin(v))
@@ -409,111 +413,6 @@ def _pin_model(urdf: Path, root: ET.Element, xml: str | None) -> pin.Model:
         why = _urdf_problem(root)
         raise ValueError(f"{urdf}: not a valid URDF: "
                          + (why if why else str(e))) from None
-
-
-_NUMERIC = {"origin": ("xyz", "rpy"), "axis": ("xyz",), "mass": ("value",),
-            "inertia": ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"),
-            "limit": ("lower", "upper", "effort", "velocity"),
-            "dynamics": ("damping", "friction")}
-
-
-def _numbers(where: str, el: ET.Element) -> dict[str, np.ndarray]:
-    """The numeric attributes of a URDF element, refused unless they are finite numbers."""
-    out = {}
-    for a in _NUMERIC.get(el.tag, ()):
-        raw = el.get(a)
-        if raw is None:
-            continue
-        try:
-            v = np.array([float(x) for x in raw.split()])
-        except ValueError:
-            v = np.array([np.nan])
-        size = 3 if a in ("xyz", "rpy") else 1
-        if v.size != size or not np.isfinite(v).all():
-            raise ValueError(f"{where}: <{el.tag} {a}={raw!r}>; expected "
-                             + ("3 finite numbers" if size == 3 else "a finite number"))
-        out[a] = v
-    return out
-
-
-def _check_links_and_joints(name: str, root: ET.Element) -> None:
-    """Refuse what urdfdom would only print or silently zero: non-numeric or non-finite
-    numbers, a negative mass, a negative moment of inertia; warn (one line) of inertia
-    tensors that are not positive semidefinite (vendor files ship small ones: TIAGo's
-    antenna links)."""
-    doubted = []
-    for link in root.findall("link"):
-        where = f"{name}: link {link.get('name')!r}"
-        inertial = link.find("inertial")
-        if inertial is None:
-            continue
-        for el in inertial:
-            _numbers(where, el)
-        mass = inertial.find("mass")
-        if mass is None or mass.get("value") is None:
-            raise ValueError(f"{where}: <inertial> has no <mass value=...>; expected a mass "
-                             ">= 0 [kg]")
-        if float(_numbers(where, mass)["value"][0]) < 0:
-            raise ValueError(f"{where}: <mass value={mass.get('value')!r}> is negative; "
-                             "expected a mass >= 0 [kg]")
-        el = inertial.find("inertia")
-        if el is None:
-            continue
-        got = _numbers(where, el)
-        xx, xy, xz, yy, yz, zz = (float(got[k][0]) if k in got else 0.0
-                                  for k in _NUMERIC["inertia"])
-        tol = 1e-9 * max(1.0, abs(xx), abs(yy), abs(zz)) + 1e-12   # rounding in the file
-        neg = [k for k, v in (("ixx", xx), ("iyy", yy), ("izz", zz)) if v < -tol]
-        if neg:
-            raise ValueError(f"{where}: <inertia {neg[0]}={el.get(neg[0])!r}> is negative; "
-                             "expected moments of inertia >= 0 [kg·m²]")
-        eig = np.linalg.eigvalsh(np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]))
-        if eig[0] < -tol:
-            doubted.append(f"{link.get('name')!r} (eigenvalues "
-                           f"{', '.join(f'{x:.3g}' for x in eig)})")
-    if doubted:
-        warnings.warn(f"{name}: the inertia tensor of link(s) {', '.join(doubted)} [kg·m²] is "
-                      "not positive semidefinite (no rigid body has one): their dynamics "
-                      "are doubtful", stacklevel=3)
-    for j in root.findall("joint"):
-        where = f"{name}: joint {j.get('name')!r}"
-        for el in j:
-            got = _numbers(where, el)
-            if el.tag == "axis" and "xyz" in got and not np.any(got["xyz"]) \
-                    and j.get("type") in ("revolute", "continuous", "prismatic"):
-                raise ValueError(f"{where} ({j.get('type')}): <axis xyz={el.get('xyz')!r}> is "
-                                 "zero; expected the direction it moves along")
-
-
-def parse_urdf(urdf: str | Path, text: str | None = None) -> tuple[str, ET.Element]:
-    """The text and XML root of a URDF, checked before Pinocchio reads it.
-
-    Raises
-    ------
-    FileNotFoundError
-        Naming the file.
-    ValueError
-        Naming the file (and link or joint) for an empty, binary or mistyped file, a root
-        that is not ``<robot>``, a negative or non-finite mass or moment of inertia, a
-        non-finite origin, axis or limit, a moving joint's zero axis. An inertia tensor that
-        is not positive semidefinite draws one warning naming the links.
-    """
-    if not isinstance(urdf, (str, Path)):
-        raise TypeError(f"urdf = {urdf!r}; expected the path of a URDF file")
-    urdf = Path(urdf)
-    name = f"URDF {str(urdf)!r}"
-    if text is None:
-        text = read_text(urdf, "URDF")
-    try:
-        root = ET.fromstring(text)
-    except ET.ParseError as e:
-        raise ValueError(f"{name} is not valid XML: {e}") from None
-    if root.tag != "robot":
-        raise ValueError(f"{name}: the root element is <{root.tag}>; expected <robot>")
-    if root.find("link") is None:
-        raise ValueError(f"{name} has no <link>; expected a robot's links and joints")
-    _check_links_and_joints(name, root)
-    return text, root
 
 
 def _urdf_model(urdf: Path, text: str | None = None) -> tuple[pin.Model, dict[str, str]]:
@@ -656,6 +555,15 @@ def load_urdf(urdf: str | Path, transmissions: str | Path | Transmission | Mappi
     """
     text, _ = parse_urdf(urdf)
     urdf = Path(urdf)
+    if check_meshes not in (True, False, "warn", "raise"):
+        raise ValueError(f"check_meshes = {check_meshes!r}; expected True or 'raise', 'warn' "
+                         "or False")
+    if isinstance(package_dirs, (str, Path)):
+        package_dirs = [package_dirs]
+    for d in package_dirs:
+        if not Path(d).is_dir():
+            raise FileNotFoundError(f"package_dirs: {str(d)!r} is not a folder; expected "
+                                    "folders holding the URDF's mesh packages")
     if check_meshes:
         _check_meshes(urdf, text, [Path(p) for p in package_dirs], check_meshes)
     locked_map = _as_lock_map(locked_joints)
@@ -729,8 +637,30 @@ def load_urdf(urdf: str | Path, transmissions: str | Path | Transmission | Mappi
             for j in missing:
                 specs[j] = default
         tr = Transmission(joints, specs, {k: v for k, v in offsets.items() if k in joints})
+    if not joints:
+        raise ValueError(f"URDF {str(urdf)!r} has no moving joint"
+                         + (f" left after locking {sorted(locked_map)}" if locked_map else "")
+                         + "; expected at least one revolute, continuous or prismatic joint")
+    _warn_singular(model, tr, urdf.name)
     return PFVARobot(model, tr, effects=effects, name=name or urdf.stem, urdf_path=urdf,
                      tool_frame=tool_frame, package_dirs=package_dirs)
+
+
+def _warn_singular(model: pin.Model, tr: Transmission, where: str) -> None:
+    """Warn when the input-space mass matrix Gᵀ M G + Π at the neutral position is singular:
+    a joint that moves no mass (massless links beyond it) through a drive without inertia."""
+    M = pin.crba(model, model.createData(), pin.neutral(model))
+    A = tr.G.T @ (0.5 * (M + M.T)) @ tr.G + tr.Pi
+    scale = max(float(np.max(np.abs(np.diag(A)))), 1e-300)
+    if np.linalg.eigvalsh(A)[0] > 1e-12 * scale:
+        return
+    idle = [tr.input_names[k] for k in range(A.shape[0]) if A[k, k] <= 1e-12 * scale]
+    warnings.warn(f"{where}: the mass matrix is singular at the neutral position"
+                  + (f" (input(s) {', '.join(idle)} move no inertia: massless links beyond "
+                     "the joint and a drive without rotor or gear inertia)" if idle else "")
+                  + ": forward dynamics and simulation are undefined (inverse dynamics and "
+                  "diagnosis are not); expected a mass on the links or an inertia on the "
+                  "drive", stacklevel=3)
 
 
 def example_robot(name: str, transmissions: Any = None, *, default: Any = None,
