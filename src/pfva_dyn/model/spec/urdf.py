@@ -172,7 +172,9 @@ def read_urdf_transmissions(urdf: str | Path, *, text: str | None = None,
                 skip(f"{typ} with {len(acts)} actuators", joints)
                 continue
             try:
-                red = _reduction(jel, where) or _reduction(act, where) or 1.0
+                red = _reduction(jel, where)
+                red = _reduction(act, where) if red is None else red
+                red = 1.0 if red is None else red   # 0 is refused by Gear, not read as 1
                 off = jel.find("offset")
                 if off is not None:
                     offsets[jname] = _float(off.text, f"{where} <offset>")
