@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validate import read_text
+from .._validate import count, read_text
 from .format import _DUPLICATE_POLICIES, MeasurementError
 
 # --------------------------------------------------------------------------------------------
@@ -113,12 +113,14 @@ class ColumnSpec:
         file = value.get("file")
         if src is None and file is not None:
             src = 0
-        return cls(
-            src,
-            None if file is None else str(file),
-            _number(value.get("scale", 1.0), where + ".scale"),
-            _number(value.get("offset", 0.0), where + ".offset"),
-        )
+        scale = _number(value.get("scale", 1.0), where + ".scale")
+        offset = _number(value.get("offset", 0.0), where + ".offset")
+        if not math.isfinite(scale) or scale == 0:
+            raise MeasurementError(f"{where}.scale = {scale!r}; expected a finite, nonzero "
+                                   "factor (it multiplies every value of the column)")
+        if not math.isfinite(offset):
+            raise MeasurementError(f"{where}.offset = {offset!r}; expected a finite number")
+        return cls(src, None if file is None else str(file), scale, offset)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-dict form (inverse of :meth:`from_value`)."""
@@ -194,7 +196,16 @@ def _delimiter(value: Any) -> str | None:
         return None
     if value == "\\t" or value == "tab":
         return "\t"
-    return str(value)
+    if not isinstance(value, str) or len(value) != 1 or value in "\r\n\"":
+        raise MeasurementError(f"column map: delimiter = {value!r}; expected one character "
+                               "(',', ';', 'tab', '|'), or 'whitespace'")
+    return value
+
+
+def _flag(value: Any, name: str) -> bool:
+    if not isinstance(value, bool):
+        raise MeasurementError(f"column map: {name} = {value!r}; expected true or false")
+    return value
 
 
 _MAP_KEYS = {
@@ -329,9 +340,10 @@ class ColumnMap:
             time=time_spec,
             dt=dt,
             start=start,
-            header=bool(d.get("header", True)),
+            header=_flag(d.get("header", True), "header"),
             delimiter=_delimiter(d.get("delimiter", ",")),
-            skip_rows=int(d.get("skip_rows", 0)),
+            skip_rows=count("column map", "skip_rows", d.get("skip_rows", 0), minimum=0,
+                            error=MeasurementError),
             comment=d.get("comment"),
             degrees=degrees,
             files=files,
