@@ -131,8 +131,9 @@ def check_run_columns(runs: Sequence[tuple[str, Sequence[str]]], joints: Iterabl
 
 def magnitude_notes(names: Sequence[str], values: Any, where: str, t: Any = None
                     ) -> list[str]:
-    """Lines naming channels whose magnitudes no robot produces (a unit or scale error) and
-    single samples far outside their channel (spikes), for a warning.
+    """Lines naming channels whose magnitudes no robot produces (a unit or scale error),
+    angles or torques constant over the whole run (a dead sensor, a joint that never moves)
+    and single samples far outside their channel (spikes), for a warning.
 
     Parameters
     ----------
@@ -158,6 +159,13 @@ def magnitude_notes(names: Sequence[str], values: Any, where: str, t: Any = None
             unit = {"q": "rad (or m)", "dq": "rad/s", "ddq": "rad/s²"}.get(kind, "N·m (or N)")
             notes.append(f"{where}: {name} reaches {peak:.3g} {unit}, beyond any robot "
                          f"(> {ABSURD[kind]:.0e}): check its unit or scale factor")
+            continue
+        if kind in ("q", "tau") and x.size >= 3 and float(np.ptp(x)) == 0.0:
+            notes.append(f"{where}: {name} is {x[0]:g} in every sample: " + (
+                "the joint does not move, so nothing of its dynamics can be identified "
+                "(expected a joint that moves; lock it if it is held)" if kind == "q" else
+                "a dead or unplugged sensor? a constant torque carries nothing of the "
+                "dynamics (expected a torque that follows the motion)"))
             continue
         if kind == "q" and t is not None and len(col) > 1:
             with np.errstate(divide="ignore", invalid="ignore"):
