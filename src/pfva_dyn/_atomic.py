@@ -16,7 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-__all__ = ["atomic_write", "temp_path", "check_writable", "write_error"]
+__all__ = ["atomic_write", "temp_path", "check_writable", "write_error", "write_target"]
 
 _PROBE_BYTES = 1 << 16   # what the output check writes: a full disk refuses it
 
@@ -57,6 +57,20 @@ def write_error(e: OSError, path: str | Path) -> OSError:
                                                          else why))
 
 
+def write_target(path: str | Path) -> Path:
+    """The file a write of ``path`` replaces: ``path``, or the file a symbolic link points to
+    (the link is kept). Raises ``FileExistsError`` naming ``path`` when that is a folder or
+    not a regular file (a device such as /dev/full, a pipe): a file cannot replace it."""
+    p = Path(path)
+    target = p.resolve() if p.is_symlink() else p
+    if target.exists() and not target.is_file():
+        what = "a folder" if target.is_dir() else "not a regular file (a device, a pipe)"
+        via = f" (a link to {str(target)!r})" if target != p else ""
+        raise FileExistsError(f"cannot write {str(p)!r}{via}: it is {what}; expected a file "
+                              "name")
+    return target
+
+
 def atomic_write(path: str | Path, data: str | bytes | Callable[[Path], Any], *,
                  encoding: str = "utf-8") -> Path:
     """Write ``path`` atomically.
@@ -79,13 +93,16 @@ def atomic_write(path: str | Path, data: str | bytes | Callable[[Path], Any], *,
     Raises
     ------
     OSError
-        If the folder is missing, not writable or full: the message names ``path`` (not the
-        temporary file) and the reason; nothing is changed at ``path``.
+        If the folder is missing, not writable or full, or ``path`` is a folder or a device
+        (also behind a symbolic link, whose file is written and the link kept): the message
+        names ``path`` (not the temporary file) and the reason; nothing is changed at
+        ``path``.
     """
     p = Path(path)
+    target = write_target(p)
     tmp: Path | None = None
     try:
-        tmp = temp_path(p)
+        tmp = temp_path(target)
         if callable(data):
             data(tmp)
         else:
@@ -95,7 +112,7 @@ def atomic_write(path: str | Path, data: str | bytes | Callable[[Path], Any], *,
                 fh.write(data)
                 fh.flush()
                 os.fsync(fh.fileno())
-        os.replace(tmp, p)
+        os.replace(tmp, target)
     except OSError as e:
         raise write_error(e, p) from None
     finally:

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from .._atomic import temp_path, write_error
+from .._atomic import temp_path, write_error, write_target
 from .._validate import read_text
 from .columns import ColumnMap, ColumnSpec, FileSpec, load_column_map
 from .format import (
@@ -762,15 +762,16 @@ def write_measurement(m: Measurement, path: str | Path) -> Path:
     meta_text = _meta_json(m.meta)
     names = ["t", *m.names]
     tmps: list[Path] = []
+    dest = write_target(p)   # a link's file (the link is kept); a device or folder refused
     try:
         if _is_parquet(p):
             pa, pq = _pyarrow()
             table = pa.table({n: m.channel(n) for n in names})
             table = table.replace_schema_metadata({PARQUET_META_KEY: meta_text})
-            tmp = temp_path(p)
+            tmp = temp_path(dest)
             tmps.append(tmp)
             pq.write_table(table, tmp)
-            os.replace(tmp, p)
+            os.replace(tmp, dest)
         else:
             if any(("\n" in n or "\r" in n) for n in names):
                 raise MeasurementError("column names must not contain line breaks")
@@ -780,14 +781,14 @@ def write_measurement(m: Measurement, path: str | Path) -> Path:
             csv.writer(buf, lineterminator="\n").writerow(names)
             data = m.to_table().tolist()
             buf.write("".join(",".join(map(repr, row)) + "\n" for row in data))
-            tmp = temp_path(p)
+            tmp = temp_path(dest)
             tmps.append(tmp)
             _write_text_atomic(buf.getvalue(), tmp)
-            side = _sidecar_paths(p)[0]
+            side = write_target(_sidecar_paths(p)[0])
             tmp_side = temp_path(side)
             tmps.append(tmp_side)
             _write_text_atomic(meta_text + "\n", tmp_side)
-            os.replace(tmp, p)
+            os.replace(tmp, dest)
             os.replace(tmp_side, side)
     except OSError as e:   # named by the user's path, not the temporary file
         raise write_error(e, p) from None
