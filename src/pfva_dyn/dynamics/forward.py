@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._validate import real
 from ..model import PFVARobot
 from .base import Wrenches, _check_efficiency, _same_T, as_trajectory
 from .fast import _joint_kinematics, fast_dynamics
@@ -56,7 +57,7 @@ def forward_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, gamma:
     -------
     φ̈ : (m,) or (T, m) [rad/s²]  (and λ if asked)
     """
-    m, tr = robot.m, robot.transmission
+    m = robot.m
     lab = robot.input_names
     phi, single = as_trajectory(phi, m, "phi", lab)
     dphi, _ = as_trajectory(dphi, m, "dphi", lab)
@@ -65,6 +66,23 @@ def forward_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, gamma:
     _check_efficiency(efficiency)
     if ambiguous not in ("max_dissipation", "raise"):
         raise ValueError(f"ambiguous = {ambiguous!r}; expected 'max_dissipation' or 'raise'")
+    if smooth is not None:
+        smooth = real("forward_dynamics", "smooth", smooth, positive=True)
+    out = _forward(robot, phi, dphi, gamma, wrenches, efficiency, friction, smooth,
+                   return_lambda, ambiguous, single, T)
+    dd = out[0] if return_lambda else out
+    if not np.all(np.isfinite(dd)):
+        raise ValueError(f"forward_dynamics: the accelerations of {robot.name} are not finite "
+                         "for finite states and torques: its mass matrix is singular (a joint "
+                         "that moves no inertia: massless links and a drive without rotor or "
+                         "gear inertia); expected a mass on the links or an inertia on the "
+                         "drive")
+    return out
+
+
+def _forward(robot, phi, dphi, gamma, wrenches, efficiency, friction, smooth, return_lambda,
+             ambiguous, single, T):
+    tr = robot.transmission
     fast = fast_dynamics(robot)
     if efficiency != "lossless" or fast.has_efficiency_effects:
         return _lossy(robot, phi, dphi, gamma, wrenches, efficiency, friction, smooth,
