@@ -59,7 +59,7 @@ from typing import Any
 import numpy as np
 
 from .. import dynamics as dyn
-from .._validate import real
+from .._validate import count, real
 from ..model import PFVARobot
 from .adaptive import run_adaptive
 from .control import Limits
@@ -168,6 +168,10 @@ class Simulation:
         for e in eff:
             k = tr.index(f"{e.joint}.{e.input}")
             self.eta_f[k], self.eta_b[k] = e.eta_forward, e.eta_backdrive
+        if controller is not None and not callable(controller):
+            raise TypeError(f"Simulation: controller = {controller!r:.60}; expected a callable "
+                            "controller(t, phi, dphi) -> torques (a TorqueCommand, PID, ...) "
+                            "or None")
         self.controller = controller
         if controller is not None and hasattr(controller, "bind"):
             controller.bind(robot)
@@ -389,6 +393,14 @@ class Simulation:
             raise ValueError(f"integrator = {integrator!r}; expected one of {INTEGRATORS}")
         if not (math.isfinite(t_end) and t_end > t0):
             raise ValueError(f"t_end = {t_end!r}; expected a finite time > t0 = {t0!r} s")
+        if integrator == "adaptive":   # refused before any work, naming the option
+            rtol = real("Simulation.run", "rtol", rtol, positive=True)
+            atol = real("Simulation.run", "atol", atol, nonneg=True)
+            max_evals = count("Simulation.run", "max_evals", max_evals)
+        for name, v in (("max_step", max_step), ("max_speed", max_speed)):
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0):
+                raise ValueError(f"Simulation.run: {name} = {v!r}; expected > 0 (inf: no "
+                                 "limit)")
         phi, dphi = self.initial_state(phi0, dphi0, theta0, dtheta0)
         watch = EnergyWatch(self, energy_check, energy_tol, integrator)
         if self.controller is not None and hasattr(self.controller, "reset"):
