@@ -79,6 +79,8 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from ..._validate import count, real
+from ...dynamics import EFFICIENCY_MODELS
 from ...measure import Measurement
 from ...model import PFVARobot
 from ...model.effects import RatioError
@@ -194,8 +196,22 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
             raise ValueError(f"unknown candidate kind(s) {bad}; kinds are {list(KINDS)}")
         if weighting not in WEIGHTINGS:
             raise ValueError(f"weighting must be one of {list(WEIGHTINGS)}, got {weighting!r}")
-        self.alpha = float(alpha)
-        self.floor_tolerance = float(floor_tolerance)
+        if efficiency not in EFFICIENCY_MODELS:
+            raise ValueError(f"Identifier: efficiency = {efficiency!r}; expected one of "
+                             f"{list(EFFICIENCY_MODELS)}")
+        who = "Identifier"
+        alpha = real(who, "alpha", alpha, low=0.0, high=0.5)
+        floor_tolerance = real(who, "floor_tolerance", floor_tolerance, positive=True)
+        min_improvement = real(who, "min_improvement", min_improvement, nonneg=True, high=1.0)
+        max_rungs = count(who, "max_rungs", max_rungs, minimum=0)
+        parsimony = real(who, "parsimony", parsimony, nonneg=True)
+        cond_limit = real(who, "cond_limit", cond_limit, low=1.0)
+        ripple_harmonics = count(who, "ripple_harmonics", ripple_harmonics)
+        stribeck_delta = real(who, "stribeck_delta", stribeck_delta, positive=True)
+        if chunk is not None:
+            chunk = count(who, "chunk", chunk, minimum=0)
+        self.alpha = alpha
+        self.floor_tolerance = floor_tolerance
         self.base_spec = robot if isinstance(robot, ModelSpec) else ModelSpec(robot)
         self.robot = self.base_spec.robot
         self.kinds = tuple(kinds)
@@ -230,6 +246,14 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
                    f"= {run!r:.60} ({type(run).__name__})")
             raise TypeError(f"Identifier.fit: run {got}; expected a PreparedRun: "
                             "prepare(measurement, robot) first")
+        names = self.robot.transmission.input_names
+        other = [j for j in run.cmap.joints if j not in self.robot.joint_names]
+        if other or run.phi.shape[1] != len(names):
+            raise ValueError(f"Identifier.fit: the run was prepared for another robot (its "
+                             f"channels {list(run.cmap.channels)[:8]}, {run.phi.shape[1]} "
+                             f"inputs); expected a run of {self.robot.name} ({len(names)} "
+                             f"inputs: {list(names)[:8]}): prepare(measurement, robot) with "
+                             "the Identifier's robot")
         self.run_ = run
         self.base_robot_ = self.robot
         self.ratios_: list[RatioError] = []
