@@ -224,9 +224,12 @@ def _check_args(args: argparse.Namespace) -> dict[str, Any]:
     if args.transmissions and args.transmissions != "pfva" \
             and not Path(args.transmissions).is_file():
         raise FileNotFoundError(f"--transmissions {args.transmissions!r}: no such file")
-    if args.kinds:
+    if args.kinds is not None:
         from ..diagnose import KINDS
 
+        if not args.kinds.strip():
+            raise _Usage(f"--kinds {args.kinds!r} names no kind; expected comma-separated "
+                         f"kinds from {list(KINDS)} (or no --kinds: all)")
         bad = [k.strip() for k in args.kinds.split(",") if k.strip() not in KINDS]
         if bad:
             raise _Usage(f"--kinds: unknown kind(s) {bad}; kinds are {list(KINDS)}")

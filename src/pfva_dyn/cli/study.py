@@ -103,7 +103,8 @@ def run(args: argparse.Namespace) -> int:
             ("--workers", args.workers, count, {}), ("--chunk-size", args.chunk_size, count, {}),
             ("--samples", args.samples, count, {"minimum": 2}),
             ("--generations", args.generations, count, {}),
-            ("--pop-size", args.pop_size, count, {"minimum": 2})):
+            ("--pop-size", args.pop_size, count, {"minimum": 2}),
+            ("--seed", args.seed, count, {"minimum": 0})):
         if v is not None:
             check("", opt, v, **kw)
     check_writable(args.out, what="--out", directory=True)

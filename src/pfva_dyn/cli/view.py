@@ -201,6 +201,11 @@ def run(args: argparse.Namespace) -> int:
 
             meas = read_measurement(args.run)
             idle = [j for j in robot.joint_names if not _has_angle(meas, j)]
+            if len(idle) == robot.n:
+                raise ValueError(f"--run {args.run}: no angle of any joint of {robot.name} "
+                                 f"({', '.join(robot.joint_names[:8])}); its columns are "
+                                 f"{meas.names[:8]}; expected J.q (or J.va.q and J.fa.q) "
+                                 "columns of the robot's joints: is it a run of another robot?")
             if idle and robot.urdf_path is not None and args.robot is not None and \
                     Path(args.robot).is_file():   # a one-arm run of a two-arm robot ...
                 robot = load_robot(args.robot, args.transmissions,
