@@ -127,6 +127,30 @@ def test_massless_tip_warned_and_forward_dynamics_refuses(tmp_path):
         forward_dynamics(rob, z, z, z)
 
 
+@pytest.mark.parametrize("edits, why", [
+    ({"QUILL_MASS": "1e15"}, r"link 'quill' has a mass of 1e\+15 kg: beyond any robot"),
+    ({"xyz=\"0.3 0 0\"": "xyz=\"1e300 0 0\""},
+     r"joint 'elbow' is 1e\+300 m from its parent: beyond any robot"),
+])
+def test_absurd_masses_and_lengths_warned(edits, why, tmp_path):
+    text = SCARA
+    for k, v in edits.items():
+        text = text.replace(k, v, 1) if not k.isupper() else text
+    p = _scara(tmp_path, text, **{k: v for k, v in edits.items() if k.isupper()})
+    with pytest.warns(UserWarning, match=why):
+        load_urdf(p, default=Gear(1.0))
+
+
+def test_absurd_gravity_warned_and_unknown_tool_frame_lists_frames(tmp_path):
+    p = _scara(tmp_path)
+    with pytest.warns(UserWarning, match=r"gravity = \[0\.0, 0\.0, 1e\+30\]: 1e\+30 m/s\^2, "
+                                         "beyond any planet"):
+        load_urdf(p, default=Gear(1.0), gravity=[0, 0, 1e30])
+    with pytest.raises(KeyError, match=r"tool_frame 'nose' is not a frame of the model; "
+                                       r"expected one of its \d+ link frames, e\.g\. .*'quill'"):
+        load_urdf(p, default=Gear(1.0), tool_frame="nose")
+
+
 def test_simple_transmission_of_zero_reduction_is_not_direct_drive(tmp_path):
     """mechanicalReduction 0 was read as 1 (a falsy 0) without a word."""
     with pytest.warns(UserWarning, match=r"SimpleTransmission \(unreadable\) \(shoulder\)"):

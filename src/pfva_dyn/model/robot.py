@@ -202,7 +202,9 @@ class PFVARobot:
             raise TransmissionError(f"transmission joints {list(transmission.joint_names)} do "
                                     f"not match the model's joints {list(names)} (in order)")
         if tool_frame is not None and not model.existFrame(tool_frame):
-            raise KeyError(f"tool_frame {tool_frame!r} is not a frame of the model")
+            bodies = [f.name for f in model.frames if f.type == pin.FrameType.BODY]
+            raise KeyError(f"tool_frame {tool_frame!r} is not a frame of the model; expected "
+                           f"one of its {len(bodies)} link frames, e.g. {bodies[-4:]}")
         self.model = model
         self.transmission = transmission
         self.effects = tuple(effects)
@@ -288,6 +290,9 @@ def _gravity(gravity: Any) -> np.ndarray:
         g = np.full(1, np.nan)
     if g.shape != (3,) or not np.all(np.isfinite(g)):
         raise ValueError(f"gravity = {gravity!r}; expected 3 finite numbers [m/s^2]")
+    if np.linalg.norm(g) > 1e3:
+        warnings.warn(f"gravity = {g.tolist()}: {np.linalg.norm(g):.3g} m/s^2, beyond any "
+                      "planet (Earth's is 9.81 m/s^2): is it in other units?", stacklevel=3)
     return g
 
 
@@ -650,7 +655,10 @@ def _warn_singular(model: pin.Model, tr: Transmission, where: str) -> None:
     """Warn when the input-space mass matrix Gᵀ M G + Π at the neutral position is singular:
     a joint that moves no mass (massless links beyond it) through a drive without inertia."""
     M = pin.crba(model, model.createData(), pin.neutral(model))
-    A = tr.G.T @ (0.5 * (M + M.T)) @ tr.G + tr.Pi
+    with np.errstate(all="ignore"):   # absurd URDF numbers are warned of by parse_urdf
+        A = tr.G.T @ (0.5 * (M + M.T)) @ tr.G + tr.Pi
+    if not np.all(np.isfinite(A)):
+        return
     scale = max(float(np.max(np.abs(np.diag(A)))), 1e-300)
     if np.linalg.eigvalsh(A)[0] > 1e-12 * scale:
         return

@@ -12,7 +12,10 @@ import numpy as np
 
 from .._validate import read_text
 
-__all__ = ["parse_urdf"]
+__all__ = ["parse_urdf", "ABSURD_MASS", "ABSURD_LENGTH"]
+
+#: A link mass [kg] and a joint's distance from its parent [m] no robot has (a unit error).
+ABSURD_MASS, ABSURD_LENGTH = 1e6, 1e4
 
 
 _NUMERIC = {"origin": ("xyz", "rpy"), "axis": ("xyz",), "mass": ("value",),
@@ -45,7 +48,7 @@ def _check_links_and_joints(name: str, root: ET.Element) -> None:
     numbers, a negative mass, a negative moment of inertia; warn (one line) of inertia
     tensors that are not positive semidefinite (vendor files ship small ones: TIAGo's
     antenna links)."""
-    doubted, lopsided = [], []
+    doubted, lopsided, absurd = [], [], []
     for link in root.findall("link"):
         where = f"{name}: link {link.get('name')!r}"
         inertial = link.find("inertial")
@@ -57,7 +60,10 @@ def _check_links_and_joints(name: str, root: ET.Element) -> None:
         if mass is None or mass.get("value") is None:
             raise ValueError(f"{where}: <inertial> has no <mass value=...>; expected a mass "
                              ">= 0 [kg]")
-        if float(_numbers(where, mass)["value"][0]) < 0:
+        m = float(_numbers(where, mass)["value"][0])
+        if m > ABSURD_MASS:
+            absurd.append(f"link {link.get('name')!r} has a mass of {m:.3g} kg")
+        if m < 0:
             raise ValueError(f"{where}: <mass value={mass.get('value')!r}> is negative; "
                              "expected a mass >= 0 [kg]")
         el = inertial.find("inertia")
@@ -98,6 +104,9 @@ def _check_links_and_joints(name: str, root: ET.Element) -> None:
         where = f"{name}: joint {j.get('name')!r}"
         for el in j:
             got = _numbers(where, el)
+            if el.tag == "origin" and "xyz" in got and np.abs(got["xyz"]).max() > ABSURD_LENGTH:
+                absurd.append(f"joint {j.get('name')!r} is {np.abs(got['xyz']).max():.3g} m "
+                              "from its parent")
             if el.tag == "limit":
                 for a in ("effort", "velocity"):
                     if a in got and got[a][0] < 0:
@@ -111,6 +120,9 @@ def _check_links_and_joints(name: str, root: ET.Element) -> None:
                     and j.get("type") in ("revolute", "continuous", "prismatic"):
                 raise ValueError(f"{where} ({j.get('type')}): <axis xyz={el.get('xyz')!r}> is "
                                  "zero; expected the direction it moves along")
+    if absurd:
+        warnings.warn(f"{name}: {'; '.join(absurd)}: beyond any robot (> {ABSURD_MASS:.0e} kg, "
+                      f"> {ABSURD_LENGTH:.0e} m); is it in other units (g, mm)?", stacklevel=3)
 
 
 def parse_urdf(urdf: str | Path, text: str | None = None) -> tuple[str, ET.Element]:
