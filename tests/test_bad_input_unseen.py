@@ -370,3 +370,13 @@ def test_diagnose_empty_kinds_refused(kinds, capsys, tmp_path):
     rc, _, err = _cli(capsys, "diagnose", "--robot", "arm3r", "--data", tmp_path / "x.csv",
                       "--kinds", kinds)
     assert rc == 2 and f"--kinds {kinds!r} names no kind; expected comma-separated kinds" in err
+
+
+def test_held_out_leaving_almost_nothing_to_fit_refused(scara_run, tmp_path, capsys):
+    """--held-out 0.999 fitted the model on 1 grid sample and reported a verdict."""
+    urdf, df = scara_run
+    df.to_csv(tmp_path / "r.csv", index=False)
+    rc, _, err = _cli(capsys, "diagnose", "--robot", urdf, "--data", tmp_path / "r.csv",
+                      "--held-out", "0.999", "--ladder", "0", "--kinds", "viscous")
+    assert rc == 2 and re.search(r"the run leaves 1 fitting-grid sample\(s\) to fit .*held_out "
+                                 r"= 0\.999\); expected at least 10 to fit", err)

@@ -112,6 +112,10 @@ class _Grid:
 # --------------------------------------------------------------------------------------------
 
 
+#: Fewest fitting-grid samples a fit is made from (fewer: a fit of noise, refused).
+MIN_FIT_SAMPLES = 10
+
+
 class Identifier(Ranking, GramSolver, CandidateBuilder):
     """Rank candidate effects and climb the ladder.
 
@@ -261,6 +265,12 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         comm = self.comm
         nt, nh = int(run.train.sum()), int(run.held.sum())
         nt, nh, nn = comm.allreduce("counts", [nt, nh, int(run.fit_index.size)])
+        if nt < MIN_FIT_SAMPLES or nh < 1:
+            split = (run.meta.get("split") or {}) if isinstance(run.meta, dict) else {}
+            raise ValueError(f"Identifier.fit: the run leaves {nt} fitting-grid sample(s) to "
+                             f"fit and {nh} held out (held_out = {split.get('held_out')}); "
+                             f"expected at least {MIN_FIT_SAMPLES} to fit and 1 held out: hold "
+                             "out less (held_out, --held-out) or give a longer run")
         self._counts = {"train": int(nt), "held": int(nh), "all": int(nn)}
         if comm.size == 1:
             self.noise_floor_ = noise_floor(run, self.robot)
