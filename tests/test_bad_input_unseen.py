@@ -380,3 +380,11 @@ def test_held_out_leaving_almost_nothing_to_fit_refused(scara_run, tmp_path, cap
                       "--held-out", "0.999", "--ladder", "0", "--kinds", "viscous")
     assert rc == 2 and re.search(r"the run leaves 1 fitting-grid sample\(s\) to fit .*held_out "
                                  r"= 0\.999\); expected at least 10 to fit", err)
+
+
+def test_study_resume_of_nothing_says_so(capsys, tmp_path):
+    """--resume on a folder without a study started one without a word."""
+    rc, _, err = _cli(capsys, "study", "rsf", "--robot", "arm3r", "--task", "fourier",
+                      "--samples", "40", "--duration", "2", "--values", "1", "24", "--workers",
+                      "1", "--no-figures", "--no-progress", "--resume", "--out", tmp_path / "s")
+    assert rc == 0 and "--resume: " in err and "holds no study yet" in err

@@ -18,6 +18,7 @@ import argparse
 import json
 import sys
 import time
+from pathlib import Path
 
 from .._atomic import atomic_write, check_writable
 from .._validate import count, real
@@ -138,6 +139,11 @@ def run(args: argparse.Namespace) -> int:
                   pareto=tuple(args.pareto or DEFAULT_PARETO), chunk_size=args.chunk_size)
 
     if args.range is None:
+        from ..studies.runner import MANIFEST
+
+        if args.resume and not (Path(args.out) / MANIFEST).is_file():
+            print(f"pfva study: warning: --resume: {str(args.out)!r} holds no study yet "
+                  f"(no {MANIFEST}); starting a new one", file=sys.stderr)
         res = study.run(args.out, scheduler=args.scheduler, workers=args.workers,
                         resume=args.resume, progress=not args.no_progress,
                         timeout=args.timeout)
