@@ -388,3 +388,11 @@ def test_study_resume_of_nothing_says_so(capsys, tmp_path):
                       "--samples", "40", "--duration", "2", "--values", "1", "24", "--workers",
                       "1", "--no-figures", "--no-progress", "--resume", "--out", tmp_path / "s")
     assert rc == 0 and "--resume: " in err and "holds no study yet" in err
+
+
+def test_floating_joint_mid_chain_named(tmp_path):
+    """The singular-mass check ran before the 1-DOF check: a floating joint was numpy's
+    matmul error."""
+    p = _scara(tmp_path, SCARA.replace('type="continuous"', 'type="floating"'))
+    with pytest.raises(Exception, match=r"joints \['elbow'\] have nq != nv"):
+        load_urdf(p, default=Gear(1.0))

@@ -646,9 +646,10 @@ def load_urdf(urdf: str | Path, transmissions: str | Path | Transmission | Mappi
         raise ValueError(f"URDF {str(urdf)!r} has no moving joint"
                          + (f" left after locking {sorted(locked_map)}" if locked_map else "")
                          + "; expected at least one revolute, continuous or prismatic joint")
-    _warn_singular(model, tr, urdf.name)
-    return PFVARobot(model, tr, effects=effects, name=name or urdf.stem, urdf_path=urdf,
-                     tool_frame=tool_frame, package_dirs=package_dirs)
+    robot = PFVARobot(model, tr, effects=effects, name=name or urdf.stem, urdf_path=urdf,
+                      tool_frame=tool_frame, package_dirs=package_dirs)
+    _warn_singular(model, tr, urdf.name)   # a model PFVARobot accepted (1-DOF joints)
+    return robot
 
 
 def _warn_singular(model: pin.Model, tr: Transmission, where: str) -> None:
