@@ -363,7 +363,7 @@ def test_study_seed_negative_named(capsys, tmp_path):
     assert rc == 2 and "--seed = -1; expected a whole number >= 0" in err
 
 
-@pytest.mark.parametrize("kinds", ["", " "])
+@pytest.mark.parametrize("kinds", ["", " ", ",,"])
 def test_diagnose_empty_kinds_refused(kinds, capsys, tmp_path):
     """--kinds '' meant every kind without a word."""
     (tmp_path / "x.csv").write_text("t,joint1.q\n0,0\n")

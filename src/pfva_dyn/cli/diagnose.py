@@ -227,7 +227,7 @@ def _check_args(args: argparse.Namespace) -> dict[str, Any]:
     if args.kinds is not None:
         from ..diagnose import KINDS
 
-        if not args.kinds.strip():
+        if not any(k.strip() for k in args.kinds.split(",")):
             raise _Usage(f"--kinds {args.kinds!r} names no kind; expected comma-separated "
                          f"kinds from {list(KINDS)} (or no --kinds: all)")
         bad = [k.strip() for k in args.kinds.split(",") if k.strip() not in KINDS]
