@@ -122,8 +122,8 @@ def test_massless_tip_warned_and_forward_dynamics_refuses(tmp_path):
         rob = load_urdf(p, default=Gear(1.0))
     z = np.zeros(3)
     assert np.all(np.isfinite(inverse_dynamics(rob, z, z, z)))      # still fine
-    with pytest.raises(ValueError, match=r"accelerations of scara are not finite .* mass "
-                                         "matrix is singular"):
+    with pytest.raises(ValueError, match=r"accelerations of scara \(.*lift\.motor.*\) are not "
+                                         r"finite .* mass matrix is singular"):
         forward_dynamics(rob, z, z, z)
 
 
@@ -396,3 +396,11 @@ def test_floating_joint_mid_chain_named(tmp_path):
     p = _scara(tmp_path, SCARA.replace('type="continuous"', 'type="floating"'))
     with pytest.raises(Exception, match=r"joints \['elbow'\] have nq != nv"):
         load_urdf(p, default=Gear(1.0))
+
+
+def test_measurement_column_of_another_length_says_what_is_expected():
+    from pfva_dyn.measure import Measurement, MeasurementError
+
+    with pytest.raises(MeasurementError, match=r"column 'elbow\.q' has shape \(49,\), time 't' "
+                                               r"has shape \(50,\); expected shape \(50,\)"):
+        Measurement(np.linspace(0, 1, 50), {"elbow.q": np.zeros(49)})

@@ -72,8 +72,10 @@ def forward_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, gamma:
                    return_lambda, ambiguous, single, T)
     dd = out[0] if return_lambda else out
     if not np.all(np.isfinite(dd)):
-        raise ValueError(f"forward_dynamics: the accelerations of {robot.name} are not finite "
-                         "for finite states and torques: its mass matrix is singular (a joint "
+        bad = [lab[k] for k in np.flatnonzero(~np.isfinite(np.reshape(dd, (-1, m))).any(0))]
+        raise ValueError(f"forward_dynamics: the accelerations of {robot.name} ({', '.join(bad)}) "
+                         "are not finite for finite states and torques: its mass matrix is "
+                         "singular (a joint "
                          "that moves no inertia: massless links and a drive without rotor or "
                          "gear inertia); expected a mass on the links or an inertia on the "
                          "drive")

@@ -128,7 +128,8 @@ class Measurement:
             v = as_float(values)
             if v.shape != t.shape:
                 raise MeasurementError(
-                    f"column {name!r} has shape {v.shape}, time 't' has shape {t.shape}"
+                    f"column {name!r} has shape {v.shape}, time 't' has shape {t.shape}; "
+                    f"expected shape {t.shape}, one value per time"
                 )
             cols[name] = v
         if not isinstance(self.meta, Mapping):
