@@ -208,7 +208,8 @@ def run_rsf(args: argparse.Namespace) -> int:
             ("--workers", args.workers, count, {}), ("--chunk-size", args.chunk_size, count, {}),
             ("--samples", args.samples, count, {"minimum": 2}),
             ("--generations", args.generations, count, {}),
-            ("--pop-size", args.pop_size, count, {"minimum": 2})):
+            ("--pop-size", args.pop_size, count, {"minimum": 2}),
+            ("--seed", args.seed, count, {"minimum": 0})):
         if v is not None:
             check("", opt, v, **kw)
     check_writable(args.out, what="--out", directory=True)
@@ -250,6 +251,11 @@ def run_rsf(args: argparse.Namespace) -> int:
         raise ValueError(f"--design {bad[0]}: the study will have designs 0..{n - 1}")
     t_setup = time.perf_counter() - t0
     if args.range is None:
+        from ..studies.runner import MANIFEST
+
+        if args.resume and not (Path(args.out) / MANIFEST).is_file():
+            print(f"pfva study: warning: --resume: {str(args.out)!r} holds no study yet "
+                  f"(no {MANIFEST}); starting a new one", file=sys.stderr)
         res = study.run(args.out, scheduler=args.scheduler, workers=args.workers,
                         resume=args.resume, progress=not args.no_progress,
                         timeout=args.timeout)

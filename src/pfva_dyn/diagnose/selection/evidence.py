@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["significance", "GUARD", "RULE"]
+__all__ = ["significance", "enough_samples", "MIN_FIT_SAMPLES", "GUARD", "RULE"]
 
 #: The overfitting guard used on the training part (reported in the JSON).
 GUARD = "F-test on the training part (noise-weighted, effective samples)"
@@ -75,3 +75,31 @@ def significance(chi2_train_0: np.ndarray, chi2_held_0: np.ndarray,
     return {"significant": sig, "held_gain": gain_h, "held_gain_total": float(gain_h.sum()),
             "threshold": thr, "best_channel": best, "f": float(F), "p_value": p,
             "train_gain_total": gain_t, "alpha": alpha}
+
+
+#: Fewest fitting-grid samples a fit is made from (fewer: a fit of noise, refused).
+MIN_FIT_SAMPLES = 10
+
+
+def enough_samples(run: Any, n_train: int, n_held: int) -> None:
+    """Refuse a fit of fewer than :data:`MIN_FIT_SAMPLES` training samples or none held out.
+
+    Parameters
+    ----------
+    run : PreparedRun
+        The run (its ``meta["split"]["held_out"]`` is named in the message).
+    n_train, n_held : int
+        Fitting-grid samples of the training and held-out parts (over all runs).
+
+    Raises
+    ------
+    ValueError
+        Naming both counts, ``held_out`` and what is expected.
+    """
+    if n_train >= MIN_FIT_SAMPLES and n_held >= 1:
+        return
+    split = (run.meta.get("split") or {}) if isinstance(run.meta, dict) else {}
+    raise ValueError(f"Identifier.fit: the run leaves {n_train} fitting-grid sample(s) to fit "
+                     f"and {n_held} held out (held_out = {split.get('held_out')}); expected at "
+                     f"least {MIN_FIT_SAMPLES} to fit and 1 held out: hold out less "
+                     "(held_out, --held-out) or give a longer run")
