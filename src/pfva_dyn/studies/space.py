@@ -8,11 +8,12 @@ or **ranges** (a continuous interval of ρ per varied joint, explored by the opt
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+
+from pfva_dyn._validate import is_real
 
 __all__ = ["DesignSpace", "DesignSpaceError"]
 
@@ -36,6 +37,9 @@ class DesignSpace:
     values: tuple[tuple[float, ...], ...] | None = None
     bounds: tuple[tuple[float, float], ...] | None = None
 
+    def __post_init__(self) -> None:
+        self._check_values()     # refused where made (also DesignSpace(...) directly)
+
     # ---------------------------------------------------------------- construction
     @classmethod
     def grid(cls, values: Sequence[float] | Mapping[str, Sequence[float]],
@@ -52,11 +56,10 @@ class DesignSpace:
                     raise DesignSpaceError("DesignSpace.grid: give joints (or robot_joints)")
                 joints = list(robot_joints)
             vals = [tuple(values)] * len(joints)
-        space = cls(tuple(joints), values=tuple(tuple(float(x) for x in v) for v in vals))
+        space = cls(tuple(joints), values=tuple(tuple(_num(j, x) for x in v)
+                                                for j, v in zip(joints, vals)))
         if robot_joints is not None:
             space.validate(robot_joints)
-        else:
-            space._check_values()
         return space
 
     @classmethod
@@ -73,11 +76,14 @@ class DesignSpace:
                 joints = list(robot_joints or [])
             if len(b) == 1 and len(joints) > 1:
                 b = b * len(joints)
-        space = cls(tuple(joints), bounds=tuple((float(lo), float(hi)) for lo, hi in b))
+        for j, x in zip(joints, b):
+            if len(x) != 2:
+                raise DesignSpaceError(f"joint {j!r}: range {list(x)!r}; expected "
+                                       "(low, high)")
+        space = cls(tuple(joints), bounds=tuple((_num(j, lo), _num(j, hi)) for j, (lo, hi)
+                                                in zip(joints, b)))
         if robot_joints is not None:
             space.validate(robot_joints)
-        else:
-            space._check_values()
         return space
 
     # ---------------------------------------------------------------- checks
@@ -91,19 +97,29 @@ class DesignSpace:
                                    "least one joint (--joints) with at least one value")
         if len(set(self.joints)) != len(self.joints):
             dup = sorted({j for j in self.joints if self.joints.count(j) > 1})
-            raise DesignSpaceError(f"joint(s) {dup} appear twice in the design space")
+            raise DesignSpaceError(f"joint(s) {dup} appear twice in the design space; "
+                                   "expected each joint once")
         if (self.values is None) == (self.bounds is None):
-            raise DesignSpaceError("a design space has either grid values or bounds")
+            raise DesignSpaceError("a design space has "
+                                   + ("both grid values and bounds" if self.values is not None
+                                      else "neither grid values nor bounds")
+                                   + "; expected one of them (values= for a grid, bounds= "
+                                   "for ranges)")
         items = self.values if self.values is not None else self.bounds
+        what = "values" if self.values is not None else "bounds"
         if len(items) != len(self.joints):
-            raise DesignSpaceError(f"{len(items)} value lists for {len(self.joints)} joints")
+            raise DesignSpaceError(f"{what}: {len(items)} lists for {len(self.joints)} joints "
+                                   f"{list(self.joints)}; expected one per joint")
         for j, v in zip(self.joints, items):
             if len(v) == 0:
                 raise DesignSpaceError(f"joint {j!r} has no rsf values: the design space is "
                                        "empty; expected at least one value (--values)")
+            if self.bounds is not None and len(v) != 2:
+                raise DesignSpaceError(f"joint {j!r}: range {list(v)!r}; expected (low, high)")
             for x in v:
-                if not math.isfinite(x):
-                    raise DesignSpaceError(f"joint {j!r}: rsf = {x!r} must be finite")
+                if not is_real(x):
+                    raise DesignSpaceError(f"joint {j!r}: rsf = {x!r}; expected a finite real "
+                                           "number")
                 if abs(x + 1.0) < 1e-12:
                     raise DesignSpaceError(f"joint {j!r}: rsf = {x!r} is singular (g_v "
                                            "infinite); expected rsf != -1")
@@ -157,3 +173,10 @@ class DesignSpace:
         return {"joints": list(self.joints),
                 "values": None if self.values is None else [list(v) for v in self.values],
                 "bounds": None if self.bounds is None else [list(b) for b in self.bounds]}
+
+
+def _num(joint: str, x) -> float:
+    """``x`` as a float, refused (naming the joint) unless it is a finite real number."""
+    if not is_real(x):
+        raise DesignSpaceError(f"joint {joint!r}: rsf = {x!r}; expected a finite real number")
+    return float(x)
