@@ -27,6 +27,7 @@ import numpy as np
 import pandas as pd
 
 from .._atomic import atomic_write
+from .._validate import count, real
 from ..dynamics import EFFICIENCY_MODELS, InputTorques
 from ..model import PFVARobot
 from .catalog import Catalog, default_catalog
@@ -280,6 +281,10 @@ class Study:
             if not p.is_file():
                 raise StudyError(f"task {str(self.task)!r} is neither one of {TASK_KINDS} nor "
                                  "a trajectory file in the measurement format")
+        self.duration = real("Study", "duration", self.duration, positive=True,
+                             error=StudyError)
+        if self.chunk_size is not None:
+            self.chunk_size = count("Study", "chunk_size", self.chunk_size, error=StudyError)
         if self.samples is not None and int(self.samples) < 3:
             raise StudyError(f"samples = {self.samples!r}; expected an integer >= 3")
         if self.design_torque is not None:
@@ -496,6 +501,8 @@ class Study:
         chunk (``StudyResult.table`` reads the file when asked).
         """
         t0 = time.perf_counter()
+        if workers is not None:
+            workers = count("Study.run", "workers", workers, error=StudyError)
         if not self.space.is_grid:
             raise StudyError("a continuous design space is explored by the optimizer: use "
                              "pfva_dyn.studies.optimize (pfva study rsf --range ...)")
