@@ -111,9 +111,13 @@ def trapezoid(v_max: float, a_max: float, distance: float | None = None, start: 
     callable t → (position, velocity, acceleration)
     """
     v = _finite("trapezoid", "v_max", v_max)
-    a = abs(_finite("trapezoid", "a_max", a_max))
-    if a == 0 or v == 0:
-        raise ValueError(f"trapezoid: v_max = {v_max!r}, a_max = {a_max!r}; expected nonzero")
+    a = _finite("trapezoid", "a_max", a_max)
+    if a <= 0:     # a magnitude: a negative one is refused, not silently made positive
+        raise ValueError(f"trapezoid: a_max = {a_max!r}; expected > 0 [rad/s^2] (the "
+                         "direction of travel is the sign of v_max)")
+    if v == 0:
+        raise ValueError(f"trapezoid: v_max = {v_max!r}; expected nonzero (signed: the "
+                         "direction of travel)")
     tp = abs(v) / a
     s = math.copysign(1.0, v)
     travel = 2.0 * v * tp
