@@ -153,7 +153,8 @@ def test_absurd_gravity_warned_and_unknown_tool_frame_lists_frames(tmp_path):
 
 def test_simple_transmission_of_zero_reduction_is_not_direct_drive(tmp_path):
     """mechanicalReduction 0 was read as 1 (a falsy 0) without a word."""
-    with pytest.warns(UserWarning, match=r"SimpleTransmission \(unreadable\) \(shoulder\)"):
+    with pytest.warns(UserWarning, match=r"SimpleTransmission \(unreadable: Gear: reduction = 0 .*"
+                      r"expected a nonzero ratio.*\(shoulder\)"):
         rob = load_urdf(_scara(tmp_path, REDUCTION="0"), default=Gear(1.0))
     assert rob.transmission.specs["shoulder"].reduction == 1.0   # joint side, and said so
     rob = load_urdf(_scara(tmp_path, REDUCTION="-50"), default=Gear(1.0))   # reverses: valid

@@ -184,11 +184,12 @@ def read_urdf_transmissions(urdf: str | Path, *, text: str | None = None,
                 with naming(where):
                     specs[jname] = Gear(reduction=red, motor=motor,
                                         gear_inertia=float(ps.get("gear_inertia", 0.0)))
-            except TransmissionError:
+            except TransmissionError as e:
                 if ours:
                     raise
                 offsets.pop(jname, None)
-                skip(f"{typ} (unreadable)", joints)
+                why = str(e).removeprefix(f"{where}: ").removeprefix(f"{where}")
+                skip(f"{typ} (unreadable: {why.strip(': ')})", joints)
         else:
             raise TransmissionError(f"{where}: type {typ!r} is not supported; expected "
                                     "pfva_dyn/PFVA, pfva_dyn/Gear or "
