@@ -65,13 +65,26 @@ def unread_columns(columns: Iterable[str], joints: Iterable[str], *,
     return out
 
 
-def unread_message(unread: Sequence[str], where: str) -> str:
-    """One line naming the columns :func:`unread_columns` found."""
+def unread_message(unread: Sequence[str], where: str, *, robot: bool = True) -> str:
+    """One line naming the columns :func:`unread_columns` found (``robot=False``: read
+    without a robot, so only names outside the format; the run keeps them)."""
     shown = ", ".join(repr(c) for c in unread[:8]) + (" ..." if len(unread) > 8 else "")
-    return (f"{where}: {len(unread)} column(s) map to no channel of the robot and are "
-            f"ignored: {shown} (channels are t, J.q, J.dq, J.ddq, J.tau, J.va.q ... J.va.tau, "
+    fate = ("of the robot and are ignored" if robot else
+            "of the format (kept in the run, but no stage reads them)")
+    return (f"{where}: {len(unread)} column(s) map to no channel {fate}: {shown} (channels "
+            f"are t, J.q, J.dq, J.ddq, J.tau, J.va.q ... J.va.tau, "
             "J.fa.q ... J.fa.tau, J.fa.sensor, wrench.F.fx ... wrench.F.mz for the robot's "
             "joints J and frames F; rename them, or map them with a column map)")
+
+
+def warn_unread_format(columns: Iterable[str], where: str, *, stacklevel: int = 4) -> None:
+    """Warn (:func:`unread_message`) of the columns outside the format, read without a robot
+    (:func:`~pfva_dyn.measure.read_measurement`: the run keeps them; a command that knows the
+    robot names channels of other joints as well)."""
+    columns = list(columns)
+    unread = unread_columns(columns, {channel_joint(c) for c in columns} - {None})
+    if unread:
+        warnings.warn(unread_message(unread, where, robot=False), stacklevel=stacklevel)
 
 
 def half_logged(columns: Iterable[str], pfva_joints: Iterable[str]) -> dict[str, tuple[str, str]]:

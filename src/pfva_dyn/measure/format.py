@@ -96,6 +96,11 @@ class Measurement:
     t : array_like, shape (T,)
         Sample times [s]; strictly increasing for a valid run (checked by :func:`validate`,
         which :func:`read_measurement` calls; the constructor checks shapes only).
+        A run may hold time that does not increase and NaN/inf cells until it is validated:
+        ``read_measurement(check=False)`` keeps a broken file to inspect it, and the reader
+        builds the run before :func:`validate` names the bad file line. Call
+        :func:`validate` on a run built by hand; ``prepare`` (the diagnosis) refuses an
+        invalid run.
     columns : dict[str, array_like (T,)]
         Channels keyed by the format's names (``joint1.va.q``, ``joint4.tau``,
         ``wrench.tool.fx``, ...), SI units. Stored as float64 copies, in insertion order.

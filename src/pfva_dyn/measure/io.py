@@ -16,6 +16,7 @@ import numpy as np
 
 from .._atomic import temp_path, write_error, write_target
 from .._validate import read_text
+from .channels import warn_unread_format
 from .columns import ColumnMap, ColumnSpec, FileSpec, load_column_map
 from .format import (
     Measurement,
@@ -629,7 +630,7 @@ def read_measurement(
             policy = duplicates or "raise"
         _done(progress, t)
         return _finish(t, cols, meta, policy, None, required, max_gap, degrees_ok, check,
-                       columns)
+                       "DataFrame", columns)
     p = None if path is None else Path(path)
     if column_map is not None:
         cmap = load_column_map(column_map)
@@ -654,14 +655,14 @@ def read_measurement(
                     "read other layouts")
             t = pcols.pop("t")
             return _finish(t, pcols, meta, duplicates or "raise", None, required, max_gap,
-                           degrees_ok, check, columns, owned=True)
+                           degrees_ok, check, str(p), columns, owned=True)
         elif p.suffix.lower() == ".csv":
             fast = _read_csv_columns(p, columns, progress, store)
             if fast is not None and "t" in fast:   # a plain numeric CSV: read by pyarrow
                 t = fast.pop("t")
                 try:
                     return _finish(t, fast, _read_sidecar(p), duplicates or "raise", None,
-                                   required, max_gap, degrees_ok, check, columns, owned=True)
+                                   required, max_gap, degrees_ok, check, str(p), columns, True)
                 except MeasurementError:
                     pass   # read it again line by line: the message names the file lines
                 del t, fast
@@ -674,19 +675,18 @@ def read_measurement(
         else:
             raise MeasurementError(
                 f"{p}: unsupported file type {p.suffix!r} (use .csv or .parquet, or give a "
-                "column_map for other layouts)"
-            )
+                "column_map for other layouts)")
         if "t" not in names:
             raise MissingChannelError(
                 f"{p}: no time column 't' (columns: {names[:12]}); pass a column_map to read "
-                "other layouts"
-            )
+                "other layouts")
         it = names.index("t")
         t = data[:, it]
         cols = {n: data[:, i] for i, n in enumerate(names) if i != it}
         policy = duplicates or "raise"
     _done(progress, t)
-    return _finish(t, cols, meta, policy, lines, required, max_gap, degrees_ok, check, columns)
+    return _finish(t, cols, meta, policy, lines, required, max_gap, degrees_ok, check,
+                   str(p or cmap.base_dir), columns)
 
 
 def _done(progress: Progress | None, t: np.ndarray) -> None:
@@ -696,7 +696,7 @@ def _done(progress: Progress | None, t: np.ndarray) -> None:
 
 def _finish(t: np.ndarray, cols: dict[str, np.ndarray], meta: dict[str, Any], policy: str,
             lines: np.ndarray | None, required: Iterable[str], max_gap: float | None,
-            degrees_ok: bool, check: bool,
+            degrees_ok: bool, check: bool, where: str,
             columns: Callable[[str], bool] | None = None, owned: bool = False) -> Measurement:
     if columns is not None:
         cols = {n: v for n, v in cols.items() if columns(n)}
@@ -708,6 +708,7 @@ def _finish(t: np.ndarray, cols: dict[str, np.ndarray], meta: dict[str, Any], po
     m = Measurement(t, cols, meta, copy_arrays=not owned)   # a chunked reader's own arrays: kept
     if check:
         _validate(m, required, max_gap=max_gap, degrees_ok=degrees_ok, rows=rows, lines=lines)
+    warn_unread_format(cols, where)   # no robot here: names outside the format
     return m
 
 
