@@ -281,10 +281,10 @@ class Study:
             if not p.is_file():
                 raise StudyError(f"task {str(self.task)!r} is neither one of {TASK_KINDS} nor "
                                  "a trajectory file in the measurement format")
-        self.duration = real("Study", "duration", self.duration, positive=True,
-                             error=StudyError)
+        # checked, not replaced: the resume fingerprint keeps the values as given
+        real("Study", "duration", self.duration, positive=True, error=StudyError)
         if self.chunk_size is not None:
-            self.chunk_size = count("Study", "chunk_size", self.chunk_size, error=StudyError)
+            count("Study", "chunk_size", self.chunk_size, error=StudyError)
         if self.samples is not None and int(self.samples) < 3:
             raise StudyError(f"samples = {self.samples!r}; expected an integer >= 3")
         if self.design_torque is not None:
