@@ -345,8 +345,9 @@ class Candidate:
             out[n] = {"value": float(v), "std": None if not np.isfinite(s) else float(s)}
         if self.kind == "efficiency":
             a, b = float(theta[0]), float(theta[1])
-            out = {"eta_forward": {"value": 1.0 / (1.0 + a),
-                                   "std": _finite(sd[0] / (1.0 + a) ** 2)},
+            ok = 1.0 + a != 0   # a = -1: a zero transmitted torque (no finite η_forward)
+            out = {"eta_forward": {"value": 1.0 / (1.0 + a) if ok else math.inf,
+                                   "std": _finite(sd[0] / (1.0 + a) ** 2) if ok else None},
                    "eta_backdrive": {"value": 1.0 + b, "std": _finite(sd[1])}}
         if self.kind == "stribeck":
             out["vs"] = {"value": float(self.extra["vs"]), "std": self.extra.get("vs_std")}
