@@ -62,6 +62,7 @@ import numpy as np
 from ... import measure as _meas
 from ...model import PFVA, PFVARobot, is_prismatic
 from ..long.scratch import FIELDS, Columns, Scratch, drop, mapped, spill_record, spill_wanted, take
+from .arguments import grid_args, grid_too_short
 
 # --------------------------------------------------------------------------------------------
 # channel mapping (the one place)
@@ -476,9 +477,7 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
     ne = int(round(e / dt))
     idx = np.arange(ne, len(m) - ne, step)
     if idx.size < 2:
-        raise _meas.MeasurementError(
-            f"the run has {len(m)} samples ({m.duration:.4g} s): nothing is left on the fitting "
-            f"grid after trimming {ne * dt:.4g} s of filter edges at both ends")
+        raise grid_too_short(len(m), m.duration, ne, dt, step)
     wstep = max(1, int(round(1.0 / (2.0 * cutoff_hz) / (step * dt))))
     meta["fit_grid"] = {"fit_dt": step * dt, "edge_s": ne * dt, "samples": int(idx.size),
                         "whiteness_dt": wstep * step * dt,
@@ -617,7 +616,7 @@ def prepare(measurement: _meas.Measurement | Sequence[_meas.Measurement], robot:
     for i, x in enumerate(runs + vals):   # the runs given whole (not read on a worker)
         _meas.warn_doubtful(x, robot.joint_names, f"run {i + 1}" if vals or runs[1:] else "the run")
     kw = {"cutoff_hz": cutoff_hz, "method": method, "filter_torque": filter_torque,
-          "fit_dt": fit_dt, "edge": edge, "overwrite_derivatives": overwrite_derivatives,
+          **grid_args(fit_dt, edge), "overwrite_derivatives": overwrite_derivatives,
           "degrees_ok": degrees_ok, "max_gap": max_gap, "fuse": fuse,
           "smoother_options": smoother_options, "spill": spill, "scratch": scratch}
     mapper = _serial_map if _map is None else _map

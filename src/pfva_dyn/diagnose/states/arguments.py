@@ -1,0 +1,32 @@
+"""Checks of :func:`~pfva_dyn.diagnose.prepare`'s grid arguments and the too-short-run message
+(apart from :mod:`.preparation`, which is at the module size limit)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ... import measure as _meas
+from ..._validate import real
+
+
+def grid_args(fit_dt: Any, edge: Any) -> dict[str, Any]:
+    """``{"fit_dt": fit_dt, "edge": edge}``, refused (``ValueError`` naming the argument, its
+    value and the range) unless each is None or a finite number: ``fit_dt > 0`` [s],
+    ``edge >= 0`` [s]."""
+    if fit_dt is not None:
+        real("prepare", "fit_dt", fit_dt, positive=True)
+    if edge is not None:
+        real("prepare", "edge", edge, nonneg=True)
+    return {"fit_dt": fit_dt, "edge": edge}
+
+
+def grid_too_short(T: int, duration: float, ne: int, dt: float, step: int
+                   ) -> _meas.MeasurementError:
+    """The refusal of a run with fewer than 2 samples left on the fitting grid: how long a run
+    is needed, in samples and seconds (``T >= 2 ne + step + 1`` at the run's step ``dt``)."""
+    need = 2 * ne + step + 1
+    return _meas.MeasurementError(
+        f"the run has {T} samples ({duration:.4g} s): nothing is left on the fitting grid "
+        f"after trimming {ne * dt:.4g} s of filter edges at both ends; expected a run of at "
+        f"least {need} samples ({(need - 1) * dt:.4g} s at its step of {dt:.4g} s) with these "
+        "filter edges")
