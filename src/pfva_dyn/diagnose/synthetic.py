@@ -23,10 +23,11 @@ from typing import Any
 
 import numpy as np
 
-from .._validate import real
+from .._validate import count, real
 from ..dynamics import Trajectory, exciting_trajectory
 from ..measure import Measurement
 from ..model import PFVA, PFVARobot
+from .library.kinds import KINDS
 from .library.modelspec import ModelSpec, apply_effects
 from .states.preparation import ChannelMap
 
@@ -105,8 +106,17 @@ def generate(robot: PFVARobot, hidden: Iterable[Any] = (), *, duration: float = 
     if dt >= duration:
         raise ValueError(f"generate: dt = {dt!r} s is not smaller than duration = {duration!r} "
                          "s; expected a step that divides the run into samples")
+    seed = count("generate", "seed", seed, minimum=0)
+    for name, v in (("torque_noise", torque_noise), ("torque_noise_abs", torque_noise_abs),
+                    ("angle_noise", angle_noise)):
+        real("generate", name, v, nonneg=True)
+    encoder_counts = count("generate", "encoder_counts", encoder_counts)
+    if output_encoder_counts is not None:
+        output_encoder_counts = count("generate", "output_encoder_counts", output_encoder_counts)
+    if not real("generate", "jitter", jitter, nonneg=True) < 1.0:   # samples stay in order
+        raise ValueError(f"generate: jitter = {jitter!r}; expected a fraction of dt in [0, 1)")
+    hidden = _hidden_effects(hidden)
     rng = np.random.default_rng(seed + 1)
-    hidden = list(hidden)
     truth_model = apply_effects(robot, hidden)
     traj = trajectory or exciting_trajectory(robot, seed=seed, duration=duration,
                                              **dict(trajectory_options or {}))
@@ -153,3 +163,20 @@ def generate(robot: PFVARobot, hidden: Iterable[Any] = (), *, duration: float = 
              "output_encoder_resolution": res_out if output_encoder else None,
              "angle_noise": angle_noise, "jitter": jitter}
     return m, Truth(truth_model, hidden, traj, noise)
+
+
+def _hidden_effects(hidden: Any) -> list[Any]:
+    """``hidden`` as a list of effect objects, refused (``TypeError`` saying what it must be
+    and listing the kinds) when it is a string, a mapping, not iterable or holds other
+    objects."""
+    expected = ("expected a list of effect objects (pfva_dyn.model.effects: Viscous, Coulomb, "
+                "Stribeck, PositionRipple, CoupledViscous, Efficiency, Offset, Payload, "
+                f"InertialDelta, RatioError) of the kinds {', '.join(KINDS)}; e.g. "
+                "[Coulomb('elbow', 'motor', 0.3, 0.3)]")
+    if isinstance(hidden, (str, bytes, Mapping)) or not isinstance(hidden, Iterable):
+        raise TypeError(f"generate: hidden = {hidden!r}; {expected}")
+    out = list(hidden)
+    bad = [e for e in out if not isinstance(getattr(e, "kind", None), str)]
+    if bad:
+        raise TypeError(f"generate: hidden holds {bad[0]!r}, not an effect; {expected}")
+    return out
