@@ -96,9 +96,10 @@ class CandidateBuilder(SwitchColumns):
             if stage is not None:
                 stage(f"candidate columns: channel {k + 1} of {m} ({cm.channels[k]})")
             v, q = dphi[:, cm.index[k]], phi[:, cm.index[k]]   # views
-            if float(np.ptp(run.tau_fit[:, k])) == 0.0:   # a dead sensor: no evidence here
+            tau_k = run.tau_fit[:, k]
+            if float(np.ptp(tau_k)) == 0.0:   # a constant torque (a dead sensor): no evidence
                 return out
-            r_k = run.tau_fit[:, k] - self._base_fit[:, k]   # the channel's baseline residual
+            r_k = tau_k - self._base_fit[:, k]   # the channel's baseline residual
             if "viscous" in kinds:
                 add(Candidate("viscous", j, role, ["b"],
                               single(k, lambda rows: v[rows, None]), _EVIDENCE["viscous"]))
