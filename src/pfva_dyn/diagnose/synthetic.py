@@ -71,18 +71,18 @@ def generate(robot: PFVARobot, hidden: Iterable[Any] = (), *, duration: float = 
         The effects the true system has in addition (see the module docstring).
     duration, dt : float
         Run length and nominal sample step [s].
-    seed : int
+    seed : int >= 0
         Random seed (trajectory and noise).
     torque_noise : float
         Torque sensor noise as a fraction of each channel's standard deviation.
     torque_noise_abs : float
         Added absolute torque noise [N·m].
-    encoder_counts : int
+    encoder_counts : int >= 1
         Encoder counts per motor-shaft revolution (angles are quantized to 2π/counts; a Gear
         joint's joint-side column carries its motor encoder's resolution 2π/(counts N)).
     angle_noise : float
         White angle noise before quantization [rad].
-    jitter : float
+    jitter : float in [0, 1)
         Sampling jitter: each sample time moves by up to ±jitter/2 · dt (uniform).
     output_encoder : bool
         Also record ``J.q`` of every PFVA joint (needed to see a ratio error; fused with the

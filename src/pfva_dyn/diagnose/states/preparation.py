@@ -540,12 +540,12 @@ def prepare(measurement: _meas.Measurement | Sequence[_meas.Measurement], robot:
         ``"savgol"`` or ``"derivative:<kind>"``.
     filter_torque : bool
         Low-pass the torques with the same filter (predictions are then filtered too).
-    fit_dt : float, optional
+    fit_dt : float > 0, optional
         Step of the fitting grid [s]; default ``max(dt, 1 / (10 cutoff))``.
     held_out : float in (0, 1)
         Fraction of the run (by time, at the end) held out; of every run, with several.
         Not used with ``validation``.
-    edge : float, optional
+    edge : float >= 0, optional
         Time trimmed at both ends against filter transients [s]; default the filter's
         settling length (:func:`pfva_dyn.diagnose.estimation.settling_length`).
     overwrite_derivatives : bool
