@@ -84,8 +84,10 @@ def test_vendor_elements_never_crash(tmp_path):
     unmod: dict[str, list[str]] = {}
     specs, _ = read_urdf_transmissions(f, unmodelled=unmod)
     assert specs["arm_1_joint"].reduction == 1.0          # the first transmission counts
-    assert "hand_index_abd_joint" in unmod["transmission_interface/SimpleTransmission "
-                                           "(unreadable)"]
+    unreadable = [k for k in unmod if k.startswith("transmission_interface/SimpleTransmission "
+                                                   "(unreadable: ")]
+    assert len(unreadable) == 1 and "fast" in unreadable[0], list(unmod)   # says why
+    assert "hand_index_abd_joint" in unmod[unreadable[0]]
     assert "hand_index_flex_2_joint" in unmod["transmission_interface/SimpleTransmission "
                                               "with 2 joints"]
     assert not any("Harmonic" in k for k in unmod)        # no joint named: nothing to report
