@@ -9,21 +9,32 @@ Data flows one way, one subpackage per stage::
 >>> other = robot.with_rsf([24.3, 24.3, 24.3])
 """
 
-from . import dynamics
-from .dynamics import kinematics, metrics
-from .model import (
-    PFVA,
-    Gear,
-    InputSpec,
-    PFVARobot,
-    Transmission,
-    TransmissionError,
-    arm3r,
-    effects,
-    example_robot,
-    load_urdf,
-    resolve_robot,
-)
+import importlib
+from typing import Any
+
+# Names are imported when first used (PEP 562), so that ``pfva --version`` and a command's
+# ``--help`` do not pay for Pinocchio, matplotlib and the stages they do not use.
+_SUBMODULES = {"dynamics": ".dynamics", "kinematics": ".dynamics.kinematics",
+               "metrics": ".dynamics.metrics", "arm3r": ".model.arm3r",
+               "effects": ".model.effects"}
+_FROM_MODEL = ("PFVA", "Gear", "InputSpec", "PFVARobot", "Transmission", "TransmissionError",
+               "example_robot", "load_urdf", "resolve_robot")
+
+
+def __getattr__(name: str) -> Any:
+    if name in _SUBMODULES:
+        value = importlib.import_module(_SUBMODULES[name], __name__)
+    elif name in _FROM_MODEL:
+        value = getattr(importlib.import_module(".model", __name__), name)
+    else:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
 
 __version__ = "0.1.0"
 

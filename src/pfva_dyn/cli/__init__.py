@@ -7,23 +7,24 @@ Nothing in pfva_dyn imports this stage.
 from __future__ import annotations
 
 import argparse
+import importlib
 import re
 import sys
 from collections.abc import Sequence
 
-from . import bench, demo, diagnose, spec, study, view
-
 __all__ = ["main"]
 
-# (name, module, help)
+# (name, module, help); a command's module is imported only when that command runs (or a
+# parser of every command is asked for), so that ``pfva --version`` and ``pfva CMD --help``
+# import only what they need
 COMMANDS = (
-    ("demo", demo, "the 3R design demo: Appendix D design cases on the finishing task"),
-    ("diagnose", diagnose, "compare the model with a measured run, rank the missing effects, "
-                           "run the ladder"),
-    ("bench", bench, "benchmarks of the core against bare Pinocchio, dense and MuJoCo"),
-    ("spec", spec, "read a robot's transmission spec and convert it"),
-    ("view", view, "watch a robot move and share its load in a browser (meshcat)"),
-    ("study", study, "RSF distribution studies: grids, Pareto fronts, NSGA-II, Dask"),
+    ("demo", "demo", "the 3R design demo: Appendix D design cases on the finishing task"),
+    ("diagnose", "diagnose", "compare the model with a measured run, rank the missing effects, "
+                             "run the ladder"),
+    ("bench", "bench", "benchmarks of the core against bare Pinocchio, dense and MuJoCo"),
+    ("spec", "spec", "read a robot's transmission spec and convert it"),
+    ("view", "view", "watch a robot move and share its load in a browser (meshcat)"),
+    ("study", "study", "RSF distribution studies: grids, Pareto fronts, NSGA-II, Dask"),
 )
 
 
@@ -50,21 +51,29 @@ def _numbers_are_not_options(parser: argparse.ArgumentParser) -> None:
                 _numbers_are_not_options(sub)
 
 
-def _parser() -> argparse.ArgumentParser:
+def _parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The parser of ``pfva``: of every command, or, given the command line ``argv``, with
+    the arguments of only the command it names (the others listed, by name and help)."""
+    wanted = None
+    if argv is not None:
+        wanted = next((a for a in argv if not a.startswith("-")), "")
     p = argparse.ArgumentParser(prog="pfva", description="Dynamics of PFVA-driven robot arms")
     p.add_argument("--version", action="version", version=f"pfva-dyn {_version()}")
     sub = p.add_subparsers(dest="command", required=True)
-    for name, module, help_ in COMMANDS:
+    for name, module_name, help_ in COMMANDS:
         s = sub.add_parser(name, help=help_)
-        _numbers_are_not_options(s)
-        module.add_arguments(s)
-        s.set_defaults(func=module.run)
+        if wanted is None or name == wanted:
+            module = importlib.import_module(f".{module_name}", __name__)
+            _numbers_are_not_options(s)
+            module.add_arguments(s)
+            s.set_defaults(func=module.run)
     return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``pfva`` command."""
-    args = _parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = _parser(argv).parse_args(argv)
     import warnings
 
     shown: set[str] = set()
