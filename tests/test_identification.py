@@ -217,6 +217,76 @@ def test_consistent_link_parameters():
     assert info["torque_change_rms"] < 1e-3 * np.sqrt(bad @ H @ bad)
 
 
+def test_nearest_consistent_link_parameters():
+    """A URDF's degenerate or indefinite links are replaced by the nearest consistent ones
+    (Frobenius norm of the pseudo-inertia), consistent links are left alone."""
+    from pfva_dyn.diagnose.library import export as I
+
+    rng = np.random.default_rng(1)
+    ok = np.array([2.0, 0.2, 0.0, 0.0, 0.05, 0.0, 0.08, 0.0, 0.0, 0.1])
+    point = np.array([1.0, 0.2, 0.0, 0.0, 0.0, 0.0, 0.04, 0.0, 0.0, 0.04])   # a point mass
+    skew = ok + np.array([0, 0, 0, 0, 0.2, 0, 0, 0, 0, 0])    # Ixx above Iyy + Izz
+    p = np.concatenate([ok, point, skew])
+    lam = np.linalg.eigvalsh(I._pseudo_inertia(p.reshape(3, 10)))
+    assert lam[0, 0] > 0 and abs(lam[1, 0]) < 1e-12 and lam[2, 0] < 0
+    out, moved = I.nearest_consistent(p)
+    assert moved.tolist() == [False, True, True]
+    assert np.array_equal(out[:10], ok)
+    J = I._pseudo_inertia(out.reshape(3, 10))
+    lo = np.linalg.eigvalsh(J)
+    assert np.all(lo[:, 0] >= 0.999 * I.MARGIN * lo[:, -1])
+    # nearest: no consistent pseudo-inertia (eigenvalues >= the floor) nearby is closer
+    J0 = I._pseudo_inertia(p.reshape(3, 10))
+    for k in (1, 2):
+        best = np.linalg.norm(J[k] - J0[k])
+        for _ in range(300):
+            S = rng.normal(size=(4, 4)) * 0.05
+            C = J[k] + (S + S.T) / 2
+            w = np.linalg.eigvalsh(C)
+            if w[0] >= I.MARGIN * w[-1]:
+                assert np.linalg.norm(C - J0[k]) >= best * (1 - 1e-9)
+
+
+def test_export_from_a_shipped_urdf_with_degenerate_links_warns_not_refuses():
+    """TIAGo as shipped: the arm_1 link's pseudo-inertia is singular; an export that must move
+    the links starts from the nearest consistent reference, with a warning naming the joint."""
+    import warnings as W
+
+    import pinocchio as pin  # noqa: F401  (the model's inertias)
+
+    from pfva_dyn.diagnose.library import export as I
+    from pfva_dyn.model import (
+        Gear,
+        InputSpec,
+        example_robot_data_dir,
+        load_urdf,
+        urdf_joints,
+    )
+
+    tiago = example_robot_data_dir() / "robots/tiago_description/robots/tiago.urdf"
+    moving = [f"arm_{i}_joint" for i in range(1, 8)]
+    lock = {j[0]: None for j in urdf_joints(tiago) if j[0] not in moving}
+    with W.catch_warnings():
+        W.simplefilter("ignore")
+        rob = load_urdf(tiago, locked_joints=lock, check_meshes=False,
+                        default=Gear(1.0, InputSpec(inertia=0.0)))
+    m = rob.model
+    names = [m.names[i] for i in range(1, m.njoints)]
+    ref = np.concatenate([m.inertias[i].toDynamicParameters() for i in range(1, m.njoints)])
+    lam = np.linalg.eigvalsh(I._pseudo_inertia(ref.reshape(-1, 10)))[:, 0]
+    assert names[0] == "arm_1_joint" and lam[0] < 1e-6 * lam[1:].min()
+    rng = np.random.default_rng(2)
+    A = rng.normal(size=(30, ref.size))
+    H = A.T @ A / 30
+    fit = ref.copy()
+    fit[10 * 3] = -0.5                           # a negative mass on arm_4's link
+    with pytest.warns(UserWarning, match=r"link parameters of joint arm_1_joint \(smallest "
+                      r"pseudo-inertia eigenvalue .*\) are degenerate or not physically"):
+        out, info = I.consistent_link_parameters(fit, H, reference=ref, names=names)
+    assert info["consistent"] and info["reference_projected"] == ["arm_1_joint"]
+    assert np.linalg.eigvalsh(I._pseudo_inertia(out.reshape(-1, 10)))[:, 0].min() > 0
+
+
 def test_saved_model_loads_through_the_general_spec_reader(tmp_path):
     """A fitted model saved as a TOML spec (with offset, payload, efficiency entries) loads with
     load_urdf like any transmission spec, and its inverse dynamics equal the fitted model's."""

@@ -13,10 +13,12 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from pfva_dyn.cli import main
 from pfva_dyn.diagnose import generate
+from pfva_dyn.diagnose.library.export import _pseudo_inertia
 from pfva_dyn.measure import atomic_write, write_measurement
 from pfva_dyn.model import Gear, InputSpec, arm3r, load_urdf, resource_path
 from pfva_dyn.model.effects import Coulomb, InertialDelta
@@ -26,7 +28,8 @@ ENV = {**os.environ, "PYTHONPATH": str(ROOT / "src") + os.pathsep
        + os.environ.get("PYTHONPATH", "")}
 
 # a two-link arm whose second link is a point mass: its reference link parameters are not
-# physically consistent (pseudo-inertia of rank 1), so exporting a link change is refused
+# physically consistent (pseudo-inertia of rank 1); the export starts from the nearest
+# consistent ones, with a warning
 TWO = """<?xml version="1.0"?>
 <robot name="two">
   <link name="base"/>
@@ -291,20 +294,44 @@ def test_sigint_while_writing(data_dir, tmp_path):
 # ------------------------------------------------------------------ one failure, not all
 
 
-def test_save_refused_still_writes_json_and_report(data_dir, tmp_path, capsys):
+def test_save_from_a_point_mass_urdf_link_warns_and_writes(data_dir, tmp_path, capsys):
+    rc = main(["diagnose", "--robot", str(data_dir / "two.urdf"), "--data",
+               str(data_dir / "two.csv"), "--kinds", "inertial,viscous", "--ladder", "2",
+               "--save", str(tmp_path / "m.toml"), "--json", str(tmp_path / "o.json")])
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    assert "warning: the reference (URDF) link parameters of joint j2 (smallest " \
+           "pseudo-inertia eigenvalue 0) are degenerate" in cap.err
+    rep = json.loads((tmp_path / "o.json").read_text())
+    assert rep["outputs"]["save"]["written"] is True
+    saved = load_urdf(data_dir / "two.urdf", tmp_path / "m.toml")
+    for i in range(1, saved.model.njoints):    # every saved link consistent (to round-off)
+        lam = np.linalg.eigvalsh(_pseudo_inertia(saved.model.inertias[i].toDynamicParameters()))
+        assert lam[0] >= -1e-12 * lam[-1]
+
+
+def test_save_refused_still_writes_json_and_report(data_dir, tmp_path, capsys, monkeypatch):
+    import pfva_dyn.diagnose as D
+
+    def refuse(path, spec):
+        raise ValueError("the spec cannot be written (a refusal for the test)")
+
+    monkeypatch.setattr(D, "save_model", refuse)
     rc = main(["diagnose", "--robot", str(data_dir / "two.urdf"), "--data",
                str(data_dir / "two.csv"), "--kinds", "inertial,viscous", "--ladder", "2",
                "--save", str(tmp_path / "m.toml"), "--json", str(tmp_path / "o.json"),
                "--report", str(tmp_path / "rep")])
     cap = capsys.readouterr()
     assert rc == 1
-    assert "--save" in cap.err and "link(s) of joint j2" in cap.err
+    assert f"error: save {tmp_path / 'm.toml'} not written: the spec cannot be written" in cap.err
     rep = json.loads((tmp_path / "o.json").read_text())
     assert rep["ladder"][1]["added"] == "inertial@j1.joint"      # the full ladder is kept
     s = rep["outputs"]["save"]
     assert s["written"] is False
-    assert "not physically consistent: link(s) of joint j2" in s["error"]
+    assert "a refusal for the test" in s["error"]
     assert rep["outputs"]["report_html"]["written"] and rep["outputs"]["json"]["written"]
     assert (tmp_path / "rep" / "report.html").stat().st_size > 1000
     assert json.loads((tmp_path / "rep" / "report.json").read_text())["outputs"]["save"] == s
     assert not (tmp_path / "m.toml").exists()
+
+

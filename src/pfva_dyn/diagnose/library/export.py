@@ -3,9 +3,13 @@
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import numpy as np
+
+#: The smallest pseudo-inertia eigenvalue a projected link keeps, relative to its largest.
+MARGIN = 1e-6
 
 
 def _pseudo_inertia(p: np.ndarray) -> np.ndarray:
@@ -51,6 +55,33 @@ def _lc_params(L: np.ndarray) -> np.ndarray:
     return np.einsum("kab,iab->ik", _PSEUDO_DUAL, J).reshape(-1)
 
 
+def nearest_consistent(p: np.ndarray, margin: float = MARGIN) -> tuple[np.ndarray, np.ndarray]:
+    """The physically consistent link parameters nearest to ``p``.
+
+    Each link's pseudo-inertia J (4×4, symmetric) is replaced by the nearest one (Frobenius
+    norm) whose eigenvalues are at least ``margin`` times its largest: the eigenvalues below
+    are raised to that, the eigenvectors kept. A consistent link is returned unchanged.
+
+    Parameters
+    ----------
+    p : (10 n,) link parameters, Pinocchio's order per link [kg, kg·m, kg·m²]
+    margin : smallest eigenvalue kept, relative to the link's largest (dimensionless)
+
+    Returns
+    -------
+    (p', moved): (10 n,) consistent parameters, and (n,) bool, the links that moved.
+    """
+    p = np.asarray(p, dtype=float)
+    J = _pseudo_inertia(p.reshape(-1, 10))
+    lam, V = np.linalg.eigh(J)
+    floor = margin * np.maximum(lam[:, -1:], 1e-300)
+    moved = np.any(lam < floor, axis=1)
+    Jp = np.einsum("iab,ib,icb->iac", V, np.maximum(lam, floor), V)
+    out = np.einsum("kab,iab->ik", _PSEUDO_DUAL, Jp)
+    out[~moved] = p.reshape(-1, 10)[~moved]
+    return out.reshape(-1), moved
+
+
 def _log_cholesky_objective(x: np.ndarray, pi: np.ndarray, ref: np.ndarray, Hn: np.ndarray,
                             tie: float) -> tuple[float, np.ndarray]:
     """(π − pi)ᵀ Hn (π − pi) + tie ‖π − ref‖² and its gradient in the log-Cholesky x."""
@@ -87,8 +118,9 @@ def consistent_link_parameters(pi: np.ndarray, H: np.ndarray, *,
     ----------
     pi : (10 n,) fitted full link parameters (Pinocchio order per link)
     H : (10 n, 10 n) Gram matrix of the joint torque regressor, YᵀY/T [(N·m)²]
-    reference : (10 n,) consistent parameters to start from and tie to (default ``pi``)
-    names : n joint names of the links, for error messages (optional)
+    reference : (10 n,) parameters to start from and tie to (default ``pi``); links that
+        are not physically consistent are projected first (:func:`nearest_consistent`)
+    names : n joint names of the links, for messages (optional)
     tie : weight of the tie to ``reference``, relative to the mean diagonal of H. Small
         values fit the torques closest but leave links near degenerate (pseudo-inertia
         eigenvalues at zero), which makes simulation stiff; on the Panda run 0.1 costs
@@ -98,7 +130,10 @@ def consistent_link_parameters(pi: np.ndarray, H: np.ndarray, *,
     Returns
     -------
     (π, info) with info ``consistent`` (bool), ``moved`` (bool), ``torque_change_rms`` [N·m]
-    (sqrt of (π − pi)ᵀ H (π − pi)), ``min_eigenvalue`` per link (of the pseudo-inertia).
+    (sqrt of (π − pi)ᵀ H (π − pi)), ``min_eigenvalue`` per link (of the pseudo-inertia),
+    ``reference_projected``: the links of ``reference`` that were not consistent (a URDF's
+    point masses, slightly indefinite inertias) and were replaced by the nearest consistent
+    ones (:func:`nearest_consistent`), with a warning naming them.
     """
     from scipy.optimize import minimize
 
@@ -108,15 +143,22 @@ def consistent_link_parameters(pi: np.ndarray, H: np.ndarray, *,
     lam0 = np.linalg.eigvalsh(_pseudo_inertia(pi.reshape(n, 10)))
     if np.all(lam0 > 0):
         return pi.copy(), {"consistent": True, "moved": False, "torque_change_rms": 0.0,
+                           "reference_projected": [],
                            "min_eigenvalue": lam0.min(axis=1).tolist()}
+    lam_r = np.linalg.eigvalsh(_pseudo_inertia(ref.reshape(n, 10))).min(axis=1)
+    projected: list[str] = []
+    proj, bad = nearest_consistent(ref)
+    if bad.any():   # e.g. the URDF's own links (a point mass): start from the nearest consistent
+        ref = proj
+        projected = [names[i] if names is not None else "#" + str(i) for i in np.flatnonzero(bad)]
+        warnings.warn("the reference (URDF) link parameters of joint " + ", ".join(
+                          f"{j} (smallest pseudo-inertia eigenvalue {lam:.3g})"
+                          for j, lam in zip(projected, lam_r[bad], strict=True))
+                      + " are degenerate or not physically consistent: the export starts from "
+                      f"the nearest consistent ones (pseudo-inertia eigenvalues raised to "
+                      f"{MARGIN:g} of the link's largest)",
+                      stacklevel=2)
     Jr = _pseudo_inertia(ref.reshape(n, 10))
-    lam_r = np.linalg.eigvalsh(Jr).min(axis=1)
-    if np.any(lam_r <= 0):
-        bad = [f"{names[i] if names is not None else '#' + str(i)} (smallest pseudo-inertia "
-               f"eigenvalue {lam_r[i]:.3g})" for i in np.flatnonzero(lam_r <= 0)]
-        raise ValueError("reference link parameters are not physically consistent: link(s) of "
-                         "joint " + ", ".join(bad) + " (a point mass or zero inertia in the "
-                         "URDF); fix the URDF's <inertial> or leave 'inertial' out of --kinds")
     hs = max(float(np.trace(H)) / H.shape[0], 1e-300)
     args = (pi, ref, H / hs, tie)
     L0 = np.linalg.cholesky(Jr)
@@ -129,5 +171,6 @@ def consistent_link_parameters(pi: np.ndarray, H: np.ndarray, *,
     lam = np.linalg.eigvalsh(_pseudo_inertia(out.reshape(n, 10)))
     d = out - pi
     return out, {"consistent": bool(np.all(lam > 0)), "moved": True,
+                 "reference_projected": projected,
                  "torque_change_rms": float(np.sqrt(max(d @ H @ d, 0.0))),
                  "min_eigenvalue": lam.min(axis=1).tolist(), "iterations": int(res.nit)}
