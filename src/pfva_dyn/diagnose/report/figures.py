@@ -1,4 +1,4 @@
-"""The figures of a diagnosis report (matplotlib, constrained layout, high-DPI PNG).
+"""The figures of a diagnosis report (matplotlib, high-DPI PNG).
 
 Every figure uses the same colours: the baseline model in grey, the final model in blue, the
 held-out part of the run shaded orange. Every axis is labelled with its unit (N·m, or N for a
@@ -8,6 +8,11 @@ baseline and the final residual together. A diagnostic that cannot be computed o
 is left out of the figure and said in a sentence (:attr:`Figure.notes`); a figure with no
 computable panel is not drawn at all. Each drawn figure records how many of its panels hold
 data (:attr:`Figure.data_panels`), so an empty axes grid is detectable in the report.
+
+Drawing is most of the report's time, so the small multiples are laid out with fixed
+margins in inches (constrained layout measures every label first, which costs more than the
+drawing), titles are placed without the automatic search above the ticks, and linear axes
+carry at most five ticks.
 """
 
 from __future__ import annotations
@@ -140,13 +145,13 @@ def _finish(fig: Any, fid: str, title: str, caption: str, channels: Sequence[str
                   list(channels), list(notes), labels)
 
 
-def _new(w: float, h: float) -> Any:
+def _new(w: float, h: float, layout: str | None = "constrained") -> Any:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    return plt.figure(figsize=(w, h), layout="constrained")
+    return plt.figure(figsize=(w, h), layout=layout)
 
 
 def _grid(fig: Any, n: int, cols: int = 4) -> list[Any]:
@@ -158,16 +163,28 @@ def _grid(fig: Any, n: int, cols: int = 4) -> list[Any]:
     return list(ax[:n])
 
 
+# margins of the small multiples [in]: tick labels and axis label at the left and bottom,
+# the legend at the top, the title of each panel above it
+_LEFT, _RIGHT, _BOTTOM, _TOP, _WSPACE, _HSPACE = 0.62, 0.12, 0.5, 0.62, 0.62, 0.95
+
+
 def _small(n: int, row_h: float = 2.35, cols: int = 4) -> tuple[Any, list[Any]]:
+    """A figure of ``n`` panels, ``cols`` per row, with fixed margins (the legend, if any, at
+    the top: :func:`_legend`)."""
     c = min(n, cols)
     r = int(math.ceil(n / c))
-    fig = _new(max(5.0, 2.9 * c), 0.55 + row_h * r)
+    w, h = max(5.0, 2.9 * c), 0.55 + row_h * r
+    fig = _new(w, h, layout=None)
+    fig.subplots_adjust(left=_LEFT / w, right=1 - _RIGHT / w, bottom=_BOTTOM / h,
+                        top=1 - _TOP / h, wspace=_WSPACE * c / (w - _LEFT - _RIGHT
+                                                               - _WSPACE * (c - 1)),
+                        hspace=_HSPACE * r / (h - _TOP - _BOTTOM - _HSPACE * (r - 1)))
     return fig, _grid(fig, n, cols)
 
 
 def _legend(fig: Any, handles: Sequence[Any]) -> None:
-    fig.legend(handles=list(handles), loc="outside upper center", ncols=len(handles),
-               fontsize=8, frameon=False)
+    loc = "outside upper center" if fig.get_layout_engine() is not None else "upper center"
+    fig.legend(handles=list(handles), loc=loc, ncols=len(handles), fontsize=8, frameon=False)
 
 
 def _handles(*items: tuple[str, str, str]) -> list[Any]:
@@ -196,11 +213,16 @@ def _log_y(ax: Any) -> None:
 
 
 def _style(ax: Any, title: str, xlabel: str, ylabel: str) -> None:
-    ax.set_title(title, fontsize=9)
+    from matplotlib.ticker import AutoLocator, MaxNLocator
+
+    ax.set_title(title, fontsize=9, y=1.0)   # (y given: no search for the ticks above)
     ax.set_xlabel(xlabel, fontsize=8)
     ax.set_ylabel(ylabel, fontsize=8)
     ax.tick_params(labelsize=7)
     ax.grid(True, lw=0.3, alpha=0.5)
+    for axis in (ax.xaxis, ax.yaxis):
+        if type(axis.get_major_locator()) is AutoLocator:
+            axis.set_major_locator(MaxNLocator(5))
     if ax.get_yscale() == "linear":   # plain numbers, no "1e-5" offset above the axis
         from matplotlib.ticker import FuncFormatter
 
