@@ -478,10 +478,18 @@ def run(args: argparse.Namespace) -> int:
     import signal
     import threading
 
+    import numpy  # noqa: F401  (the BLAS libraries loaded, for threadpool_limits to find)
+    import scipy.linalg  # noqa: F401
+    from threadpoolctl import threadpool_limits
+
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.default_int_handler)   # even if inherited ignored
     try:
-        return _run(args)
+        # one BLAS thread: the diagnosis solves many small systems (tens of parameters), on
+        # which BLAS threads only spin: on the Panda run 40 % of the CPU time on a quiet
+        # 2-core machine for the same wall time, and several times the wall time on a busy one
+        with threadpool_limits(limits=1, user_api="blas"):
+            return _run(args)
     except KeyboardInterrupt:
         print("pfva diagnose: interrupted; no partial output files were left", file=sys.stderr)
         return 130
