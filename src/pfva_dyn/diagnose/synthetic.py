@@ -39,7 +39,6 @@ from .library.kinds import KINDS
 from .library.modelspec import ModelSpec, apply_effects
 from .states.preparation import ChannelMap
 
-
 PerChannel = float | Mapping[str, float]
 """A number for every channel, or ``{input name: number}`` (``"joint2.fa"``, ``"slide.motor"``:
 the robot's ``input_names``; inputs left out get 0)."""
