@@ -301,29 +301,39 @@ def test_habits_combined_are_read_prepared_and_diagnosed(tmp_path, capsys):
 
 
 SWEEP = [(s, d) for s in (1, 2, 3) for d in (6.0, 10.0)]
-NOT_IN_LIBRARY = {
-    "clean": None,
-    "delay 5 ms": Habits(delay=0.005),
-    "backlash ±0.3°": Habits(backlash={"joint2.fa": np.deg2rad(0.6),
-                                       "joint2.va": np.deg2rad(0.6)}),
-    "drift -40 %": Habits(drift=(Drift("joint2", "fa", 0.8),)),
+BACKLASH = np.deg2rad(0.6)   # ±0.3°
+# (robot, generator options, {condition: habits}); the gear arm moves faster so that its
+# joint torques change sign (the PFVA arm's input torques never do)
+ARMS = {
+    "pfva": (R3, {}, {
+        "clean": None, "delay 5 ms": Habits(delay=0.005),
+        "backlash": Habits(backlash={"joint2.fa": BACKLASH, "joint2.va": BACKLASH}),
+        "drift -40 %": Habits(drift=(Drift("joint2", "fa", 0.8),))}),
+    "gear": (GEAR, {"trajectory_options": {"joint_speed": 2.0}}, {
+        "clean": None, "delay 5 ms": Habits(delay=0.005), "backlash": Habits(backlash=BACKLASH),
+        "drift -40 %": Habits(drift=(Drift("joint2", "motor", 0.8),))}),
 }
+PFVA_BACKLASH = pytest.mark.xfail(strict=True, reason=(
+    "issue 29: the PFVA arm's input torques keep their sign, so its dead zone is a constant "
+    "0.3° motor-angle offset; today inertial@all absorbs it and 4 of 6 runs say nothing "
+    "systematic is left"))
 
 
-@pytest.mark.parametrize("name", [
-    pytest.param(n, marks=pytest.mark.xfail(
-        strict=True, reason="issue 29: today 4 of 6 backlash runs end with 'nothing "
-        "systematic is left' after a spurious inertial@all absorbs the dead zone"))
-    if n.startswith("backlash") else n for n in NOT_IN_LIBRARY])
-def test_delay_backlash_and_drift_never_end_with_nothing_left(name):
+@pytest.mark.parametrize("arm,name", [
+    pytest.param(a, n, marks=PFVA_BACKLASH) if (a, n) == ("pfva", "backlash") else (a, n)
+    for a in ARMS for n in ARMS[a][2]])
+def test_delay_backlash_and_drift_never_end_with_nothing_left(arm, name):
     """Over three seeds and two lengths (6 and 10 s): 0 of 6 runs with a delay, a backlash
-    or a drift end with "nothing systematic is left" (the verdict nor the stop reason);
-    6 of 6 of the same runs without a habit do (the control: the sweep can tell). Backlash
-    fails today (strict xfail: it reports when the diagnosis learns it)."""
+    or a drift end with "nothing systematic is left" (neither the verdict nor the stop
+    reason); 6 of 6 of the same runs without a habit do (the control: the sweep can tell).
+    Backlash on the PFVA arm fails today (strict xfail: it reports when the diagnosis
+    learns it)."""
+    robot, kw, conditions = ARMS[arm]
     said = []
     for seed, duration in SWEEP:
-        m, _ = generate(R3, duration=duration, dt=2e-3, seed=seed, habits=NOT_IN_LIBRARY[name])
-        ident = Identifier(R3).fit(prepare(m, R3))
+        m, _ = generate(robot, duration=duration, dt=2e-3, seed=seed, habits=conditions[name],
+                        **kw)
+        ident = Identifier(robot).fit(prepare(m, robot))
         ident.ladder()
         nothing = ident.verdict_.lower().startswith("nothing systematic is left")
         assert nothing == ident.stop_reason_.lower().startswith("nothing systematic is left")
