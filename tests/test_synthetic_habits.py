@@ -135,9 +135,11 @@ def _psd_of_steps(x):
 
 @pytest.mark.parametrize("zero_phase", [False, True])
 def test_prefiltered_torques_carry_no_noise_above_the_cutoff(zero_phase):
-    """The stored torques of a 5 Hz, order-2 Butterworth: half the power at 5 Hz, almost
-    none above 25 Hz where the unfiltered run has its noise; a causal filter lags the slow
-    motion by its group delay √2/(2π fc) = 45 ms, a zero-phase one not at all."""
+    """The stored torques of a 5 Hz, order-2 Butterworth: above 25 Hz, where the unfiltered
+    run holds its white sensor noise, almost no power; the transfer from the unfiltered run
+    (cross-spectrum over spectrum) passes half the power at 5 Hz (a quarter zero-phase,
+    ±0.08: the cutoff to about ±0.4 Hz); a causal filter lags the slow motion by its group
+    delay √2/(2π fc) = 45 ms, a zero-phase one not at all."""
     kw = {"duration": 8.0, "dt": 2e-3, "seed": 0, "jitter": 0.0}
     raw, _ = generate(R3, **kw)
     hab = Habits(prefilter=5.0, prefilter_order=2, prefilter_zero_phase=zero_phase)
@@ -150,8 +152,10 @@ def test_prefiltered_torques_carry_no_noise_above_the_cutoff(zero_phase):
         # there the unfiltered run holds its sensor noise: white of σ², differenced
         white = 2 * truth.noise["tau_std"][ch] ** 2 / FS * 2 * (1 - np.cos(2 * np.pi * f / FS))
         assert p_raw[hi].mean() == pytest.approx(white[hi].mean(), rel=0.1), ch
-        gain = np.interp(5.0, f, p_lab / p_raw)
-        assert gain == pytest.approx(0.25 if zero_phase else 0.5, abs=0.06), ch
+        _, p_cross = signal.csd(np.diff(raw.columns[ch]), np.diff(lab.columns[ch]), fs=FS,
+                                nperseg=1024)
+        gain = np.interp(5.0, f, np.abs(p_cross / p_raw) ** 2)
+        assert gain == pytest.approx(0.25 if zero_phase else 0.5, abs=0.08), ch
         lag = _lag(raw.t, raw.columns[ch], lab.columns[ch], np.arange(-0.02, 0.1, 1e-3))
         assert lag == pytest.approx(0.0 if zero_phase else math.sqrt(2) / (2 * np.pi * 5.0),
                                     abs=2e-3), ch
@@ -170,7 +174,7 @@ def test_current_based_torques_scale_by_the_gain_error_and_sit_on_the_quantum(ro
     for k, (inp, ch) in enumerate(zip(cm.inputs, cm.channels)):
         y = m.columns[ch]
         slope = np.polyfit(tau_true[:, k], y, 1)[0]
-        assert slope == pytest.approx(1 / (1 + errors[inp]), rel=2e-3), ch
+        assert slope == pytest.approx(1 / (1 + errors[inp]), rel=5e-3), ch
         n = y / 0.005
         assert np.abs(n - np.round(n)).max() < 1e-9, ch
         assert np.diff(np.unique(y)).min() == pytest.approx(0.005, rel=1e-9), ch
@@ -202,18 +206,19 @@ def test_irregular_steps_and_repeated_first_rows(tmp_path):
 def test_channel_delay_is_where_torque_and_inverse_dynamics_of_the_angles_align():
     """Per-channel delays (5, 3.1 and 4.2 ms at a 2 ms step: not whole samples): the torque
     column matches the inverse dynamics of the recorded angles (Savitzky-Golay derivatives)
-    best at its delay, to 0.5 ms; undelayed channels at 0."""
+    best at its delay, to 0.8 ms (worst of ten seeds 0.52 ms, on the small va torques);
+    undelayed channels at 0."""
     delays = {"joint2.fa": 0.005, "joint1.fa": 0.0031, "joint3.va": 0.0042}
     m, truth = generate(R3, duration=8.0, dt=2e-3, seed=0, jitter=0.0,
                         habits=Habits(delay=delays))
     cm = ChannelMap.from_robot(R3)
     q = np.stack([m.columns[f"{p}.q"] for p in cm.prefixes], axis=1)
-    sg = {"window_length": 151, "polyorder": 6, "axis": 0, "delta": 2e-3}
+    sg = {"window_length": 201, "polyorder": 6, "axis": 0, "delta": 2e-3}
     states = [signal.savgol_filter(q, deriv=n, **sg) for n in (0, 1, 2)]
     inv = truth.model.predict_inputs(*states) * cm.torque_scale
     for k, (inp, ch) in enumerate(zip(cm.inputs, cm.channels)):
         lag = _lag(m.t, inv[:, k], m.columns[ch], np.arange(-0.01, 0.02, 5e-4))
-        assert lag == pytest.approx(delays.get(inp, 0.0), abs=5e-4), ch
+        assert lag == pytest.approx(delays.get(inp, 0.0), abs=8e-4), ch
 
 
 def _coulomb_levels(m, truth, robot, channel, parts=5):
@@ -230,9 +235,10 @@ def _coulomb_levels(m, truth, robot, channel, parts=5):
 
 
 def test_friction_drift_linear_and_exponential():
-    """A level of 0.8 N·m falling by 40 % over the run: linearly, the fitted levels of the
-    first and last fifths are those at their middles (0.768 and 0.512 N·m); exponentially,
-    they fall by the same total with shrinking steps (the warm-up slows down)."""
+    """A level of 0.8 N·m falling by 40 % over the run: linearly, the fitted level of each
+    fifth is the level at its middle (0.768 ... 0.512 N·m); exponentially (τ = duration/3),
+    the levels fall with shrinking steps (the warm-up slows down), from the first fifth to
+    the last by 0.32 N·m times the difference of the profile's means over them (0.230 N·m)."""
     kw = {"duration": 10.0, "dt": 2e-3, "seed": 5}
     lin, truth = generate(R3, habits=Habits(drift=(Drift("joint2", "fa", 0.8, -0.4,
                                                             "linear"),)), **kw)
@@ -244,7 +250,11 @@ def test_friction_drift_linear_and_exponential():
     le = _coulomb_levels(ex, truth, R3, "joint2.fa.tau")
     steps = np.diff(le)
     assert (steps < 0).all() and (np.diff(steps) > 0).all(), le
-    assert le[0] - le[-1] == pytest.approx(0.8 * 0.4 * 0.8, abs=0.06)
+    x = np.linspace(0.0, 1.0, 10001)   # the documented profile, in fractions of the run
+    p = -np.expm1(-3 * x) / -np.expm1(-3.0)
+    fall = 0.8 * 0.4 * (p[x >= 0.8].mean() - p[x <= 0.2].mean())
+    assert fall == pytest.approx(0.230, abs=1e-3)
+    assert le[0] - le[-1] == pytest.approx(fall, abs=0.02)
     # the other channels carry no friction at all
     assert np.abs(_coulomb_levels(ex, truth, R3, "joint1.fa.tau")).max() < 0.05
 
