@@ -294,7 +294,8 @@ def test_duplicate_time_policy(tmp_path):
     text = "t,a.q,b.tau\n0,0.1,1\n0,0.1,1\n0.001,0.2,2\n0.002,0.3,3\n0.002,0.3,3\n0.003,0.4,4\n"
     p = _write_csv(tmp_path / "d.csv", text)
     with pytest.raises(MeasurementError,
-                       match=r"repeats time stamps.*rows 0 \(file line 2\) and 1 \(file line 3\) "
+                       match=r"repeats time stamps \(pass duplicates='drop' or 'first' to "
+                             r"read_measurement\).*rows 0 \(file line 2\) and 1 \(file line 3\) "
                              r"at t = 0\.0 s; rows 3 .* and 4"):
         read_measurement(p)
     m = read_measurement(p, duplicates="drop")

@@ -429,7 +429,8 @@ def _read_run(path: str, cmap: Any, duplicates: str | None, degrees_ok: bool, wi
         if math.isfinite(gap):
             M.validate(m, max_gap=gap, degrees_ok=True)
     except M.MeasurementError as e:
-        msg = str(e).replace("duplicates='drop' or 'first'", "--duplicates drop or first")
+        msg = str(e).replace("duplicates='drop' or 'first' to read_measurement",
+                            "--duplicates drop or first")
         msg = msg.replace("pass degrees_ok=True", "pass --degrees-ok")
         if "max_gap" in msg:
             msg += ("; split the run at its gaps into run files (several runs are fitted "

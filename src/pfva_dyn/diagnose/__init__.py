@@ -49,12 +49,12 @@ from .selection import (
     whiteness,
 )
 from .states import ChannelMap, PreparedRun, estimation, noise, noise_floor, prepare, sensors
-from .synthetic import Truth, generate
+from .synthetic import Drift, Habits, Truth, generate
 
 __all__ = ['ChannelMap', 'PreparedRun', 'prepare', 'predict_baseline', 'metrics', 'compare',
-           'autocorrelation', 'cross_correlation', 'whiteness', 'residual_diagnostics',
-           'describe', 'free_run', 'consistent_link_parameters', 'KINDS', 'ModelSpec',
-           'apply_effects', 'Candidate', 'Identifier', 'save_model', 'load_model', 'Truth',
+           'autocorrelation', 'cross_correlation', 'whiteness', 'residual_diagnostics', 'describe',
+           'free_run', 'consistent_link_parameters', 'KINDS', 'ModelSpec', 'apply_effects',
+           'Candidate', 'Identifier', 'save_model', 'load_model', 'Truth', 'Habits', 'Drift',
            'generate', 'build_report', 'write_json', 'write_html', 'figures', 'summarise',
            'summary_text', 'report', 'synthetic', 'estimation', 'sensors', 'noise', 'selection',
            'noise_floor', 'prepare_runs', 'run_files', 'fit_and_validation_files', 'run_columns',

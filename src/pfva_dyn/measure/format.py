@@ -633,7 +633,8 @@ def _validate(
     if (d == 0).any():
         idx = np.flatnonzero(d == 0)
         raise MeasurementError(
-            "column 't' repeats time stamps (pass duplicates='drop' or 'first'): "
+            "column 't' repeats time stamps (pass duplicates='drop' or 'first' to "
+            "read_measurement): "
             + _listing(idx, lambda i: f"rows {lab(i)} and {lab(i + 1)} at t = {_f(t[i])} s")
         )
     if (d < 0).any():
