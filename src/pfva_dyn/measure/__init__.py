@@ -3,7 +3,8 @@
 :mod:`~.format` holds :class:`Measurement` and its validation, :mod:`~.columns` the column
 maps that bring a user's files onto the format, :mod:`~.io` reading and writing (CSV,
 whitespace tables, Parquet), :mod:`~.signals` resampling, zero-phase filters and derivative
-estimates. Nothing here imports another pfva_dyn stage.
+estimates, :mod:`~.habits` torque columns that are no raw sensor signal (stored low-passed, on
+a grid). Nothing here imports another pfva_dyn stage.
 """
 
 from .._atomic import atomic_write, check_writable, temp_path
@@ -36,6 +37,7 @@ from .format import (
     uniform_dt,
     validate,
 )
+from .habits import SensorHabits, habit_notes, sensor_habits
 from .io import read_measurement, write_measurement
 from .signals import estimate_derivatives, filter_columns, resample
 from .units import motor_side_degrees
@@ -47,4 +49,4 @@ __all__ = ['atomic_write', 'check_writable', 'temp_path', 'motor_side_degrees',
            'panda_gaz2019_map', 'read_measurement', 'require', 'required_channels', 'resample',
            'uniform_dt', 'validate', 'write_measurement', 'half_logged', 'magnitude_notes',
            'unread_columns', 'unread_message', 'check_run_columns',
-           'warn_doubtful', 'check_length']
+           'warn_doubtful', 'check_length', 'SensorHabits', 'sensor_habits', 'habit_notes']

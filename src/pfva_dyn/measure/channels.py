@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from .format import Measurement, MeasurementError, MissingChannelError
+from .habits import habit_notes
 
 __all__ = ["JOINT_QUANTITIES", "channel_joint", "unread_columns", "half_logged",
            "magnitude_notes", "unread_message", "check_run_columns", "warn_doubtful",
@@ -145,8 +146,10 @@ def check_run_columns(runs: Sequence[tuple[str, Sequence[str]]], joints: Iterabl
 def magnitude_notes(names: Sequence[str], values: Any, where: str, t: Any = None
                     ) -> list[str]:
     """Lines naming channels whose magnitudes no robot produces (a unit or scale error),
-    angles or torques constant over the whole run (a dead sensor, a joint that never moves)
-    and single samples far outside their channel (spikes), for a warning.
+    angles or torques constant over the whole run (a dead sensor, a joint that never moves),
+    single samples far outside their channel (spikes) and, with ``t``, torques stored
+    low-passed or on a coarse grid (:func:`~pfva_dyn.measure.habits.habit_notes`, one line
+    each for all such channels), for a warning.
 
     Parameters
     ----------
@@ -159,6 +162,7 @@ def magnitude_notes(names: Sequence[str], values: Any, where: str, t: Any = None
         Time [s]: angles are then checked by the velocity they imply as well.
     """
     notes = []
+    torques: list[tuple[str, Any]] = []
     for name, col in zip(names, values):
         kind = name.rsplit(".", 1)[-1]
         if kind not in ABSURD or channel_joint(name) is None:
@@ -189,6 +193,8 @@ def magnitude_notes(names: Sequence[str], values: Any, where: str, t: Any = None
                              f"(or m/s) between samples, beyond any robot (> "
                              f"{ABSURD['dq']:.0e}): check its unit or scale factor")
                 continue
+        if kind in ("tau", "sensor") and t is not None and len(col) == len(t):
+            torques.append((name, col))
         if x.size < 20:
             continue
         med = float(np.median(x))
@@ -204,6 +210,8 @@ def magnitude_notes(names: Sequence[str], values: Any, where: str, t: Any = None
                          f"99th-percentile spread ({scale:.3g}) from its median ({med:.3g}): "
                          "a spike or a corrupt sample, which weighs on a fit; drop it or "
                          "leave it out of the window")
+    if torques:
+        notes += habit_notes([n for n, _ in torques], [c for _, c in torques], t, where)
     return notes
 
 
