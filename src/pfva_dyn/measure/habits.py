@@ -25,9 +25,10 @@ import numpy as np
 __all__ = ["SensorHabits", "sensor_habits", "habit_notes"]
 
 #: Slope [log power per log frequency] of the top band (0.5–0.9 of the Nyquist frequency)
-#: below which a spectrum has no floor: a digital Butterworth low pass of order 2 falls there
-#: at about -12, a raw sensor's floor is flat (the real Panda log's steepest torque: -3.4).
-STEEP_TOP = -6.0
+#: below which a spectrum has no floor: a digital Butterworth low pass falls there at about
+#: -5.8 (order 1), -11 (order 2), -22 (order 4); a raw sensor's floor is flat (the real Panda
+#: log's steepest torque: -3.2).
+STEEP_TOP = -5.0
 #: A quantum matters when its quantization noise (quantum²/12) is at least this fraction of
 #: the top band's noise power.
 QUANTUM_SHARE = 0.1
@@ -38,6 +39,9 @@ FINE_STORAGE = 1e-4
 #: (4 sin²(π f / fs))²: the motion's power at low frequencies then no longer leaks through
 #: the window's side lobes over the fall of a low pass.
 DIFFERENCES = 2
+#: The line of a fall is fitted below this fraction of the Nyquist frequency (above it,
+#: irregular steps and the Nyquist zero bend it).
+TOP_OF_FALL = 0.5
 #: The lowest power, relative to the spectrum's peak, trusted in a fall (the window's side
 #: lobes carry the motion's power below it).
 DYNAMIC_RANGE = 1e-16
@@ -53,7 +57,13 @@ class SensorHabits:
         The spectrum falls without a noise floor up to the Nyquist frequency (or down to the
         storage resolution): the column was low-passed before it was stored.
     corner : float or None
-        Where that fall begins [Hz] (about the filter's cutoff), None when not low-passed.
+        Where the spectrum joins that fall [Hz]: above it the column carries nothing but the
+        filter's leftovers. None when not low-passed.
+    corner_seen : bool
+        The noise floor is seen to roll off there, so ``corner`` is the filter's cutoff (to
+        about 20 % on generated runs); False when the motion's own spectrum hides the floor,
+        and ``corner`` is where the motion meets the filtered noise (within a factor 2 of the
+        cutoff on generated runs, mostly above it).
     quantum : float or None
         The grid step the values sit on [column units, e.g. N·m], when its quantization noise
         is a notable part of the noise floor (``quantum**2 / 12`` at least
@@ -74,6 +84,7 @@ class SensorHabits:
 
     low_passed: bool
     corner: float | None
+    corner_seen: bool
     quantum: float | None
     noise: float
     resolution: float
@@ -107,13 +118,15 @@ def sensor_habits(t: Any, x: Any) -> SensorHabits | list[SensorHabits]:
     finer than :data:`FINE_STORAGE` times the column's spread (the fall reached the last stored
     digit). The corner: a straight line (log power over log of the prewarped frequency
     ``tan(π f / fs)``, where a digital Butterworth falls along a straight line) is fitted from
-    the top of the fall downwards while the spectrum follows it within a factor 2; where it
-    leaves the line by a factor 2 (two bins in a row) is the corner (exact for a filter on a
+    the top of the fall (below :data:`TOP_OF_FALL` of the Nyquist frequency) downwards while the
+    spectrum follows it within 25 %; where it then leaves the line by a factor 2 (two bins in a
+    row) is the corner (exact for a filter on a
     white or power-law floor; where the motion's own spectrum hides the floor, where the
     motion meets the filtered noise: above the filter's cutoff).
 
     *Grid.* The differences between the sorted distinct values are integer multiples of one
-    step (to 2 % of it, for 98 % of them) of the smallest difference divided by 1 to 5.
+    step (to 2 % of it, for 98 % of them) of the smallest difference divided by 1 to 5; at
+    least 20 differences, or 3 when each distinct value is held by 20 samples on average.
 
     Limits: a filter above about half the Nyquist frequency, or one whose fall is slower than
     :data:`STEEP_TOP` at the top and that was stored in full float precision (an analog or
@@ -123,51 +136,63 @@ def sensor_habits(t: Any, x: Any) -> SensorHabits | list[SensorHabits]:
     """
     t = np.asarray(t, dtype=float)
     x = np.asarray(x, dtype=float)
-    if x.ndim == 2:
-        return [sensor_habits(t, x[:, i]) for i in range(x.shape[1])]
-    if x.ndim != 1 or t.shape != x.shape:
+    if x.ndim not in (1, 2) or t.ndim != 1 or x.shape[0] != t.size:
         raise ValueError(f"sensor_habits: t has shape {t.shape} and x {x.shape}; expected "
                          "(T,) time stamps and (T,) or (T, C) values")
-    ok = np.isfinite(x) & np.isfinite(t)
-    t, x = t[ok], x[ok]
-    fs = (x.size - 1) / float(t[-1] - t[0]) if x.size > 1 and t[-1] > t[0] else math.nan
-    if x.size < 256 or not np.isfinite(fs) or float(np.ptp(x)) == 0.0:
-        return SensorHabits(False, None, None, math.nan, math.nan, math.nan, fs)
+    cols = x.reshape(t.size, -1)
+    fin = np.isfinite(cols) & np.isfinite(t)[:, None]
+    if not (fin == fin[:, :1]).all():      # columns with gaps of their own: one at a time
+        return [sensor_habits(t, cols[:, i]) for i in range(cols.shape[1])]
+    ok = fin[:, 0]
+    found = _habits(t[ok], cols[ok].T)
+    return found if x.ndim == 2 else found[0]
+
+
+def _habits(t: np.ndarray, xs: np.ndarray) -> list[SensorHabits]:
+    """:func:`sensor_habits` of columns ``xs`` (C, T), finite, at ``t`` (T,)."""
+    n = t.size
+    fs = (n - 1) / float(t[-1] - t[0]) if n > 1 and t[-1] > t[0] else math.nan
+    nothing = SensorHabits(False, None, False, None, math.nan, math.nan, math.nan, fs)
+    if n < 256 or not np.isfinite(fs):
+        return [nothing] * xs.shape[0]
     from scipy.signal import welch
 
-    step = _grid_step(x)
-    resolution = _storage_resolution(x, step)
-    nper = int(min(x.size - DIFFERENCES, 2 ** math.ceil(math.log2(2.0 * fs))))
-    f, p = welch(np.diff(x, DIFFERENCES), fs=fs, nperseg=nper, detrend="linear")
-    gain = (2.0 * np.sin(np.pi * f / fs)) ** (2 * DIFFERENCES)   # of the differences
-    domains = [(f[1:], p[1:] / gain[1:] * fs / 2.0, fs)]   # per-sample variance density
+    nper = int(min(n - DIFFERENCES, 2 ** math.ceil(math.log2(2.0 * fs))))
+    f, p = welch(np.diff(xs, DIFFERENCES, axis=1), fs=fs, nperseg=nper, axis=1)
+    gain = (2.0 * np.sin(np.pi * f[1:] / fs)) ** (2 * DIFFERENCES)   # of the differences
+    domains = [(f[1:], p[:, 1:] / gain * fs / 2.0, fs)]   # per-sample variance density
     steps = np.diff(t)
     if float(np.ptp(steps)) > 1e-6 * float(np.median(steps)):
         dt = float(np.median(steps))
         grid = t[0] + np.arange(int((t[-1] - t[0]) / dt) + 1) * dt
-        white = np.random.default_rng(0).standard_normal(x.size)
-        ys = np.diff(np.stack([np.interp(grid, t, x), np.interp(grid, t, white)]),
-                     DIFFERENCES)
-        fg, pg = welch(ys, fs=1.0 / dt, nperseg=min(ys.shape[1], nper), detrend="linear")
-        domains.append((fg[1:], pg[0, 1:] / np.maximum(pg[1, 1:], 1e-300), 1.0 / dt))
-    found = [_spectrum_verdict(fq, w, rate, resolution, float(np.std(x)))
-             for fq, w, rate in domains]
-    low = [v for v in found if v[0]]
-    noise = math.sqrt(min(v[2] for v in found))
-    slope = min(v[3] for v in found)
-    quantum = step if step is not None and step ** 2 / 12.0 >= QUANTUM_SHARE * noise ** 2 \
-        else None
-    if low:
-        corners = [v[1] for v in low if v[1] is not None]
-        corner = min(corners) if corners else None
-        return SensorHabits(True, corner, quantum, noise, resolution, slope, fs)
-    return SensorHabits(False, None, quantum, noise, resolution, slope, fs)
+        white = np.random.default_rng(0).standard_normal(n)
+        ys = np.diff([np.interp(grid, t, v) for v in (*xs, white)], DIFFERENCES, axis=1)
+        fg, pg = welch(ys, fs=1.0 / dt, nperseg=min(ys.shape[1], nper), axis=1)
+        domains.append((fg[1:], pg[:-1, 1:] / np.maximum(pg[-1, 1:], 1e-300), 1.0 / dt))
+    out = []
+    for i, x in enumerate(xs):
+        spread = float(np.std(x))
+        if spread == 0.0:
+            out.append(nothing)
+            continue
+        step = _grid_step(x)
+        resolution = _storage_resolution(x, step)
+        found = [_spectrum_verdict(fq, w[i], rate, resolution, spread)
+                 for fq, w, rate in domains]
+        noise = math.sqrt(min(v[2] for v in found))
+        slope = min(v[3] for v in found)
+        quantum = step if step is not None and step ** 2 / 12.0 >= QUANTUM_SHARE * noise ** 2 \
+            else None
+        corner = min((v[1] for v in found if v[0] and v[1] is not None), default=None)
+        out.append(SensorHabits(any(v[0] for v in found), *(corner or (None, False)),
+                                quantum, noise, resolution, slope, fs))
+    return out
 
 
 def _bins(f: np.ndarray, w: np.ndarray, fn: float) -> tuple[np.ndarray, np.ndarray]:
     """Mean of ``w`` in quarter-octave bins from the third frequency to ``fn`` (centres)."""
     lo = f[2] if f.size > 2 else f[-1]
-    edges = lo * 2.0 ** (np.arange(0, 4 * math.log2(fn / lo) + 1) / 4.0)
+    edges = lo * 2.0 ** (np.arange(0, math.floor(4 * math.log2(fn / lo)) + 1) / 4.0)
     idx = np.searchsorted(edges, f, side="right") - 1
     keep = (idx >= 0) & (idx < edges.size - 1) & (f > 0)
     sums = np.bincount(idx[keep], w[keep], minlength=edges.size - 1)
@@ -184,7 +209,8 @@ def _band(f: np.ndarray, w: np.ndarray, lo: float, hi: float) -> float:
 
 def _spectrum_verdict(f: np.ndarray, w: np.ndarray, fs: float, resolution: float,
                       spread: float) -> tuple[bool, float | None, float, float]:
-    """(low-passed, corner [Hz], top band level [per-sample variance], top slope) of one
+    """(low-passed, (corner [Hz], seen) or None, top band level [per-sample variance], top
+    slope) of one
     whitened spectrum ``w`` (per-sample variance density: white noise reads its variance)."""
     fn = fs / 2.0
     a, b = _band(f, w, 0.5 * fn, 0.6 * fn), _band(f, w, 0.8 * fn, 0.9 * fn)
@@ -194,34 +220,39 @@ def _spectrum_verdict(f: np.ndarray, w: np.ndarray, fs: float, resolution: float
     at_storage = 0.0 < resolution <= FINE_STORAGE * spread and top <= 4.0 * floor
     if not (slope <= STEEP_TOP or at_storage):
         return False, None, top, slope
-    return True, _corner(f, w, fs, max(floor, 1e-30 * spread ** 2)), top, slope
+    c, seen = _corner(f, w, fs, max(floor, 1e-30 * spread ** 2))
+    return True, None if c is None else (c, seen), top, slope
 
 
-def _corner(f: np.ndarray, w: np.ndarray, fs: float, floor: float) -> float | None:
-    """Where the fall of a low-passed spectrum begins [Hz] (see :func:`sensor_habits`)."""
+def _corner(f: np.ndarray, w: np.ndarray, fs: float, floor: float
+            ) -> tuple[float | None, bool]:
+    """Where a low-passed spectrum joins its fall [Hz] (see :func:`sensor_habits`), and
+    whether it leaves the line below it (a floor rolling off) rather than above (motion)."""
     fc, wb = _bins(f, w, 0.9 * fs / 2.0)
     peak = int(np.argmax(wb))     # where the fall ends: storage, float, or window leakage
     level = max(floor, float(wb.min()), DYNAMIC_RANGE * float(wb[peak]))
     low = np.flatnonzero(wb[peak:] <= 30.0 * level)
     hi = peak + (int(low[0]) - 1 if low.size else wb.size - 1 - peak)
+    hi = min(hi, int(np.searchsorted(fc, TOP_OF_FALL * fs / 2.0, side="right")) - 1)
     if hi - peak < 5:
-        return None
+        return None, False
     u = np.log(np.tan(np.pi * fc[: hi + 1] / fs))
     y = np.log(wb[: hi + 1])
     lo = hi - 4          # the top 1.25 octaves of the fall, then downwards while it follows
-    while True:
-        slope, icpt = np.polyfit(u[lo:], y[lo:], 1)
-        if lo == 0:
-            return float(fc[0])
-        dev = y[lo - 1] - (slope * u[lo - 1] + icpt)
-        nxt = y[lo - 2] - (slope * u[lo - 2] + icpt) if lo >= 2 else dev
-        if abs(dev) >= math.log(2.0) and dev * nxt > 0 and abs(nxt) >= math.log(2.0):
-            d0 = y[lo] - (slope * u[lo] + icpt)     # crossing of |dev| = log 2, in log f
-            g = (math.copysign(math.log(2.0), dev) - d0) / (dev - d0) if dev != d0 else 0.0
-            g = min(max(g, 0.0), 1.0)
-            return float(math.exp(math.log(fc[lo]) + g * (math.log(fc[lo - 1])
-                                                          - math.log(fc[lo]))))
+    slope, icpt = np.polyfit(u[lo:], y[lo:], 1)
+    while lo > 0 and abs(y[lo - 1] - (slope * u[lo - 1] + icpt)) < math.log(1.25):
         lo -= 1
+        slope, icpt = np.polyfit(u[lo:], y[lo:], 1)
+    dev = y - (slope * u + icpt)        # the line is kept; where it is left by a factor 2:
+    away = np.abs(dev) >= math.log(2.0)
+    for k in range(lo - 1, -1, -1):
+        if away[k] and (k == 0 or (away[k - 1] and dev[k - 1] * dev[k] > 0)):
+            d0, d1 = dev[k + 1], dev[k]     # crossing of |dev| = log 2, in log f
+            g = min(max((math.copysign(math.log(2.0), d1) - d0) / (d1 - d0), 0.0), 1.0) \
+                if d1 != d0 else 0.0
+            return (float(math.exp(math.log(fc[k + 1]) + g * math.log(fc[k] / fc[k + 1]))),
+                    d1 < 0)
+    return float(fc[0]), False
 
 
 def _grid_step(x: np.ndarray) -> float | None:
@@ -231,7 +262,7 @@ def _grid_step(x: np.ndarray) -> float | None:
         return None
     d = np.diff(u)
     d = d[d > 1e-9 * float(np.max(np.abs(u)))]
-    if d.size < 20:
+    if d.size < (3 if x.size >= 20 * u.size else 20):   # few levels, each held long: enough
         return None
     d0 = float(d.min())
     for k in range(1, 6):
@@ -280,21 +311,24 @@ def habit_notes(names: Sequence[str], values: Sequence[Any], t: Any, where: str
     Returns
     -------
     list of str
-        At most one line for the low pass (all such columns, with the lowest of their corners,
-        2 significant digits: a column whose motion hides the noise floor places its corner
-        above the filter's) and one per grid step.
+        At most one line for the low pass (all such columns; 2 significant digits of the
+        lowest of the median corner of the columns whose floor is seen to roll off and the
+        corners of the others, whose motion hides the floor, mostly above the cutoff) and
+        one per grid step.
     """
     if not names:
         return []
     found = sensor_habits(t, np.column_stack([np.asarray(v, dtype=float) for v in values]))
-    low = [(n, h.corner) for n, h in zip(names, found) if h.low_passed]
+    low = [(n, h) for n, h in zip(names, found) if h.low_passed]
     grid: dict[str, list[str]] = {}
     for name, h in zip(names, found):
         if h.quantum is not None:
             grid.setdefault(f"{h.quantum:.2g}", []).append(name)
     notes = []
-    if low:   # one lab filter: each column's corner is at or above it, so the lowest
-        corners = [c for _, c in low if c is not None]
+    if low:   # one lab filter for the run
+        seen = [h.corner for _, h in low if h.corner is not None and h.corner_seen]
+        corners = [h.corner for _, h in low if h.corner is not None and not h.corner_seen] \
+            + ([float(np.median(seen))] if seen else [])
         at = f" at about {min(corners):.2g} Hz" if corners else ""
         notes.append(f"{where}: the torques of {_group([n for n, _ in low])} look low-passed"
                      f"{at} before they were stored (their spectrum falls without a noise floor "
