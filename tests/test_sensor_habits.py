@@ -141,6 +141,22 @@ def test_quantized_runs_name_the_step():
     assert checked >= 60
 
 
+def test_prefiltered_and_stored_to_six_digits():
+    """A lab's low pass stored as ``%.6g`` text (the real Panda file's format): the fall ends
+    in the rounding's flat floor, which no sensor reaches (below 1e-4 of the spread), so
+    every column is still called low-passed; raw columns stored so are not."""
+    for robot in ("panda", "ur5"):
+        for seed, cutoff in ((0, 2.0), (1, 10.0), (3, None)):
+            m, _ = generate(ROBOTS[robot], [], duration=8.0, dt=1e-3, seed=seed,
+                            torque_noise=1e-4, habits=Habits(prefilter=cutoff))
+            taus = [n for n in m.names if n.endswith(".tau")]
+            stored = np.column_stack([[float(f"{v:.6g}") for v in m.channel(n)]
+                                      for n in taus])
+            found = sensor_habits(m.t, stored)
+            assert [h.low_passed for h in found] == [cutoff is not None] * len(taus), (
+                robot, cutoff, found)
+
+
 def test_white_noise_through_scipy_butterworth():
     """Independent of the generator: white noise [N·m] at 1 kHz (a floor and nothing else)
     is raw, its noise level its standard deviation within 10 %; through

@@ -275,11 +275,14 @@ def _grid_step(x: np.ndarray) -> float | None:
 
 
 def _storage_resolution(x: np.ndarray, step: float | None) -> float:
-    """Standard deviation of the rounding the stored values carry [column units]: the last
-    decimal a typical value holds (the median; at most 12), or its float spacing, or the
-    grid step; /√12."""
+    """Standard deviation of the rounding the stored values carry [column units], /√12 of the
+    largest of: the grid step; the last decimal a typical value holds (the median, at most
+    12: fixed decimals); the rms over values of the last digit at the significant digits most
+    values hold (90th percentile: ``%g``-style storage, whose step grows with the value;
+    trailing zeros make a value look coarser than it was stored); the float's spacing."""
     sample = x[:: max(1, x.size // 4000)]
-    r = np.spacing(np.abs(sample))   # a value with trailing zeros stored: the median
+    mag = np.abs(sample)
+    r = np.spacing(mag)
     left = np.ones(sample.size, dtype=bool)
     for k in range(13):
         s = sample[left] * 10.0 ** k
@@ -290,7 +293,13 @@ def _storage_resolution(x: np.ndarray, step: float | None) -> float:
         left[idx] = False
         if not left.any():
             break
-    return max(float(np.median(r)), step or 0.0) / math.sqrt(12.0)
+    nz = mag > 0
+    if not nz.any():
+        return (step or 0.0) / math.sqrt(12.0)
+    order = np.floor(np.log10(mag[nz]))
+    digits = float(np.percentile(order - np.log10(r[nz]), 90))    # significant digits - 1
+    relative = math.sqrt(float(np.mean((10.0 ** (order - digits)) ** 2)))
+    return max(float(np.median(r)), relative, step or 0.0) / math.sqrt(12.0)
 
 
 def habit_notes(names: Sequence[str], values: Sequence[Any], t: Any, where: str
