@@ -159,7 +159,8 @@ def magnitude_notes(names: Sequence[str], values: Any, where: str, t: Any = None
     where : str
         The run, named in every line.
     t : (T,) array, optional
-        Time [s]: angles are then checked by the velocity they imply as well.
+        Time [s]: angles are then checked by the velocity they imply as well, and torques
+        (``*.tau``, ``*.fa.sensor``) by their spectrum and values (:func:`~.habits.sensor_habits`).
     """
     notes = []
     torques: list[tuple[str, Any]] = []

@@ -120,9 +120,9 @@ def sensor_habits(t: Any, x: Any) -> SensorHabits | list[SensorHabits]:
     ``tan(π f / fs)``, where a digital Butterworth falls along a straight line) is fitted from
     the top of the fall (below :data:`TOP_OF_FALL` of the Nyquist frequency) downwards while the
     spectrum follows it within 25 %; where it then leaves the line by a factor 2 (two bins in a
-    row) is the corner (exact for a filter on a
-    white or power-law floor; where the motion's own spectrum hides the floor, where the
-    motion meets the filtered noise: above the filter's cutoff).
+    row) is the corner (exact for a filter on a white or power-law floor; where the motion's
+    own spectrum hides the floor, where the motion meets the filtered noise: mostly above the
+    filter's cutoff).
 
     *Grid.* The differences between the sorted distinct values are integer multiples of one
     step (to 2 % of it, for 98 % of them) of the smallest difference divided by 1 to 5; at
@@ -162,8 +162,8 @@ def _habits(t: np.ndarray, xs: np.ndarray) -> list[SensorHabits]:
     gain = (2.0 * np.sin(np.pi * f[1:] / fs)) ** (2 * DIFFERENCES)   # of the differences
     domains = [(f[1:], p[:, 1:] / gain * fs / 2.0, fs)]   # per-sample variance density
     steps = np.diff(t)
-    if float(np.ptp(steps)) > 1e-6 * float(np.median(steps)):
-        dt = float(np.median(steps))
+    dt = float(np.median(steps))
+    if dt > 0 and float(np.ptp(steps)) > 1e-6 * dt:     # irregular: also in time
         grid = t[0] + np.arange(int((t[-1] - t[0]) / dt) + 1) * dt
         white = np.random.default_rng(0).standard_normal(n)
         ys = np.diff([np.interp(grid, t, v) for v in (*xs, white)], DIFFERENCES, axis=1)
@@ -208,10 +208,10 @@ def _band(f: np.ndarray, w: np.ndarray, lo: float, hi: float) -> float:
 
 
 def _spectrum_verdict(f: np.ndarray, w: np.ndarray, fs: float, resolution: float,
-                      spread: float) -> tuple[bool, float | None, float, float]:
+                      spread: float) -> tuple[bool, tuple[float, bool] | None, float, float]:
     """(low-passed, (corner [Hz], seen) or None, top band level [per-sample variance], top
-    slope) of one
-    whitened spectrum ``w`` (per-sample variance density: white noise reads its variance)."""
+    slope) of one whitened spectrum ``w`` (per-sample variance density: white noise reads
+    its variance)."""
     fn = fs / 2.0
     a, b = _band(f, w, 0.5 * fn, 0.6 * fn), _band(f, w, 0.8 * fn, 0.9 * fn)
     top = _band(f, w, 0.6 * fn, 0.9 * fn)
@@ -251,7 +251,7 @@ def _corner(f: np.ndarray, w: np.ndarray, fs: float, floor: float
             g = min(max((math.copysign(math.log(2.0), d1) - d0) / (d1 - d0), 0.0), 1.0) \
                 if d1 != d0 else 0.0
             return (float(math.exp(math.log(fc[k + 1]) + g * math.log(fc[k] / fc[k + 1]))),
-                    d1 < 0)
+                    bool(d1 < 0))
     return float(fc[0]), False
 
 
