@@ -95,16 +95,17 @@ def test_prefiltered_runs_are_flagged(prefiltered):
 
 def test_prefiltered_corner(prefiltered):
     """The note's frequency. Where the noise floor shows below the cutoff (10 Hz) it is the
-    cutoff to within a factor 1.5 (measured: 30 of 30, 0.8–1.3×). At 2 Hz the motion's own
+    cutoff within a factor 1.5 (measured: 30 of 30, 0.93–1.2×). At 2 Hz the motion's own
     spectrum hides the floor in most columns: the frequency is then where the motion meets the
-    filtered noise, measured 0.4–2.2× the cutoff (within 1.5× in about 70 % of the runs)."""
+    filtered noise; measured 0.75–1.85× with uniform steps (within 1.5× in 23 of 24), 0.5–2.3×
+    at irregular 100–200 Hz (2 of 6: the samples' own jitter smears the motion in the domain
+    where the logger's filter ran)."""
     ratio = {c: [r[5] / c for r in prefiltered if r[2] == c and r[5]] for c in (2.0, 10.0)}
-    within = {c: np.mean([1 / 1.5 <= x <= 1.5 for x in v]) for c, v in ratio.items()}
-    assert len(ratio[10.0]) == 30 and within[10.0] >= 0.95, ratio[10.0]
-    assert len(ratio[2.0]) == 30 and within[2.0] >= 0.6, ratio[2.0]
+    uniform = [r[5] / 2.0 for r in prefiltered if r[2] == 2.0 and r[5] and not r[3]]
+    assert len(ratio[10.0]) == 30 and len(ratio[2.0]) == 30 and len(uniform) == 24
+    assert np.mean([1 / 1.5 <= x <= 1.5 for x in ratio[10.0]]) >= 0.95, ratio[10.0]
+    assert np.mean([1 / 1.5 <= x <= 1.5 for x in uniform]) >= 0.9, uniform
     assert all(1 / 2.5 <= x <= 2.5 for x in ratio[2.0]), ratio[2.0]
-    uniform = [r[5] / 2.0 for r in prefiltered if r[2] == 2.0 and not r[3]]
-    assert all(1 / 2.0 <= x <= 2.0 for x in uniform), uniform
 
 
 @pytest.mark.parametrize("noise", [5e-3, 1e-4])
