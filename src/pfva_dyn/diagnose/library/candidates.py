@@ -72,6 +72,7 @@ class CandidateBuilder(SwitchColumns):
         T, m, N = phi.shape[0], len(cm.channels), run.fit_index.size
         cands: dict[str, Candidate] = {}
         kinds = self.kinds
+        spans = getattr(self, "_spans", None)   # (of all the runs, set by the caller)
 
         def single(k: int, cols: Any) -> tuple[np.ndarray, np.ndarray, int]:
             """Columns on channel k, ``cols(rows)`` (rows, c) at the sample ``rows`` (a slice)
@@ -121,7 +122,7 @@ class CandidateBuilder(SwitchColumns):
                               {"channel": k, "delta": self.stribeck_delta})
                 self._stribeck_columns(c, r_k)
                 add(c)
-            if "position_ripple" in kinds and self._span(q) > math.pi:
+            if "position_ripple" in kinds and float(spans[k]) > math.pi:
                 hs = list(range(1, self.ripple_harmonics + 1))
 
                 def ripple(rows: Any) -> np.ndarray:
@@ -316,10 +317,7 @@ class CandidateBuilder(SwitchColumns):
         fixed = self._grid_of(fixed_at, T)
         tr_ = run.train
         delta = c.extra["delta"]
-        a = read(v)   # (a copy read in pieces if spilled: made absolute in place)
-        a = np.abs(a, out=a) if a is not v else np.abs(v)
-        vmax = self._quantile(a, 0.99) or 1.0
-        del a
+        vmax = self._vmax[k]   # (of all the runs, set by the caller)
 
         def cols(lv: float, select: np.ndarray | None = None) -> np.ndarray:
             def at(rows: Any) -> np.ndarray:
@@ -427,17 +425,12 @@ class CandidateBuilder(SwitchColumns):
         del Yc
         # for exporting physically consistent link parameters (see consistent_link_parameters)
         # (every 1/4000 of all runs' samples, counted from the first run's start)
-        Ts = self._gather(int(T))
-        o = int(sum(Ts[: self._run_index()]))
-        step = max(1, int(sum(Ts)) // 4000)
-        rows = np.arange((-o) % step, T, step)
-        sub = np.zeros((rows.size, n, 10 * n))
-        th, dth, ddth = joint_states(rows)
-        for i in range(rows.size):
-            sub[i] = pin.computeJointTorqueRegressor(model, data, th[i], dth[i], ddth[i])
-        Yf = sub.reshape(-1, 10 * n)
-        HH, cnt = self._sum([Yf.T @ Yf, int(sub.shape[0])])
+        HH, cnt = self._runs.reduce(_regressor_moments, robot, self._runs.map(_samples))
         H = HH / cnt
+        # the (joint row, parameter) entries not zero on some run: the channels a link-level
+        # candidate reaches
+        self._regressor = Y
+        support = self._runs.reduce(_regressor_support, combine=np.logical_or)
         pi0 = np.concatenate([model.inertias[j].toDynamicParameters() for j in range(1, n + 1)])
 
         def base_cols(cols: np.ndarray) -> np.ndarray:
@@ -462,7 +455,7 @@ class CandidateBuilder(SwitchColumns):
         def terms(cols: np.ndarray) -> dict[int, Any]:
             """{channel: (its scale, [(joint, ratio), ...])} of the joints whose regressor
             rows at ``cols`` are not zero: the channels these columns reach."""
-            nzrow = self._any(Y.nonzero_rows(cols))
+            nzrow = support[:, np.asarray(cols, int)].any(axis=1)
             rows = [i for i in range(n) if nzrow[i]]
             out = {}
             for ch in range(m):
@@ -723,6 +716,55 @@ def _cores() -> int:
 
 
 # ---------------------------------------------------------------------------- per-run parts
+def _angle_extremes(host: Any) -> np.ndarray:
+    """A run's (m, 2) [max, −min] of each channel's input angle (at the sample times)."""
+    from ..._scratch import pieces
+
+    phi = host._states()[0]
+    out = np.full((len(host.run_.cmap.channels), 2), -np.inf)
+    for k, i in enumerate(host.run_.cmap.index):
+        q = phi[:, i]
+        for r in pieces(q) if q.size else []:
+            out[k] = np.maximum(out[k], [np.max(q[r]), -np.min(q[r])])
+    return out
+
+
+def _speeds(host: Any) -> Any:
+    """A run's |velocity| (T,) of each channel's input, one channel at a time (a spilled
+    run's a copy read in pieces, made absolute in place)."""
+    dphi = host._states()[1]
+    for i in host.run_.cmap.index:
+        v = dphi[:, i]
+        a = read(v)
+        yield np.abs(a, out=a) if a is not v else np.abs(v)
+
+
+def _samples(host: Any) -> int:
+    """A run's samples (at the sample times of its states)."""
+    return int(host._states()[0].shape[0])
+
+
+def _regressor_moments(host: Any, robot: PFVARobot, Ts: Sequence[int]) -> list[Any]:
+    """A run's YᵀY of the joint torque regressor (10 n, 10 n) at every ``step``-th sample of
+    all the runs' ``Ts`` samples counted from the first run's start, and their number."""
+    model, data, n = robot.model, robot.data, robot.n
+    T = int(Ts[host._run_index()])
+    o = int(sum(Ts[: host._run_index()]))
+    step = max(1, int(sum(Ts)) // 4000)
+    rows = np.arange((-o) % step, T, step)
+    sub = np.zeros((rows.size, n, 10 * n))
+    th, dth, ddth = host._joint_states(robot)(rows)
+    for i in range(rows.size):
+        sub[i] = pin.computeJointTorqueRegressor(model, data, th[i], dth[i], ddth[i])
+    Yf = sub.reshape(-1, 10 * n)
+    return [Yf.T @ Yf, int(sub.shape[0])]
+
+
+def _regressor_support(host: Any) -> np.ndarray:
+    """A run's (n, 10 n) entries of its joint torque regressor that are not zero."""
+    return host._regressor.support()
+
+
 def _encoder_gaps(host: Any, i: int) -> int:
     """1 when the run's output encoder ``i`` has a sample that is not finite, else 0."""
     return int(not np.all(np.isfinite(host.run_.theta_meas[:, i])))

@@ -65,6 +65,17 @@ class PackedRegressor:
             out[r.start - a0: r.stop - a0, ok] = self.packed[r, p[ok]]
         return out
 
+    def support(self) -> np.ndarray:
+        """(n, 10 n) bool: the (joint row, parameter) entries not zero at some sample
+        (``support()[:, sel].any(axis=1)`` is :meth:`nonzero_rows`)."""
+        nz = np.zeros(self.packed.shape[1], dtype=bool)
+        for r in pieces(self.packed):
+            nz |= np.any(self.packed[r] != 0, axis=0)
+        out = np.zeros(self.pos.shape, dtype=bool)
+        ok = self.pos >= 0
+        out[ok] = nz[self.pos[ok]]
+        return out
+
     def nonzero_rows(self, sel: np.ndarray) -> np.ndarray:
         """(n,) bool: the joints whose row has a non-zero value at the columns ``sel``."""
         out = np.zeros(self.shape[1], dtype=bool)

@@ -84,7 +84,7 @@ from ...dynamics import EFFICIENCY_MODELS
 from ...measure import Measurement
 from ...model import PFVARobot
 from ...model.effects import RatioError
-from ..library.candidates import CandidateBuilder
+from ..library.candidates import CandidateBuilder, _angle_extremes, _speeds
 from ..library.kinds import KINDS
 from ..library.modelspec import ModelSpec, _apply_ratio, apply_effects, save_model
 from ..long.scratch import release, rows_product, take
@@ -102,7 +102,7 @@ from .evidence import enough_samples
 from .gram import GramSolver
 from .ranking import Ranking
 from .residuals import compare, residual_diagnostics, whiteness_all
-from .stats import fold
+from .stats import fold, quantiles
 
 #: Channel weightings of :class:`Identifier`.
 WEIGHTINGS: tuple[str, ...] = ("noise", "none", "fit")
@@ -348,6 +348,12 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         T = self._states()[0].shape[0]
         joint_states = self._joint_states(robot)
         trq = self._transmitted(robot) if "efficiency" in self.kinds else None
+        # what the channels' candidates need of all the runs, every channel at once: the span
+        # of each input's angle (ripple) and the 99 % quantile of its speed (Stribeck)
+        if "position_ripple" in self.kinds:
+            self._spans = np.sum(self._runs.reduce(_angle_extremes, combine=np.maximum), axis=1)
+        if "stribeck" in self.kinds:
+            self._vmax = [x or 1.0 for x in quantiles(self._runs, _speeds, 0.99)]
         self._base_fit = self._grid_chunks(   # (a spilled run's in a file)
             lambda a, b: cm.to_channels(self._base_inputs(robot, slice(a, b))), T,
             progress=False, store=self._fit_scratch())

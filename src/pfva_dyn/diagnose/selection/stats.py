@@ -32,8 +32,8 @@ from typing import Any
 import numpy as np
 
 __all__ = ["Runs", "LocalRuns", "DaskRuns", "fold", "add", "merge", "any_of", "quantile",
-           "span", "lstsq", "lstsq_sets", "gram_parts", "union_gram", "top_count", "from_top",
-           "scaled_solve"]
+           "quantiles", "span", "lstsq", "lstsq_sets", "gram_parts", "union_gram", "top_count",
+           "from_top", "scaled_solve"]
 
 
 def add(a: Any, b: Any) -> Any:
@@ -159,29 +159,46 @@ class DaskRuns(Runs):
 # column, its residual, its regressor and target), the part is computed where the run lives.
 
 
-def _size(state: Any, fn: Callable[..., Any], args: tuple[Any, ...]) -> int:
-    return int(np.asarray(fn(state, *args)).size)
+def _sizes(state: Any, fn: Callable[..., Any], args: tuple[Any, ...]) -> list[int]:
+    return [int(np.asarray(x).size) for x in fn(state, *args)]
 
 
-def _top(state: Any, fn: Callable[..., Any], args: tuple[Any, ...], k: int) -> np.ndarray:
-    x = np.asarray(fn(state, *args), float).ravel()
+def _top_of(x: np.ndarray, k: int) -> np.ndarray:
+    x = np.asarray(x, float).ravel()
     if k >= x.size:
         return np.sort(x)
     return np.sort(np.partition(x, x.size - k)[x.size - k:])   # (the top k, in O(n))
 
 
-def _top_merge(a: np.ndarray, b: np.ndarray, k: int) -> np.ndarray:
-    return np.sort(np.concatenate([a, b]))[-k:]
+def _tops(state: Any, fn: Callable[..., Any], args: tuple[Any, ...], ks: Sequence[int]
+          ) -> list[np.ndarray]:
+    return [_top_of(x, k) for x, k in zip(fn(state, *args), ks, strict=True)]
+
+
+def _tops_merge(a: Sequence[np.ndarray], b: Sequence[np.ndarray], ks: Sequence[int]
+                ) -> list[np.ndarray]:
+    return [np.sort(np.concatenate([x, y]))[-k:] for x, y, k in zip(a, b, ks, strict=True)]
+
+
+def quantiles(runs: Runs, fn: Callable[..., Any], q: float, *args: Any) -> list[float]:
+    """``np.quantile`` of each of the runs' arrays ``fn(state, *args)`` (an iterable of
+    arrays, the same number on every run), each put together over the runs (exact: the
+    order statistics it interpolates, the top ``n (1 − q)`` values of the runs, are merged by
+    the reduction; two rounds for all the arrays, the counts and the tops)."""
+    ns = list(runs.reduce(_sizes, fn, args))
+    ks = [top_count(n, q) for n in ns]
+    tops = runs.reduce(_tops, fn, args, ks, combine=functools.partial(_tops_merge, ks=ks))
+    return [from_top(t, n, q) for t, n in zip(tops, ns, strict=True)]
+
+
+def _one(state: Any, fn: Callable[..., Any], *args: Any) -> list[Any]:
+    return [fn(state, *args)]
 
 
 def quantile(runs: Runs, fn: Callable[..., Any], q: float, *args: Any) -> float:
-    """``np.quantile`` of the runs' arrays ``fn(state, *args)`` put together (exact: the
-    order statistics it interpolates, the top ``n (1 − q)`` values of the runs, are merged by
-    the reduction; two rounds, the count and the tops)."""
-    n = int(runs.reduce(_size, fn, args))
-    k = top_count(n, q)
-    return from_top(runs.reduce(_top, fn, args, k, combine=functools.partial(_top_merge, k=k)),
-                    n, q)
+    """``np.quantile`` of the runs' arrays ``fn(state, *args)`` put together (exact;
+    :func:`quantiles` of one array)."""
+    return quantiles(runs, _one, q, fn, *args)[0]
 
 
 def top_count(n: int, q: float) -> int:
