@@ -33,7 +33,7 @@ import pinocchio as pin
 from ...model import PFVA, PFVARobot
 from ..long.scratch import Scratch, mapped, read, release, rows_product
 from .kinds import _EVIDENCE, Candidate, PackedRegressor, _frame_inertia_map, _identifiable
-from .switching import SwitchColumns
+from .switching import SwitchColumns, fit_token, switch_columns, switch_residual
 
 #: Channels whose candidate columns are built at once (threads: the zero-phase filter and the
 #: least squares release the GIL; each channel's full-rate temporaries are held meanwhile).
@@ -100,7 +100,8 @@ class CandidateBuilder(SwitchColumns):
             tau_k = run.tau_fit[:, k]
             if float(np.ptp(tau_k)) == 0.0:   # a constant torque (a dead sensor): no evidence
                 return out
-            r_k = tau_k - self._base_fit[:, k]   # the channel's baseline residual
+            r_k = ((), np.zeros(0))   # the fit whose residual the switches are placed on:
+            # the baseline's
             if "viscous" in kinds:
                 add(Candidate("viscous", j, role, ["b"],
                               single(k, lambda rows: v[rows, None]), _EVIDENCE["viscous"]))
@@ -136,8 +137,9 @@ class CandidateBuilder(SwitchColumns):
                 c = Candidate("efficiency", j, role, ["inv_eta_forward_minus_1",
                                                       "eta_backdrive_minus_1"], None,
                               _EVIDENCE["efficiency"], {f"ratio@{j}.{role}"}, {"channel": k})
-                self._efficiency_columns(c, r_k, rows_product(trq, tr.G[:, cm.index[k]],
-                                                              self._fit_scratch()))
+                self._t_input[k] = rows_product(trq, tr.G[:, cm.index[k]],
+                                                self._fit_scratch())   # (T,), kept
+                self._efficiency_columns(c, r_k)
                 add(c)
             release(self.run_)   # a spilled run's pages read for this channel
             return out
@@ -253,136 +255,68 @@ class CandidateBuilder(SwitchColumns):
             return np.zeros(len(cm.channels))
         return np.asarray(sv, float)[cm.index]
 
-    def _coulomb_columns(self, c: Candidate, r_fit: np.ndarray, p_: Any = None) -> None:
+    def _place(self, c: Candidate, spec: tuple[Any, ...], rfit: tuple[Any, ...]) -> None:
+        """Place the switch of the switching candidate ``c`` (columns ``spec``,
+        :func:`~.switching.switch_parts`) on its channel's residual of the fit ``rfit`` =
+        (keys, θ) over all the runs (:meth:`_switch_posterior`), and give it the columns:
+        ``extra["placed_on"]`` keeps the residual it was placed on."""
+        th = self._switch_posterior(spec, rfit)
+        fl = getattr(self, "_fl", None)
+        k = int(spec[1])
+        X, r_fit = switch_columns(self, spec, rfit, th, 0.0 if fl is None else float(fl[k]))
+        c.set_columns(X[:, None, :], [k], len(self.run_.cmap.channels))
+        self._keep(c)
+        c.extra["placed_on"] = r_fit
+
+    def _coulomb_columns(self, c: Candidate, rfit: tuple[Any, ...]) -> None:
         """Columns [D, D − 1] of a Coulomb candidate on its channel, D the switch at the
-        velocity reversal placed given the channel's residual ``r_fit`` (fitting grid) it is
-        fitted to (:meth:`_switch_posterior`); ``p_`` the prior Φ(v/σ_v) (``rows →`` its
-        values; default from the channel's velocity, window by window)."""
-        k = c.extra["channel"]
-        cm = self.run_.cmap
-        v, svk = self._switch_inputs(k)
-        if p_ is None:   # the prior, at the rows asked for
+        velocity reversal (prior Φ(v/σ_v)) placed given the channel's residual of the fit
+        ``rfit`` = (keys, θ) it is fitted with (:meth:`_place`)."""
+        self._place(c, ("coulomb", int(c.extra["channel"])), rfit)
 
-            def p_(rows: Any) -> np.ndarray:
-                return self._sign_parts(v[rows], svk(rows))[0]
+    def _efficiency_columns(self, c: Candidate, rfit: tuple[Any, ...]) -> None:
+        """Columns [τ D, τ (1 − D)] of an efficiency candidate on its channel, τ its input's
+        transmitted torque (``_t_input``), D the power-flow switch (τ dφ ≥ 0) placed given
+        the channel's residual of the fit ``rfit`` (:meth:`_place`)."""
+        self._place(c, ("efficiency", int(c.extra["channel"])), rfit)
 
-        def coulomb(rows: Any) -> tuple[np.ndarray, np.ndarray]:
-            n = v[rows].shape[0]
-            return np.column_stack([np.zeros(n), -np.ones(n)]), np.ones((n, 2))
-
-        X = self._switch_posterior(k, p_, coulomb, r_fit, v.size)[1]
-        c.set_columns(X[:, None, :], [k], len(cm.channels))
-        self._keep(c)
-        c.extra["placed_on"] = r_fit
-
-    def _efficiency_columns(self, c: Candidate, r_fit: np.ndarray, t_: np.ndarray) -> None:
-        """Columns [τ D, τ (1 − D)] of an efficiency candidate on its channel, τ = ``t_``
-        (T,) its input's transmitted torque, D the power-flow switch (τ dφ ≥ 0) placed given
-        the channel's residual ``r_fit`` (:meth:`_switch_posterior`)."""
-        k = c.extra["channel"]
-        cm = self.run_.cmap
-        v, svk = self._switch_inputs(k)
-
-        def D(rows: Any) -> np.ndarray:   # the power-flow prior at the rows asked for
-            s, tr_, vr = svk(rows), t_[rows], v[rows]
-            return np.where(s > 0, self._sign_parts(np.sign(tr_) * vr, s)[0],
-                            (tr_ * vr >= 0).astype(float))
-
-        def eff(rows: Any) -> tuple[np.ndarray, np.ndarray]:   # C0 + C1 D
-            tr_ = t_[rows]
-            return np.column_stack([np.zeros(tr_.size), tr_]), np.column_stack([tr_, -tr_])
-
-        X = self._switch_posterior(k, D, eff, r_fit, v.size)[1]
-        c.set_columns(X[:, None, :], [k], len(cm.channels))
-        self._keep(c)
-        c.extra["placed_on"] = r_fit
-
-    def _stribeck_columns(self, c: Candidate, r_fit: np.ndarray) -> None:
-        """Select the Stribeck velocity by variable projection on the channel's residual."""
+    def _stribeck_columns(self, c: Candidate, rfit: tuple[Any, ...]) -> None:
+        """Select the Stribeck velocity by variable projection on the channel's residual of
+        the fit ``rfit`` = (keys, θ), over all the runs: each evaluation of the search is a
+        least squares of the runs' parts (a grid of 14 velocities in one), driven from
+        here; then the switch is placed (:meth:`_place`)."""
         from scipy.optimize import minimize_scalar
 
-        run = self.run_
-        k = c.extra["channel"]
-        v, svk = self._switch_inputs(k)
-        T = v.size
-
-        def pn(rows: Any) -> tuple[np.ndarray, np.ndarray]:   # the sign parts at the rows
-            return self._sign_parts(v[rows], svk(rows))
-
-        def fixed_at(rows: Any) -> np.ndarray:
-            p, n = pn(rows)
-            return np.column_stack([p, n, np.maximum(v[rows], 0), np.minimum(v[rows], 0)]) * sc
-
-        sc = run.cmap.torque_scale[k]
-        fixed = self._grid_of(fixed_at, T)
-        tr_ = run.train
-        delta = c.extra["delta"]
+        k = int(c.extra["channel"])
+        delta = float(c.extra["delta"])
         vmax = self._vmax[k]   # (of all the runs, set by the caller)
-
-        def cols(lv: float, select: np.ndarray | None = None) -> np.ndarray:
-            def at(rows: Any) -> np.ndarray:
-                e = np.exp(-((np.abs(v[rows]) / math.exp(lv)) ** delta))
-                p, n = pn(rows)
-                return np.column_stack([p * e, n * e]) * sc
-
-            return self._grid_of(at, T, select)
-
         memo: dict[float, float] = {}
 
         def sse(lv: float) -> float:   # the search needs the training samples only
             lv = float(lv)
             if lv not in memo:
-                memo[lv] = sse_cols(cols(lv, tr_))
+                memo[lv] = self._lstsq_of(_stribeck_at, k, rfit, lv, delta)[1][0]
             return memo[lv]
 
         grid = np.linspace(math.log(vmax * 0.02), math.log(vmax * 0.5), 14)
-        # the grid's columns filtered in one call (the same numbers, fewer passes)
-        vg = np.exp(grid)[None, :]
-
-        def grid_cols(i: int, j: int) -> np.ndarray:
-            eg = np.exp(-((np.abs(v[i:j])[:, None] / vg) ** delta))
-            p, n = pn(slice(i, j))
-            return np.concatenate([p[:, None] * eg, n[:, None] * eg], axis=1) * sc
-
-        Eg = self._grid_chunks(grid_cols, T, tr_, progress=False)
-        G = grid.size
-        fixed_t, r_t = fixed[tr_], r_fit[tr_]
-
-        def sse_cols(E2: np.ndarray) -> float:   # E2: the training samples
-            return self._lstsq_sse([np.column_stack([fixed_t, E2])], r_t)[1][0]
-
-        vals = self._lstsq_sse([np.column_stack([fixed_t, Eg[:, [i, G + i]]])
-                                                 for i in range(G)], r_t)[1]
-        del Eg
+        vals = self._lstsq_of(_stribeck_grid, k, rfit, grid, delta)[1]
         i = int(np.argmin(vals))
         lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
         res = minimize_scalar(sse, bounds=(lo, hi), method="bounded",
                               options={"xatol": 1e-3})
         lv = float(res.x)
-        # columns in the Stribeck class order: p(1-e), n(1-e), p e, n e, v+, v-, with
-        # p = D, n = D - 1 and the switch D placed by the torque where it is ambiguous
         vs = math.exp(lv)
-
-        def parts(rows: Any) -> tuple[np.ndarray, np.ndarray]:
-            e = np.exp(-((np.abs(v[rows]) / vs) ** delta))
-            z = np.zeros_like(e)
-            return (np.column_stack([z, e - 1.0, z, -e, np.maximum(v[rows], 0),
-                                     np.minimum(v[rows], 0)]),
-                    np.column_stack([1.0 - e, 1.0 - e, e, e, z, z]))
-
-        X = self._switch_posterior(k, lambda rows: pn(rows)[0], parts, r_fit, T)[1]
-        c.set_columns(X[:, None, :], [k], len(run.cmap.inputs))
-        self._keep(c)
+        self._place(c, ("stribeck", k, vs, delta), rfit)
         c.extra["vs"] = vs
-        c.extra["placed_on"] = r_fit
         # curvature-based std of vs (profile SSE): var(lv) ≈ 2 σ² / SSE''
         h = 0.02
         f0, fp, fm = sse(lv), sse(lv + h), sse(lv - h)
         curv = (fp + fm - 2 * f0) / h**2
         dof = max(1, self._counts["train"] - 6)
-        s2 = f0 / dof * self._inflations([r_fit[tr_]])[0]
+        s2 = f0 / dof * self._inflations(part=_stribeck_residual, arg=(k, rfit))[0]
         c.extra["vs_std"] = (float(math.exp(lv) * math.sqrt(2 * s2 / curv)) if curv > 0
                              else None)
+        self._runs.map(_forget, f"stribeck{k}")
 
     def _link_candidates(self, robot: PFVARobot, joint_states: Any, T: int, add: Any) -> None:
         _run, cm, tr = self.run_, self.run_.cmap, robot.transmission
@@ -737,6 +671,75 @@ def _speeds(host: Any) -> Any:
         v = dphi[:, i]
         a = read(v)
         yield np.abs(a, out=a) if a is not v else np.abs(v)
+
+
+def _stribeck_setup(host: Any, k: int, rfit: tuple[Any, ...]) -> Any:
+    """A run's velocity of channel k's input, its sign parts, the training rows of the
+    Stribeck candidate's fixed columns (p, n, v+, v−) and of the residual of ``rfit`` it is
+    fitted to (made once per search, :meth:`~.selection.gram.GramSolver._memo`)."""
+    from types import SimpleNamespace
+
+    def make() -> Any:
+        run = host.run_
+        v, svk = host._switch_inputs(k)
+        sc = run.cmap.torque_scale[k]
+
+        def pn(rows: Any) -> tuple[np.ndarray, np.ndarray]:   # the sign parts at the rows
+            return host._sign_parts(v[rows], svk(rows))
+
+        def fixed_at(rows: Any) -> np.ndarray:
+            p, n = pn(rows)
+            return np.column_stack([p, n, np.maximum(v[rows], 0), np.minimum(v[rows], 0)]) * sc
+
+        tr = run.train
+        fixed = host._grid_of(fixed_at, v.size)
+        return SimpleNamespace(v=v, pn=pn, sc=sc, tr=tr, fixed_t=fixed[tr],
+                               r_t=switch_residual(host, k, rfit)[tr])
+
+    return host._memo(f"stribeck{k}", fit_token(rfit), make)
+
+
+def _stribeck_grid(host: Any, k: int, rfit: tuple[Any, ...], grid: np.ndarray,
+                   delta: float) -> tuple[list[np.ndarray], np.ndarray]:
+    """A run's training rows of the Stribeck columns at each log velocity of ``grid`` (the
+    grid's columns filtered in one call: the same numbers, fewer passes) and its residual."""
+    w = _stribeck_setup(host, k, rfit)
+    v, pn, sc = w.v, w.pn, w.sc
+    vg = np.exp(grid)[None, :]
+
+    def grid_cols(i: int, j: int) -> np.ndarray:
+        eg = np.exp(-((np.abs(v[i:j])[:, None] / vg) ** delta))
+        p, n = pn(slice(i, j))
+        return np.concatenate([p[:, None] * eg, n[:, None] * eg], axis=1) * sc
+
+    Eg = host._grid_chunks(grid_cols, v.size, w.tr, progress=False)
+    G = grid.size
+    return [np.column_stack([w.fixed_t, Eg[:, [i, G + i]]]) for i in range(G)], w.r_t
+
+
+def _stribeck_at(host: Any, k: int, rfit: tuple[Any, ...], lv: float, delta: float
+                 ) -> tuple[list[np.ndarray], np.ndarray]:
+    """A run's training rows of the Stribeck columns at the log velocity ``lv``, and its
+    residual."""
+    w = _stribeck_setup(host, k, rfit)
+    v, pn, sc = w.v, w.pn, w.sc
+
+    def at(rows: Any) -> np.ndarray:
+        e = np.exp(-((np.abs(v[rows]) / math.exp(lv)) ** delta))
+        p, n = pn(rows)
+        return np.column_stack([p * e, n * e]) * sc
+
+    return [np.column_stack([w.fixed_t, host._grid_of(at, v.size, w.tr)])], w.r_t
+
+
+def _stribeck_residual(host: Any, arg: tuple[Any, ...]) -> list[np.ndarray]:
+    """A run's training residual a Stribeck candidate is fitted to (``arg`` = (k, rfit))."""
+    return [_stribeck_setup(host, *arg).r_t]
+
+
+def _forget(host: Any, slot: str) -> None:
+    """Let go of a run's working arrays of ``slot``."""
+    host._forget(slot)
 
 
 def _samples(host: Any) -> int:

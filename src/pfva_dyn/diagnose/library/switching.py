@@ -66,109 +66,36 @@ class SwitchColumns:
         p = ndtr(v / np.where(pos, sv, 1.0))
         return np.where(pos, p, hp), np.where(pos, p - 1.0, hn)
 
-    def _switch_posterior(self, k: int, D: Any, cols: Any, r_fit: np.ndarray,
-                          T: int | None = None, iters: int = 3) -> tuple[Any, np.ndarray]:
-        """The switch of a switching candidate on channel k given the estimated velocity
-        *and* the measured torque.
+    def _switch_posterior(self, spec: tuple[Any, ...], rfit: tuple[Any, ...],
+                          iters: int = 3) -> np.ndarray | None:
+        """The switch of a switching candidate given the estimated velocity *and* the
+        measured torque, over all the runs: the θ its columns are placed with
+        (:func:`switch_columns`), None for the prior's columns.
 
-        ``D(rows)`` is the prior switch at the sample ``rows`` (a slice or indices; a (T,)
-        array is taken too), ``T`` the samples (default ``D.size``). The columns are
-        ``C0 + C1 D`` (T, c) in input units, ``cols(rows)`` → (C0, C1) at the sample
-        ``rows`` (never formed for the whole run, nor is D). Where the velocity estimate
-        leaves a switch ambiguous (0 < D < 1: samples within a few σ_v of a reversal), the
-        prior D ~ Bernoulli(Φ) is updated by the channel's filtered residual ``r_fit``
-        (fitting grid, channel units): a linear-Gaussian (Kalman) update of the switch mass of
-        each group of ambiguous samples, with the jump ``C1 θ`` of the current fit of the
-        candidate alone and the channel's noise floor as measurement noise; θ is refitted
-        with the updated switch (``iters`` times). A jump much larger than the torque noise (a
-        high load at an input reversal) thus switches where the torque says it did, a small
-        one stays at its prior.
-
-        Returns
-        -------
-        (amb, D_amb) : (indices, values)
-            The ambiguous samples and their switch (the prior elsewhere).
-        X : (N, c) array
-            The columns ``(C0 + C1 D)`` in channel units, filtered on the fitting grid (the
-            prior's columns filtered once, plus the change of the switch as impulses).
-        """
-        run = self.run_
-        if not callable(D):
-            Darr = np.asarray(D)
-            T = Darr.size if T is None else T
-
-            def D(rows: Any) -> np.ndarray:
-                return Darr[rows]
-        if T is None:
-            raise TypeError("_switch_posterior: a prior given as rows -> D needs T")
+        ``spec`` names the candidate's columns ``C0 + C1 D`` (T, c) in input units and its
+        prior switch D (:func:`switch_parts`), ``rfit`` = (keys, θ) the fit whose residual on
+        the candidate's channel (fitting grid) the switch is placed on
+        (:func:`switch_residual`). Where the velocity estimate leaves a switch ambiguous
+        (0 < D < 1: samples within a few σ_v of a reversal), the prior D ~ Bernoulli(Φ) is
+        updated by the channel's filtered residual: a linear-Gaussian (Kalman) update of the
+        switch mass of each group of ambiguous samples, with the jump ``C1 θ`` of the current
+        fit of the candidate alone and the channel's noise floor as measurement noise; θ is
+        refitted (least squares over the runs) with the updated switch (``iters`` times). A
+        jump much larger than the torque noise (a high load at an input reversal) thus
+        switches where the torque says it did, a small one stays at its prior. Each step is
+        a reduction of the runs' parts (:func:`_posterior_sets`), driven from here."""
         fl = getattr(self, "_fl", None)
-        # the ambiguous samples (0 < D < 1), window by window
-        found = [np.zeros(0, dtype=int)]
-        for a in range(0, T, 1 << 16):
-            d = D(slice(a, min(T, a + (1 << 16))))
-            found.append(a + np.flatnonzero(d * (1.0 - d) > 1e-6))
-            release(run)   # a spilled run's pages of this window
-        amb = np.concatenate(found)
-        Da = self._at_rows(D, amb)
-        var = Da * (1.0 - Da)    # at the ambiguous samples
-        sc = float(run.cmap.torque_scale[k])
-
-        def prior(rows: Any) -> np.ndarray:
-            c0, c1 = cols(rows)
-            return (c0 + c1 * D(rows)[:, None]) * sc
-
-        if fl is None or not all(self._sum([amb.size, int(run.train.sum())])):
-            return (amb, Da), self._grid_of(prior, T)
-        cuts = np.flatnonzero(np.diff(amb) > 1) + 1
-        groups = np.split(np.arange(amb.size), cuts) if amb.size else []   # positions in amb
-        R = float(fl[k]) ** 2 * max(1, int(run.white_step))  # noise per fitting sample
-        V = np.array([var[g].sum() for g in groups])
-        tr_ = run.train
-        Dc = Da.copy()
-        from scipy.sparse import diags
-        from scipy.sparse.linalg import spsolve
-
-        from ..long.chunks import sparse_columns, sparse_on_grid
-
-        # the prior's columns filtered once; a change of the switch (and the posterior's
-        # group columns) is zero but at the ambiguous samples: filtered as impulses
-        # (linearity: the same numbers as filtering the whole columns, to ~1e-13)
-        base = self._grid_of(prior, T)
-        gid = np.concatenate([np.full(g.size, e) for e, g in enumerate(groups)]
-                             + [np.zeros(0, dtype=int)])
-        C1a = self._at_rows(lambda rows: cols(rows)[1], amb)
-
-        def columns(Dn: np.ndarray) -> np.ndarray:   # (C0 + C1 Dn) filtered on the grid
-            dD = Dn - Da
-            return base + sparse_on_grid(run, amb, C1a * (dD * sc)[:, None]) \
-                if np.any(dD) else base
-
+        if fl is None:
+            return None
+        flk = float(fl[int(spec[1])])
+        if not all(self._reduce(_posterior_counts, spec, rfit)):
+            return None
+        th = None
         for _ in range(iters):
-            X = columns(Dc)
-            th = self._lstsq_sse([X[tr_]], r_fit[tr_], sse=False)[0][0]
-            Ja = C1a @ th                                # jump of the prediction per unit D
-            if len(self._runs) == 1 and not np.any(Ja):   # (several: every run updates)
-                return (amb, Da), base
-            if amb.size == 0:   # nothing ambiguous on this rank's run
-                continue
-            # (N, groups), sparse: a group's column is zero beyond the filter's reach (dense,
-            # it would grow with the square of the run length: a group per reversal)
-            Q = sparse_columns(run, amb, var / V[gid] * Ja * sc, gid, len(groups))
-            e0 = r_fit - base @ th
-            # only where the torque tells more about the switch than the velocity does
-            # (information ratio |q|² V / R ≥ 1); elsewhere the update would fit the noise
-            use = np.asarray(Q.multiply(Q).sum(axis=0)).ravel() * V / R >= 1.0
-            u = np.zeros(len(groups))
-            if use.any():
-                Qu = Q[:, np.flatnonzero(use)]
-                # banded: groups overlap only with their neighbours within the filter's reach
-                A = (Qu.T @ Qu).tocsc() / R + diags(1.0 / V[use], format="csc")
-                u[use] = np.atleast_1d(spsolve(A, Qu.T @ e0 / R))   # switch mass per group
-            Dc = Da.copy()
-            for e, g in enumerate(groups):
-                Dc[g] = Da[g] + var[g] / V[e] * u[e]
-            np.clip(Dc, 0.0, 1.0, out=Dc)
-        return (amb, Dc), columns(Dc)
+            th = self._lstsq_of(_posterior_sets, spec, rfit, flk, th, sse=False)[0][0]
+            if not self._reduce(_posterior_jumps, spec, rfit, th, combine=_either):
+                return None   # no jump on any run: the prior's columns
+        return th
 
     def _at_rows(self, fn: Any, idx: np.ndarray) -> np.ndarray:
         """``fn(idx)`` (an array of rows) at increasing sample indices ``idx``, evaluated
@@ -193,3 +120,186 @@ class SwitchColumns:
         the error std of its switching columns there, :meth:`_switch_std_at`)."""
         v = self._states()[1][:, self.run_.cmap.index[k]]
         return v, self._switch_std_at(self._velocity_std()[k], v.size)
+
+
+# ---------------------------------------------------------------------------- per-run parts
+def switch_parts(host: Any, spec: tuple[Any, ...]) -> tuple[Any, Any, int]:
+    """A run's (``D(rows)`` the prior switch, ``cols(rows)`` → (C0, C1), T samples) of the
+    switching columns ``spec``: ("coulomb", k), ("efficiency", k) (with the input's
+    transmitted torque ``host._t_input[k]``) or ("stribeck", k, vs, δ), evaluated at the
+    sample ``rows`` asked for (a slice or indices; never formed for the whole run)."""
+    kind, k = spec[0], int(spec[1])
+    v, svk = host._switch_inputs(k)
+    sign = host._sign_parts
+    if kind == "efficiency":
+        t_ = host._t_input[k]
+
+        def D(rows: Any) -> np.ndarray:   # the power-flow prior
+            s, tr_, vr = svk(rows), t_[rows], v[rows]
+            return np.where(s > 0, sign(np.sign(tr_) * vr, s)[0],
+                            (tr_ * vr >= 0).astype(float))
+
+        def cols(rows: Any) -> tuple[np.ndarray, np.ndarray]:   # C0 + C1 D
+            tr_ = t_[rows]
+            return np.column_stack([np.zeros(tr_.size), tr_]), np.column_stack([tr_, -tr_])
+
+        return D, cols, v.size
+
+    def D(rows: Any) -> np.ndarray:   # Φ(v/σ_v)
+        return sign(v[rows], svk(rows))[0]
+
+    if kind == "coulomb":
+        def cols(rows: Any) -> tuple[np.ndarray, np.ndarray]:
+            n = v[rows].shape[0]
+            return np.column_stack([np.zeros(n), -np.ones(n)]), np.ones((n, 2))
+
+        return D, cols, v.size
+    vs, delta = float(spec[2]), float(spec[3])
+
+    # in the Stribeck class order: p(1-e), n(1-e), p e, n e, v+, v-, with p = D, n = D - 1
+    def cols(rows: Any) -> tuple[np.ndarray, np.ndarray]:
+        e = np.exp(-((np.abs(v[rows]) / vs) ** delta))
+        z = np.zeros_like(e)
+        return (np.column_stack([z, e - 1.0, z, -e, np.maximum(v[rows], 0),
+                                 np.minimum(v[rows], 0)]),
+                np.column_stack([1.0 - e, 1.0 - e, e, e, z, z]))
+
+    return D, cols, v.size
+
+
+def fit_token(rfit: tuple[Any, ...]) -> tuple[Any, ...]:
+    """A key of the fit ``rfit`` = (keys, θ)."""
+    return tuple(rfit[0]), np.asarray(rfit[1], float).tobytes()
+
+
+def switch_residual(host: Any, k: int, rfit: tuple[Any, ...]) -> np.ndarray:
+    """A run's residual on channel k (fitting grid) of the fit ``rfit`` = (keys, θ) of its
+    added columns (no keys: the baseline's)."""
+    r = host.run_.tau_fit[:, k] - host._base_fit[:, k]
+    keys, theta = rfit
+    if len(keys):
+        r = r - host._columns_times(list(keys), theta, channels=[k])[:, k]
+    return r
+
+
+def _posterior_setup(host: Any, spec: tuple[Any, ...], rfit: tuple[Any, ...]) -> Any:
+    """A run's ambiguous samples, their prior switch and the prior's columns filtered on the
+    grid, of the switching columns ``spec`` placed on the residual of ``rfit`` (made once
+    per placement, :meth:`~.selection.gram.GramSolver._memo`)."""
+    from types import SimpleNamespace
+
+    def make() -> Any:
+        run = host.run_
+        k = int(spec[1])
+        D, cols, T = switch_parts(host, spec)
+        found = [np.zeros(0, dtype=int)]   # the ambiguous samples (0 < D < 1), by windows
+        for a in range(0, T, 1 << 16):
+            d = D(slice(a, min(T, a + (1 << 16))))
+            found.append(a + np.flatnonzero(d * (1.0 - d) > 1e-6))
+            release(run)   # a spilled run's pages of this window
+        amb = np.concatenate(found)
+        Da = host._at_rows(D, amb)
+        sc = float(run.cmap.torque_scale[k])
+
+        def prior(rows: Any) -> np.ndarray:
+            c0, c1 = cols(rows)
+            return (c0 + c1 * D(rows)[:, None]) * sc
+
+        # the prior's columns filtered once; a change of the switch (and the posterior's
+        # group columns) is zero but at the ambiguous samples: filtered as impulses
+        # (linearity: the same numbers as filtering the whole columns, to ~1e-13)
+        base = host._grid_of(prior, T)
+        cuts = np.flatnonzero(np.diff(amb) > 1) + 1
+        groups = np.split(np.arange(amb.size), cuts) if amb.size else []   # positions in amb
+        var = Da * (1.0 - Da)    # at the ambiguous samples
+        C1a = host._at_rows(lambda rows: cols(rows)[1], amb) if amb.size else None
+        return SimpleNamespace(
+            amb=amb, Da=Da, var=var, sc=sc, base=base, groups=groups,
+            V=np.array([var[g].sum() for g in groups]),
+            gid=np.concatenate([np.full(g.size, e) for e, g in enumerate(groups)]
+                               + [np.zeros(0, dtype=int)]),
+            C1a=C1a, r_fit=switch_residual(host, k, rfit))
+
+    return host._memo(f"posterior{int(spec[1])}", (spec, fit_token(rfit)), make)
+
+
+def _posterior_counts(host: Any, spec: tuple[Any, ...], rfit: tuple[Any, ...]) -> list[int]:
+    """A run's ambiguous samples and training samples."""
+    return [int(_posterior_setup(host, spec, rfit).amb.size), int(host.run_.train.sum())]
+
+
+def _posterior_switch(host: Any, w: Any, th: np.ndarray | None, flk: float) -> np.ndarray:
+    """A run's switch at its ambiguous samples after the update with the fit θ (its prior
+    for θ None or nothing ambiguous)."""
+    Da = w.Da
+    if th is None or w.amb.size == 0:
+        return Da
+    from scipy.sparse import diags
+    from scipy.sparse.linalg import spsolve
+
+    from ..long.chunks import sparse_columns
+
+    run = host.run_
+    R = flk**2 * max(1, int(run.white_step))  # noise per fitting sample
+    groups, V, var, gid = w.groups, w.V, w.var, w.gid
+    Ja = w.C1a @ th                                # jump of the prediction per unit D
+    # (N, groups), sparse: a group's column is zero beyond the filter's reach (dense, it
+    # would grow with the square of the run length: a group per reversal)
+    Q = sparse_columns(run, w.amb, var / V[gid] * Ja * w.sc, gid, len(groups))
+    e0 = w.r_fit - w.base @ th
+    # only where the torque tells more about the switch than the velocity does (information
+    # ratio |q|² V / R ≥ 1); elsewhere the update would fit the noise
+    use = np.asarray(Q.multiply(Q).sum(axis=0)).ravel() * V / R >= 1.0
+    u = np.zeros(len(groups))
+    if use.any():
+        Qu = Q[:, np.flatnonzero(use)]
+        # banded: groups overlap only with their neighbours within the filter's reach
+        A = (Qu.T @ Qu).tocsc() / R + diags(1.0 / V[use], format="csc")
+        u[use] = np.atleast_1d(spsolve(A, Qu.T @ e0 / R))   # switch mass per group
+    Dc = Da.copy()
+    for e, g in enumerate(groups):
+        Dc[g] = Da[g] + var[g] / V[e] * u[e]
+    np.clip(Dc, 0.0, 1.0, out=Dc)
+    return Dc
+
+
+def _posterior_columns(host: Any, w: Any, Dn: np.ndarray) -> np.ndarray:
+    """A run's columns (C0 + C1 Dn) filtered on the grid (the prior's plus the change)."""
+    from ..long.chunks import sparse_on_grid
+
+    dD = Dn - w.Da
+    return w.base + sparse_on_grid(host.run_, w.amb, w.C1a * (dD * w.sc)[:, None]) \
+        if np.any(dD) else w.base
+
+
+def _posterior_sets(host: Any, spec: tuple[Any, ...], rfit: tuple[Any, ...], flk: float,
+                    th: np.ndarray | None) -> tuple[list[np.ndarray], np.ndarray]:
+    """A run's training rows of the columns with the switch updated by the last fit θ
+    (the prior's at first) and of its residual: the next least squares."""
+    w = _posterior_setup(host, spec, rfit)
+    X = _posterior_columns(host, w, _posterior_switch(host, w, th, flk))
+    tr = host.run_.train
+    return [X[tr]], w.r_fit[tr]
+
+
+def _posterior_jumps(host: Any, spec: tuple[Any, ...], rfit: tuple[Any, ...],
+                     th: np.ndarray) -> bool:
+    """Whether the fit θ makes the prediction jump at one of a run's ambiguous samples."""
+    w = _posterior_setup(host, spec, rfit)
+    return bool(w.amb.size and np.any(w.C1a @ th))
+
+
+def switch_columns(host: Any, spec: tuple[Any, ...], rfit: tuple[Any, ...],
+                   th: np.ndarray | None, flk: float) -> tuple[np.ndarray, np.ndarray]:
+    """A run's columns (N, c) in channel units, filtered on the fitting grid, of the switch
+    placed with θ (:meth:`SwitchColumns._switch_posterior`; None: the prior's), and the
+    residual they were placed on; the placement's working arrays let go."""
+    w = _posterior_setup(host, spec, rfit)
+    X = w.base if th is None else _posterior_columns(host, w, _posterior_switch(host, w, th,
+                                                                                 flk))
+    host._forget(f"posterior{int(spec[1])}")
+    return X, w.r_fit
+
+
+def _either(a: bool, b: bool) -> bool:
+    return bool(a or b)

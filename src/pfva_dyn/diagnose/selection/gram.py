@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from .stats import LocalRuns, Runs, any_of, lstsq_sets, quantile, union_gram
+from .stats import LocalRuns, Runs, any_of, lstsq_sets, memo, quantile, union_gram
 
 #: Bytes of one channel's columns formed at once, by fitting-grid pieces, for its Grams and
 #: cross products (a long run's channel with the link-level candidates has hundreds).
@@ -310,14 +310,16 @@ class GramSolver:
             for (ks, k, th), nu in zip(want, self._inflations(fits=fits)):
                 memo[(ks, k)] = (th, nu)
 
-    def _inflations(self, rs: Sequence[np.ndarray] | None = None, *,
-                    fits: Sequence[tuple[tuple[str, ...], np.ndarray, Sequence[int]]]
-                    | None = None, lags: int = 50) -> list[float]:
+    def _inflations(self, *, fits: Sequence[tuple[tuple[str, ...], np.ndarray, Sequence[int]]]
+                    | None = None, part: Any = None, arg: Any = None, lags: int = 50
+                    ) -> list[float]:
         """:meth:`_inflation` of each residual over every run's samples (each run's is one
         residual: lag products are summed within the runs, with the mean of all of them):
-        of this run's residuals ``rs``, or of the training residuals on the channels of each
-        fit of ``fits`` ((keys, θ, channels), computed from each run's state)."""
-        part, arg = (_given, rs) if fits is None else (_fit_residuals, fits)
+        of the training residuals on the channels of each fit of ``fits`` ((keys, θ,
+        channels)), or of the residuals ``part(state, arg)`` (a list), computed from each
+        run's state."""
+        if fits is not None:
+            part, arg = _fit_residuals, fits
         if len(self._runs) == 1:   # its own autocorrelation, at once
             return [self._inflation(r, lags) for r in self._runs.map(part, arg)[0]]
         # one exchange per block of lags: the raw lag products and the sums their centring
@@ -442,9 +444,21 @@ class GramSolver:
 
         return CommRuns(self.comm, self)
 
-    def _reduce(self, fn: Any, *args: Any) -> Any:
-        """``fn(state, *args)`` of every run's state, summed over the runs."""
-        return self._runs.reduce(fn, *args)
+    def _reduce(self, fn: Any, *args: Any, combine: Any = None) -> Any:
+        """``fn(state, *args)`` of every run's state, summed over the runs (or combined by
+        ``combine``)."""
+        if combine is None:
+            return self._runs.reduce(fn, *args)
+        return self._runs.reduce(fn, *args, combine=combine)
+
+    def _memo(self, slot: str, token: Any, make: Any) -> Any:
+        """``make()`` of this run, kept in ``slot`` while ``token`` asks again
+        (:func:`~.stats.memo`: the working arrays of a placement or a search)."""
+        return memo(self, slot, token, make)
+
+    def _forget(self, slot: str) -> None:
+        """Let go of the working arrays kept in ``slot`` (:meth:`_memo`)."""
+        self.__dict__.pop(f"_memo_{slot}", None)
 
     def _lstsq_of(self, fn: Any, *args: Any, sse: bool = True
                   ) -> tuple[list[np.ndarray], list[float]]:

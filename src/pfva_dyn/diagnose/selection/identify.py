@@ -91,7 +91,6 @@ from ..long.scratch import release, rows_product, take
 from ..states.noise import (
     bias,
     noise_floor,
-    own_floor,
     pool_floors,
     rows_floor,
     run_rows_floor,
@@ -100,6 +99,14 @@ from ..states.noise import (
 from ..states.preparation import PreparedRun
 from .evidence import enough_samples
 from .gram import GramSolver
+from .parts import (
+    _counts,
+    _held_floor_squares,
+    _moved,
+    _own_floor,
+    _rung_part,
+    _train_torque_sums,
+)
 from .ranking import Ranking
 from .residuals import compare, residual_diagnostics, whiteness_all
 from .stats import fold, quantiles
@@ -344,6 +351,7 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         kept on the fitting grid only."""
         run = self.run_
         self.cur_robot_ = robot
+        self._t_input: dict[int, np.ndarray] = {}   # the efficiency candidates' input torques
         cm = run.cmap
         T = self._states()[0].shape[0]
         joint_states = self._joint_states(robot)
@@ -498,21 +506,22 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         c = self.candidates_[key]
         k = c.extra["channel"]
         f = self._solve([o for o in others if o != key], full=False)
-        r = self._r0[:, k] - self._columns_times(f.keys, f.theta, channels=[k])[:, k]
-        old = c.extra.get("placed_on")
-        if old is not None and math.sqrt(self._mean_squares([r - old])[0]) < 0.1 * self._fl[k]:
-            return
+        rfit = (tuple(f.keys), f.theta)
+        if c.extra.get("placed_on") is not None:
+            (a, n), = self._reduce(_moved, key, k, rfit)
+            if math.sqrt(float(a / n) if n else math.nan) < 0.1 * self._fl[k]:
+                return
         if c.kind == "stribeck":
-            self._stribeck_columns(c, r)
+            self._stribeck_columns(c, rfit)
         elif c.kind == "coulomb":
-            self._coulomb_columns(c, r)
+            self._coulomb_columns(c, rfit)
         else:
-            if "t_input" not in c.extra:   # its input's transmitted torque (T,), kept
+            if k not in self._t_input:   # its input's transmitted torque (T,), kept
                 rob = self.cur_robot_
-                c.extra["t_input"] = rows_product(
+                self._t_input[k] = rows_product(
                     self._transmitted(rob), rob.transmission.G[:, self.run_.cmap.index[k]],
                     self._fit_scratch())
-            self._efficiency_columns(c, r, c.extra["t_input"])
+            self._efficiency_columns(c, rfit)
         release(self.run_)
         self._assemble(channels=[k])
 
@@ -759,41 +768,3 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         """Save :attr:`model_` (transmission + effects TOML); see :func:`save_model`."""
         self._fitted("save")
         return save_model(path, self.model_)
-
-
-# ---------------------------------------------------------------------------- per-run parts
-def _counts(ident: Identifier) -> list[int]:
-    """A run's training, held-out and fitting-grid samples."""
-    run = ident.run_
-    return [int(run.train.sum()), int(run.held.sum()), int(run.fit_index.size)]
-
-
-def _own_floor(ident: Identifier, robot: PFVARobot) -> tuple[str, int, int, dict[str, Any]]:
-    """A run's own noise floor (:func:`~.states.noise.own_floor`)."""
-    return own_floor(ident.run_, robot)
-
-
-def _held_floor_squares(ident: Identifier) -> np.ndarray:
-    """A run's (m,) sums of its held-out rows' squared floors."""
-    return np.sum(ident._fl_rows[ident.run_.held] ** 2, axis=0)
-
-
-def _train_torque_sums(ident: Identifier) -> list[np.ndarray]:
-    """A run's (m,) sums of its training torques and of their squares."""
-    yt = ident.run_.tau_fit[ident.run_.train]
-    return [yt.sum(axis=0), (yt**2).sum(axis=0)]
-
-
-def _rung_part(ident: Identifier, keys: Sequence[str], theta: np.ndarray
-               ) -> tuple[np.ndarray, list[Any]]:
-    """A run's part of a rung of the fit ``theta`` of ``keys``: its whitened residual on the
-    whiteness grid, and its sums (floor², residual, residual², held-out residual², total
-    residual², whitened², held-out whitened²)."""
-    run = ident.run_
-    r = ident._r0 - ident._columns_times(keys, theta)
-    flr = ident._fl_rows
-    h = run.held
-    return (r / flr)[:: run.white_step], [
-        np.sum(flr**2, axis=0), np.sum(r, axis=0), np.sum(r**2, axis=0),
-        np.sum(r[h] ** 2, axis=0), float(np.sum(r**2)), float(np.sum((r / flr) ** 2)),
-        float(np.sum((r[h] / flr[h]) ** 2))]

@@ -33,7 +33,7 @@ import numpy as np
 
 __all__ = ["Runs", "LocalRuns", "DaskRuns", "fold", "add", "merge", "any_of", "quantile",
            "quantiles", "span", "lstsq", "lstsq_sets", "gram_parts", "union_gram", "top_count",
-           "from_top", "scaled_solve"]
+           "from_top", "scaled_solve", "memo"]
 
 
 def add(a: Any, b: Any) -> Any:
@@ -241,20 +241,49 @@ def lstsq(runs: Runs, fn: Callable[..., Any], *args: Any) -> tuple[np.ndarray, f
     return th, float(sse)
 
 
-def _normals(state: Any, fn: Callable[..., Any], args: tuple[Any, ...]) -> list[Any]:
-    Xs, y = fn(state, *args)
+def memo(state: Any, slot: str, token: Any, make: Callable[[], Any]) -> Any:
+    """``make()``, kept on ``state`` in its one ``slot`` while the same ``token`` asks again
+    (a cache of what the state gives, not a change of it: a state recomputed from its
+    lineage, or one without attributes, just makes it again)."""
+    box = getattr(state, "__dict__", None)
+    if box is None:
+        return make()
+    got = box.get(f"_memo_{slot}")
+    if got is not None and got[0] == token:
+        return got[1]
+    box[f"_memo_{slot}"] = None   # (the old value let go before the new one is made)
+    out = make()
+    box[f"_memo_{slot}"] = (token, out)
+    return out
+
+
+def _sets(state: Any, fn: Callable[..., Any], args: tuple[Any, ...], token: str | None
+          ) -> Any:
+    """``fn(state, *args)``, made once for both passes of :func:`lstsq_sets` (one pass:
+    ``token`` None, not kept)."""
+    if token is None:
+        return fn(state, *args)
+    return memo(state, "lstsq", token, lambda: fn(state, *args))
+
+
+def _normals(state: Any, fn: Callable[..., Any], args: tuple[Any, ...], token: str | None
+             ) -> list[Any]:
+    Xs, y = _sets(state, fn, args, token)
     return [[X.T @ X, X.T @ y] for X in Xs]
 
 
-def _own_lstsq(state: Any, fn: Callable[..., Any], args: tuple[Any, ...]
-               ) -> list[np.ndarray]:
-    Xs, y = fn(state, *args)
+def _own_lstsq(state: Any, fn: Callable[..., Any], args: tuple[Any, ...],
+               token: str | None) -> list[np.ndarray]:
+    Xs, y = _sets(state, fn, args, token)
     return [np.linalg.lstsq(X, y, rcond=None)[0] for X in Xs]
 
 
-def _sses(state: Any, fn: Callable[..., Any], args: tuple[Any, ...],
+def _sses(state: Any, fn: Callable[..., Any], args: tuple[Any, ...], token: str,
           ths: Sequence[np.ndarray]) -> list[float]:
-    Xs, y = fn(state, *args)
+    Xs, y = _sets(state, fn, args, token)
+    box = getattr(state, "__dict__", None)
+    if box is not None:
+        box["_memo_lstsq"] = None   # (the last pass: let go of the columns)
     out = []
     for X, th in zip(Xs, ths, strict=True):
         e = y - X @ th
@@ -268,12 +297,16 @@ def lstsq_sets(runs: Runs, fn: Callable[..., Any], *args: Any, sse: bool = True
     fn(state, *args)`` stacked: (θ of each, the residual sums of squares of each; empty when
     ``sse`` is False). One run: its own ``np.linalg.lstsq`` (orthogonal, not the normal
     equations' squared condition number); several: the column-scaled normal equations
-    summed over the runs (:func:`scaled_solve`)."""
+    summed over the runs (:func:`scaled_solve`). ``fn`` is called once per run (its
+    columns kept on the state, :func:`memo`, for the residuals' pass)."""
+    import uuid
+
+    tok = uuid.uuid4().hex if sse else None
     if len(runs) == 1:
-        ths = runs.map(_own_lstsq, fn, args)[0]
+        ths = runs.map(_own_lstsq, fn, args, tok)[0]
     else:
-        ths = [scaled_solve(A, b) for A, b in runs.reduce(_normals, fn, args)]
-    return ths, (list(runs.reduce(_sses, fn, args, ths)) if sse else [])
+        ths = [scaled_solve(A, b) for A, b in runs.reduce(_normals, fn, args, tok)]
+    return ths, (list(runs.reduce(_sses, fn, args, tok, ths)) if sse else [])
 
 
 def scaled_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
