@@ -102,8 +102,8 @@ def test_grams_summed_over_pieces_of_the_grid_equal_the_whole(robot, monkeypatch
                                atol=1e-12 * np.abs(whole.residual()).max())
     z = np.random.default_rng(1).standard_normal((run.fit_index.size, len(run.cmap.inputs), 2))
     keys = list(whole._slices)
-    np.testing.assert_allclose(pieces._cross(keys, z, run.train), whole._cross(keys, z, run.train),
-                               rtol=1e-11, atol=1e-11)
+    np.testing.assert_allclose(pieces._cross_part(keys, z, run.train),
+                               whole._cross_part(keys, z, run.train), rtol=1e-11, atol=1e-11)
 
 
 def test_columns_kept_by_channel_equal_the_dense_stack(robot):

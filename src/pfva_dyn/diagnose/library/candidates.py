@@ -31,9 +31,23 @@ import numpy as np
 import pinocchio as pin
 
 from ...model import PFVA, PFVARobot
-from ..long.scratch import Scratch, mapped, read, release, rows_product
+from ..long.scratch import Scratch, mapped, release, rows_product
 from .kinds import _EVIDENCE, Candidate, PackedRegressor, _frame_inertia_map, _identifiable
-from .switching import SwitchColumns, fit_token, switch_columns, switch_residual
+from .parts import (
+    _encoder_gaps,
+    _forget,
+    _payload_normals,
+    _ratio_sums,
+    _ratio_xy,
+    _regressor_moments,
+    _regressor_support,
+    _samples,
+    _stribeck_at,
+    _stribeck_gradient,
+    _stribeck_grid,
+    _stribeck_residual,
+)
+from .switching import SwitchColumns, switch_columns
 
 #: Channels whose candidate columns are built at once (threads: the zero-phase filter and the
 #: least squares release the GIL; each channel's full-rate temporaries are held meanwhile).
@@ -487,23 +501,15 @@ class CandidateBuilder(SwitchColumns):
         if c.extra.get("full"):
             return
         c.extra["refined_with"] = tuple(k for k in added if k != c.key)
-        run = self.run_
-        W2 = self.w_**2
-        tr = run.train
         keys = [k for k in added if k in self._slices and k != c.key]
         ia = self._idx(keys)
         pa = ia.size
         A = np.zeros((pa + 4, pa + 4))
         b = np.zeros(pa + 4)
         A[:pa, :pa], b[:pa] = self._At[np.ix_(ia, ia)], self._bt[ia]
-        r0t = self._r0[tr]
         for _ in range(iters):   # the weighted normal equations of [added, payload]
-            assert c.X is not None
-            Zt = c.X[tr]
-            A[:pa, pa:] = self._cross(keys, c.X, tr)
+            A[:pa, pa:], A[pa:, pa:], b[pa:] = self._reduce(_payload_normals, c.key, keys)
             A[pa:, :pa] = A[:pa, pa:].T
-            A[pa:, pa:], b[pa:] = self._sum([np.einsum("tkq,k,tkr->qr", Zt, W2, Zt),
-                                             np.einsum("tkq,k,tk->q", Zt, W2, r0t)])
             th = self._gram_solve(A, b)[0][-4:]
             if abs(th[0]) < 1e-9:
                 return
@@ -548,40 +554,19 @@ class CandidateBuilder(SwitchColumns):
         covariance of the linear parameters and log vs together: the profile curvature), so
         that the trade-off of fs, fc and b with vs shows in every std; sets ``vs_std``."""
         c = self.candidates_[key]
-        run = self.run_
         k = c.extra["channel"]
-        vs, dl = float(c.extra["vs"]), float(c.extra["delta"])
-        cached = c.extra.get("D_grid")   # the derivative columns at this vs (rank after rank)
-        if cached is not None and cached[0] == (vs, dl):
-            D = cached[1]
-        else:
-            v = self._states()[1][:, run.cmap.index[k]]
-            sc = run.cmap.torque_scale[k]
-
-            def deriv(rows: Any) -> np.ndarray:
-                a, s = np.abs(v[rows]), np.sign(v[rows])
-                z = (a / vs) ** dl
-                de = np.exp(-z) * dl * z  # d e / d ln vs
-                return np.column_stack([np.maximum(s, 0) * de, np.minimum(s, 0) * de]) * sc
-
-            D = self._grid_of(deriv, v.size)
-            c.extra["D_grid"] = ((vs, dl), D)
-        th = f.theta[-6:]
-        g = (th[2] - th[0]) * D[:, 0] + (th[3] - th[1]) * D[:, 1]   # ∂prediction/∂ log vs
-        # the sandwich covariance of J = [X, g] (g on channel k only), from the per-channel
-        # Grams: each channel with its own residual variance and autocorrelation inflation
-        # (as :meth:`GramSolver._meat`)
+        vs = float(c.extra["vs"])
         W = self.w_
-        tr = run.train
         idx = self._idx(f.keys)
         p = idx.size
         st, _ = self._sse_channels(idx, f.theta)
         m = st.size
         var = st * m / max(1, self._counts["train"] * m - p - 1)
-        Z = np.zeros((g.size, m, 1))
-        Z[:, k, 0] = g
-        xg = self._cross(f.keys, Z, tr, channels=[k])[:, 0]    # w_k² X_kᵀ g
-        gg = float(self._sum(float(g[tr] @ g[tr])))
+        # the sandwich covariance of J = [X, g], g = ∂prediction/∂ log vs on channel k only,
+        # from the per-channel Grams: each channel with its own residual variance and
+        # autocorrelation inflation (as :meth:`GramSolver._meat`)
+        xg, gg = self._reduce(_stribeck_gradient, key, f.keys, f.theta[-6:])
+        xg, gg = xg[:, 0], float(gg)                               # w_k² X_kᵀ g, gᵀg
         A = np.zeros((p + 1, p + 1))
         A[:p, :p] = self._At[np.ix_(idx, idx)]
         A[:p, p] = A[p, :p] = xg
@@ -647,143 +632,3 @@ def _cores() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:   # not on Linux
         return os.cpu_count() or 1
-
-
-# ---------------------------------------------------------------------------- per-run parts
-def _angle_extremes(host: Any) -> np.ndarray:
-    """A run's (m, 2) [max, −min] of each channel's input angle (at the sample times)."""
-    from ..._scratch import pieces
-
-    phi = host._states()[0]
-    out = np.full((len(host.run_.cmap.channels), 2), -np.inf)
-    for k, i in enumerate(host.run_.cmap.index):
-        q = phi[:, i]
-        for r in pieces(q) if q.size else []:
-            out[k] = np.maximum(out[k], [np.max(q[r]), -np.min(q[r])])
-    return out
-
-
-def _speeds(host: Any) -> Any:
-    """A run's |velocity| (T,) of each channel's input, one channel at a time (a spilled
-    run's a copy read in pieces, made absolute in place)."""
-    dphi = host._states()[1]
-    for i in host.run_.cmap.index:
-        v = dphi[:, i]
-        a = read(v)
-        yield np.abs(a, out=a) if a is not v else np.abs(v)
-
-
-def _stribeck_setup(host: Any, k: int, rfit: tuple[Any, ...]) -> Any:
-    """A run's velocity of channel k's input, its sign parts, the training rows of the
-    Stribeck candidate's fixed columns (p, n, v+, v−) and of the residual of ``rfit`` it is
-    fitted to (made once per search, :meth:`~.selection.gram.GramSolver._memo`)."""
-    from types import SimpleNamespace
-
-    def make() -> Any:
-        run = host.run_
-        v, svk = host._switch_inputs(k)
-        sc = run.cmap.torque_scale[k]
-
-        def pn(rows: Any) -> tuple[np.ndarray, np.ndarray]:   # the sign parts at the rows
-            return host._sign_parts(v[rows], svk(rows))
-
-        def fixed_at(rows: Any) -> np.ndarray:
-            p, n = pn(rows)
-            return np.column_stack([p, n, np.maximum(v[rows], 0), np.minimum(v[rows], 0)]) * sc
-
-        tr = run.train
-        fixed = host._grid_of(fixed_at, v.size)
-        return SimpleNamespace(v=v, pn=pn, sc=sc, tr=tr, fixed_t=fixed[tr],
-                               r_t=switch_residual(host, k, rfit)[tr])
-
-    return host._memo(f"stribeck{k}", fit_token(rfit), make)
-
-
-def _stribeck_grid(host: Any, k: int, rfit: tuple[Any, ...], grid: np.ndarray,
-                   delta: float) -> tuple[list[np.ndarray], np.ndarray]:
-    """A run's training rows of the Stribeck columns at each log velocity of ``grid`` (the
-    grid's columns filtered in one call: the same numbers, fewer passes) and its residual."""
-    w = _stribeck_setup(host, k, rfit)
-    v, pn, sc = w.v, w.pn, w.sc
-    vg = np.exp(grid)[None, :]
-
-    def grid_cols(i: int, j: int) -> np.ndarray:
-        eg = np.exp(-((np.abs(v[i:j])[:, None] / vg) ** delta))
-        p, n = pn(slice(i, j))
-        return np.concatenate([p[:, None] * eg, n[:, None] * eg], axis=1) * sc
-
-    Eg = host._grid_chunks(grid_cols, v.size, w.tr, progress=False)
-    G = grid.size
-    return [np.column_stack([w.fixed_t, Eg[:, [i, G + i]]]) for i in range(G)], w.r_t
-
-
-def _stribeck_at(host: Any, k: int, rfit: tuple[Any, ...], lv: float, delta: float
-                 ) -> tuple[list[np.ndarray], np.ndarray]:
-    """A run's training rows of the Stribeck columns at the log velocity ``lv``, and its
-    residual."""
-    w = _stribeck_setup(host, k, rfit)
-    v, pn, sc = w.v, w.pn, w.sc
-
-    def at(rows: Any) -> np.ndarray:
-        e = np.exp(-((np.abs(v[rows]) / math.exp(lv)) ** delta))
-        p, n = pn(rows)
-        return np.column_stack([p * e, n * e]) * sc
-
-    return [np.column_stack([w.fixed_t, host._grid_of(at, v.size, w.tr)])], w.r_t
-
-
-def _stribeck_residual(host: Any, arg: tuple[Any, ...]) -> list[np.ndarray]:
-    """A run's training residual a Stribeck candidate is fitted to (``arg`` = (k, rfit))."""
-    return [_stribeck_setup(host, *arg).r_t]
-
-
-def _forget(host: Any, slot: str) -> None:
-    """Let go of a run's working arrays of ``slot``."""
-    host._forget(slot)
-
-
-def _samples(host: Any) -> int:
-    """A run's samples (at the sample times of its states)."""
-    return int(host._states()[0].shape[0])
-
-
-def _regressor_moments(host: Any, robot: PFVARobot, Ts: Sequence[int]) -> list[Any]:
-    """A run's YᵀY of the joint torque regressor (10 n, 10 n) at every ``step``-th sample of
-    all the runs' ``Ts`` samples counted from the first run's start, and their number."""
-    model, data, n = robot.model, robot.data, robot.n
-    T = int(Ts[host._run_index()])
-    o = int(sum(Ts[: host._run_index()]))
-    step = max(1, int(sum(Ts)) // 4000)
-    rows = np.arange((-o) % step, T, step)
-    sub = np.zeros((rows.size, n, 10 * n))
-    th, dth, ddth = host._joint_states(robot)(rows)
-    for i in range(rows.size):
-        sub[i] = pin.computeJointTorqueRegressor(model, data, th[i], dth[i], ddth[i])
-    Yf = sub.reshape(-1, 10 * n)
-    return [Yf.T @ Yf, int(sub.shape[0])]
-
-
-def _regressor_support(host: Any) -> np.ndarray:
-    """A run's (n, 10 n) entries of its joint torque regressor that are not zero."""
-    return host._regressor.support()
-
-
-def _encoder_gaps(host: Any, i: int) -> int:
-    """1 when the run's output encoder ``i`` has a sample that is not finite, else 0."""
-    return int(not np.all(np.isfinite(host.run_.theta_meas[:, i])))
-
-
-def _ratio_xy(host: Any, i: int, kv: int, kf: int) -> tuple[list[np.ndarray], np.ndarray]:
-    """A run's kinematic fit of encoder ``i`` on its inputs' angles ``kv``, ``kf`` and 1."""
-    run = host.run_
-    thm = run.theta_meas[:, i]
-    return [np.column_stack([run.phi[:, kv], run.phi[:, kf], np.ones_like(thm)])], thm
-
-
-def _ratio_sums(host: Any, i: int, kv: int, kf: int, g: np.ndarray, offset: float
-                ) -> list[Any]:
-    """A run's samples, AᵀA of :func:`_ratio_xy` and (sum of squares, samples) of its encoder
-    against the model's kinematics ``φ g + offset``."""
-    (A,), thm = _ratio_xy(host, i, kv, kf)
-    e = thm - host.run_.phi @ g - offset
-    return [int(thm.size), A.T @ A, np.array([float(np.sum(e**2)), e.size])]

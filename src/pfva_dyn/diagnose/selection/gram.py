@@ -11,7 +11,7 @@ per-channel Grams, each channel with its own residual variance and the autocorre
 inflation of its own training residual (read on the channels the fit touches). The nonlinear
 refinements solve from the same Grams: the payload's Gauss-Newton steps and the ratio score
 need only the cross products of the added columns with a new column or residual
-(:meth:`GramSolver._cross`), the Stribeck covariance with its velocity free one extra column
+(:meth:`GramSolver._cross_part`), the Stribeck covariance with its velocity free one extra column
 on one channel. No dense (N, m, p) stack is formed, and a channel's columns are formed
 :data:`GRAM_BYTES` at a time (by pieces of the fitting grid; one piece for a short run).
 """
@@ -166,13 +166,14 @@ class GramSolver:
             return blocks[0], idx[0]
         return np.concatenate(blocks, axis=1), np.concatenate(idx)
 
-    def _cross(self, keys: Sequence[str], Z: np.ndarray, rows: np.ndarray,
-               channels: Sequence[int] | None = None) -> np.ndarray:
-        """The weighted cross products ``Σ_k w_k² X_kᵀ Z_k`` over the sample ``rows`` (a
-        mask or indices of the fitting grid) of the columns of ``keys`` (in the order of
+    def _cross_part(self, keys: Sequence[str], Z: np.ndarray, rows: np.ndarray,
+                    channels: Sequence[int] | None = None) -> np.ndarray:
+        """This run's weighted cross products ``Σ_k w_k² X_kᵀ Z_k`` over the sample ``rows``
+        (a mask or indices of its fitting grid) of the columns of ``keys`` (in the order of
         :meth:`_idx`) and ``Z`` (N, m, q), per channel on the columns that touch it
-        (``channels``: only those channels; default every channel): (p_keys, q). With ``Z``
-        the residual r[:, :, None] this is the right-hand side of the normal equations."""
+        (``channels``: only those channels; default every channel): (p_keys, q); summed
+        over the runs, with ``Z`` the residual r[:, :, None] the right-hand side of the
+        normal equations."""
         idx = self._idx(keys)
         pos = np.full(self._p, -1)
         pos[idx] = np.arange(idx.size)
@@ -198,7 +199,7 @@ class GramSolver:
                 acc = x if acc is None else acc + x
             if acc is not None:
                 out[pos[gidx]] += self.w_[k] ** 2 * acc
-        return self._sum(out)
+        return out
 
     def _gram_solve(self, A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
         """θ of the normal equations ``A θ = b``, column-scaled and truncated where the
@@ -239,7 +240,7 @@ class GramSolver:
     def _dense(self, keys: Sequence[str]) -> np.ndarray:
         """The dense columns ``X[:, :, idx(keys)]`` (N, m, p_keys) of a few candidates: the
         reference the compact columns are checked against (every solve works from the
-        per-channel Grams and :meth:`_cross`, none from this stack)."""
+        per-channel Grams and :meth:`_cross_part`, none from this stack)."""
         N = self.run_.fit_index.size
         m = len(self.run_.cmap.inputs)
         out = np.zeros((N, m, sum(self.candidates_[k].width for k in keys)))

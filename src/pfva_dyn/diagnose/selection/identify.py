@@ -84,9 +84,10 @@ from ...dynamics import EFFICIENCY_MODELS
 from ...measure import Measurement
 from ...model import PFVARobot
 from ...model.effects import RatioError
-from ..library.candidates import CandidateBuilder, _angle_extremes, _speeds
+from ..library.candidates import CandidateBuilder
 from ..library.kinds import KINDS
 from ..library.modelspec import ModelSpec, _apply_ratio, apply_effects, save_model
+from ..library.parts import _angle_extremes, _speeds
 from ..long.scratch import release, rows_product, take
 from ..states.noise import (
     bias,

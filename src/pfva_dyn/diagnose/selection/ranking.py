@@ -42,28 +42,20 @@ class Ranking:
     def _score_ratio(self, c: Candidate, added: Sequence[str]) -> _Fit:
         """Held-out score of a ratio change: recompute the baseline with the corrected
         transmission and refit the added columns (kept from the current build)."""
-        run = self.run_
-        rob = self.cur_robot_
-        tr = _apply_ratio(rob.transmission, RatioError(c.joint or "", c.input or "",
-                                                       c.extra["factor"]))
-        rob2 = rob.with_transmission(tr)
-        base = self._grid_chunks(
-            lambda a, b: run.cmap.to_channels(self._base_inputs(rob2, slice(a, b))),
-            self._states()[0].shape[0], progress=False)
-        r0 = run.tau_fit - base
+        ratio = (c.joint or "", c.input or "", float(c.extra["factor"]))
         idx = self._idx(added)
-        W = self.w_
         theta = np.zeros(0)
         if idx.size:   # the weighted normal equations: the Grams of the build, a new r0
-            b = self._cross(added, r0[:, :, None], run.train)[:, 0]
+            b = self._reduce(_ratio_cross, ratio, list(added))[:, 0]
             theta = self._gram_solve(self._At[np.ix_(idx, idx)], b)[0]
-        r = r0 - self._columns_times(added, theta)
-        sse_t, sse_h = self._sum([float(np.sum((r[run.train] * W) ** 2)),
-                                  float(np.sum((r[run.held] * W) ** 2))])
-        ms = self._mean_squares([r[run.train], r[run.held]])
+        (sse_t, sse_h), ms, c2t, c2h = self._reduce(_ratio_score, ratio, list(added), theta,
+                                                    self._fl, self._fl_held)
+        self._runs.map(_forget_ratio)
+        ms = [float(a / n) if n else np.nan for a, n in ms]
+        ws = self.run_.white_step
         return _Fit(list(added), theta, np.full(idx.size, np.nan), float(sse_t), float(sse_h),
                     float(np.sqrt(ms[0])), float(np.sqrt(ms[1])), 1.0, False, 0,
-                    self._chi2(r[run.train]), self._chi2(r[run.held], self._fl_held))
+                    c2t / ws, c2h / ws)
 
     def rank(self, added: Sequence[str] | None = None) -> list[dict[str, Any]]:
         """Rank the candidates not yet added by held-out variance removed.
@@ -204,3 +196,43 @@ class Ranking:
             else:
                 out.append(k)
         return out
+
+
+# ---------------------------------------------------------------------------- per-run parts
+def _ratio_residual(host: Any, ratio: tuple[str, str, float]) -> np.ndarray:
+    """A run's baseline residual (N, m) with the transmission's ratio changed by ``ratio``
+    = (joint, input, factor) (made once per score, :meth:`~.gram.GramSolver._memo`)."""
+    def make() -> np.ndarray:
+        run, rob = host.run_, host.cur_robot_
+        rob2 = rob.with_transmission(_apply_ratio(rob.transmission, RatioError(*ratio)))
+        base = host._grid_chunks(
+            lambda a, b: run.cmap.to_channels(host._base_inputs(rob2, slice(a, b))),
+            host._states()[0].shape[0], progress=False)
+        return run.tau_fit - base
+
+    return host._memo("ratio", ratio, make)
+
+
+def _ratio_cross(host: Any, ratio: tuple[str, str, float], added: Sequence[str]
+                 ) -> np.ndarray:
+    """A run's part of the right-hand side of the added columns' normal equations on the
+    residual of the changed ratio (:func:`_ratio_residual`)."""
+    return host._cross_part(added, _ratio_residual(host, ratio)[:, :, None], host.run_.train)
+
+
+def _ratio_score(host: Any, ratio: tuple[str, str, float], added: Sequence[str],
+                 theta: np.ndarray, fl: np.ndarray, fl_held: np.ndarray) -> list[Any]:
+    """A run's sums of the fit θ of ``added`` on the residual of the changed ratio: weighted
+    sums of squares (training, held-out), (sum of squares, samples) of each part, and the
+    (m,) sums of squares in floors of each."""
+    run = host.run_
+    r = _ratio_residual(host, ratio) - host._columns_times(added, theta)
+    W = host.w_
+    rt, rh = r[run.train], r[run.held]
+    return [[float(np.sum((rt * W) ** 2)), float(np.sum((rh * W) ** 2))],
+            [np.array([float(np.sum(x**2)), x.size]) for x in (rt, rh)],
+            np.sum((rt / fl) ** 2, axis=0), np.sum((rh / fl_held) ** 2, axis=0)]
+
+
+def _forget_ratio(host: Any) -> None:
+    host._forget("ratio")
