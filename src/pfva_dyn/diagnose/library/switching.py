@@ -22,9 +22,9 @@ class SwitchColumns:
 
     run_: Any
     _runs: Any         # the host's: this run among the runs (selection.stats.Runs)
-    _sum: Any          # the host's: summed over the runs
+    _reduce: Any       # the host's: per-run parts combined over the runs
     _grid_of: Any      # the host's: columns at rows -> filtered on the fitting grid
-    _lstsq_sse: Any    # the host's: least squares over the runs
+    _lstsq_of: Any     # the host's: least squares of per-run parts over the runs
     _states: Any
     _velocity_std: Any
 

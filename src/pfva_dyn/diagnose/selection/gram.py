@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from .stats import LocalRuns, Runs, any_of, lstsq_sets, memo, quantile, union_gram
+from .stats import LocalRuns, Runs, lstsq_sets, memo, union_gram
 
 #: Bytes of one channel's columns formed at once, by fitting-grid pieces, for its Grams and
 #: cross products (a long run's channel with the link-level candidates has hundreds).
@@ -467,53 +467,9 @@ class GramSolver:
         (:func:`~.stats.lstsq_sets`)."""
         return lstsq_sets(self._runs, fn, *args, sse=sse)
 
-    def _sum(self, x: Any) -> Any:
-        """``x``, this run's (a pytree of arrays and numbers), summed over the runs."""
-        return self._runs.reduce(_given, x)
-
-    def _any(self, x: Any) -> Any:
-        """``x``, this run's flags (a bool, array or list of them), or-ed over the runs."""
-        return self._runs.reduce(_given, x, combine=any_of)
-
-    def _all(self, x: bool) -> bool:
-        """``x``, this run's flag, and-ed over the runs."""
-        return bool(self._runs.reduce(_given, bool(x), combine=_both))
-
-    def _gather(self, x: Any) -> list[Any]:
-        """``x`` of every run, in run order."""
-        return self._runs.map(_given, x)
-
     def _run_index(self) -> int:
         """This run's place among the runs (0 for one run)."""
         return int(getattr(self._runs, "index", 0))
-
-    def _span(self, x: np.ndarray) -> float:
-        """max − min of ``x`` over every run (a column of a file read in pieces,
-        :func:`~pfva_dyn._scratch.pieces`)."""
-        hi, neg_lo = self._runs.reduce(_extremes, x, combine=np.maximum)
-        return float(hi + neg_lo)
-
-    def _quantile(self, x: np.ndarray, q: float) -> float:
-        """``np.quantile(x, q)`` of ``x`` over every run (exact, :func:`~.stats.quantile`)."""
-        return quantile(self._runs, _given, q, x)
-
-    def _lstsq_sse(self, Xs: Sequence[np.ndarray], y: np.ndarray, *,
-                   sse: bool = True) -> tuple[list[np.ndarray], list[float]]:
-        """Least squares of ``y`` on each of the column sets ``Xs`` over every run: (θ of
-        each, the residual sums of squares of each; empty when ``sse`` is False), see
-        :func:`~.stats.lstsq_sets`."""
-        return lstsq_sets(self._runs, _given_sets, Xs, y, sse=sse)
-
-    def _chi2(self, r: np.ndarray, floor: np.ndarray | None = None) -> np.ndarray:
-        """Noise-weighted sum of squares per channel in effective samples, (m,); ``floor``
-        default the training part's (a separate validation run has its own)."""
-        fl = self._fl if floor is None else floor
-        return self._runs.reduce(_chi2_part, r, fl) / self.run_.white_step
-
-    def _mean_squares(self, rs: Sequence[np.ndarray]) -> list[float]:
-        """The mean squares of the arrays ``rs`` over every run's samples (0 when empty)."""
-        tot = self._runs.reduce(_squares_part, rs)
-        return [float(a / n) if n else math.nan for a, n in tot]
 
     def _collinear_with(self, key: str, others: Sequence[str]) -> list[str]:
         """Added groups whose columns explain ≥ 99 % of the candidate's columns (train)."""
@@ -536,12 +492,6 @@ class GramSolver:
 
 
 # ---------------------------------------------------------------------------- per-run parts
-# (transitional: the caller's arrays of this run, until the parts are computed from the
-# runs' states where they live)
-def _given(_state: Any, x: Any) -> Any:
-    return x
-
-
 def _channel_grams(ident: Any, ks: Sequence[int], totals: bool
                    ) -> tuple[list[tuple[Any, ...]], list[float] | None]:
     """A run's part of :meth:`GramSolver._channel_parts`: per channel of ``ks`` (its columns'
@@ -642,23 +592,6 @@ def _baseline_sums(ident: Any, fl: np.ndarray, fl_held: np.ndarray) -> list[Any]
     rt, rh = r0[run.train], r0[run.held]
     return [*_squares_part(None, [rt, rh]), _chi2_part(None, rt, fl),
             _chi2_part(None, rh, fl_held)]
-
-
-def _both(a: bool, b: bool) -> bool:
-    return bool(a and b)
-
-
-def _given_sets(_state: Any, Xs: Any, y: Any) -> tuple[Any, Any]:
-    return Xs, y
-
-
-def _extremes(_state: Any, x: np.ndarray) -> np.ndarray:
-    from ..._scratch import pieces
-
-    mx, mn = -np.inf, np.inf
-    for r in pieces(x) if x.size else [slice(None)]:   # (empty: np.max's error)
-        mx, mn = np.maximum(mx, np.max(x[r])), np.minimum(mn, np.min(x[r]))
-    return np.array([float(mx), -float(mn)])
 
 
 def _chi2_part(_state: Any, r: np.ndarray, fl: np.ndarray) -> np.ndarray:
