@@ -241,6 +241,7 @@ def test_modules_stay_small_or_say_why():
         text = path.read_text()
         n = text.count("\n")
         doc = ast.get_docstring(ast.parse(text)) or ""
-        if n > 800 and "cohesive" not in doc:
+        # (inside the diagnosis no module may say why: none is over 800 lines)
+        if n > 800 and ("cohesive" not in doc or mod.startswith("pfva_dyn.diagnose")):
             long.append(f"{mod}: {n} lines")
     assert not long, f"modules over 800 lines without a reason in their docstring: {long}"

@@ -67,7 +67,7 @@ def test_chunked_equals_in_memory(robot, jitter):
     np.testing.assert_allclose(a["theta"], b["theta"], rtol=1e-8, atol=1e-12)
     np.testing.assert_allclose(a["sd"], b["sd"], rtol=1e-6)
     keys = list(whole._slices)
-    Xc, Xw = chunked._dense(keys), whole._dense(keys)
+    Xc, Xw = (i._parts.states[0]._dense(keys) for i in (chunked, whole))   # (the run's)
     np.testing.assert_allclose(Xc, Xw, rtol=0, atol=1e-11 * np.abs(Xw).max())
     assert len(calls) >= 4 * 2   # the regressor and the Stribeck grid, chunk by chunk
 
@@ -102,8 +102,9 @@ def test_grams_summed_over_pieces_of_the_grid_equal_the_whole(robot, monkeypatch
                                atol=1e-12 * np.abs(whole.residual()).max())
     z = np.random.default_rng(1).standard_normal((run.fit_index.size, len(run.cmap.inputs), 2))
     keys = list(whole._slices)
-    np.testing.assert_allclose(pieces._cross_part(keys, z, run.train),
-                               whole._cross_part(keys, z, run.train), rtol=1e-11, atol=1e-11)
+    np.testing.assert_allclose(pieces._parts.states[0]._cross_part(keys, z, run.train),
+                               whole._parts.states[0]._cross_part(keys, z, run.train),
+                               rtol=1e-11, atol=1e-11)
 
 
 def test_columns_kept_by_channel_equal_the_dense_stack(robot):
@@ -112,14 +113,15 @@ def test_columns_kept_by_channel_equal_the_dense_stack(robot):
     takes a fraction of the N × m × p stack."""
     m, _ = generate(robot, HIDDEN, duration=8.0, dt=2e-3, seed=2, jitter=0.0)
     idf = Identifier(robot).fit(prepare(m, robot, cutoff_hz=3.0))
+    own = idf._parts.states[0]   # the run's state: its candidates with their columns
     keys = list(idf._slices)
-    X = idf._dense(keys)                                   # (N, m, p)
+    X = own._dense(keys)                                   # (N, m, p)
     rng = np.random.default_rng(0)
     theta = rng.normal(size=X.shape[2])
-    np.testing.assert_allclose(idf._columns_times(keys, theta), X @ theta,
+    np.testing.assert_allclose(own._columns_times(keys, theta), X @ theta,
                                rtol=0, atol=1e-12 * np.abs(X @ theta).max())
     for key in keys:
-        c = idf.candidates_[key]
+        c = own.candidates_[key]
         other = np.setdiff1d(np.arange(X.shape[1]), c.channels)
         assert not np.any(X[:, other, idf._slices[key]])    # nothing dropped
         assert np.all(np.any(c.Xc != 0, axis=(0, 2)))       # only channels it touches
@@ -131,7 +133,7 @@ def test_columns_kept_by_channel_equal_the_dense_stack(robot):
     # the formula of the dense stack, and the library holds that regressor once
     tr, cm = robot.transmission, run.cmap
     shared, links = {}, 0
-    for c in idf.candidates_.values():
+    for c in own.candidates_.values():
         fac = c.__dict__.get("_fac")
         if fac is None:
             continue
@@ -145,7 +147,7 @@ def test_columns_kept_by_channel_equal_the_dense_stack(robot):
         ref = ref if lin is None else ref @ lin
         np.testing.assert_allclose(c.X, ref, rtol=1e-13, atol=1e-14 * np.abs(ref).max())
     assert links >= 5 and len(shared) == 1   # inertial (all, per link), payload (point, full)
-    stored = sum(c.__dict__["Xc"].size for c in idf.candidates_.values()
+    stored = sum(c.__dict__["Xc"].size for c in own.candidates_.values()
                  if c.__dict__.get("Xc") is not None) + sum(Y.packed.size for Y in shared.values())
     assert stored < 0.5 * X.size   # 6 channels: most candidates on one of them
 
@@ -193,17 +195,18 @@ def test_five_runs_equal_stacked_runs_and_never_filter_across_a_join(robot, five
     kinds = ("viscous", "offset")
     fm = Identifier(robot, kinds=kinds, weighting="none").fit(multi)
     fs = [Identifier(robot, kinds=kinds, weighting="none").fit(r) for r in alone]
+    own = [f._parts.states[0] for f in [fm, *fs]]   # the runs' states: their columns
     for key in ("viscous@joint2.fa", "offset@joint3.fa"):
-        np.testing.assert_allclose(fm.candidates_[key].X,
-                                   np.concatenate([f.candidates_[key].X for f in fs]),
+        np.testing.assert_allclose(own[0].candidates_[key].X,
+                                   np.concatenate([f.candidates_[key].X for f in own[1:]]),
                                    rtol=0, atol=1e-12)
     # the same model: least squares on the runs' samples stacked
     fm.add("viscous", "joint2", "fa")
     fm.add("offset", "joint1", "va")
     keys = fm.added_
     X = np.concatenate([np.concatenate([f.candidates_[k].X for k in keys], axis=2)[r.train]
-                        for f, r in zip(fs, alone)])
-    y = np.concatenate([(r.tau_fit - f._base_fit)[r.train] for f, r in zip(fs, alone)])
+                        for f, r in zip(own[1:], alone)])
+    y = np.concatenate([(r.tau_fit - f._base_fit)[r.train] for f, r in zip(own[1:], alone)])
     ref = np.linalg.lstsq(X.reshape(-1, X.shape[2]), y.ravel(), rcond=None)[0]
     np.testing.assert_allclose(fm.fit_.theta, ref, rtol=1e-9)
     assert fm.fit_.theta[0] == pytest.approx(0.05, rel=0.1)   # the hidden viscous friction

@@ -1,5 +1,5 @@
-"""A diagnosis of one run never imports Dask (nor the ranks' communicator): the one-run case
-of the several-run API runs in this process, and Dask is an optional dependency
+"""A diagnosis of one run never imports Dask: the one-run case of the several-run API (its
+state the only one of a LocalRuns) runs in this process, and Dask is an optional dependency
 (``pip install 'dask[distributed]'``)."""
 
 from __future__ import annotations
@@ -29,7 +29,6 @@ SCRIPT = textwrap.dedent("""
                "--kinds", "viscous,offset", "--json", sys.argv[1] + "/one.json",
                "--report", sys.argv[1]])
     dask = sorted({k for k in sys.modules if k.split(".")[0] in ("dask", "distributed")})
-    dask += [k for k in ("pfva_dyn.diagnose.selection.comm",) if k in sys.modules]  # (ranks')
     print(rc, idf.rungs_[1]["added"], len(dask), dask[:5])
 """)
 

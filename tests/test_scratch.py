@@ -55,9 +55,10 @@ def test_a_spilled_run_gives_the_same_diagnosis(robot, kind, tmp_path, monkeypat
     monkeypatch.setattr(cb, "KEEP_BYTES", 0)
     monkeypatch.setattr(low, "PIECE_BYTES", 4096)
     b = _ladder(robot, run)
-    kept = [c for c in b.candidates_.values() if c.__dict__.get("Xc") is not None]
+    own = b._parts.states[0].candidates_   # the run's state: its candidates' columns
+    kept = [c for c in own.values() if c.__dict__.get("Xc") is not None]
     assert kept and all(mapped(c.Xc) for c in kept)
-    regs = [c.__dict__["_fac"][0] for c in b.candidates_.values() if "_fac" in c.__dict__]
+    regs = [c.__dict__["_fac"][0] for c in own.values() if "_fac" in c.__dict__]
     assert regs and all(mapped(y.packed) for y in regs)   # the joint torque regressor too
     assert [g["added"] for g in b.rungs_] == [g["added"] for g in a.rungs_] \
         == [None, "coulomb@joint1.va", "viscous@joint2.fa"]

@@ -1,12 +1,13 @@
-"""Several runs diagnosed as lockstep ranks (diagnose/runs/shards.py), one rank per run.
+"""Several runs diagnosed where they live (diagnose/runs/shards.py), one Identifier driving
+reductions of the runs' states.
 
-* The ranks (threads) give the model, the ranking and the ladder of the runs prepared
+* The runs' states (here) give the model, the ranking and the ladder of the runs prepared
   together and fitted as one run (to rounding; the definitions that differ are in the
-  module's docstring), with and without validation runs.
-* One run as one rank is the Identifier on that run, number for number.
-* The ranks as tasks on a Dask LocalCluster (several ranks per task) equal the threads bit
-  for bit: only sums travel, folded in rank order; their progress lines reach the caller.
-* A rank that fails names its run, and the others stop instead of waiting.
+  module's docstring), with and without validation runs; an effect can still be added.
+* One run given to fit_shards is the Identifier on that run, number for number.
+* The runs' states as futures on a Dask LocalCluster equal the states here bit for bit: only
+  parts travel, folded in run order; the progress lines are the same.
+* A run that fails names its run.
 """
 
 from __future__ import annotations
@@ -16,7 +17,6 @@ import pytest
 
 from pfva_dyn.diagnose import Identifier, generate, prepare
 from pfva_dyn.diagnose.runs.shards import LightRun, fit_shards
-from pfva_dyn.diagnose.selection.comm import LockstepError
 from pfva_dyn.measure import Measurement
 from pfva_dyn.model import arm3r
 from pfva_dyn.model.effects import Coulomb, Viscous
@@ -70,8 +70,12 @@ def test_ranks_equal_the_runs_fitted_as_one(robot, five, nval):
         == [type(e).__name__ for e in a.model_.effects]
     runs = b.run_.meta["split"]["runs"]
     assert [r["role"] for r in runs] == ["fit"] * (5 - nval) + ["validation"] * nval
-    with pytest.raises(RuntimeError, match="ranks"):   # its columns stayed with the ranks
-        b.add("offset", "joint1", "va")
+    # its runs' columns stayed where they live: an effect is still added by hand, as to the
+    # runs fitted as one
+    a.add("viscous", "joint1", "va")
+    b.add("viscous", "joint1", "va")
+    assert b.added_ == a.added_
+    np.testing.assert_allclose(b.fit_.theta, a.fit_.theta, rtol=1e-9)
 
 
 def test_one_run_as_one_rank_is_the_identifier(robot, five):
@@ -83,7 +87,7 @@ def test_one_run_as_one_rank_is_the_identifier(robot, five):
     np.testing.assert_array_equal(b.residual(), a.residual())
     assert b.verdict_ == a.verdict_
     for fe in a.fitted_effects():   # what each effect changes (the report's words)
-        c = a._columns_times([fe["key"]], fe["theta"])
+        c = a._parts.states[0]._columns_times([fe["key"]], fe["theta"])
         np.testing.assert_allclose(b.effect_rms_[fe["key"]], np.sqrt(np.mean(c**2, axis=0)),
                                    rtol=1e-12)
     assert b.run_.span == (a.run_.t[0], a.run_.t[-1])
@@ -116,10 +120,9 @@ def test_ranks_on_a_local_cluster_equal_the_threads(robot, five):
         == [d["explained"] for d in a.initial_ranking_]
 
 
-def test_a_failing_rank_names_its_run_and_the_others_stop(robot, five):
+def test_a_failing_run_names_its_run(robot, five):
     bad = five[2]
     cols = {n: bad.channel(n) for n in bad.names if n != "joint2.fa.tau"}
     broken = Measurement(bad.t, cols, dict(bad.meta))
-    with pytest.raises(Exception, match="run 3 of 5") as e:
-        fit_shards([five[0], five[1], broken, five[3], five[4]], robot, timeout=60)
-    assert not isinstance(e.value, LockstepError)   # the cause, not the others' stop
+    with pytest.raises(Exception, match="run 3 of 5"):
+        fit_shards([five[0], five[1], broken, five[3], five[4]], robot)

@@ -17,6 +17,7 @@ from scipy.signal import lfilter
 
 from pfva_dyn.diagnose.library import Candidate
 from pfva_dyn.diagnose.selection.gram import GramSolver
+from pfva_dyn.diagnose.selection.stats import LocalRuns
 
 N = 4000   # fitting-grid samples
 RHO = 0.8  # AR(1) coefficient of the second channel's noise
@@ -35,7 +36,7 @@ class _Solver(GramSolver):
         self._fl = self._fl_held = np.ones(2)
         self._base_fit = np.zeros_like(y)
         self.cond_limit = 1e5
-        self.comm = None   # one run (its sums are the run's)
+        self._parts = LocalRuns([self])   # one run: its own state
         self._counts = {"train": int(train.sum()), "held": int((~train).sum()), "all": N}
         self._assemble()
 

@@ -23,7 +23,6 @@ tens of noise stds of the filtered residual.
 from __future__ import annotations
 
 import math
-import threading
 from collections.abc import Sequence
 from typing import Any
 
@@ -39,13 +38,11 @@ from .parts import (
     _payload_normals,
     _ratio_sums,
     _ratio_xy,
-    _regressor_moments,
-    _regressor_support,
-    _samples,
     _stribeck_at,
     _stribeck_gradient,
     _stribeck_grid,
     _stribeck_residual,
+    _with_com,
 )
 from .switching import SwitchColumns, switch_columns
 
@@ -57,10 +54,6 @@ CHANNEL_THREADS = 2
 #: A spilled run's candidate columns of at least this many bytes are kept in its scratch
 #: files (:meth:`CandidateBuilder._keep`).
 KEEP_BYTES = 1 << 16
-
-#: At most :data:`CHANNEL_THREADS` windows of full-rate columns at a time among the ranks of
-#: a process (:mod:`~.shards`), as the channel threads of one run.
-_WINDOWS = threading.BoundedSemaphore(CHANNEL_THREADS)
 
 #: Parameters of a full rigid-body payload at a frame (Pinocchio's dynamic-parameter order:
 #: mass, first moment m c, inertia at the frame origin in its axes).
@@ -74,19 +67,24 @@ class CandidateBuilder(SwitchColumns):
     kinds: tuple[str, ...]
     candidates_: dict[str, Candidate]
 
-    def _library(self, robot: PFVARobot, joint_states: Any, trq: np.ndarray | None = None
-                 ) -> dict[str, Candidate]:
-        """The candidates of :attr:`kinds` on the run; ``joint_states(rows)``: (θ, dθ, ddθ)
-        at the sample rows (slice or indices) of :meth:`_states`; ``trq`` (T, n): the
-        transmitted (lossless) joint torques, needed by the efficiency kind (each channel's
-        input torque is Gᵀ of them)."""
+    def _library_start(self, robot: PFVARobot, alive: np.ndarray,
+                       spans: np.ndarray | None) -> None:
+        """This run's candidates of :attr:`kinds` (``_pending``, in the library's order),
+        the switching ones (Coulomb, Stribeck, efficiency) without their columns yet: they
+        are placed over all the runs (:meth:`_switching`) and given their columns by
+        :meth:`_library_finish`; also this run's inputs' transmitted torques
+        (``_t_input``, for the efficiency kind) and its joint torque regressor (for the
+        link-level kinds). ``alive`` (m,): the channels whose torque is not constant on
+        some run; ``spans`` (m,): each input angle's span over all the runs (ripple)."""
         run, cm, tr = self.run_, self.run_.cmap, robot.transmission
         self._fit_scratch()   # (made here, before the channel threads use it)
         phi, dphi, _ = self._states()   # columns of the channels' inputs: cm.index
         T, m, N = phi.shape[0], len(cm.channels), run.fit_index.size
         cands: dict[str, Candidate] = {}
         kinds = self.kinds
-        spans = getattr(self, "_spans", None)   # (of all the runs, set by the caller)
+        joint_states = self._joint_states(robot)
+        trq = self._transmitted(robot) if "efficiency" in kinds else None
+        self._t_input = {}
 
         def single(k: int, cols: Any) -> tuple[np.ndarray, np.ndarray, int]:
             """Columns on channel k, ``cols(rows)`` (rows, c) at the sample ``rows`` (a slice)
@@ -98,8 +96,6 @@ class CandidateBuilder(SwitchColumns):
         def add(c: Candidate) -> None:   # (a spilled run's columns to its files at once)
             cands[c.key] = self._keep(c)
 
-        stage = getattr(self, "stage_progress", None)
-
         def channel(k: int) -> list[Candidate]:
             """The candidates of channel k (independent of the other channels)."""
             out: list[Candidate] = []
@@ -108,36 +104,27 @@ class CandidateBuilder(SwitchColumns):
                 out.append(self._keep(c))
 
             j, role = cm.joints[k], cm.roles[k]
-            if stage is not None:
-                stage(f"candidate columns: channel {k + 1} of {m} ({cm.channels[k]})")
             v, q = dphi[:, cm.index[k]], phi[:, cm.index[k]]   # views
-            tau_k = run.tau_fit[:, k]
-            if float(np.ptp(tau_k)) == 0.0:   # a constant torque (a dead sensor): no evidence
+            if not alive[k]:   # a constant torque (a dead sensor): no evidence
                 return out
-            r_k = ((), np.zeros(0))   # the fit whose residual the switches are placed on:
-            # the baseline's
             if "viscous" in kinds:
                 add(Candidate("viscous", j, role, ["b"],
                               single(k, lambda rows: v[rows, None]), _EVIDENCE["viscous"]))
             if "coulomb" in kinds:
-                c = Candidate("coulomb", j, role, ["fc_pos", "fc_neg"], None,
-                              _EVIDENCE["coulomb"], {f"offset@{j}.{role}"}, {"channel": k})
-                self._coulomb_columns(c, r_k)
-                add(c)
+                add(Candidate("coulomb", j, role, ["fc_pos", "fc_neg"], None,
+                              _EVIDENCE["coulomb"], {f"offset@{j}.{role}"}, {"channel": k}))
             if "offset" in kinds:
                 add(Candidate("offset", j, role, ["c"],
                               single(k, lambda rows: np.ones((v[rows].shape[0], 1))),
                               _EVIDENCE["offset"]))
             if "stribeck" in kinds:
-                c = Candidate("stribeck", j, role,
+                add(Candidate("stribeck", j, role,
                               ["fc_pos", "fc_neg", "fs_pos", "fs_neg", "b", "b_neg"], None,
                               _EVIDENCE["stribeck"],
                               {f"viscous@{j}.{role}", f"coulomb@{j}.{role}",
                                f"offset@{j}.{role}"},
-                              {"channel": k, "delta": self.stribeck_delta})
-                self._stribeck_columns(c, r_k)
-                add(c)
-            if "position_ripple" in kinds and float(spans[k]) > math.pi:
+                              {"channel": k, "delta": self.stribeck_delta}))
+            if "position_ripple" in kinds and spans is not None and float(spans[k]) > math.pi:
                 hs = list(range(1, self.ripple_harmonics + 1))
 
                 def ripple(rows: Any) -> np.ndarray:
@@ -148,13 +135,11 @@ class CandidateBuilder(SwitchColumns):
                               + [f"b_{h}" for h in hs], single(k, ripple),
                               _EVIDENCE["position_ripple"], extra={"harmonics": hs}))
             if "efficiency" in kinds:
-                c = Candidate("efficiency", j, role, ["inv_eta_forward_minus_1",
-                                                      "eta_backdrive_minus_1"], None,
-                              _EVIDENCE["efficiency"], {f"ratio@{j}.{role}"}, {"channel": k})
                 self._t_input[k] = rows_product(trq, tr.G[:, cm.index[k]],
                                                 self._fit_scratch())   # (T,), kept
-                self._efficiency_columns(c, r_k)
-                add(c)
+                add(Candidate("efficiency", j, role, ["inv_eta_forward_minus_1",
+                                                      "eta_backdrive_minus_1"], None,
+                              _EVIDENCE["efficiency"], {f"ratio@{j}.{role}"}, {"channel": k}))
             release(self.run_)   # a spilled run's pages read for this channel
             return out
 
@@ -162,22 +147,17 @@ class CandidateBuilder(SwitchColumns):
         # least squares release the GIL), added in channel order, so the same library
         from concurrent.futures import ThreadPoolExecutor
 
-        # (one at a time with several runs: their sums must come in one order)
-        if len(self._runs) > 1:
-            for k in range(m):
-                for c in channel(k):
-                    cands[c.key] = c
-        else:
-            from threadpoolctl import threadpool_limits
+        from threadpoolctl import threadpool_limits
 
-            # the cores shared among the channel threads' BLAS (its own threads beside them
-            # oversubscribed two cores: 10 % more CPU, the same numbers)
-            nth = max(1, min(CHANNEL_THREADS, m))
-            with threadpool_limits(limits=max(1, _cores() // nth), user_api="blas"), \
-                    ThreadPoolExecutor(nth) as ex:
-                for group in ex.map(channel, range(m)):
-                    for c in group:
-                        cands[c.key] = c
+        # the cores shared among the channel threads' BLAS (its own threads beside them
+        # oversubscribed two cores: 10 % more CPU, the same numbers)
+        nth = max(1, min(CHANNEL_THREADS, m))
+        with threadpool_limits(limits=max(1, _cores() // nth), user_api="blas"), \
+                ThreadPoolExecutor(nth) as ex:
+            for group in ex.map(channel, range(m)):
+                for c in group:
+                    cands[c.key] = c
+        trq = None   # full-rate temporary: only the fitting grid is kept
         if "coupled_viscous" in kinds:
             for i in tr.pfva_joint:
                 j = tr.joint_names[i]
@@ -205,13 +185,77 @@ class CandidateBuilder(SwitchColumns):
                 c4.variant = "full"
                 add(c4)
         if "inertial" in kinds or "payload" in kinds:
-            if stage is not None:
-                stage("candidate columns: the joint torque regressor (inertial, payload)")
-            self._link_candidates(robot, joint_states, T, add)
-        if "ratio" in kinds:
-            self._ratio_candidates(robot, add)
+            self._link_regressor(robot, joint_states, T)
+        self._pending = cands
         release(self.run_)
-        return cands
+
+    def _library_finish(self, robot: PFVARobot, placements: dict[str, tuple[Any, ...]],
+                        link: tuple[np.ndarray, np.ndarray] | None,
+                        ratios: Sequence[Candidate]) -> None:
+        """This run's library (``candidates_``): the pending candidates of
+        :meth:`_library_start`, the switching ones with the columns of their
+        ``placements`` (:meth:`_placed`), then the link-level candidates (``link`` = (H,
+        support), :meth:`_link_candidates`) and the ``ratios`` (no columns)."""
+        cands = {key: self._placed(c, placements[key]) if key in placements else c
+                 for key, c in self._pending.items()}
+
+        def add(c: Candidate) -> None:
+            cands[c.key] = self._keep(c)
+
+        if link is not None:
+            self._link_candidates(robot, *link, add)
+        for c in ratios:
+            cands[c.key] = c
+        self.candidates_ = cands
+        for k in ("_pending", "_regressor", "_structural"):
+            self.__dict__.pop(k, None)
+        release(self.run_)
+
+    def _placed(self, c: Candidate, placement: tuple[Any, ...]) -> Candidate:
+        """A copy of the switching candidate ``c`` with the columns of its ``placement`` =
+        (spec, rfit, θ, floor, extra) (:meth:`_placement`) on this run; ``extra["placed_on"]``
+        the residual it was placed on."""
+        import copy
+
+        spec, rfit, th, flk, extra = placement
+        out = copy.copy(c)
+        out.extra = {**c.extra, **extra}
+        X, r_fit = switch_columns(self, spec, rfit, th, flk)
+        out.set_columns(X[:, None, :], [int(spec[1])], len(self.run_.cmap.channels))
+        self._keep(out)
+        out.extra["placed_on"] = r_fit
+        return out
+
+    def _switching(self, pending: dict[str, Candidate]) -> dict[str, tuple[Any, ...]]:
+        """The placements of the switching candidates among ``pending`` (light copies of the
+        runs' pending ones, :meth:`_library_start`) over all the runs (:meth:`_placement`),
+        channel by channel, two at a time (each placement a chain of reductions; the
+        library's order does not depend on it)."""
+        from concurrent.futures import ThreadPoolExecutor
+
+        from threadpoolctl import threadpool_limits
+
+        cm = self.run_.cmap
+        m = len(cm.channels)
+        stage = getattr(self, "stage_progress", None)
+        rfit = ((), np.zeros(0))   # on the baseline's residual
+        want: dict[int, list[Candidate]] = {}
+        for c in pending.values():
+            if c.kind in ("coulomb", "stribeck", "efficiency"):
+                want.setdefault(int(c.extra["channel"]), []).append(c)
+
+        def channel(k: int) -> list[tuple[str, tuple[Any, ...]]]:
+            if stage is not None:
+                stage(f"candidate columns: channel {k + 1} of {m} ({cm.channels[k]})")
+            return [(c.key, self._placement(c, rfit)) for c in want.get(k, [])]
+
+        out: dict[str, tuple[Any, ...]] = {}
+        nth = max(1, min(CHANNEL_THREADS, m))
+        with threadpool_limits(limits=max(1, _cores() // nth), user_api="blas"), \
+                ThreadPoolExecutor(nth) as ex:
+            for got in ex.map(channel, range(m)):
+                out.update(got)
+        return out
 
     def _fit_scratch(self) -> Scratch | None:
         """The :class:`~.scratch.Scratch` of this fit's arrays of a spilled run (in its
@@ -240,18 +284,12 @@ class CandidateBuilder(SwitchColumns):
         """``self._grid(fn(0, T), select)`` in time chunks (:func:`~.chunks.grid_columns`;
         ``fn(a, b)``: the columns at the samples a .. b - 1 of :meth:`_states`; ``store``: a
         :class:`~.scratch.Scratch` to write the result to)."""
-        import contextlib
-
         from ..long.chunks import grid_columns
 
-        # several runs in one process build their windows two at a time (a window of the
-        # regressor is up to a few hundred MB with its filter's temporaries; nothing in a
-        # column function waits for another run)
-        with _WINDOWS if len(self._runs) > 1 else contextlib.nullcontext():
-            return grid_columns(self.run_, fn, chunk=getattr(self, "chunk", None),
-                                select=select, width=width, store=store,
-                                progress=getattr(self, "chunk_progress", None) if progress
-                                else None)
+        return grid_columns(self.run_, fn, chunk=getattr(self, "chunk", None),
+                            select=select, width=width, store=store,
+                            progress=getattr(self, "chunk_progress", None) if progress
+                            else None)
 
     def _grid_of(self, cols: Any, T: int, select: np.ndarray | None = None) -> np.ndarray:
         """``self._grid(cols(slice(0, T)), select)`` window by window: ``cols(rows)`` the
@@ -269,36 +307,31 @@ class CandidateBuilder(SwitchColumns):
             return np.zeros(len(cm.channels))
         return np.asarray(sv, float)[cm.index]
 
-    def _place(self, c: Candidate, spec: tuple[Any, ...], rfit: tuple[Any, ...]) -> None:
-        """Place the switch of the switching candidate ``c`` (columns ``spec``,
-        :func:`~.switching.switch_parts`) on its channel's residual of the fit ``rfit`` =
-        (keys, θ) over all the runs (:meth:`_switch_posterior`), and give it the columns:
-        ``extra["placed_on"]`` keeps the residual it was placed on."""
+    def _placement(self, c: Candidate, rfit: tuple[Any, ...]) -> tuple[Any, ...]:
+        """The placement of the switching candidate ``c`` on its channel's residual of the
+        fit ``rfit`` = (keys, θ) over all the runs: (its columns' spec
+        (:func:`~.switching.switch_parts`), ``rfit``, the θ of the switch's update
+        (:meth:`_switch_posterior`), its channel's floor, what it adds to ``c.extra``),
+        which each run's columns are made of (:meth:`_placed`). A Stribeck candidate's
+        velocity is searched first (:meth:`_stribeck_search`); ``c.extra`` (this caller's)
+        gets what the placement adds."""
+        k = int(c.extra["channel"])
+        extra: dict[str, Any] = {}
+        if c.kind == "stribeck":
+            extra = self._stribeck_search(c, rfit)
+            spec: tuple[Any, ...] = ("stribeck", k, extra["vs"], float(c.extra["delta"]))
+        else:
+            spec = (c.kind, k)
         th = self._switch_posterior(spec, rfit)
         fl = getattr(self, "_fl", None)
-        k = int(spec[1])
-        X, r_fit = switch_columns(self, spec, rfit, th, 0.0 if fl is None else float(fl[k]))
-        c.set_columns(X[:, None, :], [k], len(self.run_.cmap.channels))
-        self._keep(c)
-        c.extra["placed_on"] = r_fit
+        c.extra.update(extra)
+        return spec, rfit, th, 0.0 if fl is None else float(fl[k]), extra
 
-    def _coulomb_columns(self, c: Candidate, rfit: tuple[Any, ...]) -> None:
-        """Columns [D, D − 1] of a Coulomb candidate on its channel, D the switch at the
-        velocity reversal (prior Φ(v/σ_v)) placed given the channel's residual of the fit
-        ``rfit`` = (keys, θ) it is fitted with (:meth:`_place`)."""
-        self._place(c, ("coulomb", int(c.extra["channel"])), rfit)
-
-    def _efficiency_columns(self, c: Candidate, rfit: tuple[Any, ...]) -> None:
-        """Columns [τ D, τ (1 − D)] of an efficiency candidate on its channel, τ its input's
-        transmitted torque (``_t_input``), D the power-flow switch (τ dφ ≥ 0) placed given
-        the channel's residual of the fit ``rfit`` (:meth:`_place`)."""
-        self._place(c, ("efficiency", int(c.extra["channel"])), rfit)
-
-    def _stribeck_columns(self, c: Candidate, rfit: tuple[Any, ...]) -> None:
+    def _stribeck_search(self, c: Candidate, rfit: tuple[Any, ...]) -> dict[str, Any]:
         """Select the Stribeck velocity by variable projection on the channel's residual of
         the fit ``rfit`` = (keys, θ), over all the runs: each evaluation of the search is a
         least squares of the runs' parts (a grid of 14 velocities in one), driven from
-        here; then the switch is placed (:meth:`_place`)."""
+        here. Returns ``vs`` and ``vs_std`` (curvature of the profile SSE)."""
         from scipy.optimize import minimize_scalar
 
         k = int(c.extra["channel"])
@@ -319,21 +352,22 @@ class CandidateBuilder(SwitchColumns):
         res = minimize_scalar(sse, bounds=(lo, hi), method="bounded",
                               options={"xatol": 1e-3})
         lv = float(res.x)
-        vs = math.exp(lv)
-        self._place(c, ("stribeck", k, vs, delta), rfit)
-        c.extra["vs"] = vs
         # curvature-based std of vs (profile SSE): var(lv) ≈ 2 σ² / SSE''
         h = 0.02
         f0, fp, fm = sse(lv), sse(lv + h), sse(lv - h)
         curv = (fp + fm - 2 * f0) / h**2
         dof = max(1, self._counts["train"] - 6)
         s2 = f0 / dof * self._inflations(part=_stribeck_residual, arg=(k, rfit))[0]
-        c.extra["vs_std"] = (float(math.exp(lv) * math.sqrt(2 * s2 / curv)) if curv > 0
-                             else None)
         self._runs.map(_forget, f"stribeck{k}")
+        return {"vs": math.exp(lv),
+                "vs_std": (float(math.exp(lv) * math.sqrt(2 * s2 / curv)) if curv > 0
+                           else None)}
 
-    def _link_candidates(self, robot: PFVARobot, joint_states: Any, T: int, add: Any) -> None:
-        _run, cm, tr = self.run_, self.run_.cmap, robot.transmission
+    def _link_regressor(self, robot: PFVARobot, joint_states: Any, T: int) -> None:
+        """This run's joint torque regressor filtered and on its fitting grid (``_regressor``,
+        a :class:`~.kinds.PackedRegressor`) and the structural regressor of random states
+        it is packed by (``_structural``), for the link-level candidates
+        (:meth:`_link_candidates`)."""
         model, data = robot.model, robot.data
         n = robot.n
         # structural base parameters from random states
@@ -347,7 +381,6 @@ class CandidateBuilder(SwitchColumns):
             R.append(pin.computeJointTorqueRegressor(model, data, q, rng.normal(size=n),
                                                      rng.normal(size=n)))
         Rm = np.concatenate(R, axis=0)
-        links = list(robot.joint_names)
         # structurally non-zero entries (joint row, parameter) of the regressor
         nzr, nzc = np.nonzero(np.abs(Rm.reshape(-1, n, 10 * n)).max(axis=0) > 0)
 
@@ -369,16 +402,21 @@ class CandidateBuilder(SwitchColumns):
         # (filtering commutes with the constant maps Gᵀ and the payload parametrisation)
         # (a spilled run's in a file, written window by window)
         Yc = self._grid_chunks(regressor, T, width=nzr.size, store=self._fit_scratch())
-        Y = PackedRegressor(Yc, nzr, nzc, n)
-        del Yc
-        # for exporting physically consistent link parameters (see consistent_link_parameters)
-        # (every 1/4000 of all runs' samples, counted from the first run's start)
-        HH, cnt = self._runs.reduce(_regressor_moments, robot, self._runs.map(_samples))
-        H = HH / cnt
-        # the (joint row, parameter) entries not zero on some run: the channels a link-level
-        # candidate reaches
-        self._regressor = Y
-        support = self._runs.reduce(_regressor_support, combine=np.logical_or)
+        self._regressor = PackedRegressor(Yc, nzr, nzc, n)
+        self._structural = Rm
+
+    def _link_candidates(self, robot: PFVARobot, H: np.ndarray, support: np.ndarray,
+                         add: Any) -> None:
+        """The link-level candidates (inertial groups, payloads) of this run's regressor
+        (:meth:`_link_regressor`); ``H`` (10 n, 10 n) the regressor's second moments over
+        all the runs (for exporting physically consistent link parameters, see
+        consistent_link_parameters), ``support`` (n, 10 n) its entries not zero on some run
+        (the channels a link-level candidate reaches)."""
+        cm, tr = self.run_.cmap, robot.transmission
+        model = robot.model
+        n = robot.n
+        Y, Rm = self._regressor, self._structural
+        links = list(robot.joint_names)
         pi0 = np.concatenate([model.inertias[j].toDynamicParameters() for j in range(1, n + 1)])
 
         def base_cols(cols: np.ndarray) -> np.ndarray:
@@ -518,7 +556,7 @@ class CandidateBuilder(SwitchColumns):
                 return
             step = np.linalg.norm(new - c.extra["com"])
             c.extra["com"] = new
-            self._payload_columns(c)
+            self._update(_with_com, c.key, new)   # each run's columns at the new com
             if step < 1e-6:
                 return
 

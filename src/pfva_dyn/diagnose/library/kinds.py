@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -185,6 +186,7 @@ class Candidate:
         object.__setattr__(self, "channels", np.asarray(ch, dtype=int))
         object.__setattr__(self, "m", int(m))
         self.__dict__.pop("Xc", None)
+        self.__dict__.pop("_width", None)
 
     def block(self, j: int, at: slice = slice(None)) -> np.ndarray:
         """The columns (N, k) on the j-th channel it touches (``channels[j]``), at the
@@ -223,10 +225,27 @@ class Candidate:
         object.__setattr__(self, "channels", ch)
         object.__setattr__(self, "m", int(m))
         self.__dict__.pop("_fac", None)
+        self.__dict__.pop("_width", None)
+
+    def light(self, drop: Sequence[str] = ("placed_on", "D_grid", "Y")) -> Candidate:
+        """A copy without its columns (their width, channels and m kept) and without the
+        sample-length items ``drop`` of its ``extra``: what a caller that solves from the
+        Grams needs of a candidate whose columns stay with their run."""
+        import copy
+
+        out = copy.copy(self)
+        w = self.width
+        for k in ("Xc", "_fac"):
+            out.__dict__.pop(k, None)
+        out.__dict__["_width"] = w
+        out.__dict__["extra"] = {k: v for k, v in self.extra.items() if k not in drop}
+        return out
 
     @property
     def width(self) -> int:
         """Number of columns k (0 without columns)."""
+        if "_width" in self.__dict__:   # (a light copy)
+            return int(self.__dict__["_width"])
         fac = self.__dict__.get("_fac")
         if fac is not None:
             return int(fac[1].size if fac[3] is None else fac[3].shape[1])

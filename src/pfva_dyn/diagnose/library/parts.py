@@ -164,8 +164,8 @@ def _regressor_moments(host: Any, robot: PFVARobot, Ts: Sequence[int]) -> list[A
     """A run's YᵀY of the joint torque regressor (10 n, 10 n) at every ``step``-th sample of
     all the runs' ``Ts`` samples counted from the first run's start, and their number."""
     model, data, n = robot.model, robot.data, robot.n
-    T = int(Ts[host._run_index()])
-    o = int(sum(Ts[: host._run_index()]))
+    T = int(Ts[host._index])
+    o = int(sum(Ts[: host._index]))
     step = max(1, int(sum(Ts)) // 4000)
     rows = np.arange((-o) % step, T, step)
     sub = np.zeros((rows.size, n, 10 * n))
@@ -200,3 +200,16 @@ def _ratio_sums(host: Any, i: int, kv: int, kf: int, g: np.ndarray, offset: floa
     (A,), thm = _ratio_xy(host, i, kv, kf)
     e = thm - host.run_.phi @ g - offset
     return [int(thm.size), A.T @ A, np.array([float(np.sum(e**2)), e.size])]
+
+
+def _with_com(part: Any, key: str, com: np.ndarray) -> Any:
+    """A run's state with the payload ``key``'s columns linearised at the centre of mass
+    ``com``."""
+    import copy
+
+    p = copy.copy(part)
+    c = copy.copy(part.candidates_[key])
+    c.extra = {**c.extra, "com": np.asarray(com, float)}
+    p._payload_columns(c)
+    p.candidates_ = {**part.candidates_, key: c}
+    return p

@@ -3,8 +3,10 @@
 * :mod:`.sources`: ``--data`` arguments to one file per run (:func:`run_files`, folders of
   runs), what each run logs (:func:`runs_logging`), :func:`prepare_runs` (the runs prepared
   where a Dask client sends them), the Dask client of ``--scheduler`` (:func:`dask_client`);
-* :mod:`.shards`: :func:`fit_shards`, several runs diagnosed where they live, one rank per
-  run, the ranks exchanging sums through :mod:`~.selection.comm`.
+* :mod:`.placed`: each run read and prepared where it will live (:func:`place_runs`: in this
+  process, or as a Dask future on the worker that read it);
+* :mod:`.shards`: :func:`fit_shards`, several runs diagnosed where they live: one
+  :class:`~.selection.Identifier` driving reductions of the runs' states.
 """
 
 from .shards import LightRun, fit_shards, watched

@@ -10,7 +10,11 @@
 * :mod:`.residuals`: how a model is judged (:func:`compare`, :func:`whiteness`,
   :func:`residual_diagnostics`: where it fails, in words), and :mod:`.free_run`, the windowed
   free-run comparison;
-* :mod:`.comm`: the sums over several runs, for the ranks of :func:`~.runs.fit_shards`.
+* :mod:`.stats`: the runs as :class:`~.stats.Runs` (in this process, or Dask futures):
+  map, reduce (a left fold in run order) and update of the runs' states, and the statistics
+  built on them (quantiles, least squares, Gram parts);
+* :mod:`.parts`: a run's state in a fit (:func:`~.parts.new_part`) and the per-run parts
+  of the Identifier's work, which it drives from where it is.
 """
 
 from . import evidence, gram, residuals

@@ -25,7 +25,8 @@ from typing import Any
 
 import numpy as np
 
-from .stats import LocalRuns, Runs, lstsq_sets, memo, union_gram
+from .parts import _with_layout
+from .stats import Runs, lstsq_sets, memo, union_gram
 
 #: Bytes of one channel's columns formed at once, by fitting-grid pieces, for its Grams and
 #: cross products (a long run's channel with the link-level candidates has hundreds).
@@ -55,7 +56,7 @@ class GramSolver:
     """Mixin of :class:`~.identify.Identifier`: the stacked columns, Grams and solves, and
     the sums over the runs fitted together (:attr:`_runs`, :mod:`~.stats`)."""
 
-    comm: Any
+    _parts: Runs
     _counts: dict[str, int]
     run_: Any
     candidates_: dict[str, Any]
@@ -92,8 +93,7 @@ class GramSolver:
         self._slices = slices
         self._p = off
         self._touching = touching
-        r0 = run.tau_fit - self._base_fit
-        self._r0 = r0
+        self._update(_with_layout, slices, touching, off, self.w_)   # (and their r0)
         p = off
         self._At, self._bt = np.zeros((p, p)), np.zeros(p)
         self._Ah, self._bh = np.zeros((p, p)), np.zeros(p)
@@ -437,13 +437,9 @@ class GramSolver:
     # ------------------------------------------------------------------ sums over the runs
     @property
     def _runs(self) -> Runs:
-        """This run among the runs fitted together, as :class:`~.stats.Runs` (its state:
-        this Identifier); one run: :class:`~.stats.LocalRuns`."""
-        if self.comm is None:   # (the ranks' comm: transitional)
-            return LocalRuns([self])
-        from .comm import CommRuns
-
-        return CommRuns(self.comm, self)
+        """The runs fitted together, each run's state where it lives (:mod:`~.parts`); one
+        run: the only one of a :class:`~.stats.LocalRuns`."""
+        return self._parts
 
     def _reduce(self, fn: Any, *args: Any, combine: Any = None) -> Any:
         """``fn(state, *args)`` of every run's state, summed over the runs (or combined by
@@ -451,6 +447,21 @@ class GramSolver:
         if combine is None:
             return self._runs.reduce(fn, *args)
         return self._runs.reduce(fn, *args, combine=combine)
+
+    def _update(self, fn: Any, *args: Any) -> None:
+        """Every run's state becomes ``fn(state, *args)`` (:meth:`~.stats.Runs.update`); what
+        was kept of the old states (:meth:`_kept`) is let go."""
+        self._runs.update(fn, *args)
+        self.__dict__.pop("_kept_views", None)
+
+    def _kept(self, key: Any, make: Any) -> Any:
+        """``make()`` (something brought here from the runs' states), kept until the states
+        change (:meth:`_update`): what the caller reads once the runs are gone (a Dask
+        client closed after :func:`~.runs.shards.fit_shards`)."""
+        box = self.__dict__.setdefault("_kept_views", {})
+        if key not in box:
+            box[key] = make()
+        return box[key]
 
     def _memo(self, slot: str, token: Any, make: Any) -> Any:
         """``make()`` of this run, kept in ``slot`` while ``token`` asks again
@@ -466,10 +477,6 @@ class GramSolver:
         """Least squares of the runs' ``(Xs, y) = fn(state, *args)`` stacked
         (:func:`~.stats.lstsq_sets`)."""
         return lstsq_sets(self._runs, fn, *args, sse=sse)
-
-    def _run_index(self) -> int:
-        """This run's place among the runs (0 for one run)."""
-        return int(getattr(self._runs, "index", 0))
 
     def _collinear_with(self, key: str, others: Sequence[str]) -> list[str]:
         """Added groups whose columns explain ≥ 99 % of the candidate's columns (train)."""

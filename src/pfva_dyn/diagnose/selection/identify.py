@@ -87,30 +87,42 @@ from ...model.effects import RatioError
 from ..library.candidates import CandidateBuilder
 from ..library.kinds import KINDS
 from ..library.modelspec import ModelSpec, _apply_ratio, apply_effects, save_model
-from ..library.parts import _angle_extremes, _speeds
-from ..long.scratch import release, rows_product, take
+from ..library.parts import (
+    _angle_extremes,
+    _regressor_moments,
+    _regressor_support,
+    _samples,
+    _speeds,
+)
+from ..long.scratch import release, take
 from ..states.noise import (
     bias,
-    noise_floor,
-    pool_floors,
-    rows_floor,
-    run_rows_floor,
     verdict,
 )
 from ..states.preparation import PreparedRun
 from .evidence import enough_samples
 from .gram import GramSolver
 from .parts import (
+    _alive,
+    _base_of,
+    _build_finish,
+    _build_start,
     _counts,
-    _held_floor_squares,
+    _effect_squares,
+    _light_candidates,
     _moved,
-    _own_floor,
+    _pending_light,
+    _prediction,
+    _rows_floor_of,
     _rung_part,
-    _train_torque_sums,
+    _with_placement,
+    fit_spread,
+    new_part,
+    run_floors,
 )
 from .ranking import Ranking
 from .residuals import compare, residual_diagnostics, whiteness_all
-from .stats import fold, quantiles
+from .stats import LocalRuns, Runs, fold, quantiles
 
 #: Channel weightings of :class:`Identifier`.
 WEIGHTINGS: tuple[str, ...] = ("noise", "none", "fit")
@@ -174,9 +186,6 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         default from a memory budget, 0: the whole run at once). The result does not depend
         on it (to rounding). ``chunk_progress(done, total)``, if set, is called per chunk;
         ``stage_progress(text)``, if set, as each channel's candidate columns are started.
-    comm : Comm, optional
-        The communicator of a rank of several runs in lockstep (:mod:`~.comm`,
-        :mod:`~.shards`; transitional); default one run, no communicator.
 
     Attributes (after :meth:`fit`)
     ------------------------------
@@ -208,7 +217,7 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
                  stribeck_delta: float = 2.0, payload_frames: Sequence[str] | None = None,
                  stop_when_white: bool = True, efficiency: str = "lossless",
                  alpha: float = 1e-3, floor_tolerance: float = 1.2,
-                 chunk: int | None = None, comm: Any = None) -> None:
+                 chunk: int | None = None) -> None:
         bad = [k for k in kinds if k not in KINDS]
         if bad:
             raise ValueError(f"unknown candidate kind(s) {bad}; kinds are {list(KINDS)}")
@@ -244,17 +253,14 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         self.stop_when_white = bool(stop_when_white)
         self.efficiency = efficiency
         self.chunk = chunk
-        self.comm = comm
 
     # ------------------------------------------------------------------ building
     def fit(self, run: PreparedRun) -> Identifier:
         """Compute the baseline, its diagnostics, the candidate library and the ranking.
 
-        With a :attr:`comm` of several ranks (:mod:`~.shards`), ``run`` is this rank's run,
-        and every sum over samples is taken over every rank's run; the baseline's
-        diagnostics (:attr:`baseline_`, :attr:`diagnostics_`, the ranking's evidence) are
-        then left to the caller, who has the residuals of all runs
-        (:func:`~.shards.fit_shards`)."""
+        The run is the one-run case of several (:func:`~.runs.shards.fit_shards`): its
+        state (its columns, its residuals) is kept as the only one of a
+        :class:`~.stats.LocalRuns`, and every sum over samples is a reduction of it."""
         if not isinstance(run, PreparedRun):
             got = ("is a Measurement" if isinstance(run, Measurement) else
                    f"= {run!r:.60} ({type(run).__name__})")
@@ -268,51 +274,39 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
                              f"inputs); expected a run of {self.robot.name} ({len(names)} "
                              f"inputs: {list(names)[:8]}): prepare(measurement, robot) with "
                              "the Identifier's robot")
-        self.run_ = run
+        return self._fit_parts(LocalRuns([new_part(self, run, 0)]), run)
+
+    def _fit_parts(self, parts: Runs, joined: PreparedRun) -> Identifier:
+        """:meth:`fit` on the runs ``parts`` (each run's state, :func:`~.parts.new_part`, in
+        this process or on a Dask cluster): every sum over samples is a reduction of the
+        runs' parts; ``joined`` is the run, or the runs' fitting grids one after the other
+        (:class:`~.runs.shards.LightRun`), that the baseline is diagnosed on."""
+        self._parts = parts
+        self.run_ = joined
         self.base_robot_ = self.robot
         self.ratios_: list[RatioError] = []
-        y = run.tau_fit
-        several = len(self._runs) > 1
-        nt, nh, nn = self._runs.reduce(_counts)
-        enough_samples(run, nt, nh)
+        nt, nh, nn = self._reduce(_counts)
+        enough_samples(joined, nt, nh)
         self._counts = {"train": int(nt), "held": int(nh), "all": int(nn)}
-        if not several:   # (runs prepared together: their segments' floors pooled)
-            self.noise_floor_ = noise_floor(run, self.robot)
-            self._fl_rows = rows_floor(self.noise_floor_, run)  # (N, m_c): per segment
-        else:   # each run its own floor, pooled over the runs
-            owns = self._runs.map(_own_floor, self.robot)
-            self.noise_floor_ = pool_floors(owns)
-            self._fl_rows = run_rows_floor(self.noise_floor_, owns[self._run_index()])
-        fl = self.noise_floor_["values"]
-        self._fl = fl
-        flh = self._fl_rows[run.held]   # the held-out rows' floor (pooled over runs)
-        if not several:
-            self._fl_held = (fl if flh.size == 0 else flh[0] if np.all(flh == flh[0])
-                             else np.sqrt(np.mean(flh**2, axis=0)))
-        else:
-            s2 = self._runs.reduce(_held_floor_squares)
-            self._fl_held = fl if nh == 0 else np.sqrt(s2 / nh)
+        self.noise_floor_, self._fl_held = run_floors(parts, self.robot, int(nh))
+        self._fl = fl = self.noise_floor_["values"]
+        self._fl_rows = np.concatenate(parts.map(_rows_floor_of))   # (N, m_c): per run
         if self.weighting == "noise":
             w = 1.0 / fl
         elif self.weighting == "fit":
-            if not several:
-                sd = np.std(y[run.train], axis=0)
-            else:
-                s1, s2 = self._runs.reduce(_train_torque_sums)
-                sd = np.sqrt(np.maximum(s2 / max(nt, 1) - (s1 / max(nt, 1)) ** 2, 0.0))
+            sd = fit_spread(parts, int(nt))
             w = 1.0 / np.where(sd > 0, sd, 1.0)
         else:
-            w = np.ones(y.shape[1])
+            w = np.ones(len(joined.channels))
         self.w_ = w
         self._build(self.robot)
         self.added_: list[str] = []
         self.fit_ = self._solve([])
         self.rungs_ = [self._rung(None, None)]
-        if not several:
-            self._diagnose_baseline(run, self._base_fit)
+        self._diagnose_baseline(joined, np.concatenate(parts.map(_base_of)))
         self.ranking_ = self.rank()
         self.initial_ranking_ = list(self.ranking_)
-        release(run)
+        release(joined)
         return self
 
     def _diagnose_baseline(self, run: PreparedRun, base_fit: np.ndarray) -> None:
@@ -344,30 +338,41 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         return self.rungs_[-1]["verdict"]["text"]
 
     def _build(self, robot: PFVARobot) -> None:
-        """Baseline prediction and all candidate columns for a robot model.
+        """Baseline prediction and all candidate columns for a robot model, on every run.
 
-        Nothing of run length is formed at the full rate but the transmitted joint torques of
-        the efficiency candidates (T, n; in the run's scratch files when it is spilled): the
-        joint states, the baseline torques and every column are computed in time chunks and
-        kept on the fitting grid only."""
-        run = self.run_
+        Each run builds its baseline and the columns of its candidates where it lives
+        (:meth:`_library_start`, :meth:`_library_finish`), on its fitting grid only: nothing
+        of run length is formed at the full rate but the transmitted joint torques of the
+        efficiency candidates (T, n; in the run's scratch files when it is spilled), the
+        joint states, the baseline torques and every column are computed in time chunks.
+        What the library needs of all the runs is reduced in between: each input angle's
+        span (ripple), its speed's 99 % quantile (Stribeck), the regressor's moments and
+        support, the switches' placements (:meth:`_switching`), the encoders' fits (ratio).
+        """
         self.cur_robot_ = robot
-        self._t_input: dict[int, np.ndarray] = {}   # the efficiency candidates' input torques
-        cm = run.cmap
-        T = self._states()[0].shape[0]
-        joint_states = self._joint_states(robot)
-        trq = self._transmitted(robot) if "efficiency" in self.kinds else None
-        # what the channels' candidates need of all the runs, every channel at once: the span
-        # of each input's angle (ripple) and the 99 % quantile of its speed (Stribeck)
-        if "position_ripple" in self.kinds:
-            self._spans = np.sum(self._runs.reduce(_angle_extremes, combine=np.maximum), axis=1)
-        if "stribeck" in self.kinds:
-            self._vmax = [x or 1.0 for x in quantiles(self._runs, _speeds, 0.99)]
-        self._base_fit = self._grid_chunks(   # (a spilled run's in a file)
-            lambda a, b: cm.to_channels(self._base_inputs(robot, slice(a, b))), T,
-            progress=False, store=self._fit_scratch())
-        self.candidates_ = self._library(robot, joint_states, trq)
-        del trq   # full-rate temporary: only the fitting grid is kept
+        kinds = self.kinds
+        alive = self._reduce(_alive, combine=np.logical_or)
+        spans = None
+        if "position_ripple" in kinds:
+            spans = np.sum(self._reduce(_angle_extremes, combine=np.maximum), axis=1)
+        if "stribeck" in kinds:
+            self._vmax = [x or 1.0 for x in quantiles(self._parts, _speeds, 0.99)]
+        self._update(_build_start, robot, alive, spans)
+        link = None
+        if "inertial" in kinds or "payload" in kinds:
+            stage = getattr(self, "stage_progress", None)
+            if stage is not None:
+                stage("candidate columns: the joint torque regressor (inertial, payload)")
+            # the regressor's second moments at every 1/4000 of all runs' samples (counted
+            # from the first run's start), and its entries not zero on some run
+            HH, cnt = self._reduce(_regressor_moments, robot, self._parts.map(_samples))
+            link = (HH / cnt, self._reduce(_regressor_support, combine=np.logical_or))
+        placements = self._switching(self._parts.map(_pending_light)[0])
+        ratios: list[Any] = []
+        if "ratio" in kinds:
+            self._ratio_candidates(robot, ratios.append)
+        self._update(_build_finish, robot, placements, link, ratios)
+        self.candidates_ = self._parts.map(_light_candidates)[0]
         self._assemble()
         pays = [c for c in self.candidates_.values() if c.kind == "payload"]
         if pays:
@@ -508,22 +513,10 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         k = c.extra["channel"]
         f = self._solve([o for o in others if o != key], full=False)
         rfit = (tuple(f.keys), f.theta)
-        if c.extra.get("placed_on") is not None:
-            (a, n), = self._reduce(_moved, key, k, rfit)
-            if math.sqrt(float(a / n) if n else math.nan) < 0.1 * self._fl[k]:
-                return
-        if c.kind == "stribeck":
-            self._stribeck_columns(c, rfit)
-        elif c.kind == "coulomb":
-            self._coulomb_columns(c, rfit)
-        else:
-            if k not in self._t_input:   # its input's transmitted torque (T,), kept
-                rob = self.cur_robot_
-                self._t_input[k] = rows_product(
-                    self._transmitted(rob), rob.transmission.G[:, self.run_.cmap.index[k]],
-                    self._fit_scratch())
-            self._efficiency_columns(c, rfit)
-        release(self.run_)
+        (a, n), = self._reduce(_moved, key, k, rfit)
+        if math.sqrt(float(a / n) if n else math.nan) < 0.1 * self._fl[k]:
+            return
+        self._update(_with_placement, key, self._placement(c, rfit))
         self._assemble(channels=[k])
 
     def _backfit(self, new: str | None = None) -> None:
@@ -560,7 +553,6 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         self._fitted("add")
         if kind not in KINDS:
             raise ValueError(f"Identifier.add: kind = {kind!r}; expected one of {list(KINDS)}")
-        self._check_columns()
         cands = [c for c in self.candidates_.values()
                  if c.kind == kind and c.joint == joint
                  and (c.public_input() == input or c.input == input)]
@@ -726,6 +718,20 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         return out
 
     @property
+    def effect_rms_(self) -> dict[str, np.ndarray]:
+        """{key: (m,) RMS [channel units] over every run's fitting grid of what each added
+        effect (with its fitted parameters) changes on each channel}."""
+        self._fitted("effect_rms_")
+        effects = [(fe["key"], fe["theta"]) for fe in self.fitted_effects()
+                   if fe["key"] in self._slices]
+        if not effects:
+            return {}
+        n = max(self._counts["all"], 1)
+        return self._kept(("effects", tuple(k for k, _ in effects),
+                           b"".join(th.tobytes() for _, th in effects)), lambda: {
+            k: np.sqrt(v / n) for k, v in self._reduce(_effect_squares, effects).items()})
+
+    @property
     def model_(self) -> ModelSpec:
         """The fitted model: the robot with every added effect (physically clipped)."""
         objs: list[Any] = []
@@ -748,10 +754,9 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         """
         self._fitted("predict")
         if run is None or run is self.run_:
-            if hasattr(self, "_pred_light"):   # fitted on ranks: their predictions
-                return self._pred_light
             f = self.fit_
-            return self._base_fit + self._columns_times(f.keys, f.theta)
+            return self._kept(("predict", tuple(f.keys), f.theta.tobytes()), lambda: (
+                np.concatenate(self._parts.map(_prediction, f.keys, f.theta))))
         return self.model_.predict(run)
 
     def score(self, run: PreparedRun | None = None) -> dict[str, Any]:

@@ -69,13 +69,12 @@ class Ranking:
             ``cond``, ``evidence``.
         """
         self._fitted("rank")
-        self._check_columns()
         added = list(self.added_ if added is None else added)
         cur = self._solve(added, full=False)
         self._fits: dict[str, _Fit] = {"": cur}
-        if len(self._runs) > 1:   # several runs: the candidates' inflations a few at a time
-            self._fetch_inflations([added + [k] for k, c in self.candidates_.items()
-                                    if k not in added and not c.structural])
+        # the candidates' training-residual inflations, a few fits per reduction
+        self._fetch_inflations([added + [k] for k, c in self.candidates_.items()
+                                if k not in added and not c.structural])
         out = []
         for key, c in self.candidates_.items():
             if key in added:
@@ -110,13 +109,6 @@ class Ranking:
                         "evidence": self._evidence(c)})
         out.sort(key=lambda d: -d["explained"])
         return self._parsimony(out)
-
-    def _check_columns(self) -> None:
-        if hasattr(self, "_pred_light"):
-            raise RuntimeError(
-                "this Identifier was fitted on the ranks of several runs (fit_shards): their "
-                "candidate columns stayed with the ranks, so it cannot rank or add effects; "
-                "pass ladder=True (or the options) to fit_shards")
 
     def _significance(self, f0: _Fit, f1: _Fit, k: int) -> dict[str, Any]:
         run = self.run_
