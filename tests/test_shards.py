@@ -126,3 +126,48 @@ def test_a_failing_run_names_its_run(robot, five):
     broken = Measurement(bad.t, cols, dict(bad.meta))
     with pytest.raises(Exception, match="run 3 of 5"):
         fit_shards([five[0], five[1], broken, five[3], five[4]], robot)
+
+
+def test_a_worker_lost_in_the_ladder_is_replaced_and_the_fit_is_the_same(robot, five):
+    """The runs' states are futures on the workers: a worker killed (SIGKILL) after the runs
+    are prepared and the first rung is climbed is replaced, its runs are recomputed from
+    their lineage (read, prepared, every state change since), and the diagnosis is the one
+    without the kill, bit for bit."""
+    import os
+    import signal
+    import time
+
+    distributed = pytest.importorskip("distributed")
+    a = fit_shards(five[:4], robot, validation=five[4:], ladder=True)
+    killed = []
+    with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
+                                  dashboard_address=None) as cl, distributed.Client(cl) as c:
+
+        def progress(line: str) -> None:   # (on the client's thread, inside the ladder)
+            if killed or ": ladder: 1 rung(s)" not in line:
+                return
+            info = c.scheduler_info()["workers"]
+            held = c.has_what()
+            victim = max(info, key=lambda w: len(held.get(w, ())))   # holds some runs
+            pid = c.run(os.getpid, workers=[victim])[victim]
+            os.kill(pid, signal.SIGKILL)
+            t0 = time.monotonic()
+            while victim in c.scheduler_info()["workers"]:
+                assert time.monotonic() - t0 < 120, "the killed worker did not leave"
+                time.sleep(0.1)
+            killed.append((victim, len(held.get(victim, ()))))
+
+        b = fit_shards(five[:4], robot, validation=five[4:], ladder=True, client=c,
+                       progress=progress)
+        assert killed and killed[0][1] > 0   # a worker holding runs died in the ladder
+        assert killed[0][0] not in c.scheduler_info()["workers"]
+    assert len(b.rungs_) >= 3   # the ladder went on after the kill
+    assert [g["added"] for g in b.rungs_] == [g["added"] for g in a.rungs_]
+    np.testing.assert_array_equal(b.fit_.theta, a.fit_.theta)
+    np.testing.assert_array_equal(b.fit_.sd, a.fit_.sd)
+    np.testing.assert_array_equal([g["rms_total_heldout"] for g in b.rungs_],
+                                  [g["rms_total_heldout"] for g in a.rungs_])
+    assert [d["explained"] for d in b.ranking_] == [d["explained"] for d in a.ranking_]
+    np.testing.assert_array_equal(b.residual(), a.residual())   # (kept: the client is closed)
+    for k, v in a.effect_rms_.items():
+        np.testing.assert_array_equal(b.effect_rms_[k], v)
