@@ -19,10 +19,11 @@ have no residual channel). ``--map`` is a column-map file or ``panda_gaz2019``.
 
 Several ``--data`` runs (or a folder of runs: a folder given without ``--map``, every
 ``.csv``/``.parquet``/``.pq`` file in it one run; with ``--map`` a folder is one measurement)
-are fitted together, each run a rank that prepares and keeps its own data, the ranks
-exchanging only sums (:mod:`pfva_dyn.diagnose.runs.shards`); ``--validate`` holds out one or
-several runs whole. ``--scheduler`` (``local:N`` or a Dask address) runs the ranks on Dask
-workers, one run too: this process then holds only the fitting-grid residuals.
+are fitted together, each run prepared and kept where it lives, the fit reducing only the
+runs' sums (:mod:`pfva_dyn.diagnose.runs.shards`); ``--validate`` holds out one or several
+runs whole. ``--scheduler`` (``local:N`` or a Dask address) keeps the runs on Dask workers
+(a lost worker's runs are recomputed), one run too: this process then holds only the
+fitting-grid residuals.
 
 Every output is checked for writability before any work and written atomically; one failing
 output does not prevent the others (the JSON records what failed and why). Ctrl-C exits with
@@ -635,8 +636,8 @@ def _run(args: argparse.Namespace) -> int:
     if nrun > 1 or client is not None:   # one rank per run (threads, or Dask tasks)
         from ..diagnose.runs import fit_shards
 
-        prog(f"preparing and fitting {nrun} run" + ("s, one rank each" if nrun > 1 else
-             ", as one rank") + (f", on {args.scheduler}" if client is not None else " (threads)")
+        prog(f"preparing and fitting {nrun} run" + ("s, each where it lives" if nrun > 1 else
+             "") + (f", on {args.scheduler}" if client is not None else " (in this process)")
              + (", then the ladder" if args.ladder > 0 else ""))
         first = reader(files[0], parsed["window"], "--data")   # read again by its rank
         del meas

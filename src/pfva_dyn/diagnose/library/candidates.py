@@ -166,7 +166,7 @@ class CandidateBuilder(SwitchColumns):
                 kv, kf = cm.channel_of(j, "va"), cm.channel_of(j, "fa")
                 vv = self._grid(dphi[:, cm.index[kv]])
                 vf = self._grid(dphi[:, cm.index[kf]])
-                # on the two channels, whatever the data (every rank the same channels)
+                # on the two channels, whatever the data (every run the same channels)
                 lo, hi = sorted((kv, kf))
                 X = np.zeros((N, 2, 3))
                 X[:, int(kv == hi), 0], X[:, int(kv == hi), 1] = vv, vf
@@ -250,7 +250,7 @@ class CandidateBuilder(SwitchColumns):
             return [(c.key, self._placement(c, rfit)) for c in want.get(k, [])]
 
         out: dict[str, tuple[Any, ...]] = {}
-        nth = max(1, min(CHANNEL_THREADS, m))
+        nth = max(1, min(getattr(self._runs, "drivers", CHANNEL_THREADS), m))
         with threadpool_limits(limits=max(1, _cores() // nth), user_api="blas"), \
                 ThreadPoolExecutor(nth) as ex:
             for got in ex.map(channel, range(m)):
@@ -626,7 +626,7 @@ class CandidateBuilder(SwitchColumns):
     def _evidence(self, c: Candidate) -> str:
         """Evidence sentence: the generic signature plus the diagnostic value that shows it."""
         ev = _EVIDENCE[c.kind]
-        if not hasattr(self, "diagnostics_"):   # ranks of several runs: the caller's words
+        if not hasattr(self, "diagnostics_"):   # (before the baseline is diagnosed)
             return ev
         d = self.diagnostics_["channels"]
         cm = self.run_.cmap

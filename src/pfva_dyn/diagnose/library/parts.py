@@ -64,7 +64,7 @@ def _stribeck_gradient(host: Any, key: str, keys: Sequence[str], th: np.ndarray
     run = host.run_
     k = int(c.extra["channel"])
     vs, dl = float(c.extra["vs"]), float(c.extra["delta"])
-    cached = c.extra.get("D_grid")   # the derivative columns at this vs (rank after rank)
+    cached = c.extra.get("D_grid")   # the derivative columns at this vs (rung after rung)
     if cached is not None and cached[0] == (vs, dl):
         D = cached[1]
     else:

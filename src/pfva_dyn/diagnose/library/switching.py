@@ -35,7 +35,7 @@ class SwitchColumns:
         run, so that its held-out figures are those of the saved model."""
         run = self.run_
         start = T
-        if (run.meta.get("split") or {}).get("role") == "validation":   # a rank's (shards)
+        if (run.meta.get("split") or {}).get("role") == "validation":   # (of several runs)
             start = 0
         iv = (run.meta.get("split") or {}).get("validation_segment")
         if iv is not None and len(run.segments) > iv:

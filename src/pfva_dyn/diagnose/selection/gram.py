@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from .parts import _with_layout
-from .stats import Runs, lstsq_sets, memo, union_gram
+from .stats import Runs, inflations, lstsq_sets, memo, union_gram
 
 #: Bytes of one channel's columns formed at once, by fitting-grid pieces, for its Grams and
 #: cross products (a long run's channel with the link-level candidates has hundreds).
@@ -263,27 +263,10 @@ class GramSolver:
                 out[i, k] = max(c - 2.0 * tk @ g + tk @ G @ tk, 0.0)
         return out[0], out[1]
 
-    @staticmethod
-    def _inflation(r: np.ndarray, lags: int = 50) -> float:
-        """Variance inflation 1 + 2 Σ ρ_l of an autocorrelated residual (≥ 1)."""
-        if r.size < 4:
-            return 1.0
-        x = r - r.mean()
-        d = float(x @ x)
-        if d == 0:
-            return 1.0
-        s = 0.0
-        for k in range(1, min(lags, x.size - 1)):
-            rho = float(x[:-k] @ x[k:]) / d
-            if rho <= 0.05:
-                break
-            s += rho
-        return 1.0 + 2.0 * s
-
     def _train_inflation(self, keys: Sequence[str], theta: np.ndarray,
                          channels: Sequence[int]) -> dict[int, float]:
         """{channel: the variance inflation of the autocorrelation of its training residual
-        after the fit ``theta`` of ``keys``} (:meth:`_inflation`)."""
+        after the fit ``theta`` of ``keys``} (:func:`~.stats.inflation`)."""
         memo = getattr(self, "_nu_memo", {})
         got = [memo.get((tuple(keys), int(k))) for k in channels]
         if all(g is not None and np.array_equal(g[0], theta) for g in got):
@@ -293,8 +276,8 @@ class GramSolver:
 
     def _fetch_inflations(self, keysets: Sequence[Sequence[str]], group: int = 16) -> None:
         """The training-residual inflations of the fits of every key set in ``keysets``, on
-        the channels each touches, fetched from the ranks ``group`` fits per exchange (one
-        exchange per fit otherwise) and kept for :meth:`_train_inflation` with the fit's θ
+        the channels each touches, reduced over the runs ``group`` fits at a time (one
+        reduction per fit otherwise) and kept for :meth:`_train_inflation` with the fit's θ
         (the same numbers: each residual's own inflation)."""
         memo: dict[tuple[tuple[str, ...], int], tuple[np.ndarray, float]] = {}
         self._nu_memo = memo
@@ -314,48 +297,14 @@ class GramSolver:
     def _inflations(self, *, fits: Sequence[tuple[tuple[str, ...], np.ndarray, Sequence[int]]]
                     | None = None, part: Any = None, arg: Any = None, lags: int = 50
                     ) -> list[float]:
-        """:meth:`_inflation` of each residual over every run's samples (each run's is one
+        """:func:`~.stats.inflation` of each residual over every run's samples (each run's is one
         residual: lag products are summed within the runs, with the mean of all of them):
         of the training residuals on the channels of each fit of ``fits`` ((keys, θ,
         channels)), or of the residuals ``part(state, arg)`` (a list), computed from each
         run's state."""
         if fits is not None:
             part, arg = _fit_residuals, fits
-        if len(self._runs) == 1:   # its own autocorrelation, at once
-            return [self._inflation(r, lags) for r in self._runs.map(part, arg)[0]]
-        # one exchange per block of lags: the raw lag products and the sums their centring
-        # needs (Σ (x_t − μ)(x_t+k − μ) = Σ x_t x_t+k − μ (A_k + B_k) + n_k μ², A_k and B_k
-        # the sums of the first and the last n_k = n − k samples), the mean with the first
-        k0, block = 1, 8   # (the sum stops at the first ρ ≤ 0.05)
-        first = self._runs.reduce(_lags_first, part, arg, k0, block)
-        n = [float(f[1]) for f in first]
-        mu = [float(f[0]) / m if m else 0.0 for f, m in zip(first, n)]
-        c0 = [float(f[2]) - m * u * u for f, m, u in zip(first, n, mu)]
-        Ls = [max(1, min(lags, int(m) - 1)) for m in n]
-        live = [m >= 4 and d > 0 for m, d in zip(n, c0)]
-        acc = [0.0] * len(first)
-        sums = [f[3:] for f in first]
-        while True:
-            for i, cs in enumerate(sums):
-                if not live[i]:
-                    continue
-                for j in range(block):
-                    k = k0 + j
-                    if k >= Ls[i]:
-                        live[i] = False
-                        break
-                    p, A, B, nk = cs[4 * j: 4 * j + 4]
-                    rho = (float(p) - mu[i] * (float(A) + float(B)) + float(nk) * mu[i] ** 2) \
-                        / c0[i]
-                    if rho <= 0.05:
-                        live[i] = False
-                        break
-                    acc[i] += rho
-            k0 += block
-            if not any(live):
-                break
-            sums = self._runs.reduce(_lags_block, part, arg, live, k0, block)
-        return [1.0 + 2.0 * a for a in acc]
+        return inflations(self._runs, part, arg, lags)
 
     def _meat(self, keys: Sequence[str], idx: np.ndarray, theta: np.ndarray,
               var: np.ndarray) -> np.ndarray:
@@ -564,31 +513,6 @@ def _fit_residuals(ident: Any, fits: Sequence[tuple[tuple[str, ...], np.ndarray,
         r = ident._columns_times(keys, theta, channels=channels)
         out += [ident._r0[tr, k] - r[tr, k] for k in channels]
     return out
-
-
-def _raw_lags(x: np.ndarray, ks: range) -> np.ndarray:
-    """(Σ x_t x_t+k, the sums of the first and the last n − k samples, n − k) per lag k."""
-    out = []
-    for k in ks:
-        if k < x.size:
-            out += [float(x[: x.size - k] @ x[k:]), float(x[: x.size - k].sum()),
-                    float(x[k:].sum()), float(x.size - k)]
-        else:
-            out += [0.0, 0.0, 0.0, 0.0]
-    return np.array(out)
-
-
-def _lags_first(state: Any, part: Any, arg: Any, k0: int, block: int) -> list[np.ndarray]:
-    """A run's residuals' sums, sizes, sums of squares and first block of lags."""
-    return [np.concatenate([[float(r.sum()), float(r.size), float(r @ r)],
-                            _raw_lags(r, range(k0, k0 + block))]) for r in part(state, arg)]
-
-
-def _lags_block(state: Any, part: Any, arg: Any, live: Sequence[bool], k0: int,
-                block: int) -> list[np.ndarray]:
-    """A run's residuals' next block of lags (zeros for those done)."""
-    return [_raw_lags(r, range(k0, k0 + block)) if ok else np.zeros(4 * block)
-            for r, ok in zip(part(state, arg), live, strict=True)]
 
 
 def _baseline_sums(ident: Any, fl: np.ndarray, fl_held: np.ndarray) -> list[Any]:

@@ -88,7 +88,7 @@ def _with_placement(part: Any, key: str, placement: tuple[Any, ...]) -> Any:
     """A run's state with the switch of ``key`` placed again (its new columns)."""
     p = _copy(part)
     p.candidates_ = dict(part.candidates_)
-    p.candidates_[key] = part._placed(part.candidates_[key], placement)
+    p.candidates_[key] = p._placed(part.candidates_[key], placement)
     return p
 
 

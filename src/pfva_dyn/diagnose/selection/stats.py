@@ -5,7 +5,7 @@ sums of squares, counts, lag products, the top order statistics of a quantile. E
 (or a merge) of per-run parts, computed where the run lives and combined in run order
 (:func:`fold`, ``((p0 ∘ p1) ∘ p2) ∘ ...``), so that the result does not depend on where or in
 which order the parts were computed. (A left fold, not a pairwise tree: the same sums, bit
-for bit, as the ranks' exchanges it replaces; the Stribeck velocity's grid solves normal
+for bit, as the lockstep exchanges it replaced; the Stribeck velocity's grid solves normal
 equations ill-conditioned enough that a tree's other order of four runs' sums moved its
 velocity and its fit's conditioning by 1e-10 relative.)
 
@@ -13,11 +13,10 @@ velocity and its fit's conditioning by 1e-10 relative.)
 
 * :class:`LocalRuns`: the runs' states in this process (one run: the one-run case; no Dask);
 * :class:`DaskRuns`: the runs' states as Dask futures kept on the workers; each part is a
-  task on its run's future, the fold is a chain of tasks combining two parts
-  (``client.submit``), driven from the client. A state that changes (a fitted column
-  updated) is a new future computed from the old one (:meth:`Runs.update`), so that a
-  worker lost in the middle of a fit is replaced and its runs are recomputed from their
-  lineage.
+  task on its run's future, the parts (small) are gathered and folded on the client. A
+  state that changes (a fitted column updated) is a new future computed from the old one
+  (:meth:`Runs.update`), so that a worker lost in the middle of a fit is replaced and its
+  runs are recomputed from their lineage.
 
 Both backends fold alike, so they give the same numbers, bit for bit.
 """
@@ -33,7 +32,7 @@ import numpy as np
 
 __all__ = ["Runs", "LocalRuns", "DaskRuns", "fold", "add", "merge", "any_of", "quantile",
            "quantiles", "span", "lstsq", "lstsq_sets", "gram_parts", "union_gram", "top_count",
-           "from_top", "scaled_solve", "memo"]
+           "from_top", "scaled_solve", "memo", "inflation", "inflations"]
 
 
 def add(a: Any, b: Any) -> Any:
@@ -76,8 +75,11 @@ class Runs:
     """Several runs' states, and the statistics of them.
 
     ``fn(state, *args)`` is called once per run, where the run lives; ``args`` are sent to
-    every run (small: parameters, a θ, the keys of a fit).
+    every run (small: parameters, a θ, the keys of a fit). :attr:`drivers`: how many
+    independent chains of reductions (the channels' searches) are best driven at once.
     """
+
+    drivers: int = 2
 
     def __len__(self) -> int:
         raise NotImplementedError
@@ -129,6 +131,9 @@ class DaskRuns(Runs):
         where it lives.
     """
 
+    #: (a reduction's time is mostly its round trip: the channels' searches side by side)
+    drivers = 8
+
     def __init__(self, client: Any, futures: Sequence[Any]) -> None:
         self.client = client
         self.futures = list(futures)
@@ -144,11 +149,10 @@ class DaskRuns(Runs):
 
     def reduce(self, fn: Callable[..., Any], *args: Any,
                combine: Callable[[Any, Any], Any] = add) -> Any:
-        xs = self._parts(fn, args)
-        acc = xs[0]
-        for x in xs[1:]:   # as fold(): the same numbers as LocalRuns
-            acc = self.client.submit(combine, acc, x, pure=False)
-        return acc.result()
+        # the parts (small: sums, Grams) computed where the runs live and folded here, in
+        # run order as fold(): the same numbers as LocalRuns, in one round trip (a chain of
+        # combining tasks took one scheduler round trip per run)
+        return fold(self.map(fn, *args), combine)
 
     def update(self, fn: Callable[..., Any], *args: Any) -> None:
         self.futures = self._parts(fn, args)
@@ -263,7 +267,7 @@ def _sets(state: Any, fn: Callable[..., Any], args: tuple[Any, ...], token: str 
     ``token`` None, not kept)."""
     if token is None:
         return fn(state, *args)
-    return memo(state, "lstsq", token, lambda: fn(state, *args))
+    return memo(state, f"lstsq{token}", token, lambda: fn(state, *args))
 
 
 def _normals(state: Any, fn: Callable[..., Any], args: tuple[Any, ...], token: str | None
@@ -283,7 +287,7 @@ def _sses(state: Any, fn: Callable[..., Any], args: tuple[Any, ...], token: str,
     Xs, y = _sets(state, fn, args, token)
     box = getattr(state, "__dict__", None)
     if box is not None:
-        box["_memo_lstsq"] = None   # (the last pass: let go of the columns)
+        box.pop(f"_memo_lstsq{token}", None)   # (the last pass: let go of the columns)
     out = []
     for X, th in zip(Xs, ths, strict=True):
         e = y - X @ th
@@ -338,3 +342,87 @@ def union_gram(a: tuple[Any, ...], b: tuple[Any, ...]) -> tuple[Any, ...]:
         G[np.ix_(pos, pos)] += part[1]
         g[pos] += part[2]
     return nz, G, g, a[3] + b[3]
+
+
+def inflation(r: np.ndarray, lags: int = 50) -> float:
+    """Variance inflation 1 + 2 Σ ρ_l of an autocorrelated residual (≥ 1)."""
+    if r.size < 4:
+        return 1.0
+    x = r - r.mean()
+    d = float(x @ x)
+    if d == 0:
+        return 1.0
+    s = 0.0
+    for k in range(1, min(lags, x.size - 1)):
+        rho = float(x[:-k] @ x[k:]) / d
+        if rho <= 0.05:
+            break
+        s += rho
+    return 1.0 + 2.0 * s
+
+
+def inflations(runs: Runs, part: Callable[..., Any], arg: Any, lags: int = 50) -> list[float]:
+    """:func:`inflation` of each of the runs' residuals ``part(state, arg)`` (a list, the same
+    number on every run) over every run's samples: each run's is one residual, its lag
+    products summed within the run, with the mean of all of them. One run: its own at once;
+    several: the lag products reduced a block of lags at a time."""
+    if len(runs) == 1:   # its own autocorrelation, at once
+        return [inflation(r, lags) for r in runs.map(part, arg)[0]]
+    # one reduction per block of lags: the raw lag products and the sums their centring
+    # needs (Σ (x_t − μ)(x_t+k − μ) = Σ x_t x_t+k − μ (A_k + B_k) + n_k μ², A_k and B_k
+    # the sums of the first and the last n_k = n − k samples), the mean with the first
+    k0, block = 1, 8   # (the sum stops at the first ρ ≤ 0.05)
+    first = runs.reduce(_lags_first, part, arg, k0, block)
+    n = [float(f[1]) for f in first]
+    mu = [float(f[0]) / m if m else 0.0 for f, m in zip(first, n)]
+    c0 = [float(f[2]) - m * u * u for f, m, u in zip(first, n, mu)]
+    Ls = [max(1, min(lags, int(m) - 1)) for m in n]
+    live = [m >= 4 and d > 0 for m, d in zip(n, c0)]
+    acc = [0.0] * len(first)
+    sums = [f[3:] for f in first]
+    while True:
+        for i, cs in enumerate(sums):
+            if not live[i]:
+                continue
+            for j in range(block):
+                k = k0 + j
+                if k >= Ls[i]:
+                    live[i] = False
+                    break
+                p, A, B, nk = cs[4 * j: 4 * j + 4]
+                rho = (float(p) - mu[i] * (float(A) + float(B)) + float(nk) * mu[i] ** 2) \
+                    / c0[i]
+                if rho <= 0.05:
+                    live[i] = False
+                    break
+                acc[i] += rho
+        k0 += block
+        if not any(live):
+            break
+        sums = runs.reduce(_lags_block, part, arg, live, k0, block)
+    return [1.0 + 2.0 * a for a in acc]
+
+
+def _raw_lags(x: np.ndarray, ks: range) -> np.ndarray:
+    """(Σ x_t x_t+k, the sums of the first and the last n − k samples, n − k) per lag k."""
+    out = []
+    for k in ks:
+        if k < x.size:
+            out += [float(x[: x.size - k] @ x[k:]), float(x[: x.size - k].sum()),
+                    float(x[k:].sum()), float(x.size - k)]
+        else:
+            out += [0.0, 0.0, 0.0, 0.0]
+    return np.array(out)
+
+
+def _lags_first(state: Any, part: Any, arg: Any, k0: int, block: int) -> list[np.ndarray]:
+    """A run's residuals' sums, sizes, sums of squares and first block of lags."""
+    return [np.concatenate([[float(r.sum()), float(r.size), float(r @ r)],
+                            _raw_lags(r, range(k0, k0 + block))]) for r in part(state, arg)]
+
+
+def _lags_block(state: Any, part: Any, arg: Any, live: Sequence[bool], k0: int,
+                block: int) -> list[np.ndarray]:
+    """A run's residuals' next block of lags (zeros for those done)."""
+    return [_raw_lags(r, range(k0, k0 + block)) if ok else np.zeros(4 * block)
+            for r, ok in zip(part(state, arg), live, strict=True)]
