@@ -220,7 +220,7 @@ def _posterior_setup(host: Any, spec: tuple[Any, ...], rfit: tuple[Any, ...]) ->
                                + [np.zeros(0, dtype=int)]),
             C1a=C1a, r_fit=switch_residual(host, k, rfit))
 
-    return host._memo(f"posterior{int(spec[1])}", (spec, fit_token(rfit)), make)
+    return host._memo(f"posterior_{spec[0]}{int(spec[1])}", (spec, fit_token(rfit)), make)
 
 
 def _posterior_counts(host: Any, spec: tuple[Any, ...], rfit: tuple[Any, ...]) -> list[int]:
@@ -297,7 +297,7 @@ def switch_columns(host: Any, spec: tuple[Any, ...], rfit: tuple[Any, ...],
     w = _posterior_setup(host, spec, rfit)
     X = w.base if th is None else _posterior_columns(host, w, _posterior_switch(host, w, th,
                                                                                  flk))
-    host._forget(f"posterior{int(spec[1])}")
+    host._forget(f"posterior_{spec[0]}{int(spec[1])}")
     return X, w.r_fit
 
 
