@@ -195,6 +195,8 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
     diagnostics_ : dict
         :func:`pfva_dyn.diagnose.residual_diagnostics` of the baseline residual.
     candidates_ : dict key → Candidate
+        Without their columns (:meth:`~.library.Candidate.light`): those stay with each
+        run's state (:mod:`~.parts`).
     ranking_ : list of dict
         Candidates ranked best first (see :meth:`rank`).
     added_ : list of str
