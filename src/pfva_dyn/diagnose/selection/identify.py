@@ -73,7 +73,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -86,7 +85,7 @@ from ...model import PFVARobot
 from ...model.effects import RatioError
 from ..library.candidates import CandidateBuilder
 from ..library.kinds import KINDS
-from ..library.modelspec import ModelSpec, _apply_ratio, apply_effects, save_model
+from ..library.modelspec import ModelSpec, _apply_ratio
 from ..library.parts import (
     _angle_extremes,
     _regressor_moments,
@@ -108,11 +107,9 @@ from .parts import (
     _build_finish,
     _build_start,
     _counts,
-    _effect_squares,
     _light_candidates,
     _moved,
     _pending_light,
-    _prediction,
     _rows_floor_of,
     _rung_part,
     _with_placement,
@@ -122,6 +119,7 @@ from .parts import (
 )
 from .ranking import Ranking
 from .residuals import compare, residual_diagnostics, whiteness_all
+from .results import Results
 from .stats import LocalRuns, Runs, fold, quantiles
 
 #: Channel weightings of :class:`Identifier`.
@@ -142,7 +140,7 @@ class _Grid:
 # --------------------------------------------------------------------------------------------
 
 
-class Identifier(Ranking, GramSolver, CandidateBuilder):
+class Identifier(Results, Ranking, GramSolver, CandidateBuilder):
     """Rank candidate effects and climb the ladder.
 
     Parameters
@@ -695,84 +693,3 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
                 rung["replaces"] = replaces.get(i, old.get("replaces"))
             rungs.append(rung)
         self.rungs_ = rungs
-
-    # ------------------------------------------------------------------ results
-    def fitted_effects(self) -> list[dict[str, Any]]:
-        """The added effects with their fitted parameters: key, kind, joint, input, params."""
-        self._fitted("fitted_effects")
-        f = self.fit_
-        out = []
-        off = 0
-        for key in f.keys:
-            c = self.candidates_[key]
-            k = self._slices[key].stop - self._slices[key].start
-            th, sd = f.theta[off: off + k], f.sd[off: off + k]
-            off += k
-            out.append({"key": key, "kind": c.kind, "joint": c.joint,
-                        "input": c.public_input(), "params": c.physical_params(th, sd),
-                        "theta": th, "std": sd})
-        for key, c in getattr(self, "ratio_added_", []):
-            out.append({"key": key, "kind": "ratio", "joint": c.joint,
-                        "input": c.public_input(),
-                        "params": c.physical_params(np.array([c.extra["factor"]]),
-                                                    np.array([c.extra["std"]])),
-                        "theta": np.array([c.extra["factor"]]), "std": np.array([c.extra["std"]])})
-        return out
-
-    @property
-    def effect_rms_(self) -> dict[str, np.ndarray]:
-        """{key: (m,) RMS [channel units] over every run's fitting grid of what each added
-        effect (with its fitted parameters) changes on each channel}."""
-        self._fitted("effect_rms_")
-        effects = [(fe["key"], fe["theta"]) for fe in self.fitted_effects()
-                   if fe["key"] in self._slices]
-        if not effects:
-            return {}
-        n = max(self._counts["all"], 1)
-        return self._kept(("effects", tuple(k for k, _ in effects),
-                           b"".join(th.tobytes() for _, th in effects)), lambda: {
-            k: np.sqrt(v / n) for k, v in self._reduce(_effect_squares, effects).items()})
-
-    @property
-    def model_(self) -> ModelSpec:
-        """The fitted model: the robot with every added effect (physically clipped)."""
-        objs: list[Any] = []
-        for fe in self.fitted_effects():
-            if fe["kind"] == "ratio":
-                continue
-            objs += self.candidates_[fe["key"]].to_effects(fe["theta"])
-        base = self.cur_robot_
-        ms = apply_effects(base, objs)
-        bs = self.base_spec
-        ms.efficiencies = tuple(bs.efficiencies) + tuple(ms.efficiencies)
-        ms.links = tuple(bs.links) + tuple(ms.links)
-        ms.ratios = tuple(bs.ratios) + tuple(self.ratios_)
-        return ms
-
-    def predict(self, run: PreparedRun | None = None) -> np.ndarray:
-        """Channel torques of the linear fitted model on the fitting grid (N, m) [N·m].
-
-        With another run, the exported :attr:`model_` predicts it on its full grid (T, m).
-        """
-        self._fitted("predict")
-        if run is None or run is self.run_:
-            f = self.fit_
-            return self._kept(("predict", tuple(f.keys), f.theta.tobytes()), lambda: (
-                np.concatenate(self._parts.map(_prediction, f.keys, f.theta))))
-        return self.model_.predict(run)
-
-    def score(self, run: PreparedRun | None = None) -> dict[str, Any]:
-        """:func:`pfva_dyn.diagnose.compare` of the fitted model."""
-        self._fitted("score")
-        run = self.run_ if run is None else run
-        return compare(run, self.predict(run))
-
-    def residual(self) -> np.ndarray:
-        """Residual of the current fit on the fitting grid (N, m) [N·m]."""
-        self._fitted("residual")
-        return self.run_.tau_fit - self.predict()
-
-    def save(self, path: str | Path) -> Path:
-        """Save :attr:`model_` (transmission + effects TOML); see :func:`save_model`."""
-        self._fitted("save")
-        return save_model(path, self.model_)
