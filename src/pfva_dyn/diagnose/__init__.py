@@ -21,7 +21,6 @@ below and several runs and the report above them. :mod:`~.synthetic` generates r
 hidden effects (the data behind the tests).
 """
 
-
 from . import library, long, report, runs, selection, states, synthetic
 from .library import (
     KINDS,
@@ -51,11 +50,51 @@ from .selection import (
 from .states import ChannelMap, PreparedRun, estimation, noise, noise_floor, prepare, sensors
 from .synthetic import Truth, generate
 
-__all__ = ['ChannelMap', 'PreparedRun', 'prepare', 'predict_baseline', 'metrics', 'compare',
-           'autocorrelation', 'cross_correlation', 'whiteness', 'residual_diagnostics',
-           'describe', 'free_run', 'consistent_link_parameters', 'KINDS', 'ModelSpec',
-           'apply_effects', 'Candidate', 'Identifier', 'save_model', 'load_model', 'Truth',
-           'generate', 'build_report', 'write_json', 'write_html', 'figures', 'summarise',
-           'summary_text', 'report', 'synthetic', 'estimation', 'sensors', 'noise', 'selection',
-           'noise_floor', 'prepare_runs', 'run_files', 'fit_and_validation_files', 'run_columns',
-           'runs_logging', 'chunks', 'gram', 'runs', 'long', 'states', 'library']
+__all__ = [
+    "ChannelMap",
+    "PreparedRun",
+    "prepare",
+    "predict_baseline",
+    "metrics",
+    "compare",
+    "autocorrelation",
+    "cross_correlation",
+    "whiteness",
+    "residual_diagnostics",
+    "describe",
+    "free_run",
+    "consistent_link_parameters",
+    "KINDS",
+    "ModelSpec",
+    "apply_effects",
+    "Candidate",
+    "Identifier",
+    "save_model",
+    "load_model",
+    "Truth",
+    "generate",
+    "build_report",
+    "write_json",
+    "write_html",
+    "figures",
+    "summarise",
+    "summary_text",
+    "report",
+    "synthetic",
+    "estimation",
+    "sensors",
+    "noise",
+    "selection",
+    "noise_floor",
+    "prepare_runs",
+    "run_files",
+    "fit_and_validation_files",
+    "run_columns",
+    "runs_logging",
+    "chunks",
+    "gram",
+    "runs",
+    "long",
+    "states",
+    "library",
+]

@@ -54,13 +54,24 @@ class Truth:
     noise: dict[str, Any] = field(default_factory=dict)
 
 
-def generate(robot: PFVARobot, hidden: Iterable[Any] = (), *, duration: float = 20.0,
-             dt: float = 1e-3, seed: int = 0, torque_noise: float = 0.005,
-             torque_noise_abs: float = 1e-3, encoder_counts: int = 2**16,
-             angle_noise: float = 0.0, jitter: float = 0.2, output_encoder: bool = False,
-             output_encoder_counts: int | None = None,
-             record_velocity: bool = False, trajectory: Trajectory | None = None,
-             trajectory_options: Mapping[str, Any] | None = None) -> tuple[Measurement, Truth]:
+def generate(
+    robot: PFVARobot,
+    hidden: Iterable[Any] = (),
+    *,
+    duration: float = 20.0,
+    dt: float = 1e-3,
+    seed: int = 0,
+    torque_noise: float = 0.005,
+    torque_noise_abs: float = 1e-3,
+    encoder_counts: int = 2**16,
+    angle_noise: float = 0.0,
+    jitter: float = 0.2,
+    output_encoder: bool = False,
+    output_encoder_counts: int | None = None,
+    record_velocity: bool = False,
+    trajectory: Trajectory | None = None,
+    trajectory_options: Mapping[str, Any] | None = None,
+) -> tuple[Measurement, Truth]:
     """Make a measurement of ``robot`` with hidden extra effects.
 
     Parameters
@@ -104,22 +115,28 @@ def generate(robot: PFVARobot, hidden: Iterable[Any] = (), *, duration: float = 
     duration = real("generate", "duration", duration, positive=True)
     dt = real("generate", "dt", dt, positive=True)
     if dt >= duration:
-        raise ValueError(f"generate: dt = {dt!r} s is not smaller than duration = {duration!r} "
-                         "s; expected a step that divides the run into samples")
+        raise ValueError(
+            f"generate: dt = {dt!r} s is not smaller than duration = {duration!r} "
+            "s; expected a step that divides the run into samples"
+        )
     seed = count("generate", "seed", seed, minimum=0)
-    for name, v in (("torque_noise", torque_noise), ("torque_noise_abs", torque_noise_abs),
-                    ("angle_noise", angle_noise)):
+    for name, v in (
+        ("torque_noise", torque_noise),
+        ("torque_noise_abs", torque_noise_abs),
+        ("angle_noise", angle_noise),
+    ):
         real("generate", name, v, nonneg=True)
     encoder_counts = count("generate", "encoder_counts", encoder_counts)
     if output_encoder_counts is not None:
         output_encoder_counts = count("generate", "output_encoder_counts", output_encoder_counts)
-    if not real("generate", "jitter", jitter, nonneg=True) < 1.0:   # samples stay in order
+    if not real("generate", "jitter", jitter, nonneg=True) < 1.0:  # samples stay in order
         raise ValueError(f"generate: jitter = {jitter!r}; expected a fraction of dt in [0, 1)")
     hidden = _hidden_effects(hidden)
     rng = np.random.default_rng(seed + 1)
     truth_model = apply_effects(robot, hidden)
-    traj = trajectory or exciting_trajectory(robot, seed=seed, duration=duration,
-                                             **dict(trajectory_options or {}))
+    traj = trajectory or exciting_trajectory(
+        robot, seed=seed, duration=duration, **dict(trajectory_options or {})
+    )
     T = int(round(duration / dt)) + 1
     t = np.arange(T) * dt + rng.uniform(-0.5, 0.5, T) * jitter * dt
     t[0] = 0.0
@@ -144,8 +161,11 @@ def generate(robot: PFVARobot, hidden: Iterable[Any] = (), *, duration: float = 
     for k, pre in enumerate(cm.prefixes):
         # encoders sit on the motor shafts: a Gear joint's joint-side column is the quantized
         # motor angle divided by the reduction
-        cols[f"{pre}.q"] = quant(phi[:, k]) / cm.angle_scale[k] + cm.angle_offset[k] \
-            if cm.roles[k] == "motor" else quant(q_true[:, k])
+        cols[f"{pre}.q"] = (
+            quant(phi[:, k]) / cm.angle_scale[k] + cm.angle_offset[k]
+            if cm.roles[k] == "motor"
+            else quant(q_true[:, k])
+        )
         if record_velocity:
             cols[f"{pre}.dq"] = dphi[:, k] / cm.angle_scale[k]
         cols[f"{pre}.tau"] = tau[:, k]
@@ -154,14 +174,26 @@ def generate(robot: PFVARobot, hidden: Iterable[Any] = (), *, duration: float = 
         for i, j in enumerate(tr_true.joint_names):
             if isinstance(tr_true.specs[j], PFVA):
                 cols[f"{j}.q"] = quant(th[:, i], res_out)
-    meta = {"generator": "pfva_dyn.diagnose.synthetic.generate", "robot": robot.name, "seed": seed,
-            "dt_nominal": dt, "jitter": jitter, "torque_noise_rel": torque_noise,
-            "torque_noise_abs": torque_noise_abs, "encoder_counts": encoder_counts,
-            "angle_noise": angle_noise, "output_encoder_counts": output_encoder_counts}
+    meta = {
+        "generator": "pfva_dyn.diagnose.synthetic.generate",
+        "robot": robot.name,
+        "seed": seed,
+        "dt_nominal": dt,
+        "jitter": jitter,
+        "torque_noise_rel": torque_noise,
+        "torque_noise_abs": torque_noise_abs,
+        "encoder_counts": encoder_counts,
+        "angle_noise": angle_noise,
+        "output_encoder_counts": output_encoder_counts,
+    }
     m = Measurement(t, cols, meta)
-    noise = {"tau_std": dict(zip(cm.channels, sd.tolist())), "encoder_resolution": res,
-             "output_encoder_resolution": res_out if output_encoder else None,
-             "angle_noise": angle_noise, "jitter": jitter}
+    noise = {
+        "tau_std": dict(zip(cm.channels, sd.tolist())),
+        "encoder_resolution": res,
+        "output_encoder_resolution": res_out if output_encoder else None,
+        "angle_noise": angle_noise,
+        "jitter": jitter,
+    }
     return m, Truth(truth_model, hidden, traj, noise)
 
 
@@ -169,10 +201,12 @@ def _hidden_effects(hidden: Any) -> list[Any]:
     """``hidden`` as a list of effect objects, refused (``TypeError`` saying what it must be
     and listing the kinds) when it is a string, a mapping, not iterable or holds other
     objects."""
-    expected = ("expected a list of effect objects (pfva_dyn.model.effects: Viscous, Coulomb, "
-                "Stribeck, PositionRipple, CoupledViscous, Efficiency, Offset, Payload, "
-                f"InertialDelta, RatioError) of the kinds {', '.join(KINDS)}; e.g. "
-                "[Coulomb('elbow', 'motor', 0.3, 0.3)]")
+    expected = (
+        "expected a list of effect objects (pfva_dyn.model.effects: Viscous, Coulomb, "
+        "Stribeck, PositionRipple, CoupledViscous, Efficiency, Offset, Payload, "
+        f"InertialDelta, RatioError) of the kinds {', '.join(KINDS)}; e.g. "
+        "[Coulomb('elbow', 'motor', 0.3, 0.3)]"
+    )
     if isinstance(hidden, (str, bytes, Mapping)) or not isinstance(hidden, Iterable):
         raise TypeError(f"generate: hidden = {hidden!r}; {expected}")
     out = list(hidden)

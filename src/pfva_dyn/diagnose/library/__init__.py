@@ -15,6 +15,16 @@ from .kinds import KINDS, Candidate, PackedRegressor, channel_map
 from .modelspec import ModelSpec, apply_effects, load_model, save_model
 from .switching import SwitchColumns
 
-__all__ = ["KINDS", "Candidate", "PackedRegressor", "channel_map", "CandidateBuilder",
-           "SwitchColumns", "ModelSpec", "apply_effects", "load_model", "save_model",
-           "consistent_link_parameters"]
+__all__ = [
+    "KINDS",
+    "Candidate",
+    "PackedRegressor",
+    "channel_map",
+    "CandidateBuilder",
+    "SwitchColumns",
+    "ModelSpec",
+    "apply_effects",
+    "load_model",
+    "save_model",
+    "consistent_link_parameters",
+]

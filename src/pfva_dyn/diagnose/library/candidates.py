@@ -54,7 +54,6 @@ CHANNEL_THREADS = 2
 KEEP_BYTES = 1 << 16
 
 
-
 class CandidateBuilder(SwitchColumns, LinkCandidates):
     """Mixin of :class:`~.identify.Identifier`: the candidate library and its columns."""
 
@@ -62,8 +61,7 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
     kinds: tuple[str, ...]
     candidates_: dict[str, Candidate]
 
-    def _library_start(self, robot: PFVARobot, alive: np.ndarray,
-                       spans: np.ndarray | None) -> None:
+    def _library_start(self, robot: PFVARobot, alive: np.ndarray, spans: np.ndarray | None) -> None:
         """This run's candidates of :attr:`kinds` (``_pending``, in the library's order),
         the switching ones (Coulomb, Stribeck, efficiency) without their columns yet: they
         are placed over all the runs (:meth:`_switching`) and given their columns by
@@ -72,8 +70,8 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
         link-level kinds). ``alive`` (m,): the channels whose torque is not constant on
         some run; ``spans`` (m,): each input angle's span over all the runs (ripple)."""
         run, cm, tr = self.run_, self.run_.cmap, robot.transmission
-        self._fit_scratch()   # (made here, before the channel threads use it)
-        phi, dphi, _ = self._states()   # columns of the channels' inputs: cm.index
+        self._fit_scratch()  # (made here, before the channel threads use it)
+        phi, dphi, _ = self._states()  # columns of the channels' inputs: cm.index
         T, m, N = phi.shape[0], len(cm.channels), run.fit_index.size
         cands: dict[str, Candidate] = {}
         kinds = self.kinds
@@ -85,40 +83,70 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
             """Columns on channel k, ``cols(rows)`` (rows, c) at the sample ``rows`` (a slice)
             → filtered on the grid, on channel k only (:meth:`_grid_of`)."""
             sc = cm.torque_scale[k]
-            return (self._grid_of(lambda rows: cols(rows) * sc, T)[:, None, :],
-                    np.array([k]), m)
+            return (self._grid_of(lambda rows: cols(rows) * sc, T)[:, None, :], np.array([k]), m)
 
-        def add(c: Candidate) -> None:   # (a spilled run's columns to its files at once)
+        def add(c: Candidate) -> None:  # (a spilled run's columns to its files at once)
             cands[c.key] = self._keep(c)
 
         def channel(k: int) -> list[Candidate]:
             """The candidates of channel k (independent of the other channels)."""
             out: list[Candidate] = []
 
-            def add(c: Candidate) -> None:   # (a spilled run's columns to its files at once)
+            def add(c: Candidate) -> None:  # (a spilled run's columns to its files at once)
                 out.append(self._keep(c))
 
             j, role = cm.joints[k], cm.roles[k]
-            v, q = dphi[:, cm.index[k]], phi[:, cm.index[k]]   # views
-            if not alive[k]:   # a constant torque (a dead sensor): no evidence
+            v, q = dphi[:, cm.index[k]], phi[:, cm.index[k]]  # views
+            if not alive[k]:  # a constant torque (a dead sensor): no evidence
                 return out
             if "viscous" in kinds:
-                add(Candidate("viscous", j, role, ["b"],
-                              single(k, lambda rows: v[rows, None]), _EVIDENCE["viscous"]))
+                add(
+                    Candidate(
+                        "viscous",
+                        j,
+                        role,
+                        ["b"],
+                        single(k, lambda rows: v[rows, None]),
+                        _EVIDENCE["viscous"],
+                    )
+                )
             if "coulomb" in kinds:
-                add(Candidate("coulomb", j, role, ["fc_pos", "fc_neg"], None,
-                              _EVIDENCE["coulomb"], {f"offset@{j}.{role}"}, {"channel": k}))
+                add(
+                    Candidate(
+                        "coulomb",
+                        j,
+                        role,
+                        ["fc_pos", "fc_neg"],
+                        None,
+                        _EVIDENCE["coulomb"],
+                        {f"offset@{j}.{role}"},
+                        {"channel": k},
+                    )
+                )
             if "offset" in kinds:
-                add(Candidate("offset", j, role, ["c"],
-                              single(k, lambda rows: np.ones((v[rows].shape[0], 1))),
-                              _EVIDENCE["offset"]))
+                add(
+                    Candidate(
+                        "offset",
+                        j,
+                        role,
+                        ["c"],
+                        single(k, lambda rows: np.ones((v[rows].shape[0], 1))),
+                        _EVIDENCE["offset"],
+                    )
+                )
             if "stribeck" in kinds:
-                add(Candidate("stribeck", j, role,
-                              ["fc_pos", "fc_neg", "fs_pos", "fs_neg", "b", "b_neg"], None,
-                              _EVIDENCE["stribeck"],
-                              {f"viscous@{j}.{role}", f"coulomb@{j}.{role}",
-                               f"offset@{j}.{role}"},
-                              {"channel": k, "delta": self.stribeck_delta}))
+                add(
+                    Candidate(
+                        "stribeck",
+                        j,
+                        role,
+                        ["fc_pos", "fc_neg", "fs_pos", "fs_neg", "b", "b_neg"],
+                        None,
+                        _EVIDENCE["stribeck"],
+                        {f"viscous@{j}.{role}", f"coulomb@{j}.{role}", f"offset@{j}.{role}"},
+                        {"channel": k, "delta": self.stribeck_delta},
+                    )
+                )
             if "position_ripple" in kinds and spans is not None and float(spans[k]) > math.pi:
                 hs = list(range(1, self.ripple_harmonics + 1))
 
@@ -126,16 +154,34 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
                     ang = q[rows, None] * np.array(hs, float)
                     return np.column_stack([np.sin(ang), np.cos(ang)])
 
-                add(Candidate("position_ripple", j, role, [f"a_{h}" for h in hs]
-                              + [f"b_{h}" for h in hs], single(k, ripple),
-                              _EVIDENCE["position_ripple"], extra={"harmonics": hs}))
+                add(
+                    Candidate(
+                        "position_ripple",
+                        j,
+                        role,
+                        [f"a_{h}" for h in hs] + [f"b_{h}" for h in hs],
+                        single(k, ripple),
+                        _EVIDENCE["position_ripple"],
+                        extra={"harmonics": hs},
+                    )
+                )
             if "efficiency" in kinds:
-                self._t_input[k] = rows_product(trq, tr.G[:, cm.index[k]],
-                                                self._fit_scratch())   # (T,), kept
-                add(Candidate("efficiency", j, role, ["inv_eta_forward_minus_1",
-                                                      "eta_backdrive_minus_1"], None,
-                              _EVIDENCE["efficiency"], {f"ratio@{j}.{role}"}, {"channel": k}))
-            release(self.run_)   # a spilled run's pages read for this channel
+                self._t_input[k] = rows_product(
+                    trq, tr.G[:, cm.index[k]], self._fit_scratch()
+                )  # (T,), kept
+                add(
+                    Candidate(
+                        "efficiency",
+                        j,
+                        role,
+                        ["inv_eta_forward_minus_1", "eta_backdrive_minus_1"],
+                        None,
+                        _EVIDENCE["efficiency"],
+                        {f"ratio@{j}.{role}"},
+                        {"channel": k},
+                    )
+                )
+            release(self.run_)  # a spilled run's pages read for this channel
             return out
 
         # the channels' candidates are independent: built two at a time (the filter and the
@@ -147,16 +193,18 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
         # the cores shared among the channel threads' BLAS (its own threads beside them
         # oversubscribed two cores: 10 % more CPU, the same numbers)
         nth = max(1, min(CHANNEL_THREADS, m))
-        with threadpool_limits(limits=max(1, _cores() // nth), user_api="blas"), \
-                ThreadPoolExecutor(nth) as ex:
+        with (
+            threadpool_limits(limits=max(1, _cores() // nth), user_api="blas"),
+            ThreadPoolExecutor(nth) as ex,
+        ):
             for group in ex.map(channel, range(m)):
                 for c in group:
                     cands[c.key] = c
-        trq = None   # full-rate temporary: only the fitting grid is kept
+        trq = None  # full-rate temporary: only the fitting grid is kept
         if "coupled_viscous" in kinds:
             for i in tr.pfva_joint:
                 j = tr.joint_names[i]
-                if j in cm.kinematic:   # no channel
+                if j in cm.kinematic:  # no channel
                     continue
                 kv, kf = cm.channel_of(j, "va"), cm.channel_of(j, "fa")
                 vv = self._grid(dphi[:, cm.index[kv]])
@@ -166,17 +214,31 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
                 X = np.zeros((N, 2, 3))
                 X[:, int(kv == hi), 0], X[:, int(kv == hi), 1] = vv, vf
                 X[:, int(kf == hi), 1], X[:, int(kf == hi), 2] = vv, vf
-                add(Candidate("coupled_viscous", j, None, ["B_vv", "B_vf", "B_ff"],
-                              (X, [lo, hi], m), _EVIDENCE["coupled_viscous"],
-                              {f"viscous@{j}.va", f"viscous@{j}.fa"}))
+                add(
+                    Candidate(
+                        "coupled_viscous",
+                        j,
+                        None,
+                        ["B_vv", "B_vf", "B_ff"],
+                        (X, [lo, hi], m),
+                        _EVIDENCE["coupled_viscous"],
+                        {f"viscous@{j}.va", f"viscous@{j}.fa"},
+                    )
+                )
                 # the full (asymmetric) coupling: B_vf and B_fv separately
                 X4 = np.zeros((N, 2, 4))
                 X4[:, int(kv == hi), 0], X4[:, int(kv == hi), 1] = vv, vf
                 X4[:, int(kf == hi), 2], X4[:, int(kf == hi), 3] = vv, vf
-                c4 = Candidate("coupled_viscous", j, None, ["B_vv", "B_vf", "B_fv", "B_ff"],
-                               (X4, [lo, hi], m), _EVIDENCE["coupled_viscous"],
-                               {f"viscous@{j}.va", f"viscous@{j}.fa",
-                                f"coupled_viscous@{j}"}, {"asymmetric": True})
+                c4 = Candidate(
+                    "coupled_viscous",
+                    j,
+                    None,
+                    ["B_vv", "B_vf", "B_fv", "B_ff"],
+                    (X4, [lo, hi], m),
+                    _EVIDENCE["coupled_viscous"],
+                    {f"viscous@{j}.va", f"viscous@{j}.fa", f"coupled_viscous@{j}"},
+                    {"asymmetric": True},
+                )
                 c4.variant = "full"
                 add(c4)
         if "inertial" in kinds or "payload" in kinds:
@@ -184,15 +246,21 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
         self._pending = cands
         release(self.run_)
 
-    def _library_finish(self, robot: PFVARobot, placements: dict[str, tuple[Any, ...]],
-                        link: tuple[np.ndarray, np.ndarray] | None,
-                        ratios: Sequence[Candidate]) -> None:
+    def _library_finish(
+        self,
+        robot: PFVARobot,
+        placements: dict[str, tuple[Any, ...]],
+        link: tuple[np.ndarray, np.ndarray] | None,
+        ratios: Sequence[Candidate],
+    ) -> None:
         """This run's library (``candidates_``): the pending candidates of
         :meth:`_library_start`, the switching ones with the columns of their
         ``placements`` (:meth:`_placed`), then the link-level candidates (``link`` = (H,
         support), :meth:`_link_candidates`) and the ``ratios`` (no columns)."""
-        cands = {key: self._placed(c, placements[key]) if key in placements else c
-                 for key, c in self._pending.items()}
+        cands = {
+            key: self._placed(c, placements[key]) if key in placements else c
+            for key, c in self._pending.items()
+        }
 
         def add(c: Candidate) -> None:
             cands[c.key] = self._keep(c)
@@ -233,7 +301,7 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
         cm = self.run_.cmap
         m = len(cm.channels)
         stage = getattr(self, "stage_progress", None)
-        rfit = ((), np.zeros(0))   # on the baseline's residual
+        rfit = ((), np.zeros(0))  # on the baseline's residual
         want: dict[int, list[Candidate]] = {}
         for c in pending.values():
             if c.kind in ("coulomb", "stribeck", "efficiency"):
@@ -246,8 +314,10 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
 
         out: dict[str, tuple[Any, ...]] = {}
         nth = max(1, min(getattr(self._runs, "drivers", CHANNEL_THREADS), m))
-        with threadpool_limits(limits=max(1, _cores() // nth), user_api="blas"), \
-                ThreadPoolExecutor(nth) as ex:
+        with (
+            threadpool_limits(limits=max(1, _cores() // nth), user_api="blas"),
+            ThreadPoolExecutor(nth) as ex,
+        ):
             for got in ex.map(channel, range(m)):
                 out.update(got)
         return out
@@ -269,22 +339,38 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
         :meth:`~.library.Candidate.block`): a long run's library is then not in memory."""
         sc = self._fit_scratch()
         Xc = c.__dict__.get("Xc")
-        if sc is not None and isinstance(Xc, np.ndarray) and Xc.nbytes >= KEEP_BYTES \
-                and not mapped(Xc):
+        if (
+            sc is not None
+            and isinstance(Xc, np.ndarray)
+            and Xc.nbytes >= KEEP_BYTES
+            and not mapped(Xc)
+        ):
             c.set_columns(sc.put("columns", Xc), c.channels, c.m)
         return c
 
-    def _grid_chunks(self, fn: Any, T: int, select: np.ndarray | None = None,
-                     progress: bool = True, width: int = 1, store: Any = None) -> np.ndarray:
+    def _grid_chunks(
+        self,
+        fn: Any,
+        T: int,
+        select: np.ndarray | None = None,
+        progress: bool = True,
+        width: int = 1,
+        store: Any = None,
+    ) -> np.ndarray:
         """``self._grid(fn(0, T), select)`` in time chunks (:func:`~.chunks.grid_columns`;
         ``fn(a, b)``: the columns at the samples a .. b - 1 of :meth:`_states`; ``store``: a
         :class:`~.scratch.Scratch` to write the result to)."""
         from ..long.chunks import grid_columns
 
-        return grid_columns(self.run_, fn, chunk=getattr(self, "chunk", None),
-                            select=select, width=width, store=store,
-                            progress=getattr(self, "chunk_progress", None) if progress
-                            else None)
+        return grid_columns(
+            self.run_,
+            fn,
+            chunk=getattr(self, "chunk", None),
+            select=select,
+            width=width,
+            store=store,
+            progress=getattr(self, "chunk_progress", None) if progress else None,
+        )
 
     def _grid_of(self, cols: Any, T: int, select: np.ndarray | None = None) -> np.ndarray:
         """``self._grid(cols(slice(0, T)), select)`` window by window: ``cols(rows)`` the
@@ -331,10 +417,10 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
 
         k = int(c.extra["channel"])
         delta = float(c.extra["delta"])
-        vmax = self._vmax[k]   # (of all the runs, set by the caller)
+        vmax = self._vmax[k]  # (of all the runs, set by the caller)
         memo: dict[float, float] = {}
 
-        def sse(lv: float) -> float:   # the search needs the training samples only
+        def sse(lv: float) -> float:  # the search needs the training samples only
             lv = float(lv)
             if lv not in memo:
                 memo[lv] = self._lstsq_of(_stribeck_at, k, rfit, lv, delta)[1][0]
@@ -344,8 +430,7 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
         vals = self._lstsq_of(_stribeck_grid, k, rfit, grid, delta)[1]
         i = int(np.argmin(vals))
         lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
-        res = minimize_scalar(sse, bounds=(lo, hi), method="bounded",
-                              options={"xatol": 1e-3})
+        res = minimize_scalar(sse, bounds=(lo, hi), method="bounded", options={"xatol": 1e-3})
         lv = float(res.x)
         # curvature-based std of vs (profile SSE): var(lv) ≈ 2 σ² / SSE''
         h = 0.02
@@ -354,16 +439,20 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
         dof = max(1, self._counts["train"] - 6)
         s2 = f0 / dof * self._inflations(part=_stribeck_residual, arg=(k, rfit))[0]
         self._runs.map(_forget, f"stribeck{k}")
-        return {"vs": math.exp(lv),
-                "vs_std": (float(math.exp(lv) * math.sqrt(2 * s2 / curv)) if curv > 0
-                           else None)}
+        return {
+            "vs": math.exp(lv),
+            "vs_std": (float(math.exp(lv) * math.sqrt(2 * s2 / curv)) if curv > 0 else None),
+        }
 
     def _ratio_candidates(self, robot: PFVARobot, add: Any) -> None:
         """Kinematic fit θ = Σ g_k φ_k + c where an output encoder exists."""
         run, tr = self.run_, robot.transmission
         for i, j in enumerate(tr.joint_names):
-            if (not isinstance(tr.specs[j], PFVA) or j in run.cmap.kinematic
-                    or self._reduce(_encoder_gaps, i)):
+            if (
+                not isinstance(tr.specs[j], PFVA)
+                or j in run.cmap.kinematic
+                or self._reduce(_encoder_gaps, i)
+            ):
                 continue
             kv, kf = run.cmap.input_of(j, "va"), run.cmap.input_of(j, "fa")
             (th_,), (sse,) = self._lstsq_of(_ratio_xy, i, kv, kf)
@@ -377,13 +466,25 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
                 sd = math.sqrt(cov[col, col]) / abs(g0)
                 if abs(f - 1) > max(10 * sd, 1e-3):
                     role = "va" if kk == kv else "fa"
-                    add(Candidate("ratio", j, role, ["factor"], None, _EVIDENCE["ratio"],
-                                  extra={"factor": f, "std": sd,
-                                         "channel": run.cmap.channel_of(j, role),
-                                         "kinematic_rms_before": float(np.sqrt(
-                                             float(before[0] / before[1]) if before[1]
-                                             else math.nan)),
-                                         "kinematic_rms_after": float(np.sqrt(sse / n_all))}))
+                    add(
+                        Candidate(
+                            "ratio",
+                            j,
+                            role,
+                            ["factor"],
+                            None,
+                            _EVIDENCE["ratio"],
+                            extra={
+                                "factor": f,
+                                "std": sd,
+                                "channel": run.cmap.channel_of(j, role),
+                                "kinematic_rms_before": float(
+                                    np.sqrt(float(before[0] / before[1]) if before[1] else math.nan)
+                                ),
+                                "kinematic_rms_after": float(np.sqrt(sse / n_all)),
+                            },
+                        )
+                    )
 
     def _stribeck_sd(self, key: str, f: Any, sd_lin: np.ndarray) -> np.ndarray:
         """Stds of a Stribeck candidate's parameters with its velocity free (the Gauss-Newton
@@ -402,7 +503,7 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
         # from the per-channel Grams: each channel with its own residual variance and
         # autocorrelation inflation (as :meth:`GramSolver._meat`)
         xg, gg = self._reduce(_stribeck_gradient, key, f.keys, f.theta[-6:])
-        xg, gg = xg[:, 0], float(gg)                               # w_k² X_kᵀ g, gᵀg
+        xg, gg = xg[:, 0], float(gg)  # w_k² X_kᵀ g, gᵀg
         A = np.zeros((p + 1, p + 1))
         A[:p, :p] = self._At[np.ix_(idx, idx)]
         A[:p, p] = A[p, :p] = xg
@@ -418,13 +519,13 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
         sd = np.sqrt(np.clip(np.diag(Ainv @ B @ Ainv), 0, None))
         c.extra["vs_std"] = float(vs * sd[-1])
         c.extra["std_method"] = "Gauss-Newton covariance with log vs free (profile curvature)"
-        out = sd[p - 6: p]
+        out = sd[p - 6 : p]
         return np.where(np.isfinite(sd_lin), out, np.nan)
 
     def _evidence(self, c: Candidate) -> str:
         """Evidence sentence: the generic signature plus the diagnostic value that shows it."""
         ev = _EVIDENCE[c.kind]
-        if not hasattr(self, "diagnostics_"):   # (before the baseline is diagnosed)
+        if not hasattr(self, "diagnostics_"):  # (before the baseline is diagnosed)
             return ev
         d = self.diagnostics_["channels"]
         cm = self.run_.cmap
@@ -448,8 +549,10 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
                         h = int(np.argmax(sp["amplitude"])) + 1
                         ev += f" (peak at {h} cycle(s)/rev, {max(sp['amplitude']):.3g} N·m)"
                 elif c.kind == "ratio":
-                    ev += (f" (kinematic RMS {c.extra['kinematic_rms_before']:.3g} rad → "
-                           f"{c.extra['kinematic_rms_after']:.3g} rad)")
+                    ev += (
+                        f" (kinematic RMS {c.extra['kinematic_rms_before']:.3g} rad → "
+                        f"{c.extra['kinematic_rms_after']:.3g} rad)"
+                    )
             elif c.kind == "coupled_viscous" and c.joint:
                 ch = cm.channels[cm.channel_of(c.joint, "fa")]
                 ov = d[ch]["corr_other_velocity"]
@@ -466,5 +569,5 @@ def _cores() -> int:
 
     try:
         return len(os.sched_getaffinity(0))
-    except AttributeError:   # not on Linux
+    except AttributeError:  # not on Linux
         return os.cpu_count() or 1

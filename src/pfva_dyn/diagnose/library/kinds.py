@@ -1,5 +1,4 @@
-"""The candidate library: effect kinds, candidate groups and their evidence.
-"""
+"""The candidate library: effect kinds, candidate groups and their evidence."""
 
 from __future__ import annotations
 
@@ -19,8 +18,18 @@ from ..states.preparation import ChannelMap
 from .export import consistent_link_parameters
 
 #: Candidate kinds, in the order they are listed.
-KINDS: tuple[str, ...] = ("viscous", "coulomb", "stribeck", "position_ripple", "coupled_viscous",
-                          "offset", "payload", "inertial", "efficiency", "ratio")
+KINDS: tuple[str, ...] = (
+    "viscous",
+    "coulomb",
+    "stribeck",
+    "position_ripple",
+    "coupled_viscous",
+    "offset",
+    "payload",
+    "inertial",
+    "efficiency",
+    "ratio",
+)
 
 
 # --------------------------------------------------------------------------------------------
@@ -44,8 +53,7 @@ class PackedRegressor:
         Joints.
     """
 
-    def __init__(self, packed: np.ndarray, rows: np.ndarray, cols: np.ndarray,
-                 n: int) -> None:
+    def __init__(self, packed: np.ndarray, rows: np.ndarray, cols: np.ndarray, n: int) -> None:
         self.packed = packed
         self.pos = np.full((int(n), 10 * int(n)), -1, dtype=int)
         self.pos[np.asarray(rows, int), np.asarray(cols, int)] = np.arange(len(rows))
@@ -62,8 +70,8 @@ class PackedRegressor:
         a0, a1, _ = at.indices(self.shape[0])
         out = np.zeros((max(a1 - a0, 0), p.size))
         ok = p >= 0
-        for r in pieces(self.packed, at):   # in a file (a spilled run's): piece by piece
-            out[r.start - a0: r.stop - a0, ok] = self.packed[r, p[ok]]
+        for r in pieces(self.packed, at):  # in a file (a spilled run's): piece by piece
+            out[r.start - a0 : r.stop - a0, ok] = self.packed[r, p[ok]]
         return out
 
     def support(self) -> np.ndarray:
@@ -83,8 +91,9 @@ class PackedRegressor:
         for i in range(self.shape[1]):
             p = self.pos[i, np.asarray(sel, int)]
             p = p[p >= 0]
-            out[i] = bool(p.size) and any(bool(np.any(self.packed[r, p] != 0))
-                                          for r in pieces(self.packed))
+            out[i] = bool(p.size) and any(
+                bool(np.any(self.packed[r, p] != 0)) for r in pieces(self.packed)
+            )
         return out
 
     def dense(self) -> np.ndarray:
@@ -139,14 +148,14 @@ class Candidate:
     variant: str = ""
 
     def __setattr__(self, name: str, value: Any) -> None:
-        if name == "X":   # stored by the channels it touches (see the class docstring)
+        if name == "X":  # stored by the channels it touches (see the class docstring)
             if value is None:
                 self.__dict__.pop("_fac", None)
                 object.__setattr__(self, "Xc", None)
                 object.__setattr__(self, "channels", np.zeros(0, dtype=int))
                 object.__setattr__(self, "m", 0)
                 return
-            if isinstance(value, tuple):   # the compact form (Xc, channels, m)
+            if isinstance(value, tuple):  # the compact form (Xc, channels, m)
                 self.set_columns(*value)
                 return
             X = np.asarray(value, dtype=float)
@@ -157,7 +166,7 @@ class Candidate:
             return
         object.__setattr__(self, name, value)
 
-    def __getattr__(self, name: str) -> Any:   # only for attributes not set: the dense X
+    def __getattr__(self, name: str) -> Any:  # only for attributes not set: the dense X
         if name == "X":
             Xc = self.Xc
             if Xc is None:
@@ -165,12 +174,18 @@ class Candidate:
             out = np.zeros((Xc.shape[0], self.m, Xc.shape[2]))
             out[:, self.channels, :] = Xc
             return out
-        if name == "Xc" and "_fac" in self.__dict__:   # factored columns, built on request
+        if name == "Xc" and "_fac" in self.__dict__:  # factored columns, built on request
             return np.stack([self.block(j) for j in range(self.channels.size)], axis=1)
         raise AttributeError(name)
 
-    def set_factored(self, source: np.ndarray, sel: Any, terms: dict[int, list[Any]],
-                     m: int, lin: np.ndarray | None = None) -> None:
+    def set_factored(
+        self,
+        source: np.ndarray,
+        sel: Any,
+        terms: dict[int, list[Any]],
+        m: int,
+        lin: np.ndarray | None = None,
+    ) -> None:
         """Keep the columns as maps of a shared array instead of copies: on each channel ``c``
         of ``terms`` (the channels it touches), ``(Σ_(n, g) source[:, n, sel] g) s @ lin``
         for ``terms[c] = (s, [(n, g), ...])`` (``lin`` (len(sel), k), default the identity).
@@ -181,8 +196,9 @@ class Candidate:
         ch = sorted(int(c) for c in terms)
         if ch and (ch[0] < 0 or ch[-1] >= m):
             raise ValueError(f"channels {ch} must be in 0..{m - 1}")
-        object.__setattr__(self, "_fac", (source, np.asarray(sel, dtype=int),
-                                          [terms[c] for c in ch], lin))
+        object.__setattr__(
+            self, "_fac", (source, np.asarray(sel, dtype=int), [terms[c] for c in ch], lin)
+        )
         object.__setattr__(self, "channels", np.asarray(ch, dtype=int))
         object.__setattr__(self, "m", int(m))
         self.__dict__.pop("Xc", None)
@@ -197,16 +213,15 @@ class Candidate:
             if not mapped(Xc):
                 return Xc[at, j, :]
             a0, a1, _ = at.indices(Xc.shape[0])
-            out = np.empty((max(a1 - a0, 0),) + Xc.shape[2:])   # in a file: a copy, in pieces
+            out = np.empty((max(a1 - a0, 0),) + Xc.shape[2:])  # in a file: a copy, in pieces
             for r in pieces(Xc, at):
-                out[r.start - a0: r.stop - a0] = Xc[r, j, :]
+                out[r.start - a0 : r.stop - a0] = Xc[r, j, :]
             return out
         src, sel, terms, lin = fac
         s, parts = terms[j]
         out = None
-        for n, g in parts:   # in the order of the joints, summed before the scale
-            b = (src.rows(n, sel, at) if isinstance(src, PackedRegressor)
-                 else src[at, n, sel]) * g
+        for n, g in parts:  # in the order of the joints, summed before the scale
+            b = (src.rows(n, sel, at) if isinstance(src, PackedRegressor) else src[at, n, sel]) * g
             out = b if out is None else out + b
         assert out is not None
         out = out * s
@@ -244,7 +259,7 @@ class Candidate:
     @property
     def width(self) -> int:
         """Number of columns k (0 without columns)."""
-        if "_width" in self.__dict__:   # (a light copy)
+        if "_width" in self.__dict__:  # (a light copy)
             return int(self.__dict__["_width"])
         fac = self.__dict__.get("_fac")
         if fac is not None:
@@ -255,8 +270,9 @@ class Candidate:
     def __post_init__(self) -> None:
         # one naming of inputs in every output: keys use the public input (``joint`` for a
         # single-input joint, never ``motor``), also in the nested keys given by the library
-        self.contains = {k[: -len(".motor")] + ".joint" if k.endswith(".motor") else k
-                         for k in self.contains}
+        self.contains = {
+            k[: -len(".motor")] + ".joint" if k.endswith(".motor") else k for k in self.contains
+        }
 
     @property
     def key(self) -> str:
@@ -302,12 +318,24 @@ class Candidate:
         elif k == "stribeck":
             fcp, fcn, fsp, fsn, bp, bn = (float(x) for x in th)
             vs = float(self.extra["vs"])
-            out = [fx.Stribeck(j, r, fs_pos=nn("fs_pos", fsp), fc_pos=nn("fc_pos", fcp), vs_pos=vs,
-                               b=nn("b", bp), fs_neg=nn("fs_neg", fsn), fc_neg=nn("fc_neg", fcn),
-                               vs_neg=vs, delta=float(self.extra["delta"]), b_neg=nn("b_neg", bn))]
+            out = [
+                fx.Stribeck(
+                    j,
+                    r,
+                    fs_pos=nn("fs_pos", fsp),
+                    fc_pos=nn("fc_pos", fcp),
+                    vs_pos=vs,
+                    b=nn("b", bp),
+                    fs_neg=nn("fs_neg", fsn),
+                    fc_neg=nn("fc_neg", fcn),
+                    vs_neg=vs,
+                    delta=float(self.extra["delta"]),
+                    b_neg=nn("b_neg", bn),
+                )
+            ]
         elif k == "position_ripple":
             h = tuple(self.extra["harmonics"])
-            out = [fx.PositionRipple(j, r, h, tuple(th[: len(h)]), tuple(th[len(h):]))]
+            out = [fx.PositionRipple(j, r, h, tuple(th[: len(h)]), tuple(th[len(h) :]))]
         elif k == "coupled_viscous" and len(th) == 4:
             B = np.array([[th[0], th[1]], [th[2], th[3]]])
             S = 0.5 * (B + B.T)
@@ -347,18 +375,26 @@ class Candidate:
             names = self.extra["link_joints"]
             if "H" in self.extra:
                 pi0 = self.extra["pi0"]
-                pi, info = consistent_link_parameters(pi0 + full, self.extra["H"],
-                                                      reference=pi0, names=names)
+                pi, info = consistent_link_parameters(
+                    pi0 + full, self.extra["H"], reference=pi0, names=names
+                )
                 self.extra["consistency"] = info
                 if info["moved"]:
-                    clipped.append(f"link parameters made physically consistent (torque change "
-                                   f"RMS {info['torque_change_rms']:.3g} N·m)")
+                    clipped.append(
+                        f"link parameters made physically consistent (torque change "
+                        f"RMS {info['torque_change_rms']:.3g} N·m)"
+                    )
                 if not info["consistent"]:
-                    clipped.append("no physically consistent link parameters found near the "
-                                   "fit; exported as fitted")
+                    clipped.append(
+                        "no physically consistent link parameters found near the "
+                        "fit; exported as fitted"
+                    )
                 full = pi - pi0
-            out = [InertialDelta(names[i], tuple(full[10 * i: 10 * i + 10]))
-                   for i in range(len(names)) if np.any(full[10 * i: 10 * i + 10])]
+            out = [
+                InertialDelta(names[i], tuple(full[10 * i : 10 * i + 10]))
+                for i in range(len(names))
+                if np.any(full[10 * i : 10 * i + 10])
+            ]
         elif k == "ratio":
             out = [RatioError(j, r, float(th[0]))]
         else:  # pragma: no cover
@@ -375,27 +411,37 @@ class Candidate:
             out[n] = {"value": float(v), "std": None if not np.isfinite(s) else float(s)}
         if self.kind == "efficiency":
             a, b = float(theta[0]), float(theta[1])
-            ok = 1.0 + a != 0   # a = -1: a zero transmitted torque (no finite η_forward)
-            out = {"eta_forward": {"value": 1.0 / (1.0 + a) if ok else math.inf,
-                                   "std": _finite(sd[0] / (1.0 + a) ** 2) if ok else None},
-                   "eta_backdrive": {"value": 1.0 + b, "std": _finite(sd[1])}}
+            ok = 1.0 + a != 0  # a = -1: a zero transmitted torque (no finite η_forward)
+            out = {
+                "eta_forward": {
+                    "value": 1.0 / (1.0 + a) if ok else math.inf,
+                    "std": _finite(sd[0] / (1.0 + a) ** 2) if ok else None,
+                },
+                "eta_backdrive": {"value": 1.0 + b, "std": _finite(sd[1])},
+            }
         if self.kind == "stribeck":
             out["vs"] = {"value": float(self.extra["vs"]), "std": self.extra.get("vs_std")}
         if self.kind == "payload":
             m_ = float(theta[0])
             for i, ax in enumerate("xyz"):
                 c = float(theta[1 + i] / m_) if m_ != 0 else 0.0
-                s_ = (math.hypot(float(sd[1 + i]), c * float(sd[0])) / abs(m_)
-                      if m_ != 0 and np.isfinite(sd[1 + i]) and np.isfinite(sd[0]) else None)
+                s_ = (
+                    math.hypot(float(sd[1 + i]), c * float(sd[0])) / abs(m_)
+                    if m_ != 0 and np.isfinite(sd[1 + i]) and np.isfinite(sd[0])
+                    else None
+                )
                 out[f"com_{ax}"] = {"value": c, "std": s_}
             if self.extra.get("full") and len(theta) == 10 and m_ != 0:
                 # inertia about the centre of mass, in the frame's axes
                 Ixx, Ixy, Iyy, Ixz, Iyz, Izz = (float(x) for x in theta[4:])
                 c = np.asarray(theta[1:4], float) / m_
-                Ic = np.array([[Ixx, Ixy, Ixz], [Ixy, Iyy, Iyz], [Ixz, Iyz, Izz]]) \
-                    - m_ * (float(c @ c) * np.eye(3) - np.outer(c, c))
-                for nm, (a, b) in zip(("Icxx", "Icxy", "Icyy", "Icxz", "Icyz", "Iczz"),
-                                      ((0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2))):
+                Ic = np.array([[Ixx, Ixy, Ixz], [Ixy, Iyy, Iyz], [Ixz, Iyz, Izz]]) - m_ * (
+                    float(c @ c) * np.eye(3) - np.outer(c, c)
+                )
+                for nm, (a, b) in zip(
+                    ("Icxx", "Icxy", "Icyy", "Icxz", "Icyz", "Iczz"),
+                    ((0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2)),
+                ):
                     out[nm] = {"value": float(Ic[a, b]), "std": None}
         if self.kind == "ratio":
             out["factor"] = {"value": float(theta[0]), "std": self.extra.get("std")}
@@ -410,8 +456,9 @@ def _frame_inertia_map(placement: Any) -> np.ndarray:
     basis = []
     for _ in range(14):
         L = rng.normal(size=(3, 3))
-        basis.append(pin.Inertia(float(rng.uniform(0.5, 2.0)), rng.normal(size=3),
-                                 L @ L.T + np.eye(3)))
+        basis.append(
+            pin.Inertia(float(rng.uniform(0.5, 2.0)), rng.normal(size=3), L @ L.T + np.eye(3))
+        )
     Pi = np.array([b.toDynamicParameters() for b in basis]).T
     F = np.array([placement.act(b).toDynamicParameters() for b in basis]).T
     return F @ np.linalg.pinv(Pi)
@@ -428,7 +475,7 @@ def _identifiable(A: np.ndarray, tol: float = 1e-6) -> list[int]:
             continue
         a = A[:, i] / nrm[i]
         r = a - Q @ (Q.T @ a)
-        if np.linalg.norm(r) > tol ** 0.5:
+        if np.linalg.norm(r) > tol**0.5:
             keep.append(i)
             Q = np.column_stack([Q, r / np.linalg.norm(r)])
     return keep

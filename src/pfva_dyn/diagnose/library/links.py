@@ -32,10 +32,10 @@ class LinkCandidates:
     run_: Any
     kinds: tuple[str, ...]
     payload_frames: Any
-    _grid_chunks: Any   # the host's: columns in time chunks, filtered on the fitting grid
+    _grid_chunks: Any  # the host's: columns in time chunks, filtered on the fitting grid
     _fit_scratch: Any
-    _reduce: Any        # the host's: per-run parts combined over the runs
-    _update: Any        # the host's: every run's state changed
+    _reduce: Any  # the host's: per-run parts combined over the runs
+    _update: Any  # the host's: every run's state changed
     _gram_solve: Any
     _idx: Any
 
@@ -54,8 +54,11 @@ class LinkCandidates:
         R = []
         for _ in range(max(200, 30 * n)):
             q = rng.uniform(lo, hi)
-            R.append(pin.computeJointTorqueRegressor(model, data, q, rng.normal(size=n),
-                                                     rng.normal(size=n)))
+            R.append(
+                pin.computeJointTorqueRegressor(
+                    model, data, q, rng.normal(size=n), rng.normal(size=n)
+                )
+            )
         Rm = np.concatenate(R, axis=0)
         # structurally non-zero entries (joint row, parameter) of the regressor
         nzr, nzc = np.nonzero(np.abs(Rm.reshape(-1, n, 10 * n)).max(axis=0) > 0)
@@ -66,12 +69,12 @@ class LinkCandidates:
             Yc = np.empty((b - a, nzr.size))
             blk = np.empty((min(b - a, 4096), n, 10 * n))
             reg = pin.computeJointTorqueRegressor
-            for s0 in range(a, b, blk.shape[0]):   # whole matrices, then one gather
+            for s0 in range(a, b, blk.shape[0]):  # whole matrices, then one gather
                 s1 = min(b, s0 + blk.shape[0])
                 th, dth, ddth = joint_states(slice(s0, s1))
                 for k in range(s1 - s0):
                     blk[k] = reg(model, data, th[k], dth[k], ddth[k])
-                Yc[s0 - a: s1 - a] = blk[: s1 - s0].reshape(s1 - s0, -1)[:, flat]
+                Yc[s0 - a : s1 - a] = blk[: s1 - s0].reshape(s1 - s0, -1)[:, flat]
             return Yc
 
         # the joint torque regressor filtered and on the fitting grid, computed in time chunks
@@ -81,8 +84,9 @@ class LinkCandidates:
         self._regressor = PackedRegressor(Yc, nzr, nzc, n)
         self._structural = Rm
 
-    def _link_candidates(self, robot: PFVARobot, H: np.ndarray, support: np.ndarray,
-                         add: Any) -> None:
+    def _link_candidates(
+        self, robot: PFVARobot, H: np.ndarray, support: np.ndarray, add: Any
+    ) -> None:
         """The link-level candidates (inertial groups, payloads) of this run's regressor
         (:meth:`_link_regressor`); ``H`` (10 n, 10 n) the regressor's second moments over
         all the runs (for exporting physically consistent link parameters, see
@@ -110,7 +114,7 @@ class LinkCandidates:
             r = int(np.sum(d > 1e-6 * d[0]))
             return np.sort(cols2[P[:r]])
 
-        G = tr.G[:, cm.index]   # the inputs that have a channel
+        G = tr.G[:, cm.index]  # the inputs that have a channel
         sc = cm.torque_scale
         m = len(cm.channels)
 
@@ -126,8 +130,7 @@ class LinkCandidates:
                     out[ch] = (float(sc[ch]), parts)
             return out
 
-        def reflect(c: Candidate, cols: np.ndarray, lin: np.ndarray | None = None
-                    ) -> Candidate:
+        def reflect(c: Candidate, cols: np.ndarray, lin: np.ndarray | None = None) -> Candidate:
             """The candidate with the columns Gᵀ Y[:, :, cols] (@ lin) on its channels, kept
             as a map of Y (every link-level candidate shares it)."""
             c.set_factored(Y, cols, terms(cols), m, lin)
@@ -135,30 +138,78 @@ class LinkCandidates:
 
         frames: list[str] = []
         if "payload" in self.kinds:
-            frames = list(self.payload_frames) if self.payload_frames is not None else (
-                [robot.tool_frame] if robot.tool_frame else [
-                    next(f.name for f in reversed(list(model.frames))
-                         if f.parentJoint == model.njoints - 1)])
+            frames = (
+                list(self.payload_frames)
+                if self.payload_frames is not None
+                else (
+                    [robot.tool_frame]
+                    if robot.tool_frame
+                    else [
+                        next(
+                            f.name
+                            for f in reversed(list(model.frames))
+                            if f.parentJoint == model.njoints - 1
+                        )
+                    ]
+                )
+            )
         # a full rigid-body payload is nested in an inertial group like the point mass
-        full_keys = {f"payload[full]@{model.names[model.frames[model.getFrameId(f)].parentJoint]}"
-                     ".joint" for f in frames}
+        full_keys = {
+            f"payload[full]@{model.names[model.frames[model.getFrameId(f)].parentJoint]}.joint"
+            for f in frames
+        }
         if "inertial" in self.kinds:
             allb = base_cols(np.arange(10 * n))
-            extra = {"full_index": allb, "n_full": 10 * n, "link_joints": links,
-                     "base_count": int(allb.size), "H": H, "pi0": pi0}
-            add(reflect(Candidate("inertial", None, None, [f"beta_{i}" for i in allb], None,
-                                  _EVIDENCE["inertial"], {f"inertial@{j}.joint" for j in links}
-                                  | {"payload@*"} | full_keys, extra), allb))
+            extra = {
+                "full_index": allb,
+                "n_full": 10 * n,
+                "link_joints": links,
+                "base_count": int(allb.size),
+                "H": H,
+                "pi0": pi0,
+            }
+            add(
+                reflect(
+                    Candidate(
+                        "inertial",
+                        None,
+                        None,
+                        [f"beta_{i}" for i in allb],
+                        None,
+                        _EVIDENCE["inertial"],
+                        {f"inertial@{j}.joint" for j in links} | {"payload@*"} | full_keys,
+                        extra,
+                    ),
+                    allb,
+                )
+            )
             for i, j in enumerate(links):
                 b = base_cols(np.arange(10 * i, 10 * i + 10))
                 if b.size == 0:
                     continue
                 # a payload (one mass) is simpler than a link's inertial group, and base
                 # parameters regroup distal links into proximal ones: every payload is nested
-                add(reflect(Candidate("inertial", j, "joint", [f"pi_{c - 10 * i}" for c in b],
-                                      None, _EVIDENCE["inertial"], {"payload@*"} | full_keys,
-                                      {"full_index": b, "n_full": 10 * n,
-                                       "link_joints": links, "H": H, "pi0": pi0}), b))
+                add(
+                    reflect(
+                        Candidate(
+                            "inertial",
+                            j,
+                            "joint",
+                            [f"pi_{c - 10 * i}" for c in b],
+                            None,
+                            _EVIDENCE["inertial"],
+                            {"payload@*"} | full_keys,
+                            {
+                                "full_index": b,
+                                "n_full": 10 * n,
+                                "link_joints": links,
+                                "H": H,
+                                "pi0": pi0,
+                            },
+                        ),
+                        b,
+                    )
+                )
         if "payload" in self.kinds:
             for fname in frames:
                 fid = model.getFrameId(fname)
@@ -167,25 +218,44 @@ class LinkCandidates:
                 li = jid - 1
                 jn = model.names[jid]
                 link = np.arange(10 * li, 10 * li + 10)
-                c = Candidate("payload", jn, "joint", ["mass", "mx", "my", "mz"], None,
-                              _EVIDENCE["payload"],
-                              extra={"frame": fname, "com": np.zeros(3),
-                                     "t": np.array(fr.placement.translation),
-                                     "R": np.array(fr.placement.rotation),
-                                     "Y": Y, "link": link, "terms": terms(link), "m": m})
+                c = Candidate(
+                    "payload",
+                    jn,
+                    "joint",
+                    ["mass", "mx", "my", "mz"],
+                    None,
+                    _EVIDENCE["payload"],
+                    extra={
+                        "frame": fname,
+                        "com": np.zeros(3),
+                        "t": np.array(fr.placement.translation),
+                        "R": np.array(fr.placement.rotation),
+                        "Y": Y,
+                        "link": link,
+                        "terms": terms(link),
+                        "m": m,
+                    },
+                )
                 self._payload_columns(c)
                 add(c)
                 # the full rigid body at the frame: mass, first moment and inertia at the
                 # frame's origin in its axes (linear), over the point mass by significance;
                 # only the combinations the motion can identify (structural regressor)
                 P = _frame_inertia_map(fr.placement)
-                A = Rm[:, 10 * li: 10 * li + 10] @ P
+                A = Rm[:, 10 * li : 10 * li + 10] @ P
                 sel = _identifiable(A)
                 if sel[:4] == [0, 1, 2, 3] and len(sel) > 4:
                     # Y is already filtered and on the fitting grid (linear maps commute)
-                    cf = Candidate("payload", jn, "joint", [_PAYLOAD10[i] for i in sel], None,
-                                   _EVIDENCE["payload"], {c.key},
-                                   {"frame": fname, "full": True, "P": P, "sel": sel})
+                    cf = Candidate(
+                        "payload",
+                        jn,
+                        "joint",
+                        [_PAYLOAD10[i] for i in sel],
+                        None,
+                        _EVIDENCE["payload"],
+                        {c.key},
+                        {"frame": fname, "full": True, "P": P, "sel": sel},
+                    )
                     cf.variant = "full"
                     add(reflect(cf, link, P[:, sel]))
 
@@ -194,7 +264,7 @@ class LinkCandidates:
         current centre-of-mass estimate c₀: π(m, c) ≈ m (u(p₀) − J R c₀) + J R h with u the
         point-mass parameters at p = t + R c, J = ∂u/∂p (exact at c = c₀)."""
         ex = c.extra
-        if ex.get("full"):   # linear: nothing to linearise
+        if ex.get("full"):  # linear: nothing to linearise
             return
         t, R, c0 = ex["t"], ex["R"], np.asarray(ex["com"], float)
 
@@ -202,8 +272,10 @@ class LinkCandidates:
             return pin.Inertia(1.0, p, np.zeros((3, 3))).toDynamicParameters()
 
         p0 = t + R @ c0
-        J = np.column_stack([(unit(p0 + 1e-4 * e) - unit(p0 - 1e-4 * e)) / 2e-4
-                             for e in np.eye(3)]) @ R
+        J = (
+            np.column_stack([(unit(p0 + 1e-4 * e) - unit(p0 - 1e-4 * e)) / 2e-4 for e in np.eye(3)])
+            @ R
+        )
         P = np.column_stack([unit(p0) - J @ c0, J])  # (10, 4)
         # ex["Y"]: the regressor already filtered and on the fitting grid, ex["link"] the
         # link's columns (linear maps commute with the filter)
@@ -221,7 +293,7 @@ class LinkCandidates:
         A = np.zeros((pa + 4, pa + 4))
         b = np.zeros(pa + 4)
         A[:pa, :pa], b[:pa] = self._At[np.ix_(ia, ia)], self._bt[ia]
-        for _ in range(iters):   # the weighted normal equations of [added, payload]
+        for _ in range(iters):  # the weighted normal equations of [added, payload]
             A[:pa, pa:], A[pa:, pa:], b[pa:] = self._reduce(_payload_normals, c.key, keys)
             A[pa:, :pa] = A[:pa, pa:].T
             th = self._gram_solve(A, b)[0][-4:]
@@ -232,6 +304,6 @@ class LinkCandidates:
                 return
             step = np.linalg.norm(new - c.extra["com"])
             c.extra["com"] = new
-            self._update(_with_com, c.key, new)   # each run's columns at the new com
+            self._update(_with_com, c.key, new)  # each run's columns at the new com
             if step < 1e-6:
                 return

@@ -1,5 +1,4 @@
-"""A model with effects applied (ModelSpec), saved to and loaded from TOML.
-"""
+"""A model with effects applied (ModelSpec), saved to and loaded from TOML."""
 
 from __future__ import annotations
 
@@ -16,7 +15,6 @@ from ...model.effects import RatioError
 from ..states.preparation import PreparedRun
 
 _LINK_KINDS = fx.LINK_KINDS
-
 
 
 def _apply_ratio(tr: Transmission, e: RatioError) -> Transmission:
@@ -60,9 +58,15 @@ def apply_effects(robot: PFVARobot, effects: Iterable[Any]) -> ModelSpec:
     tr = robot.transmission
     for e in ratios:
         tr = _apply_ratio(tr, e)
-    rob = PFVARobot(model, tr, effects=tuple(robot.effects) + tuple(torque), name=robot.name,
-                    urdf_path=robot.urdf_path, tool_frame=robot.tool_frame,
-                    package_dirs=robot.package_dirs)
+    rob = PFVARobot(
+        model,
+        tr,
+        effects=tuple(robot.effects) + tuple(torque),
+        name=robot.name,
+        urdf_path=robot.urdf_path,
+        tool_frame=robot.tool_frame,
+        package_dirs=robot.package_dirs,
+    )
     return ModelSpec(rob, tuple(eff), tuple(links), tuple(ratios))
 
 
@@ -91,8 +95,7 @@ class ModelSpec:
         """Everything beyond the transmission, in saving order."""
         return list(self.robot.effects) + list(self.efficiencies) + list(self.links)
 
-    def predict_inputs(self, phi: np.ndarray, dphi: np.ndarray, ddphi: np.ndarray
-                       ) -> np.ndarray:
+    def predict_inputs(self, phi: np.ndarray, dphi: np.ndarray, ddphi: np.ndarray) -> np.ndarray:
         """Input torques Γ (T, m) [N·m] for input motions (T, m): lossless inverse dynamics
         of the robot with the efficiencies as :class:`~pfva_dyn.model.effects.Efficiency` effects
         on what each input transmits."""
@@ -127,7 +130,7 @@ def save_model(path: str | Path, model: ModelSpec) -> Path:
     from ..._atomic import check_writable
     from ...model.spec import write_toml
 
-    check_writable(path, what="model file")   # the user's path named, before any work
+    check_writable(path, what="model file")  # the user's path named, before any work
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     return write_toml(path, model.robot.transmission, model.effects)
 
@@ -150,7 +153,13 @@ def load_model(path: str | Path, robot: PFVARobot) -> ModelSpec:
     from ...model.spec import read_toml
 
     tr, effects = read_toml(path, list(robot.joint_names))
-    base = PFVARobot(robot.model, tr, name=robot.name, urdf_path=robot.urdf_path,
-                     tool_frame=robot.tool_frame, package_dirs=robot.package_dirs)
+    base = PFVARobot(
+        robot.model,
+        tr,
+        name=robot.name,
+        urdf_path=robot.urdf_path,
+        tool_frame=robot.tool_frame,
+        package_dirs=robot.package_dirs,
+    )
     # ratio entries are a record: the saved transmission already carries them
     return apply_effects(base, [e for e in effects if e.kind != "ratio"])

@@ -52,19 +52,21 @@ def _payload_normals(host: Any, key: str, keys: Sequence[str]) -> list[np.ndarra
     W2 = host.w_**2
     Z = host.candidates_[key].X
     Zt = Z[tr]
-    return [host._cross_part(keys, Z, tr), np.einsum("tkq,k,tkr->qr", Zt, W2, Zt),
-            np.einsum("tkq,k,tk->q", Zt, W2, host._r0[tr])]
+    return [
+        host._cross_part(keys, Z, tr),
+        np.einsum("tkq,k,tkr->qr", Zt, W2, Zt),
+        np.einsum("tkq,k,tk->q", Zt, W2, host._r0[tr]),
+    ]
 
 
-def _stribeck_gradient(host: Any, key: str, keys: Sequence[str], th: np.ndarray
-                       ) -> list[Any]:
+def _stribeck_gradient(host: Any, key: str, keys: Sequence[str], th: np.ndarray) -> list[Any]:
     """A run's w_k² X_kᵀ g and gᵀg over its training rows, g = ∂prediction/∂ log vs of the
     Stribeck candidate ``key`` (its last 6 parameters θ) on its channel k."""
     c = host.candidates_[key]
     run = host.run_
     k = int(c.extra["channel"])
     vs, dl = float(c.extra["vs"]), float(c.extra["delta"])
-    cached = c.extra.get("D_grid")   # the derivative columns at this vs (rung after rung)
+    cached = c.extra.get("D_grid")  # the derivative columns at this vs (rung after rung)
     if cached is not None and cached[0] == (vs, dl):
         D = cached[1]
     else:
@@ -97,7 +99,7 @@ def _stribeck_setup(host: Any, k: int, rfit: tuple[Any, ...]) -> Any:
         v, svk = host._switch_inputs(k)
         sc = run.cmap.torque_scale[k]
 
-        def pn(rows: Any) -> tuple[np.ndarray, np.ndarray]:   # the sign parts at the rows
+        def pn(rows: Any) -> tuple[np.ndarray, np.ndarray]:  # the sign parts at the rows
             return host._sign_parts(v[rows], svk(rows))
 
         def fixed_at(rows: Any) -> np.ndarray:
@@ -106,14 +108,16 @@ def _stribeck_setup(host: Any, k: int, rfit: tuple[Any, ...]) -> Any:
 
         tr = run.train
         fixed = host._grid_of(fixed_at, v.size)
-        return SimpleNamespace(v=v, pn=pn, sc=sc, tr=tr, fixed_t=fixed[tr],
-                               r_t=switch_residual(host, k, rfit)[tr])
+        return SimpleNamespace(
+            v=v, pn=pn, sc=sc, tr=tr, fixed_t=fixed[tr], r_t=switch_residual(host, k, rfit)[tr]
+        )
 
     return host._memo(f"stribeck{k}", fit_token(rfit), make)
 
 
-def _stribeck_grid(host: Any, k: int, rfit: tuple[Any, ...], grid: np.ndarray,
-                   delta: float) -> tuple[list[np.ndarray], np.ndarray]:
+def _stribeck_grid(
+    host: Any, k: int, rfit: tuple[Any, ...], grid: np.ndarray, delta: float
+) -> tuple[list[np.ndarray], np.ndarray]:
     """A run's training rows of the Stribeck columns at each log velocity of ``grid`` (the
     grid's columns filtered in one call: the same numbers, fewer passes) and its residual."""
     w = _stribeck_setup(host, k, rfit)
@@ -130,8 +134,9 @@ def _stribeck_grid(host: Any, k: int, rfit: tuple[Any, ...], grid: np.ndarray,
     return [np.column_stack([w.fixed_t, Eg[:, [i, G + i]]]) for i in range(G)], w.r_t
 
 
-def _stribeck_at(host: Any, k: int, rfit: tuple[Any, ...], lv: float, delta: float
-                 ) -> tuple[list[np.ndarray], np.ndarray]:
+def _stribeck_at(
+    host: Any, k: int, rfit: tuple[Any, ...], lv: float, delta: float
+) -> tuple[list[np.ndarray], np.ndarray]:
     """A run's training rows of the Stribeck columns at the log velocity ``lv``, and its
     residual."""
     w = _stribeck_setup(host, k, rfit)
@@ -193,8 +198,7 @@ def _ratio_xy(host: Any, i: int, kv: int, kf: int) -> tuple[list[np.ndarray], np
     return [np.column_stack([run.phi[:, kv], run.phi[:, kf], np.ones_like(thm)])], thm
 
 
-def _ratio_sums(host: Any, i: int, kv: int, kf: int, g: np.ndarray, offset: float
-                ) -> list[Any]:
+def _ratio_sums(host: Any, i: int, kv: int, kf: int, g: np.ndarray, offset: float) -> list[Any]:
     """A run's samples, AᵀA of :func:`_ratio_xy` and (sum of squares, samples) of its encoder
     against the model's kinematics ``φ g + offset``."""
     (A,), thm = _ratio_xy(host, i, kv, kf)

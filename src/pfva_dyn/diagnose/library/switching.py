@@ -21,10 +21,10 @@ class SwitchColumns:
     """Mixin of :class:`~.candidates.CandidateBuilder`: the switch of its switching columns."""
 
     run_: Any
-    _runs: Any         # the host's: this run among the runs (selection.stats.Runs)
-    _reduce: Any       # the host's: per-run parts combined over the runs
-    _grid_of: Any      # the host's: columns at rows -> filtered on the fitting grid
-    _lstsq_of: Any     # the host's: least squares of per-run parts over the runs
+    _runs: Any  # the host's: this run among the runs (selection.stats.Runs)
+    _reduce: Any  # the host's: per-run parts combined over the runs
+    _grid_of: Any  # the host's: columns at rows -> filtered on the fitting grid
+    _lstsq_of: Any  # the host's: least squares of per-run parts over the runs
     _states: Any
     _velocity_std: Any
 
@@ -35,7 +35,7 @@ class SwitchColumns:
         run, so that its held-out figures are those of the saved model."""
         run = self.run_
         start = T
-        if (run.meta.get("split") or {}).get("role") == "validation":   # (of several runs)
+        if (run.meta.get("split") or {}).get("role") == "validation":  # (of several runs)
             start = 0
         iv = (run.meta.get("split") or {}).get("validation_segment")
         if iv is not None and len(run.segments) > iv:
@@ -66,8 +66,9 @@ class SwitchColumns:
         p = ndtr(v / np.where(pos, sv, 1.0))
         return np.where(pos, p, hp), np.where(pos, p - 1.0, hn)
 
-    def _switch_posterior(self, spec: tuple[Any, ...], rfit: tuple[Any, ...],
-                          iters: int = 3) -> np.ndarray | None:
+    def _switch_posterior(
+        self, spec: tuple[Any, ...], rfit: tuple[Any, ...], iters: int = 3
+    ) -> np.ndarray | None:
         """The switch of a switching candidate given the estimated velocity *and* the
         measured torque, over all the runs: the θ its columns are placed with
         (:func:`switch_columns`), None for the prior's columns.
@@ -94,7 +95,7 @@ class SwitchColumns:
         for _ in range(iters):
             th = self._lstsq_of(_posterior_sets, spec, rfit, flk, th, sse=False)[0][0]
             if not self._reduce(_posterior_jumps, spec, rfit, th, combine=_either):
-                return None   # no jump on any run: the prior's columns
+                return None  # no jump on any run: the prior's columns
         return th
 
     def _at_rows(self, fn: Any, idx: np.ndarray) -> np.ndarray:
@@ -134,21 +135,21 @@ def switch_parts(host: Any, spec: tuple[Any, ...]) -> tuple[Any, Any, int]:
     if kind == "efficiency":
         t_ = host._t_input[k]
 
-        def D(rows: Any) -> np.ndarray:   # the power-flow prior
+        def D(rows: Any) -> np.ndarray:  # the power-flow prior
             s, tr_, vr = svk(rows), t_[rows], v[rows]
-            return np.where(s > 0, sign(np.sign(tr_) * vr, s)[0],
-                            (tr_ * vr >= 0).astype(float))
+            return np.where(s > 0, sign(np.sign(tr_) * vr, s)[0], (tr_ * vr >= 0).astype(float))
 
-        def cols(rows: Any) -> tuple[np.ndarray, np.ndarray]:   # C0 + C1 D
+        def cols(rows: Any) -> tuple[np.ndarray, np.ndarray]:  # C0 + C1 D
             tr_ = t_[rows]
             return np.column_stack([np.zeros(tr_.size), tr_]), np.column_stack([tr_, -tr_])
 
         return D, cols, v.size
 
-    def D(rows: Any) -> np.ndarray:   # Φ(v/σ_v)
+    def D(rows: Any) -> np.ndarray:  # Φ(v/σ_v)
         return sign(v[rows], svk(rows))[0]
 
     if kind == "coulomb":
+
         def cols(rows: Any) -> tuple[np.ndarray, np.ndarray]:
             n = v[rows].shape[0]
             return np.column_stack([np.zeros(n), -np.ones(n)]), np.ones((n, 2))
@@ -160,9 +161,10 @@ def switch_parts(host: Any, spec: tuple[Any, ...]) -> tuple[Any, Any, int]:
     def cols(rows: Any) -> tuple[np.ndarray, np.ndarray]:
         e = np.exp(-((np.abs(v[rows]) / vs) ** delta))
         z = np.zeros_like(e)
-        return (np.column_stack([z, e - 1.0, z, -e, np.maximum(v[rows], 0),
-                                 np.minimum(v[rows], 0)]),
-                np.column_stack([1.0 - e, 1.0 - e, e, e, z, z]))
+        return (
+            np.column_stack([z, e - 1.0, z, -e, np.maximum(v[rows], 0), np.minimum(v[rows], 0)]),
+            np.column_stack([1.0 - e, 1.0 - e, e, e, z, z]),
+        )
 
     return D, cols, v.size
 
@@ -192,11 +194,11 @@ def _posterior_setup(host: Any, spec: tuple[Any, ...], rfit: tuple[Any, ...]) ->
         run = host.run_
         k = int(spec[1])
         D, cols, T = switch_parts(host, spec)
-        found = [np.zeros(0, dtype=int)]   # the ambiguous samples (0 < D < 1), by windows
+        found = [np.zeros(0, dtype=int)]  # the ambiguous samples (0 < D < 1), by windows
         for a in range(0, T, 1 << 16):
             d = D(slice(a, min(T, a + (1 << 16))))
             found.append(a + np.flatnonzero(d * (1.0 - d) > 1e-6))
-            release(run)   # a spilled run's pages of this window
+            release(run)  # a spilled run's pages of this window
         amb = np.concatenate(found)
         Da = host._at_rows(D, amb)
         sc = float(run.cmap.torque_scale[k])
@@ -210,15 +212,23 @@ def _posterior_setup(host: Any, spec: tuple[Any, ...], rfit: tuple[Any, ...]) ->
         # (linearity: the same numbers as filtering the whole columns, to ~1e-13)
         base = host._grid_of(prior, T)
         cuts = np.flatnonzero(np.diff(amb) > 1) + 1
-        groups = np.split(np.arange(amb.size), cuts) if amb.size else []   # positions in amb
-        var = Da * (1.0 - Da)    # at the ambiguous samples
+        groups = np.split(np.arange(amb.size), cuts) if amb.size else []  # positions in amb
+        var = Da * (1.0 - Da)  # at the ambiguous samples
         C1a = host._at_rows(lambda rows: cols(rows)[1], amb) if amb.size else None
         return SimpleNamespace(
-            amb=amb, Da=Da, var=var, sc=sc, base=base, groups=groups,
+            amb=amb,
+            Da=Da,
+            var=var,
+            sc=sc,
+            base=base,
+            groups=groups,
             V=np.array([var[g].sum() for g in groups]),
-            gid=np.concatenate([np.full(g.size, e) for e, g in enumerate(groups)]
-                               + [np.zeros(0, dtype=int)]),
-            C1a=C1a, r_fit=switch_residual(host, k, rfit))
+            gid=np.concatenate(
+                [np.full(g.size, e) for e, g in enumerate(groups)] + [np.zeros(0, dtype=int)]
+            ),
+            C1a=C1a,
+            r_fit=switch_residual(host, k, rfit),
+        )
 
     return host._memo(f"posterior_{spec[0]}{int(spec[1])}", (spec, fit_token(rfit)), make)
 
@@ -242,7 +252,7 @@ def _posterior_switch(host: Any, w: Any, th: np.ndarray | None, flk: float) -> n
     run = host.run_
     R = flk**2 * max(1, int(run.white_step))  # noise per fitting sample
     groups, V, var, gid = w.groups, w.V, w.var, w.gid
-    Ja = w.C1a @ th                                # jump of the prediction per unit D
+    Ja = w.C1a @ th  # jump of the prediction per unit D
     # (N, groups), sparse: a group's column is zero beyond the filter's reach (dense, it
     # would grow with the square of the run length: a group per reversal)
     Q = sparse_columns(run, w.amb, var / V[gid] * Ja * w.sc, gid, len(groups))
@@ -255,7 +265,7 @@ def _posterior_switch(host: Any, w: Any, th: np.ndarray | None, flk: float) -> n
         Qu = Q[:, np.flatnonzero(use)]
         # banded: groups overlap only with their neighbours within the filter's reach
         A = (Qu.T @ Qu).tocsc() / R + diags(1.0 / V[use], format="csc")
-        u[use] = np.atleast_1d(spsolve(A, Qu.T @ e0 / R))   # switch mass per group
+        u[use] = np.atleast_1d(spsolve(A, Qu.T @ e0 / R))  # switch mass per group
     Dc = Da.copy()
     for e, g in enumerate(groups):
         Dc[g] = Da[g] + var[g] / V[e] * u[e]
@@ -268,12 +278,16 @@ def _posterior_columns(host: Any, w: Any, Dn: np.ndarray) -> np.ndarray:
     from ..long.chunks import sparse_on_grid
 
     dD = Dn - w.Da
-    return w.base + sparse_on_grid(host.run_, w.amb, w.C1a * (dD * w.sc)[:, None]) \
-        if np.any(dD) else w.base
+    return (
+        w.base + sparse_on_grid(host.run_, w.amb, w.C1a * (dD * w.sc)[:, None])
+        if np.any(dD)
+        else w.base
+    )
 
 
-def _posterior_sets(host: Any, spec: tuple[Any, ...], rfit: tuple[Any, ...], flk: float,
-                    th: np.ndarray | None) -> tuple[list[np.ndarray], np.ndarray]:
+def _posterior_sets(
+    host: Any, spec: tuple[Any, ...], rfit: tuple[Any, ...], flk: float, th: np.ndarray | None
+) -> tuple[list[np.ndarray], np.ndarray]:
     """A run's training rows of the columns with the switch updated by the last fit θ
     (the prior's at first) and of its residual: the next least squares."""
     w = _posterior_setup(host, spec, rfit)
@@ -282,21 +296,22 @@ def _posterior_sets(host: Any, spec: tuple[Any, ...], rfit: tuple[Any, ...], flk
     return [X[tr]], w.r_fit[tr]
 
 
-def _posterior_jumps(host: Any, spec: tuple[Any, ...], rfit: tuple[Any, ...],
-                     th: np.ndarray) -> bool:
+def _posterior_jumps(
+    host: Any, spec: tuple[Any, ...], rfit: tuple[Any, ...], th: np.ndarray
+) -> bool:
     """Whether the fit θ makes the prediction jump at one of a run's ambiguous samples."""
     w = _posterior_setup(host, spec, rfit)
     return bool(w.amb.size and np.any(w.C1a @ th))
 
 
-def switch_columns(host: Any, spec: tuple[Any, ...], rfit: tuple[Any, ...],
-                   th: np.ndarray | None, flk: float) -> tuple[np.ndarray, np.ndarray]:
+def switch_columns(
+    host: Any, spec: tuple[Any, ...], rfit: tuple[Any, ...], th: np.ndarray | None, flk: float
+) -> tuple[np.ndarray, np.ndarray]:
     """A run's columns (N, c) in channel units, filtered on the fitting grid, of the switch
     placed with θ (:meth:`SwitchColumns._switch_posterior`; None: the prior's), and the
     residual they were placed on; the placement's working arrays let go."""
     w = _posterior_setup(host, spec, rfit)
-    X = w.base if th is None else _posterior_columns(host, w, _posterior_switch(host, w, th,
-                                                                                 flk))
+    X = w.base if th is None else _posterior_columns(host, w, _posterior_switch(host, w, th, flk))
     host._forget(f"posterior_{spec[0]}{int(spec[1])}")
     return X, w.r_fit
 

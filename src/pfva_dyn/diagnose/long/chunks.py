@@ -29,9 +29,19 @@ import numpy as np
 
 from .scratch import drop, release
 
-__all__ = ["DEFAULT_CHUNK", "windows", "lowpass", "overlap_samples", "segments_of",
-           "grid_columns", "filtfilt", "filtfilt_columns", "sparse_on_grid",
-           "sparse_columns", "blend"]
+__all__ = [
+    "DEFAULT_CHUNK",
+    "windows",
+    "lowpass",
+    "overlap_samples",
+    "segments_of",
+    "grid_columns",
+    "filtfilt",
+    "filtfilt_columns",
+    "sparse_on_grid",
+    "sparse_columns",
+    "blend",
+]
 
 #: Default chunk core length [samples]: windows of this plus twice the overlap stay in the
 #: processor cache, where the filter runs several times faster than over a long array.
@@ -84,20 +94,22 @@ def filtfilt(sos: Any, x: np.ndarray, padlen: int) -> np.ndarray:
         return sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=padlen)
     from concurrent.futures import ThreadPoolExecutor
 
-    width = max(1, min((k + 1) // 2, (1 << 21) // flat.shape[0]))   # ≤ 16 MB per block
+    width = max(1, min((k + 1) // 2, (1 << 21) // flat.shape[0]))  # ≤ 16 MB per block
     out = np.empty_like(flat)
 
     def one(a: int) -> None:
-        out[:, a: a + width] = sosfiltfilt(sos, flat[:, a: a + width], axis=0,
-                                           padtype="odd", padlen=padlen)
+        out[:, a : a + width] = sosfiltfilt(
+            sos, flat[:, a : a + width], axis=0, padtype="odd", padlen=padlen
+        )
 
     with ThreadPoolExecutor(2) as ex:
         list(ex.map(one, range(0, k, width)))
     return out.reshape(x.shape)
 
 
-def filtfilt_columns(sos: Any, columns: Sequence[np.ndarray], padlen: int,
-                     out: Any = None) -> np.ndarray:
+def filtfilt_columns(
+    sos: Any, columns: Sequence[np.ndarray], padlen: int, out: Any = None
+) -> np.ndarray:
     """:func:`filtfilt` of ``np.column_stack(columns)`` without stacking them: each (T,)
     column is filtered on its own into the (T, k) result (two threads at a time), so that a
     long run's measured columns are filtered with one (T, k) array, the result. The same
@@ -118,8 +130,7 @@ def filtfilt_columns(sos: Any, columns: Sequence[np.ndarray], padlen: int,
     from scipy.signal import sosfiltfilt
 
     def one(k: int) -> None:
-        res[k] = sosfiltfilt(sos, np.asarray(cols[k], dtype=float), padtype="odd",
-                             padlen=padlen)
+        res[k] = sosfiltfilt(sos, np.asarray(cols[k], dtype=float), padtype="odd", padlen=padlen)
         drop(cols[k])
 
     if len(cols) < 2 or len(cols) * np.shape(cols[0])[0] < 1 << 20:
@@ -133,15 +144,19 @@ def filtfilt_columns(sos: Any, columns: Sequence[np.ndarray], padlen: int,
     return res.array()
 
 
-def windows(s0: int, s1: int, overlap: int, chunk: int | None = None, width: int = 1
-            ) -> list[tuple[int, int, int, int]]:
+def windows(
+    s0: int, s1: int, overlap: int, chunk: int | None = None, width: int = 1
+) -> list[tuple[int, int, int, int]]:
     """Chunks of the segment ``s0 .. s1 - 1``: (core start, core stop, window start, window
     stop); the cores tile the segment, each window adds ``overlap`` samples on both sides
     (clipped to the segment). ``chunk`` 0: one chunk (the whole segment); ``None``: the
     default core, shortened for ``width`` columns so that a window holds at most
     :data:`WINDOW_VALUES` values (but at least four overlaps long)."""
-    core = (max(min(DEFAULT_CHUNK, WINDOW_VALUES // max(int(width), 1) - 2 * overlap),
-                4 * overlap) if chunk is None else int(chunk))
+    core = (
+        max(min(DEFAULT_CHUNK, WINDOW_VALUES // max(int(width), 1) - 2 * overlap), 4 * overlap)
+        if chunk is None
+        else int(chunk)
+    )
     n = s1 - s0
     if core <= 0 or n <= core + 2 * overlap:
         return [(s0, s1, s0, s1)]
@@ -150,8 +165,9 @@ def windows(s0: int, s1: int, overlap: int, chunk: int | None = None, width: int
     return [(a, b, max(s0, a - overlap), min(s1, b + overlap)) for a, b in zip(e[:-1], e[1:])]
 
 
-def lowpass(run: Any, x: np.ndarray, *, chunk: int | None = None,
-            rows: np.ndarray | None = None) -> np.ndarray:
+def lowpass(
+    run: Any, x: np.ndarray, *, chunk: int | None = None, rows: np.ndarray | None = None
+) -> np.ndarray:
     """The run's zero-phase low pass of ``x`` (T, ...) segment by segment, in chunks; with
     ``rows`` (sorted sample indices) only those rows are returned. A spilled run's pages
     (``x`` a column of one of its files) are given back after each window."""
@@ -169,15 +185,21 @@ def lowpass(run: Any, x: np.ndarray, *, chunk: int | None = None,
             if b <= a:
                 continue
             y = filtfilt(sos, x[w0:w1], min(pad, w1 - w0 - 1))
-            release(run)   # (``x`` in a file of the run's: its pages of this window)
+            release(run)  # (``x`` in a file of the run's: its pages of this window)
             out[a:b] = y[src - w0]
     return out
 
 
-def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
-                 chunk: int | None = None, width: int = 1,
-                 progress: Callable[[int, int], None] | None = None,
-                 select: np.ndarray | None = None, store: Any = None) -> np.ndarray:
+def grid_columns(
+    run: Any,
+    fn: Callable[[int, int], np.ndarray],
+    *,
+    chunk: int | None = None,
+    width: int = 1,
+    progress: Callable[[int, int], None] | None = None,
+    select: np.ndarray | None = None,
+    store: Any = None,
+) -> np.ndarray:
     """``run.on_grid(fn(0, T))`` without evaluating ``fn`` on the whole run at once.
 
     Parameters
@@ -209,14 +231,14 @@ def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
         ``select`` samples).
     """
     smp = getattr(run, "sampling", None)
-    gi = _grid_interp(run)   # an irregular run: every grid point's raw neighbours
+    gi = _grid_interp(run)  # an irregular run: every grid point's raw neighbours
     fi = np.asarray(run.fit_index)
     if select is not None:
         fi = fi[select]
     out: np.ndarray | None = None
     T = int(run.t.size)
     done = 0
-    w, wrote = None, 0   # the file's writer (``store``) and the rows it has
+    w, wrote = None, 0  # the file's writer (``store``) and the rows it has
     for s0, s1, pad, sos in segments_of(run):
         sel = np.flatnonzero((fi >= s0) & (fi < s1))
         if sel.size == 0:
@@ -229,23 +251,25 @@ def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
             if gi is None:
                 x = np.asarray(fn(w0, w1), dtype=float)
                 if x.shape[0] != w1 - w0:
-                    raise ValueError(f"column function returned {x.shape[0]} rows for "
-                                     f"samples {w0}..{w1 - 1} ({w1 - w0} expected)")
-            else:   # columns at the raw times that the window's grid points interpolate
+                    raise ValueError(
+                        f"column function returned {x.shape[0]} rows for "
+                        f"samples {w0}..{w1 - 1} ({w1 - w0} expected)"
+                    )
+            else:  # columns at the raw times that the window's grid points interpolate
                 i, wt = gi[0][w0:w1], gi[1][w0:w1]
                 r0, r1 = int(i.min()), min(int(i.max()) + 2, int(smp.t_raw.size))
                 xr = np.asarray(fn(r0, r1), dtype=float)
                 x = blend(xr, i - r0, wt, np.minimum(i + 1, r1 - 1) - r0)
                 del xr
-            release(run)   # a spilled run's pages of this window (kept in its files)
+            release(run)  # a spilled run's pages of this window (kept in its files)
             p = min(pad, x.shape[0] - 1)
             y = filtfilt(sos, x, p)
             del x
             tail = y.shape[1:]
-            if store is not None:   # the picks follow each other: rows appended in order
+            if store is not None:  # the picks follow each other: rows appended in order
                 if w is None:
                     w = store.column("grid_columns")
-                if pick[0] > wrote:   # rows no window reaches: zero, as in memory
+                if pick[0] > wrote:  # rows no window reaches: zero, as in memory
                     w.write(np.zeros((int(pick[0]) - wrote,) + tail))
                 w.write(y[fi[pick] - w0])
                 wrote = int(pick[-1]) + 1
@@ -268,8 +292,9 @@ def grid_columns(run: Any, fn: Callable[[int, int], np.ndarray], *,
     return out
 
 
-def blend(x: np.ndarray, index: np.ndarray, weight: np.ndarray,
-          right: np.ndarray | None = None) -> np.ndarray:
+def blend(
+    x: np.ndarray, index: np.ndarray, weight: np.ndarray, right: np.ndarray | None = None
+) -> np.ndarray:
     """``(1 - w) x[i] + w x[j]`` along axis 0: linear interpolation between the rows
     ``index`` and ``right`` (default ``index + 1``) of ``x`` with the weights ``weight`` of the
     right rows; two temporaries, and the same arithmetic (so the same numbers) as the
@@ -314,13 +339,19 @@ def _kernel(run: Any, sos: Any, L: int) -> np.ndarray:
     if key not in run._cache:
         e = np.zeros(4 * L + 1)
         e[2 * L] = 1.0
-        run._cache[key] = filtfilt(sos, e, 0)[L: 3 * L + 1]
+        run._cache[key] = filtfilt(sos, e, 0)[L : 3 * L + 1]
     return run._cache[key]
 
 
-def sparse_on_grid(run: Any, samples: np.ndarray, values: np.ndarray,
-                   col: np.ndarray | None = None, ncols: int | None = None, *,
-                   compact: bool = False) -> Any:
+def sparse_on_grid(
+    run: Any,
+    samples: np.ndarray,
+    values: np.ndarray,
+    col: np.ndarray | None = None,
+    ncols: int | None = None,
+    *,
+    compact: bool = False,
+) -> Any:
     """``run.on_grid(to_run_grid(run, x))`` of a signal ``x`` that is zero except at a few
     samples, without forming it: each sample adds the filter's impulse response (the same
     numbers to the 1e-14 of :func:`overlap_samples`; near a segment's edges the edge is
@@ -353,10 +384,10 @@ def sparse_on_grid(run: Any, samples: np.ndarray, values: np.ndarray,
         vals = vals.reshape(samples.size, -1)
         nc = vals.shape[1]
     gi = _grid_interp(run)
-    if gi is not None:   # raw samples → the grid points that interpolate them
+    if gi is not None:  # raw samples → the grid points that interpolate them
         idx, w = gi
         Js, ris, ws = [], [], []
-        for shift, wt in ((0, 1.0 - w), (1, w)):   # idx_j == s (left) or idx_j + 1 == s
+        for shift, wt in ((0, 1.0 - w), (1, w)):  # idx_j == s (left) or idx_j + 1 == s
             lo = np.searchsorted(idx, samples - shift, side="left")
             hi = np.searchsorted(idx, samples - shift, side="right")
             for i in np.flatnonzero(hi > lo):
@@ -373,11 +404,14 @@ def sparse_on_grid(run: Any, samples: np.ndarray, values: np.ndarray,
         J, gv, gc = samples, vals, col
     fi = np.asarray(run.fit_index)
     r0, r1 = 0, fi.size
-    if compact:   # the rows within reach: an impulse response, or an edge's window
-        reach = 1 + max(2 * overlap_samples(sos) + pad + 1 for _, _, pad, sos in
-                        segments_of(run))
-        r0, r1 = (int(r) for r in np.searchsorted(
-            fi, [J.min() - reach, J.max() + reach + 1] if J.size else [0, 0]))
+    if compact:  # the rows within reach: an impulse response, or an edge's window
+        reach = 1 + max(2 * overlap_samples(sos) + pad + 1 for _, _, pad, sos in segments_of(run))
+        r0, r1 = (
+            int(r)
+            for r in np.searchsorted(
+                fi, [J.min() - reach, J.max() + reach + 1] if J.size else [0, 0]
+            )
+        )
     out = np.zeros((r1 - r0, nc))
     for s0, s1, pad, sos in segments_of(run):
         inseg = (J >= s0) & (J < s1)
@@ -385,8 +419,8 @@ def sparse_on_grid(run: Any, samples: np.ndarray, values: np.ndarray,
             continue
         sel = np.flatnonzero((fi >= s0) & (fi < s1))
         F = fi[sel]
-        sel -= r0   # rows of out
-        if sos is None:   # no filter: the samples themselves
+        sel -= r0  # rows of out
+        if sos is None:  # no filter: the samples themselves
             for i in np.flatnonzero(inseg):
                 r = np.searchsorted(F, J[i])
                 if r < F.size and F[r] == J[i]:
@@ -399,7 +433,7 @@ def sparse_on_grid(run: Any, samples: np.ndarray, values: np.ndarray,
         K = _kernel(run, sos, L)
         M = L + pad + 1
         near = inseg & ((J - s0 < M) | (s1 - 1 - J < M))
-        for i in np.flatnonzero(inseg & ~near):   # the impulse response, far from the edges
+        for i in np.flatnonzero(inseg & ~near):  # the impulse response, far from the edges
             a, b = np.searchsorted(F, [J[i] - L, J[i] + L + 1])
             if b <= a:
                 continue
@@ -408,9 +442,10 @@ def sparse_on_grid(run: Any, samples: np.ndarray, values: np.ndarray,
                 out[sel[a:b]] += h[:, None] * gv[i][None, :]
             else:
                 out[sel[a:b], gc[i]] += h * gv[i]
-        for side in ("start", "end"):   # near an edge: filter that end of the segment
-            pick = np.flatnonzero(near & ((J - s0 < M) if side == "start" else
-                                          (s1 - 1 - J < M) & ~(J - s0 < M)))
+        for side in ("start", "end"):  # near an edge: filter that end of the segment
+            pick = np.flatnonzero(
+                near & ((J - s0 < M) if side == "start" else (s1 - 1 - J < M) & ~(J - s0 < M))
+            )
             if pick.size == 0:
                 continue
             if side == "start":
@@ -430,8 +465,9 @@ def sparse_on_grid(run: Any, samples: np.ndarray, values: np.ndarray,
     return (r0, out) if compact else out
 
 
-def sparse_columns(run: Any, samples: np.ndarray, values: np.ndarray, col: np.ndarray,
-                   ncols: int, per: int = 64) -> Any:
+def sparse_columns(
+    run: Any, samples: np.ndarray, values: np.ndarray, col: np.ndarray, ncols: int, per: int = 64
+) -> Any:
     """:func:`sparse_on_grid` with a column per group of samples, as a sparse matrix.
 
     A group's column is zero but within the filter's reach of its samples, so the dense
@@ -466,11 +502,13 @@ def sparse_columns(run: Any, samples: np.ndarray, values: np.ndarray, col: np.nd
         pick = np.flatnonzero((col >= c0) & (col < c1))
         if pick.size == 0:
             continue
-        r0, blk = sparse_on_grid(run, samples[pick], vals[pick], col[pick] - c0, c1 - c0,
-                                 compact=True)
+        r0, blk = sparse_on_grid(
+            run, samples[pick], vals[pick], col[pick] - c0, c1 - c0, compact=True
+        )
         rr, cc = np.nonzero(blk)
         rows.append(rr + r0)
         cols.append(cc + c0)
         data.append(blk[rr, cc])
-    return sparse.csc_matrix((np.concatenate(data), (np.concatenate(rows),
-                                                     np.concatenate(cols))), shape=(N, ncols))
+    return sparse.csc_matrix(
+        (np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))), shape=(N, ncols)
+    )

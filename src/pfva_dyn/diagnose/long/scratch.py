@@ -28,9 +28,23 @@ import numpy as np
 
 from ..._scratch import Scratch, drop, drop_all, mapped, pieces
 
-__all__ = ["Columns", "Scratch", "SPILL_BYTES", "SPILL_WORDS", "FIELDS", "drop", "mapped",
-           "read", "read_store", "release", "rows_product", "spill_record", "spill_wanted",
-           "spill_words", "take"]
+__all__ = [
+    "Columns",
+    "Scratch",
+    "SPILL_BYTES",
+    "SPILL_WORDS",
+    "FIELDS",
+    "drop",
+    "mapped",
+    "read",
+    "read_store",
+    "release",
+    "rows_product",
+    "spill_record",
+    "spill_wanted",
+    "spill_words",
+    "take",
+]
 
 #: A run is spilled by default when its full-rate states and torques take more than this
 #: [bytes] (1 GB: about 40 minutes of an all-PFVA Panda at 1 kHz).
@@ -65,8 +79,10 @@ def spill_wanted(spill: Any, nbytes: int, scratch: str | Path | None = None) -> 
         return Path(tempfile.gettempdir())
     p = Path(where)
     if not p.is_dir():
-        raise ValueError(f"{what}={str(where)!r}: the scratch folder does not exist (expected "
-                         "an existing folder on a disk)")
+        raise ValueError(
+            f"{what}={str(where)!r}: the scratch folder does not exist (expected "
+            "an existing folder on a disk)"
+        )
     return p
 
 
@@ -78,12 +94,16 @@ def spill_record(arrays: dict[str, Any], folder: str | Path) -> dict[str, Any]:
     """``meta["spilled"]`` of a run: the bytes and names of those of its full-rate
     ``arrays`` (name → array) that are in files, and their folder."""
     kept = {k: x for k, x in arrays.items() if mapped(x)}
-    return {"bytes": int(sum(x.nbytes for x in kept.values())), "folder": str(folder),
-            "fields": list(kept)}
+    return {
+        "bytes": int(sum(x.nbytes for x in kept.values())),
+        "folder": str(folder),
+        "fields": list(kept),
+    }
 
 
-def read_store(path: str | Path, spill: Any = None, scratch: str | Path | None = None
-               ) -> Scratch | None:
+def read_store(
+    path: str | Path, spill: Any = None, scratch: str | Path | None = None
+) -> Scratch | None:
     """Where the columns of the run file ``path`` go as they are read
     (:func:`pfva_dyn.measure.read_measurement`'s ``store``): a :class:`Scratch` when the run
     will be spilled (:func:`spill_wanted` of twice its raw columns at 8 bytes a value, about
@@ -101,7 +121,7 @@ def read_store(path: str | Path, spill: Any = None, scratch: str | Path | None =
             nbytes = 8 * int(md.num_rows) * int(md.num_columns)
         else:
             nbytes = p.stat().st_size // 2
-    except Exception:   # noqa: BLE001 - unreadable here: the reader names the problem
+    except Exception:  # noqa: BLE001 - unreadable here: the reader names the problem
         return None
     room = spill_wanted(spill, 2 * nbytes, scratch)
     return None if room is None else Scratch(room)
@@ -124,11 +144,18 @@ class Columns:
         In memory, the array written (default a new one).
     """
 
-    def __init__(self, T: int, k: int, scratch: Scratch | None = None, name: str = "",
-                 into: np.ndarray | None = None) -> None:
+    def __init__(
+        self,
+        T: int,
+        k: int,
+        scratch: Scratch | None = None,
+        name: str = "",
+        into: np.ndarray | None = None,
+    ) -> None:
         self.sc, self.name, self.shape = scratch, name, (int(T), int(k))
-        self._arr = None if scratch is not None else (
-            into if into is not None else np.empty(self.shape))
+        self._arr = (
+            None if scratch is not None else (into if into is not None else np.empty(self.shape))
+        )
         self._cols: list[Any] = [None] * int(k)
 
     def __setitem__(self, j: int, x: np.ndarray) -> None:
@@ -136,8 +163,10 @@ class Columns:
             self._arr[:, j] = x
             self._cols[j] = self._arr[:, j]
         else:
-            self._cols[j] = self.sc.put(f"{self.name}.{j}",   # type: ignore[union-attr]
-                                        np.asarray(x, dtype=float))
+            self._cols[j] = self.sc.put(
+                f"{self.name}.{j}",  # type: ignore[union-attr]
+                np.asarray(x, dtype=float),
+            )
 
     def __getitem__(self, j: int) -> np.ndarray:
         got = self._cols[j]
@@ -169,7 +198,8 @@ def release(run: Any) -> None:
     (:func:`~pfva_dyn._scratch.drop_all`: the transmitted torques, the packed regressor,
     another run's fields): see :meth:`Scratch.release`. Nothing when nothing is in files."""
     for x in [getattr(run, k, None) for k in FIELDS] + list(
-            getattr(run, "_cache", {}).get("raw_states", ())):
+        getattr(run, "_cache", {}).get("raw_states", ())
+    ):
         drop(x)
     drop_all()
 
@@ -186,9 +216,9 @@ def take(run: Any, x: np.ndarray, idx: np.ndarray) -> np.ndarray:
     if not mapped(x):
         return x[idx]
     idx = np.asarray(idx)
-    if idx.dtype == bool:   # a mask of the rows
+    if idx.dtype == bool:  # a mask of the rows
         idx = np.flatnonzero(idx)
-    if idx.size > 1 and np.any(np.diff(idx) < 0):   # in pieces needs increasing rows
+    if idx.size > 1 and np.any(np.diff(idx) < 0):  # in pieces needs increasing rows
         return x[idx]
     out = np.empty((idx.size,) + x.shape[1:], dtype=x.dtype)
     cuts = np.searchsorted(idx, np.arange(0, int(x.shape[0]) + TAKE_ROWS, TAKE_ROWS))

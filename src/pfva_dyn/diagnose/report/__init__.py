@@ -20,6 +20,17 @@ from .html import render_html, write_html
 from .summary import noise_floor, summarise, summary_text
 from .words import channel_units, effect_words
 
-__all__ = ["build_report", "write_json", "write_html", "render_html", "figures", "Figure",
-           "summarise", "summary_text", "noise_floor", "channel_units", "effect_words",
-           "write_text_atomic"]
+__all__ = [
+    "build_report",
+    "write_json",
+    "write_html",
+    "render_html",
+    "figures",
+    "Figure",
+    "summarise",
+    "summary_text",
+    "noise_floor",
+    "channel_units",
+    "effect_words",
+    "write_text_atomic",
+]

@@ -64,16 +64,22 @@ def final_diagnostics(ident: Any) -> dict[str, Any]:
     from ..selection.residuals import residual_diagnostics
     from .summary import _null_acf
 
-    d = residual_diagnostics(ident.run_, ident.residual(), floor=getattr(ident, "_fl", None),
-                             null_acf=_null_acf(ident))
+    d = residual_diagnostics(
+        ident.run_, ident.residual(), floor=getattr(ident, "_fl", None), null_acf=_null_acf(ident)
+    )
     if hasattr(ident, "noise_floor_") and hasattr(ident, "_verdict_words"):
         d["words"] = [ident._verdict_words(ident.rungs_[-1], "final")] + d["words"]
     return d
 
 
-def build_report(ident: Any, *, free_run: dict[str, Any] | None = None,
-                 timing: dict[str, float] | None = None, max_candidates: int | None = None,
-                 final_diag: dict[str, Any] | None = None) -> dict[str, Any]:
+def build_report(
+    ident: Any,
+    *,
+    free_run: dict[str, Any] | None = None,
+    timing: dict[str, float] | None = None,
+    max_candidates: int | None = None,
+    final_diag: dict[str, Any] | None = None,
+) -> dict[str, Any]:
     """JSON-serialisable report of an :class:`~pfva_dyn.diagnose.Identifier`.
 
     Parameters
@@ -94,52 +100,95 @@ def build_report(ident: Any, *, free_run: dict[str, Any] | None = None,
     fd = final_diag if final_diag is not None else final_diagnostics(ident)
     cands = []
     for d in ident.initial_ranking_[:max_candidates]:
-        cands.append({k: d.get(k) for k in ("key", "kind", "joint", "input", "explained",
-                                             "params", "rms_total_heldout_after",
-                                             "rms_total_train_after", "collinear",
-                                             "collinear_with", "cond", "evidence",
-                                             "significant", "significance")})
-    fitted = [{k: f[k] for k in ("key", "kind", "joint", "input", "params")}
-              for f in ident.fitted_effects()]
+        cands.append(
+            {
+                k: d.get(k)
+                for k in (
+                    "key",
+                    "kind",
+                    "joint",
+                    "input",
+                    "explained",
+                    "params",
+                    "rms_total_heldout_after",
+                    "rms_total_train_after",
+                    "collinear",
+                    "collinear_with",
+                    "cond",
+                    "evidence",
+                    "significant",
+                    "significance",
+                )
+            }
+        )
+    fitted = [
+        {k: f[k] for k in ("key", "kind", "joint", "input", "params")}
+        for f in ident.fitted_effects()
+    ]
     final = ident.score()
     summary = summarise(ident, fd)
     units = channel_units(ident.robot, run.cmap)
-    span = getattr(run, "span", (run.t[0], run.t[-1]))   # ranks: the runs' (LightRun)
+    span = getattr(run, "span", (run.t[0], run.t[-1]))  # ranks: the runs' (LightRun)
     rep = {
         "summary": summary,
         "robot": ident.robot.name,
         "channels": list(run.channels),
         "units": summary["units"],
         "inputs": list(run.cmap.inputs),
-        "samples": summary["run"]["samples"],   # the measured samples (raw, if irregular)
+        "samples": summary["run"]["samples"],  # the measured samples (raw, if irregular)
         "grid_samples": int(getattr(run, "grid_samples", 0) or run.t.size),
         "duration_s": float(span[1] - span[0]),
-        "filters": {"derivative_filter": run.meta.get("derivative_filter"),
-                    "torque_filter": run.meta.get("torque_filter"),
-                    "resample": run.meta.get("resample"),
-                    "fit_grid": run.meta.get("fit_grid")},
+        "filters": {
+            "derivative_filter": run.meta.get("derivative_filter"),
+            "torque_filter": run.meta.get("torque_filter"),
+            "resample": run.meta.get("resample"),
+            "fit_grid": run.meta.get("fit_grid"),
+        },
         "split": run.meta.get("split"),
-        "baseline": {"rms": b["held_out"]["rms"], "rms_total": b["held_out"]["rms_total"],
-                     "fit_percent": b["held_out"]["fit_percent"],
-                     "fit_percent_total": b["held_out"]["fit_percent_total"],
-                     "note": "held-out part; train and all below",
-                     "train": _strip(b["train"]), "all": _strip(b["all"]),
-                     "windows": b["windows"],
-                     "white": ident.diagnostics_["white"]},
+        "baseline": {
+            "rms": b["held_out"]["rms"],
+            "rms_total": b["held_out"]["rms_total"],
+            "fit_percent": b["held_out"]["fit_percent"],
+            "fit_percent_total": b["held_out"]["fit_percent_total"],
+            "note": "held-out part; train and all below",
+            "train": _strip(b["train"]),
+            "all": _strip(b["all"]),
+            "windows": b["windows"],
+            "white": ident.diagnostics_["white"],
+        },
         "words": channel_words(ident.diagnostics_["words"], units),
         "candidates": cands,
-        "ladder": [{**{k: g[k] for k in ("added", "kind", "joint", "input", "rms_total",
-                                         "rms_total_heldout", "white", "explained")},
-                    **({"replaces": g["replaces"]} if g.get("replaces") else {})}
-                   for g in ident.rungs_],
+        "ladder": [
+            {
+                **{
+                    k: g[k]
+                    for k in (
+                        "added",
+                        "kind",
+                        "joint",
+                        "input",
+                        "rms_total",
+                        "rms_total_heldout",
+                        "white",
+                        "explained",
+                    )
+                },
+                **({"replaces": g["replaces"]} if g.get("replaces") else {}),
+            }
+            for g in ident.rungs_
+        ],
         "stop_reason": getattr(ident, "stop_reason_", None),
         "fitted": fitted,
         **noise_section(ident),
-        "final": {"rms": final["held_out"]["rms"], "rms_total": final["held_out"]["rms_total"],
-                  "fit_percent": final["held_out"]["fit_percent"],
-                  "fit_percent_total": final["held_out"]["fit_percent_total"],
-                  "rms_total_train": final["train"]["rms_total"],
-                  "white": fd["white"], "words": channel_words(fd["words"], units)},
+        "final": {
+            "rms": final["held_out"]["rms"],
+            "rms_total": final["held_out"]["rms_total"],
+            "fit_percent": final["held_out"]["fit_percent"],
+            "fit_percent_total": final["held_out"]["fit_percent_total"],
+            "rms_total_train": final["train"]["rms_total"],
+            "white": fd["white"],
+            "words": channel_words(fd["words"], units),
+        },
     }
     if free_run is not None:
         rep["free_run"] = free_run
@@ -157,22 +206,51 @@ def noise_section(ident: Any) -> dict[str, Any]:
     from ..selection.evidence import GUARD, RULE
 
     last, first = ident.rungs_[-1], ident.rungs_[0]
-    keys = ("rms_heldout", "rms_whitened", "rms_whitened_heldout", "floor_ratio", "bias",
-            "bias_z", "white_channels", "verdict", "significance")
+    keys = (
+        "rms_heldout",
+        "rms_whitened",
+        "rms_whitened_heldout",
+        "floor_ratio",
+        "bias",
+        "bias_z",
+        "white_channels",
+        "verdict",
+        "significance",
+    )
     units = dict(zip(ident.run_.channels, ident.run_.cmap.units))
     return {
-        "noise_floor": {"channels": nf["channels"], "total": nf["total"],
-                        "sensor": nf["sensor"], "states": nf["states"], "method": nf["method"],
-                        "unit": units if len(set(units.values())) > 1 else "N·m",
-                        **({"held_out": {k: nf["held_out"][k] for k in
-                                         ("channels", "total", "sensor", "states")},
-                            "note": nf.get("note")} if "held_out" in nf else {}),
-                        **({"runs": [{k: r[k] for k in ("segment", "channels", "total")}
-                                     for r in nf["runs"]]} if "runs" in nf else {})},
+        "noise_floor": {
+            "channels": nf["channels"],
+            "total": nf["total"],
+            "sensor": nf["sensor"],
+            "states": nf["states"],
+            "method": nf["method"],
+            "unit": units if len(set(units.values())) > 1 else "N·m",
+            **(
+                {
+                    "held_out": {
+                        k: nf["held_out"][k] for k in ("channels", "total", "sensor", "states")
+                    },
+                    "note": nf.get("note"),
+                }
+                if "held_out" in nf
+                else {}
+            ),
+            **(
+                {"runs": [{k: r[k] for k in ("segment", "channels", "total")} for r in nf["runs"]]}
+                if "runs" in nf
+                else {}
+            ),
+        },
         "weighting": ident.weighting,
-        "selection": {"rule": RULE, "overfitting_guard": GUARD, "alpha": ident.alpha,
-                      "floor_tolerance": ident.floor_tolerance},
-        "verdict": last["verdict"]["text"], "nothing_left": bool(last["verdict"]["done"]),
+        "selection": {
+            "rule": RULE,
+            "overfitting_guard": GUARD,
+            "alpha": ident.alpha,
+            "floor_tolerance": ident.floor_tolerance,
+        },
+        "verdict": last["verdict"]["text"],
+        "nothing_left": bool(last["verdict"]["done"]),
         "baseline_verdict": first["verdict"]["text"],
         "rungs_noise": [{k: g.get(k) for k in keys} for g in ident.rungs_],
         "state_estimation": ident.run_.meta.get("state_estimation"),

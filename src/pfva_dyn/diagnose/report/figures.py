@@ -86,8 +86,11 @@ class Figure:
 
 def _has_data(ax: Any) -> bool:
     for ln in ax.lines:
-        if ln.get_gid() != _REF and np.size(ln.get_xdata()) > 0 \
-                and np.any(np.isfinite(np.asarray(ln.get_ydata(), float))):
+        if (
+            ln.get_gid() != _REF
+            and np.size(ln.get_xdata()) > 0
+            and np.any(np.isfinite(np.asarray(ln.get_ydata(), float)))
+        ):
             return True
     for c in ax.collections:
         if c.get_gid() != _REF and len(c.get_offsets()) > 0:
@@ -114,15 +117,22 @@ def _scale_y(ax: Any) -> None:
     e = int(math.floor(math.log10(top)))
     f = 10.0**e
     ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: num(v / f, 3, trim=True)))
-    ax.set_ylabel(re.sub(r"\[(.+)\]", lambda m: f"[10{str(e).translate(_SUP)} {m.group(1)}]",
-                         lab, count=1))
+    ax.set_ylabel(
+        re.sub(r"\[(.+)\]", lambda m: f"[10{str(e).translate(_SUP)} {m.group(1)}]", lab, count=1)
+    )
 
 
 _SUP = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
 
 
-def _finish(fig: Any, fid: str, title: str, caption: str, channels: Sequence[str] = (),
-            notes: Sequence[str] = ()) -> Figure:
+def _finish(
+    fig: Any,
+    fid: str,
+    title: str,
+    caption: str,
+    channels: Sequence[str] = (),
+    notes: Sequence[str] = (),
+) -> Figure:
     import matplotlib.pyplot as plt
 
     axes = [a for a in fig.axes if a.get_label() != "<colorbar>"]
@@ -135,9 +145,19 @@ def _finish(fig: Any, fid: str, title: str, caption: str, channels: Sequence[str
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=DPI)
     plt.close(fig)
-    return Figure(fid, title, caption, base64.b64encode(buf.getvalue()).decode("ascii"),
-                  int(round(w * CSS_PX_PER_IN)), int(round(h * CSS_PX_PER_IN)), panels, data,
-                  list(channels), list(notes), labels)
+    return Figure(
+        fid,
+        title,
+        caption,
+        base64.b64encode(buf.getvalue()).decode("ascii"),
+        int(round(w * CSS_PX_PER_IN)),
+        int(round(h * CSS_PX_PER_IN)),
+        panels,
+        data,
+        list(channels),
+        list(notes),
+        labels,
+    )
 
 
 def _new(w: float, h: float) -> Any:
@@ -166,8 +186,13 @@ def _small(n: int, row_h: float = 2.35, cols: int = 4) -> tuple[Any, list[Any]]:
 
 
 def _legend(fig: Any, handles: Sequence[Any]) -> None:
-    fig.legend(handles=list(handles), loc="outside upper center", ncols=len(handles),
-               fontsize=8, frameon=False)
+    fig.legend(
+        handles=list(handles),
+        loc="outside upper center",
+        ncols=len(handles),
+        fontsize=8,
+        frameon=False,
+    )
 
 
 def _handles(*items: tuple[str, str, str]) -> list[Any]:
@@ -177,11 +202,25 @@ def _handles(*items: tuple[str, str, str]) -> list[Any]:
     out = []
     for kind, color, label in items:
         if kind == "patch":
-            out.append(Patch(facecolor=color, alpha=0.35 if color in (HELD_OUT, REFERENCE)
-                             else 1.0, label=label))
+            out.append(
+                Patch(
+                    facecolor=color,
+                    alpha=0.35 if color in (HELD_OUT, REFERENCE) else 1.0,
+                    label=label,
+                )
+            )
         else:
-            out.append(Line2D([], [], color=color, marker="o" if kind == "dot" else None,
-                              ls="none" if kind == "dot" else "-", ms=4, label=label))
+            out.append(
+                Line2D(
+                    [],
+                    [],
+                    color=color,
+                    marker="o" if kind == "dot" else None,
+                    ls="none" if kind == "dot" else "-",
+                    ms=4,
+                    label=label,
+                )
+            )
     return out
 
 
@@ -201,7 +240,7 @@ def _style(ax: Any, title: str, xlabel: str, ylabel: str) -> None:
     ax.set_ylabel(ylabel, fontsize=8)
     ax.tick_params(labelsize=7)
     ax.grid(True, lw=0.3, alpha=0.5)
-    if ax.get_yscale() == "linear":   # plain numbers, no "1e-5" offset above the axis
+    if ax.get_yscale() == "linear":  # plain numbers, no "1e-5" offset above the axis
         from matplotlib.ticker import FuncFormatter
 
         ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: num(v, 3, trim=True)))
@@ -230,14 +269,27 @@ def _ladder(ident: Any, summary: Mapping[str, Any]) -> Figure:
     ax.plot([x[-1]], ho[-1:], "o", color=FINAL, ms=10, zorder=4, label="final")
     nf = summary.get("noise_floor")
     if nf:
-        ax.axhline(nf["rms_total"], color="k", ls=":", lw=1.0, gid=_REF,
-                   label="noise floor")
-    ax.annotate(f"{num(ho[0])}{tag}", (0, ho[0]), xytext=(10, 5),
-                textcoords="offset points", fontsize=8, color="0.25", va="bottom")
+        ax.axhline(nf["rms_total"], color="k", ls=":", lw=1.0, gid=_REF, label="noise floor")
+    ax.annotate(
+        f"{num(ho[0])}{tag}",
+        (0, ho[0]),
+        xytext=(10, 5),
+        textcoords="offset points",
+        fontsize=8,
+        color="0.25",
+        va="bottom",
+    )
     if len(rungs) > 1:
-        ax.annotate(f"{num(ho[-1])}{tag}", (x[-1], ho[-1]), xytext=(-10, 7),
-                    textcoords="offset points", fontsize=8, color=FINAL, ha="right",
-                    va="bottom")
+        ax.annotate(
+            f"{num(ho[-1])}{tag}",
+            (x[-1], ho[-1]),
+            xytext=(-10, 7),
+            textcoords="offset points",
+            fontsize=8,
+            color=FINAL,
+            ha="right",
+            va="bottom",
+        )
     lo = np.nanmin(np.concatenate([ho, tr]))
     if lo > 0 and np.nanmax(ho) / lo > 5:
         _log_y(ax)
@@ -249,22 +301,24 @@ def _ladder(ident: Any, summary: Mapping[str, Any]) -> Figure:
     ax.grid(True, lw=0.3, alpha=0.5)
     ax.set_title("The error falls as effects are added", fontsize=10)
     ax.legend(fontsize=7.5, loc="upper right", frameon=False)
-    cap = ("Held-out RMS error over all channels after each rung (blue; baseline model grey), "
-           "and on the part the model is fitted to (dashed).")
+    cap = (
+        "Held-out RMS error over all channels after each rung (blue; baseline model grey), "
+        "and on the part the model is fitted to (dashed)."
+    )
     if summary.get("stop_reason"):
         cap += f" The ladder stopped: {summary['stop_reason']}."
     return _finish(fig, "ladder", "Ladder: the error per rung", cap, list(ident.run_.channels))
 
 
-def _channels(ident: Any, summary: Mapping[str, Any], units: Sequence[ChannelUnits]
-              ) -> Figure:
+def _channels(ident: Any, summary: Mapping[str, Any], units: Sequence[ChannelUnits]) -> Figure:
     b, f = summary["baseline"]["rms"], summary["final"]["rms"]
     groups = unit_groups(units)
     nf = (summary.get("noise_floor") or {}).get("channels")
     m = len(units)
     fig = _new(min(11.5, max(4.6, 1.4 + 0.5 * m + 1.2 * (len(groups) - 1))), 3.6)
-    axs = fig.subplots(1, len(groups), squeeze=False,
-                       width_ratios=[len(v) for v in groups.values()]).ravel()
+    axs = fig.subplots(
+        1, len(groups), squeeze=False, width_ratios=[len(v) for v in groups.values()]
+    ).ravel()
     for ax, (unit, ks) in zip(axs, groups.items()):
         x = np.arange(len(ks))
         vb = [b[units[k].channel] for k in ks]
@@ -272,18 +326,34 @@ def _channels(ident: Any, summary: Mapping[str, Any], units: Sequence[ChannelUni
         ax.bar(x - 0.2, vb, 0.4, color=BASELINE, label="baseline")
         ax.bar(x + 0.2, vf, 0.4, color=FINAL, label="final")
         if nf:
-            ax.hlines([nf[units[k].channel] for k in ks], x - 0.45, x + 0.45, colors="k",
-                      linestyles=":", gid=_REF, label="noise floor")
+            ax.hlines(
+                [nf[units[k].channel] for k in ks],
+                x - 0.45,
+                x + 0.45,
+                colors="k",
+                linestyles=":",
+                gid=_REF,
+                label="noise floor",
+            )
         vals = np.array(vb + vf, float)
         if vals.min() > 0 and vals.max() / vals.min() > 10:
             _log_y(ax)
         ax.set_xticks(x, [units[k].where for k in ks], rotation=35, ha="right", fontsize=7.5)
-        _style(ax, "Held-out RMS per channel" if len(groups) == 1 else f"channels in {unit}",
-               "channel", f"held-out RMS [{unit}]")
+        _style(
+            ax,
+            "Held-out RMS per channel" if len(groups) == 1 else f"channels in {unit}",
+            "channel",
+            f"held-out RMS [{unit}]",
+        )
     axs[0].legend(fontsize=7.5, frameon=False)
-    return _finish(fig, "channels", "Before and after, per channel",
-                   "Held-out RMS residual of each channel with the baseline model (grey) and "
-                   "the final model (blue).", [u.channel for u in units])
+    return _finish(
+        fig,
+        "channels",
+        "Before and after, per channel",
+        "Held-out RMS residual of each channel with the baseline model (grey) and "
+        "the final model (blue).",
+        [u.channel for u in units],
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -302,8 +372,9 @@ def _state(run: Any, u: ChannelUnits, k: int, which: str) -> np.ndarray:
     return x
 
 
-def _residual_figures(ident: Any, units: Sequence[ChannelUnits], d0: Mapping[str, Any],
-                      d1: Mapping[str, Any]) -> list[Figure]:
+def _residual_figures(
+    ident: Any, units: Sequence[ChannelUnits], d0: Mapping[str, Any], d1: Mapping[str, Any]
+) -> list[Figure]:
     from ..selection.residuals import autocorrelation
 
     run = ident.run_
@@ -312,18 +383,19 @@ def _residual_figures(ident: Any, units: Sequence[ChannelUnits], d0: Mapping[str
     r0 = ident.baseline_["residual"]
     r1 = ident.residual()
     m = len(units)
-    sub = max(1, idx.size // 2000)   # at most ~2000 points per series
+    sub = max(1, idx.size // 2000)  # at most ~2000 points per series
     chs = [u.channel for u in units]
     out = []
     # residual against time, the held-out parts shaded (every run's, with several), the
     # lines broken where one run ends and the next begins
     held = np.asarray(run.held, bool)
     edges = np.flatnonzero(np.diff(held.astype(int)) != 0) + 1
-    spans = [(tt[a], tt[b - 1]) for a, b in zip(np.r_[0, edges], np.r_[edges, held.size])
-             if held[a]]
+    spans = [
+        (tt[a], tt[b - 1]) for a, b in zip(np.r_[0, edges], np.r_[edges, held.size]) if held[a]
+    ]
     starts = np.array([s0 for s0, *_ in run.segments] or [0])
     seg = np.searchsorted(starts, idx[::sub], side="right")
-    cut = np.flatnonzero(np.diff(seg) != 0) + 1   # first point of each later run
+    cut = np.flatnonzero(np.diff(seg) != 0) + 1  # first point of each later run
     ts = np.insert(tt[::sub], cut, np.nan)
     fig, axs = _small(m)
     for k, (ax, u) in enumerate(zip(axs, units)):
@@ -333,12 +405,25 @@ def _residual_figures(ident: Any, units: Sequence[ChannelUnits], d0: Mapping[str
         ax.plot(ts, np.insert(r0[::sub, k], cut, np.nan), color=BASELINE, lw=0.6)
         ax.plot(ts, np.insert(r1[::sub, k], cut, np.nan), color=FINAL, lw=0.6)
         _style(ax, u.where, "t [s]", f"residual [{u.torque}]")
-    _legend(fig, _handles(("line", BASELINE, "baseline"), ("line", FINAL, "final"),
-                          ("patch", HELD_OUT, "held-out part")))
-    out.append(_finish(fig, "residual_time", "Residual against time",
-                       "Measured minus predicted torque per channel, baseline (grey) and final "
-                       "(blue; where nothing changed, the blue covers the grey); the held-out "
-                       "part (orange) is not used for fitting.", chs))
+    _legend(
+        fig,
+        _handles(
+            ("line", BASELINE, "baseline"),
+            ("line", FINAL, "final"),
+            ("patch", HELD_OUT, "held-out part"),
+        ),
+    )
+    out.append(
+        _finish(
+            fig,
+            "residual_time",
+            "Residual against time",
+            "Measured minus predicted torque per channel, baseline (grey) and final "
+            "(blue; where nothing changed, the blue covers the grey); the held-out "
+            "part (orange) is not used for fitting.",
+            chs,
+        )
+    )
 
     # against velocity, with the low-velocity zone of the baseline
     fig, axs = _small(m)
@@ -349,16 +434,33 @@ def _residual_figures(ident: Any, units: Sequence[ChannelUnits], d0: Mapping[str
         vz = d0["channels"][u.channel]["velocity_zone"]
         if vz.get("low_velocity"):
             for s in (-1, 1):
-                ax.axvline(s * vz["low_velocity"] / u.angle_scale, color=REFERENCE, lw=0.7,
-                           ls="--", gid=_REF)
+                ax.axvline(
+                    s * vz["low_velocity"] / u.angle_scale,
+                    color=REFERENCE,
+                    lw=0.7,
+                    ls="--",
+                    gid=_REF,
+                )
         sym = "dθ" if u.joint_side else "dφ"
         _style(ax, u.where, f"{sym} [{u.velocity}]", f"residual [{u.torque}]")
-    _legend(fig, _handles(("dot", BASELINE, "baseline"), ("dot", FINAL, "final"),
-                          ("line", REFERENCE, "low-velocity zone of the baseline")))
-    out.append(_finish(fig, "residual_velocity", "Residual against velocity",
-                       "A jump at zero velocity is friction (Coulomb, Stribeck); a slope is "
-                       "viscous friction. Dashed: where the baseline residual concentrates.",
-                       chs))
+    _legend(
+        fig,
+        _handles(
+            ("dot", BASELINE, "baseline"),
+            ("dot", FINAL, "final"),
+            ("line", REFERENCE, "low-velocity zone of the baseline"),
+        ),
+    )
+    out.append(
+        _finish(
+            fig,
+            "residual_velocity",
+            "Residual against velocity",
+            "A jump at zero velocity is friction (Coulomb, Stribeck); a slope is "
+            "viscous friction. Dashed: where the baseline residual concentrates.",
+            chs,
+        )
+    )
 
     # against angle (mod 2π where the shaft turned at least once)
     fig, axs = _small(m)
@@ -375,24 +477,38 @@ def _residual_figures(ident: Any, units: Sequence[ChannelUnits], d0: Mapping[str
         ax.plot(q[::sub], r1[::sub, k], ".", ms=1.4, color=FINAL)
         _style(ax, u.where, lab, f"residual [{u.torque}]")
     _legend(fig, _handles(("dot", BASELINE, "baseline"), ("dot", FINAL, "final")))
-    out.append(_finish(fig, "residual_angle", "Residual against angle",
-                       "Position-dependent effects (ripple, cogging, gravity or payload "
-                       "errors) show as structure along the angle.", chs))
+    out.append(
+        _finish(
+            fig,
+            "residual_angle",
+            "Residual against angle",
+            "Position-dependent effects (ripple, cogging, gravity or payload "
+            "errors) show as structure along the angle.",
+            chs,
+        )
+    )
 
     # spatial spectrum: only where it can be computed
-    ok = [k for k, u in enumerate(units)
-          if not u.prismatic and d0["channels"][u.channel]["spatial_spectrum"]["harmonics"]]
+    ok = [
+        k
+        for k, u in enumerate(units)
+        if not u.prismatic and d0["channels"][u.channel]["spatial_spectrum"]["harmonics"]
+    ]
     notes = []
     short = [k for k in range(m) if k not in ok and not units[k].prismatic]
     if short:
-        revs = [d0["channels"][units[k].channel]["spatial_spectrum"]["revolutions"]
-                for k in short]
-        rng = (f"{num(min(revs), 2)} rev" if len(revs) == 1 or num(min(revs), 2)
-               == num(max(revs), 2) else f"{num(min(revs), 2)}–{num(max(revs), 2)} rev")
-        notes.append(f"Spatial spectrum not computed for {compact([units[k].where for k in short])}"
-                     f": {'the shaft' if len(short) == 1 else 'these shafts'} turned less than "
-                     f"one revolution ({rng}), so a ripple per revolution cannot be told from a "
-                     "slow trend.")
+        revs = [d0["channels"][units[k].channel]["spatial_spectrum"]["revolutions"] for k in short]
+        rng = (
+            f"{num(min(revs), 2)} rev"
+            if len(revs) == 1 or num(min(revs), 2) == num(max(revs), 2)
+            else f"{num(min(revs), 2)}–{num(max(revs), 2)} rev"
+        )
+        notes.append(
+            f"Spatial spectrum not computed for {compact([units[k].where for k in short])}"
+            f": {'the shaft' if len(short) == 1 else 'these shafts'} turned less than "
+            f"one revolution ({rng}), so a ripple per revolution cannot be told from a "
+            "slow trend."
+        )
     pris = [units[k].where for k in range(m) if units[k].prismatic]
     if pris:
         notes.append(f"No spatial spectrum for the linear joint(s) {compact(pris)}.")
@@ -405,19 +521,41 @@ def _residual_figures(ident: Any, units: Sequence[ChannelUnits], d0: Mapping[str
             h = np.asarray(s0["harmonics"], float)
             ax.bar(h - 0.2, s0["amplitude"], 0.4, color=BASELINE)
             if s1["harmonics"]:
-                ax.bar(np.asarray(s1["harmonics"], float) + 0.2, s1["amplitude"], 0.4,
-                       color=FINAL)
+                ax.bar(np.asarray(s1["harmonics"], float) + 0.2, s1["amplitude"], 0.4, color=FINAL)
             ax.set_xticks(h)
-            _style(ax, f"{u.where} ({num(s0['revolutions'], 2)} rev)",
-                   "harmonic [cycles/rev]", f"amplitude [{u.torque}]")
+            _style(
+                ax,
+                f"{u.where} ({num(s0['revolutions'], 2)} rev)",
+                "harmonic [cycles/rev]",
+                f"amplitude [{u.torque}]",
+            )
         _legend(fig, _handles(("patch", BASELINE, "baseline"), ("patch", FINAL, "final")))
-        out.append(_finish(fig, "spatial_spectrum", "Spatial spectrum of the residual",
-                           "Amplitude of the residual at h cycles per revolution of the "
-                           "channel's shaft (least-squares fit of h = 1…8).",
-                           [units[k].channel for k in ok], notes))
+        out.append(
+            _finish(
+                fig,
+                "spatial_spectrum",
+                "Spatial spectrum of the residual",
+                "Amplitude of the residual at h cycles per revolution of the "
+                "channel's shaft (least-squares fit of h = 1…8).",
+                [units[k].channel for k in ok],
+                notes,
+            )
+        )
     else:
-        out.append(Figure("spatial_spectrum", "Spatial spectrum of the residual", "", None,
-                          0, 0, 0, 0, [], notes))
+        out.append(
+            Figure(
+                "spatial_spectrum",
+                "Spatial spectrum of the residual",
+                "",
+                None,
+                0,
+                0,
+                0,
+                0,
+                [],
+                notes,
+            )
+        )
 
     # against acceleration
     fig, axs = _small(m)
@@ -428,9 +566,15 @@ def _residual_figures(ident: Any, units: Sequence[ChannelUnits], d0: Mapping[str
         sym = "ddθ" if u.joint_side else "ddφ"
         _style(ax, u.where, f"{sym} [{u.accel}]", f"residual [{u.torque}]")
     _legend(fig, _handles(("dot", BASELINE, "baseline"), ("dot", FINAL, "final")))
-    out.append(_finish(fig, "residual_acceleration", "Residual against acceleration",
-                       "A slope is missing inertia (the links' or the motors')",
-                       chs))
+    out.append(
+        _finish(
+            fig,
+            "residual_acceleration",
+            "Residual against acceleration",
+            "A slope is missing inertia (the links' or the motors')",
+            chs,
+        )
+    )
 
     # autocorrelation, lags in seconds
     ws = run.white_step
@@ -447,46 +591,82 @@ def _residual_figures(ident: Any, units: Sequence[ChannelUnits], d0: Mapping[str
         top = 1.15 * max(float(np.max(np.abs(a0))), float(np.max(np.abs(a1))), 2 * bnd)
         ax.set_ylim(-min(top, 1.05), min(top, 1.05))
         _style(ax, u.where, "lag [s]", "autocorrelation [–]")
-    _legend(fig, _handles(("patch", BASELINE, "baseline"), ("patch", FINAL, "final"),
-                          ("patch", REFERENCE, "95 % bounds of white noise")))
-    out.append(_finish(fig, "autocorrelation", "Residual autocorrelation",
-                       f"Lags 1–25 on the whiteness grid (every {num(wdt, 3)} s, the Nyquist "
-                       "rate of the filter band). A white residual stays within the shaded "
-                       "bounds; what lies outside is structure a model could still explain.",
-                       chs))
+    _legend(
+        fig,
+        _handles(
+            ("patch", BASELINE, "baseline"),
+            ("patch", FINAL, "final"),
+            ("patch", REFERENCE, "95 % bounds of white noise"),
+        ),
+    )
+    out.append(
+        _finish(
+            fig,
+            "autocorrelation",
+            "Residual autocorrelation",
+            f"Lags 1–25 on the whiteness grid (every {num(wdt, 3)} s, the Nyquist "
+            "rate of the filter band). A white residual stays within the shaded "
+            "bounds; what lies outside is structure a model could still explain.",
+            chs,
+        )
+    )
 
     # cross-correlation with every state signal, baseline and final
     names = list(run.cmap.inputs)
     labs = [(nm, lab) for nm in names for lab in ("q", "dq", "ddq", "sign_dq")]
-    where_of = {n: units[i].where for i, n in enumerate(names)} if len(units) == len(names) \
+    where_of = (
+        {n: units[i].where for i, n in enumerate(names)}
+        if len(units) == len(names)
         else {n: n for n in names}
+    )
     sig = {"q": "angle", "dq": "velocity", "ddq": "accel.", "sign_dq": "sign(vel.)"}
     fig = _new(min(11.5, 2.6 + 0.22 * len(labs)), 1.6 + 2 * (0.45 + 0.22 * m))
     axs = fig.subplots(2, 1, sharex=True)
     im = None
     for ax, d, title in ((axs[0], d0, "baseline"), (axs[1], d1, "final")):
-        M = np.array([[d["channels"][u.channel]["correlations"][f"{nm}.{lab}"]["peak"]
-                       for nm, lab in labs] for u in units])
+        M = np.array(
+            [
+                [
+                    d["channels"][u.channel]["correlations"][f"{nm}.{lab}"]["peak"]
+                    for nm, lab in labs
+                ]
+                for u in units
+            ]
+        )
         im = ax.imshow(M, cmap="coolwarm", vmin=-1, vmax=1, aspect="auto")
         ax.set_yticks(range(m), [u.where for u in units], fontsize=7)
         ax.set_title(f"{title} residual", fontsize=9)
         ax.set_ylabel("residual channel", fontsize=8)
-    axs[1].set_xticks(range(len(labs)), [f"{where_of[nm]} {sig[lab]}" for nm, lab in labs],
-                      rotation=90, fontsize=6.5)
+    axs[1].set_xticks(
+        range(len(labs)),
+        [f"{where_of[nm]} {sig[lab]}" for nm, lab in labs],
+        rotation=90,
+        fontsize=6.5,
+    )
     axs[1].set_xlabel("state signal", fontsize=8)
     cb = fig.colorbar(im, ax=list(axs), shrink=0.9)
     cb.set_label("peak cross-correlation [–]", fontsize=8)
     cb.ax.tick_params(labelsize=7)
-    out.append(_finish(fig, "cross_correlation", "Cross-correlation with the state signals",
-                       "Peak normalised cross-correlation (over ±25 lags) of each channel's "
-                       "residual with every input's angle, velocity, acceleration and velocity "
-                       "sign. A strong cell names the signal a missing effect depends on.",
-                       chs))
+    out.append(
+        _finish(
+            fig,
+            "cross_correlation",
+            "Cross-correlation with the state signals",
+            "Peak normalised cross-correlation (over ±25 lags) of each channel's "
+            "residual with every input's angle, velocity, acceleration and velocity "
+            "sign. A strong cell names the signal a missing effect depends on.",
+            chs,
+        )
+    )
     return out
 
 
-def figures(ident: Any, summary: Mapping[str, Any] | None = None, *,
-            final_diag: Mapping[str, Any] | None = None) -> list[Figure]:
+def figures(
+    ident: Any,
+    summary: Mapping[str, Any] | None = None,
+    *,
+    final_diag: Mapping[str, Any] | None = None,
+) -> list[Figure]:
     """The report's figures, story first.
 
     Parameters

@@ -78,7 +78,7 @@ def noise_floor(ident: Any, channels: Sequence[str]) -> dict[str, float] | None:
 
     out: dict[str, float | None]
     if isinstance(nf, Mapping):
-        if isinstance(nf.get("held_out"), Mapping):   # a separate validation run's own floor
+        if isinstance(nf.get("held_out"), Mapping):  # a separate validation run's own floor
             nf = nf["held_out"]
         for key in ("channels", "per_channel", "rms"):
             if isinstance(nf.get(key), Mapping):
@@ -128,15 +128,24 @@ def _noise_units(rms: Mapping[str, float], nf: Mapping[str, float] | None) -> fl
     return float(math.sqrt(np.mean([(rms[c] / nf[c]) ** 2 for c in nf])))
 
 
-def _error_block(rms_total: float, metrics: Mapping[str, Any], units: Sequence[ChannelUnits],
-                 nf: Mapping[str, float] | None) -> dict[str, Any]:
+def _error_block(
+    rms_total: float,
+    metrics: Mapping[str, Any],
+    units: Sequence[ChannelUnits],
+    nf: Mapping[str, float] | None,
+) -> dict[str, Any]:
     rms = {c: float(v) for c, v in metrics["rms"].items()}
     by_unit = _group_rms(rms, units)
     unit = next(iter(by_unit)) if len(by_unit) == 1 else "mixed"
-    d = {"rms_total": float(rms_total), "unit": unit, "by_unit": by_unit,
-         "fit_percent": metrics.get("fit_percent_total"), "rms": rms,
-         "fit_percent_channels": dict(metrics.get("fit_percent") or {}),
-         "noise_units": _noise_units(rms, nf)}
+    d = {
+        "rms_total": float(rms_total),
+        "unit": unit,
+        "by_unit": by_unit,
+        "fit_percent": metrics.get("fit_percent_total"),
+        "rms": rms,
+        "fit_percent_channels": dict(metrics.get("fit_percent") or {}),
+        "noise_units": _noise_units(rms, nf),
+    }
     if nf:
         d["noise_units_channels"] = {c: rms[c] / nf[c] for c in nf}
     return d
@@ -154,8 +163,14 @@ def _added(ident: Any, units: Sequence[ChannelUnits]) -> list[dict[str, Any]]:
         kind = g.get("kind") or (f["kind"] if f else str(key).split("@")[0])
         joint = f["joint"] if f else g.get("joint")
         inp = f["input"] if f else g.get("input")
-        u = next((x for x in units if x.joint == joint
-                  and x.role == ("motor" if inp == "joint" else inp)), None)
+        u = next(
+            (
+                x
+                for x in units
+                if x.joint == joint and x.role == ("motor" if inp == "joint" else inp)
+            ),
+            None,
+        )
         extra = dict(getattr(cand, "extra", {}) or {})
         links = extra.get("link_joints")
         params = physical_params(kind, f["params"], u, links) if f else {}
@@ -167,32 +182,48 @@ def _added(ident: Any, units: Sequence[ChannelUnits]) -> list[dict[str, Any]]:
             c = X @ np.asarray(f["theta"], float)
             r = np.sqrt(np.mean(c**2, axis=0))
             contrib = {run.channels[k]: float(r[k]) for k in range(r.size) if r[k] > 0}
-        elif f is not None and key in getattr(ident, "effect_rms_", {}):   # fitted on ranks
+        elif f is not None and key in getattr(ident, "effect_rms_", {}):  # fitted on ranks
             r = ident.effect_rms_[key]
             contrib = {run.channels[k]: float(r[k]) for k in range(r.size) if r[k] > 0}
         notes = list(extra.get("clipped") or [])
         if g.get("replaces"):
-            notes.append(f"replaces {g['replaces']}, which the ladder had added here: it is "
-                         "not significantly better once the later rungs are added")
-        if kind == "coulomb" and any((params.get(n) or {}).get("value", 0) < 0
-                                     for n in ("fc_pos", "fc_neg")):
-            notes.append("a level is negative: saved as symmetric Coulomb friction plus an "
-                         "offset")
-        if kind == "efficiency" and any((params.get(n) or {}).get("value", 0) > 1
-                                        for n in ("eta_forward", "eta_backdrive")):
+            notes.append(
+                f"replaces {g['replaces']}, which the ladder had added here: it is "
+                "not significantly better once the later rungs are added"
+            )
+        if kind == "coulomb" and any(
+            (params.get(n) or {}).get("value", 0) < 0 for n in ("fc_pos", "fc_neg")
+        ):
+            notes.append("a level is negative: saved as symmetric Coulomb friction plus an offset")
+        if kind == "efficiency" and any(
+            (params.get(n) or {}).get("value", 0) > 1 for n in ("eta_forward", "eta_backdrive")
+        ):
             notes.append("η > 1 is unphysical: the saved model clips it to 1")
         if kind in ("inertial", "payload") and contrib:
             tot = math.sqrt(sum(v**2 for v in contrib.values()) / len(run.channels))
             unit = units[0].torque if len(unit_groups(units)) == 1 else "channel units"
             top = max(contrib, key=contrib.get)
             tu = next(x for x in units if x.channel == top)
-            words += (f", changing the predicted torques by {num(tot, 2)} {unit} RMS "
-                      f"(most on {tu.where}, {num(contrib[top], 2)} {tu.torque})")
-        out.append({"rung": i, "key": key, "kind": kind, "joint": joint, "input": inp,
-                    "where": where, "words": words, "params": params,
-                    "effect_rms": contrib, "notes": notes,
-                    "rms_total_heldout": float(g["rms_total_heldout"]),
-                    "rms_total_train": float(g["rms_total"])})
+            words += (
+                f", changing the predicted torques by {num(tot, 2)} {unit} RMS "
+                f"(most on {tu.where}, {num(contrib[top], 2)} {tu.torque})"
+            )
+        out.append(
+            {
+                "rung": i,
+                "key": key,
+                "kind": kind,
+                "joint": joint,
+                "input": inp,
+                "where": where,
+                "words": words,
+                "params": params,
+                "effect_rms": contrib,
+                "notes": notes,
+                "rms_total_heldout": float(g["rms_total_heldout"]),
+                "rms_total_train": float(g["rms_total"]),
+            }
+        )
     return out
 
 
@@ -250,8 +281,13 @@ def _features(d: Mapping[str, Any]) -> list[str]:
     return f
 
 
-def _verdict(ident: Any, diag: Mapping[str, Any], final: Mapping[str, Any],
-             units: Sequence[ChannelUnits], nf: Mapping[str, float] | None) -> dict[str, Any]:
+def _verdict(
+    ident: Any,
+    diag: Mapping[str, Any],
+    final: Mapping[str, Any],
+    units: Sequence[ChannelUnits],
+    nf: Mapping[str, float] | None,
+) -> dict[str, Any]:
     chans = diag["channels"]
     where = {u.channel: u.where for u in units}
     unit_of = {u.channel: u.torque for u in units}
@@ -285,8 +321,7 @@ def _verdict(ident: Any, diag: Mapping[str, Any], final: Mapping[str, Any],
     if nothing:
         why = "the residual is white on every channel"
         if nf:
-            why = f"the residual is white and within {at:.2g}× the noise floor on every " \
-                  "channel"
+            why = f"the residual is white and within {at:.2g}× the noise floor on every channel"
         words = f"Nothing systematic is left: {why}."
     else:
         n_nw = sum(not chans[c]["whiteness"]["white"] for c in left)
@@ -297,8 +332,10 @@ def _verdict(ident: Any, diag: Mapping[str, Any], final: Mapping[str, Any],
         if n_bias:
             why.append("biased" if n_bias == len(left) else f"{n_bias} biased")
         if nf and above:
-            why.append(f"{'all' if len(above) == len(left) else len(above)} above "
-                       f"{at:.2g}× the noise floor")
+            why.append(
+                f"{'all' if len(above) == len(left) else len(above)} above "
+                f"{at:.2g}× the noise floor"
+            )
         head = f"Something systematic is left on {len(left)} of {len(units)} channels"
         if why:
             head += f" ({', '.join(why)})"
@@ -307,8 +344,9 @@ def _verdict(ident: Any, diag: Mapping[str, Any], final: Mapping[str, Any],
             if key in feats:
                 phrases.append(f"{text} on {compact([where[c] for c in feats[key]])}")
         if plain:
-            phrases.append(f"no single state signal explains it on "
-                           f"{compact([where[c] for c in plain])}")
+            phrases.append(
+                f"no single state signal explains it on {compact([where[c] for c in plain])}"
+            )
         big = max(left, key=lambda c: final["rms"][c] / (nf[c] if nf else 1.0))
         big_txt = f"{where[big]}, {num(final['rms'][big])} {unit_of[big]}"
         if nf:
@@ -325,13 +363,22 @@ def _verdict(ident: Any, diag: Mapping[str, Any], final: Mapping[str, Any],
             if own[1] and own[0].strip().lower() == "nothing systematic is left":
                 # Identifier.verdict_'s bare words: judged on the fitted residual over the
                 # whole fitting grid (the report's figures are the exported model's)
-                words = ("Nothing systematic is left: the fitted residual is white, unbiased "
-                         f"and within {at:.2g}× the noise floor on every channel.")
+                words = (
+                    "Nothing systematic is left: the fitted residual is white, unbiased "
+                    f"and within {at:.2g}× the noise floor on every channel."
+                )
         nothing = own[1]
-    return {"nothing_left": nothing, "words": words, "source":
-            "identifier" if own else "report", "report_words": report_words, "white": white_all,
-            "channels_left": left, "features": feats,
-            "at_floor": (not above) if nf else None, "channels_above_floor": above}
+    return {
+        "nothing_left": nothing,
+        "words": words,
+        "source": "identifier" if own else "report",
+        "report_words": report_words,
+        "white": white_all,
+        "channels_left": left,
+        "features": feats,
+        "at_floor": (not above) if nf else None,
+        "channels_above_floor": above,
+    }
 
 
 def _run_words(ident: Any) -> dict[str, Any]:
@@ -341,20 +388,33 @@ def _run_words(ident: Any) -> dict[str, Any]:
     sp = meta.get("split") or {}
     if src is None and meta.get("generator"):
         src = f"generated by {meta['generator']}"
-        if meta.get("seed") is not None and len(sp.get("runs") or ()) < 2:   # the first run's
+        if meta.get("seed") is not None and len(sp.get("runs") or ()) < 2:  # the first run's
             src += f" (seed {meta['seed']})"
-    t0, t1 = getattr(run, "span", (float(run.t[0]), float(run.t[-1])))   # ranks: the runs'
+    t0, t1 = getattr(run, "span", (float(run.t[0]), float(run.t[-1])))  # ranks: the runs'
     t0, t1 = float(t0), float(t1)
     # the measured samples: an irregular run's raw ones, not those of the grid it is on
     smp = getattr(run, "sampling", None)
-    n_meas = (int(smp.t_raw.size) if smp is not None else
-              int(getattr(run, "raw_samples", 0) or run.t.size))   # several runs' ranks: theirs
-    return {"robot": str(ident.robot.name), "source": src, "samples": n_meas,
-            "duration_s": t1 - t0, "dt_s": float(run.dt), "channels": list(run.channels),
-            "held_out": {"fraction": sp.get("held_out"), "t_split_s": sp.get("t_split"),
-                         "t_end_s": t1, "samples": sp.get("held_samples"),
-                         "train_samples": sp.get("train_samples"),
-                         "runs": [r.get("role") for r in sp.get("runs") or []]}}
+    n_meas = (
+        int(smp.t_raw.size)
+        if smp is not None
+        else int(getattr(run, "raw_samples", 0) or run.t.size)
+    )  # several runs' ranks: theirs
+    return {
+        "robot": str(ident.robot.name),
+        "source": src,
+        "samples": n_meas,
+        "duration_s": t1 - t0,
+        "dt_s": float(run.dt),
+        "channels": list(run.channels),
+        "held_out": {
+            "fraction": sp.get("held_out"),
+            "t_split_s": sp.get("t_split"),
+            "t_end_s": t1,
+            "samples": sp.get("held_samples"),
+            "train_samples": sp.get("train_samples"),
+            "runs": [r.get("role") for r in sp.get("runs") or []],
+        },
+    }
 
 
 # --------------------------------------------------------------------------------------------
@@ -368,8 +428,7 @@ def _null_acf(ident: Any) -> Any:
     return nf.get("acf") if isinstance(nf, dict) else None
 
 
-def summarise(ident: Any, final_diagnostics: Mapping[str, Any] | None = None
-              ) -> dict[str, Any]:
+def summarise(ident: Any, final_diagnostics: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """The ``summary`` object: baseline, final, added (words and numbers), verdict.
 
     Parameters
@@ -395,8 +454,11 @@ def summarise(ident: Any, final_diagnostics: Mapping[str, Any] | None = None
 
     run = ident.run_
     units = channel_units(ident.robot, run.cmap)
-    diag = final_diagnostics if final_diagnostics is not None else residual_diagnostics(
-        run, ident.residual(), null_acf=_null_acf(ident))
+    diag = (
+        final_diagnostics
+        if final_diagnostics is not None
+        else residual_diagnostics(run, ident.residual(), null_acf=_null_acf(ident))
+    )
     nf = noise_floor(ident, run.channels)
     rungs = ident.rungs_
     base = _error_block(rungs[0]["rms_total_heldout"], ident.baseline_["held_out"], units, nf)
@@ -407,14 +469,20 @@ def summarise(ident: Any, final_diagnostics: Mapping[str, Any] | None = None
     s: dict[str, Any] = {
         "run": _run_words(ident),
         "units": {u.channel: u.torque for u in units},
-        "noise_floor": None if nf is None else {
-            "channels": nf,
-            "rms_total": float(math.sqrt(np.mean([v**2 for v in nf.values()])))},
-        "baseline": base, "final": final,
-        "reduction_percent": (100.0 * (1.0 - final["rms_total"] / base["rms_total"])
-                              if base["rms_total"] > 0 else None),
-        "added": added, "added_words": _added_phrase(added, units),
-        "verdict": verdict, "stop_reason": getattr(ident, "stop_reason_", None),
+        "noise_floor": None
+        if nf is None
+        else {"channels": nf, "rms_total": float(math.sqrt(np.mean([v**2 for v in nf.values()])))},
+        "baseline": base,
+        "final": final,
+        "reduction_percent": (
+            100.0 * (1.0 - final["rms_total"] / base["rms_total"])
+            if base["rms_total"] > 0
+            else None
+        ),
+        "added": added,
+        "added_words": _added_phrase(added, units),
+        "verdict": verdict,
+        "stop_reason": getattr(ident, "stop_reason_", None),
     }
     s["headline"] = headline(s)
     return s
@@ -427,8 +495,10 @@ def error_words(s: Mapping[str, Any]) -> str:
     if b["unit"] != "mixed":
         txt = f"{num(b['rms_total'])} → {num(f['rms_total'])} {b['unit']} held-out RMS"
     else:
-        txt = ", ".join(f"{num(b['by_unit'][u])} → {num(f['by_unit'][u])} {u}"
-                        for u in b["by_unit"]) + " held-out RMS"
+        txt = (
+            ", ".join(f"{num(b['by_unit'][u])} → {num(f['by_unit'][u])} {u}" for u in b["by_unit"])
+            + " held-out RMS"
+        )
     if b.get("noise_units") is not None:
         txt += f" ({num(b['noise_units'], 2)} → {num(f['noise_units'], 2)}× the noise floor)"
     txt += f", fit {pct(b['fit_percent'])} → {pct(f['fit_percent'])}"
@@ -460,18 +530,24 @@ def split_words(run: Mapping[str, Any]) -> str:
     """``held out: the last 30 % (t ≥ 14.65 s of 20.8 s, 624 grid samples)``."""
     h = run["held_out"]
     roles = h.get("runs") or []
-    if roles:   # several runs (issue 14): each prepared on its own
+    if roles:  # several runs (issue 14): each prepared on its own
         nf, nv = roles.count("fit"), roles.count("validation")
-        what = ((f"the {nv} validation runs" if nv > 1 else "the validation run") + " whole"
-                if nv else
-                f"the last {100 * h['fraction']:.0f} % of each of the {nf} runs")
-        return (f"held out: {what} ({h['samples']} grid samples; fitted on {h['train_samples']}"
-                f" of {nf} run{'s' if nf > 1 else ''})")
+        what = (
+            (f"the {nv} validation runs" if nv > 1 else "the validation run") + " whole"
+            if nv
+            else f"the last {100 * h['fraction']:.0f} % of each of the {nf} runs"
+        )
+        return (
+            f"held out: {what} ({h['samples']} grid samples; fitted on {h['train_samples']}"
+            f" of {nf} run{'s' if nf > 1 else ''})"
+        )
     if h.get("fraction") is None:
         return "no held-out part"
-    return (f"held out: the last {100 * h['fraction']:.0f} % of the run (t ≥ "
-            f"{seconds(h['t_split_s'])} of {seconds(h['t_end_s'])}, {h['samples']} grid samples; "
-            f"fitted on the {h['train_samples']} before)")
+    return (
+        f"held out: the last {100 * h['fraction']:.0f} % of the run (t ≥ "
+        f"{seconds(h['t_split_s'])} of {seconds(h['t_end_s'])}, {h['samples']} grid samples; "
+        f"fitted on the {h['train_samples']} before)"
+    )
 
 
 def summary_text(report: Mapping[str, Any]) -> str:
@@ -499,12 +575,16 @@ def summary_text(report: Mapping[str, Any]) -> str:
     r = s["run"]
     unit = s["baseline"]["unit"]
     unit = "" if unit == "mixed" else f" {unit}"
-    lines = [f"summary: {r['robot']}, {seconds(r['duration_s'])}, {r['samples']} samples; "
-             f"{split_words(r)}",
-             "  " + error_words(s)]
+    lines = [
+        f"summary: {r['robot']}, {seconds(r['duration_s'])}, {r['samples']} samples; "
+        f"{split_words(r)}",
+        "  " + error_words(s),
+    ]
     if s["added"]:
-        lines.append("  added, with the held-out RMS after each rung" + (
-            ":" if unit else " (over all channels, mixed units):"))
+        lines.append(
+            "  added, with the held-out RMS after each rung"
+            + (":" if unit else " (over all channels, mixed units):")
+        )
         nums = [f"{num(a['rms_total_heldout'])}{unit}" for a in s["added"]]
         w = max(len(n) for n in nums)
         for a, n in zip(s["added"], nums):
@@ -521,5 +601,7 @@ def rounded_params(params: Mapping[str, Mapping[str, Any]]) -> list[str]:
     """``label = value ± std unit`` strings of :func:`physical_params` output."""
     from .words import with_std
 
-    return [f"{p['label']} = {with_std(p['value'], p['std'])} {p['unit']}".rstrip()
-            for p in params.values()]
+    return [
+        f"{p['label']} = {with_std(p['value'], p['std'])} {p['unit']}".rstrip()
+        for p in params.values()
+    ]

@@ -52,8 +52,16 @@ def num(x: Any, sig: int = 3, *, sign: bool = False, trim: bool = False) -> str:
     return s.replace("-", MINUS)
 
 
-def rounded(v: Any, std: Any = None, *, std_digits: int = 1, min_sig: int = 2,
-            max_sig: int = 4, sign: bool = False, sig: int = 3) -> str:
+def rounded(
+    v: Any,
+    std: Any = None,
+    *,
+    std_digits: int = 1,
+    min_sig: int = 2,
+    max_sig: int = 4,
+    sign: bool = False,
+    sig: int = 3,
+) -> str:
     """A value rounded to the digits its uncertainty supports.
 
     With a finite ``std`` the value keeps the decimal places of the ``std_digits``-th
@@ -160,8 +168,18 @@ def channel_units(robot: Any, cmap: Any) -> list[ChannelUnits]:
             units = ("N", "m", "m/s", "m/s²", "N·s/m")
         else:
             units = ("N·m", "rad", "rad/s", "rad/s²", "N·m·s/rad")
-        out.append(ChannelUnits(ch, j, role, where, *units, pris,
-                                float(cmap.torque_scale[k]), float(cmap.angle_scale[k])))
+        out.append(
+            ChannelUnits(
+                ch,
+                j,
+                role,
+                where,
+                *units,
+                pris,
+                float(cmap.torque_scale[k]),
+                float(cmap.angle_scale[k]),
+            )
+        )
     return out
 
 
@@ -225,13 +243,23 @@ KIND_WORDS: dict[str, tuple[str, str]] = {
     "ratio": ("ratio", "transmission ratio error"),
 }
 
-_INERTIA = [("m", "kg"), ("m·c_x", "kg·m"), ("m·c_y", "kg·m"), ("m·c_z", "kg·m"),
-            ("I_xx", "kg·m²"), ("I_xy", "kg·m²"), ("I_yy", "kg·m²"), ("I_xz", "kg·m²"),
-            ("I_yz", "kg·m²"), ("I_zz", "kg·m²")]
+_INERTIA = [
+    ("m", "kg"),
+    ("m·c_x", "kg·m"),
+    ("m·c_y", "kg·m"),
+    ("m·c_z", "kg·m"),
+    ("I_xx", "kg·m²"),
+    ("I_xy", "kg·m²"),
+    ("I_yy", "kg·m²"),
+    ("I_xz", "kg·m²"),
+    ("I_yz", "kg·m²"),
+    ("I_zz", "kg·m²"),
+]
 
 
-def _channel_of(units: Sequence[ChannelUnits], joint: str | None, inp: str | None
-                ) -> ChannelUnits | None:
+def _channel_of(
+    units: Sequence[ChannelUnits], joint: str | None, inp: str | None
+) -> ChannelUnits | None:
     role = "motor" if inp == "joint" else inp
     for u in units:
         if u.joint == joint and u.role == role:
@@ -251,9 +279,12 @@ def where_words(units: Sequence[ChannelUnits], joint: str | None, inp: str | Non
     return joint
 
 
-def param_units(kind: str, names: Sequence[str], u: ChannelUnits | None,
-                link_joints: Sequence[str] | None = None
-                ) -> list[tuple[str, str, float]]:
+def param_units(
+    kind: str,
+    names: Sequence[str],
+    u: ChannelUnits | None,
+    link_joints: Sequence[str] | None = None,
+) -> list[tuple[str, str, float]]:
     """(label, unit, factor) of each parameter as reported: channel units for a joint-side
     channel (factor converts the input-side value), input-side units for PFVA inputs."""
     tq = u.torque if u is not None else "N·m"
@@ -282,16 +313,24 @@ def param_units(kind: str, names: Sequence[str], u: ChannelUnits | None,
     return out
 
 
-def physical_params(kind: str, params: Mapping[str, Any], u: ChannelUnits | None,
-                    link_joints: Sequence[str] | None = None) -> dict[str, dict[str, Any]]:
+def physical_params(
+    kind: str,
+    params: Mapping[str, Any],
+    u: ChannelUnits | None,
+    link_joints: Sequence[str] | None = None,
+) -> dict[str, dict[str, Any]]:
     """Parameters with units, in channel units: {name: {value, std, unit, label}}."""
     names = list(params)
     out = {}
     for n, (lab, unit, f) in zip(names, param_units(kind, names, u, link_joints)):
         p = params[n]
         v, s = p.get("value"), p.get("std")
-        out[n] = {"value": None if v is None else float(v) * f,
-                  "std": None if s is None else float(s) * abs(f), "unit": unit, "label": lab}
+        out[n] = {
+            "value": None if v is None else float(v) * f,
+            "std": None if s is None else float(s) * abs(f),
+            "unit": unit,
+            "label": lab,
+        }
     return out
 
 
@@ -312,8 +351,9 @@ def _neg(p: Mapping[str, Any], name: str) -> str:
     return _vs({name: d}, name, sign=True)
 
 
-def effect_words(kind: str, where: str, params: Mapping[str, Any], *,
-                 extra: Mapping[str, Any] | None = None) -> str:
+def effect_words(
+    kind: str, where: str, params: Mapping[str, Any], *, extra: Mapping[str, Any] | None = None
+) -> str:
     """One effect in physical words with units.
 
     ``params`` are :func:`physical_params` (channel units). Examples:
@@ -325,12 +365,17 @@ def effect_words(kind: str, where: str, params: Mapping[str, Any], *,
     unit = next((d["unit"] for d in params.values() if d.get("unit")), "")
     need = _EXPECTED.get(kind)
     if need is not None and not need <= set(params):
-        return _generic_words(name, where if kind != "payload" else
-                              str(extra.get("frame") or where), params,
-                              "at" if kind == "payload" else "on")
+        return _generic_words(
+            name,
+            where if kind != "payload" else str(extra.get("frame") or where),
+            params,
+            "at" if kind == "payload" else "on",
+        )
     if kind == "coulomb":
-        return f"{name} on {where}: {_vs(params, 'fc_pos', sign=True)} / " \
-               f"{_neg(params, 'fc_neg')} {unit}"
+        return (
+            f"{name} on {where}: {_vs(params, 'fc_pos', sign=True)} / "
+            f"{_neg(params, 'fc_neg')} {unit}"
+        )
     if kind == "viscous":
         return f"{name} on {where}: {_vs(params, 'b')} {unit}"
     if kind == "offset":
@@ -339,11 +384,13 @@ def effect_words(kind: str, where: str, params: Mapping[str, Any], *,
         tq = params["fc_pos"]["unit"]
         dmp = params["b"]["unit"]
         vel = params.get("vs", {}).get("unit", "rad/s")
-        return (f"{name} on {where}: breakaway {_vs(params, 'fs_pos', sign=True)} / "
-                f"{_neg(params, 'fs_neg')} {tq} above Coulomb "
-                f"{_vs(params, 'fc_pos', sign=True)} / {_neg(params, 'fc_neg')} {tq}, "
-                f"Stribeck velocity {_vs(params, 'vs')} {vel}, viscous "
-                f"{_vs(params, 'b')} / {_vs(params, 'b_neg')} {dmp}")
+        return (
+            f"{name} on {where}: breakaway {_vs(params, 'fs_pos', sign=True)} / "
+            f"{_neg(params, 'fs_neg')} {tq} above Coulomb "
+            f"{_vs(params, 'fc_pos', sign=True)} / {_neg(params, 'fc_neg')} {tq}, "
+            f"Stribeck velocity {_vs(params, 'vs')} {vel}, viscous "
+            f"{_vs(params, 'b')} / {_vs(params, 'b_neg')} {dmp}"
+        )
     if kind == "position_ripple":
         hs = list(extra.get("harmonics") or [])
         amps = []
@@ -355,17 +402,25 @@ def effect_words(kind: str, where: str, params: Mapping[str, Any], *,
         if not amps:
             return f"{name} on {where}"
         amp, h = max(amps)
-        return (f"{name} on {where}: largest {num(amp, 2)} {unit} at {h} cycle(s)/rev "
-                f"({len(hs)} harmonics)")
+        return (
+            f"{name} on {where}: largest {num(amp, 2)} {unit} at {h} cycle(s)/rev "
+            f"({len(hs)} harmonics)"
+        )
     if kind == "coupled_viscous":
-        return (f"{name} on {where}: " + ", ".join(f"{n} {_vs(params, n)}" for n in params)
-                + f" {unit}")
+        return (
+            f"{name} on {where}: " + ", ".join(f"{n} {_vs(params, n)}" for n in params) + f" {unit}"
+        )
     if kind == "payload" and {"mass", "com_x", "com_y", "com_z"} <= set(params):
-        txt = (f"{name} at {extra.get('frame') or where}: {_vs(params, 'mass')} kg, centre of "
-               f"mass ({', '.join(_vs(params, f'com_{a}') for a in 'xyz')}) m")
-        if {"Icxx", "Icyy", "Iczz"} <= set(params):   # the full rigid body
-            txt += (", inertia about it " + " / ".join(_vs(params, f"Ic{a}{a}") for a in "xyz")
-                    + " kg·m² (xx / yy / zz)")
+        txt = (
+            f"{name} at {extra.get('frame') or where}: {_vs(params, 'mass')} kg, centre of "
+            f"mass ({', '.join(_vs(params, f'com_{a}') for a in 'xyz')}) m"
+        )
+        if {"Icxx", "Icyy", "Iczz"} <= set(params):  # the full rigid body
+            txt += (
+                ", inertia about it "
+                + " / ".join(_vs(params, f"Ic{a}{a}") for a in "xyz")
+                + " kg·m² (xx / yy / zz)"
+            )
         return txt
     if kind == "payload" and len(params) > 1:
         return _generic_words(name, str(extra.get("frame") or where), params, "at")
@@ -373,8 +428,10 @@ def effect_words(kind: str, where: str, params: Mapping[str, Any], *,
         frame = extra.get("frame")
         return f"{name} at {frame or where}: {_vs(params, 'mass')} kg"
     if kind == "efficiency":
-        return (f"{name} on {where}: forward η {_vs(params, 'eta_forward')}, backdriving η "
-                f"{_vs(params, 'eta_backdrive')}")
+        return (
+            f"{name} on {where}: forward η {_vs(params, 'eta_forward')}, backdriving η "
+            f"{_vs(params, 'eta_backdrive')}"
+        )
     if kind == "ratio":
         return f"{name} on {where}: ratio × {_vs(params, 'factor')}"
     if kind == "inertial":
@@ -385,17 +442,24 @@ def effect_words(kind: str, where: str, params: Mapping[str, Any], *,
 
 #: Parameters the specific sentence of a kind needs; other parameter sets are listed.
 _EXPECTED: dict[str, set[str]] = {
-    "coulomb": {"fc_pos", "fc_neg"}, "viscous": {"b"}, "offset": {"c"},
+    "coulomb": {"fc_pos", "fc_neg"},
+    "viscous": {"b"},
+    "offset": {"c"},
     "stribeck": {"fc_pos", "fc_neg", "fs_pos", "fs_neg", "b", "b_neg", "vs"},
-    "efficiency": {"eta_forward", "eta_backdrive"}, "ratio": {"factor"}, "payload": {"mass"},
+    "efficiency": {"eta_forward", "eta_backdrive"},
+    "ratio": {"factor"},
+    "payload": {"mass"},
 }
 
 
-def _generic_words(name: str, where: str, params: Mapping[str, Any], prep: str = "on",
-                   limit: int = 6) -> str:
+def _generic_words(
+    name: str, where: str, params: Mapping[str, Any], prep: str = "on", limit: int = 6
+) -> str:
     """``name on where: label value unit, …`` for any parameter set (long ones counted)."""
-    items = [f"{d.get('label', n)} {_vs(params, n)} {d.get('unit', '')}".rstrip()
-             for n, d in params.items()]
+    items = [
+        f"{d.get('label', n)} {_vs(params, n)} {d.get('unit', '')}".rstrip()
+        for n, d in params.items()
+    ]
     if len(items) > limit:
         return f"{name} {prep} {where}: {len(items)} parameters"
     return f"{name} {prep} {where}" + (": " + ", ".join(items) if items else "")

@@ -21,6 +21,16 @@ from .sources import (
     runs_logging,
 )
 
-__all__ = ["prepare_runs", "run_files", "fit_and_validation_files", "run_columns",
-           "runs_logging", "dask_client", "close_client", "RUN_SUFFIXES", "fit_shards",
-           "LightRun", "watched"]
+__all__ = [
+    "prepare_runs",
+    "run_files",
+    "fit_and_validation_files",
+    "run_columns",
+    "runs_logging",
+    "dask_client",
+    "close_client",
+    "RUN_SUFFIXES",
+    "fit_shards",
+    "LightRun",
+    "watched",
+]

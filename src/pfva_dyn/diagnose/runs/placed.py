@@ -46,15 +46,25 @@ def _prepare_defaults() -> dict[str, Any]:
     import inspect
 
     per_run = inspect.signature(_prepare_one).parameters
-    return {k: p.default for k, p in inspect.signature(prepare).parameters.items()
-            if k in per_run and p.kind is p.KEYWORD_ONLY}
+    return {
+        k: p.default
+        for k, p in inspect.signature(prepare).parameters.items()
+        if k in per_run and p.kind is p.KEYWORD_ONLY
+    }
 
 
-
-
-def prepare_part(rank: int, src: Any, role: str, label: str, robot: Any, cm: ChannelMap,
-                 kw: dict[str, Any], held_out: float, n_val: int,
-                 first_cutoff: float | None = None) -> tuple[PreparedRun, dict[str, Any]]:
+def prepare_part(
+    rank: int,
+    src: Any,
+    role: str,
+    label: str,
+    robot: Any,
+    cm: ChannelMap,
+    kw: dict[str, Any],
+    held_out: float,
+    n_val: int,
+    first_cutoff: float | None = None,
+) -> tuple[PreparedRun, dict[str, Any]]:
     """Run ``rank`` prepared as :func:`~.states.prepare` prepares each of several runs: the
     fitted runs with the first one's cutoff ``first_cutoff`` (unless one is given in
     ``kw``), the validation runs each with its own; held out the validation runs whole, or
@@ -68,12 +78,14 @@ def prepare_part(rank: int, src: Any, role: str, label: str, robot: Any, cm: Cha
         k["cutoff_hz"] = first_cutoff
     try:
         part = _prepare_source((src, robot, cm, k, label))
-    except ValueError as e:   # run 1's cutoff above this run's Nyquist frequency
+    except ValueError as e:  # run 1's cutoff above this run's Nyquist frequency
         if not (inherited and "cutoff_hz must be" in str(e)):
             raise
-        raise ValueError(f"{e}: the cutoff is run 1's ({first_cutoff:.4g} Hz, chosen from "
-                         "its data), used for every fitted run; give one below every run's "
-                         "Nyquist frequency (--cutoff HZ, cutoff_hz=)") from None
+        raise ValueError(
+            f"{e}: the cutoff is run 1's ({first_cutoff:.4g} Hz, chosen from "
+            "its data), used for every fitted run; give one below every run's "
+            "Nyquist frequency (--cutoff HZ, cutoff_hz=)"
+        ) from None
     src.clear()
     source = part.pop("source")
     idx = part["idx"]
@@ -86,20 +98,44 @@ def prepare_part(rank: int, src: Any, role: str, label: str, robot: Any, cm: Cha
         held = tt >= split_time(tt, held_out)
     meta = part["meta"]
     meta["kinematic_joints"] = list(cm.kinematic)
-    meta["split"] = {"role": role, "rank": rank, "train_samples": int((~held).sum()),
-                     "held_samples": int(held.sum())}
-    run = PreparedRun(part["t"], part["phi"], part["dphi"], part["ddphi"], part["tau"],
-                      part["theta"], cm, meta, part["sos"], part["padlen"], idx, ~held, held,
-                      part["wstep"], sampling=part["sampling"])
-    for f in PART_ARRAYS:   # the run holds them (in files when spilled): not the part
+    meta["split"] = {
+        "role": role,
+        "rank": rank,
+        "train_samples": int((~held).sum()),
+        "held_samples": int(held.sum()),
+    }
+    run = PreparedRun(
+        part["t"],
+        part["phi"],
+        part["dphi"],
+        part["ddphi"],
+        part["tau"],
+        part["theta"],
+        cm,
+        meta,
+        part["sos"],
+        part["padlen"],
+        idx,
+        ~held,
+        held,
+        part["wstep"],
+        sampling=part["sampling"],
+    )
+    for f in PART_ARRAYS:  # the run holds them (in files when spilled): not the part
         part.pop(f)
-    rec = {"source": (source.meta or {}).get("source_files"), "role": role,
-           "samples": int(part["t"].size), "fit_grid": meta["fit_grid"],
-           "cutoff_hz": float(part["cutoff_hz"]), "noise": meta["noise"],
-           "state_estimation": meta["state_estimation"], "t0": float(part["t"][0]),
-           "t_end": float(part["t"][-1] + part["dt"]), "dt": float(part["dt"]),
-           "raw_samples": int(part["t_raw"].size if part["t_raw"] is not None
-                              else part["t"].size)}
+    rec = {
+        "source": (source.meta or {}).get("source_files"),
+        "role": role,
+        "samples": int(part["t"].size),
+        "fit_grid": meta["fit_grid"],
+        "cutoff_hz": float(part["cutoff_hz"]),
+        "noise": meta["noise"],
+        "state_estimation": meta["state_estimation"],
+        "t0": float(part["t"][0]),
+        "t_end": float(part["t"][-1] + part["dt"]),
+        "dt": float(part["dt"]),
+        "raw_samples": int(part["t_raw"].size if part["t_raw"] is not None else part["t"].size),
+    }
     return run, rec
 
 
@@ -120,8 +156,6 @@ class _Once:
         self.box.clear()
 
 
-
-
 @dataclass
 class Sources:
     """Several runs checked and numbered for their preparation (:func:`sources`).
@@ -140,9 +174,16 @@ class Sources:
     held_out: float
 
 
-def sources(runs: Sequence[Any] | Any, robot: Any, *, validation: Sequence[Any] | Any = (),
-            held_out: float | None = 0.3, kinematic: Any = (),
-            prepare_kw: dict[str, Any] | None = None, who: str = "fit_shards") -> Sources:
+def sources(
+    runs: Sequence[Any] | Any,
+    robot: Any,
+    *,
+    validation: Sequence[Any] | Any = (),
+    held_out: float | None = 0.3,
+    kinematic: Any = (),
+    prepare_kw: dict[str, Any] | None = None,
+    who: str = "fit_shards",
+) -> Sources:
     """The runs and options of a several-run fit checked (``who`` names the caller in the
     errors) and numbered, each run in its box.
 
@@ -157,54 +198,71 @@ def sources(runs: Sequence[Any] | Any, robot: Any, *, validation: Sequence[Any] 
     from ...model import PFVARobot
     from ..library.modelspec import ModelSpec
 
-    def listed(x: Any) -> list[Any]:   # one run, as prepare takes it, or several
+    def listed(x: Any) -> list[Any]:  # one run, as prepare takes it, or several
         return [x] if isinstance(x, _meas.Measurement) or callable(x) else list(x)
 
     runs, vals = listed(runs), listed(validation)
     if not runs:
         raise ValueError(f"{who}: no run given (expected one or more runs of the robot)")
     if not vals and (held_out is None or not 0.0 < float(held_out) < 1.0):
-        raise ValueError(f"held_out = {held_out!r}; expected a fraction in (0, 1) of every run "
-                         "held out at its end (or validation runs)")
+        raise ValueError(
+            f"held_out = {held_out!r}; expected a fraction in (0, 1) of every run "
+            "held out at its end (or validation runs)"
+        )
     for what, xs in (("runs", runs), ("validation", vals)):
-        bad = [type(x).__name__ for x in xs
-               if not (isinstance(x, _meas.Measurement) or callable(x))]
+        bad = [
+            type(x).__name__ for x in xs if not (isinstance(x, _meas.Measurement) or callable(x))
+        ]
         if bad:
-            raise TypeError(f"{who}: {what} must be Measurement objects or callables "
-                            f"that read one (functools.partial(read_measurement, path) reads "
-                            f"a file where its run is prepared), got {bad}")
+            raise TypeError(
+                f"{who}: {what} must be Measurement objects or callables "
+                f"that read one (functools.partial(read_measurement, path) reads "
+                f"a file where its run is prepared), got {bad}"
+            )
     rob = robot.robot if isinstance(robot, ModelSpec) else robot
     if not isinstance(rob, PFVARobot):
-        raise TypeError(f"{who}: robot must be a PFVARobot or ModelSpec, got "
-                        f"{type(robot).__name__}")
+        raise TypeError(
+            f"{who}: robot must be a PFVARobot or ModelSpec, got {type(robot).__name__}"
+        )
     cm = ChannelMap.from_robot(rob, kinematic)
     kw = _prepare_defaults()
     unknown = sorted(set(prepare_kw or {}) - set(kw))
     if unknown:
-        raise TypeError(f"{who}: unknown preparation option(s) {unknown}; options are "
-                        f"{sorted(kw)}")
+        raise TypeError(f"{who}: unknown preparation option(s) {unknown}; options are {sorted(kw)}")
     kw.update(prepare_kw or {})
     n_fit, n_val = len(runs), len(vals)
     # each run in a box emptied once it is prepared (the caller should not keep the runs
     # either: readers are best, and the raw runs are freed as they are used)
-    ranks = [(i, [src], "fit" if i < n_fit else "validation",
-              f"run {i + 1} of {n_fit}" if i < n_fit
-              else f"validation run {i - n_fit + 1} of {n_val}")
-             for i, src in enumerate(runs + vals)]
-    del runs[:], vals[:]   # (this function's lists: the runs are in their boxes now)
-    return Sources(ranks, rob, robot, cm, kw, n_val,
-                   math.nan if n_val else float(held_out))  # type: ignore[arg-type]
-
-
+    ranks = [
+        (
+            i,
+            [src],
+            "fit" if i < n_fit else "validation",
+            f"run {i + 1} of {n_fit}"
+            if i < n_fit
+            else f"validation run {i - n_fit + 1} of {n_val}",
+        )
+        for i, src in enumerate(runs + vals)
+    ]
+    del runs[:], vals[:]  # (this function's lists: the runs are in their boxes now)
+    return Sources(ranks, rob, robot, cm, kw, n_val, math.nan if n_val else float(held_out))  # type: ignore[arg-type]
 
 
 #: What the fit imports lazily, imported before its threads start: modules imported for the
 #: first time by several threads at once can meet half-initialized (in a fresh Dask worker,
 #: one rank of four failed with "cannot import name 'PytestTester' from partially initialized
 #: module 'scipy._lib._testutils'", another with KeyError: 'scipy').
-_RANK_IMPORTS = ("scipy.interpolate", "scipy.linalg", "scipy.ndimage", "scipy.optimize",
-                 "scipy.signal", "scipy.sparse.linalg", "scipy.special", "scipy.stats",
-                 "threadpoolctl")
+_RANK_IMPORTS = (
+    "scipy.interpolate",
+    "scipy.linalg",
+    "scipy.ndimage",
+    "scipy.optimize",
+    "scipy.signal",
+    "scipy.sparse.linalg",
+    "scipy.special",
+    "scipy.stats",
+    "threadpoolctl",
+)
 
 
 def _import_first() -> None:
@@ -225,11 +283,19 @@ class Placed:
     index: int = 0
 
 
-def _placed(rank: int, box: list[Any], role: str, label: str, robot: Any, cm: Any,
-            kw: dict[str, Any], held_out: float, n_val: int, first_cutoff: float | None
-            ) -> Placed:
-    run, rec = prepare_part(rank, box, role, label, robot, cm, kw, held_out, n_val,
-                            first_cutoff)
+def _placed(
+    rank: int,
+    box: list[Any],
+    role: str,
+    label: str,
+    robot: Any,
+    cm: Any,
+    kw: dict[str, Any],
+    held_out: float,
+    n_val: int,
+    first_cutoff: float | None,
+) -> Placed:
+    run, rec = prepare_part(rank, box, role, label, robot, cm, kw, held_out, n_val, first_cutoff)
     return Placed(run, rec, own_floor(run, robot), int(rank))
 
 
@@ -241,8 +307,16 @@ def _cutoff(p: Placed) -> float:
     return float(p.rec["cutoff_hz"])
 
 
-def place_runs(runs: Any, robot: Any, *, validation: Any = (), client: Any = None,
-               held_out: float | None = 0.3, kinematic: Any = (), **prepare_kw: Any) -> Runs:
+def place_runs(
+    runs: Any,
+    robot: Any,
+    *,
+    validation: Any = (),
+    client: Any = None,
+    held_out: float | None = 0.3,
+    kinematic: Any = (),
+    **prepare_kw: Any,
+) -> Runs:
     """Read and prepare every run where it will live.
 
     Parameters
@@ -262,8 +336,18 @@ def place_runs(runs: Any, robot: Any, *, validation: Any = (), client: Any = Non
     Runs
         One :class:`Placed` state per run, in run order (fitted runs first).
     """
-    return placed(sources(runs, robot, validation=validation, held_out=held_out,
-                          kinematic=kinematic, prepare_kw=prepare_kw, who="place_runs"), client)
+    return placed(
+        sources(
+            runs,
+            robot,
+            validation=validation,
+            held_out=held_out,
+            kinematic=kinematic,
+            prepare_kw=prepare_kw,
+            who="place_runs",
+        ),
+        client,
+    )
 
 
 def placed(src: Any, client: Any = None) -> Runs:
@@ -282,15 +366,17 @@ def placed(src: Any, client: Any = None) -> Runs:
     args = (rob, *args[1:])
     f0 = client.submit(_placed, *first, *args, None, pure=False)
     cut = client.submit(_cutoff, f0, pure=False).result()
-    return DaskRuns(client, [f0] + [client.submit(_placed, *r, *args, cut, pure=False)
-                                    for r in rest])
+    return DaskRuns(
+        client, [f0] + [client.submit(_placed, *r, *args, cut, pure=False) for r in rest]
+    )
 
 
 def _part_of(p: Placed, template: Any) -> Any:
     """A placed run's state in the fit of the Identifier ``template`` (its options,
     :func:`~.selection.parts.new_part`; no progress hooks: they stay with the caller)."""
     from ..selection.parts import new_part
-    _import_first()   # (a fresh worker's first task: before the fit's threads)
+
+    _import_first()  # (a fresh worker's first task: before the fit's threads)
     out = new_part(template, p.run, p.index, hooks=False)
     out._rec, out._own = p.rec, p.floor
     return out
@@ -302,12 +388,19 @@ def _view(part: Any) -> dict[str, Any]:
     run = part.run_
     fi = run.fit_index
     theta = run.theta_meas
-    return {"rec": part._rec, "t": run.t[fi], "phi": take(run, run.phi, fi),
-            "dphi": take(run, run.dphi, fi), "ddphi": take(run, run.ddphi, fi),
-            "tau": run.tau_fit,
-            "theta": None if theta.strides == (0, 0) else take(run, theta, fi),
-            "train": run.train, "held": run.held, "white_step": run.white_step,
-            "meta": run.meta}
+    return {
+        "rec": part._rec,
+        "t": run.t[fi],
+        "phi": take(run, run.phi, fi),
+        "dphi": take(run, run.dphi, fi),
+        "ddphi": take(run, run.ddphi, fi),
+        "tau": run.tau_fit,
+        "theta": None if theta.strides == (0, 0) else take(run, theta, fi),
+        "train": run.train,
+        "held": run.held,
+        "white_step": run.white_step,
+        "meta": run.meta,
+    }
 
 
 def _counts(p: Placed) -> np.ndarray:

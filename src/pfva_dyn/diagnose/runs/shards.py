@@ -70,8 +70,9 @@ class LightRun(PreparedRun):
 
 
 @contextlib.contextmanager
-def watched(ident: Any, progress: Callable[[str], None] | None, prefix: str = "", *,
-            rungs: bool = False) -> Iterator[Any]:
+def watched(
+    ident: Any, progress: Callable[[str], None] | None, prefix: str = "", *, rungs: bool = False
+) -> Iterator[Any]:
     """Report what an :class:`~.identify.Identifier` does to ``progress(text)`` while in the
     block: each channel's candidate columns and the regressor's time chunks (samples done of
     the run's), with ``rungs`` also each rung of the ladder as it ranks the candidates.
@@ -79,16 +80,22 @@ def watched(ident: Any, progress: Callable[[str], None] | None, prefix: str = ""
     if progress is None:
         yield ident
         return
-    hooks = {"chunk_progress": lambda done, total: progress(
-                 f"{prefix}regressor columns: {done} of {total} samples done"),
-             "stage_progress": lambda text: progress(prefix + text)}
+    hooks = {
+        "chunk_progress": lambda done, total: progress(
+            f"{prefix}regressor columns: {done} of {total} samples done"
+        ),
+        "stage_progress": lambda text: progress(prefix + text),
+    }
     if rungs:
         rank = ident.rank
 
-        def ranked(*a: Any, **k: Any) -> Any:   # the ladder re-ranks once per rung
+        def ranked(*a: Any, **k: Any) -> Any:  # the ladder re-ranks once per rung
             last = ident.rungs_[-1]["added"]
-            progress(f"{prefix}ladder: {len(ident.rungs_) - 1} rung(s)"
-                     + (f", last added {last}" if last else "") + "; ranking the candidates")
+            progress(
+                f"{prefix}ladder: {len(ident.rungs_) - 1} rung(s)"
+                + (f", last added {last}" if last else "")
+                + "; ranking the candidates"
+            )
             return rank(*a, **k)
 
         hooks = {"rank": ranked}
@@ -100,10 +107,19 @@ def watched(ident: Any, progress: Callable[[str], None] | None, prefix: str = ""
             ident.__dict__.pop(k, None)
 
 
-def fit_shards(runs: Sequence[Any] | Any, robot: Any, *, validation: Sequence[Any] | Any = (),
-               client: Any = None, ladder: bool = False, held_out: float | None = 0.3,
-               kinematic: Any = (), options: dict[str, Any] | None = None,
-               progress: Callable[[str], None] | None = None, **prepare_kw: Any) -> Any:
+def fit_shards(
+    runs: Sequence[Any] | Any,
+    robot: Any,
+    *,
+    validation: Sequence[Any] | Any = (),
+    client: Any = None,
+    ladder: bool = False,
+    held_out: float | None = 0.3,
+    kinematic: Any = (),
+    options: dict[str, Any] | None = None,
+    progress: Callable[[str], None] | None = None,
+    **prepare_kw: Any,
+) -> Any:
     """Fit one model to several runs, each run prepared and kept where it lives (see the
     module).
 
@@ -147,11 +163,18 @@ def fit_shards(runs: Sequence[Any] | Any, robot: Any, *, validation: Sequence[An
     """
     from ..selection.identify import Identifier
 
-    src = sources(runs, robot, validation=validation, held_out=held_out, kinematic=kinematic,
-                  prepare_kw=prepare_kw, who="fit_shards")
-    caller = Identifier(src.spec, **dict(options or {}))   # bad options refused first
+    src = sources(
+        runs,
+        robot,
+        validation=validation,
+        held_out=held_out,
+        kinematic=kinematic,
+        prepare_kw=prepare_kw,
+        who="fit_shards",
+    )
+    caller = Identifier(src.spec, **dict(options or {}))  # bad options refused first
     labels = [r[3] for r in src.ranks]
-    _import_first()   # (before the fit's threads)
+    _import_first()  # (before the fit's threads)
     parts = placed(src, client)
     parts.update(_part_of, caller)
     views = parts.map(_view)
@@ -162,20 +185,23 @@ def fit_shards(runs: Sequence[Any] | Any, robot: Any, *, validation: Sequence[An
             s_ = next(iter(s_.values()), None) if isinstance(s_, dict) else s_
             name = f" ({Path(str(s_)).name})" if isinstance(s_, (str, Path)) else ""
             sp = spill_words(v["meta"])
-            progress(f"{label}{name}: prepared ({rec['raw_samples']} samples, "
-                     f"{v['t'].size} on its fitting grid)" + (f"; {sp}" if sp else ""))
+            progress(
+                f"{label}{name}: prepared ({rec['raw_samples']} samples, "
+                f"{v['t'].size} on its fitting grid)" + (f"; {sp}" if sp else "")
+            )
     light = _light_run(views, src.cmap, src.n_val, src.held_out, len(src.robot.joint_names))
     with watched(caller, progress, f"{labels[0]}: "):
         caller._fit_parts(parts, light)
     if ladder:
         with watched(caller, progress, f"{labels[0]}: ", rungs=True):
             caller.ladder()
-    caller.predict(), caller.effect_rms_   # (kept: what a report reads once the runs are gone)
+    caller.predict(), caller.effect_rms_  # (kept: what a report reads once the runs are gone)
     return caller
 
 
-def _light_run(res: list[dict[str, Any]], cm: ChannelMap, n_val: int, held_out: float,
-               n_joints: int) -> LightRun:
+def _light_run(
+    res: list[dict[str, Any]], cm: ChannelMap, n_val: int, held_out: float, n_joints: int
+) -> LightRun:
     """The runs' fitting grids one after the other (each run's :func:`~.placed._view`), with
     their joined split."""
     first = res[0]
@@ -189,10 +215,18 @@ def _light_run(res: list[dict[str, Any]], cm: ChannelMap, n_val: int, held_out: 
         shifts.append(sh)
         n = int(x["t"].size)
         segs.append((off, off + n, 0, None))
-        recs.append({"source": rc["source"], "role": rc["role"], "time_shift_s": sh,
-                     "samples": rc["samples"], "segment": [off, off + n],
-                     "fit_grid": rc["fit_grid"], "cutoff_hz": rc["cutoff_hz"],
-                     "noise": rc["noise"]})
+        recs.append(
+            {
+                "source": rc["source"],
+                "role": rc["role"],
+                "time_shift_s": sh,
+                "samples": rc["samples"],
+                "segment": [off, off + n],
+                "fit_grid": rc["fit_grid"],
+                "cutoff_hz": rc["cutoff_hz"],
+                "noise": rc["noise"],
+            }
+        )
         off += n
 
     def cat(k: str) -> np.ndarray:
@@ -202,31 +236,65 @@ def _light_run(res: list[dict[str, Any]], cm: ChannelMap, n_val: int, held_out: 
     train, held = cat("train"), cat("held")
     meta = dict(first["meta"])
     n_fit = len(res) - n_val
-    split = {"held_out": None if n_val else float(held_out),
-             "t_split": float(t[segs[n_fit - 1][1] - 1]) if n_val else None,
-             "runs": recs, "train_samples": int(train.sum()), "held_samples": int(held.sum()),
-             "ranks": len(res)}
-    if len(res) == 1:   # one run: its split as prepare records it
+    split = {
+        "held_out": None if n_val else float(held_out),
+        "t_split": float(t[segs[n_fit - 1][1] - 1]) if n_val else None,
+        "runs": recs,
+        "train_samples": int(train.sum()),
+        "held_samples": int(held.sum()),
+        "ranks": len(res),
+    }
+    if len(res) == 1:  # one run: its split as prepare records it
         split.pop("runs")
         split["t_split"] = split_time(t, held_out)
     if n_val:
         v = res[n_fit]["rec"]
-        split.update({"validation": True, "validation_time_shift": shifts[n_fit],
-                      "validation_segment": n_fit, "validation_source": v["source"],
-                      "validation_fit_grid": v["fit_grid"],
-                      "validation_state_estimation": v["state_estimation"],
-                      "validation_noise": v["noise"]})
+        split.update(
+            {
+                "validation": True,
+                "validation_time_shift": shifts[n_fit],
+                "validation_segment": n_fit,
+                "validation_source": v["source"],
+                "validation_fit_grid": v["fit_grid"],
+                "validation_state_estimation": v["state_estimation"],
+                "validation_noise": v["noise"],
+            }
+        )
     meta["split"] = split
     thetas = [x["theta"] for x in res]
     N = t.size
-    theta = (_no_encoders(N, n_joints) if all(th is None for th in thetas)
-             else np.concatenate([np.full((x["t"].size, n_joints), np.nan)
-                                  if th is None else th for x, th in zip(res, thetas)]))
-    light = LightRun(t, cat("phi"), cat("dphi"), cat("ddphi"), cat("tau"), theta, cm, meta,
-                     None, 0, np.arange(N), train, held, int(first["white_step"]), tuple(segs),
-                     raw_dt=float(first["rec"]["dt"]),
-                     raw_samples=int(sum(x["rec"]["raw_samples"] for x in res)),
-                     grid_samples=int(sum(x["rec"]["samples"] for x in res)),
-                     span=(float(res[0]["rec"]["t0"]),
-                           float(res[-1]["rec"]["t_end"] + shifts[-1] - res[-1]["rec"]["dt"])))
+    theta = (
+        _no_encoders(N, n_joints)
+        if all(th is None for th in thetas)
+        else np.concatenate(
+            [
+                np.full((x["t"].size, n_joints), np.nan) if th is None else th
+                for x, th in zip(res, thetas)
+            ]
+        )
+    )
+    light = LightRun(
+        t,
+        cat("phi"),
+        cat("dphi"),
+        cat("ddphi"),
+        cat("tau"),
+        theta,
+        cm,
+        meta,
+        None,
+        0,
+        np.arange(N),
+        train,
+        held,
+        int(first["white_step"]),
+        tuple(segs),
+        raw_dt=float(first["rec"]["dt"]),
+        raw_samples=int(sum(x["rec"]["raw_samples"] for x in res)),
+        grid_samples=int(sum(x["rec"]["samples"] for x in res)),
+        span=(
+            float(res[0]["rec"]["t0"]),
+            float(res[-1]["rec"]["t_end"] + shifts[-1] - res[-1]["rec"]["dt"]),
+        ),
+    )
     return light

@@ -20,15 +20,24 @@ from typing import Any
 
 from ..states.preparation import PreparedRun, prepare
 
-__all__ = ["prepare_runs", "run_files", "fit_and_validation_files", "run_columns", "runs_logging",
-           "dask_client", "close_client", "RUN_SUFFIXES"]
+__all__ = [
+    "prepare_runs",
+    "run_files",
+    "fit_and_validation_files",
+    "run_columns",
+    "runs_logging",
+    "dask_client",
+    "close_client",
+    "RUN_SUFFIXES",
+]
 
 #: File suffixes of the runs in a folder of runs.
 RUN_SUFFIXES = (".csv", ".parquet", ".pq")
 
 
-def run_files(paths: Sequence[str | Path], *, column_map: Any = None,
-              skipped: list[Path] | None = None) -> list[Path]:
+def run_files(
+    paths: Sequence[str | Path], *, column_map: Any = None, skipped: list[Path] | None = None
+) -> list[Path]:
     """One path per run from ``--data``-style arguments.
 
     A file is one run; a folder without a column map is a folder of runs (its ``.csv``,
@@ -48,26 +57,33 @@ def run_files(paths: Sequence[str | Path], *, column_map: Any = None,
         if p.is_dir() and column_map is None:
             inside = sorted(f for f in p.iterdir() if f.is_file())
             files = [f for f in inside if f.suffix.lower() in RUN_SUFFIXES]
-            if skipped is not None:   # neither a run nor a run's metadata sidecar
+            if skipped is not None:  # neither a run nor a run's metadata sidecar
                 from ...measure.io import _sidecar_paths
 
                 side = {s for f in files for s in _sidecar_paths(f)}
-                skipped += [f for f in inside
-                            if f.suffix.lower() not in RUN_SUFFIXES and f not in side]
+                skipped += [
+                    f for f in inside if f.suffix.lower() not in RUN_SUFFIXES and f not in side
+                ]
             if not files:
                 raise FileNotFoundError(
                     f"{p}: a folder given without a column map is a folder of runs, but it "
                     f"holds no {'/'.join(RUN_SUFFIXES)} file; give the run files, or --map "
-                    "for a folder that is one measurement")
+                    "for a folder that is one measurement"
+                )
             out += files
         else:
             out.append(p)
     return out
 
 
-def fit_and_validation_files(data: Sequence[str | Path], validation: Sequence[str | Path] = (),
-                             *, column_map: Any = None, skipped: list[Path] | None = None,
-                             notes: list[str] | None = None) -> tuple[list[Path], list[Path]]:
+def fit_and_validation_files(
+    data: Sequence[str | Path],
+    validation: Sequence[str | Path] = (),
+    *,
+    column_map: Any = None,
+    skipped: list[Path] | None = None,
+    notes: list[str] | None = None,
+) -> tuple[list[Path], list[Path]]:
     """The fitted and the validation runs' files (:func:`run_files` of each), each file once.
 
     A file of a ``data`` folder that is also a validation run is held out, not fitted (a line
@@ -79,17 +95,22 @@ def fit_and_validation_files(data: Sequence[str | Path], validation: Sequence[st
     ValueError
         Naming the two arguments that are the same file, or when no run is left to fit.
     """
+
     def expand(paths: Sequence[str | Path]) -> list[tuple[Path, str, bool]]:
-        return [(f, str(p), f != Path(p)) for p in paths
-                for f in run_files([p], column_map=column_map, skipped=skipped)]
+        return [
+            (f, str(p), f != Path(p))
+            for p in paths
+            for f in run_files([p], column_map=column_map, skipped=skipped)
+        ]
 
     def once(runs: list[tuple[Path, str, bool]], opt: str) -> dict[Path, str]:
         seen: dict[Path, str] = {}
         for f, arg, in_folder in runs:
             name, r = str(f) if in_folder else arg, f.resolve()
             if r in seen:
-                raise ValueError(f"{opt} {seen[r]} and {name} are the same file: each run is "
-                                 "given once")
+                raise ValueError(
+                    f"{opt} {seen[r]} and {name} are the same file: each run is given once"
+                )
             seen[r] = name
         return seen
 
@@ -102,11 +123,14 @@ def fit_and_validation_files(data: Sequence[str | Path], validation: Sequence[st
             fit.append((f, arg, in_folder))
         elif in_folder:
             if notes is not None:
-                notes.append(f"{f} of --data {arg} is the --validate run {vals[r]}: held "
-                             "out, not fitted")
+                notes.append(
+                    f"{f} of --data {arg} is the --validate run {vals[r]}: held out, not fitted"
+                )
         else:
-            raise ValueError(f"--data {arg} and --validate {vals[r]} are the same file: a run "
-                             "is fitted or held out, not both")
+            raise ValueError(
+                f"--data {arg} and --validate {vals[r]} are the same file: a run "
+                "is fitted or held out, not both"
+            )
     once(fit, "--data")
     if data and not fit:
         raise ValueError("--data: every run is also a --validate run; nothing is left to fit")
@@ -131,9 +155,13 @@ def run_columns(path: str | Path) -> list[str]:
         return []
 
 
-def runs_logging(paths: Sequence[str | Path], *, angles: Sequence[str] = (),
-                 torques: Sequence[str] = (), outputs: Sequence[str] = ()
-                 ) -> tuple[dict[str, list[str]], ...]:
+def runs_logging(
+    paths: Sequence[str | Path],
+    *,
+    angles: Sequence[str] = (),
+    torques: Sequence[str] = (),
+    outputs: Sequence[str] = (),
+) -> tuple[dict[str, list[str]], ...]:
     """Which runs (files, by their headers) log the angle of each joint in ``angles``, the
     torque of each joint in ``torques`` (``J.q``/``J.tau``, or both ``J.va.*`` and
     ``J.fa.*``) and the output encoder ``J.q`` of each (PFVA) joint in ``outputs``.
@@ -147,8 +175,11 @@ def runs_logging(paths: Sequence[str | Path], *, angles: Sequence[str] = (),
     found: tuple[dict[str, list[str]], ...] = ({}, {}, {})
     for p in paths:
         cols = set(run_columns(p))
-        for out, joints, k in ((found[0], angles, "q"), (found[1], torques, "tau"),
-                               (found[2], outputs, "")):
+        for out, joints, k in (
+            (found[0], angles, "q"),
+            (found[1], torques, "tau"),
+            (found[2], outputs, ""),
+        ):
             for j in joints:
                 if f"{j}.{k or 'q'}" in cols or k and {f"{j}.va.{k}", f"{j}.fa.{k}"} <= cols:
                     out.setdefault(j, []).append(str(p))
@@ -170,7 +201,7 @@ def dask_client(scheduler: str, *, timeout: float = 10.0) -> Any:
     from ..._dask import connect
 
     client, cluster = connect(scheduler, timeout=timeout)
-    client._pfva_cluster = cluster   # started here: closed with the client
+    client._pfva_cluster = cluster  # started here: closed with the client
     return client
 
 
@@ -191,9 +222,12 @@ def _dask_map(client: Any) -> Callable[[Any, list[Any]], list[Any]]:
         # (the robot would be a graph of tens of MB); a worker that needs it fetches it from
         # its peer. Per call: prepare changes the options between its two calls.
         if all(isinstance(it, tuple) and len(it) == len(items[0]) for it in items):
-            shared = {i for i, x in enumerate(items[0])
-                      if not isinstance(x, (str, int, float, type(None)))
-                      and all(it[i] is x for it in items)}
+            shared = {
+                i
+                for i, x in enumerate(items[0])
+                if not isinstance(x, (str, int, float, type(None)))
+                and all(it[i] is x for it in items)
+            }
             sent = {i: client.scatter(items[0][i], hash=False) for i in shared}
             items = [tuple(sent.get(i, x) for i, x in enumerate(it)) for it in items]
         futs = [client.submit(fn, it, pure=False) for it in items]
@@ -202,8 +236,14 @@ def _dask_map(client: Any) -> Callable[[Any, list[Any]], list[Any]]:
     return mapper
 
 
-def prepare_runs(runs: Sequence[Any], robot: Any, *, validation: Sequence[Any] = (),
-                 client: Any = None, **kw: Any) -> PreparedRun:
+def prepare_runs(
+    runs: Sequence[Any],
+    robot: Any,
+    *,
+    validation: Sequence[Any] = (),
+    client: Any = None,
+    **kw: Any,
+) -> PreparedRun:
     """:func:`~.states.prepare` of several runs, each prepared where ``client`` sends it.
 
     Parameters

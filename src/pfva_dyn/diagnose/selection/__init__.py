@@ -34,7 +34,24 @@ from .residuals import (
     whiteness_all,
 )
 
-__all__ = ["Identifier", "WEIGHTINGS", "significance", "GUARD", "RULE", "GramSolver",
-           "free_run", "predict_baseline", "metrics", "compare", "autocorrelation",
-           "cross_correlation", "whiteness", "whiteness_all", "residual_diagnostics",
-           "describe", "evidence", "gram", "residuals"]
+__all__ = [
+    "Identifier",
+    "WEIGHTINGS",
+    "significance",
+    "GUARD",
+    "RULE",
+    "GramSolver",
+    "free_run",
+    "predict_baseline",
+    "metrics",
+    "compare",
+    "autocorrelation",
+    "cross_correlation",
+    "whiteness",
+    "whiteness_all",
+    "residual_diagnostics",
+    "describe",
+    "evidence",
+    "gram",
+    "residuals",
+]

@@ -29,14 +29,24 @@ __all__ = ["significance", "enough_samples", "MIN_FIT_SAMPLES", "GUARD", "RULE"]
 #: The overfitting guard used on the training part (reported in the JSON).
 GUARD = "F-test on the training part (noise-weighted, effective samples)"
 #: The stopping rule (reported in the JSON).
-RULE = ("held-out improvement per channel relative to its noise floor: Δχ² above the "
-        "chi-square (1 − α) quantile for the added parameters, with the training F-test as "
-        "overfitting guard")
+RULE = (
+    "held-out improvement per channel relative to its noise floor: Δχ² above the "
+    "chi-square (1 − α) quantile for the added parameters, with the training F-test as "
+    "overfitting guard"
+)
 
 
-def significance(chi2_train_0: np.ndarray, chi2_held_0: np.ndarray,
-                 chi2_train_1: np.ndarray, chi2_held_1: np.ndarray, k: int, n_train: float,
-                 p_total: int, *, alpha: float = 1e-3) -> dict[str, Any]:
+def significance(
+    chi2_train_0: np.ndarray,
+    chi2_held_0: np.ndarray,
+    chi2_train_1: np.ndarray,
+    chi2_held_1: np.ndarray,
+    k: int,
+    n_train: float,
+    p_total: int,
+    *,
+    alpha: float = 1e-3,
+) -> dict[str, Any]:
     """Significance of going from fit 0 to fit 1 (k more parameters).
 
     Parameters
@@ -72,9 +82,17 @@ def significance(chi2_train_0: np.ndarray, chi2_held_0: np.ndarray,
     p = float(fdist.sf(F, k, dof)) if math.isfinite(F) else 0.0
     best = int(np.argmax(gain_h)) if gain_h.size else 0
     sig = bool(gain_h.size and gain_h[best] > thr and float(gain_h.sum()) > 0 and p < alpha)
-    return {"significant": sig, "held_gain": gain_h, "held_gain_total": float(gain_h.sum()),
-            "threshold": thr, "best_channel": best, "f": float(F), "p_value": p,
-            "train_gain_total": gain_t, "alpha": alpha}
+    return {
+        "significant": sig,
+        "held_gain": gain_h,
+        "held_gain_total": float(gain_h.sum()),
+        "threshold": thr,
+        "best_channel": best,
+        "f": float(F),
+        "p_value": p,
+        "train_gain_total": gain_t,
+        "alpha": alpha,
+    }
 
 
 #: Fewest fitting-grid samples a fit is made from (fewer: a fit of noise, refused).
@@ -99,7 +117,9 @@ def enough_samples(run: Any, n_train: int, n_held: int) -> None:
     if n_train >= MIN_FIT_SAMPLES and n_held >= 1:
         return
     split = (run.meta.get("split") or {}) if isinstance(run.meta, dict) else {}
-    raise ValueError(f"Identifier.fit: the run leaves {n_train} fitting-grid sample(s) to fit "
-                     f"and {n_held} held out (held_out = {split.get('held_out')}); expected at "
-                     f"least {MIN_FIT_SAMPLES} to fit and 1 held out: hold out less "
-                     "(held_out, --held-out) or give a longer run")
+    raise ValueError(
+        f"Identifier.fit: the run leaves {n_train} fitting-grid sample(s) to fit "
+        f"and {n_held} held out (held_out = {split.get('held_out')}); expected at "
+        f"least {MIN_FIT_SAMPLES} to fit and 1 held out: hold out less "
+        "(held_out, --held-out) or give a longer run"
+    )

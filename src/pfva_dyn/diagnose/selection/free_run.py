@@ -1,5 +1,4 @@
-"""Windowed free-run comparison: simulate from measured torques, compare joint angles.
-"""
+"""Windowed free-run comparison: simulate from measured torques, compare joint angles."""
 
 from __future__ import annotations
 
@@ -15,9 +14,17 @@ from ..states.preparation import PreparedRun
 # --------------------------------------------------------------------------------------------
 
 
-def free_run(robot: PFVARobot, run: PreparedRun, *, window: float = 0.2, substeps: int = 1,
-             max_windows: int | None = 20, smooth: float = 1e-2,
-             efficiency: str = "lossless", diverge_rad: float = 1.0) -> dict[str, Any]:
+def free_run(
+    robot: PFVARobot,
+    run: PreparedRun,
+    *,
+    window: float = 0.2,
+    substeps: int = 1,
+    max_windows: int | None = 20,
+    smooth: float = 1e-2,
+    efficiency: str = "lossless",
+    diverge_rad: float = 1.0,
+) -> dict[str, Any]:
     """Free-run (simulation) residual: integrate the model from the measured torques.
 
     An open-loop robot drifts away within seconds, so the run is cut into windows of
@@ -58,9 +65,11 @@ def free_run(robot: PFVARobot, run: PreparedRun, *, window: float = 0.2, substep
     if max_windows is not None and starts.size > max_windows:
         starts = starts[np.linspace(0, starts.size - 1, max_windows).astype(int)]
     if run.cmap.kinematic:
-        raise ValueError(f"free_run simulates with the measured torque of every joint; the "
-                         f"kinematic joints {list(run.cmap.kinematic)} have none (leave out "
-                         "--free-run, or log their torques)")
+        raise ValueError(
+            f"free_run simulates with the measured torque of every joint; the "
+            f"kinematic joints {list(run.cmap.kinematic)} have none (leave out "
+            "--free-run, or log their torques)"
+        )
     gamma = run.tau / run.cmap.torque_scale
     rms, fin, t0, diverged = [], [], [], []
     for s in starts:
@@ -74,9 +83,12 @@ def free_run(robot: PFVARobot, run: PreparedRun, *, window: float = 0.2, substep
                 dphi = dphi + dt * dd
                 phi = phi + dt * dphi
             e = tr.joint_positions(phi) - tr.joint_positions(run.phi[s + k + 1])
-            if not (np.all(np.isfinite(phi)) and np.all(np.isfinite(dphi))
-                    and np.abs(e).max() < diverge_rad):
-                t_div = float(run.t[s + k + 1])   # the open-loop model ran away: stop here
+            if not (
+                np.all(np.isfinite(phi))
+                and np.all(np.isfinite(dphi))
+                and np.abs(e).max() < diverge_rad
+            ):
+                t_div = float(run.t[s + k + 1])  # the open-loop model ran away: stop here
                 break
             err.append(e)
         if t_div is not None:
@@ -88,8 +100,14 @@ def free_run(robot: PFVARobot, run: PreparedRun, *, window: float = 0.2, substep
         fin.append(err[-1])
         t0.append(float(run.t[s]))
     rms_a = np.array(rms)
-    return {"window_s": float(nw * run.dt), "t0": t0, "rms_joint": rms_a.tolist(),
-            "final_error": np.array(fin).tolist(),
-            "rms_total": float(np.sqrt(np.mean(rms_a**2))) if rms_a.size else None,
-            "diverged": diverged, "diverge_rad": diverge_rad,
-            "joints": list(tr.joint_names), "efficiency": efficiency}
+    return {
+        "window_s": float(nw * run.dt),
+        "t0": t0,
+        "rms_joint": rms_a.tolist(),
+        "final_error": np.array(fin).tolist(),
+        "rms_total": float(np.sqrt(np.mean(rms_a**2))) if rms_a.size else None,
+        "diverged": diverged,
+        "diverge_rad": diverge_rad,
+        "joints": list(tr.joint_names),
+        "efficiency": efficiency,
+    }

@@ -76,14 +76,14 @@ class GramSolver:
         if channels is not None:
             ks = [int(k) for k in channels]
             for k, parts in zip(ks, self._channel_parts(ks)[0]):
-                self._add_gram(k, self._pc[k], -1.0)   # out with the old columns' Grams
+                self._add_gram(k, self._pc[k], -1.0)  # out with the old columns' Grams
                 self._pc[k] = self._add_gram(k, parts, 1.0)
             return
         keys = [k for k, c in self.candidates_.items() if c.width]
         m = len(run.cmap.inputs)
         slices: dict[str, slice] = {}
         off = 0
-        touching: list[list[str]] = [[] for _ in range(m)]   # candidates on each channel
+        touching: list[list[str]] = [[] for _ in range(m)]  # candidates on each channel
         for k in keys:
             c = self.candidates_[k]
             slices[k] = slice(off, off + c.width)
@@ -93,7 +93,7 @@ class GramSolver:
         self._slices = slices
         self._p = off
         self._touching = touching
-        self._update(_with_layout, slices, touching, off, self.w_)   # (and their r0)
+        self._update(_with_layout, slices, touching, off, self.w_)  # (and their r0)
         p = off
         self._At, self._bt = np.zeros((p, p)), np.zeros(p)
         self._Ah, self._bh = np.zeros((p, p)), np.zeros(p)
@@ -106,22 +106,24 @@ class GramSolver:
             self._pc.append(self._add_gram(k, part, 1.0))
         self._ct, self._ch = tot
 
-    def _channel_parts(self, ks: Sequence[int], totals: bool = False
-                       ) -> tuple[list[tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]]],
-                                  list[float] | None]:
+    def _channel_parts(
+        self, ks: Sequence[int], totals: bool = False
+    ) -> tuple[list[tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]]], list[float] | None]:
         """(nz, (XᵀX, Xᵀr0, r0ᵀr0) train, held-out) of the channels ``ks`` on their columns
         that are not zero (on any run), summed over the runs (:attr:`_runs`; a column zero
         on a run adds nothing to its Grams, :func:`_union_channels`); with ``totals``, and
         the weighted r0ᵀr0 of the training and the held-out part (else None)."""
-        parts, tot = self._runs.reduce(_channel_grams, [int(k) for k in ks], bool(totals),
-                                       combine=_union_channels)
+        parts, tot = self._runs.reduce(
+            _channel_grams, [int(k) for k in ks], bool(totals), combine=_union_channels
+        )
         return [(gidx[nz], pt, ph) for gidx, nz, pt, ph in parts], tot
 
-    def _add_gram(self, k: int, parts: tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]],
-                  sign: float) -> tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]]:
+    def _add_gram(
+        self, k: int, parts: tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]], sign: float
+    ) -> tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]]:
         """Add channel k's Grams ``(nz, train, held-out)`` to the weighted totals with
         ``sign`` (-1: the stored ones taken out); returns them."""
-        self._gram_version = getattr(self, "_gram_version", 0) + 1   # the solves' memo key
+        self._gram_version = getattr(self, "_gram_version", 0) + 1  # the solves' memo key
         nz, pt, ph = parts
         ix = np.ix_(nz, nz)
         w2 = sign * self.w_[k] ** 2
@@ -133,8 +135,9 @@ class GramSolver:
     def _width(self, k: int, keys: Sequence[str] | None = None) -> int:
         """The number of columns on channel k (of ``keys``: see :meth:`_channel_columns`)."""
         want = None if keys is None else set(keys)
-        return sum(self.candidates_[key].width for key in self._touching[k]
-                   if want is None or key in want)
+        return sum(
+            self.candidates_[key].width for key in self._touching[k] if want is None or key in want
+        )
 
     def _pieces(self, q: int) -> list[slice]:
         """Pieces of the fitting grid in which q columns take at most :data:`GRAM_BYTES`
@@ -145,8 +148,9 @@ class GramSolver:
             return [slice(0, N)]
         return [slice(a, min(N, a + step)) for a in range(0, N, step)]
 
-    def _channel_columns(self, k: int, keys: Sequence[str] | None = None,
-                         at: slice = slice(None)) -> tuple[np.ndarray, np.ndarray]:
+    def _channel_columns(
+        self, k: int, keys: Sequence[str] | None = None, at: slice = slice(None)
+    ) -> tuple[np.ndarray, np.ndarray]:
         """(the columns on channel k of every candidate that touches it, or of those among
         ``keys``, (N, q) (at the fitting-grid samples ``at``, a slice); their global column
         indices (q,)), in layout order."""
@@ -166,8 +170,13 @@ class GramSolver:
             return blocks[0], idx[0]
         return np.concatenate(blocks, axis=1), np.concatenate(idx)
 
-    def _cross_part(self, keys: Sequence[str], Z: np.ndarray, rows: np.ndarray,
-                    channels: Sequence[int] | None = None) -> np.ndarray:
+    def _cross_part(
+        self,
+        keys: Sequence[str],
+        Z: np.ndarray,
+        rows: np.ndarray,
+        channels: Sequence[int] | None = None,
+    ) -> np.ndarray:
         """This run's weighted cross products ``Σ_k w_k² X_kᵀ Z_k`` over the sample ``rows``
         (a mask or indices of its fitting grid) of the columns of ``keys`` (in the order of
         :meth:`_idx`) and ``Z`` (N, m, q), per channel on the columns that touch it
@@ -179,7 +188,7 @@ class GramSolver:
         pos[idx] = np.arange(idx.size)
         out = np.zeros((idx.size, Z.shape[2]))
         rows = np.asarray(rows)
-        whole = rows.dtype != bool and bool(np.any(np.diff(rows) <= 0))   # (repeated rows)
+        whole = rows.dtype != bool and bool(np.any(np.diff(rows) <= 0))  # (repeated rows)
         for k in range(Z.shape[1]) if channels is None else channels:
             at = self._pieces(self._width(int(k), keys))
             if len(at) == 1 or whole:
@@ -187,7 +196,7 @@ class GramSolver:
                 if gidx.size:
                     out[pos[gidx]] += self.w_[k] ** 2 * (Xs[rows].T @ Z[rows, k, :])
                 continue
-            mask = np.zeros(Z.shape[0], dtype=bool)   # the rows, piece by piece
+            mask = np.zeros(Z.shape[0], dtype=bool)  # the rows, piece by piece
             mask[rows] = True
             acc = None
             for r in at:
@@ -217,8 +226,9 @@ class GramSolver:
         theta = (Cinv @ (b / d)) / d
         return theta, {"Cinv": Cinv, "d": d, "keep": keep, "V": V, "cond": cond}
 
-    def _columns_times(self, keys: Sequence[str], theta: np.ndarray,
-                       channels: Sequence[int] | None = None) -> np.ndarray:
+    def _columns_times(
+        self, keys: Sequence[str], theta: np.ndarray, channels: Sequence[int] | None = None
+    ) -> np.ndarray:
         """The linear prediction ``X[:, :, idx(keys)] @ theta`` (N, m) [channel units],
         candidate by candidate on the channels each touches (``channels``: only those are
         computed, the others are zero)."""
@@ -229,7 +239,7 @@ class GramSolver:
         want = None if channels is None else set(int(c) for c in channels)
         for key in keys:
             c = self.candidates_[key]
-            th = np.asarray(theta[off: off + c.width], dtype=float)
+            th = np.asarray(theta[off : off + c.width], dtype=float)
             off += c.width
             for j, ch in enumerate(c.channels):
                 if want is None or int(ch) in want:
@@ -247,7 +257,7 @@ class GramSolver:
         off = 0
         for key in keys:
             c = self.candidates_[key]
-            out[:, c.channels, off: off + c.width] = c.Xc
+            out[:, c.channels, off : off + c.width] = c.Xc
             off += c.width
         return out
 
@@ -263,14 +273,15 @@ class GramSolver:
                 out[i, k] = max(c - 2.0 * tk @ g + tk @ G @ tk, 0.0)
         return out[0], out[1]
 
-    def _train_inflation(self, keys: Sequence[str], theta: np.ndarray,
-                         channels: Sequence[int]) -> dict[int, float]:
+    def _train_inflation(
+        self, keys: Sequence[str], theta: np.ndarray, channels: Sequence[int]
+    ) -> dict[int, float]:
         """{channel: the variance inflation of the autocorrelation of its training residual
         after the fit ``theta`` of ``keys``} (:func:`~.stats.inflation`)."""
         memo = getattr(self, "_nu_memo", {})
         got = [memo.get((tuple(keys), int(k))) for k in channels]
         if all(g is not None and np.array_equal(g[0], theta) for g in got):
-            return {int(k): g[1] for k, g in zip(channels, got)}   # (fetched with others)
+            return {int(k): g[1] for k, g in zip(channels, got)}  # (fetched with others)
         nus = self._inflations(fits=[(tuple(keys), theta, [int(k) for k in channels])])
         return {int(k): nu for k, nu in zip(channels, nus)}
 
@@ -284,7 +295,7 @@ class GramSolver:
         for i in range(0, len(keysets), group):
             want: list[tuple[tuple[str, ...], int, np.ndarray]] = []
             fits = []
-            for ks in keysets[i: i + group]:
+            for ks in keysets[i : i + group]:
                 if not len(ks):
                     continue
                 f = self._solve(ks, full=False)
@@ -294,9 +305,14 @@ class GramSolver:
             for (ks, k, th), nu in zip(want, self._inflations(fits=fits)):
                 memo[(ks, k)] = (th, nu)
 
-    def _inflations(self, *, fits: Sequence[tuple[tuple[str, ...], np.ndarray, Sequence[int]]]
-                    | None = None, part: Any = None, arg: Any = None, lags: int = 50
-                    ) -> list[float]:
+    def _inflations(
+        self,
+        *,
+        fits: Sequence[tuple[tuple[str, ...], np.ndarray, Sequence[int]]] | None = None,
+        part: Any = None,
+        arg: Any = None,
+        lags: int = 50,
+    ) -> list[float]:
         """:func:`~.stats.inflation` of each residual over every run's samples (each run's is one
         residual: lag products are summed within the runs, with the mean of all of them):
         of the training residuals on the channels of each fit of ``fits`` ((keys, θ,
@@ -306,8 +322,9 @@ class GramSolver:
             part, arg = _fit_residuals, fits
         return inflations(self._runs, part, arg, lags)
 
-    def _meat(self, keys: Sequence[str], idx: np.ndarray, theta: np.ndarray,
-              var: np.ndarray) -> np.ndarray:
+    def _meat(
+        self, keys: Sequence[str], idx: np.ndarray, theta: np.ndarray, var: np.ndarray
+    ) -> np.ndarray:
         """The middle of the sandwich covariance ``A⁻¹ B A⁻¹`` of the weighted fit ``theta``
         on the columns ``idx`` of ``keys``: B = Σ_k w_k⁴ σ_k² ν_k X_kᵀX_k over the channels the
         columns touch (the others add nothing), σ_k² = ``var[k]`` the channel's residual
@@ -331,20 +348,32 @@ class GramSolver:
     def _idx(self, keys: Sequence[str]) -> np.ndarray:
         if not keys:
             return np.zeros(0, dtype=int)
-        return np.concatenate([np.arange(self._slices[k].start, self._slices[k].stop)
-                               for k in keys])
+        return np.concatenate(
+            [np.arange(self._slices[k].start, self._slices[k].stop) for k in keys]
+        )
 
     def _solve(self, keys: Sequence[str], *, full: bool = True) -> _Fit:
         """Weighted LS on the train part for the columns of ``keys`` (truncated if collinear)."""
         idx = self._idx(keys)
-        if idx.size == 0:   # the baseline: its residual's sums over the runs
-            (st, nt), (sh, nh), c2t, c2h = self._runs.reduce(_baseline_sums, self._fl,
-                                                             self._fl_held)
+        if idx.size == 0:  # the baseline: its residual's sums over the runs
+            (st, nt), (sh, nh), c2t, c2h = self._runs.reduce(
+                _baseline_sums, self._fl, self._fl_held
+            )
             ws = self.run_.white_step
-            return _Fit([], np.zeros(0), np.zeros(0), self._ct, self._ch,
-                        float(np.sqrt(float(st / nt) if nt else math.nan)),
-                        float(np.sqrt(float(sh / nh) if nh else math.nan)), 1.0,
-                        False, 0, c2t / ws, c2h / ws)
+            return _Fit(
+                [],
+                np.zeros(0),
+                np.zeros(0),
+                self._ct,
+                self._ch,
+                float(np.sqrt(float(st / nt) if nt else math.nan)),
+                float(np.sqrt(float(sh / nh) if nh else math.nan)),
+                1.0,
+                False,
+                0,
+                c2t / ws,
+                c2h / ws,
+            )
         A = self._At[np.ix_(idx, idx)]
         b = self._bt[idx]
         # the same keys on the same Grams solve alike: kept until the Grams change (the
@@ -369,9 +398,20 @@ class GramSolver:
         m = len(st)
         nt, nh = self._counts["train"], self._counts["held"]
         if not full:
-            return _Fit(list(keys), theta, np.full(idx.size, np.nan), float(sse_t), float(sse_h),
-                        math.nan, math.nan, cond, bool((~keep).any()), int((~keep).sum()),
-                        c2t, c2h)
+            return _Fit(
+                list(keys),
+                theta,
+                np.full(idx.size, np.nan),
+                float(sse_t),
+                float(sse_h),
+                math.nan,
+                math.nan,
+                cond,
+                bool((~keep).any()),
+                int((~keep).sum()),
+                c2t,
+                c2h,
+            )
         dof = max(1, nt * m - int(keep.sum()))
         Ainv = Cinv / np.outer(d, d)
         cov = Ainv @ self._meat(keys, idx, theta, st * (nt * m / dof / max(nt, 1))) @ Ainv
@@ -379,9 +419,20 @@ class GramSolver:
         if (~keep).any():  # directions not identifiable: no std for the columns involved
             bad = np.abs(V[:, ~keep]).max(axis=1) > 0.1
             sd[bad] = np.nan
-        return _Fit(list(keys), theta, sd, float(sse_t), float(sse_h),
-                    math.sqrt(st.sum() / max(nt * m, 1)), math.sqrt(sh.sum() / max(nh * m, 1)),
-                    cond, bool((~keep).any()), int((~keep).sum()), c2t, c2h)
+        return _Fit(
+            list(keys),
+            theta,
+            sd,
+            float(sse_t),
+            float(sse_h),
+            math.sqrt(st.sum() / max(nt * m, 1)),
+            math.sqrt(sh.sum() / max(nh * m, 1)),
+            cond,
+            bool((~keep).any()),
+            int((~keep).sum()),
+            c2t,
+            c2h,
+        )
 
     # ------------------------------------------------------------------ sums over the runs
     @property
@@ -421,8 +472,9 @@ class GramSolver:
         """Let go of the working arrays kept in ``slot`` (:meth:`_memo`)."""
         self.__dict__.pop(f"_memo_{slot}", None)
 
-    def _lstsq_of(self, fn: Any, *args: Any, sse: bool = True
-                  ) -> tuple[list[np.ndarray], list[float]]:
+    def _lstsq_of(
+        self, fn: Any, *args: Any, sse: bool = True
+    ) -> tuple[list[np.ndarray], list[float]]:
         """Least squares of the runs' ``(Xs, y) = fn(state, *args)`` stacked
         (:func:`~.stats.lstsq_sets`)."""
         return lstsq_sets(self._runs, fn, *args, sse=sse)
@@ -446,10 +498,10 @@ class GramSolver:
         return out
 
 
-
 # ---------------------------------------------------------------------------- per-run parts
-def _channel_grams(ident: Any, ks: Sequence[int], totals: bool
-                   ) -> tuple[list[tuple[Any, ...]], list[float] | None]:
+def _channel_grams(
+    ident: Any, ks: Sequence[int], totals: bool
+) -> tuple[list[tuple[Any, ...]], list[float] | None]:
     """A run's part of :meth:`GramSolver._channel_parts`: per channel of ``ks`` (its columns'
     global indices, the mask of those not zero on this run, (XᵀX, Xᵀr0, r0ᵀr0) of the
     training and the held-out part on them), and the weighted r0ᵀr0 of both parts."""
@@ -457,7 +509,7 @@ def _channel_grams(ident: Any, ks: Sequence[int], totals: bool
     out = []
     for k in ks:
         at = ident._pieces(ident._width(int(k)))
-        if len(at) == 1:   # on the non-zero columns
+        if len(at) == 1:  # on the non-zero columns
             Xs, gidx = ident._channel_columns(int(k))
             nzm = np.any(Xs != 0, axis=0)
             Xs = Xs[:, nzm]
@@ -465,7 +517,7 @@ def _channel_grams(ident: Any, ks: Sequence[int], totals: bool
             for part in (run.train, run.held):
                 Xp, rp = Xs[part], r0[part, int(k)]
                 parts.append((Xp.T @ Xp, Xp.T @ rp, float(rp @ rp)))
-        else:   # summed over the pieces on every column, then the non-zero ones kept
+        else:  # summed over the pieces on every column, then the non-zero ones kept
             acc: list[list[Any]] = []
             for r in at:
                 Xs, gidx = ident._channel_columns(int(k), at=r)
@@ -489,9 +541,10 @@ def _channel_grams(ident: Any, ks: Sequence[int], totals: bool
     return out, [float(np.sum((r0[run.train] * w) ** 2)), float(np.sum((r0[run.held] * w) ** 2))]
 
 
-def _union_channels(a: tuple[list[tuple[Any, ...]], list[float] | None],
-                    b: tuple[list[tuple[Any, ...]], list[float] | None]
-                    ) -> tuple[list[tuple[Any, ...]], list[float] | None]:
+def _union_channels(
+    a: tuple[list[tuple[Any, ...]], list[float] | None],
+    b: tuple[list[tuple[Any, ...]], list[float] | None],
+) -> tuple[list[tuple[Any, ...]], list[float] | None]:
     """Two runs' :func:`_channel_grams` added, each channel's on the union of the columns not
     zero on either (entry by entry the sum of the two, in this order: a fold of these is
     the runs' Grams summed in run order)."""
@@ -503,8 +556,9 @@ def _union_channels(a: tuple[list[tuple[Any, ...]], list[float] | None],
     return out, tot
 
 
-def _fit_residuals(ident: Any, fits: Sequence[tuple[tuple[str, ...], np.ndarray,
-                                                     Sequence[int]]]) -> list[np.ndarray]:
+def _fit_residuals(
+    ident: Any, fits: Sequence[tuple[tuple[str, ...], np.ndarray, Sequence[int]]]
+) -> list[np.ndarray]:
     """A run's training residuals of the fits ``fits`` ((keys, θ, channels)), on each fit's
     channels in turn."""
     tr = ident.run_.train
@@ -521,8 +575,7 @@ def _baseline_sums(ident: Any, fl: np.ndarray, fl_held: np.ndarray) -> list[Any]
     and the held-out part's)."""
     run, r0 = ident.run_, ident._r0
     rt, rh = r0[run.train], r0[run.held]
-    return [*_squares_part(None, [rt, rh]), _chi2_part(None, rt, fl),
-            _chi2_part(None, rh, fl_held)]
+    return [*_squares_part(None, [rt, rh]), _chi2_part(None, rt, fl), _chi2_part(None, rh, fl_held)]
 
 
 def _chi2_part(_state: Any, r: np.ndarray, fl: np.ndarray) -> np.ndarray:

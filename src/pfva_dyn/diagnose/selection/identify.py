@@ -135,6 +135,7 @@ class _Grid:
     def __init__(self, channels: tuple[str, ...]) -> None:
         self.channels = channels
 
+
 # --------------------------------------------------------------------------------------------
 # the identifier
 # --------------------------------------------------------------------------------------------
@@ -211,21 +212,35 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder):
         ``rms_whitened``, ``floor_ratio``, ``bias``, ``bias_z``, ``significance``).
     """
 
-    def __init__(self, robot: PFVARobot | ModelSpec, *, kinds: Sequence[str] = KINDS,
-                 min_improvement: float = 0.0, max_rungs: int = 12, parsimony: float = 0.15,
-                 cond_limit: float = 1e5, weighting: str = "noise", ripple_harmonics: int = 4,
-                 stribeck_delta: float = 2.0, payload_frames: Sequence[str] | None = None,
-                 stop_when_white: bool = True, efficiency: str = "lossless",
-                 alpha: float = 1e-3, floor_tolerance: float = 1.2,
-                 chunk: int | None = None) -> None:
+    def __init__(
+        self,
+        robot: PFVARobot | ModelSpec,
+        *,
+        kinds: Sequence[str] = KINDS,
+        min_improvement: float = 0.0,
+        max_rungs: int = 12,
+        parsimony: float = 0.15,
+        cond_limit: float = 1e5,
+        weighting: str = "noise",
+        ripple_harmonics: int = 4,
+        stribeck_delta: float = 2.0,
+        payload_frames: Sequence[str] | None = None,
+        stop_when_white: bool = True,
+        efficiency: str = "lossless",
+        alpha: float = 1e-3,
+        floor_tolerance: float = 1.2,
+        chunk: int | None = None,
+    ) -> None:
         bad = [k for k in kinds if k not in KINDS]
         if bad:
             raise ValueError(f"unknown candidate kind(s) {bad}; kinds are {list(KINDS)}")
         if weighting not in WEIGHTINGS:
             raise ValueError(f"weighting must be one of {list(WEIGHTINGS)}, got {weighting!r}")
         if efficiency not in EFFICIENCY_MODELS:
-            raise ValueError(f"Identifier: efficiency = {efficiency!r}; expected one of "
-                             f"{list(EFFICIENCY_MODELS)}")
+            raise ValueError(
+                f"Identifier: efficiency = {efficiency!r}; expected one of "
+                f"{list(EFFICIENCY_MODELS)}"
+            )
         who = "Identifier"
         alpha = real(who, "alpha", alpha, low=0.0, high=0.5)
         floor_tolerance = real(who, "floor_tolerance", floor_tolerance, positive=True)
@@ -262,18 +277,25 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder):
         state (its columns, its residuals) is kept as the only one of a
         :class:`~.stats.LocalRuns`, and every sum over samples is a reduction of it."""
         if not isinstance(run, PreparedRun):
-            got = ("is a Measurement" if isinstance(run, Measurement) else
-                   f"= {run!r:.60} ({type(run).__name__})")
-            raise TypeError(f"Identifier.fit: run {got}; expected a PreparedRun: "
-                            "prepare(measurement, robot) first")
+            got = (
+                "is a Measurement"
+                if isinstance(run, Measurement)
+                else f"= {run!r:.60} ({type(run).__name__})"
+            )
+            raise TypeError(
+                f"Identifier.fit: run {got}; expected a PreparedRun: "
+                "prepare(measurement, robot) first"
+            )
         names = self.robot.transmission.input_names
         other = [j for j in run.cmap.joints if j not in self.robot.joint_names]
         if other or run.phi.shape[1] != len(names):
-            raise ValueError(f"Identifier.fit: the run was prepared for another robot (its "
-                             f"channels {list(run.cmap.channels)[:8]}, {run.phi.shape[1]} "
-                             f"inputs); expected a run of {self.robot.name} ({len(names)} "
-                             f"inputs: {list(names)[:8]}): prepare(measurement, robot) with "
-                             "the Identifier's robot")
+            raise ValueError(
+                f"Identifier.fit: the run was prepared for another robot (its "
+                f"channels {list(run.cmap.channels)[:8]}, {run.phi.shape[1]} "
+                f"inputs); expected a run of {self.robot.name} ({len(names)} "
+                f"inputs: {list(names)[:8]}): prepare(measurement, robot) with "
+                "the Identifier's robot"
+            )
         return self._fit_parts(LocalRuns([new_part(self, run, 0)]), run)
 
     def _fit_parts(self, parts: Runs, joined: PreparedRun) -> Identifier:
@@ -290,7 +312,7 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder):
         self._counts = {"train": int(nt), "held": int(nh), "all": int(nn)}
         self.noise_floor_, self._fl_held = run_floors(parts, self.robot, int(nh))
         self._fl = fl = self.noise_floor_["values"]
-        self._fl_rows = np.concatenate(parts.map(_rows_floor_of))   # (N, m_c): per run
+        self._fl_rows = np.concatenate(parts.map(_rows_floor_of))  # (N, m_c): per run
         if self.weighting == "noise":
             w = 1.0 / fl
         elif self.weighting == "fit":
@@ -313,12 +335,13 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder):
         """:attr:`baseline_` and :attr:`diagnostics_` of the baseline prediction ``base_fit``
         (fitting grid) of ``run``; the verdict is the first rung's."""
         self.baseline_ = compare(run, base_fit)
-        self.diagnostics_ = residual_diagnostics(run, self.baseline_["residual"],
-                                                 floor=self._fl,
-                                                 null_acf=self.noise_floor_.get("acf"))
+        self.diagnostics_ = residual_diagnostics(
+            run, self.baseline_["residual"], floor=self._fl, null_acf=self.noise_floor_.get("acf")
+        )
         self.diagnostics_["verdict"] = self.rungs_[0]["verdict"]
-        self.diagnostics_["words"] = [self._verdict_words(self.rungs_[0], "baseline")] \
-            + self.diagnostics_["words"]
+        self.diagnostics_["words"] = [
+            self._verdict_words(self.rungs_[0], "baseline")
+        ] + self.diagnostics_["words"]
         release(run)
 
     def _verdict_words(self, rung: dict[str, Any], what: str) -> str:
@@ -326,10 +349,12 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder):
         nf = self.noise_floor_.get("held_out", self.noise_floor_)  # held-out RMS vs its floor
         us = set(self.run_.cmap.units)
         u = us.pop() if len(us) == 1 else "(mixed units)"
-        return (f"{what}: held-out RMS {rung['rms_total_heldout']:.3g} {u} against a noise "
-                f"floor of {nf['total']:.3g} {u} ({rung['rms_total_heldout'] / nf['total']:.2f}x; "
-                f"whitened RMS {rung['rms_whitened_heldout']:.3g}); "
-                f"{rung['verdict']['text']}")
+        return (
+            f"{what}: held-out RMS {rung['rms_total_heldout']:.3g} {u} against a noise "
+            f"floor of {nf['total']:.3g} {u} ({rung['rms_total_heldout'] / nf['total']:.2f}x; "
+            f"whitened RMS {rung['rms_whitened_heldout']:.3g}); "
+            f"{rung['verdict']['text']}"
+        )
 
     @property
     def verdict_(self) -> str:
@@ -389,7 +414,7 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder):
         run = self.run_
 
         def joint_states(rows: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-            if not isinstance(rows, slice):   # sample indices: a spilled run's in pieces
+            if not isinstance(rows, slice):  # sample indices: a spilled run's in pieces
                 p, d, dd = (take(run, x, rows) for x in (phi, dphi, ddphi))
                 return p @ Gt + tr.offset, d @ Gt, dd @ Gt
             return phi[rows] @ Gt + tr.offset, dphi[rows] @ Gt, ddphi[rows] @ Gt
@@ -401,7 +426,7 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder):
         :meth:`_states` (one RNEA per sample, in time chunks of the joint states)."""
         joint_states = self._joint_states(robot)
         T = self._states()[0].shape[0]
-        sc = self._fit_scratch()   # a spilled run's: in a file, block by block
+        sc = self._fit_scratch()  # a spilled run's: in a file, block by block
         w = None if sc is None else sc.column("transmitted")
         out = np.empty((T if w is None else min(T, 1 << 16), robot.n))
         model, data = robot.model, robot.data
@@ -413,7 +438,7 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder):
                 out[o + k] = pin.rnea(model, data, th[k], dth[k], ddth[k])
             if w is not None:
                 w.write(out[: b - a])
-            release(self.run_)   # a spilled run's pages of this chunk
+            release(self.run_)  # a spilled run's pages of this chunk
         return out if w is None else w.done().reshape(T, robot.n)
 
     def _base_inputs(self, robot: PFVARobot, rows: Any = slice(None)) -> np.ndarray:
@@ -455,29 +480,35 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder):
         ch = run.channels
         m = len(ch)
         N, nh = self._counts["all"], self._counts["held"]
-        fl = np.sqrt(S[0] / N)   # pooled over the segments (one run: the floor)
+        fl = np.sqrt(S[0] / N)  # pooled over the segments (one run: the floor)
         n_eff = N / run.white_step
         bi = bias(None, fl, n_eff, mean=S[1] / N)
         rms = np.sqrt(S[2] / N)
         rms_h = np.sqrt(S[3] / nh)
         from scipy.stats import chi2
 
-        tol = max(self.floor_tolerance,
-                  math.sqrt(chi2.ppf(1.0 - self.alpha, n_eff) / n_eff))
+        tol = max(self.floor_tolerance, math.sqrt(chi2.ppf(1.0 - self.alpha, n_eff) / n_eff))
         v = verdict(rms, fl, wt["channels"], bi["biased"], ch, tolerance=tol)
-        return {"added": added, "kind": ranked["kind"] if ranked else None,
-                "joint": ranked["joint"] if ranked else None,
-                "input": ranked["input"] if ranked else None,
-                "rms_total": f.rms_train, "rms_total_heldout": f.rms_held,
-                "rms_total_all": float(np.sqrt(S[4] / (N * m))),
-                "rms_heldout": dict(zip(ch, rms_h.tolist())),
-                "rms_whitened": float(np.sqrt(S[5] / (N * m))),
-                "rms_whitened_heldout": float(np.sqrt(S[6] / (nh * m))),
-                "floor_ratio": v["ratio"], "bias": dict(zip(ch, bi["mean"].tolist())),
-                "bias_z": dict(zip(ch, bi["z"].tolist())),
-                "white": wt["white"], "white_channels": wt["channels"],
-                "verdict": v, "significance": ranked.get("significance") if ranked else None,
-                "explained": ranked["explained"] if ranked else None}
+        return {
+            "added": added,
+            "kind": ranked["kind"] if ranked else None,
+            "joint": ranked["joint"] if ranked else None,
+            "input": ranked["input"] if ranked else None,
+            "rms_total": f.rms_train,
+            "rms_total_heldout": f.rms_held,
+            "rms_total_all": float(np.sqrt(S[4] / (N * m))),
+            "rms_heldout": dict(zip(ch, rms_h.tolist())),
+            "rms_whitened": float(np.sqrt(S[5] / (N * m))),
+            "rms_whitened_heldout": float(np.sqrt(S[6] / (nh * m))),
+            "floor_ratio": v["ratio"],
+            "bias": dict(zip(ch, bi["mean"].tolist())),
+            "bias_z": dict(zip(ch, bi["z"].tolist())),
+            "white": wt["white"],
+            "white_channels": wt["channels"],
+            "verdict": v,
+            "significance": ranked.get("significance") if ranked else None,
+            "explained": ranked["explained"] if ranked else None,
+        }
 
     def _add_key(self, key: str) -> None:
         c = self.candidates_[key]
@@ -485,12 +516,11 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder):
             e = RatioError(c.joint or "", c.input or "", c.extra["factor"])
             self.ratios_.append(e)
             added = list(self.added_)
-            rob = self.cur_robot_.with_transmission(
-                _apply_ratio(self.cur_robot_.transmission, e))
+            rob = self.cur_robot_.with_transmission(_apply_ratio(self.cur_robot_.transmission, e))
             self._build(rob)
             self.added_ = [k for k in added if k in self.candidates_]
             self.ratio_added_ = getattr(self, "ratio_added_", []) + [(key, c)]
-            self._backfit()   # the rebuilt switches were placed on the new baseline's residual
+            self._backfit()  # the rebuilt switches were placed on the new baseline's residual
         else:
             if c.kind in ("stribeck", "coulomb", "efficiency") and self.added_:
                 # the switch (and a Stribeck velocity) placed again on the residual it is now
@@ -513,7 +543,7 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder):
         k = c.extra["channel"]
         f = self._solve([o for o in others if o != key], full=False)
         rfit = (tuple(f.keys), f.theta)
-        (a, n), = self._reduce(_moved, key, k, rfit)
+        ((a, n),) = self._reduce(_moved, key, k, rfit)
         if math.sqrt(float(a / n) if n else math.nan) < 0.1 * self._fl[k]:
             return
         self._update(_with_placement, key, self._placement(c, rfit))
@@ -527,10 +557,16 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder):
         wrong sample at a reversal with a large jump costs tens of noise stds."""
         for key in list(self.added_):
             c = self.candidates_[key]
-            if key != new and c.kind in ("coulomb", "efficiency") \
-                    and any(self.candidates_[o].channels.size and
-                            c.extra["channel"] in self.candidates_[o].channels
-                            for o in self.added_ if o != key):
+            if (
+                key != new
+                and c.kind in ("coulomb", "efficiency")
+                and any(
+                    self.candidates_[o].channels.size
+                    and c.extra["channel"] in self.candidates_[o].channels
+                    for o in self.added_
+                    if o != key
+                )
+            ):
                 self._place_switch(key, self.added_)
 
     def add(self, kind: str, joint: str | None = None, input: str | None = None) -> Identifier:
@@ -553,14 +589,20 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder):
         self._fitted("add")
         if kind not in KINDS:
             raise ValueError(f"Identifier.add: kind = {kind!r}; expected one of {list(KINDS)}")
-        cands = [c for c in self.candidates_.values()
-                 if c.kind == kind and c.joint == joint
-                 and (c.public_input() == input or c.input == input)]
+        cands = [
+            c
+            for c in self.candidates_.values()
+            if c.kind == kind
+            and c.joint == joint
+            and (c.public_input() == input or c.input == input)
+        ]
         if not cands:
             avail = sorted(k for k, c in self.candidates_.items() if c.kind == kind) or (
-                f"none of kind {kind!r} (kinds of this Identifier: {list(self.kinds)})")
-            raise KeyError(f"no candidate {kind!r} at joint {joint!r}, input {input!r}; "
-                           f"available: {avail}")
+                f"none of kind {kind!r} (kinds of this Identifier: {list(self.kinds)})"
+            )
+            raise KeyError(
+                f"no candidate {kind!r} at joint {joint!r}, input {input!r}; available: {avail}"
+            )
         key = cands[0].key
         entry = next((d for d in self.rank() if d["key"] == key), None)
         self._add_key(key)
@@ -583,16 +625,23 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder):
             ``explained``; :attr:`stop_reason_` says why it stopped.
         """
         self._fitted("ladder")
-        if max_rungs is not None and (isinstance(max_rungs, bool) or not isinstance(
-                max_rungs, (int, np.integer)) or max_rungs < 0):
-            raise ValueError(f"Identifier.ladder: max_rungs = {max_rungs!r}; expected a whole "
-                             "number >= 0 (0: the baseline alone)")
+        if max_rungs is not None and (
+            isinstance(max_rungs, bool)
+            or not isinstance(max_rungs, (int, np.integer))
+            or max_rungs < 0
+        ):
+            raise ValueError(
+                f"Identifier.ladder: max_rungs = {max_rungs!r}; expected a whole "
+                "number >= 0 (0: the baseline alone)"
+            )
         n = self.max_rungs if max_rungs is None else int(max_rungs)
         self.stop_reason_ = f"reached {n} rungs"
         for _ in range(n):
             if self.stop_when_white and self.rungs_[-1]["verdict"]["done"]:
-                self.stop_reason_ = ("nothing systematic is left: at the noise floor, white and "
-                                     "unbiased on every channel")
+                self.stop_reason_ = (
+                    "nothing systematic is left: at the noise floor, white and "
+                    "unbiased on every channel"
+                )
                 break
             ranked = self.rank()
             self.ranking_ = ranked
@@ -607,13 +656,16 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder):
                     f"held-out Δχ² "
                     f"{top['delta_chi2_heldout'][top['best_channel']]:.3g} on "
                     f"{top['best_channel']} vs {top['threshold']:.3g}, training F-test p = "
-                    f"{top['p_value_train']:.2g}, α = {self.alpha:g})")
+                    f"{top['p_value_train']:.2g}, α = {self.alpha:g})"
+                )
                 break
             cur = self._solve(self.added_, full=False).sse_held_w
             gain = 1.0 - math.sqrt(max(best["sse_heldout_w"], 0.0) / cur) if cur > 0 else 0.0
             if gain < self.min_improvement:
-                self.stop_reason_ = (f"best candidate {best['key']} improves the held-out RMS "
-                                     f"by {100 * gain:.2f} % < {100 * self.min_improvement:g} %")
+                self.stop_reason_ = (
+                    f"best candidate {best['key']} improves the held-out RMS "
+                    f"by {100 * gain:.2f} % < {100 * self.min_improvement:g} %"
+                )
                 break
             self._add_key(best["key"])
             self.rungs_.append(self._rung(best["key"], best))
@@ -637,27 +689,27 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder):
         not the added columns)."""
         for _ in range(len(self.added_)):
             if [g["added"] for g in self.rungs_[1:]] != self.added_:
-                return   # a ratio rung (or a manual change): the rungs are not the columns
+                return  # a ratio rung (or a manual change): the rungs are not the columns
             best = None
             f1 = self.fit_
             for key in self.added_:
                 rich = self.candidates_[key]
                 for sk in self._nested_keys(rich):
                     simple = self.candidates_.get(sk)
-                    if simple is None or sk in self.added_ or simple.structural \
-                            or not simple.width:
+                    if simple is None or sk in self.added_ or simple.structural or not simple.width:
                         continue
                     trial = [sk if k == key else k for k in self.added_]
-                    if simple.kind == "payload":   # its centre of mass given the others
+                    if simple.kind == "payload":  # its centre of mass given the others
                         others = tuple(k for k in trial if k != sk)
                         if simple.extra.get("refined_with") != others:
                             self._refine_payload(simple, list(others))
                             self._assemble()
-                    f0 = self._solve(trial, full=False)   # from the Grams: cheap
-                    if self._significance(f0, f1, max(len(f1.theta) - len(f0.theta),
-                                                      1))["significant"]:
+                    f0 = self._solve(trial, full=False)  # from the Grams: cheap
+                    if self._significance(f0, f1, max(len(f1.theta) - len(f0.theta), 1))[
+                        "significant"
+                    ]:
                         continue
-                    f0 = self._solve(trial)   # with the stds, for the physical check
+                    f0 = self._solve(trial)  # with the stds, for the physical check
                     off = sum(self.candidates_[k].width for k in trial[: trial.index(sk)])
                     sl = slice(off, off + simple.width)
                     if not self._physical(sk, f0.theta[sl], f0.sd[sl]):
@@ -683,11 +735,18 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder):
             prev = self._solve(self.added_[: i - 1], full=False)
             self.fit_ = self._solve(self.added_[:i])
             sig = self._significance(prev, self.fit_, c.width)
-            rung = self._rung(key, {"kind": c.kind, "joint": c.joint,
-                                    "input": c.public_input(),
-                                    "significance": self._sig_record(sig),
-                                    "explained": (1.0 - self.fit_.sse_held_w / prev.sse_held_w
-                                                  if prev.sse_held_w > 0 else 0.0)})
+            rung = self._rung(
+                key,
+                {
+                    "kind": c.kind,
+                    "joint": c.joint,
+                    "input": c.public_input(),
+                    "significance": self._sig_record(sig),
+                    "explained": (
+                        1.0 - self.fit_.sse_held_w / prev.sse_held_w if prev.sse_held_w > 0 else 0.0
+                    ),
+                },
+            )
             old = self.rungs_[i] if i < len(self.rungs_) else {}
             if i in replaces or old.get("replaces"):
                 rung["replaces"] = replaces.get(i, old.get("replaces"))

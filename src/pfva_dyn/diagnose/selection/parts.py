@@ -21,10 +21,26 @@ from ..library.switching import switch_residual
 from ..states.noise import noise_floor, own_floor, pool_floors, rows_floor, run_rows_floor
 
 #: What a run's state takes of the fitting Identifier: its options (and progress hooks).
-_OPTIONS = ("alpha", "floor_tolerance", "base_spec", "robot", "kinds", "min_improvement",
-            "max_rungs", "parsimony", "cond_limit", "weighting", "ripple_harmonics",
-            "stribeck_delta", "payload_frames", "stop_when_white", "efficiency", "chunk",
-            "stage_progress", "chunk_progress")
+_OPTIONS = (
+    "alpha",
+    "floor_tolerance",
+    "base_spec",
+    "robot",
+    "kinds",
+    "min_improvement",
+    "max_rungs",
+    "parsimony",
+    "cond_limit",
+    "weighting",
+    "ripple_harmonics",
+    "stribeck_delta",
+    "payload_frames",
+    "stop_when_white",
+    "efficiency",
+    "chunk",
+    "stage_progress",
+    "chunk_progress",
+)
 
 
 def new_part(ident: Any, run: Any, index: int, *, hooks: bool = True) -> Any:
@@ -58,15 +74,19 @@ def _build_start(part: Any, robot: Any, alive: np.ndarray, spans: Any) -> Any:
     p.cur_robot_ = robot
     cm = p.run_.cmap
     T = p._states()[0].shape[0]
-    p._base_fit = p._grid_chunks(   # (a spilled run's in a file)
-        lambda a, b: cm.to_channels(p._base_inputs(robot, slice(a, b))), T,
-        progress=False, store=p._fit_scratch())
+    p._base_fit = p._grid_chunks(  # (a spilled run's in a file)
+        lambda a, b: cm.to_channels(p._base_inputs(robot, slice(a, b))),
+        T,
+        progress=False,
+        store=p._fit_scratch(),
+    )
     p._library_start(robot, alive, spans)
     return p
 
 
-def _build_finish(part: Any, robot: Any, placements: dict[str, Any], link: Any,
-                  ratios: Sequence[Any]) -> Any:
+def _build_finish(
+    part: Any, robot: Any, placements: dict[str, Any], link: Any, ratios: Sequence[Any]
+) -> Any:
     """A run's state with its library (:meth:`~.library.candidates.CandidateBuilder.
     _library_finish`)."""
     p = _copy(part)
@@ -92,8 +112,9 @@ def _with_placement(part: Any, key: str, placement: tuple[Any, ...]) -> Any:
     return p
 
 
-def _with_layout(part: Any, slices: dict[str, slice], touching: list[list[str]], width: int,
-                 w: np.ndarray) -> Any:
+def _with_layout(
+    part: Any, slices: dict[str, slice], touching: list[list[str]], width: int, w: np.ndarray
+) -> Any:
     """A run's state with the columns' layout, the channel weights and its baseline
     residual r₀ (N, m)."""
     p = _copy(part)
@@ -125,7 +146,7 @@ def _with_own_noise_floor(part: Any, robot: Any) -> Any:
     its rows' floor."""
     p = _copy(part)
     p._nf = noise_floor(p.run_, robot)
-    p._fl_rows = rows_floor(p._nf, p.run_)   # (N, m_c): per segment
+    p._fl_rows = rows_floor(p._nf, p.run_)  # (N, m_c): per segment
     return p
 
 
@@ -133,8 +154,13 @@ def _own_noise_floor(part: Any) -> tuple[dict[str, Any], np.ndarray]:
     """One run's floor and its held-out rows' floor (one of them if they are all alike)."""
     fl = part._nf["values"]
     flh = part._fl_rows[part.run_.held]
-    return part._nf, (fl if flh.size == 0 else flh[0] if np.all(flh == flh[0])
-                      else np.sqrt(np.mean(flh**2, axis=0)))
+    return part._nf, (
+        fl
+        if flh.size == 0
+        else flh[0]
+        if np.all(flh == flh[0])
+        else np.sqrt(np.mean(flh**2, axis=0))
+    )
 
 
 def _with_rows_floor(part: Any, pooled: dict[str, Any], owns: Sequence[Any]) -> Any:
@@ -204,8 +230,7 @@ def _train_torque_sums(ident: Any) -> list[np.ndarray]:
     return [yt.sum(axis=0), (yt**2).sum(axis=0)]
 
 
-def _rung_part(ident: Any, keys: Sequence[str], theta: np.ndarray
-               ) -> tuple[np.ndarray, list[Any]]:
+def _rung_part(ident: Any, keys: Sequence[str], theta: np.ndarray) -> tuple[np.ndarray, list[Any]]:
     """A run's part of a rung of the fit ``theta`` of ``keys``: its whitened residual on the
     whiteness grid, and its sums (floor², residual, residual², held-out residual², total
     residual², whitened², held-out whitened²)."""
@@ -214,6 +239,11 @@ def _rung_part(ident: Any, keys: Sequence[str], theta: np.ndarray
     flr = ident._fl_rows
     h = run.held
     return (r / flr)[:: run.white_step], [
-        np.sum(flr**2, axis=0), np.sum(r, axis=0), np.sum(r**2, axis=0),
-        np.sum(r[h] ** 2, axis=0), float(np.sum(r**2)), float(np.sum((r / flr) ** 2)),
-        float(np.sum((r[h] / flr[h]) ** 2))]
+        np.sum(flr**2, axis=0),
+        np.sum(r, axis=0),
+        np.sum(r**2, axis=0),
+        np.sum(r[h] ** 2, axis=0),
+        float(np.sum(r**2)),
+        float(np.sum((r / flr) ** 2)),
+        float(np.sum((r[h] / flr[h]) ** 2)),
+    ]

@@ -36,8 +36,10 @@ class Ranking:
 
     def _fitted(self, method: str) -> None:
         if not hasattr(self, "run_"):
-            raise NotFittedError(f"Identifier.{method}: not fitted yet; call fit(run) first "
-                                 "(run = prepare(measurement, robot))")
+            raise NotFittedError(
+                f"Identifier.{method}: not fitted yet; call fit(run) first "
+                "(run = prepare(measurement, robot))"
+            )
 
     def _score_ratio(self, c: Candidate, added: Sequence[str]) -> _Fit:
         """Held-out score of a ratio change: recompute the baseline with the corrected
@@ -45,17 +47,29 @@ class Ranking:
         ratio = (c.joint or "", c.input or "", float(c.extra["factor"]))
         idx = self._idx(added)
         theta = np.zeros(0)
-        if idx.size:   # the weighted normal equations: the Grams of the build, a new r0
+        if idx.size:  # the weighted normal equations: the Grams of the build, a new r0
             b = self._reduce(_ratio_cross, ratio, list(added))[:, 0]
             theta = self._gram_solve(self._At[np.ix_(idx, idx)], b)[0]
-        (sse_t, sse_h), ms, c2t, c2h = self._reduce(_ratio_score, ratio, list(added), theta,
-                                                    self._fl, self._fl_held)
+        (sse_t, sse_h), ms, c2t, c2h = self._reduce(
+            _ratio_score, ratio, list(added), theta, self._fl, self._fl_held
+        )
         self._runs.map(_forget_ratio)
         ms = [float(a / n) if n else np.nan for a, n in ms]
         ws = self.run_.white_step
-        return _Fit(list(added), theta, np.full(idx.size, np.nan), float(sse_t), float(sse_h),
-                    float(np.sqrt(ms[0])), float(np.sqrt(ms[1])), 1.0, False, 0,
-                    c2t / ws, c2h / ws)
+        return _Fit(
+            list(added),
+            theta,
+            np.full(idx.size, np.nan),
+            float(sse_t),
+            float(sse_h),
+            float(np.sqrt(ms[0])),
+            float(np.sqrt(ms[1])),
+            1.0,
+            False,
+            0,
+            c2t / ws,
+            c2h / ws,
+        )
 
     def rank(self, added: Sequence[str] | None = None) -> list[dict[str, Any]]:
         """Rank the candidates not yet added by held-out variance removed.
@@ -73,8 +87,13 @@ class Ranking:
         cur = self._solve(added, full=False)
         self._fits: dict[str, _Fit] = {"": cur}
         # the candidates' training-residual inflations, a few fits per reduction
-        self._fetch_inflations([added + [k] for k, c in self.candidates_.items()
-                                if k not in added and not c.structural])
+        self._fetch_inflations(
+            [
+                added + [k]
+                for k, c in self.candidates_.items()
+                if k not in added and not c.structural
+            ]
+        )
         out = []
         for key, c in self.candidates_.items():
             if key in added:
@@ -85,28 +104,35 @@ class Ranking:
                 sd = np.array([c.extra["std"]])
             else:
                 f = self._solve(added + [key])
-                sl = slice(len(f.theta) - (self._slices[key].stop - self._slices[key].start),
-                           None)
+                sl = slice(len(f.theta) - (self._slices[key].stop - self._slices[key].start), None)
                 theta, sd = f.theta[sl], f.sd[sl]
             expl = 1.0 - f.sse_held_w / cur.sse_held_w if cur.sse_held_w > 0 else 0.0
-            colw = self._collinear_with(key, added) if (f.collinear and not c.structural) \
-                else []
+            colw = self._collinear_with(key, added) if (f.collinear and not c.structural) else []
             self._fits[key] = f
             k_new = 1 if c.structural else len(theta)
             sig = self._significance(cur, f, k_new)
             if c.kind == "stribeck" and not c.structural:
                 sd = self._stribeck_sd(key, f, sd)
-            out.append({"key": key, "kind": c.kind, "joint": c.joint,
-                        "input": c.public_input(), "explained": float(expl),
-                        "significant": sig["significant"],
-                        "physical": c.structural or self._physical(key, theta, sd),
-                        "significance": self._sig_record(sig),
-                        "sse_heldout_w": f.sse_held_w,
-                        "rms_total_heldout_after": f.rms_held,
-                        "rms_total_train_after": f.rms_train,
-                        "params": c.physical_params(theta, sd), "collinear": f.collinear,
-                        "collinear_with": colw, "cond": f.cond,
-                        "evidence": self._evidence(c)})
+            out.append(
+                {
+                    "key": key,
+                    "kind": c.kind,
+                    "joint": c.joint,
+                    "input": c.public_input(),
+                    "explained": float(expl),
+                    "significant": sig["significant"],
+                    "physical": c.structural or self._physical(key, theta, sd),
+                    "significance": self._sig_record(sig),
+                    "sse_heldout_w": f.sse_held_w,
+                    "rms_total_heldout_after": f.rms_held,
+                    "rms_total_train_after": f.rms_train,
+                    "params": c.physical_params(theta, sd),
+                    "collinear": f.collinear,
+                    "collinear_with": colw,
+                    "cond": f.cond,
+                    "evidence": self._evidence(c),
+                }
+            )
         out.sort(key=lambda d: -d["explained"])
         return self._parsimony(out)
 
@@ -115,16 +141,29 @@ class Ranking:
         n_train = float(self._counts["train"]) * len(run.channels) / run.white_step
         assert f0.chi2_train is not None and f0.chi2_held is not None
         assert f1.chi2_train is not None and f1.chi2_held is not None
-        return significance(f0.chi2_train, f0.chi2_held, f1.chi2_train, f1.chi2_held, k,
-                            n_train, len(f1.theta), alpha=self.alpha)
+        return significance(
+            f0.chi2_train,
+            f0.chi2_held,
+            f1.chi2_train,
+            f1.chi2_held,
+            k,
+            n_train,
+            len(f1.theta),
+            alpha=self.alpha,
+        )
 
     def _sig_record(self, sig: dict[str, Any]) -> dict[str, Any]:
         ch = self.run_.channels
-        return {"significant": sig["significant"],
-                "delta_chi2_heldout": dict(zip(ch, np.round(sig["held_gain"], 3).tolist())),
-                "delta_chi2_heldout_total": sig["held_gain_total"],
-                "best_channel": ch[sig["best_channel"]], "threshold": sig["threshold"],
-                "f_train": sig["f"], "p_value_train": sig["p_value"], "alpha": sig["alpha"]}
+        return {
+            "significant": sig["significant"],
+            "delta_chi2_heldout": dict(zip(ch, np.round(sig["held_gain"], 3).tolist())),
+            "delta_chi2_heldout_total": sig["held_gain_total"],
+            "best_channel": ch[sig["best_channel"]],
+            "threshold": sig["threshold"],
+            "f_train": sig["f"],
+            "p_value_train": sig["p_value"],
+            "alpha": sig["alpha"],
+        }
 
     def _parsimony(self, ranked: list[dict[str, Any]]) -> list[dict[str, Any]]:
         """Move a nested simpler candidate ahead of a richer one unless the richer one is
@@ -139,9 +178,10 @@ class Ranking:
                 best = None
                 for jpos in nested:
                     simple = ranked[jpos]
-                    if (simple["explained"] >= 0.5 * rich["explained"]
-                            and (not rich["physical"]
-                                 or not self._richer_significant(rich["key"], simple["key"]))):
+                    if simple["explained"] >= 0.5 * rich["explained"] and (
+                        not rich["physical"]
+                        or not self._richer_significant(rich["key"], simple["key"])
+                    ):
                         if best is None or ranked[jpos]["explained"] > ranked[best]["explained"]:
                             best = jpos
                 if best is not None:
@@ -167,8 +207,11 @@ class Ranking:
         if c.kind == "efficiency":  # 1/η_f − 1 ≥ 0, η_b − 1 ≤ 0
             return bool(th[0] > -tol[0] and th[1] < tol[1])
         if c.kind == "coupled_viscous":
-            B = np.array([[th[0], th[1]], [th[2], th[3]]]) if th.size == 4 else \
-                np.array([[th[0], th[1]], [th[1], th[2]]])
+            B = (
+                np.array([[th[0], th[1]], [th[2], th[3]]])
+                if th.size == 4
+                else np.array([[th[0], th[1]], [th[1], th[2]]])
+            )
             return bool(np.linalg.eigvalsh(0.5 * (B + B.T)).min() > -float(tol.max()))
         return True
 
@@ -194,26 +237,34 @@ class Ranking:
 def _ratio_residual(host: Any, ratio: tuple[str, str, float]) -> np.ndarray:
     """A run's baseline residual (N, m) with the transmission's ratio changed by ``ratio``
     = (joint, input, factor) (made once per score, :meth:`~.gram.GramSolver._memo`)."""
+
     def make() -> np.ndarray:
         run, rob = host.run_, host.cur_robot_
         rob2 = rob.with_transmission(_apply_ratio(rob.transmission, RatioError(*ratio)))
         base = host._grid_chunks(
             lambda a, b: run.cmap.to_channels(host._base_inputs(rob2, slice(a, b))),
-            host._states()[0].shape[0], progress=False)
+            host._states()[0].shape[0],
+            progress=False,
+        )
         return run.tau_fit - base
 
     return host._memo("ratio", ratio, make)
 
 
-def _ratio_cross(host: Any, ratio: tuple[str, str, float], added: Sequence[str]
-                 ) -> np.ndarray:
+def _ratio_cross(host: Any, ratio: tuple[str, str, float], added: Sequence[str]) -> np.ndarray:
     """A run's part of the right-hand side of the added columns' normal equations on the
     residual of the changed ratio (:func:`_ratio_residual`)."""
     return host._cross_part(added, _ratio_residual(host, ratio)[:, :, None], host.run_.train)
 
 
-def _ratio_score(host: Any, ratio: tuple[str, str, float], added: Sequence[str],
-                 theta: np.ndarray, fl: np.ndarray, fl_held: np.ndarray) -> list[Any]:
+def _ratio_score(
+    host: Any,
+    ratio: tuple[str, str, float],
+    added: Sequence[str],
+    theta: np.ndarray,
+    fl: np.ndarray,
+    fl_held: np.ndarray,
+) -> list[Any]:
     """A run's sums of the fit θ of ``added`` on the residual of the changed ratio: weighted
     sums of squares (training, held-out), (sum of squares, samples) of each part, and the
     (m,) sums of squares in floors of each."""
@@ -221,9 +272,12 @@ def _ratio_score(host: Any, ratio: tuple[str, str, float], added: Sequence[str],
     r = _ratio_residual(host, ratio) - host._columns_times(added, theta)
     W = host.w_
     rt, rh = r[run.train], r[run.held]
-    return [[float(np.sum((rt * W) ** 2)), float(np.sum((rh * W) ** 2))],
-            [np.array([float(np.sum(x**2)), x.size]) for x in (rt, rh)],
-            np.sum((rt / fl) ** 2, axis=0), np.sum((rh / fl_held) ** 2, axis=0)]
+    return [
+        [float(np.sum((rt * W) ** 2)), float(np.sum((rh * W) ** 2))],
+        [np.array([float(np.sum(x**2)), x.size]) for x in (rt, rh)],
+        np.sum((rt / fl) ** 2, axis=0),
+        np.sum((rh / fl_held) ** 2, axis=0),
+    ]
 
 
 def _forget_ratio(host: Any) -> None:

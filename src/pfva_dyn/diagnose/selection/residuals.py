@@ -1,5 +1,4 @@
-"""Residuals and where the model fails: compare, whiteness, correlations, words.
-"""
+"""Residuals and where the model fails: compare, whiteness, correlations, words."""
 
 from __future__ import annotations
 
@@ -14,8 +13,9 @@ from ..long.scratch import take
 from ..states.preparation import ChannelMap, PreparedRun
 
 
-def predict_baseline(robot: PFVARobot, run: PreparedRun, *, efficiency: str = "lossless"
-                     ) -> np.ndarray:
+def predict_baseline(
+    robot: PFVARobot, run: PreparedRun, *, efficiency: str = "lossless"
+) -> np.ndarray:
     """The robot model's torques for the run, in channel units on the full grid (T, m).
 
     Uses :func:`pfva_dyn.dynamics.inverse_dynamics` (one RNEA pass per sample); an irregular
@@ -56,15 +56,16 @@ def metrics(y: np.ndarray, yhat: np.ndarray, channels: Sequence[str]) -> dict[st
     return {
         "rms": {c: float(v) for c, v in zip(channels, rms)},
         "rms_total": float(np.sqrt(np.mean(r**2))),
-        "fit_percent": {c: (None if not np.isfinite(v) else float(v))
-                        for c, v in zip(channels, fit)},
-        "fit_percent_total": float(100.0 * (1.0 - np.linalg.norm(r) / dev_all)) if dev_all
+        "fit_percent": {
+            c: (None if not np.isfinite(v) else float(v)) for c, v in zip(channels, fit)
+        },
+        "fit_percent_total": float(100.0 * (1.0 - np.linalg.norm(r) / dev_all))
+        if dev_all
         else None,
     }
 
 
-def compare(run: PreparedRun, pred: np.ndarray, *, window: float | None = None
-            ) -> dict[str, Any]:
+def compare(run: PreparedRun, pred: np.ndarray, *, window: float | None = None) -> dict[str, Any]:
     """Inverse-dynamics residual metrics of a prediction on the fitting grid.
 
     Parameters
@@ -93,10 +94,20 @@ def compare(run: PreparedRun, pred: np.ndarray, *, window: float | None = None
     for a in edges:
         sel = (tt >= a) & (tt < a + w)
         if sel.sum() > 1:
-            win.append({"t0": float(a), "rms_total": float(np.sqrt(np.mean(r[sel] ** 2))),
-                        "rms": [float(v) for v in np.sqrt(np.mean(r[sel] ** 2, axis=0))]})
-    return {"all": metrics(y, p, ch), "train": metrics(y[run.train], p[run.train], ch),
-            "held_out": metrics(y[run.held], p[run.held], ch), "windows": win, "residual": r}
+            win.append(
+                {
+                    "t0": float(a),
+                    "rms_total": float(np.sqrt(np.mean(r[sel] ** 2))),
+                    "rms": [float(v) for v in np.sqrt(np.mean(r[sel] ** 2, axis=0))],
+                }
+            )
+    return {
+        "all": metrics(y, p, ch),
+        "train": metrics(y[run.train], p[run.train], ch),
+        "held_out": metrics(y[run.held], p[run.held], ch),
+        "windows": win,
+        "residual": r,
+    }
 
 
 # --------------------------------------------------------------------------------------------
@@ -110,9 +121,8 @@ def autocorrelation(r: np.ndarray, max_lag: int = 25) -> np.ndarray:
     d = float(x @ x)
     if d == 0:
         return np.zeros(max_lag + 1)
-    n = x.size   # lags beyond the residual's length: 0
-    return np.array([float(x[: n - k] @ x[k:]) / d if k < n else 0.0
-                     for k in range(max_lag + 1)])
+    n = x.size  # lags beyond the residual's length: 0
+    return np.array([float(x[: n - k] @ x[k:]) / d if k < n else 0.0 for k in range(max_lag + 1)])
 
 
 def cross_correlation(r: np.ndarray, u: np.ndarray, max_lag: int = 25) -> np.ndarray:
@@ -124,9 +134,12 @@ def cross_correlation(r: np.ndarray, u: np.ndarray, max_lag: int = 25) -> np.nda
         return np.zeros(2 * max_lag + 1)
     n = x.size
     out = []
-    for k in range(-max_lag, max_lag + 1):   # lags beyond the length: 0
-        out.append(float(x[max(0, k):n + min(0, k)] @ y[max(0, -k):n - max(0, k)]) / d
-                   if abs(k) < n else 0.0)
+    for k in range(-max_lag, max_lag + 1):  # lags beyond the length: 0
+        out.append(
+            float(x[max(0, k) : n + min(0, k)] @ y[max(0, -k) : n - max(0, k)]) / d
+            if abs(k) < n
+            else 0.0
+        )
     return np.array(out)
 
 
@@ -135,9 +148,15 @@ def cross_correlation(r: np.ndarray, u: np.ndarray, max_lag: int = 25) -> np.nda
 MIN_COLOUR = 0.05
 
 
-def whiteness(r: np.ndarray, max_lag: int = 25, confidence: float = 0.95, *,
-              null: np.ndarray | None = None, family: int = 1,
-              min_colour: float = MIN_COLOUR) -> dict[str, Any]:
+def whiteness(
+    r: np.ndarray,
+    max_lag: int = 25,
+    confidence: float = 0.95,
+    *,
+    null: np.ndarray | None = None,
+    family: int = 1,
+    min_colour: float = MIN_COLOUR,
+) -> dict[str, Any]:
     """Residual whiteness test (MATLAB ``resid`` convention), against the noise's own
     autocorrelation when it is known.
 
@@ -180,7 +199,7 @@ def whiteness(r: np.ndarray, max_lag: int = 25, confidence: float = 0.95, *,
     from scipy.stats import binom, norm
 
     r = np.asarray(r, float)
-    max_lag = max(1, min(int(max_lag), r.size - 2))   # a short residual has fewer lags
+    max_lag = max(1, min(int(max_lag), r.size - 2))  # a short residual has fewer lags
     acf = autocorrelation(r, max_lag)
     z = float(norm.ppf(0.5 + confidence / 2.0))
     n = max(r.size, 1)
@@ -191,19 +210,27 @@ def whiteness(r: np.ndarray, max_lag: int = 25, confidence: float = 0.95, *,
     rho[0] = 1.0
     j = np.arange(1, 2 * max_lag + 1)
     sd = np.empty(max_lag)
-    for k in range(1, max_lag + 1):   # Bartlett: var r_k = Σ_j (ρ_{j+k} + ρ_{j−k} − 2ρ_jρ_k)² / N
-        sd[k - 1] = math.sqrt(float(np.sum((rho[j + k] + rho[np.abs(j - k)]
-                                             - 2.0 * rho[j] * rho[k]) ** 2)) / n)
+    for k in range(1, max_lag + 1):  # Bartlett: var r_k = Σ_j (ρ_{j+k} + ρ_{j−k} − 2ρ_jρ_k)² / N
+        sd[k - 1] = math.sqrt(
+            float(np.sum((rho[j + k] + rho[np.abs(j - k)] - 2.0 * rho[j] * rho[k]) ** 2)) / n
+        )
     bound = z * sd
-    dev = acf[1:] - rho[1: max_lag + 1]
+    dev = acf[1:] - rho[1 : max_lag + 1]
     out = int(np.sum(np.abs(dev) > bound))
     allowed = int(binom.ppf(1.0 - 0.01 / max(1, int(family)), max_lag, 1.0 - confidence))
     colour = max(0.0, float(dev @ dev - sd @ sd))
-    return {"acf": acf.tolist(), "null": rho[: max_lag + 1].tolist(), "bound": bound.tolist(),
-            "outside": out, "allowed": allowed, "colour": colour,
-            "min_colour": float(min_colour),
-            "white": bool(out <= allowed or colour < min_colour), "n": int(r.size),
-            "max_lag": int(max_lag)}
+    return {
+        "acf": acf.tolist(),
+        "null": rho[: max_lag + 1].tolist(),
+        "bound": bound.tolist(),
+        "outside": out,
+        "allowed": allowed,
+        "colour": colour,
+        "min_colour": float(min_colour),
+        "white": bool(out <= allowed or colour < min_colour),
+        "n": int(r.size),
+        "max_lag": int(max_lag),
+    }
 
 
 # --------------------------------------------------------------------------------------------
@@ -239,8 +266,7 @@ def _spatial_spectrum(r: np.ndarray, ang: np.ndarray, h_max: int = 8) -> dict[st
         sd = math.sqrt(max(cov[1 + 2 * i, 1 + 2 * i] + cov[2 + 2 * i, 2 + 2 * i], 0.0))
         # strong (about 10 sigma) and a visible share of the residual
         sig.append(bool(amp[-1] > 10 * sd and amp[-1] > 0.1 * float(np.std(r))))
-    return {"revolutions": span, "harmonics": hs.tolist(), "amplitude": amp,
-            "significant": sig}
+    return {"revolutions": span, "harmonics": hs.tolist(), "amplitude": amp, "significant": sig}
 
 
 def _velocity_zone(r: np.ndarray, v: np.ndarray, bins: int = 10) -> dict[str, Any]:
@@ -253,7 +279,7 @@ def _velocity_zone(r: np.ndarray, v: np.ndarray, bins: int = 10) -> dict[str, An
         rms.append(float(np.sqrt(np.mean(r[sel] ** 2))) if sel.any() else 0.0)
         centers.append(float(0.5 * (edges[i] + edges[i + 1])))
     rms_a = np.array(rms)
-    ref = float(np.median(rms_a[bins // 2:])) if bins > 1 else float(rms_a[0])
+    ref = float(np.median(rms_a[bins // 2 :])) if bins > 1 else float(rms_a[0])
     k = 0
     while k < bins and rms_a[k] > 1.5 * ref:
         k += 1
@@ -262,13 +288,25 @@ def _velocity_zone(r: np.ndarray, v: np.ndarray, bins: int = 10) -> dict[str, An
     if low is not None:
         sel = a < low
         share = float(np.sum(r[sel] ** 2) / max(float(r @ r), 1e-300))
-    return {"edges": edges.tolist(), "centers": centers, "rms": rms, "low_velocity": low,
-            "low_share": share, "low_fraction": float(np.mean(a < low)) if low else None}
+    return {
+        "edges": edges.tolist(),
+        "centers": centers,
+        "rms": rms,
+        "low_velocity": low,
+        "low_share": share,
+        "low_fraction": float(np.mean(a < low)) if low else None,
+    }
 
 
-def residual_diagnostics(run: PreparedRun, residual: np.ndarray, *, max_lag: int = 25,
-                         floor: np.ndarray | None = None, tolerance: float = 1.2,
-                         null_acf: np.ndarray | None = None) -> dict[str, Any]:
+def residual_diagnostics(
+    run: PreparedRun,
+    residual: np.ndarray,
+    *,
+    max_lag: int = 25,
+    floor: np.ndarray | None = None,
+    tolerance: float = 1.2,
+    null_acf: np.ndarray | None = None,
+) -> dict[str, Any]:
     """Per-channel diagnostics of a residual on the fitting grid.
 
     Parameters
@@ -304,16 +342,27 @@ def residual_diagnostics(run: PreparedRun, residual: np.ndarray, *, max_lag: int
     for k, ch in enumerate(cm.channels):
         r = residual[:, k]
         d: dict[str, Any] = {"rms": float(np.sqrt(np.mean(r**2))), "mean": float(np.mean(r))}
-        d["whiteness"] = whiteness(r[::ws], max_lag, null=None if null_acf is None
-                                   else null_acf[k], family=len(cm.channels))
+        d["whiteness"] = whiteness(
+            r[::ws],
+            max_lag,
+            null=None if null_acf is None else null_acf[k],
+            family=len(cm.channels),
+        )
         sig = {}
         for i, name in enumerate(cm.all_inputs):
-            for lab, u in (("q", phi[:, i]), ("dq", dphi[:, i]), ("ddq", ddphi[:, i]),
-                           ("sign_dq", np.sign(dphi[:, i]))):
+            for lab, u in (
+                ("q", phi[:, i]),
+                ("dq", dphi[:, i]),
+                ("ddq", ddphi[:, i]),
+                ("sign_dq", np.sign(dphi[:, i])),
+            ):
                 xc = cross_correlation(r[::ws], u[::ws], max_lag)
                 j = int(np.argmax(np.abs(xc)))
-                sig[f"{name}.{lab}"] = {"lag0": float(xc[max_lag]), "peak": float(xc[j]),
-                                        "peak_lag": int(j - max_lag)}
+                sig[f"{name}.{lab}"] = {
+                    "lag0": float(xc[max_lag]),
+                    "peak": float(xc[j]),
+                    "peak_lag": int(j - max_lag),
+                }
         d["correlations"] = sig
         d["corr_velocity"] = _corr(r, cdphi[:, k])
         d["corr_sign"] = _corr(r, np.sign(cdphi[:, k]))
@@ -354,23 +403,28 @@ def describe(diag: dict[str, Any], cmap: ChannelMap) -> list[str]:
         unit = cmap.units[k] if k < len(cmap.units) else "N·m"
         parts = [f"{ch}: residual RMS {d['rms']:.3g} {unit}"]
         if "floor_ratio" in d:
-            parts[0] += (f" ({d['floor_ratio']:.2g}x its noise floor "
-                         f"{d['noise_floor']:.2g} {unit})")
+            parts[0] += f" ({d['floor_ratio']:.2g}x its noise floor {d['noise_floor']:.2g} {unit})"
         if not w["white"]:
-            parts.append(f"not white ({w['outside']}/{w['max_lag']} lags outside the 95 % "
-                         f"bounds, colour {w['colour']:.2f})")
-        elif d.get("floor_ratio", 0.0) > 2.0:   # far above the floor: the test cannot tell
-            parts.append("white on the whiteness grid, which samples the filter band at its "
-                         "Nyquist rate: an error inside the band looks white there, its "
-                         "level shows it")
+            parts.append(
+                f"not white ({w['outside']}/{w['max_lag']} lags outside the 95 % "
+                f"bounds, colour {w['colour']:.2f})"
+            )
+        elif d.get("floor_ratio", 0.0) > 2.0:  # far above the floor: the test cannot tell
+            parts.append(
+                "white on the whiteness grid, which samples the filter band at its "
+                "Nyquist rate: an error inside the band looks white there, its "
+                "level shows it"
+            )
         else:
             parts.append("white")
         det = []
         vz = d["velocity_zone"]
         if vz["low_velocity"] is not None and (vz["low_share"] or 0) > 0.3:
-            det.append(f"concentrated below {vz['low_velocity']:.3g} rad/s "
-                       f"({100 * vz['low_share']:.0f} % of its variance in "
-                       f"{100 * vz['low_fraction']:.0f} % of the samples)")
+            det.append(
+                f"concentrated below {vz['low_velocity']:.3g} rad/s "
+                f"({100 * vz['low_share']:.0f} % of its variance in "
+                f"{100 * vz['low_fraction']:.0f} % of the samples)"
+            )
         if abs(d["corr_sign"]) > 0.3:
             det.append(f"sign-dependent (corr. with sign(dφ) {d['corr_sign']:.2f})")
         if abs(d["corr_velocity"]) > 0.3:
@@ -383,12 +437,14 @@ def describe(diag: dict[str, Any], cmap: ChannelMap) -> list[str]:
         sp = d["spatial_spectrum"]
         hs = [h for h, s in zip(sp["harmonics"], sp["significant"]) if s]
         if hs:
-            det.append("periodic in shaft angle at " + ", ".join(str(h) for h in hs)
-                       + " cycle(s)/rev")
+            det.append(
+                "periodic in shaft angle at " + ", ".join(str(h) for h in hs) + " cycle(s)/rev"
+            )
         if "bias_z" in d:
             if abs(d["bias_z"]) > 4.0:
-                det.append(f"biased (mean {d['mean']:.3g} N·m, {abs(d['bias_z']):.0f} standard "
-                           "errors)")
+                det.append(
+                    f"biased (mean {d['mean']:.3g} N·m, {abs(d['bias_z']):.0f} standard errors)"
+                )
         elif d["rms"] > 0 and abs(d["mean"]) > 0.5 * d["rms"]:
             det.append(f"biased (mean {d['mean']:.3g} N·m)")
         if not det:
@@ -399,13 +455,16 @@ def describe(diag: dict[str, Any], cmap: ChannelMap) -> list[str]:
     return words
 
 
-def whiteness_all(run: PreparedRun, r: np.ndarray, max_lag: int = 25, *,
-                  null: np.ndarray | None = None) -> dict[str, Any]:
+def whiteness_all(
+    run: PreparedRun, r: np.ndarray, max_lag: int = 25, *, null: np.ndarray | None = None
+) -> dict[str, Any]:
     """Whiteness of every channel of a (N, m) residual on the whiteness grid, against the
     noise floor's own autocorrelation ``null`` (m, ≥ max_lag + 1) when given, the m channels
     tested as one family (:func:`whiteness`)."""
     ws = run.white_step
     m = len(run.channels)
-    ch = {c: whiteness(r[::ws, k], max_lag, null=None if null is None else null[k],
-                       family=m)["white"] for k, c in enumerate(run.channels)}
+    ch = {
+        c: whiteness(r[::ws, k], max_lag, null=None if null is None else null[k], family=m)["white"]
+        for k, c in enumerate(run.channels)
+    }
     return {"white": all(ch.values()), "channels": ch}

@@ -45,17 +45,33 @@ class Results:
         for key in f.keys:
             c = self.candidates_[key]
             k = self._slices[key].stop - self._slices[key].start
-            th, sd = f.theta[off: off + k], f.sd[off: off + k]
+            th, sd = f.theta[off : off + k], f.sd[off : off + k]
             off += k
-            out.append({"key": key, "kind": c.kind, "joint": c.joint,
-                        "input": c.public_input(), "params": c.physical_params(th, sd),
-                        "theta": th, "std": sd})
+            out.append(
+                {
+                    "key": key,
+                    "kind": c.kind,
+                    "joint": c.joint,
+                    "input": c.public_input(),
+                    "params": c.physical_params(th, sd),
+                    "theta": th,
+                    "std": sd,
+                }
+            )
         for key, c in getattr(self, "ratio_added_", []):
-            out.append({"key": key, "kind": "ratio", "joint": c.joint,
-                        "input": c.public_input(),
-                        "params": c.physical_params(np.array([c.extra["factor"]]),
-                                                    np.array([c.extra["std"]])),
-                        "theta": np.array([c.extra["factor"]]), "std": np.array([c.extra["std"]])})
+            out.append(
+                {
+                    "key": key,
+                    "kind": "ratio",
+                    "joint": c.joint,
+                    "input": c.public_input(),
+                    "params": c.physical_params(
+                        np.array([c.extra["factor"]]), np.array([c.extra["std"]])
+                    ),
+                    "theta": np.array([c.extra["factor"]]),
+                    "std": np.array([c.extra["std"]]),
+                }
+            )
         return out
 
     @property
@@ -63,14 +79,16 @@ class Results:
         """{key: (m,) RMS [channel units] over every run's fitting grid of what each added
         effect (with its fitted parameters) changes on each channel}."""
         self._fitted("effect_rms_")
-        effects = [(fe["key"], fe["theta"]) for fe in self.fitted_effects()
-                   if fe["key"] in self._slices]
+        effects = [
+            (fe["key"], fe["theta"]) for fe in self.fitted_effects() if fe["key"] in self._slices
+        ]
         if not effects:
             return {}
         n = max(self._counts["all"], 1)
-        return self._kept(("effects", tuple(k for k, _ in effects),
-                           b"".join(th.tobytes() for _, th in effects)), lambda: {
-            k: np.sqrt(v / n) for k, v in self._reduce(_effect_squares, effects).items()})
+        return self._kept(
+            ("effects", tuple(k for k, _ in effects), b"".join(th.tobytes() for _, th in effects)),
+            lambda: {k: np.sqrt(v / n) for k, v in self._reduce(_effect_squares, effects).items()},
+        )
 
     @property
     def model_(self) -> ModelSpec:
@@ -96,8 +114,10 @@ class Results:
         self._fitted("predict")
         if run is None or run is self.run_:
             f = self.fit_
-            return self._kept(("predict", tuple(f.keys), f.theta.tobytes()), lambda: (
-                np.concatenate(self._parts.map(_prediction, f.keys, f.theta))))
+            return self._kept(
+                ("predict", tuple(f.keys), f.theta.tobytes()),
+                lambda: np.concatenate(self._parts.map(_prediction, f.keys, f.theta)),
+            )
         return self.model_.predict(run)
 
     def score(self, run: PreparedRun | None = None) -> dict[str, Any]:

@@ -30,9 +30,28 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Runs", "LocalRuns", "DaskRuns", "fold", "add", "merge", "any_of", "quantile",
-           "quantiles", "span", "lstsq", "lstsq_sets", "gram_parts", "union_gram", "top_count",
-           "from_top", "scaled_solve", "memo", "inflation", "inflations"]
+__all__ = [
+    "Runs",
+    "LocalRuns",
+    "DaskRuns",
+    "fold",
+    "add",
+    "merge",
+    "any_of",
+    "quantile",
+    "quantiles",
+    "span",
+    "lstsq",
+    "lstsq_sets",
+    "gram_parts",
+    "union_gram",
+    "top_count",
+    "from_top",
+    "scaled_solve",
+    "memo",
+    "inflation",
+    "inflations",
+]
 
 
 def add(a: Any, b: Any) -> Any:
@@ -88,8 +107,9 @@ class Runs:
         """``[fn(state, *args) for each run]``, brought here."""
         raise NotImplementedError
 
-    def reduce(self, fn: Callable[..., Any], *args: Any,
-               combine: Callable[[Any, Any], Any] = add) -> Any:
+    def reduce(
+        self, fn: Callable[..., Any], *args: Any, combine: Callable[[Any, Any], Any] = add
+    ) -> Any:
         """``fold([fn(state, *args) for each run], combine)``, computed where the runs are."""
         raise NotImplementedError
 
@@ -112,8 +132,9 @@ class LocalRuns(Runs):
     def map(self, fn: Callable[..., Any], *args: Any) -> list[Any]:
         return [fn(s, *args) for s in self.states]
 
-    def reduce(self, fn: Callable[..., Any], *args: Any,
-               combine: Callable[[Any, Any], Any] = add) -> Any:
+    def reduce(
+        self, fn: Callable[..., Any], *args: Any, combine: Callable[[Any, Any], Any] = add
+    ) -> Any:
         return fold(self.map(fn, *args), combine)
 
     def update(self, fn: Callable[..., Any], *args: Any) -> None:
@@ -147,8 +168,9 @@ class DaskRuns(Runs):
     def map(self, fn: Callable[..., Any], *args: Any) -> list[Any]:
         return self.client.gather(self._parts(fn, args))
 
-    def reduce(self, fn: Callable[..., Any], *args: Any,
-               combine: Callable[[Any, Any], Any] = add) -> Any:
+    def reduce(
+        self, fn: Callable[..., Any], *args: Any, combine: Callable[[Any, Any], Any] = add
+    ) -> Any:
         # the parts (small: sums, Grams) computed where the runs live and folded here, in
         # run order as fold(): the same numbers as LocalRuns, in one round trip (a chain of
         # combining tasks took one scheduler round trip per run)
@@ -171,16 +193,18 @@ def _top_of(x: np.ndarray, k: int) -> np.ndarray:
     x = np.asarray(x, float).ravel()
     if k >= x.size:
         return np.sort(x)
-    return np.sort(np.partition(x, x.size - k)[x.size - k:])   # (the top k, in O(n))
+    return np.sort(np.partition(x, x.size - k)[x.size - k :])  # (the top k, in O(n))
 
 
-def _tops(state: Any, fn: Callable[..., Any], args: tuple[Any, ...], ks: Sequence[int]
-          ) -> list[np.ndarray]:
+def _tops(
+    state: Any, fn: Callable[..., Any], args: tuple[Any, ...], ks: Sequence[int]
+) -> list[np.ndarray]:
     return [_top_of(x, k) for x, k in zip(fn(state, *args), ks, strict=True)]
 
 
-def _tops_merge(a: Sequence[np.ndarray], b: Sequence[np.ndarray], ks: Sequence[int]
-                ) -> list[np.ndarray]:
+def _tops_merge(
+    a: Sequence[np.ndarray], b: Sequence[np.ndarray], ks: Sequence[int]
+) -> list[np.ndarray]:
     return [np.sort(np.concatenate([x, y]))[-k:] for x, y, k in zip(a, b, ks, strict=True)]
 
 
@@ -232,8 +256,9 @@ def span(runs: Runs, fn: Callable[..., Any], *args: Any) -> float:
     return float(hi + neg_lo)
 
 
-def _one_set(state: Any, fn: Callable[..., Any], args: tuple[Any, ...]
-             ) -> tuple[list[np.ndarray], np.ndarray]:
+def _one_set(
+    state: Any, fn: Callable[..., Any], args: tuple[Any, ...]
+) -> tuple[list[np.ndarray], np.ndarray]:
     X, y = fn(state, *args)
     return [X], y
 
@@ -255,14 +280,13 @@ def memo(state: Any, slot: str, token: Any, make: Callable[[], Any]) -> Any:
     got = box.get(f"_memo_{slot}")
     if got is not None and got[0] == token:
         return got[1]
-    box[f"_memo_{slot}"] = None   # (the old value let go before the new one is made)
+    box[f"_memo_{slot}"] = None  # (the old value let go before the new one is made)
     out = make()
     box[f"_memo_{slot}"] = (token, out)
     return out
 
 
-def _sets(state: Any, fn: Callable[..., Any], args: tuple[Any, ...], token: str | None
-          ) -> Any:
+def _sets(state: Any, fn: Callable[..., Any], args: tuple[Any, ...], token: str | None) -> Any:
     """``fn(state, *args)``, made once for both passes of :func:`lstsq_sets` (one pass:
     ``token`` None, not kept)."""
     if token is None:
@@ -270,24 +294,27 @@ def _sets(state: Any, fn: Callable[..., Any], args: tuple[Any, ...], token: str 
     return memo(state, f"lstsq{token}", token, lambda: fn(state, *args))
 
 
-def _normals(state: Any, fn: Callable[..., Any], args: tuple[Any, ...], token: str | None
-             ) -> list[Any]:
+def _normals(
+    state: Any, fn: Callable[..., Any], args: tuple[Any, ...], token: str | None
+) -> list[Any]:
     Xs, y = _sets(state, fn, args, token)
     return [[X.T @ X, X.T @ y] for X in Xs]
 
 
-def _own_lstsq(state: Any, fn: Callable[..., Any], args: tuple[Any, ...],
-               token: str | None) -> list[np.ndarray]:
+def _own_lstsq(
+    state: Any, fn: Callable[..., Any], args: tuple[Any, ...], token: str | None
+) -> list[np.ndarray]:
     Xs, y = _sets(state, fn, args, token)
     return [np.linalg.lstsq(X, y, rcond=None)[0] for X in Xs]
 
 
-def _sses(state: Any, fn: Callable[..., Any], args: tuple[Any, ...], token: str,
-          ths: Sequence[np.ndarray]) -> list[float]:
+def _sses(
+    state: Any, fn: Callable[..., Any], args: tuple[Any, ...], token: str, ths: Sequence[np.ndarray]
+) -> list[float]:
     Xs, y = _sets(state, fn, args, token)
     box = getattr(state, "__dict__", None)
     if box is not None:
-        box.pop(f"_memo_lstsq{token}", None)   # (the last pass: let go of the columns)
+        box.pop(f"_memo_lstsq{token}", None)  # (the last pass: let go of the columns)
     out = []
     for X, th in zip(Xs, ths, strict=True):
         e = y - X @ th
@@ -295,8 +322,9 @@ def _sses(state: Any, fn: Callable[..., Any], args: tuple[Any, ...], token: str,
     return out
 
 
-def lstsq_sets(runs: Runs, fn: Callable[..., Any], *args: Any, sse: bool = True
-               ) -> tuple[list[np.ndarray], list[float]]:
+def lstsq_sets(
+    runs: Runs, fn: Callable[..., Any], *args: Any, sse: bool = True
+) -> tuple[list[np.ndarray], list[float]]:
     """Least squares of the runs' ``y`` on each of several column sets, ``(Xs, y) =
     fn(state, *args)`` stacked: (θ of each, the residual sums of squares of each; empty when
     ``sse`` is False). One run: its own ``np.linalg.lstsq`` (orthogonal, not the normal
@@ -321,8 +349,7 @@ def scaled_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.linalg.lstsq(A / np.outer(d, d), b / d, rcond=None)[0] / d
 
 
-def gram_parts(X: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
-                                                      float]:
+def gram_parts(X: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """One run's part of a Gram on its columns that are not all zero: (mask of those of
     ``X``'s columns, XᵀX and Xᵀr on them, rᵀr); see :func:`union_gram`."""
     nz = np.any(X != 0, axis=0)
@@ -366,12 +393,12 @@ def inflations(runs: Runs, part: Callable[..., Any], arg: Any, lags: int = 50) -
     number on every run) over every run's samples: each run's is one residual, its lag
     products summed within the run, with the mean of all of them. One run: its own at once;
     several: the lag products reduced a block of lags at a time."""
-    if len(runs) == 1:   # its own autocorrelation, at once
+    if len(runs) == 1:  # its own autocorrelation, at once
         return [inflation(r, lags) for r in runs.map(part, arg)[0]]
     # one reduction per block of lags: the raw lag products and the sums their centring
     # needs (Σ (x_t − μ)(x_t+k − μ) = Σ x_t x_t+k − μ (A_k + B_k) + n_k μ², A_k and B_k
     # the sums of the first and the last n_k = n − k samples), the mean with the first
-    k0, block = 1, 8   # (the sum stops at the first ρ ≤ 0.05)
+    k0, block = 1, 8  # (the sum stops at the first ρ ≤ 0.05)
     first = runs.reduce(_lags_first, part, arg, k0, block)
     n = [float(f[1]) for f in first]
     mu = [float(f[0]) / m if m else 0.0 for f, m in zip(first, n)]
@@ -389,9 +416,8 @@ def inflations(runs: Runs, part: Callable[..., Any], arg: Any, lags: int = 50) -
                 if k >= Ls[i]:
                     live[i] = False
                     break
-                p, A, B, nk = cs[4 * j: 4 * j + 4]
-                rho = (float(p) - mu[i] * (float(A) + float(B)) + float(nk) * mu[i] ** 2) \
-                    / c0[i]
+                p, A, B, nk = cs[4 * j : 4 * j + 4]
+                rho = (float(p) - mu[i] * (float(A) + float(B)) + float(nk) * mu[i] ** 2) / c0[i]
                 if rho <= 0.05:
                     live[i] = False
                     break
@@ -408,8 +434,12 @@ def _raw_lags(x: np.ndarray, ks: range) -> np.ndarray:
     out = []
     for k in ks:
         if k < x.size:
-            out += [float(x[: x.size - k] @ x[k:]), float(x[: x.size - k].sum()),
-                    float(x[k:].sum()), float(x.size - k)]
+            out += [
+                float(x[: x.size - k] @ x[k:]),
+                float(x[: x.size - k].sum()),
+                float(x[k:].sum()),
+                float(x.size - k),
+            ]
         else:
             out += [0.0, 0.0, 0.0, 0.0]
     return np.array(out)
@@ -417,12 +447,19 @@ def _raw_lags(x: np.ndarray, ks: range) -> np.ndarray:
 
 def _lags_first(state: Any, part: Any, arg: Any, k0: int, block: int) -> list[np.ndarray]:
     """A run's residuals' sums, sizes, sums of squares and first block of lags."""
-    return [np.concatenate([[float(r.sum()), float(r.size), float(r @ r)],
-                            _raw_lags(r, range(k0, k0 + block))]) for r in part(state, arg)]
+    return [
+        np.concatenate(
+            [[float(r.sum()), float(r.size), float(r @ r)], _raw_lags(r, range(k0, k0 + block))]
+        )
+        for r in part(state, arg)
+    ]
 
 
-def _lags_block(state: Any, part: Any, arg: Any, live: Sequence[bool], k0: int,
-                block: int) -> list[np.ndarray]:
+def _lags_block(
+    state: Any, part: Any, arg: Any, live: Sequence[bool], k0: int, block: int
+) -> list[np.ndarray]:
     """A run's residuals' next block of lags (zeros for those done)."""
-    return [_raw_lags(r, range(k0, k0 + block)) if ok else np.zeros(4 * block)
-            for r, ok in zip(part(state, arg), live, strict=True)]
+    return [
+        _raw_lags(r, range(k0, k0 + block)) if ok else np.zeros(4 * block)
+        for r, ok in zip(part(state, arg), live, strict=True)
+    ]

@@ -28,8 +28,30 @@ from .noise import bias, noise_floor, rows_floor, verdict
 from .preparation import ChannelMap, PreparedRun, handover, prepare, spilled, split_time
 from .sensors import JITTER_FACTOR, encoder_resolution, fuse_output_encoders, raw_noise_std
 
-__all__ = ["ChannelMap", "PreparedRun", "prepare", "spilled", "handover", "split_time",
-           "estimation", "noise", "sensors", "SMOOTHERS", "StateEstimate", "default_cutoff",
-           "estimate_states", "excitation_bandwidth", "noise_gains", "settling_length",
-           "smooth_derivatives", "noise_floor", "rows_floor", "bias", "verdict",
-           "JITTER_FACTOR", "encoder_resolution", "fuse_output_encoders", "raw_noise_std"]
+__all__ = [
+    "ChannelMap",
+    "PreparedRun",
+    "prepare",
+    "spilled",
+    "handover",
+    "split_time",
+    "estimation",
+    "noise",
+    "sensors",
+    "SMOOTHERS",
+    "StateEstimate",
+    "default_cutoff",
+    "estimate_states",
+    "excitation_bandwidth",
+    "noise_gains",
+    "settling_length",
+    "smooth_derivatives",
+    "noise_floor",
+    "rows_floor",
+    "bias",
+    "verdict",
+    "JITTER_FACTOR",
+    "encoder_resolution",
+    "fuse_output_encoders",
+    "raw_noise_std",
+]

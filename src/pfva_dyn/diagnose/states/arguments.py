@@ -20,8 +20,9 @@ def grid_args(fit_dt: Any, edge: Any) -> dict[str, Any]:
     return {"fit_dt": fit_dt, "edge": edge}
 
 
-def grid_too_short(T: int, duration: float, ne: int, dt: float, step: int
-                   ) -> _meas.MeasurementError:
+def grid_too_short(
+    T: int, duration: float, ne: int, dt: float, step: int
+) -> _meas.MeasurementError:
     """The refusal of a run with fewer than 2 samples left on the fitting grid: how long a run
     is needed, in samples and seconds (``T >= 2 ne + step + 1`` at the run's step ``dt``)."""
     need = 2 * ne + step + 1
@@ -29,4 +30,5 @@ def grid_too_short(T: int, duration: float, ne: int, dt: float, step: int
         f"the run has {T} samples ({duration:.4g} s): nothing is left on the fitting grid "
         f"after trimming {ne * dt:.4g} s of filter edges at both ends; expected a run of at "
         f"least {need} samples ({(need - 1) * dt:.4g} s at its step of {dt:.4g} s) with these "
-        "filter edges")
+        "filter edges"
+    )

@@ -84,8 +84,10 @@ class ChannelMap:
         kin = tuple(dict.fromkeys(kinematic))
         bad = [j for j in kin if j not in tr.joint_names]
         if bad:
-            raise KeyError(f"kinematic joint(s) {bad} are not joints of the robot; joints are "
-                           f"{list(tr.joint_names)}")
+            raise KeyError(
+                f"kinematic joint(s) {bad} are not joints of the robot; joints are "
+                f"{list(tr.joint_names)}"
+            )
         pre, ch, js, roles, units = [], [], [], [], []
         asc = np.ones(tr.m)
         aoff = np.zeros(tr.m)
@@ -114,11 +116,24 @@ class ChannelMap:
         def sel(x: list[str]) -> tuple[str, ...]:
             return tuple(x[k] for k in idx)
 
-        return cls(sel(list(tr.input_names)), sel(pre), sel(ch), sel(js), sel(roles),
-                   asc, aoff, tsc[idx], enc, idx, tuple(tr.input_names), tuple(pre), kin,
-                   sel(units))
+        return cls(
+            sel(list(tr.input_names)),
+            sel(pre),
+            sel(ch),
+            sel(js),
+            sel(roles),
+            asc,
+            aoff,
+            tsc[idx],
+            enc,
+            idx,
+            tuple(tr.input_names),
+            tuple(pre),
+            kin,
+            sel(units),
+        )
 
-    def __post_init__(self) -> None:   # maps built field by field: no kinematic joints
+    def __post_init__(self) -> None:  # maps built field by field: no kinematic joints
         if not self.all_inputs:
             m = len(self.inputs)
             object.__setattr__(self, "index", np.arange(m))
@@ -152,5 +167,3 @@ class ChannelMap:
     def public_input(self, role: str | None) -> str | None:
         """Role as reported: ``va``/``fa`` for PFVA inputs, ``joint`` for a Gear joint."""
         return "joint" if role == "motor" else role
-
-

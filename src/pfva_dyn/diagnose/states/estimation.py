@@ -38,9 +38,19 @@ from .sampling import sample_states as sample_states
 from .sampling import to_run_grid as to_run_grid
 from .sensors import encoder_resolution, fuse_output_encoders, raw_noise_std
 
-__all__ = ["StateEstimate", "encoder_resolution", "fuse_output_encoders",
-           "excitation_bandwidth", "default_cutoff", "settling_length", "smooth_derivatives",
-           "noise_gains", "raw_noise_std", "estimate_states", "SMOOTHERS"]
+__all__ = [
+    "StateEstimate",
+    "encoder_resolution",
+    "fuse_output_encoders",
+    "excitation_bandwidth",
+    "default_cutoff",
+    "settling_length",
+    "smooth_derivatives",
+    "noise_gains",
+    "raw_noise_std",
+    "estimate_states",
+    "SMOOTHERS",
+]
 
 #: Smoothers of :func:`smooth_derivatives` (plus ``"derivative:<kind>"`` for every kind of the
 #: ``derivative`` package).
@@ -90,9 +100,15 @@ class StateEstimate:
 # --------------------------------------------------------------------------------------------
 
 
-def excitation_bandwidth(x: np.ndarray, dt: float, *, noise_std: Any = None,
-                         energy: float = 0.99, snr: float = 10.0,
-                         contrast: float = 100.0) -> float:
+def excitation_bandwidth(
+    x: np.ndarray,
+    dt: float,
+    *,
+    noise_std: Any = None,
+    energy: float = 0.99,
+    snr: float = 10.0,
+    contrast: float = 100.0,
+) -> float:
     """Top of the excitation band: the frequency below which ``energy`` of the angles'
     acceleration energy lies, the largest over the columns.
 
@@ -140,8 +156,7 @@ def excitation_bandwidth(x: np.ndarray, dt: float, *, noise_std: Any = None,
         cols = [a[:, k] for k in range(K)]
     if T < 16:
         return 0.0
-    sd = np.zeros(K) if noise_std is None else np.broadcast_to(
-        np.asarray(noise_std, float), (K,))
+    sd = np.zeros(K) if noise_std is None else np.broadcast_to(np.asarray(noise_std, float), (K,))
     w = np.hanning(T)
 
     def power(k: int) -> np.ndarray:
@@ -149,9 +164,9 @@ def excitation_bandwidth(x: np.ndarray, dt: float, *, noise_std: Any = None,
         arithmetic allows: the same numbers)."""
         xk = cols[k]
         xd = np.linspace(xk[0], xk[-1], T)
-        np.subtract(xk, xd, out=xd)   # remove the trend: no step at the ends
+        np.subtract(xk, xd, out=xd)  # remove the trend: no step at the ends
         drop(xk)
-        mean = np.cumsum(xd)[-1] / T   # summed in order, as the mean over all columns was
+        mean = np.cumsum(xd)[-1] / T  # summed in order, as the mean over all columns was
         xd -= mean
         xd *= w
         p = np.abs(np.fft.rfft(xd))
@@ -167,17 +182,17 @@ def excitation_bandwidth(x: np.ndarray, dt: float, *, noise_std: Any = None,
     from scipy.ndimage import percentile_filter
 
     best = 0.0
-    if not np.any(hi):   # no high band to take the sensor level from
+    if not np.any(hi):  # no high band to take the sensor level from
         return best
     for k in range(K):
         p = power(k)
         p[0] = 0.0
         if p.max() <= 0:
             continue
-        level = float(np.median(p[hi]))            # white level per bin
+        level = float(np.median(p[hi]))  # white level per bin
         # total noise power in the one-sided periodogram: σ² Σw² per bin over nb bins
         noise = max(level, float(sd[k]) ** 2 * float(w @ w)) * nb
-        tail = np.cumsum(p[::-1])[::-1]             # power at and above each frequency
+        tail = np.cumsum(p[::-1])[::-1]  # power at and above each frequency
         band = np.flatnonzero(tail >= snr * noise)
         if band.size == 0:
             continue
@@ -186,9 +201,8 @@ def excitation_bandwidth(x: np.ndarray, dt: float, *, noise_std: Any = None,
             continue
         # the local background (leakage, coloured noise): a low running quantile in log power
         m = min(p.size, top + 1 + width)
-        bg = np.full(m, np.inf)                      # bin 0 (the mean) is no signal
-        bg[1:] = np.exp(percentile_filter(np.log(p[1:m] + tiny), 20, size=width,
-                                          mode="nearest"))
+        bg = np.full(m, np.inf)  # bin 0 (the mean) is no signal
+        bg[1:] = np.exp(percentile_filter(np.log(p[1:m] + tiny), 20, size=width, mode="nearest"))
         bg = bg[: top + 1]
         a = np.where(p[: top + 1] > contrast * bg, p[: top + 1] - bg, 0.0) * w4[: top + 1]
         c = np.cumsum(a)
@@ -200,9 +214,14 @@ def excitation_bandwidth(x: np.ndarray, dt: float, *, noise_std: Any = None,
     return best
 
 
-def default_cutoff(x: np.ndarray, dt: float, *, cutoff_factor: float = 4.0,
-                   minimum: float = 0.5, noise_std: Any = None
-                   ) -> tuple[float, dict[str, Any]]:
+def default_cutoff(
+    x: np.ndarray,
+    dt: float,
+    *,
+    cutoff_factor: float = 4.0,
+    minimum: float = 0.5,
+    noise_std: Any = None,
+) -> tuple[float, dict[str, Any]]:
     """The default low-pass cutoff: ``cutoff_factor`` times the excitation bandwidth
     (:func:`excitation_bandwidth`), at least ``minimum`` and at most 0.4 of the sample rate;
     10 Hz when nothing stands out of the sensor level.
@@ -216,10 +235,13 @@ def default_cutoff(x: np.ndarray, dt: float, *, cutoff_factor: float = 4.0,
     fb = excitation_bandwidth(x, dt, noise_std=noise_std)
     fc = cutoff_factor * fb if fb > 0 else 10.0
     fc = float(min(max(fc, minimum), 0.4 * fs))
-    return fc, {"chosen": "from the data", "excitation_bandwidth_hz": fb,
-                "cutoff_factor": cutoff_factor,
-                "rule": f"{cutoff_factor:g} x the frequency below which 99 % of the angles' "
-                        "acceleration energy lies, in the band that stands out of the angle noise"}
+    return fc, {
+        "chosen": "from the data",
+        "excitation_bandwidth_hz": fb,
+        "cutoff_factor": cutoff_factor,
+        "rule": f"{cutoff_factor:g} x the frequency below which 99 % of the angles' "
+        "acceleration energy lies, in the band that stands out of the angle noise",
+    }
 
 
 def butter_sos(cutoff_hz: float, dt: float, order: int = 4) -> np.ndarray:
@@ -228,8 +250,10 @@ def butter_sos(cutoff_hz: float, dt: float, order: int = 4) -> np.ndarray:
 
     fs = 1.0 / dt
     if not 0 < cutoff_hz < fs / 2:
-        raise ValueError(f"cutoff_hz must be in (0, {fs / 2:.6g}) Hz (Nyquist at dt = {dt:.6g} "
-                         f"s), got {cutoff_hz!r}")
+        raise ValueError(
+            f"cutoff_hz must be in (0, {fs / 2:.6g}) Hz (Nyquist at dt = {dt:.6g} "
+            f"s), got {cutoff_hz!r}"
+        )
     return butter(int(order), cutoff_hz, btype="low", fs=fs, output="sos")
 
 
@@ -261,10 +285,15 @@ def settling_length(sos: np.ndarray, dt: float, *, tol: float = 1e-3) -> float:
 # --------------------------------------------------------------------------------------------
 
 
-def smooth_derivatives(phi: np.ndarray, dt: float, *, method: str = "butterworth",
-                       cutoff_hz: float, options: dict[str, Any] | None = None,
-                       angles: bool = True
-                       ) -> tuple[np.ndarray | None, np.ndarray, np.ndarray, dict[str, Any]]:
+def smooth_derivatives(
+    phi: np.ndarray,
+    dt: float,
+    *,
+    method: str = "butterworth",
+    cutoff_hz: float,
+    options: dict[str, Any] | None = None,
+    angles: bool = True,
+) -> tuple[np.ndarray | None, np.ndarray, np.ndarray, dict[str, Any]]:
     """Smoothed angles, velocities and accelerations of (T, m) angles.
 
     Parameters
@@ -306,10 +335,16 @@ def smooth_derivatives(phi: np.ndarray, dt: float, *, method: str = "butterworth
             dq[:, k] = d
             ddq[:, k] = np.gradient(d, dt, edge_order=2)
             del f, d
-        rec = {"method": "butterworth", "cutoff_hz": float(cutoff_hz),
-               "order": int(opt.get("order", 4)), "zero_phase": True, "padtype": "odd",
-               "padlen": pl, "differentiation": "central differences (np.gradient)",
-               "implementation": "scipy.signal.butter(output='sos') + sosfiltfilt on q"}
+        rec = {
+            "method": "butterworth",
+            "cutoff_hz": float(cutoff_hz),
+            "order": int(opt.get("order", 4)),
+            "zero_phase": True,
+            "padtype": "odd",
+            "padlen": pl,
+            "differentiation": "central differences (np.gradient)",
+            "implementation": "scipy.signal.butter(output='sos') + sosfiltfilt on q",
+        }
         return qf, dq, ddq, rec
     if method == "savgol":
         from scipy.signal import savgol_filter
@@ -318,17 +353,28 @@ def smooth_derivatives(phi: np.ndarray, dt: float, *, method: str = "butterworth
         w = int(opt.get("window", round(1.0 / (dt * cutoff_hz))))
         w = max(w + (w % 2 == 0), po + 2 + (po % 2 == 1))
         kw = {"window_length": w, "polyorder": po, "delta": dt, "axis": 0, "mode": "interp"}
-        rec = {"method": "savgol", "window": w, "polyorder": po, "cutoff_hz": float(cutoff_hz),
-               "implementation": "scipy.signal.savgol_filter(deriv=0, 1, 2)"}
-        return (savgol_filter(phi, deriv=0, **kw) if angles else None,
-                savgol_filter(phi, deriv=1, **kw), savgol_filter(phi, deriv=2, **kw), rec)
+        rec = {
+            "method": "savgol",
+            "window": w,
+            "polyorder": po,
+            "cutoff_hz": float(cutoff_hz),
+            "implementation": "scipy.signal.savgol_filter(deriv=0, 1, 2)",
+        }
+        return (
+            savgol_filter(phi, deriv=0, **kw) if angles else None,
+            savgol_filter(phi, deriv=1, **kw),
+            savgol_filter(phi, deriv=2, **kw),
+            rec,
+        )
     if method.startswith("derivative:"):
         import derivative
 
         kind = method.split(":", 1)[1]
         if kind not in derivative.methods:
-            raise ValueError(f"smoother {method!r}: the derivative package has no kind "
-                             f"{kind!r}; kinds are {sorted(derivative.methods)}")
+            raise ValueError(
+                f"smoother {method!r}: the derivative package has no kind "
+                f"{kind!r}; kinds are {sorted(derivative.methods)}"
+            )
         if kind == "savitzky_golay" and not opt:
             opt = {"left": 0.5 / cutoff_hz, "right": 0.5 / cutoff_hz, "order": 3}
         elif kind == "kalman" and not opt:
@@ -337,18 +383,30 @@ def smooth_derivatives(phi: np.ndarray, dt: float, *, method: str = "butterworth
         qf = derivative.smooth_x(phi, t, kind=kind, axis=0, **opt) if angles else None
         dq = derivative.dxdt(phi, t, kind=kind, axis=0, **opt)
         ddq = derivative.dxdt(dq, t, kind=kind, axis=0, **opt)
-        rec = {"method": method, "options": {k: (v if isinstance(v, (int, float, str))
-                                                 else repr(v)) for k, v in opt.items()},
-               "cutoff_hz": float(cutoff_hz),
-               "implementation": f"derivative.dxdt(kind={kind!r}) twice"}
+        rec = {
+            "method": method,
+            "options": {
+                k: (v if isinstance(v, (int, float, str)) else repr(v)) for k, v in opt.items()
+            },
+            "cutoff_hz": float(cutoff_hz),
+            "implementation": f"derivative.dxdt(kind={kind!r}) twice",
+        }
         return (None if qf is None else np.asarray(qf)), np.asarray(dq), np.asarray(ddq), rec
-    raise ValueError(f"smoother must be one of {list(SMOOTHERS)} or 'derivative:<kind>', "
-                     f"got {method!r}")
+    raise ValueError(
+        f"smoother must be one of {list(SMOOTHERS)} or 'derivative:<kind>', got {method!r}"
+    )
 
 
-def _noise_paths(dt: float, *, method: str, cutoff_hz: float, torque_sos: np.ndarray | None,
-                 torque_padlen: int, options: dict[str, Any] | None, length: int
-                 ) -> tuple[list[np.ndarray], bool]:
+def _noise_paths(
+    dt: float,
+    *,
+    method: str,
+    cutoff_hz: float,
+    torque_sos: np.ndarray | None,
+    torque_padlen: int,
+    options: dict[str, Any] | None,
+    length: int,
+) -> tuple[list[np.ndarray], bool]:
     """White angle noise of unit std through each path to the residual: the angle itself, the
     smoother's first and second derivatives, each then through the torque filter (the angles
     are not smoothed: only the torque filter acts on them). For a linear smoother the input
@@ -362,22 +420,29 @@ def _noise_paths(dt: float, *, method: str, cutoff_hz: float, torque_sos: np.nda
         x[L // 2] = 1.0
     else:
         x = np.random.default_rng(0).normal(size=(L, 1))
-    _, b, c, _ = smooth_derivatives(x, dt, method=method, cutoff_hz=cutoff_hz, options=options,
-                                    angles=False)
+    _, b, c, _ = smooth_derivatives(
+        x, dt, method=method, cutoff_hz=cutoff_hz, options=options, angles=False
+    )
     out = []
     for y in (x, b, c):
         if torque_sos is not None:
             from scipy.signal import sosfiltfilt
 
-            y = sosfiltfilt(torque_sos, y, axis=0, padtype="odd",
-                            padlen=min(torque_padlen, L - 1))
+            y = sosfiltfilt(torque_sos, y, axis=0, padtype="odd", padlen=min(torque_padlen, L - 1))
         out.append(np.asarray(y)[:, 0])
     return out, linear
 
 
-def noise_gains(dt: float, *, method: str, cutoff_hz: float, torque_sos: np.ndarray | None,
-                torque_padlen: int, options: dict[str, Any] | None = None,
-                length: int = 4001) -> np.ndarray:
+def noise_gains(
+    dt: float,
+    *,
+    method: str,
+    cutoff_hz: float,
+    torque_sos: np.ndarray | None,
+    torque_padlen: int,
+    options: dict[str, Any] | None = None,
+    length: int = 4001,
+) -> np.ndarray:
     """Std of the (φ, dφ, ddφ) errors, filtered like the torques, for white angle noise of
     unit std per sample: (3,) [1, 1/s, 1/s²].
 
@@ -387,8 +452,15 @@ def noise_gains(dt: float, *, method: str, cutoff_hz: float, torque_sos: np.ndar
     Exact for the linear smoothers (the impulse response's norm), empirical (a white-noise
     realisation) for the others.
     """
-    ys, linear = _noise_paths(dt, method=method, cutoff_hz=cutoff_hz, torque_sos=torque_sos,
-                              torque_padlen=torque_padlen, options=options, length=length)
+    ys, linear = _noise_paths(
+        dt,
+        method=method,
+        cutoff_hz=cutoff_hz,
+        torque_sos=torque_sos,
+        torque_padlen=torque_padlen,
+        options=options,
+        length=length,
+    )
     if linear:
         return np.array([float(np.sqrt(np.sum(y**2))) for y in ys])
     L = int(length)
@@ -396,9 +468,16 @@ def noise_gains(dt: float, *, method: str, cutoff_hz: float, torque_sos: np.ndar
     return np.array([float(np.std(y[s])) for y in ys])
 
 
-def noise_autocorrelations(dt: float, *, method: str, cutoff_hz: float,
-                           torque_sos: np.ndarray | None, lag: int, max_lag: int,
-                           options: dict[str, Any] | None = None) -> np.ndarray:
+def noise_autocorrelations(
+    dt: float,
+    *,
+    method: str,
+    cutoff_hz: float,
+    torque_sos: np.ndarray | None,
+    lag: int,
+    max_lag: int,
+    options: dict[str, Any] | None = None,
+) -> np.ndarray:
     """Autocorrelation of white noise through each path to the residual, at lags ``k·lag``
     samples (k = 0..``max_lag``): (3, max_lag + 1).
 
@@ -422,12 +501,19 @@ def noise_autocorrelations(dt: float, *, method: str, cutoff_hz: float,
     linear = method in ("butterworth", "savgol")
     n = L if linear else 4 * L
     pad = 3 * (2 * len(torque_sos) + 1) if torque_sos is not None else 0
-    ys, _ = _noise_paths(dt, method=method, cutoff_hz=cutoff_hz, torque_sos=torque_sos,
-                         torque_padlen=pad, options=options, length=n)
+    ys, _ = _noise_paths(
+        dt,
+        method=method,
+        cutoff_hz=cutoff_hz,
+        torque_sos=torque_sos,
+        torque_padlen=pad,
+        options=options,
+        length=n,
+    )
     out = np.zeros((3, max_lag + 1))
     for row, y in enumerate(ys):
         if not linear:
-            y = y[y.size // 8: y.size - y.size // 8] - np.mean(y)
+            y = y[y.size // 8 : y.size - y.size // 8] - np.mean(y)
         d = float(y @ y)
         if d == 0:
             out[row, 0] = 1.0
@@ -443,14 +529,26 @@ def noise_autocorrelations(dt: float, *, method: str, cutoff_hz: float,
 # --------------------------------------------------------------------------------------------
 
 
-def estimate_states(q_cols: Any, theta_meas: Any, robot: PFVARobot, dt: float, *,
-                    angle_scale: np.ndarray, angle_offset: np.ndarray,
-                    cutoff_hz: float | None = None, method: str = "butterworth",
-                    options: dict[str, Any] | None = None, fuse: bool = True,
-                    filter_torque: bool = True, q_raw: Any = None,
-                    theta_raw: Any = None, t_raw: np.ndarray | None = None,
-                    overwrite_input: bool = False, scratch: Any = None,
-                    used: Any = None) -> StateEstimate:
+def estimate_states(
+    q_cols: Any,
+    theta_meas: Any,
+    robot: PFVARobot,
+    dt: float,
+    *,
+    angle_scale: np.ndarray,
+    angle_offset: np.ndarray,
+    cutoff_hz: float | None = None,
+    method: str = "butterworth",
+    options: dict[str, Any] | None = None,
+    fuse: bool = True,
+    filter_torque: bool = True,
+    q_raw: Any = None,
+    theta_raw: Any = None,
+    t_raw: np.ndarray | None = None,
+    overwrite_input: bool = False,
+    scratch: Any = None,
+    used: Any = None,
+) -> StateEstimate:
     """Input angles and derivatives from the input encoders and, where present, the output
     encoders.
 
@@ -509,12 +607,17 @@ def estimate_states(q_cols: Any, theta_meas: Any, robot: PFVARobot, dt: float, *
 
     qc = columns(q_cols)
     m = len(qc)
-    T = int(np.shape(q_cols)[0]) if isinstance(q_cols, np.ndarray) else \
-        int(np.shape(qc[0])[0]) if qc else 0
+    T = (
+        int(np.shape(q_cols)[0])
+        if isinstance(q_cols, np.ndarray)
+        else int(np.shape(qc[0])[0])
+        if qc
+        else 0
+    )
     qr = qc if q_raw is None else columns(q_raw)
     th = columns(theta_meas)
     thr = th if theta_raw is None else columns(theta_raw)
-    tr_ = None if q_raw is None else t_raw   # the raw samples' times (irregular runs)
+    tr_ = None if q_raw is None else t_raw  # the raw samples' times (irregular runs)
     res_in = []
     for k in range(m):
         res_in.append(encoder_resolution(qr[k], tr_))
@@ -524,32 +627,41 @@ def estimate_states(q_cols: Any, theta_meas: Any, robot: PFVARobot, dt: float, *
     res_out: list[dict[str, Any] | None] = []
     for i in range(n):
         c = thr[i]
-        res_out.append(encoder_resolution(c, tr_) if c is not None and np.all(np.isfinite(c))
-                       else None)
+        res_out.append(
+            encoder_resolution(c, tr_) if c is not None and np.all(np.isfinite(c)) else None
+        )
         drop(c)
     sig_out = np.array([r["std"] if r else np.nan for r in res_out])
     # φ = (q − offset) · scale, column by column (into q itself when it may be overwritten)
-    own = overwrite_input and isinstance(q_cols, np.ndarray) and q_cols.dtype == np.float64 \
-        and q_cols.flags.writeable and scratch is None
+    own = (
+        overwrite_input
+        and isinstance(q_cols, np.ndarray)
+        and q_cols.dtype == np.float64
+        and q_cols.flags.writeable
+        and scratch is None
+    )
     phi = Columns(T, m, scratch, "phi", into=q_cols if own else None)
     for k in range(m):
         x = np.subtract(qc[k], angle_offset[k])
         x *= angle_scale[k]
-        drop(qc[k])    # a mapped column's pages, once read
-        qc[k] = None   # (a view of q_cols stays valid: φ_k is written over it)
+        drop(qc[k])  # a mapped column's pages, once read
+        qc[k] = None  # (a view of q_cols stays valid: φ_k is written over it)
         phi[k] = x
         del x
         if used is not None:
             used(k)
     rec: dict[str, Any] = {
         # one naming of inputs: ``J.joint`` for a single-input joint (never ``J.motor``)
-        "input_encoders": {(name[: -len(".motor")] + ".joint" if name.endswith(".motor")
-                            else name): r
-                           for name, r in zip(robot.transmission.input_names, res_in)},
-        "output_encoders": {j: r for j, r in zip(robot.transmission.joint_names, res_out)
-                            if r is not None}}
+        "input_encoders": {
+            (name[: -len(".motor")] + ".joint" if name.endswith(".motor") else name): r
+            for name, r in zip(robot.transmission.input_names, res_in)
+        },
+        "output_encoders": {
+            j: r for j, r in zip(robot.transmission.joint_names, res_out) if r is not None
+        },
+    }
     if fuse and np.any(np.isfinite(sig_out)):
-        _, cov, frec = fuse_output_encoders(phi, th, robot, sig_in, sig_out)   # in place
+        _, cov, frec = fuse_output_encoders(phi, th, robot, sig_in, sig_out)  # in place
         rec["fusion"] = frec
     else:
         cov = np.diag(sig_in**2)
@@ -564,26 +676,37 @@ def estimate_states(q_cols: Any, theta_meas: Any, robot: PFVARobot, dt: float, *
     settle = settling_length(sos, dt)
     dph, ddph = Columns(T, m, scratch, "dphi"), Columns(T, m, scratch, "ddphi")
     srec: dict[str, Any] = {}
-    for k in range(m):   # column by column (the smoothers treat columns alike)
-        _, d, dd, srec = smooth_derivatives(phis[k][:, None], dt, method=method,
-                                            cutoff_hz=cutoff_hz, options=options,
-                                            angles=False)
+    for k in range(m):  # column by column (the smoothers treat columns alike)
+        _, d, dd, srec = smooth_derivatives(
+            phis[k][:, None], dt, method=method, cutoff_hz=cutoff_hz, options=options, angles=False
+        )
         drop(phis[k])
         dph[k], ddph[k] = d[:, 0], dd[:, 0]
         del d, dd
     if m == 0:
-        srec = smooth_derivatives(np.zeros((T, 0)), dt, method=method, cutoff_hz=cutoff_hz,
-                                  options=options, angles=False)[3]
+        srec = smooth_derivatives(
+            np.zeros((T, 0)), dt, method=method, cutoff_hz=cutoff_hz, options=options, angles=False
+        )[3]
     del phis
-    gains = noise_gains(dt, method=method, cutoff_hz=cutoff_hz,
-                        torque_sos=sos if filter_torque else None,
-                        torque_padlen=padlen_for(cutoff_hz, dt, T), options=options)
-    raw_g = noise_gains(dt, method=method, cutoff_hz=cutoff_hz, torque_sos=None,
-                        torque_padlen=0, options=options)
+    gains = noise_gains(
+        dt,
+        method=method,
+        cutoff_hz=cutoff_hz,
+        torque_sos=sos if filter_torque else None,
+        torque_padlen=padlen_for(cutoff_hz, dt, T),
+        options=options,
+    )
+    raw_g = noise_gains(
+        dt, method=method, cutoff_hz=cutoff_hz, torque_sos=None, torque_padlen=0, options=options
+    )
     rec["velocity_std"] = (np.sqrt(np.diag(cov)) * raw_g[1]).tolist()
-    rec.update(cutoff=dict(crec, cutoff_hz=cutoff_hz), smoother=srec,
-               settling_s=settle, noise_gains={"angle": gains[0], "velocity": gains[1],
-                                               "acceleration": gains[2]})
+    rec.update(
+        cutoff=dict(crec, cutoff_hz=cutoff_hz),
+        smoother=srec,
+        settling_s=settle,
+        noise_gains={"angle": gains[0], "velocity": gains[1], "acceleration": gains[2]},
+    )
     # angles stay unsmoothed (fused where possible): the torque filter smooths predictions
-    return StateEstimate(phi.array(), dph.array(), ddph.array(), cov, gains, cutoff_hz, settle,
-                         sos, rec)
+    return StateEstimate(
+        phi.array(), dph.array(), ddph.array(), cov, gains, cutoff_hz, settle, sos, rec
+    )

@@ -71,20 +71,21 @@ def noise_floor(run: PreparedRun, robot: PFVARobot, *, points: int = 24) -> dict
     """
     nz = run.meta.get("noise")
     if not nz:
-        raise ValueError("noise_floor: the run has no meta['noise'] record; prepare it with "
-                         "pfva_dyn.diagnose.prepare")
+        raise ValueError(
+            "noise_floor: the run has no meta['noise'] record; prepare it with "
+            "pfva_dyn.diagnose.prepare"
+        )
     sp = run.meta.get("split") or {}
     vz = sp.get("validation_noise")
     fits = [r for r in sp.get("runs") or [] if r.get("role") == "fit" and r.get("noise")]
-    if len(fits) > 1:   # several runs fitted together: each its own floor, then pooled
+    if len(fits) > 1:  # several runs fitted together: each its own floor, then pooled
         fi = np.asarray(run.fit_index)
         per = []
         for r in fits:
             s0, s1 = r["segment"]
-            per.append((s0, s1, _floor(run, robot, r["noise"],
-                                       fi[(fi >= s0) & (fi < s1)], points)))
+            per.append((s0, s1, _floor(run, robot, r["noise"], fi[(fi >= s0) & (fi < s1)], points)))
         out = _pooled(per, [np.count_nonzero((fi >= s0) & (fi < s1)) for s0, s1, _ in per])
-    elif not vz:   # one run: one floor
+    elif not vz:  # one run: one floor
         return _floor(run, robot, nz, run.fit_index, points)
     else:
         out = _floor(run, robot, nz, run.fit_index[run.train], points)
@@ -92,8 +93,10 @@ def noise_floor(run: PreparedRun, robot: PFVARobot, *, points: int = 24) -> dict
         return out
     # a separate validation run has its own filter and encoders: its own floor
     out["held_out"] = _floor(run, robot, vz, run.fit_index[run.held], points)
-    out["note"] = ("channels/values: the identification run (training part); held_out: the "
-                   "validation run, estimated and filtered on its own")
+    out["note"] = (
+        "channels/values: the identification run (training part); held_out: the "
+        "validation run, estimated and filtered on its own"
+    )
     return out
 
 
@@ -110,8 +113,9 @@ def rows_floor(nf: dict[str, Any], run: PreparedRun) -> np.ndarray:
     return fl
 
 
-def own_floor(run: PreparedRun, robot: PFVARobot, *, points: int = 24
-              ) -> tuple[str, int, int, dict[str, Any]]:
+def own_floor(
+    run: PreparedRun, robot: PFVARobot, *, points: int = 24
+) -> tuple[str, int, int, dict[str, Any]]:
     """One run's own floor (:func:`noise_floor` of it alone; ``meta["split"]["role"]``
     ``"fit"`` or ``"validation"``) with its role and sizes: (role, fitting-grid samples, grid
     samples, floor), what :func:`pool_floors` pools."""
@@ -124,13 +128,20 @@ def pool_floors(recs: list[tuple[str, int, int, dict[str, Any]]]) -> dict[str, A
     """The floor of several runs from each one's (:func:`own_floor`, in run order), pooled as
     :func:`noise_floor` pools several runs (the validation runs pooled into ``held_out``)."""
     offs = np.cumsum([0] + [r[2] for r in recs])
-    fits = [(int(offs[i]), int(offs[i + 1]), f, n)
-            for i, (rl, n, _, f) in enumerate(recs) if rl == "fit"]
-    vals = [(int(offs[i]), int(offs[i + 1]), f, n)
-            for i, (rl, n, _, f) in enumerate(recs) if rl != "fit"]
+    fits = [
+        (int(offs[i]), int(offs[i + 1]), f, n)
+        for i, (rl, n, _, f) in enumerate(recs)
+        if rl == "fit"
+    ]
+    vals = [
+        (int(offs[i]), int(offs[i + 1]), f, n)
+        for i, (rl, n, _, f) in enumerate(recs)
+        if rl != "fit"
+    ]
     if not fits:
-        raise ValueError("pool_floors: no fitted run among the runs (every run is a "
-                         "validation run)")
+        raise ValueError(
+            "pool_floors: no fitted run among the runs (every run is a validation run)"
+        )
 
     def pool(per: list[Any]) -> dict[str, Any]:
         if len(per) == 1:
@@ -140,13 +151,14 @@ def pool_floors(recs: list[tuple[str, int, int, dict[str, Any]]]) -> dict[str, A
     out = pool(fits)
     if vals:
         out["held_out"] = pool(vals)
-        out["note"] = ("channels/values: the identification runs; held_out: the validation "
-                       "runs, each estimated and filtered on its own")
+        out["note"] = (
+            "channels/values: the identification runs; held_out: the validation "
+            "runs, each estimated and filtered on its own"
+        )
     return out
 
 
-def run_rows_floor(pooled: dict[str, Any], own: tuple[str, int, int, dict[str, Any]]
-                   ) -> np.ndarray:
+def run_rows_floor(pooled: dict[str, Any], own: tuple[str, int, int, dict[str, Any]]) -> np.ndarray:
     """(N, m_c) floor of one run's fitting-grid rows (``own``: its :func:`own_floor`) given
     the pooled floor (:func:`pool_floors`): its own for a fitted run, the validation runs'
     pooled one for a validation run."""
@@ -166,26 +178,44 @@ def _pooled(per: list[tuple[int, int, dict[str, Any]]], counts: Any) -> dict[str
     wts = n / max(n.sum(), 1.0)
 
     def pool(name: str) -> np.ndarray:
-        v = np.array([[f[name][c] for c in f["channels"]] if isinstance(f[name], dict)
-                      else f[name] for _, _, f in per], float)
+        v = np.array(
+            [
+                [f[name][c] for c in f["channels"]] if isinstance(f[name], dict) else f[name]
+                for _, _, f in per
+            ],
+            float,
+        )
         return np.sqrt(wts @ v**2)
 
     first = per[0][2]
     ch = list(first["channels"])
     tot = pool("values")
     acf = np.einsum("r,rcl->cl", wts, np.array([f["acf"] for _, _, f in per]))
-    out = dict(first, values=tot, channels=dict(zip(ch, tot.tolist())),
-               sensor=dict(zip(ch, pool("sensor").tolist())),
-               states=dict(zip(ch, pool("states").tolist())),
-               total=float(np.sqrt(np.mean(tot**2))), acf=acf,
-               method=first["method"] + "; each run its own, pooled over their samples")
-    out["runs"] = [{"segment": [int(s0), int(s1)], "channels": f["channels"],
-                    "total": f["total"], "values": f["values"]} for s0, s1, f in per]
+    out = dict(
+        first,
+        values=tot,
+        channels=dict(zip(ch, tot.tolist())),
+        sensor=dict(zip(ch, pool("sensor").tolist())),
+        states=dict(zip(ch, pool("states").tolist())),
+        total=float(np.sqrt(np.mean(tot**2))),
+        acf=acf,
+        method=first["method"] + "; each run its own, pooled over their samples",
+    )
+    out["runs"] = [
+        {
+            "segment": [int(s0), int(s1)],
+            "channels": f["channels"],
+            "total": f["total"],
+            "values": f["values"],
+        }
+        for s0, s1, f in per
+    ]
     return out
 
 
-def _floor(run: PreparedRun, robot: PFVARobot, nz: dict[str, Any], rows: np.ndarray,
-           points: int) -> dict[str, Any]:
+def _floor(
+    run: PreparedRun, robot: PFVARobot, nz: dict[str, Any], rows: np.ndarray, points: int
+) -> dict[str, Any]:
     """The floor of one segment (its noise record ``nz``, its fitting-grid samples ``rows``)."""
     ch = run.channels
     m = len(ch)
@@ -219,13 +249,18 @@ def _floor(run: PreparedRun, robot: PFVARobot, nz: dict[str, Any], rows: np.ndar
     tot = np.sqrt(sensor**2 + state**2)
     tot = np.where(tot > 0, tot, np.finfo(float).tiny)
     acf = _null_acf(run, rows, np.column_stack([sensor**2, var_v, var_state]))
-    return {"channels": dict(zip(ch, tot.tolist())), "sensor": dict(zip(ch, sensor.tolist())),
-            "states": dict(zip(ch, state.tolist())),
-            "total": float(np.sqrt(np.mean(tot**2))), "values": tot,
-            "acf": acf, "acf_lags_s": _whiteness_dt(run, rows),
-            "method": "sensor: MAD of second differences of the raw torques x the torque "
-                      "filter's gain; states: encoder resolution (after fusion) through the "
-                      "smoother's derivatives and the model's input inertia and damping"}
+    return {
+        "channels": dict(zip(ch, tot.tolist())),
+        "sensor": dict(zip(ch, sensor.tolist())),
+        "states": dict(zip(ch, state.tolist())),
+        "total": float(np.sqrt(np.mean(tot**2))),
+        "values": tot,
+        "acf": acf,
+        "acf_lags_s": _whiteness_dt(run, rows),
+        "method": "sensor: MAD of second differences of the raw torques x the torque "
+        "filter's gain; states: encoder resolution (after fusion) through the "
+        "smoother's derivatives and the model's input inertia and damping",
+    }
 
 
 def _lag_samples(run: PreparedRun, rows: np.ndarray) -> int:
@@ -238,8 +273,9 @@ def _whiteness_dt(run: PreparedRun, rows: np.ndarray) -> float:
     return float(_lag_samples(run, rows) * run.dt) if run.t.size > 1 else 0.0
 
 
-def _null_acf(run: PreparedRun, rows: np.ndarray, shares: np.ndarray, max_lag: int = 25
-              ) -> np.ndarray:
+def _null_acf(
+    run: PreparedRun, rows: np.ndarray, shares: np.ndarray, max_lag: int = 25
+) -> np.ndarray:
     """Autocorrelation on the whiteness grid of a residual that is the floor's noise alone,
     (m_c, max_lag + 1): each path's (:func:`~.estimation.noise_autocorrelations`) weighted by
     its variance share ``shares`` (m_c, 3): sensor, velocity and acceleration noise."""
@@ -259,16 +295,28 @@ def _null_acf(run: PreparedRun, rows: np.ndarray, shares: np.ndarray, max_lag: i
         opts = {"window": int(sm["window"]), "polyorder": int(sm["polyorder"])}
     else:
         opts = sm.get("options")
-    paths = noise_autocorrelations(run.dt, method=method, cutoff_hz=float(cutoff),
-                                   torque_sos=run.sos, lag=_lag_samples(run, rows),
-                                   max_lag=max_lag, options=opts)
+    paths = noise_autocorrelations(
+        run.dt,
+        method=method,
+        cutoff_hz=float(cutoff),
+        torque_sos=run.sos,
+        lag=_lag_samples(run, rows),
+        max_lag=max_lag,
+        options=opts,
+    )
     tot = shares.sum(axis=1, keepdims=True)
     w = np.where(tot > 0, shares / np.where(tot > 0, tot, 1.0), [1.0, 0.0, 0.0])
     return w @ paths
 
 
-def bias(r: np.ndarray | None, floor: np.ndarray, n_eff: float, *, z: float = 4.0,
-         mean: np.ndarray | None = None) -> dict[str, Any]:
+def bias(
+    r: np.ndarray | None,
+    floor: np.ndarray,
+    n_eff: float,
+    *,
+    z: float = 4.0,
+    mean: np.ndarray | None = None,
+) -> dict[str, Any]:
     """Mean offset per channel against its standard error ``floor / √n_eff``.
 
     Parameters
@@ -296,8 +344,15 @@ def bias(r: np.ndarray | None, floor: np.ndarray, n_eff: float, *, z: float = 4.
     return {"mean": mu, "z": zz, "biased": np.abs(zz) > z}
 
 
-def verdict(rms: np.ndarray, floor: np.ndarray, white: dict[str, bool], biased: np.ndarray,
-            channels: tuple[str, ...], *, tolerance: float = 1.2) -> dict[str, Any]:
+def verdict(
+    rms: np.ndarray,
+    floor: np.ndarray,
+    white: dict[str, bool],
+    biased: np.ndarray,
+    channels: tuple[str, ...],
+    *,
+    tolerance: float = 1.2,
+) -> dict[str, Any]:
     """Is anything systematic left? At the floor (RMS ≤ ``tolerance`` x floor), white and
     unbiased on every channel.
 
@@ -316,6 +371,7 @@ def verdict(rms: np.ndarray, floor: np.ndarray, white: dict[str, bool], biased: 
     if done:
         text = "nothing systematic is left"
     else:
+
         def listing(names: list[str], fmt: Any = str) -> str:
             shown = ", ".join(fmt(c) for c in names[:4])
             return shown + (f" and {len(names) - 4} more" if len(names) > 4 else "")
@@ -323,12 +379,21 @@ def verdict(rms: np.ndarray, floor: np.ndarray, white: dict[str, bool], biased: 
         parts = []
         if above:
             worst = sorted(above, key=lambda c: -ratio[channels.index(c)])
-            parts.append("above the noise floor on " + listing(
-                worst, lambda c: f"{c} ({ratio[channels.index(c)]:.2g}x)"))
+            parts.append(
+                "above the noise floor on "
+                + listing(worst, lambda c: f"{c} ({ratio[channels.index(c)]:.2g}x)")
+            )
         if nw:
             parts.append("not white on " + listing(nw))
         if bi:
             parts.append("biased on " + listing(bi))
         text = "something systematic is left: " + "; ".join(parts)
-    return {"done": done, "text": text, "ratio": dict(zip(channels, ratio.tolist())),
-            "above_floor": above, "not_white": nw, "biased": bi, "tolerance": tolerance}
+    return {
+        "done": done,
+        "text": text,
+        "ratio": dict(zip(channels, ratio.tolist())),
+        "above_floor": above,
+        "not_white": nw,
+        "biased": bi,
+        "tolerance": tolerance,
+    }

@@ -69,12 +69,25 @@ from .run import PreparedRun
 PART_ARRAYS = ("phi", "dphi", "ddphi", "tau", "theta")
 
 
-def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
-                 cutoff_hz: float | None, method: str, filter_torque: bool,
-                 fit_dt: float | None, edge: float | None, overwrite_derivatives: bool,
-                 degrees_ok: bool = False, max_gap: float | None = None, fuse: bool = True,
-                 smoother_options: dict[str, Any] | None = None, spill: Any = None,
-                 scratch: Any = None, own: bool = False) -> dict[str, Any]:
+def _prepare_one(
+    m: _meas.Measurement,
+    robot: PFVARobot,
+    cm: ChannelMap,
+    *,
+    cutoff_hz: float | None,
+    method: str,
+    filter_torque: bool,
+    fit_dt: float | None,
+    edge: float | None,
+    overwrite_derivatives: bool,
+    degrees_ok: bool = False,
+    max_gap: float | None = None,
+    fuse: bool = True,
+    smoother_options: dict[str, Any] | None = None,
+    spill: Any = None,
+    scratch: Any = None,
+    own: bool = False,
+) -> dict[str, Any]:
     """One run on its own uniform grid, its states estimated and filtered on its own; its
     full-rate arrays in a scratch folder's files as they are made when ``spill`` asks for it
     (:func:`spilled`). ``own``: ``m`` is this call's alone, and its columns are dropped as
@@ -82,53 +95,64 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
     _meas.check_length(m, 3, "a velocity and an acceleration")
     need_q = cm.columns("q")
     tr = robot.transmission
-    if not degrees_ok:   # motor-side degrees: compare G φ with the output encoder J.q
+    if not degrees_ok:  # motor-side degrees: compare G φ with the output encoder J.q
         for i, j in enumerate(tr.joint_names):
             cols = [f"{j}.va.q", f"{j}.fa.q"]
-            if not (isinstance(tr.specs[j], PFVA) and m.has(f"{j}.q")
-                    and all(m.has(c) for c in cols)):
+            if not (
+                isinstance(tr.specs[j], PFVA) and m.has(f"{j}.q") and all(m.has(c) for c in cols)
+            ):
                 continue
             ks = [cm.input_of(j, "va"), cm.input_of(j, "fa")]
             why = _meas.motor_side_degrees(
-                m.channel(f"{j}.q"), {c: (m.channel(c), tr.G[i, k]) for c, k in zip(cols, ks)})
-            for c in [f"{j}.q"] + cols:   # a column in a file: its pages, once read
+                m.channel(f"{j}.q"), {c: (m.channel(c), tr.G[i, k]) for c, k in zip(cols, ks)}
+            )
+            for c in [f"{j}.q"] + cols:  # a column in a file: its pages, once read
                 drop(m.channel(c))
             if why:
                 raise _meas.MeasurementError(
                     f"{why}; convert them (column map 'degrees') or pass --degrees-ok "
-                    "(degrees_ok=True)")
+                    "(degrees_ok=True)"
+                )
     missing_tau = [c for c in cm.channels if not m.has(c)]
     if missing_tau:
         # a joint is kinematic when none of its inputs logs a torque; one of two missing is
         # a broken PFVA log, not a kinematic joint
-        by_joint: dict[str, list[int]] = {}   # the channels of each joint
+        by_joint: dict[str, list[int]] = {}  # the channels of each joint
         for k, j in enumerate(cm.joints):
             by_joint.setdefault(j, []).append(k)
         lost = {j: [cm.channels[k] in missing_tau for k in ks] for j, ks in by_joint.items()}
-        have_q = sorted(j for j, ks in by_joint.items() if all(lost[j])
-                        and all(m.has(cm.prefixes[k] + ".q") for k in ks))
+        have_q = sorted(
+            j
+            for j, ks in by_joint.items()
+            if all(lost[j]) and all(m.has(cm.prefixes[k] + ".q") for k in ks)
+        )
         partial = sorted(j for j in by_joint if any(lost[j]) and not all(lost[j]))
         hint = ""
         if have_q:
-            hint += (f"; joints {have_q} have angles but no torque: pass kinematic={have_q} "
-                     "(pfva diagnose does so from the first run's columns: every run of a "
-                     "diagnosis must log the same columns)")
+            hint += (
+                f"; joints {have_q} have angles but no torque: pass kinematic={have_q} "
+                "(pfva diagnose does so from the first run's columns: every run of a "
+                "diagnosis must log the same columns)"
+            )
         if partial:
-            got = [c for j, c in zip(cm.joints, cm.channels) if j in partial
-                   and c not in missing_tau]
-            hint += (f"; joints {partial} log the torque of one input ({got}) but not of the "
-                     "other: a PFVA joint needs both input torques")
+            got = [
+                c for j, c in zip(cm.joints, cm.channels) if j in partial and c not in missing_tau
+            ]
+            hint += (
+                f"; joints {partial} log the torque of one input ({got}) but not of the "
+                "other: a PFVA joint needs both input torques"
+            )
         try:
             m.require(need_q + list(cm.channels))
-        except _meas.MissingChannelError as e:   # name every missing channel, then the hint
+        except _meas.MissingChannelError as e:  # name every missing channel, then the hint
             raise _meas.MissingChannelError(str(e) + hint) from None
     m.require(need_q + list(cm.channels))
     raw = m
-    tr_enc = [i for i, j in enumerate(tr.joint_names)
-              if isinstance(tr.specs[j], PFVA) and m.has(f"{j}.q")]
-    T0 = len(m)   # (about the resampled length)
-    room = spill_wanted(spill, 8 * T0 * (3 * len(need_q) + len(cm.channels) + len(tr_enc)),
-                        scratch)
+    tr_enc = [
+        i for i, j in enumerate(tr.joint_names) if isinstance(tr.specs[j], PFVA) and m.has(f"{j}.q")
+    ]
+    T0 = len(m)  # (about the resampled length)
+    room = spill_wanted(spill, 8 * T0 * (3 * len(need_q) + len(cm.channels) + len(tr_enc)), scratch)
     # spilled: every full-rate array is made column by column into the files of sc (the
     # raw columns as measured, a few columns at a time in memory)
     sc = None if room is None else Scratch(room)
@@ -141,7 +165,7 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
     from .estimation import estimate_states, padlen_for
     from .sensors import raw_noise_std
 
-    def encoders(x: _meas.Measurement) -> Any:   # (T, n) in memory; columns when spilled
+    def encoders(x: _meas.Measurement) -> Any:  # (T, n) in memory; columns when spilled
         if sc is None:
             return _output_encoders(x, robot)
         cols: list[Any] = [None] * robot.n
@@ -153,19 +177,30 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
     theta = encoders(m)
     raw_noise = raw_noise_std([raw.channel(c) for c in cm.channels])
     given = all(m.has(c[:-2] + ".dq") and m.has(c[:-2] + ".ddq") for c in need_q)
-    drop_raw = own or raw is not m   # the columns are ours (a resampled run is)
+    drop_raw = own or raw is not m  # the columns are ours (a resampled run is)
 
-    def used(k: int) -> None:   # the raw angle of input k is in φ now
+    def used(k: int) -> None:  # the raw angle of input k is in φ now
         if drop_raw:
             m.columns.pop(need_q[k], None)
 
-    est = estimate_states([m.channel(c) for c in need_q], theta, robot, m.dt,
-                          angle_scale=cm.angle_scale, angle_offset=cm.angle_offset,
-                          cutoff_hz=cutoff_hz, method=method,
-                          options=smoother_options, fuse=fuse, filter_torque=filter_torque,
-                          q_raw=None if raw is m else [raw.channel(c) for c in need_q],
-                          theta_raw=None if raw is m else encoders(raw),
-                          t_raw=None if sampling is None else raw.t, scratch=sc, used=used)
+    est = estimate_states(
+        [m.channel(c) for c in need_q],
+        theta,
+        robot,
+        m.dt,
+        angle_scale=cm.angle_scale,
+        angle_offset=cm.angle_offset,
+        cutoff_hz=cutoff_hz,
+        method=method,
+        options=smoother_options,
+        fuse=fuse,
+        filter_torque=filter_torque,
+        q_raw=None if raw is m else [raw.channel(c) for c in need_q],
+        theta_raw=None if raw is m else encoders(raw),
+        t_raw=None if sampling is None else raw.t,
+        scratch=sc,
+        used=used,
+    )
     cutoff_hz = est.cutoff_hz
     dt = m.dt
     T, n_in = est.phi.shape
@@ -176,16 +211,18 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
             dphi[k] = m.channel(c[:-2] + ".dq") * cm.angle_scale[k]
             ddphi[k] = m.channel(c[:-2] + ".ddq") * cm.angle_scale[k]
         dphi, ddphi = dphi.array(), ddphi.array()
-        est.record["smoother"] = {"method": "none (velocities and accelerations given in the "
-                                            "run)"}
-    est.phi = est.dphi = est.ddphi = None   # the record is kept, not the states
+        est.record["smoother"] = {"method": "none (velocities and accelerations given in the run)"}
+    est.phi = est.dphi = est.ddphi = None  # the record is kept, not the states
     sos = None
     padlen = 0
     meta = dict(m.meta)
     meta["state_estimation"] = est.record
-    meta["noise"] = {"tau_raw_std": dict(zip(cm.channels, raw_noise.tolist())),
-                     "method": "MAD of second differences of the raw torque samples / sqrt(6)",
-                     "angle_cov": est.angle_cov.tolist(), "gains": est.gains.tolist()}
+    meta["noise"] = {
+        "tau_raw_std": dict(zip(cm.channels, raw_noise.tolist())),
+        "method": "MAD of second differences of the raw torque samples / sqrt(6)",
+        "angle_cov": est.angle_cov.tolist(),
+        "gains": est.gains.tolist(),
+    }
     meta["derivative_filter"] = est.record["smoother"]
     taus = Columns(T, len(cm.channels), sc, "tau")
     if filter_torque:
@@ -194,23 +231,32 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
         sos = est.sos
         padlen = padlen_for(cutoff_hz, dt, len(m))
         # the filter of the predicted columns, column by column from the measured ones
-        tau = (filtfilt_columns(sos, [m.channel(c) for c in cm.channels], padlen, out=taus)
-               if cm.channels else taus.array())
-        meta["torque_filter"] = {"method": "butterworth", "order": 4, "zero_phase": True,
-                                 "cutoff_hz": float(cutoff_hz), "parallel": True,
-                                 "note": "predicted torque columns are filtered identically"}
+        tau = (
+            filtfilt_columns(sos, [m.channel(c) for c in cm.channels], padlen, out=taus)
+            if cm.channels
+            else taus.array()
+        )
+        meta["torque_filter"] = {
+            "method": "butterworth",
+            "order": 4,
+            "zero_phase": True,
+            "cutoff_hz": float(cutoff_hz),
+            "parallel": True,
+            "note": "predicted torque columns are filtered identically",
+        }
     else:
         for k, c in enumerate(cm.channels):
             taus[k] = m.channel(c)
         tau = taus.array()
     del taus
-    if drop_raw:   # the raw torques are filtered into tau now
+    if drop_raw:  # the raw torques are filtered into tau now
         for c in cm.channels:
             m.columns.pop(c, None)
     if sc is not None:
-        theta = (sc.stack("theta_meas", theta) if tr_enc else _no_encoders(T, robot.n))
-        meta["spilled"] = spill_record({"phi": phi, "dphi": dphi, "ddphi": ddphi,
-                                        "tau": tau, "theta_meas": theta}, room)
+        theta = sc.stack("theta_meas", theta) if tr_enc else _no_encoders(T, robot.n)
+        meta["spilled"] = spill_record(
+            {"phi": phi, "dphi": dphi, "ddphi": ddphi, "tau": tau, "theta_meas": theta}, room
+        )
     fdt = max(dt, 1.0 / (10.0 * cutoff_hz)) if fit_dt is None else max(float(fit_dt), dt)
     step = max(1, int(round(fdt / dt)))
     e = est.settling_s if edge is None else float(edge)
@@ -219,22 +265,43 @@ def _prepare_one(m: _meas.Measurement, robot: PFVARobot, cm: ChannelMap, *,
     if idx.size < 2:
         raise grid_too_short(len(m), m.duration, ne, dt, step)
     wstep = max(1, int(round(1.0 / (2.0 * cutoff_hz) / (step * dt))))
-    meta["fit_grid"] = {"fit_dt": step * dt, "edge_s": ne * dt, "samples": int(idx.size),
-                        "whiteness_dt": wstep * step * dt,
-                        "edge_rule": "given" if edge is not None else
-                        "settling length of the filter's impulse response (1e-3 of its peak)"}
-    return {"t": m.t.copy() if sc is None else sc.put("t", m.t), "phi": phi, "dphi": dphi,
-            "ddphi": ddphi, "tau": tau, "theta": theta, "meta": meta, "sos": sos,
-            "padlen": padlen, "idx": idx, "wstep": wstep, "dt": dt, "cutoff_hz": cutoff_hz,
-            "sampling": sampling, "t_raw": None if sampling is None else raw.t.copy()}
+    meta["fit_grid"] = {
+        "fit_dt": step * dt,
+        "edge_s": ne * dt,
+        "samples": int(idx.size),
+        "whiteness_dt": wstep * step * dt,
+        "edge_rule": "given"
+        if edge is not None
+        else "settling length of the filter's impulse response (1e-3 of its peak)",
+    }
+    return {
+        "t": m.t.copy() if sc is None else sc.put("t", m.t),
+        "phi": phi,
+        "dphi": dphi,
+        "ddphi": ddphi,
+        "tau": tau,
+        "theta": theta,
+        "meta": meta,
+        "sos": sos,
+        "padlen": padlen,
+        "idx": idx,
+        "wstep": wstep,
+        "dt": dt,
+        "cutoff_hz": cutoff_hz,
+        "sampling": sampling,
+        "t_raw": None if sampling is None else raw.t.copy(),
+    }
 
 
 def _output_encoders(m: _meas.Measurement, robot: PFVARobot) -> np.ndarray:
     """(T, n) output-encoder angles of PFVA joints, NaN where absent; a run without any is a
     read-only all-NaN view (no memory: nothing but the encoder checks reads it)."""
     tr = robot.transmission
-    have = [(i, j) for i, j in enumerate(tr.joint_names)
-            if isinstance(tr.specs[j], PFVA) and m.has(f"{j}.q")]
+    have = [
+        (i, j)
+        for i, j in enumerate(tr.joint_names)
+        if isinstance(tr.specs[j], PFVA) and m.has(f"{j}.q")
+    ]
     if not have:
         return _no_encoders(len(m), robot.n)
     theta = np.full((len(m), robot.n), np.nan)
@@ -248,16 +315,27 @@ def _no_encoders(T: int, n: int) -> np.ndarray:
     return np.broadcast_to(np.float64(np.nan), (T, n))
 
 
-def prepare(measurement: _meas.Measurement | Sequence[_meas.Measurement], robot: PFVARobot, *,
-            cutoff_hz: float | None = None, method: str = "butterworth",
-            filter_torque: bool = True, fit_dt: float | None = None,
-            held_out: float | None = 0.3, edge: float | None = None,
-            overwrite_derivatives: bool = False, kinematic: Any = (),
-            validation: _meas.Measurement | Sequence[_meas.Measurement] | None = None,
-            degrees_ok: bool = False,
-            max_gap: float | None = None, fuse: bool = True,
-            smoother_options: dict[str, Any] | None = None, spill: Any = None,
-            scratch: str | Path | None = None, _map: Any = None) -> PreparedRun:
+def prepare(
+    measurement: _meas.Measurement | Sequence[_meas.Measurement],
+    robot: PFVARobot,
+    *,
+    cutoff_hz: float | None = None,
+    method: str = "butterworth",
+    filter_torque: bool = True,
+    fit_dt: float | None = None,
+    held_out: float | None = 0.3,
+    edge: float | None = None,
+    overwrite_derivatives: bool = False,
+    kinematic: Any = (),
+    validation: _meas.Measurement | Sequence[_meas.Measurement] | None = None,
+    degrees_ok: bool = False,
+    max_gap: float | None = None,
+    fuse: bool = True,
+    smoother_options: dict[str, Any] | None = None,
+    spill: Any = None,
+    scratch: str | Path | None = None,
+    _map: Any = None,
+) -> PreparedRun:
     """Bring a measurement into input form on a uniform grid.
 
     Parameters
@@ -331,45 +409,66 @@ def prepare(measurement: _meas.Measurement | Sequence[_meas.Measurement], robot:
     -------
     PreparedRun
     """
-    def one(x: Any) -> bool:   # one run: a Measurement, or a callable giving one
+
+    def one(x: Any) -> bool:  # one run: a Measurement, or a callable giving one
         return isinstance(x, _meas.Measurement) or callable(x)
 
     runs = [measurement] if one(measurement) else list(measurement)
     vals = [] if validation is None else [validation] if one(validation) else list(validation)
     if not runs:
-        raise ValueError("prepare: no measurement given (expected one Measurement or a "
-                         "sequence of runs of the same robot)")
+        raise ValueError(
+            "prepare: no measurement given (expected one Measurement or a "
+            "sequence of runs of the same robot)"
+        )
     for what, xs in (("measurement", runs), ("validation", vals)):
-        bad = [type(x).__name__ for x in xs
-               if not (isinstance(x, _meas.Measurement) or callable(x))]
+        bad = [
+            type(x).__name__ for x in xs if not (isinstance(x, _meas.Measurement) or callable(x))
+        ]
         if bad:
             raise TypeError(f"prepare: {what} must be Measurement objects, got {bad}")
     if not vals:
         if held_out is None or not 0.0 < float(held_out) < 1.0:
-            raise ValueError(f"held_out = {held_out!r}; expected a fraction in (0, 1) of the run "
-                             "held out at its end (or a separate validation run)")
+            raise ValueError(
+                f"held_out = {held_out!r}; expected a fraction in (0, 1) of the run "
+                "held out at its end (or a separate validation run)"
+            )
     cm = ChannelMap.from_robot(robot, kinematic)
     if not cm.channels:
-        raise _meas.MissingChannelError("prepare: no torque channel to compare: every joint is "
-                                        "kinematic; log the torques (J.tau, or J.va.tau and "
-                                        "J.fa.tau) of at least one joint")
-    for i, x in enumerate(runs + vals):   # the runs given whole (not read on a worker)
+        raise _meas.MissingChannelError(
+            "prepare: no torque channel to compare: every joint is "
+            "kinematic; log the torques (J.tau, or J.va.tau and "
+            "J.fa.tau) of at least one joint"
+        )
+    for i, x in enumerate(runs + vals):  # the runs given whole (not read on a worker)
         _meas.warn_doubtful(x, robot.joint_names, f"run {i + 1}" if vals or runs[1:] else "the run")
-    kw = {"cutoff_hz": cutoff_hz, "method": method, "filter_torque": filter_torque,
-          **grid_args(fit_dt, edge), "overwrite_derivatives": overwrite_derivatives,
-          "degrees_ok": degrees_ok, "max_gap": max_gap, "fuse": fuse,
-          "smoother_options": smoother_options, "spill": spill, "scratch": scratch}
+    kw = {
+        "cutoff_hz": cutoff_hz,
+        "method": method,
+        "filter_torque": filter_torque,
+        **grid_args(fit_dt, edge),
+        "overwrite_derivatives": overwrite_derivatives,
+        "degrees_ok": degrees_ok,
+        "max_gap": max_gap,
+        "fuse": fuse,
+        "smoother_options": smoother_options,
+        "spill": spill,
+        "scratch": scratch,
+    }
     mapper = _serial_map if _map is None else _map
     many = len(runs) + len(vals) > 1
-    lab = [f"run {i + 1} of {len(runs)}" if many else "" for i in range(len(runs))] \
-        + [f"validation run {i + 1} of {len(vals)}" for i in range(len(vals))]
+    lab = [f"run {i + 1} of {len(runs)}" if many else "" for i in range(len(runs))] + [
+        f"validation run {i + 1} of {len(vals)}" for i in range(len(vals))
+    ]
     a = mapper(_prepare_source, [(runs[0], robot, cm, kw, lab[0])])[0]
-    if len(runs) > 1 and cutoff_hz is None:   # the runs fitted together share one cutoff
+    if len(runs) > 1 and cutoff_hz is None:  # the runs fitted together share one cutoff
         kw["cutoff_hz"] = a["cutoff_hz"]
     vkw = dict(kw, cutoff_hz=cutoff_hz)
-    rest = mapper(_prepare_source, [(x, robot, cm, kw, lb) for x, lb in zip(runs[1:], lab[1:])]
-                  + [(x, robot, cm, vkw, lb) for x, lb in zip(vals, lab[len(runs):])])
-    parts, vparts = [a] + rest[:len(runs) - 1], rest[len(runs) - 1:]
+    rest = mapper(
+        _prepare_source,
+        [(x, robot, cm, kw, lb) for x, lb in zip(runs[1:], lab[1:])]
+        + [(x, robot, cm, vkw, lb) for x, lb in zip(vals, lab[len(runs) :])],
+    )
+    parts, vparts = [a] + rest[: len(runs) - 1], rest[len(runs) - 1 :]
     runs = [p.pop("source") for p in parts]
     vals = [p.pop("source") for p in vparts]
     meta = a["meta"]
@@ -379,12 +478,30 @@ def prepare(measurement: _meas.Measurement | Sequence[_meas.Measurement], robot:
         tt = a["t"][idx]
         t_split = split_time(tt, held_out)  # type: ignore[arg-type]
         held = tt >= t_split
-        meta["split"] = {"held_out": float(held_out), "t_split": float(t_split),
-                         "train_samples": int((~held).sum()), "held_samples": int(held.sum())}
-        run = PreparedRun(a["t"], a["phi"], a["dphi"], a["ddphi"], a["tau"], a["theta"], cm,
-                          meta, a["sos"], a["padlen"], idx, ~held, held, a["wstep"],
-                          sampling=a["sampling"])
-        for k in PART_ARRAYS:   # the run holds them, not a
+        meta["split"] = {
+            "held_out": float(held_out),
+            "t_split": float(t_split),
+            "train_samples": int((~held).sum()),
+            "held_samples": int(held.sum()),
+        }
+        run = PreparedRun(
+            a["t"],
+            a["phi"],
+            a["dphi"],
+            a["ddphi"],
+            a["tau"],
+            a["theta"],
+            cm,
+            meta,
+            a["sos"],
+            a["padlen"],
+            idx,
+            ~held,
+            held,
+            a["wstep"],
+            sampling=a["sampling"],
+        )
+        for k in PART_ARRAYS:  # the run holds them, not a
             a.pop(k)
         return spilled(run, spill, scratch)
     # validation runs: their own grid, states, filter and edges (and their own default
@@ -393,16 +510,16 @@ def prepare(measurement: _meas.Measurement | Sequence[_meas.Measurement], robot:
     return spilled(_join(parts, vparts, runs, vals, cm, meta, held_out), spill, scratch)
 
 
-def spilled(run: PreparedRun, spill: Any = None, scratch: str | Path | None = None
-            ) -> PreparedRun:
+def spilled(run: PreparedRun, spill: Any = None, scratch: str | Path | None = None) -> PreparedRun:
     """The run with its full-rate states and torques in a scratch folder's files when
     ``spill`` asks for it (in ``scratch``: see :func:`prepare` and
     :func:`~.scratch.spill_wanted`), mapped back read-only (the same numbers;
     :func:`~.scratch.release` gives their pages back); arrays already in files are left.
     Returns ``run``."""
     arrays = {k: getattr(run, k) for k in FIELDS}
-    arrays = {k: v for k, v in arrays.items()
-              if v.strides != (0,) * v.ndim and not mapped(v)}   # not a NaN view, not in files
+    arrays = {
+        k: v for k, v in arrays.items() if v.strides != (0,) * v.ndim and not mapped(v)
+    }  # not a NaN view, not in files
     if not arrays:
         return run
     root = spill_wanted(spill, sum(v.nbytes for v in arrays.values()), scratch)
@@ -410,7 +527,7 @@ def spilled(run: PreparedRun, spill: Any = None, scratch: str | Path | None = No
         return run
     sc = Scratch(root)
     for k in list(arrays):
-        setattr(run, k, sc.put(k, arrays.pop(k)))   # each freed as it is copied
+        setattr(run, k, sc.put(k, arrays.pop(k)))  # each freed as it is copied
     run.meta["spilled"] = {"bytes": int(sc.nbytes), "folder": str(root), "fields": sc.names}
     return run
 
@@ -442,33 +559,41 @@ def _serial_map(fn: Any, items: list[Any]) -> list[Any]:
     return [fn(x) for x in items]
 
 
-def _prepare_source(item: tuple[Any, PFVARobot, ChannelMap, dict[str, Any], str]
-                    ) -> dict[str, Any]:
+def _prepare_source(item: tuple[Any, PFVARobot, ChannelMap, dict[str, Any], str]) -> dict[str, Any]:
     """One run prepared on its own: a Measurement, or a zero-argument callable that reads one
     (so that a worker reads its run itself); the result keeps the run's meta as ``source``.
     A run of several that cannot be used is named in the error (its file, if known)."""
     src, robot, cm, kw, label = item
-    own = bool(getattr(src, "own", False))   # a reader's fresh run, or one handed over
+    own = bool(getattr(src, "own", False))  # a reader's fresh run, or one handed over
     m = src() if callable(src) and not isinstance(src, _meas.Measurement) else src
     try:
         out = _prepare_one(m, robot, cm, own=own, **kw)
-    except ValueError as e:   # a MeasurementError, or a bad option for this run (a cutoff)
+    except ValueError as e:  # a MeasurementError, or a bad option for this run (a cutoff)
         if not label:
             raise
         files = (m.meta or {}).get("source_files") or getattr(src, "args", None)
-        if isinstance(files, dict):   # a mapped log's {role: path}
+        if isinstance(files, dict):  # a mapped log's {role: path}
             files = list(files.values())
-        where = f" ({files[0] if isinstance(files, (list, tuple)) and files else files})" \
-            if files else ""
+        where = (
+            f" ({files[0] if isinstance(files, (list, tuple)) and files else files})"
+            if files
+            else ""
+        )
         cls = type(e) if isinstance(e, _meas.MeasurementError) else ValueError
         raise cls(f"{label}{where}: {e}") from None
-    out["source"] = _meas.Measurement(m.t[:2], {}, dict(m.meta))   # meta only, small
+    out["source"] = _meas.Measurement(m.t[:2], {}, dict(m.meta))  # meta only, small
     return out
 
 
-def _join(parts: list[dict[str, Any]], vparts: list[dict[str, Any]], runs: list[Any],
-          vals: list[Any], cm: ChannelMap, meta: dict[str, Any],
-          held_out: float | None) -> PreparedRun:
+def _join(
+    parts: list[dict[str, Any]],
+    vparts: list[dict[str, Any]],
+    runs: list[Any],
+    vals: list[Any],
+    cm: ChannelMap,
+    meta: dict[str, Any],
+    held_out: float | None,
+) -> PreparedRun:
     """Several separately prepared runs one after the other: each its own segment (filter,
     grid, edges); held out the validation runs whole, or without them the last ``held_out``
     of every training run."""
@@ -493,47 +618,84 @@ def _join(parts: list[dict[str, Any]], vparts: list[dict[str, Any]], runs: list[
         segs.append((T, T + p["t"].size, p["padlen"], p["sos"]))
         T += p["t"].size
     hh = np.concatenate(held)
-    run_rec = [{"source": (x.meta or {}).get("source_files"), "role": role,
-                "time_shift_s": sh, "samples": int(p["t"].size),
-                "segment": [int(s[0]), int(s[1])], "fit_grid": p["meta"]["fit_grid"],
-                "cutoff_hz": float(p["cutoff_hz"]), "noise": p["meta"]["noise"]}
-               for x, p, sh, s, role in zip(runs + vals, allp, shifts, segs,
-                                             ["fit"] * len(parts) + ["validation"] * len(vparts))]
-    meta["split"] = {"held_out": None if vparts else float(held_out),  # type: ignore[arg-type]
-                     "t_split": float(tcat[len(parts) - 1][-1]) if vparts else None,
-                     "runs": run_rec, "train_samples": int((~hh).sum()),
-                     "held_samples": int(hh.sum())}
+    run_rec = [
+        {
+            "source": (x.meta or {}).get("source_files"),
+            "role": role,
+            "time_shift_s": sh,
+            "samples": int(p["t"].size),
+            "segment": [int(s[0]), int(s[1])],
+            "fit_grid": p["meta"]["fit_grid"],
+            "cutoff_hz": float(p["cutoff_hz"]),
+            "noise": p["meta"]["noise"],
+        }
+        for x, p, sh, s, role in zip(
+            runs + vals, allp, shifts, segs, ["fit"] * len(parts) + ["validation"] * len(vparts)
+        )
+    ]
+    meta["split"] = {
+        "held_out": None if vparts else float(held_out),  # type: ignore[arg-type]
+        "t_split": float(tcat[len(parts) - 1][-1]) if vparts else None,
+        "runs": run_rec,
+        "train_samples": int((~hh).sum()),
+        "held_samples": int(hh.sum()),
+    }
     if vparts:
         b = vparts[0]
-        meta["split"].update({"validation": True, "validation_time_shift": shifts[len(parts)],
-                              "validation_segment": len(parts),
-                              "validation_source": vals[0].meta.get("source_files"),
-                              "validation_fit_grid": b["meta"]["fit_grid"],
-                              "validation_state_estimation": b["meta"]["state_estimation"],
-                              "validation_noise": b["meta"]["noise"]})
+        meta["split"].update(
+            {
+                "validation": True,
+                "validation_time_shift": shifts[len(parts)],
+                "validation_segment": len(parts),
+                "validation_source": vals[0].meta.get("source_files"),
+                "validation_fit_grid": b["meta"]["fit_grid"],
+                "validation_state_estimation": b["meta"]["state_estimation"],
+                "validation_noise": b["meta"]["noise"],
+            }
+        )
     # spilled parts are joined in a file, a few rows at a time (never all in memory)
     sp = next((p["meta"]["spilled"] for p in allp if p["meta"].get("spilled")), None)
     sc = None if sp is None else Scratch(sp["folder"])
 
     def joined(k: str) -> np.ndarray:
-        xs = [p.pop(k) for p in allp]   # each part's array goes once joined
+        xs = [p.pop(k) for p in allp]  # each part's array goes once joined
         return np.concatenate(xs, axis=0) if sc is None else sc.concat(k, xs)
 
     cat = {k: joined(k) for k in ("phi", "dphi", "ddphi", "tau")}
-    cat["theta"] = (_no_encoders(T, allp[0]["theta"].shape[1])
-                    if all(p["theta"].strides == (0, 0) for p in allp)   # none has encoders
-                    else joined("theta"))
+    cat["theta"] = (
+        _no_encoders(T, allp[0]["theta"].shape[1])
+        if all(p["theta"].strides == (0, 0) for p in allp)  # none has encoders
+        else joined("theta")
+    )
     if sc is not None:
         meta["spilled"] = spill_record(dict(zip(FIELDS, cat.values())), sp["folder"])
     sampling = None
     if any(p["sampling"] is not None for p in allp):
         from .estimation import SegmentedSampling
 
-        sampling = SegmentedSampling.of([
-            (p["sampling"], p["t"] + sh, (p["t"] if p["t_raw"] is None else p["t_raw"]) + sh)
-            for p, sh in zip(allp, shifts)])
+        sampling = SegmentedSampling.of(
+            [
+                (p["sampling"], p["t"] + sh, (p["t"] if p["t_raw"] is None else p["t_raw"]) + sh)
+                for p, sh in zip(allp, shifts)
+            ]
+        )
     a = parts[0]
     tt = np.concatenate(tcat) if sc is None else sc.concat("t", tcat)
-    return PreparedRun(tt, cat["phi"], cat["dphi"], cat["ddphi"], cat["tau"],
-                       cat["theta"], cm, meta, a["sos"], a["padlen"], np.concatenate(idx),
-                       ~hh, hh, a["wstep"], tuple(segs), sampling=sampling)
+    return PreparedRun(
+        tt,
+        cat["phi"],
+        cat["dphi"],
+        cat["ddphi"],
+        cat["tau"],
+        cat["theta"],
+        cm,
+        meta,
+        a["sos"],
+        a["padlen"],
+        np.concatenate(idx),
+        ~hh,
+        hh,
+        a["wstep"],
+        tuple(segs),
+        sampling=sampling,
+    )

@@ -108,8 +108,9 @@ class PreparedRun:
 
         return lowpass(self, x, chunk=chunk)
 
-    def on_grid(self, x: np.ndarray, chunk: int | None = None,
-                select: np.ndarray | None = None) -> np.ndarray:
+    def on_grid(
+        self, x: np.ndarray, chunk: int | None = None, select: np.ndarray | None = None
+    ) -> np.ndarray:
         """Filter like the torques and sample on the fitting grid: (T, ...) → (N, ...)
         (``select``: only those fitting-grid samples, a boolean mask or indices)."""
         from ..long.chunks import lowpass
@@ -124,7 +125,7 @@ class PreparedRun:
         if not mapped(self.tau):
             return self.tau[self.fit_index]
         got = self._cache.get("tau_fit")
-        if got is None or got[0] is not self.tau:   # (in a file of the run's folder too)
+        if got is None or got[0] is not self.tau:  # (in a file of the run's folder too)
             x = take(self, self.tau, self.fit_index)
             sp = self.meta.get("spilled")
             if sp:

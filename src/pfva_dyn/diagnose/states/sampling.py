@@ -72,8 +72,7 @@ class SegmentedSampling:
     t_raw: np.ndarray
 
     @classmethod
-    def of(cls, segs: list[tuple[Sampling | None, np.ndarray, np.ndarray]]
-           ) -> SegmentedSampling:
+    def of(cls, segs: list[tuple[Sampling | None, np.ndarray, np.ndarray]]) -> SegmentedSampling:
         """From (sampling or None, grid times, raw times) per segment, in order."""
         parts, traw = [], []
         g0 = r0 = 0
@@ -87,13 +86,22 @@ class SegmentedSampling:
 
     def to_grid(self, x: np.ndarray) -> np.ndarray:
         """Values at the raw times of all segments → the run's grid, segment by segment."""
-        return np.concatenate([x[r] if s is None else s.to_grid(x[r])
-                               for _, r, s in self.parts], axis=0)
+        return np.concatenate(
+            [x[r] if s is None else s.to_grid(x[r]) for _, r, s in self.parts], axis=0
+        )
 
     def at_raw(self, t: np.ndarray, *arrays: np.ndarray) -> list[np.ndarray]:
         """Grid signals at the raw times, segment by segment (no spline across segments)."""
-        return [np.concatenate([a[g] if s is None else _spline_at(t[g], a[g], self.t_raw[r])
-                                for g, r, s in self.parts], axis=0) for a in arrays]
+        return [
+            np.concatenate(
+                [
+                    a[g] if s is None else _spline_at(t[g], a[g], self.t_raw[r])
+                    for g, r, s in self.parts
+                ],
+                axis=0,
+            )
+            for a in arrays
+        ]
 
 
 def _spline_at(t: np.ndarray, a: np.ndarray, at: np.ndarray) -> np.ndarray:
@@ -122,7 +130,7 @@ def sample_states(run: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         st = tuple(run.sampling.at_raw(run.t, run.phi, run.dphi, run.ddphi))
         from ..long.scratch import Scratch, mapped
 
-        sp = run.meta.get("spilled")   # a spilled run keeps these in files too
+        sp = run.meta.get("spilled")  # a spilled run keeps these in files too
         if mapped(run.phi) and sp:
             sc = Scratch(sp["folder"])
             st = tuple(sc.put(f"raw_{k}", x) for k, x in zip(("phi", "dphi", "ddphi"), st))

@@ -41,16 +41,17 @@ def _fourth_differences(x: np.ndarray, t: np.ndarray | None) -> np.ndarray:
     if t is None:
         return (x[4:] - 4.0 * x[3:-1] + 6.0 * x[2:-2] - 4.0 * x[1:-3] + x[:-4]) / math.sqrt(70.0)
     T = x.size - 4
-    ts = [t[j: j + T] for j in range(5)]
+    ts = [t[j : j + T] for j in range(5)]
     w = np.ones((5, T))
     for j in range(5):
         for k in range(5):
             if k != j:
                 w[j] *= ts[j] - ts[k]
-    with np.errstate(divide="ignore", invalid="ignore"):   # repeated time stamps: dropped
+    with np.errstate(divide="ignore", invalid="ignore"):  # repeated time stamps: dropped
         w = 1.0 / w
-        d = np.einsum("jt,jt->t", w, np.stack([x[j: j + T] for j in range(5)])) \
-            / np.sqrt(np.einsum("jt,jt->t", w, w))
+        d = np.einsum("jt,jt->t", w, np.stack([x[j : j + T] for j in range(5)])) / np.sqrt(
+            np.einsum("jt,jt->t", w, w)
+        )
     d = d[np.isfinite(d)]
     return d if d.size else np.zeros(1)
 
@@ -102,11 +103,15 @@ def encoder_resolution(x: np.ndarray, t: np.ndarray | None = None) -> dict[str, 
             r = d / s
             if float(np.mean(np.abs(r - np.round(r)) < 0.02)) > 0.95:
                 n = np.round(r)
-                step = float(np.sum(d) / np.sum(n))    # least squares over all steps
+                step = float(np.sum(d) / np.sum(n))  # least squares over all steps
                 white = math.sqrt(float(np.mean(d4 * d4)))
                 sq = step / math.sqrt(12.0)
-                return {"step": step, "std": white if white > JITTER_FACTOR * sq else sq,
-                        "quantized": True, "white_std": white}
+                return {
+                    "step": step,
+                    "std": white if white > JITTER_FACTOR * sq else sq,
+                    "quantized": True,
+                    "white_std": white,
+                }
     return unquantized()
 
 
@@ -133,18 +138,24 @@ def raw_noise_std(y: np.ndarray | Sequence[np.ndarray]) -> np.ndarray:
     out = np.zeros(len(cols))
     if not cols or cols[0].shape[0] < 5:
         return out
-    for k, c in enumerate(cols):   # column by column: temporaries of one column, same numbers
+    for k, c in enumerate(cols):  # column by column: temporaries of one column, same numbers
         d2 = c[2:] - 2 * c[1:-1] + c[:-2]
-        drop(c)   # a mapped column's pages, once read
+        drop(c)  # a mapped column's pages, once read
         med = np.median(d2)
         out[k] = 1.4826 * np.median(np.abs(d2 - med)) / math.sqrt(6.0)
     return out
 
 
-def fuse_output_encoders(phi: np.ndarray, theta_meas: np.ndarray, robot: PFVARobot,
-                         sigma_in: np.ndarray, sigma_out: np.ndarray, *,
-                         consistency: float = 4.0, overwrite_phi: bool = False
-                         ) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
+def fuse_output_encoders(
+    phi: np.ndarray,
+    theta_meas: np.ndarray,
+    robot: PFVARobot,
+    sigma_in: np.ndarray,
+    sigma_out: np.ndarray,
+    *,
+    consistency: float = 4.0,
+    overwrite_phi: bool = False,
+) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
     """Fuse PFVA output encoders with the input encoders (weighted least squares).
 
     For a PFVA joint with input measurements m = (φ_v, φ_f) of covariance Σ = diag(σ_v², σ_f²)
@@ -183,15 +194,18 @@ def fuse_output_encoders(phi: np.ndarray, theta_meas: np.ndarray, robot: PFVARob
     tr = robot.transmission
     # in place: each joint reads and writes only its own inputs' columns (the same numbers)
     if isinstance(phi, np.ndarray):
-        out = phi if overwrite_phi and phi.dtype == np.float64 and phi.flags.writeable \
+        out = (
+            phi
+            if overwrite_phi and phi.dtype == np.float64 and phi.flags.writeable
             else np.array(phi, float, copy=True)
+        )
 
         def get(k: int) -> np.ndarray:
             return out[:, k]
 
         def put(k: int, x: np.ndarray) -> None:
             out[:, k] = x
-    else:   # columns, fused in place
+    else:  # columns, fused in place
         out, get, put = phi, phi.__getitem__, phi.__setitem__
     cov = np.diag(np.asarray(sigma_in, float) ** 2)
     rec: dict[str, Any] = {}
@@ -214,20 +228,31 @@ def fuse_output_encoders(phi: np.ndarray, theta_meas: np.ndarray, robot: PFVARob
         var_e = float(g @ S @ g) + s_out**2
         rms = float(np.sqrt(np.mean(e**2)))
         ok = rms <= consistency * math.sqrt(var_e) + 1e-15
-        r = {"kinematic_rms": rms, "expected_rms": math.sqrt(var_e),
-             "theta_std_before": math.sqrt(float(g @ S @ g)), "encoder_offset": c}
+        r = {
+            "kinematic_rms": rms,
+            "expected_rms": math.sqrt(var_e),
+            "theta_std_before": math.sqrt(float(g @ S @ g)),
+            "encoder_offset": c,
+        }
         if not ok:
-            r.update(fused=False, reason=f"encoders disagree: RMS of θ − G φ {rms:.3g} rad "
-                     f"> {consistency:g} x {math.sqrt(var_e):.3g} rad from their resolutions "
-                     "(see the ratio candidate)", theta_std_after=r["theta_std_before"])
+            r.update(
+                fused=False,
+                reason=f"encoders disagree: RMS of θ − G φ {rms:.3g} rad "
+                f"> {consistency:g} x {math.sqrt(var_e):.3g} rad from their resolutions "
+                "(see the ratio candidate)",
+                theta_std_after=r["theta_std_before"],
+            )
             rec[j] = r
             continue
         K = S @ g / var_e
-        for c, k in enumerate(ks):   # φ_k + e K_c: the columns of φ + outer(e, K)
+        for c, k in enumerate(ks):  # φ_k + e K_c: the columns of φ + outer(e, K)
             put(k, get(k) + e * K[c])
         P = S - np.outer(K, g @ S)
         cov[np.ix_(ks, ks)] = P
-        r.update(fused=True, reason="weighted least squares with the input encoders",
-                 theta_std_after=math.sqrt(max(float(g @ P @ g), 0.0)))
+        r.update(
+            fused=True,
+            reason="weighted least squares with the input encoders",
+            theta_std_after=math.sqrt(max(float(g @ P @ g), 0.0)),
+        )
         rec[j] = r
     return out, cov, rec
