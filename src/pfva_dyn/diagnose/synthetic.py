@@ -166,26 +166,33 @@ class Habits:
             real("Habits", "prefilter", self.prefilter, positive=True)
         count("Habits", "prefilter_order", self.prefilter_order)
         if not isinstance(self.prefilter_zero_phase, bool):
-            raise TypeError(f"Habits: prefilter_zero_phase = {self.prefilter_zero_phase!r}; "
-                            "expected True or False")
+            raise TypeError(
+                f"Habits: prefilter_zero_phase = {self.prefilter_zero_phase!r}; "
+                "expected True or False"
+            )
         _per_channel("gain_error", self.gain_error, low=-1.0)
         if self.torque_quantum is not None:
             _per_channel("torque_quantum", self.torque_quantum, positive=True)
         if self.rate is not None:
             r = self.rate
             if isinstance(r, (str, bytes)) or not isinstance(r, Sequence) or len(r) != 2:
-                raise TypeError(f"Habits: rate = {r!r}; expected (lowest, highest) sample rate "
-                                "[Hz], e.g. (100.0, 200.0)")
+                raise TypeError(
+                    f"Habits: rate = {r!r}; expected (lowest, highest) sample rate "
+                    "[Hz], e.g. (100.0, 200.0)"
+                )
             lo = real("Habits", "rate[0]", r[0], positive=True)
             if real("Habits", "rate[1]", r[1], positive=True) < lo:
-                raise ValueError(f"Habits: rate = {r!r}; expected (lowest, highest) with "
-                                 "lowest <= highest [Hz]")
+                raise ValueError(
+                    f"Habits: rate = {r!r}; expected (lowest, highest) with lowest <= highest [Hz]"
+                )
             object.__setattr__(self, "rate", (lo, float(r[1])))
         count("Habits", "repeated_first", self.repeated_first, minimum=0)
         _per_channel("delay", self.delay, nonneg=True)
         if isinstance(self.drift, Drift) or not isinstance(self.drift, Iterable):
-            raise TypeError(f"Habits: drift = {self.drift!r}; expected a sequence of Drift, "
-                            "e.g. (Drift('joint2', 'fa', 0.5, -0.4),)")
+            raise TypeError(
+                f"Habits: drift = {self.drift!r}; expected a sequence of Drift, "
+                "e.g. (Drift('joint2', 'fa', 0.5, -0.4),)"
+            )
         drift = tuple(self.drift)
         bad = [d for d in drift if not isinstance(d, Drift)]
         if bad:
@@ -199,8 +206,9 @@ def _per_channel(name: str, v: Any, **bounds: Any) -> None:
     if isinstance(v, Mapping):
         for k, x in v.items():
             if not isinstance(k, str):
-                raise TypeError(f"Habits: {name} has key {k!r}; expected input names such as "
-                                "'joint2.fa'")
+                raise TypeError(
+                    f"Habits: {name} has key {k!r}; expected input names such as 'joint2.fa'"
+                )
             real("Habits", f"{name}[{k!r}]", x, **bounds)
     else:
         real("Habits", name, v, **bounds)
@@ -238,14 +246,25 @@ class Truth:
     applied: dict[str, Any] = field(default_factory=dict)
 
 
-def generate(robot: PFVARobot, hidden: Iterable[Any] = (), *, duration: float = 20.0,
-             dt: float = 1e-3, seed: int = 0, torque_noise: float = 0.005,
-             torque_noise_abs: float = 1e-3, encoder_counts: int = 2**16,
-             angle_noise: float = 0.0, jitter: float = 0.2, output_encoder: bool = False,
-             output_encoder_counts: int | None = None,
-             record_velocity: bool = False, trajectory: Trajectory | None = None,
-             trajectory_options: Mapping[str, Any] | None = None,
-             habits: Habits | None = None) -> tuple[Measurement, Truth]:
+def generate(
+    robot: PFVARobot,
+    hidden: Iterable[Any] = (),
+    *,
+    duration: float = 20.0,
+    dt: float = 1e-3,
+    seed: int = 0,
+    torque_noise: float = 0.005,
+    torque_noise_abs: float = 1e-3,
+    encoder_counts: int = 2**16,
+    angle_noise: float = 0.0,
+    jitter: float = 0.2,
+    output_encoder: bool = False,
+    output_encoder_counts: int | None = None,
+    record_velocity: bool = False,
+    trajectory: Trajectory | None = None,
+    trajectory_options: Mapping[str, Any] | None = None,
+    habits: Habits | None = None,
+) -> tuple[Measurement, Truth]:
     """Make a measurement of ``robot`` with hidden extra effects.
 
     Parameters
@@ -293,25 +312,33 @@ def generate(robot: PFVARobot, hidden: Iterable[Any] = (), *, duration: float = 
     duration = real("generate", "duration", duration, positive=True)
     dt = real("generate", "dt", dt, positive=True)
     if dt >= duration:
-        raise ValueError(f"generate: dt = {dt!r} s is not smaller than duration = {duration!r} "
-                         "s; expected a step that divides the run into samples")
+        raise ValueError(
+            f"generate: dt = {dt!r} s is not smaller than duration = {duration!r} "
+            "s; expected a step that divides the run into samples"
+        )
     seed = count("generate", "seed", seed, minimum=0)
-    for name, v in (("torque_noise", torque_noise), ("torque_noise_abs", torque_noise_abs),
-                    ("angle_noise", angle_noise)):
+    for name, v in (
+        ("torque_noise", torque_noise),
+        ("torque_noise_abs", torque_noise_abs),
+        ("angle_noise", angle_noise),
+    ):
         real("generate", name, v, nonneg=True)
     encoder_counts = count("generate", "encoder_counts", encoder_counts)
     if output_encoder_counts is not None:
         output_encoder_counts = count("generate", "output_encoder_counts", output_encoder_counts)
-    if not real("generate", "jitter", jitter, nonneg=True) < 1.0:   # samples stay in order
+    if not real("generate", "jitter", jitter, nonneg=True) < 1.0:  # samples stay in order
         raise ValueError(f"generate: jitter = {jitter!r}; expected a fraction of dt in [0, 1)")
     if habits is not None and not isinstance(habits, Habits):
-        raise TypeError(f"generate: habits = {habits!r}; expected a Habits object "
-                        "(pfva_dyn.diagnose.synthetic.Habits) or None")
+        raise TypeError(
+            f"generate: habits = {habits!r}; expected a Habits object "
+            "(pfva_dyn.diagnose.synthetic.Habits) or None"
+        )
     hidden = _hidden_effects(hidden)
     rng = np.random.default_rng(seed + 1)
     truth_model = apply_effects(robot, hidden)
-    traj = trajectory or exciting_trajectory(robot, seed=seed, duration=duration,
-                                             **dict(trajectory_options or {}))
+    traj = trajectory or exciting_trajectory(
+        robot, seed=seed, duration=duration, **dict(trajectory_options or {})
+    )
     cm = ChannelMap.from_robot(robot)
     hb = _Applied(habits or Habits(), cm, duration)
     if hb.habits.rate is None:
@@ -324,7 +351,7 @@ def generate(robot: PFVARobot, hidden: Iterable[Any] = (), *, duration: float = 
     phi, dphi, ddphi = traj(t)
     gamma = truth_model.predict_inputs(phi, dphi, ddphi)
     tau = hb.torques(t, gamma * cm.torque_scale, dphi, traj, truth_model)  # (the habits'
-    sd = np.std(tau, axis=0) * torque_noise + torque_noise_abs              # defaults: no-ops)
+    sd = np.std(tau, axis=0) * torque_noise + torque_noise_abs  # defaults: no-ops)
     tau = tau / (1.0 + hb.gain_error) + rng.normal(size=tau.shape) * sd
     tau = hb.sensor(t, tau)
     # what the input encoders see: the motor side
@@ -343,8 +370,11 @@ def generate(robot: PFVARobot, hidden: Iterable[Any] = (), *, duration: float = 
     for k, pre in enumerate(cm.prefixes):
         # encoders sit on the motor shafts: a Gear joint's joint-side column is the quantized
         # motor angle divided by the reduction
-        cols[f"{pre}.q"] = quant(phi_enc[:, k]) / cm.angle_scale[k] + cm.angle_offset[k] \
-            if cm.roles[k] == "motor" else quant(q_enc[:, k])
+        cols[f"{pre}.q"] = (
+            quant(phi_enc[:, k]) / cm.angle_scale[k] + cm.angle_offset[k]
+            if cm.roles[k] == "motor"
+            else quant(q_enc[:, k])
+        )
         if record_velocity:
             cols[f"{pre}.dq"] = dphi[:, k] / cm.angle_scale[k]
         cols[f"{pre}.tau"] = tau[:, k]
@@ -354,24 +384,37 @@ def generate(robot: PFVARobot, hidden: Iterable[Any] = (), *, duration: float = 
             if isinstance(tr_true.specs[j], PFVA):
                 cols[f"{j}.q"] = quant(th[:, i], res_out)
     if hb.habits.rate is not None:
-        dt = jitter = None   # not what sampled this run
+        dt = jitter = None  # not what sampled this run
     n = hb.habits.repeated_first
     if n:
         t = np.concatenate([np.full(n, t[0]), t])
         cols = {k: np.concatenate([np.full(n, v[0]), v]) for k, v in cols.items()}
-    meta = {"generator": "pfva_dyn.diagnose.synthetic.generate", "robot": robot.name, "seed": seed,
-            "dt_nominal": dt, "jitter": jitter, "torque_noise_rel": torque_noise,
-            "torque_noise_abs": torque_noise_abs, "encoder_counts": encoder_counts,
-            "angle_noise": angle_noise, "output_encoder_counts": output_encoder_counts}
+    meta = {
+        "generator": "pfva_dyn.diagnose.synthetic.generate",
+        "robot": robot.name,
+        "seed": seed,
+        "dt_nominal": dt,
+        "jitter": jitter,
+        "torque_noise_rel": torque_noise,
+        "torque_noise_abs": torque_noise_abs,
+        "encoder_counts": encoder_counts,
+        "angle_noise": angle_noise,
+        "output_encoder_counts": output_encoder_counts,
+    }
     m = Measurement(t, cols, meta)
-    noise = {"tau_std": dict(zip(cm.channels, sd.tolist())), "encoder_resolution": res,
-             "output_encoder_resolution": res_out if output_encoder else None,
-             "angle_noise": angle_noise, "jitter": jitter}
+    noise = {
+        "tau_std": dict(zip(cm.channels, sd.tolist())),
+        "encoder_resolution": res,
+        "output_encoder_resolution": res_out if output_encoder else None,
+        "angle_noise": angle_noise,
+        "jitter": jitter,
+    }
     return m, Truth(truth_model, hidden, traj, noise, habits, hb.record() if habits else {})
 
 
-def _irregular_times(rate: tuple[float, float], duration: float,
-                     rng: np.random.Generator) -> np.ndarray:
+def _irregular_times(
+    rate: tuple[float, float], duration: float, rng: np.random.Generator
+) -> np.ndarray:
     """Sample times [s] from 0 to at most ``duration``, steps uniform in
     [1/rate[1], 1/rate[0]]."""
     lo, hi = 1.0 / rate[1], 1.0 / rate[0]
@@ -394,8 +437,10 @@ class _Applied:
         for d in habits.drift:
             name = f"{d.joint}.{d.input}"
             if name not in cm.inputs:
-                raise ValueError(f"generate: habits.drift holds {d!r}, whose input {name!r} is "
-                                 f"not an input of the robot; inputs are {list(cm.inputs)}")
+                raise ValueError(
+                    f"generate: habits.drift holds {d!r}, whose input {name!r} is "
+                    f"not an input of the robot; inputs are {list(cm.inputs)}"
+                )
             self.drift.append((cm.inputs.index(name), d))
         self.fs: float | None = None
         self.steps: tuple[float, float] | None = None
@@ -406,8 +451,10 @@ class _Applied:
             return np.full(len(self.cm.inputs), float(v))
         bad = [k for k in v if k not in self.cm.inputs]
         if bad:
-            raise ValueError(f"generate: habits.{name} has key {bad[0]!r}, not an input of the "
-                             f"robot; expected input names {list(self.cm.inputs)}")
+            raise ValueError(
+                f"generate: habits.{name} has key {bad[0]!r}, not an input of the "
+                f"robot; expected input names {list(self.cm.inputs)}"
+            )
         return np.array([float(v.get(k, 0.0)) for k in self.cm.inputs])
 
     def _physical(self, t: np.ndarray, tau: np.ndarray, dphi: np.ndarray) -> np.ndarray:
@@ -416,12 +463,14 @@ class _Applied:
         if self.drift:
             tau = tau.copy()
         for k, d in self.drift:
-            tau[:, k] += d.levels(np.clip(t, 0.0, self.duration), self.duration) \
-                * np.sign(dphi[:, k] * self.cm.torque_scale[k])
+            tau[:, k] += d.levels(np.clip(t, 0.0, self.duration), self.duration) * np.sign(
+                dphi[:, k] * self.cm.torque_scale[k]
+            )
         return tau
 
-    def torques(self, t: np.ndarray, tau: np.ndarray, dphi: np.ndarray, traj: Any,
-                model: ModelSpec) -> np.ndarray:
+    def torques(
+        self, t: np.ndarray, tau: np.ndarray, dphi: np.ndarray, traj: Any, model: ModelSpec
+    ) -> np.ndarray:
         """The true channel torques at ``t`` (kept for the backlash) and as the torque
         columns see them: with drift, each channel at ``t − delay``."""
         steps = np.diff(t)
@@ -431,8 +480,9 @@ class _Applied:
             out = out.copy()
         for d in np.unique(self.delay[self.delay > 0]):
             ph, dph, ddph = traj(t - d)
-            late = self._physical(t - d, model.predict_inputs(ph, dph, ddph)
-                                  * self.cm.torque_scale, dph)
+            late = self._physical(
+                t - d, model.predict_inputs(ph, dph, ddph) * self.cm.torque_scale, dph
+            )
             k = self.delay == d
             out[:, k] = late[:, k]
         return out
@@ -448,9 +498,11 @@ class _Applied:
 
         self.fs = 1.0 / float(np.mean(np.diff(t)))
         if not h.prefilter < self.fs / 2:
-            raise ValueError(f"generate: habits.prefilter = {h.prefilter!r} Hz; expected a "
-                             f"cutoff below the Nyquist frequency {self.fs / 2:.6g} Hz of the "
-                             "run's mean sample rate")
+            raise ValueError(
+                f"generate: habits.prefilter = {h.prefilter!r} Hz; expected a "
+                f"cutoff below the Nyquist frequency {self.fs / 2:.6g} Hz of the "
+                "run's mean sample rate"
+            )
         sos = signal.butter(h.prefilter_order, h.prefilter, fs=self.fs, output="sos")
         if h.prefilter_zero_phase:
             return signal.sosfiltfilt(sos, tau, axis=0)
@@ -460,25 +512,35 @@ class _Applied:
     def record(self) -> dict[str, Any]:
         """What was applied, per column (:attr:`Truth.applied`)."""
         ch, h = self.cm.channels, self.habits
-        return {"delay": dict(zip(ch, self.delay.tolist())),
-                "gain_error": dict(zip(ch, self.gain_error.tolist())),
-                "torque_quantum": dict(zip(ch, self.quantum.tolist())),
-                "backlash": {f"{p}.q": b for p, b in zip(self.cm.prefixes, self.backlash.tolist())},
-                "drift": {ch[k]: d for k, d in self.drift},
-                "prefilter": None if h.prefilter is None else
-                {"cutoff": h.prefilter, "order": h.prefilter_order,
-                 "zero_phase": h.prefilter_zero_phase, "fs": self.fs},
-                "steps": self.steps, "repeated_first": h.repeated_first}
+        return {
+            "delay": dict(zip(ch, self.delay.tolist())),
+            "gain_error": dict(zip(ch, self.gain_error.tolist())),
+            "torque_quantum": dict(zip(ch, self.quantum.tolist())),
+            "backlash": {f"{p}.q": b for p, b in zip(self.cm.prefixes, self.backlash.tolist())},
+            "drift": {ch[k]: d for k, d in self.drift},
+            "prefilter": None
+            if h.prefilter is None
+            else {
+                "cutoff": h.prefilter,
+                "order": h.prefilter_order,
+                "zero_phase": h.prefilter_zero_phase,
+                "fs": self.fs,
+            },
+            "steps": self.steps,
+            "repeated_first": h.repeated_first,
+        }
 
 
 def _hidden_effects(hidden: Any) -> list[Any]:
     """``hidden`` as a list of effect objects, refused (``TypeError`` saying what it must be
     and listing the kinds) when it is a string, a mapping, not iterable or holds other
     objects."""
-    expected = ("expected a list of effect objects (pfva_dyn.model.effects: Viscous, Coulomb, "
-                "Stribeck, PositionRipple, CoupledViscous, Efficiency, Offset, Payload, "
-                f"InertialDelta, RatioError) of the kinds {', '.join(KINDS)}; e.g. "
-                "[Coulomb('elbow', 'motor', 0.3, 0.3)]")
+    expected = (
+        "expected a list of effect objects (pfva_dyn.model.effects: Viscous, Coulomb, "
+        "Stribeck, PositionRipple, CoupledViscous, Efficiency, Offset, Payload, "
+        f"InertialDelta, RatioError) of the kinds {', '.join(KINDS)}; e.g. "
+        "[Coulomb('elbow', 'motor', 0.3, 0.3)]"
+    )
     if isinstance(hidden, (str, bytes, Mapping)) or not isinstance(hidden, Iterable):
         raise TypeError(f"generate: hidden = {hidden!r}; {expected}")
     out = list(hidden)

@@ -23,17 +23,26 @@ tens of noise stds of the filtered residual.
 from __future__ import annotations
 
 import math
-import threading
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-import pinocchio as pin
 
 from ...model import PFVA, PFVARobot
-from ..long.scratch import Scratch, mapped, read, release, rows_product
-from .kinds import _EVIDENCE, Candidate, PackedRegressor, _frame_inertia_map, _identifiable
-from .switching import SwitchColumns
+from ..long.scratch import Scratch, mapped, release, rows_product
+from .kinds import _EVIDENCE, Candidate
+from .links import LinkCandidates
+from .parts import (
+    _encoder_gaps,
+    _forget,
+    _ratio_sums,
+    _ratio_xy,
+    _stribeck_at,
+    _stribeck_gradient,
+    _stribeck_grid,
+    _stribeck_residual,
+)
+from .switching import SwitchColumns, switch_columns
 
 #: Channels whose candidate columns are built at once (threads: the zero-phase filter and the
 #: least squares release the GIL; each channel's full-rate temporaries are held meanwhile).
@@ -44,157 +53,274 @@ CHANNEL_THREADS = 2
 #: files (:meth:`CandidateBuilder._keep`).
 KEEP_BYTES = 1 << 16
 
-#: At most :data:`CHANNEL_THREADS` windows of full-rate columns at a time among the ranks of
-#: a process (:mod:`~.shards`), as the channel threads of one run.
-_WINDOWS = threading.BoundedSemaphore(CHANNEL_THREADS)
 
-#: Parameters of a full rigid-body payload at a frame (Pinocchio's dynamic-parameter order:
-#: mass, first moment m c, inertia at the frame origin in its axes).
-_PAYLOAD10 = ("mass", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
-
-
-class CandidateBuilder(SwitchColumns):
+class CandidateBuilder(SwitchColumns, LinkCandidates):
     """Mixin of :class:`~.identify.Identifier`: the candidate library and its columns."""
 
     run_: Any
     kinds: tuple[str, ...]
     candidates_: dict[str, Candidate]
 
-    def _library(self, robot: PFVARobot, joint_states: Any, trq: np.ndarray | None = None
-                 ) -> dict[str, Candidate]:
-        """The candidates of :attr:`kinds` on the run; ``joint_states(rows)``: (θ, dθ, ddθ)
-        at the sample rows (slice or indices) of :meth:`_states`; ``trq`` (T, n): the
-        transmitted (lossless) joint torques, needed by the efficiency kind (each channel's
-        input torque is Gᵀ of them)."""
+    def _library_start(self, robot: PFVARobot, alive: np.ndarray, spans: np.ndarray | None) -> None:
+        """This run's candidates of :attr:`kinds` (``_pending``, in the library's order),
+        the switching ones (Coulomb, Stribeck, efficiency) without their columns yet: they
+        are placed over all the runs (:meth:`_switching`) and given their columns by
+        :meth:`_library_finish`; also this run's inputs' transmitted torques
+        (``_t_input``, for the efficiency kind) and its joint torque regressor (for the
+        link-level kinds). ``alive`` (m,): the channels whose torque is not constant on
+        some run; ``spans`` (m,): each input angle's span over all the runs (ripple)."""
         run, cm, tr = self.run_, self.run_.cmap, robot.transmission
-        self._fit_scratch()   # (made here, before the channel threads use it)
-        phi, dphi, _ = self._states()   # columns of the channels' inputs: cm.index
+        self._fit_scratch()  # (made here, before the channel threads use it)
+        phi, dphi, _ = self._states()  # columns of the channels' inputs: cm.index
         T, m, N = phi.shape[0], len(cm.channels), run.fit_index.size
         cands: dict[str, Candidate] = {}
         kinds = self.kinds
+        joint_states = self._joint_states(robot)
+        trq = self._transmitted(robot) if "efficiency" in kinds else None
+        self._t_input = {}
 
         def single(k: int, cols: Any) -> tuple[np.ndarray, np.ndarray, int]:
             """Columns on channel k, ``cols(rows)`` (rows, c) at the sample ``rows`` (a slice)
             → filtered on the grid, on channel k only (:meth:`_grid_of`)."""
             sc = cm.torque_scale[k]
-            return (self._grid_of(lambda rows: cols(rows) * sc, T)[:, None, :],
-                    np.array([k]), m)
+            return (self._grid_of(lambda rows: cols(rows) * sc, T)[:, None, :], np.array([k]), m)
 
-        def add(c: Candidate) -> None:   # (a spilled run's columns to its files at once)
+        def add(c: Candidate) -> None:  # (a spilled run's columns to its files at once)
             cands[c.key] = self._keep(c)
-
-        stage = getattr(self, "stage_progress", None)
 
         def channel(k: int) -> list[Candidate]:
             """The candidates of channel k (independent of the other channels)."""
             out: list[Candidate] = []
 
-            def add(c: Candidate) -> None:   # (a spilled run's columns to its files at once)
+            def add(c: Candidate) -> None:  # (a spilled run's columns to its files at once)
                 out.append(self._keep(c))
 
             j, role = cm.joints[k], cm.roles[k]
-            if stage is not None:
-                stage(f"candidate columns: channel {k + 1} of {m} ({cm.channels[k]})")
-            v, q = dphi[:, cm.index[k]], phi[:, cm.index[k]]   # views
-            tau_k = run.tau_fit[:, k]
-            if float(np.ptp(tau_k)) == 0.0:   # a constant torque (a dead sensor): no evidence
+            v, q = dphi[:, cm.index[k]], phi[:, cm.index[k]]  # views
+            if not alive[k]:  # a constant torque (a dead sensor): no evidence
                 return out
-            r_k = tau_k - self._base_fit[:, k]   # the channel's baseline residual
             if "viscous" in kinds:
-                add(Candidate("viscous", j, role, ["b"],
-                              single(k, lambda rows: v[rows, None]), _EVIDENCE["viscous"]))
+                add(
+                    Candidate(
+                        "viscous",
+                        j,
+                        role,
+                        ["b"],
+                        single(k, lambda rows: v[rows, None]),
+                        _EVIDENCE["viscous"],
+                    )
+                )
             if "coulomb" in kinds:
-                c = Candidate("coulomb", j, role, ["fc_pos", "fc_neg"], None,
-                              _EVIDENCE["coulomb"], {f"offset@{j}.{role}"}, {"channel": k})
-                self._coulomb_columns(c, r_k)
-                add(c)
+                add(
+                    Candidate(
+                        "coulomb",
+                        j,
+                        role,
+                        ["fc_pos", "fc_neg"],
+                        None,
+                        _EVIDENCE["coulomb"],
+                        {f"offset@{j}.{role}"},
+                        {"channel": k},
+                    )
+                )
             if "offset" in kinds:
-                add(Candidate("offset", j, role, ["c"],
-                              single(k, lambda rows: np.ones((v[rows].shape[0], 1))),
-                              _EVIDENCE["offset"]))
+                add(
+                    Candidate(
+                        "offset",
+                        j,
+                        role,
+                        ["c"],
+                        single(k, lambda rows: np.ones((v[rows].shape[0], 1))),
+                        _EVIDENCE["offset"],
+                    )
+                )
             if "stribeck" in kinds:
-                c = Candidate("stribeck", j, role,
-                              ["fc_pos", "fc_neg", "fs_pos", "fs_neg", "b", "b_neg"], None,
-                              _EVIDENCE["stribeck"],
-                              {f"viscous@{j}.{role}", f"coulomb@{j}.{role}",
-                               f"offset@{j}.{role}"},
-                              {"channel": k, "delta": self.stribeck_delta})
-                self._stribeck_columns(c, r_k)
-                add(c)
-            if "position_ripple" in kinds and self._span(q) > math.pi:
+                add(
+                    Candidate(
+                        "stribeck",
+                        j,
+                        role,
+                        ["fc_pos", "fc_neg", "fs_pos", "fs_neg", "b", "b_neg"],
+                        None,
+                        _EVIDENCE["stribeck"],
+                        {f"viscous@{j}.{role}", f"coulomb@{j}.{role}", f"offset@{j}.{role}"},
+                        {"channel": k, "delta": self.stribeck_delta},
+                    )
+                )
+            if "position_ripple" in kinds and spans is not None and float(spans[k]) > math.pi:
                 hs = list(range(1, self.ripple_harmonics + 1))
 
                 def ripple(rows: Any) -> np.ndarray:
                     ang = q[rows, None] * np.array(hs, float)
                     return np.column_stack([np.sin(ang), np.cos(ang)])
 
-                add(Candidate("position_ripple", j, role, [f"a_{h}" for h in hs]
-                              + [f"b_{h}" for h in hs], single(k, ripple),
-                              _EVIDENCE["position_ripple"], extra={"harmonics": hs}))
+                add(
+                    Candidate(
+                        "position_ripple",
+                        j,
+                        role,
+                        [f"a_{h}" for h in hs] + [f"b_{h}" for h in hs],
+                        single(k, ripple),
+                        _EVIDENCE["position_ripple"],
+                        extra={"harmonics": hs},
+                    )
+                )
             if "efficiency" in kinds:
-                c = Candidate("efficiency", j, role, ["inv_eta_forward_minus_1",
-                                                      "eta_backdrive_minus_1"], None,
-                              _EVIDENCE["efficiency"], {f"ratio@{j}.{role}"}, {"channel": k})
-                self._efficiency_columns(c, r_k, rows_product(trq, tr.G[:, cm.index[k]],
-                                                              self._fit_scratch()))
-                add(c)
-            release(self.run_)   # a spilled run's pages read for this channel
+                self._t_input[k] = rows_product(
+                    trq, tr.G[:, cm.index[k]], self._fit_scratch()
+                )  # (T,), kept
+                add(
+                    Candidate(
+                        "efficiency",
+                        j,
+                        role,
+                        ["inv_eta_forward_minus_1", "eta_backdrive_minus_1"],
+                        None,
+                        _EVIDENCE["efficiency"],
+                        {f"ratio@{j}.{role}"},
+                        {"channel": k},
+                    )
+                )
+            release(self.run_)  # a spilled run's pages read for this channel
             return out
 
         # the channels' candidates are independent: built two at a time (the filter and the
         # least squares release the GIL), added in channel order, so the same library
         from concurrent.futures import ThreadPoolExecutor
 
-        # (one at a time with several runs: their sums must come in one order)
-        if len(self._runs) > 1:
-            for k in range(m):
-                for c in channel(k):
-                    cands[c.key] = c
-        else:
-            from threadpoolctl import threadpool_limits
+        from threadpoolctl import threadpool_limits
 
-            # the cores shared among the channel threads' BLAS (its own threads beside them
-            # oversubscribed two cores: 10 % more CPU, the same numbers)
-            nth = max(1, min(CHANNEL_THREADS, m))
-            with threadpool_limits(limits=max(1, _cores() // nth), user_api="blas"), \
-                    ThreadPoolExecutor(nth) as ex:
-                for group in ex.map(channel, range(m)):
-                    for c in group:
-                        cands[c.key] = c
+        # the cores shared among the channel threads' BLAS (its own threads beside them
+        # oversubscribed two cores: 10 % more CPU, the same numbers)
+        nth = max(1, min(CHANNEL_THREADS, m))
+        with (
+            threadpool_limits(limits=max(1, _cores() // nth), user_api="blas"),
+            ThreadPoolExecutor(nth) as ex,
+        ):
+            for group in ex.map(channel, range(m)):
+                for c in group:
+                    cands[c.key] = c
+        trq = None  # full-rate temporary: only the fitting grid is kept
         if "coupled_viscous" in kinds:
             for i in tr.pfva_joint:
                 j = tr.joint_names[i]
-                if j in cm.kinematic:   # no channel
+                if j in cm.kinematic:  # no channel
                     continue
                 kv, kf = cm.channel_of(j, "va"), cm.channel_of(j, "fa")
                 vv = self._grid(dphi[:, cm.index[kv]])
                 vf = self._grid(dphi[:, cm.index[kf]])
-                # on the two channels, whatever the data (every rank the same channels)
+                # on the two channels, whatever the data (every run the same channels)
                 lo, hi = sorted((kv, kf))
                 X = np.zeros((N, 2, 3))
                 X[:, int(kv == hi), 0], X[:, int(kv == hi), 1] = vv, vf
                 X[:, int(kf == hi), 1], X[:, int(kf == hi), 2] = vv, vf
-                add(Candidate("coupled_viscous", j, None, ["B_vv", "B_vf", "B_ff"],
-                              (X, [lo, hi], m), _EVIDENCE["coupled_viscous"],
-                              {f"viscous@{j}.va", f"viscous@{j}.fa"}))
+                add(
+                    Candidate(
+                        "coupled_viscous",
+                        j,
+                        None,
+                        ["B_vv", "B_vf", "B_ff"],
+                        (X, [lo, hi], m),
+                        _EVIDENCE["coupled_viscous"],
+                        {f"viscous@{j}.va", f"viscous@{j}.fa"},
+                    )
+                )
                 # the full (asymmetric) coupling: B_vf and B_fv separately
                 X4 = np.zeros((N, 2, 4))
                 X4[:, int(kv == hi), 0], X4[:, int(kv == hi), 1] = vv, vf
                 X4[:, int(kf == hi), 2], X4[:, int(kf == hi), 3] = vv, vf
-                c4 = Candidate("coupled_viscous", j, None, ["B_vv", "B_vf", "B_fv", "B_ff"],
-                               (X4, [lo, hi], m), _EVIDENCE["coupled_viscous"],
-                               {f"viscous@{j}.va", f"viscous@{j}.fa",
-                                f"coupled_viscous@{j}"}, {"asymmetric": True})
+                c4 = Candidate(
+                    "coupled_viscous",
+                    j,
+                    None,
+                    ["B_vv", "B_vf", "B_fv", "B_ff"],
+                    (X4, [lo, hi], m),
+                    _EVIDENCE["coupled_viscous"],
+                    {f"viscous@{j}.va", f"viscous@{j}.fa", f"coupled_viscous@{j}"},
+                    {"asymmetric": True},
+                )
                 c4.variant = "full"
                 add(c4)
         if "inertial" in kinds or "payload" in kinds:
-            if stage is not None:
-                stage("candidate columns: the joint torque regressor (inertial, payload)")
-            self._link_candidates(robot, joint_states, T, add)
-        if "ratio" in kinds:
-            self._ratio_candidates(robot, add)
+            self._link_regressor(robot, joint_states, T)
+        self._pending = cands
         release(self.run_)
-        return cands
+
+    def _library_finish(
+        self,
+        robot: PFVARobot,
+        placements: dict[str, tuple[Any, ...]],
+        link: tuple[np.ndarray, np.ndarray] | None,
+        ratios: Sequence[Candidate],
+    ) -> None:
+        """This run's library (``candidates_``): the pending candidates of
+        :meth:`_library_start`, the switching ones with the columns of their
+        ``placements`` (:meth:`_placed`), then the link-level candidates (``link`` = (H,
+        support), :meth:`_link_candidates`) and the ``ratios`` (no columns)."""
+        cands = {
+            key: self._placed(c, placements[key]) if key in placements else c
+            for key, c in self._pending.items()
+        }
+
+        def add(c: Candidate) -> None:
+            cands[c.key] = self._keep(c)
+
+        if link is not None:
+            self._link_candidates(robot, *link, add)
+        for c in ratios:
+            cands[c.key] = c
+        self.candidates_ = cands
+        for k in ("_pending", "_regressor", "_structural"):
+            self.__dict__.pop(k, None)
+        release(self.run_)
+
+    def _placed(self, c: Candidate, placement: tuple[Any, ...]) -> Candidate:
+        """A copy of the switching candidate ``c`` with the columns of its ``placement`` =
+        (spec, rfit, θ, floor, extra) (:meth:`_placement`) on this run; ``extra["placed_on"]``
+        the residual it was placed on."""
+        import copy
+
+        spec, rfit, th, flk, extra = placement
+        out = copy.copy(c)
+        out.extra = {**c.extra, **extra}
+        X, r_fit = switch_columns(self, spec, rfit, th, flk)
+        out.set_columns(X[:, None, :], [int(spec[1])], len(self.run_.cmap.channels))
+        self._keep(out)
+        out.extra["placed_on"] = r_fit
+        return out
+
+    def _switching(self, pending: dict[str, Candidate]) -> dict[str, tuple[Any, ...]]:
+        """The placements of the switching candidates among ``pending`` (light copies of the
+        runs' pending ones, :meth:`_library_start`) over all the runs (:meth:`_placement`),
+        channel by channel, two at a time (each placement a chain of reductions; the
+        library's order does not depend on it)."""
+        from concurrent.futures import ThreadPoolExecutor
+
+        from threadpoolctl import threadpool_limits
+
+        cm = self.run_.cmap
+        m = len(cm.channels)
+        stage = getattr(self, "stage_progress", None)
+        rfit = ((), np.zeros(0))  # on the baseline's residual
+        want: dict[int, list[Candidate]] = {}
+        for c in pending.values():
+            if c.kind in ("coulomb", "stribeck", "efficiency"):
+                want.setdefault(int(c.extra["channel"]), []).append(c)
+
+        def channel(k: int) -> list[tuple[str, tuple[Any, ...]]]:
+            if stage is not None:
+                stage(f"candidate columns: channel {k + 1} of {m} ({cm.channels[k]})")
+            return [(c.key, self._placement(c, rfit)) for c in want.get(k, [])]
+
+        out: dict[str, tuple[Any, ...]] = {}
+        nth = max(1, min(getattr(self._runs, "drivers", CHANNEL_THREADS), m))
+        with (
+            threadpool_limits(limits=max(1, _cores() // nth), user_api="blas"),
+            ThreadPoolExecutor(nth) as ex,
+        ):
+            for got in ex.map(channel, range(m)):
+                out.update(got)
+        return out
 
     def _fit_scratch(self) -> Scratch | None:
         """The :class:`~.scratch.Scratch` of this fit's arrays of a spilled run (in its
@@ -213,28 +339,38 @@ class CandidateBuilder(SwitchColumns):
         :meth:`~.library.Candidate.block`): a long run's library is then not in memory."""
         sc = self._fit_scratch()
         Xc = c.__dict__.get("Xc")
-        if sc is not None and isinstance(Xc, np.ndarray) and Xc.nbytes >= KEEP_BYTES \
-                and not mapped(Xc):
+        if (
+            sc is not None
+            and isinstance(Xc, np.ndarray)
+            and Xc.nbytes >= KEEP_BYTES
+            and not mapped(Xc)
+        ):
             c.set_columns(sc.put("columns", Xc), c.channels, c.m)
         return c
 
-    def _grid_chunks(self, fn: Any, T: int, select: np.ndarray | None = None,
-                     progress: bool = True, width: int = 1, store: Any = None) -> np.ndarray:
+    def _grid_chunks(
+        self,
+        fn: Any,
+        T: int,
+        select: np.ndarray | None = None,
+        progress: bool = True,
+        width: int = 1,
+        store: Any = None,
+    ) -> np.ndarray:
         """``self._grid(fn(0, T), select)`` in time chunks (:func:`~.chunks.grid_columns`;
         ``fn(a, b)``: the columns at the samples a .. b - 1 of :meth:`_states`; ``store``: a
         :class:`~.scratch.Scratch` to write the result to)."""
-        import contextlib
-
         from ..long.chunks import grid_columns
 
-        # several runs in one process build their windows two at a time (a window of the
-        # regressor is up to a few hundred MB with its filter's temporaries; nothing in a
-        # column function waits for another run)
-        with _WINDOWS if len(self._runs) > 1 else contextlib.nullcontext():
-            return grid_columns(self.run_, fn, chunk=getattr(self, "chunk", None),
-                                select=select, width=width, store=store,
-                                progress=getattr(self, "chunk_progress", None) if progress
-                                else None)
+        return grid_columns(
+            self.run_,
+            fn,
+            chunk=getattr(self, "chunk", None),
+            select=select,
+            width=width,
+            store=store,
+            progress=getattr(self, "chunk_progress", None) if progress else None,
+        )
 
     def _grid_of(self, cols: Any, T: int, select: np.ndarray | None = None) -> np.ndarray:
         """``self._grid(cols(slice(0, T)), select)`` window by window: ``cols(rows)`` the
@@ -252,349 +388,71 @@ class CandidateBuilder(SwitchColumns):
             return np.zeros(len(cm.channels))
         return np.asarray(sv, float)[cm.index]
 
-    def _coulomb_columns(self, c: Candidate, r_fit: np.ndarray, p_: Any = None) -> None:
-        """Columns [D, D − 1] of a Coulomb candidate on its channel, D the switch at the
-        velocity reversal placed given the channel's residual ``r_fit`` (fitting grid) it is
-        fitted to (:meth:`_switch_posterior`); ``p_`` the prior Φ(v/σ_v) (``rows →`` its
-        values; default from the channel's velocity, window by window)."""
-        k = c.extra["channel"]
-        cm = self.run_.cmap
-        v, svk = self._switch_inputs(k)
-        if p_ is None:   # the prior, at the rows asked for
+    def _placement(self, c: Candidate, rfit: tuple[Any, ...]) -> tuple[Any, ...]:
+        """The placement of the switching candidate ``c`` on its channel's residual of the
+        fit ``rfit`` = (keys, θ) over all the runs: (its columns' spec
+        (:func:`~.switching.switch_parts`), ``rfit``, the θ of the switch's update
+        (:meth:`_switch_posterior`), its channel's floor, what it adds to ``c.extra``),
+        which each run's columns are made of (:meth:`_placed`). A Stribeck candidate's
+        velocity is searched first (:meth:`_stribeck_search`); ``c.extra`` (this caller's)
+        gets what the placement adds."""
+        k = int(c.extra["channel"])
+        extra: dict[str, Any] = {}
+        if c.kind == "stribeck":
+            extra = self._stribeck_search(c, rfit)
+            spec: tuple[Any, ...] = ("stribeck", k, extra["vs"], float(c.extra["delta"]))
+        else:
+            spec = (c.kind, k)
+        th = self._switch_posterior(spec, rfit)
+        fl = getattr(self, "_fl", None)
+        c.extra.update(extra)
+        return spec, rfit, th, 0.0 if fl is None else float(fl[k]), extra
 
-            def p_(rows: Any) -> np.ndarray:
-                return self._sign_parts(v[rows], svk(rows))[0]
-
-        def coulomb(rows: Any) -> tuple[np.ndarray, np.ndarray]:
-            n = v[rows].shape[0]
-            return np.column_stack([np.zeros(n), -np.ones(n)]), np.ones((n, 2))
-
-        X = self._switch_posterior(k, p_, coulomb, r_fit, v.size)[1]
-        c.set_columns(X[:, None, :], [k], len(cm.channels))
-        self._keep(c)
-        c.extra["placed_on"] = r_fit
-
-    def _efficiency_columns(self, c: Candidate, r_fit: np.ndarray, t_: np.ndarray) -> None:
-        """Columns [τ D, τ (1 − D)] of an efficiency candidate on its channel, τ = ``t_``
-        (T,) its input's transmitted torque, D the power-flow switch (τ dφ ≥ 0) placed given
-        the channel's residual ``r_fit`` (:meth:`_switch_posterior`)."""
-        k = c.extra["channel"]
-        cm = self.run_.cmap
-        v, svk = self._switch_inputs(k)
-
-        def D(rows: Any) -> np.ndarray:   # the power-flow prior at the rows asked for
-            s, tr_, vr = svk(rows), t_[rows], v[rows]
-            return np.where(s > 0, self._sign_parts(np.sign(tr_) * vr, s)[0],
-                            (tr_ * vr >= 0).astype(float))
-
-        def eff(rows: Any) -> tuple[np.ndarray, np.ndarray]:   # C0 + C1 D
-            tr_ = t_[rows]
-            return np.column_stack([np.zeros(tr_.size), tr_]), np.column_stack([tr_, -tr_])
-
-        X = self._switch_posterior(k, D, eff, r_fit, v.size)[1]
-        c.set_columns(X[:, None, :], [k], len(cm.channels))
-        self._keep(c)
-        c.extra["placed_on"] = r_fit
-
-    def _stribeck_columns(self, c: Candidate, r_fit: np.ndarray) -> None:
-        """Select the Stribeck velocity by variable projection on the channel's residual."""
+    def _stribeck_search(self, c: Candidate, rfit: tuple[Any, ...]) -> dict[str, Any]:
+        """Select the Stribeck velocity by variable projection on the channel's residual of
+        the fit ``rfit`` = (keys, θ), over all the runs: each evaluation of the search is a
+        least squares of the runs' parts (a grid of 14 velocities in one), driven from
+        here. Returns ``vs`` and ``vs_std`` (curvature of the profile SSE)."""
         from scipy.optimize import minimize_scalar
 
-        run = self.run_
-        k = c.extra["channel"]
-        v, svk = self._switch_inputs(k)
-        T = v.size
-
-        def pn(rows: Any) -> tuple[np.ndarray, np.ndarray]:   # the sign parts at the rows
-            return self._sign_parts(v[rows], svk(rows))
-
-        def fixed_at(rows: Any) -> np.ndarray:
-            p, n = pn(rows)
-            return np.column_stack([p, n, np.maximum(v[rows], 0), np.minimum(v[rows], 0)]) * sc
-
-        sc = run.cmap.torque_scale[k]
-        fixed = self._grid_of(fixed_at, T)
-        tr_ = run.train
-        delta = c.extra["delta"]
-        a = read(v)   # (a copy read in pieces if spilled: made absolute in place)
-        a = np.abs(a, out=a) if a is not v else np.abs(v)
-        vmax = self._quantile(a, 0.99) or 1.0
-        del a
-
-        def cols(lv: float, select: np.ndarray | None = None) -> np.ndarray:
-            def at(rows: Any) -> np.ndarray:
-                e = np.exp(-((np.abs(v[rows]) / math.exp(lv)) ** delta))
-                p, n = pn(rows)
-                return np.column_stack([p * e, n * e]) * sc
-
-            return self._grid_of(at, T, select)
-
+        k = int(c.extra["channel"])
+        delta = float(c.extra["delta"])
+        vmax = self._vmax[k]  # (of all the runs, set by the caller)
         memo: dict[float, float] = {}
 
-        def sse(lv: float) -> float:   # the search needs the training samples only
+        def sse(lv: float) -> float:  # the search needs the training samples only
             lv = float(lv)
             if lv not in memo:
-                memo[lv] = sse_cols(cols(lv, tr_))
+                memo[lv] = self._lstsq_of(_stribeck_at, k, rfit, lv, delta)[1][0]
             return memo[lv]
 
         grid = np.linspace(math.log(vmax * 0.02), math.log(vmax * 0.5), 14)
-        # the grid's columns filtered in one call (the same numbers, fewer passes)
-        vg = np.exp(grid)[None, :]
-
-        def grid_cols(i: int, j: int) -> np.ndarray:
-            eg = np.exp(-((np.abs(v[i:j])[:, None] / vg) ** delta))
-            p, n = pn(slice(i, j))
-            return np.concatenate([p[:, None] * eg, n[:, None] * eg], axis=1) * sc
-
-        Eg = self._grid_chunks(grid_cols, T, tr_, progress=False)
-        G = grid.size
-        fixed_t, r_t = fixed[tr_], r_fit[tr_]
-
-        def sse_cols(E2: np.ndarray) -> float:   # E2: the training samples
-            return self._lstsq_sse([np.column_stack([fixed_t, E2])], r_t)[1][0]
-
-        vals = self._lstsq_sse([np.column_stack([fixed_t, Eg[:, [i, G + i]]])
-                                                 for i in range(G)], r_t)[1]
-        del Eg
+        vals = self._lstsq_of(_stribeck_grid, k, rfit, grid, delta)[1]
         i = int(np.argmin(vals))
         lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
-        res = minimize_scalar(sse, bounds=(lo, hi), method="bounded",
-                              options={"xatol": 1e-3})
+        res = minimize_scalar(sse, bounds=(lo, hi), method="bounded", options={"xatol": 1e-3})
         lv = float(res.x)
-        # columns in the Stribeck class order: p(1-e), n(1-e), p e, n e, v+, v-, with
-        # p = D, n = D - 1 and the switch D placed by the torque where it is ambiguous
-        vs = math.exp(lv)
-
-        def parts(rows: Any) -> tuple[np.ndarray, np.ndarray]:
-            e = np.exp(-((np.abs(v[rows]) / vs) ** delta))
-            z = np.zeros_like(e)
-            return (np.column_stack([z, e - 1.0, z, -e, np.maximum(v[rows], 0),
-                                     np.minimum(v[rows], 0)]),
-                    np.column_stack([1.0 - e, 1.0 - e, e, e, z, z]))
-
-        X = self._switch_posterior(k, lambda rows: pn(rows)[0], parts, r_fit, T)[1]
-        c.set_columns(X[:, None, :], [k], len(run.cmap.inputs))
-        self._keep(c)
-        c.extra["vs"] = vs
-        c.extra["placed_on"] = r_fit
         # curvature-based std of vs (profile SSE): var(lv) ≈ 2 σ² / SSE''
         h = 0.02
         f0, fp, fm = sse(lv), sse(lv + h), sse(lv - h)
         curv = (fp + fm - 2 * f0) / h**2
         dof = max(1, self._counts["train"] - 6)
-        s2 = f0 / dof * self._inflations([r_fit[tr_]])[0]
-        c.extra["vs_std"] = (float(math.exp(lv) * math.sqrt(2 * s2 / curv)) if curv > 0
-                             else None)
-
-    def _link_candidates(self, robot: PFVARobot, joint_states: Any, T: int, add: Any) -> None:
-        _run, cm, tr = self.run_, self.run_.cmap, robot.transmission
-        model, data = robot.model, robot.data
-        n = robot.n
-        # structural base parameters from random states
-        rng = np.random.default_rng(12345)
-        lo = np.where(np.isfinite(model.lowerPositionLimit), model.lowerPositionLimit, -np.pi)
-        hi = np.where(np.isfinite(model.upperPositionLimit), model.upperPositionLimit, np.pi)
-        lo, hi = np.maximum(lo, -np.pi), np.minimum(hi, np.pi)
-        R = []
-        for _ in range(max(200, 30 * n)):
-            q = rng.uniform(lo, hi)
-            R.append(pin.computeJointTorqueRegressor(model, data, q, rng.normal(size=n),
-                                                     rng.normal(size=n)))
-        Rm = np.concatenate(R, axis=0)
-        links = list(robot.joint_names)
-        # structurally non-zero entries (joint row, parameter) of the regressor
-        nzr, nzc = np.nonzero(np.abs(Rm.reshape(-1, n, 10 * n)).max(axis=0) > 0)
-
-        flat = nzr * (10 * n) + nzc
-
-        def regressor(a: int, b: int) -> np.ndarray:
-            Yc = np.empty((b - a, nzr.size))
-            blk = np.empty((min(b - a, 4096), n, 10 * n))
-            reg = pin.computeJointTorqueRegressor
-            for s0 in range(a, b, blk.shape[0]):   # whole matrices, then one gather
-                s1 = min(b, s0 + blk.shape[0])
-                th, dth, ddth = joint_states(slice(s0, s1))
-                for k in range(s1 - s0):
-                    blk[k] = reg(model, data, th[k], dth[k], ddth[k])
-                Yc[s0 - a: s1 - a] = blk[: s1 - s0].reshape(s1 - s0, -1)[:, flat]
-            return Yc
-
-        # the joint torque regressor filtered and on the fitting grid, computed in time chunks
-        # (filtering commutes with the constant maps Gᵀ and the payload parametrisation)
-        # (a spilled run's in a file, written window by window)
-        Yc = self._grid_chunks(regressor, T, width=nzr.size, store=self._fit_scratch())
-        Y = PackedRegressor(Yc, nzr, nzc, n)
-        del Yc
-        # for exporting physically consistent link parameters (see consistent_link_parameters)
-        # (every 1/4000 of all runs' samples, counted from the first run's start)
-        Ts = self._gather(int(T))
-        o = int(sum(Ts[: self._run_index()]))
-        step = max(1, int(sum(Ts)) // 4000)
-        rows = np.arange((-o) % step, T, step)
-        sub = np.zeros((rows.size, n, 10 * n))
-        th, dth, ddth = joint_states(rows)
-        for i in range(rows.size):
-            sub[i] = pin.computeJointTorqueRegressor(model, data, th[i], dth[i], ddth[i])
-        Yf = sub.reshape(-1, 10 * n)
-        HH, cnt = self._sum([Yf.T @ Yf, int(sub.shape[0])])
-        H = HH / cnt
-        pi0 = np.concatenate([model.inertias[j].toDynamicParameters() for j in range(1, n + 1)])
-
-        def base_cols(cols: np.ndarray) -> np.ndarray:
-            from scipy.linalg import qr
-
-            A = Rm[:, cols]
-            nrm = np.linalg.norm(A, axis=0)
-            ok = nrm > 1e-10 * max(1.0, float(nrm.max()))
-            cols2 = cols[ok]
-            A = A[:, ok] / nrm[ok]
-            if A.shape[1] == 0:
-                return cols2
-            _, Rr, P = qr(A, mode="economic", pivoting=True)
-            d = np.abs(np.diag(Rr))
-            r = int(np.sum(d > 1e-6 * d[0]))
-            return np.sort(cols2[P[:r]])
-
-        G = tr.G[:, cm.index]   # the inputs that have a channel
-        sc = cm.torque_scale
-        m = len(cm.channels)
-
-        def terms(cols: np.ndarray) -> dict[int, Any]:
-            """{channel: (its scale, [(joint, ratio), ...])} of the joints whose regressor
-            rows at ``cols`` are not zero: the channels these columns reach."""
-            nzrow = self._any(Y.nonzero_rows(cols))
-            rows = [i for i in range(n) if nzrow[i]]
-            out = {}
-            for ch in range(m):
-                parts = [(i, float(G[i, ch])) for i in rows if G[i, ch] != 0]
-                if parts and sc[ch] != 0:
-                    out[ch] = (float(sc[ch]), parts)
-            return out
-
-        def reflect(c: Candidate, cols: np.ndarray, lin: np.ndarray | None = None
-                    ) -> Candidate:
-            """The candidate with the columns Gᵀ Y[:, :, cols] (@ lin) on its channels, kept
-            as a map of Y (every link-level candidate shares it)."""
-            c.set_factored(Y, cols, terms(cols), m, lin)
-            return c
-
-        frames: list[str] = []
-        if "payload" in self.kinds:
-            frames = list(self.payload_frames) if self.payload_frames is not None else (
-                [robot.tool_frame] if robot.tool_frame else [
-                    next(f.name for f in reversed(list(model.frames))
-                         if f.parentJoint == model.njoints - 1)])
-        # a full rigid-body payload is nested in an inertial group like the point mass
-        full_keys = {f"payload[full]@{model.names[model.frames[model.getFrameId(f)].parentJoint]}"
-                     ".joint" for f in frames}
-        if "inertial" in self.kinds:
-            allb = base_cols(np.arange(10 * n))
-            extra = {"full_index": allb, "n_full": 10 * n, "link_joints": links,
-                     "base_count": int(allb.size), "H": H, "pi0": pi0}
-            add(reflect(Candidate("inertial", None, None, [f"beta_{i}" for i in allb], None,
-                                  _EVIDENCE["inertial"], {f"inertial@{j}.joint" for j in links}
-                                  | {"payload@*"} | full_keys, extra), allb))
-            for i, j in enumerate(links):
-                b = base_cols(np.arange(10 * i, 10 * i + 10))
-                if b.size == 0:
-                    continue
-                # a payload (one mass) is simpler than a link's inertial group, and base
-                # parameters regroup distal links into proximal ones: every payload is nested
-                add(reflect(Candidate("inertial", j, "joint", [f"pi_{c - 10 * i}" for c in b],
-                                      None, _EVIDENCE["inertial"], {"payload@*"} | full_keys,
-                                      {"full_index": b, "n_full": 10 * n,
-                                       "link_joints": links, "H": H, "pi0": pi0}), b))
-        if "payload" in self.kinds:
-            for fname in frames:
-                fid = model.getFrameId(fname)
-                fr = model.frames[fid]
-                jid = fr.parentJoint
-                li = jid - 1
-                jn = model.names[jid]
-                link = np.arange(10 * li, 10 * li + 10)
-                c = Candidate("payload", jn, "joint", ["mass", "mx", "my", "mz"], None,
-                              _EVIDENCE["payload"],
-                              extra={"frame": fname, "com": np.zeros(3),
-                                     "t": np.array(fr.placement.translation),
-                                     "R": np.array(fr.placement.rotation),
-                                     "Y": Y, "link": link, "terms": terms(link), "m": m})
-                self._payload_columns(c)
-                add(c)
-                # the full rigid body at the frame: mass, first moment and inertia at the
-                # frame's origin in its axes (linear), over the point mass by significance;
-                # only the combinations the motion can identify (structural regressor)
-                P = _frame_inertia_map(fr.placement)
-                A = Rm[:, 10 * li: 10 * li + 10] @ P
-                sel = _identifiable(A)
-                if sel[:4] == [0, 1, 2, 3] and len(sel) > 4:
-                    # Y is already filtered and on the fitting grid (linear maps commute)
-                    cf = Candidate("payload", jn, "joint", [_PAYLOAD10[i] for i in sel], None,
-                                   _EVIDENCE["payload"], {c.key},
-                                   {"frame": fname, "full": True, "P": P, "sel": sel})
-                    cf.variant = "full"
-                    add(reflect(cf, link, P[:, sel]))
-
-    def _payload_columns(self, c: Candidate) -> None:
-        """Columns of a payload (mass m, first moment h = m c at the frame), linearised at the
-        current centre-of-mass estimate c₀: π(m, c) ≈ m (u(p₀) − J R c₀) + J R h with u the
-        point-mass parameters at p = t + R c, J = ∂u/∂p (exact at c = c₀)."""
-        ex = c.extra
-        if ex.get("full"):   # linear: nothing to linearise
-            return
-        t, R, c0 = ex["t"], ex["R"], np.asarray(ex["com"], float)
-
-        def unit(p: np.ndarray) -> np.ndarray:
-            return pin.Inertia(1.0, p, np.zeros((3, 3))).toDynamicParameters()
-
-        p0 = t + R @ c0
-        J = np.column_stack([(unit(p0 + 1e-4 * e) - unit(p0 - 1e-4 * e)) / 2e-4
-                             for e in np.eye(3)]) @ R
-        P = np.column_stack([unit(p0) - J @ c0, J])  # (10, 4)
-        # ex["Y"]: the regressor already filtered and on the fitting grid, ex["link"] the
-        # link's columns (linear maps commute with the filter)
-        c.set_factored(ex["Y"], ex["link"], ex["terms"], ex["m"], P)
-
-    def _refine_payload(self, c: Candidate, added: Sequence[str], iters: int = 4) -> None:
-        """Gauss-Newton on the centre of mass: refit (with ``added``) and re-linearise
-        (``extra["refined_with"]`` records the added keys it was refined with)."""
-        if c.extra.get("full"):
-            return
-        c.extra["refined_with"] = tuple(k for k in added if k != c.key)
-        run = self.run_
-        W2 = self.w_**2
-        tr = run.train
-        keys = [k for k in added if k in self._slices and k != c.key]
-        ia = self._idx(keys)
-        pa = ia.size
-        A = np.zeros((pa + 4, pa + 4))
-        b = np.zeros(pa + 4)
-        A[:pa, :pa], b[:pa] = self._At[np.ix_(ia, ia)], self._bt[ia]
-        r0t = self._r0[tr]
-        for _ in range(iters):   # the weighted normal equations of [added, payload]
-            assert c.X is not None
-            Zt = c.X[tr]
-            A[:pa, pa:] = self._cross(keys, c.X, tr)
-            A[pa:, :pa] = A[:pa, pa:].T
-            A[pa:, pa:], b[pa:] = self._sum([np.einsum("tkq,k,tkr->qr", Zt, W2, Zt),
-                                             np.einsum("tkq,k,tk->q", Zt, W2, r0t)])
-            th = self._gram_solve(A, b)[0][-4:]
-            if abs(th[0]) < 1e-9:
-                return
-            new = th[1:] / th[0]
-            if np.linalg.norm(new) > 2.0:  # not a payload at this frame
-                return
-            step = np.linalg.norm(new - c.extra["com"])
-            c.extra["com"] = new
-            self._payload_columns(c)
-            if step < 1e-6:
-                return
+        s2 = f0 / dof * self._inflations(part=_stribeck_residual, arg=(k, rfit))[0]
+        self._runs.map(_forget, f"stribeck{k}")
+        return {
+            "vs": math.exp(lv),
+            "vs_std": (float(math.exp(lv) * math.sqrt(2 * s2 / curv)) if curv > 0 else None),
+        }
 
     def _ratio_candidates(self, robot: PFVARobot, add: Any) -> None:
         """Kinematic fit θ = Σ g_k φ_k + c where an output encoder exists."""
         run, tr = self.run_, robot.transmission
         for i, j in enumerate(tr.joint_names):
-            if (not isinstance(tr.specs[j], PFVA) or j in run.cmap.kinematic
-                    or self._reduce(_encoder_gaps, i)):
+            if (
+                not isinstance(tr.specs[j], PFVA)
+                or j in run.cmap.kinematic
+                or self._reduce(_encoder_gaps, i)
+            ):
                 continue
             kv, kf = run.cmap.input_of(j, "va"), run.cmap.input_of(j, "fa")
             (th_,), (sse,) = self._lstsq_of(_ratio_xy, i, kv, kf)
@@ -608,53 +466,44 @@ class CandidateBuilder(SwitchColumns):
                 sd = math.sqrt(cov[col, col]) / abs(g0)
                 if abs(f - 1) > max(10 * sd, 1e-3):
                     role = "va" if kk == kv else "fa"
-                    add(Candidate("ratio", j, role, ["factor"], None, _EVIDENCE["ratio"],
-                                  extra={"factor": f, "std": sd,
-                                         "channel": run.cmap.channel_of(j, role),
-                                         "kinematic_rms_before": float(np.sqrt(
-                                             float(before[0] / before[1]) if before[1]
-                                             else math.nan)),
-                                         "kinematic_rms_after": float(np.sqrt(sse / n_all))}))
+                    add(
+                        Candidate(
+                            "ratio",
+                            j,
+                            role,
+                            ["factor"],
+                            None,
+                            _EVIDENCE["ratio"],
+                            extra={
+                                "factor": f,
+                                "std": sd,
+                                "channel": run.cmap.channel_of(j, role),
+                                "kinematic_rms_before": float(
+                                    np.sqrt(float(before[0] / before[1]) if before[1] else math.nan)
+                                ),
+                                "kinematic_rms_after": float(np.sqrt(sse / n_all)),
+                            },
+                        )
+                    )
 
     def _stribeck_sd(self, key: str, f: Any, sd_lin: np.ndarray) -> np.ndarray:
         """Stds of a Stribeck candidate's parameters with its velocity free (the Gauss-Newton
         covariance of the linear parameters and log vs together: the profile curvature), so
         that the trade-off of fs, fc and b with vs shows in every std; sets ``vs_std``."""
         c = self.candidates_[key]
-        run = self.run_
         k = c.extra["channel"]
-        vs, dl = float(c.extra["vs"]), float(c.extra["delta"])
-        cached = c.extra.get("D_grid")   # the derivative columns at this vs (rank after rank)
-        if cached is not None and cached[0] == (vs, dl):
-            D = cached[1]
-        else:
-            v = self._states()[1][:, run.cmap.index[k]]
-            sc = run.cmap.torque_scale[k]
-
-            def deriv(rows: Any) -> np.ndarray:
-                a, s = np.abs(v[rows]), np.sign(v[rows])
-                z = (a / vs) ** dl
-                de = np.exp(-z) * dl * z  # d e / d ln vs
-                return np.column_stack([np.maximum(s, 0) * de, np.minimum(s, 0) * de]) * sc
-
-            D = self._grid_of(deriv, v.size)
-            c.extra["D_grid"] = ((vs, dl), D)
-        th = f.theta[-6:]
-        g = (th[2] - th[0]) * D[:, 0] + (th[3] - th[1]) * D[:, 1]   # ∂prediction/∂ log vs
-        # the sandwich covariance of J = [X, g] (g on channel k only), from the per-channel
-        # Grams: each channel with its own residual variance and autocorrelation inflation
-        # (as :meth:`GramSolver._meat`)
+        vs = float(c.extra["vs"])
         W = self.w_
-        tr = run.train
         idx = self._idx(f.keys)
         p = idx.size
         st, _ = self._sse_channels(idx, f.theta)
         m = st.size
         var = st * m / max(1, self._counts["train"] * m - p - 1)
-        Z = np.zeros((g.size, m, 1))
-        Z[:, k, 0] = g
-        xg = self._cross(f.keys, Z, tr, channels=[k])[:, 0]    # w_k² X_kᵀ g
-        gg = float(self._sum(float(g[tr] @ g[tr])))
+        # the sandwich covariance of J = [X, g], g = ∂prediction/∂ log vs on channel k only,
+        # from the per-channel Grams: each channel with its own residual variance and
+        # autocorrelation inflation (as :meth:`GramSolver._meat`)
+        xg, gg = self._reduce(_stribeck_gradient, key, f.keys, f.theta[-6:])
+        xg, gg = xg[:, 0], float(gg)  # w_k² X_kᵀ g, gᵀg
         A = np.zeros((p + 1, p + 1))
         A[:p, :p] = self._At[np.ix_(idx, idx)]
         A[:p, p] = A[p, :p] = xg
@@ -670,13 +519,13 @@ class CandidateBuilder(SwitchColumns):
         sd = np.sqrt(np.clip(np.diag(Ainv @ B @ Ainv), 0, None))
         c.extra["vs_std"] = float(vs * sd[-1])
         c.extra["std_method"] = "Gauss-Newton covariance with log vs free (profile curvature)"
-        out = sd[p - 6: p]
+        out = sd[p - 6 : p]
         return np.where(np.isfinite(sd_lin), out, np.nan)
 
     def _evidence(self, c: Candidate) -> str:
         """Evidence sentence: the generic signature plus the diagnostic value that shows it."""
         ev = _EVIDENCE[c.kind]
-        if not hasattr(self, "diagnostics_"):   # ranks of several runs: the caller's words
+        if not hasattr(self, "diagnostics_"):  # (before the baseline is diagnosed)
             return ev
         d = self.diagnostics_["channels"]
         cm = self.run_.cmap
@@ -700,8 +549,10 @@ class CandidateBuilder(SwitchColumns):
                         h = int(np.argmax(sp["amplitude"])) + 1
                         ev += f" (peak at {h} cycle(s)/rev, {max(sp['amplitude']):.3g} N·m)"
                 elif c.kind == "ratio":
-                    ev += (f" (kinematic RMS {c.extra['kinematic_rms_before']:.3g} rad → "
-                           f"{c.extra['kinematic_rms_after']:.3g} rad)")
+                    ev += (
+                        f" (kinematic RMS {c.extra['kinematic_rms_before']:.3g} rad → "
+                        f"{c.extra['kinematic_rms_after']:.3g} rad)"
+                    )
             elif c.kind == "coupled_viscous" and c.joint:
                 ch = cm.channels[cm.channel_of(c.joint, "fa")]
                 ov = d[ch]["corr_other_velocity"]
@@ -718,27 +569,5 @@ def _cores() -> int:
 
     try:
         return len(os.sched_getaffinity(0))
-    except AttributeError:   # not on Linux
+    except AttributeError:  # not on Linux
         return os.cpu_count() or 1
-
-
-# ---------------------------------------------------------------------------- per-run parts
-def _encoder_gaps(host: Any, i: int) -> int:
-    """1 when the run's output encoder ``i`` has a sample that is not finite, else 0."""
-    return int(not np.all(np.isfinite(host.run_.theta_meas[:, i])))
-
-
-def _ratio_xy(host: Any, i: int, kv: int, kf: int) -> tuple[list[np.ndarray], np.ndarray]:
-    """A run's kinematic fit of encoder ``i`` on its inputs' angles ``kv``, ``kf`` and 1."""
-    run = host.run_
-    thm = run.theta_meas[:, i]
-    return [np.column_stack([run.phi[:, kv], run.phi[:, kf], np.ones_like(thm)])], thm
-
-
-def _ratio_sums(host: Any, i: int, kv: int, kf: int, g: np.ndarray, offset: float
-                ) -> list[Any]:
-    """A run's samples, AᵀA of :func:`_ratio_xy` and (sum of squares, samples) of its encoder
-    against the model's kinematics ``φ g + offset``."""
-    (A,), thm = _ratio_xy(host, i, kv, kf)
-    e = thm - host.run_.phi @ g - offset
-    return [int(thm.size), A.T @ A, np.array([float(np.sum(e**2)), e.size])]

@@ -1,5 +1,4 @@
-"""Physically consistent link parameters: log-Cholesky pseudo-inertias nearest in torque.
-"""
+"""Physically consistent link parameters: log-Cholesky pseudo-inertias nearest in torque."""
 
 from __future__ import annotations
 
@@ -17,9 +16,14 @@ def _pseudo_inertia(p: np.ndarray) -> np.ndarray:
     [m, mc_x, mc_y, mc_z, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz] (inertia at the frame origin).
     A link is physically consistent iff it is positive definite (Wensing et al., 2017)."""
     p = np.asarray(p, dtype=float)
-    I = np.stack([np.stack([p[..., 4], p[..., 5], p[..., 7]], -1),
-                  np.stack([p[..., 5], p[..., 6], p[..., 8]], -1),
-                  np.stack([p[..., 7], p[..., 8], p[..., 9]], -1)], -2)
+    I = np.stack(
+        [
+            np.stack([p[..., 4], p[..., 5], p[..., 7]], -1),
+            np.stack([p[..., 5], p[..., 6], p[..., 8]], -1),
+            np.stack([p[..., 7], p[..., 8], p[..., 9]], -1),
+        ],
+        -2,
+    )
     tr = np.trace(I, axis1=-2, axis2=-1)
     J = np.zeros(p.shape[:-1] + (4, 4))
     J[..., :3, :3] = 0.5 * tr[..., None, None] * np.eye(3) - I
@@ -29,7 +33,7 @@ def _pseudo_inertia(p: np.ndarray) -> np.ndarray:
     return J
 
 
-_PSEUDO_BASIS = _pseudo_inertia(np.eye(10))          # (10, 4, 4): dJ/dp_k
+_PSEUDO_BASIS = _pseudo_inertia(np.eye(10))  # (10, 4, 4): dJ/dp_k
 
 
 # dual basis of _PSEUDO_BASIS: p_k = <D_k, J> (Frobenius) for J = Σ p_k B_k
@@ -37,7 +41,7 @@ _PSEUDO_DUAL = np.linalg.pinv(_PSEUDO_BASIS.reshape(10, 16).T).reshape(10, 4, 4)
 _TRIL = np.tril_indices(4)
 
 
-_TRIL_DIAG = np.flatnonzero(_TRIL[0] == _TRIL[1])   # positions of L's diagonal in x
+_TRIL_DIAG = np.flatnonzero(_TRIL[0] == _TRIL[1])  # positions of L's diagonal in x
 _D4 = np.arange(4)
 
 
@@ -82,8 +86,9 @@ def nearest_consistent(p: np.ndarray, margin: float = MARGIN) -> tuple[np.ndarra
     return out.reshape(-1), moved
 
 
-def _log_cholesky_objective(x: np.ndarray, pi: np.ndarray, ref: np.ndarray, Hn: np.ndarray,
-                            tie: float) -> tuple[float, np.ndarray]:
+def _log_cholesky_objective(
+    x: np.ndarray, pi: np.ndarray, ref: np.ndarray, Hn: np.ndarray, tie: float
+) -> tuple[float, np.ndarray]:
     """(π − pi)ᵀ Hn (π − pi) + tie ‖π − ref‖² and its gradient in the log-Cholesky x."""
     n = x.size // 10
     L = _lc_unpack(x)
@@ -93,15 +98,20 @@ def _log_cholesky_objective(x: np.ndarray, pi: np.ndarray, ref: np.ndarray, Hn: 
     val = float(d @ Hd) + tie * float(e @ e)
     gp = (2.0 * Hd + 2.0 * tie * e).reshape(n, 10)
     GJ = np.einsum("ik,kab->iab", gp, _PSEUDO_DUAL)
-    GL = (GJ + np.swapaxes(GJ, 1, 2)) @ L          # d<G, L Lᵀ>/dL
+    GL = (GJ + np.swapaxes(GJ, 1, 2)) @ L  # d<G, L Lᵀ>/dL
     gx = GL[:, _TRIL[0], _TRIL[1]]
-    gx[:, _TRIL_DIAG] *= L[:, _D4, _D4]            # chain rule of the exponential diagonal
+    gx[:, _TRIL_DIAG] *= L[:, _D4, _D4]  # chain rule of the exponential diagonal
     return val, gx.reshape(-1)
 
 
-def consistent_link_parameters(pi: np.ndarray, H: np.ndarray, *,
-                               reference: np.ndarray | None = None, tie: float = 0.1,
-                               names: Any = None) -> tuple[np.ndarray, dict[str, Any]]:
+def consistent_link_parameters(
+    pi: np.ndarray,
+    H: np.ndarray,
+    *,
+    reference: np.ndarray | None = None,
+    tie: float = 0.1,
+    names: Any = None,
+) -> tuple[np.ndarray, dict[str, Any]]:
     """Nearest physically consistent link parameters, nearest in predicted torque.
 
     Identified base parameters fix only some combinations of the full link parameters; the
@@ -142,35 +152,52 @@ def consistent_link_parameters(pi: np.ndarray, H: np.ndarray, *,
     ref = pi if reference is None else np.asarray(reference, dtype=float)
     lam0 = np.linalg.eigvalsh(_pseudo_inertia(pi.reshape(n, 10)))
     if np.all(lam0 > 0):
-        return pi.copy(), {"consistent": True, "moved": False, "torque_change_rms": 0.0,
-                           "reference_projected": [],
-                           "min_eigenvalue": lam0.min(axis=1).tolist()}
+        return pi.copy(), {
+            "consistent": True,
+            "moved": False,
+            "torque_change_rms": 0.0,
+            "reference_projected": [],
+            "min_eigenvalue": lam0.min(axis=1).tolist(),
+        }
     lam_r = np.linalg.eigvalsh(_pseudo_inertia(ref.reshape(n, 10))).min(axis=1)
     projected: list[str] = []
     proj, bad = nearest_consistent(ref)
-    if bad.any():   # e.g. the URDF's own links (a point mass): start from the nearest consistent
+    if bad.any():  # e.g. the URDF's own links (a point mass): start from the nearest consistent
         ref = proj
         projected = [names[i] if names is not None else "#" + str(i) for i in np.flatnonzero(bad)]
-        warnings.warn("the reference (URDF) link parameters of joint " + ", ".join(
-                          f"{j} (smallest pseudo-inertia eigenvalue {lam:.3g})"
-                          for j, lam in zip(projected, lam_r[bad], strict=True))
-                      + " are degenerate or not physically consistent: the export starts from "
-                      f"the nearest consistent ones (pseudo-inertia eigenvalues raised to "
-                      f"{MARGIN:g} of the link's largest)",
-                      stacklevel=2)
+        warnings.warn(
+            "the reference (URDF) link parameters of joint "
+            + ", ".join(
+                f"{j} (smallest pseudo-inertia eigenvalue {lam:.3g})"
+                for j, lam in zip(projected, lam_r[bad], strict=True)
+            )
+            + " are degenerate or not physically consistent: the export starts from "
+            f"the nearest consistent ones (pseudo-inertia eigenvalues raised to "
+            f"{MARGIN:g} of the link's largest)",
+            stacklevel=2,
+        )
     Jr = _pseudo_inertia(ref.reshape(n, 10))
     hs = max(float(np.trace(H)) / H.shape[0], 1e-300)
     args = (pi, ref, H / hs, tie)
     L0 = np.linalg.cholesky(Jr)
     x0 = L0[:, _TRIL[0], _TRIL[1]].copy()
     x0[:, _TRIL_DIAG] = np.log(L0[:, _D4, _D4])
-    res = minimize(_log_cholesky_objective, x0.reshape(-1), args=args, jac=True,
-                   method="L-BFGS-B",
-                   options={"maxiter": 20000, "maxfun": 40000, "gtol": 1e-14, "ftol": 1e-16})
+    res = minimize(
+        _log_cholesky_objective,
+        x0.reshape(-1),
+        args=args,
+        jac=True,
+        method="L-BFGS-B",
+        options={"maxiter": 20000, "maxfun": 40000, "gtol": 1e-14, "ftol": 1e-16},
+    )
     out = _lc_params(_lc_unpack(res.x))
     lam = np.linalg.eigvalsh(_pseudo_inertia(out.reshape(n, 10)))
     d = out - pi
-    return out, {"consistent": bool(np.all(lam > 0)), "moved": True,
-                 "reference_projected": projected,
-                 "torque_change_rms": float(np.sqrt(max(d @ H @ d, 0.0))),
-                 "min_eigenvalue": lam.min(axis=1).tolist(), "iterations": int(res.nit)}
+    return out, {
+        "consistent": bool(np.all(lam > 0)),
+        "moved": True,
+        "reference_projected": projected,
+        "torque_change_rms": float(np.sqrt(max(d @ H @ d, 0.0))),
+        "min_eigenvalue": lam.min(axis=1).tolist(),
+        "iterations": int(res.nit),
+    }

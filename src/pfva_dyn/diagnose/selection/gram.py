@@ -11,7 +11,7 @@ per-channel Grams, each channel with its own residual variance and the autocorre
 inflation of its own training residual (read on the channels the fit touches). The nonlinear
 refinements solve from the same Grams: the payload's Gauss-Newton steps and the ratio score
 need only the cross products of the added columns with a new column or residual
-(:meth:`GramSolver._cross`), the Stribeck covariance with its velocity free one extra column
+(:meth:`GramSolver._cross_part`), the Stribeck covariance with its velocity free one extra column
 on one channel. No dense (N, m, p) stack is formed, and a channel's columns are formed
 :data:`GRAM_BYTES` at a time (by pieces of the fitting grid; one piece for a short run).
 """
@@ -25,7 +25,8 @@ from typing import Any
 
 import numpy as np
 
-from .stats import LocalRuns, Runs, any_of, lstsq_sets, quantile, union_gram
+from .parts import _with_layout
+from .stats import Runs, inflations, lstsq_sets, memo, union_gram
 
 #: Bytes of one channel's columns formed at once, by fitting-grid pieces, for its Grams and
 #: cross products (a long run's channel with the link-level candidates has hundreds).
@@ -55,7 +56,7 @@ class GramSolver:
     """Mixin of :class:`~.identify.Identifier`: the stacked columns, Grams and solves, and
     the sums over the runs fitted together (:attr:`_runs`, :mod:`~.stats`)."""
 
-    comm: Any
+    _parts: Runs
     _counts: dict[str, int]
     run_: Any
     candidates_: dict[str, Any]
@@ -75,14 +76,14 @@ class GramSolver:
         if channels is not None:
             ks = [int(k) for k in channels]
             for k, parts in zip(ks, self._channel_parts(ks)[0]):
-                self._add_gram(k, self._pc[k], -1.0)   # out with the old columns' Grams
+                self._add_gram(k, self._pc[k], -1.0)  # out with the old columns' Grams
                 self._pc[k] = self._add_gram(k, parts, 1.0)
             return
         keys = [k for k, c in self.candidates_.items() if c.width]
         m = len(run.cmap.inputs)
         slices: dict[str, slice] = {}
         off = 0
-        touching: list[list[str]] = [[] for _ in range(m)]   # candidates on each channel
+        touching: list[list[str]] = [[] for _ in range(m)]  # candidates on each channel
         for k in keys:
             c = self.candidates_[k]
             slices[k] = slice(off, off + c.width)
@@ -92,8 +93,7 @@ class GramSolver:
         self._slices = slices
         self._p = off
         self._touching = touching
-        r0 = run.tau_fit - self._base_fit
-        self._r0 = r0
+        self._update(_with_layout, slices, touching, off, self.w_)  # (and their r0)
         p = off
         self._At, self._bt = np.zeros((p, p)), np.zeros(p)
         self._Ah, self._bh = np.zeros((p, p)), np.zeros(p)
@@ -106,22 +106,24 @@ class GramSolver:
             self._pc.append(self._add_gram(k, part, 1.0))
         self._ct, self._ch = tot
 
-    def _channel_parts(self, ks: Sequence[int], totals: bool = False
-                       ) -> tuple[list[tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]]],
-                                  list[float] | None]:
+    def _channel_parts(
+        self, ks: Sequence[int], totals: bool = False
+    ) -> tuple[list[tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]]], list[float] | None]:
         """(nz, (XᵀX, Xᵀr0, r0ᵀr0) train, held-out) of the channels ``ks`` on their columns
         that are not zero (on any run), summed over the runs (:attr:`_runs`; a column zero
         on a run adds nothing to its Grams, :func:`_union_channels`); with ``totals``, and
         the weighted r0ᵀr0 of the training and the held-out part (else None)."""
-        parts, tot = self._runs.reduce(_channel_grams, [int(k) for k in ks], bool(totals),
-                                       combine=_union_channels)
+        parts, tot = self._runs.reduce(
+            _channel_grams, [int(k) for k in ks], bool(totals), combine=_union_channels
+        )
         return [(gidx[nz], pt, ph) for gidx, nz, pt, ph in parts], tot
 
-    def _add_gram(self, k: int, parts: tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]],
-                  sign: float) -> tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]]:
+    def _add_gram(
+        self, k: int, parts: tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]], sign: float
+    ) -> tuple[np.ndarray, tuple[Any, ...], tuple[Any, ...]]:
         """Add channel k's Grams ``(nz, train, held-out)`` to the weighted totals with
         ``sign`` (-1: the stored ones taken out); returns them."""
-        self._gram_version = getattr(self, "_gram_version", 0) + 1   # the solves' memo key
+        self._gram_version = getattr(self, "_gram_version", 0) + 1  # the solves' memo key
         nz, pt, ph = parts
         ix = np.ix_(nz, nz)
         w2 = sign * self.w_[k] ** 2
@@ -133,8 +135,9 @@ class GramSolver:
     def _width(self, k: int, keys: Sequence[str] | None = None) -> int:
         """The number of columns on channel k (of ``keys``: see :meth:`_channel_columns`)."""
         want = None if keys is None else set(keys)
-        return sum(self.candidates_[key].width for key in self._touching[k]
-                   if want is None or key in want)
+        return sum(
+            self.candidates_[key].width for key in self._touching[k] if want is None or key in want
+        )
 
     def _pieces(self, q: int) -> list[slice]:
         """Pieces of the fitting grid in which q columns take at most :data:`GRAM_BYTES`
@@ -145,8 +148,9 @@ class GramSolver:
             return [slice(0, N)]
         return [slice(a, min(N, a + step)) for a in range(0, N, step)]
 
-    def _channel_columns(self, k: int, keys: Sequence[str] | None = None,
-                         at: slice = slice(None)) -> tuple[np.ndarray, np.ndarray]:
+    def _channel_columns(
+        self, k: int, keys: Sequence[str] | None = None, at: slice = slice(None)
+    ) -> tuple[np.ndarray, np.ndarray]:
         """(the columns on channel k of every candidate that touches it, or of those among
         ``keys``, (N, q) (at the fitting-grid samples ``at``, a slice); their global column
         indices (q,)), in layout order."""
@@ -166,19 +170,25 @@ class GramSolver:
             return blocks[0], idx[0]
         return np.concatenate(blocks, axis=1), np.concatenate(idx)
 
-    def _cross(self, keys: Sequence[str], Z: np.ndarray, rows: np.ndarray,
-               channels: Sequence[int] | None = None) -> np.ndarray:
-        """The weighted cross products ``Σ_k w_k² X_kᵀ Z_k`` over the sample ``rows`` (a
-        mask or indices of the fitting grid) of the columns of ``keys`` (in the order of
+    def _cross_part(
+        self,
+        keys: Sequence[str],
+        Z: np.ndarray,
+        rows: np.ndarray,
+        channels: Sequence[int] | None = None,
+    ) -> np.ndarray:
+        """This run's weighted cross products ``Σ_k w_k² X_kᵀ Z_k`` over the sample ``rows``
+        (a mask or indices of its fitting grid) of the columns of ``keys`` (in the order of
         :meth:`_idx`) and ``Z`` (N, m, q), per channel on the columns that touch it
-        (``channels``: only those channels; default every channel): (p_keys, q). With ``Z``
-        the residual r[:, :, None] this is the right-hand side of the normal equations."""
+        (``channels``: only those channels; default every channel): (p_keys, q); summed
+        over the runs, with ``Z`` the residual r[:, :, None] the right-hand side of the
+        normal equations."""
         idx = self._idx(keys)
         pos = np.full(self._p, -1)
         pos[idx] = np.arange(idx.size)
         out = np.zeros((idx.size, Z.shape[2]))
         rows = np.asarray(rows)
-        whole = rows.dtype != bool and bool(np.any(np.diff(rows) <= 0))   # (repeated rows)
+        whole = rows.dtype != bool and bool(np.any(np.diff(rows) <= 0))  # (repeated rows)
         for k in range(Z.shape[1]) if channels is None else channels:
             at = self._pieces(self._width(int(k), keys))
             if len(at) == 1 or whole:
@@ -186,7 +196,7 @@ class GramSolver:
                 if gidx.size:
                     out[pos[gidx]] += self.w_[k] ** 2 * (Xs[rows].T @ Z[rows, k, :])
                 continue
-            mask = np.zeros(Z.shape[0], dtype=bool)   # the rows, piece by piece
+            mask = np.zeros(Z.shape[0], dtype=bool)  # the rows, piece by piece
             mask[rows] = True
             acc = None
             for r in at:
@@ -198,7 +208,7 @@ class GramSolver:
                 acc = x if acc is None else acc + x
             if acc is not None:
                 out[pos[gidx]] += self.w_[k] ** 2 * acc
-        return self._sum(out)
+        return out
 
     def _gram_solve(self, A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
         """θ of the normal equations ``A θ = b``, column-scaled and truncated where the
@@ -216,8 +226,9 @@ class GramSolver:
         theta = (Cinv @ (b / d)) / d
         return theta, {"Cinv": Cinv, "d": d, "keep": keep, "V": V, "cond": cond}
 
-    def _columns_times(self, keys: Sequence[str], theta: np.ndarray,
-                       channels: Sequence[int] | None = None) -> np.ndarray:
+    def _columns_times(
+        self, keys: Sequence[str], theta: np.ndarray, channels: Sequence[int] | None = None
+    ) -> np.ndarray:
         """The linear prediction ``X[:, :, idx(keys)] @ theta`` (N, m) [channel units],
         candidate by candidate on the channels each touches (``channels``: only those are
         computed, the others are zero)."""
@@ -228,7 +239,7 @@ class GramSolver:
         want = None if channels is None else set(int(c) for c in channels)
         for key in keys:
             c = self.candidates_[key]
-            th = np.asarray(theta[off: off + c.width], dtype=float)
+            th = np.asarray(theta[off : off + c.width], dtype=float)
             off += c.width
             for j, ch in enumerate(c.channels):
                 if want is None or int(ch) in want:
@@ -239,14 +250,14 @@ class GramSolver:
     def _dense(self, keys: Sequence[str]) -> np.ndarray:
         """The dense columns ``X[:, :, idx(keys)]`` (N, m, p_keys) of a few candidates: the
         reference the compact columns are checked against (every solve works from the
-        per-channel Grams and :meth:`_cross`, none from this stack)."""
+        per-channel Grams and :meth:`_cross_part`, none from this stack)."""
         N = self.run_.fit_index.size
         m = len(self.run_.cmap.inputs)
         out = np.zeros((N, m, sum(self.candidates_[k].width for k in keys)))
         off = 0
         for key in keys:
             c = self.candidates_[key]
-            out[:, c.channels, off: off + c.width] = c.Xc
+            out[:, c.channels, off : off + c.width] = c.Xc
             off += c.width
         return out
 
@@ -262,45 +273,29 @@ class GramSolver:
                 out[i, k] = max(c - 2.0 * tk @ g + tk @ G @ tk, 0.0)
         return out[0], out[1]
 
-    @staticmethod
-    def _inflation(r: np.ndarray, lags: int = 50) -> float:
-        """Variance inflation 1 + 2 Σ ρ_l of an autocorrelated residual (≥ 1)."""
-        if r.size < 4:
-            return 1.0
-        x = r - r.mean()
-        d = float(x @ x)
-        if d == 0:
-            return 1.0
-        s = 0.0
-        for k in range(1, min(lags, x.size - 1)):
-            rho = float(x[:-k] @ x[k:]) / d
-            if rho <= 0.05:
-                break
-            s += rho
-        return 1.0 + 2.0 * s
-
-    def _train_inflation(self, keys: Sequence[str], theta: np.ndarray,
-                         channels: Sequence[int]) -> dict[int, float]:
+    def _train_inflation(
+        self, keys: Sequence[str], theta: np.ndarray, channels: Sequence[int]
+    ) -> dict[int, float]:
         """{channel: the variance inflation of the autocorrelation of its training residual
-        after the fit ``theta`` of ``keys``} (:meth:`_inflation`)."""
+        after the fit ``theta`` of ``keys``} (:func:`~.stats.inflation`)."""
         memo = getattr(self, "_nu_memo", {})
         got = [memo.get((tuple(keys), int(k))) for k in channels]
         if all(g is not None and np.array_equal(g[0], theta) for g in got):
-            return {int(k): g[1] for k, g in zip(channels, got)}   # (fetched with others)
+            return {int(k): g[1] for k, g in zip(channels, got)}  # (fetched with others)
         nus = self._inflations(fits=[(tuple(keys), theta, [int(k) for k in channels])])
         return {int(k): nu for k, nu in zip(channels, nus)}
 
     def _fetch_inflations(self, keysets: Sequence[Sequence[str]], group: int = 16) -> None:
         """The training-residual inflations of the fits of every key set in ``keysets``, on
-        the channels each touches, fetched from the ranks ``group`` fits per exchange (one
-        exchange per fit otherwise) and kept for :meth:`_train_inflation` with the fit's θ
+        the channels each touches, reduced over the runs ``group`` fits at a time (one
+        reduction per fit otherwise) and kept for :meth:`_train_inflation` with the fit's θ
         (the same numbers: each residual's own inflation)."""
         memo: dict[tuple[tuple[str, ...], int], tuple[np.ndarray, float]] = {}
         self._nu_memo = memo
         for i in range(0, len(keysets), group):
             want: list[tuple[tuple[str, ...], int, np.ndarray]] = []
             fits = []
-            for ks in keysets[i: i + group]:
+            for ks in keysets[i : i + group]:
                 if not len(ks):
                     continue
                 f = self._solve(ks, full=False)
@@ -310,52 +305,26 @@ class GramSolver:
             for (ks, k, th), nu in zip(want, self._inflations(fits=fits)):
                 memo[(ks, k)] = (th, nu)
 
-    def _inflations(self, rs: Sequence[np.ndarray] | None = None, *,
-                    fits: Sequence[tuple[tuple[str, ...], np.ndarray, Sequence[int]]]
-                    | None = None, lags: int = 50) -> list[float]:
-        """:meth:`_inflation` of each residual over every run's samples (each run's is one
+    def _inflations(
+        self,
+        *,
+        fits: Sequence[tuple[tuple[str, ...], np.ndarray, Sequence[int]]] | None = None,
+        part: Any = None,
+        arg: Any = None,
+        lags: int = 50,
+    ) -> list[float]:
+        """:func:`~.stats.inflation` of each residual over every run's samples (each run's is one
         residual: lag products are summed within the runs, with the mean of all of them):
-        of this run's residuals ``rs``, or of the training residuals on the channels of each
-        fit of ``fits`` ((keys, θ, channels), computed from each run's state)."""
-        part, arg = (_given, rs) if fits is None else (_fit_residuals, fits)
-        if len(self._runs) == 1:   # its own autocorrelation, at once
-            return [self._inflation(r, lags) for r in self._runs.map(part, arg)[0]]
-        # one exchange per block of lags: the raw lag products and the sums their centring
-        # needs (Σ (x_t − μ)(x_t+k − μ) = Σ x_t x_t+k − μ (A_k + B_k) + n_k μ², A_k and B_k
-        # the sums of the first and the last n_k = n − k samples), the mean with the first
-        k0, block = 1, 8   # (the sum stops at the first ρ ≤ 0.05)
-        first = self._runs.reduce(_lags_first, part, arg, k0, block)
-        n = [float(f[1]) for f in first]
-        mu = [float(f[0]) / m if m else 0.0 for f, m in zip(first, n)]
-        c0 = [float(f[2]) - m * u * u for f, m, u in zip(first, n, mu)]
-        Ls = [max(1, min(lags, int(m) - 1)) for m in n]
-        live = [m >= 4 and d > 0 for m, d in zip(n, c0)]
-        acc = [0.0] * len(first)
-        sums = [f[3:] for f in first]
-        while True:
-            for i, cs in enumerate(sums):
-                if not live[i]:
-                    continue
-                for j in range(block):
-                    k = k0 + j
-                    if k >= Ls[i]:
-                        live[i] = False
-                        break
-                    p, A, B, nk = cs[4 * j: 4 * j + 4]
-                    rho = (float(p) - mu[i] * (float(A) + float(B)) + float(nk) * mu[i] ** 2) \
-                        / c0[i]
-                    if rho <= 0.05:
-                        live[i] = False
-                        break
-                    acc[i] += rho
-            k0 += block
-            if not any(live):
-                break
-            sums = self._runs.reduce(_lags_block, part, arg, live, k0, block)
-        return [1.0 + 2.0 * a for a in acc]
+        of the training residuals on the channels of each fit of ``fits`` ((keys, θ,
+        channels)), or of the residuals ``part(state, arg)`` (a list), computed from each
+        run's state."""
+        if fits is not None:
+            part, arg = _fit_residuals, fits
+        return inflations(self._runs, part, arg, lags)
 
-    def _meat(self, keys: Sequence[str], idx: np.ndarray, theta: np.ndarray,
-              var: np.ndarray) -> np.ndarray:
+    def _meat(
+        self, keys: Sequence[str], idx: np.ndarray, theta: np.ndarray, var: np.ndarray
+    ) -> np.ndarray:
         """The middle of the sandwich covariance ``A⁻¹ B A⁻¹`` of the weighted fit ``theta``
         on the columns ``idx`` of ``keys``: B = Σ_k w_k⁴ σ_k² ν_k X_kᵀX_k over the channels the
         columns touch (the others add nothing), σ_k² = ``var[k]`` the channel's residual
@@ -379,20 +348,32 @@ class GramSolver:
     def _idx(self, keys: Sequence[str]) -> np.ndarray:
         if not keys:
             return np.zeros(0, dtype=int)
-        return np.concatenate([np.arange(self._slices[k].start, self._slices[k].stop)
-                               for k in keys])
+        return np.concatenate(
+            [np.arange(self._slices[k].start, self._slices[k].stop) for k in keys]
+        )
 
     def _solve(self, keys: Sequence[str], *, full: bool = True) -> _Fit:
         """Weighted LS on the train part for the columns of ``keys`` (truncated if collinear)."""
         idx = self._idx(keys)
-        if idx.size == 0:   # the baseline: its residual's sums over the runs
-            (st, nt), (sh, nh), c2t, c2h = self._runs.reduce(_baseline_sums, self._fl,
-                                                             self._fl_held)
+        if idx.size == 0:  # the baseline: its residual's sums over the runs
+            (st, nt), (sh, nh), c2t, c2h = self._runs.reduce(
+                _baseline_sums, self._fl, self._fl_held
+            )
             ws = self.run_.white_step
-            return _Fit([], np.zeros(0), np.zeros(0), self._ct, self._ch,
-                        float(np.sqrt(float(st / nt) if nt else math.nan)),
-                        float(np.sqrt(float(sh / nh) if nh else math.nan)), 1.0,
-                        False, 0, c2t / ws, c2h / ws)
+            return _Fit(
+                [],
+                np.zeros(0),
+                np.zeros(0),
+                self._ct,
+                self._ch,
+                float(np.sqrt(float(st / nt) if nt else math.nan)),
+                float(np.sqrt(float(sh / nh) if nh else math.nan)),
+                1.0,
+                False,
+                0,
+                c2t / ws,
+                c2h / ws,
+            )
         A = self._At[np.ix_(idx, idx)]
         b = self._bt[idx]
         # the same keys on the same Grams solve alike: kept until the Grams change (the
@@ -417,9 +398,20 @@ class GramSolver:
         m = len(st)
         nt, nh = self._counts["train"], self._counts["held"]
         if not full:
-            return _Fit(list(keys), theta, np.full(idx.size, np.nan), float(sse_t), float(sse_h),
-                        math.nan, math.nan, cond, bool((~keep).any()), int((~keep).sum()),
-                        c2t, c2h)
+            return _Fit(
+                list(keys),
+                theta,
+                np.full(idx.size, np.nan),
+                float(sse_t),
+                float(sse_h),
+                math.nan,
+                math.nan,
+                cond,
+                bool((~keep).any()),
+                int((~keep).sum()),
+                c2t,
+                c2h,
+            )
         dof = max(1, nt * m - int(keep.sum()))
         Ainv = Cinv / np.outer(d, d)
         cov = Ainv @ self._meat(keys, idx, theta, st * (nt * m / dof / max(nt, 1))) @ Ainv
@@ -427,78 +419,65 @@ class GramSolver:
         if (~keep).any():  # directions not identifiable: no std for the columns involved
             bad = np.abs(V[:, ~keep]).max(axis=1) > 0.1
             sd[bad] = np.nan
-        return _Fit(list(keys), theta, sd, float(sse_t), float(sse_h),
-                    math.sqrt(st.sum() / max(nt * m, 1)), math.sqrt(sh.sum() / max(nh * m, 1)),
-                    cond, bool((~keep).any()), int((~keep).sum()), c2t, c2h)
+        return _Fit(
+            list(keys),
+            theta,
+            sd,
+            float(sse_t),
+            float(sse_h),
+            math.sqrt(st.sum() / max(nt * m, 1)),
+            math.sqrt(sh.sum() / max(nh * m, 1)),
+            cond,
+            bool((~keep).any()),
+            int((~keep).sum()),
+            c2t,
+            c2h,
+        )
 
     # ------------------------------------------------------------------ sums over the runs
     @property
     def _runs(self) -> Runs:
-        """This run among the runs fitted together, as :class:`~.stats.Runs` (its state:
-        this Identifier); one run: :class:`~.stats.LocalRuns`."""
-        if self.comm is None:   # (the ranks' comm: transitional)
-            return LocalRuns([self])
-        from .comm import CommRuns
+        """The runs fitted together, each run's state where it lives (:mod:`~.parts`); one
+        run: the only one of a :class:`~.stats.LocalRuns`."""
+        return self._parts
 
-        return CommRuns(self.comm, self)
+    def _reduce(self, fn: Any, *args: Any, combine: Any = None) -> Any:
+        """``fn(state, *args)`` of every run's state, summed over the runs (or combined by
+        ``combine``)."""
+        if combine is None:
+            return self._runs.reduce(fn, *args)
+        return self._runs.reduce(fn, *args, combine=combine)
 
-    def _reduce(self, fn: Any, *args: Any) -> Any:
-        """``fn(state, *args)`` of every run's state, summed over the runs."""
-        return self._runs.reduce(fn, *args)
+    def _update(self, fn: Any, *args: Any) -> None:
+        """Every run's state becomes ``fn(state, *args)`` (:meth:`~.stats.Runs.update`); what
+        was kept of the old states (:meth:`_kept`) is let go."""
+        self._runs.update(fn, *args)
+        self.__dict__.pop("_kept_views", None)
 
-    def _lstsq_of(self, fn: Any, *args: Any, sse: bool = True
-                  ) -> tuple[list[np.ndarray], list[float]]:
+    def _kept(self, key: Any, make: Any) -> Any:
+        """``make()`` (something brought here from the runs' states), kept until the states
+        change (:meth:`_update`): what the caller reads once the runs are gone (a Dask
+        client closed after :func:`~.runs.shards.fit_shards`)."""
+        box = self.__dict__.setdefault("_kept_views", {})
+        if key not in box:
+            box[key] = make()
+        return box[key]
+
+    def _memo(self, slot: str, token: Any, make: Any) -> Any:
+        """``make()`` of this run, kept in ``slot`` while ``token`` asks again
+        (:func:`~.stats.memo`: the working arrays of a placement or a search)."""
+        return memo(self, slot, token, make)
+
+    def _forget(self, slot: str) -> None:
+        """Let go of the working arrays kept in ``slot`` (:meth:`_memo`)."""
+        self.__dict__.pop(f"_memo_{slot}", None)
+
+    def _lstsq_of(
+        self, fn: Any, *args: Any, sse: bool = True
+    ) -> tuple[list[np.ndarray], list[float]]:
         """Least squares of the runs' ``(Xs, y) = fn(state, *args)`` stacked
         (:func:`~.stats.lstsq_sets`)."""
         return lstsq_sets(self._runs, fn, *args, sse=sse)
-
-    def _sum(self, x: Any) -> Any:
-        """``x``, this run's (a pytree of arrays and numbers), summed over the runs."""
-        return self._runs.reduce(_given, x)
-
-    def _any(self, x: Any) -> Any:
-        """``x``, this run's flags (a bool, array or list of them), or-ed over the runs."""
-        return self._runs.reduce(_given, x, combine=any_of)
-
-    def _all(self, x: bool) -> bool:
-        """``x``, this run's flag, and-ed over the runs."""
-        return bool(self._runs.reduce(_given, bool(x), combine=_both))
-
-    def _gather(self, x: Any) -> list[Any]:
-        """``x`` of every run, in run order."""
-        return self._runs.map(_given, x)
-
-    def _run_index(self) -> int:
-        """This run's place among the runs (0 for one run)."""
-        return int(getattr(self._runs, "index", 0))
-
-    def _span(self, x: np.ndarray) -> float:
-        """max − min of ``x`` over every run (a column of a file read in pieces,
-        :func:`~pfva_dyn._scratch.pieces`)."""
-        hi, neg_lo = self._runs.reduce(_extremes, x, combine=np.maximum)
-        return float(hi + neg_lo)
-
-    def _quantile(self, x: np.ndarray, q: float) -> float:
-        """``np.quantile(x, q)`` of ``x`` over every run (exact, :func:`~.stats.quantile`)."""
-        return quantile(self._runs, _given, q, x)
-
-    def _lstsq_sse(self, Xs: Sequence[np.ndarray], y: np.ndarray, *,
-                   sse: bool = True) -> tuple[list[np.ndarray], list[float]]:
-        """Least squares of ``y`` on each of the column sets ``Xs`` over every run: (θ of
-        each, the residual sums of squares of each; empty when ``sse`` is False), see
-        :func:`~.stats.lstsq_sets`."""
-        return lstsq_sets(self._runs, _given_sets, Xs, y, sse=sse)
-
-    def _chi2(self, r: np.ndarray, floor: np.ndarray | None = None) -> np.ndarray:
-        """Noise-weighted sum of squares per channel in effective samples, (m,); ``floor``
-        default the training part's (a separate validation run has its own)."""
-        fl = self._fl if floor is None else floor
-        return self._runs.reduce(_chi2_part, r, fl) / self.run_.white_step
-
-    def _mean_squares(self, rs: Sequence[np.ndarray]) -> list[float]:
-        """The mean squares of the arrays ``rs`` over every run's samples (0 when empty)."""
-        tot = self._runs.reduce(_squares_part, rs)
-        return [float(a / n) if n else math.nan for a, n in tot]
 
     def _collinear_with(self, key: str, others: Sequence[str]) -> list[str]:
         """Added groups whose columns explain ≥ 99 % of the candidate's columns (train)."""
@@ -519,16 +498,10 @@ class GramSolver:
         return out
 
 
-
 # ---------------------------------------------------------------------------- per-run parts
-# (transitional: the caller's arrays of this run, until the parts are computed from the
-# runs' states where they live)
-def _given(_state: Any, x: Any) -> Any:
-    return x
-
-
-def _channel_grams(ident: Any, ks: Sequence[int], totals: bool
-                   ) -> tuple[list[tuple[Any, ...]], list[float] | None]:
+def _channel_grams(
+    ident: Any, ks: Sequence[int], totals: bool
+) -> tuple[list[tuple[Any, ...]], list[float] | None]:
     """A run's part of :meth:`GramSolver._channel_parts`: per channel of ``ks`` (its columns'
     global indices, the mask of those not zero on this run, (XᵀX, Xᵀr0, r0ᵀr0) of the
     training and the held-out part on them), and the weighted r0ᵀr0 of both parts."""
@@ -536,7 +509,7 @@ def _channel_grams(ident: Any, ks: Sequence[int], totals: bool
     out = []
     for k in ks:
         at = ident._pieces(ident._width(int(k)))
-        if len(at) == 1:   # on the non-zero columns
+        if len(at) == 1:  # on the non-zero columns
             Xs, gidx = ident._channel_columns(int(k))
             nzm = np.any(Xs != 0, axis=0)
             Xs = Xs[:, nzm]
@@ -544,7 +517,7 @@ def _channel_grams(ident: Any, ks: Sequence[int], totals: bool
             for part in (run.train, run.held):
                 Xp, rp = Xs[part], r0[part, int(k)]
                 parts.append((Xp.T @ Xp, Xp.T @ rp, float(rp @ rp)))
-        else:   # summed over the pieces on every column, then the non-zero ones kept
+        else:  # summed over the pieces on every column, then the non-zero ones kept
             acc: list[list[Any]] = []
             for r in at:
                 Xs, gidx = ident._channel_columns(int(k), at=r)
@@ -568,9 +541,10 @@ def _channel_grams(ident: Any, ks: Sequence[int], totals: bool
     return out, [float(np.sum((r0[run.train] * w) ** 2)), float(np.sum((r0[run.held] * w) ** 2))]
 
 
-def _union_channels(a: tuple[list[tuple[Any, ...]], list[float] | None],
-                    b: tuple[list[tuple[Any, ...]], list[float] | None]
-                    ) -> tuple[list[tuple[Any, ...]], list[float] | None]:
+def _union_channels(
+    a: tuple[list[tuple[Any, ...]], list[float] | None],
+    b: tuple[list[tuple[Any, ...]], list[float] | None],
+) -> tuple[list[tuple[Any, ...]], list[float] | None]:
     """Two runs' :func:`_channel_grams` added, each channel's on the union of the columns not
     zero on either (entry by entry the sum of the two, in this order: a fold of these is
     the runs' Grams summed in run order)."""
@@ -582,8 +556,9 @@ def _union_channels(a: tuple[list[tuple[Any, ...]], list[float] | None],
     return out, tot
 
 
-def _fit_residuals(ident: Any, fits: Sequence[tuple[tuple[str, ...], np.ndarray,
-                                                     Sequence[int]]]) -> list[np.ndarray]:
+def _fit_residuals(
+    ident: Any, fits: Sequence[tuple[tuple[str, ...], np.ndarray, Sequence[int]]]
+) -> list[np.ndarray]:
     """A run's training residuals of the fits ``fits`` ((keys, θ, channels)), on each fit's
     channels in turn."""
     tr = ident.run_.train
@@ -594,56 +569,13 @@ def _fit_residuals(ident: Any, fits: Sequence[tuple[tuple[str, ...], np.ndarray,
     return out
 
 
-def _raw_lags(x: np.ndarray, ks: range) -> np.ndarray:
-    """(Σ x_t x_t+k, the sums of the first and the last n − k samples, n − k) per lag k."""
-    out = []
-    for k in ks:
-        if k < x.size:
-            out += [float(x[: x.size - k] @ x[k:]), float(x[: x.size - k].sum()),
-                    float(x[k:].sum()), float(x.size - k)]
-        else:
-            out += [0.0, 0.0, 0.0, 0.0]
-    return np.array(out)
-
-
-def _lags_first(state: Any, part: Any, arg: Any, k0: int, block: int) -> list[np.ndarray]:
-    """A run's residuals' sums, sizes, sums of squares and first block of lags."""
-    return [np.concatenate([[float(r.sum()), float(r.size), float(r @ r)],
-                            _raw_lags(r, range(k0, k0 + block))]) for r in part(state, arg)]
-
-
-def _lags_block(state: Any, part: Any, arg: Any, live: Sequence[bool], k0: int,
-                block: int) -> list[np.ndarray]:
-    """A run's residuals' next block of lags (zeros for those done)."""
-    return [_raw_lags(r, range(k0, k0 + block)) if ok else np.zeros(4 * block)
-            for r, ok in zip(part(state, arg), live, strict=True)]
-
-
 def _baseline_sums(ident: Any, fl: np.ndarray, fl_held: np.ndarray) -> list[Any]:
     """A run's baseline residual's (sum of squares, samples) of the training and the
     held-out part, and their (m,) sums of squares in floors (of the training part's floor
     and the held-out part's)."""
     run, r0 = ident.run_, ident._r0
     rt, rh = r0[run.train], r0[run.held]
-    return [*_squares_part(None, [rt, rh]), _chi2_part(None, rt, fl),
-            _chi2_part(None, rh, fl_held)]
-
-
-def _both(a: bool, b: bool) -> bool:
-    return bool(a and b)
-
-
-def _given_sets(_state: Any, Xs: Any, y: Any) -> tuple[Any, Any]:
-    return Xs, y
-
-
-def _extremes(_state: Any, x: np.ndarray) -> np.ndarray:
-    from ..._scratch import pieces
-
-    mx, mn = -np.inf, np.inf
-    for r in pieces(x) if x.size else [slice(None)]:   # (empty: np.max's error)
-        mx, mn = np.maximum(mx, np.max(x[r])), np.minimum(mn, np.min(x[r]))
-    return np.array([float(mx), -float(mn)])
+    return [*_squares_part(None, [rt, rh]), _chi2_part(None, rt, fl), _chi2_part(None, rh, fl_held)]
 
 
 def _chi2_part(_state: Any, r: np.ndarray, fl: np.ndarray) -> np.ndarray:

@@ -73,7 +73,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -86,23 +85,42 @@ from ...model import PFVARobot
 from ...model.effects import RatioError
 from ..library.candidates import CandidateBuilder
 from ..library.kinds import KINDS
-from ..library.modelspec import ModelSpec, _apply_ratio, apply_effects, save_model
-from ..long.scratch import release, rows_product, take
+from ..library.modelspec import ModelSpec, _apply_ratio
+from ..library.parts import (
+    _angle_extremes,
+    _regressor_moments,
+    _regressor_support,
+    _samples,
+    _speeds,
+)
+from ..long.scratch import release, take
 from ..states.noise import (
     bias,
-    noise_floor,
-    own_floor,
-    pool_floors,
-    rows_floor,
-    run_rows_floor,
     verdict,
 )
 from ..states.preparation import PreparedRun
 from .evidence import enough_samples
 from .gram import GramSolver
+from .parts import (
+    _alive,
+    _base_of,
+    _build_finish,
+    _build_start,
+    _counts,
+    _light_candidates,
+    _moved,
+    _pending_light,
+    _rows_floor_of,
+    _rung_part,
+    _with_placement,
+    fit_spread,
+    new_part,
+    run_floors,
+)
 from .ranking import Ranking
 from .residuals import compare, residual_diagnostics, whiteness_all
-from .stats import fold
+from .results import Results
+from .stats import LocalRuns, Runs, fold, quantiles
 
 #: Channel weightings of :class:`Identifier`.
 WEIGHTINGS: tuple[str, ...] = ("noise", "none", "fit")
@@ -117,12 +135,13 @@ class _Grid:
     def __init__(self, channels: tuple[str, ...]) -> None:
         self.channels = channels
 
+
 # --------------------------------------------------------------------------------------------
 # the identifier
 # --------------------------------------------------------------------------------------------
 
 
-class Identifier(Ranking, GramSolver, CandidateBuilder):
+class Identifier(Results, Ranking, GramSolver, CandidateBuilder):
     """Rank candidate effects and climb the ladder.
 
     Parameters
@@ -166,9 +185,6 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         default from a memory budget, 0: the whole run at once). The result does not depend
         on it (to rounding). ``chunk_progress(done, total)``, if set, is called per chunk;
         ``stage_progress(text)``, if set, as each channel's candidate columns are started.
-    comm : Comm, optional
-        The communicator of a rank of several runs in lockstep (:mod:`~.comm`,
-        :mod:`~.shards`; transitional); default one run, no communicator.
 
     Attributes (after :meth:`fit`)
     ------------------------------
@@ -178,6 +194,8 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
     diagnostics_ : dict
         :func:`pfva_dyn.diagnose.residual_diagnostics` of the baseline residual.
     candidates_ : dict key → Candidate
+        Without their columns (:meth:`~.library.Candidate.light`): those stay with each
+        run's state (:mod:`~.parts`).
     ranking_ : list of dict
         Candidates ranked best first (see :meth:`rank`).
     added_ : list of str
@@ -194,21 +212,35 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         ``rms_whitened``, ``floor_ratio``, ``bias``, ``bias_z``, ``significance``).
     """
 
-    def __init__(self, robot: PFVARobot | ModelSpec, *, kinds: Sequence[str] = KINDS,
-                 min_improvement: float = 0.0, max_rungs: int = 12, parsimony: float = 0.15,
-                 cond_limit: float = 1e5, weighting: str = "noise", ripple_harmonics: int = 4,
-                 stribeck_delta: float = 2.0, payload_frames: Sequence[str] | None = None,
-                 stop_when_white: bool = True, efficiency: str = "lossless",
-                 alpha: float = 1e-3, floor_tolerance: float = 1.2,
-                 chunk: int | None = None, comm: Any = None) -> None:
+    def __init__(
+        self,
+        robot: PFVARobot | ModelSpec,
+        *,
+        kinds: Sequence[str] = KINDS,
+        min_improvement: float = 0.0,
+        max_rungs: int = 12,
+        parsimony: float = 0.15,
+        cond_limit: float = 1e5,
+        weighting: str = "noise",
+        ripple_harmonics: int = 4,
+        stribeck_delta: float = 2.0,
+        payload_frames: Sequence[str] | None = None,
+        stop_when_white: bool = True,
+        efficiency: str = "lossless",
+        alpha: float = 1e-3,
+        floor_tolerance: float = 1.2,
+        chunk: int | None = None,
+    ) -> None:
         bad = [k for k in kinds if k not in KINDS]
         if bad:
             raise ValueError(f"unknown candidate kind(s) {bad}; kinds are {list(KINDS)}")
         if weighting not in WEIGHTINGS:
             raise ValueError(f"weighting must be one of {list(WEIGHTINGS)}, got {weighting!r}")
         if efficiency not in EFFICIENCY_MODELS:
-            raise ValueError(f"Identifier: efficiency = {efficiency!r}; expected one of "
-                             f"{list(EFFICIENCY_MODELS)}")
+            raise ValueError(
+                f"Identifier: efficiency = {efficiency!r}; expected one of "
+                f"{list(EFFICIENCY_MODELS)}"
+            )
         who = "Identifier"
         alpha = real(who, "alpha", alpha, low=0.0, high=0.5)
         floor_tolerance = real(who, "floor_tolerance", floor_tolerance, positive=True)
@@ -236,87 +268,80 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         self.stop_when_white = bool(stop_when_white)
         self.efficiency = efficiency
         self.chunk = chunk
-        self.comm = comm
 
     # ------------------------------------------------------------------ building
     def fit(self, run: PreparedRun) -> Identifier:
         """Compute the baseline, its diagnostics, the candidate library and the ranking.
 
-        With a :attr:`comm` of several ranks (:mod:`~.shards`), ``run`` is this rank's run,
-        and every sum over samples is taken over every rank's run; the baseline's
-        diagnostics (:attr:`baseline_`, :attr:`diagnostics_`, the ranking's evidence) are
-        then left to the caller, who has the residuals of all runs
-        (:func:`~.shards.fit_shards`)."""
+        The run is the one-run case of several (:func:`~.runs.shards.fit_shards`): its
+        state (its columns, its residuals) is kept as the only one of a
+        :class:`~.stats.LocalRuns`, and every sum over samples is a reduction of it."""
         if not isinstance(run, PreparedRun):
-            got = ("is a Measurement" if isinstance(run, Measurement) else
-                   f"= {run!r:.60} ({type(run).__name__})")
-            raise TypeError(f"Identifier.fit: run {got}; expected a PreparedRun: "
-                            "prepare(measurement, robot) first")
+            got = (
+                "is a Measurement"
+                if isinstance(run, Measurement)
+                else f"= {run!r:.60} ({type(run).__name__})"
+            )
+            raise TypeError(
+                f"Identifier.fit: run {got}; expected a PreparedRun: "
+                "prepare(measurement, robot) first"
+            )
         names = self.robot.transmission.input_names
         other = [j for j in run.cmap.joints if j not in self.robot.joint_names]
         if other or run.phi.shape[1] != len(names):
-            raise ValueError(f"Identifier.fit: the run was prepared for another robot (its "
-                             f"channels {list(run.cmap.channels)[:8]}, {run.phi.shape[1]} "
-                             f"inputs); expected a run of {self.robot.name} ({len(names)} "
-                             f"inputs: {list(names)[:8]}): prepare(measurement, robot) with "
-                             "the Identifier's robot")
-        self.run_ = run
+            raise ValueError(
+                f"Identifier.fit: the run was prepared for another robot (its "
+                f"channels {list(run.cmap.channels)[:8]}, {run.phi.shape[1]} "
+                f"inputs); expected a run of {self.robot.name} ({len(names)} "
+                f"inputs: {list(names)[:8]}): prepare(measurement, robot) with "
+                "the Identifier's robot"
+            )
+        return self._fit_parts(LocalRuns([new_part(self, run, 0)]), run)
+
+    def _fit_parts(self, parts: Runs, joined: PreparedRun) -> Identifier:
+        """:meth:`fit` on the runs ``parts`` (each run's state, :func:`~.parts.new_part`, in
+        this process or on a Dask cluster): every sum over samples is a reduction of the
+        runs' parts; ``joined`` is the run, or the runs' fitting grids one after the other
+        (:class:`~.runs.shards.LightRun`), that the baseline is diagnosed on."""
+        self._parts = parts
+        self.run_ = joined
         self.base_robot_ = self.robot
         self.ratios_: list[RatioError] = []
-        y = run.tau_fit
-        several = len(self._runs) > 1
-        nt, nh, nn = self._runs.reduce(_counts)
-        enough_samples(run, nt, nh)
+        nt, nh, nn = self._reduce(_counts)
+        enough_samples(joined, nt, nh)
         self._counts = {"train": int(nt), "held": int(nh), "all": int(nn)}
-        if not several:   # (runs prepared together: their segments' floors pooled)
-            self.noise_floor_ = noise_floor(run, self.robot)
-            self._fl_rows = rows_floor(self.noise_floor_, run)  # (N, m_c): per segment
-        else:   # each run its own floor, pooled over the runs
-            owns = self._runs.map(_own_floor, self.robot)
-            self.noise_floor_ = pool_floors(owns)
-            self._fl_rows = run_rows_floor(self.noise_floor_, owns[self._run_index()])
-        fl = self.noise_floor_["values"]
-        self._fl = fl
-        flh = self._fl_rows[run.held]   # the held-out rows' floor (pooled over runs)
-        if not several:
-            self._fl_held = (fl if flh.size == 0 else flh[0] if np.all(flh == flh[0])
-                             else np.sqrt(np.mean(flh**2, axis=0)))
-        else:
-            s2 = self._runs.reduce(_held_floor_squares)
-            self._fl_held = fl if nh == 0 else np.sqrt(s2 / nh)
+        self.noise_floor_, self._fl_held = run_floors(parts, self.robot, int(nh))
+        self._fl = fl = self.noise_floor_["values"]
+        self._fl_rows = np.concatenate(parts.map(_rows_floor_of))  # (N, m_c): per run
         if self.weighting == "noise":
             w = 1.0 / fl
         elif self.weighting == "fit":
-            if not several:
-                sd = np.std(y[run.train], axis=0)
-            else:
-                s1, s2 = self._runs.reduce(_train_torque_sums)
-                sd = np.sqrt(np.maximum(s2 / max(nt, 1) - (s1 / max(nt, 1)) ** 2, 0.0))
+            sd = fit_spread(parts, int(nt))
             w = 1.0 / np.where(sd > 0, sd, 1.0)
         else:
-            w = np.ones(y.shape[1])
+            w = np.ones(len(joined.channels))
         self.w_ = w
         self._build(self.robot)
         self.added_: list[str] = []
         self.fit_ = self._solve([])
         self.rungs_ = [self._rung(None, None)]
-        if not several:
-            self._diagnose_baseline(run, self._base_fit)
+        self._diagnose_baseline(joined, np.concatenate(parts.map(_base_of)))
         self.ranking_ = self.rank()
         self.initial_ranking_ = list(self.ranking_)
-        release(run)
+        release(joined)
         return self
 
     def _diagnose_baseline(self, run: PreparedRun, base_fit: np.ndarray) -> None:
         """:attr:`baseline_` and :attr:`diagnostics_` of the baseline prediction ``base_fit``
         (fitting grid) of ``run``; the verdict is the first rung's."""
         self.baseline_ = compare(run, base_fit)
-        self.diagnostics_ = residual_diagnostics(run, self.baseline_["residual"],
-                                                 floor=self._fl,
-                                                 null_acf=self.noise_floor_.get("acf"))
+        self.diagnostics_ = residual_diagnostics(
+            run, self.baseline_["residual"], floor=self._fl, null_acf=self.noise_floor_.get("acf")
+        )
         self.diagnostics_["verdict"] = self.rungs_[0]["verdict"]
-        self.diagnostics_["words"] = [self._verdict_words(self.rungs_[0], "baseline")] \
-            + self.diagnostics_["words"]
+        self.diagnostics_["words"] = [
+            self._verdict_words(self.rungs_[0], "baseline")
+        ] + self.diagnostics_["words"]
         release(run)
 
     def _verdict_words(self, rung: dict[str, Any], what: str) -> str:
@@ -324,10 +349,12 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         nf = self.noise_floor_.get("held_out", self.noise_floor_)  # held-out RMS vs its floor
         us = set(self.run_.cmap.units)
         u = us.pop() if len(us) == 1 else "(mixed units)"
-        return (f"{what}: held-out RMS {rung['rms_total_heldout']:.3g} {u} against a noise "
-                f"floor of {nf['total']:.3g} {u} ({rung['rms_total_heldout'] / nf['total']:.2f}x; "
-                f"whitened RMS {rung['rms_whitened_heldout']:.3g}); "
-                f"{rung['verdict']['text']}")
+        return (
+            f"{what}: held-out RMS {rung['rms_total_heldout']:.3g} {u} against a noise "
+            f"floor of {nf['total']:.3g} {u} ({rung['rms_total_heldout'] / nf['total']:.2f}x; "
+            f"whitened RMS {rung['rms_whitened_heldout']:.3g}); "
+            f"{rung['verdict']['text']}"
+        )
 
     @property
     def verdict_(self) -> str:
@@ -336,23 +363,41 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         return self.rungs_[-1]["verdict"]["text"]
 
     def _build(self, robot: PFVARobot) -> None:
-        """Baseline prediction and all candidate columns for a robot model.
+        """Baseline prediction and all candidate columns for a robot model, on every run.
 
-        Nothing of run length is formed at the full rate but the transmitted joint torques of
-        the efficiency candidates (T, n; in the run's scratch files when it is spilled): the
-        joint states, the baseline torques and every column are computed in time chunks and
-        kept on the fitting grid only."""
-        run = self.run_
+        Each run builds its baseline and the columns of its candidates where it lives
+        (:meth:`_library_start`, :meth:`_library_finish`), on its fitting grid only: nothing
+        of run length is formed at the full rate but the transmitted joint torques of the
+        efficiency candidates (T, n; in the run's scratch files when it is spilled), the
+        joint states, the baseline torques and every column are computed in time chunks.
+        What the library needs of all the runs is reduced in between: each input angle's
+        span (ripple), its speed's 99 % quantile (Stribeck), the regressor's moments and
+        support, the switches' placements (:meth:`_switching`), the encoders' fits (ratio).
+        """
         self.cur_robot_ = robot
-        cm = run.cmap
-        T = self._states()[0].shape[0]
-        joint_states = self._joint_states(robot)
-        trq = self._transmitted(robot) if "efficiency" in self.kinds else None
-        self._base_fit = self._grid_chunks(   # (a spilled run's in a file)
-            lambda a, b: cm.to_channels(self._base_inputs(robot, slice(a, b))), T,
-            progress=False, store=self._fit_scratch())
-        self.candidates_ = self._library(robot, joint_states, trq)
-        del trq   # full-rate temporary: only the fitting grid is kept
+        kinds = self.kinds
+        alive = self._reduce(_alive, combine=np.logical_or)
+        spans = None
+        if "position_ripple" in kinds:
+            spans = np.sum(self._reduce(_angle_extremes, combine=np.maximum), axis=1)
+        if "stribeck" in kinds:
+            self._vmax = [x or 1.0 for x in quantiles(self._parts, _speeds, 0.99)]
+        self._update(_build_start, robot, alive, spans)
+        link = None
+        if "inertial" in kinds or "payload" in kinds:
+            stage = getattr(self, "stage_progress", None)
+            if stage is not None:
+                stage("candidate columns: the joint torque regressor (inertial, payload)")
+            # the regressor's second moments at every 1/4000 of all runs' samples (counted
+            # from the first run's start), and its entries not zero on some run
+            HH, cnt = self._reduce(_regressor_moments, robot, self._parts.map(_samples))
+            link = (HH / cnt, self._reduce(_regressor_support, combine=np.logical_or))
+        placements = self._switching(self._parts.map(_pending_light)[0])
+        ratios: list[Any] = []
+        if "ratio" in kinds:
+            self._ratio_candidates(robot, ratios.append)
+        self._update(_build_finish, robot, placements, link, ratios)
+        self.candidates_ = self._parts.map(_light_candidates)[0]
         self._assemble()
         pays = [c for c in self.candidates_.values() if c.kind == "payload"]
         if pays:
@@ -369,7 +414,7 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         run = self.run_
 
         def joint_states(rows: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-            if not isinstance(rows, slice):   # sample indices: a spilled run's in pieces
+            if not isinstance(rows, slice):  # sample indices: a spilled run's in pieces
                 p, d, dd = (take(run, x, rows) for x in (phi, dphi, ddphi))
                 return p @ Gt + tr.offset, d @ Gt, dd @ Gt
             return phi[rows] @ Gt + tr.offset, dphi[rows] @ Gt, ddphi[rows] @ Gt
@@ -381,7 +426,7 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         :meth:`_states` (one RNEA per sample, in time chunks of the joint states)."""
         joint_states = self._joint_states(robot)
         T = self._states()[0].shape[0]
-        sc = self._fit_scratch()   # a spilled run's: in a file, block by block
+        sc = self._fit_scratch()  # a spilled run's: in a file, block by block
         w = None if sc is None else sc.column("transmitted")
         out = np.empty((T if w is None else min(T, 1 << 16), robot.n))
         model, data = robot.model, robot.data
@@ -393,7 +438,7 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
                 out[o + k] = pin.rnea(model, data, th[k], dth[k], ddth[k])
             if w is not None:
                 w.write(out[: b - a])
-            release(self.run_)   # a spilled run's pages of this chunk
+            release(self.run_)  # a spilled run's pages of this chunk
         return out if w is None else w.done().reshape(T, robot.n)
 
     def _base_inputs(self, robot: PFVARobot, rows: Any = slice(None)) -> np.ndarray:
@@ -435,29 +480,35 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         ch = run.channels
         m = len(ch)
         N, nh = self._counts["all"], self._counts["held"]
-        fl = np.sqrt(S[0] / N)   # pooled over the segments (one run: the floor)
+        fl = np.sqrt(S[0] / N)  # pooled over the segments (one run: the floor)
         n_eff = N / run.white_step
         bi = bias(None, fl, n_eff, mean=S[1] / N)
         rms = np.sqrt(S[2] / N)
         rms_h = np.sqrt(S[3] / nh)
         from scipy.stats import chi2
 
-        tol = max(self.floor_tolerance,
-                  math.sqrt(chi2.ppf(1.0 - self.alpha, n_eff) / n_eff))
+        tol = max(self.floor_tolerance, math.sqrt(chi2.ppf(1.0 - self.alpha, n_eff) / n_eff))
         v = verdict(rms, fl, wt["channels"], bi["biased"], ch, tolerance=tol)
-        return {"added": added, "kind": ranked["kind"] if ranked else None,
-                "joint": ranked["joint"] if ranked else None,
-                "input": ranked["input"] if ranked else None,
-                "rms_total": f.rms_train, "rms_total_heldout": f.rms_held,
-                "rms_total_all": float(np.sqrt(S[4] / (N * m))),
-                "rms_heldout": dict(zip(ch, rms_h.tolist())),
-                "rms_whitened": float(np.sqrt(S[5] / (N * m))),
-                "rms_whitened_heldout": float(np.sqrt(S[6] / (nh * m))),
-                "floor_ratio": v["ratio"], "bias": dict(zip(ch, bi["mean"].tolist())),
-                "bias_z": dict(zip(ch, bi["z"].tolist())),
-                "white": wt["white"], "white_channels": wt["channels"],
-                "verdict": v, "significance": ranked.get("significance") if ranked else None,
-                "explained": ranked["explained"] if ranked else None}
+        return {
+            "added": added,
+            "kind": ranked["kind"] if ranked else None,
+            "joint": ranked["joint"] if ranked else None,
+            "input": ranked["input"] if ranked else None,
+            "rms_total": f.rms_train,
+            "rms_total_heldout": f.rms_held,
+            "rms_total_all": float(np.sqrt(S[4] / (N * m))),
+            "rms_heldout": dict(zip(ch, rms_h.tolist())),
+            "rms_whitened": float(np.sqrt(S[5] / (N * m))),
+            "rms_whitened_heldout": float(np.sqrt(S[6] / (nh * m))),
+            "floor_ratio": v["ratio"],
+            "bias": dict(zip(ch, bi["mean"].tolist())),
+            "bias_z": dict(zip(ch, bi["z"].tolist())),
+            "white": wt["white"],
+            "white_channels": wt["channels"],
+            "verdict": v,
+            "significance": ranked.get("significance") if ranked else None,
+            "explained": ranked["explained"] if ranked else None,
+        }
 
     def _add_key(self, key: str) -> None:
         c = self.candidates_[key]
@@ -465,12 +516,11 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
             e = RatioError(c.joint or "", c.input or "", c.extra["factor"])
             self.ratios_.append(e)
             added = list(self.added_)
-            rob = self.cur_robot_.with_transmission(
-                _apply_ratio(self.cur_robot_.transmission, e))
+            rob = self.cur_robot_.with_transmission(_apply_ratio(self.cur_robot_.transmission, e))
             self._build(rob)
             self.added_ = [k for k in added if k in self.candidates_]
             self.ratio_added_ = getattr(self, "ratio_added_", []) + [(key, c)]
-            self._backfit()   # the rebuilt switches were placed on the new baseline's residual
+            self._backfit()  # the rebuilt switches were placed on the new baseline's residual
         else:
             if c.kind in ("stribeck", "coulomb", "efficiency") and self.added_:
                 # the switch (and a Stribeck velocity) placed again on the residual it is now
@@ -492,22 +542,11 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         c = self.candidates_[key]
         k = c.extra["channel"]
         f = self._solve([o for o in others if o != key], full=False)
-        r = self._r0[:, k] - self._columns_times(f.keys, f.theta, channels=[k])[:, k]
-        old = c.extra.get("placed_on")
-        if old is not None and math.sqrt(self._mean_squares([r - old])[0]) < 0.1 * self._fl[k]:
+        rfit = (tuple(f.keys), f.theta)
+        ((a, n),) = self._reduce(_moved, key, k, rfit)
+        if math.sqrt(float(a / n) if n else math.nan) < 0.1 * self._fl[k]:
             return
-        if c.kind == "stribeck":
-            self._stribeck_columns(c, r)
-        elif c.kind == "coulomb":
-            self._coulomb_columns(c, r)
-        else:
-            if "t_input" not in c.extra:   # its input's transmitted torque (T,), kept
-                rob = self.cur_robot_
-                c.extra["t_input"] = rows_product(
-                    self._transmitted(rob), rob.transmission.G[:, self.run_.cmap.index[k]],
-                    self._fit_scratch())
-            self._efficiency_columns(c, r, c.extra["t_input"])
-        release(self.run_)
+        self._update(_with_placement, key, self._placement(c, rfit))
         self._assemble(channels=[k])
 
     def _backfit(self, new: str | None = None) -> None:
@@ -518,10 +557,16 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         wrong sample at a reversal with a large jump costs tens of noise stds."""
         for key in list(self.added_):
             c = self.candidates_[key]
-            if key != new and c.kind in ("coulomb", "efficiency") \
-                    and any(self.candidates_[o].channels.size and
-                            c.extra["channel"] in self.candidates_[o].channels
-                            for o in self.added_ if o != key):
+            if (
+                key != new
+                and c.kind in ("coulomb", "efficiency")
+                and any(
+                    self.candidates_[o].channels.size
+                    and c.extra["channel"] in self.candidates_[o].channels
+                    for o in self.added_
+                    if o != key
+                )
+            ):
                 self._place_switch(key, self.added_)
 
     def add(self, kind: str, joint: str | None = None, input: str | None = None) -> Identifier:
@@ -544,15 +589,20 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         self._fitted("add")
         if kind not in KINDS:
             raise ValueError(f"Identifier.add: kind = {kind!r}; expected one of {list(KINDS)}")
-        self._check_columns()
-        cands = [c for c in self.candidates_.values()
-                 if c.kind == kind and c.joint == joint
-                 and (c.public_input() == input or c.input == input)]
+        cands = [
+            c
+            for c in self.candidates_.values()
+            if c.kind == kind
+            and c.joint == joint
+            and (c.public_input() == input or c.input == input)
+        ]
         if not cands:
             avail = sorted(k for k, c in self.candidates_.items() if c.kind == kind) or (
-                f"none of kind {kind!r} (kinds of this Identifier: {list(self.kinds)})")
-            raise KeyError(f"no candidate {kind!r} at joint {joint!r}, input {input!r}; "
-                           f"available: {avail}")
+                f"none of kind {kind!r} (kinds of this Identifier: {list(self.kinds)})"
+            )
+            raise KeyError(
+                f"no candidate {kind!r} at joint {joint!r}, input {input!r}; available: {avail}"
+            )
         key = cands[0].key
         entry = next((d for d in self.rank() if d["key"] == key), None)
         self._add_key(key)
@@ -575,16 +625,23 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
             ``explained``; :attr:`stop_reason_` says why it stopped.
         """
         self._fitted("ladder")
-        if max_rungs is not None and (isinstance(max_rungs, bool) or not isinstance(
-                max_rungs, (int, np.integer)) or max_rungs < 0):
-            raise ValueError(f"Identifier.ladder: max_rungs = {max_rungs!r}; expected a whole "
-                             "number >= 0 (0: the baseline alone)")
+        if max_rungs is not None and (
+            isinstance(max_rungs, bool)
+            or not isinstance(max_rungs, (int, np.integer))
+            or max_rungs < 0
+        ):
+            raise ValueError(
+                f"Identifier.ladder: max_rungs = {max_rungs!r}; expected a whole "
+                "number >= 0 (0: the baseline alone)"
+            )
         n = self.max_rungs if max_rungs is None else int(max_rungs)
         self.stop_reason_ = f"reached {n} rungs"
         for _ in range(n):
             if self.stop_when_white and self.rungs_[-1]["verdict"]["done"]:
-                self.stop_reason_ = ("nothing systematic is left: at the noise floor, white and "
-                                     "unbiased on every channel")
+                self.stop_reason_ = (
+                    "nothing systematic is left: at the noise floor, white and "
+                    "unbiased on every channel"
+                )
                 break
             ranked = self.rank()
             self.ranking_ = ranked
@@ -599,13 +656,16 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
                     f"held-out Δχ² "
                     f"{top['delta_chi2_heldout'][top['best_channel']]:.3g} on "
                     f"{top['best_channel']} vs {top['threshold']:.3g}, training F-test p = "
-                    f"{top['p_value_train']:.2g}, α = {self.alpha:g})")
+                    f"{top['p_value_train']:.2g}, α = {self.alpha:g})"
+                )
                 break
             cur = self._solve(self.added_, full=False).sse_held_w
             gain = 1.0 - math.sqrt(max(best["sse_heldout_w"], 0.0) / cur) if cur > 0 else 0.0
             if gain < self.min_improvement:
-                self.stop_reason_ = (f"best candidate {best['key']} improves the held-out RMS "
-                                     f"by {100 * gain:.2f} % < {100 * self.min_improvement:g} %")
+                self.stop_reason_ = (
+                    f"best candidate {best['key']} improves the held-out RMS "
+                    f"by {100 * gain:.2f} % < {100 * self.min_improvement:g} %"
+                )
                 break
             self._add_key(best["key"])
             self.rungs_.append(self._rung(best["key"], best))
@@ -629,27 +689,27 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
         not the added columns)."""
         for _ in range(len(self.added_)):
             if [g["added"] for g in self.rungs_[1:]] != self.added_:
-                return   # a ratio rung (or a manual change): the rungs are not the columns
+                return  # a ratio rung (or a manual change): the rungs are not the columns
             best = None
             f1 = self.fit_
             for key in self.added_:
                 rich = self.candidates_[key]
                 for sk in self._nested_keys(rich):
                     simple = self.candidates_.get(sk)
-                    if simple is None or sk in self.added_ or simple.structural \
-                            or not simple.width:
+                    if simple is None or sk in self.added_ or simple.structural or not simple.width:
                         continue
                     trial = [sk if k == key else k for k in self.added_]
-                    if simple.kind == "payload":   # its centre of mass given the others
+                    if simple.kind == "payload":  # its centre of mass given the others
                         others = tuple(k for k in trial if k != sk)
                         if simple.extra.get("refined_with") != others:
                             self._refine_payload(simple, list(others))
                             self._assemble()
-                    f0 = self._solve(trial, full=False)   # from the Grams: cheap
-                    if self._significance(f0, f1, max(len(f1.theta) - len(f0.theta),
-                                                      1))["significant"]:
+                    f0 = self._solve(trial, full=False)  # from the Grams: cheap
+                    if self._significance(f0, f1, max(len(f1.theta) - len(f0.theta), 1))[
+                        "significant"
+                    ]:
                         continue
-                    f0 = self._solve(trial)   # with the stds, for the physical check
+                    f0 = self._solve(trial)  # with the stds, for the physical check
                     off = sum(self.candidates_[k].width for k in trial[: trial.index(sk)])
                     sl = slice(off, off + simple.width)
                     if not self._physical(sk, f0.theta[sl], f0.sd[sl]):
@@ -675,119 +735,20 @@ class Identifier(Ranking, GramSolver, CandidateBuilder):
             prev = self._solve(self.added_[: i - 1], full=False)
             self.fit_ = self._solve(self.added_[:i])
             sig = self._significance(prev, self.fit_, c.width)
-            rung = self._rung(key, {"kind": c.kind, "joint": c.joint,
-                                    "input": c.public_input(),
-                                    "significance": self._sig_record(sig),
-                                    "explained": (1.0 - self.fit_.sse_held_w / prev.sse_held_w
-                                                  if prev.sse_held_w > 0 else 0.0)})
+            rung = self._rung(
+                key,
+                {
+                    "kind": c.kind,
+                    "joint": c.joint,
+                    "input": c.public_input(),
+                    "significance": self._sig_record(sig),
+                    "explained": (
+                        1.0 - self.fit_.sse_held_w / prev.sse_held_w if prev.sse_held_w > 0 else 0.0
+                    ),
+                },
+            )
             old = self.rungs_[i] if i < len(self.rungs_) else {}
             if i in replaces or old.get("replaces"):
                 rung["replaces"] = replaces.get(i, old.get("replaces"))
             rungs.append(rung)
         self.rungs_ = rungs
-
-    # ------------------------------------------------------------------ results
-    def fitted_effects(self) -> list[dict[str, Any]]:
-        """The added effects with their fitted parameters: key, kind, joint, input, params."""
-        self._fitted("fitted_effects")
-        f = self.fit_
-        out = []
-        off = 0
-        for key in f.keys:
-            c = self.candidates_[key]
-            k = self._slices[key].stop - self._slices[key].start
-            th, sd = f.theta[off: off + k], f.sd[off: off + k]
-            off += k
-            out.append({"key": key, "kind": c.kind, "joint": c.joint,
-                        "input": c.public_input(), "params": c.physical_params(th, sd),
-                        "theta": th, "std": sd})
-        for key, c in getattr(self, "ratio_added_", []):
-            out.append({"key": key, "kind": "ratio", "joint": c.joint,
-                        "input": c.public_input(),
-                        "params": c.physical_params(np.array([c.extra["factor"]]),
-                                                    np.array([c.extra["std"]])),
-                        "theta": np.array([c.extra["factor"]]), "std": np.array([c.extra["std"]])})
-        return out
-
-    @property
-    def model_(self) -> ModelSpec:
-        """The fitted model: the robot with every added effect (physically clipped)."""
-        objs: list[Any] = []
-        for fe in self.fitted_effects():
-            if fe["kind"] == "ratio":
-                continue
-            objs += self.candidates_[fe["key"]].to_effects(fe["theta"])
-        base = self.cur_robot_
-        ms = apply_effects(base, objs)
-        bs = self.base_spec
-        ms.efficiencies = tuple(bs.efficiencies) + tuple(ms.efficiencies)
-        ms.links = tuple(bs.links) + tuple(ms.links)
-        ms.ratios = tuple(bs.ratios) + tuple(self.ratios_)
-        return ms
-
-    def predict(self, run: PreparedRun | None = None) -> np.ndarray:
-        """Channel torques of the linear fitted model on the fitting grid (N, m) [N·m].
-
-        With another run, the exported :attr:`model_` predicts it on its full grid (T, m).
-        """
-        self._fitted("predict")
-        if run is None or run is self.run_:
-            if hasattr(self, "_pred_light"):   # fitted on ranks: their predictions
-                return self._pred_light
-            f = self.fit_
-            return self._base_fit + self._columns_times(f.keys, f.theta)
-        return self.model_.predict(run)
-
-    def score(self, run: PreparedRun | None = None) -> dict[str, Any]:
-        """:func:`pfva_dyn.diagnose.compare` of the fitted model."""
-        self._fitted("score")
-        run = self.run_ if run is None else run
-        return compare(run, self.predict(run))
-
-    def residual(self) -> np.ndarray:
-        """Residual of the current fit on the fitting grid (N, m) [N·m]."""
-        self._fitted("residual")
-        return self.run_.tau_fit - self.predict()
-
-    def save(self, path: str | Path) -> Path:
-        """Save :attr:`model_` (transmission + effects TOML); see :func:`save_model`."""
-        self._fitted("save")
-        return save_model(path, self.model_)
-
-
-# ---------------------------------------------------------------------------- per-run parts
-def _counts(ident: Identifier) -> list[int]:
-    """A run's training, held-out and fitting-grid samples."""
-    run = ident.run_
-    return [int(run.train.sum()), int(run.held.sum()), int(run.fit_index.size)]
-
-
-def _own_floor(ident: Identifier, robot: PFVARobot) -> tuple[str, int, int, dict[str, Any]]:
-    """A run's own noise floor (:func:`~.states.noise.own_floor`)."""
-    return own_floor(ident.run_, robot)
-
-
-def _held_floor_squares(ident: Identifier) -> np.ndarray:
-    """A run's (m,) sums of its held-out rows' squared floors."""
-    return np.sum(ident._fl_rows[ident.run_.held] ** 2, axis=0)
-
-
-def _train_torque_sums(ident: Identifier) -> list[np.ndarray]:
-    """A run's (m,) sums of its training torques and of their squares."""
-    yt = ident.run_.tau_fit[ident.run_.train]
-    return [yt.sum(axis=0), (yt**2).sum(axis=0)]
-
-
-def _rung_part(ident: Identifier, keys: Sequence[str], theta: np.ndarray
-               ) -> tuple[np.ndarray, list[Any]]:
-    """A run's part of a rung of the fit ``theta`` of ``keys``: its whitened residual on the
-    whiteness grid, and its sums (floor², residual, residual², held-out residual², total
-    residual², whitened², held-out whitened²)."""
-    run = ident.run_
-    r = ident._r0 - ident._columns_times(keys, theta)
-    flr = ident._fl_rows
-    h = run.held
-    return (r / flr)[:: run.white_step], [
-        np.sum(flr**2, axis=0), np.sum(r, axis=0), np.sum(r**2, axis=0),
-        np.sum(r[h] ** 2, axis=0), float(np.sum(r**2)), float(np.sum((r / flr) ** 2)),
-        float(np.sum((r[h] / flr[h]) ** 2))]

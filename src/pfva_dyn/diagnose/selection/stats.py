@@ -5,7 +5,7 @@ sums of squares, counts, lag products, the top order statistics of a quantile. E
 (or a merge) of per-run parts, computed where the run lives and combined in run order
 (:func:`fold`, ``((p0 ∘ p1) ∘ p2) ∘ ...``), so that the result does not depend on where or in
 which order the parts were computed. (A left fold, not a pairwise tree: the same sums, bit
-for bit, as the ranks' exchanges it replaces; the Stribeck velocity's grid solves normal
+for bit, as the lockstep exchanges it replaced; the Stribeck velocity's grid solves normal
 equations ill-conditioned enough that a tree's other order of four runs' sums moved its
 velocity and its fit's conditioning by 1e-10 relative.)
 
@@ -13,11 +13,10 @@ velocity and its fit's conditioning by 1e-10 relative.)
 
 * :class:`LocalRuns`: the runs' states in this process (one run: the one-run case; no Dask);
 * :class:`DaskRuns`: the runs' states as Dask futures kept on the workers; each part is a
-  task on its run's future, the fold is a chain of tasks combining two parts
-  (``client.submit``), driven from the client. A state that changes (a fitted column
-  updated) is a new future computed from the old one (:meth:`Runs.update`), so that a
-  worker lost in the middle of a fit is replaced and its runs are recomputed from their
-  lineage.
+  task on its run's future, the parts (small) are gathered and folded on the client. A
+  state that changes (a fitted column updated) is a new future computed from the old one
+  (:meth:`Runs.update`), so that a worker lost in the middle of a fit is replaced and its
+  runs are recomputed from their lineage.
 
 Both backends fold alike, so they give the same numbers, bit for bit.
 """
@@ -31,9 +30,28 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Runs", "LocalRuns", "DaskRuns", "fold", "add", "merge", "any_of", "quantile",
-           "span", "lstsq", "lstsq_sets", "gram_parts", "union_gram", "top_count", "from_top",
-           "scaled_solve"]
+__all__ = [
+    "Runs",
+    "LocalRuns",
+    "DaskRuns",
+    "fold",
+    "add",
+    "merge",
+    "any_of",
+    "quantile",
+    "quantiles",
+    "span",
+    "lstsq",
+    "lstsq_sets",
+    "gram_parts",
+    "union_gram",
+    "top_count",
+    "from_top",
+    "scaled_solve",
+    "memo",
+    "inflation",
+    "inflations",
+]
 
 
 def add(a: Any, b: Any) -> Any:
@@ -76,8 +94,11 @@ class Runs:
     """Several runs' states, and the statistics of them.
 
     ``fn(state, *args)`` is called once per run, where the run lives; ``args`` are sent to
-    every run (small: parameters, a θ, the keys of a fit).
+    every run (small: parameters, a θ, the keys of a fit). :attr:`drivers`: how many
+    independent chains of reductions (the channels' searches) are best driven at once.
     """
+
+    drivers: int = 2
 
     def __len__(self) -> int:
         raise NotImplementedError
@@ -86,8 +107,9 @@ class Runs:
         """``[fn(state, *args) for each run]``, brought here."""
         raise NotImplementedError
 
-    def reduce(self, fn: Callable[..., Any], *args: Any,
-               combine: Callable[[Any, Any], Any] = add) -> Any:
+    def reduce(
+        self, fn: Callable[..., Any], *args: Any, combine: Callable[[Any, Any], Any] = add
+    ) -> Any:
         """``fold([fn(state, *args) for each run], combine)``, computed where the runs are."""
         raise NotImplementedError
 
@@ -110,8 +132,9 @@ class LocalRuns(Runs):
     def map(self, fn: Callable[..., Any], *args: Any) -> list[Any]:
         return [fn(s, *args) for s in self.states]
 
-    def reduce(self, fn: Callable[..., Any], *args: Any,
-               combine: Callable[[Any, Any], Any] = add) -> Any:
+    def reduce(
+        self, fn: Callable[..., Any], *args: Any, combine: Callable[[Any, Any], Any] = add
+    ) -> Any:
         return fold(self.map(fn, *args), combine)
 
     def update(self, fn: Callable[..., Any], *args: Any) -> None:
@@ -129,6 +152,9 @@ class DaskRuns(Runs):
         where it lives.
     """
 
+    #: (a reduction's time is mostly its round trip: the channels' searches side by side)
+    drivers = 8
+
     def __init__(self, client: Any, futures: Sequence[Any]) -> None:
         self.client = client
         self.futures = list(futures)
@@ -142,13 +168,13 @@ class DaskRuns(Runs):
     def map(self, fn: Callable[..., Any], *args: Any) -> list[Any]:
         return self.client.gather(self._parts(fn, args))
 
-    def reduce(self, fn: Callable[..., Any], *args: Any,
-               combine: Callable[[Any, Any], Any] = add) -> Any:
-        xs = self._parts(fn, args)
-        acc = xs[0]
-        for x in xs[1:]:   # as fold(): the same numbers as LocalRuns
-            acc = self.client.submit(combine, acc, x, pure=False)
-        return acc.result()
+    def reduce(
+        self, fn: Callable[..., Any], *args: Any, combine: Callable[[Any, Any], Any] = add
+    ) -> Any:
+        # the parts (small: sums, Grams) computed where the runs live and folded here, in
+        # run order as fold(): the same numbers as LocalRuns, in one round trip (a chain of
+        # combining tasks took one scheduler round trip per run)
+        return fold(self.map(fn, *args), combine)
 
     def update(self, fn: Callable[..., Any], *args: Any) -> None:
         self.futures = self._parts(fn, args)
@@ -159,29 +185,48 @@ class DaskRuns(Runs):
 # column, its residual, its regressor and target), the part is computed where the run lives.
 
 
-def _size(state: Any, fn: Callable[..., Any], args: tuple[Any, ...]) -> int:
-    return int(np.asarray(fn(state, *args)).size)
+def _sizes(state: Any, fn: Callable[..., Any], args: tuple[Any, ...]) -> list[int]:
+    return [int(np.asarray(x).size) for x in fn(state, *args)]
 
 
-def _top(state: Any, fn: Callable[..., Any], args: tuple[Any, ...], k: int) -> np.ndarray:
-    x = np.asarray(fn(state, *args), float).ravel()
+def _top_of(x: np.ndarray, k: int) -> np.ndarray:
+    x = np.asarray(x, float).ravel()
     if k >= x.size:
         return np.sort(x)
-    return np.sort(np.partition(x, x.size - k)[x.size - k:])   # (the top k, in O(n))
+    return np.sort(np.partition(x, x.size - k)[x.size - k :])  # (the top k, in O(n))
 
 
-def _top_merge(a: np.ndarray, b: np.ndarray, k: int) -> np.ndarray:
-    return np.sort(np.concatenate([a, b]))[-k:]
+def _tops(
+    state: Any, fn: Callable[..., Any], args: tuple[Any, ...], ks: Sequence[int]
+) -> list[np.ndarray]:
+    return [_top_of(x, k) for x, k in zip(fn(state, *args), ks, strict=True)]
+
+
+def _tops_merge(
+    a: Sequence[np.ndarray], b: Sequence[np.ndarray], ks: Sequence[int]
+) -> list[np.ndarray]:
+    return [np.sort(np.concatenate([x, y]))[-k:] for x, y, k in zip(a, b, ks, strict=True)]
+
+
+def quantiles(runs: Runs, fn: Callable[..., Any], q: float, *args: Any) -> list[float]:
+    """``np.quantile`` of each of the runs' arrays ``fn(state, *args)`` (an iterable of
+    arrays, the same number on every run), each put together over the runs (exact: the
+    order statistics it interpolates, the top ``n (1 − q)`` values of the runs, are merged by
+    the reduction; two rounds for all the arrays, the counts and the tops)."""
+    ns = list(runs.reduce(_sizes, fn, args))
+    ks = [top_count(n, q) for n in ns]
+    tops = runs.reduce(_tops, fn, args, ks, combine=functools.partial(_tops_merge, ks=ks))
+    return [from_top(t, n, q) for t, n in zip(tops, ns, strict=True)]
+
+
+def _one(state: Any, fn: Callable[..., Any], *args: Any) -> list[Any]:
+    return [fn(state, *args)]
 
 
 def quantile(runs: Runs, fn: Callable[..., Any], q: float, *args: Any) -> float:
-    """``np.quantile`` of the runs' arrays ``fn(state, *args)`` put together (exact: the
-    order statistics it interpolates, the top ``n (1 − q)`` values of the runs, are merged by
-    the reduction; two rounds, the count and the tops)."""
-    n = int(runs.reduce(_size, fn, args))
-    k = top_count(n, q)
-    return from_top(runs.reduce(_top, fn, args, k, combine=functools.partial(_top_merge, k=k)),
-                    n, q)
+    """``np.quantile`` of the runs' arrays ``fn(state, *args)`` put together (exact;
+    :func:`quantiles` of one array)."""
+    return quantiles(runs, _one, q, fn, *args)[0]
 
 
 def top_count(n: int, q: float) -> int:
@@ -211,8 +256,9 @@ def span(runs: Runs, fn: Callable[..., Any], *args: Any) -> float:
     return float(hi + neg_lo)
 
 
-def _one_set(state: Any, fn: Callable[..., Any], args: tuple[Any, ...]
-             ) -> tuple[list[np.ndarray], np.ndarray]:
+def _one_set(
+    state: Any, fn: Callable[..., Any], args: tuple[Any, ...]
+) -> tuple[list[np.ndarray], np.ndarray]:
     X, y = fn(state, *args)
     return [X], y
 
@@ -224,20 +270,51 @@ def lstsq(runs: Runs, fn: Callable[..., Any], *args: Any) -> tuple[np.ndarray, f
     return th, float(sse)
 
 
-def _normals(state: Any, fn: Callable[..., Any], args: tuple[Any, ...]) -> list[Any]:
-    Xs, y = fn(state, *args)
+def memo(state: Any, slot: str, token: Any, make: Callable[[], Any]) -> Any:
+    """``make()``, kept on ``state`` in its one ``slot`` while the same ``token`` asks again
+    (a cache of what the state gives, not a change of it: a state recomputed from its
+    lineage, or one without attributes, just makes it again)."""
+    box = getattr(state, "__dict__", None)
+    if box is None:
+        return make()
+    got = box.get(f"_memo_{slot}")
+    if got is not None and got[0] == token:
+        return got[1]
+    box[f"_memo_{slot}"] = None  # (the old value let go before the new one is made)
+    out = make()
+    box[f"_memo_{slot}"] = (token, out)
+    return out
+
+
+def _sets(state: Any, fn: Callable[..., Any], args: tuple[Any, ...], token: str | None) -> Any:
+    """``fn(state, *args)``, made once for both passes of :func:`lstsq_sets` (one pass:
+    ``token`` None, not kept)."""
+    if token is None:
+        return fn(state, *args)
+    return memo(state, f"lstsq{token}", token, lambda: fn(state, *args))
+
+
+def _normals(
+    state: Any, fn: Callable[..., Any], args: tuple[Any, ...], token: str | None
+) -> list[Any]:
+    Xs, y = _sets(state, fn, args, token)
     return [[X.T @ X, X.T @ y] for X in Xs]
 
 
-def _own_lstsq(state: Any, fn: Callable[..., Any], args: tuple[Any, ...]
-               ) -> list[np.ndarray]:
-    Xs, y = fn(state, *args)
+def _own_lstsq(
+    state: Any, fn: Callable[..., Any], args: tuple[Any, ...], token: str | None
+) -> list[np.ndarray]:
+    Xs, y = _sets(state, fn, args, token)
     return [np.linalg.lstsq(X, y, rcond=None)[0] for X in Xs]
 
 
-def _sses(state: Any, fn: Callable[..., Any], args: tuple[Any, ...],
-          ths: Sequence[np.ndarray]) -> list[float]:
-    Xs, y = fn(state, *args)
+def _sses(
+    state: Any, fn: Callable[..., Any], args: tuple[Any, ...], token: str, ths: Sequence[np.ndarray]
+) -> list[float]:
+    Xs, y = _sets(state, fn, args, token)
+    box = getattr(state, "__dict__", None)
+    if box is not None:
+        box.pop(f"_memo_lstsq{token}", None)  # (the last pass: let go of the columns)
     out = []
     for X, th in zip(Xs, ths, strict=True):
         e = y - X @ th
@@ -245,18 +322,23 @@ def _sses(state: Any, fn: Callable[..., Any], args: tuple[Any, ...],
     return out
 
 
-def lstsq_sets(runs: Runs, fn: Callable[..., Any], *args: Any, sse: bool = True
-               ) -> tuple[list[np.ndarray], list[float]]:
+def lstsq_sets(
+    runs: Runs, fn: Callable[..., Any], *args: Any, sse: bool = True
+) -> tuple[list[np.ndarray], list[float]]:
     """Least squares of the runs' ``y`` on each of several column sets, ``(Xs, y) =
     fn(state, *args)`` stacked: (θ of each, the residual sums of squares of each; empty when
     ``sse`` is False). One run: its own ``np.linalg.lstsq`` (orthogonal, not the normal
     equations' squared condition number); several: the column-scaled normal equations
-    summed over the runs (:func:`scaled_solve`)."""
+    summed over the runs (:func:`scaled_solve`). ``fn`` is called once per run (its
+    columns kept on the state, :func:`memo`, for the residuals' pass)."""
+    import uuid
+
+    tok = uuid.uuid4().hex if sse else None
     if len(runs) == 1:
-        ths = runs.map(_own_lstsq, fn, args)[0]
+        ths = runs.map(_own_lstsq, fn, args, tok)[0]
     else:
-        ths = [scaled_solve(A, b) for A, b in runs.reduce(_normals, fn, args)]
-    return ths, (list(runs.reduce(_sses, fn, args, ths)) if sse else [])
+        ths = [scaled_solve(A, b) for A, b in runs.reduce(_normals, fn, args, tok)]
+    return ths, (list(runs.reduce(_sses, fn, args, tok, ths)) if sse else [])
 
 
 def scaled_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -267,8 +349,7 @@ def scaled_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.linalg.lstsq(A / np.outer(d, d), b / d, rcond=None)[0] / d
 
 
-def gram_parts(X: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
-                                                      float]:
+def gram_parts(X: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """One run's part of a Gram on its columns that are not all zero: (mask of those of
     ``X``'s columns, XᵀX and Xᵀr on them, rᵀr); see :func:`union_gram`."""
     nz = np.any(X != 0, axis=0)
@@ -288,3 +369,97 @@ def union_gram(a: tuple[Any, ...], b: tuple[Any, ...]) -> tuple[Any, ...]:
         G[np.ix_(pos, pos)] += part[1]
         g[pos] += part[2]
     return nz, G, g, a[3] + b[3]
+
+
+def inflation(r: np.ndarray, lags: int = 50) -> float:
+    """Variance inflation 1 + 2 Σ ρ_l of an autocorrelated residual (≥ 1)."""
+    if r.size < 4:
+        return 1.0
+    x = r - r.mean()
+    d = float(x @ x)
+    if d == 0:
+        return 1.0
+    s = 0.0
+    for k in range(1, min(lags, x.size - 1)):
+        rho = float(x[:-k] @ x[k:]) / d
+        if rho <= 0.05:
+            break
+        s += rho
+    return 1.0 + 2.0 * s
+
+
+def inflations(runs: Runs, part: Callable[..., Any], arg: Any, lags: int = 50) -> list[float]:
+    """:func:`inflation` of each of the runs' residuals ``part(state, arg)`` (a list, the same
+    number on every run) over every run's samples: each run's is one residual, its lag
+    products summed within the run, with the mean of all of them. One run: its own at once;
+    several: the lag products reduced a block of lags at a time."""
+    if len(runs) == 1:  # its own autocorrelation, at once
+        return [inflation(r, lags) for r in runs.map(part, arg)[0]]
+    # one reduction per block of lags: the raw lag products and the sums their centring
+    # needs (Σ (x_t − μ)(x_t+k − μ) = Σ x_t x_t+k − μ (A_k + B_k) + n_k μ², A_k and B_k
+    # the sums of the first and the last n_k = n − k samples), the mean with the first
+    k0, block = 1, 8  # (the sum stops at the first ρ ≤ 0.05)
+    first = runs.reduce(_lags_first, part, arg, k0, block)
+    n = [float(f[1]) for f in first]
+    mu = [float(f[0]) / m if m else 0.0 for f, m in zip(first, n)]
+    c0 = [float(f[2]) - m * u * u for f, m, u in zip(first, n, mu)]
+    Ls = [max(1, min(lags, int(m) - 1)) for m in n]
+    live = [m >= 4 and d > 0 for m, d in zip(n, c0)]
+    acc = [0.0] * len(first)
+    sums = [f[3:] for f in first]
+    while True:
+        for i, cs in enumerate(sums):
+            if not live[i]:
+                continue
+            for j in range(block):
+                k = k0 + j
+                if k >= Ls[i]:
+                    live[i] = False
+                    break
+                p, A, B, nk = cs[4 * j : 4 * j + 4]
+                rho = (float(p) - mu[i] * (float(A) + float(B)) + float(nk) * mu[i] ** 2) / c0[i]
+                if rho <= 0.05:
+                    live[i] = False
+                    break
+                acc[i] += rho
+        k0 += block
+        if not any(live):
+            break
+        sums = runs.reduce(_lags_block, part, arg, live, k0, block)
+    return [1.0 + 2.0 * a for a in acc]
+
+
+def _raw_lags(x: np.ndarray, ks: range) -> np.ndarray:
+    """(Σ x_t x_t+k, the sums of the first and the last n − k samples, n − k) per lag k."""
+    out = []
+    for k in ks:
+        if k < x.size:
+            out += [
+                float(x[: x.size - k] @ x[k:]),
+                float(x[: x.size - k].sum()),
+                float(x[k:].sum()),
+                float(x.size - k),
+            ]
+        else:
+            out += [0.0, 0.0, 0.0, 0.0]
+    return np.array(out)
+
+
+def _lags_first(state: Any, part: Any, arg: Any, k0: int, block: int) -> list[np.ndarray]:
+    """A run's residuals' sums, sizes, sums of squares and first block of lags."""
+    return [
+        np.concatenate(
+            [[float(r.sum()), float(r.size), float(r @ r)], _raw_lags(r, range(k0, k0 + block))]
+        )
+        for r in part(state, arg)
+    ]
+
+
+def _lags_block(
+    state: Any, part: Any, arg: Any, live: Sequence[bool], k0: int, block: int
+) -> list[np.ndarray]:
+    """A run's residuals' next block of lags (zeros for those done)."""
+    return [
+        _raw_lags(r, range(k0, k0 + block)) if ok else np.zeros(4 * block)
+        for r, ok in zip(part(state, arg), live, strict=True)
+    ]
