@@ -64,7 +64,8 @@ def least_squares_floor(shared: Path, ladder: int, repeat: int) -> tuple[float, 
                             panda_gaz2019_map(robot.joint_names[:7]))
     ident = Identifier(robot).fit(prepare(meas, robot, held_out=0.3))
     ident.ladder(ladder)
-    X = ident._dense(ident.added_)              # (N, m, p) on the fitting grid
+    state = ident._parts.states[0]               # the run's state holds its columns
+    X = state._dense(ident.added_)              # (N, m, p) on the fitting grid
     train = ~np.asarray(ident.run_.held, bool)
     A = X[train].reshape(-1, X.shape[2])
     y = ident.baseline_["residual"][train].reshape(-1)
