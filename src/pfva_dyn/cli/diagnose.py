@@ -543,7 +543,8 @@ def _run(args: argparse.Namespace) -> int:
 
     others = [reader(f, parsed["window"], "--data") for f in files[1:]]
     vals = [reader(f, None, "--validate") for f in vfiles]
-    # several runs: each rank reads its own (and frees it once prepared), here or on a worker
+    # several runs: each run is read where it lives (and freed once prepared), here or on a
+    # worker
     t_read = time.perf_counter()
 
     setup: dict[str, Any] = {"warnings": []}
@@ -642,13 +643,13 @@ def _run(args: argparse.Namespace) -> int:
     kinds = tuple(k.strip() for k in args.kinds.split(",")) if args.kinds else KINDS
     options = {"kinds": kinds, "min_improvement": args.min_improvement,
                "max_rungs": max(args.ladder, 0), "weighting": args.weighting}
-    if nrun > 1 or client is not None:   # one rank per run (threads, or Dask tasks)
+    if nrun > 1 or client is not None:   # several runs, or one kept on a Dask worker
         from ..diagnose.runs import fit_shards
 
         prog(f"preparing and fitting {nrun} run" + ("s, each where it lives" if nrun > 1 else
              "") + (f", on {args.scheduler}" if client is not None else " (in this process)")
              + (", then the ladder" if args.ladder > 0 else ""))
-        first = reader(files[0], parsed["window"], "--data")   # read again by its rank
+        first = reader(files[0], parsed["window"], "--data")   # read again where it lives
         del meas
         try:
             ident = fit_shards([first] + others, model, validation=vals, client=client,
