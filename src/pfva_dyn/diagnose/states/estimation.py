@@ -667,10 +667,14 @@ def estimate_states(
         cov = np.diag(sig_in**2)
         rec["fusion"] = {"note": "no output encoders" if fuse else "fusion switched off"}
     phis = [phi[k] for k in range(m)]
+    # the data's cutoff is recorded even when one is given (``default_hz``: what a cutoff
+    # chosen for prediction starts from, :func:`~.selection.merit.choose_cutoff`)
+    default_hz, crec = default_cutoff(phis, dt, noise_std=np.sqrt(np.diag(cov)))
+    crec["default_hz"] = default_hz
     if cutoff_hz is None:
-        cutoff_hz, crec = default_cutoff(phis, dt, noise_std=np.sqrt(np.diag(cov)))
+        cutoff_hz = default_hz
     else:
-        crec = {"chosen": "given"}
+        crec = {"chosen": "given", "default_hz": default_hz}
     cutoff_hz = float(cutoff_hz)
     sos = butter_sos(cutoff_hz, dt)
     settle = settling_length(sos, dt)
