@@ -1,0 +1,139 @@
+"""The figure of merit (held-out error in a fixed band), least squares beside it, and the
+cutoff chosen for prediction (``pfva_dyn.diagnose.selection.merit``, issue 29).
+
+Cross-checks: the textbook columns times the model's own link parameters are the model's
+prediction (an independent path: Pinocchio's regressor against the toolkit's RNEA); the
+figure of merit is what ``pfva diagnose --transmissions SAVED --ladder 0 --cutoff 10``
+reports as its held-out error; least squares reaches the noise when the truth is in its
+class, on runs with the habits of real logs; a default cutoff far too low is replaced.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from pfva_dyn import resolve_robot
+from pfva_dyn.cli import main
+from pfva_dyn.diagnose import Habits, generate
+from pfva_dyn.diagnose.report.words import num
+from pfva_dyn.diagnose.selection.merit import (
+    MERIT_BAND_HZ,
+    choose_cutoff,
+    figure_of_merit,
+    least_squares,
+    least_squares_columns,
+    merit_band,
+    merit_run,
+)
+from pfva_dyn.measure import write_measurement
+from pfva_dyn.model import arm3r
+from pfva_dyn.model.effects import Coulomb, Viscous
+
+
+@pytest.fixture(scope="module")
+def ur5():
+    return resolve_robot("ur5", "direct")   # joint-side torques, no rotor inertia
+
+
+def test_the_band_is_fixed_unless_the_sampling_rate_cannot_carry_it():
+    assert merit_band(1e-3) == MERIT_BAND_HZ == 10.0
+    assert merit_band(1 / 100) == 10.0
+    assert merit_band(1 / 20) == pytest.approx(4.0)
+
+
+def test_textbook_columns_times_the_link_parameters_are_the_model_prediction(ur5):
+    """Pinocchio's regressor (reflected and filtered on the grid) times the URDF's dynamic
+    parameters equals the toolkit's own prediction of the same run, filtered alike."""
+    m, _ = generate(ur5, [], duration=6.0, dt=2e-3, seed=5)
+    run = merit_run(m, ur5, held_out=0.3)
+    X, names = least_squares_columns(ur5, run)
+    n = ur5.n
+    pi = np.concatenate([ur5.model.inertias[j].toDynamicParameters() for j in range(1, n + 1)])
+    via_regressor = X[:, :, : 10 * n] @ pi
+    from pfva_dyn.diagnose import ModelSpec
+
+    via_rnea = run.on_grid(ModelSpec(ur5).predict(run))
+    scale = np.abs(via_rnea).max()
+    assert np.abs(via_regressor - via_rnea).max() < 1e-9 * scale
+    assert len(names) == X.shape[2] == 10 * n + 3 * len(run.channels)
+    assert names[10 * n:10 * n + 3] == [f"{run.channels[0]}.coulomb",
+                                         f"{run.channels[0]}.viscous",
+                                         f"{run.channels[0]}.offset"]
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_least_squares_reaches_the_noise_when_the_truth_is_in_its_class(ur5, seed):
+    """Coulomb and viscous friction hidden on a direct-drive UR5, current-like torques with
+    a gain error and irregular steps: least squares ends near the model's own error with
+    the truth (the figure of merit of the true model), far below the nominal model."""
+    hidden = [Coulomb("shoulder_lift_joint", "motor", 1.5),
+              Viscous("elbow_joint", "motor", 0.8)]
+    m, truth = generate(ur5, hidden, duration=10.0, dt=2e-3, seed=seed,
+                        habits=Habits(gain_error=0.05, rate=(200.0, 250.0)))
+    run = merit_run(m, ur5, held_out=0.3)
+    ls = least_squares(ur5, run)
+    given = figure_of_merit(ur5, run)
+    from pfva_dyn.diagnose import apply_effects
+
+    true = figure_of_merit(apply_effects(ur5, hidden), run)
+    assert ls["band_hz"] == given["band_hz"] == 10.0
+    assert ls["rms_total"] < 0.2 * given["rms_total"], (ls, given)
+    # the gain error is absorbed by the links' scale in least squares, not by the truth
+    assert ls["rms_total"] < 1.3 * true["rms_total"], (ls["rms_total"], true["rms_total"])
+    assert ls["samples"] == int(run.held.sum()) > 100
+
+
+def test_the_figure_of_merit_is_what_the_saved_model_shows_at_the_band(tmp_path, capsys):
+    """`pfva diagnose` reports the saved model's figure of merit; judging the saved model
+    with --transmissions SAVED --ladder 0 --cutoff 10 gives the same held-out error."""
+    robot = arm3r.robot(case=3)
+    m, _ = generate(robot, [Coulomb("joint2", "fa", 0.4)], duration=8.0, dt=2e-3,
+                    seed=7)
+    f = str(write_measurement(m, tmp_path / "run.csv"))
+    js, saved = tmp_path / "fit.json", tmp_path / "fit.toml"
+    assert main(["diagnose", "--robot", "arm3r", "--data", f, "--ladder", "3",
+                 "--json", str(js), "--save", str(saved)]) == 0
+    out = capsys.readouterr().out
+    rep = json.loads(js.read_text())
+    merit = rep["merit"]
+    assert merit["band_hz"] == 10.0
+    assert "figure of merit (held-out RMS in the 10 Hz band" in out
+    assert f"fitted model {num(merit['fitted']['rms_total'])} N·m" in out
+    assert merit["ratio_to_least_squares"] == pytest.approx(
+        merit["fitted"]["rms_total"] / merit["least_squares"]["rms_total"])
+    js2 = tmp_path / "judge.json"
+    assert main(["diagnose", "--robot", "arm3r", "--transmissions", str(saved), "--data", f,
+                 "--ladder", "0", "--cutoff", "10", "--json", str(js2)]) == 0
+    capsys.readouterr()
+    judged = json.loads(js2.read_text())
+    assert judged["baseline"]["rms_total"] == pytest.approx(merit["fitted"]["rms_total"],
+                                                             rel=1e-6)
+    # judged again: the saved model, as given, has the same figure
+    assert judged["merit"]["given"]["rms_total"] == pytest.approx(
+        merit["fitted"]["rms_total"], rel=1e-6)
+
+
+@pytest.mark.parametrize("seed", [11, 12, 13, 14])
+def test_a_default_cutoff_far_too_low_is_replaced_and_the_data_default_kept(ur5, seed):
+    """Cross-validation on the training part: a default of 0.3 Hz leaves too few samples
+    for the fit and is replaced; one of 0.8 Hz on these slow trajectories (their motion
+    mostly below 1 Hz) is kept unless another cutoff predicts 1.5 times better; the data's
+    own default is kept (the rule is a safety net, not a tuning)."""
+    hidden = [Coulomb("wrist_1_joint", "motor", 0.5)]
+    m, _ = generate(ur5, hidden, duration=20.0, dt=2e-3, seed=seed)
+    run = merit_run(m, ur5, held_out=0.3)
+    X = least_squares_columns(ur5, run)[0]
+    fc, rec = choose_cutoff(ur5, run, 0.3, columns=X)   # too few samples to fit
+    assert fc >= 1.2 and "independent training samples" in dict(rec["skipped"])[0.3], rec
+    fc, rec = choose_cutoff(ur5, run, 0.8, columns=X)   # enough samples: by prediction
+    scores = dict(rec["scores"])
+    best = min(scores.values())
+    assert (fc == 0.8) == (scores[0.8] <= 1.5 * best), rec
+    assert fc == 0.8 or scores[fc] <= 1.02 * best
+    default = run.meta["state_estimation"]["cutoff"]["default_hz"]
+    fd, rd = choose_cutoff(ur5, run, default, columns=X)
+    assert fd == default, rd
+    assert {c for c, _ in rd["scores"]} <= {default * 2**k for k in range(6)} | {10.0}
