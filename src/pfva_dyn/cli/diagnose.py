@@ -41,6 +41,14 @@ import warnings
 from pathlib import Path
 from typing import Any
 
+from ._joints import (
+    _has_angle,
+    _has_torque,
+    _is_joint_column,
+    _joint_of,
+    _lock_line,
+    classify_joints,
+)
 from ._options import add_spill_arguments
 
 __all__ = ["add_arguments", "run", "main", "load_robot", "classify_joints"]
@@ -101,6 +109,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cutoff", type=float, default=None,
                         help="low-pass cutoff for derivatives and torques [Hz] (default: from "
                         "the excitation bandwidth of the measured angles)")
+    parser.add_argument("--no-merit", action="store_true",
+                        help="skip the figure of merit (the held-out error in a fixed 10 Hz "
+                        "band beside ordinary least squares) and the cutoff chosen for it by "
+                        "cross-validation: the cutoff is then the data's default")
     parser.add_argument("--min-improvement", type=float, default=0.0,
                         help="also require this held-out RMS improvement per rung (default 0: "
                         "the ladder stops on statistical significance)")
@@ -246,100 +258,8 @@ def _check_args(args: argparse.Namespace) -> dict[str, Any]:
 
 
 # --------------------------------------------------------------------------------------------
-# robot and joints
+# robot
 # --------------------------------------------------------------------------------------------
-
-
-def _has_torque(meas: Any, j: str) -> bool:
-    return meas.has(f"{j}.tau") or (meas.has(f"{j}.va.tau") and meas.has(f"{j}.fa.tau"))
-
-
-def _angle(meas: Any, j: str) -> Any:
-    if meas.has(f"{j}.q"):
-        return meas.channel(f"{j}.q")
-    return None
-
-
-def _joint_of(column: str) -> str | None:
-    """The joint a ``J.q`` / ``J.va.tau`` ... column belongs to (None for other columns)."""
-    parts = column.split(".")
-    if len(parts) < 2 or parts[-1] not in ("q", "dq", "ddq", "tau"):
-        return None
-    if len(parts) >= 3 and parts[-2] in ("va", "fa"):
-        return ".".join(parts[:-2])
-    return ".".join(parts[:-1])
-
-
-def _is_joint_column(column: str) -> bool:
-    """A joint's column (``J.q``, ``J.va.tau`` ...): the only ones the diagnosis reads."""
-    return _joint_of(column) is not None
-
-
-def _has_angle(meas: Any, j: str) -> bool:
-    return meas.has(f"{j}.q") or (meas.has(f"{j}.va.q") and meas.has(f"{j}.fa.q"))
-
-
-def classify_joints(joints: list[tuple[str, str, int, int]], meas: Any,
-                    locks: dict[str, float | None]) -> dict[str, Any]:
-    """Which joints are actuated, kinematic or locked, from the run's columns.
-
-    Parameters
-    ----------
-    joints : list of (name, kind, nq, nv)
-        :func:`pfva_dyn.model.urdf_joints`.
-    meas : Measurement
-    locks : dict joint → value or None
-        ``--lock`` requests.
-
-    Returns
-    -------
-    dict
-        ``locked`` {joint: value or None (neutral)}, ``lock_reason`` {joint: str},
-        ``kinematic`` [joint], ``actuated`` [joint].
-    """
-    import numpy as np
-
-    names = [j[0] for j in joints]
-    bad = [j for j in locks if j not in names]
-    if bad:
-        raise KeyError(f"--lock names joint(s) {bad} that the robot does not have; its joints "
-                       f"are {names}")
-    locked: dict[str, float | None] = {}
-    reason: dict[str, str] = {}
-    kin, act = [], []
-    for name, kind, nq, nv in joints:
-        q = _angle(meas, name)
-        one_dof = nq == 1 and nv == 1
-        if name in locks or not one_dof or not _has_angle(meas, name):
-            v = locks.get(name)
-            if v is not None:
-                locked[name], reason[name] = v, "given"
-            elif q is not None:
-                locked[name], reason[name] = float(np.median(q)), "median of the run"
-            else:
-                locked[name], reason[name] = None, "neutral"
-            if not one_dof and name not in locks:
-                reason[name] += f"; {kind} joints are not modelled"
-            elif _has_torque(meas, name) and name not in locks:
-                reason[name] += "; its torque is logged but no angle: check the column map"
-            continue
-        (act if _has_torque(meas, name) else kin).append(name)
-    return {"locked": locked, "lock_reason": reason, "kinematic": kin, "actuated": act}
-
-
-def _lock_line(cls: dict[str, Any]) -> str:
-    groups: dict[str, list[str]] = {}
-    for j, v in cls["locked"].items():
-        r = cls["lock_reason"][j]
-        label = j if v is None else f"{j}={v:.4g}"
-        groups.setdefault(r, []).append(label)
-    parts = []
-    for r, js in groups.items():
-        shown = ", ".join(js[:12]) + (f" and {len(js) - 12} more" if len(js) > 12 else "")
-        parts.append(f"{shown} ({r})")
-    more = " (all in the JSON report under setup.locked)" if len(cls["locked"]) > 12 else ""
-    return (f"locked {len(cls['locked'])} joint(s) without data or on request{more}: "
-            + "; ".join(parts))
 
 
 def load_robot(name: str, transmissions: str | None = None,
@@ -640,6 +560,26 @@ def _run(args: argparse.Namespace) -> int:
                  validate=[str(f) for f in vfiles] or None,
                  data=[str(f) for f in files], scheduler=args.scheduler)
 
+    mr = X = cutoff_rec = None   # the run in the merit band; the cutoff chosen for it
+    cutoff = args.cutoff
+    if not args.no_merit:
+        from . import _merit
+
+        prog("preparing the run in the band of the figure of merit")
+        fitted, valid, mnote = _merit.merit_runs(meas, others, vals)
+        if mnote:
+            setup["merit_note"] = mnote
+        if fitted is not None:
+            mr = _merit.prepare_merit(robot, fitted, valid, held_out=parsed["held_out"],
+                                      kinematic=kin, degrees_ok=args.degrees_ok,
+                                      max_gap=args.max_gap)
+            del fitted, valid
+            if args.cutoff is None:
+                prog("choosing the cutoff by cross-validation")
+                fc, cutoff_rec, X = _merit.choose_cutoff(robot, mr)
+                cutoff_rec["cutoff_hz"] = fc
+                if fc != cutoff_rec["default_hz"]:
+                    cutoff = fc
     kinds = tuple(k.strip() for k in args.kinds.split(",")) if args.kinds else KINDS
     options = {"kinds": kinds, "min_improvement": args.min_improvement,
                "max_rungs": max(args.ladder, 0), "weighting": args.weighting}
@@ -655,7 +595,7 @@ def _run(args: argparse.Namespace) -> int:
             ident = fit_shards([first] + others, model, validation=vals, client=client,
                                ladder=args.ladder > 0, held_out=parsed["held_out"],
                                kinematic=kin, options=options, progress=prog,
-                               cutoff_hz=args.cutoff, degrees_ok=args.degrees_ok,
+                               cutoff_hz=cutoff, degrees_ok=args.degrees_ok,
                                max_gap=args.max_gap,   # default: 10 of each run's own steps
                                spill=parsed["spill"], scratch=parsed["scratch"])
         finally:
@@ -672,7 +612,7 @@ def _run(args: argparse.Namespace) -> int:
         from ..diagnose.long import spill_words
         from ..diagnose.states import handover
 
-        prun = prepare(handover(meas), robot, cutoff_hz=args.cutoff,  # its columns dropped
+        prun = prepare(handover(meas), robot, cutoff_hz=cutoff,  # its columns dropped
                        held_out=parsed["held_out"], kinematic=kin, degrees_ok=args.degrees_ok,
                        max_gap=gap, spill=parsed["spill"], scratch=parsed["scratch"])
         del meas, others, vals   # the prepared run holds what is needed: free the raw run
@@ -741,6 +681,17 @@ def _run(args: argparse.Namespace) -> int:
         fu = _by_unit(rep["final"]["rms"], units)
         rep["final"]["rms_by_unit"] = fu
         print(f"final held-out RMS {_fmt_units(fu)}")
+    rep["cutoff_choice"] = cutoff_rec
+    rep["merit"] = None
+    if mr is not None:
+        from . import _merit
+
+        rep["merit"] = mer = _merit.judge(ident, model, mr, X)
+        del mr, X
+        rep["summary"]["merit"] = {   # the one figure to compare runs, cutoffs and tools
+            "band_hz": mer["band_hz"], "fitted_rms": mer.get("fitted", {}).get("rms_total"),
+            "least_squares_rms": mer["least_squares"]["rms_total"],
+            "ratio_to_least_squares": mer.get("ratio_to_least_squares")}
 
     outputs: dict[str, Any] = {}
     rep["outputs"] = outputs

@@ -1,0 +1,95 @@
+"""``pfva diagnose``: the cutoff chosen for prediction; the figure of merit beside least squares.
+
+One figure judges every run, cutoff and tool alike: the held-out RMS of the fitted model's
+prediction in a fixed band (:mod:`pfva_dyn.diagnose.selection.merit`). The command prepares
+the run once more in that band, chooses the cutoff (unless ``--cutoff`` is given) by
+cross-validating the textbook model on the training part, and after the ladder judges the
+fitted model and ordinary least squares on the same held-out part.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+#: Runs longer than this (samples over all runs) are judged on the first run only: the merit
+#: run is a second prepared copy in memory.
+MAX_MERIT_SAMPLES = 4_000_000
+
+
+def merit_runs(meas: Any, others: list[Any], vals: list[Any]) -> tuple[Any, Any, str | None]:
+    """The measurements the figure of merit is judged on: (fitted, validation, note).
+
+    ``others`` and ``vals`` are readers (callables) of the other fitted runs and of the
+    validation runs; runs beyond :data:`MAX_MERIT_SAMPLES` samples are left out, said in the
+    note."""
+    fitted, valid = [meas], []
+    total = len(meas)
+    note = None
+    for group, readers in ((fitted, others), (valid, vals)):
+        for r in readers:
+            if total >= MAX_MERIT_SAMPLES:
+                note = (f"judged on the runs up to {MAX_MERIT_SAMPLES:,} samples (a second "
+                        "copy in the merit band is kept in memory)")
+                break
+            m = r()
+            total += len(m)
+            group.append(m)
+    if vals and not valid:   # the held-out part must exist: the validation run, or none
+        return None, None, note or "the validation runs are too long to judge here"
+    return (fitted if len(fitted) > 1 else fitted[0]), (valid or None), note
+
+
+def prepare_merit(robot: Any, fitted: Any, valid: Any, *, held_out: float | None,
+                  kinematic: Any, degrees_ok: bool, max_gap: float | None) -> Any:
+    """The run(s) prepared in the merit band (:func:`~.selection.merit.merit_run`); its
+    warnings are the run's, said once already by the diagnosis's own preparation."""
+    import warnings
+
+    from ..diagnose.selection.merit import merit_run
+
+    kw: dict[str, Any] = {"kinematic": kinematic, "degrees_ok": degrees_ok, "max_gap": max_gap}
+    if valid is not None:
+        kw["validation"] = valid
+    else:
+        kw["held_out"] = held_out
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return merit_run(fitted, robot, **kw)
+
+
+def choose_cutoff(robot: Any, mr: Any) -> tuple[float, dict[str, Any], Any]:
+    """(cutoff [Hz], record, the textbook columns of ``mr``) by cross-validation."""
+    from ..diagnose.selection.merit import choose_cutoff as choose
+    from ..diagnose.selection.merit import least_squares_columns
+
+    X = least_squares_columns(robot, mr)[0]
+    default = mr.meta["state_estimation"]["cutoff"]["default_hz"]
+    fc, rec = choose(robot, mr, default, columns=X)
+    return fc, rec, X
+
+
+def judge(ident: Any, given: Any, mr: Any, X: Any = None) -> dict[str, Any]:
+    """The figure of merit of the fitted model (``ident.model_``), of the model as given
+    (``given``, a :class:`~pfva_dyn.diagnose.ModelSpec`) and of ordinary least squares, on
+    the merit run ``mr``."""
+    from ..diagnose.selection.merit import figure_of_merit, least_squares
+
+    out: dict[str, Any] = {"band_hz": float(mr.meta["torque_filter"]["cutoff_hz"]),
+                           "held_out_samples": int(mr.held.sum())}
+    out["given"] = figure_of_merit(given, mr)
+    try:
+        spec = ident.model_
+    except (ValueError, KeyError) as e:
+        spec, out["fitted_error"] = None, str(e)
+    if spec is not None and spec.ratios:
+        out["fitted_error"] = ("the fitted model changes a transmission ratio, so its channels "
+                               "differ from the run's: judge the saved model with "
+                               "--transmissions SAVED.toml --ladder 0 --cutoff "
+                               f"{out['band_hz']:g}")
+    elif spec is not None:
+        out["fitted"] = figure_of_merit(spec, mr)
+    out["least_squares"] = least_squares(given.robot, mr, columns=X)
+    if "fitted" in out and out["least_squares"]["rms_total"] > 0:
+        out["ratio_to_least_squares"] = (out["fitted"]["rms_total"]
+                                         / out["least_squares"]["rms_total"])
+    return out
