@@ -19,7 +19,7 @@ import numpy as np
 
 from .build import build_report, final_diagnostics, write_text_atomic
 from .figures import BASELINE, FINAL, HELD_OUT, Figure, figures
-from .summary import error_words, fit_words, split_words
+from .summary import error_words, fit_words, merit_words, split_words
 from .words import (
     KIND_WORDS,
     channel_units,
@@ -281,6 +281,7 @@ def render_html(ident: Any, report: Mapping[str, Any], figs: Sequence[Figure]) -
         "s": s,
         "errors": error_words(s),
         "fit": fit_words(s),
+        "merit": merit_words(report),
         "split": split_words(s["run"]),
         "duration": seconds(s["run"]["duration_s"]),
         "error_groups": groups,

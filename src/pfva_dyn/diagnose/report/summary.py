@@ -550,6 +550,41 @@ def split_words(run: Mapping[str, Any]) -> str:
     )
 
 
+def merit_words(report: Mapping[str, Any]) -> list[str]:
+    """The cutoff chosen for prediction and the figure of merit beside least squares, in
+    words (``report["cutoff_choice"]``, ``report["merit"]``: what ``pfva diagnose`` adds,
+    :mod:`pfva_dyn.cli._merit`); [] when neither is there."""
+    out = []
+    cutoff, merit = report.get("cutoff_choice"), report.get("merit")
+    if cutoff and cutoff.get("scores"):
+        sc = ", ".join(f"{c:.3g} Hz {v:.4g}" for c, v in cutoff["scores"])
+        band = f"{cutoff['band_hz']:g} Hz band"
+        if cutoff["cutoff_hz"] == cutoff["default_hz"]:
+            out.append(f"cutoff {cutoff['cutoff_hz']:.3g} Hz: the data's default, kept after "
+                       f"cross-validating least squares on the training part (error in the "
+                       f"{band}: {sc} N·m)")
+        else:
+            out.append(f"cutoff {cutoff['cutoff_hz']:.3g} Hz, chosen by cross-validating least "
+                       f"squares on the training part: the data's default "
+                       f"{cutoff['default_hz']:.3g} Hz predicts the {band} worse (error {sc} "
+                       "N·m)")
+    if not merit:
+        return out
+    parts = []
+    if "fitted" in merit:
+        parts.append(f"fitted model {num(merit['fitted']['rms_total'])} N·m")
+    else:
+        parts.append(f"fitted model not judged ({merit.get('fitted_error', '')})")
+    ls = merit["least_squares"]
+    parts.append(f"least squares {num(ls['rms_total'])} N·m")
+    if "ratio_to_least_squares" in merit:
+        parts[-1] += f" (ratio {merit['ratio_to_least_squares']:.2f})"
+    parts.append(f"the model as given {num(merit['given']['rms_total'])} N·m")
+    out.append(f"figure of merit (held-out RMS in the {merit['band_hz']:g} Hz band, the same "
+               "for every cutoff and tool): " + "; ".join(parts))
+    return out
+
+
 def summary_text(report: Mapping[str, Any]) -> str:
     """The closing block of ``pfva diagnose``: the report's ``summary`` in a few lines.
 
@@ -594,6 +629,7 @@ def summary_text(report: Mapping[str, Any]) -> str:
     lines.append(f"  verdict: {s['verdict']['words']}")
     if s.get("stop_reason"):
         lines.append(f"  stopped: {s['stop_reason']}")
+    lines += ["  " + w for w in merit_words(report)]
     return "\n".join(lines)
 
 
