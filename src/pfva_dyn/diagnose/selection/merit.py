@@ -299,6 +299,22 @@ def _lowpass_grid(x: np.ndarray, pieces: list[slice], fc: float, t: np.ndarray) 
     return out
 
 
+def _truncated_solve(A: np.ndarray, b: np.ndarray, *, rank: bool = False) -> Any:
+    """Least squares ``A θ ≈ b`` by the normal equations of the column-scaled ``A``, its
+    singular values below :data:`CV_RCOND` of the largest cut (eigenvalues of the Gram
+    below CV_RCOND²); ``rank=True``: the number kept instead. (p ≤ a few hundred columns:
+    the Gram is small, one product and one eigendecomposition per fit.)"""
+    sc = np.sqrt(np.einsum("ij,ij->j", A, A))
+    sc[sc == 0] = 1.0
+    As = A / sc
+    w, V = np.linalg.eigh(As.T @ As)
+    keep = w > CV_RCOND**2 * max(float(w[-1]), 0.0)
+    if rank:
+        return int(np.count_nonzero(keep))
+    Vk = V[:, keep]
+    return (Vk @ ((Vk.T @ (As.T @ b)) / w[keep])) / sc
+
+
 def choose_cutoff(
     robot: PFVARobot,
     run: PreparedRun,
@@ -363,7 +379,7 @@ def choose_cutoff(
     step = min(steps) if steps else run.dt   # the finest fitting-grid step [s]
     train = np.flatnonzero(np.asarray(run.train, bool))
     duration = float(np.sum(np.diff(t[train])[np.diff(train) == 1])) if train.size > 1 else 0.0
-    rank = np.linalg.matrix_rank(X[train].reshape(-1, p)[:: max(1, train.size // 2000)])
+    rank = _truncated_solve(X[train].reshape(-1, p), y[train].reshape(-1), rank=True)
     folds = _folds(train, pieces)
     Xf = X.reshape(N, m * p)
     scores: dict[float, float] = {}
@@ -390,10 +406,7 @@ def choose_cutoff(
                 near[max(b[0] - guard, 0) : b[-1] + guard + 1] = True
             fit = train[~near[train]]
             val = np.concatenate(blocks)
-            A = Xc[fit].reshape(-1, p)
-            sc = np.linalg.norm(A, axis=0)
-            sc[sc == 0] = 1.0
-            th = np.linalg.lstsq(A / sc, yc[fit].reshape(-1), rcond=CV_RCOND)[0] / sc
+            th = _truncated_solve(Xc[fit].reshape(-1, p), yc[fit].reshape(-1))
             r = y[val] - np.einsum("ncp,p->nc", X[val], th)
             sse += float(np.sum(r**2))
             cnt += r.size
