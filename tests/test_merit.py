@@ -137,3 +137,24 @@ def test_a_default_cutoff_far_too_low_is_replaced_and_the_data_default_kept(ur5,
     fd, rd = choose_cutoff(ur5, run, default, columns=X)
     assert fd == default, rd
     assert {c for c, _ in rd["scores"]} <= {default * 2**k for k in range(6)} | {10.0}
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_no_cutoff_above_the_corner_of_torques_stored_low_passed(tmp_path, capsys, seed):
+    """Torques low-passed at 2 Hz before they were stored: states filtered above the corner
+    carry motion the torques no longer show, so no cutoff above it is a candidate; the
+    words say why the data's default was not taken."""
+    robot = arm3r.robot(case=3)
+    m, _ = generate(robot, [], duration=6.0, dt=2e-3, seed=seed,
+                    habits=Habits(prefilter=2.0, prefilter_order=4))
+    f = str(write_measurement(m, tmp_path / "run.csv"))
+    js = tmp_path / "r.json"
+    assert main(["diagnose", "--robot", "arm3r", "--data", f, "--ladder", "0",
+                 "--json", str(js)]) == 0
+    out = capsys.readouterr().out
+    rec = json.loads(js.read_text())["cutoff_choice"]
+    assert 1.0 < rec["max_hz"] < 3.0, rec
+    assert rec["cutoff_hz"] <= rec["max_hz"] * 1.0001
+    assert all(c <= rec["max_hz"] * 1.0001 for c, _ in rec["scores"])
+    if rec["default_hz"] > rec["max_hz"]:
+        assert "is above the corner of the torques' low pass" in out

@@ -57,14 +57,31 @@ def prepare_merit(robot: Any, fitted: Any, valid: Any, *, held_out: float | None
         return merit_run(fitted, robot, **kw)
 
 
-def choose_cutoff(robot: Any, mr: Any) -> tuple[float, dict[str, Any], Any]:
-    """(cutoff [Hz], record, the textbook columns of ``mr``) by cross-validation."""
+def torque_corner(meas: Any) -> float | None:
+    """The lowest corner [Hz] at which a torque column of ``meas`` looks low-passed before it
+    was stored (:func:`~pfva_dyn.measure.sensor_habits`), or None."""
+    from ..measure import sensor_habits
+
+    names = [n for n in meas.names if n.endswith(".tau")]
+    if not names:
+        return None
+    import numpy as np
+
+    hs = sensor_habits(meas.t, np.column_stack([meas.channel(n) for n in names]))
+    corners = [h.corner for h in hs if h.low_passed and h.corner is not None]
+    return min(corners) if corners else None
+
+
+def choose_cutoff(robot: Any, mr: Any, max_hz: float | None = None
+                  ) -> tuple[float, dict[str, Any], Any]:
+    """(cutoff [Hz], record, the textbook columns of ``mr``) by cross-validation, none above
+    ``max_hz`` (:func:`torque_corner`)."""
     from ..diagnose.selection.merit import choose_cutoff as choose
     from ..diagnose.selection.merit import least_squares_columns
 
     X = least_squares_columns(robot, mr)[0]
     default = mr.meta["state_estimation"]["cutoff"]["default_hz"]
-    fc, rec = choose(robot, mr, default, columns=X)
+    fc, rec = choose(robot, mr, default, columns=X, max_hz=max_hz)
     return fc, rec, X
 
 

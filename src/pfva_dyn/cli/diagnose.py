@@ -576,7 +576,7 @@ def _run(args: argparse.Namespace) -> int:
             del fitted, valid
             if args.cutoff is None:
                 prog("choosing the cutoff by cross-validation")
-                fc, cutoff_rec, X = _merit.choose_cutoff(robot, mr)
+                fc, cutoff_rec, X = _merit.choose_cutoff(robot, mr, _merit.torque_corner(meas))
                 cutoff_rec["cutoff_hz"] = fc
                 if fc != cutoff_rec["default_hz"]:
                     cutoff = fc

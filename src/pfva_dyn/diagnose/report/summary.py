@@ -557,17 +557,20 @@ def merit_words(report: Mapping[str, Any]) -> list[str]:
     out = []
     cutoff, merit = report.get("cutoff_choice"), report.get("merit")
     if cutoff and cutoff.get("scores"):
-        sc = ", ".join(f"{c:.3g} Hz {v:.4g}" for c, v in cutoff["scores"])
+        sc = ", ".join(f"{c:.3g} Hz {v:.4g} N·m" for c, v in cutoff["scores"])
         band = f"{cutoff['band_hz']:g} Hz band"
-        if cutoff["cutoff_hz"] == cutoff["default_hz"]:
-            out.append(f"cutoff {cutoff['cutoff_hz']:.3g} Hz: the data's default, kept after "
-                       f"cross-validating least squares on the training part (error in the "
-                       f"{band}: {sc} N·m)")
+        how = "cross-validating least squares on the training part"
+        d, fc = cutoff["default_hz"], cutoff["cutoff_hz"]
+        why = dict(cutoff.get("skipped") or [])
+        if fc == d:
+            out.append(f"cutoff {fc:.3g} Hz: the data's default, kept after {how} (error in "
+                       f"the {band}: {sc})")
+        elif d in why:
+            out.append(f"cutoff {fc:.3g} Hz, chosen by {how}: the data's default {d:.3g} Hz "
+                       f"is {why[d]} (error in the {band}: {sc})")
         else:
-            out.append(f"cutoff {cutoff['cutoff_hz']:.3g} Hz, chosen by cross-validating least "
-                       f"squares on the training part: the data's default "
-                       f"{cutoff['default_hz']:.3g} Hz predicts the {band} worse (error {sc} "
-                       "N·m)")
+            out.append(f"cutoff {fc:.3g} Hz, chosen by {how}: the data's default {d:.3g} Hz "
+                       f"predicts the {band} worse (error {sc})")
     if not merit:
         return out
     parts = []

@@ -322,6 +322,7 @@ def choose_cutoff(
     *,
     candidates: Any = None,
     columns: np.ndarray | None = None,
+    max_hz: float | None = None,
 ) -> tuple[float, dict[str, Any]]:
     """The low-pass cutoff that predicts best, by cross-validation on the training part.
 
@@ -351,6 +352,11 @@ def choose_cutoff(
         The cutoffs to try [Hz].
     columns : (N, m_c, p) array, optional
         :func:`least_squares_columns` of the run, when already computed.
+    max_hz : float, optional
+        No cutoff above this [Hz] is a candidate (the corner at which the torques look
+        low-passed before they were stored, :func:`pfva_dyn.measure.sensor_habits`: above
+        it the states carry motion the torques no longer show). With it, the data's default
+        is a candidate like the others (no longer kept by :data:`CV_KEEP`) when it is above.
 
     Returns
     -------
@@ -369,6 +375,8 @@ def choose_cutoff(
             cands.append(band)
     else:
         cands = sorted({float(c) for c in candidates})
+    if max_hz is not None and max_hz < cands[-1]:
+        cands = sorted({*cands, float(max_hz)})   # those above: skipped, with the reason
     X = least_squares_columns(robot, run)[0] if columns is None else columns
     y = np.asarray(run.tau_fit, float)
     N, m, p = X.shape
@@ -387,6 +395,9 @@ def choose_cutoff(
     for fc in cands:
         if fc > band * 1.0001:
             skipped[fc] = f"above the merit band ({band:g} Hz)"
+            continue
+        if max_hz is not None and fc > max_hz * 1.0001:
+            skipped[fc] = f"above the corner of the torques' low pass ({max_hz:.3g} Hz)"
             continue
         indep = 2.0 * fc * duration * m
         if indep < MIN_SAMPLES_PER_PARAMETER * rank:
@@ -412,10 +423,11 @@ def choose_cutoff(
             cnt += r.size
         scores[fc] = float(np.sqrt(sse / max(cnt, 1)))
     listed = {"scores": [[c, scores[c]] for c in sorted(scores)],
-              "skipped": [[c, skipped[c]] for c in sorted(skipped)]}
+              "skipped": [[c, skipped[c]] for c in sorted(skipped)], "max_hz": max_hz}
     if not scores:
-        return default_hz, {"chosen": "from the data (no cutoff could be cross-validated)",
-                            "default_hz": default_hz, "band_hz": band, **listed}
+        fallback = default_hz if max_hz is None else min(default_hz, float(max_hz))
+        return fallback, {"chosen": "from the data (no cutoff could be cross-validated)",
+                          "default_hz": default_hz, "band_hz": band, **listed}
     low = min(scores.values())
     best = min(c for c, v in scores.items() if v <= (1.0 + CV_TIE) * low)
     if default_hz in scores and scores[default_hz] <= (1.0 + CV_KEEP) * low:
@@ -430,5 +442,6 @@ def choose_cutoff(
                  f"band, by {CV_FOLDS}-fold blocked cross-validation on the training part; "
                  f"the data's {default_hz:.3g} Hz unless another is more than "
                  f"{100 * CV_KEEP:g} % better, the lowest within {100 * CV_TIE:g} % of the "
-                 "best"),
+                 "best" + ("" if max_hz is None else f"; none above the torques' low-pass "
+                           f"corner at {max_hz:.3g} Hz")),
     }
