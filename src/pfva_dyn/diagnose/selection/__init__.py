@@ -13,15 +13,19 @@
 * :mod:`.stats`: the runs as :class:`~.stats.Runs` (in this process, or Dask futures):
   map, reduce (a left fold in run order) and update of the runs' states, and the statistics
   built on them (quantiles, least squares, Gram parts);
+* :mod:`.merit`: one figure of merit for every run, cutoff and tool (the held-out error in
+  a fixed band: :func:`figure_of_merit`), ordinary least squares beside it
+  (:func:`least_squares`) and the cutoff chosen for prediction (:func:`choose_cutoff`);
 * :mod:`.parts`: a run's state in a fit (:func:`~.parts.new_part`) and the per-run parts
   of the Identifier's work, which it drives from where it is.
 """
 
-from . import evidence, gram, residuals
+from . import evidence, gram, merit, residuals
 from .evidence import GUARD, RULE, significance
 from .free_run import free_run
 from .gram import GramSolver
 from .identify import WEIGHTINGS, Identifier
+from .merit import MERIT_BAND_HZ, choose_cutoff, figure_of_merit, least_squares, merit_run
 from .residuals import (
     autocorrelation,
     compare,
@@ -51,7 +55,13 @@ __all__ = [
     "whiteness_all",
     "residual_diagnostics",
     "describe",
+    "MERIT_BAND_HZ",
+    "merit_run",
+    "figure_of_merit",
+    "least_squares",
+    "choose_cutoff",
     "evidence",
     "gram",
+    "merit",
     "residuals",
 ]
