@@ -85,26 +85,26 @@ def choose_cutoff(robot: Any, mr: Any, max_hz: float | None = None
     return fc, rec, X
 
 
-def judge(ident: Any, given: Any, mr: Any, X: Any = None) -> dict[str, Any]:
-    """The figure of merit of the fitted model (``ident.model_``), of the model as given
-    (``given``, a :class:`~pfva_dyn.diagnose.ModelSpec`) and of ordinary least squares, on
-    the merit run ``mr``."""
+def judge(fitted: Any, given: Any, mr: Any, X: Any = None) -> dict[str, Any]:
+    """The figure of merit of the fitted model, of the model as given and of ordinary least
+    squares, on the merit run ``mr``.
+
+    ``fitted`` is the fitted :class:`~pfva_dyn.diagnose.ModelSpec` (``Identifier.model_``) or
+    the reason (str) it could not be made; ``given`` the model as given."""
     from ..diagnose.selection.merit import figure_of_merit, least_squares
 
     out: dict[str, Any] = {"band_hz": float(mr.meta["torque_filter"]["cutoff_hz"]),
                            "held_out_samples": int(mr.held.sum())}
     out["given"] = figure_of_merit(given, mr)
-    try:
-        spec = ident.model_
-    except (ValueError, KeyError) as e:
-        spec, out["fitted_error"] = None, str(e)
-    if spec is not None and spec.ratios:
+    if isinstance(fitted, str):
+        out["fitted_error"] = fitted
+    elif fitted.ratios:
         out["fitted_error"] = ("the fitted model changes a transmission ratio, so its channels "
                                "differ from the run's: judge the saved model with "
                                "--transmissions SAVED.toml --ladder 0 --cutoff "
                                f"{out['band_hz']:g}")
-    elif spec is not None:
-        out["fitted"] = figure_of_merit(spec, mr)
+    else:
+        out["fitted"] = figure_of_merit(fitted, mr)
     out["least_squares"] = least_squares(given.robot, mr, columns=X)
     if "fitted" in out and out["least_squares"]["rms_total"] > 0:
         out["ratio_to_least_squares"] = (out["fitted"]["rms_total"]

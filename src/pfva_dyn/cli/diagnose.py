@@ -681,12 +681,18 @@ def _run(args: argparse.Namespace) -> int:
         fu = _by_unit(rep["final"]["rms"], units)
         rep["final"]["rms_by_unit"] = fu
         print(f"final held-out RMS {_fmt_units(fu)}")
+    fitted: Any = None   # the fitted model, made once (its export projects the links)
+    if mr is not None or args.save:
+        try:
+            fitted = ident.model_      # may refuse (e.g. inconsistent reference links)
+        except (ValueError, KeyError) as e:
+            fitted = str(e)
     rep["cutoff_choice"] = cutoff_rec
     rep["merit"] = None
     if mr is not None:
         from . import _merit
 
-        rep["merit"] = mer = _merit.judge(ident, model, mr, X)
+        rep["merit"] = mer = _merit.judge(fitted, model, mr, X)
         del mr, X
         rep["summary"]["merit"] = {   # the one figure to compare runs, cutoffs and tools
             "band_hz": mer["band_hz"], "fitted_rms": mer.get("fitted", {}).get("rms_total"),
@@ -699,13 +705,12 @@ def _run(args: argparse.Namespace) -> int:
     if args.save:
         from ..diagnose import save_model
 
-        try:
-            spec = ident.model_          # may refuse (e.g. inconsistent reference links)
-        except (ValueError, KeyError) as e:
-            outputs["save"] = {"path": args.save, "written": False, "error": str(e)}
-            print(f"pfva diagnose: error: --save {args.save} not written: {e}", file=sys.stderr)
+        if isinstance(fitted, str):
+            outputs["save"] = {"path": args.save, "written": False, "error": fitted}
+            print(f"pfva diagnose: error: --save {args.save} not written: {fitted}",
+                  file=sys.stderr)
         else:
-            _write(outputs, "save", Path(args.save), lambda tmp: save_model(tmp, spec))
+            _write(outputs, "save", Path(args.save), lambda tmp: save_model(tmp, fitted))
         if outputs["save"]["written"]:
             print(f"model saved to {args.save}")
     _write_reports(ident, rep, args, outputs)
