@@ -1,0 +1,173 @@
+"""The diagnosis gives the same rungs, parameters and verdicts however its fits are computed
+(issue 30: candidates scored by updates of the current fit).
+
+Two references, both able to fail:
+
+* the fits from scratch: :class:`~pfva_dyn.diagnose.Identifier` keeps its old path, every
+  candidate of every rung solved by a fresh eigendecomposition of the whole normal matrix
+  (the private ``_fresh_scores``); the ladder with the fast scores and with the fresh ones
+  give the same rungs, θ, standard deviations and verdict words, to 1e-9 relative;
+* the numbers recorded before the change (``tests/data/same_results.json``, written by
+  ``python tests/test_diagnose_same_results.py --write`` on main before issue 30's fast
+  paths): the same to 1e-9 relative, which also guards the library build and the nonlinear
+  searches (switch placement, Stribeck velocity) that both paths share.
+
+The runs: generated runs of the suite (the planar 3R arm with Stribeck friction and an
+offset, the geared UR5 with Coulomb friction and a payload, the all-PFVA Panda with friction
+on three joints), a few seconds each, and the real Panda log of Gaz et al. 2019 read from
+``../shared`` (skipped when absent).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from pfva_dyn import resolve_robot
+from pfva_dyn.diagnose import Identifier, generate, prepare
+from pfva_dyn.model import arm3r
+from pfva_dyn.model import effects as fx
+from pfva_dyn.model.effects import Offset, Payload
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = Path(os.environ.get("PFVA_SHARED", REPO.parent / "shared"))
+PANDA = SHARED / "data" / "real" / "panda-gaz2019"
+RECORDED = Path(__file__).with_name("data") / "same_results.json"
+RTOL = 1e-9
+
+
+def _case(name: str) -> tuple[Any, Any, int]:
+    """(robot, prepared run, rungs) of one of the suite's runs."""
+    if name == "3r":
+        robot = arm3r.robot(case=3)
+        hidden = [fx.Stribeck("joint2", "fa", fs_pos=1.5, fc_pos=0.6, vs_pos=0.15),
+                  Offset("joint1", "fa", 0.3)]
+        meas, _ = generate(robot, hidden, duration=8.0, dt=2e-3, seed=3)
+        return robot, prepare(meas, robot, cutoff_hz=10.0), 4
+    if name == "ur5":
+        robot = resolve_robot("ur5", None)
+        hidden = [fx.Coulomb("shoulder_lift_joint", "motor", 1.0, 0.7), Payload("tool0", 0.8)]
+        meas, _ = generate(robot, hidden, duration=5.0, dt=2e-3, seed=1)
+        return robot, prepare(meas, robot, cutoff_hz=10.0, held_out=0.3), 3
+    if name == "panda_pfva":
+        robot = resolve_robot("panda", "pfva")
+        hidden = [fx.Coulomb(j, "fa", 0.6, 0.5) for j in robot.joint_names[:3]]
+        meas, _ = generate(robot, hidden, duration=4.0, dt=2e-3, seed=1)
+        return robot, prepare(meas, robot, cutoff_hz=10.0, held_out=0.3), 3
+    if name == "panda_real":
+        from pfva_dyn.measure import panda_gaz2019_map, read_measurement
+
+        if not (PANDA / "exciting_traj_torques.txt").is_file():
+            pytest.skip(f"Panda gaz2019 data not found at {PANDA} (set PFVA_SHARED)")
+        robot = resolve_robot("panda", None)
+        meas = read_measurement(PANDA, panda_gaz2019_map(robot.joint_names[:7]))
+        return robot, prepare(meas, robot, held_out=0.3), 20
+    raise KeyError(name)
+
+
+CASES = ["3r", "ur5", "panda_pfva", "panda_real"]
+
+
+def _num(x: Any) -> float:
+    return math.nan if x is None else float(x)
+
+
+def _numbers(ident: Identifier) -> dict[str, Any]:
+    """What must not change: per rung its key, RMS and verdict words; the final fit's keys,
+    θ and standard deviations; the last ranking's keys, explained fractions, parameters
+    (value, std) and its significant/physical/collinear words; the stop reason."""
+    f = ident.fit_
+    return {
+        "rungs": [
+            {"added": g["added"], "rms_total": g["rms_total"],
+             "rms_total_heldout": g["rms_total_heldout"], "explained": g["explained"],
+             "verdict": g["verdict"]["text"]}
+            for g in ident.rungs_
+        ],
+        "keys": list(f.keys),
+        "theta": [float(x) for x in f.theta],
+        "sd": [float(x) for x in f.sd],
+        "ranking": [
+            {"key": d["key"], "explained": d["explained"], "significant": d["significant"],
+             "physical": d["physical"], "collinear": d["collinear"],
+             "collinear_with": list(d["collinear_with"]),
+             "params": {k: [_num(v["value"]), _num(v["std"])] for k, v in d["params"].items()}}
+            for d in ident.ranking_
+        ],
+        "stop_reason": ident.stop_reason_,
+    }
+
+
+def _diagnose(name: str, fresh: bool) -> dict[str, Any]:
+    robot, run, rungs = _case(name)
+    ident = Identifier(robot)
+    ident._fresh_scores = fresh
+    ident.fit(run)
+    ident.ladder(rungs)
+    return _numbers(ident)
+
+
+def _same(a: Any, b: Any, where: str = "") -> None:
+    """``a`` and ``b`` equal: strings, flags and keys exactly, numbers to :data:`RTOL`
+    relative (NaN where the other is NaN)."""
+    if isinstance(a, dict):
+        assert isinstance(b, dict) and list(a) == list(b), (where, list(a), list(b))
+        for k in a:
+            _same(a[k], b[k], f"{where}.{k}")
+    elif isinstance(a, list):
+        assert isinstance(b, list) and len(a) == len(b), (where, a, b)
+        for i, (x, y) in enumerate(zip(a, b)):
+            _same(x, y, f"{where}[{i}]")
+    elif isinstance(a, float) and not isinstance(b, bool):
+        assert isinstance(b, (float, int)), (where, a, b)
+        if math.isnan(a) or math.isnan(b):
+            assert math.isnan(a) and math.isnan(b), (where, a, b)
+        else:
+            assert abs(a - b) <= RTOL * max(abs(a), abs(b)) + 1e-300, (where, a, b)
+    else:
+        assert a == b, (where, a, b)
+
+
+@pytest.fixture(scope="module", params=CASES)
+def both(request):
+    return request.param, _diagnose(request.param, False), _diagnose(request.param, True)
+
+
+def test_fast_scores_are_the_fits_from_scratch(both):
+    name, fast, fresh = both
+    assert len(fast["rungs"]) >= 2, name  # something was added: the scores were used
+    _same(fast, fresh, name)
+
+
+def test_the_numbers_recorded_before_the_fast_paths(both):
+    name, fast, _ = both
+    recorded = json.loads(RECORDED.read_text())[name]
+    _same(fast, recorded, name)
+
+
+def test_the_comparison_sees_a_perturbed_parameter(both):
+    """The check can fail: one θ moved by 1e-8 relative, one verdict word changed."""
+    name, fast, _ = both
+    bad = json.loads(json.dumps(fast))
+    bad["theta"][0] *= 1 + 1e-8
+    with pytest.raises(AssertionError):
+        _same(fast, bad)
+    bad = json.loads(json.dumps(fast))
+    bad["rungs"][-1]["verdict"] += " "
+    with pytest.raises(AssertionError):
+        _same(fast, bad)
+    assert np.isfinite(fast["theta"]).all()
+
+
+if __name__ == "__main__" and "--write" in sys.argv:
+    RECORDED.parent.mkdir(exist_ok=True)
+    out = {name: _diagnose(name, True) for name in CASES}
+    RECORDED.write_text(json.dumps(out, indent=1) + "\n")
+    print(f"wrote {RECORDED}")
