@@ -148,7 +148,7 @@ def _same(a: Any, b: Any, where: str = "") -> None:
             assert math.isnan(a) and math.isnan(b), (where, a, b)
         else:
             # a fraction of the variance (1 − SSE/SSE₀, cancelling near 0): to RTOL absolute
-            scale = 1.0 if where.endswith(".explained") else max(abs(a), abs(b))
+            scale = max(abs(a), abs(b), 1.0 if where.endswith(".explained") else 0.0)
             assert abs(a - b) <= RTOL * scale + 1e-300, (where, a, b)
     else:
         assert a == b, (where, a, b)

@@ -32,6 +32,13 @@ from .stats import Runs, inflations, lstsq_sets, memo, union_gram
 #: cross products (a long run's channel with the link-level candidates has hundreds).
 GRAM_BYTES = 1 << 25
 
+#: The largest condition number of a fit's scaled normal matrix solved by the bordered update
+#: (:meth:`GramSolver._border_solve`); above it the fit is solved from scratch, as every
+#: truncated one: the two agree to 1e-9 only while eps·cond² is well below it (the
+#: eigenvalue pseudo-inverse of the solve from scratch rounds so; tests/
+#: test_diagnose_same_results.py passes with 3e2, not with 1e3).
+BORDER_COND = 3e2
+
 #: The fewest fitting-grid samples in a piece of :data:`GRAM_BYTES`.
 GRAM_MIN_ROWS = 4096
 
@@ -65,6 +72,10 @@ class GramSolver:
     _fl: np.ndarray
     _fl_held: np.ndarray
     _base_fit: np.ndarray
+    #: Solve every fit from scratch (:meth:`_gram_solve`), not a candidate's by the bordered
+    #: update of the current model's (:meth:`_border_solve`): the reference the fast scores
+    #: are checked against (tests/test_diagnose_same_results.py).
+    _fresh_scores: bool = False
 
     # ------------------------------------------------------------------ linear algebra
     def _assemble(self, channels: Sequence[int] | None = None) -> None:
@@ -226,6 +237,52 @@ class GramSolver:
         theta = (Cinv @ (b / d)) / d
         return theta, {"Cinv": Cinv, "d": d, "keep": keep, "V": V, "cond": cond}
 
+    def _border_solve(
+        self, A: np.ndarray, b: np.ndarray, base: tuple[np.ndarray, dict[str, Any]]
+    ) -> tuple[np.ndarray, dict[str, Any]] | None:
+        """:meth:`_gram_solve` of ``A θ = b`` (n, n) whose first p₀ columns are a fit already
+        solved (``base``, its result: the current model of a rung), by the bordered
+        (Schur-complement) update of its scaled inverse with the k = n − p₀ new columns,
+        O(p₀²k + k³) beside the eigenvalues: E = C₀⁻¹B, S = D − BᵀE, C⁻¹ = [[C₀⁻¹ + E S⁻¹Eᵀ,
+        −E S⁻¹], [−S⁻¹Eᵀ, S⁻¹]]. The eigenvalues of the scaled A (without vectors) give the
+        condition number as in :meth:`_gram_solve`; None (solve from scratch) where the base
+        or this fit has a condition number above :data:`BORDER_COND`: a truncated fit (the
+        minimum-norm solution needs the eigenvectors) or one whose rounding differs from the
+        solve from scratch by more than 1e-9 (the pseudo-inverse from the eigenvalues itself
+        rounds as eps·cond²).
+
+        Returns
+        -------
+        tuple or None
+            θ (n,) and the dict of :meth:`_gram_solve` (``V`` None: nothing is truncated).
+        """
+        sv0 = base[1]
+        if not sv0["keep"].all() or sv0["cond"] > BORDER_COND:
+            return None  # (the bordered matrix's condition number is no smaller)
+        d = np.sqrt(np.diag(A))
+        d = np.where(d > 0, d, 1.0)
+        C = A / np.outer(d, d)
+        wv = np.linalg.eigvalsh(C)
+        wmax = float(wv.max())
+        cond = math.sqrt(wmax / max(float(wv.min()), 1e-300))
+        if cond > BORDER_COND:
+            return None
+        p0 = sv0["d"].size
+        Ci0, B = sv0["Cinv"], C[:p0, p0:]
+        E = Ci0 @ B
+        Si = np.linalg.inv(C[p0:, p0:] - B.T @ E)
+        ESi = E @ Si
+        Cinv = np.block([[Ci0 + ESi @ E.T, -ESi], [-ESi.T, Si]])
+        # one refinement step of the inverse and of the solution: the update's rounding
+        # (eps·cond²) down to that of a solve from scratch (eps·cond)
+        Cinv = Cinv @ (2.0 * np.eye(d.size) - C @ Cinv)
+        Cinv = 0.5 * (Cinv + Cinv.T)
+        z = Cinv @ (b / d)
+        z += Cinv @ (b / d - C @ z)
+        theta = z / d
+        keep = np.ones(d.size, dtype=bool)
+        return theta, {"Cinv": Cinv, "d": d, "keep": keep, "V": None, "cond": cond}
+
     def _columns_times(
         self, keys: Sequence[str], theta: np.ndarray, channels: Sequence[int] | None = None
     ) -> np.ndarray:
@@ -384,7 +441,9 @@ class GramSolver:
             memo.clear()
             memo["version"] = ver
         if tuple(keys) not in memo:
-            memo[tuple(keys)] = self._gram_solve(A, b)
+            base = memo.get(tuple(keys[:-1])) if len(keys) > 1 else None
+            got = None if base is None or self._fresh_scores else self._border_solve(A, b, base)
+            memo[tuple(keys)] = got or self._gram_solve(A, b)
         theta, sv = memo[tuple(keys)]
         theta = theta.copy()
         Cinv, d, keep, V, cond = sv["Cinv"], sv["d"], sv["keep"], sv["V"], sv["cond"]
