@@ -41,6 +41,10 @@ SHARED = Path(os.environ.get("PFVA_SHARED", REPO.parent / "shared"))
 PANDA = SHARED / "data" / "real" / "panda-gaz2019"
 RECORDED = Path(__file__).with_name("data") / "same_results.json"
 RTOL = 1e-9
+#: A truncated (collinear) candidate's parameters and held-out fraction: its fit keeps
+#: eigenvalues down to 1/cond_limit² (1e-10) of the largest, so a rounding of its columns
+#: (1e-16) moves them by up to eps·cond_limit² ≈ 2e-6 relative, however they are computed.
+RTOL_TRUNCATED = 2e-5
 
 
 def _case(name: str) -> tuple[Any, Any, int]:
@@ -82,7 +86,8 @@ def _num(x: Any) -> float:
 def _numbers(ident: Identifier) -> dict[str, Any]:
     """What must not change: per rung its key, RMS and verdict words; the final fit's keys,
     θ and standard deviations; the last ranking's candidates, their explained fractions,
-    parameters (values, stds) and significant/physical/collinear words; the stop reason."""
+    parameters (values, stds: the values that have a std) and significant/physical/collinear
+    words; the stop reason."""
     f = ident.fit_
     return {
         "rungs": [
@@ -101,7 +106,12 @@ def _numbers(ident: Identifier) -> dict[str, Any]:
                 "explained": d["explained"], "significant": d["significant"],
                 "physical": d["physical"], "collinear": d["collinear"],
                 "collinear_with": list(d["collinear_with"]),
-                "value": [_num(v["value"]) for v in d["params"].values()],
+                # a truncated (collinear) fit's values without a std: the minimum-norm
+                # solution in directions the data do not determine, moved by any rounding
+                "value": [
+                    _num(v["value"]) if math.isfinite(_num(v["std"])) else math.nan
+                    for v in d["params"].values()
+                ],
                 "std": [_num(v["std"]) for v in d["params"].values()],
                 "names": list(d["params"]),
             }
@@ -120,14 +130,16 @@ def _diagnose(name: str, fresh: bool) -> dict[str, Any]:
     return _numbers(ident)
 
 
-def _same(a: Any, b: Any, where: str = "") -> None:
+def _same(a: Any, b: Any, where: str = "", rtol: float = RTOL) -> None:
     """``a`` and ``b`` equal: strings, flags and keys exactly, numbers to :data:`RTOL`
-    relative (a parameter vector to RTOL of its largest entry, the explained fractions
-    absolute; NaN where the other is NaN)."""
+    relative (a parameter vector to RTOL of its largest entry, a truncated candidate's to
+    :data:`RTOL_TRUNCATED`, the explained fractions absolute; NaN where the other is NaN)."""
     if isinstance(a, dict):
         assert isinstance(b, dict) and list(a) == list(b), (where, list(a), list(b))
+        loose = a.get("collinear") is True and b.get("collinear") is True
         for k in a:
-            _same(a[k], b[k], f"{where}.{k}")
+            tol = RTOL_TRUNCATED if loose and k in ("value", "std", "explained") else rtol
+            _same(a[k], b[k], f"{where}.{k}", tol)
     elif isinstance(a, list) and a and all(isinstance(x, float) for x in a + b):
         # a parameter vector: norm-wise, to RTOL of its largest entry (an entry near 0 is
         # known to the rounding of the largest, by any solver)
@@ -137,11 +149,11 @@ def _same(a: Any, b: Any, where: str = "") -> None:
         ok = ~np.isnan(x)
         scale = max(float(np.abs(x[ok]).max(initial=0.0)), float(np.abs(y[ok]).max(initial=0.0)))
         err = float(np.abs(x[ok] - y[ok]).max(initial=0.0))
-        assert err <= RTOL * scale, (where, err / max(scale, 1e-300), a, b)
+        assert err <= rtol * scale, (where, err / max(scale, 1e-300), a, b)
     elif isinstance(a, list):
         assert isinstance(b, list) and len(a) == len(b), (where, a, b)
         for i, (x, y) in enumerate(zip(a, b)):
-            _same(x, y, f"{where}[{i}]")
+            _same(x, y, f"{where}[{i}]", rtol)
     elif isinstance(a, float) and not isinstance(b, bool):
         assert isinstance(b, (float, int)), (where, a, b)
         if math.isnan(a) or math.isnan(b):
@@ -149,7 +161,7 @@ def _same(a: Any, b: Any, where: str = "") -> None:
         else:
             # a fraction of the variance (1 − SSE/SSE₀, cancelling near 0): to RTOL absolute
             scale = max(abs(a), abs(b), 1.0 if where.endswith(".explained") else 0.0)
-            assert abs(a - b) <= RTOL * scale + 1e-300, (where, a, b)
+            assert abs(a - b) <= rtol * scale + 1e-300, (where, a, b)
     else:
         assert a == b, (where, a, b)
 

@@ -228,6 +228,7 @@ def _posterior_setup(host: Any, spec: tuple[Any, ...], rfit: tuple[Any, ...]) ->
             ),
             C1a=C1a,
             r_fit=switch_residual(host, k, rfit),
+            impulses=None,  # (made at the first update, :func:`_impulses`)
         )
 
     return host._memo(f"posterior_{spec[0]}{int(spec[1])}", (spec, fit_token(rfit)), make)
@@ -244,18 +245,20 @@ def _posterior_switch(host: Any, w: Any, th: np.ndarray | None, flk: float) -> n
     Da = w.Da
     if th is None or w.amb.size == 0:
         return Da
-    from scipy.sparse import diags
+    from scipy.sparse import csc_matrix, diags
     from scipy.sparse.linalg import spsolve
-
-    from ..long.chunks import sparse_columns
 
     run = host.run_
     R = flk**2 * max(1, int(run.white_step))  # noise per fitting sample
     groups, V, var, gid = w.groups, w.V, w.var, w.gid
     Ja = w.C1a @ th  # jump of the prediction per unit D
     # (N, groups), sparse: a group's column is zero beyond the filter's reach (dense, it
-    # would grow with the square of the run length: a group per reversal)
-    Q = sparse_columns(run, w.amb, var / V[gid] * Ja * w.sc, gid, len(groups))
+    # would grow with the square of the run length: a group per reversal); the sum of its
+    # samples' impulse responses
+    s = w.amb.size
+    Q = _impulses(host, w) @ csc_matrix(
+        (var / V[gid] * Ja * w.sc, (np.arange(s), gid)), shape=(s, len(groups))
+    )
     e0 = w.r_fit - w.base @ th
     # only where the torque tells more about the switch than the velocity does (information
     # ratio |q|² V / R ≥ 1); elsewhere the update would fit the noise
@@ -275,14 +278,21 @@ def _posterior_switch(host: Any, w: Any, th: np.ndarray | None, flk: float) -> n
 
 def _posterior_columns(host: Any, w: Any, Dn: np.ndarray) -> np.ndarray:
     """A run's columns (C0 + C1 Dn) filtered on the grid (the prior's plus the change)."""
-    from ..long.chunks import sparse_on_grid
-
     dD = Dn - w.Da
-    return (
-        w.base + sparse_on_grid(host.run_, w.amb, w.C1a * (dD * w.sc)[:, None])
-        if np.any(dD)
-        else w.base
-    )
+    return w.base + _impulses(host, w) @ (w.C1a * (dD * w.sc)[:, None]) if np.any(dD) else w.base
+
+
+def _impulses(host: Any, w: Any) -> Any:
+    """The filtered unit impulses of a run's ambiguous samples on the fitting grid, (N, s)
+    sparse (:func:`~.long.chunks.sparse_columns`, a column per sample: zero beyond the
+    filter's reach), formed once per placement: the posterior's group columns and a change
+    of the switch are their combinations (the filter is linear)."""
+    if w.impulses is None:
+        from ..long.chunks import sparse_columns
+
+        s = w.amb.size
+        w.impulses = sparse_columns(host.run_, w.amb, np.ones(s), np.arange(s), s)
+    return w.impulses
 
 
 def _posterior_sets(

@@ -21,6 +21,7 @@ every sample (and filters a segment's ends exactly, in a window).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -61,9 +62,17 @@ def overlap_samples(sos: np.ndarray | None, tol: float = 1e-14) -> int:
     """
     if sos is None:
         return 0
+    a = np.asarray(sos, float)
+    return _overlap(a.tobytes(), a.shape, float(tol))
+
+
+@functools.lru_cache(maxsize=64)
+def _overlap(sos: bytes, shape: tuple[int, ...], tol: float) -> int:
+    """:func:`overlap_samples` of the filter ``sos`` (its bytes and shape), kept: asked at
+    every impulse response and column window of a run."""
     from scipy.signal import sos2zpk
 
-    _, p, _ = sos2zpk(np.asarray(sos, float))
+    _, p, _ = sos2zpk(np.frombuffer(sos).reshape(shape))
     r = float(np.max(np.abs(p))) if p.size else 0.0
     if r <= 0.0:
         return 1
