@@ -16,6 +16,10 @@ import numpy as np
 
 from ..long.scratch import release
 
+#: Bytes of a switching candidate's filtered impulses (:func:`_impulses`) kept from one of its
+#: placements to the next (a long run's with a reversal every few samples are made again).
+IMPULSE_BYTES = 1 << 22
+
 
 class SwitchColumns:
     """Mixin of :class:`~.candidates.CandidateBuilder`: the switch of its switching columns."""
@@ -229,6 +233,7 @@ def _posterior_setup(host: Any, spec: tuple[Any, ...], rfit: tuple[Any, ...]) ->
             C1a=C1a,
             r_fit=switch_residual(host, k, rfit),
             impulses=None,  # (made at the first update, :func:`_impulses`)
+            slot=f"{spec[0]}{k}",
         )
 
     return host._memo(f"posterior_{spec[0]}{int(spec[1])}", (spec, fit_token(rfit)), make)
@@ -285,13 +290,22 @@ def _posterior_columns(host: Any, w: Any, Dn: np.ndarray) -> np.ndarray:
 def _impulses(host: Any, w: Any) -> Any:
     """The filtered unit impulses of a run's ambiguous samples on the fitting grid, (N, s)
     sparse (:func:`~.long.chunks.sparse_columns`, a column per sample: zero beyond the
-    filter's reach), formed once per placement: the posterior's group columns and a change
-    of the switch are their combinations (the filter is linear)."""
+    filter's reach): the posterior's group columns and a change of the switch are their
+    combinations (the filter is linear). They depend on the samples alone: kept from one
+    placement of the candidate to the next (the backfit places a switch again on every
+    rung) up to :data:`IMPULSE_BYTES`."""
     if w.impulses is None:
         from ..long.chunks import sparse_columns
 
         s = w.amb.size
-        w.impulses = sparse_columns(host.run_, w.amb, np.ones(s), np.arange(s), s)
+        slot = f"impulses_{w.slot}"
+        w.impulses = host._memo(
+            slot,
+            w.amb.tobytes(),
+            lambda: sparse_columns(host.run_, w.amb, np.ones(s), np.arange(s), s),
+        )
+        if w.impulses.data.nbytes > IMPULSE_BYTES:
+            host._forget(slot)  # (a long run's: made again at its next placement)
     return w.impulses
 
 
