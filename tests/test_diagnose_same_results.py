@@ -122,11 +122,21 @@ def _numbers(ident: Identifier) -> dict[str, Any]:
 
 
 def _diagnose(name: str, fresh: bool) -> dict[str, Any]:
+    """The numbers of a case's ladder, with every candidate fit solved from scratch
+    (``fresh``) or by the bordered update wherever it can be (whatever the current model's
+    width: :data:`~pfva_dyn.diagnose.selection.gram.BORDER_MIN` set to 1, so that the small
+    models of the generated runs use it too)."""
+    from pfva_dyn.diagnose.selection import gram
+
     robot, run, rungs = _case(name)
     ident = Identifier(robot)
     ident._fresh_scores = fresh
-    ident.fit(run)
-    ident.ladder(rungs)
+    least, gram.BORDER_MIN = gram.BORDER_MIN, 1
+    try:
+        ident.fit(run)
+        ident.ladder(rungs)
+    finally:
+        gram.BORDER_MIN = least
     return _numbers(ident)
 
 

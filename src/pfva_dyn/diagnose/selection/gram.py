@@ -39,6 +39,10 @@ GRAM_BYTES = 1 << 25
 #: test_diagnose_same_results.py passes with 3e2, not with 1e3).
 BORDER_COND = 3e2
 
+#: The fewest columns of the current model for which a candidate's fit is the bordered
+#: update of its (below, the eigenvalues of the update cost as much as a solve from scratch).
+BORDER_MIN = 20
+
 #: The fewest fitting-grid samples in a piece of :data:`GRAM_BYTES`.
 GRAM_MIN_ROWS = 4096
 
@@ -246,10 +250,10 @@ class GramSolver:
         O(p₀²k + k³) beside the eigenvalues: E = C₀⁻¹B, S = D − BᵀE, C⁻¹ = [[C₀⁻¹ + E S⁻¹Eᵀ,
         −E S⁻¹], [−S⁻¹Eᵀ, S⁻¹]]. The eigenvalues of the scaled A (without vectors) give the
         condition number as in :meth:`_gram_solve`; None (solve from scratch) where the base
-        or this fit has a condition number above :data:`BORDER_COND`: a truncated fit (the
-        minimum-norm solution needs the eigenvectors) or one whose rounding differs from the
-        solve from scratch by more than 1e-9 (the pseudo-inverse from the eigenvalues itself
-        rounds as eps·cond²).
+        has fewer than :data:`BORDER_MIN` columns, or the base or this fit has a condition
+        number above :data:`BORDER_COND`: a truncated fit (the minimum-norm solution needs
+        the eigenvectors) or one whose rounding differs from the solve from scratch by more
+        than 1e-9 (the pseudo-inverse from the eigenvalues itself rounds as eps·cond²).
 
         Returns
         -------
@@ -257,7 +261,8 @@ class GramSolver:
             θ (n,) and the dict of :meth:`_gram_solve` (``V`` None: nothing is truncated).
         """
         sv0 = base[1]
-        if not sv0["keep"].all() or sv0["cond"] > BORDER_COND:
+        p0 = sv0["d"].size
+        if p0 < BORDER_MIN or not sv0["keep"].all() or sv0["cond"] > BORDER_COND:
             return None  # (the bordered matrix's condition number is no smaller)
         d = np.sqrt(np.diag(A))
         d = np.where(d > 0, d, 1.0)
@@ -267,17 +272,12 @@ class GramSolver:
         cond = math.sqrt(wmax / max(float(wv.min()), 1e-300))
         if cond > BORDER_COND:
             return None
-        p0 = sv0["d"].size
         Ci0, B = sv0["Cinv"], C[:p0, p0:]
         E = Ci0 @ B
         Si = np.linalg.inv(C[p0:, p0:] - B.T @ E)
         ESi = E @ Si
         Cinv = np.block([[Ci0 + ESi @ E.T, -ESi], [-ESi.T, Si]])
-        # one refinement step of the inverse and of the solution: the update's rounding
-        # (eps·cond²) down to that of a solve from scratch (eps·cond)
-        Cinv = Cinv @ (2.0 * np.eye(d.size) - C @ Cinv)
-        Cinv = 0.5 * (Cinv + Cinv.T)
-        z = Cinv @ (b / d)
+        z = Cinv @ (b / d)  # refined once: to the rounding of a solve from scratch
         z += Cinv @ (b / d - C @ z)
         theta = z / d
         keep = np.ones(d.size, dtype=bool)
