@@ -69,17 +69,19 @@ def significance(
         ``threshold`` (χ² quantile), ``best_channel`` (index), ``f``, ``p_value``,
         ``train_gain_total``.
     """
-    from scipy.stats import chi2
-    from scipy.stats import f as fdist
+    # scipy.stats' chi2.ppf and f.sf are these special functions (the same numbers) behind
+    # argument checks that cost 0.1 ms a call, and the ranking asks for a thousand
+    from scipy.special import fdtrc, gammaincinv
 
     k = max(int(k), 1)
     gain_h = np.asarray(chi2_held_0) - np.asarray(chi2_held_1)
     gain_t = float(np.sum(chi2_train_0) - np.sum(chi2_train_1))
-    thr = float(chi2.ppf(1.0 - alpha, k))
+    thr = float(2.0 * gammaincinv(k / 2, 1.0 - alpha))  # chi2.ppf(1 - α, k)
     dof = max(n_train - p_total, 1.0)
     s1 = float(np.sum(chi2_train_1))
     F = (gain_t / k) / (s1 / dof) if s1 > 0 else math.inf
-    p = float(fdist.sf(F, k, dof)) if math.isfinite(F) else 0.0
+    # f.sf(F, k, dof): 1 at and below the support's start
+    p = (float(fdtrc(k, dof, F)) if F > 0 else 1.0) if math.isfinite(F) else 0.0
     best = int(np.argmax(gain_h)) if gain_h.size else 0
     sig = bool(gain_h.size and gain_h[best] > thr and float(gain_h.sum()) > 0 and p < alpha)
     return {
