@@ -229,7 +229,8 @@ class GramSolver:
         """θ of the normal equations ``A θ = b``, column-scaled and truncated where the
         scaled A's condition number passes ``cond_limit`` (minimum norm in the directions
         that are not identifiable); also ``Cinv`` (the scaled pseudo-inverse), ``d`` (the
-        scales), ``keep``, ``V`` (eigenvectors) and ``cond``."""
+        scales), ``keep``, ``V`` (eigenvectors), ``cond`` and ``wmax`` (the scaled A's largest
+        eigenvalue)."""
         d = np.sqrt(np.diag(A))
         d = np.where(d > 0, d, 1.0)
         C = A / np.outer(d, d)
@@ -239,7 +240,7 @@ class GramSolver:
         cond = math.sqrt(wmax / max(float(wv.min()), 1e-300))
         Cinv = (V[:, keep] / wv[keep]) @ V[:, keep].T
         theta = (Cinv @ (b / d)) / d
-        return theta, {"Cinv": Cinv, "d": d, "keep": keep, "V": V, "cond": cond}
+        return theta, {"Cinv": Cinv, "d": d, "keep": keep, "V": V, "cond": cond, "wmax": wmax}
 
     def _border_solve(
         self, A: np.ndarray, b: np.ndarray, base: tuple[np.ndarray, dict[str, Any]]
@@ -267,21 +268,28 @@ class GramSolver:
         d = np.sqrt(np.diag(A))
         d = np.where(d > 0, d, 1.0)
         C = A / np.outer(d, d)
+        Ci0, B = sv0["Cinv"], C[:p0, p0:]
+        E = Ci0 @ B
+        S = C[p0:, p0:] - B.T @ E
+        # S⁻¹ is a block of C⁻¹ and C₀ one of C: λmin(C) ≤ λmin(S), λmax(C) ≥ λmax(C₀), so a
+        # new column nearly in the model's span is sent to the solve from scratch before the
+        # eigenvalues of C are computed
+        smin = float(np.linalg.eigvalsh(S).min())
+        if smin <= 0.0 or sv0["wmax"] / smin > BORDER_COND**2:
+            return None
         wv = np.linalg.eigvalsh(C)
         wmax = float(wv.max())
         cond = math.sqrt(wmax / max(float(wv.min()), 1e-300))
         if cond > BORDER_COND:
             return None
-        Ci0, B = sv0["Cinv"], C[:p0, p0:]
-        E = Ci0 @ B
-        Si = np.linalg.inv(C[p0:, p0:] - B.T @ E)
+        Si = np.linalg.inv(S)
         ESi = E @ Si
         Cinv = np.block([[Ci0 + ESi @ E.T, -ESi], [-ESi.T, Si]])
         z = Cinv @ (b / d)  # refined once: to the rounding of a solve from scratch
         z += Cinv @ (b / d - C @ z)
         theta = z / d
         keep = np.ones(d.size, dtype=bool)
-        return theta, {"Cinv": Cinv, "d": d, "keep": keep, "V": None, "cond": cond}
+        return theta, {"Cinv": Cinv, "d": d, "keep": keep, "V": None, "cond": cond, "wmax": wmax}
 
     def _columns_times(
         self, keys: Sequence[str], theta: np.ndarray, channels: Sequence[int] | None = None
