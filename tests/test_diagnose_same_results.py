@@ -8,9 +8,14 @@ Two references, both able to fail:
   (the private ``_fresh_scores``); the ladder with the fast scores and with the fresh ones
   give the same rungs, θ, standard deviations and verdict words, to 1e-9 relative;
 * the numbers recorded before the change (``tests/data/same_results.json``, written by
-  ``python tests/test_diagnose_same_results.py --write`` on main before issue 30's fast
-  paths): the same to 1e-9 relative, which also guards the library build and the nonlinear
-  searches (switch placement, Stribeck velocity) that both paths share.
+  ``python tests/test_diagnose_same_results.py --write`` with main's ``src`` before issue
+  30's fast paths, 754239d): the same to 1e-9 relative, which also guards the library build
+  and the nonlinear searches (switch placement, Stribeck velocity) that both paths share.
+
+"To 1e-9 relative": a parameter vector to 1e-9 of its largest entry, an explained fraction to
+1e-9 absolute, and a truncated (collinear) candidate's values and fraction to
+:data:`RTOL_TRUNCATED` (a value without a standard deviation is not compared: the data do not
+determine it).
 
 The runs: generated runs of the suite (the planar 3R arm with Stribeck friction and an
 offset, the geared UR5 with Coulomb friction and a payload, the all-PFVA Panda with friction
