@@ -39,8 +39,8 @@ GRAM_BYTES = 1 << 25
 #: test_diagnose_same_results.py passes with 3e2, not with 1e3).
 BORDER_COND = 3e2
 
-#: The fewest columns of the current model for which a candidate's fit is the bordered
-#: update of its (below, the eigenvalues of the update cost as much as a solve from scratch).
+#: The fewest columns of the current model for which a candidate's fit is the bordered update
+#: of the model's (below, the update's eigenvalues cost as much as a solve from scratch).
 BORDER_MIN = 20
 
 #: The fewest fitting-grid samples in a piece of :data:`GRAM_BYTES`.
