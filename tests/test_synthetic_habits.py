@@ -20,7 +20,7 @@ import pytest
 from scipy import signal
 
 from pfva_dyn.cli import main
-from pfva_dyn.diagnose import ChannelMap, Identifier, generate, prepare
+from pfva_dyn.diagnose import ChannelMap, Identifier, build_report, generate, prepare
 from pfva_dyn.diagnose.synthetic import Drift, Habits
 from pfva_dyn.measure import MeasurementError, read_measurement, write_measurement
 from pfva_dyn.model import Gear, arm3r, load_urdf
@@ -329,6 +329,14 @@ PFVA_BACKLASH = pytest.mark.xfail(strict=True, reason=(
     "systematic is left"))
 
 
+#: The words that name each habit's likely cause in the verdict (report summary), and the
+#: fewest of the 6 runs that must name it: a delay and a drift are named on both arms; the
+#: gear arm's backlash (its joint torques change sign) in 3 of 6 today.
+CAUSE = {"delay 5 ms": ("as a delay between the torque and angle channels would be", 5),
+         "drift -40 %": ("as friction drifting (warming up) would", 5),
+         "backlash": ("as backlash or a dead zone would be", 2)}
+
+
 @pytest.mark.parametrize("arm,name", [
     pytest.param(a, n, marks=PFVA_BACKLASH) if (a, n) == ("pfva", "backlash") else (a, n)
     for a in ARMS for n in ARMS[a][2]])
@@ -336,10 +344,12 @@ def test_delay_backlash_and_drift_never_end_with_nothing_left(arm, name):
     """Over three seeds and two lengths (6 and 10 s): 0 of 6 runs with a delay, a backlash
     or a drift end with "nothing systematic is left" (neither the verdict nor the stop
     reason); 6 of 6 of the same runs without a habit do (the control: the sweep can tell).
-    Backlash on the PFVA arm fails today (strict xfail: it reports when the diagnosis
-    learns it)."""
+    The verdict names the likely cause (:data:`CAUSE`: a delay and a drift in at least 5 of
+    6 runs, the gear arm's backlash in at least 2), and a delay is never called a drift or a
+    backlash, nor a clean run anything. Backlash on the PFVA arm fails today (strict xfail:
+    it reports when the diagnosis learns it)."""
     robot, kw, conditions = ARMS[arm]
-    said = []
+    said, named, wrong = [], 0, []
     for seed, duration in SWEEP:
         m, _ = generate(robot, duration=duration, dt=2e-3, seed=seed, habits=conditions[name],
                         **kw)
@@ -348,7 +358,16 @@ def test_delay_backlash_and_drift_never_end_with_nothing_left(arm, name):
         nothing = ident.verdict_.lower().startswith("nothing systematic is left")
         assert nothing == ident.stop_reason_.lower().startswith("nothing systematic is left")
         said.append(nothing)
+        words = build_report(ident)["summary"]["verdict"]["words"]
+        if name in CAUSE:
+            named += CAUSE[name][0] in words
+        others = [w for n, (w, _) in CAUSE.items() if n != name and w in words]
+        if others and (name == "clean" or name.startswith("delay")):
+            wrong.append((seed, duration, others))
     assert sum(said) == (len(SWEEP) if name == "clean" else 0), (name, said)
+    assert not wrong, wrong
+    if name in CAUSE:
+        assert named >= CAUSE[name][1], (name, named)
 
 
 @pytest.mark.parametrize("make,err,match", [

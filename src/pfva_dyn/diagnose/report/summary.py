@@ -255,6 +255,12 @@ _FEATURES = [
     ("acceleration", "correlated with acceleration"),
     ("periodic", "periodic in shaft angle"),
     ("bias", "biased"),
+    ("timing", "in step with the torque's rate of change, as a delay between the torque and "
+     "angle channels would be"),
+    ("torque_reversal", "concentrated where the torque changes sign, as backlash or a dead "
+     "zone would be"),
+    ("drift", "with a sign-dependent part that changes over the run, as friction drifting "
+     "(warming up) would"),
 ]
 
 
@@ -278,7 +284,9 @@ def _features(d: Mapping[str, Any]) -> list[str]:
         f.append("periodic")
     if d.get("rms", 0) > 0 and abs(d.get("mean", 0)) > 0.5 * d["rms"]:
         f.append("bias")
-    return f
+    from ..selection.residuals import cause_signatures
+
+    return f + cause_signatures(d.get("causes"))
 
 
 def _verdict(
@@ -316,6 +324,9 @@ def _verdict(
             feats.setdefault(f, []).append(u.channel)
         if not fs:
             plain.append(u.channel)
+    if "timing" in feats:  # a delay also drifts the residual and gathers it at torque turns
+        for k in ("drift", "torque_reversal"):
+            feats.pop(k, None)
     white_all = all(bool(chans[c]["whiteness"]["white"]) for c in chans)
     nothing = not left
     if nothing:

@@ -298,6 +298,37 @@ def _velocity_zone(r: np.ndarray, v: np.ndarray, bins: int = 10) -> dict[str, An
     }
 
 
+def _causes(r: np.ndarray, tau: np.ndarray, v: np.ndarray, t: np.ndarray) -> dict[str, Any]:
+    """Signatures of effects outside the library in one channel's residual ``r`` (N,), given
+    the measured torque ``tau``, the channel's input velocity ``v`` and the times ``t`` [s]
+    of the fitting grid:
+
+    - ``corr_torque_rate``, ``delay_s``: a torque delayed by δ against the angles leaves
+      r ≈ −δ τ̇; the correlation with τ̇ and the least-squares δ [s];
+    - ``torque_reversal_share``: the share of the residual's variance in the tenth of the
+      samples nearest a torque zero (over that tenth's share, 0.1: 1 = no concentration);
+      backlash or a dead zone acts where the transmitted torque changes sign;
+    - ``corr_sign_trend``: the correlation with sign(v) (t − t̄): a friction that drifts over
+      the run (warm-up) leaves its change times the sign of the velocity.
+    """
+    out: dict[str, Any] = {"corr_torque_rate": 0.0, "delay_s": None,
+                           "torque_reversal_share": None, "corr_sign_trend": 0.0}
+    if r.size < 8 or not np.all(np.isfinite(tau)):
+        return out
+    dtau = np.gradient(tau, t)
+    out["corr_torque_rate"] = _corr(r, dtau)
+    dd = float(dtau @ dtau)
+    out["delay_s"] = float(-(r @ dtau) / dd) if dd > 0 else None
+    a = np.abs(tau)
+    if np.ptp(tau) > 0 and tau.min() < 0 < tau.max():  # the torque changes sign
+        near = a <= np.quantile(a, 0.1)
+        tot = float(r @ r)
+        if tot > 0 and near.any():
+            out["torque_reversal_share"] = float(np.sum(r[near] ** 2) / tot / np.mean(near))
+    out["corr_sign_trend"] = _corr(r, np.sign(v) * (t - t.mean()))
+    return out
+
+
 def residual_diagnostics(
     run: PreparedRun,
     residual: np.ndarray,
@@ -335,6 +366,8 @@ def residual_diagnostics(
     idx = run.fit_index
     phi, dphi, ddphi = (take(run, x, idx) for x in (run.phi, run.dphi, run.ddphi))
     cm = run.cmap
+    tt = np.asarray(run.t)[idx]
+    tau_fit = np.asarray(run.tau_fit)
     cphi, cdphi, cddphi = (x[:, cm.index] for x in (phi, dphi, ddphi))  # channel inputs
     out: dict[str, Any] = {}
     ws = run.white_step
@@ -375,6 +408,7 @@ def residual_diagnostics(
         d["corr_other_velocity"] = other
         d["velocity_zone"] = _velocity_zone(r, cdphi[:, k])
         d["spatial_spectrum"] = _spatial_spectrum(r, cphi[:, k])
+        d["causes"] = _causes(r, tau_fit[:, k], cdphi[:, k], tt)
         d["relevant"] = bool(d["rms"] > 0.2 * scale_all)
         if floor is not None:
             n_eff = max(r.size / ws, 1.0)
@@ -440,6 +474,7 @@ def describe(diag: dict[str, Any], cmap: ChannelMap) -> list[str]:
             det.append(
                 "periodic in shaft angle at " + ", ".join(str(h) for h in hs) + " cycle(s)/rev"
             )
+        det += cause_words(d.get("causes"))
         if "bias_z" in d:
             if abs(d["bias_z"]) > 4.0:
                 det.append(
@@ -453,6 +488,51 @@ def describe(diag: dict[str, Any], cmap: ChannelMap) -> list[str]:
     if not words:
         words.append("The residual is white on every channel.")
     return words
+
+
+#: A residual's correlation with the torque's rate beyond which it reads as a delay (a 5 ms
+#: delay on the generated arms: 1.00; the other habits and clean runs: at most 0.6).
+CAUSE_RATE = 0.7
+#: Concentration near torque zeros (over the uniform share) that reads as backlash.
+CAUSE_REVERSAL = 3.0
+#: A residual's correlation with sign(v) (t − t̄) beyond which it reads as friction drift.
+CAUSE_TREND = 0.6
+
+
+def cause_signatures(causes: dict[str, Any] | None) -> list[str]:
+    """Which signatures of :func:`_causes` a channel shows: ``"timing"`` (alone: a delay
+    also concentrates the residual where the torque turns and drifts it with the motion),
+    else ``"torque_reversal"`` and ``"drift"``."""
+    if not causes:
+        return []
+    if abs(causes.get("corr_torque_rate", 0.0)) > CAUSE_RATE and causes.get("delay_s"):
+        return ["timing"]
+    out = []
+    if (causes.get("torque_reversal_share") or 0.0) > CAUSE_REVERSAL:
+        out.append("torque_reversal")
+    if abs(causes.get("corr_sign_trend", 0.0)) > CAUSE_TREND:
+        out.append("drift")
+    return out
+
+
+def cause_words(causes: dict[str, Any] | None) -> list[str]:
+    """The likely causes outside the library, in words (:func:`cause_signatures`)."""
+    out = []
+    for f in cause_signatures(causes):
+        if f == "timing":
+            ms = 1e3 * float(causes["delay_s"])
+            out.append(f"in step with the torque's rate of change (corr. "
+                       f"{causes['corr_torque_rate']:.2f}), as a delay of about {abs(ms):.2g} ms "
+                       f"of the torque {'behind' if ms > 0 else 'ahead of'} the angles would be")
+        elif f == "torque_reversal":
+            out.append(f"concentrated where the torque changes sign "
+                       f"({causes['torque_reversal_share']:.1f}x its share elsewhere), as "
+                       "backlash or a dead zone in the transmission would be")
+        elif f == "drift":
+            out.append(f"its sign-dependent part changes over the run (corr. "
+                       f"{causes['corr_sign_trend']:.2f}), as friction drifting (warming up) "
+                       "would")
+    return out
 
 
 def whiteness_all(
