@@ -92,13 +92,25 @@ class Results:
 
     @property
     def model_(self) -> ModelSpec:
-        """The fitted model: the robot with every added effect (physically clipped)."""
+        """The fitted model: the robot with every added effect (physically clipped).
+
+        The link-level effects are made physically consistent together
+        (:func:`_consistent_links`): the inertial groups' fitted changes are summed with the
+        payloads on the links, and the links' parameters are projected once, so the saved
+        model predicts what the fit predicts wherever a consistent set can."""
         objs: list[Any] = []
+        groups: list[tuple[Any, np.ndarray]] = []
         for fe in self.fitted_effects():
             if fe["kind"] == "ratio":
                 continue
-            objs += self.candidates_[fe["key"]].to_effects(fe["theta"])
+            c = self.candidates_[fe["key"]]
+            if c.kind == "inertial" and "H" in c.extra:
+                groups.append((c, np.asarray(fe["theta"], float)))
+                continue
+            objs += c.to_effects(fe["theta"])
         base = self.cur_robot_
+        if groups:
+            objs += _consistent_links(base, objs, groups)
         ms = apply_effects(base, objs)
         bs = self.base_spec
         ms.efficiencies = tuple(bs.efficiencies) + tuple(ms.efficiencies)
@@ -135,3 +147,54 @@ class Results:
         """Save :attr:`model_` (transmission + effects TOML); see :func:`save_model`."""
         self._fitted("save")
         return save_model(path, self.model_)
+
+
+def _consistent_links(robot: Any, objs: list[Any], groups: list[tuple[Any, np.ndarray]]
+                      ) -> list[Any]:
+    """The inertial groups' changes as one physically consistent set of
+    :class:`~pfva_dyn.model.effects.InertialDelta` (one per link that changes).
+
+    Each group's fitted change of the full link parameters is summed and added to the links
+    with the payloads of ``objs`` on them; the sum is projected once, tied to the links as
+    given (the payloads are fitted too, not a reference)
+    (:func:`~pfva_dyn.diagnose.consistent_link_parameters`, nearest in predicted torque,
+    tied to the reference). Projecting group by group and summing the projections would
+    count the reference's own projection once per group and move each group along
+    directions that only the others' changes made invisible."""
+    from ...model import apply_link_effects
+    from ...model.effects import InertialDelta
+    from ..library.export import consistent_link_parameters
+
+    c0 = groups[0][0]
+    names = list(c0.extra["link_joints"])
+    model, _ = apply_link_effects(robot.model, [o for o in objs if o.kind in ("payload",
+                                                                          "inertial")])
+    ids = [model.getJointId(j) for j in names]
+    # the links with the payloads on them (what the changes add to), and the links as given
+    # (what the unidentifiable part is tied to: not the payloads, which are fitted too)
+    base = np.concatenate([model.inertias[i].toDynamicParameters() for i in ids])
+    ref = np.concatenate([robot.model.inertias[i].toDynamicParameters() for i in ids])
+    delta = np.zeros(base.size)
+    for c, th in groups:
+        full = np.zeros(c.extra["n_full"])
+        full[c.extra["full_index"]] = th
+        delta += full
+    pi, info = consistent_link_parameters(base + delta, c0.extra["H"], reference=ref,
+                                          names=names)
+    notes = []
+    if info["moved"]:
+        notes.append(f"link parameters made physically consistent (torque change RMS "
+                     f"{info['torque_change_rms']:.3g} N·m)")
+    if not info["consistent"]:
+        notes.append("no physically consistent link parameters found near the fit; exported "
+                     "as fitted")
+    for c, _ in groups:   # what the report says of each group (kinds.Candidate.to_effects')
+        c.extra["consistency"] = info
+        if notes:
+            c.extra["clipped"] = notes
+        else:
+            c.extra.pop("clipped", None)
+    d = pi - base
+    return [InertialDelta(names[i], tuple(float(x) for x in d[10 * i : 10 * i + 10]))
+            for i in range(len(names)) if np.any(d[10 * i : 10 * i + 10])]
+
