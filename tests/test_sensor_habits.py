@@ -253,3 +253,30 @@ def test_import_leaves_scipy_signal_alone():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.strip()
     assert out == "False"
+
+
+def test_a_quantized_torque_has_at_least_its_rounding_as_noise():
+    """A slow torque on a 0.05 N·m grid (a quantized current times a torque constant): its
+    second differences are mostly zero, so the MAD alone reads almost no noise; the floor is
+    at least the rounding, step / √12, and the run's noise floor rests on it."""
+    from pfva_dyn.diagnose import noise_floor, prepare
+    from pfva_dyn.diagnose.states.sensors import raw_noise_std
+    from pfva_dyn.measure import grid_step
+
+    t = np.arange(0.0, 20.0, 0.01)
+    slow = 2.0 * np.sin(2 * np.pi * 0.05 * t)
+    q = 0.05 * np.round(slow / 0.05)
+    assert grid_step(q) == pytest.approx(0.05, rel=1e-6)
+    assert grid_step(slow) is None
+    mad = 1.4826 * np.median(np.abs(np.diff(q, 2))) / np.sqrt(6.0)
+    assert mad < 0.1 * 0.05 / np.sqrt(12.0)
+    assert raw_noise_std(np.column_stack([q, slow]))[0] == pytest.approx(0.05 / np.sqrt(12.0))
+    robot = pfva_dyn.arm3r.robot(case=3)
+    m, _ = generate(robot, [], duration=6.0, dt=2e-3, seed=3,
+                    habits=Habits(torque_quantum=0.05))
+    run = prepare(m, robot)
+    raw = run.meta["noise"]["tau_raw_std"]
+    assert min(raw.values()) >= 0.05 / np.sqrt(12.0) * (1 - 1e-9), raw
+    gain = run.meta["noise"]["gains"][0]   # the torque filter's in-band share of white noise
+    sensor = noise_floor(run, robot)["sensor"]
+    assert min(sensor.values()) >= 0.05 / np.sqrt(12.0) * gain * (1 - 1e-9), sensor

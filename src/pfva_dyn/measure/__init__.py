@@ -37,7 +37,7 @@ from .format import (
     uniform_dt,
     validate,
 )
-from .habits import SensorHabits, habit_notes, sensor_habits
+from .habits import SensorHabits, grid_step, habit_notes, sensor_habits
 from .io import read_measurement, write_measurement
 from .signals import estimate_derivatives, filter_columns, resample
 from .units import motor_side_degrees
@@ -49,4 +49,5 @@ __all__ = ['atomic_write', 'check_writable', 'temp_path', 'motor_side_degrees',
            'panda_gaz2019_map', 'read_measurement', 'require', 'required_channels', 'resample',
            'uniform_dt', 'validate', 'write_measurement', 'half_logged', 'magnitude_notes',
            'unread_columns', 'unread_message', 'check_run_columns',
-           'warn_doubtful', 'check_length', 'SensorHabits', 'sensor_habits', 'habit_notes']
+           'warn_doubtful', 'check_length', 'SensorHabits', 'sensor_habits', 'habit_notes',
+           'grid_step']

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SensorHabits", "sensor_habits", "habit_notes"]
+__all__ = ["SensorHabits", "sensor_habits", "habit_notes", "grid_step"]
 
 #: Slope [log power per log frequency] of the top band (0.5–0.9 of the Nyquist frequency)
 #: below which a spectrum has no floor: a digital Butterworth low pass falls there at about
@@ -253,6 +253,22 @@ def _corner(f: np.ndarray, w: np.ndarray, fs: float, floor: float
             return (float(math.exp(math.log(fc[k + 1]) + g * math.log(fc[k] / fc[k + 1]))),
                     bool(d1 < 0))
     return float(fc[0]), False
+
+
+def grid_step(x: Any) -> float | None:
+    """The step of a grid all the values of a column sit on (a quantized current times a
+    torque constant, a fixed-point logger), or None when they sit on none [column units].
+
+    Parameters
+    ----------
+    x : (T,) array
+
+    Returns
+    -------
+    float or None
+        The grid's step: the values differ by whole multiples of it (to 2 %).
+    """
+    return _grid_step(np.asarray(x, float))
 
 
 def _grid_step(x: np.ndarray) -> float | None:
