@@ -65,3 +65,36 @@ def test_several_link_groups_are_saved_as_one_consistent_model(fitted, tmp_path)
     for j in range(1, model.njoints):
         J = export._pseudo_inertia(model.inertias[j].toDynamicParameters())
         assert np.linalg.eigvalsh(J).min() > 0
+
+
+def test_a_validation_run_that_moves_faster_raises_the_default_cutoff(tmp_path, capsys):
+    """The fitted run is slow (its default cutoff 0.8 Hz), the validation run fast (6 Hz):
+    the cutoff covers the motion of the run the model is judged on. At the fitted run's
+    0.8 Hz the ladder explained almost nothing of the validation run (figure of merit
+    1.79 N·m, 16 times least squares); at the validation run's default it is far closer."""
+    import json
+
+    from pfva_dyn.cli import main
+    from pfva_dyn.measure import write_measurement
+
+    rob = resolve_robot("ur5")
+    J = rob.joint_names
+    hidden = [Coulomb(J[1], "motor", 2.0), Coulomb(J[2], "motor", 1.5)]
+    hab = Habits(rate=(90.0, 110.0), gain_error=0.06, torque_quantum=0.05)
+    files = []
+    for name, seed, opts, dur in (("train", 1, {"base_frequency": 0.04, "harmonics": 5}, 60.0),
+                                  ("val", 2, {"base_frequency": 0.25, "harmonics": 6}, 20.0)):
+        m, _ = generate(rob, hidden, duration=dur, dt=1e-3, seed=seed, habits=hab,
+                        trajectory_options=opts)
+        files.append(str(write_measurement(m, tmp_path / f"{name}.csv")))
+    js = tmp_path / "r.json"
+    assert main(["diagnose", "--robot", "ur5", "--data", files[0], "--validate", files[1],
+                 "--ladder", "12", "--json", str(js)]) == 0
+    out = capsys.readouterr().out
+    rep = json.loads(js.read_text())
+    runs = rep["cutoff_choice"]["default_of_runs_hz"]
+    assert runs["fitted"] < 1.5 < 4.0 < runs["validation"]
+    assert rep["cutoff_choice"]["cutoff_hz"] >= runs["validation"]
+    assert "which moves faster than the fitted run" in out
+    merit = rep["merit"]
+    assert merit["fitted"]["rms_total"] < 0.3 * merit["given"]["rms_total"], merit

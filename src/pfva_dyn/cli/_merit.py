@@ -80,8 +80,15 @@ def choose_cutoff(robot: Any, mr: Any, max_hz: float | None = None
     from ..diagnose.selection.merit import least_squares_columns
 
     X = least_squares_columns(robot, mr)[0]
-    default = mr.meta["state_estimation"]["cutoff"]["default_hz"]
+    fit = float(mr.meta["state_estimation"]["cutoff"]["default_hz"])
+    val = (((mr.meta.get("split") or {}).get("validation_state_estimation") or {})
+           .get("cutoff") or {}).get("default_hz")
+    # the cutoff covers the motion of the runs the model is judged on: a validation run that
+    # moves faster than the fitted run asks for a higher one
+    default = max(fit, float(val)) if val is not None else fit
     fc, rec = choose(robot, mr, default, columns=X, max_hz=max_hz)
+    if val is not None:
+        rec["default_of_runs_hz"] = {"fitted": fit, "validation": float(val)}
     return fc, rec, X
 
 

@@ -578,8 +578,8 @@ def _run(args: argparse.Namespace) -> int:
                 prog("choosing the cutoff by cross-validation")
                 fc, cutoff_rec, X = _merit.choose_cutoff(robot, mr, _merit.torque_corner(meas))
                 cutoff_rec["cutoff_hz"] = fc
-                if fc != cutoff_rec["default_hz"]:
-                    cutoff = fc
+                if fc != mr.meta["state_estimation"]["cutoff"]["default_hz"]:
+                    cutoff = fc     # (the fitted run's own default is what prepare takes)
     kinds = tuple(k.strip() for k in args.kinds.split(",")) if args.kinds else KINDS
     options = {"kinds": kinds, "min_improvement": args.min_improvement,
                "max_rungs": max(args.ladder, 0), "weighting": args.weighting}

@@ -573,6 +573,10 @@ def merit_words(report: Mapping[str, Any]) -> list[str]:
         how = "cross-validating least squares on the training part"
         d, fc = cutoff["default_hz"], cutoff["cutoff_hz"]
         why = dict(cutoff.get("skipped") or [])
+        runs = cutoff.get("default_of_runs_hz")
+        if runs and runs["validation"] > runs["fitted"]:
+            how += (f"; the data's default is the validation run's {runs['validation']:.3g} Hz, "
+                    f"which moves faster than the fitted run ({runs['fitted']:.3g} Hz)")
         if fc == d:
             out.append(f"cutoff {fc:.3g} Hz: the data's default, kept after {how} (error in "
                        f"the {band}: {sc})")
