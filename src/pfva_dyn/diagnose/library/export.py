@@ -10,6 +10,11 @@ import numpy as np
 #: The smallest pseudo-inertia eigenvalue a projected link keeps, relative to its largest.
 MARGIN = 1e-6
 
+#: Iterations of the export's L-BFGS (:func:`consistent_link_parameters`). It creeps on
+#: past them: on the real Panda 20,000 iterations (3 s) moved the saved model's held-out
+#: error by 0.07 % against 3,000 (0.5 s).
+MAX_ITERATIONS = 3000
+
 
 def _pseudo_inertia(p: np.ndarray) -> np.ndarray:
     """4×4 pseudo-inertia of dynamic parameters p (..., 10) in Pinocchio's order
@@ -188,7 +193,8 @@ def consistent_link_parameters(
         args=args,
         jac=True,
         method="L-BFGS-B",
-        options={"maxiter": 20000, "maxfun": 40000, "gtol": 1e-14, "ftol": 1e-16},
+        options={"maxiter": MAX_ITERATIONS, "maxfun": 2 * MAX_ITERATIONS, "gtol": 1e-14,
+                 "ftol": 1e-16},
     )
     out = _lc_params(_lc_unpack(res.x))
     lam = np.linalg.eigvalsh(_pseudo_inertia(out.reshape(n, 10)))
