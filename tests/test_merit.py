@@ -158,3 +158,24 @@ def test_no_cutoff_above_the_corner_of_torques_stored_low_passed(tmp_path, capsy
     assert all(c <= rec["max_hz"] * 1.0001 for c, _ in rec["scores"])
     if rec["default_hz"] > rec["max_hz"]:
         assert "is above the corner of the torques' low pass" in out
+
+
+def test_a_run_too_long_to_judge_in_memory_says_so(tmp_path, capsys, monkeypatch):
+    """Beyond MAX_MERIT_SAMPLES the merit band's second copy is not made: the diagnosis runs
+    at the data's cutoff, the JSON has no figure of merit, and a note says why and what to
+    give instead."""
+    from pfva_dyn.cli import _merit
+
+    monkeypatch.setattr(_merit, "MAX_MERIT_SAMPLES", 1000)
+    robot = arm3r.robot(case=3)
+    m, _ = generate(robot, [], duration=4.0, dt=2e-3, seed=1)
+    f = str(write_measurement(m, tmp_path / "run.csv"))
+    js = tmp_path / "r.json"
+    assert main(["diagnose", "--robot", "arm3r", "--data", f, "--ladder", "0",
+                 "--json", str(js)]) == 0
+    err = capsys.readouterr().err
+    rep = json.loads(js.read_text())
+    assert rep["merit"] is None and rep["cutoff_choice"] is None
+    assert "no figure of merit and no cutoff chosen for prediction: the run has 2,001 " \
+           "samples, more than the 1,000" in err
+    assert "give --cutoff" in rep["setup"]["merit_note"]

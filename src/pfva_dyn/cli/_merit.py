@@ -11,9 +11,10 @@ from __future__ import annotations
 
 from typing import Any
 
-#: Runs longer than this (samples over all runs) are judged on the first run only: the merit
-#: run is a second prepared copy in memory.
-MAX_MERIT_SAMPLES = 4_000_000
+#: The most samples (over all runs) judged in the merit band: the merit run is a second
+#: prepared copy in memory, and least squares' columns a dense block on its fitting grid.
+#: Runs beyond it are left out (the first run alone beyond it: no figure of merit, said).
+MAX_MERIT_SAMPLES = 2_000_000
 
 
 def merit_runs(meas: Any, others: list[Any], vals: list[Any]) -> tuple[Any, Any, str | None]:
@@ -22,6 +23,11 @@ def merit_runs(meas: Any, others: list[Any], vals: list[Any]) -> tuple[Any, Any,
     ``others`` and ``vals`` are readers (callables) of the other fitted runs and of the
     validation runs; runs beyond :data:`MAX_MERIT_SAMPLES` samples are left out, said in the
     note."""
+    if len(meas) > MAX_MERIT_SAMPLES:
+        return None, None, (f"no figure of merit and no cutoff chosen for prediction: the run "
+                            f"has {len(meas):,} samples, more than the {MAX_MERIT_SAMPLES:,} "
+                            "judged in memory in the merit band (give --cutoff, or --window "
+                            "T0:T1 to judge a part)")
     fitted, valid = [meas], []
     total = len(meas)
     note = None

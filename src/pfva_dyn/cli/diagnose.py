@@ -569,6 +569,7 @@ def _run(args: argparse.Namespace) -> int:
         fitted, valid, mnote = _merit.merit_runs(meas, others, vals)
         if mnote:
             setup["merit_note"] = mnote
+            print(f"pfva diagnose: note: {mnote}", file=sys.stderr)
         if fitted is not None:
             mr = _merit.prepare_merit(robot, fitted, valid, held_out=parsed["held_out"],
                                       kinematic=kin, degrees_ok=args.degrees_ok,
