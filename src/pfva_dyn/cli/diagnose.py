@@ -597,6 +597,7 @@ def _run(args: argparse.Namespace) -> int:
                                kinematic=kin, options=options, progress=prog,
                                cutoff_hz=cutoff, degrees_ok=args.degrees_ok,
                                max_gap=args.max_gap,   # default: 10 of each run's own steps
+                               merit=mr,
                                spill=parsed["spill"], scratch=parsed["scratch"])
         finally:
             if client is not None:
@@ -627,7 +628,7 @@ def _run(args: argparse.Namespace) -> int:
         t_fit = time.perf_counter()
         if args.ladder > 0:
             with watched(ident, prog, rungs=True):
-                ident.ladder()
+                ident.ladder(merit=mr)
     t_lad = time.perf_counter()
     fr = None
     if args.free_run:   # the nominal model and the final fitted one
@@ -675,8 +676,12 @@ def _run(args: argparse.Namespace) -> int:
         for i, g in enumerate(rep["ladder"]):
             rep_ = (f"  (replaces {g['replaces']}: not significantly better once the later "
                     "rungs were added)") if g.get("replaces") else ""
+            mer = ("" if g.get("merit_rms") is None
+                   else f"  merit {g['merit_rms']:.4g}")   # (the figure of merit, N·m)
             print(f"  {i:2d} {str(g['added'] or 'baseline'):34s} train {g['rms_total']:.4g}  "
-                  f"held-out {g['rms_total_heldout']:.4g}  white {g['white']}{rep_}")
+                  f"held-out {g['rms_total_heldout']:.4g}{mer}  white {g['white']}{rep_}")
+        for key, why in (rep.get("refused") or {}).items():
+            print(f"  refused {key}: {why}")
         print(f"  stopped: {rep['stop_reason']}")
         fu = _by_unit(rep["final"]["rms"], units)
         rep["final"]["rms_by_unit"] = fu

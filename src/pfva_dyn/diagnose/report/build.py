@@ -13,7 +13,10 @@
     candidates  ranked best first on the baseline: kind, joint, input ∈ {va, fa, joint, null},
                 explained, params {name: {value, std}} (input side), rms_total_heldout_after,
                 collinear, evidence
-    ladder      rungs: added, rms_total, rms_total_heldout, white
+    ladder      rungs: added, rms_total, rms_total_heldout, white, merit_rms (the figure of
+                merit [N·m] when the ladder was given a merit run, else None)
+    refused     {key: why}: candidates the ladder refused (their rung raised the figure of
+                merit)
     fitted      effects of the final model with parameters
     final       the final model: rms, rms_total, fit_percent (held-out), words
     noise_floor per channel (channel units) and total, with its sensor and state parts; with
@@ -173,10 +176,12 @@ def build_report(
                         "explained",
                     )
                 },
+                "merit_rms": g.get("merit_rms"),
                 **({"replaces": g["replaces"]} if g.get("replaces") else {}),
             }
             for g in ident.rungs_
         ],
+        "refused": dict(getattr(ident, "refused_", {})),
         "stop_reason": getattr(ident, "stop_reason_", None),
         "fitted": fitted,
         **noise_section(ident),

@@ -206,6 +206,7 @@ def render_html(ident: Any, report: Mapping[str, Any], figs: Sequence[Figure]) -
                 "held": num(g["rms_total_heldout"]),
                 "change": "" if prev is None else pct(100 * (g["rms_total_heldout"] / prev - 1)),
                 "white": "yes" if g["white"] else "no",
+                "merit": "–" if g.get("merit_rms") is None else num(g["merit_rms"]),
             }
         )
     cand_rows = []
@@ -295,6 +296,7 @@ def render_html(ident: Any, report: Mapping[str, Any], figs: Sequence[Figure]) -
         "channel_rows": channel_rows,
         "has_floor": bool(nf),
         "ladder_rows": ladder_rows,
+        "refused": list((report.get("refused") or {}).items()),
         "cand_rows": cand_rows,
         "fitted_rows": fitted_rows,
         "audit_sections": audit,

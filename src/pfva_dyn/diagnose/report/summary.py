@@ -448,7 +448,8 @@ def summarise(ident: Any, final_diagnostics: Mapping[str, Any] | None = None) ->
         rms, noise_units}), ``reduction_percent``, ``added`` (list in ladder order: key, kind,
         joint, input, where, words, params {name: {value, std, unit, label}}, effect_rms,
         rms_total_heldout), ``added_words``, ``verdict`` (nothing_left, words, channels_left,
-        ...), ``stop_reason``, ``headline``.
+        ...), ``stop_reason``, ``refused`` ({key: why}: rungs undone for raising the figure
+        of merit), ``headline``.
     """
     from ..selection.residuals import residual_diagnostics
 
@@ -483,6 +484,7 @@ def summarise(ident: Any, final_diagnostics: Mapping[str, Any] | None = None) ->
         "added_words": _added_phrase(added, units),
         "verdict": verdict,
         "stop_reason": getattr(ident, "stop_reason_", None),
+        "refused": dict(getattr(ident, "refused_", {})),
     }
     s["headline"] = headline(s)
     return s
@@ -630,6 +632,8 @@ def summary_text(report: Mapping[str, Any]) -> str:
     else:
         lines.append("  added: nothing")
     lines.append(f"  verdict: {s['verdict']['words']}")
+    for key, why in (s.get("refused") or {}).items():
+        lines.append(f"  refused {key}: {why}")
     if s.get("stop_reason"):
         lines.append(f"  stopped: {s['stop_reason']}")
     lines += ["  " + w for w in merit_words(report)]

@@ -118,6 +118,7 @@ def fit_shards(
     kinematic: Any = (),
     options: dict[str, Any] | None = None,
     progress: Callable[[str], None] | None = None,
+    merit: Any = None,
     **prepare_kw: Any,
 ) -> Any:
     """Fit one model to several runs, each run prepared and kept where it lives (see the
@@ -147,6 +148,10 @@ def fit_shards(
     progress : callable(str), optional
         Called with each run's preparation and what the fit does (its channels' columns, the
         ladder's rungs), on the caller's thread.
+    merit : PreparedRun, optional
+        The runs prepared in the band of the figure of merit
+        (:func:`~.selection.merit.merit_run`): the ladder's rungs must earn their place on
+        it (:meth:`~.identify.Identifier.ladder`'s ``merit``; judged here, on the caller).
     **prepare_kw
         Options of :func:`~.states.prepare` (``cutoff_hz``, ``degrees_ok``, ``max_gap``, ...).
 
@@ -194,7 +199,7 @@ def fit_shards(
         caller._fit_parts(parts, light)
     if ladder:
         with watched(caller, progress, f"{labels[0]}: ", rungs=True):
-            caller.ladder()
+            caller.ladder(merit=merit)
     caller.predict(), caller.effect_rms_  # (kept: what a report reads once the runs are gone)
     return caller
 

@@ -99,6 +99,7 @@ from ..states.noise import (
     verdict,
 )
 from ..states.preparation import PreparedRun
+from .earned import Earned
 from .evidence import enough_samples
 from .gram import GramSolver
 from .parts import (
@@ -141,7 +142,7 @@ class _Grid:
 # --------------------------------------------------------------------------------------------
 
 
-class Identifier(Results, Ranking, GramSolver, CandidateBuilder):
+class Identifier(Results, Ranking, GramSolver, CandidateBuilder, Earned):
     """Rank candidate effects and climb the ladder.
 
     Parameters
@@ -201,7 +202,11 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder):
     added_ : list of str
         Keys of the effects added (by :meth:`add` or :meth:`ladder`).
     rungs_ : list of dict
-        Ladder rungs (the first is the baseline).
+        Ladder rungs (the first is the baseline); ``merit_rms`` [N·m] is each rung's figure
+        of merit when the ladder was given a merit run (else None).
+    refused_ : dict key → str
+        Candidates the ladder refused because their rung raised the figure of merit, with
+        the reason (:mod:`~.earned`).
     model_ : ModelSpec
         The current fitted model.
     noise_floor_ : dict
@@ -307,6 +312,7 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder):
         self.run_ = joined
         self.base_robot_ = self.robot
         self.ratios_: list[RatioError] = []
+        self._refused: dict[str, str] = {}  # (refused_)
         nt, nh, nn = self._reduce(_counts)
         enough_samples(joined, nt, nh)
         self._counts = {"train": int(nt), "held": int(nh), "all": int(nn)}
@@ -508,6 +514,7 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder):
             "verdict": v,
             "significance": ranked.get("significance") if ranked else None,
             "explained": ranked["explained"] if ranked else None,
+            "merit_rms": self._merit_rms(),
         }
 
     def _add_key(self, key: str) -> None:
@@ -610,12 +617,27 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder):
         self.ranking_ = self.rank()
         return self
 
-    def ladder(self, max_rungs: int | None = None) -> list[dict[str, Any]]:
+    def ladder(
+        self, max_rungs: int | None = None, *, merit: PreparedRun | None = None
+    ) -> list[dict[str, Any]]:
         """Add the best candidate, refit all added, re-rank; repeat.
 
         Stops when the residual is white on every channel (``stop_when_white``), when the
         best candidate improves the held-out weighted RMS by less than ``min_improvement``,
         or after ``max_rungs`` rungs.
+
+        Parameters
+        ----------
+        max_rungs : int, optional
+            At most this many rungs (default the Identifier's ``max_rungs``).
+        merit : PreparedRun, optional
+            The fitted run(s) prepared in the band of the figure of merit
+            (:func:`~.merit.merit_run`, the same measurements, robot and held-out part or
+            validation runs; channels (m_c,) as the fitted run's). With it every rung must
+            earn its place (:mod:`~.earned`): a rung whose model predicts the held-out part
+            worse in that band [N·m] is undone and its candidate refused (:attr:`refused_`),
+            and the next significant physical candidate tried; each rung records
+            ``merit_rms``. The run is not kept after the ladder.
 
         Returns
         -------
@@ -635,6 +657,16 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder):
                 "number >= 0 (0: the baseline alone)"
             )
         n = self.max_rungs if max_rungs is None else int(max_rungs)
+        self._set_merit(merit)
+        try:
+            self._climb(n)
+        finally:
+            self.__dict__.pop("_merit_run", None)
+        self.ranking_ = self.rank()
+        return self.rungs_
+
+    def _climb(self, n: int) -> None:
+        """The ladder's rungs, at most ``n`` (see :meth:`ladder`)."""
         self.stop_reason_ = f"reached {n} rungs"
         for _ in range(n):
             if self.stop_when_white and self.rungs_[-1]["verdict"]["done"]:
@@ -648,17 +680,21 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder):
             if not ranked:
                 self.stop_reason_ = "no candidates left"
                 break
-            best = next((d for d in ranked if d["significant"] and d["physical"]), None)
-            if best is None:
+            ok = [
+                d for d in ranked
+                if d["significant"] and d["physical"] and d["key"] not in self.refused_
+            ]
+            if not ok:
                 top = ranked[0]["significance"]
                 self.stop_reason_ = (
                     f"no candidate is significant and physical (best {ranked[0]['key']}: "
                     f"held-out Δχ² "
                     f"{top['delta_chi2_heldout'][top['best_channel']]:.3g} on "
                     f"{top['best_channel']} vs {top['threshold']:.3g}, training F-test p = "
-                    f"{top['p_value_train']:.2g}, α = {self.alpha:g})"
+                    f"{top['p_value_train']:.2g}, α = {self.alpha:g})" + self._refused_words()
                 )
                 break
+            best = ok[0]
             cur = self._solve(self.added_, full=False).sse_held_w
             gain = 1.0 - math.sqrt(max(best["sse_heldout_w"], 0.0) / cur) if cur > 0 else 0.0
             if gain < self.min_improvement:
@@ -667,11 +703,11 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder):
                     f"by {100 * gain:.2f} % < {100 * self.min_improvement:g} %"
                 )
                 break
-            self._add_key(best["key"])
-            self.rungs_.append(self._rung(best["key"], best))
-            self._simplify()
-        self.ranking_ = self.rank()
-        return self.rungs_
+            stop = self._add_earned(ok)
+            if stop is not None:
+                self.stop_reason_ = stop
+                break
+            self._earned_simplify(self._simplify)
 
     def _simplify(self) -> None:
         """Replace an added group by a simpler one nested in it when, with everything else

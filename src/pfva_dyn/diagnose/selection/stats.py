@@ -119,6 +119,15 @@ class Runs:
         its worker is lost)."""
         raise NotImplementedError
 
+    def snapshot(self) -> Any:
+        """The runs' states as they are now (cheap: the states are never changed in place,
+        :meth:`update` makes new ones), for :meth:`restore`."""
+        raise NotImplementedError
+
+    def restore(self, snap: Any) -> None:
+        """The runs' states become those of :meth:`snapshot` ``snap`` again."""
+        raise NotImplementedError
+
 
 class LocalRuns(Runs):
     """Runs in this process: a list of their states."""
@@ -139,6 +148,12 @@ class LocalRuns(Runs):
 
     def update(self, fn: Callable[..., Any], *args: Any) -> None:
         self.states = self.map(fn, *args)
+
+    def snapshot(self) -> list[Any]:
+        return list(self.states)
+
+    def restore(self, snap: list[Any]) -> None:
+        self.states = list(snap)
 
 
 class DaskRuns(Runs):
@@ -178,6 +193,12 @@ class DaskRuns(Runs):
 
     def update(self, fn: Callable[..., Any], *args: Any) -> None:
         self.futures = self._parts(fn, args)
+
+    def snapshot(self) -> list[Any]:
+        return list(self.futures)   # (held: the states stay on their workers)
+
+    def restore(self, snap: list[Any]) -> None:
+        self.futures = list(snap)
 
 
 # ------------------------------------------------------------------ statistics of the runs
