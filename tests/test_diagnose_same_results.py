@@ -11,6 +11,9 @@ Two references, both able to fail:
   ``python tests/test_diagnose_same_results.py --write`` with main's ``src`` before issue
   30's fast paths, 754239d): the same to 1e-9 relative, which also guards the library build
   and the nonlinear searches (switch placement, Stribeck velocity) that both paths share.
+  They were made before the fits were bounded by physics (issue 29): they are compared with
+  the fast ladder without the bounds (the private ``_bounded`` False, the tolerant physical
+  check of then); the bounded ladder is checked against its own fits from scratch.
 
 "To 1e-9 relative": a parameter vector to 1e-9 of its largest entry, an explained fraction to
 1e-9 absolute, and a truncated (collinear) candidate's values and fraction to
@@ -126,16 +129,19 @@ def _numbers(ident: Identifier) -> dict[str, Any]:
     }
 
 
-def _diagnose(name: str, fresh: bool) -> dict[str, Any]:
+def _diagnose(name: str, fresh: bool, bounded: bool = True) -> dict[str, Any]:
     """The numbers of a case's ladder, with every candidate fit solved from scratch
     (``fresh``) or by the bordered update wherever it can be (whatever the current model's
     width: :data:`~pfva_dyn.diagnose.selection.gram.BORDER_MIN` set to 1, so that the small
-    models of the generated runs use it too)."""
+    models of the generated runs use it too); under the physical bounds (``bounded``, the
+    default of the diagnosis, issue 29) or unconstrained with the tolerant physical check,
+    as the recorded numbers were made."""
     from pfva_dyn.diagnose.selection import gram
 
     robot, run, rungs = _case(name)
     ident = Identifier(robot)
     ident._fresh_scores = fresh
+    ident._bounded = bounded
     least, gram.BORDER_MIN = gram.BORDER_MIN, 1
     try:
         ident.fit(run)
@@ -186,14 +192,20 @@ def both(request):
     return request.param, _diagnose(request.param, False), _diagnose(request.param, True)
 
 
+@pytest.fixture(scope="module", params=CASES)
+def unbounded(request):
+    """A case's fast ladder without the physical bounds (the recorded numbers' fit)."""
+    return request.param, _diagnose(request.param, False, bounded=False)
+
+
 def test_fast_scores_are_the_fits_from_scratch(both):
     name, fast, fresh = both
     assert len(fast["rungs"]) >= 2, name  # something was added: the scores were used
     _same(fast, fresh, name)
 
 
-def test_the_numbers_recorded_before_the_fast_paths(both):
-    name, fast, _ = both
+def test_the_numbers_recorded_before_the_fast_paths(unbounded):
+    name, fast = unbounded
     recorded = json.loads(RECORDED.read_text())[name]
     _same(fast, recorded, name)
 
@@ -215,6 +227,6 @@ def test_the_comparison_sees_a_perturbed_parameter(both):
 
 if __name__ == "__main__" and "--write" in sys.argv:
     RECORDED.parent.mkdir(exist_ok=True)
-    out = {name: _diagnose(name, True) for name in CASES}
+    out = {name: _diagnose(name, True, bounded=False) for name in CASES}
     RECORDED.write_text(json.dumps(out, indent=1) + "\n")
     print(f"wrote {RECORDED}")

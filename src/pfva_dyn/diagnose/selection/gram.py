@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from .bounds import bounded, link_reach, violations
 from .parts import _with_layout
 from .stats import Runs, inflations, lstsq_sets, memo, union_gram
 
@@ -61,6 +62,9 @@ class _Fit:
     dropped: int
     chi2_train: np.ndarray | None = None
     chi2_held: np.ndarray | None = None
+    #: (p,) the parameters held at their physical bound (zero; :mod:`~.bounds`), and why
+    fixed: np.ndarray | None = None
+    bounds: tuple[str, ...] = ()
 
 
 class GramSolver:
@@ -80,6 +84,9 @@ class GramSolver:
     #: update of the current model's (:meth:`_border_solve`): the reference the fast scores
     #: are checked against (tests/test_diagnose_same_results.py).
     _fresh_scores: bool = False
+    #: Fit under the physical bounds of the candidates (:mod:`~.bounds`); False: the
+    #: unconstrained least squares (the check of the bounded fit).
+    _bounded: bool = True
 
     # ------------------------------------------------------------------ linear algebra
     def _assemble(self, channels: Sequence[int] | None = None) -> None:
@@ -454,6 +461,12 @@ class GramSolver:
             memo[tuple(keys)] = got or self._gram_solve(A, b)
         theta, sv = memo[tuple(keys)]
         theta = theta.copy()
+        fixed, why = None, ()
+        if self._bounded:
+            got = self._active_set(keys, A, b, theta, memo)
+            if got is not None:
+                theta, sv, fixed, why = got
+        free = np.ones(idx.size, bool) if fixed is None else ~fixed
         Cinv, d, keep, V, cond = sv["Cinv"], sv["d"], sv["keep"], sv["V"], sv["cond"]
         sse_t = self._ct - 2 * theta @ b + theta @ A @ theta
         Ah, bh = self._Ah[np.ix_(idx, idx)], self._bh[idx]
@@ -478,14 +491,19 @@ class GramSolver:
                 int((~keep).sum()),
                 c2t,
                 c2h,
+                fixed,
+                why,
             )
         dof = max(1, nt * m - int(keep.sum()))
         Ainv = Cinv / np.outer(d, d)
-        cov = Ainv @ self._meat(keys, idx, theta, st * (nt * m / dof / max(nt, 1))) @ Ainv
-        sd = np.sqrt(np.clip(np.diag(cov), 0, None))
+        var = st * (nt * m / dof / max(nt, 1))
+        cov = Ainv @ self._meat(keys, idx[free], theta, var) @ Ainv
+        sd_f = np.sqrt(np.clip(np.diag(cov), 0, None))
         if (~keep).any():  # directions not identifiable: no std for the columns involved
             bad = np.abs(V[:, ~keep]).max(axis=1) > 0.1
-            sd[bad] = np.nan
+            sd_f[bad] = np.nan
+        sd = np.full(idx.size, np.nan)  # (none for a parameter held at its bound)
+        sd[free] = sd_f
         return _Fit(
             list(keys),
             theta,
@@ -499,7 +517,60 @@ class GramSolver:
             int((~keep).sum()),
             c2t,
             c2h,
+            fixed,
+            why,
         )
+
+    def _reach(self, c: Any) -> float:
+        """A payload candidate's reach [m] (:func:`~.bounds.link_reach`; inf for others)."""
+        if c.kind != "payload" or "frame" not in c.extra:
+            return math.inf
+        box = self.__dict__.setdefault("_reaches", {})
+        f = c.extra["frame"]
+        if f not in box:
+            box[f] = link_reach(self.robot.model, f)  # type: ignore[attr-defined]
+        return box[f]
+
+    def _active_set(
+        self, keys: Sequence[str], A: np.ndarray, b: np.ndarray, theta: np.ndarray, memo: dict
+    ) -> tuple[np.ndarray, dict[str, Any], np.ndarray, tuple[str, ...]] | None:
+        """The fit ``A θ = b`` of ``keys`` under their physical bounds (:mod:`~.bounds`),
+        from the unconstrained ``theta``: the parameters beyond a bound held at it (zero),
+        the others refitted, until none is beyond. None when the unconstrained fit is
+        physical; else (θ (p,) with zeros where held, the solve's dict (of the free
+        columns), the mask held (p,), why)."""
+        fixed = np.zeros(theta.size, bool)
+        why: list[str] = []
+        sv = None
+        for _ in range(theta.size):
+            new = np.zeros(theta.size, bool)
+            off = 0
+            for key in keys:
+                c = self.candidates_[key]
+                if bounded(c):
+                    f, w = violations(c, theta[off : off + c.width], self._reach(c))
+                    f &= ~fixed[off : off + c.width]
+                    if f.any():
+                        new[off : off + c.width] = f
+                        why += w
+                off += c.width
+            if not new.any():
+                break
+            fixed |= new
+            mk = ("bounded", tuple(keys), fixed.tobytes())
+            if mk not in memo:
+                free = ~fixed
+                memo[mk] = (
+                    self._gram_solve(A[np.ix_(free, free)], b[free]) if free.any() else (
+                        np.zeros(0), {"Cinv": np.zeros((0, 0)), "d": np.ones(0), "cond": 1.0,
+                                      "keep": np.zeros(0, bool), "V": np.zeros((0, 0)),
+                                      "wmax": 0.0}))
+            th_f, sv = memo[mk]
+            theta = np.zeros(theta.size)
+            theta[~fixed] = th_f
+        if sv is None:
+            return None
+        return theta, sv, fixed, tuple(why)
 
     # ------------------------------------------------------------------ sums over the runs
     @property

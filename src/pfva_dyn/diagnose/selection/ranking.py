@@ -22,6 +22,7 @@ import numpy as np
 from ...model.effects import RatioError
 from ..library.kinds import Candidate
 from ..library.modelspec import _apply_ratio
+from .bounds import bounded, tolerated, violations
 from .evidence import significance
 from .gram import _Fit
 
@@ -98,6 +99,7 @@ class Ranking:
         for key, c in self.candidates_.items():
             if key in added:
                 continue
+            held = np.zeros(0, bool)
             if c.structural:
                 f = self._score_ratio(c, added)
                 theta = np.array([c.extra["factor"]])
@@ -106,11 +108,14 @@ class Ranking:
                 f = self._solve(added + [key])
                 sl = slice(len(f.theta) - (self._slices[key].stop - self._slices[key].start), None)
                 theta, sd = f.theta[sl], f.sd[sl]
+                held = np.zeros(theta.size, bool) if f.fixed is None else f.fixed[sl]
             expl = 1.0 - f.sse_held_w / cur.sse_held_w if cur.sse_held_w > 0 else 0.0
             colw = self._collinear_with(key, added) if (f.collinear and not c.structural) else []
             self._fits[key] = f
-            k_new = 1 if c.structural else len(theta)
+            k_new = 1 if c.structural else max(int(np.count_nonzero(~held)), 1)
             sig = self._significance(cur, f, k_new)
+            at = [w.split(": ", 1)[1] for w in f.bounds if w.startswith(key + ":")]
+            unphysical = None if c.structural else self._unphysical(key, theta, held, at, sd)
             if c.kind == "stribeck" and not c.structural:
                 sd = self._stribeck_sd(key, f, sd)
             out.append(
@@ -121,7 +126,9 @@ class Ranking:
                     "input": c.public_input(),
                     "explained": float(expl),
                     "significant": sig["significant"],
-                    "physical": c.structural or self._physical(key, theta, sd),
+                    "physical": unphysical is None,
+                    "unphysical": unphysical,
+                    "at_bounds": at,
                     "significance": self._sig_record(sig),
                     "sse_heldout_w": f.sse_held_w,
                     "rms_total_heldout_after": f.rms_held,
@@ -192,28 +199,38 @@ class Ranking:
                 break
         return ranked
 
-    def _physical(self, key: str, theta: np.ndarray, sd: np.ndarray) -> bool:
-        """Are the fitted parameters physical (friction ≥ 0, 0 < η ≤ 1, a dissipative
-        coupling) up to the smaller of 3 stds and 5 % of the group's largest parameter?
+    def _physical(self, key: str, theta: np.ndarray, sd: np.ndarray | None = None) -> bool:
+        """Are the fitted (bounded) parameters of candidate ``key`` physical
+        (:meth:`_unphysical`)?"""
+        return self._unphysical(key, theta, sd=sd) is None
 
-        Link-level kinds are made consistent on export: True."""
+    def _unphysical(
+        self,
+        key: str,
+        theta: np.ndarray,
+        held: np.ndarray | None = None,
+        why: Sequence[str] = (),
+        sd: np.ndarray | None = None,
+    ) -> str | None:
+        """Why the candidate's fitted parameters ``theta`` (its fit under the bounds of
+        :mod:`~.bounds`, ``held`` the mask held at a bound) are not physical: beyond a bound
+        (a fit without the bounds), or every one held at its bound (it fits only
+        unphysically, ``why`` the bounds its unconstrained fit broke); None when they are
+        physical. Link-level kinds are made consistent on export: None. (An unconstrained
+        fit, ``_bounded`` False: :func:`~.bounds.tolerated` with the stds ``sd``.)"""
         c = self.candidates_[key]
+        if not bounded(c):
+            return None
         th = np.asarray(theta, float)
-        # a negative value counts when it is beyond 3 stds or 5 % of the group's scale
-        scale = float(np.abs(th).max()) if th.size else 0.0
-        tol = np.minimum(3.0 * np.where(np.isfinite(sd), sd, 0.0), 0.05 * scale) + 1e-12
-        if c.kind in ("viscous", "coulomb", "stribeck"):
-            return bool(np.all(th > -tol))
-        if c.kind == "efficiency":  # 1/η_f − 1 ≥ 0, η_b − 1 ≤ 0
-            return bool(th[0] > -tol[0] and th[1] < tol[1])
-        if c.kind == "coupled_viscous":
-            B = (
-                np.array([[th[0], th[1]], [th[2], th[3]]])
-                if th.size == 4
-                else np.array([[th[0], th[1]], [th[1], th[2]]])
-            )
-            return bool(np.linalg.eigvalsh(0.5 * (B + B.T)).min() > -float(tol.max()))
-        return True
+        if not self._bounded:  # type: ignore[attr-defined]
+            ok = tolerated(c, th, np.full(th.size, np.nan) if sd is None else np.asarray(sd))
+            return None if ok else "beyond its physical bounds (an unconstrained fit)"
+        if th.size and (bool(np.all(held)) if held is not None and held.size else
+                        not np.any(th)):
+            return ("fits only unphysically" + (f" ({'; '.join(why)})" if why else "")
+                    + ": every parameter held at its physical bound")
+        got = violations(c, th, self._reach(c))[1]
+        return "; ".join(w.split(": ", 1)[1] for w in got) if got else None
 
     def _richer_significant(self, rich: str, simple: str) -> bool:
         """Is the richer of two nested candidates significantly better than the simpler?"""
