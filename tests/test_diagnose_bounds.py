@@ -56,7 +56,8 @@ def test_the_violations_of_each_kind():
     assert "forward efficiency 1.053 > 1" in why[0] and "backdrive efficiency 1.02" in why[1]
     cv = C("coupled_viscous", ["vv", "vf", "ff"])
     assert violations(cv, np.array([1.0, 0.9, 1.0]))[0].tolist() == [False] * 3
-    assert violations(cv, np.array([1.0, 1.1, 1.0]))[0].tolist() == [False, True, False]
+    assert not violations(cv, np.array([1.0, 1.04, 1.0]))[0].any()   # within PSD_TOLERANCE
+    assert violations(cv, np.array([1.0, 1.3, 1.0]))[0].tolist() == [False, True, False]
     pay = C("payload", ["mass", "mx", "my", "mz"])
     assert violations(pay, np.array([-6.5e-6, 0, 0, 0]), 0.4)[0].all()
     assert violations(pay, np.array([1.0, 0.5, 0.0, 0.0]), 0.4)[0].all()   # 0.5 m > 0.4

@@ -230,6 +230,7 @@ def noise_section(ident: Any) -> dict[str, Any]:
             "sensor": nf["sensor"],
             "states": nf["states"],
             "method": nf["method"],
+            "supported": dict(nf.get("supported") or {}),
             "unit": units if len(set(units.values())) > 1 else "N·m",
             **(
                 {

@@ -186,6 +186,9 @@ def _added(ident: Any, units: Sequence[ChannelUnits]) -> list[dict[str, Any]]:
             r = ident.effect_rms_[key]
             contrib = {run.channels[k]: float(r[k]) for k in range(r.size) if r[k] > 0}
         notes = list(extra.get("clipped") or [])
+        if f and f.get("at_bounds"):
+            notes.append("held at its physical bound where the fit without the bound "
+                         "gives " + "; ".join(f["at_bounds"]))
         if g.get("replaces"):
             notes.append(
                 f"replaces {g['replaces']}, which the ladder had added here: it is "
@@ -428,6 +431,12 @@ def _null_acf(ident: Any) -> Any:
     return nf.get("acf") if isinstance(nf, dict) else None
 
 
+def _supported(ident: Any) -> dict[str, str]:
+    """{channel: words} where the noise floor was raised to what the data support."""
+    nf = getattr(ident, "noise_floor_", None)
+    return dict(nf.get("supported") or {}) if isinstance(nf, dict) else {}
+
+
 def summarise(ident: Any, final_diagnostics: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """The ``summary`` object: baseline, final, added (words and numbers), verdict.
 
@@ -472,7 +481,9 @@ def summarise(ident: Any, final_diagnostics: Mapping[str, Any] | None = None) ->
         "units": {u.channel: u.torque for u in units},
         "noise_floor": None
         if nf is None
-        else {"channels": nf, "rms_total": float(math.sqrt(np.mean([v**2 for v in nf.values()])))},
+        else {"channels": nf, "rms_total": float(math.sqrt(np.mean([v**2 for v in nf.values()]))),
+              # {channel: words}: the floor raised to what the data support
+              "supported": _supported(ident)},
         "baseline": base,
         "final": final,
         "reduction_percent": (
@@ -620,6 +631,8 @@ def summary_text(report: Mapping[str, Any]) -> str:
         f"{split_words(r)}",
         "  " + error_words(s),
     ]
+    for ch, w in ((s.get("noise_floor") or {}).get("supported") or {}).items():
+        lines.append(f"  noise floor of {ch}: {w}")
     if s["added"]:
         lines.append(
             "  added, with the held-out RMS after each rung"
@@ -629,6 +642,8 @@ def summary_text(report: Mapping[str, Any]) -> str:
         w = max(len(n) for n in nums)
         for a, n in zip(s["added"], nums):
             lines.append(f"    {a['rung']:2d}  {n:>{w}s}  {a['words']}")
+            lines += [f"    {'':2s}  {'':{w}s}  ({x})" for x in a.get("notes", [])
+                      if x.startswith("held at its physical bound")]
     else:
         lines.append("  added: nothing")
     lines.append(f"  verdict: {s['verdict']['words']}")

@@ -15,7 +15,8 @@ coulomb,
 stribeck
 efficiency      η_forward ≤ 1 (1/η_f − 1 ≥ 0), η_backdrive ≤ 1   that parameter
 coupled_viscous diagonal ≥ 0; symmetric part positive            a negative diagonal entry;
-                semi-definite (dissipative)                      else the couplings
+                semi-definite (dissipative, to                   else the couplings
+                :data:`PSD_TOLERANCE`)
 payload         mass > 0; centre of mass within the link's       the whole group (no payload)
                 reach (:func:`link_reach`); with its inertia
                 ([full]): inertia about the centre of mass
@@ -36,6 +37,13 @@ import numpy as np
 #: Margin [m] added to the farthest origin of a link's child joints and frames for the reach
 #: of a payload's centre of mass: a tool and what it holds hang beyond the last frame.
 REACH_MARGIN = 0.3
+
+
+#: A coupling's symmetric part counts as positive semi-definite down to this fraction of its
+#: largest eigenvalue below zero: a coupling through one shaft (rank one, its small eigenvalue
+#: zero) fits with a small eigenvalue of either sign; the export projects it onto the
+#: dissipative ones (:meth:`~.library.Candidate.to_effects`, said in its notes).
+PSD_TOLERANCE = 0.05
 
 
 def link_reach(model: Any, frame: str) -> float:
@@ -117,8 +125,9 @@ def violations(c: Any, theta: np.ndarray, reach: float = np.inf) -> tuple[np.nda
         if not fix.any():
             B = (np.array([[th[0], th[1]], [th[1], th[2]]]) if th.size == 3
                  else np.array([[th[0], th[1]], [th[2], th[3]]]))
-            w = float(np.linalg.eigvalsh(0.5 * (B + B.T)).min())
-            if w < -1e-12 * float(np.abs(B).max()):
+            ws = np.linalg.eigvalsh(0.5 * (B + B.T))
+            w = float(ws.min())
+            if w < -PSD_TOLERANCE * float(np.abs(ws).max()):
                 fix[list(offd)] = True
                 why.append(f"{c.key}: not dissipative (symmetric part's eigenvalue {w:.3g})")
     elif k == "payload" and th.size:

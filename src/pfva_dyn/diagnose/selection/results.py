@@ -37,11 +37,14 @@ class Results:
     _reduce: Any
 
     def fitted_effects(self) -> list[dict[str, Any]]:
-        """The added effects with their fitted parameters: key, kind, joint, input, params."""
+        """The added effects with their fitted parameters: key, kind, joint, input, params
+        (fitted under the physical bounds, :mod:`~.bounds`), theta, std and ``at_bounds``
+        (what the unconstrained fit said of each parameter held at its bound)."""
         self._fitted("fitted_effects")
         f = self.fit_
         out = []
         off = 0
+        bounds = getattr(f, "bounds", ())
         for key in f.keys:
             c = self.candidates_[key]
             k = self._slices[key].stop - self._slices[key].start
@@ -56,6 +59,8 @@ class Results:
                     "params": c.physical_params(th, sd),
                     "theta": th,
                     "std": sd,
+                    # what the unconstrained fit said where a bound holds a parameter
+                    "at_bounds": [w.split(": ", 1)[1] for w in bounds if w.startswith(key + ":")],
                 }
             )
         for key, c in getattr(self, "ratio_added_", []):

@@ -257,6 +257,9 @@ def _floor(
         "values": tot,
         "acf": acf,
         "acf_lags_s": _whiteness_dt(run, rows),
+        # {channel: words} where the sensor part was raised to what quantized or pre-filtered
+        # torques support (:func:`~.sensors.supported_noise_std`)
+        "supported": dict(nz.get("supported") or {}),
         "method": "sensor: MAD of second differences of the raw torques x the torque "
         "filter's gain; states: encoder resolution (after fusion) through the "
         "smoother's derivatives and the model's input inertia and damping",

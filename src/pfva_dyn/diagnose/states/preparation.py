@@ -163,7 +163,7 @@ def _prepare_one(
         m = _meas.resample(m, method="linear", max_gap=max_gap, store=sc)
         sampling = Sampling.linear(raw.t, m.t)
     from .estimation import estimate_states, padlen_for
-    from .sensors import raw_noise_std
+    from .sensors import raw_noise_std, supported_noise_std
 
     def encoders(x: _meas.Measurement) -> Any:  # (T, n) in memory; columns when spilled
         if sc is None:
@@ -176,6 +176,8 @@ def _prepare_one(
     # a long run's columns are used as measured, without (T, m) copies that nothing needs
     theta = encoders(m)
     raw_noise = raw_noise_std([raw.channel(c) for c in cm.channels])
+    raw_noise, habit_words = supported_noise_std(
+        raw.t, [raw.channel(c) for c in cm.channels], raw_noise)
     given = all(m.has(c[:-2] + ".dq") and m.has(c[:-2] + ".ddq") for c in need_q)
     drop_raw = own or raw is not m  # the columns are ours (a resampled run is)
 
@@ -220,6 +222,8 @@ def _prepare_one(
     meta["noise"] = {
         "tau_raw_std": dict(zip(cm.channels, raw_noise.tolist())),
         "method": "MAD of second differences of the raw torque samples / sqrt(6)",
+        # raised where the torques are quantized or stored low-passed (supported_noise_std)
+        "supported": {c: w for c, w in zip(cm.channels, habit_words) if w},
         "angle_cov": est.angle_cov.tolist(),
         "gains": est.gains.tolist(),
     }

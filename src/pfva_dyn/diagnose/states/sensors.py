@@ -3,7 +3,8 @@ and the fusion of PFVA output encoders with the input encoders.
 
 * :func:`encoder_resolution` finds an angle column's quantization step and the std of its
   error (its white level from fourth differences, divided differences at irregular times).
-* :func:`raw_noise_std` is a torque sensor's white-noise std (MAD of second differences).
+* :func:`raw_noise_std` is a torque sensor's white-noise std (MAD of second differences);
+  :func:`supported_noise_std` raises it to what quantized or pre-filtered torques support.
 * :func:`fuse_output_encoders` combines a PFVA joint's output encoder ``J.q`` with the input
   encoders: the weighted least-squares estimate of (φ_v, φ_f) given θ = g_v φ_v + g_f φ_f + c
   and each encoder's error std. A joint whose encoders disagree by more than their
@@ -23,7 +24,8 @@ import numpy as np
 from ..._scratch import drop
 from ...model import PFVA, PFVARobot
 
-__all__ = ["JITTER_FACTOR", "encoder_resolution", "raw_noise_std", "fuse_output_encoders"]
+__all__ = ["JITTER_FACTOR", "encoder_resolution", "raw_noise_std", "supported_noise_std",
+           "fuse_output_encoders"]
 
 
 #: A quantized encoder's fourth-difference error level must exceed ``step/√12`` by this factor
@@ -144,6 +146,75 @@ def raw_noise_std(y: np.ndarray | Sequence[np.ndarray]) -> np.ndarray:
         med = np.median(d2)
         out[k] = 1.4826 * np.median(np.abs(d2 - med)) / math.sqrt(6.0)
     return out
+
+
+#: The least white-noise std of a torque column stored already low-passed, as a fraction of
+#: the column's standard deviation: its sample-to-sample scatter is the filter's leftovers,
+#: not the sensor's noise, and a floor from it (1e-5 N·m on a lab's 2 Hz low pass) makes every
+#: candidate look significant. A stated minimum: torque sensors and motor-current torques are
+#: seldom better than 0.1 % of the torque range they are used over.
+LOW_PASSED_FLOOR = 1e-3
+
+
+def _few_levels(c: np.ndarray) -> float | None:
+    """The smallest step between the values of a column that holds few distinct ones (at
+    most a tenth of its samples: a quantized torque that barely moves, whose second
+    differences are mostly zero and whose grid :func:`~pfva_dyn.measure.sensor_habits`
+    cannot tell), else None."""
+    c = np.asarray(c, float)
+    u = np.unique(c[np.isfinite(c)])
+    if u.size < 2 or u.size > 0.1 * c.size:
+        return None
+    return float(np.diff(u).min())
+
+
+def supported_noise_std(
+    t: np.ndarray, cols: Sequence[np.ndarray], raw: np.ndarray
+) -> tuple[np.ndarray, list[str | None]]:
+    """The torque columns' white-noise stds ``raw`` (k,) (:func:`raw_noise_std`), raised to
+    what the data support (:func:`pfva_dyn.measure.sensor_habits` per column, at the raw
+    times ``t`` [s]):
+
+    * quantized (values on a grid of step q; or few distinct values, q their smallest
+      step): at least q/√12, the rounding's own std;
+    * stored already low-passed: at least :data:`LOW_PASSED_FLOOR` of the column's standard
+      deviation (its scatter above the corner is the filter's leftovers).
+
+    Returns
+    -------
+    std : (k,) array
+        [column units].
+    words : list of k (str or None)
+        What was raised and why (None: the column's own estimate is kept).
+    """
+    from ...measure import sensor_habits
+
+    out = np.array(raw, float, copy=True)
+    words: list[str | None] = [None] * len(cols)
+    if not len(cols):
+        return out, words
+    hs = sensor_habits(np.asarray(t, float), np.column_stack([np.asarray(c, float) for c in cols]))
+    for k, h in enumerate(hs):
+        why = []
+        q = h.quantum if h.quantum is not None else _few_levels(cols[k])
+        if q is not None and q / math.sqrt(12.0) > out[k]:
+            out[k] = q / math.sqrt(12.0)
+            why.append(f"the torques sit on a grid of {q:.3g}: at least its "
+                       f"rounding, {out[k]:.3g} (step/√12)")
+        if h.low_passed:
+            c = np.asarray(cols[k], float)
+            least = LOW_PASSED_FLOOR * float(np.std(c[np.isfinite(c)]))
+            corner = f" at about {h.corner:.2g} Hz" if h.corner is not None else ""
+            if least > out[k]:
+                why.append(f"the torques look low-passed{corner} before they were stored: "
+                           f"their scatter ({out[k]:.2g}) is the filter's leftovers, the floor "
+                           f"is at least {100 * LOW_PASSED_FLOOR:g} % of their spread "
+                           f"({least:.3g})")
+                out[k] = least
+            else:
+                why.append(f"the torques look low-passed{corner} before they were stored")
+        words[k] = "; ".join(why) or None
+    return out, words
 
 
 def fuse_output_encoders(
