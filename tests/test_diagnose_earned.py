@@ -117,3 +117,36 @@ def test_hidden_effects_are_named_as_often_and_every_rung_lowers_the_merit(case)
                 assert _monotone(ident), [g["merit_rms"] for g in ident.rungs_]
     assert named["merit"] >= named["plain"]
     assert named["merit"] >= 2   # of 3 seeds
+
+
+@pytest.mark.parametrize("runs", [1, 2])
+def test_the_command_judges_every_rung_and_its_last_is_the_saved_models_figure(
+        tmp_path, capsys, runs):
+    """`pfva diagnose` gives the ladder the merit run on both paths (one run; several runs,
+    fitted by fit_shards): every rung has its figure of merit in the JSON and the terminal,
+    none above the one before, and the last rung's is the figure of merit the command
+    reports for the fitted model (the same model judged the same way, computed apart)."""
+    import json
+
+    from pfva_dyn.cli import main
+    from pfva_dyn.measure import write_measurement
+
+    robot = arm3r.robot(case=3)
+    files = []
+    for seed in range(runs):
+        m, _ = generate(robot, [fx.Coulomb("joint2", "fa", 0.4), Offset("joint1", "fa", 0.3)],
+                        duration=8.0, dt=2e-3, seed=7 + seed)
+        files.append(str(write_measurement(m, tmp_path / f"run{seed}.csv")))
+    js = tmp_path / "fit.json"
+    assert main(["diagnose", "--robot", "arm3r", "--data", *files, "--ladder", "4",
+                 "--json", str(js)]) == 0
+    out = capsys.readouterr().out
+    rep = json.loads(js.read_text())
+    v = [g["merit_rms"] for g in rep["ladder"]]
+    assert len(v) >= 2 and all(x is not None for x in v)
+    assert all(b <= a for a, b in zip(v[:-1], v[1:]))
+    assert v[-1] == pytest.approx(rep["merit"]["fitted"]["rms_total"], rel=1e-9)
+    assert v[0] == pytest.approx(rep["merit"]["given"]["rms_total"], rel=1e-9)
+    assert f"merit {v[-1]:.4g}" in out
+    assert rep["refused"] == {} or all("raises the figure of merit" in w
+                                       for w in rep["refused"].values())
