@@ -323,7 +323,9 @@ def test_ranking_and_ladder_as_before_chunking(robot):
     """The numbers of the in-memory implementation before issue 14 (main at 11c4b7d: full-rate
     columns filtered whole), on a jittered 20 s run: unchanged to rounding."""
     m, _ = generate(robot, HIDDEN, duration=20.0, dt=2e-3, seed=7)
-    idf = Identifier(robot).fit(prepare(m, robot))
+    idf = Identifier(robot)
+    idf._bounded = False   # the numbers were made before the fits were bounded (issue 29)
+    idf.fit(prepare(m, robot))
     idf.ladder(4)
     before = {
         "coulomb@joint1.va": 0.9999922508289008,

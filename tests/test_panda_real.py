@@ -13,6 +13,7 @@ import pytest
 
 from pfva_dyn import measure as M
 from pfva_dyn.diagnose import Identifier, prepare
+from pfva_dyn.diagnose.selection.merit import merit_run
 from pfva_dyn.model import Gear, InputSpec, example_robot
 
 REPO = Path(__file__).resolve().parents[1]
@@ -30,7 +31,8 @@ def panda_ladder():
     meas = M.read_measurement(DATA, column_map=M.panda_gaz2019_map())
     run = prepare(meas, robot, cutoff_hz=10.0, held_out=0.3)
     ident = Identifier(robot, max_rungs=20).fit(run)
-    ident.ladder()
+    # every rung earns its place on the figure of merit, as `pfva diagnose` has it (issue 29)
+    ident.ladder(merit=merit_run(meas, robot, held_out=0.3))
     return ident
 
 

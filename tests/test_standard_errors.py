@@ -24,7 +24,11 @@ RHO = 0.8  # AR(1) coefficient of the second channel's noise
 
 
 class _Solver(GramSolver):
-    """The least-squares core on given columns and torques (two channels, unit floors)."""
+    """The least-squares core on given columns and torques (two channels, unit floors);
+    unconstrained (its "viscous" column stands for any column: a negative coefficient is
+    fitted as such, not held at the physical bound)."""
+
+    _bounded = False
 
     def __init__(self, cands: dict[str, Candidate], y: np.ndarray) -> None:
         train = np.zeros(N, bool)

@@ -12,7 +12,8 @@
     words       where the baseline model fails, in sentences
     candidates  ranked best first on the baseline: kind, joint, input ∈ {va, fa, joint, null},
                 explained, params {name: {value, std}} (input side), rms_total_heldout_after,
-                collinear, evidence
+                collinear, evidence, physical, unphysical (why not, or None), at_bounds (what
+                the fit without the physical bounds gave for the parameters held at them)
     ladder      rungs: added, rms_total, rms_total_heldout, white, merit_rms (the figure of
                 merit [N·m] when the ladder was given a merit run, else None)
     refused     {key: why}: candidates the ladder refused (their rung raised the figure of
@@ -121,6 +122,9 @@ def build_report(
                     "evidence",
                     "significant",
                     "significance",
+                    "physical",
+                    "unphysical",
+                    "at_bounds",
                 )
             }
         )

@@ -229,7 +229,10 @@ def render_html(ident: Any, report: Mapping[str, Any], figs: Sequence[Figure]) -
                 )
                 if c["collinear"]
                 else "no",
-                "evidence": c["evidence"],
+                "evidence": c["evidence"] + (
+                    f"; not physical: {c['unphysical']}" if c.get("unphysical") else "")
+                + (f"; held at its physical bounds: {'; '.join(c['at_bounds'])}"
+                   if c.get("at_bounds") and not c.get("unphysical") else ""),
             }
         )
     fitted_rows = []

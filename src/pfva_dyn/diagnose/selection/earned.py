@@ -157,10 +157,9 @@ class Earned:
             self._restore(snap)
             self._refuse(best["key"], before, rung["merit_rms"])
             tried.append(best["key"])
-        return (
-            f"each of the {len(tried)} best significant and physical candidates raises the "
-            f"figure of merit above {before:.4g} N·m (refused: {', '.join(tried)})"
-        )
+        who = (f"each of the {len(tried)} best significant and physical candidates raises"
+               if len(tried) > 1 else "the only significant and physical candidate raises")
+        return f"{who} the figure of merit above {before:.4g} N·m (refused: {', '.join(tried)})"
 
     def _refused_words(self) -> str:
         """``"; refused ..."`` naming the candidates refused so far (or "")."""
