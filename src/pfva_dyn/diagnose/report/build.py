@@ -12,8 +12,12 @@
     words       where the baseline model fails, in sentences
     candidates  ranked best first on the baseline: kind, joint, input ∈ {va, fa, joint, null},
                 explained, params {name: {value, std}} (input side), rms_total_heldout_after,
-                collinear, evidence
-    ladder      rungs: added, rms_total, rms_total_heldout, white
+                collinear, evidence, physical, unphysical (why not, or None), at_bounds (what
+                the fit without the physical bounds gave for the parameters held at them)
+    ladder      rungs: added, rms_total, rms_total_heldout, white, merit_rms (the figure of
+                merit [N·m] when the ladder was given a merit run, else None)
+    refused     {key: why}: candidates the ladder refused (their rung raised the figure of
+                merit)
     fitted      effects of the final model with parameters
     final       the final model: rms, rms_total, fit_percent (held-out), words
     noise_floor per channel (channel units) and total, with its sensor and state parts; with
@@ -118,6 +122,9 @@ def build_report(
                     "evidence",
                     "significant",
                     "significance",
+                    "physical",
+                    "unphysical",
+                    "at_bounds",
                 )
             }
         )
@@ -173,10 +180,12 @@ def build_report(
                         "explained",
                     )
                 },
+                "merit_rms": g.get("merit_rms"),
                 **({"replaces": g["replaces"]} if g.get("replaces") else {}),
             }
             for g in ident.rungs_
         ],
+        "refused": dict(getattr(ident, "refused_", {})),
         "stop_reason": getattr(ident, "stop_reason_", None),
         "fitted": fitted,
         **noise_section(ident),
@@ -225,6 +234,7 @@ def noise_section(ident: Any) -> dict[str, Any]:
             "sensor": nf["sensor"],
             "states": nf["states"],
             "method": nf["method"],
+            "supported": dict(nf.get("supported") or {}),
             "unit": units if len(set(units.values())) > 1 else "N·m",
             **(
                 {

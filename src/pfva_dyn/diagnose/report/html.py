@@ -206,6 +206,7 @@ def render_html(ident: Any, report: Mapping[str, Any], figs: Sequence[Figure]) -
                 "held": num(g["rms_total_heldout"]),
                 "change": "" if prev is None else pct(100 * (g["rms_total_heldout"] / prev - 1)),
                 "white": "yes" if g["white"] else "no",
+                "merit": "–" if g.get("merit_rms") is None else num(g["merit_rms"]),
             }
         )
     cand_rows = []
@@ -228,7 +229,10 @@ def render_html(ident: Any, report: Mapping[str, Any], figs: Sequence[Figure]) -
                 )
                 if c["collinear"]
                 else "no",
-                "evidence": c["evidence"],
+                "evidence": c["evidence"] + (
+                    f"; not physical: {c['unphysical']}" if c.get("unphysical") else "")
+                + (f"; held at its physical bounds: {'; '.join(c['at_bounds'])}"
+                   if c.get("at_bounds") and not c.get("unphysical") else ""),
             }
         )
     fitted_rows = []
@@ -295,6 +299,7 @@ def render_html(ident: Any, report: Mapping[str, Any], figs: Sequence[Figure]) -
         "channel_rows": channel_rows,
         "has_floor": bool(nf),
         "ladder_rows": ladder_rows,
+        "refused": list((report.get("refused") or {}).items()),
         "cand_rows": cand_rows,
         "fitted_rows": fitted_rows,
         "audit_sections": audit,

@@ -186,6 +186,9 @@ def _added(ident: Any, units: Sequence[ChannelUnits]) -> list[dict[str, Any]]:
             r = ident.effect_rms_[key]
             contrib = {run.channels[k]: float(r[k]) for k in range(r.size) if r[k] > 0}
         notes = list(extra.get("clipped") or [])
+        if f and f.get("at_bounds"):
+            notes.append("held at its physical bound where the fit without the bound "
+                         "gives " + "; ".join(f["at_bounds"]))
         if g.get("replaces"):
             notes.append(
                 f"replaces {g['replaces']}, which the ladder had added here: it is "
@@ -439,6 +442,12 @@ def _null_acf(ident: Any) -> Any:
     return nf.get("acf") if isinstance(nf, dict) else None
 
 
+def _supported(ident: Any) -> dict[str, str]:
+    """{channel: words} where the noise floor was raised to what the data support."""
+    nf = getattr(ident, "noise_floor_", None)
+    return dict(nf.get("supported") or {}) if isinstance(nf, dict) else {}
+
+
 def summarise(ident: Any, final_diagnostics: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """The ``summary`` object: baseline, final, added (words and numbers), verdict.
 
@@ -459,7 +468,8 @@ def summarise(ident: Any, final_diagnostics: Mapping[str, Any] | None = None) ->
         rms, noise_units}), ``reduction_percent``, ``added`` (list in ladder order: key, kind,
         joint, input, where, words, params {name: {value, std, unit, label}}, effect_rms,
         rms_total_heldout), ``added_words``, ``verdict`` (nothing_left, words, channels_left,
-        ...), ``stop_reason``, ``headline``.
+        ...), ``stop_reason``, ``refused`` ({key: why}: rungs undone for raising the figure
+        of merit), ``headline``.
     """
     from ..selection.residuals import residual_diagnostics
 
@@ -482,7 +492,9 @@ def summarise(ident: Any, final_diagnostics: Mapping[str, Any] | None = None) ->
         "units": {u.channel: u.torque for u in units},
         "noise_floor": None
         if nf is None
-        else {"channels": nf, "rms_total": float(math.sqrt(np.mean([v**2 for v in nf.values()])))},
+        else {"channels": nf, "rms_total": float(math.sqrt(np.mean([v**2 for v in nf.values()]))),
+              # {channel: words}: the floor raised to what the data support
+              "supported": _supported(ident)},
         "baseline": base,
         "final": final,
         "reduction_percent": (
@@ -494,6 +506,7 @@ def summarise(ident: Any, final_diagnostics: Mapping[str, Any] | None = None) ->
         "added_words": _added_phrase(added, units),
         "verdict": verdict,
         "stop_reason": getattr(ident, "stop_reason_", None),
+        "refused": dict(getattr(ident, "refused_", {})),
     }
     s["headline"] = headline(s)
     return s
@@ -633,6 +646,8 @@ def summary_text(report: Mapping[str, Any]) -> str:
         f"{split_words(r)}",
         "  " + error_words(s),
     ]
+    for ch, w in ((s.get("noise_floor") or {}).get("supported") or {}).items():
+        lines.append(f"  noise floor of {ch}: {w}")
     if s["added"]:
         lines.append(
             "  added, with the held-out RMS after each rung"
@@ -642,9 +657,13 @@ def summary_text(report: Mapping[str, Any]) -> str:
         w = max(len(n) for n in nums)
         for a, n in zip(s["added"], nums):
             lines.append(f"    {a['rung']:2d}  {n:>{w}s}  {a['words']}")
+            lines += [f"    {'':2s}  {'':{w}s}  ({x})" for x in a.get("notes", [])
+                      if x.startswith("held at its physical bound")]
     else:
         lines.append("  added: nothing")
     lines.append(f"  verdict: {s['verdict']['words']}")
+    for key, why in (s.get("refused") or {}).items():
+        lines.append(f"  refused {key}: {why}")
     if s.get("stop_reason"):
         lines.append(f"  stopped: {s['stop_reason']}")
     lines += ["  " + w for w in merit_words(report)]
