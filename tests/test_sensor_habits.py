@@ -260,7 +260,7 @@ def test_a_quantized_torque_has_at_least_its_rounding_as_noise():
     second differences are mostly zero, so the MAD alone reads almost no noise; the floor is
     at least the rounding, step / √12, and the run's noise floor rests on it."""
     from pfva_dyn.diagnose import noise_floor, prepare
-    from pfva_dyn.diagnose.states.sensors import raw_noise_std
+    from pfva_dyn.diagnose.states.sensors import raw_noise_std, supported_noise_std
     from pfva_dyn.measure import grid_step
 
     t = np.arange(0.0, 20.0, 0.01)
@@ -270,7 +270,11 @@ def test_a_quantized_torque_has_at_least_its_rounding_as_noise():
     assert grid_step(slow) is None
     mad = 1.4826 * np.median(np.abs(np.diff(q, 2))) / np.sqrt(6.0)
     assert mad < 0.1 * 0.05 / np.sqrt(12.0)
-    assert raw_noise_std(np.column_stack([q, slow]))[0] == pytest.approx(0.05 / np.sqrt(12.0))
+    raw = raw_noise_std(np.column_stack([q, slow]))
+    assert raw[0] == pytest.approx(mad)
+    std, words = supported_noise_std(t, [q, slow], raw)
+    assert std[0] == pytest.approx(0.05 / np.sqrt(12.0)) and "grid of 0.05" in words[0]
+    assert "low-passed" in words[1]   # a noise-free sine: nothing above its one frequency
     robot = pfva_dyn.arm3r.robot(case=3)
     m, _ = generate(robot, [], duration=6.0, dt=2e-3, seed=3,
                     habits=Habits(torque_quantum=0.05))

@@ -118,15 +118,12 @@ def encoder_resolution(x: np.ndarray, t: np.ndarray | None = None) -> dict[str, 
 
 
 def raw_noise_std(y: np.ndarray | Sequence[np.ndarray]) -> np.ndarray:
-    """Robust white-noise std per column from second differences (MAD / √6), at least the
-    rounding of a column whose values sit on a grid (step / √12).
+    """Robust white-noise std per column from second differences (MAD / √6).
 
     Smooth signals contribute ``y'' dt²`` (negligible at sensor rates); isolated jumps (Coulomb
-    friction reversals) do not move the median. A torque computed from a quantized motor
-    current (values on a grid, :func:`pfva_dyn.measure.grid_step`) that moves slowly against
-    its step has second differences that are mostly zero: the MAD then reads no noise, while
-    the rounding error is step / √12 (a floor of 1e-3 of that on a 0.05 N·m grid made every
-    candidate look significant).
+    friction reversals) do not move the median. A torque on a grid (a quantized current) that
+    moves slowly against its step has second differences that are mostly zero, so the MAD
+    reads almost no noise: :func:`supported_noise_std` raises it to the rounding.
 
     Parameters
     ----------
@@ -145,16 +142,11 @@ def raw_noise_std(y: np.ndarray | Sequence[np.ndarray]) -> np.ndarray:
     out = np.zeros(len(cols))
     if not cols or cols[0].shape[0] < 5:
         return out
-    from ...measure import grid_step
-
     for k, c in enumerate(cols):  # column by column: temporaries of one column, same numbers
         d2 = c[2:] - 2 * c[1:-1] + c[:-2]
+        drop(c)  # a mapped column's pages, once read
         med = np.median(d2)
         out[k] = 1.4826 * np.median(np.abs(d2 - med)) / math.sqrt(6.0)
-        step = grid_step(c[:: max(1, c.size // 2_000_000)])
-        drop(c)  # a mapped column's pages, once read
-        if step is not None:
-            out[k] = max(out[k], step / math.sqrt(12.0))
     return out
 
 
