@@ -15,6 +15,9 @@ MARGIN = 1e-6
 #: error by 0.07 % against 3,000 (0.5 s).
 MAX_ITERATIONS = 3000
 
+#: Iterations from a given start (a previous rung's solution).
+WARM_ITERATIONS = 400
+
 
 def _pseudo_inertia(p: np.ndarray) -> np.ndarray:
     """4×4 pseudo-inertia of dynamic parameters p (..., 10) in Pinocchio's order
@@ -116,6 +119,7 @@ def consistent_link_parameters(
     reference: np.ndarray | None = None,
     tie: float = 0.1,
     names: Any = None,
+    start: np.ndarray | None = None,
 ) -> tuple[np.ndarray, dict[str, Any]]:
     """Nearest physically consistent link parameters, nearest in predicted torque.
 
@@ -136,6 +140,10 @@ def consistent_link_parameters(
     reference : (10 n,) parameters to start from and tie to (default ``pi``); links that
         are not physically consistent are projected first (:func:`nearest_consistent`)
     names : n joint names of the links, for messages (optional)
+    start : (10 n,) log-Cholesky coordinates to start from (``info["x"]`` of an earlier call
+        on a nearby fit, e.g. the previous rung's), optional; from there the search runs
+        :data:`WARM_ITERATIONS` (the ladder's rungs continue one search instead of starting
+        each from the reference)
     tie : weight of the tie to ``reference``, relative to the mean diagonal of H. Small
         values fit the torques closest but leave links near degenerate (pseudo-inertia
         eigenvalues at zero), which makes simulation stiff; on the Panda run 0.1 costs
@@ -187,14 +195,16 @@ def consistent_link_parameters(
     L0 = np.linalg.cholesky(Jr)
     x0 = L0[:, _TRIL[0], _TRIL[1]].copy()
     x0[:, _TRIL_DIAG] = np.log(L0[:, _D4, _D4])
+    iters = MAX_ITERATIONS
+    if start is not None and np.shape(start) == (x0.size,) and np.all(np.isfinite(start)):
+        x0, iters = np.asarray(start, float).reshape(x0.shape), WARM_ITERATIONS
     res = minimize(
         _log_cholesky_objective,
         x0.reshape(-1),
         args=args,
         jac=True,
         method="L-BFGS-B",
-        options={"maxiter": MAX_ITERATIONS, "maxfun": 2 * MAX_ITERATIONS, "gtol": 1e-14,
-                 "ftol": 1e-16},
+        options={"maxiter": iters, "maxfun": 2 * iters, "gtol": 1e-14, "ftol": 1e-16},
     )
     out = _lc_params(_lc_unpack(res.x))
     lam = np.linalg.eigvalsh(_pseudo_inertia(out.reshape(n, 10)))
@@ -206,4 +216,5 @@ def consistent_link_parameters(
         "torque_change_rms": float(np.sqrt(max(d @ H @ d, 0.0))),
         "min_eigenvalue": lam.min(axis=1).tolist(),
         "iterations": int(res.nit),
+        "x": np.asarray(res.x, float),
     }

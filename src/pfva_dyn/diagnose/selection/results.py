@@ -114,8 +114,9 @@ class Results:
                 continue
             objs += c.to_effects(fe["theta"])
         base = self.cur_robot_
-        if groups:
-            objs += _consistent_links(base, objs, groups)
+        if groups:  # (each search starts where the last one ended: the rungs' fits are near)
+            objs += _consistent_links(base, objs, groups, self.__dict__.setdefault(
+                "_export_starts", {}))
         ms = apply_effects(base, objs)
         bs = self.base_spec
         ms.efficiencies = tuple(bs.efficiencies) + tuple(ms.efficiencies)
@@ -154,8 +155,8 @@ class Results:
         return save_model(path, self.model_)
 
 
-def _consistent_links(robot: Any, objs: list[Any], groups: list[tuple[Any, np.ndarray]]
-                      ) -> list[Any]:
+def _consistent_links(robot: Any, objs: list[Any], groups: list[tuple[Any, np.ndarray]],
+                      starts: dict[Any, Any] | None = None) -> list[Any]:
     """The inertial groups' changes as one physically consistent set of
     :class:`~pfva_dyn.model.effects.InertialDelta` (one per link that changes).
 
@@ -165,7 +166,13 @@ def _consistent_links(robot: Any, objs: list[Any], groups: list[tuple[Any, np.nd
     (:func:`~pfva_dyn.diagnose.consistent_link_parameters`, nearest in predicted torque,
     tied to the reference). Projecting group by group and summing the projections would
     count the reference's own projection once per group and move each group along
-    directions that only the others' changes made invisible."""
+    directions that only the others' changes made invisible.
+
+    ``starts`` (the Identifier's, kept across calls): per set of links, the last fit, its
+    result and its search's end. The same fit gives the same result without a search; a new
+    one (the next rung's) continues the last search from its end
+    (:data:`~.library.export.WARM_ITERATIONS`), so judging every rung on the figure of merit
+    does not cost a full search each."""
     from ...model import apply_link_effects
     from ...model.effects import InertialDelta
     from ..library.export import consistent_link_parameters
@@ -184,8 +191,18 @@ def _consistent_links(robot: Any, objs: list[Any], groups: list[tuple[Any, np.nd
         full = np.zeros(c.extra["n_full"])
         full[c.extra["full_index"]] = th
         delta += full
-    pi, info = consistent_link_parameters(base + delta, c0.extra["H"], reference=ref,
-                                          names=names)
+    key = (tuple(names), ref.tobytes())
+    starts = {} if starts is None else starts
+    fit = base + delta
+    last = starts.get(key)
+    if last is not None and last[0] == fit.tobytes():   # the same fit: the same model
+        pi, info = last[1], dict(last[2])
+    else:
+        pi, info = consistent_link_parameters(fit, c0.extra["H"], reference=ref,
+                                              names=names,
+                                              start=None if last is None else last[3])
+        x = info.pop("x", None)
+        starts[key] = (fit.tobytes(), pi, dict(info), x)
     notes = []
     if info["moved"]:
         notes.append(f"link parameters made physically consistent (torque change RMS "
