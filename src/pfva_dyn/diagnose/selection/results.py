@@ -9,6 +9,7 @@ on the runs' fitting grids (brought here from the runs' states once per fit and 
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -196,13 +197,18 @@ def _consistent_links(robot: Any, objs: list[Any], groups: list[tuple[Any, np.nd
     fit = base + delta
     last = starts.get(key)
     if last is not None and last[0] == fit.tobytes():   # the same fit: the same model
-        pi, info = last[1], dict(last[2])
+        pi, info, said = last[1], dict(last[2]), last[4]
     else:
-        pi, info = consistent_link_parameters(fit, c0.extra["H"], reference=ref,
-                                              names=names,
-                                              start=None if last is None else last[3])
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            pi, info = consistent_link_parameters(fit, c0.extra["H"], reference=ref,
+                                                  names=names,
+                                                  start=None if last is None else last[3])
+        said = [str(w.message) for w in caught]
         x = info.pop("x", None)
-        starts[key] = (fit.tobytes(), pi, dict(info), x)
+        starts[key] = (fit.tobytes(), pi, dict(info), x, said)
+    for msg in said:   # (again for the same model: the ladder's trial exports are silenced)
+        warnings.warn(msg, UserWarning, stacklevel=3)
     notes = []
     if info["moved"]:
         notes.append(f"link parameters made physically consistent (torque change RMS "
