@@ -69,9 +69,10 @@ def test_several_link_groups_are_saved_as_one_consistent_model(fitted, tmp_path)
 
 def test_a_validation_run_that_moves_faster_raises_the_default_cutoff(tmp_path, capsys):
     """The fitted run is slow (its default cutoff 0.8 Hz), the validation run fast (6 Hz):
-    the cutoff covers the motion of the run the model is judged on. At the fitted run's
-    0.8 Hz the ladder explained almost nothing of the validation run (figure of merit
-    1.79 N·m, 16 times least squares); at the validation run's default it is far closer."""
+    the cutoff covers the motion of the run the model is judged on. (On a like run with two
+    more hidden effects, fitted at the fitted run's 0.8 Hz, the saved model predicted the
+    validation run at 3.8 times least squares, 16 times before the bounds and the quantized
+    floor; at the validation run's 6 Hz at 0.53 times.) Here: below 0.9 times."""
     import json
 
     from pfva_dyn.cli import main
@@ -98,3 +99,5 @@ def test_a_validation_run_that_moves_faster_raises_the_default_cutoff(tmp_path, 
     assert "which moves faster than the fitted run" in out
     merit = rep["merit"]
     assert merit["fitted"]["rms_total"] < 0.3 * merit["given"]["rms_total"], merit
+    # issue 29's bar for real logs: at most 0.9 of least squares on the same training data
+    assert merit["ratio_to_least_squares"] < 0.9, merit["ratio_to_least_squares"]
