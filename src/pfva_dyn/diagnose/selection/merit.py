@@ -283,7 +283,9 @@ def _folds(train: np.ndarray, pieces: list[slice]) -> list[list[np.ndarray]]:
 def _lowpass_grid(x: np.ndarray, pieces: list[slice], fc: float, t: np.ndarray) -> np.ndarray:
     """Zero-phase 4th-order Butterworth at ``fc`` [Hz] along the fitting grid (times ``t``
     [s]), piece by piece, each with its own step (nothing filtered across a join)."""
-    from scipy.signal import butter, sosfiltfilt
+    from scipy.signal import sosfiltfilt
+
+    from ..states.estimation import butter_sos
 
     out = np.array(x, float, copy=True)
     for s in pieces:
@@ -293,7 +295,7 @@ def _lowpass_grid(x: np.ndarray, pieces: list[slice], fc: float, t: np.ndarray) 
         step = float(np.median(np.diff(t[s])))
         if fc >= 0.45 / step:
             continue  # at or above the piece's Nyquist rate: nothing to take away
-        sos = butter(4, fc, fs=1.0 / step, output="sos")
+        sos = butter_sos(fc, step)   # the diagnosis's own filter design
         pad = min(3 * int(round(1.0 / (fc * step))), n - 1)
         out[s] = sosfiltfilt(sos, x[s], axis=0, padtype="odd", padlen=max(pad, 0))
     return out
