@@ -80,7 +80,9 @@ def _case(name: str) -> tuple[Any, Any, int]:
             pytest.skip(f"Panda gaz2019 data not found at {PANDA} (set PFVA_SHARED)")
         robot = resolve_robot("panda", None)
         meas = read_measurement(PANDA, panda_gaz2019_map(robot.joint_names[:7]))
-        return robot, prepare(meas, robot, held_out=0.3), 20
+        # the recorded numbers are of the angles' derivatives (this test guards the scoring
+        # paths, not the states: tests/test_logged_velocities.py has the logged velocities)
+        return robot, prepare(meas, robot, held_out=0.3, velocities="angles"), 20
     raise KeyError(name)
 
 

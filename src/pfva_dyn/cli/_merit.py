@@ -46,14 +46,16 @@ def merit_runs(meas: Any, others: list[Any], vals: list[Any]) -> tuple[Any, Any,
 
 
 def prepare_merit(robot: Any, fitted: Any, valid: Any, *, held_out: float | None,
-                  kinematic: Any, degrees_ok: bool, max_gap: float | None) -> Any:
+                  kinematic: Any, degrees_ok: bool, max_gap: float | None,
+                  velocities: str = "auto") -> Any:
     """The run(s) prepared in the merit band (:func:`~.selection.merit.merit_run`); its
     warnings are the run's, said once already by the diagnosis's own preparation."""
     import warnings
 
     from ..diagnose.selection.merit import merit_run
 
-    kw: dict[str, Any] = {"kinematic": kinematic, "degrees_ok": degrees_ok, "max_gap": max_gap}
+    kw: dict[str, Any] = {"kinematic": kinematic, "degrees_ok": degrees_ok, "max_gap": max_gap,
+                          "velocities": velocities}
     if valid is not None:
         kw["validation"] = valid
     else:

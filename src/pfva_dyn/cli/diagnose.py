@@ -109,6 +109,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cutoff", type=float, default=None,
                         help="low-pass cutoff for derivatives and torques [Hz] (default: from "
                         "the excitation bandwidth of the measured angles)")
+    parser.add_argument("--velocities", choices=("auto", "angles", "logged"), default="auto",
+                        help="where the velocities and accelerations of joints whose run logs "
+                        "a velocity (J.dq) come from: auto (default: the logged velocity, its "
+                        "lag removed, where it agrees with the angles' derivative and gives "
+                        "accelerations no noisier), logged (wherever it agrees) or angles")
     parser.add_argument("--no-merit", action="store_true",
                         help="skip the figure of merit (the held-out error in a fixed 10 Hz "
                         "band beside ordinary least squares) and the cutoff chosen for it by "
@@ -573,7 +578,7 @@ def _run(args: argparse.Namespace) -> int:
         if fitted is not None:
             mr = _merit.prepare_merit(robot, fitted, valid, held_out=parsed["held_out"],
                                       kinematic=kin, degrees_ok=args.degrees_ok,
-                                      max_gap=args.max_gap)
+                                      max_gap=args.max_gap, velocities=args.velocities)
             del fitted, valid
             if args.cutoff is None:
                 prog("choosing the cutoff by cross-validation")
@@ -598,7 +603,7 @@ def _run(args: argparse.Namespace) -> int:
                                kinematic=kin, options=options, progress=prog,
                                cutoff_hz=cutoff, degrees_ok=args.degrees_ok,
                                max_gap=args.max_gap,   # default: 10 of each run's own steps
-                               merit=mr,
+                               velocities=args.velocities, merit=mr,
                                spill=parsed["spill"], scratch=parsed["scratch"])
         finally:
             if client is not None:
@@ -616,7 +621,8 @@ def _run(args: argparse.Namespace) -> int:
 
         prun = prepare(handover(meas), robot, cutoff_hz=cutoff,  # its columns dropped
                        held_out=parsed["held_out"], kinematic=kin, degrees_ok=args.degrees_ok,
-                       max_gap=gap, spill=parsed["spill"], scratch=parsed["scratch"])
+                       max_gap=gap, spill=parsed["spill"], scratch=parsed["scratch"],
+                       velocities=args.velocities)
         del meas, others, vals   # the prepared run holds what is needed: free the raw run
         if where := spill_words(prun.meta):
             prog("prepared; " + where)

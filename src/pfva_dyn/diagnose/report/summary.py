@@ -428,7 +428,41 @@ def _run_words(ident: Any) -> dict[str, Any]:
             "train_samples": sp.get("train_samples"),
             "runs": [r.get("role") for r in sp.get("runs") or []],
         },
+        # where the velocities came from when the run logs them (``None`` otherwise)
+        "velocities": velocity_words((meta.get("state_estimation") or {}).get("velocities")),
     }
+
+
+def velocity_words(record: dict[str, Any] | None) -> str | None:
+    """Where the velocities came from, in words (``None`` when no input logs a velocity).
+
+    ``record`` is ``meta["state_estimation"]["velocities"]`` of a prepared run
+    (:func:`~.states.velocities.logged_velocities`), e.g.
+    ``"velocities and accelerations from the logged velocities of panda_joint1–7 (their lag
+    of 5.3 ms behind the angles removed)"``.
+    """
+    ins = (record or {}).get("inputs") or {}
+    if not ins:
+        return None
+
+    def name(c: str) -> str:
+        return c[:-2] if c.endswith(".q") else c
+
+    used = [c for c, r in ins.items() if r.get("used")]
+    kept = [c for c, r in ins.items() if not r.get("used")]
+    parts = []
+    if used:
+        lag = float(np.median([ins[c]["lag_s"] for c in used]))
+        parts.append(f"velocities and accelerations from the logged velocities of "
+                     f"{compact([name(c) for c in used])} (their lag of {lag * 1e3:.2g} ms "
+                     "behind the angles removed)")
+    heads: dict[str, list[str]] = {}  # the reasons, without their numbers
+    for c in kept:
+        heads.setdefault(str(ins[c].get("why", "")).split(" (")[0].split(":")[0], []).append(c)
+    for why, cs in heads.items():
+        parts.append(f"from the angles for {compact([name(c) for c in cs])} (the logged "
+                     f"velocity {why})")
+    return "; ".join(parts)
 
 
 # --------------------------------------------------------------------------------------------
@@ -646,6 +680,8 @@ def summary_text(report: Mapping[str, Any]) -> str:
         f"{split_words(r)}",
         "  " + error_words(s),
     ]
+    if r.get("velocities"):
+        lines.append(f"  states: {r['velocities']}")
     for ch, w in ((s.get("noise_floor") or {}).get("supported") or {}).items():
         lines.append(f"  noise floor of {ch}: {w}")
     if s["added"]:

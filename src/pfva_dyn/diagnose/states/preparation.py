@@ -87,6 +87,7 @@ def _prepare_one(
     spill: Any = None,
     scratch: Any = None,
     own: bool = False,
+    velocities: str = "auto",
 ) -> dict[str, Any]:
     """One run on its own uniform grid, its states estimated and filtered on its own; its
     full-rate arrays in a scratch folder's files as they are made when ``spill`` asks for it
@@ -214,6 +215,9 @@ def _prepare_one(
             ddphi[k] = m.channel(c[:-2] + ".ddq") * cm.angle_scale[k]
         dphi, ddphi = dphi.array(), ddphi.array()
         est.record["smoother"] = {"method": "none (velocities and accelerations given in the run)"}
+    elif not given:
+        dphi, ddphi = _logged_velocities(m, raw, cm, need_q, est, method, smoother_options,
+                                         velocities, sc)
     est.phi = est.dphi = est.ddphi = None  # the record is kept, not the states
     sos = None
     padlen = 0
@@ -297,6 +301,61 @@ def _prepare_one(
     }
 
 
+def _logged_velocities(
+    m: _meas.Measurement,
+    raw: _meas.Measurement,
+    cm: ChannelMap,
+    need_q: list[str],
+    est: Any,
+    method: str,
+    options: dict[str, Any] | None,
+    mode: str,
+    sc: Any,
+) -> tuple[Any, Any]:
+    """The states with the velocities and accelerations of the inputs whose logged velocity
+    (``J.dq``) is used (:func:`~.velocities.logged_velocities`), recorded in
+    ``est.record["velocities"]``; their share of the noise floor's state part is the logged
+    velocity's white noise through the smoother's velocity gain (``est.angle_cov`` holds the
+    angle variance with that effect on the accelerations)."""
+    from .sensors import raw_noise_std
+    from .velocities import logged_velocities
+
+    dphi, ddphi = est.dphi, est.ddphi
+    have = {k: c[:-2] + ".dq" for k, c in enumerate(need_q) if m.has(c[:-2] + ".dq")}
+    if not have or mode == "angles":
+        est.record["velocities"] = {"mode": mode, "inputs": {}}
+        return dphi, ddphi
+    scale = cm.angle_scale
+    used, rec = logged_velocities(
+        {k: m.channel(c) * scale[k] for k, c in have.items()},
+        dphi,
+        ddphi,
+        names=need_q,
+        dt=m.dt,
+        cutoff_hz=est.cutoff_hz,
+        method=method,
+        options=options,
+        settle_s=est.settling_s,
+        mode=mode,
+    )
+    est.record["velocities"] = rec
+    if not used:
+        return dphi, ddphi
+    T, n_in = np.shape(dphi)
+    d2, dd2 = Columns(T, n_in, sc, "dphi_logged"), Columns(T, n_in, sc, "ddphi_logged")
+    for k in range(n_in):
+        d2[k], dd2[k] = used[k] if k in used else (dphi[:, k], ddphi[:, k])
+    g = np.asarray(est.gains, float)
+    sig_v = raw_noise_std([raw.channel(have[k]) for k in used]) * np.abs(scale[list(used)])
+    cov = np.array(est.angle_cov, float)
+    for k, sv in zip(used, sig_v):  # the angle variance giving its acceleration noise
+        cov[k, :] = cov[:, k] = 0.0
+        cov[k, k] = (g[1] / g[2]) ** 2 * sv**2 if g[2] > 0 else 0.0
+        rec["inputs"][need_q[k]]["white_std"] = float(sv)
+    est.angle_cov = cov
+    return d2.array(), dd2.array()
+
+
 def _output_encoders(m: _meas.Measurement, robot: PFVARobot) -> np.ndarray:
     """(T, n) output-encoder angles of PFVA joints, NaN where absent; a run without any is a
     read-only all-NaN view (no memory: nothing but the encoder checks reads it)."""
@@ -338,6 +397,7 @@ def prepare(
     smoother_options: dict[str, Any] | None = None,
     spill: Any = None,
     scratch: str | Path | None = None,
+    velocities: str = "auto",
     _map: Any = None,
 ) -> PreparedRun:
     """Bring a measurement into input form on a uniform grid.
@@ -400,6 +460,14 @@ def prepare(
     scratch : path, optional
         The folder of those files (default ``PFVA_SCRATCH``, else the system's temporary
         folder); on a disk, not a RAM file system.
+    velocities : {"auto", "angles", "logged"}
+        Where the velocities and accelerations of inputs whose run logs a velocity
+        (``J.dq``, ``J.va.dq``, without ``ddq``) come from: ``"auto"`` (default) from the
+        logged velocity smoothed like the angles, its lag behind them removed, where it
+        agrees with the angles' derivative and gives quieter accelerations; ``"logged"``
+        wherever it agrees; ``"angles"`` always from the angles
+        (:func:`~.velocities.logged_velocities`; recorded in
+        ``meta["state_estimation"]["velocities"]``).
     _map : callable (fn, items) -> list, optional
         How the runs are prepared (default one after the other); :func:`~.runs.prepare_runs`
         passes a Dask map. A run may then be a zero-argument callable that reads it.
@@ -457,6 +525,7 @@ def prepare(
         "smoother_options": smoother_options,
         "spill": spill,
         "scratch": scratch,
+        "velocities": velocities,
     }
     mapper = _serial_map if _map is None else _map
     many = len(runs) + len(vals) > 1
