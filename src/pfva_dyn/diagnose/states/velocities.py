@@ -66,23 +66,22 @@ def _interior(T: int, settle: int) -> slice:
 
 def _lag(v_log: np.ndarray, v_ang: np.ndarray, max_shift: int, s: slice) -> float:
     """The lag [samples] of ``v_log`` behind ``v_ang``: the integer shift of least squared
-    misfit over the interior ``s``, refined by a parabola through its neighbours."""
-    n = v_log.size
-    best, errs = 0, {}
-    for k in range(-max_shift, max_shift + 1):
-        a, b = max(s.start, k, 0), min(s.stop, n + k, n)
-        if b - a < 3:
-            continue
-        d = v_log[a - k : b - k] - v_ang[a:b]  # v_log shifted forward by k
-        errs[k] = float(np.mean(d * d))
-        if errs[k] < errs.get(best, np.inf):
-            best = k
-    lag = float(-best)
-    e0, em, ep = errs.get(best), errs.get(best - 1), errs.get(best + 1)
-    if em is not None and ep is not None and e0 is not None:
-        den = em - 2.0 * e0 + ep
+    misfit over the interior ``s`` (its sums by one correlation and running sums), refined by
+    a parabola through its neighbours."""
+    K = max(0, min(max_shift, s.start, v_log.size - s.stop))
+    a = v_ang[s]
+    b = v_log[s.start - K : s.stop + K]
+    L = a.size
+    cross = np.correlate(b, a, mode="valid")                 # Σ_j b[j + m] a[j], m = 0..2K
+    c2 = np.concatenate([[0.0], np.cumsum(b * b)])
+    energy = c2[L : L + 2 * K + 1] - c2[: 2 * K + 1]          # Σ_j b[j + m]²
+    err = energy - 2.0 * cross                                # + Σ a², the same for every m
+    m = int(np.argmin(err))
+    lag = float(m - K)                                        # v_log[i − lag] ≈ v_ang[i]
+    if 0 < m < 2 * K:
+        den = err[m - 1] - 2.0 * err[m] + err[m + 1]
         if den > 0:
-            lag -= 0.5 * (em - ep) / den
+            lag += float(0.5 * (err[m - 1] - err[m + 1]) / den)
     return lag
 
 
