@@ -224,3 +224,42 @@ def test_cli_says_where_the_velocities_came_from(tmp_path, capsys):
     assert f"states: {words}" in out
     assert got["angles"][1]["summary"]["run"]["velocities"] is None
     assert "states: " not in got["angles"][0]
+
+
+def test_generated_logger_habits_rates_over_seeds_and_lengths():
+    """The generator's logger habits (stamps of the logger's clock, stale repeats, a robot
+    velocity trailing by 4 ms): through ``prepare``, the true model's held-out error in the
+    merit band (state errors and sensor noise only: the model is exact) is lower with the
+    logged velocities in nearly every run, and the lag is found."""
+    from pfva_dyn import resolve_robot
+    from pfva_dyn.diagnose import Habits, generate, prepare
+    from pfva_dyn.diagnose.selection.merit import figure_of_merit
+
+    robot = resolve_robot("ur5", None)
+    hb = Habits(stamp_jitter=0.6, stale=0.05, velocity_lag=0.004, velocity_noise=1e-3)
+    better = found = total = 0
+    for seed, seconds in [(0, 6.0), (1, 10.0), (2, 6.0), (3, 10.0), (4, 14.0), (5, 6.0)]:
+        m, truth = generate(robot, [], duration=seconds, dt=1e-3, seed=seed,
+                            record_velocity=True, habits=hb)
+        err = {}
+        for mode in ("angles", "auto"):
+            run = prepare(m, robot, held_out=0.3, cutoff_hz=10.0, velocities=mode)
+            err[mode] = figure_of_merit(truth.model, run)["rms_total"]
+            if mode == "auto":
+                rec = run.meta["state_estimation"]["velocities"]["inputs"]
+        total += 1
+        better += err["auto"] < 0.8 * err["angles"]
+        found += all(r["used"] and abs(r["lag_s"] - 0.004) < 5e-4 for r in rec.values())
+    assert better >= total - 1
+    assert found >= total - 1
+
+
+def test_logger_habits_are_validated():
+    from pfva_dyn.diagnose import Habits
+
+    with pytest.raises(ValueError, match="stale = 1.0; expected a fraction in"):
+        Habits(stale=1.0)
+    with pytest.raises(ValueError, match="stamp_jitter"):
+        Habits(stamp_jitter=-0.1)
+    with pytest.raises(ValueError, match="velocity_lag"):
+        Habits(velocity_lag=-1e-3)

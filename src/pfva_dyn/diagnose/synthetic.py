@@ -148,6 +148,19 @@ class Habits:
         so an input's encoder column reads the true angle + (b/2)·sign(torque) and jumps by b
         when the torque changes sign. Output encoders (``J.q``) and ``record_velocity``
         columns stay load side.
+    stamp_jitter : float in [0, 1)
+        The logger stamps each row at its own time, not when the robot took the sample: a
+        row's time stamp is the true sample time moved by up to ±stamp_jitter/2 of the
+        shortest step (uniform), its values those of the true time (so the angles read at
+        the stamps carry a timing error).
+    stale : float in [0, 1)
+        Fraction of the rows (never the first) that repeat the previous row's values under
+        their own time stamp, as a logger polling faster than the robot publishes writes.
+    velocity_lag : float >= 0
+        The ``record_velocity`` columns trail the true velocity by this [s] (the robot's own
+        causal estimate), sampled there.
+    velocity_noise : float >= 0
+        White noise std of the ``record_velocity`` columns [column units per s].
     """
 
     prefilter: float | None = None
@@ -160,6 +173,10 @@ class Habits:
     delay: PerChannel = 0.0
     drift: tuple[Drift, ...] = ()
     backlash: PerChannel = 0.0
+    stamp_jitter: float = 0.0
+    stale: float = 0.0
+    velocity_lag: float = 0.0
+    velocity_noise: float = 0.0
 
     def __post_init__(self) -> None:
         if self.prefilter is not None:
@@ -199,6 +216,13 @@ class Habits:
             raise TypeError(f"Habits: drift holds {bad[0]!r}; expected Drift objects")
         object.__setattr__(self, "drift", drift)
         _per_channel("backlash", self.backlash, nonneg=True)
+        for name in ("stamp_jitter", "stale"):
+            if not real("Habits", name, getattr(self, name), nonneg=True) < 1.0:
+                raise ValueError(
+                    f"Habits: {name} = {getattr(self, name)!r}; expected a fraction in [0, 1)"
+                )
+        real("Habits", "velocity_lag", self.velocity_lag, nonneg=True)
+        real("Habits", "velocity_noise", self.velocity_noise, nonneg=True)
 
 
 def _per_channel(name: str, v: Any, **bounds: Any) -> None:
@@ -363,6 +387,11 @@ def generate(
         return np.round(x / res) * res
 
     res_out = 2 * math.pi / (output_encoder_counts or encoder_counts)
+    hh = hb.habits
+    dphi_log = traj(t - hh.velocity_lag)[1] if hh.velocity_lag else dphi
+    if hh.velocity_noise:
+        dphi_log = dphi_log + rng.normal(size=dphi_log.shape) * hh.velocity_noise * np.abs(
+            cm.angle_scale)
 
     cols: dict[str, np.ndarray] = {}
     tr_true = truth_model.robot.transmission
@@ -376,13 +405,15 @@ def generate(
             else quant(q_enc[:, k])
         )
         if record_velocity:
-            cols[f"{pre}.dq"] = dphi[:, k] / cm.angle_scale[k]
+            cols[f"{pre}.dq"] = dphi_log[:, k] / cm.angle_scale[k]
         cols[f"{pre}.tau"] = tau[:, k]
     if output_encoder:
         th = tr_true.joint_positions(phi)
         for i, j in enumerate(tr_true.joint_names):
             if isinstance(tr_true.specs[j], PFVA):
                 cols[f"{j}.q"] = quant(th[:, i], res_out)
+    if hh.stale or hh.stamp_jitter:
+        t, cols = _logger(t, cols, hh, np.random.default_rng((seed, 31)))
     if hb.habits.rate is not None:
         dt = jitter = None  # not what sampled this run
     n = hb.habits.repeated_first
@@ -410,6 +441,27 @@ def generate(
         "jitter": jitter,
     }
     return m, Truth(truth_model, hidden, traj, noise, habits, hb.record() if habits else {})
+
+
+def _logger(
+    t: np.ndarray, cols: dict[str, np.ndarray], habits: Habits, rng: np.random.Generator
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """The rows as a logger writes them: stale repeats of the previous row's values, and
+    time stamps of the logger's own clock (:class:`Habits` ``stale``, ``stamp_jitter``)."""
+    T = t.size
+    if habits.stale:
+        rep = rng.random(T) < habits.stale
+        rep[0] = False
+        idx = np.arange(T)
+        idx[rep] = 0
+        idx = np.maximum.accumulate(idx)  # a repeat holds the last fresh row's values
+        cols = {k: v[idx] for k, v in cols.items()}
+    if habits.stamp_jitter and T > 1:
+        step = float(np.min(np.diff(t)))
+        t = t + rng.uniform(-0.5, 0.5, T) * habits.stamp_jitter * step
+        t[0] = max(t[0], 0.0)
+        t = np.maximum.accumulate(t)
+    return t, cols
 
 
 def _irregular_times(

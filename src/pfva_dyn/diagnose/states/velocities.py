@@ -54,8 +54,9 @@ MISFIT_TOLERANCE = 0.1
 #: joints compare at 0.9 and 1.1).
 NOISIER = 1.25
 
-#: A logged velocity sharing less than this fraction of its top-band power with the angles
-#: looks low-passed before it was stored (its motion there attenuated), and is not used.
+#: A logged velocity whose top-band power is below this fraction of what it shares with the
+#: angles there (the shared power's lower bound, three standard errors down) looks
+#: low-passed before it was stored (its motion there attenuated), and is not used.
 LOW_PASSED = 0.8
 
 
@@ -105,17 +106,23 @@ def _top_band(a: np.ndarray, dt: float, cutoff_hz: float) -> np.ndarray:
 
 
 def _noises(a_ang: np.ndarray, a_log: np.ndarray, dt: float, cutoff_hz: float, s: slice
-            ) -> tuple[float, float, float]:
+            ) -> tuple[float, float, float, float]:
     """Top-band powers of the two accelerations' errors and the logged one's gain there.
 
     Both carry the same motion ``x`` and independent errors: ``P_ang = S + n_ang``,
     ``P_log = g² S + n_log`` and their product ``C = g S``, so ``n_ang = P_ang − C`` and, with
     ``g = 1``, ``n_log = P_log − C``; a logged velocity low-passed before it was stored has
-    ``g < 1`` and ``P_log / C`` below 1. Returns ``(n_ang, n_log, P_log / C)``."""
+    ``g < 1`` and ``P_log / C`` below 1. ``C`` is an average over about ``fc`` independent
+    samples per second of the band: its standard error is ``√(P_ang P_log / n)``. Returns
+    ``(n_ang, n_log, P_log / C, P_log / (C − 3 standard errors))``, the last ``inf`` when the
+    shared power is not above three of its standard errors (no motion to judge a gain by)."""
     ha, hl = _top_band(a_ang, dt, cutoff_hz)[s], _top_band(a_log, dt, cutoff_hz)[s]
     p_a, p_l, c = float(np.mean(ha * ha)), float(np.mean(hl * hl)), float(np.mean(ha * hl))
+    n_ind = max(ha.size * dt * cutoff_hz, 1.0)
+    low = c - 3.0 * np.sqrt(p_a * p_l / n_ind)
     c = max(c, 0.0)
-    return p_a - c, p_l - c, (p_l / c if c > 0 else float("inf"))
+    return (p_a - c, p_l - c, (p_l / c if c > 0 else float("inf")),
+            (p_l / low if low > 0 else float("inf")))
 
 
 def logged_velocities(
@@ -191,7 +198,8 @@ def logged_velocities(
         den = float(np.mean(va[s] ** 2))
         gain = float(np.mean(vs[s] * va[s]) / den) if den > 0 else float("nan")
         misfit = float(np.sqrt(np.mean((vs[s] - va[s]) ** 2) / den)) if den > 0 else float("nan")
-        n_ang, n_log, top_gain = _noises(np.asarray(ddphi[:, k], float), a, dt, cutoff_hz, s)
+        n_ang, n_log, top_gain, top_bound = _noises(np.asarray(ddphi[:, k], float), a, dt,
+                                                    cutoff_hz, s)
         ratio = n_log / n_ang if n_ang > 0 else float("inf")
         r = {
             "lag_s": lag * dt,
@@ -206,9 +214,10 @@ def logged_velocities(
         elif not misfit <= MISFIT_TOLERANCE:
             why = (f"disagrees with the angles' derivative: misfit {misfit:.3g} of its RMS "
                    f"(at most {MISFIT_TOLERANCE:g})")
-        elif top_gain < LOW_PASSED:
-            why = (f"looks low-passed before it was stored: {top_gain:.3g} of the power the "
-                   "angles share with it in the top half of the filter band")
+        elif top_bound < LOW_PASSED:  # (significantly: its shared power's lower bound)
+            why = (f"looks low-passed before it was stored: its power is {top_gain:.3g} of "
+                   "the power the angles share with it in the top half of the filter band "
+                   f"(at most {top_bound:.3g}, three standard errors of the shared power)")
         elif mode == "auto" and not ratio < NOISIER:
             why = (f"gives accelerations noisier than the angles' (their error {ratio:.2f} "
                    f"of the angles' in the top half of the filter band; below {NOISIER:g} "
