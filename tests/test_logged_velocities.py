@@ -263,3 +263,13 @@ def test_logger_habits_are_validated():
         Habits(stamp_jitter=-0.1)
     with pytest.raises(ValueError, match="velocity_lag"):
         Habits(velocity_lag=-1e-3)
+
+
+def test_prepare_refuses_an_unknown_velocity_source():
+    from pfva_dyn.diagnose import generate, prepare
+    from pfva_dyn.model import arm3r
+
+    robot = arm3r.robot(case=3)
+    m, _ = generate(robot, [], duration=2.0, dt=2e-3, seed=0)
+    with pytest.raises(ValueError, match=r"velocities = 'robot'; expected one of \['auto'"):
+        prepare(m, robot, velocities="robot")

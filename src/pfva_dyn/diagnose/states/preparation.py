@@ -464,7 +464,7 @@ def prepare(
         Where the velocities and accelerations of inputs whose run logs a velocity
         (``J.dq``, ``J.va.dq``, without ``ddq``) come from: ``"auto"`` (default) from the
         logged velocity smoothed like the angles, its lag behind them removed, where it
-        agrees with the angles' derivative and gives quieter accelerations; ``"logged"``
+        agrees with the angles' derivative and gives accelerations no noisier; ``"logged"``
         wherever it agrees; ``"angles"`` always from the angles
         (:func:`~.velocities.logged_velocities`; recorded in
         ``meta["state_estimation"]["velocities"]``).
@@ -485,6 +485,12 @@ def prepare(
     def one(x: Any) -> bool:  # one run: a Measurement, or a callable giving one
         return isinstance(x, _meas.Measurement) or callable(x)
 
+    from .velocities import VELOCITY_SOURCES
+
+    if velocities not in VELOCITY_SOURCES:
+        raise ValueError(
+            f"prepare: velocities = {velocities!r}; expected one of {list(VELOCITY_SOURCES)}"
+        )
     runs = [measurement] if one(measurement) else list(measurement)
     vals = [] if validation is None else [validation] if one(validation) else list(validation)
     if not runs:

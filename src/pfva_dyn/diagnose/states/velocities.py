@@ -1,4 +1,4 @@
-"""Logged velocities: accelerations from a run's ``J.dq`` columns where they are quieter.
+"""Logged velocities: accelerations from a run's ``J.dq`` columns where they are no noisier.
 
 A robot's own velocity (``J.dq``, ``J.va.dq``: what its controller estimated at its own clock)
 is often a better start for the acceleration than the logged angles twice differentiated:
