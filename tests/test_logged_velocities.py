@@ -198,7 +198,8 @@ def test_real_panda_logged_velocities_predict_the_torques_better(panda):
 
 def test_cli_says_where_the_velocities_came_from(tmp_path, capsys):
     """A generated 3R run with the robot's velocities logged (exact, as a controller's):
-    ``pfva diagnose`` uses them by default and says so in the summary and the JSON;
+    ``pfva diagnose`` uses them by default and says so in the summary, the JSON and the
+    report's headline;
     ``--velocities angles`` does not."""
     import json
 
@@ -214,14 +215,18 @@ def test_cli_says_where_the_velocities_came_from(tmp_path, capsys):
     got = {}
     for mode in ("auto", "angles"):
         js = tmp_path / f"{mode}.json"
+        rep_dir = tmp_path / f"report-{mode}"
         assert main(["diagnose", "--robot", "arm3r", "--data", f, "--ladder", "0",
                      "--cutoff", "10", "--no-merit", "--velocities", mode,
-                     "--json", str(js)]) == 0
+                     "--json", str(js), "--report", str(rep_dir)]) == 0
         got[mode] = (capsys.readouterr().out, json.loads(js.read_text()))
     out, rep = got["auto"]
     words = rep["summary"]["run"]["velocities"]
     assert words.startswith("velocities and accelerations from the logged velocities of ")
     assert f"states: {words}" in out
+    html = (tmp_path / "report-auto" / "report.html").read_text()
+    assert f'id="headline-states">States: {words}.' in html
+    assert 'id="headline-states"' not in (tmp_path / "report-angles" / "report.html").read_text()
     assert got["angles"][1]["summary"]["run"]["velocities"] is None
     assert "states: " not in got["angles"][0]
 
