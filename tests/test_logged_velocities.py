@@ -278,3 +278,23 @@ def test_prepare_refuses_an_unknown_velocity_source():
     m, _ = generate(robot, [], duration=2.0, dt=2e-3, seed=0)
     with pytest.raises(ValueError, match=r"velocities = 'robot'; expected one of \['auto'"):
         prepare(m, robot, velocities="robot")
+
+
+def test_velocity_words():
+    from pfva_dyn.diagnose.report.summary import velocity_words
+
+    def rec(**lags):
+        return {"inputs": {f"j{k}.q": {"used": v is not None, "lag_s": v or 0.0,
+                                       "why": "" if v is not None else
+                                       "disagrees with the angles' derivative: gain 57.3 (x)"}
+                           for k, v in lags.items()}}
+
+    assert velocity_words(None) is None and velocity_words({"inputs": {}}) is None
+    assert velocity_words(rec(**{"1": 0.0054, "2": 0.0054, "3": 0.0053})) == (
+        "velocities and accelerations from the logged velocities of j1–3 (their lag of "
+        "5.4 ms behind the angles removed)")
+    assert "(in step with the angles)" in velocity_words(rec(**{"1": 1e-6}))
+    assert "(their lead of 2 ms on the angles removed)" in velocity_words(rec(**{"1": -0.002}))
+    w = velocity_words(rec(**{"1": 0.004, "2": None}))
+    assert w.endswith("; from the angles for j2 (the logged velocity disagrees with the "
+                      "angles' derivative)")

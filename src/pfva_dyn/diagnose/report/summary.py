@@ -453,9 +453,11 @@ def velocity_words(record: dict[str, Any] | None) -> str | None:
     parts = []
     if used:
         lag = float(np.median([ins[c]["lag_s"] for c in used]))
+        when = ("in step with the angles" if abs(lag) < 1e-4 else
+                f"their lag of {lag * 1e3:.2g} ms behind the angles removed" if lag > 0 else
+                f"their lead of {-lag * 1e3:.2g} ms on the angles removed")
         parts.append(f"velocities and accelerations from the logged velocities of "
-                     f"{compact([name(c) for c in used])} (their lag of {lag * 1e3:.2g} ms "
-                     "behind the angles removed)")
+                     f"{compact([name(c) for c in used])} ({when})")
     heads: dict[str, list[str]] = {}  # the reasons, without their numbers
     for c in kept:
         heads.setdefault(str(ins[c].get("why", "")).split(" (")[0].split(":")[0], []).append(c)
