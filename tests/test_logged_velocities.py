@@ -298,3 +298,18 @@ def test_velocity_words():
     w = velocity_words(rec(**{"1": 0.004, "2": None}))
     assert w.endswith("; from the angles for j2 (the logged velocity disagrees with the "
                       "angles' derivative)")
+
+
+def test_a_logged_velocity_is_calibrated_to_the_angles():
+    """A velocity 3 % high with an offset of 0.01 rad/s: used, its gain and offset found
+    and removed, its accelerations as true as the unbiased one's."""
+    q, v, *_ = _logged(6)
+    d, dd = _states(q)
+    used0, _ = _call(v, d, dd)
+    used, rec = _call(1.03 * v + 0.01, d, dd)
+    r = rec["inputs"]["j.q"]
+    assert r["used"], r["why"]
+    assert r["gain"] == pytest.approx(1.03, abs=2e-3)
+    assert r["offset"] == pytest.approx(0.01, abs=1e-3)
+    assert _rms(used[0][0] - used0[0][0]) < 5e-3 * _rms(used0[0][0])
+    assert _rms(used[0][1] - used0[0][1]) < 5e-3 * _rms(used0[0][1])

@@ -11,8 +11,11 @@ velocity's error from the same timing goes into its derivative only once.
 
 - its **lag** behind the angles (a velocity estimated causally by the robot trails them):
   the shift that best aligns the two, removed;
-- its **gain** and **misfit** against the angles' derivative once aligned: a logged velocity
-  in other units, of another joint, or wrong, disagrees with the angles and is not used;
+- its **gain**, **offset** and **misfit** against the angles' derivative once aligned, by
+  regressing the latter on it: the logged velocity is calibrated to the angles' derivative
+  (the definition of the velocity: a gain within :data:`GAIN_TOLERANCE` of 1 and any offset
+  removed); one in other units, of another joint, or wrong, disagrees with the angles and is
+  not used;
 - the **error of the accelerations** each gives, in the top half of the filter band
   ``[fc/2, fc]`` where the noise of an acceleration estimate is largest: both carry the same
   motion and independent errors, so each one's error power is its power less the power the
@@ -164,10 +167,12 @@ def logged_velocities(
     Returns
     -------
     used : {input index: ((T,) velocity [rad/s], (T,) acceleration [rad/s²])}
-        The inputs whose states come from their logged velocity, aligned with the angles.
+        The inputs whose states come from their logged velocity, aligned with the angles and
+        calibrated to their derivative.
     record : dict
         ``mode`` and, per logged input (its angle column's name): ``lag_s`` [s] (how far
-        the logged velocity trails the angles; removed), ``gain``, ``misfit``,
+        the logged velocity trails the angles; removed), ``gain`` and ``offset`` [rad/s]
+        against the angles' derivative (removed), ``misfit`` (after both),
         ``top_band_gain``, ``acceleration_noise_ratio`` (the error power of its acceleration
         over the angles', top half of the band),
         ``used`` and ``why``.
@@ -195,15 +200,26 @@ def logged_velocities(
         va = np.asarray(dphi[:, k], float)
         lag = _lag(vs, va, max_shift, s)
         vs, a = _advance(vs, lag), _advance(a, lag)
-        den = float(np.mean(va[s] ** 2))
-        gain = float(np.mean(vs[s] * va[s]) / den) if den > 0 else float("nan")
-        misfit = float(np.sqrt(np.mean((vs[s] - va[s]) ** 2) / den)) if den > 0 else float("nan")
+        # calibrated against the angles' derivative (the definition of the velocity):
+        # va ≈ α vs + β, regressed on the quieter vs; its gain is 1/α, its offset −β/α
+        xs, xa = vs[s], va[s]
+        mx, ma = float(np.mean(xs)), float(np.mean(xa))
+        var = float(np.mean((xs - mx) ** 2))
+        alpha = float(np.mean((xs - mx) * (xa - ma)) / var) if var > 0 else float("nan")
+        beta = ma - alpha * mx
+        gain = 1.0 / alpha if alpha != 0 and np.isfinite(alpha) else float("nan")
+        den = float(np.mean(xa**2))
+        if np.isfinite(alpha):
+            vs, a = alpha * vs + beta, alpha * a
+        misfit = (float(np.sqrt(np.mean((vs[s] - xa) ** 2) / den))
+                  if den > 0 and np.isfinite(alpha) else float("nan"))
         n_ang, n_log, top_gain, top_bound = _noises(np.asarray(ddphi[:, k], float), a, dt,
                                                     cutoff_hz, s)
         ratio = n_log / n_ang if n_ang > 0 else float("inf")
         r = {
             "lag_s": lag * dt,
             "gain": gain,
+            "offset": -beta / alpha if np.isfinite(alpha) and alpha != 0 else float("nan"),
             "misfit": misfit,
             "top_band_gain": top_gain,
             "acceleration_noise_ratio": ratio,
