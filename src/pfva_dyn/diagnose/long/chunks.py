@@ -309,9 +309,12 @@ def blend(
     right rows; two temporaries, and the same arithmetic (so the same numbers) as the
     expression."""
     w = np.asarray(weight, float).reshape((-1,) + (1,) * (x.ndim - 1))
-    out = np.take(x, index, axis=0)
+    # (row gathers by indexing: the same rows as ``np.take(x, i, axis=0)``, several times
+    # faster on wide columns)
+    xa = np.asarray(x)
+    out = xa[np.asarray(index)]
     out *= 1.0 - w
-    rgt = np.take(x, index + 1 if right is None else right, axis=0)
+    rgt = xa[np.asarray(index) + 1 if right is None else np.asarray(right)]
     rgt *= w
     out += rgt
     return out
