@@ -137,7 +137,10 @@ def _finish(
     caption: str,
     channels: Sequence[str] = (),
     notes: Sequence[str] = (),
+    close: bool = True,
 ) -> Figure:
+    """The drawn figure ``fig`` as a :class:`Figure`; closed unless ``close`` is False (a
+    figure of :class:`_Panels`, drawn again for the next figure)."""
     import matplotlib.pyplot as plt
 
     axes = [a for a in fig.axes if a.get_label() != "<colorbar>"]
@@ -149,7 +152,8 @@ def _finish(
     w, h = fig.get_size_inches()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=DPI)
-    plt.close(fig)
+    if close:
+        plt.close(fig)
     return Figure(
         fid,
         title,
@@ -206,6 +210,43 @@ def _small(n: int, row_h: float = 2.35, cols: int = 4) -> tuple[Any, list[Any]]:
     return fig, _grid(fig, n, cols)
 
 
+class _Panels:
+    """One figure of ``n`` small multiples (:func:`_small`) drawn again for each figure of
+    the same panels: its axes (and their ticks, most of a figure's drawing time) are made
+    once, and :meth:`next` empties them for the next figure (every artist, the legend, the
+    data limits; the titles, labels, locators and formatters are set again by
+    :func:`_style`)."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.fig: Any = None
+        self.axes: list[Any] = []
+
+    def next(self) -> tuple[Any, list[Any]]:
+        """The figure and its axes, empty."""
+        if self.fig is None:
+            self.fig, self.axes = _small(self.n)
+            return self.fig, self.axes
+        for leg in list(self.fig.legends):
+            leg.remove()
+        for ax in self.axes:
+            for a in [*ax.lines, *ax.patches, *ax.collections, *ax.texts, *ax.images]:
+                a.remove()
+            for axis, scale in ((ax.xaxis, ax.set_xscale), (ax.yaxis, ax.set_yscale)):
+                if axis.get_scale() != "linear":
+                    scale("linear")
+            ax.relim()   # (no artists left: the next figure's data alone sets the limits)
+            ax.set_autoscale_on(True)
+        return self.fig, self.axes
+
+    def close(self) -> None:
+        if self.fig is not None:
+            import matplotlib.pyplot as plt
+
+            plt.close(self.fig)
+            self.fig = None
+
+
 def _legend(fig: Any, handles: Sequence[Any]) -> None:
     loc = "outside upper center" if fig.get_layout_engine() is not None else "upper center"
     fig.legend(handles=list(handles), loc=loc, ncols=len(handles), fontsize=8, frameon=False)
@@ -238,6 +279,22 @@ def _handles(*items: tuple[str, str, str]) -> list[Any]:
                 )
             )
     return out
+
+
+def _bars(ax: Any, x: np.ndarray, height: np.ndarray, width: float, color: str) -> None:
+    """``ax.bar(x, height, width, color=color)`` drawn as one collection of rectangles (a
+    patch per bar costs more than drawing it, with hundreds of bars): the same rectangles,
+    bars of a non-finite height left out (as ``bar`` draws none)."""
+    from matplotlib.collections import PolyCollection
+
+    x, h = np.asarray(x, float), np.asarray(height, float)
+    ok = np.isfinite(x) & np.isfinite(h)
+    x, h = x[ok], h[ok]
+    lo, hi, z = x - 0.5 * width, x + 0.5 * width, np.zeros_like(h)
+    verts = np.stack([np.c_[lo, z], np.c_[lo, h], np.c_[hi, h], np.c_[hi, z]], axis=1)
+    bars = PolyCollection(verts, facecolors=color, edgecolors="none", linewidths=0)
+    bars.sticky_edges.y.append(0.0)   # (as bar's: no margin below the zero line)
+    ax.add_collection(bars)
 
 
 def _log_y(ax: Any) -> None:
@@ -418,7 +475,8 @@ def _residual_figures(
     seg = np.searchsorted(starts, idx[::sub], side="right")
     cut = np.flatnonzero(np.diff(seg) != 0) + 1  # first point of each later run
     ts = np.insert(tt[::sub], cut, np.nan)
-    fig, axs = _small(m)
+    panels = _Panels(m)   # the figures of one panel per channel: one figure drawn again
+    fig, axs = panels.next()
     for k, (ax, u) in enumerate(zip(axs, units)):
         for a, b in spans:
             ax.axvspan(a, b, color=HELD_OUT, alpha=0.15, lw=0, gid=_REF)
@@ -443,11 +501,12 @@ def _residual_figures(
             "(blue; where nothing changed, the blue covers the grey); the held-out "
             "part (orange) is not used for fitting.",
             chs,
+            close=False,
         )
     )
 
     # against velocity, with the low-velocity zone of the baseline
-    fig, axs = _small(m)
+    fig, axs = panels.next()
     for k, (ax, u) in enumerate(zip(axs, units)):
         v = _state(run, u, k, "dq")
         ax.plot(v[::sub], r0[::sub, k], ".", ms=1.4, color=BASELINE)
@@ -480,11 +539,12 @@ def _residual_figures(
             "A jump at zero velocity is friction (Coulomb, Stribeck); a slope is "
             "viscous friction. Dashed: where the baseline residual concentrates.",
             chs,
+            close=False,
         )
     )
 
     # against angle (mod 2π where the shaft turned at least once)
-    fig, axs = _small(m)
+    fig, axs = panels.next()
     for k, (ax, u) in enumerate(zip(axs, units)):
         q = _state(run, u, k, "q")
         revs = d0["channels"][u.channel]["spatial_spectrum"]["revolutions"]
@@ -506,6 +566,7 @@ def _residual_figures(
             "Position-dependent effects (ripple, cogging, gravity or payload "
             "errors) show as structure along the angle.",
             chs,
+            close=False,
         )
     )
 
@@ -579,7 +640,7 @@ def _residual_figures(
         )
 
     # against acceleration
-    fig, axs = _small(m)
+    fig, axs = panels.next()
     for k, (ax, u) in enumerate(zip(axs, units)):
         a = _state(run, u, k, "ddq")
         ax.plot(a[::sub], r0[::sub, k], ".", ms=1.4, color=BASELINE)
@@ -594,20 +655,21 @@ def _residual_figures(
             "Residual against acceleration",
             "A slope is missing inertia (the links' or the motors')",
             chs,
+            close=False,
         )
     )
 
     # autocorrelation, lags in seconds
     ws = run.white_step
     wdt = float((run.meta.get("fit_grid") or {}).get("whiteness_dt", ws * run.dt))
-    fig, axs = _small(m)
+    fig, axs = panels.next()
     lags = np.arange(1, 26)
     for k, (ax, u) in enumerate(zip(axs, units)):
         a0 = autocorrelation(r0[::ws, k], 25)[1:]
         a1 = autocorrelation(r1[::ws, k], 25)[1:]
         bnd = 1.96 / math.sqrt(max(r0[::ws, k].size, 1))
-        ax.bar((lags - 0.2) * wdt, a0, 0.4 * wdt, color=BASELINE)
-        ax.bar((lags + 0.2) * wdt, a1, 0.4 * wdt, color=FINAL)
+        _bars(ax, (lags - 0.2) * wdt, a0, 0.4 * wdt, BASELINE)
+        _bars(ax, (lags + 0.2) * wdt, a1, 0.4 * wdt, FINAL)
         ax.axhspan(-bnd, bnd, color=REFERENCE, alpha=0.12, lw=0, gid=_REF)
         top = 1.15 * max(float(np.max(np.abs(a0))), float(np.max(np.abs(a1))), 2 * bnd)
         ax.set_ylim(-min(top, 1.05), min(top, 1.05))
@@ -629,8 +691,11 @@ def _residual_figures(
             "rate of the filter band). A white residual stays within the shaded "
             "bounds; what lies outside is structure a model could still explain.",
             chs,
+            close=False,
         )
     )
+
+    panels.close()
 
     # cross-correlation with every state signal, baseline and final
     names = list(run.cmap.inputs)
