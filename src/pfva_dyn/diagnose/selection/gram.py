@@ -455,24 +455,30 @@ class GramSolver:
         if memo.get("version") != ver:
             memo.clear()
             memo["version"] = ver
-        if tuple(keys) not in memo:
-            base = memo.get(tuple(keys[:-1])) if len(keys) > 1 else None
-            got = None if base is None or self._fresh_scores else self._border_solve(A, b, base)
-            memo[tuple(keys)] = got or self._gram_solve(A, b)
-        theta, sv = memo[tuple(keys)]
+        fk = ("fit", tuple(keys))   # the fit and its sums of squares, kept alike (the
+        if fk not in memo:          # ranking asks first without, then with the stds)
+            if tuple(keys) not in memo:
+                base = memo.get(tuple(keys[:-1])) if len(keys) > 1 else None
+                got = (None if base is None or self._fresh_scores
+                       else self._border_solve(A, b, base))
+                memo[tuple(keys)] = got or self._gram_solve(A, b)
+            theta, sv = memo[tuple(keys)]
+            theta = theta.copy()
+            fixed, why = None, ()
+            if self._bounded:
+                got = self._active_set(keys, A, b, theta, memo)
+                if got is not None:
+                    theta, sv, fixed, why = got
+            sse_t = self._ct - 2 * theta @ b + theta @ A @ theta
+            Ah, bh = self._Ah[np.ix_(idx, idx)], self._bh[idx]
+            sse_h = self._ch - 2 * theta @ bh + theta @ Ah @ theta
+            memo[fk] = (theta, sv, fixed, why, sse_t, sse_h, *self._sse_channels(idx, theta))
+        theta, sv, fixed, why, sse_t, sse_h, st, sh = memo[fk]
         theta = theta.copy()
-        fixed, why = None, ()
-        if self._bounded:
-            got = self._active_set(keys, A, b, theta, memo)
-            if got is not None:
-                theta, sv, fixed, why = got
+        fixed = None if fixed is None else fixed.copy()
         free = np.ones(idx.size, bool) if fixed is None else ~fixed
         Cinv, d, keep, V, cond = sv["Cinv"], sv["d"], sv["keep"], sv["V"], sv["cond"]
-        sse_t = self._ct - 2 * theta @ b + theta @ A @ theta
-        Ah, bh = self._Ah[np.ix_(idx, idx)], self._bh[idx]
-        sse_h = self._ch - 2 * theta @ bh + theta @ Ah @ theta
         run = self.run_
-        st, sh = self._sse_channels(idx, theta)
         ws = run.white_step
         c2t, c2h = st / self._fl**2 / ws, sh / self._fl_held**2 / ws
         m = len(st)
