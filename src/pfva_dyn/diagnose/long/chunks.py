@@ -53,6 +53,10 @@ DEFAULT_CHUNK = 1 << 16
 #: beyond the narrow columns'.
 WINDOW_VALUES = 1 << 23
 
+#: Values (samples × columns) of one block of a window's columns blended, filtered and
+#: sampled at a time by :func:`grid_columns`: 2²⁰ doubles, 8 MB.
+BLOCK_VALUES = 1 << 20
+
 
 def overlap_samples(sos: np.ndarray | None, tol: float = 1e-14) -> int:
     """Samples after which the impulse response of ``sos`` stays below ``tol`` of its peak.
@@ -257,6 +261,7 @@ def grid_columns(
             pick = sel[(fi[sel] >= c0) & (fi[sel] < c1)]
             if pick.size == 0:
                 continue
+            interp = None
             if gi is None:
                 x = np.asarray(fn(w0, w1), dtype=float)
                 if x.shape[0] != w1 - w0:
@@ -267,12 +272,10 @@ def grid_columns(
             else:  # columns at the raw times that the window's grid points interpolate
                 i, wt = gi[0][w0:w1], gi[1][w0:w1]
                 r0, r1 = int(i.min()), min(int(i.max()) + 2, int(smp.t_raw.size))
-                xr = np.asarray(fn(r0, r1), dtype=float)
-                x = blend(xr, i - r0, wt, np.minimum(i + 1, r1 - 1) - r0)
-                del xr
+                x = np.asarray(fn(r0, r1), dtype=float)
+                interp = (i - r0, wt, np.minimum(i + 1, r1 - 1) - r0)
             release(run)  # a spilled run's pages of this window (kept in its files)
-            p = min(pad, x.shape[0] - 1)
-            y = filtfilt(sos, x, p)
+            y = _filtered_rows(x, sos, min(pad, w1 - w0 - 1), fi[pick] - w0, interp)
             del x
             tail = y.shape[1:]
             if store is not None:  # the picks follow each other: rows appended in order
@@ -280,12 +283,12 @@ def grid_columns(
                     w = store.column("grid_columns")
                 if pick[0] > wrote:  # rows no window reaches: zero, as in memory
                     w.write(np.zeros((int(pick[0]) - wrote,) + tail))
-                w.write(y[fi[pick] - w0])
+                w.write(y)
                 wrote = int(pick[-1]) + 1
             else:
                 if out is None:
                     out = np.zeros((fi.size,) + tail)
-                out[pick] = y[fi[pick] - w0]
+                out[pick] = y
             done += c1 - c0
             if progress is not None:
                 progress(done, T)
@@ -299,6 +302,39 @@ def grid_columns(
         # nothing selected (a validation run's training part): no rows, the columns' shape
         return np.zeros((0,) + np.asarray(fn(0, 1), dtype=float).shape[1:])
     return out
+
+
+def _filtered_rows(
+    x: np.ndarray, sos: Any, padlen: int, rows: np.ndarray, interp: Any = None
+) -> np.ndarray:
+    """``filtfilt(sos, z, padlen)[rows]`` of ``z = x``, or of ``z = blend(x, *interp)`` (an
+    irregular run's columns at its raw times, interpolated onto the grid), a block of
+    columns at a time (two threads at a time): each block's columns are blended, filtered
+    and picked alone, so the temporaries are one block's, not the window's (a wide window
+    formed them anew several times over, most of the time a regressor's columns took).
+    The same numbers: the columns are independent in both."""
+    n = x.shape[0] if interp is None else np.asarray(interp[0]).size
+    flat = x.reshape(x.shape[0], -1)
+    k = flat.shape[1]
+    out = np.empty((rows.size, k))
+    width = max(1, BLOCK_VALUES // max(n, 1))
+
+    def one(a: int) -> None:
+        z = flat[:, a : a + width]
+        if interp is not None:
+            z = blend(z, *interp)
+        out[:, a : a + width] = filtfilt(sos, z, padlen)[rows]
+
+    starts = range(0, k, width)
+    if len(starts) > 1 and sos is not None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(2) as ex:
+            list(ex.map(one, starts))
+    else:
+        for a in starts:
+            one(a)
+    return out.reshape((rows.size,) + x.shape[1:])
 
 
 def blend(
