@@ -414,7 +414,7 @@ class GramSolver:
             if sel.size == 0:
                 continue
             ib = pos[nz[sel]]
-            B[np.ix_(ib, ib)] += self.w_[k] ** 4 * var[k] * nus[k] * G[np.ix_(sel, sel)]
+            B[ib[:, None], ib] += self.w_[k] ** 4 * var[k] * nus[k] * G[sel[:, None], sel]
         return B
 
     def _idx(self, keys: Sequence[str]) -> np.ndarray:
@@ -446,7 +446,7 @@ class GramSolver:
                 c2t / ws,
                 c2h / ws,
             )
-        A = self._At[np.ix_(idx, idx)]
+        A = self._At[idx[:, None], idx]   # (index arrays: np.ix_'s gather, without its cost)
         b = self._bt[idx]
         # the same keys on the same Grams solve alike: kept until the Grams change (the
         # ranking's inflations and the ladder's simplification solve each set twice)
@@ -470,7 +470,7 @@ class GramSolver:
                 if got is not None:
                     theta, sv, fixed, why = got
             sse_t = self._ct - 2 * theta @ b + theta @ A @ theta
-            Ah, bh = self._Ah[np.ix_(idx, idx)], self._bh[idx]
+            Ah, bh = self._Ah[idx[:, None], idx], self._bh[idx]
             sse_h = self._ch - 2 * theta @ bh + theta @ Ah @ theta
             memo[fk] = (theta, sv, fixed, why, sse_t, sse_h, *self._sse_channels(idx, theta))
         theta, sv, fixed, why, sse_t, sse_h, st, sh = memo[fk]
@@ -629,9 +629,9 @@ class GramSolver:
         ic = self._idx([key])
         for o in others:
             io = self._idx([o])
-            A = self._At[np.ix_(io, io)]
-            B = self._At[np.ix_(io, ic)]
-            cc = np.diag(self._At[np.ix_(ic, ic)])
+            A = self._At[io[:, None], io]
+            B = self._At[io[:, None], ic]
+            cc = self._At[ic, ic]
             try:
                 sol = np.linalg.lstsq(A, B, rcond=1e-12)[0]
             except np.linalg.LinAlgError:
