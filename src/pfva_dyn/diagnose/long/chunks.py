@@ -54,8 +54,9 @@ DEFAULT_CHUNK = 1 << 16
 WINDOW_VALUES = 1 << 23
 
 #: Values (samples × columns) of one block of a window's columns blended, filtered and
-#: sampled at a time by :func:`grid_columns`: 2²⁰ doubles, 8 MB.
-BLOCK_VALUES = 1 << 20
+#: sampled at a time by :func:`grid_columns`: 2¹⁸ doubles, 2 MB (the temporaries of two
+#: blocks, one per thread, stay small: fresh memory costs more than the arithmetic).
+BLOCK_VALUES = 1 << 18
 
 
 def overlap_samples(sos: np.ndarray | None, tol: float = 1e-14) -> int:
