@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/bench_diagnose.py [--shared DIR] [--repeat 3] [--no-table]
+    python benchmarks/bench_diagnose.py [--shared DIR] [--repeat 3] [--no-table] [--bytecode]
 
 Prints, in one run:
 
@@ -40,14 +40,33 @@ def _panda_args(shared: Path, ladder: int) -> list[str]:
             "--held-out", "0.3", "--ladder", str(ladder)]
 
 
-def command_time(argv: list[str], repeat: int) -> float:
+def child_env(pycache: str | None = None) -> dict[str, str]:
+    """The environment of the timed children; with ``pycache`` a folder, the package's
+    bytecode is read from there (:func:`compile_package`; as after ``pip install``, which
+    compiles the modules), even where ``PYTHONDONTWRITEBYTECODE`` is set (then every run
+    compiles the package's modules from source: 0.2-0.5 s on the 2-core machine)."""
+    env = {**os.environ, "PFVA_PROGRESS_AFTER": "1e9"}
+    if pycache is not None:
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        env["PYTHONPYCACHEPREFIX"] = pycache
+    return env
+
+
+def compile_package(pycache: str) -> None:
+    """Compile the package the children import into ``pycache`` (``PYTHONPYCACHEPREFIX``)."""
+    import pfva_dyn
+
+    subprocess.run([sys.executable, "-m", "compileall", "-q", str(Path(pfva_dyn.__file__).parent)],
+                   check=True, env=child_env(pycache), stdout=subprocess.DEVNULL)
+
+
+def command_time(argv: list[str], repeat: int, pycache: str | None = None) -> float:
     """Best wall time [s] of ``python -m pfva_dyn ARGV`` in a fresh process."""
     best = float("inf")
     for _ in range(repeat):
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-m", "pfva_dyn", *argv], check=True,
-                       stdout=subprocess.DEVNULL,
-                       env={**os.environ, "PFVA_PROGRESS_AFTER": "1e9"})
+                       stdout=subprocess.DEVNULL, env=child_env(pycache))
         best = min(best, time.perf_counter() - t0)
     return best
 
@@ -117,17 +136,27 @@ def main() -> None:
     p.add_argument("--ladder", type=int, default=20)
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--no-table", action="store_true", help="skip the per-rung table")
+    p.add_argument("--bytecode", action="store_true",
+                   help="time the children with the package's bytecode compiled once (as "
+                   "installed by pip) even where PYTHONDONTWRITEBYTECODE is set")
     a = p.parse_args()
     shared = Path(a.shared)
     with tempfile.TemporaryDirectory() as tmp:
+        pyc = None
+        if a.bytecode:
+            pyc = str(Path(tmp) / "pycache")
+            compile_package(pyc)
         base = _panda_args(shared, a.ladder)
-        plain = command_time([*base, "--json", str(Path(tmp) / "p.json")], a.repeat)
+        plain = command_time([*base, "--json", str(Path(tmp) / "p.json")], a.repeat, pyc)
         report = command_time([*base, "--json", str(Path(tmp) / "p.json"), "--report", tmp],
-                              a.repeat)
+                              a.repeat, pyc)
+        version = command_time(["--version"], a.repeat, pyc)
     floor, rows, params = least_squares_floor(shared, a.ladder, a.repeat)
-    version = command_time(["--version"], a.repeat)
+    how = ("the package's bytecode compiled once" if a.bytecode else
+           "its modules compiled from source at every run" if
+           os.environ.get("PYTHONDONTWRITEBYTECODE") else "bytecode as Python caches it")
     print(f"pfva diagnose, real Panda (20k x 7, --ladder {a.ladder}), best of {a.repeat}, "
-          "whole command:")
+          f"whole command ({how}):")
     print(f"  without the report (--json)     {plain:6.2f} s")
     print(f"  with the HTML report (--report) {report:6.2f} s")
     print(f"  floor: one lstsq of the final columns ({rows} x {params}) {floor:.4f} s")
