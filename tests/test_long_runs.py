@@ -163,6 +163,31 @@ def test_grid_columns_equal_whole_filter(robot):
         np.testing.assert_allclose(got, whole, rtol=0, atol=1e-12 * np.abs(whole).max())
 
 
+@pytest.mark.parametrize("jitter", [0.0, 0.2])
+def test_grid_columns_in_blocks_of_columns_equal_one_block(robot, jitter, monkeypatch):
+    """A window's columns blended (an irregular run), filtered and sampled a few columns at
+    a time, on two threads, are those of the whole window at once, bit for bit, and the
+    in-memory filter's to rounding."""
+    from pfva_dyn.diagnose.long import chunks
+    from pfva_dyn.diagnose.states.estimation import sample_states
+
+    m, _ = generate(robot, HIDDEN, duration=8.0, dt=2e-3, seed=5, jitter=jitter)
+    run = prepare(m, robot, cutoff_hz=3.0)
+    assert (getattr(run, "sampling", None) is not None) == (jitter > 0)
+    phi, dphi, ddphi = sample_states(run)   # at the samples the column functions are given
+    x = np.stack([np.sign(dphi), dphi**2, phi, np.cos(phi), ddphi], axis=2)   # (T, m, 5)
+    got = {}
+    for values in (3 * x.shape[0], 1 << 40):   # three columns a block; one block
+        monkeypatch.setattr(chunks, "BLOCK_VALUES", values)
+        got[values] = grid_columns(run, lambda a, b: x[a:b], width=x[0].size)
+    few, one = got.values()
+    assert few.shape == one.shape == (run.fit_index.size, *x.shape[1:])
+    np.testing.assert_array_equal(few, one)
+    whole = grid_columns(run, lambda a, b: x[a:b], chunk=0)
+    np.testing.assert_allclose(few, whole, rtol=0, atol=1e-12 * np.abs(whole).max())
+    assert np.abs(few).max() > 0.1
+
+
 def test_grid_columns_written_to_a_file_equal_those_in_memory(robot, five, tmp_path):
     """``store=``: the rows written window by window to a file are the array in memory, bit
     for bit (of a run of five joined segments, with a selection and one window per segment)."""
