@@ -197,3 +197,41 @@ def test_residual_against_time_shows_every_runs_held_out_part_and_breaks_at_join
     figures.figures(ident)
     assert seen["spans"] == 3
     assert seen["breaks"] == [2, 2]   # baseline and final, each broken at the two joins
+
+
+def test_figures_drawn_again_on_one_figure_are_those_drawn_each_alone(monkeypatch):
+    """The figures of one panel per channel are drawn on one figure, emptied for the next,
+    and the autocorrelation's bars as collections: the same PNGs, pixel for pixel, as each
+    figure on new axes with ``Axes.bar`` (the figures as drawn before)."""
+    import base64
+    import importlib
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    from pfva_dyn.diagnose import Identifier, prepare
+
+    figures = importlib.import_module("pfva_dyn.diagnose.report.figures")
+    R3 = arm3r.robot(case=3)
+    m, _ = generate(R3, [fx.Viscous("joint2", "fa", 0.3), fx.Coulomb("joint1", "va", 0.3, 0.3)],
+                    duration=6.0, dt=2e-3, seed=8)
+    ident = Identifier(R3).fit(prepare(m, R3, held_out=0.3))
+    ident.ladder(2)
+    new = {f.id: f for f in figures.figures(ident)}
+
+    monkeypatch.setattr(figures._Panels, "next", lambda self: figures._small(self.n))
+    monkeypatch.setattr(figures, "_bars", lambda ax, x, h, w, color: ax.bar(x, h, w, color=color))
+    old = {f.id: f for f in figures.figures(ident)}
+    import matplotlib.pyplot as plt
+
+    plt.close("all")
+    assert list(new) == list(old)
+    drawn = [k for k, f in new.items() if f.png is not None]
+    assert {"residual_time", "residual_velocity", "autocorrelation"} <= set(drawn)
+    for k in drawn:
+        a, b = (np.asarray(Image.open(io.BytesIO(base64.b64decode(f[k].png))).convert("RGB"))
+                for f in (new, old))
+        assert a.shape == b.shape and np.array_equal(a, b), k
+        assert (new[k].panels, new[k].data_panels, new[k].axis_labels) == (
+            old[k].panels, old[k].data_panels, old[k].axis_labels)
