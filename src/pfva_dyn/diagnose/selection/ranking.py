@@ -191,6 +191,8 @@ class Ranking:
                     ):
                         if best is None or ranked[jpos]["explained"] > ranked[best]["explained"]:
                             best = jpos
+                if best is None and rich["physical"]:
+                    best = self._set_wins(rich, ranked, nested)
                 if best is not None:
                     ranked.insert(i, ranked.pop(best))
                     moved = True
@@ -198,6 +200,32 @@ class Ranking:
             if not moved:
                 break
         return ranked
+
+    def _set_wins(self, rich: dict[str, Any], ranked: list[dict[str, Any]],
+                  nested: list[int]) -> int | None:
+        """The position in ``ranked`` of the best member of the set of simpler kinds nested in
+        ``rich`` when ``rich`` is not significantly better than that set fitted together
+        (Coulomb and viscous friction against a Stribeck friction that contains both), else
+        None. The set is the nested candidates not themselves nested in another member (an
+        offset inside a Coulomb friction is left out); it must hold two or more and explain at
+        least half of what ``rich`` explains."""
+        keys = [ranked[j]["key"] for j in nested]
+        inner = {k for kk in keys for k in self._nested_keys(self.candidates_[kk])}
+        members = [j for j, k in zip(nested, keys) if k not in inner]
+        if len(members) < 2 or any(k.startswith("payload@") for k in keys):
+            return None
+        f1 = self._fits.get(rich["key"])
+        cur = self._fits.get("")
+        if f1 is None or cur is None:
+            return None
+        f0 = self._solve(list(cur.keys) + [ranked[j]["key"] for j in members])
+        expl = 1.0 - f0.sse_held_w / cur.sse_held_w if cur.sse_held_w > 0 else 0.0
+        if expl < 0.5 * rich["explained"]:
+            return None
+        k = max(len(f1.theta) - len(f0.theta), 1)
+        if self._significance(f0, f1, k)["significant"]:
+            return None
+        return max(members, key=lambda j: ranked[j]["explained"])
 
     def _physical(self, key: str, theta: np.ndarray, sd: np.ndarray | None = None) -> bool:
         """Are the fitted (bounded) parameters of candidate ``key`` physical
