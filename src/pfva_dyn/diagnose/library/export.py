@@ -117,7 +117,7 @@ def consistent_link_parameters(
     H: np.ndarray,
     *,
     reference: np.ndarray | None = None,
-    tie: float = 0.1,
+    tie: float = 1e-3,
     names: Any = None,
     start: np.ndarray | None = None,
 ) -> tuple[np.ndarray, dict[str, Any]]:
@@ -144,11 +144,16 @@ def consistent_link_parameters(
         on a nearby fit, e.g. the previous rung's), optional; from there the search runs
         :data:`WARM_ITERATIONS` (the ladder's rungs continue one search instead of starting
         each from the reference)
-    tie : weight of the tie to ``reference``, relative to the mean diagonal of H. Small
-        values fit the torques closest but leave links near degenerate (pseudo-inertia
-        eigenvalues at zero), which makes simulation stiff; on the Panda run 0.1 costs
-        0.13 N·m of torque change (held-out RMS 0.161 instead of 0.152 N·m) and gives a
-        free-run error half the URDF model's.
+    tie : weight of the tie to ``reference``, relative to the mean diagonal of H. It
+        picks what the data barely see; a large tie also pulls what they do see towards
+        the URDF, so the saved model predicts worse than the fit. The figure of merit of
+        the saved model on the real Panda run (held-out, 10 Hz band; least squares
+        0.124 N·m): tie 0.1 0.136, 0.01 0.132, 1e-3 0.130, 1e-4 0.129 N·m; on a generated
+        100 Hz UR5 with a 6 % current-gain error (least squares 0.0590): 0.0644, 0.0620,
+        0.0598, 0.0627 N·m (1e-4 stops at the iteration cap). The links' smallest
+        pseudo-inertia eigenvalues are of the same order at 0.1 and 1e-3 (1e-6 of their
+        largest, :data:`MARGIN`), and the saved Panda still simulates better than the URDF
+        (``tests/test_panda_real.py``).
 
     Returns
     -------
