@@ -65,18 +65,11 @@ def prepare_merit(robot: Any, fitted: Any, valid: Any, *, held_out: float | None
         return merit_run(fitted, robot, **kw)
 
 
-def torque_corner(meas: Any) -> float | None:
-    """The lowest corner [Hz] at which a torque column of ``meas`` looks low-passed before it
-    was stored (:func:`~pfva_dyn.measure.sensor_habits`), or None."""
-    from ..measure import sensor_habits
-
-    names = [n for n in meas.names if n.endswith(".tau")]
-    if not names:
-        return None
-    import numpy as np
-
-    hs = sensor_habits(meas.t, np.column_stack([meas.channel(n) for n in names]))
-    corners = [h.corner for h in hs if h.low_passed and h.corner is not None]
+def torque_corner(mr: Any) -> float | None:
+    """The lowest corner [Hz] at which a torque channel of the fitted run looks low-passed
+    before it was stored (``meta["noise"]["low_passed_hz"]`` of the merit run ``mr``, from
+    :func:`~pfva_dyn.measure.sensor_habits` in its preparation), or None."""
+    corners = list(((mr.meta.get("noise") or {}).get("low_passed_hz") or {}).values())
     return min(corners) if corners else None
 
 

@@ -15,7 +15,6 @@ from ...model import PFVARobot
 from ...model import effects as fx
 from ...model.effects import InertialDelta, Offset, Payload, RatioError
 from ..states.preparation import ChannelMap
-from .export import consistent_link_parameters
 
 #: Candidate kinds, in the order they are listed.
 KINDS: tuple[str, ...] = (
@@ -370,26 +369,11 @@ class Candidate:
             com = tuple(float(x) for x in (th[1:4] / m_ if m_ != 0 else np.zeros(3)))
             out = [Payload(self.extra["frame"], m_, j or "", com=com)]
         elif k == "inertial":
+            # the fitted change as given: made physically consistent with the other link
+            # changes by the fitted model's export (:func:`~.selection.results._consistent_links`)
             full = np.zeros(self.extra["n_full"])
             full[self.extra["full_index"]] = th
             names = self.extra["link_joints"]
-            if "H" in self.extra:
-                pi0 = self.extra["pi0"]
-                pi, info = consistent_link_parameters(
-                    pi0 + full, self.extra["H"], reference=pi0, names=names
-                )
-                self.extra["consistency"] = info
-                if info["moved"]:
-                    clipped.append(
-                        f"link parameters made physically consistent (torque change "
-                        f"RMS {info['torque_change_rms']:.3g} N·m)"
-                    )
-                if not info["consistent"]:
-                    clipped.append(
-                        "no physically consistent link parameters found near the "
-                        "fit; exported as fitted"
-                    )
-                full = pi - pi0
             out = [
                 InertialDelta(names[i], tuple(full[10 * i : 10 * i + 10]))
                 for i in range(len(names))

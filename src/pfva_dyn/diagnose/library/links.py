@@ -97,7 +97,6 @@ class LinkCandidates:
         n = robot.n
         Y, Rm = self._regressor, self._structural
         links = list(robot.joint_names)
-        pi0 = np.concatenate([model.inertias[j].toDynamicParameters() for j in range(1, n + 1)])
 
         def base_cols(cols: np.ndarray) -> np.ndarray:
             from scipy.linalg import qr
@@ -166,7 +165,6 @@ class LinkCandidates:
                 "link_joints": links,
                 "base_count": int(allb.size),
                 "H": H,
-                "pi0": pi0,
             }
             add(
                 reflect(
@@ -204,7 +202,6 @@ class LinkCandidates:
                                 "n_full": 10 * n,
                                 "link_joints": links,
                                 "H": H,
-                                "pi0": pi0,
                             },
                         ),
                         b,

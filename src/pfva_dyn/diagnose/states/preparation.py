@@ -177,8 +177,10 @@ def _prepare_one(
     # a long run's columns are used as measured, without (T, m) copies that nothing needs
     theta = encoders(m)
     raw_noise = raw_noise_std([raw.channel(c) for c in cm.channels])
+    habits = (_meas.sensor_habits(raw.t, np.column_stack([raw.channel(c) for c in cm.channels]))
+              if cm.channels else [])
     raw_noise, habit_words = supported_noise_std(
-        raw.t, [raw.channel(c) for c in cm.channels], raw_noise)
+        raw.t, [raw.channel(c) for c in cm.channels], raw_noise, habits)
     given = all(m.has(c[:-2] + ".dq") and m.has(c[:-2] + ".ddq") for c in need_q)
     drop_raw = own or raw is not m  # the columns are ours (a resampled run is)
 
@@ -228,6 +230,9 @@ def _prepare_one(
         "method": "MAD of second differences of the raw torque samples / sqrt(6)",
         # raised where the torques are quantized or stored low-passed (supported_noise_std)
         "supported": {c: w for c, w in zip(cm.channels, habit_words) if w},
+        # {channel: Hz}: the corner of torques stored low-passed (sensor_habits), where found
+        "low_passed_hz": {c: float(h.corner) for c, h in zip(cm.channels, habits)
+                          if h.low_passed and h.corner is not None},
         "angle_cov": est.angle_cov.tolist(),
         "gains": est.gains.tolist(),
     }

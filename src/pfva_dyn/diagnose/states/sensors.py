@@ -171,7 +171,7 @@ def _few_levels(c: np.ndarray) -> float | None:
 
 
 def supported_noise_std(
-    t: np.ndarray, cols: Sequence[np.ndarray], raw: np.ndarray
+    t: np.ndarray, cols: Sequence[np.ndarray], raw: np.ndarray, habits: Sequence[Any] | None = None
 ) -> tuple[np.ndarray, list[str | None]]:
     """The torque columns' white-noise stds ``raw`` (k,) (:func:`raw_noise_std`), raised to
     what the data support (:func:`pfva_dyn.measure.sensor_habits` per column, at the raw
@@ -181,6 +181,8 @@ def supported_noise_std(
       step): at least q/√12, the rounding's own std;
     * stored already low-passed: at least :data:`LOW_PASSED_FLOOR` of the column's standard
       deviation (its scatter above the corner is the filter's leftovers).
+
+    ``habits``: the columns' :func:`~pfva_dyn.measure.sensor_habits`, when already read.
 
     Returns
     -------
@@ -195,7 +197,8 @@ def supported_noise_std(
     words: list[str | None] = [None] * len(cols)
     if not len(cols):
         return out, words
-    hs = sensor_habits(np.asarray(t, float), np.column_stack([np.asarray(c, float) for c in cols]))
+    hs = habits if habits is not None else sensor_habits(
+        np.asarray(t, float), np.column_stack([np.asarray(c, float) for c in cols]))
     for k, h in enumerate(hs):
         why = []
         q = h.quantum if h.quantum is not None else _few_levels(cols[k])
