@@ -40,6 +40,7 @@ import pytest
 
 from pfva_dyn import resolve_robot
 from pfva_dyn.diagnose import Identifier, generate, prepare
+from pfva_dyn.diagnose.library.kinds import KINDS
 from pfva_dyn.model import arm3r
 from pfva_dyn.model import effects as fx
 from pfva_dyn.model.effects import Offset, Payload
@@ -131,7 +132,13 @@ def _numbers(ident: Identifier) -> dict[str, Any]:
     }
 
 
-def _diagnose(name: str, fresh: bool, bounded: bool = True) -> dict[str, Any]:
+#: The candidate kinds the recorded numbers were made with (every kind but the base's tilt,
+#: added after them; the fast-against-fresh comparison uses every kind).
+RECORDED_KINDS = tuple(k for k in KINDS if k != "gravity_tilt")
+
+
+def _diagnose(name: str, fresh: bool, bounded: bool = True,
+              kinds: tuple[str, ...] = KINDS) -> dict[str, Any]:
     """The numbers of a case's ladder, with every candidate fit solved from scratch
     (``fresh``) or by the bordered update wherever it can be (whatever the current model's
     width: :data:`~pfva_dyn.diagnose.selection.gram.BORDER_MIN` set to 1, so that the small
@@ -141,7 +148,7 @@ def _diagnose(name: str, fresh: bool, bounded: bool = True) -> dict[str, Any]:
     from pfva_dyn.diagnose.selection import gram
 
     robot, run, rungs = _case(name)
-    ident = Identifier(robot)
+    ident = Identifier(robot, kinds=kinds)
     ident._fresh_scores = fresh
     ident._bounded = bounded
     least, gram.BORDER_MIN = gram.BORDER_MIN, 1
@@ -197,7 +204,7 @@ def both(request):
 @pytest.fixture(scope="module", params=CASES)
 def unbounded(request):
     """A case's fast ladder without the physical bounds (the recorded numbers' fit)."""
-    return request.param, _diagnose(request.param, False, bounded=False)
+    return request.param, _diagnose(request.param, False, bounded=False, kinds=RECORDED_KINDS)
 
 
 def test_fast_scores_are_the_fits_from_scratch(both):
@@ -229,6 +236,6 @@ def test_the_comparison_sees_a_perturbed_parameter(both):
 
 if __name__ == "__main__" and "--write" in sys.argv:
     RECORDED.parent.mkdir(exist_ok=True)
-    out = {name: _diagnose(name, True, bounded=False) for name in CASES}
+    out = {name: _diagnose(name, True, bounded=False, kinds=RECORDED_KINDS) for name in CASES}
     RECORDED.write_text(json.dumps(out, indent=1) + "\n")
     print(f"wrote {RECORDED}")

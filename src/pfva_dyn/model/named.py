@@ -111,6 +111,8 @@ def resolve_robot(name: str | Path, transmissions: str | Path | None = None, *,
                          "its own locks (give its URDF file to lock others)")
     if tool_frame is not None:
         kw["tool_frame"] = tool_frame
+    if gravity is not None:   # before a saved model's tilt (applied to the gravity given)
+        kw["gravity"] = gravity
     with warnings.catch_warnings():
         if urdf is not p:      # a shipped robot's URDF warns about nothing the user can mend
             warnings.simplefilter("ignore")
@@ -124,7 +126,7 @@ def resolve_robot(name: str | Path, transmissions: str | Path | None = None, *,
         tr = rob.transmission
         rob = rob.with_transmission(Transmission(tr.joint_names, dict.fromkeys(
             tr.joint_names, _direct()), dict(zip(tr.joint_names, tr.offset))))
-    return rob.with_gravity(gravity) if gravity is not None else rob
+    return rob
 
 
 def with_pfvas(robot: PFVARobot, joints: Sequence[str], pfva: PFVA | None = None

@@ -302,8 +302,9 @@ def apply_link_effects(model: pin.Model, effects: Sequence[Any]) -> tuple[pin.Mo
     Parameters
     ----------
     model : pinocchio.Model
-    effects : sequence of Payload / InertialDelta
-        :class:`~.effects.Payload` and :class:`~.effects.InertialDelta` (other kinds raise).
+    effects : sequence of Payload / InertialDelta / GravityTilt
+        :class:`~.effects.Payload`, :class:`~.effects.InertialDelta` and
+        :class:`~.effects.GravityTilt` (the model's gravity rotated; other kinds raise).
 
     Returns
     -------
@@ -335,9 +336,11 @@ def apply_link_effects(model: pin.Model, effects: Sequence[Any]) -> tuple[pin.Mo
             jid = model.getJointId(e.joint)
             pi = model.inertias[jid].toDynamicParameters() + np.asarray(e.delta, float)
             model.inertias[jid] = pin.Inertia.FromDynamicParameters(pi)
+        elif e.kind == "gravity_tilt":
+            model.gravity = pin.Motion(e.apply(model.gravity.linear), model.gravity.angular)
         else:
-            raise ValueError(f"{e.kind!r} is not a link-model effect; expected payload or "
-                             "inertial")
+            raise ValueError(f"{e.kind!r} is not a link-model effect; expected payload, "
+                             "inertial or gravity_tilt")
         out.append(e)
     return model, out
 

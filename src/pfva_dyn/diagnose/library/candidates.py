@@ -243,6 +243,10 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
                 add(c4)
         if "inertial" in kinds or "payload" in kinds:
             self._link_regressor(robot, joint_states, T)
+        if "gravity_tilt" in kinds:
+            tilt = self._tilt_candidate(robot, joint_states, T)
+            if tilt is not None:
+                add(tilt)
         self._pending = cands
         release(self.run_)
 

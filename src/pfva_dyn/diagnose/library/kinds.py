@@ -13,7 +13,7 @@ import pinocchio as pin
 from ..._scratch import mapped, pieces
 from ...model import PFVARobot
 from ...model import effects as fx
-from ...model.effects import InertialDelta, Offset, Payload, RatioError
+from ...model.effects import GravityTilt, InertialDelta, Offset, Payload, RatioError
 from ..states.preparation import ChannelMap
 
 #: Candidate kinds, in the order they are listed.
@@ -26,6 +26,7 @@ KINDS: tuple[str, ...] = (
     "offset",
     "payload",
     "inertial",
+    "gravity_tilt",
     "efficiency",
     "ratio",
 )
@@ -381,6 +382,8 @@ class Candidate:
             ]
         elif k == "ratio":
             out = [RatioError(j, r, float(th[0]))]
+        elif k == "gravity_tilt":
+            out = [GravityTilt(tuple(float(x) for x in th[:2] @ self.extra["axes"]))]
         else:  # pragma: no cover
             raise ValueError(k)
         if clipped:
@@ -429,6 +432,12 @@ class Candidate:
                     out[nm] = {"value": float(Ic[a, b]), "std": None}
         if self.kind == "ratio":
             out["factor"] = {"value": float(theta[0]), "std": self.extra.get("std")}
+        if self.kind == "gravity_tilt":
+            a = float(math.hypot(float(theta[0]), float(theta[1])))
+            s_ = (math.hypot(float(theta[0] * sd[0]), float(theta[1] * sd[1])) / a
+                  if a > 0 and np.all(np.isfinite(sd[:2])) else None)
+            out["angle_deg"] = {"value": math.degrees(a),
+                                "std": None if s_ is None else math.degrees(s_)}
         return out
 
 
@@ -478,6 +487,7 @@ _EVIDENCE = {
     "offset": "residual has a non-zero mean",
     "payload": "residual correlates with gravity and acceleration of the links",
     "inertial": "residual correlates with accelerations and configuration",
+    "gravity_tilt": "residual correlates with the gravity torques of a tilted base",
     "efficiency": "residual proportional to transmitted torque, depends on power flow",
     "ratio": "output-encoder angle differs from G φ (kinematic residual)",
 }

@@ -6,7 +6,8 @@ it (:meth:`~.kinds.Candidate.set_factored`): the inertial groups of every link a
 link (their identifiable, base parameters by pivoted QR of a structural regressor of random
 states), the point-mass payload at a frame (linearised at its centre of mass, refined by
 Gauss-Newton over all the runs: :meth:`LinkCandidates._refine_payload`) and the full rigid
-body nested over it.
+body nested over it. Beside them, the tilt of the base (:meth:`LinkCandidates._tilt_candidate`):
+the gravity torques of gravity turned about two axes across it.
 """
 
 from __future__ import annotations
@@ -255,6 +256,50 @@ class LinkCandidates:
                     )
                     cf.variant = "full"
                     add(reflect(cf, link, P[:, sel]))
+
+    def _tilt_candidate(self, robot: PFVARobot, joint_states: Any, T: int) -> Candidate | None:
+        """The base's tilt (``gravity_tilt@all``): gravity g turned by small angles a₁, a₂
+        about two axes u₁, u₂ across it, linearised, g' ≈ g + a₁ u₁ × g + a₂ u₂ × g. Its
+        columns are the gravity torques of the link model at gravity u_k × g (|g| m/s²) at the
+        joint angles, reflected onto the channels (Gᵀ and the channels' scales) and filtered
+        like the torques; its parameters the angles [rad]. None without gravity.
+
+        The columns use the model's link parameters: the fitted links move them by a little,
+        which changes the tilt's torque by (angle × that change), a second-order term."""
+        g = np.asarray(robot.model.gravity.linear, float)
+        g0 = float(np.linalg.norm(g))
+        if g0 == 0.0:
+            return None
+        gh = g / g0
+        e = np.eye(3)[int(np.argmin(np.abs(gh)))]   # the base axis most across gravity
+        u1 = e - float(e @ gh) * gh
+        u1 /= np.linalg.norm(u1)
+        u2 = np.cross(u1, gh)
+        cm, tr = self.run_.cmap, robot.transmission
+        G = tr.G[:, cm.index] * cm.torque_scale   # joint torque → channel torque (n, m)
+        m = G.shape[1]
+        models = []
+        for u in (u1, u2):
+            md = pin.Model(robot.model)
+            md.gravity = pin.Motion(np.cross(u, g), np.zeros(3))
+            models.append((md, md.createData()))
+
+        def columns(a: int, b: int) -> np.ndarray:
+            th = joint_states(slice(a, b))[0]
+            out = np.empty((b - a, 2, m))
+            for k, (md, dd) in enumerate(models):
+                grav = pin.computeGeneralizedGravity
+                tau = np.array([grav(md, dd, th[i]) for i in range(b - a)])
+                out[:, k, :] = tau @ G
+            return out.reshape(b - a, 2 * m)
+
+        X = self._grid_chunks(columns, T, width=2 * m, progress=False)
+        X = np.asarray(X).reshape(-1, 2, m).transpose(0, 2, 1)   # (N, m, 2)
+        ch = np.flatnonzero(np.any(X != 0, axis=(0, 2)))
+        if ch.size == 0:
+            return None
+        return Candidate("gravity_tilt", None, None, ["tilt_1", "tilt_2"], (X[:, ch, :], ch, m),
+                         _EVIDENCE["gravity_tilt"], extra={"axes": np.array([u1, u2])})
 
     def _payload_columns(self, c: Candidate) -> None:
         """Columns of a payload (mass m, first moment h = m c at the frame), linearised at the

@@ -239,6 +239,7 @@ KIND_WORDS: dict[str, tuple[str, str]] = {
     "offset": ("offset", "torque offset"),
     "payload": ("payload", "payload"),
     "inertial": ("link inertias", "link inertial parameters"),
+    "gravity_tilt": ("base tilt", "tilt of the base (gravity direction)"),
     "efficiency": ("efficiency", "transmission efficiency"),
     "ratio": ("ratio", "transmission ratio error"),
 }
@@ -302,6 +303,8 @@ def param_units(
             out.append((n, vel, 1.0 / asc))
         elif n == "mass":
             out.append((n, "kg", 1.0))
+        elif kind == "gravity_tilt":
+            out.append((n, "°" if n == "angle_deg" else "rad", 1.0))
         elif kind == "inertial" and re.fullmatch(r"(beta|pi)_\d+", n):
             i = int(n.split("_")[1])
             lab, unit = _INERTIA[i % 10]
@@ -437,6 +440,17 @@ def effect_words(
     if kind == "inertial":
         what = "of all links" if where == "all links" else f"of the {where} link"
         return f"{name} {what}: {len(params)} base parameters"
+    if kind == "gravity_tilt":
+        txt = f"{name}: {_vs(params, 'angle_deg')}°"
+        axes = extra.get("axes")
+        vals = [(params.get(n) or {}).get("value") for n in ("tilt_1", "tilt_2")]
+        if axes is not None and all(_finite(v) for v in vals):
+            w = [float(vals[0]) * float(a) + float(vals[1]) * float(b)
+                 for a, b in zip(*(list(x) for x in axes))]
+            txt += (" (gravity turned by the rotation vector ("
+                    + ", ".join(num(x if abs(x) > 1e-12 else 0, 2) for x in w)
+                    + ") rad in the base axes)")
+        return txt
     return f"{name} on {where}"
 
 
@@ -449,6 +463,7 @@ _EXPECTED: dict[str, set[str]] = {
     "efficiency": {"eta_forward", "eta_backdrive"},
     "ratio": {"factor"},
     "payload": {"mass"},
+    "gravity_tilt": {"angle_deg"},
 }
 
 

@@ -33,6 +33,7 @@ offset         1                                                     c [N·m]
 payload        Gᵀ Y(q, dq, ddq) π(mass and COM offset at a frame)    mass, m·c (3) [kg, kg·m]
 inertial       Gᵀ Y_b: Pinocchio's joint torque regressor,           base parameters of one
                identifiable (base) columns by pivoted QR              link, or of all links
+gravity_tilt   Gᵀ τ_g(q; u_k × g), u₁, u₂ ⟂ g: the base's tilt          tilt_1, tilt_2 [rad]
 efficiency     [τ_tr D, τ_tr (1 − D)], D = (τ_tr dφ ≥ 0)              1/η_f − 1, η_b − 1
 ratio          output encoder: θ = Σ g_k φ_k (kinematic fit);         back-end ratio factor
                scored by re-running the dynamics with the new ratio

@@ -4,8 +4,8 @@ Input-side effects act on one input's torque (or a joint's, for a geared joint):
 :mod:`~.friction` (viscous, Coulomb, Stribeck), :mod:`~.ripple` (position ripple),
 :mod:`~.coupling` (viscous coupling between the VA and the FA), :mod:`~.efficiency`
 (power-flow-dependent efficiency). Model-level effects (:mod:`~.model_level`) change the
-model itself: offsets, payloads, inertial changes, ratio errors. :mod:`~.registry` reads them
-from dicts by kind and sums their torques.
+model itself: offsets, payloads, inertial changes, a tilted base, ratio errors.
+:mod:`~.registry` reads them from dicts by kind and sums their torques.
 """
 
 from .base import ROLES, Effect, column
@@ -15,6 +15,7 @@ from .friction import PROTOTYPE_FA_FRICTION, ContinuousStribeck, Coulomb, Stribe
 from .model_level import (
     LINK_KINDS,
     MODEL_EFFECT_KINDS,
+    GravityTilt,
     InertialDelta,
     Offset,
     Payload,
@@ -27,4 +28,5 @@ from .ripple import PositionRipple
 __all__ = ['ROLES', 'PROTOTYPE_FA_FRICTION', 'Effect', 'Viscous', 'Coulomb', 'Stribeck',
            'ContinuousStribeck', 'PositionRipple', 'CoupledViscous', 'Efficiency', 'column',
            'total_torque', 'effect_from_dict', 'EFFECT_KINDS', 'MODEL_EFFECT_KINDS', 'LINK_KINDS',
-           'Offset', 'Payload', 'InertialDelta', 'RatioError', 'model_effect_from_dict']
+           'Offset', 'Payload', 'InertialDelta', 'GravityTilt', 'RatioError',
+           'model_effect_from_dict']

@@ -1,8 +1,9 @@
-"""Model-level effects: offsets, payloads, inertial changes, ratio errors.
+"""Model-level effects: offsets, payloads, inertial changes, a tilted base, ratio errors.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields, replace
 from dataclasses import field as dc_field
@@ -134,16 +135,65 @@ class RatioError:
 
 
 
+@dataclass(frozen=True)
+class GravityTilt:
+    """The base tilted against the model: gravity, in the base frame, is the model's gravity
+    rotated by the rotation vector ``rotation`` [rad] (axis × angle, base axes).
 
-LINK_KINDS = ("payload", "inertial")
+    A robot mounted a fraction of a degree off level puts gravity torques on joints whose axes
+    the model has vertical (a Panda's first joint) and changes the others' slightly; no change
+    of the link parameters can mimic it. Applied to the link model (``model.gravity``) like a
+    payload; written ``{"kind": "gravity_tilt", "rotation": [rx, ry, rz]}``.
+    """
+
+    rotation: tuple[float, float, float]
+    joint: str = ""
+    input: str = "joint"
+    kind: str = dc_field(default="gravity_tilt", init=False)
+
+    def __post_init__(self) -> None:
+        r = tuple(float(x) for x in np.asarray(self.rotation, float).reshape(-1))
+        if len(r) != 3 or not all(np.isfinite(r)):
+            raise ValueError(f"gravity_tilt rotation = {self.rotation!r}; expected 3 finite "
+                             "numbers [rad] (a rotation vector in the base axes)")
+        if math.hypot(*r) > 0.5:
+            deg = math.degrees(math.hypot(*r))
+            raise ValueError(f"gravity_tilt rotation = {list(r)}: {deg:.3g} degrees, not a "
+                             "mounting tilt (expected below 0.5 rad); give the "
+                             "robot's gravity vector instead (--gravity GX GY GZ)")
+        object.__setattr__(self, "rotation", r)
+
+    @property
+    def angle(self) -> float:
+        """The tilt [rad]."""
+        return math.hypot(*self.rotation)
+
+    def apply(self, gravity: Any) -> np.ndarray:
+        """The gravity vector (3,) [m/s²] ``gravity`` rotated by :attr:`rotation` (Rodrigues)."""
+        g = np.asarray(gravity, float)
+        w = np.asarray(self.rotation, float)
+        a = float(np.linalg.norm(w))
+        if a == 0.0:
+            return g.copy()
+        k = w / a
+        return (g * math.cos(a) + np.cross(k, g) * math.sin(a)
+                + k * float(k @ g) * (1.0 - math.cos(a)))
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"kind": "gravity_tilt", "rotation": [3 floats]}``."""
+        return {"kind": "gravity_tilt", "rotation": [float(x) for x in self.rotation]}
+
+
+LINK_KINDS = ("payload", "inertial", "gravity_tilt")
 MODEL_EFFECT_KINDS: dict[str, type] = {"offset": Offset, "payload": Payload,
-                                       "inertial": InertialDelta, "ratio": RatioError}
+                                       "inertial": InertialDelta, "gravity_tilt": GravityTilt,
+                                       "ratio": RatioError}
 
 
 def model_effect_from_dict(d: Mapping[str, Any]) -> Any:
     """Rebuild any effect of a saved model: the input-side kinds of :data:`EFFECT_KINDS`
     (via :func:`effect_from_dict`) and the model-level kinds of :data:`MODEL_EFFECT_KINDS`
-    (``offset``, ``payload``, ``inertial``, ``ratio``).
+    (``offset``, ``payload``, ``inertial``, ``gravity_tilt``, ``ratio``).
 
     Raises
     ------
