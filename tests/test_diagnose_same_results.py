@@ -8,9 +8,11 @@ Two references, both able to fail:
   (the private ``_fresh_scores``); the ladder with the fast scores and with the fresh ones
   give the same rungs, θ, standard deviations and verdict words, to 1e-9 relative;
 * the numbers recorded before the change (``tests/data/same_results.json``, written by
-  ``python tests/test_diagnose_same_results.py --write`` with main's ``src`` before issue
-  30's fast paths, 754239d): the same to 1e-9 relative, which also guards the library build
-  and the nonlinear searches (switch placement, Stribeck velocity) that both paths share.
+  ``python tests/test_diagnose_same_results.py --write``, with the fits from scratch: first
+  with main's ``src`` before issue 30's fast paths, 754239d; again when the library gained
+  the base's tilt and the one-harmonic position torque, issue 29): the same to 1e-9 relative,
+  which also guards the library build and the nonlinear searches (switch placement, Stribeck
+  velocity) that both paths share.
   They were made before the fits were bounded by physics (issue 29): they are compared with
   the fast ladder without the bounds (the private ``_bounded`` False, the tolerant physical
   check of then); the bounded ladder is checked against its own fits from scratch.
@@ -40,7 +42,6 @@ import pytest
 
 from pfva_dyn import resolve_robot
 from pfva_dyn.diagnose import Identifier, generate, prepare
-from pfva_dyn.diagnose.library.kinds import KINDS
 from pfva_dyn.model import arm3r
 from pfva_dyn.model import effects as fx
 from pfva_dyn.model.effects import Offset, Payload
@@ -132,13 +133,7 @@ def _numbers(ident: Identifier) -> dict[str, Any]:
     }
 
 
-#: The candidate kinds the recorded numbers were made with (every kind but the base's tilt,
-#: added after them; the fast-against-fresh comparison uses every kind).
-RECORDED_KINDS = tuple(k for k in KINDS if k != "gravity_tilt")
-
-
-def _diagnose(name: str, fresh: bool, bounded: bool = True,
-              kinds: tuple[str, ...] = KINDS) -> dict[str, Any]:
+def _diagnose(name: str, fresh: bool, bounded: bool = True) -> dict[str, Any]:
     """The numbers of a case's ladder, with every candidate fit solved from scratch
     (``fresh``) or by the bordered update wherever it can be (whatever the current model's
     width: :data:`~pfva_dyn.diagnose.selection.gram.BORDER_MIN` set to 1, so that the small
@@ -148,7 +143,7 @@ def _diagnose(name: str, fresh: bool, bounded: bool = True,
     from pfva_dyn.diagnose.selection import gram
 
     robot, run, rungs = _case(name)
-    ident = Identifier(robot, kinds=kinds)
+    ident = Identifier(robot)
     ident._fresh_scores = fresh
     ident._bounded = bounded
     least, gram.BORDER_MIN = gram.BORDER_MIN, 1
@@ -204,7 +199,7 @@ def both(request):
 @pytest.fixture(scope="module", params=CASES)
 def unbounded(request):
     """A case's fast ladder without the physical bounds (the recorded numbers' fit)."""
-    return request.param, _diagnose(request.param, False, bounded=False, kinds=RECORDED_KINDS)
+    return request.param, _diagnose(request.param, False, bounded=False)
 
 
 def test_fast_scores_are_the_fits_from_scratch(both):
@@ -236,6 +231,6 @@ def test_the_comparison_sees_a_perturbed_parameter(both):
 
 if __name__ == "__main__" and "--write" in sys.argv:
     RECORDED.parent.mkdir(exist_ok=True)
-    out = {name: _diagnose(name, True, bounded=False, kinds=RECORDED_KINDS) for name in CASES}
+    out = {name: _diagnose(name, True, bounded=False) for name in CASES}
     RECORDED.write_text(json.dumps(out, indent=1) + "\n")
     print(f"wrote {RECORDED}")

@@ -47,9 +47,14 @@ def test_panda_baseline_and_ladder(panda_ladder):
     added = [g["added"] for g in rungs[1:]]
     assert added[0] == "inertial@all"  # the link inertial base parameters matter most
     assert sum(a.startswith(("coulomb@", "stribeck@", "viscous@", "offset@")) for a in added) >= 5
-    # held-out error falls monotonically along the ladder (each rung passed the threshold)
+    # every rung lowers the figure of merit (it earned its place), and the held-out error in
+    # the fit's own band falls with it (a rung chosen on the channels' weighted χ² may raise
+    # the unweighted RMS in that band by a little: at most 1 %)
+    merit = [g["merit_rms"] for g in rungs]
+    assert all(b < a for a, b in zip(merit, merit[1:])), merit
     ho = [g["rms_total_heldout"] for g in rungs]
-    assert all(b < a for a, b in zip(ho, ho[1:]))
+    assert all(b < 1.01 * a for a, b in zip(ho, ho[1:])), ho
+    assert ho[-1] < 0.7 * ho[1]
 
 
 def test_panda_words_name_channels(panda_ladder):

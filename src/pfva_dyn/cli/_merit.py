@@ -47,7 +47,7 @@ def merit_runs(meas: Any, others: list[Any], vals: list[Any]) -> tuple[Any, Any,
 
 def prepare_merit(robot: Any, fitted: Any, valid: Any, *, held_out: float | None,
                   kinematic: Any, degrees_ok: bool, max_gap: float | None,
-                  velocities: str = "auto") -> Any:
+                  velocities: str = "auto", torque_delay: float = 0.0) -> Any:
     """The run(s) prepared in the merit band (:func:`~.selection.merit.merit_run`); its
     warnings are the run's, said once already by the diagnosis's own preparation."""
     import warnings
@@ -55,7 +55,7 @@ def prepare_merit(robot: Any, fitted: Any, valid: Any, *, held_out: float | None
     from ..diagnose.selection.merit import merit_run
 
     kw: dict[str, Any] = {"kinematic": kinematic, "degrees_ok": degrees_ok, "max_gap": max_gap,
-                          "velocities": velocities}
+                          "velocities": velocities, "torque_delay": torque_delay}
     if valid is not None:
         kw["validation"] = valid
     else:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from argparse import ArgumentTypeError
 from typing import Any
 
 
@@ -86,3 +87,17 @@ def robot_option(name: str, transmissions: str | None = None, **kw: Any) -> Any:
                .replace("give its URDF file to lock", "give its URDF file as --robot to lock",
                         1))
         raise type(e)(msg) from None
+
+
+def delay_option(text: str) -> str | float:
+    """``--torque-delay``: ``auto`` or a finite number of seconds of at most 1."""
+    if text == "auto":
+        return text
+    try:
+        d = float(text)
+    except ValueError:
+        raise ArgumentTypeError(f"{text!r}: expected auto or a delay in seconds "
+                                         "(e.g. 0.005; 0: none)") from None
+    if not (math.isfinite(d) and abs(d) <= 1.0):
+        raise ArgumentTypeError(f"{text!r}: expected a finite delay of at most 1 s")
+    return d

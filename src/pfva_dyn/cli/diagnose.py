@@ -49,7 +49,7 @@ from ._joints import (
     _lock_line,
     classify_joints,
 )
-from ._options import add_spill_arguments
+from ._options import add_spill_arguments, delay_option
 
 __all__ = ["add_arguments", "run", "main", "load_robot", "classify_joints"]
 
@@ -104,8 +104,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--held-out", type=float, default=None,
                         help="fraction held out at the end of the run (of every run, with "
                         "several), in (0, 1) (default 0.3; not with --validate)")
-    parser.add_argument("--ladder", type=int, default=12,
-                        help="maximum rungs of the ladder (0: rank only; default 12)")
+    parser.add_argument("--ladder", type=int, default=None,
+                        help="maximum rungs of the ladder (0: rank only; default 3 per input "
+                        "of the model, at least 12: a 7-joint arm's Coulomb friction alone "
+                        "takes 7)")
     parser.add_argument("--cutoff", type=float, default=None,
                         help="low-pass cutoff for derivatives and torques [Hz] (default: from "
                         "the excitation bandwidth of the measured angles)")
@@ -114,6 +116,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "a velocity (J.dq) come from: auto (default: the logged velocity, its "
                         "lag removed, where it agrees with the angles' derivative and gives "
                         "accelerations no noisier), logged (wherever it agrees) or angles")
+    parser.add_argument("--torque-delay", type=delay_option, default="auto",
+                        metavar="auto|SECONDS",
+                        help="delay of the torque channels behind the angle channels, removed "
+                        "before the fit: auto (default: found by least squares of the "
+                        "textbook model on the training part, kept when it predicts 3 %% "
+                        "better; needs the figure of merit) or a number of seconds (0: none)")
     parser.add_argument("--no-merit", action="store_true",
                         help="skip the figure of merit (the held-out error in a fixed 10 Hz "
                         "band beside ordinary least squares) and the cutoff chosen for it by "
@@ -179,7 +187,7 @@ def _check_args(args: argparse.Namespace) -> dict[str, Any]:
                          "use --validate FILE)")
     out["held_out"] = None if args.validate else (args.held_out if args.held_out is not None
                                                   else 0.3)
-    if args.ladder < 0:
+    if args.ladder is not None and args.ladder < 0:
         raise _Usage(f"--ladder {args.ladder}: expected a number of rungs >= 0 (0: rank the "
                      "candidates only)")
     if args.cutoff is not None and not (math.isfinite(args.cutoff) and args.cutoff > 0):
@@ -567,6 +575,10 @@ def _run(args: argparse.Namespace) -> int:
 
     mr = X = cutoff_rec = None   # the run in the merit band; the cutoff chosen for it
     cutoff = args.cutoff
+    # the torques' delay behind the angles: found on the merit run (auto), given, or none
+    delay = 0.0 if args.torque_delay == "auto" else float(args.torque_delay)
+    if delay:
+        setup["torque_delay"] = {"estimate_s": delay, "kept": True, "why": "given"}
     if not args.no_merit:
         from . import _merit
 
@@ -576,9 +588,17 @@ def _run(args: argparse.Namespace) -> int:
             setup["merit_note"] = mnote
             print(f"pfva diagnose: note: {mnote}", file=sys.stderr)
         if fitted is not None:
-            mr = _merit.prepare_merit(robot, fitted, valid, held_out=parsed["held_out"],
-                                      kinematic=kin, degrees_ok=args.degrees_ok,
-                                      max_gap=args.max_gap, velocities=args.velocities)
+            mkw = {"held_out": parsed["held_out"], "kinematic": kin,
+                   "degrees_ok": args.degrees_ok, "max_gap": args.max_gap,
+                   "velocities": args.velocities}
+            mr = _merit.prepare_merit(robot, fitted, valid, **mkw)
+            if args.torque_delay == "auto":
+                from ..diagnose.selection.delay import torque_delay
+
+                prog("looking for a delay of the torques behind the angles")
+                delay, setup["torque_delay"] = torque_delay(robot, mr)
+            if delay:   # the merit run's torques realigned like the fitted run's
+                mr = _merit.prepare_merit(robot, fitted, valid, torque_delay=delay, **mkw)
             del fitted, valid
             if args.cutoff is None:
                 prog("choosing the cutoff by cross-validation")
@@ -586,6 +606,8 @@ def _run(args: argparse.Namespace) -> int:
                 cutoff_rec["cutoff_hz"] = fc
                 if fc != mr.meta["state_estimation"]["cutoff"]["default_hz"]:
                     cutoff = fc     # (the fitted run's own default is what prepare takes)
+    if args.ladder is None:   # the default: room for a few effects on every input
+        args.ladder = max(12, 3 * len(robot.input_names))
     kinds = tuple(k.strip() for k in args.kinds.split(",")) if args.kinds else KINDS
     options = {"kinds": kinds, "min_improvement": args.min_improvement,
                "max_rungs": max(args.ladder, 0), "weighting": args.weighting}
@@ -604,6 +626,7 @@ def _run(args: argparse.Namespace) -> int:
                                cutoff_hz=cutoff, degrees_ok=args.degrees_ok,
                                max_gap=args.max_gap,   # default: 10 of each run's own steps
                                velocities=args.velocities, merit=mr,
+                               torque_delay=delay,
                                spill=parsed["spill"], scratch=parsed["scratch"])
         finally:
             if client is not None:
@@ -622,7 +645,7 @@ def _run(args: argparse.Namespace) -> int:
         prun = prepare(handover(meas), robot, cutoff_hz=cutoff,  # its columns dropped
                        held_out=parsed["held_out"], kinematic=kin, degrees_ok=args.degrees_ok,
                        max_gap=gap, spill=parsed["spill"], scratch=parsed["scratch"],
-                       velocities=args.velocities)
+                       velocities=args.velocities, torque_delay=delay)
         del meas, others, vals   # the prepared run holds what is needed: free the raw run
         if where := spill_words(prun.meta):
             prog("prepared; " + where)

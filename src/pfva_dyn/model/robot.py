@@ -629,7 +629,10 @@ def load_urdf(urdf: str | Path, transmissions: str | Path | Transmission | Mappi
             from .effects.model_level import LINK_KINDS
 
             model, _ = apply_link_effects(model, [e for e in effects if e.kind in LINK_KINDS])
-            effects = [e for e in effects if e.kind not in LINK_KINDS + ("ratio",)]
+            # a torque reading's gain belongs to the measurement (pfva_dyn.diagnose.load_model
+            # keeps it), not to the robot's dynamics
+            effects = [e for e in effects
+                       if e.kind not in LINK_KINDS + ("ratio", "torque_gain")]
         for k in list(specs):
             if k in locked_map:
                 del specs[k]

@@ -49,6 +49,10 @@ from .switching import SwitchColumns, switch_columns
 CHANNEL_THREADS = 2
 
 
+#: The least span [rad] of an input angle over the runs for a position ripple candidate on
+#: it: below a half turn the ripple is one harmonic (see :meth:`CandidateBuilder._library_start`).
+MIN_RIPPLE_SPAN = 0.5
+
 #: A spilled run's candidate columns of at least this many bytes are kept in its scratch
 #: files (:meth:`CandidateBuilder._keep`).
 KEEP_BYTES = 1 << 16
@@ -76,7 +80,8 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
         cands: dict[str, Candidate] = {}
         kinds = self.kinds
         joint_states = self._joint_states(robot)
-        trq = self._transmitted(robot) if "efficiency" in kinds else None
+        trq = (self._transmitted(robot)
+               if "efficiency" in kinds or "torque_gain" in kinds else None)
         self._t_input = {}
 
         def single(k: int, cols: Any) -> tuple[np.ndarray, np.ndarray, int]:
@@ -147,8 +152,15 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
                         {"channel": k, "delta": self.stribeck_delta},
                     )
                 )
-            if "position_ripple" in kinds and spans is not None and float(spans[k]) > math.pi:
-                hs = list(range(1, self.ripple_harmonics + 1))
+            if (
+                "position_ripple" in kinds
+                and spans is not None
+                and float(spans[k]) > MIN_RIPPLE_SPAN
+            ):
+                # over less than a turn only the first harmonic: a torque that changes
+                # smoothly with the angle (a spring, cables), told from an offset by its span
+                hs = list(range(1, (self.ripple_harmonics if float(spans[k]) > math.pi
+                                    else 1) + 1))
 
                 def ripple(rows: Any) -> np.ndarray:
                     ang = q[rows, None] * np.array(hs, float)
@@ -162,13 +174,26 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
                         [f"a_{h}" for h in hs] + [f"b_{h}" for h in hs],
                         single(k, ripple),
                         _EVIDENCE["position_ripple"],
-                        extra={"harmonics": hs},
+                        extra={"harmonics": hs, "span": float(spans[k])},
                     )
                 )
-            if "efficiency" in kinds:
+            if trq is not None:
                 self._t_input[k] = rows_product(
                     trq, tr.G[:, cm.index[k]], self._fit_scratch()
                 )  # (T,), kept
+            if "torque_gain" in kinds:
+                t_in = self._t_input[k]
+                add(
+                    Candidate(
+                        "torque_gain",
+                        j,
+                        role,
+                        ["gain_minus_1"],
+                        single(k, lambda rows: np.asarray(t_in[rows])[:, None]),
+                        _EVIDENCE["torque_gain"],
+                    )
+                )
+            if "efficiency" in kinds:
                 add(
                     Candidate(
                         "efficiency",
@@ -177,7 +202,7 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
                         ["inv_eta_forward_minus_1", "eta_backdrive_minus_1"],
                         None,
                         _EVIDENCE["efficiency"],
-                        {f"ratio@{j}.{role}"},
+                        {f"ratio@{j}.{role}", f"torque_gain@{j}.{role}"},
                         {"channel": k},
                     )
                 )

@@ -13,7 +13,14 @@ import pinocchio as pin
 from ..._scratch import mapped, pieces
 from ...model import PFVARobot
 from ...model import effects as fx
-from ...model.effects import GravityTilt, InertialDelta, Offset, Payload, RatioError
+from ...model.effects import (
+    GravityTilt,
+    InertialDelta,
+    Offset,
+    Payload,
+    RatioError,
+    TorqueGain,
+)
 from ..states.preparation import ChannelMap
 
 #: Candidate kinds, in the order they are listed.
@@ -27,6 +34,7 @@ KINDS: tuple[str, ...] = (
     "payload",
     "inertial",
     "gravity_tilt",
+    "torque_gain",
     "efficiency",
     "ratio",
 )
@@ -382,6 +390,8 @@ class Candidate:
             ]
         elif k == "ratio":
             out = [RatioError(j, r, float(th[0]))]
+        elif k == "torque_gain":
+            out = [TorqueGain(j or "", r or "", float(min(max(1.0 + th[0], 0.5), 2.0)))]
         elif k == "gravity_tilt":
             out = [GravityTilt(tuple(float(x) for x in th[:2] @ self.extra["axes"]))]
         else:  # pragma: no cover
@@ -432,6 +442,8 @@ class Candidate:
                     out[nm] = {"value": float(Ic[a, b]), "std": None}
         if self.kind == "ratio":
             out["factor"] = {"value": float(theta[0]), "std": self.extra.get("std")}
+        if self.kind == "torque_gain":
+            out = {"gain": {"value": 1.0 + float(theta[0]), "std": _finite(sd[0])}}
         if self.kind == "gravity_tilt":
             a = float(math.hypot(float(theta[0]), float(theta[1])))
             s_ = (math.hypot(float(theta[0] * sd[0]), float(theta[1] * sd[1])) / a
@@ -488,6 +500,7 @@ _EVIDENCE = {
     "payload": "residual correlates with gravity and acceleration of the links",
     "inertial": "residual correlates with accelerations and configuration",
     "gravity_tilt": "residual correlates with the gravity torques of a tilted base",
+    "torque_gain": "residual proportional to the transmitted torque, either power flow",
     "efficiency": "residual proportional to transmitted torque, depends on power flow",
     "ratio": "output-encoder angle differs from G φ (kinematic residual)",
 }

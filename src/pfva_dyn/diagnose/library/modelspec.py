@@ -43,11 +43,13 @@ def apply_effects(robot: PFVARobot, effects: Iterable[Any]) -> ModelSpec:
     -------
     ModelSpec
     """
-    torque, eff, links, ratios = [], [], [], []
+    torque, eff, links, ratios, gains = [], [], [], [], []
     for e in effects:
         k = e.kind
         if k == "efficiency":
             eff.append(e)
+        elif k == "torque_gain":
+            gains.append(e)
         elif k in _LINK_KINDS:
             links.append(e)
         elif k == "ratio":
@@ -67,7 +69,7 @@ def apply_effects(robot: PFVARobot, effects: Iterable[Any]) -> ModelSpec:
         tool_frame=robot.tool_frame,
         package_dirs=robot.package_dirs,
     )
-    return ModelSpec(rob, tuple(eff), tuple(links), tuple(ratios))
+    return ModelSpec(rob, tuple(eff), tuple(links), tuple(ratios), tuple(gains))
 
 
 @dataclass
@@ -83,25 +85,32 @@ class ModelSpec:
         Link-model changes already applied to ``robot.model`` (kept for saving).
     ratios : tuple of RatioError
         Ratio changes already applied to ``robot.transmission`` (kept for reporting).
+    gains : tuple of TorqueGain
+        Gains of the inputs' torque readings (:class:`~pfva_dyn.model.effects.TorqueGain`):
+        what an input is predicted to read, not its dynamics.
     """
 
     robot: PFVARobot
     efficiencies: tuple[Any, ...] = ()
     links: tuple[Any, ...] = ()
     ratios: tuple[Any, ...] = ()
+    gains: tuple[Any, ...] = ()
 
     @property
     def effects(self) -> list[Any]:
         """Everything beyond the transmission, in saving order."""
-        return list(self.robot.effects) + list(self.efficiencies) + list(self.links)
+        return (list(self.robot.effects) + list(self.efficiencies) + list(self.links)
+                + list(self.gains))
 
     def predict_inputs(self, phi: np.ndarray, dphi: np.ndarray, ddphi: np.ndarray) -> np.ndarray:
-        """Input torques Γ (T, m) [N·m] for input motions (T, m): lossless inverse dynamics
-        of the robot with the efficiencies as :class:`~pfva_dyn.model.effects.Efficiency` effects
-        on what each input transmits."""
+        """Input torques Γ (T, m) [N·m] as read, for input motions (T, m): lossless inverse
+        dynamics of the robot with the efficiencies as
+        :class:`~pfva_dyn.model.effects.Efficiency` effects on what each input transmits, and
+        the torque readings' gains on it likewise (in both power-flow directions)."""
         from ...dynamics import inverse_dynamics
 
-        rob = self.robot.with_effects(self.efficiencies) if self.efficiencies else self.robot
+        effs = tuple(self.efficiencies) + tuple(_ReadingGain.of(g) for g in self.gains)
+        rob = self.robot.with_effects(effs) if effs else self.robot
         return inverse_dynamics(rob, phi, dphi, ddphi)
 
     def predict(self, run: PreparedRun) -> np.ndarray:
@@ -112,6 +121,20 @@ class ModelSpec:
         from ..states.estimation import sample_states, to_run_grid
 
         return run.cmap.to_channels(to_run_grid(run, self.predict_inputs(*sample_states(run))))
+
+
+@dataclass(frozen=True)
+class _ReadingGain(fx.Efficiency):
+    """A torque reading's gain g applied like an efficiency on what the input transmits
+    (× g in both power-flow directions: 1/η_forward = η_backdrive = g), for prediction only:
+    not a loss, so not bounded by 1 (never given to a simulation)."""
+
+    def __post_init__(self) -> None:   # (no efficiency bounds: see the class docstring)
+        pass
+
+    @classmethod
+    def of(cls, g: Any) -> _ReadingGain:
+        return cls(g.joint, g.input, 1.0 / float(g.gain), float(g.gain))
 
 
 # --------------------------------------------------------------------------------------------

@@ -430,7 +430,49 @@ def _run_words(ident: Any) -> dict[str, Any]:
         },
         # where the velocities came from when the run logs them (``None`` otherwise)
         "velocities": velocity_words((meta.get("state_estimation") or {}).get("velocities")),
+        # the torques' delay behind the angles, when one was removed (``None`` otherwise)
+        "torque_delay_s": _delay_of(meta),
+        "timing": delay_words(_delay_of(meta)),
     }
+
+
+def _delay_of(meta: Mapping[str, Any]) -> float | None:
+    """The delay [s] removed from the run's torques (``meta["state_estimation"]
+    ["torque_delay"]``), or None."""
+    d = ((meta.get("state_estimation") or {}).get("torque_delay") or {}).get("seconds")
+    return float(d) if d else None
+
+
+def delay_words(delay: float | None) -> str | None:
+    """The torques' delay in words, e.g. ``"the torques trail the angles by 4.9 ms (removed
+    before the fit: the log's timing, not the robot's dynamics)"``; None without one."""
+    if not delay:
+        return None
+    how = "trail" if delay > 0 else "lead"
+    return (f"the torques {how} the angles by {abs(delay) * 1e3:.2g} ms (removed before the "
+            "fit: the log's timing, not the robot's dynamics, so not in the saved model)")
+
+
+def _realigned(verdict: dict[str, Any], meta: Mapping[str, Any]) -> dict[str, Any]:
+    """The verdict of a run whose torques were realigned (:func:`_delay_of`): a delay is
+    something systematic of the log that the model does not hold, so it is never "nothing
+    systematic is left"; the words name it first."""
+    d = _delay_of(meta)
+    if not d:
+        return verdict
+    out = dict(verdict)
+    lead = (f"The torques {'trail' if d > 0 else 'lead'} the angles by {abs(d) * 1e3:.2g} ms, "
+            "as a delay between the torque and angle channels would be (removed before the "
+            "fit; a property of the log, not in the saved model)")
+    w = str(verdict.get("words", ""))
+    if verdict.get("nothing_left"):
+        rest = w.split(":", 1)[1].strip() if ":" in w else w
+        out["words"] = f"{lead}; with it removed nothing else is left: {rest}"
+    else:
+        out["words"] = f"{lead}. {w}"
+    out["nothing_left"] = False
+    out["timing_removed_s"] = d
+    return out
 
 
 def velocity_words(record: dict[str, Any] | None) -> str | None:
@@ -522,7 +564,7 @@ def summarise(ident: Any, final_diagnostics: Mapping[str, Any] | None = None) ->
     final = _error_block(rungs[-1]["rms_total_heldout"], ident.score()["held_out"], units, nf)
     final["rms_total_train"] = float(rungs[-1]["rms_total"])
     added = _added(ident, units)
-    verdict = _verdict(ident, diag, final, units, nf)
+    verdict = _realigned(_verdict(ident, diag, final, units, nf), run.meta)
     s: dict[str, Any] = {
         "run": _run_words(ident),
         "units": {u.channel: u.torque for u in units},
@@ -684,6 +726,8 @@ def summary_text(report: Mapping[str, Any]) -> str:
     ]
     if r.get("velocities"):
         lines.append(f"  states: {r['velocities']}")
+    if r.get("timing"):
+        lines.append(f"  timing: {r['timing']}")
     for ch, w in ((s.get("noise_floor") or {}).get("supported") or {}).items():
         lines.append(f"  noise floor of {ch}: {w}")
     if s["added"]:

@@ -240,6 +240,7 @@ KIND_WORDS: dict[str, tuple[str, str]] = {
     "payload": ("payload", "payload"),
     "inertial": ("link inertias", "link inertial parameters"),
     "gravity_tilt": ("base tilt", "tilt of the base (gravity direction)"),
+    "torque_gain": ("torque gain", "gain of the torque reading"),
     "efficiency": ("efficiency", "transmission efficiency"),
     "ratio": ("ratio", "transmission ratio error"),
 }
@@ -303,6 +304,8 @@ def param_units(
             out.append((n, vel, 1.0 / asc))
         elif n == "mass":
             out.append((n, "kg", 1.0))
+        elif kind == "torque_gain":
+            out.append((n, "", 1.0))
         elif kind == "gravity_tilt":
             out.append((n, "°" if n == "angle_deg" else "rad", 1.0))
         elif kind == "inertial" and re.fullmatch(r"(beta|pi)_\d+", n):
@@ -405,6 +408,11 @@ def effect_words(
         if not amps:
             return f"{name} on {where}"
         amp, h = max(amps)
+        if len(hs) == 1:   # over less than a turn: a torque smooth in the angle
+            span = extra.get("span")
+            over = f" over the angle's span of {num(span, 2)} rad" if _finite(span) else ""
+            return (f"position-dependent torque on {where}: {num(amp, 2)} {unit} at "
+                    f"1 cycle/rev{over} (a spring, cables or a sensor's angle dependence)")
         return (
             f"{name} on {where}: largest {num(amp, 2)} {unit} at {h} cycle(s)/rev "
             f"({len(hs)} harmonics)"
@@ -437,6 +445,12 @@ def effect_words(
         )
     if kind == "ratio":
         return f"{name} on {where}: ratio × {_vs(params, 'factor')}"
+    if kind == "torque_gain":
+        g = (params.get("gain") or {}).get("value")
+        more = (f" (the torque read is {num(abs(g - 1) * 100, 2)} % "
+                f"{'above' if g > 1 else 'below'} the one transmitted: a torque sensor's "
+                "calibration, or a current times a torque constant)" if _finite(g) else "")
+        return f"{name} on {where}: × {num(g, 4)}{more}"
     if kind == "inertial":
         what = "of all links" if where == "all links" else f"of the {where} link"
         return f"{name} {what}: {len(params)} base parameters"
@@ -462,6 +476,7 @@ _EXPECTED: dict[str, set[str]] = {
     "stribeck": {"fc_pos", "fc_neg", "fs_pos", "fs_neg", "b", "b_neg", "vs"},
     "efficiency": {"eta_forward", "eta_backdrive"},
     "ratio": {"factor"},
+    "torque_gain": {"gain"},
     "payload": {"mass"},
     "gravity_tilt": {"angle_deg"},
 }

@@ -454,8 +454,9 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder, Earned):
         ``efficiency`` mode (pointwise in time: a chunk is computed alone)."""
         phi, dphi, ddphi = self._states()
         st = (phi[rows], dphi[rows], ddphi[rows])
-        if self.base_spec.efficiencies:
-            return ModelSpec(robot, self.base_spec.efficiencies).predict_inputs(*st)
+        bs = self.base_spec
+        if bs.efficiencies or bs.gains:
+            return ModelSpec(robot, bs.efficiencies, gains=bs.gains).predict_inputs(*st)
         from ...dynamics import inverse_dynamics
 
         return inverse_dynamics(robot, *st, efficiency=self.efficiency)

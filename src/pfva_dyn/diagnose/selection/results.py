@@ -123,6 +123,7 @@ class Results:
         ms.efficiencies = tuple(bs.efficiencies) + tuple(ms.efficiencies)
         ms.links = tuple(bs.links) + tuple(ms.links)
         ms.ratios = tuple(bs.ratios) + tuple(self.ratios_)
+        ms.gains = _gains(bs.gains, ms.gains)
         return ms
 
     def predict(self, run: PreparedRun | None = None) -> np.ndarray:
@@ -154,6 +155,18 @@ class Results:
         """Save :attr:`model_` (transmission + effects TOML); see :func:`save_model`."""
         self._fitted("save")
         return save_model(path, self.model_)
+
+
+def _gains(base: Any, fitted: Any) -> tuple[Any, ...]:
+    """The torque readings' gains of the base model and of the fit, one per input (the fit's
+    on top of the base's: their product)."""
+    from dataclasses import replace
+
+    out: dict[tuple[str, str], Any] = {}
+    for g in list(base) + list(fitted):
+        k = (g.joint, g.input)
+        out[k] = replace(out[k], gain=out[k].gain * g.gain) if k in out else g
+    return tuple(out.values())
 
 
 def _consistent_links(robot: Any, objs: list[Any], groups: list[tuple[Any, np.ndarray]],

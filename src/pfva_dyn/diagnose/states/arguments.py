@@ -1,9 +1,11 @@
 """Checks of :func:`~pfva_dyn.diagnose.prepare`'s grid arguments and the too-short-run message
-(apart from :mod:`.preparation`, which is at the module size limit)."""
+(apart from :mod:`.preparation`, which is at the module size limit); its torque_delay too."""
 
 from __future__ import annotations
 
 from typing import Any
+
+import numpy as np
 
 from ... import measure as _meas
 from ..._validate import real
@@ -32,3 +34,13 @@ def grid_too_short(
         f"least {need} samples ({(need - 1) * dt:.4g} s at its step of {dt:.4g} s) with these "
         "filter edges"
     )
+
+
+def delay_arg(d: Any) -> float:
+    """``torque_delay`` checked: a finite number of seconds, at most a second."""
+    if isinstance(d, bool) or not isinstance(d, (int, float, np.floating, np.integer)):
+        raise TypeError(f"prepare: torque_delay = {d!r}; expected a number of seconds")
+    if not np.isfinite(d) or abs(float(d)) > 1.0:
+        raise ValueError(f"prepare: torque_delay = {d!r}; expected a finite delay of at most "
+                         "1 s (the torques' lag behind the angles, in seconds)")
+    return float(d)

@@ -61,7 +61,7 @@ import numpy as np
 from ... import measure as _meas
 from ...model import PFVA, PFVARobot
 from ..long.scratch import FIELDS, Columns, Scratch, drop, mapped, spill_record, spill_wanted
-from .arguments import grid_args, grid_too_short
+from .arguments import delay_arg, grid_args, grid_too_short
 from .channels import ChannelMap
 from .run import PreparedRun
 
@@ -88,6 +88,7 @@ def _prepare_one(
     scratch: Any = None,
     own: bool = False,
     velocities: str = "auto",
+    torque_delay: float = 0.0,
 ) -> dict[str, Any]:
     """One run on its own uniform grid, its states estimated and filtered on its own; its
     full-rate arrays in a scratch folder's files as they are made when ``spill`` asks for it
@@ -237,6 +238,14 @@ def _prepare_one(
         "gains": est.gains.tolist(),
     }
     meta["derivative_filter"] = est.record["smoother"]
+    if d := float(torque_delay):
+        est.record["torque_delay"] = {
+            "seconds": d, "note": "the torques advanced by it, τ(t + delay), before filtering"}
+
+    def torque(c: str) -> np.ndarray:   # the torque column, realigned with the angles
+        x = m.channel(c)
+        return np.interp(m.t + d, m.t, x) if d else x
+
     taus = Columns(T, len(cm.channels), sc, "tau")
     if filter_torque:
         from ..long.chunks import filtfilt_columns
@@ -245,7 +254,7 @@ def _prepare_one(
         padlen = padlen_for(cutoff_hz, dt, len(m))
         # the filter of the predicted columns, column by column from the measured ones
         tau = (
-            filtfilt_columns(sos, [m.channel(c) for c in cm.channels], padlen, out=taus)
+            filtfilt_columns(sos, [torque(c) for c in cm.channels], padlen, out=taus)
             if cm.channels
             else taus.array()
         )
@@ -259,7 +268,7 @@ def _prepare_one(
         }
     else:
         for k, c in enumerate(cm.channels):
-            taus[k] = m.channel(c)
+            taus[k] = torque(c)
         tau = taus.array()
     del taus
     if drop_raw:  # the raw torques are filtered into tau now
@@ -403,6 +412,7 @@ def prepare(
     spill: Any = None,
     scratch: str | Path | None = None,
     velocities: str = "auto",
+    torque_delay: float = 0.0,
     _map: Any = None,
 ) -> PreparedRun:
     """Bring a measurement into input form on a uniform grid.
@@ -473,6 +483,10 @@ def prepare(
         wherever it agrees; ``"angles"`` always from the angles
         (:func:`~.velocities.logged_velocities`; recorded in
         ``meta["state_estimation"]["velocities"]``).
+    torque_delay : float
+        Delay [s] of the torque channels behind the angles, removed before filtering: each
+        torque column advanced by it, τ(t + delay), linearly interpolated (every run alike;
+        found by :func:`~.selection.delay.torque_delay`; ``meta["state_estimation"]``).
     _map : callable (fn, items) -> list, optional
         How the runs are prepared (default one after the other); :func:`~.runs.prepare_runs`
         passes a Dask map. A run may then be a zero-argument callable that reads it.
@@ -537,6 +551,7 @@ def prepare(
         "spill": spill,
         "scratch": scratch,
         "velocities": velocities,
+        "torque_delay": delay_arg(torque_delay),
     }
     mapper = _serial_map if _map is None else _map
     many = len(runs) + len(vals) > 1

@@ -1,4 +1,5 @@
-"""Model-level effects: offsets, payloads, inertial changes, a tilted base, ratio errors.
+"""Model-level effects: offsets, payloads, inertial changes, a tilted base, ratio errors, the
+gain of a torque reading.
 """
 
 from __future__ import annotations
@@ -184,16 +185,50 @@ class GravityTilt:
         return {"kind": "gravity_tilt", "rotation": [float(x) for x in self.rotation]}
 
 
+
+@dataclass(frozen=True)
+class TorqueGain:
+    """The torque read on one input is ``gain`` times what it transmits: a torque sensor's
+    calibration, or a torque computed as motor current × a nominal torque constant.
+
+    A property of the measurement, not of the robot: it scales the transmitted (rigid-body)
+    torque the input is predicted to read, as an efficiency does, but it is no loss (it may
+    be above 1) and it leaves the dynamics alone (a simulation does not see it). The other
+    torque effects on the input (friction ...) are in the units it reads.
+    """
+
+    joint: str
+    input: str
+    gain: float = 1.0
+    kind: str = dc_field(default="torque_gain", init=False)
+
+    def __post_init__(self) -> None:
+        g = self.gain
+        if isinstance(g, bool) or not isinstance(g, (int, float, np.floating, np.integer)) \
+                or not np.isfinite(g) or not 0.5 <= float(g) <= 2.0:
+            raise ValueError(f"torque_gain of {self.joint}.{self.input}: gain = {g!r}; "
+                             "expected a factor in [0.5, 2] (the torque read / the torque "
+                             "transmitted)")
+        object.__setattr__(self, "gain", float(g))
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"kind": "torque_gain", "joint", "input", "gain"}``."""
+        return {"kind": "torque_gain", "joint": self.joint, "input": self.input,
+                "gain": float(self.gain)}
+
+
+
+
 LINK_KINDS = ("payload", "inertial", "gravity_tilt")
 MODEL_EFFECT_KINDS: dict[str, type] = {"offset": Offset, "payload": Payload,
                                        "inertial": InertialDelta, "gravity_tilt": GravityTilt,
-                                       "ratio": RatioError}
+                                       "torque_gain": TorqueGain, "ratio": RatioError}
 
 
 def model_effect_from_dict(d: Mapping[str, Any]) -> Any:
     """Rebuild any effect of a saved model: the input-side kinds of :data:`EFFECT_KINDS`
     (via :func:`effect_from_dict`) and the model-level kinds of :data:`MODEL_EFFECT_KINDS`
-    (``offset``, ``payload``, ``inertial``, ``gravity_tilt``, ``ratio``).
+    (``offset``, ``payload``, ``inertial``, ``gravity_tilt``, ``torque_gain``, ``ratio``).
 
     Raises
     ------

@@ -1,0 +1,147 @@
+"""The delay of a log's torque channels behind its angle channels, found by least squares.
+
+A logger that stamps the torques later than the angles (a torque sensor's own filter, a
+current loop, a causal low pass the lab applied before storing) shifts every torque against
+the motion that causes it. A rigid-body model cannot hold that: its prediction is in step with
+the angles, so the fit bends other effects to follow (a Coulomb friction comes out viscous,
+inertias move). The delay is a property of the log, like the lag of its logged velocities
+(:mod:`~.states.velocities`): it is found on the run, removed from the torques before the fit
+(:func:`~.states.prepare` ``torque_delay``) and said, not saved in the model.
+
+How: the textbook model (:func:`~.merit.least_squares_columns`: the joint torque regressor
+plus Coulomb, viscous and offset per channel; it needs no fit of the diagnosis) is fitted to
+the torques advanced by d, τ(t + d), one d for every channel of the run, by Gauss-Newton on d
+(the torques' rate of change is the derivative in d) with the linear parameters solved
+exactly at each step (variable projection). The delay is kept when it predicts the training
+part better by cross-validation (:data:`MIN_GAIN`, the blocked folds of the cutoff's choice)
+and is at least :data:`MIN_DELAY_S`; the held-out part is never looked at.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+#: The shortest delay [s] kept: below it a log's channels count as in step.
+MIN_DELAY_S = 1e-3
+
+#: The largest delay [s] searched (a causal second-order low pass at 2 Hz delays by 110 ms).
+MAX_DELAY_S = 0.25
+
+#: The fraction by which the cross-validated error of the textbook model must fall with the
+#: torques realigned for the delay to be kept.
+MIN_GAIN = 0.03
+
+#: Gauss-Newton steps on the delay.
+ITERATIONS = 8
+
+
+def _shifted(run: Any, x: np.ndarray, d: float) -> np.ndarray:
+    """``x(t + d)`` (T, m) of a full-rate array of the run, by linear interpolation within each
+    segment (a joined run's runs are not mixed), at the ends held at the end values."""
+    t = np.asarray(run.t, float)
+    segs = [(int(s[0]), int(s[1])) for s in (run.segments or ())] or [(0, t.size)]
+    out = np.empty_like(x)
+    for a, b in segs:
+        ts = t[a:b]
+        for k in range(x.shape[1]):
+            out[a:b, k] = np.interp(ts + d, ts, x[a:b, k])
+    return out
+
+
+def _rate(run: Any, x: np.ndarray) -> np.ndarray:
+    """dx/dt (T, m) of a full-rate array, segment by segment."""
+    t = np.asarray(run.t, float)
+    segs = [(int(s[0]), int(s[1])) for s in (run.segments or ())] or [(0, t.size)]
+    out = np.empty_like(x)
+    for a, b in segs:
+        out[a:b] = np.gradient(x[a:b], t[a:b], axis=0)
+    return out
+
+
+def torque_delay(robot: Any, run: Any, columns: np.ndarray | None = None) -> tuple[float, dict]:
+    """The delay [s] of the run's torques behind its angles, or 0 when none is found.
+
+    Parameters
+    ----------
+    robot : PFVARobot
+        The robot the run was prepared with (kinematics and transmission; its link
+        parameters are not used).
+    run : PreparedRun
+        A run prepared with its torques filtered (the merit run,
+        :func:`~.merit.merit_run`), not yet realigned.
+    columns : (N, m_c, p) array, optional
+        :func:`~.merit.least_squares_columns` of the run, when already computed.
+
+    Returns
+    -------
+    (delay, record)
+        ``delay`` [s], > 0 when the torques trail the angles (0 when not kept); ``record``
+        says what was found: ``estimate_s`` (the search's end, kept or not), ``kept``,
+        ``cv_rms`` of the textbook model at 0 and at the estimate [N·m], ``why``.
+    """
+    from .merit import _folds, _pieces, least_squares_columns
+
+    X = least_squares_columns(robot, run)[0] if columns is None else columns
+    tau = np.asarray(run.tau, float)
+    if tau.ndim != 2 or tau.shape[1] == 0:
+        return 0.0, {"kept": False, "why": "no torque channel"}
+    fi = np.asarray(run.fit_index)
+    rate = _rate(run, tau)
+    train = np.flatnonzero(np.asarray(run.train, bool))
+    N, m, p = X.shape
+    A = X[train].reshape(-1, p)
+    scale = np.linalg.norm(A, axis=0)
+    scale[scale == 0] = 1.0
+    A = A / scale
+
+    def targets(d: float) -> tuple[np.ndarray, np.ndarray]:
+        y = _shifted(run, tau, d)[fi] if d else tau[fi]
+        g = _shifted(run, rate, d)[fi] if d else rate[fi]
+        return y, g
+
+    d = 0.0
+    for _ in range(ITERATIONS):
+        y, g = targets(d)
+        B = np.column_stack([A, g[train].reshape(-1)])
+        sol = np.linalg.lstsq(B, y[train].reshape(-1), rcond=None)[0]
+        # y(t + d) ≈ Xθ − δ ẏ: advancing the torques by d + δ (δ = −the rate's coefficient)
+        step = -float(sol[-1])
+        d = float(np.clip(d + step, -MAX_DELAY_S, MAX_DELAY_S))
+        if abs(step) < 1e-6:
+            break
+
+    t_grid = np.asarray(run.t, float)[fi]
+    folds = _folds(train, _pieces(t_grid))
+
+    def cv(dd: float) -> float:
+        y = targets(dd)[0]
+        err, cnt = 0.0, 0
+        for f in folds:
+            out = np.concatenate(f)
+            keep = np.setdiff1d(train, out)
+            Xk = X[keep].reshape(-1, p) / scale
+            th = np.linalg.lstsq(Xk, y[keep].reshape(-1), rcond=None)[0]
+            r = y[out] - np.einsum("ncp,p->nc", X[out], th / scale)
+            err += float(np.sum(r**2))
+            cnt += r.size
+        return float(np.sqrt(err / max(cnt, 1)))
+
+    rec: dict[str, Any] = {"estimate_s": d, "method": (
+        "Gauss-Newton on one delay of every torque channel, least squares of the textbook "
+        "model (regressor + Coulomb, viscous, offset) on the training part; kept when its "
+        f"blocked cross-validated error falls by {100 * MIN_GAIN:g} % or more")}
+    if abs(d) < MIN_DELAY_S or not folds:
+        rec.update(kept=False, why=f"below {MIN_DELAY_S * 1e3:g} ms" if folds else "no folds")
+        return 0.0, rec
+    c0, c1 = cv(0.0), cv(d)
+    rec["cv_rms"] = {"0": c0, "estimate": c1}
+    if not c1 <= (1.0 - MIN_GAIN) * c0:
+        rec.update(kept=False, why=(f"realigned, the textbook model predicts the training part "
+                                    f"{100 * (1 - c1 / c0):.2g} % better, less than "
+                                    f"{100 * MIN_GAIN:g} %"))
+        return 0.0, rec
+    rec.update(kept=True, why=(f"realigned, the textbook model predicts the training part "
+                               f"{100 * (1 - c1 / c0):.2g} % better (cross-validated)"))
+    return d, rec
