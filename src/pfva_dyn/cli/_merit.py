@@ -73,14 +73,15 @@ def torque_corner(mr: Any) -> float | None:
     return min(corners) if corners else None
 
 
-def choose_cutoff(robot: Any, mr: Any, max_hz: float | None = None
+def choose_cutoff(robot: Any, mr: Any, max_hz: float | None = None, columns: Any = None
                   ) -> tuple[float, dict[str, Any], Any]:
     """(cutoff [Hz], record, the textbook columns of ``mr``) by cross-validation, none above
-    ``max_hz`` (:func:`torque_corner`)."""
+    ``max_hz`` (:func:`torque_corner`); ``columns``: those columns, when already computed
+    (they depend on the run's states only)."""
     from ..diagnose.selection.merit import choose_cutoff as choose
     from ..diagnose.selection.merit import least_squares_columns
 
-    X = least_squares_columns(robot, mr)[0]
+    X = least_squares_columns(robot, mr)[0] if columns is None else columns
     fit = float(mr.meta["state_estimation"]["cutoff"]["default_hz"])
     val = (((mr.meta.get("split") or {}).get("validation_state_estimation") or {})
            .get("cutoff") or {}).get("default_hz")

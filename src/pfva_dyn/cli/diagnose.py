@@ -594,15 +594,18 @@ def _run(args: argparse.Namespace) -> int:
             mr = _merit.prepare_merit(robot, fitted, valid, **mkw)
             if args.torque_delay == "auto":
                 from ..diagnose.selection.delay import torque_delay
+                from ..diagnose.selection.merit import least_squares_columns
 
                 prog("looking for a delay of the torques behind the angles")
-                delay, setup["torque_delay"] = torque_delay(robot, mr)
+                X = least_squares_columns(robot, mr)[0]   # (the states', whatever the delay)
+                delay, setup["torque_delay"] = torque_delay(robot, mr, X)
             if delay:   # the merit run's torques realigned like the fitted run's
                 mr = _merit.prepare_merit(robot, fitted, valid, torque_delay=delay, **mkw)
             del fitted, valid
             if args.cutoff is None:
                 prog("choosing the cutoff by cross-validation")
-                fc, cutoff_rec, X = _merit.choose_cutoff(robot, mr, _merit.torque_corner(mr))
+                fc, cutoff_rec, X = _merit.choose_cutoff(robot, mr, _merit.torque_corner(mr),
+                                                         columns=X)
                 cutoff_rec["cutoff_hz"] = fc
                 if fc != mr.meta["state_estimation"]["cutoff"]["default_hz"]:
                     cutoff = fc     # (the fitted run's own default is what prepare takes)

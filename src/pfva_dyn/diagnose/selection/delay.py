@@ -60,6 +60,15 @@ def _rate(run: Any, x: np.ndarray) -> np.ndarray:
     return out
 
 
+def _solve(G: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The minimum-norm solution of the normal equations G x = b (G symmetric, positive
+    semi-definite): its eigenvalues below 1e-10 of the largest are left out (the link
+    parameters the motion does not identify)."""
+    w, V = np.linalg.eigh(G)
+    keep = w > 1e-10 * max(float(w[-1]), 1e-300)
+    return V[:, keep] @ ((V[:, keep].T @ b) / w[keep])
+
+
 def torque_delay(robot: Any, run: Any, columns: np.ndarray | None = None) -> tuple[float, dict]:
     """The delay [s] of the run's torques behind its angles, or 0 when none is found.
 
@@ -95,6 +104,7 @@ def torque_delay(robot: Any, run: Any, columns: np.ndarray | None = None) -> tup
     scale = np.linalg.norm(A, axis=0)
     scale[scale == 0] = 1.0
     A = A / scale
+    AtA = A.T @ A   # the normal equations, formed once: every solve below is (p + 1)²
 
     def targets(d: float) -> tuple[np.ndarray, np.ndarray]:
         y = _shifted(run, tau, d)[fi] if d else tau[fi]
@@ -104,8 +114,11 @@ def torque_delay(robot: Any, run: Any, columns: np.ndarray | None = None) -> tup
     d = 0.0
     for _ in range(ITERATIONS):
         y, g = targets(d)
-        B = np.column_stack([A, g[train].reshape(-1)])
-        sol = np.linalg.lstsq(B, y[train].reshape(-1), rcond=None)[0]
+        yt, gt = y[train].reshape(-1), g[train].reshape(-1)
+        B = np.empty((p + 1, p + 1))
+        B[:p, :p], B[:p, p] = AtA, A.T @ gt
+        B[p, :p], B[p, p] = B[:p, p], gt @ gt
+        sol = _solve(B, np.append(A.T @ yt, gt @ yt))
         # y(t + d) ≈ Xθ − δ ẏ: advancing the torques by d + δ (δ = −the rate's coefficient)
         step = -float(sol[-1])
         d = float(np.clip(d + step, -MAX_DELAY_S, MAX_DELAY_S))
@@ -113,18 +126,23 @@ def torque_delay(robot: Any, run: Any, columns: np.ndarray | None = None) -> tup
             break
 
     t_grid = np.asarray(run.t, float)[fi]
-    folds = _folds(train, _pieces(t_grid))
+    folds = [np.concatenate(f) for f in _folds(train, _pieces(t_grid))]
+    rows = {int(i): k for k, i in enumerate(train)}   # grid sample → its row block in A
+    parts = []
+    for f in folds:   # each fold's rows of A and its Gram
+        r = np.concatenate([np.arange(rows[int(i)] * m, rows[int(i)] * m + m) for i in f])
+        parts.append((f, A[r], A[r].T @ A[r]))
 
     def cv(dd: float) -> float:
         y = targets(dd)[0]
+        yt = y[train].reshape(-1)
+        Aty = A.T @ yt
         err, cnt = 0.0, 0
-        for f in folds:
-            out = np.concatenate(f)
-            keep = np.setdiff1d(train, out)
-            Xk = X[keep].reshape(-1, p) / scale
-            th = np.linalg.lstsq(Xk, y[keep].reshape(-1), rcond=None)[0]
-            r = y[out] - np.einsum("ncp,p->nc", X[out], th / scale)
-            err += float(np.sum(r**2))
+        for f, Af, Gf in parts:
+            yf = y[f].reshape(-1)
+            th = _solve(AtA - Gf, Aty - Af.T @ yf)
+            r = yf - Af @ th
+            err += float(r @ r)
             cnt += r.size
         return float(np.sqrt(err / max(cnt, 1)))
 
