@@ -77,6 +77,9 @@ def test_a_realigned_run_names_the_delay_and_never_says_nothing_is_left(tmp_path
     assert v["nothing_left"] is False
     assert v["words"].startswith("The torques trail the angles by")
     assert not v["words"].lower().startswith("nothing systematic is left")
+    stop = rep["summary"]["stop_reason"].lower()
+    assert not stop.startswith("nothing systematic is left")
+    assert "  stopped: nothing systematic is left" not in out
     # given: the same run with --torque-delay 0 is fitted as logged
     assert main(["diagnose", "--robot", "ur5", "--data", str(tmp_path / "run.csv"),
                  "--torque-delay", "0", "--json", str(tmp_path / "z.json")]) == 0

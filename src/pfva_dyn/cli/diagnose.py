@@ -715,7 +715,8 @@ def _run(args: argparse.Namespace) -> int:
                   f"held-out {g['rms_total_heldout']:.4g}{mer}  white {g['white']}{rep_}")
         for key, why in (rep.get("refused") or {}).items():
             print(f"  refused {key}: {why}")
-        print(f"  stopped: {rep['stop_reason']}")
+        # (the summary's words: a realigned run's says the torques' delay first)
+        print(f"  stopped: {(rep.get('summary') or {}).get('stop_reason', rep['stop_reason'])}")
         fu = _by_unit(rep["final"]["rms"], units)
         rep["final"]["rms_by_unit"] = fu
         print(f"final held-out RMS {_fmt_units(fu)}")

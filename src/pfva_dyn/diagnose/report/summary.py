@@ -453,6 +453,18 @@ def delay_words(delay: float | None) -> str | None:
             "fit: the log's timing, not the robot's dynamics, so not in the saved model)")
 
 
+def _realigned_stop(reason: Any, meta: Mapping[str, Any]) -> Any:
+    """The ladder's stop reason of a realigned run (:func:`_realigned`): "nothing systematic
+    is left" only once the torques' delay is removed, said first."""
+    d = _delay_of(meta)
+    if not d or not isinstance(reason, str) or \
+            not reason.lower().startswith("nothing systematic is left"):
+        return reason
+    return (f"the torques' delay of {abs(d) * 1e3:.2g} ms behind the angles removed, "
+            f"{reason}" if d > 0 else
+            f"the torques' lead of {abs(d) * 1e3:.2g} ms on the angles removed, {reason}")
+
+
 def _realigned(verdict: dict[str, Any], meta: Mapping[str, Any]) -> dict[str, Any]:
     """The verdict of a run whose torques were realigned (:func:`_delay_of`): a delay is
     something systematic of the log that the model does not hold, so it is never "nothing
@@ -583,7 +595,7 @@ def summarise(ident: Any, final_diagnostics: Mapping[str, Any] | None = None) ->
         "added": added,
         "added_words": _added_phrase(added, units),
         "verdict": verdict,
-        "stop_reason": getattr(ident, "stop_reason_", None),
+        "stop_reason": _realigned_stop(getattr(ident, "stop_reason_", None), run.meta),
         "refused": dict(getattr(ident, "refused_", {})),
     }
     s["headline"] = headline(s)
