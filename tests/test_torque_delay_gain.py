@@ -56,6 +56,38 @@ def test_no_delay_is_found_where_there_is_none(arm):
     assert all(abs(r["estimate_s"]) < MIN_DELAY_S for _, r in got)
 
 
+def _hidden_cases():
+    from pfva_dyn.model import arm3r
+    from pfva_dyn.model import effects as fx
+
+    r3, ur5 = arm3r.robot(case=3), resolve_robot("ur5", None)
+    return {
+        # a PFVA's coupling, a Stribeck friction and a power-flow efficiency: in the library,
+        # not in the textbook model the delay is found with (the coupling is added to it)
+        "3r coupling": (r3, [fx.CoupledViscous.from_matrix("joint1", [[0.2, 0.05],
+                                                                      [0.05, 0.1]])]),
+        "3r stribeck": (r3, [fx.Stribeck("joint2", "fa", fs_pos=0.8, fc_pos=0.4, vs_pos=0.1,
+                                         b=0.1)]),
+        "ur5 efficiency": (ur5, [fx.Efficiency(ur5.joint_names[1], "motor", 0.8, 0.6)]),
+    }
+
+
+@pytest.mark.parametrize("case", ["3r coupling", "3r stribeck", "ur5 efficiency"])
+def test_an_effect_the_textbook_model_lacks_is_not_taken_for_a_delay(case):
+    robot, hidden = _hidden_cases()[case]
+    found = []
+    for seed in (3, 4, 5, 6):
+        m, _ = generate(robot, hidden, duration=12.0, dt=2e-3, seed=seed)
+        found.append(torque_delay(robot, merit_run(m, robot, held_out=0.3))[0])
+    assert found == [0.0] * 4, found
+    # and a delay on the PFVA arm is found through its coupling
+    if case == "3r coupling":
+        m, _ = generate(robot, hidden, duration=12.0, dt=2e-3, seed=1,
+                        habits=Habits(delay=0.005))
+        d = torque_delay(robot, merit_run(m, robot, held_out=0.3))[0]
+        assert abs(d - 0.005) <= 0.2 * 0.005, d
+
+
 def test_a_realigned_run_names_the_delay_and_never_says_nothing_is_left(tmp_path, capsys):
     from pfva_dyn.cli import main
     from pfva_dyn.measure import write_measurement

@@ -9,7 +9,8 @@ inertias move). The delay is a property of the log, like the lag of its logged v
 (:func:`~.states.prepare` ``torque_delay``) and said, not saved in the model.
 
 How: the textbook model (:func:`~.merit.least_squares_columns`: the joint torque regressor
-plus Coulomb, viscous and offset per channel; it needs no fit of the diagnosis) is fitted to
+plus Coulomb, viscous and offset per channel, and on a PFVA joint the viscous coupling of its
+two inputs; it needs no fit of the diagnosis) is fitted to
 the torques advanced by d, τ(t + d), one d for every channel of the run, by Gauss-Newton on d
 (the torques' rate of change is the derivative in d) with the linear parameters solved
 exactly at each step (variable projection). The delay is kept when it predicts the training
@@ -23,8 +24,9 @@ from typing import Any
 
 import numpy as np
 
-#: The shortest delay [s] kept: below it a log's channels count as in step.
-MIN_DELAY_S = 1e-3
+#: The shortest delay [s] kept: below it a log's channels count as in step (an unmodelled
+#: friction can look like a millisecond of delay to the textbook model).
+MIN_DELAY_S = 2e-3
 
 #: The largest delay [s] searched (a causal second-order low pass at 2 Hz delays by 110 ms).
 MAX_DELAY_S = 0.25
@@ -57,6 +59,27 @@ def _rate(run: Any, x: np.ndarray) -> np.ndarray:
     out = np.empty_like(x)
     for a, b in segs:
         out[a:b] = np.gradient(x[a:b], t[a:b], axis=0)
+    return out
+
+
+def _couplings(robot: Any, run: Any) -> np.ndarray:
+    """(N, m_c, q) columns of the viscous coupling between the two inputs of each PFVA joint
+    (the other input's velocity on each one's channel), filtered like the torques: a PFVA
+    arm's coupling, which the textbook model lacks, otherwise looks like a delay of tens of
+    ms to it."""
+    cm, tr = run.cmap, robot.transmission
+    N, m = np.asarray(run.fit_index).size, len(cm.channels)
+    pairs = []
+    for j in tr.pfva_joints:
+        if j in cm.kinematic:
+            continue
+        kv, kf = cm.channel_of(j, "va"), cm.channel_of(j, "fa")
+        pairs += [(kv, cm.index[kf]), (kf, cm.index[kv])]
+    out = np.zeros((N, m, len(pairs)))
+    if pairs:
+        v = run.on_grid(np.asarray(run.dphi)[:, [i for _, i in pairs]])
+        for c, (k, _) in enumerate(pairs):
+            out[:, k, c] = v[:, c] * cm.torque_scale[k]
     return out
 
 
@@ -93,6 +116,7 @@ def torque_delay(robot: Any, run: Any, columns: np.ndarray | None = None) -> tup
     from .merit import _folds, _pieces, least_squares_columns
 
     X = least_squares_columns(robot, run)[0] if columns is None else columns
+    X = np.concatenate([X, _couplings(robot, run)], axis=2)
     tau = np.asarray(run.tau, float)
     if tau.ndim != 2 or tau.shape[1] == 0:
         return 0.0, {"kept": False, "why": "no torque channel"}
