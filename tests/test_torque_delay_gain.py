@@ -57,7 +57,7 @@ def test_no_delay_is_found_where_there_is_none(arm):
 
 
 def _hidden_cases():
-    from pfva_dyn.model import arm3r
+    from pfva_dyn.model import arm3r, example_robot
     from pfva_dyn.model import effects as fx
 
     r3, ur5 = arm3r.robot(case=3), resolve_robot("ur5", None)
@@ -69,10 +69,13 @@ def _hidden_cases():
         "3r stribeck": (r3, [fx.Stribeck("joint2", "fa", fs_pos=0.8, fc_pos=0.4, vs_pos=0.1,
                                          b=0.1)]),
         "ur5 efficiency": (ur5, [fx.Efficiency(ur5.joint_names[1], "motor", 0.8, 0.6)]),
+        # a clean all-PFVA arm: its inputs' inertias and couplings are in no textbook model
+        "pfva ur5 clean": (example_robot("ur5"), []),
     }
 
 
-@pytest.mark.parametrize("case", ["3r coupling", "3r stribeck", "ur5 efficiency"])
+@pytest.mark.parametrize("case", ["3r coupling", "3r stribeck", "ur5 efficiency",
+                                  "pfva ur5 clean"])
 def test_an_effect_the_textbook_model_lacks_is_not_taken_for_a_delay(case):
     robot, hidden = _hidden_cases()[case]
     found = []
@@ -80,6 +83,11 @@ def test_an_effect_the_textbook_model_lacks_is_not_taken_for_a_delay(case):
         m, _ = generate(robot, hidden, duration=12.0, dt=2e-3, seed=seed)
         found.append(torque_delay(robot, merit_run(m, robot, held_out=0.3))[0])
     assert found == [0.0] * 4, found
+    # a clean run too short for the textbook model's columns is not searched
+    if case == "pfva ur5 clean":
+        m, _ = generate(robot, hidden, duration=6.0, dt=2e-3, seed=1)
+        d, rec = torque_delay(robot, merit_run(m, robot, held_out=0.3))
+        assert d == 0.0 and rec["why"].startswith("not searched")
     # and a delay on the PFVA arm is found through its coupling
     if case == "3r coupling":
         m, _ = generate(robot, hidden, duration=12.0, dt=2e-3, seed=1,

@@ -9,8 +9,8 @@ inertias move). The delay is a property of the log, like the lag of its logged v
 (:func:`~.states.prepare` ``torque_delay``) and said, not saved in the model.
 
 How: the textbook model (:func:`~.merit.least_squares_columns`: the joint torque regressor
-plus Coulomb, viscous and offset per channel, and on a PFVA joint the viscous coupling of its
-two inputs; it needs no fit of the diagnosis) is fitted to
+plus Coulomb, viscous and offset per channel, each input's inertia, and on a PFVA joint the
+viscous and inertial coupling of its two inputs; it needs no fit of the diagnosis) is fitted to
 the torques advanced by d, τ(t + d), one d for every channel of the run, by Gauss-Newton on d
 (the torques' rate of change is the derivative in d) with the linear parameters solved
 exactly at each step (variable projection). The delay is kept when it predicts the training
@@ -34,6 +34,12 @@ MAX_DELAY_S = 0.25
 #: The fraction by which the cross-validated error of the textbook model must fall with the
 #: torques realigned for the delay to be kept.
 MIN_GAIN = 0.03
+
+#: The fewest independent training samples (2 × band × training duration, per channel) per
+#: column of the textbook model for the search to run: on fewer (a clean 6 s run of the
+#: all-PFVA Panda, 180 columns, has 6.5) its cross-validated error moves by 5-30 % with
+#: any small change, and half such clean runs looked delayed.
+MIN_SAMPLES_PER_COLUMN = 10.0
 
 #: Gauss-Newton steps on the delay.
 ITERATIONS = 8
@@ -62,33 +68,45 @@ def _rate(run: Any, x: np.ndarray) -> np.ndarray:
     return out
 
 
-def _couplings(robot: Any, run: Any) -> np.ndarray:
-    """(N, m_c, q) columns of the viscous coupling between the two inputs of each PFVA joint
-    (the other input's velocity on each one's channel), filtered like the torques: a PFVA
-    arm's coupling, which the textbook model lacks, otherwise looks like a delay of tens of
-    ms to it."""
+def _input_columns(robot: Any, run: Any) -> np.ndarray:
+    """(N, m_c, q) columns of the inputs' own dynamics, filtered like the torques: each
+    channel's input acceleration (a rotor's inertia), and on a PFVA joint the other input's
+    velocity and acceleration on each one's channel (the viscous coupling and the gear's
+    inertia between them). The textbook model lacks them; without them a PFVA arm's inputs,
+    or a clean PFVA run itself, look like a delay of milliseconds to tens of ms to it."""
     cm, tr = run.cmap, robot.transmission
     N, m = np.asarray(run.fit_index).size, len(cm.channels)
+    own = [(k, cm.index[k], "dd") for k in range(m)]
     pairs = []
     for j in tr.pfva_joints:
         if j in cm.kinematic:
             continue
         kv, kf = cm.channel_of(j, "va"), cm.channel_of(j, "fa")
-        pairs += [(kv, cm.index[kf]), (kf, cm.index[kv])]
-    out = np.zeros((N, m, len(pairs)))
-    if pairs:
-        v = run.on_grid(np.asarray(run.dphi)[:, [i for _, i in pairs]])
-        for c, (k, _) in enumerate(pairs):
-            out[:, k, c] = v[:, c] * cm.torque_scale[k]
+        for k, i in ((kv, cm.index[kf]), (kf, cm.index[kv])):
+            pairs += [(k, i, "d"), (k, i, "dd")]
+    cols = own + pairs
+    out = np.zeros((N, m, len(cols)))
+    for kind, arr in (("d", run.dphi), ("dd", run.ddphi)):
+        sel = [c for c, col in enumerate(cols) if col[2] == kind]
+        if not sel:
+            continue
+        v = run.on_grid(np.asarray(arr)[:, [cols[c][1] for c in sel]])
+        for n_, c in enumerate(sel):
+            k = cols[c][0]
+            out[:, k, c] = v[:, n_] * cm.torque_scale[k]
     return out
 
 
 def _solve(G: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The minimum-norm solution of the normal equations G x = b (G symmetric, positive
-    semi-definite): its eigenvalues below 1e-10 of the largest are left out (the link
-    parameters the motion does not identify)."""
+    semi-definite, of scaled columns): directions whose singular value is below
+    :data:`~.merit.CV_RCOND` of the largest are left out, as in the cutoff's cross-validation
+    (the link parameters the motion does not identify, and combinations the other folds
+    barely excite, which would be extrapolated into the block judged)."""
+    from .merit import CV_RCOND
+
     w, V = np.linalg.eigh(G)
-    keep = w > 1e-10 * max(float(w[-1]), 1e-300)
+    keep = w > CV_RCOND**2 * max(float(w[-1]), 1e-300)
     return V[:, keep] @ ((V[:, keep].T @ b) / w[keep])
 
 
@@ -116,14 +134,22 @@ def torque_delay(robot: Any, run: Any, columns: np.ndarray | None = None) -> tup
     from .merit import _folds, _pieces, least_squares_columns
 
     X = least_squares_columns(robot, run)[0] if columns is None else columns
-    X = np.concatenate([X, _couplings(robot, run)], axis=2)
+    X = np.concatenate([X, _input_columns(robot, run)], axis=2)
     tau = np.asarray(run.tau, float)
     if tau.ndim != 2 or tau.shape[1] == 0:
         return 0.0, {"kept": False, "why": "no torque channel"}
     fi = np.asarray(run.fit_index)
-    rate = _rate(run, tau)
     train = np.flatnonzero(np.asarray(run.train, bool))
     N, m, p = X.shape
+    t_grid = np.asarray(run.t, float)[fi]
+    band = float((run.meta.get("torque_filter") or {}).get("cutoff_hz") or 0.0)
+    step = float(np.median(np.diff(t_grid))) if t_grid.size > 1 else 0.0
+    per = 2.0 * band * train.size * step * m / max(p, 1)
+    if per < MIN_SAMPLES_PER_COLUMN:
+        return 0.0, {"kept": False, "estimate_s": 0.0, "why": (
+            f"not searched: {per:.3g} independent training samples per column of the "
+            f"textbook model, fewer than {MIN_SAMPLES_PER_COLUMN:g} (a longer run)")}
+    rate = _rate(run, tau)
     A = X[train].reshape(-1, p)
     scale = np.linalg.norm(A, axis=0)
     scale[scale == 0] = 1.0
@@ -139,17 +165,18 @@ def torque_delay(robot: Any, run: Any, columns: np.ndarray | None = None) -> tup
     for _ in range(ITERATIONS):
         y, g = targets(d)
         yt, gt = y[train].reshape(-1), g[train].reshape(-1)
+        gs = float(np.linalg.norm(gt)) or 1.0
+        gt = gt / gs   # (scaled like the columns: the solve's cut is relative)
         B = np.empty((p + 1, p + 1))
         B[:p, :p], B[:p, p] = AtA, A.T @ gt
         B[p, :p], B[p, p] = B[:p, p], gt @ gt
         sol = _solve(B, np.append(A.T @ yt, gt @ yt))
         # y(t + d) ≈ Xθ − δ ẏ: advancing the torques by d + δ (δ = −the rate's coefficient)
-        step = -float(sol[-1])
+        step = -float(sol[-1]) / gs
         d = float(np.clip(d + step, -MAX_DELAY_S, MAX_DELAY_S))
         if abs(step) < 1e-6:
             break
 
-    t_grid = np.asarray(run.t, float)[fi]
     folds = [np.concatenate(f) for f in _folds(train, _pieces(t_grid))]
     rows = {int(i): k for k, i in enumerate(train)}   # grid sample → its row block in A
     parts = []
