@@ -93,28 +93,65 @@ def segments_of(run: Any) -> list[tuple[int, int, int, Any]]:
     return [(0, int(run.t.size), int(run.padlen), run.sos)]
 
 
+@functools.lru_cache(maxsize=64)
+def _steady_state(sos: bytes, shape: tuple[int, ...]) -> np.ndarray:
+    """``scipy.signal.sosfilt_zi`` of the filter ``sos`` (its bytes and shape), kept: the same
+    few filters are applied hundreds of times in a diagnosis."""
+    from scipy.signal import sosfilt_zi
+
+    zi = sosfilt_zi(np.frombuffer(sos).reshape(shape))
+    zi.setflags(write=False)
+    return zi
+
+
+def zero_phase(sos: Any, x: np.ndarray, padlen: int) -> np.ndarray:
+    """``scipy.signal.sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=padlen)``, the same
+    numbers bit for bit, at less cost per call: its steps (the odd extension, the initial
+    states ``sosfilt_zi`` scaled by the first sample, a forward and a backward ``sosfilt``)
+    on the columns laid out along the rows of one (columns, samples) array formed once, and
+    the initial states of the filter kept (:func:`_steady_state`). The filter treats the
+    columns independently, so the layout changes no number. Anything but float input along
+    an axis longer than ``padlen`` goes to ``sosfiltfilt`` itself (its checks and errors)."""
+    from scipy.signal import sosfilt, sosfiltfilt
+
+    a = np.asarray(sos)
+    x = np.asarray(x)
+    n = x.shape[0] if x.ndim else 0
+    e = int(padlen)
+    if (x.dtype != np.float64 or a.dtype != np.float64 or a.ndim != 2 or a.shape[1] != 6
+            or not 0 <= e < n or not np.all(a[:, 3] == 1)):
+        return sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=padlen)
+    zi = _steady_state(np.ascontiguousarray(a).tobytes(), a.shape)  # (sections, 2)
+    flat = x.reshape(n, -1)
+    ext = np.empty((flat.shape[1], n + 2 * e))
+    ext[:, e : e + n] = flat.T
+    if e > 0:  # odd_ext's arithmetic: 2 x₀ − x_k at the start, 2 x_{n-1} − x_{n-1-k} at the end
+        ext[:, :e] = (2 * flat[0:1] - flat[e:0:-1]).T
+        ext[:, e + n :] = (2 * flat[-1:] - flat[-2 : -(e + 2) : -1]).T
+    y = sosfilt(a, ext, axis=-1, zi=zi[:, None, :] * ext[None, :, 0:1])[0]
+    y = sosfilt(a, y[:, ::-1], axis=-1, zi=zi[:, None, :] * y[None, :, -1:])[0][:, ::-1]
+    return y[:, e : e + n].T.reshape(x.shape)
+
+
 def filtfilt(sos: Any, x: np.ndarray, padlen: int) -> np.ndarray:
-    """``sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=padlen)``; identity without a
-    filter. Wide arrays are filtered in blocks of columns (bounded temporaries), two threads
-    at a time (the filter releases the GIL; columns are independent: the same numbers)."""
+    """``sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=padlen)`` (:func:`zero_phase`);
+    identity without a filter. Wide arrays are filtered in blocks of columns (bounded
+    temporaries), two threads at a time (the filter releases the GIL; columns are
+    independent: the same numbers)."""
     x = np.asarray(x, dtype=float)
     if sos is None:
         return x
-    from scipy.signal import sosfiltfilt
-
     flat = x.reshape(x.shape[0], -1)
     k = flat.shape[1]
     if k < 4 or flat.size < 1 << 20:
-        return sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=padlen)
+        return zero_phase(sos, x, padlen)
     from concurrent.futures import ThreadPoolExecutor
 
     width = max(1, min((k + 1) // 2, (1 << 21) // flat.shape[0]))  # ≤ 16 MB per block
     out = np.empty_like(flat)
 
     def one(a: int) -> None:
-        out[:, a : a + width] = sosfiltfilt(
-            sos, flat[:, a : a + width], axis=0, padtype="odd", padlen=padlen
-        )
+        out[:, a : a + width] = zero_phase(sos, flat[:, a : a + width], padlen)
 
     with ThreadPoolExecutor(2) as ex:
         list(ex.map(one, range(0, k, width)))
@@ -141,10 +178,8 @@ def filtfilt_columns(
         for k, c in enumerate(cols):
             res[k] = c
         return res.array()
-    from scipy.signal import sosfiltfilt
-
     def one(k: int) -> None:
-        res[k] = sosfiltfilt(sos, np.asarray(cols[k], dtype=float), padtype="odd", padlen=padlen)
+        res[k] = zero_phase(sos, np.asarray(cols[k], dtype=float), padlen)
         drop(cols[k])
 
     if len(cols) < 2 or len(cols) * np.shape(cols[0])[0] < 1 << 20:

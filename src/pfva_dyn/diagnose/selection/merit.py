@@ -283,8 +283,7 @@ def _folds(train: np.ndarray, pieces: list[slice]) -> list[list[np.ndarray]]:
 def _lowpass_grid(x: np.ndarray, pieces: list[slice], fc: float, t: np.ndarray) -> np.ndarray:
     """Zero-phase 4th-order Butterworth at ``fc`` [Hz] along the fitting grid (times ``t``
     [s]), piece by piece, each with its own step (nothing filtered across a join)."""
-    from scipy.signal import sosfiltfilt
-
+    from ..long.chunks import zero_phase
     from ..states.estimation import butter_sos
 
     out = np.array(x, float, copy=True)
@@ -297,7 +296,7 @@ def _lowpass_grid(x: np.ndarray, pieces: list[slice], fc: float, t: np.ndarray) 
             continue  # at or above the piece's Nyquist rate: nothing to take away
         sos = butter_sos(fc, step)   # the diagnosis's own filter design
         pad = min(3 * int(round(1.0 / (fc * step))), n - 1)
-        out[s] = sosfiltfilt(sos, x[s], axis=0, padtype="odd", padlen=max(pad, 0))
+        out[s] = zero_phase(sos, x[s], max(pad, 0))   # (sosfiltfilt's numbers)
     return out
 
 
