@@ -381,12 +381,12 @@ def blend(
     right rows; two temporaries, and the same arithmetic (so the same numbers) as the
     expression."""
     w = np.asarray(weight, float).reshape((-1,) + (1,) * (x.ndim - 1))
-    # (row gathers by indexing: the same rows as ``np.take(x, i, axis=0)``, several times
-    # faster on wide columns)
+    # (rows gathered by ``take``: the rows of ``x[i]``, half the time on two columns and
+    # a few per cent less on hundreds, numpy 2)
     xa = np.asarray(x)
-    out = xa[np.asarray(index)]
+    out = xa.take(np.asarray(index), axis=0)
     out *= 1.0 - w
-    rgt = xa[np.asarray(index) + 1 if right is None else np.asarray(right)]
+    rgt = xa.take(np.asarray(index) + 1 if right is None else np.asarray(right), axis=0)
     rgt *= w
     out += rgt
     return out
