@@ -150,15 +150,14 @@ def _finish(
     data = sum(_has_data(a) for a in axes)
     labels = [[a.get_xlabel(), a.get_ylabel()] for a in axes]
     w, h = fig.get_size_inches()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=DPI)
+    png = _png(fig)
     if close:
         plt.close(fig)
     return Figure(
         fid,
         title,
         caption,
-        base64.b64encode(buf.getvalue()).decode("ascii"),
+        base64.b64encode(png).decode("ascii"),
         int(round(w * CSS_PX_PER_IN)),
         int(round(h * CSS_PX_PER_IN)),
         panels,
@@ -167,6 +166,38 @@ def _finish(
         list(notes),
         labels,
     )
+
+
+#: zlib level of the PNGs (Pillow's default is 6): an opaque figure's RGB at 3 is still smaller
+#: than the RGBA matplotlib writes at 6, in about half the time.
+PNG_LEVEL = 3
+
+
+def _png(fig: Any) -> bytes:
+    """The PNG of ``fig`` at :data:`DPI`: the pixels ``savefig(format="png")`` writes, without
+    the alpha channel where every pixel is opaque (a report's figures: their background is
+    white), and at zlib level :data:`PNG_LEVEL` (Pillow's encoding was a sixth of the report's
+    time; RGB at level 3 takes about half of it, and is 5–10 % smaller)."""
+    import matplotlib
+    from PIL import Image, PngImagePlugin
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="raw", dpi=DPI)   # savefig's own drawing: the same pixels
+    w, h = (int(v * DPI) for v in fig.get_size_inches())  # (the Agg canvas' size)
+    raw = buf.getvalue()
+    if len(raw) != 4 * w * h:   # (never seen: the PNG as savefig writes it)
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=DPI)
+        return buf.getvalue()
+    rgba = np.frombuffer(raw, np.uint8).reshape(h, w, 4)
+    img = Image.frombuffer("RGBA", (w, h), raw, "raw", "RGBA", 0, 1)
+    if bool(np.all(rgba[..., 3] == 255)):
+        img = img.convert("RGB")
+    info = PngImagePlugin.PngInfo()
+    info.add_text("Software", f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/")
+    out = io.BytesIO()
+    img.save(out, format="png", pnginfo=info, dpi=(DPI, DPI), compress_level=PNG_LEVEL)
+    return out.getvalue()
 
 
 def _new(w: float, h: float, layout: str | None = "constrained") -> Any:
