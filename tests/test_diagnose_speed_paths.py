@@ -47,3 +47,33 @@ def test_zero_phase_errors_are_scipys():
     xi = np.arange(40) % 7
     assert np.array_equal(zero_phase(sos, xi, 5),
                           sosfiltfilt(sos, xi, axis=0, padtype="odd", padlen=5))
+
+
+def test_figures_drawn_side_by_side_are_those_drawn_here(monkeypatch):
+    """The report's figures, half drawn in a forked process (report._raster.side_by_side),
+    are the figures drawn all in this process: the same ids, records and PNG bytes; a child
+    that fails is replaced by drawing its half here."""
+    import importlib
+
+    from pfva_dyn.diagnose import Identifier, generate, prepare
+    from pfva_dyn.model import arm3r
+    from pfva_dyn.model import effects as fx
+
+    figures = importlib.import_module("pfva_dyn.diagnose.report.figures")
+    raster = importlib.import_module("pfva_dyn.diagnose.report._raster")
+    if not raster.can_fork():
+        pytest.skip("no fork here (platform, one core, or other threads running)")
+    R3 = arm3r.robot(case=3)
+    m, _ = generate(R3, [fx.Coulomb("joint1", "va", 0.3, 0.3)], duration=5.0, dt=2e-3, seed=8)
+    ident = Identifier(R3).fit(prepare(m, R3, held_out=0.3))
+    ident.ladder(1)
+    forked = figures.figures(ident)
+    monkeypatch.setattr(raster, "can_fork", lambda: False)
+    here = figures.figures(ident)
+    assert [f.id for f in forked] == [f.id for f in here]
+    assert {"autocorrelation", "cross_correlation", "residual_time"} <= {f.id for f in here}
+    for a, b in zip(forked, here):
+        assert a == b, a.id   # (the dataclass: every field, the PNG's base64 included)
+    monkeypatch.setattr(raster, "can_fork", lambda: True)
+    monkeypatch.setattr(raster, "_draw_second", lambda: 1 / 0)   # the child fails
+    assert figures.figures(ident) == here

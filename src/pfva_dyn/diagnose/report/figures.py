@@ -18,7 +18,6 @@ carry at most five ticks.
 from __future__ import annotations
 
 import base64
-import io
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
@@ -26,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from ._raster import png_of, pyplot, side_by_side
 from .words import ChannelUnits, channel_units, compact, num, rung_label, unit_groups
 
 __all__ = ["Figure", "figures", "BASELINE", "FINAL", "HELD_OUT", "DPI", "CSS_PX_PER_IN"]
@@ -150,7 +150,7 @@ def _finish(
     data = sum(_has_data(a) for a in axes)
     labels = [[a.get_xlabel(), a.get_ylabel()] for a in axes]
     w, h = fig.get_size_inches()
-    png = _png(fig)
+    png = png_of(fig, DPI)
     if close:
         plt.close(fig)
     return Figure(
@@ -168,45 +168,8 @@ def _finish(
     )
 
 
-#: zlib level of the PNGs (Pillow's default is 6): an opaque figure's RGB at 3 is still smaller
-#: than the RGBA matplotlib writes at 6, in about half the time.
-PNG_LEVEL = 3
-
-
-def _png(fig: Any) -> bytes:
-    """The PNG of ``fig`` at :data:`DPI`: the pixels ``savefig(format="png")`` writes, without
-    the alpha channel where every pixel is opaque (a report's figures: their background is
-    white), and at zlib level :data:`PNG_LEVEL` (Pillow's encoding was a sixth of the report's
-    time; RGB at level 3 takes about half of it, and is 5–10 % smaller)."""
-    import matplotlib
-    from PIL import Image, PngImagePlugin
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="raw", dpi=DPI)   # savefig's own drawing: the same pixels
-    w, h = (int(v * DPI) for v in fig.get_size_inches())  # (the Agg canvas' size)
-    raw = buf.getvalue()
-    if len(raw) != 4 * w * h:   # (never seen: the PNG as savefig writes it)
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=DPI)
-        return buf.getvalue()
-    rgba = np.frombuffer(raw, np.uint8).reshape(h, w, 4)
-    img = Image.frombuffer("RGBA", (w, h), raw, "raw", "RGBA", 0, 1)
-    if bool(np.all(rgba[..., 3] == 255)):
-        img = img.convert("RGB")
-    info = PngImagePlugin.PngInfo()
-    info.add_text("Software", f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/")
-    out = io.BytesIO()
-    img.save(out, format="png", pnginfo=info, dpi=(DPI, DPI), compress_level=PNG_LEVEL)
-    return out.getvalue()
-
-
 def _new(w: float, h: float, layout: str | None = "constrained") -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt.figure(figsize=(w, h), layout=layout)
+    return pyplot().figure(figsize=(w, h), layout=layout)
 
 
 def _grid(fig: Any, n: int, cols: int = 4) -> list[Any]:
@@ -482,8 +445,15 @@ def _state(run: Any, u: ChannelUnits, k: int, which: str) -> np.ndarray:
 
 
 def _residual_figures(
-    ident: Any, units: Sequence[ChannelUnits], d0: Mapping[str, Any], d1: Mapping[str, Any]
+    ident: Any,
+    units: Sequence[ChannelUnits],
+    d0: Mapping[str, Any],
+    d1: Mapping[str, Any],
+    part: int | None = None,
 ) -> list[Figure]:
+    """The figures of the residual per channel, in report order; ``part`` 1: those up to the
+    spatial spectrum, 2: the others (the two halves :func:`figures` draws side by side),
+    None: all."""
     from ..selection.residuals import autocorrelation
 
     run = ident.run_
@@ -507,168 +477,174 @@ def _residual_figures(
     cut = np.flatnonzero(np.diff(seg) != 0) + 1  # first point of each later run
     ts = np.insert(tt[::sub], cut, np.nan)
     panels = _Panels(m)   # the figures of one panel per channel: one figure drawn again
-    fig, axs = panels.next()
-    for k, (ax, u) in enumerate(zip(axs, units)):
-        for a, b in spans:
-            ax.axvspan(a, b, color=HELD_OUT, alpha=0.15, lw=0, gid=_REF)
-            ax.axvline(a, color=HELD_OUT, lw=1.0, gid=_REF)
-        ax.plot(ts, np.insert(r0[::sub, k], cut, np.nan), color=BASELINE, lw=0.6)
-        ax.plot(ts, np.insert(r1[::sub, k], cut, np.nan), color=FINAL, lw=0.6)
-        _style(ax, u.where, "t [s]", f"residual [{u.torque}]")
-    _legend(
-        fig,
-        _handles(
-            ("line", BASELINE, "baseline"),
-            ("line", FINAL, "final"),
-            ("patch", HELD_OUT, "held-out part"),
-        ),
-    )
-    out.append(
-        _finish(
+    if part != 2:
+        fig, axs = panels.next()
+        for k, (ax, u) in enumerate(zip(axs, units)):
+            for a, b in spans:
+                ax.axvspan(a, b, color=HELD_OUT, alpha=0.15, lw=0, gid=_REF)
+                ax.axvline(a, color=HELD_OUT, lw=1.0, gid=_REF)
+            ax.plot(ts, np.insert(r0[::sub, k], cut, np.nan), color=BASELINE, lw=0.6)
+            ax.plot(ts, np.insert(r1[::sub, k], cut, np.nan), color=FINAL, lw=0.6)
+            _style(ax, u.where, "t [s]", f"residual [{u.torque}]")
+        _legend(
             fig,
-            "residual_time",
-            "Residual against time",
-            "Measured minus predicted torque per channel, baseline (grey) and final "
-            "(blue; where nothing changed, the blue covers the grey); the held-out "
-            "part (orange) is not used for fitting.",
-            chs,
-            close=False,
+            _handles(
+                ("line", BASELINE, "baseline"),
+                ("line", FINAL, "final"),
+                ("patch", HELD_OUT, "held-out part"),
+            ),
         )
-    )
-
-    # against velocity, with the low-velocity zone of the baseline
-    fig, axs = panels.next()
-    for k, (ax, u) in enumerate(zip(axs, units)):
-        v = _state(run, u, k, "dq")
-        ax.plot(v[::sub], r0[::sub, k], ".", ms=1.4, color=BASELINE)
-        ax.plot(v[::sub], r1[::sub, k], ".", ms=1.4, color=FINAL)
-        vz = d0["channels"][u.channel]["velocity_zone"]
-        if vz.get("low_velocity"):
-            for s in (-1, 1):
-                ax.axvline(
-                    s * vz["low_velocity"] / u.angle_scale,
-                    color=REFERENCE,
-                    lw=0.7,
-                    ls="--",
-                    gid=_REF,
-                )
-        sym = "dθ" if u.joint_side else "dφ"
-        _style(ax, u.where, f"{sym} [{u.velocity}]", f"residual [{u.torque}]")
-    _legend(
-        fig,
-        _handles(
-            ("dot", BASELINE, "baseline"),
-            ("dot", FINAL, "final"),
-            ("line", REFERENCE, "low-velocity zone of the baseline"),
-        ),
-    )
-    out.append(
-        _finish(
-            fig,
-            "residual_velocity",
-            "Residual against velocity",
-            "A jump at zero velocity is friction (Coulomb, Stribeck); a slope is "
-            "viscous friction. Dashed: where the baseline residual concentrates.",
-            chs,
-            close=False,
-        )
-    )
-
-    # against angle (mod 2π where the shaft turned at least once)
-    fig, axs = panels.next()
-    for k, (ax, u) in enumerate(zip(axs, units)):
-        q = _state(run, u, k, "q")
-        revs = d0["channels"][u.channel]["spatial_spectrum"]["revolutions"]
-        sym = "θ" if u.joint_side else "φ"
-        if not u.prismatic and revs >= 1.0:
-            q = np.mod(q, 2 * np.pi)
-            lab = f"{sym} mod 2π [{u.angle}]"
-        else:
-            lab = f"{sym} [{u.angle}]"
-        ax.plot(q[::sub], r0[::sub, k], ".", ms=1.4, color=BASELINE)
-        ax.plot(q[::sub], r1[::sub, k], ".", ms=1.4, color=FINAL)
-        _style(ax, u.where, lab, f"residual [{u.torque}]")
-    _legend(fig, _handles(("dot", BASELINE, "baseline"), ("dot", FINAL, "final")))
-    out.append(
-        _finish(
-            fig,
-            "residual_angle",
-            "Residual against angle",
-            "Position-dependent effects (ripple, cogging, gravity or payload "
-            "errors) show as structure along the angle.",
-            chs,
-            close=False,
-        )
-    )
-
-    # spatial spectrum: only where it can be computed
-    ok = [
-        k
-        for k, u in enumerate(units)
-        if not u.prismatic and d0["channels"][u.channel]["spatial_spectrum"]["harmonics"]
-    ]
-    notes = []
-    short = [k for k in range(m) if k not in ok and not units[k].prismatic]
-    if short:
-        revs = [d0["channels"][units[k].channel]["spatial_spectrum"]["revolutions"] for k in short]
-        rng = (
-            f"{num(min(revs), 2)} rev"
-            if len(revs) == 1 or num(min(revs), 2) == num(max(revs), 2)
-            else f"{num(min(revs), 2)}–{num(max(revs), 2)} rev"
-        )
-        notes.append(
-            f"Spatial spectrum not computed for {compact([units[k].where for k in short])}"
-            f": {'the shaft' if len(short) == 1 else 'these shafts'} turned less than "
-            f"one revolution ({rng}), so a ripple per revolution cannot be told from a "
-            "slow trend."
-        )
-    pris = [units[k].where for k in range(m) if units[k].prismatic]
-    if pris:
-        notes.append(f"No spatial spectrum for the linear joint(s) {compact(pris)}.")
-    if ok:
-        fig, axs = _small(len(ok))
-        for ax, k in zip(axs, ok):
-            u = units[k]
-            s0 = d0["channels"][u.channel]["spatial_spectrum"]
-            s1 = d1["channels"][u.channel]["spatial_spectrum"]
-            h = np.asarray(s0["harmonics"], float)
-            ax.bar(h - 0.2, s0["amplitude"], 0.4, color=BASELINE)
-            if s1["harmonics"]:
-                ax.bar(np.asarray(s1["harmonics"], float) + 0.2, s1["amplitude"], 0.4, color=FINAL)
-            ax.set_xticks(h)
-            _style(
-                ax,
-                f"{u.where} ({num(s0['revolutions'], 2)} rev)",
-                "harmonic [cycles/rev]",
-                f"amplitude [{u.torque}]",
-            )
-        _legend(fig, _handles(("patch", BASELINE, "baseline"), ("patch", FINAL, "final")))
         out.append(
             _finish(
                 fig,
-                "spatial_spectrum",
-                "Spatial spectrum of the residual",
-                "Amplitude of the residual at h cycles per revolution of the "
-                "channel's shaft (least-squares fit of h = 1…8).",
-                [units[k].channel for k in ok],
-                notes,
+                "residual_time",
+                "Residual against time",
+                "Measured minus predicted torque per channel, baseline (grey) and final "
+                "(blue; where nothing changed, the blue covers the grey); the held-out "
+                "part (orange) is not used for fitting.",
+                chs,
+                close=False,
             )
         )
-    else:
+
+        # against velocity, with the low-velocity zone of the baseline
+        fig, axs = panels.next()
+        for k, (ax, u) in enumerate(zip(axs, units)):
+            v = _state(run, u, k, "dq")
+            ax.plot(v[::sub], r0[::sub, k], ".", ms=1.4, color=BASELINE)
+            ax.plot(v[::sub], r1[::sub, k], ".", ms=1.4, color=FINAL)
+            vz = d0["channels"][u.channel]["velocity_zone"]
+            if vz.get("low_velocity"):
+                for s in (-1, 1):
+                    ax.axvline(
+                        s * vz["low_velocity"] / u.angle_scale,
+                        color=REFERENCE,
+                        lw=0.7,
+                        ls="--",
+                        gid=_REF,
+                    )
+            sym = "dθ" if u.joint_side else "dφ"
+            _style(ax, u.where, f"{sym} [{u.velocity}]", f"residual [{u.torque}]")
+        _legend(
+            fig,
+            _handles(
+                ("dot", BASELINE, "baseline"),
+                ("dot", FINAL, "final"),
+                ("line", REFERENCE, "low-velocity zone of the baseline"),
+            ),
+        )
         out.append(
-            Figure(
-                "spatial_spectrum",
-                "Spatial spectrum of the residual",
-                "",
-                None,
-                0,
-                0,
-                0,
-                0,
-                [],
-                notes,
+            _finish(
+                fig,
+                "residual_velocity",
+                "Residual against velocity",
+                "A jump at zero velocity is friction (Coulomb, Stribeck); a slope is "
+                "viscous friction. Dashed: where the baseline residual concentrates.",
+                chs,
+                close=False,
             )
         )
+
+        # against angle (mod 2π where the shaft turned at least once)
+        fig, axs = panels.next()
+        for k, (ax, u) in enumerate(zip(axs, units)):
+            q = _state(run, u, k, "q")
+            revs = d0["channels"][u.channel]["spatial_spectrum"]["revolutions"]
+            sym = "θ" if u.joint_side else "φ"
+            if not u.prismatic and revs >= 1.0:
+                q = np.mod(q, 2 * np.pi)
+                lab = f"{sym} mod 2π [{u.angle}]"
+            else:
+                lab = f"{sym} [{u.angle}]"
+            ax.plot(q[::sub], r0[::sub, k], ".", ms=1.4, color=BASELINE)
+            ax.plot(q[::sub], r1[::sub, k], ".", ms=1.4, color=FINAL)
+            _style(ax, u.where, lab, f"residual [{u.torque}]")
+        _legend(fig, _handles(("dot", BASELINE, "baseline"), ("dot", FINAL, "final")))
+        out.append(
+            _finish(
+                fig,
+                "residual_angle",
+                "Residual against angle",
+                "Position-dependent effects (ripple, cogging, gravity or payload "
+                "errors) show as structure along the angle.",
+                chs,
+                close=False,
+            )
+        )
+
+        # spatial spectrum: only where it can be computed
+        ok = [
+            k
+            for k, u in enumerate(units)
+            if not u.prismatic and d0["channels"][u.channel]["spatial_spectrum"]["harmonics"]
+        ]
+        notes = []
+        short = [k for k in range(m) if k not in ok and not units[k].prismatic]
+        if short:
+            revs = [d0["channels"][units[k].channel]["spatial_spectrum"]["revolutions"]
+                    for k in short]
+            rng = (
+                f"{num(min(revs), 2)} rev"
+                if len(revs) == 1 or num(min(revs), 2) == num(max(revs), 2)
+                else f"{num(min(revs), 2)}–{num(max(revs), 2)} rev"
+            )
+            notes.append(
+                f"Spatial spectrum not computed for {compact([units[k].where for k in short])}"
+                f": {'the shaft' if len(short) == 1 else 'these shafts'} turned less than "
+                f"one revolution ({rng}), so a ripple per revolution cannot be told from a "
+                "slow trend."
+            )
+        pris = [units[k].where for k in range(m) if units[k].prismatic]
+        if pris:
+            notes.append(f"No spatial spectrum for the linear joint(s) {compact(pris)}.")
+        if ok:
+            fig, axs = _small(len(ok))
+            for ax, k in zip(axs, ok):
+                u = units[k]
+                s0 = d0["channels"][u.channel]["spatial_spectrum"]
+                s1 = d1["channels"][u.channel]["spatial_spectrum"]
+                h = np.asarray(s0["harmonics"], float)
+                ax.bar(h - 0.2, s0["amplitude"], 0.4, color=BASELINE)
+                if s1["harmonics"]:
+                    ax.bar(np.asarray(s1["harmonics"], float) + 0.2, s1["amplitude"], 0.4,
+                           color=FINAL)
+                ax.set_xticks(h)
+                _style(
+                    ax,
+                    f"{u.where} ({num(s0['revolutions'], 2)} rev)",
+                    "harmonic [cycles/rev]",
+                    f"amplitude [{u.torque}]",
+                )
+            _legend(fig, _handles(("patch", BASELINE, "baseline"), ("patch", FINAL, "final")))
+            out.append(
+                _finish(
+                    fig,
+                    "spatial_spectrum",
+                    "Spatial spectrum of the residual",
+                    "Amplitude of the residual at h cycles per revolution of the "
+                    "channel's shaft (least-squares fit of h = 1…8).",
+                    [units[k].channel for k in ok],
+                    notes,
+                )
+            )
+        else:
+            out.append(
+                Figure(
+                    "spatial_spectrum",
+                    "Spatial spectrum of the residual",
+                    "",
+                    None,
+                    0,
+                    0,
+                    0,
+                    0,
+                    [],
+                    notes,
+                )
+            )
+    if part == 1:
+        panels.close()
+        return out
 
     # against acceleration
     fig, axs = panels.next()
@@ -807,6 +783,10 @@ def figures(
     fd = final_diag if final_diag is not None else final_diagnostics(ident)
     s = summary if summary is not None else summarise(ident, fd)
     units = channel_units(ident.robot, ident.run_.cmap)
-    out: list[Any] = [_ladder(ident, s), _channels(ident, s, units)]
-    out += _residual_figures(ident, units, ident.diagnostics_, fd)
-    return out
+    d0 = ident.diagnostics_
+
+    def first() -> list[Figure]:
+        return [_ladder(ident, s), _channels(ident, s, units),
+                *_residual_figures(ident, units, d0, fd, part=1)]
+
+    return side_by_side(first, lambda: _residual_figures(ident, units, d0, fd, part=2))
