@@ -63,6 +63,7 @@ def test_figures_drawn_side_by_side_are_those_drawn_here(monkeypatch):
     raster = importlib.import_module("pfva_dyn.diagnose.report._raster")
     if not raster.can_fork():
         pytest.skip("no fork here (platform, one core, or other threads running)")
+    monkeypatch.setattr(raster, "idle_core", lambda: True)   # (whatever the machine's load)
     R3 = arm3r.robot(case=3)
     m, _ = generate(R3, [fx.Coulomb("joint1", "va", 0.3, 0.3)], duration=5.0, dt=2e-3, seed=8)
     ident = Identifier(R3).fit(prepare(m, R3, held_out=0.3))

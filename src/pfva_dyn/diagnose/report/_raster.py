@@ -3,8 +3,8 @@ side by side (:mod:`~.figures` draws them; this is how they become images, fast)
 
 Drawing is most of a report's time (matplotlib's Python, one core) and encoding the PNGs a
 sixth of it; :func:`side_by_side` draws half the figures in a forked copy of the process on
-the second core, and :func:`png_of` writes an opaque figure's pixels as RGB at a lower zlib
-level. Neither changes a pixel.
+the second core when it is idle, and :func:`png_of` writes an opaque figure's pixels as RGB
+at a lower zlib level. Neither changes a pixel.
 """
 
 from __future__ import annotations
@@ -75,27 +75,50 @@ def can_fork() -> bool:
 
     if not hasattr(os, "fork") or not sys.platform.startswith("linux"):
         return False
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    return (cores or 1) >= 2 and threading.active_count() == 1
+    return _cores() >= 2 and threading.active_count() == 1
+
+
+def _cores() -> int:
+    import os
+
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def idle_core() -> bool:
+    """Is a core free for a second process: the last minute's load average (this process
+    counts one) half a core below the cores? On a busy machine the forked half only
+    competes with this one (and its pages, shared until written, cost faults in both: on
+    the 2-core VM at a load of 2.5, the same wall time for 10 % more CPU)."""
+    import os
+
+    try:
+        return os.getloadavg()[0] < _cores() - 0.5
+    except OSError:
+        return False
 
 
 def side_by_side(first: Callable[[], list[Any]], second: Callable[[], list[Any]]) -> list[Any]:
     """``first() + second()``, ``second`` called in a forked process while this one calls
-    ``first`` (the Panda report's figures in about 60 % of the wall time on two cores). The
-    child is a copy of this process and draws what this one would, so the PNGs are the same
-    bytes; where it cannot fork (:func:`can_fork`), or the child fails, ``second`` is called
-    here."""
+    ``first`` (the Panda report's figures in about 60 % of the wall time on two idle cores).
+    The child is a copy of this process and draws what this one would, so the PNGs are the
+    same bytes; where it cannot fork (:func:`can_fork`), no core is idle (:func:`idle_core`)
+    or the child fails, ``second`` is called here."""
     global _SECOND
-    if not can_fork():
+    if not (can_fork() and idle_core()):
         return first() + second()
+    import gc
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
     pyplot()   # (imported before the fork: the child has it)
     _SECOND = second
+    # the objects made so far are left out of both processes' collections while they share
+    # their pages (the collector's marks would copy every page of them, and a page first
+    # touched costs about 10 µs on the 2-core VM)
+    gc.freeze()
     try:
         with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork")) as ex:
-            fut = ex.submit(_draw_second)
+            fut = ex.submit(_draw_second)   # (the fork: in submit)
             a = first()
             try:
                 b = fut.result()
@@ -103,4 +126,5 @@ def side_by_side(first: Callable[[], list[Any]], second: Callable[[], list[Any]]
                 b = second()
     finally:
         _SECOND = None
+        gc.unfreeze()
     return a + b

@@ -451,9 +451,8 @@ def _residual_figures(
     d1: Mapping[str, Any],
     part: int | None = None,
 ) -> list[Figure]:
-    """The figures of the residual per channel, in report order; ``part`` 1: those up to the
-    spatial spectrum, 2: the others (the two halves :func:`figures` draws side by side),
-    None: all."""
+    """The figures of the residual per channel, in report order; ``part`` 1: against time and
+    velocity, 2: the others (the halves :func:`figures` draws side by side), None: all."""
     from ..selection.residuals import autocorrelation
 
     run = ident.run_
@@ -545,106 +544,107 @@ def _residual_figures(
             )
         )
 
-        # against angle (mod 2π where the shaft turned at least once)
-        fig, axs = panels.next()
-        for k, (ax, u) in enumerate(zip(axs, units)):
-            q = _state(run, u, k, "q")
-            revs = d0["channels"][u.channel]["spatial_spectrum"]["revolutions"]
-            sym = "θ" if u.joint_side else "φ"
-            if not u.prismatic and revs >= 1.0:
-                q = np.mod(q, 2 * np.pi)
-                lab = f"{sym} mod 2π [{u.angle}]"
-            else:
-                lab = f"{sym} [{u.angle}]"
-            ax.plot(q[::sub], r0[::sub, k], ".", ms=1.4, color=BASELINE)
-            ax.plot(q[::sub], r1[::sub, k], ".", ms=1.4, color=FINAL)
-            _style(ax, u.where, lab, f"residual [{u.torque}]")
-        _legend(fig, _handles(("dot", BASELINE, "baseline"), ("dot", FINAL, "final")))
-        out.append(
-            _finish(
-                fig,
-                "residual_angle",
-                "Residual against angle",
-                "Position-dependent effects (ripple, cogging, gravity or payload "
-                "errors) show as structure along the angle.",
-                chs,
-                close=False,
-            )
-        )
-
-        # spatial spectrum: only where it can be computed
-        ok = [
-            k
-            for k, u in enumerate(units)
-            if not u.prismatic and d0["channels"][u.channel]["spatial_spectrum"]["harmonics"]
-        ]
-        notes = []
-        short = [k for k in range(m) if k not in ok and not units[k].prismatic]
-        if short:
-            revs = [d0["channels"][units[k].channel]["spatial_spectrum"]["revolutions"]
-                    for k in short]
-            rng = (
-                f"{num(min(revs), 2)} rev"
-                if len(revs) == 1 or num(min(revs), 2) == num(max(revs), 2)
-                else f"{num(min(revs), 2)}–{num(max(revs), 2)} rev"
-            )
-            notes.append(
-                f"Spatial spectrum not computed for {compact([units[k].where for k in short])}"
-                f": {'the shaft' if len(short) == 1 else 'these shafts'} turned less than "
-                f"one revolution ({rng}), so a ripple per revolution cannot be told from a "
-                "slow trend."
-            )
-        pris = [units[k].where for k in range(m) if units[k].prismatic]
-        if pris:
-            notes.append(f"No spatial spectrum for the linear joint(s) {compact(pris)}.")
-        if ok:
-            fig, axs = _small(len(ok))
-            for ax, k in zip(axs, ok):
-                u = units[k]
-                s0 = d0["channels"][u.channel]["spatial_spectrum"]
-                s1 = d1["channels"][u.channel]["spatial_spectrum"]
-                h = np.asarray(s0["harmonics"], float)
-                ax.bar(h - 0.2, s0["amplitude"], 0.4, color=BASELINE)
-                if s1["harmonics"]:
-                    ax.bar(np.asarray(s1["harmonics"], float) + 0.2, s1["amplitude"], 0.4,
-                           color=FINAL)
-                ax.set_xticks(h)
-                _style(
-                    ax,
-                    f"{u.where} ({num(s0['revolutions'], 2)} rev)",
-                    "harmonic [cycles/rev]",
-                    f"amplitude [{u.torque}]",
-                )
-            _legend(fig, _handles(("patch", BASELINE, "baseline"), ("patch", FINAL, "final")))
-            out.append(
-                _finish(
-                    fig,
-                    "spatial_spectrum",
-                    "Spatial spectrum of the residual",
-                    "Amplitude of the residual at h cycles per revolution of the "
-                    "channel's shaft (least-squares fit of h = 1…8).",
-                    [units[k].channel for k in ok],
-                    notes,
-                )
-            )
-        else:
-            out.append(
-                Figure(
-                    "spatial_spectrum",
-                    "Spatial spectrum of the residual",
-                    "",
-                    None,
-                    0,
-                    0,
-                    0,
-                    0,
-                    [],
-                    notes,
-                )
-            )
     if part == 1:
         panels.close()
         return out
+
+    # against angle (mod 2π where the shaft turned at least once)
+    fig, axs = panels.next()
+    for k, (ax, u) in enumerate(zip(axs, units)):
+        q = _state(run, u, k, "q")
+        revs = d0["channels"][u.channel]["spatial_spectrum"]["revolutions"]
+        sym = "θ" if u.joint_side else "φ"
+        if not u.prismatic and revs >= 1.0:
+            q = np.mod(q, 2 * np.pi)
+            lab = f"{sym} mod 2π [{u.angle}]"
+        else:
+            lab = f"{sym} [{u.angle}]"
+        ax.plot(q[::sub], r0[::sub, k], ".", ms=1.4, color=BASELINE)
+        ax.plot(q[::sub], r1[::sub, k], ".", ms=1.4, color=FINAL)
+        _style(ax, u.where, lab, f"residual [{u.torque}]")
+    _legend(fig, _handles(("dot", BASELINE, "baseline"), ("dot", FINAL, "final")))
+    out.append(
+        _finish(
+            fig,
+            "residual_angle",
+            "Residual against angle",
+            "Position-dependent effects (ripple, cogging, gravity or payload "
+            "errors) show as structure along the angle.",
+            chs,
+            close=False,
+        )
+    )
+
+    # spatial spectrum: only where it can be computed
+    ok = [
+        k
+        for k, u in enumerate(units)
+        if not u.prismatic and d0["channels"][u.channel]["spatial_spectrum"]["harmonics"]
+    ]
+    notes = []
+    short = [k for k in range(m) if k not in ok and not units[k].prismatic]
+    if short:
+        revs = [d0["channels"][units[k].channel]["spatial_spectrum"]["revolutions"]
+                for k in short]
+        rng = (
+            f"{num(min(revs), 2)} rev"
+            if len(revs) == 1 or num(min(revs), 2) == num(max(revs), 2)
+            else f"{num(min(revs), 2)}–{num(max(revs), 2)} rev"
+        )
+        notes.append(
+            f"Spatial spectrum not computed for {compact([units[k].where for k in short])}"
+            f": {'the shaft' if len(short) == 1 else 'these shafts'} turned less than "
+            f"one revolution ({rng}), so a ripple per revolution cannot be told from a "
+            "slow trend."
+        )
+    pris = [units[k].where for k in range(m) if units[k].prismatic]
+    if pris:
+        notes.append(f"No spatial spectrum for the linear joint(s) {compact(pris)}.")
+    if ok:
+        fig, axs = _small(len(ok))
+        for ax, k in zip(axs, ok):
+            u = units[k]
+            s0 = d0["channels"][u.channel]["spatial_spectrum"]
+            s1 = d1["channels"][u.channel]["spatial_spectrum"]
+            h = np.asarray(s0["harmonics"], float)
+            ax.bar(h - 0.2, s0["amplitude"], 0.4, color=BASELINE)
+            if s1["harmonics"]:
+                ax.bar(np.asarray(s1["harmonics"], float) + 0.2, s1["amplitude"], 0.4,
+                       color=FINAL)
+            ax.set_xticks(h)
+            _style(
+                ax,
+                f"{u.where} ({num(s0['revolutions'], 2)} rev)",
+                "harmonic [cycles/rev]",
+                f"amplitude [{u.torque}]",
+            )
+        _legend(fig, _handles(("patch", BASELINE, "baseline"), ("patch", FINAL, "final")))
+        out.append(
+            _finish(
+                fig,
+                "spatial_spectrum",
+                "Spatial spectrum of the residual",
+                "Amplitude of the residual at h cycles per revolution of the "
+                "channel's shaft (least-squares fit of h = 1…8).",
+                [units[k].channel for k in ok],
+                notes,
+            )
+        )
+    else:
+        out.append(
+            Figure(
+                "spatial_spectrum",
+                "Spatial spectrum of the residual",
+                "",
+                None,
+                0,
+                0,
+                0,
+                0,
+                [],
+                notes,
+            )
+        )
 
     # against acceleration
     fig, axs = panels.next()
