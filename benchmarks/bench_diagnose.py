@@ -60,15 +60,23 @@ def compile_package(pycache: str) -> None:
                    check=True, env=child_env(pycache), stdout=subprocess.DEVNULL)
 
 
-def command_time(argv: list[str], repeat: int, pycache: str | None = None) -> float:
-    """Best wall time [s] of ``python -m pfva_dyn ARGV`` in a fresh process."""
-    best = float("inf")
+def command_time(argv: list[str], repeat: int, pycache: str | None = None
+                 ) -> tuple[float, float]:
+    """Best wall time and best CPU time (user + system, the command's processes) [s] of
+    ``python -m pfva_dyn ARGV`` in a fresh process. (On a shared machine the CPU time moves
+    less with the load than the wall time.)"""
+    import resource
+
+    best, cpu = float("inf"), float("inf")
     for _ in range(repeat):
+        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-m", "pfva_dyn", *argv], check=True,
                        stdout=subprocess.DEVNULL, env=child_env(pycache))
         best = min(best, time.perf_counter() - t0)
-    return best
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = min(cpu, r1.ru_utime + r1.ru_stime - r0.ru_utime - r0.ru_stime)
+    return best, cpu
 
 
 def least_squares_floor(shared: Path, ladder: int, repeat: int) -> tuple[float, int, int]:
@@ -150,15 +158,16 @@ def main() -> None:
         plain = command_time([*base, "--json", str(Path(tmp) / "p.json")], a.repeat, pyc)
         report = command_time([*base, "--json", str(Path(tmp) / "p.json"), "--report", tmp],
                               a.repeat, pyc)
-        version = command_time(["--version"], a.repeat, pyc)
+        version = command_time(["--version"], a.repeat, pyc)[0]
     floor, rows, params = least_squares_floor(shared, a.ladder, a.repeat)
     how = ("the package's bytecode compiled once" if a.bytecode else
            "its modules compiled from source at every run" if
            os.environ.get("PYTHONDONTWRITEBYTECODE") else "bytecode as Python caches it")
     print(f"pfva diagnose, real Panda (20k x 7, --ladder {a.ladder}), best of {a.repeat}, "
           f"whole command ({how}):")
-    print(f"  without the report (--json)     {plain:6.2f} s")
-    print(f"  with the HTML report (--report) {report:6.2f} s")
+    print(f"  without the report (--json)     {plain[0]:6.2f} s   (CPU {plain[1]:.2f} s)")
+    print(f"  with the HTML report (--report) {report[0]:6.2f} s   (CPU {report[1]:.2f} s)")
+    print(f"  load average at the end: {os.getloadavg()[0]:.2f}")
     print(f"  floor: one lstsq of the final columns ({rows} x {params}) {floor:.4f} s")
     print(f"pfva --version                    {version:6.2f} s")
     if a.no_table:

@@ -44,6 +44,9 @@ BORDER_COND = 3e2
 #: of the model's (below, the update's eigenvalues cost as much as a solve from scratch).
 BORDER_MIN = 20
 
+#: Bytes of factored candidates' blocks kept by :meth:`GramSolver._block`.
+BLOCK_CACHE_BYTES = 1 << 25
+
 #: The fewest fitting-grid samples in a piece of :data:`GRAM_BYTES`.
 GRAM_MIN_ROWS = 4096
 
@@ -182,7 +185,7 @@ class GramSolver:
             if want is not None and key not in want:
                 continue
             c = self.candidates_[key]
-            blocks.append(c.block(int(np.searchsorted(c.channels, k)), at))
+            blocks.append(self._block(key, int(np.searchsorted(c.channels, k)), at))
             sl = self._slices[key]
             idx.append(np.arange(sl.start, sl.stop))
         if not blocks:
@@ -191,6 +194,28 @@ class GramSolver:
         if len(blocks) == 1:
             return blocks[0], idx[0]
         return np.concatenate(blocks, axis=1), np.concatenate(idx)
+
+    def _block(self, key: str, j: int, at: slice) -> np.ndarray:
+        """``candidates_[key].block(j, at)``, kept (read-only) for a factored candidate (the
+        link-level kinds: its block is gathered from the shared regressor, summed over the
+        joints and mapped at every call; the inertial one's at every fit of every rung after
+        it), while its factors are the same object (a new placement or build makes new
+        ones) and the kept blocks stay under :data:`BLOCK_CACHE_BYTES`; the same array."""
+        c = self.candidates_[key]
+        fac = c.__dict__.get("_fac")
+        if fac is None:   # (columns kept whole: the block is a view of them)
+            return c.block(j, at)
+        box = self.__dict__.setdefault("_blocks", {})
+        ck = (key, j, at.start, at.stop, at.step)
+        got = box.get(ck)
+        if got is not None and got[0] is fac:
+            return got[1]
+        out = c.block(j, at)
+        size = sum(v[1].nbytes for v in box.values())
+        if size + out.nbytes <= BLOCK_CACHE_BYTES:
+            out.setflags(write=False)
+            box[ck] = (fac, out)
+        return out
 
     def _cross_part(
         self,
@@ -316,7 +341,7 @@ class GramSolver:
             for j, ch in enumerate(c.channels):
                 if want is None or int(ch) in want:
                     for r in self._pieces(c.width):
-                        out[r, ch] += c.block(j, r) @ th
+                        out[r, ch] += self._block(key, j, r) @ th
         return out
 
     def _dense(self, keys: Sequence[str]) -> np.ndarray:
