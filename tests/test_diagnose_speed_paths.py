@@ -78,3 +78,18 @@ def test_figures_drawn_side_by_side_are_those_drawn_here(monkeypatch):
     monkeypatch.setattr(raster, "can_fork", lambda: True)
     monkeypatch.setattr(raster, "_draw_second", lambda: 1 / 0)   # the child fails
     assert figures.figures(ident) == here
+
+    class NoFork:   # the fork itself fails
+        def __init__(self, *a, **k):
+            pass
+
+        def submit(self, *a, **k):
+            raise OSError("no processes left")
+
+        def shutdown(self, wait=True):
+            pass
+
+    import concurrent.futures
+
+    monkeypatch.setattr(concurrent.futures, "ProcessPoolExecutor", NoFork)
+    assert figures.figures(ident) == here

@@ -117,8 +117,13 @@ def side_by_side(first: Callable[[], list[Any]], second: Callable[[], list[Any]]
     # touched costs about 10 µs on the 2-core VM)
     gc.freeze()
     try:
-        with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork")) as ex:
+        ex = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"))
+        try:
             fut = ex.submit(_draw_second)   # (the fork: in submit)
+        except Exception:   # (no fork after all, e.g. no processes left: all drawn here)
+            ex.shutdown(wait=False)
+            return first() + second()
+        with ex:
             a = first()
             try:
                 b = fut.result()
