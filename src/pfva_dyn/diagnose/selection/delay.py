@@ -15,7 +15,9 @@ the torques advanced by d, τ(t + d), one d for every channel of the run, by Gau
 (the torques' rate of change is the derivative in d) with the linear parameters solved
 exactly at each step (variable projection). The delay is kept when it predicts the training
 part better by cross-validation (:data:`MIN_GAIN`, the blocked folds of the cutoff's choice)
-and is at least :data:`MIN_DELAY_S`; the held-out part is never looked at.
+and is at least :data:`MIN_DELAY_S`; the held-out part is never looked at. A run with fewer
+than :data:`MIN_SAMPLES_PER_COLUMN` independent training samples per column of that model is
+not searched (its cross-validated error is too loose to tell a delay from noise).
 """
 
 from __future__ import annotations
@@ -143,8 +145,8 @@ def torque_delay(robot: Any, run: Any, columns: np.ndarray | None = None) -> tup
     N, m, p = X.shape
     t_grid = np.asarray(run.t, float)[fi]
     band = float((run.meta.get("torque_filter") or {}).get("cutoff_hz") or 0.0)
-    step = float(np.median(np.diff(t_grid))) if t_grid.size > 1 else 0.0
-    per = 2.0 * band * train.size * step * m / max(p, 1)
+    dt_grid = float(np.median(np.diff(t_grid))) if t_grid.size > 1 else 0.0
+    per = 2.0 * band * train.size * dt_grid * m / max(p, 1)
     if per < MIN_SAMPLES_PER_COLUMN:
         return 0.0, {"kept": False, "estimate_s": 0.0, "why": (
             f"not searched: {per:.3g} independent training samples per column of the "
@@ -199,8 +201,10 @@ def torque_delay(robot: Any, run: Any, columns: np.ndarray | None = None) -> tup
 
     rec: dict[str, Any] = {"estimate_s": d, "method": (
         "Gauss-Newton on one delay of every torque channel, least squares of the textbook "
-        "model (regressor + Coulomb, viscous, offset) on the training part; kept when its "
-        f"blocked cross-validated error falls by {100 * MIN_GAIN:g} % or more")}
+        "model (regressor + Coulomb, viscous, offset; the inputs' inertias, a PFVA joint's "
+        "couplings) on the training part; kept when it is at least "
+        f"{MIN_DELAY_S * 1e3:g} ms and its blocked cross-validated error falls by "
+        f"{100 * MIN_GAIN:g} % or more")}
     if abs(d) < MIN_DELAY_S or not folds:
         rec.update(kept=False, why=f"below {MIN_DELAY_S * 1e3:g} ms" if folds else "no folds")
         return 0.0, rec
