@@ -15,6 +15,7 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
+from _ladders import generated_ladder
 
 from pfva_dyn import resolve_robot
 from pfva_dyn.diagnose import Identifier, generate, load_model, prepare, save_model
@@ -91,9 +92,7 @@ def test_the_columns_are_the_derivative_of_the_gravity_torques():
 
 
 def _named(robot, hidden, seed, seconds):
-    m, _ = generate(robot, hidden, duration=seconds, dt=2e-3, seed=seed)
-    ident = Identifier(robot, max_rungs=6).fit(prepare(m, robot, held_out=0.3))
-    ident.ladder()
+    ident = generated_ladder(robot, hidden, seed, seconds)
     tilt = [e for e in ident.model_.links if e.kind == "gravity_tilt"]
     return ident, (tilt[0] if tilt else None)
 

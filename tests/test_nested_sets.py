@@ -9,9 +9,9 @@ Generated runs of two arms, several seeds and lengths; the rates are asserted.
 from __future__ import annotations
 
 import pytest
+from _ladders import generated_ladder
 
 from pfva_dyn import resolve_robot
-from pfva_dyn.diagnose import Identifier, generate, prepare
 from pfva_dyn.model import arm3r
 from pfva_dyn.model.effects import Coulomb, Stribeck, Viscous
 
@@ -26,10 +26,7 @@ def _arm(name: str):
 
 
 def _ladder(robot, hidden, seed, seconds):
-    m, _ = generate(robot, hidden, duration=seconds, dt=2e-3, seed=seed)
-    ident = Identifier(robot, max_rungs=5).fit(prepare(m, robot, held_out=0.3))
-    ident.ladder()
-    return ident
+    return generated_ladder(robot, hidden, seed, seconds, max_rungs=5)
 
 
 @pytest.mark.parametrize("arm", ["arm3r", "ur5"])

@@ -16,6 +16,7 @@ import math
 
 import numpy as np
 import pytest
+from _ladders import generated_ladder
 
 from pfva_dyn import resolve_robot
 from pfva_dyn.diagnose import Identifier, generate, prepare
@@ -26,11 +27,7 @@ RUNS = [(0, 12.0), (1, 20.0), (2, 16.0)]
 A, B = 0.4, -0.25   # N·m: sin φ and cos φ amplitudes, 0.47 N·m in all
 
 
-def _ladder(robot, hidden, seed, seconds):
-    m, _ = generate(robot, hidden, duration=seconds, dt=2e-3, seed=seed)
-    ident = Identifier(robot, max_rungs=6).fit(prepare(m, robot, held_out=0.3))
-    ident.ladder()
-    return ident
+_ladder = generated_ladder
 
 
 @pytest.mark.parametrize("arm", ["ur5", "panda"])

@@ -14,11 +14,11 @@ import math
 
 import numpy as np
 import pytest
+from _ladders import generated_ladder
 
 from pfva_dyn import resolve_robot
 from pfva_dyn.diagnose import (
     Habits,
-    Identifier,
     apply_effects,
     generate,
     load_model,
@@ -158,10 +158,8 @@ def test_a_torque_reading_gain_on_one_input_is_named(arm):
     inp = next(n for n in robot.input_names if n.startswith(j + "."))
     right = 0
     for seed, seconds in RUNS:
-        m, _ = generate(robot, [Coulomb(robot.joint_names[2], "motor", 0.5, 0.4)],
-                        duration=seconds, dt=2e-3, seed=seed, habits=Habits(gain_error={inp: 0.1}))
-        ident = Identifier(robot, max_rungs=6).fit(prepare(m, robot, held_out=0.3))
-        ident.ladder()
+        ident = generated_ladder(robot, [Coulomb(robot.joint_names[2], "motor", 0.5, 0.4)],
+                                 seed, seconds, habits=Habits(gain_error={inp: 0.1}))
         gains = {g.joint: g.gain for g in ident.model_.gains}
         # logged = true / 1.1 on that input: a gain of 0.909 (its change within 20 %)
         right += j in gains and abs((gains[j] - 1) - (1 / 1.1 - 1)) <= 0.2 * (1 - 1 / 1.1)
@@ -172,10 +170,8 @@ def test_no_torque_gain_is_named_on_a_clean_run():
     robot = resolve_robot("panda", None)
     named = []
     for seed, seconds in RUNS:
-        m, _ = generate(robot, [Coulomb(robot.joint_names[2], "motor", 0.5, 0.4)],
-                        duration=seconds, dt=2e-3, seed=seed)
-        ident = Identifier(robot, max_rungs=6).fit(prepare(m, robot, held_out=0.3))
-        ident.ladder()
+        ident = generated_ladder(robot, [Coulomb(robot.joint_names[2], "motor", 0.5, 0.4)],
+                                 seed, seconds)
         named += [g["added"] for g in ident.rungs_[1:] if g["added"].startswith("torque_gain")]
     assert named == []
 

@@ -448,9 +448,13 @@ def delay_words(delay: float | None) -> str | None:
     before the fit: the log's timing, not the robot's dynamics)"``; None without one."""
     if not delay:
         return None
-    how = "trail" if delay > 0 else "lead"
-    return (f"the torques {how} the angles by {abs(delay) * 1e3:.2g} ms (removed before the "
-            "fit: the log's timing, not the robot's dynamics, so not in the saved model)")
+    return (f"the torques {_trail(delay)} (removed before the fit: the log's timing, not the "
+            "robot's dynamics, so not in the saved model)")
+
+
+def _trail(d: float) -> str:
+    """``"trail the angles by 4.9 ms"`` (``"lead ..."`` for a negative delay ``d`` [s])."""
+    return f"{'trail' if d > 0 else 'lead'} the angles by {abs(d) * 1e3:.2g} ms"
 
 
 def _realigned_stop(reason: Any, meta: Mapping[str, Any]) -> Any:
@@ -473,9 +477,8 @@ def _realigned(verdict: dict[str, Any], meta: Mapping[str, Any]) -> dict[str, An
     if not d:
         return verdict
     out = dict(verdict)
-    lead = (f"The torques {'trail' if d > 0 else 'lead'} the angles by {abs(d) * 1e3:.2g} ms, "
-            "as a delay between the torque and angle channels would be (removed before the "
-            "fit; a property of the log, not in the saved model)")
+    lead = (f"The torques {_trail(d)}, as a delay between the torque and angle channels "
+            "would be (removed before the fit; a property of the log, not in the saved model)")
     w = str(verdict.get("words", ""))
     if verdict.get("nothing_left"):
         rest = w.split(":", 1)[1].strip() if ":" in w else w

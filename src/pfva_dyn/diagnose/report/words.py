@@ -459,8 +459,7 @@ def effect_words(
         axes = extra.get("axes")
         vals = [(params.get(n) or {}).get("value") for n in ("tilt_1", "tilt_2")]
         if axes is not None and all(_finite(v) for v in vals):
-            w = [float(vals[0]) * float(a) + float(vals[1]) * float(b)
-                 for a, b in zip(*(list(x) for x in axes))]
+            w = np.asarray(vals, float) @ np.asarray(axes, float)   # the rotation vector
             txt += (" (gravity turned by the rotation vector ("
                     + ", ".join(num(x if abs(x) > 1e-12 else 0, 2) for x in w)
                     + ") rad in the base axes)")

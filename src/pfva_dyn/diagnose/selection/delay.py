@@ -26,6 +26,8 @@ from typing import Any
 
 import numpy as np
 
+from ..long.chunks import segments_of
+
 #: The shortest delay [s] kept: below it a log's channels count as in step (an unmodelled
 #: friction can look like a millisecond of delay to the textbook model).
 MIN_DELAY_S = 2e-3
@@ -51,9 +53,8 @@ def _shifted(run: Any, x: np.ndarray, d: float) -> np.ndarray:
     """``x(t + d)`` (T, m) of a full-rate array of the run, by linear interpolation within each
     segment (a joined run's runs are not mixed), at the ends held at the end values."""
     t = np.asarray(run.t, float)
-    segs = [(int(s[0]), int(s[1])) for s in (run.segments or ())] or [(0, t.size)]
     out = np.empty_like(x)
-    for a, b in segs:
+    for a, b, _, _ in segments_of(run):
         ts = t[a:b]
         for k in range(x.shape[1]):
             out[a:b, k] = np.interp(ts + d, ts, x[a:b, k])
@@ -63,9 +64,8 @@ def _shifted(run: Any, x: np.ndarray, d: float) -> np.ndarray:
 def _rate(run: Any, x: np.ndarray) -> np.ndarray:
     """dx/dt (T, m) of a full-rate array, segment by segment."""
     t = np.asarray(run.t, float)
-    segs = [(int(s[0]), int(s[1])) for s in (run.segments or ())] or [(0, t.size)]
     out = np.empty_like(x)
-    for a, b in segs:
+    for a, b, _, _ in segments_of(run):
         out[a:b] = np.gradient(x[a:b], t[a:b], axis=0)
     return out
 
