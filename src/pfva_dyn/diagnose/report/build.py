@@ -18,6 +18,8 @@
                 merit [N·m] when the ladder was given a merit run, else None)
     refused     {key: why}: candidates the ladder refused (their rung raised the figure of
                 merit)
+    removed     {key: why}: groups the ladder added and removed once later rungs explained
+                them
     fitted      effects of the final model with parameters
     final       the final model: rms, rms_total, fit_percent (held-out), words
     noise_floor per channel (channel units) and total, with its sensor and state parts; with
@@ -186,6 +188,7 @@ def build_report(
             for g in ident.rungs_
         ],
         "refused": dict(getattr(ident, "refused_", {})),
+        "removed": dict(getattr(ident, "removed_", {})),
         "stop_reason": getattr(ident, "stop_reason_", None),
         "fitted": fitted,
         **noise_section(ident),

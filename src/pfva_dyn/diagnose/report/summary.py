@@ -562,7 +562,8 @@ def summarise(ident: Any, final_diagnostics: Mapping[str, Any] | None = None) ->
         joint, input, where, words, params {name: {value, std, unit, label}}, effect_rms,
         rms_total_heldout), ``added_words``, ``verdict`` (nothing_left, words, channels_left,
         ...), ``stop_reason``, ``refused`` ({key: why}: rungs undone for raising the figure
-        of merit), ``headline``.
+        of merit), ``removed`` ({key: why}: groups removed once later rungs explained them),
+        ``headline``.
     """
     from ..selection.residuals import residual_diagnostics
 
@@ -600,6 +601,7 @@ def summarise(ident: Any, final_diagnostics: Mapping[str, Any] | None = None) ->
         "verdict": verdict,
         "stop_reason": _realigned_stop(getattr(ident, "stop_reason_", None), run.meta),
         "refused": dict(getattr(ident, "refused_", {})),
+        "removed": dict(getattr(ident, "removed_", {})),
     }
     s["headline"] = headline(s)
     return s
@@ -761,6 +763,8 @@ def summary_text(report: Mapping[str, Any]) -> str:
     lines.append(f"  verdict: {s['verdict']['words']}")
     for key, why in (s.get("refused") or {}).items():
         lines.append(f"  refused {key}: {why}")
+    for key, why in (s.get("removed") or {}).items():
+        lines.append(f"  removed {key}: {why}")
     if s.get("stop_reason"):
         lines.append(f"  stopped: {s['stop_reason']}")
     lines += ["  " + w for w in merit_words(report)]

@@ -122,6 +122,7 @@ from .parts import (
 from .ranking import Ranking
 from .residuals import compare, residual_diagnostics, whiteness_all
 from .results import Results
+from .simplify import Simplify
 from .stats import LocalRuns, Runs, fold, quantiles
 
 #: Channel weightings of :class:`Identifier`.
@@ -143,7 +144,7 @@ class _Grid:
 # --------------------------------------------------------------------------------------------
 
 
-class Identifier(Results, Ranking, GramSolver, CandidateBuilder, Earned):
+class Identifier(Results, Ranking, GramSolver, CandidateBuilder, Earned, Simplify):
     """Rank candidate effects and climb the ladder.
 
     Parameters
@@ -205,6 +206,9 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder, Earned):
     rungs_ : list of dict
         Ladder rungs (the first is the baseline); ``merit_rms`` [N·m] is each rung's figure
         of merit when the ladder was given a merit run (else None).
+    removed_ : dict key → str
+        Groups the ladder had added and removed once later rungs explained them, with the
+        reason (:mod:`~.simplify`).
     refused_ : dict key → str
         Candidates the ladder refused because their rung raised the figure of merit, with
         the reason (:mod:`~.earned`).
@@ -670,7 +674,10 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder, Earned):
     def _climb(self, n: int) -> None:
         """The ladder's rungs, at most ``n`` (see :meth:`ladder`)."""
         self.stop_reason_ = f"reached {n} rungs"
-        for _ in range(n):
+        start = len(self.rungs_)   # (a rung removed by the simplification is climbed again)
+        for _ in range(2 * n):
+            if len(self.rungs_) - start >= n:
+                break
             if self.stop_when_white and self.rungs_[-1]["verdict"]["done"]:
                 self.stop_reason_ = (
                     "nothing systematic is left: at the noise floor, white and "
@@ -685,6 +692,7 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder, Earned):
             ok = [
                 d for d in ranked
                 if d["significant"] and d["physical"] and d["key"] not in self.refused_
+                and d["key"] not in self.removed_
             ]
             if not ok:
                 top = ranked[0]["significance"]
@@ -710,83 +718,3 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder, Earned):
                 self.stop_reason_ = stop
                 break
             self._earned_simplify(self._simplify)
-
-    def _simplify(self) -> None:
-        """Replace an added group by a simpler one nested in it when, with everything else
-        added, the richer one is no longer significantly better (the test of the ranking's
-        nested choices, :mod:`~.selection`).
-
-        The ladder is greedy: a rich group (the links' inertial parameters) can win a rung by
-        also absorbing part of a second effect (an offset) that a later rung then explains,
-        where the first effect was a simple one (a payload, whose centre of mass is refined
-        given the others before it is tested). The simplest candidate that is not
-        significantly worse and is physical is taken (fewest parameters, then least held-out
-        residual) in the rung of the one it replaces, whose key the rung keeps as
-        ``replaces``; the rungs from there on are recomputed, and the check repeats until
-        nothing changes. Not done once a ratio has been added (its rung changes the baseline,
-        not the added columns)."""
-        for _ in range(len(self.added_)):
-            if [g["added"] for g in self.rungs_[1:]] != self.added_:
-                return  # a ratio rung (or a manual change): the rungs are not the columns
-            best = None
-            f1 = self.fit_
-            for key in self.added_:
-                rich = self.candidates_[key]
-                for sk in self._nested_keys(rich):
-                    simple = self.candidates_.get(sk)
-                    if simple is None or sk in self.added_ or simple.structural or not simple.width:
-                        continue
-                    trial = [sk if k == key else k for k in self.added_]
-                    if simple.kind == "payload":  # its centre of mass given the others
-                        others = tuple(k for k in trial if k != sk)
-                        if simple.extra.get("refined_with") != others:
-                            self._refine_payload(simple, list(others))
-                            self._assemble()
-                    f0 = self._solve(trial, full=False)  # from the Grams: cheap
-                    if self._significance(f0, f1, max(len(f1.theta) - len(f0.theta), 1))[
-                        "significant"
-                    ]:
-                        continue
-                    f0 = self._solve(trial)  # with the stds, for the physical check
-                    off = sum(self.candidates_[k].width for k in trial[: trial.index(sk)])
-                    sl = slice(off, off + simple.width)
-                    if not self._physical(sk, f0.theta[sl], f0.sd[sl]):
-                        continue
-                    rank = (simple.width, f0.sse_held_w)
-                    if best is None or rank < best[0]:
-                        best = (rank, key, sk)
-            if best is None:
-                return
-            _, key, sk = best
-            at = self.added_.index(key)
-            self.added_[at] = sk
-            self._backfit()
-            self._replay(at + 1, {at + 1: key})
-
-    def _replay(self, start: int, replaces: dict[int, str]) -> None:
-        """Recompute the rungs from ``start`` on (rung i adds ``added_[i - 1]``), after the
-        added list changed there; ``replaces`` {rung: the key its candidate replaced}."""
-        rungs = self.rungs_[:start]
-        for i in range(start, len(self.added_) + 1):
-            key = self.added_[i - 1]
-            c = self.candidates_[key]
-            prev = self._solve(self.added_[: i - 1], full=False)
-            self.fit_ = self._solve(self.added_[:i])
-            sig = self._significance(prev, self.fit_, c.width)
-            rung = self._rung(
-                key,
-                {
-                    "kind": c.kind,
-                    "joint": c.joint,
-                    "input": c.public_input(),
-                    "significance": self._sig_record(sig),
-                    "explained": (
-                        1.0 - self.fit_.sse_held_w / prev.sse_held_w if prev.sse_held_w > 0 else 0.0
-                    ),
-                },
-            )
-            old = self.rungs_[i] if i < len(self.rungs_) else {}
-            if i in replaces or old.get("replaces"):
-                rung["replaces"] = replaces.get(i, old.get("replaces"))
-            rungs.append(rung)
-        self.rungs_ = rungs
