@@ -10,7 +10,8 @@ Two references, both able to fail:
 * the numbers recorded before the change (``tests/data/same_results.json``, written by
   ``python tests/test_diagnose_same_results.py --write``, with the fits from scratch: first
   with main's ``src`` before issue 30's fast paths, 754239d; again when the library gained
-  the base's tilt and the one-harmonic position torque, issue 29): the same to 1e-9 relative,
+  the base's tilt and the one-harmonic position torque, and when the ladder gained the
+  removal of groups later rungs explain, issue 29): the same to 1e-9 relative,
   which also guards the library build and the nonlinear searches (switch placement, Stribeck
   velocity) that both paths share.
   They were made before the fits were bounded by physics (issue 29): they are compared with

@@ -300,6 +300,7 @@ def render_html(ident: Any, report: Mapping[str, Any], figs: Sequence[Figure]) -
         "has_floor": bool(nf),
         "ladder_rows": ladder_rows,
         "refused": list((report.get("refused") or {}).items()),
+        "removed": list((report.get("removed") or {}).items()),
         "cand_rows": cand_rows,
         "fitted_rows": fitted_rows,
         "audit_sections": audit,
