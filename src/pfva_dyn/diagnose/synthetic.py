@@ -19,7 +19,8 @@ Hidden effects are the objects the diagnosis identifies: :mod:`pfva_dyn.model.ef
 (``Viscous``, ``Coulomb``, ``Stribeck``, ``PositionRipple``, ``CoupledViscous``,
 ``Efficiency``) and the model-level ones of the same module:
 :class:`~pfva_dyn.model.effects.Offset`, :class:`~pfva_dyn.model.effects.Payload`,
-:class:`~pfva_dyn.model.effects.InertialDelta`, :class:`~pfva_dyn.model.effects.RatioError`.
+:class:`~pfva_dyn.model.effects.InertialDelta`, :class:`~pfva_dyn.model.effects.RatioError`,
+:class:`~pfva_dyn.model.effects.InputInertia` (an input's inertia: the truth's transmission).
 """
 
 from __future__ import annotations
@@ -590,7 +591,8 @@ def _hidden_effects(hidden: Any) -> list[Any]:
     expected = (
         "expected a list of effect objects (pfva_dyn.model.effects: Viscous, Coulomb, "
         "Stribeck, PositionRipple, CoupledViscous, Efficiency, Offset, Payload, "
-        f"InertialDelta, RatioError) of the kinds {', '.join(KINDS)}; e.g. "
+        "InertialDelta, GravityTilt, TorqueGain, InputInertia, RatioError) of the kinds "
+        f"{', '.join(KINDS)}; e.g. "
         "[Coulomb('elbow', 'motor', 0.3, 0.3)]"
     )
     if isinstance(hidden, (str, bytes, Mapping)) or not isinstance(hidden, Iterable):

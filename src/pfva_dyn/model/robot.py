@@ -622,6 +622,9 @@ def load_urdf(urdf: str | Path, transmissions: str | Path | Transmission | Mappi
                             "a Transmission, a mapping joint -> PFVA/Gear, or None")
         else:
             tr0, effects = read_toml(transmissions)
+            for e in effects:   # an input's inertia: into the transmission
+                if e.kind == "input_inertia":
+                    tr0 = e.apply(tr0)
             specs = dict(tr0.specs)
             offsets = dict(zip(tr0.joint_names, tr0.offset))
             # a saved model: link changes go into the link model; ratio entries are only a
@@ -632,7 +635,7 @@ def load_urdf(urdf: str | Path, transmissions: str | Path | Transmission | Mappi
             # a torque reading's gain belongs to the measurement (pfva_dyn.diagnose.load_model
             # keeps it), not to the robot's dynamics
             effects = [e for e in effects
-                       if e.kind not in LINK_KINDS + ("ratio", "torque_gain")]
+                       if e.kind not in LINK_KINDS + ("ratio", "torque_gain", "input_inertia")]
         for k in list(specs):
             if k in locked_map:
                 del specs[k]

@@ -75,7 +75,7 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
         some run; ``spans`` (m,): each input angle's span over all the runs (ripple)."""
         run, cm, tr = self.run_, self.run_.cmap, robot.transmission
         self._fit_scratch()  # (made here, before the channel threads use it)
-        phi, dphi, _ = self._states()  # columns of the channels' inputs: cm.index
+        phi, dphi, ddphi = self._states()  # columns of the channels' inputs: cm.index
         T, m, N = phi.shape[0], len(cm.channels), run.fit_index.size
         cands: dict[str, Candidate] = {}
         kinds = self.kinds
@@ -113,6 +113,19 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
                         ["b"],
                         single(k, lambda rows: v[rows, None]),
                         _EVIDENCE["viscous"],
+                    )
+                )
+            if "input_inertia" in kinds:
+                acc = ddphi[:, cm.index[k]]  # (a view)
+                add(
+                    Candidate(
+                        "input_inertia",
+                        j,
+                        role,
+                        ["J"],
+                        single(k, lambda rows: acc[rows, None]),
+                        _EVIDENCE["input_inertia"],
+                        extra={"nominal": _nominal_inertia(tr, j, role)},
                     )
                 )
             if "coulomb" in kinds:
@@ -590,6 +603,13 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
         except (KeyError, ValueError):
             pass
         return ev
+
+
+def _nominal_inertia(tr: Any, joint: str, role: str) -> float:
+    """The inertia [kg·m²] the transmission gives an input about its shaft (rotor and what
+    turns with it)."""
+    s = tr.specs[joint]
+    return float(getattr(s, role if role in ("va", "fa") else "motor").inertia)
 
 
 def _cores() -> int:

@@ -16,6 +16,7 @@ from ...model import effects as fx
 from ...model.effects import (
     GravityTilt,
     InertialDelta,
+    InputInertia,
     Offset,
     Payload,
     RatioError,
@@ -29,6 +30,7 @@ KINDS: tuple[str, ...] = (
     "coulomb",
     "stribeck",
     "position_ripple",
+    "input_inertia",
     "coupled_viscous",
     "offset",
     "payload",
@@ -390,6 +392,12 @@ class Candidate:
             ]
         elif k == "ratio":
             out = [RatioError(j, r, float(th[0]))]
+        elif k == "input_inertia":
+            d, nom = float(th[0]), float(self.extra.get("nominal", 0.0))
+            if nom + d < 0:
+                clipped.append(f"inertia={nom + d:.4g}")
+                d = -nom
+            out = [InputInertia(j or "", r or "", d)]
         elif k == "torque_gain":
             out = [TorqueGain(j or "", r or "", float(min(max(1.0 + th[0], 0.5), 2.0)))]
         elif k == "gravity_tilt":
@@ -495,6 +503,7 @@ _EVIDENCE = {
     "coulomb": "residual correlates with sign(dφ), sign-dependent",
     "stribeck": "residual concentrated at low velocity, sign-dependent",
     "position_ripple": "spatial spectrum of the residual against shaft angle",
+    "input_inertia": "residual correlates with the input's acceleration",
     "coupled_viscous": "residual correlates with the other input's velocity",
     "offset": "residual has a non-zero mean",
     "payload": "residual correlates with gravity and acceleration of the links",

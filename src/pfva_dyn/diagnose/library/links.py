@@ -187,7 +187,9 @@ class LinkCandidates:
                 if b.size == 0:
                     continue
                 # a payload (one mass) is simpler than a link's inertial group, and base
-                # parameters regroup distal links into proximal ones: every payload is nested
+                # parameters regroup distal links into proximal ones: every payload is nested;
+                # so is the inertia of the joint's input (a rotor's, about the joint's axis,
+                # as the link's own inertia about it)
                 add(
                     reflect(
                         Candidate(
@@ -197,7 +199,8 @@ class LinkCandidates:
                             [f"pi_{c - 10 * i}" for c in b],
                             None,
                             _EVIDENCE["inertial"],
-                            {"payload@*"} | full_keys,
+                            {"payload@*"} | full_keys
+                            | {f"input_inertia@{j}.{r}" for r in ("joint", "va", "fa")},
                             {
                                 "full_index": b,
                                 "n_full": 10 * n,

@@ -43,7 +43,7 @@ def apply_effects(robot: PFVARobot, effects: Iterable[Any]) -> ModelSpec:
     -------
     ModelSpec
     """
-    torque, eff, links, ratios, gains = [], [], [], [], []
+    torque, eff, links, ratios, gains, inertias = [], [], [], [], [], []
     for e in effects:
         k = e.kind
         if k == "efficiency":
@@ -54,12 +54,16 @@ def apply_effects(robot: PFVARobot, effects: Iterable[Any]) -> ModelSpec:
             links.append(e)
         elif k == "ratio":
             ratios.append(e)
+        elif k == "input_inertia":
+            inertias.append(e)
         else:
             torque.append(e)
     model, links = apply_link_effects(robot.model, links)
     tr = robot.transmission
     for e in ratios:
         tr = _apply_ratio(tr, e)
+    for e in inertias:
+        tr = e.apply(tr)
     rob = PFVARobot(
         model,
         tr,
@@ -69,7 +73,7 @@ def apply_effects(robot: PFVARobot, effects: Iterable[Any]) -> ModelSpec:
         tool_frame=robot.tool_frame,
         package_dirs=robot.package_dirs,
     )
-    return ModelSpec(rob, tuple(eff), tuple(links), tuple(ratios), tuple(gains))
+    return ModelSpec(rob, tuple(eff), tuple(links), tuple(ratios), tuple(gains), tuple(inertias))
 
 
 @dataclass
@@ -88,6 +92,9 @@ class ModelSpec:
     gains : tuple of TorqueGain
         Gains of the inputs' torque readings (:class:`~pfva_dyn.model.effects.TorqueGain`):
         what an input is predicted to read, not its dynamics.
+    inertias : tuple of InputInertia
+        Inputs' inertia changes already applied to ``robot.transmission`` (kept for
+        reporting; the saved transmission carries them).
     """
 
     robot: PFVARobot
@@ -95,6 +102,7 @@ class ModelSpec:
     links: tuple[Any, ...] = ()
     ratios: tuple[Any, ...] = ()
     gains: tuple[Any, ...] = ()
+    inertias: tuple[Any, ...] = ()
 
     @property
     def effects(self) -> list[Any]:
@@ -184,5 +192,6 @@ def load_model(path: str | Path, robot: PFVARobot) -> ModelSpec:
         tool_frame=robot.tool_frame,
         package_dirs=robot.package_dirs,
     )
-    # ratio entries are a record: the saved transmission already carries them
+    # ratio entries are a record: the saved transmission already carries them (an input's
+    # inertia is not saved as an entry: one given by hand is applied)
     return apply_effects(base, [e for e in effects if e.kind != "ratio"])

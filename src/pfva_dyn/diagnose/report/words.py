@@ -235,6 +235,7 @@ KIND_WORDS: dict[str, tuple[str, str]] = {
     "coulomb": ("Coulomb", "Coulomb friction"),
     "stribeck": ("Stribeck", "Stribeck friction"),
     "position_ripple": ("ripple", "position-dependent torque ripple"),
+    "input_inertia": ("input inertia", "inertia of the input"),
     "coupled_viscous": ("coupled drag", "coupled viscous drag"),
     "offset": ("offset", "torque offset"),
     "payload": ("payload", "payload"),
@@ -300,6 +301,8 @@ def param_units(
             out.append((n, tq, ts))
         elif kind in ("viscous", "coupled_viscous") or n in ("b", "b_neg"):
             out.append((n, dmp, ts * ts))
+        elif kind == "input_inertia":
+            out.append((n, "kg·m²", ts * ts))
         elif n == "vs":
             out.append((n, vel, 1.0 / asc))
         elif n == "mass":
@@ -445,6 +448,10 @@ def effect_words(
         )
     if kind == "ratio":
         return f"{name} on {where}: ratio × {_vs(params, 'factor')}"
+    if kind == "input_inertia":
+        return (f"{name} on {where}: {_vs(params, 'J')} {unit} more than the model's (a "
+                "rotor's inertia through its gear: in a torque computed from motor currents, "
+                "not in a URDF)")
     if kind == "torque_gain":
         g = (params.get("gain") or {}).get("value")
         more = (f" (the torque read is {num(abs(g - 1) * 100, 2)} % "
@@ -475,6 +482,7 @@ _EXPECTED: dict[str, set[str]] = {
     "stribeck": {"fc_pos", "fc_neg", "fs_pos", "fs_neg", "b", "b_neg", "vs"},
     "efficiency": {"eta_forward", "eta_backdrive"},
     "ratio": {"factor"},
+    "input_inertia": {"J"},
     "torque_gain": {"gain"},
     "payload": {"mass"},
     "gravity_tilt": {"angle_deg"},

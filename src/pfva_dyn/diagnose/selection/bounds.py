@@ -17,6 +17,8 @@ efficiency      η_forward ≤ 1 (1/η_f − 1 ≥ 0), η_backdrive ≤ 1   that
 coupled_viscous diagonal ≥ 0; symmetric part positive            a negative diagonal entry;
                 semi-definite (dissipative, to                   else the couplings
                 :data:`PSD_TOLERANCE`)
+input_inertia   the input's inertia (the model's + the change)   the change
+                ≥ 0
 payload         mass > 0; centre of mass within the link's       the whole group (no payload)
                 reach (:func:`link_reach`); with its inertia
                 ([full]): inertia about the centre of mass
@@ -130,6 +132,11 @@ def violations(c: Any, theta: np.ndarray, reach: float = np.inf) -> tuple[np.nda
             if w < -PSD_TOLERANCE * float(np.abs(ws).max()):
                 fix[list(offd)] = True
                 why.append(f"{c.key}: not dissipative (symmetric part's eigenvalue {w:.3g})")
+    elif k == "input_inertia" and th.size:
+        nom = float(c.extra.get("nominal", 0.0))
+        if nom + th[0] < 0:
+            fix[0] = True
+            why.append(f"{c.key}: inertia {nom + th[0]:.3g} kg·m² < 0")
     elif k == "payload" and th.size:
         bad = _payload(c, th, reach)
         if bad is not None:
@@ -141,7 +148,7 @@ def violations(c: Any, theta: np.ndarray, reach: float = np.inf) -> tuple[np.nda
 def bounded(c: Any) -> bool:
     """Has candidate ``c``'s kind bounds (:func:`violations` can hold its parameters)?"""
     return c.kind in ("viscous", "coulomb", "stribeck", "efficiency", "coupled_viscous",
-                      "payload") and not c.structural
+                      "payload", "input_inertia") and not c.structural
 
 
 def tolerated(c: Any, theta: np.ndarray, sd: np.ndarray) -> bool:

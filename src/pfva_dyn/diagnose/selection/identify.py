@@ -27,6 +27,7 @@ viscous        dφ                                                    b [N·m·s
 coulomb        [max(sgn dφ, 0), min(sgn dφ, 0)] (asymmetric)         fc_pos, fc_neg [N·m]
 stribeck       Stribeck columns of :class:`~.effects.Stribeck` fc±, fs±, b± + vs (nonlin.)
 position_ripple sin(hφ), cos(hφ), h = 1..H cycles/rev                a_h, b_h [N·m]
+input_inertia  d²φ                                                   J [kg·m²]
 coupled_viscous [[dφ_v, dφ_f, 0], [0, dφ_v, dφ_f]] on (VA, FA)        B_vv, B_vf, B_ff
  ...[full]     [[dφ_v, dφ_f, 0, 0], [0, 0, dφ_v, dφ_f]] (asymmetric)   B_vv, B_vf, B_fv, B_ff
 offset         1                                                     c [N·m]

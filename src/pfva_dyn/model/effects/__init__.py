@@ -5,7 +5,7 @@ Input-side effects act on one input's torque (or a joint's, for a geared joint):
 :mod:`~.coupling` (viscous coupling between the VA and the FA), :mod:`~.efficiency`
 (power-flow-dependent efficiency). Model-level effects (:mod:`~.model_level`) change the
 model itself: offsets, payloads, inertial changes, a tilted base, ratio errors, a torque
-reading's gain.
+reading's gain, an input's inertia.
 :mod:`~.registry` reads them from dicts by kind and sums their torques.
 """
 
@@ -18,6 +18,7 @@ from .model_level import (
     MODEL_EFFECT_KINDS,
     GravityTilt,
     InertialDelta,
+    InputInertia,
     Offset,
     Payload,
     RatioError,
@@ -31,4 +32,5 @@ __all__ = ['ROLES', 'PROTOTYPE_FA_FRICTION', 'Effect', 'Viscous', 'Coulomb', 'St
            'ContinuousStribeck', 'PositionRipple', 'CoupledViscous', 'Efficiency', 'column',
            'total_torque', 'effect_from_dict', 'EFFECT_KINDS', 'MODEL_EFFECT_KINDS', 'LINK_KINDS',
            'Offset', 'Payload', 'InertialDelta', 'GravityTilt', 'RatioError', 'TorqueGain',
+           'InputInertia',
            'model_effect_from_dict']

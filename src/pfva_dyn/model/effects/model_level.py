@@ -1,5 +1,5 @@
-"""Model-level effects: offsets, payloads, inertial changes, a tilted base, ratio errors, the
-gain of a torque reading.
+"""Model-level effects: offsets, payloads, inertial changes, a tilted base, ratio errors, an
+input's inertia, the gain of a torque reading.
 """
 
 from __future__ import annotations
@@ -217,18 +217,77 @@ class TorqueGain:
                 "gain": float(self.gain)}
 
 
+@dataclass(frozen=True)
+class InputInertia:
+    """An input's inertia differing from the model: ``delta`` [kg·m²] added to the inertia
+    about its shaft (:attr:`~pfva_dyn.model.InputSpec.inertia`, the rotor and what turns with
+    it), which then counts ``delta · N²`` at the joint through a reduction N.
+
+    A URDF has the links, not the motors: a torque computed from motor currents carries the
+    rotors' inertia (often more than a wrist link's), a link-side torque sensor does not.
+    Applied to the transmission like a ratio error (the saved transmission carries it);
+    written ``{"kind": "input_inertia", "joint", "input", "delta"}`` as a record.
+    """
+
+    joint: str
+    input: str
+    delta: float = 0.0
+    kind: str = dc_field(default="input_inertia", init=False)
+
+    def __post_init__(self) -> None:
+        d = self.delta
+        if isinstance(d, bool) or not isinstance(d, (int, float, np.floating, np.integer)) \
+                or not np.isfinite(d):
+            raise ValueError(f"input_inertia of {self.joint}.{self.input}: delta = {d!r}; "
+                             "expected a finite inertia change [kg·m²]")
+        object.__setattr__(self, "delta", float(d))
+
+    def apply(self, tr: Any) -> Any:
+        """The transmission ``tr`` with this input's inertia changed (a refusal naming the
+        joint when the inertia would fall below zero, or the joint or input is not there)."""
+        from ..transmission import PFVA, TransmissionError
+
+        if self.joint not in tr.specs:
+            raise TransmissionError(f"input_inertia: unknown joint {self.joint!r}; joints are "
+                                    f"{list(tr.joint_names)}")
+        s = tr.specs[self.joint]
+        role = self.input
+        if isinstance(s, PFVA):
+            if role not in ("va", "fa"):
+                raise TransmissionError(f"input_inertia of {self.joint!r} (PFVA): input = "
+                                        f"{role!r}; expected 'va' or 'fa'")
+        elif role not in ("motor", "joint"):
+            raise TransmissionError(f"input_inertia of {self.joint!r} (Gear): input = "
+                                    f"{role!r}; expected 'motor'")
+        field_ = role if isinstance(s, PFVA) else "motor"
+        ins = getattr(s, field_)
+        new = ins.inertia + self.delta
+        if new < 0:
+            raise TransmissionError(f"input_inertia of {self.joint}.{role}: delta = "
+                                    f"{self.delta:.4g} kg·m² takes the inertia "
+                                    f"{ins.inertia:.4g} below zero")
+        return tr.replace(self.joint, **{field_: replace(ins, inertia=new)})
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"kind": "input_inertia", "joint", "input", "delta"}``."""
+        return {"kind": "input_inertia", "joint": self.joint, "input": self.input,
+                "delta": float(self.delta)}
+
+
 
 
 LINK_KINDS = ("payload", "inertial", "gravity_tilt")
 MODEL_EFFECT_KINDS: dict[str, type] = {"offset": Offset, "payload": Payload,
                                        "inertial": InertialDelta, "gravity_tilt": GravityTilt,
-                                       "torque_gain": TorqueGain, "ratio": RatioError}
+                                       "torque_gain": TorqueGain, "ratio": RatioError,
+                                       "input_inertia": InputInertia}
 
 
 def model_effect_from_dict(d: Mapping[str, Any]) -> Any:
     """Rebuild any effect of a saved model: the input-side kinds of :data:`EFFECT_KINDS`
     (via :func:`effect_from_dict`) and the model-level kinds of :data:`MODEL_EFFECT_KINDS`
-    (``offset``, ``payload``, ``inertial``, ``gravity_tilt``, ``torque_gain``, ``ratio``).
+    (``offset``, ``payload``, ``inertial``, ``gravity_tilt``, ``torque_gain``, ``ratio``,
+    ``input_inertia``).
 
     Raises
     ------
@@ -248,7 +307,7 @@ def model_effect_from_dict(d: Mapping[str, Any]) -> Any:
     if unknown:
         raise ValueError(f"unknown keys {unknown} for effect kind {kind!r}; "
                          f"allowed: {sorted(allowed)}")
-    if "delta" in kw:
+    if kind == "inertial" and "delta" in kw:
         kw["delta"] = tuple(float(x) for x in kw["delta"])
         if len(kw["delta"]) != 10:
             raise ValueError(f"inertial effect of {kw.get('joint')!r}: delta has "
