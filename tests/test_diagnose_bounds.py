@@ -62,6 +62,16 @@ def test_the_violations_of_each_kind():
     assert violations(pay, np.array([-6.5e-6, 0, 0, 0]), 0.4)[0].all()
     assert violations(pay, np.array([1.0, 0.5, 0.0, 0.0]), 0.4)[0].all()   # 0.5 m > 0.4
     assert not violations(pay, np.array([1.0, 0.1, 0.0, 0.0]), 0.4)[0].any()
+    # a torque reading's gain within [0.5, 2]: the Panda's joint 7 at 10 Hz fitted 2.69
+    g = C("torque_gain", ["gain_minus_1"])
+    fix, why = violations(g, np.array([1.687]))
+    assert fix.all() and "gain 2.687 outside [0.5, 2]" in why[0]
+    assert not violations(g, np.array([0.073]))[0].any()
+    assert violations(g, np.array([-0.6]))[0].all()
+    # an input's inertia stays >= 0: the model's plus the change
+    ii = C("input_inertia", ["J"], {"nominal": 0.1})
+    assert violations(ii, np.array([-0.2]))[0].all()
+    assert not violations(ii, np.array([-0.05]))[0].any()
 
 
 @pytest.mark.parametrize("seed", range(6))

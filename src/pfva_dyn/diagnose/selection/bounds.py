@@ -19,6 +19,9 @@ coupled_viscous diagonal ≥ 0; symmetric part positive            a negative di
                 :data:`PSD_TOLERANCE`)
 input_inertia   the input's inertia (the model's + the change)   the change
                 ≥ 0
+torque_gain     the gain of the reading within [0.5, 2] (a       the gain's change (gain 1)
+                calibration or torque constant, not a factor
+                of several)
 payload         mass > 0; centre of mass within the link's       the whole group (no payload)
                 reach (:func:`link_reach`); with its inertia
                 ([full]): inertia about the centre of mass
@@ -39,6 +42,10 @@ import numpy as np
 #: Margin [m] added to the farthest origin of a link's child joints and frames for the reach
 #: of a payload's centre of mass: a tool and what it holds hang beyond the last frame.
 REACH_MARGIN = 0.3
+
+
+#: The gains a torque reading may have (:class:`~pfva_dyn.model.effects.TorqueGain`'s range).
+GAIN_RANGE = (0.5, 2.0)
 
 
 #: A coupling's symmetric part counts as positive semi-definite down to this fraction of its
@@ -132,6 +139,11 @@ def violations(c: Any, theta: np.ndarray, reach: float = np.inf) -> tuple[np.nda
             if w < -PSD_TOLERANCE * float(np.abs(ws).max()):
                 fix[list(offd)] = True
                 why.append(f"{c.key}: not dissipative (symmetric part's eigenvalue {w:.3g})")
+    elif k == "torque_gain" and th.size:
+        if not GAIN_RANGE[0] <= 1.0 + th[0] <= GAIN_RANGE[1]:
+            fix[0] = True
+            why.append(f"{c.key}: gain {1.0 + th[0]:.4g} outside [{GAIN_RANGE[0]:g}, "
+                       f"{GAIN_RANGE[1]:g}]")
     elif k == "input_inertia" and th.size:
         nom = float(c.extra.get("nominal", 0.0))
         if nom + th[0] < 0:
@@ -148,7 +160,7 @@ def violations(c: Any, theta: np.ndarray, reach: float = np.inf) -> tuple[np.nda
 def bounded(c: Any) -> bool:
     """Has candidate ``c``'s kind bounds (:func:`violations` can hold its parameters)?"""
     return c.kind in ("viscous", "coulomb", "stribeck", "efficiency", "coupled_viscous",
-                      "payload", "input_inertia") and not c.structural
+                      "payload", "input_inertia", "torque_gain") and not c.structural
 
 
 def tolerated(c: Any, theta: np.ndarray, sd: np.ndarray) -> bool:
