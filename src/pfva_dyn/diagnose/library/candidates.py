@@ -83,6 +83,9 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
         trq = (self._transmitted(robot)
                if "efficiency" in kinds or "torque_gain" in kinds else None)
         self._t_input = {}
+        # the velocity error std of each channel's input: the switch of its frictions, in the
+        # fit (switching) and in the saved model (their transition)
+        sv = self._velocity_std()
 
         def single(k: int, cols: Any) -> tuple[np.ndarray, np.ndarray, int]:
             """Columns on channel k, ``cols(rows)`` (rows, c) at the sample ``rows`` (a slice)
@@ -138,7 +141,7 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
                         None,
                         _EVIDENCE["coulomb"],
                         {f"offset@{j}.{role}"},
-                        {"channel": k},
+                        {"channel": k, "transition": float(sv[k])},
                     )
                 )
             if "offset" in kinds:
@@ -162,7 +165,8 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
                         None,
                         _EVIDENCE["stribeck"],
                         {f"viscous@{j}.{role}", f"coulomb@{j}.{role}", f"offset@{j}.{role}"},
-                        {"channel": k, "delta": self.stribeck_delta},
+                        {"channel": k, "delta": self.stribeck_delta,
+                         "transition": float(sv[k])},
                     )
                 )
             if (

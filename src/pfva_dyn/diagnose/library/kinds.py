@@ -320,11 +320,12 @@ class Candidate:
             out = [Offset(j, r, float(th[0]))]
         elif k == "coulomb":
             fp, fn = float(th[0]), float(th[1])
+            tr_ = float(self.extra.get("transition", 0.0))  # (the switch the fit had)
             if fp >= 0 and fn >= 0:
-                out = [fx.Coulomb(j, r, fp, fn)]
+                out = [fx.Coulomb(j, r, fp, fn, transition=tr_)]
             else:
                 mean, c = 0.5 * (fp + fn), 0.5 * (fp - fn)
-                out = [fx.Coulomb(j, r, nn("fc", mean)), Offset(j, r, c)]
+                out = [fx.Coulomb(j, r, nn("fc", mean), transition=tr_), Offset(j, r, c)]
         elif k == "stribeck":
             fcp, fcn, fsp, fsn, bp, bn = (float(x) for x in th)
             vs = float(self.extra["vs"])
@@ -340,6 +341,7 @@ class Candidate:
                     fc_neg=nn("fc_neg", fcn),
                     vs_neg=vs,
                     delta=float(self.extra["delta"]),
+                    transition=float(self.extra.get("transition", 0.0)),
                     b_neg=nn("b_neg", bn),
                 )
             ]

@@ -34,22 +34,15 @@ class SwitchColumns:
 
     def _switch_std_at(self, sv: float, T: int) -> Any:
         """``rows →`` the velocity error std of the switching columns at the sample ``rows``
-        (a slice or indices; never formed for the whole run of T samples): ``sv`` on the
-        identification run, 0 (the hard switch of the saved model) on a separate validation
-        run, so that its held-out figures are those of the saved model."""
-        run = self.run_
-        start = T
-        if (run.meta.get("split") or {}).get("role") == "validation":  # (of several runs)
-            start = 0
-        iv = (run.meta.get("split") or {}).get("validation_segment")
-        if iv is not None and len(run.segments) > iv:
-            smp = run.sampling
-            start = run.segments[iv][0] if smp is None else smp.parts[iv][1].start
+        (a slice or indices; never formed for the whole run of T samples): ``sv``, on the
+        identification run and on a separate validation run alike (the saved model's
+        frictions switch over it, their ``transition``), so that the validation run's held-out
+        figures are those of the saved model."""
         sv = float(sv)
 
         def at(rows: Any) -> np.ndarray:
-            r = np.arange(*rows.indices(T)) if isinstance(rows, slice) else np.asarray(rows)
-            return np.where(r >= start, 0.0, sv) if start < T else np.full(r.shape, sv)
+            n = len(range(*rows.indices(T))) if isinstance(rows, slice) else np.size(rows)
+            return np.full(n, sv)
 
         return at
 

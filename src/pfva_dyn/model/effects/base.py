@@ -105,6 +105,21 @@ def _sgn(v: np.ndarray, smooth: float | None) -> np.ndarray:
     return np.tanh(v / smooth)
 
 
+def _halves(v: np.ndarray, smooth: float | None, transition: float) -> tuple[np.ndarray, ...]:
+    """(p, n), the switch of a friction at velocity ``v`` split by direction: ``max(s, 0)``
+    and ``min(s, 0)`` of ``s = sgn(v)`` (0 at 0) or of its ``tanh(v / smooth)`` blend; with a
+    ``transition`` > 0 [rad/s] (and no ``smooth``), Φ(v / transition) and Φ(v / transition) −
+    1: the expectations of those of the sign of a velocity whose estimate ``v`` has that error
+    std (what a diagnosis fits, :mod:`pfva_dyn.diagnose.library.switching`)."""
+    if smooth is None and transition > 0:
+        from scipy.special import ndtr
+
+        p = ndtr(np.asarray(v, float) / transition)
+        return p, p - 1.0
+    s = _sgn(v, smooth)
+    return np.maximum(s, 0.0), np.minimum(s, 0.0)
+
+
 def _real(name: str, value: Any, expected: str) -> float:
     """Convert to a finite float or raise ValueError naming the field and the value."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):

@@ -8,7 +8,16 @@ from typing import ClassVar
 
 import numpy as np
 
-from .base import Effect, _check_input, _check_joint, _nonneg, _positive, _real, _set, _sgn
+from .base import (
+    Effect,
+    _check_input,
+    _check_joint,
+    _halves,
+    _nonneg,
+    _positive,
+    _real,
+    _set,
+)
 
 #: Friction identified on the prototype's FA shaft (dissertation Table 7.2 and Sec. 7.2.1).
 #: Levels are magnitudes [N·m]; viscous [N·m·s/rad]; Stribeck (critical) velocities are
@@ -74,6 +83,9 @@ class Coulomb(Effect):
 
     ``tau = fc_pos`` for ``dphi > 0``, ``-fc_neg`` for ``dphi < 0`` and ``0`` at ``dphi == 0``.
     With ``smooth``: ``tau = fc_pos * max(s, 0) + fc_neg * min(s, 0)``, ``s = tanh(dphi/smooth)``.
+    With a ``transition`` σ > 0: ``tau = fc_pos Φ(dphi/σ) + fc_neg (Φ(dphi/σ) − 1)``, the
+    expected friction given a velocity estimate with error std σ (a diagnosis saves its run's;
+    a velocity at rest estimated as ±1e-8 rad/s is then no full reversal of the friction).
 
     Parameters
     ----------
@@ -85,10 +97,13 @@ class Coulomb(Effect):
         Level for positive velocity [N·m], ``>= 0``.
     fc_neg : float, optional
         Magnitude of the level for negative velocity [N·m], ``>= 0``; defaults to ``fc_pos``.
+    transition : float, default 0
+        Velocity scale σ of the switch [rad/s], ``>= 0`` (0: the hard sign).
 
     Notes
     -----
-    Linear, ``param_names = ("fc_pos", "fc_neg")``, regressor ``[max(s, 0), min(s, 0)]``.
+    Linear, ``param_names = ("fc_pos", "fc_neg")``, regressor ``[max(s, 0), min(s, 0)]``
+    (``[Φ, Φ − 1]`` with a transition).
     """
 
     kind: ClassVar[str] = "coulomb"
@@ -98,9 +113,12 @@ class Coulomb(Effect):
     input: str
     fc_pos: float = 0.0
     fc_neg: float | None = None
+    transition: float = 0.0
 
     def __post_init__(self) -> None:
         _check_joint("Coulomb", self.joint)
+        _set(self, "transition", _nonneg("Coulomb", "transition", self.transition,
+                                         "velocity scale of the switch [rad/s]"))
         _check_input("Coulomb", self.input)
         fp = _nonneg("Coulomb", "fc_pos", self.fc_pos, "Coulomb level magnitude [N·m]")
         fn = (
@@ -112,12 +130,11 @@ class Coulomb(Effect):
         _set(self, "fc_neg", fn)
 
     def _local_regressor(self, q: np.ndarray, v: np.ndarray, smooth: float | None) -> np.ndarray:
-        s = _sgn(v, smooth)
-        return np.stack([np.maximum(s, 0.0), np.minimum(s, 0.0)], axis=-1)
+        return np.stack(_halves(v, smooth, self.transition), axis=-1)
 
     def _local_torque(self, q: np.ndarray, v: np.ndarray, smooth: float | None) -> np.ndarray:
-        s = _sgn(v, smooth)
-        return self.fc_pos * np.maximum(s, 0.0) + self.fc_neg * np.minimum(s, 0.0)
+        p, n = _halves(v, smooth, self.transition)
+        return self.fc_pos * p + self.fc_neg * n
 
 
 @dataclass(frozen=True)
@@ -155,6 +172,9 @@ class Stribeck(Effect):
     b_neg : float, optional
         Viscous coefficient for ``v < 0`` [N·m·s/rad]; defaults to ``b``. (Extension of the
         brief's signature so that Table 7.2's 0.002/0.0021 can be represented.)
+    transition : float, default 0
+        Velocity scale σ of the switch between the branches [rad/s], ``>= 0``: with σ > 0
+        they are weighted by Φ(v/σ) and Φ(v/σ) − 1 (as :class:`Coulomb`'s).
 
     Notes
     -----
@@ -179,9 +199,12 @@ class Stribeck(Effect):
     vs_neg: float | None = None
     delta: float = 2.0
     b_neg: float | None = None
+    transition: float = 0.0
 
     def __post_init__(self) -> None:
         o = "Stribeck"
+        _set(self, "transition", _nonneg(o, "transition", self.transition,
+                                         "velocity scale of the switch [rad/s]"))
         _check_joint(o, self.joint)
         _check_input(o, self.input)
         lvl = "friction level magnitude [N·m]"
@@ -236,11 +259,11 @@ class Stribeck(Effect):
         return cls(joint=joint, input=input, delta=delta, **PROTOTYPE_FA_FRICTION)
 
     def _parts(self, v: np.ndarray, smooth: float | None) -> tuple[np.ndarray, ...]:
-        s = _sgn(v, smooth)
+        p, n = _halves(v, smooth, self.transition)
         a = np.abs(v)
         e_p = np.exp(-((a / self.vs_pos) ** self.delta))
         e_n = np.exp(-((a / self.vs_neg) ** self.delta))
-        return np.maximum(s, 0.0), np.minimum(s, 0.0), e_p, e_n
+        return p, n, e_p, e_n
 
     def _local_torque(self, q: np.ndarray, v: np.ndarray, smooth: float | None) -> np.ndarray:
         p, n, e_p, e_n = self._parts(v, smooth)
