@@ -42,6 +42,13 @@ def test_the_switch_over_a_transition_is_the_expected_sign() -> None:
     R = s._local_regressor(v, v, None)
     assert np.allclose(R @ s.get_params(), s._local_torque(v, v, None))
     assert s._local_torque(np.zeros(1), np.zeros(1), None)[0] == pytest.approx(0.0)
+    # the power flow's switch likewise: at rest the mean of driving and driven
+    e = fx.Efficiency("j", "motor", 0.8, 0.7, transition=0.01)
+    tau = np.full(v.size, 2.0)
+    w = ndtr(v / 0.01)
+    assert np.allclose(e.apply(tau, v), 2.0 * (w / 0.8 + (1 - w) * 0.7))
+    assert e.apply(tau, v)[[0, -1]] == pytest.approx([2.0 * 0.7, 2.0 / 0.8])
+    assert fx.Efficiency("j", "motor", 0.8, 0.7).apply(tau, v)[2] == pytest.approx(2.0 / 0.8)
     # saved and read back; refused when negative, naming the field
     assert fx.effect_from_dict(c.to_dict()) == c
     with pytest.raises(ValueError, match=r"Coulomb.transition"):

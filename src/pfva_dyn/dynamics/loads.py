@@ -86,8 +86,8 @@ def _efficiency_effect_scale(robot: PFVARobot, transmitted: np.ndarray, dphi: np
     s = np.ones_like(transmitted)
     for e in effs:
         k = robot.transmission.index(f"{e.joint}.{e.input}")
-        s[:, k] *= np.where(e.driving(transmitted[:, k], dphi[:, k]), 1.0 / e.eta_forward,
-                            e.eta_backdrive)
+        w = e.driving_weight(transmitted[:, k], dphi[:, k])   # (the switch: 0/1, or soft)
+        s[:, k] *= w / e.eta_forward + (1.0 - w) * e.eta_backdrive
     return s
 
 

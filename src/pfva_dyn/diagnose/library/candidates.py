@@ -220,7 +220,7 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
                         None,
                         _EVIDENCE["efficiency"],
                         {f"ratio@{j}.{role}", f"torque_gain@{j}.{role}"},
-                        {"channel": k},
+                        {"channel": k, "transition": float(sv[k])},
                     )
                 )
             release(self.run_)  # a spilled run's pages read for this channel

@@ -372,7 +372,8 @@ class Candidate:
             if not 0 < eb <= 1:
                 clipped.append(f"eta_backdrive={eb:.4g}")
                 eb = min(max(eb, 1e-3), 1.0)
-            out = [fx.Efficiency(j, r, ef, eb)]
+            out = [fx.Efficiency(j, r, ef, eb,
+                                 transition=float(self.extra.get("transition", 0.0)))]
         elif k == "payload" and self.extra.get("full"):
             full = np.zeros(10)
             full[self.extra["sel"]] = th

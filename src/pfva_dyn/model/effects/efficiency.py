@@ -9,7 +9,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .base import Effect, _check_input, _check_joint, _real, _set
+from .base import Effect, _check_input, _check_joint, _nonneg, _real, _set
 
 # --------------------------------------------------------------------------------------------
 # efficiency
@@ -38,6 +38,12 @@ class Efficiency(Effect):
         Forward (driving) efficiency, ``0 < eta <= 1``.
     eta_backdrive : float
         Backdriving (driven) efficiency, ``0 < eta <= 1``.
+    transition : float, default 0
+        Velocity scale σ of the power-flow switch [rad/s], ``>= 0``: with σ > 0 the input
+        drives with the weight Φ(sgn(tau_tr) dphi / σ) (the expectation given a velocity
+        estimate with that error std, as a diagnosis fits it), so that a velocity estimated
+        at ±1e-8 rad/s at rest does not flip the loss between its two values. A prediction's
+        device, not a loss model: within σ of a reversal it is not strictly dissipative.
 
     Notes
     -----
@@ -52,9 +58,12 @@ class Efficiency(Effect):
     input: str
     eta_forward: float = 1.0
     eta_backdrive: float = 1.0
+    transition: float = 0.0
 
     def __post_init__(self) -> None:
         o = "Efficiency"
+        _set(self, "transition", _nonneg(o, "transition", self.transition,
+                                         "velocity scale of the power-flow switch [rad/s]"))
         _check_joint(o, self.joint)
         _check_input(o, self.input)
         for name in ("eta_forward", "eta_backdrive"):
@@ -80,6 +89,16 @@ class Efficiency(Effect):
         tau, dq = self._arrays(tau_tr, dq_input)
         return tau * dq >= 0.0
 
+    def driving_weight(self, tau_tr: Any, dq_input: Any) -> np.ndarray:
+        """The weight (T,) in [0, 1] with which the input drives: the :meth:`driving` mask, or
+        with a :attr:`transition` σ > 0, Φ(sgn(tau_tr) dq / σ)."""
+        tau, dq = self._arrays(tau_tr, dq_input)
+        if self.transition > 0:
+            from scipy.special import ndtr
+
+            return ndtr(np.sign(tau) * dq / self.transition)
+        return (tau * dq >= 0.0).astype(float)
+
     def apply(self, tau_tr: Any, dq_input: Any) -> np.ndarray:
         """Prime-mover torque for a lossless transmitted torque.
 
@@ -93,9 +112,13 @@ class Efficiency(Effect):
         Returns
         -------
         numpy.ndarray, shape (T,)
-            ``tau_tr / eta_forward`` where ``tau_tr * dq >= 0``, else ``tau_tr * eta_backdrive``.
+            ``tau_tr / eta_forward`` where ``tau_tr * dq >= 0``, else ``tau_tr * eta_backdrive``
+            (weighted by :meth:`driving_weight` with a :attr:`transition`).
         """
         tau, dq = self._arrays(tau_tr, dq_input)
+        if self.transition > 0:
+            w = self.driving_weight(tau, dq)
+            return tau * (w / self.eta_forward + (1.0 - w) * self.eta_backdrive)
         return np.where(tau * dq < 0.0, tau * self.eta_backdrive, tau / self.eta_forward)
 
     def loss(self, tau_tr: Any, dq_input: Any) -> np.ndarray:
