@@ -19,6 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from ...model import PFVARobot
+from ...model.robot import frame_index
 from .kinds import _EVIDENCE, Candidate, PackedRegressor, _frame_inertia_map, _identifiable
 from .parts import _payload_normals, _with_com
 
@@ -155,7 +156,7 @@ class LinkCandidates:
             )
         # a full rigid-body payload is nested in an inertial group like the point mass
         full_keys = {
-            f"payload[full]@{model.names[model.frames[model.getFrameId(f)].parentJoint]}.joint"
+            f"payload[full]@{model.names[model.frames[frame_index(model, f)].parentJoint]}.joint"
             for f in frames
         }
         if "inertial" in self.kinds:
@@ -213,7 +214,7 @@ class LinkCandidates:
                 )
         if "payload" in self.kinds:
             for fname in frames:
-                fid = model.getFrameId(fname)
+                fid = frame_index(model, fname)   # (a link's, where a joint shares its name)
                 fr = model.frames[fid]
                 jid = fr.parentJoint
                 li = jid - 1

@@ -59,7 +59,9 @@ def link_reach(model: Any, frame: str) -> float:
     """The reach [m] of a payload's centre of mass at ``frame`` (a Pinocchio model's frame):
     the largest distance from the frame's origin to the origin of its link's joint, of the
     joints whose parent it is and of the frames on it, plus :data:`REACH_MARGIN`."""
-    fr = model.frames[model.getFrameId(frame)]
+    from ...model.robot import frame_index
+
+    fr = model.frames[frame_index(model, frame)]   # (a link's, where a joint shares its name)
     j = int(fr.parentJoint)
     pts = [np.zeros(3)]
     pts += [np.asarray(model.jointPlacements[k].translation)
