@@ -344,6 +344,33 @@ class GramSolver:
                         out[r, ch] += self._block(key, j, r) @ th
         return out
 
+    def _fits_times(
+        self, fits: Sequence[tuple[Sequence[str], np.ndarray, Sequence[int]]]
+    ) -> dict[int, np.ndarray]:
+        """:meth:`_columns_times` of several fits ``(keys, θ, channels)`` at once: {channel:
+        (N, len(fits)) the fits' predictions on it, column i fit i's (zero where fit i does
+        not ask for it)}. A candidate's block on a channel is multiplied once by the θ of
+        every fit that has it (a ranking's fits share the current model's columns)."""
+        jobs: dict[tuple[str, int], tuple[list[int], list[np.ndarray]]] = {}
+        for i, (keys, theta, channels) in enumerate(fits):
+            want, off = {int(ch) for ch in channels}, 0
+            for key in keys:
+                c = self.candidates_[key]
+                for j, ch in enumerate(c.channels):
+                    if int(ch) in want:
+                        got = jobs.setdefault((key, j), ([], []))
+                        got[0].append(i)
+                        got[1].append(theta[off : off + c.width])
+                off += c.width
+        N, out = self.run_.fit_index.size, {}
+        for (key, j), (cols, ths) in jobs.items():
+            c = self.candidates_[key]
+            acc = out.setdefault(int(c.channels[j]), np.zeros((N, len(fits))))
+            T = np.stack(ths, axis=1)
+            for r in self._pieces(c.width):
+                acc[r, cols] += self._block(key, j, r) @ T
+        return out
+
     def _dense(self, keys: Sequence[str]) -> np.ndarray:
         """The dense columns ``X[:, :, idx(keys)]`` (N, m, p_keys) of a few candidates: the
         reference the compact columns are checked against (every solve works from the
@@ -377,7 +404,8 @@ class GramSolver:
         after the fit ``theta`` of ``keys``} (:func:`~.stats.inflation`)."""
         memo = getattr(self, "_nu_memo", {})
         got = [memo.get((tuple(keys), int(k))) for k in channels]
-        if all(g is not None and np.array_equal(g[0], theta) for g in got):
+        tb = theta.tobytes()   # (the same θ to the bit: a bytes comparison, not array_equal)
+        if all(g is not None and g[0] == tb for g in got):
             return {int(k): g[1] for k, g in zip(channels, got)}  # (fetched with others)
         nus = self._inflations(fits=[(tuple(keys), theta, [int(k) for k in channels])])
         return {int(k): nu for k, nu in zip(channels, nus)}
@@ -387,7 +415,7 @@ class GramSolver:
         the channels each touches, reduced over the runs ``group`` fits at a time (one
         reduction per fit otherwise) and kept for :meth:`_train_inflation` with the fit's θ
         (the same numbers: each residual's own inflation)."""
-        memo: dict[tuple[tuple[str, ...], int], tuple[np.ndarray, float]] = {}
+        memo: dict[tuple[tuple[str, ...], int], tuple[bytes, float]] = {}
         self._nu_memo = memo
         for i in range(0, len(keysets), group):
             want: list[tuple[tuple[str, ...], int, np.ndarray]] = []
@@ -400,7 +428,7 @@ class GramSolver:
                 fits.append((tuple(ks), f.theta, touched))
                 want += [(tuple(ks), k, f.theta) for k in touched]
             for (ks, k, th), nu in zip(want, self._inflations(fits=fits)):
-                memo[(ks, k)] = (th, nu)
+                memo[(ks, k)] = (th.tobytes(), nu)
 
     def _inflations(
         self,
@@ -731,11 +759,9 @@ def _fit_residuals(
     """A run's training residuals of the fits ``fits`` ((keys, θ, channels)), on each fit's
     channels in turn."""
     tr = ident.run_.train
-    out = []
-    for keys, theta, channels in fits:
-        r = ident._columns_times(keys, theta, channels=channels)
-        out += [ident._r0[tr, k] - r[tr, k] for k in channels]
-    return out
+    r0, pred = ident._r0[tr], ident._fits_times(fits)
+    return [r0[:, k] - pred[int(k)][tr, i] if int(k) in pred else r0[:, k]
+            for i, (_keys, _theta, channels) in enumerate(fits) for k in channels]
 
 
 def _baseline_sums(ident: Any, fl: np.ndarray, fl_held: np.ndarray) -> list[Any]:

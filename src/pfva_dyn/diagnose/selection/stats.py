@@ -392,6 +392,12 @@ def union_gram(a: tuple[Any, ...], b: tuple[Any, ...]) -> tuple[Any, ...]:
     return nz, G, g, a[3] + b[3]
 
 
+#: The longest residual whose lag products :func:`inflation` forms in one call
+#: (the fits of a short run's ranking: thousands of residuals of a few hundred samples, whose
+#: lag-by-lag dot products cost their calls more than their arithmetic).
+LAGS_AT_ONCE = 1024
+
+
 def inflation(r: np.ndarray, lags: int = 50) -> float:
     """Variance inflation 1 + 2 Σ ρ_l of an autocorrelated residual (≥ 1)."""
     if r.size < 4:
@@ -401,7 +407,16 @@ def inflation(r: np.ndarray, lags: int = 50) -> float:
     if d == 0:
         return 1.0
     s = 0.0
-    for k in range(1, min(lags, x.size - 1)):
+    n, K = x.size, min(lags, x.size - 1) - 1   # the lags 1 … K
+    if n <= LAGS_AT_ONCE and K > 0:  # a short residual: every lag product in one call
+        xp = np.zeros(n + K)                 # (x then K zeros: Σ_t xp[t + k] x[t] is lag k's)
+        xp[:n] = x
+        for rho in (np.correlate(xp, x, "valid")[1:] / d).tolist():
+            if rho <= 0.05:
+                break
+            s += rho
+        return 1.0 + 2.0 * s
+    for k in range(1, K + 1):
         rho = float(x[:-k] @ x[k:]) / d
         if rho <= 0.05:
             break
