@@ -138,6 +138,28 @@ def violations(c: Any, theta: np.ndarray, reach: float = np.inf) -> tuple[np.nda
     return fix, why
 
 
+def within_bounds(cands: Any, keys: Any, theta: np.ndarray, reach: Any, plan: dict) -> bool:
+    """Is the fit ``theta`` of the candidates ``keys`` (of ``cands``) within every bound
+    (:func:`violations` holds nothing)? The friction kinds' bound, every parameter ≥ 0, is
+    read on all their parameters at once; ``reach(c)``: a payload's; ``plan``: a dict
+    where the positions of the keys' parameters are kept (while their layout is)."""
+    got = plan.get(("signs", tuple(keys)))
+    if got is None:
+        signs, other, off = [], [], 0
+        for key in keys:
+            c = cands[key]
+            if bounded(c) and c.kind in ("viscous", "coulomb", "stribeck"):
+                signs.append(np.arange(off, off + c.width))
+            elif bounded(c):
+                other.append((key, off, c.width))
+            off += c.width
+        got = plan[("signs", tuple(keys))] = (
+            np.concatenate(signs) if signs else np.zeros(0, int), other)
+    signs, other = got
+    return not np.any(theta[signs] < 0) and not any(
+        violations(cands[k], theta[o : o + w], reach(cands[k]))[0].any() for k, o, w in other)
+
+
 def bounded(c: Any) -> bool:
     """Has candidate ``c``'s kind bounds (:func:`violations` can hold its parameters)?"""
     return c.kind in ("viscous", "coulomb", "stribeck", "efficiency", "coupled_viscous",

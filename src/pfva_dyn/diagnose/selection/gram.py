@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from .bounds import bounded, link_reach, violations
+from .bounds import bounded, link_reach, violations, within_bounds
 from .parts import _with_layout
 from .stats import Runs, inflations, lstsq_sets, memo, union_gram
 
@@ -350,25 +350,29 @@ class GramSolver:
         """:meth:`_columns_times` of several fits ``(keys, θ, channels)`` at once: {channel:
         (N, len(fits)) the fits' predictions on it, column i fit i's (zero where fit i does
         not ask for it)}. A candidate's block on a channel is multiplied once by the θ of
-        every fit that has it (a ranking's fits share the current model's columns)."""
-        jobs: dict[tuple[str, int], tuple[list[int], list[np.ndarray]]] = {}
+        every fit that has it (a ranking's fits share the current model's columns), the
+        products added key by key in each fit's order."""
+        nf = len(fits)
+        Th = np.zeros((self._p, nf))   # the fits' θ side by side
+        jobs: dict[tuple[str, int], list[int]] = {}
         for i, (keys, theta, channels) in enumerate(fits):
-            want, off = {int(ch) for ch in channels}, 0
+            Th[self._idx(keys), i] = theta
+            want = {int(ch) for ch in channels}
             for key in keys:
-                c = self.candidates_[key]
-                for j, ch in enumerate(c.channels):
+                for j, ch in enumerate(self.candidates_[key].channels):
                     if int(ch) in want:
-                        got = jobs.setdefault((key, j), ([], []))
-                        got[0].append(i)
-                        got[1].append(theta[off : off + c.width])
-                off += c.width
+                        jobs.setdefault((key, j), []).append(i)
         N, out = self.run_.fit_index.size, {}
-        for (key, j), (cols, ths) in jobs.items():
+        for (key, j), cols in jobs.items():
             c = self.candidates_[key]
-            acc = out.setdefault(int(c.channels[j]), np.zeros((N, len(fits))))
-            T = np.stack(ths, axis=1)
+            acc = out.setdefault(int(c.channels[j]), np.zeros((N, nf)))
+            every = len(cols) == nf
+            T = Th[self._slices[key]] if every else Th[self._slices[key]][:, cols]
             for r in self._pieces(c.width):
-                acc[r, cols] += self._block(key, j, r) @ T
+                if every:
+                    acc[r] += self._block(key, j, r) @ T
+                else:
+                    acc[r, cols] += self._block(key, j, r) @ T
         return out
 
     def _dense(self, keys: Sequence[str]) -> np.ndarray:
@@ -598,6 +602,8 @@ class GramSolver:
         the others refitted, until none is beyond. None when the unconstrained fit is
         physical; else (θ (p,) with zeros where held, the solve's dict (of the free
         columns), the mask held (p,), why)."""
+        if within_bounds(self.candidates_, keys, theta, self._reach, memo):
+            return None
         fixed = np.zeros(theta.size, bool)
         why: list[str] = []
         sv = None
@@ -677,22 +683,32 @@ class GramSolver:
         return lstsq_sets(self._runs, fn, *args, sse=sse)
 
     def _collinear_with(self, key: str, others: Sequence[str]) -> list[str]:
-        """Added groups whose columns explain ≥ 99 % of the candidate's columns (train)."""
-        out = []
+        """Added groups whose columns explain ≥ 99 % of the candidate's columns (train): the
+        fraction of each column's training sum of squares that the group's least squares
+        (minimum norm, rcond 1e-12) explains. The groups' pseudo-inverses are kept while the
+        Grams and ``others`` are the same (a ranking asks it of every collinear candidate)."""
+        if not others:
+            return []
+        memo = self.__dict__.setdefault("_collinear_memo", {})
+        mk = (getattr(self, "_gram_version", 0), tuple(others))
+        if memo.get("key") != mk:
+            blocks = [self._idx([o]) for o in others]
+            I = np.concatenate(blocks)
+            P = np.zeros((I.size, I.size))
+            at = np.cumsum([0] + [b.size for b in blocks])
+            for b, a0, a1 in zip(blocks, at[:-1], at[1:]):
+                try:
+                    P[a0:a1, a0:a1] = np.linalg.pinv(self._At[b[:, None], b], rcond=1e-12,
+                                                     hermitian=True)
+                except np.linalg.LinAlgError:
+                    P[a0:a1, a0:a1] = np.nan  # (not judged: not collinear with it)
+            memo.clear()
+            memo.update(key=mk, I=I, P=P, at=at[:-1])
         ic = self._idx([key])
-        for o in others:
-            io = self._idx([o])
-            A = self._At[io[:, None], io]
-            B = self._At[io[:, None], ic]
-            cc = self._At[ic, ic]
-            try:
-                sol = np.linalg.lstsq(A, B, rcond=1e-12)[0]
-            except np.linalg.LinAlgError:
-                continue
-            expl = np.einsum("ij,ij->j", B, sol) / np.where(cc > 0, cc, 1)
-            if np.any(expl > 0.99):
-                out.append(o)
-        return out
+        B = self._At[memo["I"][:, None], ic]
+        cc = self._At[ic, ic]
+        expl = np.add.reduceat(B * (memo["P"] @ B), memo["at"], axis=0) / np.where(cc > 0, cc, 1)
+        return [o for o, e in zip(others, expl) if np.any(e > 0.99)]
 
 
 # ---------------------------------------------------------------------------- per-run parts
@@ -759,8 +775,9 @@ def _fit_residuals(
     """A run's training residuals of the fits ``fits`` ((keys, θ, channels)), on each fit's
     channels in turn."""
     tr = ident.run_.train
-    r0, pred = ident._r0[tr], ident._fits_times(fits)
-    return [r0[:, k] - pred[int(k)][tr, i] if int(k) in pred else r0[:, k]
+    r0 = ident._r0[tr]
+    pred = {k: v[tr] for k, v in ident._fits_times(fits).items()}
+    return [r0[:, k] - pred[int(k)][:, i] if int(k) in pred else r0[:, k]
             for i, (_keys, _theta, channels) in enumerate(fits) for k in channels]
 
 
