@@ -503,8 +503,6 @@ class GramSolver:
                 c2t / ws,
                 c2h / ws,
             )
-        A = self._At[idx[:, None], idx]   # (index arrays: np.ix_'s gather, without its cost)
-        b = self._bt[idx]
         # the same keys on the same Grams solve alike: kept until the Grams change (the
         # ranking's inflations and the ladder's simplification solve each set twice)
         memo = self.__dict__.setdefault("_solve_memo", {})
@@ -514,6 +512,8 @@ class GramSolver:
             memo["version"] = ver
         fk = ("fit", tuple(keys))   # the fit and its sums of squares, kept alike (the
         if fk not in memo:          # ranking asks first without, then with the stds)
+            A = self._At[idx[:, None], idx]   # (index arrays: np.ix_'s gather, less cost)
+            b = self._bt[idx]
             if tuple(keys) not in memo:
                 base = memo.get(tuple(keys[:-1])) if len(keys) > 1 else None
                 got = (None if base is None or self._fresh_scores
