@@ -188,10 +188,11 @@ def switch_residual(host: Any, k: int, rfit: tuple[Any, ...]) -> np.ndarray:
     return r
 
 
-def _posterior_setup(host: Any, spec: tuple[Any, ...], rfit: tuple[Any, ...]) -> Any:
+def _posterior_prior(host: Any, spec: tuple[Any, ...]) -> Any:
     """A run's ambiguous samples, their prior switch and the prior's columns filtered on the
-    grid, of the switching columns ``spec`` placed on the residual of ``rfit`` (made once
-    per placement, :meth:`~.selection.gram.GramSolver._memo`)."""
+    grid, of the switching columns ``spec``: they depend on the run and ``spec`` alone, so
+    they are kept from one placement of the candidate to the next (the backfit places a
+    switch again at every rung) up to :data:`IMPULSE_BYTES`."""
     from types import SimpleNamespace
 
     def make() -> Any:
@@ -219,7 +220,10 @@ def _posterior_setup(host: Any, spec: tuple[Any, ...], rfit: tuple[Any, ...]) ->
         groups = np.split(np.arange(amb.size), cuts) if amb.size else []  # positions in amb
         var = Da * (1.0 - Da)  # at the ambiguous samples
         C1a = host._at_rows(lambda rows: cols(rows)[1], amb) if amb.size else None
+        for a in (amb, Da, base, var) + (() if C1a is None else (C1a,)):
+            a.setflags(write=False)   # (shared by the placements)
         return SimpleNamespace(
+            run=run,   # (the run they are of, kept while they are: its id is in the token)
             amb=amb,
             Da=Da,
             var=var,
@@ -231,9 +235,28 @@ def _posterior_setup(host: Any, spec: tuple[Any, ...], rfit: tuple[Any, ...]) ->
                 [np.full(g.size, e) for e, g in enumerate(groups)] + [np.zeros(0, dtype=int)]
             ),
             C1a=C1a,
-            r_fit=switch_residual(host, k, rfit),
+        )
+
+    slot = f"prior_{spec[0]}{int(spec[1])}"
+    got = host._memo(slot, (spec, id(host.run_)), make)
+    if sum(a.nbytes for a in (got.amb, got.Da, got.base, got.var)) > IMPULSE_BYTES:
+        host._forget(slot)  # (a long run's: made again at its next placement)
+    return got
+
+
+def _posterior_setup(host: Any, spec: tuple[Any, ...], rfit: tuple[Any, ...]) -> Any:
+    """A run's ambiguous samples, their prior switch and the prior's columns filtered on the
+    grid (:func:`_posterior_prior`) with the residual of ``rfit`` the switching columns
+    ``spec`` are placed on (made once per placement, :meth:`~.selection.gram.GramSolver._memo`)."""
+    from types import SimpleNamespace
+
+    def make() -> Any:
+        p = _posterior_prior(host, spec)
+        return SimpleNamespace(
+            **{k: v for k, v in vars(p).items() if k != "run"},
+            r_fit=switch_residual(host, int(spec[1]), rfit),
             impulses=None,  # (made at the first update, :func:`_impulses`)
-            slot=f"{spec[0]}{k}",
+            slot=f"{spec[0]}{int(spec[1])}",
         )
 
     return host._memo(f"posterior_{spec[0]}{int(spec[1])}", (spec, fit_token(rfit)), make)
@@ -337,7 +360,7 @@ def switch_columns(
     w = _posterior_setup(host, spec, rfit)
     X = w.base if th is None else _posterior_columns(host, w, _posterior_switch(host, w, th, flk))
     host._forget(f"posterior_{spec[0]}{int(spec[1])}")
-    return X, w.r_fit
+    return (X.copy() if X is w.base else X), w.r_fit   # (the prior's are kept: a copy)
 
 
 def _either(a: bool, b: bool) -> bool:
