@@ -218,7 +218,8 @@ class Ranking:
         cur = self._fits.get("")
         if f1 is None or cur is None:
             return None
-        f0 = self._solve(list(cur.keys) + [ranked[j]["key"] for j in members])
+        # (its sums of squares and χ² only: no standard deviations)
+        f0 = self._solve(list(cur.keys) + [ranked[j]["key"] for j in members], full=False)
         expl = 1.0 - f0.sse_held_w / cur.sse_held_w if cur.sse_held_w > 0 else 0.0
         if expl < 0.5 * rich["explained"]:
             return None
