@@ -96,11 +96,14 @@ def least_squares_floor(shared: Path, ladder: int, repeat: int) -> tuple[float, 
     train = ~np.asarray(ident.run_.held, bool)
     A = X[train].reshape(-1, X.shape[2])
     y = ident.baseline_["residual"][train].reshape(-1)
+    from threadpoolctl import threadpool_limits
+
     best = float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        np.linalg.lstsq(A, y, rcond=None)
-        best = min(best, time.perf_counter() - t0)
+    with threadpool_limits(limits=1, user_api="blas"):   # (as the command: one BLAS thread;
+        for _ in range(max(repeat, 3)):                  # two spin on a busy machine)
+            t0 = time.perf_counter()
+            np.linalg.lstsq(A, y, rcond=None)
+            best = min(best, time.perf_counter() - t0)
     return best, A.shape[0], A.shape[1]
 
 
