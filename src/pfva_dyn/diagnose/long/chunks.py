@@ -354,11 +354,12 @@ def _filtered_rows(
     k = flat.shape[1]
     out = np.empty((rows.size, k))
     width = max(1, BLOCK_VALUES // max(n, 1))
+    S = None if interp is None else _blend_matrix(x.shape[0], *interp)
 
     def one(a: int) -> None:
         z = flat[:, a : a + width]
-        if interp is not None:
-            z = blend(z, *interp)
+        if S is not None:
+            z = S @ z   # (blend's numbers: the same two products and one sum per value)
         out[:, a : a + width] = filtfilt(sos, z, padlen)[rows]
 
     starts = range(0, k, width)
@@ -371,6 +372,23 @@ def _filtered_rows(
         for a in starts:
             one(a)
     return out.reshape((rows.size,) + x.shape[1:])
+
+
+def _blend_matrix(
+    n: int, index: np.ndarray, weight: np.ndarray, right: np.ndarray | None = None
+) -> Any:
+    """:func:`blend` of ``n`` rows as a sparse matrix (rows of the result, ``n``): the same
+    numbers (each row's product with the left row, then the right one's added, from zero),
+    formed once for the blocks of columns of a window (each block's blend gathered its rows
+    anew: 20–45 % more time on the narrow and wide blocks of the Panda run)."""
+    from scipy.sparse import csr_matrix
+
+    i = np.asarray(index)
+    j = i + 1 if right is None else np.asarray(right)
+    w = np.asarray(weight, float)
+    vals = np.column_stack([1.0 - w, w]).ravel()
+    return csr_matrix((vals, np.column_stack([i, j]).ravel(), np.arange(0, 2 * i.size + 1, 2)),
+                      shape=(i.size, n))
 
 
 def blend(
