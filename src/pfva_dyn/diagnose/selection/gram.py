@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from .bounds import bounded, link_reach, violations
+from .bounds import bounded, link_reach, violations, within_bounds
 from .parts import _with_layout
 from .stats import Runs, inflations, lstsq_sets, memo, union_gram
 
@@ -344,6 +344,37 @@ class GramSolver:
                         out[r, ch] += self._block(key, j, r) @ th
         return out
 
+    def _fits_times(
+        self, fits: Sequence[tuple[Sequence[str], np.ndarray, Sequence[int]]]
+    ) -> dict[int, np.ndarray]:
+        """:meth:`_columns_times` of several fits ``(keys, θ, channels)`` at once: {channel:
+        (N, len(fits)) the fits' predictions on it, column i fit i's (zero where fit i does
+        not ask for it)}. A candidate's block on a channel is multiplied once by the θ of
+        every fit that has it (a ranking's fits share the current model's columns), the
+        products added key by key in each fit's order."""
+        nf = len(fits)
+        Th = np.zeros((self._p, nf))   # the fits' θ side by side
+        jobs: dict[tuple[str, int], list[int]] = {}
+        for i, (keys, theta, channels) in enumerate(fits):
+            Th[self._idx(keys), i] = theta
+            want = {int(ch) for ch in channels}
+            for key in keys:
+                for j, ch in enumerate(self.candidates_[key].channels):
+                    if int(ch) in want:
+                        jobs.setdefault((key, j), []).append(i)
+        N, out = self.run_.fit_index.size, {}
+        for (key, j), cols in jobs.items():
+            c = self.candidates_[key]
+            acc = out.setdefault(int(c.channels[j]), np.zeros((N, nf)))
+            every = len(cols) == nf
+            T = Th[self._slices[key]] if every else Th[self._slices[key]][:, cols]
+            for r in self._pieces(c.width):
+                if every:
+                    acc[r] += self._block(key, j, r) @ T
+                else:
+                    acc[r, cols] += self._block(key, j, r) @ T
+        return out
+
     def _dense(self, keys: Sequence[str]) -> np.ndarray:
         """The dense columns ``X[:, :, idx(keys)]`` (N, m, p_keys) of a few candidates: the
         reference the compact columns are checked against (every solve works from the
@@ -377,7 +408,8 @@ class GramSolver:
         after the fit ``theta`` of ``keys``} (:func:`~.stats.inflation`)."""
         memo = getattr(self, "_nu_memo", {})
         got = [memo.get((tuple(keys), int(k))) for k in channels]
-        if all(g is not None and np.array_equal(g[0], theta) for g in got):
+        tb = theta.tobytes()   # (the same θ to the bit: a bytes comparison, not array_equal)
+        if all(g is not None and g[0] == tb for g in got):
             return {int(k): g[1] for k, g in zip(channels, got)}  # (fetched with others)
         nus = self._inflations(fits=[(tuple(keys), theta, [int(k) for k in channels])])
         return {int(k): nu for k, nu in zip(channels, nus)}
@@ -387,7 +419,7 @@ class GramSolver:
         the channels each touches, reduced over the runs ``group`` fits at a time (one
         reduction per fit otherwise) and kept for :meth:`_train_inflation` with the fit's θ
         (the same numbers: each residual's own inflation)."""
-        memo: dict[tuple[tuple[str, ...], int], tuple[np.ndarray, float]] = {}
+        memo: dict[tuple[tuple[str, ...], int], tuple[bytes, float]] = {}
         self._nu_memo = memo
         for i in range(0, len(keysets), group):
             want: list[tuple[tuple[str, ...], int, np.ndarray]] = []
@@ -400,7 +432,7 @@ class GramSolver:
                 fits.append((tuple(ks), f.theta, touched))
                 want += [(tuple(ks), k, f.theta) for k in touched]
             for (ks, k, th), nu in zip(want, self._inflations(fits=fits)):
-                memo[(ks, k)] = (th, nu)
+                memo[(ks, k)] = (th.tobytes(), nu)
 
     def _inflations(
         self,
@@ -471,8 +503,6 @@ class GramSolver:
                 c2t / ws,
                 c2h / ws,
             )
-        A = self._At[idx[:, None], idx]   # (index arrays: np.ix_'s gather, without its cost)
-        b = self._bt[idx]
         # the same keys on the same Grams solve alike: kept until the Grams change (the
         # ranking's inflations and the ladder's simplification solve each set twice)
         memo = self.__dict__.setdefault("_solve_memo", {})
@@ -482,6 +512,8 @@ class GramSolver:
             memo["version"] = ver
         fk = ("fit", tuple(keys))   # the fit and its sums of squares, kept alike (the
         if fk not in memo:          # ranking asks first without, then with the stds)
+            A = self._At[idx[:, None], idx]   # (index arrays: np.ix_'s gather, less cost)
+            b = self._bt[idx]
             if tuple(keys) not in memo:
                 base = memo.get(tuple(keys[:-1])) if len(keys) > 1 else None
                 got = (None if base is None or self._fresh_scores
@@ -570,6 +602,8 @@ class GramSolver:
         the others refitted, until none is beyond. None when the unconstrained fit is
         physical; else (θ (p,) with zeros where held, the solve's dict (of the free
         columns), the mask held (p,), why)."""
+        if within_bounds(self.candidates_, keys, theta, self._reach, memo):
+            return None
         fixed = np.zeros(theta.size, bool)
         why: list[str] = []
         sv = None
@@ -649,22 +683,32 @@ class GramSolver:
         return lstsq_sets(self._runs, fn, *args, sse=sse)
 
     def _collinear_with(self, key: str, others: Sequence[str]) -> list[str]:
-        """Added groups whose columns explain ≥ 99 % of the candidate's columns (train)."""
-        out = []
+        """Added groups whose columns explain ≥ 99 % of the candidate's columns (train): the
+        fraction of each column's training sum of squares that the group's least squares
+        (minimum norm, rcond 1e-12) explains. The groups' pseudo-inverses are kept while the
+        Grams and ``others`` are the same (a ranking asks it of every collinear candidate)."""
+        if not others:
+            return []
+        memo = self.__dict__.setdefault("_collinear_memo", {})
+        mk = (getattr(self, "_gram_version", 0), tuple(others))
+        if memo.get("key") != mk:
+            blocks = [self._idx([o]) for o in others]
+            I = np.concatenate(blocks)
+            P = np.zeros((I.size, I.size))
+            at = np.cumsum([0] + [b.size for b in blocks])
+            for b, a0, a1 in zip(blocks, at[:-1], at[1:]):
+                try:
+                    P[a0:a1, a0:a1] = np.linalg.pinv(self._At[b[:, None], b], rcond=1e-12,
+                                                     hermitian=True)
+                except np.linalg.LinAlgError:
+                    P[a0:a1, a0:a1] = np.nan  # (not judged: not collinear with it)
+            memo.clear()
+            memo.update(key=mk, I=I, P=P, at=at[:-1])
         ic = self._idx([key])
-        for o in others:
-            io = self._idx([o])
-            A = self._At[io[:, None], io]
-            B = self._At[io[:, None], ic]
-            cc = self._At[ic, ic]
-            try:
-                sol = np.linalg.lstsq(A, B, rcond=1e-12)[0]
-            except np.linalg.LinAlgError:
-                continue
-            expl = np.einsum("ij,ij->j", B, sol) / np.where(cc > 0, cc, 1)
-            if np.any(expl > 0.99):
-                out.append(o)
-        return out
+        B = self._At[memo["I"][:, None], ic]
+        cc = self._At[ic, ic]
+        expl = np.add.reduceat(B * (memo["P"] @ B), memo["at"], axis=0) / np.where(cc > 0, cc, 1)
+        return [o for o, e in zip(others, expl) if np.any(e > 0.99)]
 
 
 # ---------------------------------------------------------------------------- per-run parts
@@ -731,11 +775,10 @@ def _fit_residuals(
     """A run's training residuals of the fits ``fits`` ((keys, θ, channels)), on each fit's
     channels in turn."""
     tr = ident.run_.train
-    out = []
-    for keys, theta, channels in fits:
-        r = ident._columns_times(keys, theta, channels=channels)
-        out += [ident._r0[tr, k] - r[tr, k] for k in channels]
-    return out
+    r0 = ident._r0[tr]
+    pred = {k: v[tr] for k, v in ident._fits_times(fits).items()}
+    return [r0[:, k] - pred[int(k)][:, i] if int(k) in pred else r0[:, k]
+            for i, (_keys, _theta, channels) in enumerate(fits) for k in channels]
 
 
 def _baseline_sums(ident: Any, fl: np.ndarray, fl_held: np.ndarray) -> list[Any]:
