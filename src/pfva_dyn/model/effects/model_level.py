@@ -186,6 +186,12 @@ class GravityTilt:
 
 
 
+def _finite(x: Any) -> bool:
+    """Is ``x`` a finite real number (not a bool)?"""
+    return (not isinstance(x, bool) and isinstance(x, (int, float, np.floating, np.integer))
+            and bool(np.isfinite(x)))
+
+
 @dataclass(frozen=True)
 class TorqueGain:
     """The torque read on one input is ``gain`` times what it transmits: a torque sensor's
@@ -204,8 +210,7 @@ class TorqueGain:
 
     def __post_init__(self) -> None:
         g = self.gain
-        if isinstance(g, bool) or not isinstance(g, (int, float, np.floating, np.integer)) \
-                or not np.isfinite(g) or not 0.5 <= float(g) <= 2.0:
+        if not _finite(g) or not 0.5 <= float(g) <= 2.0:
             raise ValueError(f"torque_gain of {self.joint}.{self.input}: gain = {g!r}; "
                              "expected a factor in [0.5, 2] (the torque read / the torque "
                              "transmitted)")
@@ -236,8 +241,7 @@ class InputInertia:
 
     def __post_init__(self) -> None:
         d = self.delta
-        if isinstance(d, bool) or not isinstance(d, (int, float, np.floating, np.integer)) \
-                or not np.isfinite(d):
+        if not _finite(d):
             raise ValueError(f"input_inertia of {self.joint}.{self.input}: delta = {d!r}; "
                              "expected a finite inertia change [kg·m²]")
         object.__setattr__(self, "delta", float(d))
