@@ -92,3 +92,24 @@ def test_the_ladder_still_climbs_its_rungs_after_a_removal(ladders) -> None:
         assert not set(ident.removed_) & set(ident.added_), case
         # each rung's held-out RMS as recomputed: the last is the final fit's
         assert np.isclose(ident.rungs_[-1]["rms_total_heldout"], ident.fit_.rms_held), case
+
+
+def test_a_removal_that_would_raise_the_figure_of_merit_is_not_tried(ladders, monkeypatch) -> None:
+    """With a merit run, a removal whose model predicts it worse is not replayed (it would be
+    undone): the group stays; one that predicts it better is made."""
+    import copy
+
+    ident = copy.deepcopy(ladders[(0, 40.0)])
+    ident.add("offset", "wrist_3_joint", "joint")   # a group the run does not need
+    assert ident._simpler() is not None and ident._simpler()[2] is None
+    ident.rungs_[-1]["merit_rms"] = 1.0
+    ident.__dict__["_merit_run"] = object()
+    replays = []
+    monkeypatch.setattr(type(ident), "_replay", lambda self, *a: replays.append(a))
+    monkeypatch.setattr(type(ident), "_merit_rms", lambda self: 2.0)   # worse without it
+    ident._simplify()
+    assert "offset@wrist_3_joint.joint" in ident.added_ and not replays
+    monkeypatch.setattr(type(ident), "_merit_rms", lambda self: 0.5)   # better without it
+    ident._simplify()
+    assert "offset@wrist_3_joint.joint" not in ident.added_ and replays
+    assert "offset@wrist_3_joint.joint" in ident.removed_

@@ -18,7 +18,9 @@ F-test, :mod:`~.evidence`); the simplest change wins (removal first, then fewer 
 then the least held-out residual), the rungs from there on are recomputed, and the check
 repeats until nothing changes. Not done once a ratio has been added (its rung changes the
 baseline, not the added columns). The ladder undoes a simplification whose rungs raise the
-figure of merit (:meth:`~.earned.Earned._earned_simplify`).
+figure of merit (:meth:`~.earned.Earned._earned_simplify`); a removal whose model alone
+already predicts the merit run worse is not tried (:meth:`Simplify._raises_without`: one
+export instead of recomputing every rung after it, 1-1.5 s of the real Panda's ladder).
 """
 
 from __future__ import annotations
@@ -43,13 +45,17 @@ class Simplify:
     def _simplify(self) -> None:
         """Replace an added group by a simpler one nested in it, or remove it, when with
         everything else added it is no longer significantly better (see the module)."""
+        kept: set[str] = set()
         for _ in range(2 * len(self.added_)):
             if [g["added"] for g in self.rungs_[1:]] != self.added_:
                 return  # a ratio rung (or a manual change): the rungs are not the columns
-            best = self._simpler()
+            best = self._simpler(kept)
             if best is None:
                 return
             _, key, sk, why = best
+            if sk is None and self._raises_without(key):
+                kept.add(key)   # (its rungs would be recomputed to be undone)
+                continue
             at = self.added_.index(key)
             if sk is None:
                 del self.added_[at]
@@ -60,15 +66,38 @@ class Simplify:
                 self._backfit()
                 self._replay(at + 1, {at + 1: key})
 
-    def _simpler(self) -> tuple[tuple[int, float], str, str | None, str] | None:
+    def _raises_without(self, key: str) -> bool:
+        """Does the model without the added group ``key`` predict the merit run worse than
+        the current one (the last rung's figure of merit)? Its removal would then be undone
+        (:meth:`~.earned.Earned._earned_simplify`): it is not tried. False without a merit
+        run; the exports' warm starts are left as they were."""
+        before = self.rungs_[-1].get("merit_rms") if self.rungs_ else None
+        if before is None or self.__dict__.get("_merit_run") is None:
+            return False
+        starts = self.__dict__.get("_export_starts")
+        saved = (list(self.added_), self.fit_, None if starts is None else dict(starts))
+        try:
+            self.added_ = [k for k in self.added_ if k != key]
+            self.fit_ = self._solve(self.added_)
+            after = self._merit_rms()  # type: ignore[attr-defined]
+        finally:
+            self.added_, self.fit_ = saved[0], saved[1]
+            if saved[2] is None:
+                self.__dict__.pop("_export_starts", None)
+            else:
+                self.__dict__["_export_starts"] = saved[2]
+        return after is not None and after > before
+
+    def _simpler(self, kept: set[str] = frozenset()  # type: ignore[assignment]
+                 ) -> tuple[tuple[int, float], str, str | None, str] | None:
         """The simplest change of the added groups that is not significantly worse:
         ((parameters, held-out weighted SSE), key, the nested key or None to remove it, why
-        in words)."""
+        in words); ``kept``: groups not to remove."""
         best = None
         f1 = self.fit_
         for key in self.added_:
             rich = self.candidates_[key]
-            if not rich.structural and len(self.added_) > 1:
+            if not rich.structural and len(self.added_) > 1 and key not in kept:
                 trial = [k for k in self.added_ if k != key]
                 f0 = self._solve(trial, full=False)  # from the Grams: cheap
                 sig = self._significance(f0, f1, max(rich.width, 1))
