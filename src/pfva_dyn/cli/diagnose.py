@@ -713,8 +713,9 @@ def _run(args: argparse.Namespace) -> int:
                    else f"  merit {g['merit_rms']:.4g}")   # (the figure of merit, N·m)
             print(f"  {i:2d} {str(g['added'] or 'baseline'):34s} train {g['rms_total']:.4g}  "
                   f"held-out {g['rms_total_heldout']:.4g}{mer}  white {g['white']}{rep_}")
-        for key, why in [*(rep.get("refused") or {}).items(), *(rep.get("removed") or {}).items()]:
-            print(f"  {'refused' if key in (rep.get('refused') or {}) else 'removed'} {key}: {why}")
+        for what in ("refused", "removed"):
+            for key, why in (rep.get(what) or {}).items():
+                print(f"  {what} {key}: {why}")
         # (the summary's words: a realigned run's says the torques' delay first)
         print(f"  stopped: {(rep.get('summary') or {}).get('stop_reason', rep['stop_reason'])}")
         fu = _by_unit(rep["final"]["rms"], units)
