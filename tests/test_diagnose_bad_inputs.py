@@ -234,3 +234,24 @@ def test_pfva_log_on_a_direct_drive_model_says_transmissions_pfva(tmp_path, caps
     rep = json.loads(out.read_text())
     assert len(rep["channels"]) == 2 * ur5.n
     assert rep["verdict"] == "nothing systematic is left"
+
+
+def test_transmissions_direct_is_taken_as_the_help_offers(tmp_path, capsys):
+    """``--transmissions direct`` (joint-side direct drives), offered by the help like
+    ``pfva``, is a spec, not a file name: a run of the geared xArm 7 generated with direct
+    drives is diagnosed with them (it was refused with "no such file")."""
+    from pfva_dyn import resolve_robot
+
+    rob = resolve_robot("xarm7", "direct")
+    m, _ = generate(rob, [], duration=4.0, dt=2e-3, seed=0)
+    f = write_measurement(m, tmp_path / "x.csv")
+    out = tmp_path / "x.json"
+    rc = main(["diagnose", "--robot", "xarm7", "--transmissions", "direct", "--data", str(f),
+               "--ladder", "0", "--no-merit", "--json", str(out)])
+    assert rc == 0, capsys.readouterr().err
+    rep = json.loads(out.read_text())
+    assert rep["channels"] == [f"{j}.tau" for j in rob.joint_names]
+    assert rep["verdict"] == "nothing systematic is left"
+    rc = main(["diagnose", "--robot", "xarm7", "--transmissions", "nodirect", "--data", str(f),
+               "--ladder", "0"])
+    assert rc == 2 and "--transmissions 'nodirect': no such file" in capsys.readouterr().err

@@ -117,33 +117,31 @@ def test_the_figure_of_merit_is_what_the_saved_model_shows_at_the_band(tmp_path,
 
 
 @pytest.mark.parametrize("seed", [11, 12, 13, 14])
-def test_a_default_cutoff_far_too_low_is_replaced_and_the_data_default_kept(ur5, seed):
+def test_a_default_cutoff_far_too_low_is_replaced_and_the_best_predicting_taken(ur5, seed):
     """Cross-validation on the training part: a default of 0.3 Hz leaves too few samples
-    for the fit and is replaced; one of 0.8 Hz on these slow trajectories (their motion
-    mostly below 1 Hz) is kept unless another cutoff predicts 1.5 times better; the data's
-    own default is kept (the rule is a safety net, not a tuning)."""
+    for the fit and is replaced; otherwise the cutoff taken is the lowest of those within
+    2 % of the best cross-validated error, the data's default among the candidates."""
     hidden = [Coulomb("wrist_1_joint", "motor", 0.5)]
     m, _ = generate(ur5, hidden, duration=20.0, dt=2e-3, seed=seed)
     run = merit_run(m, ur5, held_out=0.3)
     X = least_squares_columns(ur5, run)[0]
     fc, rec = choose_cutoff(ur5, run, 0.3, columns=X)   # too few samples to fit
     assert fc >= 1.2 and "independent training samples" in dict(rec["skipped"])[0.3], rec
-    fc, rec = choose_cutoff(ur5, run, 0.8, columns=X)   # enough samples: by prediction
-    scores = dict(rec["scores"])
-    best = min(scores.values())
-    assert (fc == 0.8) == (scores[0.8] <= 1.5 * best), rec
-    assert fc == 0.8 or scores[fc] <= 1.02 * best
-    default = run.meta["state_estimation"]["cutoff"]["default_hz"]
-    fd, rd = choose_cutoff(ur5, run, default, columns=X)
-    assert fd == default, rd
-    assert {c for c, _ in rd["scores"]} <= {default * 2**k for k in range(6)} | {10.0}
+    for default in (0.8, run.meta["state_estimation"]["cutoff"]["default_hz"]):
+        fc, rec = choose_cutoff(ur5, run, default, columns=X)
+        scores = dict(rec["scores"])
+        best = min(scores.values())
+        assert default in scores
+        assert fc == min(c for c, v in scores.items() if v <= 1.02 * best), rec
+        assert {c for c, _ in rec["scores"]} <= {default * 2**k for k in range(6)} | {10.0}
 
 
 @pytest.mark.parametrize("seed", [3, 4])
-def test_no_cutoff_above_the_corner_of_torques_stored_low_passed(tmp_path, capsys, seed):
-    """Torques low-passed at 2 Hz before they were stored: states filtered above the corner
-    carry motion the torques no longer show, so no cutoff above it is a candidate; the
-    words say why the data's default was not taken."""
+def test_cutoffs_above_the_corner_of_torques_stored_low_passed_are_cross_validated(
+        tmp_path, capsys, seed):
+    """Torques low-passed at 2 Hz before they were stored: the merit band judges the model
+    on those same torques, so cutoffs above the corner are candidates like the others; the
+    JSON records the corner and the words say when the cutoff taken is above it."""
     robot = arm3r.robot(case=3)
     m, _ = generate(robot, [], duration=6.0, dt=2e-3, seed=seed,
                     habits=Habits(prefilter=2.0, prefilter_order=4))
@@ -153,11 +151,13 @@ def test_no_cutoff_above_the_corner_of_torques_stored_low_passed(tmp_path, capsy
                  "--json", str(js)]) == 0
     out = capsys.readouterr().out
     rec = json.loads(js.read_text())["cutoff_choice"]
-    assert 1.0 < rec["max_hz"] < 3.0, rec
-    assert rec["cutoff_hz"] <= rec["max_hz"] * 1.0001
-    assert all(c <= rec["max_hz"] * 1.0001 for c, _ in rec["scores"])
-    if rec["default_hz"] > rec["max_hz"]:
-        assert "is above the corner of the torques' low pass" in out
+    assert 1.0 < rec["torque_corner_hz"] < 3.0, rec
+    assert any(c > 2 * rec["torque_corner_hz"] for c, _ in rec["scores"]), rec
+    scores = dict(rec["scores"])
+    assert rec["cutoff_hz"] == min(c for c, v in scores.items()
+                                   if v <= 1.02 * min(scores.values()))
+    above = rec["cutoff_hz"] > rec["torque_corner_hz"] * 1.0001
+    assert ("above the corner of the torques' low pass" in out) == above
 
 
 def test_a_run_too_long_to_judge_in_memory_says_so(tmp_path, capsys, monkeypatch):

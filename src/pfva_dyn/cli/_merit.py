@@ -73,11 +73,11 @@ def torque_corner(mr: Any) -> float | None:
     return min(corners) if corners else None
 
 
-def choose_cutoff(robot: Any, mr: Any, max_hz: float | None = None, columns: Any = None
+def choose_cutoff(robot: Any, mr: Any, columns: Any = None
                   ) -> tuple[float, dict[str, Any], Any]:
-    """(cutoff [Hz], record, the textbook columns of ``mr``) by cross-validation, none above
-    ``max_hz`` (:func:`torque_corner`); ``columns``: those columns, when already computed
-    (they depend on the run's states only)."""
+    """(cutoff [Hz], record, the textbook columns of ``mr``) by cross-validation;
+    ``columns``: those columns, when already computed (they depend on the run's states
+    only)."""
     from ..diagnose.selection.merit import choose_cutoff as choose
     from ..diagnose.selection.merit import least_squares_columns
 
@@ -88,7 +88,7 @@ def choose_cutoff(robot: Any, mr: Any, max_hz: float | None = None, columns: Any
     # the cutoff covers the motion of the runs the model is judged on: a validation run that
     # moves faster than the fitted run asks for a higher one
     default = max(fit, float(val)) if val is not None else fit
-    fc, rec = choose(robot, mr, default, columns=X, max_hz=max_hz)
+    fc, rec = choose(robot, mr, default, columns=X)
     if val is not None:
         rec["default_of_runs_hz"] = {"fitted": fit, "validation": float(val)}
     return fc, rec, X

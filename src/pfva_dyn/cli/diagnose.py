@@ -247,9 +247,10 @@ def _check_args(args: argparse.Namespace) -> dict[str, Any]:
         from .._dask import check_scheduler
 
         check_scheduler(args.scheduler, _Usage)
-    if args.transmissions and args.transmissions != "pfva" \
+    if args.transmissions and args.transmissions not in ("pfva", "direct") \
             and not Path(args.transmissions).is_file():
-        raise FileNotFoundError(f"--transmissions {args.transmissions!r}: no such file")
+        raise FileNotFoundError(f"--transmissions {args.transmissions!r}: no such file "
+                                "(expected a TOML spec file, 'pfva' or 'direct')")
     if args.kinds is not None:
         from ..diagnose import KINDS
 
@@ -604,8 +605,8 @@ def _run(args: argparse.Namespace) -> int:
             del fitted, valid
             if args.cutoff is None:
                 prog("choosing the cutoff by cross-validation")
-                fc, cutoff_rec, X = _merit.choose_cutoff(robot, mr, _merit.torque_corner(mr),
-                                                         columns=X)
+                fc, cutoff_rec, X = _merit.choose_cutoff(robot, mr, columns=X)
+                cutoff_rec["torque_corner_hz"] = _merit.torque_corner(mr)
                 cutoff_rec["cutoff_hz"] = fc
                 if fc != mr.meta["state_estimation"]["cutoff"]["default_hz"]:
                     cutoff = fc     # (the fitted run's own default is what prepare takes)

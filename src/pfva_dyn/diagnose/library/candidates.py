@@ -472,12 +472,18 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
                 memo[lv] = self._lstsq_of(_stribeck_at, k, rfit, lv, delta)[1][0]
             return memo[lv]
 
+        # 2 % to half of the 99 % speed, without the velocities below the lowest the band
+        # resolves (:func:`resolved_speeds`; the points stay those of the whole grid, so a
+        # bound that moves by rounding moves no point; at least the top four are kept)
         grid = np.linspace(math.log(vmax * 0.02), math.log(vmax * 0.5), 14)
+        grid = grid[min(int(np.searchsorted(grid, math.log(max(self._vres[k], 1e-300)))), 10):]
         vals = self._lstsq_of(_stribeck_grid, k, rfit, grid, delta)[1]
         i = int(np.argmin(vals))
         lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
         res = minimize_scalar(sse, bounds=(lo, hi), method="bounded", options={"xatol": 1e-3})
-        lv = float(res.x)
+        # rounded well inside the search's tolerance (1e-3): sums in another order (a run
+        # in chunks) move the flat optimum in its last bits, not the velocity taken
+        lv = round(float(res.x), 4)
         # curvature-based std of vs (profile SSE): var(lv) ≈ 2 σ² / SSE''
         h = 0.02
         f0, fp, fm = sse(lv), sse(lv + h), sse(lv - h)
@@ -607,6 +613,25 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
         except (KeyError, ValueError):
             pass
         return ev
+
+
+def resolved_speeds(run: Any, accels: Sequence[float]) -> list[float]:
+    """The lowest Stribeck velocity [input units/s] each channel's fitting band resolves.
+
+    Near a reversal the velocity runs through zero at the acceleration ``a``: a Stribeck
+    term exp(−(v/v_s)^δ) lasts about v_s / |a| there. A pulse shorter than the smoother's
+    time scale 1 / (2π f_c) is smeared by it: only its area is seen, so a narrow, tall
+    breakaway and a wide, low one fit alike (on a generated Panda with current-based torques
+    the search then took the narrowest velocity it was offered, 0.031 rad/s with a
+    breakaway 9 × the true one, and predicted the 10 Hz band 3 × worse than least squares).
+    The bound is |a| / (2π f_c), ``a`` the median |acceleration| at the channel's
+    reversals (``accels``), ``f_c`` the run's cutoff (``meta["state_estimation"]["cutoff"]``;
+    0 without one)."""
+    fc = ((run.meta.get("state_estimation") or {}).get("cutoff") or {}).get("cutoff_hz")
+    if not fc or not math.isfinite(float(fc)) or fc <= 0:
+        return [0.0] * len(accels)
+    return [float(a) / (2 * math.pi * float(fc)) if math.isfinite(a) else 0.0
+            for a in accels]
 
 
 def _nominal_inertia(tr: Any, joint: str, role: str) -> float:

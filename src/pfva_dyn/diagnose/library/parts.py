@@ -44,6 +44,16 @@ def _speeds(host: Any) -> Any:
         yield np.abs(a, out=a) if a is not v else np.abs(v)
 
 
+def _reversal_accels(host: Any) -> Any:
+    """A run's |acceleration| (one per velocity reversal) of each channel's input, at the
+    samples where its velocity changes sign ([0] when it never does)."""
+    dphi, ddphi = host._states()[1:]
+    for i in host.run_.cmap.index:
+        v, a = read(dphi[:, i]), read(ddphi[:, i])
+        at = np.flatnonzero(np.signbit(v[1:]) != np.signbit(v[:-1]))
+        yield np.abs(a[at]) if at.size else np.zeros(1)
+
+
 def _payload_normals(host: Any, key: str, keys: Sequence[str]) -> list[np.ndarray]:
     """A run's parts of the weighted normal equations of [``keys``, the payload ``key``] that
     involve the payload's columns (at its current centre of mass): Xᵀ Z, Zᵀ W² Z, Zᵀ W² r₀

@@ -85,13 +85,14 @@ from ...dynamics import EFFICIENCY_MODELS
 from ...measure import Measurement
 from ...model import PFVARobot
 from ...model.effects import RatioError
-from ..library.candidates import CandidateBuilder
+from ..library.candidates import CandidateBuilder, resolved_speeds
 from ..library.kinds import KINDS
 from ..library.modelspec import ModelSpec, _apply_ratio
 from ..library.parts import (
     _angle_extremes,
     _regressor_moments,
     _regressor_support,
+    _reversal_accels,
     _samples,
     _speeds,
 )
@@ -394,6 +395,7 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder, Earned, Simplif
             spans = np.sum(self._reduce(_angle_extremes, combine=np.maximum), axis=1)
         if "stribeck" in kinds:
             self._vmax = [x or 1.0 for x in quantiles(self._parts, _speeds, 0.99)]
+            self._vres = resolved_speeds(self.run_, quantiles(self._parts, _reversal_accels, 0.5))
         self._update(_build_start, robot, alive, spans)
         link = None
         if "inertial" in kinds or "payload" in kinds:

@@ -237,13 +237,6 @@ CV_FOLDS = 5
 #: block judged.
 CV_RCOND = 1e-3
 
-#: The data's default cutoff is kept unless another predicts better by more than this
-#: fraction of the best cross-validated error. A safety net against a default far too low
-#: for the run (a fit on a few hundred grid samples, which predicts the band several times
-#: worse), not a tuning: a higher cutoff that predicts a little better also lets more noise
-#: into the fit, and small effects the default can still name would drown in it.
-CV_KEEP = 0.5
-
 #: Cutoffs within this fraction of the best cross-validated error count as equal; the
 #: lowest of them is taken (fewer fitting samples, the same prediction).
 CV_TIE = 0.02
@@ -338,9 +331,11 @@ def choose_cutoff(
     time beside each block left out, singular values below :data:`CV_RCOND` of the largest
     cut). Cutoffs too low for the training
     part's length (fewer than :data:`MIN_SAMPLES_PER_PARAMETER` independent samples,
-    2 fc × duration per channel, per fitted column) are not candidates. The data's default
-    is kept unless another cutoff is more than :data:`CV_KEEP` better; of the cutoffs
+    2 fc × duration per channel, per fitted column) are not candidates. Of the cutoffs
     within :data:`CV_TIE` of the best, the lowest is taken. The held-out part is not used.
+
+    A cutoff above the corner of torques stored low-passed is a candidate like any other:
+    the merit band judges the model on those same torques.
 
     Parameters
     ----------
@@ -354,10 +349,7 @@ def choose_cutoff(
     columns : (N, m_c, p) array, optional
         :func:`least_squares_columns` of the run, when already computed.
     max_hz : float, optional
-        No cutoff above this [Hz] is a candidate (the corner at which the torques look
-        low-passed before they were stored, :func:`pfva_dyn.measure.sensor_habits`: above
-        it the states carry motion the torques no longer show). With it, the data's default
-        is a candidate like the others (no longer kept by :data:`CV_KEEP`) when it is above.
+        No cutoff above this [Hz] is a candidate (``pfva diagnose`` gives none).
 
     Returns
     -------
@@ -431,8 +423,6 @@ def choose_cutoff(
                           "default_hz": default_hz, "band_hz": band, **listed}
     low = min(scores.values())
     best = min(c for c, v in scores.items() if v <= (1.0 + CV_TIE) * low)
-    if default_hz in scores and scores[default_hz] <= (1.0 + CV_KEEP) * low:
-        best = default_hz
     return best, {
         "chosen": "by cross-validation",
         "default_hz": default_hz,
@@ -441,8 +431,6 @@ def choose_cutoff(
         "rule": (f"the cutoff among {', '.join(f'{c:.3g}' for c in cands)} Hz whose textbook "
                  f"fit (rigid body, Coulomb, viscous, offset) predicts best in the {band:g} Hz "
                  f"band, by {CV_FOLDS}-fold blocked cross-validation on the training part; "
-                 f"the data's {default_hz:.3g} Hz unless another is more than "
-                 f"{100 * CV_KEEP:g} % better, the lowest within {100 * CV_TIE:g} % of the "
-                 "best" + ("" if max_hz is None else f"; none above the torques' low-pass "
-                           f"corner at {max_hz:.3g} Hz")),
+                 f"the lowest within {100 * CV_TIE:g} % of the best"
+                 + ("" if max_hz is None else f"; none above {max_hz:.3g} Hz")),
     }

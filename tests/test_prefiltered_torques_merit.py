@@ -1,0 +1,54 @@
+"""Torques the lab stored low-passed: the cutoff is chosen for the figure of merit, above
+the torques' corner when that predicts better (issue 29's 7-joint torque-sensing arm: 200 Hz,
+torques stored low-passed at 2 Hz, validated on another trajectory).
+
+Generated 7-joint arms (the xArm 7 with joint-side torques), Coulomb, viscous and offset
+friction on every joint, torques low-passed at 2 Hz forwards and backwards after 5 % sensor
+noise, irregular steps at 195–205 Hz and a 2 ms delay; a separate validation run. With the
+cutoff held at or below the corner the fitted model predicted the 10 Hz band up to 1.13 ×
+worse than least squares (seed 2); with the corner a candidate like the others, 0.88 ×.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from pfva_dyn import resolve_robot
+from pfva_dyn.cli import main
+from pfva_dyn.diagnose import Habits, generate
+from pfva_dyn.measure import write_measurement
+from pfva_dyn.model.effects import Coulomb, Offset, Viscous
+
+
+def _arm_runs(tmp_path, seed: int, duration: float):
+    rob = resolve_robot("xarm7", "direct")
+    rng = np.random.default_rng(seed)
+    hidden = []
+    for i, j in enumerate(rob.joint_names):
+        fc = rng.uniform(0.3, 1.5) * (1.0 if i < 4 else 0.4)
+        hidden += [Coulomb(j, "motor", fc, fc * rng.uniform(0.7, 1.0)),
+                   Viscous(j, "motor", rng.uniform(0.1, 0.8)),
+                   Offset(j, "motor", rng.uniform(-0.3, 0.3))]
+    hab = Habits(prefilter=2.0, prefilter_zero_phase=True, rate=(195, 205), delay=0.002)
+    files = []
+    for name, s, dur in (("train", seed, duration), ("val", seed + 100, duration / 2)):
+        m, _ = generate(rob, hidden, duration=dur, dt=5e-3, seed=s, torque_noise=0.05,
+                        habits=hab)
+        files.append(str(write_measurement(m, tmp_path / f"{name}.csv")))
+    return files
+
+
+@pytest.mark.parametrize("seed,duration", [(2, 40.0), (4, 40.0), (4, 30.0)])
+def test_prefiltered_torques_fitted_model_beats_least_squares(tmp_path, capsys, seed, duration):
+    train, val = _arm_runs(tmp_path, seed, duration)
+    js = tmp_path / "r.json"
+    assert main(["diagnose", "--robot", "xarm7", "--transmissions", "direct", "--data", train,
+                 "--validate", val, "--json", str(js)]) == 0
+    out = capsys.readouterr().out
+    rep = json.loads(js.read_text())
+    corner = rep["cutoff_choice"]["torque_corner_hz"]
+    assert corner is not None and corner < 10.0    # seen as stored low-passed
+    assert rep["merit"]["ratio_to_least_squares"] < 0.95, out[-600:]
