@@ -75,6 +75,19 @@ def test_effects_in_physical_words():
                                        "eta_backdrive": {"value": 0.85, "std": None}}, u)
     assert effect_words("efficiency", u.where, p) == \
         "transmission efficiency on panda_joint4: forward η 0.93, backdriving η 0.85"
+    # a Stribeck friction is worded by what its levels say: a drop from a breakaway above
+    # the Coulomb level, or (both directions at or below it) a smoothed switch
+    def stribeck(fs, fc):
+        raw = {"fs_pos": fs[0], "fs_neg": fs[1], "fc_pos": fc[0], "fc_neg": fc[1], "b": 0.1,
+               "b_neg": 0.1, "vs": 0.1}
+        return effect_words("stribeck", u.where, physical_params(
+            "stribeck", {k: {"value": v, "std": 0.001} for k, v in raw.items()}, u))
+    assert "breakaway +1.000 / −0.900 N·m above Coulomb +0.500 / −0.400 N·m" in \
+        stribeck((1.0, 0.9), (0.5, 0.4))
+    assert "without a drop from rest: friction rising from 0 ± 0.001 / −0.100 N·m at rest to the " \
+        "Coulomb level +0.500 / −0.400 N·m over 0.100 rad/s (a smoothed switch" in \
+        stribeck((0.0, 0.1), (0.5, 0.4))
+    assert "breakaway +1.000 / −0.100 N·m against Coulomb" in stribeck((1.0, 0.1), (0.5, 0.4))
     # a poorly determined value carries its uncertainty in the words
     p = physical_params("offset", {"c": {"value": 0.28, "std": 0.36}}, u)
     assert effect_words("offset", u.where, p) == "torque offset on panda_joint4: +0.28 ± 0.4 N·m"

@@ -343,6 +343,15 @@ def physical_params(
     return out
 
 
+def _drop(params: Mapping[str, Any], d: str) -> bool | None:
+    """Whether a Stribeck friction's breakaway is above its Coulomb level in direction
+    ``d`` ("pos" or "neg"); None when either value is missing."""
+    fs, fc = ((params.get(f"{n}_{d}") or {}).get("value") for n in ("fs", "fc"))
+    if not (_finite(fs) and _finite(fc)):
+        return None
+    return abs(float(fs)) > abs(float(fc))
+
+
 def _vs(p: Mapping[str, Any], name: str, *, sign: bool = False) -> str:
     d = p.get(name) or {}
     v, s = d.get("value"), d.get("std")
@@ -393,12 +402,22 @@ def effect_words(
         tq = params["fc_pos"]["unit"]
         dmp = params["b"]["unit"]
         vel = params.get("vs", {}).get("unit", "rad/s")
+        rest = (f"{_vs(params, 'fs_pos', sign=True)} / {_neg(params, 'fs_neg')} {tq}")
+        coul = (f"{_vs(params, 'fc_pos', sign=True)} / {_neg(params, 'fc_neg')} {tq}")
+        tail = (f"viscous {_vs(params, 'b')} / {_vs(params, 'b_neg')} {dmp}")
+        drops = [_drop(params, d) for d in ("pos", "neg")]
+        if not any(drops) and None not in drops:
+            # the words say what the parameters say: friction that rises from rest to the
+            # Coulomb level is a smoothed switch (as torques low-passed before they were
+            # stored show), not a Stribeck drop from a breakaway
+            return (f"{name} on {where}, without a drop from rest: friction rising from "
+                    f"{rest} at rest to the Coulomb level {coul} over {_vs(params, 'vs')} "
+                    f"{vel} (a smoothed switch, as torques low-passed before they were "
+                    f"stored show), {tail}")
         return (
-            f"{name} on {where}: breakaway {_vs(params, 'fs_pos', sign=True)} / "
-            f"{_neg(params, 'fs_neg')} {tq} above Coulomb "
-            f"{_vs(params, 'fc_pos', sign=True)} / {_neg(params, 'fc_neg')} {tq}, "
-            f"Stribeck velocity {_vs(params, 'vs')} {vel}, viscous "
-            f"{_vs(params, 'b')} / {_vs(params, 'b_neg')} {dmp}"
+            f"{name} on {where}: breakaway {rest} "
+            f"{'above' if all(drops) else 'against'} Coulomb {coul}, "
+            f"Stribeck velocity {_vs(params, 'vs')} {vel}, {tail}"
         )
     if kind == "position_ripple":
         hs = list(extra.get("harmonics") or [])
