@@ -140,8 +140,9 @@ def test_a_default_cutoff_far_too_low_is_replaced_and_the_best_predicting_taken(
 def test_cutoffs_above_the_corner_of_torques_stored_low_passed_are_cross_validated(
         tmp_path, capsys, seed):
     """Torques low-passed at 2 Hz before they were stored: the merit band judges the model
-    on those same torques, so cutoffs above the corner are candidates like the others; the
-    JSON records the corner and the words say when the cutoff taken is above it."""
+    on those same torques, so cutoffs above the corner are candidates like the others, and
+    of those within 2 % of the best the highest is taken; the JSON records the corner and
+    the words say why."""
     robot = arm3r.robot(case=3)
     m, _ = generate(robot, [], duration=6.0, dt=2e-3, seed=seed,
                     habits=Habits(prefilter=2.0, prefilter_order=4))
@@ -154,10 +155,11 @@ def test_cutoffs_above_the_corner_of_torques_stored_low_passed_are_cross_validat
     assert 1.0 < rec["torque_corner_hz"] < 3.0, rec
     assert any(c > 2 * rec["torque_corner_hz"] for c, _ in rec["scores"]), rec
     scores = dict(rec["scores"])
-    assert rec["cutoff_hz"] == min(c for c, v in scores.items()
+    assert rec["low_passed"] is True
+    assert rec["cutoff_hz"] == max(c for c, v in scores.items()
                                    if v <= 1.02 * min(scores.values()))
-    above = rec["cutoff_hz"] > rec["torque_corner_hz"] * 1.0001
-    assert ("above the corner of the torques' low pass" in out) == above
+    assert (f"the torques look low-passed at about {rec['torque_corner_hz']:.3g} Hz, so the "
+            "highest cutoff within 2 % of the best") in out
 
 
 def test_a_run_too_long_to_judge_in_memory_says_so(tmp_path, capsys, monkeypatch):

@@ -52,3 +52,32 @@ def test_prefiltered_torques_fitted_model_beats_least_squares(tmp_path, capsys, 
     corner = rep["cutoff_choice"]["torque_corner_hz"]
     assert corner is not None and corner < 10.0    # seen as stored low-passed
     assert rep["merit"]["ratio_to_least_squares"] < 0.95, out[-600:]
+
+
+def test_low_passed_torques_fit_in_the_band_they_are_judged_in(tmp_path, capsys):
+    """Where least squares cannot tell the cutoffs apart on low-passed torques, the highest
+    of them is taken: a generated Unitree Z1 with Stribeck friction on joint 3 and viscous on
+    joint 2, torques low-passed at 3 Hz causally or at 2 Hz forwards and backwards. With the
+    lowest of the tied cutoffs (2–4 Hz) the ladder's model predicted the 10 Hz band up to
+    1.38 × worse than least squares (a Stribeck fitted where the stored torques no longer
+    show its edges); with the highest, at most 1.01 ×."""
+    from pfva_dyn.model import effects as fx
+
+    rob = resolve_robot("z1")
+    n = rob.joint_names
+    hidden = [fx.Stribeck(n[2], "motor", fs_pos=1.2, fc_pos=0.6, vs_pos=0.1),
+              fx.Viscous(n[1], "motor", 0.4)]
+    ratios = []
+    for seed in (3, 4):
+        for hab in (Habits(prefilter=3.0), Habits(prefilter=2.0, prefilter_zero_phase=True)):
+            m, _ = generate(rob, hidden, duration=20.0, dt=2e-3, seed=seed, habits=hab)
+            f = str(write_measurement(m, tmp_path / "run.csv"))
+            js = tmp_path / "r.json"
+            assert main(["diagnose", "--robot", "z1", "--data", f, "--held-out", "0.3",
+                         "--json", str(js)]) == 0
+            capsys.readouterr()
+            rep = json.loads(js.read_text())
+            assert rep["cutoff_choice"]["low_passed"] is True
+            ratios.append(rep["merit"]["ratio_to_least_squares"])
+    assert max(ratios) < 1.05, ratios
+    assert sum(r < 0.95 for r in ratios) >= 2, ratios

@@ -88,7 +88,11 @@ def choose_cutoff(robot: Any, mr: Any, columns: Any = None
     # the cutoff covers the motion of the runs the model is judged on: a validation run that
     # moves faster than the fitted run asks for a higher one
     default = max(fit, float(val)) if val is not None else fit
-    fc, rec = choose(robot, mr, default, columns=X)
+    corner = torque_corner(mr)
+    band = float(mr.meta["torque_filter"]["cutoff_hz"])
+    fc, rec = choose(robot, mr, default, columns=X,
+                     low_passed=corner is not None and corner < band)
+    rec["torque_corner_hz"] = corner
     if val is not None:
         rec["default_of_runs_hz"] = {"fitted": fit, "validation": float(val)}
     return fc, rec, X

@@ -606,7 +606,6 @@ def _run(args: argparse.Namespace) -> int:
             if args.cutoff is None:
                 prog("choosing the cutoff by cross-validation")
                 fc, cutoff_rec, X = _merit.choose_cutoff(robot, mr, columns=X)
-                cutoff_rec["torque_corner_hz"] = _merit.torque_corner(mr)
                 cutoff_rec["cutoff_hz"] = fc
                 if fc != mr.meta["state_estimation"]["cutoff"]["default_hz"]:
                     cutoff = fc     # (the fitted run's own default is what prepare takes)

@@ -686,9 +686,10 @@ def merit_words(report: Mapping[str, Any]) -> list[str]:
             how += (f"; the data's default is the validation run's {runs['validation']:.3g} Hz, "
                     f"which moves faster than the fitted run ({runs['fitted']:.3g} Hz)")
         corner = cutoff.get("torque_corner_hz")
-        if corner and fc > corner * 1.0001:
-            how += (f"; above the corner of the torques' low pass ({corner:.3g} Hz): the "
-                    f"{band} judges the model on those same torques")
+        if cutoff.get("low_passed") and corner:
+            how += (f"; the torques look low-passed at about {corner:.3g} Hz, so the highest "
+                    f"cutoff within 2 % of the best (the {band} judges the model on those "
+                    "same torques)")
         if fc == d:
             out.append(f"cutoff {fc:.3g} Hz: the data's default, kept after {how} (error in "
                        f"the {band}: {sc})")

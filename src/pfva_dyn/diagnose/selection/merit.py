@@ -317,6 +317,7 @@ def choose_cutoff(
     candidates: Any = None,
     columns: np.ndarray | None = None,
     max_hz: float | None = None,
+    low_passed: bool = False,
 ) -> tuple[float, dict[str, Any]]:
     """The low-pass cutoff that predicts best, by cross-validation on the training part.
 
@@ -332,7 +333,8 @@ def choose_cutoff(
     cut). Cutoffs too low for the training
     part's length (fewer than :data:`MIN_SAMPLES_PER_PARAMETER` independent samples,
     2 fc × duration per channel, per fitted column) are not candidates. Of the cutoffs
-    within :data:`CV_TIE` of the best, the lowest is taken. The held-out part is not used.
+    within :data:`CV_TIE` of the best, the lowest is taken (``low_passed``: the highest).
+    The held-out part is not used.
 
     A cutoff above the corner of torques stored low-passed is a candidate like any other:
     the merit band judges the model on those same torques.
@@ -350,6 +352,15 @@ def choose_cutoff(
         :func:`least_squares_columns` of the run, when already computed.
     max_hz : float, optional
         No cutoff above this [Hz] is a candidate (``pfva diagnose`` gives none).
+    low_passed : bool
+        The torques look low-passed before they were stored, below the merit band
+        (:func:`pfva_dyn.measure.sensor_habits`): of the cutoffs within :data:`CV_TIE` of
+        the best, the highest is taken. The merit band compares the predictions with those
+        torques; where the textbook fit cannot tell the cutoffs apart, a fit in the band it
+        is judged in learns what the lab's filter smoothed (a generated Z1 with Stribeck
+        friction and torques low-passed causally at 3 Hz: its ladder at 2 Hz predicted the
+        band 1.37 × worse than least squares, at 10 Hz 1.01 ×; the cross-validated errors
+        of the cutoffs within 1 %).
 
     Returns
     -------
@@ -422,15 +433,19 @@ def choose_cutoff(
         return fallback, {"chosen": "from the data (no cutoff could be cross-validated)",
                           "default_hz": default_hz, "band_hz": band, **listed}
     low = min(scores.values())
-    best = min(c for c, v in scores.items() if v <= (1.0 + CV_TIE) * low)
+    tied = [c for c, v in scores.items() if v <= (1.0 + CV_TIE) * low]
+    best = max(tied) if low_passed else min(tied)
     return best, {
         "chosen": "by cross-validation",
+        "low_passed": bool(low_passed),
         "default_hz": default_hz,
         "band_hz": band,
         **listed,
         "rule": (f"the cutoff among {', '.join(f'{c:.3g}' for c in cands)} Hz whose textbook "
                  f"fit (rigid body, Coulomb, viscous, offset) predicts best in the {band:g} Hz "
                  f"band, by {CV_FOLDS}-fold blocked cross-validation on the training part; "
-                 f"the lowest within {100 * CV_TIE:g} % of the best"
+                 f"the {'highest' if low_passed else 'lowest'} within {100 * CV_TIE:g} % "
+                 "of the best" + (" (the torques look low-passed before they were stored)"
+                                  if low_passed else "")
                  + ("" if max_hz is None else f"; none above {max_hz:.3g} Hz")),
     }
