@@ -238,7 +238,8 @@ CV_FOLDS = 5
 CV_RCOND = 1e-3
 
 #: Cutoffs within this fraction of the best cross-validated error count as equal; the
-#: lowest of them is taken (fewer fitting samples, the same prediction).
+#: lowest of them is taken (fewer fitting samples, the same prediction), the highest where
+#: the torques look low-passed before they were stored (:func:`choose_cutoff`).
 CV_TIE = 0.02
 
 #: The fewest independent training samples (about 2 × cutoff × duration per channel) per
