@@ -86,8 +86,7 @@ def _efficiency_effect_scale(robot: PFVARobot, transmitted: np.ndarray, dphi: np
     s = np.ones_like(transmitted)
     for e in effs:
         k = robot.transmission.index(f"{e.joint}.{e.input}")
-        w = e.driving_weight(transmitted[:, k], dphi[:, k])   # (the switch: 0/1, or soft)
-        s[:, k] *= w / e.eta_forward + (1.0 - w) * e.eta_backdrive
+        s[:, k] *= e.scale(transmitted[:, k], dphi[:, k])   # (the switch: 0/1, or soft)
     return s
 
 

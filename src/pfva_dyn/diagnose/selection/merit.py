@@ -317,7 +317,6 @@ def choose_cutoff(
     *,
     candidates: Any = None,
     columns: np.ndarray | None = None,
-    max_hz: float | None = None,
     low_passed: bool = False,
 ) -> tuple[float, dict[str, Any]]:
     """The low-pass cutoff that predicts best, by cross-validation on the training part.
@@ -351,8 +350,6 @@ def choose_cutoff(
         The cutoffs to try [Hz].
     columns : (N, m_c, p) array, optional
         :func:`least_squares_columns` of the run, when already computed.
-    max_hz : float, optional
-        No cutoff above this [Hz] is a candidate (``pfva diagnose`` gives none).
     low_passed : bool
         The torques look low-passed before they were stored, below the merit band
         (:func:`pfva_dyn.measure.sensor_habits`): of the cutoffs within :data:`CV_TIE` of
@@ -380,8 +377,6 @@ def choose_cutoff(
             cands.append(band)
     else:
         cands = sorted({float(c) for c in candidates})
-    if max_hz is not None and max_hz < cands[-1]:
-        cands = sorted({*cands, float(max_hz)})   # those above: skipped, with the reason
     X = least_squares_columns(robot, run)[0] if columns is None else columns
     y = np.asarray(run.tau_fit, float)
     N, m, p = X.shape
@@ -400,9 +395,6 @@ def choose_cutoff(
     for fc in cands:
         if fc > band * 1.0001:
             skipped[fc] = f"above the merit band ({band:g} Hz)"
-            continue
-        if max_hz is not None and fc > max_hz * 1.0001:
-            skipped[fc] = f"above the corner of the torques' low pass ({max_hz:.3g} Hz)"
             continue
         indep = 2.0 * fc * duration * m
         if indep < MIN_SAMPLES_PER_PARAMETER * rank:
@@ -428,10 +420,9 @@ def choose_cutoff(
             cnt += r.size
         scores[fc] = float(np.sqrt(sse / max(cnt, 1)))
     listed = {"scores": [[c, scores[c]] for c in sorted(scores)],
-              "skipped": [[c, skipped[c]] for c in sorted(skipped)], "max_hz": max_hz}
+              "skipped": [[c, skipped[c]] for c in sorted(skipped)]}
     if not scores:
-        fallback = default_hz if max_hz is None else min(default_hz, float(max_hz))
-        return fallback, {"chosen": "from the data (no cutoff could be cross-validated)",
+        return default_hz, {"chosen": "from the data (no cutoff could be cross-validated)",
                           "default_hz": default_hz, "band_hz": band, **listed}
     low = min(scores.values())
     tied = [c for c, v in scores.items() if v <= (1.0 + CV_TIE) * low]
@@ -447,6 +438,5 @@ def choose_cutoff(
                  f"band, by {CV_FOLDS}-fold blocked cross-validation on the training part; "
                  f"the {'highest' if low_passed else 'lowest'} within {100 * CV_TIE:g} % "
                  "of the best" + (" (the torques look low-passed before they were stored)"
-                                  if low_passed else "")
-                 + ("" if max_hz is None else f"; none above {max_hz:.3g} Hz")),
+                                  if low_passed else "")),
     }

@@ -99,6 +99,13 @@ class Efficiency(Effect):
             return ndtr(np.sign(tau) * dq / self.transition)
         return (tau * dq >= 0.0).astype(float)
 
+    def scale(self, tau_tr: Any, dq_input: Any) -> np.ndarray:
+        """The factor (T,) from the transmitted torque to the prime mover's: 1/η_forward
+        where the input drives, η_backdrive where it is driven, mixed by
+        :meth:`driving_weight`."""
+        w = self.driving_weight(tau_tr, dq_input)
+        return w / self.eta_forward + (1.0 - w) * self.eta_backdrive
+
     def apply(self, tau_tr: Any, dq_input: Any) -> np.ndarray:
         """Prime-mover torque for a lossless transmitted torque.
 
@@ -117,8 +124,7 @@ class Efficiency(Effect):
         """
         tau, dq = self._arrays(tau_tr, dq_input)
         if self.transition > 0:
-            w = self.driving_weight(tau, dq)
-            return tau * (w / self.eta_forward + (1.0 - w) * self.eta_backdrive)
+            return tau * self.scale(tau, dq)
         return np.where(tau * dq < 0.0, tau * self.eta_backdrive, tau / self.eta_forward)
 
     def loss(self, tau_tr: Any, dq_input: Any) -> np.ndarray:
