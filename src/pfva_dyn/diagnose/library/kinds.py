@@ -22,6 +22,7 @@ from ...model.effects import (
     RatioError,
     TorqueGain,
 )
+from ...model.effects.model_level import GAIN_RANGE
 from ..states.preparation import ChannelMap
 
 #: Candidate kinds, in the order they are listed.
@@ -402,7 +403,8 @@ class Candidate:
                 d = -nom
             out = [InputInertia(j or "", r or "", d)]
         elif k == "torque_gain":
-            out = [TorqueGain(j or "", r or "", float(min(max(1.0 + th[0], 0.5), 2.0)))]
+            lo, hi = GAIN_RANGE
+            out = [TorqueGain(j or "", r or "", float(min(max(1.0 + th[0], lo), hi)))]
         elif k == "gravity_tilt":
             out = [GravityTilt(tuple(float(x) for x in th[:2] @ self.extra["axes"]))]
         else:  # pragma: no cover

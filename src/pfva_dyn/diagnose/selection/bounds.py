@@ -39,13 +39,11 @@ from typing import Any
 
 import numpy as np
 
+from ...model.effects.model_level import GAIN_RANGE  # the gains a torque reading may have
+
 #: Margin [m] added to the farthest origin of a link's child joints and frames for the reach
 #: of a payload's centre of mass: a tool and what it holds hang beyond the last frame.
 REACH_MARGIN = 0.3
-
-
-#: The gains a torque reading may have (:class:`~pfva_dyn.model.effects.TorqueGain`'s range).
-GAIN_RANGE = (0.5, 2.0)
 
 
 #: A coupling's symmetric part counts as positive semi-definite down to this fraction of its

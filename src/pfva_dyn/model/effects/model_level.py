@@ -192,6 +192,11 @@ def _finite(x: Any) -> bool:
             and bool(np.isfinite(x)))
 
 
+#: The gains a torque reading may have (:class:`TorqueGain`): a calibration or a torque
+#: constant, not a factor of several.
+GAIN_RANGE = (0.5, 2.0)
+
+
 @dataclass(frozen=True)
 class TorqueGain:
     """The torque read on one input is ``gain`` times what it transmits: a torque sensor's
@@ -210,10 +215,10 @@ class TorqueGain:
 
     def __post_init__(self) -> None:
         g = self.gain
-        if not _finite(g) or not 0.5 <= float(g) <= 2.0:
+        if not _finite(g) or not GAIN_RANGE[0] <= float(g) <= GAIN_RANGE[1]:
             raise ValueError(f"torque_gain of {self.joint}.{self.input}: gain = {g!r}; "
-                             "expected a factor in [0.5, 2] (the torque read / the torque "
-                             "transmitted)")
+                             f"expected a factor in [{GAIN_RANGE[0]:g}, {GAIN_RANGE[1]:g}] "
+                             "(the torque read / the torque transmitted)")
         object.__setattr__(self, "gain", float(g))
 
     def to_dict(self) -> dict[str, Any]:
