@@ -23,6 +23,7 @@ from pfva_dyn.diagnose.selection.merit import (
     MERIT_BAND_HZ,
     choose_cutoff,
     figure_of_merit,
+    held_out_merit,
     least_squares,
     least_squares_columns,
     merit_band,
@@ -62,6 +63,41 @@ def test_textbook_columns_times_the_link_parameters_are_the_model_prediction(ur5
     assert names[10 * n:10 * n + 3] == [f"{run.channels[0]}.coulomb",
                                          f"{run.channels[0]}.viscous",
                                          f"{run.channels[0]}.offset"]
+
+
+@pytest.mark.parametrize("case", ["held-out 30 %", "irregular, gains", "validation run",
+                                  "held-out 10 %, two runs"])
+def test_the_held_out_merit_is_the_whole_runs_figure(ur5, case):
+    """The ladder's figure of merit of every rung, predicted only in windows around the
+    held-out samples (:func:`held_out_merit`), is the whole run's (:func:`figure_of_merit`)
+    to rounding: on a regular run, an irregular one with efficiencies and a reading gain in
+    the model, a separate validation run, and two runs (two filtered segments)."""
+    from dataclasses import replace
+
+    from pfva_dyn.diagnose import ModelSpec, apply_effects
+    from pfva_dyn.model.effects import Efficiency, TorqueGain
+
+    hidden = [Coulomb("shoulder_lift_joint", "motor", 1.5), Viscous("elbow_joint", "motor", 0.8)]
+    habits = Habits(rate=(150.0, 250.0)) if case.startswith("irregular") else None
+    m, _ = generate(ur5, hidden, duration=8.0, dt=2e-3, seed=4, habits=habits)
+    kw = {"held_out": 0.1 if "10 %" in case else 0.3}
+    if case == "validation run":
+        kw = {"validation": generate(ur5, hidden, duration=4.0, dt=2e-3, seed=9)[0]}
+    if "two runs" in case:   # two runs: two filtered segments
+        m = [m, generate(ur5, hidden, duration=5.0, dt=2e-3, seed=6)[0]]
+    run = merit_run(m, ur5, **kw)
+    if "two runs" in case:
+        assert len(run.segments) == 2
+    spec = apply_effects(ur5, hidden[:1])
+    assert isinstance(spec, ModelSpec)
+    if case.startswith("irregular"):
+        spec = replace(spec, efficiencies=(Efficiency("elbow_joint", "motor", 0.8, 0.9),),
+                       gains=(TorqueGain("wrist_1_joint", "motor", 1.05),))
+    whole = figure_of_merit(spec, run)["rms_total"]
+    assert held_out_merit(spec, run) == pytest.approx(whole, rel=1e-11)
+    other = figure_of_merit(ur5, run)["rms_total"]
+    assert abs(other - whole) > 1e-3 * whole   # (the models differ: the test can tell)
+    assert held_out_merit(ur5, run) == pytest.approx(other, rel=1e-11)
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3])

@@ -117,9 +117,14 @@ class ModelSpec:
         the torque readings' gains on it likewise (in both power-flow directions)."""
         from ...dynamics import inverse_dynamics
 
+        return inverse_dynamics(self.prediction_robot(), phi, dphi, ddphi)
+
+    def prediction_robot(self) -> PFVARobot:
+        """The robot whose lossless inverse dynamics is :meth:`predict_inputs`: the robot with
+        the efficiencies and the torque readings' gains as effects on what each input
+        transmits."""
         effs = tuple(self.efficiencies) + tuple(_ReadingGain.of(g) for g in self.gains)
-        rob = self.robot.with_effects(effs) if effs else self.robot
-        return inverse_dynamics(rob, phi, dphi, ddphi)
+        return self.robot.with_effects(effs) if effs else self.robot
 
     def predict(self, run: PreparedRun) -> np.ndarray:
         """Channel torques (T, m_c) [N·m] for a prepared run (full grid, unfiltered).

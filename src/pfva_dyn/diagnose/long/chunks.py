@@ -214,6 +214,24 @@ def windows(
     return [(a, b, max(s0, a - overlap), min(s1, b + overlap)) for a, b in zip(e[:-1], e[1:])]
 
 
+def windows_around(
+    rows: np.ndarray, s0: int, s1: int, overlap: int, chunk: int | None = None, width: int = 1
+) -> list[tuple[int, int, int, int]]:
+    """Chunks as :func:`windows` (core start, core stop, window start, window stop) that cover
+    only the sorted samples ``rows`` of the segment ``s0 .. s1 - 1``: each group of rows
+    (rows more than two overlaps apart start a new group) is tiled by :func:`windows` from
+    its first row to its last, and each window reaches ``overlap`` samples beyond its core
+    (clipped to the segment), as the windows tiling the whole segment do."""
+    rows = np.asarray(rows, dtype=int)
+    if rows.size == 0:
+        return []
+    out = []
+    for g in np.split(rows, np.flatnonzero(np.diff(rows) > 2 * overlap) + 1):
+        for c0, c1, _, _ in windows(int(g[0]), int(g[-1]) + 1, overlap, chunk, width):
+            out.append((c0, c1, max(s0, c0 - overlap), min(s1, c1 + overlap)))
+    return out
+
+
 def lowpass(
     run: Any, x: np.ndarray, *, chunk: int | None = None, rows: np.ndarray | None = None
 ) -> np.ndarray:
@@ -248,6 +266,7 @@ def grid_columns(
     progress: Callable[[int, int], None] | None = None,
     select: np.ndarray | None = None,
     store: Any = None,
+    around: bool = False,
 ) -> np.ndarray:
     """``run.on_grid(fn(0, T))`` without evaluating ``fn`` on the whole run at once.
 
@@ -272,6 +291,10 @@ def grid_columns(
         Write the result's rows to a file of this :class:`~.scratch.Scratch` as the windows
         are done, and return it mapped read-only (a long run's wide columns are never all in
         memory); the same values.
+    around : bool
+        With ``select``: the windows are laid around the selected samples
+        (:func:`windows_around`) instead of tiling each segment, so ``fn`` is evaluated only
+        within an overlap of them (the held-out part of a run: its share of the cost).
 
     Returns
     -------
@@ -293,7 +316,9 @@ def grid_columns(
         if sel.size == 0:
             continue
         L = overlap_samples(sos)
-        for c0, c1, w0, w1 in windows(s0, s1, L, chunk, width):
+        tiles = (windows_around(fi[sel], s0, s1, L, chunk, width) if around and select is not None
+                 else windows(s0, s1, L, chunk, width))
+        for c0, c1, w0, w1 in tiles:
             pick = sel[(fi[sel] >= c0) & (fi[sel] < c1)]
             if pick.size == 0:
                 continue

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from .merit import figure_of_merit
+from .merit import held_out_merit
 
 #: The most candidates (significant and physical, best first) tried at one rung before the
 #: ladder stops because each raises the figure of merit.
@@ -87,7 +87,7 @@ class Earned:
                 spec = self.model_
             except (ValueError, KeyError):
                 return None
-        v = float(figure_of_merit(spec, run)["rms_total"])
+        v = held_out_merit(spec, run)
         return v if np.isfinite(v) else None
 
     def _snapshot(self) -> tuple[dict[str, Any], Any]:

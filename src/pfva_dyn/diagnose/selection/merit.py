@@ -120,6 +120,37 @@ def figure_of_merit(model: ModelSpec | PFVARobot, run: PreparedRun) -> dict[str,
     return _judged(run, run.on_grid(spec.predict(run)))
 
 
+def held_out_merit(model: ModelSpec | PFVARobot, run: PreparedRun) -> float:
+    """``figure_of_merit(model, run)["rms_total"]`` [N·m], the model predicted only where the
+    held-out samples need it.
+
+    The prediction is computed in windows around the held-out part
+    (:func:`~.long.chunks.grid_columns` with ``select`` and ``around``): each window reaches
+    :func:`~.long.chunks.overlap_samples` past the samples it gives, where the filter's
+    impulse response has fallen below 1e-14 of its peak, so the figure is that of the
+    whole run's prediction to rounding, at the cost of the held-out part (a third of the run
+    for a 30 % held-out part) — what the ladder's every rung asks (:mod:`~.earned`).
+    """
+    from ..long.chunks import grid_columns
+    from ..states.sampling import sample_states
+
+    spec = model if isinstance(model, ModelSpec) else ModelSpec(model)
+    held = np.flatnonzero(run.held)
+    if held.size == 0:
+        raise ValueError("held_out_merit: the run has no held-out samples")
+    rob = spec.prediction_robot()
+    phi, dphi, ddphi = sample_states(run)
+
+    def fn(a: int, b: int) -> np.ndarray:
+        from ...dynamics import inverse_dynamics
+
+        return run.cmap.to_channels(inverse_dynamics(rob, phi[a:b], dphi[a:b], ddphi[a:b]))
+
+    pred = grid_columns(run, fn, select=held, width=len(run.channels), around=True)
+    y = np.asarray(run.tau_fit, float)[held]
+    return float(np.sqrt(np.mean((y - pred) ** 2)))
+
+
 def least_squares_columns(robot: PFVARobot, run: PreparedRun) -> tuple[np.ndarray, list[str]]:
     """The columns of the textbook fit, filtered like the torques, on the run's fitting grid.
 
