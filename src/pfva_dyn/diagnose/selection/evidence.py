@@ -11,7 +11,11 @@ A candidate (or the richer of two nested candidates) is **significant** when bot
   training part, evaluated on the held-out part) exceeds the (1 − α) quantile of χ² with k
   degrees of freedom (k: the parameters it adds), and the total held-out χ² improves; and
 * **training guard (F-test)**: the training improvement is significant against the
-  training residual, F = (Δχ²_train / k) / (χ²_train / (n_train − p)) with p-value < α.
+  training residual, F = (Δχ²_train / k) / (χ²_train / (n_train − p)) with p-value < α,
+  both sums over the channels the candidate acts on (its columns' channels): the partial
+  F-test of its parameters. Summed over every channel, the residual of the others (an
+  effect still missing there, far above their noise floor) would dilute the test of an
+  effect on one channel, which then stops a ladder with its largest effects left out.
 
 α defaults to 1e-3. The rule replaces a flat fraction of the summed RMS: an effect of 6σ on a
 quiet channel counts like a large one on a loud channel.
@@ -46,6 +50,7 @@ def significance(
     p_total: int,
     *,
     alpha: float = 1e-3,
+    channels: Any = None,
 ) -> dict[str, Any]:
     """Significance of going from fit 0 to fit 1 (k more parameters).
 
@@ -61,6 +66,9 @@ def significance(
         Parameters of fit 1.
     alpha : float
         Significance level.
+    channels : sequence of int, optional
+        The channels the added parameters act on: the training F-test sums over these
+        (its effective samples ``n_train`` scaled to their share); default every channel.
 
     Returns
     -------
@@ -75,13 +83,25 @@ def significance(
 
     k = max(int(k), 1)
     gain_h = np.asarray(chi2_held_0) - np.asarray(chi2_held_1)
-    gain_t = float(np.sum(chi2_train_0) - np.sum(chi2_train_1))
+    t0, t1 = np.asarray(chi2_train_0, float), np.asarray(chi2_train_1, float)
     thr = float(2.0 * gammaincinv(k / 2, 1.0 - alpha))  # chi2.ppf(1 - α, k)
-    dof = max(n_train - p_total, 1.0)
-    s1 = float(np.sum(chi2_train_1))
-    F = (gain_t / k) / (s1 / dof) if s1 > 0 else math.inf
-    # f.sf(F, k, dof): 1 at and below the support's start
-    p = (float(fdtrc(k, dof, F)) if F > 0 else 1.0) if math.isfinite(F) else 0.0
+
+    def f_test(on: Any, n: float) -> tuple[float, float, float]:
+        gain = float(np.sum(t0[on]) - np.sum(t1[on]))
+        s1 = float(np.sum(t1[on]))
+        F = (gain / k) / (s1 / max(n - p_total, 1.0)) if s1 > 0 else math.inf
+        # f.sf(F, k, dof): 1 at and below the support's start
+        p = (float(fdtrc(k, max(n - p_total, 1.0), F)) if F > 0 else 1.0) if math.isfinite(
+            F) else 0.0
+        return F, p, gain
+
+    F, p, gain_t = f_test(slice(None), n_train)
+    if channels is not None and len(channels) and 0 < t1.size:
+        on = np.unique(np.asarray(channels, dtype=int))
+        if on.size < t1.size:
+            got = f_test(on, n_train * on.size / t1.size)
+            if got[1] < p:
+                F, p = got[0], got[1]
     best = int(np.argmax(gain_h)) if gain_h.size else 0
     sig = bool(gain_h.size and gain_h[best] > thr and float(gain_h.sum()) > 0 and p < alpha)
     return {

@@ -113,7 +113,7 @@ class Ranking:
             colw = self._collinear_with(key, added) if (f.collinear and not c.structural) else []
             self._fits[key] = f
             k_new = 1 if c.structural else max(int(np.count_nonzero(~held)), 1)
-            sig = self._significance(cur, f, k_new)
+            sig = self._significance(cur, f, k_new, key)
             at = [w.split(": ", 1)[1] for w in f.bounds if w.startswith(key + ":")]
             unphysical = None if c.structural else self._unphysical(key, theta, held, at, sd)
             if c.kind == "stribeck" and not c.structural:
@@ -143,8 +143,14 @@ class Ranking:
         out.sort(key=lambda d: -d["explained"])
         return self._parsimony(out)
 
-    def _significance(self, f0: _Fit, f1: _Fit, k: int) -> dict[str, Any]:
+    def _significance(self, f0: _Fit, f1: _Fit, k: int, key: str | None = None
+                      ) -> dict[str, Any]:
+        """:func:`~.evidence.significance` of going from fit ``f0`` to ``f1`` (``k`` more
+        parameters), its training F-test on the channels of candidate ``key`` (the one
+        that makes the difference; default every channel)."""
         run = self.run_
+        c = self.candidates_.get(key) if key is not None else None
+        chans = None if c is None or not np.size(c.channels) else c.channels
         n_train = float(self._counts["train"]) * len(run.channels) / run.white_step
         assert f0.chi2_train is not None and f0.chi2_held is not None
         assert f1.chi2_train is not None and f1.chi2_held is not None
@@ -157,6 +163,7 @@ class Ranking:
             n_train,
             len(f1.theta),
             alpha=self.alpha,
+            channels=chans,
         )
 
     def _sig_record(self, sig: dict[str, Any]) -> dict[str, Any]:
@@ -224,7 +231,7 @@ class Ranking:
         if expl < 0.5 * rich["explained"]:
             return None
         k = max(len(f1.theta) - len(f0.theta), 1)
-        if self._significance(f0, f1, k)["significant"]:
+        if self._significance(f0, f1, k, rich["key"])["significant"]:
             return None
         return max(members, key=lambda j: ranked[j]["explained"])
 
@@ -267,7 +274,7 @@ class Ranking:
         if f1 is None or f0 is None:
             return True
         k = max(len(f1.theta) - len(f0.theta), 1)
-        return bool(self._significance(f0, f1, k)["significant"])
+        return bool(self._significance(f0, f1, k, rich)["significant"])
 
     def _nested_keys(self, c: Candidate) -> list[str]:
         out = []

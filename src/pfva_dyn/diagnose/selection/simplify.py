@@ -100,7 +100,7 @@ class Simplify:
             if not rich.structural and len(self.added_) > 1 and key not in kept:
                 trial = [k for k in self.added_ if k != key]
                 f0 = self._solve(trial, full=False)  # from the Grams: cheap
-                sig = self._significance(f0, f1, max(rich.width, 1))
+                sig = self._significance(f0, f1, max(rich.width, 1), key)
                 if not sig["significant"]:
                     ch = sig["best_channel"]
                     why = (
@@ -124,7 +124,7 @@ class Simplify:
                         self._refine_payload(simple, list(others))
                         self._assemble()
                 f0 = self._solve(trial, full=False)
-                if self._significance(f0, f1, max(len(f1.theta) - len(f0.theta), 1))[
+                if self._significance(f0, f1, max(len(f1.theta) - len(f0.theta), 1), key)[
                     "significant"
                 ]:
                     continue
@@ -149,7 +149,7 @@ class Simplify:
             c = self.candidates_[key]
             prev = self._solve(self.added_[: i - 1], full=False)
             self.fit_ = self._solve(self.added_[:i])
-            sig = self._significance(prev, self.fit_, c.width)
+            sig = self._significance(prev, self.fit_, c.width, key)
             rung = self._rung(
                 key,
                 {
