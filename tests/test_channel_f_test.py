@@ -103,34 +103,23 @@ def test_a_ladder_on_low_passed_torques_does_not_stop_with_effects_left_out(tmp_
     30 s, validated on another 20 s trajectory), three seeds. With the training F-test summed
     over every channel the ladder stopped on seed 2 with viscous friction missing on four
     joints (the best candidate 4e4 times held-out-significant, its pooled p 0.11): 0.99 ×
-    least squares (seeds 3, 6: 0.82, 0.64); on the candidate's channels 0.79, 0.51, 0.33."""
+    least squares (seeds 3, 6: 0.82, 0.64); on the candidate's channels 0.79, 0.51, 0.33.
+    Without the stored low pass modelled (``--torque-lowpass 0``: the test of the F-test,
+    whatever the low pass's search does)."""
     import json
 
-    from pfva_dyn import resolve_robot
-    from pfva_dyn.cli import main
-    from pfva_dyn.diagnose import Habits, generate
-    from pfva_dyn.measure import write_measurement
-    from pfva_dyn.model.effects import Coulomb, Offset, Viscous
+    from test_prefiltered_torques_merit import _arm_runs
 
-    rob = resolve_robot("xarm7", "direct")
+    from pfva_dyn.cli import main
+
     ratios = []
     for seed in (2, 3, 6):
-        rng = np.random.default_rng(seed)
-        hidden = []
-        for i, j in enumerate(rob.joint_names):
-            fc = rng.uniform(0.3, 1.5) * (1.0 if i < 4 else 0.4)
-            hidden += [Coulomb(j, "motor", fc, fc * rng.uniform(0.7, 1.0)),
-                       Viscous(j, "motor", rng.uniform(0.1, 0.8)),
-                       Offset(j, "motor", rng.uniform(-0.3, 0.3))]
-        hab = Habits(prefilter=2.0, rate=(195, 205), delay=0.002)
-        files = []
-        for name, s, dur in (("train", seed, 30.0), ("val", seed + 100, 20.0)):
-            m, _ = generate(rob, hidden, duration=dur, dt=5e-3, seed=s, torque_noise=0.01,
-                            habits=hab)
-            files.append(str(write_measurement(m, tmp_path / f"{name}.csv")))
+        train, val = _arm_runs(tmp_path, seed, 30.0, noise=0.01, zero_phase=False,
+                               validation=20.0)
         js = tmp_path / "r.json"
         assert main(["diagnose", "--robot", "xarm7", "--transmissions", "direct", "--data",
-                     files[0], "--validate", files[1], "--json", str(js)]) == 0
+                     train, "--validate", val, "--torque-lowpass", "0",
+                     "--json", str(js)]) == 0
         capsys.readouterr()
         ratios.append(json.loads(js.read_text())["merit"]["ratio_to_least_squares"])
     assert max(ratios) < 0.85, ratios

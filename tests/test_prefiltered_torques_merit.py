@@ -23,7 +23,10 @@ from pfva_dyn.measure import write_measurement
 from pfva_dyn.model.effects import Coulomb, Offset, Viscous
 
 
-def _arm_runs(tmp_path, seed: int, duration: float):
+def _arm_runs(tmp_path, seed: int, duration: float, *, noise: float = 0.05,
+              zero_phase: bool = True, validation: float | None = None):
+    """Training and validation files of the generated 7-joint arm (the validation run half
+    as long unless ``validation`` [s] says)."""
     rob = resolve_robot("xarm7", "direct")
     rng = np.random.default_rng(seed)
     hidden = []
@@ -32,10 +35,11 @@ def _arm_runs(tmp_path, seed: int, duration: float):
         hidden += [Coulomb(j, "motor", fc, fc * rng.uniform(0.7, 1.0)),
                    Viscous(j, "motor", rng.uniform(0.1, 0.8)),
                    Offset(j, "motor", rng.uniform(-0.3, 0.3))]
-    hab = Habits(prefilter=2.0, prefilter_zero_phase=True, rate=(195, 205), delay=0.002)
+    hab = Habits(prefilter=2.0, prefilter_zero_phase=zero_phase, rate=(195, 205), delay=0.002)
     files = []
-    for name, s, dur in (("train", seed, duration), ("val", seed + 100, duration / 2)):
-        m, _ = generate(rob, hidden, duration=dur, dt=5e-3, seed=s, torque_noise=0.05,
+    vdur = duration / 2 if validation is None else validation
+    for name, s, dur in (("train", seed, duration), ("val", seed + 100, vdur)):
+        m, _ = generate(rob, hidden, duration=dur, dt=5e-3, seed=s, torque_noise=noise,
                         habits=hab)
         files.append(str(write_measurement(m, tmp_path / f"{name}.csv")))
     return files

@@ -47,7 +47,8 @@ def merit_runs(meas: Any, others: list[Any], vals: list[Any]) -> tuple[Any, Any,
 
 def prepare_merit(robot: Any, fitted: Any, valid: Any, *, held_out: float | None,
                   kinematic: Any, degrees_ok: bool, max_gap: float | None,
-                  velocities: str = "auto", torque_delay: float = 0.0) -> Any:
+                  velocities: str = "auto", torque_delay: float = 0.0,
+                  sensor_lowpass_hz: float = 0.0) -> Any:
     """The run(s) prepared in the merit band (:func:`~.selection.merit.merit_run`); its
     warnings are the run's, said once already by the diagnosis's own preparation."""
     import warnings
@@ -55,7 +56,8 @@ def prepare_merit(robot: Any, fitted: Any, valid: Any, *, held_out: float | None
     from ..diagnose.selection.merit import merit_run
 
     kw: dict[str, Any] = {"kinematic": kinematic, "degrees_ok": degrees_ok, "max_gap": max_gap,
-                          "velocities": velocities, "torque_delay": torque_delay}
+                          "velocities": velocities, "torque_delay": torque_delay,
+                          "sensor_lowpass_hz": sensor_lowpass_hz}
     if valid is not None:
         kw["validation"] = valid
     else:
@@ -63,6 +65,49 @@ def prepare_merit(robot: Any, fitted: Any, valid: Any, *, held_out: float | None
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return merit_run(fitted, robot, **kw)
+
+
+def log_properties(robot: Any, fitted: Any, valid: Any, mkw: dict[str, Any], args: Any,
+                   delay: float, lowpass: float, setup: dict[str, Any], prog: Any
+                   ) -> tuple[Any, float, float, Any]:
+    """The merit run with the log's properties: the torques' delay behind the angles
+    (``args.torque_delay`` auto: :func:`~.selection.delay.torque_delay`, else ``delay``) and
+    the low pass they were stored through (``args.torque_lowpass`` auto:
+    :func:`~.selection.sensor.sensor_lowpass`, else ``lowpass``), each found on the merit run
+    and recorded in ``setup``; where a low pass is kept the delay is looked for again with
+    it (a zero-phase one hides a delay of milliseconds). Returns (merit run, delay [s], corner
+    [Hz], the textbook columns of the merit run or None)."""
+    from ..diagnose.selection.delay import torque_delay
+    from ..diagnose.selection.merit import least_squares_columns
+
+    mr = prepare_merit(robot, fitted, valid, **mkw)
+    X = None
+    if args.torque_delay == "auto":
+        prog("looking for a delay of the torques behind the angles")
+        X = least_squares_columns(robot, mr)[0]   # (the states', whatever the delay)
+        delay, setup["torque_delay"] = torque_delay(robot, mr, X)
+    if delay:   # the merit run's torques realigned like the fitted run's
+        mr = prepare_merit(robot, fitted, valid, torque_delay=delay, **mkw)
+    if args.torque_lowpass == "auto":
+        from ..diagnose.selection.sensor import sensor_lowpass
+
+        prog("looking for a low pass the torques were stored through")
+        lowpass, setup["torque_lowpass"] = sensor_lowpass(robot, mr, X)
+    if not lowpass:
+        return mr, delay, lowpass, X
+    # every prediction filtered as the torques were stored (the columns made anew)
+    mr = prepare_merit(robot, fitted, valid, torque_delay=delay, sensor_lowpass_hz=lowpass,
+                       **mkw)
+    X = None
+    if args.torque_delay == "auto":   # a delay the low pass hid: looked for again
+        X = least_squares_columns(robot, mr)[0]
+        got, rec = torque_delay(robot, prepare_merit(robot, fitted, valid,
+                                                     sensor_lowpass_hz=lowpass, **mkw), X)
+        if got != delay:
+            delay, setup["torque_delay"] = got, dict(rec, after_lowpass=True)
+            mr = prepare_merit(robot, fitted, valid, torque_delay=delay,
+                               sensor_lowpass_hz=lowpass, **mkw)
+    return mr, delay, lowpass, X
 
 
 def torque_corner(mr: Any) -> float | None:

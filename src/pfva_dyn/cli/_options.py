@@ -89,15 +89,27 @@ def robot_option(name: str, transmissions: str | None = None, **kw: Any) -> Any:
         raise type(e)(msg) from None
 
 
-def delay_option(text: str) -> str | float:
-    """``--torque-delay``: ``auto`` or a finite number of seconds of at most 1."""
+def _auto_or(text: str, what: str, example: str, ok: Any, bound: str) -> str | float:
+    """``auto`` or a number that ``ok`` accepts (its message: ``bound``)."""
     if text == "auto":
         return text
     try:
-        d = float(text)
+        x = float(text)
     except ValueError:
-        raise ArgumentTypeError(f"{text!r}: expected auto or a delay in seconds "
-                                         "(e.g. 0.005; 0: none)") from None
-    if not (math.isfinite(d) and abs(d) <= 1.0):
-        raise ArgumentTypeError(f"{text!r}: expected a finite delay of at most 1 s")
-    return d
+        raise ArgumentTypeError(f"{text!r}: expected auto or {what} (e.g. {example}; "
+                                "0: none)") from None
+    if not (math.isfinite(x) and ok(x)):
+        raise ArgumentTypeError(f"{text!r}: expected {bound}")
+    return x
+
+
+def delay_option(text: str) -> str | float:
+    """``--torque-delay``: ``auto`` or a finite number of seconds of at most 1."""
+    return _auto_or(text, "a delay in seconds", "0.005", lambda d: abs(d) <= 1.0,
+                    "a finite delay of at most 1 s")
+
+
+def lowpass_option(text: str) -> str | float:
+    """``--torque-lowpass``: ``auto`` or a corner in Hz (0: none)."""
+    return _auto_or(text, "a corner in Hz", "2", lambda f: f >= 0.0,
+                    "a finite corner >= 0 Hz (0: none)")

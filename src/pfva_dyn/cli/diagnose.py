@@ -49,7 +49,7 @@ from ._joints import (
     _lock_line,
     classify_joints,
 )
-from ._options import add_spill_arguments, delay_option
+from ._options import add_spill_arguments, delay_option, lowpass_option
 
 __all__ = ["add_arguments", "run", "main", "load_robot", "classify_joints"]
 
@@ -122,6 +122,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "before the fit: auto (default: found by least squares of the "
                         "textbook model on the training part, kept when it predicts 3 %% "
                         "better; needs the figure of merit) or a number of seconds (0: none)")
+    parser.add_argument("--torque-lowpass", type=lowpass_option, default="auto",
+                        metavar="auto|HZ",
+                        help="corner of a low pass the torques were stored through, applied "
+                        "to every prediction: auto (default: searched where the torques look "
+                        "low-passed, by least squares of the textbook model on the training "
+                        "part, kept when it predicts 3 %% better; needs the figure of merit) "
+                        "or a corner in Hz (0: none)")
     parser.add_argument("--no-merit", action="store_true",
                         help="skip the figure of merit (the held-out error in a fixed 10 Hz "
                         "band beside ordinary least squares) and the cutoff chosen for it by "
@@ -580,6 +587,10 @@ def _run(args: argparse.Namespace) -> int:
     delay = 0.0 if args.torque_delay == "auto" else float(args.torque_delay)
     if delay:
         setup["torque_delay"] = {"estimate_s": delay, "kept": True, "why": "given"}
+    # the low pass the torques were stored through: found on the merit run (auto), given, none
+    lowpass = 0.0 if args.torque_lowpass == "auto" else float(args.torque_lowpass)
+    if lowpass:
+        setup["torque_lowpass"] = {"corner_hz": lowpass, "kept": True, "why": "given"}
     if not args.no_merit:
         from . import _merit
 
@@ -592,16 +603,8 @@ def _run(args: argparse.Namespace) -> int:
             mkw = {"held_out": parsed["held_out"], "kinematic": kin,
                    "degrees_ok": args.degrees_ok, "max_gap": args.max_gap,
                    "velocities": args.velocities}
-            mr = _merit.prepare_merit(robot, fitted, valid, **mkw)
-            if args.torque_delay == "auto":
-                from ..diagnose.selection.delay import torque_delay
-                from ..diagnose.selection.merit import least_squares_columns
-
-                prog("looking for a delay of the torques behind the angles")
-                X = least_squares_columns(robot, mr)[0]   # (the states', whatever the delay)
-                delay, setup["torque_delay"] = torque_delay(robot, mr, X)
-            if delay:   # the merit run's torques realigned like the fitted run's
-                mr = _merit.prepare_merit(robot, fitted, valid, torque_delay=delay, **mkw)
+            mr, delay, lowpass, X = _merit.log_properties(
+                robot, fitted, valid, mkw, args, delay, lowpass, setup, prog)
             del fitted, valid
             if args.cutoff is None:
                 prog("choosing the cutoff by cross-validation")
@@ -629,7 +632,7 @@ def _run(args: argparse.Namespace) -> int:
                                cutoff_hz=cutoff, degrees_ok=args.degrees_ok,
                                max_gap=args.max_gap,   # default: 10 of each run's own steps
                                velocities=args.velocities, merit=mr,
-                               torque_delay=delay,
+                               torque_delay=delay, sensor_lowpass_hz=lowpass,
                                spill=parsed["spill"], scratch=parsed["scratch"])
         finally:
             if client is not None:
@@ -648,7 +651,8 @@ def _run(args: argparse.Namespace) -> int:
         prun = prepare(handover(meas), robot, cutoff_hz=cutoff,  # its columns dropped
                        held_out=parsed["held_out"], kinematic=kin, degrees_ok=args.degrees_ok,
                        max_gap=gap, spill=parsed["spill"], scratch=parsed["scratch"],
-                       velocities=args.velocities, torque_delay=delay)
+                       velocities=args.velocities, torque_delay=delay,
+                       sensor_lowpass_hz=lowpass)
         del meas, others, vals   # the prepared run holds what is needed: free the raw run
         if where := spill_words(prun.meta):
             prog("prepared; " + where)

@@ -433,6 +433,8 @@ def _run_words(ident: Any) -> dict[str, Any]:
         # the torques' delay behind the angles, when one was removed (``None`` otherwise)
         "torque_delay_s": _delay_of(meta),
         "timing": delay_words(_delay_of(meta)),
+        # the low pass the torques were stored through, when one was found (``None``)
+        "torque_lowpass_hz": (meta.get("sensor_lowpass") or {}).get("corner_hz"),
     }
 
 
@@ -750,6 +752,10 @@ def summary_text(report: Mapping[str, Any]) -> str:
         lines.append(f"  states: {r['velocities']}")
     if r.get("timing"):
         lines.append(f"  timing: {r['timing']}")
+    if r.get("torque_lowpass_hz"):
+        lines.append(f"  stored low pass: the torques were stored low-passed at about "
+                     f"{r['torque_lowpass_hz']:.3g} Hz, and every prediction is filtered alike "
+                     "(the log's, not the robot's dynamics, so not in the saved model)")
     for ch, w in ((s.get("noise_floor") or {}).get("supported") or {}).items():
         lines.append(f"  noise floor of {ch}: {w}")
     if s["added"]:

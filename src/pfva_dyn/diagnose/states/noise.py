@@ -30,6 +30,7 @@ import numpy as np
 
 from ...model import PFVARobot
 from .preparation import PreparedRun
+from .sensors import torque_sos
 
 __all__ = ["noise_floor", "rows_floor", "bias", "verdict"]
 
@@ -302,7 +303,7 @@ def _null_acf(
         run.dt,
         method=method,
         cutoff_hz=float(cutoff),
-        torque_sos=run.sos,
+        torque_sos=torque_sos(run),
         lag=_lag_samples(run, rows),
         max_lag=max_lag,
         options=opts,

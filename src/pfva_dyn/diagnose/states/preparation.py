@@ -64,6 +64,7 @@ from ..long.scratch import FIELDS, Columns, Scratch, drop, mapped, spill_record,
 from .arguments import delay_arg, grid_args, grid_too_short
 from .channels import ChannelMap
 from .run import PreparedRun
+from .sensors import _no_encoders, _output_encoders, sensor_arg, with_sensor
 
 #: The full-rate arrays of a prepared part (:func:`_prepare_one`'s result).
 PART_ARRAYS = ("phi", "dphi", "ddphi", "tau", "theta")
@@ -89,6 +90,7 @@ def _prepare_one(
     own: bool = False,
     velocities: str = "auto",
     torque_delay: float = 0.0,
+    sensor_lowpass_hz: float = 0.0,
 ) -> dict[str, Any]:
     """One run on its own uniform grid, its states estimated and filtered on its own; its
     full-rate arrays in a scratch folder's files as they are made when ``spill`` asks for it
@@ -281,7 +283,8 @@ def _prepare_one(
         )
     fdt = max(dt, 1.0 / (10.0 * cutoff_hz)) if fit_dt is None else max(float(fit_dt), dt)
     step = max(1, int(round(fdt / dt)))
-    e = est.settling_s if edge is None else float(edge)
+    sos, settle = with_sensor(sos, sensor_lowpass_hz, dt, est.settling_s, meta)
+    e = settle if edge is None else float(edge)
     ne = int(round(e / dt))
     idx = np.arange(ne, len(m) - ne, step)
     if idx.size < 2:
@@ -370,28 +373,6 @@ def _logged_velocities(
     return d2.array(), dd2.array()
 
 
-def _output_encoders(m: _meas.Measurement, robot: PFVARobot) -> np.ndarray:
-    """(T, n) output-encoder angles of PFVA joints, NaN where absent; a run without any is a
-    read-only all-NaN view (no memory: nothing but the encoder checks reads it)."""
-    tr = robot.transmission
-    have = [
-        (i, j)
-        for i, j in enumerate(tr.joint_names)
-        if isinstance(tr.specs[j], PFVA) and m.has(f"{j}.q")
-    ]
-    if not have:
-        return _no_encoders(len(m), robot.n)
-    theta = np.full((len(m), robot.n), np.nan)
-    for i, j in have:
-        theta[:, i] = m.channel(f"{j}.q")
-    return theta
-
-
-def _no_encoders(T: int, n: int) -> np.ndarray:
-    """(T, n) all-NaN read-only view: no output encoders."""
-    return np.broadcast_to(np.float64(np.nan), (T, n))
-
-
 def prepare(
     measurement: _meas.Measurement | Sequence[_meas.Measurement],
     robot: PFVARobot,
@@ -413,6 +394,7 @@ def prepare(
     scratch: str | Path | None = None,
     velocities: str = "auto",
     torque_delay: float = 0.0,
+    sensor_lowpass_hz: float = 0.0,
     _map: Any = None,
 ) -> PreparedRun:
     """Bring a measurement into input form on a uniform grid.
@@ -487,6 +469,10 @@ def prepare(
         Delay [s] of the torque channels behind the angles, removed before filtering: each
         torque column advanced by it, τ(t + delay), linearly interpolated (every run alike;
         found by :func:`~.selection.delay.torque_delay`; ``meta["state_estimation"]``).
+    sensor_lowpass_hz : float
+        Corner [Hz] of the low pass the torques were stored through (0: none): the predicted
+        columns get it too, the torques only the run's filter (:func:`~.sensors.with_sensor`;
+        found by :func:`~.selection.sensor.sensor_lowpass`; ``meta["sensor_lowpass"]``).
     _map : callable (fn, items) -> list, optional
         How the runs are prepared (default one after the other); :func:`~.runs.prepare_runs`
         passes a Dask map. A run may then be a zero-argument callable that reads it.
@@ -552,6 +538,7 @@ def prepare(
         "scratch": scratch,
         "velocities": velocities,
         "torque_delay": delay_arg(torque_delay),
+        "sensor_lowpass_hz": sensor_arg(sensor_lowpass_hz),
     }
     mapper = _serial_map if _map is None else _map
     many = len(runs) + len(vals) > 1

@@ -332,3 +332,75 @@ def fuse_output_encoders(
         )
         rec[j] = r
     return out, cov, rec
+
+
+def _output_encoders(m: Any, robot: PFVARobot) -> np.ndarray:
+    """(T, n) output-encoder angles of PFVA joints, NaN where absent; a run without any is a
+    read-only all-NaN view (no memory: nothing but the encoder checks reads it)."""
+    tr = robot.transmission
+    have = [
+        (i, j)
+        for i, j in enumerate(tr.joint_names)
+        if isinstance(tr.specs[j], PFVA) and m.has(f"{j}.q")
+    ]
+    if not have:
+        return _no_encoders(len(m), robot.n)
+    theta = np.full((len(m), robot.n), np.nan)
+    for i, j in have:
+        theta[:, i] = m.channel(f"{j}.q")
+    return theta
+
+
+def _no_encoders(T: int, n: int) -> np.ndarray:
+    """(T, n) all-NaN read-only view: no output encoders."""
+    return np.broadcast_to(np.float64(np.nan), (T, n))
+
+
+#: Order of the Butterworth low pass a log's torques are modelled as stored through
+#: (:func:`with_sensor`; applied forwards and backwards, like the run's own filter).
+SENSOR_ORDER = 2
+
+
+def sensor_arg(f: Any) -> float:
+    """``sensor_lowpass_hz`` checked: 0 (none) or a finite corner > 0 [Hz]."""
+    if isinstance(f, bool) or not isinstance(f, (int, float, np.floating, np.integer)):
+        raise TypeError(f"prepare: sensor_lowpass_hz = {f!r}; expected a corner in Hz (0: none)")
+    if not (np.isfinite(f) and float(f) >= 0.0):
+        raise ValueError(f"prepare: sensor_lowpass_hz = {f!r}; expected 0 (no low pass) or "
+                         "a finite corner > 0 Hz of the low pass the torques were stored through")
+    return float(f)
+
+
+def with_sensor(sos: Any, corner_hz: float, dt: float, settle_s: float,
+                meta: dict[str, Any]) -> tuple[Any, float]:
+    """The filter of a run's predicted columns and the run's edge [s] (``settle_s``, the
+    run's own filter's settling length: kept): the run's torque
+    filter ``sos`` followed by the low pass of corner ``corner_hz`` [Hz] the torques were
+    stored through (a Butterworth of order :data:`SENSOR_ORDER`, forwards and backwards
+    with the rest), so that a model's prediction is filtered as the stored torques were; the
+    torques themselves get ``sos`` only. Records it in ``meta["sensor_lowpass"]`` (its
+    ``sections``: the trailing second-order sections of the columns' filter that are the
+    sensor's, :func:`torque_sos`). ``corner_hz`` 0 or no torque filter: ``sos`` and
+    ``settle_s`` unchanged."""
+    if not corner_hz or sos is None:
+        return sos, settle_s
+    from scipy.signal import butter
+
+    nyq = 0.5 / dt
+    if not corner_hz < 0.9 * nyq:
+        raise ValueError(f"prepare: sensor_lowpass_hz = {corner_hz:g} Hz; expected below "
+                         f"{0.9 * nyq:.4g} Hz (0.9 of the run's Nyquist frequency)")
+    s2 = butter(SENSOR_ORDER, corner_hz, fs=1.0 / dt, output="sos")
+    meta["sensor_lowpass"] = {"corner_hz": float(corner_hz), "order": SENSOR_ORDER,
+                              "zero_phase": True, "sections": int(s2.shape[0]),
+                              "note": "applied to the predicted columns, not to the torques"}
+    # (the edges stay the run's filter's: the columns' odd extension at a run's ends keeps
+    # the low pass's start-up small, and a 0.6 Hz one settles over 2.6 s, most of a short run)
+    return np.vstack([np.asarray(sos, float), s2]), float(settle_s)
+
+
+def torque_sos(run: Any) -> Any:
+    """The filter the run's measured torques went through: its columns' filter without the
+    sensor's low pass (:func:`with_sensor`)."""
+    k = int((run.meta.get("sensor_lowpass") or {}).get("sections", 0))
+    return run.sos if run.sos is None or not k else run.sos[:-k]

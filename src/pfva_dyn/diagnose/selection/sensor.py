@@ -1,0 +1,173 @@
+"""The low pass a log's torques were stored through, found by least squares.
+
+A lab that stores its torques low-passed (a torque sensor's own filter, a logger's
+anti-aliasing, a filter applied before the file was written) takes from them what the
+model's prediction still has: judged in a band above the filter's corner, even the true model
+then predicts worse than the filter it does not know, and a fit in that band bends other
+effects to mimic the filter (friction rounded off, inertias shrunk; on generated runs without
+any effect the ladder added Stribeck friction, ripples and gains). The filter is a property of
+the log, like its delay (:mod:`~.delay`): found on the run where its torques look low-passed
+(:func:`~pfva_dyn.measure.sensor_habits`, ``meta["noise"]["low_passed_hz"]``), applied to
+every prediction and column (:func:`~.states.prepare` ``sensor_lowpass_hz``: a Butterworth
+of order :data:`~.states.sensors.SENSOR_ORDER` forwards and backwards, after the run's own
+filter; the torques get the run's filter only) and said, not saved in the model.
+
+How: the textbook model (:func:`~.merit.least_squares_columns` and the inputs' own columns of
+:func:`~.delay.torque_delay`) is fitted on the training part with its columns low-passed at
+each candidate corner (:data:`FACTORS` times the corner the torques' spectrum shows, below
+the band), on the run's fitting grid; the corner whose blocked cross-validated error is the
+lowest, refined between its neighbours (:data:`REFINE_TOL`), is kept when it is
+:data:`MIN_GAIN` below the error without one. The held-out part is
+never looked at.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+#: The corners tried, as multiples of the one the torques' spectrum shows (the median over the
+#: channels that look low-passed): the spectrum's corner is where the filter's roll-off meets
+#: what is left of the signal, not the filter's own corner.
+FACTORS = (0.3, 0.42, 0.6, 0.85, 1.2, 1.7, 2.4)
+
+#: Tolerance of the corner's refinement between the grid's neighbours of the best, in log
+#: frequency (2 % of the corner).
+REFINE_TOL = 0.02
+
+#: The fraction by which the cross-validated error of the textbook model must fall with its
+#: columns low-passed for the low pass to be kept.
+MIN_GAIN = 0.03
+
+#: The highest corner tried, as a fraction of the run's band (above it the low pass hardly
+#: changes what the band holds).
+MAX_BAND_FRACTION = 0.9
+
+
+def _grid_lowpass(run: Any, X: np.ndarray, corner: float) -> np.ndarray:
+    """``X`` (N, ...) on the run's fitting grid low-passed at ``corner`` [Hz] forwards and
+    backwards, segment by segment (the grid is uniform within each)."""
+    from scipy.signal import butter, sosfiltfilt
+
+    from ..long.chunks import segments_of
+    from ..states.sensors import SENSOR_ORDER
+
+    fi = np.asarray(run.fit_index)
+    t = np.asarray(run.t, float)
+    out = np.empty_like(X)
+    for s0, s1, _, _ in segments_of(run):
+        rows = np.flatnonzero((fi >= s0) & (fi < s1))
+        if rows.size == 0:
+            continue
+        if rows.size < 16:
+            out[rows] = X[rows]
+            continue
+        dtg = float(np.median(np.diff(t[fi[rows]])))
+        sos = butter(SENSOR_ORDER, corner, fs=1.0 / dtg, output="sos")
+        out[rows] = sosfiltfilt(sos, X[rows], axis=0, padtype="odd",
+                                padlen=min(rows.size - 1, 3 * int(round(1.0 / (corner * dtg)))))
+    return out
+
+
+def sensor_lowpass(robot: Any, run: Any, columns: np.ndarray | None = None
+                   ) -> tuple[float, dict[str, Any]]:
+    """The corner [Hz] of the low pass the run's torques were stored through, or 0.
+
+    Parameters
+    ----------
+    robot : PFVARobot
+        The robot the run was prepared with.
+    run : PreparedRun
+        The merit run (:func:`~.merit.merit_run`), its torques realigned for their delay.
+    columns : (N, m_c, p) array, optional
+        :func:`~.merit.least_squares_columns` of the run, when already computed.
+
+    Returns
+    -------
+    (corner, record)
+        ``corner`` [Hz] (0: none kept); ``record``: ``spectrum_corner_hz``, ``tried``
+        {corner: cross-validated RMS [N·m]} (``"0"`` without a low pass), ``kept``,
+        ``why``, ``method``.
+    """
+    from .delay import _input_columns, _solve
+    from .merit import _folds, _pieces, least_squares_columns
+
+    rec: dict[str, Any] = {"method": (
+        "least squares of the textbook model (regressor + Coulomb, viscous, offset; the "
+        "inputs' inertias, a PFVA joint's couplings) on the training part, its columns "
+        f"low-passed at {', '.join(f'{f:g}' for f in FACTORS)} times the corner the torques' "
+        "spectrum shows; the corner with the lowest blocked cross-validated error, kept when "
+        f"{100 * MIN_GAIN:g} % below the error without one")}
+    corners = list(((run.meta.get("noise") or {}).get("low_passed_hz") or {}).values())
+    band = float((run.meta.get("torque_filter") or {}).get("cutoff_hz") or 0.0)
+    if not corners or not band:
+        rec.update(kept=False, why="not searched: the torques do not look low-passed")
+        return 0.0, rec
+    f0 = float(np.median(corners))
+    rec["spectrum_corner_hz"] = f0
+    cands = [f0 * k for k in FACTORS if f0 * k < MAX_BAND_FRACTION * band]
+    if not cands:
+        rec.update(kept=False, why=f"not searched: the torques look low-passed at {f0:.3g} Hz, "
+                                   f"not below the band's {band:g} Hz")
+        return 0.0, rec
+    X = least_squares_columns(robot, run)[0] if columns is None else columns
+    X = np.concatenate([X, _input_columns(robot, run)], axis=2)
+    N, m, p = X.shape
+    fi = np.asarray(run.fit_index)
+    train = np.flatnonzero(np.asarray(run.train, bool))
+    y = np.asarray(run.tau, float)[fi]
+    t_grid = np.asarray(run.t, float)[fi]
+    folds = [np.concatenate(f) for f in _folds(train, _pieces(t_grid))]
+    if not folds:
+        rec.update(kept=False, why="not searched: no folds to cross-validate on")
+        return 0.0, rec
+    yt = y[train].reshape(-1)
+
+    def cv(Xc: np.ndarray) -> float:
+        A = Xc[train].reshape(-1, p)
+        scale = np.linalg.norm(A, axis=0)
+        scale[scale == 0] = 1.0
+        A = A / scale
+        AtA, Aty = A.T @ A, A.T @ yt
+        rows = {int(i): k for k, i in enumerate(train)}
+        err, cnt = 0.0, 0
+        for f in folds:
+            r = np.concatenate([np.arange(rows[int(i)] * m, rows[int(i)] * m + m) for i in f])
+            Af, yf = A[r], y[f].reshape(-1)
+            th = _solve(AtA - Af.T @ Af, Aty - Af.T @ yf)
+            e = yf - Af @ th
+            err += float(e @ e)
+            cnt += e.size
+        return float(np.sqrt(err / max(cnt, 1)))
+
+    tried = {"0": cv(X)}
+    for f in cands:
+        tried[f"{f:.4g}"] = cv(_grid_lowpass(run, X, f))
+    best = min(cands, key=lambda f: tried[f"{f:.4g}"])
+    # the corner refined between the grid's neighbours of the best (in log frequency)
+    i = cands.index(best)
+    lo, hi = cands[max(i - 1, 0)], cands[min(i + 1, len(cands) - 1)]
+    if i == 0:   # (the grid's lowest: the bracket reaches one step below it)
+        lo = best * FACTORS[0] / FACTORS[1]
+    if hi > lo:
+        from scipy.optimize import minimize_scalar
+
+        got = minimize_scalar(lambda lf: cv(_grid_lowpass(run, X, float(np.exp(lf)))),
+                              bounds=(np.log(lo), np.log(hi)), method="bounded",
+                              options={"xatol": REFINE_TOL})
+        f = float(np.exp(got.x))
+        tried[f"{f:.4g}"] = float(got.fun)
+        if got.fun < tried[f"{best:.4g}"]:
+            best = f
+    rec["tried"] = tried
+    c0, c1 = tried["0"], tried[f"{best:.4g}"]
+    if not c1 <= (1.0 - MIN_GAIN) * c0:
+        rec.update(kept=False, why=(f"low-passed at {best:.3g} Hz the textbook model predicts "
+                                    f"the training part {100 * (1 - c1 / c0):.2g} % better, "
+                                    f"less than {100 * MIN_GAIN:g} %"))
+        return 0.0, rec
+    rec.update(kept=True, corner_hz=float(best), why=(
+        f"low-passed at {best:.3g} Hz the textbook model predicts the training part "
+        f"{100 * (1 - c1 / c0):.2g} % better (cross-validated)"))
+    return float(best), rec
