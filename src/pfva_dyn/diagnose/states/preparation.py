@@ -283,7 +283,7 @@ def _prepare_one(
         )
     fdt = max(dt, 1.0 / (10.0 * cutoff_hz)) if fit_dt is None else max(float(fit_dt), dt)
     step = max(1, int(round(fdt / dt)))
-    sos, settle = with_sensor(sos, sensor_lowpass_hz, dt, est.settling_s, meta)
+    sos, settle = with_sensor(sos, sensor_lowpass_hz, dt, est.settling_s, meta, len(m))
     e = settle if edge is None else float(edge)
     ne = int(round(e / dt))
     idx = np.arange(ne, len(m) - ne, step)

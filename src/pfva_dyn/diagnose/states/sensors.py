@@ -372,9 +372,10 @@ def sensor_arg(f: Any) -> float:
 
 
 def with_sensor(sos: Any, corner_hz: float, dt: float, settle_s: float,
-                meta: dict[str, Any]) -> tuple[Any, float]:
+                meta: dict[str, Any], samples: int) -> tuple[Any, float]:
     """The filter of a run's predicted columns and the run's edge [s] (``settle_s``, the
-    run's own filter's settling length: kept): the run's torque
+    run's own filter's settling length, or the low pass's, at most a tenth of the run's
+    ``samples``): the run's torque
     filter ``sos`` followed by the low pass of corner ``corner_hz`` [Hz] the torques were
     stored through (a Butterworth of order :data:`SENSOR_ORDER`, forwards and backwards
     with the rest), so that a model's prediction is filtered as the stored torques were; the
@@ -394,9 +395,13 @@ def with_sensor(sos: Any, corner_hz: float, dt: float, settle_s: float,
     meta["sensor_lowpass"] = {"corner_hz": float(corner_hz), "order": SENSOR_ORDER,
                               "zero_phase": True, "sections": int(s2.shape[0]),
                               "note": "applied to the predicted columns, not to the torques"}
-    # (the edges stay the run's filter's: the columns' odd extension at a run's ends keeps
-    # the low pass's start-up small, and a 0.6 Hz one settles over 2.6 s, most of a short run)
-    return np.vstack([np.asarray(sos, float), s2]), float(settle_s)
+    # the edges: the slower impulse response settled to 1e-3 of its peak (a 2 Hz low pass
+    # starts up over 0.8 s), but at most a tenth of the run at each end (a 0.6 Hz one settles
+    # over 2.6 s, most of a short run)
+    r = float(np.max(np.abs(np.roots(s2[0, 3:])))) if s2.size else 0.0
+    own = math.log(1e-3) / math.log(r) * dt if 0.0 < r < 1.0 else 0.0
+    return (np.vstack([np.asarray(sos, float), s2]),
+            float(max(settle_s, min(own, 0.1 * samples * dt))))
 
 
 def torque_sos(run: Any) -> Any:
