@@ -111,3 +111,30 @@ def test_bad_corners_are_refused_with_the_field_named(ur5, capsys):
             main(["diagnose", "--robot", "ur5", "--data", "x.csv", "--torque-lowpass", bad])
         assert e.value.code == 2
         assert "--torque-lowpass" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("habits", [ZERO_PHASE_2HZ, Habits(prefilter=3.0)],
+                         ids=["zero-phase 2 Hz", "causal 3 Hz"])
+def test_effects_on_torques_stored_low_passed_are_named_right(ur5, tmp_path, capsys, habits):
+    """Coulomb friction (1.5 N·m) and viscous friction (0.8 N·m·s/rad) hidden on a direct
+    UR5 whose torques were stored low-passed, two seeds: both named with their values within
+    5 % among the first rungs. Without the low pass modelled the Coulomb friction came out as
+    +1.9 / −0.78 N·m, as +0.71 / −0.69, or as a reading gain and a Stribeck friction without
+    a drop from rest (`--torque-lowpass 0`)."""
+    hidden = [Coulomb("shoulder_lift_joint", "motor", 1.5), Viscous("elbow_joint", "motor", 0.8)]
+    truth = {"coulomb@shoulder_lift_joint.joint": {"fc_pos": 1.5, "fc_neg": 1.5},
+             "viscous@elbow_joint.joint": {"b": 0.8}}
+
+    def named(rep):
+        got = {f["key"]: {k: v["value"] for k, v in f["params"].items()} for f in rep["fitted"]}
+        return all(k in got and all(abs(got[k][p] / v - 1.0) < 0.05 for p, v in ps.items())
+                   for k, ps in truth.items()), got
+
+    for seed in (1, 2):
+        f = str(write_measurement(_run(ur5, seed, habits, hidden, 20.0), tmp_path / "run.csv"))
+        js = tmp_path / "r.json"
+        assert main(["diagnose", "--robot", "ur5", "--transmissions", "direct", "--data", f,
+                     "--held-out", "0.3", "--json", str(js)]) == 0
+        capsys.readouterr()
+        ok, got = named(json.loads(js.read_text()))
+        assert ok, (seed, got)
