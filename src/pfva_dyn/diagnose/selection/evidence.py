@@ -13,9 +13,11 @@ A candidate (or the richer of two nested candidates) is **significant** when bot
 * **training guard (F-test)**: the training improvement is significant against the
   training residual, F = (Δχ²_train / k) / (χ²_train / (n_train − p)) with p-value < α,
   both sums over the channels the candidate acts on (its columns' channels): the partial
-  F-test of its parameters. Summed over every channel, the residual of the others (an
-  effect still missing there, far above their noise floor) would dilute the test of an
-  effect on one channel, which then stops a ladder with its largest effects left out.
+  F-test of its parameters; or both over every channel where that p is the lower (a
+  candidate whose refit of shared parameters, the links', also helps the other channels).
+  Summed over every channel alone, the residual of the others (an effect still missing
+  there, far above their noise floor) diluted the test of an effect on one channel, which
+  then stopped a ladder with its largest effects left out.
 
 α defaults to 1e-3. The rule replaces a flat fraction of the summed RMS: an effect of 6σ on a
 quiet channel counts like a large one on a loud channel.
@@ -67,8 +69,9 @@ def significance(
     alpha : float
         Significance level.
     channels : sequence of int, optional
-        The channels the added parameters act on: the training F-test sums over these
-        (its effective samples ``n_train`` scaled to their share); default every channel.
+        The channels the added parameters act on: the training F-test is also made over
+        these (its effective samples ``n_train`` scaled to their share) and the lower p of
+        the two kept; default every channel only.
 
     Returns
     -------

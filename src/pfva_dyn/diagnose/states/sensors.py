@@ -373,16 +373,17 @@ def sensor_arg(f: Any) -> float:
 
 def with_sensor(sos: Any, corner_hz: float, dt: float, settle_s: float,
                 meta: dict[str, Any], samples: int) -> tuple[Any, float]:
-    """The filter of a run's predicted columns and the run's edge [s] (``settle_s``, the
-    run's own filter's settling length, or the low pass's, at most a tenth of the run's
-    ``samples``): the run's torque
-    filter ``sos`` followed by the low pass of corner ``corner_hz`` [Hz] the torques were
-    stored through (a Butterworth of order :data:`SENSOR_ORDER`, forwards and backwards
-    with the rest), so that a model's prediction is filtered as the stored torques were; the
-    torques themselves get ``sos`` only. Records it in ``meta["sensor_lowpass"]`` (its
-    ``sections``: the trailing second-order sections of the columns' filter that are the
-    sensor's, :func:`torque_sos`). ``corner_hz`` 0 or no torque filter: ``sos`` and
-    ``settle_s`` unchanged."""
+    """The filter of a run's predicted columns, and the run's edge [s].
+
+    The filter is the run's torque filter ``sos`` followed by the low pass of corner
+    ``corner_hz`` [Hz] the torques were stored through (a Butterworth of order
+    :data:`SENSOR_ORDER`, forwards and backwards with the rest), so that a model's prediction
+    is filtered as the stored torques were; the torques themselves get ``sos`` only. It is
+    recorded in ``meta["sensor_lowpass"]`` (``sections``: the trailing second-order sections
+    that are the sensor's, :func:`torque_sos`). The edge is the longer of ``settle_s`` (the
+    run's filter's settling length) and the low pass's, that at most a tenth of the run's
+    ``samples`` × ``dt``. ``corner_hz`` 0 or no torque filter: ``sos`` and ``settle_s``
+    unchanged."""
     if not corner_hz or sos is None:
         return sos, settle_s
     from scipy.signal import butter
