@@ -112,6 +112,48 @@ def _solve(G: np.ndarray, b: np.ndarray) -> np.ndarray:
     return V[:, keep] @ ((V[:, keep].T @ b) / w[keep])
 
 
+def _scaled_rows(X: np.ndarray, train: np.ndarray) -> np.ndarray:
+    """The training rows of columns ``X`` (N, m_c, p) stacked, (n_train m_c, p), each column
+    scaled to unit norm (the solves' cut is relative)."""
+    A = X[train].reshape(-1, X.shape[2])
+    scale = np.linalg.norm(A, axis=0)
+    scale[scale == 0] = 1.0
+    return A / scale
+
+
+def cv_folds(train: np.ndarray, t_grid: np.ndarray, m: int) -> list[tuple[np.ndarray, ...]]:
+    """The blocked folds of the cutoff's choice (:func:`~.merit._folds`): each fold's
+    fitting-grid samples and its rows in :func:`_scaled_rows` (``m`` channels a sample)."""
+    from .merit import _folds, _pieces
+
+    rows = {int(i): k for k, i in enumerate(train)}   # grid sample → its row block
+    out = []
+    for f in (np.concatenate(f) for f in _folds(train, _pieces(t_grid))):
+        out.append((f, np.concatenate([np.arange(rows[int(i)] * m, rows[int(i)] * m + m)
+                                       for i in f])))
+    return out
+
+
+def cv_parts(A: np.ndarray, folds: list[tuple[np.ndarray, ...]]) -> list[tuple[np.ndarray, ...]]:
+    """Each fold of :func:`cv_folds` with its rows of ``A`` and their Gram."""
+    return [(f, A[r], A[r].T @ A[r]) for f, r in folds]
+
+
+def cv_rms(A: np.ndarray, AtA: np.ndarray, parts: list[tuple[np.ndarray, ...]], y: np.ndarray,
+           train: np.ndarray) -> float:
+    """The blocked cross-validated RMS [N·m] of least squares of the rows ``A`` (Gram
+    ``AtA``) on the torques ``y`` (N, m_c) of the fitting grid: each fold of ``parts``
+    (:func:`cv_parts`) predicted from the others' fit (:func:`_solve`)."""
+    Aty = A.T @ y[train].reshape(-1)
+    err, cnt = 0.0, 0
+    for f, Af, Gf in parts:
+        yf = y[f].reshape(-1)
+        r = yf - Af @ _solve(AtA - Gf, Aty - Af.T @ yf)
+        err += float(r @ r)
+        cnt += r.size
+    return float(np.sqrt(err / max(cnt, 1)))
+
+
 def torque_delay(robot: Any, run: Any, columns: np.ndarray | None = None) -> tuple[float, dict]:
     """The delay [s] of the run's torques behind its angles, or 0 when none is found.
 
@@ -133,7 +175,7 @@ def torque_delay(robot: Any, run: Any, columns: np.ndarray | None = None) -> tup
         says what was found: ``estimate_s`` (the search's end, kept or not), ``kept``,
         ``cv_rms`` of the textbook model at 0 and at the estimate [N·m], ``why``.
     """
-    from .merit import _folds, _pieces, least_squares_columns
+    from .merit import least_squares_columns
 
     X = least_squares_columns(robot, run)[0] if columns is None else columns
     X = np.concatenate([X, _input_columns(robot, run)], axis=2)
@@ -152,10 +194,7 @@ def torque_delay(robot: Any, run: Any, columns: np.ndarray | None = None) -> tup
             f"not searched: {per:.3g} independent training samples per column of the "
             f"textbook model, fewer than {MIN_SAMPLES_PER_COLUMN:g} (a longer run)")}
     rate = _rate(run, tau)
-    A = X[train].reshape(-1, p)
-    scale = np.linalg.norm(A, axis=0)
-    scale[scale == 0] = 1.0
-    A = A / scale
+    A = _scaled_rows(X, train)
     AtA = A.T @ A   # the normal equations, formed once: every solve below is (p + 1)²
 
     def targets(d: float) -> tuple[np.ndarray, np.ndarray]:
@@ -179,25 +218,12 @@ def torque_delay(robot: Any, run: Any, columns: np.ndarray | None = None) -> tup
         if abs(step) < 1e-6:
             break
 
-    folds = [np.concatenate(f) for f in _folds(train, _pieces(t_grid))]
-    rows = {int(i): k for k, i in enumerate(train)}   # grid sample → its row block in A
-    parts = []
-    for f in folds:   # each fold's rows of A and its Gram
-        r = np.concatenate([np.arange(rows[int(i)] * m, rows[int(i)] * m + m) for i in f])
-        parts.append((f, A[r], A[r].T @ A[r]))
+    folds = cv_folds(train, t_grid, m)
+    parts = cv_parts(A, folds)   # (the columns stay: each fold's rows and Gram once)
 
     def cv(dd: float) -> float:
         y = targets(dd)[0]
-        yt = y[train].reshape(-1)
-        Aty = A.T @ yt
-        err, cnt = 0.0, 0
-        for f, Af, Gf in parts:
-            yf = y[f].reshape(-1)
-            th = _solve(AtA - Gf, Aty - Af.T @ yf)
-            r = yf - Af @ th
-            err += float(r @ r)
-            cnt += r.size
-        return float(np.sqrt(err / max(cnt, 1)))
+        return cv_rms(A, AtA, parts, y, train)
 
     rec: dict[str, Any] = {"estimate_s": d, "method": (
         "Gauss-Newton on one delay of every torque channel, least squares of the textbook "

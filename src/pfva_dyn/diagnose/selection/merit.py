@@ -305,9 +305,11 @@ def _folds(train: np.ndarray, pieces: list[slice]) -> list[list[np.ndarray]]:
     return [f for f in folds if f]
 
 
-def _lowpass_grid(x: np.ndarray, pieces: list[slice], fc: float, t: np.ndarray) -> np.ndarray:
-    """Zero-phase 4th-order Butterworth at ``fc`` [Hz] along the fitting grid (times ``t``
-    [s]), piece by piece, each with its own step (nothing filtered across a join)."""
+def _lowpass_grid(x: np.ndarray, pieces: list[slice], fc: float, t: np.ndarray,
+                  order: int = 4) -> np.ndarray:
+    """Zero-phase Butterworth of ``order`` (default 4th) at ``fc`` [Hz] along the fitting grid
+    (times ``t`` [s]), piece by piece, each with its own step (nothing filtered across a
+    join)."""
     from ..long.chunks import zero_phase
     from ..states.estimation import butter_sos
 
@@ -319,7 +321,7 @@ def _lowpass_grid(x: np.ndarray, pieces: list[slice], fc: float, t: np.ndarray) 
         step = float(np.median(np.diff(t[s])))
         if fc >= 0.45 / step:
             continue  # at or above the piece's Nyquist rate: nothing to take away
-        sos = butter_sos(fc, step)   # the diagnosis's own filter design
+        sos = butter_sos(fc, step, order)   # the diagnosis's own filter design
         pad = min(3 * int(round(1.0 / (fc * step))), n - 1)
         out[s] = zero_phase(sos, x[s], max(pad, 0))   # (sosfiltfilt's numbers)
     return out

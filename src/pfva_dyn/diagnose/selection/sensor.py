@@ -45,31 +45,6 @@ MIN_GAIN = 0.03
 MAX_BAND_FRACTION = 0.9
 
 
-def _grid_lowpass(run: Any, X: np.ndarray, corner: float) -> np.ndarray:
-    """``X`` (N, ...) on the run's fitting grid low-passed at ``corner`` [Hz] forwards and
-    backwards, segment by segment (the grid is uniform within each)."""
-    from scipy.signal import butter, sosfiltfilt
-
-    from ..long.chunks import segments_of
-    from ..states.sensors import SENSOR_ORDER
-
-    fi = np.asarray(run.fit_index)
-    t = np.asarray(run.t, float)
-    out = np.empty_like(X)
-    for s0, s1, _, _ in segments_of(run):
-        rows = np.flatnonzero((fi >= s0) & (fi < s1))
-        if rows.size == 0:
-            continue
-        if rows.size < 16:
-            out[rows] = X[rows]
-            continue
-        dtg = float(np.median(np.diff(t[fi[rows]])))
-        sos = butter(SENSOR_ORDER, corner, fs=1.0 / dtg, output="sos")
-        out[rows] = sosfiltfilt(sos, X[rows], axis=0, padtype="odd",
-                                padlen=min(rows.size - 1, 3 * int(round(1.0 / (corner * dtg)))))
-    return out
-
-
 def sensor_lowpass(robot: Any, run: Any, columns: np.ndarray | None = None
                    ) -> tuple[float, dict[str, Any]]:
     """The corner [Hz] of the low pass the run's torques were stored through, or 0.
@@ -90,8 +65,9 @@ def sensor_lowpass(robot: Any, run: Any, columns: np.ndarray | None = None
         {corner: cross-validated RMS [N·m]} (``"0"`` without a low pass), ``kept``,
         ``why``, ``method``.
     """
-    from .delay import _input_columns, _solve
-    from .merit import _folds, _pieces, least_squares_columns
+    from ..states.sensors import SENSOR_ORDER
+    from .delay import _input_columns, _scaled_rows, cv_folds, cv_parts, cv_rms
+    from .merit import _lowpass_grid, _pieces, least_squares_columns
 
     rec: dict[str, Any] = {"method": (
         "least squares of the textbook model (regressor + Coulomb, viscous, offset; the "
@@ -114,36 +90,26 @@ def sensor_lowpass(robot: Any, run: Any, columns: np.ndarray | None = None
     X = least_squares_columns(robot, run)[0] if columns is None else columns
     X = np.concatenate([X, _input_columns(robot, run)], axis=2)
     N, m, p = X.shape
-    fi = np.asarray(run.fit_index)
     train = np.flatnonzero(np.asarray(run.train, bool))
-    y = np.asarray(run.tau, float)[fi]
-    t_grid = np.asarray(run.t, float)[fi]
-    folds = [np.concatenate(f) for f in _folds(train, _pieces(t_grid))]
+    y = np.asarray(run.tau_fit, float)
+    t_grid = np.asarray(run.t, float)[np.asarray(run.fit_index)]
+    folds = cv_folds(train, t_grid, m)
     if not folds:
         rec.update(kept=False, why="not searched: no folds to cross-validate on")
         return 0.0, rec
-    yt = y[train].reshape(-1)
+    pieces = _pieces(t_grid)
 
     def cv(Xc: np.ndarray) -> float:
-        A = Xc[train].reshape(-1, p)
-        scale = np.linalg.norm(A, axis=0)
-        scale[scale == 0] = 1.0
-        A = A / scale
-        AtA, Aty = A.T @ A, A.T @ yt
-        rows = {int(i): k for k, i in enumerate(train)}
-        err, cnt = 0.0, 0
-        for f in folds:
-            r = np.concatenate([np.arange(rows[int(i)] * m, rows[int(i)] * m + m) for i in f])
-            Af, yf = A[r], y[f].reshape(-1)
-            th = _solve(AtA - Af.T @ Af, Aty - Af.T @ yf)
-            e = yf - Af @ th
-            err += float(e @ e)
-            cnt += e.size
-        return float(np.sqrt(err / max(cnt, 1)))
+        A = _scaled_rows(Xc, train)
+        return cv_rms(A, A.T @ A, cv_parts(A, folds), y, train)
+
+    def low(f: float) -> np.ndarray:   # the columns low-passed at f [Hz] along the grid
+        return _lowpass_grid(X.reshape(N, m * p), pieces, f, t_grid,
+                             order=SENSOR_ORDER).reshape(N, m, p)
 
     tried = {"0": cv(X)}
     for f in cands:
-        tried[f"{f:.4g}"] = cv(_grid_lowpass(run, X, f))
+        tried[f"{f:.4g}"] = cv(low(f))
     best = min(cands, key=lambda f: tried[f"{f:.4g}"])
     # the corner refined between the grid's neighbours of the best (in log frequency)
     i = cands.index(best)
@@ -153,7 +119,7 @@ def sensor_lowpass(robot: Any, run: Any, columns: np.ndarray | None = None
     if hi > lo:
         from scipy.optimize import minimize_scalar
 
-        got = minimize_scalar(lambda lf: cv(_grid_lowpass(run, X, float(np.exp(lf)))),
+        got = minimize_scalar(lambda lf: cv(low(float(np.exp(lf)))),
                               bounds=(np.log(lo), np.log(hi)), method="bounded",
                               options={"xatol": REFINE_TOL})
         f = float(np.exp(got.x))
