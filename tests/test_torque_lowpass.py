@@ -79,20 +79,24 @@ def test_the_fitted_model_predicts_torques_stored_low_passed_better(ur5, tmp_pat
     """Coulomb and viscous friction on a direct-drive UR5, torques stored through a 2 Hz
     low pass (zero-phase, and causal with its lag), two seeds: the fitted model's figure of
     merit falls to below half of what it is with ``--torque-lowpass 0``, and the summary
-    says so."""
+    and the HTML report say so."""
     hidden = [Coulomb("shoulder_lift_joint", "motor", 1.5), Viscous("elbow_joint", "motor", 0.8)]
     for seed, hab in ((1, ZERO_PHASE_2HZ), (2, Habits(prefilter=2.0))):
         f = str(write_measurement(_run(ur5, seed, hab, hidden, 20.0), tmp_path / "run.csv"))
         got = {}
         for opt in ("auto", "0"):
             js = tmp_path / f"{opt}.json"
+            rep_dir = ["--report", str(tmp_path / "rep")] if opt == "auto" else []
             assert main(["diagnose", "--robot", "ur5", "--transmissions", "direct", "--data", f,
-                         "--held-out", "0.3", "--torque-lowpass", opt, "--json", str(js)]) == 0
+                         "--held-out", "0.3", "--torque-lowpass", opt, "--json", str(js),
+                         *rep_dir]) == 0
             out = capsys.readouterr().out
             got[opt] = (json.loads(js.read_text()), out)
         rep, out = got["auto"]
         assert rep["setup"]["torque_lowpass"]["kept"] is True
         assert "stored low pass: the torques were stored low-passed at about" in out
+        assert ("Stored low pass: the torques were stored low-passed at about"
+                in (tmp_path / "rep" / "report.html").read_text())
         e1 = rep["merit"]["fitted"]["rms_total"]
         e0 = got["0"][0]["merit"]["fitted"]["rms_total"]
         assert e1 < 0.5 * e0, (seed, e0, e1)

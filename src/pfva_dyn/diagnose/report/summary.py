@@ -435,7 +435,15 @@ def _run_words(ident: Any) -> dict[str, Any]:
         "timing": delay_words(_delay_of(meta)),
         # the low pass the torques were stored through, when one was found (``None``)
         "torque_lowpass_hz": (meta.get("sensor_lowpass") or {}).get("corner_hz"),
+        "stored_lowpass": lowpass_words((meta.get("sensor_lowpass") or {}).get("corner_hz")),
     }
+
+
+def lowpass_words(corner: float | None) -> str | None:
+    """The low pass the torques were stored through in words; None without one."""
+    return (None if not corner else f"the torques were stored low-passed at about {corner:.3g} "
+            "Hz, and every prediction is filtered alike (the log's, not the robot's dynamics, "
+            "so not in the saved model)")
 
 
 def _delay_of(meta: Mapping[str, Any]) -> float | None:
@@ -752,10 +760,8 @@ def summary_text(report: Mapping[str, Any]) -> str:
         lines.append(f"  states: {r['velocities']}")
     if r.get("timing"):
         lines.append(f"  timing: {r['timing']}")
-    if r.get("torque_lowpass_hz"):
-        lines.append(f"  stored low pass: the torques were stored low-passed at about "
-                     f"{r['torque_lowpass_hz']:.3g} Hz, and every prediction is filtered alike "
-                     "(the log's, not the robot's dynamics, so not in the saved model)")
+    if r.get("stored_lowpass"):
+        lines.append(f"  stored low pass: {r['stored_lowpass']}")
     for ch, w in ((s.get("noise_floor") or {}).get("supported") or {}).items():
         lines.append(f"  noise floor of {ch}: {w}")
     if s["added"]:
