@@ -386,13 +386,13 @@ def with_sensor(sos: Any, corner_hz: float, dt: float, settle_s: float,
     unchanged."""
     if not corner_hz or sos is None:
         return sos, settle_s
-    from .estimation import butter_sos
+    from scipy.signal import butter  # (not estimation.butter_sos: estimation imports this)
 
     nyq = 0.5 / dt
     if not corner_hz < 0.9 * nyq:
         raise ValueError(f"prepare: sensor_lowpass_hz = {corner_hz:g} Hz; expected below "
                          f"{0.9 * nyq:.4g} Hz (0.9 of the run's Nyquist frequency)")
-    s2 = butter_sos(corner_hz, dt, SENSOR_ORDER)   # the diagnosis's own filter design
+    s2 = butter(SENSOR_ORDER, corner_hz, btype="low", fs=1.0 / dt, output="sos")
     meta["sensor_lowpass"] = {"corner_hz": float(corner_hz), "order": SENSOR_ORDER,
                               "zero_phase": True, "sections": int(s2.shape[0]),
                               "note": "applied to the predicted columns, not to the torques"}
