@@ -8,6 +8,8 @@ true model through the same pipeline) and add nothing else.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -189,17 +191,28 @@ def test_consistent_link_parameters():
     rng = np.random.default_rng(0)
     n = 3
     ref = np.concatenate([[2.0, 0.2, 0.0, 0.0, 0.05, 0.0, 0.08, 0.0, 0.0, 0.1]] * n)
-    # gradient of the log-Cholesky objective against finite differences
+    # the search's minimum against the Lagrange dual bound (weak duality: no consistent
+    # set has a lower objective than the dual value at any PSD multipliers)
     A = rng.normal(size=(40, 10 * n))
     H = A.T @ A / 40
+    H = H / (np.trace(H) / H.shape[0])
     pi = ref + rng.normal(size=10 * n) * 0.3
-    x = rng.normal(size=10 * n) * 0.3
-    f, g = I._log_cholesky_objective(x, pi, ref, H, 1e-2)
-    h = 1e-6
-    num = np.array([(I._log_cholesky_objective(x + h * e, pi, ref, H, 1e-2)[0]
-                     - I._log_cholesky_objective(x - h * e, pi, ref, H, 1e-2)[0]) / (2 * h)
-                    for e in np.eye(x.size)])
-    assert np.abs(num - g).max() <= 1e-6 * np.abs(g).max()
+    assert np.linalg.eigvalsh(I._pseudo_inertia(pi.reshape(n, 10)))[:, 0].min() < 0
+    eps = np.full(n, 1e-6)
+    p0 = I._raise_eigenvalues(ref.reshape(n, 10), 10 * eps)[0].reshape(-1)
+    tie = 1e-2
+    out, sol = I._barrier(pi, H, ref, tie, eps, p0)
+    Lam = sol["multipliers"]
+    assert np.linalg.eigvalsh(Lam)[:, 0].min() >= 0
+    f = (out - pi) @ H @ (out - pi) + tie * (out - ref) @ (out - ref)
+    low = I.dual_bound(pi, H, ref, tie, eps, Lam)
+    assert low <= f <= low + 1e-8 * f
+    assert np.linalg.eigvalsh(I._pseudo_inertia(out.reshape(n, 10)))[:, 0].min() >= 1e-6 * 0.999
+    # a tiny change of the fit, searched from another start, moves the result as little
+    # (a unique minimum: the saved links do not depend on the search's path)
+    p1 = I._raise_eigenvalues(ref.reshape(n, 10) * 1.5, 1e3 * eps)[0].reshape(-1)
+    out2, _ = I._barrier(pi + 1e-9 * rng.normal(size=pi.size), H, ref, tie, eps, p1)
+    assert np.abs(out2 - out).max() < 1e-5 * np.abs(out).max()
     # a consistent fit is returned unchanged
     same, info = I.consistent_link_parameters(ref, H, reference=ref)
     assert not info["moved"] and np.array_equal(same, ref)
@@ -215,6 +228,42 @@ def test_consistent_link_parameters():
     assert info["consistent"]
     assert np.all(np.linalg.eigvalsh(I._pseudo_inertia(out.reshape(n, 10))) > 0)
     assert info["torque_change_rms"] < 1e-3 * np.sqrt(bad @ H @ bad)
+
+
+def test_consistent_link_parameters_reach_the_minimum_on_random_problems():
+    """Random arms of 1–7 links, Gram matrices of 3 to 10 n rows (most directions unseen),
+    fits moved off their links by up to three times their size, one massless reference link
+    in a few: the export is always consistent and its objective within 2e-5 (relative) of
+    the dual bound, a lower bound on any consistent links' objective (weak duality; the bound
+    is computed from the barrier's multipliers, (1/t) Z⁻¹, whose precision limits it: 5e-6 at
+    worst here; the log-Cholesky L-BFGS the export used before stopped up to 1.7 × above the
+    minimum on the Panda runs' exports)."""
+    from pfva_dyn.diagnose.library import export as I
+
+    for seed in range(25):
+        rng = np.random.default_rng(seed)
+        n = int(rng.integers(1, 8))
+        ref = []
+        for _ in range(n):
+            m, c = rng.uniform(0.1, 5.0), rng.normal(size=3) * 0.1
+            A = rng.normal(size=(3, 3))
+            Io = A @ A.T * 0.01 + 1e-3 * np.eye(3) + m * (c @ c * np.eye(3) - np.outer(c, c))
+            ref += [m, *(m * c), Io[0, 0], Io[0, 1], Io[1, 1], Io[0, 2], Io[1, 2], Io[2, 2]]
+        ref = np.array(ref)
+        if seed % 5 == 0 and n > 1:
+            ref[:10] = 0.0
+        k = int(rng.integers(3, 10 * n))
+        Y = rng.normal(size=(k, 10 * n)) * rng.uniform(0.01, 10.0, size=10 * n)
+        pi = ref + rng.normal(size=10 * n) * rng.uniform(0.01, 3.0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            out, info = I.consistent_link_parameters(pi, Y.T @ Y / k, reference=ref)
+        if not info["moved"]:
+            continue
+        assert info["consistent"], seed
+        assert np.linalg.eigvalsh(I._pseudo_inertia(out.reshape(n, 10)))[:, 0].min() > 0
+        f, low = info["objective"], info["dual_bound"]
+        assert low - 1e-12 <= f <= low + 2e-5 * max(f, 1e-12), (seed, f, low)
 
 
 def test_nearest_consistent_link_parameters():
@@ -249,7 +298,7 @@ def test_nearest_consistent_link_parameters():
 
 def test_export_from_a_shipped_urdf_with_degenerate_links_warns_not_refuses():
     """TIAGo as shipped: the arm_1 link's pseudo-inertia is singular; an export that must move
-    the links starts from the nearest consistent reference, with a warning naming the joint."""
+    the links ties to the nearest consistent reference, with a warning naming the joint."""
     import warnings as W
 
     import pinocchio as pin  # noqa: F401  (the model's inertias)

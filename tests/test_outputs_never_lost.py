@@ -28,7 +28,7 @@ ENV = {**os.environ, "PYTHONPATH": str(ROOT / "src") + os.pathsep
        + os.environ.get("PYTHONPATH", "")}
 
 # a two-link arm whose second link is a point mass: its reference link parameters are not
-# physically consistent (pseudo-inertia of rank 1); the export starts from the nearest
+# physically consistent (pseudo-inertia of rank 1); the export ties to the nearest
 # consistent ones, with a warning
 TWO = """<?xml version="1.0"?>
 <robot name="two">

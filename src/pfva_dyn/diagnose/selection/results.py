@@ -115,7 +115,7 @@ class Results:
                 continue
             objs += c.to_effects(fe["theta"])
         base = self.cur_robot_
-        if groups:  # (each search starts where the last one ended: the rungs' fits are near)
+        if groups:  # (the same fit, e.g. the final rung saved after judging it: no new search)
             objs += _consistent_links(base, objs, groups, self.__dict__.setdefault(
                 "_export_starts", {}))
         ms = apply_effects(base, objs)
@@ -182,11 +182,9 @@ def _consistent_links(robot: Any, objs: list[Any], groups: list[tuple[Any, np.nd
     count the reference's own projection once per group and move each group along
     directions that only the others' changes made invisible.
 
-    ``starts`` (the Identifier's, kept across calls): per set of links, the last fit, its
-    result and its search's end. The same fit gives the same result without a search; a new
-    one (the next rung's) continues the last search from its end
-    (:data:`~.library.export.WARM_ITERATIONS`), so judging every rung on the figure of merit
-    does not cost a full search each."""
+    ``starts`` (the Identifier's, kept across calls): per set of links, the last fit and its
+    result: the same fit gives the same result without a search (the projection is the
+    unique minimum of a convex problem, so it does not depend on what was solved before)."""
     from ...model import apply_link_effects
     from ...model.effects import InertialDelta
     from ..library.export import consistent_link_parameters
@@ -210,16 +208,14 @@ def _consistent_links(robot: Any, objs: list[Any], groups: list[tuple[Any, np.nd
     fit = base + delta
     last = starts.get(key)
     if last is not None and last[0] == fit.tobytes():   # the same fit: the same model
-        pi, info, said = last[1], dict(last[2]), last[4]
+        pi, info, said = last[1], dict(last[2]), last[3]
     else:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             pi, info = consistent_link_parameters(fit, c0.extra["H"], reference=ref,
-                                                  names=names,
-                                                  start=None if last is None else last[3])
+                                                  names=names)
         said = [str(w.message) for w in caught]
-        x = info.pop("x", None)
-        starts[key] = (fit.tobytes(), pi, dict(info), x, said)
+        starts[key] = (fit.tobytes(), pi, dict(info), said)
     for msg in said:   # (again for the same model: the ladder's trial exports are silenced)
         warnings.warn(msg, UserWarning, stacklevel=3)
     notes = []
