@@ -76,10 +76,17 @@ def test_stand_ins_are_removed_with_the_reason_and_the_effects_named(ladders) ->
             assert key not in ident.added_, (case, key)
             assert why.startswith("not significant once the later rungs were added"), why
             removed += 1
+        # a link's inertial parameters added before all links' are held by them: all links'
+        # take that rung (the rung says what it replaces and why)
+        for g in ident.rungs_[1:]:
+            if g.get("replaces") in ident._nested_keys(ident.candidates_[g["added"]]):
+                assert g["replaces_why"].startswith("this effect, added at a later rung, "
+                                                    f"holds {g['replaces']}"), g
+                removed += 1
         s = summarise(ident)
         assert s["removed"] == ident.removed_, case
     assert named == len(CASES)
-    # the efficiency stands in on two of these runs and a link's inertia on most
+    # the efficiency stands in on three of these runs and a link's inertia on most
     assert removed >= len(CASES) + 1
 
 

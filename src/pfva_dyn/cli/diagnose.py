@@ -711,8 +711,8 @@ def _run(args: argparse.Namespace) -> int:
     if args.ladder > 0:
         print("ladder:")
         for i, g in enumerate(rep["ladder"]):
-            rep_ = (f"  (replaces {g['replaces']}: not significantly better once the later "
-                    "rungs were added)") if g.get("replaces") else ""
+            rep_ = (f"  (replaces {g['replaces']}: {g['replaces_why']})"   # (simplify._replay)
+                    if g.get("replaces") else "")
             mer = ("" if g.get("merit_rms") is None
                    else f"  merit {g['merit_rms']:.4g}")   # (the figure of merit, N·m)
             print(f"  {i:2d} {str(g['added'] or 'baseline'):34s} train {g['rms_total']:.4g}  "

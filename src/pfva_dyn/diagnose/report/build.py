@@ -183,7 +183,8 @@ def build_report(
                     )
                 },
                 "merit_rms": g.get("merit_rms"),
-                **({"replaces": g["replaces"]} if g.get("replaces") else {}),
+                **({"replaces": g["replaces"], "replaces_why": g.get("replaces_why", "")}
+                   if g.get("replaces") else {}),
             }
             for g in ident.rungs_
         ],

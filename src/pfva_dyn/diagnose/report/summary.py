@@ -191,9 +191,9 @@ def _added(ident: Any, units: Sequence[ChannelUnits]) -> list[dict[str, Any]]:
                          "gives " + "; ".join(f["at_bounds"]))
         if g.get("replaces"):
             notes.append(
-                f"replaces {g['replaces']}, which the ladder had added here: it is "
-                "not significantly better once the later rungs are added"
-            )
+                f"replaces {g['replaces']}, which the ladder had added here: "
+                + g.get("replaces_why", "it is not significantly better once the later "
+                        "rungs were added"))
         if kind == "coulomb" and any(
             (params.get(n) or {}).get("value", 0) < 0 for n in ("fc_pos", "fc_neg")
         ):
@@ -756,12 +756,9 @@ def summary_text(report: Mapping[str, Any]) -> str:
         f"{split_words(r)}",
         "  " + error_words(s),
     ]
-    if r.get("velocities"):
-        lines.append(f"  states: {r['velocities']}")
-    if r.get("timing"):
-        lines.append(f"  timing: {r['timing']}")
-    if r.get("stored_lowpass"):
-        lines.append(f"  stored low pass: {r['stored_lowpass']}")
+    lines += [f"  {label}: {r[k]}" for k, label in (
+        ("velocities", "states"), ("timing", "timing"), ("stored_lowpass", "stored low pass"))
+        if r.get(k)]
     for ch, w in ((s.get("noise_floor") or {}).get("supported") or {}).items():
         lines.append(f"  noise floor of {ch}: {w}")
     if s["added"]:
@@ -778,10 +775,8 @@ def summary_text(report: Mapping[str, Any]) -> str:
     else:
         lines.append("  added: nothing")
     lines.append(f"  verdict: {s['verdict']['words']}")
-    for key, why in (s.get("refused") or {}).items():
-        lines.append(f"  refused {key}: {why}")
-    for key, why in (s.get("removed") or {}).items():
-        lines.append(f"  removed {key}: {why}")
+    lines += [f"  {what} {key}: {why}" for what in ("refused", "removed")
+              for key, why in (s.get(what) or {}).items()]
     if s.get("stop_reason"):
         lines.append(f"  stopped: {s['stop_reason']}")
     lines += ["  " + w for w in merit_words(report)]

@@ -34,6 +34,14 @@ from .merit import held_out_merit
 #: ladder stops because each raises the figure of merit.
 MERIT_TRIES = 3
 
+#: How much a simplification may raise the figure of merit (relative) and still be kept:
+#: removing a group the training F-test no longer supports, or replacing it by a simpler
+#: one, costs a little held-out fit where the group had absorbed part of what the model
+#: cannot say (a low pass modelled approximately). On 32 generated runs with real-log
+#: habits (UR5, Z1, Panda, xArm 7) the simplifications undone for raising it rose by
+#: 0.1–0.9 % (a viscous friction split in two, an inertial group), one by 2.8 %.
+SIMPLIFY_TOLERANCE = 0.01
+
 #: What a snapshot of the Identifier's state leaves out: the runs' states (snapshotted by
 #: :meth:`~.stats.Runs.snapshot`) and the merit run itself.
 _NOT_STATE = ("_parts", "_merit_run")
@@ -122,8 +130,8 @@ class Earned:
 
     def _earned_simplify(self, simplify: Any) -> None:
         """Run the ladder's simplification ``simplify()``; undo it when the rungs it
-        recomputes raise the figure of merit (above the model's before it, or one rung above
-        the one before it)."""
+        recomputes raise the figure of merit (more than :data:`SIMPLIFY_TOLERANCE` above the
+        model's before it, or one rung above the one before it)."""
         if self.__dict__.get("_merit_run") is None:
             simplify()
             return
@@ -133,7 +141,9 @@ class Earned:
         simplify()
         if list(getattr(self, "added_", [])) == added:
             return
-        if self._raises(before, self.rungs_[-1].get("merit_rms")) or not self._merit_monotone():
+        after = self.rungs_[-1].get("merit_rms")
+        if (before is not None and after is not None
+                and after > before * (1.0 + SIMPLIFY_TOLERANCE)) or not self._merit_monotone():
             self._restore(snap)
 
     def _add_earned(self, ok: list[dict[str, Any]]) -> str | None:

@@ -27,6 +27,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from .earned import SIMPLIFY_TOLERANCE
+
 
 class Simplify:
     """Mixin of :class:`~.identify.Identifier`: the ladder's simplification."""
@@ -57,7 +59,17 @@ class Simplify:
                 kept.add(key)   # (its rungs would be recomputed to be undone)
                 continue
             at = self.added_.index(key)
-            if sk is None:
+            richer = next((r for r in self.added_[at + 1 :]
+                           if key in self._nested_keys(self.candidates_[r])), None)
+            if sk is None and richer is not None:
+                # a later rung's richer kind on the same joint holds it (a Coulomb friction
+                # then a Stribeck friction): that kind takes its rung, so the rungs between
+                # are not judged without what it explains
+                self.added_.remove(richer)
+                self.added_[at] = richer
+                self._backfit()
+                self._replay(at + 1, {at + 1: key})
+            elif sk is None:
                 del self.added_[at]
                 self.removed_[key] = why
                 self._replay(at + 1, {})  # (the switches stay where they were placed)
@@ -86,13 +98,16 @@ class Simplify:
                 self.__dict__.pop("_export_starts", None)
             else:
                 self.__dict__["_export_starts"] = saved[2]
-        return after is not None and after > before
+        return after is not None and after > before * (1.0 + SIMPLIFY_TOLERANCE)
 
     def _simpler(self, kept: set[str] = frozenset()  # type: ignore[assignment]
-                 ) -> tuple[tuple[int, float], str, str | None, str] | None:
+                 ) -> tuple[tuple[int, int, float], str, str | None, str] | None:
         """The simplest change of the added groups that is not significantly worse:
-        ((parameters, held-out weighted SSE), key, the nested key or None to remove it, why
-        in words); ``kept``: groups not to remove."""
+        ((parameters, −parameters removed, held-out weighted SSE), key, the nested key or
+        None to remove it, why in words); ``kept``: groups not to remove. Of two groups
+        that could each go, the one with more parameters goes first (a Stribeck friction
+        whose Coulomb part is not significant beside a viscous friction on its joint, not
+        the viscous friction it holds)."""
         best = None
         f1 = self.fit_
         for key in self.added_:
@@ -109,7 +124,7 @@ class Simplify:
                         f"{self.run_.channels[ch]}, significant above {sig['threshold']:.3g}; "
                         f"training F-test p = {sig['p_value']:.2g})"
                     )
-                    rank = (0, f0.sse_held_w)
+                    rank = (0, -rich.width, f0.sse_held_w)   # (the richest first)
                     if best is None or rank < best[0]:
                         best = (rank, key, None, why)
             for sk in self._nested_keys(rich):
@@ -133,7 +148,7 @@ class Simplify:
                 sl = slice(off, off + simple.width)
                 if not self._physical(sk, f0.theta[sl], f0.sd[sl]):
                     continue
-                rank = (simple.width, f0.sse_held_w)
+                rank = (simple.width, 0, f0.sse_held_w)
                 if best is None or rank < best[0]:
                     best = (rank, key, sk, "")
         return best
@@ -164,6 +179,11 @@ class Simplify:
             )
             old = next((g for g in self.rungs_[1:] if g["added"] == key), {})
             if i in replaces or old.get("replaces"):
-                rung["replaces"] = replaces.get(i, old.get("replaces"))
+                rung["replaces"] = was = replaces.get(i, old.get("replaces"))
+                rung["replaces_why"] = (
+                    f"this effect, added at a later rung, holds {was}, which is not "
+                    "significant beside it"
+                    if was in self._nested_keys(c) else
+                    "it is not significantly better once the later rungs were added")
             rungs.append(rung)
         self.rungs_ = rungs
