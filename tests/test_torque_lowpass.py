@@ -142,3 +142,38 @@ def test_effects_on_torques_stored_low_passed_are_named_right(ur5, tmp_path, cap
         capsys.readouterr()
         ok, got = named(json.loads(js.read_text()))
         assert ok, (seed, got)
+
+
+def test_a_breakaway_hidden_under_the_low_pass_does_not_move_its_corner(tmp_path, capsys):
+    """Stribeck friction (breakaway 2.0 / 1.2 N·m over Coulomb 1.2 / 0.6) with a viscous
+    friction on a UR5 and a Z1 whose torques were stored zero-phase at 2 Hz, two seeds each:
+    the corner comes out within 5 % of 2 Hz on at least three of the four runs and the
+    breakaway within 20 % on all. The textbook model alone has no breakaway and found
+    2.18–2.54 Hz (a sharper prediction at reversals stands in for it); the ladder's
+    breakaway then came out 21 % low on one run, with a figure of merit 16 × the one at
+    2 Hz. The search adds Stribeck shapes, kept at or above the Coulomb level
+    (``selection.sensor.STRIBECK_SHAPES``)."""
+    from pfva_dyn.model.effects import Stribeck
+
+    cases = {"ur5": (1, 2, 2.0, 1.2, 1.0), "z1": (2, 1, 1.2, 0.6, 0.4)}
+    near = ok = 0
+    for name, (js_, jv, fs, fc, b) in cases.items():
+        robot = resolve_robot(name)
+        n = robot.joint_names
+        hidden = [Stribeck(n[js_], "motor", fs_pos=fs, fc_pos=fc, vs_pos=0.1),
+                  Viscous(n[jv], "motor", b)]
+        for seed in (1, 2):
+            f = str(write_measurement(_run(robot, seed, ZERO_PHASE_2HZ, hidden, 20.0),
+                                      tmp_path / "run.csv"))
+            out = tmp_path / "r.json"
+            assert main(["diagnose", "--robot", name, "--data", f, "--held-out", "0.3",
+                         "--json", str(out)]) == 0
+            capsys.readouterr()
+            rep = json.loads(out.read_text())
+            corner = rep["setup"]["torque_lowpass"]["corner_hz"]
+            near += abs(corner / 2.0 - 1.0) < 0.05
+            got = {e["key"]: {k: v["value"] for k, v in e["params"].items()}
+                   for e in rep["fitted"]}
+            st = got.get(f"stribeck@{n[js_]}.joint", {})
+            ok += all(abs(st.get(k, 0.0) / fs - 1.0) < 0.2 for k in ("fs_pos", "fs_neg"))
+    assert near >= 3 and ok == 4, (near, ok)

@@ -139,16 +139,38 @@ def cv_parts(A: np.ndarray, folds: list[tuple[np.ndarray, ...]]) -> list[tuple[n
     return [(f, A[r], A[r].T @ A[r]) for f, r in folds]
 
 
+#: Passes of a fold's fit with coefficients kept ≥ 0 (:func:`cv_rms` ``nonneg``).
+NONNEG_PASSES = 6
+
+
+def _solve_nonneg(G: np.ndarray, b: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    """:func:`_solve` with the coefficients ``pos`` kept ≥ 0: those that come out negative
+    are left out and the rest fitted again, at most :data:`NONNEG_PASSES` times."""
+    free = np.ones(b.size, bool)
+    th = np.zeros(b.size)
+    for _ in range(NONNEG_PASSES):
+        th[:] = 0.0
+        th[free] = _solve(G[np.ix_(free, free)], b[free])
+        neg = pos[th[pos] < 0]
+        if not neg.size:
+            break
+        free[neg] = False
+    th[pos] = np.maximum(th[pos], 0.0)
+    return th
+
+
 def cv_rms(A: np.ndarray, AtA: np.ndarray, parts: list[tuple[np.ndarray, ...]], y: np.ndarray,
-           train: np.ndarray) -> float:
+           train: np.ndarray, nonneg: np.ndarray | None = None) -> float:
     """The blocked cross-validated RMS [N·m] of least squares of the rows ``A`` (Gram
     ``AtA``) on the torques ``y`` (N, m_c) of the fitting grid: each fold of ``parts``
-    (:func:`cv_parts`) predicted from the others' fit (:func:`_solve`)."""
+    (:func:`cv_parts`) predicted from the others' fit (:func:`_solve`; with the
+    coefficients of columns ``nonneg`` kept ≥ 0, :func:`_solve_nonneg`)."""
     Aty = A.T @ y[train].reshape(-1)
     err, cnt = 0.0, 0
     for f, Af, Gf in parts:
         yf = y[f].reshape(-1)
-        r = yf - Af @ _solve(AtA - Gf, Aty - Af.T @ yf)
+        G, b = AtA - Gf, Aty - Af.T @ yf
+        r = yf - Af @ (_solve(G, b) if nonneg is None else _solve_nonneg(G, b, nonneg))
         err += float(r @ r)
         cnt += r.size
     return float(np.sqrt(err / max(cnt, 1)))

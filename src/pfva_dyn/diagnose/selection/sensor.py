@@ -15,10 +15,10 @@ filter; the torques get the run's filter only) and said, not saved in the model.
 How: the textbook model (:func:`~.merit.least_squares_columns` and the inputs' own columns of
 :func:`~.delay.torque_delay`) is fitted on the training part with its columns low-passed at
 each candidate corner (:data:`FACTORS` times the corner the torques' spectrum shows, below
-the band), on the run's fitting grid; the corner whose blocked cross-validated error is the
-lowest, refined between its neighbours (:data:`REFINE_TOL`), is kept when it is
-:data:`MIN_GAIN` below the error without one. The held-out part is
-never looked at.
+the band), on the run's fitting grid; a low pass is kept when its blocked cross-validated
+error is :data:`MIN_GAIN` below the error without one, at the corner where that error is
+lowest with Stribeck shapes added (:data:`STRIBECK_SHAPES`), refined between its neighbours
+(:data:`REFINE_TOL`). The held-out part is never looked at.
 """
 
 from __future__ import annotations
@@ -43,6 +43,42 @@ MIN_GAIN = 0.03
 #: The highest corner tried, as a fraction of the run's band (above it the low pass hardly
 #: changes what the band holds).
 MAX_BAND_FRACTION = 0.9
+
+#: Stribeck shapes added to the textbook model for the corner's search, per channel:
+#: sign(φ̇) exp(−(φ̇ / v)²) with v these fractions of its input's 99 % speed, their
+#: coefficients kept ≥ 0 in every fold's fit (:func:`~.delay.cv_rms` ``nonneg``: a breakaway
+#: is above the Coulomb level). Without them a breakaway the textbook model lacks is
+#: explained by a higher corner (it sharpens the prediction at reversals):
+#: Stribeck friction hidden under a zero-phase 2 Hz low pass gave corners of 2.18–2.54 Hz,
+#: and the ladder's breakaway came out 21 % low with a figure of merit 16 times the one at
+#: 2 Hz; with them 1.99–2.0 Hz on 3 of 4 such runs, 2.22 on the fourth. Free in sign they
+#: also rounded a Coulomb friction's switch off, as the low pass does (a Coulomb friction
+#: named a Stribeck friction without a drop, a corner of 8 Hz for 4).
+STRIBECK_SHAPES = (0.03, 0.06, 0.12, 0.25)
+
+
+def _stribeck_shapes(run: Any) -> np.ndarray:
+    """(N, m_c, m_c · len(STRIBECK_SHAPES)) columns of :data:`STRIBECK_SHAPES`, each on its
+    channel, filtered like the torques on the fitting grid."""
+    from ..long.chunks import grid_columns
+    from ..states.sampling import sample_states
+
+    cm = run.cmap
+    m, k = len(cm.channels), len(STRIBECK_SHAPES)
+    dphi = sample_states(run)[1]
+    v99 = np.quantile(np.abs(np.asarray(dphi)[:, cm.index]), 0.99, axis=0)
+    v99 = np.where(v99 > 0, v99, 1.0)
+
+    def columns(a: int, b: int) -> np.ndarray:
+        v = np.asarray(dphi[a:b])[:, cm.index]
+        return np.concatenate([np.sign(v) * np.exp(-((v / (f * v99)) ** 2))
+                               for f in STRIBECK_SHAPES], axis=1)
+
+    F = np.asarray(grid_columns(run, columns, width=m * k))
+    out = np.zeros((F.shape[0], m, m * k))
+    for j in range(k):
+        out[:, np.arange(m), j * m + np.arange(m)] = F[:, j * m : (j + 1) * m]
+    return out
 
 
 def sensor_lowpass(robot: Any, run: Any, columns: np.ndarray | None = None
@@ -73,8 +109,9 @@ def sensor_lowpass(robot: Any, run: Any, columns: np.ndarray | None = None
         "least squares of the textbook model (regressor + Coulomb, viscous, offset; the "
         "inputs' inertias, a PFVA joint's couplings) on the training part, its columns "
         f"low-passed at {', '.join(f'{f:g}' for f in FACTORS)} times the corner the torques' "
-        "spectrum shows; the corner with the lowest blocked cross-validated error, kept when "
-        f"{100 * MIN_GAIN:g} % below the error without one")}
+        "spectrum shows, kept when its blocked cross-validated error is "
+        f"{100 * MIN_GAIN:g} % below the error without one; the corner where that error is "
+        "lowest with Stribeck shapes (breakaway ≥ 0) added")}
     corners = list(((run.meta.get("noise") or {}).get("low_passed_hz") or {}).values())
     band = float((run.meta.get("torque_filter") or {}).get("cutoff_hz") or 0.0)
     if not corners or not band:
@@ -89,6 +126,8 @@ def sensor_lowpass(robot: Any, run: Any, columns: np.ndarray | None = None
         return 0.0, rec
     X = least_squares_columns(robot, run)[0] if columns is None else columns
     X = np.concatenate([X, _input_columns(robot, run)], axis=2)
+    p0 = X.shape[2]   # the textbook model's columns, then the Stribeck shapes
+    X = np.concatenate([X, _stribeck_shapes(run)], axis=2)
     N, m, p = X.shape
     train = np.flatnonzero(np.asarray(run.train, bool))
     y = np.asarray(run.tau_fit, float)
@@ -103,14 +142,32 @@ def sensor_lowpass(robot: Any, run: Any, columns: np.ndarray | None = None
         A = _scaled_rows(Xc, train)
         return cv_rms(A, A.T @ A, cv_parts(A, folds), y, train)
 
+    def cv_shaped(Xc: np.ndarray) -> float:   # the shapes' coefficients kept ≥ 0
+        A = _scaled_rows(Xc, train)
+        return cv_rms(A, A.T @ A, cv_parts(A, folds), y, train,
+                      nonneg=np.arange(p0, Xc.shape[2]))
+
     def low(f: float) -> np.ndarray:   # the columns low-passed at f [Hz] along the grid
         return _lowpass_grid(X.reshape(N, m * p), pieces, f, t_grid,
                              order=SENSOR_ORDER).reshape(N, m, p)
 
-    tried = {"0": cv(X)}
+    # whether there is a low pass: the textbook model's error with and without one; where
+    # its corner is: with the Stribeck shapes too (:data:`STRIBECK_SHAPES`: they would also
+    # take some of what a low pass does to a Coulomb friction's switch, so they do not judge
+    # whether there is one)
+    tried, shaped = {"0": cv(X[:, :, :p0])}, {}
     for f in cands:
-        tried[f"{f:.4g}"] = cv(low(f))
-    best = min(cands, key=lambda f: tried[f"{f:.4g}"])
+        Xf = low(f)
+        tried[f"{f:.4g}"], shaped[f"{f:.4g}"] = cv(Xf[:, :, :p0]), cv_shaped(Xf)
+    c0, c1 = tried["0"], min(tried[f"{f:.4g}"] for f in cands)
+    rec["tried"], rec["tried_with_stribeck_shapes"] = tried, shaped
+    if not c1 <= (1.0 - MIN_GAIN) * c0:
+        f = min(cands, key=lambda f: tried[f"{f:.4g}"])
+        rec.update(kept=False, why=(f"low-passed at {f:.3g} Hz the textbook model predicts "
+                                    f"the training part {100 * (1 - c1 / c0):.2g} % better, "
+                                    f"less than {100 * MIN_GAIN:g} %"))
+        return 0.0, rec
+    best = min(cands, key=lambda f: shaped[f"{f:.4g}"])
     # the corner refined between the grid's neighbours of the best (in log frequency)
     i = cands.index(best)
     lo, hi = cands[max(i - 1, 0)], cands[min(i + 1, len(cands) - 1)]
@@ -119,21 +176,15 @@ def sensor_lowpass(robot: Any, run: Any, columns: np.ndarray | None = None
     if hi > lo:
         from scipy.optimize import minimize_scalar
 
-        got = minimize_scalar(lambda lf: cv(low(float(np.exp(lf)))),
+        got = minimize_scalar(lambda lf: cv_shaped(low(float(np.exp(lf)))),
                               bounds=(np.log(lo), np.log(hi)), method="bounded",
                               options={"xatol": REFINE_TOL})
         f = float(np.exp(got.x))
-        tried[f"{f:.4g}"] = float(got.fun)
-        if got.fun < tried[f"{best:.4g}"]:
+        shaped[f"{f:.4g}"] = float(got.fun)
+        if got.fun < shaped[f"{best:.4g}"]:
             best = f
-    rec["tried"] = tried
-    c0, c1 = tried["0"], tried[f"{best:.4g}"]
-    if not c1 <= (1.0 - MIN_GAIN) * c0:
-        rec.update(kept=False, why=(f"low-passed at {best:.3g} Hz the textbook model predicts "
-                                    f"the training part {100 * (1 - c1 / c0):.2g} % better, "
-                                    f"less than {100 * MIN_GAIN:g} %"))
-        return 0.0, rec
     rec.update(kept=True, corner_hz=float(best), why=(
-        f"low-passed at {best:.3g} Hz the textbook model predicts the training part "
-        f"{100 * (1 - c1 / c0):.2g} % better (cross-validated)"))
+        f"low-passed the textbook model predicts the training part {100 * (1 - c1 / c0):.2g} "
+        f"% better (cross-validated); the corner, {best:.3g} Hz, is where it predicts best "
+        "with Stribeck shapes added"))
     return float(best), rec

@@ -299,11 +299,13 @@ def _null_acf(
         opts = {"window": int(sm["window"]), "polyorder": int(sm["polyorder"])}
     else:
         opts = sm.get("options")
+    # the sensor's noise went through the low pass the torques were stored through, where
+    # one is modelled (run.sos then ends with it): a right model leaves noise coloured by it
     paths = noise_autocorrelations(
         run.dt,
         method=method,
         cutoff_hz=float(cutoff),
-        torque_sos=torque_sos(run),
+        torque_sos=run.sos if run.meta.get("sensor_lowpass") else torque_sos(run),
         lag=_lag_samples(run, rows),
         max_lag=max_lag,
         options=opts,
