@@ -20,8 +20,9 @@ Two references, both able to fail:
 
 "To 1e-9 relative": a parameter vector to 1e-9 of its largest entry, an explained fraction to
 1e-9 absolute, and a truncated (collinear) candidate's values and fraction to
-:data:`RTOL_TRUNCATED` (a value without a standard deviation is not compared: the data do not
-determine it).
+:data:`RTOL_TRUNCATED`, as those of a candidate that is not significant and predicts the
+held-out part worse than no fit by more than the baseline's error (a value without a
+standard deviation is not compared: the data do not determine it).
 
 The runs: generated runs of the suite (the planar 3R arm with Stribeck friction and an
 offset, the geared UR5 with Coulomb friction and a payload, the all-PFVA Panda with friction
@@ -162,7 +163,14 @@ def _same(a: Any, b: Any, where: str = "", rtol: float = RTOL) -> None:
     :data:`RTOL_TRUNCATED`, the explained fractions absolute; NaN where the other is NaN)."""
     if isinstance(a, dict):
         assert isinstance(b, dict) and list(a) == list(b), (where, list(a), list(b))
-        loose = a.get("collinear") is True and b.get("collinear") is True
+        # a candidate predicting the held-out part worse than no fit by more than the
+        # baseline's own error (explained < -1, e.g. a Stribeck friction on a PFVA arm's
+        # joint 7 at -2e13, its levels 9063 ± 118634 N·m) extrapolates combinations the
+        # training part barely determines: rounding moves it like a truncated fit (its
+        # numbers moved by 4e-8 between numpy builds)
+        loose = (a.get("collinear") is True and b.get("collinear") is True) or (
+            isinstance(a.get("explained"), float) and isinstance(b.get("explained"), float)
+            and max(a["explained"], b["explained"]) < -1.0 and a.get("significant") is False)
         for k in a:
             tol = RTOL_TRUNCATED if loose and k in ("value", "std", "explained") else rtol
             _same(a[k], b[k], f"{where}.{k}", tol)
