@@ -19,7 +19,7 @@ from .loads import (
 
 def inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, ddphi: np.ndarray,
                      wrenches: Wrenches = None, *, efficiency: str = "lossless",
-                     friction: bool = True) -> np.ndarray:
+                     friction: bool = True, series: bool = False) -> np.ndarray:
     """Input torques Γ for given input motions: one RNEA pass per sample.
 
     Parameters
@@ -33,6 +33,9 @@ def inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, ddphi:
         Where transmission losses go; see the module docstring.
     friction : bool
         Include Γ_F.
+    series : bool
+        The samples are consecutive samples of one run, in time order (a run's prediction):
+        a Coulomb friction's presliding follows them (:func:`friction_torque`).
 
     Returns
     -------
@@ -66,7 +69,7 @@ def inverse_dynamics(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, ddphi:
             out *= sc
     out += fast.sPi.rows(ddphi)
     if friction:
-        out += friction_torque(robot, phi, dphi)
+        out += friction_torque(robot, phi, dphi, series=series)
     return out[0] if single else out
 
 

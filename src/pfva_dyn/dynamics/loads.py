@@ -49,9 +49,11 @@ def load_torque(robot: PFVARobot, theta: np.ndarray, wrenches: Wrenches) -> np.n
 
 
 def friction_torque(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, *,
-                    smooth: float | None = None) -> np.ndarray:
+                    smooth: float | None = None, series: bool = False) -> np.ndarray:
     """Input-side friction Γ_F (T, m) [N·m]: the transmission's viscous and Coulomb terms
-    plus the robot's extra effects. ``smooth`` [rad/s] replaces sign(v) by tanh(v/smooth)."""
+    plus the robot's extra effects. ``smooth`` [rad/s] replaces sign(v) by tanh(v/smooth);
+    ``series``: the rows are consecutive samples of a run (a Coulomb friction's presliding
+    follows them, :meth:`~pfva_dyn.model.effects.Effect.torque`)."""
     tr = robot.transmission
     out = np.zeros_like(dphi)
     if tr.has_friction:
@@ -68,7 +70,8 @@ def friction_torque(robot: PFVARobot, phi: np.ndarray, dphi: np.ndarray, *,
 
         torque_effects = [e for e in robot.effects if not isinstance(e, Efficiency)]
         if torque_effects:
-            out += total_torque(torque_effects, phi, dphi, robot.input_names, smooth=smooth)
+            out += total_torque(torque_effects, phi, dphi, robot.input_names, smooth=smooth,
+                                series=series)
     return out
 
 

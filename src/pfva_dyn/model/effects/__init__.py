@@ -9,7 +9,7 @@ reading's gain, an input's inertia.
 :mod:`~.registry` reads them from dicts by kind and sums their torques.
 """
 
-from .base import ROLES, Effect, column
+from .base import ROLES, Effect, column, presliding_switch
 from .coupling import CoupledViscous
 from .efficiency import Efficiency
 from .friction import PROTOTYPE_FA_FRICTION, ContinuousStribeck, Coulomb, Stribeck, Viscous
@@ -32,5 +32,5 @@ __all__ = ['ROLES', 'PROTOTYPE_FA_FRICTION', 'Effect', 'Viscous', 'Coulomb', 'St
            'ContinuousStribeck', 'PositionRipple', 'CoupledViscous', 'Efficiency', 'column',
            'total_torque', 'effect_from_dict', 'EFFECT_KINDS', 'MODEL_EFFECT_KINDS', 'LINK_KINDS',
            'Offset', 'Payload', 'InertialDelta', 'GravityTilt', 'RatioError', 'TorqueGain',
-           'InputInertia',
+           'InputInertia', 'presliding_switch',
            'model_effect_from_dict']

@@ -120,6 +120,68 @@ def _halves(v: np.ndarray, smooth: float | None, transition: float) -> tuple[np.
     return np.maximum(s, 0.0), np.minimum(s, 0.0)
 
 
+#: The largest travel [in presliding displacements] one block of :func:`presliding_switch`
+#: accumulates: exp of it stays within double precision.
+_PRESLIDE_BLOCK = 600.0
+
+
+def presliding_switch(q: Any, displacement: float) -> np.ndarray:
+    """The switch u ∈ [0, 1] of a friction with presliding (Dahl's model) along a run.
+
+    After a reversal the friction does not jump: it moves from one level to the other over
+    the first few ``displacement`` x_s of travel, du/dq = (1 − u)/x_s moving forwards and
+    −u/x_s backwards (Dahl, 1968; the bristles' elastic deflection before they slide). The
+    friction is ``fc_pos u + fc_neg (u − 1)``: ``fc_pos`` after a forward slide, ``−fc_neg``
+    after a backward one. Exact on the samples (q piecewise linear between them).
+
+    Parameters
+    ----------
+    q : array_like, shape (T,) or (T, c)
+        Angles [rad] at consecutive samples of one run (rows in time order).
+    displacement : float > 0
+        The presliding displacement x_s [rad].
+
+    Returns
+    -------
+    numpy.ndarray, shape of ``q``
+        u at every sample; the first sample's is saturated in the direction of the run's
+        first motion (0.5 where a column never moves).
+    """
+    xs = float(displacement)
+    if not xs > 0:
+        raise ValueError(f"presliding_switch: displacement = {displacement!r}; expected > 0")
+    q = np.asarray(q, dtype=float)
+    if not np.all(np.isfinite(q)):
+        raise ValueError("presliding_switch: the angles are not all finite; expected a run's "
+                         "angles [rad] at consecutive samples")
+    flat = q.ndim == 1
+    Q = q[:, None] if flat else q
+    T, c = Q.shape
+    out = np.empty((T, c))
+    for j in range(c):
+        d = np.diff(Q[:, j]) / xs
+        nz = np.flatnonzero(d)
+        u0 = 0.5 if nz.size == 0 else float(d[nz[0]] > 0)
+        out[0, j] = u0
+        a = np.minimum(np.abs(d), 50.0)   # (a longer step saturates u to double precision)
+        # u_i = e^{-a_i} u_{i-1} + b_i, b_i = (1 - e^{-a_i}) [d_i > 0]: in blocks of travel
+        # at most _PRESLIDE_BLOCK, u_i = e^{-C_i} (u_start + Σ b_k e^{C_k}), C the travel since
+        # the block's start (b ≥ 0: the sum does not cancel)
+        b = np.where(d > 0, -np.expm1(-a), 0.0)
+        C = np.cumsum(a)
+        start = 0
+        while start < T - 1:
+            base = C[start - 1] if start else 0.0
+            stop = int(np.searchsorted(C, base + _PRESLIDE_BLOCK, side="right"))
+            stop = min(max(stop, start + 1), T - 1)
+            Cb = np.cumsum(a[start:stop])   # (the block's own travel: no rounding of C)
+            acc = np.cumsum(b[start:stop] * np.exp(Cb))
+            out[start + 1 : stop + 1, j] = np.exp(-Cb) * (out[start, j] + acc)
+            start = stop
+    np.clip(out, 0.0, 1.0, out=out)
+    return out[:, 0] if flat else out
+
+
 def _real(name: str, value: Any, expected: str) -> float:
     """Convert to a finite float or raise ValueError naming the field and the value."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
@@ -207,7 +269,8 @@ class Effect(ABC):
 
     # ---- evaluation ----------------------------------------------------------------------
     def torque(
-        self, q: Any, dq: Any, names: Sequence[str], *, smooth: float | None = None
+        self, q: Any, dq: Any, names: Sequence[str], *, smooth: float | None = None,
+        series: bool = False,
     ) -> np.ndarray:
         """Torque the prime movers must add to overcome the effect.
 
@@ -219,6 +282,10 @@ class Effect(ABC):
             Input names ``"<joint>.<role>"``.
         smooth : float, optional
             Velocity scale [rad/s] replacing ``sgn(v)`` by ``tanh(v / smooth)``.
+        series : bool
+            The rows are consecutive samples of one run, in time order: an effect that
+            depends on the motion's history (a Coulomb friction's presliding) follows it.
+            Otherwise (default) every row is a state of its own.
 
         Returns
         -------
@@ -229,7 +296,8 @@ class Effect(ABC):
         smooth = _check_smooth(smooth)
         cols = self.columns(names)
         out = np.zeros_like(v2)
-        out[:, cols] = self._local_torque(q2[:, cols], v2[:, cols], smooth)
+        local = self._series_torque if series else self._local_torque
+        out[:, cols] = local(q2[:, cols], v2[:, cols], smooth)
         return out[0] if single else out
 
     def regressor(
@@ -267,6 +335,11 @@ class Effect(ABC):
     @abstractmethod
     def _local_torque(self, q: np.ndarray, v: np.ndarray, smooth: float | None) -> np.ndarray:
         """(T, c) torques on the c scoped columns."""
+
+    def _series_torque(self, q: np.ndarray, v: np.ndarray, smooth: float | None) -> np.ndarray:
+        """(T, c) torques on the c scoped columns along a run (rows in time order); the
+        same as :meth:`_local_torque` for an effect without history."""
+        return self._local_torque(q, v, smooth)
 
     @abstractmethod
     def _local_regressor(self, q: np.ndarray, v: np.ndarray, smooth: float | None) -> np.ndarray:

@@ -139,7 +139,8 @@ class Efficiency(Effect):
         )
 
     def torque(
-        self, q: Any, dq: Any, names: Sequence[str], *, smooth: float | None = None
+        self, q: Any, dq: Any, names: Sequence[str], *, smooth: float | None = None,
+        series: bool = False,
     ) -> np.ndarray:
         """Not available: raises ``TypeError`` (use :meth:`apply`)."""
         raise TypeError(self._needs_tau())

@@ -17,6 +17,7 @@ from .base import (
     _positive,
     _real,
     _set,
+    presliding_switch,
 )
 
 #: Friction identified on the prototype's FA shaft (dissertation Table 7.2 and Sec. 7.2.1).
@@ -99,11 +100,23 @@ class Coulomb(Effect):
         Magnitude of the level for negative velocity [N·m], ``>= 0``; defaults to ``fc_pos``.
     transition : float, default 0
         Velocity scale σ of the switch [rad/s], ``>= 0`` (0: the hard sign).
+    presliding : float, default 0
+        Presliding displacement x_s [rad], ``>= 0``: after a reversal the friction moves
+        from one level to the other over the first few x_s of travel (Dahl's model,
+        :func:`~.base.presliding_switch`) instead of switching with the velocity's sign; it
+        replaces the ``transition``. It depends on the angle's history: evaluated on a run
+        (rows in time order), the switch starts saturated in the direction of the first
+        motion. Only torques along a run (``series=True``: a run's prediction) follow it;
+        states of their own (a single sample, a simulation step, a batch of configurations)
+        get the switch of the velocity, the limit x_s → 0, which is what a simulation of the
+        model uses.
 
     Notes
     -----
     Linear, ``param_names = ("fc_pos", "fc_neg")``, regressor ``[max(s, 0), min(s, 0)]``
-    (``[Φ, Φ − 1]`` with a transition).
+    (``[Φ, Φ − 1]`` with a transition, ``[u, u − 1]`` with presliding). With presliding the
+    friction is not dissipative at every instant: just after a reversal the bristles give
+    back what their deflection stored.
     """
 
     kind: ClassVar[str] = "coulomb"
@@ -114,11 +127,14 @@ class Coulomb(Effect):
     fc_pos: float = 0.0
     fc_neg: float | None = None
     transition: float = 0.0
+    presliding: float = 0.0
 
     def __post_init__(self) -> None:
         _check_joint("Coulomb", self.joint)
         _set(self, "transition", _nonneg("Coulomb", "transition", self.transition,
                                          "velocity scale of the switch [rad/s]"))
+        _set(self, "presliding", _nonneg("Coulomb", "presliding", self.presliding,
+                                         "presliding displacement [rad]"))
         _check_input("Coulomb", self.input)
         fp = _nonneg("Coulomb", "fc_pos", self.fc_pos, "Coulomb level magnitude [N·m]")
         fn = (
@@ -135,6 +151,18 @@ class Coulomb(Effect):
     def _local_torque(self, q: np.ndarray, v: np.ndarray, smooth: float | None) -> np.ndarray:
         p, n = _halves(v, smooth, self.transition)
         return self.fc_pos * p + self.fc_neg * n
+
+    def _series_torque(self, q: np.ndarray, v: np.ndarray, smooth: float | None) -> np.ndarray:
+        if not (self.presliding > 0 and smooth is None and q.shape[0] > 1):
+            return self._local_torque(q, v, smooth)
+        u = presliding_switch(q, self.presliding)
+        return self.fc_pos * u + self.fc_neg * (u - 1.0)
+
+    def to_dict(self) -> dict[str, object]:
+        d = super().to_dict()
+        if not self.presliding:   # (files without presliding read as before)
+            d.pop("presliding", None)
+        return d
 
 
 @dataclass(frozen=True)

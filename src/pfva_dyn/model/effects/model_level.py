@@ -48,8 +48,8 @@ class Offset:
         """New offset with ``c = p[0]``."""
         return replace(self, c=float(np.asarray(p, float).ravel()[0]))
 
-    def torque(self, q: Any, dq: Any, names: Sequence[str], *, smooth: float | None = None
-               ) -> np.ndarray:
+    def torque(self, q: Any, dq: Any, names: Sequence[str], *, smooth: float | None = None,
+               series: bool = False) -> np.ndarray:
         """(T, m) or (m,): ``c`` on the scoped input, 0 elsewhere."""
         q = np.asarray(q, float)
         out = np.zeros_like(q)

@@ -88,6 +88,7 @@ def total_torque(
     dq: Any,
     names: Sequence[str],
     smooth: float | None = None,
+    series: bool = False,
 ) -> np.ndarray:
     """Sum of :meth:`Effect.torque` over effects.
 
@@ -102,6 +103,8 @@ def total_torque(
         Input names.
     smooth : float, optional
         Velocity scale [rad/s] for ``tanh`` smoothing.
+    series : bool
+        The rows are consecutive samples of one run (:meth:`Effect.torque`).
 
     Returns
     -------
@@ -112,5 +115,5 @@ def total_torque(
     smooth = _check_smooth(smooth)
     out = np.zeros_like(v2)
     for e in effects:
-        out += e.torque(q2, v2, names, smooth=smooth)
+        out += e.torque(q2, v2, names, smooth=smooth, series=series)
     return out[0] if single else out
