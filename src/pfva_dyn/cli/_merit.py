@@ -9,6 +9,7 @@ fitted model and ordinary least squares on the same held-out part.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 #: The most samples (over all runs) judged in the merit band: the merit run is a second
@@ -69,16 +70,22 @@ def prepare_merit(robot: Any, fitted: Any, valid: Any, *, held_out: float | None
 
 def log_properties(robot: Any, fitted: Any, valid: Any, mkw: dict[str, Any], args: Any,
                    delay: float, lowpass: float, setup: dict[str, Any], prog: Any
-                   ) -> tuple[Any, float, float, Any]:
+                   ) -> tuple[Any, float, float, Any, dict[str, float] | None]:
     """The merit run with the log's properties: the torques' delay behind the angles
-    (``args.torque_delay`` auto: :func:`~.selection.delay.torque_delay`, else ``delay``) and
-    the low pass they were stored through (``args.torque_lowpass`` auto:
-    :func:`~.selection.sensor.sensor_lowpass`, else ``lowpass``), each found on the merit run
-    and recorded in ``setup``; where a low pass is kept the delay is looked for again with
-    it (a zero-phase one hides a delay of milliseconds). Returns (merit run, delay [s], corner
-    [Hz], the textbook columns of the merit run or None)."""
+    (``args.torque_delay`` auto: :func:`~.selection.delay.torque_delay`, else ``delay``), the
+    low pass they were stored through (``args.torque_lowpass`` auto:
+    :func:`~.selection.sensor.sensor_lowpass`, else ``lowpass``) and the presliding of the
+    Coulomb frictions (``args.presliding`` auto:
+    :func:`~.selection.presliding.friction_presliding`), each found on the merit run and
+    recorded in ``setup``. Where a low pass is kept the delay is looked for again with it
+    (a zero-phase one hides a delay of milliseconds); where a presliding is kept, with it (a
+    friction that reverses over a few milliradians also trails the angles: a UR5 with a
+    hidden 4 mrad showed a 17 ms delay), and the presliding again if the delay changed.
+    Returns (merit run, delay [s], corner [Hz], the textbook columns of the merit run,
+    presliding {channel: x_s} or None for none given or found)."""
     from ..diagnose.selection.delay import torque_delay
     from ..diagnose.selection.merit import least_squares_columns
+    from ..diagnose.selection.presliding import presliding_columns
 
     mr = prepare_merit(robot, fitted, valid, **mkw)
     X = None
@@ -93,21 +100,41 @@ def log_properties(robot: Any, fitted: Any, valid: Any, mkw: dict[str, Any], arg
 
         prog("looking for a low pass the torques were stored through")
         lowpass, setup["torque_lowpass"] = sensor_lowpass(robot, mr, X)
-    if not lowpass:
-        return mr, delay, lowpass, X
-    # every prediction filtered as the torques were stored (the columns made anew)
+    if lowpass:
+        # every prediction filtered as the torques were stored (the columns made anew)
+        mr = prepare_merit(robot, fitted, valid, torque_delay=delay, sensor_lowpass_hz=lowpass,
+                           **mkw)
+        X = least_squares_columns(robot, mr)[0]
+        if args.torque_delay == "auto":   # a delay the low pass hid: looked for again
+            got, rec = torque_delay(robot, prepare_merit(robot, fitted, valid,
+                                                         sensor_lowpass_hz=lowpass, **mkw), X)
+            if got != delay:
+                delay, setup["torque_delay"] = got, dict(rec, after_lowpass=True)
+                mr = prepare_merit(robot, fitted, valid, torque_delay=delay,
+                                   sensor_lowpass_hz=lowpass, **mkw)
+    if X is None:
+        X = least_squares_columns(robot, mr)[0]
+    slide = presliding(robot, mr, X, args, setup, prog)
+    if args.torque_delay != "auto" or not (delay or args.presliding != "auto"):
+        return mr, delay, lowpass, X, slide
+    # the delay looked for again with the presliding: found on the run without the delay
+    # (what the delay took of the friction's lag is then the friction's)
+    base = prepare_merit(robot, fitted, valid, sensor_lowpass_hz=lowpass, **mkw)
+    kept = dict(setup.get("presliding") or {})
+    first = presliding(robot, base, X, args, setup, prog) if delay else slide
+    if not first:
+        setup["presliding"] = kept
+        return mr, delay, lowpass, X, slide
+    got, rec = torque_delay(robot, base, presliding_columns(base, X, first))
+    if got == delay:   # the delay stands with the presliding: as found with it
+        setup["presliding"] = kept
+        return mr, delay, lowpass, X, slide
+    delay, setup["torque_delay"] = got, dict(rec, with_presliding=True)
+    if not got:
+        return base, delay, lowpass, X, first
     mr = prepare_merit(robot, fitted, valid, torque_delay=delay, sensor_lowpass_hz=lowpass,
                        **mkw)
-    X = None
-    if args.torque_delay == "auto":   # a delay the low pass hid: looked for again
-        X = least_squares_columns(robot, mr)[0]
-        got, rec = torque_delay(robot, prepare_merit(robot, fitted, valid,
-                                                     sensor_lowpass_hz=lowpass, **mkw), X)
-        if got != delay:
-            delay, setup["torque_delay"] = got, dict(rec, after_lowpass=True)
-            mr = prepare_merit(robot, fitted, valid, torque_delay=delay,
-                               sensor_lowpass_hz=lowpass, **mkw)
-    return mr, delay, lowpass, X
+    return mr, delay, lowpass, X, presliding(robot, mr, X, args, setup, prog)
 
 
 def torque_corner(mr: Any) -> float | None:
@@ -168,3 +195,46 @@ def judge(fitted: Any, given: Any, mr: Any, X: Any = None) -> dict[str, Any]:
         out["ratio_to_least_squares"] = (out["fitted"]["rms_total"]
                                          / out["least_squares"]["rms_total"])
     return out
+
+
+def by_unit(rms: dict[str, float], units: dict[str, str]) -> dict[str, float]:
+    """The RMS over the channels of each unit, from their RMS ``rms`` {channel: value}."""
+    groups: dict[str, list[float]] = {}
+    for ch, v in rms.items():
+        groups.setdefault(units.get(ch, "N·m"), []).append(v)
+    return {u: math.sqrt(sum(x * x for x in vs) / len(vs)) for u, vs in groups.items()}
+
+
+def fmt_units(d: dict[str, float]) -> str:
+    """``by_unit``'s values in words ("0.057 N·m, 0.3 N")."""
+    return ", ".join(f"{v:.4g} {u}" for u, v in d.items())
+
+
+def given_presliding(args: Any, robot: Any, setup: dict[str, Any], kinematic: Any = ()
+                     ) -> dict[str, float] | None:
+    """``--presliding RAD``: that displacement on every torque channel's input (recorded in
+    ``setup``; ``kinematic``: the joints without one), ``{}`` for 0; None for auto (found by
+    :func:`presliding`)."""
+    if args.presliding == "auto":
+        return None
+    from ..diagnose.states import ChannelMap
+
+    x = float(args.presliding)
+    chans = ChannelMap.from_robot(robot, kinematic).channels if x > 0 else []
+    setup["presliding"] = {"kept": x > 0, "why": "given", "displacement_rad": dict.fromkeys(
+        chans, x)}
+    return dict.fromkeys(chans, x)
+
+
+def presliding(robot: Any, mr: Any, X: Any, args: Any, setup: dict[str, Any], prog: Any
+               ) -> dict[str, float] | None:
+    """The presliding of the run's Coulomb frictions (``--presliding`` auto:
+    :func:`~.diagnose.selection.presliding.friction_presliding` on the merit run ``mr``,
+    recorded in ``setup``), or what ``--presliding`` gave."""
+    if args.presliding != "auto":
+        return given_presliding(args, robot, setup, mr.meta.get("kinematic_joints", ()))
+    from ..diagnose.selection.presliding import friction_presliding
+
+    prog("looking for the Coulomb frictions' presliding")
+    xs, setup["presliding"] = friction_presliding(robot, mr, X)
+    return xs

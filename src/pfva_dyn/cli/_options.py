@@ -113,3 +113,9 @@ def lowpass_option(text: str) -> str | float:
     """``--torque-lowpass``: ``auto`` or a corner in Hz (0: none)."""
     return _auto_or(text, "a corner in Hz", "2", lambda f: f >= 0.0,
                     "a finite corner >= 0 Hz (0: none)")
+
+
+def presliding_option(text: str) -> str | float:
+    """``--presliding``: ``auto`` or a displacement in radians (0: none)."""
+    return _auto_or(text, "a displacement in radians", "0.002", lambda x: x >= 0.0,
+                    "a finite displacement >= 0 rad (0: none)")

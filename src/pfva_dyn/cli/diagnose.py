@@ -41,6 +41,7 @@ import warnings
 from pathlib import Path
 from typing import Any
 
+from . import _merit
 from ._joints import (
     _has_angle,
     _has_torque,
@@ -49,7 +50,8 @@ from ._joints import (
     _lock_line,
     classify_joints,
 )
-from ._options import add_spill_arguments, delay_option, lowpass_option
+from ._merit import by_unit, fmt_units
+from ._options import add_spill_arguments, delay_option, lowpass_option, presliding_option
 
 __all__ = ["add_arguments", "run", "main", "load_robot", "classify_joints"]
 
@@ -129,6 +131,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "low-passed, by least squares of the textbook model on the training "
                         "part, kept when it predicts 3 %% better; needs the figure of merit) "
                         "or a corner in Hz (0: none)")
+    parser.add_argument("--presliding", type=presliding_option, default="auto",
+                        metavar="auto|RAD",
+                        help="presliding displacement of the Coulomb frictions (Dahl: they "
+                        "reverse over it): auto (default: found by least squares of the "
+                        "textbook model on the training part, kept when it predicts 3 %% "
+                        "better; needs the figure of merit) or radians on every input (0: none)")
     parser.add_argument("--no-merit", action="store_true",
                         help="skip the figure of merit (the held-out error in a fixed 10 Hz "
                         "band beside ordinary least squares) and the cutoff chosen for it by "
@@ -400,17 +408,6 @@ def _write(outputs: dict[str, Any], key: str, path: Path, writer: Any) -> None:
         print(f"pfva diagnose: error: {key} {path} not written: {e}", file=sys.stderr)
 
 
-def _by_unit(rms: dict[str, float], units: dict[str, str]) -> dict[str, float]:
-    groups: dict[str, list[float]] = {}
-    for ch, v in rms.items():
-        groups.setdefault(units.get(ch, "N·m"), []).append(v)
-    return {u: math.sqrt(sum(x * x for x in vs) / len(vs)) for u, vs in groups.items()}
-
-
-def _fmt_units(d: dict[str, float]) -> str:
-    return ", ".join(f"{v:.4g} {u}" for u, v in d.items())
-
-
 # --------------------------------------------------------------------------------------------
 # run
 # --------------------------------------------------------------------------------------------
@@ -582,7 +579,7 @@ def _run(args: argparse.Namespace) -> int:
                  data=[str(f) for f in files], scheduler=args.scheduler)
 
     mr = X = cutoff_rec = None   # the run in the merit band; the cutoff chosen for it
-    cutoff = args.cutoff
+    cutoff, slide = args.cutoff, _merit.given_presliding(args, robot, setup, kin)
     # the torques' delay behind the angles: found on the merit run (auto), given, or none
     delay = 0.0 if args.torque_delay == "auto" else float(args.torque_delay)
     if delay:
@@ -592,8 +589,6 @@ def _run(args: argparse.Namespace) -> int:
     if lowpass:
         setup["torque_lowpass"] = {"corner_hz": lowpass, "kept": True, "why": "given"}
     if not args.no_merit:
-        from . import _merit
-
         prog("preparing the run in the band of the figure of merit")
         fitted, valid, mnote = _merit.merit_runs(meas, others, vals)
         if mnote:
@@ -603,8 +598,9 @@ def _run(args: argparse.Namespace) -> int:
             mkw = {"held_out": parsed["held_out"], "kinematic": kin,
                    "degrees_ok": args.degrees_ok, "max_gap": args.max_gap,
                    "velocities": args.velocities}
-            mr, delay, lowpass, X = _merit.log_properties(
+            mr, delay, lowpass, X, found = _merit.log_properties(
                 robot, fitted, valid, mkw, args, delay, lowpass, setup, prog)
+            slide = found if slide is None else slide
             del fitted, valid
             if args.cutoff is None:
                 prog("choosing the cutoff by cross-validation")
@@ -633,6 +629,7 @@ def _run(args: argparse.Namespace) -> int:
                                max_gap=args.max_gap,   # default: 10 of each run's own steps
                                velocities=args.velocities, merit=mr,
                                torque_delay=delay, sensor_lowpass_hz=lowpass,
+                               presliding=slide,
                                spill=parsed["spill"], scratch=parsed["scratch"])
         finally:
             if client is not None:
@@ -652,7 +649,7 @@ def _run(args: argparse.Namespace) -> int:
                        held_out=parsed["held_out"], kinematic=kin, degrees_ok=args.degrees_ok,
                        max_gap=gap, spill=parsed["spill"], scratch=parsed["scratch"],
                        velocities=args.velocities, torque_delay=delay,
-                       sensor_lowpass_hz=lowpass)
+                       sensor_lowpass_hz=lowpass, presliding=slide)
         del meas, others, vals   # the prepared run holds what is needed: free the raw run
         if where := spill_words(prun.meta):
             prog("prepared; " + where)
@@ -681,11 +678,11 @@ def _run(args: argparse.Namespace) -> int:
     rep["setup"] = setup
     b = rep["baseline"]
     hints = []
-    bu = _by_unit(b["rms"], units)
+    bu = by_unit(b["rms"], units)
     rep["baseline"]["rms_by_unit"] = bu
     fit_total = b["fit_percent_total"]
-    print(f"baseline held-out RMS {_fmt_units(bu)} (fit {fit_total:.1f} %)"
-          if fit_total is not None else f"baseline held-out RMS {_fmt_units(bu)}")
+    print(f"baseline held-out RMS {fmt_units(bu)} (fit {fit_total:.1f} %)"
+          if fit_total is not None else f"baseline held-out RMS {fmt_units(bu)}")
     if fit_total is not None and fit_total < -100:
         h = (f"the baseline fit is {fit_total:.0f} %: the model is far from the data; check "
              "units (degrees vs rad: --degrees-ok is off only when the angles are rad; torque "
@@ -722,9 +719,9 @@ def _run(args: argparse.Namespace) -> int:
                 print(f"  {what} {key}: {why}")
         # (the summary's words: a realigned run's says the torques' delay first)
         print(f"  stopped: {(rep.get('summary') or {}).get('stop_reason', rep['stop_reason'])}")
-        fu = _by_unit(rep["final"]["rms"], units)
+        fu = by_unit(rep["final"]["rms"], units)
         rep["final"]["rms_by_unit"] = fu
-        print(f"final held-out RMS {_fmt_units(fu)}")
+        print(f"final held-out RMS {fmt_units(fu)}")
     fitted: Any = None   # the fitted model, made once (its export projects the links)
     if mr is not None or args.save:
         try:
@@ -734,8 +731,6 @@ def _run(args: argparse.Namespace) -> int:
     rep["cutoff_choice"] = cutoff_rec
     rep["merit"] = None
     if mr is not None:
-        from . import _merit
-
         rep["merit"] = mer = _merit.judge(fitted, model, mr, X)
         del mr, X
         rep["summary"]["merit"] = {   # the one figure to compare runs, cutoffs and tools

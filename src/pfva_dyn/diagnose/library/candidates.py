@@ -86,6 +86,7 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
         # the velocity error std of each channel's input: the switch of its frictions, in the
         # fit (switching) and in the saved model (their transition)
         sv = self._velocity_std()
+        ps = self._presliding()   # the Coulomb frictions' presliding, where the run has it
 
         def single(k: int, cols: Any) -> tuple[np.ndarray, np.ndarray, int]:
             """Columns on channel k, ``cols(rows)`` (rows, c) at the sample ``rows`` (a slice)
@@ -141,7 +142,8 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
                         None,
                         _EVIDENCE["coulomb"],
                         {f"offset@{j}.{role}"},
-                        {"channel": k, "transition": float(sv[k])},
+                        {"channel": k, "transition": float(sv[k]),
+                         **({"presliding": float(ps[k])} if ps[k] > 0 else {})},
                     )
                 )
             if "offset" in kinds:
@@ -424,6 +426,27 @@ class CandidateBuilder(SwitchColumns, LinkCandidates):
         are those of :meth:`_grid` (the same numbers, bit for bit), and no (T, c) array of
         the run's length is formed."""
         return self._grid_chunks(lambda a, b: cols(slice(a, b)), T, select, progress=False)
+
+    def _presliding(self) -> np.ndarray:
+        """Presliding displacement x_s per channel's input [rad] (0: none) of its Coulomb
+        friction: ``run.meta["presliding"]`` {channel: x_s}
+        (:func:`~.selection.presliding.friction_presliding`)."""
+        got = self.run_.meta.get("presliding") or {}
+        return np.array([float(got.get(ch, 0.0)) for ch in self.run_.cmap.channels])
+
+    def _presliding_switch(self, k: int) -> np.ndarray:
+        """(T,) the presliding switch u of channel k's input over the run's samples
+        (:func:`~pfva_dyn.model.effects.presliding_switch` of its angle, kept)."""
+        from ...model.effects import presliding_switch
+
+        xs = float(self._presliding()[k])
+
+        def make() -> np.ndarray:
+            u = presliding_switch(self._states()[0][:, self.run_.cmap.index[k]], xs)
+            u.setflags(write=False)
+            return u
+
+        return self._memo(f"presliding{k}", (xs, id(self.run_)), make)
 
     def _velocity_std(self) -> np.ndarray:
         """Velocity estimation error std per channel's input [rad/s] (0 when unknown)."""

@@ -322,11 +322,13 @@ class Candidate:
         elif k == "coulomb":
             fp, fn = float(th[0]), float(th[1])
             tr_ = float(self.extra.get("transition", 0.0))  # (the switch the fit had)
+            ps = float(self.extra.get("presliding", 0.0))
             if fp >= 0 and fn >= 0:
-                out = [fx.Coulomb(j, r, fp, fn, transition=tr_)]
+                out = [fx.Coulomb(j, r, fp, fn, transition=tr_, presliding=ps)]
             else:
                 mean, c = 0.5 * (fp + fn), 0.5 * (fp - fn)
-                out = [fx.Coulomb(j, r, nn("fc", mean), transition=tr_), Offset(j, r, c)]
+                out = [fx.Coulomb(j, r, nn("fc", mean), transition=tr_, presliding=ps),
+                       Offset(j, r, c)]
         elif k == "stribeck":
             fcp, fcn, fsp, fsn, bp, bn = (float(x) for x in th)
             vs = float(self.extra["vs"])

@@ -111,13 +111,14 @@ class ModelSpec:
                 + list(self.gains))
 
     def predict_inputs(self, phi: np.ndarray, dphi: np.ndarray, ddphi: np.ndarray) -> np.ndarray:
-        """Input torques Γ (T, m) [N·m] as read, for input motions (T, m): lossless inverse
-        dynamics of the robot with the efficiencies as
+        """Input torques Γ (T, m) [N·m] as read, for input motions (T, m) along a run (rows
+        consecutive samples in time order: a Coulomb friction's presliding follows them):
+        lossless inverse dynamics of the robot with the efficiencies as
         :class:`~pfva_dyn.model.effects.Efficiency` effects on what each input transmits, and
         the torque readings' gains on it likewise (in both power-flow directions)."""
         from ...dynamics import inverse_dynamics
 
-        return inverse_dynamics(self.prediction_robot(), phi, dphi, ddphi)
+        return inverse_dynamics(self.prediction_robot(), phi, dphi, ddphi, series=True)
 
     def prediction_robot(self) -> PFVARobot:
         """The robot whose lossless inverse dynamics is :meth:`predict_inputs`: the robot with

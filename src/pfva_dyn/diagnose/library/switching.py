@@ -146,6 +146,11 @@ def switch_parts(host: Any, spec: tuple[Any, ...]) -> tuple[Any, Any, int]:
         return sign(v[rows], svk(rows))[0]
 
     if kind == "coulomb":
+        if host._presliding()[k] > 0:   # the switch of a friction with presliding
+            u = host._presliding_switch(k)
+
+            def D(rows: Any) -> np.ndarray:  # noqa: F811 (u along the run, not Φ(v/σ_v))
+                return u[rows]
 
         def cols(rows: Any) -> tuple[np.ndarray, np.ndarray]:
             n = v[rows].shape[0]
@@ -193,7 +198,9 @@ def _posterior_prior(host: Any, spec: tuple[Any, ...]) -> Any:
         k = int(spec[1])
         D, cols, T = switch_parts(host, spec)
         found = [np.zeros(0, dtype=int)]  # the ambiguous samples (0 < D < 1), by windows
-        for a in range(0, T, 1 << 16):
+        # (a presliding switch is no estimate of a sign: it is not placed by the torque)
+        preslide = spec[0] == "coulomb" and host._presliding()[k] > 0
+        for a in range(0, 0 if preslide else T, 1 << 16):
             d = D(slice(a, min(T, a + (1 << 16))))
             found.append(a + np.flatnonzero(d * (1.0 - d) > 1e-6))
             release(run)  # a spilled run's pages of this window

@@ -37,6 +37,7 @@ from .words import (
     num,
     pct,
     physical_params,
+    presliding_words,
     seconds,
     unit_groups,
     where_words,
@@ -436,6 +437,9 @@ def _run_words(ident: Any) -> dict[str, Any]:
         # the low pass the torques were stored through, when one was found (``None``)
         "torque_lowpass_hz": (meta.get("sensor_lowpass") or {}).get("corner_hz"),
         "stored_lowpass": lowpass_words((meta.get("sensor_lowpass") or {}).get("corner_hz")),
+        # the Coulomb frictions' presliding displacements, when the run has them (``None``)
+        "presliding_rad": meta.get("presliding") or None,
+        "presliding": presliding_words(meta.get("presliding")),
     }
 
 
@@ -757,7 +761,8 @@ def summary_text(report: Mapping[str, Any]) -> str:
         "  " + error_words(s),
     ]
     lines += [f"  {label}: {r[k]}" for k, label in (
-        ("velocities", "states"), ("timing", "timing"), ("stored_lowpass", "stored low pass"))
+        ("velocities", "states"), ("timing", "timing"), ("stored_lowpass", "stored low pass"),
+        ("presliding", "presliding"))
         if r.get(k)]
     for ch, w in ((s.get("noise_floor") or {}).get("supported") or {}).items():
         lines.append(f"  noise floor of {ch}: {w}")

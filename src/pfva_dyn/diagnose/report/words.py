@@ -390,9 +390,11 @@ def effect_words(
             "at" if kind == "payload" else "on",
         )
     if kind == "coulomb":
+        ps = float(extra.get("presliding") or 0.0)
         return (
             f"{name} on {where}: {_vs(params, 'fc_pos', sign=True)} / "
             f"{_neg(params, 'fc_neg')} {unit}"
+            + (f", reversing over {1e3 * ps:.2g} mrad of travel (presliding)" if ps else "")
         )
     if kind == "viscous":
         return f"{name} on {where}: {_vs(params, 'b')} {unit}"
@@ -527,3 +529,14 @@ def rung_label(kind: str | None, where: str) -> str:
         return "baseline model"
     short = KIND_WORDS.get(kind, (kind, kind))[0]
     return f"+ {short}" if where == "all links" else f"+ {short} {where}"
+
+
+def presliding_words(xs: Mapping[str, float] | None) -> str | None:
+    """The Coulomb frictions' presliding in words; None without any."""
+    if not xs:
+        return None
+    lo, hi = 1e3 * min(xs.values()), 1e3 * max(xs.values())
+    span = f"{lo:.2g}" if f"{lo:.2g}" == f"{hi:.2g}" else f"{lo:.2g}–{hi:.2g}"
+    return (f"{span} mrad of travel on {len(xs)} input{'s' if len(xs) > 1 else ''} (Dahl's "
+            "model, found by cross-validating the textbook model): a Coulomb friction added "
+            "there reverses over it, in the fit and in the saved model")

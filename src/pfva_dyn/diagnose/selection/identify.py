@@ -458,15 +458,18 @@ class Identifier(Results, Ranking, GramSolver, CandidateBuilder, Earned, Simplif
     def _base_inputs(self, robot: PFVARobot, rows: Any = slice(None)) -> np.ndarray:
         """Baseline input torques (rows, m) [N·m] of ``robot`` at the sample ``rows`` of
         :meth:`_states`, with the base model's efficiencies when it has any, else with the
-        ``efficiency`` mode (pointwise in time: a chunk is computed alone)."""
+        ``efficiency`` mode (a chunk is computed alone: a Coulomb friction's presliding starts
+        it saturated, and rows that are not a slice get the velocity's switch)."""
         phi, dphi, ddphi = self._states()
         st = (phi[rows], dphi[rows], ddphi[rows])
         bs = self.base_spec
-        if bs.efficiencies or bs.gains:
-            return ModelSpec(robot, bs.efficiencies, gains=bs.gains).predict_inputs(*st)
         from ...dynamics import inverse_dynamics
 
-        return inverse_dynamics(robot, *st, efficiency=self.efficiency)
+        series = isinstance(rows, slice) and rows.step in (None, 1)
+        if bs.efficiencies or bs.gains:
+            return inverse_dynamics(ModelSpec(robot, bs.efficiencies, gains=bs.gains)
+                                    .prediction_robot(), *st, series=series)
+        return inverse_dynamics(robot, *st, efficiency=self.efficiency, series=series)
 
     def _states(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(φ, dφ, ddφ) at the measured sample times: the grid states, or for an irregular

@@ -144,7 +144,8 @@ def held_out_merit(model: ModelSpec | PFVARobot, run: PreparedRun) -> float:
     def fn(a: int, b: int) -> np.ndarray:
         from ...dynamics import inverse_dynamics
 
-        return run.cmap.to_channels(inverse_dynamics(rob, phi[a:b], dphi[a:b], ddphi[a:b]))
+        return run.cmap.to_channels(inverse_dynamics(rob, phi[a:b], dphi[a:b], ddphi[a:b],
+                                                     series=True))
 
     pred = grid_columns(run, fn, select=held, width=len(run.channels), around=True)
     y = np.asarray(run.tau_fit, float)[held]

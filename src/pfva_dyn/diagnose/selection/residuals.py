@@ -24,7 +24,7 @@ def predict_baseline(
     from ...dynamics import inverse_dynamics
     from ..states.estimation import sample_states, to_run_grid
 
-    g = inverse_dynamics(robot, *sample_states(run), efficiency=efficiency)
+    g = inverse_dynamics(robot, *sample_states(run), efficiency=efficiency, series=True)
     return run.cmap.to_channels(to_run_grid(run, g))
 
 

@@ -44,3 +44,22 @@ def delay_arg(d: Any) -> float:
         raise ValueError(f"prepare: torque_delay = {d!r}; expected a finite delay of at most "
                          "1 s (the torques' lag behind the angles, in seconds)")
     return float(d)
+
+
+def presliding_arg(p: Any, channels: Any) -> dict[str, float]:
+    """``presliding`` checked: None, or a mapping {channel: presliding displacement [rad]}
+    whose channels are the run's and whose values are finite and ≥ 0 (0: none, dropped)."""
+    if p is None:
+        return {}
+    if not hasattr(p, "items"):
+        raise TypeError(f"prepare: presliding = {p!r}; expected a mapping {{channel: "
+                        "displacement [rad]}} or None")
+    out: dict[str, float] = {}
+    for ch, x in p.items():
+        if ch not in channels:
+            raise ValueError(f"prepare: presliding names {ch!r}, not a torque channel of the "
+                             f"run; expected one of {list(channels)}")
+        v = real("prepare", f"presliding[{ch!r}]", x, nonneg=True)
+        if v > 0:
+            out[str(ch)] = float(v)
+    return out

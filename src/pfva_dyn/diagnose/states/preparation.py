@@ -61,7 +61,7 @@ import numpy as np
 from ... import measure as _meas
 from ...model import PFVA, PFVARobot
 from ..long.scratch import FIELDS, Columns, Scratch, drop, mapped, spill_record, spill_wanted
-from .arguments import delay_arg, grid_args, grid_too_short
+from .arguments import delay_arg, grid_args, grid_too_short, presliding_arg
 from .channels import ChannelMap
 from .run import PreparedRun
 from .sensors import _no_encoders, _output_encoders, sensor_arg, with_sensor
@@ -91,6 +91,7 @@ def _prepare_one(
     velocities: str = "auto",
     torque_delay: float = 0.0,
     sensor_lowpass_hz: float = 0.0,
+    presliding: Any = None,
 ) -> dict[str, Any]:
     """One run on its own uniform grid, its states estimated and filtered on its own; its
     full-rate arrays in a scratch folder's files as they are made when ``spill`` asks for it
@@ -284,6 +285,8 @@ def _prepare_one(
     fdt = max(dt, 1.0 / (10.0 * cutoff_hz)) if fit_dt is None else max(float(fit_dt), dt)
     step = max(1, int(round(fdt / dt)))
     sos, settle = with_sensor(sos, sensor_lowpass_hz, dt, est.settling_s, meta, len(m))
+    if presliding:   # the Coulomb frictions' presliding: the fit's switches follow it
+        meta["presliding"] = presliding_arg(presliding, cm.channels)
     e = settle if edge is None else float(edge)
     ne = int(round(e / dt))
     idx = np.arange(ne, len(m) - ne, step)
@@ -395,6 +398,7 @@ def prepare(
     velocities: str = "auto",
     torque_delay: float = 0.0,
     sensor_lowpass_hz: float = 0.0,
+    presliding: Any = None,
     _map: Any = None,
 ) -> PreparedRun:
     """Bring a measurement into input form on a uniform grid.
@@ -473,6 +477,10 @@ def prepare(
         Corner [Hz] of the low pass the torques were stored through (0: none): the predicted
         columns get it too, the torques only the run's filter (:func:`~.sensors.with_sensor`;
         found by :func:`~.selection.sensor.sensor_lowpass`; ``meta["sensor_lowpass"]``).
+    presliding : mapping {channel: float}, optional
+        Presliding displacement [rad] of each channel's Coulomb friction (found by
+        :func:`~.selection.presliding.friction_presliding`; ``meta["presliding"]``): the
+        fit's Coulomb frictions on those channels switch with it.
     _map : callable (fn, items) -> list, optional
         How the runs are prepared (default one after the other); :func:`~.runs.prepare_runs`
         passes a Dask map. A run may then be a zero-argument callable that reads it.
@@ -539,6 +547,7 @@ def prepare(
         "velocities": velocities,
         "torque_delay": delay_arg(torque_delay),
         "sensor_lowpass_hz": sensor_arg(sensor_lowpass_hz),
+        "presliding": presliding_arg(presliding, cm.channels) or None,
     }
     mapper = _serial_map if _map is None else _map
     many = len(runs) + len(vals) > 1
