@@ -14,14 +14,12 @@ input's 99 % speed and τ a time of :data:`TIMES` (one τ for every channel), by
 cross-validation on the run's fitting grid; the best is refined between its neighbours and
 kept when :data:`MIN_GAIN` below the error with the sign. Then each channel in turn takes the
 sign or the shared x_s times 1/2, 1 or 2, whichever cross-validates best. The held-out part
-is never looked at. Not where the torques look low-passed before they were stored: a low pass
-turns a friction's switch as presliding does, and on clean UR5 runs stored through a causal
-3 Hz or a zero-phase 2 Hz low pass 15–30 mrad were found. Where kept, the run's Coulomb
-frictions switch with it in the fit and in the saved model (``Coulomb.presliding``); the
-classic least squares beside the figure of merit keeps the sign.
+is never looked at. Where kept, the run's Coulomb frictions switch with it in the fit and in
+the saved model (``Coulomb.presliding``); the classic least squares beside the figure of
+merit keeps the sign.
 
-On the real Panda log (Gaz et al. 2019) x_s came out 1.2–5.1 mrad on every joint and the textbook
-model's figure of merit fell from 0.124 to 0.112 N·m (joint 7: 0.053 to 0.024).
+On the real Panda log (Gaz et al. 2019) x_s came out 1.2–5.1 mrad on every joint and the
+textbook model's figure of merit fell from 0.124 to 0.112 N·m (joint 7: 0.053 to 0.024).
 """
 
 from __future__ import annotations
@@ -31,8 +29,11 @@ from typing import Any
 import numpy as np
 
 #: The times τ [s] tried: x_s = v₉₉ τ of each input (v₉₉ its 99 % speed), so that the grid
-#: is in the input's own units (a motor-side angle moves the reduction times faster).
-TIMES = (0.5e-3, 1e-3, 2e-3, 4e-3, 8e-3, 16e-3, 32e-3)
+#: is in the input's own units (a motor-side angle moves the reduction times faster). A
+#: friction turns over within milliseconds of travel at speed (the real Panda: 1.5 ms);
+#: longer turns stand in for other things (on clean UR5 runs stored through a causal 3 Hz
+#: or a zero-phase 2 Hz low pass, τ of 15–30 ms cross-validated 3 % better).
+TIMES = (0.5e-3, 1e-3, 2e-3, 4e-3, 8e-3)
 
 #: The fraction by which the cross-validated error of the textbook model must fall with
 #: presliding for it to be kept.
@@ -136,14 +137,6 @@ def friction_presliding(robot: Any, run: Any, columns: np.ndarray | None = None
         "per channel the sign or 1/2, 1 or 2 times it, whichever predicts best")}
     cm = run.cmap
     m = len(cm.channels)
-    corners = [float(c) for c in ((run.meta.get("noise") or {}).get("low_passed_hz")
-                                  or {}).values()]
-    if corners or run.meta.get("sensor_lowpass"):
-        c = min(corners) if corners else float(run.meta["sensor_lowpass"]["corner_hz"])
-        rec.update(kept=False, why=(
-            f"not searched: the torques look low-passed at about {c:.2g} Hz before they were "
-            "stored, and a low pass turns a friction's switch as presliding does"))
-        return {}, rec
     X = least_squares_columns(robot, run)[0] if columns is None else columns
     n10 = X.shape[2] - 3 * m   # (the regressor's columns, then Coulomb, viscous, offset)
     X = np.concatenate([X, _input_columns(robot, run)], axis=2)
