@@ -78,9 +78,12 @@ def log_properties(robot: Any, fitted: Any, valid: Any, mkw: dict[str, Any], arg
     Coulomb frictions (``args.presliding`` auto:
     :func:`~.selection.presliding.friction_presliding`), each found on the merit run and
     recorded in ``setup``. Where a low pass is kept the delay is looked for again with it
-    (a zero-phase one hides a delay of milliseconds); where a presliding is kept, with it (a
-    friction that reverses over a few milliradians also trails the angles: a UR5 with a
-    hidden 4 mrad showed a 17 ms delay), and the presliding again if the delay changed.
+    (a zero-phase one hides a delay of milliseconds). Where a delay was kept on torques that
+    do not look low-passed, the presliding is looked for on the run without it and the delay
+    again with that presliding (a friction that reverses over a few milliradians also trails
+    the angles: a UR5 with a hidden 4 mrad showed a 17 ms delay), and the presliding again
+    if the delay changed; a low-passed log's delay is its filter's lag (a causal 3 Hz low
+    pass: about 75 ms), which the presliding must not take.
     Returns (merit run, delay [s], corner [Hz], the textbook columns of the merit run,
     presliding {channel: x_s} or None for none given or found)."""
     from ..diagnose.selection.delay import torque_delay
@@ -115,7 +118,8 @@ def log_properties(robot: Any, fitted: Any, valid: Any, mkw: dict[str, Any], arg
     if X is None:
         X = least_squares_columns(robot, mr)[0]
     slide = presliding(robot, mr, X, args, setup, prog)
-    if args.torque_delay != "auto" or not (delay or args.presliding != "auto"):
+    if args.torque_delay != "auto" or not (delay or args.presliding != "auto") or lowpass \
+            or torque_corner(mr) is not None:   # (a low-passed log's delay is its filter's lag)
         return mr, delay, lowpass, X, slide
     # the delay looked for again with the presliding: found on the run without the delay
     # (what the delay took of the friction's lag is then the friction's)

@@ -134,6 +134,15 @@ def cv_folds(train: np.ndarray, t_grid: np.ndarray, m: int) -> list[tuple[np.nda
     return out
 
 
+def run_folds(run: Any, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[Any]]:
+    """(training samples, torques (N, m_c) and times of the fitting grid, :func:`cv_folds`)
+    of a prepared run with ``m`` channels: what a search by blocked cross-validation of the
+    textbook model on its training part starts from."""
+    train = np.flatnonzero(np.asarray(run.train, bool))
+    t_grid = np.asarray(run.t, float)[np.asarray(run.fit_index)]
+    return train, np.asarray(run.tau_fit, float), t_grid, cv_folds(train, t_grid, m)
+
+
 def cv_parts(A: np.ndarray, folds: list[tuple[np.ndarray, ...]]) -> list[tuple[np.ndarray, ...]]:
     """Each fold of :func:`cv_folds` with its rows of ``A`` and their Gram."""
     return [(f, A[r], A[r].T @ A[r]) for f, r in folds]

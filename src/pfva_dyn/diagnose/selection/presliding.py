@@ -125,7 +125,7 @@ def friction_presliding(robot: Any, run: Any, columns: np.ndarray | None = None
         ``why``, ``method``, ``displacement_rad`` (the channels').
     """
     from ..states.sampling import sample_states
-    from .delay import _input_columns, _scaled_rows, cv_folds, cv_parts, cv_rms
+    from .delay import _input_columns, _scaled_rows, cv_parts, cv_rms, run_folds
     from .merit import least_squares_columns
 
     rec: dict[str, Any] = {"method": (
@@ -140,10 +140,7 @@ def friction_presliding(robot: Any, run: Any, columns: np.ndarray | None = None
     X = least_squares_columns(robot, run)[0] if columns is None else columns
     n10 = X.shape[2] - 3 * m   # (the regressor's columns, then Coulomb, viscous, offset)
     X = np.concatenate([X, _input_columns(robot, run)], axis=2)
-    train = np.flatnonzero(np.asarray(run.train, bool))
-    y = np.asarray(run.tau_fit, float)
-    t_grid = np.asarray(run.t, float)[np.asarray(run.fit_index)]
-    folds = cv_folds(train, t_grid, m)
+    train, y, _, folds = run_folds(run, m)
     if not folds:
         rec.update(kept=False, why="not searched: no folds to cross-validate on")
         return {}, rec

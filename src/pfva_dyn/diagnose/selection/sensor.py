@@ -102,7 +102,7 @@ def sensor_lowpass(robot: Any, run: Any, columns: np.ndarray | None = None
         ``why``, ``method``.
     """
     from ..states.sensors import SENSOR_ORDER
-    from .delay import _input_columns, _scaled_rows, cv_folds, cv_parts, cv_rms
+    from .delay import _input_columns, _scaled_rows, cv_parts, cv_rms, run_folds
     from .merit import _lowpass_grid, _pieces, least_squares_columns
 
     rec: dict[str, Any] = {"method": (
@@ -129,10 +129,7 @@ def sensor_lowpass(robot: Any, run: Any, columns: np.ndarray | None = None
     p0 = X.shape[2]   # the textbook model's columns, then the Stribeck shapes
     X = np.concatenate([X, _stribeck_shapes(run)], axis=2)
     N, m, p = X.shape
-    train = np.flatnonzero(np.asarray(run.train, bool))
-    y = np.asarray(run.tau_fit, float)
-    t_grid = np.asarray(run.t, float)[np.asarray(run.fit_index)]
-    folds = cv_folds(train, t_grid, m)
+    train, y, t_grid, folds = run_folds(run, m)
     if not folds:
         rec.update(kept=False, why="not searched: no folds to cross-validate on")
         return 0.0, rec
