@@ -98,6 +98,43 @@ def test_the_effect_along_a_run_and_per_state():
         presliding_switch(q, 0.0)
 
 
+def test_the_searchs_cross_validation_is_that_of_the_whole_columns():
+    """``coulomb_cv`` (the other columns' Gram formed once) gives delay.cv_rms of the
+    textbook columns with the Coulomb columns replaced, to rounding."""
+    from pfva_dyn.diagnose import prepare
+    from pfva_dyn.diagnose.selection.delay import (
+        _input_columns,
+        _scaled_rows,
+        cv_parts,
+        cv_rms,
+        run_folds,
+    )
+    from pfva_dyn.diagnose.selection.merit import least_squares_columns
+    from pfva_dyn.diagnose.selection.presliding import coulomb_cv
+
+    robot = resolve_robot("ur5")
+    n = robot.joint_names
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        m, _ = generate(robot, [fx.Coulomb(n[1], "motor", 1.0)], duration=12.0, dt=2e-3,
+                        seed=4)
+        run = prepare(m, robot, cutoff_hz=10.0, held_out=0.3)
+    X = least_squares_columns(robot, run)[0]
+    k = len(run.channels)
+    cc = X.shape[2] - 3 * k + 3 * np.arange(k)
+    X = np.concatenate([X, _input_columns(robot, run)], axis=2)
+    train, y, _, folds = run_folds(run, k)
+    fast = coulomb_cv(X, cc, train, y, folds)
+    rng = np.random.default_rng(1)
+    for scale in (0.0, 0.5):
+        Z = X[:, np.arange(k), cc] + scale * rng.normal(size=(X.shape[0], k))
+        Xc = X.copy()
+        Xc[:, np.arange(k), cc] = Z
+        A = _scaled_rows(Xc, train)
+        slow = cv_rms(A, A.T @ A, cv_parts(A, folds), y, train)
+        assert abs(fast(Z) / slow - 1.0) < 1e-9, (fast(Z), slow)
+
+
 def _diagnose(tmp_path, capsys, hidden, seed, habits=None, extra=()):
     robot = resolve_robot("ur5")
     with warnings.catch_warnings():

@@ -84,6 +84,61 @@ def resolved_displacements(run: Any, dphi: np.ndarray, ddphi: np.ndarray) -> np.
     return out
 
 
+def coulomb_cv(X: np.ndarray, cc: np.ndarray, train: np.ndarray, y: np.ndarray,
+               folds: list[Any]) -> Any:
+    """``cv(Z)``: the blocked cross-validated RMS [N·m] of the textbook columns ``X``
+    (N, m_c, p) with channel k's column ``cc[k]`` (non-zero on channel k only: its Coulomb
+    column) replaced by ``Z[:, k]`` — :func:`~.delay.cv_rms` of those columns
+    (:func:`~.delay._scaled_rows`, the folds ``folds`` of :func:`~.delay.cv_folds`), the
+    Gram of the other columns formed once: per ``Z`` only its m columns' products are new
+    (each on one channel's rows), not the whole normal matrix of every fold."""
+    from .delay import _solve
+
+    N, m, p = X.shape
+    fixed = np.setdiff1d(np.arange(p), cc)
+    F = X[train][:, :, fixed]                      # (n, m, p_F)
+    sF = np.linalg.norm(F.reshape(-1, fixed.size), axis=0)
+    sF[sF == 0] = 1.0
+    F = F / sF
+    yt = np.asarray(y, float)[train]               # (n, m)
+    FF, Fy = np.einsum("icp,icq->pq", F, F), np.einsum("icp,ic->p", F, yt)
+    # each fold: its training positions, and its part of the fixed Gram
+    parts = []
+    for _, rows in folds:
+        pos = np.unique(np.asarray(rows) // m)
+        Ff = F[pos]
+        parts.append((pos, Ff, np.einsum("icp,icq->pq", Ff, Ff),
+                      np.einsum("icp,ic->p", Ff, yt[pos])))
+    order = np.concatenate([fixed, cc])
+    back = np.argsort(order)                       # the columns' original order
+    kF = fixed.size
+
+    def cv(Z: np.ndarray) -> float:
+        zt = np.asarray(Z, float)[train]           # (n, m): column k on channel k
+        sz = np.linalg.norm(zt, axis=0)
+        sz[sz == 0] = 1.0
+        zt = zt / sz
+        FZ = np.einsum("ikp,ik->pk", F, zt)
+        ZZ, Zy = np.sum(zt * zt, axis=0), np.sum(zt * yt, axis=0)
+        err, cnt = 0.0, 0
+        for pos, Ff, FFf, Fyf in parts:
+            zf = zt[pos]
+            FZf = np.einsum("ikp,ik->pk", Ff, zf)
+            G = np.zeros((p, p))
+            G[:kF, :kF] = FF - FFf
+            G[:kF, kF:] = FZ - FZf
+            G[kF:, :kF] = G[:kF, kF:].T
+            G[kF:, kF:] = np.diag(ZZ - np.sum(zf * zf, axis=0))
+            b = np.concatenate([Fy - Fyf, Zy - np.sum(zf * yt[pos], axis=0)])
+            th = _solve(G[np.ix_(back, back)], b[back])[order]
+            r = yt[pos] - np.einsum("icp,p->ic", Ff, th[:kF]) - zf * th[kF:]
+            err += float(np.sum(r * r))
+            cnt += r.size
+        return float(np.sqrt(err / max(cnt, 1)))
+
+    return cv
+
+
 def presliding_columns(run: Any, columns: np.ndarray, presliding: dict[str, float]
                        ) -> np.ndarray:
     """The textbook columns ``columns`` (:func:`~.merit.least_squares_columns` of ``run``)
@@ -125,7 +180,7 @@ def friction_presliding(robot: Any, run: Any, columns: np.ndarray | None = None
         ``why``, ``method``, ``displacement_rad`` (the channels').
     """
     from ..states.sampling import sample_states
-    from .delay import _input_columns, _scaled_rows, cv_parts, cv_rms, run_folds
+    from .delay import _input_columns, run_folds
     from .merit import least_squares_columns
 
     rec: dict[str, Any] = {"method": (
@@ -157,11 +212,7 @@ def friction_presliding(robot: Any, run: Any, columns: np.ndarray | None = None
         return moving & (xs >= lowest)
     hard = X[:, np.arange(m), n10 + 3 * np.arange(m)].copy()   # (N, m) the signs' columns
 
-    def cv(Z: np.ndarray) -> float:   # the Coulomb columns Z (N, m), one per channel
-        Xc = X.copy()
-        Xc[:, np.arange(m), n10 + 3 * np.arange(m)] = Z
-        A = _scaled_rows(Xc, train)
-        return cv_rms(A, A.T @ A, cv_parts(A, folds), y, train)
+    cv = coulomb_cv(X, n10 + 3 * np.arange(m), train, y, folds)
 
     cache: dict[float, np.ndarray] = {}
 
