@@ -44,14 +44,19 @@ def _speeds(host: Any) -> Any:
         yield np.abs(a, out=a) if a is not v else np.abs(v)
 
 
+def reversal_accels(v: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """|a| (one per velocity reversal) at the samples where the velocity ``v`` changes sign
+    ([0] when it never does); ``v``, ``a`` (T,) an input's velocity and acceleration."""
+    at = np.flatnonzero(np.signbit(v[1:]) != np.signbit(v[:-1]))
+    return np.abs(a[at]) if at.size else np.zeros(1)
+
+
 def _reversal_accels(host: Any) -> Any:
-    """A run's |acceleration| (one per velocity reversal) of each channel's input, at the
-    samples where its velocity changes sign ([0] when it never does)."""
+    """A run's |acceleration| at each channel's input's velocity reversals
+    (:func:`reversal_accels`)."""
     dphi, ddphi = host._states()[1:]
     for i in host.run_.cmap.index:
-        v, a = read(dphi[:, i]), read(ddphi[:, i])
-        at = np.flatnonzero(np.signbit(v[1:]) != np.signbit(v[:-1]))
-        yield np.abs(a[at]) if at.size else np.zeros(1)
+        yield reversal_accels(read(dphi[:, i]), read(ddphi[:, i]))
 
 
 def _payload_normals(host: Any, key: str, keys: Sequence[str]) -> list[np.ndarray]:

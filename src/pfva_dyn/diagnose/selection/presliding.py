@@ -72,16 +72,14 @@ def resolved_displacements(run: Any, dphi: np.ndarray, ddphi: np.ndarray) -> np.
     corners = [float((run.meta.get("sensor_lowpass") or {}).get("corner_hz") or np.inf)]
     corners += [float(c) for c in ((run.meta.get("noise") or {}).get("low_passed_hz")
                                    or {}).values()]
-    f = min([f] + corners)   # (a low-passed run is not searched: friction_presliding)
-    out = np.zeros(dphi.shape[1])
+    f = min([f] + corners)
     if not np.isfinite(f) or f <= 0:
-        return out
-    for k in range(dphi.shape[1]):
-        v = dphi[:, k]
-        at = np.flatnonzero(np.signbit(v[1:]) != np.signbit(v[:-1]))
-        a = float(np.median(np.abs(ddphi[at, k]))) if at.size else 0.0
-        out[k] = a / (2.0 * (2.0 * np.pi * f) ** 2)
-    return out
+        return np.zeros(dphi.shape[1])
+    from ..library.parts import reversal_accels
+
+    a = np.array([np.median(reversal_accels(dphi[:, k], ddphi[:, k]))
+                  for k in range(dphi.shape[1])])
+    return a / (2.0 * (2.0 * np.pi * f) ** 2)
 
 
 def coulomb_cv(X: np.ndarray, cc: np.ndarray, train: np.ndarray, y: np.ndarray,
